@@ -1,0 +1,30 @@
+"""Exceptions raised by wingwatch.
+
+Every error a user can trigger with bad input derives from
+:class:`WingwatchError`, so a caller (or the command line) can catch one type
+and print its message, which always names the offending quantity.
+"""
+
+
+class WingwatchError(ValueError):
+    """Base class for all input and design errors raised by wingwatch."""
+
+
+class ModelError(WingwatchError):
+    """A linear agent model is malformed (shapes, non-finite entries, rank)."""
+
+
+class TopologyError(WingwatchError):
+    """A communication graph is malformed, disconnected or not reachable."""
+
+
+class DesignError(WingwatchError):
+    """An estimator design is infeasible, unverified or degenerate."""
+
+
+class ScenarioError(WingwatchError):
+    """A scenario or campaign file is malformed or inconsistent."""
+
+
+class SimulationError(WingwatchError):
+    """A simulation produced non-finite values or was asked something impossible."""

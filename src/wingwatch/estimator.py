@@ -1,0 +1,339 @@
+"""Distributed intermediate estimator (paper eqs. 7-10) and its error system (eqs. 14-16).
+
+Per agent i the estimator is (eq. 9, with S = mu F^T of eq. 13)
+
+    xhat' = A xhat + B u + F fhat + rho1 K1 zeta1 + rho2 K2 zeta2
+    etahat' = -S F etahat - (S A + S F S) xhat - S B u + rho1 K3 zeta1 + rho2 K4 zeta2
+    fhat = etahat + S xhat
+    zeta1 = y - C xhat,   zeta2 = sum_j Gamma_ij (zeta1_i - zeta1_j)   (eq. 10)
+
+so zeta2 stacked over agents is (L kron I_p) zeta1. The estimation error
+xi_i = [x_i - xhat_i; eta_i - etahat_i] obeys eq. 14,
+
+    xi' = [I_N kron (A1 - rho1 Kb1 C1) - L kron (rho2 Kb2 C1)] xi + (I_N kron E1) w,
+
+with w_i = [d_i; df_i/dt] and the fault estimation error e_f,i = Cf xi_i,
+Cf = [mu F^T, I_q]. For a diagonalisable L = V diag(lambda_k) V^-1 this splits
+into N modes A1 - rho1 Kb1 C1 - rho2 lambda_k Kb2 C1; :class:`ErrorSystem`
+analyses both the modes and the full stacked system.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wingwatch.errors import DesignError, ModelError
+from wingwatch.model import LinearModel, as_matrix
+from wingwatch.systems import hinf_norm, spectral_abscissa
+from wingwatch.topology import Topology
+
+__all__ = ["EstimatorGains", "IntermediateEstimator", "ErrorSystem", "DegenerateGainWarning"]
+
+
+class DegenerateGainWarning(UserWarning):
+    """A gain has no effect (for example K2 C = 0: the distributed term is inactive)."""
+
+
+@dataclass(frozen=True)
+class EstimatorGains:
+    """Gains and weights of the intermediate estimator.
+
+    Parameters
+    ----------
+    K1, K2 : array_like, shape (n, p)
+        State-equation gains on the centralized (zeta1) and distributed
+        (zeta2) output errors.
+    K3, K4 : array_like, shape (q, p)
+        Intermediate-variable gains on zeta1 and zeta2.
+    rho1, rho2 : float
+        Positive weights of zeta1 and zeta2; the paper takes rho1 + rho2 = 1.
+    mu : float
+        Scalar of S = mu F^T (eq. 13), positive.
+    """
+
+    K1: np.ndarray
+    K2: np.ndarray
+    K3: np.ndarray
+    K4: np.ndarray
+    rho1: float = 0.5
+    rho2: float = 0.5
+    mu: float = 1.2
+
+    def __post_init__(self) -> None:
+        for name in ("K1", "K2", "K3", "K4"):
+            value = as_matrix(getattr(self, name), name)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        for name in ("rho1", "rho2", "mu"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value <= 0:
+                raise ModelError(f"{name} must be a positive finite number, got {value}")
+            object.__setattr__(self, name, value)
+        if self.K1.shape != self.K2.shape:
+            raise ModelError(f"K1 {self.K1.shape} and K2 {self.K2.shape} must have the same shape (n x p)")
+        if self.K3.shape != self.K4.shape:
+            raise ModelError(f"K3 {self.K3.shape} and K4 {self.K4.shape} must have the same shape (q x p)")
+        if self.K1.shape[1] != self.K3.shape[1]:
+            raise ModelError("K1 and K3 must have the same number of columns (outputs p)")
+
+    @property
+    def Kbar1(self) -> np.ndarray:
+        """Stacked centralized gain [K1; K3], shape (n + q, p)."""
+        return np.vstack([self.K1, self.K3])
+
+    @property
+    def Kbar2(self) -> np.ndarray:
+        """Stacked distributed gain [K2; K4], shape (n + q, p)."""
+        return np.vstack([self.K2, self.K4])
+
+    @classmethod
+    def from_stacked(cls, Kbar1, Kbar2, n_states: int, **weights) -> "EstimatorGains":
+        """Split stacked gains [K1; K3], [K2; K4] after ``n_states`` rows."""
+        Kbar1, Kbar2 = np.asarray(Kbar1, float), np.asarray(Kbar2, float)
+        return cls(Kbar1[:n_states], Kbar2[:n_states], Kbar1[n_states:], Kbar2[n_states:], **weights)
+
+    def check_shapes(self, model: LinearModel) -> None:
+        """Raise :class:`ModelError` if the gains do not fit ``model``."""
+        n, q, p = model.n_states, model.n_faults, model.n_outputs
+        for name, want in (("K1", (n, p)), ("K2", (n, p)), ("K3", (q, p)), ("K4", (q, p))):
+            got = getattr(self, name).shape
+            if got != want:
+                raise ModelError(f"{name} has shape {got}; the model needs {want[0]} x {want[1]} "
+                                 f"(n={n} states, q={q} faults, p={p} outputs)")
+
+    def to_dict(self) -> dict:
+        """Plain lists and floats, for JSON and TOML files."""
+        return {"K1": self.K1.tolist(), "K2": self.K2.tolist(), "K3": self.K3.tolist(),
+                "K4": self.K4.tolist(), "rho1": self.rho1, "rho2": self.rho2, "mu": self.mu}
+
+
+@dataclass(frozen=True)
+class IntermediateEstimator:
+    """The estimator of eq. 9 for one agent model: augmented matrices and local dynamics.
+
+    Examples
+    --------
+    >>> from wingwatch.presets import paper_estimator
+    >>> est = paper_estimator()
+    >>> est.A1.shape, est.E1.shape, est.C1.shape
+    ((5, 5), (5, 2), (3, 5))
+    """
+
+    model: LinearModel
+    gains: EstimatorGains
+    warnings_: tuple[str, ...] = field(default=(), repr=False)
+
+    def __post_init__(self) -> None:
+        self.gains.check_shapes(self.model)
+        object.__setattr__(self, "warnings_", tuple(self.degeneracies()))
+
+    # augmented matrices (eq. 16) -------------------------------------------
+    @property
+    def S(self) -> np.ndarray:
+        """S = mu F^T (eq. 13), shape (q, n)."""
+        return self.gains.mu * self.model.F.T
+
+    @property
+    def A1(self) -> np.ndarray:
+        """[[A + F S, F], [-S (A + F S), -S F]] (eq. 16), shape (n + q, n + q)."""
+        A, F, S = self.model.A, self.model.F, self.S
+        AFS = A + F @ S
+        return np.block([[AFS, F], [-S @ AFS, -S @ F]])
+
+    @property
+    def E1(self) -> np.ndarray:
+        """[[E, 0], [-S E, I_q]] (eq. 16): maps w = [d; df/dt] into the error dynamics."""
+        E, S, q = self.model.E, self.S, self.model.n_faults
+        return np.block([[E, np.zeros((E.shape[0], q))], [-S @ E, np.eye(q)]])
+
+    @property
+    def C1(self) -> np.ndarray:
+        """[C, 0] (eq. 16), shape (p, n + q)."""
+        return np.hstack([self.model.C, np.zeros((self.model.n_outputs, self.model.n_faults))])
+
+    @property
+    def Cf(self) -> np.ndarray:
+        """[S, I_q]: the fault estimation error e_f = f - fhat = Cf xi."""
+        return np.hstack([self.S, np.eye(self.model.n_faults)])
+
+    def mode_matrix(self, eigenvalue: complex) -> np.ndarray:
+        """Error dynamics of one graph mode: A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1."""
+        g = self.gains
+        base = self.A1 - g.rho1 * g.Kbar1 @ self.C1
+        coupling = g.rho2 * g.Kbar2 @ self.C1
+        if np.iscomplexobj(eigenvalue) and np.imag(eigenvalue) != 0:
+            return base - eigenvalue * coupling
+        return base - float(np.real(eigenvalue)) * coupling
+
+    # local dynamics used by the simulator ---------------------------------
+    def local_dynamics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous-time plant + estimator of one agent with zeta2 as an input.
+
+        State z = [x (n), xhat (n), etahat (q)]; input
+        v = [u_applied (m), u_estimator (m), f (q), d (r), zeta2 (p)].
+        ``u_applied`` drives the plant, ``u_estimator`` is the input the
+        estimator is told (the command, when an actuator has failed).
+
+        Returns
+        -------
+        Az : ndarray, shape (2n + q, 2n + q)
+        Bz : ndarray, shape (2n + q, 2m + q + r + p)
+        """
+        m_, g = self.model, self.gains
+        A, B, C, E, F, S = m_.A, m_.B, m_.C, m_.E, m_.F, self.S
+        n, m, q, r, p = m_.n_states, m_.n_inputs, m_.n_faults, m_.n_disturbances, m_.n_outputs
+        K1C, K3C = g.rho1 * g.K1 @ C, g.rho1 * g.K3 @ C
+        Az = np.zeros((2 * n + q, 2 * n + q))
+        Az[:n, :n] = A
+        # xhat' = A xhat + F (etahat + S xhat) + rho1 K1 C (x - xhat) + ...
+        Az[n:2 * n, :n] = K1C
+        Az[n:2 * n, n:2 * n] = A + F @ S - K1C
+        Az[n:2 * n, 2 * n:] = F
+        # etahat' = -S F etahat - (S A + S F S) xhat + rho1 K3 C (x - xhat) + ...
+        Az[2 * n:, :n] = K3C
+        Az[2 * n:, n:2 * n] = -(S @ A + S @ F @ S) - K3C
+        Az[2 * n:, 2 * n:] = -S @ F
+        Bz = np.zeros((2 * n + q, 2 * m + q + r + p))
+        Bz[:n, :m] = B
+        Bz[n:2 * n, m:2 * m] = B
+        Bz[2 * n:, m:2 * m] = -S @ B
+        Bz[:n, 2 * m:2 * m + q] = F
+        Bz[:n, 2 * m + q:2 * m + q + r] = E
+        Bz[n:2 * n, 2 * m + q + r:] = g.rho2 * g.K2
+        Bz[2 * n:, 2 * m + q + r:] = g.rho2 * g.K4
+        return Az, Bz
+
+    # degeneracy ------------------------------------------------------------
+    def degeneracies(self, rel_tol: float = 1e-4) -> list[str]:
+        """Sentences describing gains that C annihilates (and so do nothing).
+
+        ``rel_tol`` is 1e-4 because printed gains (eq. 30) carry four decimals.
+        """
+        messages = []
+        g = self.gains
+        for label, stacked, name in ((g.Kbar1, "centralized", "K1, K3"), (g.Kbar2, "distributed", "K2, K4")):
+            scale = np.linalg.norm(label) * np.linalg.norm(self.C1)
+            effect = np.linalg.norm(label @ self.C1)
+            if scale > 0 and effect <= rel_tol * scale:
+                messages.append(
+                    f"the {stacked} output-error term is inactive: [{name}] C = 0 to rounding "
+                    f"(|Kbar C| / (|Kbar| |C|) = {effect / scale:.1e}); every gain row lies in the "
+                    "left null space of C, so this term has no effect on the estimates"
+                )
+        return messages
+
+    def warn_degenerate(self) -> None:
+        """Issue a :class:`DegenerateGainWarning` for each inactive gain."""
+        for message in self.warnings_:
+            warnings.warn(message, DegenerateGainWarning, stacklevel=2)
+
+
+@dataclass(frozen=True)
+class ModeAnalysis:
+    """Stability and gain of one graph mode of the error system."""
+
+    eigenvalue: complex
+    poles: np.ndarray
+    spectral_abscissa: float
+    hinf: float
+    peak_frequency: float
+
+
+class ErrorSystem:
+    """The estimation error system of eq. 14 for a given graph (or spectrum).
+
+    Parameters
+    ----------
+    estimator : IntermediateEstimator
+    topology : Topology, optional
+        The communication graph; its Laplacian (or ``L + G`` if ``pinned``)
+        provides the modes.
+    eigenvalues : array_like, optional
+        Laplacian eigenvalues to analyse instead of a topology.
+    pinned : bool
+        Use ``L + G`` instead of ``L``.
+
+    Examples
+    --------
+    >>> from wingwatch.presets import paper_estimator
+    >>> from wingwatch.topology import Topology
+    >>> errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
+    >>> errors.is_hurwitz()
+    True
+    """
+
+    def __init__(self, estimator: IntermediateEstimator, topology: Topology | None = None,
+                 eigenvalues=None, pinned: bool = False) -> None:
+        if (topology is None) == (eigenvalues is None):
+            raise DesignError("give exactly one of topology or eigenvalues")
+        self.estimator = estimator
+        self.topology = topology
+        self.pinned = pinned
+        if topology is not None:
+            self.eigenvalues = topology.laplacian_eigenvalues(pinned=pinned)
+        else:
+            values = np.asarray(eigenvalues, dtype=complex).reshape(-1)
+            if not np.all(np.isfinite(values)):
+                raise DesignError("Laplacian eigenvalues contain NaN or infinity")
+            self.eigenvalues = values
+
+    def modes(self) -> list[ModeAnalysis]:
+        """Poles and H-infinity norm from w to e_f of each graph mode."""
+        est = self.estimator
+        result = []
+        for lam in self.eigenvalues:
+            Ak = est.mode_matrix(lam)
+            poles = np.linalg.eigvals(Ak)
+            norm, peak = hinf_norm(Ak, est.E1, est.Cf)
+            result.append(ModeAnalysis(complex(lam), poles, float(np.max(poles.real)), norm, peak))
+        return result
+
+    def mode_poles(self) -> np.ndarray:
+        """Poles of every mode, shape (N, n + q)."""
+        return np.array([np.linalg.eigvals(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues])
+
+    def stacked_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The full eq. 14 system (A_xi, B_w, C_f) of size N (n + q); needs a topology."""
+        if self.topology is None:
+            raise DesignError("the stacked system needs a topology, not only eigenvalues")
+        est, g = self.estimator, self.estimator.gains
+        L = self.topology.pinned_laplacian() if self.pinned else self.topology.laplacian()
+        N = L.shape[0]
+        A_xi = np.kron(np.eye(N), est.A1 - g.rho1 * g.Kbar1 @ est.C1) - np.kron(L, g.rho2 * g.Kbar2 @ est.C1)
+        return A_xi, np.kron(np.eye(N), est.E1), np.kron(np.eye(N), est.Cf)
+
+    def spectral_abscissa(self) -> float:
+        """Largest real part over all mode poles (negative: the error converges)."""
+        return float(max(spectral_abscissa(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues))
+
+    def is_hurwitz(self, margin: float = 0.0) -> bool:
+        """True when every mode's poles lie left of ``-margin``."""
+        return self.spectral_abscissa() < -margin
+
+    def hinf_norm(self) -> float:
+        """Largest per-mode H-infinity norm from w = [d; df/dt] to e_f.
+
+        For an undirected graph (orthogonal eigenvectors) this equals the norm
+        of the full stacked system.
+        """
+        return max(mode.hinf for mode in self.modes())
+
+    def dc_gain(self) -> np.ndarray:
+        """Steady-state gain from w to e_f of the worst mode, shape (q, r + q)."""
+        est = self.estimator
+        gains = [-est.Cf @ np.linalg.solve(est.mode_matrix(lam), est.E1) for lam in self.eigenvalues]
+        return max(gains, key=lambda G: np.linalg.norm(G, 2)).real
+
+    def report(self) -> str:
+        """A readable multi-line summary: modes, poles, norms, degeneracies."""
+        lines = [f"error system: {len(self.eigenvalues)} modes of size {self.estimator.A1.shape[0]}"]
+        for mode in self.modes():
+            poles = ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in sorted(mode.poles, key=lambda z: z.real))
+            lines.append(f"  lambda = {mode.eigenvalue.real:.4g}{mode.eigenvalue.imag:+.4g}j: "
+                         f"poles [{poles}], |T_wef|_inf = {mode.hinf:.4g} at {mode.peak_frequency:.3g} rad/s")
+        lines.append(f"Hurwitz: {self.is_hurwitz()} (spectral abscissa {self.spectral_abscissa():.4g})")
+        lines.extend(f"warning: {m}" for m in self.estimator.warnings_)
+        return "\n".join(lines)

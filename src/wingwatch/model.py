@@ -1,0 +1,233 @@
+"""The per-agent linear model of the formation (paper eq. 3).
+
+Each UAV i obeys
+
+    x_i' = A x_i + B u_i + F f_i + E d_i,     y_i = C x_i,
+
+with the state x (n), control input u (m), fault f (q), disturbance d (r) and
+measured output y (p). :class:`LinearModel` carries the five matrices with
+their input partition, validates them once, and answers the structural
+questions the estimator design depends on (observability, rank of C, the
+observer matching condition, detectability of the augmented pair).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from wingwatch.errors import ModelError
+
+__all__ = ["LinearModel", "StructureReport", "as_matrix", "observability_rank"]
+
+
+def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """Return ``value`` as a finite 2-D float array, or raise naming ``name``.
+
+    A 1-D input is read as a column vector. ``shape`` entries that are not
+    None must match exactly.
+    """
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name} must be a numeric matrix: {exc}") from None
+    if array.ndim == 1:
+        array = array.reshape(-1, 1)
+    if array.ndim != 2:
+        raise ModelError(f"{name} must be 2-D, got an array with {array.ndim} dimensions")
+    if not np.all(np.isfinite(array)):
+        raise ModelError(f"{name} contains NaN or infinite entries")
+    if shape is not None:
+        for axis, (want, got) in enumerate(zip(shape, array.shape)):
+            if want is not None and want != got:
+                raise ModelError(
+                    f"{name} has shape {array.shape}; expected {shape[0] or 'any'} x "
+                    f"{shape[1] or 'any'} (axis {axis} must be {want})"
+                )
+    return array
+
+
+def observability_rank(A: np.ndarray, C: np.ndarray) -> int:
+    """Rank of the observability matrix [C; CA; ...; CA^(n-1)] of (A, C)."""
+    n = A.shape[0]
+    blocks = [C]
+    for _ in range(n - 1):
+        blocks.append(blocks[-1] @ A)
+    return int(np.linalg.matrix_rank(np.vstack(blocks)))
+
+
+def _unobservable_eigenvalues(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Eigenvalues of A that fail the PBH test rank [A - s I; C] = n."""
+    n = A.shape[0]
+    bad = []
+    for s in np.linalg.eigvals(A):
+        pencil = np.vstack([A - s * np.eye(n), C])
+        if np.linalg.matrix_rank(pencil, tol=tol * max(1.0, np.abs(pencil).max())) < n:
+            bad.append(s)
+    return np.array(bad)
+
+
+@dataclass(frozen=True)
+class StructureReport:
+    """Structural facts about a :class:`LinearModel`, each with a sentence.
+
+    Attributes
+    ----------
+    observable : bool
+        (A, C) is observable.
+    detectable : bool
+        Every unobservable mode of (A, C) is stable.
+    output_rank : int
+        rank(C); below p means some outputs are linear combinations of others.
+    matching_condition : bool
+        rank(C F) = rank(F), the observer matching condition of classical
+        fault estimators. It is *not* needed by the intermediate estimator.
+    augmented_detectable : bool
+        rank [[A, F], [C, 0]] = n + q and (A, C) detectable: the condition
+        under which the intermediate estimator's gains exist.
+    messages : list of str
+        One plain-language line per fact.
+    """
+
+    observable: bool
+    detectable: bool
+    output_rank: int
+    matching_condition: bool
+    augmented_detectable: bool
+    messages: list[str] = field(default_factory=list)
+
+    def __str__(self) -> str:
+        return "\n".join(self.messages)
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Linear time-invariant agent model with named input channels (eq. 3).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, m)
+        Control input matrix (u, lateral acceleration in m/s^2 in the paper).
+    C : array_like, shape (p, n)
+        Output matrix.
+    E : array_like, shape (n, r)
+        Disturbance input matrix (d: damage and wind, m/s in the paper).
+    F : array_like, shape (n, q)
+        Fault input matrix (f: actuator fault).
+    state_names, output_names : sequence of str, optional
+        Labels used in results files and figures.
+
+    Examples
+    --------
+    >>> from wingwatch.presets import paper_model
+    >>> model = paper_model()
+    >>> model.n_states, model.n_inputs, model.n_faults, model.n_outputs
+    (4, 1, 1, 3)
+    >>> model.structure().matching_condition
+    False
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    state_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        A = as_matrix(self.A, "A")
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise ModelError(f"A must be square, got shape {A.shape}")
+        B = as_matrix(self.B, "B", (n, None))
+        C = as_matrix(self.C, "C", (None, n))
+        E = as_matrix(self.E, "E", (n, None))
+        F = as_matrix(self.F, "F", (n, None))
+        if np.linalg.matrix_rank(F) < F.shape[1]:
+            raise ModelError(
+                f"F ({F.shape[0]}x{F.shape[1]}) has rank {np.linalg.matrix_rank(F)}: "
+                "fault channels must be linearly independent to be estimable"
+            )
+        for name, value in (("A", A), ("B", B), ("C", C), ("E", E), ("F", F)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        states = tuple(self.state_names) or tuple(f"x{k + 1}" for k in range(n))
+        outputs = tuple(self.output_names) or tuple(f"y{k + 1}" for k in range(C.shape[0]))
+        if len(states) != n:
+            raise ModelError(f"state_names has {len(states)} labels for {n} states")
+        if len(outputs) != C.shape[0]:
+            raise ModelError(f"output_names has {len(outputs)} labels for {C.shape[0]} outputs")
+        object.__setattr__(self, "state_names", states)
+        object.__setattr__(self, "output_names", outputs)
+
+    @property
+    def n_states(self) -> int:
+        """Number of states n."""
+        return self.A.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of control inputs m."""
+        return self.B.shape[1]
+
+    @property
+    def n_faults(self) -> int:
+        """Number of fault channels q."""
+        return self.F.shape[1]
+
+    @property
+    def n_disturbances(self) -> int:
+        """Number of disturbance channels r."""
+        return self.E.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of measured outputs p."""
+        return self.C.shape[0]
+
+    def output_left_null_space(self, tol: float = 1e-9) -> np.ndarray:
+        """Orthonormal rows spanning {v : v C = 0}; empty when C has full row rank.
+
+        A gain column along such a v is annihilated by C: the output
+        combination v y is identically zero and carries no information.
+        """
+        return scipy.linalg.null_space(self.C.T, rcond=tol).T
+
+    def structure(self) -> StructureReport:
+        """Check observability, rank of C, matching and detectability conditions."""
+        A, C, F = self.A, self.C, self.F
+        n, q, p = self.n_states, self.n_faults, self.n_outputs
+        obs_rank = observability_rank(A, C)
+        unobservable = _unobservable_eigenvalues(A, C)
+        detectable = bool(np.all(unobservable.real < 0))
+        c_rank = int(np.linalg.matrix_rank(C))
+        matching = int(np.linalg.matrix_rank(C @ F)) == int(np.linalg.matrix_rank(F))
+        rosenbrock = np.block([[A, F], [C, np.zeros((p, q))]])
+        aug_rank = int(np.linalg.matrix_rank(rosenbrock))
+        aug_ok = detectable and aug_rank == n + q
+        messages = [
+            f"(A, C) is {'observable' if obs_rank == n else 'not observable'} "
+            f"(observability rank {obs_rank} of {n})"
+            + ("" if obs_rank == n else f"; unobservable modes {np.round(unobservable, 4).tolist()}"
+               + (" are stable, so (A, C) is detectable" if detectable else " include unstable ones")),
+            f"rank(C) = {c_rank} of {p} outputs"
+            + ("" if c_rank == p else f": {p - c_rank} output combination(s) are redundant"),
+            f"observer matching condition rank(CF) = rank(F) "
+            f"{'holds' if matching else 'fails'}"
+            + ("" if matching else " (an intermediate estimator is needed)"),
+            f"rank [[A, F], [C, 0]] = {aug_rank} (needs n + q = {n + q}); "
+            f"intermediate estimator gains {'exist' if aug_ok else 'do not exist'}",
+        ]
+        return StructureReport(
+            observable=obs_rank == n,
+            detectable=detectable,
+            output_rank=c_rank,
+            matching_condition=matching,
+            augmented_detectable=aug_ok,
+            messages=messages,
+        )

@@ -1,0 +1,133 @@
+"""Small linear-systems toolkit: frequency response, H-infinity norm, ZOH.
+
+These are the few LTI computations wingwatch needs and writes itself so that
+the estimator analysis and the LMI design can be cross-checked against an
+independent method (the H-infinity norm by Hamiltonian bisection here, by a
+frequency sweep or python-control in the tests).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["frequency_response", "hinf_norm", "is_hurwitz", "zoh_discretize", "spectral_abscissa"]
+
+
+def spectral_abscissa(A: np.ndarray) -> float:
+    """Largest real part of the eigenvalues of A (negative means Hurwitz)."""
+    return float(np.max(np.linalg.eigvals(A).real))
+
+
+def is_hurwitz(A: np.ndarray, margin: float = 0.0) -> bool:
+    """True when every eigenvalue of A has real part below ``-margin``."""
+    return spectral_abscissa(A) < -margin
+
+
+def frequency_response(A, B, C, D=None, omega=(0.0,)) -> np.ndarray:
+    """Transfer matrix G(j w) = C (j w I - A)^-1 B + D at each w (rad/s).
+
+    Returns an array of shape (len(omega), p, m).
+    """
+    A, B, C = (np.asarray(M, dtype=complex) for M in (A, B, C))
+    D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.asarray(D)
+    n = A.shape[0]
+    out = np.empty((len(omega), C.shape[0], B.shape[1]), dtype=complex)
+    for k, w in enumerate(omega):
+        out[k] = C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D
+    return out
+
+
+def _sigma_max(A, B, C, D, w: float) -> float:
+    return float(np.linalg.norm(frequency_response(A, B, C, D, [w])[0], 2))
+
+
+def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tuple[float, float]:
+    """H-infinity norm of a stable (possibly complex) LTI system and its peak frequency.
+
+    Uses the Hamiltonian bisection of Boyd, Balakrishnan, Bruinsma and
+    Steinbuch (1989/1990): gamma is below the norm exactly when the
+    Hamiltonian matrix built for gamma has eigenvalues on the imaginary axis,
+    and the midpoints of those crossings are where the gain peaks.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices; A must be Hurwitz. D defaults to zero.
+    rel_tol : float
+        Relative accuracy of the returned norm.
+
+    Returns
+    -------
+    norm : float
+        sup over w of the largest singular value of G(j w).
+    peak_frequency : float
+        A frequency (rad/s) where the supremum is attained (to ``rel_tol``).
+
+    Examples
+    --------
+    First-order lag 1/(s + 2): peak gain 1/2 at w = 0.
+
+    >>> norm, w = hinf_norm([[-2.0]], [[1.0]], [[1.0]])
+    >>> round(norm, 8), round(w, 6)
+    (0.5, 0.0)
+    """
+    A, B, C = (np.atleast_2d(np.asarray(M, dtype=complex)) for M in (A, B, C))
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    D = np.zeros((p, m), dtype=complex) if D is None else np.atleast_2d(np.asarray(D, dtype=complex))
+    poles = np.linalg.eigvals(A)
+    if np.max(poles.real) >= 0:
+        return float("inf"), float(abs(poles[np.argmax(poles.real)].imag))
+    # initial lower bound: gain at DC, at infinity and at the least damped pole
+    candidates = [0.0, float(np.max(np.abs(poles.imag)))]
+    pole = poles[np.argmax(np.abs(poles.imag) / np.maximum(np.abs(poles), 1e-300))]
+    candidates.append(float(abs(pole)))
+    for sign in (1.0, -1.0):
+        candidates += [sign * c for c in candidates]
+    gains = [_sigma_max(A, B, C, D, w) for w in candidates]
+    lower = max(max(gains), float(np.linalg.norm(D, 2)))
+    peak = candidates[int(np.argmax(gains))]
+    if lower == 0.0:
+        return 0.0, 0.0
+    for _ in range(max_iter):
+        gamma = (1.0 + 2.0 * rel_tol) * lower
+        crossings = _imaginary_axis_crossings(A, B, C, D, gamma)
+        if crossings.size == 0:
+            return lower, peak
+        mids = 0.5 * (crossings[:-1] + crossings[1:]) if crossings.size > 1 else crossings
+        gains = [_sigma_max(A, B, C, D, w) for w in mids]
+        k = int(np.argmax(gains))
+        if gains[k] <= lower:
+            return lower, peak
+        lower, peak = gains[k], float(mids[k])
+    return lower, peak
+
+
+def _imaginary_axis_crossings(A, B, C, D, gamma: float) -> np.ndarray:
+    """Sorted frequencies w where sigma_max(G(jw)) = gamma (Hamiltonian eigenvalues jw)."""
+    n, m = A.shape[0], B.shape[1]
+    R = gamma**2 * np.eye(m) - D.conj().T @ D
+    Rinv = np.linalg.inv(R)
+    Ah = A + B @ Rinv @ D.conj().T @ C
+    H = np.block([
+        [Ah, B @ Rinv @ B.conj().T],
+        [-C.conj().T @ (np.eye(C.shape[0]) + D @ Rinv @ D.conj().T) @ C, -Ah.conj().T],
+    ])
+    eig = np.linalg.eigvals(H)
+    scale = max(1.0, float(np.max(np.abs(eig))))
+    on_axis = eig[np.abs(eig.real) < 1e-7 * scale]
+    return np.sort(on_axis.imag)
+
+
+def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation: x[k+1] = Ad x[k] + Bd u[k].
+
+    ``Ad = expm(A dt)``, ``Bd = int_0^dt expm(A s) ds B``, both from one
+    matrix exponential of the augmented matrix [[A, B], [0, 0]] dt.
+    """
+    n, m = A.shape[0], B.shape[1]
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = A * dt
+    block[:n, n:] = B * dt
+    expm = scipy.linalg.expm(block)
+    return expm[:n, :n], expm[:n, n:]

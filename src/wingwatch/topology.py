@@ -1,0 +1,335 @@
+"""Communication graph of the formation (paper eqs. 4-6, 20-21, 28).
+
+Agent 0 is the leader, agents 1..N-1 the followers. The adjacency matrix
+Gamma follows eq. 5: ``Gamma[i, j] = 1`` when agent i receives agent j's
+information (edge (v_i, v_j)). The Laplacian is eq. 6, ``L = D - Gamma``
+with D the diagonal of row sums (in-degrees). For an undirected graph Gamma
+is symmetric; for a directed one it need not be, and information flows from
+j to i along ``Gamma[i, j]``.
+
+The leader-pinned matrix ``L + G`` (G diagonal, ``g_i > 0`` when agent i
+hears the leader's reference directly) is what a leader-tracking design sees;
+it is positive definite on an undirected graph exactly when every connected
+component contains a pinned agent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Literal, Sequence
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from wingwatch.errors import TopologyError
+
+__all__ = ["Topology", "RewireRule"]
+
+RewireRule = Literal["lowest_follower", "leader", "none"]
+
+#: Beyond this many agents, spectra are computed by sparse eigensolvers.
+DENSE_SPECTRUM_LIMIT = 2000
+
+
+@dataclass(frozen=True, eq=False)
+class Topology:
+    """A leader-follower communication graph with its Laplacian.
+
+    Parameters
+    ----------
+    adjacency : array_like or scipy.sparse matrix, shape (N, N)
+        0/1 (or non-negative weighted) adjacency Gamma of eq. 5, zero diagonal.
+    directed : bool
+        If False, ``adjacency`` must be symmetric.
+    pinning : array_like, shape (N,), optional
+        Leader pinning gains g_i (diagonal of G). Defaults to g = e_0: only the
+        leader's own estimator is pinned to its reference.
+    labels : sequence of str, optional
+        Agent names; default ``L, F1, F2, ...`` (the paper's names).
+
+    Examples
+    --------
+    >>> topo = Topology.paper_both_way()
+    >>> topo.laplacian().astype(int).tolist()[1]
+    [-1, 3, -1, -1]
+    >>> [round(v, 6) for v in topo.laplacian_eigenvalues().real]
+    [0.0, 2.0, 4.0, 4.0]
+    """
+
+    adjacency_sparse: sp.csr_array
+    directed: bool = False
+    pinning: np.ndarray | None = None
+    labels: tuple[str, ...] = ()
+
+    def __init__(self, adjacency, directed: bool = False, pinning=None,
+                 labels: Sequence[str] = ()) -> None:
+        gamma = _validated_adjacency(adjacency, directed)
+        n = gamma.shape[0]
+        object.__setattr__(self, "adjacency_sparse", gamma)
+        object.__setattr__(self, "directed", bool(directed))
+        if pinning is None:
+            pin = np.zeros(n)
+            pin[0] = 1.0
+        else:
+            pin = np.asarray(pinning, dtype=float).reshape(-1)
+            if pin.shape != (n,) or not np.all(np.isfinite(pin)) or np.any(pin < 0):
+                raise TopologyError(
+                    f"pinning must be {n} finite non-negative gains, got {pinning!r}"
+                )
+        pin.setflags(write=False)
+        object.__setattr__(self, "pinning", pin)
+        names = tuple(labels) or default_labels(n)
+        if len(names) != n:
+            raise TopologyError(f"labels has {len(names)} names for {n} agents")
+        object.__setattr__(self, "labels", names)
+
+    # construction -----------------------------------------------------
+    @classmethod
+    def from_edges(cls, n_agents: int, edges: Sequence[tuple[int, int]], directed: bool = False,
+                   **kwargs) -> "Topology":
+        """Build from an edge list; ``(i, j)`` means i receives from j (both ways if undirected)."""
+        if n_agents < 1:
+            raise TopologyError(f"a formation needs at least one agent, got {n_agents}")
+        edges = np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
+        if edges.size and (edges.min() < 0 or edges.max() >= n_agents):
+            raise TopologyError(f"edge list names agents outside 0..{n_agents - 1}")
+        if np.any(edges[:, 0] == edges[:, 1]):
+            raise TopologyError("edge list contains a self-loop (i, i)")
+        rows, cols = edges[:, 0], edges[:, 1]
+        if not directed:
+            rows, cols = np.concatenate([rows, cols]), np.concatenate([cols, rows])
+        gamma = sp.csr_array((np.ones(rows.size), (rows, cols)), shape=(n_agents, n_agents))
+        gamma.sum_duplicates()
+        gamma.data[:] = 1.0
+        return cls(gamma, directed=directed, **kwargs)
+
+    @classmethod
+    def paper_both_way(cls) -> "Topology":
+        """The four-UAV both-way topology of the simulation study (eq. 28, Fig. 8)."""
+        return cls.from_edges(4, [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)])
+
+    @classmethod
+    def paper_fig4(cls) -> "Topology":
+        """The four-UAV topology of the communication-failure example (eq. 20, Fig. 4)."""
+        return cls.from_edges(4, [(0, 1), (0, 2), (1, 2), (2, 3)])
+
+    @classmethod
+    def random_geometric_like(cls, n_agents: int, mean_degree: float, seed: int) -> "Topology":
+        """A connected sparse random undirected graph: a ring plus random chords.
+
+        The ring guarantees connectivity; ``mean_degree - 2`` extra random
+        links per agent on average make it a small-world graph. Used for
+        large-formation benchmarks.
+        """
+        if n_agents < 3:
+            raise TopologyError("a ring needs at least 3 agents")
+        rng = np.random.default_rng(seed)
+        idx = np.arange(n_agents)
+        ring = np.column_stack([idx, (idx + 1) % n_agents])
+        n_extra = max(0, int(round((mean_degree - 2.0) * n_agents / 2)))
+        chords = rng.integers(0, n_agents, size=(n_extra, 2))
+        chords = chords[chords[:, 0] != chords[:, 1]]
+        return cls.from_edges(n_agents, np.vstack([ring, chords]))
+
+    # matrices -----------------------------------------------------------
+    @property
+    def n_agents(self) -> int:
+        """Number of agents N (leader included)."""
+        return self.adjacency_sparse.shape[0]
+
+    @property
+    def adjacency(self) -> np.ndarray:
+        """Dense adjacency matrix Gamma (eq. 5)."""
+        return self.adjacency_sparse.toarray()
+
+    def laplacian_sparse(self) -> sp.csr_array:
+        """Sparse Laplacian L = D - Gamma (eq. 6)."""
+        degree = np.asarray(self.adjacency_sparse.sum(axis=1)).reshape(-1)
+        return (sp.diags_array(degree) - self.adjacency_sparse).tocsr()
+
+    def laplacian(self) -> np.ndarray:
+        """Dense Laplacian L = D - Gamma (eq. 6)."""
+        return self.laplacian_sparse().toarray()
+
+    def pinned_laplacian(self) -> np.ndarray:
+        """Dense leader-pinned matrix L + G."""
+        return self.laplacian() + np.diag(self.pinning)
+
+    def laplacian_eigenvalues(self, pinned: bool = False) -> np.ndarray:
+        """All eigenvalues of L (or L + G), sorted by real part (dense; N <= a few 1000)."""
+        matrix = self.pinned_laplacian() if pinned else self.laplacian()
+        if self.directed:
+            values = np.linalg.eigvals(matrix)
+        else:
+            values = np.linalg.eigvalsh(matrix).astype(complex)
+        return values[np.lexsort((values.imag, values.real))]
+
+    def spectrum_interval(self, pinned: bool = False) -> tuple[float, float]:
+        """Smallest and largest eigenvalue of the symmetric L (or L + G).
+
+        Dense for small graphs, sparse Lanczos (``eigsh``) beyond
+        ``DENSE_SPECTRUM_LIMIT`` agents, so it costs O(edges) memory.
+        """
+        if self.directed:
+            raise TopologyError("spectrum_interval needs an undirected graph; "
+                                "a directed graph has a complex spectrum")
+        if self.n_agents <= DENSE_SPECTRUM_LIMIT:
+            values = self.laplacian_eigenvalues(pinned).real
+            return float(values[0]), float(values[-1])
+        matrix = self.laplacian_sparse()
+        if pinned:
+            matrix = (matrix + sp.diags_array(self.pinning)).tocsr()
+        hi = spla.eigsh(matrix, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0]
+        if not pinned:
+            return 0.0, float(hi)
+        # smallest eigenvalue of a positive semi-definite matrix: shift-free, via hi*I - M
+        shifted = spla.LinearOperator(matrix.shape, matvec=lambda v: hi * v - matrix @ v,
+                                      dtype=float)
+        top = spla.eigsh(shifted, k=1, which="LA", return_eigenvectors=False, tol=1e-10)[0]
+        return float(max(hi - top, 0.0)), float(hi)
+
+    # graph properties ---------------------------------------------------
+    def graph(self) -> nx.DiGraph | nx.Graph:
+        """The graph as networkx; directed edges point along the information flow j -> i."""
+        if self.directed:
+            g = nx.DiGraph()
+            g.add_nodes_from(range(self.n_agents))
+            rows, cols = self.adjacency_sparse.nonzero()
+            g.add_edges_from(zip(cols.tolist(), rows.tolist()))
+            return g
+        g = nx.Graph()
+        g.add_nodes_from(range(self.n_agents))
+        rows, cols = self.adjacency_sparse.nonzero()
+        g.add_edges_from(zip(rows.tolist(), cols.tolist()))
+        return g
+
+    def unreachable_from_leader(self) -> list[int]:
+        """Agents that no information path from the leader (agent 0) reaches."""
+        g = self.graph()
+        reached = nx.descendants(g, 0) if self.directed else nx.node_connected_component(g, 0)
+        reached = set(reached) | {0}
+        return [k for k in range(self.n_agents) if k not in reached]
+
+    def is_connected(self) -> bool:
+        """True when every agent is reachable from the leader."""
+        return not self.unreachable_from_leader()
+
+    def require_connected(self) -> "Topology":
+        """Return self, or raise :class:`TopologyError` naming the cut-off agents."""
+        lost = self.unreachable_from_leader()
+        if lost:
+            names = ", ".join(self.labels[k] for k in lost)
+            kind = "reachable from" if self.directed else "connected to"
+            raise TopologyError(f"agents {names} are not {kind} the leader {self.labels[0]}")
+        return self
+
+    def neighbours(self, agent: int) -> np.ndarray:
+        """Agents whose information ``agent`` receives (nonzero Gamma[agent, j])."""
+        row = self.adjacency_sparse[[agent], :]
+        return np.sort(row.nonzero()[1])
+
+    # reconfiguration ----------------------------------------------------
+    def without_edges(self, edges: Sequence[tuple[int, int]]) -> "Topology":
+        """A copy with the directed entries ``Gamma[i, j]`` of ``edges`` set to zero."""
+        gamma = self.adjacency_sparse.tolil()
+        for i, j in edges:
+            gamma[i, j] = 0.0
+        directed = self.directed or any(gamma[j, i] != 0 for i, j in edges)
+        return Topology(gamma.tocsr(), directed=directed, pinning=self.pinning, labels=self.labels)
+
+    def remove_agent(self, agent: int, rewire: RewireRule | Callable = "lowest_follower"
+                     ) -> tuple["Topology", list[tuple[int, int]]]:
+        """Remove ``agent``, re-index the rest, and reconnect agents it cut off.
+
+        The paper's rule (eq. 20 -> eq. 21, follower 2 leaves and "follower 3
+        links to follower 1") is ``rewire="lowest_follower"``: every group of
+        agents that lost its path to the leader links its lowest-index member
+        that was a neighbour of the removed agent to the lowest-index
+        surviving *follower* neighbour of the removed agent (to the leader if
+        there is none), both ways. ``"leader"`` links it to the leader,
+        ``"none"`` adds no link. A callable ``rewire(topology, orphan_groups,
+        former_neighbours)`` returns new undirected edges in the re-indexed
+        numbering.
+
+        Returns
+        -------
+        topology : Topology
+            The re-indexed graph with N - 1 agents.
+        added : list of (int, int)
+            The new links, in the new numbering.
+        """
+        n = self.n_agents
+        if not 0 < agent < n:
+            raise TopologyError(f"can remove a follower 1..{n - 1}, not agent {agent} "
+                                "(the leader cannot leave its own formation)")
+        keep = np.array([k for k in range(n) if k != agent])
+        new_index = {old: new for new, old in enumerate(keep)}
+        gamma = self.adjacency_sparse[keep][:, keep].tocsr()
+        former = sorted(set(self.neighbours(agent).tolist())
+                        | set(np.nonzero(self.adjacency_sparse[:, [agent]].toarray()[:, 0])[0].tolist()))
+        former_new = [new_index[k] for k in former if k != agent]
+        reduced = Topology(gamma, self.directed, self.pinning[keep],
+                           [self.labels[k] for k in keep])
+        groups = _orphan_groups(reduced)
+        if callable(rewire):
+            added = [tuple(e) for e in rewire(reduced, groups, former_new)]
+        elif rewire == "none":
+            added = []
+        elif rewire in ("lowest_follower", "leader"):
+            added = []
+            followers = [k for k in former_new if k != 0 and not any(k in g for g in groups)]
+            target = followers[0] if (rewire == "lowest_follower" and followers) else 0
+            for group in groups:
+                candidates = [k for k in former_new if k in group] or sorted(group)
+                added.append((candidates[0], target))
+        else:
+            raise TopologyError(f"unknown rewire rule {rewire!r}; use lowest_follower, leader or none")
+        if added:
+            gamma = gamma.tolil()
+            for i, j in added:
+                gamma[i, j] = 1.0
+                gamma[j, i] = 1.0
+            gamma = gamma.tocsr()
+        return Topology(gamma, self.directed, self.pinning[keep],
+                        [self.labels[k] for k in keep]), added
+
+
+def default_labels(n: int) -> tuple[str, ...]:
+    """The paper's agent names: ``L`` for the leader, ``F1..F(N-1)`` for followers."""
+    return ("L",) + tuple(f"F{k}" for k in range(1, n))
+
+
+def _orphan_groups(topology: Topology) -> list[set[int]]:
+    """Groups of agents (weakly connected components) that do not contain the leader."""
+    g = topology.graph()
+    components = nx.weakly_connected_components(g) if topology.directed else nx.connected_components(g)
+    return sorted((set(c) for c in components if 0 not in c), key=min)
+
+
+def _validated_adjacency(adjacency, directed: bool) -> sp.csr_array:
+    """Check an adjacency matrix (shape, finiteness, sign, diagonal, symmetry)."""
+    if sp.issparse(adjacency):
+        gamma = sp.csr_array(adjacency, dtype=float)
+    else:
+        try:
+            dense = np.array(adjacency, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TopologyError(f"adjacency must be a numeric matrix: {exc}") from None
+        if dense.ndim != 2:
+            raise TopologyError(f"adjacency must be 2-D, got {dense.ndim} dimensions")
+        gamma = sp.csr_array(dense)
+    n, m = gamma.shape
+    if n != m or n == 0:
+        raise TopologyError(f"adjacency must be square and non-empty, got shape {gamma.shape}")
+    gamma.eliminate_zeros()
+    if not np.all(np.isfinite(gamma.data)):
+        raise TopologyError("adjacency contains NaN or infinite entries")
+    if np.any(gamma.data < 0):
+        raise TopologyError("adjacency has negative weights; eq. 5 uses 0/1 (or positive) weights")
+    if np.any(gamma.diagonal() != 0):
+        raise TopologyError("adjacency has nonzero diagonal entries (self-loops); eq. 5 sets Gamma_ii = 0")
+    if not directed and (abs(gamma - gamma.T)).sum() > 1e-12:
+        raise TopologyError("adjacency is not symmetric; pass directed=True for a directed graph")
+    return gamma
