@@ -1,0 +1,138 @@
+"""Actuator failures applied to the control input (paper eqs. 17-18).
+
+From its onset time t_f an actuator's output ubar replaces the commanded
+input u_in:
+
+    u(t) = u_in(t) + sigma(t - t_f) (ubar(t) - u_in(t)),   sigma = unit step (eq. 18).
+
+The failure types the paper names (Section 2.2.2 (1)) and one more:
+
+- ``lock_in_place``: the actuator freezes at the command it had at t_f;
+- ``hard_over``: it runs to a stop and stays there (``value``, signed, m/s^2);
+- ``floating``: it floats free and delivers no control (``value``, default 0);
+- ``loss_of_effectiveness``: it delivers ``effectiveness`` times the command.
+
+The step function :func:`actuator_step` is compiled with numba so that the
+flight kernel and the open-loop input path both call this one implementation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numba
+import numpy as np
+
+from wingwatch.errors import ScenarioError
+
+__all__ = ["ActuatorFailure", "ActuatorBank", "actuator_step", "FAILURE_CODES"]
+
+FailureKind = Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
+
+#: Integer codes used inside compiled kernels.
+FAILURE_CODES = {"none": 0, "lock_in_place": 1, "hard_over": 2, "floating": 3, "loss_of_effectiveness": 4}
+
+
+@dataclass(frozen=True)
+class ActuatorFailure:
+    """One actuator failure of one agent.
+
+    Parameters
+    ----------
+    kind : {"lock_in_place", "hard_over", "floating", "loss_of_effectiveness"}
+    onset : float
+        t_f in seconds.
+    value : float
+        Stop position for ``hard_over`` and the floating output for
+        ``floating`` (m/s^2).
+    effectiveness : float
+        Fraction of the command delivered under ``loss_of_effectiveness``, in [0, 1).
+    channel : int
+        Which control input (0-based) fails.
+    """
+
+    kind: FailureKind
+    onset: float
+    value: float = 0.0
+    effectiveness: float = 0.0
+    channel: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAILURE_CODES or self.kind == "none":
+            raise ScenarioError(f"unknown actuator failure kind {self.kind!r}; "
+                                f"use one of {sorted(set(FAILURE_CODES) - {'none'})}")
+        if not np.isfinite(self.onset) or self.onset < 0:
+            raise ScenarioError(f"actuator failure onset must be a time >= 0 s, got {self.onset}")
+        if not np.isfinite(self.value):
+            raise ScenarioError("actuator failure value must be finite")
+        if self.kind == "loss_of_effectiveness" and not 0.0 <= self.effectiveness < 1.0:
+            raise ScenarioError(f"loss_of_effectiveness needs 0 <= effectiveness < 1, got {self.effectiveness}")
+        if self.channel < 0:
+            raise ScenarioError("actuator channel must be >= 0")
+
+
+class ActuatorBank:
+    """Failure parameters for every lane (run, agent, input channel), flattened.
+
+    Holds the lock-in-place memory, so one bank belongs to one simulation.
+    """
+
+    def __init__(self, failures: dict[int, list[ActuatorFailure]], n_runs: int, n_agents: int,
+                 n_inputs: int) -> None:
+        shape = (n_runs, n_agents, n_inputs)
+        self.shape = shape
+        self.onset = np.full(shape, np.inf)
+        self.kind = np.zeros(shape, dtype=np.int64)
+        self.value = np.zeros(shape)
+        self.effectiveness = np.ones(shape)
+        for agent, items in failures.items():
+            if not 0 <= agent < n_agents:
+                raise ScenarioError(f"actuator failure names agent {agent}; the formation has 0..{n_agents - 1}")
+            for failure in items:
+                if failure.channel >= n_inputs:
+                    raise ScenarioError(f"actuator failure on input {failure.channel}; the model has {n_inputs}")
+                self.onset[:, agent, failure.channel] = failure.onset
+                self.kind[:, agent, failure.channel] = FAILURE_CODES[failure.kind]
+                self.value[:, agent, failure.channel] = failure.value
+                self.effectiveness[:, agent, failure.channel] = failure.effectiveness
+        self.held = np.zeros(shape)
+        self.is_held = np.zeros(shape, dtype=np.bool_)
+
+    @property
+    def any(self) -> bool:
+        """True when some lane has a failure scheduled."""
+        return bool(np.any(self.kind != 0))
+
+    def flat(self) -> tuple[np.ndarray, ...]:
+        """Flat views (onset, kind, value, effectiveness, held, is_held) for kernels."""
+        return tuple(a.reshape(-1) for a in (self.onset, self.kind, self.value, self.effectiveness,
+                                             self.held, self.is_held))
+
+    def apply_block(self, times: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
+        """Applied input for a block of commands ``u_cmd`` of shape (K, R, N, m) at ``times`` (K,)."""
+        out = np.empty_like(u_cmd)
+        lanes = self.flat()
+        for k in range(times.size):
+            out[k].reshape(-1)[:] = actuator_step(u_cmd[k].reshape(-1), times[k], *lanes)
+        return out
+
+
+@numba.njit(cache=True)
+def actuator_step(u_cmd, t, onset, kind, value, effectiveness, held, is_held):
+    """Applied input of every lane at time ``t`` for commands ``u_cmd`` (1-D, one per lane)."""
+    out = np.empty_like(u_cmd)
+    for k in range(u_cmd.shape[0]):
+        code = kind[k]
+        if code == 0 or t < onset[k]:
+            out[k] = u_cmd[k]
+        elif code == 1:
+            if not is_held[k]:
+                held[k] = u_cmd[k]
+                is_held[k] = True
+            out[k] = held[k]
+        elif code == 2 or code == 3:
+            out[k] = value[k]
+        else:
+            out[k] = effectiveness[k] * u_cmd[k]
+    return out

@@ -1,0 +1,106 @@
+"""Where the control input u of eq. 3 comes from: the ControlSource interface.
+
+The simulator asks a :class:`ControlSource` for the commanded input u_cmd of
+every agent, one block of time steps at a time, and for the input u_applied
+that the failed or healthy actuators actually deliver. The estimator is told
+u_cmd (what the flight computer knows); the plant receives u_applied.
+
+Implementations: :class:`ZeroInput` (the null source), :class:`SignalInput`
+(a prescribed open-loop signal) and the formation flight layer
+(:mod:`wingwatch.flight`), which computes u by PNG guidance. A new source
+plugs in without touching the simulator.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from wingwatch.actuators import ActuatorBank
+
+__all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput"]
+
+
+@dataclass
+class ControlBlock:
+    """Control inputs over one block of K steps for R runs and N agents.
+
+    Attributes
+    ----------
+    u_cmd : ndarray, shape (K, R, N, m)
+        Commanded input (m/s^2 for the paper's lateral acceleration).
+    u_applied : ndarray, shape (K, R, N, m)
+        Input after actuator failures.
+    extra : dict of str to ndarray
+        Further per-step variables of the source, each of shape (K, R, N)
+        (for the flight layer: positions, headings, slot errors, ...).
+    """
+
+    u_cmd: np.ndarray
+    u_applied: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class ControlSource(ABC):
+    """Template for anything that produces the agents' control inputs."""
+
+    #: Names and units of the per-step variables in :attr:`ControlBlock.extra`.
+    extra_variables: dict[str, str] = {}
+
+    @abstractmethod
+    def reset(self, n_runs: int, n_agents: int, n_inputs: int, actuators: ActuatorBank,
+              rngs: list[np.random.Generator]) -> None:
+        """Prepare for a new batch of ``n_runs`` runs (one generator per run)."""
+
+    @abstractmethod
+    def advance(self, times: np.ndarray, dt: float, wind_velocity: np.ndarray | None,
+                compensation: np.ndarray | None = None) -> ControlBlock:
+        """Inputs at ``times`` (K,), the start of each step of length ``dt`` (s).
+
+        ``wind_velocity`` (K, R, N, 2) in m/s is the wind each agent meets, or
+        None when there is no wind. ``compensation`` (R, N, m), when given, is
+        subtracted from the command before the actuator (fault accommodation).
+        """
+
+
+class ZeroInput(ControlSource):
+    """The null control source: u_cmd = 0 (the paper's A is Hurwitz, so this is stable)."""
+
+    def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
+        self._shape = (n_runs, n_agents, n_inputs)
+        self._actuators = actuators
+
+    def advance(self, times, dt, wind_velocity, compensation=None) -> ControlBlock:
+        u_cmd = np.zeros((times.size,) + self._shape)
+        if compensation is not None:
+            u_cmd -= compensation[None]
+        u_applied = self._actuators.apply_block(times, u_cmd) if self._actuators.any else u_cmd
+        return ControlBlock(u_cmd, u_applied)
+
+
+class SignalInput(ControlSource):
+    """An open-loop input u(t) = signal(t), the same for every run and agent.
+
+    Parameters
+    ----------
+    signal : callable
+        Maps times (K,) in s to inputs of shape (K,) or (K, m).
+    """
+
+    def __init__(self, signal: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.signal = signal
+
+    def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
+        self._shape = (n_runs, n_agents, n_inputs)
+        self._actuators = actuators
+
+    def advance(self, times, dt, wind_velocity, compensation=None) -> ControlBlock:
+        values = np.asarray(self.signal(times), dtype=float).reshape(times.size, 1, 1, -1)
+        u_cmd = np.broadcast_to(values, (times.size,) + self._shape).copy()
+        if compensation is not None:
+            u_cmd -= compensation[None]
+        u_applied = self._actuators.apply_block(times, u_cmd) if self._actuators.any else u_cmd
+        return ControlBlock(u_cmd, u_applied)
