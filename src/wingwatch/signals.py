@@ -1,0 +1,392 @@
+"""Fault and disturbance signals (paper Section 2.2.2 and Tables 1-2).
+
+Two kinds of signal enter the per-agent model of eq. 3:
+
+- additive faults f_i(t) through F (Table 1, "AF" column): :class:`Step`,
+  :class:`Exponential`, :class:`Sinusoid`, collected per agent by
+  :class:`FaultSchedule`; they are deterministic;
+- disturbances d_i(t) through E: component damage (eq. 31,
+  :class:`ComponentDamage`) and wind (eqs. 23-26, :class:`WindModel`),
+  summed by :class:`DisturbanceModel` (eq. 27); they are random.
+
+Every random number is drawn from a numpy Generator seeded by
+:func:`component_rng` from the run's seed, the run index and a fixed
+component number, and the per-sample random factors ("rand" in eqs. 25 and
+31) are *held* over a fixed sample period. A run is therefore reproducible bit
+for bit from its seed, and its random content does not change when the
+integration step changes.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from wingwatch.errors import ScenarioError
+
+__all__ = [
+    "Step", "Exponential", "Sinusoid", "FaultSchedule", "HeldUniform", "ComponentDamage",
+    "WindModel", "DisturbanceModel", "component_rng", "COMPONENT_IDS",
+]
+
+TimeOrigin = Literal["absolute", "onset"]
+
+#: Fixed stream numbers so that adding a component never changes another's draws.
+COMPONENT_IDS = {"damage": 1, "wind_parameters": 2, "wind_gust_factor": 3, "wind_gust_uniform": 4,
+                 "flight": 5, "health": 6, "events": 7}
+
+
+def component_rng(seed: int, run_index: int, component: str) -> np.random.Generator:
+    """The Generator of one random component of one run.
+
+    Built from ``SeedSequence(seed, spawn_key=(run_index, component_id))``,
+    so a run's draws depend only on (seed, run index, component), never on
+    how runs are batched or distributed over workers.
+    """
+    if seed < 0:
+        raise ScenarioError(f"seed must be a non-negative integer, got {seed}")
+    sequence = np.random.SeedSequence(int(seed), spawn_key=(int(run_index), COMPONENT_IDS[component]))
+    return np.random.Generator(np.random.PCG64(sequence))
+
+
+def _check_time(name: str, value: float) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value < 0:
+        raise ScenarioError(f"{name} must be a finite time >= 0 s, got {value}")
+    return value
+
+
+# ---------------------------------------------------------------------------
+# deterministic fault signals
+# ---------------------------------------------------------------------------
+class FaultSignal(ABC):
+    """A scalar fault f(t), zero before its onset."""
+
+    onset: float
+
+    @abstractmethod
+    def shape(self, t: np.ndarray) -> np.ndarray:
+        """The signal's formula, valid for t >= onset."""
+
+    @abstractmethod
+    def shape_rate(self, t: np.ndarray) -> np.ndarray:
+        """d/dt of :meth:`shape` (the jump at the onset is not included)."""
+
+    def value(self, t: np.ndarray) -> np.ndarray:
+        """f(t): zero for t < onset (eq. 18's step), the formula from the onset on."""
+        t = np.asarray(t, dtype=float)
+        return np.where(t >= self.onset, self.shape(t), 0.0)
+
+    def rate(self, t: np.ndarray) -> np.ndarray:
+        """df/dt away from the onset."""
+        t = np.asarray(t, dtype=float)
+        return np.where(t >= self.onset, self.shape_rate(t), 0.0)
+
+
+@dataclass(frozen=True)
+class Step(FaultSignal):
+    """f(t) = amplitude for t >= onset (Table 1, follower 1: 2.0 from 10 s)."""
+
+    amplitude: float
+    onset: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "onset", _check_time("step onset", self.onset))
+
+    def shape(self, t):
+        return np.full_like(t, self.amplitude, dtype=float)
+
+    def shape_rate(self, t):
+        return np.zeros_like(t, dtype=float)
+
+
+@dataclass(frozen=True)
+class Exponential(FaultSignal):
+    """f(t) = amplitude exp(-rate (t - t_ref)) for t >= onset.
+
+    ``time_origin="absolute"`` (t_ref = 0) is the paper's printed form for
+    follower 3, -2 exp(-0.2 t) from 20 s, which starts at only -0.037;
+    ``"onset"`` (t_ref = onset) starts at the full amplitude.
+    """
+
+    amplitude: float
+    rate_constant: float
+    onset: float = 0.0
+    time_origin: TimeOrigin = "absolute"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "onset", _check_time("exponential onset", self.onset))
+        if self.time_origin not in ("absolute", "onset"):
+            raise ScenarioError(f"time_origin must be 'absolute' or 'onset', got {self.time_origin!r}")
+
+    def _t(self, t):
+        return t - (self.onset if self.time_origin == "onset" else 0.0)
+
+    def shape(self, t):
+        return self.amplitude * np.exp(-self.rate_constant * self._t(t))
+
+    def shape_rate(self, t):
+        return -self.rate_constant * self.shape(t)
+
+
+@dataclass(frozen=True)
+class Sinusoid(FaultSignal):
+    """f(t) = amplitude cos(angular_frequency (t - t_ref) + phase) for t >= onset.
+
+    The paper's leader fault is 0.5 cos t from 20 s (absolute time).
+    """
+
+    amplitude: float
+    angular_frequency: float
+    phase: float = 0.0
+    onset: float = 0.0
+    time_origin: TimeOrigin = "absolute"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "onset", _check_time("sinusoid onset", self.onset))
+        if self.time_origin not in ("absolute", "onset"):
+            raise ScenarioError(f"time_origin must be 'absolute' or 'onset', got {self.time_origin!r}")
+
+    def _arg(self, t):
+        t_ref = self.onset if self.time_origin == "onset" else 0.0
+        return self.angular_frequency * (t - t_ref) + self.phase
+
+    def shape(self, t):
+        return self.amplitude * np.cos(self._arg(t))
+
+    def shape_rate(self, t):
+        return -self.amplitude * self.angular_frequency * np.sin(self._arg(t))
+
+
+@dataclass
+class FaultSchedule:
+    """Additive faults per agent and fault channel.
+
+    ``faults[agent]`` is a list of (channel, FaultSignal); signals on one
+    channel add up.
+    """
+
+    n_agents: int
+    n_faults: int
+    faults: dict[int, list[tuple[int, FaultSignal]]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for agent, items in self.faults.items():
+            if not 0 <= agent < self.n_agents:
+                raise ScenarioError(f"fault assigned to agent {agent}; the formation has 0..{self.n_agents - 1}")
+            for channel, _ in items:
+                if not 0 <= channel < self.n_faults:
+                    raise ScenarioError(f"fault on channel {channel}; the model has {self.n_faults} fault channels")
+
+    def values(self, times: np.ndarray) -> np.ndarray:
+        """f at ``times``: shape (K, N, q)."""
+        out = np.zeros((times.size, self.n_agents, self.n_faults))
+        for agent, items in self.faults.items():
+            for channel, signal in items:
+                out[:, agent, channel] += signal.value(times)
+        return out
+
+    def rates(self, times: np.ndarray) -> np.ndarray:
+        """df/dt at ``times`` (onset jumps excluded): shape (K, N, q)."""
+        out = np.zeros((times.size, self.n_agents, self.n_faults))
+        for agent, items in self.faults.items():
+            for channel, signal in items:
+                out[:, agent, channel] += signal.rate(times)
+        return out
+
+    def onsets(self) -> np.ndarray:
+        """Earliest fault onset per agent (s), inf where an agent has no fault."""
+        out = np.full(self.n_agents, np.inf)
+        for agent, items in self.faults.items():
+            for _, signal in items:
+                out[agent] = min(out[agent], signal.onset)
+        return out
+
+    def event_times(self) -> list[float]:
+        """Onset times, where the simulator aligns a step boundary."""
+        return sorted({signal.onset for items in self.faults.values() for _, signal in items})
+
+
+# ---------------------------------------------------------------------------
+# random disturbances
+# ---------------------------------------------------------------------------
+class HeldUniform:
+    """Uniform random numbers on [low, high] held over a fixed sample period.
+
+    Sample k covers [k T, (k + 1) T). Each run has its own Generator, used by
+    this signal alone, and draws ``width`` numbers per sample in sample order,
+    so the values do not depend on how the time axis is cut into blocks.
+    """
+
+    def __init__(self, rngs: list[np.random.Generator], width: int, low: float, high: float,
+                 period: float) -> None:
+        if not period > 0:
+            raise ScenarioError(f"random sample period must be > 0 s, got {period}")
+        self.rngs, self.width, self.low, self.high, self.period = rngs, width, low, high, period
+        self._base = 0  # sample index of self._held[0]
+        self._held = np.zeros((0, len(rngs), width))
+
+    def values(self, times: np.ndarray) -> np.ndarray:
+        """Held samples at ``times`` (non-decreasing, continuing the last call): (K, R, width)."""
+        index = np.floor(np.asarray(times) / self.period + 1e-9).astype(np.int64)
+        if index[0] < self._base:
+            raise ScenarioError("held random signal evaluated backwards in time")
+        drawn = self._base + self._held.shape[0]
+        if index[-1] >= drawn:
+            fresh = np.stack([rng.uniform(self.low, self.high, size=(index[-1] + 1 - drawn, self.width))
+                              for rng in self.rngs], axis=1)
+            self._held = np.concatenate([self._held, fresh], axis=0)
+        self._held = self._held[index[0] - self._base:]
+        self._base = int(index[0])
+        return self._held[index - self._base]
+
+
+@dataclass(frozen=True)
+class ComponentDamage:
+    """Component damage as a disturbance (eq. 31): d_D(t) = scale e^(-3/t) rand[low, high].
+
+    ``e^(-3/t)`` is taken as its limit 0 at t = 0. ``shared=False`` gives each
+    UAV its own draws (the default: damage is a property of each airframe).
+    """
+
+    scale: float = 0.5
+    time_constant: float = 3.0
+    low: float = -2.0
+    high: float = 2.0
+    sample_period: float = 0.1
+    shared: bool = False
+    channel: int = 0
+
+
+@dataclass(frozen=True)
+class WindModel:
+    """Static ramp plus dynamic gust wind speed (eqs. 23-26), in m/s.
+
+    V_s(t) = V_const + V_a(t) (eq. 23) with the ramp V_a of eq. 24:
+    0 up to t0, up linearly to V_smax at t1, down to 0 at t2, 0 after.
+    ``ramp_form="continuous"`` (default) uses V_smax (t - t2)/(t1 - t2) on
+    (t1, t2]; ``"literal"`` uses the printed V_smax (t - t1)/(t1 - t2), which
+    jumps to 0 at t1 and ends at -V_smax (NOTES.md).
+
+    V_d(t) = V_dmax rand(-1, 1) sin(2 pi t) + U(-pi, pi) (eq. 25):
+    ``gust_form="additive"`` (default, as printed) adds the uniform number to
+    the speed; ``"phase"`` reads it as a random phase,
+    V_dmax rand(-1, 1) sin(2 pi t + U(-pi, pi)). Both random factors are held
+    over ``sample_period``.
+
+    V_const, V_smax and V_dmax are drawn once per run from the ranges of
+    Table 2. ``shared=True`` (default, Table 1 lists d_wF1 for every UAV and
+    eq. 32 sets them equal) gives every UAV the same wind; ``False`` draws
+    each UAV's parameters and samples independently.
+    """
+
+    constant_range: tuple[float, float] = (-2.0, 2.0)
+    static_max_range: tuple[float, float] = (-5.0, 5.0)
+    dynamic_max_range: tuple[float, float] = (-15.0, 15.0)
+    t0: float = 5.0
+    t1: float = 30.0
+    t2: float = 400.0
+    gust_frequency_hz: float = 1.0
+    sample_period: float = 0.1
+    ramp_form: Literal["continuous", "literal"] = "continuous"
+    gust_form: Literal["additive", "phase"] = "additive"
+    shared: bool = True
+    direction_deg: float = 0.0
+    channel: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.t0 < self.t1 < self.t2:
+            raise ScenarioError(f"wind times need 0 <= t0 < t1 < t2, got t0={self.t0}, t1={self.t1}, t2={self.t2}")
+        for name in ("constant_range", "static_max_range", "dynamic_max_range"):
+            low, high = getattr(self, name)
+            if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+                raise ScenarioError(f"wind {name} must be [low, high] with low <= high, got {(low, high)}")
+        if self.ramp_form not in ("continuous", "literal"):
+            raise ScenarioError(f"ramp_form must be 'continuous' or 'literal', got {self.ramp_form!r}")
+        if self.gust_form not in ("additive", "phase"):
+            raise ScenarioError(f"gust_form must be 'additive' or 'phase', got {self.gust_form!r}")
+
+    def ramp(self, t: np.ndarray, static_max: np.ndarray) -> np.ndarray:
+        """V_a(t) of eq. 24 for per-lane maxima ``static_max`` (broadcast against t[:, None, None])."""
+        t = np.asarray(t, dtype=float)[:, None, None]
+        up = static_max * (t - self.t0) / (self.t1 - self.t0)
+        end = self.t2 if self.ramp_form == "continuous" else self.t1
+        down = static_max * (t - end) / (self.t1 - self.t2)
+        return np.where(t <= self.t0, 0.0, np.where(t <= self.t1, up, np.where(t <= self.t2, down, 0.0)))
+
+
+class DisturbanceModel:
+    """The total disturbance d_i = d_Di + d_wi (eq. 27) of every run and agent.
+
+    Call :meth:`reset` once per batch, then :meth:`values` on consecutive
+    blocks of times.
+    """
+
+    def __init__(self, n_disturbances: int, damage: ComponentDamage | None = None,
+                 wind: WindModel | None = None) -> None:
+        self.n_disturbances = n_disturbances
+        self.damage, self.wind = damage, wind
+        for part in (damage, wind):
+            if part is not None and not 0 <= part.channel < n_disturbances:
+                raise ScenarioError(f"disturbance on channel {part.channel}; the model has {n_disturbances}")
+
+    def reset(self, seed: int, run_indices: np.ndarray, n_agents: int) -> None:
+        """Draw each run's random parameters and start its held samples at t = 0."""
+        self.n_runs, self.n_agents = len(run_indices), n_agents
+        if self.damage is not None:
+            width = 1 if self.damage.shared else n_agents
+            rngs = [component_rng(seed, r, "damage") for r in run_indices]
+            self._damage_noise = HeldUniform(rngs, width, self.damage.low, self.damage.high,
+                                             self.damage.sample_period)
+        if self.wind is not None:
+            w = self.wind
+            width = 1 if w.shared else n_agents
+            rngs = [component_rng(seed, r, "wind_parameters") for r in run_indices]
+            params = np.stack([np.stack([rng.uniform(*w.constant_range, size=width),
+                                         rng.uniform(*w.static_max_range, size=width),
+                                         rng.uniform(*w.dynamic_max_range, size=width)]) for rng in rngs])
+            self.wind_constant, self.wind_static_max, self.wind_dynamic_max = (params[:, k] for k in range(3))
+            self._gust_factor = HeldUniform([component_rng(seed, r, "wind_gust_factor") for r in run_indices],
+                                            width, -1.0, 1.0, w.sample_period)
+            self._gust_uniform = HeldUniform([component_rng(seed, r, "wind_gust_uniform") for r in run_indices],
+                                             width, -np.pi, np.pi, w.sample_period)
+
+    def wind_speed(self, times: np.ndarray) -> np.ndarray:
+        """d_w(t) = V_s(t) + V_d(t) (eq. 26) in m/s: shape (K, R, N)."""
+        w = self.wind
+        static = self.wind_constant[None] + w.ramp(times, self.wind_static_max[None])
+        factor = self._gust_factor.values(times)
+        uniform = self._gust_uniform.values(times)
+        phase = 2.0 * np.pi * w.gust_frequency_hz * times[:, None, None]
+        if w.gust_form == "additive":
+            gust = self.wind_dynamic_max[None] * factor * np.sin(phase) + uniform
+        else:
+            gust = self.wind_dynamic_max[None] * factor * np.sin(phase + uniform)
+        return np.broadcast_to(static + gust, (times.size, self.n_runs, self.n_agents))
+
+    def damage_value(self, times: np.ndarray) -> np.ndarray:
+        """d_D(t) of eq. 31: shape (K, R, N)."""
+        dm = self.damage
+        with np.errstate(divide="ignore"):
+            envelope = np.where(times > 0, np.exp(-dm.time_constant / np.where(times > 0, times, 1.0)), 0.0)
+        noise = self._damage_noise.values(times)
+        return np.broadcast_to(dm.scale * envelope[:, None, None] * noise,
+                               (times.size, self.n_runs, self.n_agents))
+
+    def values(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Disturbance d (K, R, N, r) and wind speed (K, R, N) or None without wind."""
+        d = np.zeros((times.size, self.n_runs, self.n_agents, self.n_disturbances))
+        wind = None
+        if self.damage is not None:
+            d[..., self.damage.channel] += self.damage_value(times)
+        if self.wind is not None:
+            wind = self.wind_speed(times)
+            d[..., self.wind.channel] += wind
+        return d, wind
+
+    def event_times(self) -> list[float]:
+        """Break points of the wind ramp, where the simulator aligns a step boundary."""
+        return [] if self.wind is None else [self.wind.t0, self.wind.t1, self.wind.t2]

@@ -1,0 +1,361 @@
+"""The time loop: plant, distributed estimator, faults, disturbances and control.
+
+Numerical method
+----------------
+Time runs on a uniform grid t_k = k dt. A grid step that contains a
+scheduled event (a fault or actuator-failure onset, a wind break point) in
+its interior is split there, so every event falls on a step boundary and
+results do not depend on where an event lies inside a step. Inputs (u, f, d)
+are evaluated at the start of each (sub)step and held over it; the linear
+plant and the estimator's local dynamics are then integrated *exactly* by
+their zero-order-hold matrices. The distributed output error zeta2 is
+computed from the neighbours' zeta1 at the start of each step and held
+(one exchange per sample), see :mod:`wingwatch.kernels`.
+
+Steps are grouped into blocks of equal length; each block is one call of the
+compiled kernel for all runs and agents at once, so the Python overhead is
+per block, not per step or per agent. Block boundaries never change results.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Iterator, Literal
+
+import numpy as np
+import xarray as xr
+
+import wingwatch
+from wingwatch.actuators import ActuatorBank, ActuatorFailure
+from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.estimator import IntermediateEstimator
+from wingwatch.inputs import ControlSource, ZeroInput
+from wingwatch.kernels import advance_plant_estimator
+from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
+from wingwatch.systems import zoh_discretize
+from wingwatch.topology import Topology
+
+__all__ = ["Simulation", "Block", "time_blocks"]
+
+#: Largest number of (step x lane x channel) input values held in memory per block.
+BLOCK_ELEMENT_BUDGET = 4_000_000
+
+
+@dataclass(frozen=True)
+class Block:
+    """Consecutive steps of equal length ``dt`` starting at ``times``.
+
+    ``record_slot[k]`` is the output sample taken at the start of step k, or -1.
+    """
+
+    times: np.ndarray
+    dt: float
+    record_slot: np.ndarray
+
+
+def time_blocks(duration: float, dt: float, record_every: int, events: list[float],
+                max_steps: int, cut_period: float | None = None) -> Iterator[Block]:
+    """Cut [0, duration) into blocks of equal steps, splitting grid steps at events.
+
+    ``cut_period`` (s), when given, also ends a block at every multiple of it
+    (supervisors such as a health monitor act at those instants).
+    """
+    n_steps = int(round(duration / dt))
+    interior = {}
+    for t_event in events:
+        k = int(math.floor(t_event / dt + 1e-9))
+        offset = t_event - k * dt
+        if 0 <= k < n_steps and offset > 1e-9 * dt and dt - offset > 1e-9 * dt:
+            interior.setdefault(k, []).append(offset)
+    cut_every = None if cut_period is None else max(1, int(round(cut_period / dt)))
+    k = 0
+    while k < n_steps:
+        if k in interior:
+            offsets = sorted(set(interior[k])) + [dt]
+            start = 0.0
+            for j, end in enumerate(offsets):
+                slot = np.array([k // record_every if (j == 0 and k % record_every == 0) else -1])
+                yield Block(np.array([k * dt + start]), end - start, slot)
+                start = end
+            k += 1
+            continue
+        stop = min(n_steps, k + max_steps)
+        next_event = min((e for e in interior if e > k), default=n_steps)
+        stop = min(stop, next_event)
+        if cut_every is not None:
+            stop = min(stop, (k // cut_every + 1) * cut_every)
+        steps = np.arange(k, stop)
+        slots = np.where(steps % record_every == 0, steps // record_every, -1)
+        yield Block(steps * dt, dt, slots)
+        k = stop
+
+
+@dataclass
+class Simulation:
+    """A fully built simulation: estimator, graph, signals, control and time grid.
+
+    Parameters
+    ----------
+    estimator : IntermediateEstimator
+        Model and gains (the same for every agent).
+    topology : Topology
+        Communication graph; its adjacency weights the distributed term.
+    faults : FaultSchedule
+        Additive faults f through F.
+    disturbances : DisturbanceModel
+        Damage and wind disturbances d through E.
+    actuator_failures : dict of int to list of ActuatorFailure
+        Failures of the control input (eqs. 17-18) per agent.
+    control : ControlSource
+        Where u comes from (default: zero input).
+    duration, dt, record_dt : float
+        Simulated time, integration step and output sample period (s);
+        ``duration`` and ``record_dt`` must be multiples of ``dt``.
+    seed : int
+        Base seed; run r draws from streams keyed by (seed, r, component).
+    estimator_input : {"commanded", "applied"}
+        The u the estimator is told: the command (realistic when an actuator
+        fails silently) or the input actually applied.
+    initial_state : array_like, shape (n,) or (N, n), optional
+        x(0) of the plants; estimates start at zero.
+    attrs : dict
+        Extra attributes for the results (scenario text, name).
+    """
+
+    estimator: IntermediateEstimator
+    topology: Topology
+    faults: FaultSchedule
+    disturbances: DisturbanceModel
+    actuator_failures: dict[int, list[ActuatorFailure]] = field(default_factory=dict)
+    control: ControlSource = field(default_factory=ZeroInput)
+    duration: float = 400.0
+    dt: float = 0.01
+    record_dt: float = 0.1
+    seed: int = 0
+    estimator_input: Literal["commanded", "applied"] = "commanded"
+    initial_state: np.ndarray | None = None
+    attrs: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        model = self.estimator.model
+        n_agents = self.topology.n_agents
+        for name in ("duration", "dt", "record_dt"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ScenarioError(f"{name} must be a positive number of seconds, got {value!r}")
+        if abs(self.duration / self.dt - round(self.duration / self.dt)) > 1e-6:
+            raise ScenarioError(f"duration {self.duration} s is not a multiple of dt {self.dt} s")
+        self.record_every = int(round(self.record_dt / self.dt))
+        if self.record_every < 1 or abs(self.record_dt / self.dt - self.record_every) > 1e-6:
+            raise ScenarioError(f"record_dt {self.record_dt} s must be a multiple of dt {self.dt} s")
+        if self.estimator_input not in ("commanded", "applied"):
+            raise ScenarioError(f"estimator_input must be 'commanded' or 'applied', got {self.estimator_input!r}")
+        if self.faults.n_agents != n_agents or self.faults.n_faults != model.n_faults:
+            raise ScenarioError(f"fault schedule is for {self.faults.n_agents} agents x {self.faults.n_faults} "
+                                f"channels; the formation has {n_agents} agents x {model.n_faults} fault channels")
+        if self.disturbances.n_disturbances != model.n_disturbances:
+            raise ScenarioError(f"disturbance model has {self.disturbances.n_disturbances} channels; "
+                                f"the model has {model.n_disturbances}")
+        x0 = np.zeros((n_agents, model.n_states)) if self.initial_state is None else np.array(
+            self.initial_state, dtype=float)
+        if x0.shape == (model.n_states,):
+            x0 = np.tile(x0, (n_agents, 1))
+        if x0.shape != (n_agents, model.n_states) or not np.all(np.isfinite(x0)):
+            raise ScenarioError(f"initial_state must be finite with shape ({model.n_states},) or "
+                                f"({n_agents}, {model.n_states}), got {np.shape(self.initial_state)}")
+        self.initial_state = x0
+        self.topology.require_connected()
+
+    # ------------------------------------------------------------------
+    def event_times(self) -> list[float]:
+        """Every scheduled instant at which a step boundary is placed."""
+        actuator = [f.onset for items in self.actuator_failures.values() for f in items]
+        return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator))
+
+    def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None) -> xr.Dataset:
+        """Simulate a batch of runs and return the results Dataset.
+
+        Parameters
+        ----------
+        runs : int or array of int
+            Number of runs (indices 0..runs-1) or explicit run indices; run r
+            draws its random signals from (seed, r), whatever the batch.
+        progress : callable, optional
+            Called with the completed fraction (0..1) after each block.
+
+        Returns
+        -------
+        xarray.Dataset
+            Variables ``x``, ``x_hat``, ``f``, ``f_hat``, ``d``, ``u``,
+            ``u_cmd``, ``y``, ``residual`` (and ``wind_speed``, control-source
+            extras) over ``time``, ``agent`` and channel dimensions, with a
+            leading ``run`` dimension when more than one run is simulated.
+        """
+        run_indices = np.arange(runs) if np.isscalar(runs) else np.asarray(runs, dtype=np.int64)
+        if run_indices.size < 1:
+            raise ScenarioError("need at least one run")
+        return _BatchRun(self, run_indices).execute(progress)
+
+
+class _BatchRun:
+    """State of one batch while it is being simulated."""
+
+    def __init__(self, sim: Simulation, run_indices: np.ndarray) -> None:
+        self.sim = sim
+        self.run_indices = run_indices
+        model = sim.estimator.model
+        self.n_runs, self.n_agents = run_indices.size, sim.topology.n_agents
+        self.lanes = self.n_runs * self.n_agents
+        self.n, self.m, self.q, self.r, self.p = (model.n_states, model.n_inputs, model.n_faults,
+                                                  model.n_disturbances, model.n_outputs)
+        self.Az, self.Bz = sim.estimator.local_dynamics()
+        self.nz = self.Az.shape[0]
+        self.Cz = np.hstack([model.C, -model.C, np.zeros((self.p, self.q))])
+        self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        gamma = sim.topology.adjacency_sparse
+        self.csr = (gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64), gamma.data.astype(float))
+        self.n_records = -(-int(round(sim.duration / sim.dt)) // sim.record_every)
+
+    def _zoh(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        key = round(h, 15)
+        if key not in self._zoh_cache:
+            self._zoh_cache[key] = tuple(np.ascontiguousarray(M) for M in zoh_discretize(self.Az, self.Bz, h))
+        return self._zoh_cache[key]
+
+    def execute(self, progress) -> xr.Dataset:
+        sim = self.sim
+        sim.disturbances.reset(sim.seed, self.run_indices, self.n_agents)
+        actuators = ActuatorBank(sim.actuator_failures, self.n_runs, self.n_agents, self.m)
+        sim.control.reset(self.n_runs, self.n_agents, self.m, actuators,
+                          [component_rng(sim.seed, r, "flight") for r in self.run_indices])
+        z = np.zeros((self.nz, self.lanes))
+        z[:self.n] = np.tile(sim.initial_state, (self.n_runs, 1)).T
+        rec = _Recorder(self, sim.control.extra_variables)
+        wind_direction = None
+        if sim.disturbances.wind is not None:
+            angle = math.radians(sim.disturbances.wind.direction_deg)
+            wind_direction = np.array([math.cos(angle), math.sin(angle)])
+        per_step = self.lanes * (2 * self.m + self.q + self.r + 8)
+        max_steps = max(1, BLOCK_ELEMENT_BUDGET // per_step)
+        for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps):
+            f = sim.faults.values(block.times)
+            d, wind = sim.disturbances.values(block.times)
+            wind_velocity = None if wind is None else wind[..., None] * wind_direction
+            control = sim.control.advance(block.times, block.dt, wind_velocity)
+            u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
+            K = block.times.size
+            exo = np.concatenate([
+                control.u_applied, u_est,
+                np.broadcast_to(f[:, None], (K, self.n_runs, self.n_agents, self.q)), d,
+            ], axis=-1).reshape(K, self.lanes, -1).transpose(0, 2, 1)
+            Ad, Bd = self._zoh(block.dt)
+            slots_z, slots_res = rec.state_buffers(block.record_slot)
+            advance_plant_estimator(z, Ad, Bd, self.Cz, np.ascontiguousarray(exo), *self.csr,
+                                    self.n_agents, rec.local_slots(block.record_slot), slots_z, slots_res)
+            if not np.all(np.isfinite(z)):
+                lane = int(np.argmax(~np.all(np.isfinite(z), axis=0)))
+                raise SimulationError(
+                    f"the simulation diverged (non-finite state) by t = {block.times[-1] + block.dt:.4g} s "
+                    f"in run {self.run_indices[lane // self.n_agents]}, agent "
+                    f"{sim.topology.labels[lane % self.n_agents]}; check the gains and the step dt")
+            rec.store(block, slots_z, slots_res, control, f, d, wind)
+            if progress is not None:
+                progress(min(1.0, (block.times[-1] + block.dt) / sim.duration))
+        return rec.dataset()
+
+
+class _Recorder:
+    """Output arrays at the record instants, and their conversion to xarray."""
+
+    def __init__(self, batch: _BatchRun, extra_variables: dict[str, str]) -> None:
+        self.b = batch
+        shape = (batch.n_records, batch.n_runs, batch.n_agents)
+        self.z = np.zeros(shape + (batch.nz,))
+        self.residual = np.zeros(shape + (batch.p,))
+        self.u = np.zeros(shape + (batch.m,))
+        self.u_cmd = np.zeros(shape + (batch.m,))
+        self.f = np.zeros(shape + (batch.q,))
+        self.d = np.zeros(shape + (batch.r,))
+        self.wind = None
+        self.extra = {name: np.zeros(shape) for name in extra_variables}
+        self.extra_units = dict(extra_variables)
+
+    def state_buffers(self, record_slot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = int(np.count_nonzero(record_slot >= 0))
+        return np.empty((max(n, 1), self.b.nz, self.b.lanes)), np.empty((max(n, 1), self.b.p, self.b.lanes))
+
+    @staticmethod
+    def local_slots(record_slot: np.ndarray) -> np.ndarray:
+        local = np.full(record_slot.shape, -1, dtype=np.int64)
+        mask = record_slot >= 0
+        local[mask] = np.arange(np.count_nonzero(mask))
+        return local
+
+    def store(self, block: Block, slots_z, slots_res, control, f, d, wind) -> None:
+        mask = block.record_slot >= 0
+        if not np.any(mask):
+            return
+        slots = block.record_slot[mask]
+        b = self.b
+        count = slots.size
+        self.z[slots] = slots_z[:count].reshape(count, b.nz, b.n_runs, b.n_agents).transpose(0, 2, 3, 1)
+        self.residual[slots] = slots_res[:count].reshape(count, b.p, b.n_runs, b.n_agents).transpose(0, 2, 3, 1)
+        self.u[slots] = control.u_applied[mask]
+        self.u_cmd[slots] = control.u_cmd[mask]
+        self.f[slots] = f[mask][:, None]
+        self.d[slots] = d[mask]
+        if wind is not None:
+            if self.wind is None:
+                self.wind = np.zeros(self.u.shape[:3])
+            self.wind[slots] = wind[mask]
+        for name, values in control.extra.items():
+            self.extra[name][slots] = values[mask]
+
+    def dataset(self) -> xr.Dataset:
+        b, sim = self.b, self.b.sim
+        model = sim.estimator.model
+        n = b.n
+        x, x_hat, eta_hat = self.z[..., :n], self.z[..., n:2 * n], self.z[..., 2 * n:]
+        f_hat = eta_hat + np.einsum("qn,...n->...q", sim.estimator.S, x_hat)
+        y = np.einsum("pn,...n->...p", model.C, x)
+        base = ("time", "run", "agent")
+        data = {
+            "x": (base + ("state",), x, "plant state x (eq. 3)"),
+            "x_hat": (base + ("state",), x_hat, "estimated state (eq. 9)"),
+            "f": (base + ("fault",), self.f, "injected fault f (Table 1)"),
+            "f_hat": (base + ("fault",), f_hat, "estimated fault, eta_hat + S x_hat (eq. 9)"),
+            "d": (base + ("disturbance",), self.d, "total disturbance d = d_D + d_w (eq. 27)"),
+            "u": (base + ("input",), self.u, "control input applied to the plant (after actuator failures)"),
+            "u_cmd": (base + ("input",), self.u_cmd, "commanded control input (told to the estimator)"),
+            "y": (base + ("output",), y, "measured output y = C x"),
+            "residual": (base + ("output",), self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
+        }
+        variables = {name: xr.Variable(dims, values, {"long_name": text}) for name, (dims, values, text) in data.items()}
+        if self.wind is not None:
+            variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
+                                                                   "units": "m/s"})
+        for name, values in self.extra.items():
+            variables[name] = xr.Variable(base, values, {"units": self.extra_units[name]})
+        onset = sim.faults.onsets()
+        for agent, items in sim.actuator_failures.items():
+            onset[agent] = min([onset[agent]] + [item.onset for item in items])
+        variables["fault_onset"] = xr.Variable(("agent",), onset, {"units": "s",
+                                                                  "long_name": "earliest fault onset (inf: none)"})
+        coords = {
+            "time": ("time", np.arange(b.n_records) * sim.record_dt, {"units": "s"}),
+            "run": ("run", b.run_indices),
+            "agent": ("agent", list(sim.topology.labels)),
+            "state": ("state", list(model.state_names)),
+            "output": ("output", list(model.output_names)),
+            "fault": ("fault", [f"f{k + 1}" for k in range(b.q)]),
+            "input": ("input", [f"u{k + 1}" for k in range(b.m)]),
+            "disturbance": ("disturbance", [f"d{k + 1}" for k in range(b.r)]),
+        }
+        attrs = {"wingwatch_version": wingwatch.__version__, "seed": int(sim.seed), "dt": sim.dt,
+                 "record_dt": sim.record_dt, "duration": sim.duration,
+                 "estimator_input": sim.estimator_input,
+                 "time_convention": "a record at time t holds the state at t and the inputs held over [t, t + dt)"}
+        attrs.update(sim.attrs)
+        ds = xr.Dataset(variables, coords=coords, attrs=attrs)
+        return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
