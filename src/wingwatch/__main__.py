@@ -1,0 +1,5 @@
+"""Allow ``python -m wingwatch``."""
+
+from wingwatch.cli import main
+
+main()

@@ -1,0 +1,203 @@
+"""The ``wingwatch`` command line: parse, call the library, print.
+
+Commands: ``run`` (a scenario file, or ``paper`` for the paper's two cases
+with a comparison report), ``check`` (validate a scenario without running
+it), and the commands registered by the design, flight and campaign modules.
+Errors in the input are printed as one readable message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from wingwatch.errors import WingwatchError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Fault estimation and health monitoring for leader-follower UAV formations.")
+console = Console(stderr=True)
+
+
+@contextmanager
+def _user_errors():
+    """Turn wingwatch errors into a one-line message and exit code 2."""
+    try:
+        yield
+    except WingwatchError as exc:
+        console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        raise typer.Exit(code=2) from None
+
+
+@contextmanager
+def _progress(label: str, quiet: bool):
+    """A progress bar over simulated time; yields a callback taking the done fraction."""
+    if quiet:
+        yield None
+        return
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as bar:
+        task = bar.add_task(label, total=1.0)
+        yield lambda fraction: bar.update(task, completed=fraction)
+
+
+def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
+    """Build, simulate and write one scenario's results, metrics and figures."""
+    from wingwatch.metrics import fault_estimation_metrics
+    from wingwatch.results import write_results
+
+    simulation = scenario.build()
+    runs = scenario.simulation.runs
+    with _progress(f"{scenario.name}", quiet) as callback:
+        ds = simulation.run(runs, progress=callback)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_results(ds, out_dir / "results.nc")
+    single = ds.isel(run=0) if "run" in ds.dims else ds
+    metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs,
+               "fault_estimation": fault_estimation_metrics(single)}
+    metrics.update(_extra_metrics(single))
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True), encoding="utf-8")
+    written = _figures(single, out_dir) if figures else []
+    if not quiet:
+        _print_summary(scenario.name, metrics, out_dir, written)
+    return ds, metrics
+
+
+def _extra_metrics(ds) -> dict:
+    """Metrics of optional layers (flight) when their variables are present."""
+    if "pos_x" not in ds:
+        return {}
+    from wingwatch.flight.metrics import flight_metrics
+
+    return {"flight": flight_metrics(ds)}
+
+
+def _figures(ds, out_dir: Path) -> list[Path]:
+    from wingwatch.plots import write_run_figures
+
+    written = list(write_run_figures(ds, out_dir / "figures"))
+    if "pos_x" in ds:
+        from wingwatch.flight.plots import write_flight_figures
+
+        written += list(write_flight_figures(ds, out_dir / "figures"))
+    return written
+
+
+def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path]) -> None:
+    table = Table(title=f"{name}: fault estimation (window: onset + 5 s to end)")
+    for column in ("agent", "fault", "RMSE", "max |e_f|", "mean e_f", "rel. mean %", "t_conv [s]"):
+        table.add_column(column, justify="right")
+    for agent, per_fault in metrics["fault_estimation"].items():
+        for fault, m in per_fault.items():
+            table.add_row(agent, fault, f"{m['rmse']:.4g}", f"{m['max_abs_error']:.4g}", f"{m['mean_error']:+.3g}",
+                          f"{m['relative_mean_error_pct']:.3g}", f"{m['convergence_time']:.4g}")
+    Console().print(table)
+    console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'} and {len(figures)} figure files")
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="scenario TOML file, a built-in name, or 'paper' for both paper cases")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="output directory")] = Path("out"),
+    seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bars or tables")] = False,
+    figures: Annotated[bool, typer.Option("--figures/--no-figures", help="write PNG and PDF figures")] = True,
+) -> None:
+    """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
+    from wingwatch.scenario import load_scenario
+
+    with _user_errors():
+        if scenario == "paper":
+            _run_paper(out, seed, quiet, figures)
+            return
+        loaded = load_scenario(scenario)
+        if seed is not None:
+            loaded = loaded.with_overrides(seed=seed)
+        _run_one(loaded, out, quiet, figures)
+
+
+def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool) -> None:
+    """Both paper cases, the comparison figures and comparison.md."""
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.report import paper_comparison, render_comparison
+    from wingwatch.scenario import load_scenario
+
+    datasets = {}
+    scenarios = {}
+    for case in ("no_wind", "wind"):
+        scenario = load_scenario(f"paper_{case}")
+        if seed is not None:
+            scenario = scenario.with_overrides(seed=seed)
+        scenarios[case] = scenario
+        ds, _ = _run_one(scenario, out / case, quiet, figures)
+        datasets[case] = ds.isel(run=0) if "run" in ds.dims else ds
+    if figures:
+        from wingwatch.plots import write_paper_figures
+
+        write_paper_figures(datasets["no_wind"], datasets["wind"], out / "figures")
+    simulation = scenarios["wind"].build()
+    errors = ErrorSystem(simulation.estimator, simulation.topology)
+    flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
+    rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows)
+    header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
+              f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
+              f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw; "
+              "definitions in docs/metrics.md.")
+    (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
+    if not quiet:
+        console.print(f"wrote {out / 'comparison.md'}")
+
+
+def _flight_rows(datasets):
+    from wingwatch.flight.metrics import paper_control_rows
+
+    return paper_control_rows(datasets["no_wind"], datasets["wind"])
+
+
+@app.command()
+def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or built-in name")]) -> None:
+    """Validate a scenario file (and build everything it names) without running it."""
+    from wingwatch.scenario import load_scenario
+
+    with _user_errors():
+        loaded = load_scenario(scenario)
+        simulation = loaded.build()
+    model = simulation.estimator.model
+    console.print(f"[green]ok[/]: {loaded.name}: {simulation.topology.n_agents} agents, "
+                  f"{len(loaded.faults)} fault(s), {simulation.duration:g} s at dt = {simulation.dt:g} s")
+    console.print(str(model.structure()))
+    for message in simulation.estimator.warnings_:
+        console.print(f"[yellow]warning:[/] {message}")
+
+
+def _register_optional_commands() -> None:
+    """Commands contributed by other modules (design, flight, campaign), when present."""
+    import importlib
+
+    for module_name in ("wingwatch.cli_design", "wingwatch.cli_flight", "wingwatch.cli_campaign"):
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+            continue
+        module.register(app)
+
+
+_register_optional_commands()
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    """Entry point for ``python -m wingwatch``."""
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""The side-by-side comparison with the paper's reported numbers (``comparison.md``).
+
+Each number the paper reports in Section 3 (listed in NOTES.md) is put
+beside ours with the definition we used and, where they differ, why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from wingwatch.estimator import ErrorSystem
+from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
+
+__all__ = ["ComparisonRow", "paper_comparison", "render_comparison"]
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One reported quantity: the paper's value, ours, how ours is defined, a remark."""
+
+    quantity: str
+    paper: str
+    ours: str
+    definition: str
+    remark: str = ""
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return f"{value:.{digits}g}"
+
+
+def _error_system_rows(errors: ErrorSystem) -> list[ComparisonRow]:
+    poles = np.concatenate(list(errors.mode_poles()))
+    distinct = sorted({(round(p.real, 2), round(abs(p.imag), 2)) for p in poles})
+    text = ", ".join(f"{re:g}" + (f" ± {im:g}j" if im else "") for re, im in distinct)
+    dc = errors.dc_gain()
+    return [
+        ComparisonRow("Error-system poles (eq. 14, printed gains, eq. 28 graph)",
+                      "Hurwitz (claimed via ref. [13])", text,
+                      "eigenvalues of A1 - rho1 Kb1 C1 - rho2 lambda_k Kb2 C1 for every Laplacian "
+                      "eigenvalue lambda_k, rounded to 0.01",
+                      "NOTES.md lists -83.80, -74.34, -10.52, -6.67 ± 33.24j; the modes coincide because K2 C = 0"),
+        ComparisonRow("Peak gain w = [d; df/dt] -> fault error", "not reported",
+                      _fmt(errors.hinf_norm()), "H-infinity norm (Hamiltonian bisection), worst mode", ""),
+        ComparisonRow("DC gain d -> fault error", "not reported", _fmt(abs(dc[0, 0])),
+                      "|e_f / d| at s = 0, worst mode",
+                      "a constant disturbance is not rejected by the printed design"),
+    ]
+
+
+def paper_comparison(no_wind: xr.Dataset, wind: xr.Dataset, errors: ErrorSystem,
+                     flight_rows: list[ComparisonRow] | None = None, agent: str = "F1") -> list[ComparisonRow]:
+    """Rows comparing our two paper-case runs with Section 3 of the paper."""
+    m0 = fault_estimation_metrics(no_wind)[agent]["f1"]
+    m1 = fault_estimation_metrics(wind)[agent]["f1"]
+    ratio = disturbance_ratio(no_wind, wind)
+    rows = [
+        ComparisonRow("Disturbance amplitude ratio, with / without wind (Fig. 13)", "up to 60.99",
+                      f"{_fmt(ratio['pointwise_max_ratio'])} (pointwise); {_fmt(ratio['envelope_ratio_max'])} "
+                      f"(1 s envelopes); {_fmt(ratio['peak_ratio'])} (peaks)",
+                      "max over t and agents of |d_wind| / |d_no wind| where |d_no wind| > 5 % of its peak; "
+                      "ratio of 1 s-window peaks; ratio of overall peaks",
+                      "the paper does not define the ratio; a pointwise ratio grows without bound near zero "
+                      "crossings of the damage disturbance, so only the peak ratio is free of a cut-off choice. "
+                      "One random draw: see the campaign summary for the spread over seeds"),
+        ComparisonRow(f"{agent} maximum average fault estimation error, no wind (Fig. 16)", "0.26 %",
+                      f"{_fmt(m0['relative_mean_error_pct'])} % (signed mean); "
+                      f"{_fmt(m0['relative_mean_abs_error_pct'])} % (mean |e_f|)",
+                      "100 |mean(f - f_hat)| / max|f| over t >= onset + 5 s; and 100 mean|f - f_hat| / max|f|",
+                      "the paper does not define the normalisation; the signed mean cancels the zero-mean "
+                      "damage noise, the mean absolute error does not"),
+        ComparisonRow(f"{agent} maximum average fault estimation error, with wind (Fig. 16)", "0.51 %",
+                      f"{_fmt(m1['relative_mean_error_pct'])} % (signed mean); "
+                      f"{_fmt(m1['relative_mean_abs_error_pct'])} % (mean |e_f|)",
+                      "as above",
+                      "with the printed gains the DC gain from d to the fault error is about 0.2, so the "
+                      "non-zero-mean static wind (|V_const + V_a| up to 7 m/s) biases the estimate by up to "
+                      "about 1.4; a sub-percent error is not reachable with these gains and Table 2's wind "
+                      "under any definition we tried"),
+        ComparisonRow(f"{agent} fault estimation RMSE (ours only)", "not reported",
+                      f"{_fmt(m0['rmse'])} (no wind), {_fmt(m1['rmse'])} (wind)",
+                      "sqrt(mean(e_f^2)) over t >= onset + 5 s", ""),
+    ]
+    rows += _error_system_rows(errors)
+    rows += flight_rows or [
+        ComparisonRow("Control input amplitude (Figs. 17-18)", "< 7 m/s^2 without wind, > 12 m/s^2 with wind",
+                      "n/a", "these scenarios use the zero control source",
+                      "run with control.source = 'flight' to compare the PNG control inputs"),
+    ]
+    return rows
+
+
+def render_comparison(rows: list[ComparisonRow], header: str = "") -> str:
+    """The rows as a Markdown document."""
+    lines = ["# wingwatch vs. Shen et al. (2021), Section 3", ""]
+    if header:
+        lines += [header, ""]
+    lines += ["| Quantity | Paper | wingwatch | Our definition | Remark |", "|---|---|---|---|---|"]
+    for row in rows:
+        cells = [row.quantity, row.paper, row.ours, row.definition, row.remark]
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,59 @@
+"""Reading and writing results files (netCDF4/HDF5 via h5netcdf).
+
+Files written here open in Python (``xarray.open_dataset(path)``), MATLAB
+(``ncread(path, 'f_hat')``; note MATLAB reverses the dimension order) and any
+netCDF4 or HDF5 tool. Writes go to a temporary file first and are renamed
+into place, so an interrupted write never leaves a truncated file behind.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from wingwatch.errors import SimulationError
+
+__all__ = ["write_results", "load_results"]
+
+
+def _netcdf_safe_attrs(attrs: dict) -> dict:
+    safe = {}
+    for key, value in attrs.items():
+        if isinstance(value, (bool, np.bool_)):
+            safe[key] = int(value)
+        elif isinstance(value, (str, int, float, np.integer, np.floating)):
+            safe[key] = value
+        elif value is None:
+            continue
+        else:
+            safe[key] = str(value)
+    return safe
+
+
+def write_results(ds: xr.Dataset, path: str | Path) -> Path:
+    """Write ``ds`` to ``path`` as netCDF4 (h5netcdf engine), atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = ds.copy()
+    out.attrs = _netcdf_safe_attrs(ds.attrs)
+    for name in out.variables:
+        out[name].attrs = _netcdf_safe_attrs(out[name].attrs)
+    tmp = path.with_name(path.name + ".partial")
+    out.to_netcdf(tmp, engine="h5netcdf")
+    os.replace(tmp, path)
+    return path
+
+
+def load_results(path: str | Path) -> xr.Dataset:
+    """Open a results file written by :func:`write_results` (loaded into memory)."""
+    path = Path(path)
+    if not path.exists():
+        raise SimulationError(f"results file {path} does not exist")
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            return ds.load()
+    except (OSError, ValueError) as exc:
+        raise SimulationError(f"cannot read results file {path}: {exc}") from None

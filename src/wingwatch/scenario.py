@@ -1,0 +1,438 @@
+"""Scenario files: a TOML description of a study, validated with pydantic.
+
+A scenario names the model, the graph, the estimator gains, the faults, the
+disturbances, the control source and the time grid. Every section can be
+switched off (``enabled = false``) without deleting it. :func:`load_scenario`
+reads and validates a file; :meth:`Scenario.build` turns it into a runnable
+:class:`~wingwatch.simulate.Simulation`. Validation errors are raised as
+:class:`~wingwatch.errors.ScenarioError` with one line per problem, each
+naming the field (``faults[1].onset: ...``).
+
+The paper's two cases are shipped as ``scenarios/paper_no_wind.toml`` and
+``scenarios/paper_wind.toml`` (Tables 1 and 2).
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from wingwatch.actuators import ActuatorFailure
+from wingwatch.errors import ScenarioError, WingwatchError
+from wingwatch.estimator import EstimatorGains, IntermediateEstimator
+from wingwatch.inputs import ControlSource, ZeroInput
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_gains, paper_model
+from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
+                               WindModel)
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
+
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
+
+#: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
+BUILTIN_SCENARIOS = ("paper_no_wind", "paper_wind")
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Matrix = list[list[float]]
+
+
+class SimulationSection(_Section):
+    """Time grid and run settings."""
+
+    duration: float = Field(400.0, gt=0, description="simulated time, s")
+    dt: float = Field(0.01, gt=0, description="integration step, s")
+    record_dt: float = Field(0.1, gt=0, description="output sample period, s")
+    estimator_input: Literal["commanded", "applied"] = "commanded"
+    runs: int = Field(1, ge=1, description="runs in one batch (seeds by run index)")
+
+
+class ModelSection(_Section):
+    """The per-agent linear model: a preset or explicit matrices."""
+
+    preset: Literal["paper"] | None = "paper"
+    A: Matrix | None = None
+    B: Matrix | None = None
+    C: Matrix | None = None
+    E: Matrix | None = None
+    F: Matrix | None = None
+    state_names: list[str] | None = None
+
+    @model_validator(mode="after")
+    def _preset_or_matrices(self):
+        given = [name for name in "ABCEF" if getattr(self, name) is not None]
+        if self.preset is None and len(given) != 5:
+            missing = [name for name in "ABCEF" if getattr(self, name) is None]
+            raise ValueError(f"without a preset, give all of A, B, C, E, F (missing {', '.join(missing)})")
+        if self.preset is not None and given:
+            raise ValueError(f"give either preset or matrices, not both (found preset and {', '.join(given)})")
+        return self
+
+    def build(self) -> LinearModel:
+        if self.preset == "paper":
+            return paper_model()
+        names = tuple(self.state_names or ())
+        return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
+
+
+class TopologySection(_Section):
+    """The communication graph: a preset, an edge list or an adjacency matrix."""
+
+    preset: Literal["paper_both_way", "paper_fig4"] | None = "paper_both_way"
+    n_agents: int | None = Field(None, ge=1)
+    edges: list[tuple[int, int]] | None = None
+    adjacency: Matrix | None = None
+    directed: bool = False
+    labels: list[str] | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        sources = [name for name in ("edges", "adjacency") if getattr(self, name) is not None]
+        if self.preset is not None and sources:
+            raise ValueError(f"give either preset or {sources[0]}, not both")
+        if self.preset is None and len(sources) != 1:
+            raise ValueError("without a preset, give exactly one of edges (with n_agents) or adjacency")
+        if self.edges is not None and self.n_agents is None:
+            raise ValueError("edges needs n_agents")
+        return self
+
+    def build(self) -> Topology:
+        labels = tuple(self.labels or ())
+        if self.preset == "paper_both_way":
+            topo = Topology.paper_both_way()
+        elif self.preset == "paper_fig4":
+            topo = Topology.paper_fig4()
+        elif self.edges is not None:
+            topo = Topology.from_edges(self.n_agents, self.edges, directed=self.directed)
+        else:
+            topo = Topology(self.adjacency, directed=self.directed)
+        if labels:
+            topo = Topology(topo.adjacency_sparse, topo.directed, topo.pinning, labels)
+        return topo
+
+
+class EstimatorSection(_Section):
+    """Estimator gains: the paper's, inline, from a design file, or designed at start."""
+
+    gains: Literal["paper", "inline", "file", "design"] = "paper"
+    K1: Matrix | None = None
+    K2: Matrix | None = None
+    K3: Matrix | None = None
+    K4: Matrix | None = None
+    file: str | None = None
+    rho1: float = Field(0.5, gt=0)
+    rho2: float = Field(0.5, gt=0)
+    mu: float = Field(1.2, gt=0)
+    design: dict[str, Any] = Field(default_factory=dict, description="options of wingwatch.design.DesignOptions")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        inline = [k for k in ("K1", "K2", "K3", "K4") if getattr(self, k) is not None]
+        if self.gains == "inline" and len(inline) != 4:
+            raise ValueError("gains = 'inline' needs K1, K2, K3 and K4")
+        if self.gains != "inline" and inline:
+            raise ValueError(f"{', '.join(inline)} given but gains = '{self.gains}' (use gains = 'inline')")
+        if self.gains == "file" and not self.file:
+            raise ValueError("gains = 'file' needs file = 'path/to/design.json'")
+        if self.gains != "design" and self.design:
+            raise ValueError("design options given but gains is not 'design'")
+        return self
+
+
+class _FaultBase(_Section):
+    agent: Union[int, str] = Field(description="agent index (0 = leader) or label (L, F1, ...)")
+    channel: int = Field(0, ge=0)
+    onset: float = Field(0.0, ge=0, description="s")
+    enabled: bool = True
+
+
+class StepFault(_FaultBase):
+    kind: Literal["step"]
+    amplitude: float
+
+    def signal(self):
+        return Step(self.amplitude, self.onset)
+
+
+class ExponentialFault(_FaultBase):
+    kind: Literal["exponential"]
+    amplitude: float
+    rate: float = Field(description="decay rate, 1/s")
+    time_origin: Literal["absolute", "onset"] = "absolute"
+
+    def signal(self):
+        return Exponential(self.amplitude, self.rate, self.onset, self.time_origin)
+
+
+class SinusoidFault(_FaultBase):
+    kind: Literal["sinusoid"]
+    amplitude: float
+    angular_frequency: float = Field(description="rad/s")
+    phase: float = Field(0.0, description="rad; 0 gives a cosine")
+    time_origin: Literal["absolute", "onset"] = "absolute"
+
+    def signal(self):
+        return Sinusoid(self.amplitude, self.angular_frequency, self.phase, self.onset, self.time_origin)
+
+
+FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault], Field(discriminator="kind")]
+
+
+class ActuatorFailureEntry(_Section):
+    agent: Union[int, str]
+    kind: Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
+    onset: float = Field(ge=0)
+    value: float = 0.0
+    effectiveness: float = Field(0.0, ge=0, lt=1)
+    channel: int = Field(0, ge=0)
+    enabled: bool = True
+
+
+class DamageSection(_Section):
+    """Component damage, eq. 31."""
+
+    enabled: bool = True
+    scale: float = 0.5
+    time_constant: float = Field(3.0, ge=0)
+    low: float = -2.0
+    high: float = 2.0
+    sample_period: float = Field(0.1, gt=0, description="hold period of the random factor, s")
+    shared: bool = False
+    channel: int = Field(0, ge=0)
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.low > self.high:
+            raise ValueError(f"low ({self.low}) must not exceed high ({self.high})")
+        return self
+
+
+class WindSection(_Section):
+    """Wind, eqs. 23-26 with Table 2's parameters."""
+
+    enabled: bool = True
+    constant_range: tuple[float, float] = (-2.0, 2.0)
+    static_max_range: tuple[float, float] = (-5.0, 5.0)
+    dynamic_max_range: tuple[float, float] = (-15.0, 15.0)
+    t0: float = Field(5.0, ge=0)
+    t1: float = Field(30.0, ge=0)
+    t2: float = Field(400.0, ge=0)
+    gust_frequency_hz: float = Field(1.0, gt=0)
+    sample_period: float = Field(0.1, gt=0)
+    ramp_form: Literal["continuous", "literal"] = "continuous"
+    gust_form: Literal["additive", "phase"] = "additive"
+    shared: bool = True
+    direction_deg: float = 0.0
+    channel: int = Field(0, ge=0)
+
+
+class DisturbanceSection(_Section):
+    damage: DamageSection | None = None
+    wind: WindSection | None = None
+
+
+class ControlSection(_Section):
+    """Where u comes from: zero input, or the formation flight layer ([flight] table)."""
+
+    source: Literal["zero", "flight"] = "zero"
+
+
+class Scenario(_Section):
+    """A validated scenario file."""
+
+    name: str = "scenario"
+    description: str = ""
+    seed: int = Field(0, ge=0)
+    simulation: SimulationSection = SimulationSection()
+    model: ModelSection = ModelSection()
+    topology: TopologySection = TopologySection()
+    estimator: EstimatorSection = EstimatorSection()
+    initial_state: list[float] | Matrix | None = None
+    faults: list[FaultEntry] = Field(default_factory=list)
+    actuator_failures: list[ActuatorFailureEntry] = Field(default_factory=list)
+    disturbances: DisturbanceSection = DisturbanceSection()
+    control: ControlSection = ControlSection()
+    flight: dict[str, Any] | None = None
+    source_text: str = Field("", exclude=True, repr=False)
+    source_dir: str = Field(".", exclude=True, repr=False)
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str) -> str:
+        if not value.strip():
+            raise ValueError("name must not be empty")
+        return value
+
+    # built objects ------------------------------------------------------
+    def build_model(self) -> LinearModel:
+        """The agent model, with errors naming the ``model`` section."""
+        return _named("model", self.model.build)
+
+    def build_topology(self) -> Topology:
+        """The graph, with errors naming the ``topology`` section."""
+        return _named("topology", self.topology.build)
+
+    def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
+        """Resolve an agent given by index or label."""
+        if isinstance(agent, str):
+            if agent not in topology.labels:
+                raise ScenarioError(f"{where}.agent: unknown agent {agent!r}; agents are {list(topology.labels)}")
+            return topology.labels.index(agent)
+        if not 0 <= agent < topology.n_agents:
+            raise ScenarioError(f"{where}.agent: index {agent} outside 0..{topology.n_agents - 1}")
+        return agent
+
+    def build_gains(self, model: LinearModel, topology: Topology) -> tuple[EstimatorGains, dict]:
+        """Estimator gains as the ``estimator`` section says, and design info (if designed)."""
+        est = self.estimator
+        weights = {"rho1": est.rho1, "rho2": est.rho2, "mu": est.mu}
+        if est.gains == "paper":
+            g = paper_gains()
+            return EstimatorGains(g.K1, g.K2, g.K3, g.K4, **weights), {}
+        if est.gains == "inline":
+            return _named("estimator", lambda: EstimatorGains(est.K1, est.K2, est.K3, est.K4, **weights)), {}
+        from wingwatch import design  # deferred: cvxpy is only needed when designing
+
+        if est.gains == "file":
+            path = Path(est.file)
+            if not path.is_absolute():
+                path = Path(self.source_dir) / path
+            return _named("estimator.file", lambda: design.load_design_file(path)), {"design_file": str(path)}
+        options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
+        result = _named("estimator.design", lambda: design.synthesize_gains(model, topology, options))
+        return result.gains, {"design_gamma": float(result.gamma)}
+
+    def build_control(self, n_agents: int) -> ControlSource:
+        """The control source of the ``control`` section."""
+        if self.control.source == "zero":
+            return ZeroInput()
+        from wingwatch.flight.config import FlightConfig
+
+        if self.flight is None:
+            raise ScenarioError("control.source = 'flight' needs a [flight] table")
+        config = _validated("flight", FlightConfig, self.flight)
+        return _named("flight", lambda: config.build(n_agents))
+
+    def build(self) -> Simulation:
+        """Construct the runnable simulation (validates everything that needs the model)."""
+        model = self.build_model()
+        topology = self.build_topology()
+        gains, info = self.build_gains(model, topology)
+        estimator = _named("estimator", lambda: IntermediateEstimator(model, gains))
+        schedule: dict[int, list] = {}
+        for k, entry in enumerate(self.faults):
+            if entry.enabled:
+                agent = self.agent_index(entry.agent, f"faults[{k}]", topology)
+                schedule.setdefault(agent, []).append((entry.channel, _named(f"faults[{k}]", entry.signal)))
+        faults = _named("faults", lambda: FaultSchedule(topology.n_agents, model.n_faults, schedule))
+        failures: dict[int, list[ActuatorFailure]] = {}
+        for k, entry in enumerate(self.actuator_failures):
+            if entry.enabled:
+                agent = self.agent_index(entry.agent, f"actuator_failures[{k}]", topology)
+                failures.setdefault(agent, []).append(_named(f"actuator_failures[{k}]", lambda e=entry: ActuatorFailure(
+                    e.kind, e.onset, e.value, e.effectiveness, e.channel)))
+        damage_cfg, wind_cfg = self.disturbances.damage, self.disturbances.wind
+        damage = None if damage_cfg is None or not damage_cfg.enabled else ComponentDamage(
+            **damage_cfg.model_dump(exclude={"enabled"}))
+        wind = None if wind_cfg is None or not wind_cfg.enabled else _named(
+            "disturbances.wind", lambda: WindModel(**wind_cfg.model_dump(exclude={"enabled"})))
+        disturbances = _named("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
+        control = self.build_control(topology.n_agents)
+        attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
+                 "description": self.description, **info}
+        sim = self.simulation
+        return _named("simulation", lambda: Simulation(
+            estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
+            record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
+            initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
+            attrs=attrs))
+
+    def to_toml_comment(self) -> str:
+        """A JSON rendering of the validated scenario (stored in results when no file text exists)."""
+        return json.dumps(self.model_dump(mode="json"), indent=1)
+
+    def with_overrides(self, **changes) -> "Scenario":
+        """A copy with top-level fields replaced (for example ``seed``), re-validated."""
+        data = self.model_dump()
+        data.update(changes)
+        return parse_scenario(data, source_text=self.source_text, source_dir=self.source_dir)
+
+
+def _named(where: str, build):
+    """Call ``build()``; re-raise wingwatch errors prefixed with the scenario field."""
+    try:
+        return build()
+    except ScenarioError as exc:
+        if str(exc).startswith(where):
+            raise
+        raise ScenarioError(f"{where}: {exc}") from None
+    except WingwatchError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+def _validated(where: str, model_type, data):
+    try:
+        return model_type.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation(exc, prefix=where)) from None
+
+
+def _format_validation(exc: ValidationError, prefix: str = "") -> str:
+    lines = []
+    for error in exc.errors():
+        parts = [prefix] if prefix else []
+        for loc in error["loc"]:
+            if isinstance(loc, int):
+                parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
+            elif loc in ("step", "exponential", "sinusoid") or str(loc).startswith("function-"):
+                continue
+            else:
+                parts.append(str(loc))
+        field = ".".join(parts) or "(file)"
+        message = error["msg"].removeprefix("Value error, ")
+        lines.append(f"{field}: {message}")
+    return "invalid scenario:\n  " + "\n  ".join(dict.fromkeys(lines))
+
+
+def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> Scenario:
+    """Validate a scenario given as a dict (as read from TOML)."""
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation(exc)) from None
+    return scenario.model_copy(update={"source_text": source_text, "source_dir": source_dir})
+
+
+def builtin_scenario_path(name: str) -> Path:
+    """Path of a scenario shipped with wingwatch (``paper_no_wind``, ``paper_wind``)."""
+    if name not in BUILTIN_SCENARIOS:
+        raise ScenarioError(f"unknown built-in scenario {name!r}; built-ins are {', '.join(BUILTIN_SCENARIOS)}")
+    return Path(str(resources.files("wingwatch") / "scenarios" / f"{name}.toml"))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (or a built-in name)."""
+    path = Path(path)
+    if not path.exists() and path.suffix == "" and str(path) in BUILTIN_SCENARIOS:
+        path = builtin_scenario_path(str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path} is not valid TOML: {exc}") from None
+    return parse_scenario(data, source_text=text, source_dir=str(path.parent.resolve()))
