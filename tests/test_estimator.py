@@ -1,0 +1,112 @@
+"""Intermediate estimator and error system against independent computations."""
+
+import control
+import numpy as np
+import pytest
+
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.errors import DesignError, ModelError
+from wingwatch.presets import paper_estimator, paper_gains, paper_model
+from wingwatch.systems import frequency_response, hinf_norm
+from wingwatch.topology import Topology
+
+
+def test_paper_poles_match_notes():
+    errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
+    assert errors.is_hurwitz()
+    expected = np.sort_complex(np.array([-83.80, -74.34, -10.52, -6.67 + 33.24j, -6.67 - 33.24j]))
+    for poles in errors.mode_poles():
+        assert np.allclose(np.sort_complex(poles), expected, atol=0.01)
+
+
+def test_paper_gains_flag_inactive_distributed_term():
+    est = paper_estimator()
+    assert len(est.degeneracies()) == 1
+    assert "distributed" in est.degeneracies()[0]
+    # rounding of the printed four-decimal gains leaves entries of order 1e-3 times |C|
+    assert np.abs(est.gains.Kbar2 @ est.C1).max() < 2e-3
+    assert np.abs(est.gains.Kbar1 @ est.C1).max() > 10
+
+
+def test_augmented_matrices_by_definition():
+    est = paper_estimator()
+    model, mu = est.model, est.gains.mu
+    A, F, E = model.A, model.F, model.E
+    A_fs = A + mu * F @ F.T
+    assert np.allclose(est.A1[:4, :4], A_fs)
+    assert np.allclose(est.A1[4:, :4], -mu * F.T @ A_fs)
+    assert np.allclose(est.A1[4:, 4:], -mu * F.T @ F)
+    assert np.allclose(est.E1[4:, :1], -mu * F.T @ E)
+    assert np.allclose(est.Cf, np.hstack([mu * F.T, [[1.0]]]))
+
+
+def test_local_dynamics_reproduce_the_error_system():
+    """In xi = [x - xhat; eta - etahat], eta = -S x when f = 0, the local dynamics give A1 - rho1 Kb1 C1."""
+    est = paper_estimator()
+    n, q = 4, 1
+    Az, Bz = est.local_dynamics()
+    T = np.zeros((n + q, 2 * n + q))
+    T[:n, :n], T[:n, n:2 * n] = np.eye(n), -np.eye(n)
+    T[n:, :n], T[n:, 2 * n:] = -est.S, -np.eye(q)
+    g = est.gains
+    assert np.allclose(T @ Az, (est.A1 - g.rho1 * g.Kbar1 @ est.C1) @ T, atol=1e-9)
+    # u cancels from the error when the estimator is told the applied input
+    u_cols = np.r_[0, 1]  # u_applied, u_estimator (m = 1)
+    assert np.allclose(T @ Bz[:, u_cols].sum(axis=1), 0.0)
+    # zeta2 enters the error as -rho2 Kb2
+    assert np.allclose(T @ Bz[:, -3:], -g.rho2 * g.Kbar2)
+
+
+def test_hinf_norm_against_frequency_sweep_and_python_control():
+    est = paper_estimator()
+    Ak = est.mode_matrix(2.0)
+    norm, peak = hinf_norm(Ak, est.E1, est.Cf)
+    omega = np.linspace(0, 200, 40001)
+    sweep = np.linalg.svd(frequency_response(Ak, est.E1, est.Cf, omega=omega), compute_uv=False)[:, 0]
+    assert norm >= sweep.max() - 1e-9
+    assert norm == pytest.approx(sweep.max(), rel=1e-4)
+    sys = control.ss(Ak, est.E1, est.Cf, np.zeros((1, 2)))
+    mag = np.abs(control.frequency_response(sys, omega).complex).reshape(2, -1)
+    assert norm == pytest.approx(np.sqrt((mag ** 2).sum(axis=0)).max(), rel=1e-4)
+    assert abs(peak) == pytest.approx(omega[np.argmax(sweep)], abs=0.05)
+
+
+def test_hinf_norm_closed_form_second_order():
+    # 1 / (s^2 + 2 zeta w s + w^2) peaks at 1 / (2 zeta sqrt(1 - zeta^2) w^2)
+    w, zeta = 3.0, 0.1
+    A = [[0.0, 1.0], [-w ** 2, -2 * zeta * w]]
+    norm, peak = hinf_norm(A, [[0.0], [1.0]], [[1.0, 0.0]])
+    assert norm == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta ** 2) * w ** 2), rel=1e-7)
+    # the gain is flat at its peak, so the peak frequency is known only to ~sqrt(rel_tol)
+    assert abs(peak) == pytest.approx(w * np.sqrt(1 - 2 * zeta ** 2), rel=1e-4)
+
+
+def test_dc_gain_matches_frequency_response_at_zero():
+    errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
+    dc = errors.dc_gain()
+    assert dc[0, 0] == pytest.approx(0.20, abs=0.01)  # NOTES.md: about 0.20
+    est = errors.estimator
+    G0 = frequency_response(est.mode_matrix(0.0), est.E1, est.Cf, omega=[0.0])[0].real
+    assert np.allclose(np.abs(dc), np.abs(G0), rtol=1e-3)
+
+
+def test_error_system_from_eigenvalues_equals_from_topology():
+    est = paper_estimator()
+    a = ErrorSystem(est, Topology.paper_both_way()).hinf_norm()
+    b = ErrorSystem(est, eigenvalues=[0, 2, 4, 4]).hinf_norm()
+    assert a == pytest.approx(b, rel=1e-9)
+    with pytest.raises(DesignError, match="stacked system needs a topology"):
+        ErrorSystem(est, eigenvalues=[0, 2]).stacked_matrices()
+    with pytest.raises(DesignError, match="exactly one"):
+        ErrorSystem(est)
+
+
+def test_gain_shape_errors_name_the_gain():
+    g = paper_gains()
+    with pytest.raises(ModelError, match="K1 .* must have the same shape"):
+        EstimatorGains(g.K1[:, :2], g.K2, g.K3, g.K4)
+    bad = EstimatorGains(g.K1[:3], g.K2[:3], g.K3, g.K4)
+    with pytest.raises(ModelError, match="K1 has shape \\(3, 3\\); the model needs 4 x 3"):
+        IntermediateEstimator(paper_model(), bad)
+    with pytest.raises(ModelError, match="rho2 must be a positive"):
+        EstimatorGains(g.K1, g.K2, g.K3, g.K4, rho2=-1.0)

@@ -1,0 +1,62 @@
+"""LinearModel validation and structural checks against hand-derived facts (NOTES.md)."""
+
+import numpy as np
+import pytest
+
+from wingwatch.errors import ModelError
+from wingwatch.model import LinearModel, observability_rank
+from wingwatch.presets import paper_model
+
+
+def test_paper_matrices_facts():
+    model = paper_model()
+    # NOTES.md: A Hurwitz with these eigenvalues
+    eig = np.sort_complex(np.linalg.eigvals(model.A))
+    expected = np.sort_complex(np.array([-11.018, -1.491 + 1.291j, -1.491 - 1.291j, -3.5]))
+    assert np.allclose(eig, expected, atol=2e-3)
+    # row1 - 2 row2 + 4 row3 = 0 makes C rank 2
+    assert np.allclose(np.array([1.0, -2.0, 4.0]) @ model.C, 0.0)
+    report = model.structure()
+    assert report.output_rank == 2
+    assert report.observable and report.detectable
+    assert not report.matching_condition  # C F = 0
+    assert np.allclose(model.C @ model.F, 0.0)
+    assert report.augmented_detectable
+
+
+def test_left_null_space_of_paper_C_is_the_redundant_combination():
+    v = paper_model().output_left_null_space()
+    assert v.shape == (1, 3)
+    direction = v[0] / v[0, 0]
+    assert np.allclose(direction, [1.0, -2.0, 4.0])
+
+
+def test_observability_rank_matches_textbook_example():
+    # double integrator observed through position is observable, through velocity not
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    assert observability_rank(A, np.array([[1.0, 0.0]])) == 2
+    assert observability_rank(A, np.array([[0.0, 1.0]])) == 1
+
+
+def test_undetectable_model_reported_in_words():
+    # unstable unobservable mode at +1
+    model = LinearModel(A=np.diag([1.0, -2.0]), B=[[1.0], [1.0]], C=[[0.0, 1.0]], E=[[1.0], [0.0]], F=[[0.0], [1.0]])
+    report = model.structure()
+    assert not report.observable and not report.detectable and not report.augmented_detectable
+    assert "unstable" in str(report)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"A": np.ones((3, 2))}, "A must be square"),
+    ({"B": np.ones((3, 1))}, "B has shape"),
+    ({"C": np.ones((3, 5))}, "C has shape"),
+    ({"F": [[1.0], [np.nan], [0.0], [0.0]]}, "F contains NaN"),
+    ({"F": np.zeros((4, 1))}, "fault channels must be linearly independent"),
+    ({"E": "abc"}, "E must be a numeric matrix"),
+])
+def test_bad_model_input_names_the_matrix(change, message):
+    base = paper_model()
+    kwargs = {name: getattr(base, name) for name in "ABCEF"}
+    kwargs.update(change)
+    with pytest.raises(ModelError, match=message):
+        LinearModel(**kwargs)

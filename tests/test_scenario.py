@@ -1,0 +1,116 @@
+"""Scenario files: the paper's Tables 1-2 encoded, switches, and errors that name the field."""
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wingwatch.errors import ScenarioError
+from wingwatch.presets import paper_gains
+from wingwatch.scenario import BUILTIN_SCENARIOS, builtin_scenario_path, load_scenario, parse_scenario
+from wingwatch.signals import Exponential, Sinusoid, Step
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _paper_data(case="paper_wind"):
+    return tomllib.loads(builtin_scenario_path(case).read_text())
+
+
+def test_repository_scenarios_are_the_packaged_ones():
+    for name in BUILTIN_SCENARIOS:
+        assert (ROOT / "scenarios" / f"{name}.toml").read_text() == builtin_scenario_path(name).read_text()
+
+
+def test_paper_scenarios_encode_table_1_and_2():
+    sim = load_scenario("paper_wind").build()
+    faults = sim.faults.faults
+    assert set(faults) == {0, 1, 3}  # follower 2 has no fault
+    (ch, leader), = faults[0]
+    assert isinstance(leader, Sinusoid) and (leader.amplitude, leader.angular_frequency, leader.onset) == (0.5, 1.0, 20.0)
+    (_, f1), = faults[1]
+    assert isinstance(f1, Step) and (f1.amplitude, f1.onset) == (2.0, 10.0)
+    (_, f3), = faults[3]
+    assert isinstance(f3, Exponential) and (f3.amplitude, f3.rate_constant, f3.onset) == (-2.0, 0.2, 20.0)
+    wind = sim.disturbances.wind
+    assert (wind.constant_range, wind.static_max_range, wind.dynamic_max_range) == ((-2, 2), (-5, 5), (-15, 15))
+    assert (wind.t0, wind.t1, wind.t2) == (5.0, 30.0, 400.0)
+    assert sim.disturbances.damage.scale == 0.5
+    g = sim.estimator.gains
+    assert (g.rho1, g.rho2, g.mu) == (0.5, 0.5, 1.2)
+    assert np.array_equal(g.K1, paper_gains().K1)
+    assert load_scenario("paper_no_wind").build().disturbances.wind is None
+
+
+def test_every_component_can_be_switched_off():
+    data = _paper_data()
+    for entry in data["faults"]:
+        entry["enabled"] = False
+    data["disturbances"]["damage"]["enabled"] = False
+    data["disturbances"]["wind"]["enabled"] = False
+    sim = parse_scenario(data).build()
+    assert sim.faults.faults == {} and sim.disturbances.damage is None and sim.disturbances.wind is None
+
+
+def test_inline_gains_and_explicit_model_and_edges():
+    g = paper_gains()
+    model = {"preset": None, "A": [[-1.0, 0.0], [0.0, -2.0]], "B": [[1.0], [0.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+             "E": [[0.0], [1.0]], "F": [[1.0], [0.0]]}
+    data = {"name": "small", "model": model,
+            "topology": {"preset": None, "n_agents": 3, "edges": [[0, 1], [1, 2]]},
+            "estimator": {"gains": "inline", "K1": [[5.0, 0.0], [0.0, 5.0]], "K2": [[0.0, 0.0], [0.0, 0.0]],
+                          "K3": [[1.0, 0.0]], "K4": [[0.0, 0.0]]},
+            "simulation": {"duration": 1.0}}
+    sim = parse_scenario(data).build()
+    assert sim.topology.n_agents == 3 and sim.estimator.model.n_states == 2
+    data["estimator"]["K1"] = g.K1.tolist()
+    with pytest.raises(ScenarioError, match="estimator: K1 .* must have the same shape|estimator: K1 has shape"):
+        parse_scenario(data).build()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["faults"][1].update(onset=-1.0), r"faults\[1\]\.onset: Input should be greater than or equal to 0"),
+    (lambda d: d["faults"][0].update(kind="sine"), r"faults\[0\]: Input tag 'sine'"),
+    (lambda d: d["simulation"].update(dt="fast"), r"simulation\.dt: Input should be a valid number"),
+    (lambda d: d.update(colour="red"), r"colour: Extra inputs are not permitted"),
+    (lambda d: d["disturbances"]["damage"].update(low=3.0), r"disturbances\.damage: low \(3\.0\) must not exceed high"),
+    (lambda d: d["estimator"].update(gains="inline"), r"estimator: gains = 'inline' needs K1"),
+    (lambda d: d["model"].update(A=[[1.0]]), r"model: give either preset or matrices"),
+])
+def test_validation_errors_name_the_field(edit, message):
+    data = _paper_data()
+    edit(data)
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["faults"][0].update(agent="F9"), r"faults\[0\]\.agent: unknown agent 'F9'"),
+    (lambda d: d["faults"][0].update(agent=7), r"faults\[0\]\.agent: index 7 outside 0\.\.3"),
+    (lambda d: d["disturbances"]["wind"].update(t1=500.0), r"disturbances\.wind: wind times need 0 <= t0 < t1 < t2"),
+    (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
+    (lambda d: d.update(topology={"preset": None, "n_agents": 4, "edges": [[0, 1], [2, 3]]}),
+     r"simulation: agents F2, F3 are not connected to the leader"),
+    (lambda d: d.update(initial_state=[1.0, np.nan, 0.0, 0.0]), r"initial_state must be finite"),
+])
+def test_build_errors_name_the_field(edit, message):
+    data = _paper_data()
+    edit(data)
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data).build()
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\n[simulation\n")
+    with pytest.raises(ScenarioError, match="is not valid TOML"):
+        load_scenario(bad)
+
+
+def test_seed_override_keeps_everything_else():
+    scenario = load_scenario("paper_wind")
+    other = scenario.with_overrides(seed=5)
+    assert other.seed == 5 and other.faults == scenario.faults and other.source_text == scenario.source_text

@@ -1,0 +1,119 @@
+"""Topology: eqs. 20, 21 and 28 exactly, Laplacian properties, errors."""
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from wingwatch.errors import TopologyError
+from wingwatch.topology import Topology
+
+EQ20_GAMMA = [[0, 1, 1, 0], [1, 0, 1, 0], [1, 1, 0, 1], [0, 0, 1, 0]]
+EQ20_L = [[2, -1, -1, 0], [-1, 2, -1, 0], [-1, -1, 3, -1], [0, 0, -1, 1]]
+EQ21_GAMMA = [[0, 1, 0], [1, 0, 1], [0, 1, 0]]
+EQ21_L = [[1, -1, 0], [-1, 2, -1], [0, -1, 1]]
+EQ28_GAMMA = [[0, 1, 1, 0], [1, 0, 1, 1], [1, 1, 0, 1], [0, 1, 1, 0]]
+EQ28_L = [[2, -1, -1, 0], [-1, 3, -1, -1], [-1, -1, 3, -1], [0, -1, -1, 2]]
+
+
+def test_eq28_exact():
+    topo = Topology.paper_both_way()
+    assert np.array_equal(topo.adjacency, EQ28_GAMMA)
+    assert np.array_equal(topo.laplacian(), EQ28_L)
+    assert np.allclose(topo.laplacian_eigenvalues().real, [0, 2, 4, 4])
+
+
+def test_eq20_to_eq21_follower2_leaves():
+    topo = Topology.paper_fig4()
+    assert np.array_equal(topo.adjacency, EQ20_GAMMA)
+    assert np.array_equal(topo.laplacian(), EQ20_L)
+    reduced, added = topo.remove_agent(2)
+    assert np.array_equal(reduced.adjacency, EQ21_GAMMA)
+    assert np.array_equal(reduced.laplacian(), EQ21_L)
+    assert reduced.labels == ("L", "F1", "F3")  # follower 3 takes index 2
+    assert added == [(2, 1)]  # "follower 3 links to follower 1"
+
+
+def test_removal_without_orphans_adds_no_link():
+    reduced, added = Topology.paper_both_way().remove_agent(3)
+    assert added == []
+    assert reduced.is_connected()
+
+
+def test_rewire_to_leader_and_none():
+    topo = Topology.paper_fig4()
+    to_leader, added = topo.remove_agent(2, rewire="leader")
+    assert added == [(2, 0)] and to_leader.is_connected()
+    cut, added = topo.remove_agent(2, rewire="none")
+    assert added == [] and cut.unreachable_from_leader() == [2]
+
+
+def test_laplacian_properties_on_random_graph():
+    topo = Topology.random_geometric_like(200, 5, seed=3)
+    L = topo.laplacian()
+    assert np.allclose(L.sum(axis=1), 0)
+    assert np.allclose(L, L.T)
+    eig = np.linalg.eigvalsh(L)
+    assert eig[0] == pytest.approx(0, abs=1e-9) and eig[1] > 1e-9  # connected: simple zero
+    # algebraic connectivity agrees with networkx
+    assert eig[1] == pytest.approx(nx.algebraic_connectivity(topo.graph(), tol=1e-10, method="tracemin_lu"), rel=1e-6)
+
+
+def test_sparse_spectrum_interval_matches_dense():
+    topo = Topology.random_geometric_like(300, 4, seed=1)
+    dense = np.linalg.eigvalsh(topo.pinned_laplacian())
+    import wingwatch.topology as module
+
+    old = module.DENSE_SPECTRUM_LIMIT
+    module.DENSE_SPECTRUM_LIMIT = 10
+    try:
+        lo, hi = topo.spectrum_interval(pinned=True)
+        lo0, hi0 = topo.spectrum_interval(pinned=False)
+    finally:
+        module.DENSE_SPECTRUM_LIMIT = old
+    assert lo == pytest.approx(dense[0], rel=1e-5) and hi == pytest.approx(dense[-1], rel=1e-6)
+    assert lo0 == 0.0 and hi0 == pytest.approx(np.linalg.eigvalsh(topo.laplacian())[-1], rel=1e-6)
+
+
+def test_pinned_laplacian_positive_definite_iff_reachable():
+    topo = Topology.paper_both_way()
+    assert np.linalg.eigvalsh(topo.pinned_laplacian())[0] > 0
+    cut = Topology.from_edges(4, [(0, 1), (2, 3)])
+    assert np.linalg.eigvalsh(cut.pinned_laplacian())[0] == pytest.approx(0, abs=1e-12)
+
+
+def test_directed_graph_reachability_follows_information_flow():
+    # 1 hears 0, 2 hears 1: all reachable; reversing the second edge cuts 2 off
+    chain = Topology.from_edges(3, [(1, 0), (2, 1)], directed=True)
+    assert chain.is_connected()
+    broken = Topology.from_edges(3, [(1, 0), (1, 2)], directed=True)
+    assert broken.unreachable_from_leader() == [2]
+    with pytest.raises(TopologyError, match="F2 are not reachable"):
+        broken.require_connected()
+
+
+def test_without_edges_makes_a_directed_graph():
+    topo = Topology.paper_both_way().without_edges([(1, 0)])  # F1 no longer hears L
+    assert topo.directed
+    assert topo.adjacency[1, 0] == 0 and topo.adjacency[0, 1] == 1
+
+
+@pytest.mark.parametrize("adjacency, message", [
+    ([[0, 1], [0, 0]], "not symmetric"),
+    ([[1, 1], [1, 0]], "self-loops"),
+    ([[0, -1], [-1, 0]], "negative"),
+    ([[0, np.nan], [np.nan, 0]], "NaN"),
+    ([[0, 1, 0], [1, 0, 1]], "square"),
+])
+def test_bad_adjacency(adjacency, message):
+    with pytest.raises(TopologyError, match=message):
+        Topology(adjacency)
+
+
+def test_disconnected_graph_is_named():
+    with pytest.raises(TopologyError, match="F2, F3 are not connected"):
+        Topology.from_edges(4, [(0, 1), (2, 3)]).require_connected()
+
+
+def test_leader_cannot_be_removed():
+    with pytest.raises(TopologyError, match="leader cannot leave"):
+        Topology.paper_both_way().remove_agent(0)
