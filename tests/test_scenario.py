@@ -55,10 +55,10 @@ def test_every_component_can_be_switched_off():
 
 def test_inline_gains_and_explicit_model_and_edges():
     g = paper_gains()
-    model = {"preset": None, "A": [[-1.0, 0.0], [0.0, -2.0]], "B": [[1.0], [0.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+    model = {"A": [[-1.0, 0.0], [0.0, -2.0]], "B": [[1.0], [0.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
              "E": [[0.0], [1.0]], "F": [[1.0], [0.0]]}
     data = {"name": "small", "model": model,
-            "topology": {"preset": None, "n_agents": 3, "edges": [[0, 1], [1, 2]]},
+            "topology": {"n_agents": 3, "edges": [[0, 1], [1, 2]]},
             "estimator": {"gains": "inline", "K1": [[5.0, 0.0], [0.0, 5.0]], "K2": [[0.0, 0.0], [0.0, 0.0]],
                           "K3": [[1.0, 0.0]], "K4": [[0.0, 0.0]]},
             "simulation": {"duration": 1.0}}
@@ -90,7 +90,7 @@ def test_validation_errors_name_the_field(edit, message):
     (lambda d: d["faults"][0].update(agent=7), r"faults\[0\]\.agent: index 7 outside 0\.\.3"),
     (lambda d: d["disturbances"]["wind"].update(t1=500.0), r"disturbances\.wind: wind times need 0 <= t0 < t1 < t2"),
     (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
-    (lambda d: d.update(topology={"preset": None, "n_agents": 4, "edges": [[0, 1], [2, 3]]}),
+    (lambda d: d.update(topology={"n_agents": 4, "edges": [[0, 1], [2, 3]]}),
      r"simulation: agents F2, F3 are not connected to the leader"),
     (lambda d: d.update(initial_state=[1.0, np.nan, 0.0, 0.0]), r"initial_state must be finite"),
 ])

@@ -60,7 +60,7 @@ class SimulationSection(_Section):
 class ModelSection(_Section):
     """The per-agent linear model: a preset or explicit matrices."""
 
-    preset: Literal["paper"] | None = "paper"
+    preset: Literal["paper"] | None = Field(None, description="default 'paper' when no matrices are given")
     A: Matrix | None = None
     B: Matrix | None = None
     C: Matrix | None = None
@@ -71,6 +71,8 @@ class ModelSection(_Section):
     @model_validator(mode="after")
     def _preset_or_matrices(self):
         given = [name for name in "ABCEF" if getattr(self, name) is not None]
+        if self.preset is None and not given:
+            object.__setattr__(self, "preset", "paper")
         if self.preset is None and len(given) != 5:
             missing = [name for name in "ABCEF" if getattr(self, name) is None]
             raise ValueError(f"without a preset, give all of A, B, C, E, F (missing {', '.join(missing)})")
@@ -88,7 +90,8 @@ class ModelSection(_Section):
 class TopologySection(_Section):
     """The communication graph: a preset, an edge list or an adjacency matrix."""
 
-    preset: Literal["paper_both_way", "paper_fig4"] | None = "paper_both_way"
+    preset: Literal["paper_both_way", "paper_fig4"] | None = Field(
+        None, description="default 'paper_both_way' when no edges or adjacency are given")
     n_agents: int | None = Field(None, ge=1)
     edges: list[tuple[int, int]] | None = None
     adjacency: Matrix | None = None
@@ -98,6 +101,8 @@ class TopologySection(_Section):
     @model_validator(mode="after")
     def _one_source(self):
         sources = [name for name in ("edges", "adjacency") if getattr(self, name) is not None]
+        if self.preset is None and not sources:
+            object.__setattr__(self, "preset", "paper_both_way")
         if self.preset is not None and sources:
             raise ValueError(f"give either preset or {sources[0]}, not both")
         if self.preset is None and len(sources) != 1:

@@ -54,7 +54,7 @@ class Topology:
     >>> topo = Topology.paper_both_way()
     >>> topo.laplacian().astype(int).tolist()[1]
     [-1, 3, -1, -1]
-    >>> [round(v, 6) for v in topo.laplacian_eigenvalues().real]
+    >>> [abs(round(float(v), 6)) for v in topo.laplacian_eigenvalues().real]
     [0.0, 2.0, 4.0, 4.0]
     """
 
