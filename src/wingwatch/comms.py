@@ -1,0 +1,105 @@
+"""Communication failures (paper Section 2.2.2 (3)) and what they do to the graph.
+
+A UAV's radio can lose its transmitter, its receiver, or both (transceiver),
+for a time window or for good. With Gamma[i, j] = 1 meaning "i receives j"
+(eq. 5), the effect on the adjacency matrix is:
+
+- transmitter failure of k: nobody receives k, so column k is zeroed
+  (Gamma[i, k] = 0 for all i); k still hears its neighbours;
+- receiver failure of k: k receives nobody, so row k is zeroed
+  (Gamma[k, j] = 0 for all j); its neighbours still hear k;
+- transceiver failure of k: both.
+
+A one-sided failure makes the graph directed. In the estimator the lost
+terms are *dropped* from the sum of eq. 10: zeta2_i sums Gamma_ij (zeta1_i -
+zeta1_j) over the neighbours i still receives from, so a missing neighbour
+contributes nothing, rather than being read as zeta1_j = 0 (which would
+leave a spurious Gamma_ij zeta1_i). The receiver of a failed link knows it
+has no data (no packets arrive), which is what makes this rule
+implementable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.sparse as sp
+
+from wingwatch.errors import ScenarioError
+from wingwatch.topology import Topology
+
+__all__ = ["CommunicationFailure", "CommunicationSchedule"]
+
+FailureSide = Literal["transmitter", "receiver", "transceiver"]
+
+
+@dataclass(frozen=True)
+class CommunicationFailure:
+    """A radio failure of one agent from ``start`` to ``end`` (s); ``end = inf`` is permanent."""
+
+    agent: int
+    kind: FailureSide
+    start: float
+    end: float = math.inf
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("transmitter", "receiver", "transceiver"):
+            raise ScenarioError(f"communication failure kind must be transmitter, receiver or transceiver, "
+                                f"got {self.kind!r}")
+        if not (math.isfinite(self.start) and self.start >= 0):
+            raise ScenarioError(f"communication failure start must be a time >= 0 s, got {self.start}")
+        if not self.end > self.start:
+            raise ScenarioError(f"communication failure end ({self.end}) must be after its start ({self.start})")
+
+    @property
+    def permanent(self) -> bool:
+        """True when the radio never recovers."""
+        return math.isinf(self.end)
+
+    def active(self, t: float) -> bool:
+        """True on [start, end)."""
+        return self.start <= t < self.end
+
+    def lost_entries(self, n_agents: int) -> list[tuple[int, int]]:
+        """The adjacency entries (i, j) = "i receives j" this failure removes."""
+        k = self.agent
+        entries = []
+        if self.kind in ("transmitter", "transceiver"):
+            entries += [(i, k) for i in range(n_agents) if i != k]
+        if self.kind in ("receiver", "transceiver"):
+            entries += [(k, j) for j in range(n_agents) if j != k]
+        return entries
+
+
+class CommunicationSchedule:
+    """The graph in force at each instant, given the nominal graph and radio failures."""
+
+    def __init__(self, nominal: Topology, failures: list[CommunicationFailure]) -> None:
+        for failure in failures:
+            if not 0 <= failure.agent < nominal.n_agents:
+                raise ScenarioError(f"communication failure names agent {failure.agent}; "
+                                    f"the formation has 0..{nominal.n_agents - 1}")
+        self.nominal = nominal
+        self.failures = list(failures)
+
+    def event_times(self) -> list[float]:
+        """Instants at which the graph changes."""
+        times = {f.start for f in self.failures} | {f.end for f in self.failures if not f.permanent}
+        return sorted(times)
+
+    def topology_at(self, t: float) -> Topology:
+        """The nominal graph minus the entries lost to failures active at ``t``."""
+        active = [f for f in self.failures if f.active(t)]
+        if not active:
+            return self.nominal
+        mask = np.ones((self.nominal.n_agents,) * 2)
+        for failure in active:
+            for i, j in failure.lost_entries(self.nominal.n_agents):
+                mask[i, j] = 0.0
+        gamma = sp.csr_array(self.nominal.adjacency_sparse.multiply(mask))
+        symmetric = abs(gamma - gamma.T).sum() == 0
+        return Topology(gamma, directed=self.nominal.directed or not symmetric,
+                        pinning=self.nominal.pinning, labels=self.nominal.labels)

@@ -1,0 +1,60 @@
+"""Communication failures change the documented adjacency entries."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wingwatch.comms import CommunicationFailure, CommunicationSchedule
+from wingwatch.errors import ScenarioError
+from wingwatch.topology import Topology
+
+
+def test_transmitter_and_receiver_failures_change_different_entries():
+    nominal = Topology.paper_both_way()
+    gamma = nominal.adjacency
+    tx = CommunicationSchedule(nominal, [CommunicationFailure(2, "transmitter", 5.0)]).topology_at(6.0).adjacency
+    rx = CommunicationSchedule(nominal, [CommunicationFailure(2, "receiver", 5.0)]).topology_at(6.0).adjacency
+    # transmitter: nobody receives F2 -> column 2 zero, row 2 intact
+    assert np.all(tx[:, 2] == 0) and np.array_equal(tx[2], gamma[2])
+    # receiver: F2 receives nobody -> row 2 zero, column 2 intact
+    assert np.all(rx[2] == 0) and np.array_equal(rx[:, 2], gamma[:, 2])
+    changed_tx = set(zip(*np.nonzero(tx != gamma)))
+    changed_rx = set(zip(*np.nonzero(rx != gamma)))
+    assert changed_tx and changed_rx and not changed_tx & changed_rx
+    both = CommunicationSchedule(nominal, [CommunicationFailure(2, "transceiver", 5.0)]).topology_at(6.0).adjacency
+    assert set(zip(*np.nonzero(both != gamma))) == changed_tx | changed_rx
+
+
+def test_one_sided_failure_makes_a_directed_laplacian_with_zero_row_sums():
+    topo = CommunicationSchedule(Topology.paper_both_way(),
+                                 [CommunicationFailure(1, "transmitter", 0.0)]).topology_at(0.0)
+    assert topo.directed
+    L = topo.laplacian()
+    assert np.allclose(L.sum(axis=1), 0)
+    assert L[0, 1] == 0 and L[1, 0] == -1  # L no longer hears F1; F1 still hears L
+
+
+def test_temporary_failure_window():
+    failure = CommunicationFailure(3, "transceiver", 10.0, 20.0)
+    schedule = CommunicationSchedule(Topology.paper_both_way(), [failure])
+    assert schedule.event_times() == [10.0, 20.0]
+    assert schedule.topology_at(9.99) is schedule.nominal
+    assert schedule.topology_at(10.0).adjacency[3].sum() == 0
+    assert schedule.topology_at(20.0) is schedule.nominal
+    assert not failure.permanent and CommunicationFailure(3, "receiver", 1.0).permanent
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"agent": 1, "kind": "antenna", "start": 0.0}, "transmitter, receiver or transceiver"),
+    ({"agent": 1, "kind": "receiver", "start": -1.0}, "start must be a time"),
+    ({"agent": 1, "kind": "receiver", "start": 5.0, "end": 4.0}, "must be after its start"),
+])
+def test_bad_failures(kwargs, message):
+    with pytest.raises(ScenarioError, match=message):
+        CommunicationFailure(**kwargs)
+
+
+def test_failure_on_unknown_agent():
+    with pytest.raises(ScenarioError, match="agent 9"):
+        CommunicationSchedule(Topology.paper_both_way(), [CommunicationFailure(9, "receiver", 0.0, math.inf)])
