@@ -1,0 +1,681 @@
+"""Publication figures of a simulation, in the layout of the paper's Figs. 9-18.
+
+Every function takes the xarray Dataset returned by
+:meth:`wingwatch.simulate.Simulation.run` and returns a
+:class:`matplotlib.figure.Figure`. Figures are built on an explicit Agg
+canvas, never through :mod:`matplotlib.pyplot`: nothing is displayed, the
+global backend is left alone and no figure is kept alive by a pyplot
+registry (the writers additionally clear each figure after saving it).
+
+Figure files
+------------
+:func:`write_run_figures` and :func:`write_paper_figures` save each figure as
+PNG (200 dpi) and PDF under a name that carries the number of the matching
+figure of Shen et al. (2021), Section 3:
+
+=================================  ==========================================  ===========
+file name (without extension)      content                                     paper
+=================================  ==========================================  ===========
+``fig09_states_X``                 X and its estimate, one panel per UAV       Fig. 9
+``fig10_states_Y``                 Y and its estimate                          Fig. 10
+``fig11_states_omega``             heading rate omega and its estimate         Fig. 11
+``fig12_states_psi``               heading angle psi and its estimate          Fig. 12
+``fig13_disturbance_comparison``   d without and with wind, per UAV            Fig. 13
+``fig14_faults``                   f and f_hat per UAV, run without wind       Fig. 14
+``fig15_faults``                   f and f_hat per UAV, run with wind          Fig. 15
+``fig16_fault_error_comparison``   f - f_hat of follower 1, without/with wind  Fig. 16
+``fig17_control_inputs``           applied input u per UAV, without wind       Fig. 17
+``fig18_control_inputs``           applied input u per UAV, with wind          Fig. 18
+=================================  ==========================================  ===========
+
+The paper calls psi a "pitch angle"; in the planar model it is the heading
+angle (see the project's reading notes), and the figures say so. A run counts
+as "with wind" when its Dataset has a ``wind_speed`` variable. Models with
+several fault, input or disturbance channels get one file per channel, with
+the channel name appended (``fig14_faults_f2``).
+
+Batches
+-------
+A batch Dataset (leading ``run`` dimension) is drawn for one run, selected
+by position with ``run=k`` (default: the first run), or, with
+``run="band"``, as the mean over runs with a shaded 5-95 % percentile band.
+The figure title states which.
+
+Events
+------
+Vertical lines mark, on each UAV's panels, that UAV's fault onset (variable
+``fault_onset``, inf = none) and, on every panel, the times listed in
+``ds.attrs["events"]`` or in a variable ``events`` (dimension ``event``,
+values in s, optional coordinate ``label``). An attribute entry is a time, a
+``(time, label)`` pair or a mapping with keys ``time`` and ``label``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Literal
+
+import matplotlib
+import numpy as np
+import xarray as xr
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+import wingwatch
+from wingwatch.errors import ScenarioError
+
+__all__ = [
+    "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
+    "plot_fault_error_comparison", "plot_control_inputs", "write_run_figures",
+    "write_paper_figures", "event_times", "PNG_DPI",
+]
+
+RunSelection = int | Literal["band"]
+TimeWindow = tuple[float, float]
+
+#: Resolution of the saved PNG files (dots per inch).
+PNG_DPI = 200
+
+#: Okabe & Ito (2008) palette, distinguishable with the common colour-vision deficiencies.
+OKABE_ITO = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
+
+#: Line properties per role. A true state is a thick black line under its estimate (a thin
+#: coloured core shows where they agree); a smooth reference (the injected fault) is drawn
+#: over its noisy estimate; the larger case (with wind) is drawn under the smaller one.
+ROLE = {
+    "true": {"color": "#000000", "linewidth": 1.7, "zorder": 2.0},
+    "estimate": {"color": OKABE_ITO[1], "linewidth": 0.7, "zorder": 2.5},
+    "reference": {"color": "#000000", "linewidth": 1.4, "zorder": 3.0},
+    "noisy estimate": {"color": OKABE_ITO[1], "linewidth": 0.7, "zorder": 2.5},
+    "without wind": {"color": OKABE_ITO[0], "linewidth": 0.8, "zorder": 3.0},
+    "with wind": {"color": OKABE_ITO[1], "linewidth": 0.8, "zorder": 2.0},
+    "commanded": {"color": OKABE_ITO[2], "linewidth": 0.8, "linestyle": "--", "zorder": 3.0},
+}
+
+#: Display name, symbol (TeX) and unit of the paper's states x = [X, Y, omega, psi] (eq. 3).
+STATE_INFO = {
+    "X": ("lateral position", "X", "m"),
+    "Y": ("longitudinal position", "Y", "m"),
+    "omega": ("heading rate", r"\omega", "rad/s"),
+    "psi": ("heading angle", r"\psi", "rad"),
+}
+
+#: Paper figure numbers of the state figures (Figs. 9-12).
+STATE_FIGURE_NUMBER = {"X": 9, "Y": 10, "omega": 11, "psi": 12}
+
+_STYLE = {
+    "font.size": 9.0,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "legend.fontsize": 8.0,
+    "figure.titlesize": 10.5,
+    "lines.linewidth": 1.2,
+    "axes.linewidth": 0.7,
+    "axes.grid": True,
+    "grid.linewidth": 0.5,
+    "grid.alpha": 0.45,
+    "grid.linestyle": ":",
+    "axes.prop_cycle": matplotlib.cycler(color=list(OKABE_ITO)),
+    "legend.frameon": False,
+    "mathtext.fontset": "dejavuserif",
+    "pdf.fonttype": 42,
+    "savefig.dpi": PNG_DPI,
+}
+
+TIME_LABEL = "time t (s)"
+_AGENT_PANEL_SIZE = (7.0, 4.6)  # inches: a double-column figure with 2 x 2 panels
+
+
+@contextlib.contextmanager
+def style() -> Iterator[None]:
+    """Temporarily apply the project's figure style (fonts, lines, colours, grid).
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> with style():
+    ...     matplotlib.rcParams["axes.grid"]
+    True
+    """
+    with matplotlib.rc_context(_STYLE):
+        yield
+
+
+# ---------------------------------------------------------------------------
+# input checks and data access
+# ---------------------------------------------------------------------------
+def _require(ds: xr.Dataset, names: Sequence[str], purpose: str) -> None:
+    """Raise ScenarioError unless ``ds`` is a Dataset with ``names`` over time and agent."""
+    if not isinstance(ds, xr.Dataset):
+        raise ScenarioError(f"{purpose} needs an xarray Dataset from Simulation.run(), got {type(ds).__name__}")
+    missing = [name for name in names if name not in ds.data_vars]
+    if missing:
+        raise ScenarioError(f"{purpose} needs variable(s) {', '.join(missing)}, missing from the dataset")
+    for name in names:
+        absent = [dim for dim in ("time", "agent") if dim not in ds[name].dims]
+        if absent:
+            raise ScenarioError(f"variable {name} has dims {ds[name].dims}, lacks {', '.join(absent)}")
+
+
+def _select_run(ds: xr.Dataset, run: RunSelection, window: TimeWindow | None = None) -> tuple[xr.Dataset, str]:
+    """One run of a batch (by position) or the batch for ``run="band"``, cut to ``window``; and a caption."""
+    ds = _cut(ds, window)
+    if "run" not in ds.dims:
+        return ds, f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+    n_runs = ds.sizes["run"]
+    if run == "band":
+        return ds, f"mean and 5-95 % band over {n_runs} runs"
+    if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
+        raise ScenarioError(f"run must be a position 0..{n_runs - 1} in the batch or 'band', got {run!r}")
+    return ds.isel(run=int(run)), f"run {int(run) % n_runs} of {n_runs}"
+
+
+def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
+    """The records with window[0] <= time <= window[1] (all of them for None)."""
+    if window is None:
+        return ds
+    try:
+        start, end = (float(v) for v in window)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"window must be a pair (start, end) of times in s, got {window!r}") from exc
+    if not start < end:
+        raise ScenarioError(f"window start {start} s must be before its end {end} s")
+    cut = ds.sel(time=slice(start, end))
+    if cut.sizes["time"] < 2:
+        raise ScenarioError(f"window ({start}, {end}) s holds fewer than 2 records of the run "
+                            f"({float(ds.time[0])}..{float(ds.time[-1])} s)")
+    return cut
+
+
+def _channel(ds: xr.Dataset, name: str, dim: str, channel: str | None) -> tuple[xr.DataArray, str]:
+    """Variable ``name`` with its channel dimension ``dim`` removed (the one channel, or ``channel``)."""
+    da = ds[name]
+    if dim not in da.dims:
+        return da, ""
+    labels = [str(v) for v in ds[dim].values]
+    if channel is None:
+        if len(labels) != 1:
+            raise ScenarioError(f"{name} has {len(labels)} {dim} channels {labels}; choose one with channel=")
+        channel = labels[0]
+    if channel not in labels:
+        raise ScenarioError(f"{dim} channel {channel!r} not in the dataset; it has {labels}")
+    return da.isel({dim: labels.index(channel)}), channel
+
+
+def _agent_title(label: str) -> str:
+    """'L' -> 'Leader', 'F3' -> 'Follower 3'; other labels unchanged."""
+    if label == "L":
+        return "Leader"
+    if label.startswith("F") and label[1:].isdigit():
+        return f"Follower {label[1:]}"
+    return label
+
+
+def _symbol(letter: str, channel: str, n_channels: int) -> str:
+    """TeX symbol of a channel: ``f`` for a model's only fault channel, ``f_{2}`` for channel 'f2'."""
+    if n_channels <= 1 or not channel:
+        return letter
+    return f"{letter}_{{{channel[len(letter):]}}}" if channel.startswith(letter) else rf"\mathrm{{{channel}}}"
+
+
+def _units(da: xr.DataArray, default: str) -> str:
+    return str(da.attrs.get("units", default))
+
+
+def event_times(ds: xr.Dataset) -> list[tuple[float, str]]:
+    """Formation-wide event times (s) and labels from ``attrs["events"]`` and variable ``events``.
+
+    Fault onsets are per agent and come from ``fault_onset`` instead.
+
+    Examples
+    --------
+    >>> ds = xr.Dataset(attrs={"events": [12.5, (30.0, "link F1-F2 lost")]})
+    >>> event_times(ds)
+    [(12.5, ''), (30.0, 'link F1-F2 lost')]
+    """
+    found = [_parse_event(item) for item in np.atleast_1d(np.asarray(ds.attrs.get("events", []), dtype=object))
+             ] if not _is_pair(ds.attrs.get("events")) else [_parse_event(ds.attrs["events"])]
+    if "events" in ds.variables:
+        var = ds["events"]
+        labels = var["label"].values if "label" in var.coords else [""] * var.size
+        found += [_parse_event((t, lab)) for t, lab in zip(np.ravel(var.values), np.ravel(labels))]
+    return [(t, label) for t, label in found if math.isfinite(t)]
+
+
+def _is_pair(item) -> bool:
+    return isinstance(item, tuple) and len(item) == 2 and isinstance(item[1], str)
+
+
+def _parse_event(item) -> tuple[float, str]:
+    try:
+        if isinstance(item, Mapping):
+            return float(item["time"]), str(item.get("label", ""))
+        if isinstance(item, (tuple, list, np.ndarray)) and len(item) == 2:
+            return float(item[0]), str(item[1])
+        return float(item), ""
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ScenarioError(f"events entry {item!r} is not a time, (time, label) or {{'time', 'label'}}") from exc
+
+
+# ---------------------------------------------------------------------------
+# drawing primitives
+# ---------------------------------------------------------------------------
+def _new_figure(size: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _agent_axes(fig: Figure, n_agents: int) -> list[Axes]:
+    """One panel per agent on a grid with two columns, sharing the time axis."""
+    n_cols = 1 if n_agents == 1 else 2
+    n_rows = math.ceil(n_agents / n_cols)
+    grid = fig.subplots(n_rows, n_cols, sharex=True, squeeze=False)
+    axes = list(grid.ravel())
+    for ax in axes[n_agents:]:
+        ax.remove()
+    for ax in axes[:n_agents][-n_cols:]:
+        ax.xaxis.set_tick_params(labelbottom=True)
+        ax.set_xlabel(TIME_LABEL)
+    return axes[:n_agents]
+
+
+def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str) -> None:
+    """Plot ``da`` over ``time``: the line itself, or mean and 5-95 % band over ``run``."""
+    kw = ROLE[role]
+    if "run" in da.dims:
+        values = da.transpose("run", "time").values
+        low, high = np.percentile(values, [5.0, 95.0], axis=0)
+        ax.fill_between(time, low, high, color=kw["color"], alpha=0.22, linewidth=0, zorder=kw["zorder"] - 0.1,
+                        label=f"{label}, 5-95 %")
+        ax.plot(time, values.mean(axis=0), label=label, **kw)
+    else:
+        ax.plot(time, da.transpose("time").values, label=label, **kw)
+
+
+def _mark_events(ax: Axes, ds: xr.Dataset, agent: str | None) -> None:
+    """Dashed line at the agent's fault onset, dotted lines at formation events."""
+    if agent is not None and "fault_onset" in ds.variables:
+        onset = float(ds["fault_onset"].sel(agent=agent))
+        if math.isfinite(onset):
+            ax.axvline(onset, color="#555555", linestyle="--", linewidth=0.9, label="fault onset")
+    for t, text in event_times(ds):
+        ax.axvline(t, color="#888888", linestyle=":", linewidth=0.9, label="event")
+        if text:
+            ax.annotate(text, (t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -2),
+                        textcoords="offset points", fontsize=7, va="top", color="#555555")
+
+
+def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str) -> Figure:
+    """One legend for the whole figure and a title with the run's provenance."""
+    handles = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    if handles:
+        fig.legend(list(handles.values()), list(handles.keys()), loc="outside lower center",
+                   ncols=min(len(handles), 5))
+    fig.suptitle(f"{title} ({caption})" if caption else title)
+    return fig
+
+
+def _time(ds: xr.Dataset) -> np.ndarray:
+    return np.asarray(ds["time"].values, dtype=float)
+
+
+# ---------------------------------------------------------------------------
+# the figures
+# ---------------------------------------------------------------------------
+def plot_states(ds: xr.Dataset, state: str | None = None, *, run: RunSelection = 0,
+                window: TimeWindow | None = None) -> Figure:
+    """True states x and estimates x_hat of every UAV (paper Figs. 9-12).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with variables ``x`` and ``x_hat`` over (time, agent, state).
+    state : str, optional
+        One state label (``"X"``, ``"Y"``, ``"omega"``, ``"psi"``): a figure
+        with one panel per UAV, as in the paper. None: a grid with one row
+        per state and one column per UAV.
+    run : int or "band"
+        Batch only: run position to draw, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(ds, ("x", "x_hat"), "plot_states")
+    states = [str(s) for s in ds["state"].values]
+    if state is not None and state not in states:
+        raise ScenarioError(f"state {state!r} not in the dataset; it has {states}")
+    ds, caption = _select_run(ds, run, window)
+    agents = [str(a) for a in ds["agent"].values]
+    with style():
+        if state is not None:
+            fig = _new_figure(_AGENT_PANEL_SIZE)
+            axes = _agent_axes(fig, len(agents))
+            for ax, agent in zip(axes, agents):
+                _state_panel(ax, ds, agent, state)
+                ax.set_title(_agent_title(agent))
+            name = STATE_INFO.get(state, (state,))[0]
+            return _finish(fig, axes, f"{name[0].upper()}{name[1:]} ${_state_symbol(state)}$ and its estimate",
+                           caption)
+        fig = _new_figure((max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9))
+        grid = fig.subplots(len(states), len(agents), sharex=True, squeeze=False)
+        for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
+            ax = grid[row, col]
+            _state_panel(ax, ds, agent, name, generic_labels=True)
+            if row == 0:
+                ax.set_title(_agent_title(agent))
+            if col > 0:
+                ax.set_ylabel("")
+            if row == len(states) - 1:
+                ax.set_xlabel(TIME_LABEL)
+        return _finish(fig, list(grid.ravel()), "States and their estimates", caption)
+
+
+def _state_symbol(state: str) -> str:
+    return STATE_INFO[state][1] if state in STATE_INFO else rf"\mathrm{{{state}}}"
+
+
+def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, generic_labels: bool = False) -> None:
+    """True state and estimate of one agent; legend labels name the state unless ``generic_labels``."""
+    unit = STATE_INFO[state][2] if state in STATE_INFO else "model units"
+    symbol = _state_symbol(state)
+    true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
+        f"true ${symbol}$", rf"estimate $\hat{{{symbol}}}$")
+    _draw(ax, _time(ds), ds["x"].sel(agent=agent, state=state), "true", true_label)
+    _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label)
+    _mark_events(ax, ds, agent)
+    ax.set_ylabel(f"${symbol}$ ({unit})")
+
+
+def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, channel: str | None = None,
+                                run: RunSelection = 0, window: TimeWindow | None = None) -> Figure:
+    """Disturbance d of every UAV without and with wind (paper Fig. 13).
+
+    Each panel title gives the ratio of the peak magnitudes, max|d| with wind
+    over max|d| without wind (over the drawn records), to compare with the
+    paper's "amplitude ratio ... up to 60.99".
+
+    Parameters
+    ----------
+    ds_without, ds_with : xarray.Dataset
+        Results of the two cases, each with variable ``d`` (m/s).
+    channel : str, optional
+        Disturbance channel label; needed only when there are several.
+    run : int or "band"
+        Batch only: run position, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    cases = _comparison_cases(ds_without, ds_with, ("d",), "plot_disturbance_comparison", run, window)
+    agents = [str(a) for a in cases[0][1]["agent"].values]
+    with style():
+        fig = _new_figure(_AGENT_PANEL_SIZE)
+        axes = _agent_axes(fig, len(agents))
+        for ax, agent in zip(axes, agents):
+            peaks = []
+            for role, ds, _ in cases:
+                d, name = _channel(ds, "d", "disturbance", channel)
+                _draw(ax, _time(ds), d.sel(agent=agent), role, role)
+                peaks.append(float(np.max(np.abs(d.sel(agent=agent).values))))
+            ratio = f", peak ratio {peaks[1] / peaks[0]:.1f}" if peaks[0] > 0 else ""
+            _mark_events(ax, cases[1][1], agent)
+            ax.set_title(f"{_agent_title(agent)}{ratio}")
+            symbol = _symbol("d", name, cases[0][1].sizes.get("disturbance", 1))
+            ax.set_ylabel(f"${symbol}$ ({_units(cases[0][1]['d'], 'm/s')})")
+        return _finish(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", cases[0][2])
+
+
+def _comparison_cases(ds_without, ds_with, variables, purpose, run, window):
+    """[(role, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``."""
+    cases = []
+    for role, ds in (("without wind", ds_without), ("with wind", ds_with)):
+        _require(ds, variables, f"{purpose} ({role})")
+        selected, caption = _select_run(ds, run, window)
+        cases.append((role, selected, caption))
+    agents = [[str(a) for a in ds["agent"].values] for _, ds, _ in cases]
+    if agents[0] != agents[1]:
+        raise ScenarioError(f"{purpose}: the two datasets have different agents {agents[0]} and {agents[1]}")
+    return cases
+
+
+def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, channel: str | None = None,
+                run: RunSelection = 0, window: TimeWindow | None = None) -> Figure:
+    """Injected fault f and estimate f_hat of every UAV, onsets marked (paper Figs. 14, 15).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``f``, ``f_hat`` over (time, agent, fault) and ``fault_onset``.
+    title : str
+        Figure title, e.g. "Faults and their estimates (without wind)".
+    channel : str, optional
+        Fault channel label; needed only when there are several.
+    run : int or "band"
+        Batch only: run position, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    _require(ds, ("f", "f_hat"), "plot_faults")
+    ds, caption = _select_run(ds, run, window)
+    f, name = _channel(ds, "f", "fault", channel)
+    f_hat, _ = _channel(ds, "f_hat", "fault", channel)
+    unit = _units(ds["f"], "model units")
+    symbol = _symbol("f", name, ds.sizes.get("fault", 1))
+    agents = [str(a) for a in ds["agent"].values]
+    with style():
+        fig = _new_figure(_AGENT_PANEL_SIZE)
+        axes = _agent_axes(fig, len(agents))
+        for ax, agent in zip(axes, agents):
+            _draw(ax, _time(ds), f.sel(agent=agent), "reference", f"fault ${symbol}$")
+            _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$")
+            _mark_events(ax, ds, agent)
+            title_agent = _agent_title(agent)
+            if "fault_onset" in ds.variables and not math.isfinite(float(ds["fault_onset"].sel(agent=agent))):
+                title_agent += " (no fault injected)"
+            ax.set_title(title_agent)
+            ax.set_ylabel(f"${symbol}$ ({unit})")
+        return _finish(fig, axes, title, caption)
+
+
+def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, agent: str = "F1", *,
+                                channel: str | None = None, run: RunSelection = 0,
+                                window: TimeWindow | None = None) -> Figure:
+    """Fault estimation error f - f_hat of one UAV, without and with wind (paper Fig. 16).
+
+    The legend gives the root-mean-square error over the drawn records from
+    the agent's fault onset on (over all of them when it has no fault).
+
+    Parameters
+    ----------
+    ds_without, ds_with : xarray.Dataset
+        Results of the two cases, each with ``f`` and ``f_hat``.
+    agent : str
+        Agent label (default follower 1, as in the paper).
+    channel : str, optional
+        Fault channel label; needed only when there are several.
+    run : int or "band"
+        Batch only: run position, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    cases = _comparison_cases(ds_without, ds_with, ("f", "f_hat"), "plot_fault_error_comparison", run, window)
+    agents = [str(a) for a in cases[0][1]["agent"].values]
+    if agent not in agents:
+        raise ScenarioError(f"agent {agent!r} not in the dataset; it has {agents}")
+    with style():
+        fig = _new_figure((7.0, 3.2))
+        ax = fig.subplots()
+        for role, ds, _ in cases:
+            f, name = _channel(ds, "f", "fault", channel)
+            f_hat, _ = _channel(ds, "f_hat", "fault", channel)
+            error = (f - f_hat).sel(agent=agent)
+            _draw(ax, _time(ds), error, role, f"{role} (RMS after onset {_rms_after_onset(ds, error, agent):.3f})")
+        _mark_events(ax, cases[0][1], agent)
+        ax.axhline(0.0, color="#555555", linewidth=0.6, zorder=3.5)
+        symbol = _symbol("f", name, cases[0][1].sizes.get("fault", 1))
+        ax.set_ylabel(rf"$e_f = {symbol} - \hat{{{symbol}}}$ ({_units(cases[0][1]['f'], 'model units')})")
+        ax.set_title(_agent_title(agent))
+        ax.set_xlabel(TIME_LABEL)
+        return _finish(fig, [ax], "Fault estimation error without and with wind", cases[0][2])
+
+
+def _rms_after_onset(ds: xr.Dataset, error: xr.DataArray, agent: str) -> float:
+    """RMS of ``error`` (of its mean over runs, for a band) for t >= the agent's fault onset."""
+    values = error.mean("run") if "run" in error.dims else error
+    onset = float(ds["fault_onset"].sel(agent=agent)) if "fault_onset" in ds.variables else -math.inf
+    after = values.values[values["time"].values >= onset] if math.isfinite(onset) else values.values
+    return float(np.sqrt(np.mean(after ** 2))) if after.size else math.nan
+
+
+def plot_control_inputs(ds: xr.Dataset, *, channel: str | None = None, run: RunSelection = 0,
+                        window: TimeWindow | None = None) -> Figure:
+    """Control input u applied to every UAV, in m/s^2 (paper Figs. 17, 18).
+
+    The commanded input ``u_cmd`` is drawn too (dashed) where it differs from
+    the applied one, i.e. where an actuator failure acts.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``u`` (and optionally ``u_cmd``) over (time, agent, input).
+    channel : str, optional
+        Input channel label; needed only when there are several.
+    run : int or "band"
+        Batch only: run position, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    _require(ds, ("u",), "plot_control_inputs")
+    ds, caption = _select_run(ds, run, window)
+    u, name = _channel(ds, "u", "input", channel)
+    u_cmd = _channel(ds, "u_cmd", "input", channel)[0] if "u_cmd" in ds.data_vars else None
+    symbol = _symbol("u", name, ds.sizes.get("input", 1))
+    agents = [str(a) for a in ds["agent"].values]
+    with style():
+        fig = _new_figure(_AGENT_PANEL_SIZE)
+        axes = _agent_axes(fig, len(agents))
+        for ax, agent in zip(axes, agents):
+            applied = u.sel(agent=agent)
+            _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$")
+            if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
+                _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
+            _mark_events(ax, ds, agent)
+            idle = "" if np.any(applied.values) else f" (${symbol}$ = 0 throughout)"
+            ax.set_title(f"{_agent_title(agent)}{idle}")
+            ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
+        return _finish(fig, axes, "Control inputs", caption)
+
+
+# ---------------------------------------------------------------------------
+# writing files
+# ---------------------------------------------------------------------------
+def _save(fig: Figure, out_dir: Path, name: str) -> list[Path]:
+    """Save ``fig`` as ``name``.png and ``name``.pdf, then clear it to free its artists."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
+    creator = f"wingwatch {wingwatch.__version__}"
+    fig.savefig(paths[0], dpi=PNG_DPI, metadata={"Software": creator})
+    fig.savefig(paths[1], metadata={"Creator": creator, "CreationDate": None})
+    fig.clear()
+    return paths
+
+
+def _channel_names(ds: xr.Dataset, dim: str) -> list[tuple[str | None, str]]:
+    """(channel argument, file-name suffix) per channel: no suffix when there is only one."""
+    labels = [str(v) for v in ds[dim].values] if dim in ds.coords else []
+    return [(None, "")] if len(labels) <= 1 else [(label, f"_{label}") for label in labels]
+
+
+def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wind: bool | None = None,
+                      run: RunSelection = 0, window: TimeWindow | None = None) -> list[Path]:
+    """Write every per-run figure (paper Figs. 9-12, 14 or 15, 17 or 18) as PNG and PDF.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results of one run, or a batch (see ``run``).
+    out_dir : str or Path
+        Directory, created if needed.
+    stem : str
+        Appended to every file name: ``stem="_wind"`` gives ``fig09_states_X_wind.png``.
+    wind : bool, optional
+        Whether the run has wind, which picks the paper numbers 15/18 (wind)
+        or 14/17 (no wind); default: whether ``ds`` has ``wind_speed``.
+    run : int or "band"
+        Batch only: run position, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+
+    Returns
+    -------
+    list of Path
+        The files written, PNG and PDF for each figure.
+    """
+    out_dir = Path(out_dir)
+    _require(ds, ("x", "x_hat", "f", "f_hat", "u"), "write_run_figures")
+    wind = "wind_speed" in ds.data_vars if wind is None else bool(wind)
+    case = "with wind" if wind else "without wind"
+    paths = []
+    for state in map(str, ds["state"].values):
+        number = STATE_FIGURE_NUMBER.get(state)
+        prefix = f"fig{number:02d}" if number else "fig"
+        paths += _save(plot_states(ds, state, run=run, window=window), out_dir, f"{prefix}_states_{state}{stem}")
+    for channel, suffix in _channel_names(ds, "fault"):
+        fig = plot_faults(ds, f"Faults and their estimates ({case})", channel=channel, run=run, window=window)
+        paths += _save(fig, out_dir, f"fig{15 if wind else 14}_faults{suffix}{stem}")
+    for channel, suffix in _channel_names(ds, "input"):
+        fig = plot_control_inputs(ds, channel=channel, run=run, window=window)
+        paths += _save(fig, out_dir, f"fig{18 if wind else 17}_control_inputs{suffix}{stem}")
+    return paths
+
+
+def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: str | Path, *,
+                        agent: str = "F1", run: RunSelection = 0, window: TimeWindow | None = None) -> list[Path]:
+    """Write the paper's Figs. 9-18 for a case without and a case with wind.
+
+    The comparison figures are ``fig13_disturbance_comparison`` and
+    ``fig16_fault_error_comparison``; the per-run figures of each case
+    (:func:`write_run_figures`) get the suffix ``_no_wind`` or ``_wind``.
+
+    Parameters
+    ----------
+    ds_without, ds_with : xarray.Dataset
+        Results without and with wind (same formation).
+    out_dir : str or Path
+        Directory, created if needed.
+    agent : str
+        UAV of the fault-error comparison (the paper shows follower 1).
+    run : int or "band"
+        Batch only: run position, or ``"band"`` for mean and 5-95 %.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+
+    Returns
+    -------
+    list of Path
+        The files written, PNG and PDF for each figure.
+    """
+    out_dir = Path(out_dir)
+    paths = []
+    for channel, suffix in _channel_names(ds_without, "disturbance"):
+        fig = plot_disturbance_comparison(ds_without, ds_with, channel=channel, run=run, window=window)
+        paths += _save(fig, out_dir, f"fig13_disturbance_comparison{suffix}")
+    for channel, suffix in _channel_names(ds_without, "fault"):
+        fig = plot_fault_error_comparison(ds_without, ds_with, agent, channel=channel, run=run, window=window)
+        paths += _save(fig, out_dir, f"fig16_fault_error_comparison{suffix}")
+    paths += write_run_figures(ds_without, out_dir, "_no_wind", wind=False, run=run, window=window)
+    paths += write_run_figures(ds_with, out_dir, "_wind", wind=True, run=run, window=window)
+    return paths
