@@ -19,6 +19,7 @@ from PIL import Image
 from wingwatch import plots
 from wingwatch.errors import ScenarioError
 from wingwatch.presets import paper_estimator
+from wingwatch.results import load_results, write_results
 from wingwatch.signals import ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step, WindModel
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
@@ -174,7 +175,8 @@ def test_batch_band_is_mean_and_5_95_percentiles(batch):
     ax = plots.plot_states(batch, "X", run="band").get_axes()[1]
     samples = np.sort(batch["x_hat"].values[:, :, 1, 0], axis=0)  # (run, time) of F1, X
     np.testing.assert_allclose(_lines(ax, r"estimate $\hat{X}$").get_ydata(), samples.mean(axis=0), rtol=1e-13)
-    # percentile with linear interpolation of 3 sorted samples a <= b <= c: 5 % at a + 0.1 (b - a), 95 % at b + 0.9 (c - b)
+    # linear-interpolation percentiles of 3 sorted samples a <= b <= c:
+    # 5 % at a + 0.1 (b - a), 95 % at b + 0.9 (c - b)
     low = samples[0] + 0.1 * (samples[1] - samples[0])
     high = samples[1] + 0.9 * (samples[2] - samples[1])
     bands = [c for c in ax.collections if c.get_label() == r"estimate $\hat{X}$, 5-95 %"]
@@ -183,6 +185,12 @@ def test_batch_band_is_mean_and_5_95_percentiles(batch):
     n = batch.sizes["time"]
     np.testing.assert_allclose(vertices[1:n + 1, 1], low, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(vertices[n + 2:2 * n + 2, 1], high[::-1], rtol=1e-12, atol=1e-14)
+
+
+def test_batch_band_is_omitted_for_a_signal_equal_in_every_run(batch):
+    ax = plots.plot_faults(batch, "f", run="band").get_axes()[1]
+    assert [c.get_label() for c in ax.collections] == [r"estimate $\hat{f}$, 5-95 %"]
+    np.testing.assert_array_equal(_lines(ax, "fault $f$").get_ydata(), batch["f"].values[0, :, 1, 0])
 
 
 def test_window_restricts_the_drawn_records(no_wind):
@@ -201,6 +209,15 @@ def test_events_from_attrs_and_variable_are_marked_on_every_panel(no_wind):
     for ax, agent in zip(plots.plot_states(ds, "psi").get_axes(), AGENTS):
         onset = [ONSETS[agent]] if math.isfinite(ONSETS[agent]) else []
         assert _vertical_lines(ax) == sorted([5.0, 12.5, 25.0] + onset)
+
+
+def test_events_survive_a_results_file_round_trip(no_wind, tmp_path):
+    ds = no_wind.copy()
+    ds.attrs["events"] = [5.0, (12.5, "link F1-F2 lost")]
+    loaded = load_results(write_results(ds, tmp_path / "r.nc"))
+    assert isinstance(loaded.attrs["events"], str)  # write_results stores lists as text
+    assert plots.event_times(loaded) == [(5.0, ""), (12.5, "link F1-F2 lost")]
+    assert _vertical_lines(plots.plot_faults(loaded, "f").get_axes()[2]) == [5.0, 12.5]
 
 
 def test_missing_optional_variables_are_tolerated(no_wind):

@@ -39,7 +39,10 @@ Batches
 A batch Dataset (leading ``run`` dimension) is drawn for one run, selected
 by position with ``run=k`` (default: the first run), or, with
 ``run="band"``, as the mean over runs with a shaded 5-95 % percentile band.
-The figure title states which.
+The figure title states which (or the seed of a single run). Every
+function also takes ``window=(t0, t1)`` to draw only that time interval (s):
+the full 400 s runs are dense because the disturbances are held random
+samples.
 
 Events
 ------
@@ -52,6 +55,7 @@ values in s, optional coordinate ``label``). An attribute entry is a time, a
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import itertools
 import math
@@ -232,16 +236,20 @@ def _units(da: xr.DataArray, default: str) -> str:
 def event_times(ds: xr.Dataset) -> list[tuple[float, str]]:
     """Formation-wide event times (s) and labels from ``attrs["events"]`` and variable ``events``.
 
-    Fault onsets are per agent and come from ``fault_onset`` instead.
+    Fault onsets are per agent and come from ``fault_onset`` instead. An
+    attribute that was turned into text by a netCDF round trip (as
+    :func:`wingwatch.results.write_results` does with lists) is read back.
 
     Examples
     --------
     >>> ds = xr.Dataset(attrs={"events": [12.5, (30.0, "link F1-F2 lost")]})
     >>> event_times(ds)
     [(12.5, ''), (30.0, 'link F1-F2 lost')]
+    >>> event_times(xr.Dataset(attrs={"events": "[12.5, (30.0, 'link F1-F2 lost')]"})) == event_times(ds)
+    True
     """
-    found = [_parse_event(item) for item in np.atleast_1d(np.asarray(ds.attrs.get("events", []), dtype=object))
-             ] if not _is_pair(ds.attrs.get("events")) else [_parse_event(ds.attrs["events"])]
+    raw = _attribute_events(ds.attrs.get("events", []))
+    found = [_parse_event(item) for item in raw]
     if "events" in ds.variables:
         var = ds["events"]
         labels = var["label"].values if "label" in var.coords else [""] * var.size
@@ -249,8 +257,18 @@ def event_times(ds: xr.Dataset) -> list[tuple[float, str]]:
     return [(t, label) for t, label in found if math.isfinite(t)]
 
 
-def _is_pair(item) -> bool:
-    return isinstance(item, tuple) and len(item) == 2 and isinstance(item[1], str)
+def _attribute_events(raw) -> list:
+    """The entries of an ``events`` attribute: a sequence, one entry, or their text form."""
+    if isinstance(raw, str):
+        try:
+            raw = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):  # numpy's text form, "[ 5.  12.5]"
+            raw = raw.strip("[]").replace(",", " ").split()
+    if isinstance(raw, (tuple, list)) and len(raw) == 2 and isinstance(raw[1], str):
+        return [raw]
+    if isinstance(raw, (Mapping, str)) or not isinstance(raw, (tuple, list, np.ndarray)):
+        return [raw]
+    return list(np.ravel(raw)) if isinstance(raw, np.ndarray) else list(raw)
 
 
 def _parse_event(item) -> tuple[float, str]:
@@ -293,8 +311,9 @@ def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str) -
     if "run" in da.dims:
         values = da.transpose("run", "time").values
         low, high = np.percentile(values, [5.0, 95.0], axis=0)
-        ax.fill_between(time, low, high, color=kw["color"], alpha=0.22, linewidth=0, zorder=kw["zorder"] - 0.1,
-                        label=f"{label}, 5-95 %")
+        if not np.array_equal(low, high):  # no band for a signal equal in every run (the injected fault)
+            ax.fill_between(time, low, high, color=kw["color"], alpha=0.22, linewidth=0, zorder=kw["zorder"] - 0.1,
+                            label=f"{label}, 5-95 %")
         ax.plot(time, values.mean(axis=0), label=label, **kw)
     else:
         ax.plot(time, da.transpose("time").values, label=label, **kw)
