@@ -136,7 +136,8 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool) -> No
         if seed is not None:
             scenario = scenario.with_overrides(seed=seed)
         scenarios[case] = scenario
-        ds, _ = _run_one(scenario, out / case, quiet, figures)
+        # per-case figures are written once, below, with _no_wind / _wind suffixes
+        ds, _ = _run_one(scenario, out / case, quiet, figures=False)
         datasets[case] = ds.isel(run=0) if "run" in ds.dims else ds
     if figures:
         from wingwatch.plots import write_paper_figures
