@@ -63,11 +63,17 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
     """
     n_steps = int(round(duration / dt))
     interior = {}
+    on_grid = {}  # step -> event time that k * dt misses by rounding only
     for t_event in events:
         k = int(math.floor(t_event / dt + 1e-9))
         offset = t_event - k * dt
         if 0 <= k < n_steps and offset > 1e-9 * dt and dt - offset > 1e-9 * dt:
             interior.setdefault(k, []).append(offset)
+        j = int(round(t_event / dt))
+        if 0 <= j < n_steps and j * dt < t_event <= j * dt + 1e-9 * dt:
+            # e.g. 30 * 0.03 = 0.8999999999999999 < 0.9: start the step at the
+            # event itself, so that inputs switching at t_event act on it
+            on_grid[j] = max(on_grid.get(j, t_event), t_event)
     cut_every = None if cut_period is None else max(1, int(round(cut_period / dt)))
     k = 0
     while k < n_steps:
@@ -76,7 +82,8 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
             start = 0.0
             for j, end in enumerate(offsets):
                 slot = np.array([k // record_every if (j == 0 and k % record_every == 0) else -1])
-                yield Block(np.array([k * dt + start]), end - start, slot)
+                t_start = on_grid.get(k, k * dt) if j == 0 else k * dt + start
+                yield Block(np.array([t_start]), end - start, slot)
                 start = end
             k += 1
             continue
@@ -87,7 +94,11 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
             stop = min(stop, (k // cut_every + 1) * cut_every)
         steps = np.arange(k, stop)
         slots = np.where(steps % record_every == 0, steps // record_every, -1)
-        yield Block(steps * dt, dt, slots)
+        times = steps * dt
+        for j in on_grid:
+            if k <= j < stop:
+                times[j - k] = on_grid[j]
+        yield Block(times, dt, slots)
         k = stop
 
 

@@ -1,0 +1,182 @@
+"""Fault and disturbance signals (wingwatch.signals) against hand-computed values and statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from wingwatch.errors import ScenarioError
+from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, HeldUniform,
+                               Sinusoid, Step, WindModel, component_rng)
+
+
+def blocks(times: np.ndarray, size: int):
+    """Consecutive slices of ``times``, as the simulator hands them out."""
+    return [times[k:k + size] for k in range(0, times.size, size)]
+
+
+def held_values(signal: HeldUniform, times: np.ndarray, size: int) -> np.ndarray:
+    return np.concatenate([signal.values(chunk) for chunk in blocks(times, size)])
+
+
+# ---------------------------------------------------------------------------
+# held uniform samples
+# ---------------------------------------------------------------------------
+def test_held_uniform_sample_statistics():
+    """20 runs x 50 channels x 1000 samples of U(-2, 2): mean, variance, range and a KS test."""
+    signal = HeldUniform([np.random.default_rng(k) for k in range(20)], 50, -2.0, 2.0, 0.1)
+    samples = signal.values(np.arange(1000) * 0.1).reshape(-1)
+    n, sigma = samples.size, 4.0 / np.sqrt(12.0)
+    assert abs(samples.mean()) < 4 * sigma / np.sqrt(n)
+    assert abs(samples.var() / sigma**2 - 1.0) < 4 * np.sqrt(0.8 / n)  # var of s^2/sigma^2 for U is 0.8/n
+    assert -2.0 <= samples.min() < -1.99 and 1.99 < samples.max() <= 2.0
+    assert scipy.stats.kstest(samples, scipy.stats.uniform(loc=-2.0, scale=4.0).cdf).pvalue > 1e-3
+
+
+def test_held_uniform_is_constant_over_each_sample_period_and_changes_between():
+    signal = HeldUniform([np.random.default_rng(5)], 3, -1.0, 1.0, 0.1)
+    times = np.arange(1000) * 0.01
+    values = held_values(signal, times, 37)
+    by_sample = values.reshape(100, 10, 3)  # 10 steps of 0.01 s per 0.1 s sample
+    assert np.all(by_sample == by_sample[:, :1])
+    assert np.all(by_sample[1:, 0] != by_sample[:-1, 0])
+
+
+def test_held_uniform_does_not_depend_on_dt_or_blocks():
+    """dt = 0.01 and dt = 0.005, in blocks of any size, give the same held values at common times."""
+    def make():
+        return HeldUniform([component_rng(3, r, "damage") for r in (0, 4)], 2, -2.0, 2.0, 0.1)
+
+    coarse = held_values(make(), np.arange(500) * 0.01, 13)
+    fine = held_values(make(), np.arange(1000) * 0.005, 250)
+    one_block = make().values(np.arange(500) * 0.01)
+    assert np.array_equal(coarse, fine[::2])
+    assert np.array_equal(coarse, one_block)
+
+
+def test_held_uniform_refuses_to_go_back_in_time():
+    signal = HeldUniform([np.random.default_rng(0)], 1, 0.0, 1.0, 0.1)
+    signal.values(np.array([1.0, 1.1]))
+    with pytest.raises(ScenarioError, match="backwards"):
+        signal.values(np.array([0.5]))
+
+
+# ---------------------------------------------------------------------------
+# wind (eqs. 23-26) and damage (eq. 31)
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("form, expected", [
+    # t:            0    5    17.5       30   215         400   401
+    ("continuous", [0.0, 0.0, 0.5, 1.0, 0.5, 0.0, 0.0]),
+    ("literal", [0.0, 0.0, 0.5, 1.0, -0.5, -1.0, 0.0]),
+])
+def test_wind_ramp_eq_24(form, expected):
+    """V_a for t0 = 5, t1 = 30, t2 = 400 (Table 2) in units of V_smax.
+
+    Up: (17.5 - 5) / (30 - 5) = 1/2. Down at t = 215, the middle of (30, 400]:
+    continuous (215 - 400) / (30 - 400) = 1/2, literal (215 - 30) / (30 - 400) = -1/2;
+    at t2 the literal form ends at -V_smax, the continuous one at 0.
+    """
+    wind = WindModel(ramp_form=form)
+    t = np.array([0.0, 5.0, 17.5, 30.0, 215.0, 400.0, 401.0])
+    v_smax = -3.2
+    ramp = wind.ramp(t, np.array([[v_smax]]))[:, 0, 0]
+    np.testing.assert_allclose(ramp, v_smax * np.array(expected), rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("gust_form", ["additive", "phase"])
+def test_wind_speed_eqs_23_to_26_by_hand(gust_form):
+    """d_w = V_const + V_a(t) + V_dmax rand(-1, 1) sin(2 pi t) + U(-pi, pi) (additive, as printed),
+    or V_dmax rand(-1, 1) sin(2 pi t + U(-pi, pi)) (phase), from the documented random streams."""
+    seed, run, period = 11, 2, 0.1
+    wind = WindModel(gust_form=gust_form, sample_period=period)
+    model = DisturbanceModel(1, wind=wind)
+    model.reset(seed, np.array([run]), 4)
+    t = np.arange(0, 40.0, 0.05)
+    _, speed = model.values(t)
+
+    params = component_rng(seed, run, "wind_parameters")
+    v_const, v_smax, v_dmax = (params.uniform(*rng_range, size=1)[0] for rng_range in
+                               (wind.constant_range, wind.static_max_range, wind.dynamic_max_range))
+    sample = np.floor(t / period + 1e-9).astype(int)
+    factor = component_rng(seed, run, "wind_gust_factor").uniform(-1, 1, size=sample[-1] + 1)[sample]
+    uniform = component_rng(seed, run, "wind_gust_uniform").uniform(-np.pi, np.pi, size=sample[-1] + 1)[sample]
+    ramp = np.where(t <= 5, 0.0, np.where(t <= 30, v_smax * (t - 5) / 25, v_smax * (t - 400) / (30 - 400)))
+    if gust_form == "additive":
+        gust = v_dmax * factor * np.sin(2 * np.pi * t) + uniform
+    else:
+        gust = v_dmax * factor * np.sin(2 * np.pi * t + uniform)
+    expected = v_const + ramp + gust
+    assert speed.shape == (t.size, 1, 4)
+    np.testing.assert_allclose(speed[:, 0, :], expected[:, None] * np.ones(4), rtol=1e-12, atol=1e-12)
+
+
+def test_damage_eq_31_envelope_and_per_uav_draws():
+    """d_D = 0.5 e^(-3/t) rand[-2, 2], 0 at t = 0 (the limit), each UAV with its own draws."""
+    seed, run = 4, 0
+    model = DisturbanceModel(1, damage=ComponentDamage())
+    model.reset(seed, np.array([run]), 3)
+    t = np.array([0.0, 0.05, 0.5, 3.0, 30.0, 300.0])
+    d, wind = model.values(t)
+    assert wind is None
+    noise = component_rng(seed, run, "damage").uniform(-2, 2, size=(3001, 3))
+    sample = np.floor(t / 0.1 + 1e-9).astype(int)
+    envelope = np.array([0.0] + [np.exp(-3.0 / tk) for tk in t[1:]])
+    np.testing.assert_allclose(d[:, 0, :, 0], 0.5 * envelope[:, None] * noise[sample], rtol=1e-14, atol=0)
+    assert d[0, 0, 0, 0] == 0.0 and np.all(np.isfinite(d))
+    assert np.isclose(envelope[3], np.exp(-1.0))
+    assert len(set(d[-1, 0, :, 0])) == 3
+
+
+def test_disturbances_do_not_depend_on_dt():
+    """Damage + wind at dt = 0.01 and dt = 0.005 agree at common times (held samples, same streams)."""
+    def total(dt, block):
+        model = DisturbanceModel(1, ComponentDamage(), WindModel(t0=1.0, t1=3.0, t2=6.0))
+        model.reset(9, np.array([0, 1]), 4)
+        times = np.arange(int(round(8.0 / dt))) * dt
+        return np.concatenate([model.values(chunk)[0] for chunk in blocks(times, block)])
+
+    coarse, fine = total(0.01, 64), total(0.005, 100)
+    np.testing.assert_allclose(coarse, fine[::2], rtol=0, atol=1e-12)
+    assert np.ptp(coarse) > 1.0
+
+
+# ---------------------------------------------------------------------------
+# deterministic faults (Table 1)
+# ---------------------------------------------------------------------------
+def test_fault_signals_by_hand():
+    t = np.array([0.0, 9.99, 10.0, 20.0, 25.0])
+    np.testing.assert_array_equal(Step(2.0, onset=10.0).value(t), [0, 0, 2, 2, 2])
+    absolute = Exponential(-2.0, 0.2, onset=20.0).value(t)
+    np.testing.assert_allclose(absolute, [0, 0, 0, -2 * np.exp(-4.0), -2 * np.exp(-5.0)], rtol=1e-15)
+    from_onset = Exponential(-2.0, 0.2, onset=20.0, time_origin="onset").value(t)
+    np.testing.assert_allclose(from_onset, [0, 0, 0, -2.0, -2 * np.exp(-1.0)], rtol=1e-15)
+    cosine = Sinusoid(0.5, 1.0, onset=20.0)
+    np.testing.assert_allclose(cosine.value(t), [0, 0, 0, 0.5 * np.cos(20.0), 0.5 * np.cos(25.0)], rtol=1e-15)
+    np.testing.assert_allclose(cosine.rate(t), [0, 0, 0, -0.5 * np.sin(20.0), -0.5 * np.sin(25.0)], rtol=1e-15)
+
+
+def test_fault_schedule_sums_channels_and_reports_onsets():
+    schedule = FaultSchedule(3, 2, {1: [(0, Step(1.0, onset=2.0)), (0, Step(0.5, onset=4.0))],
+                                    2: [(1, Step(-1.0, onset=3.0))]})
+    values = schedule.values(np.array([1.0, 3.0, 5.0]))
+    np.testing.assert_array_equal(values[:, 1, 0], [0.0, 1.0, 1.5])
+    np.testing.assert_array_equal(values[:, 2, 1], [0.0, -1.0, -1.0])
+    assert np.count_nonzero(values) == 4
+    np.testing.assert_array_equal(schedule.onsets(), [np.inf, 2.0, 3.0])
+    assert schedule.event_times() == [2.0, 3.0, 4.0]
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: FaultSchedule(2, 1, {0: [(1, Step(1.0))]}), "channel 1"),
+    (lambda: Step(1.0, onset=-1.0), "onset"),
+    (lambda: Sinusoid(1.0, 1.0, time_origin="later"), "time_origin"),
+    (lambda: WindModel(t0=10.0, t1=5.0), "t0"),
+    (lambda: WindModel(constant_range=(2.0, -2.0)), "constant_range"),
+    (lambda: DisturbanceModel(1, damage=ComponentDamage(channel=2)), "channel 2"),
+    (lambda: component_rng(-1, 0, "damage"), "seed"),
+    (lambda: HeldUniform([np.random.default_rng(0)], 1, 0.0, 1.0, 0.0), "period"),
+])
+def test_bad_signal_parameters_raise(build, message):
+    with pytest.raises(ScenarioError, match=message):
+        build()

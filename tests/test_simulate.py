@@ -1,0 +1,358 @@
+"""Verification of the simulator (wingwatch.simulate, wingwatch.kernels) against independent references.
+
+References used: closed forms of the estimation error system (eq. 14) for
+step and sinusoidal faults, the union of per-mode spectra, the analytical
+step response of the plant, hand evaluation of eqs. 17-18, and
+``scipy.signal.lsim`` of the stacked closed-loop system assembled from the
+paper's equations in ``tests/stacked_reference.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.optimize import linear_sum_assignment
+from stacked_reference import stacked_closed_loop, stacked_inputs
+
+import wingwatch.simulate as simulate
+from wingwatch.actuators import ActuatorFailure
+from wingwatch.errors import ScenarioError, SimulationError, TopologyError
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.inputs import SignalInput
+from wingwatch.presets import paper_gains, paper_model
+from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid,
+                               Step, WindModel)
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
+
+OUTPUT_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
+
+
+def scaled_gains(distributed_scale: float) -> EstimatorGains:
+    """The paper's centralized gains K1, K3 with K2 = s K1, K4 = s K3.
+
+    The printed K2, K4 satisfy K2 C = K4 C = 0 (NOTES.md), so they cannot
+    exercise the distributed term; these do whenever s != 0 (and switch it
+    off exactly for s = 0).
+    """
+    g = paper_gains()
+    return EstimatorGains(g.K1, distributed_scale * g.K1, g.K3, distributed_scale * g.K3,
+                          rho1=g.rho1, rho2=g.rho2, mu=g.mu)
+
+
+def estimator(distributed_scale: float | None = None) -> IntermediateEstimator:
+    gains = paper_gains() if distributed_scale is None else scaled_gains(distributed_scale)
+    return IntermediateEstimator(paper_model(), gains)
+
+
+def quiet(n_agents: int = 4) -> DisturbanceModel:
+    return DisturbanceModel(1)
+
+
+def full_simulation(**overrides) -> Simulation:
+    """Every feature at once: faults, damage, wind with break points, an actuator failure, an input."""
+    topology = Topology.paper_both_way()
+    faults = FaultSchedule(4, 1, {0: [(0, Sinusoid(0.5, 1.0, onset=0.5))], 1: [(0, Step(2.0, onset=0.305))],
+                                  3: [(0, Exponential(-2.0, 0.2, onset=1.0, time_origin="onset"))]})
+    disturbances = DisturbanceModel(1, ComponentDamage(), WindModel(t0=0.5, t1=1.5, t2=2.5))
+    settings = dict(estimator=estimator(0.1), topology=topology, faults=faults, disturbances=disturbances,
+                    actuator_failures={2: [ActuatorFailure("lock_in_place", onset=1.2345)]},
+                    control=SignalInput(lambda t: np.sin(2.0 * t)), duration=3.0, dt=0.01, record_dt=0.02,
+                    seed=7)
+    settings.update(overrides)
+    return Simulation(**settings)
+
+
+def assert_identical(a, b) -> None:
+    for name in OUTPUT_VARIABLES:
+        assert np.array_equal(a[name].values, b[name].values), name
+
+
+# ---------------------------------------------------------------------------
+# convergence with all disturbances off
+# ---------------------------------------------------------------------------
+def test_step_fault_estimate_converges_exactly():
+    """A constant fault is estimated with zero steady-state error.
+
+    After the onset df/dt = 0 and d = 0, so w = 0 in eq. 14 and xi = 0 is an
+    equilibrium; the simulator keeps it one exactly (with zeta1 = 0 the held
+    zeta2 is 0 too), so the error decays like exp(alpha t), alpha = spectral
+    abscissa of the error system (about -6.67 1/s). 10 s after the onset the
+    transient is below 2 exp(-66.7) ~ 1e-29; what is left is rounding of O(1)
+    states over 2000 steps, far below the 1e-10 tolerance.
+    """
+    est, topology = estimator(), Topology.paper_both_way()
+    alpha = ErrorSystem(est, topology).spectral_abscissa()
+    onset, duration, amplitude = 10.0, 20.0, 2.0
+    assert amplitude * np.exp(alpha * (duration - 0.01 - onset)) < 1e-20
+    faults = FaultSchedule(4, 1, {1: [(0, Step(amplitude, onset=onset))]})
+    ds = Simulation(est, topology, faults, quiet(), duration=duration, dt=0.01, record_dt=0.01).run()
+    error = (ds.f - ds.f_hat).isel(fault=0)
+    assert float(ds.f.sel(agent="F1").isel(time=-1, fault=0)) == amplitude
+    assert float(abs(error.sel(agent="F1").sel(time=onset + 0.1, method="nearest"))) > 1e-2  # a real transient
+    assert float(abs(error.isel(time=-1)).max()) < 1e-10
+    assert float(abs(ds.residual.isel(time=-1)).max()) < 1e-10
+
+
+def test_sinusoidal_fault_error_matches_frequency_response():
+    """The same fault a cos(w t) on every agent gives e_f of the lambda = 0 mode.
+
+    Identical agents started at rest have identical zeta1, so zeta2 =
+    (L kron I) zeta1 = 0 exactly (rows of L sum to 0) and only the mode
+    lambda = 0 of eq. 14 is excited: xi' = (A1 - rho1 Kb1 C1) xi + E1[:, d/dt f] df/dt.
+    With df/dt = Re(j a w e^{jwt}) the steady state is
+    e_f(t) = Re(G(jw) j a w e^{jwt}), G(s) = Cf (sI - A1 + rho1 Kb1 C1)^-1 E1[:, 1].
+
+    The simulator holds f over each step: the staircase equals f(t - dt/2)
+    up to O(dt^2), so at the samples e_f = f(t) - fhat(t) =
+    e_pred(t - dt/2) + f'(t) dt/2 + O(dt^2). Compared in that form the
+    residual is second order; the tolerance a w^2 dt^2 is the size of the
+    staircase's second-order Taylor term (the first-order form would leave
+    errors of a w dt / 2 = 2e-3, 5 % of the 0.047 amplitude).
+    """
+    model, gains = paper_model(), paper_gains()
+    a, w, dt = 1.0, 2.0, 0.002
+    S = gains.mu * model.F.T
+    n, q = model.n_states, model.n_faults
+    A1 = np.block([[model.A + model.F @ S, model.F], [-S @ (model.A + model.F @ S), -S @ model.F]])
+    C1 = np.hstack([model.C, np.zeros((model.n_outputs, q))])
+    Kbar1 = np.vstack([gains.K1, gains.K3])
+    mode0 = A1 - gains.rho1 * Kbar1 @ C1
+    fault_input = np.concatenate([np.zeros(n), np.ones(q)])  # E1 column of df/dt
+    Cf = np.hstack([S, np.eye(q)])
+    G = (Cf @ np.linalg.solve(1j * w * np.eye(n + q) - mode0, fault_input))[0]
+
+    faults = FaultSchedule(4, 1, {i: [(0, Sinusoid(a, w))] for i in range(4)})
+    ds = Simulation(IntermediateEstimator(model, gains), Topology.paper_both_way(), faults, quiet(),
+                    duration=8.0, dt=dt, record_dt=dt).run()
+    t = ds.time.values
+    steady = t >= 4.0  # transient below exp(-6.67 * 4) ~ 3e-12
+    error = (ds.f - ds.f_hat).values[steady, :, 0]
+    predicted = np.real(G * 1j * a * w * np.exp(1j * w * (t[steady] - dt / 2)))
+    staircase = -a * w * np.sin(w * t[steady]) * dt / 2
+    assert abs(G) * a * w > 0.04
+    np.testing.assert_allclose(error, (predicted + staircase)[:, None] * np.ones(4), rtol=0, atol=a * w**2 * dt**2)
+
+
+# ---------------------------------------------------------------------------
+# error system: stacked eigenvalues = union of mode poles
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("topology", [Topology.paper_both_way(), Topology.random_geometric_like(9, 4, seed=3)],
+                         ids=["paper", "random"])
+def test_stacked_error_system_spectrum_is_union_of_modes(topology):
+    """eig(I kron M - L kron P) = union over eig(L) = lambda of eig(M - lambda P) (L symmetric)."""
+    errors = ErrorSystem(estimator(0.3), topology)
+    A_xi, _, _ = errors.stacked_matrices()
+    stacked = np.linalg.eigvals(A_xi)
+    modes = errors.mode_poles().reshape(-1)
+    assert stacked.size == modes.size == topology.n_agents * 5
+    distance = np.abs(stacked[:, None] - modes[None, :])
+    rows, cols = linear_sum_assignment(distance)
+    scale = np.linalg.norm(A_xi, 2)
+    assert np.max(distance[rows, cols]) < 1e-8 * scale
+    # the modes really differ, so the comparison is not between copies of one spectrum
+    assert np.ptp(errors.mode_poles().real.min(axis=1)) > 10.0
+
+
+# ---------------------------------------------------------------------------
+# the whole simulator against scipy.signal.lsim of the stacked closed loop
+# ---------------------------------------------------------------------------
+def lsim_mismatch(distributed_scale: float, dt: float) -> tuple[float, float]:
+    """Largest |simulator - lsim| over x, xhat, etahat, and the largest |state|.
+
+    Inputs: u = sin(3 t) commanded, a loss of effectiveness on F2 from
+    0.4 s (plant gets 0.3 u, estimator is told u), faults on L and F1,
+    component damage (random, held over 0.1 s), distinct initial states.
+    lsim receives the same held inputs, read back from the results.
+    """
+    model, topology = paper_model(), Topology.paper_both_way()
+    gains = scaled_gains(distributed_scale)
+    faults = FaultSchedule(4, 1, {0: [(0, Sinusoid(0.5, 1.0))], 1: [(0, Step(2.0, onset=0.5))]})
+    x0 = np.random.default_rng(0).normal(size=(4, model.n_states))
+    sim = Simulation(IntermediateEstimator(model, gains), topology, faults, DisturbanceModel(1, ComponentDamage()),
+                     actuator_failures={2: [ActuatorFailure("loss_of_effectiveness", 0.4, effectiveness=0.3)]},
+                     control=SignalInput(lambda t: np.sin(3.0 * t)), duration=2.0, dt=dt, record_dt=dt,
+                     initial_state=x0, seed=3)
+    ds = sim.run()
+    reference = stacked_closed_loop(model, gains, topology.laplacian())
+    inputs = stacked_inputs(ds.u.values, ds.u_cmd.values, ds.f.values, ds.d.values)
+    z0 = np.concatenate([x0.reshape(-1), np.zeros(4 * (model.n_states + model.n_faults))])
+    x, xhat, etahat = reference.split(reference.lsim(inputs, ds.time.values, z0))
+    S = gains.mu * model.F.T
+    etahat_sim = ds.f_hat.values - np.einsum("qn,kin->kiq", S, ds.x_hat.values)
+    pairs = ((ds.x.values, x), (ds.x_hat.values, xhat), (etahat_sim, etahat))
+    mismatch = max(np.max(np.abs(a - b)) for a, b in pairs)
+    return mismatch, max(np.max(np.abs(b)) for _, b in pairs)
+
+
+def test_matches_lsim_to_rounding_without_distributed_term():
+    """With K2 = K4 = 0 every input is piecewise constant: ZOH is exact, and so is lsim(interp=False)."""
+    mismatch, scale = lsim_mismatch(0.0, 0.01)
+    assert mismatch < 1e-11 * scale
+
+
+def test_matches_lsim_to_first_order_in_dt_with_held_zeta2():
+    """With K2 C != 0 the simulator holds zeta2 over a step, lsim lets it act continuously.
+
+    The local error per step is O(dt^2), so the global error is O(dt): it
+    must halve with dt (ratio 2 within 10 %) and be small in absolute terms.
+    """
+    coarse, scale = lsim_mismatch(0.1, 0.004)
+    fine, _ = lsim_mismatch(0.1, 0.002)
+    assert coarse > 1e-6 * scale  # the held coupling really has an effect
+    assert 1.8 < coarse / fine < 2.2
+    assert fine < 1e-2 * scale
+
+
+# ---------------------------------------------------------------------------
+# reproducibility
+# ---------------------------------------------------------------------------
+def test_same_seed_is_bit_identical_and_seeds_differ():
+    first, second = full_simulation().run(), full_simulation().run()
+    assert_identical(first, second)
+    other = full_simulation(seed=8).run()
+    assert not np.array_equal(first.d.values, other.d.values)
+    assert not np.array_equal(first.x.values, other.x.values)
+
+
+def test_batch_equals_runs_simulated_separately():
+    sim = full_simulation()
+    batch = sim.run([0, 1, 2])
+    assert batch.sizes["run"] == 3
+    for r in range(3):
+        single = sim.run(np.array([r]))
+        assert_identical(batch.sel(run=r), single)
+    assert not np.array_equal(batch.x.sel(run=0).values, batch.x.sel(run=1).values)
+
+
+def test_results_do_not_depend_on_block_size(monkeypatch):
+    reference = full_simulation().run([0, 1])
+    monkeypatch.setattr(simulate, "BLOCK_ELEMENT_BUDGET", 300)  # blocks of a few steps
+    assert_identical(full_simulation().run([0, 1]), reference)
+
+
+# ---------------------------------------------------------------------------
+# events between grid points
+# ---------------------------------------------------------------------------
+def plant_step_response(model, amplitude: float, onset: float, t: np.ndarray) -> np.ndarray:
+    """x(t) of x' = A x + F f from rest, f = amplitude for t >= onset: A^-1 (e^{A (t - onset)} - I) F a."""
+    out = np.zeros((t.size, model.n_states))
+    for k, tk in enumerate(t):
+        if tk > onset:
+            out[k] = np.linalg.solve(model.A, (scipy.linalg.expm(model.A * (tk - onset)) - np.eye(model.n_states))
+                                     @ model.F[:, 0] * amplitude)
+    return out
+
+
+@pytest.mark.parametrize("onset, dt", [(10.005, 0.01), (0.9, 0.03)],
+                         ids=["between-grid-points", "on-grid-to-rounding"])
+def test_step_fault_applied_exactly_at_its_onset(onset, dt):
+    """The plant state follows the analytical step response from the onset itself.
+
+    The second case is an onset on the grid (0.9 = 30 x 0.03) whose grid time
+    30 * 0.03 = 0.8999999999999999 is one rounding below it.
+    """
+    model = paper_model()
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, onset=onset))]})
+    duration = dt * (round(onset / dt) + 30)
+    ds = Simulation(estimator(), Topology.paper_both_way(), faults, quiet(), duration=duration, dt=dt,
+                    record_dt=dt).run()
+    t = ds.time.values
+    expected = plant_step_response(model, 2.0, onset, t)
+    np.testing.assert_allclose(ds.x.sel(agent="F1").values, expected, rtol=0, atol=1e-12)
+    assert np.max(np.abs(expected[-1])) > 0.1
+
+
+def test_off_grid_onset_equals_run_with_onset_on_grid():
+    """Onset 10.005 s at dt = 0.01 equals dt = 0.005 (onset on the grid) for the whole state.
+
+    K2 = K4 = 0 so that the held zeta2 (the only dt-dependent part) plays no role.
+    """
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, onset=10.005))]})
+    runs = [Simulation(estimator(0.0), Topology.paper_both_way(), faults, quiet(), duration=10.2, dt=dt,
+                       record_dt=0.01).run() for dt in (0.01, 0.005)]
+    for name in ("x", "x_hat", "f_hat", "residual"):
+        np.testing.assert_allclose(runs[0][name].values, runs[1][name].values, rtol=0, atol=1e-11)
+    assert float(abs(runs[0].f_hat.sel(agent="F1").isel(time=-1, fault=0))) > 0.1
+
+
+# ---------------------------------------------------------------------------
+# actuator failures (eqs. 17-18)
+# ---------------------------------------------------------------------------
+def test_actuator_failures_follow_eqs_17_18():
+    """u = u_in + sigma(t - t_f) (ubar - u_in) for each failure kind, with u_in = 1 + sin t.
+
+    The lock-in-place onset 1.005 s lies between grid points: the actuator
+    freezes at u_in(1.005), the command at the onset itself.
+    """
+    dt = 0.01
+
+    def command(t):
+        return 1.0 + np.sin(t)
+
+    failures = {0: [ActuatorFailure("lock_in_place", onset=1.005)],
+                1: [ActuatorFailure("hard_over", onset=1.0, value=3.0)],
+                2: [ActuatorFailure("floating", onset=2.0, value=0.0)],
+                3: [ActuatorFailure("loss_of_effectiveness", onset=0.5, effectiveness=0.4)]}
+    ds = Simulation(estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), quiet(), actuator_failures=failures,
+                    control=SignalInput(command), duration=3.0, dt=dt, record_dt=dt).run()
+    t = ds.time.values
+    u_in = command(t)
+    ubar = {0: np.full_like(t, command(1.005)), 1: np.full_like(t, 3.0), 2: np.zeros_like(t), 3: 0.4 * u_in}
+    onsets = {0: 1.005, 1: 1.0, 2: 2.0, 3: 0.5}
+    for agent in range(4):
+        # a record at t holds the input over [t, t + dt); the failure acts from t_f on
+        sigma = (t >= onsets[agent]).astype(float)
+        expected = u_in + sigma * (ubar[agent] - u_in)
+        np.testing.assert_allclose(ds.u.isel(agent=agent, input=0).values, expected, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(ds.u_cmd.isel(agent=agent, input=0).values, u_in, rtol=0, atol=1e-15)
+    assert float(ds.u.isel(agent=0, input=0).sel(time=1.0, method="nearest")) == command(1.0)
+
+
+# ---------------------------------------------------------------------------
+# bad input
+# ---------------------------------------------------------------------------
+def simple(**overrides) -> Simulation:
+    settings = dict(estimator=estimator(), topology=Topology.paper_both_way(), faults=FaultSchedule(4, 1),
+                    disturbances=quiet(), duration=1.0, dt=0.01, record_dt=0.1)
+    settings.update(overrides)
+    return Simulation(**settings)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (dict(initial_state=[0.0, np.nan, 0.0, 0.0]), "initial_state"),
+    (dict(initial_state=np.zeros((3, 4))), "initial_state"),
+    (dict(duration=1.005), "duration"),
+    (dict(record_dt=0.015), "record_dt"),
+    (dict(dt=-0.01), "dt"),
+    (dict(faults=FaultSchedule(3, 1)), "fault schedule"),
+])
+def test_bad_settings_raise_scenario_error(overrides, message):
+    with pytest.raises(ScenarioError, match=message):
+        simple(**overrides)
+
+
+def test_fault_on_missing_agent_raises():
+    with pytest.raises(ScenarioError, match="agent 7"):
+        FaultSchedule(4, 1, {7: [(0, Step(1.0))]})
+
+
+def test_actuator_failure_on_missing_agent_raises():
+    with pytest.raises(ScenarioError, match="agent 9"):
+        simple(actuator_failures={9: [ActuatorFailure("floating", onset=0.1)]}).run()
+
+
+def test_disconnected_topology_raises():
+    with pytest.raises(TopologyError, match="F2, F3"):
+        simple(topology=Topology.from_edges(4, [(0, 1), (2, 3)]))
+
+
+def test_diverging_gains_raise_simulation_error():
+    """Sign-flipped K1, K3 make the error system unstable (spectral abscissa about +94 1/s)."""
+    g = paper_gains()
+    bad = IntermediateEstimator(paper_model(), EstimatorGains(-g.K1, g.K2, -g.K3, g.K4, g.rho1, g.rho2, g.mu))
+    assert ErrorSystem(bad, Topology.paper_both_way()).spectral_abscissa() > 50
+    faults = FaultSchedule(4, 1, {1: [(0, Step(1.0, onset=0.1))]})
+    with pytest.raises(SimulationError, match="diverged"):
+        simple(estimator=bad, faults=faults, duration=20.0).run()
