@@ -7,8 +7,20 @@ agents is the distributed output error zeta2 (eq. 10), computed from the
 neighbours' zeta1 at the start of each step and held over the step, as a
 digital network that exchanges output errors once per sample would.
 
-Arrays are laid out lane-last ("structure of arrays") so the innermost loops
-run over contiguous lanes and vectorise.
+How it is fast: the state is stored lane-last, (nz, lanes), and each step is
+two passes over the lanes. The first gathers zeta2 over the graph (sparse,
+scalar). The second updates every lane with one straight-line expression per
+state row, generated for the sparsity pattern of [Ad | Bd] and Cz (the plant
+rows do not depend on the estimator states, on the estimator's input or on
+zeta2, so about a quarter of the entries are structural zeros); with the
+sizes known at compile time the values of a lane stay in registers and the
+loop over lanes vectorises. The generated kernel depends only on the model's
+sizes and sparsity pattern, so one compilation serves every step length.
+
+Arithmetic is strict IEEE (no fastmath, no contraction into fused
+multiply-adds): each lane sees the same operations in the same order
+whatever the number of lanes or the block length, so results are
+bit-identical across batch compositions and block sizes.
 """
 
 from __future__ import annotations
@@ -18,10 +30,14 @@ import numpy as np
 
 __all__ = ["advance_plant_estimator"]
 
+#: Lanes per tile: the tile buffers (sources + new state) x TILE doubles stay in L1.
+TILE = 128
 
-@numba.njit(cache=True, fastmath=True)
-def advance_plant_estimator(z, Ad, Bd, Cz, inputs, indptr, indices, weights, n_agents,
-                            record_slot, records, residual_records):
+_STEPPERS: dict[tuple, object] = {}
+
+
+def advance_plant_estimator(z, Ad, Bd, Cz, u_applied, u_estimator, f, d, indptr, indices, weights,
+                            n_agents, record_slot, records, residual_records) -> None:
     """Advance K steps in place.
 
     Parameters
@@ -30,63 +46,134 @@ def advance_plant_estimator(z, Ad, Bd, Cz, inputs, indptr, indices, weights, n_a
         Per-lane state [x; xhat; etahat]; lanes = runs * agents, run-major.
     Ad, Bd : (nz, nz), (nz, nv)
         ZOH matrices for the block's step length; the input vector is
-        v = [u_applied, u_estimator, f, d, zeta2] with zeta2 last (p entries).
+        v = [u_applied (m), u_estimator (m), f (q), d (r), zeta2 (p)].
     Cz : (p, nz)
         zeta1 = Cz z = C x - C xhat.
-    inputs : (K, nv - p, lanes)
-        Exogenous part of v for every step of the block.
+    u_applied, u_estimator : (K, lanes, m) float arrays
+        Input delivered to the plant and input told to the estimator.
+    f : (K, n_agents, q)
+        Additive faults, the same in every run.
+    d : (K, lanes, r)
+        Disturbances.
     indptr, indices, weights : CSR arrays of the adjacency Gamma (eq. 5).
     n_agents : int
     record_slot : (K,) int array
         Index into ``records`` at which to store the state at the start of
         step k, or -1 to skip.
-    records : (n_slots, nz, lanes)
-    residual_records : (n_slots, p, lanes)
+    records : (n_slots, lanes, nz)
+    residual_records : (n_slots, lanes, p)
         zeta1 at the recorded instants.
     """
-    nz, lanes = z.shape
-    p = Cz.shape[0]
-    n_exo = inputs.shape[1]
-    n_runs = lanes // n_agents
-    zeta1 = np.empty((p, lanes))
-    v = np.empty((n_exo + p, lanes))
-    z_new = np.empty((nz, lanes))
-    for k in range(inputs.shape[0]):
+    M = np.hstack([Ad, Bd])
+    pattern, c_pattern = M != 0.0, Cz != 0.0
+    sizes = (z.shape[0], u_applied.shape[2], f.shape[2], d.shape[2], Cz.shape[0])
+    key = (sizes, pattern.tobytes(), c_pattern.tobytes())
+    if key not in _STEPPERS:
+        _STEPPERS[key] = _compile_stepper(sizes, pattern, c_pattern)
+    agent = np.arange(z.shape[1], dtype=np.int64) % n_agents
+    K = record_slot.shape[0]
+    _STEPPERS[key](z, np.ascontiguousarray(M[pattern]), np.ascontiguousarray(Cz[c_pattern]),
+                   *(np.ascontiguousarray(a).reshape(K, -1) for a in (u_applied, u_estimator, f, d)),
+                   agent, indptr, indices, weights, record_slot, records, residual_records)
+
+
+def _linear_form(coefficient: str, first: int, columns, operand) -> str:
+    """'c[first] * operand(j0) + c[first + 1] * operand(j1) + ...' (0.0 when empty)."""
+    terms = [f"{coefficient}{first + k} * {operand(j)}" for k, j in enumerate(columns)]
+    return " + ".join(terms) if terms else "0.0"
+
+
+def _compile_stepper(sizes, pattern: np.ndarray, c_pattern: np.ndarray):
+    """Generate and compile the step loop for one model size and sparsity pattern.
+
+    Per step: zeta2 for every lane (a sparse gather over the graph), then,
+    tile by tile, the tile's sources are copied into ``src`` (rows: state,
+    u_applied, u_estimator, f, d, zeta2), the straight-line update writes
+    ``out``, which goes back to z and, through Cz, to zeta1. The update loop
+    touches only the two tile buffers, so the compiler can vectorise it.
+    """
+    nz, m, q, r, p = sizes
+    n_src = nz + 2 * m + q + r + p
+    lines = [
+        "def stepper(z, mv, cv, u_applied, u_estimator, f, d, agent, indptr, indices, weights,",
+        "            record_slot, records, residual_records):",
+        "    lanes = z.shape[1]",
+        f"    zeta1 = np.empty((lanes, {p}))",
+        f"    zeta1_next = np.empty((lanes, {p}))",
+        f"    src = np.empty(({n_src}, {TILE}))",
+        f"    out = np.empty(({nz}, {TILE}))",
+    ]
+    lines += [f"    m{e} = mv[{e}]" for e in range(int(pattern.sum()))]
+    lines += [f"    c{e} = cv[{e}]" for e in range(int(c_pattern.sum()))]
+
+    def output_error(indent: str, target: str, state: str, offset: str) -> list[str]:
+        """zeta1[:, offset + l] = Cz state[:, l], as straight-line code inside a loop over l."""
+        out, first = [], 0
         for a in range(p):
-            for lane in range(lanes):
-                zeta1[a, lane] = 0.0
-            for b in range(nz):
-                c = Cz[a, b]
-                if c != 0.0:
-                    for lane in range(lanes):
-                        zeta1[a, lane] += c * z[b, lane]
-        slot = record_slot[k]
-        if slot >= 0:
-            records[slot] = z
-            residual_records[slot] = zeta1
-        for a in range(n_exo):
-            for lane in range(lanes):
-                v[a, lane] = inputs[k, a, lane]
-        for run in range(n_runs):
-            base = run * n_agents
-            for i in range(n_agents):
-                lane = base + i
-                for a in range(p):
-                    acc = 0.0
-                    for e in range(indptr[i], indptr[i + 1]):
-                        acc += weights[e] * (zeta1[a, lane] - zeta1[a, base + indices[e]])
-                    v[n_exo + a, lane] = acc
-        for a in range(nz):
-            for lane in range(lanes):
-                z_new[a, lane] = 0.0
-            for b in range(nz):
-                c = Ad[a, b]
-                if c != 0.0:
-                    for lane in range(lanes):
-                        z_new[a, lane] += c * z[b, lane]
-            for b in range(n_exo + p):
-                c = Bd[a, b]
-                if c != 0.0:
-                    for lane in range(lanes):
-                        z_new[a, lane] += c * v[b, lane]
-        z[:, :] = z_new
+            columns = np.flatnonzero(c_pattern[a])
+            form = _linear_form("c", first, columns, lambda b: f"{state}[{b}, l]")
+            out.append(f"{indent}{target}[{offset}l, {a}] = {form}")
+            first += columns.size
+        return out
+
+    lines += ["    for l in range(lanes):"] + output_error("        ", "zeta1", "z", "")
+    lines += [
+        "    for k in range(record_slot.shape[0]):",
+        "        slot = record_slot[k]",
+        "        if slot >= 0:",
+        "            for lane in range(lanes):",
+        f"                for a in range({nz}):",
+        "                    records[slot, lane, a] = z[a, lane]",
+        f"                for a in range({p}):",
+        "                    residual_records[slot, lane, a] = zeta1[lane, a]",
+        f"        for start in range(0, lanes, {TILE}):",
+        f"            width = min({TILE}, lanes - start)",
+        f"            for b in range({nz}):",
+        "                for l in range(width):",
+        "                    src[b, l] = z[b, start + l]",
+    ]
+    for c in range(m):
+        lines += ["            for l in range(width):",
+                  f"                src[{nz + c}, l] = u_applied[k, (start + l) * {m} + {c}]",
+                  "            for l in range(width):",
+                  f"                src[{nz + m + c}, l] = u_estimator[k, (start + l) * {m} + {c}]"]
+    for c in range(r):
+        lines += ["            for l in range(width):",
+                  f"                src[{nz + 2 * m + q + c}, l] = d[k, (start + l) * {r} + {c}]"]
+    # f and zeta2 by agent: a gather over the graph, one lane at a time
+    lines += [
+        "            for l in range(width):",
+        "                lane = start + l",
+        "                i = agent[lane]",
+        "                base = lane - i",
+    ]
+    lines += [f"                src[{nz + 2 * m + c}, l] = f[k, i * {q} + {c}]" for c in range(q)]
+    lines += [f"                own{a} = zeta1[lane, {a}]" for a in range(p)]
+    lines += [f"                acc{a} = 0.0" for a in range(p)]
+    lines += [
+        "                for e in range(indptr[i], indptr[i + 1]):",
+        "                    j = base + indices[e]",
+        "                    w = weights[e]",
+    ]
+    lines += [f"                    acc{a} += w * (own{a} - zeta1[j, {a}])" for a in range(p)]
+    lines += [f"                src[{nz + 2 * m + q + r + a}, l] = acc{a}" for a in range(p)]
+    lines += [
+        "            for l in range(width):",
+    ]
+    lines += [f"                s{j} = src[{j}, l]" for j in range(n_src)]
+    first = 0
+    for a in range(nz):
+        columns = np.flatnonzero(pattern[a])
+        lines.append(f"                out[{a}, l] = {_linear_form('m', first, columns, lambda j: f's{j}')}")
+        first += columns.size
+    lines += [
+        f"            for b in range({nz}):",
+        "                for l in range(width):",
+        "                    z[b, start + l] = out[b, l]",
+        "            for l in range(width):",
+    ]
+    lines += output_error("                ", "zeta1_next", "out", "start + ")
+    lines += ["        zeta1, zeta1_next = zeta1_next, zeta1"]
+    namespace = {"np": np}
+    exec(compile("\n".join(lines), "<wingwatch.kernels stepper>", "exec"), namespace)  # noqa: S102
+    return numba.njit(namespace["stepper"])

@@ -221,6 +221,9 @@ class HeldUniform:
     so the values do not depend on how the time axis is cut into blocks.
     """
 
+    #: Samples drawn ahead per refill.
+    DRAW_AHEAD = 256
+
     def __init__(self, rngs: list[np.random.Generator], width: int, low: float, high: float,
                  period: float) -> None:
         if not period > 0:
@@ -236,7 +239,10 @@ class HeldUniform:
             raise ScenarioError("held random signal evaluated backwards in time")
         drawn = self._base + self._held.shape[0]
         if index[-1] >= drawn:
-            fresh = np.stack([rng.uniform(self.low, self.high, size=(index[-1] + 1 - drawn, self.width))
+            # draw at least DRAW_AHEAD samples per call: one call per run per
+            # refill instead of per block (the stream, hence the values, is the same)
+            count = max(index[-1] + 1 - drawn, self.DRAW_AHEAD)
+            fresh = np.stack([rng.uniform(self.low, self.high, size=(count, self.width))
                               for rng in self.rngs], axis=1)
             self._held = np.concatenate([self._held, fresh], axis=0)
         self._held = self._held[index[0] - self._base:]

@@ -234,6 +234,10 @@ class _BatchRun:
             self._zoh_cache[key] = tuple(np.ascontiguousarray(M) for M in zoh_discretize(self.Az, self.Bz, h))
         return self._zoh_cache[key]
 
+    def _lanes(self, values: np.ndarray) -> np.ndarray:
+        """(K, R, N, c) per-agent values as the kernel's (K, lanes, c), without a copy when contiguous."""
+        return np.ascontiguousarray(values).reshape(values.shape[0], self.lanes, values.shape[-1])
+
     def execute(self, progress) -> xr.Dataset:
         sim = self.sim
         sim.disturbances.reset(sim.seed, self.run_indices, self.n_agents)
@@ -255,15 +259,11 @@ class _BatchRun:
             wind_velocity = None if wind is None else wind[..., None] * wind_direction
             control = sim.control.advance(block.times, block.dt, wind_velocity)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
-            K = block.times.size
-            exo = np.concatenate([
-                control.u_applied, u_est,
-                np.broadcast_to(f[:, None], (K, self.n_runs, self.n_agents, self.q)), d,
-            ], axis=-1).reshape(K, self.lanes, -1).transpose(0, 2, 1)
             Ad, Bd = self._zoh(block.dt)
             slots_z, slots_res = rec.state_buffers(block.record_slot)
-            advance_plant_estimator(z, Ad, Bd, self.Cz, np.ascontiguousarray(exo), *self.csr,
-                                    self.n_agents, rec.local_slots(block.record_slot), slots_z, slots_res)
+            advance_plant_estimator(z, Ad, Bd, self.Cz, self._lanes(control.u_applied), self._lanes(u_est), f,
+                                    self._lanes(d), *self.csr, self.n_agents,
+                                    rec.local_slots(block.record_slot), slots_z, slots_res)
             if not np.all(np.isfinite(z)):
                 lane = int(np.argmax(~np.all(np.isfinite(z), axis=0)))
                 raise SimulationError(
@@ -294,7 +294,7 @@ class _Recorder:
 
     def state_buffers(self, record_slot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = int(np.count_nonzero(record_slot >= 0))
-        return np.empty((max(n, 1), self.b.nz, self.b.lanes)), np.empty((max(n, 1), self.b.p, self.b.lanes))
+        return np.empty((max(n, 1), self.b.lanes, self.b.nz)), np.empty((max(n, 1), self.b.lanes, self.b.p))
 
     @staticmethod
     def local_slots(record_slot: np.ndarray) -> np.ndarray:
@@ -310,8 +310,8 @@ class _Recorder:
         slots = block.record_slot[mask]
         b = self.b
         count = slots.size
-        self.z[slots] = slots_z[:count].reshape(count, b.nz, b.n_runs, b.n_agents).transpose(0, 2, 3, 1)
-        self.residual[slots] = slots_res[:count].reshape(count, b.p, b.n_runs, b.n_agents).transpose(0, 2, 3, 1)
+        self.z[slots] = slots_z[:count].reshape(count, b.n_runs, b.n_agents, b.nz)
+        self.residual[slots] = slots_res[:count].reshape(count, b.n_runs, b.n_agents, b.p)
         self.u[slots] = control.u_applied[mask]
         self.u_cmd[slots] = control.u_cmd[mask]
         self.f[slots] = f[mask][:, None]
