@@ -59,7 +59,10 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
     """Cut [0, duration) into blocks of equal steps, splitting grid steps at events.
 
     ``cut_period`` (s), when given, also ends a block at every multiple of it
-    (supervisors such as a health monitor act at those instants).
+    (supervisors such as a health monitor act at those instants). An event on
+    the grid whose grid time k * dt falls short of it by rounding (30 * 0.03 =
+    0.8999999999999999 < 0.9) starts its step at the event time itself, so an
+    input switching on at t >= t_event acts from that step on.
     """
     n_steps = int(round(duration / dt))
     interior = {}
