@@ -7,15 +7,16 @@ agents is the distributed output error zeta2 (eq. 10), computed from the
 neighbours' zeta1 at the start of each step and held over the step, as a
 digital network that exchanges output errors once per sample would.
 
-How it is fast: the state is stored lane-last, (nz, lanes), and each step is
-two passes over the lanes. The first gathers zeta2 over the graph (sparse,
-scalar). The second updates every lane with one straight-line expression per
-state row, generated for the sparsity pattern of [Ad | Bd] and Cz (the plant
-rows do not depend on the estimator states, on the estimator's input or on
-zeta2, so about a quarter of the entries are structural zeros); with the
-sizes known at compile time the values of a lane stay in registers and the
-loop over lanes vectorises. The generated kernel depends only on the model's
-sizes and sparsity pattern, so one compilation serves every step length.
+How it is fast: the state is stored lane-last, (nz, lanes), and each step
+runs over tiles of ``TILE`` lanes. A tile's sources (state, inputs, and zeta2
+gathered over the CSR adjacency) are copied into a small buffer that stays in
+the L1 cache. The update is then one straight-line expression per state row,
+generated for the sparsity pattern of [Ad | Bd] and Cz (the plant rows do not
+depend on the estimator states, on the estimator's input or on zeta2, so
+about a quarter of the entries are structural zeros). With the sizes known at
+compile time, the loop over the tile's lanes vectorises. The generated kernel
+depends only on the model's sizes and sparsity pattern, so one compilation
+serves every step length; it is cached on disk like numba's other kernels.
 
 Arithmetic is strict IEEE (no fastmath, no contraction into fused
 multiply-adds): each lane sees the same operations in the same order
