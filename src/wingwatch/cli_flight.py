@@ -1,0 +1,50 @@
+"""Command-line commands of the flight layer; :func:`register` adds them to the ``wingwatch`` app.
+
+``wingwatch animate RESULTS --out FILE.gif`` draws the formation flying from
+a results file (netCDF written by ``wingwatch run``); ``.mp4`` needs ffmpeg.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from wingwatch.errors import WingwatchError
+
+__all__ = ["register"]
+
+
+def _load(results: Path):
+    import xarray as xr
+
+    if not results.is_file():
+        raise WingwatchError(f"results file {str(results)!r} does not exist")
+    try:
+        return xr.load_dataset(results)
+    except (OSError, ValueError) as error:
+        raise WingwatchError(f"cannot read results file {str(results)!r} as netCDF: {error}") from None
+
+
+def animate_command(
+    results: Path = typer.Argument(..., help="Results file (netCDF) written by `wingwatch run`."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output animation, .gif (or .mp4 with ffmpeg)."),
+    run: int = typer.Option(0, help="Run of a batch to show."),
+    fps: int = typer.Option(15, help="Frames per second."),
+    max_frames: int = typer.Option(200, help="Largest number of frames."),
+    trail: float = typer.Option(20.0, help="Track length drawn behind each UAV, s."),
+) -> None:
+    """Animate the formation flight of RESULTS; faulty UAVs turn red at their fault onset."""
+    from wingwatch.flight.plots import animate
+
+    try:
+        path = animate(_load(results), out, run=run, fps=fps, max_frames=max_frames, trail=trail)
+    except WingwatchError as error:
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(code=1) from None
+    typer.echo(f"wrote {path}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the flight commands (``animate``) to ``app``."""
+    app.command("animate")(animate_command)

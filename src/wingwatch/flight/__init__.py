@@ -1,0 +1,18 @@
+"""Formation flight: planar leader-follower kinematics (eq. 1) under PNG guidance (eq. 2).
+
+- :mod:`~wingwatch.flight.formation`: slot offsets of the formation shapes;
+- :mod:`~wingwatch.flight.guidance`: the PNG law and the leader's planned path;
+- :mod:`~wingwatch.flight.kinematics`: unicycle kinematics with wind, speed response;
+- :mod:`~wingwatch.flight.kernel`: the compiled block time loop over all lanes;
+- :mod:`~wingwatch.flight.source`: :class:`FormationFlight`, the control source of eq. 3;
+- :mod:`~wingwatch.flight.config`: :class:`FlightConfig`, the scenario's ``[flight]`` table;
+- :mod:`~wingwatch.flight.standalone`: fly a formation without the estimator;
+- :mod:`~wingwatch.flight.metrics`, :mod:`~wingwatch.flight.plots`: evaluation and figures.
+
+See docs/flight.md.
+"""
+
+from wingwatch.flight.config import FlightConfig, load_flight_config
+from wingwatch.flight.source import FormationFlight
+
+__all__ = ["FlightConfig", "FormationFlight", "load_flight_config"]

@@ -1,0 +1,183 @@
+"""The ``[flight]`` table of a scenario file: formation, leader path, guidance and limits.
+
+Every field has a unit in its name or description; defaults are the paper
+preset (four UAVs, PNG gain N = 3.0 from Table 2). The paper prints no
+airspeed, geometry, path or limits: the defaults for those are our choices,
+documented in docs/flight.md. Wind direction is not here: it belongs to the
+wind model (``WindModel.direction_deg``), which the simulator turns into the
+wind velocity it hands to the flight layer.
+
+Examples
+--------
+>>> config = FlightConfig.model_validate({"formation": {"shape": "v", "spacing": 25.0},
+...                                       "leader_path": {"kind": "turn", "turn_rate_deg_s": 2.0}})
+>>> flight = config.build(7)
+>>> flight.offsets.shape, config.png_gain
+((7, 2), 3.0)
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from wingwatch.errors import ScenarioError
+from wingwatch.flight.formation import FormationShape, check_slots, slot_offsets
+from wingwatch.flight.guidance import LeaderPath
+
+if TYPE_CHECKING:
+    from wingwatch.flight.source import FormationFlight
+
+__all__ = ["FormationConfig", "LeaderPathConfig", "FlightConfig", "load_flight_config"]
+
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class FormationConfig(BaseModel):
+    """Slot geometry in the leader's frame (forward, left), m; see :mod:`wingwatch.flight.formation`."""
+
+    model_config = _STRICT
+
+    shape: FormationShape = "paper"
+    spacing: float = Field(30.0, gt=0, description="distance between neighbouring slots, m")
+    angle_deg: float = Field(45.0, gt=0, lt=180, description="V / echelon arm sweep from the backward axis, deg")
+    side: Literal["left", "right"] = "left"
+    offsets: list[tuple[float, float]] | None = Field(
+        None, description="explicit [forward, left] slot of each follower, m")
+    min_slot_separation: float = Field(5.0, gt=0, description="smallest allowed distance between two slots, m")
+
+    @model_validator(mode="after")
+    def _offsets_match_shape(self) -> "FormationConfig":
+        if self.shape == "explicit" and not self.offsets:
+            raise ValueError("formation.offsets is required when formation.shape = 'explicit'")
+        if self.shape != "explicit" and self.offsets is not None:
+            raise ValueError(f"formation.offsets is only used with shape 'explicit', not {self.shape!r}")
+        return self
+
+    def offsets_for(self, n_agents: int):
+        """Checked slot offsets (n_agents, 2), leader first; ScenarioError if they overlap."""
+        offsets = slot_offsets(self.shape, n_agents, self.spacing, self.angle_deg, self.side, self.offsets)
+        check_slots(offsets, self.min_slot_separation)
+        return offsets
+
+
+class LeaderPathConfig(BaseModel):
+    """The leader's planned path; see :class:`wingwatch.flight.guidance.LeaderPath`."""
+
+    model_config = _STRICT
+
+    kind: Literal["straight", "turn", "waypoints"] = "straight"
+    start: tuple[float, float] = (0.0, 0.0)
+    heading_deg: float = 0.0
+    turn_rate_deg_s: float = 0.0
+    turn_start: float = Field(0.0, ge=0, description="time at which a turn begins, s")
+    waypoints: list[tuple[float, float]] | None = None
+    loop: bool = False
+    frame: Literal["ground", "air"] = "ground"
+
+    @model_validator(mode="after")
+    def _kind_needs(self) -> "LeaderPathConfig":
+        try:
+            self.to_path(1.0)
+        except ScenarioError as error:
+            raise ValueError(str(error)) from None
+        return self
+
+    def to_path(self, speed: float) -> LeaderPath:
+        """The path, its reference point moving at ``speed`` (m/s)."""
+        return LeaderPath(self.kind, speed, tuple(self.start), self.heading_deg, self.turn_rate_deg_s,
+                          self.turn_start, self.waypoints, self.loop, self.frame)
+
+
+class FlightConfig(BaseModel):
+    """Formation flight parameters (the scenario's ``[flight]`` table).
+
+    Attributes
+    ----------
+    png_gain : navigation constant N of eq. 2 (Table 2: 3.0).
+    los_rate : "own_motion" (paper's form, holds station) or "relative" (true LOS rate).
+    lookahead : distance of the virtual target ahead of each slot, m.
+    feedforward : add the slot's lateral acceleration to the PNG command.
+    airspeed : nominal airspeed, also the speed of the leader's reference point, m/s.
+    min_speed, max_speed : airspeed limits, m/s.
+    speed_gain : along-track error to airspeed command, 1/s.
+    speed_time_constant : first-order airspeed response, s.
+    max_longitudinal_accel : |dV/dt| limit, m/s^2.
+    max_lateral_accel : |u| limit on the PNG command, m/s^2.
+    max_turn_rate_deg_s : |omega| limit, deg/s (also limits the command to V omega_max).
+    leader_rate_filter : time constant of the followers' low-pass filter on the received leader turn rate, s.
+    initial_offset : start of every follower relative to its slot, (forward, left) m.
+    initial_position_spread : standard deviation of a random extra start offset per run, m.
+    initial_heading_error_deg : start heading of every follower minus the leader's, deg.
+    """
+
+    model_config = _STRICT
+
+    formation: FormationConfig = FormationConfig()
+    leader_path: LeaderPathConfig = LeaderPathConfig()
+    png_gain: float = Field(3.0, gt=0, description="PNG navigation constant N (Table 2)")
+    los_rate: Literal["own_motion", "relative"] = "own_motion"
+    lookahead: float = Field(60.0, gt=0, description="virtual-target distance ahead of the slot, m")
+    feedforward: bool = True
+    airspeed: float = Field(20.0, gt=0, description="nominal airspeed, m/s")
+    min_speed: float = Field(14.0, gt=0, description="minimum airspeed, m/s")
+    max_speed: float = Field(28.0, gt=0, description="maximum airspeed, m/s")
+    speed_gain: float = Field(0.2, ge=0, description="airspeed command per metre of along-track error, 1/s")
+    speed_time_constant: float = Field(1.0, gt=0, description="airspeed response time constant, s")
+    max_longitudinal_accel: float = Field(3.0, gt=0, description="airspeed rate limit, m/s^2")
+    max_lateral_accel: float = Field(20.0, gt=0, description="lateral acceleration limit, m/s^2")
+    max_turn_rate_deg_s: float = Field(45.0, gt=0, description="turn-rate limit, deg/s")
+    leader_rate_filter: float = Field(1.0, ge=0, description="time constant of the followers' low-pass "
+                                      "filter on the leader's turn rate, s (0: none)")
+    initial_offset: tuple[float, float] = (0.0, 0.0)
+    initial_position_spread: float = Field(0.0, ge=0, description="random start offset std per run, m")
+    initial_heading_error_deg: float = 0.0
+
+    @model_validator(mode="after")
+    def _speeds_ordered(self) -> "FlightConfig":
+        if not self.min_speed <= self.airspeed <= self.max_speed:
+            raise ValueError(f"airspeed limits need min_speed <= airspeed <= max_speed, got "
+                             f"{self.min_speed} <= {self.airspeed} <= {self.max_speed} m/s")
+        return self
+
+    @property
+    def max_turn_rate(self) -> float:
+        """Turn-rate limit in rad/s."""
+        return math.radians(self.max_turn_rate_deg_s)
+
+    def path(self) -> LeaderPath:
+        """The leader's path, flown at the nominal airspeed."""
+        return self.leader_path.to_path(self.airspeed)
+
+    def build(self, n_agents: int) -> "FormationFlight":
+        """The control source for ``n_agents`` UAVs (leader included); ScenarioError if the slots overlap."""
+        from wingwatch.flight.source import FormationFlight
+
+        return FormationFlight(self, n_agents)
+
+
+def load_flight_config(data: dict[str, Any]) -> FlightConfig:
+    """Validate a ``[flight]`` table; errors become one ScenarioError naming each bad field.
+
+    >>> load_flight_config({"airspeed": 0})
+    Traceback (most recent call last):
+    ...
+    wingwatch.errors.ScenarioError: invalid [flight] table: flight.airspeed: Input should be greater than 0 (got 0)
+    """
+    try:
+        return FlightConfig.model_validate(data)
+    except ValidationError as error:
+        raise ScenarioError("invalid [flight] table: " + format_validation_error(error, "flight")) from None
+
+
+def format_validation_error(error: ValidationError, prefix: str) -> str:
+    """One line per problem: dotted field path, message and the offending value."""
+    lines = []
+    for item in error.errors():
+        where = ".".join(str(part) for part in (prefix, *item["loc"]))
+        message = item["msg"].removeprefix("Value error, ")
+        value = f" (got {item['input']!r})" if item["type"] != "value_error" and "input" in item else ""
+        lines.append(f"{where}: {message}{value}")
+    return "; ".join(lines)

@@ -1,0 +1,182 @@
+"""Formation-flight metrics computed from a results Dataset.
+
+All metrics use the recorded samples (period ``record_dt``), so times are
+resolved to one sample and the closest approach is an upper bound on the
+continuous-time minimum (two UAVs approaching at closing speed c can be up to
+c record_dt / 2 closer between samples).
+
+Definitions (e(t) = |e_F(t)| is the slot error of eq. 1, generalised to the
+slot offset; for the leader, its distance from its path's reference point):
+
+- slot-error RMSE: sqrt(mean over all samples of e(t)^2), m; also over the
+  samples after the settling time (``slot_rmse_settled_m``);
+- settling time: the first sample time t_s such that e(t) <= tolerance for
+  every t >= t_s (0 if always inside, inf if it ends outside), s;
+- peak control input: max |u(t)|, m/s^2, with u the PNG command (``u_cmd``
+  when recorded, else ``u``), input channel 0;
+- control convergence time: with u_inf the mean of u over the last
+  ``final_window`` fraction of the record and delta(t) = |u(t) - u_inf|, the
+  first sample time after which delta stays within the band
+  max(``control_floor``, ``control_tolerance`` * max_t delta(t)): the
+  settling time of the control input to its final level (5 % band by
+  default, like a step-response settling time). Sustained gusts keep delta
+  above the band, and the convergence time then approaches the record's end;
+- closest approach: min over samples and pairs of the distance between two
+  UAVs, with the pair and the time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from wingwatch.errors import ScenarioError
+
+__all__ = ["flight_metrics", "settling_time", "closest_approach", "PAPER_CONTROL_FIGURES",
+           "paper_control_comparison"]
+
+#: The paper's control-input figures (Section 3, Figs. 17-18), in words and numbers.
+PAPER_CONTROL_FIGURES = {
+    "peak_no_wind": ("below 7 m/s^2", 7.0),
+    "peak_wind": ("above 12 m/s^2", 12.0),
+    "convergence_wind": ("nearly 150 s", 150.0),
+}
+
+
+def settling_time(times: np.ndarray, values: np.ndarray, band: np.ndarray | float) -> np.ndarray:
+    """First time after which ``values`` (T, ...) stay within ``band``; 0 if always, inf if never.
+
+    >>> settling_time(np.arange(5.0), np.array([5.0, 3.0, 0.5, 2.0, 0.1]), 1.0)
+    array(4.)
+    """
+    outside = np.abs(values) > band
+    any_outside = outside.any(axis=0)
+    last = values.shape[0] - 1 - np.argmax(outside[::-1], axis=0)
+    settled = np.where(last + 1 < times.size, times[np.minimum(last + 1, times.size - 1)], np.inf)
+    return np.where(any_outside, settled, times[0])
+
+
+def closest_approach(pos_x: np.ndarray, pos_y: np.ndarray) -> tuple[float, int, int, int]:
+    """Smallest distance between two UAVs over all samples of (T, N) positions.
+
+    Returns (distance in m, sample index, agent a, agent b); brute force in
+    time chunks for small N, a k-d tree per sample for large N.
+    """
+    n_times, n_agents = pos_x.shape
+    if n_agents < 2:
+        return math.inf, 0, 0, 0
+    if n_agents <= 200:
+        best = (math.inf, 0, 0, 0)
+        chunk = max(1, 2_000_000 // (n_agents * n_agents))
+        upper = np.triu(np.ones((n_agents, n_agents), dtype=bool), 1)
+        for start in range(0, n_times, chunk):
+            dx = pos_x[start:start + chunk, :, None] - pos_x[start:start + chunk, None, :]
+            dy = pos_y[start:start + chunk, :, None] - pos_y[start:start + chunk, None, :]
+            dist = np.where(upper, np.hypot(dx, dy), np.inf)
+            k, a, b = np.unravel_index(np.argmin(dist), dist.shape)
+            if dist[k, a, b] < best[0]:
+                best = (float(dist[k, a, b]), int(start + k), int(a), int(b))
+        return best
+    from scipy.spatial import cKDTree
+
+    best = (math.inf, 0, 0, 0)
+    for k in range(n_times):
+        points = np.column_stack([pos_x[k], pos_y[k]])
+        dist, index = cKDTree(points).query(points, k=2)
+        a = int(np.argmin(dist[:, 1]))
+        if dist[a, 1] < best[0]:
+            best = (float(dist[a, 1]), k, *sorted((a, int(index[a, 1]))))
+    return best
+
+
+def _require(ds: xr.Dataset, names: tuple[str, ...]) -> None:
+    missing = [name for name in names if name not in ds]
+    if missing:
+        raise ScenarioError(f"the results have no flight variables {missing}; was the [flight] layer enabled?")
+
+
+def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolerance: float = 0.05,
+                   control_floor: float = 0.1, final_window: float = 0.1) -> dict[str, Any]:
+    """Slot-error, control-effort and separation metrics of one run (or each run of a batch).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``pos_x``, ``pos_y``, ``slot_error_x``, ``slot_error_y``
+        (time, agent) and ``u_cmd`` or ``u`` (time, agent, input); a leading
+        ``run`` dimension gives one entry per run under ``"runs"``.
+    settle_tolerance : float
+        Slot-error band for the settling time, m.
+    control_tolerance, control_floor : float
+        Relative and absolute (m/s^2) band of the control convergence time.
+    final_window : float
+        Fraction of the record (at its end) that defines the final control level.
+
+    Returns
+    -------
+    dict
+        ``agents``: per agent name, ``slot_rmse_m``, ``slot_rmse_settled_m``,
+        ``settling_time_s``, ``peak_control_mps2``, ``control_convergence_time_s``;
+        ``closest_approach``: ``distance_m``, ``time_s``, ``pair``; and the
+        formation-wide ``peak_control_mps2``, ``control_convergence_time_s``
+        (largest over agents) and ``settling_time_s`` (largest over followers).
+        The definitions are in the module docstring.
+    """
+    _require(ds, ("pos_x", "pos_y", "slot_error_x", "slot_error_y"))
+    if "u_cmd" not in ds and "u" not in ds:
+        raise ScenarioError("the results have no control input (u_cmd or u)")
+    if not (settle_tolerance > 0 and control_tolerance > 0 and control_floor >= 0 and 0 < final_window <= 1):
+        raise ScenarioError("need settle_tolerance > 0 m, control_tolerance > 0, control_floor >= 0 m/s^2 "
+                            "and 0 < final_window <= 1")
+    if "run" in ds.dims:
+        return {"runs": [flight_metrics(ds.isel(run=k), settle_tolerance, control_tolerance, control_floor,
+                                        final_window) for k in range(ds.sizes["run"])]}
+    times = ds["time"].values
+    names = [str(name) for name in ds["agent"].values]
+    error = np.hypot(ds["slot_error_x"].transpose("time", "agent").values,
+                     ds["slot_error_y"].transpose("time", "agent").values)
+    settle = settling_time(times, error, settle_tolerance)
+    after = times[:, None] >= settle[None, :]
+    rmse = np.sqrt(np.mean(error ** 2, axis=0))
+    with np.errstate(invalid="ignore"):
+        rmse_settled = np.sqrt(np.sum(np.where(after, error ** 2, 0.0), axis=0) / after.sum(axis=0))
+    control = (ds["u_cmd"] if "u_cmd" in ds else ds["u"])
+    u = control.isel(input=0).transpose("time", "agent").values if "input" in control.dims else \
+        control.transpose("time", "agent").values
+    tail = times >= times[0] + (1.0 - final_window) * (times[-1] - times[0])
+    deviation = np.abs(u - u[tail].mean(axis=0))
+    band = np.maximum(control_floor, control_tolerance * deviation.max(axis=0))
+    converge = settling_time(times, deviation, band)
+    distance, k, a, b = closest_approach(ds["pos_x"].transpose("time", "agent").values,
+                                         ds["pos_y"].transpose("time", "agent").values)
+    agents = {name: {"slot_rmse_m": float(rmse[j]), "slot_rmse_settled_m": float(rmse_settled[j]),
+                     "settling_time_s": float(settle[j]), "peak_control_mps2": float(np.abs(u[:, j]).max()),
+                     "control_convergence_time_s": float(converge[j])} for j, name in enumerate(names)}
+    return {
+        "settle_tolerance_m": settle_tolerance,
+        "agents": agents,
+        "settling_time_s": float(settle[1:].max()) if len(names) > 1 else float(settle[0]),
+        "peak_control_mps2": float(np.abs(u).max()),
+        "control_convergence_time_s": float(converge.max()),
+        "closest_approach": {"distance_m": distance, "time_s": float(times[k]),
+                             "pair": (names[a], names[b]) if len(names) > 1 else ()},
+    }
+
+
+def paper_control_comparison(no_wind: dict[str, Any], wind: dict[str, Any] | None = None) -> str:
+    """Markdown table of the paper's control-input figures (Figs. 17-18) beside ours.
+
+    ``no_wind`` and ``wind`` are :func:`flight_metrics` results of the two cases.
+    """
+    rows = ["| Quantity | Paper (Figs. 17-18) | wingwatch |", "|---|---|---|",
+            f"| peak control input, no wind | {PAPER_CONTROL_FIGURES['peak_no_wind'][0]} | "
+            f"{no_wind['peak_control_mps2']:.2f} m/s^2 |"]
+    if wind is not None:
+        rows += [f"| peak control input, with wind | {PAPER_CONTROL_FIGURES['peak_wind'][0]} | "
+                 f"{wind['peak_control_mps2']:.2f} m/s^2 |",
+                 f"| control convergence time, with wind | {PAPER_CONTROL_FIGURES['convergence_wind'][0]} | "
+                 f"{wind['control_convergence_time_s']:.1f} s |"]
+    return "\n".join(rows)
