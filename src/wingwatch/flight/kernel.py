@@ -173,7 +173,7 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                                                             0.5 * (speed[lane] + new_speed), omega[lane],
                                                             wx, wy, dt)
                 speed[lane] = new_speed
-                if i > 0 and not link[lane]:
+                if i > 0:  # predict to the next step; overwritten there if the link is up
                     _dead_reckon(known, lane, dt)
 
 

@@ -1,0 +1,86 @@
+"""Formation shapes and the validation of bad flight definitions."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wingwatch.errors import ScenarioError
+from wingwatch.flight import FlightConfig, load_flight_config
+from wingwatch.flight.formation import slot_offsets
+
+
+def test_paper_diamond():
+    offsets = slot_offsets("paper", 4, spacing=30.0)
+    assert offsets.tolist() == [[0, 0], [-30, 30], [-30, -30], [-60, 0]]
+
+
+def test_v_is_mirror_symmetric_with_spacing_along_arms():
+    offsets = slot_offsets("v", 9, spacing=25.0, angle_deg=60.0)
+    left, right = offsets[1::2], offsets[2::2]
+    assert np.allclose(left * [1, -1], right)
+    arm = np.vstack([[0, 0], left])
+    assert np.allclose(np.hypot(*np.diff(arm, axis=0).T), 25.0)
+    assert np.allclose(np.degrees(np.arctan2(left[:, 1], -left[:, 0])), 60.0)
+
+
+def test_echelon_line_and_column():
+    right = slot_offsets("echelon", 4, spacing=10.0, angle_deg=45.0, side="right")
+    assert np.all(right[1:, 1] < 0) and np.allclose(right[1:, 0], right[1:, 1])
+    line = slot_offsets("line", 5, spacing=10.0)
+    assert line[:, 0].tolist() == [0] * 5 and sorted(line[:, 1].tolist()) == [-20, -10, 0, 10, 20]
+    column = slot_offsets("column", 3, spacing=10.0)
+    assert column.tolist() == [[0, 0], [-10, 0], [-20, 0]]
+
+
+def test_large_formation_builds():
+    flight = FlightConfig(formation={"shape": "v", "spacing": 10.0}).build(10_000)
+    assert flight.offsets.shape == (10_000, 2)
+
+
+def _error(data):
+    with pytest.raises(ScenarioError) as info:
+        load_flight_config(data).build(4)
+    return str(info.value)
+
+
+def test_overlapping_slots_are_refused():
+    message = _error({"formation": {"shape": "explicit", "offsets": [[-20, 10], [-20, -10], [-21, 9]]}})
+    assert "agents 1 and 3" in message and "overlap" in message
+    assert "agents 0 and 1" in _error({"formation": {"shape": "explicit", "offsets": [[0, 1], [-20, -10], [-40, 0]]}})
+    with pytest.raises(ScenarioError, match="overlap"):
+        FlightConfig(formation={"shape": "v", "spacing": 3.0}).build(5)
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"airspeed": 0.0}, "flight.airspeed"),
+    ({"min_speed": 0.0}, "flight.min_speed"),
+    ({"max_lateral_accel": -1.0}, "flight.max_lateral_accel"),
+    ({"max_turn_rate_deg_s": -5.0}, "flight.max_turn_rate_deg_s"),
+    ({"max_longitudinal_accel": 0.0}, "flight.max_longitudinal_accel"),
+    ({"speed_gain": -0.1}, "flight.speed_gain"),
+    ({"png_gain": 0.0}, "flight.png_gain"),
+    ({"lookahead": -10.0}, "flight.lookahead"),
+    ({"lookahead": math.nan}, "flight.lookahead"),
+    ({"formation": {"spacing": 0.0}}, "flight.formation.spacing"),
+    ({"formation": {"angle_deg": 180.0}}, "flight.formation.angle_deg"),
+    ({"formation": {"shape": "explicit"}}, "offsets"),
+    ({"formation": {"shape": "star"}}, "flight.formation.shape"),
+    ({"leader_path": {"kind": "turn"}}, "turn_rate"),
+    ({"leader_path": {"kind": "waypoints", "waypoints": [[0, 0], [0, 0]]}}, "coincide"),
+    ({"airspeed": 30.0}, "min_speed <= airspeed <= max_speed"),
+    ({"pn_gain": 3.0}, "flight.pn_gain"),  # misspelt key: extra fields are forbidden
+])
+def test_bad_values_are_refused_naming_the_field(data, field):
+    assert field in _error(data)
+
+
+def test_wrong_number_of_explicit_offsets_and_paper_size():
+    assert "3 followers" in _error({"formation": {"shape": "explicit", "offsets": [[-20, 10]]}})
+    with pytest.raises(ScenarioError, match="4 UAVs"):
+        FlightConfig().build(5)
+
+
+def test_paper_preset_defaults():
+    config = FlightConfig()
+    assert config.png_gain == 3.0 and config.formation.shape == "paper"

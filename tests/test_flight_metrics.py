@@ -1,0 +1,76 @@
+"""Flight metrics against closed forms on synthetic Datasets, and the closest-approach search."""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from scipy.spatial.distance import pdist
+
+from wingwatch.errors import ScenarioError
+from wingwatch.flight.metrics import closest_approach, flight_metrics, paper_control_comparison, settling_time
+
+
+def synthetic(times, error_f1, u_f1, separation=50.0):
+    """Two UAVs: L on the X axis, F1 'separation' m to its left with slot error error_f1 along X."""
+    n = times.size
+    pos_x = np.column_stack([20.0 * times, 20.0 * times - error_f1])
+    pos_y = np.column_stack([np.zeros(n), np.full(n, separation)])
+    zero = np.zeros(n)
+    data = {
+        "pos_x": (("time", "agent"), pos_x), "pos_y": (("time", "agent"), pos_y),
+        "slot_error_x": (("time", "agent"), np.column_stack([zero, error_f1])),
+        "slot_error_y": (("time", "agent"), np.zeros((n, 2))),
+        "u_cmd": (("time", "agent", "input"), np.column_stack([zero, u_f1])[..., None]),
+    }
+    return xr.Dataset(data, coords={"time": times, "agent": ["L", "F1"], "input": ["u1"]})
+
+
+def test_settling_rmse_and_convergence_match_closed_forms():
+    t = np.arange(0.0, 200.0, 0.001)
+    error = 10.0 * np.exp(-t / 5.0)  # settles into 2 m at 5 ln 5 s
+    u = 1.0 + 5.0 * np.exp(-t / 10.0)  # 5 % band of the 5 m/s^2 excursion: 10 ln 20 s
+    m = flight_metrics(synthetic(t, error, u), settle_tolerance=2.0)
+    f1 = m["agents"]["F1"]
+    assert f1["settling_time_s"] == pytest.approx(5.0 * math.log(5.0), abs=2e-3)
+    rmse = math.sqrt(100.0 * 2.5 * (1.0 - math.exp(-2.0 * 200.0 / 5.0)) / 200.0)  # integral of e^2 over T
+    assert f1["slot_rmse_m"] == pytest.approx(rmse, rel=5e-4)  # sample mean vs integral: O(dt) apart
+    assert f1["peak_control_mps2"] == pytest.approx(6.0)
+    u_final = 1.0 + 5.0 * np.exp(-t[t >= 180.0] / 10.0).mean()
+    band = 0.05 * (6.0 - u_final)
+    assert f1["control_convergence_time_s"] == pytest.approx(-10.0 * math.log(band / 5.0), abs=2e-3)
+    assert m["closest_approach"]["distance_m"] == pytest.approx(50.0, rel=1e-9)  # once F1 is on its slot
+    assert m["closest_approach"]["pair"] == ("L", "F1") and m["closest_approach"]["time_s"] > 50.0
+
+
+def test_settling_time_edge_cases():
+    t = np.arange(4.0)
+    assert settling_time(t, np.array([0.1, 0.2, 0.0, 0.1]), 1.0) == 0.0
+    assert settling_time(t, np.array([0.1, 0.2, 0.0, 3.0]), 1.0) == np.inf
+
+
+def test_closest_approach_kd_tree_matches_brute_force():
+    rng = np.random.default_rng(3)
+    for n_agents in (7, 250):  # brute-force and k-d tree branches
+        x, y = rng.uniform(0, 1000, (5, n_agents)), rng.uniform(0, 1000, (5, n_agents))
+        expected = min(pdist(np.column_stack([x[k], y[k]])).min() for k in range(5))
+        distance, k, a, b = closest_approach(x, y)
+        assert distance == pytest.approx(expected, rel=1e-12)
+        assert math.hypot(x[k, a] - x[k, b], y[k, a] - y[k, b]) == pytest.approx(distance)
+
+
+def test_batches_give_one_entry_per_run_and_missing_variables_are_named():
+    t = np.arange(0.0, 10.0, 0.1)
+    ds = xr.concat([synthetic(t, np.exp(-t), np.exp(-t)), synthetic(t, 3 * np.exp(-t), np.exp(-t))], dim="run")
+    m = flight_metrics(ds)
+    assert len(m["runs"]) == 2
+    assert m["runs"][1]["agents"]["F1"]["slot_rmse_m"] == pytest.approx(3 * m["runs"][0]["agents"]["F1"]["slot_rmse_m"])
+    with pytest.raises(ScenarioError, match="pos_x"):
+        flight_metrics(ds.drop_vars("pos_x"))
+
+
+def test_paper_comparison_table():
+    t = np.arange(0.0, 10.0, 0.1)
+    m = flight_metrics(synthetic(t, np.exp(-t), 2.0 * np.exp(-t)))
+    table = paper_control_comparison(m, m)
+    assert "below 7 m/s^2" in table and "2.00 m/s^2" in table and "nearly 150 s" in table

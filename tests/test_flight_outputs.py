@@ -1,0 +1,130 @@
+"""Flight through the simulator end to end: recorded variables, figures, animation and the CLI."""
+
+import shutil
+
+import numpy as np
+import pytest
+import typer
+import xarray as xr
+from PIL import Image
+from typer.testing import CliRunner
+
+from wingwatch.actuators import ActuatorFailure
+from wingwatch.cli_flight import register
+from wingwatch.errors import ScenarioError
+from wingwatch.flight import FlightConfig, FormationFlight
+from wingwatch.flight.metrics import flight_metrics
+from wingwatch.flight.plots import animate, plot_control_inputs, plot_trajectories, write_flight_figures
+from wingwatch.presets import paper_estimator
+from wingwatch.signals import DisturbanceModel, FaultSchedule, WindModel
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
+
+
+def simulation(wind=None, failures=None, duration=60.0, seed=0, **flight):
+    config = FlightConfig(initial_offset=(-20.0, 10.0), **flight)
+    return Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1),
+                      DisturbanceModel(1, wind=wind), actuator_failures=failures or {},
+                      control=config.build(4), duration=duration, dt=0.01, record_dt=0.1, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def faulty_results():
+    """F1's actuator locks at 30 s on the straight leg; the leader starts turning at 40 s."""
+    return simulation(failures={1: [ActuatorFailure("lock_in_place", onset=30.0)]},
+                      leader_path={"kind": "turn", "turn_rate_deg_s": 3.0, "turn_start": 40.0}).run()
+
+
+def test_flight_variables_are_recorded_with_units(faulty_results):
+    ds = faulty_results
+    for name, unit in FormationFlight.extra_variables.items():
+        assert ds[name].dims == ("time", "agent") and ds[name].attrs["units"] == unit
+    assert ds["fault_onset"].values.tolist() == [np.inf, 30.0, np.inf, np.inf]
+    # what the airframe flies is the applied input (not turn-rate limited here), the estimator's is the command
+    np.testing.assert_allclose(ds["lateral_accel"].values, ds["u"].isel(input=0).values, atol=1e-12)
+    locked = ds["u"].sel(agent="F1", time=slice(30.0, None)).values
+    assert np.all(locked == locked[0]) and not np.allclose(ds["u_cmd"].sel(agent="F1", time=slice(30.0, None)), locked)
+
+
+def test_batch_run_matches_single_run_with_seeded_spread():
+    sim = simulation(duration=5.0, seed=4, initial_position_spread=3.0)
+    batch = sim.run(3)
+    alone = simulation(duration=5.0, seed=4, initial_position_spread=3.0).run(np.array([2]))
+    assert batch["pos_x"].dims == ("run", "time", "agent")
+    np.testing.assert_array_equal(batch["pos_x"].isel(run=2).values, alone["pos_x"].values)
+    assert not np.allclose(batch["pos_x"].isel(run=0, time=0), batch["pos_x"].isel(run=1, time=0))
+
+
+def test_shared_wind_from_the_simulator_reaches_the_flight():
+    """The simulator's wind speed along direction_deg = 90 moves every UAV: dY = V sin(psi) dt + w dt per step."""
+    sim = simulation(wind=WindModel(direction_deg=90.0), duration=10.0, seed=2)
+    sim.record_dt, sim.record_every = 0.01, 1
+    ds = sim.run()
+    wind = ds["wind_speed"].values[:-1]
+    dx, dy = np.diff(ds["pos_x"].values, axis=0), np.diff(ds["pos_y"].values, axis=0)
+    psi_mid = ds["heading"].values[:-1] + 0.5 * ds["turn_rate"].values[:-1] * 0.01
+    speed_mid = 0.5 * (ds["speed"].values[1:] + ds["speed"].values[:-1])
+    assert np.abs(wind).max() > 1.0
+    np.testing.assert_allclose(dy - speed_mid * np.sin(psi_mid) * 0.01, wind * 0.01, atol=1e-5)
+    np.testing.assert_allclose(dx - speed_mid * np.cos(psi_mid) * 0.01, 0.0, atol=1e-5)
+
+
+def test_figures_are_written(faulty_results, tmp_path):
+    paths = write_flight_figures(faulty_results, tmp_path)
+    assert sorted(p.name for p in paths) == sorted(f"flight_{s}.{e}" for s in ("trajectories", "slot_errors",
+                                                                                "control_inputs") for e in ("png", "pdf"))
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    ax = plot_trajectories(faulty_results).axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("X (m)", "Y (m)")
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["L", "F1 (fault at 30 s)", "F2", "F3"]
+    assert "m/s$^2$" in plot_control_inputs(faulty_results).axes[0].get_ylabel()
+
+
+def _red_pixels(frame):
+    rgb = np.asarray(frame.convert("RGB")).astype(int)
+    return int(np.sum((np.abs(rgb - [214, 39, 40]).sum(axis=-1) < 60)))
+
+
+def test_animation_marks_the_faulty_uav(faulty_results, tmp_path):
+    out = animate(faulty_results, tmp_path / "flight.gif", max_frames=4, trail=5.0)
+    with Image.open(out) as gif:
+        assert gif.n_frames == 4
+        gif.seek(0)
+        before = _red_pixels(gif)  # t = 0, before the onset at 30 s
+        gif.seek(3)
+        after = _red_pixels(gif)
+    assert before == 0 and after > 20
+
+
+def test_mp4_without_ffmpeg_and_bad_suffix_are_refused(faulty_results, tmp_path):
+    with pytest.raises(ScenarioError, match="gif or .mp4"):
+        animate(faulty_results, tmp_path / "flight.avi")
+    if shutil.which("ffmpeg") is None:
+        with pytest.raises(ScenarioError, match="ffmpeg"):
+            animate(faulty_results, tmp_path / "flight.mp4")
+
+
+def test_cli_animate(faulty_results, tmp_path):
+    results = tmp_path / "results.nc"
+    faulty_results.to_netcdf(results, engine="h5netcdf")
+    app = typer.Typer()
+    register(app)
+
+    @app.command()
+    def noop() -> None:  # a second command keeps typer in multi-command mode, as in the real app
+        pass
+
+    runner = CliRunner()
+    out = tmp_path / "anim.gif"
+    result = runner.invoke(app, ["animate", str(results), "--out", str(out), "--max-frames", "3"])
+    assert result.exit_code == 0, result.output
+    assert out.is_file()
+    missing = runner.invoke(app, ["animate", str(tmp_path / "nope.nc"), "--out", str(out)])
+    assert missing.exit_code == 1 and "does not exist" in missing.output
+
+
+def test_metrics_on_simulated_flight(faulty_results):
+    m = flight_metrics(faulty_results)
+    assert m["agents"]["F2"]["settling_time_s"] < 50.0  # healthy followers settle into 2 m
+    assert m["agents"]["F1"]["settling_time_s"] == np.inf  # the locked one never does
+    assert m["closest_approach"]["distance_m"] > 0

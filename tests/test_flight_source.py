@@ -1,0 +1,202 @@
+"""FormationFlight driven block by block: convergence, wind, saturation, faults, coupling, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+from _flight_helpers import fly, slot_error
+from wingwatch.actuators import ActuatorBank, ActuatorFailure
+from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.flight import FlightConfig
+
+#: Slot-error tolerance (m) that every follower must be within after the transient.
+TOLERANCE = 0.01
+
+
+@pytest.mark.parametrize("formation, n_agents, path", [
+    ({"shape": "paper"}, 4, {}),
+    ({"shape": "v", "spacing": 25.0}, 7, {"kind": "turn", "turn_rate_deg_s": 2.0}),
+    ({"shape": "echelon", "side": "right"}, 5, {"kind": "turn", "turn_rate_deg_s": -1.5, "turn_start": 10.0}),
+    ({"shape": "line", "spacing": 40.0}, 4, {"heading_deg": 135.0}),
+])
+def test_slot_errors_converge_from_offset_start(formation, n_agents, path):
+    """No faults, no wind: every |e_F| falls below 0.01 m within 60 s from a 47 m, 20 degree offset start."""
+    config = FlightConfig(formation=formation, leader_path=path, initial_offset=(-40.0, 25.0),
+                          initial_heading_error_deg=20.0)
+    _, _, _, extra, times = fly(config, n_agents, duration=90.0)
+    error = slot_error(extra)[:, 0]
+    assert np.all(error[0, 1:] == pytest.approx(math.hypot(40.0, 25.0)))
+    assert np.all(error[times >= 60.0] < TOLERANCE)
+
+
+def test_small_offset_follows_linearised_guidance_dynamics():
+    """Linearising PPN toward a virtual target L ahead: e'' + (N V / L) e' + (N V^2 / L^2) e = 0.
+
+    omega_n = sqrt(N) V / L, zeta = sqrt(N) / 2 (docs/flight.md); the simulated
+    cross-track error from a 0.5 m lateral start follows the closed-form
+    solution to 0.5 % of the initial offset.
+    """
+    config = FlightConfig(initial_offset=(0.0, 0.5))
+    _, _, _, extra, t = fly(config, 4, duration=30.0)
+    n, v, lookahead = config.png_gain, config.airspeed, config.lookahead
+    wn, zeta = math.sqrt(n) * v / lookahead, math.sqrt(n) / 2.0
+    wd = wn * math.sqrt(1.0 - zeta ** 2)
+    expected = np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+    for follower in (1, 2, 3):
+        cross = extra["slot_error_cross"][:, 0, follower]
+        assert np.max(np.abs(cross / cross[0] - expected)) < 5e-3
+
+
+def test_block_boundaries_do_not_change_the_flight():
+    config = FlightConfig(initial_offset=(-30.0, 10.0), leader_path={"kind": "turn", "turn_rate_deg_s": 3.0})
+    one = fly(config, 4, duration=20.0, blocks=1)
+    many = fly(config, 4, duration=20.0, blocks=7)
+    for a, b in zip(one[1:3], many[1:3]):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(one[3]["pos_x"], many[3]["pos_x"])
+
+
+def test_constant_shared_wind_shifts_an_air_frame_flight_by_w_t():
+    """Path planned in the air mass, same wind everywhere: every track is the no-wind track plus w t."""
+    config = FlightConfig(initial_offset=(-30.0, 20.0),
+                          leader_path={"kind": "turn", "turn_rate_deg_s": 3.0, "frame": "air"})
+    wind = np.array([3.0, -4.0])
+    _, u0, _, calm, t = fly(config, 4, duration=60.0)
+    _, u1, _, windy, _ = fly(config, 4, duration=60.0, wind=wind)
+    np.testing.assert_allclose(windy["pos_x"], calm["pos_x"] + wind[0] * t[:, None, None], atol=1e-6)
+    np.testing.assert_allclose(windy["pos_y"], calm["pos_y"] + wind[1] * t[:, None, None], atol=1e-6)
+    np.testing.assert_allclose(u1, u0, atol=1e-9)
+
+
+def test_crosswind_on_a_ground_path_crabs_the_formation():
+    """Ground-fixed straight path east at V0, crosswind w north: the leader holds the track.
+
+    Steady state by hand: ground velocity (V0, 0) = air velocity + (0, w), so the
+    airspeed is sqrt(V0^2 + w^2) and the heading -atan(w / V0); the slots,
+    fixed in the leader's frame, rotate by that crab angle, so follower i's
+    ground position moves by (R(psi) - I) o_i from its no-wind position.
+    """
+    config = FlightConfig()
+    v0, w = config.airspeed, 5.0
+    _, _, _, calm, _ = fly(config, 4, duration=80.0)
+    _, _, _, windy, _ = fly(config, 4, duration=80.0, wind=(0.0, w))
+    psi = -math.atan(w / v0)
+    assert windy["heading"][-1, 0, 0] == pytest.approx(psi, abs=1e-6)
+    assert windy["speed"][-1, 0, 0] == pytest.approx(math.hypot(v0, w), abs=1e-5)
+    assert windy["pos_y"][-1, 0, 0] == pytest.approx(0.0, abs=1e-5)  # on the planned track
+    offsets = config.build(4).offsets
+    rotation = np.array([[math.cos(psi), -math.sin(psi)], [math.sin(psi), math.cos(psi)]])
+    expected_shift = offsets @ (rotation - np.eye(2)).T
+    shift = np.column_stack([windy["pos_x"][-1, 0] - calm["pos_x"][-1, 0], windy["pos_y"][-1, 0] - calm["pos_y"][-1, 0]])
+    np.testing.assert_allclose(shift, expected_shift, atol=1e-4)
+
+
+def test_differential_wind_is_compensated():
+    """Each UAV meets its own constant wind: followers still settle on their slots (no drift)."""
+    winds = np.array([[0.0, 2.0], [4.0, -3.0], [-2.0, 0.0], [1.0, 5.0]])
+    _, _, _, extra, times = fly(FlightConfig(initial_offset=(-20.0, 10.0)), 4, duration=120.0, wind=winds)
+    assert np.all(slot_error(extra)[times >= 90.0, 0] < TOLERANCE)
+
+
+def test_saturation_limits_are_never_exceeded():
+    config = FlightConfig(initial_offset=(-300.0, 200.0), initial_heading_error_deg=150.0,
+                          max_lateral_accel=6.0, max_turn_rate_deg_s=15.0, max_longitudinal_accel=1.5,
+                          leader_path={"kind": "turn", "turn_rate_deg_s": 8.0})
+    rng = np.random.default_rng(7)
+
+    def gusts(t):
+        return rng.uniform(-8.0, 8.0, size=(t.size, 1, 4, 2))
+
+    failures = {2: [ActuatorFailure("hard_over", onset=30.0, value=40.0)]}
+    _, u_cmd, u_app, extra, _ = fly(config, 4, duration=120.0, dt=0.01, wind=gusts, failures=failures)
+    rate_limit, eps = math.radians(15.0), 1e-12
+    assert np.abs(u_cmd).max() <= 6.0 + eps
+    assert np.all(np.abs(u_cmd) <= extra["speed"] * rate_limit + eps)
+    assert np.abs(extra["turn_rate"]).max() <= rate_limit + eps  # even under the 40 m/s^2 hard-over
+    assert np.abs(u_app).max() == pytest.approx(40.0)  # the actuator output is not clipped ...
+    assert np.all(np.abs(extra["lateral_accel"]) <= extra["speed"] * rate_limit + eps)  # ... the airframe is
+    assert extra["speed"].min() >= config.min_speed - eps and extra["speed"].max() <= config.max_speed + eps
+    assert np.abs(np.diff(extra["speed"], axis=0)).max() <= 1.5 * 0.01 + eps
+    assert np.abs(u_cmd[:, 0, 1:]).max() == pytest.approx(6.0)  # the test does reach the limit
+
+
+def test_actuator_fault_on_one_follower_changes_only_that_follower():
+    config = FlightConfig(initial_offset=(-20.0, 10.0), leader_path={"kind": "turn", "turn_rate_deg_s": 2.0})
+    _, u0, a0, healthy, t = fly(config, 4, duration=100.0)
+    failures = {2: [ActuatorFailure("loss_of_effectiveness", onset=20.0, effectiveness=0.3)]}
+    _, u1, a1, faulty, _ = fly(config, 4, duration=100.0, failures=failures)
+    others = [0, 1, 3]
+    for name in ("pos_x", "pos_y", "heading"):
+        np.testing.assert_array_equal(faulty[name][:, 0, others], healthy[name][:, 0, others])
+    np.testing.assert_array_equal(u1[:, 0, others], u0[:, 0, others])
+    after = t >= 20.0
+    np.testing.assert_array_equal(u1[~after], u0[~after])
+    np.testing.assert_allclose(a1[after, 0, 2], 0.3 * u1[after, 0, 2])  # eq. 17 with LOE
+    track_change = np.hypot(faulty["pos_x"] - healthy["pos_x"], faulty["pos_y"] - healthy["pos_y"])[:, 0, 2]
+    assert track_change.max() > 1.0
+    effort = lambda u: np.sqrt(np.mean(u[after, 0, 2] ** 2))
+    assert effort(u1) > 1.05 * effort(u0)  # more command needed for the same turn
+
+
+def test_leader_fault_reaches_followers_only_through_the_leader():
+    """Leader at 40 % effectiveness: it falls off its turning path, the followers still hold their slots on it."""
+    config = FlightConfig(leader_path={"kind": "turn", "turn_rate_deg_s": 3.0, "turn_start": 30.0})
+    _, _, _, healthy, t = fly(config, 4, duration=120.0)
+    failures = {0: [ActuatorFailure("loss_of_effectiveness", onset=10.0, effectiveness=0.4)]}
+    _, _, _, faulty, _ = fly(config, 4, duration=120.0, failures=failures)
+    error = slot_error(faulty)[:, 0]
+    assert error[-1, 0] > 1.0 > slot_error(healthy)[-1, 0, 0]  # the leader's path error
+    moved = np.hypot(faulty["pos_x"] - healthy["pos_x"], faulty["pos_y"] - healthy["pos_y"])[-1, 0]
+    assert np.all(moved[1:] > 1.0)  # the followers' tracks move with the leader ...
+    assert np.all(error[t >= 100.0, 1:] < TOLERANCE)  # ... and stay on their slots
+
+
+def test_dead_reckoning_when_the_leader_link_is_cut():
+    """Without the leader's broadcast a follower predicts it: exact on a straight leg, drifting in a turn."""
+    config = FlightConfig(leader_path={"kind": "turn", "turn_rate_deg_s": 4.0, "turn_start": 20.0})
+    flight = config.build(4)
+    flight.reset(1, 4, 1, ActuatorBank({}, 1, 4, 1), [np.random.default_rng(0)])
+    flight.advance(np.arange(1000) * 0.01, 0.01, None)
+    flight.leader_link[0, 1] = False
+    block = flight.advance(10.0 + np.arange(1000) * 0.01, 0.01, None)
+    error = np.hypot(block.extra["slot_error_x"], block.extra["slot_error_y"])[:, 0]
+    assert error[:, 1].max() < 1e-9  # straight: the prediction is exact
+    block = flight.advance(20.0 + np.arange(2000) * 0.01, 0.01, None)
+    true_slot_gap = _true_slot_distance(flight, block, follower=1)
+    assert true_slot_gap > 5.0  # F1 kept flying the predicted straight line
+    assert np.hypot(block.extra["slot_error_x"], block.extra["slot_error_y"])[-1, 0, 2] < 0.5
+
+
+def _true_slot_distance(flight, block, follower):
+    s = flight.state()
+    psi = s["heading"][0, 0]
+    f, l = flight.offsets[follower]
+    slot = np.array([s["pos_x"][0, 0] + f * math.cos(psi) - l * math.sin(psi),
+                     s["pos_y"][0, 0] + f * math.sin(psi) + l * math.cos(psi)])
+    return float(np.hypot(*(slot - [s["pos_x"][0, follower], s["pos_y"][0, follower]])))
+
+
+def test_batch_runs_draw_their_own_start_spread():
+    config = FlightConfig(initial_position_spread=5.0)
+    _, _, _, extra, _ = fly(config, 4, duration=1.0, n_runs=3)
+    starts = extra["pos_x"][0, :, 1]
+    assert len(set(np.round(starts, 9))) == 3
+
+
+def test_compensation_is_subtracted_before_the_limit():
+    flight = FlightConfig().build(4)
+    flight.reset(1, 4, 1, ActuatorBank({}, 1, 4, 1), [np.random.default_rng(0)])
+    block = flight.advance(np.zeros(1), 0.01, None, compensation=np.full((1, 4, 1), 1.5))
+    np.testing.assert_allclose(block.u_cmd[0, 0, :, 0], -1.5)
+
+
+def test_bad_reset_and_wind_are_refused():
+    flight = FlightConfig().build(4)
+    with pytest.raises(ScenarioError, match="built for 4 UAVs"):
+        flight.reset(1, 5, 1, ActuatorBank({}, 1, 5, 1), [np.random.default_rng(0)])
+    with pytest.raises(ScenarioError, match="one input"):
+        flight.reset(1, 4, 2, ActuatorBank({}, 1, 4, 2), [np.random.default_rng(0)])
+    flight.reset(1, 4, 1, ActuatorBank({}, 1, 4, 1), [np.random.default_rng(0)])
+    with pytest.raises(SimulationError, match="wind_velocity must have shape"):
+        flight.advance(np.zeros(3), 0.01, np.zeros((3, 1, 4)))
