@@ -7,7 +7,7 @@ import pytest
 
 from wingwatch.errors import ScenarioError
 from wingwatch.flight.guidance import LeaderPath, png_acceleration
-from wingwatch.flight.kinematics import slot_state, speed_step, unicycle_step
+from wingwatch.flight.kinematics import rotation, slot_state, speed_step, unicycle_step
 
 
 def los_angle_rate_numeric(p, v, target, target_v, h=1e-6):
@@ -99,19 +99,35 @@ def test_bad_paths_are_refused(kwargs, message):
         LeaderPath(**kwargs)
 
 
-def test_unicycle_step_is_exact_for_constant_rate():
-    """One step equals 1000 sub-steps (exact arc), wind adds w dt."""
-    state = (3.0, -2.0, 0.4)
-    one = unicycle_step(*state, 17.0, 0.3, 1.5, -0.5, 2.0)
-    x, y, psi = state
+@pytest.mark.parametrize("omega", [0.3, 1e-7, 0.0, -2.0])
+def test_unicycle_step_is_exact_for_constant_rate(omega):
+    """One step equals 1000 sub-steps and the closed-form arc; wind adds w dt."""
+    psi0, speed, dt, wind = 0.4, 17.0, 2.0, (1.5, -0.5)
+    one = unicycle_step(3.0, -2.0, math.cos(psi0), math.sin(psi0), speed, omega, *wind, dt)
+    x, y, c, s = 3.0, -2.0, math.cos(psi0), math.sin(psi0)
     for _ in range(1000):
-        x, y, psi = unicycle_step(x, y, psi, 17.0, 0.3, 1.5, -0.5, 0.002)
-    assert one == pytest.approx((x, y, psi), abs=1e-9)
+        x, y, c, s = unicycle_step(x, y, c, s, speed, omega, *wind, dt / 1000)
+    assert one == pytest.approx((x, y, c, s), abs=1e-9)
+    psi1 = psi0 + omega * dt
+    if abs(omega) < 1e-3:
+        return  # the closed form below cancels catastrophically; the sub-step check covers it
+    if omega != 0.0:
+        arc = (speed * (math.sin(psi1) - math.sin(psi0)) / omega, speed * (math.cos(psi0) - math.cos(psi1)) / omega)
+    else:
+        arc = (speed * dt * math.cos(psi0), speed * dt * math.sin(psi0))
+    expected = (3.0 + arc[0] + wind[0] * dt, -2.0 + arc[1] + wind[1] * dt, math.cos(psi1), math.sin(psi1))
+    assert one == pytest.approx(expected, abs=1e-8)
+
+
+def test_rotation_series_matches_trigonometry():
+    for theta in (0.0, 1e-6, -0.01, 0.049, 0.051, 1.0):
+        assert rotation(theta) == pytest.approx((math.cos(theta), math.sin(theta)), abs=3e-11)
 
 
 def test_speed_step_is_rate_limited_first_order():
-    assert speed_step(20.0, 21.0, 1.0, 100.0, 0.5) == pytest.approx(21.0 - math.exp(-0.5))
-    assert speed_step(20.0, 30.0, 1.0, 2.0, 0.5) == pytest.approx(21.0)  # limited to 2 m/s^2 * 0.5 s
+    response = 1.0 - math.exp(-0.5)
+    assert speed_step(20.0, 21.0, response, 100.0) == pytest.approx(21.0 - math.exp(-0.5))
+    assert speed_step(20.0, 30.0, response, 1.0) == pytest.approx(21.0)  # limited to 2 m/s^2 * 0.5 s
 
 
 def test_slot_state_rigid_body_velocity_matches_finite_difference():
@@ -126,7 +142,7 @@ def test_slot_state_rigid_body_velocity_matches_finite_difference():
 
     def slot(t):
         x, y, psi, vx, vy = leader(t)
-        return np.array(slot_state(x, y, psi, speed, omega, vx, vy, *offset))
+        return np.array(slot_state(x, y, math.cos(psi), math.sin(psi), speed, omega, vx, vy, *offset))
 
     h = 1e-4
     numeric_v = (slot(h)[:2] - slot(-h)[:2]) / (2 * h)

@@ -7,8 +7,8 @@ Per step, for every lane: reference point (the planned path for a leader,
 the slot for a follower), virtual target ahead of it, PNG command, speed
 command; then the actuator model of eqs. 17-18 (the one shared
 implementation), then the kinematics of eq. 1. Followers read the leader's
-state from ``known`` (refreshed each step where ``link`` is True, dead
-reckoned otherwise), so a communication model can withhold it.
+state from ``known`` (refreshed each step where ``link`` is True, predicted
+by dead reckoning otherwise), so a communication model can withhold it.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ import numpy as np
 
 from wingwatch.actuators import actuator_step
 from wingwatch.flight.guidance import path_reference, png_acceleration
-from wingwatch.flight.kinematics import slot_state, speed_step, unicycle_step
+from wingwatch.flight.kinematics import rotation, slot_state, speed_step, unicycle_step
 
-__all__ = ["fly_block", "EXTRA_VARIABLES", "GUIDANCE_PARAMETERS"]
+__all__ = ["fly_block", "EXTRA_VARIABLES", "GUIDANCE_PARAMETERS", "KNOWN_FIELDS"]
 
 #: Per-step variables written by :func:`fly_block`, in the order of its ``extra`` output.
 EXTRA_VARIABLES = {
@@ -37,6 +37,9 @@ GUIDANCE_PARAMETERS = ("png_gain", "lookahead", "relative_los", "feedforward", "
                        "speed_time_constant", "min_speed", "max_speed", "max_longitudinal_accel",
                        "max_lateral_accel", "max_turn_rate", "air_frame_path", "leader_rate_filter")
 
+#: Columns of the leader state known to each lane (ground velocity vx, vy).
+KNOWN_FIELDS = ("x", "y", "psi", "cos_psi", "sin_psi", "speed", "omega", "vx", "vy")
+
 
 @numba.njit(cache=True)
 def _clip(value, low, high):
@@ -44,44 +47,59 @@ def _clip(value, low, high):
 
 
 @numba.njit(cache=True)
-def _guide_lane(lane, sx, sy, svx, svy, sax, say, wx, wy, fx, fy, x, y, psi, speed, gp):
-    """PNG command (before compensation) and speed command of one lane toward its reference.
+def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
+    """PNG command (before compensation and limits) and speed command of one UAV toward its reference.
 
     (sx, sy), (svx, svy), (sax, say): reference point position, ground velocity
-    and acceleration; (wx, wy): the lane's own wind; (fx, fy): velocity of the
-    frame the reference is carried by (0 for a ground-fixed path, the leader's
-    wind for a slot). The lookahead direction and the LOS angle are measured
-    in that frame. Returns u (m/s^2), V_cmd (m/s) and the slot error
-    (ex, ey, along, cross) in m.
+    and acceleration; (fx, fy): velocity of the frame the reference is carried
+    by (0 for a ground-fixed path, the leader's wind for a slot), in which the
+    lookahead direction and the LOS angle are measured; (wx, wy): the UAV's
+    own wind; (x, y, c, s, speed): its position, cos/sin of heading, airspeed.
+    Returns u (m/s^2), V_cmd (m/s) and the slot error (ex, ey, along, cross) in m.
     """
     lookahead = gp[1]
     rel_x, rel_y = svx - fx, svy - fy
-    slot_speed = math.hypot(rel_x, rel_y)
+    slot_speed = math.sqrt(rel_x * rel_x + rel_y * rel_y)
     if slot_speed > 1e-9:
         ux, uy = rel_x / slot_speed, rel_y / slot_speed
+        course_rate = (ux * say - uy * sax) / slot_speed  # turn rate of the slot's direction of motion
     else:
-        ux, uy = math.cos(psi[lane]), math.sin(psi[lane])
-    # rotation rate of the slot's direction of motion, for the target velocity
-    course_rate = (ux * say - uy * sax) / slot_speed if slot_speed > 1e-9 else 0.0
-    tvx = svx - lookahead * course_rate * uy
-    tvy = svy + lookahead * course_rate * ux
-    c, s = math.cos(psi[lane]), math.sin(psi[lane])
-    vx, vy = speed[lane] * c + wx - fx, speed[lane] * s + wy - fy
-    rx = sx + lookahead * ux - x[lane]
-    ry = sy + lookahead * uy - y[lane]
-    u = png_acceleration(rx, ry, vx, vy, tvx - fx, tvy - fy, speed[lane], gp[0], gp[2] != 0.0)
+        ux, uy, course_rate = c, s, 0.0
+    vx, vy = speed * c + wx - fx, speed * s + wy - fy
+    u = png_acceleration(sx + lookahead * ux - x, sy + lookahead * uy - y, vx, vy,
+                         rel_x - lookahead * course_rate * uy, rel_y + lookahead * course_rate * ux,
+                         speed, gp[0], gp[2] != 0.0)
     if gp[3] != 0.0:
-        u += -s * sax + c * say
-    ex, ey = sx - x[lane], sy - y[lane]
+        u += c * say - s * sax
+    ex, ey = sx - x, sy - y
     along = ex * ux + ey * uy
-    cross = -ex * uy + ey * ux
-    speed_cmd = _clip(math.hypot(svx - wx, svy - wy) + gp[4] * along, gp[6], gp[7])
-    return u, speed_cmd, ex, ey, along, cross
+    airspeed_needed = math.sqrt((svx - wx) ** 2 + (svy - wy) ** 2)
+    speed_cmd = _clip(airspeed_needed + gp[4] * along, gp[6], gp[7])
+    return u, speed_cmd, ex, ey, along, ey * ux - ex * uy
+
+
+@numba.njit(cache=True)
+def _broadcast(out, leader, x, y, psi, c, s, speed, omega_filtered, vx, vy):
+    """The leader's state as broadcast to its followers (turn rate low-passed)."""
+    out[0], out[1], out[2], out[3], out[4] = x[leader], y[leader], psi[leader], c[leader], s[leader]
+    out[5], out[6], out[7], out[8] = speed[leader], omega_filtered, vx, vy
+
+
+@numba.njit(cache=True)
+def _dead_reckon(state, dt):
+    """Predict a leader state (columns ``KNOWN_FIELDS``) one step ahead at constant turn rate and speed."""
+    ct, st = rotation(state[6] * dt)
+    state[0] += state[7] * dt
+    state[1] += state[8] * dt
+    state[2] += state[6] * dt
+    c, s, vx, vy = state[3], state[4], state[7], state[8]
+    state[3], state[4] = c * ct - s * st, s * ct + c * st
+    state[7], state[8] = vx * ct - vy * st, vy * ct + vx * st
 
 
 @numba.njit(cache=True)
 def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
-              x, y, psi, speed, omega, known, link, drift, offsets,
+              x, y, psi, c, s, speed, omega, omega_filtered, known, link, drift, offsets,
               path_kind, path_params, waypoints, arc, gp,
               act_onset, act_kind, act_value, act_effectiveness, act_held, act_is_held,
               u_cmd, u_applied, extra):
@@ -92,10 +110,15 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     times : (K,) step start times (s).
     wind : (K, R, N, 2) wind velocity (m/s), read only when ``has_wind``.
     compensation : (R * N,) subtracted from the PNG command when ``has_compensation``.
-    x, y, psi, speed, omega : (R * N,) lane states (m, m, rad, m/s, rad/s).
-    known : (R * N, 7) leader state known to each lane: x, y, psi, V, omega, vx, vy (ground);
-        omega is low-passed with time constant ``leader_rate_filter`` (0: none).
-    link : (R * N,) bool, whether the lane receives the leader's state this block.
+    x, y, psi, c, s, speed, omega : (R * N,) lane states: position (m), heading
+        (rad) with its cosine and sine, airspeed (m/s), turn rate (rad/s).
+    omega_filtered : (R,) the leaders' low-passed turn rate (time constant
+        ``leader_rate_filter``, 0: none), which they broadcast.
+    known : (R * N, 9) leader state, columns ``KNOWN_FIELDS``, predicted by
+        each lane that does not receive the broadcast; on return, every
+        follower's row holds the prediction of the last broadcast to the next
+        step, so a link cut between blocks starts from it.
+    link : (R * N,) bool, whether the lane receives the leader's broadcast.
     drift : (R, 2) wind drift of an air-frame path (m).
     offsets : (N, 2) slots (forward, left), m.
     gp : guidance parameters in the order of ``GUIDANCE_PARAMETERS``.
@@ -107,58 +130,48 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     n_runs = drift.shape[0]
     lanes = n_runs * n_agents
     speed_cmd = np.empty(lanes)
-    accel_limit, rate_limit = gp[9], gp[10]
+    accel_limit, rate_limit, air = gp[9], gp[10], gp[11] != 0.0
     filter_gain = 1.0 if gp[12] <= 0.0 else 1.0 - math.exp(-dt / gp[12])
+    response, max_change = 1.0 - math.exp(-dt / gp[5]), gp[8] * dt
+    info = np.empty((n_runs, len(KNOWN_FIELDS)))
     for k in range(times.shape[0]):
-        t = times[k]
-        px, py, pvx, pvy, pax, pay = path_reference(t, path_kind, path_params, waypoints, arc)
+        px, py, pvx, pvy, pax, pay = path_reference(times[k], path_kind, path_params, waypoints, arc)
         for r in range(n_runs):
             leader = r * n_agents
             wlx = wind[k, r, 0, 0] if has_wind else 0.0
             wly = wind[k, r, 0, 1] if has_wind else 0.0
-            vlx = speed[leader] * math.cos(psi[leader]) + wlx
-            vly = speed[leader] * math.sin(psi[leader]) + wly
+            omega_filtered[r] += filter_gain * (omega[leader] - omega_filtered[r])
+            _broadcast(info[r], leader, x, y, psi, c, s, speed, omega_filtered[r],
+                       speed[leader] * c[leader] + wlx, speed[leader] * s[leader] + wly)
             for i in range(n_agents):
                 lane = leader + i
                 wx = wind[k, r, i, 0] if has_wind else 0.0
                 wy = wind[k, r, i, 1] if has_wind else 0.0
                 if i == 0:
-                    air = gp[11] != 0.0
-                    sx, sy = px + drift[r, 0], py + drift[r, 1]
-                    svx, svy = pvx + (wlx if air else 0.0), pvy + (wly if air else 0.0)
-                    sax, say = pax, pay
+                    sx, sy, sax, say = px + drift[r, 0], py + drift[r, 1], pax, pay
                     fx, fy = (wlx, wly) if air else (0.0, 0.0)
+                    svx, svy = pvx + fx, pvy + fy
                 else:
-                    if link[lane]:
-                        known[lane, 0] = x[leader]
-                        known[lane, 1] = y[leader]
-                        known[lane, 2] = psi[leader]
-                        known[lane, 3] = speed[leader]
-                        known[lane, 4] += filter_gain * (omega[leader] - known[lane, 4])
-                        known[lane, 5] = vlx
-                        known[lane, 6] = vly
-                    sx, sy, svx, svy, sax, say = slot_state(
-                        known[lane, 0], known[lane, 1], known[lane, 2], known[lane, 3], known[lane, 4],
-                        known[lane, 5], known[lane, 6], offsets[i, 0], offsets[i, 1])
+                    lead = info[r] if link[lane] else known[lane]
+                    sx, sy, svx, svy, sax, say = slot_state(lead[0], lead[1], lead[3], lead[4], lead[5], lead[6],
+                                                            lead[7], lead[8], offsets[i, 0], offsets[i, 1])
                     # the slot is carried by the air mass around the leader: its wind w_L
-                    fx = known[lane, 5] - known[lane, 3] * math.cos(known[lane, 2])
-                    fy = known[lane, 6] - known[lane, 3] * math.sin(known[lane, 2])
-                u, v_cmd, ex, ey, along, cross = _guide_lane(
-                    lane, sx, sy, svx, svy, sax, say, wx, wy, fx, fy, x, y, psi, speed, gp)
-                speed_cmd[lane] = v_cmd
+                    fx, fy = lead[7] - lead[5] * lead[3], lead[8] - lead[5] * lead[4]
+                u, v_cmd, ex, ey, along, cross = _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy,
+                                                        x[lane], y[lane], c[lane], s[lane], speed[lane], gp)
                 if has_compensation:
                     u -= compensation[lane]
                 limit = min(accel_limit, speed[lane] * rate_limit)
                 u_cmd[k, lane] = _clip(u, -limit, limit)
+                speed_cmd[lane] = v_cmd
                 extra[_X, k, lane], extra[_Y, k, lane] = x[lane], y[lane]
-                extra[_PSI, k, lane], extra[_V, k, lane] = psi[lane], speed[lane]
-                extra[_VCMD, k, lane] = speed_cmd[lane]
+                extra[_PSI, k, lane], extra[_V, k, lane], extra[_VCMD, k, lane] = psi[lane], speed[lane], v_cmd
                 extra[_EX, k, lane], extra[_EY, k, lane] = ex, ey
                 extra[_EA, k, lane], extra[_EC, k, lane] = along, cross
-        u_applied[k] = actuator_step(u_cmd[k], t, act_onset, act_kind, act_value, act_effectiveness,
+        u_applied[k] = actuator_step(u_cmd[k], times[k], act_onset, act_kind, act_value, act_effectiveness,
                                      act_held, act_is_held)
         for r in range(n_runs):
-            if gp[11] != 0.0 and has_wind:
+            if air and has_wind:
                 drift[r, 0] += wind[k, r, 0, 0] * dt
                 drift[r, 1] += wind[k, r, 0, 1] * dt
             for i in range(n_agents):
@@ -166,24 +179,18 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                 wx = wind[k, r, i, 0] if has_wind else 0.0
                 wy = wind[k, r, i, 1] if has_wind else 0.0
                 omega[lane] = _clip(u_applied[k, lane] / speed[lane], -rate_limit, rate_limit)
-                extra[_OMEGA, k, lane] = omega[lane]
-                extra[_ALAT, k, lane] = omega[lane] * speed[lane]
-                new_speed = _clip(speed_step(speed[lane], speed_cmd[lane], gp[5], gp[8], dt), gp[6], gp[7])
-                x[lane], y[lane], psi[lane] = unicycle_step(x[lane], y[lane], psi[lane],
-                                                            0.5 * (speed[lane] + new_speed), omega[lane],
-                                                            wx, wy, dt)
+                extra[_OMEGA, k, lane], extra[_ALAT, k, lane] = omega[lane], omega[lane] * speed[lane]
+                new_speed = _clip(speed_step(speed[lane], speed_cmd[lane], response, max_change), gp[6], gp[7])
+                x[lane], y[lane], c[lane], s[lane] = unicycle_step(
+                    x[lane], y[lane], c[lane], s[lane], 0.5 * (speed[lane] + new_speed), omega[lane], wx, wy, dt)
+                psi[lane] += omega[lane] * dt
                 speed[lane] = new_speed
-                if i > 0:  # predict to the next step; overwritten there if the link is up
-                    _dead_reckon(known, lane, dt)
-
-
-@numba.njit(cache=True)
-def _dead_reckon(known, lane, dt):
-    """Propagate a lane's last known leader state by a constant-turn-rate prediction."""
-    turn = known[lane, 4] * dt
-    known[lane, 0] += known[lane, 5] * dt
-    known[lane, 1] += known[lane, 6] * dt
-    known[lane, 2] += turn
-    c, s = math.cos(turn), math.sin(turn)
-    vx, vy = known[lane, 5], known[lane, 6]
-    known[lane, 5], known[lane, 6] = c * vx - s * vy, s * vx + c * vy
+                if i > 0 and not link[lane]:
+                    _dead_reckon(known[lane], dt)
+    if times.shape[0] > 0:
+        for r in range(n_runs):
+            _dead_reckon(info[r], dt)
+            for i in range(1, n_agents):
+                lane = r * n_agents + i
+                if link[lane]:
+                    known[lane] = info[r]

@@ -13,15 +13,17 @@ Over one step of length dt the turn rate and the wind are held; the heading
 is then integrated exactly, the airspeed follows a first-order response with
 a rate limit, and the position advances along the exact circular arc at the
 step's mean airspeed (second-order accurate in dt when V changes, exact when
-it does not).
+it does not). The kernel carries (cos psi, sin psi) with the heading and
+rotates them by the step's turn angle, so a step costs two trigonometric
+calls per UAV.
 
 Examples
 --------
 A quarter circle of radius 100 m at 10 m/s (omega = 0.1 rad/s for pi/2 / 0.1 s):
 
->>> x, y, psi = unicycle_step(0.0, 0.0, 0.0, 10.0, 0.1, 0.0, 0.0, math.pi / 0.2)
->>> round(x, 9), round(y, 9), round(psi, 9)
-(100.0, 100.0, 1.570796327)
+>>> x, y, c, s = unicycle_step(0.0, 0.0, 1.0, 0.0, 10.0, 0.1, 0.0, 0.0, math.pi / 0.2)
+>>> round(x, 9), round(y, 9), round(c, 9), round(s, 9)
+(100.0, 100.0, 0.0, 1.0)
 """
 
 from __future__ import annotations
@@ -30,38 +32,60 @@ import math
 
 import numba
 
-__all__ = ["unicycle_step", "speed_step", "slot_state"]
+__all__ = ["unicycle_step", "speed_step", "slot_state", "rotation"]
 
 
 @numba.njit(cache=True)
-def unicycle_step(x, y, psi, speed, omega, wind_x, wind_y, dt):
-    """Position (m) and heading (rad) after ``dt`` at constant ``speed``, ``omega`` and wind."""
+def rotation(theta):
+    """(cos theta, sin theta); Taylor series below 0.05 rad (error < 3e-11), where most steps are."""
+    if abs(theta) < 0.05:
+        t2 = theta * theta
+        return 1.0 - t2 * (0.5 - t2 / 24.0), theta * (1.0 - t2 * (1.0 / 6.0 - t2 / 120.0))
+    return math.cos(theta), math.sin(theta)
+
+
+@numba.njit(cache=True)
+def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
+    """Position (m) and (cos, sin) of the heading after ``dt`` at constant ``speed``, ``omega`` and wind.
+
+    The arc is X += V dt [c S - s C], Y += V dt [s S + c C] with the turn
+    angle theta = omega dt, S = sin(theta)/theta and C = (1 - cos theta)/theta
+    (series for tiny theta, so straight flight is exact too).
+    """
     turn = omega * dt
-    if abs(turn) > 1e-9:
-        x_new = x + speed * (math.sin(psi + turn) - math.sin(psi)) / omega
-        y_new = y + speed * (math.cos(psi) - math.cos(psi + turn)) / omega
+    ct, st = rotation(turn)
+    if abs(turn) > 1e-4:
+        along, across = st / turn, (1.0 - ct) / turn
     else:
-        mid = psi + 0.5 * turn
-        x_new = x + speed * math.cos(mid) * dt
-        y_new = y + speed * math.sin(mid) * dt
-    return x_new + wind_x * dt, y_new + wind_y * dt, psi + turn
+        along, across = 1.0 - turn * turn / 6.0, turn * (0.5 - turn * turn / 24.0)
+    step = speed * dt
+    x_new = x + step * (c * along - s * across) + wind_x * dt
+    y_new = y + step * (s * along + c * across) + wind_y * dt
+    c_new, s_new = c * ct - s * st, s * ct + c * st
+    norm = math.sqrt(c_new * c_new + s_new * s_new)  # keep the pair on the unit circle
+    return x_new, y_new, c_new / norm, s_new / norm
 
 
 @numba.njit(cache=True)
-def speed_step(speed, speed_cmd, time_constant, max_accel, dt):
-    """Airspeed after ``dt``: first-order lag towards ``speed_cmd``, |dV/dt| <= ``max_accel``."""
-    change = (speed_cmd - speed) * (1.0 - math.exp(-dt / time_constant))
-    limit = max_accel * dt
-    if change > limit:
-        change = limit
-    elif change < -limit:
-        change = -limit
+def speed_step(speed, speed_cmd, response, max_change):
+    """Airspeed after one step: first-order lag towards ``speed_cmd``, change limited to ``max_change``.
+
+    ``response`` = 1 - exp(-dt / tau) for the time constant tau, ``max_change``
+    = (|dV/dt| limit) dt.
+    """
+    change = (speed_cmd - speed) * response
+    if change > max_change:
+        change = max_change
+    elif change < -max_change:
+        change = -max_change
     return speed + change
 
 
 @numba.njit(cache=True)
-def slot_state(x_l, y_l, psi_l, speed_l, omega_l, vx_l, vy_l, forward, left):
+def slot_state(x_l, y_l, c, s, speed_l, omega_l, vx_l, vy_l, forward, left):
     """Position, ground velocity and acceleration of the slot (forward, left) of a leader.
+
+    (c, s) = (cos psi_L, sin psi_L); (vx_l, vy_l) is the leader's ground velocity.
 
     The slot is rigidly attached to the leader's heading frame: with
     o = R(psi_L) (forward, left), P = P_L + o, P' = v_L + omega_L J o and
@@ -74,7 +98,6 @@ def slot_state(x_l, y_l, psi_l, speed_l, omega_l, vx_l, vy_l, forward, left):
     tuple of float
         x, y (m), vx, vy (m/s), ax, ay (m/s^2).
     """
-    c, s = math.cos(psi_l), math.sin(psi_l)
     ox = forward * c - left * s
     oy = forward * s + left * c
     lateral = speed_l * omega_l

@@ -91,10 +91,13 @@ class FormationFlight(ControlSource):
         self._link = np.ones(lanes, dtype=np.bool_)
         self._place(rngs)
         self._omega = np.zeros(lanes)
+        self._omega_filtered = np.zeros(n_runs)
+        self._c, self._s = np.cos(self._psi), np.sin(self._psi)
         leader = np.arange(0, lanes, n_agents).repeat(n_agents)
         self._known = np.column_stack([
-            self._x[leader], self._y[leader], self._psi[leader], self._speed[leader], self._omega[leader],
-            self._speed[leader] * np.cos(self._psi[leader]), self._speed[leader] * np.sin(self._psi[leader])])
+            self._x[leader], self._y[leader], self._psi[leader], self._c[leader], self._s[leader],
+            self._speed[leader], self._omega[leader],
+            self._speed[leader] * self._c[leader], self._speed[leader] * self._s[leader]])
 
     @property
     def leader_link(self) -> np.ndarray:
@@ -145,7 +148,8 @@ class FormationFlight(ControlSource):
         u_cmd, u_applied = np.empty((K, lanes)), np.empty((K, lanes))
         extra = np.empty((len(EXTRA_VARIABLES), K, lanes))
         fly_block(times, float(dt), wind, wind_velocity is not None, comp, compensation is not None,
-                  self._x, self._y, self._psi, self._speed, self._omega, self._known, self._link,
+                  self._x, self._y, self._psi, self._c, self._s, self._speed, self._omega,
+                  self._omega_filtered, self._known, self._link,
                   self._drift, self.offsets, *self._path_arrays, self._gp, *self._actuator_lanes,
                   u_cmd, u_applied, extra)
         if not (np.all(np.isfinite(self._x)) and np.all(np.isfinite(self._y))):
