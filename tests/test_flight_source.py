@@ -200,3 +200,17 @@ def test_bad_reset_and_wind_are_refused():
     flight.reset(1, 4, 1, ActuatorBank({}, 1, 4, 1), [np.random.default_rng(0)])
     with pytest.raises(SimulationError, match="wind_velocity must have shape"):
         flight.advance(np.zeros(3), 0.01, np.zeros((3, 1, 4)))
+
+
+def test_record_mask_returns_only_the_recorded_steps():
+    config = FlightConfig(initial_offset=(-10.0, 5.0))
+    flights = []
+    for record in (None, np.arange(50) % 10 == 0):
+        flight = config.build(4)
+        flight.reset(1, 4, 1, ActuatorBank({}, 1, 4, 1), [np.random.default_rng(0)])
+        flights.append(flight.advance(np.arange(50) * 0.01, 0.01, None, record=record))
+    full, decimated = flights
+    np.testing.assert_array_equal(full.u_cmd, decimated.u_cmd)
+    for name in full.extra:
+        assert decimated.extra[name].shape == (5, 1, 4)
+        np.testing.assert_array_equal(decimated.extra[name], full.extra[name][::10])

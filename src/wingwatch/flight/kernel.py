@@ -102,7 +102,7 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
               x, y, psi, c, s, speed, omega, omega_filtered, known, link, drift, offsets,
               path_kind, path_params, waypoints, arc, gp,
               act_onset, act_kind, act_value, act_effectiveness, act_held, act_is_held,
-              u_cmd, u_applied, extra):
+              u_cmd, u_applied, extra, record_slot):
     """Fly ``times.size`` steps of length ``dt`` for every lane, updating the state in place.
 
     Parameters
@@ -124,7 +124,8 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     gp : guidance parameters in the order of ``GUIDANCE_PARAMETERS``.
     act_* : flat ActuatorBank arrays.
     u_cmd, u_applied : (K, R * N) outputs (m/s^2).
-    extra : (len(EXTRA_VARIABLES), K, R * N) outputs.
+    extra : (len(EXTRA_VARIABLES), n_records, R * N) outputs.
+    record_slot : (K,) int, row of ``extra`` written at each step, -1 for none.
     """
     n_agents = offsets.shape[0]
     n_runs = drift.shape[0]
@@ -164,10 +165,12 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                 limit = min(accel_limit, speed[lane] * rate_limit)
                 u_cmd[k, lane] = _clip(u, -limit, limit)
                 speed_cmd[lane] = v_cmd
-                extra[_X, k, lane], extra[_Y, k, lane] = x[lane], y[lane]
-                extra[_PSI, k, lane], extra[_V, k, lane], extra[_VCMD, k, lane] = psi[lane], speed[lane], v_cmd
-                extra[_EX, k, lane], extra[_EY, k, lane] = ex, ey
-                extra[_EA, k, lane], extra[_EC, k, lane] = along, cross
+                j = record_slot[k]
+                if j >= 0:
+                    extra[_X, j, lane], extra[_Y, j, lane] = x[lane], y[lane]
+                    extra[_PSI, j, lane], extra[_V, j, lane], extra[_VCMD, j, lane] = psi[lane], speed[lane], v_cmd
+                    extra[_EX, j, lane], extra[_EY, j, lane] = ex, ey
+                    extra[_EA, j, lane], extra[_EC, j, lane] = along, cross
         u_applied[k] = actuator_step(u_cmd[k], times[k], act_onset, act_kind, act_value, act_effectiveness,
                                      act_held, act_is_held)
         for r in range(n_runs):
@@ -179,7 +182,9 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                 wx = wind[k, r, i, 0] if has_wind else 0.0
                 wy = wind[k, r, i, 1] if has_wind else 0.0
                 omega[lane] = _clip(u_applied[k, lane] / speed[lane], -rate_limit, rate_limit)
-                extra[_OMEGA, k, lane], extra[_ALAT, k, lane] = omega[lane], omega[lane] * speed[lane]
+                if record_slot[k] >= 0:
+                    j = record_slot[k]
+                    extra[_OMEGA, j, lane], extra[_ALAT, j, lane] = omega[lane], omega[lane] * speed[lane]
                 new_speed = _clip(speed_step(speed[lane], speed_cmd[lane], response, max_change), gp[6], gp[7])
                 x[lane], y[lane], c[lane], s[lane] = unicycle_step(
                     x[lane], y[lane], c[lane], s[lane], 0.5 * (speed[lane] + new_speed), omega[lane], wx, wy, dt)

@@ -130,11 +130,17 @@ class FormationFlight(ControlSource):
 
     # ------------------------------------------------------------------
     def advance(self, times: np.ndarray, dt: float, wind_velocity: np.ndarray | None,
-                compensation: np.ndarray | None = None) -> ControlBlock:
+                compensation: np.ndarray | None = None, record: np.ndarray | None = None) -> ControlBlock:
         """Fly the steps starting at ``times`` (K,), each ``dt`` s long; see :class:`ControlSource`.
 
         Every extra variable is sampled at the start of each step, except
         ``turn_rate`` and ``lateral_accel``, which are the values flown over it.
+
+        ``record`` (K,) bool, optional: compute the extra variables only at
+        these steps; each then has shape (count, R, N), the recorded steps in
+        order. Writing eleven variables at every step costs more memory
+        traffic than the flight itself for large formations, so a caller that
+        decimates should pass it.
         """
         times = np.ascontiguousarray(times, dtype=float)
         K, R, N = times.size, self.n_runs, self.n_agents
@@ -146,14 +152,22 @@ class FormationFlight(ControlSource):
         if compensation is not None:
             comp = np.ascontiguousarray(np.asarray(compensation, dtype=float).reshape(R, N, -1)[..., 0].reshape(-1))
         u_cmd, u_applied = np.empty((K, lanes)), np.empty((K, lanes))
-        extra = np.empty((len(EXTRA_VARIABLES), K, lanes))
+        if record is None:
+            record_slot = np.arange(K)
+        else:
+            mask = np.asarray(record, dtype=bool)
+            if mask.shape != (K,):
+                raise SimulationError(f"record must be a boolean mask of shape {(K,)}, got {mask.shape}")
+            record_slot = np.where(mask, np.cumsum(mask) - 1, -1)
+        n_records = int(record_slot.max(initial=-1)) + 1
+        extra = np.empty((len(EXTRA_VARIABLES), n_records, lanes))
         fly_block(times, float(dt), wind, wind_velocity is not None, comp, compensation is not None,
                   self._x, self._y, self._psi, self._c, self._s, self._speed, self._omega,
                   self._omega_filtered, self._known, self._link,
                   self._drift, self.offsets, *self._path_arrays, self._gp, *self._actuator_lanes,
-                  u_cmd, u_applied, extra)
+                  u_cmd, u_applied, extra, record_slot)
         if not (np.all(np.isfinite(self._x)) and np.all(np.isfinite(self._y))):
             raise SimulationError(f"the formation flight diverged (non-finite position) by "
                                   f"t = {times[-1] + dt:.4g} s; check the limits and the step dt")
         return ControlBlock(u_cmd.reshape(K, R, N, 1), u_applied.reshape(K, R, N, 1),
-                            {name: extra[j].reshape(K, R, N) for j, name in enumerate(EXTRA_VARIABLES)})
+                            {name: extra[j].reshape(n_records, R, N) for j, name in enumerate(EXTRA_VARIABLES)})
