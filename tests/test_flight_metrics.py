@@ -8,7 +8,8 @@ import xarray as xr
 from scipy.spatial.distance import pdist
 
 from wingwatch.errors import ScenarioError
-from wingwatch.flight.metrics import closest_approach, flight_metrics, paper_control_comparison, settling_time
+from wingwatch.flight.metrics import (closest_approach, flight_metrics, paper_control_comparison,
+                                      paper_control_rows, settling_time)
 
 
 def synthetic(times, error_f1, u_f1, separation=50.0):
@@ -74,3 +75,11 @@ def test_paper_comparison_table():
     m = flight_metrics(synthetic(t, np.exp(-t), 2.0 * np.exp(-t)))
     table = paper_control_comparison(m, m)
     assert "below 7 m/s^2" in table and "2.00 m/s^2" in table and "nearly 150 s" in table
+
+
+def test_paper_control_rows_for_comparison_md():
+    t = np.arange(0.0, 10.0, 0.1)
+    calm, windy = synthetic(t, np.exp(-t), 2.0 * np.exp(-t)), synthetic(t, np.exp(-t), 13.0 * np.exp(-t))
+    rows = paper_control_rows(calm, windy)
+    assert [r.paper for r in rows[:3]] == ["below 7 m/s^2", "above 12 m/s^2", "nearly 150 s"]
+    assert rows[0].ours == "2 (F1) m/s^2" and rows[1].ours == "13 (F1) m/s^2"

@@ -128,3 +128,62 @@ def test_metrics_on_simulated_flight(faulty_results):
     assert m["agents"]["F2"]["settling_time_s"] < 50.0  # healthy followers settle into 2 m
     assert m["agents"]["F1"]["settling_time_s"] == np.inf  # the locked one never does
     assert m["closest_approach"]["distance_m"] > 0
+
+
+SCENARIO = """
+name = "flight_e2e"
+seed = 5
+[simulation]
+duration = 30.0
+dt = 0.01
+record_dt = 0.1
+[model]
+preset = "paper"
+[topology]
+preset = "paper_both_way"
+[estimator]
+gains = "paper"
+[[actuator_failures]]
+agent = "F2"
+kind = "lock_in_place"
+onset = 10.0
+[control]
+source = "flight"
+[flight]
+initial_offset = [-20.0, 10.0]
+[flight.leader_path]
+kind = "turn"
+turn_rate_deg_s = 3.0
+turn_start = 15.0
+"""
+
+
+def test_scenario_file_through_wingwatch_run_and_animate(tmp_path):
+    """[flight] table -> wingwatch run (results, metrics, flight figures) -> wingwatch animate."""
+    import json
+
+    from wingwatch.cli import app
+
+    scenario = tmp_path / "flight.toml"
+    scenario.write_text(SCENARIO, encoding="utf-8")
+    runner = CliRunner()
+    result = runner.invoke(app, ["run", str(scenario), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["flight"]["agents"]["F2"]["settling_time_s"] == float("inf")  # locked, then the turn
+    assert metrics["flight"]["agents"]["F1"]["settling_time_s"] < 30.0
+    assert (tmp_path / "out" / "figures" / "flight_trajectories.png").is_file()
+    gif = tmp_path / "out" / "flight.gif"
+    result = runner.invoke(app, ["animate", str(tmp_path / "out" / "results.nc"), "--out", str(gif),
+                                 "--max-frames", "3"])
+    assert result.exit_code == 0, result.output
+    assert gif.is_file()
+
+
+def test_bad_flight_table_is_reported_by_the_scenario_loader(tmp_path):
+    from wingwatch.scenario import load_scenario
+
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(SCENARIO.replace("initial_offset = [-20.0, 10.0]", "airspeed = 0.0"), encoding="utf-8")
+    with pytest.raises(ScenarioError, match="airspeed"):
+        load_scenario(scenario).build()

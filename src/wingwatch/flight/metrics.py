@@ -36,7 +36,7 @@ import xarray as xr
 from wingwatch.errors import ScenarioError
 
 __all__ = ["flight_metrics", "settling_time", "closest_approach", "PAPER_CONTROL_FIGURES",
-           "paper_control_comparison"]
+           "paper_control_comparison", "paper_control_rows"]
 
 #: The paper's control-input figures (Section 3, Figs. 17-18), in words and numbers.
 PAPER_CONTROL_FIGURES = {
@@ -180,3 +180,37 @@ def paper_control_comparison(no_wind: dict[str, Any], wind: dict[str, Any] | Non
                  f"| control convergence time, with wind | {PAPER_CONTROL_FIGURES['convergence_wind'][0]} | "
                  f"{wind['control_convergence_time_s']:.1f} s |"]
     return "\n".join(rows)
+
+
+def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset) -> list:
+    """Rows of ``comparison.md`` for the paper's control-input figures (Figs. 17-18), from two results.
+
+    Returns :class:`wingwatch.report.ComparisonRow` items: peak |u| without and
+    with wind, the control convergence time with wind, and the closest approach.
+    """
+    from wingwatch.report import ComparisonRow
+
+    calm, windy = flight_metrics(no_wind), flight_metrics(wind)
+    if "runs" in calm or "runs" in windy:
+        raise ScenarioError("paper_control_rows compares single runs; select one run of each batch")
+
+    def worst(m: dict, key: str) -> str:
+        name = max(m["agents"], key=lambda a: m["agents"][a][key])
+        return f"{m['agents'][name][key]:.3g} ({name})"
+
+    definition = ("5 % settling time of u_cmd to its mean over the last 10 % of the record "
+                  "(docs/flight.md); largest over the UAVs")
+    return [
+        ComparisonRow("Peak control input, no wind (Fig. 17)", PAPER_CONTROL_FIGURES["peak_no_wind"][0],
+                      f"{worst(calm, 'peak_control_mps2')} m/s^2", "max |u_cmd| over time and UAVs",
+                      "PNG lateral acceleration; depends on the start geometry and path, which the paper does not give"),
+        ComparisonRow("Peak control input, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["peak_wind"][0],
+                      f"{worst(windy, 'peak_control_mps2')} m/s^2", "max |u_cmd| over time and UAVs", ""),
+        ComparisonRow("Control convergence time, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["convergence_wind"][0],
+                      f"{worst(windy, 'control_convergence_time_s')} s", definition,
+                      "inf: the input never stays in the band (sustained gusts)"),
+        ComparisonRow("Closest approach between two UAVs (ours only)", "not reported",
+                      f"{calm['closest_approach']['distance_m']:.3g} m (no wind), "
+                      f"{windy['closest_approach']['distance_m']:.3g} m (wind)",
+                      "min over record samples and pairs", ""),
+    ]
