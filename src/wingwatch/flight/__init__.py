@@ -6,7 +6,6 @@
 - :mod:`~wingwatch.flight.kernel`: the compiled block time loop over all lanes;
 - :mod:`~wingwatch.flight.source`: :class:`FormationFlight`, the control source of eq. 3;
 - :mod:`~wingwatch.flight.config`: :class:`FlightConfig`, the scenario's ``[flight]`` table;
-- :mod:`~wingwatch.flight.standalone`: fly a formation without the estimator;
 - :mod:`~wingwatch.flight.metrics`, :mod:`~wingwatch.flight.plots`: evaluation and figures.
 
 See docs/flight.md.
