@@ -57,12 +57,15 @@ class ControlSource(ABC):
 
     @abstractmethod
     def advance(self, times: np.ndarray, dt: float, wind_velocity: np.ndarray | None,
-                compensation: np.ndarray | None = None) -> ControlBlock:
+                compensation: np.ndarray | None = None, record: np.ndarray | None = None) -> ControlBlock:
         """Inputs at ``times`` (K,), the start of each step of length ``dt`` (s).
 
         ``wind_velocity`` (K, R, N, 2) in m/s is the wind each agent meets, or
         None when there is no wind. ``compensation`` (R, N, m), when given, is
         subtracted from the command before the actuator (fault accommodation).
+        ``record`` (K,) bool, when given, marks the steps whose extra
+        variables the caller keeps; a source may then return extras of shape
+        (count, R, N) for those steps only.
         """
 
 
@@ -73,7 +76,7 @@ class ZeroInput(ControlSource):
         self._shape = (n_runs, n_agents, n_inputs)
         self._actuators = actuators
 
-    def advance(self, times, dt, wind_velocity, compensation=None) -> ControlBlock:
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
         u_cmd = np.zeros((times.size,) + self._shape)
         if compensation is not None:
             u_cmd -= compensation[None]
@@ -97,7 +100,7 @@ class SignalInput(ControlSource):
         self._shape = (n_runs, n_agents, n_inputs)
         self._actuators = actuators
 
-    def advance(self, times, dt, wind_velocity, compensation=None) -> ControlBlock:
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
         values = np.asarray(self.signal(times), dtype=float).reshape(times.size, 1, 1, -1)
         u_cmd = np.broadcast_to(values, (times.size,) + self._shape).copy()
         if compensation is not None:

@@ -260,7 +260,7 @@ class _BatchRun:
             f = sim.faults.values(block.times)
             d, wind = sim.disturbances.values(block.times)
             wind_velocity = None if wind is None else wind[..., None] * wind_direction
-            control = sim.control.advance(block.times, block.dt, wind_velocity)
+            control = sim.control.advance(block.times, block.dt, wind_velocity, record=block.record_slot >= 0)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
             Ad, Bd = self._zoh(block.dt)
             slots_z, slots_res = rec.state_buffers(block.record_slot)
@@ -324,7 +324,8 @@ class _Recorder:
                 self.wind = np.zeros(self.u.shape[:3])
             self.wind[slots] = wind[mask]
         for name, values in control.extra.items():
-            self.extra[name][slots] = values[mask]
+            # a source may return extras for the recorded steps only (ControlSource.advance)
+            self.extra[name][slots] = values[mask] if values.shape[0] == mask.size else values[:count]
 
     def dataset(self) -> xr.Dataset:
         b, sim = self.b, self.b.sim
