@@ -143,6 +143,11 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool) -> No
         from wingwatch.plots import write_paper_figures
 
         write_paper_figures(datasets["no_wind"], datasets["wind"], out / "figures")
+        if "pos_x" in datasets["wind"]:
+            from wingwatch.flight.plots import write_flight_figures
+
+            for case, ds in datasets.items():
+                write_flight_figures(ds, out / case / "figures")
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
