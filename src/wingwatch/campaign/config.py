@@ -1,0 +1,223 @@
+"""Campaign files: a TOML description of a Monte Carlo study, validated with pydantic.
+
+A campaign names a base scenario (a file or a built-in name), how many runs
+to make at every sweep point, the sweep (scenario fields changed by dotted
+path, on a grid or by random sampling), the metrics to keep per run and
+whether to keep decimated trajectories. Errors are
+:class:`~wingwatch.errors.ScenarioError` naming the field
+(``sweep[0].values: ...``).
+
+Example
+-------
+>>> campaign = parse_campaign({"scenario": "paper_wind", "runs": 10,
+...     "sweep": [{"path": "estimator.mu", "values": [0.6, 1.2]}]})
+>>> campaign.config.runs, campaign.config.sweep[0].name
+(10, 'estimator_mu')
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from wingwatch.errors import ScenarioError
+from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
+
+__all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
+           "FAULT_METRICS", "TRAJECTORY_VARIABLES", "BUILTIN_CAMPAIGNS"]
+
+#: Per-run, per-agent, per-fault metrics of :func:`wingwatch.metrics.fault_estimation_metrics` a campaign can keep.
+FAULT_METRICS = ("rmse", "max_abs_error", "mean_abs_error", "mean_error", "fault_scale",
+                 "relative_mean_abs_error_pct", "relative_mean_error_pct", "convergence_time")
+
+#: Results variables of :meth:`wingwatch.simulate.Simulation.run` that can be kept as trajectories.
+TRAJECTORY_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
+
+#: Campaign files shipped with the package.
+BUILTIN_CAMPAIGNS = ("paper_wind_seeds",)
+
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SweepParameter(_Section):
+    """One swept scenario field: a grid axis (``values``) or a random one (``uniform``, ...)."""
+
+    path: str = Field(description="dotted path of a scenario field, e.g. 'faults[1].amplitude'")
+    name: str | None = Field(None, description="short name for tables, figures and results coordinates")
+    values: list[Any] | None = Field(None, description="grid values")
+    uniform: tuple[float, float] | None = Field(None, description="random, uniform on [low, high]")
+    log_uniform: tuple[float, float] | None = Field(None, description="random, log-uniform on [low, high] (> 0)")
+    integers: tuple[int, int] | None = Field(None, description="random integers on [low, high] inclusive")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        kinds = [k for k in ("values", "uniform", "log_uniform", "integers") if getattr(self, k) is not None]
+        if len(kinds) != 1:
+            raise ValueError("give exactly one of values, uniform, log_uniform, integers"
+                             + (f" (found {', '.join(kinds)})" if kinds else ""))
+        if self.values is not None and not self.values:
+            raise ValueError("values must not be empty")
+        for kind in ("uniform", "log_uniform", "integers"):
+            bounds = getattr(self, kind)
+            if bounds is not None and not bounds[0] <= bounds[1]:
+                raise ValueError(f"{kind} needs low <= high, got {list(bounds)}")
+        if self.log_uniform is not None and self.log_uniform[0] <= 0:
+            raise ValueError(f"log_uniform needs low > 0, got {self.log_uniform[0]}")
+        if self.name is None:
+            object.__setattr__(self, "name", re.sub(r"\W+", "_", self.path).strip("_") or "parameter")
+        elif not _IDENTIFIER.match(self.name):
+            raise ValueError(f"name {self.name!r} must be an identifier (letters, digits, _)")
+        return self
+
+    @property
+    def is_random(self) -> bool:
+        """True for a randomly sampled parameter."""
+        return self.values is None
+
+
+class SamplingSection(_Section):
+    """Random sampling of the random sweep parameters (crossed with the grid)."""
+
+    points: int = Field(1, ge=1, description="number of random parameter draws")
+    seed: int = Field(0, ge=0, description="seed of the parameter sampler")
+
+
+class MetricsSection(_Section):
+    """What is kept per run."""
+
+    fault: list[str] = Field(default_factory=lambda: list(FAULT_METRICS), description="fault-estimation metrics")
+    agents: list[str] | None = Field(None, description="agent labels to keep (default: all)")
+    settle: float = Field(5.0, ge=0, description="s after a fault onset excluded from the error window")
+    tolerance_fraction: float = Field(0.05, gt=0, lt=1, description="convergence band / fault scale")
+    disturbance_ratio: bool = Field(True, description="|d| with wind over |d| of the same run without wind")
+
+    @field_validator("fault")
+    @classmethod
+    def _known(cls, names: list[str]) -> list[str]:
+        unknown = [name for name in names if name not in FAULT_METRICS]
+        if unknown:
+            raise ValueError(f"unknown metric(s) {', '.join(unknown)}; known: {', '.join(FAULT_METRICS)}")
+        if len(set(names)) != len(names):
+            raise ValueError("metric names repeat")
+        return names
+
+
+class TrajectorySection(_Section):
+    """Decimated trajectories to keep with the metrics."""
+
+    keep: bool = False
+    every: float = Field(1.0, gt=0, description="sample period of the kept trajectories, s")
+    variables: list[str] = Field(default_factory=lambda: ["f", "f_hat", "d"])
+
+    @field_validator("variables")
+    @classmethod
+    def _known(cls, names: list[str]) -> list[str]:
+        unknown = [name for name in names if name not in TRAJECTORY_VARIABLES]
+        if unknown:
+            raise ValueError(f"unknown variable(s) {', '.join(unknown)}; known: {', '.join(TRAJECTORY_VARIABLES)}")
+        return names
+
+
+class CampaignFile(_Section):
+    """A validated campaign file (the TOML's content)."""
+
+    name: str = "campaign"
+    description: str = ""
+    scenario: str = Field(description="base scenario: a path (relative to the campaign file) or a built-in name")
+    runs: int = Field(ge=1, description="runs per sweep point; run r draws from the random streams (seed, r)")
+    first_run: int = Field(0, ge=0, description="index of the first run")
+    seed: int | None = Field(None, ge=0, description="base seed (default: the scenario's)")
+    common_random_numbers: bool = Field(True, description="every sweep point uses the same random streams")
+    batch_size: int | None = Field(None, ge=1, description="runs per batch (default: sized to the campaign)")
+    sweep: list[SweepParameter] = Field(default_factory=list)
+    sampling: SamplingSection = SamplingSection()
+    metrics: MetricsSection = MetricsSection()
+    trajectories: TrajectorySection = TrajectorySection()
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        names = [p.name for p in self.sweep]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"sweep parameter names repeat: {', '.join(repeated)} (set name = ... to tell them apart)")
+        paths = [p.path for p in self.sweep]
+        if len(set(paths)) != len(paths):
+            raise ValueError("a scenario field is swept twice")
+        return self
+
+
+class Campaign:
+    """A campaign file with its base scenario loaded.
+
+    Attributes
+    ----------
+    config : CampaignFile
+    scenario : Scenario
+        The base scenario (with the campaign's seed, if it sets one).
+    source_text : str
+        The campaign file's text (stored with the results).
+    """
+
+    def __init__(self, config: CampaignFile, scenario: Scenario, source_text: str = "") -> None:
+        self.config, self.scenario, self.source_text = config, scenario, source_text
+
+
+def _base_scenario(reference: str, source_dir: Path) -> Scenario:
+    path = Path(reference)
+    if not path.is_absolute():
+        candidate = source_dir / path
+        if candidate.exists() or reference not in BUILTIN_SCENARIOS:
+            path = candidate
+    try:
+        return load_scenario(path if path.exists() else reference)
+    except ScenarioError as exc:
+        raise ScenarioError(f"scenario: {exc}") from None
+
+
+def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = ".") -> Campaign:
+    """Validate a campaign given as a dict (as read from TOML) and load its base scenario."""
+    try:
+        config = CampaignFile.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation(exc).replace("invalid scenario:", "invalid campaign:", 1)) from None
+    scenario = _base_scenario(config.scenario, Path(source_dir))
+    if config.seed is not None:
+        scenario = scenario.with_overrides(seed=config.seed)
+    return Campaign(config, scenario, source_text)
+
+
+def builtin_campaign_path(name: str) -> Path:
+    """Path of a campaign file shipped with wingwatch."""
+    if name not in BUILTIN_CAMPAIGNS:
+        raise ScenarioError(f"unknown built-in campaign {name!r}; built-ins are {', '.join(BUILTIN_CAMPAIGNS)}")
+    return Path(str(resources.files("wingwatch") / "campaigns" / f"{name}.toml"))
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read and validate a campaign TOML file (or a built-in name)."""
+    path = Path(path)
+    if not path.exists() and path.suffix == "" and str(path) in BUILTIN_CAMPAIGNS:
+        path = builtin_campaign_path(str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"campaign file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read campaign file {path}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path} is not valid TOML: {exc}") from None
+    try:
+        return parse_campaign(data, source_text=text, source_dir=path.parent.resolve())
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None

@@ -1,0 +1,272 @@
+"""Expanding a campaign into sweep points, runs and batches.
+
+Sweep points
+    The grid parameters (``values``) are crossed in file order (the last
+    varies fastest), and every grid point is crossed with ``sampling.points``
+    random draws of the random parameters. Each point's scenario is the base
+    scenario's ``model_dump()`` with the swept fields replaced by dotted path
+    (``"disturbances.wind.static_max_range"``, ``"faults[1].amplitude"``) and
+    validated again by :func:`~wingwatch.scenario.parse_scenario`, so an
+    override is checked exactly as if it were written in the scenario file.
+
+Runs and random numbers
+    Every point has the runs ``first_run .. first_run + runs - 1``. Run r
+    draws from the streams keyed by (seed, r, component)
+    (:func:`~wingwatch.signals.component_rng`). With
+    ``common_random_numbers = true`` (the default) every point has the same
+    seed, so run r of one point sees the same damage and wind draws as run r
+    of another: differences between points are then not masked by sampling
+    noise, and paired quantities (the disturbance ratio with and without
+    wind) compare the same draws. With ``false`` point p uses a seed derived
+    from (seed, p), independent of the other points.
+
+Batches
+    Runs of one point with consecutive indices form a batch: one vectorised
+    :meth:`~wingwatch.simulate.Simulation.run` call.
+
+Example
+-------
+>>> from wingwatch.campaign.config import parse_campaign
+>>> plan = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 5,
+...     "sweep": [{"path": "disturbances.wind.enabled", "name": "wind", "values": [False, True]}]}))
+>>> [p.label for p in plan.points]
+['wind=False', 'wind=True']
+>>> [(b.point, b.runs.tolist()) for b in plan.batches(batch_size=3)]
+[(0, [0, 1, 2]), (0, [3, 4]), (1, [0, 1, 2]), (1, [3, 4])]
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wingwatch.campaign.config import Campaign, SweepParameter
+from wingwatch.errors import ScenarioError
+from wingwatch.scenario import Scenario, parse_scenario
+
+__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "set_field", "parse_path"]
+
+_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
+_PATH = re.compile(rf"{_NAME}(\[\d+\])*(\.{_NAME}(\[\d+\])*)*")
+_STEP = re.compile(rf"({_NAME})|\[(\d+)\]")
+
+
+def parse_path(path: str) -> list[str | int]:
+    """Split ``"faults[1].amplitude"`` into ``["faults", 1, "amplitude"]``."""
+    if not _PATH.fullmatch(path):
+        raise ScenarioError(f"{path!r} is not a field path like 'estimator.mu' or 'faults[1].amplitude'")
+    return [name if name else int(index) for name, index in _STEP.findall(path)]
+
+
+def set_field(data: dict, path: str, value: Any) -> dict:
+    """A copy of the scenario dict ``data`` with the field at ``path`` set to ``value``.
+
+    Raises ScenarioError naming the first path component that does not exist.
+    An absent optional section (``None``) is created, so that
+    ``disturbances.wind.enabled`` works on a scenario without a wind table.
+    """
+    out = copy.deepcopy(data)
+    node: Any = out
+    parts = parse_path(path)
+    for depth, key in enumerate(parts):
+        where = path if depth == len(parts) - 1 else _join(parts[:depth + 1])
+        last = depth == len(parts) - 1
+        if isinstance(key, int):
+            if not isinstance(node, list):
+                raise ScenarioError(f"{where}: {_join(parts[:depth]) or 'scenario'} is not a list")
+            if not 0 <= key < len(node):
+                raise ScenarioError(f"{where}: {_join(parts[:depth])} has {len(node)} entries (0..{len(node) - 1})")
+        else:
+            if not isinstance(node, dict):
+                raise ScenarioError(f"{where}: {_join(parts[:depth])} is not a table")
+            if key not in node and not last:
+                raise ScenarioError(f"{where}: no field {key!r}; fields are {', '.join(map(str, node))}")
+        if last:
+            node[key] = value
+        else:
+            if node[key] is None:
+                node[key] = {}
+            node = node[key]
+    return out
+
+
+def _join(parts: list[str | int]) -> str:
+    text = ""
+    for part in parts:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else part)
+    return text
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One combination of swept values and its validated scenario.
+
+    ``fingerprint`` hashes everything that determines the point's results
+    (scenario, seed, metrics and trajectory settings); resuming checks it.
+    """
+
+    index: int
+    label: str
+    values: dict[str, Any]
+    scenario: Scenario
+    fingerprint: str
+
+    @property
+    def has_wind(self) -> bool:
+        """True if the point's scenario has an enabled wind model."""
+        wind = self.scenario.disturbances.wind
+        return wind is not None and wind.enabled
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Consecutive runs of one sweep point, simulated by one vectorised call."""
+
+    point: int
+    runs: np.ndarray
+
+    @property
+    def key(self) -> str:
+        """File stem of the batch's results, unique within a campaign."""
+        return f"p{self.point:04d}_r{int(self.runs[0]):07d}-{int(self.runs[-1]):07d}"
+
+
+@dataclass(frozen=True)
+class CampaignPlan:
+    """Sweep points and runs of a campaign."""
+
+    campaign: Campaign
+    points: tuple[SweepPoint, ...]
+    run_indices: np.ndarray
+
+    @property
+    def n_runs(self) -> int:
+        """Total number of runs (points x runs per point)."""
+        return len(self.points) * self.run_indices.size
+
+    def default_batch_size(self, n_workers: int) -> int:
+        """Runs per batch: at most 50 (memory), and at least 4 batches per worker (balance)."""
+        per_worker = -(-self.n_runs // (4 * max(1, n_workers)))
+        return int(min(50, max(1, per_worker), self.run_indices.size))
+
+    def batches(self, batch_size: int, done: dict[int, set[int]] | None = None) -> list[Batch]:
+        """Batches of the runs not in ``done`` (point index -> finished run indices)."""
+        if batch_size < 1:
+            raise ScenarioError(f"batch size must be >= 1, got {batch_size}")
+        out = []
+        for point in self.points:
+            finished = (done or {}).get(point.index, set())
+            missing = [r for r in self.run_indices.tolist() if r not in finished]
+            for _, group in itertools.groupby(enumerate(missing), key=lambda item: item[1] - item[0]):
+                consecutive = np.array([r for _, r in group], dtype=np.int64)
+                for start in range(0, consecutive.size, batch_size):
+                    out.append(Batch(point.index, consecutive[start:start + batch_size]))
+        return out
+
+
+def _draws(campaign: Campaign) -> list[dict[str, Any]]:
+    """The random parameters' values, one dict per sampling point."""
+    random_parameters = [p for p in campaign.config.sweep if p.is_random]
+    if not random_parameters:
+        return [{}]
+    sampling = campaign.config.sampling
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(sampling.seed)))
+    draws = []
+    for _ in range(sampling.points):
+        draw = {}
+        for parameter in random_parameters:
+            draw[parameter.name] = _draw(parameter, rng)
+        draws.append(draw)
+    return draws
+
+
+def _draw(parameter: SweepParameter, rng: np.random.Generator) -> float | int:
+    if parameter.uniform is not None:
+        return float(rng.uniform(*parameter.uniform))
+    if parameter.log_uniform is not None:
+        low, high = np.log(parameter.log_uniform)
+        return float(np.exp(rng.uniform(low, high)))
+    return int(rng.integers(parameter.integers[0], parameter.integers[1], endpoint=True))
+
+
+def _label(values: dict[str, Any]) -> str:
+    if not values:
+        return "base"
+    return ", ".join(f"{name}={_format(value)}" for name, value in values.items())
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_format(v) for v in value) + "]"
+    return str(value)
+
+
+def point_seed(base_seed: int, point_index: int, common_random_numbers: bool) -> int:
+    """The seed of a sweep point: the base seed, or one derived from (base seed, point)."""
+    if common_random_numbers:
+        return int(base_seed)
+    return int(np.random.SeedSequence([int(base_seed), int(point_index)]).generate_state(1, np.uint32)[0])
+
+
+def _point_scenario(campaign: Campaign, values: dict[str, Any], index: int) -> Scenario:
+    base = campaign.scenario
+    data = base.model_dump()
+    by_name = {p.name: p for p in campaign.config.sweep}
+    for name, value in values.items():
+        where = f"sweep[{campaign.config.sweep.index(by_name[name])}] ({by_name[name].path} = {_format(value)})"
+        try:
+            data = set_field(data, by_name[name].path, value)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{where}: {exc}") from None
+    label = _label(values)
+    try:
+        scenario = parse_scenario(data, source_text="", source_dir=base.source_dir)
+    except ScenarioError as exc:
+        raise ScenarioError(f"sweep point {label}: {exc}") from None
+    seed = point_seed(scenario.seed, index, campaign.config.common_random_numbers)
+    return scenario.with_overrides(seed=seed) if seed != scenario.seed else scenario
+
+
+def _fingerprint(campaign: Campaign, scenario: Scenario) -> str:
+    config = campaign.config
+    content = {"scenario": scenario.model_dump(mode="json"), "source_dir": scenario.source_dir,
+               "metrics": config.metrics.model_dump(mode="json"),
+               "trajectories": config.trajectories.model_dump(mode="json")}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _check_agents(campaign: Campaign, point: SweepPoint) -> None:
+    wanted = campaign.config.metrics.agents
+    if wanted is None:
+        return
+    labels = list(point.scenario.build_topology().labels)
+    unknown = [a for a in wanted if a not in labels]
+    if unknown:
+        raise ScenarioError(f"metrics.agents: unknown agent(s) {', '.join(unknown)} at sweep point {point.label}; "
+                            f"agents are {', '.join(labels)}")
+
+
+def plan_campaign(campaign: Campaign) -> CampaignPlan:
+    """Expand the campaign into validated sweep points and run indices."""
+    config = campaign.config
+    grid = [p for p in config.sweep if not p.is_random]
+    points = []
+    for grid_values in itertools.product(*(p.values for p in grid)):
+        for draw in _draws(campaign):
+            values = {p.name: v for p, v in zip(grid, grid_values)} | draw
+            ordered = {p.name: values[p.name] for p in config.sweep}
+            scenario = _point_scenario(campaign, ordered, len(points))
+            point = SweepPoint(len(points), _label(ordered), ordered, scenario, _fingerprint(campaign, scenario))
+            _check_agents(campaign, point)
+            points.append(point)
+    runs = np.arange(config.first_run, config.first_run + config.runs, dtype=np.int64)
+    return CampaignPlan(campaign, tuple(points), runs)

@@ -1,0 +1,218 @@
+"""Campaign results on disk: a manifest and one netCDF file per finished batch.
+
+Layout of a campaign directory::
+
+    DIR/manifest.json           the plan: campaign file text, sweep points with their
+                                scenarios and fingerprints, run indices (written first)
+    DIR/batches/p0001_r0000050-0000099.nc
+                                one finished batch: point 1, runs 50..99, per-run metrics,
+                                status and errors, optional trajectories
+    DIR/summary/                written by ``wingwatch campaign summarize``
+
+A batch file is written to ``*.partial`` and renamed into place
+(:func:`wingwatch.results.write_results`), so a file either holds a complete
+batch or does not exist: an interrupted campaign loses only the batches in
+flight, and resuming re-plans exactly the runs that have no file. The files
+are netCDF4/HDF5 rather than zarr because a single file per batch can be
+renamed atomically, is cheap to list, and opens in MATLAB (``ncread``) and
+every netCDF tool without extra libraries.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+import wingwatch
+from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
+from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.results import load_results, write_results
+
+__all__ = ["CampaignStore", "load_campaign_results", "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
+
+STATUS_OK, STATUS_FAILED, STATUS_MISSING = 0, 1, 2
+_BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
+FORMAT = "wingwatch-campaign/1"
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_json_value(v) for v in value]
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return value.item()
+    return value
+
+
+class CampaignStore:
+    """The results directory of one campaign."""
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        self.batch_dir = self.directory / "batches"
+        self.manifest_path = self.directory / "manifest.json"
+
+    # manifest -------------------------------------------------------------
+    def manifest(self) -> dict:
+        """The stored manifest (ScenarioError if the directory holds no campaign)."""
+        if not self.manifest_path.exists():
+            raise ScenarioError(f"{self.directory} holds no campaign results (no manifest.json)")
+        try:
+            return json.loads(self.manifest_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ScenarioError(f"cannot read {self.manifest_path}: {exc}") from None
+
+    def prepare(self, plan: CampaignPlan, resume: bool) -> None:
+        """Start a new campaign in the directory, or check that ``plan`` matches the one to resume.
+
+        Runs may be added on resume (a larger ``runs``); the sweep points and
+        everything that determines their results must be unchanged.
+        """
+        exists = self.manifest_path.exists()
+        if exists and not resume:
+            raise ScenarioError(f"{self.directory} already holds campaign results; pass --resume to finish them "
+                                "or choose another output directory")
+        if exists:
+            self._check_same_points(plan)
+        self.batch_dir.mkdir(parents=True, exist_ok=True)
+        for stale in self.batch_dir.glob("*.partial"):
+            stale.unlink()
+        self._write_manifest(plan)
+
+    def _check_same_points(self, plan: CampaignPlan) -> None:
+        stored = self.manifest()["points"]
+        current = [(p.label, p.fingerprint) for p in plan.points]
+        previous = [(p["label"], p["fingerprint"]) for p in stored]
+        if current != previous:
+            changed = [label for (label, fp), (_, old) in zip(current, previous) if fp != old]
+            detail = (f"{len(previous)} sweep points then, {len(current)} now" if len(current) != len(previous)
+                      else f"changed sweep point(s): {', '.join(changed)}")
+            raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
+                                f"there ({detail}); only runs may be added. Use another output directory")
+
+    def _write_manifest(self, plan: CampaignPlan) -> None:
+        campaign = plan.campaign
+        manifest = {
+            "format": FORMAT,
+            "name": campaign.config.name,
+            "description": campaign.config.description,
+            "written": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "wingwatch_version": wingwatch.__version__,
+            "campaign_file": campaign.source_text,
+            "runs": plan.run_indices.tolist(),
+            "parameters": [{"name": p.name, "path": p.path} for p in campaign.config.sweep],
+            "points": [self._point_entry(p) for p in plan.points],
+        }
+        tmp = self.manifest_path.with_name("manifest.json.partial")
+        tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+        os.replace(tmp, self.manifest_path)
+
+    @staticmethod
+    def _point_entry(point: SweepPoint) -> dict:
+        return {"index": point.index, "label": point.label, "fingerprint": point.fingerprint,
+                "values": {k: _json_value(v) for k, v in point.values.items()}, "has_wind": point.has_wind,
+                "seed": point.scenario.seed, "scenario": point.scenario.model_dump(mode="json")}
+
+    # batches --------------------------------------------------------------
+    def batch_path(self, batch: Batch) -> Path:
+        """Where a batch's results go."""
+        return self.batch_dir / f"{batch.key}.nc"
+
+    def write_batch(self, batch: Batch, result: xr.Dataset) -> Path:
+        """Write one finished batch atomically."""
+        return write_results(result, self.batch_path(batch))
+
+    def batch_files(self) -> list[tuple[int, range, Path]]:
+        """(point, runs, path) of every finished batch, from the file names."""
+        out = []
+        for path in sorted(self.batch_dir.glob("*.nc")) if self.batch_dir.exists() else []:
+            match = _BATCH_NAME.match(path.name)
+            if match:
+                point, first, last = (int(g) for g in match.groups())
+                out.append((point, range(first, last + 1), path))
+        return out
+
+    def finished(self) -> dict[int, set[int]]:
+        """Point index -> run indices with a result (successful or failed)."""
+        done: dict[int, set[int]] = {}
+        for point, runs, _ in self.batch_files():
+            done.setdefault(point, set()).update(runs)
+        return done
+
+
+def load_campaign_results(directory: str | Path, trajectories: bool = False) -> xr.Dataset:
+    """All finished runs of a campaign as one Dataset with dimensions (point, run, ...).
+
+    Parameters
+    ----------
+    directory : path
+        A campaign's output directory.
+    trajectories : bool
+        Also load the kept trajectories (``traj_*`` variables; can be large).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``status`` (point, run): 0 ok, 1 failed, 2 not run yet; ``error_type``
+        and ``error_message``; the kept metrics (point, run, agent, fault) and
+        disturbance ratios (point, run), NaN where a run failed or is missing.
+        Coordinates on ``point``: ``point_label``, ``has_wind`` and one per
+        swept parameter.
+    """
+    store = CampaignStore(directory)
+    manifest = store.manifest()
+    runs = np.asarray(manifest["runs"], dtype=np.int64)
+    points = manifest["points"]
+    per_point: dict[int, list[xr.Dataset]] = {}
+    for point, _, path in store.batch_files():
+        if point >= len(points):
+            raise SimulationError(f"{path} belongs to point {point}, but the manifest has {len(points)} points")
+        ds = load_results(path)
+        if ds.attrs.get("fingerprint") != points[point]["fingerprint"]:
+            raise SimulationError(f"{path} was written for a different campaign (fingerprint mismatch)")
+        if not trajectories:
+            ds = ds.drop_vars([v for v in ds.data_vars if v.startswith("traj_")] +
+                              [c for c in ds.coords if c == "traj_time"], errors="ignore")
+            used = {dim for var in ds.data_vars.values() for dim in var.dims}
+            ds = ds.drop_vars([c for c in ds.coords if not set(ds[c].dims) <= used])
+        per_point.setdefault(point, []).append(ds)
+    blocks = [_point_block(per_point.get(k, []), runs) for k in range(len(points))]
+    combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal",
+                         compat="override", fill_value={"status": STATUS_MISSING, "error_type": "",
+                                                      "error_message": ""})
+    combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
+                      "wingwatch_version": manifest["wingwatch_version"]}
+    return combined.assign_coords(_point_coords(manifest))
+
+
+def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:
+    """One point's runs, reindexed onto the campaign's run indices (missing runs filled)."""
+    if not batches:
+        return xr.Dataset({"status": ("run", np.full(runs.size, STATUS_MISSING, dtype=np.int8)),
+                           "error_type": ("run", np.array([""] * runs.size, dtype=object)),
+                           "error_message": ("run", np.array([""] * runs.size, dtype=object))},
+                          coords={"run": runs})
+    ds = xr.concat(batches, dim="run", join="outer", data_vars="minimal", coords="minimal", compat="override",
+                   combine_attrs="drop")
+    ds = ds.sortby("run").sel(run=np.intersect1d(ds["run"].values, runs))
+    return ds.reindex(run=runs, fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
+
+
+def _point_coords(manifest: dict) -> dict:
+    points = manifest["points"]
+    coords = {"point": ("point", np.arange(len(points))),
+              "point_label": ("point", np.array([p["label"] for p in points], dtype=object)),
+              "has_wind": ("point", np.array([p["has_wind"] for p in points]))}
+    for parameter in manifest["parameters"]:
+        values = [p["values"][parameter["name"]] for p in points]
+        numeric = all(isinstance(v, (int, float)) for v in values)
+        coords[parameter["name"]] = ("point", np.array(values) if numeric else
+                                     np.array([json.dumps(v) for v in values], dtype=object),
+                                     {"path": parameter["path"]})
+    return coords

@@ -1,0 +1,167 @@
+"""``wingwatch campaign``: run, check and summarize Monte Carlo campaigns (see docs/campaigns.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+__all__ = ["register"]
+
+campaign_app = typer.Typer(no_args_is_help=True, add_completion=False,
+                           help="Monte Carlo campaigns over seeds and parameters, locally or on a Dask cluster.")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``campaign`` command group to the ``wingwatch`` app."""
+    app.add_typer(campaign_app, name="campaign")
+
+
+def _progress_bar(quiet: bool):
+    """A rich progress bar over runs (done / total, rate, time left) and its update callback."""
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.text import Text
+
+    from wingwatch.cli import console
+
+    class RateColumn(ProgressColumn):
+        def render(self, task):
+            speed = task.finished_speed or task.speed
+            return Text("  -  runs/s" if speed is None else f"{speed:6.1f} runs/s")
+
+    if quiet:
+        return None, None
+    bar = Progress(TextColumn("[bold]runs"), BarColumn(), MofNCompleteColumn(), RateColumn(),
+                   TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("left"),
+                   TimeRemainingColumn(), console=console)
+    state = {}
+
+    def update(done: int, total: int, failed: int) -> None:
+        if "task" not in state:  # runs finished before (resume) do not count towards the rate
+            state["task"] = bar.add_task("runs", total=total, completed=0, failed=failed)
+            state["offset"] = done
+        bar.update(state["task"], total=total - state["offset"], completed=done - state["offset"], failed=failed)
+
+    return bar, update
+
+
+@campaign_app.command("run")
+def run_command(
+    file: Annotated[str, typer.Argument(help="campaign TOML file (or a built-in campaign name)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="results directory")],
+    workers: Annotated[Optional[int], typer.Option(help="worker processes of the local cluster "
+                                                   "(default: one per core)")] = None,
+    scheduler: Annotated[Optional[str], typer.Option(help="address of an existing Dask scheduler, "
+                                                     "e.g. tcp://host:8786")] = None,
+    batch_size: Annotated[Optional[int], typer.Option("--batch-size", help="runs per batch")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="finish a campaign started in OUT")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+) -> None:
+    """Run a campaign; every finished batch is written to OUT at once."""
+    from wingwatch.campaign import load_campaign, run_campaign
+    from wingwatch.cli import _user_errors, console
+
+    with _user_errors():
+        campaign = load_campaign(file)
+        bar, update = _progress_bar(quiet)
+        try:
+            if bar is not None:
+                bar.start()
+            report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, batch_size=batch_size,
+                                  resume=resume, progress=update)
+        except KeyboardInterrupt:
+            if bar is not None:
+                bar.stop()
+            console.print(f"[yellow]interrupted[/]: finished batches are saved in {out}; "
+                          f"finish with: wingwatch campaign run {file} --out {out} --resume")
+            raise typer.Exit(code=130) from None
+        finally:
+            if bar is not None:
+                bar.stop()
+    if not quiet:
+        console.print(f"{report.runs_done} runs in {report.batches} batches of up to {report.batch_size} on "
+                      f"{report.workers} worker(s) in {report.compute_seconds:.1f} s "
+                      f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; "
+                      f"{report.runs_failed} failed")
+        if report.runs_failed:
+            _print_failures(out)
+        console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}")
+
+
+def _print_failures(out: Path, limit: int = 5) -> None:
+    from collections import Counter
+
+    from wingwatch.campaign import load_campaign_results
+    from wingwatch.campaign.store import STATUS_FAILED
+    from wingwatch.cli import console
+
+    results = load_campaign_results(out)
+    failed = results["status"].values == STATUS_FAILED
+    kinds = Counter(zip(results["error_type"].values[failed], results["error_message"].values[failed]))
+    for (kind, message), count in kinds.most_common(limit):
+        console.print(f"[red]{count} run(s) failed[/] with {kind}: {message}", highlight=False)
+
+
+@campaign_app.command("check")
+def check_command(file: Annotated[str, typer.Argument(help="campaign TOML file")]) -> None:
+    """Validate a campaign file and list its sweep points, without running anything."""
+    from wingwatch.campaign import load_campaign, plan_campaign
+    from wingwatch.cli import _user_errors, console
+
+    with _user_errors():
+        plan = plan_campaign(load_campaign(file))
+    console.print(f"[green]ok[/]: {plan.campaign.config.name}: {len(plan.points)} sweep point(s) x "
+                  f"{plan.run_indices.size} runs = {plan.n_runs} runs")
+    for point in plan.points:
+        console.print(f"  {point.index}: {point.label} (seed {point.scenario.seed})", highlight=False)
+
+
+@campaign_app.command("summarize")
+def summarize_command(
+    directory: Annotated[Path, typer.Argument(help="a campaign's results directory")],
+    figures: Annotated[bool, typer.Option("--figures/--no-figures", help="write PNG and PDF figures")] = True,
+    confidence: Annotated[float, typer.Option(help="confidence level of the interval of the mean")] = 0.95,
+) -> None:
+    """Print per-point statistics over runs and write DIR/summary (summary.nc, summary.csv, figures)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from wingwatch.campaign import load_campaign_results
+    from wingwatch.campaign.summary import render_summary_table, summarize, write_summary, write_summary_figures
+    from wingwatch.cli import _user_errors, console
+
+    with _user_errors():
+        results = load_campaign_results(directory)
+        summary = summarize(results, confidence)
+    out = directory / "summary"
+    written = write_summary(summary, out)
+    if figures:
+        written += write_summary_figures(results, summary, out / "figures")
+    written += _paper_rows(summary, out)
+    table = Table(title=f"{results.attrs['campaign']}: statistics over runs ({confidence:.0%} CI of the mean)")
+    for column in ("point", "agent", "fault", "metric", "n", "mean", "std", "q05", "q50", "q95", "CI"):
+        table.add_column(column, justify="left" if column in ("point", "metric") else "right")
+    for row in render_summary_table(summary):
+        table.add_row(*row)
+    Console(width=200).print(table)
+    counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
+    console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
+                  f"wrote {len(written)} files to {out}")
+
+
+def _paper_rows(summary, out: Path) -> list[Path]:
+    """paper_comparison.md when the campaign is a paper study (one point with wind, one without)."""
+    from wingwatch.campaign.summary import paper_campaign_rows
+    from wingwatch.errors import WingwatchError
+    from wingwatch.report import render_comparison
+
+    try:
+        rows = paper_campaign_rows(summary)
+    except WingwatchError:
+        return []
+    path = out / "paper_comparison.md"
+    path.write_text(render_comparison(rows, "Our numbers are statistics over the campaign's runs (seeds)."),
+                    encoding="utf-8")
+    return [path]

@@ -1,0 +1,300 @@
+"""Campaigns on a real LocalCluster: reproducibility, resume, failures, bad input, statistics."""
+
+import functools
+import os
+import sys
+import tomllib
+from pathlib import Path
+
+import cloudpickle
+import numpy as np
+import pytest
+import xarray as xr
+from scipy import stats
+from typer.testing import CliRunner
+
+from wingwatch.campaign import load_campaign, load_campaign_results, plan_campaign, run_campaign
+from wingwatch.campaign.batch import _simulate, run_batch
+from wingwatch.campaign.execute import local_cluster
+from wingwatch.campaign.plan import set_field
+from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK
+from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
+from wingwatch.cli import app
+from wingwatch.errors import ScenarioError
+from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
+from wingwatch.scenario import builtin_scenario_path, load_scenario
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
+runner = CliRunner()
+
+CAMPAIGN = """
+name = "small"
+scenario = "short.toml"
+runs = 5
+[[sweep]]
+path = "disturbances.wind.enabled"
+name = "wind"
+values = [false, true]
+[[sweep]]
+path = "estimator.mu"
+values = [1.2, 2.0]
+[trajectories]
+keep = true
+every = 1.0
+variables = ["d", "wind_speed", "f_hat"]
+"""
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One LocalCluster with two worker processes for the whole module."""
+    with local_cluster(2) as local:
+        yield local
+
+
+@pytest.fixture(scope="module")
+def campaign_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("campaign")
+    text = builtin_scenario_path("paper_wind").read_text().replace("duration = 400.0", "duration = 30.0")
+    (folder / "short.toml").write_text(text)
+    (folder / "small.toml").write_text(CAMPAIGN)
+    return folder
+
+
+def write_campaign(folder: Path, text: str, name: str = "variant.toml") -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def reference(campaign_dir, tmp_path_factory):
+    """The small campaign on an embedded one-worker cluster, batches of 3."""
+    out = tmp_path_factory.mktemp("reference")
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), out, workers=1, batch_size=3)
+    assert report.workers == 1 and report.runs_done == 20 and report.runs_failed == 0
+    return load_campaign_results(out, trajectories=True)
+
+
+# --- reproducibility --------------------------------------------------------
+@pytest.mark.parametrize("batch_size", [2, 7])
+def test_two_workers_and_any_batch_size_give_identical_results(reference, campaign_dir, cluster, tmp_path,
+                                                               batch_size):
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                          batch_size=batch_size)
+    assert report.workers == 2 and report.batch_size == batch_size
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+    assert (reference["status"] == STATUS_OK).all()
+    assert np.isfinite(reference["rmse"]).all()
+
+
+def test_run_metrics_equal_a_direct_single_run(reference, campaign_dir):
+    """Run 3 of point (wind, mu = 2.0) is the same simulation as the scenario's run index 3 alone."""
+    scenario = load_scenario(campaign_dir / "short.toml").with_overrides(estimator={"mu": 2.0})
+    ds = scenario.build().run(np.array([3]))
+    direct = fault_estimation_metrics(ds)
+    point = int(np.flatnonzero((reference["wind"].values == 1) & (reference["estimator_mu"].values == 2.0))[0])
+    stored = reference.isel(point=point).sel(run=3)
+    for agent in ("L", "F1", "F3"):
+        for name in ("rmse", "relative_mean_error_pct", "convergence_time"):
+            np.testing.assert_equal(stored[name].sel(agent=agent, fault="f1").item(), direct[agent]["f1"][name])
+
+
+def test_common_random_numbers_and_disturbance_ratio(reference, campaign_dir):
+    """Without wind, run r sees the same damage as with wind; the stored ratio is metrics.disturbance_ratio."""
+    still = reference.isel(point=int(np.flatnonzero(reference["point_label"] == "wind=False, estimator_mu=1.2")[0]))
+    windy = reference.isel(point=int(np.flatnonzero(reference["point_label"] == "wind=True, estimator_mu=1.2")[0]))
+    np.testing.assert_allclose(still["traj_d"].values[..., 0], windy["traj_d"].values[..., 0]
+                               - windy["traj_wind_speed"].values, atol=1e-12)
+    base = load_scenario(campaign_dir / "short.toml")
+    with_wind = base.build().run(np.array([4]))
+    without = base.with_overrides(disturbances={"damage": base.disturbances.damage.model_dump(),
+                                                "wind": {"enabled": False}}).build().run(np.array([4]))
+    expected = disturbance_ratio(without, with_wind)
+    assert windy["disturbance_pointwise_max_ratio"].sel(run=4).item() == pytest.approx(
+        expected["pointwise_max_ratio"], rel=1e-12)
+    assert windy["disturbance_peak_ratio"].sel(run=4).item() == pytest.approx(expected["peak_ratio"], rel=1e-12)
+    assert np.isnan(still["disturbance_peak_ratio"]).all()
+
+
+# --- interruption and resume ------------------------------------------------
+class Interrupt:
+    def __init__(self, after: int) -> None:
+        self.after, self.seen = after, 0
+
+    def __call__(self, batch, result) -> None:
+        self.seen += 1
+        if self.seen == self.after:
+            raise KeyboardInterrupt
+
+
+def test_interrupted_then_resumed_equals_uninterrupted(reference, campaign_dir, cluster, tmp_path):
+    campaign = load_campaign(campaign_dir / "small.toml")
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2, on_batch=Interrupt(3))
+    partial = load_campaign_results(tmp_path)
+    written = CampaignStore(tmp_path).batch_files()
+    saved = sum(len(runs) for _, runs, _ in written)
+    assert len(written) == 3 and int((partial["status"] == STATUS_OK).sum()) == saved
+    assert int((partial["status"] == STATUS_MISSING).sum()) == 20 - saved
+    with pytest.raises(ScenarioError, match="--resume"):
+        run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=4, resume=True)
+    assert report.runs_skipped == saved and report.runs_done == 20 - saved
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+
+
+def test_resume_refuses_a_changed_campaign(campaign_dir, cluster, tmp_path):
+    run_campaign(load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml")),
+                 tmp_path, scheduler=cluster.scheduler_address)
+    changed = write_campaign(campaign_dir, CAMPAIGN.replace("[1.2, 2.0]", "[1.2, 3.0]"), "changed.toml")
+    with pytest.raises(ScenarioError, match="differs from the one stored"):
+        run_campaign(load_campaign(changed), tmp_path, scheduler=cluster.scheduler_address, resume=True)
+
+
+# --- failures ---------------------------------------------------------------
+def test_failing_point_is_recorded_and_the_others_complete(campaign_dir, cluster, tmp_path):
+    """dt = 0.03 s does not divide record_dt = 0.1 s: that point fails when the worker builds it."""
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.01, 0.03]')
+    report = run_campaign(load_campaign(write_campaign(campaign_dir, text, "failing.toml")), tmp_path,
+                          scheduler=cluster.scheduler_address, batch_size=2)
+    results = load_campaign_results(tmp_path)
+    bad = results["simulation_dt"].values == 0.03
+    assert report.runs_failed == 10 and (results["status"].values[bad] == STATUS_FAILED).all()
+    assert (results["status"].values[~bad] == STATUS_OK).all()
+    assert set(results["error_type"].values[bad].ravel()) == {"ScenarioError"}
+    assert all("record_dt" in message for message in results["error_message"].values[bad].ravel())
+    assert np.isnan(results["rmse"].values[bad]).all() and np.isfinite(results["rmse"].values[~bad]).all()
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert result.exit_code == 0 and "10 runs ok, 10 failed" in result.output
+
+
+class PartlyFailing:
+    """A stand-in Simulation whose runs 2 and 5 raise, as a diverging run would."""
+
+    def __init__(self, sim) -> None:
+        self.sim = sim
+
+    def run(self, runs):
+        if {2, 5} & set(np.asarray(runs).tolist()):
+            raise FloatingPointError(f"diverged in batch {np.asarray(runs).tolist()}")
+        return self.sim.run(runs)
+
+
+def test_a_failing_run_does_not_take_its_batch_down(campaign_dir):
+    sim = load_scenario(campaign_dir / "short.toml").with_overrides(simulation={"duration": 2.0}).build()
+    good, bad = _simulate(PartlyFailing(sim), np.arange(7))
+    assert sorted(good) == [0, 1, 3, 4, 6] and sorted(bad) == [2, 5]
+    assert "diverged in batch [2]" in str(bad[2])
+    np.testing.assert_array_equal(good[3]["f_hat"].values, sim.run(np.array([3]))["f_hat"].values)
+
+
+def dies_once(marker: Path, task):
+    """Kill the worker process the first time any batch of point 1 runs."""
+    if task.point == 1 and not marker.exists():
+        marker.write_text(str(os.getpid()))
+        os._exit(1)
+    return run_batch(task)
+
+
+def test_a_dead_worker_has_its_batch_retried(reference, campaign_dir, cluster, tmp_path):
+    out = tmp_path / "out"
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), out, scheduler=cluster.scheduler_address,
+                          batch_size=5, batch_function=functools.partial(dies_once, tmp_path / "died"))
+    assert (tmp_path / "died").exists() and report.runs_failed == 0
+    xr.testing.assert_identical(load_campaign_results(out, trajectories=True), reference)
+
+
+# --- bad input --------------------------------------------------------------
+BAD = [
+    ('path = "estimator.mu"', 'path = "estimator.muu"', "estimator.muu"),
+    ('path = "disturbances.wind.enabled"', 'path = "disturbances.wnd.enabled"', "disturbances.wnd"),
+    ('path = "estimator.mu"', 'path = "faults[7].amplitude"', "faults has 3 entries"),
+    ("values = [1.2, 2.0]", "values = [1.2, -2.0]", "estimator.mu"),
+    ("values = [1.2, 2.0]", "values = [1.2, 2.0]\nuniform = [0.5, 1.0]", "sweep[1]"),
+    ("runs = 5", "runs = 0", "runs"),
+    ("runs = 5", "runs = 5\n[metrics]\nfault = ['rmse', 'accuracy']", "metrics.fault"),
+    ("runs = 5", "runs = 5\n[metrics]\nagents = ['F7']", "metrics.agents"),
+    ("runs = 5", "runs = 5\nbogus = 1", "bogus"),
+    ('scenario = "short.toml"', 'scenario = "nowhere.toml"', "nowhere.toml"),
+]
+
+
+@pytest.mark.parametrize("old,new,named", BAD)
+def test_bad_campaign_file_is_refused_with_a_clear_error(campaign_dir, tmp_path, old, new, named):
+    assert old in CAMPAIGN
+    path = write_campaign(campaign_dir, CAMPAIGN.replace(old, new, 1), "bad.toml")
+    result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert named in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_set_field_changes_only_the_named_field():
+    data = load_scenario("paper_wind").model_dump()
+    changed = set_field(data, "faults[1].amplitude", 3.5)
+    assert changed["faults"][1]["amplitude"] == 3.5 and data["faults"][1]["amplitude"] == 2.0
+    changed["faults"][1]["amplitude"] = 2.0
+    assert changed == data
+    with pytest.raises(ScenarioError, match="no field 'wnd'"):
+        set_field(data, "disturbances.wnd.enabled", True)
+
+
+def test_random_sweep_points_are_reproducible_and_in_range(campaign_dir):
+    text = CAMPAIGN.replace('values = [1.2, 2.0]', 'log_uniform = [0.5, 5.0]') + "[sampling]\npoints = 4\nseed = 9\n"
+    plans = [plan_campaign(load_campaign(write_campaign(campaign_dir, text, "random.toml"))) for _ in range(2)]
+    mus = [[p.scenario.estimator.mu for p in plan.points] for plan in plans]
+    assert len(plans[0].points) == 8 and mus[0] == mus[1]
+    assert all(0.5 <= mu <= 5.0 for mu in mus[0]) and len(set(mus[0])) == 4
+
+
+def test_builtin_paper_campaign_matches_the_paper_scenarios():
+    plan = plan_campaign(load_campaign("paper_wind_seeds"))
+    assert plan.n_runs == 2000 and [p.has_wind for p in plan.points] == [False, True]
+    for point, name in zip(plan.points, ("paper_no_wind", "paper_wind")):
+        expected = load_scenario(name).model_dump(exclude={"name", "description"})
+        got = point.scenario.model_dump(exclude={"name", "description"})
+        assert got["disturbances"]["wind"]["enabled"] == expected["disturbances"]["wind"]["enabled"]
+        got["disturbances"]["wind"] = expected["disturbances"]["wind"] = None  # paper_no_wind lists no wind values
+        assert got == expected
+
+
+# --- summary ----------------------------------------------------------------
+def test_summary_statistics_match_an_independent_computation(reference, tmp_path):
+    summary = summarize(reference)
+    cell = reference["rmse"].isel(point=3).sel(agent="F1", fault="f1").values
+    got = summary["rmse"].isel(point=3).sel(agent="F1", fault="f1")
+    low, high = stats.t.interval(0.95, cell.size - 1, loc=cell.mean(), scale=stats.sem(cell))
+    expected = {"n": cell.size, "mean": cell.mean(), "std": cell.std(ddof=1), "q05": np.percentile(cell, 5),
+                "q50": np.median(cell), "q95": np.percentile(cell, 95), "ci95_low": low, "ci95_high": high}
+    for name, value in expected.items():
+        assert got.sel(statistic=name).item() == pytest.approx(value, rel=1e-12)
+    written = write_summary_figures(reference, summary, tmp_path, metrics=["rmse"])
+    names = {p.name for p in written}
+    assert {"hist_rmse.png", "hist_rmse.pdf", "rmse_vs_estimator_mu.png", "rmse_vs_wind.pdf"} <= names
+    assert all(p.stat().st_size > 1000 for p in written)
+
+
+def test_paper_rows_quote_the_paper_against_our_spread(reference):
+    with pytest.raises(ScenarioError, match="exactly one sweep point with wind"):
+        paper_campaign_rows(summarize(reference))
+    summary = summarize(reference.isel(point=[0, 2]))
+    rows = paper_campaign_rows(summary)
+    assert [row.paper for row in rows] == ["0.26 %", "0.51 %", "up to 60.99"]
+    mean = float(reference["relative_mean_error_pct"].isel(point=2).sel(agent="F1", fault="f1").mean())
+    assert rows[1].ours.startswith(f"{mean:.3g} ± ")
+
+
+def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "cli.toml")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(out), "--scheduler",
+                                 cluster.scheduler_address, "--batch-size", "2"])
+    assert result.exit_code == 0, result.output
+    assert "8 runs in 4 batches" in result.output and "0 failed" in result.output
+    result = runner.invoke(app, ["campaign", "summarize", str(out), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert "relative_mean_error_pct" in result.output and (out / "summary" / "summary.csv").exists()
+    with xr.open_dataset(out / "summary" / "summary.nc", engine="h5netcdf") as ds:
+        assert ds["rmse"].sel(statistic="n").values.tolist() == [[[2.0]] * 4] * 4
+    assert tomllib.loads(path.read_text())["runs"] == 2
