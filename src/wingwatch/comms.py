@@ -38,12 +38,17 @@ FailureSide = Literal["transmitter", "receiver", "transceiver"]
 
 @dataclass(frozen=True)
 class CommunicationFailure:
-    """A radio failure of one agent from ``start`` to ``end`` (s); ``end = inf`` is permanent."""
+    """A radio failure of one agent from ``start`` to ``end`` (s); ``end = inf`` is permanent.
+
+    ``leave`` says whether the UAV leaves the formation (default: when the
+    failure is permanent, see :attr:`leaves_formation`).
+    """
 
     agent: int
     kind: FailureSide
     start: float
     end: float = math.inf
+    leave: bool | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in ("transmitter", "receiver", "transceiver"):
@@ -53,6 +58,17 @@ class CommunicationFailure:
             raise ScenarioError(f"communication failure start must be a time >= 0 s, got {self.start}")
         if not self.end > self.start:
             raise ScenarioError(f"communication failure end ({self.end}) must be after its start ({self.start})")
+
+    @property
+    def leaves_formation(self) -> bool:
+        """Whether the UAV leaves the formation at ``start``.
+
+        The paper's rule (Section 2.2.2 (3)): a node with a partial or
+        complete communication failure leaves. By default a permanent failure
+        leaves and a temporary one (a time window) does not; ``leave``
+        overrides it.
+        """
+        return self.permanent if self.leave is None else bool(self.leave)
 
     @property
     def permanent(self) -> bool:

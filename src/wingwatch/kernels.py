@@ -62,7 +62,10 @@ def advance_plant_estimator(z, Ad, Bd, Cz, u_applied, u_estimator, f, d, indptr,
         Additive faults, the same in every run.
     d : (K, lanes, r)
         Disturbances.
-    indptr, indices, weights : CSR arrays of the adjacency Gamma (eq. 5).
+    indptr, indices : CSR pattern of the adjacency Gamma (eq. 5), shared by all runs.
+    weights : (nnz,) or (n_runs, nnz) float array
+        Gamma's entries on that pattern, the same for every run or one row
+        per run (runs whose graphs have been reconfigured differently).
     n_agents : int
     record_slot : (K,) int array
         Index into ``records`` at which to store the state at the start of
@@ -77,11 +80,13 @@ def advance_plant_estimator(z, Ad, Bd, Cz, u_applied, u_estimator, f, d, indptr,
     key = (sizes, pattern.tobytes(), c_pattern.tobytes())
     if key not in _STEPPERS:
         _STEPPERS[key] = _compile_stepper(sizes, pattern, c_pattern)
-    agent = np.arange(z.shape[1], dtype=np.int64) % n_agents
+    lane = np.arange(z.shape[1], dtype=np.int64)
+    agent, run = lane % n_agents, lane // n_agents
+    weights = np.ascontiguousarray(np.broadcast_to(weights, (z.shape[1] // n_agents, indices.shape[0])))
     K = record_slot.shape[0]
     _STEPPERS[key](z, np.ascontiguousarray(M[pattern]), np.ascontiguousarray(Cz[c_pattern]),
                    *(np.ascontiguousarray(a).reshape(K, -1) for a in (u_applied, u_estimator, f, d)),
-                   agent, indptr, indices, weights, record_slot, records, residual_records)
+                   agent, run, indptr, indices, weights, record_slot, records, residual_records)
 
 
 def _linear_form(coefficient: str, first: int, columns, operand) -> str:
@@ -102,7 +107,7 @@ def _compile_stepper(sizes, pattern: np.ndarray, c_pattern: np.ndarray):
     nz, m, q, r, p = sizes
     n_src = nz + 2 * m + q + r + p
     lines = [
-        "def stepper(z, mv, cv, u_applied, u_estimator, f, d, agent, indptr, indices, weights,",
+        "def stepper(z, mv, cv, u_applied, u_estimator, f, d, agent, run, indptr, indices, weights,",
         "            record_slot, records, residual_records):",
         "    lanes = z.shape[1]",
         f"    zeta1 = np.empty((lanes, {p}))",
@@ -153,6 +158,7 @@ def _compile_stepper(sizes, pattern: np.ndarray, c_pattern: np.ndarray):
         "                lane = start + l",
         "                i = agent[lane]",
         "                base = lane - i",
+        "                run_k = run[lane]",
     ]
     lines += [f"                src[{nz + 2 * m + c}, l] = f[k, i * {q} + {c}]" for c in range(q)]
     lines += [f"                own{a} = zeta1[lane, {a}]" for a in range(p)]
@@ -160,7 +166,7 @@ def _compile_stepper(sizes, pattern: np.ndarray, c_pattern: np.ndarray):
     lines += [
         "                for e in range(indptr[i], indptr[i + 1]):",
         "                    j = base + indices[e]",
-        "                    w = weights[e]",
+        "                    w = weights[run_k, e]",
     ]
     lines += [f"                    acc{a} += w * (own{a} - zeta1[j, {a}])" for a in range(p)]
     lines += [f"                src[{nz + 2 * m + q + r + a}, l] = acc{a}" for a in range(p)]

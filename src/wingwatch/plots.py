@@ -233,11 +233,14 @@ def _units(da: xr.DataArray, default: str) -> str:
     return str(da.attrs.get("units", default))
 
 
-def event_times(ds: xr.Dataset) -> list[tuple[float, str]]:
-    """Formation-wide event times (s) and labels from ``attrs["events"]`` and variable ``events``.
+def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str]]:
+    """Formation-wide event times (s) and labels from ``attrs["events"]`` and the event table.
 
-    Fault onsets are per agent and come from ``fault_onset`` instead. An
-    attribute that was turned into text by a netCDF round trip (as
+    The event table is the simulator's (``event_time``, ``event_kind``,
+    ``event_agent``, ``event_run``); fault onsets and routine gain checks are
+    left out (fault onsets are per agent and come from ``fault_onset``).
+    ``run`` selects one run's events (default: the first run in the table).
+    An attribute that was turned into text by a netCDF round trip (as
     :func:`wingwatch.results.write_results` does with lists) is read back.
 
     Examples
@@ -250,11 +253,19 @@ def event_times(ds: xr.Dataset) -> list[tuple[float, str]]:
     """
     raw = _attribute_events(ds.attrs.get("events", []))
     found = [_parse_event(item) for item in raw]
-    if "events" in ds.variables:
-        var = ds["events"]
-        labels = var["label"].values if "label" in var.coords else [""] * var.size
-        found += [_parse_event((t, lab)) for t, lab in zip(np.ravel(var.values), np.ravel(labels))]
+    if "event_time" in ds.variables and ds["event_time"].size:
+        kinds = ds["event_kind"].values.astype(str)
+        agents = ds["event_agent"].values.astype(str)
+        runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(kinds.size, dtype=int)
+        chosen = runs[0] if run is None else run
+        for t, kind, agent, r in zip(ds["event_time"].values, kinds, agents, runs):
+            if r == chosen and kind not in _UNMARKED_EVENTS:
+                found.append((float(t), f"{agent} {kind.replace('_', ' ')}"))
     return [(t, label) for t, label in found if math.isfinite(t)]
+
+
+#: Event kinds not drawn as vertical lines (per-agent onsets have their own marks).
+_UNMARKED_EVENTS = frozenset({"fault_onset", "gains_reverified"})
 
 
 def _attribute_events(raw) -> list:

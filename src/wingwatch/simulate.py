@@ -24,19 +24,23 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterator, Literal
 
 import numpy as np
+import scipy.sparse as sp
 import xarray as xr
 
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
+from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.estimator import IntermediateEstimator
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
+from wingwatch.reconfigure import FormationGraph
+from wingwatch.supervision import Event, GainGuard, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
 
-__all__ = ["Simulation", "Block", "time_blocks"]
+__all__ = ["Simulation", "Block", "time_blocks", "Event"]
 
 #: Largest number of (step x lane x channel) input values held in memory per block.
 BLOCK_ELEMENT_BUDGET = 4_000_000
@@ -135,6 +139,18 @@ class Simulation:
         x(0) of the plants; estimates start at zero.
     attrs : dict
         Extra attributes for the results (scenario text, name).
+    communication : list of CommunicationFailure
+        Radio failures; the graph in force changes at their start and end,
+        and a failure that leaves the formation removes its UAV (eq. 20 ->
+        eq. 21) with the ``rewire`` rule.
+    supervisors : list of Supervisor
+        Components that act every ``supervisor_period`` seconds between
+        blocks (health monitor, collision handling).
+    rewire : str
+        Rule for the links that replace a leaving UAV's (Topology.remove_agent).
+    gain_guard : GainGuard, optional
+        Re-verifies the gains after every reconfiguration and decides what
+        happens when they are no longer certified (default: stop the run).
     """
 
     estimator: IntermediateEstimator
@@ -150,6 +166,11 @@ class Simulation:
     estimator_input: Literal["commanded", "applied"] = "commanded"
     initial_state: np.ndarray | None = None
     attrs: dict = field(default_factory=dict)
+    communication: list[CommunicationFailure] = field(default_factory=list)
+    supervisors: list[Supervisor] = field(default_factory=list)
+    supervisor_period: float = 0.1
+    rewire: str = "lowest_follower"
+    gain_guard: GainGuard | None = None
 
     def __post_init__(self) -> None:
         model = self.estimator.model
@@ -180,12 +201,20 @@ class Simulation:
                                 f"({n_agents}, {model.n_states}), got {np.shape(self.initial_state)}")
         self.initial_state = x0
         self.topology.require_connected()
+        self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
+        if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
+            raise ScenarioError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
+        if self.supervisors and abs(self.supervisor_period / self.dt - round(self.supervisor_period / self.dt)) > 1e-6:
+            raise ScenarioError(f"supervisor_period {self.supervisor_period} s must be a multiple of dt {self.dt} s")
+        if self.gain_guard is None:
+            self.gain_guard = GainGuard(self.estimator, self.topology)
 
     # ------------------------------------------------------------------
     def event_times(self) -> list[float]:
         """Every scheduled instant at which a step boundary is placed."""
         actuator = [f.onset for items in self.actuator_failures.values() for f in items]
-        return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator))
+        return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
+                          + self.communication_schedule.event_times()))
 
     def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None) -> xr.Dataset:
         """Simulate a batch of runs and return the results Dataset.
@@ -223,19 +252,143 @@ class _BatchRun:
         self.lanes = self.n_runs * self.n_agents
         self.n, self.m, self.q, self.r, self.p = (model.n_states, model.n_inputs, model.n_faults,
                                                   model.n_disturbances, model.n_outputs)
-        self.Az, self.Bz = sim.estimator.local_dynamics()
-        self.nz = self.Az.shape[0]
         self.Cz = np.hstack([model.C, -model.C, np.zeros((self.p, self.q))])
-        self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        gamma = sim.topology.adjacency_sparse
-        self.csr = (gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64), gamma.data.astype(float))
+        self.set_estimator(sim.estimator)
         self.n_records = -(-int(round(sim.duration / sim.dt)) // sim.record_every)
+        self.events: list[Event] = []
+        self.departure_time = np.full((self.n_runs, self.n_agents), np.inf)
+        self.compensation: np.ndarray | None = None
+        self.graphs = [FormationGraph(sim.topology, sim.rewire) for _ in range(self.n_runs)]
+        self._active_links: frozenset[int] = frozenset()
+        self._use_graph(sim.topology)
+
+    # estimator and graph -------------------------------------------------
+    def set_estimator(self, estimator: IntermediateEstimator) -> None:
+        """Use ``estimator`` from now on (at the start, and after a redesign)."""
+        self.estimator = estimator
+        self.Az, self.Bz = estimator.local_dynamics()
+        self.nz = self.Az.shape[0]
+        self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _zoh(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         key = round(h, 15)
         if key not in self._zoh_cache:
             self._zoh_cache[key] = tuple(np.ascontiguousarray(M) for M in zoh_discretize(self.Az, self.Bz, h))
         return self._zoh_cache[key]
+
+    def _use_graph(self, topology: Topology) -> None:
+        """The same graph in every run."""
+        gamma = topology.adjacency_sparse
+        self.csr = (gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64), gamma.data.astype(float))
+        self._update_leader_links([topology] * self.n_runs)
+
+    def effective_topologies(self, t: float) -> list[Topology]:
+        """Per run: the formation graph (departures applied) minus the links lost to radio failures at ``t``."""
+        schedule = self.sim.communication_schedule
+        out = []
+        for graph in self.graphs:
+            full = graph.full()
+            out.append(CommunicationSchedule(full, schedule.failures).topology_at(t) if schedule.failures else full)
+        return out
+
+    def refresh_graph(self, t: float) -> None:
+        """Rebuild the kernel's adjacency (shared pattern, per-run weights) for the graphs in force at ``t``."""
+        topologies = self.effective_topologies(t)
+        pattern = topologies[0].adjacency_sparse.copy()
+        for topo in topologies[1:]:
+            pattern = pattern + topo.adjacency_sparse
+        pattern = sp.csr_array(pattern)
+        pattern.sum_duplicates()
+        pattern.sort_indices()
+        rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
+        cols = pattern.indices
+        weights = np.stack([np.asarray(topo.adjacency_sparse[rows, cols]).reshape(-1) for topo in topologies])
+        self.csr = (pattern.indptr.astype(np.int64), pattern.indices.astype(np.int64), weights)
+        self._update_leader_links(topologies)
+
+    def _update_leader_links(self, topologies: list[Topology]) -> None:
+        """Tell the control source which followers still receive the leader's information (over any path)."""
+        links = getattr(self.sim.control, "leader_link", None)
+        if links is None:
+            return
+        for run, topology in enumerate(topologies):
+            links[run, :] = True
+            links[run, topology.unreachable_from_leader()] = False
+
+    # events ----------------------------------------------------------------
+    def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
+        """Record an event (run is the position in the batch)."""
+        self.events.append(Event(float(t), int(self.run_indices[run]), int(agent), kind, detail))
+
+    def depart(self, t: float, run: int, agent: int, reason: str) -> None:
+        """Remove a UAV from one run's formation, with the rewiring rule, and tell the control source."""
+        if np.isfinite(self.departure_time[run, agent]):
+            return
+        graph = self.graphs[run]
+        added = graph.remove(agent)
+        self.departure_time[run, agent] = t
+        labels = self.sim.topology.labels
+        self.emit(t, run, agent, "departure", reason)
+        links = ", ".join(f"{labels[i]}-{labels[j]}" for i, j in added) or "none"
+        self.emit(t, run, agent, "reconfiguration", f"new links: {links}; {graph.describe()}")
+        depart = getattr(self.sim.control, "depart", None)
+        if depart is not None:
+            depart(run, agent, t)
+
+    def after_graph_change(self, t: float) -> None:
+        """Rebuild the kernel graph and re-verify the gains on every run's new graph."""
+        self.refresh_graph(t)
+        guard = self.sim.gain_guard
+        graphs = [g.current for g in self.graphs]
+        topologies = self.effective_topologies(t)
+        active = [CommunicationSchedule(g.current, []).nominal if not self.sim.communication else
+                  _restrict(topo, g.active) for g, topo in zip(self.graphs, topologies)]
+        ok, reason = guard.check(self.estimator, active)
+        if ok:
+            self.emit(t, 0, 0, "gains_reverified", reason)
+            return
+        self.emit(t, 0, 0, "gains_uncertified", reason)
+        if guard.policy == "stop":
+            raise SimulationError(f"at t = {t:.6g} s the estimator gains are no longer certified after the "
+                                  f"reconfiguration: {reason}. Set on_uncertified = 'redesign' or 'continue' "
+                                  "in the scenario to go on")
+        if guard.policy == "redesign":
+            gains = guard.redesign(active)
+            self.set_estimator(IntermediateEstimator(self.estimator.model, gains))
+            self.emit(t, 0, 0, "redesign", f"gains redesigned for {len(graphs)} graph(s)")
+
+    def apply_communication(self, t: float) -> None:
+        """Start and end radio failures scheduled at ``t``; leaving UAVs depart."""
+        schedule = self.sim.communication_schedule
+        if not schedule.failures:
+            return
+        active = frozenset(k for k, failure in enumerate(schedule.failures) if failure.active(t))
+        if active == self._active_links:
+            return
+        started, ended = active - self._active_links, self._active_links - active
+        self._active_links = active
+        for k in sorted(ended):
+            failure = schedule.failures[k]
+            for run in range(self.n_runs):
+                self.emit(t, run, failure.agent, "link_restored", f"{failure.kind} working again")
+        for k in sorted(started):
+            failure = schedule.failures[k]
+            span = "permanent" if failure.permanent else f"until {failure.end:.6g} s"
+            for run in range(self.n_runs):
+                self.emit(t, run, failure.agent, "link_loss", f"{failure.kind} failure, {span}")
+                if failure.leaves_formation:
+                    self.depart(t, run, failure.agent, f"communication failure ({failure.kind})")
+        self.after_graph_change(t)
+
+    # the loop ----------------------------------------------------------------
+    def current_estimates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_hat, f_hat, residual) now, shapes (R, N, n), (R, N, q), (R, N, p)."""
+        lanes = self.z.T.reshape(self.n_runs, self.n_agents, self.nz)
+        x, x_hat, eta_hat = lanes[..., :self.n], lanes[..., self.n:2 * self.n], lanes[..., 2 * self.n:]
+        model = self.estimator.model
+        f_hat = eta_hat + x_hat @ self.estimator.S.T
+        residual = (x - x_hat) @ model.C.T
+        return x_hat.copy(), f_hat, residual
 
     def _lanes(self, values: np.ndarray) -> np.ndarray:
         """(K, R, N, c) per-agent values as the kernel's (K, lanes, c), without a copy when contiguous."""
@@ -247,36 +400,94 @@ class _BatchRun:
         actuators = ActuatorBank(sim.actuator_failures, self.n_runs, self.n_agents, self.m)
         sim.control.reset(self.n_runs, self.n_agents, self.m, actuators,
                           [component_rng(sim.seed, r, "flight") for r in self.run_indices])
-        z = np.zeros((self.nz, self.lanes))
+        self._use_graph(sim.topology)
+        self.z = z = np.zeros((self.nz, self.lanes))
         z[:self.n] = np.tile(sim.initial_state, (self.n_runs, 1)).T
         rec = _Recorder(self, sim.control.extra_variables)
         wind_direction = None
         if sim.disturbances.wind is not None:
             angle = math.radians(sim.disturbances.wind.direction_deg)
             wind_direction = np.array([math.cos(angle), math.sin(angle)])
+        view = SupervisorView(self)
+        for supervisor in sim.supervisors:
+            supervisor.reset(view)
+        period = sim.supervisor_period if sim.supervisors else None
         per_step = self.lanes * (2 * self.m + self.q + self.r + 8)
         max_steps = max(1, BLOCK_ELEMENT_BUDGET // per_step)
-        for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps):
+        self._record_fault_onsets()
+        for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps, period):
+            self.apply_communication(float(block.times[0]))
             f = sim.faults.values(block.times)
             d, wind = sim.disturbances.values(block.times)
             wind_velocity = None if wind is None else wind[..., None] * wind_direction
-            control = sim.control.advance(block.times, block.dt, wind_velocity, record=block.record_slot >= 0)
+            control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation,
+                                          record=block.record_slot >= 0)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
             Ad, Bd = self._zoh(block.dt)
             slots_z, slots_res = rec.state_buffers(block.record_slot)
             advance_plant_estimator(z, Ad, Bd, self.Cz, self._lanes(control.u_applied), self._lanes(u_est), f,
                                     self._lanes(d), *self.csr, self.n_agents,
                                     rec.local_slots(block.record_slot), slots_z, slots_res)
+            t_end = float(block.times[-1] + block.dt)
             if not np.all(np.isfinite(z)):
                 lane = int(np.argmax(~np.all(np.isfinite(z), axis=0)))
                 raise SimulationError(
-                    f"the simulation diverged (non-finite state) by t = {block.times[-1] + block.dt:.4g} s "
+                    f"the simulation diverged (non-finite state) by t = {t_end:.4g} s "
                     f"in run {self.run_indices[lane // self.n_agents]}, agent "
                     f"{sim.topology.labels[lane % self.n_agents]}; check the gains and the step dt")
             rec.store(block, slots_z, slots_res, control, f, d, wind)
+            if period is not None and _is_multiple(t_end, period):
+                for supervisor in sim.supervisors:
+                    supervisor.update(t_end, view)
             if progress is not None:
-                progress(min(1.0, (block.times[-1] + block.dt) / sim.duration))
-        return rec.dataset()
+                progress(min(1.0, t_end / sim.duration))
+        ds = rec.dataset()
+        return _with_events(ds, self, [s.outputs() for s in sim.supervisors])
+
+    def _record_fault_onsets(self) -> None:
+        onsets = self.sim.faults.onsets()
+        for agent, items in self.sim.actuator_failures.items():
+            for failure in items:
+                for run in range(self.n_runs):
+                    self.emit(failure.onset, run, agent, "fault_onset", f"actuator {failure.kind}")
+        for agent in np.flatnonzero(np.isfinite(onsets)):
+            for run in range(self.n_runs):
+                self.emit(onsets[agent], run, int(agent), "fault_onset", "additive fault (through F)")
+
+
+def _is_multiple(t: float, period: float) -> bool:
+    ratio = t / period
+    return abs(ratio - round(ratio)) < 1e-7
+
+
+def _restrict(topology: Topology, active: list[int]) -> Topology:
+    """The sub-graph over the ``active`` agents, re-indexed."""
+    index = np.array(active)
+    gamma = topology.adjacency_sparse[index][:, index]
+    symmetric = abs(gamma - gamma.T).sum() == 0
+    return Topology(gamma, directed=topology.directed or not symmetric, pinning=topology.pinning[index],
+                    labels=[topology.labels[k] for k in active])
+
+
+def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Dataset:
+    """Add the event table, departure times and supervisor outputs to the results."""
+    events = sorted(batch.events, key=lambda e: (e.time, e.run, e.agent))
+    labels = batch.sim.topology.labels
+    table = {
+        "event_time": (np.array([e.time for e in events], dtype=float), {"units": "s"}),
+        "event_run": (np.array([e.run for e in events], dtype=np.int64), {}),
+        "event_agent": (np.array([labels[e.agent] for e in events], dtype=str), {}),
+        "event_kind": (np.array([e.kind for e in events], dtype=str), {}),
+        "event_detail": (np.array([e.detail for e in events], dtype=str), {}),
+    }
+    variables = {name: xr.Variable(("event",), values, attrs) for name, (values, attrs) in table.items()}
+    departure = batch.departure_time if batch.n_runs > 1 else batch.departure_time[0]
+    dims = ("run", "agent") if batch.n_runs > 1 else ("agent",)
+    variables["departure_time"] = xr.Variable(dims, departure, {"units": "s",
+                                                              "long_name": "time the UAV left the formation (inf: never)"})
+    for outputs in extra:
+        variables.update(outputs)
+    return ds.assign(variables)
 
 
 class _Recorder:

@@ -1,0 +1,172 @@
+"""What acts on a running simulation between blocks: supervisors, events, gain checks.
+
+A :class:`Supervisor` (the health monitor, collision handling, ...) is
+called every ``supervisor_period`` seconds with a :class:`SupervisorView` of
+the batch: it can read the estimates, emit :class:`Event` records, set a
+control compensation, and make a UAV leave the formation. It never touches
+the simulator's arrays directly, so a new supervisor plugs in without
+changing the simulator.
+
+After every change of the graph the :class:`GainGuard` re-verifies the
+estimator gains on the new graph(s) and applies its policy: ``"stop"`` the
+run with a message, ``"redesign"`` the gains, or ``"continue"`` with a
+warning event.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable, Literal
+
+import numpy as np
+import xarray as xr
+
+from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.topology import Topology
+
+if TYPE_CHECKING:
+    from wingwatch.simulate import _BatchRun
+
+__all__ = ["Event", "Supervisor", "SupervisorView", "GainGuard", "EVENT_KINDS"]
+
+#: Every kind of event the simulator and the shipped supervisors record.
+EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
+               "gains_reverified", "gains_uncertified", "redesign", "detection", "isolation",
+               "recovery", "collision", "accommodation")
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened to one UAV of one run at one time (s)."""
+
+    time: float
+    run: int
+    agent: int
+    kind: str
+    detail: str = ""
+
+
+class Supervisor(ABC):
+    """Template for a component that acts between blocks at a fixed period."""
+
+    def reset(self, view: "SupervisorView") -> None:
+        """Prepare for a new batch (sizes are in ``view``)."""
+
+    @abstractmethod
+    def update(self, t: float, view: "SupervisorView") -> None:
+        """Act at time ``t`` (s), the end of a block."""
+
+    def outputs(self) -> dict[str, xr.Variable]:
+        """Variables this supervisor adds to the results Dataset."""
+        return {}
+
+
+class SupervisorView:
+    """The part of a running batch that supervisors may read and act on."""
+
+    def __init__(self, batch: "_BatchRun") -> None:
+        self._batch = batch
+
+    @property
+    def n_runs(self) -> int:
+        """Runs in the batch."""
+        return self._batch.n_runs
+
+    @property
+    def n_agents(self) -> int:
+        """UAVs per run."""
+        return self._batch.n_agents
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """UAV names (``L``, ``F1``, ...)."""
+        return self._batch.sim.topology.labels
+
+    @property
+    def estimator(self) -> IntermediateEstimator:
+        """The estimator in force (it changes after a redesign)."""
+        return self._batch.estimator
+
+    @property
+    def departed(self) -> np.ndarray:
+        """(R, N) bool: which UAVs have left the formation."""
+        return np.isfinite(self._batch.departure_time)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Current (x_hat, f_hat, residual) of shapes (R, N, n), (R, N, q), (R, N, p)."""
+        return self._batch.current_estimates()
+
+    def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
+        """Record an event."""
+        self._batch.emit(t, run, agent, kind, detail)
+
+    def set_compensation(self, values: np.ndarray | None) -> None:
+        """Control compensation (R, N, m) subtracted from the command from now on (or None)."""
+        if values is not None:
+            values = np.asarray(values, dtype=float)
+            expected = (self.n_runs, self.n_agents, self._batch.m)
+            if values.shape != expected or not np.all(np.isfinite(values)):
+                raise SimulationError(f"compensation must be finite with shape {expected}, got {values.shape}")
+        self._batch.compensation = values
+
+    def depart(self, t: float, run: int, agent: int, reason: str) -> None:
+        """Make a UAV leave the formation now (graph reconfigured, gains re-verified)."""
+        self._batch.depart(t, run, agent, reason)
+        self._batch.after_graph_change(t)
+
+
+class GainGuard:
+    """Re-verifies estimator gains on reconfigured graphs.
+
+    Parameters
+    ----------
+    estimator : IntermediateEstimator
+        The estimator the run starts with.
+    nominal : Topology
+        The starting graph; its worst-mode H-infinity norm is the reference.
+    policy : {"stop", "redesign", "continue"}
+        What to do when the gains are no longer certified.
+    tolerance : float
+        Relative increase of the H-infinity norm over the reference that is
+        still accepted (the certified gamma when a design certificate is given).
+    certified_gamma : float, optional
+        The design's certified gamma; replaces the reference norm.
+    redesign : callable, optional
+        ``redesign(topologies) -> EstimatorGains`` for ``policy="redesign"``.
+    """
+
+    def __init__(self, estimator: IntermediateEstimator, nominal: Topology,
+                 policy: Literal["stop", "redesign", "continue"] = "stop", tolerance: float = 0.01,
+                 certified_gamma: float | None = None,
+                 redesign: Callable[[list[Topology]], EstimatorGains] | None = None) -> None:
+        if policy not in ("stop", "redesign", "continue"):
+            raise ScenarioError(f"on_uncertified must be stop, redesign or continue, got {policy!r}")
+        if policy == "redesign" and redesign is None:
+            raise ScenarioError("on_uncertified = 'redesign' needs designed gains (estimator.gains = 'design')")
+        self.policy, self.tolerance, self.redesign = policy, tolerance, redesign
+        self._nominal_norm = ErrorSystem(estimator, nominal).hinf_norm()
+        self.reference = float(certified_gamma) if certified_gamma is not None else self._nominal_norm
+
+    def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
+        """Whether the gains stay certified on every graph, with the reason in words."""
+        worst = 0.0
+        for topology in topologies:
+            errors = ErrorSystem(estimator, topology)
+            abscissa = errors.spectral_abscissa()
+            if not abscissa < 0:
+                return False, (f"error system not Hurwitz on the graph over ({', '.join(topology.labels)}): "
+                               f"spectral abscissa {abscissa:.4g}")
+            worst = max(worst, errors.hinf_norm())
+        limit = self.reference * (1.0 + self.tolerance)
+        if worst > limit:
+            return False, (f"H-infinity norm w -> e_f rose to {worst:.4g}, above the certified "
+                           f"{self.reference:.4g} (+{self.tolerance:.0%})")
+        return True, f"Hurwitz on every mode; H-infinity norm {worst:.4g} <= {limit:.4g}"
+
+
+def format_time(t: float) -> str:
+    """A time for event details, e.g. ``12.5 s``."""
+    return "never" if math.isinf(t) else f"{t:.6g} s"
