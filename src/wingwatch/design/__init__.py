@@ -1,0 +1,26 @@
+"""Certified LMI design and verification of the distributed intermediate estimator.
+
+See docs/design.md for the conditions and a worked example.
+"""
+
+from wingwatch.design.checks import OutputReduction, check_detectable, check_graph, reduce_outputs
+from wingwatch.design.compare import (
+    DesignComparison, DesignSummary, StepMetrics, compare_designs, fault_step_response,
+)
+from wingwatch.design.errors import InfeasibleDesignError, UndetectableModelError, UnverifiedDesignError
+from wingwatch.design.files import design_to_dict, load_design_file, write_design_file
+from wingwatch.design.options import DesignOptions
+from wingwatch.design.region import SpectrumRegion
+from wingwatch.design.synthesis import DesignInfo, DesignResult, centralized_design, synthesize_gains
+from wingwatch.design.verify import Certificate, Verification, still_certified, verify_gains
+from wingwatch.errors import DesignError, TopologyError
+
+__all__ = [
+    "DesignComparison", "DesignSummary", "StepMetrics", "compare_designs", "fault_step_response",
+    "design_to_dict", "load_design_file", "write_design_file",
+    "Certificate", "DesignError", "DesignInfo", "DesignOptions", "DesignResult",
+    "InfeasibleDesignError", "OutputReduction", "SpectrumRegion", "TopologyError",
+    "UndetectableModelError", "UnverifiedDesignError", "Verification", "centralized_design",
+    "check_detectable", "check_graph", "reduce_outputs", "still_certified", "synthesize_gains",
+    "verify_gains",
+]

@@ -1,0 +1,144 @@
+"""Checks made before solving, each explaining a failure in words.
+
+- detectability of the augmented pair (A1, C1) of eq. 16, which is what the
+  intermediate estimator needs; it holds exactly when (A, C) is detectable
+  and rank [[A, F], [C, 0]] = n + q (the Rosenbrock matrix at s = 0: a
+  constant fault must leave a trace in the outputs);
+- the graph: every follower must receive the leader's information, directly
+  or through others;
+- a rank-deficient C: some output combination is identically zero, so a gain
+  along it does nothing. The design then works with independent output
+  combinations and says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from wingwatch.design.errors import UndetectableModelError
+from wingwatch.errors import TopologyError
+from wingwatch.model import LinearModel
+from wingwatch.topology import Topology
+
+__all__ = ["check_detectable", "check_graph", "OutputReduction", "reduce_outputs",
+           "unstable_unobservable_modes"]
+
+
+def unstable_unobservable_modes(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Eigenvalues s of A with Re(s) >= 0 that fail the PBH test rank [A - sI; C] = n."""
+    n = A.shape[0]
+    bad = []
+    for s in np.linalg.eigvals(A):
+        if s.real < -tol:
+            continue
+        pencil = np.vstack([A - s * np.eye(n), C])
+        sv = np.linalg.svd(pencil, compute_uv=False)
+        if sv[-1] <= tol * max(1.0, sv[0]):
+            bad.append(s)
+    return np.array(bad)
+
+
+def check_detectable(model: LinearModel, A1: np.ndarray, C1: np.ndarray) -> list[str]:
+    """Raise :class:`UndetectableModelError` unless (A1, C1) is detectable.
+
+    The test is PBH on (A1, C1) directly; the message explains the failure
+    in terms of the model: an unstable mode of A invisible in y, or a fault
+    that a constant state offset can hide (rank [[A, F], [C, 0]] < n + q).
+    Returns the model's structure messages when it passes.
+    """
+    structure = model.structure()
+    bad = unstable_unobservable_modes(A1, C1)
+    if bad.size == 0:
+        return list(structure.messages)
+    reasons = []
+    hidden = unstable_unobservable_modes(model.A, model.C)
+    if hidden.size:
+        reasons.append("(A, C) is not detectable: the modes "
+                       f"{', '.join(f'{z.real:.4g}{z.imag:+.4g}j' for z in hidden)} of A are unstable "
+                       "and do not appear in the outputs y = C x")
+    n, q, p = model.n_states, model.n_faults, model.n_outputs
+    rosenbrock = np.block([[model.A, model.F], [model.C, np.zeros((p, q))]])
+    rank = int(np.linalg.matrix_rank(rosenbrock))
+    if rank < n + q:
+        reasons.append(f"rank [[A, F], [C, 0]] = {rank} < n + q = {n + q}: a constant fault can be "
+                       "balanced by a constant state offset that leaves y unchanged, so no "
+                       "estimator can tell the fault from that offset")
+    if not reasons:
+        reasons.append(f"(A1, C1) has undetectable modes {bad.tolist()}")
+    raise UndetectableModelError(
+        "no estimator gains exist: (A1, C1) of eq. 16 is not detectable, because "
+        + "; and ".join(reasons))
+
+
+def check_graph(topology: Topology, pinned: bool) -> None:
+    """Raise :class:`TopologyError` if some follower cannot get the leader's information.
+
+    A follower cut off from the leader adds a zero eigenvalue to L + G and a
+    second zero eigenvalue to L: its estimate is no longer tied to the rest
+    of the formation, and a design for the formation does not describe it.
+    """
+    lost = topology.unreachable_from_leader()
+    if lost:
+        names = ", ".join(topology.labels[k] for k in lost)
+        how = "no directed path of links brings the leader's information to" if topology.directed \
+            else "the graph is disconnected: there is no chain of links from the leader to"
+        raise TopologyError(
+            f"cannot design for this graph: {how} {names}; "
+            "add links (or remove those agents) so that every follower is reachable from the leader")
+    if pinned and not np.any(np.asarray(topology.pinning) > 0):
+        raise TopologyError("pinned design needs at least one agent with a pinning gain g_i > 0")
+
+
+@dataclass(frozen=True)
+class OutputReduction:
+    """Independent output combinations y_r = T y of a rank-deficient C.
+
+    Attributes
+    ----------
+    T : ndarray, shape (rank C, p)
+        Orthonormal rows spanning the row space seen by C (range of C).
+    null : ndarray, shape (p - rank C, p)
+        Output combinations v with v C = 0, scaled so the smallest nonzero
+        entry has magnitude 1 (readable, like the paper's [1, -2, 4]).
+    message : str
+        What was done, for the report.
+    """
+
+    T: np.ndarray
+    null: np.ndarray
+    message: str
+
+    @property
+    def reduced(self) -> bool:
+        """True when some outputs were redundant."""
+        return self.null.shape[0] > 0
+
+
+def reduce_outputs(model: LinearModel, enabled: bool = True, tol: float = 1e-9) -> OutputReduction:
+    """Find redundant outputs; with ``enabled``, return the reducing map T."""
+    C = model.C
+    p = C.shape[0]
+    U, s, _ = np.linalg.svd(C)
+    rank = int(np.sum(s > tol * max(s[0], 1e-300)))
+    null = scipy.linalg.null_space(C.T, rcond=tol).T
+    readable = []
+    for v in null:
+        nonzero = np.abs(v[np.abs(v) > 1e-6 * np.abs(v).max()])
+        v = v / nonzero.min()
+        readable.append(v * np.sign(v[np.argmax(np.abs(v) > 0)]))
+    readable = np.array(readable).reshape(-1, p)
+    if rank == p:
+        return OutputReduction(np.eye(p), readable, f"C has full row rank {p}")
+    combos = "; ".join(" ".join(f"{c:+.4g} {name}" for c, name in zip(v, model.output_names)
+                                if abs(c) > 1e-9) + " = 0" for v in readable)
+    if enabled:
+        message = (f"C has rank {rank} < {p} outputs ({combos} for every state), so the design "
+                   f"uses {rank} independent output combinations; the gains have no component "
+                   "along the redundant combination")
+        return OutputReduction(U[:, :rank].T, readable, message)
+    message = (f"C has rank {rank} < {p} outputs ({combos}); reduce_outputs is off, so gain "
+               "components along that combination are arbitrary and do nothing")
+    return OutputReduction(np.eye(p), readable, message)

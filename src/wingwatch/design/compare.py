@@ -1,0 +1,209 @@
+"""Side-by-side comparison of estimator designs (for example the paper's and ours).
+
+For each design: the error-system poles at the graph's eigenvalues, the
+H-infinity norm from w = [d; df/dt] to the fault estimation error, the DC
+gain from the disturbance, and the transient of the fault estimate after a
+unit step fault, computed from the error system itself with matrix
+exponentials (independent of the simulator).
+
+A step fault f = f0 1(t) is an impulse f0 delta(t) in df/dt, so with zero
+initial error the error state jumps to xi(0+) = E1[:, r + c] f0 (fault channel
+c) and then decays freely; the estimate is fhat = f - Cf xi.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from wingwatch.design.verify import verify_gains
+from wingwatch.errors import DesignError
+from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.topology import Topology
+
+__all__ = ["StepMetrics", "fault_step_response", "DesignSummary", "DesignComparison", "compare_designs"]
+
+#: Largest formation for which the step response uses the full stacked system.
+STACKED_STEP_LIMIT = 64
+#: Settling band, as a fraction of the fault step.
+SETTLING_BAND = 0.02
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Transient of the fault estimate after a unit step fault at t = 0.
+
+    Attributes
+    ----------
+    time : ndarray (s)
+    estimate : ndarray
+        fhat(t) of the faulty agent (or the worst mode), per unit fault.
+    overshoot : float
+        max(fhat) - 1, in percent of the step (0 when fhat never exceeds it).
+    settling_time : float
+        Last time |fhat - 1| exceeds 2 % (s).
+    crosstalk : float
+        Largest |fhat_j| of a fault-free agent j, per unit fault (0 when the
+        response was computed per mode).
+    where : str
+        Which agent / mode the figures refer to.
+    """
+
+    time: np.ndarray
+    estimate: np.ndarray
+    overshoot: float
+    settling_time: float
+    crosstalk: float
+    where: str
+
+
+def _horizon(A: np.ndarray, n_steps: int) -> np.ndarray:
+    sigma = float(np.max(np.linalg.eigvals(A).real))
+    if sigma >= 0:
+        raise DesignError("the error system is not Hurwitz: the fault estimate does not settle")
+    return np.linspace(0.0, 12.0 / abs(sigma), n_steps + 1)
+
+
+def _free_response(A: np.ndarray, x0: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """x(t_k) of x' = A x, x(0) = x0, on a uniform grid (one expm, then products)."""
+    step = scipy.linalg.expm(A * (times[1] - times[0]))
+    out = np.empty((times.size, x0.size), dtype=np.result_type(A, x0))
+    out[0] = x0
+    for k in range(1, times.size):
+        out[k] = step @ out[k - 1]
+    return out
+
+
+def _metrics(times, estimate, crosstalk, where) -> StepMetrics:
+    error = np.abs(estimate - 1.0)
+    outside = np.nonzero(error > SETTLING_BAND)[0]
+    settling = float(times[min(outside[-1] + 1, times.size - 1)]) if outside.size else 0.0
+    overshoot = max(0.0, float(estimate.max()) - 1.0) * 100.0
+    return StepMetrics(times, estimate, overshoot, settling, crosstalk, where)
+
+
+def fault_step_response(estimator: IntermediateEstimator, target, pinned: bool = False,
+                        channel: int = 0, n_steps: int = 4000) -> StepMetrics:
+    """Fault-estimate transient after a unit step in fault channel ``channel``.
+
+    With a :class:`Topology` of at most ``STACKED_STEP_LIMIT`` agents, the
+    full stacked error system (eq. 14) is used and the fault is placed at each
+    agent in turn; the agent with the slowest settling is reported, with the
+    largest spurious estimate at the other agents (crosstalk). Otherwise
+    (eigenvalues, or a large graph) each graph mode is simulated alone: a
+    fault pattern along that mode's eigenvector; the slowest mode is reported.
+    """
+    q, r = estimator.model.n_faults, estimator.model.n_disturbances
+    if not 0 <= channel < q:
+        raise DesignError(f"fault channel {channel} does not exist (q = {q})")
+    jump = estimator.E1[:, r + channel]
+    if isinstance(target, Topology) and target.n_agents <= STACKED_STEP_LIMIT:
+        A, _, Cf = ErrorSystem(estimator, target, pinned=pinned).stacked_matrices()
+        N, nxi = target.n_agents, estimator.A1.shape[0]
+        times = _horizon(A, n_steps)
+        worst = None
+        for k in range(N):
+            x0 = np.zeros(N * nxi)
+            x0[k * nxi:(k + 1) * nxi] = jump
+            ef = _free_response(A, x0, times) @ Cf.T  # (time, N q)
+            fhat = -ef.reshape(times.size, N, q)[:, :, channel]
+            fhat[:, k] += 1.0
+            others = np.delete(fhat, k, axis=1)
+            m = _metrics(times, fhat[:, k], float(np.abs(others).max(initial=0.0)),
+                         f"fault at agent {target.labels[k]}")
+            if worst is None or m.settling_time > worst.settling_time:
+                worst = m
+        return worst
+    values = target.laplacian_eigenvalues(pinned) if isinstance(target, Topology) else \
+        np.asarray(target, dtype=complex).reshape(-1)
+    worst = None
+    for lam in np.unique(np.round(values, 9)):
+        A = estimator.mode_matrix(lam)
+        times = _horizon(A, n_steps)
+        fhat = 1.0 - (_free_response(A, jump.astype(A.dtype), times) @ estimator.Cf.T)[:, channel].real
+        m = _metrics(times, fhat, 0.0, f"mode lambda = {complex(lam).real:.4g}{complex(lam).imag:+.4g}j")
+        if worst is None or m.settling_time > worst.settling_time:
+            worst = m
+    return worst
+
+
+@dataclass(frozen=True)
+class DesignSummary:
+    """One design's figures in a comparison."""
+
+    name: str
+    poles: dict
+    spectral_abscissa: float
+    fastest_pole: float
+    hinf_norm: float
+    dc_gain_disturbance: float
+    step: StepMetrics
+    gain_norm: float
+    warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class DesignComparison:
+    """Designs side by side; ``report()`` prints a table."""
+
+    summaries: tuple[DesignSummary, ...]
+    where: str
+
+    def report(self) -> str:
+        """Fixed-width table, one column per design, then each design's poles."""
+        names = [s.name for s in self.summaries]
+        width = max(14, *(len(n) + 2 for n in names))
+        rows = [("slowest pole real part (1/s)", [f"{s.spectral_abscissa:.4g}" for s in self.summaries]),
+                ("fastest pole |s| (rad/s)", [f"{s.fastest_pole:.4g}" for s in self.summaries]),
+                ("H-inf norm w -> e_f", [f"{s.hinf_norm:.4g}" for s in self.summaries]),
+                ("DC gain d -> e_f", [f"{s.dc_gain_disturbance:.4g}" for s in self.summaries]),
+                ("step fault: overshoot (%)", [f"{s.step.overshoot:.3g}" for s in self.summaries]),
+                ("step fault: 2% settling (s)", [f"{s.step.settling_time:.4g}" for s in self.summaries]),
+                ("step fault: crosstalk", [f"{s.step.crosstalk:.3g}" for s in self.summaries]),
+                ("gain norm |[K1 K2; K3 K4]|", [f"{s.gain_norm:.4g}" for s in self.summaries])]
+        label = max(len(r[0]) for r in rows) + 2
+        lines = [f"comparison on {self.where}", " " * label + "".join(n.rjust(width) for n in names)]
+        lines += [name.ljust(label) + "".join(v.rjust(width) for v in values) for name, values in rows]
+        for s in self.summaries:
+            lines.append(f"{s.name} poles ({s.step.where} for the step):")
+            for lam, poles in s.poles.items():
+                text = ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in sorted(poles, key=lambda z: z.real))
+                lines.append(f"  lambda = {lam.real:.4g}: {text}")
+            lines.extend(f"  warning: {w}" for w in s.warnings)
+        return "\n".join(lines)
+
+
+def compare_designs(designs: dict, target, pinned: bool = False) -> DesignComparison:
+    """Compare designs on one graph (or set of eigenvalues).
+
+    Parameters
+    ----------
+    designs : dict
+        Name -> :class:`IntermediateEstimator` or a design result (anything
+        with an ``estimator`` attribute).
+    target : Topology or array_like
+        The graph (or its Laplacian eigenvalues) to compare on.
+    """
+    summaries = []
+    for name, design in designs.items():
+        est = getattr(design, "estimator", design)
+        if not isinstance(est, IntermediateEstimator):
+            raise DesignError(f"design {name!r} is not an IntermediateEstimator or a design result")
+        check = verify_gains(est, target, pinned=pinned)
+        system = ErrorSystem(est, eigenvalues=check.eigenvalues)
+        r = est.model.n_disturbances
+        dc = max(float(np.linalg.norm((-est.Cf @ np.linalg.solve(est.mode_matrix(lam), est.E1))[:, :r], 2))
+                 for lam in check.eigenvalues) if check.hurwitz else float("inf")
+        step = fault_step_response(est, target, pinned) if check.hurwitz else None
+        g = est.gains
+        summaries.append(DesignSummary(
+            name=name, poles={complex(l): p for l, p in zip(check.eigenvalues, check.poles)},
+            spectral_abscissa=check.spectral_abscissa, fastest_pole=float(np.abs(check.poles).max()),
+            hinf_norm=system.hinf_norm() if check.hurwitz else float("inf"), dc_gain_disturbance=dc,
+            step=step, gain_norm=float(np.linalg.norm(np.block([[g.K1, g.K2], [g.K3, g.K4]]), 2)),
+            warnings=tuple(check.warnings)))
+    where = target.__class__.__name__ if not isinstance(target, Topology) else \
+        f"a {target.n_agents}-agent graph (eigenvalues of {'L + G' if pinned else 'L'})"
+    return DesignComparison(tuple(summaries), where)

@@ -1,0 +1,35 @@
+"""Design errors that say why a design was refused."""
+
+from __future__ import annotations
+
+from wingwatch.errors import DesignError
+
+__all__ = ["InfeasibleDesignError", "UnverifiedDesignError", "UndetectableModelError"]
+
+
+class InfeasibleDesignError(DesignError):
+    """The LMIs have no solution for the requested options (reason ``"infeasible"``)."""
+
+    reason = "infeasible"
+
+
+class UnverifiedDesignError(DesignError):
+    """The solver returned gains that fail the independent verification (reason ``"unverified"``).
+
+    Attributes
+    ----------
+    verification : Verification or None
+        The failed verification, for inspection.
+    """
+
+    reason = "unverified"
+
+    def __init__(self, message: str, verification=None) -> None:
+        super().__init__(message)
+        self.verification = verification
+
+
+class UndetectableModelError(DesignError):
+    """(A1, C1) is not detectable: no gains can make the error converge (reason ``"undetectable"``)."""
+
+    reason = "undetectable"

@@ -1,0 +1,79 @@
+"""Design files: JSON with the gains, gamma, the certified region, poles and verification.
+
+Format (all matrices as nested lists, complex numbers as [re, im])::
+
+    {"format": "wingwatch-design", "version": 1,
+     "K1": [[...]], "K2": ..., "K3": ..., "K4": ..., "rho1": .., "rho2": .., "mu": ..,
+     "gamma": .., "spectrum_region": {"kind": "interval", "lo": .., "hi": .., ...},
+     "poles": [{"lambda": [re, im], "poles": [[re, im], ...]}, ...],
+     "verification": {...}, "P": [[...]], "options": {...}, "solver": .., "status": ..}
+
+Only K1..K4, rho1, rho2 and mu are needed to load gains; the rest documents
+the certificate.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from wingwatch.errors import DesignError, ModelError
+from wingwatch.estimator import EstimatorGains
+
+__all__ = ["design_to_dict", "write_design_file", "load_design_file"]
+
+FORMAT = "wingwatch-design"
+
+
+def _pair(z: complex) -> list[float]:
+    return [float(np.real(z)), float(np.imag(z))]
+
+
+def design_to_dict(result) -> dict:
+    """The JSON-ready content of a design file for a :class:`DesignResult`."""
+    info = result.info
+    v = info.verification
+    data = {"format": FORMAT, "version": 1, **result.gains.to_dict(), "gamma": float(result.gamma),
+            "spectrum_region": info.region.to_dict(),
+            "poles": [{"lambda": _pair(lam), "poles": [_pair(p) for p in sorted(poles, key=np.real)]}
+                      for lam, poles in zip(v.eigenvalues, v.poles)
+                      if any(np.isclose(lam, x) for x in info.region.vertices) or v.eigenvalues.size <= 16],
+            "verification": v.to_dict(), "P": np.asarray(info.P).tolist(),
+            "options": info.options.to_dict(), "solver": info.solver, "status": info.status,
+            "solve_time_s": info.solve_time, "messages": list(info.messages)}
+    return data
+
+
+def write_design_file(result, path) -> Path:
+    """Write a design result as JSON to ``path`` (parent folders are created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(design_to_dict(result), indent=2) + "\n")
+    return path
+
+
+def load_design_file(path) -> EstimatorGains:
+    """Read the gains K1..K4 (with rho1, rho2, mu) from a design file.
+
+    Raises :class:`DesignError` naming the problem when the file is missing,
+    is not JSON, or lacks a gain.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DesignError(f"design file {path} does not exist") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DesignError(f"design file {path} is not readable JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise DesignError(f"design file {path} must hold a JSON object")
+    missing = [k for k in ("K1", "K2", "K3", "K4") if k not in data]
+    if missing:
+        raise DesignError(f"design file {path} lacks {', '.join(missing)}")
+    weights = {k: data[k] for k in ("rho1", "rho2", "mu") if k in data}
+    try:
+        return EstimatorGains(data["K1"], data["K2"], data["K3"], data["K4"], **weights)
+    except ModelError as exc:
+        raise DesignError(f"design file {path}: {exc}") from None

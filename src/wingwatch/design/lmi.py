@@ -1,0 +1,124 @@
+"""The design LMIs, written once for cvxpy (synthesis) and numpy (checking).
+
+For one graph eigenvalue lambda (real, or complex for directed graphs) let
+
+    M(lambda) = P A1 - rho1 Y1 C1 - rho2 lambda Y2 C1 = P A(lambda),
+    A(lambda) = A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1,   Kb = P^-1 Y,
+
+with P = P^T > 0. The bounded real lemma (for a complex A(lambda) with a
+Hermitian, here real, P) gives ||Cf (sI - A(lambda))^-1 E1||_inf < gamma and
+A(lambda) Hurwitz from
+
+    [[M + M^H, P E1, Cf^T], [E1^T P, -gamma I, 0], [Cf, 0, -gamma I]] < 0.
+
+Pole regions (Chilali and Gahinet, IEEE TAC 41(3), 1996):
+
+    Re(s) < -alpha:       M + M^H + 2 alpha P < 0
+    |s + c| < r:          [[-r P, c P + M^H], [c P + M, -r P]] < 0
+
+All three are affine in (Re lambda, Im lambda) for fixed variables, so they
+hold on the convex hull of the points where they are imposed.
+
+:func:`certified_bounds` recomputes what a Lyapunov matrix P proves from P
+and the final gains alone (Schur complements and generalized eigenvalues,
+no solver), so a design never rests on the solver's own status.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+
+__all__ = ["ErrorData", "mode_lmis", "certified_bounds"]
+
+
+@dataclass(frozen=True)
+class ErrorData:
+    """Matrices of the per-agent error system (eq. 16) that enter the LMIs.
+
+    ``C1`` may be the reduced output matrix (independent output combinations).
+    """
+
+    A1: np.ndarray
+    E1: np.ndarray
+    C1: np.ndarray
+    Cf: np.ndarray
+    rho1: float
+    rho2: float
+
+    @property
+    def n_xi(self) -> int:
+        """Size n + q of one agent's error state."""
+        return self.A1.shape[0]
+
+
+def mode_lmis(P, Y1, Y2, gamma, data: ErrorData, eigenvalue: complex,
+              decay_rate: float | None, disk: tuple[float, float] | None) -> dict[str, object]:
+    """cvxpy matrices that must be negative definite for one eigenvalue, by name.
+
+    A complex ``eigenvalue`` gives Hermitian matrices; cvxpy writes them as
+    the real LMI [[Re, -Im], [Im, Re]] < 0.
+    """
+    import cvxpy as cp  # imported lazily: cvxpy is slow to import
+
+    lam = complex(eigenvalue)
+    coupling = data.rho2 * (lam.real if lam.imag == 0 else lam)
+    M = P @ data.A1 - data.rho1 * Y1 @ data.C1 - coupling * (Y2 @ data.C1)
+    nw, nz = data.E1.shape[1], data.Cf.shape[0]
+    He = M + M.H
+    lmis = {"hinf": cp.bmat([[He, P @ data.E1, data.Cf.T],
+                             [data.E1.T @ P, -gamma * np.eye(nw), np.zeros((nw, nz))],
+                             [data.Cf, np.zeros((nz, nw)), -gamma * np.eye(nz)]])}
+    if decay_rate is not None:
+        lmis["decay"] = He + 2.0 * decay_rate * P
+    if disk is not None:
+        centre, radius = disk
+        lmis["disk"] = cp.bmat([[-radius * P, centre * P + M.H], [centre * P + M, -radius * P]])
+    return lmis
+
+
+def certified_bounds(P: np.ndarray, mode_matrices, E1: np.ndarray, Cf: np.ndarray,
+                     disk_center: float = 0.0) -> dict[str, float]:
+    """What the Lyapunov matrix P proves, recomputed from P and the gains only.
+
+    For each mode matrix A (one per region vertex), with X = P A + A^H P:
+
+    - gamma: the smallest g with X + (P E1 E1^T P + Cf^T Cf) / g < 0 (the
+      Schur complement of the bounded-real LMI), i.e. the largest
+      generalized eigenvalue of (P E1 E1^T P + Cf^T Cf, -X);
+    - decay: the largest alpha with X + 2 alpha P < 0, i.e. half the
+      smallest generalized eigenvalue of (-X, P);
+    - radius: the smallest r with (A + cI)^H P (A + cI) < r^2 P.
+
+    The worst value over the modes is returned; by convexity it holds on the
+    whole region whose corners the modes are. ``lyapunov`` is False (and the
+    bounds infinite) when P is not positive definite or X is not negative
+    definite at some corner.
+    """
+    P = np.asarray(P, dtype=float)
+    out = {"gamma": 0.0, "decay": np.inf, "radius": 0.0, "lyapunov": True, "lmi_max_eig": -np.inf}
+    if not np.all(np.isfinite(P)) or np.linalg.eigvalsh(0.5 * (P + P.T)).min() <= 0:
+        out.update(gamma=np.inf, decay=-np.inf, radius=np.inf, lyapunov=False)
+        return out
+    Q = P @ E1 @ E1.T @ P + Cf.T @ Cf
+    for A in mode_matrices:
+        X = P @ A + np.conj(A).T @ P
+        X = 0.5 * (X + np.conj(X).T)
+        out["lmi_max_eig"] = max(out["lmi_max_eig"], float(np.linalg.eigvalsh(X).max()))
+        try:
+            gamma = float(scipy.linalg.eigh(Q, -X, eigvals_only=True).max())
+            decay = 0.5 * float(scipy.linalg.eigh(-X, P, eigvals_only=True).min())
+        except np.linalg.LinAlgError:
+            out.update(gamma=np.inf, decay=-np.inf, radius=np.inf, lyapunov=False)
+            return out
+        shifted = A + disk_center * np.eye(A.shape[0])
+        R = np.conj(shifted).T @ P @ shifted
+        radius = float(np.sqrt(max(scipy.linalg.eigh(0.5 * (R + np.conj(R).T), P,
+                                                     eigvals_only=True).max(), 0.0)))
+        out["gamma"] = max(out["gamma"], gamma)
+        out["decay"] = min(out["decay"], decay)
+        out["radius"] = max(out["radius"], radius)
+    return out

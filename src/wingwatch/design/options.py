@@ -1,0 +1,161 @@
+"""Options of the LMI gain design."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from wingwatch.errors import DesignError
+
+__all__ = ["DesignOptions", "SOLVERS", "BACKOFF"]
+
+#: Solvers the design accepts (cvxpy names), with settings tight enough for verification.
+SOLVERS = {
+    "CLARABEL": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7},
+    # fixed scaling: SCS's adaptive scaling stalls on these small dense SDPs
+    "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000, "scale": 1.0,
+            "adaptive_scale": False},
+}
+
+#: Default back-off of the pole-region targets per solver: the solver is asked
+#: for a decay rate alpha (1 + b) and a disk radius r (1 - b), so that its
+#: residual errors do not push the verified poles across the user's alpha, r.
+#: SCS (first order) needs a few percent; Clarabel almost none.
+BACKOFF = {"CLARABEL": 1e-3, "SCS": 0.05}
+
+
+@dataclass(frozen=True)
+class DesignOptions:
+    """What the user asks of the estimator design.
+
+    The defaults give a well-conditioned design on the paper's model with the
+    same gain size and bandwidth as the printed gains (eq. 30): plain
+    "minimise gamma" has no attained optimum there (the gains grow without
+    bound), so a pole region and a gain bound are on by default.
+
+    Parameters
+    ----------
+    rho1, rho2 : float
+        Weights of the centralized and distributed output errors (eq. 9).
+    mu : float
+        S = mu F^T (eq. 13). A change of coordinates for the design problem.
+    decay_rate : float
+        alpha (1/s): every error mode satisfies Re(pole) < -alpha.
+    disk_center, disk_radius : float or None
+        Poles inside the disk |s + c| < r (c = ``disk_center`` >= 0, rad/s);
+        bounds the estimator bandwidth and so its noise amplification.
+        ``disk_radius=None`` disables the disk.
+    gain_bound : float or None
+        Bound on the spectral norms of [K1; K3] and [K2; K4] (sufficient
+        condition: ||P^-1 Y|| <= ||Y|| / lambda_min(P)). None disables it.
+    objective : {"min_gamma", "min_gain"}
+        Minimise the H-infinity bound gamma, or fix ``gamma`` and minimise
+        the gain bound (by bisection on the bound).
+    gamma : float or None
+        The fixed H-infinity bound for ``objective="min_gain"``.
+    solver : {"CLARABEL", "SCS"}
+        The SDP solver cvxpy calls. Clarabel (interior point) is accurate;
+        SCS (first order) is offered for comparison.
+    solver_options : dict
+        Extra keyword arguments for the solver (override the defaults in
+        :data:`SOLVERS`).
+    pinned : bool
+        Design for the leader-pinned matrix L + G instead of L.
+    reduce_outputs : bool
+        Replace a rank-deficient C by independent output combinations, so no
+        gain is spent on an output combination that is identically zero.
+    lmi_margin : float
+        Strictness: each LMI is imposed as <= -lmi_margin * I.
+    sweep_points : int
+        Points of the certified region checked directly after the solve.
+    backoff : float or None
+        Relative tightening of the pole region inside the solver (see
+        :data:`BACKOFF`, used when None). Verification always checks the
+        requested, untightened region.
+    """
+
+    rho1: float = 0.5
+    rho2: float = 0.5
+    mu: float = 1.2
+    decay_rate: float = 1.0
+    disk_center: float = 0.0
+    disk_radius: float | None = 100.0
+    gain_bound: float | None = 200.0
+    objective: Literal["min_gamma", "min_gain"] = "min_gamma"
+    gamma: float | None = None
+    solver: str = "CLARABEL"
+    solver_options: dict = field(default_factory=dict)
+    pinned: bool = False
+    reduce_outputs: bool = True
+    lmi_margin: float = 1e-7
+    sweep_points: int = 64
+    backoff: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("rho1", "rho2", "mu"):
+            _require(getattr(self, name), name, positive=True)
+        _require(self.decay_rate, "decay_rate", positive=False)
+        _require(self.disk_center, "disk_center", positive=False)
+        _require(self.lmi_margin, "lmi_margin", positive=False)
+        if self.disk_radius is not None:
+            _require(self.disk_radius, "disk_radius", positive=True)
+            if self.disk_radius <= self.decay_rate - self.disk_center:
+                raise DesignError(
+                    f"the disk |s + {self.disk_center}| < {self.disk_radius} lies right of "
+                    f"Re(s) = -{self.decay_rate}: no pole can satisfy both; enlarge disk_radius")
+        if self.gain_bound is not None:
+            _require(self.gain_bound, "gain_bound", positive=True)
+        if self.objective not in ("min_gamma", "min_gain"):
+            raise DesignError(f"objective must be 'min_gamma' or 'min_gain', got {self.objective!r}")
+        if self.objective == "min_gain":
+            if self.gamma is None:
+                raise DesignError("objective 'min_gain' needs a fixed gamma (the H-infinity bound to keep)")
+            _require(self.gamma, "gamma", positive=True)
+        solver = str(self.solver).upper()
+        if solver not in SOLVERS:
+            raise DesignError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        object.__setattr__(self, "solver", solver)
+        if not isinstance(self.solver_options, dict):
+            raise DesignError("solver_options must be a dict of solver keyword arguments")
+        if self.backoff is not None and not 0 <= float(self.backoff) < 0.5:
+            raise DesignError(f"backoff must be in [0, 0.5), got {self.backoff!r}")
+        if int(self.sweep_points) < 2:
+            raise DesignError(f"sweep_points must be at least 2, got {self.sweep_points}")
+
+    def solver_kwargs(self) -> dict:
+        """Solver settings: the defaults for the named solver, updated by ``solver_options``."""
+        return {**SOLVERS[self.solver], **self.solver_options}
+
+    @property
+    def effective_backoff(self) -> float:
+        """The back-off used: ``backoff`` or the solver's default."""
+        return BACKOFF[self.solver] if self.backoff is None else float(self.backoff)
+
+    def solver_pole_region(self) -> tuple[float | None, tuple[float, float] | None]:
+        """(decay rate, disk) handed to the solver: the requested ones, tightened by the back-off."""
+        b = self.effective_backoff
+        decay = self.decay_rate * (1 + b) if self.decay_rate > 0 else None
+        disk = (self.disk_center, self.disk_radius * (1 - b)) if self.disk_radius else None
+        return decay, disk
+
+    def pole_region(self) -> tuple[float | None, tuple[float, float] | None]:
+        """(decay rate, disk) as requested, for verification."""
+        decay = self.decay_rate if self.decay_rate > 0 else None
+        disk = (self.disk_center, self.disk_radius) if self.disk_radius else None
+        return decay, disk
+
+    def to_dict(self) -> dict:
+        """Plain JSON form."""
+        return asdict(self)
+
+
+def _require(value, name: str, positive: bool) -> None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(number) or number < 0 or (positive and number == 0):
+        raise DesignError(f"{name} must be a {'positive' if positive else 'non-negative'} "
+                          f"finite number, got {value!r}")

@@ -1,0 +1,254 @@
+"""The certified set of graph eigenvalues: an interval or a convex polygon.
+
+The design LMI is affine in the Laplacian eigenvalue lambda, so a condition
+that holds at the corners of a convex set holds on the whole set. A
+:class:`SpectrumRegion` is that set: an interval ``[lo, hi]`` on the real axis
+for undirected graphs (symmetric L or L + G), or a convex polygon in the
+complex plane for directed graphs. Its corners (``vertices``) are the only
+points where the design imposes its conditions, which is why the design
+problem does not grow with the number of agents.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wingwatch.errors import DesignError, TopologyError
+from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
+
+__all__ = ["SpectrumRegion"]
+
+#: Number of support directions of the polygon that bounds a complex spectrum.
+POLYGON_SIDES = 8
+
+
+@dataclass(frozen=True)
+class SpectrumRegion:
+    """A convex set of Laplacian eigenvalues certified by a design.
+
+    Use the constructors :meth:`interval`, :meth:`polygon` or
+    :meth:`from_topology` rather than the raw fields.
+
+    Attributes
+    ----------
+    vertices : ndarray of complex
+        Corners of the set: ``[lo, hi]`` for an interval, the corners of a
+        convex polygon in counter-clockwise order otherwise.
+    pinned : bool
+        True when the eigenvalues are those of the leader-pinned ``L + G``.
+    margin : float
+        Absolute enlargement applied when the region was built from a graph.
+
+    Examples
+    --------
+    >>> region = SpectrumRegion.interval(0.0, 4.0)
+    >>> region.contains([0.0, 2.0, 4.0]), region.contains([4.5])
+    (True, False)
+    >>> region.vertices.real.tolist()
+    [0.0, 4.0]
+    """
+
+    vertices: np.ndarray
+    pinned: bool = False
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        vertices = np.asarray(self.vertices, dtype=complex).reshape(-1)
+        if vertices.size == 0 or not np.all(np.isfinite(vertices)):
+            raise DesignError("a spectrum region needs finite vertices")
+        vertices.setflags(write=False)
+        object.__setattr__(self, "vertices", vertices)
+
+    # constructors -------------------------------------------------------
+    @classmethod
+    def interval(cls, lo: float, hi: float, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
+        """The real interval ``[lo, hi]`` (undirected graphs)."""
+        lo, hi = float(lo), float(hi)
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
+            raise DesignError(f"spectrum interval needs finite lo <= hi, got [{lo}, {hi}]")
+        if lo < 0:
+            raise DesignError(f"Laplacian eigenvalues are non-negative; interval starts at {lo}")
+        return cls(np.array([lo, hi], dtype=complex), pinned=pinned, margin=margin)
+
+    @classmethod
+    def polygon(cls, vertices, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
+        """The convex hull of complex ``vertices`` (directed graphs)."""
+        points = np.asarray(vertices, dtype=complex).reshape(-1)
+        if points.size == 0 or not np.all(np.isfinite(points)):
+            raise DesignError("polygon vertices must be finite complex numbers")
+        if np.all(np.abs(points.imag) <= 1e-12 * max(1.0, np.abs(points).max())):
+            return cls.interval(max(points.real.min(), 0.0), points.real.max(), pinned, margin)
+        return cls(_convex_hull(points), pinned=pinned, margin=margin)
+
+    @classmethod
+    def covering_disks(cls, centers, radii, pinned: bool = False, margin: float = 0.0,
+                       sides: int = POLYGON_SIDES) -> "SpectrumRegion":
+        """A polygon with ``sides`` edges that contains every disk |z - c| <= r.
+
+        Edge k is the supporting line of the union of the disks in direction
+        ``2 pi k / sides``; edge 0 faces the positive real axis, so the
+        leftmost edge is vertical and does not cross below the smallest
+        ``Re(c) - r``.
+        """
+        centers = np.asarray(centers, dtype=complex).reshape(-1)
+        radii = np.broadcast_to(np.asarray(radii, dtype=float), centers.shape)
+        angles = 2 * np.pi * np.arange(sides) / sides
+        normals = np.exp(1j * angles)
+        support = np.array([np.max((np.conj(u) * centers).real + radii) for u in normals])
+        corners = []
+        for k in range(sides):
+            u1, u2, h1, h2 = normals[k], normals[(k + 1) % sides], support[k], support[(k + 1) % sides]
+            matrix = np.array([[u1.real, u1.imag], [u2.real, u2.imag]])
+            x, y = np.linalg.solve(matrix, [h1, h2])
+            corners.append(x + 1j * y)
+        return cls.polygon(np.array(corners), pinned=pinned, margin=margin)
+
+    @classmethod
+    def from_topology(cls, topology: Topology, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
+        """The region certified for ``topology`` (eigenvalues of L, or of L + G if ``pinned``).
+
+        Undirected graphs give ``[lambda_min, lambda_max]`` (sparse Lanczos for
+        large graphs). Directed graphs give a polygon with at most
+        ``POLYGON_SIDES`` corners around the eigenvalues (dense eigenvalues up
+        to ``DENSE_SPECTRUM_LIMIT`` agents, Gershgorin disks beyond). ``margin``
+        (same units as the eigenvalues) enlarges the region, so a design also
+        covers nearby graphs.
+        """
+        margin = float(margin)
+        if not np.isfinite(margin) or margin < 0:
+            raise DesignError(f"spectrum margin must be a non-negative number, got {margin}")
+        if not topology.directed:
+            lo, hi = topology.spectrum_interval(pinned=pinned)
+            return cls.interval(max(lo - margin, 0.0), hi + margin, pinned, margin)
+        if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+            values = topology.laplacian_eigenvalues(pinned=pinned)
+            scale = max(1.0, float(np.abs(values).max()))
+            if np.all(np.abs(values.imag) <= 1e-9 * scale):
+                return cls.interval(max(values.real.min() - margin, 0.0), values.real.max() + margin,
+                                    pinned, margin)
+            return cls.covering_disks(values, margin, pinned=pinned, margin=margin)
+        # Gershgorin: every eigenvalue of L + G lies in a disk centred d_i + g_i of radius d_i
+        degree = np.asarray(topology.adjacency_sparse.sum(axis=1)).reshape(-1)
+        offset = topology.pinning if pinned else np.zeros_like(degree)
+        pairs = np.unique(np.column_stack([degree + offset, degree]), axis=0)
+        return cls.covering_disks(pairs[:, 0], pairs[:, 1] + margin, pinned=pinned, margin=margin)
+
+    # queries --------------------------------------------------------------
+    @property
+    def is_interval(self) -> bool:
+        """True for a real interval (two real vertices)."""
+        return self.vertices.size == 2 and bool(np.all(self.vertices.imag == 0))
+
+    @property
+    def scale(self) -> float:
+        """Largest eigenvalue modulus in the region (at least 1), for tolerances."""
+        return max(1.0, float(np.abs(self.vertices).max()))
+
+    def contains(self, eigenvalues, rel_tol: float = 1e-9) -> bool:
+        """True when every eigenvalue lies in the region (to ``rel_tol`` of its scale)."""
+        values = np.asarray(eigenvalues, dtype=complex).reshape(-1)
+        tol = rel_tol * max(self.scale, float(np.abs(values).max(initial=0.0)))
+        if self.is_interval:
+            lo, hi = self.vertices.real
+            return bool(np.all((np.abs(values.imag) <= tol) & (values.real >= lo - tol)
+                               & (values.real <= hi + tol)))
+        v = self.vertices
+        if v.size <= 2:  # a point or a segment in the complex plane
+            return bool(np.all(_distance_to_segment(values, v[0], v[-1]) <= tol))
+        edges = np.roll(v, -1) - v
+        # counter-clockwise polygon: every point is to the left of every edge
+        cross = (np.conj(edges)[None, :] * (values[:, None] - v[None, :])).imag
+        lengths = np.abs(edges)[None, :]
+        return bool(np.all(cross >= -tol * lengths))
+
+    def sample(self, n_points: int = 64) -> np.ndarray:
+        """Points covering the region: a uniform grid of an interval, or the
+        polygon's boundary plus a ring of interior points."""
+        if self.is_interval:
+            lo, hi = self.vertices.real
+            return np.linspace(lo, hi, max(n_points, 2)).astype(complex)
+        v = self.vertices
+        per_edge = max(2, n_points // (2 * v.size))
+        t = np.linspace(0.0, 1.0, per_edge, endpoint=False)
+        boundary = (v[:, None] + np.outer(np.roll(v, -1) - v, t)).reshape(-1)
+        centre = v.mean()
+        interior = centre + 0.5 * (boundary - centre)
+        return np.concatenate([boundary, interior, [centre]])
+
+    def describe(self) -> str:
+        """One line naming the region, e.g. ``interval [0, 4] of L``."""
+        which = "L + G" if self.pinned else "L"
+        if self.is_interval:
+            lo, hi = self.vertices.real
+            return f"interval [{lo:.6g}, {hi:.6g}] of the eigenvalues of {which}"
+        corners = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in self.vertices)
+        return f"polygon with corners {corners} containing the eigenvalues of {which}"
+
+    def to_dict(self) -> dict:
+        """Plain JSON form: kind, vertices as [re, im] pairs, pinned, margin."""
+        out = {"kind": "interval" if self.is_interval else "polygon",
+               "vertices": [[float(z.real), float(z.imag)] for z in self.vertices],
+               "pinned": self.pinned, "margin": self.margin}
+        if self.is_interval:
+            out["lo"], out["hi"] = (float(x) for x in self.vertices.real)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SpectrumRegion":
+        """Inverse of :meth:`to_dict`."""
+        try:
+            vertices = np.array([complex(re, im) for re, im in data["vertices"]])
+            pinned, margin = bool(data.get("pinned", False)), float(data.get("margin", 0.0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DesignError(f"spectrum_region must have vertices as [re, im] pairs: {exc}") from None
+        if data.get("kind") == "interval":
+            return cls.interval(vertices.real.min(), vertices.real.max(), pinned, margin)
+        return cls.polygon(vertices, pinned, margin)
+
+
+def _distance_to_segment(z: np.ndarray, a: complex, b: complex) -> np.ndarray:
+    """Distance from each point z to the segment [a, b] of the complex plane."""
+    d = b - a
+    if d == 0:
+        return np.abs(z - a)
+    t = np.clip(((z - a) * np.conj(d)).real / abs(d) ** 2, 0.0, 1.0)
+    return np.abs(z - (a + t * d))
+
+
+def _convex_hull(points: np.ndarray) -> np.ndarray:
+    """Corners of the convex hull of complex points, counter-clockwise (monotone chain)."""
+    pts = sorted(set((round(z.real, 14), round(z.imag, 14)) for z in points))
+    if len(pts) <= 2:
+        return np.array([complex(*p) for p in pts])
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array([complex(*p) for p in lower[:-1] + upper[:-1]])
+
+
+def region_for(target, pinned: bool = False) -> SpectrumRegion:
+    """A :class:`SpectrumRegion` from a region, a topology or explicit eigenvalues."""
+    if isinstance(target, SpectrumRegion):
+        return target
+    if isinstance(target, Topology):
+        return SpectrumRegion.from_topology(target, pinned=pinned)
+    try:
+        values = np.asarray(target, dtype=complex).reshape(-1)
+    except (TypeError, ValueError):
+        raise DesignError("expected a SpectrumRegion, a Topology or an array of eigenvalues, "
+                          f"got {type(target).__name__}") from None
+    if values.size == 0:
+        raise TopologyError("no Laplacian eigenvalues given")
+    return SpectrumRegion.polygon(values, pinned=pinned)

@@ -1,0 +1,394 @@
+"""LMI synthesis of the distributed intermediate estimator gains.
+
+:func:`synthesize_gains` imposes the bounded-real and pole-region LMIs of
+:mod:`wingwatch.design.lmi` at the corners of a :class:`SpectrumRegion`
+(two points for an undirected graph, a few for a directed one), so the SDP
+has the size of one agent's error system whatever the number of agents.
+Every solution is verified independently before it is returned.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wingwatch.design.checks import OutputReduction, check_detectable, check_graph, reduce_outputs
+from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
+from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
+from wingwatch.design.options import DesignOptions
+from wingwatch.design.region import SpectrumRegion
+from wingwatch.design.verify import Certificate, Verification, verify_gains
+from wingwatch.errors import DesignError
+from wingwatch.estimator import EstimatorGains, IntermediateEstimator
+from wingwatch.model import LinearModel
+from wingwatch.topology import Topology
+
+__all__ = ["DesignInfo", "DesignResult", "synthesize_gains", "centralized_design", "error_data"]
+
+#: Largest multiplier tried when bracketing the smallest feasible gain bound.
+_MAX_GAIN_BOUND = 1e9
+
+
+@dataclass
+class DesignInfo:
+    """How a design was obtained and what verified it.
+
+    Attributes
+    ----------
+    P : ndarray
+        Common Lyapunov matrix of the certificate, shape (n + q, n + q).
+    solver : str
+    status : str
+        cvxpy status of the final solve ("optimal", "optimal_inaccurate").
+    solve_time : float
+        Wall time (s) spent in cvxpy (canonicalisation and solver), all solves.
+    total_time : float
+        Wall time (s) of the whole design, checks and verification included.
+    n_solves : int
+        SDPs solved (more than one for ``objective="min_gain"``).
+    solver_gamma : float
+        gamma as the solver reported it; ``DesignResult.gamma`` is recomputed from P.
+    region : SpectrumRegion
+    options : DesignOptions
+    outputs : OutputReduction
+    messages : list of str
+        Pre-check findings (structure of the model, output reduction).
+    verification : Verification
+    lmi_size : int
+        Total rows of all LMI blocks (independent of the number of agents).
+    """
+
+    P: np.ndarray
+    solver: str
+    status: str
+    solve_time: float
+    total_time: float
+    n_solves: int
+    solver_gamma: float
+    region: SpectrumRegion
+    options: DesignOptions
+    outputs: OutputReduction
+    messages: list[str]
+    verification: Verification
+    lmi_size: int
+
+
+@dataclass
+class DesignResult:
+    """Verified gains with their certificate (dkpy style: gains, gamma, info).
+
+    ``gains, gamma, info = result`` unpacks it.
+    """
+
+    gains: EstimatorGains
+    gamma: float
+    info: DesignInfo
+    estimator: IntermediateEstimator = field(repr=False)
+
+    def __iter__(self):
+        return iter((self.gains, self.gamma, self.info))
+
+    @property
+    def certificate(self) -> Certificate:
+        """The certificate, for :func:`~wingwatch.design.verify.still_certified`."""
+        return self.info.verification.certificate
+
+    @property
+    def verification(self) -> Verification:
+        """The independent verification that passed."""
+        return self.info.verification
+
+    def poles(self) -> dict[complex, np.ndarray]:
+        """Error-system poles at each checked graph eigenvalue."""
+        v = self.info.verification
+        return {complex(lam): p for lam, p in zip(v.eigenvalues, v.poles)}
+
+    def report(self) -> str:
+        """Readable summary of the design and its verification."""
+        info, o = self.info, self.info.options
+        lines = [f"estimator gains for the {info.region.describe()}",
+                 f"  objective {o.objective}, rho1 = {o.rho1:g}, rho2 = {o.rho2:g}, mu = {o.mu:g}, "
+                 f"decay rate {o.decay_rate:g} 1/s"
+                 + (f", disk |s + {o.disk_center:g}| < {o.disk_radius:g}" if o.disk_radius else "")
+                 + (f", gain bound {o.gain_bound:g}" if o.gain_bound else ""),
+                 f"  certified gamma (w = [d; df/dt] -> e_f) = {self.gamma:.6g} "
+                 f"(solver reported {info.solver_gamma:.6g})",
+                 f"  {info.solver}: status {info.status}, {info.n_solves} SDP(s), LMI rows {info.lmi_size}, "
+                 f"solve {info.solve_time * 1e3:.0f} ms, total {info.total_time * 1e3:.0f} ms"]
+        lines.extend(f"  note: {m}" for m in info.messages)
+        lines.append(info.verification.report())
+        return "\n".join(lines)
+
+
+def error_data(model: LinearModel, options: DesignOptions, T: np.ndarray) -> tuple[ErrorData, IntermediateEstimator]:
+    """Per-agent error-system matrices (eq. 16), with outputs mapped by T."""
+    p, n, q = model.n_outputs, model.n_states, model.n_faults
+    zero = EstimatorGains(np.zeros((n, p)), np.zeros((n, p)), np.zeros((q, p)), np.zeros((q, p)),
+                          rho1=options.rho1, rho2=options.rho2, mu=options.mu)
+    base = IntermediateEstimator(model, zero)
+    return ErrorData(base.A1, base.E1, T @ base.C1, base.Cf, options.rho1, options.rho2), base
+
+
+class _Problem:
+    """The cvxpy SDP at the region corners, built once and re-solved (DPP) for bisection."""
+
+    def __init__(self, data: ErrorData, vertices, options: DesignOptions) -> None:
+        import cvxpy as cp  # imported lazily: cvxpy is slow to import
+
+        nx, p = data.n_xi, data.C1.shape[0]
+        eps = options.lmi_margin
+        self.P = cp.Variable((nx, nx), symmetric=True, name="P")
+        self.Y1 = cp.Variable((nx, p), name="Y1")
+        self.Y2 = cp.Variable((nx, p), name="Y2")
+        fixed_gamma = options.objective == "min_gain"
+        self.gamma = cp.Parameter(nonneg=True, value=options.gamma) if fixed_gamma else cp.Variable(name="gamma")
+        bounded = fixed_gamma or options.gain_bound is not None
+        self.kappa = cp.Parameter(nonneg=True, value=options.gain_bound or 1.0)
+        constraints = []
+        self.lmi_size = 0
+        if bounded:
+            # ||P^-1 Y|| <= ||Y|| / p0 <= kappa with P >= p0 I (p0 a variable)
+            p0 = cp.Variable(name="p0")
+            constraints += [self.P >> p0 * np.eye(nx), p0 >= eps]
+            for Y in (self.Y1, self.Y2):
+                constraints.append(cp.bmat([[self.kappa * p0 * np.eye(nx), Y],
+                                            [Y.T, self.kappa * p0 * np.eye(p)]]) >> 0)
+                self.lmi_size += nx + p
+        else:
+            constraints.append(self.P >> eps * np.eye(nx))
+        self.lmi_size += nx
+        decay, disk = options.solver_pole_region()
+        for lam in vertices:
+            for lmi in mode_lmis(self.P, self.Y1, self.Y2, self.gamma, data, lam, decay, disk).values():
+                size = lmi.shape[0] * (2 if np.iscomplexobj(lam) and complex(lam).imag else 1)
+                herm = 0.5 * (lmi + lmi.H)
+                constraints.append(herm << -eps * np.eye(lmi.shape[0]))
+                self.lmi_size += size
+        objective = cp.Minimize(0) if fixed_gamma else cp.Minimize(self.gamma)
+        self.problem = cp.Problem(objective, constraints)
+        self.solver = options.solver
+        self.solver_kwargs = options.solver_kwargs()
+        self.solve_time = 0.0
+        self.n_solves = 0
+
+    def solve(self) -> str:
+        """Solve once; returns the cvxpy status (solver failures count as 'solver_error')."""
+        import cvxpy as cp
+
+        start = time.perf_counter()
+        try:
+            self.problem.solve(solver=self.solver, **self.solver_kwargs)
+            status = self.problem.status
+        except cp.error.SolverError as exc:
+            status = f"solver_error ({exc})"
+        self.solve_time += time.perf_counter() - start
+        self.n_solves += 1
+        return status
+
+    def solution(self):
+        """(P, Y1, Y2, gamma) of the last solve, or None."""
+        if self.P.value is None or self.Y1.value is None:
+            return None
+        return self.P.value, self.Y1.value, self.Y2.value, float(self.gamma.value)
+
+
+def _target_region(target, options: DesignOptions) -> tuple[SpectrumRegion, Topology | None]:
+    if isinstance(target, Topology):
+        check_graph(target, options.pinned)
+        return SpectrumRegion.from_topology(target, pinned=options.pinned), target
+    if isinstance(target, SpectrumRegion):
+        return target, None
+    raise DesignError(f"design needs a Topology or a SpectrumRegion, got {type(target).__name__}")
+
+
+def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOptions | None = None
+                     ) -> DesignResult:
+    """Design K1..K4 for every graph whose spectrum lies in a region, and verify them.
+
+    Parameters
+    ----------
+    model : LinearModel
+    region_or_topology : SpectrumRegion or Topology
+        A graph is turned into its certified region
+        (:meth:`SpectrumRegion.from_topology`, pinned if ``options.pinned``)
+        after checking that every follower is reachable from the leader; the
+        design is then also verified at the graph's actual eigenvalues.
+    options : DesignOptions
+
+    Returns
+    -------
+    DesignResult
+
+    Raises
+    ------
+    UndetectableModelError
+        (A1, C1) is not detectable (the message says why).
+    TopologyError
+        A follower cannot receive the leader's information.
+    InfeasibleDesignError
+        No gains satisfy the requested gamma / pole region / gain bound.
+    UnverifiedDesignError
+        The solver's answer fails the independent checks.
+
+    Examples
+    --------
+    >>> from wingwatch.presets import paper_model
+    >>> from wingwatch.topology import Topology
+    >>> result = synthesize_gains(paper_model(), Topology.paper_both_way())
+    >>> result.info.verification.ok, result.gamma < 0.5
+    (True, True)
+    """
+    start = time.perf_counter()
+    options = options or DesignOptions()
+    region, topology = _target_region(region_or_topology, options)
+    outputs = reduce_outputs(model, options.reduce_outputs)
+    data, base = error_data(model, options, outputs.T)
+    messages = check_detectable(model, base.A1, base.C1)
+    if outputs.reduced:
+        messages.append(outputs.message)
+    problem = _Problem(data, region.vertices, options)
+    if options.objective == "min_gain":
+        status = _bisect_gain_bound(problem, model, outputs, options, region)
+    else:
+        status = problem.solve()
+    solution = problem.solution()
+    if solution is None or not status.startswith("optimal"):
+        raise InfeasibleDesignError(_infeasible_message(status, region, options))
+    P, Y1, Y2, solver_gamma = solution
+    estimator = _estimator(model, outputs, options, P, Y1, Y2)
+    verification = _verify(estimator, topology, region, P, options)
+    if not verification.ok:
+        raise UnverifiedDesignError(
+            f"{options.solver} returned status '{status}', but the gains fail verification: "
+            + "; ".join(verification.failures), verification)
+    gamma = verification.gamma
+    info = DesignInfo(P=P, solver=options.solver, status=status, solve_time=problem.solve_time,
+                      total_time=time.perf_counter() - start, n_solves=problem.n_solves,
+                      solver_gamma=solver_gamma, region=region, options=options, outputs=outputs,
+                      messages=messages, verification=verification, lmi_size=problem.lmi_size)
+    return DesignResult(estimator.gains, gamma, info, estimator)
+
+
+def _estimator(model, outputs, options, P, Y1, Y2) -> IntermediateEstimator:
+    """Gains Kb = P^-1 Y mapped back to all p outputs (K = K_r T)."""
+    Kbar1 = np.linalg.solve(P, Y1) @ outputs.T
+    Kbar2 = np.linalg.solve(P, Y2) @ outputs.T
+    gains = EstimatorGains.from_stacked(Kbar1, Kbar2, model.n_states, rho1=options.rho1,
+                                        rho2=options.rho2, mu=options.mu)
+    return IntermediateEstimator(model, gains)
+
+
+def _verify(estimator, topology, region, P, options) -> Verification:
+    """Verify with gamma recomputed from P (never the solver's number)."""
+    decay, disk = options.pole_region()
+    bounds = _bounds(estimator, P, region, disk)
+    gamma = bounds["gamma"] * (1 + 1e-9) if bounds["lyapunov"] else None
+    if options.objective == "min_gain":
+        gamma = options.gamma
+    target = topology if topology is not None else region
+    return verify_gains(estimator, target, gamma, options.pinned, P=P, region=region,
+                        decay_rate=decay, disk=disk, sweep_points=options.sweep_points)
+
+
+def _bounds(estimator, P, region, disk) -> dict:
+    return certified_bounds(P, [estimator.mode_matrix(v) for v in region.vertices], estimator.E1,
+                            estimator.Cf, disk[0] if disk else 0.0)
+
+
+def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> str:
+    """Smallest gain bound (to 2 %) for which the LMIs hold at the fixed gamma."""
+    def feasible(kappa: float) -> bool:
+        problem.kappa.value = kappa
+        status = problem.solve()
+        sol = problem.solution()
+        if sol is None or not status.startswith("optimal"):
+            return False
+        bounds = _bounds(_estimator(model, outputs, options, *sol[:3]), sol[0], region, None)
+        return bounds["lyapunov"] and bounds["gamma"] <= options.gamma * (1 + 1e-6)
+
+    hi = options.gain_bound or 1.0
+    while not feasible(hi):
+        hi *= 4.0
+        if hi > _MAX_GAIN_BOUND:
+            raise InfeasibleDesignError(
+                f"gamma = {options.gamma:g} is not achievable with the requested pole region for any "
+                f"gain bound up to {_MAX_GAIN_BOUND:g}; ask for a larger gamma (objective 'min_gamma' "
+                "gives the smallest one)")
+    lo = 0.0 if hi == (options.gain_bound or 1.0) else hi / 4.0
+    while hi - lo > 0.02 * hi:
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    problem.kappa.value = hi
+    return problem.solve() if not feasible(hi) else problem.problem.status
+
+
+def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOptions) -> str:
+    asks = [f"decay rate {options.decay_rate:g} 1/s"]
+    if options.disk_radius:
+        asks.append(f"poles within {options.disk_radius:g} rad/s of -{options.disk_center:g}")
+    if options.gain_bound:
+        asks.append(f"gain bound {options.gain_bound:g}")
+    if options.objective == "min_gain":
+        asks.append(f"gamma = {options.gamma:g}")
+    return (f"no gains found for the {region.describe()} with " + ", ".join(asks)
+            + f" ({options.solver} status: {status}). Relax the pole region (smaller decay rate, "
+            "larger disk) or the gain bound, or narrow the spectrum region")
+
+
+def centralized_design(model: LinearModel, topology: Topology, options: DesignOptions | None = None
+                       ) -> dict:
+    """Baseline for benchmarks: one LMI on the whole N-agent error system (eq. 14).
+
+    With the block-diagonal Lyapunov matrix I_N kron P, the bounded-real and
+    pole-region LMIs of the stacked system are linear in (P, Y1, Y2); their
+    size grows as N (n + q + r + 2q). For an undirected graph they are
+    equivalent to the two-corner LMI (the stacked system is orthogonally
+    similar to the block-diagonal one with blocks at each eigenvalue), so
+    both must give the same gamma: a cross-check of the decoupling. This
+    returns ``{"gamma", "solve_time", "status", "P", "Y1", "Y2"}`` without
+    verification; use :func:`synthesize_gains` for designs.
+    """
+    import cvxpy as cp
+
+    options = options or DesignOptions()
+    outputs = reduce_outputs(model, options.reduce_outputs)
+    data, _ = error_data(model, options, outputs.T)
+    L = topology.pinned_laplacian() if options.pinned else topology.laplacian()
+    N, nx, p = L.shape[0], data.n_xi, data.C1.shape[0]
+    nw, nz = data.E1.shape[1], data.Cf.shape[0]
+    eps, I_N = options.lmi_margin, np.eye(N)
+    P = cp.Variable((nx, nx), symmetric=True)
+    Y1, Y2, gamma = cp.Variable((nx, p)), cp.Variable((nx, p)), cp.Variable()
+    PA = cp.kron(I_N, P @ data.A1 - data.rho1 * Y1 @ data.C1) - cp.kron(L, data.rho2 * Y2 @ data.C1)
+    Pb = cp.kron(I_N, P)
+    He = PA + PA.T
+    E, Cf = np.kron(I_N, data.E1), np.kron(I_N, data.Cf)
+    brl = cp.bmat([[He, Pb @ E, Cf.T], [E.T @ Pb, -gamma * np.eye(N * nw), np.zeros((N * nw, N * nz))],
+                   [Cf, np.zeros((N * nz, N * nw)), -gamma * np.eye(N * nz)]])
+    constraints = [0.5 * (brl + brl.T) << -eps * np.eye(brl.shape[0])]
+    if options.decay_rate > 0:
+        lmi = He + 2 * options.decay_rate * Pb
+        constraints.append(0.5 * (lmi + lmi.T) << -eps * np.eye(N * nx))
+    if options.disk_radius:
+        c, r = options.disk_center, options.disk_radius
+        lmi = cp.bmat([[-r * Pb, c * Pb + PA.T], [c * Pb + PA, -r * Pb]])
+        constraints.append(0.5 * (lmi + lmi.T) << -eps * np.eye(2 * N * nx))
+    if options.gain_bound:
+        p0 = cp.Variable()
+        constraints += [P >> p0 * np.eye(nx), p0 >= eps]
+        for Y in (Y1, Y2):
+            constraints.append(cp.bmat([[options.gain_bound * p0 * np.eye(nx), Y],
+                                        [Y.T, options.gain_bound * p0 * np.eye(p)]]) >> 0)
+    else:
+        constraints.append(P >> eps * np.eye(nx))
+    problem = cp.Problem(cp.Minimize(gamma), constraints)
+    start = time.perf_counter()
+    problem.solve(solver=options.solver, **options.solver_kwargs())
+    return {"gamma": None if gamma.value is None else float(gamma.value),
+            "solve_time": time.perf_counter() - start, "status": problem.status,
+            "P": P.value, "Y1": Y1.value, "Y2": Y2.value}

@@ -1,0 +1,385 @@
+"""Independent verification of estimator gains, and re-verification after a topology change.
+
+Nothing here trusts a solver. For a set of graph eigenvalues (the actual
+graph's, or a dense sweep of a certified region) the error modes
+A(lambda) = A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1 are built from the gains,
+their poles computed, and the H-infinity norm from w = [d; df/dt] to the
+fault estimation error computed by Hamiltonian bisection
+(:func:`wingwatch.systems.hinf_norm`). When a Lyapunov matrix P comes with
+the gains, what it proves on the whole region is recomputed from P
+(:func:`wingwatch.design.lmi.certified_bounds`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wingwatch.design.lmi import certified_bounds
+from wingwatch.design.region import SpectrumRegion, region_for
+from wingwatch.errors import DesignError
+from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.systems import hinf_norm
+from wingwatch.topology import Topology
+
+__all__ = ["Certificate", "Verification", "verify_gains", "still_certified"]
+
+#: Graphs up to this size are verified at every actual eigenvalue (dense).
+DIRECT_EIGENVALUE_LIMIT = 500
+#: Directed graphs up to this size also get the H-infinity norm of the full stacked system.
+STACKED_NORM_LIMIT = 24
+#: Relative slack when comparing computed values with certified ones.
+REL_TOL = 1e-6
+#: Condition number of P beyond which the certificate is reported as fragile.
+P_CONDITION_WARN = 1e8
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """What a design proves: gains, region, gamma and (from synthesis) the Lyapunov matrix.
+
+    Attributes
+    ----------
+    estimator : IntermediateEstimator
+    region : SpectrumRegion
+        Eigenvalues for which the properties hold.
+    gamma : float or None
+        H-infinity bound from w = [d; df/dt] to e_f for every mode in the region.
+    P : ndarray or None
+        Common Lyapunov matrix (n + q square) proving it; None for analysed gains.
+    decay_rate : float or None
+        Every mode pole has Re < -decay_rate.
+    disk : (centre, radius) or None
+        Every mode pole lies in |s + centre| < radius.
+    """
+
+    estimator: IntermediateEstimator
+    region: SpectrumRegion
+    gamma: float | None
+    P: np.ndarray | None = None
+    decay_rate: float | None = None
+    disk: tuple[float, float] | None = None
+
+    @property
+    def pinned(self) -> bool:
+        """True when the region describes L + G."""
+        return self.region.pinned
+
+
+@dataclass
+class Verification:
+    """Result of checking gains on a set of graph eigenvalues.
+
+    Attributes
+    ----------
+    hurwitz : bool
+        Every checked mode is asymptotically stable.
+    spectral_abscissa : float
+        Largest real part of all checked mode poles (1/s).
+    hinf_norm : float
+        Largest per-mode H-infinity norm from w = [d; df/dt] to e_f = f - fhat.
+    gamma : float or None
+        The bound being checked (certified or requested).
+    margins : dict
+        ``stability`` (-abscissa), ``gamma`` (gamma - hinf), and, when asked,
+        ``decay`` and ``disk`` (distance of the worst pole to the region edge).
+    P_condition : float or None
+        Condition number of the Lyapunov matrix, when known.
+    gain_norms : dict
+        Spectral norms of K1..K4, [K1; K3], [K2; K4], and of the effective
+        products [K1; K3] C and [K2; K4] C.
+    warnings : list of str
+        Degenerate gains, fragile certificates, non-normal coupling.
+    failures : list of str
+        Why ``ok`` is False (empty when it is True).
+    ok : bool
+    checked : str
+        What was checked ("the 3 distinct eigenvalues of L", "64 points of ...").
+    eigenvalues : ndarray
+        The checked graph eigenvalues.
+    poles : ndarray, shape (len(eigenvalues), n + q)
+    mode_hinf : ndarray
+        Per-eigenvalue H-infinity norms.
+    certified : dict or None
+        What P proves on the region (:func:`~wingwatch.design.lmi.certified_bounds`).
+    global_hinf_norm : float or None
+        Norm of the full stacked N-agent system (small directed graphs).
+    certificate : Certificate or None
+    """
+
+    hurwitz: bool
+    spectral_abscissa: float
+    hinf_norm: float
+    gamma: float | None
+    margins: dict
+    P_condition: float | None
+    gain_norms: dict
+    warnings: list[str]
+    failures: list[str]
+    ok: bool
+    checked: str
+    eigenvalues: np.ndarray
+    poles: np.ndarray
+    mode_hinf: np.ndarray
+    certified: dict | None = None
+    global_hinf_norm: float | None = None
+    certificate: Certificate | None = field(default=None, repr=False)
+
+    def report(self) -> str:
+        """Readable multi-line summary."""
+        lines = [f"verification: {'PASSED' if self.ok else 'FAILED'} ({self.checked})",
+                 f"  Hurwitz for every checked mode: {self.hurwitz} "
+                 f"(spectral abscissa {self.spectral_abscissa:.4g} 1/s)",
+                 f"  H-infinity norm w -> e_f (independent): {self.hinf_norm:.6g}"
+                 + (f" vs certified gamma {self.gamma:.6g}" if self.gamma is not None else "")]
+        if self.global_hinf_norm is not None:
+            lines.append(f"  H-infinity norm of the full stacked system: {self.global_hinf_norm:.6g}")
+        if self.certified is not None:
+            c = self.certified
+            lines.append(f"  certificate P: gamma <= {c['gamma']:.6g}, decay rate >= {c['decay']:.4g}, "
+                         f"pole radius <= {c['radius']:.4g} on the whole region")
+        if self.P_condition is not None:
+            lines.append(f"  cond(P) = {self.P_condition:.3g}")
+        lines.append("  margins: " + ", ".join(f"{k} {v:.4g}" for k, v in self.margins.items()))
+        lines.append("  gain norms: " + ", ".join(f"|{k}| {v:.4g}" for k, v in self.gain_norms.items()))
+        lines.extend(f"  warning: {w}" for w in self.warnings)
+        lines.extend(f"  FAILED: {f}" for f in self.failures)
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """Plain JSON form (no arrays of poles; see the design file's ``poles``)."""
+        return {"ok": self.ok, "hurwitz": self.hurwitz, "spectral_abscissa": self.spectral_abscissa,
+                "hinf_norm": self.hinf_norm, "gamma": self.gamma, "margins": dict(self.margins),
+                "P_condition": self.P_condition, "gain_norms": dict(self.gain_norms),
+                "certified": None if self.certified is None else dict(self.certified),
+                "global_hinf_norm": self.global_hinf_norm, "checked": self.checked,
+                "warnings": list(self.warnings), "failures": list(self.failures)}
+
+
+def gain_norms(estimator: IntermediateEstimator) -> dict[str, float]:
+    """Spectral norms of the gains and of their effect through C."""
+    g, C1 = estimator.gains, estimator.C1
+    norms = {name: float(np.linalg.norm(getattr(g, name), 2)) for name in ("K1", "K2", "K3", "K4")}
+    norms["Kbar1"] = float(np.linalg.norm(g.Kbar1, 2))
+    norms["Kbar2"] = float(np.linalg.norm(g.Kbar2, 2))
+    norms["Kbar1 C"] = float(np.linalg.norm(g.Kbar1 @ C1, 2))
+    norms["Kbar2 C"] = float(np.linalg.norm(g.Kbar2 @ C1, 2))
+    return norms
+
+
+def _check_points(estimator, target, pinned, region, sweep_points):
+    """Graph eigenvalues to check, and a sentence saying which."""
+    which = "L + G" if pinned else "L"
+    points, parts = [], []
+    if isinstance(target, Topology):
+        if target.n_agents <= DIRECT_EIGENVALUE_LIMIT:
+            values = _distinct(target.laplacian_eigenvalues(pinned=pinned))
+            points.append(values)
+            parts.append(f"the {values.size} distinct eigenvalues of {which} "
+                         f"({target.n_agents} agents)")
+        else:
+            region = region or SpectrumRegion.from_topology(target, pinned=pinned)
+    elif not isinstance(target, SpectrumRegion):
+        values = _distinct(np.asarray(target, dtype=complex).reshape(-1))
+        if values.size == 0 or not np.all(np.isfinite(values)):
+            raise DesignError("eigenvalues to verify must be a non-empty array of finite numbers")
+        points.append(values)
+        parts.append(f"{values.size} given eigenvalues")
+    else:
+        region = target if region is None else region
+    if region is not None:
+        sweep = np.concatenate([region.vertices, region.sample(sweep_points)])
+        points.append(sweep)
+        parts.append(f"{sweep.size} points of the {region.describe()}")
+    return _distinct(np.concatenate(points)), " and ".join(parts)
+
+
+def _distinct(values: np.ndarray) -> np.ndarray:
+    """Values without (near) repeats, with rounding noise such as -1e-15 set to 0."""
+    scale = max(1.0, float(np.abs(values).max(initial=0.0)))
+    values = np.where(np.abs(values.real) < 1e-12 * scale, 1j * values.imag, values)
+    values = np.where(np.abs(values.imag) < 1e-12 * scale, values.real + 0j, values)
+    keys = np.round(values / (1e-9 * scale))
+    _, index = np.unique(np.column_stack([keys.real, keys.imag]), axis=0, return_index=True)
+    return values[np.sort(index)]
+
+
+def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None = None,
+                 pinned: bool = False, *, P: np.ndarray | None = None,
+                 region: SpectrumRegion | None = None, decay_rate: float | None = None,
+                 disk: tuple[float, float] | None = None, sweep_points: int = 64) -> Verification:
+    """Check gains on a graph, a spectrum region, or explicit eigenvalues.
+
+    Parameters
+    ----------
+    estimator : IntermediateEstimator
+        Model and gains to check (synthesised or supplied, e.g. the paper's).
+    target : Topology, SpectrumRegion or array_like of eigenvalues
+        A graph is checked at its actual eigenvalues (of L + G if ``pinned``;
+        a region sweep for graphs above ``DIRECT_EIGENVALUE_LIMIT`` agents), a
+        region by a dense sweep including its corners.
+    gamma : float, optional
+        H-infinity bound to check; the verification fails if the computed
+        norm exceeds it.
+    P : ndarray, optional
+        Lyapunov matrix from a synthesis; its proof over ``region`` is
+        recomputed and must agree with ``gamma``, ``decay_rate``, ``disk``.
+    region : SpectrumRegion, optional
+        Certified region (also swept) when ``target`` is a graph.
+    decay_rate, disk : optional
+        Pole-region requirements to check.
+
+    Returns
+    -------
+    Verification
+    """
+    if isinstance(target, SpectrumRegion):
+        pinned = pinned or target.pinned
+    points, checked = _check_points(estimator, target, pinned, region, sweep_points)
+    system = ErrorSystem(estimator, eigenvalues=points)
+    modes = system.modes()
+    poles = np.array([m.poles for m in modes])
+    mode_hinf = np.array([m.hinf for m in modes])
+    abscissa = float(poles.real.max())
+    hinf = float(mode_hinf.max())
+    failures, warn = [], list(estimator.degeneracies())
+    margins = {"stability": -abscissa}
+    if abscissa >= 0:
+        worst = points[int(np.argmax(poles.real.max(axis=1)))]
+        failures.append(f"not Hurwitz: the mode of eigenvalue {_fmt(worst)} has a pole with real "
+                        f"part {abscissa:.4g} >= 0, so the estimation error diverges")
+    if gamma is not None:
+        margins["gamma"] = float(gamma) - hinf
+        if hinf > float(gamma) * (1 + REL_TOL) + 1e-12:
+            failures.append(f"the computed H-infinity norm {hinf:.6g} exceeds gamma = {gamma:.6g}")
+    if decay_rate is not None:
+        margins["decay"] = -abscissa - decay_rate
+        if -abscissa < decay_rate * (1 - REL_TOL):
+            failures.append(f"slowest pole real part {abscissa:.4g} is not left of -{decay_rate:g}")
+    if disk is not None:
+        centre, radius = disk
+        reach = float(np.abs(poles + centre).max())
+        margins["disk"] = radius - reach
+        if reach > radius * (1 + REL_TOL):
+            failures.append(f"a pole lies {reach:.4g} from -{centre:g}, outside the disk of radius {radius:g}")
+    certified, condition = None, None
+    if P is not None:
+        certified, condition = _check_certificate(estimator, P, region if region is not None else
+                                                  region_for(target, pinned), gamma, decay_rate,
+                                                  disk, failures, warn)
+    global_norm = _stacked_norm(estimator, target, pinned)
+    if global_norm is not None and global_norm > hinf * (1 + 1e-4):
+        warn.append(f"the full stacked system has H-infinity norm {global_norm:.4g} above the largest "
+                    f"per-mode norm {hinf:.4g}: the directed Laplacian is not normal, and the "
+                    "certificate bounds each mode, not the coupled formation")
+    certificate = None
+    if not failures and (gamma is not None or P is not None):
+        certificate = Certificate(estimator, region if region is not None else region_for(target, pinned),
+                                  gamma, P, decay_rate, disk)
+    return Verification(hurwitz=abscissa < 0, spectral_abscissa=abscissa, hinf_norm=hinf, gamma=gamma,
+                        margins=margins, P_condition=condition, gain_norms=gain_norms(estimator),
+                        warnings=warn, failures=failures, ok=not failures, checked=checked,
+                        eigenvalues=points, poles=poles, mode_hinf=mode_hinf, certified=certified,
+                        global_hinf_norm=global_norm, certificate=certificate)
+
+
+def _check_certificate(estimator, P, region, gamma, decay_rate, disk, failures, warn):
+    """Recompute what P proves at the region's corners; record disagreements."""
+    P = np.asarray(P, dtype=float)
+    condition = float(np.linalg.cond(P))
+    if condition > P_CONDITION_WARN:
+        warn.append(f"cond(P) = {condition:.2g}: the Lyapunov certificate is numerically fragile")
+    centre = disk[0] if disk is not None else 0.0
+    bounds = certified_bounds(P, [estimator.mode_matrix(v) for v in region.vertices],
+                              estimator.E1, estimator.Cf, centre)
+    if not bounds["lyapunov"]:
+        failures.append("the Lyapunov certificate P does not prove stability at every corner "
+                        "of the region (P is not positive definite, or P A + A^T P is not "
+                        "negative definite)")
+        return bounds, condition
+    if gamma is not None and bounds["gamma"] > gamma * (1 + REL_TOL):
+        failures.append(f"P proves only gamma <= {bounds['gamma']:.6g}, not {gamma:.6g}")
+    if decay_rate is not None and bounds["decay"] < decay_rate * (1 - REL_TOL):
+        failures.append(f"P proves only decay rate {bounds['decay']:.4g}, not {decay_rate:g}")
+    if disk is not None and bounds["radius"] > disk[1] * (1 + REL_TOL):
+        failures.append(f"P proves only pole radius {bounds['radius']:.4g}, not {disk[1]:g}")
+    return bounds, condition
+
+
+def _stacked_norm(estimator, target, pinned) -> float | None:
+    """H-infinity norm of the full N-agent system for small directed graphs."""
+    if not (isinstance(target, Topology) and target.directed and target.n_agents <= STACKED_NORM_LIMIT):
+        return None
+    A, B, C = ErrorSystem(estimator, target, pinned=pinned).stacked_matrices()
+    return float(hinf_norm(A, B, C)[0])
+
+
+def _fmt(z: complex) -> str:
+    return f"{z.real:.4g}" if z.imag == 0 else f"{z.real:.4g}{z.imag:+.4g}j"
+
+
+def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
+    """Do the current gains stay certified after the graph changes?
+
+    Parameters
+    ----------
+    source : DesignResult, Verification or Certificate
+        What the current gains were certified with (a Verification must
+        have passed with a gamma).
+    new_eigenvalues : array_like or Topology
+        Eigenvalues of the new L (or L + G for a pinned certificate), or the
+        new graph itself.
+
+    Returns
+    -------
+    ok : bool
+    reason : str
+        Which of three arguments holds: the new eigenvalues lie in the
+        certified region; or the stored Lyapunov matrix P still proves the
+        bounds at the new eigenvalues; or a direct check of the new modes
+        passes. Otherwise what fails.
+    """
+    cert = _certificate_of(source)
+    prefix = ""
+    if isinstance(new_eigenvalues, Topology):
+        lost = new_eigenvalues.unreachable_from_leader()
+        if lost:
+            prefix = ("warning: agents " + ", ".join(new_eigenvalues.labels[k] for k in lost)
+                      + " no longer receive the leader's information; ")
+        values = new_eigenvalues.laplacian_eigenvalues(pinned=cert.pinned)
+    else:
+        values = np.asarray(new_eigenvalues, dtype=complex).reshape(-1)
+    if values.size == 0 or not np.all(np.isfinite(values)):
+        raise DesignError("new eigenvalues must be a non-empty array of finite numbers")
+    gamma_text = f"gamma = {cert.gamma:.6g}" if cert.gamma is not None else "stability"
+    if cert.region.contains(values):
+        return True, prefix + (f"all {values.size} eigenvalues lie in the certified "
+                               f"{cert.region.describe()}; {gamma_text} still holds")
+    outside = _distinct(values[~np.array([cert.region.contains([v]) for v in values])])
+    est = cert.estimator
+    if cert.P is not None:
+        bounds = certified_bounds(cert.P, [est.mode_matrix(v) for v in outside], est.E1, est.Cf,
+                                  cert.disk[0] if cert.disk else 0.0)
+        if bounds["lyapunov"] and (cert.gamma is None or bounds["gamma"] <= cert.gamma * (1 + REL_TOL)) \
+                and (cert.decay_rate is None or bounds["decay"] >= cert.decay_rate * (1 - REL_TOL)):
+            return True, prefix + (f"{outside.size} eigenvalue(s) lie outside the certified region, "
+                                   f"but the stored Lyapunov matrix P still proves {gamma_text} there")
+    check = verify_gains(est, outside, gamma=cert.gamma, decay_rate=cert.decay_rate, disk=cert.disk)
+    if check.ok:
+        return True, prefix + (f"{outside.size} eigenvalue(s) lie outside the certified region; not "
+                               f"covered by the certificate, but a direct check of those modes passes "
+                               f"(H-infinity norm {check.hinf_norm:.6g}, spectral abscissa "
+                               f"{check.spectral_abscissa:.4g})")
+    return False, prefix + (f"{outside.size} eigenvalue(s) lie outside the certified "
+                            f"{cert.region.describe()}, and the new modes fail: " + "; ".join(check.failures))
+
+
+def _certificate_of(source) -> Certificate:
+    if isinstance(source, Certificate):
+        return source
+    cert = getattr(source, "certificate", None)
+    if isinstance(cert, Certificate):
+        return cert
+    raise DesignError("still_certified needs a DesignResult, a passed Verification or a Certificate; "
+                      f"got {type(source).__name__} without a certificate")
