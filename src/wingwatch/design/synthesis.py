@@ -10,6 +10,7 @@ Every solution is verified independently before it is returned.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -179,7 +180,9 @@ class _Problem:
 
         start = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver, **self.solver_kwargs)
+            with warnings.catch_warnings():  # inaccuracy is judged by verification, not by cvxpy
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                self.problem.solve(solver=self.solver, **self.solver_kwargs)
             status = self.problem.status
         except cp.error.SolverError as exc:
             status = f"solver_error ({exc})"

@@ -1,0 +1,107 @@
+"""``wingwatch design``: synthesise and verify estimator gains from the command line.
+
+The lead's :mod:`wingwatch.cli` calls :func:`register` to add the command to
+its typer app. This module only parses, calls :mod:`wingwatch.design` and
+prints.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from wingwatch.errors import WingwatchError
+
+__all__ = ["design_command", "register", "PRESETS"]
+
+PRESETS = ("paper",)
+
+
+def _problem(preset: str | None, scenario: Path | None):
+    """(model, topology, reference designs to compare with) for a preset or a scenario file."""
+    if (preset is None) == (scenario is None):
+        raise WingwatchError("give exactly one of --preset NAME or --scenario FILE")
+    if preset is not None:
+        if preset != "paper":
+            raise WingwatchError(f"unknown preset {preset!r}; available: {', '.join(PRESETS)}")
+        from wingwatch.presets import paper_estimator, paper_model
+        from wingwatch.topology import Topology
+
+        return paper_model(), Topology.paper_both_way(), {"paper (eq. 30)": paper_estimator()}
+    from wingwatch.scenario import load_scenario  # the lead's scenario module
+
+    loaded = load_scenario(scenario)
+    return loaded.model, loaded.topology, {}
+
+
+def _comparison_table(comparison) -> Table:
+    table = Table(title=f"designs compared on {comparison.where}")
+    table.add_column("quantity")
+    for s in comparison.summaries:
+        table.add_column(s.name, justify="right")
+    rows = [("slowest pole real part (1/s)", lambda s: f"{s.spectral_abscissa:.4g}"),
+            ("fastest pole |s| (rad/s)", lambda s: f"{s.fastest_pole:.4g}"),
+            ("H-inf norm w=[d; df/dt] -> e_f", lambda s: f"{s.hinf_norm:.4g}"),
+            ("DC gain d -> e_f", lambda s: f"{s.dc_gain_disturbance:.4g}"),
+            ("step fault overshoot (%)", lambda s: f"{s.step.overshoot:.3g}"),
+            ("step fault 2% settling (s)", lambda s: f"{s.step.settling_time:.4g}"),
+            ("crosstalk to other agents", lambda s: f"{s.step.crosstalk:.3g}"),
+            ("gain norm", lambda s: f"{s.gain_norm:.4g}")]
+    for label, cell in rows:
+        table.add_row(escape(label), *(cell(s) for s in comparison.summaries))
+    return table
+
+
+def design_command(
+    preset: Annotated[Optional[str], typer.Option(help="Built-in problem: 'paper' (eq. 29 model, eq. 28 graph).")] = None,
+    scenario: Annotated[Optional[Path], typer.Option(help="Scenario file giving the model and the graph.")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the design (gains, gamma, region, poles, verification) to this JSON file.")] = None,
+    solver: Annotated[str, typer.Option(help="SDP solver: CLARABEL or SCS.")] = "CLARABEL",
+    objective: Annotated[str, typer.Option(help="min_gamma, or min_gain (needs --gamma).")] = "min_gamma",
+    gamma: Annotated[Optional[float], typer.Option(help="Fixed H-infinity bound for --objective min_gain.")] = None,
+    decay_rate: Annotated[float, typer.Option(help="Poles left of -alpha (1/s).")] = 1.0,
+    disk_radius: Annotated[float, typer.Option(help="Poles within this radius (rad/s) of -disk_center; 0 disables.")] = 100.0,
+    disk_center: Annotated[float, typer.Option(help="Centre -c of the pole disk (rad/s).")] = 0.0,
+    gain_bound: Annotated[float, typer.Option(help="Bound on |[K1;K3]| and |[K2;K4]|; 0 disables.")] = 200.0,
+    rho1: Annotated[float, typer.Option(help="Weight of the centralized output error.")] = 0.5,
+    rho2: Annotated[float, typer.Option(help="Weight of the distributed output error.")] = 0.5,
+    mu: Annotated[float, typer.Option(help="S = mu F^T (eq. 13).")] = 1.2,
+    pinned: Annotated[bool, typer.Option(help="Design for the leader-pinned L + G.")] = False,
+    margin: Annotated[float, typer.Option(help="Enlarge the certified spectrum region by this much.")] = 0.0,
+    compare: Annotated[bool, typer.Option(help="Compare with the preset's printed gains.")] = True,
+) -> None:
+    """Synthesise distributed-estimator gains with an LMI certificate, verify them, and report."""
+    from wingwatch.design import (DesignOptions, SpectrumRegion, compare_designs, synthesize_gains,
+                                  write_design_file)
+
+    console = Console()
+    try:
+        model, topology, references = _problem(preset, scenario)
+        options = DesignOptions(rho1=rho1, rho2=rho2, mu=mu, decay_rate=decay_rate,
+                                disk_center=disk_center, disk_radius=disk_radius or None,
+                                gain_bound=gain_bound or None, objective=objective, gamma=gamma,
+                                solver=solver, pinned=pinned)
+        target = SpectrumRegion.from_topology(topology, pinned=pinned, margin=margin) if margin else topology
+        result = synthesize_gains(model, target, options)
+        console.print(result.report(), markup=False, highlight=False, soft_wrap=True)
+        for name in ("K1", "K2", "K3", "K4"):
+            console.print(f"{name} =\n{getattr(result.gains, name).round(4)}", markup=False, highlight=False)
+        if compare and topology.n_agents <= 64:
+            designs = {**references, "wingwatch (LMI)": result} if references else {"wingwatch (LMI)": result}
+            console.print(_comparison_table(compare_designs(designs, topology, pinned)))
+        if json_out is not None:
+            write_design_file(result, json_out)
+            console.print(f"design written to {json_out}")
+    except WingwatchError as exc:
+        console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(code=1) from None
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``design`` to the wingwatch typer app."""
+    app.command("design")(design_command)

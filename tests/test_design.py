@@ -1,0 +1,447 @@
+"""Tests of the certified LMI design (wingwatch.design).
+
+Every claim is checked against an independent computation: a dense
+frequency sweep for H-infinity norms, eigenvalues of the full stacked
+N-agent error system for stability, scipy's impulse response for the fault
+step, the PBH test for detectability, and the paper's printed poles
+(NOTES.md) for its gains.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from wingwatch.design import (
+    DesignOptions, InfeasibleDesignError, SpectrumRegion, UndetectableModelError,
+    UnverifiedDesignError, centralized_design, compare_designs, fault_step_response,
+    load_design_file, reduce_outputs, still_certified, synthesize_gains, verify_gains,
+    write_design_file,
+)
+from wingwatch.design.checks import unstable_unobservable_modes
+from wingwatch.errors import DesignError, TopologyError
+from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_estimator, paper_model
+from wingwatch.systems import hinf_norm
+from wingwatch.topology import Topology
+
+
+# independent references ----------------------------------------------------
+
+def sweep_hinf(A, B, C, n=3000) -> float:
+    """Peak largest singular value over a dense frequency grid, refined near the peak.
+
+    A lower bound of the H-infinity norm computed without any Hamiltonian;
+    negative frequencies are included because A may be complex.
+    """
+    A, B, C = (np.asarray(M, dtype=complex) for M in (A, B, C))
+    I = np.eye(A.shape[0])
+
+    def sigma(w):
+        return np.linalg.norm(C @ np.linalg.solve(1j * w * I - A, B), 2)
+
+    top = max(10.0, 10 * np.abs(np.linalg.eigvals(A)).max())
+    grid = np.concatenate([-np.logspace(-3, np.log10(top), n)[::-1], [0.0], np.logspace(-3, np.log10(top), n)])
+    values = np.array([sigma(w) for w in grid])
+    k = int(np.argmax(values))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    fine = np.linspace(lo, hi, 400)
+    return float(max(values.max(), max(sigma(w) for w in fine)))
+
+
+def stacked_poles(estimator, topology, pinned=False) -> np.ndarray:
+    A, _, _ = ErrorSystem(estimator, topology, pinned=pinned).stacked_matrices()
+    return np.linalg.eigvals(A)
+
+
+def random_directed_graph(n, seed) -> Topology:
+    """A directed graph in which every follower is reachable from the leader."""
+    rng = np.random.default_rng(seed)
+    edges = [(k, int(rng.integers(0, k))) for k in range(1, n)]  # a spanning tree from the leader
+    extra = rng.integers(0, n, size=(n, 2))
+    edges += [(int(i), int(j)) for i, j in extra if i != j]
+    return Topology.from_edges(n, sorted(set(edges)), directed=True)
+
+
+@pytest.fixture(scope="module")
+def paper_design():
+    return synthesize_gains(paper_model(), Topology.paper_both_way())
+
+
+# the paper's model ------------------------------------------------------------
+
+def test_paper_design_is_verified_against_independent_checks(paper_design):
+    topo = Topology.paper_both_way()
+    est = paper_design.estimator
+    assert paper_design.verification.ok
+    # the stacked 4-agent error system is Hurwitz, and its poles are the union of the mode poles
+    full = np.sort_complex(stacked_poles(est, topo))
+    modes = np.sort_complex(ErrorSystem(est, topo).mode_poles().reshape(-1))
+    assert np.max(full.real) < -paper_design.info.options.decay_rate
+    np.testing.assert_allclose(full, modes, atol=1e-6)
+    # the independently swept H-infinity norm of the stacked system is below the certified gamma
+    A, B, C = ErrorSystem(est, topo).stacked_matrices()
+    swept = sweep_hinf(A, B, C, n=600)
+    assert swept <= paper_design.gamma
+    # and it agrees with the largest per-mode norm (orthogonal decoupling of an undirected L)
+    assert swept == pytest.approx(paper_design.verification.hinf_norm, rel=1e-3)
+
+
+def test_paper_design_beats_printed_gains_on_disturbance_rejection(paper_design):
+    comparison = compare_designs({"paper": paper_estimator(), "ours": paper_design},
+                                 Topology.paper_both_way())
+    paper, ours = comparison.summaries
+    assert paper.hinf_norm == pytest.approx(0.86, abs=0.01)  # NOTES.md: peak gain about 0.86
+    assert paper.dc_gain_disturbance == pytest.approx(0.20, abs=0.01)  # NOTES.md: DC gain about 0.20
+    assert ours.hinf_norm < paper.hinf_norm
+    assert "comparison on a 4-agent graph" in comparison.report()
+
+
+def test_paper_gains_analysis_reproduces_printed_poles_and_flags_inactive_term():
+    check = verify_gains(paper_estimator(), Topology.paper_both_way())
+    assert check.ok and check.hurwitz
+    expected = np.sort_complex(np.array([-83.80, -74.34, -10.52, -6.67 + 33.24j, -6.67 - 33.24j]))
+    assert check.eigenvalues.size == 3  # {0, 2, 4}
+    for poles in check.poles:
+        np.testing.assert_allclose(np.sort_complex(poles), expected, atol=0.01)
+    assert any("distributed output-error term is inactive" in w for w in check.warnings)
+
+
+def test_gains_have_no_component_along_the_redundant_output(paper_design):
+    reduction = reduce_outputs(paper_model())
+    assert reduction.reduced
+    v = reduction.null[0]
+    np.testing.assert_allclose(v, [1.0, -2.0, 4.0])  # NOTES.md: y1 - 2 y2 + 4 y3 = 0
+    g = paper_design.gains
+    for K in (g.K1, g.K2, g.K3, g.K4):
+        assert np.linalg.norm(K @ v) <= 1e-9 * np.linalg.norm(K) * np.linalg.norm(v)
+    assert any("independent output combinations" in m for m in paper_design.info.messages)
+
+
+def test_certified_gamma_is_recomputed_from_P_not_taken_from_the_solver(paper_design):
+    # gamma must satisfy the bounded-real LMI with the returned P and gains at both interval ends
+    est, P, gamma = paper_design.estimator, paper_design.info.P, paper_design.gamma
+    for lam in (0.0, 4.0):
+        A = est.mode_matrix(lam)
+        nw, nz = est.E1.shape[1], est.Cf.shape[0]
+        lmi = np.block([[P @ A + A.T @ P, P @ est.E1, est.Cf.T],
+                        [est.E1.T @ P, -gamma * np.eye(nw), np.zeros((nw, nz))],
+                        [est.Cf, np.zeros((nz, nw)), -gamma * np.eye(nz)]])
+        assert np.linalg.eigvalsh(lmi).max() < 0
+        # with 1 % less gamma the same P no longer works at some end (gamma is tight)
+    tight = []
+    for lam in (0.0, 4.0):
+        A = est.mode_matrix(lam)
+        nw, nz = est.E1.shape[1], est.Cf.shape[0]
+        g = 0.99 * gamma
+        lmi = np.block([[P @ A + A.T @ P, P @ est.E1, est.Cf.T],
+                        [est.E1.T @ P, -g * np.eye(nw), np.zeros((nw, nz))],
+                        [est.Cf, np.zeros((nz, nw)), -g * np.eye(nz)]])
+        tight.append(np.linalg.eigvalsh(lmi).max() >= 0)
+    assert any(tight)
+
+
+def test_mu_is_a_change_of_coordinates(paper_design):
+    """Gains for mu map to gains for mu' (K3' = K3 + (S - S') K1) with the same poles, norm and certificate.
+
+    In xi = [e_x; e_f - S e_x] coordinates a change of mu is the state map
+    T = [[I, 0], [S - S', I]], so P' = T^-T P T^-1 must certify the same gamma.
+    """
+    from wingwatch.design.lmi import certified_bounds
+    from wingwatch.estimator import EstimatorGains
+
+    m, g, est = paper_model(), paper_design.gains, paper_design.estimator
+    S, S2 = g.mu * m.F.T, 0.6 * m.F.T
+    g2 = EstimatorGains(g.K1, g.K2, g.K3 + (S - S2) @ g.K1, g.K4 + (S - S2) @ g.K2,
+                        rho1=g.rho1, rho2=g.rho2, mu=0.6)
+    est2 = IntermediateEstimator(m, g2)
+    for lam in (0.0, 2.0, 4.0):
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(est2.mode_matrix(lam))),
+                                   np.sort_complex(np.linalg.eigvals(est.mode_matrix(lam))), rtol=1e-8)
+    topo = Topology.paper_both_way()
+    assert ErrorSystem(est2, topo).hinf_norm() == pytest.approx(ErrorSystem(est, topo).hinf_norm(), rel=1e-8)
+    T = np.block([[np.eye(4), np.zeros((4, 1))], [S - S2, np.eye(1)]])
+    Ti = np.linalg.inv(T)
+    P2 = Ti.T @ paper_design.info.P @ Ti
+    bounds = certified_bounds(P2, [est2.mode_matrix(v) for v in (0.0, 4.0)], est2.E1, est2.Cf)
+    assert bounds["lyapunov"] and bounds["gamma"] == pytest.approx(paper_design.gamma, rel=1e-6)
+
+
+def test_two_point_lmi_and_centralized_lmi_accept_each_others_solutions(paper_design):
+    """The N-agent LMI with P_big = I kron P and the two-corner LMI have the same feasible set
+    (undirected L: orthogonal decoupling, then convexity in lambda). Check both directions at
+    the two solutions, with numpy (not the cvxpy model that produced them)."""
+    from wingwatch.design.lmi import certified_bounds
+
+    m, topo, options = paper_model(), Topology.paper_both_way(), paper_design.info.options
+    T = reduce_outputs(m).T
+    est0 = IntermediateEstimator(m, _zero_gains(m))
+    A1, E1, C1, Cf = est0.A1, est0.E1, T @ est0.C1, est0.Cf
+    L, I = topo.laplacian(), np.eye(4)
+
+    def centralized_max_eig(P, Y1, Y2, gamma):
+        PA = np.kron(I, P @ A1 - 0.5 * Y1 @ C1) - np.kron(L, 0.5 * Y2 @ C1)
+        Pb, E, C = np.kron(I, P), np.kron(I, E1), np.kron(I, Cf)
+        brl = np.block([[PA + PA.T, Pb @ E, C.T], [E.T @ Pb, -gamma * np.eye(8), np.zeros((8, 4))],
+                        [C, np.zeros((4, 8)), -gamma * np.eye(4)]])
+        return np.linalg.eigvalsh(brl).max()
+
+    P = paper_design.info.P
+    Y1, Y2 = P @ paper_design.gains.Kbar1 @ T.T, P @ paper_design.gains.Kbar2 @ T.T
+    assert centralized_max_eig(P, Y1, Y2, paper_design.gamma) < 0
+    central = centralized_design(m, topo, options)
+    assert central["status"].startswith("optimal")
+    Pc, Y1c, Y2c, gc = central["P"], central["Y1"], central["Y2"], central["gamma"]
+    assert centralized_max_eig(Pc, Y1c, Y2c, gc * (1 + 1e-6)) < 0
+    K1, K2 = np.linalg.solve(Pc, Y1c) @ T, np.linalg.solve(Pc, Y2c) @ T
+    from wingwatch.estimator import EstimatorGains
+
+    est_c = IntermediateEstimator(m, EstimatorGains.from_stacked(K1, K2, 4))
+    bounds = certified_bounds(Pc, [est_c.mode_matrix(v) for v in (0.0, 4.0)], est_c.E1, est_c.Cf)
+    assert bounds["lyapunov"] and bounds["gamma"] <= gc * (1 + 1e-5)
+    # so the two optima coincide in exact arithmetic; the solver can only be less accurate
+    assert gc >= paper_design.gamma * (1 - 1e-4)
+
+
+# random graphs ------------------------------------------------------------------
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_undirected_random_graph_design(seed):
+    topo = Topology.random_geometric_like(12, 4.0, seed)
+    result = synthesize_gains(paper_model(), topo)
+    est = result.estimator
+    assert np.max(stacked_poles(est, topo).real) < 0
+    lo, hi = topo.spectrum_interval()
+    for lam in (lo, 0.5 * (lo + hi), hi):
+        assert sweep_hinf(est.mode_matrix(lam), est.E1, est.Cf, n=500) <= result.gamma
+
+
+def test_leader_pinned_design_uses_the_distributed_term():
+    rng = np.random.default_rng(3)
+    topo = Topology.random_geometric_like(10, 3.0, 3)
+    pinning = (rng.random(10) < 0.3).astype(float)
+    pinning[0] = 1.0
+    topo = Topology(topo.adjacency_sparse, pinning=pinning)
+    result = synthesize_gains(paper_model(), topo, DesignOptions(pinned=True))
+    region = result.info.region
+    assert region.pinned and region.vertices[0].real > 0  # L + G is positive definite
+    est = result.estimator
+    assert np.max(stacked_poles(est, topo, pinned=True).real) < 0
+    np.testing.assert_allclose(region.vertices.real, topo.spectrum_interval(pinned=True))
+    for lam in region.vertices.real:
+        assert sweep_hinf(est.mode_matrix(lam), est.E1, est.Cf, n=500) <= result.gamma
+    assert not any("inactive" in w for w in result.verification.warnings)
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_directed_graph_design_certifies_a_polygon(seed):
+    topo = random_directed_graph(8, seed)
+    values = topo.laplacian_eigenvalues()
+    assert np.abs(values.imag).max() > 1e-6  # a genuinely complex spectrum
+    result = synthesize_gains(paper_model(), topo)
+    region = result.info.region
+    assert not region.is_interval and region.contains(values)
+    est = result.estimator
+    assert np.max(stacked_poles(est, topo).real) < 0
+    # per-mode bound at the actual complex eigenvalues and at interior points of the polygon
+    rng = np.random.default_rng(seed)
+    weights = rng.dirichlet(np.ones(region.vertices.size), size=3)
+    for lam in np.concatenate([values[np.argsort(-np.abs(values.imag))[:2]], weights @ region.vertices]):
+        assert sweep_hinf(est.mode_matrix(lam), est.E1, est.Cf, n=500) <= result.gamma
+    # the coupled (non-normal) system's norm is reported next to the per-mode bound
+    assert result.verification.global_hinf_norm is not None
+
+
+# refusals -----------------------------------------------------------------------
+
+def test_undetectable_model_is_refused_with_the_reason():
+    m = paper_model()
+    unstable = LinearModel(A=np.diag([1.0, -1.0, -2.0]), B=np.ones((3, 1)), C=[[0.0, 1.0, 0.0], [0, 0, 1.0]],
+                           E=np.ones((3, 1)), F=[[0.0], [1.0], [0.0]])
+    with pytest.raises(UndetectableModelError, match=r"\(A, C\) is not detectable.*1\+0j"):
+        synthesize_gains(unstable, Topology.paper_both_way())
+    # a fault that a constant state offset hides: A F = 0 and C F = 0
+    hidden = LinearModel(A=[[0.0, 0.0], [0.0, -1.0]], B=[[0.0], [1.0]], C=[[0.0, 1.0]], E=[[0.0], [1.0]],
+                         F=[[1.0], [0.0]])
+    with pytest.raises(UndetectableModelError, match=r"rank \[\[A, F\], \[C, 0\]\] = 2 < n \+ q = 3"):
+        synthesize_gains(hidden, Topology.paper_both_way())
+    assert m.structure().augmented_detectable
+
+
+def test_pbh_on_A1_matches_the_model_level_condition():
+    """(A1, C1) detectable  <=>  (A, C) detectable and rank [[A, F], [C, 0]] = n + q."""
+    rng = np.random.default_rng(7)
+    agree = 0
+    for trial in range(40):
+        n, p = 3, int(rng.integers(1, 3))
+        A = rng.integers(-2, 3, size=(n, n)).astype(float)
+        C = rng.integers(-1, 2, size=(p, n)).astype(float)
+        F = rng.integers(-1, 2, size=(n, 1)).astype(float)
+        if not np.any(F):
+            continue
+        model = LinearModel(A=A, B=np.ones((n, 1)), C=C, E=np.ones((n, 1)), F=F)
+        est = IntermediateEstimator(model, _zero_gains(model))
+        direct = unstable_unobservable_modes(est.A1, est.C1).size == 0
+        assert direct == model.structure().augmented_detectable
+        agree += 1
+    assert agree >= 30
+
+
+def _zero_gains(model):
+    from wingwatch.estimator import EstimatorGains
+
+    n, q, p = model.n_states, model.n_faults, model.n_outputs
+    return EstimatorGains(np.zeros((n, p)), np.zeros((n, p)), np.zeros((q, p)), np.zeros((q, p)))
+
+
+def test_disconnected_graph_is_refused_naming_the_agents():
+    topo = Topology.from_edges(5, [(0, 1), (1, 2), (3, 4)])
+    with pytest.raises(TopologyError, match="disconnected.*F3, F4"):
+        synthesize_gains(paper_model(), topo)
+    directed = Topology.from_edges(3, [(1, 0), (1, 2)], directed=True)  # F2 hears nobody
+    with pytest.raises(TopologyError, match="directed path.*F2"):
+        synthesize_gains(paper_model(), directed)
+
+
+def test_impossible_pole_region_is_infeasible_not_a_result():
+    with pytest.raises(InfeasibleDesignError, match="decay rate 50"):
+        synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(decay_rate=50.0))
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(DesignError, match="needs a fixed gamma"):
+        DesignOptions(objective="min_gain")
+    with pytest.raises(DesignError, match="solver must be one of"):
+        DesignOptions(solver="MOSEK")
+    with pytest.raises(DesignError, match="no pole can satisfy both"):
+        DesignOptions(decay_rate=5.0, disk_radius=2.0)
+
+
+def test_a_wrong_solver_answer_is_caught(monkeypatch):
+    """If the solver returned a bad P / gains with status optimal, verification must refuse them."""
+    import wingwatch.design.synthesis as synthesis
+
+    original = synthesis._Problem.solution
+
+    def corrupted(self):
+        P, Y1, Y2, gamma = original(self)
+        return P, Y1, -30.0 * Y2, gamma  # a large wrong-sign distributed gain
+
+    monkeypatch.setattr(synthesis._Problem, "solution", corrupted)
+    with pytest.raises(UnverifiedDesignError, match="fail verification") as info:
+        synthesize_gains(paper_model(), Topology.paper_both_way())
+    assert info.value.reason == "unverified" and not info.value.verification.ok
+
+
+def test_verification_fails_for_unstable_gains():
+    est = paper_estimator()
+    g = est.gains
+    flipped = IntermediateEstimator(est.model, type(g)(-g.K1, g.K2, -g.K3, g.K4))
+    check = verify_gains(flipped, [0.0, 2.0, 4.0], gamma=1.0)
+    assert not check.ok and not check.hurwitz
+    assert any("not Hurwitz" in f for f in check.failures)
+    assert "FAILED" in check.report()
+
+
+# spectrum regions and topology changes ----------------------------------------
+
+def test_interval_design_stays_valid_for_a_larger_formation():
+    region = SpectrumRegion.interval(0.0, 14.0)
+    result = synthesize_gains(paper_model(), region)
+    big = Topology.random_geometric_like(300, 5.0, 11)
+    lo, hi = big.spectrum_interval()
+    assert hi < 14.0
+    ok, reason = still_certified(result, big)
+    assert ok and "lie in the certified" in reason
+    # direct check at every one of the 300 eigenvalues, independent of the certificate
+    check = verify_gains(result.estimator, big, gamma=result.gamma)
+    assert check.ok and check.eigenvalues.size > 50
+    small = Topology.random_geometric_like(40, 5.0, 12)
+    assert np.max(stacked_poles(result.estimator, small).real) < 0
+
+
+def test_still_certified_explains_a_change_outside_the_region(paper_design):
+    ok, reason = still_certified(paper_design, [0.0, 3.0, 4.0])
+    assert ok and "certified interval [0, 4]" in reason
+    ok, reason = still_certified(paper_design, [0.0, 60.0])
+    assert not ok and "outside" in reason
+    # a follower leaving without rewiring: the reason says who lost the leader
+    cut, _ = Topology.paper_fig4().remove_agent(2, rewire="none")
+    ok, reason = still_certified(paper_design, cut)
+    assert "no longer receive the leader" in reason
+
+
+def test_region_containment_and_polygons():
+    square = SpectrumRegion.polygon([1 + 1j, 3 + 1j, 3 - 1j, 1 - 1j])
+    assert square.contains([2.0, 2.5 + 0.9j, 1 - 1j]) and not square.contains([3.2])
+    # covering polygon of disks contains every disk boundary point
+    centers, radii = np.array([2.0, 5.0 + 0.0j]), np.array([2.0, 3.0])
+    poly = SpectrumRegion.covering_disks(centers, radii)
+    theta = np.linspace(0, 2 * np.pi, 200)
+    for c, r in zip(centers, radii):
+        assert poly.contains(c + r * np.exp(1j * theta))
+    assert poly.vertices.real.min() >= -1e-12  # leftmost edge is vertical at Re = 0
+    # a directed graph's polygon contains all its eigenvalues
+    topo = random_directed_graph(30, 9)
+    assert SpectrumRegion.from_topology(topo).contains(topo.laplacian_eigenvalues())
+    assert SpectrumRegion.from_dict(poly.to_dict()).contains(poly.vertices)
+
+
+# objectives, solvers, outputs ------------------------------------------------------
+
+def test_min_gain_keeps_gamma_and_lowers_the_gain(paper_design):
+    loose = 2.0 * paper_design.gamma
+    result = synthesize_gains(paper_model(), Topology.paper_both_way(),
+                              DesignOptions(objective="min_gain", gamma=loose))
+    assert result.verification.ok and result.verification.hinf_norm <= loose
+    assert result.gamma == loose
+    norms, ref = result.verification.gain_norms, paper_design.verification.gain_norms
+    assert max(norms["Kbar1"], norms["Kbar2"]) < max(ref["Kbar1"], ref["Kbar2"])
+
+
+@pytest.mark.slow
+def test_scs_design_is_verified_or_refused():
+    result = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(solver="SCS"))
+    assert result.info.solver == "SCS" and result.verification.ok
+    est = result.estimator
+    assert sweep_hinf(est.mode_matrix(4.0), est.E1, est.Cf, n=500) <= result.gamma
+
+
+# transient and files -------------------------------------------------------------
+
+def test_fault_step_response_matches_scipy_impulse(paper_design):
+    est = paper_design.estimator
+    step = fault_step_response(est, [2.0])
+    A = est.mode_matrix(2.0)
+    r = est.model.n_disturbances
+    _, y = scipy.signal.impulse((A, est.E1[:, [r]], est.Cf, np.zeros((1, 1))), T=step.time)
+    np.testing.assert_allclose(step.estimate, 1.0 - y, atol=1e-6)
+    expected_overshoot = max(0.0, (1.0 - y).max() - 1.0) * 100
+    assert step.overshoot == pytest.approx(expected_overshoot, abs=1e-6)
+
+
+def test_design_file_round_trip(paper_design, tmp_path):
+    path = write_design_file(paper_design, tmp_path / "d" / "design.json")
+    data = json.loads(path.read_text())
+    for key in ("K1", "K2", "K3", "K4", "rho1", "rho2", "mu", "gamma", "spectrum_region", "poles",
+                "verification"):
+        assert key in data
+    gains = load_design_file(path)
+    np.testing.assert_allclose(gains.Kbar1, paper_design.gains.Kbar1)
+    np.testing.assert_allclose(gains.Kbar2, paper_design.gains.Kbar2)
+    assert data["spectrum_region"]["hi"] == pytest.approx(4.0)
+    (tmp_path / "bad.json").write_text('{"K1": [[1]]}')
+    with pytest.raises(DesignError, match="lacks K2, K3, K4"):
+        load_design_file(tmp_path / "bad.json")
+    with pytest.raises(DesignError, match="does not exist"):
+        load_design_file(tmp_path / "missing.json")
+
+
+def test_hinf_norm_agrees_with_sweep_for_paper_gains():
+    est = paper_estimator()
+    A = est.mode_matrix(2.0)
+    assert hinf_norm(A, est.E1, est.Cf)[0] == pytest.approx(sweep_hinf(A, est.E1, est.Cf), rel=1e-4)
