@@ -445,3 +445,19 @@ def test_hinf_norm_agrees_with_sweep_for_paper_gains():
     est = paper_estimator()
     A = est.mode_matrix(2.0)
     assert hinf_norm(A, est.E1, est.Cf)[0] == pytest.approx(sweep_hinf(A, est.E1, est.Cf), rel=1e-4)
+
+
+def test_reachability_search_matches_networkx():
+    """Topology.unreachable_from_leader (sparse breadth-first search) against networkx."""
+    import networkx as nx
+
+    rng = np.random.default_rng(21)
+    for trial in range(40):
+        n = 10
+        edges = rng.integers(0, n, size=(9, 2))
+        edges = edges[edges[:, 0] != edges[:, 1]]
+        for directed in (True, False):
+            topo = Topology.from_edges(n, edges, directed=directed)
+            g = topo.graph()
+            reached = (nx.descendants(g, 0) if directed else nx.node_connected_component(g, 0)) | {0}
+            assert topo.unreachable_from_leader() == [k for k in range(n) if k not in reached]

@@ -21,6 +21,7 @@ from typing import Callable, Literal, Sequence
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from wingwatch.errors import TopologyError
@@ -207,10 +208,13 @@ class Topology:
 
     def unreachable_from_leader(self) -> list[int]:
         """Agents that no information path from the leader (agent 0) reaches."""
-        g = self.graph()
-        reached = nx.descendants(g, 0) if self.directed else nx.node_connected_component(g, 0)
-        reached = set(reached) | {0}
-        return [k for k in range(self.n_agents) if k not in reached]
+        # breadth-first search on the sparse matrix (networkx costs ~0.5 s at 10^4 agents);
+        # information flows j -> i along Gamma[i, j], so search the transpose
+        order = csgraph.breadth_first_order(self.adjacency_sparse.T.tocsr(), 0, directed=self.directed,
+                                            return_predecessors=False)
+        reached = np.zeros(self.n_agents, dtype=bool)
+        reached[order] = True
+        return np.flatnonzero(~reached).tolist()
 
     def is_connected(self) -> bool:
         """True when every agent is reachable from the leader."""

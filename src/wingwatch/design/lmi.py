@@ -59,25 +59,35 @@ def mode_lmis(P, Y1, Y2, gamma, data: ErrorData, eigenvalue: complex,
               decay_rate: float | None, disk: tuple[float, float] | None) -> dict[str, object]:
     """cvxpy matrices that must be negative definite for one eigenvalue, by name.
 
-    A complex ``eigenvalue`` gives Hermitian matrices; cvxpy writes them as
-    the real LMI [[Re, -Im], [Im, Re]] < 0.
+    For a complex eigenvalue each condition is a Hermitian matrix H = R + j I,
+    written as the real symmetric [[R, -I], [I, R]] (negative definite
+    exactly when H is); here M = M_R + j M_I with M_I = -rho2 Im(lambda) Y2 C1.
     """
     import cvxpy as cp  # imported lazily: cvxpy is slow to import
 
     lam = complex(eigenvalue)
-    coupling = data.rho2 * (lam.real if lam.imag == 0 else lam)
-    M = P @ data.A1 - data.rho1 * Y1 @ data.C1 - coupling * (Y2 @ data.C1)
-    nw, nz = data.E1.shape[1], data.Cf.shape[0]
-    He = M + M.H
-    lmis = {"hinf": cp.bmat([[He, P @ data.E1, data.Cf.T],
-                             [data.E1.T @ P, -gamma * np.eye(nw), np.zeros((nw, nz))],
-                             [data.Cf, np.zeros((nz, nw)), -gamma * np.eye(nz)]])}
+    MR = P @ data.A1 - data.rho1 * Y1 @ data.C1 - (data.rho2 * lam.real) * (Y2 @ data.C1)
+    MI = -(data.rho2 * lam.imag) * (Y2 @ data.C1) if lam.imag != 0 else None
+    nx, nw, nz = data.n_xi, data.E1.shape[1], data.Cf.shape[0]
+    Z = np.zeros
+    real = {"hinf": cp.bmat([[MR + MR.T, P @ data.E1, data.Cf.T],
+                             [data.E1.T @ P, -gamma * np.eye(nw), Z((nw, nz))],
+                             [data.Cf, Z((nz, nw)), -gamma * np.eye(nz)]])}
+    imag = {"hinf": cp.bmat([[MI - MI.T, Z((nx, nw)), Z((nx, nz))],
+                             [Z((nw, nx)), Z((nw, nw)), Z((nw, nz))],
+                             [Z((nz, nx)), Z((nz, nw)), Z((nz, nz))]])} if MI is not None else {}
     if decay_rate is not None:
-        lmis["decay"] = He + 2.0 * decay_rate * P
+        real["decay"] = MR + MR.T + 2.0 * decay_rate * P
+        if MI is not None:
+            imag["decay"] = MI - MI.T
     if disk is not None:
         centre, radius = disk
-        lmis["disk"] = cp.bmat([[-radius * P, centre * P + M.H], [centre * P + M, -radius * P]])
-    return lmis
+        real["disk"] = cp.bmat([[-radius * P, centre * P + MR.T], [centre * P + MR, -radius * P]])
+        if MI is not None:
+            imag["disk"] = cp.bmat([[Z((nx, nx)), -MI.T], [MI, Z((nx, nx))]])
+    if MI is None:
+        return real
+    return {name: cp.bmat([[R, -imag[name]], [imag[name], R]]) for name, R in real.items()}
 
 
 def certified_bounds(P: np.ndarray, mode_matrices, E1: np.ndarray, Cf: np.ndarray,

@@ -16,12 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from wingwatch.errors import DesignError, TopologyError
-from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
+from wingwatch.topology import Topology
 
 __all__ = ["SpectrumRegion"]
 
 #: Number of support directions of the polygon that bounds a complex spectrum.
 POLYGON_SIDES = 8
+#: Directed graphs up to this size get the polygon from their dense eigenvalues
+#: (a non-symmetric eigenproblem, O(N^3)); larger ones from Gershgorin disks.
+DIRECTED_DENSE_LIMIT = 500
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,7 @@ class SpectrumRegion:
         Undirected graphs give ``[lambda_min, lambda_max]`` (sparse Lanczos for
         large graphs). Directed graphs give a polygon with at most
         ``POLYGON_SIDES`` corners around the eigenvalues (dense eigenvalues up
-        to ``DENSE_SPECTRUM_LIMIT`` agents, Gershgorin disks beyond). ``margin``
+        to ``DIRECTED_DENSE_LIMIT`` agents, Gershgorin disks beyond). ``margin``
         (same units as the eigenvalues) enlarges the region, so a design also
         covers nearby graphs.
         """
@@ -121,8 +124,9 @@ class SpectrumRegion:
             raise DesignError(f"spectrum margin must be a non-negative number, got {margin}")
         if not topology.directed:
             lo, hi = topology.spectrum_interval(pinned=pinned)
+            lo = lo if pinned else 0.0  # L 1 = 0: zero is always an eigenvalue of L
             return cls.interval(max(lo - margin, 0.0), hi + margin, pinned, margin)
-        if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+        if topology.n_agents <= DIRECTED_DENSE_LIMIT:
             values = topology.laplacian_eigenvalues(pinned=pinned)
             scale = max(1.0, float(np.abs(values).max()))
             if np.all(np.abs(values.imag) <= 1e-9 * scale):

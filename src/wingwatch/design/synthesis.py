@@ -163,10 +163,8 @@ class _Problem:
         decay, disk = options.solver_pole_region()
         for lam in vertices:
             for lmi in mode_lmis(self.P, self.Y1, self.Y2, self.gamma, data, lam, decay, disk).values():
-                size = lmi.shape[0] * (2 if np.iscomplexobj(lam) and complex(lam).imag else 1)
-                herm = 0.5 * (lmi + lmi.H)
-                constraints.append(herm << -eps * np.eye(lmi.shape[0]))
-                self.lmi_size += size
+                constraints.append(0.5 * (lmi + lmi.T) << -eps * np.eye(lmi.shape[0]))
+                self.lmi_size += lmi.shape[0]
         objective = cp.Minimize(0) if fixed_gamma else cp.Minimize(self.gamma)
         self.problem = cp.Problem(objective, constraints)
         self.solver = options.solver

@@ -26,7 +26,7 @@ from wingwatch.topology import Topology
 __all__ = ["Certificate", "Verification", "verify_gains", "still_certified"]
 
 #: Graphs up to this size are verified at every actual eigenvalue (dense).
-DIRECT_EIGENVALUE_LIMIT = 500
+DIRECT_EIGENVALUE_LIMIT = 100
 #: Directed graphs up to this size also get the H-infinity norm of the full stacked system.
 STACKED_NORM_LIMIT = 24
 #: Relative slack when comparing computed values with certified ones.
