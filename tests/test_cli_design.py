@@ -1,0 +1,51 @@
+"""The ``wingwatch design`` command, run through typer's test runner."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import typer
+from typer.testing import CliRunner
+
+from wingwatch.cli_design import register
+from wingwatch.design import load_design_file
+from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.presets import paper_model
+from wingwatch.topology import Topology
+
+
+def _app() -> typer.Typer:
+    app = typer.Typer()
+
+    @app.callback()
+    def main() -> None:
+        """Test app with only the design command."""
+
+    register(app)
+    return app
+
+
+def test_design_preset_paper_writes_a_usable_design_file(tmp_path):
+    out = tmp_path / "design.json"
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "verification: PASSED" in result.output and "paper (eq. 30)" in result.output
+    data = json.loads(out.read_text())
+    assert data["spectrum_region"]["kind"] == "interval"
+    # the written gains, loaded back, give a stable error system whose norm is below the written gamma
+    est = IntermediateEstimator(paper_model(), load_design_file(out))
+    system = ErrorSystem(est, Topology.paper_both_way())
+    assert system.is_hurwitz() and system.hinf_norm() <= data["gamma"]
+    assert data["verification"]["ok"] and np.isclose(data["verification"]["hinf_norm"], system.hinf_norm(),
+                                                      rtol=1e-6)
+
+
+def test_design_command_reports_errors_without_traceback():
+    runner = CliRunner()
+    bad = runner.invoke(_app(), ["design", "--preset", "nope"])
+    assert bad.exit_code == 1 and "unknown preset 'nope'" in bad.output
+    infeasible = runner.invoke(_app(), ["design", "--preset", "paper", "--decay-rate", "50"])
+    assert infeasible.exit_code == 1 and "no gains found" in infeasible.output
+    neither = runner.invoke(_app(), ["design"])
+    assert neither.exit_code == 1 and "--preset" in neither.output
