@@ -33,8 +33,10 @@ def _problem(preset: str | None, scenario: Path | None):
         from wingwatch.topology import Topology
 
         return paper_model(), Topology.paper_both_way(), {"paper (eq. 30)": paper_estimator()}
-    from wingwatch.scenario import load_scenario  # the lead's scenario module
-
+    try:
+        from wingwatch.scenario import load_scenario  # the scenario module (imported lazily)
+    except ImportError as exc:
+        raise WingwatchError(f"scenario files need wingwatch.scenario, which is not available: {exc}") from None
     loaded = load_scenario(scenario)
     return loaded.model, loaded.topology, {}
 

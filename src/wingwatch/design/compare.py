@@ -204,6 +204,6 @@ def compare_designs(designs: dict, target, pinned: bool = False) -> DesignCompar
             hinf_norm=system.hinf_norm() if check.hurwitz else float("inf"), dc_gain_disturbance=dc,
             step=step, gain_norm=float(np.linalg.norm(np.block([[g.K1, g.K2], [g.K3, g.K4]]), 2)),
             warnings=tuple(check.warnings)))
-    where = target.__class__.__name__ if not isinstance(target, Topology) else \
+    where = "the given Laplacian eigenvalues" if not isinstance(target, Topology) else \
         f"a {target.n_agents}-agent graph (eigenvalues of {'L + G' if pinned else 'L'})"
     return DesignComparison(tuple(summaries), where)

@@ -251,7 +251,9 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
         messages.append(outputs.message)
     problem = _Problem(data, region.vertices, options)
     if options.objective == "min_gain":
-        status = _bisect_gain_bound(problem, model, outputs, options, region)
+        status, kappa = _bisect_gain_bound(problem, model, outputs, options, region)
+        messages.append(f"smallest gain bound keeping gamma = {options.gamma:g}: {kappa:.4g} "
+                        "(bisection to 2 %)")
     else:
         status = problem.solve()
     solution = problem.solution()
@@ -298,7 +300,7 @@ def _bounds(estimator, P, region, disk) -> dict:
                             estimator.Cf, disk[0] if disk else 0.0)
 
 
-def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> str:
+def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tuple[str, float]:
     """Smallest gain bound (to 2 %) for which the LMIs hold at the fixed gamma."""
     def feasible(kappa: float) -> bool:
         problem.kappa.value = kappa
@@ -325,7 +327,7 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> st
         else:
             lo = mid
     problem.kappa.value = hi
-    return problem.solve() if not feasible(hi) else problem.problem.status
+    return problem.solve(), hi
 
 
 def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOptions) -> str:
