@@ -49,3 +49,21 @@ def test_design_command_reports_errors_without_traceback():
     assert infeasible.exit_code == 1 and "no gains found" in infeasible.output
     neither = runner.invoke(_app(), ["design"])
     assert neither.exit_code == 1 and "--preset" in neither.output
+
+
+def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
+    """`wingwatch design --scenario` designs for the scenario's model and graph; the written file
+    is then usable as the scenario's gains = "file"."""
+    from wingwatch.scenario import builtin_scenario_path, load_scenario
+
+    out = tmp_path / "design.json"
+    result = CliRunner().invoke(_app(), ["design", "--scenario", "paper_no_wind", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "scenario (paper)" in result.output
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    text = text.replace('gains = "paper"', 'gains = "file"\nfile = "design.json"')
+    (tmp_path / "s.toml").write_text(text)
+    scenario = load_scenario(tmp_path / "s.toml")
+    gains, info = scenario.build_gains(scenario.build_model(), scenario.build_topology())
+    np.testing.assert_allclose(gains.Kbar1, load_design_file(out).Kbar1)
+    assert info["design_file"].endswith("design.json")

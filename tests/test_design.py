@@ -462,20 +462,3 @@ def test_reachability_search_matches_networkx():
             reached = (nx.descendants(g, 0) if directed else nx.node_connected_component(g, 0)) | {0}
             assert topo.unreachable_from_leader() == [k for k in range(n) if k not in reached]
 
-
-def test_gains_from_scenario_specs(paper_design, tmp_path):
-    from wingwatch.design import gains_from_spec
-
-    path = write_design_file(paper_design, tmp_path / "g.json")
-    from_file = gains_from_spec({"file": "g.json"}, base_dir=tmp_path)
-    np.testing.assert_allclose(from_file.K1, paper_design.gains.K1)
-    inline = gains_from_spec(paper_estimator().gains.to_dict())
-    np.testing.assert_allclose(inline.K3, paper_estimator().gains.K3)
-    designed = gains_from_spec("design at start", paper_model(), Topology.paper_both_way())
-    check = verify_gains(IntermediateEstimator(paper_model(), designed), Topology.paper_both_way())
-    assert check.ok and check.hinf_norm <= paper_design.gamma * 1.01
-    with pytest.raises(DesignError, match="lack K4"):
-        gains_from_spec({"K1": 1, "K2": 1, "K3": 1})
-    with pytest.raises(DesignError, match="unknown design option"):
-        gains_from_spec({"design": {"alpha": 1}}, paper_model(), Topology.paper_both_way())
-    assert path.exists()

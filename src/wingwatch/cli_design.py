@@ -38,7 +38,14 @@ def _problem(preset: str | None, scenario: Path | None):
     except ImportError as exc:
         raise WingwatchError(f"scenario files need wingwatch.scenario, which is not available: {exc}") from None
     loaded = load_scenario(scenario)
-    return loaded.model, loaded.topology, {}
+    model, topology = loaded.build_model(), loaded.build_topology()
+    references = {}
+    if getattr(getattr(loaded, "estimator", None), "gains", "design") != "design":
+        from wingwatch.estimator import IntermediateEstimator
+
+        gains, _ = loaded.build_gains(model, topology)
+        references[f"scenario ({loaded.estimator.gains})"] = IntermediateEstimator(model, gains)
+    return model, topology, references
 
 
 def _comparison_table(comparison) -> Table:

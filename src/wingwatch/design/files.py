@@ -22,7 +22,7 @@ import numpy as np
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.estimator import EstimatorGains
 
-__all__ = ["design_to_dict", "write_design_file", "load_design_file", "gains_from_spec"]
+__all__ = ["design_to_dict", "write_design_file", "load_design_file"]
 
 FORMAT = "wingwatch-design"
 
@@ -78,52 +78,3 @@ def load_design_file(path) -> EstimatorGains:
     except ModelError as exc:
         raise DesignError(f"design file {path}: {exc}") from None
 
-
-def gains_from_spec(spec, model=None, topology=None, base_dir=None) -> EstimatorGains:
-    """Gains named by a scenario: inline, from a design file, or designed at start.
-
-    Parameters
-    ----------
-    spec : EstimatorGains, dict, str or Path
-        * ``EstimatorGains``: used as is;
-        * a dict with K1..K4 (and optionally rho1, rho2, mu): inline gains;
-        * ``{"file": path}`` or a path to a ``.json`` file: :func:`load_design_file`;
-        * ``"design"`` (or ``"design at start"``), or ``{"design": {option: value}}``:
-          :func:`~wingwatch.design.synthesize_gains` on ``model`` and ``topology``
-          with those :class:`~wingwatch.design.DesignOptions`.
-    base_dir : path, optional
-        Folder that relative design-file paths are relative to (the scenario's).
-    """
-    if isinstance(spec, EstimatorGains):
-        return spec
-    if isinstance(spec, dict) and "file" in spec:
-        spec = Path(spec["file"])
-    if isinstance(spec, str) and spec.strip().lower() in ("design", "design at start"):
-        spec = {"design": {}}
-    if isinstance(spec, (str, Path)):
-        path = Path(spec)
-        if base_dir is not None and not path.is_absolute():
-            path = Path(base_dir) / path
-        return load_design_file(path)
-    if isinstance(spec, dict) and "design" in spec:
-        from wingwatch.design.options import DesignOptions
-        from wingwatch.design.synthesis import synthesize_gains
-
-        if model is None or topology is None:
-            raise DesignError("designing gains at start needs the scenario's model and topology")
-        try:
-            options = DesignOptions(**(spec["design"] or {}))
-        except TypeError as exc:
-            raise DesignError(f"unknown design option in the scenario: {exc}") from None
-        return synthesize_gains(model, topology, options).gains
-    if isinstance(spec, dict):
-        missing = [k for k in ("K1", "K2", "K3", "K4") if k not in spec]
-        if missing:
-            raise DesignError(f"inline gains lack {', '.join(missing)}")
-        weights = {k: spec[k] for k in ("rho1", "rho2", "mu") if k in spec}
-        try:
-            return EstimatorGains(spec["K1"], spec["K2"], spec["K3"], spec["K4"], **weights)
-        except ModelError as exc:
-            raise DesignError(f"inline gains: {exc}") from None
-    raise DesignError("gains must be inline K1..K4, {\"file\": path}, a .json design file, "
-                      f"or \"design\"; got {spec!r}")
