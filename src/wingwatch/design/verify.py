@@ -168,7 +168,7 @@ def gain_norms(estimator: IntermediateEstimator) -> dict[str, float]:
     return norms
 
 
-def _check_points(estimator, target, pinned, region, sweep_points):
+def _check_points(target, pinned, region, sweep_points):
     """Graph eigenvalues to check, and a sentence saying which."""
     which = "L + G" if pinned else "L"
     points, parts = [], []
@@ -236,7 +236,7 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
     """
     if isinstance(target, SpectrumRegion):
         pinned = pinned or target.pinned
-    points, checked = _check_points(estimator, target, pinned, region, sweep_points)
+    points, checked = _check_points(target, pinned, region, sweep_points)
     system = ErrorSystem(estimator, eigenvalues=points)
     modes = system.modes()
     poles = np.array([m.poles for m in modes])
