@@ -63,10 +63,12 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs,
                "fault_estimation": fault_estimation_metrics(single)}
     metrics.update(_extra_metrics(single))
+    events = _event_rows(single)
+    metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row)) for row in events]
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True), encoding="utf-8")
     written = _figures(single, out_dir) if figures else []
     if not quiet:
-        _print_summary(scenario.name, metrics, out_dir, written)
+        _print_summary(scenario.name, metrics, out_dir, written, events)
     return ds, metrics
 
 
@@ -90,7 +92,17 @@ def _figures(ds, out_dir: Path) -> list[Path]:
     return written
 
 
-def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path]) -> None:
+def _event_rows(ds) -> list[tuple]:
+    """(time, run, agent, kind, detail) of the first run's events, routine gain checks left out."""
+    if "event_time" not in ds or ds["event_time"].size == 0:
+        return []
+    runs = ds["event_run"].values
+    rows = zip(ds["event_time"].values, runs, ds["event_agent"].values.astype(str),
+               ds["event_kind"].values.astype(str), ds["event_detail"].values.astype(str))
+    return [(float(t), int(r), a, k, d) for t, r, a, k, d in rows if r == runs[0]]
+
+
+def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=()) -> None:
     table = Table(title=f"{name}: fault estimation (window: onset + 5 s to end)")
     for column in ("agent", "fault", "RMSE", "max |e_f|", "mean e_f", "rel. mean %", "t_conv [s]"):
         table.add_column(column, justify="right")
@@ -99,6 +111,13 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path])
             table.add_row(agent, fault, f"{m['rmse']:.4g}", f"{m['max_abs_error']:.4g}", f"{m['mean_error']:+.3g}",
                           f"{m['relative_mean_error_pct']:.3g}", f"{m['convergence_time']:.4g}")
     Console().print(table)
+    if events:
+        listing = Table(title=f"{name}: events (run {events[0][1]})")
+        for column in ("t [s]", "UAV", "event", "detail"):
+            listing.add_column(column, justify="left")
+        for time, _, agent, kind, detail in events:
+            listing.add_row(f"{time:.6g}", agent, kind, detail)
+        Console().print(listing)
     console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'} and {len(figures)} figure files")
 
 

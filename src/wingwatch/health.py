@@ -27,11 +27,13 @@ from typing import Literal
 
 import numpy as np
 import scipy.linalg
+import xarray as xr
 
 from wingwatch.errors import DesignError
 from wingwatch.estimator import ErrorSystem
+from wingwatch.supervision import Supervisor
 
-__all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms"]
+__all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES"]
 
 
 def peak_to_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, decay_to: float = 1e-9) -> np.ndarray:
@@ -139,3 +141,145 @@ def max_column_gain(errors: ErrorSystem, eigenvalue: complex, n_disturbances: in
     est = errors.estimator
     norm, _ = hinf_norm(est.mode_matrix(eigenvalue), est.E1[:, :n_disturbances], est.Cf)
     return norm
+
+
+#: Codes of the health timeline, in increasing severity.
+HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
+
+
+class HealthMonitor(Supervisor):
+    """Residual-based detection, isolation and (optionally) accommodation, per UAV.
+
+    Every ``period`` the monitor evaluates J = windowed RMS of f_hat per UAV
+    and fault channel. A UAV is *detected* faulty when J exceeds the
+    threshold at ``confirm`` consecutive evaluations, and *recovers* when J
+    stays below ``recovery_fraction`` of it as long. Isolation names the UAV,
+    the fault channel with the largest J / J_th, and the class of failure:
+    actuator (from the residual), communication (a radio failure reported by
+    the simulator) or collision (reported by the collision supervisor).
+
+    With ``accommodate=True`` a detected UAV's command is corrected by
+    c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
+    B, as for an actuator fault), subtracted from the command.
+
+    The health timeline (nominal, degraded, faulty, left) is sampled at every
+    evaluation and returned as the ``health`` variable.
+    """
+
+    def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
+                 recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False) -> None:
+        if confirm < 1:
+            raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
+        if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
+            raise DesignError("recovery_fraction and degraded_fraction must lie in (0, 1]")
+        self.threshold, self.period, self.confirm = threshold, period, confirm
+        self.recovery_fraction, self.degraded_fraction = recovery_fraction, degraded_fraction
+        self.accommodate = accommodate
+
+    def reset(self, view) -> None:
+        R, N = view.n_runs, view.n_agents
+        q = view.estimator.model.n_faults
+        self._window = max(1, int(round(self.threshold.window / self.period))) if self.threshold.window > 0 else 1
+        self._history = np.zeros((self._window, R, N, q))
+        self._count = 0
+        self._above = np.zeros((R, N), dtype=np.int64)
+        self._below = np.zeros((R, N), dtype=np.int64)
+        self.detected = np.zeros((R, N), dtype=bool)
+        self.other_failure = np.zeros((R, N), dtype=bool)
+        self._times: list[float] = []
+        self._timeline: list[np.ndarray] = []
+        self._labels = view.labels
+        model = view.estimator.model
+        self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
+        self._accommodating = np.zeros((R, N), dtype=bool)
+
+    def evaluate(self, f_hat: np.ndarray) -> np.ndarray:
+        """Push one f_hat sample (R, N, q) and return J (R, N, q) for the method in force."""
+        self._history[self._count % self._window] = f_hat
+        self._count += 1
+        if self.threshold.method == "peak":
+            return np.abs(f_hat)
+        filled = self._history[:min(self._count, self._window)]
+        return np.sqrt(np.mean(filled ** 2, axis=0))
+
+    def update(self, t: float, view) -> None:
+        _, f_hat, _ = view.state()
+        J = self.evaluate(f_hat)
+        ratio = J / self.threshold.value
+        worst = ratio.max(axis=-1)
+        above = worst > 1.0
+        below = worst < self.recovery_fraction
+        self._above = np.where(above, self._above + 1, 0)
+        self._below = np.where(below, self._below + 1, 0)
+        departed = view.departed
+        for run, agent in zip(*np.nonzero((self._above >= self.confirm) & ~self.detected & ~departed)):
+            self.detected[run, agent] = True
+            channel = int(np.argmax(ratio[run, agent]))
+            view.emit(t, run, agent, "detection",
+                      f"J = {J[run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
+                      f"({self.threshold.method}, {self.confirm} evaluations)")
+            view.emit(t, run, agent, "isolation", f"actuator fault on channel f{channel + 1} "
+                                                  f"(J / J_th = {ratio[run, agent, channel]:.3g})")
+        for run, agent in zip(*np.nonzero((self._below >= self.confirm) & self.detected & ~departed)):
+            self.detected[run, agent] = False
+            view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
+        if self.accommodate:
+            self._accommodation(t, view, f_hat)
+        degraded = (worst > self.degraded_fraction) | view.communication_failed()
+        status = np.where(degraded, HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
+        status = np.where(self.detected | self.other_failure, HEALTH_STATES["faulty"], status)
+        status = np.where(departed, HEALTH_STATES["left"], status)
+        self._times.append(t)
+        self._timeline.append(status)
+
+    def _accommodation(self, t: float, view, f_hat: np.ndarray) -> None:
+        active = self.detected & ~view.departed
+        for run, agent in zip(*np.nonzero(active & ~self._accommodating)):
+            view.emit(t, run, agent, "accommodation", "command corrected by B^+ F f_hat")
+        self._accommodating = active
+        view.set_compensation(np.where(active[..., None], f_hat @ self._B_pinv_F.T, 0.0))
+
+    def mark(self, run: int, agent: int) -> None:
+        """Mark a UAV faulty for a failure found elsewhere (communication, collision)."""
+        self.other_failure[run, agent] = True
+
+    def outputs(self) -> dict[str, xr.Variable]:
+        timeline = np.stack(self._timeline) if self._timeline else np.zeros((0,) + self.detected.shape, dtype=int)
+        squeeze = timeline.shape[1] == 1
+        values = timeline[:, 0] if squeeze else timeline
+        dims = ("health_time", "agent") if squeeze else ("health_time", "run", "agent")
+        attrs = {"long_name": "health state per UAV", "flag_values": list(HEALTH_STATES.values()),
+                 "flag_meanings": " ".join(HEALTH_STATES), "threshold": self.threshold.value,
+                 "threshold_method": self.threshold.method, "threshold_explanation": self.threshold.explanation}
+        return {"health": xr.Variable(dims, values.astype(np.int8), attrs),
+                "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+
+
+def disturbance_bound(disturbances, method: str) -> float:
+    """A bound on d from the disturbance models: RMS for ``rms``, peak for ``peak`` (m/s).
+
+    Damage (eq. 31): |d_D| <= scale max(|low|, |high|); for a uniform factor
+    on [low, high] its RMS is at most scale sqrt((low^2 + low high + high^2) / 3).
+    Wind (eqs. 23-26): |V_s| <= max|V_const| + max|V_smax|, and the gust
+    |V_d| <= max|V_dmax| + pi (additive form); the RMS of the gust's product
+    of two independent factors is at most max|V_dmax| / sqrt(6) plus pi / sqrt(3).
+    The bounds of the parts add (triangle inequality).
+    """
+    total = 0.0
+    damage, wind = disturbances.damage, disturbances.wind
+    if damage is not None:
+        low, high = damage.low, damage.high
+        total += damage.scale * (max(abs(low), abs(high)) if method == "peak"
+                                 else np.sqrt((low * low + low * high + high * high) / 3.0))
+    if wind is not None:
+        v_const = max(abs(v) for v in wind.constant_range)
+        v_static = max(abs(v) for v in wind.static_max_range)
+        v_dynamic = max(abs(v) for v in wind.dynamic_max_range)
+        if method == "peak":
+            total += v_const + v_static + v_dynamic + np.pi
+        else:
+            total += v_const + v_static + v_dynamic / np.sqrt(6.0) + np.pi / np.sqrt(3.0)
+    if total == 0.0:
+        # no disturbance modelled: any positive level separates faults from noise-free residuals
+        total = 1e-3
+    return float(total)

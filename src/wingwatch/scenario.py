@@ -15,6 +15,7 @@ The paper's two cases are shipped as ``scenarios/paper_no_wind.toml`` and
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -24,14 +25,18 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from wingwatch.actuators import ActuatorFailure
+from wingwatch.collisions import CollisionMonitor
+from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import ScenarioError, WingwatchError
-from wingwatch.estimator import EstimatorGains, IntermediateEstimator
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.health import DetectionThreshold, HealthMonitor, disturbance_bound
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
 from wingwatch.simulate import Simulation
+from wingwatch.supervision import GainGuard
 from wingwatch.topology import Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
@@ -246,6 +251,54 @@ class DisturbanceSection(_Section):
     wind: WindSection | None = None
 
 
+class CommunicationFailureEntry(_Section):
+    """A radio failure (Section 2.2.2 (3)); a permanent one makes the UAV leave by default."""
+
+    agent: Union[int, str]
+    kind: Literal["transmitter", "receiver", "transceiver"]
+    start: float = Field(ge=0, description="s")
+    end: float | None = Field(None, description="s; omit for a permanent failure")
+    leave: bool | None = Field(None, description="leave the formation (default: when permanent)")
+    enabled: bool = True
+
+
+class ReconfigurationSection(_Section):
+    """What happens when a UAV leaves: the rewiring rule and the gain re-verification policy."""
+
+    rewire: Literal["lowest_follower", "leader", "none"] = "lowest_follower"
+    on_uncertified: Literal["stop", "redesign", "continue"] = "stop"
+    tolerance: float = Field(0.01, ge=0, description="accepted relative rise of the H-infinity norm")
+
+
+class HealthSection(_Section):
+    """The health monitor: detection threshold, evaluation, accommodation."""
+
+    enabled: bool = True
+    threshold: Literal["rms", "peak", "empirical"] = "rms"
+    disturbance_bound: Union[float, Literal["auto"]] = Field(
+        "auto", description="RMS (rms) or peak (peak) bound of d in m/s; 'auto' derives it from the disturbance models")
+    window: float = Field(2.0, gt=0, description="evaluation window, s")
+    period: float = Field(0.1, gt=0, description="evaluation period, s")
+    confirm: int = Field(3, ge=1, description="consecutive evaluations above the threshold before an alarm")
+    margin: float = Field(1.2, ge=1.0, description="safety factor on the threshold")
+    calibration_runs: int = Field(4, ge=1, description="fault-free runs for the empirical threshold")
+    accommodate: bool = False
+
+    @field_validator("disturbance_bound")
+    @classmethod
+    def _positive(cls, value):
+        if value != "auto" and not value > 0:
+            raise ValueError("disturbance_bound must be > 0 or 'auto'")
+        return value
+
+
+class CollisionSection(_Section):
+    """Collision handling (needs the flight layer's [flight.collision] detection)."""
+
+    enabled: bool = True
+    damaged: bool = Field(True, description="colliding UAVs leave the formation (true) or stay (false)")
+
+
 class ControlSection(_Section):
     """Where u comes from: zero input, or the formation flight layer ([flight] table)."""
 
@@ -268,6 +321,10 @@ class Scenario(_Section):
     disturbances: DisturbanceSection = DisturbanceSection()
     control: ControlSection = ControlSection()
     flight: dict[str, Any] | None = None
+    communication_failures: list[CommunicationFailureEntry] = Field(default_factory=list)
+    reconfiguration: ReconfigurationSection = ReconfigurationSection()
+    health: HealthSection | None = None
+    collisions: CollisionSection | None = None
     source_text: str = Field("", exclude=True, repr=False)
     source_dir: str = Field(".", exclude=True, repr=False)
 
@@ -315,7 +372,7 @@ class Scenario(_Section):
             return _named("estimator.file", lambda: design.load_design_file(path)), {"design_file": str(path)}
         options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
         result = _named("estimator.design", lambda: design.synthesize_gains(model, topology, options))
-        return result.gains, {"design_gamma": float(result.gamma)}
+        return result.gains, {"design_gamma": float(result.gamma), "design_options": options}
 
     def build_control(self, n_agents: int) -> ControlSource:
         """The control source of the ``control`` section."""
@@ -353,14 +410,74 @@ class Scenario(_Section):
             "disturbances.wind", lambda: WindModel(**wind_cfg.model_dump(exclude={"enabled"})))
         disturbances = _named("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
         control = self.build_control(topology.n_agents)
+        options = info.pop("design_options", None)
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
                  "description": self.description, **info}
+        communication = [_named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
+            self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
+            math.inf if e.end is None else e.end, e.leave))
+            for k, entry in enumerate(self.communication_failures) if entry.enabled]
+        guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options))
+        supervisors = self.build_supervisors(estimator, topology, disturbances)
+        period = self.health.period if self.health is not None and self.health.enabled else 0.1
         sim = self.simulation
         return _named("simulation", lambda: Simulation(
             estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
-            attrs=attrs))
+            attrs=attrs, communication=communication, supervisors=supervisors, supervisor_period=period,
+            rewire=self.reconfiguration.rewire, gain_guard=guard))
+
+    def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
+                         options) -> GainGuard:
+        """The re-verification policy of the ``reconfiguration`` section."""
+        redesign = None
+        if options is not None:
+            from wingwatch import design
+
+            def redesign(topologies):
+                values = np.concatenate([t.laplacian_eigenvalues() for t in topologies])
+                region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
+                          if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
+                return design.synthesize_gains(estimator.model, region, options).gains
+
+        section = self.reconfiguration
+        return GainGuard(estimator, topology, section.on_uncertified, section.tolerance,
+                         certified_gamma=info.get("design_gamma"), redesign=redesign)
+
+    def build_supervisors(self, estimator: IntermediateEstimator, topology: Topology,
+                          disturbances: DisturbanceModel) -> list:
+        """The health monitor and collision supervisor the scenario asks for."""
+        supervisors = []
+        monitor = None
+        if self.health is not None and self.health.enabled:
+            monitor = _named("health", lambda: HealthMonitor(
+                self.build_threshold(estimator, topology, disturbances), self.health.period,
+                self.health.confirm, accommodate=self.health.accommodate))
+            supervisors.append(monitor)
+        if self.collisions is not None and self.collisions.enabled:
+            if self.control.source != "flight":
+                raise ScenarioError("collisions: collision handling needs control.source = 'flight'")
+            supervisors.append(CollisionMonitor(self.collisions.damaged, monitor))
+        return supervisors
+
+    def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
+                        disturbances: DisturbanceModel) -> DetectionThreshold:
+        """The detection threshold of the ``health`` section."""
+        health = self.health
+        errors = ErrorSystem(estimator, topology)
+        if health.threshold == "empirical":
+            calm = self.with_overrides(faults=[], actuator_failures=[], communication_failures=[], health=None,
+                                       collisions=None)
+            ds = calm.build().run(health.calibration_runs)
+            values = ds["f_hat"].values
+            values = values.reshape((-1,) + values.shape[-3:]) if values.ndim > 3 else values
+            step = max(1, int(round(health.period / self.simulation.record_dt)))
+            return DetectionThreshold.empirical(values[::step], health.period, health.window, margin=health.margin)
+        bound = health.disturbance_bound
+        if bound == "auto":
+            bound = disturbance_bound(disturbances, health.threshold)
+        return DetectionThreshold.from_error_system(errors, bound, health.threshold, health.window, health.margin)
 
     def to_toml_comment(self) -> str:
         """A JSON rendering of the validated scenario (stored in results when no file text exists)."""

@@ -380,6 +380,13 @@ class _BatchRun:
                     self.depart(t, run, failure.agent, f"communication failure ({failure.kind})")
         self.after_graph_change(t)
 
+    def communication_failed(self) -> np.ndarray:
+        """(R, N) bool: UAVs whose radio has a failure in force."""
+        failed = np.zeros((self.n_runs, self.n_agents), dtype=bool)
+        for k in self._active_links:
+            failed[:, self.sim.communication_schedule.failures[k].agent] = True
+        return failed
+
     # the loop ----------------------------------------------------------------
     def current_estimates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_hat, f_hat, residual) now, shapes (R, N, n), (R, N, q), (R, N, p)."""
@@ -471,7 +478,7 @@ def _restrict(topology: Topology, active: list[int]) -> Topology:
 
 def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Dataset:
     """Add the event table, departure times and supervisor outputs to the results."""
-    events = sorted(batch.events, key=lambda e: (e.time, e.run, e.agent))
+    events = sorted(batch.events, key=lambda e: (e.time, e.run))  # stable: same-time events keep their order
     labels = batch.sim.topology.labels
     table = {
         "event_time": (np.array([e.time for e in events], dtype=float), {"units": "s"}),

@@ -95,6 +95,15 @@ class SupervisorView:
         """(R, N) bool: which UAVs have left the formation."""
         return np.isfinite(self._batch.departure_time)
 
+    def communication_failed(self) -> np.ndarray:
+        """(R, N) bool: UAVs with a radio failure in force now."""
+        return self._batch.communication_failed()
+
+    @property
+    def control(self):
+        """The control source (for example the formation flight layer)."""
+        return self._batch.sim.control
+
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Current (x_hat, f_hat, residual) of shapes (R, N, n), (R, N, q), (R, N, p)."""
         return self._batch.current_estimates()
