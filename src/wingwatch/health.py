@@ -158,6 +158,12 @@ class HealthMonitor(Supervisor):
     actuator (from the residual), communication (a radio failure reported by
     the simulator) or collision (reported by the collision supervisor).
 
+    The distributed term couples the estimators, so one UAV's fault leaks
+    into its neighbours' estimates (crosstalk). A UAV is therefore only
+    declared faulty if its J is at least ``crosstalk_fraction`` of the largest
+    J among itself and its graph neighbours; a smaller excess counts as
+    degraded.
+
     With ``accommodate=True`` a detected UAV's command is corrected by
     c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
     B, as for an actuator fault), subtracted from the command.
@@ -167,7 +173,8 @@ class HealthMonitor(Supervisor):
     """
 
     def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
-                 recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False) -> None:
+                 recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
+                 crosstalk_fraction: float = 0.1, topology=None) -> None:
         if confirm < 1:
             raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
@@ -175,6 +182,20 @@ class HealthMonitor(Supervisor):
         self.threshold, self.period, self.confirm = threshold, period, confirm
         self.recovery_fraction, self.degraded_fraction = recovery_fraction, degraded_fraction
         self.accommodate = accommodate
+        if not 0 <= crosstalk_fraction < 1:
+            raise DesignError(f"crosstalk_fraction must lie in [0, 1), got {crosstalk_fraction}")
+        self.crosstalk_fraction = crosstalk_fraction
+        self.topology = topology
+
+    def _neighbourhood_max(self, J: np.ndarray) -> np.ndarray:
+        """max of J over each UAV and its graph neighbours, (R, N)."""
+        if self.topology is None:
+            return J.max(axis=1, keepdims=True) * np.ones_like(J)
+        gamma = self.topology.adjacency_sparse
+        rows = np.repeat(np.arange(gamma.shape[0]), np.diff(gamma.indptr))
+        out = J.copy()
+        np.maximum.at(out, (slice(None), rows), J[:, gamma.indices])
+        return out
 
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
@@ -209,6 +230,7 @@ class HealthMonitor(Supervisor):
         worst = ratio.max(axis=-1)
         above = worst > 1.0
         below = worst < self.recovery_fraction
+        above &= worst >= self.crosstalk_fraction * self._neighbourhood_max(worst)
         self._above = np.where(above, self._above + 1, 0)
         self._below = np.where(below, self._below + 1, 0)
         departed = view.departed

@@ -42,7 +42,9 @@ from wingwatch.topology import Topology
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
 
 #: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
-BUILTIN_SCENARIOS = ("paper_no_wind", "paper_wind")
+BUILTIN_SCENARIOS = tuple(sorted(entry.name.removesuffix(".toml")
+                                 for entry in resources.files("wingwatch").joinpath("scenarios").iterdir()
+                                 if entry.name.endswith(".toml")))
 
 
 class _Section(BaseModel):
@@ -282,6 +284,8 @@ class HealthSection(_Section):
     confirm: int = Field(3, ge=1, description="consecutive evaluations above the threshold before an alarm")
     margin: float = Field(1.2, ge=1.0, description="safety factor on the threshold")
     calibration_runs: int = Field(4, ge=1, description="fault-free runs for the empirical threshold")
+    crosstalk_fraction: float = Field(0.1, ge=0, lt=1, description="J below this fraction of a neighbour's "
+                                      "J is taken as crosstalk from the neighbour's fault, not a fault")
     accommodate: bool = False
 
     @field_validator("disturbance_bound")
@@ -372,7 +376,7 @@ class Scenario(_Section):
             return _named("estimator.file", lambda: design.load_design_file(path)), {"design_file": str(path)}
         options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
         result = _named("estimator.design", lambda: design.synthesize_gains(model, topology, options))
-        return result.gains, {"design_gamma": float(result.gamma), "design_options": options}
+        return result.gains, {"design_gamma": float(result.gamma), "design_options": options, "design_result": result}
 
     def build_control(self, n_agents: int) -> ControlSource:
         """The control source of the ``control`` section."""
@@ -411,13 +415,15 @@ class Scenario(_Section):
         disturbances = _named("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
         control = self.build_control(topology.n_agents)
         options = info.pop("design_options", None)
+        certificate = info.pop("design_result", None)
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
                  "description": self.description, **info}
         communication = [_named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
             self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
             math.inf if e.end is None else e.end, e.leave))
             for k, entry in enumerate(self.communication_failures) if entry.enabled]
-        guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options))
+        guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
+                                                                         certificate))
         supervisors = self.build_supervisors(estimator, topology, disturbances)
         period = self.health.period if self.health is not None and self.health.enabled else 0.1
         sim = self.simulation
@@ -429,7 +435,7 @@ class Scenario(_Section):
             rewire=self.reconfiguration.rewire, gain_guard=guard))
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
-                         options) -> GainGuard:
+                         options, certificate=None) -> GainGuard:
         """The re-verification policy of the ``reconfiguration`` section."""
         redesign = None
         if options is not None:
@@ -443,7 +449,7 @@ class Scenario(_Section):
 
         section = self.reconfiguration
         return GainGuard(estimator, topology, section.on_uncertified, section.tolerance,
-                         certified_gamma=info.get("design_gamma"), redesign=redesign)
+                         certified_gamma=info.get("design_gamma"), redesign=redesign, certificate=certificate)
 
     def build_supervisors(self, estimator: IntermediateEstimator, topology: Topology,
                           disturbances: DisturbanceModel) -> list:
@@ -453,7 +459,8 @@ class Scenario(_Section):
         if self.health is not None and self.health.enabled:
             monitor = _named("health", lambda: HealthMonitor(
                 self.build_threshold(estimator, topology, disturbances), self.health.period,
-                self.health.confirm, accommodate=self.health.accommodate))
+                self.health.confirm, accommodate=self.health.accommodate,
+                crosstalk_fraction=self.health.crosstalk_fraction, topology=topology))
             supervisors.append(monitor)
         if self.collisions is not None and self.collisions.enabled:
             if self.control.source != "flight":

@@ -62,8 +62,10 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
                 max_steps: int, cut_period: float | None = None) -> Iterator[Block]:
     """Cut [0, duration) into blocks of equal steps, splitting grid steps at events.
 
-    ``cut_period`` (s), when given, also ends a block at every multiple of it
-    (supervisors such as a health monitor act at those instants). An event on
+    Every event also starts a block, so that whatever acts between blocks
+    (radio failures, departures) acts exactly at its time. ``cut_period``
+    (s), when given, also ends a block at every multiple of it (supervisors
+    such as a health monitor act at those instants). An event on
     the grid whose grid time k * dt falls short of it by rounding (30 * 0.03 =
     0.8999999999999999 < 0.9) starts its step at the event time itself, so an
     input switching on at t >= t_event acts from that step on.
@@ -71,12 +73,15 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
     n_steps = int(round(duration / dt))
     interior = {}
     on_grid = {}  # step -> event time that k * dt misses by rounding only
+    boundaries = set()  # steps at which an on-grid event starts a block
     for t_event in events:
         k = int(math.floor(t_event / dt + 1e-9))
         offset = t_event - k * dt
         if 0 <= k < n_steps and offset > 1e-9 * dt and dt - offset > 1e-9 * dt:
             interior.setdefault(k, []).append(offset)
         j = int(round(t_event / dt))
+        if 0 < j < n_steps and abs(t_event - j * dt) <= 1e-9 * dt:
+            boundaries.add(j)
         if 0 <= j < n_steps and j * dt < t_event <= j * dt + 1e-9 * dt:
             # e.g. 30 * 0.03 = 0.8999999999999999 < 0.9: start the step at the
             # event itself, so that inputs switching at t_event act on it
@@ -95,7 +100,7 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
             k += 1
             continue
         stop = min(n_steps, k + max_steps)
-        next_event = min((e for e in interior if e > k), default=n_steps)
+        next_event = min((e for e in interior.keys() | boundaries if e > k), default=n_steps)
         stop = min(stop, next_event)
         if cut_every is not None:
             stop = min(stop, (k // cut_every + 1) * cut_every)
@@ -318,7 +323,7 @@ class _BatchRun:
     # events ----------------------------------------------------------------
     def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
         """Record an event (run is the position in the batch)."""
-        self.events.append(Event(float(t), int(self.run_indices[run]), int(agent), kind, detail))
+        self.events.append(Event(round(float(t), 9), int(self.run_indices[run]), int(agent), kind, detail))
 
     def depart(self, t: float, run: int, agent: int, reason: str) -> None:
         """Remove a UAV from one run's formation, with the rewiring rule, and tell the control source."""

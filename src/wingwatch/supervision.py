@@ -145,22 +145,39 @@ class GainGuard:
         The design's certified gamma; replaces the reference norm.
     redesign : callable, optional
         ``redesign(topologies) -> EstimatorGains`` for ``policy="redesign"``.
+    certificate : DesignResult, optional
+        When the gains were designed, the re-verification is the design's
+        :func:`wingwatch.design.still_certified`: the new eigenvalues lie in
+        the certified region, or the stored Lyapunov matrix still proves the
+        bounds there, or a direct check of the new modes passes (reported as
+        not covered by the certificate).
     """
 
     def __init__(self, estimator: IntermediateEstimator, nominal: Topology,
                  policy: Literal["stop", "redesign", "continue"] = "stop", tolerance: float = 0.01,
                  certified_gamma: float | None = None,
-                 redesign: Callable[[list[Topology]], EstimatorGains] | None = None) -> None:
+                 redesign: Callable[[list[Topology]], EstimatorGains] | None = None, certificate=None) -> None:
         if policy not in ("stop", "redesign", "continue"):
             raise ScenarioError(f"on_uncertified must be stop, redesign or continue, got {policy!r}")
         if policy == "redesign" and redesign is None:
             raise ScenarioError("on_uncertified = 'redesign' needs designed gains (estimator.gains = 'design')")
         self.policy, self.tolerance, self.redesign = policy, tolerance, redesign
+        self.certificate = certificate
         self._nominal_norm = ErrorSystem(estimator, nominal).hinf_norm()
         self.reference = float(certified_gamma) if certified_gamma is not None else self._nominal_norm
 
     def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
         """Whether the gains stay certified on every graph, with the reason in words."""
+        if self.certificate is not None and estimator.gains is self.certificate.gains:
+            from wingwatch.design import still_certified
+
+            reasons = []
+            for topology in topologies:
+                ok, reason = still_certified(self.certificate, topology)
+                if not ok:
+                    return False, reason
+                reasons.append(reason)
+            return True, "; ".join(dict.fromkeys(reasons))
         worst = 0.0
         for topology in topologies:
             errors = ErrorSystem(estimator, topology)

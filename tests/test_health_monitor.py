@@ -1,0 +1,75 @@
+"""Health monitor: detection delay, no false alarm, isolation, accommodation."""
+
+import numpy as np
+import pytest
+
+from wingwatch.errors import DesignError
+from wingwatch.health import HEALTH_STATES, HealthMonitor
+from wingwatch.scenario import load_scenario, parse_scenario
+
+
+def _events(ds, kind):
+    return [(float(t), str(a)) for t, a, k in zip(ds.event_time.values, ds.event_agent.values, ds.event_kind.values)
+            if k == kind]
+
+
+def test_detection_of_follower1_step_without_disturbance():
+    """Disturbance-free: F1's step at 10 s is detected within confirm x period + window fill, with no alarm before."""
+    scenario = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 30.0}, disturbances={"damage": {"enabled": False}},
+        control={"source": "zero"}, health={"enabled": True, "confirm": 3, "period": 0.1})
+    ds = scenario.build().run()
+    detections = _events(ds, "detection")
+    assert detections and detections[0][1] == "F1"
+    t_detect = detections[0][0]
+    # stated delay: at most confirm evaluations after the first exceedance, and the
+    # estimate settles within 1 s (slowest error pole -6.67 1/s): delay <= 1.0 s
+    assert 10.0 < t_detect <= 11.0
+    assert all(t >= 10.0 for t, _ in detections)  # no alarm before any onset
+    assert ("F1" in [a for _, a in _events(ds, "isolation")])
+
+
+def test_no_alarm_with_damage_disturbance_before_onset():
+    scenario = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 9.9}, control={"source": "zero"}, health={"enabled": True})
+    ds = scenario.build().run()
+    assert _events(ds, "detection") == []
+    assert set(np.unique(ds.health.values)) <= {HEALTH_STATES["nominal"], HEALTH_STATES["degraded"]}
+
+
+def _accommodation_case(accommodate: bool):
+    data = {
+        "name": "accommodation", "seed": 3, "simulation": {"duration": 60.0},
+        "model": {"A": [[-3.5, 7.0, 0.0, -3.5], [3.5, -7.0, 3.5, 0.0], [0.0, 3.5, -3.5, 0.0], [3.5, 0.0, 3.5, -3.5]],
+                  "B": [[0.0], [3.5], [3.5], [3.5]],
+                  "C": [[7.0, 3.5, 0.0, -7.0], [3.5, 1.75, 0.0, 3.5], [0.0, 0.0, 0.0, 3.5]],
+                  "E": [[3.5], [3.5], [3.5], [3.5]], "F": [[0.0], [3.5], [3.5], [3.5]]},
+        "estimator": {"gains": "design"},
+        "actuator_failures": [{"agent": "F1", "kind": "loss_of_effectiveness", "onset": 30.0, "effectiveness": 0.3}],
+        "control": {"source": "flight"},
+        "flight": {"leader_path": {"kind": "turn", "turn_rate_deg_s": 3.0, "turn_start": 20.0}},
+        "health": {"enabled": True, "accommodate": accommodate},
+    }
+    ds = parse_scenario(data).build().run()
+    t = ds.time.values
+    error = np.hypot(ds.slot_error_x.sel(agent="F1"), ds.slot_error_y.sel(agent="F1")).values
+    return ds, float(np.sqrt(np.mean(error[t > 30] ** 2)))
+
+
+def test_accommodation_reduces_the_slot_error_of_an_actuator_fault():
+    without, rms_without = _accommodation_case(False)
+    with_acc, rms_with = _accommodation_case(True)
+    assert rms_without > 2.0  # the fault visibly degrades station keeping in the turn
+    assert rms_with < 0.2 * rms_without
+    assert [a for _, a in _events(with_acc, "accommodation")] == ["F1"]
+    assert _events(without, "accommodation") == []
+
+
+def test_bad_monitor_settings():
+    from wingwatch.health import DetectionThreshold
+
+    threshold = DetectionThreshold(1.0, "rms", 2.0, "test")
+    with pytest.raises(DesignError, match="confirm"):
+        HealthMonitor(threshold, 0.1, confirm=0)
+    with pytest.raises(DesignError, match="crosstalk_fraction"):
+        HealthMonitor(threshold, 0.1, crosstalk_fraction=1.5)

@@ -1,0 +1,89 @@
+"""Leaving the formation: eq. 20 -> eq. 21 in a running simulation, gains re-verified, estimators bounded."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wingwatch.comms import CommunicationFailure
+from wingwatch.design import SpectrumRegion, synthesize_gains
+from wingwatch.errors import SimulationError
+from wingwatch.estimator import IntermediateEstimator
+from wingwatch.presets import paper_estimator, paper_model
+from wingwatch.reconfigure import FormationGraph
+from wingwatch.scenario import load_scenario
+from wingwatch.signals import ComponentDamage, DisturbanceModel, FaultSchedule, Step
+from wingwatch.simulate import Simulation
+from wingwatch.supervision import GainGuard
+from wingwatch.topology import Topology
+
+EQ21 = [[0, 1, 0], [1, 0, 1], [0, 1, 0]]
+
+
+def _events(ds, kind=None):
+    rows = zip(ds.event_time.values, ds.event_agent.values.astype(str), ds.event_kind.values.astype(str),
+               ds.event_detail.values.astype(str))
+    return [(float(t), a, k, d) for t, a, k, d in rows if kind is None or k == kind]
+
+
+def test_formation_graph_keeps_both_numberings():
+    graph = FormationGraph(Topology.paper_fig4())
+    added = graph.remove(2)
+    assert added == [(3, 1)]  # original numbering: follower 3 links to follower 1
+    assert np.array_equal(graph.current.adjacency, EQ21)
+    full = graph.full().adjacency
+    assert full[2].sum() == 0 and full[:, 2].sum() == 0  # the departed UAV is isolated
+    assert full[3, 1] == full[1, 3] == 1 and full[3, 2] == 0
+    with pytest.raises(Exception, match="already left"):
+        graph.remove(2)
+
+
+def _fig4_simulation(duration=12.0, **kwargs):
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
+    return Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=duration,
+                      dt=0.01, communication=[CommunicationFailure(2, "transceiver", 5.0)], **kwargs)
+
+
+def test_follower2_leaves_and_the_graph_becomes_eq21():
+    ds = _fig4_simulation().run()
+    assert ds.departure_time.values.tolist() == [math.inf, math.inf, 5.0, math.inf]
+    kinds = [k for _, _, k, _ in _events(ds) if k != "fault_onset"]
+    assert kinds == ["link_loss", "departure", "reconfiguration", "gains_reverified"]
+    (_, agent, _, detail), = _events(ds, "reconfiguration")
+    assert agent == "F2"
+    assert detail == "new links: F3-F1; Gamma over (L, F1, F3) = [0 1 0; 1 0 1; 0 1 0]"
+
+
+def test_uncertified_gains_stop_the_run_with_a_message():
+    sim = _fig4_simulation()
+    sim.gain_guard = GainGuard(sim.estimator, sim.topology, "stop", certified_gamma=0.5)
+    with pytest.raises(SimulationError, match="at t = 5 s the estimator gains are no longer certified"):
+        sim.run()
+    sim.gain_guard = GainGuard(sim.estimator, sim.topology, "continue", certified_gamma=0.5)
+    ds = sim.run()
+    assert [k for _, _, k, _ in _events(ds, "gains_uncertified")] == ["gains_uncertified"]
+
+
+def test_designed_gains_flagged_when_the_new_spectrum_leaves_the_certified_interval():
+    model = paper_model()
+    result = synthesize_gains(model, SpectrumRegion.interval(0.0, 4.0))
+    estimator = IntermediateEstimator(model, result.gains)
+    guard = GainGuard(estimator, Topology.paper_both_way(), certificate=result)
+    inside, reason_inside = guard.check(estimator, [Topology.paper_fig4().remove_agent(2)[0]])
+    assert inside and "lie in the certified interval" in reason_inside
+    star = Topology.from_edges(6, [(0, k) for k in range(1, 6)])  # eigenvalue 6 > 4
+    _, reason = guard.check(estimator, [star])
+    assert "outside the certified" in reason
+
+
+def test_estimators_stay_bounded_through_reconfiguration_with_active_coupling():
+    scenario = load_scenario("comf_follower2").with_overrides(estimator={"gains": "design"})
+    scenario = scenario.with_overrides(simulation={"duration": 100.0, "dt": 0.01, "record_dt": 0.1})
+    ds = scenario.build().run()
+    assert np.all(np.isfinite(ds.f_hat.values)) and np.all(np.isfinite(ds.x_hat.values))
+    error = np.abs((ds.f - ds.f_hat).sel(agent=["L", "F1", "F3"]).values[..., 0])
+    t = ds.time.values
+    before = error[(t > 40) & (t < 60)].max()
+    after = error[(t > 62) & (t < 100)].max()
+    assert after < 2.0 * before  # no growth after the reconfiguration
+    assert ds.health.sel(agent="F2").values[-1] == 3  # "left" in the health timeline
