@@ -128,13 +128,15 @@ def run(
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bars or tables")] = False,
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="write PNG and PDF figures")] = True,
+    seeds: Annotated[int, typer.Option(help="for 'paper': also run this many seeds of both cases as a campaign "
+                                            "and quote mean and spread in comparison.md (0: skip)", min=0)] = 100,
 ) -> None:
     """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
     from wingwatch.scenario import load_scenario
 
     with _user_errors():
         if scenario == "paper":
-            _run_paper(out, seed, quiet, figures)
+            _run_paper(out, seed, quiet, figures, seeds)
             return
         loaded = load_scenario(scenario)
         if seed is not None:
@@ -142,8 +144,8 @@ def run(
         _run_one(loaded, out, quiet, figures)
 
 
-def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool) -> None:
-    """Both paper cases, the comparison figures and comparison.md."""
+def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds: int = 0) -> None:
+    """Both paper cases, the comparison figures, a campaign over seeds, and comparison.md."""
     from wingwatch.estimator import ErrorSystem
     from wingwatch.report import paper_comparison, render_comparison
     from wingwatch.scenario import load_scenario
@@ -171,6 +173,8 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool) -> No
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
     rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows)
+    if seeds:
+        rows += _paper_seed_rows(out / "campaign", seeds, quiet)
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
               f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw; "
@@ -178,6 +182,25 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool) -> No
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
     if not quiet:
         console.print(f"wrote {out / 'comparison.md'}")
+
+
+def _paper_seed_rows(out: Path, seeds: int, quiet: bool):
+    """Run campaigns/paper_wind_seeds with ``seeds`` runs per case; its comparison rows."""
+    import tomllib
+
+    from wingwatch.campaign import load_campaign_results, parse_campaign, run_campaign
+    from wingwatch.campaign.config import builtin_campaign_path
+    from wingwatch.campaign.summary import paper_campaign_rows, summarize
+
+    path = builtin_campaign_path("paper_wind_seeds")
+    text = path.read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    data["runs"] = seeds
+    campaign = parse_campaign(data, source_text=text, source_dir=path.parent)
+    with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:
+        run_campaign(campaign, out, progress=None if callback is None else
+                     (lambda done, total, failed: callback(done / total)))
+    return paper_campaign_rows(summarize(load_campaign_results(out)))
 
 
 def _flight_rows(datasets):

@@ -54,6 +54,30 @@ def _error_system_rows(errors: ErrorSystem) -> list[ComparisonRow]:
     ]
 
 
+def _detections(ds: xr.Dataset) -> str:
+    """'F1 at 10.3 s (onset 10 s)' for every detection event of the run, or 'none'."""
+    if "event_kind" not in ds:
+        return "monitor off"
+    onsets = dict(zip(ds["agent"].values.tolist(), ds["fault_onset"].values.tolist()))
+    found = [f"{agent} at {t:.4g} s (onset {onsets[agent]:.4g} s)"
+             for t, agent, kind in zip(ds["event_time"].values, ds["event_agent"].values.astype(str),
+                                       ds["event_kind"].values.astype(str)) if kind == "detection"]
+    return "; ".join(found) or "none"
+
+
+def _health_rows(no_wind: xr.Dataset, wind: xr.Dataset) -> list[ComparisonRow]:
+    if "health" not in no_wind:
+        return []
+    threshold = no_wind["health"].attrs.get("threshold_explanation", "")
+    return [ComparisonRow("Fault detection by the health monitor (ours only)", "not simulated (Section 2.2.1)",
+                          f"no wind: {_detections(no_wind)}; wind: {_detections(wind)}",
+                          f"windowed RMS of f_hat over 2 s, 3 evaluations at 10 Hz, against J_th = {threshold} "
+                          "(no-wind case; with wind the bound of d includes Table 2's wind ranges)",
+                          "the wind's disturbance bound raises J_th above the faults of Table 1 with the printed "
+                          "gains; the leader's 0.5 cos t and follower 3's -2 exp(-0.2 t) (only -0.037 at onset) "
+                          "stay below J_th even without wind")]
+
+
 def paper_comparison(no_wind: xr.Dataset, wind: xr.Dataset, errors: ErrorSystem,
                      flight_rows: list[ComparisonRow] | None = None, agent: str = "F1") -> list[ComparisonRow]:
     """Rows comparing our two paper-case runs with Section 3 of the paper."""
@@ -88,6 +112,7 @@ def paper_comparison(no_wind: xr.Dataset, wind: xr.Dataset, errors: ErrorSystem,
                       "sqrt(mean(e_f^2)) over t >= onset + 5 s", ""),
     ]
     rows += _error_system_rows(errors)
+    rows += _health_rows(no_wind, wind)
     rows += flight_rows or [
         ComparisonRow("Control input amplitude (Figs. 17-18)", "< 7 m/s^2 without wind, > 12 m/s^2 with wind",
                       "n/a", "these scenarios use the zero control source",
