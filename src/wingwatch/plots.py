@@ -155,15 +155,15 @@ def style() -> Iterator[None]:
 # ---------------------------------------------------------------------------
 # input checks and data access
 # ---------------------------------------------------------------------------
-def _require(ds: xr.Dataset, names: Sequence[str], purpose: str) -> None:
-    """Raise ScenarioError unless ``ds`` is a Dataset with ``names`` over time and agent."""
+def _require(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str = "time") -> None:
+    """Raise ScenarioError unless ``ds`` is a Dataset with ``names`` over ``time_dim`` and agent."""
     if not isinstance(ds, xr.Dataset):
         raise ScenarioError(f"{purpose} needs an xarray Dataset from Simulation.run(), got {type(ds).__name__}")
     missing = [name for name in names if name not in ds.data_vars]
     if missing:
         raise ScenarioError(f"{purpose} needs variable(s) {', '.join(missing)}, missing from the dataset")
     for name in names:
-        absent = [dim for dim in ("time", "agent") if dim not in ds[name].dims]
+        absent = [dim for dim in (time_dim, "agent") if dim not in ds[name].dims]
         if absent:
             raise ScenarioError(f"variable {name} has dims {ds[name].dims}, lacks {', '.join(absent)}")
 
@@ -259,13 +259,21 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
         runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(kinds.size, dtype=int)
         chosen = runs[0] if run is None else run
         for t, kind, agent, r in zip(ds["event_time"].values, kinds, agents, runs):
-            if r == chosen and kind not in _UNMARKED_EVENTS:
+            if r == chosen and kind in MARKED_EVENTS:
                 found.append((float(t), f"{agent} {kind.replace('_', ' ')}"))
-    return [(t, label) for t, label in found if math.isfinite(t)]
+    merged: dict[float, list[str]] = {}
+    for t, label in found:
+        if math.isfinite(t):
+            labels = merged.setdefault(t, [])
+            if label and label not in labels:
+                labels.append(label)
+    return [(t, ", ".join(labels)) for t, labels in merged.items()]
 
 
-#: Event kinds not drawn as vertical lines (per-agent onsets have their own marks).
-_UNMARKED_EVENTS = frozenset({"fault_onset", "gains_reverified"})
+#: Event kinds drawn as vertical lines (fault onsets have their own per-agent marks;
+#: isolation, reconfiguration and routine gain checks coincide with the events listed).
+MARKED_EVENTS = frozenset({"link_loss", "link_restored", "departure", "collision", "detection", "redesign",
+                           "gains_uncertified"})
 
 
 def _attribute_events(raw) -> list:
@@ -612,6 +620,39 @@ def plot_control_inputs(ds: xr.Dataset, *, channel: str | None = None, run: RunS
 # ---------------------------------------------------------------------------
 # writing files
 # ---------------------------------------------------------------------------
+def plot_health_timeline(ds: xr.Dataset, *, run: int = 0) -> Figure:
+    """The health state of every UAV over time (nominal, degraded, faulty, left), with events.
+
+    Needs the ``health`` variable written by the health monitor.
+    """
+    _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
+    health = ds["health"]
+    if "run" in health.dims:
+        health = health.isel(run=run)
+    meanings = str(health.attrs.get("flag_meanings", "nominal degraded faulty left")).split()
+    agents = [str(a) for a in ds["agent"].values]
+    fig = _new_figure((7.0, 1.0 + 0.55 * len(agents)))
+    with style():
+        ax = fig.subplots()
+        colours = ["#009E73", "#E69F00", "#D55E00", "#7F7F7F"]
+        t = np.asarray(ds["health_time"].values, dtype=float)
+        for k, agent in enumerate(agents):
+            codes = health.sel(agent=agent).values.astype(int)
+            for code, colour in enumerate(colours):
+                mask = codes == code
+                if np.any(mask):
+                    ax.scatter(t[mask], np.full(mask.sum(), k), marker="s", s=6, color=colour, linewidths=0,
+                               label=meanings[code] if code < len(meanings) else str(code))
+        ax.set_yticks(range(len(agents)), [_agent_title(a) for a in agents])
+        ax.set_ylim(-0.6, len(agents) - 0.4)
+        ax.invert_yaxis()
+        ax.set_xlabel(TIME_LABEL)
+        _mark_events(ax, ds, None)
+        ax.grid(True, axis="x")
+    seed = ds.attrs.get("seed")
+    return _finish(fig, [ax], "Health timeline", f"seed {seed}" if seed is not None else "")
+
+
 def _save(fig: Figure, out_dir: Path, name: str) -> list[Path]:
     """Save ``fig`` as ``name``.png and ``name``.pdf, then clear it to free its artists."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -669,6 +710,9 @@ def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wi
     for channel, suffix in _channel_names(ds, "input"):
         fig = plot_control_inputs(ds, channel=channel, run=run, window=window)
         paths += _save(fig, out_dir, f"fig{18 if wind else 17}_control_inputs{suffix}{stem}")
+    if "health" in ds.data_vars:
+        paths += _save(plot_health_timeline(ds, run=run if isinstance(run, int) else 0), out_dir,
+                       f"health_timeline{stem}")
     return paths
 
 
