@@ -50,6 +50,9 @@ class ControlSource(ABC):
     #: Names and units of the per-step variables in :attr:`ControlBlock.extra`.
     extra_variables: dict[str, str] = {}
 
+    #: Whether :meth:`advance` reads ``wind_velocity`` (the simulator skips building it otherwise).
+    uses_wind: bool = True
+
     @abstractmethod
     def reset(self, n_runs: int, n_agents: int, n_inputs: int, actuators: ActuatorBank,
               rngs: list[np.random.Generator]) -> None:
@@ -72,6 +75,8 @@ class ControlSource(ABC):
 class ZeroInput(ControlSource):
     """The null control source: u_cmd = 0 (the paper's A is Hurwitz, so this is stable)."""
 
+    uses_wind = False
+
     def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
         self._shape = (n_runs, n_agents, n_inputs)
         self._actuators = actuators
@@ -92,6 +97,8 @@ class SignalInput(ControlSource):
     signal : callable
         Maps times (K,) in s to inputs of shape (K,) or (K, m).
     """
+
+    uses_wind = False
 
     def __init__(self, signal: Callable[[np.ndarray], np.ndarray]) -> None:
         self.signal = signal

@@ -431,7 +431,7 @@ class _BatchRun:
             self.apply_communication(float(block.times[0]))
             f = sim.faults.values(block.times)
             d, wind = sim.disturbances.values(block.times)
-            wind_velocity = None if wind is None else wind[..., None] * wind_direction
+            wind_velocity = None if wind is None or not sim.control.uses_wind else wind[..., None] * wind_direction
             control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation,
                                           record=block.record_slot >= 0)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
