@@ -356,3 +356,14 @@ def test_diverging_gains_raise_simulation_error():
     faults = FaultSchedule(4, 1, {1: [(0, Step(1.0, onset=0.1))]})
     with pytest.raises(SimulationError, match="diverged"):
         simple(estimator=bad, faults=faults, duration=20.0).run()
+
+
+def test_a_simulation_runs_again_with_another_batch_size():
+    """A Simulation object is reusable: a second run with more runs re-sizes every component."""
+    from wingwatch.scenario import load_scenario
+
+    sim = load_scenario("paper_wind").with_overrides(simulation={"duration": 2.0}).build()
+    small = sim.run(2)
+    large = sim.run(3)
+    assert large.sizes["run"] == 3
+    np.testing.assert_array_equal(small.f_hat.values, large.f_hat.isel(run=slice(0, 2)).values)

@@ -265,7 +265,6 @@ class _BatchRun:
         self.compensation: np.ndarray | None = None
         self.graphs = [FormationGraph(sim.topology, sim.rewire) for _ in range(self.n_runs)]
         self._active_links: frozenset[int] = frozenset()
-        self._use_graph(sim.topology)
 
     # estimator and graph -------------------------------------------------
     def set_estimator(self, estimator: IntermediateEstimator) -> None:
