@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -37,6 +36,7 @@ from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, F
                                WindModel)
 from wingwatch.simulate import Simulation
 from wingwatch.supervision import GainGuard
+from wingwatch.tomlfiles import read_toml
 from wingwatch.topology import Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
@@ -551,17 +551,5 @@ def builtin_scenario_path(name: str) -> Path:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file (or a built-in name)."""
-    path = Path(path)
-    if not path.exists() and path.suffix == "" and str(path) in BUILTIN_SCENARIOS:
-        path = builtin_scenario_path(str(path))
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"scenario file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path} is not valid TOML: {exc}") from None
-    return parse_scenario(data, source_text=text, source_dir=str(path.parent.resolve()))
+    data, text, resolved = read_toml(path, "scenario", BUILTIN_SCENARIOS, builtin_scenario_path)
+    return parse_scenario(data, source_text=text, source_dir=str(resolved.parent))

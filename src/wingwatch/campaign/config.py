@@ -18,7 +18,6 @@ Example
 from __future__ import annotations
 
 import re
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from wingwatch.errors import ScenarioError
+from wingwatch.tomlfiles import read_toml
 from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
@@ -204,20 +204,8 @@ def builtin_campaign_path(name: str) -> Path:
 
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign TOML file (or a built-in name)."""
-    path = Path(path)
-    if not path.exists() and path.suffix == "" and str(path) in BUILTIN_CAMPAIGNS:
-        path = builtin_campaign_path(str(path))
+    data, text, resolved = read_toml(path, "campaign", BUILTIN_CAMPAIGNS, builtin_campaign_path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"campaign file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read campaign file {path}: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path} is not valid TOML: {exc}") from None
-    try:
-        return parse_campaign(data, source_text=text, source_dir=path.parent.resolve())
+        return parse_campaign(data, source_text=text, source_dir=resolved.parent)
     except ScenarioError as exc:
-        raise ScenarioError(f"{path}: {exc}") from None
+        raise ScenarioError(f"{resolved}: {exc}") from None
