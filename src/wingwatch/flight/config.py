@@ -30,7 +30,8 @@ from wingwatch.flight.guidance import LeaderPath
 if TYPE_CHECKING:
     from wingwatch.flight.source import FormationFlight
 
-__all__ = ["FormationConfig", "LeaderPathConfig", "FlightConfig", "load_flight_config"]
+__all__ = ["FormationConfig", "LeaderPathConfig", "EscapeConfig", "CollisionConfig", "FlightConfig",
+           "load_flight_config"]
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -91,6 +92,49 @@ class LeaderPathConfig(BaseModel):
                           self.turn_start, self.waypoints, self.loop, self.frame)
 
 
+class EscapeConfig(BaseModel):
+    """The prescribed escape manoeuvre of a UAV that leaves the formation (docs/flight.md, section 8).
+
+    The UAV first slides out of the formation along an exit track fixed in
+    the leader's frame (``speed`` relative to the formation, for ``distance``
+    m, in the direction of the candidates that clears every other UAV by
+    ``clearance`` m and points closest to the ground station), then flies to
+    the ground station and circles it at ``loiter_radius``.
+    """
+
+    model_config = _STRICT
+
+    speed: float = Field(5.0, gt=0, description="exit speed relative to the formation, m/s")
+    distance: float = Field(60.0, gt=0, description="length of the exit track, m")
+    clearance: float = Field(10.0, ge=0, description="distance the exit track keeps from the other UAVs, m")
+    directions: int = Field(24, ge=4, description="candidate exit directions, evenly spaced")
+    loiter_radius: float = Field(100.0, gt=0, description="radius of the circle flown around the ground station, m")
+
+
+class CollisionConfig(BaseModel):
+    """Collision reward (eq. 22), avoidance and contact detection: the ``[flight.collision]`` table.
+
+    See :mod:`wingwatch.flight.collision`. Off by default: then no
+    neighbour search runs at all.
+    """
+
+    model_config = _STRICT
+
+    enabled: bool = False
+    r_min: float = Field(5.0, gt=0, description="reward -1 below this distance, m")
+    r_desire: float = Field(15.0, gt=0, description="reward 0 at this distance (the leader's safe distance), m")
+    r_max: float = Field(40.0, gt=0, description="reward 1 beyond this distance; neighbours are within it, m")
+    avoidance_gain: float = Field(20.0, ge=0, description="reference shift at reward -1, m (0: detect only)")
+    radius: float = Field(1.5, gt=0, description="physical radius of a UAV; contact below twice it, m")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "CollisionConfig":
+        if not self.r_min < self.r_desire < self.r_max:
+            raise ValueError(f"collision distances need r_min < r_desire < r_max, got "
+                             f"{self.r_min} < {self.r_desire} < {self.r_max} m")
+        return self
+
+
 class FlightConfig(BaseModel):
     """Formation flight parameters (the scenario's ``[flight]`` table).
 
@@ -111,6 +155,10 @@ class FlightConfig(BaseModel):
     initial_offset : start of every follower relative to its slot, (forward, left) m.
     initial_position_spread : standard deviation of a random extra start offset per run, m.
     initial_heading_error_deg : start heading of every follower minus the leader's, deg.
+    ground_station : where a UAV that leaves the formation flies to, (x, y) m.
+    escape : the escape manoeuvre (:class:`EscapeConfig`).
+    slot_reassignment : "compact" (the remaining followers re-form the shape) or "keep".
+    collision : reward, avoidance and detection (:class:`CollisionConfig`).
     """
 
     model_config = _STRICT
@@ -134,6 +182,10 @@ class FlightConfig(BaseModel):
     initial_offset: tuple[float, float] = (0.0, 0.0)
     initial_position_spread: float = Field(0.0, ge=0, description="random start offset std per run, m")
     initial_heading_error_deg: float = 0.0
+    ground_station: tuple[float, float] = Field((0.0, 0.0), description="ground station position (x, y), m")
+    escape: EscapeConfig = EscapeConfig()
+    slot_reassignment: Literal["compact", "keep"] = "compact"
+    collision: CollisionConfig = CollisionConfig()
 
     @model_validator(mode="after")
     def _speeds_ordered(self) -> "FlightConfig":

@@ -38,7 +38,7 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["FormationShape", "slot_offsets", "check_slots"]
+__all__ = ["FormationShape", "slot_offsets", "check_slots", "assign_slots"]
 
 FormationShape = Literal["paper", "v", "echelon", "line", "column", "explicit"]
 SHAPES = ("paper", "v", "echelon", "line", "column", "explicit")
@@ -138,3 +138,53 @@ def check_slots(offsets: np.ndarray, min_separation: float) -> None:
         distance = float(np.hypot(*(offsets[i] - offsets[j])))
         raise ScenarioError(f"formation slots of agents {i} and {j} overlap: {distance:.3g} m apart, "
                             f"less than min_slot_separation = {min_separation} m")
+
+
+def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 16) -> np.ndarray:
+    """Give each of ``current`` (n, 2) slots one of ``candidates`` (m >= n, 2), minimising the total distance.
+
+    The assignment that minimises the sum of Euclidean distances moves every
+    follower along a straight path that crosses no other follower's path
+    (two crossing segments could be uncrossed, shortening the total by the
+    triangle inequality), which is why it is the reassignment rule of the
+    formation (docs/flight.md, section 8). Solved as a sparse min-weight
+    bipartite matching over the ``neighbours`` nearest candidates of each
+    slot (k-d tree), exact whenever the optimum uses those edges, and by the
+    dense Hungarian method when the sparse graph has no full matching.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Index into ``candidates`` for every current slot.
+
+    Examples
+    --------
+    >>> assign_slots(np.array([[0.0, 10.0], [0.0, -10.0]]), np.array([[0.0, -9.0], [0.0, 9.0]])).tolist()
+    [1, 0]
+    """
+    from scipy.optimize import linear_sum_assignment
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import min_weight_full_bipartite_matching
+    from scipy.spatial import cKDTree
+
+    n, m = current.shape[0], candidates.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    k = min(m, neighbours)
+    if k < m:
+        distance, index = cKDTree(candidates).query(current, k=k)
+        # + 1: a zero distance would be dropped as a structural zero; a constant
+        # added to every edge does not change which full matching is cheapest
+        graph = csr_array(((distance + 1.0).ravel(), (np.repeat(np.arange(n), k), index.ravel())), shape=(n, m))
+        try:
+            rows, cols = min_weight_full_bipartite_matching(graph)
+            order = np.empty(n, dtype=np.int64)
+            order[rows] = cols
+            return order
+        except ValueError:
+            pass  # no full matching among the nearest candidates: solve densely
+    cost = np.hypot(current[:, None, 0] - candidates[None, :, 0], current[:, None, 1] - candidates[None, :, 1])
+    rows, cols = linear_sum_assignment(cost)
+    order = np.empty(n, dtype=np.int64)
+    order[rows] = cols
+    return order

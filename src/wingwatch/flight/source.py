@@ -6,6 +6,12 @@ u_cmd. The actuator model (eqs. 17-18) turns it into u_applied, the lateral
 acceleration the airframe delivers, which is both the u_i the linear plant
 receives and the acceleration flown by the planar kinematics of eq. 1. See
 docs/flight.md for what the two layers' states mean.
+
+The simulator calls :meth:`FormationFlight.depart` when a UAV leaves the
+formation (escape manoeuvre to the ground station, slots reassigned among
+the others) and, through the collision supervisor,
+:meth:`FormationFlight.pop_collisions` for the contacts detected since the
+last call.
 """
 
 from __future__ import annotations
@@ -17,7 +23,8 @@ import numpy as np
 from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.flight.config import FlightConfig
-from wingwatch.flight.kernel import EXTRA_VARIABLES, fly_block
+from wingwatch.flight.formation import assign_slots, slot_offsets
+from wingwatch.flight.kernel import COLLISION_VARIABLES, EXTRA_VARIABLES, MODES, fly_block
 from wingwatch.inputs import ControlBlock, ControlSource
 
 __all__ = ["FormationFlight"]
@@ -39,7 +46,13 @@ class FormationFlight(ControlSource):
     Attributes
     ----------
     offsets : ndarray, shape (n_agents, 2)
-        Slot of every agent in the leader's frame (forward, left), m.
+        Slot of every agent at the start, in the leader's frame (forward, left), m.
+    slots : ndarray, shape (n_runs, n_agents, 2)
+        Slot of every agent in each run now (changed by :meth:`depart`); a view.
+    extra_variables : dict
+        Per-step flight variables in :attr:`ControlBlock.extra` and their
+        units; ``reward`` and ``nearest_distance`` are added when collision
+        handling is enabled.
     leader_link : ndarray of bool, shape (n_runs, n_agents)
         Whether each follower receives the leader's state; set entries to
         False between blocks to make a follower dead-reckon its last known
@@ -55,13 +68,24 @@ class FormationFlight(ControlSource):
     ((100, 1, 4, 1), (100, 1, 4))
     """
 
-    #: Per-step flight variables in :attr:`ControlBlock.extra` and their units.
-    extra_variables = dict(EXTRA_VARIABLES)
+    #: Largest number of new contacts one block can report (beyond it the block fails loudly).
+    contact_capacity = 4096
 
     def __init__(self, config: FlightConfig, n_agents: int) -> None:
         self.config = config
         self.n_agents = n_agents
         self.offsets = np.ascontiguousarray(config.formation.offsets_for(n_agents))
+        collision = config.collision
+        self.extra_variables = dict(EXTRA_VARIABLES)
+        if collision.enabled:
+            self.extra_variables.update(COLLISION_VARIABLES)
+            _check_slot_spacing(self.offsets, collision.r_desire, collision.avoidance_gain)
+        self._cp = np.array([float(collision.enabled), collision.r_min, collision.r_desire, collision.r_max,
+                             collision.avoidance_gain, 2.0 * collision.radius,
+                             max(collision.r_max, 2.0 * collision.radius)])
+        escape = config.escape
+        self._ep = np.array([escape.speed, escape.distance, *config.ground_station, escape.loiter_radius,
+                             config.airspeed])
         self.path = config.path()
         self._path_arrays = self.path.kernel_arrays()
         self._gp = np.array([
@@ -94,6 +118,15 @@ class FormationFlight(ControlSource):
         self._omega_filtered = np.zeros(n_runs)
         self._c, self._s = np.cos(self._psi), np.sin(self._psi)
         leader = np.arange(0, lanes, n_agents).repeat(n_agents)
+        self._slots = np.ascontiguousarray(np.tile(self.offsets, (n_runs, 1)))
+        self._mode = np.zeros(lanes, dtype=np.int64)
+        self._escape = np.zeros((lanes, 5))
+        self._avoid, self._nearest, self._reward = np.zeros((lanes, 2)), np.zeros(lanes), np.zeros(lanes)
+        capacity = self.contact_capacity
+        self._contacts, self._n_contacts = np.zeros((capacity, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
+        self._hit_index, self._hit_value = np.zeros((capacity, 3), dtype=np.int64), np.zeros((capacity, 2))
+        self._n_hits = np.zeros(1, dtype=np.int64)
+        self._collisions: list[tuple[float, int, int, int, float]] = []
         self._known = np.column_stack([
             self._x[leader], self._y[leader], self._psi[leader], self._c[leader], self._s[leader],
             self._speed[leader], self._omega[leader],
@@ -102,6 +135,112 @@ class FormationFlight(ControlSource):
     @property
     def leader_link(self) -> np.ndarray:
         return self._link.reshape(self.n_runs, self.n_agents)
+
+    @property
+    def slots(self) -> np.ndarray:
+        return self._slots.reshape(self.n_runs, self.n_agents, 2)
+
+    @property
+    def modes(self) -> np.ndarray:
+        """(n_runs, n_agents) flight mode names: formation, exit, homing or loiter."""
+        return np.asarray(MODES)[self._mode.reshape(self.n_runs, self.n_agents)]
+
+    @property
+    def departed(self) -> np.ndarray:
+        """(n_runs, n_agents) bool: which UAVs have left the formation."""
+        return self._mode.reshape(self.n_runs, self.n_agents) != 0
+
+    # ------------------------------------------------------------------
+    def depart(self, run: int, agent: int, t: float) -> None:
+        """UAV ``agent`` of batch position ``run`` leaves the formation at time ``t`` (s).
+
+        From the next step on it flies the escape manoeuvre (exit track, then
+        the ground station, then a loiter circle round it), and the leader
+        reassigns the slots of the run's remaining followers by
+        ``slot_reassignment`` (docs/flight.md, section 8). Other runs are not
+        affected. Leaving twice is a no-op. When the leader leaves, its
+        followers stop using its broadcast and dead-reckon its last state.
+        """
+        if not (isinstance(run, (int, np.integer)) and 0 <= run < self.n_runs):
+            raise SimulationError(f"depart: run must be a batch position in 0..{self.n_runs - 1}, got {run!r}")
+        if not (isinstance(agent, (int, np.integer)) and 0 <= agent < self.n_agents):
+            raise SimulationError(f"depart: agent must be in 0..{self.n_agents - 1}, got {agent!r}")
+        if not math.isfinite(t):
+            raise SimulationError(f"depart: time must be finite, got {t}")
+        base, lane = run * self.n_agents, run * self.n_agents + agent
+        if self._mode[lane] != 0:
+            return
+        self._mode[lane] = 1
+        if agent != 0:
+            self._reassign(run)
+        self._escape[lane] = self._exit_track(run, agent, t)
+
+    def _frame(self, run: int, agent: int, t: float) -> tuple[float, float, float, float]:
+        """Origin (m) and heading (cos, sin) of the frame the UAV's slot is defined in, as the UAV knows it."""
+        if agent != 0:
+            lead = self._known[run * self.n_agents + agent]
+            return lead[0], lead[1], lead[3], lead[4]
+        x, y, vx, vy = self.path.reference(t)[:4]
+        norm = math.hypot(vx, vy)
+        return x + self._drift[run, 0], y + self._drift[run, 1], vx / norm, vy / norm
+
+    def _exit_track(self, run: int, agent: int, t: float) -> np.ndarray:
+        """Start, direction and time of the exit track (a row of ``escape``), in the slot frame.
+
+        Among ``escape.directions`` evenly spaced directions, the track of
+        length ``escape.distance`` from the UAV's current position that keeps
+        at least ``escape.clearance`` from every other UAV in the formation
+        (where they are now and where their slots are) and points closest to
+        the ground station; if none clears by that much, the one with the
+        largest clearance.
+        """
+        escape = self.config.escape
+        x0, y0, c, s = self._frame(run, agent, t)
+        base = run * self.n_agents
+
+        def to_frame(px, py):
+            dx, dy = np.asarray(px) - x0, np.asarray(py) - y0
+            return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+        here = to_frame(self._x[base + agent], self._y[base + agent])
+        others = np.flatnonzero(self._mode[base:base + self.n_agents] == 0)
+        points = np.vstack([to_frame(self._x[base + others], self._y[base + others]),
+                            self._slots[base + others[others > 0]]]) if others.size else np.zeros((0, 2))
+        angles = 2.0 * math.pi * np.arange(escape.directions) / escape.directions
+        directions = np.column_stack([np.cos(angles), np.sin(angles)])
+        clearance = _segment_clearance(here, directions, escape.distance, points)
+        station = to_frame(*self.config.ground_station) - here
+        bearing = math.atan2(station[1], station[0])
+        off_bearing = np.abs(np.angle(np.exp(1j * (angles - bearing))))
+        clear = clearance >= escape.clearance
+        best = np.argmin(np.where(clear, off_bearing, np.inf)) if clear.any() else np.argmax(clearance)
+        return np.array([here[0], here[1], directions[best, 0], directions[best, 1], t])
+
+    def _reassign(self, run: int) -> None:
+        """Slots of the run's remaining followers after a departure (``slot_reassignment``)."""
+        if self.config.slot_reassignment == "keep":
+            return
+        base = run * self.n_agents
+        followers = base + np.flatnonzero(self._mode[base:base + self.n_agents] == 0)
+        followers = followers[followers > base]
+        formation = self.config.formation
+        if formation.shape in ("paper", "explicit"):
+            candidates = self.offsets[1:]  # no smaller version of these shapes: choose among the original slots
+        else:
+            candidates = slot_offsets(formation.shape, followers.size + 1, formation.spacing, formation.angle_deg,
+                                      formation.side)[1:]
+        self._slots[followers] = candidates[assign_slots(self._slots[followers], candidates)]
+
+    def pop_collisions(self) -> list[tuple[float, int, int, int, float]]:
+        """Contacts detected since the last call: (t s, run, i, j, distance m), i < j, in time order.
+
+        ``run`` is the position in the batch; a pair is reported once per
+        contact, at the first step at which it is closer than twice the
+        radius (distance sampled at that step's start). Empty when collision
+        handling is disabled.
+        """
+        out, self._collisions = self._collisions, []
+        return out
 
     def _place(self, rngs: list[np.random.Generator]) -> None:
         config = self.config
@@ -160,14 +299,54 @@ class FormationFlight(ControlSource):
                 raise SimulationError(f"record must be a boolean mask of shape {(K,)}, got {mask.shape}")
             record_slot = np.where(mask, np.cumsum(mask) - 1, -1)
         n_records = int(record_slot.max(initial=-1)) + 1
-        extra = np.empty((len(EXTRA_VARIABLES), n_records, lanes))
+        names = list(self.extra_variables)
+        extra = np.empty((len(names), n_records, lanes))
+        self._n_hits[0] = 0
         fly_block(times, float(dt), wind, wind_velocity is not None, comp, compensation is not None,
                   self._x, self._y, self._psi, self._c, self._s, self._speed, self._omega,
-                  self._omega_filtered, self._known, self._link,
-                  self._drift, self.offsets, *self._path_arrays, self._gp, *self._actuator_lanes,
+                  self._omega_filtered, self._known, self._link, self._drift, self._slots,
+                  self._mode, self._escape, self._ep, self._cp, self._avoid, self._nearest, self._reward,
+                  self._contacts, self._n_contacts, self._hit_index, self._hit_value, self._n_hits,
+                  *self._path_arrays, self._gp, *self._actuator_lanes,
                   u_cmd, u_applied, extra, record_slot)
+        self._collect_hits(times[-1] + dt if K else math.nan)
         if not (np.all(np.isfinite(self._x)) and np.all(np.isfinite(self._y))):
             raise SimulationError(f"the formation flight diverged (non-finite position) by "
                                   f"t = {times[-1] + dt:.4g} s; check the limits and the step dt")
         return ControlBlock(u_cmd.reshape(K, R, N, 1), u_applied.reshape(K, R, N, 1),
-                            {name: extra[j].reshape(n_records, R, N) for j, name in enumerate(EXTRA_VARIABLES)})
+                            {name: extra[j].reshape(n_records, R, N) for j, name in enumerate(names)})
+
+    def _collect_hits(self, t_end: float) -> None:
+        count = int(self._n_hits[0])
+        if count > self.contact_capacity:
+            raise SimulationError(f"{count} new collisions in one block (by t = {t_end:.4g} s), more than "
+                                  f"FormationFlight.contact_capacity = {self.contact_capacity}; "
+                                  "check the formation spacing and the collision radius")
+        for (run, i, j), (t, distance) in zip(self._hit_index[:count], self._hit_value[:count]):
+            self._collisions.append((float(t), int(run), int(i), int(j), float(distance)))
+
+
+def _segment_clearance(start: np.ndarray, directions: np.ndarray, length: float, points: np.ndarray) -> np.ndarray:
+    """Smallest distance from ``points`` (P, 2) to each segment start + [0, length] direction, shape (D,)."""
+    if points.shape[0] == 0:
+        return np.full(directions.shape[0], np.inf)
+    rel = points - start
+    along = np.clip(rel @ directions.T, 0.0, length)  # (P, D)
+    dx = rel[:, None, 0] - along * directions[None, :, 0]
+    dy = rel[:, None, 1] - along * directions[None, :, 1]
+    return np.hypot(dx, dy).min(axis=0)
+
+
+def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> None:
+    """Refuse slots closer than r_desire when avoidance is on: it would push the formation apart."""
+    if gain <= 0 or offsets.shape[0] < 2:
+        return
+    from scipy.spatial import cKDTree
+
+    distance, index = cKDTree(offsets).query(offsets, k=2)
+    i = int(np.argmin(distance[:, 1]))
+    if distance[i, 1] < r_desire:
+        j = int(index[i, 1])
+        raise ScenarioError(f"flight.collision.r_desire = {r_desire} m exceeds the distance between the slots "
+                            f"of agents {min(i, j)} and {max(i, j)} ({distance[i, 1]:.3g} m): the avoidance "
+                            "would push the formation apart; lower r_desire or widen the spacing")
