@@ -141,13 +141,16 @@ def check_slots(offsets: np.ndarray, min_separation: float) -> None:
 
 
 def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 16) -> np.ndarray:
-    """Give each of ``current`` (n, 2) slots one of ``candidates`` (m >= n, 2), minimising the total distance.
+    """Give each of ``current`` (n, 2) slots one of ``candidates`` (m >= n, 2), minimising the sum of squared distances.
 
-    The assignment that minimises the sum of Euclidean distances moves every
-    follower along a straight path that crosses no other follower's path
-    (two crossing segments could be uncrossed, shortening the total by the
-    triangle inequality), which is why it is the reassignment rule of the
-    formation (docs/flight.md, section 8). Solved as a sparse min-weight
+    This is the assignment of Turpin, Michael and Kumar ("CAPT: Concurrent
+    assignment and planning of trajectories for multiple robots", IJRR
+    33(1), 2014): with it, followers that move to their new slots on
+    straight lines, all starting and arriving together, stay apart whenever
+    start and goal points are separated by more than 2 sqrt(2) times their
+    radius. Unlike the sum of (unsquared) distances, it also prefers a chain
+    of short moves to one long move through an occupied slot. It is the
+    reassignment rule of the formation (docs/flight.md, section 8). Solved as a sparse min-weight
     bipartite matching over the ``neighbours`` nearest candidates of each
     slot (k-d tree), exact whenever the optimum uses those edges, and by the
     dense Hungarian method when the sparse graph has no full matching.
@@ -159,8 +162,12 @@ def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 
 
     Examples
     --------
-    >>> assign_slots(np.array([[0.0, 10.0], [0.0, -10.0]]), np.array([[0.0, -9.0], [0.0, 9.0]])).tolist()
-    [1, 0]
+    A column closing up after its second UAV left: everyone moves up one
+    place, rather than the last one flying through the others to the gap.
+
+    >>> assign_slots(np.array([[-10.0, 0.0], [-30.0, 0.0], [-40.0, 0.0]]),
+    ...              np.array([[-10.0, 0.0], [-20.0, 0.0], [-30.0, 0.0]])).tolist()
+    [0, 1, 2]
     """
     from scipy.optimize import linear_sum_assignment
     from scipy.sparse import csr_array
@@ -175,7 +182,7 @@ def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 
         distance, index = cKDTree(candidates).query(current, k=k)
         # + 1: a zero distance would be dropped as a structural zero; a constant
         # added to every edge does not change which full matching is cheapest
-        graph = csr_array(((distance + 1.0).ravel(), (np.repeat(np.arange(n), k), index.ravel())), shape=(n, m))
+        graph = csr_array(((distance ** 2 + 1.0).ravel(), (np.repeat(np.arange(n), k), index.ravel())), shape=(n, m))
         try:
             rows, cols = min_weight_full_bipartite_matching(graph)
             order = np.empty(n, dtype=np.int64)
@@ -183,7 +190,7 @@ def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 
             return order
         except ValueError:
             pass  # no full matching among the nearest candidates: solve densely
-    cost = np.hypot(current[:, None, 0] - candidates[None, :, 0], current[:, None, 1] - candidates[None, :, 1])
+    cost = (current[:, None, 0] - candidates[None, :, 0]) ** 2 + (current[:, None, 1] - candidates[None, :, 1]) ** 2
     rows, cols = linear_sum_assignment(cost)
     order = np.empty(n, dtype=np.int64)
     order[rows] = cols

@@ -60,7 +60,7 @@ COLLISION_PARAMETERS = ("enabled", "r_min", "r_desire", "r_max", "avoidance_gain
 BRUTE_FORCE_AGENTS = 48
 
 #: Columns of a lane's ``escape`` row: exit track start (forward, left) m, direction, start time s.
-ESCAPE_FIELDS = ("start_forward", "start_left", "direction_forward", "direction_left", "start_time")
+ESCAPE_FIELDS = ("start_forward", "start_left", "direction_forward", "direction_left", "start_time", "turn_side")
 
 #: Order of the guidance and limit parameters in the kernel's ``gp`` array.
 GUIDANCE_PARAMETERS = ("png_gain", "lookahead", "relative_los", "feedforward", "speed_gain",
@@ -218,13 +218,26 @@ def _exit_offset(row, ep, t):
 
 
 @numba.njit(cache=True)
-def _home(loiter, x, y, c, s, speed, wx, wy, ep, gp):
-    """PPN command toward the ground station, or toward a point one lookahead ahead on the loiter circle."""
+def _home(loiter, side, x, y, c, s, speed, wx, wy, ep, gp):
+    """PPN command toward the ground station, or toward a point one lookahead ahead on the loiter circle.
+
+    The virtual target sits on the line of sight at most one lookahead away,
+    so the command is as firm far from the station as near it (PPN toward a
+    target R away commands N V^2 sin(sigma) / R, which fades with R). While
+    the station is behind the UAV's beam, it turns at the limit to ``side``
+    (+1 left, -1 right: away from the formation) instead of the shorter way.
+    """
     rx, ry = ep[2] - x, ep[3] - y
     if loiter:
         angle = math.atan2(-ry, -rx) + gp[1] / ep[4]  # counter-clockwise round the station
         rx, ry = ep[2] + ep[4] * math.cos(angle) - x, ep[3] + ep[4] * math.sin(angle) - y
-    return png_acceleration(rx, ry, speed * c + wx, speed * s + wy, 0.0, 0.0, speed, gp[0], False)
+    vx, vy = speed * c + wx, speed * s + wy
+    if not loiter and rx * vx + ry * vy < 0.0:
+        return side * gp[9]
+    distance = math.sqrt(rx * rx + ry * ry)
+    if distance > gp[1]:
+        rx, ry = rx * gp[1] / distance, ry * gp[1] / distance
+    return png_acceleration(rx, ry, vx, vy, 0.0, 0.0, speed, gp[0], False)
 
 
 @numba.njit(cache=True)
@@ -238,7 +251,7 @@ def _advance_mode(lane, t, x, y, mode, escape, ep):
 
 @numba.njit(cache=True)
 def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
-              x, y, psi, c, s, speed, omega, omega_filtered, known, link, drift, slots,
+              x, y, psi, c, s, speed, omega, omega_filtered, known, link, drift, slots, pending,
               mode, escape, ep, cp, avoid, nearest, reward, contacts, n_contacts, hit_index, hit_value, n_hits,
               path_kind, path_params, waypoints, arc, gp,
               act_onset, act_kind, act_value, act_effectiveness, act_held, act_is_held,
@@ -261,8 +274,9 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     link : (R * N,) bool, whether the lane receives the leader's broadcast.
     drift : (R, 2) wind drift of an air-frame path (m).
     slots : (R * N, 2) slot of every lane (forward, left), m.
+    pending : (R * N, 3) reassigned slot (forward, left) m and the time (s) it comes into force (inf: none).
     mode : (R * N,) int flight mode (``MODES``), updated in place.
-    escape : (R * N, 5) exit track of every departed lane, columns ``ESCAPE_FIELDS``.
+    escape : (R * N, 6) exit track of every departed lane, columns ``ESCAPE_FIELDS``.
     ep, cp : escape and collision parameters (``ESCAPE_PARAMETERS``, ``COLLISION_PARAMETERS``).
     avoid, nearest, reward : (R * N, 2), (R * N,), (R * N,) work arrays of the neighbour pass.
     contacts, n_contacts : (C, 3) pairs (run, i, j) in contact at the last step and their count (1,).
@@ -305,9 +319,11 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                 wy = wind[k, r, i, 1] if has_wind else 0.0
                 _advance_mode(lane, t, x, y, mode, escape, ep)
                 m = mode[lane]
+                if t >= pending[lane, 2]:
+                    slots[lane, 0], slots[lane, 1], pending[lane, 2] = pending[lane, 0], pending[lane, 1], math.inf
                 ex, ey, along, cross = math.nan, math.nan, math.nan, math.nan
                 if m >= _HOMING:
-                    u = _home(m == _LOITER, x[lane], y[lane], c[lane], s[lane], speed[lane], wx, wy, ep, gp)
+                    u = _home(m == _LOITER, escape[lane, 5], x[lane], y[lane], c[lane], s[lane], speed[lane], wx, wy, ep, gp)
                     v_cmd = _clip(ep[5], gp[6], gp[7])
                 else:
                     if i == 0:

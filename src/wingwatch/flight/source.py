@@ -119,8 +119,10 @@ class FormationFlight(ControlSource):
         self._c, self._s = np.cos(self._psi), np.sin(self._psi)
         leader = np.arange(0, lanes, n_agents).repeat(n_agents)
         self._slots = np.ascontiguousarray(np.tile(self.offsets, (n_runs, 1)))
+        self._pending = np.zeros((lanes, 3))
+        self._pending[:, 2] = np.inf
         self._mode = np.zeros(lanes, dtype=np.int64)
-        self._escape = np.zeros((lanes, 5))
+        self._escape = np.zeros((lanes, 6))
         self._avoid, self._nearest, self._reward = np.zeros((lanes, 2)), np.zeros(lanes), np.zeros(lanes)
         capacity = self.contact_capacity
         self._contacts, self._n_contacts = np.zeros((capacity, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
@@ -171,9 +173,9 @@ class FormationFlight(ControlSource):
         if self._mode[lane] != 0:
             return
         self._mode[lane] = 1
-        if agent != 0:
-            self._reassign(run)
         self._escape[lane] = self._exit_track(run, agent, t)
+        if agent != 0:
+            self._reassign(run, t + self.config.escape.distance / self.config.escape.speed)
 
     def _frame(self, run: int, agent: int, t: float) -> tuple[float, float, float, float]:
         """Origin (m) and heading (cos, sin) of the frame the UAV's slot is defined in, as the UAV knows it."""
@@ -185,7 +187,7 @@ class FormationFlight(ControlSource):
         return x + self._drift[run, 0], y + self._drift[run, 1], vx / norm, vy / norm
 
     def _exit_track(self, run: int, agent: int, t: float) -> np.ndarray:
-        """Start, direction and time of the exit track (a row of ``escape``), in the slot frame.
+        """Start, direction, time and homing turn side of the exit track (a row of ``escape``), in the slot frame.
 
         Among ``escape.directions`` evenly spaced directions, the track of
         length ``escape.distance`` from the UAV's current position that keeps
@@ -214,10 +216,18 @@ class FormationFlight(ControlSource):
         off_bearing = np.abs(np.angle(np.exp(1j * (angles - bearing))))
         clear = clearance >= escape.clearance
         best = np.argmin(np.where(clear, off_bearing, np.inf)) if clear.any() else np.argmax(clearance)
-        return np.array([here[0], here[1], directions[best, 0], directions[best, 1], t])
+        # homing turns away from the formation: to the side the exit track went
+        side_of = directions[best, 1] if abs(directions[best, 1]) > 1e-9 else station[1]
+        return np.array([here[0], here[1], directions[best, 0], directions[best, 1], t,
+                         1.0 if side_of >= 0 else -1.0])
 
-    def _reassign(self, run: int) -> None:
-        """Slots of the run's remaining followers after a departure (``slot_reassignment``)."""
+    def _reassign(self, run: int, t_effective: float) -> None:
+        """Slots of the run's remaining followers after a departure (``slot_reassignment``).
+
+        They come into force at ``t_effective``, when the leaving UAV is at
+        the end of its exit track, so nobody moves into its way while it is
+        still inside the formation.
+        """
         if self.config.slot_reassignment == "keep":
             return
         base = run * self.n_agents
@@ -229,7 +239,8 @@ class FormationFlight(ControlSource):
         else:
             candidates = slot_offsets(formation.shape, followers.size + 1, formation.spacing, formation.angle_deg,
                                       formation.side)[1:]
-        self._slots[followers] = candidates[assign_slots(self._slots[followers], candidates)]
+        self._pending[followers, :2] = candidates[assign_slots(self._slots[followers], candidates)]
+        self._pending[followers, 2] = t_effective
 
     def pop_collisions(self) -> list[tuple[float, int, int, int, float]]:
         """Contacts detected since the last call: (t s, run, i, j, distance m), i < j, in time order.
@@ -304,7 +315,7 @@ class FormationFlight(ControlSource):
         self._n_hits[0] = 0
         fly_block(times, float(dt), wind, wind_velocity is not None, comp, compensation is not None,
                   self._x, self._y, self._psi, self._c, self._s, self._speed, self._omega,
-                  self._omega_filtered, self._known, self._link, self._drift, self._slots,
+                  self._omega_filtered, self._known, self._link, self._drift, self._slots, self._pending,
                   self._mode, self._escape, self._ep, self._cp, self._avoid, self._nearest, self._reward,
                   self._contacts, self._n_contacts, self._hit_index, self._hit_value, self._n_hits,
                   *self._path_arrays, self._gp, *self._actuator_lanes,
