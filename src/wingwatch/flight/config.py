@@ -153,6 +153,7 @@ class FlightConfig(BaseModel):
     max_turn_rate_deg_s : |omega| limit, deg/s (also limits the command to V omega_max).
     leader_rate_filter : time constant of the followers' low-pass filter on the received leader turn rate, s.
     initial_offset : start of every follower relative to its slot, (forward, left) m.
+    initial_offsets : one start offset per follower, (forward, left) m, instead of ``initial_offset``.
     initial_position_spread : standard deviation of a random extra start offset per run, m.
     initial_heading_error_deg : start heading of every follower minus the leader's, deg.
     ground_station : where a UAV that leaves the formation flies to, (x, y) m.
@@ -180,6 +181,9 @@ class FlightConfig(BaseModel):
     leader_rate_filter: float = Field(1.0, ge=0, description="time constant of the followers' low-pass "
                                       "filter on the leader's turn rate, s (0: none)")
     initial_offset: tuple[float, float] = (0.0, 0.0)
+    initial_offsets: list[tuple[float, float]] | None = Field(
+        None, description="start of each follower relative to its slot, one [forward, left] pair (m) per "
+                          "follower; replaces initial_offset")
     initial_position_spread: float = Field(0.0, ge=0, description="random start offset std per run, m")
     initial_heading_error_deg: float = 0.0
     ground_station: tuple[float, float] = Field((0.0, 0.0), description="ground station position (x, y), m")
@@ -189,6 +193,9 @@ class FlightConfig(BaseModel):
 
     @model_validator(mode="after")
     def _speeds_ordered(self) -> "FlightConfig":
+        if self.initial_offsets is not None and self.initial_offset != (0.0, 0.0):
+            raise ValueError("give initial_offset (the same for every follower) or initial_offsets "
+                             "(one per follower), not both")
         if not self.min_speed <= self.airspeed <= self.max_speed:
             raise ValueError(f"airspeed limits need min_speed <= airspeed <= max_speed, got "
                              f"{self.min_speed} <= {self.airspeed} <= {self.max_speed} m/s")

@@ -83,6 +83,12 @@ class FormationFlight(ControlSource):
         self._cp = np.array([float(collision.enabled), collision.r_min, collision.r_desire, collision.r_max,
                              collision.avoidance_gain, 2.0 * collision.radius,
                              max(collision.r_max, 2.0 * collision.radius)])
+        self._initial_offsets = np.asarray(config.initial_offset, dtype=float)
+        if config.initial_offsets is not None:
+            if len(config.initial_offsets) != n_agents - 1:
+                raise ScenarioError(f"flight.initial_offsets has {len(config.initial_offsets)} entries; the "
+                                    f"formation has {n_agents - 1} followers")
+            self._initial_offsets = np.asarray(config.initial_offsets, dtype=float).reshape(-1, 2)
         escape = config.escape
         self._ep = np.array([escape.speed, escape.distance, *config.ground_station, escape.loiter_radius,
                              config.airspeed])
@@ -257,7 +263,7 @@ class FormationFlight(ControlSource):
         config = self.config
         x0, y0, vx0, vy0 = self.path.reference(0.0)[:4]
         psi_l = math.atan2(vy0, vx0)
-        start = np.tile(self.offsets[1:] + np.asarray(config.initial_offset), (self.n_runs, 1, 1))
+        start = np.tile(self.offsets[1:] + self._initial_offsets, (self.n_runs, 1, 1))
         if config.initial_position_spread > 0:
             start += np.stack([rng.normal(0.0, config.initial_position_spread, (self.n_agents - 1, 2))
                                for rng in rngs])
