@@ -140,7 +140,8 @@ def check_slots(offsets: np.ndarray, min_separation: float) -> None:
                             f"less than min_slot_separation = {min_separation} m")
 
 
-def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 16) -> np.ndarray:
+def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 16,
+                 dense_limit: int = 4_000_000) -> np.ndarray:
     """Give each of ``current`` (n, 2) slots one of ``candidates`` (m >= n, 2), minimising the sum of squared distances.
 
     This is the assignment of Turpin, Michael and Kumar ("CAPT: Concurrent
@@ -150,10 +151,15 @@ def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 
     start and goal points are separated by more than 2 sqrt(2) times their
     radius. Unlike the sum of (unsquared) distances, it also prefers a chain
     of short moves to one long move through an occupied slot. It is the
-    reassignment rule of the formation (docs/flight.md, section 8). Solved as a sparse min-weight
-    bipartite matching over the ``neighbours`` nearest candidates of each
-    slot (k-d tree), exact whenever the optimum uses those edges, and by the
-    dense Hungarian method when the sparse graph has no full matching.
+    reassignment rule of the formation (docs/flight.md, section 8).
+
+    Solved exactly by the Hungarian method (scipy's linear_sum_assignment)
+    when the cost matrix has at most ``dense_limit`` entries (2,000
+    followers). Larger formations use a sparse min-weight bipartite matching
+    over the ``neighbours`` nearest candidates of each slot (k-d tree): the
+    optimum among those edges, which is the exact optimum whenever the
+    optimal assignment moves nobody to a slot outside its nearest ones
+    (falling back to the dense method if that sparse graph has no full matching).
 
     Returns
     -------
@@ -178,7 +184,7 @@ def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     k = min(m, neighbours)
-    if k < m:
+    if n * m > dense_limit and k < m:
         distance, index = cKDTree(candidates).query(current, k=k)
         # + 1: a zero distance would be dropped as a structural zero; a constant
         # added to every edge does not change which full matching is cheapest

@@ -1,0 +1,184 @@
+"""Leaving the formation: escape manoeuvre to the ground station, slot reassignment, per-run independence."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from wingwatch.actuators import ActuatorBank
+from wingwatch.comms import CommunicationFailure
+from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.flight import FlightConfig, load_flight_config
+from wingwatch.flight.formation import assign_slots, slot_offsets
+from wingwatch.presets import paper_estimator
+from wingwatch.signals import DisturbanceModel, FaultSchedule
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
+
+DT = 0.01
+
+
+def start(config: FlightConfig, n_agents: int, seeds: list[int]):
+    flight = config.build(n_agents)
+    flight.reset(len(seeds), n_agents, 1, ActuatorBank({}, len(seeds), n_agents, 1),
+                 [np.random.default_rng(seed) for seed in seeds])
+    return flight
+
+
+def fly_span(flight, t0: float, t1: float):
+    """Fly [t0, t1) in one block; return (times, extra)."""
+    times = t0 + np.arange(int(round((t1 - t0) / DT))) * DT
+    block = flight.advance(times, DT, None)
+    return times, block
+
+
+def test_departed_uav_flies_to_the_ground_station_in_the_expected_time():
+    station = np.array([-1500.0, -800.0])
+    config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=tuple(station))
+    flight = start(config, 5, [0])
+    fly_span(flight, 0.0, 20.0)
+    flight.depart(0, 1, 20.0)
+    times, block = fly_span(flight, 20.0, 200.0)
+    x, y = block.extra["pos_x"][:, 0, 1], block.extra["pos_y"][:, 0, 1]
+    distance = np.hypot(x - station[0], y - station[1])
+    escape = config.escape
+    t_exit = 20.0 + escape.distance / escape.speed
+    # bound: exit track, a half turn at the turn-rate limit, then straight at airspeed,
+    # plus the lateral displacement of that half turn (two turn radii)
+    rate = min(config.max_turn_rate, config.max_lateral_accel / config.airspeed)
+    radius = config.airspeed / rate
+    at_exit = distance[np.searchsorted(times, t_exit)]
+    arrival = times[np.argmax(distance <= escape.loiter_radius)]
+    assert distance.min() <= escape.loiter_radius
+    assert arrival <= t_exit + math.pi / rate + (at_exit + 2 * radius - escape.loiter_radius) / config.airspeed
+    assert arrival >= t_exit + (at_exit - 2 * radius - escape.loiter_radius) / config.airspeed
+    homing = (times >= t_exit + math.pi / rate) & (times < arrival)
+    assert np.all(np.diff(distance[homing]) < 0)
+    assert flight.modes[0, 1] == "loiter"
+    circling = distance[times >= arrival + 30.0]
+    assert circling.min() > 0.8 * escape.loiter_radius and circling.max() < 1.05 * escape.loiter_radius
+    assert np.all(np.isnan(block.extra["slot_error_x"][:, 0, 1]))  # no slot any more
+
+
+def test_remaining_followers_close_up_a_column_and_keep_formation():
+    """A column loses its second UAV: the ones behind move up one place, after the leaver is clear."""
+    config = FlightConfig(formation={"shape": "column", "spacing": 30.0}, leader_path={"kind": "turn",
+                          "turn_rate_deg_s": 1.0, "turn_start": 30.0})
+    flight = start(config, 5, [0])
+    fly_span(flight, 0.0, 20.0)
+    flight.depart(0, 2, 20.0)
+    t_clear = 20.0 + config.escape.distance / config.escape.speed
+    times, block = fly_span(flight, 20.0, t_clear)
+    np.testing.assert_array_equal(flight.slots[0], slot_offsets("column", 5, 30.0))  # not yet in force
+    times, block = fly_span(flight, t_clear, t_clear + 60.0)
+    expected = np.array([[0.0, 0.0], [-30.0, 0.0], [-60.0, 0.0], [-60.0, 0.0], [-90.0, 0.0]])
+    expected[2] = [-60.0, 0.0]  # the leaver's entry is not used
+    np.testing.assert_array_equal(flight.slots[0, [0, 1, 3, 4]], expected[[0, 1, 3, 4]])
+    # independent check: positions in the leader's frame at the end equal the new slots
+    px, py = block.extra["pos_x"][-1, 0], block.extra["pos_y"][-1, 0]
+    psi = block.extra["heading"][-1, 0, 0]
+    c, s = math.cos(psi), math.sin(psi)
+    forward = c * (px - px[0]) + s * (py - py[0])
+    left = -s * (px - px[0]) + c * (py - py[0])
+    for agent in (1, 3, 4):
+        assert forward[agent] == pytest.approx(expected[agent, 0], abs=0.05)
+        assert left[agent] == pytest.approx(expected[agent, 1], abs=0.05)
+
+
+def test_departure_keeps_clear_of_the_formation():
+    config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=(-2000.0, 1000.0))
+    flight = start(config, 7, [0])
+    fly_span(flight, 0.0, 20.0)
+    flight.depart(0, 2, 20.0)
+    _, block = fly_span(flight, 20.0, 120.0)
+    px, py = block.extra["pos_x"][:, 0], block.extra["pos_y"][:, 0]
+    gap = np.hypot(px[:, [2]] - px, py[:, [2]] - py)
+    gap[:, 2] = np.inf
+    assert gap.min() > 10.0
+
+
+def test_assignment_minimises_the_sum_of_squared_distances():
+    rng = np.random.default_rng(3)
+    for n, m in ((5, 5), (4, 6), (6, 6)):
+        current, candidates = rng.normal(0, 30, (n, 2)), rng.normal(0, 30, (m, 2))
+        chosen = assign_slots(current, candidates)
+        cost = ((current - candidates[chosen]) ** 2).sum()
+        best = min(((current - candidates[list(p)]) ** 2).sum() for p in itertools.permutations(range(m), n))
+        assert len(set(chosen.tolist())) == n
+        assert cost == pytest.approx(best, rel=1e-12)
+        # the sparse matching of large formations, forced here: a valid assignment, never cheaper than the optimum
+        sparse = assign_slots(current, candidates, neighbours=3, dense_limit=0)
+        assert len(set(sparse.tolist())) == n
+        assert ((current - candidates[sparse]) ** 2).sum() >= best * (1 - 1e-12)
+
+
+def test_sparse_assignment_is_exact_when_everyone_moves_up_one_place():
+    """A 3,000-UAV column closing up (sparse path): the optimum is everyone behind the gap moving up."""
+    current = slot_offsets("column", 3001, 10.0)[1:]
+    current = np.delete(current, 100, axis=0)
+    candidates = slot_offsets("column", 3000, 10.0)[1:]
+    np.testing.assert_array_equal(assign_slots(current, candidates), np.arange(2999))
+
+
+def test_departures_in_one_run_leave_the_other_runs_bit_identical():
+    config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, initial_position_spread=5.0,
+                          leader_path={"kind": "turn", "turn_rate_deg_s": 2.0, "turn_start": 10.0})
+    seeds = [11, 12, 13]
+    batch = start(config, 5, seeds)
+    fly_span(batch, 0.0, 15.0)
+    batch.depart(1, 3, 15.0)
+    _, together = fly_span(batch, 15.0, 40.0)
+    for run, seed in enumerate(seeds):
+        alone = start(config, 5, [seed])
+        fly_span(alone, 0.0, 15.0)
+        if run == 1:
+            alone.depart(0, 3, 15.0)
+        _, single = fly_span(alone, 15.0, 40.0)
+        np.testing.assert_array_equal(together.u_cmd[:, run], single.u_cmd[:, 0])
+        for name in ("pos_x", "pos_y"):
+            np.testing.assert_array_equal(together.extra[name][:, run], single.extra[name][:, 0])
+    assert batch.departed.tolist() == [[False] * 5, [False, False, False, True, False], [False] * 5]
+
+
+def test_followers_ignore_a_departed_leader():
+    config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=(-3000.0, 0.0))
+    flight = start(config, 3, [0])
+    fly_span(flight, 0.0, 10.0)
+    flight.depart(0, 0, 10.0)
+    _, block = fly_span(flight, 10.0, 60.0)
+    # the leader flew straight along +X before leaving; dead reckoning keeps the slots on that line
+    np.testing.assert_allclose(block.extra["heading"][-1, 0, 1:], 0.0, atol=1e-6)
+    assert np.nanmax(np.abs(block.extra["slot_error_cross"][:, 0, 1:])) < 1e-6
+    assert block.extra["pos_x"][-1, 0, 0] < block.extra["pos_x"][0, 0, 0]  # the leader turned home
+
+
+def test_simulation_departure_on_a_permanent_communication_failure():
+    flight = FlightConfig(ground_station=(-2000.0, 0.0)).build(4)
+    sim = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                     control=flight, duration=40.0, dt=DT, record_dt=0.1,
+                     communication=[CommunicationFailure(agent=3, kind="transceiver", start=10.0)])
+    ds = sim.run()
+    assert float(ds["departure_time"].sel(agent="F3")) == 10.0
+    assert flight.modes[0].tolist() == ["formation", "formation", "formation", "homing"]
+    x = ds["pos_x"].sel(agent="F3").values
+    assert x[-1] < x[100]  # flying back towards the station behind the formation
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"ground_station": [float("nan"), 0.0]}, "flight.ground_station"),
+    ({"escape": {"speed": 0.0}}, "flight.escape.speed"),
+    ({"escape": {"loiter_radius": -5.0}}, "flight.escape.loiter_radius"),
+    ({"slot_reassignment": "shuffle"}, "flight.slot_reassignment"),
+])
+def test_bad_departure_config_is_refused_naming_the_field(data, field):
+    with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
+        load_flight_config(data)
+
+
+def test_bad_depart_call_is_refused():
+    flight = start(FlightConfig(), 4, [0])
+    with pytest.raises(SimulationError, match="run must be a batch position in 0..0"):
+        flight.depart(1, 2, 0.0)
+    with pytest.raises(SimulationError, match="agent must be in 0..3"):
+        flight.depart(0, 4, 0.0)
