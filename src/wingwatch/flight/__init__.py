@@ -3,7 +3,9 @@
 - :mod:`~wingwatch.flight.formation`: slot offsets of the formation shapes;
 - :mod:`~wingwatch.flight.guidance`: the PNG law and the leader's planned path;
 - :mod:`~wingwatch.flight.kinematics`: unicycle kinematics with wind, speed response;
-- :mod:`~wingwatch.flight.kernel`: the compiled block time loop over all lanes;
+- :mod:`~wingwatch.flight.collision`: the collision reward of eq. 22;
+- :mod:`~wingwatch.flight.kernel`: the compiled block time loop over all lanes
+  (escape manoeuvre, collision avoidance and detection included);
 - :mod:`~wingwatch.flight.source`: :class:`FormationFlight`, the control source of eq. 3;
 - :mod:`~wingwatch.flight.config`: :class:`FlightConfig`, the scenario's ``[flight]`` table;
 - :mod:`~wingwatch.flight.metrics`, :mod:`~wingwatch.flight.plots`: evaluation and figures.

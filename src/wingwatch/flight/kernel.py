@@ -242,11 +242,12 @@ def _home(loiter, side, x, y, c, s, speed, wx, wy, ep, gp):
 
 @numba.njit(cache=True)
 def _advance_mode(lane, t, x, y, mode, escape, ep):
-    """Switch exit -> homing at the end of the exit track, homing -> loiter on reaching the circle."""
+    """Switch exit -> homing at the end of the exit track, homing -> loiter on reaching the circle; the new mode."""
     if mode[lane] == _EXIT and t >= escape[lane, 4] + ep[1] / ep[0]:
         mode[lane] = _HOMING
     if mode[lane] == _HOMING and (x[lane] - ep[2]) ** 2 + (y[lane] - ep[3]) ** 2 <= ep[4] * ep[4]:
         mode[lane] = _LOITER
+    return mode[lane]
 
 
 @numba.njit(cache=True)
@@ -317,8 +318,9 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                 lane = leader + i
                 wx = wind[k, r, i, 0] if has_wind else 0.0
                 wy = wind[k, r, i, 1] if has_wind else 0.0
-                _advance_mode(lane, t, x, y, mode, escape, ep)
                 m = mode[lane]
+                if m != _FORMATION and m != _LOITER:  # the test first: the rare write to mode costs 2x otherwise
+                    m = _advance_mode(lane, t, x, y, mode, escape, ep)
                 if t >= pending[lane, 2]:
                     slots[lane, 0], slots[lane, 1], pending[lane, 2] = pending[lane, 0], pending[lane, 1], math.inf
                 ex, ey, along, cross = math.nan, math.nan, math.nan, math.nan
