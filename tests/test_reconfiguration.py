@@ -87,3 +87,28 @@ def test_estimators_stay_bounded_through_reconfiguration_with_active_coupling():
     after = error[(t > 62) & (t < 100)].max()
     assert after < 2.0 * before  # no growth after the reconfiguration
     assert ds.health.sel(agent="F2").values[-1] == 3  # "left" in the health timeline
+
+
+def test_collision_scenario_records_the_collision_and_the_departures():
+    scenario = load_scenario("collision").with_overrides(simulation={"duration": 20.0, "dt": 0.01, "record_dt": 0.1})
+    avoided = scenario.build().run()
+    assert _events(avoided, "collision") == []  # avoidance on (the shipped scenario)
+    flight = dict(scenario.flight)
+    flight["collision"] = dict(flight["collision"], avoidance_gain=0.0)
+    ds = scenario.with_overrides(flight=flight).build().run()
+    collisions = _events(ds, "collision")
+    assert sorted(a for _, a, _, _ in collisions) == ["F1", "F2"]
+    t_contact = collisions[0][0]
+    departures = _events(ds, "departure")
+    assert sorted(a for _, a, _, _ in departures) == ["F1", "F2"]
+    assert all(t_contact <= t <= t_contact + 0.1 + 1e-9 for t, _, _, _ in departures)  # next supervisor instant
+    assert np.isfinite(ds.departure_time.sel(agent=["F1", "F2"]).values).all()
+    assert np.isinf(ds.departure_time.sel(agent=["L", "F3"]).values).all()
+
+
+def test_collisions_section_needs_flight_detection():
+    scenario = load_scenario("collision")
+    flight = dict(scenario.flight)
+    flight.pop("collision")
+    with pytest.raises(Exception, match=r"collisions: contacts are detected by the flight layer"):
+        scenario.with_overrides(flight=flight).build()

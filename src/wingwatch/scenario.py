@@ -465,6 +465,9 @@ class Scenario(_Section):
         if self.collisions is not None and self.collisions.enabled:
             if self.control.source != "flight":
                 raise ScenarioError("collisions: collision handling needs control.source = 'flight'")
+            if not (self.flight or {}).get("collision", {}).get("enabled", False):
+                raise ScenarioError("collisions: contacts are detected by the flight layer; "
+                                    "add [flight.collision] with enabled = true (avoidance_gain = 0 to detect only)")
             supervisors.append(CollisionMonitor(self.collisions.damaged, monitor))
         return supervisors
 
