@@ -22,10 +22,16 @@ import time
 from wingwatch.campaign import parse_campaign, run_campaign
 
 
-def campaign(runs: int):
-    """The paper's wind scenario, ``runs`` seeds, metrics only."""
+def campaign(runs: int, variant: str):
+    """The paper's wind scenario, ``runs`` seeds, metrics only.
+
+    ``estimation``: the paper's estimation study (u = 0, no health monitor);
+    ``full``: the shipped scenario (PNG formation flight and health monitor).
+    """
+    sweep = [] if variant == "full" else [{"path": "control.source", "values": ["zero"]},
+                                          {"path": "health.enabled", "values": [False]}]
     return parse_campaign({"name": "bench_paper_wind", "scenario": "paper_wind", "runs": runs,
-                           "metrics": {"disturbance_ratio": True}})
+                           "metrics": {"disturbance_ratio": True}, "sweep": sweep})
 
 
 def main() -> None:
@@ -33,20 +39,23 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=1000)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--batch-size", type=int, default=None)
+    parser.add_argument("--variant", choices=["estimation", "full"], default="estimation",
+                        help="estimation: u = 0, no health monitor (the paper's study); full: as shipped")
     args = parser.parse_args()
     rows = []
     for workers in args.workers:
         out = tempfile.mkdtemp(prefix="wingwatch-bench-")
         try:
             start = time.perf_counter()
-            report = run_campaign(campaign(args.runs), out, workers=workers, batch_size=args.batch_size)
+            report = run_campaign(campaign(args.runs, args.variant), out, workers=workers,
+                                  batch_size=args.batch_size)
             total = time.perf_counter() - start
         finally:
             shutil.rmtree(out, ignore_errors=True)
         rows.append((workers, report, total))
         print(f"  {workers} worker(s): {total:.1f} s", file=sys.stderr, flush=True)
     base = rows[0][2]
-    print(f"\n{args.runs} runs of paper_wind (400 s, dt = 0.01 s), {platform.processor() or platform.machine()}, "
+    print(f"\n{args.runs} runs of paper_wind ({args.variant}; 400 s, dt = 0.01 s), {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the end")
     print(f"| workers | batch size | batches | total [s] | start-up [s] | compute [s] | runs/s | speed-up (total) |"
           f" speed-up (compute) |")

@@ -112,3 +112,23 @@ def test_collisions_section_needs_flight_detection():
     flight.pop("collision")
     with pytest.raises(Exception, match=r"collisions: contacts are detected by the flight layer"):
         scenario.with_overrides(flight=flight).build()
+
+
+def test_redesign_policy_replaces_the_gains_and_the_run_goes_on():
+    model = paper_model()
+    designed = synthesize_gains(model, Topology.paper_fig4())
+    calls = []
+
+    def redesign(topologies):
+        calls.append([t.labels for t in topologies])
+        return synthesize_gains(model, topologies[0]).gains
+
+    sim = _fig4_simulation()
+    sim.estimator = IntermediateEstimator(model, designed.gains)
+    # a certified gamma below what the gains achieve forces the "uncertified" branch
+    sim.gain_guard = GainGuard(sim.estimator, sim.topology, "redesign", certified_gamma=1e-3, redesign=redesign)
+    ds = sim.run()
+    kinds = [k for _, _, k, _ in _events(ds) if k in ("gains_uncertified", "redesign")]
+    assert kinds == ["gains_uncertified", "redesign"]
+    assert calls == [[("L", "F1", "F3")]]  # redesigned for the re-indexed eq. 21 graph
+    assert np.all(np.isfinite(ds.f_hat.values))

@@ -268,7 +268,15 @@ class _BatchRun:
 
     # estimator and graph -------------------------------------------------
     def set_estimator(self, estimator: IntermediateEstimator) -> None:
-        """Use ``estimator`` from now on (at the start, and after a redesign)."""
+        """Use ``estimator`` from now on (at the start, and after a redesign).
+
+        A redesign must keep the model and mu: the recorded states x_hat and
+        eta_hat, and f_hat = eta_hat + S x_hat, keep their meaning only then.
+        """
+        previous = getattr(self, "estimator", None)
+        if previous is not None and (estimator.model is not previous.model or
+                                     not np.array_equal(estimator.S, previous.S)):
+            raise SimulationError("a redesign must keep the model and mu (S = mu F^T); got a different one")
         self.estimator = estimator
         self.Az, self.Bz = estimator.local_dynamics()
         self.nz = self.Az.shape[0]
