@@ -173,6 +173,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
     rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows)
+    rows += _designed_gain_rows(scenarios)
     if seeds:
         rows += _paper_seed_rows(out / "campaign", seeds, quiet)
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
@@ -182,6 +183,27 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
     if not quiet:
         console.print(f"wrote {out / 'comparison.md'}")
+
+
+def _designed_gain_rows(scenarios: dict):
+    """Both paper cases again with gains from our LMI design instead of eq. 30 (same seed)."""
+    from wingwatch.metrics import fault_estimation_metrics
+    from wingwatch.report import ComparisonRow
+
+    from wingwatch.estimator import ErrorSystem
+
+    values = {}
+    for case, scenario in scenarios.items():
+        simulation = scenario.with_overrides(estimator={"gains": "design"}, health=None).build()
+        values[case] = fault_estimation_metrics(simulation.run())["F1"]["f1"]
+    dc_designed = abs(ErrorSystem(simulation.estimator, simulation.topology).dc_gain()[0, 0])
+    return [ComparisonRow(
+        "F1 average fault estimation error with wingwatch's LMI gains (ours only)", "0.26 % / 0.51 %",
+        f"{values['no_wind']['relative_mean_error_pct']:.3g} % / {values['wind']['relative_mean_error_pct']:.3g} % "
+        f"(signed mean, no wind / wind); {values['no_wind']['relative_mean_abs_error_pct']:.3g} % / "
+        f"{values['wind']['relative_mean_abs_error_pct']:.3g} % (mean |e_f|)",
+        "as the rows above, same seed, gains from `wingwatch design` defaults (docs/design.md) instead of eq. 30",
+        f"the designed estimator's DC gain from d to e_f is {dc_designed:.2g} (printed gains: 0.20)")]
 
 
 def _paper_seed_rows(out: Path, seeds: int, quiet: bool):
