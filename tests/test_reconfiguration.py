@@ -132,3 +132,15 @@ def test_redesign_policy_replaces_the_gains_and_the_run_goes_on():
     assert kinds == ["gains_uncertified", "redesign"]
     assert calls == [[("L", "F1", "F3")]]  # redesigned for the re-indexed eq. 21 graph
     assert np.all(np.isfinite(ds.f_hat.values))
+
+
+def test_flight_metrics_of_a_departed_uav_cover_its_time_in_formation():
+    from wingwatch.flight.metrics import flight_metrics
+
+    ds = load_scenario("comf_follower2").with_overrides(simulation={"duration": 80.0}).build().run()
+    assert np.isnan(ds.slot_error_x.sel(agent="F2").values[-1])  # no slot after leaving at 60 s
+    metrics = flight_metrics(ds)["agents"]["F2"]
+    error = np.hypot(ds.slot_error_x.sel(agent="F2"), ds.slot_error_y.sel(agent="F2")).values
+    in_formation = np.isfinite(error)
+    assert in_formation[ds.time.values < 60].all()
+    assert metrics["slot_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(error[in_formation] ** 2))), rel=1e-9)

@@ -140,9 +140,14 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
                      ds["slot_error_y"].transpose("time", "agent").values)
     settle = settling_time(times, error, settle_tolerance)
     after = times[:, None] >= settle[None, :]
-    rmse = np.sqrt(np.mean(error ** 2, axis=0))
-    with np.errstate(invalid="ignore"):
-        rmse_settled = np.sqrt(np.sum(np.where(after, error ** 2, 0.0), axis=0) / after.sum(axis=0))
+    # a UAV that left the formation has no slot (NaN slot error): its slot
+    # metrics cover the time it was in the formation
+    in_formation = np.isfinite(error)
+    squared = np.where(in_formation, error ** 2, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rmse = np.sqrt(squared.sum(axis=0) / in_formation.sum(axis=0))
+        kept = after & in_formation
+        rmse_settled = np.sqrt(np.where(kept, squared, 0.0).sum(axis=0) / kept.sum(axis=0))
     control = (ds["u_cmd"] if "u_cmd" in ds else ds["u"])
     u = control.isel(input=0).transpose("time", "agent").values if "input" in control.dims else \
         control.transpose("time", "agent").values
