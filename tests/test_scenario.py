@@ -114,3 +114,16 @@ def test_seed_override_keeps_everything_else():
     scenario = load_scenario("paper_wind")
     other = scenario.with_overrides(seed=5)
     assert other.seed == 5 and other.faults == scenario.faults and other.source_text == scenario.source_text
+
+
+def test_a_sweep_over_graph_edges_replaces_the_preset():
+    from wingwatch.campaign.plan import set_field
+
+    data = load_scenario("paper_no_wind").model_dump()
+    assert data["topology"]["preset"] == "paper_both_way"
+    chain = set_field(set_field(data, "topology.edges", [[0, 1], [1, 2], [2, 3]]), "topology.n_agents", 4)
+    assert chain["topology"]["preset"] is None
+    assert parse_scenario(chain).build_topology().laplacian().diagonal().tolist() == [1, 2, 2, 1]
+    # defaults: no model or topology section means the paper's
+    bare = parse_scenario({"name": "bare"})
+    assert bare.build_model().n_states == 4 and bare.build_topology().n_agents == 4

@@ -78,9 +78,7 @@ class ModelSection(_Section):
     @model_validator(mode="after")
     def _preset_or_matrices(self):
         given = [name for name in "ABCEF" if getattr(self, name) is not None]
-        if self.preset is None and not given:
-            object.__setattr__(self, "preset", "paper")
-        if self.preset is None and len(given) != 5:
+        if self.preset is None and given and len(given) != 5:
             missing = [name for name in "ABCEF" if getattr(self, name) is None]
             raise ValueError(f"without a preset, give all of A, B, C, E, F (missing {', '.join(missing)})")
         if self.preset is not None and given:
@@ -88,7 +86,7 @@ class ModelSection(_Section):
         return self
 
     def build(self) -> LinearModel:
-        if self.preset == "paper":
+        if self.preset == "paper" or not any(getattr(self, name) is not None for name in "ABCEF"):
             return paper_model()
         names = tuple(self.state_names or ())
         return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
@@ -108,19 +106,17 @@ class TopologySection(_Section):
     @model_validator(mode="after")
     def _one_source(self):
         sources = [name for name in ("edges", "adjacency") if getattr(self, name) is not None]
-        if self.preset is None and not sources:
-            object.__setattr__(self, "preset", "paper_both_way")
         if self.preset is not None and sources:
             raise ValueError(f"give either preset or {sources[0]}, not both")
-        if self.preset is None and len(sources) != 1:
-            raise ValueError("without a preset, give exactly one of edges (with n_agents) or adjacency")
+        if self.preset is None and len(sources) > 1:
+            raise ValueError("give exactly one of edges (with n_agents) or adjacency")
         if self.edges is not None and self.n_agents is None:
             raise ValueError("edges needs n_agents")
         return self
 
     def build(self) -> Topology:
         labels = tuple(self.labels or ())
-        if self.preset == "paper_both_way":
+        if self.preset == "paper_both_way" or (self.preset is None and self.edges is None and self.adjacency is None):
             topo = Topology.paper_both_way()
         elif self.preset == "paper_fig4":
             topo = Topology.paper_fig4()
