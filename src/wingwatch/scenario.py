@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -36,15 +35,13 @@ from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, F
                                WindModel)
 from wingwatch.simulate import Simulation
 from wingwatch.supervision import GainGuard
-from wingwatch.tomlfiles import read_toml
+from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
 
 #: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
-BUILTIN_SCENARIOS = tuple(sorted(entry.name.removesuffix(".toml")
-                                 for entry in resources.files("wingwatch").joinpath("scenarios").iterdir()
-                                 if entry.name.endswith(".toml")))
+BUILTIN_SCENARIOS = packaged_names("scenarios")
 
 
 class _Section(BaseModel):
@@ -542,10 +539,8 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
 
 
 def builtin_scenario_path(name: str) -> Path:
-    """Path of a scenario shipped with wingwatch (``paper_no_wind``, ``paper_wind``)."""
-    if name not in BUILTIN_SCENARIOS:
-        raise ScenarioError(f"unknown built-in scenario {name!r}; built-ins are {', '.join(BUILTIN_SCENARIOS)}")
-    return Path(str(resources.files("wingwatch") / "scenarios" / f"{name}.toml"))
+    """Path of a scenario shipped with wingwatch (``paper_no_wind``, ``paper_wind``, ...)."""
+    return packaged_file("scenarios", name, "scenario")
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -8,7 +8,25 @@ from typing import Callable, Iterable
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["read_toml"]
+__all__ = ["read_toml", "packaged_names", "packaged_file"]
+
+
+def packaged_names(folder: str) -> tuple[str, ...]:
+    """Names (without ``.toml``) of the TOML files shipped in ``wingwatch/<folder>``."""
+    from importlib import resources
+
+    return tuple(sorted(entry.name.removesuffix(".toml") for entry in resources.files("wingwatch").joinpath(folder)
+                        .iterdir() if entry.name.endswith(".toml")))
+
+
+def packaged_file(folder: str, name: str, kind: str) -> Path:
+    """Path of the shipped ``wingwatch/<folder>/<name>.toml``, or a ScenarioError listing the names."""
+    from importlib import resources
+
+    names = packaged_names(folder)
+    if name not in names:
+        raise ScenarioError(f"unknown built-in {kind} {name!r}; built-ins are {', '.join(names)}")
+    return Path(str(resources.files("wingwatch") / folder / f"{name}.toml"))
 
 
 def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),

@@ -18,14 +18,13 @@ Example
 from __future__ import annotations
 
 import re
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from wingwatch.errors import ScenarioError
-from wingwatch.tomlfiles import read_toml
+from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
@@ -39,7 +38,7 @@ FAULT_METRICS = ("rmse", "max_abs_error", "mean_abs_error", "mean_error", "fault
 TRAJECTORY_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
 
 #: Campaign files shipped with the package.
-BUILTIN_CAMPAIGNS = ("paper_wind_seeds",)
+BUILTIN_CAMPAIGNS = packaged_names("campaigns")
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -197,9 +196,7 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
 
 def builtin_campaign_path(name: str) -> Path:
     """Path of a campaign file shipped with wingwatch."""
-    if name not in BUILTIN_CAMPAIGNS:
-        raise ScenarioError(f"unknown built-in campaign {name!r}; built-ins are {', '.join(BUILTIN_CAMPAIGNS)}")
-    return Path(str(resources.files("wingwatch") / "campaigns" / f"{name}.toml"))
+    return packaged_file("campaigns", name, "campaign")
 
 
 def load_campaign(path: str | Path) -> Campaign:
