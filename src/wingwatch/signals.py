@@ -86,6 +86,18 @@ class FaultSignal(ABC):
         return np.where(t >= self.onset, self.shape_rate(t), 0.0)
 
 
+def _check_shifted(signal, kind: str) -> None:
+    """Validate the onset and time origin of a signal written in shifted time t - t_ref."""
+    object.__setattr__(signal, "onset", _check_time(f"{kind} onset", signal.onset))
+    if signal.time_origin not in ("absolute", "onset"):
+        raise ScenarioError(f"time_origin must be 'absolute' or 'onset', got {signal.time_origin!r}")
+
+
+def _reference_time(signal) -> float:
+    """t_ref of a shifted signal: 0 for absolute time, the onset for time since the onset."""
+    return signal.onset if signal.time_origin == "onset" else 0.0
+
+
 @dataclass(frozen=True)
 class Step(FaultSignal):
     """f(t) = amplitude for t >= onset (Table 1, follower 1: 2.0 from 10 s)."""
@@ -118,15 +130,10 @@ class Exponential(FaultSignal):
     time_origin: TimeOrigin = "absolute"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "onset", _check_time("exponential onset", self.onset))
-        if self.time_origin not in ("absolute", "onset"):
-            raise ScenarioError(f"time_origin must be 'absolute' or 'onset', got {self.time_origin!r}")
-
-    def _t(self, t):
-        return t - (self.onset if self.time_origin == "onset" else 0.0)
+        _check_shifted(self, "exponential")
 
     def shape(self, t):
-        return self.amplitude * np.exp(-self.rate_constant * self._t(t))
+        return self.amplitude * np.exp(-self.rate_constant * (t - _reference_time(self)))
 
     def shape_rate(self, t):
         return -self.rate_constant * self.shape(t)
@@ -146,13 +153,10 @@ class Sinusoid(FaultSignal):
     time_origin: TimeOrigin = "absolute"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "onset", _check_time("sinusoid onset", self.onset))
-        if self.time_origin not in ("absolute", "onset"):
-            raise ScenarioError(f"time_origin must be 'absolute' or 'onset', got {self.time_origin!r}")
+        _check_shifted(self, "sinusoid")
 
     def _arg(self, t):
-        t_ref = self.onset if self.time_origin == "onset" else 0.0
-        return self.angular_frequency * (t - t_ref) + self.phase
+        return self.angular_frequency * (t - _reference_time(self)) + self.phase
 
     def shape(self, t):
         return self.amplitude * np.cos(self._arg(t))
