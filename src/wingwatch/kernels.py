@@ -80,19 +80,42 @@ def advance_plant_estimator(z, Ad, Bd, Cz, u_applied, u_estimator, f, d, indptr,
     key = (sizes, pattern.tobytes(), c_pattern.tobytes())
     if key not in _STEPPERS:
         _STEPPERS[key] = _compile_stepper(sizes, pattern, c_pattern)
-    lane = np.arange(z.shape[1], dtype=np.int64)
-    agent, run = lane % n_agents, lane // n_agents
+    lane = np.arange(z.shape[1], dtype=np.uint64)
+    agent, run = lane % np.uint64(n_agents), lane // np.uint64(n_agents)
     weights = np.ascontiguousarray(np.broadcast_to(weights, (z.shape[1] // n_agents, indices.shape[0])))
     K = record_slot.shape[0]
     _STEPPERS[key](z, np.ascontiguousarray(M[pattern]), np.ascontiguousarray(Cz[c_pattern]),
                    *(np.ascontiguousarray(a).reshape(K, -1) for a in (u_applied, u_estimator, f, d)),
-                   agent, run, indptr, indices, weights, record_slot, records, residual_records)
+                   agent, run, indptr.astype(np.uint64), indices.astype(np.uint64), weights, record_slot,
+                   records, residual_records)
 
 
 def _linear_form(coefficient: str, first: int, columns, operand) -> str:
     """'c[first] * operand(j0) + c[first + 1] * operand(j1) + ...' (0.0 when empty)."""
     terms = [f"{coefficient}{first + k} * {operand(j)}" for k, j in enumerate(columns)]
     return " + ".join(terms) if terms else "0.0"
+
+
+class _Unsigned:
+    """Names of np.uint64 constants used by the generated code, declared in its prologue.
+
+    numba treats a signed index as possibly negative and wraps it around
+    (``a[i]`` is ``a[i + len(a)]`` for ``i < 0``), which turns a contiguous
+    access ``a[start + l]`` into a gather and stops the loop vectorising.
+    With every index unsigned the wraparound disappears. Mixing signed and
+    unsigned integers would promote to float in numba, so integer constants
+    in index arithmetic go through this table too.
+    """
+
+    def __init__(self) -> None:
+        self.values: set[int] = set()
+
+    def __call__(self, value: int) -> str:
+        self.values.add(int(value))
+        return f"u{value}"
+
+    def prologue(self) -> list[str]:
+        return [f"    u{value} = np.uint64({value})" for value in sorted(self.values)]
 
 
 def _compile_stepper(sizes, pattern: np.ndarray, c_pattern: np.ndarray):
@@ -106,88 +129,91 @@ def _compile_stepper(sizes, pattern: np.ndarray, c_pattern: np.ndarray):
     """
     nz, m, q, r, p = sizes
     n_src = nz + 2 * m + q + r + p
-    lines = [
-        "def stepper(z, mv, cv, u_applied, u_estimator, f, d, agent, run, indptr, indices, weights,",
-        "            record_slot, records, residual_records):",
-        "    lanes = z.shape[1]",
-        f"    zeta1 = np.empty((lanes, {p}))",
-        f"    zeta1_next = np.empty((lanes, {p}))",
-        f"    src = np.empty(({n_src}, {TILE}))",
-        f"    out = np.empty(({nz}, {TILE}))",
-    ]
-    lines += [f"    m{e} = mv[{e}]" for e in range(int(pattern.sum()))]
-    lines += [f"    c{e} = cv[{e}]" for e in range(int(c_pattern.sum()))]
+    u = _Unsigned()
 
     def output_error(indent: str, target: str, state: str, offset: str) -> list[str]:
-        """zeta1[:, offset + l] = Cz state[:, l], as straight-line code inside a loop over l."""
+        """zeta1[offset + l, :] = Cz state[:, l], as straight-line code inside a loop over l."""
         out, first = [], 0
         for a in range(p):
             columns = np.flatnonzero(c_pattern[a])
-            form = _linear_form("c", first, columns, lambda b: f"{state}[{b}, l]")
-            out.append(f"{indent}{target}[{offset}l, {a}] = {form}")
+            form = _linear_form("c", first, columns, lambda b: f"{state}[{u(b)}, l]")
+            out.append(f"{indent}{target}[{offset}l, {u(a)}] = {form}")
             first += columns.size
         return out
 
-    lines += ["    for l in range(lanes):"] + output_error("        ", "zeta1", "z", "")
-    lines += [
-        "    for k in range(record_slot.shape[0]):",
+    body = ["    for l in range(lanes):"] + output_error("        ", "zeta1", "z", "")
+    body += [
+        "    for k in range(n_steps):",
         "        slot = record_slot[k]",
         "        if slot >= 0:",
         "            for lane in range(lanes):",
-        f"                for a in range({nz}):",
+        f"                for a in range({u(nz)}):",
         "                    records[slot, lane, a] = z[a, lane]",
-        f"                for a in range({p}):",
+        f"                for a in range({u(p)}):",
         "                    residual_records[slot, lane, a] = zeta1[lane, a]",
-        f"        for start in range(0, lanes, {TILE}):",
-        f"            width = min({TILE}, lanes - start)",
-        f"            for b in range({nz}):",
+        f"        for start in range({u(0)}, lanes, {u(TILE)}):",
+        f"            width = min({u(TILE)}, lanes - start)",
+        f"            for b in range({u(nz)}):",
         "                for l in range(width):",
         "                    src[b, l] = z[b, start + l]",
     ]
+
+    def copy_input(name: str, row: int, channels: int, channel: int) -> list[str]:
+        return ["            for l in range(width):",
+                f"                src[{u(row)}, l] = {name}[k, (start + l) * {u(channels)} + {u(channel)}]"]
+
     for c in range(m):
-        lines += ["            for l in range(width):",
-                  f"                src[{nz + c}, l] = u_applied[k, (start + l) * {m} + {c}]",
-                  "            for l in range(width):",
-                  f"                src[{nz + m + c}, l] = u_estimator[k, (start + l) * {m} + {c}]"]
+        body += copy_input("u_applied", nz + c, m, c) + copy_input("u_estimator", nz + m + c, m, c)
     for c in range(r):
-        lines += ["            for l in range(width):",
-                  f"                src[{nz + 2 * m + q + c}, l] = d[k, (start + l) * {r} + {c}]"]
+        body += copy_input("d", nz + 2 * m + q + c, r, c)
     # f and zeta2 by agent: a gather over the graph, one lane at a time
-    lines += [
+    body += [
         "            for l in range(width):",
         "                lane = start + l",
         "                i = agent[lane]",
         "                base = lane - i",
         "                run_k = run[lane]",
     ]
-    lines += [f"                src[{nz + 2 * m + c}, l] = f[k, i * {q} + {c}]" for c in range(q)]
-    lines += [f"                own{a} = zeta1[lane, {a}]" for a in range(p)]
-    lines += [f"                acc{a} = 0.0" for a in range(p)]
-    lines += [
-        "                for e in range(indptr[i], indptr[i + 1]):",
+    body += [f"                src[{u(nz + 2 * m + c)}, l] = f[k, i * {u(q)} + {u(c)}]" for c in range(q)]
+    body += [f"                own{a} = zeta1[lane, {u(a)}]" for a in range(p)]
+    body += [f"                acc{a} = 0.0" for a in range(p)]
+    body += [
+        f"                for e in range(indptr[i], indptr[i + {u(1)}]):",
         "                    j = base + indices[e]",
         "                    w = weights[run_k, e]",
     ]
-    lines += [f"                    acc{a} += w * (own{a} - zeta1[j, {a}])" for a in range(p)]
-    lines += [f"                src[{nz + 2 * m + q + r + a}, l] = acc{a}" for a in range(p)]
-    lines += [
-        "            for l in range(width):",
-    ]
-    lines += [f"                s{j} = src[{j}, l]" for j in range(n_src)]
+    body += [f"                    acc{a} += w * (own{a} - zeta1[j, {u(a)}])" for a in range(p)]
+    body += [f"                src[{u(nz + 2 * m + q + r + a)}, l] = acc{a}" for a in range(p)]
+    body += ["            for l in range(width):"]
+    body += [f"                s{j} = src[{u(j)}, l]" for j in range(n_src)]
     first = 0
     for a in range(nz):
         columns = np.flatnonzero(pattern[a])
-        lines.append(f"                out[{a}, l] = {_linear_form('m', first, columns, lambda j: f's{j}')}")
+        body.append(f"                out[{u(a)}, l] = {_linear_form('m', first, columns, lambda j: f's{j}')}")
         first += columns.size
-    lines += [
-        f"            for b in range({nz}):",
+    body += [
+        f"            for b in range({u(nz)}):",
         "                for l in range(width):",
         "                    z[b, start + l] = out[b, l]",
         "            for l in range(width):",
     ]
-    lines += output_error("                ", "zeta1_next", "out", "start + ")
-    lines += ["        zeta1, zeta1_next = zeta1_next, zeta1"]
-    return _load_stepper("\n".join(lines))
+    body += output_error("                ", "zeta1_next", "out", "start + ")
+    body += ["        zeta1, zeta1_next = zeta1_next, zeta1"]
+    buffers = [
+        f"    zeta1 = np.empty((lanes, {u(p)}))",
+        f"    zeta1_next = np.empty((lanes, {u(p)}))",
+        f"    src = np.empty(({u(n_src)}, {u(TILE)}))",
+        f"    out = np.empty(({u(nz)}, {u(TILE)}))",
+    ]
+    head = [
+        "def stepper(z, mv, cv, u_applied, u_estimator, f, d, agent, run, indptr, indices, weights,",
+        "            record_slot, records, residual_records):",
+        "    lanes = np.uint64(z.shape[1])",
+        "    n_steps = np.uint64(record_slot.shape[0])",
+    ] + u.prologue() + buffers
+    head += [f"    m{e} = mv[{e}]" for e in range(int(pattern.sum()))]
+    head += [f"    c{e} = cv[{e}]" for e in range(int(c_pattern.sum()))]
+    return _load_stepper("\n".join(head + body))
 
 
 def _load_stepper(body: str):

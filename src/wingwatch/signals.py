@@ -23,6 +23,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numba
 import numpy as np
 
 from wingwatch.errors import ScenarioError
@@ -225,8 +226,10 @@ class HeldUniform:
     so the values do not depend on how the time axis is cut into blocks.
     """
 
-    #: Samples drawn ahead per refill.
-    DRAW_AHEAD = 256
+    #: Samples drawn ahead per refill, at least (one Generator call per run per refill) ...
+    MIN_DRAW_AHEAD = 256
+    #: ... and more while a refill holds at most this many numbers (samples x runs x width).
+    DRAW_BUDGET = 2_000_000
 
     def __init__(self, rngs: list[np.random.Generator], width: int, low: float, high: float,
                  period: float) -> None:
@@ -236,22 +239,86 @@ class HeldUniform:
         self._base = 0  # sample index of self._held[0]
         self._held = np.zeros((0, len(rngs), width))
 
-    def values(self, times: np.ndarray) -> np.ndarray:
-        """Held samples at ``times`` (non-decreasing, continuing the last call): (K, R, width)."""
+    def window(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The held samples covering ``times`` (non-decreasing, continuing the last call).
+
+        Returns ``(held, rows)``: C-contiguous samples of shape (S, R, width)
+        and per time the sample (row of ``held``) in force then, so that the
+        values are ``held[rows]`` without materialising them.
+        """
         index = np.floor(np.asarray(times) / self.period + 1e-9).astype(np.int64)
         if index[0] < self._base:
             raise ScenarioError("held random signal evaluated backwards in time")
-        drawn = self._base + self._held.shape[0]
-        if index[-1] >= drawn:
-            # draw at least DRAW_AHEAD samples per call: one call per run per
-            # refill instead of per block (the stream, hence the values, is the same)
-            count = max(index[-1] + 1 - drawn, self.DRAW_AHEAD)
-            fresh = np.stack([rng.uniform(self.low, self.high, size=(count, self.width))
-                              for rng in self.rngs], axis=1)
-            self._held = np.concatenate([self._held, fresh], axis=0)
-        self._held = self._held[index[0] - self._base:]
-        self._base = int(index[0])
-        return self._held[index - self._base]
+        kept = self._held[index[0] - self._base:]
+        missing = index[-1] + 1 - (self._base + self._held.shape[0])
+        if missing > 0:
+            # draw ahead, so that each run's Generator is called once per refill
+            # rather than once per block (the stream, hence the values, is the same)
+            ahead = max(self.MIN_DRAW_AHEAD, self.DRAW_BUDGET // max(1, len(self.rngs) * self.width))
+            fresh = np.empty((len(self.rngs), max(missing, ahead), self.width))
+            for run, rng in enumerate(self.rngs):
+                # the same numbers, in the same order, as rng.uniform(low, high, (count, width))
+                rng.random(out=fresh[run])
+            fresh *= self.high - self.low
+            fresh += self.low
+            held = np.empty((kept.shape[0] + fresh.shape[1],) + kept.shape[1:])  # C order, unlike concatenate
+            held[:kept.shape[0]] = kept
+            held[kept.shape[0]:] = fresh.transpose(1, 0, 2)
+            kept = held
+        self._held, self._base = kept, int(index[0])
+        return self._held, index - self._base
+
+    def values(self, times: np.ndarray) -> np.ndarray:
+        """Held samples at ``times`` (non-decreasing, continuing the last call): (K, R, width)."""
+        held, rows = self.window(times)
+        return held[rows]
+
+
+# The compiled loops below run over flattened (runs x width) rows with a plain
+# loop index, which numba compiles to contiguous, vectorised loads and stores.
+
+@numba.njit(cache=True)
+def _scaled_rows(held, rows, scale, out):
+    """out[k] = scale[k] * held[rows[k]] over flattened (runs x width) rows."""
+    for k in range(rows.shape[0]):
+        sample, target, factor = held[rows[k]], out[k], scale[k]
+        for lane in range(target.shape[0]):
+            target[lane] = factor * sample[lane]
+
+
+def _flat_rows(values: np.ndarray) -> np.ndarray:
+    """(S, R, width) C-contiguous as a (S, R * width) view."""
+    return values.reshape(values.shape[0], -1)
+
+
+@numba.njit(cache=True)
+def _accumulate(d, channel, term):
+    """d[k, r, i, channel] += term[k, r, i], or term[k, r, 0] broadcast over the UAVs i."""
+    shared = term.shape[2] == 1
+    first, channel = np.uint64(0), np.uint64(channel)
+    for k in range(np.uint64(d.shape[0])):
+        for r in range(np.uint64(d.shape[1])):
+            if shared:
+                value = term[k, r, first]
+                for i in range(np.uint64(d.shape[2])):
+                    d[k, r, i, channel] += value
+            else:
+                for i in range(np.uint64(d.shape[2])):
+                    d[k, r, i, channel] += term[k, r, i]
+
+
+@numba.njit(cache=True)
+def _wind_rows(constant, static_max, dynamic_max, profile, phase, factor, uniform, rows, additive, out):
+    """Eq. 26 per time k and flattened (runs x width) lane: V_const + V_smax profile + gust."""
+    for k in range(rows.shape[0]):
+        f, u, target = factor[rows[k]], uniform[rows[k]], out[k]
+        ramp, sine = profile[k], np.sin(phase[k])
+        for lane in range(target.shape[0]):
+            static = constant[lane] + static_max[lane] * ramp
+            if additive:
+                target[lane] = static + (dynamic_max[lane] * f[lane] * sine + u[lane])
+            else:
+                target[lane] = static + dynamic_max[lane] * f[lane] * np.sin(phase[k] + u[lane])
 
 
 @dataclass(frozen=True)
@@ -321,10 +388,14 @@ class WindModel:
 
     def ramp(self, t: np.ndarray, static_max: np.ndarray) -> np.ndarray:
         """V_a(t) of eq. 24 for per-lane maxima ``static_max`` (broadcast against t[:, None, None])."""
-        t = np.asarray(t, dtype=float)[:, None, None]
-        up = static_max * (t - self.t0) / (self.t1 - self.t0)
+        return static_max * self.ramp_profile(t)[:, None, None]
+
+    def ramp_profile(self, t: np.ndarray) -> np.ndarray:
+        """V_a(t) / V_smax: the ramp's shape in time alone, the same for every run and UAV."""
+        t = np.asarray(t, dtype=float)
+        up = (t - self.t0) / (self.t1 - self.t0)
         end = self.t2 if self.ramp_form == "continuous" else self.t1
-        down = static_max * (t - end) / (self.t1 - self.t2)
+        down = (t - end) / (self.t1 - self.t2)
         return np.where(t <= self.t0, 0.0, np.where(t <= self.t1, up, np.where(t <= self.t2, down, 0.0)))
 
 
@@ -365,38 +436,41 @@ class DisturbanceModel:
                                              width, -np.pi, np.pi, w.sample_period)
 
     def wind_speed(self, times: np.ndarray) -> np.ndarray:
-        """d_w(t) = V_s(t) + V_d(t) (eq. 26) in m/s: shape (K, R, N)."""
+        """d_w(t) = V_s(t) + V_d(t) (eq. 26) in m/s: shape (K, R, N), or (K, R, 1) for a shared wind."""
         w = self.wind
-        static = self.wind_constant[None] + w.ramp(times, self.wind_static_max[None])
-        factor = self._gust_factor.values(times)
-        uniform = self._gust_uniform.values(times)
-        phase = 2.0 * np.pi * w.gust_frequency_hz * times[:, None, None]
-        if w.gust_form == "additive":
-            gust = self.wind_dynamic_max[None] * factor * np.sin(phase) + uniform
-        else:
-            gust = self.wind_dynamic_max[None] * factor * np.sin(phase + uniform)
-        return np.broadcast_to(static + gust, (times.size, self.n_runs, self.n_agents))
+        factor, rows = self._gust_factor.window(times)
+        uniform, _ = self._gust_uniform.window(times)
+        out = np.empty((times.size,) + self.wind_constant.shape)
+        _wind_rows(self.wind_constant.ravel(), self.wind_static_max.ravel(), self.wind_dynamic_max.ravel(),
+                   w.ramp_profile(times), 2.0 * np.pi * w.gust_frequency_hz * np.asarray(times, dtype=float),
+                   _flat_rows(factor), _flat_rows(uniform), rows, w.gust_form == "additive", _flat_rows(out))
+        return out
 
     def damage_value(self, times: np.ndarray) -> np.ndarray:
-        """d_D(t) of eq. 31: shape (K, R, N)."""
+        """d_D(t) of eq. 31: shape (K, R, N), or (K, R, 1) for shared damage."""
         dm = self.damage
+        times = np.asarray(times, dtype=float)
         with np.errstate(divide="ignore"):
             envelope = np.where(times > 0, np.exp(-dm.time_constant / np.where(times > 0, times, 1.0)), 0.0)
-        noise = self._damage_noise.values(times)
-        return np.broadcast_to(dm.scale * envelope[:, None, None] * noise,
-                               (times.size, self.n_runs, self.n_agents))
+        held, rows = self._damage_noise.window(times)
+        out = np.empty((times.size,) + held.shape[1:])
+        _scaled_rows(_flat_rows(held), rows, dm.scale * envelope, _flat_rows(out))
+        return out
 
     def values(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Disturbance d (K, R, N, r) and wind speed (K, R, N) or None without wind."""
-        d = np.zeros((times.size, self.n_runs, self.n_agents, self.n_disturbances))
+        shape = (times.size, self.n_runs, self.n_agents)
+        d = np.zeros(shape + (self.n_disturbances,))
         wind = None
         if self.damage is not None:
-            d[..., self.damage.channel] += self.damage_value(times)
+            _accumulate(d, self.damage.channel, self.damage_value(times))
         if self.wind is not None:
             wind = self.wind_speed(times)
-            d[..., self.wind.channel] += wind
+            _accumulate(d, self.wind.channel, wind)
+            wind = np.broadcast_to(wind, shape)
         return d, wind
 
     def event_times(self) -> list[float]:
         """Break points of the wind ramp, where the simulator aligns a step boundary."""
         return [] if self.wind is None else [self.wind.t0, self.wind.t1, self.wind.t2]
+
