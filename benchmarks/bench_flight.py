@@ -1,57 +1,58 @@
 """Throughput of the simulator with and without the formation-flight layer.
 
-Three cases (the core benchmark's): N = 4 agents, one run; N = 4 agents x
-1000 batched runs; N = 10,000 agents, one run; dt = 0.01 s, records every
-0.1 s. Each case is timed twice in the same process, estimation only
-(ZeroInput) and with FormationFlight as the control source, after a short
-warm-up that compiles the kernels. Prints agent-steps per second and the
-ratio; the goal is flight / estimation-only time <= 2.
+The three cases of the core benchmark (``bench_simulator.py``: Table 1
+faults, component damage and wind, dt = 0.01 s): N = 4 agents, one run,
+recorded every 0.1 s; N = 4 agents x 1000 batched runs, every 1 s;
+N = 10,000 agents on a sparse random graph, one run, every 4 s. Each case is
+timed in the same process estimation only (ZeroInput, as in the core
+benchmark) and with FormationFlight as the control source, best of
+``--repeat`` after a short warm-up that compiles the kernels. Prints
+agent-steps per second and the ratio; the goal is flight / estimation-only
+time <= 2.
 
-Reproduce:  PYTHONPATH=src python benchmarks/bench_flight.py [--duration-scale 1.0] [--repeat 3] [--wind] [--collision]
+Reproduce:  PYTHONPATH=src python benchmarks/bench_flight.py [--duration-scale 1.0] [--repeat 3] [--calm] [--collision]
 
-``--collision`` turns on collision handling in the flight variant (reward,
-avoidance and contact detection: a neighbour pass per run and step, the
-cell grid for N = 10,000; r_min, r_desire, r_max = 2, 5, 8 m, below the
-10 m slot spacing).
-
-``--duration-scale`` shortens the two large cases (their simulated time is
-400 s times the scale; the N = 4 single run always flies 400 s).
+``--calm`` switches damage and wind off in both variants (the flight layer
+then has no wind to fly in). ``--collision`` turns on collision handling in
+the flight variant (reward, avoidance and contact detection: a neighbour
+pass per run and step, the cell grid for N = 10,000; r_min, r_desire, r_max
+= 2, 5, 8 m, below the 10 m slot spacing). ``--duration-scale`` shortens the
+two large cases (their simulated time is 400 s times the scale; the N = 4
+single run always flies 400 s).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
-import numpy as np
+from bench_simulator import CASES, paper_simulation
 
 from wingwatch.flight import FlightConfig
-from wingwatch.inputs import ZeroInput
-from wingwatch.presets import paper_estimator
-from wingwatch.signals import DisturbanceModel, FaultSchedule, WindModel
-from wingwatch.simulate import Simulation
-from wingwatch.topology import Topology
+from wingwatch.signals import DisturbanceModel
 
 
-def build(n_agents: int, duration: float, flight: bool, wind: bool, collision: bool = False) -> Simulation:
-    topology = Topology.paper_both_way() if n_agents == 4 else Topology.random_geometric_like(n_agents, 6.0, 1)
+def build(n_agents: int, duration: float, flight: bool, calm: bool = False, collision: bool = False,
+          record_dt: float = 0.1):
+    """The core benchmark's simulation, flown by FormationFlight when ``flight``."""
+    sim = paper_simulation(n_agents, record_dt, duration=duration)
+    if calm:
+        sim = dataclasses.replace(sim, disturbances=DisturbanceModel(1))
     if flight:
         formation = {"shape": "paper"} if n_agents == 4 else {"shape": "v", "spacing": 10.0}
         handling = {"enabled": collision, "r_min": 2.0, "r_desire": 5.0, "r_max": 8.0}
         control = FlightConfig(formation=formation, initial_offset=(-20.0, 10.0), collision=handling).build(n_agents)
-    else:
-        control = ZeroInput()
-    return Simulation(paper_estimator(), topology, FaultSchedule(n_agents, 1),
-                      DisturbanceModel(1, wind=WindModel() if wind else None), control=control,
-                      duration=duration, dt=0.01, record_dt=0.1)
+        sim = dataclasses.replace(sim, control=control)
+    return sim
 
 
-def timed(n_agents: int, runs: int, duration: float, flight: bool, wind: bool, repeat: int = 1,
-          collision: bool = False) -> float:
+def timed(n_agents: int, runs: int, duration: float, flight: bool, calm: bool, repeat: int = 1,
+          collision: bool = False, record_dt: float = 0.1) -> float:
     """Best of ``repeat`` wall times (s): the least disturbed by other load on the machine."""
     best = float("inf")
     for _ in range(repeat):
-        sim = build(n_agents, duration, flight, wind, collision)
+        sim = build(n_agents, duration, flight, calm, collision, record_dt)
         start = time.perf_counter()
         sim.run(runs)
         best = min(best, time.perf_counter() - start)
@@ -62,22 +63,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-scale", type=float, default=1.0)
     parser.add_argument("--repeat", type=int, default=3, help="best of this many timings per variant")
-    parser.add_argument("--wind", action="store_true", help="include the paper's wind model in both variants")
+    parser.add_argument("--calm", action="store_true", help="no damage and no wind in either variant")
     parser.add_argument("--collision", action="store_true", help="collision handling on in the flight variant")
     args = parser.parse_args()
-    cases = [("N=4, 1 run", 4, 1, 400.0),
-             ("N=4, 1000 runs", 4, 1000, 400.0 * args.duration_scale),
-             ("N=10,000, 1 run", 10_000, 1, 400.0 * args.duration_scale)]
     for flight in (False, True):  # warm-up: compile every kernel
-        timed(4, 2, 1.0, flight, args.wind, collision=args.collision)
-    print(f"{'case':<18}{'sim time':>10}{'estimation only':>22}{'with flight':>22}{'ratio':>8}")
-    for label, n_agents, runs, duration in cases:
+        timed(4, 2, 1.0, flight, args.calm, collision=args.collision)
+    print(f"{'case':<34}{'sim time':>10}{'estimation only':>22}{'with flight':>22}{'ratio':>8}")
+    for name, case in CASES.items():
+        n_agents, runs = case["n_agents"], case["runs"]
+        duration = 400.0 if name == "a" else 400.0 * args.duration_scale
         steps = int(round(duration / 0.01)) * n_agents * runs
-        base = timed(n_agents, runs, duration, False, args.wind, args.repeat)
-        flown = timed(n_agents, runs, duration, True, args.wind, args.repeat, args.collision)
-        print(f"{label:<18}{duration:>8.0f} s{base:>9.2f} s {steps / base:>8.2e}/s"
+        base = timed(n_agents, runs, duration, False, args.calm, args.repeat, record_dt=case["record_dt"])
+        flown = timed(n_agents, runs, duration, True, args.calm, args.repeat, args.collision, case["record_dt"])
+        print(f"{case['label']:<34}{duration:>8.0f} s{base:>9.2f} s {steps / base:>8.2e}/s"
               f"{flown:>9.2f} s {steps / flown:>8.2e}/s{flown / base:>8.2f}")
-    print("(agent-steps/s = agents x runs x steps / wall time; dt = 0.01 s, record_dt = 0.1 s)")
+    print("(agent-steps/s = agents x runs x steps / wall time; dt = 0.01 s)")
 
 
 if __name__ == "__main__":

@@ -323,9 +323,12 @@ class _BatchRun:
         links = getattr(self.sim.control, "leader_link", None)
         if links is None:
             return
+        unreachable: dict[int, list[int]] = {}  # runs usually share their graph object: search it once
         for run, topology in enumerate(topologies):
+            if id(topology) not in unreachable:
+                unreachable[id(topology)] = topology.unreachable_from_leader()
             links[run, :] = True
-            links[run, topology.unreachable_from_leader()] = False
+            links[run, unreachable[id(topology)]] = False
 
     # events ----------------------------------------------------------------
     def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
@@ -438,7 +441,7 @@ class _BatchRun:
             self.apply_communication(float(block.times[0]))
             f = sim.faults.values(block.times)
             d, wind = sim.disturbances.values(block.times)
-            wind_velocity = None if wind is None or not sim.control.uses_wind else wind[..., None] * wind_direction
+            wind_velocity = None if wind is None or not sim.control.uses_wind else _wind_velocity(wind, wind_direction)
             control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation,
                                           record=block.record_slot >= 0)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
@@ -472,6 +475,16 @@ class _BatchRun:
         for agent in np.flatnonzero(np.isfinite(onsets)):
             for run in range(self.n_runs):
                 self.emit(onsets[agent], run, int(agent), "fault_onset", "additive fault (through F)")
+
+
+def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """(K, R, N, 2) wind velocity (m/s) from the speed (K, R, N) along a unit direction.
+
+    A wind shared by a run's UAVs (speed broadcast over them) stays a
+    broadcast: the product is formed once per run, not per UAV.
+    """
+    compact = speed[:, :, :1] if speed.shape[2] > 1 and speed.strides[2] == 0 else speed
+    return np.broadcast_to(compact[..., None] * direction, speed.shape + (2,))
 
 
 def _is_multiple(t: float, period: float) -> bool:

@@ -91,8 +91,9 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
     rel_x, rel_y = svx - fx, svy - fy
     slot_speed = math.sqrt(rel_x * rel_x + rel_y * rel_y)
     if slot_speed > 1e-9:
-        ux, uy = rel_x / slot_speed, rel_y / slot_speed
-        course_rate = (ux * say - uy * sax) / slot_speed  # turn rate of the slot's direction of motion
+        inverse = 1.0 / slot_speed  # one division, not three: they dominate the step's cost
+        ux, uy = rel_x * inverse, rel_y * inverse
+        course_rate = (ux * say - uy * sax) * inverse  # turn rate of the slot's direction of motion
     else:
         ux, uy, course_rate = c, s, 0.0
     vx, vy = speed * c + wx - fx, speed * s + wy - fy
@@ -109,10 +110,22 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
 
 
 @numba.njit(cache=True)
-def _broadcast(out, leader, x, y, psi, c, s, speed, omega_filtered, vx, vy):
-    """The leader's state as broadcast to its followers (turn rate low-passed)."""
-    out[0], out[1], out[2], out[3], out[4] = x[leader], y[leader], psi[leader], c[leader], s[leader]
-    out[5], out[6], out[7], out[8] = speed[leader], omega_filtered, vx, vy
+def _broadcast(out, row, leader, x, y, psi, c, s, speed, omega_filtered, vx, vy):
+    """out[row]: the leader's state as broadcast to its followers (turn rate low-passed)."""
+    out[row, 0], out[row, 1], out[row, 2], out[row, 3] = x[leader], y[leader], psi[leader], c[leader]
+    out[row, 4], out[row, 5], out[row, 6], out[row, 7], out[row, 8] = (s[leader], speed[leader], omega_filtered,
+                                                                       vx, vy)
+
+
+@numba.njit(cache=True)
+def _leader_fields(state, row):
+    """x, y, cos psi, sin psi, speed, omega, vx, vy of the leader state ``state[row]`` (``KNOWN_FIELDS``).
+
+    Read element by element: taking the row as an array view would cost a
+    reference count per lane and step.
+    """
+    return (state[row, 0], state[row, 1], state[row, 3], state[row, 4], state[row, 5], state[row, 6],
+            state[row, 7], state[row, 8])
 
 
 @numba.njit(cache=True)
@@ -262,7 +275,8 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     Parameters
     ----------
     times : (K,) step start times (s).
-    wind : (K, R, N, 2) wind velocity (m/s), read only when ``has_wind``.
+    wind : (K, R, N, 2) or, for one wind shared by a run's UAVs, (K, R, 1, 2): wind velocity (m/s),
+        read only when ``has_wind``.
     compensation : (R * N,) subtracted from the PNG command when ``has_compensation``.
     x, y, psi, c, s, speed, omega : (R * N,) lane states: position (m), heading
         (rad) with its cosine and sine, airspeed (m/s), turn rate (rad/s).
@@ -293,6 +307,7 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     n_runs = drift.shape[0]
     lanes = n_runs * n_agents
     speed_cmd = np.empty(lanes)
+    per_uav_wind = wind.shape[2] > 1
     accel_limit, rate_limit, air = gp[9], gp[10], gp[11] != 0.0
     filter_gain = 1.0 if gp[12] <= 0.0 else 1.0 - math.exp(-dt / gp[12])
     response, max_change = 1.0 - math.exp(-dt / gp[5]), gp[8] * dt
@@ -312,12 +327,12 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
             wlx = wind[k, r, 0, 0] if has_wind else 0.0
             wly = wind[k, r, 0, 1] if has_wind else 0.0
             omega_filtered[r] += filter_gain * (omega[leader] - omega_filtered[r])
-            _broadcast(info[r], leader, x, y, psi, c, s, speed, omega_filtered[r],
+            _broadcast(info, r, leader, x, y, psi, c, s, speed, omega_filtered[r],
                        speed[leader] * c[leader] + wlx, speed[leader] * s[leader] + wly)
             for i in range(n_agents):
                 lane = leader + i
-                wx = wind[k, r, i, 0] if has_wind else 0.0
-                wy = wind[k, r, i, 1] if has_wind else 0.0
+                wx = wind[k, r, i if per_uav_wind else 0, 0] if has_wind else 0.0
+                wy = wind[k, r, i if per_uav_wind else 0, 1] if has_wind else 0.0
                 m = mode[lane]
                 if m != _FORMATION and m != _LOITER:  # the test first: the rare write to mode costs 2x otherwise
                     m = _advance_mode(lane, t, x, y, mode, escape, ep)
@@ -339,16 +354,18 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
                             sx, sy = sx + of * pc - ol * ps, sy + of * ps + ol * pc
                             svx, svy = svx + rf * pc - rl * ps, svy + rf * ps + rl * pc
                     else:
-                        lead = info[r] if link[lane] and mode[leader] == _FORMATION else known[lane]
+                        if link[lane] and mode[leader] == _FORMATION:
+                            lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(info, r)
+                        else:
+                            lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(known, lane)
                         of, ol, rf, rl = slots[lane, 0], slots[lane, 1], 0.0, 0.0
                         if m == _EXIT:
                             of, ol, rf, rl = _exit_offset(escape[lane], ep, t)
-                        sx, sy, svx, svy, sax, say = slot_state(lead[0], lead[1], lead[3], lead[4], lead[5],
-                                                                lead[6], lead[7], lead[8], of, ol)
-                        svx += rf * lead[3] - rl * lead[4]
-                        svy += rf * lead[4] + rl * lead[3]
+                        sx, sy, svx, svy, sax, say = slot_state(lx, ly, lc, ls, lv, lw, lvx, lvy, of, ol)
+                        svx += rf * lc - rl * ls
+                        svy += rf * ls + rl * lc
                         # the slot is carried by the air mass around the leader: its wind w_L
-                        fx, fy = lead[7] - lead[5] * lead[3], lead[8] - lead[5] * lead[4]
+                        fx, fy = lvx - lv * lc, lvy - lv * ls
                         if collisions:
                             sx += avoid[lane, 0]
                             sy += avoid[lane, 1]
@@ -380,8 +397,8 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
             leader_in = mode[r * n_agents] == _FORMATION
             for i in range(n_agents):
                 lane = r * n_agents + i
-                wx = wind[k, r, i, 0] if has_wind else 0.0
-                wy = wind[k, r, i, 1] if has_wind else 0.0
+                wx = wind[k, r, i if per_uav_wind else 0, 0] if has_wind else 0.0
+                wy = wind[k, r, i if per_uav_wind else 0, 1] if has_wind else 0.0
                 omega[lane] = _clip(u_applied[k, lane] / speed[lane], -rate_limit, rate_limit)
                 if j >= 0:
                     extra[_OMEGA, j, lane], extra[_ALAT, j, lane] = omega[lane], omega[lane] * speed[lane]

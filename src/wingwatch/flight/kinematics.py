@@ -35,12 +35,18 @@ import numba
 __all__ = ["unicycle_step", "speed_step", "slot_state", "rotation"]
 
 
+#: Below this turn angle (rad) per step the trigonometric factors come from their Taylor series,
+#: truncated where the next term is under 1e-17: 0.05 rad is 5 rad/s at dt = 0.01 s.
+SERIES_ANGLE = 0.05
+
+
 @numba.njit(cache=True)
 def rotation(theta):
-    """(cos theta, sin theta); Taylor series below 0.05 rad (error < 3e-11), where most steps are."""
-    if abs(theta) < 0.05:
+    """(cos theta, sin theta); Taylor series below ``SERIES_ANGLE`` (error < 1e-17), where most steps are."""
+    if abs(theta) < SERIES_ANGLE:
         t2 = theta * theta
-        return 1.0 - t2 * (0.5 - t2 / 24.0), theta * (1.0 - t2 * (1.0 / 6.0 - t2 / 120.0))
+        return (1.0 - t2 * (0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0))),
+                theta * (1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0)))))
     return math.cos(theta), math.sin(theta)
 
 
@@ -50,20 +56,26 @@ def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
 
     The arc is X += V dt [c S - s C], Y += V dt [s S + c C] with the turn
     angle theta = omega dt, S = sin(theta)/theta and C = (1 - cos theta)/theta
-    (series for tiny theta, so straight flight is exact too).
+    (Taylor series for small theta, so straight flight is exact too and the
+    common step needs no division).
     """
     turn = omega * dt
     ct, st = rotation(turn)
-    if abs(turn) > 1e-4:
-        along, across = st / turn, (1.0 - ct) / turn
+    if abs(turn) < SERIES_ANGLE:
+        t2 = turn * turn
+        along = 1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0)))
+        across = turn * (0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0)))
     else:
-        along, across = 1.0 - turn * turn / 6.0, turn * (0.5 - turn * turn / 24.0)
+        along, across = st / turn, (1.0 - ct) / turn
     step = speed * dt
     x_new = x + step * (c * along - s * across) + wind_x * dt
     y_new = y + step * (s * along + c * across) + wind_y * dt
     c_new, s_new = c * ct - s * st, s * ct + c * st
-    norm = math.sqrt(c_new * c_new + s_new * s_new)  # keep the pair on the unit circle
-    return x_new, y_new, c_new / norm, s_new / norm
+    # back onto the unit circle against rounding drift: one Newton step for
+    # 1 / sqrt(n2), exact to O((n2 - 1)^2) (n2 - 1 is a few ulp here)
+    n2 = c_new * c_new + s_new * s_new
+    scale = 1.5 - 0.5 * n2
+    return x_new, y_new, c_new * scale, s_new * scale
 
 
 @numba.njit(cache=True)

@@ -301,9 +301,14 @@ class FormationFlight(ControlSource):
         times = np.ascontiguousarray(times, dtype=float)
         K, R, N = times.size, self.n_runs, self.n_agents
         lanes = R * N
-        wind = _NO_WIND if wind_velocity is None else np.ascontiguousarray(wind_velocity, dtype=float)
-        if wind_velocity is not None and wind.shape != (K, R, N, 2):
-            raise SimulationError(f"wind_velocity must have shape {(K, R, N, 2)} (m/s), got {wind.shape}")
+        wind = _NO_WIND
+        if wind_velocity is not None:
+            wind_velocity = np.asarray(wind_velocity, dtype=float)
+            if wind_velocity.shape != (K, R, N, 2):
+                raise SimulationError(f"wind_velocity must have shape {(K, R, N, 2)} (m/s), got {wind_velocity.shape}")
+            # a wind shared by each run's UAVs (broadcast over them) goes to the kernel once per run
+            shared = N > 1 and wind_velocity.strides[2] == 0
+            wind = np.ascontiguousarray(wind_velocity[:, :, :1] if shared else wind_velocity)
         comp = _NO_COMPENSATION
         if compensation is not None:
             comp = np.ascontiguousarray(np.asarray(compensation, dtype=float).reshape(R, N, -1)[..., 0].reshape(-1))
