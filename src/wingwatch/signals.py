@@ -226,9 +226,10 @@ class HeldUniform:
     so the values do not depend on how the time axis is cut into blocks.
     """
 
-    #: Samples drawn ahead per refill, at least (one Generator call per run per refill) ...
-    MIN_DRAW_AHEAD = 256
-    #: ... and more while a refill holds at most this many numbers (samples x runs x width).
+    #: Samples drawn ahead per refill (one Generator call per run per refill): at least
+    #: MIN_DRAW_AHEAD, more while a refill holds at most DRAW_BUDGET numbers (samples x runs
+    #: x width), never more than MAX_DRAW_AHEAD, which bounds the numbers drawn past the end of a run.
+    MIN_DRAW_AHEAD, MAX_DRAW_AHEAD = 256, 1024
     DRAW_BUDGET = 2_000_000
 
     def __init__(self, rngs: list[np.random.Generator], width: int, low: float, high: float,
@@ -254,7 +255,8 @@ class HeldUniform:
         if missing > 0:
             # draw ahead, so that each run's Generator is called once per refill
             # rather than once per block (the stream, hence the values, is the same)
-            ahead = max(self.MIN_DRAW_AHEAD, self.DRAW_BUDGET // max(1, len(self.rngs) * self.width))
+            ahead = min(self.MAX_DRAW_AHEAD,
+                        max(self.MIN_DRAW_AHEAD, self.DRAW_BUDGET // max(1, len(self.rngs) * self.width)))
             fresh = np.empty((len(self.rngs), max(missing, ahead), self.width))
             for run, rng in enumerate(self.rngs):
                 # the same numbers, in the same order, as rng.uniform(low, high, (count, width))

@@ -87,17 +87,22 @@ def _simulate(sim: Simulation, runs: np.ndarray) -> tuple[dict[int, xr.Dataset],
     return good, bad
 
 
-def _without_wind(sim: Simulation, run: int, n_records: int) -> xr.Dataset:
-    """The run's disturbance d at the record instants with the wind switched off (damage draws unchanged)."""
+def _without_wind(sim: Simulation, runs: list[int], n_records: int) -> dict[int, xr.Dataset]:
+    """Per run, its disturbance d at the record instants with the wind switched off (damage draws unchanged).
+
+    One DisturbanceModel for the whole batch: run r draws from its own
+    streams (seed, r), so the values are those of a model reset for r alone.
+    """
     model = DisturbanceModel(sim.disturbances.n_disturbances, sim.disturbances.damage, None)
-    model.reset(sim.seed, np.array([run]), sim.topology.n_agents)
+    model.reset(sim.seed, np.asarray(runs, dtype=np.int64), sim.topology.n_agents)
     times = np.arange(n_records) * sim.record_every * sim.dt  # the simulator's step start times
     d, _ = model.values(times)
-    return xr.Dataset({"d": (("time", "agent", "disturbance"), d[:, 0])}, coords={"time": times})
+    return {r: xr.Dataset({"d": (("time", "agent", "disturbance"), d[:, k])}, coords={"time": times})
+            for k, r in enumerate(runs)}
 
 
-def _run_metrics(sim: Simulation, ds: xr.Dataset, run: int, task: BatchTask) -> dict[str, np.ndarray]:
-    """Kept metrics of one run: name -> array (agent, fault) or scalar."""
+def _run_metrics(sim: Simulation, ds: xr.Dataset, calm: xr.Dataset | None, task: BatchTask) -> dict[str, np.ndarray]:
+    """Kept metrics of one run: name -> array (agent, fault) or scalar; ``calm``: its d without wind."""
     config = task.metrics
     per_agent = fault_estimation_metrics(ds[["f", "f_hat", "fault_onset"]], settle=config.settle,
                                          tolerance_fraction=config.tolerance_fraction)
@@ -106,8 +111,8 @@ def _run_metrics(sim: Simulation, ds: xr.Dataset, run: int, task: BatchTask) -> 
     out = {name: np.array([[per_agent[a][f][name] for f in faults] for a in agents]) for name in config.fault}
     if config.disturbance_ratio:
         ratios = dict.fromkeys(RATIO_VARIABLES, np.nan)
-        if sim.disturbances.wind is not None:
-            ratios = disturbance_ratio(_without_wind(sim, run, ds.sizes["time"]), ds[["d"]])
+        if calm is not None:
+            ratios = disturbance_ratio(calm, ds[["d"]])
         out.update({variable: np.float64(ratios[key]) for key, variable in RATIO_VARIABLES.items()})
     return out
 
@@ -130,9 +135,12 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     else:
         results, errors = _simulate(sim, runs)
     per_run: dict[int, dict] = {}
+    calm: dict[int, xr.Dataset] = {}
+    if results and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:
+        calm = _without_wind(sim, list(results), next(iter(results.values())).sizes["time"])
     for r, ds in list(results.items()):
         try:
-            per_run[r] = _run_metrics(sim, ds, r, task)
+            per_run[r] = _run_metrics(sim, ds, calm.get(r), task)
         except Exception as exc:
             errors[r] = exc
             del results[r]

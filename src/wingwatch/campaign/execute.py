@@ -176,11 +176,35 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     with _connect(workers, scheduler, client) as (dask_client, n_workers):
         size = batch_size or campaign.config.batch_size or plan.default_batch_size(n_workers)
         batches = plan.batches(size, done)
+        if batches and batch_function is run_batch:
+            _warm_up(dask_client, plan.points[batches[0].point].scenario)
         connected = time.perf_counter()
         finished, failed = _execute(dask_client, plan, store, batches, skipped, progress, on_batch, batch_function)
         ended = time.perf_counter()
     return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, finished, failed, size, len(batches),
                           n_workers, connected - started, ended - connected)
+
+
+def _warm_up(client, scenario) -> None:
+    """Have every worker import wingwatch and load its compiled kernels before the first batch.
+
+    A fresh worker spends seconds on this (imports, numba's cache); done on
+    all workers at once here, it is not paid inside a batch, where it would
+    delay whichever worker meets it and skew the progress rate. Failures are
+    ignored: the batches report their own errors.
+    """
+    try:
+        client.run(_warm_worker, scenario)
+    except Exception:  # noqa: BLE001 - the batches report real problems
+        pass
+
+
+def _warm_worker(scenario) -> None:
+    """Simulate one output sample of ``scenario`` (compiles or loads every kernel it uses)."""
+    import dataclasses
+
+    sim = scenario.build()
+    dataclasses.replace(sim, duration=sim.record_dt).run(2)
 
 
 def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function) -> tuple[int, int]:
