@@ -144,3 +144,19 @@ def test_flight_metrics_of_a_departed_uav_cover_its_time_in_formation():
     in_formation = np.isfinite(error)
     assert in_formation[ds.time.values < 60].all()
     assert metrics["slot_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(error[in_formation] ** 2))), rel=1e-9)
+
+
+def test_gain_guard_computes_its_reference_norm_only_when_first_needed(monkeypatch):
+    """Building a simulation does not analyse the nominal error system (minutes at N = 10,000)."""
+    import wingwatch.supervision as supervision
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.topology import Topology
+
+    calls = []
+    real = ErrorSystem.hinf_norm
+    monkeypatch.setattr(supervision.ErrorSystem, "hinf_norm", lambda self: calls.append(1) or real(self))
+    estimator, topology = paper_estimator(), Topology.paper_both_way()
+    guard = supervision.GainGuard(estimator, topology)
+    assert calls == []
+    assert guard.reference == pytest.approx(real(ErrorSystem(estimator, topology)), rel=1e-12)
+    assert guard.reference == guard.reference and len(calls) == 1  # computed once

@@ -55,6 +55,15 @@ def test_held_uniform_does_not_depend_on_dt_or_blocks():
     assert np.array_equal(coarse, one_block)
 
 
+def test_held_uniform_is_each_runs_own_uniform_stream_across_refills():
+    """Sample k of run r is the k-th row of Generator(r).uniform(low, high, (S, width)), past several refills."""
+    samples, width = 3 * HeldUniform.MAX_DRAW_AHEAD + 17, 3
+    signal = HeldUniform([np.random.default_rng(r) for r in range(5)], width, -2.0, 3.0, 0.1)
+    values = held_values(signal, np.arange(samples * 10) * 0.01, 413)[::10]  # one step per sample
+    expected = np.stack([np.random.default_rng(r).uniform(-2.0, 3.0, size=(samples, width)) for r in range(5)], axis=1)
+    assert np.array_equal(values, expected)
+
+
 def test_held_uniform_refuses_to_go_back_in_time():
     signal = HeldUniform([np.random.default_rng(0)], 1, 0.0, 1.0, 0.1)
     signal.values(np.array([1.0, 1.1]))

@@ -14,7 +14,10 @@ the L1 cache. The update is then one straight-line expression per state row,
 generated for the sparsity pattern of [Ad | Bd] and Cz (the plant rows do not
 depend on the estimator states, on the estimator's input or on zeta2, so
 about a quarter of the entries are structural zeros). With the sizes known at
-compile time, the loop over the tile's lanes vectorises. The generated kernel
+compile time, the loop over the tile's lanes vectorises. Every index is an
+unsigned integer (:class:`_Unsigned`): a signed index costs a wraparound
+test that turns contiguous loads into gathers, which made the copies into
+and out of the tile cost more than the arithmetic. The generated kernel
 depends only on the model's sizes and sparsity pattern, so one compilation
 serves every step length; it is cached on disk like numba's other kernels.
 

@@ -163,8 +163,20 @@ class GainGuard:
             raise ScenarioError("on_uncertified = 'redesign' needs designed gains (estimator.gains = 'design')")
         self.policy, self.tolerance, self.redesign = policy, tolerance, redesign
         self.certificate = certificate
-        self._nominal_norm = ErrorSystem(estimator, nominal).hinf_norm()
-        self.reference = float(certified_gamma) if certified_gamma is not None else self._nominal_norm
+        self._estimator, self._nominal = estimator, nominal
+        self._reference = None if certified_gamma is None else float(certified_gamma)
+
+    @property
+    def reference(self) -> float:
+        """The H-infinity norm a reconfigured graph is held to: the certified gamma, else the nominal graph's.
+
+        Computed on first use (after the first reconfiguration), not when the
+        simulation is built: on a large formation the nominal norm needs the
+        Laplacian spectrum and a norm per mode (minutes at N = 10,000).
+        """
+        if self._reference is None:
+            self._reference = ErrorSystem(self._estimator, self._nominal).hinf_norm()
+        return self._reference
 
     def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
         """Whether the gains stay certified on every graph, with the reason in words."""
