@@ -79,11 +79,17 @@ def local_cluster(n_workers: int | None = None):
     """An embedded LocalCluster of single-threaded worker processes (``n_workers`` default: one per core)."""
     from distributed import LocalCluster
 
+    import dask
+
     n_workers = default_workers() if n_workers is None else n_workers
     if n_workers < 1:
         raise ScenarioError(f"workers must be >= 1, got {n_workers}")
-    return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                        env=dict(WORKER_ENVIRONMENT))
+    # distributed sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which fixes
+    # glibc's mmap threshold: every block's multi-megabyte temporaries are then
+    # mapped and unmapped anew (page faults), 1.15-1.35x slower per batch
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                            env=dict(WORKER_ENVIRONMENT))
 
 
 @contextmanager
