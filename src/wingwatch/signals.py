@@ -294,19 +294,19 @@ def _flat_rows(values: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _accumulate(d, channel, term):
-    """d[k, r, i, channel] += term[k, r, i], or term[k, r, 0] broadcast over the UAVs i."""
+def _accumulate(d, channel, term, assign):
+    """d[k, r, i, channel] (+)= term[k, r, i], or term[k, r, 0] broadcast over the UAVs i.
+
+    ``assign``: write instead of add (the channel's first term, so ``d``
+    needs no zero fill).
+    """
     shared = term.shape[2] == 1
     first, channel = np.uint64(0), np.uint64(channel)
     for k in range(np.uint64(d.shape[0])):
         for r in range(np.uint64(d.shape[1])):
-            if shared:
-                value = term[k, r, first]
-                for i in range(np.uint64(d.shape[2])):
-                    d[k, r, i, channel] += value
-            else:
-                for i in range(np.uint64(d.shape[2])):
-                    d[k, r, i, channel] += term[k, r, i]
+            for i in range(np.uint64(d.shape[2])):
+                value = term[k, r, first] if shared else term[k, r, i]
+                d[k, r, i, channel] = value if assign else d[k, r, i, channel] + value
 
 
 @numba.njit(cache=True)
@@ -462,14 +462,22 @@ class DisturbanceModel:
     def values(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Disturbance d (K, R, N, r) and wind speed (K, R, N) or None without wind."""
         shape = (times.size, self.n_runs, self.n_agents)
-        d = np.zeros(shape + (self.n_disturbances,))
+        d = np.empty(shape + (self.n_disturbances,))
+        written: set[int] = set()
+
+        def add(channel: int, term: np.ndarray) -> None:
+            _accumulate(d, channel, term, channel not in written)
+            written.add(channel)
+
         wind = None
         if self.damage is not None:
-            _accumulate(d, self.damage.channel, self.damage_value(times))
+            add(self.damage.channel, self.damage_value(times))
         if self.wind is not None:
             wind = self.wind_speed(times)
-            _accumulate(d, self.wind.channel, wind)
+            add(self.wind.channel, wind)
             wind = np.broadcast_to(wind, shape)
+        for channel in set(range(self.n_disturbances)) - written:
+            d[..., channel] = 0.0
         return d, wind
 
     def event_times(self) -> list[float]:
