@@ -41,12 +41,19 @@ SERIES_ANGLE = 0.05
 
 
 @numba.njit(cache=True)
+def _series(t2):
+    """(sin theta / theta, (1 - cos theta) / theta^2) from t2 = theta^2, Taylor series to the t^8 term."""
+    return (1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0))),
+            0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0)))
+
+
+@numba.njit(cache=True)
 def rotation(theta):
     """(cos theta, sin theta); Taylor series below ``SERIES_ANGLE`` (error < 1e-17), where most steps are."""
     if abs(theta) < SERIES_ANGLE:
         t2 = theta * theta
-        return (1.0 - t2 * (0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0))),
-                theta * (1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0)))))
+        sine, versine = _series(t2)
+        return 1.0 - t2 * versine, theta * sine
     return math.cos(theta), math.sin(theta)
 
 
@@ -57,15 +64,15 @@ def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
     The arc is X += V dt [c S - s C], Y += V dt [s S + c C] with the turn
     angle theta = omega dt, S = sin(theta)/theta and C = (1 - cos theta)/theta
     (Taylor series for small theta, so straight flight is exact too and the
-    common step needs no division).
+    common step needs no division; the same series give cos and sin).
     """
     turn = omega * dt
-    ct, st = rotation(turn)
     if abs(turn) < SERIES_ANGLE:
         t2 = turn * turn
-        along = 1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0)))
-        across = turn * (0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0)))
+        along, versine = _series(t2)
+        ct, st, across = 1.0 - t2 * versine, turn * along, turn * versine
     else:
+        ct, st = math.cos(turn), math.sin(turn)
         along, across = st / turn, (1.0 - ct) / turn
     step = speed * dt
     x_new = x + step * (c * along - s * across) + wind_x * dt
