@@ -189,6 +189,39 @@ def test_a_failing_run_does_not_take_its_batch_down(campaign_dir):
     np.testing.assert_array_equal(good[3]["f_hat"].values, sim.run(np.array([3]))["f_hat"].values)
 
 
+def test_batch_without_wind_equals_each_run_alone(campaign_dir):
+    """The no-wind d of a batch, drawn once, is each run's no-wind d from a model reset for that run only."""
+    from wingwatch.campaign.batch import _without_wind
+    from wingwatch.signals import DisturbanceModel
+
+    sim = load_scenario(campaign_dir / "short.toml").build()
+    batch = _without_wind(sim, [4, 1, 7], 12)
+    times = np.arange(12) * sim.record_every * sim.dt
+    for run in (4, 1, 7):
+        alone = DisturbanceModel(sim.disturbances.n_disturbances, sim.disturbances.damage, None)
+        alone.reset(sim.seed, np.array([run]), sim.topology.n_agents)
+        np.testing.assert_array_equal(batch[run]["d"].values, alone.values(times)[0][:, 0])
+
+
+def test_a_failing_no_wind_disturbance_is_recorded_for_every_run(campaign_dir, monkeypatch):
+    import wingwatch.campaign.batch as batch_module
+    from wingwatch.campaign.execute import _task
+
+    def broken(*args):
+        raise ValueError("no damage model today")
+
+    monkeypatch.setattr(batch_module, "_without_wind", broken)
+    campaign = load_campaign(campaign_dir / "small.toml")
+    plan = plan_campaign(campaign)
+    windy = next(p for p in plan.points if p.scenario.build().disturbances.wind is not None)
+    task = _task(plan, next(b for b in plan.batches(3) if b.point == windy.index))
+    task = type(task)(task.point, task.fingerprint, task.scenario.with_overrides(simulation={"duration": 2.0}),
+                      task.runs, task.metrics, task.trajectories)
+    result = run_batch(task)
+    assert np.all(result["status"].values == STATUS_FAILED)
+    assert all(message == "no damage model today" for message in result["error_message"].values)
+
+
 def dies_once(marker: Path, task):
     """Kill the worker process the first time any batch of point 1 runs."""
     if task.point == 1 and not marker.exists():

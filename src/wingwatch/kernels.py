@@ -65,7 +65,8 @@ def advance_plant_estimator(z, Ad, Bd, Cz, u_applied, u_estimator, f, d, indptr,
         Additive faults, the same in every run.
     d : (K, lanes, r)
         Disturbances.
-    indptr, indices : CSR pattern of the adjacency Gamma (eq. 5), shared by all runs.
+    indptr, indices : CSR pattern of the adjacency Gamma (eq. 5), shared by all runs (unsigned
+        integers avoid a conversion per call).
     weights : (nnz,) or (n_runs, nnz) float array
         Gamma's entries on that pattern, the same for every run or one row
         per run (runs whose graphs have been reconfigured differently).
@@ -89,8 +90,8 @@ def advance_plant_estimator(z, Ad, Bd, Cz, u_applied, u_estimator, f, d, indptr,
     K = record_slot.shape[0]
     _STEPPERS[key](z, np.ascontiguousarray(M[pattern]), np.ascontiguousarray(Cz[c_pattern]),
                    *(np.ascontiguousarray(a).reshape(K, -1) for a in (u_applied, u_estimator, f, d)),
-                   agent, run, indptr.astype(np.uint64), indices.astype(np.uint64), weights, record_slot,
-                   records, residual_records)
+                   agent, run, np.asarray(indptr, dtype=np.uint64), np.asarray(indices, dtype=np.uint64), weights,
+                   record_slot, records, residual_records)
 
 
 def _linear_form(coefficient: str, first: int, columns, operand) -> str:

@@ -291,7 +291,7 @@ class _BatchRun:
     def _use_graph(self, topology: Topology) -> None:
         """The same graph in every run."""
         gamma = topology.adjacency_sparse
-        self.csr = (gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64), gamma.data.astype(float))
+        self.csr = (gamma.indptr.astype(np.uint64), gamma.indices.astype(np.uint64), gamma.data.astype(float))
         self._update_leader_links([topology] * self.n_runs)
 
     def effective_topologies(self, t: float) -> list[Topology]:
@@ -315,7 +315,7 @@ class _BatchRun:
         rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
         cols = pattern.indices
         weights = np.stack([np.asarray(topo.adjacency_sparse[rows, cols]).reshape(-1) for topo in topologies])
-        self.csr = (pattern.indptr.astype(np.int64), pattern.indices.astype(np.int64), weights)
+        self.csr = (pattern.indptr.astype(np.uint64), pattern.indices.astype(np.uint64), weights)
         self._update_leader_links(topologies)
 
     def _update_leader_links(self, topologies: list[Topology]) -> None:

@@ -137,7 +137,11 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     per_run: dict[int, dict] = {}
     calm: dict[int, xr.Dataset] = {}
     if results and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:
-        calm = _without_wind(sim, list(results), next(iter(results.values())).sizes["time"])
+        try:
+            calm = _without_wind(sim, list(results), next(iter(results.values())).sizes["time"])
+        except Exception as exc:  # recorded for every run, as a per-run metric failure would be
+            errors.update(dict.fromkeys(results, exc))
+            results = {}
     for r, ds in list(results.items()):
         try:
             per_run[r] = _run_metrics(sim, ds, calm.get(r), task)

@@ -77,9 +77,8 @@ def default_workers() -> int:
 
 def local_cluster(n_workers: int | None = None):
     """An embedded LocalCluster of single-threaded worker processes (``n_workers`` default: one per core)."""
-    from distributed import LocalCluster
-
     import dask
+    from distributed import LocalCluster
 
     n_workers = default_workers() if n_workers is None else n_workers
     if n_workers < 1:
