@@ -188,18 +188,18 @@ class FaultSchedule:
 
     def values(self, times: np.ndarray) -> np.ndarray:
         """f at ``times``: shape (K, N, q)."""
-        out = np.zeros((times.size, self.n_agents, self.n_faults))
-        for agent, items in self.faults.items():
-            for channel, signal in items:
-                out[:, agent, channel] += signal.value(times)
-        return out
+        return self._summed(times, "value")
 
     def rates(self, times: np.ndarray) -> np.ndarray:
         """df/dt at ``times`` (onset jumps excluded): shape (K, N, q)."""
+        return self._summed(times, "rate")
+
+    def _summed(self, times: np.ndarray, method: str) -> np.ndarray:
+        """``signal.<method>(times)`` summed per agent and channel: shape (K, N, q)."""
         out = np.zeros((times.size, self.n_agents, self.n_faults))
         for agent, items in self.faults.items():
             for channel, signal in items:
-                out[:, agent, channel] += signal.rate(times)
+                out[:, agent, channel] += getattr(signal, method)(times)
         return out
 
     def onsets(self) -> np.ndarray:
