@@ -118,7 +118,8 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
         for time, _, agent, kind, detail in events:
             listing.add_row(f"{time:.6g}", agent, kind, detail)
         Console().print(listing)
-    console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'} and {len(figures)} figure files")
+    written = f" and {len(figures)} figure files" if figures else ""
+    console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'}{written}")
 
 
 @app.command()
