@@ -16,16 +16,18 @@ and one BLAS thread), so that its peak resident memory (ru_maxrss, which
 includes the ~0.2 GB of Python, numpy, scipy and numba) is its own. The
 numba kernels are compiled by a short warm-up run first and compile time is
 excluded; the timed call is ``Simulation.run`` including the assembly of the
-xarray Dataset. Goals: a >= 1x the baseline, b >= 30x, c under 60 s and
+xarray Dataset, best of ``--repeat`` calls (default 3) for every case and for
+the baseline alike. Goals: a >= 1x the baseline, b >= 30x, c under 60 s and
 4 GB.
 
 Run from the repository root::
 
-    PYTHONPATH=src python benchmarks/bench_simulator.py
+    PYTHONPATH=src python benchmarks/bench_simulator.py [--repeat 3]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -68,19 +70,27 @@ def peak_memory_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2  # kB on Linux
 
 
-def measure_case(name: str) -> dict:
-    """Warm up (compile), then time one full Simulation.run."""
+def best_time(call, repeat: int) -> float:
+    """Least wall time (s) of ``repeat`` calls: the one least disturbed by other load on the machine."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        call()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def measure_case(name: str, repeat: int) -> dict:
+    """Warm up (compile), then the best of ``repeat`` full Simulation.run calls."""
     case = CASES[name]
     paper_simulation(case["n_agents"], 1.0, duration=2.0).run(min(case["runs"], 2))
     sim = paper_simulation(case["n_agents"], case["record_dt"])
-    start = time.perf_counter()
-    sim.run(case["runs"])
-    wall = time.perf_counter() - start
+    wall = best_time(lambda: sim.run(case["runs"]), repeat)
     agent_steps = case["n_agents"] * case["runs"] * round(DURATION / DT)
     return {"case": case["label"], "wall": wall, "rate": agent_steps / wall, "memory": peak_memory_gb()}
 
 
-def measure_lsim() -> dict:
+def measure_lsim(repeat: int) -> dict:
     """lsim of the stacked 36-state closed loop with case a's held inputs (read back at every step)."""
     sys.path.insert(0, str(ROOT / "tests"))
     from stacked_reference import stacked_closed_loop, stacked_inputs
@@ -91,17 +101,15 @@ def measure_lsim() -> dict:
     inputs = stacked_inputs(ds.u.values, ds.u_cmd.values, ds.f.values, ds.d.values)
     x0 = [0.0] * system.A.shape[0]
     system.lsim(inputs[:100], ds.time.values[:100], x0)
-    start = time.perf_counter()
-    system.lsim(inputs, ds.time.values, x0)
-    wall = time.perf_counter() - start
+    wall = best_time(lambda: system.lsim(inputs, ds.time.values, x0), repeat)
     return {"case": "baseline: scipy lsim, 36-state stacked LTI, N=4", "wall": wall,
             "rate": 4 * ds.sizes["time"] / wall, "memory": peak_memory_gb()}
 
 
-def run_child(name: str) -> dict:
+def run_child(name: str, repeat: int) -> dict:
     env = dict(os.environ, **{variable: "1" for variable in THREAD_VARIABLES})
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
-    output = subprocess.run([sys.executable, __file__, "--child", name], env=env, check=True,
+    output = subprocess.run([sys.executable, __file__, "--child", name, str(repeat)], env=env, check=True,
                             capture_output=True, text=True).stdout
     return json.loads(output.strip().splitlines()[-1])
 
@@ -119,20 +127,25 @@ def machine() -> str:
 
 
 def main() -> None:
-    baseline = run_child("lsim")
-    results = [baseline] + [run_child(name) for name in CASES]
-    print(f"machine: {machine()}; single-threaded, numba compile time excluded (warm-up run first)")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="best of this many timings per case")
+    args = parser.parse_args()
+    baseline = run_child("lsim", args.repeat)
+    results = [baseline] + [run_child(name, args.repeat) for name in CASES]
+    print(f"machine: {machine()}; single-threaded, numba compile time excluded (warm-up run first); "
+          f"best of {args.repeat}")
     print("| case | agent-steps/s | x baseline | wall (s) | peak RSS (GB) |")
     print("|---|---:|---:|---:|---:|")
     for row in results:
         print(f"| {row['case']} | {row['rate']:.3g} | {row['rate'] / baseline['rate']:.1f} | "
               f"{row['wall']:.2f} | {row['memory']:.2f} |")
-    print(f"reproduce: {COMMAND}")
+    print(f"reproduce: {COMMAND} --repeat {args.repeat}")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "--child":
-        result = measure_lsim() if sys.argv[2] == "lsim" else measure_case(sys.argv[2])
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        repeat = int(sys.argv[3])
+        result = measure_lsim(repeat) if sys.argv[2] == "lsim" else measure_case(sys.argv[2], repeat)
         print(json.dumps(result))
     else:
         main()
