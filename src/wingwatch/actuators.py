@@ -111,17 +111,16 @@ class ActuatorBank:
 
     def apply_block(self, times: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
         """Applied input for a block of commands ``u_cmd`` of shape (K, R, N, m) at ``times`` (K,)."""
-        out = np.empty_like(u_cmd)
+        out = np.empty(u_cmd.shape)  # C order: each out[k].reshape(-1) is a view
         lanes = self.flat()
         for k in range(times.size):
-            out[k].reshape(-1)[:] = actuator_step(u_cmd[k].reshape(-1), times[k], *lanes)
+            actuator_step(u_cmd[k].reshape(-1), times[k], *lanes, out[k].reshape(-1))
         return out
 
 
 @numba.njit(cache=True)
-def actuator_step(u_cmd, t, onset, kind, value, effectiveness, held, is_held):
-    """Applied input of every lane at time ``t`` for commands ``u_cmd`` (1-D, one per lane)."""
-    out = np.empty_like(u_cmd)
+def actuator_step(u_cmd, t, onset, kind, value, effectiveness, held, is_held, out):
+    """Write into ``out`` the applied input of every lane at time ``t`` for commands ``u_cmd`` (1-D, one per lane)."""
     for k in range(u_cmd.shape[0]):
         code = kind[k]
         if code == 0 or t < onset[k]:
@@ -135,4 +134,3 @@ def actuator_step(u_cmd, t, onset, kind, value, effectiveness, held, is_held):
             out[k] = value[k]
         else:
             out[k] = effectiveness[k] * u_cmd[k]
-    return out

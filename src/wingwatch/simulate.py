@@ -484,7 +484,10 @@ def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
     broadcast: the product is formed once per run, not per UAV.
     """
     compact = speed[:, :, :1] if speed.shape[2] > 1 and speed.strides[2] == 0 else speed
-    return np.broadcast_to(compact[..., None] * direction, speed.shape + (2,))
+    velocity = np.empty(compact.shape + (2,))
+    for axis in range(2):  # two long loops: a broadcast over the last axis of length 2 is a loop per element
+        np.multiply(compact, direction[axis], out=velocity[..., axis])
+    return np.broadcast_to(velocity, speed.shape + (2,))
 
 
 def _is_multiple(t: float, period: float) -> bool:

@@ -28,9 +28,10 @@ import numpy as np
 from wingwatch.actuators import actuator_step
 from wingwatch.flight.collision import collision_reward
 from wingwatch.flight.guidance import path_reference, png_acceleration
-from wingwatch.flight.kinematics import rotation, slot_state, speed_step, unicycle_step
+from wingwatch.flight.kinematics import (SERIES_ANGLE, arc_step, rotation, slot_state, small_turn, speed_step,
+                                         turn_factors)
 
-__all__ = ["fly_block", "EXTRA_VARIABLES", "COLLISION_VARIABLES", "GUIDANCE_PARAMETERS", "KNOWN_FIELDS",
+__all__ = ["fly_block", "LANE_FIELDS", "LANE_ROWS", "COMPENSATION_ROW", "EXTRA_VARIABLES", "COLLISION_VARIABLES", "GUIDANCE_PARAMETERS", "KNOWN_FIELDS",
            "ESCAPE_PARAMETERS", "COLLISION_PARAMETERS", "MODES"]
 
 #: Per-step variables written by :func:`fly_block`, in the order of its ``extra`` output.
@@ -69,6 +70,26 @@ GUIDANCE_PARAMETERS = ("png_gain", "lookahead", "relative_los", "feedforward", "
 
 #: Columns of the leader state known to each lane (ground velocity vx, vy).
 KNOWN_FIELDS = ("x", "y", "psi", "cos_psi", "sin_psi", "speed", "omega", "vx", "vy")
+
+#: Rows of the lane array ``lane_data`` of :func:`fly_block` that hold each lane's state (one column per lane).
+LANE_FIELDS = ("x", "y", "psi", "cos_psi", "sin_psi", "speed", "omega")
+_LX, _LY, _LPSI, _LC, _LS, _LV, _LW = range(len(LANE_FIELDS))
+
+# The rows of lane_data after the state hold one step's work: the reference point each lane steers
+# to (position m, ground velocity m/s, acceleration m/s^2), the velocity of the frame carrying it and
+# the lane's wind (m/s); the limited PNG command (m/s^2), the speed command (m/s) and the slot error
+# (x, y, along, cross; m); the turn factors of the step (turn_factors); the compensation subtracted
+# from the command and the applied command (m/s^2). One array, so that the compiled loops over lanes
+# vectorise (a loop over many separate arrays needs more run-time aliasing checks than the compiler
+# will insert) and a call passes one array (each array argument costs a reference count per call).
+_SX, _SY, _SVX, _SVY, _SAX, _SAY, _FX, _FY, _WX, _WY = range(7, 17)
+_U, _VCMD_ROW, _GX, _GY, _GA, _GC = range(17, 23)
+_CT, _ST, _SA, _SC = range(23, 27)
+_COMP, _APPLIED = 27, 28
+#: Number of rows of ``lane_data``; the first ``len(LANE_FIELDS)`` are the state.
+LANE_ROWS = 29
+#: Row of ``lane_data`` holding the compensation (m/s^2) subtracted from each lane's PNG command.
+COMPENSATION_ROW = _COMP
 
 
 @numba.njit(cache=True)
@@ -110,11 +131,11 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
 
 
 @numba.njit(cache=True)
-def _broadcast(out, row, leader, x, y, psi, c, s, speed, omega_filtered, vx, vy):
-    """out[row]: the leader's state as broadcast to its followers (turn rate low-passed)."""
-    out[row, 0], out[row, 1], out[row, 2], out[row, 3] = x[leader], y[leader], psi[leader], c[leader]
-    out[row, 4], out[row, 5], out[row, 6], out[row, 7], out[row, 8] = (s[leader], speed[leader], omega_filtered,
-                                                                       vx, vy)
+def _broadcast(out, row, state, leader, omega_filtered, vx, vy):
+    """out[row]: the leader's state (lane ``leader`` of ``state``) as broadcast to its followers (turn rate low-passed)."""
+    out[row, 0], out[row, 1], out[row, 2] = state[_LX, leader], state[_LY, leader], state[_LPSI, leader]
+    out[row, 3], out[row, 4], out[row, 5] = state[_LC, leader], state[_LS, leader], state[_LV, leader]
+    out[row, 6], out[row, 7], out[row, 8] = omega_filtered, vx, vy
 
 
 @numba.njit(cache=True)
@@ -262,24 +283,122 @@ def _advance_mode(lane, t, x, y, mode, escape, ep):
         mode[lane] = _LOITER
     return mode[lane]
 
+@numba.njit(cache=True)
+def _limited(u, compensation, speed, accel_limit, rate_limit):
+    """The command u less the compensation (m/s^2), within the acceleration and turn-rate limits."""
+    u -= compensation
+    limit = min(accel_limit, speed * rate_limit)
+    return _clip(u, -limit, limit)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _guide_lanes(lane_data, guidance, accel_limit, rate_limit):
+    """PNG and speed commands of every lane toward its reference, as if all flew in formation (vectorised).
+
+    The few lanes off the formation mode are corrected afterwards (:func:`_off_formation`).
+    """
+    d = lane_data
+    for lane in range(d.shape[1]):
+        u, v_cmd, ex, ey, along, cross = _guide(
+            d[_SX, lane], d[_SY, lane], d[_SVX, lane], d[_SVY, lane], d[_SAX, lane], d[_SAY, lane],
+            d[_FX, lane], d[_FY, lane], d[_WX, lane], d[_WY, lane],
+            d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], d[_LV, lane], guidance)
+        d[_U, lane] = _limited(u, d[_COMP, lane], d[_LV, lane], accel_limit, rate_limit)
+        d[_VCMD_ROW, lane] = v_cmd
+        d[_GX, lane], d[_GY, lane], d[_GA, lane], d[_GC, lane] = ex, ey, along, cross
+
 
 @numba.njit(cache=True)
-def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
-              x, y, psi, c, s, speed, omega, omega_filtered, known, link, drift, slots, pending,
+def _off_formation(lane, lane_data, mode, escape, ep, gp):
+    """Correct the commands of a lane off the formation mode: no slot error; PPN home when homing or loitering."""
+    d = lane_data
+    d[_GX, lane], d[_GY, lane], d[_GA, lane], d[_GC, lane] = math.nan, math.nan, math.nan, math.nan
+    m = mode[lane]
+    if m >= _HOMING:
+        u = _home(m == _LOITER, escape[lane, 5], d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane],
+                  d[_LV, lane], d[_WX, lane], d[_WY, lane], ep, gp)
+        d[_U, lane] = _limited(u, d[_COMP, lane], d[_LV, lane], gp[9], gp[10])
+        d[_VCMD_ROW, lane] = _clip(ep[5], gp[6], gp[7])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _turns(lane_data, rate_limit, dt, small_turns):
+    """Turn rate flown by every lane over the step, omega = a / V within the limit (rad/s), and its turn factors.
+
+    ``small_turns``: every turn angle is below ``SERIES_ANGLE``, so the
+    factors need no trigonometric call and their loop vectorises.
+    """
+    d = lane_data
+    for lane in range(d.shape[1]):
+        d[_LW, lane] = _clip(d[_APPLIED, lane] / d[_LV, lane], -rate_limit, rate_limit)
+    if small_turns:
+        for lane in range(d.shape[1]):
+            d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane] = small_turn(d[_LW, lane] * dt)
+    else:
+        for lane in range(d.shape[1]):
+            d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane] = turn_factors(d[_LW, lane] * dt)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _fly_lanes(lane_data, dt, response, max_change, min_speed, max_speed):
+    """Advance every lane's position, heading and airspeed by one step (eq. 1 with wind), vectorised."""
+    d = lane_data
+    for lane in range(d.shape[1]):
+        speed, omega = d[_LV, lane], d[_LW, lane]
+        new_speed = _clip(speed_step(speed, d[_VCMD_ROW, lane], response, max_change), min_speed, max_speed)
+        x, y, c, s = arc_step(d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], 0.5 * (speed + new_speed),
+                              d[_WX, lane], d[_WY, lane], dt, (d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane]))
+        d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane] = x, y, c, s
+        d[_LPSI, lane] += omega * dt
+        d[_LV, lane] = new_speed
+
+
+@numba.njit(cache=True)
+def _record(extra, j, lane_data, collisions, reward, nearest):
+    """Write the extra variables sampled at the step's start into record ``j``."""
+    d = lane_data
+    for lane in range(d.shape[1]):
+        extra[_X, j, lane], extra[_Y, j, lane] = d[_LX, lane], d[_LY, lane]
+        extra[_PSI, j, lane], extra[_V, j, lane], extra[_VCMD, j, lane] = d[_LPSI, lane], d[_LV, lane], d[_VCMD_ROW, lane]
+        extra[_EX, j, lane], extra[_EY, j, lane] = d[_GX, lane], d[_GY, lane]
+        extra[_EA, j, lane], extra[_EC, j, lane] = d[_GA, lane], d[_GC, lane]
+        if collisions:
+            extra[_REWARD, j, lane], extra[_NEAREST, j, lane] = reward[lane], nearest[lane]
+
+
+@numba.njit(cache=True)
+def _exit_reference(sx, sy, svx, svy, pvx, pvy, offset):
+    """A reference point moved by ``offset`` (forward, left m, and their rates m/s) in the frame of (pvx, pvy)."""
+    of, ol, rf, rl = offset
+    norm = math.sqrt(pvx * pvx + pvy * pvy)
+    pc, ps = pvx / norm, pvy / norm
+    return sx + of * pc - ol * ps, sy + of * ps + ol * pc, svx + rf * pc - rl * ps, svy + rf * ps + rl * pc
+
+
+@numba.njit(cache=True)
+def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link, drift, slots, pending,
               mode, escape, ep, cp, avoid, nearest, reward, contacts, n_contacts, hit_index, hit_value, n_hits,
-              path_kind, path_params, waypoints, arc, gp,
+              path_kind, path_params, waypoints, arc, gp, actuator_failures,
               act_onset, act_kind, act_value, act_effectiveness, act_held, act_is_held,
               u_cmd, u_applied, extra, record_slot):
     """Fly ``times.size`` steps of length ``dt`` for every lane, updating the state in place.
+
+    Each step runs in phases: the reference of every lane (run by run:
+    leader broadcast, flight modes, slots; scalar code, written here rather
+    than in a function because a call costs a reference count per array
+    argument), the commands (one vectorised loop, then the lanes off the
+    formation mode), the actuator model, turn rates and kinematics
+    (vectorised loops), then the dead reckoning of followers cut off from
+    their leader.
 
     Parameters
     ----------
     times : (K,) step start times (s).
     wind : (K, R, N, 2) or, for one wind shared by a run's UAVs, (K, R, 1, 2): wind velocity (m/s),
         read only when ``has_wind``.
-    compensation : (R * N,) subtracted from the PNG command when ``has_compensation``.
-    x, y, psi, c, s, speed, omega : (R * N,) lane states: position (m), heading
-        (rad) with its cosine and sine, airspeed (m/s), turn rate (rad/s).
+    lane_data : (LANE_ROWS, R * N) the lane states (rows ``LANE_FIELDS``: position m, heading rad with
+        its cosine and sine, airspeed m/s, turn rate rad/s), the compensation subtracted from the PNG
+        command (row ``COMPENSATION_ROW``, m/s^2) and the step's work rows.
     omega_filtered : (R,) the leaders' low-passed turn rate (time constant
         ``leader_rate_filter``, 0: none), which they broadcast.
     known : (R * N, 9) leader state, columns ``KNOWN_FIELDS``, predicted by
@@ -298,117 +417,110 @@ def fly_block(times, dt, wind, has_wind, compensation, has_compensation,
     hit_index, hit_value, n_hits : new contacts (run, i, j), (t s, distance m) and their count (1,);
         the count keeps increasing past the buffer's capacity (the caller checks it).
     gp : guidance parameters in the order of ``GUIDANCE_PARAMETERS``.
+    actuator_failures : bool, whether any lane has an actuator failure (else applied = commanded).
     act_* : flat ActuatorBank arrays.
     u_cmd, u_applied : (K, R * N) outputs (m/s^2).
     extra : (len(EXTRA_VARIABLES) [+ 2], n_records, R * N) outputs (+ ``COLLISION_VARIABLES`` when on).
     record_slot : (K,) int, row of ``extra`` written at each step, -1 for none.
     """
-    n_agents = slots.shape[0] // drift.shape[0]
+    d = lane_data
     n_runs = drift.shape[0]
-    lanes = n_runs * n_agents
-    speed_cmd = np.empty(lanes)
+    n_agents = slots.shape[0] // n_runs
     per_uav_wind = wind.shape[2] > 1
     accel_limit, rate_limit, air = gp[9], gp[10], gp[11] != 0.0
+    guidance = (gp[0], gp[1], gp[2], gp[3], gp[4], gp[5], gp[6], gp[7])
     filter_gain = 1.0 if gp[12] <= 0.0 else 1.0 - math.exp(-dt / gp[12])
     response, max_change = 1.0 - math.exp(-dt / gp[5]), gp[8] * dt
+    small_turns = rate_limit * dt < SERIES_ANGLE  # |omega| <= rate_limit
     info = np.empty((n_runs, len(KNOWN_FIELDS)))
+    special = np.empty(d.shape[1], dtype=np.int64)  # lanes off the formation mode at this step
+    reckoning = np.empty(d.shape[1], dtype=np.int64)  # followers predicting their leader's state
     collisions = cp[0] != 0.0
     current = np.empty_like(contacts)
     for k in range(times.shape[0]):
         t = times[k]
-        px, py, pvx, pvy, pax, pay = path_reference(t, path_kind, path_params, waypoints, arc)
-        j = record_slot[k]
-        n_current = 0
+        path = path_reference(t, path_kind, path_params, waypoints, arc)
+        px, py, pvx, pvy, pax, pay = path
+        n_special, n_reckoning, n_current = 0, 0, 0
         for r in range(n_runs):
             leader = r * n_agents
             if collisions:
-                n_current = _neighbour_pass(leader, n_agents, r, t, x, y, cp, avoid, nearest, reward, contacts,
-                                            n_contacts[0], current, n_current, hit_index, hit_value, n_hits)
+                n_current = _neighbour_pass(leader, n_agents, r, t, d[_LX], d[_LY], cp, avoid, nearest, reward,
+                                            contacts, n_contacts[0], current, n_current, hit_index, hit_value, n_hits)
             wlx = wind[k, r, 0, 0] if has_wind else 0.0
             wly = wind[k, r, 0, 1] if has_wind else 0.0
-            omega_filtered[r] += filter_gain * (omega[leader] - omega_filtered[r])
-            _broadcast(info, r, leader, x, y, psi, c, s, speed, omega_filtered[r],
-                       speed[leader] * c[leader] + wlx, speed[leader] * s[leader] + wly)
+            omega_filtered[r] += filter_gain * (d[_LW, leader] - omega_filtered[r])
+            _broadcast(info, r, d, leader, omega_filtered[r],
+                       d[_LV, leader] * d[_LC, leader] + wlx, d[_LV, leader] * d[_LS, leader] + wly)
+            leader_in = mode[leader] == _FORMATION
             for i in range(n_agents):
                 lane = leader + i
-                wx = wind[k, r, i if per_uav_wind else 0, 0] if has_wind else 0.0
-                wy = wind[k, r, i if per_uav_wind else 0, 1] if has_wind else 0.0
+                d[_WX, lane] = wind[k, r, i if per_uav_wind else 0, 0] if has_wind else 0.0
+                d[_WY, lane] = wind[k, r, i if per_uav_wind else 0, 1] if has_wind else 0.0
                 m = mode[lane]
                 if m != _FORMATION and m != _LOITER:  # the test first: the rare write to mode costs 2x otherwise
-                    m = _advance_mode(lane, t, x, y, mode, escape, ep)
+                    m = _advance_mode(lane, t, d[_LX], d[_LY], mode, escape, ep)
+                    leader_in = mode[leader] == _FORMATION
                 if t >= pending[lane, 2]:
                     slots[lane, 0], slots[lane, 1], pending[lane, 2] = pending[lane, 0], pending[lane, 1], math.inf
-                ex, ey, along, cross = math.nan, math.nan, math.nan, math.nan
+                if m != _FORMATION:
+                    special[n_special] = lane
+                    n_special += 1
+                if i > 0 and not (link[lane] and leader_in):
+                    reckoning[n_reckoning] = lane
+                    n_reckoning += 1
                 if m >= _HOMING:
-                    u = _home(m == _LOITER, escape[lane, 5], x[lane], y[lane], c[lane], s[lane], speed[lane], wx, wy, ep, gp)
-                    v_cmd = _clip(ep[5], gp[6], gp[7])
+                    continue
+                if i == 0:
+                    fx, fy = (wlx, wly) if air else (0.0, 0.0)
+                    sx, sy, svx, svy, sax, say = px + drift[r, 0], py + drift[r, 1], pvx + fx, pvy + fy, pax, pay
+                    if m == _EXIT:  # the exit track is fixed in the path's frame
+                        sx, sy, svx, svy = _exit_reference(sx, sy, svx, svy, pvx, pvy, _exit_offset(escape[lane], ep, t))
                 else:
-                    if i == 0:
-                        sx, sy, sax, say = px + drift[r, 0], py + drift[r, 1], pax, pay
-                        fx, fy = (wlx, wly) if air else (0.0, 0.0)
-                        svx, svy = pvx + fx, pvy + fy
-                        if m == _EXIT:  # the exit track is fixed in the path's frame
-                            of, ol, rf, rl = _exit_offset(escape[lane], ep, t)
-                            norm = math.sqrt(pvx * pvx + pvy * pvy)
-                            pc, ps = pvx / norm, pvy / norm
-                            sx, sy = sx + of * pc - ol * ps, sy + of * ps + ol * pc
-                            svx, svy = svx + rf * pc - rl * ps, svy + rf * ps + rl * pc
+                    if link[lane] and leader_in:
+                        lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(info, r)
                     else:
-                        if link[lane] and mode[leader] == _FORMATION:
-                            lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(info, r)
-                        else:
-                            lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(known, lane)
-                        of, ol, rf, rl = slots[lane, 0], slots[lane, 1], 0.0, 0.0
-                        if m == _EXIT:
-                            of, ol, rf, rl = _exit_offset(escape[lane], ep, t)
-                        sx, sy, svx, svy, sax, say = slot_state(lx, ly, lc, ls, lv, lw, lvx, lvy, of, ol)
-                        svx += rf * lc - rl * ls
-                        svy += rf * ls + rl * lc
-                        # the slot is carried by the air mass around the leader: its wind w_L
-                        fx, fy = lvx - lv * lc, lvy - lv * ls
-                        if collisions:
-                            sx += avoid[lane, 0]
-                            sy += avoid[lane, 1]
-                    u, v_cmd, gx, gy, galong, gcross = _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy,
-                                                              x[lane], y[lane], c[lane], s[lane], speed[lane], gp)
-                    if m == _FORMATION:
-                        ex, ey, along, cross = gx, gy, galong, gcross
-                if has_compensation:
-                    u -= compensation[lane]
-                limit = min(accel_limit, speed[lane] * rate_limit)
-                u_cmd[k, lane] = _clip(u, -limit, limit)
-                speed_cmd[lane] = v_cmd
-                if j >= 0:
-                    extra[_X, j, lane], extra[_Y, j, lane] = x[lane], y[lane]
-                    extra[_PSI, j, lane], extra[_V, j, lane], extra[_VCMD, j, lane] = psi[lane], speed[lane], v_cmd
-                    extra[_EX, j, lane], extra[_EY, j, lane] = ex, ey
-                    extra[_EA, j, lane], extra[_EC, j, lane] = along, cross
+                        lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(known, lane)
+                    of, ol, rf, rl = slots[lane, 0], slots[lane, 1], 0.0, 0.0
+                    if m == _EXIT:
+                        of, ol, rf, rl = _exit_offset(escape[lane], ep, t)
+                    sx, sy, svx, svy, sax, say = slot_state(lx, ly, lc, ls, lv, lw, lvx, lvy, of, ol)
+                    svx += rf * lc - rl * ls
+                    svy += rf * ls + rl * lc
+                    # the slot is carried by the air mass around the leader: its wind w_L
+                    fx, fy = lvx - lv * lc, lvy - lv * ls
                     if collisions:
-                        extra[_REWARD, j, lane], extra[_NEAREST, j, lane] = reward[lane], nearest[lane]
+                        sx += avoid[lane, 0]
+                        sy += avoid[lane, 1]
+                d[_SX, lane], d[_SY, lane], d[_SVX, lane], d[_SVY, lane] = sx, sy, svx, svy
+                d[_SAX, lane], d[_SAY, lane], d[_FX, lane], d[_FY, lane] = sax, say, fx, fy
+        _guide_lanes(d, guidance, accel_limit, rate_limit)
+        for q in range(n_special):
+            _off_formation(special[q], d, mode, escape, ep, gp)
+        j = record_slot[k]
+        if j >= 0:
+            _record(extra, j, d, collisions, reward, nearest)
         if collisions:
             n_contacts[0] = min(n_current, contacts.shape[0])
             contacts[:n_contacts[0]] = current[:n_contacts[0]]
-        u_applied[k] = actuator_step(u_cmd[k], t, act_onset, act_kind, act_value, act_effectiveness,
-                                     act_held, act_is_held)
-        for r in range(n_runs):
-            if air and has_wind:
+        if actuator_failures:
+            actuator_step(d[_U], t, act_onset, act_kind, act_value, act_effectiveness, act_held, act_is_held,
+                          d[_APPLIED])
+        else:
+            d[_APPLIED] = d[_U]
+        u_cmd[k] = d[_U]
+        u_applied[k] = d[_APPLIED]
+        if air and has_wind:
+            for r in range(n_runs):
                 drift[r, 0] += wind[k, r, 0, 0] * dt
                 drift[r, 1] += wind[k, r, 0, 1] * dt
-            leader_in = mode[r * n_agents] == _FORMATION
-            for i in range(n_agents):
-                lane = r * n_agents + i
-                wx = wind[k, r, i if per_uav_wind else 0, 0] if has_wind else 0.0
-                wy = wind[k, r, i if per_uav_wind else 0, 1] if has_wind else 0.0
-                omega[lane] = _clip(u_applied[k, lane] / speed[lane], -rate_limit, rate_limit)
-                if j >= 0:
-                    extra[_OMEGA, j, lane], extra[_ALAT, j, lane] = omega[lane], omega[lane] * speed[lane]
-                new_speed = _clip(speed_step(speed[lane], speed_cmd[lane], response, max_change), gp[6], gp[7])
-                x[lane], y[lane], c[lane], s[lane] = unicycle_step(
-                    x[lane], y[lane], c[lane], s[lane], 0.5 * (speed[lane] + new_speed), omega[lane], wx, wy, dt)
-                psi[lane] += omega[lane] * dt
-                speed[lane] = new_speed
-                if i > 0 and not (link[lane] and leader_in):
-                    _dead_reckon(known[lane], dt)
+        _turns(d, rate_limit, dt, small_turns)
+        if j >= 0:
+            extra[_OMEGA, j] = d[_LW]
+            extra[_ALAT, j] = d[_LW] * d[_LV]
+        _fly_lanes(d, dt, response, max_change, gp[6], gp[7])
+        for q in range(n_reckoning):
+            _dead_reckon(known[reckoning[q]], dt)
     if times.shape[0] > 0:
         for r in range(n_runs):
             _dead_reckon(info[r], dt)

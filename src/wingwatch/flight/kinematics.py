@@ -32,7 +32,7 @@ import math
 
 import numba
 
-__all__ = ["unicycle_step", "speed_step", "slot_state", "rotation"]
+__all__ = ["unicycle_step", "arc_step", "turn_factors", "small_turn", "speed_step", "slot_state", "rotation"]
 
 
 #: Below this turn angle (rad) per step the trigonometric factors come from their Taylor series,
@@ -48,32 +48,42 @@ def _series(t2):
 
 
 @numba.njit(cache=True)
-def rotation(theta):
-    """(cos theta, sin theta); Taylor series below ``SERIES_ANGLE`` (error < 1e-17), where most steps are."""
-    if abs(theta) < SERIES_ANGLE:
-        t2 = theta * theta
-        sine, versine = _series(t2)
-        return 1.0 - t2 * versine, theta * sine
-    return math.cos(theta), math.sin(theta)
+def small_turn(theta):
+    """(cos, sin, sin / theta, (1 - cos) / theta) of a turn angle below ``SERIES_ANGLE`` (rad), by Taylor series.
+
+    No trigonometric call and no division, so a loop of them vectorises;
+    the error is below 1e-17.
+    """
+    t2 = theta * theta
+    sine, versine = _series(t2)
+    return 1.0 - t2 * versine, theta * sine, sine, theta * versine
 
 
 @numba.njit(cache=True)
-def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
-    """Position (m) and (cos, sin) of the heading after ``dt`` at constant ``speed``, ``omega`` and wind.
+def turn_factors(theta):
+    """(cos, sin, sin / theta, (1 - cos) / theta) of the turn angle ``theta`` (rad), exact at theta = 0."""
+    if abs(theta) < SERIES_ANGLE:
+        return small_turn(theta)
+    ct, st = math.cos(theta), math.sin(theta)
+    return ct, st, st / theta, (1.0 - ct) / theta
 
-    The arc is X += V dt [c S - s C], Y += V dt [s S + c C] with the turn
-    angle theta = omega dt, S = sin(theta)/theta and C = (1 - cos theta)/theta
-    (Taylor series for small theta, so straight flight is exact too and the
-    common step needs no division; the same series give cos and sin).
+
+@numba.njit(cache=True)
+def rotation(theta):
+    """(cos theta, sin theta); Taylor series below ``SERIES_ANGLE`` (error < 1e-17), where most steps are."""
+    ct, st, _, _ = turn_factors(theta)
+    return ct, st
+
+
+@numba.njit(cache=True)
+def arc_step(x, y, c, s, speed, wind_x, wind_y, dt, factors):
+    """Position (m) and (cos, sin) of the heading after ``dt`` along the arc of the turn ``factors``.
+
+    ``factors`` = (cos theta, sin theta, S, C) of the step's turn angle
+    theta (:func:`turn_factors`). The arc is X += V dt [c S - s C],
+    Y += V dt [s S + c C] with S = sin(theta)/theta and C = (1 - cos theta)/theta.
     """
-    turn = omega * dt
-    if abs(turn) < SERIES_ANGLE:
-        t2 = turn * turn
-        along, versine = _series(t2)
-        ct, st, across = 1.0 - t2 * versine, turn * along, turn * versine
-    else:
-        ct, st = math.cos(turn), math.sin(turn)
-        along, across = st / turn, (1.0 - ct) / turn
+    ct, st, along, across = factors
     step = speed * dt
     x_new = x + step * (c * along - s * across) + wind_x * dt
     y_new = y + step * (s * along + c * across) + wind_y * dt
@@ -83,6 +93,17 @@ def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
     n2 = c_new * c_new + s_new * s_new
     scale = 1.5 - 0.5 * n2
     return x_new, y_new, c_new * scale, s_new * scale
+
+
+@numba.njit(cache=True)
+def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
+    """Position (m) and (cos, sin) of the heading after ``dt`` at constant ``speed``, ``omega`` and wind.
+
+    The turn angle is theta = omega dt; Taylor series for small theta, so
+    straight flight is exact too and the common step needs no division
+    (:func:`turn_factors`, :func:`arc_step`).
+    """
+    return arc_step(x, y, c, s, speed, wind_x, wind_y, dt, turn_factors(omega * dt))
 
 
 @numba.njit(cache=True)

@@ -24,13 +24,13 @@ from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.flight.config import FlightConfig
 from wingwatch.flight.formation import assign_slots, slot_offsets
-from wingwatch.flight.kernel import COLLISION_VARIABLES, EXTRA_VARIABLES, MODES, fly_block
+from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, EXTRA_VARIABLES, LANE_FIELDS, LANE_ROWS,
+                                     MODES, fly_block)
 from wingwatch.inputs import ControlBlock, ControlSource
 
 __all__ = ["FormationFlight"]
 
 _NO_WIND = np.zeros((1, 1, 1, 2))
-_NO_COMPENSATION = np.zeros(1)
 
 
 class FormationFlight(ControlSource):
@@ -115,14 +115,18 @@ class FormationFlight(ControlSource):
         if len(rngs) != n_runs:
             raise ScenarioError(f"need one random generator per run: got {len(rngs)} for {n_runs} runs")
         self.n_runs = n_runs
-        self._actuator_lanes = actuators.flat()
+        self._actuators, self._actuator_lanes = actuators, actuators.flat()
         lanes = n_runs * n_agents
         self._drift = np.zeros((n_runs, 2))
         self._link = np.ones(lanes, dtype=np.bool_)
-        self._place(rngs)
-        self._omega = np.zeros(lanes)
+        x, y, psi = self._place(rngs)
+        # the kernel keeps each lane's state and its work of a step in the rows of one array;
+        # the named state rows are views of it
+        self._lanes = np.zeros((LANE_ROWS, lanes))
+        self._lanes[:len(LANE_FIELDS)] = [x, y, psi, np.cos(psi), np.sin(psi), np.full(lanes, self.config.airspeed),
+                                          np.zeros(lanes)]
+        self._x, self._y, self._psi, self._c, self._s, self._speed, self._omega = self._lanes[:len(LANE_FIELDS)]
         self._omega_filtered = np.zeros(n_runs)
-        self._c, self._s = np.cos(self._psi), np.sin(self._psi)
         leader = np.arange(0, lanes, n_agents).repeat(n_agents)
         self._slots = np.ascontiguousarray(np.tile(self.offsets, (n_runs, 1)))
         self._pending = np.zeros((lanes, 3))
@@ -259,7 +263,8 @@ class FormationFlight(ControlSource):
         out, self._collisions = self._collisions, []
         return out
 
-    def _place(self, rngs: list[np.random.Generator]) -> None:
+    def _place(self, rngs: list[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Start positions x, y (m) and headings (rad) of every lane, each (R * N,)."""
         config = self.config
         x0, y0, vx0, vy0 = self.path.reference(0.0)[:4]
         psi_l = math.atan2(vy0, vx0)
@@ -274,8 +279,7 @@ class FormationFlight(ControlSource):
         y[:, 1:] += s * start[..., 0] + c * start[..., 1]
         psi = np.full((self.n_runs, self.n_agents), psi_l)
         psi[:, 1:] += math.radians(config.initial_heading_error_deg)
-        self._x, self._y, self._psi = x.reshape(-1), y.reshape(-1), psi.reshape(-1)
-        self._speed = np.full(self._x.size, config.airspeed)
+        return x.reshape(-1), y.reshape(-1), psi.reshape(-1)
 
     def state(self) -> dict[str, np.ndarray]:
         """Current positions (m), headings (rad), airspeeds (m/s) and turn rates (rad/s), each (R, N)."""
@@ -309,9 +313,8 @@ class FormationFlight(ControlSource):
             # a wind shared by each run's UAVs (broadcast over them) goes to the kernel once per run
             shared = N > 1 and wind_velocity.strides[2] == 0
             wind = np.ascontiguousarray(wind_velocity[:, :, :1] if shared else wind_velocity)
-        comp = _NO_COMPENSATION
-        if compensation is not None:
-            comp = np.ascontiguousarray(np.asarray(compensation, dtype=float).reshape(R, N, -1)[..., 0].reshape(-1))
+        self._lanes[COMPENSATION_ROW] = 0.0 if compensation is None else \
+            np.asarray(compensation, dtype=float).reshape(R, N, -1)[..., 0].reshape(-1)
         u_cmd, u_applied = np.empty((K, lanes)), np.empty((K, lanes))
         if record is None:
             record_slot = np.arange(K)
@@ -324,12 +327,10 @@ class FormationFlight(ControlSource):
         names = list(self.extra_variables)
         extra = np.empty((len(names), n_records, lanes))
         self._n_hits[0] = 0
-        fly_block(times, float(dt), wind, wind_velocity is not None, comp, compensation is not None,
-                  self._x, self._y, self._psi, self._c, self._s, self._speed, self._omega,
-                  self._omega_filtered, self._known, self._link, self._drift, self._slots, self._pending,
-                  self._mode, self._escape, self._ep, self._cp, self._avoid, self._nearest, self._reward,
+        fly_block(times, float(dt), wind, wind_velocity is not None, self._lanes, self._omega_filtered, self._known,
+                  self._link, self._drift, self._slots, self._pending, self._mode, self._escape, self._ep, self._cp, self._avoid, self._nearest, self._reward,
                   self._contacts, self._n_contacts, self._hit_index, self._hit_value, self._n_hits,
-                  *self._path_arrays, self._gp, *self._actuator_lanes,
+                  *self._path_arrays, self._gp, self._actuators.any, *self._actuator_lanes,
                   u_cmd, u_applied, extra, record_slot)
         self._collect_hits(times[-1] + dt if K else math.nan)
         if not (np.all(np.isfinite(self._x)) and np.all(np.isfinite(self._y))):
