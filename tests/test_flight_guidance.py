@@ -7,7 +7,8 @@ import pytest
 
 from wingwatch.errors import ScenarioError
 from wingwatch.flight.guidance import LeaderPath, png_acceleration
-from wingwatch.flight.kinematics import rotation, slot_state, speed_step, unicycle_step
+from wingwatch.flight.kinematics import (SERIES_ANGLE, rotation, slot_state, small_turn, speed_step, turn_factors,
+                                         unicycle_step)
 
 
 def los_angle_rate_numeric(p, v, target, target_v, h=1e-6):
@@ -121,7 +122,18 @@ def test_unicycle_step_is_exact_for_constant_rate(omega):
 
 def test_rotation_series_matches_trigonometry():
     for theta in (0.0, 1e-6, -0.01, 0.049, 0.051, 1.0):
-        assert rotation(theta) == pytest.approx((math.cos(theta), math.sin(theta)), abs=3e-11)
+        assert rotation(theta) == pytest.approx((math.cos(theta), math.sin(theta)), abs=1e-16)
+
+
+@pytest.mark.parametrize("theta", [1e-9, -1e-4, 0.003, -0.02, 0.0499])
+def test_small_turn_series_matches_trigonometry(theta):
+    """cos, sin, sin/theta and (1 - cos)/theta = 2 sin^2(theta/2)/theta (no cancellation) to a few ulp."""
+    expected = (math.cos(theta), math.sin(theta), math.sin(theta) / theta, 2.0 * math.sin(0.5 * theta) ** 2 / theta)
+    assert small_turn(theta) == pytest.approx(expected, rel=4e-16, abs=1e-300)
+    assert turn_factors(theta) == small_turn(theta)  # the general form takes the series below SERIES_ANGLE
+    big = 1.5 * SERIES_ANGLE
+    assert turn_factors(big) == pytest.approx((math.cos(big), math.sin(big), math.sin(big) / big,
+                                               2.0 * math.sin(0.5 * big) ** 2 / big), rel=4e-16)
 
 
 def test_speed_step_is_rate_limited_first_order():

@@ -9,6 +9,7 @@ from _flight_helpers import fly, slot_error
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.flight import FlightConfig
+from wingwatch.flight.kinematics import SERIES_ANGLE
 
 #: Slot-error tolerance (m) that every follower must be within after the transient.
 TOLERANCE = 0.01
@@ -55,6 +56,23 @@ def test_block_boundaries_do_not_change_the_flight():
     for a, b in zip(one[1:3], many[1:3]):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(one[3]["pos_x"], many[3]["pos_x"])
+
+
+def test_small_turn_fast_path_equals_the_general_kinematics():
+    """Turn-rate limits of 60 and 400 deg/s select the series-only and the general turn factors (0.0105 and
+    0.07 rad per step against SERIES_ANGLE = 0.05). With |u| <= 5 m/s^2 neither limit binds (omega <= 5/14
+    rad/s), so the two flights, three batched runs each, are bit-identical."""
+    def flown(max_turn_rate):
+        config = FlightConfig(initial_offset=(-60.0, 40.0), initial_heading_error_deg=45.0, max_lateral_accel=5.0,
+                              max_turn_rate_deg_s=max_turn_rate, initial_position_spread=5.0,
+                              leader_path={"kind": "turn", "turn_rate_deg_s": 6.0})
+        return fly(config, 4, duration=30.0, n_runs=3, wind=(2.0, -1.0))
+    fast, general = flown(60.0), flown(400.0)
+    assert math.radians(60.0) * 0.01 < SERIES_ANGLE < math.radians(400.0) * 0.01
+    np.testing.assert_array_equal(fast[1], general[1])
+    for name in ("pos_x", "pos_y", "heading", "speed", "turn_rate"):
+        np.testing.assert_array_equal(fast[3][name], general[3][name])
+    assert np.abs(fast[1]).max() == pytest.approx(5.0)  # the flights do turn hard
 
 
 def test_constant_shared_wind_shifts_an_air_frame_flight_by_w_t():

@@ -31,7 +31,8 @@ from wingwatch.flight.guidance import path_reference, png_acceleration
 from wingwatch.flight.kinematics import (SERIES_ANGLE, arc_step, rotation, slot_state, small_turn, speed_step,
                                          turn_factors)
 
-__all__ = ["fly_block", "LANE_FIELDS", "LANE_ROWS", "COMPENSATION_ROW", "EXTRA_VARIABLES", "COLLISION_VARIABLES", "GUIDANCE_PARAMETERS", "KNOWN_FIELDS",
+__all__ = ["fly_block", "LANE_FIELDS", "LANE_ROWS", "COMPENSATION_ROW", "EXTRA_VARIABLES", "COLLISION_VARIABLES",
+           "GUIDANCE_PARAMETERS", "KNOWN_FIELDS",
            "ESCAPE_PARAMETERS", "COLLISION_PARAMETERS", "MODES"]
 
 #: Per-step variables written by :func:`fly_block`, in the order of its ``extra`` output.
@@ -132,7 +133,7 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
 
 @numba.njit(cache=True)
 def _broadcast(out, row, state, leader, omega_filtered, vx, vy):
-    """out[row]: the leader's state (lane ``leader`` of ``state``) as broadcast to its followers (turn rate low-passed)."""
+    """out[row]: the state of lane ``leader`` of ``state``, as the leader broadcasts it (turn rate low-passed)."""
     out[row, 0], out[row, 1], out[row, 2] = state[_LX, leader], state[_LY, leader], state[_LPSI, leader]
     out[row, 3], out[row, 4], out[row, 5] = state[_LC, leader], state[_LS, leader], state[_LV, leader]
     out[row, 6], out[row, 7], out[row, 8] = omega_filtered, vx, vy
@@ -359,7 +360,8 @@ def _record(extra, j, lane_data, collisions, reward, nearest):
     d = lane_data
     for lane in range(d.shape[1]):
         extra[_X, j, lane], extra[_Y, j, lane] = d[_LX, lane], d[_LY, lane]
-        extra[_PSI, j, lane], extra[_V, j, lane], extra[_VCMD, j, lane] = d[_LPSI, lane], d[_LV, lane], d[_VCMD_ROW, lane]
+        extra[_PSI, j, lane], extra[_V, j, lane] = d[_LPSI, lane], d[_LV, lane]
+        extra[_VCMD, j, lane] = d[_VCMD_ROW, lane]
         extra[_EX, j, lane], extra[_EY, j, lane] = d[_GX, lane], d[_GY, lane]
         extra[_EA, j, lane], extra[_EC, j, lane] = d[_GA, lane], d[_GC, lane]
         if collisions:
@@ -475,7 +477,8 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
                     fx, fy = (wlx, wly) if air else (0.0, 0.0)
                     sx, sy, svx, svy, sax, say = px + drift[r, 0], py + drift[r, 1], pvx + fx, pvy + fy, pax, pay
                     if m == _EXIT:  # the exit track is fixed in the path's frame
-                        sx, sy, svx, svy = _exit_reference(sx, sy, svx, svy, pvx, pvy, _exit_offset(escape[lane], ep, t))
+                        offset = _exit_offset(escape[lane], ep, t)
+                        sx, sy, svx, svy = _exit_reference(sx, sy, svx, svy, pvx, pvy, offset)
                 else:
                     if link[lane] and leader_in:
                         lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(info, r)

@@ -328,7 +328,8 @@ class FormationFlight(ControlSource):
         extra = np.empty((len(names), n_records, lanes))
         self._n_hits[0] = 0
         fly_block(times, float(dt), wind, wind_velocity is not None, self._lanes, self._omega_filtered, self._known,
-                  self._link, self._drift, self._slots, self._pending, self._mode, self._escape, self._ep, self._cp, self._avoid, self._nearest, self._reward,
+                  self._link, self._drift, self._slots, self._pending, self._mode, self._escape, self._ep, self._cp,
+                  self._avoid, self._nearest, self._reward,
                   self._contacts, self._n_contacts, self._hit_index, self._hit_value, self._n_hits,
                   *self._path_arrays, self._gp, self._actuators.any, *self._actuator_lanes,
                   u_cmd, u_applied, extra, record_slot)
