@@ -6,7 +6,8 @@ recorded every 0.1 s; N = 4 agents x 1000 batched runs, every 1 s;
 N = 10,000 agents on a sparse random graph, one run, every 4 s. Each case is
 timed in the same process estimation only (ZeroInput, as in the core
 benchmark) and with FormationFlight as the control source, best of
-``--repeat`` after a short warm-up that compiles the kernels. Prints
+``--repeat`` (at least 10 for the 20-40 ms single run of four UAVs) after a
+short warm-up that compiles the kernels. Prints
 agent-steps per second and the ratio; the goal is flight / estimation-only
 time <= 2.
 
@@ -73,8 +74,10 @@ def main() -> None:
         n_agents, runs = case["n_agents"], case["runs"]
         duration = 400.0 if name == "a" else 400.0 * args.duration_scale
         steps = int(round(duration / 0.01)) * n_agents * runs
-        base = timed(n_agents, runs, duration, False, args.calm, args.repeat, record_dt=case["record_dt"])
-        flown = timed(n_agents, runs, duration, True, args.calm, args.repeat, args.collision, case["record_dt"])
+        # one run of four UAVs takes 20-40 ms, where this machine's noise is a large part: best of at least 10
+        repeat = max(args.repeat, 10) if runs * n_agents < 100 else args.repeat
+        base = timed(n_agents, runs, duration, False, args.calm, repeat, record_dt=case["record_dt"])
+        flown = timed(n_agents, runs, duration, True, args.calm, repeat, args.collision, case["record_dt"])
         print(f"{case['label']:<34}{duration:>8.0f} s{base:>9.2f} s {steps / base:>8.2e}/s"
               f"{flown:>9.2f} s {steps / flown:>8.2e}/s{flown / base:>8.2f}")
     print("(agent-steps/s = agents x runs x steps / wall time; dt = 0.01 s)")

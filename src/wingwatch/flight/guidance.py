@@ -107,7 +107,8 @@ def png_acceleration(rx, ry, vx, vy, tvx, tvy, speed, gain, relative):
 def path_reference(t, kind, params, waypoints, arc):
     """Reference point of the leader's path at time ``t``.
 
-    ``params`` = [x0, y0, heading0 (rad), speed, turn_rate (rad/s), turn_start (s), loop];
+    ``params`` = [x0, y0, heading0 (rad), speed, turn_rate (rad/s), turn_start (s), loop,
+    cos heading0, sin heading0] (the last two computed once, not at every step);
     ``waypoints`` (P, 2) and their cumulative arc length ``arc`` (P + 1 values
     when closed) are used when ``kind`` is 1. An open polyline is extended
     along its last leg.
@@ -119,16 +120,15 @@ def path_reference(t, kind, params, waypoints, arc):
     """
     speed = params[3]
     if kind == 0:
-        heading, rate, t_turn = params[2], params[4], params[5]
+        heading, rate, t_turn, c0, s0 = params[2], params[4], params[5], params[7], params[8]
         if t <= t_turn or rate == 0.0:
-            c, s = math.cos(heading), math.sin(heading)
-            return params[0] + speed * t * c, params[1] + speed * t * s, speed * c, speed * s, 0.0, 0.0
-        x1 = params[0] + speed * t_turn * math.cos(heading)
-        y1 = params[1] + speed * t_turn * math.sin(heading)
+            return params[0] + speed * t * c0, params[1] + speed * t * s0, speed * c0, speed * s0, 0.0, 0.0
+        x1 = params[0] + speed * t_turn * c0
+        y1 = params[1] + speed * t_turn * s0
         chi = heading + rate * (t - t_turn)
         radius = speed / rate
         c, s = math.cos(chi), math.sin(chi)
-        return (x1 + radius * (s - math.sin(heading)), y1 + radius * (math.cos(heading) - c),
+        return (x1 + radius * (s - s0), y1 + radius * (c0 - c),
                 speed * c, speed * s, -speed * rate * s, speed * rate * c)
     n_points = waypoints.shape[0]
     total = arc[arc.shape[0] - 1]
@@ -220,8 +220,9 @@ class LeaderPath:
 
     def kernel_arrays(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         """(kind code, params, waypoints (P, 2), cumulative arc length) for :func:`path_reference`."""
-        params = np.array([self.start[0], self.start[1], math.radians(self.heading_deg), self.speed,
-                           math.radians(self.turn_rate_deg_s), self.turn_start, float(self.loop)])
+        heading = math.radians(self.heading_deg)
+        params = np.array([self.start[0], self.start[1], heading, self.speed, math.radians(self.turn_rate_deg_s),
+                           self.turn_start, float(self.loop), math.cos(heading), math.sin(heading)])
         if self.kind != "waypoints":
             return 0, params, np.zeros((1, 2)), np.zeros(1)
         points = np.ascontiguousarray(self.waypoints, dtype=float)

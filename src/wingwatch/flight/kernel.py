@@ -323,27 +323,31 @@ def _off_formation(lane, lane_data, mode, escape, ep, gp):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _turns(lane_data, rate_limit, dt, small_turns):
-    """Turn rate flown by every lane over the step, omega = a / V within the limit (rad/s), and its turn factors.
+def _turn_rate(lateral_accel, speed, rate_limit):
+    """Turn rate (rad/s) of a coordinated turn, omega = a / V, within the limit."""
+    return _clip(lateral_accel / speed, -rate_limit, rate_limit)
 
-    ``small_turns``: every turn angle is below ``SERIES_ANGLE``, so the
-    factors need no trigonometric call and their loop vectorises.
+
+@numba.njit(cache=True, error_model="numpy")
+def _advance_lanes(lane_data, applied_row, rate_limit, dt, small_turns, response, max_change, min_speed,
+                   max_speed):
+    """Fly every lane one step (eq. 1 with wind) under the lateral acceleration in row ``applied_row`` (m/s^2).
+
+    Three vectorised loops: the turn rate omega = a / V within the limit
+    (rad/s); its turn factors (:func:`turn_factors`; ``small_turns``: every
+    turn angle is below ``SERIES_ANGLE``, so the factors need no
+    trigonometric call and the loop vectorises); then airspeed, position and
+    heading.
     """
     d = lane_data
     for lane in range(d.shape[1]):
-        d[_LW, lane] = _clip(d[_APPLIED, lane] / d[_LV, lane], -rate_limit, rate_limit)
+        d[_LW, lane] = _turn_rate(d[applied_row, lane], d[_LV, lane], rate_limit)
     if small_turns:
         for lane in range(d.shape[1]):
             d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane] = small_turn(d[_LW, lane] * dt)
     else:
         for lane in range(d.shape[1]):
             d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane] = turn_factors(d[_LW, lane] * dt)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _fly_lanes(lane_data, dt, response, max_change, min_speed, max_speed):
-    """Advance every lane's position, heading and airspeed by one step (eq. 1 with wind), vectorised."""
-    d = lane_data
     for lane in range(d.shape[1]):
         speed, omega = d[_LV, lane], d[_LW, lane]
         new_speed = _clip(speed_step(speed, d[_VCMD_ROW, lane], response, max_change), min_speed, max_speed)
@@ -375,6 +379,16 @@ def _exit_reference(sx, sy, svx, svy, pvx, pvy, offset):
     norm = math.sqrt(pvx * pvx + pvy * pvy)
     pc, ps = pvx / norm, pvy / norm
     return sx + of * pc - ol * ps, sy + of * ps + ol * pc, svx + rf * pc - rl * ps, svy + rf * ps + rl * pc
+
+
+@numba.njit(cache=True)
+def _path_block(times, path_kind, path_params, waypoints, arc):
+    """(K, 6) reference of the leader's path at each time: x, y (m), vx, vy (m/s), ax, ay (m/s^2)."""
+    out = np.empty((times.shape[0], 6))
+    for k in range(times.shape[0]):
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4], out[k, 5] = path_reference(
+            times[k], path_kind, path_params, waypoints, arc)
+    return out
 
 
 @numba.njit(cache=True)
@@ -434,15 +448,16 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     filter_gain = 1.0 if gp[12] <= 0.0 else 1.0 - math.exp(-dt / gp[12])
     response, max_change = 1.0 - math.exp(-dt / gp[5]), gp[8] * dt
     small_turns = rate_limit * dt < SERIES_ANGLE  # |omega| <= rate_limit
+    applied_row = _APPLIED if actuator_failures else _U  # the lateral acceleration actually flown
     info = np.empty((n_runs, len(KNOWN_FIELDS)))
     special = np.empty(d.shape[1], dtype=np.int64)  # lanes off the formation mode at this step
     reckoning = np.empty(d.shape[1], dtype=np.int64)  # followers predicting their leader's state
     collisions = cp[0] != 0.0
     current = np.empty_like(contacts)
+    path = _path_block(times, path_kind, path_params, waypoints, arc)
     for k in range(times.shape[0]):
         t = times[k]
-        path = path_reference(t, path_kind, path_params, waypoints, arc)
-        px, py, pvx, pvy, pax, pay = path
+        px, py, pvx, pvy, pax, pay = path[k, 0], path[k, 1], path[k, 2], path[k, 3], path[k, 4], path[k, 5]
         n_special, n_reckoning, n_current = 0, 0, 0
         for r in range(n_runs):
             leader = r * n_agents
@@ -509,19 +524,17 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
         if actuator_failures:
             actuator_step(d[_U], t, act_onset, act_kind, act_value, act_effectiveness, act_held, act_is_held,
                           d[_APPLIED])
-        else:
-            d[_APPLIED] = d[_U]
-        u_cmd[k] = d[_U]
-        u_applied[k] = d[_APPLIED]
+        for lane in range(d.shape[1]):  # a loop, not u_cmd[k] = d[_U]: slices cost a reference count each
+            u_cmd[k, lane], u_applied[k, lane] = d[_U, lane], d[applied_row, lane]
         if air and has_wind:
             for r in range(n_runs):
                 drift[r, 0] += wind[k, r, 0, 0] * dt
                 drift[r, 1] += wind[k, r, 0, 1] * dt
-        _turns(d, rate_limit, dt, small_turns)
-        if j >= 0:
-            extra[_OMEGA, j] = d[_LW]
-            extra[_ALAT, j] = d[_LW] * d[_LV]
-        _fly_lanes(d, dt, response, max_change, gp[6], gp[7])
+        if j >= 0:  # the turn rate flown over the step, before the kinematics update the speed
+            for lane in range(d.shape[1]):
+                omega = _turn_rate(d[applied_row, lane], d[_LV, lane], rate_limit)
+                extra[_OMEGA, j, lane], extra[_ALAT, j, lane] = omega, omega * d[_LV, lane]
+        _advance_lanes(d, applied_row, rate_limit, dt, small_turns, response, max_change, gp[6], gp[7])
         for q in range(n_reckoning):
             _dead_reckon(known[reckoning[q]], dt)
     if times.shape[0] > 0:
