@@ -38,7 +38,7 @@ def _require(ds: xr.Dataset, names) -> None:
     if missing:
         raise SimulationError(f"results lack variable(s) {', '.join(missing)}")
     for name in names:
-        if name != "fault_onset" and not np.all(np.isfinite(ds[name].values)):
+        if name != "fault_onset" and not np.isfinite(ds[name].values).all():
             raise SimulationError(f"results variable {name} contains NaN or infinite values")
 
 
@@ -74,16 +74,19 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
     _require(ds, REQUIRED_VARIABLES)
     if "run" in ds.dims:
         raise SimulationError("fault_estimation_metrics takes one run; select one with ds.isel(run=k)")
-    t = ds["time"].values
+    # the arrays once: each ds[name] builds a DataArray, which costs more than the metrics of one channel
+    t, onsets = ds["time"].values, ds["fault_onset"].values
+    faults_all, estimates_all = ds["f"].values, ds["f_hat"].values
+    fault_labels = ds["fault"].values.tolist()
     result: dict = {}
     for a, agent in enumerate(ds["agent"].values.tolist()):
-        onset = float(ds["fault_onset"].values[a])
+        onset = float(onsets[a])
         start = (onset if math.isfinite(onset) else 0.0) + settle
         window = t >= start
         per_fault = {}
-        for c, fault in enumerate(ds["fault"].values.tolist()):
-            f = ds["f"].values[:, a, c]
-            err = f - ds["f_hat"].values[:, a, c]
+        for c, fault in enumerate(fault_labels):
+            f = faults_all[:, a, c]
+            err = f - estimates_all[:, a, c]
             if not np.any(window):
                 raise SimulationError(f"settling window starts at {start} s, after the end of the run")
             e = err[window]
