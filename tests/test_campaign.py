@@ -184,9 +184,11 @@ class PartlyFailing:
 def test_a_failing_run_does_not_take_its_batch_down(campaign_dir):
     sim = load_scenario(campaign_dir / "short.toml").with_overrides(simulation={"duration": 2.0}).build()
     good, bad = _simulate(PartlyFailing(sim), np.arange(7))
-    assert sorted(good) == [0, 1, 3, 4, 6] and sorted(bad) == [2, 5]
+    assert sorted(run for chunk in good for run in chunk["run"].values.tolist()) == [0, 1, 3, 4, 6]
+    assert sorted(bad) == [2, 5]
     assert "diverged in batch [2]" in str(bad[2])
-    np.testing.assert_array_equal(good[3]["f_hat"].values, sim.run(np.array([3]))["f_hat"].values)
+    three = next(chunk for chunk in good if 3 in chunk["run"].values).sel(run=3)
+    np.testing.assert_array_equal(three["f_hat"].values, sim.run(np.array([3]))["f_hat"].values)
 
 
 def test_batch_without_wind_equals_each_run_alone(campaign_dir):
@@ -200,7 +202,7 @@ def test_batch_without_wind_equals_each_run_alone(campaign_dir):
     for run in (4, 1, 7):
         alone = DisturbanceModel(sim.disturbances.n_disturbances, sim.disturbances.damage, None)
         alone.reset(sim.seed, np.array([run]), sim.topology.n_agents)
-        np.testing.assert_array_equal(batch[run]["d"].values, alone.values(times)[0][:, 0])
+        np.testing.assert_array_equal(batch[run], alone.values(times)[0][:, 0])
 
 
 def test_a_failing_no_wind_disturbance_is_recorded_for_every_run(campaign_dir, monkeypatch):

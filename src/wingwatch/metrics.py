@@ -28,7 +28,8 @@ import xarray as xr
 
 from wingwatch.errors import SimulationError
 
-__all__ = ["fault_estimation_metrics", "disturbance_ratio", "REQUIRED_VARIABLES"]
+__all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "disturbance_ratio",
+           "disturbance_ratio_of_arrays", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -37,9 +38,11 @@ def _require(ds: xr.Dataset, names) -> None:
     missing = [name for name in names if name not in ds]
     if missing:
         raise SimulationError(f"results lack variable(s) {', '.join(missing)}")
-    for name in names:
-        if name != "fault_onset" and not np.isfinite(ds[name].values).all():
-            raise SimulationError(f"results variable {name} contains NaN or infinite values")
+
+
+def _finite(name: str, values: np.ndarray) -> None:
+    if not np.isfinite(values).all():
+        raise SimulationError(f"results variable {name} contains NaN or infinite values")
 
 
 def convergence_time(t: np.ndarray, error: np.ndarray, start: float, tolerance: float) -> float:
@@ -74,23 +77,34 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
     _require(ds, REQUIRED_VARIABLES)
     if "run" in ds.dims:
         raise SimulationError("fault_estimation_metrics takes one run; select one with ds.isel(run=k)")
-    # the arrays once: each ds[name] builds a DataArray, which costs more than the metrics of one channel
-    t, onsets = ds["time"].values, ds["fault_onset"].values
-    faults_all, estimates_all = ds["f"].values, ds["f_hat"].values
-    fault_labels = ds["fault"].values.tolist()
+    return fault_metrics_of_arrays(ds["time"].values, ds["f"].values, ds["f_hat"].values, ds["fault_onset"].values,
+                                   ds["agent"].values.tolist(), ds["fault"].values.tolist(), settle,
+                                   tolerance_fraction)
+
+
+def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, agents: list,
+                            faults: list, settle: float = 5.0, tolerance_fraction: float = 0.05) -> dict:
+    """:func:`fault_estimation_metrics` of plain arrays, for callers that hold many runs in one array.
+
+    ``t`` (T,) record times (s); ``f`` and ``f_hat`` (T, N, q) injected and
+    estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
+    none); ``agents`` and ``faults`` the N and q labels.
+    """
+    _finite("f", f)
+    _finite("f_hat", f_hat)
     result: dict = {}
-    for a, agent in enumerate(ds["agent"].values.tolist()):
+    for a, agent in enumerate(agents):
         onset = float(onsets[a])
         start = (onset if math.isfinite(onset) else 0.0) + settle
         window = t >= start
         per_fault = {}
-        for c, fault in enumerate(fault_labels):
-            f = faults_all[:, a, c]
-            err = f - estimates_all[:, a, c]
+        for c, fault in enumerate(faults):
+            fc = f[:, a, c]
+            err = fc - f_hat[:, a, c]
             if not np.any(window):
                 raise SimulationError(f"settling window starts at {start} s, after the end of the run")
             e = err[window]
-            scale = float(np.max(np.abs(f[window])))
+            scale = float(np.max(np.abs(fc[window])))
             tol = tolerance_fraction * scale if scale > 0 else tolerance_fraction
             metrics = {
                 "window_start": float(start),
@@ -123,14 +137,21 @@ def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fra
     """
     _require(without_wind, ("d",))
     _require(with_wind, ("d",))
-    d0 = np.abs(without_wind["d"].values)
-    d1 = np.abs(with_wind["d"].values)
+    return disturbance_ratio_of_arrays(without_wind["time"].values, without_wind["d"].values, with_wind["d"].values,
+                                       floor_fraction)
+
+
+def disturbance_ratio_of_arrays(t: np.ndarray, d_without: np.ndarray, d_with: np.ndarray,
+                                floor_fraction: float = 0.05) -> dict:
+    """:func:`disturbance_ratio` of plain arrays: record times ``t`` (T,) s and the two d, (T, ...) each."""
+    _finite("d", d_without)
+    _finite("d", d_with)
+    d0, d1 = np.abs(d_without), np.abs(d_with)
     if d0.shape != d1.shape:
         raise SimulationError(f"the two runs have different shapes {d0.shape} and {d1.shape}")
     peak0 = float(d0.max())
     mask = d0 > floor_fraction * peak0
     pointwise = float(np.max(d1[mask] / d0[mask])) if np.any(mask) else math.nan
-    t = without_wind["time"].values
     width = max(1, int(round(1.0 / float(t[1] - t[0])))) if t.size > 1 else 1
     n_windows = d0.shape[0] // width
     env0 = d0[: n_windows * width].reshape(n_windows, width, -1).max(axis=1)

@@ -25,7 +25,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.config import MetricsSection, TrajectorySection
-from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
+from wingwatch.metrics import disturbance_ratio_of_arrays, fault_metrics_of_arrays
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
@@ -69,50 +69,73 @@ def _simulation(task: BatchTask) -> Simulation:
     return outcome
 
 
-def _simulate(sim: Simulation, runs: np.ndarray) -> tuple[dict[int, xr.Dataset], dict[int, Exception]]:
-    """Per-run results of a batch, isolating failing runs by re-running them one by one."""
+def _simulate(sim: Simulation, runs: np.ndarray) -> tuple[list[xr.Dataset], dict[int, Exception]]:
+    """Results of a batch as Datasets with a ``run`` dimension, isolating failing runs by re-running them alone.
+
+    One Dataset for a batch that succeeds, else one per run that succeeds
+    alone; and the exception of every run that failed.
+    """
     try:
         ds = sim.run(runs)
         if "run" not in ds.dims:
             ds = ds.expand_dims(run=runs)
-        return {int(r): ds.sel(run=r) for r in runs}, {}
+        return [ds], {}
     except Exception as exc:
         if runs.size == 1:
-            return {}, {int(runs[0]): exc}
-    good, bad = {}, {}
+            return [], {int(runs[0]): exc}
+    good, bad = [], {}
     for r in runs:
         single_good, single_bad = _simulate(sim, np.array([r]))
-        good.update(single_good)
+        good.extend(single_good)
         bad.update(single_bad)
     return good, bad
 
 
-def _without_wind(sim: Simulation, runs: list[int], n_records: int) -> dict[int, xr.Dataset]:
-    """Per run, its disturbance d at the record instants with the wind switched off (damage draws unchanged).
+def _without_wind(sim: Simulation, runs: list[int], n_records: int) -> dict[int, np.ndarray]:
+    """Per run, its disturbance d (time, agent, disturbance) at the record instants with the wind switched off.
 
-    One DisturbanceModel for the whole batch: run r draws from its own
-    streams (seed, r), so the values are those of a model reset for r alone.
+    The damage draws are unchanged. One DisturbanceModel for the whole batch:
+    run r draws from its own streams (seed, r), so the values are those of a
+    model reset for r alone.
     """
     model = DisturbanceModel(sim.disturbances.n_disturbances, sim.disturbances.damage, None)
     model.reset(sim.seed, np.asarray(runs, dtype=np.int64), sim.topology.n_agents)
     times = np.arange(n_records) * sim.record_every * sim.dt  # the simulator's step start times
     d, _ = model.values(times)
-    return {r: xr.Dataset({"d": (("time", "agent", "disturbance"), d[:, k])}, coords={"time": times})
-            for k, r in enumerate(runs)}
+    return {r: d[:, k] for k, r in enumerate(runs)}
 
 
-def _run_metrics(sim: Simulation, ds: xr.Dataset, calm: xr.Dataset | None, task: BatchTask) -> dict[str, np.ndarray]:
-    """Kept metrics of one run: name -> array (agent, fault) or scalar; ``calm``: its d without wind."""
+def _chunk_metrics(chunk: xr.Dataset, calm: dict[int, np.ndarray], task: BatchTask,
+                   errors: dict[int, Exception]) -> dict[int, dict[str, np.ndarray]]:
+    """Kept metrics of every run of ``chunk`` (name -> value); a run whose metrics fail goes to ``errors``.
+
+    The arrays are taken out of the Dataset once for all its runs: selecting
+    each run as a Dataset of its own costs more than its metrics.
+    """
+    onset = chunk["fault_onset"]  # the scenario's, the same for every run (expand_dims gives it a run axis)
+    t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values
+    f, f_hat, d = (chunk[name].transpose("run", "time", ...).values for name in ("f", "f_hat", "d"))
+    agents, faults = chunk["agent"].values.tolist(), chunk["fault"].values.tolist()
+    out = {}
+    for k, run in enumerate(chunk["run"].values.tolist()):
+        try:
+            out[run] = _run_metrics(t, f[k], f_hat[k], onsets, d[k], calm.get(run), agents, faults, task)
+        except Exception as exc:
+            errors[run] = exc
+    return out
+
+
+def _run_metrics(t, f, f_hat, onsets, d, calm, agents, faults, task: BatchTask) -> dict[str, np.ndarray]:
+    """Kept metrics of one run from its arrays: name -> array (agent, fault) or scalar; ``calm``: d without wind."""
     config = task.metrics
-    per_agent = fault_estimation_metrics(ds[["f", "f_hat", "fault_onset"]], settle=config.settle,
-                                         tolerance_fraction=config.tolerance_fraction)
-    agents = config.agents or list(per_agent)
-    faults = list(next(iter(per_agent.values())))
-    out = {name: np.array([[per_agent[a][f][name] for f in faults] for a in agents]) for name in config.fault}
+    per_agent = fault_metrics_of_arrays(t, f, f_hat, onsets, agents, faults, settle=config.settle,
+                                        tolerance_fraction=config.tolerance_fraction)
+    kept = config.agents or agents
+    out = {name: np.array([[per_agent[a][fault][name] for fault in faults] for a in kept]) for name in config.fault}
     if config.disturbance_ratio:
         ratios = dict.fromkeys(RATIO_VARIABLES, np.nan)
         if calm is not None:
-            ratios = disturbance_ratio(calm, ds[["d"]])
+            ratios = disturbance_ratio_of_arrays(t, calm, d)
         out.update({variable: np.float64(ratios[key]) for key, variable in RATIO_VARIABLES.items()})
     return out
 
@@ -127,31 +150,28 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     """Simulate the batch and return its per-run metrics, errors and trajectories (see module docstring)."""
     runs = np.asarray(task.runs, dtype=np.int64)
     errors: dict[int, Exception] = {}
-    results: dict[int, xr.Dataset] = {}
+    chunks: list[xr.Dataset] = []
     try:
         sim = _simulation(task)
     except Exception as exc:
         errors = {int(r): exc for r in runs}
     else:
-        results, errors = _simulate(sim, runs)
-    per_run: dict[int, dict] = {}
-    calm: dict[int, xr.Dataset] = {}
-    if results and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:
+        chunks, errors = _simulate(sim, runs)
+    simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
+    calm: dict[int, np.ndarray] = {}
+    if simulated and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:
         try:
-            calm = _without_wind(sim, list(results), next(iter(results.values())).sizes["time"])
+            calm = _without_wind(sim, simulated, chunks[0].sizes["time"])
         except Exception as exc:  # recorded for every run, as a per-run metric failure would be
-            errors.update(dict.fromkeys(results, exc))
-            results = {}
-    for r, ds in list(results.items()):
-        try:
-            per_run[r] = _run_metrics(sim, ds, calm.get(r), task)
-        except Exception as exc:
-            errors[r] = exc
-            del results[r]
-    return _assemble(task, runs, results, per_run, errors)
+            errors.update(dict.fromkeys(simulated, exc))
+            chunks = []
+    per_run: dict[int, dict] = {}
+    for chunk in chunks:
+        per_run.update(_chunk_metrics(chunk, calm, task, errors))
+    return _assemble(task, runs, chunks, per_run, errors)
 
 
-def _assemble(task, runs, results, per_run, errors) -> xr.Dataset:
+def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
     variables = {
         "status": ("run", np.array([int(r in errors) for r in runs], dtype=np.int8),
                    {"long_name": "run status", "flag_values": np.array([0, 1, 2], dtype=np.int8),
@@ -161,7 +181,7 @@ def _assemble(task, runs, results, per_run, errors) -> xr.Dataset:
     }
     ds = xr.Dataset(variables, coords={"run": runs})
     if per_run:
-        sample = next(iter(results.values()))
+        sample = chunks[0]
         agents = task.metrics.agents or list(sample["agent"].values)
         names = next(iter(per_run.values()))
         for name, value in names.items():
@@ -174,20 +194,27 @@ def _assemble(task, runs, results, per_run, errors) -> xr.Dataset:
             ds[name] = (dims, data)
         ds = ds.assign_coords(agent=agents, fault=list(sample["fault"].values))
         if task.trajectories.keep:
-            ds = ds.merge(_batch_trajectories(runs, results, task.trajectories, agents))
+            ds = ds.merge(_batch_trajectories(runs, chunks, set(per_run), task.trajectories, agents))
     ds.attrs.update({"point": task.point, "fingerprint": task.fingerprint})
     return ds
 
 
-def _batch_trajectories(runs, results, config, agents) -> xr.Dataset:
-    kept = {r: _trajectories(ds, config, agents) for r, ds in results.items()}
-    template = next(iter(kept.values()))
+def _batch_trajectories(runs, chunks, kept_runs, config, agents) -> xr.Dataset:
+    """Decimated trajectories of the runs in ``kept_runs`` (NaN for the others), variables (run, traj_time, ...)."""
+    row = {int(r): k for k, r in enumerate(runs)}
+    data, templates = {}, {}
+    for chunk in chunks:
+        chunk_runs = chunk["run"].values.tolist()
+        for name, array in _trajectories(chunk, config, agents).items():
+            array = array.transpose("run", ...)
+            if name not in data:
+                data[name], templates[name] = np.full((runs.size,) + array.shape[1:], np.nan), array
+            for j, run in enumerate(chunk_runs):
+                if run in kept_runs:
+                    data[name][row[run]] = array.values[j]
     out = {}
-    for name, array in template.items():
-        data = np.full((runs.size,) + array.shape, np.nan)
-        for k, r in enumerate(runs):
-            if r in kept:
-                data[k] = kept[r][name].values
-        out[name] = xr.DataArray(data, dims=("run",) + array.dims,
-                                 coords={d: array[d].values for d in array.dims}, attrs=array.attrs)
+    for name, template in templates.items():
+        dims = template.dims[1:]
+        out[name] = xr.DataArray(data[name], dims=("run",) + dims, coords={d: template[d].values for d in dims},
+                                 attrs=template.attrs)
     return xr.Dataset(out, coords={"run": runs})
