@@ -175,10 +175,10 @@ class PartlyFailing:
     def __init__(self, sim) -> None:
         self.sim = sim
 
-    def run(self, runs):
+    def run(self, runs, **options):
         if {2, 5} & set(np.asarray(runs).tolist()):
             raise FloatingPointError(f"diverged in batch {np.asarray(runs).tolist()}")
-        return self.sim.run(runs)
+        return self.sim.run(runs, **options)
 
 
 def test_a_failing_run_does_not_take_its_batch_down(campaign_dir):

@@ -232,6 +232,23 @@ def test_results_do_not_depend_on_block_size(monkeypatch):
     assert_identical(full_simulation().run([0, 1]), reference)
 
 
+@pytest.mark.parametrize("variables", [["f", "f_hat", "d"], ["f_hat"], ["x", "u_cmd", "wind_speed"], []])
+def test_recording_a_subset_of_variables_keeps_their_values(variables):
+    """Only the named trajectories are kept, with the full run's values; f_hat without the state is computed
+    block by block from the recorded estimator state, the same numbers as from the whole record."""
+    sim = full_simulation()
+    full, part = sim.run([0, 1]), sim.run([0, 1], variables=variables)
+    assert {name for name in part.data_vars if name in simulate.RESULT_VARIABLES} == set(variables)
+    for name in variables:
+        np.testing.assert_array_equal(part[name].values, full[name].values)
+    assert "fault_onset" in part and "event_time" in part
+
+
+def test_unknown_result_variable_is_refused():
+    with pytest.raises(ScenarioError, match="unknown result variable.*pos_x.*known: x, x_hat"):
+        full_simulation().run(variables=["f", "pos_x"])
+
+
 # ---------------------------------------------------------------------------
 # events between grid points
 # ---------------------------------------------------------------------------

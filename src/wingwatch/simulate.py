@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Literal
+from typing import Callable, Collection, Iterator, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -40,7 +40,10 @@ from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
 
-__all__ = ["Simulation", "Block", "time_blocks", "Event"]
+__all__ = ["Simulation", "Block", "time_blocks", "Event", "RESULT_VARIABLES"]
+
+#: The trajectory variables of :meth:`Simulation.run` (besides the control source's extras and the event table).
+RESULT_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
 
 #: Largest number of (step x lane x channel) input values held in memory per block.
 BLOCK_ELEMENT_BUDGET = 4_000_000
@@ -221,7 +224,8 @@ class Simulation:
         return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
                           + self.communication_schedule.event_times()))
 
-    def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None) -> xr.Dataset:
+    def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None,
+            variables: Collection[str] | None = None) -> xr.Dataset:
         """Simulate a batch of runs and return the results Dataset.
 
         Parameters
@@ -231,6 +235,12 @@ class Simulation:
             draws its random signals from (seed, r), whatever the batch.
         progress : callable, optional
             Called with the completed fraction (0..1) after each block.
+        variables : collection of str, optional
+            Record only these trajectory variables (names in ``RESULT_VARIABLES``
+            or control-source extras; default: all). A campaign's metrics need
+            ``f``, ``f_hat`` and ``d`` only; recording the full estimator state
+            of long batches costs memory and time. The event table and
+            ``fault_onset`` are always included.
 
         Returns
         -------
@@ -243,7 +253,13 @@ class Simulation:
         run_indices = np.arange(runs) if np.isscalar(runs) else np.asarray(runs, dtype=np.int64)
         if run_indices.size < 1:
             raise ScenarioError("need at least one run")
-        return _BatchRun(self, run_indices).execute(progress)
+        known = RESULT_VARIABLES + tuple(self.control.extra_variables)
+        keep = known if variables is None else tuple(variables)
+        unknown = [name for name in keep if name not in known]
+        if unknown:
+            raise ScenarioError(f"unknown result variable(s) {', '.join(map(str, unknown))}; "
+                                f"known: {', '.join(known)}")
+        return _BatchRun(self, run_indices).execute(progress, frozenset(keep))
 
 
 class _BatchRun:
@@ -416,7 +432,7 @@ class _BatchRun:
         """(K, R, N, c) per-agent values as the kernel's (K, lanes, c), without a copy when contiguous."""
         return np.ascontiguousarray(values).reshape(values.shape[0], self.lanes, values.shape[-1])
 
-    def execute(self, progress) -> xr.Dataset:
+    def execute(self, progress, keep: frozenset[str]) -> xr.Dataset:
         sim = self.sim
         sim.disturbances.reset(sim.seed, self.run_indices, self.n_agents)
         actuators = ActuatorBank(sim.actuator_failures, self.n_runs, self.n_agents, self.m)
@@ -425,7 +441,7 @@ class _BatchRun:
         self._use_graph(sim.topology)
         self.z = z = np.zeros((self.nz, self.lanes))
         z[:self.n] = np.tile(sim.initial_state, (self.n_runs, 1)).T
-        rec = _Recorder(self, sim.control.extra_variables)
+        rec = _Recorder(self, sim.control.extra_variables, keep)
         wind_direction = None
         if sim.disturbances.wind is not None:
             angle = math.radians(sim.disturbances.wind.direction_deg)
@@ -475,6 +491,11 @@ class _BatchRun:
         for agent in np.flatnonzero(np.isfinite(onsets)):
             for run in range(self.n_runs):
                 self.emit(onsets[agent], run, int(agent), "fault_onset", "additive fault (through F)")
+
+
+def _estimated_fault(z: np.ndarray, S: np.ndarray, n: int) -> np.ndarray:
+    """f_hat = eta_hat + S x_hat (eq. 9) from stacked states z = (x, x_hat, eta_hat) along the last axis."""
+    return z[..., 2 * n:] + np.einsum("qn,...n->...q", S, z[..., n:2 * n])
 
 
 def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -528,17 +549,23 @@ def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Data
 class _Recorder:
     """Output arrays at the record instants, and their conversion to xarray."""
 
-    def __init__(self, batch: _BatchRun, extra_variables: dict[str, str]) -> None:
+    def __init__(self, batch: _BatchRun, extra_variables: dict[str, str], keep: frozenset[str]) -> None:
         self.b = batch
+        self.keep = keep
         shape = (batch.n_records, batch.n_runs, batch.n_agents)
-        self.z = np.zeros(shape + (batch.nz,))
-        self.residual = np.zeros(shape + (batch.p,))
-        self.u = np.zeros(shape + (batch.m,))
-        self.u_cmd = np.zeros(shape + (batch.m,))
-        self.f = np.zeros(shape + (batch.q,))
-        self.d = np.zeros(shape + (batch.r,))
+
+        def kept(names, channels):
+            return np.zeros(shape + (channels,)) if keep & set(names) else None
+
+        self.z = kept(("x", "x_hat", "y"), batch.nz)
+        self.f_hat = kept(("f_hat",), batch.q) if self.z is None else None  # else derived from z at the end
+        self.residual = kept(("residual",), batch.p)
+        self.u = kept(("u",), batch.m)
+        self.u_cmd = kept(("u_cmd",), batch.m)
+        self.f = kept(("f",), batch.q)
+        self.d = kept(("d",), batch.r)
         self.wind = None
-        self.extra = {name: np.zeros(shape) for name in extra_variables}
+        self.extra = {name: np.zeros(shape) for name in extra_variables if name in keep}
         self.extra_units = dict(extra_variables)
 
     def state_buffers(self, record_slot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -559,27 +586,36 @@ class _Recorder:
         slots = block.record_slot[mask]
         b = self.b
         count = slots.size
-        self.z[slots] = slots_z[:count].reshape(count, b.n_runs, b.n_agents, b.nz)
-        self.residual[slots] = slots_res[:count].reshape(count, b.n_runs, b.n_agents, b.p)
-        self.u[slots] = control.u_applied[mask]
-        self.u_cmd[slots] = control.u_cmd[mask]
-        self.f[slots] = f[mask][:, None]
-        self.d[slots] = d[mask]
-        if wind is not None:
+        z = slots_z[:count].reshape(count, b.n_runs, b.n_agents, b.nz)
+        if self.z is not None:
+            self.z[slots] = z
+        if self.f_hat is not None:
+            self.f_hat[slots] = _estimated_fault(z, b.sim.estimator.S, b.n)
+        if self.residual is not None:
+            self.residual[slots] = slots_res[:count].reshape(count, b.n_runs, b.n_agents, b.p)
+        for recorded, values in ((self.u, control.u_applied), (self.u_cmd, control.u_cmd), (self.d, d)):
+            if recorded is not None:
+                recorded[slots] = values[mask]
+        if self.f is not None:
+            self.f[slots] = f[mask][:, None]
+        if wind is not None and "wind_speed" in self.keep:
             if self.wind is None:
-                self.wind = np.zeros(self.u.shape[:3])
+                self.wind = np.zeros((b.n_records, b.n_runs, b.n_agents))
             self.wind[slots] = wind[mask]
         for name, values in control.extra.items():
-            # a source may return extras for the recorded steps only (ControlSource.advance)
-            self.extra[name][slots] = values[mask] if values.shape[0] == mask.size else values[:count]
+            if name in self.extra:  # a source may return extras for the recorded steps only (ControlSource.advance)
+                self.extra[name][slots] = values[mask] if values.shape[0] == mask.size else values[:count]
 
     def dataset(self) -> xr.Dataset:
         b, sim = self.b, self.b.sim
         model = sim.estimator.model
         n = b.n
-        x, x_hat, eta_hat = self.z[..., :n], self.z[..., n:2 * n], self.z[..., 2 * n:]
-        f_hat = eta_hat + np.einsum("qn,...n->...q", sim.estimator.S, x_hat)
-        y = np.einsum("pn,...n->...p", model.C, x)
+        x = x_hat = y = None
+        f_hat = self.f_hat
+        if self.z is not None:
+            x, x_hat = self.z[..., :n], self.z[..., n:2 * n]
+            f_hat = _estimated_fault(self.z, sim.estimator.S, n)
+            y = np.einsum("pn,...n->...p", model.C, x)
         base = ("time", "run", "agent")
         data = {
             "x": (base + ("state",), x, "plant state x (eq. 3)"),
@@ -592,7 +628,8 @@ class _Recorder:
             "y": (base + ("output",), y, "measured output y = C x"),
             "residual": (base + ("output",), self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
         }
-        variables = {name: xr.Variable(dims, values, {"long_name": text}) for name, (dims, values, text) in data.items()}
+        variables = {name: xr.Variable(dims, values, {"long_name": text})
+                     for name, (dims, values, text) in data.items() if name in self.keep}
         if self.wind is not None:
             variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
                                                                    "units": "m/s"})

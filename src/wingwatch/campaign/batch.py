@@ -19,6 +19,7 @@ returned Dataset has a ``run`` dimension and holds:
 from __future__ import annotations
 
 import threading
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +29,7 @@ from wingwatch.campaign.config import MetricsSection, TrajectorySection
 from wingwatch.metrics import disturbance_ratio_of_arrays, fault_metrics_of_arrays
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
-from wingwatch.simulate import Simulation
+from wingwatch.simulate import RESULT_VARIABLES, Simulation
 
 __all__ = ["BatchTask", "run_batch", "RATIO_VARIABLES"]
 
@@ -69,14 +70,16 @@ def _simulation(task: BatchTask) -> Simulation:
     return outcome
 
 
-def _simulate(sim: Simulation, runs: np.ndarray) -> tuple[list[xr.Dataset], dict[int, Exception]]:
+def _simulate(sim: Simulation, runs: np.ndarray, variables: Collection[str] | None = None
+              ) -> tuple[list[xr.Dataset], dict[int, Exception]]:
     """Results of a batch as Datasets with a ``run`` dimension, isolating failing runs by re-running them alone.
 
     One Dataset for a batch that succeeds, else one per run that succeeds
-    alone; and the exception of every run that failed.
+    alone; and the exception of every run that failed. ``variables``: the
+    trajectory variables to record (default all).
     """
     try:
-        ds = sim.run(runs)
+        ds = sim.run(runs, variables=variables)
         if "run" not in ds.dims:
             ds = ds.expand_dims(run=runs)
         return [ds], {}
@@ -85,7 +88,7 @@ def _simulate(sim: Simulation, runs: np.ndarray) -> tuple[list[xr.Dataset], dict
             return [], {int(runs[0]): exc}
     good, bad = [], {}
     for r in runs:
-        single_good, single_bad = _simulate(sim, np.array([r]))
+        single_good, single_bad = _simulate(sim, np.array([r]), variables)
         good.extend(single_good)
         bad.update(single_bad)
     return good, bad
@@ -146,6 +149,12 @@ def _trajectories(ds: xr.Dataset, config: TrajectorySection, agents: list[str]) 
     return {f"traj_{name}": kept[name] for name in config.variables if name in kept}
 
 
+def _recorded(task: BatchTask, sim: Simulation) -> set[str]:
+    """The trajectory variables a batch needs: those of its metrics and of its kept trajectories."""
+    kept = set(task.trajectories.variables) if task.trajectories.keep else set()
+    return ({"f", "f_hat", "d"} | kept) & set(RESULT_VARIABLES + tuple(sim.control.extra_variables))
+
+
 def run_batch(task: BatchTask) -> xr.Dataset:
     """Simulate the batch and return its per-run metrics, errors and trajectories (see module docstring)."""
     runs = np.asarray(task.runs, dtype=np.int64)
@@ -156,7 +165,7 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     except Exception as exc:
         errors = {int(r): exc for r in runs}
     else:
-        chunks, errors = _simulate(sim, runs)
+        chunks, errors = _simulate(sim, runs, _recorded(task, sim))
     simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
     calm: dict[int, np.ndarray] = {}
     if simulated and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:

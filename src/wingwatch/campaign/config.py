@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from wingwatch.errors import ScenarioError
 from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
+from wingwatch.simulate import RESULT_VARIABLES
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
            "FAULT_METRICS", "TRAJECTORY_VARIABLES", "BUILTIN_CAMPAIGNS"]
@@ -35,7 +36,7 @@ FAULT_METRICS = ("rmse", "max_abs_error", "mean_abs_error", "mean_error", "fault
                  "relative_mean_abs_error_pct", "relative_mean_error_pct", "convergence_time")
 
 #: Results variables of :meth:`wingwatch.simulate.Simulation.run` that can be kept as trajectories.
-TRAJECTORY_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
+TRAJECTORY_VARIABLES = RESULT_VARIABLES
 
 #: Campaign files shipped with the package.
 BUILTIN_CAMPAIGNS = packaged_names("campaigns")
