@@ -3,10 +3,13 @@
 A lane is one UAV of one run, ordered run-major (lane = r N + i, agent 0 of
 each run is its leader), the order of :class:`wingwatch.actuators.ActuatorBank`.
 
-Per step, for every lane: reference point (the planned path for a leader,
-the slot for a follower), virtual target ahead of it, PNG command, speed
-command; then the actuator model of eqs. 17-18 (the one shared
-implementation), then the kinematics of eq. 1. Followers read the leader's
+Per step, in phases over all lanes: the reference point of every lane (the
+planned path for a leader, the slot for a follower; scalar, run by run),
+then the virtual target ahead of it, PNG command and speed command (one
+vectorised loop), the actuator model of eqs. 17-18 (the one shared
+implementation), then the kinematics of eq. 1 (vectorised loops); each
+lane's state and its work of the step are rows of one array, ``lane_data``
+(rows documented below ``LANE_FIELDS``). Followers read the leader's
 state from ``known`` (refreshed each step where ``link`` is True, predicted
 by dead reckoning otherwise), so a communication model can withhold it.
 
