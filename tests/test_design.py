@@ -362,6 +362,13 @@ def test_interval_design_stays_valid_for_a_larger_formation():
     assert check.ok and check.eigenvalues.size > 50
     small = Topology.random_geometric_like(40, 5.0, 12)
     assert np.max(stacked_poles(result.estimator, small).real) < 0
+    # above DENSE_SPECTRUM_LIMIT only the extreme eigenvalues are computed (sparse); the dense spectrum,
+    # computed here independently, agrees that every eigenvalue is inside
+    large = Topology.random_geometric_like(2100, 5.0, 13)
+    ok, reason = still_certified(result, large)
+    dense = np.linalg.eigvalsh(large.laplacian())
+    assert ok and "all 2100 eigenvalues lie in [0, " in reason
+    assert dense.min() > -1e-9 and dense.max() < 14.0
 
 
 def test_still_certified_explains_a_change_outside_the_region(paper_design):

@@ -21,7 +21,7 @@ from wingwatch.design.region import SpectrumRegion, region_for
 from wingwatch.errors import DesignError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
 from wingwatch.systems import hinf_norm
-from wingwatch.topology import Topology
+from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 __all__ = ["Certificate", "Verification", "verify_gains", "still_certified"]
 
@@ -319,6 +319,27 @@ def _fmt(z: complex) -> str:
     return f"{z.real:.4g}" if z.imag == 0 else f"{z.real:.4g}{z.imag:+.4g}j"
 
 
+#: Relative widening of sparse (Lanczos) extreme-eigenvalue estimates, which converge from inside the spectrum.
+EXTREME_EIGENVALUE_SLACK = 1e-6
+
+
+def _extremes_inside(cert, topology: Topology) -> str | None:
+    """For a large undirected graph and an interval certificate: its spectrum's hull if inside the region, else None.
+
+    Every eigenvalue of a symmetric matrix lies between the extreme two, so
+    containment needs only those (sparse Lanczos, O(edges)) instead of the
+    dense spectrum (minutes at N = 10,000). The estimates are widened by
+    ``EXTREME_EIGENVALUE_SLACK``; the lower end of an unpinned Laplacian is
+    exactly 0. Small graphs take the dense path of the caller.
+    """
+    if not cert.region.is_interval or topology.directed or topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+        return None
+    lo, hi = topology.spectrum_interval(pinned=cert.pinned)
+    slack = EXTREME_EIGENVALUE_SLACK * max(abs(hi), 1.0)
+    hull = (lo - slack if cert.pinned else lo, hi + slack)
+    return f"[{hull[0]:.6g}, {hull[1]:.6g}]" if cert.region.contains(list(hull)) else None
+
+
 def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     """Do the current gains stay certified after the graph changes?
 
@@ -342,17 +363,21 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     """
     cert = _certificate_of(source)
     prefix = ""
+    gamma_text = f"gamma = {cert.gamma:.6g}" if cert.gamma is not None else "stability"
     if isinstance(new_eigenvalues, Topology):
         lost = new_eigenvalues.unreachable_from_leader()
         if lost:
             prefix = ("warning: agents " + ", ".join(new_eigenvalues.labels[k] for k in lost)
                       + " no longer receive the leader's information; ")
+        inside = _extremes_inside(cert, new_eigenvalues)
+        if inside is not None:
+            return True, prefix + (f"all {new_eigenvalues.n_agents} eigenvalues lie in {inside}, in the certified "
+                                   f"{cert.region.describe()}; {gamma_text} still holds")
         values = new_eigenvalues.laplacian_eigenvalues(pinned=cert.pinned)
     else:
         values = np.asarray(new_eigenvalues, dtype=complex).reshape(-1)
     if values.size == 0 or not np.all(np.isfinite(values)):
         raise DesignError("new eigenvalues must be a non-empty array of finite numbers")
-    gamma_text = f"gamma = {cert.gamma:.6g}" if cert.gamma is not None else "stability"
     if cert.region.contains(values):
         return True, prefix + (f"all {values.size} eigenvalues lie in the certified "
                                f"{cert.region.describe()}; {gamma_text} still holds")
