@@ -5,7 +5,7 @@ faults, component damage and wind, dt = 0.01 s): N = 4 agents, one run,
 recorded every 0.1 s; N = 4 agents x 1000 batched runs, every 1 s;
 N = 10,000 agents on a sparse random graph, one run, every 4 s. Each case is
 timed in the same process estimation only (ZeroInput, as in the core
-benchmark) and with FormationFlight as the control source, best of
+benchmark) and with FormationFlight as the control source, alternately, best of
 ``--repeat`` (at least 10 for the 20-40 ms single run of four UAVs) after a
 short warm-up that compiles the kernels. Prints
 agent-steps per second and the ratio; the goal is flight / estimation-only
@@ -48,16 +48,22 @@ def build(n_agents: int, duration: float, flight: bool, calm: bool = False, coll
     return sim
 
 
-def timed(n_agents: int, runs: int, duration: float, flight: bool, calm: bool, repeat: int = 1,
-          collision: bool = False, record_dt: float = 0.1) -> float:
-    """Best of ``repeat`` wall times (s): the least disturbed by other load on the machine."""
-    best = float("inf")
+def timed_pair(n_agents: int, runs: int, duration: float, calm: bool, repeat: int = 1,
+               collision: bool = False, record_dt: float = 0.1) -> tuple[float, float]:
+    """Best of ``repeat`` wall times (s) of estimation only and with flight, the two timed alternately.
+
+    Alternating puts both variants through the same phases of this
+    machine's drifting speed, so their ratio is not biased by it; the best
+    of each is the least disturbed by other load.
+    """
+    best = {False: float("inf"), True: float("inf")}
     for _ in range(repeat):
-        sim = build(n_agents, duration, flight, calm, collision, record_dt)
-        start = time.perf_counter()
-        sim.run(runs)
-        best = min(best, time.perf_counter() - start)
-    return best
+        for flight in (False, True):
+            sim = build(n_agents, duration, flight, calm, collision and flight, record_dt)
+            start = time.perf_counter()
+            sim.run(runs)
+            best[flight] = min(best[flight], time.perf_counter() - start)
+    return best[False], best[True]
 
 
 def main() -> None:
@@ -67,8 +73,7 @@ def main() -> None:
     parser.add_argument("--calm", action="store_true", help="no damage and no wind in either variant")
     parser.add_argument("--collision", action="store_true", help="collision handling on in the flight variant")
     args = parser.parse_args()
-    for flight in (False, True):  # warm-up: compile every kernel
-        timed(4, 2, 1.0, flight, args.calm, collision=args.collision)
+    timed_pair(4, 2, 1.0, args.calm, collision=args.collision)  # warm-up: compile every kernel
     print(f"{'case':<34}{'sim time':>10}{'estimation only':>22}{'with flight':>22}{'ratio':>8}")
     for name, case in CASES.items():
         n_agents, runs = case["n_agents"], case["runs"]
@@ -76,8 +81,7 @@ def main() -> None:
         steps = int(round(duration / 0.01)) * n_agents * runs
         # one run of four UAVs takes 20-40 ms, where this machine's noise is a large part: best of at least 10
         repeat = max(args.repeat, 10) if runs * n_agents < 100 else args.repeat
-        base = timed(n_agents, runs, duration, False, args.calm, repeat, record_dt=case["record_dt"])
-        flown = timed(n_agents, runs, duration, True, args.calm, repeat, args.collision, case["record_dt"])
+        base, flown = timed_pair(n_agents, runs, duration, args.calm, repeat, args.collision, case["record_dt"])
         print(f"{case['label']:<34}{duration:>8.0f} s{base:>9.2f} s {steps / base:>8.2e}/s"
               f"{flown:>9.2f} s {steps / flown:>8.2e}/s{flown / base:>8.2f}")
     print("(agent-steps/s = agents x runs x steps / wall time; dt = 0.01 s)")
