@@ -29,7 +29,7 @@ from wingwatch.campaign.config import MetricsSection, TrajectorySection
 from wingwatch.metrics import disturbance_ratio_of_arrays, fault_metrics_of_arrays
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
-from wingwatch.simulate import RESULT_VARIABLES, Simulation
+from wingwatch.simulate import Simulation
 
 __all__ = ["BatchTask", "run_batch", "RATIO_VARIABLES"]
 
@@ -149,10 +149,13 @@ def _trajectories(ds: xr.Dataset, config: TrajectorySection, agents: list[str]) 
     return {f"traj_{name}": kept[name] for name in config.variables if name in kept}
 
 
-def _recorded(task: BatchTask, sim: Simulation) -> set[str]:
-    """The trajectory variables a batch needs: those of its metrics and of its kept trajectories."""
+def _recorded(task: BatchTask) -> set[str]:
+    """The trajectory variables a batch needs: those of its metrics and of its kept trajectories.
+
+    The campaign file's trajectory names are validated against ``RESULT_VARIABLES`` already.
+    """
     kept = set(task.trajectories.variables) if task.trajectories.keep else set()
-    return ({"f", "f_hat", "d"} | kept) & set(RESULT_VARIABLES + tuple(sim.control.extra_variables))
+    return {"f", "f_hat", "d"} | kept
 
 
 def run_batch(task: BatchTask) -> xr.Dataset:
@@ -165,7 +168,7 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     except Exception as exc:
         errors = {int(r): exc for r in runs}
     else:
-        chunks, errors = _simulate(sim, runs, _recorded(task, sim))
+        chunks, errors = _simulate(sim, runs, _recorded(task))
     simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
     calm: dict[int, np.ndarray] = {}
     if simulated and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:
