@@ -59,7 +59,7 @@ def timed_pair(n_agents: int, runs: int, duration: float, calm: bool, repeat: in
     best = {False: float("inf"), True: float("inf")}
     for _ in range(repeat):
         for flight in (False, True):
-            sim = build(n_agents, duration, flight, calm, collision and flight, record_dt)
+            sim = build(n_agents, duration, flight, calm, collision, record_dt)
             start = time.perf_counter()
             sim.run(runs)
             best[flight] = min(best[flight], time.perf_counter() - start)
