@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 from wingwatch.campaign import load_campaign, load_campaign_results, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.execute import local_cluster
-from wingwatch.campaign.plan import set_field
+from wingwatch.campaign.plan import Batch, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
 from wingwatch.cli import app
@@ -333,3 +333,20 @@ def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):
     with xr.open_dataset(out / "summary" / "summary.nc", engine="h5netcdf") as ds:
         assert ds["rmse"].sel(statistic="n").values.tolist() == [[[2.0]] * 4] * 4
     assert tomllib.loads(path.read_text())["runs"] == 2
+
+
+def test_the_client_writes_batch_files_without_a_cluster_lock(cluster, tmp_path, monkeypatch):
+    """With a Client active, xarray would guard every variable's write by a distributed Lock (a scheduler
+    round trip each); the campaign client writes every batch, so write_results must take a local lock."""
+    import distributed
+
+    def no_cluster_lock(*args, **kwargs):
+        raise AssertionError("write_results asked the scheduler for a lock")
+
+    monkeypatch.setattr(distributed, "Lock", no_cluster_lock)
+    batch = Batch(0, np.array([4, 5, 6]))
+    results = xr.Dataset({"status": ("run", np.zeros(3, dtype=np.int8))}, coords={"run": batch.runs})
+    with distributed.Client(cluster):
+        path = CampaignStore(tmp_path).write_batch(batch, results)
+    assert path.name == f"{batch.key}.nc"
+    xr.testing.assert_identical(xr.open_dataset(path, engine="h5netcdf").load(), results)

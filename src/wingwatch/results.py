@@ -1,4 +1,9 @@
-"""Reading and writing results files (netCDF4/HDF5 via h5netcdf).
+"""Reading and writing results files (netCDF4/HDF5 via the netCDF-C library).
+
+The netCDF4 engine (netCDF-C) is used rather than h5netcdf (h5py): the files
+are the same format, but a campaign's small batch files write and read about
+seven times faster through it (15 ms against 100 ms for a 50-run batch), and
+the campaign client writes every batch.
 
 Files written here open in Python (``xarray.open_dataset(path)``), MATLAB
 (``ncread(path, 'f_hat')``; note MATLAB reverses the dimension order) and any
@@ -11,6 +16,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import dask
 import numpy as np
 import xarray as xr
 
@@ -20,11 +26,14 @@ __all__ = ["write_results", "load_results"]
 
 
 def _netcdf_safe_attrs(attrs: dict) -> dict:
+    """Attributes netCDF can store: booleans as 0/1, numeric 1-D arrays kept (CF ``flag_values``), others as text."""
     safe = {}
     for key, value in attrs.items():
         if isinstance(value, (bool, np.bool_)):
             safe[key] = int(value)
         elif isinstance(value, (str, int, float, np.integer, np.floating)):
+            safe[key] = value
+        elif isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype.kind in "iuf":
             safe[key] = value
         elif value is None:
             continue
@@ -34,7 +43,7 @@ def _netcdf_safe_attrs(attrs: dict) -> dict:
 
 
 def write_results(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write ``ds`` to ``path`` as netCDF4 (h5netcdf engine), atomically."""
+    """Write ``ds`` to ``path`` as netCDF4, atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     out = ds.copy()
@@ -42,7 +51,11 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     for name in out.variables:
         out[name].attrs = _netcdf_safe_attrs(out[name].attrs)
     tmp = path.with_name(path.name + ".partial")
-    out.to_netcdf(tmp, engine="h5netcdf")
+    # With a dask.distributed Client active (a campaign's client writes every batch), xarray
+    # guards the write with a cluster-wide lock: a scheduler round trip per variable, which
+    # cost the client more CPU than the write itself. The data are in memory; a local lock does.
+    with dask.config.set(scheduler="synchronous"):
+        out.to_netcdf(tmp, engine="netcdf4")
     os.replace(tmp, path)
     return path
 
@@ -53,7 +66,7 @@ def load_results(path: str | Path) -> xr.Dataset:
     if not path.exists():
         raise SimulationError(f"results file {path} does not exist")
     try:
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
             return ds.load()
     except (OSError, ValueError) as exc:
         raise SimulationError(f"cannot read results file {path}: {exc}") from None

@@ -1,0 +1,46 @@
+"""Results files: what write_results stores, read back by our reader and by an independent one (h5netcdf/h5py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from wingwatch.errors import SimulationError
+from wingwatch.results import load_results, write_results
+
+
+@pytest.fixture
+def dataset() -> xr.Dataset:
+    rng = np.random.default_rng(3)
+    return xr.Dataset(
+        {"status": ("run", np.array([0, 1, 0], dtype=np.int8),
+                    {"flag_values": np.array([0, 1, 2], dtype=np.int8), "flag_meanings": "ok failed missing"}),
+         "error_message": ("run", np.array(["", "LMI infeasible: λ_min < 0", ""], dtype=object)),
+         "rmse": (("run", "agent"), rng.normal(size=(3, 2)), {"units": "m/s^2", "masked": True, "note": None})},
+        coords={"run": np.array([7, 8, 9], dtype=np.int64), "agent": ["L", "F1"]},
+        attrs={"seed": 5, "events": [1.0, (2.0, "link lost")], "health": False})
+
+
+def test_values_and_attributes_survive_both_readers(dataset, tmp_path):
+    path = write_results(dataset, tmp_path / "r.nc")
+    assert not list(tmp_path.glob("*.partial"))
+    with xr.open_dataset(path, engine="h5netcdf") as independent:
+        for reader in (load_results(path), independent.load()):
+            np.testing.assert_array_equal(reader["rmse"].values, dataset["rmse"].values)
+            assert reader["status"].dtype == np.int8 and reader["run"].dtype == np.int64
+            assert reader["error_message"].values.tolist() == dataset["error_message"].values.tolist()
+            flags = reader["status"].attrs["flag_values"]
+            assert isinstance(flags, np.ndarray) and flags.tolist() == [0, 1, 2]  # CF wants an array, not text
+            assert reader["rmse"].attrs == {"units": "m/s^2", "masked": 1}  # bool as 0/1, None dropped
+            assert reader.attrs["health"] == 0 and reader.attrs["seed"] == 5
+            assert reader.attrs["events"] == "[1.0, (2.0, 'link lost')]"  # lists stored as text
+
+
+def test_unreadable_files_are_named(tmp_path):
+    with pytest.raises(SimulationError, match="does not exist"):
+        load_results(tmp_path / "missing.nc")
+    broken = tmp_path / "broken.nc"
+    broken.write_bytes(b"CDF\x01 not really netCDF")
+    with pytest.raises(SimulationError, match="cannot read results file .*broken.nc"):
+        load_results(broken)
