@@ -13,7 +13,7 @@ import xarray as xr
 from scipy import stats
 from typer.testing import CliRunner
 
-from wingwatch.campaign import load_campaign, load_campaign_results, plan_campaign, run_campaign
+from wingwatch.campaign import load_campaign, load_campaign_results, parse_campaign, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.execute import local_cluster
 from wingwatch.campaign.plan import Batch, set_field
@@ -350,3 +350,25 @@ def test_the_client_writes_batch_files_without_a_cluster_lock(cluster, tmp_path,
         path = CampaignStore(tmp_path).write_batch(batch, results)
     assert path.name == f"{batch.key}.nc"
     xr.testing.assert_identical(xr.open_dataset(path, engine="h5netcdf").load(), results)
+
+
+def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
+    """Recorded bytes per run by hand: samples x agents x channels x 8; the default batch fits the budget."""
+    from wingwatch.campaign.plan import BATCH_RECORD_BUDGET
+
+    samples = 400 * 10 + 1  # 400 s recorded every 0.1 s
+    paper = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000}))
+    assert paper.record_bytes_per_run(paper.points[0]) == samples * 4 * 4 * 8  # f, f_hat, d and d without wind
+    assert paper.default_batch_size(2) == 50
+    kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000, "metrics": {"disturbance_ratio": False},
+                                         "trajectories": {"keep": True, "variables": ["x", "u"]}}))
+    assert kept.record_bytes_per_run(kept.points[0]) == samples * 4 * (1 + 1 + 1 + 4 + 1) * 8  # + x (n = 4), u
+    text = builtin_scenario_path("paper_wind").read_text()
+    text = text[:text.index("[[faults]]")] + text[text.index("[disturbances.damage]"):]  # no faults on named UAVs
+    ring = ", ".join(f"[{i}, {(i + 1) % 400}]" for i in range(400))
+    text = text.replace('preset = "paper_both_way"   # eq. 28', f"n_agents = 400\nedges = [{ring}]")
+    (tmp_path / "ring.toml").write_text(text)
+    large = plan_campaign(parse_campaign({"scenario": "ring.toml", "runs": 1000}, source_dir=tmp_path))
+    per_run = samples * 400 * 4 * 8
+    assert large.record_bytes_per_run(large.points[0]) == per_run
+    assert large.default_batch_size(2) == BATCH_RECORD_BUDGET // per_run == 5

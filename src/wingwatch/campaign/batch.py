@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from wingwatch.campaign.config import MetricsSection, TrajectorySection
+from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
 from wingwatch.metrics import disturbance_ratio_of_arrays, fault_metrics_of_arrays
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
@@ -149,15 +149,6 @@ def _trajectories(ds: xr.Dataset, config: TrajectorySection, agents: list[str]) 
     return {f"traj_{name}": kept[name] for name in config.variables if name in kept}
 
 
-def _recorded(task: BatchTask) -> set[str]:
-    """The trajectory variables a batch needs: those of its metrics and of its kept trajectories.
-
-    The campaign file's trajectory names are validated against ``RESULT_VARIABLES`` already.
-    """
-    kept = set(task.trajectories.variables) if task.trajectories.keep else set()
-    return {"f", "f_hat", "d"} | kept
-
-
 def run_batch(task: BatchTask) -> xr.Dataset:
     """Simulate the batch and return its per-run metrics, errors and trajectories (see module docstring)."""
     runs = np.asarray(task.runs, dtype=np.int64)
@@ -168,7 +159,7 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     except Exception as exc:
         errors = {int(r): exc for r in runs}
     else:
-        chunks, errors = _simulate(sim, runs, _recorded(task))
+        chunks, errors = _simulate(sim, runs, recorded_variables(task.trajectories))
     simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
     calm: dict[int, np.ndarray] = {}
     if simulated and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:

@@ -29,7 +29,7 @@ from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, 
 from wingwatch.simulate import RESULT_VARIABLES
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
-           "FAULT_METRICS", "TRAJECTORY_VARIABLES", "BUILTIN_CAMPAIGNS"]
+           "FAULT_METRICS", "TRAJECTORY_VARIABLES", "BUILTIN_CAMPAIGNS", "recorded_variables"]
 
 #: Per-run, per-agent, per-fault metrics of :func:`wingwatch.metrics.fault_estimation_metrics` a campaign can keep.
 FAULT_METRICS = ("rmse", "max_abs_error", "mean_abs_error", "mean_error", "fault_scale",
@@ -125,6 +125,12 @@ class TrajectorySection(_Section):
         if unknown:
             raise ValueError(f"unknown variable(s) {', '.join(unknown)}; known: {', '.join(TRAJECTORY_VARIABLES)}")
         return names
+
+
+def recorded_variables(trajectories: TrajectorySection) -> set[str]:
+    """The trajectory variables a batch records: those its metrics read and those it keeps."""
+    kept = set(trajectories.variables) if trajectories.keep else set()
+    return {"f", "f_hat", "d"} | kept
 
 
 class CampaignFile(_Section):

@@ -47,11 +47,14 @@ from typing import Any
 
 import numpy as np
 
-from wingwatch.campaign.config import Campaign, SweepParameter
+from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
 from wingwatch.errors import ScenarioError
 from wingwatch.scenario import Scenario, parse_scenario
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "set_field", "parse_path"]
+
+#: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
+BATCH_RECORD_BUDGET = 256 * 2**20
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _PATH = re.compile(rf"{_NAME}(\[\d+\])*(\.{_NAME}(\[\d+\])*)*")
@@ -159,9 +162,41 @@ class CampaignPlan:
         return len(self.points) * self.run_indices.size
 
     def default_batch_size(self, n_workers: int) -> int:
-        """Runs per batch: at most 50 (memory), and at least 4 batches per worker (balance)."""
+        """Runs per batch: at most 50, at least 4 batches per worker (balance), and within memory.
+
+        The memory bound: a batch's recorded trajectories (:meth:`record_bytes_per_run`
+        of the most demanding point, times the runs) stay within ``BATCH_RECORD_BUDGET``.
+        The simulator's other buffers do not grow with the runs of a batch
+        (``wingwatch.simulate.BLOCK_ELEMENT_BUDGET`` bounds them).
+        """
         per_worker = -(-self.n_runs // (4 * max(1, n_workers)))
-        return int(min(50, max(1, per_worker), self.run_indices.size))
+        within_memory = BATCH_RECORD_BUDGET // max([1] + [self._record_bytes_or_zero(p) for p in self.points])
+        return int(max(1, min(50, per_worker, within_memory, self.run_indices.size)))
+
+    def _record_bytes_or_zero(self, point: SweepPoint) -> int:
+        try:
+            return self.record_bytes_per_run(point)
+        except Exception:  # noqa: BLE001 - a point that cannot be built fails in its batches, where it is recorded
+            return 0
+
+    def record_bytes_per_run(self, point: SweepPoint) -> int:
+        """Bytes of float64 trajectories one run of ``point`` records in a batch (samples x agents x channels).
+
+        The variables are :func:`~wingwatch.campaign.config.recorded_variables`;
+        with a disturbance ratio to compute, the same run's disturbance without
+        wind is drawn at the same instants.
+        """
+        scenario = point.scenario
+        model, n_agents = scenario.build_model(), scenario.build_topology().n_agents
+        width = {"x": model.n_states, "x_hat": model.n_states, "f": model.n_faults, "f_hat": model.n_faults,
+                 "d": model.n_disturbances, "u": model.n_inputs, "u_cmd": model.n_inputs, "y": model.n_outputs,
+                 "residual": model.n_outputs, "wind_speed": 1}
+        channels = sum(width[name] for name in recorded_variables(self.campaign.config.trajectories))
+        if self.campaign.config.metrics.disturbance_ratio and point.has_wind:
+            channels += model.n_disturbances
+        simulation = scenario.simulation
+        samples = int(simulation.duration / simulation.record_dt) + 1
+        return samples * n_agents * channels * 8
 
     def batches(self, batch_size: int, done: dict[int, set[int]] | None = None) -> list[Batch]:
         """Batches of the runs not in ``done`` (point index -> finished run indices)."""
