@@ -362,7 +362,7 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     assert paper.default_batch_size(2) == 50
     kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000, "metrics": {"disturbance_ratio": False},
                                          "trajectories": {"keep": True, "variables": ["x", "u"]}}))
-    assert kept.record_bytes_per_run(kept.points[0]) == samples * 4 * (1 + 1 + 1 + 4 + 1) * 8  # + x (n = 4), u
+    assert kept.record_bytes_per_run(kept.points[0]) == samples * 4 * (1 + 1 + 4 + 1) * 8  # f, f_hat, x (n = 4), u
     text = builtin_scenario_path("paper_wind").read_text()
     text = text[:text.index("[[faults]]")] + text[text.index("[disturbances.damage]"):]  # no faults on named UAVs
     ring = ", ".join(f"[{i}, {(i + 1) % 400}]" for i in range(400))
@@ -372,3 +372,18 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     per_run = samples * 400 * 4 * 8
     assert large.record_bytes_per_run(large.points[0]) == per_run
     assert large.default_batch_size(2) == BATCH_RECORD_BUDGET // per_run == 5
+
+
+def test_without_a_disturbance_ratio_a_batch_neither_records_nor_keeps_one(campaign_dir):
+    import dataclasses
+
+    from wingwatch.campaign.execute import _task
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    windy = next(p for p in plan.points if p.has_wind)
+    task = _task(plan, next(b for b in plan.batches(3) if b.point == windy.index))
+    with_ratio = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": True})))
+    without = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": False})))
+    assert np.all(without["status"].values == STATUS_OK)
+    assert "disturbance_peak_ratio" in with_ratio and not any(name.startswith("disturbance_") for name in without)
+    xr.testing.assert_identical(without, with_ratio.drop_vars([n for n in with_ratio if n.startswith("disturbance_")]))

@@ -117,19 +117,24 @@ def _chunk_metrics(chunk: xr.Dataset, calm: dict[int, np.ndarray], task: BatchTa
     """
     onset = chunk["fault_onset"]  # the scenario's, the same for every run (expand_dims gives it a run axis)
     t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values
-    f, f_hat, d = (chunk[name].transpose("run", "time", ...).values for name in ("f", "f_hat", "d"))
+    f, f_hat = (chunk[name].transpose("run", "time", ...).values for name in ("f", "f_hat"))
+    d = chunk["d"].transpose("run", "time", ...).values if task.metrics.disturbance_ratio else None
     agents, faults = chunk["agent"].values.tolist(), chunk["fault"].values.tolist()
     out = {}
     for k, run in enumerate(chunk["run"].values.tolist()):
         try:
-            out[run] = _run_metrics(t, f[k], f_hat[k], onsets, d[k], calm.get(run), agents, faults, task)
+            out[run] = _run_metrics(t, f[k], f_hat[k], onsets, None if d is None else d[k], calm.get(run), agents,
+                                    faults, task)
         except Exception as exc:
             errors[run] = exc
     return out
 
 
 def _run_metrics(t, f, f_hat, onsets, d, calm, agents, faults, task: BatchTask) -> dict[str, np.ndarray]:
-    """Kept metrics of one run from its arrays: name -> array (agent, fault) or scalar; ``calm``: d without wind."""
+    """Kept metrics of one run from its arrays: name -> array (agent, fault) or scalar; ``calm``: d without wind.
+
+    ``d`` (None when no disturbance ratio is kept): the run's disturbance at the record instants.
+    """
     config = task.metrics
     per_agent = fault_metrics_of_arrays(t, f, f_hat, onsets, agents, faults, settle=config.settle,
                                         tolerance_fraction=config.tolerance_fraction)
@@ -159,7 +164,7 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     except Exception as exc:
         errors = {int(r): exc for r in runs}
     else:
-        chunks, errors = _simulate(sim, runs, recorded_variables(task.trajectories))
+        chunks, errors = _simulate(sim, runs, recorded_variables(task.metrics, task.trajectories))
     simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
     calm: dict[int, np.ndarray] = {}
     if simulated and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:

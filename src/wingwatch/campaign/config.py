@@ -127,10 +127,10 @@ class TrajectorySection(_Section):
         return names
 
 
-def recorded_variables(trajectories: TrajectorySection) -> set[str]:
+def recorded_variables(metrics: MetricsSection, trajectories: TrajectorySection) -> set[str]:
     """The trajectory variables a batch records: those its metrics read and those it keeps."""
     kept = set(trajectories.variables) if trajectories.keep else set()
-    return {"f", "f_hat", "d"} | kept
+    return {"f", "f_hat"} | ({"d"} if metrics.disturbance_ratio else set()) | kept
 
 
 class CampaignFile(_Section):

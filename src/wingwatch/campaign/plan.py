@@ -191,8 +191,9 @@ class CampaignPlan:
         width = {"x": model.n_states, "x_hat": model.n_states, "f": model.n_faults, "f_hat": model.n_faults,
                  "d": model.n_disturbances, "u": model.n_inputs, "u_cmd": model.n_inputs, "y": model.n_outputs,
                  "residual": model.n_outputs, "wind_speed": 1}
-        channels = sum(width[name] for name in recorded_variables(self.campaign.config.trajectories))
-        if self.campaign.config.metrics.disturbance_ratio and point.has_wind:
+        config = self.campaign.config
+        channels = sum(width[name] for name in recorded_variables(config.metrics, config.trajectories))
+        if config.metrics.disturbance_ratio and point.has_wind:
             channels += model.n_disturbances
         simulation = scenario.simulation
         samples = int(simulation.duration / simulation.record_dt) + 1
