@@ -44,3 +44,10 @@ def test_unreadable_files_are_named(tmp_path):
     broken.write_bytes(b"CDF\x01 not really netCDF")
     with pytest.raises(SimulationError, match="cannot read results file .*broken.nc"):
         load_results(broken)
+
+
+def test_a_failed_write_leaves_neither_the_file_nor_a_partial_one(dataset, tmp_path):
+    bad = dataset.assign(mixed=("run", np.array([1, "two", 3.0], dtype=object)))  # no netCDF type for it
+    with pytest.raises(ValueError, match="mixed"):
+        write_results(bad, tmp_path / "r.nc")
+    assert list(tmp_path.iterdir()) == []

@@ -54,8 +54,12 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     # With a dask.distributed Client active (a campaign's client writes every batch), xarray
     # guards the write with a cluster-wide lock: a scheduler round trip per variable, which
     # cost the client more CPU than the write itself. The data are in memory; a local lock does.
-    with dask.config.set(scheduler="synchronous"):
-        out.to_netcdf(tmp, engine="netcdf4")
+    try:
+        with dask.config.set(scheduler="synchronous"):
+            out.to_netcdf(tmp, engine="netcdf4")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
     return path
 
