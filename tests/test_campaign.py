@@ -338,12 +338,14 @@ def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):
 def test_the_client_writes_batch_files_without_a_cluster_lock(cluster, tmp_path, monkeypatch):
     """With a Client active, xarray would guard every variable's write by a distributed Lock (a scheduler
     round trip each); the campaign client writes every batch, so write_results must take a local lock."""
+    import dask.distributed
     import distributed
 
     def no_cluster_lock(*args, **kwargs):
         raise AssertionError("write_results asked the scheduler for a lock")
 
     monkeypatch.setattr(distributed, "Lock", no_cluster_lock)
+    monkeypatch.setattr(dask.distributed, "Lock", no_cluster_lock)  # where xarray imports it from
     batch = Batch(0, np.array([4, 5, 6]))
     results = xr.Dataset({"status": ("run", np.zeros(3, dtype=np.int8))}, coords={"run": batch.runs})
     with distributed.Client(cluster):
