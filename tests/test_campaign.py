@@ -384,8 +384,21 @@ def test_without_a_disturbance_ratio_a_batch_neither_records_nor_keeps_one(campa
     plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
     windy = next(p for p in plan.points if p.has_wind)
     task = _task(plan, next(b for b in plan.batches(3) if b.point == windy.index))
+    # a fingerprint of its own: workers cache the built simulation by fingerprint, and other tests
+    # reuse this point's with a shortened scenario
+    task = dataclasses.replace(task, fingerprint=task.fingerprint + "-ratio")
     with_ratio = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": True})))
     without = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": False})))
     assert np.all(without["status"].values == STATUS_OK)
     assert "disturbance_peak_ratio" in with_ratio and not any(name.startswith("disturbance_") for name in without)
     xr.testing.assert_identical(without, with_ratio.drop_vars([n for n in with_ratio if n.startswith("disturbance_")]))
+
+
+def test_the_formation_size_campaign_plans_its_graphs():
+    plan = plan_campaign(load_campaign("formation_size"))
+    graphs = [(p.values["graph"], p.scenario.build_topology().n_agents) for p in plan.points]
+    assert graphs == [(family, n) for family in ("line", "star") for n in (4, 8, 16, 32)]
+    star = plan.points[-1].scenario.build_topology()
+    assert star.neighbours(0).size == 31 and all(star.neighbours(i).tolist() == [0] for i in range(1, 32))
+    assert all(p.scenario.estimator.gains == "design" and p.scenario.flight["formation"]["shape"] == "v"
+               for p in plan.points)

@@ -127,3 +127,43 @@ def test_a_sweep_over_graph_edges_replaces_the_preset():
     # defaults: no model or topology section means the paper's
     bare = parse_scenario({"name": "bare"})
     assert bare.build_model().n_states == 4 and bare.build_topology().n_agents == 4
+
+
+def test_a_generated_graph_family_and_a_sweep_over_the_formation_size():
+    from wingwatch.campaign.config import parse_campaign
+    from wingwatch.campaign.plan import plan_campaign, set_field
+
+    data = load_scenario("paper_no_wind").model_dump()
+    data["faults"] = []  # the paper's faults name F3, absent from smaller formations
+    line = set_field(set_field(data, "topology.family", "line"), "topology.n_agents", 6)
+    assert line["topology"]["preset"] is None
+    topo = parse_scenario(line).build_topology()
+    assert topo.n_agents == 6 and topo.laplacian().diagonal().tolist() == [1, 2, 2, 2, 2, 1]
+    campaign = parse_campaign({"scenario": "paper_no_wind", "runs": 2, "metrics": {"agents": ["L"]},
+                               "sweep": [{"path": "faults", "values": [[]]},
+                                         {"path": "topology.family", "values": ["star"]},
+                                         {"path": "topology.n_agents", "name": "uavs", "values": [3, 8, 20]}]})
+    sizes = [p.scenario.build_topology().n_agents for p in plan_campaign(campaign).points]
+    assert sizes == [3, 8, 20]
+
+
+@pytest.mark.parametrize("topology, message", [
+    ({"family": "ring"}, "family needs n_agents"),
+    ({"n_agents": 8}, "n_agents needs edges or family"),
+    ({"family": "ring", "n_agents": 5, "edges": [[0, 1]]}, "not family and edges"),
+    ({"preset": "paper_fig4", "family": "star", "n_agents": 5}, "either preset or family"),
+    ({"family": "line", "n_agents": 5, "directed": True}, "families are undirected"),
+    ({"family": "hexagon", "n_agents": 6}, "topology.family"),
+])
+def test_bad_graph_definitions_are_refused(topology, message):
+    data = _paper_data()
+    data["topology"] = topology
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data)
+
+
+def test_a_family_too_small_for_its_kind_names_the_field():
+    data = _paper_data()
+    data["faults"], data["topology"] = [], {"family": "ring", "n_agents": 2}
+    with pytest.raises(ScenarioError, match="a ring graph needs at least 3 agents"):
+        parse_scenario(data).build()

@@ -117,3 +117,29 @@ def test_disconnected_graph_is_named():
 def test_leader_cannot_be_removed():
     with pytest.raises(TopologyError, match="leader cannot leave"):
         Topology.paper_both_way().remove_agent(0)
+
+
+@pytest.mark.parametrize("n", [2, 5, 12])
+def test_generated_families_have_their_textbook_laplacian_spectra(n):
+    """Path P_n: 2 - 2 cos(k pi / n); star: 0, 1 (n - 2 times), n; complete: 0, n (n - 1 times); cycle C_n:
+    2 - 2 cos(2 pi k / n) (Brouwer and Haemers, Spectra of Graphs, section 1.4)."""
+    k = np.arange(n)
+    expected = {"line": 2 - 2 * np.cos(k * np.pi / n), "star": np.r_[0.0, np.ones(n - 2), n],
+                "complete": np.r_[0.0, np.full(n - 1, float(n))]}
+    if n >= 3:
+        expected["ring"] = 2 - 2 * np.cos(2 * np.pi * k / n)
+    for kind, spectrum in expected.items():
+        topo = Topology.family(kind, n)
+        assert topo.n_agents == n and not topo.directed and topo.is_connected()
+        np.testing.assert_allclose(np.sort(topo.laplacian_eigenvalues().real), np.sort(spectrum), atol=1e-9)
+    assert Topology.family("star", n).neighbours(0).tolist() == list(range(1, n))  # the leader is the hub
+
+
+def test_the_random_family_is_the_ring_with_chords_and_bad_families_are_refused():
+    topo = Topology.family("random", 50, mean_degree=4.0, seed=3)
+    same = Topology.random_geometric_like(50, 4.0, 3)
+    assert (topo.adjacency_sparse != same.adjacency_sparse).nnz == 0 and topo.is_connected()
+    with pytest.raises(TopologyError, match="a ring graph needs at least 3 agents, got 2"):
+        Topology.family("ring", 2)
+    with pytest.raises(TopologyError, match="unknown graph family 'grid'"):
+        Topology.family("grid", 9)

@@ -36,7 +36,7 @@ from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, F
 from wingwatch.simulate import Simulation
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
-from wingwatch.topology import Topology
+from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
 
@@ -90,11 +90,14 @@ class ModelSection(_Section):
 
 
 class TopologySection(_Section):
-    """The communication graph: a preset, an edge list or an adjacency matrix."""
+    """The communication graph: a preset, a generated family, an edge list or an adjacency matrix."""
 
     preset: Literal["paper_both_way", "paper_fig4"] | None = Field(
-        None, description="default 'paper_both_way' when no edges or adjacency are given")
+        None, description="default 'paper_both_way' when no family, edges or adjacency are given")
+    family: GraphFamily | None = Field(None, description="a graph generated for n_agents UAVs (Topology.family)")
     n_agents: int | None = Field(None, ge=1)
+    mean_degree: float = Field(6.0, gt=2, description="mean degree of the random family")
+    graph_seed: int = Field(0, ge=0, description="seed of the random family's chords")
     edges: list[tuple[int, int]] | None = None
     adjacency: Matrix | None = None
     directed: bool = False
@@ -102,25 +105,32 @@ class TopologySection(_Section):
 
     @model_validator(mode="after")
     def _one_source(self):
-        sources = [name for name in ("edges", "adjacency") if getattr(self, name) is not None]
+        sources = [name for name in ("family", "edges", "adjacency") if getattr(self, name) is not None]
         if self.preset is not None and sources:
             raise ValueError(f"give either preset or {sources[0]}, not both")
-        if self.preset is None and len(sources) > 1:
-            raise ValueError("give exactly one of edges (with n_agents) or adjacency")
-        if self.edges is not None and self.n_agents is None:
-            raise ValueError("edges needs n_agents")
+        if len(sources) > 1:
+            raise ValueError(f"give one of family (with n_agents), edges (with n_agents) or adjacency, "
+                             f"not {' and '.join(sources)}")
+        if (self.edges is not None or self.family is not None) and self.n_agents is None:
+            raise ValueError(f"{sources[0]} needs n_agents")
+        if self.n_agents is not None and self.edges is None and self.family is None:
+            raise ValueError("n_agents needs edges or family (the presets have 4 agents)")
+        if self.family is not None and self.directed:
+            raise ValueError("the generated families are undirected; give edges for a directed graph")
         return self
 
     def build(self) -> Topology:
         labels = tuple(self.labels or ())
-        if self.preset == "paper_both_way" or (self.preset is None and self.edges is None and self.adjacency is None):
-            topo = Topology.paper_both_way()
+        if self.family is not None:
+            topo = Topology.family(self.family, self.n_agents, self.mean_degree, self.graph_seed)
         elif self.preset == "paper_fig4":
             topo = Topology.paper_fig4()
         elif self.edges is not None:
             topo = Topology.from_edges(self.n_agents, self.edges, directed=self.directed)
-        else:
+        elif self.adjacency is not None:
             topo = Topology(self.adjacency, directed=self.directed)
+        else:
+            topo = Topology.paper_both_way()
         if labels:
             topo = Topology(topo.adjacency_sparse, topo.directed, topo.pinning, labels)
         return topo

@@ -26,9 +26,13 @@ import scipy.sparse.linalg as spla
 
 from wingwatch.errors import TopologyError
 
-__all__ = ["Topology", "RewireRule"]
+__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES"]
 
 RewireRule = Literal["lowest_follower", "leader", "none"]
+
+#: Generated graphs for any formation size (:meth:`Topology.family`).
+GraphFamily = Literal["line", "star", "ring", "complete", "random"]
+GRAPH_FAMILIES = ("line", "star", "ring", "complete", "random")
 
 #: Beyond this many agents, spectra are computed by sparse eigensolvers.
 DENSE_SPECTRUM_LIMIT = 2000
@@ -115,6 +119,32 @@ class Topology:
     def paper_fig4(cls) -> "Topology":
         """The four-UAV topology of the communication-failure example (eq. 20, Fig. 4)."""
         return cls.from_edges(4, [(0, 1), (0, 2), (1, 2), (2, 3)])
+
+    @classmethod
+    def family(cls, kind: GraphFamily, n_agents: int, mean_degree: float = 6.0, seed: int = 0) -> "Topology":
+        """An undirected graph of a standard family over ``n_agents`` UAVs, agent 0 the leader.
+
+        ``line``: the chain L - F1 - F2 - ...; ``star``: every follower linked to
+        the leader only; ``ring``: the chain closed back to the leader;
+        ``complete``: every pair linked; ``random``: a ring plus random chords
+        (:meth:`random_geometric_like` with ``mean_degree`` and ``seed``).
+        Formation-size studies sweep ``n_agents`` with the family fixed.
+
+        Examples
+        --------
+        >>> Topology.family("star", 4).laplacian().astype(int).tolist()[0]
+        [3, -1, -1, -1]
+        """
+        minimum = 3 if kind in ("ring", "random") else 2
+        if kind not in GRAPH_FAMILIES:
+            raise TopologyError(f"unknown graph family {kind!r}; known: {', '.join(GRAPH_FAMILIES)}")
+        if n_agents < minimum:
+            raise TopologyError(f"a {kind} graph needs at least {minimum} agents, got {n_agents}")
+        if kind == "random":
+            return cls.random_geometric_like(n_agents, mean_degree, seed)
+        generator = {"line": nx.path_graph, "star": lambda n: nx.star_graph(n - 1), "ring": nx.cycle_graph,
+                     "complete": nx.complete_graph}[kind]
+        return cls.from_edges(n_agents, list(generator(n_agents).edges))
 
     @classmethod
     def random_geometric_like(cls, n_agents: int, mean_degree: float, seed: int) -> "Topology":

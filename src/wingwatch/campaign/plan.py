@@ -74,13 +74,13 @@ def set_field(data: dict, path: str, value: Any) -> dict:
     Raises ScenarioError naming the first path component that does not exist.
     An absent optional section (``None``) is created, so that
     ``disturbances.wind.enabled`` works on a scenario without a wind table.
-    Setting explicit model matrices or graph edges replaces a preset
-    (``model.A``, ``topology.edges``, ... clear ``model.preset`` /
+    Setting explicit model matrices or a graph replaces a preset
+    (``model.A``, ``topology.edges``, ``topology.family``, ... clear ``model.preset`` /
     ``topology.preset``), since a scenario may not give both.
     """
     out = copy.deepcopy(data)
     head = parse_path(path)[:2]
-    explicit = {"model": set("ABCEF"), "topology": {"edges", "adjacency", "n_agents"}}
+    explicit = {"model": set("ABCEF"), "topology": {"family", "edges", "adjacency", "n_agents"}}
     if len(head) == 2 and head[0] in explicit and head[1] in explicit[head[0]] and isinstance(out.get(head[0]), dict):
         out[head[0]]["preset"] = None
     node: Any = out
