@@ -160,3 +160,24 @@ def test_gain_guard_computes_its_reference_norm_only_when_first_needed(monkeypat
     assert calls == []
     assert guard.reference == pytest.approx(real(ErrorSystem(estimator, topology)), rel=1e-12)
     assert guard.reference == guard.reference and len(calls) == 1  # computed once
+
+
+def test_gain_guard_samples_the_spectrum_interval_of_a_large_graph(monkeypatch):
+    """Above DENSE_SPECTRUM_LIMIT agents the guard sweeps [0, lambda_max] instead of every mode; the sweep
+    covers the spectrum, so its norm bounds the exact worst mode from above and its abscissa too."""
+    import wingwatch.supervision as supervision
+    from wingwatch.estimator import ErrorSystem
+
+    nominal = Topology.family("random", 60, mean_degree=4.0, seed=2)
+    design = synthesize_gains(paper_model(), nominal)
+    estimator = IntermediateEstimator(paper_model(), design.gains)
+    after, _ = nominal.remove_agent(17)
+    exact = ErrorSystem(estimator, after)
+    monkeypatch.setattr(supervision, "DENSE_SPECTRUM_LIMIT", 20)
+    abscissa, norm, checked = GainGuard.mode_check(estimator, after)
+    lo, hi = after.spectrum_interval()
+    assert "points of" in checked and f"{hi:.4g}" in checked
+    assert exact.hinf_norm() * (1 - 1e-9) <= norm <= 1.05 * exact.hinf_norm()
+    assert exact.spectral_abscissa() - 1e-9 <= abscissa < 0
+    ok, reason = GainGuard(estimator, nominal, tolerance=0.5).check(estimator, [after])
+    assert ok and "points of" in reason

@@ -25,7 +25,7 @@ import xarray as xr
 
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
-from wingwatch.topology import Topology
+from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 if TYPE_CHECKING:
     from wingwatch.simulate import _BatchRun
@@ -171,12 +171,32 @@ class GainGuard:
         """The H-infinity norm a reconfigured graph is held to: the certified gamma, else the nominal graph's.
 
         Computed on first use (after the first reconfiguration), not when the
-        simulation is built: on a large formation the nominal norm needs the
-        Laplacian spectrum and a norm per mode (minutes at N = 10,000).
+        simulation is built (see :meth:`mode_check` for its cost).
         """
         if self._reference is None:
-            self._reference = ErrorSystem(self._estimator, self._nominal).hinf_norm()
+            self._reference = self.mode_check(self._estimator, self._nominal)[1]
         return self._reference
+
+    @staticmethod
+    def mode_check(estimator: IntermediateEstimator, topology: Topology) -> tuple[float, float, str]:
+        """(spectral abscissa 1/s, H-infinity norm w -> e_f, what was checked) of the error system on a graph.
+
+        Up to ``DENSE_SPECTRUM_LIMIT`` agents, at every eigenvalue of the
+        graph's Laplacian (dense; seconds at 2,000 agents). Beyond, at the
+        corners and 64 points of the region that holds the spectrum
+        (:meth:`~wingwatch.design.SpectrumRegion.from_topology`: for an undirected
+        graph the interval between its extreme eigenvalues, from sparse Lanczos),
+        the sweep :func:`~wingwatch.design.verify_gains` makes for large graphs:
+        the dense spectrum and a norm per mode took minutes at 10,000 agents.
+        The sweep samples a superset of the spectrum rather than the spectrum.
+        """
+        if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+            errors = ErrorSystem(estimator, topology)
+            return errors.spectral_abscissa(), errors.hinf_norm(), "every mode"
+        from wingwatch.design import SpectrumRegion, verify_gains
+
+        checked = verify_gains(estimator, SpectrumRegion.from_topology(topology))
+        return checked.spectral_abscissa, checked.hinf_norm, checked.checked
 
     def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
         """Whether the gains stay certified on every graph, with the reason in words."""
@@ -190,19 +210,19 @@ class GainGuard:
                     return False, reason
                 reasons.append(reason)
             return True, "; ".join(dict.fromkeys(reasons))
-        worst = 0.0
+        worst, checked = 0.0, []
         for topology in topologies:
-            errors = ErrorSystem(estimator, topology)
-            abscissa = errors.spectral_abscissa()
+            abscissa, norm, what = self.mode_check(estimator, topology)
             if not abscissa < 0:
                 return False, (f"error system not Hurwitz on the graph over ({', '.join(topology.labels)}): "
                                f"spectral abscissa {abscissa:.4g}")
-            worst = max(worst, errors.hinf_norm())
+            worst = max(worst, norm)
+            checked.append(what)
         limit = self.reference * (1.0 + self.tolerance)
         if worst > limit:
             return False, (f"H-infinity norm w -> e_f rose to {worst:.4g}, above the certified "
                            f"{self.reference:.4g} (+{self.tolerance:.0%})")
-        return True, f"Hurwitz on every mode; H-infinity norm {worst:.4g} <= {limit:.4g}"
+        return True, f"Hurwitz on {'; '.join(dict.fromkeys(checked))}; H-infinity norm {worst:.4g} <= {limit:.4g}"
 
 
 def format_time(t: float) -> str:
