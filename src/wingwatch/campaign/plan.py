@@ -196,7 +196,7 @@ class CampaignPlan:
         if config.metrics.disturbance_ratio and point.has_wind:
             channels += model.n_disturbances
         simulation = scenario.simulation
-        samples = int(simulation.duration / simulation.record_dt) + 1
+        samples = int(round(simulation.duration / simulation.record_dt)) + 1
         return samples * n_agents * channels * 8
 
     def batches(self, batch_size: int, done: dict[int, set[int]] | None = None) -> list[Batch]:
