@@ -382,6 +382,22 @@ def test_still_certified_explains_a_change_outside_the_region(paper_design):
     assert "no longer receive the leader" in reason
 
 
+def test_still_certified_samples_the_excess_interval_of_a_large_graph(paper_design, monkeypatch):
+    """Above DENSE_SPECTRUM_LIMIT agents a spectrum reaching outside the certified interval is checked at
+    points sampled between the interval's end and lambda_max (sparse), not at the dense spectrum; the
+    verdicts agree with the dense path's on graphs inside, just outside and far outside [0, 4]."""
+    import wingwatch.design.verify as verify
+
+    graphs = [Topology.family("ring", 40), Topology.family("line", 30), Topology.family("star", 30),
+              Topology.family("complete", 60), Topology.family("random", 60, mean_degree=4.0, seed=5)]
+    exact = [still_certified(paper_design, g) for g in graphs]
+    monkeypatch.setattr(verify, "DENSE_SPECTRUM_LIMIT", 20)
+    sampled = [still_certified(paper_design, g) for g in graphs]
+    assert [ok for ok, _ in sampled] == [ok for ok, _ in exact]
+    assert not sampled[3][0] and "points sampled there" in sampled[3][1] and "[0, 60" in sampled[3][1]
+    assert sampled[1][0] and "lie in [0, " in sampled[1][1]  # the chain's spectrum is inside [0, 4]
+
+
 def test_region_containment_and_polygons():
     square = SpectrumRegion.polygon([1 + 1j, 3 + 1j, 3 - 1j, 1 - 1j])
     assert square.contains([2.0, 2.5 + 0.9j, 1 - 1j]) and not square.contains([3.2])

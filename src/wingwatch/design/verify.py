@@ -323,11 +323,11 @@ def _fmt(z: complex) -> str:
 EXTREME_EIGENVALUE_SLACK = 1e-6
 
 
-def _extremes_inside(cert, topology: Topology) -> str | None:
-    """For a large undirected graph and an interval certificate: its spectrum's hull if inside the region, else None.
+def _spectrum_hull(cert, topology: Topology) -> tuple[float, float] | None:
+    """For a large undirected graph and an interval certificate: the interval holding its spectrum, else None.
 
     Every eigenvalue of a symmetric matrix lies between the extreme two, so
-    containment needs only those (sparse Lanczos, O(edges)) instead of the
+    the hull needs only those (sparse Lanczos, O(edges)) instead of the
     dense spectrum (minutes at N = 10,000). The estimates are widened by
     ``EXTREME_EIGENVALUE_SLACK``; the lower end of an unpinned Laplacian is
     exactly 0. Small graphs take the dense path of the caller.
@@ -336,8 +336,15 @@ def _extremes_inside(cert, topology: Topology) -> str | None:
         return None
     lo, hi = topology.spectrum_interval(pinned=cert.pinned)
     slack = EXTREME_EIGENVALUE_SLACK * max(abs(hi), 1.0)
-    hull = (lo - slack if cert.pinned else lo, hi + slack)
-    return f"[{hull[0]:.6g}, {hull[1]:.6g}]" if cert.region.contains(list(hull)) else None
+    return (lo - slack if cert.pinned else 0.0, hi + slack)
+
+
+def _excess_samples(region: SpectrumRegion, hull: tuple[float, float], n_points: int = 64) -> np.ndarray:
+    """Points spread over the parts of ``hull`` outside the interval ``region`` (ends included)."""
+    lo, hi = region.vertices.real
+    parts = [(hull[0], min(lo, hull[1]))] if hull[0] < lo else []
+    parts += [(max(hi, hull[0]), hull[1])] if hull[1] > hi else []
+    return np.concatenate([np.linspace(a, b, max(2, n_points // len(parts))) for a, b in parts]).astype(complex)
 
 
 def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
@@ -364,16 +371,19 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     cert = _certificate_of(source)
     prefix = ""
     gamma_text = f"gamma = {cert.gamma:.6g}" if cert.gamma is not None else "stability"
+    hull = None
     if isinstance(new_eigenvalues, Topology):
         lost = new_eigenvalues.unreachable_from_leader()
         if lost:
             prefix = ("warning: agents " + ", ".join(new_eigenvalues.labels[k] for k in lost)
                       + " no longer receive the leader's information; ")
-        inside = _extremes_inside(cert, new_eigenvalues)
-        if inside is not None:
-            return True, prefix + (f"all {new_eigenvalues.n_agents} eigenvalues lie in {inside}, in the certified "
-                                   f"{cert.region.describe()}; {gamma_text} still holds")
-        values = new_eigenvalues.laplacian_eigenvalues(pinned=cert.pinned)
+        hull = _spectrum_hull(cert, new_eigenvalues)
+        if hull is not None and cert.region.contains(list(hull)):
+            return True, prefix + (f"all {new_eigenvalues.n_agents} eigenvalues lie in [{hull[0]:.6g}, "
+                                   f"{hull[1]:.6g}], in the certified {cert.region.describe()}; {gamma_text} "
+                                   f"still holds")
+        values = (new_eigenvalues.laplacian_eigenvalues(pinned=cert.pinned) if hull is None
+                  else _excess_samples(cert.region, hull))
     else:
         values = np.asarray(new_eigenvalues, dtype=complex).reshape(-1)
     if values.size == 0 or not np.all(np.isfinite(values)):
@@ -382,22 +392,24 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
         return True, prefix + (f"all {values.size} eigenvalues lie in the certified "
                                f"{cert.region.describe()}; {gamma_text} still holds")
     outside = _distinct(values[~np.array([cert.region.contains([v]) for v in values])])
+    where = (f"{outside.size} eigenvalue(s) lie outside the certified region" if hull is None else
+             f"the spectrum, within [{hull[0]:.6g}, {hull[1]:.6g}], reaches outside the certified region "
+             f"({outside.size} points sampled there; the dense spectrum is not computed above "
+             f"{DENSE_SPECTRUM_LIMIT} agents)")
     est = cert.estimator
     if cert.P is not None:
         bounds = certified_bounds(cert.P, [est.mode_matrix(v) for v in outside], est.E1, est.Cf,
                                   cert.disk[0] if cert.disk else 0.0)
         if bounds["lyapunov"] and (cert.gamma is None or bounds["gamma"] <= cert.gamma * (1 + REL_TOL)) \
                 and (cert.decay_rate is None or bounds["decay"] >= cert.decay_rate * (1 - REL_TOL)):
-            return True, prefix + (f"{outside.size} eigenvalue(s) lie outside the certified region, "
-                                   f"but the stored Lyapunov matrix P still proves {gamma_text} there")
+            return True, prefix + f"{where}, but the stored Lyapunov matrix P still proves {gamma_text} there"
     check = verify_gains(est, outside, gamma=cert.gamma, decay_rate=cert.decay_rate, disk=cert.disk)
     if check.ok:
-        return True, prefix + (f"{outside.size} eigenvalue(s) lie outside the certified region; not "
-                               f"covered by the certificate, but a direct check of those modes passes "
-                               f"(H-infinity norm {check.hinf_norm:.6g}, spectral abscissa "
+        return True, prefix + (f"{where}; not covered by the certificate, but a direct check of those modes "
+                               f"passes (H-infinity norm {check.hinf_norm:.6g}, spectral abscissa "
                                f"{check.spectral_abscissa:.4g})")
-    return False, prefix + (f"{outside.size} eigenvalue(s) lie outside the certified "
-                            f"{cert.region.describe()}, and the new modes fail: " + "; ".join(check.failures))
+    return False, prefix + (f"{where} ({cert.region.describe()}), and the new modes fail: "
+                            + "; ".join(check.failures))
 
 
 def _certificate_of(source) -> Certificate:
