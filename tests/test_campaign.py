@@ -402,3 +402,25 @@ def test_the_formation_size_campaign_plans_its_graphs():
     assert star.neighbours(0).size == 31 and all(star.neighbours(i).tolist() == [0] for i in range(1, 32))
     assert all(p.scenario.estimator.gains == "design" and p.scenario.flight["formation"]["shape"] == "v"
                for p in plan.points)
+
+
+def test_labels_leave_out_fixed_overrides_and_resuming_goes_by_fingerprint(tmp_path):
+    import json
+
+    sweep = [{"path": "estimator.gains", "values": ["design"]}, {"path": "estimator.mu", "name": "mu", "values": [1.2, 2.0]}]
+    plan = plan_campaign(parse_campaign({"scenario": "paper_no_wind", "runs": 2, "sweep": sweep}))
+    assert [p.label for p in plan.points] == ["mu=1.2", "mu=2"]
+    assert all(p.values["estimator_gains"] == "design" for p in plan.points)
+    single = plan_campaign(parse_campaign({"scenario": "paper_no_wind", "runs": 2, "sweep": sweep[:1]}))
+    assert [p.label for p in single.points] == ["estimator_gains=design"]  # nothing varies: the overrides
+    store = CampaignStore(tmp_path)
+    store.prepare(plan, resume=False)
+    manifest = json.loads(store.manifest_path.read_text())
+    for entry in manifest["points"]:  # as an earlier version labelled them
+        entry["label"] = "estimator_gains=design, " + entry["label"]
+    store.manifest_path.write_text(json.dumps(manifest))
+    store.prepare(plan, resume=True)  # same fingerprints: the same campaign
+    other = plan_campaign(parse_campaign({"scenario": "paper_no_wind", "runs": 2,
+                                          "sweep": [sweep[0], {**sweep[1], "values": [1.2, 3.0]}]}))
+    with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): mu=3"):
+        store.prepare(other, resume=True)

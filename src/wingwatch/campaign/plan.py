@@ -302,13 +302,16 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
     """Expand the campaign into validated sweep points and run indices."""
     config = campaign.config
     grid = [p for p in config.sweep if not p.is_random]
+    fixed = {p.name for p in grid if len(p.values) == 1}  # overrides of the base scenario, left out of labels
     points = []
     for grid_values in itertools.product(*(p.values for p in grid)):
         for draw in _draws(campaign):
             values = {p.name: v for p, v in zip(grid, grid_values)} | draw
             ordered = {p.name: values[p.name] for p in config.sweep}
             scenario = _point_scenario(campaign, ordered, len(points))
-            point = SweepPoint(len(points), _label(ordered), ordered, scenario, _fingerprint(campaign, scenario))
+            varying = {name: value for name, value in ordered.items() if name not in fixed}
+            point = SweepPoint(len(points), _label(varying or ordered), ordered, scenario,
+                               _fingerprint(campaign, scenario))
             _check_agents(campaign, point)
             points.append(point)
     runs = np.arange(config.first_run, config.first_run + config.runs, dtype=np.int64)

@@ -86,10 +86,11 @@ class CampaignStore:
         self._write_manifest(plan)
 
     def _check_same_points(self, plan: CampaignPlan) -> None:
+        """The points must be those stored, in order; their fingerprints say so (labels are for reading only)."""
         stored = self.manifest()["points"]
         current = [(p.label, p.fingerprint) for p in plan.points]
         previous = [(p["label"], p["fingerprint"]) for p in stored]
-        if current != previous:
+        if [fp for _, fp in current] != [fp for _, fp in previous]:
             changed = [label for (label, fp), (_, old) in zip(current, previous) if fp != old]
             detail = (f"{len(previous)} sweep points then, {len(current)} now" if len(current) != len(previous)
                       else f"changed sweep point(s): {', '.join(changed)}")
