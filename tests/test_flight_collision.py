@@ -121,3 +121,20 @@ def test_r_desire_wider_than_the_slots_is_refused():
     config = FlightConfig(formation={"shape": "v", "spacing": 10.0}, collision={"enabled": True})
     with pytest.raises(ScenarioError, match="r_desire = 15.0 m exceeds the distance between the slots"):
         config.build(5)
+
+
+def test_grid_candidates_hold_every_close_pair_exactly_once():
+    """Crowded cells (about eight UAVs each): each pair closer than the cell size is a candidate, and no
+    pair is listed twice, against scipy's k-d tree."""
+    from wingwatch.flight.kernel import LANE_ROWS, _grid_pairs
+
+    rng = np.random.default_rng(4)
+    n, h, base = 300, 8.0, 300  # the second run of two: lanes 300..599
+    lanes = np.zeros((LANE_ROWS, 2 * n))
+    lanes[0, base:], lanes[1, base:] = rng.uniform(-25, 25, n), rng.uniform(-25, 25, n)
+    count, pairs = _grid_pairs(lanes, base, n, h, np.empty((4, 2), dtype=np.int64))  # a buffer that must grow
+    listed = [tuple(sorted(p)) for p in (pairs[:count] - base).tolist()]
+    assert len(listed) == len(set(listed))
+    points = np.column_stack([lanes[0, base:], lanes[1, base:]])
+    close = {tuple(p) for p in cKDTree(points).query_pairs(h, output_type="ndarray")}
+    assert close <= set(listed) and len(close) > 1000

@@ -15,10 +15,11 @@ by dead reckoning otherwise), so a communication model can withhold it.
 
 Lanes also carry a flight mode (``MODES``): a UAV that has left the
 formation flies its exit track, then to the ground station, then circles
-it (docs/flight.md, section 8). When collision handling is on, a neighbour
-pass per run and step (brute force for small formations, a uniform grid of
-cells of size r_max otherwise) computes the eq. 22 rewards, the avoidance
-shift of each follower's reference point and the contacts.
+it (docs/flight.md, section 8). When collision handling is on, one neighbour
+pass per step over all runs (every pair of a small formation, the pairs in
+the same or adjacent cells of a uniform grid of cell size r_max otherwise)
+computes the eq. 22 rewards, the avoidance shift of each follower's
+reference point and the contacts.
 """
 
 from __future__ import annotations
@@ -174,77 +175,113 @@ def _is_contact(contacts, count, run, i, j):
 
 
 @numba.njit(cache=True)
-def _pair(a, b, base, run, t, x, y, cp, avoid, nearest, reward, contacts, n_prev, current, n_current,
-          hit_index, hit_value, n_hits):
-    """Reward, avoidance push and contact of lanes ``a`` and ``b`` of one run; returns the contact count."""
-    dx, dy = x[a] - x[b], y[a] - y[b]
-    d2 = dx * dx + dy * dy
-    if d2 > cp[6] * cp[6]:
-        return n_current
-    d = math.sqrt(d2)
-    if d <= cp[3]:
-        value = collision_reward(d, cp[1], cp[2], cp[3])
-        nearest[a], nearest[b] = min(nearest[a], d), min(nearest[b], d)
-        reward[a], reward[b] = min(reward[a], value), min(reward[b], value)
-        if value < 0.0 and d > 0.0:
-            push = cp[4] * -value / d
-            avoid[a, 0] += push * dx
-            avoid[a, 1] += push * dy
-            avoid[b, 0] -= push * dx
-            avoid[b, 1] -= push * dy
-    if d < cp[5]:
-        i, j = min(a, b) - base, max(a, b) - base
-        if n_current < current.shape[0]:
-            current[n_current, 0], current[n_current, 1], current[n_current, 2] = run, i, j
-        n_current += 1
-        if not _is_contact(contacts, n_prev, run, i, j):
-            k = n_hits[0]
-            if k < hit_index.shape[0]:
-                hit_index[k, 0], hit_index[k, 1], hit_index[k, 2] = run, i, j
-                hit_value[k, 0], hit_value[k, 1] = t, d
-            n_hits[0] = k + 1
-    return n_current
+def _with_room(pairs, count):
+    """``pairs`` (K, 2), or a copy twice as long when it is full."""
+    if count < pairs.shape[0]:
+        return pairs
+    grown = np.empty((2 * pairs.shape[0], 2), dtype=pairs.dtype)
+    grown[:count] = pairs[:count]
+    return grown
 
 
 @numba.njit(cache=True)
-def _neighbour_pass(base, n, run, t, x, y, cp, avoid, nearest, reward, contacts, n_prev, current, n_current,
-                    hit_index, hit_value, n_hits):
-    """Visit every pair of one run's lanes closer than cp[6] once; returns the updated contact count."""
-    for a in range(base, base + n):
-        avoid[a, 0], avoid[a, 1], nearest[a], reward[a] = 0.0, 0.0, math.inf, 1.0
-    if n <= BRUTE_FORCE_AGENTS:
-        for a in range(base, base + n):
-            for b in range(a + 1, base + n):
-                n_current = _pair(a, b, base, run, t, x, y, cp, avoid, nearest, reward, contacts, n_prev,
-                                  current, n_current, hit_index, hit_value, n_hits)
-        return n_current
-    h = cp[6]
+def _grid_pairs(lane_data, base, n, h, pairs):
+    """Candidate pairs (lanes) of one run's ``n`` lanes from ``base``: same or adjacent cells of size ``h``.
+
+    Returns the count and the (possibly grown) buffer. Each pair once, in the
+    order of the sorted cells, so that the results do not depend on the buffer.
+    """
     cx = np.empty(n, dtype=np.int64)
     cy = np.empty(n, dtype=np.int64)
     for a in range(n):
-        cx[a] = int(math.floor(x[base + a] / h))
-        cy[a] = int(math.floor(y[base + a] / h))
+        cx[a] = int(math.floor(lane_data[_LX, base + a] / h))
+        cy[a] = int(math.floor(lane_data[_LY, base + a] / h))
     x0, y0, y1 = cx.min(), cy.min(), cy.max()
     width = y1 - y0 + 1
     keys = (cx - x0) * width + (cy - y0)
     order = np.argsort(keys)
     sorted_keys = keys[order]
+    # the cells looked up from consecutive sorted lanes have non-decreasing keys, so each of the five
+    # lookups (own cell, then (0, 1), (1, -1), (1, 0), (1, 1)) advances a cursor instead of a binary search
+    lo = np.zeros(5, dtype=np.int64)
+    hi = np.zeros(5, dtype=np.int64)
+    count = 0
     for pos in range(n):
         a = order[pos]
-        end = np.searchsorted(sorted_keys, sorted_keys[pos], side="right")
-        for q in range(pos + 1, end):
-            n_current = _pair(base + a, base + order[q], base, run, t, x, y, cp, avoid, nearest, reward,
-                              contacts, n_prev, current, n_current, hit_index, hit_value, n_hits)
-        for ddx, ddy in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        for look, (ddx, ddy) in enumerate(((0, 0), (0, 1), (1, -1), (1, 0), (1, 1))):
             row = cy[a] + ddy
             if row < y0 or row > y1:
                 continue
             key = (cx[a] + ddx - x0) * width + (row - y0)
-            lo = np.searchsorted(sorted_keys, key, side="left")
-            hi = np.searchsorted(sorted_keys, key, side="right")
-            for q in range(lo, hi):
-                n_current = _pair(base + a, base + order[q], base, run, t, x, y, cp, avoid, nearest, reward,
-                                  contacts, n_prev, current, n_current, hit_index, hit_value, n_hits)
+            while lo[look] < n and sorted_keys[lo[look]] < key:
+                lo[look] += 1
+            hi[look] = max(hi[look], lo[look])
+            while hi[look] < n and sorted_keys[hi[look]] <= key:
+                hi[look] += 1
+            first = pos + 1 if look == 0 else lo[look]  # in the own cell, only the lanes after this one
+            for q in range(first, hi[look]):
+                pairs = _with_room(pairs, count)
+                pairs[count, 0], pairs[count, 1] = base + a, base + order[q]
+                count += 1
+    return count, pairs
+
+
+@numba.njit(cache=True)
+def _neighbour_passes(n_runs, n_agents, t, lane_data, cp, avoid, nearest, reward, contacts, n_prev, current,
+                      hit_index, hit_value, n_hits):
+    """Rewards, avoidance pushes and contacts of every pair of UAVs of each run closer than cp[6].
+
+    One call per step for all runs (a call costs a reference count per array
+    argument, more than a pair's work). The candidate pairs of a run (all
+    pairs up to ``BRUTE_FORCE_AGENTS``, else those in the same or adjacent
+    grid cells) are listed first and evaluated in one loop. Returns the
+    number of pairs in contact now (``current`` holds them up to its size).
+    """
+    d = lane_data
+    r_min, r_desire, r_max, gain, contact, search = cp[1], cp[2], cp[3], cp[4], cp[5], cp[6]
+    pairs = np.empty((max(64, 2 * n_agents), 2), dtype=np.int64)
+    n_current = 0
+    for run in range(n_runs):
+        base = run * n_agents
+        for a in range(base, base + n_agents):
+            avoid[a, 0], avoid[a, 1], nearest[a], reward[a] = 0.0, 0.0, math.inf, 1.0
+        if n_agents <= BRUTE_FORCE_AGENTS:
+            count = 0
+            for a in range(base, base + n_agents):
+                for b in range(a + 1, base + n_agents):
+                    pairs = _with_room(pairs, count)
+                    pairs[count, 0], pairs[count, 1] = a, b
+                    count += 1
+        else:
+            count, pairs = _grid_pairs(d, base, n_agents, search, pairs)
+        for k in range(count):
+            a, b = pairs[k, 0], pairs[k, 1]
+            dx, dy = d[_LX, a] - d[_LX, b], d[_LY, a] - d[_LY, b]
+            d2 = dx * dx + dy * dy
+            if d2 > search * search:
+                continue
+            distance = math.sqrt(d2)
+            if distance <= r_max:
+                value = collision_reward(distance, r_min, r_desire, r_max)
+                nearest[a], nearest[b] = min(nearest[a], distance), min(nearest[b], distance)
+                reward[a], reward[b] = min(reward[a], value), min(reward[b], value)
+                if value < 0.0 and distance > 0.0:
+                    push = gain * -value / distance
+                    avoid[a, 0] += push * dx
+                    avoid[a, 1] += push * dy
+                    avoid[b, 0] -= push * dx
+                    avoid[b, 1] -= push * dy
+            if distance < contact:
+                i, j = min(a, b) - base, max(a, b) - base
+                if n_current < current.shape[0]:
+                    current[n_current, 0], current[n_current, 1], current[n_current, 2] = run, i, j
+                n_current += 1
+                if not _is_contact(contacts, n_prev, run, i, j):
+                    h = n_hits[0]
+                    if h < hit_index.shape[0]:
+                        hit_index[h, 0], hit_index[h, 1], hit_index[h, 2] = run, i, j
+                        hit_value[h, 0], hit_value[h, 1] = t, distance
+                    n_hits[0] = h + 1
     return n_current
 
 
@@ -462,11 +499,11 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
         t = times[k]
         px, py, pvx, pvy, pax, pay = path[k, 0], path[k, 1], path[k, 2], path[k, 3], path[k, 4], path[k, 5]
         n_special, n_reckoning, n_current = 0, 0, 0
+        if collisions:
+            n_current = _neighbour_passes(n_runs, n_agents, t, d, cp, avoid, nearest, reward, contacts, n_contacts[0],
+                                          current, hit_index, hit_value, n_hits)
         for r in range(n_runs):
             leader = r * n_agents
-            if collisions:
-                n_current = _neighbour_pass(leader, n_agents, r, t, d[_LX], d[_LY], cp, avoid, nearest, reward,
-                                            contacts, n_contacts[0], current, n_current, hit_index, hit_value, n_hits)
             wlx = wind[k, r, 0, 0] if has_wind else 0.0
             wly = wind[k, r, 0, 1] if has_wind else 0.0
             omega_filtered[r] += filter_gain * (d[_LW, leader] - omega_filtered[r])
