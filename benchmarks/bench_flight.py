@@ -16,7 +16,7 @@ Reproduce:  PYTHONPATH=src python benchmarks/bench_flight.py [--duration-scale 1
 ``--calm`` switches damage and wind off in both variants (the flight layer
 then has no wind to fly in). ``--collision`` turns on collision handling in
 the flight variant (reward, avoidance and contact detection: a neighbour
-pass per run and step, the cell grid for N = 10,000; r_min, r_desire, r_max
+pass per step over all runs, the cell grid for N = 10,000; r_min, r_desire, r_max
 = 2, 5, 8 m, below the 10 m slot spacing). ``--duration-scale`` shortens the
 two large cases (their simulated time is 400 s times the scale; the N = 4
 single run always flies 400 s).
