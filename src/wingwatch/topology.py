@@ -16,7 +16,7 @@ component contains a pinned agent.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Literal, Sequence
+from typing import Callable, Literal, Sequence, get_args
 
 import networkx as nx
 import numpy as np
@@ -32,7 +32,7 @@ RewireRule = Literal["lowest_follower", "leader", "none"]
 
 #: Generated graphs for any formation size (:meth:`Topology.family`).
 GraphFamily = Literal["line", "star", "ring", "complete", "random"]
-GRAPH_FAMILIES = ("line", "star", "ring", "complete", "random")
+GRAPH_FAMILIES: tuple[str, ...] = get_args(GraphFamily)
 
 #: Beyond this many agents, spectra are computed by sparse eigensolvers.
 DENSE_SPECTRUM_LIMIT = 2000
