@@ -310,6 +310,24 @@ def test_summary_statistics_match_an_independent_computation(reference, tmp_path
     assert all(p.stat().st_size > 1000 for p in written)
 
 
+def test_summary_figures_leave_fixed_overrides_out_of_axes_and_legends(reference, tmp_path, monkeypatch):
+    import wingwatch.campaign.summary as summary_module
+
+    legends = {}
+    real_save = summary_module._save
+
+    def save(fig, path):
+        legends[path.name] = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+        return real_save(fig, path)
+
+    monkeypatch.setattr(summary_module, "_save", save)
+    fixed = {"estimator_gains": ("point", np.array(["design"] * reference.sizes["point"], dtype=object))}
+    results = reference.assign_coords(fixed)
+    written = write_summary_figures(results, summarize(results), tmp_path, metrics=["rmse"])
+    assert not any("estimator_gains" in p.name for p in written)
+    assert legends["rmse_vs_wind"] and not any("estimator_gains" in text for text in legends["rmse_vs_wind"])
+
+
 def test_paper_rows_quote_the_paper_against_our_spread(reference):
     with pytest.raises(ScenarioError, match="exactly one sweep point with wind"):
         paper_campaign_rows(summarize(reference))

@@ -228,15 +228,15 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     out_dir.mkdir(parents=True, exist_ok=True)
     parameters = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
                                                          "statistic") and summary[c].dims == ("point",)]
+    varying = [p for p in parameters if len(set(map(str, summary[p].values))) > 1]  # fixed overrides left out
     written = []
     for name in metrics or metric_names(results):
         if not np.any(np.isfinite(results[name].values)):
             continue
         written += _histograms(results, name, out_dir)
-        for parameter in parameters:
-            if len(set(map(str, summary[parameter].values))) > 1:
-                others = [p for p in parameters if p != parameter]
-                written += _versus(summary, name, parameter, others, out_dir)
+        for parameter in varying:
+            others = [p for p in varying if p != parameter]
+            written += _versus(summary, name, parameter, others, out_dir)
     return written
 
 
