@@ -485,3 +485,37 @@ def test_reachability_search_matches_networkx():
             reached = (nx.descendants(g, 0) if directed else nx.node_connected_component(g, 0)) | {0}
             assert topo.unreachable_from_leader() == [k for k in range(n) if k not in reached]
 
+
+
+def test_disk_containment_in_a_polygon_against_boundary_points():
+    square = SpectrumRegion.polygon([0 - 2j, 4 - 2j, 4 + 2j, 0 + 2j])
+    centers, radii = np.array([2.0, 1.0 + 1.0j, 3.5, 2.0]), np.array([1.9, 0.9, 0.6, 2.0])
+    rim = np.exp(1j * np.linspace(0, 2 * np.pi, 721))
+    for c, r in zip(centers, radii):
+        assert square.contains_disks([c], [r]) == square.contains(c + r * rim)
+    assert square.contains_disks(centers[:2], radii[:2]) and not square.contains_disks(centers, radii)
+    assert not SpectrumRegion.interval(0.0, 4.0).contains_disks([2.0], [0.5])
+
+
+def test_still_certified_on_a_large_directed_graph_by_its_gershgorin_disks(monkeypatch):
+    """Above DENSE_SPECTRUM_LIMIT agents a directed graph is certified when its Gershgorin disks lie in the
+    certified polygon (sufficient, no eigenproblem); the exact path, at the dense eigenvalues, agrees."""
+    import wingwatch.design.verify as verify
+    from wingwatch.design.region import gershgorin_disks
+
+    rng = np.random.default_rng(8)
+    n = 60
+    ring = [(i, (i + 1) % n) for i in range(n)]
+    chords = [tuple(e) for e in rng.integers(0, n, size=(30, 2)) if e[0] != e[1]]
+    graph = Topology.from_edges(n, ring + chords, directed=True)
+    centers, radii = gershgorin_disks(graph)
+    region = SpectrumRegion.covering_disks(centers, radii + 0.5)  # as from_topology builds it above 500 agents
+    design = synthesize_gains(paper_model(), region)
+    fewer = Topology.from_edges(n, ring + chords[:-5], directed=True)
+    exact_ok, _ = still_certified(design, fewer)
+    monkeypatch.setattr(verify, "DENSE_SPECTRUM_LIMIT", 20)
+    ok, reason = still_certified(design, fewer)
+    assert ok and exact_ok and "Gershgorin disks of all 60 rows lie in the certified polygon" in reason
+    denser = Topology.from_edges(n, ring + chords + [(i, (i + 7) % n) for i in range(n)], directed=True)
+    ok, reason = still_certified(design, denser)  # disks outside: decided at the dense eigenvalues
+    assert "Gershgorin" not in reason and ok == still_certified(design, denser.laplacian_eigenvalues())[0]

@@ -18,7 +18,7 @@ import numpy as np
 from wingwatch.errors import DesignError, TopologyError
 from wingwatch.topology import Topology
 
-__all__ = ["SpectrumRegion"]
+__all__ = ["SpectrumRegion", "gershgorin_disks"]
 
 #: Number of support directions of the polygon that bounds a complex spectrum.
 POLYGON_SIDES = 8
@@ -133,11 +133,8 @@ class SpectrumRegion:
                 return cls.interval(max(values.real.min() - margin, 0.0), values.real.max() + margin,
                                     pinned, margin)
             return cls.covering_disks(values, margin, pinned=pinned, margin=margin)
-        # Gershgorin: every eigenvalue of L + G lies in a disk centred d_i + g_i of radius d_i
-        degree = np.asarray(topology.adjacency_sparse.sum(axis=1)).reshape(-1)
-        offset = topology.pinning if pinned else np.zeros_like(degree)
-        pairs = np.unique(np.column_stack([degree + offset, degree]), axis=0)
-        return cls.covering_disks(pairs[:, 0], pairs[:, 1] + margin, pinned=pinned, margin=margin)
+        centers, radii = gershgorin_disks(topology, pinned)
+        return cls.covering_disks(centers, radii + margin, pinned=pinned, margin=margin)
 
     # queries --------------------------------------------------------------
     @property
@@ -166,6 +163,22 @@ class SpectrumRegion:
         cross = (np.conj(edges)[None, :] * (values[:, None] - v[None, :])).imag
         lengths = np.abs(edges)[None, :]
         return bool(np.all(cross >= -tol * lengths))
+
+    def contains_disks(self, centers, radii, rel_tol: float = 1e-9) -> bool:
+        """True when every disk |z - c| <= r lies in the polygon (False for an interval unless r = 0).
+
+        A disk lies in a convex polygon exactly when its centre is at least r
+        inside every edge's line.
+        """
+        centers = np.asarray(centers, dtype=complex).reshape(-1)
+        radii = np.broadcast_to(np.asarray(radii, dtype=float), centers.shape)
+        if self.is_interval or self.vertices.size <= 2:
+            return bool(np.all(radii <= 0.0)) and self.contains(centers, rel_tol)
+        v = self.vertices
+        edges = np.roll(v, -1) - v
+        inside = (np.conj(edges)[None, :] * (centers[:, None] - v[None, :])).imag / np.abs(edges)[None, :]
+        tol = rel_tol * max(self.scale, float(np.abs(centers).max(initial=0.0) + radii.max(initial=0.0)))
+        return bool(np.all(inside >= radii[:, None] - tol))
 
     def sample(self, n_points: int = 64) -> np.ndarray:
         """Points covering the region: a uniform grid of an interval, or the
@@ -256,3 +269,17 @@ def region_for(target, pinned: bool = False) -> SpectrumRegion:
     if values.size == 0:
         raise TopologyError("no Laplacian eigenvalues given")
     return SpectrumRegion.polygon(values, pinned=pinned)
+
+
+def gershgorin_disks(topology: Topology, pinned: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct Gershgorin disks (centres, radii) of L, or of L + G if ``pinned``.
+
+    Row i of L = D - Gamma has d_i on the diagonal and off-diagonal entries
+    summing to d_i in modulus, so every eigenvalue lies in a disk centred
+    d_i + g_i of radius d_i (g_i = 0 for L). O(edges), for graphs too large
+    for a dense eigenproblem.
+    """
+    degree = np.asarray(topology.adjacency_sparse.sum(axis=1)).reshape(-1)
+    offset = topology.pinning if pinned else np.zeros_like(degree)
+    pairs = np.unique(np.column_stack([degree + offset, degree]), axis=0)
+    return pairs[:, 0], pairs[:, 1]

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wingwatch.design.lmi import certified_bounds
-from wingwatch.design.region import SpectrumRegion, region_for
+from wingwatch.design.region import SpectrumRegion, gershgorin_disks, region_for
 from wingwatch.errors import DesignError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
 from wingwatch.systems import hinf_norm
@@ -339,6 +339,17 @@ def _spectrum_hull(cert, topology: Topology) -> tuple[float, float] | None:
     return (lo - slack if cert.pinned else 0.0, hi + slack)
 
 
+def _gershgorin_inside(cert, topology: Topology) -> bool:
+    """For a large directed graph and a polygon certificate: whether its Gershgorin disks lie in the polygon.
+
+    Sufficient (every eigenvalue lies in a disk) and O(edges); the dense
+    non-symmetric eigenproblem takes many minutes at N = 10,000.
+    """
+    if not topology.directed or cert.region.is_interval or topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+        return False
+    return cert.region.contains_disks(*gershgorin_disks(topology, cert.pinned))
+
+
 def _excess_samples(region: SpectrumRegion, hull: tuple[float, float], n_points: int = 64) -> np.ndarray:
     """Points spread over the parts of ``hull`` outside the interval ``region`` (ends included)."""
     lo, hi = region.vertices.real
@@ -377,6 +388,10 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
         if lost:
             prefix = ("warning: agents " + ", ".join(new_eigenvalues.labels[k] for k in lost)
                       + " no longer receive the leader's information; ")
+        if _gershgorin_inside(cert, new_eigenvalues):
+            return True, prefix + (f"the Gershgorin disks of all {new_eigenvalues.n_agents} rows lie in the "
+                                   f"certified {cert.region.describe()}, so every eigenvalue does; {gamma_text} "
+                                   f"still holds")
         hull = _spectrum_hull(cert, new_eigenvalues)
         if hull is not None and cert.region.contains(list(hull)):
             return True, prefix + (f"all {new_eigenvalues.n_agents} eigenvalues lie in [{hull[0]:.6g}, "
