@@ -442,3 +442,15 @@ def test_labels_leave_out_fixed_overrides_and_resuming_goes_by_fingerprint(tmp_p
                                           "sweep": [sweep[0], {**sweep[1], "values": [1.2, 3.0]}]}))
     with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): mu=3"):
         store.prepare(other, resume=True)
+
+
+def test_campaign_check_lists_the_points_and_the_fixed_overrides(tmp_path):
+    result = runner.invoke(app, ["campaign", "check", "formation_size"])
+    assert result.exit_code == 0, result.output
+    assert "8 sweep point(s) x 20 runs = 160 runs" in result.output
+    assert "every point: flight.formation.shape = 'v', estimator.gains = 'design'" in result.output
+    assert "  7: graph=star, uavs=32 (seed 2021)" in result.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text('scenario = "paper_wind"\nruns = 2\n[[sweep]]\npath = "topology.n_agents"\nvalues = [8]\n')
+    result = runner.invoke(app, ["campaign", "check", str(bad)])
+    assert result.exit_code == 2 and "n_agents needs edges or family" in result.output

@@ -114,6 +114,9 @@ def check_command(file: Annotated[str, typer.Argument(help="campaign TOML file")
         plan = plan_campaign(load_campaign(file))
     console.print(f"[green]ok[/]: {plan.campaign.config.name}: {len(plan.points)} sweep point(s) x "
                   f"{plan.run_indices.size} runs = {plan.n_runs} runs")
+    fixed = [p for p in plan.campaign.config.sweep if not p.is_random and len(p.values) == 1]
+    if fixed:
+        console.print("  every point: " + ", ".join(f"{p.path} = {p.values[0]!r}" for p in fixed), highlight=False)
     for point in plan.points:
         console.print(f"  {point.index}: {point.label} (seed {point.scenario.seed})", highlight=False)
 
