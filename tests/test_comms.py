@@ -58,3 +58,16 @@ def test_bad_failures(kwargs, message):
 def test_failure_on_unknown_agent():
     with pytest.raises(ScenarioError, match="agent 9"):
         CommunicationSchedule(Topology.paper_both_way(), [CommunicationFailure(9, "receiver", 0.0, math.inf)])
+
+
+def test_a_leader_radio_failure_that_would_make_it_leave_is_refused_up_front():
+    from wingwatch.scenario import load_scenario, parse_scenario
+
+    with pytest.raises(ScenarioError, match="the leader \\(agent 0\\) cannot leave its own formation"):
+        CommunicationFailure(0, "transceiver", 10.0)
+    assert not CommunicationFailure(0, "transceiver", 10.0, end=20.0).leaves_formation  # a window is allowed
+    assert not CommunicationFailure(0, "receiver", 10.0, leave=False).leaves_formation
+    data = load_scenario("comf_follower2").model_dump()
+    data["communication_failures"][0]["agent"] = "L"
+    with pytest.raises(ScenarioError, match=r"communication_failures\[0\]: the leader"):
+        parse_scenario(data).build()

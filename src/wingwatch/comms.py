@@ -58,6 +58,9 @@ class CommunicationFailure:
             raise ScenarioError(f"communication failure start must be a time >= 0 s, got {self.start}")
         if not self.end > self.start:
             raise ScenarioError(f"communication failure end ({self.end}) must be after its start ({self.start})")
+        if self.agent == 0 and self.leaves_formation:
+            raise ScenarioError("the leader (agent 0) cannot leave its own formation (there is no leader "
+                                "election): give its radio failure an end time, or leave = false")
 
     @property
     def leaves_formation(self) -> bool:
