@@ -379,7 +379,7 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     samples = 400 * 10 + 1  # 400 s recorded every 0.1 s
     paper = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000}))
     assert paper.record_bytes_per_run(paper.points[0]) == samples * 4 * 4 * 8  # f, f_hat, d and d without wind
-    assert paper.default_batch_size(2) == 50
+    assert paper.default_batch_size(2) == 125 and paper.default_batch_size(1) == 200  # 4 per worker, at most 200
     kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000, "metrics": {"disturbance_ratio": False},
                                          "trajectories": {"keep": True, "variables": ["x", "u"]}}))
     assert kept.record_bytes_per_run(kept.points[0]) == samples * 4 * (1 + 1 + 4 + 1) * 8  # f, f_hat, x (n = 4), u

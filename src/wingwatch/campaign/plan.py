@@ -55,6 +55,8 @@ __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "set_field", 
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
 BATCH_RECORD_BUDGET = 256 * 2**20
+#: Most runs in a batch by default: a crash loses at most this many per worker, and progress is reported per batch.
+MAX_BATCH_RUNS = 200
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _PATH = re.compile(rf"{_NAME}(\[\d+\])*(\.{_NAME}(\[\d+\])*)*")
@@ -162,16 +164,19 @@ class CampaignPlan:
         return len(self.points) * self.run_indices.size
 
     def default_batch_size(self, n_workers: int) -> int:
-        """Runs per batch: at most 50, at least 4 batches per worker (balance), and within memory.
+        """Runs per batch: at most ``MAX_BATCH_RUNS``, at least 4 batches per worker (balance), within memory.
 
-        The memory bound: a batch's recorded trajectories (:meth:`record_bytes_per_run`
-        of the most demanding point, times the runs) stay within ``BATCH_RECORD_BUDGET``.
+        Large batches pay the simulator's per-block work (Python, about 1 ms a
+        block) once for many runs, which matters most when a supervisor cuts
+        the blocks short (the health monitor: every 0.1 s). The memory bound: a
+        batch's recorded trajectories (:meth:`record_bytes_per_run` of the most
+        demanding point, times the runs) stay within ``BATCH_RECORD_BUDGET``.
         The simulator's other buffers do not grow with the runs of a batch
         (``wingwatch.simulate.BLOCK_ELEMENT_BUDGET`` bounds them).
         """
         per_worker = -(-self.n_runs // (4 * max(1, n_workers)))
         within_memory = BATCH_RECORD_BUDGET // max([1] + [self._record_bytes_or_zero(p) for p in self.points])
-        return int(max(1, min(50, per_worker, within_memory, self.run_indices.size)))
+        return int(max(1, min(MAX_BATCH_RUNS, per_worker, within_memory, self.run_indices.size)))
 
     def _record_bytes_or_zero(self, point: SweepPoint) -> int:
         try:
