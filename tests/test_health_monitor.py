@@ -73,3 +73,20 @@ def test_bad_monitor_settings():
         HealthMonitor(threshold, 0.1, confirm=0)
     with pytest.raises(DesignError, match="crosstalk_fraction"):
         HealthMonitor(threshold, 0.1, crosstalk_fraction=1.5)
+
+
+def test_neighbourhood_max_against_a_loop_over_the_adjacency():
+    """The crosstalk test's max of J over each UAV and the UAVs it hears, on random graphs with isolated UAVs."""
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.topology import Topology
+
+    rng = np.random.default_rng(0)
+    for trial in range(30):
+        n = int(rng.integers(2, 25))
+        edges = [tuple(e) for e in rng.integers(0, n, size=(int(rng.integers(0, 3 * n)), 2)) if e[0] != e[1]]
+        topology = Topology.from_edges(n, edges, directed=bool(trial % 2))
+        monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1, topology=topology)
+        J = rng.normal(size=(3, n))
+        A = topology.adjacency
+        expected = [[max([J[r, i]] + [J[r, j] for j in range(n) if A[i, j]]) for i in range(n)] for r in range(3)]
+        np.testing.assert_array_equal(monitor._neighbourhood_max(J), expected)

@@ -102,7 +102,7 @@ class ActuatorBank:
     @property
     def any(self) -> bool:
         """True when some lane has a failure scheduled."""
-        return bool(np.any(self.kind != 0))
+        return bool(self.kind.any())
 
     def flat(self) -> tuple[np.ndarray, ...]:
         """Flat views (onset, kind, value, effectiveness, held, is_held) for kernels."""

@@ -192,9 +192,11 @@ class HealthMonitor(Supervisor):
         if self.topology is None:
             return J.max(axis=1, keepdims=True) * np.ones_like(J)
         gamma = self.topology.adjacency_sparse
-        rows = np.repeat(np.arange(gamma.shape[0]), np.diff(gamma.indptr))
+        linked = np.flatnonzero(np.diff(gamma.indptr))  # UAVs with at least one neighbour
         out = J.copy()
-        np.maximum.at(out, (slice(None), rows), J[:, gamma.indices])
+        if linked.size:  # the rows' maxima over their neighbours, one reduction per row
+            neighbours = np.maximum.reduceat(J[:, gamma.indices], gamma.indptr[linked], axis=1)
+            out[:, linked] = np.maximum(J[:, linked], neighbours)
         return out
 
     def reset(self, view) -> None:
