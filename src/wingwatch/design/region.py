@@ -158,11 +158,7 @@ class SpectrumRegion:
         v = self.vertices
         if v.size <= 2:  # a point or a segment in the complex plane
             return bool(np.all(_distance_to_segment(values, v[0], v[-1]) <= tol))
-        edges = np.roll(v, -1) - v
-        # counter-clockwise polygon: every point is to the left of every edge
-        cross = (np.conj(edges)[None, :] * (values[:, None] - v[None, :])).imag
-        lengths = np.abs(edges)[None, :]
-        return bool(np.all(cross >= -tol * lengths))
+        return bool(np.all(self._edge_distances(values) >= -tol))
 
     def contains_disks(self, centers, radii, rel_tol: float = 1e-9) -> bool:
         """True when every disk |z - c| <= r lies in the polygon (False for an interval unless r = 0).
@@ -174,11 +170,17 @@ class SpectrumRegion:
         radii = np.broadcast_to(np.asarray(radii, dtype=float), centers.shape)
         if self.is_interval or self.vertices.size <= 2:
             return bool(np.all(radii <= 0.0)) and self.contains(centers, rel_tol)
+        tol = rel_tol * max(self.scale, float(np.abs(centers).max(initial=0.0) + radii.max(initial=0.0)))
+        return bool(np.all(self._edge_distances(centers) >= radii[:, None] - tol))
+
+    def _edge_distances(self, points: np.ndarray) -> np.ndarray:
+        """(points, edges) signed distances of ``points`` to the polygon's edge lines, positive inside.
+
+        The polygon is counter-clockwise, so its inside is to the left of every edge.
+        """
         v = self.vertices
         edges = np.roll(v, -1) - v
-        inside = (np.conj(edges)[None, :] * (centers[:, None] - v[None, :])).imag / np.abs(edges)[None, :]
-        tol = rel_tol * max(self.scale, float(np.abs(centers).max(initial=0.0) + radii.max(initial=0.0)))
-        return bool(np.all(inside >= radii[:, None] - tol))
+        return (np.conj(edges)[None, :] * (points[:, None] - v[None, :])).imag / np.abs(edges)[None, :]
 
     def sample(self, n_points: int = 64) -> np.ndarray:
         """Points covering the region: a uniform grid of an interval, or the
