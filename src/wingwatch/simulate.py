@@ -34,16 +34,28 @@ from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.estimator import IntermediateEstimator
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
+from wingwatch.model import LinearModel
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import Event, GainGuard, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
 
-__all__ = ["Simulation", "Block", "time_blocks", "Event", "RESULT_VARIABLES"]
+__all__ = ["Simulation", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS", "result_channels"]
 
-#: The trajectory variables of :meth:`Simulation.run` (besides the control source's extras and the event table).
-RESULT_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
+#: The channel dimension of each trajectory variable of :meth:`Simulation.run` (dims time, run, agent, then
+#: this one; None: no channel dimension). The control source's extras and the event table come besides.
+RESULT_CHANNELS = {"x": "state", "x_hat": "state", "f": "fault", "f_hat": "fault", "d": "disturbance",
+                   "u": "input", "u_cmd": "input", "y": "output", "residual": "output", "wind_speed": None}
+#: The trajectory variables of :meth:`Simulation.run`.
+RESULT_VARIABLES = tuple(RESULT_CHANNELS)
+
+
+def result_channels(model: LinearModel, name: str) -> int:
+    """Channels per agent and record of the trajectory variable ``name`` (``RESULT_CHANNELS``) for ``model``."""
+    sizes = {"state": model.n_states, "fault": model.n_faults, "disturbance": model.n_disturbances,
+             "input": model.n_inputs, "output": model.n_outputs, None: 1}
+    return sizes[RESULT_CHANNELS[name]]
 
 #: Largest number of (step x lane x channel) input values held in memory per block.
 BLOCK_ELEMENT_BUDGET = 4_000_000
@@ -618,18 +630,18 @@ class _Recorder:
             y = np.einsum("pn,...n->...p", model.C, x)
         base = ("time", "run", "agent")
         data = {
-            "x": (base + ("state",), x, "plant state x (eq. 3)"),
-            "x_hat": (base + ("state",), x_hat, "estimated state (eq. 9)"),
-            "f": (base + ("fault",), self.f, "injected fault f (Table 1)"),
-            "f_hat": (base + ("fault",), f_hat, "estimated fault, eta_hat + S x_hat (eq. 9)"),
-            "d": (base + ("disturbance",), self.d, "total disturbance d = d_D + d_w (eq. 27)"),
-            "u": (base + ("input",), self.u, "control input applied to the plant (after actuator failures)"),
-            "u_cmd": (base + ("input",), self.u_cmd, "commanded control input (told to the estimator)"),
-            "y": (base + ("output",), y, "measured output y = C x"),
-            "residual": (base + ("output",), self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
+            "x": (x, "plant state x (eq. 3)"),
+            "x_hat": (x_hat, "estimated state (eq. 9)"),
+            "f": (self.f, "injected fault f (Table 1)"),
+            "f_hat": (f_hat, "estimated fault, eta_hat + S x_hat (eq. 9)"),
+            "d": (self.d, "total disturbance d = d_D + d_w (eq. 27)"),
+            "u": (self.u, "control input applied to the plant (after actuator failures)"),
+            "u_cmd": (self.u_cmd, "commanded control input (told to the estimator)"),
+            "y": (y, "measured output y = C x"),
+            "residual": (self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
         }
-        variables = {name: xr.Variable(dims, values, {"long_name": text})
-                     for name, (dims, values, text) in data.items() if name in self.keep}
+        variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values, {"long_name": text})
+                     for name, (values, text) in data.items() if name in self.keep}
         if self.wind is not None:
             variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
                                                                    "units": "m/s"})

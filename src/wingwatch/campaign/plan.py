@@ -50,6 +50,7 @@ import numpy as np
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
 from wingwatch.errors import ScenarioError
 from wingwatch.scenario import Scenario, parse_scenario
+from wingwatch.simulate import result_channels
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "set_field", "parse_path"]
 
@@ -193,11 +194,8 @@ class CampaignPlan:
         """
         scenario = point.scenario
         model, n_agents = scenario.build_model(), scenario.build_topology().n_agents
-        width = {"x": model.n_states, "x_hat": model.n_states, "f": model.n_faults, "f_hat": model.n_faults,
-                 "d": model.n_disturbances, "u": model.n_inputs, "u_cmd": model.n_inputs, "y": model.n_outputs,
-                 "residual": model.n_outputs, "wind_speed": 1}
         config = self.campaign.config
-        channels = sum(width[name] for name in recorded_variables(config.metrics, config.trajectories))
+        channels = sum(result_channels(model, name) for name in recorded_variables(config.metrics, config.trajectories))
         if config.metrics.disturbance_ratio and point.has_wind:
             channels += model.n_disturbances
         simulation = scenario.simulation
