@@ -6,6 +6,7 @@ import pytest
 from wingwatch.errors import DesignError
 from wingwatch.health import HEALTH_STATES, HealthMonitor
 from wingwatch.scenario import load_scenario, parse_scenario
+from wingwatch.supervision import Supervisor
 
 
 def _events(ds, kind):
@@ -90,3 +91,107 @@ def test_neighbourhood_max_against_a_loop_over_the_adjacency():
         A = topology.adjacency
         expected = [[max([J[r, i]] + [J[r, j] for j in range(n) if A[i, j]]) for i in range(n)] for r in range(3)]
         np.testing.assert_array_equal(monitor._neighbourhood_max(J), expected)
+
+
+class _Acting(HealthMonitor):
+    """The health monitor as an active supervisor: the simulator then ends a block at every instant."""
+
+    passive = False
+
+
+def _monitored_simulation(monitor_class, **health):
+    """The shipped paper_wind (flight, wind, health monitor), 40 s, monitored by ``monitor_class``."""
+    from wingwatch.health import DetectionThreshold
+
+    scenario = load_scenario("paper_wind").with_overrides(simulation={"duration": 40.0})
+    sim = scenario.build()
+    source = next(s for s in sim.supervisors if isinstance(s, HealthMonitor))
+    # a threshold far below the shipped one (16 in the wind), so that UAVs are detected, degraded and recover
+    threshold = DetectionThreshold(1.5, source.threshold.method, source.threshold.window, "test")
+    monitor = monitor_class(threshold, source.period, topology=source.topology, **health)
+    import dataclasses
+
+    return dataclasses.replace(sim, supervisors=[monitor])
+
+
+def test_a_passive_monitor_sees_the_same_instants_as_with_a_block_cut_at_each():
+    """Long blocks with the instants inside them sampled: the same timeline, events and estimates as cut blocks."""
+    passive = _monitored_simulation(HealthMonitor).run(3)
+    cut = _monitored_simulation(_Acting).run(3)
+    assert HealthMonitor(_threshold(), 0.1).passive and not HealthMonitor(_threshold(), 0.1, accommodate=True).passive
+    assert passive.health.shape[0] == 400
+    assert {"detection", "recovery"} <= set(passive.event_kind.values.tolist())
+    assert {HEALTH_STATES["faulty"], HEALTH_STATES["degraded"]} <= set(np.unique(passive.health.values).tolist())
+    for name in ("health", "health_time", "event_time", "event_kind", "event_agent", "event_detail", "f_hat", "x"):
+        np.testing.assert_array_equal(passive[name].values, cut[name].values, err_msg=name)
+
+
+def _threshold():
+    from wingwatch.health import DetectionThreshold
+
+    return DetectionThreshold(1.0, "rms", 2.0, "test")
+
+
+def test_windowed_rms_over_chunks_against_a_direct_window():
+    """J over chunks of 1, 7 and 30 samples equals sqrt(mean(f_hat^2)) over the last `window` samples, computed directly."""
+
+    class View:
+        n_runs, n_agents, labels = 2, 3, ("L", "F1", "F2")
+
+        class estimator:
+            class model:
+                n_faults, B, F = 2, np.eye(2), np.eye(2)
+
+    for window_s, method in ((2.0, "rms"), (0.0, "rms"), (0.2, "rms"), (2.0, "peak")):
+        from wingwatch.health import DetectionThreshold
+
+        monitor = HealthMonitor(DetectionThreshold(1.0, method, window_s, "test"), 0.1)
+        monitor.reset(View)
+        W = max(1, int(round(window_s / 0.1))) if window_s > 0 else 1
+        samples = np.random.default_rng(1).normal(size=(75, 2, 3, 2))
+        J = np.concatenate([monitor.evaluate(samples[a:b]) for a, b in ((0, 1), (1, 8), (8, 38), (38, 75))])
+        for k in range(75):
+            window = samples[max(0, k - W + 1):k + 1]
+            expected = np.abs(samples[k]) if method == "peak" else np.sqrt(np.mean(window ** 2, axis=0))
+            np.testing.assert_allclose(J[k], expected, rtol=1e-14, atol=0)
+
+
+class _Recorder(Supervisor):  # a plain passive supervisor, with the default watch()
+    passive = True
+
+    def reset(self, view):
+        self.times, self.f_hat = [], []
+
+    def update(self, t, view):
+        self.times.append(t)
+        self.f_hat.append(view.fault_estimate())
+
+
+def test_default_watch_calls_update_at_every_instant_with_the_sampled_state():
+    """Instants at every multiple of the period; f_hat there equals the recorder's f_hat at the same times."""
+    import dataclasses
+
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 12.0}).build()
+    recorder = _Recorder()
+    ds = dataclasses.replace(sim, supervisors=[recorder], supervisor_period=0.5).run(2)
+    np.testing.assert_allclose(recorder.times, 0.5 * np.arange(1, 25), rtol=0, atol=1e-12)
+    recorded = ds.f_hat.sel(time=np.array(recorder.times[:-1]), method="nearest").transpose("time", "run", "agent",
+                                                                                          "fault").values
+    np.testing.assert_allclose(np.stack(recorder.f_hat[:-1]), recorded, rtol=1e-12, atol=1e-12)
+
+
+class _Meddling(Supervisor):
+    passive = True
+
+    def update(self, t, view):
+        view.depart(t, 0, 1, "test")
+
+
+def test_a_passive_supervisor_that_acts_is_refused():
+    import dataclasses
+
+    from wingwatch.errors import SimulationError
+
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 1.0}).build()
+    with pytest.raises(SimulationError, match="passive supervisor"):
+        dataclasses.replace(sim, supervisors=[_Meddling()]).run()

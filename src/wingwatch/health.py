@@ -187,23 +187,28 @@ class HealthMonitor(Supervisor):
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
 
+    @property
+    def passive(self) -> bool:
+        """True unless it accommodates: detection alone does not change the simulation."""
+        return not self.accommodate
+
     def _neighbourhood_max(self, J: np.ndarray) -> np.ndarray:
-        """max of J over each UAV and its graph neighbours, (R, N)."""
+        """max of J over each UAV and its graph neighbours, (..., N)."""
         if self.topology is None:
-            return J.max(axis=1, keepdims=True) * np.ones_like(J)
+            return J.max(axis=-1, keepdims=True) * np.ones_like(J)
         gamma = self.topology.adjacency_sparse
         linked = np.flatnonzero(np.diff(gamma.indptr))  # UAVs with at least one neighbour
         out = J.copy()
         if linked.size:  # the rows' maxima over their neighbours, one reduction per row
-            neighbours = np.maximum.reduceat(J[:, gamma.indices], gamma.indptr[linked], axis=1)
-            out[:, linked] = np.maximum(J[:, linked], neighbours)
+            neighbours = np.maximum.reduceat(J[..., gamma.indices], gamma.indptr[linked], axis=-1)
+            out[..., linked] = np.maximum(J[..., linked], neighbours)
         return out
 
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
         q = view.estimator.model.n_faults
         self._window = max(1, int(round(self.threshold.window / self.period))) if self.threshold.window > 0 else 1
-        self._history = np.zeros((self._window, R, N, q))
+        self._recent = np.zeros((0, R, N, q))  # squares of the last (window - 1) f_hat samples, oldest first
         self._count = 0
         self._above = np.zeros((R, N), dtype=np.int64)
         self._below = np.zeros((R, N), dtype=np.int64)
@@ -217,44 +222,63 @@ class HealthMonitor(Supervisor):
         self._accommodating = np.zeros((R, N), dtype=bool)
 
     def evaluate(self, f_hat: np.ndarray) -> np.ndarray:
-        """Push one f_hat sample (R, N, q) and return J (R, N, q) for the method in force."""
-        self._history[self._count % self._window] = f_hat
-        self._count += 1
+        """Push f_hat samples (P, R, N, q), oldest first, and return J (P, R, N, q) at each, for the method in force.
+
+        RMS: over the last ``window`` samples (fewer at the start), summed
+        oldest first.
+        """
+        self._count += f_hat.shape[0]
         if self.threshold.method == "peak":
             return np.abs(f_hat)
-        filled = self._history[:min(self._count, self._window)]
-        return np.sqrt(np.mean(filled ** 2, axis=0))
+        W, P = self._window, f_hat.shape[0]
+        squares = np.concatenate([self._recent, f_hat ** 2])
+        history = squares.shape[0] - P
+        # zeros before the first sample leave every window sum as it is (x + 0 = x exactly)
+        padded = np.concatenate([np.zeros((W - 1 - history,) + f_hat.shape[1:]), squares])
+        total = padded[:P].copy()
+        for lag in range(1, W):
+            total += padded[lag:lag + P]
+        self._recent = squares[max(0, squares.shape[0] - (W - 1)):]
+        filled = np.minimum(np.arange(self._count - P + 1, self._count + 1), W)
+        return np.sqrt(total / filled[:, None, None, None])
 
     def update(self, t: float, view) -> None:
-        _, f_hat, _ = view.state()
+        self._observe(np.array([t]), view.fault_estimate()[None], view)
+
+    def watch(self, times: np.ndarray, view) -> None:
+        """The instants ``times`` of a block together: J for all at once, then the counters instant by instant."""
+        self._observe(times, view.fault_estimates(), view)
+
+    def _observe(self, times: np.ndarray, f_hat: np.ndarray, view) -> None:
+        """Evaluate the samples f_hat (P, R, N, q) taken at ``times`` (P,) s, in order."""
         J = self.evaluate(f_hat)
         ratio = J / self.threshold.value
         worst = ratio.max(axis=-1)
-        above = worst > 1.0
+        above = (worst > 1.0) & (worst >= self.crosstalk_fraction * self._neighbourhood_max(worst))
         below = worst < self.recovery_fraction
-        above &= worst >= self.crosstalk_fraction * self._neighbourhood_max(worst)
-        self._above = np.where(above, self._above + 1, 0)
-        self._below = np.where(below, self._below + 1, 0)
         departed = view.departed
-        for run, agent in zip(*np.nonzero((self._above >= self.confirm) & ~self.detected & ~departed)):
-            self.detected[run, agent] = True
-            channel = int(np.argmax(ratio[run, agent]))
-            view.emit(t, run, agent, "detection",
-                      f"J = {J[run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
-                      f"({self.threshold.method}, {self.confirm} evaluations)")
-            view.emit(t, run, agent, "isolation", f"actuator fault on channel f{channel + 1} "
-                                                  f"(J / J_th = {ratio[run, agent, channel]:.3g})")
-        for run, agent in zip(*np.nonzero((self._below >= self.confirm) & self.detected & ~departed)):
-            self.detected[run, agent] = False
-            view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
-        if self.accommodate:
-            self._accommodation(t, view, f_hat)
         degraded = (worst > self.degraded_fraction) | view.communication_failed()
-        status = np.where(degraded, HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
-        status = np.where(self.detected | self.other_failure, HEALTH_STATES["faulty"], status)
-        status = np.where(departed, HEALTH_STATES["left"], status)
-        self._times.append(t)
-        self._timeline.append(status)
+        for k, t in enumerate(times.tolist()):
+            self._above = np.where(above[k], self._above + 1, 0)
+            self._below = np.where(below[k], self._below + 1, 0)
+            for run, agent in zip(*np.nonzero((self._above >= self.confirm) & ~self.detected & ~departed)):
+                self.detected[run, agent] = True
+                channel = int(np.argmax(ratio[k, run, agent]))
+                view.emit(t, run, agent, "detection",
+                          f"J = {J[k, run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
+                          f"({self.threshold.method}, {self.confirm} evaluations)")
+                view.emit(t, run, agent, "isolation", f"actuator fault on channel f{channel + 1} "
+                                                      f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
+            for run, agent in zip(*np.nonzero((self._below >= self.confirm) & self.detected & ~departed)):
+                self.detected[run, agent] = False
+                view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
+            if self.accommodate:
+                self._accommodation(t, view, f_hat[k])
+            status = np.where(degraded[k], HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
+            status = np.where(self.detected | self.other_failure, HEALTH_STATES["faulty"], status)
+            status = np.where(departed, HEALTH_STATES["left"], status)
+            self._times.append(t)
+            self._timeline.append(status)
 
     def _accommodation(self, t: float, view, f_hat: np.ndarray) -> None:
         active = self.detected & ~view.departed

@@ -36,7 +36,7 @@ from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.supervision import Event, GainGuard, Supervisor, SupervisorView
+from wingwatch.supervision import Event, GainGuard, SampledView, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
@@ -433,12 +433,22 @@ class _BatchRun:
     # the loop ----------------------------------------------------------------
     def current_estimates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_hat, f_hat, residual) now, shapes (R, N, n), (R, N, q), (R, N, p)."""
-        lanes = self.z.T.reshape(self.n_runs, self.n_agents, self.nz)
-        x, x_hat, eta_hat = lanes[..., :self.n], lanes[..., self.n:2 * self.n], lanes[..., 2 * self.n:]
-        model = self.estimator.model
-        f_hat = eta_hat + x_hat @ self.estimator.S.T
-        residual = (x - x_hat) @ model.C.T
-        return x_hat.copy(), f_hat, residual
+        return self.estimates(self.z.T)
+
+    def estimates(self, z_lanes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_hat, f_hat, residual) of the stacked states ``z_lanes`` (..., lanes, nz), shapes (..., R, N, c)."""
+        lanes = self._per_agent(z_lanes)
+        x, x_hat = lanes[..., :self.n], lanes[..., self.n:2 * self.n]
+        residual = (x - x_hat) @ self.estimator.model.C.T
+        return x_hat.copy(), self.fault_estimates(z_lanes), residual
+
+    def fault_estimates(self, z_lanes: np.ndarray) -> np.ndarray:
+        """f_hat = eta_hat + S x_hat (eq. 9) of the stacked states ``z_lanes`` (..., lanes, nz), shape (..., R, N, q)."""
+        lanes = self._per_agent(z_lanes)
+        return lanes[..., 2 * self.n:] + lanes[..., self.n:2 * self.n] @ self.estimator.S.T
+
+    def _per_agent(self, z_lanes: np.ndarray) -> np.ndarray:
+        return z_lanes.reshape(z_lanes.shape[:-2] + (self.n_runs, self.n_agents, self.nz))
 
     def _lanes(self, values: np.ndarray) -> np.ndarray:
         """(K, R, N, c) per-agent values as the kernel's (K, lanes, c), without a copy when contiguous."""
@@ -462,22 +472,30 @@ class _BatchRun:
         for supervisor in sim.supervisors:
             supervisor.reset(view)
         period = sim.supervisor_period if sim.supervisors else None
+        # blocks end at every supervisor instant only for supervisors that act; passive ones are called
+        # after each block for the instants inside it (Supervisor.passive)
+        watching_only = all(supervisor.passive for supervisor in sim.supervisors)
         per_step = self.lanes * (2 * self.m + self.q + self.r + 8)
         max_steps = max(1, BLOCK_ELEMENT_BUDGET // per_step)
         self._record_fault_onsets()
-        for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps, period):
+        for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps,
+                                 None if watching_only else period):
             self.apply_communication(float(block.times[0]))
             f = sim.faults.values(block.times)
             d, wind = sim.disturbances.values(block.times)
             wind_velocity = None if wind is None or not sim.control.uses_wind else _wind_velocity(wind, wind_direction)
-            control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation,
-                                          record=block.record_slot >= 0)
+            recorded = block.record_slot >= 0
+            control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation, record=recorded)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
             Ad, Bd = self._zoh(block.dt)
-            slots_z, slots_res = rec.state_buffers(block.record_slot)
+            instants = _instants_inside(block, period) if watching_only and period is not None else \
+                np.zeros(0, dtype=np.int64)
+            sampled = recorded.copy()
+            sampled[instants] = True
+            samples_z, samples_res = rec.state_buffers(int(np.count_nonzero(sampled)))
+            sample_slot = _sample_slots(sampled)
             advance_plant_estimator(z, Ad, Bd, self.Cz, self._lanes(control.u_applied), self._lanes(u_est), f,
-                                    self._lanes(d), *self.csr, self.n_agents,
-                                    rec.local_slots(block.record_slot), slots_z, slots_res)
+                                    self._lanes(d), *self.csr, self.n_agents, sample_slot, samples_z, samples_res)
             t_end = float(block.times[-1] + block.dt)
             if not np.all(np.isfinite(z)):
                 lane = int(np.argmax(~np.all(np.isfinite(z), axis=0)))
@@ -485,14 +503,35 @@ class _BatchRun:
                     f"the simulation diverged (non-finite state) by t = {t_end:.4g} s "
                     f"in run {self.run_indices[lane // self.n_agents]}, agent "
                     f"{sim.topology.labels[lane % self.n_agents]}; check the gains and the step dt")
-            rec.store(block, slots_z, slots_res, control, f, d, wind)
-            if period is not None and _is_multiple(t_end, period):
-                for supervisor in sim.supervisors:
-                    supervisor.update(t_end, view)
+            rows = sample_slot[recorded]
+            rec.store(block, samples_z[rows], samples_res[rows], control, f, d, wind)
+            if period is not None:
+                self._supervise(block, instants, samples_z[sample_slot[instants]], t_end, period, view)
             if progress is not None:
                 progress(min(1.0, t_end / sim.duration))
         ds = rec.dataset()
         return _with_events(ds, self, [s.outputs() for s in sim.supervisors])
+
+    def _supervise(self, block: Block, instants: np.ndarray, samples_z: np.ndarray, t_end: float, period: float,
+                   view: SupervisorView) -> None:
+        """Call the supervisors for the instants ``instants`` inside the block (sampled states ``samples_z``) and t_end.
+
+        Instants inside a block exist only when every supervisor is passive
+        (otherwise blocks end at each); the end of the block counts when it
+        falls on a multiple of ``period``.
+        """
+        times = (block.times[instants - 1] + block.dt).tolist()  # as a block ending before step j would end
+        if _is_multiple(t_end, period):
+            times.append(t_end)
+            samples_z = np.concatenate([samples_z, self.z.T[None]])
+        if not times:
+            return
+        sampled = SampledView(self, samples_z)
+        for supervisor in self.sim.supervisors:
+            if supervisor.passive:
+                supervisor.watch(np.array(times), sampled)
+            else:
+                supervisor.update(t_end, view)
 
     def _record_fault_onsets(self) -> None:
         onsets = self.sim.faults.onsets()
@@ -521,6 +560,20 @@ def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
     for axis in range(2):  # two long loops: a broadcast over the last axis of length 2 is a loop per element
         np.multiply(compact, direction[axis], out=velocity[..., axis])
     return np.broadcast_to(velocity, speed.shape + (2,))
+
+
+def _instants_inside(block: Block, period: float) -> np.ndarray:
+    """Steps j >= 1 of ``block`` that start at a multiple of ``period``: supervisor instants inside it."""
+    ends = block.times[:-1] + block.dt  # the time a block ending before step j would end at
+    ratio = ends / period
+    return 1 + np.flatnonzero(np.abs(ratio - np.round(ratio)) < 1e-7)
+
+
+def _sample_slots(sampled: np.ndarray) -> np.ndarray:
+    """Per step, its row in the block's state samples, or -1 for a step not sampled."""
+    slots = np.full(sampled.shape, -1, dtype=np.int64)
+    slots[sampled] = np.arange(np.count_nonzero(sampled))
+    return slots
 
 
 def _is_multiple(t: float, period: float) -> bool:
@@ -580,16 +633,10 @@ class _Recorder:
         self.extra = {name: np.zeros(shape) for name in extra_variables if name in keep}
         self.extra_units = dict(extra_variables)
 
-    def state_buffers(self, record_slot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n = int(np.count_nonzero(record_slot >= 0))
-        return np.empty((max(n, 1), self.b.lanes, self.b.nz)), np.empty((max(n, 1), self.b.lanes, self.b.p))
-
-    @staticmethod
-    def local_slots(record_slot: np.ndarray) -> np.ndarray:
-        local = np.full(record_slot.shape, -1, dtype=np.int64)
-        mask = record_slot >= 0
-        local[mask] = np.arange(np.count_nonzero(mask))
-        return local
+    def state_buffers(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers for ``n_samples`` state samples of a block: stacked states z and residuals, per lane."""
+        n = max(n_samples, 1)
+        return np.empty((n, self.b.lanes, self.b.nz)), np.empty((n, self.b.lanes, self.b.p))
 
     def store(self, block: Block, slots_z, slots_res, control, f, d, wind) -> None:
         mask = block.record_slot >= 0

@@ -30,7 +30,7 @@ from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 if TYPE_CHECKING:
     from wingwatch.simulate import _BatchRun
 
-__all__ = ["Event", "Supervisor", "SupervisorView", "GainGuard", "EVENT_KINDS"]
+__all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS"]
 
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
@@ -52,12 +52,28 @@ class Event:
 class Supervisor(ABC):
     """Template for a component that acts between blocks at a fixed period."""
 
+    #: True for a supervisor that only watches: it reads the estimates, records events and outputs, and
+    #: never sets a compensation nor makes a UAV leave. The simulator calls a passive supervisor through
+    #: :meth:`watch` with a read-only :class:`SampledView`; without active supervisors it then runs long
+    #: blocks and passes all the instants of the period inside each block at once (the same instants and
+    #: states as with blocks cut at every instant, without the per-block work of every other component).
+    passive: bool = False
+
     def reset(self, view: "SupervisorView") -> None:
         """Prepare for a new batch (sizes are in ``view``)."""
 
     @abstractmethod
     def update(self, t: float, view: "SupervisorView") -> None:
         """Act at time ``t`` (s), the end of a block."""
+
+    def watch(self, times: np.ndarray, view: "SampledView") -> None:
+        """A passive supervisor's instants ``times`` (s, in order) of one block, with the state sampled at each.
+
+        The default calls :meth:`update` for each instant; override it to
+        process the instants together.
+        """
+        for k, t in enumerate(times.tolist()):
+            self.update(t, view.at(k))
 
     def outputs(self) -> dict[str, xr.Variable]:
         """Variables this supervisor adds to the results Dataset."""
@@ -108,6 +124,10 @@ class SupervisorView:
         """Current (x_hat, f_hat, residual) of shapes (R, N, n), (R, N, q), (R, N, p)."""
         return self._batch.current_estimates()
 
+    def fault_estimate(self) -> np.ndarray:
+        """Current f_hat (R, N, q), without the rest of :meth:`state`."""
+        return self._batch.fault_estimates(self._batch.z.T)
+
     def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
         """Record an event."""
         self._batch.emit(t, run, agent, kind, detail)
@@ -125,6 +145,50 @@ class SupervisorView:
         """Make a UAV leave the formation now (graph reconfigured, gains re-verified)."""
         self._batch.depart(t, run, agent, reason)
         self._batch.after_graph_change(t)
+
+
+class SampledView(SupervisorView):
+    """A read-only view of a batch at P instants inside the block just simulated (passive supervisors).
+
+    ``z_samples`` (P, lanes, nz) are the stacked states sampled at those
+    instants. The graph, departures and radio failures do not change inside
+    a block (they change at events, which end blocks), so they are read from
+    the batch.
+    """
+
+    def __init__(self, batch: "_BatchRun", z_samples: np.ndarray) -> None:
+        super().__init__(batch)
+        self._z_samples = z_samples
+
+    def states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_hat, f_hat, residual) at every instant, shapes (P, R, N, n), (P, R, N, q), (P, R, N, p)."""
+        return self._batch.estimates(self._z_samples)
+
+    def fault_estimates(self) -> np.ndarray:
+        """f_hat at every instant, (P, R, N, q)."""
+        return self._batch.fault_estimates(self._z_samples)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_hat, f_hat, residual) at the last instant, shapes (R, N, n), (R, N, q), (R, N, p)."""
+        return self._batch.estimates(self._z_samples[-1])
+
+    def fault_estimate(self) -> np.ndarray:
+        """f_hat (R, N, q) at the last instant."""
+        return self._batch.fault_estimates(self._z_samples[-1])
+
+    def at(self, k: int) -> "SampledView":
+        """The view at instant ``k`` alone."""
+        return SampledView(self._batch, self._z_samples[k:k + 1])
+
+    def set_compensation(self, values: np.ndarray | None) -> None:
+        """Refused: a passive supervisor does not act on the simulation."""
+        raise SimulationError("a passive supervisor (Supervisor.passive) cannot set a control compensation; "
+                              "make it active (passive = False) to act on the simulation")
+
+    def depart(self, t: float, run: int, agent: int, reason: str) -> None:
+        """Refused: a passive supervisor does not act on the simulation."""
+        raise SimulationError("a passive supervisor (Supervisor.passive) cannot make a UAV leave; "
+                              "make it active (passive = False) to act on the simulation")
 
 
 class GainGuard:
