@@ -454,3 +454,30 @@ def test_campaign_check_lists_the_points_and_the_fixed_overrides(tmp_path):
     bad.write_text('scenario = "paper_wind"\nruns = 2\n[[sweep]]\npath = "topology.n_agents"\nvalues = [8]\n')
     result = runner.invoke(app, ["campaign", "check", str(bad)])
     assert result.exit_code == 2 and "n_agents needs edges or family" in result.output
+
+
+def test_a_run_with_non_finite_estimates_fails_alone_in_the_batch_metrics():
+    """Metrics are computed for a chunk's runs at once; a run whose f_hat holds NaN gets its own error."""
+    from wingwatch.campaign.batch import _chunk_metrics
+    from wingwatch.campaign.execute import _task
+
+    campaign = parse_campaign({"name": "nan", "scenario": "paper_wind", "runs": 4,
+                               "metrics": {"disturbance_ratio": True},
+                               "sweep": [{"path": "simulation.duration", "values": [30.0]},
+                                         {"path": "health.enabled", "values": [False]}]})
+    plan = plan_campaign(campaign)
+    task = _task(plan, plan.batches(4)[0])
+    sim = task.scenario.build()
+    chunks, _ = _simulate(sim, np.arange(4), {"f", "f_hat", "d"})
+    chunk = chunks[0].copy(deep=True)
+    chunk["f_hat"].loc[{"run": 1}] = np.nan
+    calm = {run: np.abs(chunk["d"].sel(run=run).values) + 1.0 for run in range(4)}
+    errors = {}
+    metrics = _chunk_metrics(chunk, calm, task, errors)
+    assert set(errors) == {1} and "f_hat contains NaN" in str(errors[1])
+    assert sorted(metrics) == [0, 2, 3]
+    alone = fault_estimation_metrics(chunk.sel(run=2))
+    agents = list(chunk["agent"].values)
+    for a, agent in enumerate(agents):
+        assert metrics[2]["rmse"][a, 0] == alone[agent]["f1"]["rmse"]
+    assert np.isfinite(metrics[3]["disturbance_peak_ratio"])
