@@ -488,12 +488,9 @@ class _BatchRun:
             control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation, record=recorded)
             u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
             Ad, Bd = self._zoh(block.dt)
-            instants = _instants_inside(block, period) if watching_only and period is not None else \
-                np.zeros(0, dtype=np.int64)
-            sampled = recorded.copy()
-            sampled[instants] = True
-            samples_z, samples_res = rec.state_buffers(int(np.count_nonzero(sampled)))
-            sample_slot = _sample_slots(sampled)
+            instants = _instants_inside(block, period if watching_only else None)
+            sample_slot = _sample_slots(recorded, instants)
+            samples_z, samples_res = rec.state_buffers(int(np.count_nonzero(sample_slot >= 0)))
             advance_plant_estimator(z, Ad, Bd, self.Cz, self._lanes(control.u_applied), self._lanes(u_est), f,
                                     self._lanes(d), *self.csr, self.n_agents, sample_slot, samples_z, samples_res)
             t_end = float(block.times[-1] + block.dt)
@@ -562,15 +559,19 @@ def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return np.broadcast_to(velocity, speed.shape + (2,))
 
 
-def _instants_inside(block: Block, period: float) -> np.ndarray:
-    """Steps j >= 1 of ``block`` that start at a multiple of ``period``: supervisor instants inside it."""
+def _instants_inside(block: Block, period: float | None) -> np.ndarray:
+    """Steps j >= 1 of ``block`` that start at a multiple of ``period`` (none for None): instants inside it."""
+    if period is None:
+        return np.zeros(0, dtype=np.int64)
     ends = block.times[:-1] + block.dt  # the time a block ending before step j would end at
     ratio = ends / period
     return 1 + np.flatnonzero(np.abs(ratio - np.round(ratio)) < 1e-7)
 
 
-def _sample_slots(sampled: np.ndarray) -> np.ndarray:
-    """Per step, its row in the block's state samples, or -1 for a step not sampled."""
+def _sample_slots(recorded: np.ndarray, instants: np.ndarray) -> np.ndarray:
+    """Per step, its row in the block's state samples (recorded steps and ``instants``), or -1."""
+    sampled = recorded.copy()
+    sampled[instants] = True
     slots = np.full(sampled.shape, -1, dtype=np.int64)
     slots[sampled] = np.arange(np.count_nonzero(sampled))
     return slots
