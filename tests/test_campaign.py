@@ -217,7 +217,9 @@ def test_a_failing_no_wind_disturbance_is_recorded_for_every_run(campaign_dir, m
     plan = plan_campaign(campaign)
     windy = next(p for p in plan.points if p.scenario.build().disturbances.wind is not None)
     task = _task(plan, next(b for b in plan.batches(3) if b.point == windy.index))
-    task = type(task)(task.point, task.fingerprint, task.scenario.with_overrides(simulation={"duration": 2.0}),
+    # a shortened scenario is another scenario: its own fingerprint, so that the worker-side cache of
+    # built simulations (keyed on fingerprints) does not hand it, or later tests, the other one
+    task = type(task)(task.point, task.fingerprint + "-2s", task.scenario.with_overrides(simulation={"duration": 2.0}),
                       task.runs, task.metrics, task.trajectories)
     result = run_batch(task)
     assert np.all(result["status"].values == STATUS_FAILED)
