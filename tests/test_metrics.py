@@ -66,46 +66,18 @@ def test_disturbance_ratio_closed_form():
     assert r["envelope_ratio_max"] == pytest.approx(3.0)
 
 
-def test_metrics_of_runs_closed_form_and_independent_of_the_other_runs():
-    """Run k of a call of many equals the run alone, and both hold the closed form of a lagging estimate."""
-    from wingwatch.metrics import fault_metrics_of_arrays, fault_metrics_of_runs
+
+def test_lagging_estimate_closed_form():
+    """f_hat holds 0 for 2 s after a step of 2.0, then sits 0.05 above f: the metrics of that error."""
+    from wingwatch.metrics import fault_metrics_of_arrays
 
     t = np.arange(0, 60, 0.1)
     f = np.where(t >= 10, 2.0, 0.0)
-    # f_hat stays at 0 for 2 s after the onset, then sits 0.05 above f: |e| < 5 % of 2.0 from t = 12 s
     f_hat = np.where((t >= 10) & (t < 12 - 1e-9), 0.0, f + 0.05)
-    rng = np.random.default_rng(4)
-    F = np.stack([np.stack([f, rng.normal(size=t.size)], axis=-1)[:, None]] * 5)  # (5, T, 1, 2)
-    F_hat = F + 0.05
-    F_hat[2, :, 0, 0] = f_hat
-    F_hat[:, :, 0, 1] += rng.normal(size=(5, t.size))
-    many = fault_metrics_of_runs(t, F, F_hat, np.array([10.0]), settle=5.0)
-    alone = fault_metrics_of_runs(t, F[2:3], F_hat[2:3], np.array([10.0]), settle=5.0)
-    for name, values in many.items():
-        np.testing.assert_array_equal(values[2], alone[name][0], err_msg=name)
-    m = fault_metrics_of_arrays(t, F[2], F_hat[2], np.array([10.0]), ["F1"], ["f1", "f2"])["F1"]["f1"]
+    m = fault_metrics_of_arrays(t, f[:, None, None], f_hat[:, None, None], np.array([10.0]), ["F1"], ["f1"])["F1"]["f1"]
     assert m["rmse"] == pytest.approx(0.05, rel=1e-12) and m["mean_error"] == pytest.approx(-0.05, rel=1e-12)
     assert m["fault_scale"] == 2.0 and m["convergence_tolerance"] == pytest.approx(0.1)
-    assert m["convergence_time"] == pytest.approx(2.0, abs=1e-9)
+    assert m["convergence_time"] == pytest.approx(2.0, abs=1e-9)  # |e| = 2 until 12 s, then 0.05 < 0.1
     assert m["relative_mean_error_pct"] == pytest.approx(2.5, rel=1e-12)
-    assert np.isnan(fault_metrics_of_arrays(t, 0 * F[2], F_hat[2], np.array([10.0]), ["F1"],
-                                            ["f1", "f2"])["F1"]["f1"]["relative_mean_error_pct"])
-
-
-def test_disturbance_ratio_of_runs_equals_each_run_alone():
-    """Three runs with wind 2x, 3x and 0x the calm disturbance: per-run ratios as the single-run function gives."""
-    from wingwatch.metrics import disturbance_ratio_of_arrays, disturbance_ratio_of_runs
-
-    t = np.arange(0, 10, 0.1)
-    calm = np.stack([(np.sin(t + k) + 2.0)[:, None, None] for k in range(3)])
-    windy = calm * np.array([2.0, 3.0, 0.0])[:, None, None, None]
-    ratios = disturbance_ratio_of_runs(t, calm, windy)
-    np.testing.assert_allclose(ratios["peak_ratio"], [2.0, 3.0, 0.0], rtol=1e-12)
-    for k in range(3):
-        single = disturbance_ratio_of_arrays(t, calm[k], windy[k])
-        for name, values in ratios.items():
-            assert values[k] == single[name]
-    flat = disturbance_ratio_of_runs(t, 0 * calm[:1], windy[:1])
-    assert np.isnan([flat[name][0] for name in flat]).all()
-    with pytest.raises(SimulationError, match="different shapes"):
-        disturbance_ratio_of_arrays(t, calm[0], windy[0, :5])
+    no_fault = fault_metrics_of_arrays(t, 0 * f[:, None, None], f_hat[:, None, None], np.array([10.0]), ["F1"], ["f1"])
+    assert np.isnan(no_fault["F1"]["f1"]["relative_mean_error_pct"])

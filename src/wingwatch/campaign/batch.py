@@ -26,7 +26,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
-from wingwatch.metrics import disturbance_ratio_of_runs, fault_metrics_of_runs
+from wingwatch.metrics import disturbance_ratio_of_arrays, fault_metrics_of_arrays
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
@@ -112,51 +112,39 @@ def _chunk_metrics(chunk: xr.Dataset, calm: dict[int, np.ndarray], task: BatchTa
                    errors: dict[int, Exception]) -> dict[int, dict[str, np.ndarray]]:
     """Kept metrics of every run of ``chunk`` (name -> value); a run whose metrics fail goes to ``errors``.
 
-    Computed for all the chunk's runs at once from its arrays (a run's
-    values do not depend on the others); a run whose results are not finite
-    fails alone, with the error its own metrics raise.
+    The arrays are taken out of the Dataset once for all its runs: selecting
+    each run as a Dataset of its own costs more than its metrics.
     """
     onset = chunk["fault_onset"]  # the scenario's, the same for every run (expand_dims gives it a run axis)
     t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values
     f, f_hat = (chunk[name].transpose("run", "time", ...).values for name in ("f", "f_hat"))
     d = chunk["d"].transpose("run", "time", ...).values if task.metrics.disturbance_ratio else None
-    runs = chunk["run"].values.tolist()
-    calm_d = np.stack([calm[run] for run in runs]) if d is not None and calm else None
-    arrays = (t, onsets, chunk["agent"].values.tolist(), task.metrics)
-    checked = [f, f_hat] + [a for a in (calm_d, d) if a is not None]
-    finite = np.logical_and.reduce([np.isfinite(a).reshape(len(runs), -1).all(axis=1) for a in checked])
-    for k in np.flatnonzero(~finite):
+    agents, faults = chunk["agent"].values.tolist(), chunk["fault"].values.tolist()
+    out = {}
+    for k, run in enumerate(chunk["run"].values.tolist()):
         try:
-            _runs_metrics(f[k:k + 1], f_hat[k:k + 1], None if d is None else d[k:k + 1],
-                          None if calm_d is None else calm_d[k:k + 1], *arrays)
+            out[run] = _run_metrics(t, f[k], f_hat[k], onsets, None if d is None else d[k], calm.get(run), agents,
+                                    faults, task)
         except Exception as exc:
-            errors[runs[k]] = exc
-    good = np.flatnonzero(finite)
-    try:
-        values = _runs_metrics(f[good], f_hat[good], None if d is None else d[good],
-                               None if calm_d is None else calm_d[good], *arrays)
-    except Exception as exc:
-        errors.update(dict.fromkeys([runs[k] for k in good], exc))
-        return {}
-    return {runs[k]: {name: value[j] for name, value in values.items()} for j, k in enumerate(good)}
+            errors[run] = exc
+    return out
 
 
-def _runs_metrics(f, f_hat, d, calm, t, onsets, agents, config: MetricsSection) -> dict[str, np.ndarray]:
-    """Kept metrics of R runs from their arrays (R, time, ...): name -> (R, agent, fault) or (R,).
+def _run_metrics(t, f, f_hat, onsets, d, calm, agents, faults, task: BatchTask) -> dict[str, np.ndarray]:
+    """Kept metrics of one run from its arrays: name -> array (agent, fault) or scalar; ``calm``: d without wind.
 
-    ``d`` (None when no disturbance ratio is kept): the runs' disturbance at
-    the record instants; ``calm`` the same without wind (None: no wind, the
-    ratios are NaN).
+    ``d`` (None when no disturbance ratio is kept): the run's disturbance at the record instants.
     """
-    per_agent = fault_metrics_of_runs(t, f, f_hat, onsets, settle=config.settle,
-                                      tolerance_fraction=config.tolerance_fraction)
-    kept = [agents.index(agent) for agent in (config.agents or agents)]
-    out = {name: per_agent[name][:, kept] for name in config.fault}
+    config = task.metrics
+    per_agent = fault_metrics_of_arrays(t, f, f_hat, onsets, agents, faults, settle=config.settle,
+                                        tolerance_fraction=config.tolerance_fraction)
+    kept = config.agents or agents
+    out = {name: np.array([[per_agent[a][fault][name] for fault in faults] for a in kept]) for name in config.fault}
     if config.disturbance_ratio:
-        ratios = dict.fromkeys(RATIO_VARIABLES, np.full(f.shape[0], np.nan))
+        ratios = dict.fromkeys(RATIO_VARIABLES, np.nan)
         if calm is not None:
-            ratios = disturbance_ratio_of_runs(t, calm, d)
-        out.update({variable: ratios[key] for key, variable in RATIO_VARIABLES.items()})
+            ratios = disturbance_ratio_of_arrays(t, calm, d)
+        out.update({variable: np.float64(ratios[key]) for key, variable in RATIO_VARIABLES.items()})
     return out
 
 
