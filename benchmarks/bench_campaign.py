@@ -3,9 +3,13 @@
 Run from the repository root:
 
     PYTHONPATH=src python benchmarks/bench_campaign.py [--runs 1000] [--workers 1 2] [--batch-size B]
+        [--variant full] [--repeat 3]
 
 Prints wall-clock times (total, cluster start-up, computation) and the
-speed-up against one worker measured in the same invocation. Results go to a
+speed-up against one worker measured in the same invocation. With
+``--repeat N`` the worker counts run N times alternately and the best of each
+is kept, so that a drift of this machine's speed during the invocation biases
+neither side. Results go to a
 temporary directory that is removed afterwards.
 """
 
@@ -34,6 +38,17 @@ def campaign(runs: int, variant: str):
                            "metrics": {"disturbance_ratio": True}, "sweep": sweep})
 
 
+def timed_campaign(args, workers: int):
+    """(CampaignReport, total wall time s) of one campaign on ``workers`` local workers, in a temporary directory."""
+    out = tempfile.mkdtemp(prefix="wingwatch-bench-")
+    try:
+        start = time.perf_counter()
+        report = run_campaign(campaign(args.runs, args.variant), out, workers=workers, batch_size=args.batch_size)
+        return report, time.perf_counter() - start
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=1000)
@@ -41,22 +56,21 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=None)
     parser.add_argument("--variant", choices=["estimation", "full"], default="estimation",
                         help="estimation: u = 0, no health monitor (the paper's study); full: as shipped")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="run the worker counts this many times, alternately, and keep the best of each")
     args = parser.parse_args()
-    rows = []
-    for workers in args.workers:
-        out = tempfile.mkdtemp(prefix="wingwatch-bench-")
-        try:
-            start = time.perf_counter()
-            report = run_campaign(campaign(args.runs, args.variant), out, workers=workers,
-                                  batch_size=args.batch_size)
-            total = time.perf_counter() - start
-        finally:
-            shutil.rmtree(out, ignore_errors=True)
-        rows.append((workers, report, total))
-        print(f"  {workers} worker(s): {total:.1f} s", file=sys.stderr, flush=True)
+    best: dict[int, tuple] = {}
+    for _ in range(args.repeat):
+        for workers in args.workers:
+            report, total = timed_campaign(args, workers)
+            if workers not in best or total < best[workers][1]:
+                best[workers] = (report, total)
+            print(f"  {workers} worker(s): {total:.1f} s", file=sys.stderr, flush=True)
+    rows = [(workers, *best[workers]) for workers in dict.fromkeys(args.workers)]
     base = rows[0][2]
     print(f"\n{args.runs} runs of paper_wind ({args.variant}; 400 s, dt = 0.01 s), {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the end")
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the end"
+          + (f"; best of {args.repeat} alternating runs" if args.repeat > 1 else ""))
     print(f"| workers | batch size | batches | total [s] | start-up [s] | compute [s] | runs/s | speed-up (total) |"
           f" speed-up (compute) |")
     print("|---|---|---|---|---|---|---|---|---|")
