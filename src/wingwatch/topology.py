@@ -16,15 +16,17 @@ component contains a pinned agent.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Literal, Sequence, get_args
+from typing import TYPE_CHECKING, Callable, Literal, Sequence, get_args
 
-import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from wingwatch.errors import TopologyError
+
+if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
+    import networkx as nx
 
 __all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES"]
 
@@ -142,6 +144,8 @@ class Topology:
             raise TopologyError(f"a {kind} graph needs at least {minimum} agents, got {n_agents}")
         if kind == "random":
             return cls.random_geometric_like(n_agents, mean_degree, seed)
+        import networkx as nx
+
         generator = {"line": nx.path_graph, "star": lambda n: nx.star_graph(n - 1), "ring": nx.cycle_graph,
                      "complete": nx.complete_graph}[kind]
         return cls.from_edges(n_agents, list(generator(n_agents).edges))
@@ -224,6 +228,8 @@ class Topology:
     # graph properties ---------------------------------------------------
     def graph(self) -> nx.DiGraph | nx.Graph:
         """The graph as networkx; directed edges point along the information flow j -> i."""
+        import networkx as nx
+
         if self.directed:
             g = nx.DiGraph()
             g.add_nodes_from(range(self.n_agents))
@@ -337,9 +343,10 @@ def default_labels(n: int) -> tuple[str, ...]:
 
 def _orphan_groups(topology: Topology) -> list[set[int]]:
     """Groups of agents (weakly connected components) that do not contain the leader."""
-    g = topology.graph()
-    components = nx.weakly_connected_components(g) if topology.directed else nx.connected_components(g)
-    return sorted((set(c) for c in components if 0 not in c), key=min)
+    _, component = csgraph.connected_components(topology.adjacency_sparse, directed=topology.directed,
+                                                connection="weak")
+    groups = [set(np.flatnonzero(component == c).tolist()) for c in np.unique(component) if c != component[0]]
+    return sorted(groups, key=min)
 
 
 def _validated_adjacency(adjacency, directed: bool) -> sp.csr_array:
