@@ -143,3 +143,17 @@ def test_the_random_family_is_the_ring_with_chords_and_bad_families_are_refused(
         Topology.family("ring", 2)
     with pytest.raises(TopologyError, match="unknown graph family 'grid'"):
         Topology.family("grid", 9)
+
+
+def test_orphan_groups_against_networkx_components():
+    """The groups cut off from the leader equal networkx's (weakly) connected components without agent 0."""
+    from wingwatch.topology import _orphan_groups
+
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        n = int(rng.integers(2, 30))
+        edges = [tuple(e) for e in rng.integers(0, n, size=(int(rng.integers(0, 2 * n)), 2)) if e[0] != e[1]]
+        topology = Topology.from_edges(n, edges, directed=bool(trial % 2))
+        g = topology.graph()
+        components = nx.weakly_connected_components(g) if topology.directed else nx.connected_components(g)
+        assert _orphan_groups(topology) == sorted((set(c) for c in components if 0 not in c), key=min)
