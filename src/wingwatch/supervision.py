@@ -50,7 +50,28 @@ class Event:
 
 
 class Supervisor(ABC):
-    """Template for a component that acts between blocks at a fixed period."""
+    """Template for a component that acts between blocks at a fixed period.
+
+    Examples
+    --------
+    A passive supervisor that keeps the largest |f_hat| it sees at its instants:
+
+    >>> import dataclasses
+    >>> import numpy as np
+    >>> from wingwatch.scenario import load_scenario
+    >>> class PeakWatch(Supervisor):
+    ...     passive = True
+    ...     def reset(self, view):
+    ...         self.peak, self.instants = 0.0, 0
+    ...     def update(self, t, view):
+    ...         self.peak = max(self.peak, float(np.abs(view.fault_estimate()).max()))
+    ...         self.instants += 1
+    >>> sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 12.0}).build()
+    >>> watch = PeakWatch()
+    >>> ds = dataclasses.replace(sim, supervisors=[watch], supervisor_period=0.5).run()
+    >>> watch.instants, watch.peak > 1.5  # every 0.5 s; follower 1's step of 2.0 from 10 s
+    (24, True)
+    """
 
     #: True for a supervisor that only watches: it reads the estimates, records events and outputs, and
     #: never sets a compensation nor makes a UAV leave. The simulator calls a passive supervisor through
