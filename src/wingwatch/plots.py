@@ -76,7 +76,7 @@ from wingwatch.errors import ScenarioError
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "write_run_figures",
-    "write_paper_figures", "event_times", "PNG_DPI",
+    "write_paper_figures", "event_times", "save_figure", "PNG_DPI",
 ]
 
 RunSelection = int | Literal["band"]
@@ -653,13 +653,27 @@ def plot_health_timeline(ds: xr.Dataset, *, run: int = 0) -> Figure:
     return _finish(fig, [ax], "Health timeline", f"seed {seed}" if seed is not None else "")
 
 
-def _save(fig: Figure, out_dir: Path, name: str) -> list[Path]:
-    """Save ``fig`` as ``name``.png and ``name``.pdf, then clear it to free its artists."""
+def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float = PNG_DPI) -> list[Path]:
+    """Write ``fig`` as ``name``.png (at ``dpi``) and ``name``.pdf in ``out_dir`` (created); return both paths.
+
+    The layout is solved once, by the PNG's draw, and the PDF keeps it:
+    solving a constrained layout again costs as much as half a draw. The
+    figure's layout stays fixed afterwards. The PDF has no creation date, so
+    the same figure gives the same file.
+    """
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
     creator = f"wingwatch {wingwatch.__version__}"
-    fig.savefig(paths[0], dpi=PNG_DPI, metadata={"Software": creator})
+    fig.savefig(paths[0], dpi=dpi, metadata={"Software": creator})
+    fig.set_layout_engine("none")
     fig.savefig(paths[1], metadata={"Creator": creator, "CreationDate": None})
+    return paths
+
+
+def _save(fig: Figure, out_dir: Path, name: str) -> list[Path]:
+    """:func:`save_figure`, then clear the figure to free its artists."""
+    paths = save_figure(fig, out_dir, name)
     fig.clear()
     return paths
 

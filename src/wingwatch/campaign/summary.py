@@ -147,12 +147,10 @@ def _figure(n_cells: int):
 def _save(fig, path: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
+    from wingwatch.plots import save_figure
+
     fig.tight_layout()
-    written = []
-    for suffix in (".png", ".pdf"):
-        target = path.with_suffix(suffix)
-        fig.savefig(target, dpi=130)
-        written.append(target)
+    written = save_figure(fig, path.parent, path.name, dpi=130)
     plt.close(fig)
     return written
 

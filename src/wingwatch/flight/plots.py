@@ -147,16 +147,12 @@ def plot_control_inputs(ds: xr.Dataset, run: int = 0, max_agents: int = 12) -> F
 
 def write_flight_figures(dataset: xr.Dataset, out_dir: str | Path, run: int = 0) -> list[Path]:
     """Write the trajectory, slot-error and control-input figures as PNG and PDF; return the paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from wingwatch.plots import save_figure
+
     written = []
     for stem, make in (("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors),
                        ("flight_control_inputs", plot_control_inputs)):
-        fig = make(dataset, run=run)
-        for suffix in (".png", ".pdf"):
-            path = out / f"{stem}{suffix}"
-            fig.savefig(path, dpi=200)
-            written.append(path)
+        written += save_figure(make(dataset, run=run), out_dir, stem)
     return written
 
 
