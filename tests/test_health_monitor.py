@@ -78,14 +78,12 @@ def test_bad_monitor_settings():
 
 def test_neighbourhood_max_against_a_loop_over_the_adjacency():
     """The crosstalk test's max of J over each UAV and the UAVs it hears, on random graphs with isolated UAVs."""
-    from wingwatch.health import DetectionThreshold
-    from wingwatch.topology import Topology
+    from _graphs import random_topologies
 
-    rng = np.random.default_rng(0)
-    for trial in range(30):
-        n = int(rng.integers(2, 25))
-        edges = [tuple(e) for e in rng.integers(0, n, size=(int(rng.integers(0, 3 * n)), 2)) if e[0] != e[1]]
-        topology = Topology.from_edges(n, edges, directed=bool(trial % 2))
+    from wingwatch.health import DetectionThreshold
+
+    for rng, topology in random_topologies(seed=0, trials=30, max_agents=25, edges_per_agent=3):
+        n = topology.n_agents
         monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1, topology=topology)
         J = rng.normal(size=(3, n))
         A = topology.adjacency

@@ -147,13 +147,11 @@ def test_the_random_family_is_the_ring_with_chords_and_bad_families_are_refused(
 
 def test_orphan_groups_against_networkx_components():
     """The groups cut off from the leader equal networkx's (weakly) connected components without agent 0."""
+    from _graphs import random_topologies
+
     from wingwatch.topology import _orphan_groups
 
-    rng = np.random.default_rng(7)
-    for trial in range(40):
-        n = int(rng.integers(2, 30))
-        edges = [tuple(e) for e in rng.integers(0, n, size=(int(rng.integers(0, 2 * n)), 2)) if e[0] != e[1]]
-        topology = Topology.from_edges(n, edges, directed=bool(trial % 2))
+    for _, topology in random_topologies(seed=7, trials=40, max_agents=30, edges_per_agent=2):
         g = topology.graph()
         components = nx.weakly_connected_components(g) if topology.directed else nx.connected_components(g)
         assert _orphan_groups(topology) == sorted((set(c) for c in components if 0 not in c), key=min)
