@@ -35,9 +35,10 @@ def simulation(duration: float, active: bool):
     if not active:
         return sim
     monitor = next(s for s in sim.supervisors if isinstance(s, HealthMonitor))
-    copy = ActiveHealthMonitor(monitor.threshold, monitor.period, monitor.confirm, monitor.recovery_fraction,
-                               monitor.degraded_fraction, monitor.accommodate, monitor.crosstalk_fraction,
-                               monitor.topology)
+    copy = ActiveHealthMonitor(monitor.threshold, monitor.period, confirm=monitor.confirm,
+                               recovery_fraction=monitor.recovery_fraction,
+                               degraded_fraction=monitor.degraded_fraction, accommodate=monitor.accommodate,
+                               crosstalk_fraction=monitor.crosstalk_fraction, topology=monitor.topology)
     return dataclasses.replace(sim, supervisors=[copy if s is monitor else s for s in sim.supervisors])
 
 
