@@ -152,6 +152,10 @@ def test_windowed_rms_over_chunks_against_a_direct_window():
             window = samples[max(0, k - W + 1):k + 1]
             expected = np.abs(samples[k]) if method == "peak" else np.sqrt(np.mean(window ** 2, axis=0))
             np.testing.assert_allclose(J[k], expected, rtol=1e-14, atol=0)
+    from wingwatch.errors import SimulationError
+
+    with pytest.raises(SimulationError, match=r"shape \(P, 2, 3, 2\)"):
+        monitor.evaluate(samples[0])  # one sample without its instant axis
 
 
 class _Recorder(Supervisor):  # a plain passive supervisor, with the default watch()

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import DesignError
+from wingwatch.errors import DesignError, SimulationError
 from wingwatch.estimator import ErrorSystem
 from wingwatch.supervision import Supervisor
 
@@ -227,6 +227,9 @@ class HealthMonitor(Supervisor):
         RMS: over the last ``window`` samples (fewer at the start), summed
         oldest first.
         """
+        if f_hat.ndim != 4 or f_hat.shape[1:] != self._recent.shape[1:]:
+            raise SimulationError(f"evaluate takes f_hat samples of shape (P, {', '.join(map(str, self._recent.shape[1:]))})"
+                                  f" (instants, runs, agents, faults); got {f_hat.shape}")
         self._count += f_hat.shape[0]
         if self.threshold.method == "peak":
             return np.abs(f_hat)
