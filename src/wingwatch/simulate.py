@@ -15,6 +15,9 @@ computed from the neighbours' zeta1 at the start of each step and held
 Steps are grouped into blocks of equal length; each block is one call of the
 compiled kernel for all runs and agents at once, so the Python overhead is
 per block, not per step or per agent. Block boundaries never change results.
+Blocks end at events and, when a supervisor acts, at each of its instants;
+a supervisor that only watches gets the states sampled at its instants
+inside long blocks instead (``Supervisor.watch``).
 """
 
 from __future__ import annotations
@@ -164,8 +167,10 @@ class Simulation:
         and a failure that leaves the formation removes its UAV (eq. 20 ->
         eq. 21) with the ``rewire`` rule.
     supervisors : list of Supervisor
-        Components that act every ``supervisor_period`` seconds between
-        blocks (health monitor, collision handling).
+        Components called every ``supervisor_period`` seconds (health
+        monitor, collision handling). One that acts ends a block at each of
+        its instants; passive ones (``Supervisor.passive``: they only watch)
+        get the states sampled at their instants after each block.
     rewire : str
         Rule for the links that replace a leaving UAV's (Topology.remove_agent).
     gain_guard : GainGuard, optional
