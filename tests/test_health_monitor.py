@@ -131,7 +131,7 @@ def _threshold():
 
 
 def test_windowed_rms_over_chunks_against_a_direct_window():
-    """J over chunks of 1, 7 and 30 samples equals sqrt(mean(f_hat^2)) over the last `window` samples, computed directly."""
+    """J over chunks of 1, 7, 30 and 37 samples equals sqrt(mean(f_hat^2)) over the last `window` samples."""
 
     class View:
         n_runs, n_agents, labels = 2, 3, ("L", "F1", "F2")

@@ -228,8 +228,9 @@ class HealthMonitor(Supervisor):
         oldest first.
         """
         if f_hat.ndim != 4 or f_hat.shape[1:] != self._recent.shape[1:]:
-            raise SimulationError(f"evaluate takes f_hat samples of shape (P, {', '.join(map(str, self._recent.shape[1:]))})"
-                                  f" (instants, runs, agents, faults); got {f_hat.shape}")
+            sizes = ", ".join(map(str, self._recent.shape[1:]))
+            raise SimulationError(f"evaluate takes f_hat samples of shape (P, {sizes}) (instants, runs, agents, "
+                                  f"faults); got {f_hat.shape}")
         self._count += f_hat.shape[0]
         if self.threshold.method == "peak":
             return np.abs(f_hat)

@@ -448,7 +448,7 @@ class _BatchRun:
         return x_hat.copy(), self.fault_estimates(z_lanes), residual
 
     def fault_estimates(self, z_lanes: np.ndarray) -> np.ndarray:
-        """f_hat = eta_hat + S x_hat (eq. 9) of the stacked states ``z_lanes`` (..., lanes, nz), shape (..., R, N, q)."""
+        """f_hat = eta_hat + S x_hat (eq. 9) of stacked states ``z_lanes`` (..., lanes, nz): (..., R, N, q)."""
         lanes = self._per_agent(z_lanes)
         return lanes[..., 2 * self.n:] + lanes[..., self.n:2 * self.n] @ self.estimator.S.T
 
