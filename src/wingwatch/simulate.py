@@ -569,8 +569,7 @@ def _instants_inside(block: Block, period: float | None) -> np.ndarray:
     if period is None:
         return np.zeros(0, dtype=np.int64)
     ends = block.times[:-1] + block.dt  # the time a block ending before step j would end at
-    ratio = ends / period
-    return 1 + np.flatnonzero(np.abs(ratio - np.round(ratio)) < 1e-7)
+    return 1 + np.flatnonzero(_is_multiple(ends, period))
 
 
 def _sample_slots(recorded: np.ndarray, instants: np.ndarray) -> np.ndarray:
@@ -582,9 +581,10 @@ def _sample_slots(recorded: np.ndarray, instants: np.ndarray) -> np.ndarray:
     return slots
 
 
-def _is_multiple(t: float, period: float) -> bool:
-    ratio = t / period
-    return abs(ratio - round(ratio)) < 1e-7
+def _is_multiple(t, period: float):
+    """Whether ``t`` (s; a float or an array) is a multiple of ``period``, to within rounding."""
+    ratio = np.asarray(t) / period
+    return np.abs(ratio - np.round(ratio)) < 1e-7
 
 
 def _restrict(topology: Topology, active: list[int]) -> Topology:
