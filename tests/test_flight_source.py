@@ -186,6 +186,42 @@ def test_dead_reckoning_when_the_leader_link_is_cut():
     assert np.hypot(block.extra["slot_error_x"], block.extra["slot_error_y"])[-1, 0, 2] < 0.5
 
 
+@pytest.mark.parametrize("per_uav_wind", [False, True])
+@pytest.mark.parametrize("collision", [False, True])
+def test_in_formation_pass_equals_the_general_reference_pass(per_uav_wind, collision):
+    """A block in which every UAV flies in formation and hears its leader takes the kernel's branch-free
+    reference pass; one cut link sends the whole batch through the general pass. Runs 0 and 1, untouched,
+    must fly bit-identically either way (runs of a batch are independent), in shared and per-UAV wind, with
+    and without collision handling (UAVs starting up to 6 m off their slots 10 m apart, r_desire = 8 m: the
+    avoidance shifts act)."""
+    config = FlightConfig(formation={"shape": "v", "spacing": 10.0}, initial_offset=(-20.0, 10.0),
+                          initial_position_spread=6.0, leader_path={"kind": "turn", "turn_rate_deg_s": 3.0},
+                          collision={"enabled": collision, "r_min": 2.0, "r_desire": 8.0, "r_max": 12.0})
+    rng = np.random.default_rng(5)
+    wind = rng.normal(size=(3, 5 if per_uav_wind else 1, 2)) * 2.0
+
+    def flown(cut):
+        flight = config.build(5)
+        flight.reset(3, 5, 1, ActuatorBank({}, 3, 5, 1), [np.random.default_rng(r) for r in range(3)])
+        if cut:
+            flight.leader_link[2, 3] = False
+        blocks = []
+        for b in range(4):
+            times = b * 5.0 + np.arange(500) * 0.01
+            w = np.broadcast_to(wind * (1.0 + np.sin(times))[:, None, None, None], (500, 3, 5, 2))
+            blocks.append(flight.advance(times, 0.01, w))
+        return blocks
+
+    regular, general = flown(False), flown(True)
+    for a, b in zip(regular, general):
+        np.testing.assert_array_equal(a.u_cmd[:, :2], b.u_cmd[:, :2])
+        for name in ("pos_x", "pos_y", "speed", "slot_error_x", "slot_error_y"):
+            np.testing.assert_array_equal(a.extra[name][:, :2], b.extra[name][:, :2])
+    assert not np.array_equal(regular[-1].u_cmd[:, 2], general[-1].u_cmd[:, 2])  # the cut link did act
+    if collision:
+        assert regular[0].extra["reward"][:, :2].min() < 0.0  # UAVs inside r_desire: pushed apart
+
+
 def _true_slot_distance(flight, block, follower):
     s = flight.state()
     psi = s["heading"][0, 0]

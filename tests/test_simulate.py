@@ -232,6 +232,23 @@ def test_results_do_not_depend_on_block_size(monkeypatch):
     assert_identical(full_simulation().run([0, 1]), reference)
 
 
+@pytest.mark.parametrize("events, max_steps, cut_period", [
+    ([], 1000, None), ([0.35, 1.0, 2.005], 7, None), ([0.9, 1.234], 50, 0.1), ([0.5], 3, 0.25)])
+def test_blocks_cover_the_steps_in_order_with_consecutive_record_slots(events, max_steps, cut_period):
+    """time_blocks: every output sample taken once, in order, and each block's samples consecutive (the
+    recorder writes a block's samples to a slice), with events between grid points and blocks cut short."""
+    dt, record_every, duration = 0.01, 3, 2.5
+    blocks = list(simulate.time_blocks(duration, dt, record_every, events, max_steps, cut_period))
+    slots = [block.record_slot[block.record_slot >= 0] for block in blocks]
+    for block_slots in slots:
+        if block_slots.size:
+            np.testing.assert_array_equal(block_slots, block_slots[0] + np.arange(block_slots.size))
+    np.testing.assert_array_equal(np.concatenate(slots), np.arange(int(np.ceil(round(duration / dt) / record_every))))
+    starts = np.concatenate([block.times for block in blocks])
+    assert np.all(np.diff(starts) > 0) and starts[0] == 0.0
+    assert sum(block.times.size * block.dt for block in blocks) == pytest.approx(duration)
+
+
 @pytest.mark.parametrize("variables", [["f", "f_hat", "d"], ["f_hat"], ["x", "u_cmd", "wind_speed"], []])
 def test_recording_a_subset_of_variables_keeps_their_values(variables):
     """Only the named trajectories are kept, with the full run's values; f_hat without the state is computed

@@ -68,7 +68,8 @@ BLOCK_ELEMENT_BUDGET = 4_000_000
 class Block:
     """Consecutive steps of equal length ``dt`` starting at ``times``.
 
-    ``record_slot[k]`` is the output sample taken at the start of step k, or -1.
+    ``record_slot[k]`` is the output sample taken at the start of step k, or -1;
+    the samples of a block are consecutive.
     """
 
     times: np.ndarray
@@ -505,8 +506,7 @@ class _BatchRun:
                     f"the simulation diverged (non-finite state) by t = {t_end:.4g} s "
                     f"in run {self.run_indices[lane // self.n_agents]}, agent "
                     f"{sim.topology.labels[lane % self.n_agents]}; check the gains and the step dt")
-            rows = sample_slot[recorded]
-            rec.store(block, samples_z[rows], samples_res[rows], control, f, d, wind)
+            rec.store(block, recorded, sample_slot[recorded], samples_z, samples_res, control, f, d, wind)
             if period is not None:
                 self._supervise(block, instants, samples_z[sample_slot[instants]], t_end, period, view)
             if progress is not None:
@@ -562,6 +562,13 @@ def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
     for axis in range(2):  # two long loops: a broadcast over the last axis of length 2 is a loop per element
         np.multiply(compact, direction[axis], out=velocity[..., axis])
     return np.broadcast_to(velocity, speed.shape + (2,))
+
+
+def _sample_rows(samples: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``samples[rows]``, as a view when the rows are the first ``rows.size`` ones (no supervisor instant between)."""
+    if rows.size and rows[-1] == rows.size - 1:  # increasing from 0: exactly 0, 1, ..., size - 1
+        return samples[:rows.size]
+    return samples[rows]
 
 
 def _instants_inside(block: Block, period: float | None) -> np.ndarray:
@@ -644,32 +651,41 @@ class _Recorder:
         n = max(n_samples, 1)
         return np.empty((n, self.b.lanes, self.b.nz)), np.empty((n, self.b.lanes, self.b.p))
 
-    def store(self, block: Block, slots_z, slots_res, control, f, d, wind) -> None:
-        mask = block.record_slot >= 0
-        if not np.any(mask):
+    def store(self, block: Block, recorded: np.ndarray, rows: np.ndarray, samples_z: np.ndarray,
+              samples_res: np.ndarray, control, f, d, wind) -> None:
+        """Copy a block's recorded outputs into the output arrays.
+
+        ``recorded`` (K,) marks the block's recorded steps; ``rows`` are their
+        rows in the block's state samples ``samples_z`` and ``samples_res``.
+        A block's record slots are consecutive, so the outputs are written to
+        a slice of the output arrays (indexing by an array of slots copies
+        element by element, several times slower for the few lanes of one run).
+        """
+        count = rows.size
+        if count == 0:
             return
-        slots = block.record_slot[mask]
+        first = int(block.record_slot[recorded][0])
+        out = slice(first, first + count)
         b = self.b
-        count = slots.size
-        z = slots_z[:count].reshape(count, b.n_runs, b.n_agents, b.nz)
+        z = _sample_rows(samples_z, rows).reshape(count, b.n_runs, b.n_agents, b.nz)
         if self.z is not None:
-            self.z[slots] = z
+            self.z[out] = z
         if self.f_hat is not None:
-            self.f_hat[slots] = _estimated_fault(z, b.sim.estimator.S, b.n)
+            self.f_hat[out] = _estimated_fault(z, b.sim.estimator.S, b.n)
         if self.residual is not None:
-            self.residual[slots] = slots_res[:count].reshape(count, b.n_runs, b.n_agents, b.p)
-        for recorded, values in ((self.u, control.u_applied), (self.u_cmd, control.u_cmd), (self.d, d)):
-            if recorded is not None:
-                recorded[slots] = values[mask]
+            self.residual[out] = _sample_rows(samples_res, rows).reshape(count, b.n_runs, b.n_agents, b.p)
+        for kept, values in ((self.u, control.u_applied), (self.u_cmd, control.u_cmd), (self.d, d)):
+            if kept is not None:
+                kept[out] = values[recorded]
         if self.f is not None:
-            self.f[slots] = f[mask][:, None]
+            self.f[out] = f[recorded][:, None]
         if wind is not None and "wind_speed" in self.keep:
             if self.wind is None:
                 self.wind = np.zeros((b.n_records, b.n_runs, b.n_agents))
-            self.wind[slots] = wind[mask]
+            self.wind[out] = wind[recorded]
         for name, values in control.extra.items():
             if name in self.extra:  # a source may return extras for the recorded steps only (ControlSource.advance)
-                self.extra[name][slots] = values[mask] if values.shape[0] == mask.size else values[:count]
+                self.extra[name][out] = values[recorded] if values.shape[0] == recorded.size else values[:count]
 
     def dataset(self) -> xr.Dataset:
         b, sim = self.b, self.b.sim

@@ -4,10 +4,11 @@ A lane is one UAV of one run, ordered run-major (lane = r N + i, agent 0 of
 each run is its leader), the order of :class:`wingwatch.actuators.ActuatorBank`.
 
 Per step, in phases over all lanes: the reference point of every lane (the
-planned path for a leader, the slot for a follower; scalar, run by run),
-then the virtual target ahead of it, PNG command and speed command (one
-vectorised loop), the actuator model of eqs. 17-18 (the one shared
-implementation), then the kinematics of eq. 1 (vectorised loops); each
+planned path for a leader, the slot for a follower; run by run, without
+per-lane tests when the whole block flies in formation), then the virtual
+target ahead of it, PNG command and speed command (one vectorised loop), the
+actuator model of eqs. 17-18 (the one shared implementation), then the
+kinematics of eq. 1 (one vectorised loop); each
 lane's state and its work of the step are rows of one array, ``lane_data``
 (rows documented below ``LANE_FIELDS``). Followers read the leader's
 state from ``known`` (refreshed each step where ``link`` is True, predicted
@@ -83,16 +84,15 @@ _LX, _LY, _LPSI, _LC, _LS, _LV, _LW = range(len(LANE_FIELDS))
 # The rows of lane_data after the state hold one step's work: the reference point each lane steers
 # to (position m, ground velocity m/s, acceleration m/s^2), the velocity of the frame carrying it and
 # the lane's wind (m/s); the limited PNG command (m/s^2), the speed command (m/s) and the slot error
-# (x, y, along, cross; m); the turn factors of the step (turn_factors); the compensation subtracted
-# from the command and the applied command (m/s^2). One array, so that the compiled loops over lanes
-# vectorise (a loop over many separate arrays needs more run-time aliasing checks than the compiler
-# will insert) and a call passes one array (each array argument costs a reference count per call).
+# (x, y, along, cross; m); the compensation subtracted from the command and the applied command
+# (m/s^2). One array, so that the compiled loops over lanes vectorise (a loop over many separate
+# arrays needs more run-time aliasing checks than the compiler will insert) and a call passes one
+# array (each array argument costs a reference count per call).
 _SX, _SY, _SVX, _SVY, _SAX, _SAY, _FX, _FY, _WX, _WY = range(7, 17)
 _U, _VCMD_ROW, _GX, _GY, _GA, _GC = range(17, 23)
-_CT, _ST, _SA, _SC = range(23, 27)
-_COMP, _APPLIED = 27, 28
+_COMP, _APPLIED = 23, 24
 #: Number of rows of ``lane_data``; the first ``len(LANE_FIELDS)`` are the state.
-LANE_ROWS = 29
+LANE_ROWS = 25
 #: Row of ``lane_data`` holding the compensation (m/s^2) subtracted from each lane's PNG command.
 COMPENSATION_ROW = _COMP
 
@@ -152,6 +152,35 @@ def _leader_fields(state, row):
     """
     return (state[row, 0], state[row, 1], state[row, 3], state[row, 4], state[row, 5], state[row, 6],
             state[row, 7], state[row, 8])
+
+
+@numba.njit(cache=True)
+def _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy, forward, left, forward_rate, left_rate):
+    """Reference of a follower: its slot (forward, left) m, moving at (forward_rate, left_rate) m/s, of a leader.
+
+    (lx, ly, lc, ls, lv, lw, lvx, lvy): the leader state as the follower
+    knows it (``KNOWN_FIELDS`` without psi). Returns the slot's position (m),
+    ground velocity (m/s) and acceleration (m/s^2), and the velocity of the
+    frame carrying it (m/s): the air mass around the leader, its wind w_L.
+    """
+    sx, sy, svx, svy, sax, say = slot_state(lx, ly, lc, ls, lv, lw, lvx, lvy, forward, left)
+    svx += forward_rate * lc - left_rate * ls
+    svy += forward_rate * ls + left_rate * lc
+    return sx, sy, svx, svy, sax, say, lvx - lv * lc, lvy - lv * ls
+
+
+@numba.njit(cache=True)
+def _in_formation(mode, link, pending, n_agents, t_last):
+    """Whether every lane flies in formation, every follower hears its leader and no slot changes by ``t_last``.
+
+    Such a block needs none of the per-lane tests of the general reference
+    pass (flight modes, dead reckoning, slot reassignment), and none of them
+    can change inside a block: departures and link cuts come between blocks.
+    """
+    for lane in range(mode.shape[0]):
+        if mode[lane] != _FORMATION or pending[lane, 2] <= t_last or not (link[lane] or lane % n_agents == 0):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
@@ -369,33 +398,46 @@ def _turn_rate(lateral_accel, speed, rate_limit):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _advance_lanes(lane_data, applied_row, rate_limit, dt, small_turns, response, max_change, min_speed,
-                   max_speed):
-    """Fly every lane one step (eq. 1 with wind) under the lateral acceleration in row ``applied_row`` (m/s^2).
+def _fly(x, y, c, s, psi, speed, lateral_accel, speed_cmd, wind_x, wind_y, dt, limits, small_turns):
+    """One UAV's state after one step (eq. 1 with wind) under ``lateral_accel`` (m/s^2).
 
-    Three vectorised loops: the turn rate omega = a / V within the limit
-    (rad/s); its turn factors (:func:`turn_factors`; ``small_turns``: every
-    turn angle is below ``SERIES_ANGLE``, so the factors need no
-    trigonometric call and the loop vectorises); then airspeed, position and
-    heading.
+    The turn rate omega = a / V within its limit (rad/s), the turn factors
+    of the step's turn angle (``small_turns``: below ``SERIES_ANGLE``, by
+    series, without a trigonometric call), then airspeed, position and
+    heading. ``limits`` = (rate limit rad/s, speed response, largest speed
+    change m/s per step, min speed, max speed m/s). Returns x, y (m), cos
+    and sin of the heading, the heading (rad), the airspeed (m/s) and omega.
+    """
+    rate_limit, response, max_change, min_speed, max_speed = limits
+    omega = _turn_rate(lateral_accel, speed, rate_limit)
+    factors = small_turn(omega * dt) if small_turns else turn_factors(omega * dt)
+    new_speed = _clip(speed_step(speed, speed_cmd, response, max_change), min_speed, max_speed)
+    x, y, c, s = arc_step(x, y, c, s, 0.5 * (speed + new_speed), wind_x, wind_y, dt, factors)
+    return x, y, c, s, psi + omega * dt, new_speed, omega
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _advance_lanes(lane_data, applied_row, dt, small_turns, limits):
+    """Fly every lane one step (:func:`_fly`) under the lateral acceleration in row ``applied_row``, in one loop.
+
+    When every turn angle is below ``SERIES_ANGLE`` (``small_turns``:
+    |omega| <= the rate limit) the loop has no trigonometric call and
+    vectorises. One copy of the loop per value of the flag: tested inside a
+    single loop, the flag kept the compiler from vectorising it (1.4x the time).
     """
     d = lane_data
-    for lane in range(d.shape[1]):
-        d[_LW, lane] = _turn_rate(d[applied_row, lane], d[_LV, lane], rate_limit)
     if small_turns:
         for lane in range(d.shape[1]):
-            d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane] = small_turn(d[_LW, lane] * dt)
+            (d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], d[_LPSI, lane], d[_LV, lane],
+             d[_LW, lane]) = _fly(d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], d[_LPSI, lane],
+                                  d[_LV, lane], d[applied_row, lane], d[_VCMD_ROW, lane], d[_WX, lane], d[_WY, lane],
+                                  dt, limits, True)
     else:
         for lane in range(d.shape[1]):
-            d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane] = turn_factors(d[_LW, lane] * dt)
-    for lane in range(d.shape[1]):
-        speed, omega = d[_LV, lane], d[_LW, lane]
-        new_speed = _clip(speed_step(speed, d[_VCMD_ROW, lane], response, max_change), min_speed, max_speed)
-        x, y, c, s = arc_step(d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], 0.5 * (speed + new_speed),
-                              d[_WX, lane], d[_WY, lane], dt, (d[_CT, lane], d[_ST, lane], d[_SA, lane], d[_SC, lane]))
-        d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane] = x, y, c, s
-        d[_LPSI, lane] += omega * dt
-        d[_LV, lane] = new_speed
+            (d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], d[_LPSI, lane], d[_LV, lane],
+             d[_LW, lane]) = _fly(d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane], d[_LPSI, lane],
+                                  d[_LV, lane], d[applied_row, lane], d[_VCMD_ROW, lane], d[_WX, lane], d[_WY, lane],
+                                  dt, limits, False)
 
 
 @numba.njit(cache=True)
@@ -440,9 +482,10 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     """Fly ``times.size`` steps of length ``dt`` for every lane, updating the state in place.
 
     Each step runs in phases: the reference of every lane (run by run:
-    leader broadcast, flight modes, slots; scalar code, written here rather
-    than in a function because a call costs a reference count per array
-    argument), the commands (one vectorised loop, then the lanes off the
+    leader broadcast, flight modes, slots; written here rather than in a
+    function because a call costs a reference count per array argument; when
+    every UAV flies in formation and hears its leader for the whole block,
+    a loop over a run's followers without the per-lane tests), the commands (one vectorised loop, then the lanes off the
     formation mode), the actuator model, turn rates and kinematics
     (vectorised loops), then the dead reckoning of followers cut off from
     their leader.
@@ -488,6 +531,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     filter_gain = 1.0 if gp[12] <= 0.0 else 1.0 - math.exp(-dt / gp[12])
     response, max_change = 1.0 - math.exp(-dt / gp[5]), gp[8] * dt
     small_turns = rate_limit * dt < SERIES_ANGLE  # |omega| <= rate_limit
+    flight_limits = (rate_limit, response, max_change, gp[6], gp[7])
     applied_row = _APPLIED if actuator_failures else _U  # the lateral acceleration actually flown
     info = np.empty((n_runs, len(KNOWN_FIELDS)))
     special = np.empty(d.shape[1], dtype=np.int64)  # lanes off the formation mode at this step
@@ -495,6 +539,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     collisions = cp[0] != 0.0
     current = np.empty_like(contacts)
     path = _path_block(times, path_kind, path_params, waypoints, arc)
+    in_formation = times.shape[0] > 0 and _in_formation(mode, link, pending, n_agents, times[-1])
     for k in range(times.shape[0]):
         t = times[k]
         px, py, pvx, pvy, pax, pay = path[k, 0], path[k, 1], path[k, 2], path[k, 3], path[k, 4], path[k, 5]
@@ -510,6 +555,25 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
             _broadcast(info, r, d, leader, omega_filtered[r],
                        d[_LV, leader] * d[_LC, leader] + wlx, d[_LV, leader] * d[_LS, leader] + wly)
             leader_in = mode[leader] == _FORMATION
+            if in_formation:  # the common case, without the general pass's tests: the follower loop vectorises
+                fx, fy = (wlx, wly) if air else (0.0, 0.0)
+                d[_WX, leader], d[_WY, leader] = wlx, wly
+                d[_SX, leader], d[_SY, leader] = px + drift[r, 0], py + drift[r, 1]
+                d[_SVX, leader], d[_SVY, leader], d[_SAX, leader], d[_SAY, leader] = pvx + fx, pvy + fy, pax, pay
+                d[_FX, leader], d[_FY, leader] = fx, fy
+                lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(info, r)
+                base = np.uint64(leader)  # unsigned bounds: signed ones keep numba's negative-index test
+                for lane in range(base + np.uint64(1), base + np.uint64(n_agents)):
+                    d[_WX, lane] = wind[k, r, lane - base, 0] if per_uav_wind else wlx
+                    d[_WY, lane] = wind[k, r, lane - base, 1] if per_uav_wind else wly
+                    sx, sy, svx, svy, sax, say, fx, fy = _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy,
+                                                                         slots[lane, 0], slots[lane, 1], 0.0, 0.0)
+                    if collisions:
+                        sx += avoid[lane, 0]
+                        sy += avoid[lane, 1]
+                    d[_SX, lane], d[_SY, lane], d[_SVX, lane], d[_SVY, lane] = sx, sy, svx, svy
+                    d[_SAX, lane], d[_SAY, lane], d[_FX, lane], d[_FY, lane] = sax, say, fx, fy
+                continue
             for i in range(n_agents):
                 lane = leader + i
                 d[_WX, lane] = wind[k, r, i if per_uav_wind else 0, 0] if has_wind else 0.0
@@ -542,11 +606,8 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
                     of, ol, rf, rl = slots[lane, 0], slots[lane, 1], 0.0, 0.0
                     if m == _EXIT:
                         of, ol, rf, rl = _exit_offset(escape[lane], ep, t)
-                    sx, sy, svx, svy, sax, say = slot_state(lx, ly, lc, ls, lv, lw, lvx, lvy, of, ol)
-                    svx += rf * lc - rl * ls
-                    svy += rf * ls + rl * lc
-                    # the slot is carried by the air mass around the leader: its wind w_L
-                    fx, fy = lvx - lv * lc, lvy - lv * ls
+                    sx, sy, svx, svy, sax, say, fx, fy = _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy,
+                                                                         of, ol, rf, rl)
                     if collisions:
                         sx += avoid[lane, 0]
                         sy += avoid[lane, 1]
@@ -574,7 +635,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
             for lane in range(d.shape[1]):
                 omega = _turn_rate(d[applied_row, lane], d[_LV, lane], rate_limit)
                 extra[_OMEGA, j, lane], extra[_ALAT, j, lane] = omega, omega * d[_LV, lane]
-        _advance_lanes(d, applied_row, rate_limit, dt, small_turns, response, max_change, gp[6], gp[7])
+        _advance_lanes(d, applied_row, dt, small_turns, flight_limits)
         for q in range(n_reckoning):
             _dead_reckon(known[reckoning[q]], dt)
     if times.shape[0] > 0:
