@@ -7,6 +7,7 @@ import pytest
 
 from wingwatch.errors import ScenarioError
 from wingwatch.flight import FlightConfig, load_flight_config
+from wingwatch.flight import formation
 from wingwatch.flight.formation import slot_offsets
 
 
@@ -84,3 +85,23 @@ def test_wrong_number_of_explicit_offsets_and_paper_size():
 def test_paper_preset_defaults():
     config = FlightConfig()
     assert config.png_gain == 3.0 and config.formation.shape == "paper"
+
+
+@pytest.mark.parametrize("n_points", [2, 7, 300])
+def test_nearest_neighbours_match_a_k_d_tree(n_points, monkeypatch):
+    """Both branches (every pair; the k-d tree above DIRECT_NEIGHBOUR_POINTS, forced here) against scipy's
+    cKDTree queried directly, on random points (no ties)."""
+    from scipy.spatial import cKDTree
+
+    points = np.random.default_rng(n_points).uniform(-100.0, 100.0, size=(n_points, 2))
+    expected_distance, expected_index = cKDTree(points).query(points, k=2)
+    for threshold in (formation.DIRECT_NEIGHBOUR_POINTS, 1):
+        monkeypatch.setattr(formation, "DIRECT_NEIGHBOUR_POINTS", threshold)
+        distance, index = formation.nearest_neighbours(points)
+        np.testing.assert_allclose(distance, expected_distance[:, 1], rtol=1e-14)
+        np.testing.assert_array_equal(index, expected_index[:, 1])
+
+
+def test_coincident_slots_are_each_others_nearest():
+    distance, index = formation.nearest_neighbours(np.array([[0.0, 0.0], [5.0, 5.0], [5.0, 5.0]]))
+    assert distance.tolist()[1:] == [0.0, 0.0] and index.tolist()[1:] == [2, 1]

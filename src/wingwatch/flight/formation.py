@@ -38,7 +38,7 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["FormationShape", "slot_offsets", "check_slots", "assign_slots"]
+__all__ = ["FormationShape", "slot_offsets", "check_slots", "assign_slots", "nearest_neighbours", "DIRECT_NEIGHBOUR_POINTS"]
 
 FormationShape = Literal["paper", "v", "echelon", "line", "column", "explicit"]
 SHAPES = ("paper", "v", "echelon", "line", "column", "explicit")
@@ -118,26 +118,53 @@ def _explicit(offsets, n_agents: int) -> np.ndarray:
     return values
 
 
+#: Up to this many points, :func:`nearest_neighbours` compares every pair (a k-d tree costs more below,
+#: and importing scipy.spatial takes a quarter of a second at every start of a process).
+DIRECT_NEIGHBOUR_POINTS = 256
+
+
+def nearest_neighbours(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m) from each of (n, 2) points (n >= 2) to its nearest other point, and that point's index.
+
+    Every pair up to ``DIRECT_NEIGHBOUR_POINTS`` points, a k-d tree above.
+    Ties go to the lower index.
+
+    Examples
+    --------
+    >>> distance, index = nearest_neighbours(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]]))
+    >>> distance.tolist(), index.tolist()
+    ([5.0, 1.0, 1.0], [1, 2, 1])
+    """
+    n = points.shape[0]
+    if n <= DIRECT_NEIGHBOUR_POINTS:
+        distance = np.hypot(points[:, None, 0] - points[None, :, 0], points[:, None, 1] - points[None, :, 1])
+        np.fill_diagonal(distance, np.inf)
+        index = np.argmin(distance, axis=1)
+        return distance[np.arange(n), index], index
+    from scipy.spatial import cKDTree
+
+    distance, index = cKDTree(points).query(points, k=2)
+    return distance[:, 1], index[:, 1]
+
+
 def check_slots(offsets: np.ndarray, min_separation: float) -> None:
     """Refuse slots closer than ``min_separation`` (m) to each other or to the leader.
-
-    Uses a k-d tree, so it is cheap for ten thousand slots.
 
     Raises
     ------
     ScenarioError
-        Naming the first pair of agents (0 = leader) whose slots overlap.
+        Naming the lowest-numbered agent (0 = leader) whose slot overlaps
+        another, and the agent whose slot is nearest to it.
     """
-    from scipy.spatial import cKDTree
-
     if offsets.shape[0] < 2:
         return
-    pairs = cKDTree(offsets).query_pairs(min_separation, output_type="ndarray")
-    if pairs.size:
-        i, j = sorted(pairs[np.lexsort(pairs.T[::-1])][0])
-        distance = float(np.hypot(*(offsets[i] - offsets[j])))
-        raise ScenarioError(f"formation slots of agents {i} and {j} overlap: {distance:.3g} m apart, "
-                            f"less than min_slot_separation = {min_separation} m")
+    distance, index = nearest_neighbours(offsets)
+    overlapping = np.flatnonzero(distance < min_separation)
+    if overlapping.size:
+        i = int(overlapping[0])
+        j = int(index[i])
+        raise ScenarioError(f"formation slots of agents {min(i, j)} and {max(i, j)} overlap: {distance[i]:.3g} m "
+                            f"apart, less than min_slot_separation = {min_separation} m")
 
 
 def assign_slots(current: np.ndarray, candidates: np.ndarray, neighbours: int = 16,

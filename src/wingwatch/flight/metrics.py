@@ -34,6 +34,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import ScenarioError
+from wingwatch.flight.formation import nearest_neighbours
 
 __all__ = ["flight_metrics", "settling_time", "closest_approach", "PAPER_CONTROL_FIGURES",
            "paper_control_comparison", "paper_control_rows"]
@@ -80,15 +81,12 @@ def closest_approach(pos_x: np.ndarray, pos_y: np.ndarray) -> tuple[float, int, 
             if dist[k, a, b] < best[0]:
                 best = (float(dist[k, a, b]), int(start + k), int(a), int(b))
         return best
-    from scipy.spatial import cKDTree
-
     best = (math.inf, 0, 0, 0)
     for k in range(n_times):
-        points = np.column_stack([pos_x[k], pos_y[k]])
-        dist, index = cKDTree(points).query(points, k=2)
-        a = int(np.argmin(dist[:, 1]))
-        if dist[a, 1] < best[0]:
-            best = (float(dist[a, 1]), k, *sorted((a, int(index[a, 1]))))
+        dist, index = nearest_neighbours(np.column_stack([pos_x[k], pos_y[k]]))
+        a = int(np.argmin(dist))
+        if dist[a] < best[0]:
+            best = (float(dist[a]), k, *sorted((a, int(index[a]))))
     return best
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.flight.config import FlightConfig
-from wingwatch.flight.formation import assign_slots, slot_offsets
+from wingwatch.flight.formation import assign_slots, nearest_neighbours, slot_offsets
 from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, EXTRA_VARIABLES, LANE_FIELDS, LANE_ROWS,
                                      MODES, fly_block)
 from wingwatch.inputs import ControlBlock, ControlSource
@@ -365,12 +365,10 @@ def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> No
     """Refuse slots closer than r_desire when avoidance is on: it would push the formation apart."""
     if gain <= 0 or offsets.shape[0] < 2:
         return
-    from scipy.spatial import cKDTree
-
-    distance, index = cKDTree(offsets).query(offsets, k=2)
-    i = int(np.argmin(distance[:, 1]))
-    if distance[i, 1] < r_desire:
-        j = int(index[i, 1])
+    distance, index = nearest_neighbours(offsets)
+    i = int(np.argmin(distance))
+    if distance[i] < r_desire:
+        j = int(index[i])
         raise ScenarioError(f"flight.collision.r_desire = {r_desire} m exceeds the distance between the slots "
-                            f"of agents {min(i, j)} and {max(i, j)} ({distance[i, 1]:.3g} m): the avoidance "
+                            f"of agents {min(i, j)} and {max(i, j)} ({distance[i]:.3g} m): the avoidance "
                             "would push the formation apart; lower r_desire or widen the spacing")
