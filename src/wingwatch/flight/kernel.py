@@ -555,7 +555,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
             _broadcast(info, r, d, leader, omega_filtered[r],
                        d[_LV, leader] * d[_LC, leader] + wlx, d[_LV, leader] * d[_LS, leader] + wly)
             leader_in = mode[leader] == _FORMATION
-            if in_formation:  # the common case, without the general pass's tests: the follower loop vectorises
+            if in_formation:  # the common case: no per-lane tests of modes, links and slot changes
                 fx, fy = (wlx, wly) if air else (0.0, 0.0)
                 d[_WX, leader], d[_WY, leader] = wlx, wly
                 d[_SX, leader], d[_SY, leader] = px + drift[r, 0], py + drift[r, 1]
