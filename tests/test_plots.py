@@ -299,6 +299,22 @@ def test_write_run_figures_writes_png_and_pdf_files(no_wind, tmp_path):
     assert plt.get_fignums() == []  # nothing left registered with pyplot
 
 
+def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(no_wind, tmp_path):
+    """write_figures with a pool of two spawned processes: the same files, in the jobs' order, and the same
+    PNG bytes as drawn in this process (each figure is drawn from the datasets the pool received once)."""
+    one_agent = no_wind.isel(agent=[1])
+    jobs = plots.run_figure_jobs(one_agent, "case", tmp_path / "here")
+    here = plots.write_figures(jobs, {"case": one_agent}, workers=1)
+    jobs = plots.run_figure_jobs(one_agent, "case", tmp_path / "pool")
+    pooled = plots.write_figures(jobs, {"case": one_agent}, workers=2)
+    assert [p.name for p in pooled] == [p.name for p in here] and len(here) == 12
+    for a, b in zip(here, pooled):
+        assert b.parent == tmp_path / "pool"
+        if a.suffix == ".png":
+            assert a.read_bytes() == b.read_bytes()
+    _assert_figure_files(pooled)
+
+
 @pytest.mark.slow
 def test_write_paper_figures_writes_every_file(no_wind, wind, tmp_path):
     paths = plots.write_paper_figures(no_wind, wind, tmp_path)

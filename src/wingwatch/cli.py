@@ -82,14 +82,21 @@ def _extra_metrics(ds) -> dict:
 
 
 def _figures(ds, out_dir: Path) -> list[Path]:
-    from wingwatch.plots import write_run_figures
+    from wingwatch.plots import run_figure_jobs, write_figures
 
-    written = list(write_run_figures(ds, out_dir / "figures"))
+    jobs = run_figure_jobs(ds, "run", out_dir / "figures")
     if "pos_x" in ds:
-        from wingwatch.flight.plots import write_flight_figures
+        from wingwatch.flight.plots import flight_figure_jobs
 
-        written += list(write_flight_figures(ds, out_dir / "figures"))
-    return written
+        jobs += flight_figure_jobs("run", out_dir / "figures")
+    return write_figures(jobs, {"run": ds}, _figure_workers())
+
+
+def _figure_workers() -> int:
+    """Processes drawing a command's figures: one per core (drawing is most of ``wingwatch run``'s time)."""
+    from wingwatch.machine import available_cores
+
+    return available_cores()
 
 
 def _event_rows(ds) -> list[tuple]:
@@ -162,14 +169,15 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         ds, _ = _run_one(scenario, out / case, quiet, figures=False)
         datasets[case] = ds.isel(run=0) if "run" in ds.dims else ds
     if figures:
-        from wingwatch.plots import write_paper_figures
+        from wingwatch.plots import paper_figure_jobs, write_figures
 
-        write_paper_figures(datasets["no_wind"], datasets["wind"], out / "figures")
+        jobs = paper_figure_jobs(datasets["no_wind"], datasets["wind"], out / "figures")
         if "pos_x" in datasets["wind"]:
-            from wingwatch.flight.plots import write_flight_figures
+            from wingwatch.flight.plots import flight_figure_jobs
 
-            for case, ds in datasets.items():
-                write_flight_figures(ds, out / case / "figures")
+            jobs += flight_figure_jobs("without", out / "no_wind" / "figures")
+            jobs += flight_figure_jobs("with", out / "wind" / "figures")
+        write_figures(jobs, {"without": datasets["no_wind"], "with": datasets["wind"]}, _figure_workers())
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None

@@ -59,7 +59,10 @@ import ast
 import contextlib
 import itertools
 import math
-from collections.abc import Iterator, Mapping, Sequence
+import multiprocessing
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -76,7 +79,8 @@ from wingwatch.errors import ScenarioError
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "write_run_figures",
-    "write_paper_figures", "event_times", "save_figure", "PNG_DPI",
+    "write_paper_figures", "event_times", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
+    "run_figure_jobs", "paper_figure_jobs",
 ]
 
 RunSelection = int | Literal["band"]
@@ -678,6 +682,57 @@ def _save(fig: Figure, out_dir: Path, name: str) -> list[Path]:
     return paths
 
 
+@dataclass(frozen=True)
+class FigureJob:
+    """One figure to draw and save: ``plot(*(datasets[key] for key in data), **options)`` as ``name``.
+
+    ``plot`` is a module-level plotting function (so that a job can be sent
+    to another process), ``data`` names the datasets it draws from (keys of
+    the mapping given to :func:`write_figures`), ``directory`` and ``name``
+    where :func:`save_figure` writes it.
+    """
+
+    plot: Callable[..., Figure]
+    data: tuple[str, ...]
+    directory: Path
+    name: str
+    options: Mapping = field(default_factory=dict)
+
+
+def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset], workers: int = 1) -> list[Path]:
+    """Draw and save every job (PNG and PDF), in ``workers`` processes; return the files in the jobs' order.
+
+    Drawing is most of the time of ``wingwatch run`` (matplotlib's layout,
+    ticks and text, about a second per figure), and figures are independent:
+    with ``workers`` > 1 a pool of fresh (spawned) processes draws them, each
+    receiving the datasets once. The files are the same either way. A script
+    calling this with ``workers`` > 1 must guard its top level with
+    ``if __name__ == "__main__":``, as for any spawned process.
+    """
+    jobs = list(jobs)
+    if workers <= 1 or len(jobs) < 2:
+        return [path for job in jobs for path in _draw_job(job, datasets)]
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_receive_datasets, initargs=(dict(datasets),)) as pool:
+        return [path for paths in pool.map(_draw_received, jobs) for path in paths]
+
+
+def _draw_job(job: FigureJob, datasets: Mapping[str, xr.Dataset]) -> list[Path]:
+    return _save(job.plot(*(datasets[key] for key in job.data), **job.options), job.directory, job.name)
+
+
+_RECEIVED: dict[str, xr.Dataset] = {}
+
+
+def _receive_datasets(datasets: dict[str, xr.Dataset]) -> None:
+    """Pool initializer: keep the datasets every job of this process draws from."""
+    _RECEIVED.update(datasets)
+
+
+def _draw_received(job: FigureJob) -> list[Path]:
+    return _draw_job(job, _RECEIVED)
+
+
 def _channel_names(ds: xr.Dataset, dim: str) -> list[tuple[str | None, str]]:
     """(channel argument, file-name suffix) per channel: no suffix when there is only one."""
     labels = [str(v) for v in ds[dim].values] if dim in ds.coords else []
@@ -685,7 +740,7 @@ def _channel_names(ds: xr.Dataset, dim: str) -> list[tuple[str | None, str]]:
 
 
 def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wind: bool | None = None,
-                      run: RunSelection = 0, window: TimeWindow | None = None) -> list[Path]:
+                      run: RunSelection = 0, window: TimeWindow | None = None, workers: int = 1) -> list[Path]:
     """Write every per-run figure (paper Figs. 9-12, 14 or 15, 17 or 18) as PNG and PDF.
 
     Parameters
@@ -703,35 +758,48 @@ def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wi
         Batch only: run position, or ``"band"`` for mean and 5-95 %.
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
+    workers : int
+        Processes drawing the figures (:func:`write_figures`).
 
     Returns
     -------
     list of Path
         The files written, PNG and PDF for each figure.
     """
-    out_dir = Path(out_dir)
+    return write_figures(run_figure_jobs(ds, "run", out_dir, stem, wind=wind, run=run, window=window), {"run": ds},
+                         workers)
+
+
+def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "", *, wind: bool | None = None,
+                    run: RunSelection = 0, window: TimeWindow | None = None) -> list[FigureJob]:
+    """The jobs of :func:`write_run_figures` for ``ds``, which :func:`write_figures` will find under ``key``."""
     _require(ds, ("x", "x_hat", "f", "f_hat", "u"), "write_run_figures")
+    out_dir = Path(out_dir)
     wind = "wind_speed" in ds.data_vars if wind is None else bool(wind)
     case = "with wind" if wind else "without wind"
-    paths = []
+    window_and_run = {"run": run, "window": window}
+    jobs = []
     for state in map(str, ds["state"].values):
         number = STATE_FIGURE_NUMBER.get(state)
         prefix = f"fig{number:02d}" if number else "fig"
-        paths += _save(plot_states(ds, state, run=run, window=window), out_dir, f"{prefix}_states_{state}{stem}")
+        jobs.append(FigureJob(plot_states, (key,), out_dir, f"{prefix}_states_{state}{stem}",
+                              {"state": state, **window_and_run}))
     for channel, suffix in _channel_names(ds, "fault"):
-        fig = plot_faults(ds, f"Faults and their estimates ({case})", channel=channel, run=run, window=window)
-        paths += _save(fig, out_dir, f"fig{15 if wind else 14}_faults{suffix}{stem}")
+        jobs.append(FigureJob(plot_faults, (key,), out_dir, f"fig{15 if wind else 14}_faults{suffix}{stem}",
+                              {"title": f"Faults and their estimates ({case})", "channel": channel, **window_and_run}))
     for channel, suffix in _channel_names(ds, "input"):
-        fig = plot_control_inputs(ds, channel=channel, run=run, window=window)
-        paths += _save(fig, out_dir, f"fig{18 if wind else 17}_control_inputs{suffix}{stem}")
+        jobs.append(FigureJob(plot_control_inputs, (key,), out_dir,
+                              f"fig{18 if wind else 17}_control_inputs{suffix}{stem}",
+                              {"channel": channel, **window_and_run}))
     if "health" in ds.data_vars:
-        paths += _save(plot_health_timeline(ds, run=run if isinstance(run, int) else 0), out_dir,
-                       f"health_timeline{stem}")
-    return paths
+        jobs.append(FigureJob(plot_health_timeline, (key,), out_dir, f"health_timeline{stem}",
+                              {"run": run if isinstance(run, int) else 0}))
+    return jobs
 
 
 def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: str | Path, *,
-                        agent: str = "F1", run: RunSelection = 0, window: TimeWindow | None = None) -> list[Path]:
+                        agent: str = "F1", run: RunSelection = 0, window: TimeWindow | None = None,
+                        workers: int = 1) -> list[Path]:
     """Write the paper's Figs. 9-18 for a case without and a case with wind.
 
     The comparison figures are ``fig13_disturbance_comparison`` and
@@ -750,20 +818,29 @@ def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: st
         Batch only: run position, or ``"band"`` for mean and 5-95 %.
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
+    workers : int
+        Processes drawing the figures (:func:`write_figures`).
 
     Returns
     -------
     list of Path
         The files written, PNG and PDF for each figure.
     """
+    return write_figures(paper_figure_jobs(ds_without, ds_with, out_dir, agent=agent, run=run, window=window),
+                         {"without": ds_without, "with": ds_with}, workers)
+
+
+def paper_figure_jobs(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: str | Path, *, agent: str = "F1",
+                      run: RunSelection = 0, window: TimeWindow | None = None) -> list[FigureJob]:
+    """The jobs of :func:`write_paper_figures`; :func:`write_figures` finds the cases as "without" and "with"."""
     out_dir = Path(out_dir)
-    paths = []
-    for channel, suffix in _channel_names(ds_without, "disturbance"):
-        fig = plot_disturbance_comparison(ds_without, ds_with, channel=channel, run=run, window=window)
-        paths += _save(fig, out_dir, f"fig13_disturbance_comparison{suffix}")
-    for channel, suffix in _channel_names(ds_without, "fault"):
-        fig = plot_fault_error_comparison(ds_without, ds_with, agent, channel=channel, run=run, window=window)
-        paths += _save(fig, out_dir, f"fig16_fault_error_comparison{suffix}")
-    paths += write_run_figures(ds_without, out_dir, "_no_wind", wind=False, run=run, window=window)
-    paths += write_run_figures(ds_with, out_dir, "_wind", wind=True, run=run, window=window)
-    return paths
+    window_and_run = {"run": run, "window": window}
+    jobs = [FigureJob(plot_disturbance_comparison, ("without", "with"), out_dir,
+                      f"fig13_disturbance_comparison{suffix}", {"channel": channel, **window_and_run})
+            for channel, suffix in _channel_names(ds_without, "disturbance")]
+    jobs += [FigureJob(plot_fault_error_comparison, ("without", "with"), out_dir,
+                       f"fig16_fault_error_comparison{suffix}", {"agent": agent, "channel": channel, **window_and_run})
+             for channel, suffix in _channel_names(ds_without, "fault")]
+    for ds, key, stem, wind in ((ds_without, "without", "_no_wind", False), (ds_with, "with", "_wind", True)):
+        jobs += run_figure_jobs(ds, key, out_dir, stem, wind=wind, run=run, window=window)
+    return jobs

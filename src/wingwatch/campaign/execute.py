@@ -35,6 +35,7 @@ from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
 from wingwatch.errors import ScenarioError
+from wingwatch.machine import available_cores
 
 __all__ = ["run_campaign", "CampaignReport", "local_cluster", "default_workers", "WORKER_ENVIRONMENT"]
 
@@ -69,10 +70,7 @@ class CampaignReport:
 
 def default_workers() -> int:
     """One worker per core available to this process."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
+    return available_cores()
 
 
 def local_cluster(n_workers: int | None = None):

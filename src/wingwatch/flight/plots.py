@@ -145,15 +145,20 @@ def plot_control_inputs(ds: xr.Dataset, run: int = 0, max_agents: int = 12) -> F
     return fig
 
 
-def write_flight_figures(dataset: xr.Dataset, out_dir: str | Path, run: int = 0) -> list[Path]:
-    """Write the trajectory, slot-error and control-input figures as PNG and PDF; return the paths."""
-    from wingwatch.plots import save_figure
+def write_flight_figures(dataset: xr.Dataset, out_dir: str | Path, run: int = 0, workers: int = 1) -> list[Path]:
+    """Write the trajectory, slot-error and control-input figures as PNG and PDF, in ``workers`` processes."""
+    from wingwatch.plots import write_figures
 
-    written = []
-    for stem, make in (("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors),
-                       ("flight_control_inputs", plot_control_inputs)):
-        written += save_figure(make(dataset, run=run), out_dir, stem)
-    return written
+    return write_figures(flight_figure_jobs("flight", out_dir, run), {"flight": dataset}, workers)
+
+
+def flight_figure_jobs(key: str, out_dir: str | Path, run: int = 0) -> list:
+    """The :class:`~wingwatch.plots.FigureJob` list of :func:`write_flight_figures` for the dataset under ``key``."""
+    from wingwatch.plots import FigureJob
+
+    return [FigureJob(make, (key,), Path(out_dir), stem, {"run": run})
+            for stem, make in (("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors),
+                               ("flight_control_inputs", plot_control_inputs))]
 
 
 def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 15, max_frames: int = 200,
