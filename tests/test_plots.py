@@ -353,3 +353,19 @@ def test_bad_arguments_raise_scenario_errors(no_wind, batch):
     bad.attrs["events"] = ["soon"]
     with pytest.raises(ScenarioError, match="events entry 'soon'"):
         plots.plot_faults(bad, "f")
+
+
+def test_plotting_modules_import_without_the_simulation_stack():
+    """A figure process (write_figures' pool) imports only the plotting modules: numba, scipy and the
+    estimator stay out (the packages import their simulation classes lazily), and the lazy names still work."""
+    import subprocess
+    import sys
+
+    code = ("import sys, wingwatch.plots, wingwatch.flight.plots\n"
+            "heavy = [m for m in ('numba', 'scipy', 'wingwatch.estimator', 'wingwatch.flight.kernel') "
+            "if m in sys.modules]\n"
+            "assert not heavy, heavy\n"
+            "from wingwatch import Topology\n"
+            "from wingwatch.flight import FormationFlight\n"
+            "assert Topology.__module__ == 'wingwatch.topology' and 'numba' in sys.modules\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

@@ -10,9 +10,20 @@ except PackageNotFoundError:  # running from a source tree without installation
 from wingwatch.errors import (  # noqa: E402
     DesignError, ModelError, ScenarioError, SimulationError, TopologyError, WingwatchError,
 )
-from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator  # noqa: E402
-from wingwatch.model import LinearModel  # noqa: E402
-from wingwatch.topology import Topology  # noqa: E402
+
+#: Names of the top-level API imported from their modules at first use (PEP 562), so that ``import
+#: wingwatch`` (every subprocess drawing figures, for one) does not import scipy and numba.
+_LAZY = {"ErrorSystem": "wingwatch.estimator", "EstimatorGains": "wingwatch.estimator",
+         "IntermediateEstimator": "wingwatch.estimator", "LinearModel": "wingwatch.model",
+         "Topology": "wingwatch.topology"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'wingwatch' has no attribute {name!r}")
 
 __all__ = [
     "DesignError", "ErrorSystem", "EstimatorGains", "IntermediateEstimator", "LinearModel",

@@ -13,7 +13,17 @@
 See docs/flight.md.
 """
 
-from wingwatch.flight.config import FlightConfig, load_flight_config
-from wingwatch.flight.source import FormationFlight
-
 __all__ = ["FlightConfig", "FormationFlight", "load_flight_config"]
+
+#: Imported at first use (PEP 562): the figures (:mod:`~wingwatch.flight.plots`) and metrics need
+#: neither the compiled kernel nor numba.
+_LAZY = {"FlightConfig": "wingwatch.flight.config", "load_flight_config": "wingwatch.flight.config",
+         "FormationFlight": "wingwatch.flight.source"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'wingwatch.flight' has no attribute {name!r}")
