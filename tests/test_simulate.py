@@ -249,6 +249,18 @@ def test_blocks_cover_the_steps_in_order_with_consecutive_record_slots(events, m
     assert sum(block.times.size * block.dt for block in blocks) == pytest.approx(duration)
 
 
+@pytest.mark.parametrize("marked", [[3, 13, 23], [0], [5, 6, 7], [1, 2, 4], [0, 10, 30]])
+def test_recorded_steps_as_a_slice_select_the_same_rows(marked):
+    """_as_slice: evenly spaced marks become a slice (a view), others stay a mask; both select the same rows."""
+    mask = np.zeros(40, dtype=bool)
+    mask[marked] = True
+    values = np.arange(40 * 3.0).reshape(40, 3)
+    rows = simulate._as_slice(mask)
+    np.testing.assert_array_equal(values[rows], values[mask])
+    evenly = len(set(np.diff(marked))) <= 1
+    assert isinstance(rows, slice) == evenly
+
+
 @pytest.mark.parametrize("variables", [["f", "f_hat", "d"], ["f_hat"], ["x", "u_cmd", "wind_speed"], []])
 def test_recording_a_subset_of_variables_keeps_their_values(variables):
     """Only the named trajectories are kept, with the full run's values; f_hat without the state is computed

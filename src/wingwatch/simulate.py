@@ -564,6 +564,15 @@ def _wind_velocity(speed: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return np.broadcast_to(velocity, speed.shape + (2,))
 
 
+def _as_slice(mask: np.ndarray) -> slice | np.ndarray:
+    """The steps marked in ``mask`` (K,) as a slice when evenly spaced (every record_every-th), else the mask."""
+    steps = np.flatnonzero(mask)
+    gaps = np.diff(steps)
+    if steps.size and np.all(gaps == (gaps[0] if gaps.size else 1)):
+        return slice(int(steps[0]), int(steps[-1]) + 1, int(gaps[0]) if gaps.size else 1)
+    return mask
+
+
 def _sample_rows(samples: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """``samples[rows]``, as a view when the rows are the first ``rows.size`` ones (no supervisor instant between)."""
     if rows.size and rows[-1] == rows.size - 1:  # increasing from 0: exactly 0, 1, ..., size - 1
@@ -658,14 +667,17 @@ class _Recorder:
         ``recorded`` (K,) marks the block's recorded steps; ``rows`` are their
         rows in the block's state samples ``samples_z`` and ``samples_res``.
         A block's record slots are consecutive, so the outputs are written to
-        a slice of the output arrays (indexing by an array of slots copies
-        element by element, several times slower for the few lanes of one run).
+        a slice of the output arrays, and its recorded steps are every
+        ``record_every``-th, read as a strided slice of the block's inputs
+        (indexing by an array of slots or a boolean mask copies element by
+        element, several times slower for the few lanes of one run).
         """
         count = rows.size
         if count == 0:
             return
         first = int(block.record_slot[recorded][0])
         out = slice(first, first + count)
+        recorded = _as_slice(recorded)
         b = self.b
         z = _sample_rows(samples_z, rows).reshape(count, b.n_runs, b.n_agents, b.nz)
         if self.z is not None:
@@ -685,7 +697,7 @@ class _Recorder:
             self.wind[out] = wind[recorded]
         for name, values in control.extra.items():
             if name in self.extra:  # a source may return extras for the recorded steps only (ControlSource.advance)
-                self.extra[name][out] = values[recorded] if values.shape[0] == recorded.size else values[:count]
+                self.extra[name][out] = values[recorded] if values.shape[0] == block.times.size else values[:count]
 
     def dataset(self) -> xr.Dataset:
         b, sim = self.b, self.b.sim
