@@ -355,6 +355,24 @@ def test_bad_arguments_raise_scenario_errors(no_wind, batch):
         plots.plot_faults(bad, "f")
 
 
+def test_figures_are_drawn_here_when_no_process_can_start(no_wind, tmp_path, monkeypatch):
+    """A pool that cannot start (here: spawning refused) falls back to drawing in this process."""
+    def refuse(*args, **kwargs):
+        raise OSError("process creation refused")
+
+    monkeypatch.setattr(plots, "ProcessPoolExecutor", refuse)
+    one_agent = no_wind.isel(agent=[1])
+    paths = plots.write_figures(plots.run_figure_jobs(one_agent, "case", tmp_path), {"case": one_agent}, workers=2)
+    assert len(paths) == 12
+    _assert_figure_files(paths)
+
+
+def test_a_plotting_error_in_a_figure_process_reaches_the_caller(no_wind, tmp_path):
+    job = plots.FigureJob(plots.plot_states, ("case",), tmp_path, "bad", {"state": "theta"})
+    with pytest.raises(ScenarioError, match="state 'theta'"):
+        plots.write_figures([job, job], {"case": no_wind}, workers=2)
+
+
 def test_plotting_modules_import_without_the_simulation_stack():
     """A figure process (write_figures' pool) imports only the plotting modules: numba, scipy and the
     estimator stay out (the packages import their simulation classes lazily), and the lazy names still work."""

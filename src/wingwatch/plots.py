@@ -62,6 +62,7 @@ import math
 import multiprocessing
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -707,14 +708,19 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     with ``workers`` > 1 a pool of fresh (spawned) processes draws them, each
     receiving the datasets once. The files are the same either way. A script
     calling this with ``workers`` > 1 must guard its top level with
-    ``if __name__ == "__main__":``, as for any spawned process.
+    ``if __name__ == "__main__":``, as for any spawned process. Where
+    processes cannot be started, or one dies, the figures are drawn here
+    instead (errors of the plotting itself are raised as they are).
     """
     jobs = list(jobs)
-    if workers <= 1 or len(jobs) < 2:
-        return [path for job in jobs for path in _draw_job(job, datasets)]
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_receive_datasets, initargs=(dict(datasets),)) as pool:
-        return [path for paths in pool.map(_draw_received, jobs) for path in paths]
+    if workers > 1 and len(jobs) > 1:
+        try:
+            with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                                     initializer=_receive_datasets, initargs=(dict(datasets),)) as pool:
+                return [path for paths in pool.map(_draw_received, jobs) for path in paths]
+        except (BrokenProcessPool, OSError):
+            pass
+    return [path for job in jobs for path in _draw_job(job, datasets)]
 
 
 def _draw_job(job: FigureJob, datasets: Mapping[str, xr.Dataset]) -> list[Path]:
