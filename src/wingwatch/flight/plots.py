@@ -21,8 +21,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from wingwatch.errors import ScenarioError
+from wingwatch.plots import FigureJob, write_figures
 
-__all__ = ["plot_trajectories", "plot_slot_errors", "plot_control_inputs", "write_flight_figures", "animate"]
+__all__ = ["plot_trajectories", "plot_slot_errors", "plot_control_inputs", "write_flight_figures",
+           "flight_figure_jobs", "animate"]
 
 FAULT_COLOR = "tab:red"
 
@@ -147,15 +149,11 @@ def plot_control_inputs(ds: xr.Dataset, run: int = 0, max_agents: int = 12) -> F
 
 def write_flight_figures(dataset: xr.Dataset, out_dir: str | Path, run: int = 0, workers: int = 1) -> list[Path]:
     """Write the trajectory, slot-error and control-input figures as PNG and PDF, in ``workers`` processes."""
-    from wingwatch.plots import write_figures
-
     return write_figures(flight_figure_jobs("flight", out_dir, run), {"flight": dataset}, workers)
 
 
-def flight_figure_jobs(key: str, out_dir: str | Path, run: int = 0) -> list:
-    """The :class:`~wingwatch.plots.FigureJob` list of :func:`write_flight_figures` for the dataset under ``key``."""
-    from wingwatch.plots import FigureJob
-
+def flight_figure_jobs(key: str, out_dir: str | Path, run: int = 0) -> list[FigureJob]:
+    """The jobs of :func:`write_flight_figures`, drawing the dataset found under ``key``."""
     return [FigureJob(make, (key,), Path(out_dir), stem, {"run": run})
             for stem, make in (("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors),
                                ("flight_control_inputs", plot_control_inputs))]
