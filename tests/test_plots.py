@@ -299,14 +299,24 @@ def test_write_run_figures_writes_png_and_pdf_files(no_wind, tmp_path):
     assert plt.get_fignums() == []  # nothing left registered with pyplot
 
 
-def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(no_wind, tmp_path):
+def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(no_wind, tmp_path, monkeypatch):
     """write_figures with a pool of two spawned processes: the same files, in the jobs' order, and the same
     PNG bytes as drawn in this process (each figure is drawn from the datasets the pool received once)."""
+    pools = []
+
+    class Recorded(plots.ProcessPoolExecutor):
+        def __init__(self, max_workers, **kwargs):
+            pools.append(max_workers)
+            super().__init__(max_workers, **kwargs)
+
+    monkeypatch.setattr(plots, "ProcessPoolExecutor", Recorded)
     one_agent = no_wind.isel(agent=[1])
     jobs = plots.run_figure_jobs(one_agent, "case", tmp_path / "here")
     here = plots.write_figures(jobs, {"case": one_agent}, workers=1)
+    assert pools == []
     jobs = plots.run_figure_jobs(one_agent, "case", tmp_path / "pool")
-    pooled = plots.write_figures(jobs, {"case": one_agent}, workers=2)
+    pooled = plots.write_figures(jobs, {"case": one_agent}, workers=4)
+    assert pools == [len(jobs) // plots.FIGURES_PER_PROCESS] == [2]  # six figures: two processes, not four
     assert [p.name for p in pooled] == [p.name for p in here] and len(here) == 12
     for a, b in zip(here, pooled):
         assert b.parent == tmp_path / "pool"
@@ -370,7 +380,7 @@ def test_figures_are_drawn_here_when_no_process_can_start(no_wind, tmp_path, mon
 def test_a_plotting_error_in_a_figure_process_reaches_the_caller(no_wind, tmp_path):
     job = plots.FigureJob(plots.plot_states, ("case",), tmp_path, "bad", {"state": "theta"})
     with pytest.raises(ScenarioError, match="state 'theta'"):
-        plots.write_figures([job, job], {"case": no_wind}, workers=2)
+        plots.write_figures([job] * (2 * plots.FIGURES_PER_PROCESS), {"case": no_wind}, workers=2)
 
 
 def test_plotting_modules_import_without_the_simulation_stack():

@@ -92,11 +92,15 @@ def _figures(ds, out_dir: Path) -> list[Path]:
     return write_figures(jobs, {"run": ds}, _figure_workers())
 
 
+#: Most processes drawing a command's figures (each holds matplotlib and the results, 150-200 MB).
+MAX_FIGURE_PROCESSES = 8
+
+
 def _figure_workers() -> int:
-    """Processes drawing a command's figures: one per core (drawing is most of ``wingwatch run``'s time)."""
+    """Processes drawing a command's figures: one per core, at most ``MAX_FIGURE_PROCESSES``."""
     from wingwatch.machine import available_cores
 
-    return available_cores()
+    return min(available_cores(), MAX_FIGURE_PROCESSES)
 
 
 def _event_rows(ds) -> list[tuple]:

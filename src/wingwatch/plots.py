@@ -90,6 +90,9 @@ TimeWindow = tuple[float, float]
 #: Resolution of the saved PNG files (dots per inch).
 PNG_DPI = 200
 
+#: Fewest figures per drawing process of :func:`write_figures` (each costs about a second to start).
+FIGURES_PER_PROCESS = 3
+
 #: Okabe & Ito (2008) palette, distinguishable with the common colour-vision deficiencies.
 OKABE_ITO = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
 
@@ -706,16 +709,18 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     Drawing is most of the time of ``wingwatch run`` (matplotlib's layout,
     ticks and text, about a second per figure), and figures are independent:
     with ``workers`` > 1 a pool of fresh (spawned) processes draws them, each
-    receiving the datasets once. The files are the same either way. A script
+    receiving the datasets once, at most one process per
+    ``FIGURES_PER_PROCESS`` figures (a process takes about a second to start). The files are the same either way. A script
     calling this with ``workers`` > 1 must guard its top level with
     ``if __name__ == "__main__":``, as for any spawned process. Where
     processes cannot be started, or one dies, the figures are drawn here
     instead (errors of the plotting itself are raised as they are).
     """
     jobs = list(jobs)
-    if workers > 1 and len(jobs) > 1:
+    processes = min(workers, len(jobs) // FIGURES_PER_PROCESS)
+    if processes > 1:
         try:
-            with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+            with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn"),
                                      initializer=_receive_datasets, initargs=(dict(datasets),)) as pool:
                 return [path for paths in pool.map(_draw_received, jobs) for path in paths]
         except (BrokenProcessPool, OSError):
