@@ -170,7 +170,8 @@ class _Recorder(Supervisor):  # a plain passive supervisor, with the default wat
 
 
 def test_default_watch_calls_update_at_every_instant_with_the_sampled_state():
-    """Instants at every multiple of the period; f_hat there equals the recorder's f_hat at the same times."""
+    """Instants at every multiple of the period; f_hat there equals the recorder's f_hat at the same times
+    (exactly: supervisors and the recorder compute f_hat the same way)."""
     import dataclasses
 
     sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 12.0}).build()
@@ -179,7 +180,7 @@ def test_default_watch_calls_update_at_every_instant_with_the_sampled_state():
     np.testing.assert_allclose(recorder.times, 0.5 * np.arange(1, 25), rtol=0, atol=1e-12)
     recorded = ds.f_hat.sel(time=np.array(recorder.times[:-1]), method="nearest").transpose("time", "run", "agent",
                                                                                           "fault").values
-    np.testing.assert_allclose(np.stack(recorder.f_hat[:-1]), recorded, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(np.stack(recorder.f_hat[:-1]), recorded)
 
 
 class _Meddling(Supervisor):

@@ -449,9 +449,11 @@ class _BatchRun:
         return x_hat.copy(), self.fault_estimates(z_lanes), residual
 
     def fault_estimates(self, z_lanes: np.ndarray) -> np.ndarray:
-        """f_hat = eta_hat + S x_hat (eq. 9) of stacked states ``z_lanes`` (..., lanes, nz): (..., R, N, q)."""
-        lanes = self._per_agent(z_lanes)
-        return lanes[..., 2 * self.n:] + lanes[..., self.n:2 * self.n] @ self.estimator.S.T
+        """f_hat = eta_hat + S x_hat (eq. 9) of stacked states ``z_lanes`` (..., lanes, nz): (..., R, N, q).
+
+        The same computation as the recorded ``f_hat``, so supervisors see exactly the values stored.
+        """
+        return _estimated_fault(self._per_agent(z_lanes), self.estimator.S, self.n)
 
     def _per_agent(self, z_lanes: np.ndarray) -> np.ndarray:
         return z_lanes.reshape(z_lanes.shape[:-2] + (self.n_runs, self.n_agents, self.nz))
