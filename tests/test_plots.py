@@ -395,5 +395,9 @@ def test_plotting_modules_import_without_the_simulation_stack():
             "assert not heavy, heavy\n"
             "from wingwatch import Topology\n"
             "from wingwatch.flight import FormationFlight\n"
-            "assert Topology.__module__ == 'wingwatch.topology' and 'numba' in sys.modules\n")
+            "assert Topology.__module__ == 'wingwatch.topology' and 'numba' in sys.modules\n"
+            "import wingwatch.flight\n"
+            "try:\n    wingwatch.flight.Nothing\nexcept AttributeError as error:\n"
+            "    assert 'wingwatch.flight' in str(error) and 'Nothing' in str(error)\n"
+            "else:\n    raise AssertionError('no AttributeError')\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

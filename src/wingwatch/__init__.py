@@ -7,6 +7,7 @@ try:
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
+from wingwatch._lazy import lazy_attributes  # noqa: E402
 from wingwatch.errors import (  # noqa: E402
     DesignError, ModelError, ScenarioError, SimulationError, TopologyError, WingwatchError,
 )
@@ -17,13 +18,7 @@ _LAZY = {"ErrorSystem": "wingwatch.estimator", "EstimatorGains": "wingwatch.esti
          "IntermediateEstimator": "wingwatch.estimator", "LinearModel": "wingwatch.model",
          "Topology": "wingwatch.topology"}
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'wingwatch' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)
 
 __all__ = [
     "DesignError", "ErrorSystem", "EstimatorGains", "IntermediateEstimator", "LinearModel",

@@ -13,6 +13,8 @@
 See docs/flight.md.
 """
 
+from wingwatch._lazy import lazy_attributes
+
 __all__ = ["FlightConfig", "FormationFlight", "load_flight_config"]
 
 #: Imported at first use (PEP 562): the figures (:mod:`~wingwatch.flight.plots`) and metrics need
@@ -20,10 +22,4 @@ __all__ = ["FlightConfig", "FormationFlight", "load_flight_config"]
 _LAZY = {"FlightConfig": "wingwatch.flight.config", "load_flight_config": "wingwatch.flight.config",
          "FormationFlight": "wingwatch.flight.source"}
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'wingwatch.flight' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)
