@@ -14,6 +14,7 @@ Reproduce:  PYTHONPATH=src python benchmarks/bench_supervision.py [--runs 200] [
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import time
 
@@ -35,11 +36,9 @@ def simulation(duration: float, active: bool):
     if not active:
         return sim
     monitor = next(s for s in sim.supervisors if isinstance(s, HealthMonitor))
-    copy = ActiveHealthMonitor(monitor.threshold, monitor.period, confirm=monitor.confirm,
-                               recovery_fraction=monitor.recovery_fraction,
-                               degraded_fraction=monitor.degraded_fraction, accommodate=monitor.accommodate,
-                               crosstalk_fraction=monitor.crosstalk_fraction, topology=monitor.topology)
-    return dataclasses.replace(sim, supervisors=[copy if s is monitor else s for s in sim.supervisors])
+    active_copy = copy.copy(monitor)  # every setting of the shipped monitor, whatever they are
+    active_copy.__class__ = ActiveHealthMonitor
+    return dataclasses.replace(sim, supervisors=[active_copy if s is monitor else s for s in sim.supervisors])
 
 
 def main() -> None:
