@@ -3,6 +3,8 @@
 import functools
 import os
 import sys
+import threading
+import time
 import tomllib
 from pathlib import Path
 
@@ -15,7 +17,7 @@ from typer.testing import CliRunner
 
 from wingwatch.campaign import load_campaign, load_campaign_results, parse_campaign, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
-from wingwatch.campaign.execute import local_cluster
+from wingwatch.campaign.cluster import local_cluster
 from wingwatch.campaign.plan import Batch, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
@@ -240,6 +242,124 @@ def test_a_dead_worker_has_its_batch_retried(reference, campaign_dir, cluster, t
                           batch_size=5, batch_function=functools.partial(dies_once, tmp_path / "died"))
     assert (tmp_path / "died").exists() and report.runs_failed == 0
     xr.testing.assert_identical(load_campaign_results(out, trajectories=True), reference)
+
+
+# --- how the embedded cluster starts its workers ----------------------------
+def _worker_process() -> dict:
+    """In a worker: its pid, command line and the sizes of its native thread pools."""
+    from threadpoolctl import threadpool_info
+
+    with open(f"/proc/{os.getpid()}/cmdline") as f:
+        return {"pid": os.getpid(), "cmdline": f.read(), "pools": [p["num_threads"] for p in threadpool_info()]}
+
+
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is used on Linux only")
+
+
+@linux_only
+@pytest.mark.filterwarnings("ignore:Port 8787 is already in use")  # the module's cluster has it
+def test_forked_workers_give_identical_results_and_a_dead_one_is_replaced(reference, campaign_dir, tmp_path):
+    out = tmp_path / "out"
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), out, workers=2, start_method="fork",
+                          batch_size=5, batch_function=functools.partial(dies_once, tmp_path / "died"))
+    assert report.start_method == "fork" and (tmp_path / "died").exists() and report.runs_failed == 0
+    xr.testing.assert_identical(load_campaign_results(out, trajectories=True), reference)
+
+
+@linux_only
+def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one():
+    """A fork copies this process's thread pools: the worker set-up limits them; a restart spawns."""
+    import signal
+    import time
+
+    from distributed import Client
+
+    with local_cluster(1, "fork") as cluster, Client(cluster) as client:
+        assert cluster.wingwatch_start_method == "fork"
+        (first,) = client.run(_worker_process).values()
+        assert "spawn_main" not in first["cmdline"] and first["pools"] and set(first["pools"]) == {1}
+        os.kill(first["pid"], signal.SIGKILL)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                (second,) = client.run(_worker_process).values()
+            except Exception:  # noqa: BLE001 - no worker yet
+                second = first
+            if second["pid"] != first["pid"]:
+                break
+            time.sleep(0.2)
+        assert second["pid"] != first["pid"], "the killed worker was not replaced"
+        assert "spawn_main" in second["cmdline"] and set(second["pools"]) == {1}
+
+
+AUTO_DECISIONS = """
+import sys, threading, time
+import psutil
+from wingwatch.campaign import cluster
+
+sys.platform = "linux"
+seen = [cluster.worker_start_method("auto", 2)]
+release = threading.Event()
+waiting = threading.Thread(target=release.wait)  # a notebook's, an application's thread
+waiting.start()
+seen.append(cluster.worker_start_method("auto", 2))
+release.set()
+waiting.join()
+threading.Thread(target=time.sleep, args=(0.01,)).start()  # a progress bar that was just stopped
+seen.append(cluster.worker_start_method("auto", 2))
+big = psutil.virtual_memory().total / 2 * cluster.FORK_MEMORY_FRACTION * 1.01
+real = psutil.Process.memory_info
+psutil.Process.memory_info = lambda self: real(self)._replace(rss=int(big))
+seen += [cluster.worker_start_method("auto", 2), cluster.worker_start_method("auto", 1)]
+sys.platform = "darwin"
+seen += [cluster.worker_start_method("auto", 1), cluster.worker_start_method("fork", 1)]
+print(" ".join(seen))
+"""
+
+
+@linux_only
+def test_auto_forks_only_from_a_small_single_threaded_process_on_linux():
+    """In a fresh interpreter (this one runs earlier tests' threads): each condition of ``auto`` in turn."""
+    import subprocess
+
+    done = subprocess.run([sys.executable, "-c", AUTO_DECISIONS], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")})
+    assert done.returncode == 0, done.stderr
+    # fresh; a waiting thread; a thread ending; a big process for 2 workers, for 1; macOS; fork asked for
+    assert done.stdout.split() == ["fork", "spawn", "fork", "spawn", "fork", "spawn", "fork"]
+
+
+def test_a_bad_start_method_is_refused_with_a_clear_error(campaign_dir, cluster, tmp_path):
+    campaign = load_campaign(campaign_dir / "small.toml")
+    with pytest.raises(ScenarioError, match="start_method must be one of auto, fork, forkserver, spawn; got 'vfork'"):
+        run_campaign(campaign, tmp_path / "a", workers=1, start_method="vfork")
+    with pytest.raises(ScenarioError, match="embedded cluster only"):
+        run_campaign(campaign, tmp_path / "b", scheduler=cluster.scheduler_address, start_method="fork")
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "c"),
+                                 "--start-method", "vfork", "--quiet"])
+    assert result.exit_code != 0 and "start_method must be one of" in result.output
+    assert not list((tmp_path / "c").glob("batches/*.nc"))
+
+
+def test_progress_bars_start_their_thread_at_the_first_update():
+    """A progress thread started before the cluster would keep ``auto`` from forking the workers."""
+    from wingwatch.cli import _progress
+    from wingwatch.cli_campaign import _progress_bar
+
+    bar, update = _progress_bar(quiet=False)
+    before = threading.active_count()
+    assert not bar.live.is_started
+    update(0, 10, 0)
+    assert bar.live.is_started and threading.active_count() == before + 1
+    bar.stop()
+    from wingwatch.campaign.cluster import _only_the_main_thread
+
+    _only_the_main_thread(grace=1.0)  # lets the stopped bar's thread end
+    before = threading.active_count()
+    with _progress("label", quiet=False) as callback:
+        assert threading.active_count() == before
+        callback(0.5)
+        assert threading.active_count() == before + 1
 
 
 # --- bad input --------------------------------------------------------------

@@ -42,10 +42,19 @@ def _progress(label: str, quiet: bool):
     if quiet:
         yield None
         return
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False) as bar:
-        task = bar.add_task(label, total=1.0)
-        yield lambda fraction: bar.update(task, completed=fraction)
+    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
+                   TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False)
+    task = bar.add_task(label, total=1.0)
+
+    def update(fraction: float) -> None:
+        if not bar.live.is_started:  # from the first update: the refresh thread would keep a campaign from forking
+            bar.start()
+        bar.update(task, completed=fraction)
+
+    try:
+        yield update
+    finally:
+        bar.stop()
 
 
 def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):

@@ -40,6 +40,7 @@ def _progress_bar(quiet: bool):
 
     def update(done: int, total: int, failed: int) -> None:
         if "task" not in state:  # runs finished before (resume) do not count towards the rate
+            bar.start()  # not before: its refresh thread would keep the cluster from forking its workers
             state["task"] = bar.add_task("runs", total=total, completed=0, failed=failed)
             state["offset"] = done
         bar.update(state["task"], total=total - state["offset"], completed=done - state["offset"], failed=failed)
@@ -56,6 +57,9 @@ def run_command(
     scheduler: Annotated[Optional[str], typer.Option(help="address of an existing Dask scheduler, "
                                                      "e.g. tcp://host:8786")] = None,
     batch_size: Annotated[Optional[int], typer.Option("--batch-size", help="runs per batch")] = None,
+    start_method: Annotated[str, typer.Option("--start-method", help="how the local cluster starts its workers: "
+                                              "auto (fork where safe, else spawn), fork, forkserver or spawn")
+                            ] = "auto",
     resume: Annotated[bool, typer.Option("--resume", help="finish a campaign started in OUT")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
@@ -67,10 +71,8 @@ def run_command(
         campaign = load_campaign(file)
         bar, update = _progress_bar(quiet)
         try:
-            if bar is not None:
-                bar.start()
-            report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, batch_size=batch_size,
-                                  resume=resume, progress=update)
+            report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
+                                  batch_size=batch_size, resume=resume, progress=update)
         except KeyboardInterrupt:
             if bar is not None:
                 bar.stop()
@@ -82,12 +84,16 @@ def run_command(
                 bar.stop()
     if not quiet:
         console.print(f"{report.runs_done} runs in {report.batches} batches of up to {report.batch_size} on "
-                      f"{report.workers} worker(s) in {report.compute_seconds:.1f} s "
+                      f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
                       f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; "
                       f"{report.runs_failed} failed")
         if report.runs_failed:
             _print_failures(out)
         console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}")
+
+
+def _started(report) -> str:
+    return "" if report.start_method is None else f" ({report.start_method})"
 
 
 def _print_failures(out: Path, limit: int = 5) -> None:

@@ -20,28 +20,23 @@ computed from its own slice of the batch.
 
 from __future__ import annotations
 
+import functools
 import os
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import BatchTask, run_batch
+from wingwatch.campaign.cluster import connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
-from wingwatch.errors import ScenarioError
-from wingwatch.machine import available_cores
 
-__all__ = ["run_campaign", "CampaignReport", "local_cluster", "default_workers", "WORKER_ENVIRONMENT"]
-
-#: Environment of embedded worker processes: one thread each for numba and BLAS (one worker per core).
-WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                      "OPENBLAS_NUM_THREADS": "1"}
+__all__ = ["run_campaign", "CampaignReport"]
 
 ProgressCallback = Callable[[int, int, int], None]
 
@@ -52,7 +47,9 @@ class CampaignReport:
 
     ``runs_total`` is the campaign's size, ``runs_skipped`` the runs that
     already had results (resume), ``runs_done`` and ``runs_failed`` those
-    finished by this call; times are wall-clock seconds.
+    finished by this call; times are wall-clock seconds. ``start_method``:
+    how the embedded cluster started its workers (``"fork"``, ``"spawn"`` or
+    ``"forkserver"``; None on a cluster given by ``scheduler`` or ``client``).
     """
 
     directory: Path
@@ -66,61 +63,7 @@ class CampaignReport:
     workers: int
     startup_seconds: float
     compute_seconds: float
-
-
-def default_workers() -> int:
-    """One worker per core available to this process."""
-    return available_cores()
-
-
-def local_cluster(n_workers: int | None = None):
-    """An embedded LocalCluster of single-threaded worker processes (``n_workers`` default: one per core)."""
-    import dask
-    from distributed import LocalCluster
-
-    n_workers = default_workers() if n_workers is None else n_workers
-    if n_workers < 1:
-        raise ScenarioError(f"workers must be >= 1, got {n_workers}")
-    # distributed sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which fixes
-    # glibc's mmap threshold: every block's multi-megabyte temporaries are then
-    # mapped and unmapped anew (page faults), 1.15-1.35x slower per batch
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                            env=dict(WORKER_ENVIRONMENT))
-
-
-@contextmanager
-def _connect(workers: int | None, scheduler: str | None, client) -> Iterator[tuple[object, int]]:
-    """A dask Client and the number of worker threads it offers."""
-    from distributed import Client
-
-    if sum(x is not None for x in (scheduler, client)) > 1 or (workers is not None and scheduler is not None):
-        raise ScenarioError("give at most one of workers (local cluster), scheduler (address) or client")
-    if client is not None:
-        yield client, _threads(client)
-        return
-    if scheduler is not None:
-        try:
-            remote = Client(scheduler, timeout="20s")
-        except OSError as exc:
-            raise ScenarioError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-        with remote:
-            yield remote, _threads(remote)
-        return
-    with local_cluster(workers) as cluster, Client(cluster) as local:
-        yield local, _threads(local)
-
-
-def _threads(client) -> int:
-    workers = client.scheduler_info(n_workers=-1)["workers"] if _takes_n_workers(client) else \
-        client.scheduler_info()["workers"]
-    return max(1, sum(w.get("nthreads", 1) for w in workers.values()))
-
-
-def _takes_n_workers(client) -> bool:
-    import inspect
-
-    return "n_workers" in inspect.signature(client.scheduler_info).parameters
+    start_method: str | None = None
 
 
 def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
@@ -140,7 +83,7 @@ def _failed_batch(task: BatchTask, exc: BaseException) -> xr.Dataset:
 
 
 def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
-                 client=None, batch_size: int | None = None, resume: bool = False,
+                 client=None, start_method: str = "auto", batch_size: int | None = None, resume: bool = False,
                  progress: ProgressCallback | None = None,
                  on_batch: Callable[[Batch, xr.Dataset], None] | None = None,
                  batch_function: Callable[[BatchTask], xr.Dataset] = run_batch) -> CampaignReport:
@@ -158,6 +101,9 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         Address of an existing Dask scheduler (``tcp://host:8786``) to run on instead.
     client : distributed.Client, optional
         An existing client to use instead (neither cluster is created nor closed).
+    start_method : {"auto", "fork", "forkserver", "spawn"}
+        How the embedded cluster starts its workers (:mod:`wingwatch.campaign.cluster`):
+        ``auto`` forks them from this process where that is safe, else spawns them.
     batch_size : int, optional
         Runs per batch (default: the campaign file's, else
         :meth:`CampaignPlan.default_batch_size`).
@@ -176,7 +122,11 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     done = store.finished()
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
-    with _connect(workers, scheduler, client) as (dask_client, n_workers):
+    warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels
+    if batch_function is run_batch and (first := _first_pending_scenario(plan, done)) is not None:
+        warm_here = functools.partial(_warm_here, first)
+    with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
+                                                                                       method):
         size = batch_size or campaign.config.batch_size or plan.default_batch_size(n_workers)
         batches = plan.batches(size, done)
         if batches and batch_function is run_batch:
@@ -185,20 +135,38 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         finished, failed = _execute(dask_client, plan, store, batches, skipped, progress, on_batch, batch_function)
         ended = time.perf_counter()
     return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, finished, failed, size, len(batches),
-                          n_workers, connected - started, ended - connected)
+                          n_workers, connected - started, ended - connected, method)
+
+
+def _first_pending_scenario(plan: CampaignPlan, done: dict[int, set[int]]):
+    """The scenario of the first sweep point with runs still to do (None if every run is done)."""
+    wanted = set(plan.run_indices.tolist())
+    for point in plan.points:
+        if wanted - done.get(point.index, set()):
+            return point.scenario
+    return None
 
 
 def _warm_up(client, scenario) -> None:
     """Have every worker import wingwatch and load its compiled kernels before the first batch.
 
-    A fresh worker spends seconds on this (imports, numba's cache); done on
-    all workers at once here, it is not paid inside a batch, where it would
-    delay whichever worker meets it and skew the progress rate. Failures are
-    ignored: the batches report their own errors.
+    A fresh spawned worker spends seconds on this (imports, numba's cache);
+    done on all workers at once here, it is not paid inside a batch, where it
+    would delay whichever worker meets it and skew the progress rate (a forked
+    worker has it done already and returns at once). Failures are ignored: the
+    batches report their own errors.
     """
     try:
         client.run(_warm_worker, scenario)
     except Exception:  # noqa: BLE001 - the batches report real problems
+        pass
+
+
+def _warm_here(scenario) -> None:
+    """:func:`_warm_worker` in this process, failures ignored (the batches report them)."""
+    try:
+        _warm_worker(scenario)
+    except Exception:  # noqa: BLE001
         pass
 
 

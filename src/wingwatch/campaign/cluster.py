@@ -1,0 +1,182 @@
+"""The embedded LocalCluster, how its worker processes start, and connecting to a cluster.
+
+A worker process can start in three ways (``start_method``, dask's
+``distributed.worker.multiprocessing-method``):
+
+- ``"fork"``: a copy of this process. It has wingwatch, xarray and numba
+  imported and, since :func:`~wingwatch.campaign.execute.run_campaign`
+  simulates one output sample here before starting the cluster, the compiled
+  kernels loaded: a worker is ready about 0.1 s after the cluster starts
+  instead of 2-3 s, and it ends without an interpreter shutdown (closing the
+  cluster: about 0.05 s instead of 0.4-0.8 s). A fork copies only the thread
+  that calls it, with every lock as it was: a lock that another thread of
+  this process held at that instant stays locked in the copy for ever.
+- ``"spawn"``: a fresh interpreter, which imports everything again (dask's
+  default; safe whatever the calling process runs).
+- ``"forkserver"``: forked from a server process that dask starts with its
+  own imports (distributed, numpy, pandas); wingwatch is imported by each
+  worker. Safe; about as slow to start as spawn.
+
+``"auto"`` (the default) forks when that is safe: on Linux (macOS's system
+libraries do not survive a fork), when the calling process runs no thread but
+its main thread (so no lock can be held elsewhere: threads a notebook or an
+application started, or those of a cluster still open, make it spawn), and
+when the process is small beside a worker's memory share (a forked worker's
+resident memory starts as the parent's and counts against the worker's
+memory limit). Otherwise it spawns. The threads dask itself starts for the
+cluster are its own and hold no lock a worker needs while the workers are
+forked. A worker that dies is restarted by spawning, whatever the method:
+the restart comes at a moment when the threads of this process are busy.
+
+Every embedded worker runs :mod:`wingwatch.campaign.worker_setup` (one thread
+for BLAS and OpenMP: a forked worker inherits the parent's thread pools).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+import warnings
+from contextlib import contextmanager
+from typing import Callable, Iterator
+
+from wingwatch.errors import ScenarioError
+from wingwatch.machine import available_cores
+
+__all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "default_workers", "local_cluster", "worker_start_method"]
+
+#: Accepted values of ``start_method``.
+START_METHODS = ("auto", "fork", "forkserver", "spawn")
+
+#: Environment of embedded worker processes: one thread each for numba and BLAS (one worker per core).
+WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                      "OPENBLAS_NUM_THREADS": "1"}
+
+#: ``auto`` forks only while this process's resident memory is below this fraction of a worker's share.
+FORK_MEMORY_FRACTION = 0.25
+
+_WORKER_SETUP = "wingwatch.campaign.worker_setup"
+
+
+def default_workers() -> int:
+    """One worker per core available to this process."""
+    return available_cores()
+
+
+def worker_start_method(start_method: str = "auto", n_workers: int | None = None) -> str:
+    """The start method the embedded cluster uses for ``start_method`` (``auto`` resolved; see module docstring).
+
+    Raises :class:`~wingwatch.errors.ScenarioError` for an unknown method or
+    one this platform does not offer.
+    """
+    import multiprocessing
+
+    if start_method not in START_METHODS:
+        raise ScenarioError(f"start_method must be one of {', '.join(START_METHODS)}; got {start_method!r}")
+    offered = multiprocessing.get_all_start_methods()
+    if start_method == "auto":
+        return "fork" if "fork" in offered and _fork_is_safe(n_workers or default_workers()) else "spawn"
+    if start_method not in offered:
+        raise ScenarioError(f"start_method {start_method!r} is not available on this platform "
+                            f"(available: {', '.join(offered)})")
+    return start_method
+
+
+def _fork_is_safe(n_workers: int) -> bool:
+    """Linux, no thread but the main one, and a small process (see module docstring)."""
+    if not sys.platform.startswith("linux") or not _only_the_main_thread():
+        return False
+    import psutil
+
+    share = psutil.virtual_memory().total / max(n_workers, 1)
+    return psutil.Process().memory_info().rss < FORK_MEMORY_FRACTION * share
+
+
+def _only_the_main_thread(grace: float = 0.1) -> bool:
+    """Whether no other thread runs, once those that are ending (a progress bar just stopped) have had ``grace`` s."""
+    deadline = time.monotonic() + grace
+    for thread in threading.enumerate():
+        if thread is not threading.main_thread():
+            thread.join(max(0.0, deadline - time.monotonic()))
+            if thread.is_alive():
+                return False
+    return threading.current_thread() is threading.main_thread()
+
+
+def local_cluster(n_workers: int | None = None, start_method: str = "auto"):
+    """An embedded LocalCluster of single-threaded worker processes (``n_workers`` default: one per core).
+
+    ``start_method``: how the workers start (:data:`START_METHODS`, module
+    docstring); the method used is the cluster's attribute
+    ``wingwatch_start_method``.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    n_workers = default_workers() if n_workers is None else n_workers
+    if n_workers < 1:
+        raise ScenarioError(f"workers must be >= 1, got {n_workers}")
+    method = worker_start_method(start_method, n_workers)
+    # distributed sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which fixes
+    # glibc's mmap threshold: every block's multi-megabyte temporaries are then
+    # mapped and unmapped anew (page faults), 1.15-1.35x slower per batch
+    settings = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                "distributed.worker.multiprocessing-method": method}
+    with dask.config.set(settings), warnings.catch_warnings():
+        # Python >= 3.12 warns at every fork from a process with threads; the
+        # threads here are the cluster's own (the caller's were checked above)
+        warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
+                                category=DeprecationWarning)
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP])
+    cluster.wingwatch_start_method = method
+    return cluster
+
+
+@contextmanager
+def connect(workers: int | None, scheduler: str | None, client, start_method: str = "auto",
+            before_fork: Callable[[], None] | None = None) -> Iterator[tuple[object, int, str | None]]:
+    """A dask Client, the number of worker threads it offers, and the embedded cluster's start method.
+
+    Exactly one of: ``client`` (used as it is), ``scheduler`` (an address to
+    connect to), or neither (an embedded cluster of ``workers`` processes,
+    started with ``start_method``). ``before_fork`` is called first when the
+    embedded cluster forks its workers, so that they inherit what it loads.
+    The start method is None on a cluster this call did not create.
+    """
+    from distributed import Client
+
+    if sum(x is not None for x in (scheduler, client)) > 1 or (workers is not None and scheduler is not None):
+        raise ScenarioError("give at most one of workers (local cluster), scheduler (address) or client")
+    if start_method != "auto" and (scheduler is not None or client is not None):
+        raise ScenarioError("start_method applies to the embedded cluster only, not to a scheduler or client")
+    if client is not None:
+        yield client, _threads(client), None
+        return
+    if scheduler is not None:
+        try:
+            remote = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ScenarioError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        with remote:
+            yield remote, _threads(remote), None
+        return
+    method = worker_start_method(start_method, workers)
+    if method == "fork" and before_fork is not None:
+        before_fork()
+        method = worker_start_method(start_method, workers)  # what it loaded may have started a thread
+    with local_cluster(workers, method) as cluster, Client(cluster) as local:
+        yield local, _threads(local), method
+
+
+def _threads(client) -> int:
+    workers = client.scheduler_info(n_workers=-1)["workers"] if _takes_n_workers(client) else \
+        client.scheduler_info()["workers"]
+    return max(1, sum(w.get("nthreads", 1) for w in workers.values()))
+
+
+def _takes_n_workers(client) -> bool:
+    import inspect
+
+    return "n_workers" in inspect.signature(client.scheduler_info).parameters
