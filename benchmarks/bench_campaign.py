@@ -3,27 +3,30 @@
 Run from the repository root:
 
     PYTHONPATH=src python benchmarks/bench_campaign.py [--runs 1000] [--workers 1 2] [--batch-size B]
-        [--variant full] [--repeat 3]
+        [--variant full] [--start-method auto spawn] [--repeat 3]
 
-Prints wall-clock times (total, cluster start-up, computation) and the
-speed-up against one worker measured in the same invocation. With
-``--repeat N`` the worker counts run N times alternately and the best of each
-is kept, so that a drift of this machine's speed during the invocation biases
-neither side. Results go to a
-temporary directory that is removed afterwards.
+Each campaign runs in a fresh Python process, as ``wingwatch campaign run``
+would: its time is that of :func:`~wingwatch.campaign.run_campaign` (the
+embedded cluster's start, the batches, its close), the process's imports
+before the call excluded (printed apart). Prints wall-clock times (total,
+start-up, computation) and the speed-up against the first worker count
+measured in the same invocation, per start method. With ``--repeat N`` the
+configurations run N times in turn and the best of each is kept, so that a
+drift of this machine's speed during the invocation biases none of them.
+Results go to a temporary directory that is removed afterwards.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
-
-from wingwatch.campaign import parse_campaign, run_campaign
 
 
 def campaign(runs: int, variant: str):
@@ -32,21 +35,40 @@ def campaign(runs: int, variant: str):
     ``estimation``: the paper's estimation study (u = 0, no health monitor);
     ``full``: the shipped scenario (PNG formation flight and health monitor).
     """
+    from wingwatch.campaign import parse_campaign
+
     sweep = [] if variant == "full" else [{"path": "control.source", "values": ["zero"]},
                                           {"path": "health.enabled", "values": [False]}]
     return parse_campaign({"name": "bench_paper_wind", "scenario": "paper_wind", "runs": runs,
                            "metrics": {"disturbance_ratio": True}, "sweep": sweep})
 
 
-def timed_campaign(args, workers: int):
-    """(CampaignReport, total wall time s) of one campaign on ``workers`` local workers, in a temporary directory."""
+def one_campaign(runs: int, variant: str, workers: int, start_method: str, batch_size: int | None) -> dict:
+    """Run one campaign in this (fresh) process; its times in seconds and the start method used."""
+    started = time.perf_counter()
+    from wingwatch.campaign import run_campaign
+
+    imported = time.perf_counter()
     out = tempfile.mkdtemp(prefix="wingwatch-bench-")
     try:
-        start = time.perf_counter()
-        report = run_campaign(campaign(args.runs, args.variant), out, workers=workers, batch_size=args.batch_size)
-        return report, time.perf_counter() - start
+        report = run_campaign(campaign(runs, variant), out, workers=workers, start_method=start_method,
+                              batch_size=batch_size)
+        total = time.perf_counter() - imported
     finally:
         shutil.rmtree(out, ignore_errors=True)
+    return {"total": total, "imports": imported - started, "startup": report.startup_seconds,
+            "compute": report.compute_seconds, "batch_size": report.batch_size, "batches": report.batches,
+            "method": report.start_method}
+
+
+def measured(args, workers: int, start_method: str) -> dict:
+    """:func:`one_campaign` in a fresh interpreter."""
+    command = [sys.executable, __file__, "--one", str(workers), start_method, "--runs", str(args.runs),
+               "--variant", args.variant] + ([] if args.batch_size is None else ["--batch-size", str(args.batch_size)])
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"the campaign with {workers} worker(s), {start_method}, failed:\n{done.stderr}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
@@ -56,29 +78,38 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=None)
     parser.add_argument("--variant", choices=["estimation", "full"], default="estimation",
                         help="estimation: u = 0, no health monitor (the paper's study); full: as shipped")
+    parser.add_argument("--start-method", nargs="+", default=["auto"],
+                        help="how the embedded cluster starts its workers (auto, fork, forkserver, spawn)")
     parser.add_argument("--repeat", type=int, default=1,
-                        help="run the worker counts this many times, alternately, and keep the best of each")
+                        help="run the configurations this many times, in turn, and keep the best of each")
+    parser.add_argument("--one", nargs=2, metavar=("WORKERS", "START_METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args()
-    best: dict[int, tuple] = {}
+    if args.one:
+        print(json.dumps(one_campaign(args.runs, args.variant, int(args.one[0]), args.one[1], args.batch_size)))
+        return
+    configurations = [(method, workers) for method in args.start_method for workers in args.workers]
+    best: dict[tuple[str, int], dict] = {}
     for _ in range(args.repeat):
+        for method, workers in configurations:
+            result = measured(args, workers, method)
+            if (method, workers) not in best or result["total"] < best[method, workers]["total"]:
+                best[method, workers] = result
+            print(f"  {workers} worker(s), {method} ({result['method']}): {result['total']:.1f} s",
+                  file=sys.stderr, flush=True)
+    print(f"\n{args.runs} runs of paper_wind ({args.variant}; 400 s, dt = 0.01 s), "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.2f} at the end; each campaign in a fresh process"
+          + (f"; best of {args.repeat} runs in turn" if args.repeat > 1 else ""))
+    print("| start method | workers | batch size | batches | total [s] | start-up [s] | compute [s] | runs/s |"
+          " speed-up (total) | speed-up (compute) | imports before [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for method in args.start_method:
+        base = best[method, args.workers[0]]
         for workers in args.workers:
-            report, total = timed_campaign(args, workers)
-            if workers not in best or total < best[workers][1]:
-                best[workers] = (report, total)
-            print(f"  {workers} worker(s): {total:.1f} s", file=sys.stderr, flush=True)
-    rows = [(workers, *best[workers]) for workers in dict.fromkeys(args.workers)]
-    base = rows[0][2]
-    print(f"\n{args.runs} runs of paper_wind ({args.variant}; 400 s, dt = 0.01 s), {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the end"
-          + (f"; best of {args.repeat} alternating runs" if args.repeat > 1 else ""))
-    print(f"| workers | batch size | batches | total [s] | start-up [s] | compute [s] | runs/s | speed-up (total) |"
-          f" speed-up (compute) |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    base_compute = rows[0][1].compute_seconds
-    for workers, report, total in rows:
-        print(f"| {workers} | {report.batch_size} | {report.batches} | {total:.1f} | {report.startup_seconds:.1f} | "
-              f"{report.compute_seconds:.1f} | {args.runs / total:.1f} | {base / total:.2f} | "
-              f"{base_compute / report.compute_seconds:.2f} |")
+            r = best[method, workers]
+            print(f"| {method} ({r['method']}) | {workers} | {r['batch_size']} | {r['batches']} | {r['total']:.1f} | "
+                  f"{r['startup']:.1f} | {r['compute']:.1f} | {args.runs / r['total']:.1f} | "
+                  f"{base['total'] / r['total']:.2f} | {base['compute'] / r['compute']:.2f} | {r['imports']:.1f} |")
     print("\ncommand: PYTHONPATH=src python benchmarks/bench_campaign.py " + " ".join(sys.argv[1:]))
 
 

@@ -267,6 +267,7 @@ def test_forked_workers_give_identical_results_and_a_dead_one_is_replaced(refere
 
 
 @linux_only
+@pytest.mark.filterwarnings("ignore:Port 8787 is already in use")  # the module's cluster has it
 def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one():
     """A fork copies this process's thread pools: the worker set-up limits them; a restart spawns."""
     import signal
