@@ -308,10 +308,16 @@ release.set()
 waiting.join()
 threading.Thread(target=time.sleep, args=(0.01,)).start()  # a progress bar that was just stopped
 seen.append(cluster.worker_start_method("auto", 2))
-big = psutil.virtual_memory().total / 2 * cluster.FORK_MEMORY_FRACTION * 1.01
+big = cluster.machine_memory() / 2 * cluster.FORK_MEMORY_FRACTION * 1.01
 real = psutil.Process.memory_info
 psutil.Process.memory_info = lambda self: real(self)._replace(rss=int(big))
 seen += [cluster.worker_start_method("auto", 2), cluster.worker_start_method("auto", 1)]
+psutil.Process.memory_info = real
+result = []
+elsewhere = threading.Thread(target=lambda: result.append(cluster.worker_start_method("auto", 1)))
+elsewhere.start()  # run_campaign called from a thread other than the main one
+elsewhere.join()
+seen += result
 sys.platform = "darwin"
 seen += [cluster.worker_start_method("auto", 1), cluster.worker_start_method("fork", 1)]
 print(" ".join(seen))
@@ -326,8 +332,9 @@ def test_auto_forks_only_from_a_small_single_threaded_process_on_linux():
     done = subprocess.run([sys.executable, "-c", AUTO_DECISIONS], capture_output=True, text=True, timeout=120,
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")})
     assert done.returncode == 0, done.stderr
-    # fresh; a waiting thread; a thread ending; a big process for 2 workers, for 1; macOS; fork asked for
-    assert done.stdout.split() == ["fork", "spawn", "fork", "spawn", "fork", "spawn", "fork"]
+    # fresh; a waiting thread; a thread ending; a big process for 2 workers, for 1; from another thread; macOS;
+    # fork asked for
+    assert done.stdout.split() == ["fork", "spawn", "fork", "spawn", "fork", "spawn", "spawn", "fork"]
 
 
 def test_a_bad_start_method_is_refused_with_a_clear_error(campaign_dir, cluster, tmp_path):

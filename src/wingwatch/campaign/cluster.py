@@ -89,19 +89,33 @@ def _fork_is_safe(n_workers: int) -> bool:
         return False
     import psutil
 
-    share = psutil.virtual_memory().total / max(n_workers, 1)
+    share = machine_memory() / max(n_workers, 1)
     return psutil.Process().memory_info().rss < FORK_MEMORY_FRACTION * share
 
 
+def machine_memory() -> int:
+    """Bytes of memory this process may use (dask's reading: the machine's, or its cgroup's limit)."""
+    from distributed.system import MEMORY_LIMIT
+
+    return int(MEMORY_LIMIT)
+
+
 def _only_the_main_thread(grace: float = 0.1) -> bool:
-    """Whether no other thread runs, once those that are ending (a progress bar just stopped) have had ``grace`` s."""
+    """Whether this is the main thread and no other runs, those that are ending (a stopped progress bar's)
+    having had ``grace`` seconds to end."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
     deadline = time.monotonic() + grace
     for thread in threading.enumerate():
-        if thread is not threading.main_thread():
+        if thread is threading.current_thread():
+            continue
+        try:
             thread.join(max(0.0, deadline - time.monotonic()))
-            if thread.is_alive():
-                return False
-    return threading.current_thread() is threading.main_thread()
+        except (RuntimeError, AssertionError):  # a thread started outside Python cannot be joined
+            return False
+        if thread.is_alive():
+            return False
+    return True
 
 
 def local_cluster(n_workers: int | None = None, start_method: str = "auto"):
