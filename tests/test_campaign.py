@@ -293,6 +293,18 @@ def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one
         assert "spawn_main" in second["cmdline"] and set(second["pools"]) == {1}
 
 
+@linux_only
+def test_a_first_point_that_cannot_be_built_does_not_stop_a_forked_campaign(campaign_dir, tmp_path):
+    """Before forking, the first point is simulated here to load the kernels; its failure is the batches' to report."""
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.03, 0.01]')
+    text = text.replace("runs = 5", "runs = 2").replace("values = [false, true]", "values = [true]")
+    report = run_campaign(load_campaign(write_campaign(campaign_dir, text, "first_fails.toml")), tmp_path,
+                          workers=1, start_method="fork")
+    results = load_campaign_results(tmp_path)
+    assert report.start_method == "fork" and report.runs_failed == 2
+    assert results["status"].values.tolist() == [[STATUS_FAILED] * 2, [STATUS_OK] * 2]
+
+
 AUTO_DECISIONS = """
 import sys, threading, time
 import psutil
