@@ -1,10 +1,10 @@
 """Campaigns on a real LocalCluster: reproducibility, resume, failures, bad input, statistics."""
 
 import functools
+import json
 import os
 import sys
 import threading
-import time
 import tomllib
 from pathlib import Path
 
@@ -245,52 +245,106 @@ def test_a_dead_worker_has_its_batch_retried(reference, campaign_dir, cluster, t
 
 
 # --- how the embedded cluster starts its workers ----------------------------
-def _worker_process() -> dict:
-    """In a worker: its pid, command line and the sizes of its native thread pools."""
+# Forking is tested in fresh interpreters, as the command line runs it: this one runs the module's cluster and
+# pytest's threads, and a fork copies a lock another thread holds (a worker forked from here once hung on the
+# lock of a stream the module's cluster was logging to; ``auto`` refuses to fork from such a process).
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is used on Linux only")
+
+FRESH_PROLOGUE = """
+import functools, json, os, signal, sys, time, warnings
+from pathlib import Path
+from distributed import Client
+from wingwatch.campaign import load_campaign, load_campaign_results, run_campaign
+from wingwatch.campaign.batch import run_batch
+from wingwatch.campaign.cluster import local_cluster
+
+
+def dies_once(marker, task):
+    if task.point == 1 and not marker.exists():
+        marker.write_text(str(os.getpid()))
+        os._exit(1)
+    return run_batch(task)
+
+
+def worker_process():
     from threadpoolctl import threadpool_info
 
     with open(f"/proc/{os.getpid()}/cmdline") as f:
         return {"pid": os.getpid(), "cmdline": f.read(), "pools": [p["num_threads"] for p in threadpool_info()]}
 
 
-linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is used on Linux only")
+def one_worker(client):
+    (info,) = client.run(worker_process).values()
+    return info
+
+"""
+
+
+def run_fresh(tmp_path: Path, body: str, *args: str) -> dict:
+    """Run ``body`` (after FRESH_PROLOGUE, under ``if __name__ == "__main__"``) in a new interpreter; its JSON."""
+    import subprocess
+    import textwrap
+
+    script = tmp_path / "fresh.py"
+    script.write_text(FRESH_PROLOGUE + 'if __name__ == "__main__":\n' + textwrap.indent(textwrap.dedent(body), "    "))
+    done = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")})
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 @linux_only
-@pytest.mark.filterwarnings("ignore:Port 8787 is already in use")  # the module's cluster has it
 def test_forked_workers_give_identical_results_and_a_dead_one_is_replaced(reference, campaign_dir, tmp_path):
     out = tmp_path / "out"
-    report = run_campaign(load_campaign(campaign_dir / "small.toml"), out, workers=2, start_method="fork",
-                          batch_size=5, batch_function=functools.partial(dies_once, tmp_path / "died"))
-    assert report.start_method == "fork" and (tmp_path / "died").exists() and report.runs_failed == 0
+    seen = run_fresh(tmp_path, """
+        out = Path(sys.argv[2])
+        report = run_campaign(load_campaign(Path(sys.argv[1]) / "small.toml"), out, workers=2, batch_size=5,
+                              batch_function=functools.partial(dies_once, out.parent / "died"))
+        print(json.dumps({"method": report.start_method, "failed": report.runs_failed}))
+    """, str(campaign_dir), str(out))
+    assert seen == {"method": "fork", "failed": 0} and (tmp_path / "died").exists()
     xr.testing.assert_identical(load_campaign_results(out, trajectories=True), reference)
 
 
 @linux_only
-@pytest.mark.filterwarnings("ignore:Port 8787 is already in use")  # the module's cluster has it
-def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one():
+def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one(tmp_path):
     """A fork copies this process's thread pools: the worker set-up limits them; a restart spawns."""
-    import signal
-    import time
+    seen = run_fresh(tmp_path, """
+        with local_cluster(1) as cluster, Client(cluster) as client:
+            first = one_worker(client)
+            os.kill(first["pid"], signal.SIGKILL)
+            second, deadline = first, time.monotonic() + 60
+            while second["pid"] == first["pid"] and time.monotonic() < deadline:
+                time.sleep(0.2)
+                try:
+                    second = one_worker(client)
+                except Exception:  # no worker yet
+                    pass
+            print(json.dumps({"method": cluster.wingwatch_start_method, "first": first, "second": second}))
+    """)
+    first, second = seen["first"], seen["second"]
+    assert seen["method"] == "fork" and "spawn_main" not in first["cmdline"]
+    assert first["pools"] and set(first["pools"]) == {1}
+    assert second["pid"] != first["pid"], "the killed worker was not replaced"
+    assert "spawn_main" in second["cmdline"] and set(second["pools"]) == {1}
 
-    from distributed import Client
 
-    with local_cluster(1, "fork") as cluster, Client(cluster) as client:
-        assert cluster.wingwatch_start_method == "fork"
-        (first,) = client.run(_worker_process).values()
-        assert "spawn_main" not in first["cmdline"] and first["pools"] and set(first["pools"]) == {1}
-        os.kill(first["pid"], signal.SIGKILL)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                (second,) = client.run(_worker_process).values()
-            except Exception:  # noqa: BLE001 - no worker yet
-                second = first
-            if second["pid"] != first["pid"]:
-                break
-            time.sleep(0.2)
-        assert second["pid"] != first["pid"], "the killed worker was not replaced"
-        assert "spawn_main" in second["cmdline"] and set(second["pools"]) == {1}
+@linux_only
+def test_forked_workers_that_do_not_start_are_spawned_instead(tmp_path):
+    """A forked worker that hangs at start (as on a lock held at the fork) makes the cluster spawn its workers."""
+    seen = run_fresh(tmp_path, """
+        import wingwatch.campaign.worker_setup as setup
+
+        setup.dask_setup = lambda worker: time.sleep(3600)  # forked workers inherit it; spawned ones import the module
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            with local_cluster(1, fork_timeout=2) as cluster, Client(cluster) as client:
+                info = one_worker(client)
+        print(json.dumps({"method": cluster.wingwatch_start_method, "cmdline": info["cmdline"],
+                          "warnings": [str(w.message) for w in caught if w.category is RuntimeWarning]}))
+    """)
+    assert seen["method"] == "spawn" and "spawn_main" in seen["cmdline"]
+    assert any("did not start within 2 s" in message for message in seen["warnings"]), seen["warnings"]
 
 
 @linux_only
@@ -298,10 +352,13 @@ def test_a_first_point_that_cannot_be_built_does_not_stop_a_forked_campaign(camp
     """Before forking, the first point is simulated here to load the kernels; its failure is the batches' to report."""
     text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.03, 0.01]')
     text = text.replace("runs = 5", "runs = 2").replace("values = [false, true]", "values = [true]")
-    report = run_campaign(load_campaign(write_campaign(campaign_dir, text, "first_fails.toml")), tmp_path,
-                          workers=1, start_method="fork")
-    results = load_campaign_results(tmp_path)
-    assert report.start_method == "fork" and report.runs_failed == 2
+    path = write_campaign(campaign_dir, text, "first_fails.toml")
+    seen = run_fresh(tmp_path, """
+        report = run_campaign(load_campaign(sys.argv[1]), sys.argv[2], workers=1)
+        print(json.dumps({"method": report.start_method, "failed": report.runs_failed}))
+    """, str(path), str(tmp_path / "out"))
+    results = load_campaign_results(tmp_path / "out")
+    assert seen == {"method": "fork", "failed": 2}
     assert results["status"].values.tolist() == [[STATUS_FAILED] * 2, [STATUS_OK] * 2]
 
 

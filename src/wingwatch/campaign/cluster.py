@@ -25,8 +25,13 @@ when the process is small beside a worker's memory share (a forked worker's
 resident memory starts as the parent's and counts against the worker's
 memory limit). Otherwise it spawns. The threads dask itself starts for the
 cluster are its own and hold no lock a worker needs while the workers are
-forked. A worker that dies is restarted by spawning, whatever the method:
-the restart comes at a moment when the threads of this process are busy.
+forked. As a safety net, forked workers that are not all up within
+:data:`FORK_START_TIMEOUT` (they take about 0.2 s) are taken for workers
+stuck on such a lock, and the cluster is started again with spawned workers
+(a warning says so): a worker forked from a test process whose other cluster
+was logging once hung on the lock of the stream it logged to. A worker that
+dies is restarted by spawning, whatever the method: the restart comes at a
+moment when the threads of this process are busy.
 
 Every embedded worker runs :mod:`wingwatch.campaign.worker_setup` (one thread
 for BLAS and OpenMP: a forked worker inherits the parent's thread pools).
@@ -55,6 +60,9 @@ WORKER_ENVIRONMENT = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM
 
 #: ``auto`` forks only while this process's resident memory is below this fraction of a worker's share.
 FORK_MEMORY_FRACTION = 0.25
+
+#: Seconds within which forked workers must be up (they take about 0.2 s) before the cluster is spawned instead.
+FORK_START_TIMEOUT = 15.0
 
 _WORKER_SETUP = "wingwatch.campaign.worker_setup"
 
@@ -118,20 +126,37 @@ def _only_the_main_thread(grace: float = 0.1) -> bool:
     return True
 
 
-def local_cluster(n_workers: int | None = None, start_method: str = "auto"):
+def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
+                  fork_timeout: float | None = None):
     """An embedded LocalCluster of single-threaded worker processes (``n_workers`` default: one per core).
 
     ``start_method``: how the workers start (:data:`START_METHODS`, module
     docstring); the method used is the cluster's attribute
-    ``wingwatch_start_method``.
+    ``wingwatch_start_method``. Forked workers that are not all up within
+    ``fork_timeout`` seconds (default :data:`FORK_START_TIMEOUT`; they take
+    about 0.2 s) are taken for workers that inherited a lock held at the fork:
+    the cluster is closed and started again with spawned workers, with a
+    :class:`RuntimeWarning`.
     """
-    import dask
-    from distributed import LocalCluster
-
     n_workers = default_workers() if n_workers is None else n_workers
     if n_workers < 1:
         raise ScenarioError(f"workers must be >= 1, got {n_workers}")
     method = worker_start_method(start_method, n_workers)
+    if method == "fork":
+        timeout = FORK_START_TIMEOUT if fork_timeout is None else fork_timeout
+        try:
+            return _started_cluster(n_workers, "fork", death_timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 - whatever kept the forked workers from starting
+            warnings.warn(f"the forked campaign workers did not start within {timeout:g} s ({exc}); "
+                          "spawning them instead", RuntimeWarning, stacklevel=2)
+            method = "spawn"
+    return _started_cluster(n_workers, method)
+
+
+def _started_cluster(n_workers: int, method: str, death_timeout: float | None = None):
+    import dask
+    from distributed import LocalCluster
+
     # distributed sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which fixes
     # glibc's mmap threshold: every block's multi-megabyte temporaries are then
     # mapped and unmapped anew (page faults), 1.15-1.35x slower per batch
@@ -143,7 +168,7 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto"):
         warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
                                 category=DeprecationWarning)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP])
+                               env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout)
     cluster.wingwatch_start_method = method
     return cluster
 
