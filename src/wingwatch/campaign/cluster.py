@@ -169,6 +169,8 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
                                 category=DeprecationWarning)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout)
+    for nanny in cluster.workers.values():  # the bound is for the forked start; restarts (spawned) wait as usual
+        nanny.death_timeout = None
     cluster.wingwatch_start_method = method
     return cluster
 
