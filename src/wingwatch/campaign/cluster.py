@@ -24,8 +24,8 @@ application started, or those of a cluster still open, make it spawn), and
 when the process is small beside a worker's memory share (a forked worker's
 resident memory starts as the parent's and counts against the worker's
 memory limit). Otherwise it spawns. The threads dask itself starts for the
-cluster are its own and hold no lock a worker needs while the workers are
-forked. As a safety net, forked workers that are not all up within
+cluster remain while the workers are forked; they take a lock a worker needs
+only to write a warning to a stream. As a safety net, forked workers that are not all up within
 :data:`FORK_START_TIMEOUT` (they take about 0.2 s) are taken for workers
 stuck on such a lock, and the cluster is started again with spawned workers
 (a warning says so): a worker forked from a test process whose other cluster
