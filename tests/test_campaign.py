@@ -418,6 +418,16 @@ def test_a_bad_start_method_is_refused_with_a_clear_error(campaign_dir, cluster,
     assert not list((tmp_path / "c").glob("batches/*.nc"))
 
 
+def test_a_worker_count_below_one_is_refused_before_anything_is_simulated(campaign_dir, tmp_path, monkeypatch):
+    from wingwatch.campaign import execute
+
+    simulated = []
+    monkeypatch.setattr(execute, "_warm_worker", simulated.append)
+    with pytest.raises(ScenarioError, match="workers must be >= 1, got 0"):
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, workers=0, start_method="fork")
+    assert simulated == []
+
+
 def test_progress_bars_start_their_thread_at_the_first_update():
     """A progress thread started before the cluster would keep ``auto`` from forking the workers."""
     from wingwatch.cli import _progress

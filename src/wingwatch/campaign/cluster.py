@@ -138,9 +138,7 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
     the cluster is closed and started again with spawned workers, with a
     :class:`RuntimeWarning`.
     """
-    n_workers = default_workers() if n_workers is None else n_workers
-    if n_workers < 1:
-        raise ScenarioError(f"workers must be >= 1, got {n_workers}")
+    n_workers = _worker_count(n_workers)
     method = worker_start_method(start_method, n_workers)
     if method == "fork":
         timeout = FORK_START_TIMEOUT if fork_timeout is None else fork_timeout
@@ -151,6 +149,14 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
                           "spawning them instead", RuntimeWarning, stacklevel=2)
             method = "spawn"
     return _started_cluster(n_workers, method)
+
+
+def _worker_count(n_workers: int | None) -> int:
+    """``n_workers``, one per core when None; refused below one."""
+    n_workers = default_workers() if n_workers is None else n_workers
+    if n_workers < 1:
+        raise ScenarioError(f"workers must be >= 1, got {n_workers}")
+    return n_workers
 
 
 def _started_cluster(n_workers: int, method: str, death_timeout: float | None = None):
@@ -203,6 +209,7 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
         with remote:
             yield remote, _threads(remote), None
         return
+    workers = _worker_count(workers)  # before anything is simulated for a fork
     method = worker_start_method(start_method, workers)
     if method == "fork" and before_fork is not None:
         before_fork()
