@@ -204,7 +204,7 @@ def test_batch_without_wind_equals_each_run_alone(campaign_dir):
     for run in (4, 1, 7):
         alone = DisturbanceModel(sim.disturbances.n_disturbances, sim.disturbances.damage, None)
         alone.reset(sim.seed, np.array([run]), sim.topology.n_agents)
-        np.testing.assert_array_equal(batch[run], alone.values(times)[0][:, 0])
+        np.testing.assert_array_equal(batch.sel(run=run).values, alone.values(times)[0][:, 0])
 
 
 def test_a_failing_no_wind_disturbance_is_recorded_for_every_run(campaign_dir, monkeypatch):
@@ -680,7 +680,7 @@ def test_a_run_with_non_finite_estimates_fails_alone_in_the_batch_metrics():
     chunks, _ = _simulate(sim, np.arange(4), {"f", "f_hat", "d"})
     chunk = chunks[0].copy(deep=True)
     chunk["f_hat"].loc[{"run": 1}] = np.nan
-    calm = {run: np.abs(chunk["d"].sel(run=run).values) + 1.0 for run in range(4)}
+    calm = np.abs(chunk["d"].transpose("run", ...)) + 1.0
     errors = {}
     metrics = _chunk_metrics(chunk, calm, task, errors)
     assert set(errors) == {1} and "f_hat contains NaN" in str(errors[1])

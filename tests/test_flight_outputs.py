@@ -5,7 +5,6 @@ import shutil
 import numpy as np
 import pytest
 import typer
-import xarray as xr
 from PIL import Image
 from typer.testing import CliRunner
 

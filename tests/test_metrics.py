@@ -81,3 +81,77 @@ def test_lagging_estimate_closed_form():
     assert m["relative_mean_error_pct"] == pytest.approx(2.5, rel=1e-12)
     no_fault = fault_metrics_of_arrays(t, 0 * f[:, None, None], f_hat[:, None, None], np.array([10.0]), ["F1"], ["f1"])
     assert np.isnan(no_fault["F1"]["f1"]["relative_mean_error_pct"])
+
+
+def _reference_metrics(t, f, f_hat, onset, settle, tolerance_fraction):
+    """The module docstring's definitions, one (agent, fault) channel at a time, written out plainly."""
+    origin = onset if math.isfinite(onset) else 0.0
+    inside = t >= origin + settle
+    error = f - f_hat
+    e = error[inside]
+    scale = np.abs(f[inside]).max()
+    tolerance = tolerance_fraction * scale if scale > 0 else tolerance_fraction
+    outside = [k for k in range(t.size) if t[k] >= origin and abs(error[k]) >= tolerance]
+    if not outside:
+        converged = 0.0
+    elif outside[-1] == t.size - 1:
+        converged = math.nan
+    else:
+        converged = t[outside[-1] + 1] - origin
+    return {"window_start": origin + settle, "rmse": math.sqrt(np.mean(e ** 2)), "max_abs_error": np.abs(e).max(),
+            "mean_abs_error": np.mean(np.abs(e)), "mean_error": np.mean(e), "fault_scale": scale,
+            "relative_mean_abs_error_pct": 100 * np.mean(np.abs(e)) / scale if scale > 0 else math.nan,
+            "relative_mean_error_pct": 100 * abs(np.mean(e)) / scale if scale > 0 else math.nan,
+            "convergence_tolerance": tolerance, "convergence_time": converged}
+
+
+def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depend_on_the_other_runs():
+    from wingwatch.metrics import fault_metrics_of_runs
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 40, 0.1)
+    onsets = np.array([10.0, math.inf, 25.0])
+    n_runs = 5
+    f = np.where(t[None, :, None, None] >= onsets[None, None, :, None], 1.0 + rng.random((n_runs, 1, 3, 2)), 0.0)
+    decay = np.exp(-np.clip(t - 10.0, 0.0, None))[None, :, None, None]
+    f_hat = f - decay * rng.normal(size=(n_runs, 1, 3, 2)) - 0.01 * rng.normal(size=(n_runs, t.size, 3, 2))
+    f[:, :, 1, 0] = 0.0  # no fault at all: relative errors NaN, tolerance = tolerance_fraction itself
+    f_hat[3, -1, 2, 1] = f[3, -1, 2, 1] + 5.0  # outside the band at the last record: never converges
+    together = fault_metrics_of_runs(t, f, f_hat, onsets, settle=5.0, tolerance_fraction=0.05)
+    for r in range(n_runs):
+        alone = fault_metrics_of_runs(t, f[r:r + 1], f_hat[r:r + 1], onsets, settle=5.0, tolerance_fraction=0.05)
+        for name, values in together.items():
+            np.testing.assert_array_equal(values[r], alone[name][0], err_msg=name)
+        for a in range(3):
+            for c in range(2):
+                expected = _reference_metrics(t, f[r, :, a, c], f_hat[r, :, a, c], onsets[a], 5.0, 0.05)
+                for name, value in expected.items():
+                    np.testing.assert_allclose(together[name][r, a, c], value, rtol=1e-12, atol=1e-15,
+                                               err_msg=f"{name} run {r} agent {a} fault {c}")
+    assert np.isnan(together["convergence_time"][3, 2, 1]) and np.isnan(together["relative_mean_error_pct"][:, 1, 0]).all()
+    with pytest.raises(SimulationError, match="settling window starts at 45.0 s"):
+        fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0)
+
+
+def test_disturbance_ratios_of_many_runs_equal_the_definitions():
+    from wingwatch.metrics import disturbance_ratios_of_runs
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 20, 0.1)
+    calm = rng.normal(size=(4, t.size, 3, 1))
+    windy = calm * (1 + 3 * rng.random((4, t.size, 3, 1))) + 0.1
+    calm[2] = 0.0  # a run without disturbance: every reading undefined
+    got = disturbance_ratios_of_runs(t, calm, windy, floor_fraction=0.05)
+    for r in range(4):
+        d0, d1 = np.abs(calm[r]), np.abs(windy[r])
+        peak = d0.max()
+        if peak == 0:
+            assert all(np.isnan(got[name][r]) for name in got)
+            continue
+        above = d0 > 0.05 * peak
+        envelope0 = np.array([d0[10 * w:10 * w + 10].max(axis=0) for w in range(t.size // 10)])
+        envelope1 = np.array([d1[10 * w:10 * w + 10].max(axis=0) for w in range(t.size // 10)])
+        valid = envelope0 > 0.05 * peak
+        assert got["peak_ratio"][r] == pytest.approx(d1.max() / peak, rel=1e-14)
+        assert got["pointwise_max_ratio"][r] == pytest.approx((d1[above] / d0[above]).max(), rel=1e-14)
+        assert got["envelope_ratio_max"][r] == pytest.approx((envelope1[valid] / envelope0[valid]).max(), rel=1e-14)

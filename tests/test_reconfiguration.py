@@ -12,7 +12,7 @@ from wingwatch.estimator import IntermediateEstimator
 from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.scenario import load_scenario
-from wingwatch.signals import ComponentDamage, DisturbanceModel, FaultSchedule, Step
+from wingwatch.signals import DisturbanceModel, FaultSchedule, Step
 from wingwatch.simulate import Simulation
 from wingwatch.supervision import GainGuard
 from wingwatch.topology import Topology

@@ -23,13 +23,15 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
 
-__all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "disturbance_ratio",
-           "disturbance_ratio_of_arrays", "REQUIRED_VARIABLES"]
+__all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
+           "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message", "time_major",
+           "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -40,21 +42,14 @@ def _require(ds: xr.Dataset, names) -> None:
         raise SimulationError(f"results lack variable(s) {', '.join(missing)}")
 
 
+def non_finite_message(name: str) -> str:
+    """The error raised for a results variable holding NaN or infinite values."""
+    return f"results variable {name} contains NaN or infinite values"
+
+
 def _finite(name: str, values: np.ndarray) -> None:
     if not np.isfinite(values).all():
-        raise SimulationError(f"results variable {name} contains NaN or infinite values")
-
-
-def convergence_time(t: np.ndarray, error: np.ndarray, start: float, tolerance: float) -> float:
-    """Time after ``start`` from which |error| stays below ``tolerance``; NaN if never."""
-    after = t >= start
-    outside = np.nonzero(after & (np.abs(error) >= tolerance))[0]
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    if last + 1 >= t.size:
-        return math.nan
-    return float(t[last + 1] - start)
+        raise SimulationError(non_finite_message(name))
 
 
 def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_fraction: float = 0.05) -> dict:
@@ -84,7 +79,7 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
 
 def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, agents: list,
                             faults: list, settle: float = 5.0, tolerance_fraction: float = 0.05) -> dict:
-    """:func:`fault_estimation_metrics` of plain arrays, for callers that hold many runs in one array.
+    """:func:`fault_estimation_metrics` of plain arrays of one run.
 
     ``t`` (T,) record times (s); ``f`` and ``f_hat`` (T, N, q) injected and
     estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
@@ -92,35 +87,121 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
     """
     _finite("f", f)
     _finite("f_hat", f_hat)
-    result: dict = {}
-    for a, agent in enumerate(agents):
-        onset = float(onsets[a])
-        start = (onset if math.isfinite(onset) else 0.0) + settle
-        window = t >= start
-        per_fault = {}
-        for c, fault in enumerate(faults):
-            fc = f[:, a, c]
-            err = fc - f_hat[:, a, c]
-            if not np.any(window):
-                raise SimulationError(f"settling window starts at {start} s, after the end of the run")
-            e = err[window]
-            scale = float(np.max(np.abs(fc[window])))
-            tol = tolerance_fraction * scale if scale > 0 else tolerance_fraction
-            metrics = {
-                "window_start": float(start),
-                "rmse": float(np.sqrt(np.mean(e ** 2))),
-                "max_abs_error": float(np.max(np.abs(e))),
-                "mean_abs_error": float(np.mean(np.abs(e))),
-                "mean_error": float(np.mean(e)),
-                "fault_scale": scale,
-                "relative_mean_abs_error_pct": 100.0 * float(np.mean(np.abs(e))) / scale if scale > 0 else math.nan,
-                "relative_mean_error_pct": 100.0 * abs(float(np.mean(e))) / scale if scale > 0 else math.nan,
-                "convergence_tolerance": float(tol),
-                "convergence_time": convergence_time(t, err, onset if math.isfinite(onset) else 0.0, tol),
-            }
-            per_fault[fault] = metrics
-        result[agent] = per_fault
-    return result
+    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction)
+    return {agent: {fault: {name: float(values[0, a, c]) for name, values in per_run.items()}
+                    for c, fault in enumerate(faults)}
+            for a, agent in enumerate(agents)}
+
+
+def time_major(values: np.ndarray) -> np.ndarray:
+    """Per-run values (R, T, ...) as a C-contiguous (T, R, M) array, M the other axes flattened.
+
+    No copy for trajectories stored time-major, as :meth:`Simulation.run` stores them.
+    """
+    n_runs, n_times = values.shape[:2]
+    return np.ascontiguousarray(np.moveaxis(values, 1, 0)).reshape(n_times, n_runs, -1)
+
+
+def finite_runs(values: np.ndarray) -> np.ndarray:
+    """(R,) bool: which runs of ``values`` (R, T, ...) hold only finite numbers."""
+    return _finite_runs(time_major(np.asarray(values, dtype=float)))
+
+
+def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, settle: float = 5.0,
+                          tolerance_fraction: float = 0.05) -> dict[str, np.ndarray]:
+    """The metrics of :func:`fault_estimation_metrics` for many runs at once, as arrays.
+
+    ``t`` (T,) record times (s); ``f`` and ``f_hat`` (R, T, N, q) injected and
+    estimated faults of R runs (finite: see :func:`finite_runs`); ``onsets``
+    (N,) earliest fault onset per agent (s, inf: none), the same for every run.
+    Returns metric name -> (R, N, q) array. A run's values do not depend on the
+    other runs, bit for bit: each sum runs over time in order, one (run, agent,
+    fault) at a time.
+    """
+    n_runs, n_times, n_agents, n_faults = np.shape(f)
+    onsets = np.asarray(onsets, dtype=float)
+    reference = np.where(np.isfinite(onsets), onsets, 0.0)  # (N,) where the convergence time counts from
+    start = reference + settle
+    if np.any(start > t[-1]):
+        late = float(start[start > t[-1]][0])
+        raise SimulationError(f"settling window starts at {late} s, after the end of the run")
+    count = np.count_nonzero(t >= start[:, None], axis=1)[:, None]  # (N, 1) records in each agent's window
+    shape = (n_times, n_runs, n_agents, n_faults)
+    total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
+        np.asarray(t, dtype=float), time_major(np.asarray(f, dtype=float)).reshape(shape),
+        time_major(np.asarray(f_hat, dtype=float)).reshape(shape), start, reference, tolerance_fraction)
+    mean_abs = total_abs / count
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative_abs = np.where(scale > 0, 100.0 * mean_abs / scale, math.nan)
+        relative_mean = np.where(scale > 0, 100.0 * np.abs(total / count) / scale, math.nan)
+    settled = t[np.minimum(last_outside + 1, n_times - 1)] - reference[:, None]
+    return {
+        "window_start": np.broadcast_to(start[None, :, None], scale.shape).copy(),
+        "rmse": np.sqrt(total_squares / count),
+        "max_abs_error": largest,
+        "mean_abs_error": mean_abs,
+        "mean_error": total / count,
+        "fault_scale": scale,
+        "relative_mean_abs_error_pct": relative_abs,
+        "relative_mean_error_pct": relative_mean,
+        "convergence_tolerance": tolerance,
+        "convergence_time": np.where(last_outside < 0, 0.0, np.where(last_outside + 1 >= n_times, math.nan, settled)),
+    }
+
+
+@numba.njit(cache=True)
+def _finite_runs(values):
+    """(R,) bool: which runs of the (T, R, M) array hold only finite numbers."""
+    finite = np.ones(values.shape[1], dtype=np.bool_)
+    for k in range(values.shape[0]):
+        for r in range(values.shape[1]):
+            for m in range(values.shape[2]):
+                if not np.isfinite(values[k, r, m]):
+                    finite[r] = False
+    return finite
+
+
+@numba.njit(cache=True)
+def _fault_error_sums(t, f, f_hat, start, reference, tolerance_fraction):
+    """Sums and extremes of e_f = f - f_hat over each agent's window, and the last record outside the band.
+
+    ``f``, ``f_hat`` (T, R, N, q), finite; ``start`` (N,) window starts and
+    ``reference`` (N,) convergence origins (s). Returns (R, N, q) arrays: sum e,
+    sum |e|, sum e^2, max |e| and max |f| over the window, the convergence band
+    and the index of the last record at or after the origin with |e| >= band (-1: none).
+    Records outside the window enter the sums as exact zeros (e times 0), so
+    that the inner loop has no branch.
+    """
+    n_times, n_runs, n_agents, n_faults = f.shape
+    channels = n_agents * n_faults
+    f, f_hat = f.reshape(n_times, n_runs, channels), f_hat.reshape(n_times, n_runs, channels)
+    total, total_abs, total_squares = np.zeros((n_runs, channels)), np.zeros((n_runs, channels)), np.zeros(
+        (n_runs, channels))
+    largest, scale = np.zeros((n_runs, channels)), np.zeros((n_runs, channels))
+    inside, after = np.zeros(channels), np.zeros(channels, dtype=np.bool_)
+    for k in range(n_times):
+        for j in range(channels):
+            inside[j] = 1.0 if t[k] >= start[j // n_faults] else 0.0
+        for r in range(n_runs):
+            for j in range(channels):
+                e = (f[k, r, j] - f_hat[k, r, j]) * inside[j]
+                total[r, j] += e
+                total_abs[r, j] += abs(e)
+                total_squares[r, j] += e * e
+                largest[r, j] = max(largest[r, j], abs(e))
+                scale[r, j] = max(scale[r, j], abs(f[k, r, j]) * inside[j])
+    tolerance = np.where(scale > 0, tolerance_fraction * scale, tolerance_fraction)
+    last_outside = np.full((n_runs, channels), -1, dtype=np.int64)
+    for k in range(n_times):
+        for j in range(channels):
+            after[j] = t[k] >= reference[j // n_faults]
+        for r in range(n_runs):
+            for j in range(channels):
+                outside = after[j] and abs(f[k, r, j] - f_hat[k, r, j]) >= tolerance[r, j]
+                last_outside[r, j] = k if outside else last_outside[r, j]
+    shape = (n_runs, n_agents, n_faults)
+    return (total.reshape(shape), total_abs.reshape(shape), total_squares.reshape(shape), largest.reshape(shape),
+            scale.reshape(shape), tolerance.reshape(shape), last_outside.reshape(shape))
 
 
 def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fraction: float = 0.05) -> dict:
@@ -146,20 +227,58 @@ def disturbance_ratio_of_arrays(t: np.ndarray, d_without: np.ndarray, d_with: np
     """:func:`disturbance_ratio` of plain arrays: record times ``t`` (T,) s and the two d, (T, ...) each."""
     _finite("d", d_without)
     _finite("d", d_with)
-    d0, d1 = np.abs(d_without), np.abs(d_with)
-    if d0.shape != d1.shape:
-        raise SimulationError(f"the two runs have different shapes {d0.shape} and {d1.shape}")
-    peak0 = float(d0.max())
-    mask = d0 > floor_fraction * peak0
-    pointwise = float(np.max(d1[mask] / d0[mask])) if np.any(mask) else math.nan
+    if np.shape(d_without) != np.shape(d_with):
+        raise SimulationError(f"the two runs have different shapes {np.shape(d_without)} and {np.shape(d_with)}")
+    per_run = disturbance_ratios_of_runs(t, np.asarray(d_without)[None], np.asarray(d_with)[None], floor_fraction)
+    return {name: float(values[0]) for name, values in per_run.items()} | {"floor_fraction": floor_fraction}
+
+
+def disturbance_ratios_of_runs(t: np.ndarray, d_without: np.ndarray, d_with: np.ndarray,
+                               floor_fraction: float = 0.05) -> dict[str, np.ndarray]:
+    """The readings of :func:`disturbance_ratio` for R runs at once: d (R, T, ...) each, finite; name -> (R,).
+
+    NaN where a reading is undefined (no instant or window above the floor, or
+    a zero peak without wind).
+    """
     width = max(1, int(round(1.0 / float(t[1] - t[0])))) if t.size > 1 else 1
-    n_windows = d0.shape[0] // width
-    env0 = d0[: n_windows * width].reshape(n_windows, width, -1).max(axis=1)
-    env1 = d1[: n_windows * width].reshape(n_windows, width, -1).max(axis=1)
-    valid = env0 > floor_fraction * peak0
-    return {
-        "peak_ratio": float(d1.max()) / peak0 if peak0 > 0 else math.nan,
-        "pointwise_max_ratio": pointwise,
-        "envelope_ratio_max": float(np.max(env1[valid] / env0[valid])) if np.any(valid) else math.nan,
-        "floor_fraction": floor_fraction,
-    }
+    peak_without, peak_with, pointwise, envelope = _disturbance_readings(
+        time_major(np.asarray(d_without, dtype=float)), time_major(np.asarray(d_with, dtype=float)),
+        floor_fraction, width)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        peak = np.where(peak_without > 0, peak_with / peak_without, math.nan)
+    return {"peak_ratio": peak, "pointwise_max_ratio": np.where(np.isfinite(pointwise), pointwise, math.nan),
+            "envelope_ratio_max": np.where(np.isfinite(envelope), envelope, math.nan)}
+
+
+@numba.njit(cache=True)
+def _disturbance_readings(d_without, d_with, floor_fraction, width):
+    """Per run of the (T, R, M) arrays: both peaks of |d|, and the largest pointwise and 1 s envelope ratios.
+
+    Ratios count only where |d| without wind (or its window's peak) exceeds
+    ``floor_fraction`` of that run's peak; -inf where nothing does. Windows
+    are ``width`` records; a last partial window is left out.
+    """
+    n_times, n_runs, n_channels = d_without.shape
+    peak_without, peak_with = np.zeros(n_runs), np.zeros(n_runs)
+    for k in range(n_times):
+        for r in range(n_runs):
+            for m in range(n_channels):
+                peak_without[r] = max(peak_without[r], abs(d_without[k, r, m]))
+                peak_with[r] = max(peak_with[r], abs(d_with[k, r, m]))
+    floor = floor_fraction * peak_without
+    pointwise, envelope = np.full(n_runs, -np.inf), np.full(n_runs, -np.inf)
+    window_without, window_with = np.zeros((n_runs, n_channels)), np.zeros((n_runs, n_channels))
+    windowed = (n_times // width) * width
+    for k in range(n_times):
+        for r in range(n_runs):
+            for m in range(n_channels):
+                calm, windy = abs(d_without[k, r, m]), abs(d_with[k, r, m])
+                if calm > floor[r]:
+                    pointwise[r] = max(pointwise[r], windy / calm)
+                if k < windowed:
+                    first = k % width == 0
+                    window_without[r, m] = calm if first else max(window_without[r, m], calm)
+                    window_with[r, m] = windy if first else max(window_with[r, m], windy)
+                    if k % width == width - 1 and window_without[r, m] > floor[r]:
+                        envelope[r] = max(envelope[r], window_with[r, m] / window_without[r, m])
+    return peak_without, peak_with, pointwise, envelope

@@ -7,8 +7,6 @@ Journal of Aerospace Engineering, 2021, Section 3.
 
 from __future__ import annotations
 
-import numpy as np
-
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.model import LinearModel
 

@@ -73,7 +73,7 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
     (0.5, 0.0)
     """
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=complex)) for M in (A, B, C))
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    m, p = B.shape[1], C.shape[0]
     D = np.zeros((p, m), dtype=complex) if D is None else np.atleast_2d(np.asarray(D, dtype=complex))
     poles = np.linalg.eigvals(A)
     if np.max(poles.real) >= 0:
@@ -105,7 +105,7 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
 
 def _imaginary_axis_crossings(A, B, C, D, gamma: float) -> np.ndarray:
     """Sorted frequencies w where sigma_max(G(jw)) = gamma (Hamiltonian eigenvalues jw)."""
-    n, m = A.shape[0], B.shape[1]
+    m = B.shape[1]
     R = gamma**2 * np.eye(m) - D.conj().T @ D
     Rinv = np.linalg.inv(R)
     Ah = A + B @ Rinv @ D.conj().T @ C

@@ -26,7 +26,8 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
-from wingwatch.metrics import disturbance_ratio_of_arrays, fault_metrics_of_arrays
+from wingwatch.errors import SimulationError
+from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs, finite_runs, non_finite_message
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
@@ -94,8 +95,8 @@ def _simulate(sim: Simulation, runs: np.ndarray, variables: Collection[str] | No
     return good, bad
 
 
-def _without_wind(sim: Simulation, runs: list[int], n_records: int) -> dict[int, np.ndarray]:
-    """Per run, its disturbance d (time, agent, disturbance) at the record instants with the wind switched off.
+def _without_wind(sim: Simulation, runs: list[int], n_records: int) -> xr.DataArray:
+    """The runs' disturbance d with the wind switched off, at the record instants: dims (run, time, agent, disturbance).
 
     The damage draws are unchanged. One DisturbanceModel for the whole batch:
     run r draws from its own streams (seed, r), so the values are those of a
@@ -105,46 +106,60 @@ def _without_wind(sim: Simulation, runs: list[int], n_records: int) -> dict[int,
     model.reset(sim.seed, np.asarray(runs, dtype=np.int64), sim.topology.n_agents)
     times = np.arange(n_records) * sim.record_every * sim.dt  # the simulator's step start times
     d, _ = model.values(times)
-    return {r: d[:, k] for k, r in enumerate(runs)}
+    return xr.DataArray(d, dims=("time", "run", "agent", "disturbance"),
+                        coords={"run": np.asarray(runs, dtype=np.int64)}).transpose("run", ...)
 
 
-def _chunk_metrics(chunk: xr.Dataset, calm: dict[int, np.ndarray], task: BatchTask,
+def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask,
                    errors: dict[int, Exception]) -> dict[int, dict[str, np.ndarray]]:
     """Kept metrics of every run of ``chunk`` (name -> value); a run whose metrics fail goes to ``errors``.
 
-    The arrays are taken out of the Dataset once for all its runs: selecting
-    each run as a Dataset of its own costs more than its metrics.
+    ``calm``: the runs' d without wind (:func:`_without_wind`; None: no wind,
+    the disturbance ratios are NaN). The metrics of all the chunk's runs are
+    computed at once, as arrays with a run axis (a run's values do not depend
+    on the others); a run whose trajectories are not finite is left out with
+    the error it would raise alone.
     """
     onset = chunk["fault_onset"]  # the scenario's, the same for every run (expand_dims gives it a run axis)
     t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values
-    f, f_hat = (chunk[name].transpose("run", "time", ...).values for name in ("f", "f_hat"))
-    d = chunk["d"].transpose("run", "time", ...).values if task.metrics.disturbance_ratio else None
-    agents, faults = chunk["agent"].values.tolist(), chunk["fault"].values.tolist()
-    out = {}
-    for k, run in enumerate(chunk["run"].values.tolist()):
-        try:
-            out[run] = _run_metrics(t, f[k], f_hat[k], onsets, None if d is None else d[k], calm.get(run), agents,
-                                    faults, task)
-        except Exception as exc:
-            errors[run] = exc
-    return out
+    runs = chunk["run"].values
+    arrays = {name: chunk[name].transpose("run", "time", ...).values
+              for name in ("f", "f_hat") + (("d",) if task.metrics.disturbance_ratio else ())}
+    if "d" in arrays and calm is not None:
+        same_runs = np.array_equal(calm["run"].values, runs)  # the usual case: no copy, time-major as d
+        arrays["d_without_wind"] = (calm if same_runs else calm.sel(run=runs)).values
+    good = np.ones(runs.size, dtype=bool)
+    for name, values in arrays.items():  # in the order a run alone would check them
+        finite = finite_runs(values)
+        for run in runs[good & ~finite].tolist():
+            errors[run] = SimulationError(non_finite_message(name.removesuffix("_without_wind")))
+        good &= finite
+    if not good.all():
+        arrays = {name: values[good] for name, values in arrays.items()}
+    try:
+        per_run = _runs_metrics(t, arrays, onsets, chunk["agent"].values.tolist(), task)
+    except Exception as exc:
+        errors.update(dict.fromkeys(runs[good].tolist(), exc))
+        return {}
+    return {run: {name: values[k] for name, values in per_run.items()} for k, run in enumerate(runs[good].tolist())}
 
 
-def _run_metrics(t, f, f_hat, onsets, d, calm, agents, faults, task: BatchTask) -> dict[str, np.ndarray]:
-    """Kept metrics of one run from its arrays: name -> array (agent, fault) or scalar; ``calm``: d without wind.
+def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, agents: list, task: BatchTask) -> dict[str, np.ndarray]:
+    """Kept metrics of R runs from their arrays (R, T, ...): name -> (R, agent, fault) or (R,).
 
-    ``d`` (None when no disturbance ratio is kept): the run's disturbance at the record instants.
+    ``arrays`` holds ``f`` and ``f_hat``, and ``d`` and ``d_without_wind`` for
+    the disturbance ratios (NaN without ``d_without_wind``: no wind).
     """
     config = task.metrics
-    per_agent = fault_metrics_of_arrays(t, f, f_hat, onsets, agents, faults, settle=config.settle,
-                                        tolerance_fraction=config.tolerance_fraction)
-    kept = config.agents or agents
-    out = {name: np.array([[per_agent[a][fault][name] for fault in faults] for a in kept]) for name in config.fault}
+    per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
+                                    tolerance_fraction=config.tolerance_fraction)
+    kept = [agents.index(agent) for agent in config.agents] if config.agents else slice(None)
+    out = {name: per_run[name][:, kept] for name in config.fault}
     if config.disturbance_ratio:
-        ratios = dict.fromkeys(RATIO_VARIABLES, np.nan)
-        if calm is not None:
-            ratios = disturbance_ratio_of_arrays(t, calm, d)
-        out.update({variable: np.float64(ratios[key]) for key, variable in RATIO_VARIABLES.items()})
+        n_runs = arrays["f"].shape[0]
+        ratios = (disturbance_ratios_of_runs(t, arrays["d_without_wind"], arrays["d"]) if "d_without_wind" in arrays
+                  else dict.fromkeys(RATIO_VARIABLES, np.full(n_runs, np.nan)))
+        out.update({variable: ratios[key] for key, variable in RATIO_VARIABLES.items()})
     return out
 
 
@@ -166,7 +181,7 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     else:
         chunks, errors = _simulate(sim, runs, recorded_variables(task.metrics, task.trajectories))
     simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
-    calm: dict[int, np.ndarray] = {}
+    calm = None
     if simulated and task.metrics.disturbance_ratio and sim.disturbances.wind is not None:
         try:
             calm = _without_wind(sim, simulated, chunks[0].sizes["time"])

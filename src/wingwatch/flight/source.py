@@ -179,7 +179,7 @@ class FormationFlight(ControlSource):
             raise SimulationError(f"depart: agent must be in 0..{self.n_agents - 1}, got {agent!r}")
         if not math.isfinite(t):
             raise SimulationError(f"depart: time must be finite, got {t}")
-        base, lane = run * self.n_agents, run * self.n_agents + agent
+        lane = run * self.n_agents + agent
         if self._mode[lane] != 0:
             return
         self._mode[lane] = 1
