@@ -198,3 +198,42 @@ def test_a_passive_supervisor_that_acts_is_refused():
     sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 1.0}).build()
     with pytest.raises(SimulationError, match="passive supervisor"):
         dataclasses.replace(sim, supervisors=[_Meddling()]).run()
+
+
+def test_confirmed_transitions_over_chunks_against_an_instant_by_instant_count():
+    """Detections after `confirm` consecutive instants above, recoveries after `confirm` below, carried across calls."""
+    from wingwatch.health import _confirm
+
+    rng = np.random.default_rng(11)
+    n_instants, n_runs, n_agents, confirm = 200, 3, 5, 3
+    level = rng.random((n_instants, n_runs, n_agents))
+    above, below = level > 0.45, level < 0.35  # runs of both lengths, never both at once
+    departed = np.zeros((n_runs, n_agents), dtype=bool)
+    departed[1, 2] = True
+    expected_states, expected_transitions = [], []
+    count_above, count_below = np.zeros((n_runs, n_agents), int), np.zeros((n_runs, n_agents), int)
+    detected = np.zeros((n_runs, n_agents), dtype=bool)
+    for k in range(n_instants):
+        count_above = np.where(above[k], count_above + 1, 0)
+        count_below = np.where(below[k], count_below + 1, 0)
+        for run, agent in zip(*np.nonzero((count_above >= confirm) & ~detected & ~departed)):
+            detected[run, agent] = True
+            expected_transitions.append((k, run, agent, False))
+        for run, agent in zip(*np.nonzero((count_below >= confirm) & detected & ~departed)):
+            detected[run, agent] = False
+            expected_transitions.append((k, run, agent, True))
+        expected_states.append(detected.copy())
+    carried = [np.zeros((n_runs, n_agents), dtype=np.int64), np.zeros((n_runs, n_agents), dtype=np.int64),
+               np.zeros((n_runs, n_agents), dtype=bool)]
+    states, transitions, first = [], [], 0
+    for size in (1, 7, 50, 2, 140):
+        chunk_states, chunk_transitions = _confirm(above[first:first + size], below[first:first + size], confirm,
+                                                   departed, *carried)
+        states.append(chunk_states)
+        transitions += [(first + k, run, agent, recovered) for k, run, agent, recovered in chunk_transitions]
+        first += size
+    assert first == n_instants and len(expected_transitions) > 20
+    assert {recovered for *_, recovered in expected_transitions} == {False, True}
+    np.testing.assert_array_equal(np.concatenate(states), np.stack(expected_states))
+    assert transitions == expected_transitions
+    assert not any(run == 1 and agent == 2 for _, run, agent, _ in transitions)

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 import scipy.linalg
 import xarray as xr
@@ -197,12 +198,10 @@ class HealthMonitor(Supervisor):
         if self.topology is None:
             return J.max(axis=-1, keepdims=True) * np.ones_like(J)
         gamma = self.topology.adjacency_sparse
-        linked = np.flatnonzero(np.diff(gamma.indptr))  # UAVs with at least one neighbour
-        out = J.copy()
-        if linked.size:  # the rows' maxima over their neighbours, one reduction per row
-            neighbours = np.maximum.reduceat(J[..., gamma.indices], gamma.indptr[linked], axis=-1)
-            out[..., linked] = np.maximum(J[..., linked], neighbours)
-        return out
+        n_agents = J.shape[-1]
+        rows = np.ascontiguousarray(J, dtype=float).reshape(-1, n_agents)
+        maxima = _csr_neighbourhood_max(rows, gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64))
+        return maxima.reshape(J.shape)
 
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
@@ -215,7 +214,7 @@ class HealthMonitor(Supervisor):
         self.detected = np.zeros((R, N), dtype=bool)
         self.other_failure = np.zeros((R, N), dtype=bool)
         self._times: list[float] = []
-        self._timeline: list[np.ndarray] = []
+        self._timeline: list[np.ndarray] = []  # health states (P, R, N) of each call
         self._labels = view.labels
         model = view.estimator.model
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
@@ -261,31 +260,30 @@ class HealthMonitor(Supervisor):
         above = (worst > 1.0) & (worst >= self.crosstalk_fraction * self._neighbourhood_max(worst))
         below = worst < self.recovery_fraction
         departed = view.departed
-        degraded = (worst > self.degraded_fraction) | view.communication_failed()
-        for k, t in enumerate(times.tolist()):
-            self._above = np.where(above[k], self._above + 1, 0)
-            self._below = np.where(below[k], self._below + 1, 0)
-            for run, agent in zip(*np.nonzero((self._above >= self.confirm) & ~self.detected & ~departed)):
-                self.detected[run, agent] = True
-                channel = int(np.argmax(ratio[k, run, agent]))
-                view.emit(t, run, agent, "detection",
-                          f"J = {J[k, run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
-                          f"({self.threshold.method}, {self.confirm} evaluations)")
-                view.emit(t, run, agent, "isolation", f"actuator fault on channel f{channel + 1} "
-                                                      f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
-            for run, agent in zip(*np.nonzero((self._below >= self.confirm) & self.detected & ~departed)):
-                self.detected[run, agent] = False
+        detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
+                                         self.detected)
+        for k, run, agent, recovered in transitions:
+            t = float(times[k])
+            if recovered:
                 view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
-            if self.accommodate:
-                self._accommodation(t, view, f_hat[k])
-            status = np.where(degraded[k], HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
-            status = np.where(self.detected | self.other_failure, HEALTH_STATES["faulty"], status)
-            status = np.where(departed, HEALTH_STATES["left"], status)
-            self._times.append(t)
-            self._timeline.append(status)
+                continue
+            channel = int(np.argmax(ratio[k, run, agent]))
+            view.emit(t, run, agent, "detection",
+                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
+                      f"({self.threshold.method}, {self.confirm} evaluations)")
+            view.emit(t, run, agent, "isolation", f"actuator fault on channel f{channel + 1} "
+                                                  f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
+        if self.accommodate:  # then every instant ends a block: one instant per call
+            for k, t in enumerate(times.tolist()):
+                self._accommodation(t, view, f_hat[k], detected[k])
+        degraded = (worst > self.degraded_fraction) | view.communication_failed()
+        status = np.where(degraded, HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
+        status = np.where(detected | self.other_failure, HEALTH_STATES["faulty"], status)
+        self._times.extend(times.tolist())
+        self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
 
-    def _accommodation(self, t: float, view, f_hat: np.ndarray) -> None:
-        active = self.detected & ~view.departed
+    def _accommodation(self, t: float, view, f_hat: np.ndarray, detected: np.ndarray) -> None:
+        active = detected & ~view.departed
         for run, agent in zip(*np.nonzero(active & ~self._accommodating)):
             view.emit(t, run, agent, "accommodation", "command corrected by B^+ F f_hat")
         self._accommodating = active
@@ -296,7 +294,8 @@ class HealthMonitor(Supervisor):
         self.other_failure[run, agent] = True
 
     def outputs(self) -> dict[str, xr.Variable]:
-        timeline = np.stack(self._timeline) if self._timeline else np.zeros((0,) + self.detected.shape, dtype=int)
+        timeline = (np.concatenate(self._timeline) if self._timeline
+                    else np.zeros((0,) + self.detected.shape, dtype=int))
         squeeze = timeline.shape[1] == 1
         values = timeline[:, 0] if squeeze else timeline
         dims = ("health_time", "agent") if squeeze else ("health_time", "run", "agent")
@@ -305,6 +304,55 @@ class HealthMonitor(Supervisor):
                  "threshold_method": self.threshold.method, "threshold_explanation": self.threshold.explanation}
         return {"health": xr.Variable(dims, values.astype(np.int8), attrs),
                 "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+
+
+@numba.njit(cache=True)
+def _csr_neighbourhood_max(rows, indptr, indices):
+    """Per row of ``rows`` (M, N), the max over each UAV and its neighbours in the CSR graph (indptr, indices).
+
+    NaN propagates, as with np.maximum.
+    """
+    out = rows.copy()
+    for i in range(rows.shape[0]):
+        for agent in range(rows.shape[1]):
+            for position in range(indptr[agent], indptr[agent + 1]):
+                out[i, agent] = np.maximum(out[i, agent], rows[i, indices[position]])
+    return out
+
+
+@numba.njit(cache=True)
+def _confirm(above, below, confirm, departed, above_count, below_count, detected):
+    """Confirmed detections and recoveries at the instants of ``above`` and ``below`` (P, R, N), in order.
+
+    A UAV is detected after ``confirm`` consecutive instants above the
+    threshold and recovers after ``confirm`` consecutive instants below the
+    recovery level; departed UAVs change no more. ``above_count``,
+    ``below_count`` (R, N) (consecutive instants so far) and ``detected`` (R, N)
+    carry over between calls and are updated in place. Returns the detected
+    state after each instant (P, R, N) and the transitions as (instant, run,
+    agent, recovered) tuples in the order they happen: per instant, the
+    detections first, then the recoveries, each in run-major order.
+    """
+    n_instants, n_runs, n_agents = above.shape
+    states = np.empty((n_instants, n_runs, n_agents), dtype=np.bool_)
+    transitions = [(0, 0, 0, False)]
+    transitions.pop()
+    for k in range(n_instants):
+        for r in range(n_runs):
+            for a in range(n_agents):
+                above_count[r, a] = above_count[r, a] + 1 if above[k, r, a] else 0
+                below_count[r, a] = below_count[r, a] + 1 if below[k, r, a] else 0
+        for recovered in (False, True):
+            for r in range(n_runs):
+                for a in range(n_agents):
+                    if departed[r, a] or detected[r, a] != recovered:
+                        continue
+                    count = below_count[r, a] if recovered else above_count[r, a]
+                    if count >= confirm:
+                        detected[r, a] = not recovered
+                        transitions.append((k, r, a, recovered))
+        states[k] = detected
+    return states, transitions
 
 
 def disturbance_bound(disturbances, method: str) -> float:
