@@ -3,7 +3,7 @@
 Run from the repository root:
 
     PYTHONPATH=src python benchmarks/bench_campaign.py [--runs 1000] [--workers 1 2] [--batch-size B]
-        [--variant full] [--start-method auto spawn] [--repeat 3]
+        [--variant full] [--start-method auto spawn] [--repeat 3] [--machine]
 
 Each campaign runs in a fresh Python process, as ``wingwatch campaign run``
 would: its time is that of :func:`~wingwatch.campaign.run_campaign` (the
@@ -13,6 +13,10 @@ start-up, computation) and the speed-up against the first worker count
 measured in the same invocation, per start method. With ``--repeat N`` the
 configurations run N times in turn and the best of each is kept, so that a
 drift of this machine's speed during the invocation biases none of them.
+With ``--machine``, each round also times the two-worker campaign's batches
+in plain processes without dask, one alone and then two started together
+(each with half the batches): how much a batch slows down when both cores
+work bounds the computation's speed-up whatever runs the batches.
 Results go to a temporary directory that is removed afterwards.
 """
 
@@ -43,6 +47,13 @@ def campaign(runs: int, variant: str):
                            "metrics": {"disturbance_ratio": True}, "sweep": sweep})
 
 
+def plan_batch_size(args, workers: int) -> int:
+    """The batch size a campaign of ``workers`` workers uses (the default of :class:`CampaignPlan`)."""
+    from wingwatch.campaign.plan import plan_campaign
+
+    return plan_campaign(campaign(args.runs, args.variant)).default_batch_size(workers)
+
+
 def one_campaign(runs: int, variant: str, workers: int, start_method: str, batch_size: int | None) -> dict:
     """Run one campaign in this (fresh) process; its times in seconds and the start method used."""
     started = time.perf_counter()
@@ -59,6 +70,50 @@ def one_campaign(runs: int, variant: str, workers: int, start_method: str, batch
     return {"total": total, "imports": imported - started, "startup": report.startup_seconds,
             "compute": report.compute_seconds, "batch_size": report.batch_size, "batches": report.batches,
             "method": report.start_method}
+
+
+def plain_batches(runs: int, variant: str, batch_size: int, n_batches: int) -> None:
+    """The machine's own baseline: ``n_batches`` batches in this plain process, no dask; prints seconds (JSON).
+
+    A first batch loads the kernels; then the process says ``ready`` and
+    waits for a line on stdin, so that two such processes can be started
+    together, and times the others.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from wingwatch.campaign.batch import run_batch
+    from wingwatch.campaign.execute import _task
+    from wingwatch.campaign.plan import plan_campaign
+
+    threadpool_limits(1)
+    plan = plan_campaign(campaign(runs, variant))
+    tasks = [_task(plan, batch) for batch in plan.batches(batch_size, {})[:n_batches + 1]]
+    run_batch(tasks[0])
+    print("ready", flush=True)
+    sys.stdin.readline()
+    started = time.perf_counter()
+    for task in tasks[1:]:
+        run_batch(task)
+    print(json.dumps({"seconds": time.perf_counter() - started}), flush=True)
+
+
+def machine_baseline(args, batch_size: int, n_batches: int) -> dict:
+    """Seconds for ``n_batches`` batches in one plain process alone, and in each of two started together."""
+    command = [sys.executable, __file__, "--plain", str(batch_size), str(n_batches), "--runs", str(args.runs),
+               "--variant", args.variant]
+
+    def together(count: int) -> list[float]:
+        processes = [subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                     for _ in range(count)]
+        for process in processes:
+            if process.stdout.readline().strip() != "ready":
+                raise SystemExit(f"the plain batches failed: {process.communicate()}")
+        for process in processes:
+            process.stdin.write("go\n")
+            process.stdin.flush()
+        return [json.loads(process.communicate()[0].strip().splitlines()[-1])["seconds"] for process in processes]
+
+    return {"alone": together(1)[0], "paired": max(together(2))}
 
 
 def measured(args, workers: int, start_method: str) -> dict:
@@ -82,14 +137,28 @@ def main() -> None:
                         help="how the embedded cluster starts its workers (auto, fork, forkserver, spawn)")
     parser.add_argument("--repeat", type=int, default=1,
                         help="run the configurations this many times, in turn, and keep the best of each")
+    parser.add_argument("--machine", action="store_true",
+                        help="also time the campaign's batches in plain processes, one alone and two together "
+                             "(no dask): the speed-up this machine itself allows")
     parser.add_argument("--one", nargs=2, metavar=("WORKERS", "START_METHOD"), help=argparse.SUPPRESS)
+    parser.add_argument("--plain", nargs=2, type=int, metavar=("BATCH_SIZE", "BATCHES"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         print(json.dumps(one_campaign(args.runs, args.variant, int(args.one[0]), args.one[1], args.batch_size)))
         return
+    if args.plain:
+        plain_batches(args.runs, args.variant, *args.plain)
+        return
     configurations = [(method, workers) for method in args.start_method for workers in args.workers]
     best: dict[tuple[str, int], dict] = {}
+    machine: dict[str, float] = {}
     for _ in range(args.repeat):
+        if args.machine:  # half the batches of the two-worker campaign, in each of the two plain processes
+            size = args.batch_size or plan_batch_size(args, 2)
+            reading = machine_baseline(args, size, max(1, -(-args.runs // size) // 2))
+            machine = {key: min(value, machine.get(key, value)) for key, value in reading.items()}
+            print(f"  plain processes, {size}-run batches: alone {reading['alone']:.1f} s, two together "
+                  f"{reading['paired']:.1f} s", file=sys.stderr, flush=True)
         for method, workers in configurations:
             result = measured(args, workers, method)
             if (method, workers) not in best or result["total"] < best[method, workers]["total"]:
@@ -110,6 +179,10 @@ def main() -> None:
             print(f"| {method} ({r['method']}) | {workers} | {r['batch_size']} | {r['batches']} | {r['total']:.1f} | "
                   f"{r['startup']:.1f} | {r['compute']:.1f} | {args.runs / r['total']:.1f} | "
                   f"{base['total'] / r['total']:.2f} | {base['compute'] / r['compute']:.2f} | {r['imports']:.1f} |")
+    if machine:
+        print(f"\nThis machine's own ceiling (plain processes, no dask, the two-worker campaign's batches split in "
+              f"two): one process alone {machine['alone']:.2f} s, each of two together {machine['paired']:.2f} s, "
+              f"so at most {2 * machine['alone'] / machine['paired']:.2f}x for the computation")
     print("\ncommand: PYTHONPATH=src python benchmarks/bench_campaign.py " + " ".join(sys.argv[1:]))
 
 
