@@ -124,13 +124,13 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     started = time.perf_counter()
     warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels
     if batch_function is run_batch and (first := _first_pending_scenario(plan, done)) is not None:
-        warm_here = functools.partial(_warm_here, first)
+        warm_here = functools.partial(_warm_up, first)
     with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
                                                                                        method):
         size = batch_size or campaign.config.batch_size or plan.default_batch_size(n_workers)
         batches = plan.batches(size, done)
         if batches and batch_function is run_batch:
-            _warm_up(dask_client, plan.points[batches[0].point].scenario)
+            _warm_up(plan.points[batches[0].point].scenario, dask_client.run)
         connected = time.perf_counter()
         finished, failed = _execute(dask_client, plan, store, batches, skipped, progress, on_batch, batch_function)
         ended = time.perf_counter()
@@ -147,26 +147,25 @@ def _first_pending_scenario(plan: CampaignPlan, done: dict[int, set[int]]):
     return None
 
 
-def _warm_up(client, scenario) -> None:
-    """Have every worker import wingwatch and load its compiled kernels before the first batch.
+def _here(function: Callable, *args):
+    """``function(*args)`` in this process (the local counterpart of ``client.run``)."""
+    return function(*args)
 
-    A fresh spawned worker spends seconds on this (imports, numba's cache);
-    done on all workers at once here, it is not paid inside a batch, where it
-    would delay whichever worker meets it and skew the progress rate (a forked
-    worker has it done already and returns at once). Failures are ignored: the
-    batches report their own errors.
+
+def _warm_up(scenario, run: Callable = _here) -> None:
+    """Have the workers (or this process) import wingwatch and load its compiled kernels before the first batch.
+
+    ``run(function, *args)`` calls :func:`_warm_worker` where it is wanted:
+    here by default (before forking, so that the workers inherit what it
+    loads), or ``client.run`` for every worker. A fresh spawned worker spends
+    seconds on this (imports, numba's cache); done on all workers at once, it
+    is not paid inside a batch, where it would delay whichever worker meets it
+    and skew the progress rate (a forked worker has it done already and
+    returns at once). Failures are ignored: the batches report their own errors.
     """
     try:
-        client.run(_warm_worker, scenario)
+        run(_warm_worker, scenario)
     except Exception:  # noqa: BLE001 - the batches report real problems
-        pass
-
-
-def _warm_here(scenario) -> None:
-    """:func:`_warm_worker` in this process, failures ignored (the batches report them)."""
-    try:
-        _warm_worker(scenario)
-    except Exception:  # noqa: BLE001
         pass
 
 
