@@ -155,3 +155,24 @@ def test_disturbance_ratios_of_many_runs_equal_the_definitions():
         assert got["peak_ratio"][r] == pytest.approx(d1.max() / peak, rel=1e-14)
         assert got["pointwise_max_ratio"][r] == pytest.approx((d1[above] / d0[above]).max(), rel=1e-14)
         assert got["envelope_ratio_max"][r] == pytest.approx((envelope1[valid] / envelope0[valid]).max(), rel=1e-14)
+
+
+def test_metrics_of_many_runs_refuse_bad_shapes_and_name_the_runs_that_are_not_finite():
+    from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs
+
+    t = np.arange(0, 20, 0.1)
+    f = np.ones((3, t.size, 2, 1))
+    with pytest.raises(SimulationError, match=r"f must have shape \(runs, 200, agent, fault\); got \(3, 200, 2\)"):
+        fault_metrics_of_runs(t, f[..., 0], f[..., 0], np.array([1.0, 2.0]))
+    with pytest.raises(SimulationError, match=r"f_hat must have shape \(3, 200, 2, 1\); got \(3, 199, 2, 1\)"):
+        fault_metrics_of_runs(t, f, f[:, 1:], np.array([1.0, 2.0]))
+    with pytest.raises(SimulationError, match=r"onsets must have one value per agent, shape \(2,\); got \(3,\)"):
+        fault_metrics_of_runs(t, f, f, np.zeros(3))
+    f_hat = f.copy()
+    f_hat[2, 7, 1, 0] = np.inf
+    with pytest.raises(SimulationError, match=r"f_hat contains NaN or infinite values \(run\(s\) 2\)"):
+        fault_metrics_of_runs(t, f, f_hat, np.array([1.0, 2.0]))
+    d = np.ones((3, t.size, 2, 1))
+    d[0, 3, 0, 0] = np.nan
+    with pytest.raises(SimulationError, match=r"d contains NaN or infinite values \(run\(s\) 0\)"):
+        disturbance_ratios_of_runs(t, np.ones_like(d), d)

@@ -112,14 +112,19 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     """The metrics of :func:`fault_estimation_metrics` for many runs at once, as arrays.
 
     ``t`` (T,) record times (s); ``f`` and ``f_hat`` (R, T, N, q) injected and
-    estimated faults of R runs (finite: see :func:`finite_runs`); ``onsets``
+    estimated faults of R runs (finite: a run that is not raises; callers
+    that want to keep the others select them with :func:`finite_runs`); ``onsets``
     (N,) earliest fault onset per agent (s, inf: none), the same for every run.
     Returns metric name -> (R, N, q) array. A run's values do not depend on the
     other runs, bit for bit: each sum runs over time in order, one (run, agent,
     fault) at a time.
     """
-    n_runs, n_times, n_agents, n_faults = np.shape(f)
+    f = _runs_array("f", f, t, ndim=4)
+    f_hat = _runs_array("f_hat", f_hat, t, f.shape)
+    n_runs, n_times, n_agents, n_faults = f.shape
     onsets = np.asarray(onsets, dtype=float)
+    if onsets.shape != (n_agents,):
+        raise SimulationError(f"onsets must have one value per agent, shape ({n_agents},); got {onsets.shape}")
     reference = np.where(np.isfinite(onsets), onsets, 0.0)  # (N,) where the convergence time counts from
     start = reference + settle
     if np.any(start > t[-1]):
@@ -128,8 +133,8 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     count = np.count_nonzero(t >= start[:, None], axis=1)[:, None]  # (N, 1) records in each agent's window
     shape = (n_times, n_runs, n_agents, n_faults)
     total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
-        np.asarray(t, dtype=float), time_major(np.asarray(f, dtype=float)).reshape(shape),
-        time_major(np.asarray(f_hat, dtype=float)).reshape(shape), start, reference, tolerance_fraction)
+        np.asarray(t, dtype=float), time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start, reference,
+        tolerance_fraction)
     mean_abs = total_abs / count
     with np.errstate(divide="ignore", invalid="ignore"):
         relative_abs = np.where(scale > 0, 100.0 * mean_abs / scale, math.nan)
@@ -147,6 +152,25 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         "convergence_tolerance": tolerance,
         "convergence_time": np.where(last_outside < 0, 0.0, np.where(last_outside + 1 >= n_times, math.nan, settled)),
     }
+
+
+def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, ndim: int | None = None
+                ) -> np.ndarray:
+    """``values`` as a float array (R, T, ...) checked against the record times ``t`` (T,), ``shape`` and ``ndim``.
+
+    Raises SimulationError naming the variable for a wrong shape and the runs
+    that hold NaN or infinite values.
+    """
+    values = np.asarray(values, dtype=float)
+    if (values.ndim < 2 or values.shape[1] != np.shape(t)[0] or (shape is not None and values.shape != shape)
+            or (ndim is not None and values.ndim != ndim)):
+        expected = (f"{tuple(shape)}" if shape is not None
+                    else f"(runs, {np.shape(t)[0]}{', agent, fault' if ndim == 4 else ', ...'})")
+        raise SimulationError(f"results variable {name} must have shape {expected}; got {values.shape}")
+    bad = np.flatnonzero(~finite_runs(values))
+    if bad.size:
+        raise SimulationError(f"{non_finite_message(name)} (run(s) {', '.join(map(str, bad[:10].tolist()))})")
+    return values
 
 
 @numba.njit(cache=True)
@@ -240,10 +264,11 @@ def disturbance_ratios_of_runs(t: np.ndarray, d_without: np.ndarray, d_with: np.
     NaN where a reading is undefined (no instant or window above the floor, or
     a zero peak without wind).
     """
+    d_without = _runs_array("d", d_without, t)
+    d_with = _runs_array("d", d_with, t, d_without.shape)
     width = max(1, int(round(1.0 / float(t[1] - t[0])))) if t.size > 1 else 1
-    peak_without, peak_with, pointwise, envelope = _disturbance_readings(
-        time_major(np.asarray(d_without, dtype=float)), time_major(np.asarray(d_with, dtype=float)),
-        floor_fraction, width)
+    peak_without, peak_with, pointwise, envelope = _disturbance_readings(time_major(d_without), time_major(d_with),
+                                                                         floor_fraction, width)
     with np.errstate(divide="ignore", invalid="ignore"):
         peak = np.where(peak_without > 0, peak_with / peak_without, math.nan)
     return {"peak_ratio": peak, "pointwise_max_ratio": np.where(np.isfinite(pointwise), pointwise, math.nan),
