@@ -335,7 +335,7 @@ def _confirm(above, below, confirm, departed, above_count, below_count, detected
     """
     n_instants, n_runs, n_agents = above.shape
     states = np.empty((n_instants, n_runs, n_agents), dtype=np.bool_)
-    transitions = [(0, 0, 0, False)]
+    transitions = [(0, 0, 0, False)]  # numba types a list from its first item: one is put in and taken out
     transitions.pop()
     for k in range(n_instants):
         for r in range(n_runs):

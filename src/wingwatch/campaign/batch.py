@@ -134,6 +134,8 @@ def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask
         for run in runs[good & ~finite].tolist():
             errors[run] = SimulationError(non_finite_message(name.removesuffix("_without_wind")))
         good &= finite
+    if not good.any():
+        return {}
     if not good.all():
         arrays = {name: values[good] for name, values in arrays.items()}
     try:
