@@ -170,11 +170,21 @@ def _warm_up(scenario, run: Callable = _here) -> None:
 
 
 def _warm_worker(scenario) -> None:
-    """Simulate one output sample of ``scenario`` (compiles or loads every kernel it uses)."""
+    """Load (or compile, the first time on a machine) every kernel a batch of ``scenario`` uses.
+
+    Simulates one output sample of it, and computes the batch metrics of a
+    tiny made-up batch (their kernels take seconds to compile, which each
+    worker would otherwise do at its first batch).
+    """
     import dataclasses
+
+    from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs
 
     sim = scenario.build()
     dataclasses.replace(sim, duration=sim.record_dt).run(2)
+    t, ones = np.array([0.0, 1.0]), np.ones((1, 2, 1, 1))
+    fault_metrics_of_runs(t, ones, ones, np.zeros(1), settle=0.0)
+    disturbance_ratios_of_runs(t, ones, ones)
 
 
 def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function) -> tuple[int, int]:
