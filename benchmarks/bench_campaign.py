@@ -152,11 +152,13 @@ def main() -> None:
     configurations = [(method, workers) for method in args.start_method for workers in args.workers]
     best: dict[tuple[str, int], dict] = {}
     machine: dict[str, float] = {}
+    ceilings: list[float] = []  # per round: 2 x (one process alone) / (each of two together)
     for _ in range(args.repeat):
         if args.machine:  # half the batches of the two-worker campaign, in each of the two plain processes
             size = args.batch_size or plan_batch_size(args, 2)
             reading = machine_baseline(args, size, max(1, -(-args.runs // size) // 2))
             machine = {key: min(value, machine.get(key, value)) for key, value in reading.items()}
+            ceilings.append(2 * reading["alone"] / reading["paired"])
             print(f"  plain processes, {size}-run batches: alone {reading['alone']:.1f} s, two together "
                   f"{reading['paired']:.1f} s", file=sys.stderr, flush=True)
         for method, workers in configurations:
@@ -182,7 +184,8 @@ def main() -> None:
     if machine:
         print(f"\nThis machine's own ceiling (plain processes, no dask, the two-worker campaign's batches split in "
               f"two): one process alone {machine['alone']:.2f} s, each of two together {machine['paired']:.2f} s, "
-              f"so at most {2 * machine['alone'] / machine['paired']:.2f}x for the computation")
+              f"so at most {2 * machine['alone'] / machine['paired']:.2f}x for the computation (per round, "
+              f"alone and together one after the other: {', '.join(f'{c:.2f}' for c in ceilings)})")
     print("\ncommand: PYTHONPATH=src python benchmarks/bench_campaign.py " + " ".join(sys.argv[1:]))
 
 
