@@ -333,6 +333,8 @@ def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one
 def test_forked_workers_that_do_not_start_are_spawned_instead(tmp_path):
     """A forked worker that hangs at start (as on a lock held at the fork) makes the cluster spawn its workers."""
     seen = run_fresh(tmp_path, """
+        import psutil
+
         import wingwatch.campaign.worker_setup as setup
 
         setup.dask_setup = lambda worker: time.sleep(3600)  # forked workers inherit it; spawned ones import the module
@@ -340,11 +342,42 @@ def test_forked_workers_that_do_not_start_are_spawned_instead(tmp_path):
             warnings.simplefilter("always")
             with local_cluster(1, fork_timeout=2) as cluster, Client(cluster) as client:
                 info = one_worker(client)
-        print(json.dumps({"method": cluster.wingwatch_start_method, "cmdline": info["cmdline"],
+                workers = [child.pid for child in psutil.Process().children() if child.pid != info["pid"]
+                           and "resource_tracker" not in " ".join(child.cmdline())]
+        print(json.dumps({"method": cluster.wingwatch_start_method, "cmdline": info["cmdline"], "others": workers,
                           "warnings": [str(w.message) for w in caught if w.category is RuntimeWarning]}))
     """)
     assert seen["method"] == "spawn" and "spawn_main" in seen["cmdline"]
+    assert seen["others"] == [], "the forked worker that hung is still running beside the spawned one"
     assert any("did not start within 2 s" in message for message in seen["warnings"]), seen["warnings"]
+
+
+@linux_only
+def test_spawned_workers_that_do_not_start_are_an_error_that_says_so(tmp_path):
+    """A worker interpreter that hangs at start (here in a sitecustomize) ends in ClusterError, no process left."""
+    hanging = tmp_path / "hanging"
+    hanging.mkdir()
+    (hanging / "sitecustomize.py").write_text(  # in the workers' interpreters only, not in multiprocessing's helpers
+        "import sys, time\nif any('spawn_main' in arg for arg in sys.orig_argv):\n    time.sleep(3600)\n")
+    seen = run_fresh(tmp_path, """
+        import psutil
+        from wingwatch.errors import ClusterError
+
+        os.environ["PYTHONPATH"] = sys.argv[1] + os.pathsep + os.environ["PYTHONPATH"]  # the workers' interpreters
+        started = time.monotonic()
+        try:
+            with local_cluster(1, "spawn", spawn_timeout=3):
+                message = None
+        except ClusterError as exc:
+            message = str(exc)
+        waited = time.monotonic() - started
+        time.sleep(1.0)
+        print(json.dumps({"message": message, "waited": waited,
+                          "children": [c.cmdline() for c in psutil.Process().children(recursive=True)]}))
+    """, str(hanging))
+    assert seen["message"] is not None, "the cluster started with a hanging worker interpreter"
+    assert "worker process(es) (spawn) did not all start within 3 s" in seen["message"]
+    assert seen["waited"] < 60 and not [c for c in seen["children"] if "spawn_main" in " ".join(c)], seen
 
 
 @linux_only

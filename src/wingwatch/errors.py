@@ -28,3 +28,7 @@ class ScenarioError(WingwatchError):
 
 class SimulationError(WingwatchError):
     """A simulation produced non-finite values or was asked something impossible."""
+
+
+class ClusterError(WingwatchError):
+    """The embedded Dask cluster of a campaign could not be started."""

@@ -46,7 +46,7 @@ import warnings
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ClusterError, ScenarioError
 from wingwatch.machine import available_cores
 
 __all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "default_workers", "local_cluster", "worker_start_method"]
@@ -63,6 +63,9 @@ FORK_MEMORY_FRACTION = 0.25
 
 #: Seconds within which forked workers must be up (they take about 0.2 s) before the cluster is spawned instead.
 FORK_START_TIMEOUT = 15.0
+
+#: Seconds within which spawned workers must be up (they take 2-3 s here; a slow shared filesystem takes longer).
+SPAWN_START_TIMEOUT = 300.0
 
 _WORKER_SETUP = "wingwatch.campaign.worker_setup"
 
@@ -127,7 +130,7 @@ def _only_the_main_thread(grace: float = 0.1) -> bool:
 
 
 def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
-                  fork_timeout: float | None = None):
+                  fork_timeout: float | None = None, spawn_timeout: float | None = None):
     """An embedded LocalCluster of single-threaded worker processes (``n_workers`` default: one per core).
 
     ``start_method``: how the workers start (:data:`START_METHODS`, module
@@ -136,19 +139,62 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
     ``fork_timeout`` seconds (default :data:`FORK_START_TIMEOUT`; they take
     about 0.2 s) are taken for workers that inherited a lock held at the fork:
     the cluster is closed and started again with spawned workers, with a
-    :class:`RuntimeWarning`.
+    :class:`RuntimeWarning`. Spawned (or forkserver) workers not all up within
+    ``spawn_timeout`` seconds (default :data:`SPAWN_START_TIMEOUT`; they take
+    2-3 s here) raise :class:`~wingwatch.errors.ClusterError`: a worker whose
+    interpreter cannot start (a broken environment, a hung import) would
+    otherwise keep the campaign waiting for ever.
     """
     n_workers = _worker_count(n_workers)
     method = worker_start_method(start_method, n_workers)
+    before = _worker_processes()
     if method == "fork":
         timeout = FORK_START_TIMEOUT if fork_timeout is None else fork_timeout
         try:
             return _started_cluster(n_workers, "fork", death_timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - whatever kept the forked workers from starting
+            _stop(_worker_processes() - before)  # dask leaves a worker that never connected running
             warnings.warn(f"the forked campaign workers did not start within {timeout:g} s ({exc}); "
                           "spawning them instead", RuntimeWarning, stacklevel=2)
             method = "spawn"
-    return _started_cluster(n_workers, method)
+    timeout = SPAWN_START_TIMEOUT if spawn_timeout is None else spawn_timeout
+    try:
+        return _started_cluster(n_workers, method, death_timeout=timeout)
+    except Exception as exc:  # noqa: BLE001 - whatever kept the workers from starting, said in the message
+        _stop(_worker_processes() - before)  # dask leaves a worker that never connected running
+        raise ClusterError(f"the campaign's {n_workers} worker process(es) ({method}) did not all start within "
+                           f"{timeout:g} s ({type(exc).__name__}: {exc}); check that `python -c 'import "
+                           f"wingwatch'` works in this environment") from exc
+
+
+def _worker_processes() -> set:
+    """This process's child processes that are multiprocessing workers (not its resource tracker)."""
+    import psutil
+
+    found = set()
+    for child in psutil.Process().children():
+        try:
+            if "resource_tracker" not in " ".join(child.cmdline()):
+                found.add(child)
+        except psutil.Error:  # ended meanwhile
+            pass
+    return found
+
+
+def _stop(processes: set, grace: float = 3.0) -> None:
+    """Terminate ``processes``, then kill those still alive after ``grace`` seconds."""
+    import psutil
+
+    for process in processes:
+        try:
+            process.terminate()
+        except psutil.Error:
+            pass
+    for process in psutil.wait_procs(list(processes), timeout=grace)[1]:
+        try:
+            process.kill()
+        except psutil.Error:
+            pass
 
 
 def _worker_count(n_workers: int | None) -> int:
@@ -175,7 +221,7 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
                                 category=DeprecationWarning)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout)
-    for nanny in cluster.workers.values():  # the bound is for the forked start; restarts (spawned) wait as usual
+    for nanny in cluster.workers.values():  # the bound is for the first start; restarts wait as dask's do
         nanny.death_timeout = None
     cluster.wingwatch_start_method = method
     return cluster
