@@ -378,6 +378,20 @@ def test_spawned_workers_that_do_not_start_are_an_error_that_says_so(tmp_path):
     assert seen["message"] is not None, "the cluster started with a hanging worker interpreter"
     assert "worker process(es) (spawn) did not all start within 3 s" in seen["message"]
     assert seen["waited"] < 60 and not [c for c in seen["children"] if "spawn_main" in " ".join(c)], seen
+    cli = run_fresh(tmp_path, """
+        from typer.testing import CliRunner
+
+        import wingwatch.campaign.cluster as cluster
+        from wingwatch.cli import app
+
+        cluster.SPAWN_START_TIMEOUT = 3
+        os.environ["PYTHONPATH"] = sys.argv[1] + os.pathsep + os.environ["PYTHONPATH"]
+        result = CliRunner().invoke(app, ["campaign", "run", "paper_wind_seeds", "--out", sys.argv[2], "--workers",
+                                          "1", "--start-method", "spawn", "--quiet"])
+        print(json.dumps({"code": result.exit_code, "output": result.output}))
+    """, str(hanging), str(tmp_path / "out"))
+    assert cli["code"] == 2 and "error: the campaign's 1 worker process(es) (spawn) did not all start" in cli["output"]
+    assert "Traceback" not in cli["output"], cli["output"]
 
 
 @linux_only
