@@ -394,6 +394,20 @@ def test_spawned_workers_that_do_not_start_are_an_error_that_says_so(tmp_path):
     assert "Traceback" not in cli["output"], cli["output"]
 
 
+def test_two_embedded_clusters_in_one_process_do_not_compete_for_a_port():
+    """Each embedded cluster serves its dashboard on a free port, so a second one warns of no port in use."""
+    import warnings
+
+    from wingwatch.campaign.cluster import local_cluster
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with local_cluster(1, "spawn") as first, local_cluster(1, "spawn") as second:
+            links = {first.dashboard_link, second.dashboard_link}
+    assert len(links) == 2
+    assert not [w for w in caught if "already in use" in str(w.message)], [str(w.message) for w in caught]
+
+
 @linux_only
 def test_a_first_point_that_cannot_be_built_does_not_stop_a_forked_campaign(campaign_dir, tmp_path):
     """Before forking, the first point is simulated here to load the kernels; its failure is the batches' to report."""

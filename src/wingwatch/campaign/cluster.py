@@ -219,7 +219,8 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
         # threads here are the cluster's own (the caller's were checked above)
         warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
                                 category=DeprecationWarning)
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+        # the dashboard on a free port: dask's fixed 8787 warns "already in use" for a second cluster
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                                env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout)
     for nanny in cluster.workers.values():  # the bound is for the first start; restarts wait as dask's do
         nanny.death_timeout = None
