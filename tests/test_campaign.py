@@ -376,7 +376,7 @@ def test_spawned_workers_that_do_not_start_are_an_error_that_says_so(tmp_path):
                           "children": [c.cmdline() for c in psutil.Process().children(recursive=True)]}))
     """, str(hanging))
     assert seen["message"] is not None, "the cluster started with a hanging worker interpreter"
-    assert "worker process(es) (spawn) did not all start within 3 s" in seen["message"]
+    assert "worker process(es) (spawn) did not all start within 3 s (a worker did not connect" in seen["message"]
     assert seen["waited"] < 60 and not [c for c in seen["children"] if "spawn_main" in " ".join(c)], seen
     cli = run_fresh(tmp_path, """
         from typer.testing import CliRunner

@@ -162,9 +162,11 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
         return _started_cluster(n_workers, method, death_timeout=timeout)
     except Exception as exc:  # noqa: BLE001 - whatever kept the workers from starting, said in the message
         _stop(_worker_processes() - before)  # dask leaves a worker that never connected running
+        reason = ("a worker did not connect to the scheduler in time" if isinstance(exc, (AssertionError, TimeoutError))
+                  else f"{type(exc).__name__}: {exc}")  # dask's timeout shows as AssertionError: Status.starting
         raise ClusterError(f"the campaign's {n_workers} worker process(es) ({method}) did not all start within "
-                           f"{timeout:g} s ({type(exc).__name__}: {exc}); check that `python -c 'import "
-                           f"wingwatch'` works in this environment") from exc
+                           f"{timeout:g} s ({reason}); check that `python -c 'import wingwatch'` works in this "
+                           f"environment") from exc
 
 
 def _worker_processes() -> set:
