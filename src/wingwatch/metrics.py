@@ -47,11 +47,6 @@ def non_finite_message(name: str) -> str:
     return f"results variable {name} contains NaN or infinite values"
 
 
-def _finite(name: str, values: np.ndarray) -> None:
-    if not np.isfinite(values).all():
-        raise SimulationError(non_finite_message(name))
-
-
 def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_fraction: float = 0.05) -> dict:
     """Per-agent, per-fault-channel metrics of a single-run Dataset (see module docstring).
 
@@ -85,8 +80,6 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
     estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
     none); ``agents`` and ``faults`` the N and q labels.
     """
-    _finite("f", f)
-    _finite("f_hat", f_hat)
     per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction)
     return {agent: {fault: {name: float(values[0, a, c]) for name, values in per_run.items()}
                     for c, fault in enumerate(faults)}
@@ -158,8 +151,8 @@ def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, nd
                 ) -> np.ndarray:
     """``values`` as a float array (R, T, ...) checked against the record times ``t`` (T,), ``shape`` and ``ndim``.
 
-    Raises SimulationError naming the variable for a wrong shape and the runs
-    that hold NaN or infinite values.
+    Raises SimulationError naming the variable for a wrong shape, and for NaN
+    or infinite values the runs that hold them (when there are several runs).
     """
     values = np.asarray(values, dtype=float)
     if (values.ndim < 2 or values.shape[1] != np.shape(t)[0] or (shape is not None and values.shape != shape)
@@ -169,7 +162,8 @@ def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, nd
         raise SimulationError(f"results variable {name} must have shape {expected}; got {values.shape}")
     bad = np.flatnonzero(~finite_runs(values))
     if bad.size:
-        raise SimulationError(f"{non_finite_message(name)} (run(s) {', '.join(map(str, bad[:10].tolist()))})")
+        runs = f" (run(s) {', '.join(map(str, bad[:10].tolist()))})" if values.shape[0] > 1 else ""
+        raise SimulationError(non_finite_message(name) + runs)
     return values
 
 
@@ -249,8 +243,6 @@ def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fra
 def disturbance_ratio_of_arrays(t: np.ndarray, d_without: np.ndarray, d_with: np.ndarray,
                                 floor_fraction: float = 0.05) -> dict:
     """:func:`disturbance_ratio` of plain arrays: record times ``t`` (T,) s and the two d, (T, ...) each."""
-    _finite("d", d_without)
-    _finite("d", d_with)
     if np.shape(d_without) != np.shape(d_with):
         raise SimulationError(f"the two runs have different shapes {np.shape(d_without)} and {np.shape(d_with)}")
     per_run = disturbance_ratios_of_runs(t, np.asarray(d_without)[None], np.asarray(d_with)[None], floor_fraction)
