@@ -147,13 +147,11 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
     """
     n_workers = _worker_count(n_workers)
     method = worker_start_method(start_method, n_workers)
-    before = _worker_processes()
     if method == "fork":
         timeout = FORK_START_TIMEOUT if fork_timeout is None else fork_timeout
         try:
             return _started_cluster(n_workers, "fork", death_timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - whatever kept the forked workers from starting
-            _stop(_worker_processes() - before)  # dask leaves a worker that never connected running
             warnings.warn(f"the forked campaign workers did not start within {timeout:g} s ({exc}); "
                           "spawning them instead", RuntimeWarning, stacklevel=2)
             method = "spawn"
@@ -161,7 +159,6 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
     try:
         return _started_cluster(n_workers, method, death_timeout=timeout)
     except Exception as exc:  # noqa: BLE001 - whatever kept the workers from starting, said in the message
-        _stop(_worker_processes() - before)  # dask leaves a worker that never connected running
         reason = ("a worker did not connect to the scheduler in time" if isinstance(exc, (AssertionError, TimeoutError))
                   else f"{type(exc).__name__}: {exc}")  # dask's timeout shows as AssertionError: Status.starting
         raise ClusterError(f"the campaign's {n_workers} worker process(es) ({method}) did not all start within "
@@ -208,6 +205,17 @@ def _worker_count(n_workers: int | None) -> int:
 
 
 def _started_cluster(n_workers: int, method: str, death_timeout: float | None = None):
+    """The LocalCluster, its workers started with ``method``; if it cannot start, the worker processes it left
+    running are stopped (dask leaves one that never connected to the scheduler) and the error is raised."""
+    before = _worker_processes()
+    try:
+        return _cluster(n_workers, method, death_timeout)
+    except Exception:
+        _stop(_worker_processes() - before)
+        raise
+
+
+def _cluster(n_workers: int, method: str, death_timeout: float | None):
     import dask
     from distributed import LocalCluster
 
