@@ -6,6 +6,7 @@ import os
 import sys
 import threading
 import tomllib
+import warnings
 from pathlib import Path
 
 import cloudpickle
@@ -152,6 +153,76 @@ def test_resume_refuses_a_changed_campaign(campaign_dir, cluster, tmp_path):
     changed = write_campaign(campaign_dir, CAMPAIGN.replace("[1.2, 2.0]", "[1.2, 3.0]"), "changed.toml")
     with pytest.raises(ScenarioError, match="differs from the one stored"):
         run_campaign(load_campaign(changed), tmp_path, scheduler=cluster.scheduler_address, resume=True)
+
+
+
+@pytest.fixture()
+def threads_cluster():
+    """A LocalCluster whose one worker is a thread of this process: it sees what a test patches here."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as local:
+        yield local
+
+
+def test_resuming_with_another_version_warns_and_the_results_say_which_version_computed_what(
+        campaign_dir, threads_cluster, tmp_path, monkeypatch):
+    import wingwatch
+
+    first, second = wingwatch.__version__, "9999.0"
+    campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, batch_size=1,
+                     on_batch=Interrupt(2))
+    monkeypatch.setattr(wingwatch, "__version__", second)  # the client and its worker: a newer wingwatch
+    with pytest.warns(RuntimeWarning, match=f"begun with wingwatch {first}, with wingwatch {second}"):
+        report = run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
+    assert report.runs_skipped == 2 and report.runs_done == 2
+    manifest = CampaignStore(tmp_path).manifest()
+    assert [s["wingwatch_version"] for s in manifest["sessions"]] == [first, second]
+    assert manifest["wingwatch_version"] == first
+    results = load_campaign_results(tmp_path)
+    assert results.attrs["wingwatch_version"] == first
+    assert results.attrs["batch_wingwatch_versions"] == f"{first}, {second}"
+    by_file = [xr.open_dataset(path, engine="h5netcdf").attrs["wingwatch_version"]
+               for _, _, path in CampaignStore(tmp_path).batch_files()]
+    assert sorted(by_file) == [first, first, second, second]
+    summarized = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert summarized.exit_code == 0, summarized.output
+    assert f"computed by wingwatch {first}, {second}" in summarized.output
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the same version again: no warning
+        run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
+
+
+@pytest.mark.filterwarnings("default::RuntimeWarning")  # as outside the tests, which make them errors
+def test_the_command_line_prints_a_resume_with_another_version_as_a_warning_line(
+        campaign_dir, threads_cluster, tmp_path, monkeypatch):
+    import wingwatch
+
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml")
+    command = ["campaign", "run", str(path), "--out", str(tmp_path), "--scheduler", threads_cluster.scheduler_address,
+               "--quiet"]
+    assert runner.invoke(app, command).exit_code == 0
+    monkeypatch.setattr(wingwatch, "__version__", "9999.0")
+    result = runner.invoke(app, command + ["--resume"])
+    assert result.exit_code == 0, result.output
+    assert "warning: resuming in" in result.output and "with wingwatch 9999.0" in result.output
+    assert "RuntimeWarning" not in result.output  # a line of its own, not Python's warning format
+
+
+def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cluster, tmp_path, monkeypatch):
+    import wingwatch
+    from wingwatch.errors import ClusterError
+
+    real = wingwatch.__version__
+    monkeypatch.setattr(wingwatch, "__version__", "9999.0")  # this process only: the workers keep theirs
+    with pytest.raises(ClusterError) as caught:
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address)
+    message = str(caught.value)
+    assert f"2 of the cluster's 2 worker(s) cannot run this campaign" in message
+    assert message.count(f": wingwatch {real}") == 2 and "needs wingwatch 9999.0" in message
+    assert not CampaignStore(tmp_path).batch_files()
 
 
 # --- failures ---------------------------------------------------------------
@@ -392,6 +463,70 @@ def test_spawned_workers_that_do_not_start_are_an_error_that_says_so(tmp_path):
     """, str(hanging), str(tmp_path / "out"))
     assert cli["code"] == 2 and "error: the campaign's 1 worker process(es) (spawn) did not all start" in cli["output"]
     assert "Traceback" not in cli["output"], cli["output"]
+
+
+
+
+BLOCK_WINGWATCH = """
+import sys
+
+
+class _NoWingwatch:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] == "wingwatch":
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+
+
+sys.meta_path.insert(0, _NoWingwatch())
+"""
+
+
+@pytest.fixture()
+def cluster_without_wingwatch(tmp_path):
+    """A scheduler and a worker started as `dask scheduler` and `dask worker` are on other machines, the worker
+    in an environment where wingwatch cannot be imported; yields the scheduler's address."""
+    import subprocess
+    import time
+
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    (blocked / "sitecustomize.py").write_text(BLOCK_WINGWATCH)
+    address_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(blocked)}
+    started = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--port", "0",
+                                 "--dashboard-address", ":0", "--scheduler-file", str(address_file)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        started.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                         str(address_file), "--nthreads", "1", "--no-nanny"], env=env,
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 120
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        yield json.loads(address_file.read_text())["address"]
+    finally:
+        for process in reversed(started):
+            process.terminate()
+            process.wait(timeout=30)
+
+
+def test_a_cluster_whose_workers_cannot_import_wingwatch_is_refused(campaign_dir, cluster_without_wingwatch,
+                                                                    tmp_path):
+    from distributed import Client
+
+    from wingwatch.errors import ClusterError
+
+    with Client(cluster_without_wingwatch, timeout="60s") as client:
+        client.wait_for_workers(1, timeout=120)
+    with pytest.raises(ClusterError) as caught:
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path / "out", scheduler=cluster_without_wingwatch)
+    message = str(caught.value)
+    assert "1 of the cluster's 1 worker(s) cannot run this campaign" in message
+    assert "cannot import wingwatch.campaign.batch" in message and "No module named 'wingwatch" in message
+    assert not CampaignStore(tmp_path / "out").batch_files()
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "cli"),
+                                 "--scheduler", cluster_without_wingwatch, "--quiet"])
+    assert result.exit_code == 2 and "error:" in result.output and "Traceback" not in result.output, result.output
 
 
 def test_two_embedded_clusters_in_one_process_do_not_compete_for_a_port():

@@ -3,13 +3,15 @@
 Commands: ``run`` (a scenario file, or ``paper`` for the paper's two cases
 with a comparison report), ``check`` (validate a scenario without running
 it), and the commands registered by the design, flight and campaign modules.
-Errors in the input are printed as one readable message and exit code 2.
+Errors in the input are printed as one readable message and exit code 2;
+warnings as a line each.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
@@ -28,12 +30,17 @@ console = Console(stderr=True, soft_wrap=True)
 
 @contextmanager
 def _user_errors():
-    """Turn wingwatch errors into a one-line message and exit code 2."""
-    try:
-        yield
-    except WingwatchError as exc:
-        console.print(f"[bold red]error:[/] {exc}", highlight=False)
-        raise typer.Exit(code=2) from None
+    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each."""
+    def show(message, category, *_) -> None:
+        console.print(f"[yellow]warning:[/] {message}", highlight=False)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        try:
+            yield
+        except WingwatchError as exc:
+            console.print(f"[bold red]error:[/] {exc}", highlight=False)
+            raise typer.Exit(code=2) from None
 
 
 @contextmanager

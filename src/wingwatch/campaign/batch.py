@@ -14,6 +14,9 @@ returned Dataset has a ``run`` dimension and holds:
   of the run's d against the d of the same run without wind (same damage
   draws, wind switched off), NaN at points without wind;
 - decimated trajectories ``traj_<name>`` (run, traj_time, ...) when asked for.
+
+Its attributes name the sweep point, its fingerprint, and the wingwatch
+version that computed it.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+import wingwatch
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs, finite_runs, non_finite_message
@@ -32,7 +36,7 @@ from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
 
-__all__ = ["BatchTask", "run_batch", "RATIO_VARIABLES"]
+__all__ = ["BatchTask", "run_batch", "worker_version", "RATIO_VARIABLES"]
 
 #: Per-run variables holding the readings of :func:`wingwatch.metrics.disturbance_ratio`.
 RATIO_VARIABLES = {"peak_ratio": "disturbance_peak_ratio", "pointwise_max_ratio": "disturbance_pointwise_max_ratio",
@@ -51,6 +55,15 @@ class BatchTask:
     runs: np.ndarray
     metrics: MetricsSection
     trajectories: TrajectorySection
+
+
+def worker_version() -> str:
+    """The wingwatch version where this runs; a worker that cannot import this module cannot run it either.
+
+    :func:`~wingwatch.campaign.execute.run_campaign` asks every worker
+    before the first batch (``client.run``).
+    """
+    return wingwatch.__version__
 
 
 def _simulation(task: BatchTask) -> Simulation:
@@ -220,7 +233,7 @@ def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
         ds = ds.assign_coords(agent=agents, fault=list(sample["fault"].values))
         if task.trajectories.keep:
             ds = ds.merge(_batch_trajectories(runs, chunks, set(per_run), task.trajectories, agents))
-    ds.attrs.update({"point": task.point, "fingerprint": task.fingerprint})
+    ds.attrs.update({"point": task.point, "fingerprint": task.fingerprint, "wingwatch_version": wingwatch.__version__})
     return ds
 
 

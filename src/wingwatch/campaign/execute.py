@@ -11,7 +11,11 @@ shared file system). Robustness:
   scheduler (up to ``distributed.scheduler.allowed-failures`` times, 3 by
   default); a batch that keeps killing workers is recorded as failed;
 - an interrupted campaign keeps every batch already written, and
-  ``resume=True`` runs only the runs that have no result yet.
+  ``resume=True`` runs only the runs that have no result yet;
+- a cluster whose workers cannot import wingwatch, or run another version
+  of it than this process, is refused before the first batch
+  (:class:`~wingwatch.errors.ClusterError`): results must not depend on
+  which worker ran a batch.
 
 Results do not depend on the number of workers or the batch size: run r of
 a point always draws from the streams (seed, r) and its metrics are
@@ -30,13 +34,15 @@ from typing import Callable
 import numpy as np
 import xarray as xr
 
-from wingwatch.campaign.batch import BatchTask, run_batch
+import wingwatch
+from wingwatch.campaign.batch import BatchTask, run_batch, worker_version
 from wingwatch.campaign.cluster import connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
+from wingwatch.errors import ClusterError
 
-__all__ = ["run_campaign", "CampaignReport"]
+__all__ = ["run_campaign", "check_workers", "CampaignReport"]
 
 ProgressCallback = Callable[[int, int, int], None]
 
@@ -79,7 +85,8 @@ def _failed_batch(task: BatchTask, exc: BaseException) -> xr.Dataset:
     return xr.Dataset({"status": ("run", np.full(n, STATUS_FAILED, dtype=np.int8)),
                        "error_type": ("run", np.array([type(exc).__name__] * n, dtype=object)),
                        "error_message": ("run", np.array([message] * n, dtype=object))},
-                      coords={"run": task.runs}, attrs={"point": task.point, "fingerprint": task.fingerprint})
+                      coords={"run": task.runs}, attrs={"point": task.point, "fingerprint": task.fingerprint,
+                                                         "wingwatch_version": wingwatch.__version__})
 
 
 def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
@@ -115,6 +122,14 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         Called with each batch and its results after they are written.
     batch_function : callable
         What a worker runs per batch (default :func:`~wingwatch.campaign.batch.run_batch`).
+
+    Raises
+    ------
+    ScenarioError
+        Bad arguments, or ``out_dir`` holding other results (or a changed campaign, on resume).
+    ClusterError
+        The embedded cluster's workers did not start, or a worker cannot run
+        the batches (:func:`check_workers`).
     """
     plan = plan_campaign(campaign)
     store = CampaignStore(out_dir)
@@ -127,6 +142,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         warm_here = functools.partial(_warm_up, first)
     with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
                                                                                        method):
+        check_workers(dask_client)
         size = batch_size or campaign.config.batch_size or plan.default_batch_size(n_workers)
         batches = plan.batches(size, done)
         if batches and batch_function is run_batch:
@@ -136,6 +152,29 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         ended = time.perf_counter()
     return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, finished, failed, size, len(batches),
                           n_workers, connected - started, ended - connected, method)
+
+
+def check_workers(client) -> None:
+    """Refuse a cluster with a worker that cannot import wingwatch's batches or runs another wingwatch version.
+
+    Asks the workers connected now (a worker that joins later, as an
+    adaptive cluster's, is not asked). A cluster without workers passes: its
+    batches wait for workers, as dask's tasks do.
+
+    Raises
+    ------
+    ClusterError
+        Naming each such worker and what it answered.
+    """
+    answers = client.run(worker_version, on_error="return")
+    wrong = {address: answer for address, answer in answers.items() if answer != wingwatch.__version__}
+    if wrong:
+        said = "; ".join(f"{address}: " + (f"wingwatch {answer}" if isinstance(answer, str) else
+                                            f"cannot import wingwatch.campaign.batch ({answer})")
+                         for address, answer in sorted(wrong.items()))
+        raise ClusterError(f"{len(wrong)} of the cluster's {len(answers)} worker(s) cannot run this campaign ({said}); "
+                           f"every worker needs wingwatch {wingwatch.__version__}, the version of this process, "
+                           "so that results do not depend on which worker ran a batch")
 
 
 def _first_pending_scenario(plan: CampaignPlan, done: dict[int, set[int]]):

@@ -3,7 +3,8 @@
 Layout of a campaign directory::
 
     DIR/manifest.json           the plan: campaign file text, sweep points with their
-                                scenarios and fingerprints, run indices (written first)
+                                scenarios and fingerprints, run indices (written first);
+                                the sessions that ran it (start time, wingwatch version)
     DIR/batches/p0001_r0000050-0000099.nc
                                 one finished batch: point 1, runs 50..99, per-run metrics,
                                 status and errors, optional trajectories
@@ -23,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import warnings
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -50,6 +52,12 @@ def _json_value(value: Any) -> Any:
     return value
 
 
+def _sessions(manifest: dict) -> list[dict]:
+    """The manifest's sessions (start time, wingwatch version); one, from its other fields, in a manifest without."""
+    return manifest.get("sessions") or [{"started": manifest.get("written", ""),
+                                         "wingwatch_version": manifest["wingwatch_version"]}]
+
+
 class CampaignStore:
     """The results directory of one campaign."""
 
@@ -72,22 +80,27 @@ class CampaignStore:
         """Start a new campaign in the directory, or check that ``plan`` matches the one to resume.
 
         Runs may be added on resume (a larger ``runs``); the sweep points and
-        everything that determines their results must be unchanged.
+        everything that determines their results must be unchanged. Resuming
+        with a wingwatch version that none of the campaign's earlier sessions
+        ran warns (:class:`RuntimeWarning`): the runs already stored may differ
+        from what this version computes, by rounding or more.
         """
         exists = self.manifest_path.exists()
         if exists and not resume:
             raise ScenarioError(f"{self.directory} already holds campaign results; pass --resume to finish them "
                                 "or choose another output directory")
-        if exists:
-            self._check_same_points(plan)
+        previous = self.manifest() if exists else None
+        if previous is not None:
+            self._check_same_points(plan, previous)
+            self._warn_of_other_versions(previous)
         self.batch_dir.mkdir(parents=True, exist_ok=True)
         for stale in self.batch_dir.glob("*.partial"):
             stale.unlink()
-        self._write_manifest(plan)
+        self._write_manifest(plan, previous)
 
-    def _check_same_points(self, plan: CampaignPlan) -> None:
+    def _check_same_points(self, plan: CampaignPlan, previous: dict) -> None:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only)."""
-        stored = self.manifest()["points"]
+        stored = previous["points"]
         current = [(p.label, p.fingerprint) for p in plan.points]
         previous = [(p["label"], p["fingerprint"]) for p in stored]
         if [fp for _, fp in current] != [fp for _, fp in previous]:
@@ -97,14 +110,28 @@ class CampaignStore:
             raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
                                 f"there ({detail}); only runs may be added. Use another output directory")
 
-    def _write_manifest(self, plan: CampaignPlan) -> None:
+    def _warn_of_other_versions(self, previous: dict) -> None:
+        """Warn the first time this wingwatch version resumes a campaign that others ran."""
+        before = {session["wingwatch_version"] for session in _sessions(previous)}
+        others = sorted(before - {wingwatch.__version__})
+        if wingwatch.__version__ not in before:
+            warnings.warn(f"resuming in {self.directory} a campaign begun with wingwatch {', '.join(others)}, with "
+                          f"wingwatch {wingwatch.__version__}: its runs may differ from those already stored; each "
+                          "batch file records the version that computed it (attribute wingwatch_version)",
+                          RuntimeWarning, stacklevel=4)
+
+    def _write_manifest(self, plan: CampaignPlan, previous: dict | None) -> None:
         campaign = plan.campaign
+        now = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        sessions = ([] if previous is None else _sessions(previous)) + [{"started": now,
+                                                                         "wingwatch_version": wingwatch.__version__}]
         manifest = {
             "format": FORMAT,
             "name": campaign.config.name,
             "description": campaign.config.description,
-            "written": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "wingwatch_version": wingwatch.__version__,
+            "written": now,
+            "wingwatch_version": sessions[0]["wingwatch_version"],
+            "sessions": sessions,
             "campaign_file": campaign.source_text,
             "runs": plan.run_indices.tolist(),
             "parameters": [{"name": p.name, "path": p.path} for p in campaign.config.sweep],
@@ -164,19 +191,24 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         and ``error_message``; the kept metrics (point, run, agent, fault) and
         disturbance ratios (point, run), NaN where a run failed or is missing.
         Coordinates on ``point``: ``point_label``, ``has_wind`` and one per
-        swept parameter.
+        swept parameter. Attributes: ``campaign``, ``description``,
+        ``wingwatch_version`` (the version that began the campaign) and
+        ``batch_wingwatch_versions`` (those that computed the stored batches,
+        comma-separated: more than one after resuming with another version).
     """
     store = CampaignStore(directory)
     manifest = store.manifest()
     runs = np.asarray(manifest["runs"], dtype=np.int64)
     points = manifest["points"]
     per_point: dict[int, list[xr.Dataset]] = {}
+    versions = set()
     for point, _, path in store.batch_files():
         if point >= len(points):
             raise SimulationError(f"{path} belongs to point {point}, but the manifest has {len(points)} points")
         ds = load_results(path)
         if ds.attrs.get("fingerprint") != points[point]["fingerprint"]:
             raise SimulationError(f"{path} was written for a different campaign (fingerprint mismatch)")
+        versions.add(str(ds.attrs.get("wingwatch_version", "unrecorded")))
         if not trajectories:
             ds = ds.drop_vars([v for v in ds.data_vars if v.startswith("traj_")] +
                               [c for c in ds.coords if c == "traj_time"], errors="ignore")
@@ -188,7 +220,8 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
                          compat="override", fill_value={"status": STATUS_MISSING, "error_type": "",
                                                       "error_message": ""})
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
-                      "wingwatch_version": manifest["wingwatch_version"]}
+                      "wingwatch_version": manifest["wingwatch_version"],
+                      "batch_wingwatch_versions": ", ".join(sorted(versions))}
     return combined.assign_coords(_point_coords(manifest))
 
 
