@@ -1,5 +1,6 @@
 """Campaigns on a real LocalCluster: reproducibility, resume, failures, bad input, statistics."""
 
+import contextlib
 import functools
 import json
 import os
@@ -220,7 +221,7 @@ def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cl
     with pytest.raises(ClusterError) as caught:
         run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address)
     message = str(caught.value)
-    assert f"2 of the cluster's 2 worker(s) cannot run this campaign" in message
+    assert "2 of the cluster's 2 worker(s) cannot run this campaign" in message
     assert message.count(f": wingwatch {real}") == 2 and "needs wingwatch 9999.0" in message
     assert not CampaignStore(tmp_path).batch_files()
 
@@ -626,23 +627,37 @@ def test_a_worker_count_below_one_is_refused_before_anything_is_simulated(campai
 
 def test_progress_bars_start_their_thread_at_the_first_update():
     """A progress thread started before the cluster would keep ``auto`` from forking the workers."""
-    from wingwatch.cli import _progress
-    from wingwatch.cli_campaign import _progress_bar
-
-    bar, update = _progress_bar(quiet=False)
-    before = threading.active_count()
-    assert not bar.live.is_started
-    update(0, 10, 0)
-    assert bar.live.is_started and threading.active_count() == before + 1
-    bar.stop()
     from wingwatch.campaign.cluster import _only_the_main_thread
+    from wingwatch.cli import _progress
+    from wingwatch.cli_campaign import _runs_progress
 
-    _only_the_main_thread(grace=1.0)  # lets the stopped bar's thread end
-    before = threading.active_count()
-    with _progress("label", quiet=False) as callback:
-        assert threading.active_count() == before
-        callback(0.5)
-        assert threading.active_count() == before + 1
+    for display, first_update in ((_runs_progress(quiet=False), (0, 10, 0)), (_progress("label", quiet=False), (0.5,))):
+        _only_the_main_thread(grace=1.0)  # lets a stopped bar's thread end
+        before = threading.active_count()
+        with display as update:
+            assert threading.active_count() == before
+            update(*first_update)
+            assert threading.active_count() == before + 1
+    with _runs_progress(quiet=True) as update, _progress("label", quiet=True) as callback:
+        assert update is None and callback is None
+
+
+def test_the_runs_bar_counts_from_the_runs_done_before_a_resume(monkeypatch):
+    """On resume the bar's total and rate cover only this session's runs; the failures are all the campaign's."""
+    import wingwatch.cli as cli
+    from wingwatch.cli_campaign import _runs_progress
+
+    shown = []
+
+    @contextlib.contextmanager
+    def recording(quiet, *columns):
+        yield lambda completed, total, **fields: shown.append((completed, total, fields))
+
+    monkeypatch.setattr(cli, "_progress_display", recording)
+    with _runs_progress(quiet=False) as update:
+        update(30, 100, 2)
+        update(50, 100, 3)
+    assert shown == [(0, 70, {"failed": 2}), (20, 70, {"failed": 3})]
 
 
 # --- bad input --------------------------------------------------------------

@@ -18,6 +18,7 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -44,24 +45,39 @@ def _user_errors():
 
 
 @contextmanager
-def _progress(label: str, quiet: bool):
-    """A progress bar over simulated time; yields a callback taking the done fraction."""
+def _progress_display(quiet: bool, *columns):
+    """A rich progress display of one task with ``columns``; yields ``update(completed, total, **fields)``.
+
+    None when ``quiet``. The display starts at the first update, not before:
+    its refresh thread would keep a campaign's cluster from forking its
+    workers (:mod:`wingwatch.campaign.cluster`).
+    """
     if quiet:
         yield None
         return
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"),
-                   TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False)
-    task = bar.add_task(label, total=1.0)
+    bar = Progress(*columns, console=console)
+    task = None
 
-    def update(fraction: float) -> None:
-        if not bar.live.is_started:  # from the first update: the refresh thread would keep a campaign from forking
+    def update(completed: float, total: float, **fields) -> None:
+        nonlocal task
+        if task is None:
             bar.start()
-        bar.update(task, completed=fraction)
+            task = bar.add_task("", total=total, completed=completed, **fields)
+        bar.update(task, total=total, completed=completed, **fields)
 
     try:
         yield update
     finally:
         bar.stop()
+
+
+@contextmanager
+def _progress(label: str, quiet: bool):
+    """A progress bar over simulated time; yields a callback taking the done fraction (None if quiet)."""
+    with _progress_display(quiet, TextColumn(f"[bold]{escape(label)}"), BarColumn(),
+                           TextColumn("{task.percentage:>5.1f} %"), TimeElapsedColumn(),
+                           TimeRemainingColumn()) as update:
+        yield None if update is None else (lambda fraction: update(fraction, 1.0))
 
 
 def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -18,34 +19,38 @@ def register(app: typer.Typer) -> None:
     app.add_typer(campaign_app, name="campaign")
 
 
-def _progress_bar(quiet: bool):
-    """A rich progress bar over runs (done / total, rate, time left) and its update callback."""
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
+@contextmanager
+def _runs_progress(quiet: bool):
+    """A progress bar over runs (done / total, rate, failed, time left); yields the campaign's progress callback.
+
+    Runs finished before (on resume) do not count towards the rate.
+    """
+    from rich.progress import (BarColumn, MofNCompleteColumn, ProgressColumn, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
     from rich.text import Text
 
-    from wingwatch.cli import console
+    from wingwatch.cli import _progress_display
 
     class RateColumn(ProgressColumn):
         def render(self, task):
             speed = task.finished_speed or task.speed
             return Text("  -  runs/s" if speed is None else f"{speed:6.1f} runs/s")
 
-    if quiet:
-        return None, None
-    bar = Progress(TextColumn("[bold]runs"), BarColumn(), MofNCompleteColumn(), RateColumn(),
-                   TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("left"),
-                   TimeRemainingColumn(), console=console)
-    state = {}
+    with _progress_display(quiet, TextColumn("[bold]runs"), BarColumn(), MofNCompleteColumn(), RateColumn(),
+                           TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("left"),
+                           TimeRemainingColumn()) as show:
+        if show is None:
+            yield None
+            return
+        before = None
 
-    def update(done: int, total: int, failed: int) -> None:
-        if "task" not in state:  # runs finished before (resume) do not count towards the rate
-            bar.start()  # not before: its refresh thread would keep the cluster from forking its workers
-            state["task"] = bar.add_task("runs", total=total, completed=0, failed=failed)
-            state["offset"] = done
-        bar.update(state["task"], total=total - state["offset"], completed=done - state["offset"], failed=failed)
+        def update(done: int, total: int, failed: int) -> None:
+            nonlocal before
+            if before is None:
+                before = done
+            show(done - before, total - before, failed=failed)
 
-    return bar, update
+        yield update
 
 
 @campaign_app.command("run")
@@ -67,21 +72,15 @@ def run_command(
     from wingwatch.campaign import load_campaign, run_campaign
     from wingwatch.cli import _user_errors, console
 
-    with _user_errors():
+    with _user_errors(), _runs_progress(quiet) as update:
         campaign = load_campaign(file)
-        bar, update = _progress_bar(quiet)
         try:
             report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
                                   batch_size=batch_size, resume=resume, progress=update)
         except KeyboardInterrupt:
-            if bar is not None:
-                bar.stop()
             console.print(f"[yellow]interrupted[/]: finished batches are saved in {out}; "
                           f"finish with: wingwatch campaign run {file} --out {out} --resume")
             raise typer.Exit(code=130) from None
-        finally:
-            if bar is not None:
-                bar.stop()
     if not quiet:
         console.print(f"{report.runs_done} runs in {report.batches} batches of up to {report.batch_size} on "
                       f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
