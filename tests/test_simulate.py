@@ -413,3 +413,45 @@ def test_a_simulation_runs_again_with_another_batch_size():
     large = sim.run(3)
     assert large.sizes["run"] == 3
     np.testing.assert_array_equal(small.f_hat.values, large.f_hat.isel(run=slice(0, 2)).values)
+
+
+def test_every_compiled_kernel_releases_the_gil():
+    """Threads beside a simulation (a dask worker's event loop, a progress display) run while its kernels do."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import wingwatch
+    import wingwatch.kernels as kernels
+    from wingwatch.scenario import load_scenario
+
+    load_scenario("paper_wind").build().run()  # compiles (or loads) the generated stepper
+    found = {f"stepper {n}": stepper for n, stepper in enumerate(kernels._STEPPERS.values())}
+    for info in pkgutil.walk_packages(wingwatch.__path__, "wingwatch."):
+        if info.name.endswith("__main__"):  # runs the command line
+            continue
+        module = importlib.import_module(info.name)
+        found.update({f"{info.name}.{name}": value for name, value in vars(module).items()
+                      if isinstance(value, CPUDispatcher) and value.__module__ == info.name})
+    assert len(found) > 40 and any(name.startswith("stepper") for name in found)
+    holding = sorted(name for name, kernel in found.items() if not kernel.targetoptions.get("nogil"))
+    assert not holding, f"kernels that hold the GIL: {holding}"
+
+
+def test_simulations_in_threads_equal_those_run_one_after_the_other():
+    """With the GIL released, two threads simulate at once; each result is the one it gives alone, bit for bit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from wingwatch.scenario import load_scenario
+
+    scenarios = [load_scenario("paper_wind").with_overrides(simulation={"duration": 60.0}, seed=seed)
+                 for seed in (3, 4)]
+    alone = [scenario.build().run(np.arange(6)) for scenario in scenarios]
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(lambda scenario: scenario.build().run(np.arange(6)), scenarios))
+    for one, other in zip(alone, together):
+        for name in ("x", "f_hat", "d", "pos_x"):
+            if name in one:
+                np.testing.assert_array_equal(other[name].values, one[name].values)
+    assert not np.array_equal(alone[0]["f_hat"].values, alone[1]["f_hat"].values)  # two different simulations

@@ -118,7 +118,7 @@ class ActuatorBank:
         return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def actuator_step(u_cmd, t, onset, kind, value, effectiveness, held, is_held, out):
     """Write into ``out`` the applied input of every lane at time ``t`` for commands ``u_cmd`` (1-D, one per lane)."""
     for k in range(u_cmd.shape[0]):

@@ -306,7 +306,7 @@ class HealthMonitor(Supervisor):
                 "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _csr_neighbourhood_max(rows, indptr, indices):
     """Per row of ``rows`` (M, N), the max over each UAV and its neighbours in the CSR graph (indptr, indices).
 
@@ -320,7 +320,7 @@ def _csr_neighbourhood_max(rows, indptr, indices):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _confirm(above, below, confirm, departed, above_count, below_count, detected):
     """Confirmed detections and recoveries at the instants of ``above`` and ``below`` (P, R, N), in order.
 

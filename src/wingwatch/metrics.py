@@ -167,7 +167,7 @@ def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, nd
     return values
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _finite_runs(values):
     """(R,) bool: which runs of the (T, R, M) array hold only finite numbers."""
     finite = np.ones(values.shape[1], dtype=np.bool_)
@@ -179,7 +179,7 @@ def _finite_runs(values):
     return finite
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _fault_error_sums(t, f, f_hat, start, reference, tolerance_fraction):
     """Sums and extremes of e_f = f - f_hat over each agent's window, and the last record outside the band.
 
@@ -267,7 +267,7 @@ def disturbance_ratios_of_runs(t: np.ndarray, d_without: np.ndarray, d_with: np.
             "envelope_ratio_max": np.where(np.isfinite(envelope), envelope, math.nan)}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _disturbance_readings(d_without, d_with, floor_fraction, width):
     """Per run of the (T, R, M) arrays: both peaks of |d|, and the largest pointwise and 1 s envelope ratios.
 

@@ -279,7 +279,7 @@ class HeldUniform:
 # The compiled loops below run over flattened (runs x width) rows with a plain
 # loop index, which numba compiles to contiguous, vectorised loads and stores.
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _scaled_rows(held, rows, scale, out):
     """out[k] = scale[k] * held[rows[k]] over flattened (runs x width) rows."""
     for k in range(rows.shape[0]):
@@ -293,7 +293,7 @@ def _flat_rows(values: np.ndarray) -> np.ndarray:
     return values.reshape(values.shape[0], -1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _accumulate(d, channel, term, assign):
     """d[k, r, i, channel] (+)= term[k, r, i], or term[k, r, 0] broadcast over the UAVs i.
 
@@ -309,7 +309,7 @@ def _accumulate(d, channel, term, assign):
                 d[k, r, i, channel] = value if assign else d[k, r, i, channel] + value
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _wind_rows(constant, static_max, dynamic_max, profile, phase, factor, uniform, rows, additive, out):
     """Eq. 26 per time k and flattened (runs x width) lane: V_const + V_smax profile + gust."""
     for k in range(rows.shape[0]):

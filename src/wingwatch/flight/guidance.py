@@ -59,7 +59,7 @@ __all__ = ["LeaderPath", "png_acceleration", "path_reference", "PATH_CODES"]
 PATH_CODES = {"straight": 0, "turn": 0, "waypoints": 1}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def png_acceleration(rx, ry, vx, vy, tvx, tvy, speed, gain, relative):
     """PPN lateral acceleration u = N V lambda_dot (m/s^2, > 0 turns left).
 
@@ -103,7 +103,7 @@ def png_acceleration(rx, ry, vx, vy, tvx, tvy, speed, gain, relative):
     return gain * speed * (rx * wy - ry * wx) / range_sq
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def path_reference(t, kind, params, waypoints, arc):
     """Reference point of the leader's path at time ``t``.
 

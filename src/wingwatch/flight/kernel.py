@@ -97,12 +97,12 @@ LANE_ROWS = 25
 COMPENSATION_ROW = _COMP
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _clip(value, low, high):
     return min(max(value, low), high)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
     """PNG command (before compensation and limits) and speed command of one UAV toward its reference.
 
@@ -135,7 +135,7 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
     return u, speed_cmd, ex, ey, along, ey * ux - ex * uy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _broadcast(out, row, state, leader, omega_filtered, vx, vy):
     """out[row]: the state of lane ``leader`` of ``state``, as the leader broadcasts it (turn rate low-passed)."""
     out[row, 0], out[row, 1], out[row, 2] = state[_LX, leader], state[_LY, leader], state[_LPSI, leader]
@@ -143,7 +143,7 @@ def _broadcast(out, row, state, leader, omega_filtered, vx, vy):
     out[row, 6], out[row, 7], out[row, 8] = omega_filtered, vx, vy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _leader_fields(state, row):
     """x, y, cos psi, sin psi, speed, omega, vx, vy of the leader state ``state[row]`` (``KNOWN_FIELDS``).
 
@@ -154,7 +154,7 @@ def _leader_fields(state, row):
             state[row, 7], state[row, 8])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy, forward, left, forward_rate, left_rate):
     """Reference of a follower: its slot (forward, left) m, moving at (forward_rate, left_rate) m/s, of a leader.
 
@@ -169,7 +169,7 @@ def _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy, forward, left, forward_rat
     return sx, sy, svx, svy, sax, say, lvx - lv * lc, lvy - lv * ls
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _in_formation(mode, link, pending, n_agents, t_last):
     """Whether every lane flies in formation, every follower hears its leader and no slot changes by ``t_last``.
 
@@ -183,7 +183,7 @@ def _in_formation(mode, link, pending, n_agents, t_last):
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _dead_reckon(state, dt):
     """Predict a leader state (columns ``KNOWN_FIELDS``) one step ahead at constant turn rate and speed."""
     ct, st = rotation(state[6] * dt)
@@ -195,7 +195,7 @@ def _dead_reckon(state, dt):
     state[7], state[8] = vx * ct - vy * st, vy * ct + vx * st
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _is_contact(contacts, count, run, i, j):
     for k in range(count):
         if contacts[k, 0] == run and contacts[k, 1] == i and contacts[k, 2] == j:
@@ -203,7 +203,7 @@ def _is_contact(contacts, count, run, i, j):
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _with_room(pairs, count):
     """``pairs`` (K, 2), or a copy twice as long when it is full."""
     if count < pairs.shape[0]:
@@ -213,7 +213,7 @@ def _with_room(pairs, count):
     return grown
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _grid_pairs(lane_data, base, n, h, pairs):
     """Candidate pairs (lanes) of one run's ``n`` lanes from ``base``: same or adjacent cells of size ``h``.
 
@@ -255,7 +255,7 @@ def _grid_pairs(lane_data, base, n, h, pairs):
     return count, pairs
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _neighbour_passes(n_runs, n_agents, t, lane_data, cp, avoid, nearest, reward, contacts, n_prev, current,
                       hit_index, hit_value, n_hits):
     """Rewards, avoidance pushes and contacts of every pair of UAVs of each run closer than cp[6].
@@ -314,14 +314,14 @@ def _neighbour_passes(n_runs, n_agents, t, lane_data, cp, avoid, nearest, reward
     return n_current
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _exit_offset(row, ep, t):
     """Offset (forward, left) m on the exit track at time ``t`` and its rate (m/s), in the leader's frame."""
     travelled = min(ep[0] * (t - row[4]), ep[1])
     return row[0] + travelled * row[2], row[1] + travelled * row[3], ep[0] * row[2], ep[0] * row[3]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _home(loiter, side, x, y, c, s, speed, wx, wy, ep, gp):
     """PPN command toward the ground station, or toward a point one lookahead ahead on the loiter circle.
 
@@ -344,7 +344,7 @@ def _home(loiter, side, x, y, c, s, speed, wx, wy, ep, gp):
     return png_acceleration(rx, ry, vx, vy, 0.0, 0.0, speed, gp[0], False)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _advance_mode(lane, t, x, y, mode, escape, ep):
     """Switch exit -> homing at the end of the exit track, homing -> loiter on reaching the circle; the new mode."""
     if mode[lane] == _EXIT and t >= escape[lane, 4] + ep[1] / ep[0]:
@@ -353,7 +353,7 @@ def _advance_mode(lane, t, x, y, mode, escape, ep):
         mode[lane] = _LOITER
     return mode[lane]
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _limited(u, compensation, speed, accel_limit, rate_limit):
     """The command u less the compensation (m/s^2), within the acceleration and turn-rate limits."""
     u -= compensation
@@ -361,7 +361,7 @@ def _limited(u, compensation, speed, accel_limit, rate_limit):
     return _clip(u, -limit, limit)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _guide_lanes(lane_data, guidance, accel_limit, rate_limit):
     """PNG and speed commands of every lane toward its reference, as if all flew in formation (vectorised).
 
@@ -378,7 +378,7 @@ def _guide_lanes(lane_data, guidance, accel_limit, rate_limit):
         d[_GX, lane], d[_GY, lane], d[_GA, lane], d[_GC, lane] = ex, ey, along, cross
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _off_formation(lane, lane_data, mode, escape, ep, gp):
     """Correct the commands of a lane off the formation mode: no slot error; PPN home when homing or loitering."""
     d = lane_data
@@ -391,13 +391,13 @@ def _off_formation(lane, lane_data, mode, escape, ep, gp):
         d[_VCMD_ROW, lane] = _clip(ep[5], gp[6], gp[7])
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _turn_rate(lateral_accel, speed, rate_limit):
     """Turn rate (rad/s) of a coordinated turn, omega = a / V, within the limit."""
     return _clip(lateral_accel / speed, -rate_limit, rate_limit)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _fly(x, y, c, s, psi, speed, lateral_accel, speed_cmd, wind_x, wind_y, dt, limits, small_turns):
     """One UAV's state after one step (eq. 1 with wind) under ``lateral_accel`` (m/s^2).
 
@@ -416,7 +416,7 @@ def _fly(x, y, c, s, psi, speed, lateral_accel, speed_cmd, wind_x, wind_y, dt, l
     return x, y, c, s, psi + omega * dt, new_speed, omega
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _advance_lanes(lane_data, applied_row, dt, small_turns, limits):
     """Fly every lane one step (:func:`_fly`) under the lateral acceleration in row ``applied_row``, in one loop.
 
@@ -440,7 +440,7 @@ def _advance_lanes(lane_data, applied_row, dt, small_turns, limits):
                                   dt, limits, False)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _record(extra, j, lane_data, collisions, reward, nearest):
     """Write the extra variables sampled at the step's start into record ``j``."""
     d = lane_data
@@ -454,7 +454,7 @@ def _record(extra, j, lane_data, collisions, reward, nearest):
             extra[_REWARD, j, lane], extra[_NEAREST, j, lane] = reward[lane], nearest[lane]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _exit_reference(sx, sy, svx, svy, pvx, pvy, offset):
     """A reference point moved by ``offset`` (forward, left m, and their rates m/s) in the frame of (pvx, pvy)."""
     of, ol, rf, rl = offset
@@ -463,7 +463,7 @@ def _exit_reference(sx, sy, svx, svy, pvx, pvy, offset):
     return sx + of * pc - ol * ps, sy + of * ps + ol * pc, svx + rf * pc - rl * ps, svy + rf * ps + rl * pc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _path_block(times, path_kind, path_params, waypoints, arc):
     """(K, 6) reference of the leader's path at each time: x, y (m), vx, vy (m/s), ax, ay (m/s^2)."""
     out = np.empty((times.shape[0], 6))
@@ -473,7 +473,7 @@ def _path_block(times, path_kind, path_params, waypoints, arc):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link, drift, slots, pending,
               mode, escape, ep, cp, avoid, nearest, reward, contacts, n_contacts, hit_index, hit_value, n_hits,
               path_kind, path_params, waypoints, arc, gp, actuator_failures,

@@ -40,14 +40,14 @@ __all__ = ["unicycle_step", "arc_step", "turn_factors", "small_turn", "speed_ste
 SERIES_ANGLE = 0.05
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _series(t2):
     """(sin theta / theta, (1 - cos theta) / theta^2) from t2 = theta^2, Taylor series to the t^8 term."""
     return (1.0 - t2 * (1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 / 362880.0))),
             0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 / 40320.0)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def small_turn(theta):
     """(cos, sin, sin / theta, (1 - cos) / theta) of a turn angle below ``SERIES_ANGLE`` (rad), by Taylor series.
 
@@ -59,7 +59,7 @@ def small_turn(theta):
     return 1.0 - t2 * versine, theta * sine, sine, theta * versine
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def turn_factors(theta):
     """(cos, sin, sin / theta, (1 - cos) / theta) of the turn angle ``theta`` (rad), exact at theta = 0."""
     if abs(theta) < SERIES_ANGLE:
@@ -68,14 +68,14 @@ def turn_factors(theta):
     return ct, st, st / theta, (1.0 - ct) / theta
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def rotation(theta):
     """(cos theta, sin theta); Taylor series below ``SERIES_ANGLE`` (error < 1e-17), where most steps are."""
     ct, st, _, _ = turn_factors(theta)
     return ct, st
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def arc_step(x, y, c, s, speed, wind_x, wind_y, dt, factors):
     """Position (m) and (cos, sin) of the heading after ``dt`` along the arc of the turn ``factors``.
 
@@ -95,7 +95,7 @@ def arc_step(x, y, c, s, speed, wind_x, wind_y, dt, factors):
     return x_new, y_new, c_new * scale, s_new * scale
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
     """Position (m) and (cos, sin) of the heading after ``dt`` at constant ``speed``, ``omega`` and wind.
 
@@ -106,7 +106,7 @@ def unicycle_step(x, y, c, s, speed, omega, wind_x, wind_y, dt):
     return arc_step(x, y, c, s, speed, wind_x, wind_y, dt, turn_factors(omega * dt))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def speed_step(speed, speed_cmd, response, max_change):
     """Airspeed after one step: first-order lag towards ``speed_cmd``, change limited to ``max_change``.
 
@@ -121,7 +121,7 @@ def speed_step(speed, speed_cmd, response, max_change):
     return speed + change
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def slot_state(x_l, y_l, c, s, speed_l, omega_l, vx_l, vy_l, forward, left):
     """Position, ground velocity and acceleration of the slot (forward, left) of a leader.
 
