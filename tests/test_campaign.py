@@ -6,6 +6,7 @@ import json
 import os
 import sys
 import threading
+import time
 import tomllib
 import warnings
 from pathlib import Path
@@ -487,7 +488,6 @@ def cluster_without_wingwatch(tmp_path):
     """A scheduler and a worker started as `dask scheduler` and `dask worker` are on other machines, the worker
     in an environment where wingwatch cannot be imported; yields the scheduler's address."""
     import subprocess
-    import time
 
     blocked = tmp_path / "blocked"
     blocked.mkdir()
@@ -528,6 +528,39 @@ def test_a_cluster_whose_workers_cannot_import_wingwatch_is_refused(campaign_dir
     result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "cli"),
                                  "--scheduler", cluster_without_wingwatch, "--quiet"])
     assert result.exit_code == 2 and "error:" in result.output and "Traceback" not in result.output, result.output
+
+
+
+def _monitoring(dask_worker):
+    callbacks = dask_worker.periodic_callbacks
+    return {"profile": "profile" in callbacks, "tick_ms": callbacks["tick"].callback_time, "pid": os.getpid()}
+
+
+def test_the_embedded_cluster_runs_without_the_dashboard_s_sampling_and_only_there(cluster):
+    """The embedded workers run no profiler and a 1 s event-loop tick (dask's 10 ms and 20 ms cost the batches
+    about 3 % of a core), also once a worker that died is replaced; this process's dask settings are unchanged."""
+    import signal
+
+    import dask
+    from distributed import Client
+
+    with Client(cluster) as client:
+        seen = client.run(_monitoring)
+        os.kill(next(iter(seen.values()))["pid"], signal.SIGKILL)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (len(workers := set(client.scheduler_info()["workers"])) < 2 or
+                                               workers == set(seen)):
+            time.sleep(0.2)
+        replaced = client.run(_monitoring)
+        scheduler = client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.periodic_callbacks["tick"]
+                                            .callback_time)
+    assert set(replaced) != set(seen), "the killed worker was not replaced"
+    for workers in (seen, replaced):
+        assert len(workers) == 2 and all((w["profile"], w["tick_ms"]) == (False, 1000) for w in workers.values()), \
+            workers
+    assert scheduler == 1000
+    assert dask.config.get("distributed.worker.profile.enabled") is True
+    assert dask.config.get("distributed.admin.tick.interval") == "20ms"
 
 
 def test_two_embedded_clusters_in_one_process_do_not_compete_for_a_port():

@@ -39,6 +39,7 @@ for BLAS and OpenMP: a forked worker inherits the parent's thread pools).
 
 from __future__ import annotations
 
+import copy
 import sys
 import threading
 import time
@@ -49,7 +50,7 @@ from typing import Callable, Iterator
 from wingwatch.errors import ClusterError, ScenarioError
 from wingwatch.machine import available_cores
 
-__all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "default_workers", "local_cluster", "worker_start_method"]
+__all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "EMBEDDED_CLUSTER_CONFIG", "default_workers", "local_cluster", "worker_start_method"]
 
 #: Accepted values of ``start_method``.
 START_METHODS = ("auto", "fork", "forkserver", "spawn")
@@ -66,6 +67,24 @@ FORK_START_TIMEOUT = 15.0
 
 #: Seconds within which spawned workers must be up (they take 2-3 s here; a slow shared filesystem takes longer).
 SPAWN_START_TIMEOUT = 300.0
+
+#: Dask settings of the embedded cluster (its workers run one long batch at a time, one per core):
+#:
+#: - ``MALLOC_TRIM_THRESHOLD_`` unset: distributed sets 65536 in its workers,
+#:   which fixes glibc's mmap threshold, so that every block's multi-megabyte
+#:   temporaries are mapped and unmapped anew (page faults): 1.15-1.35x slower per batch;
+#: - no statistical profiler in the workers (it samples their threads every
+#:   10 ms for the dashboard's profile page), the event-loop watchdog of the
+#:   scheduler, nannies and workers every second instead of every 20 ms, and
+#:   the system monitor (the dashboard's resource plots) every 5 s instead of
+#:   0.5 s: together they took about 3 % of a busy core's time, which the
+#:   batches lose when every core works (docs/benchmarks.md, session 9).
+#:
+#: A cluster given by ``scheduler`` or ``client`` keeps its own settings.
+EMBEDDED_CLUSTER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                           "distributed.worker.profile.enabled": False,
+                           "distributed.admin.tick.interval": "1s",
+                           "distributed.admin.system-monitor.interval": "5s"}
 
 _WORKER_SETUP = "wingwatch.campaign.worker_setup"
 
@@ -219,19 +238,18 @@ def _cluster(n_workers: int, method: str, death_timeout: float | None):
     import dask
     from distributed import LocalCluster
 
-    # distributed sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which fixes
-    # glibc's mmap threshold: every block's multi-megabyte temporaries are then
-    # mapped and unmapped anew (page faults), 1.15-1.35x slower per batch
-    settings = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-                "distributed.worker.multiprocessing-method": method}
-    with dask.config.set(settings), warnings.catch_warnings():
+    with dask.config.set({**EMBEDDED_CLUSTER_CONFIG, "distributed.worker.multiprocessing-method": method}), \
+            warnings.catch_warnings():
         # Python >= 3.12 warns at every fork from a process with threads; the
         # threads here are the cluster's own (the caller's were checked above)
         warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks",
                                 category=DeprecationWarning)
-        # the dashboard on a free port: dask's fixed 8787 warns "already in use" for a second cluster
+        # the dashboard on a free port: dask's fixed 8787 warns "already in use" for a second cluster; each
+        # nanny gets a copy of these settings (its own refers to dask's, which the with block restores) to
+        # start its worker again with them if it dies
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout)
+                               env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout,
+                               config=copy.deepcopy(dask.config.config))
     for nanny in cluster.workers.values():  # the bound is for the first start; restarts wait as dask's do
         nanny.death_timeout = None
     cluster.wingwatch_start_method = method
