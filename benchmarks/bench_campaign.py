@@ -17,6 +17,10 @@ With ``--machine``, each round also times the two-worker campaign's batches
 in plain processes without dask, one alone and then two started together
 (each with half the batches): how much a batch slows down when both cores
 work bounds the computation's speed-up whatever runs the batches.
+"batch wall/CPU" is the batches' wall time over the time their threads ran
+(1 when nothing else took a worker's core), "other CPU" the CPU seconds of
+the campaign's processes outside the batches (the calling process, with the
+scheduler and the nannies, and the workers' event loops; start-up included).
 Results go to a temporary directory that is removed afterwards.
 """
 
@@ -60,6 +64,7 @@ def one_campaign(runs: int, variant: str, workers: int, start_method: str, batch
     from wingwatch.campaign import run_campaign
 
     imported = time.perf_counter()
+    before = processes_cpu()
     out = tempfile.mkdtemp(prefix="wingwatch-bench-")
     try:
         report = run_campaign(campaign(runs, variant), out, workers=workers, start_method=start_method,
@@ -69,7 +74,16 @@ def one_campaign(runs: int, variant: str, workers: int, start_method: str, batch
         shutil.rmtree(out, ignore_errors=True)
     return {"total": total, "imports": imported - started, "startup": report.startup_seconds,
             "compute": report.compute_seconds, "batch_size": report.batch_size, "batches": report.batches,
-            "method": report.start_method}
+            "method": report.start_method, "wall_per_cpu": report.batch_wall_seconds / report.batch_cpu_seconds,
+            "other_cpu": processes_cpu() - before - report.batch_cpu_seconds}
+
+
+def processes_cpu() -> float:
+    """CPU seconds of this process and of its children that have ended (the embedded cluster's workers)."""
+    import resource
+
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def plain_batches(runs: int, variant: str, batch_size: int, n_batches: int) -> None:
@@ -172,15 +186,16 @@ def main() -> None:
           f"{os.getloadavg()[0]:.2f} at the end; each campaign in a fresh process"
           + (f"; best of {args.repeat} runs in turn" if args.repeat > 1 else ""))
     print("| start method | workers | batch size | batches | total [s] | start-up [s] | compute [s] | runs/s |"
-          " speed-up (total) | speed-up (compute) | imports before [s] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          " speed-up (total) | speed-up (compute) | imports before [s] | batch wall/CPU | other CPU [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for method in args.start_method:
         base = best[method, args.workers[0]]
         for workers in args.workers:
             r = best[method, workers]
             print(f"| {method} ({r['method']}) | {workers} | {r['batch_size']} | {r['batches']} | {r['total']:.1f} | "
                   f"{r['startup']:.1f} | {r['compute']:.1f} | {args.runs / r['total']:.1f} | "
-                  f"{base['total'] / r['total']:.2f} | {base['compute'] / r['compute']:.2f} | {r['imports']:.1f} |")
+                  f"{base['total'] / r['total']:.2f} | {base['compute'] / r['compute']:.2f} | {r['imports']:.1f} | "
+                  f"{r['wall_per_cpu']:.3f} | {r['other_cpu']:.2f} |")
     if machine:
         print(f"\nThis machine's own ceiling (plain processes, no dask, the two-worker campaign's batches split in "
               f"two): one process alone {machine['alone']:.2f} s, each of two together {machine['paired']:.2f} s, "

@@ -227,6 +227,19 @@ def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cl
     assert not CampaignStore(tmp_path).batch_files()
 
 
+
+def test_the_report_sums_the_batches_times_and_the_files_leave_them_out(campaign_dir, cluster, tmp_path):
+    campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=1)
+    assert report.batches == 8
+    # a thread runs at most as long as the wall clock; two workers work at most twice the computation's wall time
+    assert 0 < report.batch_cpu_seconds <= report.batch_wall_seconds * 1.001 + 0.01
+    assert report.batch_wall_seconds <= 2 * report.compute_seconds
+    for _, _, path in CampaignStore(tmp_path).batch_files():
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            assert not {"batch_wall_seconds", "batch_cpu_seconds"} & set(ds.attrs), ds.attrs
+
+
 # --- failures ---------------------------------------------------------------
 def test_failing_point_is_recorded_and_the_others_complete(campaign_dir, cluster, tmp_path):
     """dt = 0.03 s does not divide record_dt = 0.1 s: that point fails when the worker builds it."""

@@ -35,7 +35,7 @@ import numpy as np
 import xarray as xr
 
 import wingwatch
-from wingwatch.campaign.batch import BatchTask, run_batch, worker_version
+from wingwatch.campaign.batch import TIMING_ATTRIBUTES, BatchTask, run_batch, worker_version
 from wingwatch.campaign.cluster import connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
@@ -56,6 +56,11 @@ class CampaignReport:
     finished by this call; times are wall-clock seconds. ``start_method``:
     how the embedded cluster started its workers (``"fork"``, ``"spawn"`` or
     ``"forkserver"``; None on a cluster given by ``scheduler`` or ``client``).
+    ``batch_wall_seconds`` and ``batch_cpu_seconds``: the sums over this
+    call's batches of their wall-clock time on the worker and of the time
+    their thread ran there (:func:`~wingwatch.campaign.batch.run_batch`; 0 for
+    a batch function that does not say): a ratio well above 1 means the
+    workers' cores were busy with something else too.
     """
 
     directory: Path
@@ -70,6 +75,8 @@ class CampaignReport:
     startup_seconds: float
     compute_seconds: float
     start_method: str | None = None
+    batch_wall_seconds: float = 0.0
+    batch_cpu_seconds: float = 0.0
 
 
 def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
@@ -148,10 +155,11 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         if batches and batch_function is run_batch:
             _warm_up(plan.points[batches[0].point].scenario, dask_client.run)
         connected = time.perf_counter()
-        finished, failed = _execute(dask_client, plan, store, batches, skipped, progress, on_batch, batch_function)
+        finished, failed, timing = _execute(dask_client, plan, store, batches, skipped, progress, on_batch,
+                                            batch_function)
         ended = time.perf_counter()
     return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, finished, failed, size, len(batches),
-                          n_workers, connected - started, ended - connected, method)
+                          n_workers, connected - started, ended - connected, method, *timing)
 
 
 def check_workers(client) -> None:
@@ -226,7 +234,9 @@ def _warm_worker(scenario) -> None:
     disturbance_ratios_of_runs(t, ones, ones)
 
 
-def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function) -> tuple[int, int]:
+def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function
+             ) -> tuple[int, int, list[float]]:
+    """Submit the batches, write each as it arrives; runs finished and failed, and the batches' summed timing."""
     from distributed import as_completed
 
     by_key = {}
@@ -238,6 +248,7 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
         by_key[future.key] = (batch, task)
         futures.append(future)
     finished = failed = 0
+    timing = [0.0] * len(TIMING_ATTRIBUTES)
     if progress is not None:
         progress(skipped, plan.n_runs, 0)
     try:
@@ -248,6 +259,8 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
             except Exception as exc:  # the task itself failed, e.g. KilledWorker
                 result = _failed_batch(task, exc)
             future.release()
+            for k, name in enumerate(TIMING_ATTRIBUTES):
+                timing[k] += float(result.attrs.pop(name, 0.0))
             store.write_batch(batch, result)
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
@@ -258,4 +271,4 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
     except BaseException:
         client.cancel(futures)
         raise
-    return finished, failed
+    return finished, failed, timing
