@@ -228,16 +228,13 @@ def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cl
 
 
 
-def test_the_report_sums_the_batches_times_and_the_files_leave_them_out(campaign_dir, cluster, tmp_path):
+def test_the_report_sums_the_batches_wall_and_cpu_times(campaign_dir, cluster, tmp_path):
     campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
     report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=1)
     assert report.batches == 8
     # a thread runs at most as long as the wall clock; two workers work at most twice the computation's wall time
     assert 0 < report.batch_cpu_seconds <= report.batch_wall_seconds * 1.001 + 0.01
     assert report.batch_wall_seconds <= 2 * report.compute_seconds
-    for _, _, path in CampaignStore(tmp_path).batch_files():
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            assert not {"batch_wall_seconds", "batch_cpu_seconds"} & set(ds.attrs), ds.attrs
 
 
 # --- failures ---------------------------------------------------------------

@@ -22,7 +22,6 @@ version that computed it.
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Collection
 from dataclasses import dataclass
 
@@ -37,14 +36,11 @@ from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
 
-__all__ = ["BatchTask", "run_batch", "worker_version", "RATIO_VARIABLES", "TIMING_ATTRIBUTES"]
+__all__ = ["BatchTask", "run_batch", "worker_version", "RATIO_VARIABLES"]
 
 #: Per-run variables holding the readings of :func:`wingwatch.metrics.disturbance_ratio`.
 RATIO_VARIABLES = {"peak_ratio": "disturbance_peak_ratio", "pointwise_max_ratio": "disturbance_pointwise_max_ratio",
                    "envelope_ratio_max": "disturbance_envelope_ratio_max"}
-
-#: Attributes of a batch's result with its wall-clock and CPU seconds (see :func:`run_batch`).
-TIMING_ATTRIBUTES = ("batch_wall_seconds", "batch_cpu_seconds")
 
 _built = threading.local()  # per worker thread: fingerprint -> Simulation or the exception building it raised
 
@@ -189,14 +185,7 @@ def _trajectories(ds: xr.Dataset, config: TrajectorySection, agents: list[str]) 
 
 
 def run_batch(task: BatchTask) -> xr.Dataset:
-    """Simulate the batch and return its per-run metrics, errors and trajectories (see module docstring).
-
-    The attributes :data:`TIMING_ATTRIBUTES` also say how long the batch took
-    (wall clock) and how long its thread ran (CPU), in seconds; the campaign
-    takes them out before writing the batch, so that its file does not
-    depend on the machine.
-    """
-    started, started_cpu = time.perf_counter(), time.thread_time()
+    """Simulate the batch and return its per-run metrics, errors and trajectories (see module docstring)."""
     runs = np.asarray(task.runs, dtype=np.int64)
     errors: dict[int, Exception] = {}
     chunks: list[xr.Dataset] = []
@@ -217,9 +206,7 @@ def run_batch(task: BatchTask) -> xr.Dataset:
     per_run: dict[int, dict] = {}
     for chunk in chunks:
         per_run.update(_chunk_metrics(chunk, calm, task, errors))
-    ds = _assemble(task, runs, chunks, per_run, errors)
-    ds.attrs.update(dict(zip(TIMING_ATTRIBUTES, (time.perf_counter() - started, time.thread_time() - started_cpu))))
-    return ds
+    return _assemble(task, runs, chunks, per_run, errors)
 
 
 def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:

@@ -35,7 +35,7 @@ import numpy as np
 import xarray as xr
 
 import wingwatch
-from wingwatch.campaign.batch import TIMING_ATTRIBUTES, BatchTask, run_batch, worker_version
+from wingwatch.campaign.batch import BatchTask, run_batch, worker_version
 from wingwatch.campaign.cluster import connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
@@ -58,9 +58,8 @@ class CampaignReport:
     ``"forkserver"``; None on a cluster given by ``scheduler`` or ``client``).
     ``batch_wall_seconds`` and ``batch_cpu_seconds``: the sums over this
     call's batches of their wall-clock time on the worker and of the time
-    their thread ran there (:func:`~wingwatch.campaign.batch.run_batch`; 0 for
-    a batch function that does not say): a ratio well above 1 means the
-    workers' cores were busy with something else too.
+    their thread ran there: a ratio well above 1 means that the workers'
+    cores were busy with something else too.
     """
 
     directory: Path
@@ -234,6 +233,13 @@ def _warm_worker(scenario) -> None:
     disturbance_ratios_of_runs(t, ones, ones)
 
 
+def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask) -> tuple[xr.Dataset, float, float]:
+    """``batch_function(task)`` on a worker, with its wall-clock seconds and the CPU seconds of its thread."""
+    started, started_cpu = time.perf_counter(), time.thread_time()
+    result = batch_function(task)
+    return result, time.perf_counter() - started, time.thread_time() - started_cpu
+
+
 def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function
              ) -> tuple[int, int, list[float]]:
     """Submit the batches, write each as it arrives; runs finished and failed, and the batches' summed timing."""
@@ -243,24 +249,23 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
     futures = []
     for batch in batches:
         task = _task(plan, batch)
-        future = client.submit(batch_function, task, key=f"wingwatch-batch-{task.fingerprint}-{batch.key}-"
+        future = client.submit(_timed, batch_function, task, key=f"wingwatch-batch-{task.fingerprint}-{batch.key}-"
                                f"{os.getpid()}-{time.time_ns()}", pure=False)
         by_key[future.key] = (batch, task)
         futures.append(future)
     finished = failed = 0
-    timing = [0.0] * len(TIMING_ATTRIBUTES)
+    timing = [0.0, 0.0]
     if progress is not None:
         progress(skipped, plan.n_runs, 0)
     try:
         for future in as_completed(futures):
             batch, task = by_key[future.key]
             try:
-                result = future.result()
+                result, *seconds = future.result()
             except Exception as exc:  # the task itself failed, e.g. KilledWorker
-                result = _failed_batch(task, exc)
+                result, seconds = _failed_batch(task, exc), (0.0, 0.0)
             future.release()
-            for k, name in enumerate(TIMING_ATTRIBUTES):
-                timing[k] += float(result.attrs.pop(name, 0.0))
+            timing = [total + part for total, part in zip(timing, seconds)]
             store.write_batch(batch, result)
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
