@@ -225,6 +225,7 @@ def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cl
     assert "2 of the cluster's 2 worker(s) cannot run this campaign" in message
     assert message.count(f": wingwatch {real}") == 2 and "needs wingwatch 9999.0" in message
     assert not CampaignStore(tmp_path).batch_files()
+    assert not (tmp_path / "manifest.json").exists(), "a refused campaign must leave the directory free"
 
 
 
@@ -538,6 +539,7 @@ def test_a_cluster_whose_workers_cannot_import_wingwatch_is_refused(campaign_dir
     result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "cli"),
                                  "--scheduler", cluster_without_wingwatch, "--quiet"])
     assert result.exit_code == 2 and "error:" in result.output and "Traceback" not in result.output, result.output
+    assert not (tmp_path / "cli" / "manifest.json").exists()  # the same command can run once the workers are mended
 
 
 

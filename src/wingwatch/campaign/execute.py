@@ -139,7 +139,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     """
     plan = plan_campaign(campaign)
     store = CampaignStore(out_dir)
-    store.prepare(plan, resume)
+    previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
     done = store.finished()
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
@@ -149,6 +149,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
                                                                                        method):
         check_workers(dask_client)
+        store.begin(plan, previous)
         size = batch_size or campaign.config.batch_size or plan.default_batch_size(n_workers)
         batches = plan.batches(size, done)
         if batches and batch_function is run_batch:

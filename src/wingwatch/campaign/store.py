@@ -77,30 +77,44 @@ class CampaignStore:
             raise ScenarioError(f"cannot read {self.manifest_path}: {exc}") from None
 
     def prepare(self, plan: CampaignPlan, resume: bool) -> None:
-        """Start a new campaign in the directory, or check that ``plan`` matches the one to resume.
+        """:meth:`check` the directory for ``plan``, then :meth:`begin` the session."""
+        self.begin(plan, self.check(plan, resume))
+
+    def check(self, plan: CampaignPlan, resume: bool) -> dict | None:
+        """Whether ``plan`` may start (or, with ``resume``, finish) here; the stored manifest when resuming.
 
         Runs may be added on resume (a larger ``runs``); the sweep points and
         everything that determines their results must be unchanged. Resuming
         with a wingwatch version that none of the campaign's earlier sessions
         ran warns (:class:`RuntimeWarning`): the runs already stored may differ
-        from what this version computes, by rounding or more.
+        from what this version computes, by rounding or more. Writes nothing.
+
+        Raises
+        ------
+        ScenarioError
+            Results already here without ``resume``, or a changed campaign.
         """
         exists = self.manifest_path.exists()
         if exists and not resume:
             raise ScenarioError(f"{self.directory} already holds campaign results; pass --resume to finish them "
                                 "or choose another output directory")
-        previous = self.manifest() if exists else None
-        if previous is not None:
-            self._check_same_points(plan, previous)
-            self._warn_of_other_versions(previous)
+        if not exists:
+            return None
+        previous = self.manifest()
+        self._check_same_points(plan, previous)
+        self._warn_of_other_versions(previous)
+        return previous
+
+    def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
+        """Record a session of ``plan`` (``previous``: the manifest :meth:`check` returned) and clear unfinished files."""
         self.batch_dir.mkdir(parents=True, exist_ok=True)
         for stale in self.batch_dir.glob("*.partial"):
             stale.unlink()
         self._write_manifest(plan, previous)
 
-    def _check_same_points(self, plan: CampaignPlan, previous: dict) -> None:
+    def _check_same_points(self, plan: CampaignPlan, manifest: dict) -> None:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only)."""
-        stored = previous["points"]
+        stored = manifest["points"]
         current = [(p.label, p.fingerprint) for p in plan.points]
         previous = [(p["label"], p["fingerprint"]) for p in stored]
         if [fp for _, fp in current] != [fp for _, fp in previous]:
@@ -110,9 +124,9 @@ class CampaignStore:
             raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
                                 f"there ({detail}); only runs may be added. Use another output directory")
 
-    def _warn_of_other_versions(self, previous: dict) -> None:
+    def _warn_of_other_versions(self, manifest: dict) -> None:
         """Warn the first time this wingwatch version resumes a campaign that others ran."""
-        before = {session["wingwatch_version"] for session in _sessions(previous)}
+        before = {session["wingwatch_version"] for session in _sessions(manifest)}
         others = sorted(before - {wingwatch.__version__})
         if wingwatch.__version__ not in before:
             warnings.warn(f"resuming in {self.directory} a campaign begun with wingwatch {', '.join(others)}, with "
