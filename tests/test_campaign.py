@@ -213,6 +213,30 @@ def test_the_command_line_prints_a_resume_with_another_version_as_a_warning_line
     assert "RuntimeWarning" not in result.output  # a line of its own, not Python's warning format
 
 
+def test_a_worker_of_another_version_that_joins_later_stops_the_campaign_at_its_first_batch(
+        campaign_dir, threads_cluster, tmp_path, monkeypatch):
+    """After the first batch the (threaded) worker "becomes" another version, as a worker joining later would be:
+    the next batch raises ClusterError on it, the campaign stops, the batch written before is kept."""
+    import wingwatch
+    from wingwatch.errors import ClusterError
+
+    monkeypatch.setattr(wingwatch, "__version__", wingwatch.__version__)  # restored when the test ends
+    upgraded = []
+
+    def upgrades_after_one(task):
+        result = run_batch(task)
+        if not upgraded:  # once: a batch still queued when the test ends must not change it again
+            upgraded.append(True)
+            wingwatch.__version__ = "9999.0"
+        return result
+
+    campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
+    with pytest.raises(ClusterError, match="runs wingwatch 9999.0, this campaign's client"):
+        run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, batch_size=1,
+                     batch_function=upgrades_after_one)
+    assert len(CampaignStore(tmp_path).batch_files()) == 1
+
+
 def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cluster, tmp_path, monkeypatch):
     import wingwatch
     from wingwatch.errors import ClusterError

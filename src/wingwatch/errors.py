@@ -31,4 +31,4 @@ class SimulationError(WingwatchError):
 
 
 class ClusterError(WingwatchError):
-    """The embedded Dask cluster of a campaign could not be started."""
+    """A campaign's Dask cluster cannot run it: its workers did not start, or one cannot run wingwatch's batches."""

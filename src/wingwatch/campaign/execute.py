@@ -13,7 +13,8 @@ shared file system). Robustness:
 - an interrupted campaign keeps every batch already written, and
   ``resume=True`` runs only the runs that have no result yet;
 - a cluster whose workers cannot import wingwatch, or run another version
-  of it than this process, is refused before the first batch
+  of it than this process, is refused before the first batch, and a worker
+  of another version that joins later stops the campaign at its first batch
   (:class:`~wingwatch.errors.ClusterError`): results must not depend on
   which worker ran a batch.
 
@@ -165,9 +166,10 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
 def check_workers(client) -> None:
     """Refuse a cluster with a worker that cannot import wingwatch's batches or runs another wingwatch version.
 
-    Asks the workers connected now (a worker that joins later, as an
-    adaptive cluster's, is not asked). A cluster without workers passes: its
-    batches wait for workers, as dask's tasks do.
+    Asks the workers connected now; a worker that joins later (as an
+    adaptive cluster's) is checked by each batch it is given, which then
+    stops the campaign with the same error. A cluster without workers passes:
+    its batches wait for workers, as dask's tasks do.
 
     Raises
     ------
@@ -234,8 +236,20 @@ def _warm_worker(scenario) -> None:
     disturbance_ratios_of_runs(t, ones, ones)
 
 
-def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask) -> tuple[xr.Dataset, float, float]:
-    """``batch_function(task)`` on a worker, with its wall-clock seconds and the CPU seconds of its thread."""
+def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, version: str
+           ) -> tuple[xr.Dataset, float, float]:
+    """``batch_function(task)`` on a worker, with its wall-clock seconds and the CPU seconds of its thread.
+
+    Raises :class:`~wingwatch.errors.ClusterError` instead on a worker whose
+    wingwatch is not ``version`` (the client's): one that joined after
+    :func:`check_workers` asked the others.
+    """
+    if worker_version() != version:
+        from distributed import get_worker
+
+        raise ClusterError(f"worker {get_worker().address} runs wingwatch {worker_version()}, this campaign's client "
+                           f"{version}: it joined the cluster after the check; install the same version on every "
+                           "worker and resume")
     started, started_cpu = time.perf_counter(), time.thread_time()
     result = batch_function(task)
     return result, time.perf_counter() - started, time.thread_time() - started_cpu
@@ -250,8 +264,8 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
     futures = []
     for batch in batches:
         task = _task(plan, batch)
-        future = client.submit(_timed, batch_function, task, key=f"wingwatch-batch-{task.fingerprint}-{batch.key}-"
-                               f"{os.getpid()}-{time.time_ns()}", pure=False)
+        key = f"wingwatch-batch-{task.fingerprint}-{batch.key}-{os.getpid()}-{time.time_ns()}"
+        future = client.submit(_timed, batch_function, task, wingwatch.__version__, key=key, pure=False)
         by_key[future.key] = (batch, task)
         futures.append(future)
     finished = failed = 0
@@ -263,6 +277,8 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
             batch, task = by_key[future.key]
             try:
                 result, *seconds = future.result()
+            except ClusterError:  # a worker that cannot run the campaign: stop, as check_workers would have
+                raise
             except Exception as exc:  # the task itself failed, e.g. KilledWorker
                 result, seconds = _failed_batch(task, exc), (0.0, 0.0)
             future.release()
