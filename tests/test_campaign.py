@@ -4,6 +4,7 @@ import contextlib
 import functools
 import json
 import os
+import re
 import sys
 import threading
 import time
@@ -170,14 +171,17 @@ def threads_cluster():
 def test_resuming_with_another_version_warns_and_the_results_say_which_version_computed_what(
         campaign_dir, threads_cluster, tmp_path, monkeypatch):
     import wingwatch
+    from wingwatch.campaign.batch import code_version
 
-    first, second = wingwatch.__version__, "9999.0"
+    first = code_version()
     campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
     with pytest.raises(KeyboardInterrupt):
         run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, batch_size=1,
                      on_batch=Interrupt(2))
-    monkeypatch.setattr(wingwatch, "__version__", second)  # the client and its worker: a newer wingwatch
-    with pytest.warns(RuntimeWarning, match=f"begun with wingwatch {first}, with wingwatch {second}"):
+    monkeypatch.setattr(wingwatch, "__version__", "9999.0")  # the client and its worker: a newer wingwatch
+    second = code_version()
+    assert second.startswith("9999.0+") and second.split("+")[1] == first.split("+")[1]
+    with pytest.warns(RuntimeWarning, match=re.escape(f"begun with wingwatch {first}, with wingwatch {second}")):
         report = run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
     assert report.runs_skipped == 2 and report.runs_done == 2
     manifest = CampaignStore(tmp_path).manifest()
@@ -231,10 +235,30 @@ def test_a_worker_of_another_version_that_joins_later_stops_the_campaign_at_its_
         return result
 
     campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
-    with pytest.raises(ClusterError, match="runs wingwatch 9999.0, this campaign's client"):
+    with pytest.raises(ClusterError, match=r"runs wingwatch 9999\.0\+\w+, this campaign's client"):
         run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, batch_size=1,
                      batch_function=upgrades_after_one)
     assert len(CampaignStore(tmp_path).batch_files()) == 1
+
+
+def test_the_code_version_tells_apart_two_trees_of_the_same_version(tmp_path):
+    """The same sources anywhere give the same digest; one changed byte or a renamed file another."""
+    from wingwatch.campaign.batch import code_version, source_digest
+
+    trees = []
+    for name in ("a", "b", "c", "d"):
+        tree = tmp_path / name
+        (tree / "sub").mkdir(parents=True)
+        (tree / "__init__.py").write_text("x = 1\n")
+        (tree / "sub" / "m.py").write_text("y = 2\n")
+        (tree / "notes.txt").write_text(name)  # not Python: left out
+        trees.append(tree)
+    (trees[2] / "sub" / "m.py").write_text("y = 3\n")
+    (trees[3] / "sub" / "m.py").rename(trees[3] / "sub" / "n.py")
+    digests = [source_digest(tree) for tree in trees]
+    assert digests[0] == digests[1] and len({digests[0], digests[2], digests[3]}) == 3
+    assert len(digests[0]) == 12 and int(digests[0], 16) >= 0
+    assert code_version().split("+")[0] == __import__("wingwatch").__version__
 
 
 def test_a_cluster_whose_workers_run_another_version_is_refused(campaign_dir, cluster, tmp_path, monkeypatch):

@@ -16,14 +16,17 @@ returned Dataset has a ``run`` dimension and holds:
 - decimated trajectories ``traj_<name>`` (run, traj_time, ...) when asked for.
 
 Its attributes name the sweep point, its fingerprint, and the wingwatch
-version that computed it.
+that computed it (:func:`code_version`).
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import threading
 from collections.abc import Collection
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -36,7 +39,7 @@ from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
 
-__all__ = ["BatchTask", "run_batch", "worker_version", "RATIO_VARIABLES"]
+__all__ = ["BatchTask", "run_batch", "code_version", "source_digest", "RATIO_VARIABLES"]
 
 #: Per-run variables holding the readings of :func:`wingwatch.metrics.disturbance_ratio`.
 RATIO_VARIABLES = {"peak_ratio": "disturbance_peak_ratio", "pointwise_max_ratio": "disturbance_pointwise_max_ratio",
@@ -57,13 +60,29 @@ class BatchTask:
     trajectories: TrajectorySection
 
 
-def worker_version() -> str:
-    """The wingwatch version where this runs; a worker that cannot import this module cannot run it either.
+def code_version() -> str:
+    """wingwatch's version and a digest of its source files, ``0.1.0+3f2a1b9c0d12``: what a campaign's processes share.
 
-    :func:`~wingwatch.campaign.execute.run_campaign` asks every worker
-    before the first batch (``client.run``).
+    Two checkouts with the same version number but different code (a
+    development tree, a patched install) differ here.
+    :func:`~wingwatch.campaign.execute.run_campaign` asks every worker for
+    it (``client.run``) before the first batch: a worker that cannot import
+    this module cannot run the batches either.
     """
-    return wingwatch.__version__
+    version = wingwatch.__version__
+    return f"{version}{'.' if '+' in version else '+'}{source_digest(Path(wingwatch.__file__).parent)}"
+
+
+@functools.cache
+def source_digest(root: Path) -> str:
+    """The first 12 hex digits of the SHA-256 of the ``.py`` files under ``root`` (relative names and contents)."""
+    digest = hashlib.sha256()
+    try:
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    except OSError:
+        return "unknown"
+    return digest.hexdigest()[:12]
 
 
 def _simulation(task: BatchTask) -> Simulation:
@@ -233,7 +252,7 @@ def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
         ds = ds.assign_coords(agent=agents, fault=list(sample["fault"].values))
         if task.trajectories.keep:
             ds = ds.merge(_batch_trajectories(runs, chunks, set(per_run), task.trajectories, agents))
-    ds.attrs.update({"point": task.point, "fingerprint": task.fingerprint, "wingwatch_version": wingwatch.__version__})
+    ds.attrs.update({"point": task.point, "fingerprint": task.fingerprint, "wingwatch_version": code_version()})
     return ds
 
 

@@ -35,8 +35,7 @@ from typing import Callable
 import numpy as np
 import xarray as xr
 
-import wingwatch
-from wingwatch.campaign.batch import BatchTask, run_batch, worker_version
+from wingwatch.campaign.batch import BatchTask, code_version, run_batch
 from wingwatch.campaign.cluster import connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
@@ -93,7 +92,7 @@ def _failed_batch(task: BatchTask, exc: BaseException) -> xr.Dataset:
                        "error_type": ("run", np.array([type(exc).__name__] * n, dtype=object)),
                        "error_message": ("run", np.array([message] * n, dtype=object))},
                       coords={"run": task.runs}, attrs={"point": task.point, "fingerprint": task.fingerprint,
-                                                         "wingwatch_version": wingwatch.__version__})
+                                                         "wingwatch_version": code_version()})
 
 
 def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
@@ -176,14 +175,14 @@ def check_workers(client) -> None:
     ClusterError
         Naming each such worker and what it answered.
     """
-    answers = client.run(worker_version, on_error="return")
-    wrong = {address: answer for address, answer in answers.items() if answer != wingwatch.__version__}
+    answers = client.run(code_version, on_error="return")
+    wrong = {address: answer for address, answer in answers.items() if answer != code_version()}
     if wrong:
         said = "; ".join(f"{address}: " + (f"wingwatch {answer}" if isinstance(answer, str) else
                                             f"cannot import wingwatch.campaign.batch ({answer})")
                          for address, answer in sorted(wrong.items()))
         raise ClusterError(f"{len(wrong)} of the cluster's {len(answers)} worker(s) cannot run this campaign ({said}); "
-                           f"every worker needs wingwatch {wingwatch.__version__}, the version of this process, "
+                           f"every worker needs wingwatch {code_version()}, the version of this process, "
                            "so that results do not depend on which worker ran a batch")
 
 
@@ -241,13 +240,14 @@ def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, v
     """``batch_function(task)`` on a worker, with its wall-clock seconds and the CPU seconds of its thread.
 
     Raises :class:`~wingwatch.errors.ClusterError` instead on a worker whose
-    wingwatch is not ``version`` (the client's): one that joined after
+    :func:`~wingwatch.campaign.batch.code_version` is not ``version`` (the
+    client's): one that joined after
     :func:`check_workers` asked the others.
     """
-    if worker_version() != version:
+    if code_version() != version:
         from distributed import get_worker
 
-        raise ClusterError(f"worker {get_worker().address} runs wingwatch {worker_version()}, this campaign's client "
+        raise ClusterError(f"worker {get_worker().address} runs wingwatch {code_version()}, this campaign's client "
                            f"{version}: it joined the cluster after the check; install the same version on every "
                            "worker and resume")
     started, started_cpu = time.perf_counter(), time.thread_time()
@@ -265,7 +265,7 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
     for batch in batches:
         task = _task(plan, batch)
         key = f"wingwatch-batch-{task.fingerprint}-{batch.key}-{os.getpid()}-{time.time_ns()}"
-        future = client.submit(_timed, batch_function, task, wingwatch.__version__, key=key, pure=False)
+        future = client.submit(_timed, batch_function, task, code_version(), key=key, pure=False)
         by_key[future.key] = (batch, task)
         futures.append(future)
     finished = failed = 0

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-import wingwatch
+from wingwatch.campaign.batch import code_version
 from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.results import load_results, write_results
@@ -127,10 +127,11 @@ class CampaignStore:
     def _warn_of_other_versions(self, manifest: dict) -> None:
         """Warn the first time this wingwatch version resumes a campaign that others ran."""
         before = {session["wingwatch_version"] for session in _sessions(manifest)}
-        others = sorted(before - {wingwatch.__version__})
-        if wingwatch.__version__ not in before:
+        current = code_version()
+        others = sorted(before - {current})
+        if current not in before:
             warnings.warn(f"resuming in {self.directory} a campaign begun with wingwatch {', '.join(others)}, with "
-                          f"wingwatch {wingwatch.__version__}: its runs may differ from those already stored; each "
+                          f"wingwatch {current}: its runs may differ from those already stored; each "
                           "batch file records the version that computed it (attribute wingwatch_version)",
                           RuntimeWarning, stacklevel=4)
 
@@ -138,7 +139,7 @@ class CampaignStore:
         campaign = plan.campaign
         now = datetime.now(timezone.utc).isoformat(timespec="seconds")
         sessions = ([] if previous is None else _sessions(previous)) + [{"started": now,
-                                                                         "wingwatch_version": wingwatch.__version__}]
+                                                                         "wingwatch_version": code_version()}]
         manifest = {
             "format": FORMAT,
             "name": campaign.config.name,
