@@ -57,3 +57,23 @@ def test_check_accepts_and_refuses(short_scenario, tmp_path):
 def test_missing_file_is_a_clear_error(tmp_path):
     result = runner.invoke(app, ["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path)])
     assert result.exit_code == 2 and "does not exist" in result.output
+
+
+def test_the_progress_bar_shows_a_label_with_braces_as_it_is():
+    """A scenario's name goes to the bar as the task's description, not into the column's format string."""
+    import io
+
+    from rich.console import Console
+
+    import wingwatch.cli as cli
+
+    shown = io.StringIO()
+    original = cli.console
+    cli.console = Console(file=shown, width=120, force_terminal=False)
+    try:
+        with cli._progress("gusts {strong}", quiet=False) as callback:
+            callback(0.5)
+            callback(1.0)
+    finally:
+        cli.console = original
+    assert "gusts {strong}" in shown.getvalue()

@@ -18,7 +18,6 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -45,7 +44,7 @@ def _user_errors():
 
 
 @contextmanager
-def _progress_display(quiet: bool, *columns):
+def _progress_display(quiet: bool, *columns, description: str = ""):
     """A rich progress display of one task with ``columns``; yields ``update(completed, total, **fields)``.
 
     None when ``quiet``. The display starts at the first update, not before:
@@ -62,7 +61,7 @@ def _progress_display(quiet: bool, *columns):
         nonlocal task
         if task is None:
             bar.start()
-            task = bar.add_task("", total=total, completed=completed, **fields)
+            task = bar.add_task(description, total=total, completed=completed, **fields)
         bar.update(task, total=total, completed=completed, **fields)
 
     try:
@@ -74,9 +73,9 @@ def _progress_display(quiet: bool, *columns):
 @contextmanager
 def _progress(label: str, quiet: bool):
     """A progress bar over simulated time; yields a callback taking the done fraction (None if quiet)."""
-    with _progress_display(quiet, TextColumn(f"[bold]{escape(label)}"), BarColumn(),
-                           TextColumn("{task.percentage:>5.1f} %"), TimeElapsedColumn(),
-                           TimeRemainingColumn()) as update:
+    with _progress_display(quiet, TextColumn("[bold]{task.description}"), BarColumn(),
+                           TextColumn("{task.percentage:>5.1f} %"), TimeElapsedColumn(), TimeRemainingColumn(),
+                           description=label) as update:
         yield None if update is None else (lambda fraction: update(fraction, 1.0))
 
 
