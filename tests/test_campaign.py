@@ -193,9 +193,13 @@ def test_resuming_with_another_version_warns_and_the_results_say_which_version_c
     by_file = [xr.open_dataset(path, engine="h5netcdf").attrs["wingwatch_version"]
                for _, _, path in CampaignStore(tmp_path).batch_files()]
     assert sorted(by_file) == [first, first, second, second]
-    summarized = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", RuntimeWarning)  # as outside the tests, which make them errors
+        summarized = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
     assert summarized.exit_code == 0, summarized.output
-    assert f"computed by wingwatch {first}, {second}" in summarized.output
+    assert f"warning: the runs were computed by wingwatch {first}, {second}" in summarized.output
+    with pytest.warns(RuntimeWarning, match="computed by wingwatch"):
+        summarize(results)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the same version again: no warning
         run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)

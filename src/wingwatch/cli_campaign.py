@@ -154,10 +154,6 @@ def summarize_command(
     for row in render_summary_table(summary):
         table.add_row(*row)
     Console(width=200).print(table)
-    versions = results.attrs["batch_wingwatch_versions"]
-    if "," in versions:
-        console.print(f"[yellow]warning:[/] the runs were computed by wingwatch {versions} (the campaign was resumed "
-                      "with another version); each batch file's attribute wingwatch_version says which", highlight=False)
     counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
     console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
                   f"wrote {len(written)} files to {out}")

@@ -60,10 +60,17 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
     """Per-point statistics of every metric of ``results`` (from :func:`load_campaign_results`).
 
     Returns a Dataset with one variable per metric, dims (point, ..., statistic),
-    and ``runs_ok``, ``runs_failed``, ``runs_missing`` per point.
+    and ``runs_ok``, ``runs_failed``, ``runs_missing`` per point. Warns
+    (:class:`RuntimeWarning`) when the runs were computed by more than one
+    wingwatch (a campaign resumed with other code).
     """
     if not 0 < confidence < 1:
         raise ScenarioError(f"confidence must be in (0, 1), got {confidence}")
+    versions = results.attrs.get("batch_wingwatch_versions", "")
+    if "," in versions:
+        warnings.warn(f"the runs were computed by wingwatch {versions} (the campaign was resumed with another "
+                      "version); each batch file's attribute wingwatch_version says which", RuntimeWarning,
+                      stacklevel=2)
     ok = results["status"] == STATUS_OK
     out = {}
     for name in metric_names(results):
