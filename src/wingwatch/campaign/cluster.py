@@ -50,7 +50,8 @@ from typing import Callable, Iterator
 from wingwatch.errors import ClusterError, ScenarioError
 from wingwatch.machine import available_cores
 
-__all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "EMBEDDED_CLUSTER_CONFIG", "default_workers", "local_cluster", "worker_start_method"]
+__all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "EMBEDDED_CLUSTER_CONFIG", "default_workers", "local_cluster",
+           "worker_start_method"]
 
 #: Accepted values of ``start_method``.
 START_METHODS = ("auto", "fork", "forkserver", "spawn")

@@ -175,14 +175,14 @@ def check_workers(client) -> None:
     ClusterError
         Naming each such worker and what it answered.
     """
-    answers = client.run(code_version, on_error="return")
-    wrong = {address: answer for address, answer in answers.items() if answer != code_version()}
+    answers, expected = client.run(code_version, on_error="return"), code_version()
+    wrong = {address: answer for address, answer in answers.items() if answer != expected}
     if wrong:
         said = "; ".join(f"{address}: " + (f"wingwatch {answer}" if isinstance(answer, str) else
                                             f"cannot import wingwatch.campaign.batch ({answer})")
                          for address, answer in sorted(wrong.items()))
         raise ClusterError(f"{len(wrong)} of the cluster's {len(answers)} worker(s) cannot run this campaign ({said}); "
-                           f"every worker needs wingwatch {code_version()}, the version of this process, "
+                           f"every worker needs wingwatch {expected}, the version of this process, "
                            "so that results do not depend on which worker ran a batch")
 
 

@@ -106,7 +106,7 @@ class CampaignStore:
         return previous
 
     def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
-        """Record a session of ``plan`` (``previous``: the manifest :meth:`check` returned) and clear unfinished files."""
+        """Record a session of ``plan`` and clear unfinished files; ``previous``: the manifest :meth:`check` gave."""
         self.batch_dir.mkdir(parents=True, exist_ok=True)
         for stale in self.batch_dir.glob("*.partial"):
             stale.unlink()
@@ -128,11 +128,11 @@ class CampaignStore:
         """Warn the first time this wingwatch version resumes a campaign that others ran."""
         before = {session["wingwatch_version"] for session in _sessions(manifest)}
         current = code_version()
-        others = sorted(before - {current})
         if current not in before:
-            warnings.warn(f"resuming in {self.directory} a campaign begun with wingwatch {', '.join(others)}, with "
-                          f"wingwatch {current}: its runs may differ from those already stored; each "
-                          "batch file records the version that computed it (attribute wingwatch_version)",
+            warnings.warn(f"resuming in {self.directory} a campaign begun with wingwatch "
+                          f"{', '.join(sorted(before))}, with wingwatch {current}: its runs may differ from those "
+                          "already stored; each batch file records the version that computed it (attribute "
+                          "wingwatch_version)",
                           RuntimeWarning, stacklevel=4)
 
     def _write_manifest(self, plan: CampaignPlan, previous: dict | None) -> None:
