@@ -101,6 +101,25 @@ def test_build_errors_name_the_field(edit, message):
         parse_scenario(data).build()
 
 
+def test_gains_certified_for_the_pinned_graph_are_refused(tmp_path):
+    """The simulated zeta2 (eq. 10) has the modes of L: a certificate for L + G does not cover it."""
+    from wingwatch.design import DesignOptions, synthesize_gains, write_design_file
+    from wingwatch.presets import paper_model
+    from wingwatch.topology import Topology
+
+    data = _paper_data()
+    data["estimator"] = {"gains": "design", "design": {"pinned": True}}
+    with pytest.raises(ScenarioError, match=r"estimator\.design\.pinned = true: .*eigenvalues of L"):
+        parse_scenario(data).build()
+    pinned = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(pinned=True))
+    data["estimator"] = {"gains": "file", "file": str(write_design_file(pinned, tmp_path / "pinned.json"))}
+    with pytest.raises(ScenarioError, match=r"estimator\.file: design file .* certifies the leader-pinned L \+ G"):
+        parse_scenario(data).build()
+    unpinned = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions())
+    data["estimator"]["file"] = str(write_design_file(unpinned, tmp_path / "unpinned.json"))
+    assert np.array_equal(parse_scenario(data).build().estimator.gains.K1, unpinned.gains.K1)
+
+
 def test_file_errors(tmp_path):
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario(tmp_path / "missing.toml")

@@ -376,8 +376,11 @@ class Scenario(_Section):
             path = Path(est.file)
             if not path.is_absolute():
                 path = Path(self.source_dir) / path
-            return _named("estimator.file", lambda: design.load_design_file(path)), {"design_file": str(path)}
+            return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
+                    {"design_file": str(path)})
         options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
+        if options.pinned:
+            raise ScenarioError(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
         result = _named("estimator.design", lambda: design.synthesize_gains(model, topology, options))
         return result.gains, {"design_gamma": float(result.gamma), "design_options": options, "design_result": result}
 

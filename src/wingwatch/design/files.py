@@ -22,9 +22,16 @@ import numpy as np
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.estimator import EstimatorGains
 
-__all__ = ["design_to_dict", "write_design_file", "load_design_file"]
+__all__ = ["PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file"]
 
 FORMAT = "wingwatch-design"
+
+PINNED_NOT_SIMULATED = (
+    "the simulated estimator's distributed term is the paper's zeta2_i = sum_j a_ij (zeta1_i - zeta1_j) "
+    "(eq. 10), whose modes are the eigenvalues of L, so a certificate for L + G does not hold for it; "
+    "design with pinned = false (the default) to simulate, pinned designs are for analysis "
+    "(wingwatch design --pinned)")
+"""Why a scenario refuses gains designed for the leader-pinned L + G."""
 
 
 def _pair(z: complex) -> list[float]:
@@ -54,11 +61,14 @@ def write_design_file(result, path) -> Path:
     return path
 
 
-def load_design_file(path) -> EstimatorGains:
+def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
     """Read the gains K1..K4 (with rho1, rho2, mu) from a design file.
 
+    With ``for_laplacian``, also refuse a file whose certificate is for the
+    leader-pinned L + G (see :data:`PINNED_NOT_SIMULATED`).
+
     Raises :class:`DesignError` naming the problem when the file is missing,
-    is not JSON, or lacks a gain.
+    is not JSON, lacks a gain, or (``for_laplacian``) certifies L + G.
     """
     path = Path(path)
     try:
@@ -72,6 +82,9 @@ def load_design_file(path) -> EstimatorGains:
     missing = [k for k in ("K1", "K2", "K3", "K4") if k not in data]
     if missing:
         raise DesignError(f"design file {path} lacks {', '.join(missing)}")
+    region = data.get("spectrum_region")
+    if for_laplacian and isinstance(region, dict) and region.get("pinned"):
+        raise DesignError(f"design file {path} certifies the leader-pinned L + G: {PINNED_NOT_SIMULATED}")
     weights = {k: data[k] for k in ("rho1", "rho2", "mu") if k in data}
     try:
         return EstimatorGains(data["K1"], data["K2"], data["K3"], data["K4"], **weights)
