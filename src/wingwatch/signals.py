@@ -327,8 +327,10 @@ def _wind_rows(constant, static_max, dynamic_max, profile, phase, factor, unifor
 class ComponentDamage:
     """Component damage as a disturbance (eq. 31): d_D(t) = scale e^(-3/t) rand[low, high].
 
-    ``e^(-3/t)`` is taken as its limit 0 at t = 0. ``shared=False`` gives each
-    UAV its own draws (the default: damage is a property of each airframe).
+    ``e^(-3/t)`` is taken as its limit 0 at t = 0. Eq. 31 gives every UAV
+    the same model without saying whether the draws are the same too;
+    ``shared=False`` (default) gives each UAV its own draws, since damage is a
+    property of each airframe (docs/math.md).
     """
 
     scale: float = 0.5
@@ -357,9 +359,10 @@ class WindModel:
     over ``sample_period``.
 
     V_const, V_smax and V_dmax are drawn once per run from the ranges of
-    Table 2. ``shared=True`` (default, Table 1 lists d_wF1 for every UAV and
-    eq. 32 sets them equal) gives every UAV the same wind; ``False`` draws
-    each UAV's parameters and samples independently.
+    Table 2. Eq. 32 gives every UAV the same model without saying whether
+    the draws are the same too; ``shared=True`` (default: the formation
+    flies through one wind field, docs/math.md) gives every UAV the same
+    wind, ``False`` draws each UAV's parameters and samples independently.
     """
 
     constant_range: tuple[float, float] = (-2.0, 2.0)
