@@ -77,6 +77,8 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["disturbances"]["damage"].update(low=3.0), r"disturbances\.damage: low \(3\.0\) must not exceed high"),
     (lambda d: d["estimator"].update(gains="inline"), r"estimator: gains = 'inline' needs K1"),
     (lambda d: d["model"].update(A=[[1.0]]), r"model: give either preset or matrices"),
+    (lambda d: d.update(control={"source": "zero"}, flight={"png_gainz": 3.0}),
+     r"flight\.png_gainz: Extra inputs are not permitted"),
 ])
 def test_validation_errors_name_the_field(edit, message):
     data = _paper_data()

@@ -548,6 +548,10 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_validation(exc)) from None
+    if scenario.flight is not None:  # checked whatever the control source, so that a misspelt key is never ignored
+        from wingwatch.flight.config import FlightConfig
+
+        _validated("flight", FlightConfig, scenario.flight)
     return scenario.model_copy(update={"source_text": source_text, "source_dir": source_dir})
 
 
