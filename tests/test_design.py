@@ -4,7 +4,7 @@ Every claim is checked against an independent computation: a dense
 frequency sweep for H-infinity norms, eigenvalues of the full stacked
 N-agent error system for stability, scipy's impulse response for the fault
 step, the PBH test for detectability, and the paper's printed poles
-(NOTES.md) for its gains.
+(derived outside wingwatch) for its gains.
 """
 
 from __future__ import annotations
@@ -95,8 +95,8 @@ def test_paper_design_beats_printed_gains_on_disturbance_rejection(paper_design)
     comparison = compare_designs({"paper": paper_estimator(), "ours": paper_design},
                                  Topology.paper_both_way())
     paper, ours = comparison.summaries
-    assert paper.hinf_norm == pytest.approx(0.86, abs=0.01)  # NOTES.md: peak gain about 0.86
-    assert paper.dc_gain_disturbance == pytest.approx(0.20, abs=0.01)  # NOTES.md: DC gain about 0.20
+    assert paper.hinf_norm == pytest.approx(0.86, abs=0.01)  # derived outside wingwatch: peak gain about 0.86
+    assert paper.dc_gain_disturbance == pytest.approx(0.20, abs=0.01)  # derived outside wingwatch: DC gain about 0.20
     assert ours.hinf_norm < paper.hinf_norm
     assert "comparison on a 4-agent graph" in comparison.report()
 
@@ -115,7 +115,7 @@ def test_gains_have_no_component_along_the_redundant_output(paper_design):
     reduction = reduce_outputs(paper_model())
     assert reduction.reduced
     v = reduction.null[0]
-    np.testing.assert_allclose(v, [1.0, -2.0, 4.0])  # NOTES.md: y1 - 2 y2 + 4 y3 = 0
+    np.testing.assert_allclose(v, [1.0, -2.0, 4.0])  # derived outside wingwatch: y1 - 2 y2 + 4 y3 = 0
     g = paper_design.gains
     for K in (g.K1, g.K2, g.K3, g.K4):
         assert np.linalg.norm(K @ v) <= 1e-9 * np.linalg.norm(K) * np.linalg.norm(v)

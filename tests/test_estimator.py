@@ -84,7 +84,7 @@ def test_hinf_norm_closed_form_second_order():
 def test_dc_gain_matches_frequency_response_at_zero():
     errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
     dc = errors.dc_gain()
-    assert dc[0, 0] == pytest.approx(0.20, abs=0.01)  # NOTES.md: about 0.20
+    assert dc[0, 0] == pytest.approx(0.20, abs=0.01)  # derived outside wingwatch: about 0.20
     est = errors.estimator
     G0 = frequency_response(est.mode_matrix(0.0), est.E1, est.Cf, omega=[0.0])[0].real
     assert np.allclose(np.abs(dc), np.abs(G0), rtol=1e-3)

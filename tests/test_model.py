@@ -1,4 +1,4 @@
-"""LinearModel validation and structural checks against hand-derived facts (NOTES.md)."""
+"""LinearModel validation and structural checks against facts about the paper's model derived outside wingwatch."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from wingwatch.presets import paper_model
 
 def test_paper_matrices_facts():
     model = paper_model()
-    # NOTES.md: A Hurwitz with these eigenvalues
+    # derived outside wingwatch: A Hurwitz with these eigenvalues
     eig = np.sort_complex(np.linalg.eigvals(model.A))
     expected = np.sort_complex(np.array([-11.018, -1.491 + 1.291j, -1.491 - 1.291j, -3.5]))
     assert np.allclose(eig, expected, atol=2e-3)

@@ -32,7 +32,7 @@ OUTPUT_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residua
 def scaled_gains(distributed_scale: float) -> EstimatorGains:
     """The paper's centralized gains K1, K3 with K2 = s K1, K4 = s K3.
 
-    The printed K2, K4 satisfy K2 C = K4 C = 0 (NOTES.md), so they cannot
+    The printed K2, K4 satisfy K2 C = K4 C = 0 (derived outside wingwatch), so they cannot
     exercise the distributed term; these do whenever s != 0 (and switch it
     off exactly for s = 0).
     """

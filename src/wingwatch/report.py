@@ -1,6 +1,6 @@
 """The side-by-side comparison with the paper's reported numbers (``comparison.md``).
 
-Each number the paper reports in Section 3 (listed in NOTES.md) is put
+Each number the paper reports in Section 3 is put
 beside ours with the definition we used and, where they differ, why.
 """
 
@@ -45,7 +45,8 @@ def _error_system_rows(errors: ErrorSystem) -> list[ComparisonRow]:
                       "Hurwitz (claimed via ref. [13])", text,
                       "eigenvalues of A1 - rho1 Kb1 C1 - rho2 lambda_k Kb2 C1 for every Laplacian "
                       "eigenvalue lambda_k, rounded to 0.01",
-                      "NOTES.md lists -83.80, -74.34, -10.52, -6.67 ± 33.24j; the modes coincide because K2 C = 0"),
+                      "the poles of the printed matrices computed independently of wingwatch are -83.80, -74.34, "
+                      "-10.52, -6.67 ± 33.24j (docs/math.md); the modes coincide because K2 C = 0"),
         ComparisonRow("Peak gain w = [d; df/dt] -> fault error", "not reported",
                       _fmt(errors.hinf_norm()), "H-infinity norm (Hamiltonian bisection), worst mode", ""),
         ComparisonRow("DC gain d -> fault error", "not reported", _fmt(abs(dc[0, 0])),

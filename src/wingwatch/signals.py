@@ -350,7 +350,7 @@ class WindModel:
     0 up to t0, up linearly to V_smax at t1, down to 0 at t2, 0 after.
     ``ramp_form="continuous"`` (default) uses V_smax (t - t2)/(t1 - t2) on
     (t1, t2]; ``"literal"`` uses the printed V_smax (t - t1)/(t1 - t2), which
-    jumps to 0 at t1 and ends at -V_smax (NOTES.md).
+    jumps to 0 at t1 and ends at -V_smax (docs/math.md).
 
     V_d(t) = V_dmax rand(-1, 1) sin(2 pi t) + U(-pi, pi) (eq. 25):
     ``gust_form="additive"`` (default, as printed) adds the uniform number to

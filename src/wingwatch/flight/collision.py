@@ -4,7 +4,7 @@ Reward
 ------
 Every UAV i gets a reward from its distance r_ij to each neighbour j (paper
 Section 2.2.2 (4), eq. 22; its second case was lost in the extraction, see
-NOTES.md):
+docs/math.md):
 
     reward = -1                                  r < r_min
              (r - r_desire) / (r_desire - r_min)  r_min <= r <= r_desire   (-1 .. 0)
