@@ -44,6 +44,24 @@ def test_convergence_time_of_exponential_error():
     assert m["convergence_time"] == pytest.approx(math.log(20), abs=0.011)
 
 
+def test_convergence_needs_the_error_to_stay_in_the_band_for_hold_seconds():
+    """Noise above the band that falls inside it only in the last 3 s: no convergence time unless hold < 3 s."""
+    t = np.arange(0, 40, 0.1)
+    f = np.where(t >= 10, 2.0, 0.0)
+    error = np.where(t < 37.0 - 1e-9, 0.3 * np.cos(np.pi * np.arange(t.size)), 0.01)  # +-0.3, then 0.01 < 0.1
+    ds = _dataset(t, f, f - error, 10.0)
+    assert math.isnan(fault_estimation_metrics(ds)["F1"]["f1"]["convergence_time"])  # hold = 5 s by default
+    shorter = fault_estimation_metrics(ds, hold=2.0)["F1"]["f1"]["convergence_time"]
+    assert shorter == pytest.approx(27.0, abs=1e-9)  # from the onset at 10 s to 37 s
+    assert fault_estimation_metrics(ds, hold=2.9)["F1"]["f1"]["convergence_time"] == pytest.approx(27.0, abs=1e-9)
+    assert math.isnan(fault_estimation_metrics(ds, hold=3.0)["F1"]["f1"]["convergence_time"])  # 37 .. 39.9: 2.9 s
+    for bad in (-1.0, math.nan):
+        with pytest.raises(SimulationError, match="hold must be a finite number of seconds >= 0"):
+            fault_estimation_metrics(ds, hold=bad)
+    with pytest.raises(SimulationError, match=r"tolerance_fraction must be in \(0, 1\)"):
+        fault_estimation_metrics(ds, tolerance_fraction=0.0)
+
+
 def test_missing_variable_and_nan_are_named():
     t = np.arange(0, 10, 0.1)
     ds = _dataset(t, np.ones_like(t), np.ones_like(t), 0.0)
@@ -83,7 +101,7 @@ def test_lagging_estimate_closed_form():
     assert np.isnan(no_fault["F1"]["f1"]["relative_mean_error_pct"])
 
 
-def _reference_metrics(t, f, f_hat, onset, settle, tolerance_fraction):
+def _reference_metrics(t, f, f_hat, onset, settle, tolerance_fraction, hold):
     """The module docstring's definitions, one (agent, fault) channel at a time, written out plainly."""
     origin = onset if math.isfinite(onset) else 0.0
     inside = t >= origin + settle
@@ -98,6 +116,8 @@ def _reference_metrics(t, f, f_hat, onset, settle, tolerance_fraction):
         converged = math.nan
     else:
         converged = t[outside[-1] + 1] - origin
+    if t[-1] - (origin + converged) < hold - 1e-9:  # in the band for less than hold before the end
+        converged = math.nan
     return {"window_start": origin + settle, "rmse": math.sqrt(np.mean(e ** 2)), "max_abs_error": np.abs(e).max(),
             "mean_abs_error": np.mean(np.abs(e)), "mean_error": np.mean(e), "fault_scale": scale,
             "relative_mean_abs_error_pct": 100 * np.mean(np.abs(e)) / scale if scale > 0 else math.nan,
@@ -117,18 +137,21 @@ def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depen
     f_hat = f - decay * rng.normal(size=(n_runs, 1, 3, 2)) - 0.01 * rng.normal(size=(n_runs, t.size, 3, 2))
     f[:, :, 1, 0] = 0.0  # no fault at all: relative errors NaN, tolerance = tolerance_fraction itself
     f_hat[3, -1, 2, 1] = f[3, -1, 2, 1] + 5.0  # outside the band at the last record: never converges
-    together = fault_metrics_of_runs(t, f, f_hat, onsets, settle=5.0, tolerance_fraction=0.05)
+    f_hat[1, -30:, 0, 0] = f[1, -30:, 0, 0]  # in the band for the last 2.9 s only: less than hold = 5 s
+    f_hat[1, -31, 0, 0] = f[1, -31, 0, 0] + 5.0
+    together = fault_metrics_of_runs(t, f, f_hat, onsets, settle=5.0, tolerance_fraction=0.05, hold=5.0)
     for r in range(n_runs):
-        alone = fault_metrics_of_runs(t, f[r:r + 1], f_hat[r:r + 1], onsets, settle=5.0, tolerance_fraction=0.05)
+        alone = fault_metrics_of_runs(t, f[r:r + 1], f_hat[r:r + 1], onsets, settle=5.0, tolerance_fraction=0.05,
+                                      hold=5.0)
         for name, values in together.items():
             np.testing.assert_array_equal(values[r], alone[name][0], err_msg=name)
         for a in range(3):
             for c in range(2):
-                expected = _reference_metrics(t, f[r, :, a, c], f_hat[r, :, a, c], onsets[a], 5.0, 0.05)
+                expected = _reference_metrics(t, f[r, :, a, c], f_hat[r, :, a, c], onsets[a], 5.0, 0.05, 5.0)
                 for name, value in expected.items():
                     np.testing.assert_allclose(together[name][r, a, c], value, rtol=1e-12, atol=1e-15,
                                                err_msg=f"{name} run {r} agent {a} fault {c}")
-    assert np.isnan(together["convergence_time"][3, 2, 1])
+    assert np.isnan(together["convergence_time"][3, 2, 1]) and np.isnan(together["convergence_time"][1, 0, 0])
     assert np.isnan(together["relative_mean_error_pct"][:, 1, 0]).all()
     with pytest.raises(SimulationError, match="settling window starts at 45.0 s"):
         fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0)

@@ -16,7 +16,9 @@ t >= onset + settle, or t >= settle for an agent without a fault):
   paper's numbers with the paper's disturbance levels (see docs/metrics.md);
 - ``convergence_time``: time after onset until |e_f| stays below
   ``tolerance`` (absolute, default 5 % of fault_scale) for the rest of the
-  run; NaN if it never does.
+  run; NaN if it never does, or if it does for less than ``hold`` seconds
+  (default 5 s) before the record ends: a noisy error that happens to be
+  inside the band in the last samples has not converged.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ def non_finite_message(name: str) -> str:
     return f"results variable {name} contains NaN or infinite values"
 
 
-def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_fraction: float = 0.05) -> dict:
+def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_fraction: float = 0.05,
+                             hold: float = 5.0) -> dict:
     """Per-agent, per-fault-channel metrics of a single-run Dataset (see module docstring).
 
     Parameters
@@ -58,6 +61,9 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
         Seconds after a fault's onset excluded from the window (transient).
     tolerance_fraction : float
         Convergence band as a fraction of the fault scale (0.05 = 5 %).
+    hold : float
+        Seconds the error must stay in the band before the record ends for
+        a convergence time (else NaN).
 
     Returns
     -------
@@ -69,18 +75,19 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
         raise SimulationError("fault_estimation_metrics takes one run; select one with ds.isel(run=k)")
     return fault_metrics_of_arrays(ds["time"].values, ds["f"].values, ds["f_hat"].values, ds["fault_onset"].values,
                                    ds["agent"].values.tolist(), ds["fault"].values.tolist(), settle,
-                                   tolerance_fraction)
+                                   tolerance_fraction, hold)
 
 
 def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, agents: list,
-                            faults: list, settle: float = 5.0, tolerance_fraction: float = 0.05) -> dict:
+                            faults: list, settle: float = 5.0, tolerance_fraction: float = 0.05,
+                            hold: float = 5.0) -> dict:
     """:func:`fault_estimation_metrics` of plain arrays of one run.
 
     ``t`` (T,) record times (s); ``f`` and ``f_hat`` (T, N, q) injected and
     estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
     none); ``agents`` and ``faults`` the N and q labels.
     """
-    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction)
+    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction, hold)
     return {agent: {fault: {name: float(values[0, a, c]) for name, values in per_run.items()}
                     for c, fault in enumerate(faults)}
             for a, agent in enumerate(agents)}
@@ -101,7 +108,7 @@ def finite_runs(values: np.ndarray) -> np.ndarray:
 
 
 def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, settle: float = 5.0,
-                          tolerance_fraction: float = 0.05) -> dict[str, np.ndarray]:
+                          tolerance_fraction: float = 0.05, hold: float = 5.0) -> dict[str, np.ndarray]:
     """The metrics of :func:`fault_estimation_metrics` for many runs at once, as arrays.
 
     ``t`` (T,) record times (s); ``f`` and ``f_hat`` (R, T, N, q) injected and
@@ -112,6 +119,7 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     other runs, bit for bit: each sum runs over time in order, one (run, agent,
     fault) at a time.
     """
+    _check_window_settings(settle, tolerance_fraction, hold)
     f = _runs_array("f", f, t, ndim=4)
     f_hat = _runs_array("f_hat", f_hat, t, f.shape)
     n_runs, n_times, n_agents, n_faults = f.shape
@@ -132,7 +140,9 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     with np.errstate(divide="ignore", invalid="ignore"):
         relative_abs = np.where(scale > 0, 100.0 * mean_abs / scale, math.nan)
         relative_mean = np.where(scale > 0, 100.0 * np.abs(total / count) / scale, math.nan)
-    settled = t[np.minimum(last_outside + 1, n_times - 1)] - reference[:, None]
+    converged_at = np.where(last_outside < 0, reference[:, None], t[np.minimum(last_outside + 1, n_times - 1)])
+    held = t[-1] - converged_at >= hold - 1e-9 * max(1.0, abs(float(t[-1])))  # (1e-9: the grid's rounding)
+    ends_outside = last_outside + 1 >= n_times
     return {
         "window_start": np.broadcast_to(start[None, :, None], scale.shape).copy(),
         "rmse": np.sqrt(total_squares / count),
@@ -143,8 +153,17 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         "relative_mean_abs_error_pct": relative_abs,
         "relative_mean_error_pct": relative_mean,
         "convergence_tolerance": tolerance,
-        "convergence_time": np.where(last_outside < 0, 0.0, np.where(last_outside + 1 >= n_times, math.nan, settled)),
+        "convergence_time": np.where(held & ~ends_outside, converged_at - reference[:, None], math.nan),
     }
+
+
+def _check_window_settings(settle: float, tolerance_fraction: float, hold: float) -> None:
+    """Refuse settings that would make the metrics meaningless, naming them."""
+    for name, value in (("settle", settle), ("hold", hold)):
+        if not (math.isfinite(value) and value >= 0):
+            raise SimulationError(f"{name} must be a finite number of seconds >= 0, got {value!r}")
+    if not (math.isfinite(tolerance_fraction) and 0 < tolerance_fraction < 1):
+        raise SimulationError(f"tolerance_fraction must be in (0, 1), got {tolerance_fraction!r}")
 
 
 def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, ndim: int | None = None

@@ -29,7 +29,7 @@ file name (without extension)      content                                     p
 =================================  ==========================================  ===========
 
 The paper calls psi a "pitch angle"; in the planar model it is the heading
-angle (see the project's reading notes), and the figures say so. A run counts
+angle (see docs/math.md), and the figures say so. A run counts
 as "with wind" when its Dataset has a ``wind_speed`` variable. Models with
 several fault, input or disturbance channels get one file per channel, with
 the channel name appended (``fig14_faults_f2``).
@@ -47,10 +47,12 @@ samples.
 Events
 ------
 Vertical lines mark, on each UAV's panels, that UAV's fault onset (variable
-``fault_onset``, inf = none) and, on every panel, the times listed in
-``ds.attrs["events"]`` or in a variable ``events`` (dimension ``event``,
-values in s, optional coordinate ``label``). An attribute entry is a time, a
-``(time, label)`` pair or a mapping with keys ``time`` and ``label``.
+``fault_onset``, inf = none) and, on every panel, the formation events of
+:func:`event_times`: the entries of ``ds.attrs["events"]`` (a time in s, a
+``(time, label)`` pair or a mapping with keys ``time`` and ``label``) and
+the rows of the simulator's event table (``event_time``, ``event_kind``,
+``event_agent``, ``event_run``) whose kind is in :data:`MARKED_EVENTS`,
+for the first run in the table, labelled with the agent and the kind.
 """
 
 from __future__ import annotations

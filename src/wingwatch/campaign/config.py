@@ -98,6 +98,8 @@ class MetricsSection(_Section):
     agents: list[str] | None = Field(None, description="agent labels to keep (default: all)")
     settle: float = Field(5.0, ge=0, description="s after a fault onset excluded from the error window")
     tolerance_fraction: float = Field(0.05, gt=0, lt=1, description="convergence band / fault scale")
+    hold: float = Field(5.0, ge=0, allow_inf_nan=False,
+                        description="s the error must stay in the band before the record ends for a convergence time")
     disturbance_ratio: bool = Field(True, description="|d| with wind over |d| of the same run without wind")
 
     @field_validator("fault")
