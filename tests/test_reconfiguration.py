@@ -54,6 +54,18 @@ def test_follower2_leaves_and_the_graph_becomes_eq21():
     assert detail == "new links: F3-F1; Gamma over (L, F1, F3) = [0 1 0; 1 0 1; 0 1 0]"
 
 
+def test_every_follower_can_leave_and_the_leader_flies_on_alone():
+    """No link is left after the last departure: the distributed term is zero and the leader's estimate goes on."""
+    faults = FaultSchedule(4, 1, {0: [(0, Step(2.0, 1.0))]})
+    leaving = [CommunicationFailure(agent, "transceiver", start) for agent, start in ((1, 2.0), (2, 2.0), (3, 3.0))]
+    ds = Simulation(paper_estimator(), Topology.paper_both_way(), faults, DisturbanceModel(1), duration=8.0,
+                    dt=0.01, communication=leaving).run()
+    assert ds.departure_time.values.tolist() == [math.inf, 2.0, 2.0, 3.0]
+    assert _events(ds, "reconfiguration")[-1][3] == "new links: none; Gamma over (L) = [0]"
+    leader = ds.f_hat.sel(agent="L", fault="f1").values
+    assert np.isfinite(ds.f_hat.values).all() and abs(leader[-1] - 2.0) < 0.1  # estimate of the leader's step fault
+
+
 def test_uncertified_gains_stop_the_run_with_a_message():
     sim = _fig4_simulation()
     sim.gain_guard = GainGuard(sim.estimator, sim.topology, "stop", certified_gamma=0.5)

@@ -348,7 +348,9 @@ class _BatchRun:
         pattern.sort_indices()
         rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
         cols = pattern.indices
-        weights = np.stack([np.asarray(topo.adjacency_sparse[rows, cols]).reshape(-1) for topo in topologies])
+        weights = np.zeros((len(topologies), cols.size))  # no link left (every follower gone): nothing to read
+        if cols.size:
+            weights = np.stack([np.asarray(topo.adjacency_sparse[rows, cols]).reshape(-1) for topo in topologies])
         self.csr = (pattern.indptr.astype(np.uint64), pattern.indices.astype(np.uint64), weights)
         self._update_leader_links(topologies)
 
