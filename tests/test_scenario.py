@@ -79,6 +79,17 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["model"].update(A=[[1.0]]), r"model: give either preset or matrices"),
     (lambda d: d.update(control={"source": "zero"}, flight={"png_gainz": 3.0}),
      r"flight\.png_gainz: Extra inputs are not permitted"),
+    (lambda d: d.update(initial_state=[1.0, np.nan, 0.0, 0.0]), r"initial_state: must be finite; it holds NaN"),
+    (lambda d: d.update(initial_state=[[0.0] * 4] * 3 + [[0.0] * 3]),
+     r"initial_state: must be a list of numbers, or a list of equally long lists"),
+    (lambda d: d["faults"][1].update(amplitude=np.nan), r"faults\[1\]\.amplitude: Input should be a finite number"),
+    (lambda d: d["disturbances"]["damage"].update(scale=np.inf), r"disturbances\.damage\.scale: .* finite number"),
+    (lambda d: d["health"].update(window=np.inf), r"health\.window: Input should be a finite number"),
+    (lambda d: d["health"].update(disturbance_bound=np.inf), r"health\.disturbance_bound: Input should be a finite number or Input should be 'auto'$"),
+    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]\.agent: Input should be a valid integer or Input should be a valid string$"),
+    (lambda d: d.update(seed=10 ** 23), r"seed: Input should be less than 9223372036854775808"),
+    (lambda d: d["model"].update(preset=None, A=[[0.0, 1.0], [0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]],
+                                 E=[[0.0], [1.0]], F=[[0.0], [1.0]]), r"model\.A: rows have different lengths \(2, 1\)"),
 ])
 def test_validation_errors_name_the_field(edit, message):
     data = _paper_data()
@@ -94,9 +105,21 @@ def test_validation_errors_name_the_field(edit, message):
     (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
     (lambda d: d.update(topology={"n_agents": 4, "edges": [[0, 1], [2, 3]]}),
      r"simulation: agents F2, F3 are not connected to the leader"),
-    (lambda d: d.update(initial_state=[1.0, np.nan, 0.0, 0.0]), r"initial_state must be finite"),
 ])
 def test_build_errors_name_the_field(edit, message):
+    data = _paper_data()
+    edit(data)
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data).build()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d.update(estimator={"gains": "design", "design": {"bogus": 1}}),
+     r"estimator\.design: unknown option\(s\) bogus; known: rho1"),
+    (lambda d: d.update(actuator_failures=[{"agent": "F1", "kind": "floating", "onset": 1.0, "channel": 5}]),
+     r"actuator failure on input 5; the model has 1"),
+])
+def test_errors_found_when_the_simulation_is_built_before_it_runs(edit, message):
     data = _paper_data()
     edit(data)
     with pytest.raises(ScenarioError, match=message):

@@ -9,6 +9,8 @@ paper's equations in ``tests/stacked_reference.py``.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -18,7 +20,7 @@ from stacked_reference import stacked_closed_loop, stacked_inputs
 import wingwatch.simulate as simulate
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.errors import ScenarioError, SimulationError, TopologyError
-from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import SignalInput
 from wingwatch.presets import paper_gains, paper_model
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid,
@@ -400,8 +402,29 @@ def test_diverging_gains_raise_simulation_error():
     bad = IntermediateEstimator(paper_model(), EstimatorGains(-g.K1, g.K2, -g.K3, g.K4, g.rho1, g.rho2, g.mu))
     assert ErrorSystem(bad, Topology.paper_both_way()).spectral_abscissa() > 50
     faults = FaultSchedule(4, 1, {1: [(0, Step(1.0, onset=0.1))]})
+    with pytest.warns(UnstableEstimatorWarning, match=r"not Hurwitz on this graph \(spectral abscissa 9\d\.\d+ 1/s"):
+        diverging = simple(estimator=bad, faults=faults, duration=20.0)  # said when built, before any run
     with pytest.raises(SimulationError, match="diverged"):
-        simple(estimator=bad, faults=faults, duration=20.0).run()
+        diverging.run()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnstableEstimatorWarning)
+        simple(faults=faults, duration=20.0)  # the paper's gains: no warning
+
+
+@pytest.mark.parametrize("runs, message", [
+    (2.7, "runs must be a positive integer"), (0, "runs must be a positive integer"), (True, "positive integer"),
+    ("2", "positive integer"), ([0, 5, 5], r"run indices repeat: \[0, 5, 5\]"),
+    ([-1, 2], "run indices must be a non-empty list of integers >= 0"), ([], "non-empty list"),
+])
+def test_bad_run_counts_and_indices_are_refused(runs, message):
+    with pytest.raises(ScenarioError, match=message):
+        simple(duration=1.0).run(runs)
+
+
+@pytest.mark.parametrize("seed", [1.5, -1, 2 ** 63, True])
+def test_bad_seeds_are_refused(seed):
+    with pytest.raises(ScenarioError, match=r"seed must be an integer in 0 .. 2\*\*63 - 1"):
+        simple(duration=1.0, seed=seed)
 
 
 def test_a_simulation_runs_again_with_another_batch_size():

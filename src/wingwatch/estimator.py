@@ -30,11 +30,16 @@ from wingwatch.model import LinearModel, as_matrix
 from wingwatch.systems import hinf_norm, spectral_abscissa
 from wingwatch.topology import Topology
 
-__all__ = ["EstimatorGains", "IntermediateEstimator", "ErrorSystem", "DegenerateGainWarning"]
+__all__ = ["EstimatorGains", "IntermediateEstimator", "ErrorSystem", "DegenerateGainWarning",
+           "UnstableEstimatorWarning"]
 
 
 class DegenerateGainWarning(UserWarning):
     """A gain has no effect (for example K2 C = 0: the distributed term is inactive)."""
+
+
+class UnstableEstimatorWarning(UserWarning):
+    """The estimation error system (eq. 14) has a mode that does not decay on the formation's graph."""
 
 
 @dataclass(frozen=True)

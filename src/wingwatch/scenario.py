@@ -14,13 +14,15 @@ The paper's two cases are shipped as ``scenarios/paper_no_wind.toml`` and
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError,
+                      field_validator, model_validator)
 
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.collisions import CollisionMonitor
@@ -45,10 +47,17 @@ BUILTIN_SCENARIOS = packaged_names("scenarios")
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-Matrix = list[list[float]]
+def _rectangular(rows: list[list[float]]) -> list[list[float]]:
+    if len({len(row) for row in rows}) > 1:
+        raise ValueError(f"rows have different lengths ({', '.join(str(len(row)) for row in rows)})")
+    return rows
+
+
+Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
+AgentRef = Union[StrictInt, StrictStr]  # an index or a label; strict, so that true is not read as agent 1
 
 
 class SimulationSection(_Section):
@@ -165,7 +174,7 @@ class EstimatorSection(_Section):
 
 
 class _FaultBase(_Section):
-    agent: Union[int, str] = Field(description="agent index (0 = leader) or label (L, F1, ...)")
+    agent: AgentRef = Field(description="agent index (0 = leader) or label (L, F1, ...)")
     channel: int = Field(0, ge=0)
     onset: float = Field(0.0, ge=0, description="s")
     enabled: bool = True
@@ -204,7 +213,7 @@ FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault], Field(
 
 
 class ActuatorFailureEntry(_Section):
-    agent: Union[int, str]
+    agent: AgentRef
     kind: Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
     onset: float = Field(ge=0)
     value: float = 0.0
@@ -259,7 +268,7 @@ class DisturbanceSection(_Section):
 class CommunicationFailureEntry(_Section):
     """A radio failure (Section 2.2.2 (3)); a permanent one makes the UAV leave by default."""
 
-    agent: Union[int, str]
+    agent: AgentRef
     kind: Literal["transmitter", "receiver", "transceiver"]
     start: float = Field(ge=0, description="s")
     end: float | None = Field(None, description="s; omit for a permanent failure")
@@ -317,7 +326,7 @@ class Scenario(_Section):
 
     name: str = "scenario"
     description: str = ""
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, lt=2 ** 63)
     simulation: SimulationSection = SimulationSection()
     model: ModelSection = ModelSection()
     topology: TopologySection = TopologySection()
@@ -340,6 +349,23 @@ class Scenario(_Section):
     def _name(cls, value: str) -> str:
         if not value.strip():
             raise ValueError("name must not be empty")
+        return value
+
+    @field_validator("initial_state", mode="before")
+    @classmethod
+    def _state(cls, value):
+        """One message for either form (a state for every UAV, or one row per UAV) instead of one per form."""
+        if value is None:
+            return value
+        try:
+            state = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("must be a list of numbers, or a list of equally long lists of numbers "
+                             "(one per UAV)") from None
+        if state.ndim not in (1, 2):
+            raise ValueError(f"must be a list or a list of lists, got {state.ndim} levels of lists")
+        if not np.all(np.isfinite(state)):
+            raise ValueError("must be finite; it holds NaN or infinity")
         return value
 
     # built objects ------------------------------------------------------
@@ -378,6 +404,10 @@ class Scenario(_Section):
                 path = Path(self.source_dir) / path
             return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
                     {"design_file": str(path)})
+        known = [option.name for option in dataclasses.fields(design.DesignOptions)]
+        unknown = [name for name in est.design if name not in known]
+        if unknown:
+            raise ScenarioError(f"estimator.design: unknown option(s) {', '.join(unknown)}; known: {', '.join(known)}")
         options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
         if options.pinned:
             raise ScenarioError(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
@@ -525,21 +555,32 @@ def _validated(where: str, model_type, data):
         raise ScenarioError(_format_validation(exc, prefix=where)) from None
 
 
+#: Names pydantic gives the members of a union in an error's location; they are not fields.
+_UNION_MEMBERS = {"int", "str", "float", "bool", "list", "dict", "none"}
+
+
 def _format_validation(exc: ValidationError, prefix: str = "") -> str:
-    lines = []
+    """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong.
+
+    The alternatives of a union (``agent``: an index or a label) are told
+    on one line, joined by "or".
+    """
+    messages: dict[str, list[str]] = {}
     for error in exc.errors():
         parts = [prefix] if prefix else []
         for loc in error["loc"]:
+            tag = str(loc)
             if isinstance(loc, int):
                 parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
-            elif loc in ("step", "exponential", "sinusoid") or str(loc).startswith("function-"):
+            elif (tag in ("step", "exponential", "sinusoid") or tag.startswith("function-") or "[" in tag
+                  or tag in _UNION_MEMBERS):
                 continue
             else:
-                parts.append(str(loc))
+                parts.append(tag)
         field = ".".join(parts) or "(file)"
-        message = error["msg"].removeprefix("Value error, ")
-        lines.append(f"{field}: {message}")
-    return "invalid scenario:\n  " + "\n  ".join(dict.fromkeys(lines))
+        messages.setdefault(field, []).append(error["msg"].removeprefix("Value error, "))
+    lines = [f"{field}: {' or '.join(dict.fromkeys(texts))}" for field, texts in messages.items()]
+    return "invalid scenario:\n  " + "\n  ".join(lines)
 
 
 def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> Scenario:

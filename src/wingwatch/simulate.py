@@ -23,6 +23,7 @@ inside long blocks instead (``Supervisor.watch``).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Collection, Iterator, Literal
 
@@ -34,7 +35,7 @@ import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import ScenarioError, SimulationError
-from wingwatch.estimator import IntermediateEstimator
+from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
@@ -62,6 +63,9 @@ def result_channels(model: LinearModel, name: str) -> int:
 
 #: Largest number of (step x lane x channel) input values held in memory per block.
 BLOCK_ELEMENT_BUDGET = 4_000_000
+
+#: Largest formation whose error system (eq. 14) a Simulation checks for stability when built.
+STABILITY_CHECK_LIMIT = 500
 
 
 @dataclass(frozen=True)
@@ -212,6 +216,9 @@ class Simulation:
             raise ScenarioError(f"record_dt {self.record_dt} s must be a multiple of dt {self.dt} s")
         if self.estimator_input not in ("commanded", "applied"):
             raise ScenarioError(f"estimator_input must be 'commanded' or 'applied', got {self.estimator_input!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 63:
+            raise ScenarioError(f"seed must be an integer in 0 .. 2**63 - 1, got {self.seed!r}")
+        ActuatorBank(self.actuator_failures, 1, n_agents, model.n_inputs)  # refuses unknown agents and inputs now
         if self.faults.n_agents != n_agents or self.faults.n_faults != model.n_faults:
             raise ScenarioError(f"fault schedule is for {self.faults.n_agents} agents x {self.faults.n_faults} "
                                 f"channels; the formation has {n_agents} agents x {model.n_faults} fault channels")
@@ -222,11 +229,14 @@ class Simulation:
             self.initial_state, dtype=float)
         if x0.shape == (model.n_states,):
             x0 = np.tile(x0, (n_agents, 1))
-        if x0.shape != (n_agents, model.n_states) or not np.all(np.isfinite(x0)):
-            raise ScenarioError(f"initial_state must be finite with shape ({model.n_states},) or "
+        if x0.shape != (n_agents, model.n_states):
+            raise ScenarioError(f"initial_state must have shape ({model.n_states},) or "
                                 f"({n_agents}, {model.n_states}), got {np.shape(self.initial_state)}")
+        if not np.all(np.isfinite(x0)):
+            raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
         self.topology.require_connected()
+        self._warn_if_estimates_diverge()
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
             raise ScenarioError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
@@ -241,6 +251,23 @@ class Simulation:
         actuator = [f.onset for items in self.actuator_failures.values() for f in items]
         return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
                           + self.communication_schedule.event_times()))
+
+    def _warn_if_estimates_diverge(self) -> None:
+        """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when eq. 14 is not Hurwitz on the graph.
+
+        With such gains every estimate diverges (or never converges), and a
+        run would report large errors without saying why. Checked at every
+        Laplacian eigenvalue for graphs up to ``STABILITY_CHECK_LIMIT``
+        agents (a dense eigendecomposition, milliseconds there); larger graphs
+        are left to the design's verification (``wingwatch design``).
+        """
+        if self.topology.n_agents > STABILITY_CHECK_LIMIT:
+            return
+        abscissa = ErrorSystem(self.estimator, self.topology).spectral_abscissa()
+        if not abscissa < 0:
+            warnings.warn(f"the estimation error system (eq. 14) is not Hurwitz on this graph (spectral abscissa "
+                          f"{abscissa:.4g} 1/s >= 0): the state and fault estimates will not converge; check the "
+                          "gains (wingwatch design verifies them)", UnstableEstimatorWarning, stacklevel=3)
 
     def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None,
             variables: Collection[str] | None = None) -> xr.Dataset:
@@ -268,9 +295,7 @@ class Simulation:
             extras) over ``time``, ``agent`` and channel dimensions, with a
             leading ``run`` dimension when more than one run is simulated.
         """
-        run_indices = np.arange(runs) if np.isscalar(runs) else np.asarray(runs, dtype=np.int64)
-        if run_indices.size < 1:
-            raise ScenarioError("need at least one run")
+        run_indices = _run_indices(runs)
         known = RESULT_VARIABLES + tuple(self.control.extra_variables)
         keep = known if variables is None else tuple(variables)
         unknown = [name for name in keep if name not in known]
@@ -754,3 +779,22 @@ class _Recorder:
         attrs.update(sim.attrs)
         ds = xr.Dataset(variables, coords=coords, attrs=attrs)
         return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
+
+
+def _run_indices(runs) -> np.ndarray:
+    """The run indices that ``Simulation.run(runs)`` simulates: 0..runs-1 for a count, else the distinct indices given.
+
+    Raises ScenarioError for a count that is not a positive integer, and for
+    indices that are not distinct integers in 0 .. 2**63 - 1.
+    """
+    if np.isscalar(runs):
+        if isinstance(runs, (bool, np.bool_)) or not isinstance(runs, (int, np.integer)) or runs < 1:
+            raise ScenarioError(f"runs must be a positive integer number of runs (or a list of run indices), "
+                                f"got {runs!r}")
+        return np.arange(runs)
+    given = np.asarray(runs)
+    if given.ndim != 1 or given.size < 1 or given.dtype.kind not in "iu" or np.any(given < 0):
+        raise ScenarioError(f"run indices must be a non-empty list of integers >= 0, got {runs!r}")
+    if np.unique(given).size != given.size:
+        raise ScenarioError(f"run indices repeat: {sorted(given.tolist())}")
+    return given.astype(np.int64)
