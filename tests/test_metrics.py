@@ -200,3 +200,25 @@ def test_metrics_of_many_runs_refuse_bad_shapes_and_name_the_runs_that_are_not_f
     d[0, 3, 0, 0] = np.nan
     with pytest.raises(SimulationError, match=r"d contains NaN or infinite values \(run\(s\) 0\)"):
         disturbance_ratios_of_runs(t, np.ones_like(d), d)
+
+
+def test_nan_or_minus_inf_onsets_and_bad_record_times_are_refused():
+    """Only +inf means "no fault"; the time axis must be non-empty, finite and strictly increasing."""
+    from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_arrays, fault_metrics_of_runs
+
+    t = np.arange(0, 20, 0.1)
+    f = np.ones((1, t.size, 2, 1))
+    for onset in (np.nan, -np.inf):
+        with pytest.raises(SimulationError, match=f"fault onset of agent 1 is {onset}; .* or inf for no fault"):
+            fault_metrics_of_runs(t, f, f, np.array([np.inf, onset]))
+    with pytest.raises(SimulationError, match="fault onset of agent F2 is nan"):
+        fault_metrics_of_arrays(t, f[0], f[0], np.array([1.0, np.nan]), ["F1", "F2"], ["f1"])
+    with pytest.raises(SimulationError, match=r"record times must be a non-empty 1-D array; got shape \(0,\)"):
+        fault_metrics_of_runs(t[:0], f[:, :0], f[:, :0], np.array([np.inf, 1.0]))
+    for k, value in ((5, t[3]), (5, np.nan), (199, np.inf)):
+        bad = t.copy()
+        bad[k] = value
+        with pytest.raises(SimulationError, match=f"finite and strictly increasing \\(at record {k}: "):
+            fault_metrics_of_runs(bad, f, f, np.array([np.inf, 1.0]))
+        with pytest.raises(SimulationError, match="finite and strictly increasing"):
+            disturbance_ratios_of_runs(bad, f, f)

@@ -189,3 +189,36 @@ def test_fault_schedule_sums_channels_and_reports_onsets():
 def test_bad_signal_parameters_raise(build, message):
     with pytest.raises(ScenarioError, match=message):
         build()
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: Step(np.nan), "Step amplitude must be a finite number, got nan"),
+    (lambda: Exponential(1.0, np.inf), "Exponential rate_constant must be a finite number, got inf"),
+    (lambda: Sinusoid(1.0, np.inf), "Sinusoid angular_frequency must be a finite number, got inf"),
+    (lambda: Sinusoid(1.0, 1.0, phase=np.nan), "Sinusoid phase must be a finite number"),
+    (lambda: ComponentDamage(scale=np.nan), "ComponentDamage scale must be a finite number, got nan"),
+    (lambda: ComponentDamage(time_constant=-1.0), "ComponentDamage time_constant must be a finite number >= 0"),
+    (lambda: ComponentDamage(low=2.0, high=-2.0), "ComponentDamage needs low <= high, got low=2.0, high=-2.0"),
+    (lambda: ComponentDamage(sample_period=0.0), "ComponentDamage sample_period must be a finite number > 0"),
+    (lambda: ComponentDamage(channel=0.5), "ComponentDamage channel must be an integer >= 0, got 0.5"),
+    (lambda: WindModel(gust_frequency_hz=np.nan), "WindModel gust_frequency_hz must be a finite number > 0"),
+    (lambda: WindModel(sample_period=-0.1), "WindModel sample_period must be a finite number > 0"),
+    (lambda: WindModel(t2=np.inf), "WindModel t2 must be a finite number >= 0, got inf"),
+    (lambda: WindModel(direction_deg=np.nan), "WindModel direction_deg must be a finite number"),
+    (lambda: WindModel(dynamic_max_range=(-15.0, 0.0, 15.0)), "dynamic_max_range must be finite"),
+    (lambda: FaultSchedule(2, 1, {0: [(0, Step(1.0)), (0, 1.5)]}),
+     r"FaultSchedule faults\[0\]\[1\]: the signal must be a FaultSignal .*, got float 1.5"),
+    (lambda: FaultSchedule(2, 1, {1: [Step(1.0)]}), r"faults\[1\]\[0\] must be a \(channel, signal\) pair, got Step"),
+    (lambda: FaultSchedule(2, 1, {1: Step(1.0)}), r"faults\[1\] must be a list of \(channel, signal\) pairs"),
+    (lambda: FaultSchedule(2, 1, {1: [(0.5, Step(1.0))]}), "fault on channel 0.5"),
+])
+def test_non_finite_or_out_of_range_signal_fields_are_named(build, message):
+    with pytest.raises(ScenarioError, match=message):
+        build()
+
+
+def test_zero_damage_time_constant_is_a_constant_envelope():
+    """time_constant = 0 (allowed by scenario files): d_D = scale rand for t > 0, still 0 at t = 0."""
+    model = DisturbanceModel(1, damage=ComponentDamage(time_constant=0.0, low=1.0, high=1.0))
+    model.reset(0, np.array([0]), 1)
+    np.testing.assert_array_equal(model.values(np.array([0.0, 0.5, 2.0]))[0][:, 0, 0, 0], [0.0, 0.5, 0.5])

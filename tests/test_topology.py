@@ -155,3 +155,32 @@ def test_orphan_groups_against_networkx_components():
         g = topology.graph()
         components = nx.weakly_connected_components(g) if topology.directed else nx.connected_components(g)
         assert _orphan_groups(topology) == sorted((set(c) for c in components if 0 not in c), key=min)
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: Topology.family("line", 4.5), r"n_agents must be an integer >= 1, got 4.5"),
+    (lambda: Topology.family("random", 6, 4.0, -1), r"seed must be an integer >= 0, got -1"),
+    (lambda: Topology.family("random", 6, 4.0, 1.5), r"seed must be an integer >= 0, got 1.5"),
+    (lambda: Topology.family("random", 6, np.inf), r"mean_degree must be a number in \[2, 6\] for 6 agents, got inf"),
+    (lambda: Topology.family("random", 6, np.nan), r"mean_degree must be a number in \[2, 6\]"),
+    (lambda: Topology.family("random", 6, 1.0), r"mean_degree must be a number in \[2, 6\]"),
+    (lambda: Topology.family("random", 20, 20.0), r"mean_degree must be a number in \[2, 19\] for 20 agents"),
+    (lambda: Topology.from_edges(3, [(0, 1, 2)]), r"edges must be a list of agent pairs"),
+    (lambda: Topology.from_edges(3, [(0, 1.5)]), r"agents in the edge list must be integers in 0..2, got float64"),
+    (lambda: Topology.paper_both_way().neighbours(9), r"agent must be an integer in 0..3, got 9"),
+    (lambda: Topology.paper_both_way().neighbours(-1), r"agent must be an integer in 0..3, got -1"),
+    (lambda: Topology.paper_both_way().without_edges([(0, 9)]), r"edge list must be integers in 0..3, got 9"),
+    (lambda: Topology([[0, 1], [1, 0]], labels=("a", "a")), r"labels must be unique; 'a' name several agents"),
+    (lambda: Topology([[0, 1], [1, 0]], labels=("a", " ")), r"labels must be non-empty strings, got ' '"),
+    (lambda: Topology([[0, 1], [1, 0]], labels=("a", 3)), r"labels must be non-empty strings, got 3"),
+    (lambda: Topology([[0, 1], [1, 0]], labels="ab"), r"not the single string 'ab'"),
+])
+def test_bad_family_parameters_agents_and_labels_are_named(build, message):
+    with pytest.raises(TopologyError, match=message):
+        build()
+
+
+def test_the_default_mean_degree_suits_every_formation_size():
+    """mean_degree = 6 (the scenario default) is accepted even where it exceeds N - 1, as before."""
+    assert Topology.family("random", 4).n_agents == 4
+    assert Topology.family("random", 30, mean_degree=2.0, seed=1).adjacency_sparse.nnz == 60  # the bare ring

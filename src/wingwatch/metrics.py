@@ -87,7 +87,7 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
     estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
     none); ``agents`` and ``faults`` the N and q labels.
     """
-    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction, hold)
+    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction, hold, agents)
     return {agent: {fault: {name: float(values[0, a, c]) for name, values in per_run.items()}
                     for c, fault in enumerate(faults)}
             for a, agent in enumerate(agents)}
@@ -108,24 +108,33 @@ def finite_runs(values: np.ndarray) -> np.ndarray:
 
 
 def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, settle: float = 5.0,
-                          tolerance_fraction: float = 0.05, hold: float = 5.0) -> dict[str, np.ndarray]:
+                          tolerance_fraction: float = 0.05, hold: float = 5.0, agents: list | None = None
+                          ) -> dict[str, np.ndarray]:
     """The metrics of :func:`fault_estimation_metrics` for many runs at once, as arrays.
 
-    ``t`` (T,) record times (s); ``f`` and ``f_hat`` (R, T, N, q) injected and
-    estimated faults of R runs (finite: a run that is not raises; callers
-    that want to keep the others select them with :func:`finite_runs`); ``onsets``
-    (N,) earliest fault onset per agent (s, inf: none), the same for every run.
+    ``t`` (T,) record times (s, finite, strictly increasing, T >= 1); ``f``
+    and ``f_hat`` (R, T, N, q) injected and estimated faults of R runs (finite:
+    a run that is not raises; callers that want to keep the others select them
+    with :func:`finite_runs`); ``onsets`` (N,) earliest fault onset per agent
+    (s, finite, or +inf: none), the same for every run; ``agents`` the N labels
+    that errors name (default: the indices).
     Returns metric name -> (R, N, q) array. A run's values do not depend on the
     other runs, bit for bit: each sum runs over time in order, one (run, agent,
     fault) at a time.
     """
     _check_window_settings(settle, tolerance_fraction, hold)
+    t = _record_times(t)
     f = _runs_array("f", f, t, ndim=4)
     f_hat = _runs_array("f_hat", f_hat, t, f.shape)
     n_runs, n_times, n_agents, n_faults = f.shape
     onsets = np.asarray(onsets, dtype=float)
     if onsets.shape != (n_agents,):
         raise SimulationError(f"onsets must have one value per agent, shape ({n_agents},); got {onsets.shape}")
+    bad = np.flatnonzero(np.isnan(onsets) | (onsets == -np.inf))
+    if bad.size:
+        agent = bad[0] if agents is None else agents[bad[0]]
+        raise SimulationError(f"fault onset of agent {agent} is {onsets[bad[0]]}; "
+                              "an onset is a finite time, or inf for no fault")
     reference = np.where(np.isfinite(onsets), onsets, 0.0)  # (N,) where the convergence time counts from
     start = reference + settle
     if np.any(start > t[-1]):
@@ -134,7 +143,7 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     count = np.count_nonzero(t >= start[:, None], axis=1)[:, None]  # (N, 1) records in each agent's window
     shape = (n_times, n_runs, n_agents, n_faults)
     total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
-        np.asarray(t, dtype=float), time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start, reference,
+        t, time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start, reference,
         tolerance_fraction)
     mean_abs = total_abs / count
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -164,6 +173,19 @@ def _check_window_settings(settle: float, tolerance_fraction: float, hold: float
             raise SimulationError(f"{name} must be a finite number of seconds >= 0, got {value!r}")
     if not (math.isfinite(tolerance_fraction) and 0 < tolerance_fraction < 1):
         raise SimulationError(f"tolerance_fraction must be in (0, 1), got {tolerance_fraction!r}")
+
+
+def _record_times(t) -> np.ndarray:
+    """The record times ``t`` as a float array (T,), refused unless non-empty, finite and strictly increasing."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise SimulationError(f"the record times must be a non-empty 1-D array; got shape {t.shape}")
+    good = np.isfinite(t)
+    good[1:] &= np.diff(t) > 0
+    if not good.all():
+        raise SimulationError(f"the record times must be finite and strictly increasing (at record "
+                              f"{np.flatnonzero(~good)[0]}: {t[~good][0]} s)")
+    return t
 
 
 def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, ndim: int | None = None
@@ -275,6 +297,7 @@ def disturbance_ratios_of_runs(t: np.ndarray, d_without: np.ndarray, d_with: np.
     NaN where a reading is undefined (no instant or window above the floor, or
     a zero peak without wind).
     """
+    t = _record_times(t)
     d_without = _runs_array("d", d_without, t)
     d_with = _runs_array("d", d_with, t, d_without.shape)
     width = max(1, int(round(1.0 / float(t[1] - t[0])))) if t.size > 1 else 1

@@ -19,6 +19,7 @@ integration step changes.
 
 from __future__ import annotations
 
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Literal
@@ -58,6 +59,32 @@ def _check_time(name: str, value: float) -> float:
     if not np.isfinite(value) or value < 0:
         raise ScenarioError(f"{name} must be a finite time >= 0 s, got {value}")
     return value
+
+
+def _is_number(value) -> bool:
+    """True for a finite real number (not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and bool(np.isfinite(value))
+
+
+def _is_index(value, size: float = np.inf) -> bool:
+    """True for an integer in 0..size-1 (not a bool)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and 0 <= value < size
+
+
+#: What :func:`_check_fields` accepts: a description and a test.
+_FIELD_RULES = {"finite": ("a finite number", _is_number),
+                "positive": ("a finite number > 0", lambda v: _is_number(v) and v > 0),
+                "non-negative": ("a finite number >= 0", lambda v: _is_number(v) and v >= 0),
+                "index": ("an integer >= 0", _is_index)}
+
+
+def _check_fields(owner, rule: str, *names: str) -> None:
+    """Refuse the fields ``names`` of ``owner`` that break ``rule`` (a :data:`_FIELD_RULES` key), naming them."""
+    wanted, accept = _FIELD_RULES[rule]
+    for name in names:
+        value = getattr(owner, name)
+        if not accept(value):
+            raise ScenarioError(f"{type(owner).__name__} {name} must be {wanted}, got {value!r}")
 
 
 # ---------------------------------------------------------------------------
@@ -108,6 +135,7 @@ class Step(FaultSignal):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "onset", _check_time("step onset", self.onset))
+        _check_fields(self, "finite", "amplitude")
 
     def shape(self, t):
         return np.full_like(t, self.amplitude, dtype=float)
@@ -132,6 +160,7 @@ class Exponential(FaultSignal):
 
     def __post_init__(self) -> None:
         _check_shifted(self, "exponential")
+        _check_fields(self, "finite", "amplitude", "rate_constant")
 
     def shape(self, t):
         return self.amplitude * np.exp(-self.rate_constant * (t - _reference_time(self)))
@@ -155,6 +184,7 @@ class Sinusoid(FaultSignal):
 
     def __post_init__(self) -> None:
         _check_shifted(self, "sinusoid")
+        _check_fields(self, "finite", "amplitude", "angular_frequency", "phase")
 
     def _arg(self, t):
         return self.angular_frequency * (t - _reference_time(self)) + self.phase
@@ -170,8 +200,8 @@ class Sinusoid(FaultSignal):
 class FaultSchedule:
     """Additive faults per agent and fault channel.
 
-    ``faults[agent]`` is a list of (channel, FaultSignal); signals on one
-    channel add up.
+    ``faults[agent]`` is a list of (channel, FaultSignal), the channel an
+    integer; signals on one channel add up.
     """
 
     n_agents: int
@@ -180,11 +210,22 @@ class FaultSchedule:
 
     def __post_init__(self) -> None:
         for agent, items in self.faults.items():
-            if not 0 <= agent < self.n_agents:
-                raise ScenarioError(f"fault assigned to agent {agent}; the formation has 0..{self.n_agents - 1}")
-            for channel, _ in items:
-                if not 0 <= channel < self.n_faults:
-                    raise ScenarioError(f"fault on channel {channel}; the model has {self.n_faults} fault channels")
+            if not _is_index(agent, self.n_agents):
+                raise ScenarioError(f"fault assigned to agent {agent!r}; the formation has 0..{self.n_agents - 1}")
+            if not isinstance(items, (list, tuple)):
+                raise ScenarioError(f"FaultSchedule faults[{agent}] must be a list of (channel, signal) pairs, "
+                                    f"got {type(items).__name__} {items!r}")
+            for k, item in enumerate(items):
+                where = f"FaultSchedule faults[{agent}][{k}]"
+                if not (isinstance(item, (tuple, list)) and len(item) == 2):
+                    raise ScenarioError(f"{where} must be a (channel, signal) pair, got {type(item).__name__} {item!r}")
+                channel, signal = item
+                if not _is_index(channel, self.n_faults):
+                    raise ScenarioError(f"{where}: fault on channel {channel!r}; "
+                                        f"the model has {self.n_faults} fault channels")
+                if not isinstance(signal, FaultSignal):
+                    raise ScenarioError(f"{where}: the signal must be a FaultSignal (Step, Exponential, Sinusoid), "
+                                        f"got {type(signal).__name__} {signal!r}")
 
     def values(self, times: np.ndarray) -> np.ndarray:
         """f at ``times``: shape (K, N, q)."""
@@ -330,7 +371,8 @@ class ComponentDamage:
     ``e^(-3/t)`` is taken as its limit 0 at t = 0. Eq. 31 gives every UAV
     the same model without saying whether the draws are the same too;
     ``shared=False`` (default) gives each UAV its own draws, since damage is a
-    property of each airframe (docs/math.md).
+    property of each airframe (docs/math.md). ``scale``, ``low`` <= ``high``
+    are finite, ``time_constant`` >= 0 (0: no envelope), ``sample_period`` > 0.
     """
 
     scale: float = 0.5
@@ -340,6 +382,14 @@ class ComponentDamage:
     sample_period: float = 0.1
     shared: bool = False
     channel: int = 0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, "finite", "scale", "low", "high")
+        _check_fields(self, "non-negative", "time_constant")
+        _check_fields(self, "positive", "sample_period")
+        _check_fields(self, "index", "channel")
+        if self.low > self.high:
+            raise ScenarioError(f"ComponentDamage needs low <= high, got low={self.low}, high={self.high}")
 
 
 @dataclass(frozen=True)
@@ -380,12 +430,17 @@ class WindModel:
     channel: int = 0
 
     def __post_init__(self) -> None:
+        _check_fields(self, "non-negative", "t0", "t1", "t2")
+        _check_fields(self, "positive", "gust_frequency_hz", "sample_period")
+        _check_fields(self, "finite", "direction_deg")
+        _check_fields(self, "index", "channel")
         if not 0 <= self.t0 < self.t1 < self.t2:
             raise ScenarioError(f"wind times need 0 <= t0 < t1 < t2, got t0={self.t0}, t1={self.t1}, t2={self.t2}")
         for name in ("constant_range", "static_max_range", "dynamic_max_range"):
-            low, high = getattr(self, name)
-            if not (np.isfinite(low) and np.isfinite(high) and low <= high):
-                raise ScenarioError(f"wind {name} must be [low, high] with low <= high, got {(low, high)}")
+            value = getattr(self, name)
+            if not (isinstance(value, (tuple, list)) and len(value) == 2 and all(map(_is_number, value))
+                    and value[0] <= value[1]):
+                raise ScenarioError(f"wind {name} must be finite [low, high] with low <= high, got {value!r}")
         if self.ramp_form not in ("continuous", "literal"):
             raise ScenarioError(f"ramp_form must be 'continuous' or 'literal', got {self.ramp_form!r}")
         if self.gust_form not in ("additive", "phase"):

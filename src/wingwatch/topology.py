@@ -15,6 +15,8 @@ component contains a pinned agent.
 
 from __future__ import annotations
 
+import numbers
+from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Literal, Sequence, get_args
 
@@ -54,7 +56,8 @@ class Topology:
         Leader pinning gains g_i (diagonal of G). Defaults to g = e_0: only the
         leader's own estimator is pinned to its reference.
     labels : sequence of str, optional
-        Agent names; default ``L, F1, F2, ...`` (the paper's names).
+        Agent names, unique and non-empty; default ``L, F1, F2, ...`` (the
+        paper's names).
 
     Examples
     --------
@@ -87,21 +90,15 @@ class Topology:
                 )
         pin.setflags(write=False)
         object.__setattr__(self, "pinning", pin)
-        names = tuple(labels) or default_labels(n)
-        if len(names) != n:
-            raise TopologyError(f"labels has {len(names)} names for {n} agents")
-        object.__setattr__(self, "labels", names)
+        object.__setattr__(self, "labels", _validated_labels(labels, n))
 
     # construction -----------------------------------------------------
     @classmethod
     def from_edges(cls, n_agents: int, edges: Sequence[tuple[int, int]], directed: bool = False,
                    **kwargs) -> "Topology":
         """Build from an edge list; ``(i, j)`` means i receives from j (both ways if undirected)."""
-        if n_agents < 1:
-            raise TopologyError(f"a formation needs at least one agent, got {n_agents}")
-        edges = np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
-        if edges.size and (edges.min() < 0 or edges.max() >= n_agents):
-            raise TopologyError(f"edge list names agents outside 0..{n_agents - 1}")
+        n_agents = _integer("n_agents", n_agents, 1)
+        edges = _edge_array(edges, n_agents)
         if np.any(edges[:, 0] == edges[:, 1]):
             raise TopologyError("edge list contains a self-loop (i, i)")
         rows, cols = edges[:, 0], edges[:, 1]
@@ -130,7 +127,9 @@ class Topology:
         the leader only; ``ring``: the chain closed back to the leader;
         ``complete``: every pair linked; ``random``: a ring plus random chords
         (:meth:`random_geometric_like` with ``mean_degree`` and ``seed``).
-        Formation-size studies sweep ``n_agents`` with the family fixed.
+        ``n_agents`` is an integer, at least 3 for ``ring`` and ``random``,
+        at least 2 otherwise. Formation-size studies sweep ``n_agents`` with
+        the family fixed.
 
         Examples
         --------
@@ -140,7 +139,7 @@ class Topology:
         minimum = 3 if kind in ("ring", "random") else 2
         if kind not in GRAPH_FAMILIES:
             raise TopologyError(f"unknown graph family {kind!r}; known: {', '.join(GRAPH_FAMILIES)}")
-        if n_agents < minimum:
+        if _integer("n_agents", n_agents, 1) < minimum:
             raise TopologyError(f"a {kind} graph needs at least {minimum} agents, got {n_agents}")
         if kind == "random":
             return cls.random_geometric_like(n_agents, mean_degree, seed)
@@ -157,9 +156,17 @@ class Topology:
         The ring guarantees connectivity; ``mean_degree - 2`` extra random
         links per agent on average make it a small-world graph. Used for
         large-formation benchmarks.
+
+        ``n_agents`` is an integer >= 3 and ``seed`` one >= 0; ``mean_degree``
+        lies in [2, max(n_agents - 1, 6)]: 2 is the bare ring, and beyond
+        n_agents - 1 chords only repeat links (the default 6 of
+        :meth:`family` is accepted for every formation size).
         """
-        if n_agents < 3:
-            raise TopologyError("a ring needs at least 3 agents")
+        n_agents, seed = _integer("n_agents (a ring)", n_agents, 3), _integer("seed", seed, 0)
+        most = max(n_agents - 1, 6)
+        if not (isinstance(mean_degree, numbers.Real) and 2 <= mean_degree <= most):
+            raise TopologyError(f"mean_degree must be a number in [2, {most}] for {n_agents} agents, "
+                                f"got {mean_degree!r}")
         rng = np.random.default_rng(seed)
         idx = np.arange(n_agents)
         ring = np.column_stack([idx, (idx + 1) % n_agents])
@@ -267,12 +274,13 @@ class Topology:
 
     def neighbours(self, agent: int) -> np.ndarray:
         """Agents whose information ``agent`` receives (nonzero Gamma[agent, j])."""
-        row = self.adjacency_sparse[[agent], :]
+        row = self.adjacency_sparse[[_integer("agent", agent, 0, self.n_agents - 1)], :]
         return np.sort(row.nonzero()[1])
 
     # reconfiguration ----------------------------------------------------
     def without_edges(self, edges: Sequence[tuple[int, int]]) -> "Topology":
         """A copy with the directed entries ``Gamma[i, j]`` of ``edges`` set to zero."""
+        edges = _edge_array(edges, self.n_agents)
         gamma = self.adjacency_sparse.tolil()
         for i, j in edges:
             gamma[i, j] = 0.0
@@ -339,6 +347,52 @@ class Topology:
 def default_labels(n: int) -> tuple[str, ...]:
     """The paper's agent names: ``L`` for the leader, ``F1..F(N-1)`` for followers."""
     return ("L",) + tuple(f"F{k}" for k in range(1, n))
+
+
+def _integers(name: str, values, low: int, high: float = np.inf) -> np.ndarray:
+    """``values`` (a number or an array) as int64, or a TopologyError naming ``name`` and the range [low, high]."""
+    array = np.asarray(values)
+    whole = array.dtype.kind in "iu" or array.size == 0
+    outside = np.flatnonzero((array < low) | (array > high)) if whole else [0]
+    if len(outside):
+        span = f"in {low}..{high}" if high < np.inf else f">= {low}"
+        got = repr(values) if array.ndim == 0 else (array.flat[outside[0]] if whole else f"{array.dtype} entries")
+        raise TopologyError(f"{name} must be {'an integer' if array.ndim == 0 else 'integers'} {span}, got {got}")
+    return array.astype(np.int64)
+
+
+def _integer(name: str, value, low: int, high: float = np.inf) -> int:
+    """One integer in [low, high] (:func:`_integers` of a single number)."""
+    if np.ndim(value) != 0:
+        raise TopologyError(f"{name} must be one integer, got {value!r}")
+    return int(_integers(name, value, low, high))
+
+
+def _edge_array(edges, n_agents: int) -> np.ndarray:
+    """``edges`` as an (E, 2) int64 array of agent pairs in 0..n_agents-1, or a TopologyError."""
+    try:
+        pairs = np.asarray(list(edges))
+    except (TypeError, ValueError):  # not iterable, or pairs of different lengths
+        pairs = None
+    if pairs is None or (pairs.size and (pairs.ndim != 2 or pairs.shape[1] != 2)):
+        raise TopologyError(f"edges must be a list of agent pairs (i, j), got {edges!r:.80}")
+    return _integers("agents in the edge list", pairs.reshape(-1, 2), 0, n_agents - 1)
+
+
+def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
+    """Agent names: ``labels``, unique non-empty strings, one per agent; default ``L, F1, ...``."""
+    if isinstance(labels, str):
+        raise TopologyError(f"labels must be a sequence of {n} names, not the single string {labels!r}")
+    names = tuple(labels) or default_labels(n)
+    if len(names) != n:
+        raise TopologyError(f"labels has {len(names)} names for {n} agents")
+    bad = [name for name in names if not (isinstance(name, str) and name.strip())]
+    if bad:
+        raise TopologyError(f"labels must be non-empty strings, got {bad[0]!r}")
+    if len(set(names)) < n:
+        repeated = sorted(name for name, count in Counter(names).items() if count > 1)
+        raise TopologyError(f"labels must be unique; {', '.join(map(repr, repeated))} name several agents")
+    return names
 
 
 def _orphan_groups(topology: Topology) -> list[set[int]]:
