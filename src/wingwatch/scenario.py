@@ -444,8 +444,8 @@ class Scenario(_Section):
                 failures.setdefault(agent, []).append(_named(f"actuator_failures[{k}]", lambda e=entry: ActuatorFailure(
                     e.kind, e.onset, e.value, e.effectiveness, e.channel)))
         damage_cfg, wind_cfg = self.disturbances.damage, self.disturbances.wind
-        damage = None if damage_cfg is None or not damage_cfg.enabled else ComponentDamage(
-            **damage_cfg.model_dump(exclude={"enabled"}))
+        damage = None if damage_cfg is None or not damage_cfg.enabled else _named(
+            "disturbances.damage", lambda: ComponentDamage(**damage_cfg.model_dump(exclude={"enabled"})))
         wind = None if wind_cfg is None or not wind_cfg.enabled else _named(
             "disturbances.wind", lambda: WindModel(**wind_cfg.model_dump(exclude={"enabled"})))
         disturbances = _named("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
