@@ -1,14 +1,22 @@
 """The command line end to end on a short scenario."""
 
+import errno
+import io
 import json
 import tomllib
+import warnings
 
 import pytest
+import typer
 import xarray as xr
+from rich.console import Console
 from typer.testing import CliRunner
 
+import wingwatch.cli as cli
 from wingwatch.cli import app
+from wingwatch.errors import ScenarioError
 from wingwatch.scenario import builtin_scenario_path
+from wingwatch.simulate import Simulation
 
 runner = CliRunner()
 
@@ -59,21 +67,108 @@ def test_missing_file_is_a_clear_error(tmp_path):
     assert result.exit_code == 2 and "does not exist" in result.output
 
 
-def test_the_progress_bar_shows_a_label_with_braces_as_it_is():
-    """A scenario's name goes to the bar as the task's description, not into the column's format string."""
-    import io
+@pytest.fixture()
+def shown(monkeypatch):
+    """What the command line prints to its console (stderr), as text."""
+    text = io.StringIO()
+    monkeypatch.setattr(cli, "console", Console(file=text, width=200, force_terminal=False))
+    return text
 
-    from rich.console import Console
 
-    import wingwatch.cli as cli
+def test_the_progress_bar_shows_a_label_with_braces_as_it_is(shown):
+    """A scenario's name goes to the bar as the task's description, not into the column's format string
+    nor read as markup."""
+    with cli._progress("gusts {strong} [x]", quiet=False) as callback:
+        callback(0.5)
+        callback(1.0)
+    assert "gusts {strong} [x]" in shown.getvalue()
 
-    shown = io.StringIO()
-    original = cli.console
-    cli.console = Console(file=shown, width=120, force_terminal=False)
-    try:
-        with cli._progress("gusts {strong}", quiet=False) as callback:
-            callback(0.5)
-            callback(1.0)
-    finally:
-        cli.console = original
-    assert "gusts {strong}" in shown.getvalue()
+
+def test_messages_with_square_brackets_are_printed_as_they_are(shown, short_scenario, tmp_path):
+    with pytest.raises(typer.Exit) as stop, cli._user_errors():
+        warnings.warn("wind gust must be [low, high]")
+        raise ScenarioError("faults[x].amplitude: got [nan, 1.0]")
+    assert stop.value.exit_code == 2
+    assert shown.getvalue().splitlines() == ["warning: wind gust must be [low, high]",
+                                             "error: faults[x].amplitude: got [nan, 1.0]"]
+    no_flight = tmp_path / "no_flight.toml"
+    no_flight.write_text(short_scenario.read_text().split("[flight]")[0])
+    result = runner.invoke(app, ["check", str(no_flight)])
+    assert result.exit_code == 2 and "needs a [flight] table" in shown.getvalue()
+
+
+@pytest.fixture()
+def no_simulation(monkeypatch):
+    """Simulation.run fails the test: the command must stop before it."""
+    def run(*_, **__):
+        raise AssertionError("the simulation ran")
+
+    monkeypatch.setattr(Simulation, "run", run)
+
+
+def test_bad_output_directories_are_refused_before_the_run(short_scenario, tmp_path, no_simulation):
+    a_file = tmp_path / "F"
+    a_file.write_text("")
+    for out in (a_file, a_file / "sub"):
+        result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"])
+        assert result.exit_code == 2, result.output
+        assert f"cannot write {out / 'results.nc'}: {a_file} is not a directory" in result.output
+
+
+def test_an_os_error_while_writing_is_one_line(short_scenario, tmp_path, monkeypatch):
+    def full_disk(ds, path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr("wingwatch.results.write_results", full_disk)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"])
+    assert result.exit_code == 2
+    assert result.output.strip() == f"error: {out / 'results.nc'}: No space left on device"
+
+
+def test_a_run_too_large_for_memory_is_a_clear_error(short_scenario, tmp_path, monkeypatch):
+    def run(*_, **__):
+        raise MemoryError("Unable to allocate 268. GiB for an array with shape (30000000000, 1, 4, 9)")
+
+    monkeypatch.setattr(Simulation, "run", run)
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "out"), "-q"])
+    assert result.exit_code == 2
+    assert "needs more memory than is available (Unable to allocate 268. GiB" in result.output
+    assert "raise [simulation] record_dt or shorten the run" in result.output
+
+
+def test_a_run_too_short_for_the_metrics_keeps_its_results(tmp_path):
+    short = tmp_path / "five.toml"
+    short.write_text(builtin_scenario_path("paper_wind").read_text().replace("duration = 400.0", "duration = 5.0"))
+    late = "no fault-estimation metrics: their window t >= onset + settle (5 s) starts at 25 s, after the end of " \
+           "the run (last record at 4.9 s); lengthen [simulation] duration"
+    check = runner.invoke(app, ["check", str(short)])
+    assert check.exit_code == 0 and late in check.output
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(short), "--out", str(out), "-q", "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert late in result.output
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert "fault_estimation" not in metrics and metrics["fault_estimation_skipped"].startswith(late)
+    assert (out / "results.nc").is_file()
+
+
+@pytest.fixture()
+def results_file(short_scenario, tmp_path):
+    """results.nc of one run of the short scenario."""
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "run"), "-q", "--no-figures"])
+    assert result.exit_code == 0, result.output
+    return tmp_path / "run" / "results.nc"
+
+
+def test_animate_refuses_a_run_not_in_the_results_and_a_bad_output(results_file, tmp_path):
+    gif = tmp_path / "a.gif"
+    for run in ("5", "-1"):
+        result = runner.invoke(app, ["animate", str(results_file), "--out", str(gif), "--run", run])
+        assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+        assert f"--run {run} is not in {results_file}: it holds 1 run(s), 0..0" in result.output
+    (tmp_path / "F").write_text("")
+    result = runner.invoke(app, ["animate", str(results_file), "--out", str(tmp_path / "F" / "a.gif")])
+    assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+    assert f"cannot write {tmp_path / 'F' / 'a.gif'}: {tmp_path / 'F'} is not a directory" in result.output
+    assert not gif.exists()

@@ -44,11 +44,11 @@ def test_design_preset_paper_writes_a_usable_design_file(tmp_path):
 def test_design_command_reports_errors_without_traceback():
     runner = CliRunner()
     bad = runner.invoke(_app(), ["design", "--preset", "nope"])
-    assert bad.exit_code == 1 and "unknown preset 'nope'" in bad.output
+    assert bad.exit_code == 2 and "unknown preset 'nope'" in bad.output
     infeasible = runner.invoke(_app(), ["design", "--preset", "paper", "--decay-rate", "50"])
-    assert infeasible.exit_code == 1 and "no gains found" in infeasible.output
+    assert infeasible.exit_code == 2 and "no gains found" in infeasible.output
     neither = runner.invoke(_app(), ["design"])
-    assert neither.exit_code == 1 and "--preset" in neither.output
+    assert neither.exit_code == 2 and "--preset" in neither.output
 
 
 def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
@@ -67,3 +67,13 @@ def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     gains, info = scenario.build_gains(scenario.build_model(), scenario.build_topology())
     np.testing.assert_allclose(gains.Kbar1, load_design_file(out).Kbar1)
     assert info["design_file"].endswith("design.json")
+
+
+def test_design_refuses_a_json_path_it_cannot_write_before_designing(tmp_path, monkeypatch):
+    def synthesize_gains(*_):
+        raise AssertionError("the design ran")
+
+    monkeypatch.setattr("wingwatch.design.synthesize_gains", synthesize_gains)
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--json", str(tmp_path)])
+    assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+    assert f"cannot write {tmp_path}: it is a directory" in result.output

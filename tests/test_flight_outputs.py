@@ -119,7 +119,7 @@ def test_cli_animate(faulty_results, tmp_path):
     assert result.exit_code == 0, result.output
     assert out.is_file()
     missing = runner.invoke(app, ["animate", str(tmp_path / "nope.nc"), "--out", str(out)])
-    assert missing.exit_code == 1 and "does not exist" in missing.output
+    assert missing.exit_code == 2 and "does not exist" in missing.output
 
 
 def test_metrics_on_simulated_flight(faulty_results):

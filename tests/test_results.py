@@ -51,3 +51,18 @@ def test_a_failed_write_leaves_neither_the_file_nor_a_partial_one(dataset, tmp_p
     with pytest.raises(ValueError, match="mixed"):
         write_results(bad, tmp_path / "r.nc")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_directory_is_refused_and_no_failure_leaves_a_partial_file(dataset, tmp_path, monkeypatch):
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    with pytest.raises(SimulationError, match="results path .*runs is a directory"):
+        write_results(dataset, folder)
+
+    def replace(*_):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("wingwatch.results.os.replace", replace)
+    with pytest.raises(PermissionError):
+        write_results(dataset, tmp_path / "r.nc")
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["runs"]

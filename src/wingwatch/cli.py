@@ -4,12 +4,15 @@ Commands: ``run`` (a scenario file, or ``paper`` for the paper's two cases
 with a comparison report), ``check`` (validate a scenario without running
 it), and the commands registered by the design, flight and campaign modules.
 Errors in the input are printed as one readable message and exit code 2;
-warnings as a line each.
+warnings as a line each. Messages and echoed input are printed as they are,
+never read as rich markup (``[flight]`` is text, not a style).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 import warnings
 from contextlib import contextmanager
@@ -18,29 +21,73 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingwatch.errors import WingwatchError
+from wingwatch.errors import SimulationError, WingwatchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Fault estimation and health monitoring for leader-follower UAV formations.")
 console = Console(stderr=True, soft_wrap=True)
 
 
+#: Seconds after a fault's onset left out of the fault-estimation metrics (their transient).
+SETTLE = 5.0
+
+
+def _warn(message) -> None:
+    """Print ``message`` as a warning line, as it is."""
+    console.print(f"[yellow]warning:[/] {escape(str(message))}", highlight=False)
+
+
 @contextmanager
 def _user_errors():
-    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each."""
-    def show(message, category, *_) -> None:
-        console.print(f"[yellow]warning:[/] {message}", highlight=False)
+    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each.
 
+    An OSError (an output that cannot be written, a full disk) is such an
+    error too: its message names the file and the reason.
+    """
     with warnings.catch_warnings():
-        warnings.showwarning = show
+        warnings.showwarning = lambda message, *_: _warn(message)
         try:
             yield
-        except WingwatchError as exc:
-            console.print(f"[bold red]error:[/] {exc}", highlight=False)
+        except (WingwatchError, OSError) as exc:
+            named = isinstance(exc, OSError) and exc.filename and exc.strerror
+            console.print(f"[bold red]error:[/] {escape(f'{exc.filename}: {exc.strerror}' if named else str(exc))}",
+                          highlight=False)
             raise typer.Exit(code=2) from None
+
+
+def _check_writable(path: Path) -> Path:
+    """``path``, refused with an error naming why when no file can be written there; nothing is created.
+
+    Called before the work whose output goes to ``path``, so that a
+    mistyped path costs no run.
+    """
+    if path.is_dir():
+        raise WingwatchError(f"cannot write {path}: it is a directory")
+    folder = next(parent for parent in path.parents if parent.exists())
+    if not folder.is_dir():
+        raise WingwatchError(f"cannot write {path}: {folder} is not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise WingwatchError(f"cannot write {path}: no permission to write in {folder}")
+    return path
+
+
+def _late_metrics_window(onsets, last_record: float) -> str | None:
+    """Why the fault-estimation metrics cannot be computed, or None.
+
+    They cannot when an agent's window, t >= onset + ``SETTLE`` (t >=
+    ``SETTLE`` without a fault), starts after ``last_record``, the time of
+    the run's last record.
+    """
+    start = max(float(onset) if math.isfinite(onset) else 0.0 for onset in onsets) + SETTLE
+    if start <= last_record:
+        return None
+    return (f"no fault-estimation metrics: their window t >= onset + settle ({SETTLE:g} s) starts at "
+            f"{start:g} s, after the end of the run (last record at {last_record:g} s); lengthen "
+            "[simulation] duration or move the fault onsets earlier")
 
 
 @contextmanager
@@ -61,7 +108,7 @@ def _progress_display(quiet: bool, *columns, description: str = ""):
         nonlocal task
         if task is None:
             bar.start()
-            task = bar.add_task(description, total=total, completed=completed, **fields)
+            task = bar.add_task(escape(description), total=total, completed=completed, **fields)
         bar.update(task, total=total, completed=completed, **fields)
 
     try:
@@ -84,15 +131,26 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     from wingwatch.metrics import fault_estimation_metrics
     from wingwatch.results import write_results
 
+    for name in ("results.nc", "metrics.json"):
+        _check_writable(out_dir / name)
     simulation = scenario.build()
     runs = scenario.simulation.runs
     with _progress(f"{scenario.name}", quiet) as callback:
-        ds = simulation.run(runs, progress=callback)
+        try:
+            ds = simulation.run(runs, progress=callback)
+        except MemoryError as exc:
+            raise SimulationError(f"the run needs more memory than is available ({exc}); raise [simulation] "
+                                  "record_dt or shorten the run") from None
     out_dir.mkdir(parents=True, exist_ok=True)
     write_results(ds, out_dir / "results.nc")
     single = ds.isel(run=0) if "run" in ds.dims else ds
-    metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs,
-               "fault_estimation": fault_estimation_metrics(single)}
+    metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
+    late = _late_metrics_window(single["fault_onset"].values, float(single["time"][-1]))
+    if late is None:
+        metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)
+    else:
+        _warn(late)
+        metrics["fault_estimation_skipped"] = late
     metrics.update(_extra_metrics(single))
     events = _event_rows(single)
     metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row)) for row in events]
@@ -145,23 +203,26 @@ def _event_rows(ds) -> list[tuple]:
 
 
 def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=()) -> None:
-    table = Table(title=f"{name}: fault estimation (window: onset + 5 s to end)")
-    for column in ("agent", "fault", "RMSE", "max |e_f|", "mean e_f", "rel. mean %", "t_conv [s]"):
-        table.add_column(column, justify="right")
-    for agent, per_fault in metrics["fault_estimation"].items():
-        for fault, m in per_fault.items():
-            table.add_row(agent, fault, f"{m['rmse']:.4g}", f"{m['max_abs_error']:.4g}", f"{m['mean_error']:+.3g}",
-                          f"{m['relative_mean_error_pct']:.3g}", f"{m['convergence_time']:.4g}")
-    Console().print(table)
+    name = escape(name)
+    if "fault_estimation" in metrics:
+        table = Table(title=f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)")
+        for column in ("agent", "fault", "RMSE", "max |e_f|", "mean e_f", "rel. mean %", "t_conv [s]"):
+            table.add_column(escape(column), justify="right")
+        for agent, per_fault in metrics["fault_estimation"].items():
+            for fault, m in per_fault.items():
+                table.add_row(escape(agent), escape(fault), f"{m['rmse']:.4g}", f"{m['max_abs_error']:.4g}",
+                              f"{m['mean_error']:+.3g}", f"{m['relative_mean_error_pct']:.3g}",
+                              f"{m['convergence_time']:.4g}")
+        Console().print(table)
     if events:
         listing = Table(title=f"{name}: events (run {events[0][1]})")
         for column in ("t [s]", "UAV", "event", "detail"):
-            listing.add_column(column, justify="left")
+            listing.add_column(escape(column), justify="left")
         for time, _, agent, kind, detail in events:
-            listing.add_row(f"{time:.6g}", agent, kind, detail)
+            listing.add_row(f"{time:.6g}", *map(escape, (agent, kind, detail)))
         Console().print(listing)
     written = f" and {len(figures)} figure files" if figures else ""
-    console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'}{written}")
+    console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'}{written}", markup=False)
 
 
 @app.command()
@@ -193,6 +254,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     from wingwatch.report import paper_comparison, render_comparison
     from wingwatch.scenario import load_scenario
 
+    _check_writable(out / "comparison.md")
     datasets = {}
     scenarios = {}
     for case in ("no_wind", "wind"):
@@ -226,7 +288,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
               "definitions in docs/metrics.md.")
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
     if not quiet:
-        console.print(f"wrote {out / 'comparison.md'}")
+        console.print(f"wrote {out / 'comparison.md'}", markup=False)
 
 
 def _designed_gain_rows(scenarios: dict):
@@ -284,11 +346,13 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
         loaded = load_scenario(scenario)
         simulation = loaded.build()
     model = simulation.estimator.model
-    console.print(f"[green]ok[/]: {loaded.name}: {simulation.topology.n_agents} agents, "
+    console.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
                   f"{len(loaded.faults)} fault(s), {simulation.duration:g} s at dt = {simulation.dt:g} s")
-    console.print(str(model.structure()))
-    for message in simulation.estimator.warnings_:
-        console.print(f"[yellow]warning:[/] {message}")
+    console.print(str(model.structure()), markup=False)
+    late = _late_metrics_window(simulation.fault_onsets(), float(simulation.record_times()[-1]))
+    for message in [*simulation.estimator.warnings_, late]:
+        if message:
+            _warn(message)
 
 
 def _register_optional_commands() -> None:

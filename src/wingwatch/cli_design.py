@@ -49,10 +49,10 @@ def _problem(preset: str | None, scenario: Path | None):
 
 
 def _comparison_table(comparison) -> Table:
-    table = Table(title=f"designs compared on {comparison.where}")
+    table = Table(title=f"designs compared on {escape(comparison.where)}")
     table.add_column("quantity")
     for s in comparison.summaries:
-        table.add_column(s.name, justify="right")
+        table.add_column(escape(s.name), justify="right")
     rows = [("slowest pole real part (1/s)", lambda s: f"{s.spectral_abscissa:.4g}"),
             ("fastest pole |s| (rad/s)", lambda s: f"{s.fastest_pole:.4g}"),
             ("H-inf norm w=[d; df/dt] -> e_f", lambda s: f"{s.hinf_norm:.4g}"),
@@ -85,12 +85,15 @@ def design_command(
     compare: Annotated[bool, typer.Option(help="Compare with the preset's printed gains.")] = True,
 ) -> None:
     """Synthesise distributed-estimator gains with an LMI certificate, verify them, and report."""
+    from wingwatch.cli import _check_writable, _user_errors
     from wingwatch.design import (DesignOptions, SpectrumRegion, compare_designs, synthesize_gains,
                                   write_design_file)
 
     console = Console()
-    try:
+    with _user_errors():
         model, topology, references = _problem(preset, scenario)
+        if json_out is not None:
+            _check_writable(json_out)
         options = DesignOptions(rho1=rho1, rho2=rho2, mu=mu, decay_rate=decay_rate,
                                 disk_center=disk_center, disk_radius=disk_radius or None,
                                 gain_bound=gain_bound or None, objective=objective, gamma=gamma,
@@ -105,10 +108,7 @@ def design_command(
             console.print(_comparison_table(compare_designs(designs, topology, pinned)))
         if json_out is not None:
             write_design_file(result, json_out)
-            console.print(f"design written to {json_out}")
-    except WingwatchError as exc:
-        console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
-        raise typer.Exit(code=1) from None
+            console.print(f"design written to {json_out}", markup=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -35,13 +35,15 @@ def animate_command(
     trail: float = typer.Option(20.0, help="Track length drawn behind each UAV, s."),
 ) -> None:
     """Animate the formation flight of RESULTS; faulty UAVs turn red at their fault onset."""
+    from wingwatch.cli import _check_writable, _user_errors
     from wingwatch.flight.plots import animate
 
-    try:
-        path = animate(_load(results), out, run=run, fps=fps, max_frames=max_frames, trail=trail)
-    except WingwatchError as error:
-        typer.echo(f"error: {error}", err=True)
-        raise typer.Exit(code=1) from None
+    with _user_errors():
+        dataset = _load(results)
+        n_runs = dataset.sizes.get("run", 1)
+        if not 0 <= run < n_runs:
+            raise WingwatchError(f"--run {run} is not in {results}: it holds {n_runs} run(s), 0..{n_runs - 1}")
+        path = animate(dataset, _check_writable(out), run=run, fps=fps, max_frames=max_frames, trail=trail)
     typer.echo(f"wrote {path}")
 
 

@@ -43,8 +43,10 @@ def _netcdf_safe_attrs(attrs: dict) -> dict:
 
 
 def write_results(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write ``ds`` to ``path`` as netCDF4, atomically."""
+    """Write ``ds`` to ``path`` as netCDF4, atomically; a failed write leaves no partial file behind."""
     path = Path(path)
+    if path.is_dir():
+        raise SimulationError(f"results path {path} is a directory; give a file name, e.g. {path / 'results.nc'}")
     path.parent.mkdir(parents=True, exist_ok=True)
     out = ds.copy()
     out.attrs = _netcdf_safe_attrs(ds.attrs)
@@ -57,10 +59,10 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     try:
         with dask.config.set(scheduler="synchronous"):
             out.to_netcdf(tmp, engine="netcdf4")
+        os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    os.replace(tmp, path)
     return path
 
 

@@ -252,6 +252,21 @@ class Simulation:
         return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
                           + self.communication_schedule.event_times()))
 
+    def fault_onsets(self) -> np.ndarray:
+        """(N,) each agent's earliest fault onset, additive faults and actuator failures (s; inf: none).
+
+        The results' ``fault_onset``; the fault metrics' windows start from it.
+        """
+        onset = self.faults.onsets()
+        for agent, items in self.actuator_failures.items():
+            onset[agent] = min([onset[agent]] + [item.onset for item in items])
+        return onset
+
+    def record_times(self) -> np.ndarray:
+        """The times of the recorded samples (s): the results' ``time`` coordinate."""
+        n_records = -(-int(round(self.duration / self.dt)) // self.record_every)
+        return np.arange(n_records) * self.record_dt
+
     def _warn_if_estimates_diverge(self) -> None:
         """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when eq. 14 is not Hurwitz on the graph.
 
@@ -318,7 +333,7 @@ class _BatchRun:
                                                   model.n_disturbances, model.n_outputs)
         self.Cz = np.hstack([model.C, -model.C, np.zeros((self.p, self.q))])
         self.set_estimator(sim.estimator)
-        self.n_records = -(-int(round(sim.duration / sim.dt)) // sim.record_every)
+        self.n_records = sim.record_times().size
         self.events: list[Event] = []
         self.departure_time = np.full((self.n_runs, self.n_agents), np.inf)
         self.compensation: np.ndarray | None = None
@@ -757,13 +772,10 @@ class _Recorder:
                                                                    "units": "m/s"})
         for name, values in self.extra.items():
             variables[name] = xr.Variable(base, values, {"units": self.extra_units[name]})
-        onset = sim.faults.onsets()
-        for agent, items in sim.actuator_failures.items():
-            onset[agent] = min([onset[agent]] + [item.onset for item in items])
-        variables["fault_onset"] = xr.Variable(("agent",), onset, {"units": "s",
+        variables["fault_onset"] = xr.Variable(("agent",), sim.fault_onsets(), {"units": "s",
                                                                   "long_name": "earliest fault onset (inf: none)"})
         coords = {
-            "time": ("time", np.arange(b.n_records) * sim.record_dt, {"units": "s"}),
+            "time": ("time", sim.record_times(), {"units": "s"}),
             "run": ("run", b.run_indices),
             "agent": ("agent", list(sim.topology.labels)),
             "state": ("state", list(model.state_names)),
