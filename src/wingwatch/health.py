@@ -43,9 +43,13 @@ def peak_to_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, decay_to: flo
     Returns, for each output row and input column, the integral over t >= 0
     of |h_ij(t)| with h(t) = C e^(A t) B. The time grid adapts to the
     slowest and fastest poles and runs until e^(A t) has decayed to
-    ``decay_to`` of its start.
+    ``decay_to`` of its start. A complex system (a mode of a directed
+    graph's error system, eq. 14, at a complex Laplacian eigenvalue) is
+    integrated as it is, |h| its modulus: the peak gain of its real form,
+    whose two outputs are Re h and Im h, in the Euclidean norm.
     """
-    A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
+    complex_system = any(np.iscomplexobj(M) for M in (A, B, C))
+    A, B, C = (np.asarray(M, dtype=complex if complex_system else float) for M in (A, B, C))
     poles = np.linalg.eigvals(A)
     if np.max(poles.real) >= 0:
         raise DesignError("peak-to-peak gain needs a Hurwitz error system")
@@ -56,7 +60,7 @@ def peak_to_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, decay_to: flo
     step = scipy.linalg.expm(A * dt)
     n_steps = int(np.ceil(horizon / dt))
     state = B.copy()
-    values = np.empty((n_steps + 1, C.shape[0], B.shape[1]))
+    values = np.empty((n_steps + 1, C.shape[0], B.shape[1]), dtype=A.dtype)
     for k in range(n_steps + 1):
         values[k] = C @ state
         state = step @ state
@@ -113,7 +117,7 @@ class DetectionThreshold:
                        f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, worst mode) x RMS bound "
                        f"{disturbance_bound:g} of d")
         if method == "peak":
-            gains = [peak_to_peak_gain(est.mode_matrix(lam).real, est.E1[:, :n_d], est.Cf).max()
+            gains = [peak_to_peak_gain(est.mode_matrix(lam), est.E1[:, :n_d], est.Cf).max()
                      for lam in errors.eigenvalues]
             l1 = max(gains)
             return cls(margin * l1 * disturbance_bound, "peak", 0.0,
