@@ -26,7 +26,7 @@ from wingwatch.campaign.plan import Batch, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
 from wingwatch.cli import app
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
 from wingwatch.scenario import builtin_scenario_path, load_scenario
 
@@ -65,6 +65,11 @@ def campaign_dir(tmp_path_factory):
     (folder / "short.toml").write_text(text)
     (folder / "small.toml").write_text(CAMPAIGN)
     return folder
+
+
+def said(result) -> str:
+    """A command's output on one line (the console wraps long messages)."""
+    return " ".join(result.output.split())
 
 
 def write_campaign(folder: Path, text: str, name: str = "variant.toml") -> Path:
@@ -148,6 +153,34 @@ def test_interrupted_then_resumed_equals_uninterrupted(reference, campaign_dir, 
     report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=4, resume=True)
     assert report.runs_skipped == saved and report.runs_done == 20 - saved
     xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+
+
+def test_resume_runs_again_the_runs_of_a_batch_file_that_cannot_be_read(reference, campaign_dir, cluster, tmp_path):
+    campaign = load_campaign(campaign_dir / "small.toml")
+    run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2)
+    cut = tmp_path / "batches" / "p0001_r0000002-0000003.nc"
+    cut.write_bytes(cut.read_bytes()[:1000])  # a copy cut short
+    with pytest.warns(RuntimeWarning, match="p0001_r0000002-0000003.nc cannot be read .*HDF error.*run again"):
+        report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2, resume=True)
+    assert report.runs_skipped == 18 and report.runs_done == 2
+    assert (tmp_path / "batches" / "p0001_r0000002-0000003.nc.unreadable").stat().st_size == 1000
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+
+
+def test_two_batch_files_holding_the_same_run_are_refused_naming_both(campaign_dir, tmp_path):
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    store = CampaignStore(tmp_path)
+    store.prepare(plan, resume=False)
+    for runs in ([0, 1, 2], [2, 3], [4]):  # the first two both hold run 2 of point 0
+        batch = Batch(0, np.array(runs))
+        status = xr.DataArray(np.zeros(len(runs), dtype=np.int8), coords={"run": batch.runs})
+        store.write_batch(batch, xr.Dataset({"status": status}, attrs={"fingerprint": plan.points[0].fingerprint}))
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "p0000_r0000000-0000002.nc and p0000_r0000002-0000003.nc in" in said(result)
+    assert "both hold run 2 of sweep point 0" in said(result)
+    with pytest.raises(SimulationError, match="both hold run 2"):  # resuming refuses them too
+        store.finished()
 
 
 def test_resume_refuses_a_changed_campaign(campaign_dir, cluster, tmp_path):
@@ -261,7 +294,7 @@ def test_the_code_version_tells_apart_two_trees_of_the_same_version(tmp_path):
     (trees[3] / "sub" / "m.py").rename(trees[3] / "sub" / "n.py")
     digests = [source_digest(tree) for tree in trees]
     assert digests[0] == digests[1] and len({digests[0], digests[2], digests[3]}) == 3
-    assert len(digests[0]) == 12 and int(digests[0], 16) >= 0
+    assert re.fullmatch("[0-9a-f]{12}", digests[0])
     assert code_version().split("+")[0] == __import__("wingwatch").__version__
 
 
@@ -291,20 +324,62 @@ def test_the_report_sums_the_batches_wall_and_cpu_times(campaign_dir, cluster, t
 
 
 # --- failures ---------------------------------------------------------------
+def test_a_point_whose_design_is_infeasible_is_recorded_and_not_refused(campaign_dir, cluster, tmp_path):
+    """An infeasible LMI at a sweep point is what the study found there, not a mistake in the campaign file."""
+    text = f"""
+name = "designs"
+scenario = "{campaign_dir / 'short.toml'}"
+runs = 2
+[[sweep]]
+path = "estimator.gains"
+values = ["design"]
+[[sweep]]
+path = "estimator.design.decay_rate"
+name = "decay"
+values = [1.0, 60.0]
+"""
+    path = write_campaign(campaign_dir, text, "designs.toml")
+    checked = runner.invoke(app, ["campaign", "check", str(path)])
+    assert checked.exit_code == 0, checked.output
+    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    results = load_campaign_results(tmp_path)
+    infeasible = results["decay"].values == 60.0
+    assert report.runs_failed == 2 and (results["status"].values[infeasible] == STATUS_FAILED).all()
+    assert (results["status"].values[~infeasible] == STATUS_OK).all()
+    assert set(results["error_type"].values[infeasible].ravel()) == {"DesignError"}
+    assert all("no gains found" in message for message in results["error_message"].values[infeasible].ravel())
+
+
 def test_failing_point_is_recorded_and_the_others_complete(campaign_dir, cluster, tmp_path):
-    """dt = 0.03 s does not divide record_dt = 0.1 s: that point fails when the worker builds it."""
-    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.01, 0.03]')
+    """A leader fault of 1e308 from 20 s makes that point's runs diverge (after the first record step is checked)."""
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
+                            'path = "faults[0].amplitude"\nname = "amplitude"\nvalues = [0.5, 1e308]\n'
+                            '[[sweep]]\npath = "health.enabled"\nvalues = [false]')
     report = run_campaign(load_campaign(write_campaign(campaign_dir, text, "failing.toml")), tmp_path,
                           scheduler=cluster.scheduler_address, batch_size=2)
     results = load_campaign_results(tmp_path)
-    bad = results["simulation_dt"].values == 0.03
+    bad = results["amplitude"].values == 1e308
     assert report.runs_failed == 10 and (results["status"].values[bad] == STATUS_FAILED).all()
     assert (results["status"].values[~bad] == STATUS_OK).all()
-    assert set(results["error_type"].values[bad].ravel()) == {"ScenarioError"}
-    assert all("record_dt" in message for message in results["error_message"].values[bad].ravel())
+    assert set(results["error_type"].values[bad].ravel()) == {"SimulationError"}
+    assert all("diverged" in message for message in results["error_message"].values[bad].ravel())
     assert np.isnan(results["rmse"].values[bad]).all() and np.isfinite(results["rmse"].values[~bad]).all()
     result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
     assert result.exit_code == 0 and "10 runs ok, 10 failed" in result.output
+
+
+def test_a_batch_whose_point_cannot_be_built_records_every_run_as_failed(campaign_dir):
+    """On a worker (campaigns refuse such a point before running): dt = 0.03 s does not divide the record step."""
+    import dataclasses
+
+    from wingwatch.campaign.execute import _task
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    task = _task(plan, plan.batches(3)[0])
+    bad = task.scenario.with_overrides(simulation={"dt": 0.03})
+    result = run_batch(dataclasses.replace(task, scenario=bad, fingerprint=task.fingerprint + "-dt"))
+    assert (result["status"].values == STATUS_FAILED).all()
+    assert all("multiple of dt 0.03 s" in message for message in result["error_message"].values)
 
 
 class PartlyFailing:
@@ -641,19 +716,42 @@ def test_two_embedded_clusters_in_one_process_do_not_compete_for_a_port():
     assert not [w for w in caught if "already in use" in str(w.message)], [str(w.message) for w in caught]
 
 
-@linux_only
-def test_a_first_point_that_cannot_be_built_does_not_stop_a_forked_campaign(campaign_dir, tmp_path):
-    """Before forking, the first point is simulated here to load the kernels; its failure is the batches' to report."""
-    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.03, 0.01]')
-    text = text.replace("runs = 5", "runs = 2").replace("values = [false, true]", "values = [true]")
-    path = write_campaign(campaign_dir, text, "first_fails.toml")
-    seen = run_fresh(tmp_path, """
-        report = run_campaign(load_campaign(sys.argv[1]), sys.argv[2], workers=1)
-        print(json.dumps({"method": report.start_method, "failed": report.runs_failed}))
-    """, str(path), str(tmp_path / "out"))
-    results = load_campaign_results(tmp_path / "out")
-    assert seen == {"method": "fork", "failed": 2}
-    assert results["status"].values.tolist() == [[STATUS_FAILED] * 2, [STATUS_OK] * 2]
+def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp_path, monkeypatch):
+    """Every point's simulation is built and started for one record step, in check and before the cluster starts."""
+    from wingwatch.campaign import execute
+    from wingwatch.simulate import Simulation
+
+    started = []
+    monkeypatch.setattr(execute, "connect", lambda *args, **kwargs: started.append(args))
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
+                            'path = "simulation.dt"\nvalues = [0.01, 0.03]')
+    path = write_campaign(campaign_dir, text, "unbuildable.toml")
+    for command in (["check", str(path)], ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]):
+        result = runner.invoke(app, ["campaign", *command])
+        assert result.exit_code == 2, result.output
+        assert "sweep point wind=False, simulation_dt=0.03 cannot be simulated" in said(result)
+        assert "record_dt 0.1 s must be a multiple of dt 0.03 s" in said(result) and "Traceback" not in result.output
+    assert not (tmp_path / "out").exists() and started == []
+    real_run = Simulation.run
+
+    def fails_at_dt_002(self, *args, **kwargs):  # as a supervisor's reset with a window of inf s did
+        if self.dt == 0.02:
+            raise OverflowError("cannot convert float infinity to integer")
+        return real_run(self, *args, **kwargs)
+
+    monkeypatch.setattr(Simulation, "run", fails_at_dt_002)
+    path.write_text(text.replace("0.03", "0.02"))
+    result = runner.invoke(app, ["campaign", "check", str(path)])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "simulation_dt=0.02 cannot be simulated: OverflowError: cannot convert float infinity to integer" in \
+        said(result)
+
+
+def test_the_warm_up_never_raises_so_that_dask_logs_no_traceback(campaign_dir):
+    """An exception raised in ``client.run`` has each worker log it with its traceback."""
+    from wingwatch.campaign.execute import _warm_worker
+
+    assert _warm_worker(load_scenario(campaign_dir / "short.toml").with_overrides(simulation={"dt": 0.03})) is None
 
 
 AUTO_DECISIONS = """
@@ -769,6 +867,23 @@ BAD = [
     ("runs = 5", "runs = 5\n[metrics]\nagents = ['F7']", "metrics.agents"),
     ("runs = 5", "runs = 5\nbogus = 1", "bogus"),
     ('scenario = "short.toml"', 'scenario = "nowhere.toml"', "nowhere.toml"),
+    # run indices are int64, sampling ranges finite
+    ("runs = 5", "runs = 5\nfirst_run = 9223372036854775807", "9223372036854775811 exceeds 9223372036854775807"),
+    ("values = [1.2, 2.0]", "uniform = [1.0, inf]", "sweep[1].uniform[1]: Input should be a finite number"),
+    ("values = [1.2, 2.0]", "uniform = [-1e308, 1e308]", "high - low is not a finite number"),
+    ("values = [1.2, 2.0]", "integers = [0, 9223372036854775808]", "sweep[1].integers[1]"),
+    # strict numbers and booleans
+    ("runs = 5", 'runs = "5"', "runs: Input should be a valid integer"),
+    ("runs = 5", "runs = true", "runs: Input should be a valid integer"),
+    ("runs = 5", "runs = 5.0", "runs: Input should be a valid integer"),
+    ("keep = true", 'keep = "yes"', "trajectories.keep: Input should be a valid boolean"),
+    ("every = 1.0", 'every = "1.0"', "trajectories.every: Input should be a valid number"),
+    # finite seconds, a whole number of record steps
+    ("runs = 5", "runs = 5\n[metrics]\nsettle = inf", "metrics.settle: Input should be a finite number"),
+    ("every = 1.0", "every = inf", "trajectories.every: Input should be a finite number"),
+    ("every = 1.0", "every = 0.15", "trajectories.every = 0.15 s is not a multiple of the record step "
+                                    "simulation.record_dt = 0.1 s"),
+    ("every = 1.0", "every = 0.001", "trajectories.every = 0.001 s is not a multiple"),
 ]
 
 
@@ -778,8 +893,32 @@ def test_bad_campaign_file_is_refused_with_a_clear_error(campaign_dir, tmp_path,
     path = write_campaign(campaign_dir, CAMPAIGN.replace(old, new, 1), "bad.toml")
     result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     assert result.exit_code == 2, result.output
-    assert named in result.output and "Traceback" not in result.output
+    assert named in said(result) and "Traceback" not in result.output
     assert not (tmp_path / "out").exists()
+
+
+def test_the_campaign_file_takes_integers_for_floats_and_the_largest_run_index():
+    campaign = parse_campaign({"scenario": "paper_wind", "runs": 2, "first_run": 2**63 - 2,
+                               "metrics": {"settle": 5, "hold": 0}, "trajectories": {"keep": True, "every": 2},
+                               "sweep": [{"path": "faults[1].amplitude", "uniform": [1, 3]}]})
+    assert campaign.config.trajectories.every == 2.0 and isinstance(campaign.config.metrics.settle, float)
+    assert plan_campaign(campaign).run_indices.tolist() == [2**63 - 2, 2**63 - 1]
+
+
+def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir, tmp_path):
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "out"),
+                                 "--scheduler", "notanaddress", "--quiet"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "'notanaddress' is not a Dask scheduler address" in said(result) and "tcp://host:port" in said(result)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_bad_batch_size_is_refused_before_anything_is_written(campaign_dir, tmp_path):
+    for size in ("-5", "0"):
+        result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path),
+                                     "--batch-size", size, "--quiet"])
+        assert result.exit_code == 2 and f"batch size must be >= 1, got {size}" in result.output
+        assert not (tmp_path / "manifest.json").exists()
 
 
 def test_set_field_changes_only_the_named_field():

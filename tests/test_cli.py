@@ -6,6 +6,7 @@ import json
 import tomllib
 import warnings
 
+import numpy as np
 import pytest
 import typer
 import xarray as xr
@@ -39,6 +40,21 @@ def test_run_writes_results_and_metrics(short_scenario, tmp_path):
         assert float(ds.time[-1]) == pytest.approx(29.9)
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["fault_estimation"]) == {"L", "F1", "F2", "F3"}
+    # the written metrics are those of the written results (docs/metrics.md, settle = 5 s), recomputed here
+    from wingwatch.metrics import fault_estimation_metrics
+
+    with xr.open_dataset(out / "results.nc", engine="h5netcdf") as ds:
+        recomputed = fault_estimation_metrics(ds.load(), settle=5.0)
+    assert metrics["fault_estimation"].keys() == recomputed.keys()
+    for agent, per_fault in recomputed.items():
+        assert metrics["fault_estimation"][agent].keys() == per_fault.keys()
+        for fault, values in per_fault.items():
+            written = metrics["fault_estimation"][agent][fault]
+            assert written.keys() == values.keys()
+            for name, value in values.items():
+                np.testing.assert_array_equal(written[name], value, err_msg=f"{agent} {fault} {name}")
+    assert metrics["fault_estimation"]["F1"]["f1"]["window_start"] == 15.0  # F1's onset 10 s + 5 s
+    assert metrics["fault_estimation"]["F1"]["f1"]["fault_scale"] == 2.0  # Table 1: a step of 2.0
 
 
 def test_seed_option_changes_the_draws(short_scenario, tmp_path):
@@ -52,14 +68,29 @@ def test_seed_option_changes_the_draws(short_scenario, tmp_path):
 
 def test_check_accepts_and_refuses(short_scenario, tmp_path):
     ok = runner.invoke(app, ["check", str(short_scenario)])
-    assert ok.exit_code == 0 and "ok" in ok.output and "inactive" in ok.output
+    assert ok.exit_code == 0 and "inactive" in ok.output
     data = tomllib.loads(short_scenario.read_text())
+    # what the command built: the graph's size, the faults, the shortened duration (30 s, not the
+    # built-in 400 s) and the model's ranks, which numpy computes here from the model of eq. 29
+    assert data["topology"]["preset"] == "paper_both_way"  # eq. 28: four UAVs
+    assert (f"ok: paper_wind: 4 agents, {len(data['faults'])} fault(s), "
+            f"30 s at dt = {data['simulation']['dt']:g} s") in ok.output
+    from wingwatch.presets import paper_model
+
+    m = paper_model()
+    n, q = m.A.shape[0], m.F.shape[1]
+    observability = np.vstack([m.C @ np.linalg.matrix_power(m.A, k) for k in range(n)])
+    augmented = np.block([[m.A, m.F], [m.C, np.zeros((m.C.shape[0], q))]])
+    assert f"observability rank {np.linalg.matrix_rank(observability)} of {n}" in ok.output
+    assert f"rank(C) = {np.linalg.matrix_rank(m.C)} of {m.C.shape[0]} outputs" in ok.output
+    assert f"rank [[A, F], [C, 0]] = {np.linalg.matrix_rank(augmented)} (needs n + q = {n + q})" in ok.output
+    assert np.linalg.matrix_rank(m.C @ m.F) != np.linalg.matrix_rank(m.F)
+    assert "rank(CF) = rank(F) fails" in ok.output
     bad = tmp_path / "bad.toml"
     bad.write_text(short_scenario.read_text().replace("amplitude = 2.0", "amplitude = 'big'"))
     result = runner.invoke(app, ["check", str(bad)])
     assert result.exit_code == 2
     assert "faults[1].amplitude" in result.output and "Traceback" not in result.output
-    assert data["name"] == "paper_wind"
 
 
 def test_missing_file_is_a_clear_error(tmp_path):

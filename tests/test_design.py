@@ -252,8 +252,13 @@ def test_directed_graph_design_certifies_a_polygon(seed):
     weights = rng.dirichlet(np.ones(region.vertices.size), size=3)
     for lam in np.concatenate([values[np.argsort(-np.abs(values.imag))[:2]], weights @ region.vertices]):
         assert sweep_hinf(est.mode_matrix(lam), est.E1, est.Cf, n=500) <= result.gamma
-    # the coupled (non-normal) system's norm is reported next to the per-mode bound
-    assert result.verification.global_hinf_norm is not None
+    # the coupled (non-normal) system's norm is reported next to the per-mode bound: against a sweep of
+    # the stacked N (n + q) system (a lower bound, equal to 1e-3 with the refinement at its peak)
+    A, B, C = ErrorSystem(est, topo).stacked_matrices()
+    swept = sweep_hinf(A, B, C, n=600)
+    reported = result.verification.global_hinf_norm
+    assert reported >= swept * (1 - 1e-6)
+    assert reported == pytest.approx(swept, rel=1e-3)
 
 
 # refusals -----------------------------------------------------------------------
@@ -275,7 +280,7 @@ def test_undetectable_model_is_refused_with_the_reason():
 def test_pbh_on_A1_matches_the_model_level_condition():
     """(A1, C1) detectable  <=>  (A, C) detectable and rank [[A, F], [C, 0]] = n + q."""
     rng = np.random.default_rng(7)
-    agree = 0
+    agree, outcomes = 0, set()
     for trial in range(40):
         n, p = 3, int(rng.integers(1, 3))
         A = rng.integers(-2, 3, size=(n, n)).astype(float)
@@ -287,8 +292,20 @@ def test_pbh_on_A1_matches_the_model_level_condition():
         est = IntermediateEstimator(model, _zero_gains(model))
         direct = unstable_unobservable_modes(est.A1, est.C1).size == 0
         assert direct == model.structure().augmented_detectable
+        # PBH by hand: detectable iff rank [lambda I - A1; C1] = n + q at every eigenvalue with Re >= 0
+        A1, C1 = est.A1, est.C1
+        size = A1.shape[0]
+        by_hand = True
+        for lam in np.linalg.eigvals(A1):
+            if lam.real < -1e-7:
+                continue
+            sv = np.linalg.svd(np.vstack([lam * np.eye(size) - A1, C1.astype(complex)]), compute_uv=False)
+            by_hand &= bool(sv[-1] > 1e-6 * max(1.0, sv[0]))
+        assert by_hand == direct, (trial, A, C, F)
+        outcomes.add(by_hand)
         agree += 1
     assert agree >= 30
+    assert outcomes == {True, False}  # both verdicts were exercised
 
 
 def _zero_gains(model):
@@ -421,7 +438,22 @@ def test_min_gain_keeps_gamma_and_lowers_the_gain(paper_design):
     result = synthesize_gains(paper_model(), Topology.paper_both_way(),
                               DesignOptions(objective="min_gain", gamma=loose))
     assert result.verification.ok and result.verification.hinf_norm <= loose
-    assert result.gamma == loose
+    # the gains achieve gamma <= loose: a frequency sweep of the stacked 4-agent error system (a lower
+    # bound of its norm) and, tighter, of every mode, with a 1e-3 allowance for the sweep's refinement
+    est, topo = result.estimator, Topology.paper_both_way()
+    A, B, C = ErrorSystem(est, topo).stacked_matrices()
+    assert sweep_hinf(A, B, C, n=600) <= loose
+    mode_norms = [sweep_hinf(est.mode_matrix(lam), est.E1, est.Cf, n=600) for lam in (0.0, 2.0, 4.0)]
+    assert max(mode_norms) <= loose and max(mode_norms) * (1 - 1e-3) <= result.gamma
+    # the returned P proves it: the bounded-real LMI at gamma = loose holds at both ends of [0, 4]
+    P = result.info.P
+    for lam in (0.0, 4.0):
+        Ak = est.mode_matrix(lam)
+        nw, nz = est.E1.shape[1], est.Cf.shape[0]
+        lmi = np.block([[P @ Ak + Ak.T @ P, P @ est.E1, est.Cf.T],
+                        [est.E1.T @ P, -loose * np.eye(nw), np.zeros((nw, nz))],
+                        [est.Cf, np.zeros((nz, nw)), -loose * np.eye(nz)]])
+        assert np.linalg.eigvalsh(lmi).max() < 0
     norms, ref = result.verification.gain_norms, paper_design.verification.gain_norms
     assert max(norms["Kbar1"], norms["Kbar2"]) < max(ref["Kbar1"], ref["Kbar2"])
 

@@ -84,10 +84,47 @@ def test_hinf_norm_closed_form_second_order():
 def test_dc_gain_matches_frequency_response_at_zero():
     errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
     dc = errors.dc_gain()
-    assert dc[0, 0] == pytest.approx(0.20, abs=0.01)  # derived outside wingwatch: about 0.20
+    assert dc[0, 0] == pytest.approx(0.20, abs=0.01)  # derived outside wingwatch: about +0.20 (e_f = f - f_hat)
     est = errors.estimator
-    G0 = frequency_response(est.mode_matrix(0.0), est.E1, est.Cf, omega=[0.0])[0].real
-    assert np.allclose(np.abs(dc), np.abs(G0), rtol=1e-3)
+    # G(j0) = Cf (0 I - A)^-1 E1, signed; the worst mode by the 2-norm, as dc_gain defines it
+    responses = [frequency_response(est.mode_matrix(lam), est.E1, est.Cf, omega=[0.0])[0].real
+                 for lam in errors.eigenvalues]
+    G0 = max(responses, key=lambda G: np.linalg.norm(G, 2))
+    np.testing.assert_allclose(dc, G0, rtol=1e-9, atol=1e-12)
+
+
+def _hand_mode_dc_gain(model, gains, lam):
+    """-Cf A_lambda^-1 E1 with A1, E1, C1, Cf of eq. 16 assembled here from the model (not the estimator)."""
+    A, C, E, F = model.A, model.C, model.E, model.F
+    n, q = A.shape[0], F.shape[1]
+    S = gains.mu * F.T
+    A1 = np.block([[A + F @ S, F], [-S @ (A + F @ S), -S @ F]])
+    C1 = np.hstack([C, np.zeros((C.shape[0], q))])
+    E1 = np.block([[E, np.zeros((n, q))], [-S @ E, np.eye(q)]])
+    Cf = np.hstack([S, np.eye(q)])
+    A_lam = A1 - gains.rho1 * np.vstack([gains.K1, gains.K3]) @ C1 - gains.rho2 * lam * np.vstack(
+        [gains.K2, gains.K4]) @ C1
+    return -Cf @ np.linalg.inv(A_lam) @ E1
+
+
+@pytest.mark.parametrize("scale, worst", [(1.0, 4.0), (-0.1, 0.0)])
+def test_dc_gain_is_the_signed_gain_of_the_worst_mode_with_an_active_distributed_term(scale, worst):
+    """K2 = s K1, K4 = s K3 (tests/test_simulate.py): the modes' DC gains differ (by 7 % for s = 1), and the
+    worst by the 2-norm is the mode of lambda = 4 for s = 1, of lambda = 0 for s = -0.1."""
+    g = paper_gains()
+    gains = EstimatorGains(g.K1, scale * g.K1, g.K3, scale * g.K3, rho1=g.rho1, rho2=g.rho2, mu=g.mu)
+    topology = Topology.paper_both_way()
+    errors = ErrorSystem(IntermediateEstimator(paper_model(), gains), topology)
+    assert errors.is_hurwitz()
+    adjacency = topology.adjacency
+    eigenvalues = np.linalg.eigvalsh(np.diag(adjacency.sum(axis=1)) - adjacency)  # 0, 2, 4, 4
+    by_hand = [_hand_mode_dc_gain(paper_model(), gains, lam) for lam in eigenvalues]
+    norms = [np.linalg.norm(G, 2) for G in by_hand]
+    expected = by_hand[int(np.argmax(norms))]
+    assert eigenvalues[int(np.argmax(norms))] == pytest.approx(worst, abs=1e-9)
+    assert max(norms) > 1.015 * min(norms)  # choosing the wrong mode would show
+    assert expected[0, 0] > 0.19  # e_f = f - f_hat follows d with a positive DC gain of about 0.2
+    np.testing.assert_allclose(errors.dc_gain(), expected, rtol=1e-9, atol=1e-12)
 
 
 def test_error_system_from_eigenvalues_equals_from_topology():

@@ -126,7 +126,21 @@ def test_metrics_on_simulated_flight(faulty_results):
     m = flight_metrics(faulty_results)
     assert m["agents"]["F2"]["settling_time_s"] < 50.0  # healthy followers settle into 2 m
     assert m["agents"]["F1"]["settling_time_s"] == np.inf  # the locked one never does
-    assert m["closest_approach"]["distance_m"] > 0
+    # closest approach against scipy's pairwise distances of the recorded positions, sample by sample
+    from scipy.spatial.distance import pdist
+
+    ds = faulty_results
+    positions = np.stack([ds["pos_x"].transpose("time", "agent").values,
+                          ds["pos_y"].transpose("time", "agent").values], axis=-1)  # (T, N, 2)
+    distances = np.array([pdist(p) for p in positions])  # (T, N (N - 1) / 2), pairs (0, 1), (0, 2), ...
+    k, pair = np.unravel_index(np.argmin(distances), distances.shape)
+    pairs = [(a, b) for a in range(4) for b in range(a + 1, 4)]
+    names = [str(a) for a in ds["agent"].values]
+    closest = m["closest_approach"]
+    assert closest["distance_m"] == pytest.approx(distances.min(), rel=1e-12)
+    assert closest["time_s"] == pytest.approx(float(ds["time"].values[k]), abs=1e-9)
+    assert tuple(closest["pair"]) == (names[pairs[pair][0]], names[pairs[pair][1]])
+    assert 0 < closest["distance_m"] < np.sort(distances.min(axis=0))[1]  # one pair comes closest, clearly
 
 
 SCENARIO = """

@@ -86,3 +86,79 @@ def test_thresholds_follow_gain_and_bound():
 def test_empirical_threshold_rejects_nan():
     with pytest.raises(DesignError, match="finite"):
         DetectionThreshold.empirical(np.array([0.1, np.nan]), 0.1)
+
+
+def _hand_windowed_rms(values, W):
+    """sqrt(mean of squares) over each complete window of W consecutive samples (k = W-1 .. T-1), by a loop."""
+    return np.array([np.sqrt(np.mean(values[k - W + 1:k + 1] ** 2, axis=0)) for k in range(W - 1, len(values))])
+
+
+def test_empirical_threshold_is_margin_times_a_quantile_of_the_windowed_rms():
+    """Calibration data (T, N, q) with a burst in the middle: the 100 % and 0 % quantiles of the complete
+    windows' RMS sit far from the start (so they do not depend on how the first window is treated), and
+    the 2 s window at a 0.1 s period is 20 samples, not 2 s worth of records at another rate."""
+    rng = np.random.default_rng(5)
+    values = rng.normal(scale=0.3, size=(400, 3, 1))
+    values[200:215, 1, 0] = 2.0  # a burst: the largest window RMS, around k = 214
+    values[300:330, 2, 0] = 1e-3  # a quiet stretch: the smallest window RMS
+    W = 20
+    J = _hand_windowed_rms(values, W)
+    for quantile, margin in ((1.0, 1.2), (0.0, 1.5)):
+        threshold = DetectionThreshold.empirical(values, 0.1, window=2.0, quantile=quantile, margin=margin)
+        assert threshold.method == "empirical" and threshold.window == 2.0
+        assert threshold.value == pytest.approx(margin * np.quantile(J, quantile), rel=1e-12)
+    # a window of 19 or 21 samples gives another maximum (the burst is 15 samples long)
+    assert _hand_windowed_rms(values, 19).max() > 1.01 * J.max() > 1.02 * _hand_windowed_rms(values, 21).max()
+    high = DetectionThreshold.empirical(values, 0.1, window=2.0, quantile=1.0, margin=1.0).value
+    assert high == pytest.approx(2.0 * np.sqrt(15 / 20), rel=0.05)  # the burst's 15 samples of 2.0 in 20
+
+
+def test_empirical_threshold_counts_the_first_complete_window():
+    """A burst in the first W samples alone: the first complete window's RMS (1.0) is the largest."""
+    values = np.zeros((100, 1, 1))
+    values[:20] = 1.0
+    threshold = DetectionThreshold.empirical(values, 0.1, window=2.0, quantile=1.0, margin=1.0)
+    assert threshold.value == pytest.approx(_hand_windowed_rms(values, 20).max(), rel=1e-12)  # = 1.0
+
+
+def _uniform_rms(low, high):
+    """sqrt(E[X^2]) of X ~ U(low, high), by quadrature."""
+    return np.sqrt(scipy.integrate.quad(lambda x: x * x / (high - low), low, high)[0])
+
+
+def test_auto_disturbance_bound_against_closed_forms():
+    """docs/failures.md: "auto" takes each random factor at its RMS (rms) or its largest value (peak).
+
+    Damage (eq. 31) d = scale e^(-3/t) rand[low, high] with e^(-3/t) <= 1; wind (eqs. 23-26, health.py):
+    |V_const| + |V_a| <= max|V_const| + max|V_smax|, and the gust V_dmax rand(-1, 1) sin(2 pi t) + U(-pi, pi),
+    whose parts have RMS max|V_dmax| sqrt(E[u^2] mean sin^2) and pi / sqrt(3); the parts add.
+    """
+    from wingwatch.health import disturbance_bound
+    from wingwatch.signals import ComponentDamage, DisturbanceModel, WindModel
+
+    paper_damage = DisturbanceModel(1, ComponentDamage())
+    assert disturbance_bound(paper_damage, "rms") == pytest.approx(0.5 * 2.0 / np.sqrt(3.0), rel=1e-12)
+    assert disturbance_bound(paper_damage, "rms") == pytest.approx(0.5 * _uniform_rms(-2.0, 2.0), rel=1e-9)
+    assert disturbance_bound(paper_damage, "peak") == pytest.approx(1.0, rel=1e-12)
+    skewed = DisturbanceModel(1, ComponentDamage(scale=0.25, low=-1.0, high=3.0))
+    assert disturbance_bound(skewed, "rms") == pytest.approx(0.25 * _uniform_rms(-1.0, 3.0), rel=1e-9)
+    assert disturbance_bound(skewed, "peak") == pytest.approx(0.75, rel=1e-12)
+
+    wind = WindModel(constant_range=(-2.0, 1.0), static_max_range=(-5.0, 4.0), dynamic_max_range=(-15.0, 15.0))
+    mean_sin2 = scipy.integrate.quad(lambda t: np.sin(2 * np.pi * t) ** 2, 0.0, 1.0)[0]  # 1/2
+    gust_rms = 15.0 * _uniform_rms(-1.0, 1.0) * np.sqrt(mean_sin2)  # 15 / sqrt(6)
+    expected_rms = 2.0 + 5.0 + gust_rms + _uniform_rms(-np.pi, np.pi)
+    assert disturbance_bound(DisturbanceModel(1, wind=wind), "rms") == pytest.approx(expected_rms, rel=1e-9)
+    assert disturbance_bound(DisturbanceModel(1, wind=wind), "peak") == pytest.approx(2 + 5 + 15 + np.pi, rel=1e-12)
+    both = DisturbanceModel(1, ComponentDamage(), wind)
+    assert disturbance_bound(both, "rms") == pytest.approx(0.5 * _uniform_rms(-2.0, 2.0) + expected_rms, rel=1e-9)
+    assert disturbance_bound(DisturbanceModel(1), "rms") == 1e-3  # nothing modelled: a small positive level
+
+
+def test_auto_disturbance_bound_of_a_negative_damage_scale():
+    """d = -0.5 rand[-2, 2] has the same |d| as 0.5 rand[-2, 2], so the same bounds."""
+    from wingwatch.health import disturbance_bound
+    from wingwatch.signals import ComponentDamage, DisturbanceModel
+
+    for method, expected in (("rms", 0.5 * 2.0 / np.sqrt(3.0)), ("peak", 1.0)):
+        assert disturbance_bound(DisturbanceModel(1, ComponentDamage(scale=-0.5)), method) == pytest.approx(expected)

@@ -237,3 +237,194 @@ def test_confirmed_transitions_over_chunks_against_an_instant_by_instant_count()
     np.testing.assert_array_equal(np.concatenate(states), np.stack(expected_states))
     assert transitions == expected_transitions
     assert not any(run == 1 and agent == 2 for _, run, agent, _ in transitions)
+
+
+# ---------------------------------------------------------------------------
+# the documented case (docs/failures.md): paper gains, damage on, J_th = margin x gamma_d x RMS bound
+# ---------------------------------------------------------------------------
+def _swept_gain(A, B, C) -> float:
+    """max over omega of |C (j omega I - A)^-1 B| (one input, one output): a dense grid, then refined.
+
+    No Hamiltonian, no wingwatch call: a log grid to 100 x the fastest pole, and a bounded scalar
+    search between the neighbours of the grid's peak.
+    """
+    import scipy.optimize
+
+    A, B, C = (np.asarray(M, dtype=complex) for M in (A, B, C))
+    I = np.eye(A.shape[0])
+
+    def gain(w):
+        return float(np.abs(C @ np.linalg.solve(1j * w * I - A, B))[0, 0])
+
+    grid = np.concatenate([[0.0], np.logspace(-3, np.log10(100 * np.abs(np.linalg.eigvals(A)).max()), 6000)])
+    values = np.array([gain(w) for w in grid])
+    k = int(np.argmax(values))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    best = scipy.optimize.minimize_scalar(lambda w: -gain(w), bounds=(lo, hi), method="bounded",
+                                          options={"xatol": 1e-10})
+    return max(values.max(), -best.fun)
+
+
+def _by_hand_mode(model, gains, lam):
+    """A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1 and E1, Cf of eqs. 14-16, assembled here from the model."""
+    A, C, E, F = model.A, model.C, model.E, model.F
+    n, q = A.shape[0], F.shape[1]
+    S = gains.mu * F.T
+    A1 = np.block([[A + F @ S, F], [-S @ (A + F @ S), -S @ F]])
+    C1 = np.hstack([C, np.zeros((C.shape[0], q))])
+    Kb1, Kb2 = np.vstack([gains.K1, gains.K3]), np.vstack([gains.K2, gains.K4])
+    E1 = np.block([[E, np.zeros((n, q))], [-S @ E, np.eye(q)]])
+    Cf = np.hstack([S, np.eye(q)])
+    return A1 - gains.rho1 * Kb1 @ C1 - gains.rho2 * lam * Kb2 @ C1, E1, Cf
+
+
+def test_documented_detection_of_follower1_with_the_damage_disturbance():
+    """paper_no_wind, shortened to 20 s (the L and F3 faults start at 20 s, after the last record):
+    J_th = 1.2 x gamma_d x 0.5 x 2 / sqrt(3), no alarm before F1's onset at 10 s, then F1 detected
+    within a delay bounded below from the window, the period and the confirm count, and isolated."""
+    import scipy.signal
+
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.presets import paper_gains, paper_model
+
+    scenario = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 20.0})
+    health = scenario.health
+    assert (health.margin, health.window, health.period, health.confirm) == (1.2, 2.0, 0.1, 3)
+    sim = scenario.build()
+    ds = sim.run()
+
+    # the threshold: gamma_d by a frequency sweep over the Laplacian's modes, computed here
+    model, gains = paper_model(), paper_gains()
+    laplacian = np.diag(sim.topology.adjacency.sum(axis=1)) - sim.topology.adjacency
+    modes = [_by_hand_mode(model, gains, lam) for lam in np.linalg.eigvalsh(laplacian)]
+    gamma_d = max(_swept_gain(A, E1[:, :1], Cf) for A, E1, Cf in modes)
+    rms_bound = 0.5 * 2.0 / np.sqrt(3.0)  # scale 0.5 x RMS of rand[-2, 2] (uniform: 2 / sqrt 3)
+    j_th = 1.2 * gamma_d * rms_bound
+    assert ds.health.attrs["threshold"] == pytest.approx(j_th, rel=1e-6)
+    assert ds.health.attrs["threshold"] == pytest.approx(0.60, abs=0.005)  # docs/failures.md: J_th = 0.60
+
+    detections = _events(ds, "detection")
+    assert [a for _, a in detections] == ["F1"]  # no alarm before the onset, none for another UAV
+    t_detect = detections[0][0]
+    health_time = ds.health_time.values
+    assert (ds.health.values[health_time < 10.0] < HEALTH_STATES["faulty"]).all()
+
+    # Delay bound. With zero initial errors, e_f of UAV 1 is the stacked error system's response
+    # to d (|d| <= 0.5 x 2 = 1: the envelope e^(-3/t) <= 1) plus 2 h(t - 10), h its impulse
+    # response from F1's df/dt (the step's derivative is 2 delta). So for t >= 10 + tau,
+    #   |f_hat - 2| <= P + eps,  P = sum_j int |h_(1, d_j)| (peak-to-peak bound of UAV 1),
+    #   eps = sup_(s >= tau) 2 |h(s)|,
+    # and every such sample has |f_hat| >= a = 2 - P - eps. J^2 is the mean of the window's
+    # W = window / period squared samples, so J > J_th once m > W (J_th / a)^2 of them are such
+    # samples, and stays so; detection follows confirm - 1 evaluations later.
+    A, B, C = ErrorSystem(sim.estimator, sim.topology).stacked_matrices()
+    t = np.linspace(0.0, 6.0, 60_001)  # the slowest pole, -6.67 1/s, has decayed by e^-40 at 6 s
+    h_d = [scipy.signal.impulse((A, B[:, [2 * j]], C[[1]], np.zeros((1, 1))), T=t)[1] for j in range(4)]
+    P = sum(float(np.trapezoid(np.abs(h), t)) for h in h_d)
+    h_f = np.abs(scipy.signal.impulse((A, B[:, [3]], C[[1]], np.zeros((1, 1))), T=t)[1])
+    tail = np.maximum.accumulate((2.0 * h_f)[::-1])[::-1]  # sup over s >= t of 2 |h(s)|
+    tau = float(t[np.argmax(tail <= 0.05)])
+    a = 2.0 - P - 0.05
+    W, period, confirm = 20, 0.1, 3
+    m = int(np.floor(W * (j_th / a) ** 2)) + 1
+    first = np.ceil((10.0 + tau) / period - 1e-9) * period  # first evaluation with t - 10 >= tau
+    bound = first + (m - 1) * period + (confirm - 1) * period
+    assert 1.0 < P < 1.2 and tau < 1.0 and m < W  # the bound is not vacuous
+    assert 10.0 < t_detect <= bound + 1e-9, (t_detect, bound)
+    assert t_detect == pytest.approx(10.3, abs=1e-6)  # docs/failures.md: "detected at 10.3 s"
+
+    isolation = [(str(a), str(d)) for a, k, d in zip(ds.event_agent.values, ds.event_kind.values,
+                                                     ds.event_detail.values) if k == "isolation"]
+    assert len(isolation) == 1 and isolation[0][0] == "F1"
+    assert isolation[0][1].startswith("actuator fault on channel f1 ")
+
+
+class _ConstructedView:
+    """A one-run view that hands the monitor a prescribed f_hat (R = 1, q = 1) and records events."""
+
+    n_runs, n_agents, labels = 1, 4, ("L", "F1", "F2", "F3")
+
+    class estimator:
+        class model:
+            n_faults, B, F = 1, np.eye(1), np.eye(1)
+
+    def __init__(self):
+        self.departed = np.zeros((1, 4), dtype=bool)
+        self.events, self.current, self.block = [], None, None
+
+    def communication_failed(self):
+        return np.zeros((1, 4), dtype=bool)
+
+    def fault_estimate(self):
+        return self.current
+
+    def fault_estimates(self):
+        return self.block
+
+    def emit(self, t, run, agent, kind, detail=""):
+        self.events.append((round(t, 9), self.labels[agent], kind, detail))
+
+
+def _rules_case():
+    """f_hat per UAV (L, F1, F2, F3) over three 1 s phases, J_th = 1 and a one-sample window (J = |f_hat|).
+
+    Graph: the line L - F1 - F2 - F3, so F1 hears L and F2, F3 hears only F2.
+    """
+    levels = np.array([[0.4, 20.0, 1.5, 1.5],    # 0.1 .. 1.0 s
+                       [0.6, 0.85, 0.3, 0.3],    # 1.1 .. 2.0 s
+                       [0.3, 0.79, 0.3, 0.3]])   # 2.1 .. 3.0 s
+    signs = np.array([1.0, -1.0, 1.0, -1.0])  # J is an RMS: the sign of f_hat does not matter
+    f_hat = np.repeat(levels, 10, axis=0) * signs
+    times = 0.1 * np.arange(1, 31)
+    return times, f_hat
+
+
+def _expected_rules():
+    """The rules of docs/failures.md applied by hand to _rules_case (confirm = 3 evaluations).
+
+    - F1 (J = 20) exceeds J_th from 0.1 s: detected at 0.3 s, isolated on f1.
+    - F2 (J = 1.5 > J_th) hears F1 (J = 20): 1.5 < 10 % of 20, crosstalk, not a fault; degraded (> 0.5 J_th).
+    - F3 has the same J = 1.5 but hears only F2 (1.5): a fault, detected at 0.3 s.
+    - L: 0.4 (nominal), then 0.6 > 0.5 J_th (degraded), then 0.3 (nominal).
+    - 1.1 .. 2.0 s: F3 at 0.3 < 0.8 J_th recovers at 1.3 s. F1 at 0.85 is below J_th but not
+      below 0.8 J_th: it stays faulty (no recovery), and now F2 (0.3) is nowhere near a detection.
+    - from 2.1 s: F1 at 0.79 < 0.8 J_th recovers at 2.3 s; degraded afterwards (0.79 > 0.5).
+    """
+    nominal, degraded, faulty = HEALTH_STATES["nominal"], HEALTH_STATES["degraded"], HEALTH_STATES["faulty"]
+    timeline = np.empty((30, 4), dtype=int)
+    timeline[:10, 0], timeline[10:20, 0], timeline[20:, 0] = nominal, degraded, nominal
+    timeline[:2, 1], timeline[2:22, 1], timeline[22:, 1] = degraded, faulty, degraded  # 20 > 0.5 before 0.3 s
+    timeline[:10, 2], timeline[10:, 2] = degraded, nominal
+    timeline[:2, 3], timeline[2:12, 3], timeline[12:, 3] = degraded, faulty, nominal
+    kinds = [(0.3, "F1", "detection"), (0.3, "F1", "isolation"), (0.3, "F3", "detection"),
+             (0.3, "F3", "isolation"), (1.3, "F3", "recovery"), (2.3, "F1", "recovery")]
+    return timeline, kinds
+
+
+@pytest.mark.parametrize("blocks", [False, True])
+def test_crosstalk_recovery_and_degraded_rules_on_a_constructed_residual(blocks):
+    """Detection, crosstalk, recovery below 0.8 J_th and degraded above 0.5 J_th, end to end through
+    the monitor (update instant by instant, or watch over blocks), against the rules applied by hand."""
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.topology import Topology
+
+    line = Topology.from_edges(4, [(0, 1), (1, 2), (2, 3)])
+    monitor = HealthMonitor(DetectionThreshold(1.0, "rms", 0.1, "test"), 0.1, confirm=3, topology=line)
+    view = _ConstructedView()
+    monitor.reset(view)
+    times, f_hat = _rules_case()
+    if blocks:
+        for a, b in ((0, 7), (7, 8), (8, 30)):
+            view.block = f_hat[a:b, None, :, None]
+            monitor.watch(times[a:b], view)
+    else:
+        for t, sample in zip(times, f_hat):
+            view.current = sample[None, :, None]
+            monitor.update(float(t), view)
+    timeline, kinds = _expected_rules()
+    health = monitor.outputs()["health"]
+    np.testing.assert_array_equal(health.values, timeline)
+    assert [(t, a, k) for t, a, k, _ in view.events] == kinds
+    assert [d for _, a, k, d in view.events if k == "isolation"] == [
+        "actuator fault on channel f1 (J / J_th = 20)", "actuator fault on channel f1 (J / J_th = 1.5)"]
+    np.testing.assert_allclose(monitor.outputs()["health_time"].values, times, rtol=0, atol=1e-12)

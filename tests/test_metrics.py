@@ -31,8 +31,27 @@ def test_step_fault_with_sinusoidal_error_closed_form():
     assert m["max_abs_error"] == pytest.approx(0.1, rel=1e-6)
     assert abs(m["mean_error"]) < 1e-6
     assert m["relative_mean_abs_error_pct"] == pytest.approx(100 * 0.2 / math.pi / 2.0, rel=1e-3)
-    # |e| never stays below 5 % of 2.0 = 0.1 strictly... it does: max is 0.1 exactly at peaks -> touches band
+    # The band is 5 % of 2.0 = 0.1, and |e| reaches it at every peak (t = k + 0.25, k + 0.75: to
+    # rounding, 0.1 or a few 1e-17 above). Reaching the band counts as outside (|e| >= band), so the
+    # last record outside is the last peak, 99.75 s; the error is inside from 99.76 s, 0.23 s before
+    # the record ends at 99.99 s: less than hold = 5 s, so no convergence time (docs/metrics.md).
     assert m["convergence_tolerance"] == pytest.approx(0.1)
+    outside = np.flatnonzero((t >= 10) & (np.abs(error) >= 0.1 - 1e-15))
+    assert t[outside[-1]] == pytest.approx(99.75)
+    assert math.isnan(m["convergence_time"])
+    # without the hold rule the same definition gives the time from the onset to the last entry
+    no_hold = fault_estimation_metrics(_dataset(t, f, f - error, 10.0), settle=5.0, hold=0.0)["F1"]["f1"]
+    assert no_hold["convergence_time"] == pytest.approx(99.76 - 10.0, abs=1e-9)
+
+
+def test_an_error_exactly_at_the_band_is_outside_it():
+    """|e_f| = band exactly (0.25 of a fault of 1.0, all exact in binary) counts as outside: `>=`."""
+    t = np.arange(0, 400) * 0.125  # 0 .. 49.875 s, exact in binary
+    f = np.where(t >= 10, 1.0, 0.0)
+    error = np.where(t < 20, 0.25, 0.125)  # at the band until 20 s, then half of it
+    m = fault_estimation_metrics(_dataset(t, f, f - error, 10.0), tolerance_fraction=0.25)["F1"]["f1"]
+    assert m["convergence_tolerance"] == 0.25 and np.all(np.abs(f - (f - error)) == error)
+    assert m["convergence_time"] == 10.0  # from the onset (10 s) to 20 s, the first record inside
 
 
 def test_convergence_time_of_exponential_error():

@@ -7,7 +7,7 @@ import pytest
 
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design import SpectrumRegion, synthesize_gains
-from wingwatch.errors import SimulationError
+from wingwatch.errors import ScenarioError, SimulationError, TopologyError
 from wingwatch.estimator import IntermediateEstimator
 from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.reconfigure import FormationGraph
@@ -34,7 +34,7 @@ def test_formation_graph_keeps_both_numberings():
     full = graph.full().adjacency
     assert full[2].sum() == 0 and full[:, 2].sum() == 0  # the departed UAV is isolated
     assert full[3, 1] == full[1, 3] == 1 and full[3, 2] == 0
-    with pytest.raises(Exception, match="already left"):
+    with pytest.raises(TopologyError, match="agent F2 has already left the formation"):
         graph.remove(2)
 
 
@@ -63,7 +63,21 @@ def test_every_follower_can_leave_and_the_leader_flies_on_alone():
     assert ds.departure_time.values.tolist() == [math.inf, 2.0, 2.0, 3.0]
     assert _events(ds, "reconfiguration")[-1][3] == "new links: none; Gamma over (L) = [0]"
     leader = ds.f_hat.sel(agent="L", fault="f1").values
-    assert np.isfinite(ds.f_hat.values).all() and abs(leader[-1] - 2.0) < 0.1  # estimate of the leader's step fault
+    assert np.isfinite(ds.f_hat.values).all()
+    # No disturbance and zero initial errors: after the step (df/dt = 0) the error decays like
+    # exp(alpha t), alpha the slowest pole of the error system on each graph it flies on (the
+    # both-way graph, then the leader alone: mode lambda = 0), about -6.67 1/s. 7 s after the onset
+    # the transient is below 2 exp(-46) ~ 1e-20; what is left is rounding (as in
+    # tests/test_simulate.py::test_step_fault_estimate_converges_exactly).
+    from wingwatch.estimator import ErrorSystem
+
+    estimator = paper_estimator()
+    alpha = max(ErrorSystem(estimator, Topology.paper_both_way()).spectral_abscissa(),
+                ErrorSystem(estimator, eigenvalues=[0.0]).spectral_abscissa())
+    last = float(ds.time.values[-1])
+    assert 2.0 * np.exp(alpha * (last - 1.0)) < 1e-15
+    assert abs(leader[ds.time.values.searchsorted(1.1)] - 2.0) > 1e-2  # a real transient after the onset
+    assert abs(leader[-1] - 2.0) < 1e-10  # the estimate of the leader's step fault, to rounding
 
 
 def test_uncertified_gains_stop_the_run_with_a_message():
@@ -122,7 +136,7 @@ def test_collisions_section_needs_flight_detection():
     scenario = load_scenario("collision")
     flight = dict(scenario.flight)
     flight.pop("collision")
-    with pytest.raises(Exception, match=r"collisions: contacts are detected by the flight layer"):
+    with pytest.raises(ScenarioError, match=r"collisions: contacts are detected by the flight layer"):
         scenario.with_overrides(flight=flight).build()
 
 

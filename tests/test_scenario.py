@@ -8,7 +8,8 @@ import pytest
 
 from wingwatch.errors import ScenarioError
 from wingwatch.presets import paper_gains
-from wingwatch.scenario import BUILTIN_SCENARIOS, builtin_scenario_path, load_scenario, parse_scenario
+from wingwatch.scenario import (BUILTIN_SCENARIOS, CALIBRATION_FIRST_RUN, builtin_scenario_path, load_scenario,
+                                parse_scenario)
 from wingwatch.signals import Exponential, Sinusoid, Step
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -211,3 +212,62 @@ def test_a_family_too_small_for_its_kind_names_the_field():
     data["faults"], data["topology"] = [], {"family": "ring", "n_agents": 2}
     with pytest.raises(ScenarioError, match="a ring graph needs at least 3 agents"):
         parse_scenario(data).build()
+
+
+def _hand_windowed_rms(values, W):
+    """RMS over each complete window of W consecutive samples along axis 0, by a loop."""
+    return np.array([np.sqrt(np.mean(values[k - W + 1:k + 1] ** 2, axis=0)) for k in range(W - 1, len(values))])
+
+
+@pytest.mark.parametrize("runs", [1, 2])
+def test_empirical_threshold_from_calibration_runs(runs):
+    """threshold = "empirical": margin x the 99.9 % quantile of J (RMS of f_hat over 2 s = 20 records at
+    0.1 s) over fault-free runs of the same scenario, computed here from those runs (a window of 19 or
+    21 records would be 9e-3 and 4e-4 off)."""
+    overrides = dict(simulation={"duration": 20.0}, control={"source": "zero"})
+    scenario = load_scenario("paper_no_wind").with_overrides(
+        **overrides, health={"threshold": "empirical", "calibration_runs": runs})
+    threshold = scenario.build().supervisors[0].threshold
+    calm = load_scenario("paper_no_wind").with_overrides(**overrides, faults=[], health=None).build().run(
+        CALIBRATION_FIRST_RUN + np.arange(runs))  # runs of their own, not those the threshold watches
+    f_hat = calm.f_hat.transpose(..., "time", "agent", "fault").values.reshape(runs, -1, 4, 1)
+    J = np.concatenate([_hand_windowed_rms(f_hat[r], 20).ravel() for r in range(runs)])
+    assert threshold.method == "empirical"
+    assert threshold.value == pytest.approx(1.2 * np.quantile(J, 0.999), rel=1e-9)
+
+
+def test_multi_fault_scenario_loads_builds_and_runs():
+    """The built-in multi_fault (F = B, designed gains, wind, accommodation), 40 s: finite results, the
+    loss of effectiveness applied as eq. 18 says (u = 0.3 u_cmd from 30 s), the "auto" threshold from the
+    damage and wind closed forms, F1 alone detected, after its onset."""
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.systems import frequency_response
+
+    assert "multi_fault" in BUILTIN_SCENARIOS
+    scenario = load_scenario("multi_fault").with_overrides(simulation={"duration": 40.0})
+    sim = scenario.build()
+    model = sim.estimator.model
+    np.testing.assert_array_equal(model.F, model.B)
+    ds = sim.run()
+    assert ds.sizes["time"] == 400
+    for name, values in ds.data_vars.items():
+        if values.dtype.kind == "f" and name not in ("fault_onset", "departure_time"):  # inf: no fault / stayed
+            assert np.isfinite(values.values).all(), name
+    assert ds.fault_onset.values.tolist() == [np.inf, 30.0, np.inf, np.inf]
+    assert np.isinf(ds.departure_time.values).all()  # F3's receiver failure starts at 100 s
+    t = ds.time.values
+    u, u_cmd = ds.u.sel(agent="F1").values[:, 0], ds.u_cmd.sel(agent="F1").values[:, 0]
+    np.testing.assert_allclose(u[t >= 30.0], 0.3 * u_cmd[t >= 30.0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(u[t < 30.0], u_cmd[t < 30.0])
+    assert np.abs(u_cmd[t >= 30.0]).max() > 0.5  # the failure matters: a real command in the turn
+    # J_th = 1.2 x gamma_d x (damage 0.5 x 2/sqrt 3 + wind 2 + 5 + 5/sqrt 6 + pi/sqrt 3), gamma_d from a sweep
+    est = sim.estimator
+    omega = np.concatenate([[0.0], np.logspace(-2, 4, 20_000)])
+    gamma_d = max(np.abs(frequency_response(est.mode_matrix(lam), est.E1[:, :1], est.Cf, omega=omega)).max()
+                  for lam in ErrorSystem(est, sim.topology).eigenvalues)
+    bound = 0.5 * 2.0 / np.sqrt(3.0) + 2.0 + 5.0 + 5.0 / np.sqrt(6.0) + np.pi / np.sqrt(3.0)
+    assert ds.health.attrs["threshold"] == pytest.approx(1.2 * gamma_d * bound, rel=1e-3)
+    detections = [(float(time), str(agent)) for time, agent, kind in
+                  zip(ds.event_time.values, ds.event_agent.values, ds.event_kind.values) if kind == "detection"]
+    assert [agent for _, agent in detections] == ["F1"] and 30.0 < detections[0][0] < 40.0
+    assert "accommodation" in ds.event_kind.values.astype(str).tolist()

@@ -111,12 +111,14 @@ def _print_failures(out: Path, limit: int = 5) -> None:
 
 @campaign_app.command("check")
 def check_command(file: Annotated[str, typer.Argument(help="campaign TOML file")]) -> None:
-    """Validate a campaign file and list its sweep points, without running anything."""
+    """Validate a campaign file, build every sweep point's simulation and list the points, without running runs."""
     from wingwatch.campaign import load_campaign, plan_campaign
+    from wingwatch.campaign.plan import check_points
     from wingwatch.cli import _user_errors, console
 
     with _user_errors():
         plan = plan_campaign(load_campaign(file))
+        check_points(plan)
     console.print(f"[green]ok[/]: {plan.campaign.config.name}: {len(plan.points)} sweep point(s) x "
                   f"{plan.run_indices.size} runs = {plan.n_runs} runs")
     fixed = [p for p in plan.campaign.config.sweep if not p.is_random and len(p.values) == 1]

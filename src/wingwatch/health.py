@@ -128,12 +128,18 @@ class DetectionThreshold:
     @classmethod
     def empirical(cls, fault_free_f_hat: np.ndarray, sample_period: float, window: float = 2.0,
                   quantile: float = 0.999, margin: float = 1.2) -> "DetectionThreshold":
-        """Threshold from fault-free calibration: the ``quantile`` of windowed RMS of f_hat, times ``margin``."""
+        """Threshold from fault-free calibration: the ``quantile`` of windowed RMS of f_hat, times ``margin``.
+
+        ``fault_free_f_hat`` has time on axis 0, sampled every
+        ``sample_period`` s, and any further axes (runs, agents, fault
+        channels): each lane's windowed RMS over ``window`` s, on its complete
+        windows only, enters the quantile.
+        """
         values = np.asarray(fault_free_f_hat, dtype=float)
         if values.size == 0 or not np.all(np.isfinite(values)):
             raise DesignError("calibration data must be non-empty and finite")
         samples = max(1, int(round(window / sample_period)))
-        j = windowed_rms(values, samples)[samples:]
+        j = windowed_rms(values, samples)[samples - 1:]  # from the first complete window on
         level = float(np.quantile(np.abs(j), quantile))
         return cls(margin * level, "empirical", window,
                    f"{margin} x {quantile:.3%} quantile {level:.4g} of the windowed RMS of f_hat in fault-free runs")
@@ -373,8 +379,8 @@ def disturbance_bound(disturbances, method: str) -> float:
     damage, wind = disturbances.damage, disturbances.wind
     if damage is not None:
         low, high = damage.low, damage.high
-        total += damage.scale * (max(abs(low), abs(high)) if method == "peak"
-                                 else np.sqrt((low * low + low * high + high * high) / 3.0))
+        total += abs(damage.scale) * (max(abs(low), abs(high)) if method == "peak"
+                                      else np.sqrt((low * low + low * high + high * high) / 3.0))
     if wind is not None:
         v_const = max(abs(v) for v in wind.constant_range)
         v_static = max(abs(v) for v in wind.static_max_range)

@@ -27,7 +27,7 @@ from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, StrictInt, S
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import ScenarioError, WingwatchError
+from wingwatch.errors import DesignError, ScenarioError, WingwatchError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.health import DetectionThreshold, HealthMonitor, disturbance_bound
 from wingwatch.inputs import ControlSource, ZeroInput
@@ -41,6 +41,10 @@ from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
+
+#: First run index of an empirical threshold's fault-free calibration runs: far from any study's runs, so
+#: that the calibration's random draws are independent of those of the runs the threshold then watches.
+CALIBRATION_FIRST_RUN = 2 ** 62
 
 #: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
 BUILTIN_SCENARIOS = packaged_names("scenarios")
@@ -411,7 +415,10 @@ class Scenario(_Section):
         options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
         if options.pinned:
             raise ScenarioError(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
-        result = _named("estimator.design", lambda: design.synthesize_gains(model, topology, options))
+        try:  # a DesignError stays one: an infeasible design is a finding (a campaign records it), not a typo
+            result = design.synthesize_gains(model, topology, options)
+        except DesignError as exc:
+            raise DesignError(f"estimator.design: {exc}") from None
         return result.gains, {"design_gamma": float(result.gamma), "design_options": options, "design_result": result}
 
     def build_control(self, n_agents: int) -> ControlSource:
@@ -515,9 +522,8 @@ class Scenario(_Section):
         if health.threshold == "empirical":
             calm = self.with_overrides(faults=[], actuator_failures=[], communication_failures=[], health=None,
                                        collisions=None)
-            ds = calm.build().run(health.calibration_runs)
-            values = ds["f_hat"].values
-            values = values.reshape((-1,) + values.shape[-3:]) if values.ndim > 3 else values
+            ds = calm.build().run(CALIBRATION_FIRST_RUN + np.arange(health.calibration_runs))
+            values = ds["f_hat"].transpose("time", ...).values  # time first, then run (if any), agent, fault
             step = max(1, int(round(health.period / self.simulation.record_dt)))
             return DetectionThreshold.empirical(values[::step], health.period, health.window, margin=health.margin)
         bound = health.disturbance_bound

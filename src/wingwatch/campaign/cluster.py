@@ -280,6 +280,9 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
     if scheduler is not None:
         try:
             remote = Client(scheduler, timeout="20s")
+        except ValueError as exc:  # dask's parse of the address: no port, an unknown scheme, ...
+            raise ScenarioError(f"{scheduler!r} is not a Dask scheduler address ({exc}); expected tcp://host:port, "
+                                "e.g. tcp://10.0.0.5:8786") from None
         except OSError as exc:
             raise ScenarioError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         with remote:

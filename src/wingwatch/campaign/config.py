@@ -5,7 +5,9 @@ to make at every sweep point, the sweep (scenario fields changed by dotted
 path, on a grid or by random sampling), the metrics to keep per run and
 whether to keep decimated trajectories. Errors are
 :class:`~wingwatch.errors.ScenarioError` naming the field
-(``sweep[0].values: ...``).
+(``sweep[0].values: ...``). Numbers and booleans are strict: a string or a
+boolean where a number is wanted (``runs = "2"``) is refused, not converted
+(an integer is a valid float); numbers of seconds and sampling ranges must be finite.
 
 Example
 -------
@@ -17,9 +19,10 @@ Example
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -43,6 +46,14 @@ BUILTIN_CAMPAIGNS = packaged_names("campaigns")
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
+#: The largest run index: run indices are int64.
+MAX_RUN_INDEX = 2**63 - 1
+
+_Int = Annotated[int, Field(strict=True)]
+_Float = Annotated[float, Field(strict=True, allow_inf_nan=False)]  # strict still takes a TOML integer
+_Bool = Annotated[bool, Field(strict=True)]
+_Int64 = Annotated[int, Field(strict=True, ge=-MAX_RUN_INDEX - 1, le=MAX_RUN_INDEX)]
+
 
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -54,9 +65,9 @@ class SweepParameter(_Section):
     path: str = Field(description="dotted path of a scenario field, e.g. 'faults[1].amplitude'")
     name: str | None = Field(None, description="short name for tables, figures and results coordinates")
     values: list[Any] | None = Field(None, description="grid values")
-    uniform: tuple[float, float] | None = Field(None, description="random, uniform on [low, high]")
-    log_uniform: tuple[float, float] | None = Field(None, description="random, log-uniform on [low, high] (> 0)")
-    integers: tuple[int, int] | None = Field(None, description="random integers on [low, high] inclusive")
+    uniform: tuple[_Float, _Float] | None = Field(None, description="random, uniform on [low, high]")
+    log_uniform: tuple[_Float, _Float] | None = Field(None, description="random, log-uniform on [low, high] (> 0)")
+    integers: tuple[_Int64, _Int64] | None = Field(None, description="random integers on [low, high] inclusive")
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -70,6 +81,8 @@ class SweepParameter(_Section):
             bounds = getattr(self, kind)
             if bounds is not None and not bounds[0] <= bounds[1]:
                 raise ValueError(f"{kind} needs low <= high, got {list(bounds)}")
+        if self.uniform is not None and not math.isfinite(self.uniform[1] - self.uniform[0]):
+            raise ValueError(f"uniform range {list(self.uniform)} is too wide: high - low is not a finite number")
         if self.log_uniform is not None and self.log_uniform[0] <= 0:
             raise ValueError(f"log_uniform needs low > 0, got {self.log_uniform[0]}")
         if self.name is None:
@@ -87,8 +100,8 @@ class SweepParameter(_Section):
 class SamplingSection(_Section):
     """Random sampling of the random sweep parameters (crossed with the grid)."""
 
-    points: int = Field(1, ge=1, description="number of random parameter draws")
-    seed: int = Field(0, ge=0, description="seed of the parameter sampler")
+    points: _Int = Field(1, ge=1, description="number of random parameter draws")
+    seed: _Int = Field(0, ge=0, description="seed of the parameter sampler")
 
 
 class MetricsSection(_Section):
@@ -96,11 +109,11 @@ class MetricsSection(_Section):
 
     fault: list[str] = Field(default_factory=lambda: list(FAULT_METRICS), description="fault-estimation metrics")
     agents: list[str] | None = Field(None, description="agent labels to keep (default: all)")
-    settle: float = Field(5.0, ge=0, description="s after a fault onset excluded from the error window")
-    tolerance_fraction: float = Field(0.05, gt=0, lt=1, description="convergence band / fault scale")
-    hold: float = Field(5.0, ge=0, allow_inf_nan=False,
-                        description="s the error must stay in the band before the record ends for a convergence time")
-    disturbance_ratio: bool = Field(True, description="|d| with wind over |d| of the same run without wind")
+    settle: _Float = Field(5.0, ge=0, description="s after a fault onset excluded from the error window")
+    tolerance_fraction: _Float = Field(0.05, gt=0, lt=1, description="convergence band / fault scale")
+    hold: _Float = Field(5.0, ge=0,
+                         description="s the error must stay in the band before the record ends for a convergence time")
+    disturbance_ratio: _Bool = Field(True, description="|d| with wind over |d| of the same run without wind")
 
     @field_validator("fault")
     @classmethod
@@ -116,8 +129,8 @@ class MetricsSection(_Section):
 class TrajectorySection(_Section):
     """Decimated trajectories to keep with the metrics."""
 
-    keep: bool = False
-    every: float = Field(1.0, gt=0, description="sample period of the kept trajectories, s")
+    keep: _Bool = False
+    every: _Float = Field(1.0, gt=0, description="sample period of the kept trajectories, s (a multiple of record_dt)")
     variables: list[str] = Field(default_factory=lambda: ["f", "f_hat", "d"])
 
     @field_validator("variables")
@@ -141,18 +154,21 @@ class CampaignFile(_Section):
     name: str = "campaign"
     description: str = ""
     scenario: str = Field(description="base scenario: a path (relative to the campaign file) or a built-in name")
-    runs: int = Field(ge=1, description="runs per sweep point; run r draws from the random streams (seed, r)")
-    first_run: int = Field(0, ge=0, description="index of the first run")
-    seed: int | None = Field(None, ge=0, description="base seed (default: the scenario's)")
-    common_random_numbers: bool = Field(True, description="every sweep point uses the same random streams")
-    batch_size: int | None = Field(None, ge=1, description="runs per batch (default: sized to the campaign)")
+    runs: _Int = Field(ge=1, description="runs per sweep point; run r draws from the random streams (seed, r)")
+    first_run: _Int = Field(0, ge=0, description="index of the first run")
+    seed: _Int | None = Field(None, ge=0, description="base seed (default: the scenario's)")
+    common_random_numbers: _Bool = Field(True, description="every sweep point uses the same random streams")
+    batch_size: _Int | None = Field(None, ge=1, description="runs per batch (default: sized to the campaign)")
     sweep: list[SweepParameter] = Field(default_factory=list)
     sampling: SamplingSection = SamplingSection()
     metrics: MetricsSection = MetricsSection()
     trajectories: TrajectorySection = TrajectorySection()
 
     @model_validator(mode="after")
-    def _distinct(self):
+    def _consistent(self):
+        if self.first_run > MAX_RUN_INDEX - (self.runs - 1):
+            raise ValueError(f"the last run index first_run + runs - 1 = {self.first_run + self.runs - 1} exceeds "
+                             f"{MAX_RUN_INDEX}, the largest run index (int64)")
         names = [p.name for p in self.sweep]
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:

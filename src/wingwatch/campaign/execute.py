@@ -38,7 +38,8 @@ import xarray as xr
 from wingwatch.campaign.batch import BatchTask, code_version, run_batch
 from wingwatch.campaign.cluster import connect
 from wingwatch.campaign.config import Campaign
-from wingwatch.campaign.plan import Batch, CampaignPlan, plan_campaign
+from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
+                                     simulate_first_step)
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
 from wingwatch.errors import ClusterError
 
@@ -132,25 +133,32 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     Raises
     ------
     ScenarioError
-        Bad arguments, or ``out_dir`` holding other results (or a changed campaign, on resume).
+        Bad arguments, a sweep point with runs to do that cannot be simulated
+        (:func:`~wingwatch.campaign.plan.check_points`), or ``out_dir``
+        holding other results (or a changed campaign, on resume); all before
+        anything is written or the cluster starts.
     ClusterError
         The embedded cluster's workers did not start, or a worker cannot run
         the batches (:func:`check_workers`).
     """
+    if batch_size is not None:
+        check_batch_size(batch_size)
     plan = plan_campaign(campaign)
     store = CampaignStore(out_dir)
     previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
     done = store.finished()
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
+    pending = _pending_points(plan, done)
+    check_points(plan, pending)
     warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels
-    if batch_function is run_batch and (first := _first_pending_scenario(plan, done)) is not None:
-        warm_here = functools.partial(_warm_up, first)
+    if batch_function is run_batch and pending:
+        warm_here = functools.partial(_warm_up, pending[0].scenario)
     with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
                                                                                        method):
         check_workers(dask_client)
         store.begin(plan, previous)
-        size = batch_size or campaign.config.batch_size or plan.default_batch_size(n_workers)
+        size = (campaign.config.batch_size or plan.default_batch_size(n_workers)) if batch_size is None else batch_size
         batches = plan.batches(size, done)
         if batches and batch_function is run_batch:
             _warm_up(plan.points[batches[0].point].scenario, dask_client.run)
@@ -186,13 +194,10 @@ def check_workers(client) -> None:
                            "so that results do not depend on which worker ran a batch")
 
 
-def _first_pending_scenario(plan: CampaignPlan, done: dict[int, set[int]]):
-    """The scenario of the first sweep point with runs still to do (None if every run is done)."""
+def _pending_points(plan: CampaignPlan, done: dict[int, set[int]]) -> list:
+    """The sweep points with runs still to do."""
     wanted = set(plan.run_indices.tolist())
-    for point in plan.points:
-        if wanted - done.get(point.index, set()):
-            return point.scenario
-    return None
+    return [point for point in plan.points if wanted - done.get(point.index, set())]
 
 
 def _here(function: Callable, *args):
@@ -222,17 +227,18 @@ def _warm_worker(scenario) -> None:
 
     Simulates one output sample of it, and computes the batch metrics of a
     tiny made-up batch (their kernels take seconds to compile, which each
-    worker would otherwise do at its first batch).
+    worker would otherwise do at its first batch). Never raises: an error
+    raised in ``client.run`` has each worker log its traceback.
     """
-    import dataclasses
-
     from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs
 
-    sim = scenario.build()
-    dataclasses.replace(sim, duration=sim.record_dt).run(2)
-    t, ones = np.array([0.0, 1.0]), np.ones((1, 2, 1, 1))
-    fault_metrics_of_runs(t, ones, ones, np.zeros(1), settle=0.0)
-    disturbance_ratios_of_runs(t, ones, ones)
+    try:
+        simulate_first_step(scenario)
+        t, ones = np.array([0.0, 1.0]), np.ones((1, 2, 1, 1))
+        fault_metrics_of_runs(t, ones, ones, np.zeros(1), settle=0.0)
+        disturbance_ratios_of_runs(t, ones, ones)
+    except Exception:  # noqa: BLE001 - the batches report real problems
+        pass
 
 
 def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, version: str

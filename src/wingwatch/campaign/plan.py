@@ -8,6 +8,9 @@ Sweep points
     (``"disturbances.wind.static_max_range"``, ``"faults[1].amplitude"``) and
     validated again by :func:`~wingwatch.scenario.parse_scenario`, so an
     override is checked exactly as if it were written in the scenario file.
+    What only the simulator can check (``simulation.dt`` dividing the
+    record step, design options, the initial state's shape, ...) is checked by
+    :func:`check_points`, which builds each point's simulation.
 
 Runs and random numbers
     Every point has the runs ``first_run .. first_run + runs - 1``. Run r
@@ -38,21 +41,23 @@ Example
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError
 from wingwatch.scenario import Scenario, parse_scenario
 from wingwatch.simulate import result_channels
 
-__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "set_field", "parse_path"]
+__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "simulate_first_step",
+           "check_batch_size", "set_field", "parse_path"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
 BATCH_RECORD_BUDGET = 256 * 2**20
@@ -182,7 +187,7 @@ class CampaignPlan:
     def _record_bytes_or_zero(self, point: SweepPoint) -> int:
         try:
             return self.record_bytes_per_run(point)
-        except Exception:  # noqa: BLE001 - a point that cannot be built fails in its batches, where it is recorded
+        except Exception:  # noqa: BLE001 - a point that cannot be built is check_points's to report
             return 0
 
     def record_bytes_per_run(self, point: SweepPoint) -> int:
@@ -204,8 +209,7 @@ class CampaignPlan:
 
     def batches(self, batch_size: int, done: dict[int, set[int]] | None = None) -> list[Batch]:
         """Batches of the runs not in ``done`` (point index -> finished run indices)."""
-        if batch_size < 1:
-            raise ScenarioError(f"batch size must be >= 1, got {batch_size}")
+        check_batch_size(batch_size)
         out = []
         for point in self.points:
             finished = (done or {}).get(point.index, set())
@@ -215,6 +219,57 @@ class CampaignPlan:
                 for start in range(0, consecutive.size, batch_size):
                     out.append(Batch(point.index, consecutive[start:start + batch_size]))
         return out
+
+
+def check_batch_size(batch_size: int) -> None:
+    """Refuse a batch size below one (ScenarioError)."""
+    if batch_size < 1:
+        raise ScenarioError(f"batch size must be >= 1, got {batch_size}")
+
+
+def simulate_first_step(scenario: Scenario) -> None:
+    """Build ``scenario``'s simulation and simulate two runs of it for one record step (raises what they raise)."""
+    sim = scenario.build()
+    dataclasses.replace(sim, duration=sim.record_dt).run(2)
+
+
+def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> None:
+    """Refuse a sweep point (of ``points``, default all) that is not a valid simulation.
+
+    Each point's simulation is built and simulated for one record step
+    (:func:`simulate_first_step`), as its batches would begin, so that a
+    point no batch could run (``simulation.dt`` not dividing the record step,
+    an unknown design option, a ragged initial state: a mistake in the
+    campaign) is refused before anything runs instead of having all its runs
+    recorded as failed. What the study finds is not refused: a design that is
+    infeasible at a point (:class:`~wingwatch.errors.DesignError`) or runs that
+    diverge (:class:`~wingwatch.errors.SimulationError`) are the point's
+    results, recorded with their error as every failed run is. About 0.02-0.1 s
+    a point, 0.5 s for gains designed by the LMI (and 1-2 s to load the
+    compiled kernels, at the first).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first such point's label and its error.
+    """
+    for point in plan.points if points is None else points:
+        try:
+            simulate_first_step(point.scenario)
+        except (DesignError, SimulationError):
+            continue  # an outcome of the study: its batches record it
+        except Exception as exc:  # noqa: BLE001 - whatever else the simulator raises, named with the point
+            reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
+            raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
+
+
+def _check_trajectories(campaign: Campaign, point: SweepPoint) -> None:
+    """Kept trajectories are sampled every ``trajectories.every`` s: a whole number of the point's record steps."""
+    every, record_dt = campaign.config.trajectories.every, point.scenario.simulation.record_dt
+    step = round(every / record_dt)
+    if campaign.config.trajectories.keep and (step < 1 or abs(every / record_dt - step) > 1e-6):
+        raise ScenarioError(f"trajectories.every = {every:g} s is not a multiple of the record step "
+                            f"simulation.record_dt = {record_dt:g} s (at sweep point {point.label})")
 
 
 def _draws(campaign: Campaign) -> list[dict[str, Any]]:
@@ -316,6 +371,7 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             point = SweepPoint(len(points), _label(varying or ordered), ordered, scenario,
                                _fingerprint(campaign, scenario))
             _check_agents(campaign, point)
+            _check_trajectories(campaign, point)
             points.append(point)
-    runs = np.arange(config.first_run, config.first_run + config.runs, dtype=np.int64)
+    runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
     return CampaignPlan(campaign, tuple(points), runs)

@@ -13,7 +13,11 @@ Layout of a campaign directory::
 A batch file is written to ``*.partial`` and renamed into place
 (:func:`wingwatch.results.write_results`), so a file either holds a complete
 batch or does not exist: an interrupted campaign loses only the batches in
-flight, and resuming re-plans exactly the runs that have no file. The files
+flight, and resuming re-plans exactly the runs that have no file. A batch
+file that cannot be read all the same (truncated by a full disk or a bad
+copy) is taken as missing on resume: a warning names it, it is renamed to
+``*.nc.unreadable`` and its runs are run again. Two batch files holding
+the same run of a point are refused (naming both) by resume and loading. The files
 are netCDF4/HDF5 rather than zarr because a single file per batch can be
 renamed atomically, is cheap to list, and opens in MATLAB (``ncread``) and
 every netCDF tool without extra libraries.
@@ -41,6 +45,8 @@ __all__ = ["CampaignStore", "load_campaign_results", "STATUS_OK", "STATUS_FAILED
 
 STATUS_OK, STATUS_FAILED, STATUS_MISSING = 0, 1, 2
 _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
+#: Appended to the name of a batch file found unreadable on resume (its runs are run again).
+UNREADABLE_SUFFIX = ".unreadable"
 FORMAT = "wingwatch-campaign/1"
 
 
@@ -65,6 +71,7 @@ class CampaignStore:
         self.directory = Path(directory)
         self.batch_dir = self.directory / "batches"
         self.manifest_path = self.directory / "manifest.json"
+        self.unreadable: list[Path] = []  # batch files check() could not read on resume; begin() renames them
 
     # manifest -------------------------------------------------------------
     def manifest(self) -> dict:
@@ -87,7 +94,10 @@ class CampaignStore:
         everything that determines their results must be unchanged. Resuming
         with a wingwatch version that none of the campaign's earlier sessions
         ran warns (:class:`RuntimeWarning`): the runs already stored may differ
-        from what this version computes, by rounding or more. Writes nothing.
+        from what this version computes, by rounding or more. So does each
+        batch file that cannot be read (about 4 ms a file): its runs count as
+        not done (:meth:`finished`) and :meth:`begin` renames it to
+        ``*.nc.unreadable``. Writes nothing.
 
         Raises
         ------
@@ -103,6 +113,7 @@ class CampaignStore:
         previous = self.manifest()
         self._check_same_points(plan, previous)
         self._warn_of_other_versions(previous)
+        self.unreadable = self._unreadable_batches()
         return previous
 
     def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
@@ -110,6 +121,8 @@ class CampaignStore:
         self.batch_dir.mkdir(parents=True, exist_ok=True)
         for stale in self.batch_dir.glob("*.partial"):
             stale.unlink()
+        for path in self.unreadable:  # kept for a look, out of the way of the batch that replaces it
+            path.replace(path.with_name(path.name + UNREADABLE_SUFFIX))
         self._write_manifest(plan, previous)
 
     def _check_same_points(self, plan: CampaignPlan, manifest: dict) -> None:
@@ -134,6 +147,22 @@ class CampaignStore:
                           "already stored; each batch file records the version that computed it (attribute "
                           "wingwatch_version)",
                           RuntimeWarning, stacklevel=4)
+
+    def _unreadable_batches(self) -> list[Path]:
+        """The batch files that cannot be opened, each named in a warning."""
+        import netCDF4
+
+        unreadable = []
+        for _, _, path in self.batch_files():
+            try:
+                with netCDF4.Dataset(path) as ds:
+                    ds["status"][:]
+            except Exception as exc:  # noqa: BLE001 - HDF5's OSError for a truncated file, no status, ...
+                warnings.warn(f"{path} cannot be read ({type(exc).__name__}: {exc}): its runs will be run again "
+                              f"and the file is renamed to {path.name}{UNREADABLE_SUFFIX}", RuntimeWarning,
+                              stacklevel=4)
+                unreadable.append(path)
+        return unreadable
 
     def _write_manifest(self, plan: CampaignPlan, previous: dict | None) -> None:
         campaign = plan.campaign
@@ -172,20 +201,34 @@ class CampaignStore:
         return write_results(result, self.batch_path(batch))
 
     def batch_files(self) -> list[tuple[int, range, Path]]:
-        """(point, runs, path) of every finished batch, from the file names."""
+        """(point, runs, path) of every finished batch, from the file names.
+
+        Raises :class:`~wingwatch.errors.SimulationError` naming two files
+        that hold the same run of a point (even identical ones: which to keep
+        is the user's call).
+        """
         out = []
         for path in sorted(self.batch_dir.glob("*.nc")) if self.batch_dir.exists() else []:
             match = _BATCH_NAME.match(path.name)
             if match:
                 point, first, last = (int(g) for g in match.groups())
                 out.append((point, range(first, last + 1), path))
+        reaching: dict[int, tuple[range, Path]] = {}  # per point, the file reaching the highest run so far
+        for point, runs, path in sorted(out, key=lambda entry: (entry[0], entry[1].start)):
+            if point in reaching and runs.start < reaching[point][0].stop:
+                raise SimulationError(f"{reaching[point][1].name} and {path.name} in {self.batch_dir} both hold run "
+                                      f"{runs.start} of sweep point {point}; each run must be stored once: move one "
+                                      "of the files elsewhere")
+            if point not in reaching or runs.stop > reaching[point][0].stop:
+                reaching[point] = (runs, path)
         return out
 
     def finished(self) -> dict[int, set[int]]:
-        """Point index -> run indices with a result (successful or failed)."""
+        """Point index -> run indices with a result (successful or failed), unreadable files left out."""
         done: dict[int, set[int]] = {}
-        for point, runs, _ in self.batch_files():
-            done.setdefault(point, set()).update(runs)
+        for point, runs, path in self.batch_files():
+            if path not in self.unreadable:
+                done.setdefault(point, set()).update(runs)
         return done
 
 
