@@ -1110,6 +1110,13 @@ def test_campaign_check_lists_the_points_and_the_fixed_overrides(tmp_path):
     bad.write_text('scenario = "paper_wind"\nruns = 2\n[[sweep]]\npath = "topology.n_agents"\nvalues = [8]\n')
     result = runner.invoke(app, ["campaign", "check", str(bad)])
     assert result.exit_code == 2 and "n_agents needs edges or family" in result.output
+    bracketed = tmp_path / "bracketed.toml"
+    bracketed.write_text('name = "wind [v2]"\nscenario = "paper_wind"\nruns = 2\n[[sweep]]\n'
+                         'path = "faults[1].amplitude"\nvalues = [2.0]\n')
+    result = runner.invoke(app, ["campaign", "check", str(bracketed)])
+    assert result.exit_code == 0, result.output
+    assert "ok: wind [v2]: 1 sweep point(s)" in result.output  # printed as written, not read as rich markup
+    assert "every point: faults[1].amplitude = 2.0" in result.output
 
 
 def test_a_run_with_non_finite_estimates_fails_alone_in_the_batch_metrics():

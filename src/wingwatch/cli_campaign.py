@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.markup import escape
 
 __all__ = ["register"]
 
@@ -78,8 +79,8 @@ def run_command(
             report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
                                   batch_size=batch_size, resume=resume, progress=update)
         except KeyboardInterrupt:
-            console.print(f"[yellow]interrupted[/]: finished batches are saved in {out}; "
-                          f"finish with: wingwatch campaign run {file} --out {out} --resume")
+            console.print(f"[yellow]interrupted[/]: finished batches are saved in {escape(str(out))}; "
+                          f"finish with: wingwatch campaign run {escape(str(file))} --out {escape(str(out))} --resume")
             raise typer.Exit(code=130) from None
     if not quiet:
         console.print(f"{report.runs_done} runs in {report.batches} batches of up to {report.batch_size} on "
@@ -88,7 +89,7 @@ def run_command(
                       f"{report.runs_failed} failed")
         if report.runs_failed:
             _print_failures(out)
-        console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}")
+        console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
 
 
 def _started(report) -> str:
@@ -106,7 +107,7 @@ def _print_failures(out: Path, limit: int = 5) -> None:
     failed = results["status"].values == STATUS_FAILED
     kinds = Counter(zip(results["error_type"].values[failed], results["error_message"].values[failed]))
     for (kind, message), count in kinds.most_common(limit):
-        console.print(f"[red]{count} run(s) failed[/] with {kind}: {message}", highlight=False)
+        console.print(f"[red]{count} run(s) failed[/] with {escape(f'{kind}: {message}')}", highlight=False)
 
 
 @campaign_app.command("check")
@@ -119,13 +120,14 @@ def check_command(file: Annotated[str, typer.Argument(help="campaign TOML file")
     with _user_errors():
         plan = plan_campaign(load_campaign(file))
         check_points(plan)
-    console.print(f"[green]ok[/]: {plan.campaign.config.name}: {len(plan.points)} sweep point(s) x "
+    console.print(f"[green]ok[/]: {escape(plan.campaign.config.name)}: {len(plan.points)} sweep point(s) x "
                   f"{plan.run_indices.size} runs = {plan.n_runs} runs")
     fixed = [p for p in plan.campaign.config.sweep if not p.is_random and len(p.values) == 1]
     if fixed:
-        console.print("  every point: " + ", ".join(f"{p.path} = {p.values[0]!r}" for p in fixed), highlight=False)
+        console.print("  every point: " + ", ".join(f"{p.path} = {p.values[0]!r}" for p in fixed), highlight=False,
+                      markup=False)
     for point in plan.points:
-        console.print(f"  {point.index}: {point.label} (seed {point.scenario.seed})", highlight=False)
+        console.print(f"  {point.index}: {point.label} (seed {point.scenario.seed})", highlight=False, markup=False)
 
 
 @campaign_app.command("summarize")
@@ -150,15 +152,15 @@ def summarize_command(
     if figures:
         written += write_summary_figures(results, summary, out / "figures")
     written += _paper_rows(summary, out)
-    table = Table(title=f"{results.attrs['campaign']}: statistics over runs ({confidence:.0%} CI of the mean)")
+    table = Table(title=f"{escape(results.attrs['campaign'])}: statistics over runs ({confidence:.0%} CI of the mean)")
     for column in ("point", "agent", "fault", "metric", "n", "mean", "std", "q05", "q50", "q95", "CI"):
         table.add_column(column, justify="left" if column in ("point", "metric") else "right")
     for row in render_summary_table(summary):
-        table.add_row(*row)
+        table.add_row(*map(escape, row))
     Console(width=200).print(table)
     counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
     console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
-                  f"wrote {len(written)} files to {out}")
+                  f"wrote {len(written)} files to {out}", markup=False)
 
 
 def _paper_rows(summary, out: Path) -> list[Path]:
