@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from _error_system import bounded_real_lmi
 from wingwatch.design import (
     DesignOptions, InfeasibleDesignError, SpectrumRegion, UndetectableModelError,
     UnverifiedDesignError, centralized_design, compare_designs, fault_step_response,
@@ -127,22 +128,10 @@ def test_certified_gamma_is_recomputed_from_P_not_taken_from_the_solver(paper_de
     est, P, gamma = paper_design.estimator, paper_design.info.P, paper_design.gamma
     for lam in (0.0, 4.0):
         A = est.mode_matrix(lam)
-        nw, nz = est.E1.shape[1], est.Cf.shape[0]
-        lmi = np.block([[P @ A + A.T @ P, P @ est.E1, est.Cf.T],
-                        [est.E1.T @ P, -gamma * np.eye(nw), np.zeros((nw, nz))],
-                        [est.Cf, np.zeros((nz, nw)), -gamma * np.eye(nz)]])
-        assert np.linalg.eigvalsh(lmi).max() < 0
+        assert np.linalg.eigvalsh(bounded_real_lmi(P, A, est.E1, est.Cf, gamma)).max() < 0
         # with 1 % less gamma the same P no longer works at some end (gamma is tight)
-    tight = []
-    for lam in (0.0, 4.0):
-        A = est.mode_matrix(lam)
-        nw, nz = est.E1.shape[1], est.Cf.shape[0]
-        g = 0.99 * gamma
-        lmi = np.block([[P @ A + A.T @ P, P @ est.E1, est.Cf.T],
-                        [est.E1.T @ P, -g * np.eye(nw), np.zeros((nw, nz))],
-                        [est.Cf, np.zeros((nz, nw)), -g * np.eye(nz)]])
-        tight.append(np.linalg.eigvalsh(lmi).max() >= 0)
-    assert any(tight)
+    assert any(np.linalg.eigvalsh(bounded_real_lmi(P, est.mode_matrix(lam), est.E1, est.Cf, 0.99 * gamma)).max() >= 0
+               for lam in (0.0, 4.0))
 
 
 def test_mu_is_a_change_of_coordinates(paper_design):
@@ -448,12 +437,7 @@ def test_min_gain_keeps_gamma_and_lowers_the_gain(paper_design):
     # the returned P proves it: the bounded-real LMI at gamma = loose holds at both ends of [0, 4]
     P = result.info.P
     for lam in (0.0, 4.0):
-        Ak = est.mode_matrix(lam)
-        nw, nz = est.E1.shape[1], est.Cf.shape[0]
-        lmi = np.block([[P @ Ak + Ak.T @ P, P @ est.E1, est.Cf.T],
-                        [est.E1.T @ P, -loose * np.eye(nw), np.zeros((nw, nz))],
-                        [est.Cf, np.zeros((nz, nw)), -loose * np.eye(nz)]])
-        assert np.linalg.eigvalsh(lmi).max() < 0
+        assert np.linalg.eigvalsh(bounded_real_lmi(P, est.mode_matrix(lam), est.E1, est.Cf, loose)).max() < 0
     norms, ref = result.verification.gain_norms, paper_design.verification.gain_norms
     assert max(norms["Kbar1"], norms["Kbar2"]) < max(ref["Kbar1"], ref["Kbar2"])
 

@@ -4,6 +4,7 @@ import control
 import numpy as np
 import pytest
 
+from _error_system import mode_by_hand
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.presets import paper_estimator, paper_gains, paper_model
@@ -94,16 +95,8 @@ def test_dc_gain_matches_frequency_response_at_zero():
 
 
 def _hand_mode_dc_gain(model, gains, lam):
-    """-Cf A_lambda^-1 E1 with A1, E1, C1, Cf of eq. 16 assembled here from the model (not the estimator)."""
-    A, C, E, F = model.A, model.C, model.E, model.F
-    n, q = A.shape[0], F.shape[1]
-    S = gains.mu * F.T
-    A1 = np.block([[A + F @ S, F], [-S @ (A + F @ S), -S @ F]])
-    C1 = np.hstack([C, np.zeros((C.shape[0], q))])
-    E1 = np.block([[E, np.zeros((n, q))], [-S @ E, np.eye(q)]])
-    Cf = np.hstack([S, np.eye(q)])
-    A_lam = A1 - gains.rho1 * np.vstack([gains.K1, gains.K3]) @ C1 - gains.rho2 * lam * np.vstack(
-        [gains.K2, gains.K4]) @ C1
+    """-Cf A_lambda^-1 E1 with the matrices of eq. 16 assembled by hand from the model (not the estimator)."""
+    A_lam, E1, Cf = mode_by_hand(model, gains, lam)
     return -Cf @ np.linalg.inv(A_lam) @ E1
 
 

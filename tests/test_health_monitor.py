@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from _error_system import mode_by_hand
 from wingwatch.errors import DesignError
 from wingwatch.health import HEALTH_STATES, HealthMonitor
 from wingwatch.scenario import load_scenario, parse_scenario
@@ -265,19 +266,6 @@ def _swept_gain(A, B, C) -> float:
     return max(values.max(), -best.fun)
 
 
-def _by_hand_mode(model, gains, lam):
-    """A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1 and E1, Cf of eqs. 14-16, assembled here from the model."""
-    A, C, E, F = model.A, model.C, model.E, model.F
-    n, q = A.shape[0], F.shape[1]
-    S = gains.mu * F.T
-    A1 = np.block([[A + F @ S, F], [-S @ (A + F @ S), -S @ F]])
-    C1 = np.hstack([C, np.zeros((C.shape[0], q))])
-    Kb1, Kb2 = np.vstack([gains.K1, gains.K3]), np.vstack([gains.K2, gains.K4])
-    E1 = np.block([[E, np.zeros((n, q))], [-S @ E, np.eye(q)]])
-    Cf = np.hstack([S, np.eye(q)])
-    return A1 - gains.rho1 * Kb1 @ C1 - gains.rho2 * lam * Kb2 @ C1, E1, Cf
-
-
 def test_documented_detection_of_follower1_with_the_damage_disturbance():
     """paper_no_wind, shortened to 20 s (the L and F3 faults start at 20 s, after the last record):
     J_th = 1.2 x gamma_d x 0.5 x 2 / sqrt(3), no alarm before F1's onset at 10 s, then F1 detected
@@ -296,7 +284,7 @@ def test_documented_detection_of_follower1_with_the_damage_disturbance():
     # the threshold: gamma_d by a frequency sweep over the Laplacian's modes, computed here
     model, gains = paper_model(), paper_gains()
     laplacian = np.diag(sim.topology.adjacency.sum(axis=1)) - sim.topology.adjacency
-    modes = [_by_hand_mode(model, gains, lam) for lam in np.linalg.eigvalsh(laplacian)]
+    modes = [mode_by_hand(model, gains, lam) for lam in np.linalg.eigvalsh(laplacian)]
     gamma_d = max(_swept_gain(A, E1[:, :1], Cf) for A, E1, Cf in modes)
     rms_bound = 0.5 * 2.0 / np.sqrt(3.0)  # scale 0.5 x RMS of rand[-2, 2] (uniform: 2 / sqrt 3)
     j_th = 1.2 * gamma_d * rms_bound
