@@ -1,6 +1,7 @@
 """Scenario files: the paper's Tables 1-2 encoded, switches, and errors that name the field."""
 
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -87,7 +88,13 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["disturbances"]["damage"].update(scale=np.inf), r"disturbances\.damage\.scale: .* finite number"),
     (lambda d: d["health"].update(window=np.inf), r"health\.window: Input should be a finite number"),
     (lambda d: d["health"].update(disturbance_bound=np.inf), r"health\.disturbance_bound: Input should be a finite number or Input should be 'auto'$"),
-    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]\.agent: Input should be a valid integer or Input should be a valid string$"),
+    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]: agent = true: a boolean where a number or a name"),
+    (lambda d: d["health"].update(confirm=True), r"health: confirm = true: a boolean where a number or a name"),
+    (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]: amplitude = false: a boolean where a number"),
+    (lambda d: d["health"].update(window=0.05), r"health: window \(0\.05 s\) must be a whole number >= 1 of "
+                                                 r"evaluation periods \(0\.1 s\)"),
+    (lambda d: d["health"].update(window=2.05), r"health: window \(2\.05 s\) must be a whole number"),
+
     (lambda d: d.update(seed=10 ** 23), r"seed: Input should be less than 9223372036854775808"),
     (lambda d: d["model"].update(preset=None, A=[[0.0, 1.0], [0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]],
                                  E=[[0.0], [1.0]], F=[[0.0], [1.0]]), r"model\.A: rows have different lengths \(2, 1\)"),
@@ -144,6 +151,7 @@ def test_gains_certified_for_the_pinned_graph_are_refused(tmp_path):
     unpinned = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions())
     data["estimator"]["file"] = str(write_design_file(unpinned, tmp_path / "unpinned.json"))
     assert np.array_equal(parse_scenario(data).build().estimator.gains.K1, unpinned.gains.K1)
+
 
 
 def test_file_errors(tmp_path):
@@ -219,14 +227,15 @@ def _hand_windowed_rms(values, W):
     return np.array([np.sqrt(np.mean(values[k - W + 1:k + 1] ** 2, axis=0)) for k in range(W - 1, len(values))])
 
 
-@pytest.mark.parametrize("runs", [1, 2])
-def test_empirical_threshold_from_calibration_runs(runs):
+@pytest.mark.parametrize("runs, period", [(1, 0.1), (2, 0.1), (1, 0.05)])
+def test_empirical_threshold_from_calibration_runs(runs, period):
     """threshold = "empirical": margin x the 99.9 % quantile of J (RMS of f_hat over 2 s = 20 records at
     0.1 s) over fault-free runs of the same scenario, computed here from those runs (a window of 19 or
-    21 records would be 9e-3 and 4e-4 off)."""
+    21 records would be 9e-3 and 4e-4 off). An evaluation period below the record step still takes the
+    windows in seconds: 2 s are 20 records."""
     overrides = dict(simulation={"duration": 20.0}, control={"source": "zero"})
     scenario = load_scenario("paper_no_wind").with_overrides(
-        **overrides, health={"threshold": "empirical", "calibration_runs": runs})
+        **overrides, health={"threshold": "empirical", "calibration_runs": runs, "period": period})
     threshold = scenario.build().supervisors[0].threshold
     calm = load_scenario("paper_no_wind").with_overrides(**overrides, faults=[], health=None).build().run(
         CALIBRATION_FIRST_RUN + np.arange(runs))  # runs of their own, not those the threshold watches
@@ -234,6 +243,31 @@ def test_empirical_threshold_from_calibration_runs(runs):
     J = np.concatenate([_hand_windowed_rms(f_hat[r], 20).ravel() for r in range(runs)])
     assert threshold.method == "empirical"
     assert threshold.value == pytest.approx(1.2 * np.quantile(J, 0.999), rel=1e-9)
+
+
+def test_empirical_threshold_needs_a_complete_window_in_the_calibration_runs():
+    scenario = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 10.0}, control={"source": "zero"},
+        health={"threshold": "empirical", "calibration_runs": 1, "window": 50.0})
+    with pytest.raises(ScenarioError, match=r"health: calibration runs of 100 samples \(10 s\) hold no complete "
+                                            r"window of 50 s"):
+        scenario.build()
+
+
+def test_accommodation_warns_when_the_fault_channel_lies_outside_the_range_of_B():
+    """Paper model: B^+ F = -1/3, and (I - B B^+) F = F + B / 3 has 97 % of the norm of F."""
+    from wingwatch.health import PartialAccommodationWarning
+
+    B, F = np.array([0.0, 3.5, 3.5, 3.5]), np.array([3.5, -7.0, 3.5, 0.0])
+    share = np.linalg.norm(F - B * (B @ F) / (B @ B)) / np.linalg.norm(F)
+    assert round(100 * share) == 97
+    scenario = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 10.0},
+                                                             health={"accommodate": True})
+    with pytest.warns(PartialAccommodationWarning, match="97% of the fault channel F lies outside the range of B"):
+        scenario.build()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PartialAccommodationWarning)
+        load_scenario("multi_fault").with_overrides(simulation={"duration": 10.0}).build()  # F = B
 
 
 def test_multi_fault_scenario_loads_builds_and_runs():

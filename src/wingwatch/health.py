@@ -34,7 +34,24 @@ from wingwatch.errors import DesignError, SimulationError
 from wingwatch.estimator import ErrorSystem
 from wingwatch.supervision import Supervisor
 
-__all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES"]
+__all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
+           "uncancellable_fault_fraction", "PartialAccommodationWarning"]
+
+
+class PartialAccommodationWarning(UserWarning):
+    """Accommodation can cancel only the part of F f that the inputs can produce (F outside the range of B)."""
+
+
+def uncancellable_fault_fraction(model) -> float:
+    """||(I - B B^+) F|| / ||F|| (Frobenius): the share of the fault channel no command can cancel.
+
+    0 when F lies in the range of B (an actuator fault, F = B); accommodation
+    by c = B^+ F f_hat then removes F f exactly. Otherwise B c is the least
+    squares fit of F f_hat and the rest of the fault stays in the plant.
+    """
+    B, F = np.asarray(model.B, dtype=float), np.asarray(model.F, dtype=float)
+    rest = F - B @ (np.linalg.pinv(B) @ F)
+    return float(np.linalg.norm(rest) / np.linalg.norm(F))
 
 
 def peak_to_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, decay_to: float = 1e-9) -> np.ndarray:
@@ -139,6 +156,9 @@ class DetectionThreshold:
         if values.size == 0 or not np.all(np.isfinite(values)):
             raise DesignError("calibration data must be non-empty and finite")
         samples = max(1, int(round(window / sample_period)))
+        if values.shape[0] < samples:
+            raise DesignError(f"calibration runs of {values.shape[0]} samples ({values.shape[0] * sample_period:g} s) "
+                              f"hold no complete window of {window:g} s; lengthen the runs or shorten the window")
         j = windowed_rms(values, samples)[samples - 1:]  # from the first complete window on
         level = float(np.quantile(np.abs(j), quantile))
         return cls(margin * level, "empirical", window,
@@ -177,7 +197,9 @@ class HealthMonitor(Supervisor):
 
     With ``accommodate=True`` a detected UAV's command is corrected by
     c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
-    B, as for an actuator fault), subtracted from the command.
+    B, as for an actuator fault), subtracted from the command. Where F does
+    not lie in the range of B only part of the fault is cancelled
+    (:func:`uncancellable_fault_fraction`; a scenario warns when it builds such a monitor).
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable.

@@ -17,8 +17,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import warnings
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args
 
 import numpy as np
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError,
@@ -29,7 +30,8 @@ from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import DesignError, ScenarioError, WingwatchError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
-from wingwatch.health import DetectionThreshold, HealthMonitor, disturbance_bound
+from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
+                              uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model
@@ -50,8 +52,26 @@ CALIBRATION_FIRST_RUN = 2 ** 62
 BUILTIN_SCENARIOS = packaged_names("scenarios")
 
 
+def _admits_bool(annotation) -> bool:
+    """Whether a field of this type may hold true/false (bool itself, or a union or optional with bool, or Any)."""
+    if annotation is bool or annotation is Any:
+        return True
+    return any(_admits_bool(member) for member in get_args(annotation))
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_for_a_number(cls, data):
+        """Refuse TOML's true/false where a number or a name is wanted (pydantic would read true as 1)."""
+        if isinstance(data, dict):
+            for name, value in data.items():
+                field = cls.model_fields.get(name)
+                if field is not None and isinstance(value, bool) and not _admits_bool(field.annotation):
+                    raise ValueError(f"{name} = {str(value).lower()}: a boolean where a number or a name is wanted")
+        return data
 
 
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:
@@ -311,6 +331,15 @@ class HealthSection(_Section):
             raise ValueError("disturbance_bound must be > 0 or 'auto'")
         return value
 
+    @model_validator(mode="after")
+    def _whole_window(self):
+        """Refuse a window that J's evaluation would round to a whole number of periods, instead of rounding it."""
+        periods = self.window / self.period
+        if self.threshold != "peak" and (periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6):
+            raise ValueError(f"window ({self.window:g} s) must be a whole number >= 1 of evaluation periods "
+                             f"({self.period:g} s): J is the RMS of the last window / period evaluations")
+        return self
+
 
 class CollisionSection(_Section):
     """Collision handling (needs the flight layer's [flight.collision] detection)."""
@@ -505,6 +534,10 @@ class Scenario(_Section):
                 self.health.confirm, accommodate=self.health.accommodate,
                 crosstalk_fraction=self.health.crosstalk_fraction, topology=topology))
             supervisors.append(monitor)
+            if self.health.accommodate and (rest := uncancellable_fault_fraction(estimator.model)) > 1e-9:
+                warnings.warn(f"health.accommodate: {rest:.0%} of the fault channel F lies outside the range of B "
+                              "(||(I - B B^+) F|| / ||F||), so the command correction B^+ F f_hat cancels only the "
+                              "rest of each fault", PartialAccommodationWarning, stacklevel=2)
         if self.collisions is not None and self.collisions.enabled:
             if self.control.source != "flight":
                 raise ScenarioError("collisions: collision handling needs control.source = 'flight'")
@@ -524,8 +557,9 @@ class Scenario(_Section):
                                        collisions=None)
             ds = calm.build().run(CALIBRATION_FIRST_RUN + np.arange(health.calibration_runs))
             values = ds["f_hat"].transpose("time", ...).values  # time first, then run (if any), agent, fault
-            step = max(1, int(round(health.period / self.simulation.record_dt)))
-            return DetectionThreshold.empirical(values[::step], health.period, health.window, margin=health.margin)
+            step = max(1, int(round(health.period / self.simulation.record_dt)))  # J's samples: every step records
+            return DetectionThreshold.empirical(values[::step], step * self.simulation.record_dt, health.window,
+                                                margin=health.margin)
         bound = health.disturbance_bound
         if bound == "auto":
             bound = disturbance_bound(disturbances, health.threshold)
