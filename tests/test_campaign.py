@@ -183,6 +183,52 @@ def test_two_batch_files_holding_the_same_run_are_refused_naming_both(campaign_d
         store.finished()
 
 
+def _stored_campaign(campaign_dir, folder: Path, batches=((0, [0, 1, 2]), (0, [3, 4]))):
+    """The small campaign's manifest and tiny batch files (status only), without simulating."""
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    store = CampaignStore(folder)
+    store.prepare(plan, resume=False)
+    for point, runs in batches:
+        batch = Batch(point, np.array(runs))
+        status = xr.DataArray(np.zeros(len(runs), dtype=np.int8), coords={"run": batch.runs})
+        store.write_batch(batch, xr.Dataset({"status": status},
+                                            attrs={"fingerprint": plan.points[point].fingerprint}))
+    return plan, store
+
+
+@pytest.mark.parametrize("damage, named", [
+    (lambda m: {"format": m["format"]}, "no field 'name'"),
+    (lambda m: m["points"][1].pop("fingerprint") and None, "points[1]: no field 'fingerprint'"),
+    (lambda m: m.update(runs="abc"), "'runs' is str, not list"),
+    (lambda m: m.update(runs=[0, "1"]), "'runs' must be a list of integer run indices"),
+    (lambda m: m.update(format="something-else/9"), "format 'something-else/9', expected 'wingwatch-campaign/1'"),
+    (lambda m: [], "a JSON object expected, got list"),
+])
+def test_a_damaged_manifest_is_refused_naming_the_file_and_the_problem(campaign_dir, tmp_path, damage, named):
+    plan, store = _stored_campaign(campaign_dir, tmp_path)
+    manifest = json.loads(store.manifest_path.read_text())
+    changed = damage(manifest)
+    store.manifest_path.write_text(json.dumps(manifest if changed is None else changed))
+    expected = f"{store.manifest_path} is not a valid campaign manifest: {named}"
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output and expected in said(result), result.output
+    for reading in (lambda: load_campaign_results(tmp_path), lambda: store.check(plan, resume=True)):
+        with pytest.raises(ScenarioError, match=re.escape(expected)):
+            reading()
+
+
+def test_a_batch_file_holding_other_runs_than_its_name_says_is_refused_naming_it(campaign_dir, tmp_path):
+    _, store = _stored_campaign(campaign_dir, tmp_path, [(0, [0, 1, 2, 3, 4])])
+    (store.batch_dir / "p0000_r0000009-0000009.nc").write_bytes(
+        (store.batch_dir / "p0000_r0000000-0000004.nc").read_bytes())  # a copy renamed: runs 0-4 again
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert "p0000_r0000009-0000009.nc holds runs 0-4 of sweep point 0, not those its name says (runs 9-9 of " \
+        "point 0)" in said(result)
+    with pytest.raises(SimulationError, match="r0000009-0000009.nc holds runs 0-4"):
+        load_campaign_results(tmp_path)
+
+
 def test_resume_refuses_a_changed_campaign(campaign_dir, cluster, tmp_path):
     run_campaign(load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml")),
                  tmp_path, scheduler=cluster.scheduler_address)
@@ -745,6 +791,30 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "simulation_dt=0.02 cannot be simulated: OverflowError: cannot convert float infinity to integer" in \
         said(result)
+
+
+def test_check_and_run_refuse_a_point_whose_metrics_window_starts_after_the_last_record(campaign_dir, tmp_path,
+                                                                                          monkeypatch):
+    from wingwatch.campaign import execute
+
+    started = []
+    monkeypatch.setattr(execute, "connect", lambda *args, **kwargs: started.append(args))
+    text = builtin_scenario_path("paper_wind").read_text().replace("duration = 400.0", "duration = 22.0")
+    (campaign_dir / "short22.toml").write_text(text)  # faults begin at 20 s; metrics.settle is 5 s
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("short.toml", "short22.toml"), "late_window.toml")
+    for command in (["check", str(path)], ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]):
+        result = runner.invoke(app, ["campaign", *command])
+        assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+        assert "sweep point wind=False, estimator_mu=1.2: the fault metrics' window of agent" in said(result)
+        assert "starts at 25 s (fault onset 20 s + metrics.settle 5 s), after the last record at 21.9 s; " \
+            "lengthen the run (simulation.duration) or lower metrics.settle" in said(result)
+    assert not (tmp_path / "out").exists() and started == []
+    for fits in ('[metrics]\nsettle = 1.5\n', '[metrics]\nfault = []\n'):  # a window that holds records, none kept
+        path.write_text(CAMPAIGN.replace("short.toml", "short22.toml") + fits)
+        result = runner.invoke(app, ["campaign", "check", str(path)])
+        assert result.exit_code == 0 and "ok:" in result.output, result.output
+    plan = plan_campaign(load_campaign(path))  # without fault metrics the runs succeed
+    assert (run_batch(execute._task(plan, plan.batches(2)[0]))["status"].values == STATUS_OK).all()
 
 
 def test_the_warm_up_never_raises_so_that_dask_logs_no_traceback(campaign_dir):

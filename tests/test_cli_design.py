@@ -77,3 +77,22 @@ def test_design_refuses_a_json_path_it_cannot_write_before_designing(tmp_path, m
     result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--json", str(tmp_path)])
     assert result.exit_code == 2 and not isinstance(result.exception, Exception)
     assert f"cannot write {tmp_path}: it is a directory" in result.output
+
+
+def test_design_refuses_gamma_that_the_objective_does_not_use():
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--gamma", "5"])
+    assert result.exit_code == 2 and "only used with objective 'min_gain'" in result.output
+
+
+def test_design_warns_about_scenario_design_options_it_does_not_use(tmp_path):
+    from wingwatch.scenario import builtin_scenario_path
+
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    text = text.replace('gains = "paper"', 'gains = "design"').replace("rho1 = 0.5", "rho1 = 0.7")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(text.replace("mu = 1.2", "mu = 1.2\n\n[estimator.design]\ndecay_rate = 1.0\n"
+                                                 "gain_bound = 400.0", 1))
+    result = CliRunner().invoke(_app(), ["design", "--scenario", str(scenario), "--no-compare"])
+    assert result.exit_code == 0, result.output
+    warning = next(line for line in result.output.splitlines() if line.startswith("warning:"))
+    assert "estimator.rho1, estimator.design.gain_bound differ" in warning and "decay_rate" not in warning

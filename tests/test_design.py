@@ -327,6 +327,34 @@ def test_bad_options_are_refused():
         DesignOptions(decay_rate=5.0, disk_radius=2.0)
 
 
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(sweep_points="abc"), "sweep_points must be an integer"),
+    (dict(sweep_points=True), "sweep_points must be an integer"),
+    (dict(sweep_points=3.7), "sweep_points must be an integer"),
+    (dict(backoff="x"), "backoff must be a number"),
+    (dict(objective="min_gain", gamma="abc"), "gamma must be a number"),
+    (dict(gamma=0.3), "gamma = 0.3 is only used with objective 'min_gain'"),
+    (dict(rho1="0.5"), "rho1 must be a number"),
+    (dict(mu=True), "mu must be a number"),
+    (dict(pinned="no"), "pinned must be true or false"),
+    (dict(reduce_outputs="no"), "reduce_outputs must be true or false"),
+    (dict(solver=3), "solver must be one of"),
+    (dict(solver_options={1: 2}), "solver_options must be a dict"),
+])
+def test_wrongly_typed_options_are_refused_naming_the_field(kwargs, message):
+    with pytest.raises(DesignError, match=message):
+        DesignOptions(**kwargs)
+
+
+@pytest.mark.parametrize("solver", ["CLARABEL", "SCS"])
+def test_unknown_solver_setting_is_a_design_error_naming_it(solver):
+    options = DesignOptions(solver=solver, solver_options={"bogus": 1})
+    with pytest.raises(DesignError, match="solver_options bogus"):
+        synthesize_gains(paper_model(), Topology.paper_both_way(), options)
+    with pytest.raises(DesignError, match="solver_options bogus"):
+        centralized_design(paper_model(), Topology.paper_both_way(), options)
+
+
 def test_a_wrong_solver_answer_is_caught(monkeypatch):
     """If the solver returned a bad P / gains with status optimal, verification must refuse them."""
     import wingwatch.design.synthesis as synthesis
@@ -478,6 +506,21 @@ def test_design_file_round_trip(paper_design, tmp_path):
         load_design_file(tmp_path / "bad.json")
     with pytest.raises(DesignError, match="does not exist"):
         load_design_file(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"mu": "x"}, "mu must be a number, got 'x'"),
+    ({"rho1": True}, "rho1 must be a number"),
+    ({"K2": "abc"}, "K2 must be a matrix of numbers"),
+    ({"K3": [[1, "a"]]}, "K3 must be a matrix of numbers"),
+    ({"K4": [[float("nan")] * 3]}, "K4 must hold finite numbers"),
+    ({"K1": [[1e308] * 3] * 4}, "K1 has an entry of 1e[+]308"),
+])
+def test_malformed_design_file_values_name_the_file_and_field(tmp_path, change, message):
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps({**paper_estimator().gains.to_dict(), **change}))
+    with pytest.raises(DesignError, match=f"design file {path}: {message}"):
+        load_design_file(path)
 
 
 def test_hinf_norm_agrees_with_sweep_for_paper_gains():

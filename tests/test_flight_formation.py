@@ -68,8 +68,16 @@ def test_overlapping_slots_are_refused():
     ({"formation": {"shape": "explicit"}}, "offsets"),
     ({"formation": {"shape": "star"}}, "flight.formation.shape"),
     ({"leader_path": {"kind": "turn"}}, "turn_rate"),
+    ({"leader_path": {"kind": "straight", "turn_rate_deg_s": 3.0}}, "turn_rate_deg_s not used with kind 'straight'"),
+    ({"formation": {"shape": "line", "side": "right"}}, "formation.side is not used with shape 'line'"),
+    ({"formation": {"shape": "paper", "angle_deg": 30.0}}, "formation.angle_deg is not used with shape 'paper'"),
+    ({"formation": {"shape": "explicit", "spacing": 9.0, "offsets": [[-9, 0]] * 3}}, "formation.spacing"),
     ({"leader_path": {"kind": "waypoints", "waypoints": [[0, 0], [0, 0]]}}, "coincide"),
     ({"airspeed": 30.0}, "min_speed <= airspeed <= max_speed"),
+    ({"airspeed": 1e300, "max_speed": 1e301}, "flight.airspeed: Input should be less than 1000"),
+    ({"max_speed": 1e301}, "flight.max_speed: Input should be less than 1000"),
+    ({"max_lateral_accel": 1e300}, "flight.max_lateral_accel: Input should be less than 1000"),
+    ({"escape": {"speed": 2e3}}, "flight.escape.speed"),
     ({"pn_gain": 3.0}, "flight.pn_gain"),  # misspelt key: extra fields are forbidden
 ])
 def test_bad_values_are_refused_naming_the_field(data, field):

@@ -94,6 +94,10 @@ def test_waypoint_loop_returns_to_start():
     (dict(kind="waypoints", waypoints=[(0, 0)]), "at least two"),
     (dict(speed=0.0), "speed"),
     (dict(kind="spiral"), "unknown"),
+    (dict(kind="straight", turn_rate_deg_s=3.0), "turn_rate_deg_s not used with kind 'straight'"),
+    (dict(kind="straight", turn_start=5.0, loop=True), "turn_start, loop not used"),
+    (dict(kind="turn", turn_rate_deg_s=3.0, waypoints=[(0, 0), (1, 0)]), "waypoints not used"),
+    (dict(kind="waypoints", waypoints=[(0, 0), (1, 0)], heading_deg=30.0), "heading_deg not used"),
 ])
 def test_bad_paths_are_refused(kwargs, message):
     with pytest.raises(ScenarioError, match=message):

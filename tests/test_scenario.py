@@ -91,6 +91,7 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]: agent = true: a boolean where a number or a name"),
     (lambda d: d["health"].update(confirm=True), r"health: confirm = true: a boolean where a number or a name"),
     (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]: amplitude = false: a boolean where a number"),
+    (lambda d: d["flight"].update(png_gain=True), r"flight: png_gain = true: a boolean where a number or a name"),
     (lambda d: d["health"].update(window=0.05), r"health: window \(0\.05 s\) must be a whole number >= 1 of "
                                                  r"evaluation periods \(0\.1 s\)"),
     (lambda d: d["health"].update(window=2.05), r"health: window \(2\.05 s\) must be a whole number"),

@@ -23,7 +23,7 @@ PRESETS = ("paper",)
 
 
 def _problem(preset: str | None, scenario: Path | None):
-    """(model, topology, reference designs to compare with) for a preset or a scenario file."""
+    """(model, topology, reference designs to compare with, the scenario's design options by key)."""
     if (preset is None) == (scenario is None):
         raise WingwatchError("give exactly one of --preset NAME or --scenario FILE")
     if preset is not None:
@@ -32,7 +32,7 @@ def _problem(preset: str | None, scenario: Path | None):
         from wingwatch.presets import paper_estimator, paper_model
         from wingwatch.topology import Topology
 
-        return paper_model(), Topology.paper_both_way(), {"paper (eq. 30)": paper_estimator()}
+        return paper_model(), Topology.paper_both_way(), {"paper (eq. 30)": paper_estimator()}, {}
     try:
         from wingwatch.scenario import load_scenario  # the scenario module (imported lazily)
     except ImportError as exc:
@@ -45,7 +45,12 @@ def _problem(preset: str | None, scenario: Path | None):
 
         gains, _ = loaded.build_gains(model, topology)
         references[f"scenario ({loaded.estimator.gains})"] = IntermediateEstimator(model, gains)
-    return model, topology, references
+    est = getattr(loaded, "estimator", None)
+    given = {f"estimator.{name}": (name, getattr(est, name)) for name in ("rho1", "rho2", "mu")
+             if name in getattr(est, "model_fields_set", ())}
+    design = getattr(est, "design", None) or {}
+    given.update({f"estimator.design.{name}": (name, value) for name, value in design.items()})
+    return model, topology, references, given
 
 
 def _comparison_table(comparison) -> Table:
@@ -85,19 +90,23 @@ def design_command(
     compare: Annotated[bool, typer.Option(help="Compare with the preset's printed gains.")] = True,
 ) -> None:
     """Synthesise distributed-estimator gains with an LMI certificate, verify them, and report."""
-    from wingwatch.cli import _check_writable, _user_errors
+    from wingwatch.cli import _check_writable, _user_errors, _warn
     from wingwatch.design import (DesignOptions, SpectrumRegion, compare_designs, synthesize_gains,
                                   write_design_file)
 
     console = Console()
     with _user_errors():
-        model, topology, references = _problem(preset, scenario)
+        model, topology, references, given = _problem(preset, scenario)
         if json_out is not None:
             _check_writable(json_out)
         options = DesignOptions(rho1=rho1, rho2=rho2, mu=mu, decay_rate=decay_rate,
                                 disk_center=disk_center, disk_radius=disk_radius or None,
                                 gain_bound=gain_bound or None, objective=objective, gamma=gamma,
                                 solver=solver, pinned=pinned)
+        ignored = [key for key, (name, value) in given.items() if getattr(options, name, None) != value]
+        if ignored:  # the command line is the only source of options: say so rather than drop them silently
+            _warn(f"the scenario's {', '.join(ignored)} differ from this design's options and are not used: "
+                  "`wingwatch design` takes its options from the command line only (see --help)")
         target = SpectrumRegion.from_topology(topology, pinned=pinned, margin=margin) if margin else topology
         result = synthesize_gains(model, target, options)
         console.print(result.report(), markup=False, highlight=False, soft_wrap=True)

@@ -19,11 +19,11 @@ import json
 import math
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_args
+from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError,
-                      field_validator, model_validator)
+from pydantic import (AfterValidator, Field, StrictInt, StrictStr, ValidationError, field_validator,
+                      model_validator)
 
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.collisions import CollisionMonitor
@@ -35,6 +35,7 @@ from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommod
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model
+from wingwatch.sections import Section
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
 from wingwatch.simulate import Simulation
@@ -52,28 +53,6 @@ CALIBRATION_FIRST_RUN = 2 ** 62
 BUILTIN_SCENARIOS = packaged_names("scenarios")
 
 
-def _admits_bool(annotation) -> bool:
-    """Whether a field of this type may hold true/false (bool itself, or a union or optional with bool, or Any)."""
-    if annotation is bool or annotation is Any:
-        return True
-    return any(_admits_bool(member) for member in get_args(annotation))
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _no_bool_for_a_number(cls, data):
-        """Refuse TOML's true/false where a number or a name is wanted (pydantic would read true as 1)."""
-        if isinstance(data, dict):
-            for name, value in data.items():
-                field = cls.model_fields.get(name)
-                if field is not None and isinstance(value, bool) and not _admits_bool(field.annotation):
-                    raise ValueError(f"{name} = {str(value).lower()}: a boolean where a number or a name is wanted")
-        return data
-
-
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:
     if len({len(row) for row in rows}) > 1:
         raise ValueError(f"rows have different lengths ({', '.join(str(len(row)) for row in rows)})")
@@ -84,7 +63,7 @@ Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
 AgentRef = Union[StrictInt, StrictStr]  # an index or a label; strict, so that true is not read as agent 1
 
 
-class SimulationSection(_Section):
+class SimulationSection(Section):
     """Time grid and run settings."""
 
     duration: float = Field(400.0, gt=0, description="simulated time, s")
@@ -94,7 +73,7 @@ class SimulationSection(_Section):
     runs: int = Field(1, ge=1, description="runs in one batch (seeds by run index)")
 
 
-class ModelSection(_Section):
+class ModelSection(Section):
     """The per-agent linear model: a preset or explicit matrices."""
 
     preset: Literal["paper"] | None = Field(None, description="default 'paper' when no matrices are given")
@@ -122,7 +101,7 @@ class ModelSection(_Section):
         return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
 
 
-class TopologySection(_Section):
+class TopologySection(Section):
     """The communication graph: a preset, a generated family, an edge list or an adjacency matrix."""
 
     preset: Literal["paper_both_way", "paper_fig4"] | None = Field(
@@ -169,7 +148,7 @@ class TopologySection(_Section):
         return topo
 
 
-class EstimatorSection(_Section):
+class EstimatorSection(Section):
     """Estimator gains: the paper's, inline, from a design file, or designed at start."""
 
     gains: Literal["paper", "inline", "file", "design"] = "paper"
@@ -197,7 +176,7 @@ class EstimatorSection(_Section):
         return self
 
 
-class _FaultBase(_Section):
+class _FaultBase(Section):
     agent: AgentRef = Field(description="agent index (0 = leader) or label (L, F1, ...)")
     channel: int = Field(0, ge=0)
     onset: float = Field(0.0, ge=0, description="s")
@@ -236,7 +215,7 @@ class SinusoidFault(_FaultBase):
 FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault], Field(discriminator="kind")]
 
 
-class ActuatorFailureEntry(_Section):
+class ActuatorFailureEntry(Section):
     agent: AgentRef
     kind: Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
     onset: float = Field(ge=0)
@@ -246,7 +225,7 @@ class ActuatorFailureEntry(_Section):
     enabled: bool = True
 
 
-class DamageSection(_Section):
+class DamageSection(Section):
     """Component damage, eq. 31."""
 
     enabled: bool = True
@@ -265,7 +244,7 @@ class DamageSection(_Section):
         return self
 
 
-class WindSection(_Section):
+class WindSection(Section):
     """Wind, eqs. 23-26 with Table 2's parameters."""
 
     enabled: bool = True
@@ -284,12 +263,12 @@ class WindSection(_Section):
     channel: int = Field(0, ge=0)
 
 
-class DisturbanceSection(_Section):
+class DisturbanceSection(Section):
     damage: DamageSection | None = None
     wind: WindSection | None = None
 
 
-class CommunicationFailureEntry(_Section):
+class CommunicationFailureEntry(Section):
     """A radio failure (Section 2.2.2 (3)); a permanent one makes the UAV leave by default."""
 
     agent: AgentRef
@@ -300,7 +279,7 @@ class CommunicationFailureEntry(_Section):
     enabled: bool = True
 
 
-class ReconfigurationSection(_Section):
+class ReconfigurationSection(Section):
     """What happens when a UAV leaves: the rewiring rule and the gain re-verification policy."""
 
     rewire: Literal["lowest_follower", "leader", "none"] = "lowest_follower"
@@ -308,7 +287,7 @@ class ReconfigurationSection(_Section):
     tolerance: float = Field(0.01, ge=0, description="accepted relative rise of the H-infinity norm")
 
 
-class HealthSection(_Section):
+class HealthSection(Section):
     """The health monitor: detection threshold, evaluation, accommodation."""
 
     enabled: bool = True
@@ -341,20 +320,20 @@ class HealthSection(_Section):
         return self
 
 
-class CollisionSection(_Section):
+class CollisionSection(Section):
     """Collision handling (needs the flight layer's [flight.collision] detection)."""
 
     enabled: bool = True
     damaged: bool = Field(True, description="colliding UAVs leave the formation (true) or stay (false)")
 
 
-class ControlSection(_Section):
+class ControlSection(Section):
     """Where u comes from: zero input, or the formation flight layer ([flight] table)."""
 
     source: Literal["zero", "flight"] = "zero"
 
 
-class Scenario(_Section):
+class Scenario(Section):
     """A validated scenario file."""
 
     name: str = "scenario"

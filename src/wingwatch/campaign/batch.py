@@ -186,7 +186,8 @@ def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, agents: list, task: 
     """
     config = task.metrics
     per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
-                                    tolerance_fraction=config.tolerance_fraction, hold=config.hold)
+                                    tolerance_fraction=config.tolerance_fraction, hold=config.hold) \
+        if config.fault else {}  # none kept: a window without records is no failure
     kept = [agents.index(agent) for agent in config.agents] if config.agents else slice(None)
     out = {name: per_run[name][:, kept] for name in config.fault}
     if config.disturbance_ratio:

@@ -54,7 +54,7 @@ import numpy as np
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError
 from wingwatch.scenario import Scenario, parse_scenario
-from wingwatch.simulate import result_channels
+from wingwatch.simulate import Simulation, result_channels
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "simulate_first_step",
            "check_batch_size", "set_field", "parse_path"]
@@ -227,10 +227,14 @@ def check_batch_size(batch_size: int) -> None:
         raise ScenarioError(f"batch size must be >= 1, got {batch_size}")
 
 
-def simulate_first_step(scenario: Scenario) -> None:
-    """Build ``scenario``'s simulation and simulate two runs of it for one record step (raises what they raise)."""
+def simulate_first_step(scenario: Scenario) -> Simulation:
+    """Build ``scenario``'s simulation and simulate two runs of it for one record step (raises what they raise).
+
+    Returns the simulation built.
+    """
     sim = scenario.build()
     dataclasses.replace(sim, duration=sim.record_dt).run(2)
+    return sim
 
 
 def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> None:
@@ -241,7 +245,9 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     point no batch could run (``simulation.dt`` not dividing the record step,
     an unknown design option, a ragged initial state: a mistake in the
     campaign) is refused before anything runs instead of having all its runs
-    recorded as failed. What the study finds is not refused: a design that is
+    recorded as failed. So is a point whose fault metrics' window
+    (t >= onset + ``metrics.settle``) starts after its last record, when
+    fault metrics are kept. What the study finds is not refused: a design that is
     infeasible at a point (:class:`~wingwatch.errors.DesignError`) or runs that
     diverge (:class:`~wingwatch.errors.SimulationError`) are the point's
     results, recorded with their error as every failed run is. About 0.02-0.1 s
@@ -255,12 +261,29 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     """
     for point in plan.points if points is None else points:
         try:
-            simulate_first_step(point.scenario)
+            sim = simulate_first_step(point.scenario)
         except (DesignError, SimulationError):
             continue  # an outcome of the study: its batches record it
         except Exception as exc:  # noqa: BLE001 - whatever else the simulator raises, named with the point
             reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
             raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
+        _check_metric_window(plan.campaign, point, sim)
+
+
+def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
+    """The fault metrics' window, t >= onset + settle (settle for an agent without a fault), must hold a record."""
+    settle = campaign.config.metrics.settle
+    if not campaign.config.metrics.fault:
+        return
+    onsets = sim.fault_onsets()
+    starts = np.where(np.isfinite(onsets), onsets, 0.0) + settle
+    agent, last = int(np.argmax(starts)), float(sim.record_times()[-1])
+    if starts[agent] > last:
+        onset = f"fault onset {onsets[agent]:g} s + " if np.isfinite(onsets[agent]) else ""
+        raise ScenarioError(f"sweep point {point.label}: the fault metrics' window of agent "
+                            f"{sim.topology.labels[agent]} starts at {starts[agent]:g} s ({onset}metrics.settle "
+                            f"{settle:g} s), after the last record at {last:g} s; lengthen the run "
+                            "(simulation.duration) or lower metrics.settle")
 
 
 def _check_trajectories(campaign: Campaign, point: SweepPoint) -> None:

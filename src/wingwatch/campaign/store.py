@@ -17,7 +17,9 @@ flight, and resuming re-plans exactly the runs that have no file. A batch
 file that cannot be read all the same (truncated by a full disk or a bad
 copy) is taken as missing on resume: a warning names it, it is renamed to
 ``*.nc.unreadable`` and its runs are run again. Two batch files holding
-the same run of a point are refused (naming both) by resume and loading. The files
+the same run of a point are refused (naming both) by resume and loading, and so
+is a batch file holding other runs than its name says by loading; a damaged
+manifest (fields missing or mistyped, unknown format) by every reader. The files
 are netCDF4/HDF5 rather than zarr because a single file per batch can be
 renamed atomically, is cheap to list, and opens in MATLAB (``ncread``) and
 every netCDF tool without extra libraries.
@@ -64,6 +66,48 @@ def _sessions(manifest: dict) -> list[dict]:
                                          "wingwatch_version": manifest["wingwatch_version"]}]
 
 
+_MANIFEST_FIELDS = {"name": str, "description": str, "wingwatch_version": str, "runs": list, "parameters": list,
+                    "points": list}
+_POINT_FIELDS = {"label": str, "fingerprint": str, "has_wind": bool, "values": dict}
+
+
+def _manifest_problem(manifest: Any) -> str | None:
+    """What is wrong with a manifest read from disk (missing fields, wrong types, unknown format), or None."""
+    if not isinstance(manifest, dict):
+        return f"a JSON object expected, got {type(manifest).__name__}"
+    if manifest.get("format") != FORMAT:
+        return f"format {manifest.get('format')!r}, expected {FORMAT!r}"
+
+    def wrong(entry: dict, fields: dict, where: str) -> str | None:
+        for key, kind in fields.items():
+            if key not in entry:
+                return f"{where}no field {key!r}"
+            if not isinstance(entry[key], kind):
+                return f"{where}{key!r} is {type(entry[key]).__name__}, not {kind.__name__}"
+        return None
+
+    if problem := wrong(manifest, _MANIFEST_FIELDS, ""):
+        return problem
+    if not all(isinstance(r, int) and not isinstance(r, bool) for r in manifest["runs"]):
+        return "'runs' must be a list of integer run indices"
+    if not isinstance(manifest.get("sessions") or [], list):
+        return "'sessions' must be a list"
+    for k, session in enumerate(manifest.get("sessions") or []):
+        if not isinstance(session, dict) or (problem := wrong(session, {"wingwatch_version": str}, f"sessions[{k}]: ")):
+            return problem or f"sessions[{k}] is not an object"
+    for k, parameter in enumerate(manifest["parameters"]):
+        if not isinstance(parameter, dict) or (problem := wrong(parameter, {"name": str, "path": str},
+                                                                  f"parameters[{k}]: ")):
+            return problem or f"parameters[{k}] is not an object"
+    for k, point in enumerate(manifest["points"]):
+        if not isinstance(point, dict) or (problem := wrong(point, _POINT_FIELDS, f"points[{k}]: ")):
+            return problem or f"points[{k}] is not an object"
+        missing = [p["name"] for p in manifest["parameters"] if p["name"] not in point["values"]]
+        if missing:
+            return f"points[{k}]: no value of parameter(s) {', '.join(missing)}"
+    return None
+
+
 class CampaignStore:
     """The results directory of one campaign."""
 
@@ -79,9 +123,13 @@ class CampaignStore:
         if not self.manifest_path.exists():
             raise ScenarioError(f"{self.directory} holds no campaign results (no manifest.json)")
         try:
-            return json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            manifest = json.loads(self.manifest_path.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
             raise ScenarioError(f"cannot read {self.manifest_path}: {exc}") from None
+        problem = _manifest_problem(manifest)
+        if problem:
+            raise ScenarioError(f"{self.manifest_path} is not a valid campaign manifest: {problem}")
+        return manifest
 
     def prepare(self, plan: CampaignPlan, resume: bool) -> None:
         """:meth:`check` the directory for ``plan``, then :meth:`begin` the session."""
@@ -260,10 +308,15 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
     points = manifest["points"]
     per_point: dict[int, list[xr.Dataset]] = {}
     versions = set()
-    for point, _, path in store.batch_files():
+    for point, names, path in store.batch_files():
         if point >= len(points):
             raise SimulationError(f"{path} belongs to point {point}, but the manifest has {len(points)} points")
         ds = load_results(path)
+        held = ds["run"].values.tolist() if "run" in ds.coords else []
+        if held != list(names) or int(ds.attrs.get("point", point)) != point:
+            raise SimulationError(f"{path} holds runs {_runs_text(held)} of sweep point {ds.attrs.get('point', point)},"
+                                  f" not those its name says (runs {_runs_text(names)} of point {point}): a file "
+                                  "renamed or copied by hand? Move it elsewhere")
         if ds.attrs.get("fingerprint") != points[point]["fingerprint"]:
             raise SimulationError(f"{path} was written for a different campaign (fingerprint mismatch)")
         versions.add(str(ds.attrs.get("wingwatch_version", "unrecorded")))
@@ -281,6 +334,12 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
                       "wingwatch_version": manifest["wingwatch_version"],
                       "batch_wingwatch_versions": ", ".join(sorted(versions))}
     return combined.assign_coords(_point_coords(manifest))
+
+
+def _runs_text(runs) -> str:
+    runs = list(runs)
+    return "none" if not runs else f"{runs[0]}-{runs[-1]}" if runs == list(range(runs[0], runs[-1] + 1)) else \
+        ", ".join(map(str, runs))
 
 
 def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:

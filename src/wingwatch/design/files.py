@@ -33,6 +33,10 @@ PINNED_NOT_SIMULATED = (
     "(wingwatch design --pinned)")
 """Why a scenario refuses gains designed for the leader-pinned L + G."""
 
+#: Largest gain entry a design file may hold: beyond it the estimator's poles (and its matrices,
+#: products of gains with the model, which overflow near 1e308) are far past any usable bandwidth.
+MAX_GAIN = 1e12
+
 
 def _pair(z: complex) -> list[float]:
     return [float(np.real(z)), float(np.imag(z))]
@@ -68,7 +72,8 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
     leader-pinned L + G (see :data:`PINNED_NOT_SIMULATED`).
 
     Raises :class:`DesignError` naming the problem when the file is missing,
-    is not JSON, lacks a gain, or (``for_laplacian``) certifies L + G.
+    is not JSON, lacks a gain or holds a malformed value or a gain entry above
+    :data:`MAX_GAIN`, or (``for_laplacian``) certifies L + G.
     """
     path = Path(path)
     try:
@@ -86,6 +91,19 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
     if for_laplacian and isinstance(region, dict) and region.get("pinned"):
         raise DesignError(f"design file {path} certifies the leader-pinned L + G: {PINNED_NOT_SIMULATED}")
     weights = {k: data[k] for k in ("rho1", "rho2", "mu") if k in data}
+    for key, value in weights.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise DesignError(f"design file {path}: {key} must be a number, got {value!r}")
+    for key in ("K1", "K2", "K3", "K4"):
+        try:
+            gain = np.asarray(data[key], dtype=float)
+        except (TypeError, ValueError):
+            raise DesignError(f"design file {path}: {key} must be a matrix of numbers (nested lists)") from None
+        if not np.all(np.isfinite(gain)):
+            raise DesignError(f"design file {path}: {key} must hold finite numbers")
+        if gain.size and np.max(np.abs(gain)) > MAX_GAIN:
+            raise DesignError(f"design file {path}: {key} has an entry of {np.max(np.abs(gain)):.3g}, above "
+                              f"{MAX_GAIN:g}: the estimator matrices built from it are not finite or resolvable")
     try:
         return EstimatorGains(data["K1"], data["K2"], data["K3"], data["K4"], **weights)
     except ModelError as exc:

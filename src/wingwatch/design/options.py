@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
@@ -54,7 +55,8 @@ class DesignOptions:
         Minimise the H-infinity bound gamma, or fix ``gamma`` and minimise
         the gain bound (by bisection on the bound).
     gamma : float or None
-        The fixed H-infinity bound for ``objective="min_gain"``.
+        The fixed H-infinity bound for ``objective="min_gain"`` (refused with
+        ``"min_gamma"``, which minimises it).
     solver : {"CLARABEL", "SCS"}
         The SDP solver cvxpy calls. Clarabel (interior point) is accurate;
         SCS (first order) is offered for comparison.
@@ -99,6 +101,9 @@ class DesignOptions:
         _require(self.decay_rate, "decay_rate", positive=False)
         _require(self.disk_center, "disk_center", positive=False)
         _require(self.lmi_margin, "lmi_margin", positive=False)
+        for name in ("pinned", "reduce_outputs"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise DesignError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.disk_radius is not None:
             _require(self.disk_radius, "disk_radius", positive=True)
             if self.disk_radius <= self.decay_rate - self.disk_center:
@@ -109,19 +114,25 @@ class DesignOptions:
             _require(self.gain_bound, "gain_bound", positive=True)
         if self.objective not in ("min_gamma", "min_gain"):
             raise DesignError(f"objective must be 'min_gamma' or 'min_gain', got {self.objective!r}")
-        if self.objective == "min_gain":
-            if self.gamma is None:
-                raise DesignError("objective 'min_gain' needs a fixed gamma (the H-infinity bound to keep)")
+        if self.objective == "min_gain" and self.gamma is None:
+            raise DesignError("objective 'min_gain' needs a fixed gamma (the H-infinity bound to keep)")
+        if self.objective == "min_gamma" and self.gamma is not None:
+            raise DesignError(f"gamma = {self.gamma!r} is only used with objective 'min_gain' (objective "
+                              "'min_gamma' minimises gamma); remove it or choose objective 'min_gain'")
+        if self.gamma is not None:
             _require(self.gamma, "gamma", positive=True)
-        solver = str(self.solver).upper()
-        if solver not in SOLVERS:
+        if not isinstance(self.solver, str) or self.solver.upper() not in SOLVERS:
             raise DesignError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
-        object.__setattr__(self, "solver", solver)
-        if not isinstance(self.solver_options, dict):
-            raise DesignError("solver_options must be a dict of solver keyword arguments")
-        if self.backoff is not None and not 0 <= float(self.backoff) < 0.5:
-            raise DesignError(f"backoff must be in [0, 0.5), got {self.backoff!r}")
-        if int(self.sweep_points) < 2:
+        object.__setattr__(self, "solver", self.solver.upper())
+        if not (isinstance(self.solver_options, dict) and all(isinstance(k, str) for k in self.solver_options)):
+            raise DesignError(f"solver_options must be a dict of solver keyword arguments, got {self.solver_options!r}")
+        if self.backoff is not None:
+            _require(self.backoff, "backoff", positive=False)
+            if not self.backoff < 0.5:
+                raise DesignError(f"backoff must be in [0, 0.5), got {self.backoff!r}")
+        if isinstance(self.sweep_points, bool) or not isinstance(self.sweep_points, (int, np.integer)):
+            raise DesignError(f"sweep_points must be an integer, got {self.sweep_points!r}")
+        if self.sweep_points < 2:
             raise DesignError(f"sweep_points must be at least 2, got {self.sweep_points}")
 
     def solver_kwargs(self) -> dict:
@@ -152,10 +163,9 @@ class DesignOptions:
 
 
 def _require(value, name: str, positive: bool) -> None:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise DesignError(f"{name} must be a number, got {value!r}") from None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise DesignError(f"{name} must be a number, got {value!r}")
+    number = float(value)
     if not np.isfinite(number) or number < 0 or (positive and number == 0):
         raise DesignError(f"{name} must be a {'positive' if positive else 'non-negative'} "
                           f"finite number, got {value!r}")

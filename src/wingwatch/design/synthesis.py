@@ -167,8 +167,7 @@ class _Problem:
                 self.lmi_size += lmi.shape[0]
         objective = cp.Minimize(0) if fixed_gamma else cp.Minimize(self.gamma)
         self.problem = cp.Problem(objective, constraints)
-        self.solver = options.solver
-        self.solver_kwargs = options.solver_kwargs()
+        self.options = options
         self.solve_time = 0.0
         self.n_solves = 0
 
@@ -180,7 +179,7 @@ class _Problem:
         try:
             with warnings.catch_warnings():  # inaccuracy is judged by verification, not by cvxpy
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                self.problem.solve(solver=self.solver, **self.solver_kwargs)
+                _solve(self.problem, self.options)
             status = self.problem.status
         except cp.error.SolverError as exc:
             status = f"solver_error ({exc})"
@@ -193,6 +192,17 @@ class _Problem:
         if self.P.value is None or self.Y1.value is None:
             return None
         return self.P.value, self.Y1.value, self.Y2.value, float(self.gamma.value)
+
+
+def _solve(problem, options: DesignOptions) -> None:
+    """``problem.solve`` with the options' solver; a setting the solver rejects is a DesignError naming it."""
+    try:
+        problem.solve(solver=options.solver, **options.solver_kwargs())
+    except TypeError as exc:
+        if not options.solver_options:
+            raise
+        raise DesignError(f"solver_options {', '.join(options.solver_options)}: {options.solver} refused "
+                          f"a setting ({exc})") from None
 
 
 def _target_region(target, options: DesignOptions) -> tuple[SpectrumRegion, Topology | None]:
@@ -391,7 +401,7 @@ def centralized_design(model: LinearModel, topology: Topology, options: DesignOp
         constraints.append(P >> eps * np.eye(nx))
     problem = cp.Problem(cp.Minimize(gamma), constraints)
     start = time.perf_counter()
-    problem.solve(solver=options.solver, **options.solver_kwargs())
+    _solve(problem, options)
     return {"gamma": None if gamma.value is None else float(gamma.value),
             "solve_time": time.perf_counter() - start, "status": problem.status,
             "P": P.value, "Y1": Y1.value, "Y2": Y2.value}

@@ -21,9 +21,10 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import ConfigDict, Field, ValidationError, model_validator
 
 from wingwatch.errors import ScenarioError
+from wingwatch.sections import Section
 from wingwatch.flight.formation import FormationShape, check_slots, slot_offsets
 from wingwatch.flight.guidance import LeaderPath
 
@@ -35,8 +36,18 @@ __all__ = ["FormationConfig", "LeaderPathConfig", "EscapeConfig", "CollisionConf
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
+#: Upper limits of speeds (m/s) and accelerations (m/s^2): far above any UAV, below where the
+#: flight arithmetic (squares of speeds, figure extents) overflows.
+MAX_SPEED = 1000.0
+MAX_ACCEL = 1000.0
 
-class FormationConfig(BaseModel):
+
+#: The shapes that use each formation field given explicitly (offsets: see ``_offsets_match_shape``).
+_SHAPE_FIELDS = {"spacing": ("paper", "v", "echelon", "line", "column"), "angle_deg": ("v", "echelon"),
+                 "side": ("echelon",)}
+
+
+class FormationConfig(Section):
     """Slot geometry in the leader's frame (forward, left), m; see :mod:`wingwatch.flight.formation`."""
 
     model_config = _STRICT
@@ -55,6 +66,10 @@ class FormationConfig(BaseModel):
             raise ValueError("formation.offsets is required when formation.shape = 'explicit'")
         if self.shape != "explicit" and self.offsets is not None:
             raise ValueError(f"formation.offsets is only used with shape 'explicit', not {self.shape!r}")
+        for name, shapes in _SHAPE_FIELDS.items():
+            if name in self.model_fields_set and self.shape not in shapes:
+                raise ValueError(f"formation.{name} is not used with shape {self.shape!r} "
+                                 f"(only with {', '.join(shapes)})")
         return self
 
     def offsets_for(self, n_agents: int):
@@ -64,7 +79,7 @@ class FormationConfig(BaseModel):
         return offsets
 
 
-class LeaderPathConfig(BaseModel):
+class LeaderPathConfig(Section):
     """The leader's planned path; see :class:`wingwatch.flight.guidance.LeaderPath`."""
 
     model_config = _STRICT
@@ -92,7 +107,7 @@ class LeaderPathConfig(BaseModel):
                           self.turn_start, self.waypoints, self.loop, self.frame)
 
 
-class EscapeConfig(BaseModel):
+class EscapeConfig(Section):
     """The prescribed escape manoeuvre of a UAV that leaves the formation (docs/flight.md, section 8).
 
     The UAV first slides out of the formation along an exit track fixed in
@@ -104,14 +119,14 @@ class EscapeConfig(BaseModel):
 
     model_config = _STRICT
 
-    speed: float = Field(5.0, gt=0, description="exit speed relative to the formation, m/s")
+    speed: float = Field(5.0, gt=0, lt=MAX_SPEED, description="exit speed relative to the formation, m/s")
     distance: float = Field(60.0, gt=0, description="length of the exit track, m")
     clearance: float = Field(10.0, ge=0, description="distance the exit track keeps from the other UAVs, m")
     directions: int = Field(24, ge=4, description="candidate exit directions, evenly spaced")
     loiter_radius: float = Field(100.0, gt=0, description="radius of the circle flown around the ground station, m")
 
 
-class CollisionConfig(BaseModel):
+class CollisionConfig(Section):
     """Collision reward (eq. 22), avoidance and contact detection: the ``[flight.collision]`` table.
 
     See :mod:`wingwatch.flight.collision`. Off by default: then no
@@ -135,7 +150,7 @@ class CollisionConfig(BaseModel):
         return self
 
 
-class FlightConfig(BaseModel):
+class FlightConfig(Section):
     """Formation flight parameters (the scenario's ``[flight]`` table).
 
     Attributes
@@ -170,13 +185,13 @@ class FlightConfig(BaseModel):
     los_rate: Literal["own_motion", "relative"] = "own_motion"
     lookahead: float = Field(60.0, gt=0, description="virtual-target distance ahead of the slot, m")
     feedforward: bool = True
-    airspeed: float = Field(20.0, gt=0, description="nominal airspeed, m/s")
-    min_speed: float = Field(14.0, gt=0, description="minimum airspeed, m/s")
-    max_speed: float = Field(28.0, gt=0, description="maximum airspeed, m/s")
+    airspeed: float = Field(20.0, gt=0, lt=MAX_SPEED, description="nominal airspeed, m/s")
+    min_speed: float = Field(14.0, gt=0, lt=MAX_SPEED, description="minimum airspeed, m/s")
+    max_speed: float = Field(28.0, gt=0, lt=MAX_SPEED, description="maximum airspeed, m/s")
     speed_gain: float = Field(0.2, ge=0, description="airspeed command per metre of along-track error, 1/s")
     speed_time_constant: float = Field(1.0, gt=0, description="airspeed response time constant, s")
-    max_longitudinal_accel: float = Field(3.0, gt=0, description="airspeed rate limit, m/s^2")
-    max_lateral_accel: float = Field(20.0, gt=0, description="lateral acceleration limit, m/s^2")
+    max_longitudinal_accel: float = Field(3.0, gt=0, lt=MAX_ACCEL, description="airspeed rate limit, m/s^2")
+    max_lateral_accel: float = Field(20.0, gt=0, lt=MAX_ACCEL, description="lateral acceleration limit, m/s^2")
     max_turn_rate_deg_s: float = Field(45.0, gt=0, description="turn-rate limit, deg/s")
     leader_rate_filter: float = Field(1.0, ge=0, description="time constant of the followers' low-pass "
                                       "filter on the leader's turn rate, s (0: none)")

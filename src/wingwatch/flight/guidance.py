@@ -58,6 +58,16 @@ __all__ = ["LeaderPath", "png_acceleration", "path_reference", "PATH_CODES"]
 #: Integer codes of the path kinds inside compiled kernels.
 PATH_CODES = {"straight": 0, "turn": 0, "waypoints": 1}
 
+#: The path kinds that use each field, and the field's value when unset (refused otherwise).
+_PATH_FIELD_USES = {"start": (("straight", "turn"), (0.0, 0.0)), "heading_deg": (("straight", "turn"), 0.0),
+                    "turn_rate_deg_s": (("turn",), 0.0), "turn_start": (("turn",), 0.0),
+                    "waypoints": (("waypoints",), None), "loop": (("waypoints",), False)}
+
+
+def _is_set(value, unset) -> bool:
+    """Whether a path field differs from its unset value (sequences compared element by element)."""
+    return value is not None if unset is None else np.ravel(value).tolist() != np.ravel(unset).tolist()
+
 
 @numba.njit(cache=True, nogil=True)
 def png_acceleration(rx, ry, vx, vy, tvx, tvy, speed, gain, relative):
@@ -201,6 +211,11 @@ class LeaderPath:
             raise ScenarioError("leader path kind 'turn' needs a nonzero turn_rate_deg_s")
         if self.turn_start < 0:
             raise ScenarioError(f"leader path turn_start must be >= 0 s, got {self.turn_start}")
+        unused = [name for name, (kinds, unset) in _PATH_FIELD_USES.items()
+                  if self.kind not in kinds and _is_set(getattr(self, name), unset)]
+        if unused:
+            raise ScenarioError(f"leader path {', '.join(unused)} not used with kind {self.kind!r}; remove "
+                                f"{'it' if len(unused) == 1 else 'them'} or choose another kind")
         if self.kind == "waypoints":
             self._check_waypoints()
 

@@ -11,6 +11,7 @@ state), so the functions are safe in worker processes.
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
@@ -182,8 +183,9 @@ def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 
         raise ScenarioError(f"animation file must end in .gif or .mp4, got {out.name!r}")
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise ScenarioError("writing .mp4 needs ffmpeg on PATH, which was not found; write a .gif instead")
-    if fps < 1 or max_frames < 2 or trail < 0:
-        raise ScenarioError("need fps >= 1, max_frames >= 2 and trail >= 0 s")
+    if fps < 1 or max_frames < 2 or not 0 <= trail < math.inf:  # (nan fails the comparison)
+        raise ScenarioError(f"need fps >= 1, max_frames >= 2 and a finite trail >= 0 s, got fps {fps}, "
+                            f"max_frames {max_frames}, trail {trail}")
     ds = _one_run(dataset, run)
     x, y = ds["pos_x"].transpose("time", "agent").values, ds["pos_y"].transpose("time", "agent").values
     heading = ds["heading"].transpose("time", "agent").values if "heading" in ds else None
