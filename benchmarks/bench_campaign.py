@@ -46,6 +46,7 @@ def campaign(runs: int, variant: str):
     from wingwatch.campaign import parse_campaign
 
     sweep = [] if variant == "full" else [{"path": "control.source", "values": ["zero"]},
+                                          {"path": "flight", "values": [None]},
                                           {"path": "health.enabled", "values": [False]}]
     return parse_campaign({"name": "bench_paper_wind", "scenario": "paper_wind", "runs": runs,
                            "metrics": {"disturbance_ratio": True}, "sweep": sweep})

@@ -19,7 +19,7 @@ def test_detection_of_follower1_step_without_disturbance():
     """Disturbance-free: F1's step at 10 s is detected within confirm x period + window fill, with no alarm before."""
     scenario = load_scenario("paper_no_wind").with_overrides(
         simulation={"duration": 30.0}, disturbances={"damage": {"enabled": False}},
-        control={"source": "zero"}, health={"enabled": True, "confirm": 3, "period": 0.1})
+        control={"source": "zero"}, flight=None, health={"enabled": True, "confirm": 3, "period": 0.1})
     ds = scenario.build().run()
     detections = _events(ds, "detection")
     assert detections and detections[0][1] == "F1"
@@ -33,7 +33,7 @@ def test_detection_of_follower1_step_without_disturbance():
 
 def test_no_alarm_with_damage_disturbance_before_onset():
     scenario = load_scenario("paper_no_wind").with_overrides(
-        simulation={"duration": 9.9}, control={"source": "zero"}, health={"enabled": True})
+        simulation={"duration": 9.9}, control={"source": "zero"}, flight=None, health={"enabled": True})
     ds = scenario.build().run()
     assert _events(ds, "detection") == []
     assert set(np.unique(ds.health.values)) <= {HEALTH_STATES["nominal"], HEALTH_STATES["degraded"]}

@@ -80,6 +80,30 @@ def test_every_follower_can_leave_and_the_leader_flies_on_alone():
     assert abs(leader[-1] - 2.0) < 1e-10  # the estimate of the leader's step fault, to rounding
 
 
+def _radio_events(communication, duration=10.0):
+    faults = FaultSchedule(4, 1)
+    ds = Simulation(paper_estimator(), Topology.paper_both_way(), faults, DisturbanceModel(1), duration=duration,
+                    dt=0.01, communication=communication).run()
+    return [(t, agent, kind) for t, agent, kind, _ in _events(ds) if kind in ("link_loss", "link_restored",
+                                                                              "departure")]
+
+
+def test_a_radio_works_again_only_when_no_failure_of_it_is_left():
+    """Overlapping windows 2-6 s and 4-8 s: the transceiver works again at 8 s, not at 6 s; a receiver
+    failure ending under a transmitter failure does bring the receiver back."""
+    overlapping = [CommunicationFailure(1, "transceiver", 2.0, 6.0), CommunicationFailure(1, "transceiver", 4.0, 8.0)]
+    assert _radio_events(overlapping) == [(2.0, "F1", "link_loss"), (4.0, "F1", "link_loss"),
+                                          (8.0, "F1", "link_restored")]
+    sides = [CommunicationFailure(2, "transmitter", 1.0, 9.0), CommunicationFailure(2, "receiver", 2.0, 3.0)]
+    assert _radio_events(sides) == [(1.0, "F2", "link_loss"), (2.0, "F2", "link_loss"),
+                                    (3.0, "F2", "link_restored"), (9.0, "F2", "link_restored")]
+
+
+def test_a_uav_that_has_left_has_no_more_radio_events():
+    left = [CommunicationFailure(1, "transceiver", 2.0), CommunicationFailure(1, "receiver", 5.0, 7.0)]
+    assert _radio_events(left) == [(2.0, "F1", "link_loss"), (2.0, "F1", "departure")]
+
+
 def test_uncertified_gains_stop_the_run_with_a_message():
     sim = _fig4_simulation()
     sim.gain_guard = GainGuard(sim.estimator, sim.topology, "stop", certified_gamma=0.5)

@@ -234,7 +234,7 @@ def test_empirical_threshold_from_calibration_runs(runs, period):
     0.1 s) over fault-free runs of the same scenario, computed here from those runs (a window of 19 or
     21 records would be 9e-3 and 4e-4 off). An evaluation period below the record step still takes the
     windows in seconds: 2 s are 20 records."""
-    overrides = dict(simulation={"duration": 20.0}, control={"source": "zero"})
+    overrides = dict(simulation={"duration": 20.0}, control={"source": "zero"}, flight=None)
     scenario = load_scenario("paper_no_wind").with_overrides(
         **overrides, health={"threshold": "empirical", "calibration_runs": runs, "period": period})
     threshold = scenario.build().supervisors[0].threshold
@@ -246,9 +246,21 @@ def test_empirical_threshold_from_calibration_runs(runs, period):
     assert threshold.value == pytest.approx(1.2 * np.quantile(J, 0.999), rel=1e-9)
 
 
+def test_a_flight_table_that_nothing_flies_is_warned_of():
+    from wingwatch.scenario import UnusedTableWarning
+
+    scenario = load_scenario("paper_wind").with_overrides(simulation={"duration": 10.0}, control={"source": "zero"})
+    with pytest.warns(UnusedTableWarning, match=r"the \[flight\] table is not used: control.source = 'zero'"):
+        scenario.build()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedTableWarning)
+        load_scenario("paper_wind").with_overrides(simulation={"duration": 10.0}).build()
+        scenario.with_overrides(flight=None).build()
+
+
 def test_empirical_threshold_needs_a_complete_window_in_the_calibration_runs():
     scenario = load_scenario("paper_no_wind").with_overrides(
-        simulation={"duration": 10.0}, control={"source": "zero"},
+        simulation={"duration": 10.0}, control={"source": "zero"}, flight=None,
         health={"threshold": "empirical", "calibration_runs": 1, "window": 50.0})
     with pytest.raises(ScenarioError, match=r"health: calibration runs of 100 samples \(10 s\) hold no complete "
                                             r"window of 50 s"):

@@ -43,7 +43,12 @@ from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
 
-__all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS"]
+__all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
+           "UnusedTableWarning"]
+
+class UnusedTableWarning(UserWarning):
+    """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
+
 
 #: First run index of an empirical threshold's fault-free calibration runs: far from any study's runs, so
 #: that the calibration's random draws are independent of those of the runs the threshold then watches.
@@ -432,6 +437,9 @@ class Scenario(Section):
     def build_control(self, n_agents: int) -> ControlSource:
         """The control source of the ``control`` section."""
         if self.control.source == "zero":
+            if self.flight is not None:
+                warnings.warn("the [flight] table is not used: control.source = 'zero' (set it to 'flight' to fly "
+                              "the formation, or remove the table)", UnusedTableWarning, stacklevel=2)
             return ZeroInput()
         from wingwatch.flight.config import FlightConfig
 

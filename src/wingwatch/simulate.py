@@ -460,16 +460,24 @@ class _BatchRun:
         self._active_links = active
         for k in sorted(ended):
             failure = schedule.failures[k]
-            for run in range(self.n_runs):
+            lost = set(failure.lost_entries(self.n_agents))
+            if any(lost <= set(schedule.failures[j].lost_entries(self.n_agents)) for j in active
+                   if schedule.failures[j].agent == failure.agent):
+                continue  # another failure of the same radio is still in force: nothing works again yet
+            for run in self._runs_in_formation(failure.agent):
                 self.emit(t, run, failure.agent, "link_restored", f"{failure.kind} working again")
         for k in sorted(started):
             failure = schedule.failures[k]
             span = "permanent" if failure.permanent else f"until {failure.end:.6g} s"
-            for run in range(self.n_runs):
+            for run in self._runs_in_formation(failure.agent):
                 self.emit(t, run, failure.agent, "link_loss", f"{failure.kind} failure, {span}")
                 if failure.leaves_formation:
                     self.depart(t, run, failure.agent, f"communication failure ({failure.kind})")
         self.after_graph_change(t)
+
+    def _runs_in_formation(self, agent: int) -> np.ndarray:
+        """The runs in which ``agent`` has not left the formation (a departed UAV's radio is shut down)."""
+        return np.flatnonzero(np.isinf(self.departure_time[:, agent]))
 
     def communication_failed(self) -> np.ndarray:
         """(R, N) bool: UAVs whose radio has a failure in force."""
