@@ -421,6 +421,24 @@ def test_bad_run_counts_and_indices_are_refused(runs, message):
         simple(duration=1.0).run(runs)
 
 
+@pytest.mark.parametrize("overrides, message", [
+    (dict(topology="abc"), "Simulation topology must be a Topology, got str"),
+    (dict(faults=None), "Simulation faults must be a FaultSchedule, got NoneType"),
+    (dict(disturbances=None), "Simulation disturbances must be a DisturbanceModel"),
+    (dict(control=object()), "Simulation control must be a ControlSource, got object"),
+    (dict(supervisors=[object()]), "Simulation supervisors must be a list of Supervisor, got object"),
+    (dict(communication=[object()]), "Simulation communication must be a list of CommunicationFailure"),
+    (dict(gain_guard=object()), "Simulation gain_guard must be a GainGuard, got object"),
+    (dict(actuator_failures=[1, 2]), "Simulation actuator_failures must be a dict, got list"),
+    (dict(actuator_failures={1: [3]}), r"Simulation actuator_failures\[1\] must be a list of ActuatorFailure"),
+    (dict(attrs=[1]), "Simulation attrs must be a dict, got list"),
+    (dict(dt=True), "dt must be a positive number of seconds, got True"),
+])
+def test_pieces_of_the_wrong_kind_are_named(overrides, message):
+    with pytest.raises(ScenarioError, match=message):
+        simple(**overrides)
+
+
 @pytest.mark.parametrize("seed", [1.5, -1, 2 ** 63, True])
 def test_bad_seeds_are_refused(seed):
     with pytest.raises(ScenarioError, match=r"seed must be an integer in 0 .. 2\*\*63 - 1"):

@@ -203,11 +203,12 @@ class Simulation:
     gain_guard: GainGuard | None = None
 
     def __post_init__(self) -> None:
+        self._check_types()
         model = self.estimator.model
         n_agents = self.topology.n_agents
         for name in ("duration", "dt", "record_dt"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ScenarioError(f"{name} must be a positive number of seconds, got {value!r}")
         if abs(self.duration / self.dt - round(self.duration / self.dt)) > 1e-6:
             raise ScenarioError(f"duration {self.duration} s is not a multiple of dt {self.dt} s")
@@ -251,6 +252,27 @@ class Simulation:
         actuator = [f.onset for items in self.actuator_failures.values() for f in items]
         return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
                           + self.communication_schedule.event_times()))
+
+    def _check_types(self) -> None:
+        """Refuse a piece of the wrong kind, naming it, before its first use fails somewhere inside."""
+        expected = {"estimator": IntermediateEstimator, "topology": Topology, "faults": FaultSchedule,
+                    "disturbances": DisturbanceModel, "control": ControlSource, "attrs": dict,
+                    "actuator_failures": dict}
+        if self.gain_guard is not None:
+            expected["gain_guard"] = GainGuard
+        for name, kind in expected.items():
+            if not isinstance(getattr(self, name), kind):
+                raise ScenarioError(f"Simulation {name} must be a {kind.__name__}, "
+                                    f"got {type(getattr(self, name)).__name__}")
+        for name, kind in (("communication", CommunicationFailure), ("supervisors", Supervisor)):
+            items = getattr(self, name)
+            wrong = [type(item).__name__ for item in items if not isinstance(item, kind)] if isinstance(
+                items, (list, tuple)) else [type(items).__name__]
+            if wrong:
+                raise ScenarioError(f"Simulation {name} must be a list of {kind.__name__}, got {', '.join(wrong)}")
+        for agent, items in self.actuator_failures.items():
+            if not (isinstance(items, (list, tuple)) and all(isinstance(item, ActuatorFailure) for item in items)):
+                raise ScenarioError(f"Simulation actuator_failures[{agent!r}] must be a list of ActuatorFailure")
 
     def fault_onsets(self) -> np.ndarray:
         """(N,) each agent's earliest fault onset, additive faults and actuator failures (s; inf: none).
