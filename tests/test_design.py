@@ -578,3 +578,63 @@ def test_still_certified_on_a_large_directed_graph_by_its_gershgorin_disks(monke
     denser = Topology.from_edges(n, ring + chords + [(i, (i + 7) % n) for i in range(n)], directed=True)
     ok, reason = still_certified(design, denser)  # disks outside: decided at the dense eigenvalues
     assert "Gershgorin" not in reason and ok == still_certified(design, denser.laplacian_eigenvalues())[0]
+
+
+# argument checks at the entry of the public functions -------------------------
+
+def test_design_entry_points_refuse_wrongly_typed_arguments_naming_them():
+    topo = Topology.paper_both_way()
+    with pytest.raises(DesignError, match=r"model must be a LinearModel, got str"):
+        synthesize_gains("paper", topo)
+    with pytest.raises(DesignError, match=r"options must be a DesignOptions.*got dict"):
+        synthesize_gains(paper_model(), topo, {"rho1": 1})
+    with pytest.raises(DesignError, match=r"region_or_topology must be a Topology or a SpectrumRegion, got list"):
+        synthesize_gains(paper_model(), [0.0, 4.0])
+    with pytest.raises(DesignError, match=r"model must be a LinearModel"):
+        centralized_design("paper", topo)
+    with pytest.raises(DesignError, match=r"topology must be a Topology, got SpectrumRegion"):
+        centralized_design(paper_model(), SpectrumRegion.interval(0, 4))
+    est = paper_estimator()
+    with pytest.raises(DesignError, match=r"estimator must be an IntermediateEstimator, got EstimatorGains"):
+        verify_gains(est.gains, topo)
+    with pytest.raises(DesignError, match=r"target must be a Topology, a SpectrumRegion or an array.*got str"):
+        verify_gains(est, "abc")
+    with pytest.raises(DesignError, match=r"target must be .*got dict"):
+        verify_gains(est, {"lo": 0})
+    with pytest.raises(DesignError, match=r"region must be a SpectrumRegion, got tuple"):
+        verify_gains(est, topo, region=(0, 4))
+    with pytest.raises(DesignError, match=r"new_eigenvalues must be a Topology or an array.*got str"):
+        still_certified(verify_gains(est, topo, gamma=10.0), "abc")
+
+
+def test_spectrum_region_refuses_malformed_fields_naming_them():
+    with pytest.raises(DesignError, match=r"lo and hi must be real numbers, got lo = 'a'"):
+        SpectrumRegion.interval("a", 3)
+    with pytest.raises(DesignError, match=r"vertices must be an array of \(complex\) numbers, got str"):
+        SpectrumRegion("abc")
+    with pytest.raises(DesignError, match=r"vertices must have non-negative real parts.*-5"):
+        SpectrumRegion([-5, 3])
+    with pytest.raises(DesignError, match=r"polygon vertices must have non-negative real parts"):
+        SpectrumRegion.polygon([-1 + 1j, 2, -1 - 1j])
+    with pytest.raises(DesignError, match=r"lo <= hi"):
+        SpectrumRegion([3, 1])
+    with pytest.raises(DesignError, match=r"convex polygon in counter-clockwise order"):
+        SpectrumRegion([1 + 1j, 1 - 1j, 3 + 1j, 3 - 1j])
+    with pytest.raises(DesignError, match=r"pinned must be true or false"):
+        SpectrumRegion([0, 4], pinned="no")
+    with pytest.raises(DesignError, match=r"margin must be a non-negative number"):
+        SpectrumRegion([0, 4], margin=-1)
+    data = SpectrumRegion.interval(0.0, 4.0).to_dict()
+    with pytest.raises(DesignError, match=r"spectrum_region pinned must be true or false, got 'false'"):
+        SpectrumRegion.from_dict({**data, "pinned": "false"})
+    with pytest.raises(DesignError, match=r"spectrum_region margin must be a non-negative number, got -3"):
+        SpectrumRegion.from_dict({**data, "margin": -3})
+    with pytest.raises(DesignError, match=r"spectrum_region kind must be"):
+        SpectrumRegion.from_dict({**data, "kind": "disk"})
+    with pytest.raises(DesignError, match=r"spectrum_region must be a mapping"):
+        SpectrumRegion.from_dict([0, 4])
+    # rounding noise at zero is still accepted, and a margin-enlarged covering polygon is cut at Re = 0
+    assert SpectrumRegion([-1e-15, 4.0]).vertices.real.min() == 0.0
+    poly = SpectrumRegion.covering_disks([2.0, 5.0], [2.5, 3.0])
+    assert poly.vertices.real.min() >= 0.0 and poly.contains([0.0, 8.0, 2 + 2.4j])
+    assert SpectrumRegion.from_dict(poly.to_dict()).contains(poly.vertices)

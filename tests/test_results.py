@@ -66,3 +66,27 @@ def test_a_directory_is_refused_and_no_failure_leaves_a_partial_file(dataset, tm
     with pytest.raises(PermissionError):
         write_results(dataset, tmp_path / "r.nc")
     assert sorted(path.name for path in tmp_path.iterdir()) == ["runs"]
+
+
+def test_wrong_arguments_to_write_results_are_named(dataset, tmp_path):
+    with pytest.raises(SimulationError, match=r"ds must be an xarray.Dataset of results, got dict"):
+        write_results({}, tmp_path / "r.nc")
+    with pytest.raises(SimulationError, match=r"to_dataset"):
+        write_results(dataset["rmse"], tmp_path / "r.nc")
+    with pytest.raises(SimulationError, match=r"path must be a file name .*got NoneType"):
+        write_results(dataset, None)
+    with pytest.raises(SimulationError, match=r"path must be a file name .*got NoneType"):
+        load_results(None)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_variables_are_named(dataset, tmp_path):
+    foreign = tmp_path / "foreign.nc"
+    xr.Dataset({"temperature": ("x", np.arange(3.0))}).to_netcdf(foreign, engine="netcdf4")
+    with pytest.raises(SimulationError, match=r"foreign.nc lacks variable\(s\) f_hat \(it holds temperature\)"):
+        load_results(foreign, required=["f_hat"])
+    path = write_results(dataset, tmp_path / "r.nc")  # a subset of variables still loads ...
+    assert set(load_results(path).data_vars) == {"status", "error_message", "rmse"}
+    with pytest.raises(SimulationError, match=r"r.nc lacks variable\(s\) f, f_hat, fault_onset"):
+        load_results(path, required=("f", "f_hat", "fault_onset"))  # ... unless the caller needs more
+    assert "rmse" in load_results(path, required=["rmse", "run"])

@@ -14,6 +14,7 @@ into place, so an interrupted write never leaves a truncated file behind.
 from __future__ import annotations
 
 import os
+from collections.abc import Collection
 from pathlib import Path
 
 import dask
@@ -42,9 +43,18 @@ def _netcdf_safe_attrs(attrs: dict) -> dict:
     return safe
 
 
+def _check_path(path, name: str = "path") -> Path:
+    if isinstance(path, (str, os.PathLike)) and str(path):
+        return Path(path)
+    raise SimulationError(f"{name} must be a file name (str or pathlib.Path), got {type(path).__name__} {path!r}")
+
+
 def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     """Write ``ds`` to ``path`` as netCDF4, atomically; a failed write leaves no partial file behind."""
-    path = Path(path)
+    if not isinstance(ds, xr.Dataset):
+        hint = " (convert it with .to_dataset(name=...))" if isinstance(ds, xr.DataArray) else ""
+        raise SimulationError(f"ds must be an xarray.Dataset of results, got {type(ds).__name__}{hint}")
+    path = _check_path(path)
     if path.is_dir():
         raise SimulationError(f"results path {path} is a directory; give a file name, e.g. {path / 'results.nc'}")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -66,13 +76,36 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     return path
 
 
-def load_results(path: str | Path) -> xr.Dataset:
-    """Open a results file written by :func:`write_results` (loaded into memory)."""
-    path = Path(path)
+def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset:
+    """Open a results file written by :func:`write_results` (loaded into memory).
+
+    Parameters
+    ----------
+    path : str or Path
+    required : collection of str, optional
+        Variables the caller needs, e.g. ``wingwatch.metrics.REQUIRED_VARIABLES``
+        (``f``, ``f_hat``, ``fault_onset``) for fault-estimation metrics. By
+        default none: results recorded with ``variables=[...]`` hold only
+        some trajectories.
+
+    Raises
+    ------
+    SimulationError
+        The file does not exist, is not netCDF, or lacks a ``required``
+        variable; the message names the file and what is missing.
+    """
+    path = _check_path(path)
+    if isinstance(required, str) or not all(isinstance(name, str) for name in required):
+        raise SimulationError(f"required must be a collection of variable names, got {required!r}")
     if not path.exists():
         raise SimulationError(f"results file {path} does not exist")
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
-            return ds.load()
+            ds = ds.load()
     except (OSError, ValueError) as exc:
         raise SimulationError(f"cannot read results file {path}: {exc}") from None
+    missing = [name for name in required if name not in ds.variables]
+    if missing:
+        raise SimulationError(f"results file {path} lacks variable(s) {', '.join(missing)} "
+                              f"(it holds {', '.join(map(str, ds.data_vars)) or 'no variables'})")
+    return ds

@@ -11,6 +11,7 @@ problem does not grow with the number of agents.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,17 +59,44 @@ class SpectrumRegion:
     margin: float = 0.0
 
     def __post_init__(self) -> None:
-        vertices = np.asarray(self.vertices, dtype=complex).reshape(-1)
+        try:
+            vertices = np.asarray(self.vertices, dtype=complex).reshape(-1)
+        except (TypeError, ValueError):
+            raise DesignError("SpectrumRegion vertices must be an array of (complex) numbers, got "
+                              f"{type(self.vertices).__name__} {self.vertices!r}") from None
         if vertices.size == 0 or not np.all(np.isfinite(vertices)):
             raise DesignError("a spectrum region needs finite vertices")
+        scale = max(1.0, float(np.abs(vertices).max()))
+        if vertices.real.min() < -1e-9 * scale:
+            raise DesignError("SpectrumRegion vertices must have non-negative real parts (Laplacian "
+                              f"eigenvalues do), got a vertex with real part {vertices.real.min():.6g}")
+        vertices = np.where(vertices.real < 0, 1j * vertices.imag, vertices)  # rounding noise to 0
+        if vertices.size == 2 and np.all(vertices.imag == 0) and vertices[0].real > vertices[1].real:
+            raise DesignError(f"SpectrumRegion interval vertices must be [lo, hi] with lo <= hi, got "
+                              f"[{vertices[0].real:g}, {vertices[1].real:g}]")
+        if vertices.size >= 3 and not _is_convex_ccw(vertices):
+            raise DesignError("SpectrumRegion vertices must be the corners of a convex polygon in "
+                              "counter-clockwise order; use SpectrumRegion.polygon(points) for arbitrary points")
+        if not isinstance(self.pinned, (bool, np.bool_)):
+            raise DesignError(f"SpectrumRegion pinned must be true or false, got {self.pinned!r}")
+        margin = self.margin
+        if isinstance(margin, (bool, np.bool_)) or not isinstance(margin, numbers.Real) \
+                or not np.isfinite(margin) or margin < 0:
+            raise DesignError(f"SpectrumRegion margin must be a non-negative number, got {margin!r}")
         vertices.setflags(write=False)
         object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "pinned", bool(self.pinned))
+        object.__setattr__(self, "margin", float(margin))
 
     # constructors -------------------------------------------------------
     @classmethod
     def interval(cls, lo: float, hi: float, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
         """The real interval ``[lo, hi]`` (undirected graphs)."""
-        lo, hi = float(lo), float(hi)
+        try:
+            lo, hi = float(lo), float(hi)
+        except (TypeError, ValueError):
+            raise DesignError(f"spectrum interval ends lo and hi must be real numbers, got lo = {lo!r}, "
+                              f"hi = {hi!r}") from None
         if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
             raise DesignError(f"spectrum interval needs finite lo <= hi, got [{lo}, {hi}]")
         if lo < 0:
@@ -78,9 +106,18 @@ class SpectrumRegion:
     @classmethod
     def polygon(cls, vertices, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
         """The convex hull of complex ``vertices`` (directed graphs)."""
-        points = np.asarray(vertices, dtype=complex).reshape(-1)
+        try:
+            points = np.asarray(vertices, dtype=complex).reshape(-1)
+        except (TypeError, ValueError):
+            raise DesignError(f"polygon vertices must be an array of complex numbers, got "
+                              f"{type(vertices).__name__} {vertices!r}") from None
         if points.size == 0 or not np.all(np.isfinite(points)):
             raise DesignError("polygon vertices must be finite complex numbers")
+        scale = max(1.0, float(np.abs(points).max()))
+        if points.real.min() < -1e-9 * scale:
+            raise DesignError("polygon vertices must have non-negative real parts (Laplacian eigenvalues "
+                              f"do), got a vertex with real part {points.real.min():.6g}")
+        points = np.where(points.real < 0, 1j * points.imag, points)
         if np.all(np.abs(points.imag) <= 1e-12 * max(1.0, np.abs(points).max())):
             return cls.interval(max(points.real.min(), 0.0), points.real.max(), pinned, margin)
         return cls(_convex_hull(points), pinned=pinned, margin=margin)
@@ -93,7 +130,9 @@ class SpectrumRegion:
         Edge k is the supporting line of the union of the disks in direction
         ``2 pi k / sides``; edge 0 faces the positive real axis, so the
         leftmost edge is vertical and does not cross below the smallest
-        ``Re(c) - r``.
+        ``Re(c) - r``. The polygon is then cut at Re = 0 (Laplacian
+        eigenvalues have non-negative real parts), so it contains the part of
+        every disk in the closed right half-plane.
         """
         centers = np.asarray(centers, dtype=complex).reshape(-1)
         radii = np.broadcast_to(np.asarray(radii, dtype=float), centers.shape)
@@ -106,7 +145,7 @@ class SpectrumRegion:
             matrix = np.array([[u1.real, u1.imag], [u2.real, u2.imag]])
             x, y = np.linalg.solve(matrix, [h1, h2])
             corners.append(x + 1j * y)
-        return cls.polygon(np.array(corners), pinned=pinned, margin=margin)
+        return cls.polygon(_clip_right_half_plane(np.array(corners)), pinned=pinned, margin=margin)
 
     @classmethod
     def from_topology(cls, topology: Topology, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
@@ -217,12 +256,23 @@ class SpectrumRegion:
     @classmethod
     def from_dict(cls, data: dict) -> "SpectrumRegion":
         """Inverse of :meth:`to_dict`."""
+        if not isinstance(data, dict):
+            raise DesignError(f"spectrum_region must be a mapping, got {type(data).__name__}")
         try:
-            vertices = np.array([complex(re, im) for re, im in data["vertices"]])
-            pinned, margin = bool(data.get("pinned", False)), float(data.get("margin", 0.0))
+            vertices = np.array([complex(float(re), float(im)) for re, im in data["vertices"]])
         except (KeyError, TypeError, ValueError) as exc:
             raise DesignError(f"spectrum_region must have vertices as [re, im] pairs: {exc}") from None
-        if data.get("kind") == "interval":
+        pinned, margin, kind = data.get("pinned", False), data.get("margin", 0.0), data.get("kind")
+        if not isinstance(pinned, bool):
+            raise DesignError(f"spectrum_region pinned must be true or false, got {pinned!r}")
+        if isinstance(margin, bool) or not isinstance(margin, numbers.Real) or not np.isfinite(margin) \
+                or margin < 0:
+            raise DesignError(f"spectrum_region margin must be a non-negative number, got {margin!r}")
+        if kind not in (None, "interval", "polygon"):
+            raise DesignError(f"spectrum_region kind must be 'interval' or 'polygon', got {kind!r}")
+        if vertices.size == 0:
+            raise DesignError("spectrum_region vertices must not be empty")
+        if kind == "interval":
             return cls.interval(vertices.real.min(), vertices.real.max(), pinned, margin)
         return cls.polygon(vertices, pinned, margin)
 
@@ -234,6 +284,25 @@ def _distance_to_segment(z: np.ndarray, a: complex, b: complex) -> np.ndarray:
         return np.abs(z - a)
     t = np.clip(((z - a) * np.conj(d)).real / abs(d) ** 2, 0.0, 1.0)
     return np.abs(z - (a + t * d))
+
+
+def _is_convex_ccw(v: np.ndarray) -> bool:
+    """True when the closed polygon v turns left (or goes straight) at every corner."""
+    edges = np.roll(v, -1) - v
+    turns = (np.conj(edges) * np.roll(edges, -1)).imag
+    return bool(np.all(turns >= -1e-9 * max(1.0, float(np.abs(v).max())) ** 2))
+
+
+def _clip_right_half_plane(v: np.ndarray) -> np.ndarray:
+    """The corners of convex polygon v cut to Re >= 0 (Sutherland-Hodgman with one edge)."""
+    out = []
+    for a, b in zip(v, np.roll(v, -1)):
+        if a.real >= 0:
+            out.append(a)
+        if (a.real >= 0) != (b.real >= 0):
+            t = a.real / (a.real - b.real)
+            out.append(1j * (a.imag + t * (b.imag - a.imag)))
+    return np.array(out)
 
 
 def _convex_hull(points: np.ndarray) -> np.ndarray:

@@ -211,7 +211,21 @@ def _target_region(target, options: DesignOptions) -> tuple[SpectrumRegion, Topo
         return SpectrumRegion.from_topology(target, pinned=options.pinned), target
     if isinstance(target, SpectrumRegion):
         return target, None
-    raise DesignError(f"design needs a Topology or a SpectrumRegion, got {type(target).__name__}")
+    raise DesignError("region_or_topology must be a Topology or a SpectrumRegion, "
+                      f"got {type(target).__name__}")
+
+
+def _check_inputs(model, options) -> DesignOptions:
+    """Type checks of a design's model and options; the options to use."""
+    if not isinstance(model, LinearModel):
+        raise DesignError(f"model must be a LinearModel, got {type(model).__name__}"
+                          + (f" {model!r}" if isinstance(model, str) else ""))
+    if options is None:
+        return DesignOptions()
+    if not isinstance(options, DesignOptions):
+        raise DesignError(f"options must be a DesignOptions (e.g. DesignOptions(rho1=1.0)), "
+                          f"got {type(options).__name__}")
+    return options
 
 
 def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOptions | None = None
@@ -252,7 +266,7 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     (True, True)
     """
     start = time.perf_counter()
-    options = options or DesignOptions()
+    options = _check_inputs(model, options)
     region, topology = _target_region(region_or_topology, options)
     outputs = reduce_outputs(model, options.reduce_outputs)
     data, base = error_data(model, options, outputs.T)
@@ -368,7 +382,9 @@ def centralized_design(model: LinearModel, topology: Topology, options: DesignOp
     """
     import cvxpy as cp
 
-    options = options or DesignOptions()
+    options = _check_inputs(model, options)
+    if not isinstance(topology, Topology):
+        raise DesignError(f"topology must be a Topology, got {type(topology).__name__}")
     outputs = reduce_outputs(model, options.reduce_outputs)
     data, _ = error_data(model, options, outputs.T)
     L = topology.pinned_laplacian() if options.pinned else topology.laplacian()

@@ -181,9 +181,7 @@ def _check_points(target, pinned, region, sweep_points):
         else:
             region = region or SpectrumRegion.from_topology(target, pinned=pinned)
     elif not isinstance(target, SpectrumRegion):
-        values = _distinct(np.asarray(target, dtype=complex).reshape(-1))
-        if values.size == 0 or not np.all(np.isfinite(values)):
-            raise DesignError("eigenvalues to verify must be a non-empty array of finite numbers")
+        values = _distinct(_eigenvalue_array(target, "target"))
         points.append(values)
         parts.append(f"{values.size} given eigenvalues")
     else:
@@ -193,6 +191,20 @@ def _check_points(target, pinned, region, sweep_points):
         points.append(sweep)
         parts.append(f"{sweep.size} points of the {region.describe()}")
     return _distinct(np.concatenate(points)), " and ".join(parts)
+
+
+def _eigenvalue_array(values, name: str,
+                      expected: str = "a Topology, a SpectrumRegion or an array of eigenvalues") -> np.ndarray:
+    """``values`` as a non-empty 1-D complex array of finite numbers, or a DesignError naming ``name``."""
+    if isinstance(values, (str, bytes, dict)):
+        raise DesignError(f"{name} must be {expected}, got {type(values).__name__} {values!r}")
+    try:
+        array = np.asarray(values, dtype=complex).reshape(-1)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name} must be {expected}, got {type(values).__name__}") from None
+    if array.size == 0 or not np.all(np.isfinite(array)):
+        raise DesignError(f"{name} eigenvalues must be a non-empty array of finite numbers")
+    return array
 
 
 def _distinct(values: np.ndarray) -> np.ndarray:
@@ -234,6 +246,13 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
     -------
     Verification
     """
+    if not isinstance(estimator, IntermediateEstimator):
+        hint = (" (wrap gains as IntermediateEstimator(model, gains))"
+                if type(estimator).__name__ == "EstimatorGains" else "")
+        raise DesignError(f"estimator must be an IntermediateEstimator, got "
+                          f"{type(estimator).__name__}{hint}")
+    if region is not None and not isinstance(region, SpectrumRegion):
+        raise DesignError(f"region must be a SpectrumRegion, got {type(region).__name__}")
     if isinstance(target, SpectrumRegion):
         pinned = pinned or target.pinned
     points, checked = _check_points(target, pinned, region, sweep_points)
@@ -400,7 +419,8 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
         values = (new_eigenvalues.laplacian_eigenvalues(pinned=cert.pinned) if hull is None
                   else _excess_samples(cert.region, hull))
     else:
-        values = np.asarray(new_eigenvalues, dtype=complex).reshape(-1)
+        values = _eigenvalue_array(new_eigenvalues, "new_eigenvalues",
+                                   "a Topology or an array of eigenvalues")
     if values.size == 0 or not np.all(np.isfinite(values)):
         raise DesignError("new eigenvalues must be a non-empty array of finite numbers")
     if cert.region.contains(values):
