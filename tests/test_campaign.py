@@ -885,9 +885,10 @@ def test_a_worker_count_below_one_is_refused_before_anything_is_simulated(campai
 
     simulated = []
     monkeypatch.setattr(execute, "_warm_worker", simulated.append)
+    monkeypatch.setattr(execute, "check_points", lambda plan, points: simulated.append(points))
     with pytest.raises(ScenarioError, match="workers must be >= 1, got 0"):
         run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, workers=0, start_method="fork")
-    assert simulated == []
+    assert simulated == [] and not (tmp_path / "manifest.json").exists()
 
 
 def test_progress_bars_start_their_thread_at_the_first_update():

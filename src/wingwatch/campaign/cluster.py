@@ -257,6 +257,18 @@ def _cluster(n_workers: int, method: str, death_timeout: float | None):
     return cluster
 
 
+def check_connection(workers: int | None, scheduler: str | None, client, start_method: str = "auto") -> None:
+    """Refuse arguments :func:`connect` cannot use (ScenarioError), before anything is simulated or started."""
+    if sum(x is not None for x in (scheduler, client)) > 1 or (workers is not None and scheduler is not None):
+        raise ScenarioError("give at most one of workers (local cluster), scheduler (address) or client")
+    if start_method != "auto" and (scheduler is not None or client is not None):
+        raise ScenarioError("start_method applies to the embedded cluster only, not to a scheduler or client")
+    if start_method not in START_METHODS:
+        raise ScenarioError(f"start_method must be one of {', '.join(START_METHODS)}; got {start_method!r}")
+    if scheduler is None and client is None:
+        _worker_count(workers)
+
+
 @contextmanager
 def connect(workers: int | None, scheduler: str | None, client, start_method: str = "auto",
             before_fork: Callable[[], None] | None = None) -> Iterator[tuple[object, int, str | None]]:
@@ -270,10 +282,7 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
     """
     from distributed import Client
 
-    if sum(x is not None for x in (scheduler, client)) > 1 or (workers is not None and scheduler is not None):
-        raise ScenarioError("give at most one of workers (local cluster), scheduler (address) or client")
-    if start_method != "auto" and (scheduler is not None or client is not None):
-        raise ScenarioError("start_method applies to the embedded cluster only, not to a scheduler or client")
+    check_connection(workers, scheduler, client, start_method)
     if client is not None:
         yield client, _threads(client), None
         return
@@ -288,7 +297,7 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
         with remote:
             yield remote, _threads(remote), None
         return
-    workers = _worker_count(workers)  # before anything is simulated for a fork
+    workers = _worker_count(workers)
     method = worker_start_method(start_method, workers)
     if method == "fork" and before_fork is not None:
         before_fork()

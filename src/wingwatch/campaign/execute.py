@@ -36,7 +36,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import BatchTask, code_version, run_batch
-from wingwatch.campaign.cluster import connect
+from wingwatch.campaign.cluster import check_connection, connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
                                      simulate_first_step)
@@ -141,6 +141,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         The embedded cluster's workers did not start, or a worker cannot run
         the batches (:func:`check_workers`).
     """
+    check_connection(workers, scheduler, client, start_method)
     if batch_size is not None:
         check_batch_size(batch_size)
     plan = plan_campaign(campaign)
@@ -151,9 +152,9 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     started = time.perf_counter()
     pending = _pending_points(plan, done)
     check_points(plan, pending)
-    warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels
-    if batch_function is run_batch and pending:
-        warm_here = functools.partial(_warm_up, pending[0].scenario)
+    warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels: the
+    if batch_function is run_batch and pending:  # metrics' (check_points has just simulated the points here)
+        warm_here = functools.partial(_warm_up, None)
     with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
                                                                                        method):
         check_workers(dask_client)
@@ -205,7 +206,7 @@ def _here(function: Callable, *args):
     return function(*args)
 
 
-def _warm_up(scenario, run: Callable = _here) -> None:
+def _warm_up(scenario=None, run: Callable = _here) -> None:
     """Have the workers (or this process) import wingwatch and load its compiled kernels before the first batch.
 
     ``run(function, *args)`` calls :func:`_warm_worker` where it is wanted:
@@ -222,18 +223,20 @@ def _warm_up(scenario, run: Callable = _here) -> None:
         pass
 
 
-def _warm_worker(scenario) -> None:
+def _warm_worker(scenario=None) -> None:
     """Load (or compile, the first time on a machine) every kernel a batch of ``scenario`` uses.
 
-    Simulates one output sample of it, and computes the batch metrics of a
-    tiny made-up batch (their kernels take seconds to compile, which each
-    worker would otherwise do at its first batch). Never raises: an error
-    raised in ``client.run`` has each worker log its traceback.
+    Simulates one output sample of it (unless ``scenario`` is None), and
+    computes the batch metrics of a tiny made-up batch (their kernels take
+    seconds to compile, which each worker would otherwise do at its first
+    batch). Never raises: an error raised in ``client.run`` has each worker
+    log its traceback.
     """
     from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs
 
     try:
-        simulate_first_step(scenario)
+        if scenario is not None:
+            simulate_first_step(scenario)
         t, ones = np.array([0.0, 1.0]), np.ones((1, 2, 1, 1))
         fault_metrics_of_runs(t, ones, ones, np.zeros(1), settle=0.0)
         disturbance_ratios_of_runs(t, ones, ones)
