@@ -11,7 +11,6 @@ never read as rich markup (``[flight]`` is text, not a style).
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import warnings
@@ -82,7 +81,9 @@ def _late_metrics_window(onsets, last_record: float) -> str | None:
     ``SETTLE`` without a fault), starts after ``last_record``, the time of
     the run's last record.
     """
-    start = max(float(onset) if math.isfinite(onset) else 0.0 for onset in onsets) + SETTLE
+    from wingwatch.metrics import window_starts
+
+    start = float(window_starts(onsets, SETTLE).max())
     if start <= last_record:
         return None
     return (f"no fault-estimation metrics: their window t >= onset + settle ({SETTLE:g} s) starts at "

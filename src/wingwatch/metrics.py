@@ -33,7 +33,7 @@ from wingwatch.errors import SimulationError
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
-           "time_major", "REQUIRED_VARIABLES"]
+           "time_major", "window_starts", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -93,6 +93,12 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
             for a, agent in enumerate(agents)}
 
 
+def window_starts(onsets, settle: float = 5.0) -> np.ndarray:
+    """(N,) where each agent's error window begins (s): onset + settle, or settle for an agent without a fault."""
+    onsets = np.asarray(onsets, dtype=float)
+    return np.where(np.isfinite(onsets), onsets, 0.0) + settle
+
+
 def time_major(values: np.ndarray) -> np.ndarray:
     """Per-run values (R, T, ...) as a C-contiguous (T, R, M) array, M the other axes flattened.
 
@@ -135,8 +141,8 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         agent = bad[0] if agents is None else agents[bad[0]]
         raise SimulationError(f"fault onset of agent {agent} is {onsets[bad[0]]}; "
                               "an onset is a finite time, or inf for no fault")
-    reference = np.where(np.isfinite(onsets), onsets, 0.0)  # (N,) where the convergence time counts from
-    start = reference + settle
+    reference = window_starts(onsets, 0.0)  # (N,) where the convergence time counts from
+    start = window_starts(onsets, settle)
     if np.any(start > t[-1]):
         late = float(start[start > t[-1]][0])
         raise SimulationError(f"settling window starts at {late} s, after the end of the run")

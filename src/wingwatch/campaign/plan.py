@@ -53,6 +53,7 @@ import numpy as np
 
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError
+from wingwatch.metrics import window_starts
 from wingwatch.scenario import Scenario, parse_scenario
 from wingwatch.simulate import Simulation, result_channels
 
@@ -276,7 +277,7 @@ def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation)
     if not campaign.config.metrics.fault:
         return
     onsets = sim.fault_onsets()
-    starts = np.where(np.isfinite(onsets), onsets, 0.0) + settle
+    starts = window_starts(onsets, settle)
     agent, last = int(np.argmax(starts)), float(sim.record_times()[-1])
     if starts[agent] > last:
         onset = f"fault onset {onsets[agent]:g} s + " if np.isfinite(onsets[agent]) else ""
