@@ -5,11 +5,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import typer
 from typer.testing import CliRunner
 
 from wingwatch.cli_design import register
 from wingwatch.design import load_design_file
+from wingwatch.errors import ScenarioError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
 from wingwatch.presets import paper_model
 from wingwatch.topology import Topology
@@ -62,6 +64,11 @@ def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     assert "scenario (paper)" in result.output
     text = builtin_scenario_path("paper_no_wind").read_text()
     text = text.replace('gains = "paper"', 'gains = "file"\nfile = "design.json"')
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(ScenarioError, match=r"rho1, rho2, mu given but gains = 'file': the design file's weights"):
+        load_scenario(tmp_path / "s.toml")
+    for weight in ("rho1 = 0.5\n", "rho2 = 0.5\n", "mu = 1.2\n"):
+        text = text.replace(weight, "", 1)
     (tmp_path / "s.toml").write_text(text)
     scenario = load_scenario(tmp_path / "s.toml")
     gains, info = scenario.build_gains(scenario.build_model(), scenario.build_topology())

@@ -258,6 +258,46 @@ def test_a_flight_table_that_nothing_flies_is_warned_of():
         scenario.with_overrides(flight=None).build()
 
 
+@pytest.mark.parametrize("health, unused", [
+    ({"threshold": "peak", "window": 4.0}, r"health.window \(the peak threshold bounds \|f_hat\| at every "),
+    ({"threshold": "empirical", "disturbance_bound": 0.3, "calibration_runs": 1},
+     r"health.disturbance_bound \(the empirical threshold is calibrated from fault-free runs\) is not used"),
+    ({"threshold": "rms", "calibration_runs": 8}, r"health.calibration_runs \(only the empirical threshold "
+                                                  r"calibrates; this one is 'rms'\) is not used"),
+    ({"threshold": "peak", "calibration_runs": 8}, r"health.calibration_runs .* this one is 'peak'")])
+def test_a_health_setting_the_threshold_method_does_not_read_is_warned_of(health, unused):
+    from wingwatch.scenario import UnusedSettingWarning
+
+    scenario = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 10.0}, control={"source": "zero"}, flight=None, health=health)
+    with pytest.warns(UnusedSettingWarning, match=unused):
+        scenario.build()
+
+
+def test_health_settings_default_per_threshold_method_and_the_shipped_scenarios_use_all_they_set():
+    """No window given: the RMS methods take 2 s, the peak method none; nothing unused is warned of."""
+    from wingwatch.scenario import UnusedSettingWarning
+
+    base = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 10.0}, control={"source": "zero"},
+                                                         flight=None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        for method, window in [("rms", 2.0), ("peak", 0.0), ("empirical", 2.0)]:
+            threshold = base.with_overrides(health={"threshold": method}).build().supervisors[0].threshold
+            assert (threshold.method, threshold.window) == (method, window)
+        for name in BUILTIN_SCENARIOS:
+            load_scenario(name).with_overrides(simulation={"duration": 1.0}).build()
+
+
+@pytest.mark.parametrize("section, message", [
+    ({"estimator": {"rho1": -1.0}}, r"estimator.rho1: Input should be greater than 0"),
+    ({"health": {"window": 0.0}}, r"health.window: Input should be greater than 0"),
+    ({"health": {"calibration_runs": 0}}, r"health.calibration_runs: Input should be greater than or equal to 1")])
+def test_optional_settings_keep_their_bounds(section, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario("paper_no_wind").with_overrides(**section)
+
+
 def test_empirical_threshold_needs_a_complete_window_in_the_calibration_runs():
     scenario = load_scenario("paper_no_wind").with_overrides(
         simulation={"duration": 10.0}, control={"source": "zero"}, flight=None,

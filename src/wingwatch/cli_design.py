@@ -47,7 +47,7 @@ def _problem(preset: str | None, scenario: Path | None):
         references[f"scenario ({loaded.estimator.gains})"] = IntermediateEstimator(model, gains)
     est = getattr(loaded, "estimator", None)
     given = {f"estimator.{name}": (name, getattr(est, name)) for name in ("rho1", "rho2", "mu")
-             if name in getattr(est, "model_fields_set", ())}
+             if getattr(est, name, None) is not None}
     design = getattr(est, "design", None) or {}
     given.update({f"estimator.design.{name}": (name, value) for name, value in design.items()})
     return model, topology, references, given

@@ -44,9 +44,14 @@ from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
-           "UnusedTableWarning"]
+           "UnusedSettingWarning", "UnusedTableWarning"]
 
-class UnusedTableWarning(UserWarning):
+
+class UnusedSettingWarning(UserWarning):
+    """A scenario setting is given but nothing reads it (for example health.window with the peak threshold)."""
+
+
+class UnusedTableWarning(UnusedSettingWarning):
     """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
 
 
@@ -153,6 +158,10 @@ class TopologySection(Section):
         return topo
 
 
+#: The estimator's weights where a scenario gives none (Table 2).
+WEIGHT_DEFAULTS = {"rho1": 0.5, "rho2": 0.5, "mu": 1.2}
+
+
 class EstimatorSection(Section):
     """Estimator gains: the paper's, inline, from a design file, or designed at start."""
 
@@ -162,9 +171,9 @@ class EstimatorSection(Section):
     K3: Matrix | None = None
     K4: Matrix | None = None
     file: str | None = None
-    rho1: float = Field(0.5, gt=0)
-    rho2: float = Field(0.5, gt=0)
-    mu: float = Field(1.2, gt=0)
+    rho1: float | None = Field(None, gt=0, description="weight rho1 (default 0.5, Table 2)")
+    rho2: float | None = Field(None, gt=0, description="weight rho2 (default 0.5, Table 2)")
+    mu: float | None = Field(None, gt=0, description="S = mu F^T (default 1.2, Table 2)")
     design: dict[str, Any] = Field(default_factory=dict, description="options of wingwatch.design.DesignOptions")
 
     @model_validator(mode="after")
@@ -178,7 +187,17 @@ class EstimatorSection(Section):
             raise ValueError("gains = 'file' needs file = 'path/to/design.json'")
         if self.gains != "design" and self.design:
             raise ValueError("design options given but gains is not 'design'")
+        given = [name for name in WEIGHT_DEFAULTS if getattr(self, name) is not None]
+        if self.gains == "file" and given:
+            raise ValueError(f"{', '.join(given)} given but gains = 'file': the design file's weights, those its "
+                             "gains were designed for, are used (remove them here)")
         return self
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """rho1, rho2 and mu as given, Table 2's values where not."""
+        return {name: default if getattr(self, name) is None else getattr(self, name)
+                for name, default in WEIGHT_DEFAULTS.items()}
 
 
 class _FaultBase(Section):
@@ -292,6 +311,11 @@ class ReconfigurationSection(Section):
     tolerance: float = Field(0.01, ge=0, description="accepted relative rise of the H-infinity norm")
 
 
+#: The health monitor's RMS window (s) and empirical calibration runs where a scenario gives none.
+DEFAULT_WINDOW = 2.0
+DEFAULT_CALIBRATION_RUNS = 4
+
+
 class HealthSection(Section):
     """The health monitor: detection threshold, evaluation, accommodation."""
 
@@ -299,11 +323,12 @@ class HealthSection(Section):
     threshold: Literal["rms", "peak", "empirical"] = "rms"
     disturbance_bound: Union[float, Literal["auto"]] = Field(
         "auto", description="RMS (rms) or peak (peak) bound of d in m/s; 'auto' derives it from the disturbance models")
-    window: float = Field(2.0, gt=0, description="evaluation window, s")
+    window: float | None = Field(None, gt=0, description="evaluation window of the RMS methods, s (default 2 s)")
     period: float = Field(0.1, gt=0, description="evaluation period, s")
     confirm: int = Field(3, ge=1, description="consecutive evaluations above the threshold before an alarm")
     margin: float = Field(1.2, ge=1.0, description="safety factor on the threshold")
-    calibration_runs: int = Field(4, ge=1, description="fault-free runs for the empirical threshold")
+    calibration_runs: int | None = Field(None, ge=1, description="fault-free runs for the empirical threshold "
+                                         "(default 4)")
     crosstalk_fraction: float = Field(0.1, ge=0, lt=1, description="J below this fraction of a neighbour's "
                                       "J is taken as crosstalk from the neighbour's fault, not a fault")
     accommodate: bool = False
@@ -318,11 +343,28 @@ class HealthSection(Section):
     @model_validator(mode="after")
     def _whole_window(self):
         """Refuse a window that J's evaluation would round to a whole number of periods, instead of rounding it."""
-        periods = self.window / self.period
+        periods = self.evaluation_window / self.period
         if self.threshold != "peak" and (periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6):
-            raise ValueError(f"window ({self.window:g} s) must be a whole number >= 1 of evaluation periods "
-                             f"({self.period:g} s): J is the RMS of the last window / period evaluations")
+            raise ValueError(f"window ({self.evaluation_window:g} s) must be a whole number >= 1 of evaluation "
+                             f"periods ({self.period:g} s): J is the RMS of the last window / period evaluations")
         return self
+
+    @property
+    def evaluation_window(self) -> float:
+        """The RMS window T in s: ``window``, or 2 s where none is given."""
+        return DEFAULT_WINDOW if self.window is None else self.window
+
+    def unused_settings(self) -> list[str]:
+        """The given settings the chosen threshold method does not read, each with why."""
+        unused = []
+        if self.threshold == "peak" and self.window is not None:
+            unused.append("window (the peak threshold bounds |f_hat| at every evaluation, it has no window)")
+        if self.threshold == "empirical" and self.disturbance_bound != "auto":
+            unused.append("disturbance_bound (the empirical threshold is calibrated from fault-free runs)")
+        if self.threshold != "empirical" and self.calibration_runs is not None:
+            unused.append(f"calibration_runs (only the empirical threshold calibrates; this one is "
+                          f"{self.threshold!r})")
+        return unused
 
 
 class CollisionSection(Section):
@@ -407,7 +449,7 @@ class Scenario(Section):
     def build_gains(self, model: LinearModel, topology: Topology) -> tuple[EstimatorGains, dict]:
         """Estimator gains as the ``estimator`` section says, and design info (if designed)."""
         est = self.estimator
-        weights = {"rho1": est.rho1, "rho2": est.rho2, "mu": est.mu}
+        weights = est.weights
         if est.gains == "paper":
             g = paper_gains()
             return EstimatorGains(g.K1, g.K2, g.K3, g.K4, **weights), {}
@@ -516,6 +558,8 @@ class Scenario(Section):
         supervisors = []
         monitor = None
         if self.health is not None and self.health.enabled:
+            for setting in self.health.unused_settings():
+                warnings.warn(f"health.{setting} is not used", UnusedSettingWarning, stacklevel=2)
             monitor = _named("health", lambda: HealthMonitor(
                 self.build_threshold(estimator, topology, disturbances), self.health.period,
                 self.health.confirm, accommodate=self.health.accommodate,
@@ -542,15 +586,18 @@ class Scenario(Section):
         if health.threshold == "empirical":
             calm = self.with_overrides(faults=[], actuator_failures=[], communication_failures=[], health=None,
                                        collisions=None)
-            ds = calm.build().run(CALIBRATION_FIRST_RUN + np.arange(health.calibration_runs))
+            runs = DEFAULT_CALIBRATION_RUNS if health.calibration_runs is None else health.calibration_runs
+            ds = calm.build().run(CALIBRATION_FIRST_RUN + np.arange(runs))
             values = ds["f_hat"].transpose("time", ...).values  # time first, then run (if any), agent, fault
             step = max(1, int(round(health.period / self.simulation.record_dt)))  # J's samples: every step records
-            return DetectionThreshold.empirical(values[::step], step * self.simulation.record_dt, health.window,
+            return DetectionThreshold.empirical(values[::step], step * self.simulation.record_dt,
+                                                health.evaluation_window,
                                                 margin=health.margin)
         bound = health.disturbance_bound
         if bound == "auto":
             bound = disturbance_bound(disturbances, health.threshold)
-        return DetectionThreshold.from_error_system(errors, bound, health.threshold, health.window, health.margin)
+        return DetectionThreshold.from_error_system(errors, bound, health.threshold, health.evaluation_window,
+                                                    health.margin)
 
     def to_toml_comment(self) -> str:
         """A JSON rendering of the validated scenario (stored in results when no file text exists)."""
