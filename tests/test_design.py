@@ -24,7 +24,7 @@ from wingwatch.design import (
 )
 from wingwatch.design.checks import unstable_unobservable_modes
 from wingwatch.errors import DesignError, TopologyError
-from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.systems import hinf_norm
@@ -251,6 +251,15 @@ def test_directed_graph_design_certifies_a_polygon(seed):
 
 
 # refusals -----------------------------------------------------------------------
+
+def test_zero_gains_fail_verification_as_marginal():
+    """K = 0 leaves the model's pole at 0 (computed at -8e-14): verification must fail, not pass on rounding."""
+    zero = IntermediateEstimator(paper_model(), EstimatorGains(np.zeros((4, 3)), np.zeros((4, 3)),
+                                                               np.zeros((1, 3)), np.zeros((1, 3))))
+    check = verify_gains(zero, Topology.paper_both_way())
+    assert not check.ok and not check.hurwitz
+    assert any("not left of 0 by more than rounding" in failure for failure in check.failures)
+
 
 def test_undetectable_model_is_refused_with_the_reason():
     m = paper_model()

@@ -46,6 +46,17 @@ def test_undetectable_model_reported_in_words():
     assert "unstable" in str(report)
 
 
+def test_an_unobservable_mode_left_of_the_axis_only_by_rounding_is_not_detectable():
+    """A pole at -1e-14 1/s is marginal (a time constant of 3 million years): not detectable."""
+    from wingwatch.design.checks import unstable_unobservable_modes
+
+    A, C = np.diag([-1e-14, -2.0]), np.array([[0.0, 1.0]])
+    model = LinearModel(A=A, B=[[1.0], [1.0]], C=C, E=[[1.0], [0.0]], F=[[0.0], [1.0]])
+    assert not model.structure().detectable
+    np.testing.assert_allclose(unstable_unobservable_modes(A, C), [-1e-14])
+    assert unstable_unobservable_modes(np.diag([-1e-3, -2.0]), C).size == 0
+
+
 @pytest.mark.parametrize("change, message", [
     ({"A": np.ones((3, 2))}, "A must be square"),
     ({"B": np.ones((3, 1))}, "B has shape"),

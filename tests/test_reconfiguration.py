@@ -224,10 +224,10 @@ def test_gain_guard_samples_the_spectrum_interval_of_a_large_graph(monkeypatch):
     after, _ = nominal.remove_agent(17)
     exact = ErrorSystem(estimator, after)
     monkeypatch.setattr(supervision, "DENSE_SPECTRUM_LIMIT", 20)
-    abscissa, norm, checked = GainGuard.mode_check(estimator, after)
+    hurwitz, abscissa, norm, checked = GainGuard.mode_check(estimator, after)
     lo, hi = after.spectrum_interval()
     assert "points of" in checked and f"{hi:.4g}" in checked
     assert exact.hinf_norm() * (1 - 1e-9) <= norm <= 1.05 * exact.hinf_norm()
-    assert exact.spectral_abscissa() - 1e-9 <= abscissa < 0
+    assert hurwitz and exact.spectral_abscissa() - 1e-9 <= abscissa < 0
     ok, reason = GainGuard(estimator, nominal, tolerance=0.5).check(estimator, [after])
     assert ok and "points of" in reason

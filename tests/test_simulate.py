@@ -411,6 +411,57 @@ def test_diverging_gains_raise_simulation_error():
         simple(faults=faults, duration=20.0)  # the paper's gains: no warning
 
 
+def test_zero_gains_are_marginal_not_hurwitz():
+    """With K = 0 the error system keeps the model's pole at 0, computed at about -8e-14 1/s: marginal,
+    so the estimates never converge. Rounding must not make it count as stable."""
+    zero = IntermediateEstimator(paper_model(), EstimatorGains(np.zeros((4, 3)), np.zeros((4, 3)),
+                                                               np.zeros((1, 3)), np.zeros((1, 3))))
+    errors = ErrorSystem(zero, Topology.paper_both_way())
+    assert -1e-12 < errors.spectral_abscissa() <= 0 and not errors.is_hurwitz()
+    with pytest.warns(UnstableEstimatorWarning, match="not below 0 by more than rounding"):
+        simple(estimator=zero)
+
+
+def _coupled_estimator():
+    """The paper's gains with a distributed part K2 = K1 / 2, K4 = K3 / 2: eq. 14 is Hurwitz (the same
+    abscissa as the paper's, -6.67 1/s), but the coupling is stiff enough that holding zeta2 over steps of
+    20 ms destabilises the simulated estimator."""
+    g = paper_gains()
+    return IntermediateEstimator(paper_model(), EstimatorGains(g.K1, g.K1 / 2, g.K3, g.K3 / 2, g.rho1, g.rho2, g.mu))
+
+
+def test_sampled_mode_matrices_tend_to_the_mode_dynamics():
+    """exp(dt x mode poles) are the eigenvalues of the step maps, to first order as dt -> 0."""
+    errors = ErrorSystem(_coupled_estimator(), Topology.paper_both_way())
+    dt = 1e-6
+    for lam, step in zip(errors.eigenvalues, errors.sampled_mode_matrices(dt)):
+        continuous = np.linalg.eigvals(errors.estimator.mode_matrix(lam))
+        sampled = np.log(np.linalg.eigvals(step).astype(complex)) / dt
+        distance = np.abs(continuous[:, None] - sampled[None, :])
+        rows, columns = linear_sum_assignment(distance)
+        assert distance[rows, columns].max() < 1e-4 * np.abs(continuous).max()
+
+
+def test_a_step_too_long_for_the_gains_is_warned_of_and_its_radius_is_the_simulated_growth():
+    """At dt = 20 ms the step maps have spectral radius 1.51: the simulated estimation error then grows by
+    that factor per step (measured here over 49 steps of the kernel's own run), though eq. 14 is Hurwitz."""
+    estimator = _coupled_estimator()
+    errors = ErrorSystem(estimator, Topology.paper_both_way())
+    assert errors.is_hurwitz() and errors.sampled_spectral_radius(0.01) < 1 < errors.sampled_spectral_radius(0.02)
+    x0 = np.array([[1.0, 0.5, -0.3, 0.2], [0.0, 0.0, 0.0, 0.0], [0.2, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.1]])
+    with pytest.warns(UnstableEstimatorWarning, match=r"dt = 0.02 s is too long.*spectral radius 1.51 .*"
+                                                      r"steps up to about 0.013 s keep it stable"):
+        too_long = simple(estimator=estimator, dt=0.02, record_dt=0.02, duration=2.0, initial_state=x0)
+    ds = too_long.run()
+    error = np.linalg.norm((ds.x_hat - ds.x).transpose("time", ...).values.reshape(ds.time.size, -1), axis=1)
+    first, last = np.searchsorted(ds.time.values, [1.0, 1.98])
+    growth = (error[last] / error[first]) ** (1 / (last - first))
+    assert growth == pytest.approx(errors.sampled_spectral_radius(0.02), rel=0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnstableEstimatorWarning)
+        simple(estimator=estimator, dt=0.01, duration=2.0, initial_state=x0)
+
+
 @pytest.mark.parametrize("runs, message", [
     (2.7, "runs must be a positive integer"), (0, "runs must be a positive integer"), (True, "positive integer"),
     ("2", "positive integer"), ([0, 5, 5], r"run indices repeat: \[0, 5, 5\]"),

@@ -27,7 +27,7 @@ import numpy as np
 
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.model import LinearModel, as_matrix
-from wingwatch.systems import hinf_norm, spectral_abscissa
+from wingwatch.systems import hinf_norm, is_hurwitz, marginal_band, spectral_abscissa, zoh_discretize
 from wingwatch.topology import Topology
 
 __all__ = ["EstimatorGains", "IntermediateEstimator", "ErrorSystem", "DegenerateGainWarning",
@@ -315,8 +315,15 @@ class ErrorSystem:
         return float(max(spectral_abscissa(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues))
 
     def is_hurwitz(self, margin: float = 0.0) -> bool:
-        """True when every mode's poles lie left of ``-margin``."""
-        return self.spectral_abscissa() < -margin
+        """True when every mode's poles lie left of ``-margin``, by more than rounding.
+
+        See :func:`~wingwatch.systems.is_hurwitz`.
+        """
+        return all(is_hurwitz(self.estimator.mode_matrix(lam), margin) for lam in self.eigenvalues)
+
+    def marginal_band(self) -> float:
+        """The widest band around the imaginary axis (1/s) in which a mode's pole counts as marginal."""
+        return max(marginal_band(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues)
 
     def hinf_norm(self) -> float:
         """Largest per-mode H-infinity norm from w = [d; df/dt] to e_f.
@@ -325,6 +332,39 @@ class ErrorSystem:
         of the full stacked system.
         """
         return max(mode.hinf for mode in self.modes())
+
+    def sampled_mode_matrices(self, dt: float) -> np.ndarray:
+        """Step maps of the estimator's modes as the simulator advances them, shape (N, n + q, n + q).
+
+        The simulator holds zeta2 (eq. 10) over each step of ``dt`` s, as a
+        network that exchanges output errors once per sample would; the rest
+        is exact (zero-order hold of :meth:`IntermediateEstimator.local_dynamics`).
+        In graph mode lambda the estimator state [x_hat; eta_hat] then moves by
+        Phi - lambda Gamma [C, 0], with Phi and Gamma the hold's matrices of its
+        own dynamics and of the zeta2 input: the plant state x enters as an input
+        and does not change the map. As dt -> 0, Phi - lambda Gamma [C, 0] ->
+        I + dt (mode dynamics), whose eigenvalues are those of :meth:`mode_matrix`'s.
+        """
+        est = self.estimator
+        model = est.model
+        n, m, q, r = model.n_states, model.n_inputs, model.n_faults, model.n_disturbances
+        Ad, Bd = zoh_discretize(*est.local_dynamics(), dt)
+        readout = np.hstack([model.C, np.zeros((model.n_outputs, q))])
+        coupling = Bd[n:, 2 * m + q + r:] @ readout
+        return Ad[n:, n:][None] - self.eigenvalues[:, None, None] * coupling[None]
+
+    def sampled_spectral_radius(self, dt: float) -> float:
+        """Largest |eigenvalue| of the step maps over ``dt`` s (:meth:`sampled_mode_matrices`): below 1, the
+        simulated estimate converges."""
+        return float(np.abs(np.linalg.eigvals(self.sampled_mode_matrices(dt))).max())
+
+    def largest_stable_step(self, dt: float, iterations: int = 30) -> float:
+        """About the largest step (s) below ``dt`` whose step maps have spectral radius below 1 (bisection)."""
+        stable, unstable = 0.0, float(dt)
+        for _ in range(iterations):
+            middle = 0.5 * (stable + unstable)
+            stable, unstable = (middle, unstable) if self.sampled_spectral_radius(middle) < 1 else (stable, middle)
+        return stable
 
     def dc_gain(self) -> np.ndarray:
         """Steady-state gain from w to e_f of the worst mode, shape (q, r + q)."""

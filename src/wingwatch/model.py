@@ -19,8 +19,9 @@ import numpy as np
 import scipy.linalg
 
 from wingwatch.errors import ModelError
+from wingwatch.systems import marginal_band
 
-__all__ = ["LinearModel", "StructureReport", "as_matrix", "observability_rank"]
+__all__ = ["LinearModel", "StructureReport", "as_matrix", "observability_rank", "unobservable_eigenvalues"]
 
 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
@@ -58,8 +59,8 @@ def observability_rank(A: np.ndarray, C: np.ndarray) -> int:
     return int(np.linalg.matrix_rank(np.vstack(blocks)))
 
 
-def _unobservable_eigenvalues(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """Eigenvalues of A that fail the PBH test rank [A - s I; C] = n."""
+def unobservable_eigenvalues(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Eigenvalues of A that fail the PBH test rank [A - s I; C] = n (relative rank tolerance ``tol``)."""
     n = A.shape[0]
     bad = []
     for s in np.linalg.eigvals(A):
@@ -203,8 +204,8 @@ class LinearModel:
         A, C, F = self.A, self.C, self.F
         n, q, p = self.n_states, self.n_faults, self.n_outputs
         obs_rank = observability_rank(A, C)
-        unobservable = _unobservable_eigenvalues(A, C)
-        detectable = bool(np.all(unobservable.real < 0))
+        unobservable = unobservable_eigenvalues(A, C)
+        detectable = bool(np.all(unobservable.real < -marginal_band(A)))  # a mode at -1e-16 is marginal
         c_rank = int(np.linalg.matrix_rank(C))
         matching = int(np.linalg.matrix_rank(C @ F)) == int(np.linalg.matrix_rank(F))
         rosenbrock = np.block([[A, F], [C, np.zeros((p, q))]])

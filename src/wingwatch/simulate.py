@@ -290,9 +290,12 @@ class Simulation:
         return np.arange(n_records) * self.record_dt
 
     def _warn_if_estimates_diverge(self) -> None:
-        """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when eq. 14 is not Hurwitz on the graph.
+        """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when the estimates cannot converge.
 
-        With such gains every estimate diverges (or never converges), and a
+        That is when eq. 14 is not Hurwitz on the graph, or when it is but the
+        step dt is too long for the simulated estimator, which holds zeta2 over
+        each step (:meth:`~wingwatch.estimator.ErrorSystem.sampled_spectral_radius`
+        at least 1). Then every estimate diverges (or never converges), and a
         run would report large errors without saying why. Checked at every
         Laplacian eigenvalue for graphs up to ``STABILITY_CHECK_LIMIT``
         agents (a dense eigendecomposition, milliseconds there); larger graphs
@@ -300,11 +303,18 @@ class Simulation:
         """
         if self.topology.n_agents > STABILITY_CHECK_LIMIT:
             return
-        abscissa = ErrorSystem(self.estimator, self.topology).spectral_abscissa()
-        if not abscissa < 0:
+        errors = ErrorSystem(self.estimator, self.topology)
+        if not errors.is_hurwitz():
             warnings.warn(f"the estimation error system (eq. 14) is not Hurwitz on this graph (spectral abscissa "
-                          f"{abscissa:.4g} 1/s >= 0): the state and fault estimates will not converge; check the "
-                          "gains (wingwatch design verifies them)", UnstableEstimatorWarning, stacklevel=3)
+                          f"{errors.spectral_abscissa():.4g} 1/s, not below 0 by more than rounding): the state "
+                          "and fault estimates will not converge; check the gains (wingwatch design verifies "
+                          "them)", UnstableEstimatorWarning, stacklevel=3)
+        elif (radius := errors.sampled_spectral_radius(self.dt)) >= 1:
+            warnings.warn(f"the step dt = {self.dt:g} s is too long for these gains: with zeta2 (eq. 10) exchanged "
+                          f"once per step, the simulated estimator is unstable (spectral radius {radius:.4g} >= 1 "
+                          "of its step map, ErrorSystem.sampled_spectral_radius) although eq. 14 is Hurwitz, so "
+                          f"the estimates diverge; steps up to about {errors.largest_stable_step(self.dt):.3g} s "
+                          "keep it stable", UnstableEstimatorWarning, stacklevel=3)
 
     def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None,
             variables: Collection[str] | None = None) -> xr.Dataset:

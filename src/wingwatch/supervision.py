@@ -259,12 +259,12 @@ class GainGuard:
         simulation is built (see :meth:`mode_check` for its cost).
         """
         if self._reference is None:
-            self._reference = self.mode_check(self._estimator, self._nominal)[1]
+            self._reference = self.mode_check(self._estimator, self._nominal)[2]
         return self._reference
 
     @staticmethod
-    def mode_check(estimator: IntermediateEstimator, topology: Topology) -> tuple[float, float, str]:
-        """(spectral abscissa 1/s, H-infinity norm w -> e_f, what was checked) of the error system on a graph.
+    def mode_check(estimator: IntermediateEstimator, topology: Topology) -> tuple[bool, float, float, str]:
+        """(Hurwitz, spectral abscissa 1/s, H-infinity norm w -> e_f, what was checked) of the error system on a graph.
 
         Up to ``DENSE_SPECTRUM_LIMIT`` agents, at every eigenvalue of the
         graph's Laplacian (dense; seconds at 2,000 agents). Beyond, at the
@@ -277,11 +277,11 @@ class GainGuard:
         """
         if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
             errors = ErrorSystem(estimator, topology)
-            return errors.spectral_abscissa(), errors.hinf_norm(), "every mode"
+            return errors.is_hurwitz(), errors.spectral_abscissa(), errors.hinf_norm(), "every mode"
         from wingwatch.design import SpectrumRegion, verify_gains
 
         checked = verify_gains(estimator, SpectrumRegion.from_topology(topology))
-        return checked.spectral_abscissa, checked.hinf_norm, checked.checked
+        return checked.hurwitz, checked.spectral_abscissa, checked.hinf_norm, checked.checked
 
     def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
         """Whether the gains stay certified on every graph, with the reason in words."""
@@ -297,8 +297,8 @@ class GainGuard:
             return True, "; ".join(dict.fromkeys(reasons))
         worst, checked = 0.0, []
         for topology in topologies:
-            abscissa, norm, what = self.mode_check(estimator, topology)
-            if not abscissa < 0:
+            hurwitz, abscissa, norm, what = self.mode_check(estimator, topology)
+            if not hurwitz:
                 return False, (f"error system not Hurwitz on the graph over ({', '.join(topology.labels)}): "
                                f"spectral abscissa {abscissa:.4g}")
             worst = max(worst, norm)

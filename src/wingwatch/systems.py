@@ -11,7 +11,18 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-__all__ = ["frequency_response", "hinf_norm", "is_hurwitz", "zoh_discretize", "spectral_abscissa"]
+__all__ = ["frequency_response", "hinf_norm", "is_hurwitz", "marginal_band", "zoh_discretize", "spectral_abscissa"]
+
+
+#: Relative size below which a pole's real part counts as zero. Computed eigenvalues carry rounding errors
+#: of order eps ||A||, so a pole at -1e-13 of a matrix of norm 10 lies on the imaginary axis up to rounding:
+#: marginal, not stable.
+MARGINAL_TOLERANCE = 1e-9
+
+
+def marginal_band(A: np.ndarray) -> float:
+    """Real parts within this distance of zero (1/s) count as zero: ``MARGINAL_TOLERANCE`` x max(1, ||A||_2)."""
+    return MARGINAL_TOLERANCE * max(1.0, float(np.linalg.norm(np.asarray(A), 2)))
 
 
 def spectral_abscissa(A: np.ndarray) -> float:
@@ -20,8 +31,16 @@ def spectral_abscissa(A: np.ndarray) -> float:
 
 
 def is_hurwitz(A: np.ndarray, margin: float = 0.0) -> bool:
-    """True when every eigenvalue of A has real part below ``-margin``."""
-    return spectral_abscissa(A) < -margin
+    """True when every eigenvalue of A has real part below ``-margin``, by more than rounding (:func:`marginal_band`).
+
+    Examples
+    --------
+    An integrator is marginal, even when rounding puts its pole just left of the axis:
+
+    >>> is_hurwitz([[-1e-14]]), is_hurwitz([[-1e-3]])
+    (False, True)
+    """
+    return spectral_abscissa(A) < -(margin + marginal_band(A))
 
 
 def frequency_response(A, B, C, D=None, omega=(0.0,)) -> np.ndarray:

@@ -20,7 +20,8 @@ import scipy.linalg
 
 from wingwatch.design.errors import UndetectableModelError
 from wingwatch.errors import TopologyError
-from wingwatch.model import LinearModel
+from wingwatch.model import LinearModel, unobservable_eigenvalues
+from wingwatch.systems import marginal_band
 from wingwatch.topology import Topology
 
 __all__ = ["check_detectable", "check_graph", "OutputReduction", "reduce_outputs",
@@ -28,17 +29,12 @@ __all__ = ["check_detectable", "check_graph", "OutputReduction", "reduce_outputs
 
 
 def unstable_unobservable_modes(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """Eigenvalues s of A with Re(s) >= 0 that fail the PBH test rank [A - sI; C] = n."""
-    n = A.shape[0]
-    bad = []
-    for s in np.linalg.eigvals(A):
-        if s.real < -tol:
-            continue
-        pencil = np.vstack([A - s * np.eye(n), C])
-        sv = np.linalg.svd(pencil, compute_uv=False)
-        if sv[-1] <= tol * max(1.0, sv[0]):
-            bad.append(s)
-    return np.array(bad)
+    """Eigenvalues s of A that fail the PBH test rank [A - sI; C] = n with Re(s) >= 0 up to rounding.
+
+    A mode at -1e-16 is marginal, not stable (:func:`~wingwatch.systems.marginal_band`).
+    """
+    unobservable = unobservable_eigenvalues(A, C, tol)
+    return unobservable[unobservable.real >= -marginal_band(A)] if unobservable.size else unobservable
 
 
 def check_detectable(model: LinearModel, A1: np.ndarray, C1: np.ndarray) -> list[str]:

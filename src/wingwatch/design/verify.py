@@ -264,10 +264,13 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
     hinf = float(mode_hinf.max())
     failures, warn = [], list(estimator.degeneracies())
     margins = {"stability": -abscissa}
-    if abscissa >= 0:
+    band = system.marginal_band()
+    hurwitz = abscissa < -band
+    if not hurwitz:
         worst = points[int(np.argmax(poles.real.max(axis=1)))]
-        failures.append(f"not Hurwitz: the mode of eigenvalue {_fmt(worst)} has a pole with real "
-                        f"part {abscissa:.4g} >= 0, so the estimation error diverges")
+        failures.append(f"not Hurwitz: the mode of eigenvalue {_fmt(worst)} has a pole with real part "
+                        f"{abscissa:.4g}, not left of 0 by more than rounding ({band:.1g}), so the estimation "
+                        "error does not converge")
     if gamma is not None:
         margins["gamma"] = float(gamma) - hinf
         if hinf > float(gamma) * (1 + REL_TOL) + 1e-12:
@@ -296,7 +299,7 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
     if not failures and (gamma is not None or P is not None):
         certificate = Certificate(estimator, region if region is not None else region_for(target, pinned),
                                   gamma, P, decay_rate, disk)
-    return Verification(hurwitz=abscissa < 0, spectral_abscissa=abscissa, hinf_norm=hinf, gamma=gamma,
+    return Verification(hurwitz=hurwitz, spectral_abscissa=abscissa, hinf_norm=hinf, gamma=gamma,
                         margins=margins, P_condition=condition, gain_norms=gain_norms(estimator),
                         warnings=warn, failures=failures, ok=not failures, checked=checked,
                         eigenvalues=points, poles=poles, mode_hinf=mode_hinf, certified=certified,
