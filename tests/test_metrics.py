@@ -241,3 +241,34 @@ def test_nan_or_minus_inf_onsets_and_bad_record_times_are_refused():
             fault_metrics_of_runs(bad, f, f, np.array([np.inf, 1.0]))
         with pytest.raises(SimulationError, match="finite and strictly increasing"):
             disturbance_ratios_of_runs(bad, f, f)
+
+
+def test_an_actuator_failure_is_scored_against_the_equivalent_fault_the_estimator_sees():
+    """multi_fault: F1's actuator keeps 30 % of its effectiveness from 30 s, and no additive fault acts on it.
+    The estimator is told u_cmd, so it estimates the equivalent fault f + F^+ B (u - u_cmd) (F = B here:
+    exactly u - u_cmd). The results carry it (checked against a least-squares solve per sample), and F1's
+    error against it is that of the agents without any failure; against f alone it would be ten times larger."""
+    import warnings
+
+    from wingwatch.metrics import fault_reference
+    from wingwatch.scenario import load_scenario
+
+    scenario = load_scenario("multi_fault")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        ds = scenario.with_overrides(simulation={**scenario.simulation.model_dump(), "duration": 60.0}).build().run()
+    model = scenario.build_model()
+    input_error = (ds["u"] - ds["u_cmd"]).values  # (time, agent, input)
+    solved = np.linalg.lstsq(model.F, np.einsum("nm,tam->nta", model.B, input_error).reshape(model.n_states, -1),
+                             rcond=None)[0].reshape(model.n_faults, *input_error.shape[:2])
+    np.testing.assert_allclose(ds["f_equivalent"].values, ds["f"].values + np.moveaxis(solved, 0, -1), atol=1e-12)
+    assert fault_reference(ds).identical(ds["f_equivalent"])
+    assert np.abs(ds["f_equivalent"].sel(agent="F1", time=slice(35, 60))).min() > 1
+    metrics = fault_estimation_metrics(ds)
+    healthy = metrics["F2"]["f1"]["rmse"]
+    assert metrics["F1"]["f1"]["rmse"] < 1.5 * healthy
+    against_f = np.sqrt(np.mean((ds["f"] - ds["f_hat"]).sel(agent="F1", time=slice(35, 60)).values ** 2))
+    assert against_f > 10 * healthy
+    plain = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 30.0}, control={"source": "zero"},
+                                                          flight=None, health=None).build().run()
+    assert "f_equivalent" not in plain and fault_reference(plain).identical(plain["f"])

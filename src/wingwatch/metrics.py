@@ -1,6 +1,7 @@
 """Fault-estimation metrics of a results Dataset.
 
-Definitions (e_f = f - f_hat, per agent and fault channel; the *window* is
+Definitions (e_f = f - f_hat, per agent and fault channel, with f the
+equivalent fault where actuator failures act (:func:`fault_reference`); the *window* is
 t >= onset + settle, or t >= settle for an agent without a fault):
 
 - ``rmse``: sqrt(mean(e_f^2)) over the window;
@@ -33,7 +34,7 @@ from wingwatch.errors import SimulationError
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
-           "time_major", "window_starts", "REQUIRED_VARIABLES"]
+           "fault_reference", "time_major", "window_starts", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -73,9 +74,22 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
     _require(ds, REQUIRED_VARIABLES)
     if "run" in ds.dims:
         raise SimulationError("fault_estimation_metrics takes one run; select one with ds.isel(run=k)")
-    return fault_metrics_of_arrays(ds["time"].values, ds["f"].values, ds["f_hat"].values, ds["fault_onset"].values,
+    return fault_metrics_of_arrays(ds["time"].values, fault_reference(ds).values, ds["f_hat"].values,
+                                   ds["fault_onset"].values,
                                    ds["agent"].values.tolist(), ds["fault"].values.tolist(), settle,
                                    tolerance_fraction, hold)
+
+
+def fault_reference(ds: xr.Dataset) -> xr.DataArray:
+    """The fault f_hat is scored against: ``f_equivalent`` where the results hold it, else ``f``.
+
+    The simulator records ``f_equivalent`` = f + F^+ B (u - u_cmd) when an
+    actuator failure makes the applied input differ from the one the
+    estimator is told: the estimator then estimates that equivalent fault,
+    and measuring it against f alone would score a correct estimate of an
+    actuator failure as a large error.
+    """
+    return ds["f_equivalent"] if "f_equivalent" in ds.data_vars else ds["f"]
 
 
 def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, agents: list,

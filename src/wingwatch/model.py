@@ -176,6 +176,15 @@ class LinearModel:
         """Number of control inputs m."""
         return self.B.shape[1]
 
+    def fault_input_gain(self) -> np.ndarray:
+        """F^+ B, shape (q, m): the additive fault through F equivalent to an input error.
+
+        An actuator that applies u while the estimator is told u_cmd adds
+        B (u - u_cmd) to x'; its least-squares equivalent through F is
+        F^+ B (u - u_cmd), exact when B (u - u_cmd) lies in the range of F.
+        """
+        return np.linalg.pinv(self.F) @ self.B
+
     @property
     def n_faults(self) -> int:
         """Number of fault channels q."""

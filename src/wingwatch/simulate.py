@@ -50,7 +50,8 @@ __all__ = ["Simulation", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "R
 #: The channel dimension of each trajectory variable of :meth:`Simulation.run` (dims time, run, agent, then
 #: this one; None: no channel dimension). The control source's extras and the event table come besides.
 RESULT_CHANNELS = {"x": "state", "x_hat": "state", "f": "fault", "f_hat": "fault", "d": "disturbance",
-                   "u": "input", "u_cmd": "input", "y": "output", "residual": "output", "wind_speed": None}
+                   "u": "input", "u_cmd": "input", "y": "output", "residual": "output", "wind_speed": None,
+                   "f_equivalent": "fault"}
 #: The trajectory variables of :meth:`Simulation.run`.
 RESULT_VARIABLES = tuple(RESULT_CHANNELS)
 
@@ -273,6 +274,13 @@ class Simulation:
         for agent, items in self.actuator_failures.items():
             if not (isinstance(items, (list, tuple)) and all(isinstance(item, ActuatorFailure) for item in items)):
                 raise ScenarioError(f"Simulation actuator_failures[{agent!r}] must be a list of ActuatorFailure")
+
+    def input_error_reaches_estimator(self) -> bool:
+        """Whether an actuator failure can make the input the estimator is told differ from the applied one.
+
+        Then the results hold ``f_equivalent``, the fault the estimator sees.
+        """
+        return self.estimator_input == "commanded" and any(self.actuator_failures.values())
 
     def fault_onsets(self) -> np.ndarray:
         """(N,) each agent's earliest fault onset, additive faults and actuator failures (s; inf: none).
@@ -734,6 +742,7 @@ class _Recorder:
         self.u = kept(("u",), batch.m)
         self.u_cmd = kept(("u_cmd",), batch.m)
         self.f = kept(("f",), batch.q)
+        self.f_equivalent = kept(("f_equivalent",), batch.q) if batch.sim.input_error_reaches_estimator() else None
         self.d = kept(("d",), batch.r)
         self.wind = None
         self.extra = {name: np.zeros(shape) for name in extra_variables if name in keep}
@@ -775,6 +784,9 @@ class _Recorder:
                 kept[out] = values[recorded]
         if self.f is not None:
             self.f[out] = f[recorded][:, None]
+        if self.f_equivalent is not None:
+            input_error = control.u_applied[recorded] - control.u_cmd[recorded]
+            self.f_equivalent[out] = f[recorded][:, None] + input_error @ b.sim.estimator.model.fault_input_gain().T
         if wind is not None and "wind_speed" in self.keep:
             if self.wind is None:
                 self.wind = np.zeros((b.n_records, b.n_runs, b.n_agents))
@@ -804,9 +816,12 @@ class _Recorder:
             "u_cmd": (self.u_cmd, "commanded control input (told to the estimator)"),
             "y": (y, "measured output y = C x"),
             "residual": (self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
+            "f_equivalent": (self.f_equivalent, "equivalent fault f + F^+ B (u - u_cmd): the additive fault the "
+                             "estimator sees, actuator failures included (exact when B (u - u_cmd) lies in the "
+                             "range of F)"),
         }
         variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values, {"long_name": text})
-                     for name, (values, text) in data.items() if name in self.keep}
+                     for name, (values, text) in data.items() if name in self.keep and values is not None}
         if self.wind is not None:
             variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
                                                                    "units": "m/s"})

@@ -34,7 +34,8 @@ import xarray as xr
 import wingwatch
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
 from wingwatch.errors import SimulationError
-from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs, finite_runs, non_finite_message
+from wingwatch.metrics import (disturbance_ratios_of_runs, fault_metrics_of_runs, fault_reference, finite_runs,
+                               non_finite_message)
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
@@ -155,8 +156,9 @@ def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask
     onset = chunk["fault_onset"]  # the scenario's, the same for every run (expand_dims gives it a run axis)
     t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values
     runs = chunk["run"].values
-    arrays = {name: chunk[name].transpose("run", "time", ...).values
-              for name in ("f", "f_hat") + (("d",) if task.metrics.disturbance_ratio else ())}
+    read = {"f": fault_reference(chunk), "f_hat": chunk["f_hat"]} | (
+        {"d": chunk["d"]} if task.metrics.disturbance_ratio else {})
+    arrays = {name: values.transpose("run", "time", ...).values for name, values in read.items()}
     if "d" in arrays and calm is not None:
         same_runs = np.array_equal(calm["run"].values, runs)  # the usual case: no copy, time-major as d
         arrays["d_without_wind"] = (calm if same_runs else calm.sel(run=runs)).values

@@ -143,9 +143,12 @@ class TrajectorySection(_Section):
 
 
 def recorded_variables(metrics: MetricsSection, trajectories: TrajectorySection) -> set[str]:
-    """The trajectory variables a batch records: those its metrics read and those it keeps."""
+    """The trajectory variables a batch records: those its metrics read and those it keeps.
+
+    ``f_equivalent`` is recorded only by a scenario with actuator failures (the metrics' reference then).
+    """
     kept = set(trajectories.variables) if trajectories.keep else set()
-    return {"f", "f_hat"} | ({"d"} if metrics.disturbance_ratio else set()) | kept
+    return {"f", "f_hat", "f_equivalent"} | ({"d"} if metrics.disturbance_ratio else set()) | kept
 
 
 class CampaignFile(_Section):

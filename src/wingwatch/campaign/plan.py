@@ -201,7 +201,10 @@ class CampaignPlan:
         scenario = point.scenario
         model, n_agents = scenario.build_model(), scenario.build_topology().n_agents
         config = self.campaign.config
-        channels = sum(result_channels(model, name) for name in recorded_variables(config.metrics, config.trajectories))
+        names = recorded_variables(config.metrics, config.trajectories)
+        if not any(entry.enabled for entry in scenario.actuator_failures):
+            names -= {"f_equivalent"}  # recorded only where an actuator failure acts
+        channels = sum(result_channels(model, name) for name in names)
         if config.metrics.disturbance_ratio and point.has_wind:
             channels += model.n_disturbances
         simulation = scenario.simulation
