@@ -1,11 +1,8 @@
-"""Flight through the simulator end to end: recorded variables, figures, animation and the CLI."""
-
-import shutil
+"""Flight through the simulator end to end: recorded variables, metrics and the CLI (figures: test_flight_plots)."""
 
 import numpy as np
 import pytest
 import typer
-from PIL import Image
 from typer.testing import CliRunner
 
 from wingwatch.actuators import ActuatorFailure
@@ -13,7 +10,6 @@ from wingwatch.cli_flight import register
 from wingwatch.errors import ScenarioError
 from wingwatch.flight import FlightConfig, FormationFlight
 from wingwatch.flight.metrics import flight_metrics
-from wingwatch.flight.plots import animate, plot_control_inputs, plot_trajectories, write_flight_figures
 from wingwatch.presets import paper_estimator
 from wingwatch.signals import DisturbanceModel, FaultSchedule, WindModel
 from wingwatch.simulate import Simulation
@@ -66,41 +62,6 @@ def test_shared_wind_from_the_simulator_reaches_the_flight():
     assert np.abs(wind).max() > 1.0
     np.testing.assert_allclose(dy - speed_mid * np.sin(psi_mid) * 0.01, wind * 0.01, atol=1e-5)
     np.testing.assert_allclose(dx - speed_mid * np.cos(psi_mid) * 0.01, 0.0, atol=1e-5)
-
-
-def test_figures_are_written(faulty_results, tmp_path):
-    paths = write_flight_figures(faulty_results, tmp_path)
-    assert sorted(p.name for p in paths) == sorted(f"flight_{s}.{e}" for s in ("trajectories", "slot_errors",
-                                                                                "control_inputs") for e in ("png", "pdf"))
-    assert all(p.stat().st_size > 10_000 for p in paths)
-    ax = plot_trajectories(faulty_results).axes[0]
-    assert (ax.get_xlabel(), ax.get_ylabel()) == ("X (m)", "Y (m)")
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["L", "F1 (fault at 30 s)", "F2", "F3"]
-    assert "m/s$^2$" in plot_control_inputs(faulty_results).axes[0].get_ylabel()
-
-
-def _red_pixels(frame):
-    rgb = np.asarray(frame.convert("RGB")).astype(int)
-    return int(np.sum((np.abs(rgb - [214, 39, 40]).sum(axis=-1) < 60)))
-
-
-def test_animation_marks_the_faulty_uav(faulty_results, tmp_path):
-    out = animate(faulty_results, tmp_path / "flight.gif", max_frames=4, trail=5.0)
-    with Image.open(out) as gif:
-        assert gif.n_frames == 4
-        gif.seek(0)
-        before = _red_pixels(gif)  # t = 0, before the onset at 30 s
-        gif.seek(3)
-        after = _red_pixels(gif)
-    assert before == 0 and after > 20
-
-
-def test_mp4_without_ffmpeg_and_bad_suffix_are_refused(faulty_results, tmp_path):
-    with pytest.raises(ScenarioError, match="gif or .mp4"):
-        animate(faulty_results, tmp_path / "flight.avi")
-    if shutil.which("ffmpeg") is None:
-        with pytest.raises(ScenarioError, match="ffmpeg"):
-            animate(faulty_results, tmp_path / "flight.mp4")
 
 
 def test_cli_animate(faulty_results, tmp_path):

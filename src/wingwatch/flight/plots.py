@@ -1,54 +1,246 @@
 """Figures and animation of a formation flight, from the results Dataset.
 
 The functions read the flight variables (``pos_x``, ``pos_y``, ``heading``,
-``slot_error_x``, ``slot_error_y``, time x agent), the control input
-(``u_cmd`` or ``u``, time x agent x input) and, when present, ``fault_onset``
-(agent, s, inf for none). Agent names come from the ``agent`` coordinate
-(L, F1, ... in the paper's notation). A batch Dataset (with ``run``) is
-plotted for one run. Matplotlib is used through its object API (no pyplot
+``slot_error_x``, ``slot_error_y``, time x agent; with collision handling on
+also ``nearest_distance`` and ``reward``), ``fault_onset`` and
+``departure_time`` (agent, s, inf for none) and the simulator's event table
+(link loss and restoration, departures, detections). Agent names come from
+the ``agent`` coordinate (L, F1, ... in the paper's notation). A batch
+Dataset (with ``run``) is drawn for one run. The figures use the project's
+style (:func:`wingwatch.plots.style`) and an explicit Agg canvas (no pyplot
 state), so the functions are safe in worker processes.
+
+Figure files
+------------
+:func:`write_flight_figures` (and :func:`flight_figure_jobs`) write, as PNG and PDF:
+
+=======================  =============================================================
+``flight_trajectories``  ground tracks, and the formation in the leader's frame at
+                         snapshot times
+``flight_slot_errors``   slot error abs(e_F) against time, linear and logarithmic
+``flight_separation``    distance to the nearest UAV and the collision reward (eq. 22),
+                         with r_min, r_desire, r_max and the contact distance; only
+                         when collision handling was on
+=======================  =============================================================
+
+The control inputs are the paper figures' (Figs. 17-18,
+:func:`wingwatch.plots.plot_control_inputs`: one panel per UAV, the command
+drawn where an actuator failure makes it differ from the applied input).
+
+Marks
+-----
+A UAV has the same colour and dash pattern in every flight figure
+(:data:`AGENT_COLOURS`, :data:`AGENT_DASHES`: the leader black, the followers
+in the Okabe-Ito palette). A marker's shape tells a status
+(:data:`STATUS_MARKERS`): on the ground tracks, where the status begins (start,
+link lost, fault onset, departure; a hollow square where a link is restored);
+in the formation panels and the animation, each UAV's status at that time
+(:func:`uav_status`). The ground axes are the flight layer's ground frame
+(``pos_x``, ``pos_y``; the heading is measured from +x towards +y), not the
+states X, Y of the linearised model of the paper's Figs. 9-10.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
+import tomllib
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import FigureJob, write_figures
+from wingwatch.plots import OKABE_ITO, TIME_LABEL, FigureJob, event_times, style, write_figures
 
-__all__ = ["plot_trajectories", "plot_slot_errors", "plot_control_inputs", "write_flight_figures",
-           "flight_figure_jobs", "animate"]
+__all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
+           "write_flight_figures", "flight_figure_jobs", "animate"]
 
-FAULT_COLOR = "tab:red"
+#: Colour of each agent in turn, leader first: black, then the Okabe & Ito (2008) palette without
+#: its yellow (too pale on white). Colour-blind safe.
+AGENT_COLOURS = (OKABE_ITO[6], *OKABE_ITO[:6])
+
+#: Dash pattern of each agent in turn. One fewer than the colours, so that the next agents pair
+#: colour and dash differently; lines that coincide stay distinguishable.
+AGENT_DASHES = ("-", (0, (6, 2)), (0, (5, 1.5, 1.2, 1.5)), (0, (1.2, 1.2)), (0, (8, 2, 1.2, 2, 1.2, 2)), (0, (3, 3)))
+
+#: Marker of each agent's lines in the time plots, sparse and staggered between the lines.
+AGENT_MARKERS = ("", "v", "D", "P", "h", "<", ">", "*")
+
+#: Marker shape of each status of a UAV, in rising precedence (the code of :func:`uav_status`).
+STATUS_MARKERS = {"in formation": "o", "link lost": "s", "faulty": "X", "departed": "^"}
+
+#: Colour of the marks of times (fault onsets dashed, formation events dotted) and distance levels.
+NEUTRAL = "#555555"
+
+#: Resolution of the animation frames (dots per inch).
+ANIMATION_DPI = 120
+
+GROUND_X, GROUND_Y = "ground position x (m)", "ground position y (m)"
+_STATUS = list(STATUS_MARKERS)
+#: The event each (status, hollow) marker marks on the tracks, and its legend entry (tracks / panels).
+_TRACK_MARKS = {("in formation", False): ("start", "start / in formation"),
+                ("link lost", False): ("link lost", "link lost"),
+                ("link lost", True): ("link restored", "link restored"),
+                ("faulty", False): ("fault onset", "fault onset / faulty"),
+                ("departed", False): ("departure", "departure / departed")}
+_FLIGHT = ("pos_x", "pos_y", "heading", "slot_error_x", "slot_error_y")
 
 
-def _one_run(ds: xr.Dataset, run: int) -> xr.Dataset:
-    for name in ("pos_x", "pos_y", "slot_error_x", "slot_error_y"):
+# ---------------------------------------------------------------------------
+# reading the results
+# ---------------------------------------------------------------------------
+def _one_run(ds: xr.Dataset, run: int, names: Sequence[str] = _FLIGHT) -> tuple[xr.Dataset, str]:
+    """Run ``run`` of a batch (else the results themselves), checked for ``names``; and the case caption."""
+    for name in names:
         if name not in ds:
             raise ScenarioError(f"the results have no flight variable {name!r}; was the [flight] layer enabled?")
+    caption = _case(ds, run)
     if "run" in ds.dims:
         if not 0 <= run < ds.sizes["run"]:
             raise ScenarioError(f"run {run} is not in the results (0..{ds.sizes['run'] - 1})")
         ds = ds.isel(run=run)
-    return ds
+    return ds, caption
+
+
+def _case(ds: xr.Dataset, run: int) -> str:
+    """Which results a figure shows: 'collision, seed 0', with 'run 2 of 5' for a batch."""
+    parts = [str(ds.attrs["scenario_name"])] if ds.attrs.get("scenario_name") else []
+    if "seed" in ds.attrs:
+        parts.append(f"seed {ds.attrs['seed']}")
+    if "run" in ds.dims:
+        parts.append(f"run {run} of {ds.sizes['run']}")
+    return ", ".join(parts)
 
 
 def _names(ds: xr.Dataset) -> list[str]:
     return [str(name) for name in ds["agent"].values]
 
 
-def _onsets(ds: xr.Dataset) -> np.ndarray:
-    if "fault_onset" in ds:
-        return np.asarray(ds["fault_onset"].values, dtype=float).reshape(-1)
+def _times(ds: xr.Dataset) -> np.ndarray:
+    return np.asarray(ds["time"].values, dtype=float)
+
+
+def _series(ds: xr.Dataset, name: str) -> np.ndarray:
+    return np.asarray(ds[name].transpose("time", "agent").values, dtype=float)
+
+
+def _per_agent(ds: xr.Dataset, name: str) -> np.ndarray:
+    """Per-agent time (s) of ``name`` (``fault_onset``, ``departure_time``), inf where none or absent."""
+    if name in ds:
+        return np.asarray(ds[name].values, dtype=float).reshape(-1)
     return np.full(ds.sizes["agent"], np.inf)
+
+
+def _run_number(ds: xr.Dataset) -> int | None:
+    """The selected run's number as in the event table's ``event_run``; None for results without one."""
+    return int(ds["run"]) if "run" in ds.coords and ds["run"].ndim == 0 else None
+
+
+def _agent_events(ds: xr.Dataset, kind: str) -> list[tuple[int, float]]:
+    """(agent position, time s) of the run's events of ``kind`` (``link_loss``, ...) in the event table."""
+    if "event_time" not in ds.variables or ds["event_time"].size == 0:
+        return []
+    names = _names(ds)
+    runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(ds["event_time"].size, dtype=int)
+    chosen = runs[0] if _run_number(ds) is None else _run_number(ds)
+    rows = zip(ds["event_time"].values, ds["event_kind"].values.astype(str), ds["event_agent"].values.astype(str),
+               runs)
+    return [(names.index(agent), float(t)) for t, k, agent, r in rows if k == kind and r == chosen and agent in names]
+
+
+def uav_status(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
+    """Status of every UAV at every record, as a position in :data:`STATUS_MARKERS`.
+
+    A UAV is *departed* from its ``departure_time`` on, else *faulty* from its
+    ``fault_onset`` on, else *link lost* from a ``link_loss`` event of the
+    event table until the next ``link_restored`` one, else *in formation*.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results of a run, or a batch.
+    run : int
+        Run of a batch.
+
+    Returns
+    -------
+    xarray.DataArray
+        int8 codes over (time, agent), with ``flag_values`` and ``flag_meanings``.
+    """
+    ds, _ = _one_run(ds, run, ())
+    times = _times(ds)[:, None]
+    code = np.zeros((times.size, ds.sizes["agent"]), dtype=np.int8)
+    restored = _agent_events(ds, "link_restored")
+    for j, start in _agent_events(ds, "link_loss"):
+        end = min((t for k, t in restored if k == j and t >= start), default=math.inf)
+        code[(times[:, 0] >= start) & (times[:, 0] < end), j] = _STATUS.index("link lost")
+    for status, name in (("faulty", "fault_onset"), ("departed", "departure_time")):
+        code = np.maximum(code, np.where(times >= _per_agent(ds, name), _STATUS.index(status), 0).astype(np.int8))
+    return xr.DataArray(code, coords={"time": ds["time"].values, "agent": ds["agent"].values}, dims=("time", "agent"),
+                        attrs={"flag_values": list(range(len(_STATUS))),
+                               "flag_meanings": " ".join(s.replace(" ", "_") for s in _STATUS)})
+
+
+def collision_distances(ds: xr.Dataset, collision=None) -> dict[str, float] | None:
+    """The distances (m) of the run's collision handling: r_min, r_desire, r_max and the contact distance.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results; their ``scenario`` attribute (the scenario file's TOML text,
+        or its JSON rendering) is read when ``collision`` is not given.
+    collision : CollisionConfig or mapping, optional
+        The ``[flight.collision]`` settings, which take precedence: results of
+        a Simulation built in Python carry no scenario, and a scenario changed
+        by ``with_overrides`` still carries its file's text.
+
+    Returns
+    -------
+    dict or None
+        ``r_min``, ``r_desire``, ``r_max`` and ``contact`` (twice the UAV
+        radius); None when neither source has the settings.
+    """
+    table = collision if collision is not None else _scenario_collision_table(ds)
+    if table is None:
+        return None
+    from wingwatch.flight.config import CollisionConfig, load_flight_config  # pydantic: only when drawn
+
+    config = table if isinstance(table, CollisionConfig) else load_flight_config({"collision": dict(table)}).collision
+    return {"r_min": config.r_min, "r_desire": config.r_desire, "r_max": config.r_max, "contact": 2.0 * config.radius}
+
+
+def _scenario_collision_table(ds: xr.Dataset) -> Mapping | None:
+    """The ``[flight.collision]`` table of the scenario stored in the results (TOML or JSON); None without."""
+    text = ds.attrs.get("scenario")
+    if not isinstance(text, str):
+        return None
+    for parse in (tomllib.loads, json.loads):
+        try:
+            data = parse(text)
+        except ValueError:  # TOMLDecodeError and JSONDecodeError both are
+            continue
+        table = ((data.get("flight") or {}) if isinstance(data, dict) else {}).get("collision")
+        return table if isinstance(table, Mapping) else None
+    return None
+
+
+# ---------------------------------------------------------------------------
+# drawing primitives
+# ---------------------------------------------------------------------------
+def _new_figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
+    fig = Figure(figsize=(width, height), layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _shown(ds: xr.Dataset, max_agents: int) -> list[int]:
@@ -56,113 +248,488 @@ def _shown(ds: xr.Dataset, max_agents: int) -> list[int]:
     n = ds.sizes["agent"]
     if n <= max_agents:
         return list(range(n))
-    faulty = [int(k) for k in np.flatnonzero(np.isfinite(_onsets(ds)))]
+    faulty = [int(k) for k in np.flatnonzero(np.isfinite(_per_agent(ds, "fault_onset")))]
     return sorted(set(range(max_agents)) | set(faulty[:max_agents]))
 
 
-def _label(name: str, onset: float) -> str:
-    return f"{name} (fault at {onset:g} s)" if np.isfinite(onset) else name
+def _colours(n: int) -> np.ndarray:
+    return np.array([AGENT_COLOURS[j % len(AGENT_COLOURS)] for j in range(n)])
 
 
-def _new_figure(width: float = 6.4, height: float = 4.2, layout: str | None = "constrained") -> Figure:
-    fig = Figure(figsize=(width, height), layout=layout)
-    FigureCanvasAgg(fig)
+def _line_style(j: int) -> dict:
+    """Colour, dash pattern and width of agent ``j``'s lines, the same in every flight figure."""
+    return {"color": AGENT_COLOURS[j % len(AGENT_COLOURS)], "linestyle": AGENT_DASHES[j % len(AGENT_DASHES)],
+            "linewidth": 1.3 if j == 0 else 1.0}
+
+
+def _marked_style(j: int, rank: int, n_lines: int, n_records: int, marks: int = 10) -> dict:
+    """:func:`_line_style` with sparse markers, staggered between the ``n_lines`` lines of a panel."""
+    step = max(1, n_records // marks)
+    return {**_line_style(j), "marker": AGENT_MARKERS[j % len(AGENT_MARKERS)], "markersize": 3.5,
+            "markevery": (rank * step // max(n_lines, 1), step)}
+
+
+def _label(name: str, onset: float, what: str = "") -> str:
+    """'F1: fault at 30 s', 'L: path error', or the name alone."""
+    parts = [what] if what else []
+    if np.isfinite(onset):
+        parts.append(f"fault at {onset:g} s")
+    return f"{name}: {', '.join(parts)}" if parts else name
+
+
+def _mark_handle(status: str, hollow: bool, label: str) -> Line2D:
+    """Legend entry of a status marker, in grey (the colour is the UAV's)."""
+    return Line2D([], [], linestyle="none", marker=STATUS_MARKERS[status], markersize=7, label=label,
+                  markerfacecolor="white" if hollow else "#9A9A9A", markeredgecolor="#333333")
+
+
+def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str, extra: Sequence = (),
+            columns: int = 5) -> Figure:
+    """One legend under the panels (the lines' labels, then the ``extra`` handles) and a title with the case."""
+    handles = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    for handle in extra:
+        handles.setdefault(handle.get_label(), handle)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncols=min(len(handles), columns))
+    fig.suptitle(f"{title} ({caption})" if caption else title)
     return fig
 
 
-def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12, snapshots: int = 4) -> Figure:
-    """Ground tracks of every UAV with formation snapshots; faulty UAVs marked at their onset."""
-    ds = _one_run(ds, run)
-    x, y = ds["pos_x"].transpose("time", "agent").values, ds["pos_y"].transpose("time", "agent").values
-    times, names, onsets = ds["time"].values, _names(ds), _onsets(ds)
-    fig = _new_figure(6.4, 5.0)
-    ax = fig.add_subplot()
-    n = len(names)
-    for k in np.linspace(0, times.size - 1, snapshots).astype(int):
-        ax.plot(x[k], y[k], ".", color="0.6", ms=3, zorder=1)
-        ax.annotate(f"{times[k]:g} s", (x[k, 0], y[k, 0]), textcoords="offset points", xytext=(4, 4),
-                    fontsize=7, color="0.4")
-    if n > max_agents:
-        ax.plot(x[-1], y[-1], ".", color="tab:blue", ms=2, label=f"all {n} UAVs at {times[-1]:g} s")
-    for j in _shown(ds, max_agents):
-        line, = ax.plot(x[:, j], y[:, j], lw=1.8 if j == 0 else 1.0, label=_label(names[j], onsets[j]))
-        ax.plot(x[0, j], y[0, j], "o", color=line.get_color(), ms=4)
-        if np.isfinite(onsets[j]) and onsets[j] <= times[-1]:
-            k = int(np.searchsorted(times, onsets[j]))
-            ax.plot(x[k, j], y[k, j], "X", color=FAULT_COLOR, ms=9, mec="k", mew=0.5, zorder=5)
-    ax.set_xlabel("X (m)")
-    ax.set_ylabel("Y (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title("Ground tracks (o: start, X: fault onset, grey: formation snapshots)", fontsize=9)
-    ax.legend(fontsize=7, loc="best")
-    ax.grid(alpha=0.3)
-    return fig
+def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
+    """Dashed lines at fault onsets, dotted ones at formation events (:func:`wingwatch.plots.event_times`).
+
+    With ``labelled``, each line is labelled at the top; the labels of lines
+    closer than 2 % of the record are joined, right of the group's last line.
+    """
+    times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
+    marks = [(t, ", ".join(n for n, o in zip(names, onsets) if o == t) + " fault", "--", "fault onset")
+             for t in np.unique(onsets[np.isfinite(onsets)])]
+    marks += [(t, text, ":", "formation event") for t, text in event_times(ds, _run_number(ds))]
+    marks = sorted(mark for mark in marks if times[0] <= mark[0] <= times[-1])
+    for t, _, dash, kind in marks:
+        ax.axvline(t, color=NEUTRAL, linestyle=dash, linewidth=0.9, label=kind, zorder=1.5)
+    if not labelled:
+        return
+    for t, text in _grouped_labels([(t, text) for t, text, _, _ in marks if text], 0.02 * np.ptp(times)):
+        ax.annotate(text, (t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -3),
+                    textcoords="offset points", rotation=90, ha="left", va="top", fontsize=7.5, color=NEUTRAL)
 
 
+def _grouped_labels(marks: Sequence[tuple[float, str]], gap: float) -> list[tuple[float, str]]:
+    """(time, text) of sorted marks, those closer than ``gap`` to the previous one joined at the later time.
+
+    >>> _grouped_labels([(30.0, "F1 fault"), (31.1, "F1 detection"), (100.0, "F3 link loss")], 4.0)
+    [(31.1, 'F1 fault, F1 detection'), (100.0, 'F3 link loss')]
+    """
+    groups: list[tuple[float, str]] = []
+    for t, text in marks:
+        if groups and t - groups[-1][0] < gap:
+            groups[-1] = (t, f"{groups[-1][1]}, {text}")
+        else:
+            groups.append((t, text))
+    return groups
+
+
+def _record(times: np.ndarray, t: float) -> int:
+    """Index of the record nearest to time ``t``."""
+    return int(np.argmin(np.abs(times - t)))
+
+
+def _status_marker(ax: Axes, x: float, y: float, status: str, colour: str, hollow: bool, gid: str) -> None:
+    ax.plot(x, y, linestyle="none", marker=STATUS_MARKERS[status], markersize=7.5, gid=gid, zorder=4,
+            markerfacecolor="white" if hollow else colour, markeredgecolor=colour if hollow else "k",
+            markeredgewidth=1.1 if hollow else 0.6)
+
+
+def _status_scatters(ax: Axes, size: float) -> list[PathCollection]:
+    """One empty scatter per status, with its marker shape; :func:`_show_status` fills them."""
+    return [ax.scatter(np.empty(0), np.empty(0), marker=marker, s=size, edgecolors="k", linewidths=0.5, zorder=4,
+                       gid=status) for status, marker in STATUS_MARKERS.items()]
+
+
+def _show_status(scatters: Sequence[PathCollection], xy: np.ndarray, codes: np.ndarray, colours: np.ndarray) -> None:
+    """Put each UAV (a row of ``xy``) in the scatter of its status code, in its colour."""
+    for code, scatter in enumerate(scatters):
+        chosen = codes == code
+        scatter.set_offsets(xy[chosen])
+        scatter.set_facecolor(colours[chosen])
+
+
+def _track_limits(x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Limits round the tracks (8 % margin); the shorter side at least a quarter of the longer (to scale)."""
+    low = np.array([np.nanmin(x), np.nanmin(y)])
+    high = np.array([np.nanmax(x), np.nanmax(y)])
+    span = np.maximum(high - low, 1.0) * 1.08
+    span = np.maximum(span, span.max() / 4.0)
+    centre = (low + high) / 2.0
+    return (centre[0] - span[0] / 2, centre[0] + span[0] / 2), (centre[1] - span[1] / 2, centre[1] + span[1] / 2)
+
+
+# ---------------------------------------------------------------------------
+# ground tracks and formation
+# ---------------------------------------------------------------------------
+def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
+                      snapshots: int | Sequence[float] = 3) -> Figure:
+    """Ground tracks of the UAVs, and the formation in the leader's frame at snapshot times.
+
+    The tracks carry a marker where each status of a UAV begins (start, link
+    lost and restored, fault onset, departure). A km-long track hides the
+    formation's tens of metres, so the formation panels show, at each
+    snapshot time (numbered on the leader's track), every UAV and its slot
+    relative to the leader, forward up; UAVs outside a panel are listed in it
+    with their distance.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with the flight variables.
+    run : int
+        Run of a batch.
+    max_agents : int
+        Tracks drawn: all UAVs up to this number, else the first ones and the
+        faulty ones (the formation panels show every UAV).
+    snapshots : int or sequence of float
+        Number of formation panels, evenly spaced after the start (the last at
+        the end of the record), or their times in s.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ds, caption = _one_run(ds, run)
+    times = _times(ds)
+    x, y = _series(ds, "pos_x"), _series(ds, "pos_y")
+    picks = _snapshot_records(times, snapshots)
+    status, shown = uav_status(ds).values, _shown(ds, max_agents)
+    with style():
+        xlim, ylim = _track_limits(x, y)
+        fig, track, panels = _track_figure(xlim, ylim, len(picks))
+        marks = _draw_tracks(track, ds, shown)
+        for number, (ax, k) in enumerate(zip(panels, picks), start=1):
+            marks |= {(_STATUS[code], False) for code in np.unique(status[k])}
+            _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents)
+            ax.set_title(f"({number}) t = {times[k]:.4g} s")
+            track.annotate(str(number), (x[k, 0], y[k, 0]), xytext=(0, 9), textcoords="offset points", ha="center",
+                           fontsize=8, bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": NEUTRAL, "lw": 0.6})
+        track.set(xlim=xlim, ylim=ylim, xlabel=GROUND_X, ylabel=GROUND_Y)
+        track.set_aspect("equal", adjustable="box")
+        handles = [_mark_handle(s, hollow, legend) for (s, hollow), (_, legend) in _TRACK_MARKS.items()
+                   if (s, hollow) in marks]
+        handles.append(Line2D([], [], linestyle="none", marker="o", markersize=10, markerfacecolor="none",
+                              markeredgecolor="#333333", label="slot (panels)"))
+        subset = [] if len(shown) == ds.sizes["agent"] else [f"tracks of {len(shown)} of {ds.sizes['agent']} UAVs"]
+        return _finish(fig, [track], "Ground tracks and formation", "; ".join([caption, *subset]).strip("; "),
+                       handles, columns=3)
+
+
+def _snapshot_records(times: np.ndarray, snapshots: int | Sequence[float]) -> list[int]:
+    """Record indices of the formation panels: ``snapshots`` evenly spaced after the start, or at given times."""
+    if isinstance(snapshots, (int, np.integer)):
+        if snapshots < 1:
+            raise ScenarioError(f"need at least one formation snapshot, got {snapshots}")
+        snapshots = np.linspace(times[0], times[-1], int(snapshots) + 1)[1:]
+    picks = [_record(times, float(t)) for t in snapshots]
+    if not picks:
+        raise ScenarioError("need at least one formation snapshot time")
+    return picks
+
+
+def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
+    """Figure, track axes and formation axes: in a row under a wide track, else in a column beside it."""
+    aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
+    if aspect < 0.6:
+        track_height, panel_height = 6.6 * aspect, min(2.2, 6.6 / n_panels)
+        fig = _new_figure(7.0, track_height + panel_height + 2.0)
+        grid = fig.add_gridspec(2, n_panels, height_ratios=(track_height, panel_height))
+        return fig, fig.add_subplot(grid[0, :]), [fig.add_subplot(grid[1, k]) for k in range(n_panels)]
+    track_height = float(np.clip(4.6 * aspect, 3.6, 6.5))
+    fig = _new_figure(7.0, track_height + 1.9)
+    grid = fig.add_gridspec(n_panels, 2, width_ratios=(4.6, 2.0))
+    return fig, fig.add_subplot(grid[:, 0]), [fig.add_subplot(grid[k, 1]) for k in range(n_panels)]
+
+
+def _draw_tracks(ax: Axes, ds: xr.Dataset, shown: Sequence[int]) -> set[tuple[str, bool]]:
+    """Each shown UAV's track with its status markers; return the (status, hollow) markers drawn."""
+    times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
+    x, y = _series(ds, "pos_x"), _series(ds, "pos_y")
+    drawn = set()
+    for j in shown:
+        line = _line_style(j)
+        ax.plot(x[:, j], y[:, j], label=_label(names[j], onsets[j]), **line)
+        for t, status, hollow in _status_changes(ds, j):
+            k = _record(times, t)
+            _status_marker(ax, x[k, j], y[k, j], status, line["color"], hollow,
+                           gid=f"{_TRACK_MARKS[status, hollow][0]} {names[j]}")
+            drawn.add((status, hollow))
+    return drawn
+
+
+def _status_changes(ds: xr.Dataset, j: int) -> list[tuple[float, str, bool]]:
+    """(time, status, hollow) where UAV ``j``'s statuses begin: start, link loss and restoration, fault, departure."""
+    end = _times(ds)[-1]
+    marks = [(float(ds["time"][0]), "in formation", False)]
+    marks += [(t, "link lost", False) for k, t in _agent_events(ds, "link_loss") if k == j]
+    marks += [(t, "link lost", True) for k, t in _agent_events(ds, "link_restored") if k == j]
+    marks += [(float(_per_agent(ds, name)[j]), status, False)
+              for name, status in (("fault_onset", "faulty"), ("departure_time", "departed"))]
+    return [mark for mark in marks if mark[0] <= end]
+
+
+def _leader_frame(px: np.ndarray, py: np.ndarray, origin: tuple[float, float], heading: float) -> np.ndarray:
+    """Ground points (m) in the frame of a leader at ``origin`` flying ``heading`` (rad): (right, ahead)."""
+    dx, dy = px - origin[0], py - origin[1]
+    c, s = math.cos(heading), math.sin(heading)
+    return np.column_stack([s * dx - c * dy, c * dx + s * dy])
+
+
+def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool) -> None:
+    """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it."""
+    x, y, psi, ex, ey = (_series(ds, name)[k] for name in _FLIGHT)
+    frame = ((x[0], y[0]), float(psi[0]))
+    here, slot = _leader_frame(x, y, *frame), _leader_frame(x + ex, y + ey, *frame)  # slot = P + e_F
+    has_slot = np.isfinite(slot).all(axis=1) & (np.arange(x.size) > 0)  # the leader's is its path point
+    colours = _colours(x.size)
+    ax.add_collection(LineCollection(np.stack([here[has_slot], slot[has_slot]], axis=1), colors=colours[has_slot],
+                                     linewidths=0.7, zorder=2))
+    ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
+               edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
+    _show_status(_status_scatters(ax, 36 if labelled else 6), here, codes, colours)
+    xlim, ylim = _formation_limits(slot[has_slot])
+    _name_uavs(ax, here, _names(ds), xlim, ylim, labelled)
+    ax.set(xlim=xlim, ylim=ylim, xlabel="right of L (m)", ylabel="ahead of L (m)")
+    ax.set_aspect("equal", adjustable="box")
+
+
+def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, labelled: bool) -> None:
+    """Name the UAVs inside the limits (if ``labelled``); list up to four outside, with their distance from L."""
+    inside = (xlim[0] <= here[:, 0]) & (here[:, 0] <= xlim[1]) & (ylim[0] <= here[:, 1]) & (here[:, 1] <= ylim[1])
+    for j in np.flatnonzero(inside) if labelled else ():
+        ax.annotate(names[j], here[j], xytext=(4, 3), textcoords="offset points", fontsize=7.5)
+    away = [f"{names[j]} {_distance_text(float(np.hypot(*here[j])))}" for j in np.flatnonzero(~inside)[:4]]
+    if away:
+        ax.text(0.03, 0.03, "off view: " + ", ".join(away), transform=ax.transAxes, fontsize=7.5, color=NEUTRAL)
+
+
+def _formation_limits(slots: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Square limits round the leader and the slots, with a margin of a quarter of the extent (10 m at least)."""
+    points = np.vstack([np.zeros((1, 2)), slots])
+    low, high = points.min(axis=0), points.max(axis=0)
+    half = float(np.max(high - low)) / 2 + max(10.0, 0.25 * float(np.max(high - low)))
+    centre = (low + high) / 2
+    return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
+
+
+def _distance_text(metres: float) -> str:
+    return f"{metres / 1000:.1f} km" if metres >= 1000 else f"{metres:.0f} m"
+
+
+# ---------------------------------------------------------------------------
+# time plots
+# ---------------------------------------------------------------------------
 def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, tolerance: float | None = None) -> Figure:
-    """Slot error |e_F| (m) of every UAV against time, linear and logarithmic."""
-    ds = _one_run(ds, run)
-    error = np.hypot(ds["slot_error_x"].transpose("time", "agent").values,
-                     ds["slot_error_y"].transpose("time", "agent").values)
-    times, names, onsets = ds["time"].values, _names(ds), _onsets(ds)
-    fig = _new_figure(6.4, 5.0)
-    top, bottom = fig.subplots(2, 1, sharex=True)
-    for j in _shown(ds, max_agents):
-        style = "--" if j == 0 else "-"
-        label = _label(names[j], onsets[j]) + (" (path error)" if j == 0 else "")
-        top.plot(times, error[:, j], style, lw=1.0, label=label)
-        bottom.semilogy(times, np.maximum(error[:, j], 1e-4), style, lw=1.0)
-    for ax in (top, bottom):
-        if tolerance is not None:
-            ax.axhline(tolerance, color="k", lw=0.7, ls=":")
-        for onset in onsets[np.isfinite(onsets)]:
-            ax.axvline(onset, color=FAULT_COLOR, lw=0.7, ls=":")
-        ax.grid(alpha=0.3)
-    top.set_ylabel("slot error |e_F| (m)")
-    bottom.set_ylabel("|e_F| (m), log scale")
-    bottom.set_xlabel("time (s)")
-    top.legend(fontsize=7, ncol=2)
-    return fig
+    """Slot error abs(e_F) (m) of every UAV against time, on a linear and a logarithmic scale.
+
+    The leader's is its error from its path's reference point. Zero errors
+    are left out of the logarithmic panel (not clamped), and so are the NaN
+    errors of a UAV that has left; the panel starts at 10 times the
+    round-off of the largest position when errors go below it (smaller ones
+    are not resolved). Fault onsets are dashed, formation events (link loss
+    and restoration, departures, detections) dotted.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with the flight variables.
+    run : int
+        Run of a batch.
+    max_agents : int
+        All UAVs up to this number, else the first ones and the faulty ones.
+    tolerance : float, optional
+        A slot-error level to mark (m), e.g. the settling band of the metrics.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ds, caption = _one_run(ds, run, ("pos_x", "pos_y", "slot_error_x", "slot_error_y"))
+    error = np.hypot(_series(ds, "slot_error_x"), _series(ds, "slot_error_y"))
+    times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
+    shown = _shown(ds, max_agents)
+    with style():
+        fig = _new_figure(7.0, 5.4)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        for rank, j in enumerate(shown):
+            line = _marked_style(j, rank, len(shown), times.size)
+            top.plot(times, error[:, j], label=_label(names[j], onsets[j], "path error" if j == 0 else ""), **line)
+            bottom.plot(times, np.where(error[:, j] > 0, error[:, j], np.nan), **line)
+        bottom.set_yscale("log")
+        bottom.set_ylim(bottom=_log_floor(ds, error))
+        for ax in (top, bottom):
+            if tolerance is not None:
+                ax.axhline(tolerance, color=NEUTRAL, linewidth=0.8, linestyle="-.", label=f"{tolerance:g} m")
+            _mark_times(ax, ds, labelled=ax is top)
+        top.set_ylabel(r"slot error $|e_F|$ (m)")
+        bottom.set_ylabel(r"$|e_F|$ (m), log scale")
+        bottom.set_xlabel(TIME_LABEL)
+        return _finish(fig, [top, bottom], r"Slot error $|e_F|$", caption)
 
 
-def plot_control_inputs(ds: xr.Dataset, run: int = 0, max_agents: int = 12) -> Figure:
-    """PNG lateral-acceleration command u (m/s^2) of every UAV against time (cf. paper Figs. 17-18)."""
-    ds = _one_run(ds, run)
-    name = "u_cmd" if "u_cmd" in ds else "u"
-    if name not in ds:
-        raise ScenarioError("the results have no control input (u_cmd or u)")
-    u = ds[name]
-    u = (u.isel(input=0) if "input" in u.dims else u).transpose("time", "agent").values
-    times, names, onsets = ds["time"].values, _names(ds), _onsets(ds)
-    fig = _new_figure()
-    ax = fig.add_subplot()
-    for j in _shown(ds, max_agents):
-        ax.plot(times, u[:, j], lw=0.8, label=_label(names[j], onsets[j]))
-    for onset in onsets[np.isfinite(onsets)]:
-        ax.axvline(onset, color=FAULT_COLOR, lw=0.7, ls=":")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("control input u (m/s$^2$)")
-    ax.set_title("PNG lateral-acceleration command" if name == "u_cmd" else "applied control input", fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    return fig
+def _log_floor(ds: xr.Dataset, error: np.ndarray) -> float | None:
+    """Lower limit of a logarithmic error panel: 10 x the round-off of the largest position, if errors go below.
+
+    An error of a position of 4 km is not resolved below about 1e-12 m, so
+    smaller values are noise; None (autoscale) when no error is that small.
+    """
+    positions = np.abs(np.concatenate([_series(ds, "pos_x").ravel(), _series(ds, "pos_y").ravel()]))
+    floor = 10.0 * np.finfo(float).eps * max(float(np.nanmax(positions)), 1.0)
+    positive = error[error > 0]
+    return floor if positive.size and positive.min() < floor else None
 
 
+def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collision=None) -> Figure:
+    """Distance of every UAV to its nearest neighbour, and its collision reward (eq. 22), against time.
+
+    The distance is the recorded ``nearest_distance``, over the neighbours
+    within r_max (gaps: none in range); the reward, ``reward``, is the
+    minimum over them. The distance panel marks r_min (reward -1 below),
+    r_desire (reward 0), r_max and the contact distance (twice the UAV
+    radius), from :func:`collision_distances`; contacts and other formation
+    events are dotted lines.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results of a flight with collision handling on.
+    run : int
+        Run of a batch.
+    max_agents : int
+        All UAVs up to this number, else the first ones and the faulty ones.
+    collision : CollisionConfig or mapping, optional
+        The collision settings, if not those of the scenario stored in the results.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ds, caption = _one_run(ds, run, ("nearest_distance", "reward"))
+    distance = _series(ds, "nearest_distance")
+    distance[~np.isfinite(distance)] = np.nan
+    reward = _series(ds, "reward")
+    times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
+    levels, shown = collision_distances(ds, collision), _shown(ds, max_agents)
+    with style():
+        fig = _new_figure(7.0, 5.4)
+        top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+        for rank, j in enumerate(shown):
+            line = _marked_style(j, rank, len(shown), times.size)
+            top.plot(times, distance[:, j], label=_label(names[j], onsets[j]), gid=f"distance {names[j]}", **line)
+            bottom.plot(times, reward[:, j], gid=f"reward {names[j]}", **line)
+        _distance_levels(top, levels)
+        for ax in (top, bottom):
+            _mark_times(ax, ds, labelled=ax is top)
+        bottom.axhline(0.0, color=NEUTRAL, linewidth=0.6)
+        top.set_ylim(0.0, None if levels is None else 1.12 * levels["r_max"])
+        bottom.set_ylim(-1.1, 1.1)
+        top.set_title(_closest_approach(distance, times, names), fontsize=9)
+        top.set_ylabel("distance to nearest UAV (m)")
+        bottom.set_ylabel("collision reward")
+        bottom.set_xlabel(TIME_LABEL)
+        return _finish(fig, [top, bottom], "Separation and collision reward, eq. 22", caption)
+
+
+_LEVELS = (("contact", r"contact $2r$", "-", 1.3), ("r_min", r"$r_\mathrm{min}$", "--", 0.9),
+           ("r_desire", r"$r_\mathrm{desire}$", "-.", 0.9), ("r_max", r"$r_\mathrm{max}$", ":", 1.0))
+
+
+def _distance_levels(ax: Axes, levels: Mapping[str, float] | None) -> None:
+    """Horizontal lines at the collision distances, labelled at the right end; a note when they are unknown."""
+    if levels is None:
+        ax.text(0.99, 0.97, "collision distances unknown (no scenario in the results)", transform=ax.transAxes,
+                ha="right", va="top", fontsize=7.5, color=NEUTRAL)
+        return
+    for key, symbol, dash, width in _LEVELS:
+        ax.axhline(levels[key], color=NEUTRAL, linestyle=dash, linewidth=width, gid=key, zorder=1.5)
+        ax.annotate(f"{symbol} = {levels[key]:g} m", (1.0, levels[key]), xycoords=("axes fraction", "data"),
+                    xytext=(-3, 2), textcoords="offset points", ha="right", va="bottom", fontsize=7.5, color=NEUTRAL)
+
+
+def _closest_approach(distance: np.ndarray, times: np.ndarray, names: Sequence[str]) -> str:
+    """'closest approach 5.74 m at 3.71 s (F1, F2)' from the nearest-neighbour distances (NaN: none in range)."""
+    if not np.isfinite(distance).any():
+        return r"no UAV within $r_\mathrm{max}$ of another"
+    k, j = np.unravel_index(np.nanargmin(distance), distance.shape)
+    pair = [names[i] for i in np.flatnonzero(distance[k] == distance[k, j])]
+    return (f"closest approach {distance[k, j]:.2f} m at {times[k]:.2f} s ({', '.join(pair)}); "
+            r"no line: no UAV within $r_\mathrm{max}$")
+
+
+# ---------------------------------------------------------------------------
+# writing files
+# ---------------------------------------------------------------------------
 def write_flight_figures(dataset: xr.Dataset, out_dir: str | Path, run: int = 0, workers: int = 1) -> list[Path]:
-    """Write the trajectory, slot-error and control-input figures as PNG and PDF, in ``workers`` processes."""
-    return write_figures(flight_figure_jobs("flight", out_dir, run), {"flight": dataset}, workers)
+    """Write the flight figures (:func:`flight_figure_jobs`) as PNG and PDF, in ``workers`` processes.
+
+    Parameters
+    ----------
+    dataset : xarray.Dataset
+        Results with the flight variables.
+    out_dir : str or Path
+        Directory, created if needed.
+    run : int
+        Run of a batch.
+    workers : int
+        Processes drawing the figures (:func:`wingwatch.plots.write_figures`).
+
+    Returns
+    -------
+    list of Path
+        The files written, PNG and PDF for each figure.
+    """
+    return write_figures(flight_figure_jobs("flight", out_dir, run, dataset), {"flight": dataset}, workers)
 
 
-def flight_figure_jobs(key: str, out_dir: str | Path, run: int = 0) -> list[FigureJob]:
-    """The jobs of :func:`write_flight_figures`, drawing the dataset found under ``key``."""
-    return [FigureJob(make, (key,), Path(out_dir), stem, {"run": run})
-            for stem, make in (("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors),
-                               ("flight_control_inputs", plot_control_inputs))]
+def flight_figure_jobs(key: str, out_dir: str | Path, run: int = 0,
+                       dataset: xr.Dataset | None = None) -> list[FigureJob]:
+    """The jobs of :func:`write_flight_figures`, drawing the dataset found under ``key``.
+
+    Parameters
+    ----------
+    key : str
+        Key of the dataset in the mapping given to :func:`wingwatch.plots.write_figures`.
+    out_dir : str or Path
+        Directory of the files.
+    run : int
+        Run of a batch.
+    dataset : xarray.Dataset, optional
+        The dataset itself, to choose the figures its variables allow: with it,
+        ``flight_separation`` is added when collision handling was on.
+
+    Returns
+    -------
+    list of FigureJob
+        ``flight_trajectories``, ``flight_slot_errors`` and possibly ``flight_separation``.
+    """
+    figures = [("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors)]
+    if dataset is not None and "nearest_distance" in dataset and "reward" in dataset:
+        figures.append(("flight_separation", plot_separation))
+    return [FigureJob(make, (key,), Path(out_dir), stem, {"run": run}) for stem, make in figures]
 
 
+# ---------------------------------------------------------------------------
+# animation
+# ---------------------------------------------------------------------------
 def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 15, max_frames: int = 200,
             trail: float = 20.0) -> Path:
-    """Animate the formation to a GIF (Pillow) or MP4 (ffmpeg); faulty UAVs turn red at their onset.
+    """Animate the formation to a GIF (Pillow) or MP4 (ffmpeg); each marker's shape shows the UAV's status.
+
+    Every UAV keeps its colour of the flight figures; its marker is a circle
+    in formation, a square while its link is lost, a cross once faulty and a
+    triangle once departed (:func:`uav_status`), and the title lists them.
+    Frames are 768 x 672 pixels (6.4 x 5.6 in at :data:`ANIMATION_DPI`).
 
     Parameters
     ----------
@@ -176,6 +743,11 @@ def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 
         Frame rate and the largest number of frames (samples are skipped evenly).
     trail : float
         Length of the track drawn behind each UAV, s.
+
+    Returns
+    -------
+    Path
+        The file written.
     """
     out = Path(out_path)
     suffix = out.suffix.lower()
@@ -186,49 +758,111 @@ def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 
     if fps < 1 or max_frames < 2 or not 0 <= trail < math.inf:  # (nan fails the comparison)
         raise ScenarioError(f"need fps >= 1, max_frames >= 2 and a finite trail >= 0 s, got fps {fps}, "
                             f"max_frames {max_frames}, trail {trail}")
-    ds = _one_run(dataset, run)
-    x, y = ds["pos_x"].transpose("time", "agent").values, ds["pos_y"].transpose("time", "agent").values
-    heading = ds["heading"].transpose("time", "agent").values if "heading" in ds else None
-    times, names, onsets = ds["time"].values, _names(ds), _onsets(ds)
+    ds, caption = _one_run(dataset, run, ("pos_x", "pos_y"))
+    times = _times(ds)
     frames = np.unique(np.linspace(0, times.size - 1, min(max_frames, times.size)).astype(int))
+    with style():
+        fig, draw = _animation_figure(ds, caption, trail)
+        animation = FuncAnimation(fig, draw, frames=frames, blit=False)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        animation.save(out, writer=PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps),
+                       dpi=ANIMATION_DPI)
+    return out
+
+
+def _animation_figure(ds: xr.Dataset, caption: str, trail: float):
+    """The animation's figure (fixed layout: re-solving it per frame is slow) and its frame-drawing function."""
+    x, y, times, names = _series(ds, "pos_x"), _series(ds, "pos_y"), _times(ds), np.array(_names(ds))
+    heading = _series(ds, "heading") if "heading" in ds else None
+    codes, colours = uav_status(ds).values, _colours(names.size)
     n_trail = max(1, int(round(trail / max(times[1] - times[0], 1e-12)))) if times.size > 1 else 1
-    fig = _new_figure(6.0, 5.0, layout=None)  # a fixed layout: re-solving it per frame is slow
-    ax = fig.add_axes((0.13, 0.1, 0.82, 0.82))
-    pad = 0.05 * max(np.ptp(x), np.ptp(y), 1.0)
-    ax.set_xlim(x.min() - pad, x.max() + pad)
-    ax.set_ylim(y.min() - pad, y.max() + pad)
+    labelled, camera = names.size <= 12, _camera(ds, x, y)
+    fig = _new_figure(6.4, 5.6, layout=None)
+    ax = fig.add_axes((0.12, 0.16, 0.84, 0.72))
+    ax.set(xlabel=GROUND_X, ylabel=GROUND_Y)
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("X (m)")
-    ax.set_ylabel("Y (m)")
-    ax.grid(alpha=0.3)
-    labelled = len(names) <= 12
-    trails = [ax.plot([], [], lw=0.8, color="0.5")[0] for _ in names] if labelled else []
-    dots = ax.scatter(x[0], y[0], s=30 if labelled else 4, c=["tab:blue"] * len(names), zorder=3)
-    quiver = ax.quiver(x[0], y[0], np.cos(heading[0]), np.sin(heading[0]), angles="xy", scale=25,
-                       width=0.004, color="k") if heading is not None and labelled else None
-    texts = [ax.text(x[0, j], y[0, j], f" {name}", fontsize=7) for j, name in enumerate(names)] if labelled else []
-    clock = ax.set_title("")
+    if camera is None:
+        xlim, ylim = _track_limits(x, y)
+        ax.set(xlim=xlim, ylim=ylim)
+    view = None if camera is None else _overview(ax, x, y, colours, labelled)
+    trails = [ax.plot([], [], linewidth=0.9, color=c, alpha=0.8)[0] for c in colours] if labelled else []
+    scatters = _status_scatters(ax, 50 if labelled else 6)
+    quiver = ax.quiver(x[0], y[0], np.cos(heading[0]), np.sin(heading[0]), angles="xy", scale=25, width=0.004,
+                       color="0.25", zorder=3) if heading is not None and labelled else None
+    texts = [ax.text(x[0, j], y[0, j], f"  {name}", fontsize=8.5, va="bottom", clip_on=True)
+             for j, name in enumerate(names)] if labelled else []
+    clock = ax.set_title("", fontsize=9, loc="left")
+    fig.suptitle(f"Formation flight ({caption})" if caption else "Formation flight")
+    fig.legend(handles=[_mark_handle(status, False, status) for status in STATUS_MARKERS], loc="lower center",
+               ncols=len(STATUS_MARKERS))
 
     def draw(k: int):
-        colors = np.where((onsets <= times[k]), FAULT_COLOR, "tab:blue")
-        colors[0] = "k" if onsets[0] > times[k] else FAULT_COLOR
-        dots.set_offsets(np.column_stack([x[k], y[k]]))
-        dots.set_color(colors)
+        xy = np.column_stack([x[k], y[k]])
+        _show_status(scatters, xy, codes[k], colours)
         start = max(0, k - n_trail)
         for j, line in enumerate(trails):
             line.set_data(x[start:k + 1, j], y[start:k + 1, j])
         for j, text in enumerate(texts):
-            text.set_position((x[k, j], y[k, j]))
-            text.set_color(colors[j])
+            text.set_position(xy[j])
         if quiver is not None:
-            quiver.set_offsets(np.column_stack([x[k], y[k]]))
+            quiver.set_offsets(xy)
             quiver.set_UVC(np.cos(heading[k]), np.sin(heading[k]))
-        faulty = [names[j] for j in np.flatnonzero(onsets <= times[k])]
-        clock.set_text(f"t = {times[k]:.1f} s" + (f"   faulty (red): {', '.join(faulty[:6])}" if faulty else ""))
-        return [dots, clock, *trails, *texts]
+        if view is not None:
+            _follow(ax, view, *camera[0][k], camera[1])
+        clock.set_text(_status_line(times[k], codes[k], names))
+        return [*scatters, clock, *trails, *texts]
 
-    animation = FuncAnimation(fig, draw, frames=frames, blit=False)
-    writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    animation.save(out, writer=writer, dpi=90)
-    return out
+    return fig, draw
+
+
+def _camera(ds: xr.Dataset, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """A view that follows the formation: its centre per record (K, 2) and its half-width (m).
+
+    The centre is that of the box round the leader and the followers' slots
+    (P + e_F; none once departed), the half-width 1.5 times the distance of
+    the farthest slot from the leader (its 90th percentile over the records,
+    so that a transient, such as a slot dead-reckoned during a link loss,
+    does not zoom out the whole animation; 30 m at least). None (show the
+    whole track) when the track is less than six times that wide, or the
+    results have no slot errors to place the slots.
+    """
+    if "slot_error_x" not in ds or "slot_error_y" not in ds:
+        return None
+    slot_x, slot_y = x + _series(ds, "slot_error_x"), y + _series(ds, "slot_error_y")
+    slot_x[:, 0], slot_y[:, 0] = x[:, 0], y[:, 0]  # the leader itself, not its path point
+    reach = np.hypot(slot_x - x[:, :1], slot_y - y[:, :1])
+    half = max(30.0, 1.5 * float(np.percentile(np.nanmax(reach, axis=1), 90.0)))  # the leader's reach is 0
+    xlim, ylim = _track_limits(x, y)
+    if max(np.ptp(xlim), np.ptp(ylim)) <= 6.0 * half:
+        return None
+    centre = [(np.nanmin(v, axis=1) + np.nanmax(v, axis=1)) / 2.0 for v in (slot_x, slot_y)]
+    return np.column_stack(centre), half
+
+
+def _overview(ax: Axes, x: np.ndarray, y: np.ndarray, colours: np.ndarray, every_track: bool) -> Rectangle:
+    """An inset (top right) with the whole tracks and the rectangle of the view, which :func:`_follow` moves."""
+    inset = ax.inset_axes((0.63, 0.63, 0.35, 0.35), zorder=5)
+    for j in range(x.shape[1] if every_track else 1):
+        inset.plot(x[:, j], y[:, j], color=colours[j], linewidth=0.6)
+    xlim, ylim = _track_limits(x, y)
+    inset.set(xlim=xlim, ylim=ylim, xticks=[], yticks=[], anchor="NE")
+    inset.set_aspect("equal", adjustable="box")
+    inset.grid(False)
+    return inset.add_patch(Rectangle((x[0, 0], y[0, 0]), 0.0, 0.0, fill=False, edgecolor="k", linewidth=1.0))
+
+
+def _follow(ax: Axes, view: Rectangle, cx: float, cy: float, half: float) -> None:
+    """Centre the view on (cx, cy), ``half`` m each way, and move its rectangle in the overview."""
+    ax.set(xlim=(cx - half, cx + half), ylim=(cy - half, cy + half))
+    view.set_bounds(cx - half, cy - half, 2.0 * half, 2.0 * half)
+
+
+def _status_line(t: float, codes: np.ndarray, names: np.ndarray) -> str:
+    """'t = 42.0 s   faulty: F1   departed: F2' (at most five names per status)."""
+    parts = [f"t = {t:.1f} s"]
+    for code, status in enumerate(_STATUS[1:], start=1):
+        chosen = names[codes == code]
+        if chosen.size:
+            more = f" +{chosen.size - 5}" if chosen.size > 5 else ""
+            parts.append(f"{status}: {', '.join(chosen[:5])}{more}")
+    return "   ".join(parts)

@@ -1,0 +1,264 @@
+"""The flight figures and the animation: what they draw, checked against the recorded flight."""
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy.spatial.distance import pdist, squareform
+
+from wingwatch.errors import ScenarioError
+from wingwatch.flight import plots as fp
+from wingwatch.scenario import load_scenario
+
+#: F1's actuator locks at 6 s, F3's receiver fails 8-12 s, F2's transceiver fails for good at 15 s (it
+#: leaves); the leader turns from 4 s; collision handling on with distances unlike the defaults.
+SCENARIO = """
+name = "flight_plots"
+seed = 3
+[simulation]
+duration = 24.0
+dt = 0.01
+record_dt = 0.05
+[model]
+preset = "paper"
+[topology]
+preset = "paper_both_way"
+[estimator]
+gains = "paper"
+[[actuator_failures]]
+agent = "F1"
+kind = "lock_in_place"
+onset = 6.0
+[[communication_failures]]
+agent = "F3"
+kind = "receiver"
+start = 8.0
+end = 12.0
+[[communication_failures]]
+agent = "F2"
+kind = "transceiver"
+start = 15.0
+[control]
+source = "flight"
+[flight]
+initial_offset = [-20.0, 10.0]
+[flight.leader_path]
+kind = "turn"
+turn_rate_deg_s = 3.0
+turn_start = 4.0
+[flight.collision]
+enabled = true
+r_min = 7.0
+r_desire = 18.0
+r_max = 45.0
+avoidance_gain = 10.0
+radius = 1.2
+"""
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scenario") / "flight_plots.toml"
+    path.write_text(SCENARIO, encoding="utf-8")
+    return load_scenario(path).build().run()
+
+
+def positions(ds):
+    """(time, agent, 2) ground positions."""
+    return np.stack([ds["pos_x"].transpose("time", "agent").values, ds["pos_y"].transpose("time", "agent").values],
+                    axis=-1)
+
+
+def record(ds, t):
+    return int(np.argmin(np.abs(ds["time"].values - t)))
+
+
+def by_gid(ax, gid):
+    found = [artist for artist in ax.get_children() if artist.get_gid() == gid]
+    assert len(found) == 1, (gid, found)
+    return found[0]
+
+
+def test_the_figures_written_and_control_inputs_left_to_figs_17_18(flight, tmp_path):
+    paths = fp.write_flight_figures(flight, tmp_path)
+    assert sorted(p.name for p in paths) == sorted(f"flight_{s}.{e}" for s in ("trajectories", "slot_errors",
+                                                                                "separation") for e in ("png", "pdf"))
+    assert [job.name for job in fp.flight_figure_jobs("run", tmp_path)] == ["flight_trajectories",
+                                                                             "flight_slot_errors"]
+    no_collision = flight.drop_vars(["nearest_distance", "reward"])
+    assert "flight_separation" not in [job.name for job in fp.flight_figure_jobs("run", tmp_path, 0, no_collision)]
+
+
+def test_uav_status_follows_the_events(flight):
+    status = fp.uav_status(flight)
+    codes = dict(zip(fp.STATUS_MARKERS, range(4)))
+
+    def at(agent, t):
+        return int(status.sel(agent=agent).values[record(flight, t)])
+
+    assert status.attrs["flag_meanings"] == "in_formation link_lost faulty departed"
+    assert [at("F1", t) for t in (5.9, 6.0, 20.0)] == [codes["in formation"], codes["faulty"], codes["faulty"]]
+    assert [at("F3", t) for t in (7.95, 8.0, 11.95, 12.0)] == [0, codes["link lost"], codes["link lost"], 0]
+    assert [at("F2", t) for t in (14.95, 15.0, 24.0)] == [0, codes["departed"], codes["departed"]]  # lost, and left
+    assert np.all(status.sel(agent="L").values == 0)
+
+
+def test_track_markers_sit_where_each_status_begins(flight):
+    fig = fp.plot_trajectories(flight)
+    track = fig.axes[0]
+    assert (track.get_xlabel(), track.get_ylabel()) == ("ground position x (m)", "ground position y (m)")
+    xy = positions(flight)
+    for gid, agent, t, marker in (("departure F2", 2, float(flight["departure_time"].sel(agent="F2")), "^"),
+                                  ("fault onset F1", 1, 6.0, "X"), ("link lost F3", 3, 8.0, "s"),
+                                  ("link restored F3", 3, 12.0, "s"), ("start L", 0, 0.0, "o")):
+        mark = by_gid(track, gid)
+        assert mark.get_marker() == marker
+        np.testing.assert_allclose(np.ravel(mark.get_data()), xy[record(flight, t), agent])
+    assert by_gid(track, "link restored F3").get_markerfacecolor() == "white"  # hollow
+    legend = [text.get_text() for text in fig.legends[0].get_texts()]
+    assert legend[:4] == ["L", "F1: fault at 6 s", "F2", "F3"]
+    assert {"start / in formation", "link lost", "link restored", "fault onset / faulty", "departure / departed",
+            "slot (panels)"} <= set(legend)
+    assert "flight_plots, seed 3" in fig.get_suptitle()
+    # zoomed to the data: the tracks fill the longer axis to within the 8 % margin
+    span = max(np.ptp(xy[..., 0]), np.ptp(xy[..., 1]))
+    assert max(np.ptp(track.get_xlim()), np.ptp(track.get_ylim())) == pytest.approx(1.08 * span)
+
+
+def test_formation_panels_show_the_uavs_and_slots_in_the_leaders_frame(flight):
+    fig = fp.plot_trajectories(flight, snapshots=[10.0, 20.0])
+    panels = fig.axes[1:3]
+    for ax, t in zip(panels, (10.0, 20.0)):
+        k = record(flight, t)
+        assert ax.get_title() == f"({1 + (t > 10)}) t = {t:g} s"
+        p = positions(flight)[k]
+        psi = float(flight["heading"].sel(agent="L").values[k])
+        ahead = (p - p[0]) @ np.array([math.cos(psi), math.sin(psi)])
+        right = (p - p[0]) @ np.array([math.sin(psi), -math.cos(psi)])
+        status = fp.uav_status(flight).values[k]
+        for code, name in enumerate(fp.STATUS_MARKERS):
+            np.testing.assert_allclose(by_gid(ax, name).get_offsets(), np.column_stack([right, ahead])[status == code],
+                                       atol=1e-9)
+        slots = p + np.stack([flight["slot_error_x"].values[k], flight["slot_error_y"].values[k]], axis=-1)
+        followers = np.isfinite(slots).all(axis=1) & (np.arange(4) > 0)
+        slot_right = ((slots - p[0]) @ np.array([math.sin(psi), -math.cos(psi)]))[followers]
+        np.testing.assert_allclose(by_gid(ax, "slots").get_offsets()[:, 0], slot_right, atol=1e-9)
+    last = panels[1]
+    assert by_gid(last, "departed").get_offsets().shape == (1, 2)  # F2, gone at 15 s, with no slot
+    assert by_gid(last, "slots").get_offsets().shape == (2, 2)
+
+
+def test_slot_error_log_panel_masks_zero_errors(flight):
+    fig = fp.plot_slot_errors(flight)
+    top, bottom = fig.axes[:2]
+    error = np.hypot(flight["slot_error_x"].values, flight["slot_error_y"].values)  # (time, agent)
+    leader = bottom.get_lines()[0]
+    assert (error[:, 0] == 0).sum() >= 2, "the fixture should start with the leader exactly on its path"
+    values = np.asarray(leader.get_ydata(), dtype=float)
+    assert np.all(np.isnan(values[error[:, 0] == 0]))  # left out, not clamped
+    np.testing.assert_array_equal(values[error[:, 0] > 0], error[error[:, 0] > 0, 0])
+    assert not np.any(np.isclose(values, 1e-4))
+    np.testing.assert_array_equal(top.get_lines()[0].get_ydata(), error[:, 0])
+    labels = [line.get_label() for line in top.get_lines()[:4]]
+    assert labels == ["L: path error", "F1: fault at 6 s", "F2", "F3"]
+    styles = {(line.get_color(), str(line.get_linestyle()), line.get_marker()) for line in top.get_lines()[:4]}
+    assert len(styles) == 4  # coinciding followers stay apart
+    marks = {(round(float(line.get_xdata()[0]), 6), line.get_linestyle(), line.get_label())
+             for line in top.get_lines()[4:]}
+    assert (6.0, "--", "fault onset") in marks
+    assert {(8.0, ":"), (12.0, ":"), (15.0, ":")} <= {(t, dash) for t, dash, _ in marks}
+    assert all(line.get_color() == fp.NEUTRAL for line in top.get_lines()[4:])
+    texts = [text.get_text() for text in top.texts]
+    assert "F1 fault" in texts and "F3 link loss" in texts and "F2 link loss, F2 departure" in texts
+    assert "$|e_F|$" in top.get_ylabel() and "flight_plots, seed 3" in fig.get_suptitle()
+
+
+def test_separation_figure_against_distances_from_the_positions(flight):
+    fig = fp.plot_separation(flight)
+    top, bottom = fig.axes[:2]
+    xy = positions(flight)
+    distances = np.array([squareform(pdist(p)) for p in xy])  # (time, agent, agent)
+    distances[:, np.arange(4), np.arange(4)] = np.inf
+    nearest = distances.min(axis=2)
+    nearest[nearest > 45.0] = np.nan  # no neighbour within r_max
+    assert np.isnan(nearest[:, 0]).any() and np.isfinite(nearest[:, 0]).any()
+    for j, name in enumerate(["L", "F1", "F2", "F3"]):
+        np.testing.assert_allclose(by_gid(top, f"distance {name}").get_ydata(), nearest[:, j], rtol=1e-12)
+        np.testing.assert_array_equal(by_gid(bottom, f"reward {name}").get_ydata(),
+                                      flight["reward"].sel(agent=name).values)
+    for gid, value in (("r_min", 7.0), ("r_desire", 18.0), ("r_max", 45.0), ("contact", 2.4)):
+        np.testing.assert_allclose(by_gid(top, gid).get_ydata(), [value, value])
+    k, j = np.unravel_index(np.nanargmin(nearest), nearest.shape)
+    assert top.get_title().startswith(f"closest approach {nearest[k, j]:.2f} m at {flight['time'].values[k]:.2f} s")
+
+
+def test_collision_distances_from_the_stored_scenario_or_given(flight):
+    expected = {"r_min": 7.0, "r_desire": 18.0, "r_max": 45.0, "contact": 2.4}
+    assert fp.collision_distances(flight) == expected
+    as_json = flight.copy()
+    as_json.attrs["scenario"] = json.dumps({"name": "x", "flight": {"collision": {"enabled": True, "r_min": 3.0}}})
+    assert fp.collision_distances(as_json) == {"r_min": 3.0, "r_desire": 15.0, "r_max": 40.0, "contact": 3.0}
+    bare = flight.copy()
+    bare.attrs.pop("scenario")
+    assert fp.collision_distances(bare) is None
+    assert fp.collision_distances(bare, {"r_min": 2.0, "r_desire": 4.0, "r_max": 8.0})["r_max"] == 8.0
+    with pytest.raises(ScenarioError, match="r_min < r_desire < r_max"):
+        fp.collision_distances(bare, {"r_min": 9.0, "r_desire": 4.0})
+    note = [t.get_text() for t in fp.plot_separation(bare).axes[0].texts]
+    assert "collision distances unknown (no scenario in the results)" in note
+
+
+def test_snapshots_must_be_at_least_one(flight):
+    with pytest.raises(ScenarioError, match="at least one"):
+        fp.plot_trajectories(flight, snapshots=0)
+
+
+def test_animation_marks_status_by_shape_and_follows_the_formation(flight, tmp_path):
+    out = fp.animate(flight, tmp_path / "flight.gif", max_frames=4, trail=5.0)
+    with Image.open(out) as gif:
+        assert gif.n_frames == 4 and gif.size == (768, 672)
+    fig, draw = fp._animation_figure(flight, "flight_plots, seed 3", trail=5.0)
+    ax = fig.axes[0]
+    scatters = {c.get_gid(): c for c in ax.collections if c.get_gid() in fp.STATUS_MARKERS}
+    k = record(flight, 20.0)
+    draw(k)
+    xy = positions(flight)[k]
+    np.testing.assert_array_equal(scatters["departed"].get_offsets(), xy[[2]])
+    np.testing.assert_array_equal(scatters["faulty"].get_offsets(), xy[[1]])
+    assert ax.get_title(loc="left") == "t = 20.0 s   faulty: F1   departed: F2"
+    draw(record(flight, 10.0))
+    np.testing.assert_array_equal(scatters["link lost"].get_offsets(), positions(flight)[record(flight, 10.0)][[3]])
+
+
+def test_mp4_without_ffmpeg_and_bad_suffix_are_refused(flight, tmp_path):
+    with pytest.raises(ScenarioError, match="gif or .mp4"):
+        fp.animate(flight, tmp_path / "flight.avi")
+    if shutil.which("ffmpeg") is None:
+        with pytest.raises(ScenarioError, match="ffmpeg"):
+            fp.animate(flight, tmp_path / "flight.mp4")
+
+
+def test_grouped_event_labels():
+    marks = [(30.0, "F1 fault"), (31.1, "F1 detection"), (100.0, "F3 link loss"), (140.0, "F3 link restored")]
+    assert fp._grouped_labels(marks, 4.0) == [(31.1, "F1 fault, F1 detection"), (100.0, "F3 link loss"),
+                                              (140.0, "F3 link restored")]
+
+
+def test_animation_view_follows_a_formation_on_a_long_track(flight):
+    """Stretched along x by 100 m/s (slot errors unchanged), the track is far wider than the formation."""
+    stretched = flight.assign(pos_x=flight["pos_x"] + 100.0 * flight["time"])
+    fig, draw = fp._animation_figure(stretched, "", trail=5.0)
+    ax = fig.axes[0]
+    k = record(flight, 10.0)
+    draw(k)
+    xy = positions(stretched)[k]
+    slots = xy + np.stack([flight["slot_error_x"].values[k], flight["slot_error_y"].values[k]], axis=-1)
+    box = np.vstack([xy[:1], slots[1:]])
+    np.testing.assert_allclose([np.mean(ax.get_xlim()), np.mean(ax.get_ylim())], (box.min(0) + box.max(0)) / 2)
+    assert np.ptp(ax.get_xlim()) < 0.2 * np.ptp(positions(stretched)[..., 0])
+    assert np.all((xy[:, 0] > ax.get_xlim()[0]) & (xy[:, 0] < ax.get_xlim()[1]))
+    view = ax.child_axes[0].patches[0]  # the overview's rectangle of the view
+    np.testing.assert_allclose([view.get_x(), view.get_x() + view.get_width()], ax.get_xlim())
