@@ -26,6 +26,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -68,7 +69,7 @@ def main() -> None:
 
     print(f"# wingwatch gain design benchmark ({platform.processor() or platform.machine()}, "
           f"Python {platform.python_version()}, solver {options.solver})")
-    print("# command: PYTHONPATH=src python benchmarks/bench_design.py")
+    print("# command: PYTHONPATH=src python benchmarks/bench_design.py " + " ".join(sys.argv[1:]))
     print()
     print("## decoupled LMI at the corners of the certified spectrum region")
     print(f"{'graph':<12}{'N':>7}{'region':>30}{'LMI rows':>10}{'gamma':>10}{'solve s':>9}"

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 
 from bench_simulator import CASES, paper_simulation
@@ -85,6 +86,7 @@ def main() -> None:
         print(f"{case['label']:<34}{duration:>8.0f} s{base:>9.2f} s {steps / base:>8.2e}/s"
               f"{flown:>9.2f} s {steps / flown:>8.2e}/s{flown / base:>8.2f}")
     print("(agent-steps/s = agents x runs x steps / wall time; dt = 0.01 s)")
+    print("command: PYTHONPATH=src python benchmarks/bench_flight.py " + " ".join(sys.argv[1:]))
 
 
 if __name__ == "__main__":

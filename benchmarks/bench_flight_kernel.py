@@ -11,6 +11,7 @@ Reproduce:  PYTHONPATH=src python benchmarks/bench_flight_kernel.py
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -48,6 +49,7 @@ def main() -> None:
         off, on = throughput(n_agents, runs, False), throughput(n_agents, runs, True)
         print(f"{label:<18}{off:>14.2e}/s{on:>14.2e}/s{off / on:>8.2f}")
     print("(agent-steps/s of FormationFlight.advance alone)")
+    print("command: PYTHONPATH=src python benchmarks/bench_flight_kernel.py " + " ".join(sys.argv[1:]))
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 Run:  PYTHONPATH=src python docs/figures/make_collision_figure.py
 
 The shipped scenario (avoidance gain 30 m) and the same scenario with the
-avoidance gain set to 0 (detection only). Left: F1 and F2 in the leader's
+avoidance gain set to 0 (detection only), both without the scenario's
+[collisions] handling, so that the contacts stay with the flight layer and
+the colliding UAVs fly on. Left: F1 and F2 in the leader's
 frame (forward, left) over the first 15 s, circles at the first contact;
 right: their distance over time with the contact distance (twice the radius)
 and the reward break points r_min and r_desire.
@@ -30,6 +32,7 @@ def run(gain: float):
     data = tomllib.loads(SCENARIO.read_text())
     data = copy.deepcopy(data)
     data["flight"]["collision"]["avoidance_gain"] = gain
+    data.pop("collisions", None)  # the flight layer alone: no supervisor takes the contacts or removes the UAVs
     sim = parse_scenario(data).build()
     ds = sim.run()
     return ds, sim.control.pop_collisions(), data["flight"]["collision"]
