@@ -23,7 +23,7 @@ from wingwatch.errors import ScenarioError, SimulationError, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import SignalInput
 from wingwatch.presets import paper_gains, paper_model
-from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid,
+from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, Sinusoid,
                                Step, WindModel)
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
@@ -409,6 +409,29 @@ def test_diverging_gains_raise_simulation_error():
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnstableEstimatorWarning)
         simple(faults=faults, duration=20.0)  # the paper's gains: no warning
+
+
+class _Growing(FaultSignal):
+    """exp(50 (t - onset)) from the onset: overflows to infinity 709.78 / 50 = 14.2 s after it."""
+
+    def __init__(self, onset: float) -> None:
+        self.onset = onset
+
+    def shape(self, t):
+        with np.errstate(over="ignore"):
+            return np.exp(50.0 * (t - self.onset))
+
+    def shape_rate(self, t):
+        return 50.0 * self.shape(t)
+
+
+def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
+    """A growing fault on F1 from 1 s: the state overflows on F1 at about 15.2 s; the block ends at 20 s and
+    by then infinity has spread to every agent, the leader first in lane order."""
+    faults = FaultSchedule(4, 1, {2: [(0, _Growing(onset=1.0))]})
+    with pytest.raises(SimulationError, match=r"diverged \(non-finite state\) by t = 15\.[23] s in run 0, "
+                                              r"agent F2, the first to overflow"):
+        simple(faults=faults, duration=20.0).run()
 
 
 def test_zero_gains_are_marginal_not_hurwitz():

@@ -593,11 +593,12 @@ class _BatchRun:
                                     self._lanes(d), *self.csr, self.n_agents, sample_slot, samples_z, samples_res)
             t_end = float(block.times[-1] + block.dt)
             if not np.all(np.isfinite(z)):
-                lane = int(np.argmax(~np.all(np.isfinite(z), axis=0)))
+                t_bad, lane = _first_non_finite(block, sample_slot, samples_z, z, t_end)
                 raise SimulationError(
-                    f"the simulation diverged (non-finite state) by t = {t_end:.4g} s "
+                    f"the simulation diverged (non-finite state) by t = {t_bad:.4g} s "
                     f"in run {self.run_indices[lane // self.n_agents]}, agent "
-                    f"{sim.topology.labels[lane % self.n_agents]}; check the gains and the step dt")
+                    f"{sim.topology.labels[lane % self.n_agents]}, the first to overflow; check the gains, the "
+                    "step dt and the faults and inputs (a growing signal)")
             rec.store(block, recorded, sample_slot[recorded], samples_z, samples_res, control, f, d, wind)
             if period is not None:
                 self._supervise(block, instants, samples_z[sample_slot[instants]], t_end, period, view)
@@ -678,6 +679,27 @@ def _instants_inside(block: Block, period: float | None) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     ends = block.times[:-1] + block.dt  # the time a block ending before step j would end at
     return 1 + np.flatnonzero(_is_multiple(ends, period))
+
+
+def _first_non_finite(block: Block, sample_slot: np.ndarray, samples_z: np.ndarray, z: np.ndarray,
+                      t_end: float) -> tuple[float, int]:
+    """(time in s, lane) of a block's first non-finite state, and the lane that led the growth.
+
+    The time is that of the block's first sampled step holding a non-finite
+    value (the block's end when none does). Through zeta2, non-finite values
+    reach every neighbour within a few steps, so the lane named is the one
+    largest in the sample before (the first non-finite one when there is no
+    finite sample before in the block): the one that overflowed first.
+    """
+    rows = samples_z[:np.count_nonzero(sample_slot >= 0)]
+    bad_rows = np.flatnonzero(~np.all(np.isfinite(rows), axis=(1, 2)))
+    if not bad_rows.size:
+        return t_end, int(np.argmax(~np.all(np.isfinite(z), axis=0)))
+    row = int(bad_rows[0])
+    step = int(np.flatnonzero(sample_slot == row)[0])
+    if row == 0:
+        return float(block.times[step]), int(np.argmax(~np.all(np.isfinite(rows[0]), axis=1)))
+    return float(block.times[step]), int(np.argmax(np.abs(rows[row - 1]).max(axis=1)))
 
 
 def _sample_slots(recorded: np.ndarray, instants: np.ndarray) -> np.ndarray:
