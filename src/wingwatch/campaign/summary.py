@@ -15,8 +15,13 @@ never settles, and such runs are not counted):
 from __future__ import annotations
 
 import csv
+import itertools
+import json
+import textwrap
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
@@ -27,8 +32,12 @@ from wingwatch.campaign.store import STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.errors import ScenarioError
 from wingwatch.report import ComparisonRow
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
-           "paper_campaign_rows", "metric_names", "STATISTICS"]
+           "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
+           "METRIC_LABELS", "SWEEP_AXES", "MAX_HISTOGRAMS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci95_low", "ci95_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
@@ -124,128 +133,746 @@ def write_summary(summary: xr.Dataset, out_dir: str | Path) -> list[Path]:
 
 
 # figures ---------------------------------------------------------------
+#: Description (figure titles), axis label and unit of each campaign metric on the figures, with
+#: e_f = f - f_hat; other metrics are described by their variable name (see :func:`metric_label`).
+METRIC_LABELS = {
+    "rmse": ("RMS fault estimation error", r"RMS $e_f$", "model units"),
+    "max_abs_error": ("largest fault estimation error", r"max $|e_f|$", "model units"),
+    "mean_abs_error": ("mean absolute fault estimation error", r"mean $|e_f|$", "model units"),
+    "mean_error": ("fault estimation bias", r"mean $e_f$", "model units"),
+    "fault_scale": ("fault scale", "max |f|", "model units"),
+    "relative_mean_abs_error_pct": ("relative mean absolute fault estimation error", r"mean $|e_f|$ / max |f|",
+                                    "%"),
+    "relative_mean_error_pct": ("relative average fault estimation error", r"|mean $e_f$| / max |f|", "%"),
+    "convergence_time": ("convergence time after the fault onset", "convergence time", "s"),
+    "disturbance_peak_ratio": ("disturbance peak ratio with / without wind", "peak |d| ratio", ""),
+    "disturbance_pointwise_max_ratio": ("largest pointwise disturbance ratio with / without wind",
+                                        "largest pointwise |d| ratio", ""),
+    "disturbance_envelope_ratio_max": ("largest 1 s envelope disturbance ratio with / without wind",
+                                       "largest 1 s envelope |d| ratio", ""),
+}
+
+
+@dataclass(frozen=True)
+class SweepAxis:
+    """How the figures show a swept scenario field: axis label and unit, a value's text, the axis scale.
+
+    Parameters
+    ----------
+    label : str
+        Axis label, without the unit.
+    unit : str
+        Unit, written in parentheses after the label ("" for none).
+    legend : str
+        Text of one value in legends (format fields ``label``, ``value``, ``unit``).
+    log_base : int, optional
+        Draw the axis on a logarithmic scale of this base (numeric values only).
+    yes, no : str
+        Text of a boolean value, in legends and on the axis (format field ``label``).
+    """
+
+    label: str
+    unit: str = ""
+    legend: str = "{label} = {value}"
+    log_base: int | None = None
+    yes: str = "{label} on"
+    no: str = "{label} off"
+
+    def axis_label(self) -> str:
+        """The axis label with its unit: ``formation size (UAVs)``."""
+        return f"{self.label} ({self.unit})" if self.unit else self.label
+
+    def tick(self, value) -> str:
+        """A value on the axis: ``with wind``, ``star``, ``16``."""
+        if isinstance(value, bool):
+            return (self.yes if value else self.no).format(label=self.label)
+        return _value_text(value)
+
+    def describe(self, value) -> str:
+        """A value in a legend or a point label: ``with wind``, ``star graph``, ``16 UAVs``."""
+        if isinstance(value, bool):
+            return self.tick(value)
+        return self.legend.format(label=self.label, value=_value_text(value), unit=self.unit)
+
+
+#: Axes of commonly swept scenario fields, by path; others get :func:`sweep_axis`'s default.
+SWEEP_AXES = {
+    "topology.n_agents": SweepAxis("formation size", "UAVs", "{value} UAVs", log_base=2),
+    "topology.family": SweepAxis("communication graph", legend="{value} graph"),
+    "flight.formation.shape": SweepAxis("formation shape", legend="{value} formation"),
+    "estimator.gains": SweepAxis("estimator gains", legend="{value} gains"),
+    "estimator.mu": SweepAxis(r"estimator weight $\mu$", legend=r"$\mu$ = {value}"),
+    "estimator.rho1": SweepAxis(r"estimator weight $\rho_1$", legend=r"$\rho_1$ = {value}"),
+    "estimator.rho2": SweepAxis(r"estimator weight $\rho_2$", legend=r"$\rho_2$ = {value}"),
+    "simulation.dt": SweepAxis("integration step", "s", "dt = {value} s"),
+    "simulation.duration": SweepAxis("simulated time", "s", "{value} s"),
+}
+
+_SECONDS = ("onset", "duration", "dt", "record_dt", "settle", "hold")  # fields (last path part) in seconds
+
+#: Most sweep points drawn as overlaid histograms; beyond, a box and strip plot per point.
+MAX_HISTOGRAMS = 3
+
+_COLUMN, _PAGE = 3.5, 7.0  # in: figure width of one journal column, of a double-column page
+_PANEL_HEIGHT, _TITLE_HEIGHT, _LEGEND_LINE = 2.3, 0.5, 0.19  # in
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+_PAPER = "Shen et al. (2021)"
+
+
+def sweep_axis(name: str, path: str) -> SweepAxis:
+    """How the figures show sweep parameter ``name`` (scenario field ``path``).
+
+    A path of :data:`SWEEP_AXES` gets its entry; a switch ``X.enabled`` reads
+    "with X" / "without X" (``disturbances.wind.enabled``: "with wind"); any
+    other field is labelled by its sweep name, in seconds if the field is one
+    (onset, duration, dt, ...).
+
+    Parameters
+    ----------
+    name : str
+        The sweep parameter's name (its results coordinate).
+    path : str
+        The scenario field it sets.
+
+    Examples
+    --------
+    >>> sweep_axis("wind", "disturbances.wind.enabled").tick(False)
+    'without wind'
+    >>> sweep_axis("onset", "faults[1].onset").axis_label()
+    'onset (s)'
+    """
+    if path in SWEEP_AXES:
+        return SWEEP_AXES[path]
+    head, _, field = path.rpartition(".")
+    if field == "enabled" and head:
+        switched = head.rpartition(".")[2]
+        return SweepAxis(switched, yes=f"with {switched}", no=f"without {switched}")
+    unit = "s" if field.split("[")[0] in _SECONDS else ""
+    return SweepAxis(name.replace("_", " "), unit, "{label} = {value} {unit}" if unit else "{label} = {value}")
+
+
+def metric_label(name: str, unit: bool = True) -> str:
+    """The axis label of metric ``name``, with its unit in parentheses (see :data:`METRIC_LABELS`).
+
+    A metric not in the table is labelled by its name, in % for a name
+    ending in ``_pct`` and in s for one ending in ``_time``.
+
+    Parameters
+    ----------
+    name : str
+        A metric variable of the campaign results.
+    unit : bool
+        Append the unit.
+
+    Examples
+    --------
+    >>> metric_label("convergence_time")
+    'convergence time (s)'
+    >>> metric_label("detection_delay_time"), metric_label("overshoot_pct")
+    ('detection delay time (s)', 'overshoot (%)')
+    """
+    _, label, unit_text = _metric_text(name)
+    return f"{label} ({unit_text})" if unit and unit_text else label
+
+
+def _metric_text(name: str) -> tuple[str, str, str]:
+    """(description, axis label, unit) of a metric."""
+    if name in METRIC_LABELS:
+        return METRIC_LABELS[name]
+    if name.endswith("_pct"):
+        words = name[:-4].replace("_", " ")
+        return words, words, "%"
+    words = name.replace("_", " ")
+    return words, words, "s" if name.endswith("_time") else ""
+
+
+def _metric_title(name: str, before: str = "", after: str = "") -> str:
+    """A figure title around the metric's description; e_f is defined where the axis label uses it."""
+    description, label, _ = _metric_text(name)
+    title = f"{before}{description}{after}"
+    return title[0].upper() + title[1:] + (r", $e_f=f-\hat{f}$" if "e_f" in label else "")
+
+
+def _value_text(value) -> str:
+    """A sweep value as the point labels write it: 1.2, line, [-2.5, 2.5]."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_value_text(v) for v in value) + "]"
+    return str(value)
+
+
+@dataclass(frozen=True)
+class _Parameter:
+    """A parameter that varies over the sweep points: coordinate name, axis, value per point."""
+
+    name: str
+    axis: SweepAxis
+    values: list
+
+    @property
+    def categorical(self) -> bool:
+        """Booleans, strings and lists: placed side by side, never joined by a line."""
+        return not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in self.values)
+
+
+def _decoded(values: np.ndarray) -> list:
+    """Python values of a point coordinate (the store keeps non-numbers as JSON text)."""
+    if values.dtype != object:
+        return values.tolist()
+    out = []
+    for value in values:
+        try:
+            out.append(json.loads(value) if isinstance(value, str) else value)
+        except ValueError:
+            out.append(value)
+    return out
+
+
+def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
+    """The swept parameters with more than one value (fixed overrides left out)."""
+    names = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
+                                                    "statistic") and summary[c].dims == ("point",)]
+    return [_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), _decoded(summary[c].values))
+            for c in names if len(set(map(str, summary[c].values))) > 1]
+
+
+def _point_labels(parameters: list[_Parameter], n_points: int) -> list[str]:
+    """Legend text of every sweep point: ``star graph, 16 UAVs``."""
+    if not parameters:
+        return ["all runs"] * n_points
+    return [", ".join(p.axis.describe(p.values[k]) for p in parameters) for k in range(n_points)]
+
+
+def _agent_name(label: str) -> str:
+    """'L' -> 'Leader', 'F3' -> 'Follower 3' (as the run figures title their panels)."""
+    if label == "L":
+        return "Leader"
+    return f"Follower {label[1:]}" if label[:1] == "F" and label[1:].isdigit() else label
+
+
 def _cells(var: xr.DataArray) -> list[tuple[str, dict]]:
-    """(title, selection) of each agent/fault cell of a metric variable."""
+    """(panel title, selection) of each agent/fault cell of a metric variable."""
     extra = [d for d in var.dims if d not in ("point", "run", "statistic")]
-    if not extra:
-        return [("", {})]
-    grids = [var[d].values.tolist() for d in extra]
     cells = []
-    for combo in np.array(np.meshgrid(*grids, indexing="ij"), dtype=object).reshape(len(extra), -1).T:
+    for combo in itertools.product(*(var[d].values.tolist() for d in extra)):
         selection = dict(zip(extra, combo))
-        cells.append((", ".join(str(v) for v in combo), selection))
+        parts = [_agent_name(str(v)) if d == "agent" else f"{d} {v}" for d, v in selection.items()
+                 if d == "agent" or var.sizes[d] > 1]
+        cells.append((", ".join(parts), selection))
     return cells
 
 
-def _figure(n_cells: int):
-    import matplotlib
+def _point_colours(parameters: list[_Parameter], n_points: int, boxes: bool) -> list[str]:
+    """A colour per sweep point: its own as a histogram; as a box, that of its first parameter's value.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cols = min(2, n_cells)
-    rows = -(-n_cells // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.4 * rows), squeeze=False)
-    for ax in axes.flat[n_cells:]:
-        ax.set_visible(False)
-    return fig, axes.flat
-
-
-def _save(fig, path: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
-
-    from wingwatch.plots import save_figure
-
-    fig.tight_layout()
-    written = save_figure(fig, path.parent, path.name, dpi=130)
-    plt.close(fig)
-    return written
+    The box rows are labelled, so colour only groups them (by graph family,
+    say); a single parameter's boxes share one colour.
+    """
+    if not boxes:
+        return [_colour(k) for k in range(n_points)]
+    if len(parameters) < 2:
+        return [_colour(0)] * n_points
+    keys = [json.dumps(v) for v in parameters[0].values]
+    order = list(dict.fromkeys(keys))
+    return [_colour(order.index(key)) for key in keys]
 
 
-def _label(name: str) -> str:
-    units = {"pct": "%", "time": "s"}
-    unit = next((u for key, u in units.items() if name.endswith(key)), "")
-    return name.replace("_", " ") + (f" [{unit}]" if unit else "")
+def _colour(k: int) -> str:
+    """Colour of sweep point or series ``k``: the project's colour-blind-safe palette, in order."""
+    from wingwatch.plots import OKABE_ITO
+
+    return OKABE_ITO[k % len(OKABE_ITO)]
 
 
-def _histograms(results: xr.Dataset, name: str, out_dir: Path) -> list[Path]:
+@dataclass
+class _Layout:
+    """A figure's panels and the axes that holds its legend (a spare panel or a row below)."""
+
+    figure: Figure
+    axes: list
+    legend_host: object | None
+    legend_columns: int
+
+
+def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layout:
+    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cols = 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
+    rows = -(-n_panels // cols)
+    spare = rows * cols - n_panels
+    legend_columns = 1 if cols == 1 or spare else 2
+    legend_row = bool(legend_entries) and not spare
+    legend_height = (-(-legend_entries // legend_columns) * _LEGEND_LINE + 0.1) if legend_row else 0.0
+    figure = Figure(figsize=(_COLUMN if cols == 1 else _PAGE, rows * _PANEL_HEIGHT + legend_height + _TITLE_HEIGHT),
+                    layout="constrained")
+    FigureCanvasAgg(figure)
+    grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[_PANEL_HEIGHT] * rows
+                               + ([legend_height] if legend_row else []))
+    axes = []
+    for k in range(n_panels):
+        axes.append(figure.add_subplot(grid[k // cols, k % cols], sharey=axes[0] if share_y and axes else None))
+        if share_y and k % cols:
+            axes[-1].tick_params(labelleft=False)
+    host = None
+    if legend_entries:
+        host = figure.add_subplot(grid[rows, :] if legend_row else grid[rows - 1, cols - spare:])
+        host.set_axis_off()
+    return _Layout(figure, axes, host, legend_columns)
+
+
+def _finish(layout: _Layout, summary: xr.Dataset, title: str, statistic: str = "") -> Figure:
+    """The figure's legend (one entry per label) and its title: what, then campaign, runs per point, statistic."""
+    handles = {}
+    for ax in layout.axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    if layout.legend_host is not None and handles:
+        layout.legend_host.legend(list(handles.values()), list(handles), loc="center", ncols=layout.legend_columns)
+    runs = summary["runs_ok"].values
+    counted = f"{int(runs.min())}" if runs.min() == runs.max() else f"{int(runs.min())}-{int(runs.max())}"
+    caption = f"{summary.attrs.get('campaign', 'campaign')}, {counted} runs per point" + (
+        f"; {statistic}" if statistic else "")
+    width = int(12 * layout.figure.get_figwidth())  # characters of the title font across the figure
+    layout.figure.suptitle("\n".join(textwrap.wrap(title, width, break_long_words=False)
+                                     + textwrap.wrap(caption, width, break_long_words=False)))
+    return layout.figure
+
+
+def _note(ax, lines: list[str]) -> None:
+    """Remarks on a panel, in small grey type below its x label."""
+    if lines:
+        ax.annotate("\n".join(lines), (0.5, 0.0), xycoords=ax.xaxis.label, xytext=(0, -2),
+                    textcoords="offset points", ha="center", va="top", fontsize=6.5, color="#555555")
+
+
+def _empty(ax, text: str, keep_y: bool = False) -> None:
+    """A panel without any value: the reason in its middle, no ticks (but the y ones with ``keep_y``).
+
+    The ticks are hidden, not removed, so that panels sharing the axis keep theirs.
+    """
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=7.5, color="#555555",
+            wrap=True)
+    ax.tick_params(bottom=False, labelbottom=False)
+    if not keep_y:
+        ax.tick_params(left=False, labelleft=False)
+    ax.grid(False)
+
+
+def _no_value_reason(name: str, summary: xr.Dataset, point: int) -> str:
+    """Why a metric has no finite value at a sweep point (for one agent/fault cell)."""
+    if not summary["runs_ok"].values[point]:
+        return "no run succeeded"
+    if name in RATIO_VARIABLES.values() and not summary["has_wind"].values[point]:
+        return "defined with wind only"
+    if name.startswith("relative_"):
+        return "no fault (max|f| = 0 in the error window)"
+    if name == "convergence_time":
+        return "never converged"
+    return "no finite value"
+
+
+def _point_reasons(name: str, summary: xr.Dataset, has_value) -> list[str | None]:
+    """Per sweep point, why it has no value (None where it has one)."""
+    return [None if present else _no_value_reason(name, summary, point) for point, present in enumerate(has_value)]
+
+
+def _by_reason(reasons: list[str | None], names: list[str]) -> dict[str, list[str]]:
+    """The names of the points (or series) without a value, grouped by reason."""
+    grouped: dict[str, list[str]] = {}
+    for reason, label in zip(reasons, names):
+        if reason is not None:
+            grouped.setdefault(reason, []).append(label)
+    return grouped
+
+
+def _missing_text(reasons: dict[str, list[str]], everywhere: bool) -> list[str]:
+    """Notes on what has no value: one reason for a whole panel, else the names per reason."""
+    if everywhere and len(reasons) == 1:
+        return [f"no value: {next(iter(reasons))}"]
+    return [f"{', '.join(points)}: no value ({reason})" for reason, points in reasons.items()]
+
+
+def _large_relative_note(name: str, samples: list[np.ndarray], scale: np.ndarray | None) -> list[str]:
+    """A remark when a relative error is mostly above 100 % at some point: the fault is small in the window."""
+    if not name.endswith("_pct") or max((np.median(s) for s in samples if s.size), default=0.0) <= 100.0:
+        return []
+    note = "above 100 %: the fault is small in the error window"
+    if scale is not None and np.isfinite(scale).any():
+        note += f" (median max|f| = {np.nanmedian(scale):.2g})"
+    return [note]
+
+
+def _spans_decades(values: np.ndarray, decades: int = 1) -> bool:
+    """Positive values over ``decades`` decades or more: drawn on a logarithmic axis."""
+    return bool(values.size) and bool((values > 0).all()) and values.max() >= 10.0 ** decades * values.min()
+
+
+def _log_axis(ax, which: str, values: np.ndarray) -> None:
+    """A base-10 logarithmic axis; over two decades or less its ticks are at 1, 2 and 5 times powers of 10.
+
+    (matplotlib would label its minor ticks then, and their labels overlap.)
+    """
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    getattr(ax, f"set_{which}scale")("log")
+    axis = getattr(ax, f"{which}axis")
+    if not _spans_decades(values, decades=3):
+        axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+        axis.set_minor_formatter(NullFormatter())
+
+
+def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
+    """Common bin edges of a panel's histograms: 8-40 bins, as narrow as numpy's 'auto' bins of the narrowest point.
+
+    Binning each point on its own would draw a narrow distribution as a
+    hairline next to a wide one; common bins as wide as the wide one's would
+    put the narrow one in one bin.
+    """
+    data = [np.log10(s) if log else s for s in samples if s.size]
+    low, high = min(float(d.min()) for d in data), max(float(d.max()) for d in data)
+    if low == high:
+        pad = 0.05 * abs(low) or 0.5
+        low, high = low - pad, high + pad
+    widths = [np.diff(np.histogram_bin_edges(d, bins="auto")[:2])[0] for d in data if np.ptp(d) > 0]
+    count = int(np.clip(np.ceil((high - low) / min(widths)), 8, 40)) if widths else 8
+    edges = np.linspace(low, high, count + 1)
+    return 10.0 ** edges if log else edges
+
+
+def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[str], log: bool) -> None:
+    """One outlined histogram per sweep point, all on the same bin edges."""
+    from matplotlib.colors import to_rgba
+
+    edges = _bin_edges(samples, log)
+    for k, values in enumerate(samples):
+        if values.size:
+            ax.hist(values, bins=edges, histtype="stepfilled", facecolor=to_rgba(colours[k], 0.3),
+                    edgecolor=colours[k], linewidth=1.0, label=labels[k] if len(labels) > 1 else None)
+    ax.set_ylabel("runs")
+
+
+def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
+           reasons: list[str | None]) -> None:
+    """A box (quartiles, whiskers 1.5 IQR) and the runs as dots per sweep point, first point on top."""
+    from matplotlib.colors import to_rgba
+
+    rows = len(samples) - 1 - np.arange(len(samples))
+    rng = np.random.default_rng(0)  # jitter only
+    for k, values in enumerate(samples):
+        if not values.size:
+            continue
+        colour = colours[k]
+        ax.boxplot(values, positions=[rows[k]], orientation="horizontal", widths=0.6, showfliers=False,
+                   patch_artist=True, boxprops={"facecolor": to_rgba(colour, 0.25), "edgecolor": colour},
+                   medianprops={"color": colour, "linewidth": 1.4}, whiskerprops={"color": colour},
+                   capprops={"color": colour})
+        ax.scatter(values, rows[k] + rng.uniform(-0.22, 0.22, values.size), s=3, color=colour, alpha=0.5,
+                   linewidths=0, zorder=3)
+    for row, reason in zip(rows, reasons):
+        if reason is not None:
+            ax.text(0.02, row, f"no value: {reason}", transform=ax.get_yaxis_transform(), va="center",
+                    fontsize=6.5, color="#555555")
+    ax.set_yticks(rows, labels)
+    ax.set_ylim(-0.6, len(samples) - 0.4)
+    ax.grid(False, axis="y")
+
+
+def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[_Parameter],
+                         references: dict) -> Figure:
+    """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault."""
     var = results[name].where(results["status"] == STATUS_OK)
+    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
+    labels = _point_labels(parameters, results.sizes["point"])
+    boxes = len(labels) > MAX_HISTOGRAMS
+    colours = _point_colours(parameters, len(labels), boxes)
     cells = _cells(var)
-    fig, axes = _figure(len(cells))
-    for ax, (title, selection) in zip(axes, cells):
-        cell = var.sel(selection)
-        for point in range(results.sizes["point"]):
-            values = cell.isel(point=point).values
-            values = values[np.isfinite(values)]
-            if values.size:
-                ax.hist(values, bins=min(40, max(5, values.size // 10)), alpha=0.55,
-                        label=str(results["point_label"].values[point]))
-        ax.set_xlabel(_label(name))
-        ax.set_ylabel("runs")
+    shown = sum(len(references.get(_reference_key(name, selection), ())) for _, selection in cells)
+    layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, share_y=boxes)
+    for ax, (title, selection) in zip(layout.axes, cells):
+        cell = var.sel(selection).transpose("point", "run").values
+        samples = [row[np.isfinite(row)] for row in cell]
+        reasons = _point_reasons(name, summary, [s.size > 0 for s in samples])
         ax.set_title(title)
-        if results.sizes["point"] <= 8 and ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
-    return _save(fig, out_dir / f"hist_{name}")
+        if not any(s.size for s in samples):
+            _empty(ax, "\n".join(_missing_text(_by_reason(reasons, labels), everywhere=True)), keep_y=boxes)
+            continue
+        values = np.concatenate(samples)
+        log = _spans_decades(values)
+        if boxes:
+            _boxes(ax, samples, labels, colours, reasons)
+        else:
+            _histograms(ax, samples, labels, colours, log)
+        _reference_lines(ax, references.get(_reference_key(name, selection), ()), colours)
+        if log:
+            _log_axis(ax, "x", values)
+        ax.set_xlabel(metric_label(name))
+        cell_scale = None if scale is None else scale.sel(selection).values
+        _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
+              + _large_relative_note(name, samples, cell_scale))
+    return _finish(layout, summary, _metric_title(name, before="distribution of the "))
 
 
-def _axis_values(summary: xr.Dataset, parameter: str) -> tuple[np.ndarray, list[str] | None]:
-    values = summary[parameter].values
-    if values.dtype.kind in "iuf":
-        return values.astype(float), None
-    labels = list(dict.fromkeys(str(v) for v in values))
-    return np.array([labels.index(str(v)) for v in values], dtype=float), labels
+def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
+    """Axis coordinate of every point (category index, the value, or its logarithm) and the tick texts.
+
+    Categories keep the sweep's order (booleans: False first); a numeric
+    axis gets a tick at each value when there are at most 8 of them.
+    """
+    if parameter.categorical:
+        keys = [json.dumps(v) for v in parameter.values]
+        order = list(dict.fromkeys(keys))
+        if all(isinstance(v, bool) for v in parameter.values):
+            order.sort()  # "false" < "true"
+        return np.array([order.index(k) for k in keys], dtype=float), [parameter.axis.tick(json.loads(k))
+                                                                        for k in order]
+    values = np.asarray(parameter.values, dtype=float)
+    base = _log_base(parameter)
+    distinct = sorted(set(parameter.values))
+    ticks = [parameter.axis.tick(v) for v in distinct] if len(distinct) <= 8 else []
+    return (np.log(values) / np.log(base) if base else values), ticks
 
 
-def _versus(summary: xr.Dataset, name: str, parameter: str, others: list[str], out_dir: Path) -> list[Path]:
-    var = summary[name]
-    x, tick_labels = _axis_values(summary, parameter)
+def _log_base(parameter: _Parameter) -> int | None:
+    """The logarithm base of a numeric parameter's axis: the SweepAxis's, 10 over two decades, else None."""
+    if parameter.categorical:
+        return None
+    values = np.asarray(parameter.values, dtype=float)
+    return parameter.axis.log_base or (10 if _spans_decades(values, decades=2) else None)
+
+
+def _dodged(u: np.ndarray, group: int, n_groups: int, all_u: np.ndarray, base: int | None) -> np.ndarray:
+    """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible."""
+    distinct = np.unique(all_u)
+    spacing = float(np.diff(distinct).min()) if distinct.size > 1 else 1.0
+    shifted = u + (group - (n_groups - 1) / 2) * min(0.08, 0.5 / n_groups) * spacing
+    return base ** shifted if base else shifted
+
+
+def _groups(others: list[_Parameter], n_points: int) -> dict[str, list[int]]:
+    """The points of each combination of the other parameters' values (one line or marker series each)."""
     groups: dict[str, list[int]] = {}
-    for point in range(summary.sizes["point"]):
-        key = ", ".join(f"{o}={summary[o].values[point]}" for o in others)
-        groups.setdefault(key, []).append(point)
+    for point in range(n_points):
+        groups.setdefault(", ".join(o.axis.describe(o.values[point]) for o in others), []).append(point)
+    return groups
+
+
+def _drawable(var: xr.DataArray, parameter: _Parameter) -> bool:
+    """Some panel has a mean at two or more values of the parameter (else the figure shows nothing)."""
+    means = var.sel(statistic="mean")
+    keys = np.array([json.dumps(v) for v in parameter.values])
+    for _, selection in _cells(var):
+        finite = np.isfinite(means.sel(selection).values)
+        if np.unique(keys[finite]).size > 1:
+            return True
+    return False
+
+
+def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
+                   references: dict) -> Figure | None:
+    """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values.
+
+    None when no panel has values at two or more of the parameter's values.
+    """
+    var = summary[name]
+    if not _drawable(var, parameter):
+        return None
+    groups = _groups(others, summary.sizes["point"])
     cells = _cells(var)
-    fig, axes = _figure(len(cells))
-    for ax, (title, selection) in zip(axes, cells):
-        cell = var.sel(selection)
-        for key, points in groups.items():
-            order = sorted(points, key=lambda p: x[p])
-            mean = cell.sel(statistic="mean").values[order]
-            low = mean - cell.sel(statistic="ci95_low").values[order]
-            high = cell.sel(statistic="ci95_high").values[order] - mean
-            ax.errorbar(x[order], mean, yerr=[low, high], marker="o", capsize=3, label=key or None)
-        ax.set_xlabel(str(summary[parameter].attrs.get("path", parameter)))
-        ax.set_ylabel(f"mean {_label(name)}, 95 % CI")
+    shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
+    layout = _layout(len(cells), (len(groups) if 1 < len(groups) <= len(_MARKERS) else 0) + shown)
+    for ax, (title, selection) in zip(layout.axes, cells):
         ax.set_title(title)
-        if tick_labels is not None:
-            ax.set_xticks(range(len(tick_labels)), tick_labels)
-        if len(groups) > 1 and len(groups) <= 8:
-            ax.legend(fontsize=7)
-    return _save(fig, out_dir / f"{name}_vs_{parameter}")
+        _versus_panel(ax, summary, name, selection, parameter, groups,
+                      references.get(_reference_key(name, selection), ()))
+    confidence = 100 * float(summary.attrs.get("confidence", 0.95))
+    return _finish(layout, summary, _metric_title(name, after=f" against {parameter.axis.label}"),
+                   f"mean and {confidence:.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI")
+
+
+def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter,
+                  groups: dict[str, list[int]], references) -> None:
+    """One agent/fault panel of a versus figure: a series per group, the paper's values, notes."""
+    cell = summary[name].sel(selection)
+    mean = cell.sel(statistic="mean").values
+    if not np.isfinite(mean).any():
+        reasons = _by_reason(_point_reasons(name, summary, [False] * mean.size),
+                             _point_labels(_varying_parameters(summary), mean.size))
+        _empty(ax, "\n".join(_missing_text(reasons, everywhere=True)))
+        return
+    u, ticks = _positions(parameter)
+    base = _log_base(parameter)
+    absent = []  # per group: why it has no value, or None
+    for g, (key, points) in enumerate(groups.items()):
+        shown = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
+        absent.append(None if shown else _no_value_reason(name, summary, points[0]))
+        if shown:
+            _series(ax, cell, shown, _dodged(u[shown], g, len(groups), u, base), g,
+                    "-" if not parameter.categorical and len(shown) > 1 else "none",
+                    (key or "campaign mean") if len(groups) <= len(_MARKERS) else None)
+    _reference_marks(ax, references, base ** u if base else u)
+    _parameter_axis(ax, parameter, ticks, base)
+    ax.set_ylabel(metric_label(name))
+    _scale_y(ax, cell)
+    _note(ax, _missing_text(_by_reason(absent, list(groups)), everywhere=False))
+
+
+def _series(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, group: int, linestyle: str,
+            label: str | None) -> None:
+    """Means with their confidence intervals as error bars; a line only along a numeric parameter."""
+    mean = cell.sel(statistic="mean").values[points]
+    low, high = (cell.sel(statistic=s).values[points] for s in ("ci95_low", "ci95_high"))
+    ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), color=_colour(group),
+                marker=_MARKERS[group % len(_MARKERS)], markersize=4, linestyle=linestyle, linewidth=0.9,
+                elinewidth=0.9, capsize=2.5, label=label)
+
+
+def _parameter_axis(ax, parameter: _Parameter, ticks: list[str], base: int | None) -> None:
+    """Label, scale and ticks of the swept parameter's axis."""
+    from matplotlib.ticker import NullLocator
+
+    ax.set_xlabel(parameter.axis.axis_label())
+    if parameter.categorical:
+        ax.set_xticks(range(len(ticks)), ticks)
+        ax.set_xlim(-0.5, len(ticks) - 0.5)
+        ax.grid(False, axis="x")
+        return
+    if base:
+        ax.set_xscale("log", base=base)
+    if ticks:
+        ax.set_xticks(sorted(set(parameter.values)), ticks)
+        ax.xaxis.set_minor_locator(NullLocator())
+
+
+def _scale_y(ax, cell: xr.DataArray) -> None:
+    """A logarithmic value axis when the intervals are positive and span a decade or more."""
+    ends = cell.sel(statistic=["ci95_low", "ci95_high", "mean"]).values
+    ends = ends[np.isfinite(ends)]
+    if _spans_decades(ends):
+        _log_axis(ax, "y", ends)
 
 
 def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str | Path,
                           metrics: list[str] | None = None) -> list[Path]:
-    """Histograms of each metric (per point) and each metric against each swept parameter (PNG + PDF).
+    """Per metric, its distribution over runs and its mean against each swept parameter (PNG + PDF).
 
-    ``metrics`` limits the figures to those metrics (default: all kept).
+    ``hist_<metric>``: a panel per agent and fault; overlaid histograms with
+    common bin edges for up to :data:`MAX_HISTOGRAMS` sweep points, a box and
+    strip plot per point beyond. ``<metric>_vs_<parameter>``: the mean and
+    its confidence interval over runs, markers only for a categorical or
+    boolean parameter, joined by lines along a numeric one; not written when
+    no panel has values at two of the parameter's values. A metric without
+    any finite value gets no figure. For a paper study (one point without
+    wind, one with) the paper's values are drawn too.
+
+    Parameters
+    ----------
+    results : xarray.Dataset
+        Per-run results (:func:`wingwatch.campaign.load_campaign_results`).
+    summary : xarray.Dataset
+        Their :func:`summarize`.
+    out_dir : path
+        Directory of the figure files (created).
+    metrics : list of str, optional
+        Only these metrics (default: all kept).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
     """
+    from wingwatch.plots import style
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    parameters = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
-                                                         "statistic") and summary[c].dims == ("point",)]
-    varying = [p for p in parameters if len(set(map(str, summary[p].values))) > 1]  # fixed overrides left out
+    parameters = _varying_parameters(summary)
+    references = _paper_references(summary)
     written = []
-    for name in metrics or metric_names(results):
-        if not np.any(np.isfinite(results[name].values)):
-            continue
-        written += _histograms(results, name, out_dir)
-        for parameter in varying:
-            others = [p for p in varying if p != parameter]
-            written += _versus(summary, name, parameter, others, out_dir)
+    with style():
+        for name in metrics or metric_names(results):
+            if not np.any(np.isfinite(results[name].values)):
+                continue
+            written += _save(_distribution_figure(results, summary, name, parameters, references),
+                             out_dir / f"hist_{name}")
+            for parameter in parameters:
+                others = [p for p in parameters if p is not parameter]
+                figure = _versus_figure(summary, name, parameter, others, references)
+                if figure is not None:
+                    written += _save(figure, out_dir / f"{name}_vs_{parameter.name}")
+    return written
+
+
+def _save(fig: Figure, path: Path) -> list[Path]:
+    """Save as ``path``.png (the project's resolution) and .pdf, then clear the figure."""
+    from wingwatch.plots import save_figure
+
+    written = save_figure(fig, path.parent, path.name)
+    fig.clear()
     return written
 
 
 # the paper's numbers ------------------------------------------------------
+#: Shen et al. (2021), Fig. 16: follower 1's "maximum average fault estimation error" (%), without and with wind.
+PAPER_FAULT_ERROR_PCT = {False: 0.26, True: 0.51}
+
+#: Shen et al. (2021), Fig. 13: the disturbance amplitude ratio with / without wind, "up to" this.
+PAPER_DISTURBANCE_RATIO = 60.99
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """A paper value drawn on a figure, at the sweep point of its case."""
+
+    point: int
+    value: float
+    label: str  # with its case and value, for a distribution's legend
+    source: str  # for a versus figure's legend, whose position gives the case
+
+
+def _reference_key(name: str, selection: dict) -> tuple:
+    return name, selection.get("agent"), selection.get("fault")
+
+
+def _paper_references(summary: xr.Dataset) -> dict[tuple, list[_Reference]]:
+    """The paper's values on the figures of a paper study (as for :func:`paper_campaign_rows`), else none.
+
+    Keyed by (metric, agent, fault): F1's relative average error (Fig. 16) at
+    both points, the disturbance ratio (Fig. 13) at the point with wind.
+    """
+    try:
+        points = dict(zip((False, True), _paper_points(summary)))
+    except ScenarioError:
+        return {}
+    references = {}
+    if "agent" in summary.coords and "F1" in summary["agent"].values.tolist():
+        references[("relative_mean_error_pct", "F1", "f1")] = [
+            _Reference(point, PAPER_FAULT_ERROR_PCT[wind], f"{_PAPER}, Fig. 16, {'with' if wind else 'without'} "
+                       f"wind: {PAPER_FAULT_ERROR_PCT[wind]:g} %", f"{_PAPER}, Fig. 16")
+            for wind, point in points.items()]
+    for variable in RATIO_VARIABLES.values():
+        references[(variable, None, None)] = [_Reference(points[True], PAPER_DISTURBANCE_RATIO,
+                                                         f"{_PAPER}, Fig. 13: up to {PAPER_DISTURBANCE_RATIO:g}",
+                                                         f"{_PAPER}, Fig. 13")]
+    return references
+
+
+def _reference_lines(ax, references, colours: list[str]) -> None:
+    """The paper's values across a distribution panel, in the colour of their sweep point."""
+    for reference in references:
+        ax.axvline(reference.value, color=colours[reference.point], linestyle="--", linewidth=1.1, zorder=4,
+                   label=reference.label)
+
+
+def _reference_marks(ax, references, x: np.ndarray) -> None:
+    """The paper's values as open diamonds at their sweep points of a versus panel."""
+    for reference in references:
+        ax.plot([x[reference.point]], [reference.value], linestyle="none", marker="D", markersize=5,
+                markerfacecolor="none", markeredgecolor="#000000", zorder=4, label=reference.source)
+
+
 def _spread(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell) -> str:
     values = summary[name].isel(point=point).sel(cell)
     s = {stat: float(values.sel(statistic=stat)) for stat in STATISTICS}
@@ -281,7 +908,8 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
     cell = {"agent": agent, "fault": fault}
     n_runs = int(summary["runs_ok"].values[windy])
     rows = []
-    for label, point, paper in (("no wind", still, "0.26 %"), ("with wind", windy, "0.51 %")):
+    for label, point, wind in (("no wind", still, False), ("with wind", windy, True)):
+        paper = f"{PAPER_FAULT_ERROR_PCT[wind]:g} %"
         rows.append(ComparisonRow(
             f"{agent} maximum average fault estimation error, {label} (Fig. 16), over seeds", paper,
             f"{_spread(summary, 'relative_mean_error_pct', point, **cell)} % (signed mean); "
@@ -292,7 +920,8 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
     ratio = "; ".join(f"{key.replace('_', ' ')}: {_spread(summary, variable, windy)}"
                       for key, variable in RATIO_VARIABLES.items())
     rows.append(ComparisonRow(
-        "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds", "up to 60.99", ratio,
+        "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds",
+        f"up to {PAPER_DISTURBANCE_RATIO:g}", ratio,
         "per run: wingwatch.metrics.disturbance_ratio of the run's d against the same run's d with the wind "
         "switched off (same damage draws); then statistics over runs",
         f"{n_runs} runs; the pointwise ratio depends on the 5 % floor, see the single-run row"))

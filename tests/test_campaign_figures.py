@@ -1,0 +1,301 @@
+"""Campaign summary figures: labels, common bins, boxes, markers and CIs, skipped and annotated panels, paper values.
+
+The results are made-up Datasets of the layout of ``load_campaign_results``
+(no simulation), so that each test controls the values and where they are NaN.
+The figures are caught before they are saved, except where the files are checked.
+"""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+from matplotlib.collections import PathCollection
+from matplotlib.container import ErrorbarContainer
+from matplotlib.patches import PathPatch, Polygon
+from PIL import Image
+from scipy import stats
+
+import wingwatch.campaign.summary as summary_module
+from wingwatch.campaign.batch import RATIO_VARIABLES
+from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, metric_label,
+                                        paper_campaign_rows, summarize, sweep_axis, write_summary_figures)
+from wingwatch.plots import OKABE_ITO, PNG_DPI
+
+WIND = ("disturbances.wind.enabled", [False, True])
+MU = ("estimator.mu", [1.2, 2.0])
+GRAPH = ("topology.family", ["line", "star"])
+UAVS = ("topology.n_agents", [4, 8, 16, 32])
+
+
+def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3"), seed: int = 0) -> xr.Dataset:
+    """Made-up results of a grid campaign ``sweep`` = {name: (path, values)}, as load_campaign_results gives.
+
+    Fault metrics (point, run, agent, fault): rmse, relative_mean_error_pct,
+    relative_mean_abs_error_pct (NaN for F2, which has no fault) and convergence_time;
+    the disturbance ratios (point, run) are NaN at the points without wind.
+    """
+    rng = np.random.default_rng(seed)
+    grid = list(itertools.product(*(values for _, values in sweep.values())))
+    n_points, shape = len(grid), (len(grid), runs, len(agents), 1)
+    values = {name: [point[k] for point in grid] for k, name in enumerate(sweep)}
+    wind = np.array(values.get("wind", [False] * n_points), dtype=bool)
+    no_fault = np.array([a == "F2" for a in agents])[None, None, :, None]
+    spread = 1.0 + np.arange(n_points)[:, None, None, None]
+    data = {
+        "status": (("point", "run"), np.zeros((n_points, runs), dtype=np.int8)),
+        "error_type": (("point", "run"), np.full((n_points, runs), "", dtype=object)),
+        "error_message": (("point", "run"), np.full((n_points, runs), "", dtype=object)),
+        "rmse": (("point", "run", "agent", "fault"), 0.02 * spread * rng.lognormal(0.0, 0.1, shape)),
+        "relative_mean_error_pct": (("point", "run", "agent", "fault"),
+                                    np.where(no_fault, np.nan, 0.3 * spread * rng.lognormal(0.0, 0.3, shape))),
+        "convergence_time": (("point", "run", "agent", "fault"), 0.4 + 0.1 * rng.random(shape)),
+    }
+    data["relative_mean_abs_error_pct"] = (data["relative_mean_error_pct"][0], 2.0 * data["relative_mean_error_pct"][1])
+    for variable in RATIO_VARIABLES.values():
+        data[variable] = (("point", "run"), np.where(wind[:, None], 20.0 + rng.random((n_points, runs)), np.nan))
+    coords = {"point": np.arange(n_points), "run": np.arange(runs), "agent": list(agents), "fault": ["f1"],
+              "point_label": ("point", np.array([", ".join(f"{n}={v}" for n, v in zip(sweep, p)) for p in grid],
+                                                dtype=object)),
+              "has_wind": ("point", wind)}
+    for name, (path, _) in sweep.items():
+        column = values[name]
+        numeric = all(isinstance(v, (int, float)) for v in column)
+        coords[name] = ("point", np.array(column) if numeric else np.array([json.dumps(v) for v in column],
+                                                                            dtype=object), {"path": path})
+    return xr.Dataset(data, coords=coords, attrs={"campaign": "made_up", "description": "",
+                                                  "wingwatch_version": "test", "batch_wingwatch_versions": "test"})
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """The figures write_summary_figures makes, by file name, caught instead of saved."""
+    caught = {}
+
+    def catch(fig, path):
+        caught[path.name] = fig
+        return [path.with_name(path.name + ".png")]
+
+    monkeypatch.setattr(summary_module, "_save", catch)
+    return caught
+
+
+def draw(results: xr.Dataset, figures: dict, metrics=None) -> dict:
+    write_summary_figures(results, summarize(results), "unused", metrics=metrics)
+    return figures
+
+
+def panels(fig) -> dict:
+    """The data panels of a figure by title (the legend's axes has none)."""
+    return {ax.get_title(): ax for ax in fig.axes if ax.axison}
+
+
+def texts(ax) -> list[str]:
+    return [t.get_text() for t in ax.texts]
+
+
+def legend_texts(fig) -> list[str]:
+    return [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+
+
+def histogram_edges(ax) -> list[np.ndarray]:
+    """The bin edges of every histogram of a panel (the x of its outline's corners)."""
+    return [np.unique(np.round(p.get_xy()[:, 0], 12)) for p in ax.patches if isinstance(p, Polygon)]
+
+
+def errorbars(ax) -> list[ErrorbarContainer]:
+    return [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+
+
+def bar_ends(container: ErrorbarContainer) -> np.ndarray:
+    """(x, low, high) of each error bar of a series."""
+    segments = container.lines[2][0].get_segments()
+    return np.array([[s[0][0], min(s[0][1], s[1][1]), max(s[0][1], s[1][1])] for s in segments])
+
+
+# --- labels -------------------------------------------------------------------
+def test_metrics_and_common_parameters_have_readable_labels_with_units():
+    assert metric_label("rmse") == "RMS $e_f$ (model units)"
+    assert metric_label("relative_mean_error_pct") == "|mean $e_f$| / max |f| (%)"
+    assert metric_label("convergence_time") == "convergence time (s)"
+    assert metric_label("disturbance_peak_ratio") == "peak |d| ratio"
+    assert metric_label("overshoot_pct") == "overshoot (%)" and metric_label("settling_time") == "settling time (s)"
+    assert metric_label("some_count") == "some count"
+    size = sweep_axis("uavs", "topology.n_agents")
+    assert (size.axis_label(), size.describe(8), size.tick(8), size.log_base) == ("formation size (UAVs)",
+                                                                                 "8 UAVs", "8", 2)
+    wind = sweep_axis("wind", "disturbances.wind.enabled")
+    assert [wind.tick(False), wind.describe(True), wind.axis_label()] == ["without wind", "with wind", "wind"]
+    assert sweep_axis("damage", "disturbances.damage.enabled").describe(False) == "without damage"
+    assert sweep_axis("graph", "topology.family").describe("star") == "star graph"
+    onset = sweep_axis("faults_1_onset", "faults[1].onset")
+    assert (onset.axis_label(), onset.describe(12.5)) == ("faults 1 onset (s)", "faults 1 onset = 12.5 s")
+    other = sweep_axis("static_max", "disturbances.wind.static_max_range")
+    assert (other.axis_label(), other.describe([-2.5, 2.5])) == ("static max", "static max = [-2.5, 2.5]")
+
+
+def test_figures_use_the_labels_agent_titles_and_a_title_with_campaign_and_runs(figures):
+    draw(campaign_results({"graph": GRAPH, "uavs": UAVS}, runs=7), figures, metrics=["rmse"])
+    versus = figures["rmse_vs_uavs"]
+    ax = panels(versus)["Follower 1"]
+    assert list(panels(versus)) == ["Leader", "Follower 1", "Follower 2", "Follower 3"]
+    assert ax.get_xlabel() == "formation size (UAVs)" and ax.get_ylabel() == "RMS $e_f$ (model units)"
+    assert ax.get_xscale() == "log" and ax.xaxis.get_transform().base == 2
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["4", "8", "16", "32"]
+    assert legend_texts(versus) == ["line graph", "star graph"]
+    graph_axis = panels(figures["rmse_vs_graph"])["Leader"]
+    assert [t.get_text() for t in graph_axis.get_xticklabels()] == ["line", "star"]
+    assert graph_axis.get_xlabel() == "communication graph"
+    assert legend_texts(figures["rmse_vs_graph"]) == ["4 UAVs", "8 UAVs", "16 UAVs", "32 UAVs"]
+    title = versus._suptitle.get_text()
+    assert "RMS fault estimation error against formation size" in title
+    assert "made_up, 7 runs per point" in title and "95\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI" in title
+    assert not any('"' in text for fig in figures.values() for text in legend_texts(fig))
+    assert all(fig.get_figwidth() <= 7.0 for fig in figures.values())
+    assert ax.xaxis.get_gridlines()[0].get_visible()  # the project's style: grid on
+
+
+def test_figure_files_have_the_project_resolution(tmp_path):
+    results = campaign_results({"wind": WIND}, agents=("F1",))
+    written = write_summary_figures(results, summarize(results), tmp_path, metrics=["rmse"])
+    assert {p.name for p in written} == {"hist_rmse.png", "hist_rmse.pdf", "rmse_vs_wind.png", "rmse_vs_wind.pdf"}
+    with Image.open(tmp_path / "rmse_vs_wind.png") as image:
+        assert image.info["dpi"] == pytest.approx((PNG_DPI, PNG_DPI), abs=0.1)
+        assert image.size[0] == pytest.approx(3.5 * PNG_DPI, abs=2)  # one panel: a journal column
+
+
+# --- distributions -------------------------------------------------------------
+def test_histograms_of_a_panel_share_bin_edges(figures):
+    results = campaign_results({"wind": WIND})
+    rmse = results["rmse"].values
+    rmse[0] = 0.0100 + 1e-5 * np.random.default_rng(1).standard_normal(rmse[0].shape)  # narrow without wind
+    rmse[1] = 0.5 + 0.2 * np.random.default_rng(2).standard_normal(rmse[1].shape)  # wide with wind
+    fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+    for title, ax in panels(fig).items():
+        edges = histogram_edges(ax)
+        assert len(edges) == 2, title
+        np.testing.assert_array_equal(edges[0], edges[1])
+        cell = results["rmse"].sel(agent=ax.get_title().replace("Follower ", "F").replace("Leader", "L")).values
+        assert edges[0][0] == pytest.approx(cell.min()) and edges[0][-1] == pytest.approx(cell.max())
+        assert 8 <= edges[0].size - 1 <= 40
+    assert legend_texts(fig) == ["without wind", "with wind"]
+
+
+def test_values_over_decades_get_log_bins(figures):
+    results = campaign_results({"wind": WIND}, agents=("F1",))
+    results["relative_mean_error_pct"][1] *= 1000.0
+    ax = panels(draw(results, figures, metrics=["relative_mean_error_pct"])["hist_relative_mean_error_pct"])[
+        "Follower 1"]
+    assert ax.get_xscale() == "log"
+    edges = histogram_edges(ax)[0]
+    np.testing.assert_allclose(np.diff(np.log10(edges)), np.diff(np.log10(edges))[0])
+
+
+def test_many_points_are_box_and_strip_plots_with_readable_rows(figures):
+    results = campaign_results({"graph": GRAPH, "uavs": UAVS}, runs=9)
+    fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+    ax = panels(fig)["Leader"]
+    assert not histogram_edges(ax)
+    assert len([p for p in ax.patches if isinstance(p, PathPatch)]) == 8  # one box per point
+    strips = [c for c in ax.collections if isinstance(c, PathCollection)]
+    assert [len(c.get_offsets()) for c in strips] == [9] * 8
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels == [f"{g} graph, {n} UAVs" for g in ("line", "star") for n in (4, 8, 16, 32)]
+    colours = {tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in strips}
+    assert len(colours) == 2  # coloured by graph family, the rows give the size
+    assert not legend_texts(fig)
+
+
+def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figures):
+    results = campaign_results({"wind": WIND})
+    results["convergence_time"].loc[{"agent": "L"}] = np.nan
+    drawn = draw(results, figures)
+    hist = panels(drawn["hist_relative_mean_error_pct"])["Follower 2"]
+    assert texts(hist) == ["no value: no fault (max|f| = 0 in the error window)"]
+    assert not hist.patches and not hist.lines
+    assert not hist.get_legend_handles_labels()[0]
+    assert texts(panels(drawn["relative_mean_error_pct_vs_wind"])["Follower 2"]) == texts(hist)
+    assert texts(panels(drawn["hist_convergence_time"])["Leader"]) == ["no value: never converged"]
+    ratio = panels(drawn["hist_disturbance_peak_ratio"])[""]
+    assert [a.get_text() for a in ratio.texts] == ["without wind: no value (defined with wind only)"]
+
+
+def test_relative_errors_far_above_100_percent_are_explained(figures):
+    results = campaign_results({"wind": WIND}, agents=("F1", "F3"))
+    results["relative_mean_error_pct"].loc[{"agent": "F3"}] *= 5000.0
+    fig = draw(results, figures, metrics=["relative_mean_error_pct"])["hist_relative_mean_error_pct"]
+    assert texts(panels(fig)["Follower 3"]) == ["above 100 %: the fault is small in the error window"]
+    assert texts(panels(fig)["Follower 1"]) == []
+
+
+# --- against a parameter -------------------------------------------------------
+def t_interval(values: np.ndarray) -> tuple[float, float]:
+    values = values[np.isfinite(values)]
+    return stats.t.interval(0.95, values.size - 1, loc=values.mean(), scale=stats.sem(values))
+
+
+def test_a_categorical_parameter_has_markers_only_and_the_summary_confidence_intervals(figures):
+    results = campaign_results({"wind": WIND, "estimator_mu": MU})
+    fig = draw(results, figures, metrics=["rmse"])["rmse_vs_wind"]
+    ax = panels(fig)["Follower 1"]
+    series = errorbars(ax)
+    assert [c.get_label() for c in series] == ["$\\mu$ = 1.2", "$\\mu$ = 2"]
+    for container, mu in zip(series, MU[1]):
+        assert container.lines[0].get_linestyle() == "None"
+        for x, low, high in bar_ends(container):
+            wind = bool(round(x))
+            point = int(np.flatnonzero((results["wind"].values == wind) & (results["estimator_mu"].values == mu))[0])
+            expected = t_interval(results["rmse"].isel(point=point).sel(agent="F1", fault="f1").values)
+            np.testing.assert_allclose([low, high], expected, rtol=1e-10)
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["without wind", "with wind"]
+    numeric = errorbars(panels(figures["rmse_vs_estimator_mu"])["Follower 1"])
+    assert all(c.lines[0].get_linestyle() == "-" for c in numeric)  # a numeric parameter: a line per series
+
+
+def test_equal_series_are_set_side_by_side_with_their_own_markers(figures):
+    results = campaign_results({"graph": GRAPH, "uavs": UAVS}, agents=("F1",))
+    results["convergence_time"][:] = 0.4
+    fig = draw(results, figures, metrics=["convergence_time"])["convergence_time_vs_graph"]
+    series = errorbars(panels(fig)["Follower 1"])
+    xs = np.array([c.lines[0].get_xdata() for c in series])  # series x category
+    assert len({c.lines[0].get_marker() for c in series}) == 4
+    assert np.all(np.diff(xs, axis=0) > 0.05)  # dodged apart at each category
+    assert np.all(np.abs(xs - np.round(xs)) < 0.5)  # and still at their category
+
+
+def test_a_versus_figure_with_values_at_one_parameter_value_only_is_not_written(figures):
+    results = campaign_results({"wind": WIND})
+    written = write_summary_figures(results, summarize(results), "unused")
+    names = {p.name for p in written}
+    assert "hist_disturbance_peak_ratio.png" in names and "rmse_vs_wind.png" in names
+    assert not any(name.startswith("disturbance_") and "_vs_" in name for name in names)
+    crossed = campaign_results({"wind": WIND, "estimator_mu": MU})
+    write_summary_figures(crossed, summarize(crossed), "unused")
+    ratio = panels(figures["disturbance_peak_ratio_vs_estimator_mu"])[""]  # with wind at both mu: drawn
+    assert [a.get_text() for a in ratio.texts] == ["without wind: no value (defined with wind only)"]
+
+
+# --- the paper's values ----------------------------------------------------------
+def test_a_paper_study_shows_the_papers_values(figures):
+    results = campaign_results({"wind": WIND})
+    drawn = draw(results, figures)
+    hist = panels(drawn["hist_relative_mean_error_pct"])["Follower 1"]
+    lines = {line.get_label(): line for line in hist.lines}
+    for wind, colour in ((False, OKABE_ITO[0]), (True, OKABE_ITO[1])):
+        line = lines[f"Shen et al. (2021), Fig. 16, {'with' if wind else 'without'} wind: "
+                     f"{PAPER_FAULT_ERROR_PCT[wind]:g} %"]
+        assert list(line.get_xdata()) == [PAPER_FAULT_ERROR_PCT[wind]] * 2 and line.get_color() == colour
+    assert not panels(drawn["hist_relative_mean_error_pct"])["Leader"].lines
+    versus = panels(drawn["relative_mean_error_pct_vs_wind"])["Follower 1"]
+    marks = [line for line in versus.lines if line.get_label() == "Shen et al. (2021), Fig. 16"]
+    assert [(m.get_xdata()[0], m.get_ydata()[0]) for m in marks] == [(0.0, 0.26), (1.0, 0.51)]
+    ratio = panels(drawn["hist_disturbance_peak_ratio"])[""]
+    assert [line.get_xdata()[0] for line in ratio.lines] == [PAPER_DISTURBANCE_RATIO]
+    rows = paper_campaign_rows(summarize(results))  # the same numbers as the comparison table
+    assert [row.paper for row in rows] == ["0.26 %", "0.51 %", "up to 60.99"]
+
+
+def test_other_campaigns_show_no_paper_values(figures):
+    drawn = draw(campaign_results({"wind": WIND, "estimator_mu": MU}), figures)
+    assert not any("Shen" in text for fig in drawn.values() for text in legend_texts(fig))
