@@ -73,8 +73,8 @@ def test_check_accepts_and_refuses(short_scenario, tmp_path):
     # what the command built: the graph's size, the faults, the shortened duration (30 s, not the
     # built-in 400 s) and the model's ranks, which numpy computes here from the model of eq. 29
     assert data["topology"]["preset"] == "paper_both_way"  # eq. 28: four UAVs
-    assert (f"ok: paper_wind: 4 agents, {len(data['faults'])} fault(s), "
-            f"30 s at dt = {data['simulation']['dt']:g} s") in ok.output
+    assert (f"ok: paper_wind: 4 agents, {len(data['faults'])} additive fault(s), 0 actuator failure(s), "
+            f"0 communication failure(s), 30 s at dt = {data['simulation']['dt']:g} s") in ok.output
     from wingwatch.presets import paper_model
 
     m = paper_model()

@@ -51,7 +51,7 @@ def test_follower2_leaves_and_the_graph_becomes_eq21():
     assert kinds == ["link_loss", "departure", "reconfiguration", "gains_reverified"]
     (_, agent, _, detail), = _events(ds, "reconfiguration")
     assert agent == "F2"
-    assert detail == "new links: F3-F1; Gamma over (L, F1, F3) = [0 1 0; 1 0 1; 0 1 0]"
+    assert detail == "new links: F3-F1; removed links: F2-L, F2-F1, F2-F3; 3 UAVs remain: L, F1, F3"
 
 
 def test_every_follower_can_leave_and_the_leader_flies_on_alone():
@@ -61,7 +61,7 @@ def test_every_follower_can_leave_and_the_leader_flies_on_alone():
     ds = Simulation(paper_estimator(), Topology.paper_both_way(), faults, DisturbanceModel(1), duration=8.0,
                     dt=0.01, communication=leaving).run()
     assert ds.departure_time.values.tolist() == [math.inf, 2.0, 2.0, 3.0]
-    assert _events(ds, "reconfiguration")[-1][3] == "new links: none; Gamma over (L) = [0]"
+    assert _events(ds, "reconfiguration")[-1][3] == "new links: none; removed links: F3-L; 1 UAV remains: L"
     leader = ds.f_hat.sel(agent="L", fault="f1").values
     assert np.isfinite(ds.f_hat.values).all()
     # No disturbance and zero initial errors: after the step (df/dt = 0) the error decays like

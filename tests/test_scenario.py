@@ -302,8 +302,9 @@ def test_empirical_threshold_needs_a_complete_window_in_the_calibration_runs():
     scenario = load_scenario("paper_no_wind").with_overrides(
         simulation={"duration": 10.0}, control={"source": "zero"}, flight=None,
         health={"threshold": "empirical", "calibration_runs": 1, "window": 50.0})
-    with pytest.raises(ScenarioError, match=r"health: calibration runs of 100 samples \(10 s\) hold no complete "
-                                            r"window of 50 s"):
+    # refused before any calibration run: they are as long as the run, 10 s, and hold no window of 50 s
+    with pytest.raises(ScenarioError, match=r"health.window \(50 s\) is longer than the run \(simulation.duration = "
+                                            r"10 s\): the empirical threshold's calibration runs are as long"):
         scenario.build()
 
 

@@ -8,9 +8,14 @@ input u_in:
 The failure types the paper names (Section 2.2.2 (1)) and one more:
 
 - ``lock_in_place``: the actuator freezes at the command it had at t_f;
-- ``hard_over``: it runs to a stop and stays there (``value``, signed, m/s^2);
+- ``hard_over``: it runs to a stop and stays there (``value``, signed, m/s^2,
+  required);
 - ``floating``: it floats free and delivers no control (``value``, default 0);
 - ``loss_of_effectiveness``: it delivers ``effectiveness`` times the command.
+
+A setting the kind does not read (``effectiveness`` with ``lock_in_place``,
+``value`` with ``loss_of_effectiveness``, ...) is refused rather than
+ignored (:data:`FAILURE_SETTINGS`).
 
 The step function :func:`actuator_step` is compiled with numba so that the
 flight kernel and the open-loop input path both call this one implementation.
@@ -26,12 +31,46 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["ActuatorFailure", "ActuatorBank", "actuator_step", "FAILURE_CODES"]
+__all__ = ["ActuatorFailure", "ActuatorBank", "actuator_step", "FAILURE_CODES", "FAILURE_SETTINGS",
+           "COMMAND_IGNORING_KINDS", "check_failure_settings"]
 
 FailureKind = Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
 
 #: Integer codes used inside compiled kernels.
 FAILURE_CODES = {"none": 0, "lock_in_place": 1, "hard_over": 2, "floating": 3, "loss_of_effectiveness": 4}
+
+#: The settings each kind reads, and what the kind does (said when a setting it does not read is given).
+FAILURE_SETTINGS = {
+    "lock_in_place": ((), "the actuator holds the command it had at the onset"),
+    "hard_over": (("value",), "the actuator delivers its stop, value"),
+    "floating": (("value",), "the actuator delivers value (default 0)"),
+    "loss_of_effectiveness": (("effectiveness",), "the actuator delivers effectiveness times the command"),
+}
+
+#: Kinds whose output, from the onset on, does not depend on the command (no command change can act through them).
+COMMAND_IGNORING_KINDS = ("lock_in_place", "hard_over", "floating")
+
+
+def check_failure_settings(kind: str, value: float | None, effectiveness: float | None) -> None:
+    """Refuse, naming the setting, a ``value`` or ``effectiveness`` that ``kind`` does not read, or a missing one.
+
+    ``None`` means "not given". ``hard_over`` needs ``value`` (its stop) and
+    ``loss_of_effectiveness`` needs ``effectiveness``: a default of 0 would
+    silently make either a floating actuator.
+    """
+    if kind not in FAILURE_SETTINGS:
+        raise ScenarioError(f"unknown actuator failure kind {kind!r}; use one of {', '.join(FAILURE_SETTINGS)}")
+    used, meaning = FAILURE_SETTINGS[kind]
+    for name, given in (("value", value), ("effectiveness", effectiveness)):
+        if given is not None and name not in used:
+            raise ScenarioError(f"{name} = {given!r} is not used by kind = {kind!r} ({meaning}); remove it")
+    if kind == "hard_over" and value is None:
+        raise ScenarioError("kind = 'hard_over' needs value, the stop the actuator runs to (signed, m/s^2); "
+                            "for an actuator that delivers nothing use kind = 'floating'")
+    if kind == "loss_of_effectiveness" and effectiveness is None:
+        raise ScenarioError("kind = 'loss_of_effectiveness' needs effectiveness, the fraction of the command "
+                            "delivered (0 <= effectiveness < 1); for an actuator that delivers nothing use "
+                            "kind = 'floating'")
 
 
 @dataclass(frozen=True)
@@ -43,30 +82,29 @@ class ActuatorFailure:
     kind : {"lock_in_place", "hard_over", "floating", "loss_of_effectiveness"}
     onset : float
         t_f in seconds.
-    value : float
-        Stop position for ``hard_over`` and the floating output for
-        ``floating`` (m/s^2).
-    effectiveness : float
-        Fraction of the command delivered under ``loss_of_effectiveness``, in [0, 1).
+    value : float, optional
+        Stop position for ``hard_over`` (required) and the floating output
+        for ``floating`` (default 0), in m/s^2; refused for the other kinds.
+    effectiveness : float, optional
+        Fraction of the command delivered under ``loss_of_effectiveness``,
+        in [0, 1) (default 0); refused for the other kinds.
     channel : int
         Which control input (0-based) fails.
     """
 
     kind: FailureKind
     onset: float
-    value: float = 0.0
-    effectiveness: float = 0.0
+    value: float | None = None
+    effectiveness: float | None = None
     channel: int = 0
 
     def __post_init__(self) -> None:
-        if self.kind not in FAILURE_CODES or self.kind == "none":
-            raise ScenarioError(f"unknown actuator failure kind {self.kind!r}; "
-                                f"use one of {sorted(set(FAILURE_CODES) - {'none'})}")
+        check_failure_settings(self.kind, self.value, self.effectiveness)
         if not np.isfinite(self.onset) or self.onset < 0:
             raise ScenarioError(f"actuator failure onset must be a time >= 0 s, got {self.onset}")
-        if not np.isfinite(self.value):
-            raise ScenarioError("actuator failure value must be finite")
-        if self.kind == "loss_of_effectiveness" and not 0.0 <= self.effectiveness < 1.0:
+        if self.value is not None and not np.isfinite(self.value):
+            raise ScenarioError(f"actuator failure value must be finite, got {self.value}")
+        if self.effectiveness is not None and not 0.0 <= self.effectiveness < 1.0:
             raise ScenarioError(f"loss_of_effectiveness needs 0 <= effectiveness < 1, got {self.effectiveness}")
         if self.channel < 0:
             raise ScenarioError("actuator channel must be >= 0")
@@ -94,7 +132,7 @@ class ActuatorBank:
                     raise ScenarioError(f"actuator failure on input {failure.channel}; the model has {n_inputs}")
                 self.onset[:, agent, failure.channel] = failure.onset
                 self.kind[:, agent, failure.channel] = FAILURE_CODES[failure.kind]
-                self.value[:, agent, failure.channel] = failure.value
+                self.value[:, agent, failure.channel] = 0.0 if failure.value is None else failure.value
                 self.effectiveness[:, agent, failure.channel] = failure.effectiveness
         self.held = np.zeros(shape)
         self.is_held = np.zeros(shape, dtype=np.bool_)

@@ -338,6 +338,14 @@ def _flight_rows(datasets):
     return paper_control_rows(datasets["no_wind"], datasets["wind"])
 
 
+def _failure_counts(simulation) -> str:
+    """The faults a simulation was built with (switched-off ones left out), by kind, as one phrase."""
+    additive = sum(len(items) for items in simulation.faults.faults.values())
+    actuator = sum(len(items) for items in simulation.actuator_failures.values())
+    return (f"{additive} additive fault(s), {actuator} actuator failure(s), "
+            f"{len(simulation.communication)} communication failure(s)")
+
+
 @app.command()
 def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or built-in name")]) -> None:
     """Validate a scenario file (and build everything it names) without running it."""
@@ -348,7 +356,7 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
         simulation = loaded.build()
     model = simulation.estimator.model
     console.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
-                  f"{len(loaded.faults)} fault(s), {simulation.duration:g} s at dt = {simulation.dt:g} s")
+                  f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")
     console.print(str(model.structure()), markup=False)
     late = _late_metrics_window(simulation.fault_onsets(), float(simulation.record_times()[-1]))
     for message in [*simulation.estimator.warnings_, late]:

@@ -40,7 +40,18 @@ def _problem(preset: str | None, scenario: Path | None):
     loaded = load_scenario(scenario)
     model, topology = loaded.build_model(), loaded.build_topology()
     references = {}
-    if getattr(getattr(loaded, "estimator", None), "gains", "design") != "design":
+    kind = getattr(getattr(loaded, "estimator", None), "gains", "design")
+    skipped = None
+    if kind == "file" and not (path := loaded.design_file_path()).exists():
+        # designing the file the scenario refers to: there is nothing to compare with yet
+        skipped = f"estimator.file {path} does not exist (yet)"
+    elif kind == "paper" and (misfit := loaded.paper_gains_misfit(model)):
+        skipped = misfit
+    if skipped:
+        from wingwatch.cli import console
+
+        console.print(f"note: the scenario's own gains are not compared: {skipped}", markup=False, highlight=False)
+    elif kind != "design":
         from wingwatch.estimator import IntermediateEstimator
 
         gains, _ = loaded.build_gains(model, topology)

@@ -31,11 +31,15 @@ class FormationGraph:
         (see :meth:`Topology.remove_agent`).
     """
 
+    #: Most links or UAVs :meth:`describe` names; the rest are counted ("and 12 more").
+    DESCRIBE_LIMIT = 8
+
     def __init__(self, nominal: Topology, rewire: RewireRule = "lowest_follower") -> None:
         self.nominal = nominal
         self.rewire = rewire
         self.active = list(range(nominal.n_agents))
         self.current = nominal  # re-indexed graph of the active agents
+        self.removed_links: list[str] = []  # the links the last departure took away, by label
 
     @property
     def departed(self) -> list[int]:
@@ -47,6 +51,7 @@ class FormationGraph:
         if agent not in self.active:
             raise TopologyError(f"agent {self.nominal.labels[agent]} has already left the formation")
         position = self.active.index(agent)
+        self.removed_links = self._links_of(position)
         self.current, added = self.current.remove_agent(position, self.rewire)
         self.active.pop(position)
         return [(self.active[i], self.active[j]) for i, j in added]
@@ -60,7 +65,35 @@ class FormationGraph:
         return Topology(full, directed=self.current.directed, pinning=self.nominal.pinning,
                         labels=self.nominal.labels)
 
+    def _links_of(self, position: int) -> list[str]:
+        """The links of the active agent at ``position``, by label: ``a-b`` both ways, ``a->b`` b receives a only."""
+        gamma = self.current.adjacency_sparse
+        hears = set(sp.csr_array(gamma[[position], :]).indices.tolist()) - {position}  # it receives these
+        heard = set(sp.csc_array(gamma[:, [position]]).indices.tolist()) - {position}  # these receive it
+        labels = self.current.labels
+        me = labels[position]
+        return [f"{me}-{labels[k]}" if k in hears and k in heard else
+                f"{labels[k]}->{me}" if k in hears else f"{me}->{labels[k]}" for k in sorted(hears | heard)]
+
     def describe(self) -> str:
-        """The re-indexed adjacency matrix with its agent labels, as one line."""
-        rows = "; ".join(" ".join(str(int(v)) for v in row) for row in self.current.adjacency)
-        return f"Gamma over ({', '.join(self.current.labels)}) = [{rows}]"
+        """The last change, as one short line: the links the departure removed and the UAVs that remain.
+
+        At most :attr:`DESCRIBE_LIMIT` links and UAVs are named, so that the
+        line stays short in a large formation (the whole matrix, 20,000
+        characters at 100 UAVs, made every event row as wide); ``a-b`` is a
+        link both ways, ``a->b`` one that only b receives. The graph itself is
+        :attr:`current` (re-indexed) or :meth:`full` (original numbering).
+        """
+        n = len(self.active)
+        remain = f"{n} UAV{'s' if n != 1 else ''} remain{'s' if n == 1 else ''}"
+        if n <= self.DESCRIBE_LIMIT:
+            remain += f": {', '.join(self.current.labels)}"
+        if not self.departed:
+            return f"no UAV has left; {remain}"
+        return f"removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}"
+
+
+def _listed(items: list[str], limit: int) -> str:
+    """``items`` joined by commas, the first ``limit`` of them and a count of the rest."""
+    shown = ", ".join(items[:limit])
+    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")

@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import (AfterValidator, Field, StrictInt, StrictStr, ValidationError, field_validator,
                       model_validator)
 
-from wingwatch.actuators import ActuatorFailure
+from wingwatch.actuators import COMMAND_IGNORING_KINDS, ActuatorFailure, check_failure_settings
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import DesignError, ScenarioError, WingwatchError
@@ -44,7 +44,8 @@ from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
-           "UnusedSettingWarning", "UnusedTableWarning"]
+           "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning", "AliasedSignalWarning",
+           "IneffectiveAccommodationWarning"]
 
 
 class UnusedSettingWarning(UserWarning):
@@ -53,6 +54,27 @@ class UnusedSettingWarning(UserWarning):
 
 class UnusedTableWarning(UnusedSettingWarning):
     """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
+
+
+class ShortRunWarning(UserWarning):
+    """The run ends before something the scenario schedules: a fault onset at or after its end, a longer RMS window.
+
+    A warning, not an error: a campaign that sweeps ``simulation.duration``
+    over a base scenario produces such points legitimately.
+    """
+
+
+class AliasedSignalWarning(UserWarning):
+    """A sinusoidal fault at or above the Nyquist rate pi / dt of the integration step: the run samples an alias."""
+
+
+class IneffectiveAccommodationWarning(PartialAccommodationWarning):
+    """Accommodation acts through actuators that ignore the command (lock_in_place, hard_over, floating).
+
+    Their output after the onset does not depend on the command, so the
+    correction B^+ F f_hat cannot act through them: it only winds their
+    command up (to the flight layer's saturation).
+    """
 
 
 #: First run index of an empirical threshold's fault-free calibration runs: far from any study's runs, so
@@ -81,6 +103,14 @@ class SimulationSection(Section):
     record_dt: float = Field(0.1, gt=0, description="output sample period, s")
     estimator_input: Literal["commanded", "applied"] = "commanded"
     runs: int = Field(1, ge=1, description="runs in one batch (seeds by run index)")
+
+    @model_validator(mode="after")
+    def _records_inside_the_run(self):
+        if self.record_dt >= self.duration:
+            raise ValueError(f"record_dt ({self.record_dt:g} s) must be shorter than duration ({self.duration:g} s): "
+                             "the run records every record_dt from t = 0 on, so it would hold the one record at "
+                             "t = 0")
+        return self
 
 
 class ModelSection(Section):
@@ -240,13 +270,20 @@ FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault], Field(
 
 
 class ActuatorFailureEntry(Section):
+    """An actuator failure (eqs. 17-18); each kind takes only the settings it reads."""
+
     agent: AgentRef
     kind: Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
     onset: float = Field(ge=0)
-    value: float = 0.0
-    effectiveness: float = Field(0.0, ge=0, lt=1)
+    value: float | None = Field(None, description="m/s^2: hard_over's stop (required), floating's output (0)")
+    effectiveness: float | None = Field(None, ge=0, lt=1, description="loss_of_effectiveness only (default 0)")
     channel: int = Field(0, ge=0)
     enabled: bool = True
+
+    @model_validator(mode="after")
+    def _settings_of_the_kind(self):
+        check_failure_settings(self.kind, self.value, self.effectiveness)  # a ScenarioError is a ValueError
+        return self
 
 
 class DamageSection(Section):
@@ -446,11 +483,34 @@ class Scenario(Section):
             raise ScenarioError(f"{where}.agent: index {agent} outside 0..{topology.n_agents - 1}")
         return agent
 
+    def design_file_path(self) -> Path | None:
+        """The design file of ``gains = "file"``, relative paths taken from the scenario file's folder (else None)."""
+        if self.estimator.file is None:
+            return None
+        path = Path(self.estimator.file)
+        return path if path.is_absolute() else Path(self.source_dir) / path
+
+    def paper_gains_misfit(self, model: LinearModel) -> str | None:
+        """Why the paper's printed gains (eq. 30) cannot serve ``model`` (their sizes differ), or None."""
+        g = paper_gains()
+        sizes = (model.n_states, model.n_faults, model.n_outputs)
+        paper = (g.K1.shape[0], g.K3.shape[0], g.K1.shape[1])
+        if sizes == paper:
+            return None
+        default = "" if "gains" in self.estimator.model_fields_set else " (the default)"
+        return (f"estimator.gains = 'paper'{default}: the paper's printed gains (eq. 30) fit only the paper's model "
+                f"(eq. 29: n = {paper[0]} states, q = {paper[1]} fault, p = {paper[2]} outputs), and this model has "
+                f"n = {sizes[0]}, q = {sizes[1]}, p = {sizes[2]}")
+
     def build_gains(self, model: LinearModel, topology: Topology) -> tuple[EstimatorGains, dict]:
         """Estimator gains as the ``estimator`` section says, and design info (if designed)."""
         est = self.estimator
         weights = est.weights
         if est.gains == "paper":
+            misfit = self.paper_gains_misfit(model)
+            if misfit:
+                raise ScenarioError(f"{misfit}; set gains = 'design' (synthesised at start), or 'inline' (K1..K4) "
+                                    "or 'file' (from `wingwatch design --json`)")
             g = paper_gains()
             return EstimatorGains(g.K1, g.K2, g.K3, g.K4, **weights), {}
         if est.gains == "inline":
@@ -458,9 +518,7 @@ class Scenario(Section):
         from wingwatch import design  # deferred: cvxpy is only needed when designing
 
         if est.gains == "file":
-            path = Path(est.file)
-            if not path.is_absolute():
-                path = Path(self.source_dir) / path
+            path = self.design_file_path()
             return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
                     {"design_file": str(path)})
         known = [option.name for option in dataclasses.fields(design.DesignOptions)]
@@ -490,8 +548,56 @@ class Scenario(Section):
         config = _validated("flight", FlightConfig, self.flight)
         return _named("flight", lambda: config.build(n_agents))
 
+    def check_run_length(self) -> None:
+        """Refuse, or warn about, what the run's duration or step makes meaningless.
+
+        Refused: a health ``period`` longer than the run (the monitor would
+        never evaluate), and an empirical threshold's ``window`` longer than
+        the run (its calibration runs, as long, hold no complete window).
+        Warned (:class:`ShortRunWarning`; a campaign sweeping the duration
+        makes such points): fault onsets and radio failure starts at or after
+        the end, which never act, and an RMS ``window`` longer than the run,
+        which J never fills. Warned (:class:`AliasedSignalWarning`): a
+        sinusoidal fault at or above the Nyquist rate pi / dt.
+        """
+        duration, dt = self.simulation.duration, self.simulation.dt
+        end = f"simulation.duration = {duration:g} s"
+        health = self.health
+        if health is not None and health.enabled:
+            if health.period > duration:
+                raise ScenarioError(f"health.period ({health.period:g} s) is longer than the run ({end}): the "
+                                    "monitor evaluates every period from t = period on, so it would never evaluate "
+                                    "and the health timeline would be empty; shorten the period")
+            window = health.evaluation_window
+            given = f"health.window ({window:g} s{'' if health.window is not None else ', the default'})"
+            if health.threshold != "peak" and window > duration:
+                if health.threshold == "empirical":
+                    raise ScenarioError(f"{given} is longer than the run ({end}): the empirical "
+                                        "threshold's calibration runs are as long, so they hold no complete window; "
+                                        "shorten the window or lengthen the run")
+                warnings.warn(f"{given} is longer than the run ({end}): J is never the RMS of a "
+                              "whole window, only of the evaluations so far", ShortRunWarning, stacklevel=3)
+        late = [f"faults[{k}].onset = {e.onset:g} s" for k, e in enumerate(self.faults)
+                if e.enabled and e.onset >= duration]
+        late += [f"actuator_failures[{k}].onset = {e.onset:g} s" for k, e in enumerate(self.actuator_failures)
+                 if e.enabled and e.onset >= duration]
+        late += [f"communication_failures[{k}].start = {e.start:g} s"
+                 for k, e in enumerate(self.communication_failures) if e.enabled and e.start >= duration]
+        if late:
+            warnings.warn(f"{', '.join(late)}: at or after the end of the run ({end}), so "
+                          f"{'it never acts' if len(late) == 1 else 'they never act'}", ShortRunWarning,
+                          stacklevel=3)
+        nyquist = math.pi / dt
+        for k, entry in enumerate(self.faults):
+            if entry.enabled and entry.kind == "sinusoid" and entry.angular_frequency >= nyquist:
+                warnings.warn(f"faults[{k}].angular_frequency = {entry.angular_frequency:g} rad/s is at or above the "
+                              f"Nyquist rate pi / simulation.dt = {nyquist:.4g} rad/s: steps of {dt:g} s cannot "
+                              "resolve the sinusoid, and the run simulates a slower alias of it; shorten dt",
+                              AliasedSignalWarning, stacklevel=3)
+
     def build(self) -> Simulation:
         """Construct the runnable simulation (validates everything that needs the model)."""
+        self.check_run_length()
         model = self.build_model()
         topology = self.build_topology()
         gains, info = self.build_gains(model, topology)
@@ -569,6 +675,8 @@ class Scenario(Section):
                 warnings.warn(f"health.accommodate: {rest:.0%} of the fault channel F lies outside the range of B "
                               "(||(I - B B^+) F|| / ||F||), so the command correction B^+ F f_hat cancels only the "
                               "rest of each fault", PartialAccommodationWarning, stacklevel=2)
+            if self.health.accommodate:
+                self._warn_of_command_ignoring_failures(topology)
         if self.collisions is not None and self.collisions.enabled:
             if self.control.source != "flight":
                 raise ScenarioError("collisions: collision handling needs control.source = 'flight'")
@@ -577,6 +685,20 @@ class Scenario(Section):
                                     "add [flight.collision] with enabled = true (avoidance_gain = 0 to detect only)")
             supervisors.append(CollisionMonitor(self.collisions.damaged, monitor))
         return supervisors
+
+    def _warn_of_command_ignoring_failures(self, topology: Topology) -> None:
+        """Warn (:class:`IneffectiveAccommodationWarning`) of accommodating through actuators that ignore commands."""
+        ignoring = []
+        for k, entry in enumerate(self.actuator_failures):
+            if entry.enabled and entry.kind in COMMAND_IGNORING_KINDS:
+                agent = self.agent_index(entry.agent, f"actuator_failures[{k}]", topology)
+                ignoring.append(f"actuator_failures[{k}] ({topology.labels[agent]}, {entry.kind})")
+        if ignoring:
+            warnings.warn(f"health.accommodate = true with {', '.join(ignoring)}: from its onset such an actuator's "
+                          "output does not depend on the command, so the correction B^+ F f_hat cannot act through "
+                          "it and only winds the command up (to the flight layer's saturation); accommodation "
+                          "can compensate a loss_of_effectiveness, or act through the other inputs",
+                          IneffectiveAccommodationWarning, stacklevel=3)
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:

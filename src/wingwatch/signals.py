@@ -146,7 +146,7 @@ class Step(FaultSignal):
 
 @dataclass(frozen=True)
 class Exponential(FaultSignal):
-    """f(t) = amplitude exp(-rate (t - t_ref)) for t >= onset.
+    """f(t) = amplitude exp(-rate (t - t_ref)) for t >= onset, ``rate_constant`` >= 0 (a decay, or a constant).
 
     ``time_origin="absolute"`` (t_ref = 0) is the paper's printed form for
     follower 3, -2 exp(-0.2 t) from 20 s, which starts at only -0.037;
@@ -161,6 +161,11 @@ class Exponential(FaultSignal):
     def __post_init__(self) -> None:
         _check_shifted(self, "exponential")
         _check_fields(self, "finite", "amplitude", "rate_constant")
+        if self.rate_constant < 0:
+            raise ScenarioError(f"Exponential rate_constant (rate in a scenario file) must be >= 0 1/s, got "
+                                f"{self.rate_constant!r}: amplitude exp(-rate (t - t_ref)) with a negative rate grows "
+                                "without bound (overflowing in a long run); a decaying fault has rate > 0, a "
+                                "constant one rate = 0")
 
     def shape(self, t):
         return self.amplitude * np.exp(-self.rate_constant * (t - _reference_time(self)))
@@ -173,7 +178,8 @@ class Exponential(FaultSignal):
 class Sinusoid(FaultSignal):
     """f(t) = amplitude cos(angular_frequency (t - t_ref) + phase) for t >= onset.
 
-    The paper's leader fault is 0.5 cos t from 20 s (absolute time).
+    ``angular_frequency`` >= 0 rad/s (a negative one is the same cosine
+    with the phase negated: give that instead). The paper's leader fault is 0.5 cos t from 20 s (absolute time).
     """
 
     amplitude: float
@@ -185,6 +191,7 @@ class Sinusoid(FaultSignal):
     def __post_init__(self) -> None:
         _check_shifted(self, "sinusoid")
         _check_fields(self, "finite", "amplitude", "angular_frequency", "phase")
+        _check_fields(self, "non-negative", "angular_frequency")
 
     def _arg(self, t):
         return self.angular_frequency * (t - _reference_time(self)) + self.phase

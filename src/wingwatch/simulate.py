@@ -23,6 +23,7 @@ inside long blocks instead (``Supervisor.watch``).
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Collection, Iterator, Literal
@@ -209,8 +210,9 @@ class Simulation:
         n_agents = self.topology.n_agents
         for name in ("duration", "dt", "record_dt"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise ScenarioError(f"{name} must be a positive number of seconds, got {value!r}")
+            setattr(self, name, float(value))  # a numpy scalar as well
         if abs(self.duration / self.dt - round(self.duration / self.dt)) > 1e-6:
             raise ScenarioError(f"duration {self.duration} s is not a multiple of dt {self.dt} s")
         self.record_every = int(round(self.record_dt / self.dt))

@@ -1,0 +1,328 @@
+"""Input checks from a user test: nonsense refused, or warned of where a campaign sweep can produce it, by field."""
+
+import json
+import tomllib
+import warnings
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from wingwatch.actuators import ActuatorFailure
+from wingwatch.cli import app
+from wingwatch.comms import CommunicationFailure
+from wingwatch.errors import ScenarioError
+from wingwatch.health import PartialAccommodationWarning
+from wingwatch.presets import paper_estimator
+from wingwatch.reconfigure import FormationGraph
+from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, ShortRunWarning,
+                                builtin_scenario_path, load_scenario, parse_scenario)
+from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
+
+runner = CliRunner()
+
+#: A model of other sizes than the paper's (n = 2, q = 1, p = 2), as in docs/scenarios.md.
+SMALL_MODEL = {"A": [[-1.0, 0.0], [0.0, -2.0]], "B": [[1.0], [0.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+               "E": [[0.0], [1.0]], "F": [[1.0], [0.0]]}
+
+
+def _data(name="paper_no_wind", **changes):
+    data = tomllib.loads(builtin_scenario_path(name).read_text())
+    data.update(changes)
+    return data
+
+
+def _said(result) -> str:
+    """A command's output on one line (the console wraps long messages)."""
+    return " ".join(result.output.split())
+
+
+# 1. accommodation through actuators that ignore the command ------------------------------------------
+@pytest.mark.parametrize("kind, settings", [("lock_in_place", {}), ("hard_over", {"value": 2.0}),
+                                            ("floating", {})])
+def test_accommodation_through_an_actuator_that_ignores_the_command_is_warned_of(kind, settings):
+    failures = [{"agent": "F1", "kind": "loss_of_effectiveness", "onset": 30.0, "effectiveness": 0.3},
+                {"agent": "F3", "kind": kind, "onset": 20.0, **settings}]
+    scenario = parse_scenario(_data("multi_fault", actuator_failures=failures, communication_failures=[]))
+    with pytest.warns(IneffectiveAccommodationWarning) as caught:
+        scenario.build()
+    message, = [str(w.message) for w in caught if w.category is IneffectiveAccommodationWarning]
+    assert message.startswith(f"health.accommodate = true with actuator_failures[1] (F3, {kind}):")
+    assert "F1" not in message  # the loss of effectiveness is one accommodation can compensate
+    assert issubclass(IneffectiveAccommodationWarning, PartialAccommodationWarning)
+
+
+def test_no_accommodation_warning_without_accommodation_or_for_a_loss_of_effectiveness():
+    locked = [{"agent": "F1", "kind": "lock_in_place", "onset": 30.0}]
+    for data in (_data("multi_fault", communication_failures=[]),  # its loss of effectiveness
+                 _data("multi_fault", communication_failures=[], actuator_failures=locked,
+                       health={"accommodate": False})):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", IneffectiveAccommodationWarning)
+            parse_scenario(data).build()
+
+
+# 2. designing the file a scenario refers to --------------------------------------------------------
+def test_design_writes_the_file_its_scenario_refers_to(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(builtin_scenario_path("paper_no_wind").read_text().replace(
+        'gains = "paper"', 'gains = "file"\nfile = "g.json"').replace("rho1 = 0.5\n", "").replace(
+        "rho2 = 0.5\n", "").replace("mu = 1.2\n", ""))
+    assert "estimator.file" in _said(runner.invoke(app, ["check", str(scenario)]))  # no file yet
+    result = runner.invoke(app, ["design", "--scenario", str(scenario), "--json", str(tmp_path / "g.json")])
+    assert result.exit_code == 0, result.output
+    said = _said(result)
+    assert (f"note: the scenario's own gains are not compared: estimator.file {tmp_path / 'g.json'} does not "
+            "exist (yet)") in said
+    assert "scenario (file)" not in said
+    assert json.loads((tmp_path / "g.json").read_text())
+    assert runner.invoke(app, ["check", str(scenario)]).exit_code == 0
+    again = runner.invoke(app, ["design", "--scenario", str(scenario)])  # now it exists: compared
+    assert again.exit_code == 0 and "scenario (file)" in again.output and "not compared" not in again.output
+
+
+# 3. the paper's gains on another model --------------------------------------------------------------
+def test_the_paper_gains_on_a_model_of_other_sizes_are_refused_with_what_to_do():
+    scenario = parse_scenario({"model": SMALL_MODEL})
+    with pytest.raises(ScenarioError) as error:
+        scenario.build()
+    message = str(error.value)
+    assert message.startswith("estimator.gains = 'paper' (the default): the paper's printed gains (eq. 30) fit "
+                              "only the paper's model (eq. 29: n = 4 states, q = 1 fault, p = 3 outputs), and "
+                              "this model has n = 2, q = 1, p = 2; set gains = 'design'")
+    assert "K1" not in message.split(";")[0]  # not "K1 has shape (4, 3)": the user wrote no K1
+    explicit = parse_scenario({"model": SMALL_MODEL, "estimator": {"gains": "paper"}})
+    with pytest.raises(ScenarioError, match=r"^estimator.gains = 'paper': the paper's printed gains"):
+        explicit.build()
+
+
+def test_design_for_a_model_the_paper_gains_do_not_fit_skips_them(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("[model]\n" + "".join(f"{k} = {v}\n" for k, v in SMALL_MODEL.items()))
+    result = runner.invoke(app, ["design", "--scenario", str(scenario), "--no-compare"])
+    assert result.exit_code == 0, result.output
+    assert "note: the scenario's own gains are not compared: estimator.gains = 'paper' (the default)" in _said(result)
+
+
+# 4. reconfiguration events ---------------------------------------------------------------------------
+def test_a_departure_is_described_by_the_links_it_removes_not_the_whole_matrix():
+    graph = FormationGraph(Topology.family("complete", 100))
+    graph.remove(5)
+    detail = graph.describe()
+    assert detail == ("removed links: F5-L, F5-F1, F5-F2, F5-F3, F5-F4, F5-F6, F5-F7, F5-F8 and 91 more; "
+                      "99 UAVs remain")
+    fig4 = FormationGraph(Topology.paper_fig4())
+    assert fig4.describe() == "no UAV has left; 4 UAVs remain: L, F1, F2, F3"
+    fig4.remove(2)
+    assert fig4.describe() == "removed links: F2-L, F2-F1, F2-F3; 3 UAVs remain: L, F1, F3"
+
+
+def test_one_way_links_are_described_with_their_direction():
+    # 1 receives 0, 2 receives 1, 2 and 3 receive each other
+    graph = FormationGraph(Topology.from_edges(4, [(1, 0), (2, 1), (3, 2), (2, 3)], directed=True))
+    graph.remove(2)
+    assert graph.describe() == "removed links: F1->F2, F2-F3; 3 UAVs remain: L, F1, F3"
+
+
+def test_the_reconfiguration_event_of_a_large_formation_is_short():
+    n = 100
+    topology = Topology.family("line", n)
+    simulation = Simulation(paper_estimator(), topology, FaultSchedule(n, 1, {}), DisturbanceModel(1),
+                            duration=0.2, dt=0.01, record_dt=0.1,
+                            communication=[CommunicationFailure(50, "transceiver", 0.1)])
+    simulation.gain_guard.policy = "continue"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the printed gains on a 100-UAV line: not the point here
+        ds = simulation.run()
+    kinds = ds["event_kind"].values.astype(str)
+    detail, = ds["event_detail"].values.astype(str)[kinds == "reconfiguration"]
+    assert detail == "new links: F51-F49; removed links: F50-F49, F50-F51; 99 UAVs remain"
+    assert ds["event_detail"].dtype.itemsize < 4 * 200  # not <U20216
+
+
+# 5. silently accepted nonsense ------------------------------------------------------------------------
+def test_faults_and_failures_at_or_after_the_end_of_the_run_are_warned_of():
+    data = _data(simulation={"duration": 20.0, "dt": 0.01, "record_dt": 0.1},
+                 actuator_failures=[{"agent": "F2", "kind": "lock_in_place", "onset": 25.0}],
+                 communication_failures=[{"agent": "F2", "kind": "transceiver", "start": 20.0}])
+    with pytest.warns(ShortRunWarning) as caught:
+        parse_scenario(data).build()
+    message, = [str(w.message) for w in caught if w.category is ShortRunWarning]
+    assert message == ("faults[0].onset = 20 s, faults[2].onset = 20 s, actuator_failures[0].onset = 25 s, "
+                       "communication_failures[0].start = 20 s: at or after the end of the run "
+                       "(simulation.duration = 20 s), so they never act")  # faults[1] (10 s) acts
+
+
+def test_a_switched_off_late_fault_is_not_warned_of():
+    data = _data(simulation={"duration": 15.0})
+    for entry in data["faults"]:
+        entry["enabled"] = entry["onset"] < 15.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ShortRunWarning)
+        parse_scenario(data).build()
+
+
+def test_a_health_period_longer_than_the_run_is_refused():
+    data = _data(simulation={"duration": 1.0}, health={"period": 2.0, "window": 2.0}, faults=[])
+    with pytest.raises(ScenarioError, match=r"^health\.period \(2 s\) is longer than the run "
+                                            r"\(simulation\.duration = 1 s\)"):
+        parse_scenario(data).build()
+
+
+def test_a_health_window_longer_than_the_run_is_warned_of_or_refused_for_the_empirical_threshold():
+    data = _data(simulation={"duration": 1.0}, health={}, faults=[])
+    with pytest.warns(ShortRunWarning, match=r"^health\.window \(2 s, the default\) is longer than the run "
+                                             r"\(simulation\.duration = 1 s\): J is never the RMS of a whole window"):
+        parse_scenario(data).build()
+    data["health"] = {"threshold": "empirical", "window": 1.5, "period": 0.5}
+    with pytest.raises(ScenarioError, match=r"^health\.window \(1\.5 s\) is longer than the run"):
+        parse_scenario(data).build()
+    data["health"] = {"threshold": "peak", "period": 0.5}  # no window
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ShortRunWarning)
+        parse_scenario(data).build()
+
+
+@pytest.mark.parametrize("record_dt", [2.0, 1.0])
+def test_a_record_period_not_shorter_than_the_run_is_refused(record_dt):
+    with pytest.raises(ScenarioError, match=rf"simulation: record_dt \({record_dt:g} s\) must be shorter than "
+                                            r"duration \(1 s\)"):
+        parse_scenario({"simulation": {"duration": 1.0, "record_dt": record_dt}})
+
+
+def test_hard_over_needs_its_value():
+    with pytest.raises(ScenarioError, match=r"actuator_failures\[0\]: kind = 'hard_over' needs value"):
+        parse_scenario(_data(actuator_failures=[{"agent": "F1", "kind": "hard_over", "onset": 5.0}]))
+    with pytest.raises(ScenarioError, match=r"kind = 'hard_over' needs value"):
+        ActuatorFailure("hard_over", 5.0)
+    assert ActuatorFailure("hard_over", 5.0, value=0.0).value == 0.0  # a stop at 0, said so
+
+
+def test_loss_of_effectiveness_needs_its_effectiveness():
+    with pytest.raises(ScenarioError, match=r"actuator_failures\[0\]: kind = 'loss_of_effectiveness' needs "
+                                            r"effectiveness"):
+        parse_scenario(_data(actuator_failures=[{"agent": "F1", "kind": "loss_of_effectiveness", "onset": 5.0}]))
+    with pytest.raises(ScenarioError, match=r"kind = 'loss_of_effectiveness' needs effectiveness"):
+        ActuatorFailure("loss_of_effectiveness", 5.0)
+    assert ActuatorFailure("loss_of_effectiveness", 5.0, effectiveness=0.0).effectiveness == 0.0
+
+
+@pytest.mark.parametrize("kind, setting, value", [
+    ("lock_in_place", "effectiveness", 0.5), ("lock_in_place", "value", 1.0), ("hard_over", "effectiveness", 0.5),
+    ("floating", "effectiveness", 0.5), ("loss_of_effectiveness", "value", 3.0)])
+def test_settings_the_failure_kind_does_not_read_are_refused(kind, setting, value):
+    entry = {"agent": "F1", "kind": kind, "onset": 5.0, setting: value}
+    if kind == "hard_over":
+        entry["value"] = 1.0
+    with pytest.raises(ScenarioError, match=rf"actuator_failures\[0\]: {setting} = {value} is not used by "
+                                            rf"kind = '{kind}' \(.*\); remove it"):
+        parse_scenario(_data(actuator_failures=[entry]))
+    with pytest.raises(ScenarioError, match=rf"^{setting} = {value} is not used by kind = '{kind}'"):
+        ActuatorFailure(**{key: v for key, v in entry.items() if key != "agent"})
+
+
+def test_each_failure_kind_takes_its_own_settings():
+    entries = [{"agent": "F1", "kind": "lock_in_place", "onset": 5.0},
+               {"agent": "F2", "kind": "hard_over", "onset": 5.0, "value": -3.0},
+               {"agent": "F3", "kind": "floating", "onset": 5.0},
+               {"agent": "L", "kind": "loss_of_effectiveness", "onset": 5.0, "effectiveness": 0.4}]
+    failures = parse_scenario(_data(actuator_failures=entries)).build().actuator_failures
+    assert [(f.kind, f.value, f.effectiveness) for agent in (1, 2, 3, 0) for f in failures[agent]] == [
+        ("lock_in_place", None, None), ("hard_over", -3.0, None), ("floating", None, None),
+        ("loss_of_effectiveness", None, 0.4)]
+
+
+def test_a_sinusoid_with_a_negative_frequency_is_refused():
+    with pytest.raises(ScenarioError, match=r"Sinusoid angular_frequency must be a finite number >= 0, got -1"):
+        Sinusoid(0.5, -1.0)
+    data = _data()
+    data["faults"][0]["angular_frequency"] = -1.0
+    with pytest.raises(ScenarioError, match=r"^faults\[0\]: Sinusoid angular_frequency must be a finite number >= 0"):
+        parse_scenario(data).build()
+
+
+def test_a_sinusoid_at_or_above_the_nyquist_rate_of_the_step_is_warned_of():
+    data = _data()
+    data["faults"][0]["angular_frequency"] = 400.0  # dt = 0.01 s: pi / dt = 314 rad/s
+    with pytest.warns(AliasedSignalWarning, match=r"^faults\[0\]\.angular_frequency = 400 rad/s is at or above the "
+                                                  r"Nyquist rate pi / simulation\.dt = 314\.2 rad/s"):
+        parse_scenario(data).build()
+    data["faults"][0]["angular_frequency"] = 300.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AliasedSignalWarning)
+        parse_scenario(data).build()
+
+
+@pytest.mark.parametrize("where, edit, message", [
+    ("damage", lambda d: d["disturbances"]["damage"].update(shared="yes"),
+     r"disturbances\.damage: shared = 'yes': a switch takes true or false"),
+    ("damage", lambda d: d["disturbances"]["damage"].update(enabled=1),
+     r"disturbances\.damage: enabled = 1: a switch takes true or false"),
+    ("faults", lambda d: d["faults"][0].update(enabled="false"),
+     r"faults\[0\]: enabled = 'false': a switch takes true or false"),
+    ("health", lambda d: d.update(health={"accommodate": 1}), r"health: accommodate = 1: a switch"),
+    ("comms", lambda d: d.update(communication_failures=[{"agent": "F1", "kind": "receiver", "start": 1.0,
+                                                          "leave": 0}]),
+     r"communication_failures\[0\]: leave = 0: a switch takes true or false"),
+    ("flight", lambda d: d.update(flight={"leader_path": {"kind": "turn", "loop": "no"}}),
+     r"flight\.leader_path: loop = 'no': a switch takes true or false"),
+])
+def test_switches_take_only_true_or_false(where, edit, message):
+    data = _data()
+    edit(data)
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data)
+
+
+def test_switches_take_python_and_numpy_booleans():
+    data = _data()
+    data["disturbances"]["damage"]["shared"] = np.True_
+    data["faults"][0]["enabled"] = False
+    scenario = parse_scenario(data)
+    assert scenario.disturbances.damage.shared is True and scenario.faults[0].enabled is False
+
+
+def test_an_exponential_fault_with_a_negative_rate_is_refused():
+    with pytest.raises(ScenarioError, match=r"^Exponential rate_constant \(rate in a scenario file\) must be >= 0 "
+                                            r"1/s, got -0\.5: .* grows without bound"):
+        Exponential(1.0, -0.5)
+    data = _data()
+    data["faults"][2]["rate"] = -0.2
+    with pytest.raises(ScenarioError, match=r"^faults\[2\]: Exponential rate_constant \(rate in a scenario file\)"):
+        parse_scenario(data).build()
+    assert Exponential(1.0, 0.0).value(np.array([5.0])).tolist() == [1.0]  # rate 0: a constant
+
+
+def test_numpy_real_scalars_are_accepted_by_the_signals_failures_and_scenarios():
+    step, sine = Step(np.float32(2.0), np.float32(1.0)), Sinusoid(np.float32(0.5), np.float32(1.0))
+    assert step.onset == 1.0 and sine.value(np.array([0.0]))[0] == pytest.approx(0.5)
+    ActuatorFailure("hard_over", np.float32(1.0), value=np.float32(2.0))
+    CommunicationFailure(np.int64(1), "receiver", np.float32(1.0), np.float32(2.0))
+    scenario = parse_scenario({"simulation": {"duration": np.float32(10.0), "record_dt": np.float64(0.1)}})
+    assert scenario.build().duration == 10.0
+
+
+def test_a_numpy_float32_duration_is_accepted_by_the_simulation():
+    simulation = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                            duration=np.float32(10.0))
+    assert simulation.duration == 10.0
+
+
+# 6. `wingwatch check` counts every kind of fault --------------------------------------------------------
+def test_check_counts_actuator_and_communication_failures():
+    result = runner.invoke(app, ["check", "multi_fault"])
+    assert result.exit_code == 0, result.output
+    assert ("ok: multi_fault: 4 agents, 0 additive fault(s), 1 actuator failure(s), 1 communication failure(s), "
+            "200 s at dt = 0.01 s") in _said(result)
+
+
+def test_check_leaves_switched_off_faults_out_of_the_count(tmp_path):
+    text = builtin_scenario_path("comf_follower2").read_text()
+    data = tomllib.loads(text)
+    assert len(data["faults"]) == 3 and len(data["communication_failures"]) == 1
+    path = tmp_path / "s.toml"
+    path.write_text(text.replace("[[communication_failures]]", "[[communication_failures]]\nenabled = false"))
+    result = runner.invoke(app, ["check", str(path)])
+    assert "3 additive fault(s), 0 actuator failure(s), 0 communication failure(s)" in _said(result), result.output
