@@ -203,3 +203,39 @@ def test_animate_refuses_a_run_not_in_the_results_and_a_bad_output(results_file,
     assert result.exit_code == 2 and not isinstance(result.exception, Exception)
     assert f"cannot write {tmp_path / 'F' / 'a.gif'}: {tmp_path / 'F'} is not a directory" in result.output
     assert not gif.exists()
+
+
+def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collisions(tmp_path):
+    from wingwatch.scenario import builtin_scenario_path
+
+    text = builtin_scenario_path("collision").read_text().replace("duration = 60.0", "duration = 6.0", 1)
+    (tmp_path / "collision.toml").write_text(text)
+    result = runner.invoke(app, ["run", str(tmp_path / "collision.toml"), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    figures = {path.name for path in (tmp_path / "out" / "figures").iterdir()}
+    assert {"flight_separation.png", "flight_trajectories.png"} <= figures
+    assert "flight_control_inputs.png" not in figures
+
+
+def test_run_of_several_runs_reports_their_mean_and_spread(tmp_path):
+    """runs = 3: metrics.json keeps run 0's metrics and adds each metric's statistics over the runs; RMSE is
+    recomputed here from results.nc by numpy, run by run."""
+    from wingwatch.scenario import builtin_scenario_path
+
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    text = text.replace("duration = 400.0", "duration = 30.0", 1).replace("[simulation]", "[simulation]\nruns = 3", 1)
+    (tmp_path / "three.toml").write_text(text)
+    result = runner.invoke(app, ["run", str(tmp_path / "three.toml"), "--out", str(tmp_path / "out"), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert "mean ± standard deviation over 3 runs" in result.output
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    ds = xr.open_dataset(tmp_path / "out" / "results.nc", engine="h5netcdf")
+    window = ds["time"] >= float(ds["fault_onset"].sel(agent="F1")) + 5.0
+    error = (ds["f"] - ds["f_hat"]).sel(agent="F1", fault="f1").where(window, drop=True).transpose("run", "time")
+    rmse = np.sqrt(np.mean(error.values ** 2, axis=1))
+    spread = metrics["fault_estimation_over_runs"]["F1"]["f1"]["rmse"]
+    assert spread["runs"] == 3 and np.ptp(rmse) > 0
+    assert spread["mean"] == pytest.approx(rmse.mean(), rel=1e-9)
+    assert spread["std"] == pytest.approx(rmse.std(ddof=1), rel=1e-9)
+    assert (spread["min"], spread["max"]) == (pytest.approx(rmse.min(), rel=1e-9), pytest.approx(rmse.max(), rel=1e-9))
+    assert metrics["fault_estimation"]["F1"]["f1"]["rmse"] == pytest.approx(rmse[0], rel=1e-9)

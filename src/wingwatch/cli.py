@@ -129,7 +129,7 @@ def _progress(label: str, quiet: bool):
 
 def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     """Build, simulate and write one scenario's results, metrics and figures."""
-    from wingwatch.metrics import fault_estimation_metrics
+    from wingwatch.metrics import fault_estimation_metrics, fault_estimation_spread
     from wingwatch.results import write_results
 
     for name in ("results.nc", "metrics.json"):
@@ -148,7 +148,9 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
     late = _late_metrics_window(single["fault_onset"].values, float(single["time"][-1]))
     if late is None:
-        metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)
+        metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
+        if "run" in ds.dims:
+            metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
     else:
         _warn(late)
         metrics["fault_estimation_skipped"] = late
@@ -178,7 +180,7 @@ def _figures(ds, out_dir: Path) -> list[Path]:
     if "pos_x" in ds:
         from wingwatch.flight.plots import flight_figure_jobs
 
-        jobs += flight_figure_jobs("run", out_dir / "figures")
+        jobs += flight_figure_jobs("run", out_dir / "figures", dataset=ds)
     return write_figures(jobs, {"run": ds}, _figure_workers())
 
 
@@ -203,18 +205,31 @@ def _event_rows(ds) -> list[tuple]:
     return [(float(t), int(r), a, k, d) for t, r, a, k, d in rows if r == runs[0]]
 
 
+#: The fault-estimation table's columns: heading, metric, number format.
+FAULT_COLUMNS = (("RMSE", "rmse", ".4g"), ("max |e_f|", "max_abs_error", ".4g"), ("mean e_f", "mean_error", "+.3g"),
+                 ("rel. mean %", "relative_mean_error_pct", ".3g"), ("t_conv [s]", "convergence_time", ".4g"))
+
+
+def _fault_table(name: str, metrics: dict) -> Table:
+    """The fault-estimation metrics of run 0, or their mean ± standard deviation over the runs of a batch."""
+    spread = metrics.get("fault_estimation_over_runs")
+    which = (f"mean ± standard deviation over {metrics['runs']} runs" if spread else "")
+    table = Table(title=f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)"
+                        + (f"\n{which}" if which else ""))
+    for column in ("agent", "fault") + tuple(heading for heading, _, _ in FAULT_COLUMNS):
+        table.add_column(escape(column), justify="right")
+    for agent, per_fault in (spread or metrics["fault_estimation"]).items():
+        for fault, values in per_fault.items():
+            cells = [f"{values[key]['mean']:{form}} ± {values[key]['std']:.2g}" if spread else
+                     f"{values[key]:{form}}" for _, key, form in FAULT_COLUMNS]
+            table.add_row(escape(agent), escape(fault), *cells)
+    return table
+
+
 def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=()) -> None:
     name = escape(name)
     if "fault_estimation" in metrics:
-        table = Table(title=f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)")
-        for column in ("agent", "fault", "RMSE", "max |e_f|", "mean e_f", "rel. mean %", "t_conv [s]"):
-            table.add_column(escape(column), justify="right")
-        for agent, per_fault in metrics["fault_estimation"].items():
-            for fault, m in per_fault.items():
-                table.add_row(escape(agent), escape(fault), f"{m['rmse']:.4g}", f"{m['max_abs_error']:.4g}",
-                              f"{m['mean_error']:+.3g}", f"{m['relative_mean_error_pct']:.3g}",
-                              f"{m['convergence_time']:.4g}")
-        Console().print(table)
+        Console().print(_fault_table(name, metrics))
     if events:
         listing = Table(title=f"{name}: events (run {events[0][1]})")
         for column in ("t [s]", "UAV", "event", "detail"):
@@ -273,8 +288,8 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         if "pos_x" in datasets["wind"]:
             from wingwatch.flight.plots import flight_figure_jobs
 
-            jobs += flight_figure_jobs("without", out / "no_wind" / "figures")
-            jobs += flight_figure_jobs("with", out / "wind" / "figures")
+            jobs += flight_figure_jobs("without", out / "no_wind" / "figures", dataset=datasets["no_wind"])
+            jobs += flight_figure_jobs("with", out / "wind" / "figures", dataset=datasets["wind"])
         write_figures(jobs, {"without": datasets["no_wind"], "with": datasets["wind"]}, _figure_workers())
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)

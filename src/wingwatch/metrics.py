@@ -34,7 +34,7 @@ from wingwatch.errors import SimulationError
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
-           "fault_reference", "time_major", "window_starts", "REQUIRED_VARIABLES"]
+           "fault_estimation_spread", "fault_reference", "time_major", "window_starts", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -78,6 +78,43 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
                                    ds["fault_onset"].values,
                                    ds["agent"].values.tolist(), ds["fault"].values.tolist(), settle,
                                    tolerance_fraction, hold)
+
+
+def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fraction: float = 0.05,
+                            hold: float = 5.0) -> dict:
+    """The metrics of :func:`fault_estimation_metrics` over the runs of a batch: their mean, spread and range.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results of :meth:`Simulation.run` with a ``run`` dimension.
+    settle, tolerance_fraction, hold : float
+        As for :func:`fault_estimation_metrics`.
+
+    Returns
+    -------
+    dict
+        ``{agent_label: {fault_label: {metric: {"mean", "std", "min", "max", "runs"}}}}``: statistics over
+        the runs where the metric has a value (``runs`` of them; a convergence time, for one, can be
+        NaN in some runs), with the sample standard deviation (NaN for fewer than two values).
+    """
+    _require(ds, REQUIRED_VARIABLES)
+    if "run" not in ds.dims:
+        raise SimulationError("fault_estimation_spread takes a batch of runs (a 'run' dimension)")
+    per_run = fault_metrics_of_runs(ds["time"].values, fault_reference(ds).transpose("run", "time", ...).values,
+                                    ds["f_hat"].transpose("run", "time", ...).values, ds["fault_onset"].values,
+                                    settle, tolerance_fraction, hold, ds["agent"].values.tolist())
+    out: dict = {}
+    for i, agent in enumerate(ds["agent"].values.tolist()):
+        for k, fault in enumerate(ds["fault"].values.tolist()):
+            cell = out.setdefault(agent, {}).setdefault(fault, {})
+            for name, values in per_run.items():
+                found = values[:, i, k][np.isfinite(values[:, i, k])]
+                cell[name] = {"mean": float(found.mean()) if found.size else math.nan,
+                              "std": float(found.std(ddof=1)) if found.size > 1 else math.nan,
+                              "min": float(found.min()) if found.size else math.nan,
+                              "max": float(found.max()) if found.size else math.nan, "runs": int(found.size)}
+    return out
 
 
 def fault_reference(ds: xr.Dataset) -> xr.DataArray:
