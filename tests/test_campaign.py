@@ -1028,13 +1028,27 @@ def test_summary_statistics_match_an_independent_computation(reference, tmp_path
     got = summary["rmse"].isel(point=3).sel(agent="F1", fault="f1")
     low, high = stats.t.interval(0.95, cell.size - 1, loc=cell.mean(), scale=stats.sem(cell))
     expected = {"n": cell.size, "mean": cell.mean(), "std": cell.std(ddof=1), "q05": np.percentile(cell, 5),
-                "q50": np.median(cell), "q95": np.percentile(cell, 95), "ci95_low": low, "ci95_high": high}
+                "q50": np.median(cell), "q95": np.percentile(cell, 95), "ci_low": low, "ci_high": high}
     for name, value in expected.items():
         assert got.sel(statistic=name).item() == pytest.approx(value, rel=1e-12)
     written = write_summary_figures(reference, summary, tmp_path, metrics=["rmse"])
     names = {p.name for p in written}
     assert {"hist_rmse.png", "hist_rmse.pdf", "rmse_vs_estimator_mu.png", "rmse_vs_wind.pdf"} <= names
     assert all(p.stat().st_size > 1000 for p in written)
+
+
+def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
+    """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
+    from wingwatch.campaign.summary import _spread
+
+    summary = summarize(reference, confidence=0.5)
+    cell = reference["rmse"].isel(point=3).sel(agent="F1", fault="f1").values
+    low, high = stats.t.interval(0.5, cell.size - 1, loc=cell.mean(), scale=stats.sem(cell))
+    got = summary["rmse"].isel(point=3).sel(agent="F1", fault="f1")
+    assert (got.sel(statistic="ci_low").item(), got.sel(statistic="ci_high").item()) == (
+        pytest.approx(low, rel=1e-12), pytest.approx(high, rel=1e-12))
+    assert summary.attrs["confidence"] == 0.5
+    assert "(50 % CI of the mean [" in _spread(summary, "rmse", 3, agent="F1", fault="f1")
 
 
 def test_summary_figures_leave_fixed_overrides_out_of_axes_and_legends(reference, tmp_path, monkeypatch):

@@ -6,8 +6,9 @@ never settles, and such runs are not counted):
 
 - ``mean`` and ``std`` (sample standard deviation, ddof = 1);
 - ``q05``, ``q50``, ``q95``: empirical quantiles (linear interpolation, numpy's default);
-- ``ci95_low``, ``ci95_high``: the 95 % confidence interval of the mean,
-  mean -/+ t_{0.975, n-1} std / sqrt(n) (Student t; it assumes roughly
+- ``ci_low``, ``ci_high``: the confidence interval of the mean at the level
+  of ``attrs["confidence"]`` (95 % by default), mean -/+ t_{(1 + level) / 2,
+  n-1} std / sqrt(n) (Student t; it assumes roughly
   normal means, which holds for the sample sizes of a campaign by the
   central limit theorem).
 """
@@ -39,7 +40,7 @@ __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary",
            "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
            "METRIC_LABELS", "SWEEP_AXES", "MAX_HISTOGRAMS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
-STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci95_low", "ci95_high")
+STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
 
 
@@ -724,7 +725,7 @@ def _series(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, group: int
             label: str | None) -> None:
     """Means with their confidence intervals as error bars; a line only along a numeric parameter."""
     mean = cell.sel(statistic="mean").values[points]
-    low, high = (cell.sel(statistic=s).values[points] for s in ("ci95_low", "ci95_high"))
+    low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
     ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), color=_colour(group),
                 marker=_MARKERS[group % len(_MARKERS)], markersize=4, linestyle=linestyle, linewidth=0.9,
                 elinewidth=0.9, capsize=2.5, label=label)
@@ -749,7 +750,7 @@ def _parameter_axis(ax, parameter: _Parameter, ticks: list[str], base: int | Non
 
 def _scale_y(ax, cell: xr.DataArray) -> None:
     """A logarithmic value axis when the intervals are positive and span a decade or more."""
-    ends = cell.sel(statistic=["ci95_low", "ci95_high", "mean"]).values
+    ends = cell.sel(statistic=["ci_low", "ci_high", "mean"]).values
     ends = ends[np.isfinite(ends)]
     if _spans_decades(ends):
         _log_axis(ax, "y", ends)
@@ -879,7 +880,8 @@ def _spread(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell)
     if not s["n"]:
         return "n/a"
     g = f".{digits}g"
-    return (f"{s['mean']:{g}} ± {s['std']:{g}} (95 % CI of the mean [{s['ci95_low']:{g}}, {s['ci95_high']:{g}}]; "
+    level = float(summary.attrs.get("confidence", 0.95))
+    return (f"{s['mean']:{g}} ± {s['std']:{g}} ({level * 100:g} % CI of the mean [{s['ci_low']:{g}}, {s['ci_high']:{g}}]; "
             f"5-95 % [{s['q05']:{g}}, {s['q95']:{g}}]; n = {int(s['n'])})")
 
 
@@ -935,5 +937,5 @@ def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]
         g = f".{digits}g"
         out.append([row["point_label"], row["agent"], row["fault"], row["metric"], f"{int(row['n'])}",
                     f"{row['mean']:{g}}", f"{row['std']:{g}}", f"{row['q05']:{g}}", f"{row['q50']:{g}}",
-                    f"{row['q95']:{g}}", f"[{row['ci95_low']:{g}}, {row['ci95_high']:{g}}]"])
+                    f"{row['q95']:{g}}", f"[{row['ci_low']:{g}}, {row['ci_high']:{g}}]"])
     return out
