@@ -239,3 +239,15 @@ def test_run_of_several_runs_reports_their_mean_and_spread(tmp_path):
     assert spread["std"] == pytest.approx(rmse.std(ddof=1), rel=1e-9)
     assert (spread["min"], spread["max"]) == (pytest.approx(rmse.min(), rel=1e-9), pytest.approx(rmse.max(), rel=1e-9))
     assert metrics["fault_estimation"]["F1"]["f1"]["rmse"] == pytest.approx(rmse[0], rel=1e-9)
+
+
+def test_check_writes_its_report_to_stdout_and_its_warnings_to_stderr():
+    """`wingwatch check FILE > report.txt` keeps the report (messages, such as warnings, go to stderr)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "wingwatch.cli", "check", "paper_no_wind"], capture_output=True,
+                          text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("ok: paper_no_wind: 4 agents") and "(A, C) is observable" in done.stdout
+    assert "ok:" not in done.stderr and "warning:" in done.stderr  # the printed gains' degeneracy (docs/math.md)

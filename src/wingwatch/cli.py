@@ -28,7 +28,10 @@ from wingwatch.errors import SimulationError, WingwatchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Fault estimation and health monitoring for leader-follower UAV formations.")
+#: Messages (progress, warnings, errors, what was written) go to stderr, and reports (check's findings) to
+#: stdout, so that ``wingwatch check FILE > report.txt`` keeps the report.
 console = Console(stderr=True, soft_wrap=True)
+report = Console(soft_wrap=True)
 
 
 #: Seconds after a fault's onset left out of the fault-estimation metrics (their transient).
@@ -370,9 +373,9 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
         loaded = load_scenario(scenario)
         simulation = loaded.build()
     model = simulation.estimator.model
-    console.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
-                  f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")
-    console.print(str(model.structure()), markup=False)
+    report.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
+                 f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")
+    report.print(str(model.structure()), markup=False)
     late = _late_metrics_window(simulation.fault_onsets(), float(simulation.record_times()[-1]))
     for message in [*simulation.estimator.warnings_, late]:
         if message:

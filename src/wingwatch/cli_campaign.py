@@ -115,19 +115,19 @@ def check_command(file: Annotated[str, typer.Argument(help="campaign TOML file")
     """Validate a campaign file, build every sweep point's simulation and list the points, without running runs."""
     from wingwatch.campaign import load_campaign, plan_campaign
     from wingwatch.campaign.plan import check_points
-    from wingwatch.cli import _user_errors, console
+    from wingwatch.cli import _user_errors, report
 
     with _user_errors():
         plan = plan_campaign(load_campaign(file))
         check_points(plan)
-    console.print(f"[green]ok[/]: {escape(plan.campaign.config.name)}: {len(plan.points)} sweep point(s) x "
-                  f"{plan.run_indices.size} runs = {plan.n_runs} runs")
+    report.print(f"[green]ok[/]: {escape(plan.campaign.config.name)}: {len(plan.points)} sweep point(s) x "
+                 f"{plan.run_indices.size} runs = {plan.n_runs} runs")
     fixed = [p for p in plan.campaign.config.sweep if not p.is_random and len(p.values) == 1]
     if fixed:
-        console.print("  every point: " + ", ".join(f"{p.path} = {p.values[0]!r}" for p in fixed), highlight=False,
-                      markup=False)
+        report.print("  every point: " + ", ".join(f"{p.path} = {p.values[0]!r}" for p in fixed), highlight=False,
+                     markup=False)
     for point in plan.points:
-        console.print(f"  {point.index}: {point.label} (seed {point.scenario.seed})", highlight=False, markup=False)
+        report.print(f"  {point.index}: {point.label} (seed {point.scenario.seed})", highlight=False, markup=False)
 
 
 @campaign_app.command("summarize")
