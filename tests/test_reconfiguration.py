@@ -54,6 +54,16 @@ def test_follower2_leaves_and_the_graph_becomes_eq21():
     assert detail == "new links: F3-F1; removed links: F2-L, F2-F1, F2-F3; 3 UAVs remain: L, F1, F3"
 
 
+def test_without_rewiring_the_cut_off_follower_is_named_with_given_gains_as_with_designed_ones():
+    """Fig. 4 with rewire = "none": F2 leaves and F3, whose only link was F2, no longer hears the leader. The
+    re-verification of the printed gains says so, as still_certified does for designed gains."""
+    ds = _fig4_simulation(rewire="none").run()
+    (_, _, _, detail), = _events(ds, "gains_reverified")
+    assert detail.startswith("warning: agents F3 no longer receive the leader's information; Hurwitz on")
+    (_, _, _, detail), = _events(_fig4_simulation().run(), "gains_reverified")
+    assert "no longer receive" not in detail  # eq. 21's rewiring keeps F3 reached
+
+
 def test_every_follower_can_leave_and_the_leader_flies_on_alone():
     """No link is left after the last departure: the distributed term is zero and the leader's estimate goes on."""
     faults = FaultSchedule(4, 1, {0: [(0, Step(2.0, 1.0))]})

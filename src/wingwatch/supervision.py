@@ -304,10 +304,12 @@ class GainGuard:
             worst = max(worst, norm)
             checked.append(what)
         limit = self.reference * (1.0 + self.tolerance)
+        prefix = "".join(dict.fromkeys(topology.leader_reach_warning() for topology in topologies))
         if worst > limit:
-            return False, (f"H-infinity norm w -> e_f rose to {worst:.4g}, above the certified "
-                           f"{self.reference:.4g} (+{self.tolerance:.0%})")
-        return True, f"Hurwitz on {'; '.join(dict.fromkeys(checked))}; H-infinity norm {worst:.4g} <= {limit:.4g}"
+            return False, prefix + (f"H-infinity norm w -> e_f rose to {worst:.4g}, above the certified "
+                                    f"{self.reference:.4g} (+{self.tolerance:.0%})")
+        return True, prefix + (f"Hurwitz on {'; '.join(dict.fromkeys(checked))}; H-infinity norm {worst:.4g} <= "
+                               f"{limit:.4g}")
 
 
 def format_time(t: float) -> str:

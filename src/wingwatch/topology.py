@@ -259,6 +259,18 @@ class Topology:
         reached[order] = True
         return np.flatnonzero(~reached).tolist()
 
+    def leader_reach_warning(self) -> str:
+        """A warning naming the agents the leader's information no longer reaches, or "" when it reaches all.
+
+        Estimation goes on without a path (each agent's own output error zeta1
+        drives its estimate), but those agents no longer hear of the others.
+        """
+        lost = self.unreachable_from_leader()
+        if not lost:
+            return ""
+        return "warning: agents " + ", ".join(self.labels[k] for k in lost) + " no longer receive the leader's " \
+               "information; "
+
     def is_connected(self) -> bool:
         """True when every agent is reachable from the leader."""
         return not self.unreachable_from_leader()

@@ -406,10 +406,7 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     gamma_text = f"gamma = {cert.gamma:.6g}" if cert.gamma is not None else "stability"
     hull = None
     if isinstance(new_eigenvalues, Topology):
-        lost = new_eigenvalues.unreachable_from_leader()
-        if lost:
-            prefix = ("warning: agents " + ", ".join(new_eigenvalues.labels[k] for k in lost)
-                      + " no longer receive the leader's information; ")
+        prefix = new_eigenvalues.leader_reach_warning()
         if _gershgorin_inside(cert, new_eigenvalues):
             return True, prefix + (f"the Gershgorin disks of all {new_eigenvalues.n_agents} rows lie in the "
                                    f"certified {cert.region.describe()}, so every eigenvalue does; {gamma_text} "
