@@ -153,8 +153,9 @@ def test_an_os_error_while_writing_is_one_line(short_scenario, tmp_path, monkeyp
     monkeypatch.setattr("wingwatch.results.write_results", full_disk)
     out = tmp_path / "out"
     result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"])
-    assert result.exit_code == 2
-    assert result.output.strip() == f"error: {out / 'results.nc'}: No space left on device"
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    errors = [line for line in result.output.splitlines() if not line.startswith("warning:")]
+    assert errors == [f"error: {out / 'results.nc'}: No space left on device"]
 
 
 def test_a_run_too_large_for_memory_is_a_clear_error(short_scenario, tmp_path, monkeypatch):

@@ -359,3 +359,18 @@ def test_multi_fault_scenario_loads_builds_and_runs():
                   zip(ds.event_time.values, ds.event_agent.values, ds.event_kind.values) if kind == "detection"]
     assert [agent for _, agent in detections] == ["F1"] and 30.0 < detections[0][0] < 40.0
     assert "accommodation" in ds.event_kind.values.astype(str).tolist()
+
+
+def test_faults_whose_peak_stays_below_the_detection_threshold_are_warned_of():
+    """paper_no_wind: J_th = 0.598 (docs/failures.md); Table 1's leader fault peaks at 0.5 and follower 3's
+    -2 exp(-0.2 t) from 20 s at 2 exp(-4) = 0.0366, both below; follower 1's step of 2 is above."""
+    from wingwatch.scenario import BelowThresholdWarning
+
+    scenario = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 30.0}, control={"source": "zero"},
+                                                             flight=None)
+    with pytest.warns(BelowThresholdWarning) as caught:
+        threshold = scenario.build().supervisors[0].threshold
+    message = str(caught[0].message)
+    assert 0.5 < threshold.value < 2.0
+    assert "faults[0] (L, peak |f| 0.5)" in message and f"faults[2] (F3, peak |f| {2 * np.exp(-4):.3g})" in message
+    assert "faults[1]" not in message and f"J_th = {threshold.value:.3g}" in message

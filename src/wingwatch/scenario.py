@@ -48,6 +48,10 @@ __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path
            "IneffectiveAccommodationWarning"]
 
 
+class BelowThresholdWarning(UserWarning):
+    """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
+
+
 class UnusedSettingWarning(UserWarning):
     """A scenario setting is given but nothing reads it (for example health.window with the peak threshold)."""
 
@@ -666,11 +670,12 @@ class Scenario(Section):
         if self.health is not None and self.health.enabled:
             for setting in self.health.unused_settings():
                 warnings.warn(f"health.{setting} is not used", UnusedSettingWarning, stacklevel=2)
+            threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
             monitor = _named("health", lambda: HealthMonitor(
-                self.build_threshold(estimator, topology, disturbances), self.health.period,
-                self.health.confirm, accommodate=self.health.accommodate,
+                threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
                 crosstalk_fraction=self.health.crosstalk_fraction, topology=topology))
             supervisors.append(monitor)
+            self._warn_of_faults_below(threshold, topology)
             if self.health.accommodate and (rest := uncancellable_fault_fraction(estimator.model)) > 1e-9:
                 warnings.warn(f"health.accommodate: {rest:.0%} of the fault channel F lies outside the range of B "
                               "(||(I - B B^+) F|| / ||F||), so the command correction B^+ F f_hat cancels only the "
@@ -699,6 +704,27 @@ class Scenario(Section):
                           "it and only winds the command up (to the flight layer's saturation); accommodation "
                           "can compensate a loss_of_effectiveness, or act through the other inputs",
                           IneffectiveAccommodationWarning, stacklevel=3)
+
+    def _warn_of_faults_below(self, threshold: DetectionThreshold, topology: Topology) -> None:
+        """Warn (:class:`BelowThresholdWarning`) of additive faults whose peak |f| over the run stays below J_th.
+
+        J, the windowed RMS (or the value, for ``peak``) of f_hat, of such a
+        fault alone never exceeds its peak: the fault alone cannot raise an
+        alarm, though the disturbance's share of J may.
+        """
+        times = np.arange(0.0, self.simulation.duration + 1e-9, self.simulation.dt)
+        below = []
+        for k, entry in enumerate(self.faults):
+            if entry.enabled and entry.onset < self.simulation.duration:
+                peak = float(np.max(np.abs(entry.signal().value(times))))
+                if peak < threshold.value:
+                    label = topology.labels[self.agent_index(entry.agent, f"faults[{k}]", topology)]
+                    below.append(f"faults[{k}] ({label}, peak |f| {peak:.3g})")
+        if below:
+            warnings.warn(f"health: {', '.join(below)} {'stays' if len(below) == 1 else 'stay'} below the "
+                          f"detection threshold J_th = "
+                          f"{threshold.value:.3g}: such a fault alone cannot raise an alarm (the disturbance's "
+                          f"share of J may); {threshold.explanation}", BelowThresholdWarning, stacklevel=3)
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:
