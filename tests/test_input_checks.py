@@ -16,7 +16,7 @@ from wingwatch.health import PartialAccommodationWarning
 from wingwatch.presets import paper_estimator
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, ShortRunWarning,
-                                builtin_scenario_path, load_scenario, parse_scenario)
+                                builtin_scenario_path, parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology

@@ -17,8 +17,12 @@ import xarray as xr
 from PIL import Image
 
 from wingwatch import plots
+from wingwatch.actuators import ActuatorFailure
 from wingwatch.errors import ScenarioError
-from wingwatch.presets import paper_estimator
+from wingwatch.inputs import SignalInput
+from wingwatch.metrics import fault_estimation_metrics
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.results import load_results, write_results
 from wingwatch.signals import ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step, WindModel
 from wingwatch.simulate import Simulation
@@ -130,27 +134,33 @@ def test_disturbance_comparison_overlays_both_cases(no_wind, wind):
     assert axes[0].get_ylabel() == "$d$ (m/s)"
 
 
-def test_fault_error_comparison_plots_error_and_rms_after_onset(no_wind, wind):
+def test_fault_error_comparison_plots_error_and_the_metrics_rms(no_wind, wind):
+    """The legend's RMS is wingwatch.metrics' rmse (from onset + 5 s), and says over which records."""
     fig = plots.plot_fault_error_comparison(no_wind, wind, agent="F1")
     (ax,) = fig.get_axes()
     assert ax.get_xlabel() == "time t (s)" and "model units" in ax.get_ylabel()
     for case, ds in (("without wind", no_wind), ("with wind", wind)):
         error = ds["f"].values[:, 1, 0] - ds["f_hat"].values[:, 1, 0]
-        after = ds["time"].values >= 10.0
+        after = ds["time"].values >= 10.0 + 5.0  # onset + the metrics' settling time
         rms = np.sqrt(np.mean(error[after] ** 2))
-        line = _lines(ax, f"{case} (RMS after onset {rms:.3f})")
+        assert f"{rms:.3f}" == f"{fault_estimation_metrics(ds)['F1']['f1']['rmse']:.3f}"
+        line = _lines(ax, f"{case} (RMS for t ≥ onset + 5 s: {rms:.3f})")
         np.testing.assert_allclose(line.get_ydata(), error, rtol=0, atol=1e-15)
     assert _vertical_lines(ax) == [10.0]
 
 
-def test_control_input_figure_plots_applied_input(wind):
+def test_control_input_figure_plots_applied_input_on_a_shared_y_axis(wind):
     fig = plots.plot_control_inputs(wind)
     axes = fig.get_axes()
     assert len(axes) == 4
-    _assert_labelled(axes, 2)
-    assert axes[0].get_ylabel() == "$u$ (m/s$^2$)"
+    assert [ax.get_ylabel() for ax in axes] == ["$u$ (m/s$^2$)", "", "$u$ (m/s$^2$)", ""]  # left column only
+    assert all(ax.get_title() for ax in axes)
+    assert [ax.get_xlabel() for ax in axes[-2:]] == ["time t (s)"] * 2
+    low, high = np.min(wind["u"].values), np.max(wind["u"].values)
     for a, ax in enumerate(axes):
         np.testing.assert_array_equal(_lines(ax, "applied $u$").get_ydata(), wind["u"].values[:, a, 0])
+        assert ax.get_ylim() == axes[0].get_ylim()
+        assert ax.get_ylim()[0] <= low and ax.get_ylim()[1] >= high
 
 
 def test_control_input_figure_shows_command_where_it_differs(wind):
@@ -256,9 +266,11 @@ def _assert_figure_files(paths):
 
 
 PER_CASE = ["fig09_states_X", "fig10_states_Y", "fig11_states_omega", "fig12_states_psi"]
+NO_WIND_FIGURES = ["fig14_faults", "fig14_faults_zoom", "fig17_control_inputs"]
+WIND_FIGURES = ["fig15_faults", "fig15_faults_zoom", "fig18_control_inputs"]
 PAPER_FIGURES = {"fig13_disturbance_comparison", "fig16_fault_error_comparison",
-                 *(f"{name}_no_wind" for name in PER_CASE + ["fig14_faults", "fig17_control_inputs"]),
-                 *(f"{name}_wind" for name in PER_CASE + ["fig15_faults", "fig18_control_inputs"])}
+                 *(f"{name}_no_wind" for name in PER_CASE + NO_WIND_FIGURES),
+                 *(f"{name}_wind" for name in PER_CASE + WIND_FIGURES)}
 
 
 @pytest.fixture
@@ -401,3 +413,340 @@ def test_plotting_modules_import_without_the_simulation_stack():
             "    assert 'wingwatch.flight' in str(error) and 'Nothing' in str(error)\n"
             "else:\n    raise AssertionError('no AttributeError')\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+# ---------------------------------------------------------------------------
+# a monitored scenario: titles, event labels, departures, equivalent fault, J
+# ---------------------------------------------------------------------------
+#: Paper model (eq. 29), Fig. 4 graph; F1's step fault at 10 s (detected at 10.3 s), F3's actuator at 30 %
+#: effectiveness from 5 s, F2 leaving at 20 s (eq. 20 -> 21), the health monitor with its default 2 s window.
+MONITORED = """
+name = "plots_test"
+seed = 3
+[simulation]
+duration = 30.0
+[model]
+preset = "paper"
+[topology]
+preset = "paper_fig4"
+[estimator]
+gains = "paper"
+[[faults]]
+agent = "F1"
+kind = "step"
+amplitude = 2.0
+onset = 10.0
+[[actuator_failures]]
+agent = "F3"
+kind = "loss_of_effectiveness"
+onset = 5.0
+effectiveness = 0.3
+[disturbances.damage]
+enabled = true
+[[communication_failures]]
+agent = "F2"
+kind = "transceiver"
+start = 20.0
+[reconfiguration]
+rewire = "lowest_follower"
+on_uncertified = "continue"
+[health]
+enabled = true
+[control]
+source = "flight"
+[flight]
+initial_offset = [-20.0, 10.0]
+"""
+
+#: The paper's B and F (eq. 29), typed in here independently of wingwatch.presets.
+PAPER_B = np.array([[0.0], [3.5], [3.5], [3.5]])
+PAPER_F = np.array([[3.5], [-7.0], [3.5], [0.0]])
+
+
+@pytest.fixture(scope="module")
+def monitored() -> xr.Dataset:
+    import tomllib
+
+    from wingwatch.scenario import parse_scenario
+
+    return parse_scenario(tomllib.loads(MONITORED), source_text=MONITORED).build().run()
+
+
+def _labels(ax):
+    """The event-label texts written on ``ax`` (its annotations)."""
+    return [child.get_text() for child in ax.texts]
+
+
+def _legend_labels(fig):
+    (legend,) = fig.legends
+    return [text.get_text() for text in legend.get_texts()]
+
+
+def _marks_at(ax, time):
+    """The vertical lines of ``ax`` at ``time``."""
+    return [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1] == time]
+
+
+def test_monitored_scenario_has_the_events_the_tests_rely_on(monitored):
+    kinds = dict(zip(zip(monitored["event_agent"].values, monitored["event_kind"].values),
+                     monitored["event_time"].values))
+    assert kinds[("F1", "detection")] == pytest.approx(10.3) and kinds[("F2", "departure")] == 20.0
+    assert float(monitored["departure_time"].sel(agent="F2")) == 20.0
+    assert not np.array_equal(monitored["u"].values[:, 3], monitored["u_cmd"].values[:, 3])  # F3's actuator
+
+
+def test_run_figure_titles_name_the_case(monitored, wind, saved_names, monkeypatch, tmp_path):
+    titles = {}
+
+    def record(fig, out_dir, name):
+        titles[name] = fig.get_suptitle()
+        return []
+
+    monkeypatch.setattr(plots, "_save", record)
+    plots.write_run_figures(monitored, tmp_path)
+    assert {"health_timeline", "detection_statistic"} <= set(titles)
+    assert all("without wind" in title for title in titles.values()), titles
+    assert len(set(titles.values())) == len(titles)  # states figures differ by their state too
+    titles.clear()
+    plots.write_run_figures(wind, tmp_path, stem="_wind")
+    assert all("with wind" in title and "without" not in title for title in titles.values()), titles
+    assert titles["fig18_control_inputs_wind"].startswith("Control inputs with wind")
+
+
+def test_each_event_is_labelled_once_on_its_own_panel(monitored):
+    axes = plots.plot_states(monitored, "X").get_axes()
+    labels = [(k, text) for k, ax in enumerate(axes) for text in _labels(ax)]
+    assert sorted(text for _, text in labels) == ["F1 detection", "F2 left", "F2 link loss, departure"]
+    assert (1, "F1 detection") in labels and (2, "F2 link loss, departure") in labels and (2, "F2 left") in labels
+    # the graph change is drawn on every panel, the detection only on F1's
+    assert all(len(_marks_at(ax, 20.0)) == 1 for ax in axes)
+    detection_time = float(monitored["event_time"].values[list(monitored["event_kind"].values).index("detection")])
+    assert [len(_marks_at(ax, detection_time)) for ax in axes] == [0, 1, 0, 0]
+
+
+def test_detection_and_fault_onset_look_different(monitored):
+    ax = plots.plot_faults(monitored).get_axes()[1]
+    (onset,) = _marks_at(ax, 10.0)
+    (detection,) = [ln for ln in ax.get_lines() if ln.get_label() == "detection"]
+    assert onset.get_label() == "fault onset" and onset.get_color() != detection.get_color()
+    assert detection.get_marker() == "v" and onset.get_marker() in ("None", None, "")
+    assert detection.get_linestyle() != onset.get_linestyle()
+
+
+def test_event_labels_close_in_time_are_staggered(no_wind):
+    ds = no_wind.copy()
+    ds.attrs["events"] = [(12.0, "link F1-F2 lost"), (12.5, "link F1-F2 restored"), (25.0, "gust")]
+    fig = plots.plot_faults(ds, "f")
+    labels = fig.get_axes()[0].texts
+    assert [t.get_text() for t in labels] == ["link F1-F2 lost", "link F1-F2 restored", "gust"]
+    assert all(not _labels(ax) for ax in fig.get_axes()[1:])  # formation events: the first panel only
+    fig.canvas.draw()
+    boxes = [t.get_window_extent() for t in labels]
+    assert not boxes[0].overlaps(boxes[1])
+    assert labels[0].xyann[1] != labels[1].xyann[1]  # the second is moved down a row
+    assert labels[2].xyann[1] == labels[0].xyann[1]  # far enough apart: the first row again
+
+
+def test_legend_lists_the_marks_in_a_fixed_order_whichever_panel_comes_first(monitored):
+    marks = ["fault onset", "detection", "event", "left the formation"]
+    for order in ([0, 1, 2, 3], [1, 2, 0, 3], [3, 2, 1, 0]):
+        labels = _legend_labels(plots.plot_faults(monitored.isel(agent=order)))
+        assert labels[-4:] == marks, labels
+        assert labels[:3] == ["fault $f$", plots.equivalent_label(), r"estimate $\hat{f}$"], labels
+
+
+def test_departed_agent_is_shaded_from_its_departure(monitored):
+    for fig in (plots.plot_states(monitored, "psi"), plots.plot_faults(monitored),
+                plots.plot_control_inputs(monitored), plots.plot_detection_statistic(monitored)):
+        for ax, agent in zip(fig.get_axes(), AGENTS):
+            spans = [p for p in ax.patches if p.get_label() == "left the formation"]
+            if agent != "F2":
+                assert spans == []
+                continue
+            (span,) = spans
+            assert span.get_x() == 20.0
+            assert span.get_x() + span.get_width() == pytest.approx(float(monitored["time"][-1]))
+        assert "left the formation" in _legend_labels(fig)
+
+
+def test_equivalent_fault_reference_is_f_plus_pinv_f_b_input_error(monitored):
+    """F3's actuator failure: the dashed reference is f + F^+ B (u - u_cmd), the simulator's f_equivalent,
+    here recomputed from eq. 29's matrices."""
+    fig = plots.plot_faults(monitored)
+    gain = np.linalg.pinv(PAPER_F) @ PAPER_B
+    for a, ax in enumerate(fig.get_axes()):
+        input_error = monitored["u"].values[:, a] - monitored["u_cmd"].values[:, a]  # (time, input)
+        expected = monitored["f"].values[:, a, 0] + input_error @ gain[0]
+        shifted = [ln for ln in ax.get_lines() if ln.get_label() == plots.equivalent_label()]
+        if a != 3:
+            assert shifted == []
+            continue
+        (line,) = shifted
+        assert line.get_linestyle() == "--"
+        np.testing.assert_allclose(line.get_ydata(), expected, rtol=0, atol=1e-12)
+        assert np.ptp(line.get_ydata()) > 0.05  # a real input error, not f = 0
+    assert "actuator failure at 5 s" in fig.get_axes()[3].get_title()
+
+
+def test_equivalent_fault_is_the_recorded_one_or_computed_from_a_given_model():
+    """A loss of effectiveness with an open-loop input: the simulator's f_equivalent is drawn; for results
+    without it, the given model's F^+ B (u - u_cmd) (a model with F = B: f + u - u_cmd); without either, the
+    panel says the reference is not drawn."""
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 10.0))]})
+    sim = Simulation(paper_estimator(), Topology.paper_both_way(), faults, DisturbanceModel(1, ComponentDamage()),
+                     {2: [ActuatorFailure("loss_of_effectiveness", 8.0, effectiveness=0.3)]},
+                     SignalInput(lambda t: np.sin(t)), duration=20.0, seed=2)
+    ds = sim.run()
+    error = ds["u"].values[:, :, 0] - ds["u_cmd"].values[:, :, 0]
+    assert np.any(error[:, 2]) and not np.any(error[:, [0, 1, 3]])
+    gain = (np.linalg.pinv(PAPER_F) @ PAPER_B).item()
+    for results in (ds, ds.drop_vars("f_equivalent")):
+        ax = plots.plot_faults(results, model=None if results is ds else paper_model()).get_axes()[2]
+        np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(),
+                                   ds["f"].values[:, 2, 0] + gain * error[:, 2], rtol=0, atol=1e-12)
+    model = paper_model()
+    f_is_b = LinearModel(A=model.A, B=PAPER_B, C=model.C, E=model.E, F=PAPER_B)
+    ax = plots.plot_faults(ds.drop_vars("f_equivalent"), model=f_is_b).get_axes()[2]
+    np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(),
+                               ds["f"].values[:, 2, 0] + error[:, 2], rtol=0, atol=1e-12)
+    fig = plots.plot_faults(ds.drop_vars("f_equivalent"))  # neither recorded nor a model given
+    assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
+    assert "equivalent fault not drawn" in fig.get_axes()[2].get_title()
+    assert "not drawn" not in fig.get_axes()[1].get_title()
+    told_applied = ds.drop_vars("f_equivalent").assign_attrs(estimator_input="applied")
+    assert plots.equivalent_fault(told_applied, paper_model()).identical(told_applied["f"])
+
+
+def test_fault_panel_titles_give_the_fault_at_onset(no_wind):
+    titles = [ax.get_title() for ax in plots.plot_faults(no_wind, "f").get_axes()]
+    assert titles[1] == "Follower 1: $f$ = 2 at onset (10 s)"
+    assert titles[3] == f"Follower 3: $f$ = {-2.0 * math.exp(-0.2 * 20.0):.3g} at onset (20 s)"
+    assert titles[2] == "Follower 2 (no fault injected)"
+
+
+def test_paper_figures_have_zoomed_fault_companions(no_wind, wind, tmp_path):
+    jobs = {job.name: job for job in plots.paper_figure_jobs(no_wind, wind, tmp_path)}
+    for name in ("fig14_faults_zoom_no_wind", "fig15_faults_zoom_wind"):
+        assert jobs[name].plot is plots.plot_faults
+        assert jobs[name].options["window"] == plots.onset_window(no_wind) == (0.0, float(no_wind["time"][-1]))
+    long = xr.Dataset({"fault_onset": ("agent", [20.0, 10.0, math.inf, 20.0])}, coords={"time": np.arange(0, 400.0)})
+    assert plots.onset_window(long) == (0.0, 60.0)
+    ax = plots.plot_faults(no_wind, window=(0.0, 15.0)).get_axes()[1]
+    assert _lines(ax, "fault $f$").get_xdata()[-1] <= 15.0
+
+
+def test_numerically_zero_panels_are_drawn_flat(no_wind):
+    """Round-off (|f_hat| ~ 1e-13 with f = 0) is drawn as a flat zero, not blown up to fill the panel."""
+    zero = no_wind.assign(f=0.0 * no_wind["f"], f_hat=1e-13 * no_wind["f_hat"])
+    fig = plots.plot_faults(zero, "f")
+    fig.canvas.draw()
+    for ax in fig.get_axes():
+        assert ax.get_ylim() == (-1.0, 1.0)
+        assert ax.yaxis.get_offset_text().get_text() == ""
+        assert any("round-off" in text for text in _labels(ax))
+    mixed = no_wind.copy(deep=True)
+    mixed["f_hat"][:, 0, 0] *= 1e-13  # the leader alone: the others' largest span, around zero
+    mixed["f"][:, 0, 0] = 0.0
+    axes = plots.plot_faults(mixed, "f").get_axes()
+    largest = max(np.ptp(mixed["f_hat"].values[:, a, 0]) for a in (1, 2, 3))
+    assert axes[0].get_ylim()[1] == pytest.approx(-axes[0].get_ylim()[0])
+    assert axes[0].get_ylim()[1] >= 0.5 * largest * (1 - 1e-9)
+
+
+def test_dense_reference_is_drawn_thin_over_its_estimate(no_wind):
+    ax = plots.plot_states(no_wind, "X").get_axes()[1]
+    true, estimate = _lines(ax, "true $X$"), _lines(ax, r"estimate $\hat{X}$")
+    assert true.get_linewidth() < estimate.get_linewidth() and true.get_zorder() > estimate.get_zorder()
+    assert estimate.get_alpha() < 1
+    smooth = no_wind.assign(x=no_wind["x"] * 0 + no_wind["time"])  # a ramp: the role's thick line under it
+    ax = plots.plot_states(smooth, "X").get_axes()[1]
+    assert _lines(ax, "true $X$").get_linewidth() == plots.ROLE["true"]["linewidth"]
+    assert _lines(ax, "true $X$").get_zorder() < _lines(ax, r"estimate $\hat{X}$").get_zorder()
+
+
+def test_disturbance_comparison_defines_the_peak_ratio_and_marks_no_onsets(no_wind, wind):
+    fig = plots.plot_disturbance_comparison(no_wind, wind)
+    assert all(_vertical_lines(ax) == [] for ax in fig.get_axes())
+    assert plots.PEAK_RATIO_DEFINITION in _legend_labels(fig)
+    assert "max|d| with wind / max|d| without wind" in plots.PEAK_RATIO_DEFINITION
+
+
+def test_fault_error_comparison_names_the_case_of_each_event(monitored):
+    quiet = monitored.drop_dims("event")  # the same run without its event table, standing in for the other case
+    ax = plots.plot_fault_error_comparison(monitored, quiet, agent="F1").get_axes()[0]
+    assert "F1 detection (without wind)" in _labels(ax)
+    assert len(_marks_at(ax, 10.0)) == 1  # the fault onset, in both cases: once, unnamed
+    ax = plots.plot_fault_error_comparison(monitored, monitored, agent="F1").get_axes()[0]
+    assert "F1 detection" in _labels(ax)
+
+
+def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
+    from matplotlib.colors import to_rgb
+
+    fig = plots.plot_health_timeline(monitored, title="Health timeline without wind")
+    (ax,) = fig.get_axes()
+    assert fig.get_suptitle() == "Health timeline without wind (seed 3)"
+    assert fig._suptitle.get_fontsize() == plots._STYLE["figure.titlesize"]  # drawn inside style()
+    assert _legend_labels(fig)[:4] == ["nominal", "degraded", "faulty", "left"]  # every state, always
+    assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]
+    t = monitored["health_time"].values
+    codes = monitored["health"].values
+    bars = {}  # (row, state) -> covered seconds
+    for collection in ax.collections:
+        colour = tuple(collection.get_facecolor()[0][:3])
+        for path in collection.get_paths():
+            x, y = path.vertices[:, 0], path.vertices[:, 1]
+            bars.setdefault((round(float(y.mean())), colour), []).append((x.min(), x.max()))
+    period = t[1] - t[0]
+    for row in range(4):
+        for code, state in enumerate(["nominal", "degraded", "faulty", "left"]):
+            colour = to_rgb(plots.HEALTH_STYLE[state]["facecolor"])
+            covered = sum(b - a for a, b in bars.get((row, colour), []))
+            assert covered == pytest.approx(period * np.count_nonzero(codes[:, row] == code), abs=1e-6)
+
+    def lightness(colour):
+        r, g, b = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in to_rgb(colour)]
+        return 0.2126 * r + 0.7152 * g + 0.0722 * b
+
+    shades = [lightness(plots.HEALTH_STYLE[s]["facecolor"]) for s in ("nominal", "degraded", "faulty")]
+    assert shades[0] > 2 * shades[1] > 4 * shades[2]  # apart in grayscale
+    onsets = [ln for ln in ax.get_lines() if ln.get_label() == "fault onset"]
+    assert sorted((float(ln.get_xdata()[0]), float(np.mean(ln.get_ydata()))) for ln in onsets) == [(5.0, 3.0),
+                                                                                                  (10.0, 1.0)]
+
+
+def _trailing_rms(values, window):
+    """Trailing RMS over ``window`` samples (fewer at the start), by explicit loops."""
+    return np.array([np.sqrt(np.mean(values[max(0, k - window + 1):k + 1] ** 2)) for k in range(values.size)])
+
+
+def test_detection_statistic_figure_draws_j_against_the_threshold(monitored):
+    fig = plots.plot_detection_statistic(monitored, title="Detection statistic and threshold without wind")
+    axes = fig.get_axes()
+    threshold = monitored["health"].attrs["threshold"]
+    times = monitored["health_time"].values
+    rows = np.array([np.argmin(np.abs(monitored["time"].values - t)) for t in times])
+    inside = np.abs(monitored["time"].values[rows] - times) < 1e-6
+    detail = [d for d in monitored["event_detail"].values if d.startswith("J = ")][0]
+    for a, ax in enumerate(axes):
+        assert ax.get_yscale() == "log"
+        (line,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("$J$ = RMS")]
+        expected = _trailing_rms(monitored["f_hat"].values[rows[inside], a, 0], 20)  # 2 s / 0.1 s
+        np.testing.assert_allclose(line.get_ydata(), expected, rtol=1e-12)
+        np.testing.assert_array_equal(line.get_xdata(), times[inside])
+        (limit,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("threshold")]
+        assert set(limit.get_ydata()) == {threshold}
+    ax = axes[1]
+    line = [ln for ln in ax.get_lines() if ln.get_label().startswith("$J$")][0]
+    at_detection = line.get_ydata()[np.argmin(np.abs(line.get_xdata() - 10.3))]
+    assert f"J = {at_detection:.4g} > J_th = {threshold:.4g}" in detail  # what the monitor reported
+    assert len(_marks_at(ax, 10.0)) == 1 and "F1 detection" in _labels(ax)
+
+
+def test_detection_statistic_without_a_stored_scenario_says_its_window_is_assumed(monitored):
+    bare = monitored.copy()
+    bare.attrs = {key: value for key, value in bare.attrs.items() if key != "scenario"}
+    statistic = plots.detection_statistic(bare)
+    assert statistic.attrs["window"] == 2.0 and statistic.attrs["window_source"].startswith("default")
+    np.testing.assert_array_equal(statistic.values, plots.detection_statistic(monitored).values)
+    assert "(default window)" in _legend_labels(plots.plot_detection_statistic(bare))[0]

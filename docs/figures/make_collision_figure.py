@@ -12,7 +12,6 @@ and the reward break points r_min and r_desire.
 """
 
 import copy
-import math
 import tomllib
 from pathlib import Path
 

@@ -13,24 +13,28 @@ Figure files
 PNG (200 dpi) and PDF under a name that carries the number of the matching
 figure of Shen et al. (2021), Section 3:
 
-=================================  ==========================================  ===========
-file name (without extension)      content                                     paper
-=================================  ==========================================  ===========
-``fig09_states_X``                 X and its estimate, one panel per UAV       Fig. 9
-``fig10_states_Y``                 Y and its estimate                          Fig. 10
-``fig11_states_omega``             heading rate omega and its estimate         Fig. 11
-``fig12_states_psi``               heading angle psi and its estimate          Fig. 12
-``fig13_disturbance_comparison``   d without and with wind, per UAV            Fig. 13
-``fig14_faults``                   f and f_hat per UAV, run without wind       Fig. 14
-``fig15_faults``                   f and f_hat per UAV, run with wind          Fig. 15
-``fig16_fault_error_comparison``   f - f_hat of follower 1, without/with wind  Fig. 16
-``fig17_control_inputs``           applied input u per UAV, without wind       Fig. 17
-``fig18_control_inputs``           applied input u per UAV, with wind          Fig. 18
-=================================  ==========================================  ===========
+=====================================  ==========================================  ===========
+file name (without extension)          content                                     paper
+=====================================  ==========================================  ===========
+``fig09_states_X``                     X and its estimate, one panel per UAV       Fig. 9
+``fig10_states_Y``                     Y and its estimate                          Fig. 10
+``fig11_states_omega``                 heading rate omega and its estimate         Fig. 11
+``fig12_states_psi``                   heading angle psi and its estimate          Fig. 12
+``fig13_disturbance_comparison``       d without and with wind, per UAV            Fig. 13
+``fig14_faults``                       f and f_hat per UAV, run without wind       Fig. 14
+``fig15_faults``                       f and f_hat per UAV, run with wind          Fig. 15
+``fig14_faults_zoom``, ``fig15_...``   the same around the fault onsets (paper)    Figs. 14-15
+``fig16_fault_error_comparison``       f - f_hat of follower 1, without/with wind  Fig. 16
+``fig17_control_inputs``               applied input u per UAV, without wind       Fig. 17
+``fig18_control_inputs``               applied input u per UAV, with wind          Fig. 18
+``health_timeline``                    health state of every UAV (health monitor)  -
+``detection_statistic``                J(t) against J_th per UAV (health monitor)  -
+=====================================  ==========================================  ===========
 
 The paper calls psi a "pitch angle"; in the planar model it is the heading
 angle (see docs/math.md), and the figures say so. A run counts
-as "with wind" when its Dataset has a ``wind_speed`` variable. Models with
+as "with wind" when its Dataset has a ``wind_speed`` variable, and every
+title of :func:`run_figure_jobs` names the case. Models with
 several fault, input or disturbance channels get one file per channel, with
 the channel name appended (``fig14_faults_f2``).
 
@@ -42,17 +46,25 @@ by position with ``run=k`` (default: the first run), or, with
 The figure title states which (or the seed of a single run). Every
 function also takes ``window=(t0, t1)`` to draw only that time interval (s):
 the full 400 s runs are dense because the disturbances are held random
-samples.
+samples. A dense reference (more than :data:`DENSE_REVERSALS` reversals) is
+drawn as a thin line over its translucent estimate.
 
 Events
 ------
-Vertical lines mark, on each UAV's panels, that UAV's fault onset (variable
-``fault_onset``, inf = none) and, on every panel, the formation events of
-:func:`event_times`: the entries of ``ds.attrs["events"]`` (a time in s, a
-``(time, label)`` pair or a mapping with keys ``time`` and ``label``) and
-the rows of the simulator's event table (``event_time``, ``event_kind``,
-``event_agent``, ``event_run``) whose kind is in :data:`MARKED_EVENTS`,
-for the first run in the table, labelled with the agent and the kind.
+Vertical lines mark each UAV's fault onset (variable ``fault_onset``, inf =
+none, dashed grey) and detection (dash-dotted, reddish purple, a triangle
+at the top) on that UAV's panel, and the other events of
+:func:`event_times` on every panel: the entries of ``ds.attrs["events"]``
+(a time in s, a ``(time, label)`` pair or a mapping with keys ``time`` and
+``label``) and the rows of the simulator's event table (``event_time``,
+``event_kind``, ``event_agent``, ``event_run``) whose kind is in
+:data:`MARKED_EVENTS`, for the first run in the table. Each event is
+labelled once, on its UAV's panel (a formation event on the first panel),
+with labels close in time staggered. A UAV's panels are shaded from its
+``departure_time`` on ("left"). Values below :data:`NUMERICAL_ZERO` are
+drawn as a flat zero, and every panel spans at least
+:data:`MIN_RELATIVE_SPAN` of its figure's largest span, so that round-off
+is not drawn as a signal.
 """
 
 from __future__ import annotations
@@ -60,12 +72,14 @@ from __future__ import annotations
 import ast
 import contextlib
 import itertools
+import json
 import math
 import multiprocessing
+import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -75,14 +89,17 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 import wingwatch
 from wingwatch.errors import ScenarioError
 
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
-    "plot_fault_error_comparison", "plot_control_inputs", "write_run_figures",
-    "write_paper_figures", "event_times", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
+    "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
+    "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
+    "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs",
 ]
 
@@ -252,6 +269,8 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     ``run`` selects one run's events (default: the first run in the table).
     An attribute that was turned into text by a netCDF round trip (as
     :func:`wingwatch.results.write_results` does with lists) is read back.
+    Events of the whole formation (:data:`FORMATION_EVENTS`) are labelled
+    with their kind, the others with their agent and kind.
 
     Examples
     --------
@@ -261,22 +280,11 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     >>> event_times(xr.Dataset(attrs={"events": "[12.5, (30.0, 'link F1-F2 lost')]"})) == event_times(ds)
     True
     """
-    raw = _attribute_events(ds.attrs.get("events", []))
-    found = [_parse_event(item) for item in raw]
-    if "event_time" in ds.variables and ds["event_time"].size:
-        kinds = ds["event_kind"].values.astype(str)
-        agents = ds["event_agent"].values.astype(str)
-        runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(kinds.size, dtype=int)
-        chosen = runs[0] if run is None else run
-        for t, kind, agent, r in zip(ds["event_time"].values, kinds, agents, runs):
-            if r == chosen and kind in MARKED_EVENTS:
-                found.append((float(t), f"{agent} {kind.replace('_', ' ')}"))
     merged: dict[float, list[str]] = {}
-    for t, label in found:
-        if math.isfinite(t):
-            labels = merged.setdefault(t, [])
-            if label and label not in labels:
-                labels.append(label)
+    for event in _event_rows(ds, run):
+        labels = merged.setdefault(event.time, [])
+        if event.label and event.label not in labels:
+            labels.append(event.label)
     return [(t, ", ".join(labels)) for t, labels in merged.items()]
 
 
@@ -284,6 +292,45 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
 #: isolation, reconfiguration and routine gain checks coincide with the events listed).
 MARKED_EVENTS = frozenset({"link_loss", "link_restored", "departure", "collision", "detection", "redesign",
                            "gains_uncertified"})
+
+#: Event kinds of the whole formation (the simulator files them under the leader).
+FORMATION_EVENTS = frozenset({"redesign", "gains_uncertified"})
+
+#: Event kinds that concern only their own UAV's estimate, drawn on its panel alone; the
+#: others change the communication graph, hence every UAV's estimate, and are drawn on every panel.
+OWN_PANEL_EVENTS = frozenset({"detection", "collision"})
+
+
+@dataclass(frozen=True)
+class _Mark:
+    """One instant marked on a time axis: a fault onset, a detection or another event."""
+
+    time: float
+    kind: str  # a key of MARK_STYLE
+    text: str  # what happened ('' for an unlabelled mark)
+    agent: str | None = None  # the UAV it concerns; None for the whole formation
+    own_panel: bool = False  # drawn only on the panel (or row) of its agent
+    joins: bool = True  # its label joins the other labels at the same instant
+
+    @property
+    def label(self) -> str:
+        return f"{self.agent} {self.text}" if self.agent and self.text else self.text
+
+
+def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
+    """The events of ``attrs["events"]`` and of the event table's kinds in MARKED_EVENTS, for one run, in order."""
+    found = [_Mark(time, "event", text)
+             for time, text in map(_parse_event, _attribute_events(ds.attrs.get("events", [])))]
+    if "event_time" in ds.variables and ds["event_time"].size:
+        kinds = ds["event_kind"].values.astype(str)
+        agents = ds["event_agent"].values.astype(str)
+        runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(kinds.size, dtype=int)
+        chosen = runs[0] if run is None else run
+        for t, kind, agent, r in zip(ds["event_time"].values, kinds, agents, runs):
+            if r == chosen and kind in MARKED_EVENTS:
+                found.append(_Mark(float(t), "detection" if kind == "detection" else "event", kind.replace("_", " "),
+                                   None if kind in FORMATION_EVENTS else agent, kind in OWN_PANEL_EVENTS))
+    return [mark for mark in found if math.isfinite(mark.time)]
 
 
 def _attribute_events(raw) -> list:
@@ -311,20 +358,281 @@ def _parse_event(item) -> tuple[float, str]:
         raise ScenarioError(f"events entry {item!r} is not a time, (time, label) or {{'time', 'label'}}") from exc
 
 
+def _marks(ds: xr.Dataset, agents: Sequence[str], span: tuple[float, float] | None = None) -> list[_Mark]:
+    """Fault onsets of ``agents`` and the events of ``ds``, inside ``span`` (s; default the records' time span)."""
+    marks = []
+    if "fault_onset" in ds.variables:
+        marks += [_Mark(onset, "fault onset", "", agent, own_panel=True) for agent in agents
+                  if math.isfinite(onset := float(ds["fault_onset"].sel(agent=agent)))]
+    marks += _event_rows(ds)
+    start, end = _time(ds)[[0, -1]] if span is None else span
+    return [mark for mark in marks if start <= mark.time <= end]
+
+
+def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str) -> list[_Mark]:
+    """The marks of ``agent`` in every case; a mark found in only some cases names them, e.g. "(without wind)"."""
+    found: dict[_Mark, list[str]] = {}
+    for role, ds, _ in cases:
+        for mark in _marks(ds, [agent]):
+            found.setdefault(mark, []).append(role)
+    return [mark if len(roles) == len(cases) else
+            replace(mark, text=f"{mark.text or mark.kind} ({', '.join(roles)})")
+            for mark, roles in found.items()]
+
+
+def _departures(ds: xr.Dataset) -> dict[str, float]:
+    """When each UAV left the formation (s; the earliest run's for a batch), for those that did."""
+    if "departure_time" not in ds.variables:
+        return {}
+    times = ds["departure_time"]
+    if "run" in times.dims:
+        times = times.min("run")
+    return {str(agent): float(t) for agent, t in zip(ds["agent"].values, times.values) if math.isfinite(t)}
+
+
+# ---------------------------------------------------------------------------
+# model, scenario and detection statistic read back from the results
+# ---------------------------------------------------------------------------
+def _scenario_section(ds: xr.Dataset, name: str) -> dict | None:
+    """Table ``name`` of the scenario stored in ``attrs["scenario"]`` ({} if absent there); None without a scenario.
+
+    The attribute holds the scenario file's TOML text, or the JSON rendering
+    of a scenario built without one (:meth:`wingwatch.scenario.Scenario.to_toml_comment`).
+    """
+    text = ds.attrs.get("scenario")
+    if not isinstance(text, str) or not text.strip():
+        return None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        try:
+            data = json.loads(text)
+        except ValueError:
+            return None
+    section = data.get(name) if isinstance(data, Mapping) else None
+    return dict(section) if isinstance(section, Mapping) else {}
+
+
+def _fault_input_gain(ds: xr.Dataset, model) -> np.ndarray:
+    """F^+ B (q x m) of ``model`` (:meth:`~wingwatch.model.LinearModel.fault_input_gain`), checked against the results."""
+    gain = np.atleast_2d(model.fault_input_gain())
+    sizes = (ds.sizes.get("fault", 1), ds.sizes.get("input", 1))
+    if gain.shape != sizes:
+        raise ScenarioError(f"a model of {gain.shape[0]} fault and {gain.shape[1]} input channel(s) does not match "
+                            f"the results' {sizes[0]} and {sizes[1]}")
+    return gain
+
+
+def equivalent_fault(ds: xr.Dataset, model=None) -> xr.DataArray:
+    """The fault the estimator can see: f + F^+ B (u - u_cmd), over the dimensions of ``f``.
+
+    The estimator is told the commanded input u_cmd while the plant receives
+    u, so an actuator failure adds B (u - u_cmd) to the plant like a fault.
+    Its part in the range of F, F F^+ B (u - u_cmd), is indistinguishable
+    from a fault F^+ B (u - u_cmd), and f_hat tracks the sum; the rest,
+    (I - F F^+) B (u - u_cmd), is not a fault the estimator can represent. The
+    equivalent fault is therefore exact only when B (u - u_cmd) lies in the
+    range of F (for example F = B).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``f`` and, for an input error, ``u`` and ``u_cmd``.
+    model : LinearModel, optional
+        The agent model (its ``B`` and ``F``), for results that do not hold
+        ``f_equivalent``; without it, the simulator's ``f_equivalent`` is
+        used (:func:`wingwatch.metrics.fault_reference`).
+
+    Returns
+    -------
+    xarray.DataArray
+        ``f`` itself where there is no input error: no ``u_cmd``, u = u_cmd,
+        or an estimator told the applied input (``attrs["estimator_input"]``).
+
+    Raises
+    ------
+    ScenarioError
+        If u differs from u_cmd and the results hold no ``f_equivalent`` and no ``model`` is given.
+    """
+    _require(ds, ("f",), "equivalent_fault")
+    if model is None and "f_equivalent" in ds.data_vars:
+        return ds["f_equivalent"]
+    f = ds["f"]
+    if ds.attrs.get("estimator_input", "commanded") != "commanded" or not {"u", "u_cmd"} <= set(ds.data_vars):
+        return f
+    input_error = ds["u"] - ds["u_cmd"]
+    if not np.any(input_error.values):
+        return f
+    if model is None:
+        raise ScenarioError("the equivalent actuator fault F^+ B (u - u_cmd) needs the model's B and F: the "
+                            "results hold no f_equivalent; pass model=")
+    gain = xr.DataArray(_fault_input_gain(ds, model), dims=("fault", "input"))
+    if "input" not in input_error.dims:
+        input_error = input_error.expand_dims("input", axis=-1)
+    shift = xr.dot(gain, input_error.drop_vars("input", errors="ignore"), dim="input")
+    if "fault" not in f.dims:
+        shift = shift.isel(fault=0, drop=True)
+    equivalent = (f + shift).transpose(*f.dims)
+    equivalent.attrs = {"long_name": "equivalent fault f + F^+ B (u - u_cmd)", **{
+        key: value for key, value in f.attrs.items() if key == "units"}}
+    return equivalent
+
+
+def detection_statistic(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
+    """The health monitor's detection statistic J at its evaluation instants, recomputed from f_hat.
+
+    The monitor (:class:`wingwatch.health.HealthMonitor`) does not record J:
+    it is recomputed here by :func:`wingwatch.health.windowed_rms` from the
+    recorded f_hat at the instants ``health_time`` (the RMS over the last
+    window / period evaluations, as the monitor sums it), or as |f_hat| for
+    the ``peak`` method, and is the largest over the fault channels. The
+    window comes from the ``[health]`` table of the scenario stored with the
+    results (the default, 2 s, without one: then ``attrs["window_source"]`` says so).
+    Where the evaluation instants are not all recorded (an evaluation period
+    finer than the records), J is evaluated on the records instead, with the
+    same window length.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``f_hat`` and the ``health`` timeline (its attributes
+        ``threshold`` and ``threshold_method``).
+    run : int
+        Batch only: run position.
+
+    Returns
+    -------
+    xarray.DataArray
+        J over (``health_time``, ``agent``), with attributes ``threshold``
+        (J_th), ``threshold_method``, ``window`` (s), ``window_source`` and ``evaluated_on``.
+    """
+    _require(ds, ("f_hat",), "detection_statistic")
+    _require(ds, ("health",), "detection_statistic", time_dim="health_time")
+    ds = _one_run(ds, run)
+    health, t = ds["health"], _time(ds)
+    instants = np.asarray(ds["health_time"].values, dtype=float)
+    method = str(health.attrs.get("threshold_method", "rms"))
+    window, source = _evaluation_window(ds)
+    f_hat = ds["f_hat"].transpose("time", "agent", ...).values.reshape(t.size, ds.sizes["agent"], -1)
+    rows, evaluated_on = _evaluation_rows(t, instants)
+    times = instants[rows >= 0] if evaluated_on == "evaluation instants" else t
+    samples = f_hat[rows[rows >= 0]] if evaluated_on == "evaluation instants" else f_hat
+    if method == "peak":
+        statistic = np.abs(samples)
+    else:
+        from wingwatch.health import windowed_rms
+
+        period = float(np.median(np.diff(times))) if times.size > 1 else float(ds.attrs.get("record_dt", 0.1))
+        statistic = windowed_rms(samples, max(1, int(round(window / period))) if window > 0 else 1)
+    return xr.DataArray(statistic.max(axis=-1), dims=("health_time", "agent"),
+                        coords={"health_time": times, "agent": ds["agent"].values},
+                        attrs={"long_name": "detection statistic J", "threshold": float(health.attrs["threshold"]),
+                               "threshold_method": method, "window": window, "window_source": source,
+                               "evaluated_on": evaluated_on})
+
+
+def _one_run(ds: xr.Dataset, run: int) -> xr.Dataset:
+    """Run ``run`` (a position) of a batch; ``ds`` itself for a single run."""
+    if "run" not in ds.dims:
+        return ds
+    if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -ds.sizes["run"] <= run < ds.sizes["run"]:
+        raise ScenarioError(f"run must be a position 0..{ds.sizes['run'] - 1} in the batch, got {run!r}")
+    return ds.isel(run=int(run))
+
+
+def _evaluation_window(ds: xr.Dataset) -> tuple[float, str]:
+    """The monitor's RMS window (s) from the stored scenario's ``[health]`` table, and where it came from."""
+    from wingwatch.scenario import DEFAULT_WINDOW, HealthSection
+
+    section = _scenario_section(ds, "health")
+    if section is not None:
+        try:
+            return HealthSection.model_validate(section).evaluation_window, "scenario"
+        except ValueError:
+            pass
+    return DEFAULT_WINDOW, "default (no scenario stored with the results)"
+
+
+def _evaluation_rows(t: np.ndarray, instants: np.ndarray) -> tuple[np.ndarray, str]:
+    """Record index of each evaluation instant (-1 after the last record), and what J is evaluated on.
+
+    "evaluation instants" when every instant within the records is a record
+    time (to a quarter of the finer of the two periods), else "records".
+    """
+    finest = min(np.min(np.diff(t)) if t.size > 1 else math.inf, np.min(np.diff(instants)) if instants.size > 1
+                 else math.inf)
+    tolerance = 0.25 * finest if math.isfinite(finest) else 1e-9
+    index = np.clip(np.searchsorted(t, instants - tolerance), 0, t.size - 1)
+    matched = np.abs(t[index] - instants) <= tolerance
+    inside = instants <= t[-1] + tolerance
+    if np.all(matched[inside]):
+        return np.where(matched, index, -1), "evaluation instants"
+    return np.full(instants.size, -1), "records"
+
+
 # ---------------------------------------------------------------------------
 # drawing primitives
 # ---------------------------------------------------------------------------
+#: Vertical marks on the time axes, in their fixed legend order after the plotted data. A
+#: detection has its own colour and a triangle at the top, apart from the fault onset before it.
+MARK_STYLE = {
+    "fault onset": {"color": "#555555", "linestyle": "--", "linewidth": 0.9},
+    "detection": {"color": OKABE_ITO[3], "linestyle": "-.", "linewidth": 1.0, "marker": "v", "markevery": [1],
+                  "markersize": 4.5},
+    "event": {"color": "#888888", "linestyle": ":", "linewidth": 0.9},
+}
+
+#: Legend label and look of the shading over a UAV's panels from its departure on.
+LEFT_LABEL = "left the formation"
+LEFT_STYLE = {"facecolor": "#BDBDBD", "alpha": 0.55, "linewidth": 0.0, "zorder": 4.0}
+
+#: Legend order of the marks, after the plotted data.
+MARK_ORDER = (*MARK_STYLE, LEFT_LABEL)
+
+#: Values below this (in the variable's unit) are round-off: a panel of them is drawn as a flat zero.
+NUMERICAL_ZERO = 1e-9
+
+#: Smallest y-span of a panel, as a fraction of the largest span in its figure.
+MIN_RELATIVE_SPAN = 1e-3
+
+#: A line with more direction reversals than this is "dense": its reference is drawn thin, on top.
+DENSE_REVERSALS = 100
+
+#: Line properties replacing a role's for dense traces: a thin reference over a translucent estimate.
+DENSE_REFERENCE = {"linewidth": 0.5, "zorder": 2.7}
+DENSE_ESTIMATE = {"linewidth": 1.1, "alpha": 0.7}
+
+_EVENT_FONT_SIZE = 7.0
+_EVENT_ROW_HEIGHT = 9.0  # points between staggered rows of event labels
+
+
+@dataclass(frozen=True)
+class _Panel:
+    """An axes and the UAV it shows (None: all of them, one row each as given by ``rows``).
+
+    ``labelled``: whether event labels go on it (the top row of a grid of panels).
+    """
+
+    ax: Axes
+    agent: str | None
+    labelled: bool = True
+    rows: Mapping[str, int] = field(default_factory=dict)
+
+    def shows(self, mark: _Mark) -> bool:
+        return not mark.own_panel or self.agent is None or mark.agent == self.agent
+
+
 def _new_figure(size: tuple[float, float]) -> Figure:
     fig = Figure(figsize=size, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
-def _agent_axes(fig: Figure, n_agents: int) -> list[Axes]:
-    """One panel per agent on a grid with two columns, sharing the time axis."""
+def _agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]:
+    """One panel per agent on a grid with two columns, sharing the time axis (and y with ``share_y``)."""
     n_cols = 1 if n_agents == 1 else 2
     n_rows = math.ceil(n_agents / n_cols)
-    grid = fig.subplots(n_rows, n_cols, sharex=True, squeeze=False)
+    grid = fig.subplots(n_rows, n_cols, sharex=True, sharey=share_y, squeeze=False)
     axes = list(grid.ravel())
     for ax in axes[n_agents:]:
         ax.remove()
@@ -334,9 +642,9 @@ def _agent_axes(fig: Figure, n_agents: int) -> list[Axes]:
     return axes[:n_agents]
 
 
-def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str) -> None:
-    """Plot ``da`` over ``time``: the line itself, or mean and 5-95 % band over ``run``."""
-    kw = ROLE[role]
+def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, **overrides) -> None:
+    """Plot ``da`` over ``time`` with the ``role``'s line (``overrides`` replacing some): the line, or mean and band."""
+    kw = {**ROLE[role], **overrides}
     if "run" in da.dims:
         values = da.transpose("run", "time").values
         low, high = np.percentile(values, [5.0, 95.0], axis=0)
@@ -348,30 +656,228 @@ def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str) -
         ax.plot(time, da.transpose("time").values, label=label, **kw)
 
 
-def _mark_events(ax: Axes, ds: xr.Dataset, agent: str | None) -> None:
-    """Dashed line at the agent's fault onset, dotted lines at formation events."""
-    if agent is not None and "fault_onset" in ds.variables:
-        onset = float(ds["fault_onset"].sel(agent=agent))
-        if math.isfinite(onset):
-            ax.axvline(onset, color="#555555", linestyle="--", linewidth=0.9, label="fault onset")
-    for t, text in event_times(ds):
-        ax.axvline(t, color="#888888", linestyle=":", linewidth=0.9, label="event")
-        if text:
-            ax.annotate(text, (t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -2),
-                        textcoords="offset points", fontsize=7, va="top", color="#555555")
+def _overlay(reference: xr.DataArray) -> tuple[dict, dict]:
+    """Line overrides (reference, estimate) for drawing an estimate against ``reference``: none unless it is dense."""
+    values = reference.mean("run") if "run" in reference.dims else reference
+    steps = np.sign(np.diff(values.values))
+    steps = steps[steps != 0]
+    dense = np.count_nonzero(steps[1:] != steps[:-1]) > DENSE_REVERSALS
+    return (dict(DENSE_REFERENCE), dict(DENSE_ESTIMATE)) if dense else ({}, {})
 
 
-def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str) -> Figure:
-    """One legend for the whole figure and a title with the run's provenance."""
-    handles = {}
+def _decorate(panels: Sequence[_Panel], ds: xr.Dataset, marks: Sequence[_Mark] | None = None,
+              departures: Mapping[str, float] | None = None, floor: bool = True) -> None:
+    """Finish the data panels: a minimum y-span (with ``floor``), the marks (default: those of ``ds``), and
+    each departed UAV's panels shaded from its departure on, labelled "left"."""
+    if floor:
+        _floor_spans([panel.ax for panel in panels])
+    agents = [panel.agent for panel in panels if panel.agent is not None]
+    departures = _departures(ds) if departures is None else departures
+    end = float(_time(ds)[-1])
+    left = [_Mark(t, "event", "left", agent, own_panel=True, joins=False) for agent, t in departures.items()
+            if agent in agents and t < end]
+    _mark_events(panels, [*(_marks(ds, agents) if marks is None else marks), *left])
+    _shade_departures(panels, departures, end)
+
+
+def _y_groups(axes: Sequence[Axes]) -> list[list[Axes]]:
+    """The axes grouped by shared y-axis, in order (each axes alone when none is shared)."""
+    groups: dict[frozenset, list[Axes]] = {}
     for ax in axes:
-        for handle, label in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(label, handle)
-    if handles:
-        fig.legend(list(handles.values()), list(handles.keys()), loc="outside lower center",
-                   ncols=min(len(handles), 5))
+        key = frozenset(id(a) for a in ax.get_shared_y_axes().get_siblings(ax))
+        groups.setdefault(key, []).append(ax)
+    return list(groups.values())
+
+
+def _floor_spans(axes: Sequence[Axes]) -> None:
+    """Give every panel a y-span of at least MIN_RELATIVE_SPAN of the figure's largest, and round-off a flat zero.
+
+    A panel whose values all lie below NUMERICAL_ZERO (an estimate that is
+    zero up to round-off) gets the figure's largest span around 0, or
+    (-1, 1) when every panel is zero, and says so.
+    """
+    groups = [(group, _data_range(group)) for group in _y_groups(axes)]
+    spans = [high - low for _, (low, high) in groups if math.isfinite(high - low)]
+    largest = max(spans, default=0.0)
+    for group, (low, high) in groups:
+        if not math.isfinite(high - low):
+            continue
+        if max(abs(low), abs(high)) < NUMERICAL_ZERO:
+            half = 0.5 * largest if largest >= NUMERICAL_ZERO else 1.0
+            group[0].set_ylim(-half, half)
+            for ax in group:
+                ax.text(0.01, 0.03, f"zero to round-off (all |values| < {NUMERICAL_ZERO:.0e})",
+                        transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
+        elif high - low < MIN_RELATIVE_SPAN * largest:
+            centre = 0.5 * (low + high)
+            group[0].set_ylim(centre - 0.5 * MIN_RELATIVE_SPAN * largest, centre + 0.5 * MIN_RELATIVE_SPAN * largest)
+
+
+def _data_range(axes: Sequence[Axes]) -> tuple[float, float]:
+    """Smallest and largest y of the data drawn on ``axes`` (inf, -inf for none)."""
+    lows = [ax.dataLim.y0 for ax in axes if np.isfinite(ax.dataLim.y0)]
+    highs = [ax.dataLim.y1 for ax in axes if np.isfinite(ax.dataLim.y1)]
+    return min(lows, default=math.inf), max(highs, default=-math.inf)
+
+
+def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark]) -> None:
+    """Draw the marks on the panels that show them, and label each event once.
+
+    An agent's fault onset and detection go on its own panel only (its own
+    row of a timeline); the other events on every panel. An event is
+    labelled on its agent's panel, or, for one of the whole formation or of
+    an agent without a panel, on the first labelled panel; labels close in
+    time are staggered, and the plot gets headroom for them.
+    """
+    shown = {panel.agent for panel in panels}
+    first = next((panel for panel in panels if panel.labelled), None)
+    labelled = {}
+    for panel in panels:
+        drawn = [mark for mark in marks if panel.shows(mark)]
+        for mark in {(mark.time, mark.kind, panel.rows.get(mark.agent)): mark for mark in drawn}.values():
+            _mark_line(panel, mark)  # one line for the events of a kind at one instant
+        labelled[panel.ax] = [mark for mark in drawn if mark.text and panel.labelled and (
+            panel.agent is None or mark.agent == panel.agent or (mark.agent not in shown and panel is first))]
+    if any(labelled.values()):  # lay the figure out first: the labels are placed by the panels' drawn widths
+        panels[0].ax.get_figure().get_layout_engine().execute(panels[0].ax.get_figure())
+    _add_headroom({ax: _label_marks(ax, marks) for ax, marks in labelled.items()})
+
+
+def _mark_line(panel: _Panel, mark: _Mark) -> None:
+    """A vertical line at the mark: across the axes, or across its agent's row of a timeline."""
+    style = MARK_STYLE[mark.kind]
+    row = panel.rows.get(mark.agent) if mark.agent is not None else None
+    if row is None:
+        panel.ax.axvline(mark.time, label=mark.kind, clip_on=False, **style)
+    else:  # the top of a row is its smaller y: timelines are drawn with the first row on top
+        panel.ax.plot([mark.time, mark.time], [row + 0.45, row - 0.45], label=mark.kind, zorder=4.5, **style)
+
+
+def _label_marks(ax: Axes, marks: Sequence[_Mark]) -> float:
+    """Write the marks' labels at the top of ``ax``, staggered where they would overlap; return their height share.
+
+    Marks at the same time share one label ("F2 link loss, departure").
+    """
+    groups: dict[tuple[float, int], list[_Mark]] = {}
+    for k, mark in enumerate(marks):
+        groups.setdefault((mark.time, -1) if mark.joins else (mark.time, k), []).append(mark)
+    x0, x1 = ax.get_xlim()
+    renderer = ax.get_figure().canvas.get_renderer()
+    box = ax.get_window_extent(renderer)
+    gap = 3.0 * renderer.points_to_pixels(1.0) / box.width  # between a line and its label
+    row_ends: list[float] = []
+    for key in sorted(groups):
+        time, text = key[0], _joined_label(groups[key])
+        width = _text_width(ax, text, renderer) / box.width
+        start = _label_start((time - x0) / (x1 - x0), width, gap)
+        end = start + width + gap
+        row = next((k for k, row_end in enumerate(row_ends) if row_end <= start), len(row_ends))
+        row_ends[row:row + 1] = [end]
+        detection = all(mark.kind == "detection" for mark in groups[key])
+        ax.annotate(text, (start, 1.0), xycoords="axes fraction", xytext=(0.0, -2.0 - _EVENT_ROW_HEIGHT * row),
+                    textcoords="offset points", ha="left", va="top", fontsize=_EVENT_FONT_SIZE, zorder=6,
+                    color=MARK_STYLE["detection"]["color"] if detection else "#444444", annotation_clip=False,
+                    bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.85})
+    height_pt = box.height / renderer.points_to_pixels(1.0)
+    return min(0.45, (len(row_ends) * _EVENT_ROW_HEIGHT + 4.0) / height_pt) if row_ends else 0.0
+
+
+def _label_start(x: float, width: float, gap: float) -> float:
+    """Where (axes fraction) a label of ``width`` for a line at ``x`` begins: right of the line, else left of it,
+    else flush with the right edge of the axes.
+
+    Examples
+    --------
+    >>> [round(_label_start(x, width, 0.01), 6) for x, width in ((0.2, 0.3), (0.9, 0.3), (0.1, 0.95))]
+    [0.21, 0.59, 0.05]
+    """
+    if x + gap + width <= 1.0:
+        return x + gap
+    if x - gap - width >= 0.0:
+        return x - gap - width
+    return max(0.0, 1.0 - width)
+
+
+def _text_width(ax: Axes, text: str, renderer) -> float:
+    """Width in pixels of ``text`` written in the event labels' font."""
+    probe = ax.text(0.0, 0.0, text, fontsize=_EVENT_FONT_SIZE, transform=ax.transAxes)
+    width = probe.get_window_extent(renderer).width
+    probe.remove()
+    return width
+
+
+def _joined_label(marks: Sequence[_Mark]) -> str:
+    """One label for marks at the same time: "F2 link loss, departure", "F1 detection, F3 link loss"."""
+    agents = {mark.agent for mark in marks}
+    texts = list(dict.fromkeys(mark.text for mark in marks))
+    if len(agents) == 1 and None not in agents:
+        return f"{marks[0].agent} {', '.join(texts)}"
+    return ", ".join(dict.fromkeys(mark.label for mark in marks))
+
+
+def _add_headroom(shares: Mapping[Axes, float]) -> None:
+    """Raise the top of each (shared) y-axis so that the labels take ``shares`` of the height above the data."""
+    for group in _y_groups(list(shares)):
+        share = max(shares[ax] for ax in group)
+        if share <= 0:
+            continue
+        ax = group[0]
+        low, high = ax.get_ylim()
+        if ax.get_yscale() == "log":
+            ax.set_ylim(low, low * (high / low) ** (1.0 / (1.0 - share)))
+        else:
+            ax.set_ylim(low, low + (high - low) / (1.0 - share))
+
+
+def _shade_departures(panels: Sequence[_Panel], departures: Mapping[str, float], end: float) -> None:
+    """Shade each departed UAV's panels from its departure to ``end`` (s)."""
+    for panel in panels:
+        start = departures.get(panel.agent) if panel.agent is not None else None
+        if start is None or start >= end:
+            continue
+        panel.ax.axvspan(start, end, label=LEFT_LABEL, **LEFT_STYLE)
+
+
+def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str,
+            extra: Sequence[tuple[object, str]] = ()) -> Figure:
+    """One legend for the whole figure and a title with the run's provenance.
+
+    The legend lists the plotted data as first drawn, then ``extra``
+    (handle, label) entries, then the marks in the fixed order MARK_ORDER.
+    """
+    handles, panels = {}, []
+    for ax in axes:
+        entries = dict(zip(*reversed(ax.get_legend_handles_labels())))
+        handles.update({label: handle for label, handle in entries.items() if label not in handles})
+        panels.append([label for label in entries if label not in MARK_ORDER])
+    for handle, label in extra:
+        handles.setdefault(label, handle)
+    order = _merged_order(panels) + [label for _, label in extra if label not in MARK_ORDER] + [
+        label for label in MARK_ORDER if label in handles]
+    if order:
+        fig.legend([handles[label] for label in order], order, loc="outside lower center",
+                   ncols=min(len(order), 5 if max(map(len, order)) < 30 else 3))
     fig.suptitle(f"{title} ({caption})" if caption else title)
     return fig
+
+
+def _merged_order(sequences: Sequence[Sequence[str]]) -> list[str]:
+    """The labels of all ``sequences`` in an order that keeps each one's, whichever comes first.
+
+    Examples
+    --------
+    >>> _merged_order([["f", "f_hat"], ["f", "f_eq", "f_hat"]])
+    ['f', 'f_eq', 'f_hat']
+    """
+    before: dict[str, set[str]] = {}
+    for sequence in sequences:
+        for k, label in enumerate(sequence):
+            before.setdefault(label, set()).update(sequence[:k])
+    order: list[str] = []
+    while len(order) < len(before):
+        waiting = [label for label in before if label not in order]
+        order.append(next((label for label in waiting if before[label] <= set(order)), waiting[0]))
+    return order
 
 
 def _time(ds: xr.Dataset) -> np.ndarray:
@@ -381,7 +887,7 @@ def _time(ds: xr.Dataset) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # the figures
 # ---------------------------------------------------------------------------
-def plot_states(ds: xr.Dataset, state: str | None = None, *, run: RunSelection = 0,
+def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None = None, run: RunSelection = 0,
                 window: TimeWindow | None = None) -> Figure:
     """True states x and estimates x_hat of every UAV (paper Figs. 9-12).
 
@@ -393,6 +899,9 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, run: RunSelection =
         One state label (``"X"``, ``"Y"``, ``"omega"``, ``"psi"``): a figure
         with one panel per UAV, as in the paper. None: a grid with one row
         per state and one column per UAV.
+    title : str, optional
+        Figure title, e.g. "Heading angle $\\psi$ and its estimate without
+        wind"; default the state's name (or "States and their estimates").
     run : int or "band"
         Batch only: run position to draw, or ``"band"`` for mean and 5-95 %.
     window : (float, float), optional
@@ -415,21 +924,41 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, run: RunSelection =
             for ax, agent in zip(axes, agents):
                 _state_panel(ax, ds, agent, state)
                 ax.set_title(_agent_title(agent))
-            name = STATE_INFO.get(state, (state,))[0]
-            return _finish(fig, axes, f"{name[0].upper()}{name[1:]} ${_state_symbol(state)}$ and its estimate",
-                           caption)
+            _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
+            return _finish(fig, axes, title or state_title(state), caption)
         fig = _new_figure((max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9))
         grid = fig.subplots(len(states), len(agents), sharex=True, squeeze=False)
+        panels = []
         for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
             ax = grid[row, col]
             _state_panel(ax, ds, agent, name, generic_labels=True)
+            panels.append(_Panel(ax, agent, labelled=row == 0))
             if row == 0:
                 ax.set_title(_agent_title(agent))
             if col > 0:
                 ax.set_ylabel("")
             if row == len(states) - 1:
                 ax.set_xlabel(TIME_LABEL)
-        return _finish(fig, list(grid.ravel()), "States and their estimates", caption)
+        for row in range(len(states)):  # spans and marks compared within a state's row
+            _decorate(panels[row * len(agents):(row + 1) * len(agents)], ds)
+        return _finish(fig, list(grid.ravel()), title or "States and their estimates", caption)
+
+
+def state_title(state: str) -> str:
+    """Default title of a state figure: "Lateral position $X$ and its estimate".
+
+    Parameters
+    ----------
+    state : str
+        State label (``"X"``, ``"Y"``, ``"omega"``, ``"psi"``, or a model's own).
+
+    Examples
+    --------
+    >>> state_title("psi")
+    'Heading angle $\\\\psi$ and its estimate'
+    """
+    name = STATE_INFO.get(state, (state,))[0]
+    return f"{name[0].upper()}{name[1:]} ${_state_symbol(state)}$ and its estimate"
 
 
 def _state_symbol(state: str) -> str:
@@ -442,10 +971,15 @@ def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, generic_label
     symbol = _state_symbol(state)
     true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
         f"true ${symbol}$", rf"estimate $\hat{{{symbol}}}$")
-    _draw(ax, _time(ds), ds["x"].sel(agent=agent, state=state), "true", true_label)
-    _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label)
-    _mark_events(ax, ds, agent)
+    true = ds["x"].sel(agent=agent, state=state)
+    reference_kw, estimate_kw = _overlay(true)
+    _draw(ax, _time(ds), true, "true", true_label, **reference_kw)
+    _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label, **estimate_kw)
     ax.set_ylabel(f"${symbol}$ ({unit})")
+
+
+#: Legend entry defining the peak ratio in the panel titles of Fig. 13.
+PEAK_RATIO_DEFINITION = "peak ratio = max|d| with wind / max|d| without wind"
 
 
 def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, channel: str | None = None,
@@ -454,7 +988,9 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
 
     Each panel title gives the ratio of the peak magnitudes, max|d| with wind
     over max|d| without wind (over the drawn records), to compare with the
-    paper's "amplitude ratio ... up to 60.99".
+    paper's "amplitude ratio ... up to 60.99"; the legend states the
+    definition. Fault onsets and detections are not marked (d does not
+    depend on them); departed UAVs are shaded.
 
     Parameters
     ----------
@@ -478,12 +1014,23 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
                 d, name = _channel(ds, "d", "disturbance", channel)
                 _draw(ax, _time(ds), d.sel(agent=agent), role, role)
                 peaks.append(float(np.max(np.abs(d.sel(agent=agent).values))))
-            ratio = f", peak ratio {peaks[1] / peaks[0]:.1f}" if peaks[0] > 0 else ""
-            _mark_events(ax, cases[1][1], agent)
+            ratio = f": peak ratio {peaks[1] / peaks[0]:.1f}" if peaks[0] > 0 else ""
             ax.set_title(f"{_agent_title(agent)}{ratio}")
             symbol = _symbol("d", name, cases[0][1].sizes.get("disturbance", 1))
             ax.set_ylabel(f"${symbol}$ ({_units(cases[0][1]['d'], 'm/s')})")
-        return _finish(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", cases[0][2])
+        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
+                  departures=_earliest_departures(cases))
+        definition = (Line2D([], [], linestyle="none"), PEAK_RATIO_DEFINITION)
+        return _finish(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", cases[0][2], [definition])
+
+
+def _earliest_departures(cases) -> dict[str, float]:
+    """Each UAV's earliest departure over the cases."""
+    found: dict[str, float] = {}
+    for _, ds, _ in cases:
+        for agent, t in _departures(ds).items():
+            found[agent] = min(t, found.get(agent, math.inf))
+    return found
 
 
 def _comparison_cases(ds_without, ds_with, variables, purpose, run, window):
@@ -500,26 +1047,38 @@ def _comparison_cases(ds_without, ds_with, variables, purpose, run, window):
 
 
 def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, channel: str | None = None,
-                run: RunSelection = 0, window: TimeWindow | None = None) -> Figure:
+                run: RunSelection = 0, window: TimeWindow | None = None, model=None) -> Figure:
     """Injected fault f and estimate f_hat of every UAV, onsets marked (paper Figs. 14, 15).
+
+    Where an actuator failure makes the applied input u differ from the
+    command u_cmd told to the estimator, the panel also shows, dashed, the
+    equivalent fault f + F^+ B (u - u_cmd) (:func:`equivalent_fault`): the
+    reference f_hat should be compared with. A panel title gives the value
+    of the injected fault at its onset (small ones, such as follower 3's
+    -2 exp(-0.2 t) at 20 s, are hard to see at full scale).
 
     Parameters
     ----------
     ds : xarray.Dataset
         Results with ``f``, ``f_hat`` over (time, agent, fault) and ``fault_onset``.
     title : str
-        Figure title, e.g. "Faults and their estimates (without wind)".
+        Figure title, e.g. "Faults and their estimates without wind".
     channel : str, optional
         Fault channel label; needed only when there are several.
     run : int or "band"
         Batch only: run position, or ``"band"`` for mean and 5-95 %.
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
+    model : LinearModel, optional
+        Agent model giving B and F for the equivalent fault; default: the
+        scenario stored with the results. Without either, a panel with an
+        input error says that the equivalent fault is not drawn.
     """
     _require(ds, ("f", "f_hat"), "plot_faults")
     ds, caption = _select_run(ds, run, window)
     f, name = _channel(ds, "f", "fault", channel)
     f_hat, _ = _channel(ds, "f_hat", "fault", channel)
+    equivalent, missing = _equivalent_reference(ds, channel, model)
     unit = _units(ds["f"], "model units")
     symbol = _symbol("f", name, ds.sizes.get("fault", 1))
     agents = [str(a) for a in ds["agent"].values]
@@ -527,15 +1086,66 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         fig = _new_figure(_AGENT_PANEL_SIZE)
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
-            _draw(ax, _time(ds), f.sel(agent=agent), "reference", f"fault ${symbol}$")
-            _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$")
-            _mark_events(ax, ds, agent)
-            title_agent = _agent_title(agent)
-            if "fault_onset" in ds.variables and not math.isfinite(float(ds["fault_onset"].sel(agent=agent))):
-                title_agent += " (no fault injected)"
-            ax.set_title(title_agent)
+            fault = f.sel(agent=agent)
+            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$")
+            shifted = equivalent is not None and not np.array_equal(equivalent.sel(agent=agent).values, fault.values)
+            estimate_kw = {}
+            if shifted:
+                reference_kw, estimate_kw = _overlay(equivalent.sel(agent=agent))
+                _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
+                      **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
+            _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",
+                  **estimate_kw)
+            note = missing if missing and _has_input_error(ds, agent) else ""
+            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted) + note)
             ax.set_ylabel(f"${symbol}$ ({unit})")
+        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
         return _finish(fig, axes, title, caption)
+
+
+def equivalent_label(symbol: str = "f") -> str:
+    """Legend label of the equivalent-fault reference line of :func:`plot_faults`.
+
+    Parameters
+    ----------
+    symbol : str
+        TeX symbol of the fault channel (``"f"``, ``"f_{2}"``).
+
+    Examples
+    --------
+    >>> equivalent_label()
+    '$f$ + equivalent actuator fault $F^+ B\\\\,(u - u_\\\\mathrm{cmd})$'
+    """
+    return rf"${symbol}$ + equivalent actuator fault $F^+ B\,(u - u_\mathrm{{cmd}})$"
+
+
+def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[xr.DataArray | None, str]:
+    """The equivalent fault of the drawn channel, or None and why not (a panel-title note)."""
+    try:
+        equivalent = equivalent_fault(ds, model)
+    except ScenarioError:
+        return None, "\n(u differs from u_cmd; no f_equivalent, no model: equivalent fault not drawn)"
+    return _channel(ds.assign(f=equivalent), "f", "fault", channel)[0], ""
+
+
+def _has_input_error(ds: xr.Dataset, agent: str) -> bool:
+    return {"u", "u_cmd"} <= set(ds.data_vars) and not np.array_equal(ds["u"].sel(agent=agent).values,
+                                                                       ds["u_cmd"].sel(agent=agent).values)
+
+
+def _fault_panel_title(ds: xr.Dataset, agent: str, fault: xr.DataArray, symbol: str, shifted: bool) -> str:
+    """The agent's name, and what its fault is at onset (or that it has none)."""
+    title = _agent_title(agent)
+    if "fault_onset" not in ds.variables:
+        return title
+    onset = float(ds["fault_onset"].sel(agent=agent))
+    if not math.isfinite(onset):
+        return f"{title} (no fault injected)"
+    values = fault.mean("run") if "run" in fault.dims else fault
+    after = values.values[_time(ds) >= onset]
+    if after.size and after[0] != 0:
+        return f"{title}: ${symbol}$ = {after[0]:.3g} at onset ({onset:g} s)"
+    return f"{title}: actuator failure at {onset:g} s" if shifted else f"{title}: onset {onset:g} s"
 
 
 def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, agent: str = "F1", *,
@@ -543,8 +1153,11 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
                                 window: TimeWindow | None = None) -> Figure:
     """Fault estimation error f - f_hat of one UAV, without and with wind (paper Fig. 16).
 
-    The legend gives the root-mean-square error over the drawn records from
-    the agent's fault onset on (over all of them when it has no fault).
+    The legend gives the root-mean-square error of each case as
+    :mod:`wingwatch.metrics` defines it (its ``rmse``: over the drawn
+    records from the agent's fault onset plus the metrics' settling time
+    on; the mean over runs for a band). The marks of both cases are drawn;
+    one found in only one case names it.
 
     Parameters
     ----------
@@ -570,35 +1183,53 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
             f, name = _channel(ds, "f", "fault", channel)
             f_hat, _ = _channel(ds, "f_hat", "fault", channel)
             error = (f - f_hat).sel(agent=agent)
-            _draw(ax, _time(ds), error, role, f"{role} (RMS after onset {_rms_after_onset(ds, error, agent):.3f})")
-        _mark_events(ax, cases[0][1], agent)
+            _draw(ax, _time(ds), error, role, f"{role}{_rms_legend(ds, f.sel(agent=agent), f_hat.sel(agent=agent))}")
         ax.axhline(0.0, color="#555555", linewidth=0.6, zorder=3.5)
         symbol = _symbol("f", name, cases[0][1].sizes.get("fault", 1))
         ax.set_ylabel(rf"$e_f = {symbol} - \hat{{{symbol}}}$ ({_units(cases[0][1]['f'], 'model units')})")
         ax.set_title(_agent_title(agent))
         ax.set_xlabel(TIME_LABEL)
+        _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent),
+                  departures=_earliest_departures(cases))
         return _finish(fig, [ax], "Fault estimation error without and with wind", cases[0][2])
 
 
-def _rms_after_onset(ds: xr.Dataset, error: xr.DataArray, agent: str) -> float:
-    """RMS of ``error`` (of its mean over runs, for a band) for t >= the agent's fault onset."""
-    values = error.mean("run") if "run" in error.dims else error
-    onset = float(ds["fault_onset"].sel(agent=agent)) if "fault_onset" in ds.variables else -math.inf
-    after = values.values[values["time"].values >= onset] if math.isfinite(onset) else values.values
-    return float(np.sqrt(np.mean(after ** 2))) if after.size else math.nan
+def _rms_legend(ds: xr.Dataset, f: xr.DataArray, f_hat: xr.DataArray) -> str:
+    """" (RMS for t >= onset + 5 s: 0.194)": wingwatch.metrics' rmse of one agent's channel over the drawn records.
+
+    For a batch, the mean of the runs' RMS. Empty when the metrics' window
+    starts after the drawn records end, or a run is not finite.
+    """
+    from wingwatch.errors import SimulationError
+    from wingwatch.metrics import fault_metrics_of_runs
+
+    onset = float(ds["fault_onset"].sel(agent=f["agent"].item())) if "fault_onset" in ds.variables else math.inf
+    runs = [f.transpose("run", "time").values, f_hat.transpose("run", "time").values] if "run" in f.dims else [
+        f.values[None], f_hat.values[None]]
+    try:
+        metrics = fault_metrics_of_runs(_time(ds), runs[0][..., None, None], runs[1][..., None, None], [onset])
+    except SimulationError:
+        return ""
+    start = float(metrics["window_start"].ravel()[0])
+    since = f"onset + {start - onset:g} s" if math.isfinite(onset) else f"{start:g} s"
+    mean = "mean over runs of the " if "run" in f.dims else ""
+    return f" ({mean}RMS for t ≥ {since}: {float(np.mean(metrics['rmse'])):.3f})"
 
 
-def plot_control_inputs(ds: xr.Dataset, *, channel: str | None = None, run: RunSelection = 0,
-                        window: TimeWindow | None = None) -> Figure:
+def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channel: str | None = None,
+                        run: RunSelection = 0, window: TimeWindow | None = None) -> Figure:
     """Control input u applied to every UAV, in m/s^2 (paper Figs. 17, 18).
 
     The commanded input ``u_cmd`` is drawn too (dashed) where it differs from
-    the applied one, i.e. where an actuator failure acts.
+    the applied one, i.e. where an actuator failure acts. The panels share
+    their y-axis, so that the UAVs' inputs compare at a glance.
 
     Parameters
     ----------
     ds : xarray.Dataset
         Results with ``u`` (and optionally ``u_cmd``) over (time, agent, input).
+    title : str
+        Figure title, e.g. "Control inputs without wind".
     channel : str, optional
         Input channel label; needed only when there are several.
     run : int or "band"
@@ -614,55 +1245,159 @@ def plot_control_inputs(ds: xr.Dataset, *, channel: str | None = None, run: RunS
     agents = [str(a) for a in ds["agent"].values]
     with style():
         fig = _new_figure(_AGENT_PANEL_SIZE)
-        axes = _agent_axes(fig, len(agents))
-        for ax, agent in zip(axes, agents):
+        axes = _agent_axes(fig, len(agents), share_y=True)
+        for k, (ax, agent) in enumerate(zip(axes, agents)):
             applied = u.sel(agent=agent)
-            _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$")
+            applied_kw, _ = _overlay(applied)
+            _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$", **applied_kw)
             if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
                 _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
-            _mark_events(ax, ds, agent)
             idle = "" if np.any(applied.values) else f" (${symbol}$ = 0 throughout)"
             ax.set_title(f"{_agent_title(agent)}{idle}")
-            ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
-        return _finish(fig, axes, "Control inputs", caption)
+            if k % 2 == 0 or len(agents) == 1:
+                ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
+        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
+        return _finish(fig, axes, title, caption)
+
+
+#: Health states of the timeline, by the ``flag_meanings`` of the health variable: light to dark
+#: (nominal, degraded, faulty; apart in grayscale and for colour-vision deficiencies), and
+#: hatched for a UAV that left.
+HEALTH_STYLE = {
+    "nominal": {"facecolor": "#C6DBEF"},
+    "degraded": {"facecolor": "#E08214"},
+    "faulty": {"facecolor": "#7F3B08"},
+    "left": {"facecolor": "white", "edgecolor": "#777777", "hatch": "////", "linewidth": 0.0},
+}
+
+
+def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run: int = 0) -> Figure:
+    """The health state of every UAV over time (nominal, degraded, faulty, left), with events.
+
+    Needs the ``health`` variable written by the health monitor. Each UAV's
+    row is a bar in the colour of its state (:data:`HEALTH_STYLE`), each
+    sample holding until the next evaluation; its fault onset and detection
+    are marked on its own row. The legend lists every state.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``health`` over (health_time, agent).
+    title : str
+        Figure title, e.g. "Health timeline without wind".
+    run : int
+        Batch only: run position.
+    """
+    _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
+    caption = _run_caption(ds, run)
+    ds = _one_run(ds, run)
+    health = ds["health"]
+    meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
+    agents = [str(a) for a in ds["agent"].values]
+    t = np.asarray(ds["health_time"].values, dtype=float)
+    with style():
+        fig = _new_figure((7.0, 1.2 + 0.55 * len(agents)))
+        ax = fig.subplots()
+        for row, agent in enumerate(agents):
+            for code, spans in _state_spans(t, health.sel(agent=agent).values.astype(int)).items():
+                meaning = meanings[code] if 0 <= code < len(meanings) else str(code)
+                ax.broken_barh(spans, (row - 0.4, 0.8), **HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}))
+        ax.set_yticks(range(len(agents)), [_agent_title(a) for a in agents])
+        ax.set_ylim(len(agents) - 0.4, -0.6)
+        ax.set_xlabel(TIME_LABEL)
+        ax.grid(False, axis="y")
+        period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+        _mark_events([_Panel(ax, None, rows={agent: row for row, agent in enumerate(agents)})],
+                     _marks(ds, agents, (t[0] - period, t[-1] + period)))
+        states = [(Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"})), meaning) for meaning in meanings]
+        return _finish(fig, [ax], title, caption, states)
+
+
+def _run_caption(ds: xr.Dataset, run: int) -> str:
+    """The provenance of a figure of one run: its seed, or its position in a batch."""
+    if "run" in ds.dims:
+        return f"run {int(run) % ds.sizes['run']} of {ds.sizes['run']}"
+    return f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+
+
+def _state_spans(t: np.ndarray, codes: np.ndarray) -> dict[int, list[tuple[float, float]]]:
+    """(start, duration) of each stretch of equal state, by state; a sample holds until the next one."""
+    period = float(np.median(np.diff(t))) if t.size > 1 else 0.1
+    ends = np.append(t[1:], t[-1] + period)
+    change = np.flatnonzero(np.diff(codes)) + 1
+    spans: dict[int, list[tuple[float, float]]] = {}
+    for first, last in zip(np.append(0, change), np.append(change, codes.size) - 1):
+        spans.setdefault(int(codes[first]), []).append((float(t[first]), float(ends[last] - t[first])))
+    return spans
+
+
+def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statistic and threshold", run: int = 0,
+                             window: TimeWindow | None = None) -> Figure:
+    """The health monitor's detection statistic J(t) against its threshold J_th, one panel per UAV.
+
+    J is recomputed from f_hat by :func:`detection_statistic` (the monitor
+    does not record it) and drawn on a logarithmic axis, with each UAV's
+    fault onset and detection marked and departed UAVs shaded.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``f_hat`` and the health monitor's ``health`` variable.
+    title : str
+        Figure title, e.g. "Detection statistic and threshold without wind".
+    run : int
+        Batch only: run position.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    statistic = detection_statistic(ds, run)
+    caption = _run_caption(ds, run)
+    ds = _cut(_one_run(ds, run), window)
+    statistic = statistic.sel(health_time=slice(*_time(ds)[[0, -1]]))
+    threshold = statistic.attrs["threshold"]
+    agents = [str(a) for a in ds["agent"].values]
+    times = np.asarray(statistic["health_time"].values, dtype=float)
+    with style():
+        fig = _new_figure(_AGENT_PANEL_SIZE)
+        axes = _agent_axes(fig, len(agents), share_y=True)
+        for k, (ax, agent) in enumerate(zip(axes, agents)):
+            ax.plot(times, statistic.sel(agent=agent).values, color=OKABE_ITO[0], linewidth=0.9, zorder=2.5,
+                    label=_statistic_label(statistic))
+            ax.axhline(threshold, color="#000000", linestyle=(0, (5, 2)), linewidth=1.1, zorder=3.0,
+                       label=f"threshold $J_{{th}}$ = {threshold:.3g} ({statistic.attrs['threshold_method']})")
+            ax.set_yscale("log")
+            ax.set_title(_agent_title(agent))
+            if k % 2 == 0 or len(agents) == 1:
+                ax.set_ylabel(f"$J$ ({_units(ds['f_hat'], 'model units')})")
+        low = _log_floor(statistic.values, threshold)
+        axes[0].set_ylim(0.7 * low, 1.6 * max(float(statistic.max()), threshold))
+        for ax, agent in zip(axes, agents):
+            largest = float(statistic.sel(agent=agent).max())
+            if largest < 0.7 * low:
+                ax.text(0.01, 0.03, f"J below the axis throughout (max {largest:.1e})", transform=ax.transAxes,
+                        fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
+        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, floor=False)
+        return _finish(fig, axes, title, caption)
+
+
+def _log_floor(values: np.ndarray, threshold: float) -> float:
+    """Bottom of J's log axis: its smallest positive value, but at most three decades below J_th."""
+    positive = values[values > 0]
+    return max(float(positive.min()) if positive.size else threshold, 1e-3 * threshold)
+
+
+def _statistic_label(statistic: xr.DataArray) -> str:
+    """Legend label of J: what it is, for the threshold method in force."""
+    if statistic.attrs["threshold_method"] == "peak":
+        what = r"$J = |\hat f|$"
+    else:
+        what = rf"$J$ = RMS of $\hat f$ over the last {statistic.attrs['window']:g} s"
+    return what if statistic.attrs["window_source"] == "scenario" else f"{what} (default window)"
 
 
 # ---------------------------------------------------------------------------
 # writing files
 # ---------------------------------------------------------------------------
-def plot_health_timeline(ds: xr.Dataset, *, run: int = 0) -> Figure:
-    """The health state of every UAV over time (nominal, degraded, faulty, left), with events.
-
-    Needs the ``health`` variable written by the health monitor.
-    """
-    _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
-    health = ds["health"]
-    if "run" in health.dims:
-        health = health.isel(run=run)
-    meanings = str(health.attrs.get("flag_meanings", "nominal degraded faulty left")).split()
-    agents = [str(a) for a in ds["agent"].values]
-    fig = _new_figure((7.0, 1.0 + 0.55 * len(agents)))
-    with style():
-        ax = fig.subplots()
-        colours = ["#009E73", "#E69F00", "#D55E00", "#7F7F7F"]
-        t = np.asarray(ds["health_time"].values, dtype=float)
-        for k, agent in enumerate(agents):
-            codes = health.sel(agent=agent).values.astype(int)
-            for code, colour in enumerate(colours):
-                mask = codes == code
-                if np.any(mask):
-                    ax.scatter(t[mask], np.full(mask.sum(), k), marker="s", s=6, color=colour, linewidths=0,
-                               label=meanings[code] if code < len(meanings) else str(code))
-        ax.set_yticks(range(len(agents)), [_agent_title(a) for a in agents])
-        ax.set_ylim(-0.6, len(agents) - 0.4)
-        ax.invert_yaxis()
-        ax.set_xlabel(TIME_LABEL)
-        _mark_events(ax, ds, None)
-        ax.grid(True, axis="x")
-    seed = ds.attrs.get("seed")
-    return _finish(fig, [ax], "Health timeline", f"seed {seed}" if seed is not None else "")
-
-
 def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float = PNG_DPI) -> list[Path]:
     """Write ``fig`` as ``name``.png (at ``dpi``) and ``name``.pdf in ``out_dir`` (created); return both paths.
 
@@ -754,7 +1489,7 @@ def _channel_names(ds: xr.Dataset, dim: str) -> list[tuple[str | None, str]]:
 
 def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wind: bool | None = None,
                       run: RunSelection = 0, window: TimeWindow | None = None, workers: int = 1) -> list[Path]:
-    """Write every per-run figure (paper Figs. 9-12, 14 or 15, 17 or 18) as PNG and PDF.
+    """Write every per-run figure (paper Figs. 9-12, 14 or 15, 17 or 18; health figures) as PNG and PDF.
 
     Parameters
     ----------
@@ -784,8 +1519,15 @@ def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wi
 
 
 def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "", *, wind: bool | None = None,
-                    run: RunSelection = 0, window: TimeWindow | None = None) -> list[FigureJob]:
-    """The jobs of :func:`write_run_figures` for ``ds``, which :func:`write_figures` will find under ``key``."""
+                    run: RunSelection = 0, window: TimeWindow | None = None, zoom: bool = False) -> list[FigureJob]:
+    """The jobs of :func:`write_run_figures` for ``ds``, which :func:`write_figures` will find under ``key``.
+
+    Every title names the case ("without wind" or "with wind"). With a
+    health monitor's ``health`` variable, the health timeline and the
+    detection statistic (:func:`plot_detection_statistic`) are added; with
+    ``zoom``, a companion of each fault figure over :func:`onset_window`,
+    named with ``_zoom`` before the stem (``fig14_faults_zoom_no_wind``).
+    """
     _require(ds, ("x", "x_hat", "f", "f_hat", "u"), "write_run_figures")
     out_dir = Path(out_dir)
     wind = "wind_speed" in ds.data_vars if wind is None else bool(wind)
@@ -796,18 +1538,58 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
         number = STATE_FIGURE_NUMBER.get(state)
         prefix = f"fig{number:02d}" if number else "fig"
         jobs.append(FigureJob(plot_states, (key,), out_dir, f"{prefix}_states_{state}{stem}",
-                              {"state": state, **window_and_run}))
+                              {"state": state, "title": f"{state_title(state)} {case}", **window_and_run}))
+    zoomed = onset_window(ds) if zoom else None
     for channel, suffix in _channel_names(ds, "fault"):
-        jobs.append(FigureJob(plot_faults, (key,), out_dir, f"fig{15 if wind else 14}_faults{suffix}{stem}",
-                              {"title": f"Faults and their estimates ({case})", "channel": channel, **window_and_run}))
+        name = f"fig{15 if wind else 14}_faults{suffix}"
+        options = {"title": f"Faults and their estimates {case}", "channel": channel, **window_and_run}
+        jobs.append(FigureJob(plot_faults, (key,), out_dir, f"{name}{stem}", options))
+        if zoomed is not None:
+            jobs.append(FigureJob(plot_faults, (key,), out_dir, f"{name}_zoom{stem}", {
+                **options, "title": f"Faults and their estimates {case}, around the onsets", "window": zoomed}))
     for channel, suffix in _channel_names(ds, "input"):
         jobs.append(FigureJob(plot_control_inputs, (key,), out_dir,
                               f"fig{18 if wind else 17}_control_inputs{suffix}{stem}",
-                              {"channel": channel, **window_and_run}))
+                              {"title": f"Control inputs {case}", "channel": channel, **window_and_run}))
     if "health" in ds.data_vars:
+        one_run = run if isinstance(run, int) else 0
         jobs.append(FigureJob(plot_health_timeline, (key,), out_dir, f"health_timeline{stem}",
-                              {"run": run if isinstance(run, int) else 0}))
+                              {"title": f"Health timeline {case}", "run": one_run}))
+        jobs.append(FigureJob(plot_detection_statistic, (key,), out_dir, f"detection_statistic{stem}",
+                              {"title": f"Detection statistic and threshold {case}", "run": one_run,
+                               "window": window}))
     return jobs
+
+
+#: Seconds of a zoomed fault figure before the first fault onset and after the last.
+ZOOM_MARGINS = (10.0, 40.0)
+
+
+def onset_window(ds: xr.Dataset) -> TimeWindow | None:
+    """The interval around the fault onsets drawn by the zoomed fault figures (s); None without an onset.
+
+    From ZOOM_MARGINS before the first onset to after the last, within the
+    records: (0, 60) for the paper's onsets at 10 and 20 s.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``fault_onset`` (s, inf for none) and the record times.
+
+    Examples
+    --------
+    >>> ds = xr.Dataset({"fault_onset": ("agent", [20.0, 10.0, np.inf])}, coords={"time": np.arange(0.0, 400.0)})
+    >>> onset_window(ds)
+    (0.0, 60.0)
+    """
+    onsets = ds["fault_onset"].values if "fault_onset" in ds.variables else np.array([])
+    onsets = onsets[np.isfinite(onsets)]
+    if not onsets.size:
+        return None
+    t = _time(ds)
+    start, end = max(float(t[0]), float(onsets.min()) - ZOOM_MARGINS[0]), min(float(t[-1]),
+                                                                               float(onsets.max()) + ZOOM_MARGINS[1])
+    return (start, end) if np.count_nonzero((t >= start) & (t <= end)) >= 2 else None
 
 
 def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: str | Path, *,
@@ -817,7 +1599,9 @@ def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: st
 
     The comparison figures are ``fig13_disturbance_comparison`` and
     ``fig16_fault_error_comparison``; the per-run figures of each case
-    (:func:`write_run_figures`) get the suffix ``_no_wind`` or ``_wind``.
+    (:func:`write_run_figures`) get the suffix ``_no_wind`` or ``_wind``,
+    and each fault figure a zoomed companion over :func:`onset_window`
+    (``fig14_faults_zoom_no_wind``, ``fig15_faults_zoom_wind``).
 
     Parameters
     ----------
@@ -855,5 +1639,5 @@ def paper_figure_jobs(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: str 
                        f"fig16_fault_error_comparison{suffix}", {"agent": agent, "channel": channel, **window_and_run})
              for channel, suffix in _channel_names(ds_without, "fault")]
     for ds, key, stem, wind in ((ds_without, "without", "_no_wind", False), (ds_with, "with", "_wind", True)):
-        jobs += run_figure_jobs(ds, key, out_dir, stem, wind=wind, run=run, window=window)
+        jobs += run_figure_jobs(ds, key, out_dir, stem, wind=wind, run=run, window=window, zoom=True)
     return jobs
