@@ -750,3 +750,20 @@ def test_detection_statistic_without_a_stored_scenario_says_its_window_is_assume
     assert statistic.attrs["window"] == 2.0 and statistic.attrs["window_source"].startswith("default")
     np.testing.assert_array_equal(statistic.values, plots.detection_statistic(monitored).values)
     assert "(default window)" in _legend_labels(plots.plot_detection_statistic(bare))[0]
+
+
+def test_a_large_formation_draws_the_leader_the_faulty_and_then_the_first_agents():
+    """30 UAVs on a ring, faults on F7 and F25: twelve panels, the leader, F7, F25 and the first nine others
+    in index order; the title says so. Every drawn panel holds the data of the agent it names."""
+    n = 30
+    faults = FaultSchedule(n, 1, {7: [(0, Step(2.0, 1.0))], 25: [(0, Step(-1.0, 2.0))]})
+    ds = Simulation(paper_estimator(), Topology.family("ring", n), faults, DisturbanceModel(1), duration=4.0).run()
+    expected = ["L", "F7", "F25"] + [f"F{k}" for k in range(1, 11) if k != 7]
+    expected = sorted(expected, key=[str(a) for a in ds["agent"].values].index)
+    assert plots.shown_agents(ds) == expected and len(expected) == plots.MAX_AGENT_PANELS
+    fig = plots.plot_faults(ds, "f")
+    axes = fig.get_axes()
+    assert len(axes) == 12 and "12 of 30 UAVs" in fig._suptitle.get_text()
+    panel = axes[expected.index("F25")]
+    reference = [ln for ln in panel.get_lines() if ln.get_label() == "fault $f$"]
+    np.testing.assert_array_equal(reference[0].get_ydata(), ds["f"].sel(agent="F25", fault="f1").values)

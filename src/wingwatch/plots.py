@@ -99,6 +99,7 @@ __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
+    "shown_agents",
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs",
 ]
@@ -195,17 +196,62 @@ def _require(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str =
             raise ScenarioError(f"variable {name} has dims {ds[name].dims}, lacks {', '.join(absent)}")
 
 
-def _select_run(ds: xr.Dataset, run: RunSelection, window: TimeWindow | None = None) -> tuple[xr.Dataset, str]:
-    """One run of a batch (by position) or the batch for ``run="band"``, cut to ``window``; and a caption."""
+def _select_run(ds: xr.Dataset, run: RunSelection, window: TimeWindow | None = None,
+                limit_agents: bool = True) -> tuple[xr.Dataset, str]:
+    """One run of a batch (by position) or the batch for ``run="band"``, cut to ``window``, its agents limited
+    to those shown (:func:`shown_agents`, with ``limit_agents``); and a caption."""
     ds = _cut(ds, window)
     if "run" not in ds.dims:
-        return ds, f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
-    n_runs = ds.sizes["run"]
-    if run == "band":
-        return ds, f"mean and 5-95 % band over {n_runs} runs"
-    if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
-        raise ScenarioError(f"run must be a position 0..{n_runs - 1} in the batch or 'band', got {run!r}")
-    return ds.isel(run=int(run)), f"run {int(run) % n_runs} of {n_runs}"
+        caption = f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+    elif run == "band":
+        caption = f"mean and 5-95 % band over {ds.sizes['run']} runs"
+    else:
+        n_runs = ds.sizes["run"]
+        if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
+            raise ScenarioError(f"run must be a position 0..{n_runs - 1} in the batch or 'band', got {run!r}")
+        ds, caption = ds.isel(run=int(run)), f"run {int(run) % n_runs} of {n_runs}"
+    return _limit_agents(ds, caption, shown_agents(ds)) if limit_agents else (ds, caption)
+
+
+def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
+    """The agents drawn as panels (or timeline rows): all of them up to ``limit`` (``MAX_AGENT_PANELS``).
+
+    Beyond, the leader and the agents with a fault onset, a departure or an
+    event come first, then the others by index, up to ``limit``; they are
+    listed in index order. A hundred stacked panels are neither readable nor
+    quick to draw (about two seconds each).
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> labels = ["L"] + [f"F{k}" for k in range(1, 20)]
+    >>> onsets = np.full(20, np.inf); onsets[15] = 10.0
+    >>> shown_agents(xr.Dataset({"fault_onset": ("agent", onsets)}, coords={"agent": labels}), limit=4)
+    ['L', 'F1', 'F2', 'F15']
+    """
+    limit = MAX_AGENT_PANELS if limit is None else limit
+    labels = [str(a) for a in ds["agent"].values]
+    if len(labels) <= limit:
+        return labels
+    notable = {labels[0]}
+    for name in ("fault_onset", "departure_time"):
+        if name in ds:
+            finite = np.isfinite(np.asarray(ds[name].transpose(..., "agent").values, dtype=float))
+            notable |= {label for label, hit in zip(labels, finite.reshape(-1, len(labels)).any(axis=0)) if hit}
+    if "event_agent" in ds:
+        notable |= set(ds["event_agent"].values.astype(str)) & set(labels)
+    chosen = [label for label in labels if label in notable][:limit]
+    chosen += [label for label in labels if label not in notable][:limit - len(chosen)]
+    return [label for label in labels if label in set(chosen)]
+
+
+def _limit_agents(ds: xr.Dataset, caption: str, shown: Sequence[str]) -> tuple[xr.Dataset, str]:
+    """``ds`` with only the ``shown`` agents, and the caption saying so when some are left out."""
+    n_agents = ds.sizes["agent"]
+    if len(shown) == n_agents:
+        return ds, caption
+    note = f"{len(shown)} of {n_agents} UAVs: the leader, those with faults or events, then by index"
+    return ds.sel(agent=list(shown)), f"{caption}; {note}" if caption else note
 
 
 def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
@@ -594,6 +640,9 @@ NUMERICAL_ZERO = 1e-9
 
 #: Smallest y-span of a panel, as a fraction of the largest span in its figure.
 MIN_RELATIVE_SPAN = 1e-3
+
+#: Most agents a figure draws as panels or timeline rows (:func:`shown_agents` picks them beyond).
+MAX_AGENT_PANELS = 12
 
 #: A line with more direction reversals than this is "dense": its reference is drawn thin, on top.
 DENSE_REVERSALS = 100
@@ -1033,17 +1082,22 @@ def _earliest_departures(cases) -> dict[str, float]:
     return found
 
 
-def _comparison_cases(ds_without, ds_with, variables, purpose, run, window):
-    """[(role, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``."""
+def _comparison_cases(ds_without, ds_with, variables, purpose, run, window, limit_agents: bool = True):
+    """[(role, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``, with the
+    agents shown in either case (with ``limit_agents``)."""
     cases = []
     for role, ds in (("without wind", ds_without), ("with wind", ds_with)):
         _require(ds, variables, f"{purpose} ({role})")
-        selected, caption = _select_run(ds, run, window)
+        selected, caption = _select_run(ds, run, window, limit_agents=False)
         cases.append((role, selected, caption))
     agents = [[str(a) for a in ds["agent"].values] for _, ds, _ in cases]
     if agents[0] != agents[1]:
         raise ScenarioError(f"{purpose}: the two datasets have different agents {agents[0]} and {agents[1]}")
-    return cases
+    if not limit_agents:
+        return cases
+    shown = sorted(set(shown_agents(cases[0][1])) | set(shown_agents(cases[1][1])), key=agents[0].index)
+    shown = shown_agents(cases[0][1].sel(agent=shown)) if len(shown) > MAX_AGENT_PANELS else shown
+    return [(role, *_limit_agents(ds, caption, shown)) for role, ds, caption in cases]
 
 
 def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, channel: str | None = None,
@@ -1172,7 +1226,8 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    cases = _comparison_cases(ds_without, ds_with, ("f", "f_hat"), "plot_fault_error_comparison", run, window)
+    cases = _comparison_cases(ds_without, ds_with, ("f", "f_hat"), "plot_fault_error_comparison", run, window,
+                              limit_agents=False)
     agents = [str(a) for a in cases[0][1]["agent"].values]
     if agent not in agents:
         raise ScenarioError(f"agent {agent!r} not in the dataset; it has {agents}")
@@ -1291,6 +1346,7 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
     _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
     caption = _run_caption(ds, run)
     ds = _one_run(ds, run)
+    ds, caption = _limit_agents(ds, caption, shown_agents(ds))
     health = ds["health"]
     meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
     agents = [str(a) for a in ds["agent"].values]
@@ -1353,7 +1409,8 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     statistic = detection_statistic(ds, run)
     caption = _run_caption(ds, run)
     ds = _cut(_one_run(ds, run), window)
-    statistic = statistic.sel(health_time=slice(*_time(ds)[[0, -1]]))
+    ds, caption = _limit_agents(ds, caption, shown_agents(ds))
+    statistic = statistic.sel(health_time=slice(*_time(ds)[[0, -1]]), agent=ds["agent"].values)
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
