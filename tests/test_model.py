@@ -71,3 +71,14 @@ def test_bad_model_input_names_the_matrix(change, message):
     kwargs.update(change)
     with pytest.raises(ModelError, match=message):
         LinearModel(**kwargs)
+
+
+def test_a_one_row_output_matrix_may_be_written_flat_and_complex_matrices_are_refused():
+    """C = [1, 0, 0, 0] is the row C of one output (a column would not fit n = 4 states); B stays a column."""
+    base = paper_model()
+    kwargs = {name: getattr(base, name) for name in "ABEF"}
+    model = LinearModel(C=[1.0, 0.0, 0.0, 0.0], **{**kwargs, "B": [0.0, 3.5, 3.5, 3.5]})
+    assert model.C.shape == (1, 4) and model.B.shape == (4, 1)
+    np.testing.assert_array_equal(model.C, [[1.0, 0.0, 0.0, 0.0]])
+    with pytest.raises(ModelError, match="A has complex entries; the model's matrices are real"):
+        LinearModel(**{**kwargs, "A": base.A + 1j, "C": base.C})

@@ -27,15 +27,20 @@ __all__ = ["LinearModel", "StructureReport", "as_matrix", "observability_rank", 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array, or raise naming ``name``.
 
-    A 1-D input is read as a column vector. ``shape`` entries that are not
-    None must match exactly.
+    A 1-D input is read as a column vector, except where ``shape`` fixes
+    the number of columns to its length and leaves the rows free (an output
+    matrix C of one row: ``C = [1, 0, 0]``). ``shape`` entries that are not
+    None must match exactly. Complex entries are refused: the model is real.
     """
     try:
+        if np.iscomplexobj(np.asarray(value)):
+            raise ModelError(f"{name} has complex entries; the model's matrices are real")
         array = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ModelError(f"{name} must be a numeric matrix: {exc}") from None
     if array.ndim == 1:
-        array = array.reshape(-1, 1)
+        as_row = shape is not None and shape[0] is None and shape[1] == array.size
+        array = array.reshape(1, -1) if as_row else array.reshape(-1, 1)
     if array.ndim != 2:
         raise ModelError(f"{name} must be 2-D, got an array with {array.ndim} dimensions")
     if not np.all(np.isfinite(array)):
