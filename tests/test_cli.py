@@ -252,3 +252,14 @@ def test_check_writes_its_report_to_stdout_and_its_warnings_to_stderr():
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("ok: paper_no_wind: 4 agents") and "(A, C) is observable" in done.stdout
     assert "ok:" not in done.stderr and "warning:" in done.stderr  # the printed gains' degeneracy (docs/math.md)
+
+
+def test_a_warning_repeated_in_one_command_is_printed_once(capsys):
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        with cli._user_errors():
+            for _ in range(3):
+                warnings.warn("the same advice", UserWarning)
+            warnings.warn("other advice", UserWarning)
+    err = capsys.readouterr().err
+    assert err.count("warning: the same advice") == 1 and err.count("warning: other advice") == 1

@@ -48,10 +48,19 @@ def _user_errors():
     """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each.
 
     An OSError (an output that cannot be written, a full disk) is such an
-    error too: its message names the file and the reason.
+    error too: its message names the file and the reason. A warning is
+    printed once per command, however often the command builds what
+    raises it (``run paper`` builds each case's scenario several times).
     """
+    shown: set[str] = set()
+
+    def show_once(message, *_):
+        if str(message) not in shown:
+            shown.add(str(message))
+            _warn(message)
+
     with warnings.catch_warnings():
-        warnings.showwarning = lambda message, *_: _warn(message)
+        warnings.showwarning = show_once
         try:
             yield
         except (WingwatchError, OSError) as exc:
