@@ -299,3 +299,15 @@ def test_a_paper_study_shows_the_papers_values(figures):
 def test_other_campaigns_show_no_paper_values(figures):
     drawn = draw(campaign_results({"wind": WIND, "estimator_mu": MU}), figures)
     assert not any("Shen" in text for fig in drawn.values() for text in legend_texts(fig))
+
+
+def test_summary_panels_follow_the_formation_order_and_stop_at_twelve_agents():
+    """Agents come sorted as text from a campaign (F10 before F2): panels put the leader first, then the
+    followers by number, twelve at most, and the title says how many are left out."""
+    from wingwatch.campaign.summary import _agents_note, _panel_agents
+
+    labels = sorted(["L"] + [f"F{k}" for k in range(1, 20)])
+    var = xr.DataArray(np.zeros((1, 20)), dims=("point", "agent"), coords={"agent": labels})
+    assert _panel_agents(var) == ["L"] + [f"F{k}" for k in range(1, 12)]
+    assert _agents_note(var) == " (12 of 20 UAVs; choose them with [metrics] agents)"
+    assert _agents_note(var.isel(agent=slice(0, 5))) == ""

@@ -767,3 +767,37 @@ def test_a_large_formation_draws_the_leader_the_faulty_and_then_the_first_agents
     panel = axes[expected.index("F25")]
     reference = [ln for ln in panel.get_lines() if ln.get_label() == "fault $f$"]
     np.testing.assert_array_equal(reference[0].get_ydata(), ds["f"].sel(agent="F25", fault="f1").values)
+
+
+def test_a_batch_run_is_drawn_with_its_own_events():
+    """Run k of a batch gets run k's events, not those of the table's first run."""
+    batch = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1, {1: [(0, Step(2.0, 10.0))]}),
+                       DisturbanceModel(1, ComponentDamage()), duration=30.0, seed=1).run(runs=3)
+    events = xr.Dataset({"event_time": ("event", [12.0, 25.0]), "event_run": ("event", [1, 2]),
+                         "event_agent": ("event", ["F2", "F2"]), "event_kind": ("event", ["link_loss"] * 2),
+                         "event_detail": ("event", ["", ""])})
+    batch = batch.drop_dims("event").merge(events)
+    for run, expected in ((0, set()), (1, {12.0}), (2, {25.0})):
+        ax = plots.plot_faults(batch, run=run).get_axes()[0]
+        assert {line.get_xdata()[0] for line in ax.get_lines() if line.get_label() == "event"} == expected
+
+
+def test_a_window_after_a_departure_shades_it_without_widening_the_axis(monitored):
+    """F2 leaves at 20 s; a window of 25-30 s shades F2's whole panel and neither marks nor reaches back to 20 s."""
+    axes = plots.plot_faults(monitored, window=(25.0, 30.0)).get_axes()
+    panel = axes[2]
+    assert panel.get_xlim()[0] >= 24.5
+    spans = [patch for patch in panel.patches if patch.get_label() == plots.LEFT_LABEL]
+    assert len(spans) == 1 and spans[0].get_x() == pytest.approx(25.0)
+    assert not any("left" in text for text in _labels(panel))
+
+
+def test_a_window_without_an_evaluation_of_the_monitor_is_a_clear_error():
+    import tomllib
+
+    from wingwatch.scenario import parse_scenario
+
+    text = MONITORED.replace("[health]\nenabled = true", "[health]\nenabled = true\nperiod = 1.0")
+    ds = parse_scenario(tomllib.loads(text), source_text=text).build().run()
+    with pytest.raises(ScenarioError, match=r"window \(12.2, 12.8\) s holds no evaluation instant"):
+        plots.plot_detection_statistic(ds, window=(12.2, 12.8))

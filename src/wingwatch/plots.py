@@ -99,7 +99,7 @@ __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
-    "shown_agents",
+    "shown_agents", "selected_run", "agent_title", "MAX_AGENT_PANELS",
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs",
 ]
@@ -239,7 +239,10 @@ def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
             finite = np.isfinite(np.asarray(ds[name].transpose(..., "agent").values, dtype=float))
             notable |= {label for label, hit in zip(labels, finite.reshape(-1, len(labels)).any(axis=0)) if hit}
     if "event_agent" in ds:
-        notable |= set(ds["event_agent"].values.astype(str)) & set(labels)
+        events = ds["event_agent"].values.astype(str)
+        if (run := selected_run(ds)) is not None and "event_run" in ds:
+            events = events[ds["event_run"].values == run]
+        notable |= set(events) & set(labels)
     chosen = [label for label in labels if label in notable][:limit]
     chosen += [label for label in labels if label not in notable][:limit - len(chosen)]
     return [label for label in labels if label in set(chosen)]
@@ -286,7 +289,7 @@ def _channel(ds: xr.Dataset, name: str, dim: str, channel: str | None) -> tuple[
     return da.isel({dim: labels.index(channel)}), channel
 
 
-def _agent_title(label: str) -> str:
+def agent_title(label: str) -> str:
     """'L' -> 'Leader', 'F3' -> 'Follower 3'; other labels unchanged."""
     if label == "L":
         return "Leader"
@@ -363,15 +366,28 @@ class _Mark:
         return f"{self.agent} {self.text}" if self.agent and self.text else self.text
 
 
+def selected_run(ds: xr.Dataset) -> int | None:
+    """The run number (as in the event table's ``event_run``) of one run selected from a batch; else None.
+
+    ``ds.isel(run=k)`` keeps the whole event table and the run's number as a
+    scalar ``run`` coordinate: the figures of that run read their events by it.
+    """
+    return int(ds["run"]) if "run" in ds.coords and ds["run"].ndim == 0 else None
+
+
 def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
-    """The events of ``attrs["events"]`` and of the event table's kinds in MARKED_EVENTS, for one run, in order."""
+    """The events of ``attrs["events"]`` and of the event table's kinds in MARKED_EVENTS, for one run, in order.
+
+    The run is ``run``, else the selected one (:func:`selected_run`), else the
+    first run of the table (a single run's results, or a batch's band).
+    """
     found = [_Mark(time, "event", text)
              for time, text in map(_parse_event, _attribute_events(ds.attrs.get("events", [])))]
     if "event_time" in ds.variables and ds["event_time"].size:
         kinds = ds["event_kind"].values.astype(str)
         agents = ds["event_agent"].values.astype(str)
         runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(kinds.size, dtype=int)
-        chosen = runs[0] if run is None else run
+        chosen = next(r for r in (run, selected_run(ds), runs[0]) if r is not None)
         for t, kind, agent, r in zip(ds["event_time"].values, kinds, agents, runs):
             if r == chosen and kind in MARKED_EVENTS:
                 found.append(_Mark(float(t), "detection" if kind == "detection" else "event", kind.replace("_", " "),
@@ -460,7 +476,8 @@ def _scenario_section(ds: xr.Dataset, name: str) -> dict | None:
 
 
 def _fault_input_gain(ds: xr.Dataset, model) -> np.ndarray:
-    """F^+ B (q x m) of ``model`` (:meth:`~wingwatch.model.LinearModel.fault_input_gain`), checked against the results."""
+    """F^+ B (q x m) of ``model`` (:meth:`~wingwatch.model.LinearModel.fault_input_gain`), checked against the
+    results' channels."""
     gain = np.atleast_2d(model.fault_input_gain())
     sizes = (ds.sizes.get("fault", 1), ds.sizes.get("input", 1))
     if gain.shape != sizes:
@@ -722,11 +739,11 @@ def _decorate(panels: Sequence[_Panel], ds: xr.Dataset, marks: Sequence[_Mark] |
         _floor_spans([panel.ax for panel in panels])
     agents = [panel.agent for panel in panels if panel.agent is not None]
     departures = _departures(ds) if departures is None else departures
-    end = float(_time(ds)[-1])
+    start, end = (float(t) for t in _time(ds)[[0, -1]])
     left = [_Mark(t, "event", "left", agent, own_panel=True, joins=False) for agent, t in departures.items()
-            if agent in agents and t < end]
+            if agent in agents and start <= t < end]  # a departure before a window's start: shaded, not marked
     _mark_events(panels, [*(_marks(ds, agents) if marks is None else marks), *left])
-    _shade_departures(panels, departures, end)
+    _shade_departures(panels, departures, start, end)
 
 
 def _y_groups(axes: Sequence[Axes]) -> list[list[Axes]]:
@@ -878,13 +895,13 @@ def _add_headroom(shares: Mapping[Axes, float]) -> None:
             ax.set_ylim(low, low + (high - low) / (1.0 - share))
 
 
-def _shade_departures(panels: Sequence[_Panel], departures: Mapping[str, float], end: float) -> None:
-    """Shade each departed UAV's panels from its departure to ``end`` (s)."""
+def _shade_departures(panels: Sequence[_Panel], departures: Mapping[str, float], start: float, end: float) -> None:
+    """Shade each departed UAV's panels from its departure (or ``start``, if later) to ``end`` (s)."""
     for panel in panels:
-        start = departures.get(panel.agent) if panel.agent is not None else None
-        if start is None or start >= end:
+        departure = departures.get(panel.agent) if panel.agent is not None else None
+        if departure is None or departure >= end:
             continue
-        panel.ax.axvspan(start, end, label=LEFT_LABEL, **LEFT_STYLE)
+        panel.ax.axvspan(max(departure, start), end, label=LEFT_LABEL, **LEFT_STYLE)
 
 
 def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str,
@@ -972,7 +989,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
             axes = _agent_axes(fig, len(agents))
             for ax, agent in zip(axes, agents):
                 _state_panel(ax, ds, agent, state)
-                ax.set_title(_agent_title(agent))
+                ax.set_title(agent_title(agent))
             _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
             return _finish(fig, axes, title or state_title(state), caption)
         fig = _new_figure((max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9))
@@ -983,7 +1000,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
             _state_panel(ax, ds, agent, name, generic_labels=True)
             panels.append(_Panel(ax, agent, labelled=row == 0))
             if row == 0:
-                ax.set_title(_agent_title(agent))
+                ax.set_title(agent_title(agent))
             if col > 0:
                 ax.set_ylabel("")
             if row == len(states) - 1:
@@ -1064,7 +1081,7 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
                 _draw(ax, _time(ds), d.sel(agent=agent), role, role)
                 peaks.append(float(np.max(np.abs(d.sel(agent=agent).values))))
             ratio = f": peak ratio {peaks[1] / peaks[0]:.1f}" if peaks[0] > 0 else ""
-            ax.set_title(f"{_agent_title(agent)}{ratio}")
+            ax.set_title(f"{agent_title(agent)}{ratio}")
             symbol = _symbol("d", name, cases[0][1].sizes.get("disturbance", 1))
             ax.set_ylabel(f"${symbol}$ ({_units(cases[0][1]['d'], 'm/s')})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
@@ -1178,6 +1195,8 @@ def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[x
     try:
         equivalent = equivalent_fault(ds, model)
     except ScenarioError:
+        if model is not None:  # a model that does not fit the results: said, not drawn as "no model"
+            raise
         return None, "\n(u differs from u_cmd; no f_equivalent, no model: equivalent fault not drawn)"
     return _channel(ds.assign(f=equivalent), "f", "fault", channel)[0], ""
 
@@ -1189,7 +1208,7 @@ def _has_input_error(ds: xr.Dataset, agent: str) -> bool:
 
 def _fault_panel_title(ds: xr.Dataset, agent: str, fault: xr.DataArray, symbol: str, shifted: bool) -> str:
     """The agent's name, and what its fault is at onset (or that it has none)."""
-    title = _agent_title(agent)
+    title = agent_title(agent)
     if "fault_onset" not in ds.variables:
         return title
     onset = float(ds["fault_onset"].sel(agent=agent))
@@ -1242,7 +1261,7 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
         ax.axhline(0.0, color="#555555", linewidth=0.6, zorder=3.5)
         symbol = _symbol("f", name, cases[0][1].sizes.get("fault", 1))
         ax.set_ylabel(rf"$e_f = {symbol} - \hat{{{symbol}}}$ ({_units(cases[0][1]['f'], 'model units')})")
-        ax.set_title(_agent_title(agent))
+        ax.set_title(agent_title(agent))
         ax.set_xlabel(TIME_LABEL)
         _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent),
                   departures=_earliest_departures(cases))
@@ -1308,7 +1327,7 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
             if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
                 _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
             idle = "" if np.any(applied.values) else f" (${symbol}$ = 0 throughout)"
-            ax.set_title(f"{_agent_title(agent)}{idle}")
+            ax.set_title(f"{agent_title(agent)}{idle}")
             if k % 2 == 0 or len(agents) == 1:
                 ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
@@ -1358,7 +1377,7 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
             for code, spans in _state_spans(t, health.sel(agent=agent).values.astype(int)).items():
                 meaning = meanings[code] if 0 <= code < len(meanings) else str(code)
                 ax.broken_barh(spans, (row - 0.4, 0.8), **HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}))
-        ax.set_yticks(range(len(agents)), [_agent_title(a) for a in agents])
+        ax.set_yticks(range(len(agents)), [agent_title(a) for a in agents])
         ax.set_ylim(len(agents) - 0.4, -0.6)
         ax.set_xlabel(TIME_LABEL)
         ax.grid(False, axis="y")
@@ -1411,6 +1430,8 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     ds = _cut(_one_run(ds, run), window)
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
     statistic = statistic.sel(health_time=slice(*_time(ds)[[0, -1]]), agent=ds["agent"].values)
+    if statistic.sizes["health_time"] == 0:
+        raise ScenarioError(f"window {window} s holds no evaluation instant of the health monitor; widen it")
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
@@ -1423,7 +1444,7 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
             ax.axhline(threshold, color="#000000", linestyle=(0, (5, 2)), linewidth=1.1, zorder=3.0,
                        label=f"threshold $J_{{th}}$ = {threshold:.3g} ({statistic.attrs['threshold_method']})")
             ax.set_yscale("log")
-            ax.set_title(_agent_title(agent))
+            ax.set_title(agent_title(agent))
             if k % 2 == 0 or len(agents) == 1:
                 ax.set_ylabel(f"$J$ ({_units(ds['f_hat'], 'model units')})")
         low = _log_floor(statistic.values, threshold)
@@ -1609,7 +1630,7 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
                               f"fig{18 if wind else 17}_control_inputs{suffix}{stem}",
                               {"title": f"Control inputs {case}", "channel": channel, **window_and_run}))
     if "health" in ds.data_vars:
-        one_run = run if isinstance(run, int) else 0
+        one_run = run if isinstance(run, (int, np.integer)) and not isinstance(run, bool) else 0  # "band": run 0
         jobs.append(FigureJob(plot_health_timeline, (key,), out_dir, f"health_timeline{stem}",
                               {"title": f"Health timeline {case}", "run": one_run}))
         jobs.append(FigureJob(plot_detection_statistic, (key,), out_dir, f"detection_statistic{stem}",

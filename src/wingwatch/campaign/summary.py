@@ -345,20 +345,40 @@ def _point_labels(parameters: list[_Parameter], n_points: int) -> list[str]:
     return [", ".join(p.axis.describe(p.values[k]) for p in parameters) for k in range(n_points)]
 
 
-def _agent_name(label: str) -> str:
-    """'L' -> 'Leader', 'F3' -> 'Follower 3' (as the run figures title their panels)."""
+def _formation_order(label: str) -> tuple[int, int, str]:
+    """Sort key of an agent label: the leader, then followers by number, then any other label."""
     if label == "L":
-        return "Leader"
-    return f"Follower {label[1:]}" if label[:1] == "F" and label[1:].isdigit() else label
+        return (0, 0, label)
+    return (1, int(label[1:]), label) if label[:1] == "F" and label[1:].isdigit() else (2, 0, label)
+
+
+def _panel_agents(var: xr.DataArray) -> list:
+    """The agents given panels: in formation order (a campaign's agents come sorted as text, F10 before F2),
+    the first ``MAX_AGENT_PANELS`` of them."""
+    from wingwatch.plots import MAX_AGENT_PANELS
+
+    return sorted(var["agent"].values.tolist(), key=lambda a: _formation_order(str(a)))[:MAX_AGENT_PANELS]
+
+
+def _agents_note(var: xr.DataArray) -> str:
+    """What the title says when some agents get no panel ("" when all do)."""
+    from wingwatch.plots import MAX_AGENT_PANELS
+
+    if "agent" not in var.dims or var.sizes["agent"] <= MAX_AGENT_PANELS:
+        return ""
+    return f" ({MAX_AGENT_PANELS} of {var.sizes['agent']} UAVs; choose them with [metrics] agents)"
 
 
 def _cells(var: xr.DataArray) -> list[tuple[str, dict]]:
-    """(panel title, selection) of each agent/fault cell of a metric variable."""
+    """(panel title, selection) of each agent/fault cell of a metric variable (agents: :func:`_panel_agents`)."""
+    from wingwatch.plots import agent_title
+
     extra = [d for d in var.dims if d not in ("point", "run", "statistic")]
     cells = []
-    for combo in itertools.product(*(var[d].values.tolist() for d in extra)):
+    values = [_panel_agents(var) if d == "agent" else var[d].values.tolist() for d in extra]
+    for combo in itertools.product(*values):
         selection = dict(zip(extra, combo))
-        parts = [_agent_name(str(v)) if d == "agent" else f"{d} {v}" for d, v in selection.items()
+        parts = [agent_title(str(v)) if d == "agent" else f"{d} {v}" for d, v in selection.items()
                  if d == "agent" or var.sizes[d] > 1]
         cells.append((", ".join(parts), selection))
     return cells
@@ -614,7 +634,7 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         cell_scale = None if scale is None else scale.sel(selection).values
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
               + _large_relative_note(name, samples, cell_scale))
-    return _finish(layout, summary, _metric_title(name, before="distribution of the "))
+    return _finish(layout, summary, _metric_title(name, before="distribution of the ") + _agents_note(var))
 
 
 def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
@@ -690,7 +710,7 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
         _versus_panel(ax, summary, name, selection, parameter, groups,
                       references.get(_reference_key(name, selection), ()))
     confidence = 100 * float(summary.attrs.get("confidence", 0.95))
-    return _finish(layout, summary, _metric_title(name, after=f" against {parameter.axis.label}"),
+    return _finish(layout, summary, _metric_title(name, after=f" against {parameter.axis.label}") + _agents_note(var),
                    f"mean and {confidence:.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI")
 
 
@@ -881,7 +901,8 @@ def _spread(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell)
         return "n/a"
     g = f".{digits}g"
     level = float(summary.attrs.get("confidence", 0.95))
-    return (f"{s['mean']:{g}} ± {s['std']:{g}} ({level * 100:g} % CI of the mean [{s['ci_low']:{g}}, {s['ci_high']:{g}}]; "
+    return (f"{s['mean']:{g}} ± {s['std']:{g}} ({level * 100:g} % CI of the mean "
+            f"[{s['ci_low']:{g}}, {s['ci_high']:{g}}]; "
             f"5-95 % [{s['q05']:{g}}, {s['q95']:{g}}]; n = {int(s['n'])})")
 
 

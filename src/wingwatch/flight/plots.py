@@ -60,7 +60,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import OKABE_ITO, TIME_LABEL, FigureJob, event_times, style, write_figures
+from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_times, selected_run, shown_agents, style,
+                             write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
@@ -141,18 +142,13 @@ def _per_agent(ds: xr.Dataset, name: str) -> np.ndarray:
     return np.full(ds.sizes["agent"], np.inf)
 
 
-def _run_number(ds: xr.Dataset) -> int | None:
-    """The selected run's number as in the event table's ``event_run``; None for results without one."""
-    return int(ds["run"]) if "run" in ds.coords and ds["run"].ndim == 0 else None
-
-
 def _agent_events(ds: xr.Dataset, kind: str) -> list[tuple[int, float]]:
     """(agent position, time s) of the run's events of ``kind`` (``link_loss``, ...) in the event table."""
     if "event_time" not in ds.variables or ds["event_time"].size == 0:
         return []
     names = _names(ds)
     runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(ds["event_time"].size, dtype=int)
-    chosen = runs[0] if _run_number(ds) is None else _run_number(ds)
+    chosen = runs[0] if selected_run(ds) is None else selected_run(ds)
     rows = zip(ds["event_time"].values, ds["event_kind"].values.astype(str), ds["event_agent"].values.astype(str),
                runs)
     return [(names.index(agent), float(t)) for t, k, agent, r in rows if k == kind and r == chosen and agent in names]
@@ -244,12 +240,10 @@ def _new_figure(width: float, height: float, layout: str | None = "constrained")
 
 
 def _shown(ds: xr.Dataset, max_agents: int) -> list[int]:
-    """Agents drawn in line plots: all up to ``max_agents``, else the first ones plus every faulty one."""
-    n = ds.sizes["agent"]
-    if n <= max_agents:
-        return list(range(n))
-    faulty = [int(k) for k in np.flatnonzero(np.isfinite(_per_agent(ds, "fault_onset")))]
-    return sorted(set(range(max_agents)) | set(faulty[:max_agents]))
+    """Positions of the agents drawn in line plots: those of :func:`wingwatch.plots.shown_agents` (all up to
+    ``max_agents``; beyond, the leader and the UAVs with faults, departures or events first)."""
+    names = _names(ds)
+    return [names.index(name) for name in shown_agents(ds, max_agents)]
 
 
 def _colours(n: int) -> np.ndarray:
@@ -308,7 +302,7 @@ def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     marks = [(t, ", ".join(n for n, o in zip(names, onsets) if o == t) + " fault", "--", "fault onset")
              for t in np.unique(onsets[np.isfinite(onsets)])]
-    marks += [(t, text, ":", "formation event") for t, text in event_times(ds, _run_number(ds))]
+    marks += [(t, text, ":", "formation event") for t, text in event_times(ds, selected_run(ds))]
     marks = sorted(mark for mark in marks if times[0] <= mark[0] <= times[-1])
     for t, _, dash, kind in marks:
         ax.axvline(t, color=NEUTRAL, linestyle=dash, linewidth=0.9, label=kind, zorder=1.5)
