@@ -569,52 +569,43 @@ def test_departed_agent_is_shaded_from_its_departure(monitored):
         assert "left the formation" in _legend_labels(fig)
 
 
-def test_equivalent_fault_reference_is_f_plus_pinv_f_b_input_error(monitored):
-    """F3's actuator failure: the dashed reference is f + F^+ B (u - u_cmd), the simulator's f_equivalent,
-    here recomputed from eq. 29's matrices."""
+def test_no_equivalent_fault_is_drawn_where_B_reaches_outside_the_range_of_F(monitored):
+    """The paper's model: 97 % of B lies outside the range of F, so an input error is no fault of F's; F3's
+    actuator failure gets no dashed reference (and the results no f_equivalent)."""
+    assert "f_equivalent" not in monitored
     fig = plots.plot_faults(monitored)
-    gain = np.linalg.pinv(PAPER_F) @ PAPER_B
-    for a, ax in enumerate(fig.get_axes()):
-        input_error = monitored["u"].values[:, a] - monitored["u_cmd"].values[:, a]  # (time, input)
-        expected = monitored["f"].values[:, a, 0] + input_error @ gain[0]
-        shifted = [ln for ln in ax.get_lines() if ln.get_label() == plots.equivalent_label()]
-        if a != 3:
-            assert shifted == []
-            continue
-        (line,) = shifted
-        assert line.get_linestyle() == "--"
-        np.testing.assert_allclose(line.get_ydata(), expected, rtol=0, atol=1e-12)
-        assert np.ptp(line.get_ydata()) > 0.05  # a real input error, not f = 0
-    assert "actuator failure at 5 s" in fig.get_axes()[3].get_title()
+    assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
+    assert "onset 5 s" in fig.get_axes()[3].get_title()
+    ax = plots.plot_faults(monitored, model=paper_model()).get_axes()[3]
+    assert "B lies outside the range of F: no equivalent fault" in ax.get_title()
 
 
 def test_equivalent_fault_is_the_recorded_one_or_computed_from_a_given_model():
-    """A loss of effectiveness with an open-loop input: the simulator's f_equivalent is drawn; for results
-    without it, the given model's F^+ B (u - u_cmd) (a model with F = B: f + u - u_cmd); without either, the
-    panel says the reference is not drawn."""
-    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 10.0))]})
-    sim = Simulation(paper_estimator(), Topology.paper_both_way(), faults, DisturbanceModel(1, ComponentDamage()),
-                     {2: [ActuatorFailure("loss_of_effectiveness", 8.0, effectiveness=0.3)]},
-                     SignalInput(lambda t: np.sin(t)), duration=20.0, seed=2)
-    ds = sim.run()
+    """multi_fault (F = B): F1's loss of effectiveness from 30 s is the fault u - u_cmd exactly. The dashed
+    reference is f + u - u_cmd, recorded by the simulator or, for results without it, computed from the
+    given model; without either the panel says it is not drawn."""
+    import warnings
+
+    from wingwatch.scenario import load_scenario
+
+    scenario = load_scenario("multi_fault")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        ds = scenario.with_overrides(simulation={**scenario.simulation.model_dump(), "duration": 40.0}).build().run()
+    model = scenario.build_model()
+    np.testing.assert_array_equal(model.F, model.B)
     error = ds["u"].values[:, :, 0] - ds["u_cmd"].values[:, :, 0]
-    assert np.any(error[:, 2]) and not np.any(error[:, [0, 1, 3]])
-    gain = (np.linalg.pinv(PAPER_F) @ PAPER_B).item()
-    for results in (ds, ds.drop_vars("f_equivalent")):
-        ax = plots.plot_faults(results, model=None if results is ds else paper_model()).get_axes()[2]
-        np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(),
-                                   ds["f"].values[:, 2, 0] + gain * error[:, 2], rtol=0, atol=1e-12)
-    model = paper_model()
-    f_is_b = LinearModel(A=model.A, B=PAPER_B, C=model.C, E=model.E, F=PAPER_B)
-    ax = plots.plot_faults(ds.drop_vars("f_equivalent"), model=f_is_b).get_axes()[2]
-    np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(),
-                               ds["f"].values[:, 2, 0] + error[:, 2], rtol=0, atol=1e-12)
+    assert np.any(error[:, 1]) and not np.any(error[:, [0, 2, 3]])
+    expected = ds["f"].values[:, 1, 0] + error[:, 1]
+    for results, given in ((ds, None), (ds.drop_vars("f_equivalent"), model)):
+        ax = plots.plot_faults(results, model=given).get_axes()[1]
+        np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(), expected, rtol=0, atol=1e-12)
     fig = plots.plot_faults(ds.drop_vars("f_equivalent"))  # neither recorded nor a model given
     assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
-    assert "equivalent fault not drawn" in fig.get_axes()[2].get_title()
-    assert "not drawn" not in fig.get_axes()[1].get_title()
+    assert "equivalent fault not drawn" in fig.get_axes()[1].get_title()
+    assert "not drawn" not in fig.get_axes()[2].get_title()
     told_applied = ds.drop_vars("f_equivalent").assign_attrs(estimator_input="applied")
-    assert plots.equivalent_fault(told_applied, paper_model()).identical(told_applied["f"])
+    assert plots.equivalent_fault(told_applied, model).identical(told_applied["f"])
 
 
 def test_fault_panel_titles_give_the_fault_at_onset(no_wind):

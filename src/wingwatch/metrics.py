@@ -122,9 +122,12 @@ def fault_reference(ds: xr.Dataset) -> xr.DataArray:
 
     The simulator records ``f_equivalent`` = f + F^+ B (u - u_cmd) when an
     actuator failure makes the applied input differ from the one the
-    estimator is told: the estimator then estimates that equivalent fault,
-    and measuring it against f alone would score a correct estimate of an
-    actuator failure as a large error.
+    estimator is told and B lies in the range of F: the estimator then
+    estimates that equivalent fault, and measuring it against f alone would
+    score a correct estimate of an actuator failure as a large error. Where
+    B reaches outside the range of F (the paper's model), no fault of F's
+    equals the input error, the results hold no ``f_equivalent``, and f is
+    the reference.
     """
     return ds["f_equivalent"] if "f_equivalent" in ds.data_vars else ds["f"]
 

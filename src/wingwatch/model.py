@@ -181,6 +181,16 @@ class LinearModel:
         """Number of control inputs m."""
         return self.B.shape[1]
 
+    def input_errors_are_faults(self, tol: float = 1e-9) -> bool:
+        """Whether every input error B du lies in the range of F: then it is exactly the fault F^+ B du.
+
+        Otherwise (the paper's model: 97 % of B lies outside the range of F)
+        the estimator's response to an input error is no fault of F's, and
+        no equivalent fault describes it.
+        """
+        B, F = self.B, self.F
+        return float(np.linalg.norm(B - F @ np.linalg.pinv(F) @ B)) <= tol * max(1.0, float(np.linalg.norm(B)))
+
     def fault_input_gain(self) -> np.ndarray:
         """F^+ B, shape (q, m): the additive fault through F equivalent to an input error.
 

@@ -1192,6 +1192,8 @@ def equivalent_label(symbol: str = "f") -> str:
 
 def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[xr.DataArray | None, str]:
     """The equivalent fault of the drawn channel, or None and why not (a panel-title note)."""
+    if model is not None and not model.input_errors_are_faults():
+        return None, "\n(u differs from u_cmd; B lies outside the range of F: no equivalent fault)"
     try:
         equivalent = equivalent_fault(ds, model)
     except ScenarioError:

@@ -57,6 +57,11 @@ RESULT_CHANNELS = {"x": "state", "x_hat": "state", "f": "fault", "f_hat": "fault
 RESULT_VARIABLES = tuple(RESULT_CHANNELS)
 
 
+def equivalent_fault_recorded(model: LinearModel, estimator_input: str, actuator_failures: bool) -> bool:
+    """The rule of :meth:`Simulation.records_equivalent_fault` (for a campaign's memory plan too)."""
+    return estimator_input == "commanded" and actuator_failures and model.input_errors_are_faults()
+
+
 def result_channels(model: LinearModel, name: str) -> int:
     """Channels per agent and record of the trajectory variable ``name`` (``RESULT_CHANNELS``) for ``model``."""
     sizes = {"state": model.n_states, "fault": model.n_faults, "disturbance": model.n_disturbances,
@@ -277,12 +282,15 @@ class Simulation:
             if not (isinstance(items, (list, tuple)) and all(isinstance(item, ActuatorFailure) for item in items)):
                 raise ScenarioError(f"Simulation actuator_failures[{agent!r}] must be a list of ActuatorFailure")
 
-    def input_error_reaches_estimator(self) -> bool:
-        """Whether an actuator failure can make the input the estimator is told differ from the applied one.
+    def records_equivalent_fault(self) -> bool:
+        """Whether the results hold ``f_equivalent``, the fault the estimator sees, f + F^+ B (u - u_cmd).
 
-        Then the results hold ``f_equivalent``, the fault the estimator sees.
+        They do when an actuator failure can make the input the estimator is
+        told differ from the applied one, and the model's input errors are
+        faults through F (:meth:`~wingwatch.model.LinearModel.input_errors_are_faults`).
         """
-        return self.estimator_input == "commanded" and any(self.actuator_failures.values())
+        return equivalent_fault_recorded(self.estimator.model, self.estimator_input,
+                                         any(self.actuator_failures.values()))
 
     def fault_onsets(self) -> np.ndarray:
         """(N,) each agent's earliest fault onset, additive faults and actuator failures (s; inf: none).
@@ -766,7 +774,7 @@ class _Recorder:
         self.u = kept(("u",), batch.m)
         self.u_cmd = kept(("u_cmd",), batch.m)
         self.f = kept(("f",), batch.q)
-        self.f_equivalent = kept(("f_equivalent",), batch.q) if batch.sim.input_error_reaches_estimator() else None
+        self.f_equivalent = kept(("f_equivalent",), batch.q) if batch.sim.records_equivalent_fault() else None
         self.d = kept(("d",), batch.r)
         self.wind = None
         self.extra = {name: np.zeros(shape) for name in extra_variables if name in keep}

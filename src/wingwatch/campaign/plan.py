@@ -55,7 +55,7 @@ from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variabl
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError
 from wingwatch.metrics import window_starts
 from wingwatch.scenario import Scenario, parse_scenario
-from wingwatch.simulate import Simulation, result_channels
+from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "simulate_first_step",
            "check_batch_size", "set_field", "parse_path"]
@@ -202,8 +202,9 @@ class CampaignPlan:
         model, n_agents = scenario.build_model(), scenario.build_topology().n_agents
         config = self.campaign.config
         names = recorded_variables(config.metrics, config.trajectories)
-        if not any(entry.enabled for entry in scenario.actuator_failures):
-            names -= {"f_equivalent"}  # recorded only where an actuator failure acts
+        if not equivalent_fault_recorded(model, scenario.simulation.estimator_input,
+                                         any(entry.enabled for entry in scenario.actuator_failures)):
+            names -= {"f_equivalent"}
         channels = sum(result_channels(model, name) for name in names)
         if config.metrics.disturbance_ratio and point.has_wind:
             channels += model.n_disturbances
