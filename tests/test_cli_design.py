@@ -56,7 +56,7 @@ def test_design_command_reports_errors_without_traceback():
 def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     """`wingwatch design --scenario` designs for the scenario's model and graph; the written file
     is then usable as the scenario's gains = "file"."""
-    from wingwatch.scenario import builtin_scenario_path, load_scenario
+    from wingwatch.scenario import UnusedSettingWarning, builtin_scenario_path, load_scenario
 
     out = tmp_path / "design.json"
     result = CliRunner().invoke(_app(), ["design", "--scenario", "paper_no_wind", "--json", str(out)])
@@ -65,8 +65,10 @@ def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     text = builtin_scenario_path("paper_no_wind").read_text()
     text = text.replace('gains = "paper"', 'gains = "file"\nfile = "design.json"')
     (tmp_path / "s.toml").write_text(text)
-    with pytest.raises(ScenarioError, match=r"rho1, rho2, mu given but gains = 'file': the design file's weights"):
-        load_scenario(tmp_path / "s.toml")
+    with_weights = load_scenario(tmp_path / "s.toml")  # a sweep of gains over "paper" and "file" keeps them
+    with pytest.warns(UnusedSettingWarning, match=r"estimator.rho1, estimator.rho2, estimator.mu not used: with "
+                                                  r"gains = 'file' the design file's weights"):
+        with_weights.build_gains(with_weights.build_model(), with_weights.build_topology())
     for weight in ("rho1 = 0.5\n", "rho2 = 0.5\n", "mu = 1.2\n"):
         text = text.replace(weight, "", 1)
     (tmp_path / "s.toml").write_text(text)

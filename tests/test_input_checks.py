@@ -15,7 +15,7 @@ from wingwatch.errors import ScenarioError
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.presets import paper_estimator
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, ShortRunWarning,
+from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, ShortRunWarning, UnusedSettingWarning,
                                 builtin_scenario_path, parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
@@ -212,13 +212,20 @@ def test_loss_of_effectiveness_needs_its_effectiveness():
 @pytest.mark.parametrize("kind, setting, value", [
     ("lock_in_place", "effectiveness", 0.5), ("lock_in_place", "value", 1.0), ("hard_over", "effectiveness", 0.5),
     ("floating", "effectiveness", 0.5), ("loss_of_effectiveness", "value", 3.0)])
-def test_settings_the_failure_kind_does_not_read_are_refused(kind, setting, value):
+def test_settings_the_failure_kind_does_not_read_are_warned_of_in_a_scenario_and_refused_in_python(kind, setting,
+                                                                                                    value):
+    """A scenario warns and drops them (a campaign may sweep the kind over a base that sets them); the
+    Python API, where nothing is swept, refuses them."""
     entry = {"agent": "F1", "kind": kind, "onset": 5.0, setting: value}
     if kind == "hard_over":
         entry["value"] = 1.0
-    with pytest.raises(ScenarioError, match=rf"actuator_failures\[0\]: {setting} = {value} is not used by "
-                                            rf"kind = '{kind}' \(.*\); remove it"):
-        parse_scenario(_data(actuator_failures=[entry]))
+    if kind == "loss_of_effectiveness":
+        entry["effectiveness"] = 0.5
+    scenario = parse_scenario(_data(actuator_failures=[entry]))
+    with pytest.warns(UnusedSettingWarning, match=rf"actuator_failures\[0\]: {setting} = {value} is not used by "
+                                                  rf"kind = '{kind}' \(.*\)"):
+        (failure,) = scenario.build().actuator_failures[1]
+    assert getattr(failure, setting) is None and failure.kind == kind
     with pytest.raises(ScenarioError, match=rf"^{setting} = {value} is not used by kind = '{kind}'"):
         ActuatorFailure(**{key: v for key, v in entry.items() if key != "agent"})
 

@@ -51,6 +51,16 @@ FAILURE_SETTINGS = {
 COMMAND_IGNORING_KINDS = ("lock_in_place", "hard_over", "floating")
 
 
+def unused_failure_settings(kind: str, value: float | None, effectiveness: float | None) -> list[str]:
+    """Each given setting that ``kind`` does not read, with what the kind does (``None``: not given)."""
+    if kind not in FAILURE_SETTINGS:
+        raise ScenarioError(f"unknown actuator failure kind {kind!r}; use one of {', '.join(FAILURE_SETTINGS)}")
+    used, meaning = FAILURE_SETTINGS[kind]
+    return [f"{name} = {given!r} is not used by kind = {kind!r} ({meaning})"
+            for name, given in (("value", value), ("effectiveness", effectiveness))
+            if given is not None and name not in used]
+
+
 def check_failure_settings(kind: str, value: float | None, effectiveness: float | None) -> None:
     """Refuse, naming the setting, a ``value`` or ``effectiveness`` that ``kind`` does not read, or a missing one.
 
@@ -58,12 +68,9 @@ def check_failure_settings(kind: str, value: float | None, effectiveness: float 
     ``loss_of_effectiveness`` needs ``effectiveness``: a default of 0 would
     silently make either a floating actuator.
     """
-    if kind not in FAILURE_SETTINGS:
-        raise ScenarioError(f"unknown actuator failure kind {kind!r}; use one of {', '.join(FAILURE_SETTINGS)}")
-    used, meaning = FAILURE_SETTINGS[kind]
-    for name, given in (("value", value), ("effectiveness", effectiveness)):
-        if given is not None and name not in used:
-            raise ScenarioError(f"{name} = {given!r} is not used by kind = {kind!r} ({meaning}); remove it")
+    unused = unused_failure_settings(kind, value, effectiveness)
+    if unused:
+        raise ScenarioError(f"{unused[0]}; remove it")
     if kind == "hard_over" and value is None:
         raise ScenarioError("kind = 'hard_over' needs value, the stop the actuator runs to (signed, m/s^2); "
                             "for an actuator that delivers nothing use kind = 'floating'")
@@ -87,7 +94,7 @@ class ActuatorFailure:
         for ``floating`` (default 0), in m/s^2; refused for the other kinds.
     effectiveness : float, optional
         Fraction of the command delivered under ``loss_of_effectiveness``,
-        in [0, 1) (default 0); refused for the other kinds.
+        in [0, 1), required by ``loss_of_effectiveness``; refused for the other kinds.
     channel : int
         Which control input (0-based) fails.
     """
@@ -133,7 +140,8 @@ class ActuatorBank:
                 self.onset[:, agent, failure.channel] = failure.onset
                 self.kind[:, agent, failure.channel] = FAILURE_CODES[failure.kind]
                 self.value[:, agent, failure.channel] = 0.0 if failure.value is None else failure.value
-                self.effectiveness[:, agent, failure.channel] = failure.effectiveness
+                self.effectiveness[:, agent, failure.channel] = (
+                    1.0 if failure.effectiveness is None else failure.effectiveness)  # read by its kind only
         self.held = np.zeros(shape)
         self.is_held = np.zeros(shape, dtype=np.bool_)
 

@@ -25,7 +25,8 @@ import numpy as np
 from pydantic import (AfterValidator, Field, StrictInt, StrictStr, ValidationError, field_validator,
                       model_validator)
 
-from wingwatch.actuators import COMMAND_IGNORING_KINDS, ActuatorFailure, check_failure_settings
+from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, ActuatorFailure, check_failure_settings,
+                                 unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import DesignError, ScenarioError, WingwatchError
@@ -221,10 +222,6 @@ class EstimatorSection(Section):
             raise ValueError("gains = 'file' needs file = 'path/to/design.json'")
         if self.gains != "design" and self.design:
             raise ValueError("design options given but gains is not 'design'")
-        given = [name for name in WEIGHT_DEFAULTS if getattr(self, name) is not None]
-        if self.gains == "file" and given:
-            raise ValueError(f"{', '.join(given)} given but gains = 'file': the design file's weights, those its "
-                             "gains were designed for, are used (remove them here)")
         return self
 
     @property
@@ -280,14 +277,24 @@ class ActuatorFailureEntry(Section):
     kind: Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
     onset: float = Field(ge=0)
     value: float | None = Field(None, description="m/s^2: hard_over's stop (required), floating's output (0)")
-    effectiveness: float | None = Field(None, ge=0, lt=1, description="loss_of_effectiveness only (default 0)")
+    effectiveness: float | None = Field(None, ge=0, lt=1, description="loss_of_effectiveness only (required)")
     channel: int = Field(0, ge=0)
     enabled: bool = True
 
     @model_validator(mode="after")
     def _settings_of_the_kind(self):
-        check_failure_settings(self.kind, self.value, self.effectiveness)  # a ScenarioError is a ValueError
+        check_failure_settings(self.kind, *self.read_settings())  # a ScenarioError is a ValueError
         return self
+
+    def read_settings(self) -> tuple[float | None, float | None]:
+        """(value, effectiveness) as the kind reads them: a setting it does not read is dropped (and warned
+        of when the scenario is built, :meth:`unused_settings`), so that a campaign can sweep the kind."""
+        used = FAILURE_SETTINGS[self.kind][0]
+        return (self.value if "value" in used else None, self.effectiveness if "effectiveness" in used else None)
+
+    def unused_settings(self) -> list[str]:
+        """The given settings the kind does not read, each with what the kind does."""
+        return unused_failure_settings(self.kind, self.value, self.effectiveness)
 
 
 class DamageSection(Section):
@@ -522,6 +529,10 @@ class Scenario(Section):
         from wingwatch import design  # deferred: cvxpy is only needed when designing
 
         if est.gains == "file":
+            if given := [name for name in WEIGHT_DEFAULTS if getattr(est, name) is not None]:
+                warnings.warn(f"estimator.{', estimator.'.join(given)} not used: with gains = 'file' the design "
+                              "file's weights, those its gains were designed for, are used", UnusedSettingWarning,
+                              stacklevel=2)
             path = self.design_file_path()
             return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
                     {"design_file": str(path)})
@@ -616,8 +627,10 @@ class Scenario(Section):
         for k, entry in enumerate(self.actuator_failures):
             if entry.enabled:
                 agent = self.agent_index(entry.agent, f"actuator_failures[{k}]", topology)
+                for setting in entry.unused_settings():
+                    warnings.warn(f"actuator_failures[{k}]: {setting}", UnusedSettingWarning, stacklevel=2)
                 failures.setdefault(agent, []).append(_named(f"actuator_failures[{k}]", lambda e=entry: ActuatorFailure(
-                    e.kind, e.onset, e.value, e.effectiveness, e.channel)))
+                    e.kind, e.onset, *e.read_settings(), e.channel)))
         damage_cfg, wind_cfg = self.disturbances.damage, self.disturbances.wind
         damage = None if damage_cfg is None or not damage_cfg.enabled else _named(
             "disturbances.damage", lambda: ComponentDamage(**damage_cfg.model_dump(exclude={"enabled"})))
