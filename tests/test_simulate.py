@@ -426,12 +426,14 @@ class _Growing(FaultSignal):
 
 
 def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
-    """A growing fault on F1 from 1 s: the state overflows on F1 at about 15.2 s; the block ends at 20 s and
+    """A growing fault on F2 from 1 s: the state overflows on F2 at about 15.2 s; the block ends at 20 s and
     by then infinity has spread to every agent, the leader first in lane order."""
     faults = FaultSchedule(4, 1, {2: [(0, _Growing(onset=1.0))]})
     with pytest.raises(SimulationError, match=r"diverged \(non-finite state\) by t = 15\.[23] s in run 0, "
                                               r"agent F2, the first to overflow"):
         simple(faults=faults, duration=20.0).run()
+    with pytest.raises(SimulationError, match=r"by t = 20 s in run 0, agent F2, the first to overflow"):
+        simple(faults=faults, duration=20.0, record_dt=5.0).run()  # no record between 15 s and the block's end
 
 
 def test_zero_gains_are_marginal_not_hurwitz():

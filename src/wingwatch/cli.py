@@ -232,10 +232,18 @@ def _fault_table(name: str, metrics: dict) -> Table:
         table.add_column(escape(column), justify="right")
     for agent, per_fault in (spread or metrics["fault_estimation"]).items():
         for fault, values in per_fault.items():
-            cells = [f"{values[key]['mean']:{form}} ± {values[key]['std']:.2g}" if spread else
-                     f"{values[key]:{form}}" for _, key, form in FAULT_COLUMNS]
+            cells = [_spread_cell(values[key], form, metrics["runs"]) if spread else f"{values[key]:{form}}"
+                     for _, key, form in FAULT_COLUMNS]
             table.add_row(escape(agent), escape(fault), *cells)
     return table
+
+
+def _spread_cell(statistics: dict, form: str, runs: int) -> str:
+    """Mean ± standard deviation, and over how many of the runs when the metric has no value in some."""
+    if not statistics["runs"]:
+        return "-"
+    cell = f"{statistics['mean']:{form}} ± {statistics['std']:.2g}"
+    return cell if statistics["runs"] == runs else f"{cell} ({statistics['runs']}/{runs} runs)"
 
 
 def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=()) -> None:

@@ -45,8 +45,8 @@ from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
-           "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning", "AliasedSignalWarning",
-           "IneffectiveAccommodationWarning"]
+           "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
+           "AliasedSignalWarning", "IneffectiveAccommodationWarning"]
 
 
 class BelowThresholdWarning(UserWarning):
@@ -721,9 +721,10 @@ class Scenario(Section):
     def _warn_of_faults_below(self, threshold: DetectionThreshold, topology: Topology) -> None:
         """Warn (:class:`BelowThresholdWarning`) of additive faults whose peak |f| over the run stays below J_th.
 
-        J, the windowed RMS (or the value, for ``peak``) of f_hat, of such a
-        fault alone never exceeds its peak: the fault alone cannot raise an
-        alarm, though the disturbance's share of J may.
+        Once the estimate has settled, J (the windowed RMS of f_hat, or its
+        value for ``peak``) of such a fault stays below J_th; only the
+        estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
+        with the paper's gains) or the disturbance's share of J can cross it.
         """
         times = np.arange(0.0, self.simulation.duration + 1e-9, self.simulation.dt)
         below = []
@@ -736,8 +737,9 @@ class Scenario(Section):
         if below:
             warnings.warn(f"health: {', '.join(below)} {'stays' if len(below) == 1 else 'stay'} below the "
                           f"detection threshold J_th = "
-                          f"{threshold.value:.3g}: such a fault alone cannot raise an alarm (the disturbance's "
-                          f"share of J may); {threshold.explanation}", BelowThresholdWarning, stacklevel=3)
+                          f"{threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own (only "
+                          f"the estimate's transient overshoot, or the disturbance's share of J, can); "
+                          f"{threshold.explanation}", BelowThresholdWarning, stacklevel=3)
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:

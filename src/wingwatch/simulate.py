@@ -698,18 +698,16 @@ def _first_non_finite(block: Block, sample_slot: np.ndarray, samples_z: np.ndarr
     The time is that of the block's first sampled step holding a non-finite
     value (the block's end when none does). Through zeta2, non-finite values
     reach every neighbour within a few steps, so the lane named is the one
-    largest in the sample before (the first non-finite one when there is no
-    finite sample before in the block): the one that overflowed first.
+    largest in the last finite sample (the first non-finite one when the
+    block has no finite sample): the one that overflowed first.
     """
     rows = samples_z[:np.count_nonzero(sample_slot >= 0)]
     bad_rows = np.flatnonzero(~np.all(np.isfinite(rows), axis=(1, 2)))
-    if not bad_rows.size:
-        return t_end, int(np.argmax(~np.all(np.isfinite(z), axis=0)))
-    row = int(bad_rows[0])
-    step = int(np.flatnonzero(sample_slot == row)[0])
-    if row == 0:
-        return float(block.times[step]), int(np.argmax(~np.all(np.isfinite(rows[0]), axis=1)))
-    return float(block.times[step]), int(np.argmax(np.abs(rows[row - 1]).max(axis=1)))
+    row = int(bad_rows[0]) if bad_rows.size else rows.shape[0]  # the first non-finite sample, or none
+    time = float(block.times[int(np.flatnonzero(sample_slot == row)[0])]) if bad_rows.size else t_end
+    if row == 0:  # no finite sample before it in the block
+        return time, int(np.argmax(~np.all(np.isfinite(rows[0] if bad_rows.size else z.T), axis=1)))
+    return time, int(np.argmax(np.abs(rows[row - 1]).max(axis=1)))
 
 
 def _sample_slots(recorded: np.ndarray, instants: np.ndarray) -> np.ndarray:
