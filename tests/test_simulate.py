@@ -455,6 +455,17 @@ def _coupled_estimator():
     return IntermediateEstimator(paper_model(), EstimatorGains(g.K1, g.K1 / 2, g.K3, g.K3 / 2, g.rho1, g.rho2, g.mu))
 
 
+def test_the_step_check_depends_on_the_graph_as_the_modes_do():
+    """The step map's radius grows with the Laplacian eigenvalue: steps of 10 ms are stable on the paper's
+    graph (largest eigenvalue 4) and unstable on the complete graph of 8 UAVs (8), so a reconfiguration
+    that adds links can make the same step too long (the simulator checks every new graph)."""
+    estimator = _coupled_estimator()
+    assert simulate.step_too_long(ErrorSystem(estimator, Topology.paper_both_way()), 0.01) is None
+    dense = Topology.from_edges(8, [(i, j) for i in range(8) for j in range(i + 1, 8)])
+    reason = simulate.step_too_long(ErrorSystem(estimator, dense), 0.01)
+    assert reason is not None and "dt = 0.01 s is too long" in reason
+
+
 def test_sampled_mode_matrices_tend_to_the_mode_dynamics():
     """exp(dt x mode poles) are the eigenvalues of the step maps, to first order as dt -> 0."""
     errors = ErrorSystem(_coupled_estimator(), Topology.paper_both_way())

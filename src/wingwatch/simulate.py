@@ -57,6 +57,22 @@ RESULT_CHANNELS = {"x": "state", "x_hat": "state", "f": "fault", "f_hat": "fault
 RESULT_VARIABLES = tuple(RESULT_CHANNELS)
 
 
+def step_too_long(errors: ErrorSystem, dt: float) -> str | None:
+    """Why steps of ``dt`` s make the simulated estimator diverge on ``errors``' graph, or None when they do not.
+
+    The simulator holds zeta2 (eq. 10) over each step; its step maps
+    (:meth:`~wingwatch.estimator.ErrorSystem.sampled_spectral_radius`) must
+    have spectral radius below 1, even when eq. 14 is Hurwitz.
+    """
+    radius = errors.sampled_spectral_radius(dt)
+    if radius < 1:
+        return None
+    return (f"the step dt = {dt:g} s is too long for these gains: with zeta2 (eq. 10) exchanged once per step, the "
+            f"simulated estimator is unstable (spectral radius {radius:.4g} >= 1 of its step map, "
+            "ErrorSystem.sampled_spectral_radius) although eq. 14 is Hurwitz, so the estimates diverge; steps up to "
+            f"about {errors.largest_stable_step(dt):.3g} s keep it stable")
+
+
 def equivalent_fault_recorded(model: LinearModel, estimator_input: str, actuator_failures: bool) -> bool:
     """The rule of :meth:`Simulation.records_equivalent_fault` (for a campaign's memory plan too)."""
     return estimator_input == "commanded" and actuator_failures and model.input_errors_are_faults()
@@ -327,12 +343,8 @@ class Simulation:
                           f"{errors.spectral_abscissa():.4g} 1/s, not below 0 by more than rounding): the state "
                           "and fault estimates will not converge; check the gains (wingwatch design verifies "
                           "them)", UnstableEstimatorWarning, stacklevel=3)
-        elif (radius := errors.sampled_spectral_radius(self.dt)) >= 1:
-            warnings.warn(f"the step dt = {self.dt:g} s is too long for these gains: with zeta2 (eq. 10) exchanged "
-                          f"once per step, the simulated estimator is unstable (spectral radius {radius:.4g} >= 1 "
-                          "of its step map, ErrorSystem.sampled_spectral_radius) although eq. 14 is Hurwitz, so "
-                          f"the estimates diverge; steps up to about {errors.largest_stable_step(self.dt):.3g} s "
-                          "keep it stable", UnstableEstimatorWarning, stacklevel=3)
+        elif reason := step_too_long(errors, self.dt):
+            warnings.warn(reason, UnstableEstimatorWarning, stacklevel=3)
 
     def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None,
             variables: Collection[str] | None = None) -> xr.Dataset:
@@ -487,6 +499,7 @@ class _BatchRun:
         ok, reason = guard.check(self.estimator, active)
         if ok:
             self.emit(t, 0, 0, "gains_reverified", reason)
+            self._warn_if_step_too_long(t, active)
             return
         self.emit(t, 0, 0, "gains_uncertified", reason)
         if guard.policy == "stop":
@@ -497,6 +510,21 @@ class _BatchRun:
             gains = guard.redesign(active)
             self.set_estimator(IntermediateEstimator(self.estimator.model, gains))
             self.emit(t, 0, 0, "redesign", f"gains redesigned for {len(graphs)} graph(s)")
+        self._warn_if_step_too_long(t, active)
+
+    def _warn_if_step_too_long(self, t: float, topologies: list[Topology]) -> None:
+        """After a reconfiguration or a redesign: the check of :func:`step_too_long` on each new graph."""
+        checked = set()
+        for topology in topologies:
+            key = (topology.n_agents, topology.adjacency_sparse.toarray().tobytes())
+            if key in checked or topology.n_agents > STABILITY_CHECK_LIMIT:
+                continue
+            checked.add(key)
+            errors = ErrorSystem(self.estimator, topology)
+            if errors.is_hurwitz() and (reason := step_too_long(errors, self.sim.dt)):
+                warnings.warn(f"at t = {t:.6g} s, on the graph over ({', '.join(topology.labels)}): {reason}",
+                              UnstableEstimatorWarning, stacklevel=2)
+                return
 
     def apply_communication(self, t: float) -> None:
         """Start and end radio failures scheduled at ``t``; leaving UAVs depart."""
