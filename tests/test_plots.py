@@ -552,7 +552,7 @@ def test_legend_lists_the_marks_in_a_fixed_order_whichever_panel_comes_first(mon
     for order in ([0, 1, 2, 3], [1, 2, 0, 3], [3, 2, 1, 0]):
         labels = _legend_labels(plots.plot_faults(monitored.isel(agent=order)))
         assert labels[-4:] == marks, labels
-        assert labels[:3] == ["fault $f$", plots.equivalent_label(), r"estimate $\hat{f}$"], labels
+        assert labels[:2] == ["fault $f$", r"estimate $\hat{f}$"], labels  # no equivalent fault: paper model
 
 
 def test_departed_agent_is_shaded_from_its_departure(monitored):

@@ -99,7 +99,7 @@ __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
-    "shown_agents", "selected_run", "agent_title", "MAX_AGENT_PANELS",
+    "shown_agents", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs",
 ]
@@ -455,7 +455,7 @@ def _departures(ds: xr.Dataset) -> dict[str, float]:
 # ---------------------------------------------------------------------------
 # model, scenario and detection statistic read back from the results
 # ---------------------------------------------------------------------------
-def _scenario_section(ds: xr.Dataset, name: str) -> dict | None:
+def scenario_section(ds: xr.Dataset, name: str) -> dict | None:
     """Table ``name`` of the scenario stored in ``attrs["scenario"]`` ({} if absent there); None without a scenario.
 
     The attribute holds the scenario file's TOML text, or the JSON rendering
@@ -607,7 +607,7 @@ def _evaluation_window(ds: xr.Dataset) -> tuple[float, str]:
     """The monitor's RMS window (s) from the stored scenario's ``[health]`` table, and where it came from."""
     from wingwatch.scenario import DEFAULT_WINDOW, HealthSection
 
-    section = _scenario_section(ds, "health")
+    section = scenario_section(ds, "health")
     if section is not None:
         try:
             return HealthSection.model_validate(section).evaluation_window, "scenario"

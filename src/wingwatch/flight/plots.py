@@ -42,10 +42,8 @@ states X, Y of the linearised model of the paper's Figs. 9-10.
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
-import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -60,8 +58,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_times, selected_run, shown_agents, style,
-                             write_figures)
+from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_times, scenario_section, selected_run,
+                             shown_agents, style, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
@@ -216,18 +214,12 @@ def collision_distances(ds: xr.Dataset, collision=None) -> dict[str, float] | No
 
 
 def _scenario_collision_table(ds: xr.Dataset) -> Mapping | None:
-    """The ``[flight.collision]`` table of the scenario stored in the results (TOML or JSON); None without."""
-    text = ds.attrs.get("scenario")
-    if not isinstance(text, str):
-        return None
-    for parse in (tomllib.loads, json.loads):
-        try:
-            data = parse(text)
-        except ValueError:  # TOMLDecodeError and JSONDecodeError both are
-            continue
-        table = ((data.get("flight") or {}) if isinstance(data, dict) else {}).get("collision")
-        return table if isinstance(table, Mapping) else None
-    return None
+    """The ``[flight.collision]`` table of the scenario stored in the results, or None.
+
+    See :func:`wingwatch.plots.scenario_section`.
+    """
+    table = (scenario_section(ds, "flight") or {}).get("collision")
+    return table if isinstance(table, Mapping) else None
 
 
 # ---------------------------------------------------------------------------
