@@ -11,7 +11,6 @@ from typer.testing import CliRunner
 
 from wingwatch.cli_design import register
 from wingwatch.design import load_design_file
-from wingwatch.errors import ScenarioError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
 from wingwatch.presets import paper_model
 from wingwatch.topology import Topology

@@ -17,11 +17,8 @@ import xarray as xr
 from PIL import Image
 
 from wingwatch import plots
-from wingwatch.actuators import ActuatorFailure
 from wingwatch.errors import ScenarioError
-from wingwatch.inputs import SignalInput
 from wingwatch.metrics import fault_estimation_metrics
-from wingwatch.model import LinearModel
 from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.results import load_results, write_results
 from wingwatch.signals import ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step, WindModel
