@@ -789,3 +789,14 @@ def test_a_window_without_an_evaluation_of_the_monitor_is_a_clear_error():
     ds = parse_scenario(tomllib.loads(text), source_text=text).build().run()
     with pytest.raises(ScenarioError, match=r"window \(12.2, 12.8\) s holds no evaluation instant"):
         plots.plot_detection_statistic(ds, window=(12.2, 12.8))
+
+
+def test_the_health_timeline_draws_the_window_it_is_given(monitored):
+    """window = (15, 25) s: the bars cover exactly the monitor's evaluations inside it, as the other figures."""
+    ax = plots.plot_health_timeline(monitored, window=(15.0, 25.0)).get_axes()[0]
+    bars = [collection for collection in ax.collections if len(collection.get_paths())]
+    starts = [path.vertices[:, 0].min() for collection in bars for path in collection.get_paths()]
+    ends = [path.vertices[:, 0].max() for collection in bars for path in collection.get_paths()]
+    inside = monitored["health_time"].values[(monitored["health_time"].values >= 15.0)
+                                              & (monitored["health_time"].values <= 25.0)]
+    assert min(starts) == pytest.approx(inside[0]) and max(ends) <= 25.0 + 0.2

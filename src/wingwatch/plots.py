@@ -1347,7 +1347,8 @@ HEALTH_STYLE = {
 }
 
 
-def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run: int = 0) -> Figure:
+def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run: int = 0,
+                         window: TimeWindow | None = None) -> Figure:
     """The health state of every UAV over time (nominal, degraded, faulty, left), with events.
 
     Needs the ``health`` variable written by the health monitor. Each UAV's
@@ -1363,10 +1364,16 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         Figure title, e.g. "Health timeline without wind".
     run : int
         Batch only: run position.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
     """
     _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
     caption = _run_caption(ds, run)
-    ds = _one_run(ds, run)
+    ds = _cut(_one_run(ds, run), window)
+    if window is not None:
+        ds = ds.sel(health_time=slice(*_time(ds)[[0, -1]]))
+        if ds.sizes["health_time"] == 0:
+            raise ScenarioError(f"window {window} s holds no evaluation instant of the health monitor; widen it")
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
     health = ds["health"]
     meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
@@ -1634,7 +1641,7 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
     if "health" in ds.data_vars:
         one_run = run if isinstance(run, (int, np.integer)) and not isinstance(run, bool) else 0  # "band": run 0
         jobs.append(FigureJob(plot_health_timeline, (key,), out_dir, f"health_timeline{stem}",
-                              {"title": f"Health timeline {case}", "run": one_run}))
+                              {"title": f"Health timeline {case}", "run": one_run, "window": window}))
         jobs.append(FigureJob(plot_detection_statistic, (key,), out_dir, f"detection_statistic{stem}",
                               {"title": f"Detection statistic and threshold {case}", "run": one_run,
                                "window": window}))
