@@ -188,8 +188,8 @@ class LinearModel:
         the estimator's response to an input error is no fault of F's, and
         no equivalent fault describes it.
         """
-        B, F = self.B, self.F
-        return float(np.linalg.norm(B - F @ np.linalg.pinv(F) @ B)) <= tol * max(1.0, float(np.linalg.norm(B)))
+        B = self.B
+        return float(np.linalg.norm(B - self.F @ self.fault_input_gain())) <= tol * max(1.0, float(np.linalg.norm(B)))
 
     def fault_input_gain(self) -> np.ndarray:
         """F^+ B, shape (q, m): the additive fault through F equivalent to an input error.

@@ -603,6 +603,15 @@ def _one_run(ds: xr.Dataset, run: int) -> xr.Dataset:
     return ds.isel(run=int(run))
 
 
+def _evaluations_within(health, records: xr.Dataset, window: TimeWindow | None):
+    """``health`` (over ``health_time``) at the monitor's evaluations within the time span of ``records``, the
+    results cut to ``window``; a clear error when there is none."""
+    inside = health.sel(health_time=slice(*_time(records)[[0, -1]]))
+    if inside.sizes["health_time"] == 0:
+        raise ScenarioError(f"window {window} s holds no evaluation instant of the health monitor; widen it")
+    return inside
+
+
 def _evaluation_window(ds: xr.Dataset) -> tuple[float, str]:
     """The monitor's RMS window (s) from the stored scenario's ``[health]`` table, and where it came from."""
     from wingwatch.scenario import DEFAULT_WINDOW, HealthSection
@@ -1371,9 +1380,7 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
     caption = _run_caption(ds, run)
     ds = _cut(_one_run(ds, run), window)
     if window is not None:
-        ds = ds.sel(health_time=slice(*_time(ds)[[0, -1]]))
-        if ds.sizes["health_time"] == 0:
-            raise ScenarioError(f"window {window} s holds no evaluation instant of the health monitor; widen it")
+        ds = _evaluations_within(ds, ds, window)
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
     health = ds["health"]
     meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
@@ -1438,9 +1445,7 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     caption = _run_caption(ds, run)
     ds = _cut(_one_run(ds, run), window)
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
-    statistic = statistic.sel(health_time=slice(*_time(ds)[[0, -1]]), agent=ds["agent"].values)
-    if statistic.sizes["health_time"] == 0:
-        raise ScenarioError(f"window {window} s holds no evaluation instant of the health monitor; widen it")
+    statistic = _evaluations_within(statistic, ds, window).sel(agent=ds["agent"].values)
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)

@@ -801,6 +801,7 @@ class _Recorder:
         self.u_cmd = kept(("u_cmd",), batch.m)
         self.f = kept(("f",), batch.q)
         self.f_equivalent = kept(("f_equivalent",), batch.q) if batch.sim.records_equivalent_fault() else None
+        self.fault_input_gain = batch.sim.estimator.model.fault_input_gain().T  # (m, q), for f_equivalent
         self.d = kept(("d",), batch.r)
         self.wind = None
         self.extra = {name: np.zeros(shape) for name in extra_variables if name in keep}
@@ -844,7 +845,7 @@ class _Recorder:
             self.f[out] = f[recorded][:, None]
         if self.f_equivalent is not None:
             input_error = control.u_applied[recorded] - control.u_cmd[recorded]
-            self.f_equivalent[out] = f[recorded][:, None] + input_error @ b.sim.estimator.model.fault_input_gain().T
+            self.f_equivalent[out] = f[recorded][:, None] + input_error @ self.fault_input_gain
         if wind is not None and "wind_speed" in self.keep:
             if self.wind is None:
                 self.wind = np.zeros((b.n_records, b.n_runs, b.n_agents))
@@ -875,8 +876,8 @@ class _Recorder:
             "y": (y, "measured output y = C x"),
             "residual": (self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
             "f_equivalent": (self.f_equivalent, "equivalent fault f + F^+ B (u - u_cmd): the additive fault the "
-                             "estimator sees, actuator failures included (exact when B (u - u_cmd) lies in the "
-                             "range of F)"),
+                             "estimator sees, actuator failures included (recorded where B lies in the range of "
+                             "F, so that it is exact)"),
         }
         variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values, {"long_name": text})
                      for name, (values, text) in data.items() if name in self.keep and values is not None}
