@@ -34,7 +34,8 @@ dies is restarted by spawning, whatever the method: the restart comes at a
 moment when the threads of this process are busy.
 
 Every embedded worker runs :mod:`wingwatch.campaign.worker_setup` (one thread
-for BLAS and OpenMP: a forked worker inherits the parent's thread pools).
+for BLAS and OpenMP: a forked worker inherits the parent's thread pools; and
+no heartbeat traceback when the campaign closes the scheduler).
 """
 
 from __future__ import annotations
