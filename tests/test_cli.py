@@ -269,3 +269,18 @@ def test_a_spread_cell_says_over_how_many_runs_the_metric_had_a_value():
     assert cli._spread_cell({"mean": 12.5, "std": 0.25, "runs": 3}, ".4g", 3) == "12.5 ± 0.25"
     assert cli._spread_cell({"mean": 12.5, "std": float("nan"), "runs": 1}, ".4g", 3) == "12.5 ± nan (1/3 runs)"
     assert cli._spread_cell({"mean": float("nan"), "std": float("nan"), "runs": 0}, ".4g", 3) == "-"
+
+
+def test_the_run_summary_lists_the_gain_check_under_the_formation(capsys, tmp_path):
+    """Follower 2 leaves at 5 s: the re-verification of the gains is printed as the formation's, not the leader's."""
+    from wingwatch.comms import CommunicationFailure
+    from wingwatch.presets import paper_estimator
+    from wingwatch.signals import DisturbanceModel, FaultSchedule
+    from wingwatch.topology import Topology
+
+    ds = Simulation(paper_estimator(), Topology.paper_fig4(), FaultSchedule(4, 1), DisturbanceModel(1), duration=6.0,
+                    communication=[CommunicationFailure(2, "transceiver", 5.0)]).run()
+    cli._print_summary("fig4", {}, tmp_path, [], cli._event_rows(ds))
+    rows = [[cell.strip() for cell in line.split("│")] for line in capsys.readouterr().out.splitlines()
+            if "gains_reverified" in line]
+    assert [row[1:4] for row in rows] == [["5", "formation", "gains_reverified"]]  # t [s], UAV, event

@@ -15,8 +15,8 @@ from wingwatch.errors import ScenarioError
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.presets import paper_estimator
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, ShortRunWarning, UnusedSettingWarning,
-                                builtin_scenario_path, parse_scenario)
+from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, RenamedKeyWarning,
+                                ShortRunWarning, UnusedSettingWarning, builtin_scenario_path, parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
@@ -292,14 +292,36 @@ def test_switches_take_python_and_numpy_booleans():
 
 
 def test_an_exponential_fault_with_a_negative_rate_is_refused():
-    with pytest.raises(ScenarioError, match=r"^Exponential rate_constant \(rate in a scenario file\) must be >= 0 "
-                                            r"1/s, got -0\.5: .* grows without bound"):
+    with pytest.raises(ScenarioError, match=r"^Exponential rate_constant must be >= 0 1/s, got -0\.5: "
+                                            r".* grows without bound"):
         Exponential(1.0, -0.5)
     data = _data()
-    data["faults"][2]["rate"] = -0.2
-    with pytest.raises(ScenarioError, match=r"^faults\[2\]: Exponential rate_constant \(rate in a scenario file\)"):
+    data["faults"][2]["rate_constant"] = -0.2
+    with pytest.raises(ScenarioError, match=r"^faults\[2\]: Exponential rate_constant must be >= 0"):
         parse_scenario(data).build()
     assert Exponential(1.0, 0.0).value(np.array([5.0])).tolist() == [1.0]  # rate 0: a constant
+
+
+def test_the_old_key_rate_of_an_exponential_fault_gives_the_same_signal_with_a_warning():
+    """paper_no_wind's faults[2] is Table 1's follower 3, -2 exp(-0.2 t) from 20 s: given as rate_constant (the
+    field of Exponential) or by its old name rate, the same signal; only the old name warns, and only once."""
+    table_1 = [(0, Exponential(-2.0, 0.2, 20.0))]
+    new = _data()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RenamedKeyWarning)
+        assert parse_scenario(new).build().faults.faults[3] == table_1
+    old = _data()
+    old["faults"][2]["rate"] = old["faults"][2].pop("rate_constant")
+    with pytest.warns(RenamedKeyWarning, match=r"^faults\[2\]\.rate is now called rate_constant \(as in "
+                                               r"wingwatch\.signals\.Exponential\)"):
+        scenario = parse_scenario(old)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RenamedKeyWarning)
+        assert scenario.build().faults.faults[3] == table_1
+        assert scenario.with_overrides(seed=1).faults[2].rate_constant == 0.2  # stored under the new name
+    old["faults"][2]["rate_constant"] = 0.3
+    with pytest.raises(ScenarioError, match=r"faults\[2\] gives both rate and rate_constant; rate is the old name"):
+        parse_scenario(old)
 
 
 def test_numpy_real_scalars_are_accepted_by_the_signals_failures_and_scenarios():

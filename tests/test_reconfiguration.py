@@ -188,8 +188,8 @@ def test_redesign_policy_replaces_the_gains_and_the_run_goes_on():
     # a certified gamma below what the gains achieve forces the "uncertified" branch
     sim.gain_guard = GainGuard(sim.estimator, sim.topology, "redesign", certified_gamma=1e-3, redesign=redesign)
     ds = sim.run()
-    kinds = [k for _, _, k, _ in _events(ds) if k in ("gains_uncertified", "redesign")]
-    assert kinds == ["gains_uncertified", "redesign"]
+    rows = [(a, k) for _, a, k, _ in _events(ds) if k in ("gains_uncertified", "redesign")]
+    assert rows == [("formation", "gains_uncertified"), ("formation", "redesign")]
     assert calls == [[("L", "F1", "F3")]]  # redesigned for the re-indexed eq. 21 graph
     assert np.all(np.isfinite(ds.f_hat.values))
 
@@ -241,3 +241,61 @@ def test_gain_guard_samples_the_spectrum_interval_of_a_large_graph(monkeypatch):
     assert hurwitz and exact.spectral_abscissa() - 1e-9 <= abscissa < 0
     ok, reason = GainGuard(estimator, nominal, tolerance=0.5).check(estimator, [after])
     assert ok and "points of" in reason
+
+
+def _leader_faulty_fig4(**kwargs):
+    """Fig. 4 with a step fault on the leader at 2 s as well: the leader has an event of its own."""
+    sim = _fig4_simulation(**kwargs)
+    sim.faults = FaultSchedule(4, 1, {0: [(0, Step(1.0, 2.0))], 1: [(0, Step(2.0, 2.0))]})
+    return sim
+
+
+def test_a_departure_re_verifies_the_gains_of_the_whole_formation_not_the_leaders(tmp_path):
+    """F2 leaves at 5 s: the re-verification is the formation's, in the Dataset and in the written file;
+    the leader keeps exactly its own event (the fault onset of the schedule above) and nothing else."""
+    from wingwatch.results import write_results
+    import xarray as xr
+
+    ds = _leader_faulty_fig4().run()
+    path = write_results(ds, tmp_path / "r.nc")
+    with xr.open_dataset(path, engine="h5netcdf") as written:  # an independent reader, no normalisation
+        for results in (ds, written.load()):
+            assert [(t, a) for t, a, _, _ in _events(results, "gains_reverified")] == [(5.0, "formation")]
+            assert [(t, k) for t, a, k, _ in _events(results) if a == "L"] == [(2.0, "fault_onset")]
+
+
+def test_a_uav_labelled_as_the_formation_is_refused():
+    fig4 = Topology.paper_fig4()
+    clash = Topology(fig4.adjacency_sparse, fig4.directed, fig4.pinning, ("L", "F1", "formation", "F3"))
+    with pytest.raises(ScenarioError, match="topology labels: 'formation' is the name the results give the whole"):
+        Simulation(paper_estimator(), clash, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0)
+    scenario = load_scenario("paper_no_wind")
+    topology = dict(scenario.topology.model_dump(), labels=["L", "F1", "formation", "F3"])
+    with pytest.raises(ScenarioError, match="'formation' is the name"):
+        scenario.with_overrides(topology=topology).build()
+
+
+def test_results_of_earlier_versions_with_formation_events_under_the_leader_load_and_plot(tmp_path):
+    """Files written before the formation had its own event_agent filed gains_reverified, gains_uncertified
+    and redesign under the leader ("L"). load_results files them under the formation; the figures read them
+    as formation events either way; the leader's own events stay the leader's."""
+    import xarray as xr
+
+    from wingwatch import plots
+    from wingwatch.results import load_results, write_results
+    from wingwatch.supervision import FORMATION_EVENT_KINDS
+
+    sim = _leader_faulty_fig4()
+    sim.gain_guard = GainGuard(sim.estimator, sim.topology, "continue", certified_gamma=0.5)
+    new = sim.run()
+    kinds = new.event_kind.values.astype(str)
+    old_agents = np.where(np.isin(kinds, list(FORMATION_EVENT_KINDS)), "L", new.event_agent.values.astype(str))
+    old = write_results(new.assign(event_agent=("event", old_agents)), tmp_path / "old.nc")
+    loaded = load_results(old)
+    assert loaded.event_agent.values.astype(str).tolist() == new.event_agent.values.astype(str).tolist()
+    assert [(t, k) for t, a, k, _ in _events(loaded) if a == "L"] == [(2.0, "fault_onset")]
+    expected = [(5.0, "F2 link loss, F2 departure, gains uncertified")]
+    raw = xr.load_dataset(old)
+    for results in (new, loaded, raw):
+        assert plots.event_times(results) == expected
+        assert plots.plot_faults(results, "f") is not None

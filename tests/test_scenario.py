@@ -374,3 +374,34 @@ def test_faults_whose_peak_stays_below_the_detection_threshold_are_warned_of():
     assert 0.5 < threshold.value < 2.0
     assert "faults[0] (L, peak |f| 0.5)" in message and f"faults[2] (F3, peak |f| {2 * np.exp(-4):.3g})" in message
     assert "faults[1]" not in message and f"J_th = {threshold.value:.3g}" in message
+
+
+def test_the_paper_gains_on_a_model_other_than_eq_29_are_warned_of_naming_the_matrices():
+    """multi_fault's model is eq. 29 with the actuator channel as fault channel (F = B, read from the file here):
+    with gains = "paper" the warning names F alone and points to designed gains. A copy of eq. 29 rounded to
+    the printed two decimals and below is the paper's model: no warning."""
+    from wingwatch.presets import paper_model
+    from wingwatch.scenario import PaperGainsOnOtherModelWarning
+
+    text = tomllib.loads(builtin_scenario_path("multi_fault").read_text())["model"]
+    paper = paper_model()
+    assert [name for name in "ABCEF" if not np.array_equal(text[name], getattr(paper, name))] == ["F"]
+    scenario = load_scenario("multi_fault").with_overrides(estimator={"gains": "paper"},
+                                                           simulation={"duration": 10.0})
+    with pytest.warns(PaperGainsOnOtherModelWarning) as caught:
+        scenario.build()
+    message, = {str(w.message) for w in caught if w.category is PaperGainsOnOtherModelWarning}
+    assert "this model's F differs from eq. 29's" in message and "gains = 'design'" in message
+    copied = {name: (getattr(paper, name) + 1e-9).tolist() for name in "ABCEF"}  # rounding, not a change
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PaperGainsOnOtherModelWarning)
+        load_scenario("paper_no_wind").with_overrides(model=copied, simulation={"duration": 10.0}).build()
+
+
+@pytest.mark.parametrize("name", ["paper_no_wind", "paper_wind", "comf_follower2", "collision"])
+def test_the_scenarios_with_the_paper_gains_on_the_paper_model_do_not_warn(name):
+    from wingwatch.scenario import PaperGainsOnOtherModelWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PaperGainsOnOtherModelWarning)
+        load_scenario(name).with_overrides(simulation={"duration": 10.0}).build()

@@ -208,7 +208,7 @@ def _figure_workers() -> int:
 
 
 def _event_rows(ds) -> list[tuple]:
-    """(time, run, agent, kind, detail) of the first run's events, routine gain checks left out."""
+    """(time, run, agent, kind, detail) of the first run's events; agent is a UAV's label or ``formation``."""
     if "event_time" not in ds or ds["event_time"].size == 0:
         return []
     runs = ds["event_run"].values

@@ -7,10 +7,12 @@ Journal of Aerospace Engineering, 2021, Section 3.
 
 from __future__ import annotations
 
+import numpy as np
+
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.model import LinearModel
 
-__all__ = ["paper_model", "paper_gains", "paper_estimator", "PAPER_PARAMETERS"]
+__all__ = ["paper_model", "paper_gains", "paper_estimator", "paper_model_differences", "PAPER_PARAMETERS"]
 
 #: Table 2 of the paper (wind, PNG and observer parameters).
 PAPER_PARAMETERS = {
@@ -37,6 +39,29 @@ def paper_model() -> LinearModel:
         F=[[3.5], [-7.0], [3.5], [0.0]],
         state_names=("X", "Y", "omega", "psi"),
     )
+
+
+def paper_model_differences(model: LinearModel) -> list[str]:
+    """The names of the matrices of ``model`` (of A, B, C, E, F) that differ from eq. 29's.
+
+    A matrix differs when its shape does, or when an entry differs by more
+    than ``np.allclose``'s default tolerance (1e-8 + 1e-5 |entry|): eq. 29 is
+    printed to two decimals, so rounding of a copied matrix is not a
+    difference, a changed entry is. The printed gains (eq. 30) were designed
+    for eq. 29 alone.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> paper_model_differences(paper_model())
+    []
+    >>> paper = paper_model()
+    >>> paper_model_differences(dataclasses.replace(paper, F=paper.B))  # the actuator channel as fault channel
+    ['F']
+    """
+    paper = paper_model()
+    return [name for name in "ABCEF" if not (getattr(model, name).shape == getattr(paper, name).shape
+                                              and np.allclose(getattr(model, name), getattr(paper, name)))]
 
 
 def paper_gains() -> EstimatorGains:

@@ -22,6 +22,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
+from wingwatch.supervision import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
 __all__ = ["write_results", "load_results"]
 
@@ -88,6 +89,13 @@ def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset
         default none: results recorded with ``variables=[...]`` hold only
         some trajectories.
 
+    Returns
+    -------
+    xarray.Dataset
+        The file's contents; in files of earlier versions, the formation-wide
+        events filed under the leader are filed under
+        :data:`~wingwatch.supervision.FORMATION_AGENT`.
+
     Raises
     ------
     SimulationError
@@ -108,4 +116,22 @@ def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset
     if missing:
         raise SimulationError(f"results file {path} lacks variable(s) {', '.join(missing)} "
                               f"(it holds {', '.join(map(str, ds.data_vars)) or 'no variables'})")
-    return ds
+    return _formation_events(ds)
+
+
+def _formation_events(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with its formation-wide events filed under :data:`~wingwatch.supervision.FORMATION_AGENT`.
+
+    Earlier versions filed the gain checks and redesigns
+    (:data:`~wingwatch.supervision.FORMATION_EVENT_KINDS`) under the leader
+    (``event_agent`` = its label); read back, their files hold the same
+    representation as new ones, so that no reader mistakes them for the
+    leader's events.
+    """
+    if "event_agent" not in ds.variables or "event_kind" not in ds.variables:
+        return ds
+    agents = ds["event_agent"].values.astype(str)
+    formation = np.isin(ds["event_kind"].values.astype(str), list(FORMATION_EVENT_KINDS))
+    if not np.any(formation & (agents != FORMATION_AGENT)):
+        return ds
+    return ds.assign(event_agent=ds["event_agent"].copy(data=np.where(formation, FORMATION_AGENT, agents)))

@@ -35,7 +35,7 @@ from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommod
                               uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
-from wingwatch.presets import paper_gains, paper_model
+from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.sections import Section
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
@@ -46,7 +46,8 @@ from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
-           "AliasedSignalWarning", "IneffectiveAccommodationWarning"]
+           "AliasedSignalWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
+           "PaperGainsOnOtherModelWarning"]
 
 
 class BelowThresholdWarning(UserWarning):
@@ -71,6 +72,23 @@ class ShortRunWarning(UserWarning):
 
 class AliasedSignalWarning(UserWarning):
     """A sinusoidal fault at or above the Nyquist rate pi / dt of the integration step: the run samples an alias."""
+
+
+class RenamedKeyWarning(FutureWarning):
+    """A scenario file gives a key by its old name (:data:`RENAMED_FAULT_KEYS`); it is read for one more release.
+
+    A FutureWarning, not a DeprecationWarning: the key is in the user's
+    file, and Python hides DeprecationWarnings outside ``__main__``.
+    """
+
+
+class PaperGainsOnOtherModelWarning(UserWarning):
+    """``estimator.gains = "paper"`` on a model of the paper's sizes whose matrices differ from eq. 29.
+
+    The printed gains (eq. 30) were designed for eq. 29's A, B, C, E, F;
+    on another model nothing but the numerical stability check of eq. 14
+    vouches for them.
+    """
 
 
 class IneffectiveAccommodationWarning(PartialAccommodationWarning):
@@ -249,11 +267,11 @@ class StepFault(_FaultBase):
 class ExponentialFault(_FaultBase):
     kind: Literal["exponential"]
     amplitude: float
-    rate: float = Field(description="decay rate, 1/s")
+    rate_constant: float = Field(description="decay rate constant, 1/s (Exponential.rate_constant)")
     time_origin: Literal["absolute", "onset"] = "absolute"
 
     def signal(self):
-        return Exponential(self.amplitude, self.rate, self.onset, self.time_origin)
+        return Exponential(self.amplitude, self.rate_constant, self.onset, self.time_origin)
 
 
 class SinusoidFault(_FaultBase):
@@ -268,6 +286,26 @@ class SinusoidFault(_FaultBase):
 
 
 FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault], Field(discriminator="kind")]
+
+#: Keys of ``[[faults]]`` renamed, per kind: old name -> new name (the field of the signal in wingwatch.signals).
+#: The old names are read, with a :class:`RenamedKeyWarning`, for one release.
+RENAMED_FAULT_KEYS = {"exponential": {"rate": "rate_constant"}}
+
+
+def _renamed_fault_keys(k: int, entry):
+    """Fault entry ``k`` with its old key names (:data:`RENAMED_FAULT_KEYS`) replaced, each warned of."""
+    renamed = RENAMED_FAULT_KEYS.get(entry.get("kind"), {}) if isinstance(entry, dict) else {}
+    for old, new in renamed.items():
+        if old not in entry:
+            continue
+        if new in entry:
+            raise ValueError(f"faults[{k}] gives both {old} and {new}; {old} is the old name of {new}: give {new} "
+                             "alone")
+        warnings.warn(f"faults[{k}].{old} is now called {new} (as in wingwatch.signals.{entry['kind'].capitalize()});"
+                      f" {old} is read for one more release: rename it in the scenario file", RenamedKeyWarning,
+                      stacklevel=2)
+        entry = {new if key == old else key: value for key, value in entry.items()}
+    return entry
 
 
 class ActuatorFailureEntry(Section):
@@ -458,6 +496,14 @@ class Scenario(Section):
             raise ValueError("name must not be empty")
         return value
 
+    @field_validator("faults", mode="before")
+    @classmethod
+    def _fault_keys(cls, value):
+        """Read the old names of renamed keys (:data:`RENAMED_FAULT_KEYS`), with a warning."""
+        if not isinstance(value, list):
+            return value
+        return [_renamed_fault_keys(k, entry) for k, entry in enumerate(value)]
+
     @field_validator("initial_state", mode="before")
     @classmethod
     def _state(cls, value):
@@ -508,10 +554,24 @@ class Scenario(Section):
         paper = (g.K1.shape[0], g.K3.shape[0], g.K1.shape[1])
         if sizes == paper:
             return None
-        default = "" if "gains" in self.estimator.model_fields_set else " (the default)"
-        return (f"estimator.gains = 'paper'{default}: the paper's printed gains (eq. 30) fit only the paper's model "
+        return (f"{self._paper_gains_setting()}: the paper's printed gains (eq. 30) fit only the paper's model "
                 f"(eq. 29: n = {paper[0]} states, q = {paper[1]} fault, p = {paper[2]} outputs), and this model has "
                 f"n = {sizes[0]}, q = {sizes[1]}, p = {sizes[2]}")
+
+    def _paper_gains_setting(self) -> str:
+        """``estimator.gains = 'paper'``, and whether it is the default, for messages."""
+        return "estimator.gains = 'paper'" + ("" if "gains" in self.estimator.model_fields_set else " (the default)")
+
+    def _warn_of_paper_gains_on_another_model(self, model: LinearModel) -> None:
+        """Warn (:class:`PaperGainsOnOtherModelWarning`) when the printed gains meet matrices other than eq. 29's."""
+        differ = paper_model_differences(model)
+        if differ:
+            names = " and ".join([", ".join(differ[:-1]), differ[-1]] if len(differ) > 1 else differ)
+            warnings.warn(f"{self._paper_gains_setting()}: the printed gains (eq. 30) were designed for the model of "
+                          f"eq. 29, and this model's {names} {'differ' if len(differ) > 1 else 'differs'} from "
+                          "eq. 29's; on it only the numerical check of eq. 14's stability vouches for them. Set "
+                          "gains = 'design' to synthesise gains for this model", PaperGainsOnOtherModelWarning,
+                          stacklevel=3)
 
     def build_gains(self, model: LinearModel, topology: Topology) -> tuple[EstimatorGains, dict]:
         """Estimator gains as the ``estimator`` section says, and design info (if designed)."""
@@ -522,6 +582,7 @@ class Scenario(Section):
             if misfit:
                 raise ScenarioError(f"{misfit}; set gains = 'design' (synthesised at start), or 'inline' (K1..K4) "
                                     "or 'file' (from `wingwatch design --json`)")
+            self._warn_of_paper_gains_on_another_model(model)
             g = paper_gains()
             return EstimatorGains(g.K1, g.K2, g.K3, g.K4, **weights), {}
         if est.gains == "inline":

@@ -146,7 +146,11 @@ class Step(FaultSignal):
 
 @dataclass(frozen=True)
 class Exponential(FaultSignal):
-    """f(t) = amplitude exp(-rate (t - t_ref)) for t >= onset, ``rate_constant`` >= 0 (a decay, or a constant).
+    """f(t) = amplitude exp(-rate_constant (t - t_ref)) for t >= onset, ``rate_constant`` >= 0 1/s.
+
+    A positive ``rate_constant`` is a decay, zero a constant fault. The
+    scenario key of ``kind = "exponential"`` has the same name (not
+    ``rate``: :meth:`FaultSignal.rate` is df/dt).
 
     ``time_origin="absolute"`` (t_ref = 0) is the paper's printed form for
     follower 3, -2 exp(-0.2 t) from 20 s, which starts at only -0.037;
@@ -162,10 +166,10 @@ class Exponential(FaultSignal):
         _check_shifted(self, "exponential")
         _check_fields(self, "finite", "amplitude", "rate_constant")
         if self.rate_constant < 0:
-            raise ScenarioError(f"Exponential rate_constant (rate in a scenario file) must be >= 0 1/s, got "
-                                f"{self.rate_constant!r}: amplitude exp(-rate (t - t_ref)) with a negative rate grows "
-                                "without bound (overflowing in a long run); a decaying fault has rate > 0, a "
-                                "constant one rate = 0")
+            raise ScenarioError(f"Exponential rate_constant must be >= 0 1/s, got {self.rate_constant!r}: "
+                                "amplitude exp(-rate_constant (t - t_ref)) with a negative rate constant grows "
+                                "without bound (overflowing in a long run); a decaying fault has rate_constant > 0, "
+                                "a constant one rate_constant = 0")
 
     def shape(self, t):
         return self.amplitude * np.exp(-self.rate_constant * (t - _reference_time(self)))

@@ -41,7 +41,7 @@ from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.supervision import Event, GainGuard, SampledView, Supervisor, SupervisorView
+from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
@@ -260,6 +260,9 @@ class Simulation:
         if not np.all(np.isfinite(x0)):
             raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
+        if FORMATION_AGENT in self.topology.labels:
+            raise ScenarioError(f"topology labels: {FORMATION_AGENT!r} is the name the results give the whole "
+                                "formation (the event_agent of gain checks and redesigns); label the UAV otherwise")
         self.topology.require_connected()
         self._warn_if_estimates_diverge()
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
@@ -469,9 +472,10 @@ class _BatchRun:
             links[run, unreachable[id(topology)]] = False
 
     # events ----------------------------------------------------------------
-    def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
-        """Record an event (run is the position in the batch)."""
-        self.events.append(Event(round(float(t), 9), int(self.run_indices[run]), int(agent), kind, detail))
+    def emit(self, t: float, run: int, agent: int | None, kind: str, detail: str = "") -> None:
+        """Record an event (run is the position in the batch; agent None: the whole formation)."""
+        self.events.append(Event(round(float(t), 9), int(self.run_indices[run]),
+                                 None if agent is None else int(agent), kind, detail))
 
     def depart(self, t: float, run: int, agent: int, reason: str) -> None:
         """Remove a UAV from one run's formation, with the rewiring rule, and tell the control source."""
@@ -498,10 +502,10 @@ class _BatchRun:
                   _restrict(topo, g.active) for g, topo in zip(self.graphs, topologies)]
         ok, reason = guard.check(self.estimator, active)
         if ok:
-            self.emit(t, 0, 0, "gains_reverified", reason)
+            self.emit(t, 0, None, "gains_reverified", reason)
             self._warn_if_step_too_long(t, active)
             return
-        self.emit(t, 0, 0, "gains_uncertified", reason)
+        self.emit(t, 0, None, "gains_uncertified", reason)
         if guard.policy == "stop":
             raise SimulationError(f"at t = {t:.6g} s the estimator gains are no longer certified after the "
                                   f"reconfiguration: {reason}. Set on_uncertified = 'redesign' or 'continue' "
@@ -509,7 +513,7 @@ class _BatchRun:
         if guard.policy == "redesign":
             gains = guard.redesign(active)
             self.set_estimator(IntermediateEstimator(self.estimator.model, gains))
-            self.emit(t, 0, 0, "redesign", f"gains redesigned for {len(graphs)} graph(s)")
+            self.emit(t, 0, None, "redesign", f"gains redesigned for {len(graphs)} graph(s)")
         self._warn_if_step_too_long(t, active)
 
     def _warn_if_step_too_long(self, t: float, topologies: list[Topology]) -> None:
@@ -769,7 +773,9 @@ def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Data
     table = {
         "event_time": (np.array([e.time for e in events], dtype=float), {"units": "s"}),
         "event_run": (np.array([e.run for e in events], dtype=np.int64), {}),
-        "event_agent": (np.array([labels[e.agent] for e in events], dtype=str), {}),
+        "event_agent": (np.array([FORMATION_AGENT if e.agent is None else labels[e.agent] for e in events],
+                                 dtype=str), {"long_name": f"the UAV's label, or {FORMATION_AGENT!r} for the whole "
+                                                           "formation"}),
         "event_kind": (np.array([e.kind for e in events], dtype=str), {}),
         "event_detail": (np.array([e.detail for e in events], dtype=str), {}),
     }

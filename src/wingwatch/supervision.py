@@ -30,21 +30,33 @@ from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 if TYPE_CHECKING:
     from wingwatch.simulate import _BatchRun
 
-__all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS"]
+__all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS",
+           "FORMATION_EVENT_KINDS", "FORMATION_AGENT"]
 
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
                "gains_reverified", "gains_uncertified", "redesign", "detection", "isolation",
                "recovery", "collision", "accommodation")
 
+#: The kinds of :data:`EVENT_KINDS` that concern the whole formation, not one UAV: the gain checks
+#: and redesigns after a change of the graph, which hold for the estimator every UAV runs.
+FORMATION_EVENT_KINDS = frozenset({"gains_reverified", "gains_uncertified", "redesign"})
+
+#: The ``event_agent`` of a formation-wide event in the results (no UAV may be labelled so).
+FORMATION_AGENT = "formation"
+
 
 @dataclass(frozen=True)
 class Event:
-    """Something that happened to one UAV of one run at one time (s)."""
+    """Something that happened to one UAV of one run at one time (s), or to the whole formation.
+
+    ``agent`` is the UAV's index, or None for an event of the whole
+    formation (recorded with ``event_agent`` = :data:`FORMATION_AGENT`).
+    """
 
     time: float
     run: int
-    agent: int
+    agent: int | None
     kind: str
     detail: str = ""
 
@@ -149,8 +161,8 @@ class SupervisorView:
         """Current f_hat (R, N, q), without the rest of :meth:`state`."""
         return self._batch.fault_estimates(self._batch.z.T)
 
-    def emit(self, t: float, run: int, agent: int, kind: str, detail: str = "") -> None:
-        """Record an event."""
+    def emit(self, t: float, run: int, agent: int | None, kind: str, detail: str = "") -> None:
+        """Record an event of UAV ``agent`` (its index), or of the whole formation with ``agent=None``."""
         self._batch.emit(t, run, agent, kind, detail)
 
     def set_compensation(self, values: np.ndarray | None) -> None:
