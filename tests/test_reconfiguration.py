@@ -14,7 +14,7 @@ from wingwatch.reconfigure import FormationGraph
 from wingwatch.scenario import load_scenario
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Step
 from wingwatch.simulate import Simulation
-from wingwatch.supervision import GainGuard
+from wingwatch.supervision import GainGuard, Supervisor
 from wingwatch.topology import Topology
 
 EQ21 = [[0, 1, 0], [1, 0, 1], [0, 1, 0]]
@@ -299,3 +299,73 @@ def test_results_of_earlier_versions_with_formation_events_under_the_leader_load
     for results in (new, loaded, raw):
         assert plots.event_times(results) == expected
         assert plots.plot_faults(results, "f") is not None
+
+
+class _LeavesInOneRun(Supervisor):
+    """Makes F2 leave at ``t_leave`` in the run with index ``run_index`` only (an active supervisor)."""
+
+    def __init__(self, run_index: int, t_leave: float = 5.0) -> None:
+        self.run_index, self.t_leave = run_index, t_leave
+
+    def update(self, t, view):
+        if abs(t - self.t_leave) < 1e-9:
+            for position in np.flatnonzero(view.run_indices == self.run_index):
+                view.depart(t, int(position), 2, "told to leave")
+
+
+def _parting_simulation(guard_policy=None, run_index=1):
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
+    sim = Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=8.0, dt=0.01,
+                     supervisors=[_LeavesInOneRun(run_index)], supervisor_period=0.5)
+    if guard_policy is not None:
+        model = paper_model()
+        designed = synthesize_gains(model, Topology.paper_fig4())
+        sim.estimator = IntermediateEstimator(model, designed.gains)
+        sim.gain_guard = GainGuard(sim.estimator, sim.topology, guard_policy, certified_gamma=1e-3,
+                                   redesign=lambda topologies: synthesize_gains(model, topologies[0]).gains)
+    return sim
+
+
+def _run_rows(ds, run):
+    return sorted((float(t), str(a), str(k), str(d)) for t, r, a, k, d in
+                  zip(ds.event_time.values, ds.event_run.values, ds.event_agent.values, ds.event_kind.values,
+                      ds.event_detail.values) if r == run)
+
+
+def test_a_departure_in_one_run_of_a_batch_re_verifies_that_run_only_as_if_it_ran_alone():
+    sim = _parting_simulation()
+    batch = sim.run(3)
+    for run in range(3):
+        alone = sim.run([run])
+        assert _run_rows(batch, run) == _run_rows(alone, run)
+        assert np.array_equal(batch.f_hat.sel(run=run).values, alone.f_hat.values)
+    checks = [(run, k) for t, run, k in zip(batch.event_time.values, batch.event_run.values,
+                                            batch.event_kind.values.astype(str)) if k.startswith("gains_")]
+    assert checks == [(1, "gains_reverified")]  # before: one check, filed under run 0 whichever run changed
+
+
+def test_uncertified_gains_under_stop_name_the_run_whose_graph_changed():
+    with pytest.raises(SimulationError, match=r"no longer certified after the reconfiguration \(run 2\)"):
+        _parting_simulation("stop", run_index=2).run(3)
+
+
+def test_a_redesign_for_some_runs_of_a_batch_is_refused_and_each_run_alone_is_redesigned_on_its_own_graph():
+    from wingwatch.errors import BatchCouplingError
+
+    sim = _parting_simulation("redesign")
+    with pytest.raises(BatchCouplingError, match=r"redesigned for run 1, whose graph now differs"):
+        sim.run(2)
+    assert [k for _, _, k, _ in _run_rows(sim.run([0]), 0) if k != "fault_onset"] == []
+    kinds = [k for _, _, k, _ in _run_rows(sim.run([1]), 1)]
+    assert kinds.count("gains_uncertified") == 1 and kinds.count("redesign") == 1
+
+
+def test_a_campaign_batch_whose_graphs_part_falls_back_to_runs_alone_with_identical_results():
+    from wingwatch.campaign.batch import _simulate
+
+    sim = _parting_simulation("redesign")
+    chunks, errors = _simulate(sim, np.array([0, 1, 2]))
+    assert errors == {} and [chunk.run.values.tolist() for chunk in chunks] == [[0], [1], [2]]
+    for chunk in chunks:
+        run = int(chunk.run.values[0])
+        assert np.array_equal(chunk.f_hat.values[0], sim.run([run]).f_hat.values)

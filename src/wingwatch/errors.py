@@ -30,5 +30,9 @@ class SimulationError(WingwatchError):
     """A simulation produced non-finite values or was asked something impossible."""
 
 
+class BatchCouplingError(SimulationError):
+    """The runs of a batch would affect one another (a redesign for some of them): simulate them one at a time."""
+
+
 class ClusterError(WingwatchError):
     """A campaign's Dask cluster cannot run it: its workers did not start, or one cannot run wingwatch's batches."""

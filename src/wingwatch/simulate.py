@@ -35,7 +35,7 @@ import xarray as xr
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.errors import BatchCouplingError, ScenarioError, SimulationError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
@@ -404,6 +404,7 @@ class _BatchRun:
         self.compensation: np.ndarray | None = None
         self.graphs = [FormationGraph(sim.topology, sim.rewire) for _ in range(self.n_runs)]
         self._active_links: frozenset[int] = frozenset()
+        self._verified = [sim.topology.signature()] * self.n_runs  # per run: the graph its gains were checked on
 
     # estimator and graph -------------------------------------------------
     def set_estimator(self, estimator: IntermediateEstimator) -> None:
@@ -493,35 +494,66 @@ class _BatchRun:
             depart(run, agent, t)
 
     def after_graph_change(self, t: float) -> None:
-        """Rebuild the kernel graph and re-verify the gains on every run's new graph."""
+        """Rebuild the kernel graph and re-verify the gains of every run whose graph changed.
+
+        Each such run gets its own verdict and its own event, as it would
+        simulated alone: a departure in one run of a batch neither checks nor
+        marks the others. A redesign applies to the whole batch (its runs share
+        the estimator), so it is made only when every run's graph is the same;
+        when the runs' graphs have parted, :class:`~wingwatch.errors.BatchCouplingError`
+        is raised instead (a campaign then simulates the batch's runs one by one).
+        """
         self.refresh_graph(t)
-        guard = self.sim.gain_guard
-        graphs = [g.current for g in self.graphs]
-        topologies = self.effective_topologies(t)
-        active = [CommunicationSchedule(g.current, []).nominal if not self.sim.communication else
-                  _restrict(topo, g.active) for g, topo in zip(self.graphs, topologies)]
-        ok, reason = guard.check(self.estimator, active)
-        if ok:
-            self.emit(t, 0, None, "gains_reverified", reason)
-            self._warn_if_step_too_long(t, active)
+        active = self._checked_topologies(t)
+        signatures = [topology.signature() for topology in active]
+        changed = [run for run in range(self.n_runs) if signatures[run] != self._verified[run]]
+        if not changed:
             return
-        self.emit(t, 0, None, "gains_uncertified", reason)
+        verdicts: dict[tuple, tuple[bool, str]] = {}
+        for run in changed:
+            if signatures[run] not in verdicts:
+                verdicts[signatures[run]] = self.sim.gain_guard.check(self.estimator, [active[run]])
+            ok, reason = verdicts[signatures[run]]
+            self.emit(t, run, None, "gains_reverified" if ok else "gains_uncertified", reason)
+            self._verified[run] = signatures[run]
+        failing = [run for run in changed if not verdicts[signatures[run]][0]]
+        if failing:
+            self._uncertified(t, failing, active, signatures, verdicts[signatures[failing[0]]][1])
+        self._warn_if_step_too_long(t, [active[run] for run in changed])
+
+    def _checked_topologies(self, t: float) -> list[Topology]:
+        """Per run, the graph its gains must hold on at ``t``: the UAVs still in formation, links in force."""
+        topologies = self.effective_topologies(t)
+        return [CommunicationSchedule(g.current, []).nominal if not self.sim.communication else
+                _restrict(topo, g.active) for g, topo in zip(self.graphs, topologies)]
+
+    def _uncertified(self, t: float, failing: list[int], active: list[Topology], signatures: list[tuple],
+                     reason: str) -> None:
+        """Apply the guard's policy to the runs ``failing`` (their gains no longer certified at ``t``)."""
+        guard = self.sim.gain_guard
+        runs = ", ".join(str(self.run_indices[run]) for run in failing)
         if guard.policy == "stop":
             raise SimulationError(f"at t = {t:.6g} s the estimator gains are no longer certified after the "
-                                  f"reconfiguration: {reason}. Set on_uncertified = 'redesign' or 'continue' "
-                                  "in the scenario to go on")
-        if guard.policy == "redesign":
-            gains = guard.redesign(active)
-            self.set_estimator(IntermediateEstimator(self.estimator.model, gains))
-            self.emit(t, 0, None, "redesign", f"gains redesigned for {len(graphs)} graph(s)")
-        self._warn_if_step_too_long(t, active)
+                                  f"reconfiguration (run {runs}): {reason}. Set on_uncertified = 'redesign' or "
+                                  "'continue' in the scenario to go on")
+        if guard.policy != "redesign":
+            return
+        if len(set(signatures)) > 1:
+            raise BatchCouplingError(
+                f"at t = {t:.6g} s the gains must be redesigned for run {runs}, whose graph now differs from "
+                "other runs' of the batch; the runs of a batch share one estimator, so a redesign for some would "
+                "change the others: simulate these runs one at a time (Simulation.run([r]) for each r, or a "
+                "campaign, whose batches fall back to single runs)")
+        gains = guard.redesign([active[0]])
+        self.set_estimator(IntermediateEstimator(self.estimator.model, gains))
+        for run in range(self.n_runs):
+            self.emit(t, run, None, "redesign", f"gains redesigned for the graph over ({', '.join(active[0].labels)})")
 
     def _warn_if_step_too_long(self, t: float, topologies: list[Topology]) -> None:
         """After a reconfiguration or a redesign: the check of :func:`step_too_long` on each new graph."""
         checked = set()
         for topology in topologies:
-            key = (topology.n_agents, topology.adjacency_sparse.toarray().tobytes())
-            if key in checked or topology.n_agents > STABILITY_CHECK_LIMIT:
+            if topology.n_agents > STABILITY_CHECK_LIMIT or (key := topology.signature()) in checked:
                 continue
             checked.add(key)
             errors = ErrorSystem(self.estimator, topology)

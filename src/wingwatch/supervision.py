@@ -125,6 +125,15 @@ class SupervisorView:
         return self._batch.n_runs
 
     @property
+    def run_indices(self) -> np.ndarray:
+        """The run index of each position of the batch (``run`` arguments are positions; results use indices).
+
+        A supervisor that acts differently per run should decide by index, so
+        that a run does the same whatever batch it is simulated in.
+        """
+        return self._batch.run_indices.copy()
+
+    @property
     def n_agents(self) -> int:
         """UAVs per run."""
         return self._batch.n_agents

@@ -175,6 +175,27 @@ class Topology:
         chords = chords[chords[:, 0] != chords[:, 1]]
         return cls.from_edges(n_agents, np.vstack([ring, chords]))
 
+    def signature(self) -> tuple:
+        """A hashable key equal for two topologies exactly when their labels, weights and direction are.
+
+        Built from the sparse adjacency (no dense copy: cheap at 10,000
+        agents), with explicit zeros dropped and indices sorted so that the
+        same graph always gives the same key. The pinning gains are left out:
+        the simulated estimator does not use them (eq. 10).
+
+        Examples
+        --------
+        >>> Topology.paper_both_way().signature() == Topology.paper_both_way().signature()
+        True
+        >>> Topology.paper_both_way().signature() == Topology.paper_fig4().signature()
+        False
+        """
+        gamma = self.adjacency_sparse.copy()
+        gamma.eliminate_zeros()
+        gamma.sort_indices()
+        return (self.labels, self.directed, gamma.shape, gamma.indptr.tobytes(), gamma.indices.tobytes(),
+                gamma.data.astype(float).tobytes())
+
     # matrices -----------------------------------------------------------
     @property
     def n_agents(self) -> int:
