@@ -369,3 +369,29 @@ def test_a_campaign_batch_whose_graphs_part_falls_back_to_runs_alone_with_identi
     for chunk in chunks:
         run = int(chunk.run.values[0])
         assert np.array_equal(chunk.f_hat.values[0], sim.run([run]).f_hat.values)
+
+
+class _LeavesAt(Supervisor):
+    """Makes F2 leave at the time ``times[run index]`` (runs without a time keep it)."""
+
+    def __init__(self, times: dict) -> None:
+        self.times = times
+
+    def update(self, t, view):
+        for position, run in enumerate(view.run_indices):
+            if abs(t - self.times.get(int(run), -1.0)) < 1e-9:
+                view.depart(t, position, 2, "told to leave")
+
+
+def test_a_graph_met_again_in_another_run_is_not_checked_again():
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
+    sim = Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=8.0, dt=0.01,
+                     supervisors=[_LeavesAt({0: 5.0, 2: 6.5})], supervisor_period=0.5)
+    checked = []
+    check = sim.gain_guard.check
+    sim.gain_guard.check = lambda estimator, topologies: checked.append(topologies) or check(estimator, topologies)
+    ds = sim.run(3)
+    assert len(checked) == 1  # run 2 meets at 6.5 s the graph run 0 met at 5 s
+    rows = [(float(t), int(r)) for t, r, k in zip(ds.event_time.values, ds.event_run.values,
+                                                  ds.event_kind.values.astype(str)) if k == "gains_reverified"]
+    assert rows == [(5.0, 0), (6.5, 2)]

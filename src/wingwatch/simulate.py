@@ -418,6 +418,7 @@ class _BatchRun:
                                      not np.array_equal(estimator.S, previous.S)):
             raise SimulationError("a redesign must keep the model and mu (S = mu F^T); got a different one")
         self.estimator = estimator
+        self._verdicts: dict[tuple, tuple[bool, str]] = {}  # graph signature -> the guard's verdict on these gains
         self.Az, self.Bz = estimator.local_dynamics()
         self.nz = self.Az.shape[0]
         self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -509,7 +510,7 @@ class _BatchRun:
         changed = [run for run in range(self.n_runs) if signatures[run] != self._verified[run]]
         if not changed:
             return
-        verdicts: dict[tuple, tuple[bool, str]] = {}
+        verdicts = self._verdicts
         for run in changed:
             if signatures[run] not in verdicts:
                 verdicts[signatures[run]] = self.sim.gain_guard.check(self.estimator, [active[run]])
