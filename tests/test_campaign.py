@@ -10,6 +10,7 @@ import threading
 import time
 import tomllib
 import warnings
+from collections import Counter
 from pathlib import Path
 
 import cloudpickle
@@ -1229,3 +1230,193 @@ def test_a_run_with_non_finite_estimates_fails_alone_in_the_batch_metrics():
     for a, agent in enumerate(agents):
         assert metrics[2]["rmse"][a, 0] == alone[agent]["f1"]["rmse"]
     assert np.isfinite(metrics[3]["disturbance_peak_ratio"])
+
+
+# --- warnings raised on the workers -------------------------------------------
+def build_warnings(scenario) -> Counter:
+    """(class name, message) -> times building ``scenario`` raises it, here (not through the batch code)."""
+    with warnings.catch_warnings(record=True) as raised:
+        warnings.simplefilter("always")
+        scenario.build()
+    return Counter((w.category.__name__, str(w.message)) for w in raised)
+
+
+class OddPointWarning(UserWarning):
+    """What :func:`warns_at` raises: a run-time warning that only some batches raise."""
+
+
+def warns_at(points: set, task):
+    """run_batch, after warning twice of an odd sweep point when the batch is of one of ``points``."""
+    if task.point in points:
+        for _ in range(2):
+            warnings.warn("an odd sweep point", OddPointWarning)
+    return run_batch(task)
+
+
+def test_a_batch_records_the_warnings_of_building_its_point_every_time_and_shows_none(campaign_dir):
+    """The second batch of the point reuses the simulation built for the first (a per-thread cache) and still
+    records its build's warnings: what a batch records must not depend on which worker ran it."""
+    import dataclasses
+
+    from wingwatch.campaign.batch import batch_warnings
+    from wingwatch.campaign.execute import _task
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    tasks = [dataclasses.replace(_task(plan, batch), fingerprint=plan.points[0].fingerprint + "-warned")
+             for batch in plan.batches(3) if batch.point == 0]  # its own fingerprint: not built before here
+    expected = build_warnings(tasks[0].scenario)
+    assert ("BelowThresholdWarning", next(iter(expected))[1]) in expected  # the 30 s paper_wind's advice
+    with warnings.catch_warnings(record=True) as shown:
+        warnings.simplefilter("always")
+        results = [run_batch(task) for task in tasks]
+    assert shown == []
+    assert len(results) == 2
+    for result in results:
+        assert Counter({(c, m): n for c, m, n in batch_warnings(result)}) == expected
+        assert (result["status"] == STATUS_OK).all()
+
+
+def test_batches_that_overlap_in_threads_record_each_its_own_warnings_and_restore_the_display():
+    """Thread a records first, b begins, a ends, b goes on: catch_warnings(record=True) in each would have
+    handed a's warnings to b and shown b's last ones. Meanwhile a thread recording nothing shows its own."""
+    from wingwatch.campaign.batch import recorded_warnings
+
+    events = {name: threading.Event() for name in ("a_in", "b_in", "a_out", "main_warned")}
+    logs = {}
+
+    def batch_a():
+        with recorded_warnings() as log:
+            events["a_in"].set()
+            events["b_in"].wait(10)
+            for k in range(5):
+                warnings.warn(f"a {k}", UserWarning)
+        events["a_out"].set()
+        logs["a"] = [str(w.message) for w in log]
+
+    def batch_b():
+        events["a_in"].wait(10)
+        with recorded_warnings() as log:
+            events["b_in"].set()
+            warnings.warn("b 0", UserWarning)
+            events["a_out"].wait(10)
+            events["main_warned"].wait(10)
+            warnings.warn("b 1", UserWarning)
+        logs["b"] = [str(w.message) for w in log]
+
+    with warnings.catch_warnings(record=True) as shown:
+        warnings.simplefilter("always")
+        before = (list(warnings.filters), warnings.showwarning)
+        threads = [threading.Thread(target=batch_a), threading.Thread(target=batch_b)]
+        for thread in threads:
+            thread.start()
+        events["a_out"].wait(10)
+        warnings.warn("main", UserWarning)  # while b records
+        events["main_warned"].set()
+        for thread in threads:
+            thread.join(10)
+        assert (list(warnings.filters), warnings.showwarning) == before
+    assert logs == {"a": [f"a {k}" for k in range(5)], "b": ["b 0", "b 1"]}
+    assert [str(w.message) for w in shown] == ["main"]
+
+
+@pytest.mark.parametrize("failing", [{2}, {0, 1, 2}])
+def test_a_batch_re_run_run_by_run_records_the_warnings_of_every_attempt(campaign_dir, monkeypatch, failing):
+    """Runs [0, 1, 2] at once warn and fail, then each alone warns: 1 + 3 warnings; kept when all runs fail."""
+    import dataclasses
+
+    from wingwatch.campaign.batch import batch_warnings
+    from wingwatch.campaign.execute import _task
+    from wingwatch.simulate import Simulation
+
+    original = Simulation.run
+
+    def warns_then_fails(self, runs=1, **options):
+        runs_here = np.atleast_1d(runs)
+        warnings.warn(f"simulating {runs_here.size} run(s)", RuntimeWarning)
+        if failing & set(runs_here.tolist()):
+            raise FloatingPointError("diverged")
+        return original(self, runs, **options)
+
+    monkeypatch.setattr(Simulation, "run", warns_then_fails)
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    task = dataclasses.replace(_task(plan, plan.batches(3)[0]), fingerprint=plan.points[0].fingerprint + "-attempts")
+    result = run_batch(task)
+    recorded = {(c, m): n for c, m, n in batch_warnings(result) if c == "RuntimeWarning"}
+    assert recorded == {("RuntimeWarning", "simulating 3 run(s)"): 1, ("RuntimeWarning", "simulating 1 run(s)"): 3}
+    assert result["status"].values.tolist() == [int(r in failing) for r in (0, 1, 2)]
+
+
+def test_a_warning_some_batches_raise_is_reported_with_their_number_and_the_results_do_not_change(
+        reference, campaign_dir, cluster, tmp_path):
+    from wingwatch.campaign.store import campaign_warnings
+
+    campaign = load_campaign(campaign_dir / "small.toml")
+    plan = plan_campaign(campaign)
+    batches = Counter(batch.point for batch in plan.batches(3))
+    expected_count, expected_batches = Counter({("OddPointWarning", "an odd sweep point"): 2 * batches[1]}), \
+        Counter({("OddPointWarning", "an odd sweep point"): batches[1]})
+    for point in plan.points:
+        built = build_warnings(point.scenario)
+        expected_count.update({kind: n * batches[point.index] for kind, n in built.items()})
+        expected_batches.update(dict.fromkeys(built, batches[point.index]))
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=3,
+                          batch_function=functools.partial(warns_at, {1}))
+    assert report.batches == sum(batches.values()) and report.earlier_batches == 0
+    assert {(w.category, w.message): (w.count, w.batches) for w in report.warnings} == {
+        kind: (expected_count[kind], expected_batches[kind]) for kind in expected_count}
+    rows = campaign_warnings(tmp_path)
+    assert {row.point for row in rows if row.category == "OddPointWarning"} == {1}
+    assert sum(row.count for row in rows if row.category == "OddPointWarning") == 2 * batches[1]
+    assert len({row.batch for row in rows}) == sum(batches.values())
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+
+
+def test_resuming_reports_the_warnings_of_the_batches_written_before(campaign_dir, cluster, tmp_path):
+    campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=1, on_batch=Interrupt(2),
+                     batch_function=functools.partial(warns_at, {0, 1, 2, 3}))
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=1, resume=True)
+    assert (report.earlier_batches, report.batches) == (2, 2)
+    found = {w.message: w for w in report.warnings}
+    assert (found["an odd sweep point"].count, found["an odd sweep point"].batches) == (4, 2)  # the first session's
+    advice = [w for w in report.warnings if w.category == "BelowThresholdWarning"]
+    assert sum(w.batches for w in advice) == 4  # each point's batch records its point's advice, in either session
+
+
+@pytest.mark.filterwarnings("default::wingwatch.scenario.BelowThresholdWarning")  # shown, as outside the tests
+def test_the_command_line_prints_each_batch_warning_once_with_the_batches_that_raised_it(
+        campaign_dir, threads_cluster, tmp_path, monkeypatch):
+    """The build advice is shown by the points' checks, before the cluster starts, and not again after the
+    batches; the warning only point 1's batch raised is shown once, with its count, after the runs."""
+    import wingwatch.campaign
+
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml")
+    advice = {message for point in plan_campaign(load_campaign(path)).points
+              for _, message in build_warnings(point.scenario)}
+    monkeypatch.setattr(wingwatch.campaign, "run_campaign",
+                        functools.partial(run_campaign, batch_function=functools.partial(warns_at, {1})))
+    result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(tmp_path), "--scheduler",
+                                 threads_cluster.scheduler_address, "--batch-size", "1"])
+    assert result.exit_code == 0, result.output
+    output = said(result)
+    assert output.count("an odd sweep point") == 1
+    assert "warning: an odd sweep point (raised 2 times in 1 of 4 batches)" in output
+    assert output.index("an odd sweep point") < output.index("4 runs in 4 batches")
+    assert advice and all(output.count(" ".join(message.split())) == 1 for message in advice)
+
+
+def test_spawned_workers_show_no_warning_and_the_command_line_shows_it_once(campaign_dir, tmp_path):
+    """A spawned worker does not inherit the command line's display: before, it printed Python's warnings."""
+    import subprocess
+
+    path = write_campaign(campaign_dir, 'name = "spawned"\nscenario = "short.toml"\nruns = 2\n', "spawned.toml")
+    (advice,) = {message for _, message in build_warnings(load_scenario(campaign_dir / "short.toml"))}
+    done = subprocess.run([sys.executable, "-m", "wingwatch", "campaign", "run", str(path), "--out",
+                           str(tmp_path / "out"), "--workers", "1", "--start-method", "spawn", "--quiet"],
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")})
+    assert done.returncode == 0, done.stderr[-3000:]
+    shown = " ".join(done.stderr.split())
+    assert shown.count(" ".join(advice.split())) == 1 and "warning: health:" in shown
+    assert "Warning" not in shown  # Python's format names the class: file:line: BelowThresholdWarning: ...

@@ -9,7 +9,7 @@ except PackageNotFoundError:  # running from a source tree without installation
 
 from wingwatch._lazy import lazy_attributes  # noqa: E402
 from wingwatch.errors import (  # noqa: E402
-    DesignError, ModelError, ScenarioError, SimulationError, TopologyError, WingwatchError,
+    DesignError, ModelError, ScenarioError, SimulationError, TopologyError, WingwatchError, WingwatchWarning,
 )
 
 #: Names of the top-level API imported from their modules at first use (PEP 562), so that ``import
@@ -23,5 +23,5 @@ __getattr__ = lazy_attributes(__name__, _LAZY)
 __all__ = [
     "DesignError", "ErrorSystem", "EstimatorGains", "IntermediateEstimator", "LinearModel",
     "ModelError", "ScenarioError", "SimulationError", "Topology", "TopologyError", "WingwatchError",
-    "__version__",
+    "WingwatchWarning", "__version__",
 ]

@@ -51,18 +51,21 @@ def _user_errors():
     error too: its message names the file and the reason. A warning is
     printed once per command, however often the command builds what
     raises it (``run paper`` builds each case's scenario several times).
+    Yields that display, ``show_once(message, note="")``, for warnings that
+    come from elsewhere (a campaign's workers): a message already shown is
+    not shown again, a new one with ``note`` in parentheses after it.
     """
     shown: set[str] = set()
 
-    def show_once(message, *_):
+    def show_once(message, *_, note: str = ""):
         if str(message) not in shown:
             shown.add(str(message))
-            _warn(message)
+            _warn(f"{message} ({note})" if note else message)
 
     with warnings.catch_warnings():
         warnings.showwarning = show_once
         try:
-            yield
+            yield show_once
         except (WingwatchError, OSError) as exc:
             named = isinstance(exc, OSError) and exc.filename and exc.strerror
             console.print(f"[bold red]error:[/] {escape(f'{exc.filename}: {exc.strerror}' if named else str(exc))}",

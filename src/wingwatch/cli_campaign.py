@@ -73,7 +73,7 @@ def run_command(
     from wingwatch.campaign import load_campaign, run_campaign
     from wingwatch.cli import _user_errors, console
 
-    with _user_errors(), _runs_progress(quiet) as update:
+    with _user_errors() as show_once, _runs_progress(quiet) as update:
         campaign = load_campaign(file)
         try:
             report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
@@ -82,6 +82,7 @@ def run_command(
             console.print(f"[yellow]interrupted[/]: finished batches are saved in {escape(str(out))}; "
                           f"finish with: wingwatch campaign run {escape(str(file))} --out {escape(str(out))} --resume")
             raise typer.Exit(code=130) from None
+    _print_batch_warnings(report, show_once)
     if not quiet:
         console.print(f"{report.runs_done} runs in {report.batches} batches of up to {report.batch_size} on "
                       f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
@@ -90,6 +91,19 @@ def run_command(
         if report.runs_failed:
             _print_failures(out)
         console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
+
+
+def _print_batch_warnings(report, show_once) -> None:
+    """Each distinct warning of the campaign's batches once, with how often, after the progress bar.
+
+    Those already shown in this process (the sweep points' checks raise the
+    warnings of building their simulations, as every batch of the point does)
+    are not shown again.
+    """
+    batches = report.batches + report.earlier_batches
+    for raised in report.warnings:
+        times = "" if raised.count == raised.batches else f" {raised.count} times"
+        show_once(raised.message, note=f"raised{times} in {raised.batches} of {batches} batches")
 
 
 def _started(report) -> str:

@@ -1,8 +1,11 @@
-"""Exceptions raised by wingwatch.
+"""Exceptions and the base of the warnings raised by wingwatch.
 
 Every error a user can trigger with bad input derives from
 :class:`WingwatchError`, so a caller (or the command line) can catch one type
-and print its message, which always names the offending quantity.
+and print its message, which always names the offending quantity. Every
+warning class wingwatch defines derives from :class:`WingwatchWarning`, so
+that one filter reaches them all, e.g. ``warnings.simplefilter("error",
+WingwatchWarning)``.
 """
 
 
@@ -32,3 +35,7 @@ class SimulationError(WingwatchError):
 
 class ClusterError(WingwatchError):
     """A campaign's Dask cluster cannot run it: its workers did not start, or one cannot run wingwatch's batches."""
+
+
+class WingwatchWarning(UserWarning):
+    """Base class of the warnings wingwatch defines (a scenario's advice, a degenerate or unstable estimator, ...)."""

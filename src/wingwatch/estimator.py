@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wingwatch.errors import DesignError, ModelError
+from wingwatch.errors import DesignError, ModelError, WingwatchWarning
 from wingwatch.model import LinearModel, as_matrix
 from wingwatch.systems import hinf_norm, is_hurwitz, marginal_band, spectral_abscissa, zoh_discretize
 from wingwatch.topology import Topology
@@ -34,11 +34,11 @@ __all__ = ["EstimatorGains", "IntermediateEstimator", "ErrorSystem", "Degenerate
            "UnstableEstimatorWarning"]
 
 
-class DegenerateGainWarning(UserWarning):
+class DegenerateGainWarning(WingwatchWarning):
     """A gain has no effect (for example K2 C = 0: the distributed term is inactive)."""
 
 
-class UnstableEstimatorWarning(UserWarning):
+class UnstableEstimatorWarning(WingwatchWarning):
     """The estimation error system (eq. 14) has a mode that does not decay on the formation's graph."""
 
 

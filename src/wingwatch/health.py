@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import DesignError, SimulationError
+from wingwatch.errors import DesignError, SimulationError, WingwatchWarning
 from wingwatch.estimator import ErrorSystem
 from wingwatch.supervision import Supervisor
 
@@ -38,7 +38,7 @@ __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMon
            "uncancellable_fault_fraction", "PartialAccommodationWarning"]
 
 
-class PartialAccommodationWarning(UserWarning):
+class PartialAccommodationWarning(WingwatchWarning):
     """Accommodation can cancel only the part of F f that the inputs can produce (F outside the range of B)."""
 
 

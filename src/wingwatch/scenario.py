@@ -29,7 +29,7 @@ from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, Actua
                                  unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import DesignError, ScenarioError, WingwatchError
+from wingwatch.errors import DesignError, ScenarioError, WingwatchError, WingwatchWarning
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
                               uncancellable_fault_fraction)
@@ -49,11 +49,11 @@ __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path
            "AliasedSignalWarning", "IneffectiveAccommodationWarning"]
 
 
-class BelowThresholdWarning(UserWarning):
+class BelowThresholdWarning(WingwatchWarning):
     """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
 
 
-class UnusedSettingWarning(UserWarning):
+class UnusedSettingWarning(WingwatchWarning):
     """A scenario setting is given but nothing reads it (for example health.window with the peak threshold)."""
 
 
@@ -61,7 +61,7 @@ class UnusedTableWarning(UnusedSettingWarning):
     """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
 
 
-class ShortRunWarning(UserWarning):
+class ShortRunWarning(WingwatchWarning):
     """The run ends before something the scenario schedules: a fault onset at or after its end, a longer RMS window.
 
     A warning, not an error: a campaign that sweeps ``simulation.duration``
@@ -69,7 +69,7 @@ class ShortRunWarning(UserWarning):
     """
 
 
-class AliasedSignalWarning(UserWarning):
+class AliasedSignalWarning(WingwatchWarning):
     """A sinusoidal fault at or above the Nyquist rate pi / dt of the integration step: the run samples an alias."""
 
 

@@ -13,7 +13,17 @@ returned Dataset has a ``run`` dimension and holds:
   ``disturbance_envelope_ratio_max`` (run): :func:`wingwatch.metrics.disturbance_ratio`
   of the run's d against the d of the same run without wind (same damage
   draws, wind switched off), NaN at points without wind;
-- decimated trajectories ``traj_<name>`` (run, traj_time, ...) when asked for.
+- decimated trajectories ``traj_<name>`` (run, traj_time, ...) when asked for;
+- the distinct warnings raised while the batch was computed, dimension
+  ``warning`` (:func:`recorded_warnings`, :func:`batch_warnings`):
+  ``warning_category`` (the class name, as ``error_type`` is the
+  exception's), ``warning_message`` and ``warning_count``, the times it was
+  raised. Warnings are per batch, not per run: those of building the point's
+  simulation belong to every batch of the point (the simulation is built
+  once per worker thread, and its build's warnings are kept with it and
+  recorded by each batch that uses it, so that what a batch records does not
+  depend on which worker ran it), and a batch re-run run by run after a
+  failure counts those of its failed attempt too.
 
 Its attributes name the sweep point, its fingerprint, and the wingwatch
 that computed it (:func:`code_version`).
@@ -24,7 +34,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import threading
-from collections.abc import Collection
+import warnings
+from collections import Counter
+from collections.abc import Collection, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,13 +53,18 @@ from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
 
-__all__ = ["BatchTask", "run_batch", "code_version", "source_digest", "RATIO_VARIABLES"]
+__all__ = ["BatchTask", "run_batch", "code_version", "source_digest", "RATIO_VARIABLES", "recorded_warnings",
+           "with_warnings", "batch_warnings", "WARNING_VARIABLES"]
 
 #: Per-run variables holding the readings of :func:`wingwatch.metrics.disturbance_ratio`.
 RATIO_VARIABLES = {"peak_ratio": "disturbance_peak_ratio", "pointwise_max_ratio": "disturbance_pointwise_max_ratio",
                    "envelope_ratio_max": "disturbance_envelope_ratio_max"}
 
-_built = threading.local()  # per worker thread: fingerprint -> Simulation or the exception building it raised
+#: The variables on dimension ``warning`` of a batch's results: class name, message, times raised.
+WARNING_VARIABLES = ("warning_category", "warning_message", "warning_count")
+
+_built = threading.local()  # per worker thread: fingerprint -> (Simulation or the exception building it raised,
+#                             the warnings building it raised)
 
 
 @dataclass(frozen=True)
@@ -86,22 +104,25 @@ def source_digest(root: Path) -> str:
     return digest.hexdigest()[:12]
 
 
-def _simulation(task: BatchTask) -> Simulation:
-    """The point's Simulation, built once per worker thread (a design may take seconds)."""
+def _simulation(task: BatchTask) -> tuple[Simulation | Exception, list[warnings.WarningMessage]]:
+    """The point's Simulation (or the exception building it raised) and the warnings building it raised.
+
+    Built once per worker thread (a design may take seconds), the warnings
+    kept with it: each batch of the point records them.
+    """
     cache = getattr(_built, "cache", None)
     if cache is None:
         cache = _built.cache = {}
     if task.fingerprint not in cache:
         if len(cache) >= 4:
             cache.pop(next(iter(cache)))
-        try:
-            cache[task.fingerprint] = task.scenario.build()
-        except Exception as exc:  # recorded for every run of the point
-            cache[task.fingerprint] = exc
-    outcome = cache[task.fingerprint]
-    if isinstance(outcome, Exception):
-        raise outcome
-    return outcome
+        with recorded_warnings() as raised:
+            try:
+                outcome = task.scenario.build()
+            except Exception as exc:  # recorded for every run of the point
+                outcome = exc
+        cache[task.fingerprint] = outcome, raised
+    return cache[task.fingerprint]
 
 
 def _simulate(sim: Simulation, runs: np.ndarray, variables: Collection[str] | None = None
@@ -207,14 +228,25 @@ def _trajectories(ds: xr.Dataset, config: TrajectorySection, agents: list[str]) 
 
 
 def run_batch(task: BatchTask) -> xr.Dataset:
-    """Simulate the batch and return its per-run metrics, errors and trajectories (see module docstring)."""
+    """Simulate the batch and return its per-run metrics, errors, trajectories and warnings (see module docstring).
+
+    Shows no warning: those raised while the batch is computed are in the
+    returned Dataset (:func:`recorded_warnings`), whether its runs succeed
+    or fail.
+    """
+    with recorded_warnings() as raised:
+        sim, built = _simulation(task)
+        results = _batch_results(task, sim)
+    return with_warnings(results, [*built, *raised])
+
+
+def _batch_results(task: BatchTask, sim: Simulation | Exception) -> xr.Dataset:
+    """The batch's per-run metrics, errors and trajectories from the point's Simulation (or why it cannot be built)."""
     runs = np.asarray(task.runs, dtype=np.int64)
     errors: dict[int, Exception] = {}
     chunks: list[xr.Dataset] = []
-    try:
-        sim = _simulation(task)
-    except Exception as exc:
-        errors = {int(r): exc for r in runs}
+    if isinstance(sim, Exception):
+        errors = {int(r): sim for r in runs}
     else:
         chunks, errors = _simulate(sim, runs, recorded_variables(task.metrics, task.trajectories))
     simulated = [run for chunk in chunks for run in chunk["run"].values.tolist()]
@@ -278,3 +310,101 @@ def _batch_trajectories(runs, chunks, kept_runs, config, agents) -> xr.Dataset:
         out[name] = xr.DataArray(data[name], dims=("run",) + dims, coords={d: template[d].values for d in dims},
                                  attrs=template.attrs)
     return xr.Dataset(out, coords={"run": runs})
+
+
+# --- warnings -----------------------------------------------------------------------------------------------------
+class _Capture:
+    """The process-wide state of :func:`recorded_warnings`: how many blocks record, and what they replaced."""
+
+    lock = threading.Lock()
+    depth = 0  # blocks recording now, over all threads
+    saved: warnings.catch_warnings | None = None  # the filters and display before the first of them
+    shown_by = None  # the display (warnings.showwarning) that the threads not recording keep
+    logs = threading.local()  # per thread: the lists of the blocks recording in it, innermost last
+
+
+def _route(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` while a block records: into the innermost log of this thread, else shown as before."""
+    logs = getattr(_Capture.logs, "stack", None)
+    if logs:
+        logs[-1].append(warnings.WarningMessage(message, category, filename, lineno, file, line))
+    else:
+        _Capture.shown_by(message, category, filename, lineno, file, line)
+
+
+@contextmanager
+def recorded_warnings() -> Iterator[list[warnings.WarningMessage]]:
+    """Record the warnings this thread raises in the block, each time it raises one, and show none of them.
+
+    Yields the list they are appended to (:class:`warnings.WarningMessage`);
+    a block inside another records only what is raised inside it. This is
+    ``warnings.catch_warnings(record=True)`` with ``simplefilter("always")``
+    (no filter of the process, nor Python's once-per-place display, changes
+    what a batch records), made safe for a worker that runs batches in
+    several threads (a remote cluster's ``--nthreads 2``; the embedded
+    cluster runs one thread per worker). Those contexts save and restore the
+    process's filters and display, so two of them overlapping in time would
+    hand one thread's warnings to the other and show, or record for ever,
+    those raised after the first ends. Here the first block to begin, in any
+    thread, saves them, sets ``always`` and a display that gives each
+    warning to the innermost block of the thread that raised it; the last
+    block to end restores them. Meanwhile a warning of a thread that records
+    nothing (the worker's event loop; the caller, with an in-process cluster)
+    is shown as before, though past the filter ``always`` too. Code in a
+    block that sets filters of its own (``catch_warnings`` around a solver
+    message to ignore) sets them for every thread until it ends.
+    """
+    log: list[warnings.WarningMessage] = []
+    with _Capture.lock:
+        if _Capture.depth == 0:
+            _Capture.saved = warnings.catch_warnings()
+            _Capture.saved.__enter__()
+            warnings.simplefilter("always")
+            if warnings.showwarning is not _route:
+                _Capture.shown_by = warnings.showwarning
+            warnings.showwarning = _route
+        _Capture.depth += 1
+    stack = getattr(_Capture.logs, "stack", None)
+    if stack is None:
+        stack = _Capture.logs.stack = []
+    stack.append(log)
+    try:
+        yield log
+    finally:
+        stack.pop()
+        with _Capture.lock:
+            _Capture.depth -= 1
+            if _Capture.depth == 0:
+                _Capture.saved.__exit__(None, None, None)
+
+
+def batch_warnings(results: xr.Dataset) -> list[tuple[str, str, int]]:
+    """(category, message, count) of each distinct warning a batch's results record; none for a batch without.
+
+    ``results``: a batch Dataset (:func:`run_batch`, or a batch file of a
+    campaign). A batch whose task failed on the cluster, or a file written
+    by a wingwatch that did not record warnings, records none.
+    """
+    if WARNING_VARIABLES[0] not in results.variables:
+        return []
+    category, message, count = (results[name].values for name in WARNING_VARIABLES)
+    return list(zip(category.astype(str).tolist(), message.astype(str).tolist(), count.astype(np.int64).tolist()))
+
+
+def with_warnings(results: xr.Dataset, raised: Iterable[warnings.WarningMessage]) -> xr.Dataset:
+    """``results`` (a batch's) recording the warnings ``raised`` too, counted by (category name, message).
+
+    Adds to those it records already (:func:`batch_warnings`); the
+    variables are :data:`WARNING_VARIABLES`, on dimension ``warning``, in the
+    order the warnings were first raised.
+    """
+    counts = Counter({(category, message): count for category, message, count in batch_warnings(results)})
+    counts.update((item.category.__name__, str(item.message)) for item in raised)
+    kinds = list(counts)
+    return results.drop_dims("warning", errors="ignore").assign({
+        "warning_category": ("warning", np.array([category for category, _ in kinds], dtype=str),
+                             {"long_name": "class of a warning raised while the batch was computed"}),
+        "warning_message": ("warning", np.array([message for _, message in kinds], dtype=str)),
+        "warning_count": ("warning", np.array([counts[kind] for kind in kinds], dtype=np.int64),
+                          {"long_name": "times the warning was raised while the batch was computed"}),
+    })

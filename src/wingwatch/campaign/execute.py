@@ -21,6 +21,11 @@ shared file system). Robustness:
 Results do not depend on the number of workers or the batch size: run r of
 a point always draws from the streams (seed, r) and its metrics are
 computed from its own slice of the batch.
+
+Warnings raised on a worker are not shown there: each batch records its own
+(:func:`~wingwatch.campaign.batch.recorded_warnings`, stored in its file),
+and :class:`CampaignReport` gathers them (:class:`CampaignWarning`); what to
+show is the caller's choice (the command line prints each once).
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ from __future__ import annotations
 import functools
 import os
 import time
+from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -35,7 +42,8 @@ from typing import Callable
 import numpy as np
 import xarray as xr
 
-from wingwatch.campaign.batch import BatchTask, code_version, run_batch
+from wingwatch.campaign.batch import (BatchTask, batch_warnings, code_version, recorded_warnings, run_batch,
+                                      with_warnings)
 from wingwatch.campaign.cluster import check_connection, connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
@@ -43,9 +51,46 @@ from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, chec
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
 from wingwatch.errors import ClusterError
 
-__all__ = ["run_campaign", "check_workers", "CampaignReport"]
+__all__ = ["run_campaign", "check_workers", "CampaignReport", "CampaignWarning", "distinct_warnings"]
 
 ProgressCallback = Callable[[int, int, int], None]
+
+
+@dataclass(frozen=True)
+class CampaignWarning:
+    """A distinct warning raised while a campaign's batches were computed: class name, message, and how often.
+
+    ``count``: the times it was raised, summed over the batches; ``batches``:
+    the batches that raised it at least once.
+    """
+
+    category: str
+    message: str
+    count: int
+    batches: int
+
+
+def distinct_warnings(per_batch: Iterable[Iterable[tuple[str, str, int]]]) -> tuple[CampaignWarning, ...]:
+    """The distinct warnings over batches, by (category, message), those raised by the most batches first.
+
+    ``per_batch``: for each batch, its (category, message, count) records
+    (:func:`~wingwatch.campaign.batch.batch_warnings`).
+
+    >>> found = distinct_warnings([[("W", "b", 1)], [("W", "a", 2), ("W", "b", 1)], [("W", "a", 1)], []])
+    >>> [(w.message, w.count, w.batches) for w in found]
+    [('a', 3, 2), ('b', 2, 2)]
+    """
+    counts: Counter = Counter()
+    batches: Counter = Counter()
+    for records in per_batch:
+        seen = Counter()
+        for category, message, count in records:
+            seen[category, message] += count
+        counts.update(seen)
+        batches.update(seen.keys())
+    order = sorted(counts, key=lambda kind: (-batches[kind], kind))
+    return tuple(CampaignWarning(category, message, counts[category, message], batches[category, message])
+                 for category, message in order)
 
 
 @dataclass(frozen=True)
@@ -60,7 +105,11 @@ class CampaignReport:
     ``batch_wall_seconds`` and ``batch_cpu_seconds``: the sums over this
     call's batches of their wall-clock time on the worker and of the time
     their thread ran there: a ratio well above 1 means that the workers'
-    cores were busy with something else too.
+    cores were busy with something else too. ``warnings``: the distinct
+    warnings raised while the campaign's batches were computed, gathered
+    from this call's batches and, on resume, from the ``earlier_batches``
+    batch files written before it (:func:`distinct_warnings`); none of them
+    is shown by :func:`run_campaign`.
     """
 
     directory: Path
@@ -77,6 +126,8 @@ class CampaignReport:
     start_method: str | None = None
     batch_wall_seconds: float = 0.0
     batch_cpu_seconds: float = 0.0
+    warnings: tuple[CampaignWarning, ...] = ()
+    earlier_batches: int = 0
 
 
 def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
@@ -128,7 +179,9 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     on_batch : callable, optional
         Called with each batch and its results after they are written.
     batch_function : callable
-        What a worker runs per batch (default :func:`~wingwatch.campaign.batch.run_batch`).
+        What a worker runs per batch (default :func:`~wingwatch.campaign.batch.run_batch`); the
+        warnings it raises are recorded in the batch's results, as run_batch's own are (and lost
+        with them when it raises: the batch is then recorded as failed).
 
     Raises
     ------
@@ -148,6 +201,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     store = CampaignStore(out_dir)
     previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
     done = store.finished()
+    earlier = list(store.stored_warnings().values()) if previous is not None else []
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
     pending = _pending_points(plan, done)
@@ -164,11 +218,12 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         if batches and batch_function is run_batch:
             _warm_up(plan.points[batches[0].point].scenario, dask_client.run)
         connected = time.perf_counter()
-        finished, failed, timing = _execute(dask_client, plan, store, batches, skipped, progress, on_batch,
-                                            batch_function)
+        finished, failed, timing, raised = _execute(dask_client, plan, store, batches, skipped, progress, on_batch,
+                                                    batch_function)
         ended = time.perf_counter()
     return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, finished, failed, size, len(batches),
-                          n_workers, connected - started, ended - connected, method, *timing)
+                          n_workers, connected - started, ended - connected, method, *timing,
+                          warnings=distinct_warnings(earlier + raised), earlier_batches=len(earlier))
 
 
 def check_workers(client) -> None:
@@ -230,25 +285,30 @@ def _warm_worker(scenario=None) -> None:
     computes the batch metrics of a tiny made-up batch (their kernels take
     seconds to compile, which each worker would otherwise do at its first
     batch). Never raises: an error raised in ``client.run`` has each worker
-    log its traceback.
+    log its traceback. Never shows a warning either: the batches record
+    those of the scenario.
     """
     from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs
 
-    try:
-        if scenario is not None:
-            simulate_first_step(scenario)
-        t, ones = np.array([0.0, 1.0]), np.ones((1, 2, 1, 1))
-        fault_metrics_of_runs(t, ones, ones, np.zeros(1), settle=0.0)
-        disturbance_ratios_of_runs(t, ones, ones)
-    except Exception:  # noqa: BLE001 - the batches report real problems
-        pass
+    with recorded_warnings():
+        try:
+            if scenario is not None:
+                simulate_first_step(scenario)
+            t, ones = np.array([0.0, 1.0]), np.ones((1, 2, 1, 1))
+            fault_metrics_of_runs(t, ones, ones, np.zeros(1), settle=0.0)
+            disturbance_ratios_of_runs(t, ones, ones)
+        except Exception:  # noqa: BLE001 - the batches report real problems
+            pass
 
 
 def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, version: str
            ) -> tuple[xr.Dataset, float, float]:
     """``batch_function(task)`` on a worker, with its wall-clock seconds and the CPU seconds of its thread.
 
-    Raises :class:`~wingwatch.errors.ClusterError` instead on a worker whose
+    The result records the warnings ``batch_function`` raised outside its own
+    recording (:func:`~wingwatch.campaign.batch.with_warnings`; run_batch
+    records its own), so that the worker shows none. Raises
+    :class:`~wingwatch.errors.ClusterError` instead on a worker whose
     :func:`~wingwatch.campaign.batch.code_version` is not ``version`` (the
     client's): one that joined after
     :func:`check_workers` asked the others.
@@ -260,13 +320,19 @@ def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, v
                            f"{version}: it joined the cluster after the check; install the same version on every "
                            "worker and resume")
     started, started_cpu = time.perf_counter(), time.thread_time()
-    result = batch_function(task)
-    return result, time.perf_counter() - started, time.thread_time() - started_cpu
+    with recorded_warnings() as raised:
+        result = batch_function(task)
+    wall, cpu = time.perf_counter() - started, time.thread_time() - started_cpu
+    return with_warnings(result, raised), wall, cpu
 
 
 def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function
-             ) -> tuple[int, int, list[float]]:
-    """Submit the batches, write each as it arrives; runs finished and failed, and the batches' summed timing."""
+             ) -> tuple[int, int, list[float], list[list[tuple[str, str, int]]]]:
+    """Submit the batches, write each as it arrives.
+
+    Returns the runs finished and failed, the batches' summed timing, and
+    each batch's warnings (:func:`~wingwatch.campaign.batch.batch_warnings`).
+    """
     from distributed import as_completed
 
     by_key = {}
@@ -279,6 +345,7 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
         futures.append(future)
     finished = failed = 0
     timing = [0.0, 0.0]
+    raised = []
     if progress is not None:
         progress(skipped, plan.n_runs, 0)
     try:
@@ -295,6 +362,7 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
             store.write_batch(batch, result)
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
+            raised.append(batch_warnings(result))
             if progress is not None:
                 progress(skipped + finished, plan.n_runs, failed)
             if on_batch is not None:
@@ -302,4 +370,4 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
     except BaseException:
         client.cancel(futures)
         raise
-    return finished, failed, timing
+    return finished, failed, timing, raised

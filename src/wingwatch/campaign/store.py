@@ -7,7 +7,8 @@ Layout of a campaign directory::
                                 the sessions that ran it (start time, wingwatch version)
     DIR/batches/p0001_r0000050-0000099.nc
                                 one finished batch: point 1, runs 50..99, per-run metrics,
-                                status and errors, optional trajectories
+                                status and errors, optional trajectories, the warnings
+                                raised while it was computed (:func:`campaign_warnings`)
     DIR/summary/                written by ``wingwatch campaign summarize``
 
 A batch file is written to ``*.partial`` and renamed into place
@@ -33,17 +34,18 @@ import re
 import warnings
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import xarray as xr
 
-from wingwatch.campaign.batch import code_version
+from wingwatch.campaign.batch import batch_warnings, code_version
 from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.results import load_results, write_results
 
-__all__ = ["CampaignStore", "load_campaign_results", "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
+__all__ = ["CampaignStore", "load_campaign_results", "campaign_warnings", "StoredWarning", "STATUS_OK",
+           "STATUS_FAILED", "STATUS_MISSING"]
 
 STATUS_OK, STATUS_FAILED, STATUS_MISSING = 0, 1, 2
 _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
@@ -279,6 +281,67 @@ class CampaignStore:
                 done.setdefault(point, set()).update(runs)
         return done
 
+    def stored_warnings(self) -> dict[Path, list[tuple[str, str, int]]]:
+        """Batch file -> the (category, message, count) of the warnings it records (:func:`batch_warnings`).
+
+        Every finished batch, unreadable files left out (about 3 ms a file:
+        only the warning variables are read).
+
+        Raises
+        ------
+        SimulationError
+            A batch file that cannot be read, naming it.
+        """
+        out = {}
+        for _, _, path in self.batch_files():
+            if path in self.unreadable:
+                continue
+            try:
+                with xr.open_dataset(path, engine="netcdf4") as ds:
+                    out[path] = batch_warnings(ds)
+            except (OSError, ValueError) as exc:
+                raise SimulationError(f"cannot read the warnings of batch file {path}: {exc}") from None
+        return out
+
+
+class StoredWarning(NamedTuple):
+    """A warning a stored batch recorded: the batch's sweep point and file, the warning's class name, message, count."""
+
+    point: int
+    batch: Path
+    category: str
+    message: str
+    count: int
+
+
+def campaign_warnings(directory: str | Path) -> list[StoredWarning]:
+    """The warnings raised while a campaign's stored batches were computed, one row per batch and distinct warning.
+
+    A batch records each distinct warning (class name and message) with the
+    times it was raised while it was computed (on the worker, which shows
+    none); these rows are kept out of :func:`load_campaign_results`, whose
+    variables are per run. ``pandas.DataFrame(campaign_warnings(DIR))`` makes
+    a table of them; :func:`~wingwatch.campaign.execute.distinct_warnings`
+    gathers them over batches, as :class:`~wingwatch.campaign.execute.CampaignReport` does.
+
+    Parameters
+    ----------
+    directory : path
+        A campaign's output directory.
+
+    Raises
+    ------
+    ScenarioError
+        The directory holds no campaign (or a damaged manifest).
+    SimulationError
+        A batch file that cannot be read, naming it.
+    """
+    store = CampaignStore(directory)
+    store.manifest()
+    points = {path: point for point, _, path in store.batch_files()}
+    return [StoredWarning(points[path], path, category, message, count)
+            for path, records in store.stored_warnings().items() for category, message, count in records]
+
 
 def load_campaign_results(directory: str | Path, trajectories: bool = False) -> xr.Dataset:
     """All finished runs of a campaign as one Dataset with dimensions (point, run, ...).
@@ -301,6 +364,7 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ``wingwatch_version`` (the version that began the campaign) and
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
+        The warnings the batches recorded are left out (:func:`campaign_warnings`).
     """
     store = CampaignStore(directory)
     manifest = store.manifest()
@@ -320,6 +384,7 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         if ds.attrs.get("fingerprint") != points[point]["fingerprint"]:
             raise SimulationError(f"{path} was written for a different campaign (fingerprint mismatch)")
         versions.add(str(ds.attrs.get("wingwatch_version", "unrecorded")))
+        ds = ds.drop_dims("warning", errors="ignore")  # per batch, not per run: campaign_warnings
         if not trajectories:
             ds = ds.drop_vars([v for v in ds.data_vars if v.startswith("traj_")] +
                               [c for c in ds.coords if c == "traj_time"], errors="ignore")
