@@ -284,3 +284,24 @@ def test_the_run_summary_lists_the_gain_check_under_the_formation(capsys, tmp_pa
     rows = [[cell.strip() for cell in line.split("│")] for line in capsys.readouterr().out.splitlines()
             if "gains_reverified" in line]
     assert [row[1:4] for row in rows] == [["5", "formation", "gains_reverified"]]  # t [s], UAV, event
+
+
+def test_the_paper_jobs_seed_campaign_shows_its_batches_warnings_once(tmp_path, monkeypatch):
+    """run paper's campaign over seeds passes what its batches recorded to the command's warning display."""
+    import types
+
+    import wingwatch.campaign
+    import wingwatch.campaign.summary
+    from wingwatch.campaign.execute import CampaignWarning
+    from wingwatch.cli import _paper_seed_rows
+
+    raised = CampaignWarning("UnstableEstimatorWarning", "the step is too long", count=3, batches=2)
+    report = types.SimpleNamespace(warnings=[raised], batches=4, earlier_batches=0)
+    monkeypatch.setattr(wingwatch.campaign, "run_campaign", lambda *args, **kwargs: report)
+    monkeypatch.setattr(wingwatch.campaign, "load_campaign_results", lambda out: None)
+    monkeypatch.setattr(wingwatch.campaign.summary, "summarize", lambda results: None)
+    monkeypatch.setattr(wingwatch.campaign.summary, "paper_campaign_rows", lambda summary: ["row"])
+    shown = []
+    rows = _paper_seed_rows(tmp_path, 2, True, lambda message, note="": shown.append((message, note)))
+    assert rows == ["row"]
+    assert shown == [("the step is too long", "raised 3 times in 2 of 4 batches")]

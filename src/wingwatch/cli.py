@@ -14,6 +14,7 @@ import json
 import os
 import sys
 import warnings
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
@@ -71,6 +72,19 @@ def _user_errors():
             console.print(f"[bold red]error:[/] {escape(f'{exc.filename}: {exc.strerror}' if named else str(exc))}",
                           highlight=False)
             raise typer.Exit(code=2) from None
+
+
+def _print_batch_warnings(report, show_once: Callable[..., None]) -> None:
+    """Each distinct warning of a campaign's batches (``report``: a CampaignReport) once, with how often.
+
+    Called after the progress bar. Those already shown in this process (the
+    sweep points' checks raise the warnings of building their simulations,
+    as every batch of the point does) are not shown again.
+    """
+    batches = report.batches + report.earlier_batches
+    for raised in report.warnings:
+        times = "" if raised.count == raised.batches else f" {raised.count} times"
+        show_once(raised.message, note=f"raised{times} in {raised.batches} of {batches} batches")
 
 
 def _check_writable(path: Path) -> Path:
@@ -277,9 +291,9 @@ def run(
     """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
     from wingwatch.scenario import load_scenario
 
-    with _user_errors():
+    with _user_errors() as show_once:
         if scenario == "paper":
-            _run_paper(out, seed, quiet, figures, seeds)
+            _run_paper(out, seed, quiet, figures, seeds, show_once)
             return
         loaded = load_scenario(scenario)
         if seed is not None:
@@ -287,8 +301,13 @@ def run(
         _run_one(loaded, out, quiet, figures)
 
 
-def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds: int = 0) -> None:
-    """Both paper cases, the comparison figures, a campaign over seeds, and comparison.md."""
+def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds: int,
+               show_once: Callable[..., None]) -> None:
+    """Both paper cases, the comparison figures, a campaign over seeds, and comparison.md.
+
+    ``show_once`` displays the warnings of the campaign's batches (those of
+    :func:`_user_errors`).
+    """
     from wingwatch.estimator import ErrorSystem
     from wingwatch.report import paper_comparison, render_comparison
     from wingwatch.scenario import load_scenario
@@ -320,7 +339,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows)
     rows += _designed_gain_rows(scenarios)
     if seeds:
-        rows += _paper_seed_rows(out / "campaign", seeds, quiet)
+        rows += _paper_seed_rows(out / "campaign", seeds, quiet, show_once)
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
               f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw; "
@@ -351,8 +370,11 @@ def _designed_gain_rows(scenarios: dict):
         f"the designed estimator's DC gain from d to e_f is {dc_designed:.2g} (printed gains: 0.20)")]
 
 
-def _paper_seed_rows(out: Path, seeds: int, quiet: bool):
-    """Run campaigns/paper_wind_seeds with ``seeds`` runs per case; its comparison rows."""
+def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[..., None]):
+    """Run campaigns/paper_wind_seeds with ``seeds`` runs per case; its comparison rows.
+
+    The warnings its batches recorded are shown with ``show_once`` after the progress bar.
+    """
     import tomllib
 
     from wingwatch.campaign import load_campaign_results, parse_campaign, run_campaign
@@ -365,8 +387,9 @@ def _paper_seed_rows(out: Path, seeds: int, quiet: bool):
     data["runs"] = seeds
     campaign = parse_campaign(data, source_text=text, source_dir=path.parent)
     with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:
-        run_campaign(campaign, out, progress=None if callback is None else
-                     (lambda done, total, failed: callback(done / total)))
+        report = run_campaign(campaign, out, progress=None if callback is None else
+                              (lambda done, total, failed: callback(done / total)))
+    _print_batch_warnings(report, show_once)
     return paper_campaign_rows(summarize(load_campaign_results(out)))
 
 

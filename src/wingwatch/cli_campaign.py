@@ -71,7 +71,7 @@ def run_command(
 ) -> None:
     """Run a campaign; every finished batch is written to OUT at once."""
     from wingwatch.campaign import load_campaign, run_campaign
-    from wingwatch.cli import _user_errors, console
+    from wingwatch.cli import _user_errors, console, _print_batch_warnings
 
     with _user_errors() as show_once, _runs_progress(quiet) as update:
         campaign = load_campaign(file)
@@ -91,19 +91,6 @@ def run_command(
         if report.runs_failed:
             _print_failures(out)
         console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
-
-
-def _print_batch_warnings(report, show_once) -> None:
-    """Each distinct warning of the campaign's batches once, with how often, after the progress bar.
-
-    Those already shown in this process (the sweep points' checks raise the
-    warnings of building their simulations, as every batch of the point does)
-    are not shown again.
-    """
-    batches = report.batches + report.earlier_batches
-    for raised in report.warnings:
-        times = "" if raised.count == raised.batches else f" {raised.count} times"
-        show_once(raised.message, note=f"raised{times} in {raised.batches} of {batches} batches")
 
 
 def _started(report) -> str:

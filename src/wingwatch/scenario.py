@@ -74,7 +74,7 @@ class AliasedSignalWarning(WingwatchWarning):
     """A sinusoidal fault at or above the Nyquist rate pi / dt of the integration step: the run samples an alias."""
 
 
-class RenamedKeyWarning(FutureWarning):
+class RenamedKeyWarning(WingwatchWarning, FutureWarning):
     """A scenario file gives a key by its old name (:data:`RENAMED_FAULT_KEYS`); it is read for one more release.
 
     A FutureWarning, not a DeprecationWarning: the key is in the user's
@@ -82,7 +82,7 @@ class RenamedKeyWarning(FutureWarning):
     """
 
 
-class PaperGainsOnOtherModelWarning(UserWarning):
+class PaperGainsOnOtherModelWarning(WingwatchWarning):
     """``estimator.gains = "paper"`` on a model of the paper's sizes whose matrices differ from eq. 29.
 
     The printed gains (eq. 30) were designed for eq. 29's A, B, C, E, F;
