@@ -7,6 +7,7 @@ The figures are caught before they are saved, except where the files are checked
 
 import itertools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from matplotlib.patches import PathPatch, Polygon
 from PIL import Image
 from scipy import stats
 
-import wingwatch.campaign.summary as summary_module
+import wingwatch.plots
 from wingwatch.campaign.batch import RATIO_VARIABLES
 from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, metric_label,
                                         paper_campaign_rows, summarize, sweep_axis, write_summary_figures)
@@ -73,11 +74,11 @@ def figures(monkeypatch):
     """The figures write_summary_figures makes, by file name, caught instead of saved."""
     caught = {}
 
-    def catch(fig, path):
-        caught[path.name] = fig
-        return [path.with_name(path.name + ".png")]
+    def catch(fig, out_dir, name):
+        caught[name] = fig
+        return [Path(out_dir) / f"{name}.png"]
 
-    monkeypatch.setattr(summary_module, "_save", catch)
+    monkeypatch.setattr(wingwatch.plots, "save_and_clear", catch)
     return caught
 
 

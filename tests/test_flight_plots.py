@@ -172,7 +172,7 @@ def test_slot_error_log_panel_masks_zero_errors(flight):
     assert {(8.0, ":"), (12.0, ":"), (15.0, ":")} <= {(t, dash) for t, dash, _ in marks}
     assert all(line.get_color() == fp.NEUTRAL for line in top.get_lines()[4:])
     texts = [text.get_text() for text in top.texts]
-    assert "F1 fault" in texts and "F3 link loss" in texts and "F2 link loss, F2 departure" in texts
+    assert "F1 fault" in texts and "F3 link loss" in texts and "F2 link loss, departure" in texts
     assert "$|e_F|$" in top.get_ylabel() and "flight_plots, seed 3" in fig.get_suptitle()
 
 
@@ -242,9 +242,10 @@ def test_mp4_without_ffmpeg_and_bad_suffix_are_refused(flight, tmp_path):
 
 
 def test_grouped_event_labels():
-    marks = [(30.0, "F1 fault"), (31.1, "F1 detection"), (100.0, "F3 link loss"), (140.0, "F3 link restored")]
-    assert fp._grouped_labels(marks, 4.0) == [(31.1, "F1 fault, F1 detection"), (100.0, "F3 link loss"),
-                                              (140.0, "F3 link restored")]
+    marks = [(30.0, "F1", "fault"), (31.1, "F1", "detection"), (100.0, "F3", "link loss"),
+             (140.0, "F3", "link restored"), (200.0, "F1", "fault"), (201.0, "F2", "fault"), (202.0, None, "redesign")]
+    assert fp._grouped_labels(marks, 4.0) == [(31.1, "F1 fault, detection"), (100.0, "F3 link loss"),
+                                              (140.0, "F3 link restored"), (202.0, "F1, F2 fault, redesign")]
 
 
 def test_animation_view_follows_a_formation_on_a_long_track(flight):

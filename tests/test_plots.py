@@ -279,7 +279,7 @@ def saved_names(monkeypatch):
         names[name] = len(fig.get_axes())
         return [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
 
-    monkeypatch.setattr(plots, "_save", record)
+    monkeypatch.setattr(plots, "save_and_clear", record)
     return names
 
 
@@ -499,7 +499,7 @@ def test_run_figure_titles_name_the_case(monitored, wind, saved_names, monkeypat
         titles[name] = fig.get_suptitle()
         return []
 
-    monkeypatch.setattr(plots, "_save", record)
+    monkeypatch.setattr(plots, "save_and_clear", record)
     plots.write_run_figures(monitored, tmp_path)
     assert {"health_timeline", "detection_statistic"} <= set(titles)
     assert all("without wind" in title for title in titles.values()), titles
@@ -768,6 +768,68 @@ def test_a_batch_run_is_drawn_with_its_own_events():
     for run, expected in ((0, set()), (1, {12.0}), (2, {25.0})):
         ax = plots.plot_faults(batch, run=run).get_axes()[0]
         assert {line.get_xdata()[0] for line in ax.get_lines() if line.get_label() == "event"} == expected
+
+
+def _event_lines(ax) -> set[float]:
+    return {float(line.get_xdata()[0]) for line in ax.get_lines() if line.get_label() == "event"}
+
+
+def test_a_band_marks_the_events_all_its_runs_share_and_says_when_they_differ(batch):
+    """Every run loses F2's link at 12 s; at 25 s, runs 0 and 2 lose F3's and run 1 F2's (same time and kind,
+    another agent). The band marks 12 s alone, on every panel, and its title names the runs whose events
+    differ; run 0 drawn alone keeps both of its own."""
+    rows = [(0, 12.0, "F2"), (0, 25.0, "F3"), (1, 12.0, "F2"), (1, 25.0, "F2"), (2, 12.0, "F2"), (2, 25.0, "F3")]
+    runs, times, agents = zip(*rows)
+    table = xr.Dataset({"event_run": ("event", list(runs)), "event_time": ("event", list(times)),
+                        "event_agent": ("event", list(agents)), "event_kind": ("event", ["link_loss"] * 6),
+                        "event_detail": ("event", [""] * 6)})
+    varied = batch.drop_dims("event").merge(table)
+    per_run = [{(t, a) for r, t, a in rows if r == run} for run in range(3)]
+    common = set.intersection(*per_run)
+    differ = [run for run in range(3) if per_run[run] != common]
+    assert common == {(12.0, "F2")} and differ == [0, 1, 2]
+    fig = plots.plot_faults(varied, run="band")
+    assert all(_event_lines(ax) == {t for t, _ in common} for ax in fig.get_axes())
+    assert "events of runs 0, 1, 2 differ; marked: those common to all runs" in fig.get_suptitle().replace("\n", " ")
+    assert _event_lines(plots.plot_faults(varied, run=0).get_axes()[0]) == {12.0, 25.0}
+    same = batch.drop_dims("event").merge(table.isel(event=[0, 2, 4]))  # F2 at 12 s in every run
+    fig = plots.plot_states(same, "X", run="band")
+    assert _event_lines(fig.get_axes()[0]) == {12.0} and "differ" not in fig.get_suptitle()
+
+
+def test_a_bad_run_gets_one_error_in_every_figure_module(monitored):
+    """The paper figures, the health figures and the flight figures select a run with plots.one_run: one message,
+    which names the positions of the batch (and "band" where a band is drawn)."""
+    from wingwatch.flight import plots as flight_plots
+
+    two = xr.concat([monitored, monitored], dim="run")
+    for draw in (plots.plot_health_timeline, plots.plot_detection_statistic, plots.detection_statistic,
+                 flight_plots.plot_slot_errors, flight_plots.plot_trajectories, flight_plots.uav_status):
+        for bad in (2, -3, True, "band"):
+            with pytest.raises(ScenarioError, match=rf"^run must be a position 0\.\.1 in the batch, got {bad!r}$"):
+                draw(two, run=bad)
+    with pytest.raises(ScenarioError, match=r"^run must be a position 0\.\.1 in the batch or 'band', got 2$"):
+        plots.plot_faults(two, run=2)
+    with pytest.raises(ScenarioError, match=r"^run must be a position 0\.\.1 in the batch, got 2$"):
+        flight_plots.animate(two, "unused.gif", run=2)
+    assert "run 1 of 2" in flight_plots.plot_slot_errors(two, run=-1).get_suptitle()  # from the end, as in plots
+
+
+def test_a_long_title_is_wrapped_to_the_figure_width_without_breaking_a_formula():
+    """A column-wide figure: "title (caption)" is too long for one line; every line fits inside the figure,
+    the caption follows the title, and each line holds whole $...$ formulas."""
+    fig = plots.new_figure((3.5, 2.0))
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="data")
+    title = r"Disturbance $d = d_D + d_w$ without and with wind, over the whole formation"
+    plots.finish_figure(fig, [ax], title, "seed 3, mean and 5-95 % band over 20 runs")
+    text = fig.get_suptitle()
+    lines = text.split("\n")
+    assert len(lines) > 2 and all(line.count("$") % 2 == 0 for line in lines)
+    assert text.replace("\n", " ") == f"{title} (seed 3, mean and 5-95 % band over 20 runs)"
+    fig.canvas.draw()
+    box = fig._suptitle.get_window_extent()
+    assert 0.0 <= box.x0 and box.x1 <= fig.bbox.width
 
 
 def test_a_window_after_a_departure_shades_it_without_widening_the_axis(monitored):

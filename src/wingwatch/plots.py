@@ -43,7 +43,7 @@ Batches
 A batch Dataset (leading ``run`` dimension) is drawn for one run, selected
 by position with ``run=k`` (default: the first run), or, with
 ``run="band"``, as the mean over runs with a shaded 5-95 % percentile band.
-The figure title states which (or the seed of a single run). Every
+The figure title states the seed and which (:func:`one_run`). Every
 function also takes ``window=(t0, t1)`` to draw only that time interval (s):
 the full 400 s runs are dense because the disturbances are held random
 samples. A dense reference (more than :data:`DENSE_REVERSALS` reversals) is
@@ -58,13 +58,23 @@ at the top) on that UAV's panel, and the other events of
 (a time in s, a ``(time, label)`` pair or a mapping with keys ``time`` and
 ``label``) and the rows of the simulator's event table (``event_time``,
 ``event_kind``, ``event_agent``, ``event_run``) whose kind is in
-:data:`MARKED_EVENTS`, for the first run in the table. Each event is
+:data:`MARKED_EVENTS`, for the drawn run; a band marks the events common
+to all its runs, and its title says which runs have others. Each event is
 labelled once, on its UAV's panel (a formation event on the first panel),
 with labels close in time staggered. A UAV's panels are shaded from its
 ``departure_time`` on ("left"). Values below :data:`NUMERICAL_ZERO` are
 drawn as a flat zero, and every panel spans at least
 :data:`MIN_RELATIVE_SPAN` of its figure's largest span, so that round-off
 is not drawn as a signal.
+
+Shared with the other figure modules
+------------------------------------
+:mod:`wingwatch.flight.plots` and :mod:`wingwatch.campaign.summary` build
+their figures with the helpers here, and nothing here imports them: a
+figure starts with :func:`new_figure` and ends with :func:`finish_figure`
+(legend, title and provenance caption), is written by
+:func:`save_and_clear`; one run of a batch is selected by :func:`one_run`,
+and the events of one instant are labelled by :func:`event_label`.
 """
 
 from __future__ import annotations
@@ -75,6 +85,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import textwrap
 import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -101,7 +112,8 @@ __all__ = [
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
     "shown_agents", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
-    "run_figure_jobs", "paper_figure_jobs",
+    "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label", "new_figure",
+    "finish_figure", "save_and_clear",
 ]
 
 RunSelection = int | Literal["band"]
@@ -197,20 +209,60 @@ def _require(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str =
 
 
 def _select_run(ds: xr.Dataset, run: RunSelection, window: TimeWindow | None = None,
-                limit_agents: bool = True) -> tuple[xr.Dataset, str]:
+                limit_agents: bool = True, marks_events: bool = True) -> tuple[xr.Dataset, str]:
     """One run of a batch (by position) or the batch for ``run="band"``, cut to ``window``, its agents limited
-    to those shown (:func:`shown_agents`, with ``limit_agents``); and a caption."""
-    ds = _cut(ds, window)
-    if "run" not in ds.dims:
-        caption = f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
-    elif run == "band":
-        caption = f"mean and 5-95 % band over {ds.sizes['run']} runs"
-    else:
-        n_runs = ds.sizes["run"]
-        if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
-            raise ScenarioError(f"run must be a position 0..{n_runs - 1} in the batch or 'band', got {run!r}")
-        ds, caption = ds.isel(run=int(run)), f"run {int(run) % n_runs} of {n_runs}"
+    to those shown (:func:`shown_agents`, with ``limit_agents``); and a caption, which for a band whose runs
+    differ in their events says so (with ``marks_events``: the figure marks them)."""
+    ds, caption = one_run(_cut(ds, window), run, band=True)
+    if marks_events and "run" in ds.dims:
+        caption = "; ".join(filter(None, (caption, _band_events_note(ds))))
     return _limit_agents(ds, caption, shown_agents(ds)) if limit_agents else (ds, caption)
+
+
+def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.Dataset, str]:
+    """Run ``run`` (a position) of a batch, or ``ds`` itself for a single run; and the caption of its provenance.
+
+    The figures of :mod:`wingwatch.plots` and :mod:`wingwatch.flight.plots`
+    select their run here, so that a bad run gets the same error everywhere.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results of one run, or a batch (leading ``run`` dimension).
+    run : int or "band"
+        Position in the batch (negative from the end, as for a sequence);
+        with ``band``, also ``"band"``: the whole batch, for mean and spread.
+    band : bool
+        Whether the caller draws a band over the runs.
+
+    Returns
+    -------
+    (xarray.Dataset, str)
+        The run (a batch's ``isel(run=k)``, which keeps the run number as a
+        scalar coordinate: :func:`selected_run`), and "seed 3", "seed 3, run 2
+        of 5" or "seed 3, mean and 5-95 % band over 5 runs" ("" without a seed).
+
+    Raises
+    ------
+    ScenarioError
+        If ``ds`` is a batch and ``run`` is not a position in it (nor "band", with ``band``).
+
+    Examples
+    --------
+    >>> batch = xr.Dataset({"f": (("run", "time"), np.zeros((3, 2)))}, attrs={"seed": 7})
+    >>> one_run(batch, -1)[1]
+    'seed 7, run 2 of 3'
+    """
+    seed = f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+    if "run" not in ds.dims:
+        return ds, seed
+    n_runs = ds.sizes["run"]
+    if band and isinstance(run, str) and run == "band":
+        return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} runs")))
+    if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
+        choices = f"0..{n_runs - 1} in the batch" + (" or 'band'" if band else "")
+        raise ScenarioError(f"run must be a position {choices}, got {run!r}")
+    return ds.isel(run=int(run)), ", ".join(filter(None, (seed, f"run {int(run) % n_runs} of {n_runs}")))
 
 
 def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
@@ -315,11 +367,14 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     The event table is the simulator's (``event_time``, ``event_kind``,
     ``event_agent``, ``event_run``); fault onsets and routine gain checks are
     left out (fault onsets are per agent and come from ``fault_onset``).
-    ``run`` selects one run's events (default: the first run in the table).
+    ``run`` selects one run's events (default: the selected run of a batch,
+    else, for a whole batch, the events common to all its runs, else the
+    table's only run: :func:`event_table`).
     An attribute that was turned into text by a netCDF round trip (as
     :func:`wingwatch.results.write_results` does with lists) is read back.
     Events of the whole formation (:data:`FORMATION_EVENTS`) are labelled
-    with their kind, the others with their agent and kind.
+    with their kind, the others with their agent and kind; the events of
+    one instant share a label (:func:`event_label`).
 
     Examples
     --------
@@ -329,12 +384,40 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     >>> event_times(xr.Dataset(attrs={"events": "[12.5, (30.0, 'link F1-F2 lost')]"})) == event_times(ds)
     True
     """
-    merged: dict[float, list[str]] = {}
-    for event in _event_rows(ds, run):
-        labels = merged.setdefault(event.time, [])
-        if event.label and event.label not in labels:
-            labels.append(event.label)
-    return [(t, ", ".join(labels)) for t, labels in merged.items()]
+    merged: dict[float, list[tuple[str | None, str]]] = {}
+    for time, agent, text in marked_events(ds, run):
+        merged.setdefault(time, []).append((agent, text))
+    return [(t, event_label(events)) for t, events in merged.items()]
+
+
+def event_label(events: Iterable[tuple[str | None, str]]) -> str:
+    """One label for the (agent, what) events of one instant, as every figure module writes it.
+
+    The agent is written once when it is the same for all ("F2 link loss,
+    departure"), else before each kind, and once for the agents with the
+    same kind ("F1, F3 fault, F2 link loss"); an event of no agent (None,
+    the whole formation) is its text alone. Events without text are left out.
+
+    Parameters
+    ----------
+    events : iterable of (str or None, str)
+        Agent label (or None) and what happened, in the order to write them.
+
+    Examples
+    --------
+    >>> event_label([("F2", "link loss"), ("F2", "departure")])
+    'F2 link loss, departure'
+    >>> event_label([("F1", "fault"), ("F3", "fault"), ("F2", "link loss"), (None, "redesign")])
+    'F1, F3 fault, F2 link loss, redesign'
+    """
+    events = list(dict.fromkeys((agent or None, text) for agent, text in events if text))
+    agents = {agent for agent, _ in events}
+    if len(agents) == 1 and None not in agents:
+        return f"{events[0][0]} {', '.join(text for _, text in events)}"
+    by_text: dict[str, list[str]] = {}
+    for agent, text in events:
+        by_text.setdefault(text, []).extend([agent] if agent else [])
+    return ", ".join(f"{', '.join(names)} {text}" if names else text for text, names in by_text.items())
 
 
 #: Event kinds drawn as vertical lines (fault onsets have their own per-agent marks;
@@ -375,23 +458,93 @@ def selected_run(ds: xr.Dataset) -> int | None:
     return int(ds["run"]) if "run" in ds.coords and ds["run"].ndim == 0 else None
 
 
-def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
-    """The events of ``attrs["events"]`` and of the event table's kinds in MARKED_EVENTS, for one run, in order.
+def event_table(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str, str]]:
+    """(time s, kind, agent) of the rows of the simulator's event table for one run, in order.
 
-    The run is ``run``, else the selected one (:func:`selected_run`), else the
-    first run of the table (a single run's results, or a batch's band).
+    The run is ``run`` (a run number, as in ``event_run``), else the selected
+    one (:func:`selected_run`); for a whole batch (a ``run`` dimension, drawn
+    as a band), the rows that all its runs share (same time, kind and agent);
+    else the table's first run (a single run's results).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``event_time``, ``event_kind``, ``event_agent`` and
+        optionally ``event_run``; none without them.
+    run : int, optional
+        Run number.
+
+    Examples
+    --------
+    >>> table = {"event_time": ("event", [5.0, 5.0, 9.0]), "event_kind": ("event", ["link_loss"] * 3),
+    ...          "event_agent": ("event", ["F2", "F2", "F3"]), "event_run": ("event", [0, 1, 1])}
+    >>> event_table(xr.Dataset(table, coords={"run": [0, 1]}))
+    [(5.0, 'link_loss', 'F2')]
     """
+    rows = _table_rows(ds)
+    if not rows:
+        return []
+    chosen = next((r for r in (run, selected_run(ds)) if r is not None), None)
+    if chosen is None and "run" in ds.dims:
+        return _common_rows(rows, [int(r) for r in ds["run"].values])
+    chosen = rows[0][3] if chosen is None else chosen
+    return [(t, kind, agent) for t, kind, agent, r in rows if r == chosen]
+
+
+def _table_rows(ds: xr.Dataset) -> list[tuple[float, str, str, int]]:
+    """(time s, kind, agent, run number) of every row of the event table."""
+    if "event_time" not in ds.variables or not ds["event_time"].size:
+        return []
+    kinds = ds["event_kind"].values.astype(str).tolist()
+    runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(len(kinds), dtype=int)
+    return [(float(t), kind, agent, int(r)) for t, kind, agent, r in
+            zip(ds["event_time"].values, kinds, ds["event_agent"].values.astype(str).tolist(), runs)]
+
+
+def _common_rows(rows: Sequence[tuple[float, str, str, int]], runs: Sequence[int]) -> list[tuple[float, str, str]]:
+    """The (time, kind, agent) rows that every run of ``runs`` has, in the order of the first run's."""
+    per_run = [[row[:3] for row in rows if row[3] == r] for r in runs]
+    shared = set.intersection(*(set(found) for found in per_run)) if per_run else set()
+    return [row for row in dict.fromkeys(per_run[0]) if row in shared] if per_run else []
+
+
+def _band_events_note(batch: xr.Dataset) -> str:
+    """For a band over the runs of ``batch``: which runs have marked events that not all share ("" if none)."""
+    rows = [row for row in _table_rows(batch) if row[1] in MARKED_EVENTS]
+    runs = [int(r) for r in batch["run"].values]
+    common = set(_common_rows(rows, runs))
+    differ = [r for r in runs if {row[:3] for row in rows if row[3] == r} != common]
+    if not differ:
+        return ""
+    which = (f"run{'s' if len(differ) > 1 else ''} {', '.join(map(str, differ))}" if len(differ) <= 5
+             else f"{len(differ)} of {len(runs)} runs")
+    return f"events of {which} differ; marked: those common to all runs"
+
+
+def marked_events(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str | None, str]]:
+    """(time s, agent, what) of the events the figures mark, for one run (:func:`event_table`), in order.
+
+    The entries of ``attrs["events"]`` (no agent) and the rows of the event
+    table of a kind in :data:`MARKED_EVENTS` (no agent for one of the whole
+    formation, :data:`FORMATION_EVENTS`), with a finite time.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results.
+    run : int, optional
+        Run number.
+    """
+    return [(mark.time, mark.agent, mark.text) for mark in _event_rows(ds, run)]
+
+
+def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
+    """The events of ``attrs["events"]`` and of the event table's kinds in MARKED_EVENTS, for one run, in order."""
     found = [_Mark(time, "event", text)
              for time, text in map(_parse_event, _attribute_events(ds.attrs.get("events", [])))]
-    if "event_time" in ds.variables and ds["event_time"].size:
-        kinds = ds["event_kind"].values.astype(str)
-        agents = ds["event_agent"].values.astype(str)
-        runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(kinds.size, dtype=int)
-        chosen = next(r for r in (run, selected_run(ds), runs[0]) if r is not None)
-        for t, kind, agent, r in zip(ds["event_time"].values, kinds, agents, runs):
-            if r == chosen and kind in MARKED_EVENTS:
-                found.append(_Mark(float(t), "detection" if kind == "detection" else "event", kind.replace("_", " "),
-                                   None if kind in FORMATION_EVENTS else agent, kind in OWN_PANEL_EVENTS))
+    found += [_Mark(t, "detection" if kind == "detection" else "event", kind.replace("_", " "),
+                    None if kind in FORMATION_EVENTS else agent, kind in OWN_PANEL_EVENTS)
+              for t, kind, agent in event_table(ds, run) if kind in MARKED_EVENTS]
     return [mark for mark in found if math.isfinite(mark.time)]
 
 
@@ -571,7 +724,7 @@ def detection_statistic(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
     """
     _require(ds, ("f_hat",), "detection_statistic")
     _require(ds, ("health",), "detection_statistic", time_dim="health_time")
-    ds = _one_run(ds, run)
+    ds = one_run(ds, run)[0]
     health, t = ds["health"], _time(ds)
     instants = np.asarray(ds["health_time"].values, dtype=float)
     method = str(health.attrs.get("threshold_method", "rms"))
@@ -592,15 +745,6 @@ def detection_statistic(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
                         attrs={"long_name": "detection statistic J", "threshold": float(health.attrs["threshold"]),
                                "threshold_method": method, "window": window, "window_source": source,
                                "evaluated_on": evaluated_on})
-
-
-def _one_run(ds: xr.Dataset, run: int) -> xr.Dataset:
-    """Run ``run`` (a position) of a batch; ``ds`` itself for a single run."""
-    if "run" not in ds.dims:
-        return ds
-    if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -ds.sizes["run"] <= run < ds.sizes["run"]:
-        raise ScenarioError(f"run must be a position 0..{ds.sizes['run'] - 1} in the batch, got {run!r}")
-    return ds.isel(run=int(run))
 
 
 def _evaluations_within(health, records: xr.Dataset, window: TimeWindow | None):
@@ -697,8 +841,15 @@ class _Panel:
         return not mark.own_panel or self.agent is None or mark.agent == self.agent
 
 
-def _new_figure(size: tuple[float, float]) -> Figure:
-    fig = Figure(figsize=size, layout="constrained")
+def new_figure(size: tuple[float, float], layout: str = "constrained") -> Figure:
+    """An empty figure of ``size`` (width, height in inches) on its own Agg canvas; every figure module's start.
+
+    No pyplot: nothing is displayed, the global backend is left alone and
+    no registry keeps the figure alive, so that figures can be drawn in
+    worker processes. ``layout`` is matplotlib's layout engine: "none" for
+    a fixed layout (an animation's, which would be solved again per frame).
+    """
+    fig = Figure(figsize=size, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
@@ -842,7 +993,7 @@ def _label_marks(ax: Axes, marks: Sequence[_Mark]) -> float:
     gap = 3.0 * renderer.points_to_pixels(1.0) / box.width  # between a line and its label
     row_ends: list[float] = []
     for key in sorted(groups):
-        time, text = key[0], _joined_label(groups[key])
+        time, text = key[0], event_label((mark.agent, mark.text) for mark in groups[key])
         width = _text_width(ax, text, renderer) / box.width
         start = _label_start((time - x0) / (x1 - x0), width, gap)
         end = start + width + gap
@@ -881,15 +1032,6 @@ def _text_width(ax: Axes, text: str, renderer) -> float:
     return width
 
 
-def _joined_label(marks: Sequence[_Mark]) -> str:
-    """One label for marks at the same time: "F2 link loss, departure", "F1 detection, F3 link loss"."""
-    agents = {mark.agent for mark in marks}
-    texts = list(dict.fromkeys(mark.text for mark in marks))
-    if len(agents) == 1 and None not in agents:
-        return f"{marks[0].agent} {', '.join(texts)}"
-    return ", ".join(dict.fromkeys(mark.label for mark in marks))
-
-
 def _add_headroom(shares: Mapping[Axes, float]) -> None:
     """Raise the top of each (shared) y-axis so that the labels take ``shares`` of the height above the data."""
     for group in _y_groups(list(shares)):
@@ -913,27 +1055,89 @@ def _shade_departures(panels: Sequence[_Panel], departures: Mapping[str, float],
         panel.ax.axvspan(max(departure, start), end, label=LEFT_LABEL, **LEFT_STYLE)
 
 
-def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str,
-            extra: Sequence[tuple[object, str]] = ()) -> Figure:
-    """One legend for the whole figure and a title with the run's provenance.
+#: Characters of the figure title (the style's figure.titlesize) across one inch of figure width.
+TITLE_CHARACTERS_PER_INCH = 12
 
-    The legend lists the plotted data as first drawn, then ``extra``
-    (handle, label) entries, then the marks in the fixed order MARK_ORDER.
+
+def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = "", extra: Sequence = (), *,
+                  legend_axes: Axes | None = None, columns: int = 5,
+                  mark_order: Sequence[str] = MARK_ORDER) -> Figure:
+    """One legend for the whole figure and a title with the provenance of its data; every figure module's end.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure (:func:`new_figure`).
+    axes : sequence of Axes
+        The panels whose labelled artists the legend lists, each label once:
+        the plotted data in an order that keeps every panel's, then the
+        ``extra`` handles, then the marks of times in the fixed order ``mark_order``.
+    title : str
+        What the figure shows.
+    caption : str
+        Where the data come from ("seed 3, run 2 of 5", :func:`one_run`);
+        the title reads "title (caption)", wrapped to the figure's width
+        (title lines, then the caption's) when longer.
+    extra : sequence of Artist
+        Legend entries drawn nowhere (a status marker, a definition), by their labels.
+    legend_axes : Axes, optional
+        A spare panel to centre the legend in; default under the panels.
+    columns : int
+        Most legend columns (3 at most when a label has 30 characters or more).
+    mark_order : sequence of str
+        Labels of the marks of times, listed last in this order.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``fig``.
     """
+    labels, handles = _legend_entries(axes, extra, mark_order)
+    if labels:
+        ncols = min(len(labels), columns, 5 if max(map(len, labels)) < 30 else 3)
+        if legend_axes is None:
+            fig.legend(handles, labels, loc="outside lower center", ncols=ncols)
+        else:
+            legend_axes.legend(handles, labels, loc="center", ncols=ncols)
+    fig.suptitle(_title_text(title, caption, int(TITLE_CHARACTERS_PER_INCH * fig.get_figwidth())))
+    return fig
+
+
+def _legend_entries(axes: Sequence[Axes], extra: Sequence, mark_order: Sequence[str]) -> tuple[list[str], list]:
+    """Labels and handles of a figure's legend: the data in merged panel order, ``extra``, then the marks."""
     handles, panels = {}, []
     for ax in axes:
         entries = dict(zip(*reversed(ax.get_legend_handles_labels())))
         handles.update({label: handle for label, handle in entries.items() if label not in handles})
-        panels.append([label for label in entries if label not in MARK_ORDER])
-    for handle, label in extra:
-        handles.setdefault(label, handle)
-    order = _merged_order(panels) + [label for _, label in extra if label not in MARK_ORDER] + [
-        label for label in MARK_ORDER if label in handles]
-    if order:
-        fig.legend([handles[label] for label in order], order, loc="outside lower center",
-                   ncols=min(len(order), 5 if max(map(len, order)) < 30 else 3))
-    fig.suptitle(f"{title} ({caption})" if caption else title)
-    return fig
+        panels.append([label for label in entries if label not in mark_order])
+    added = [handle.get_label() for handle in extra]
+    for handle in extra:
+        handles.setdefault(handle.get_label(), handle)
+    order = list(dict.fromkeys([*_merged_order(panels), *(label for label in added if label not in mark_order),
+                                *(label for label in mark_order if label in handles)]))
+    return order, [handles[label] for label in order]
+
+
+def _title_text(title: str, caption: str, width: int) -> str:
+    """The title line "title (caption)" if it fits in ``width`` characters, else the title's lines, then the caption's.
+
+    Words are not broken, nor a TeX formula between $ signs.
+
+    Examples
+    --------
+    >>> _title_text("Disturbance $d = d_D + d_w$", "seed 3, run 2 of 5", 30)
+    'Disturbance $d = d_D + d_w$\\n(seed 3, run 2 of 5)'
+    """
+    line = f"{title} ({caption})" if caption else title
+    if len(line) <= width:
+        return line
+    return "\n".join(_wrap(text, width) for text in (title, f"({caption})" if caption else "") if text)
+
+
+def _wrap(text: str, width: int) -> str:
+    """``text`` in lines of at most ``width`` characters (longer words alone), not breaking a formula in $ signs."""
+    kept = "$".join(part.replace(" ", "\x00") if k % 2 else part for k, part in enumerate(text.split("$")))
+    return "\n".join(textwrap.wrap(kept, width, break_long_words=False)).replace("\x00", " ")
 
 
 def _merged_order(sequences: Sequence[Sequence[str]]) -> list[str]:
@@ -994,14 +1198,14 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
     agents = [str(a) for a in ds["agent"].values]
     with style():
         if state is not None:
-            fig = _new_figure(_AGENT_PANEL_SIZE)
+            fig = new_figure(_AGENT_PANEL_SIZE)
             axes = _agent_axes(fig, len(agents))
             for ax, agent in zip(axes, agents):
                 _state_panel(ax, ds, agent, state)
                 ax.set_title(agent_title(agent))
             _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
-            return _finish(fig, axes, title or state_title(state), caption)
-        fig = _new_figure((max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9))
+            return finish_figure(fig, axes, title or state_title(state), caption)
+        fig = new_figure((max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9))
         grid = fig.subplots(len(states), len(agents), sharex=True, squeeze=False)
         panels = []
         for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
@@ -1016,7 +1220,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
                 ax.set_xlabel(TIME_LABEL)
         for row in range(len(states)):  # spans and marks compared within a state's row
             _decorate(panels[row * len(agents):(row + 1) * len(agents)], ds)
-        return _finish(fig, list(grid.ravel()), title or "States and their estimates", caption)
+        return finish_figure(fig, list(grid.ravel()), title or "States and their estimates", caption)
 
 
 def state_title(state: str) -> str:
@@ -1078,10 +1282,11 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    cases = _comparison_cases(ds_without, ds_with, ("d",), "plot_disturbance_comparison", run, window)
+    cases = _comparison_cases(ds_without, ds_with, ("d",), "plot_disturbance_comparison", run, window,
+                              marks_events=False)
     agents = [str(a) for a in cases[0][1]["agent"].values]
     with style():
-        fig = _new_figure(_AGENT_PANEL_SIZE)
+        fig = new_figure(_AGENT_PANEL_SIZE)
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             peaks = []
@@ -1095,8 +1300,8 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
             ax.set_ylabel(f"${symbol}$ ({_units(cases[0][1]['d'], 'm/s')})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
                   departures=_earliest_departures(cases))
-        definition = (Line2D([], [], linestyle="none"), PEAK_RATIO_DEFINITION)
-        return _finish(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", cases[0][2], [definition])
+        definition = Line2D([], [], linestyle="none", label=PEAK_RATIO_DEFINITION)
+        return finish_figure(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", cases[0][2], [definition])
 
 
 def _earliest_departures(cases) -> dict[str, float]:
@@ -1108,13 +1313,14 @@ def _earliest_departures(cases) -> dict[str, float]:
     return found
 
 
-def _comparison_cases(ds_without, ds_with, variables, purpose, run, window, limit_agents: bool = True):
+def _comparison_cases(ds_without, ds_with, variables, purpose, run, window, limit_agents: bool = True,
+                      marks_events: bool = True):
     """[(role, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``, with the
-    agents shown in either case (with ``limit_agents``)."""
+    agents shown in either case (with ``limit_agents``); ``marks_events``: whether the figure marks events."""
     cases = []
     for role, ds in (("without wind", ds_without), ("with wind", ds_with)):
         _require(ds, variables, f"{purpose} ({role})")
-        selected, caption = _select_run(ds, run, window, limit_agents=False)
+        selected, caption = _select_run(ds, run, window, limit_agents=False, marks_events=marks_events)
         cases.append((role, selected, caption))
     agents = [[str(a) for a in ds["agent"].values] for _, ds, _ in cases]
     if agents[0] != agents[1]:
@@ -1163,7 +1369,7 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     symbol = _symbol("f", name, ds.sizes.get("fault", 1))
     agents = [str(a) for a in ds["agent"].values]
     with style():
-        fig = _new_figure(_AGENT_PANEL_SIZE)
+        fig = new_figure(_AGENT_PANEL_SIZE)
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
@@ -1180,7 +1386,7 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
             ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted) + note)
             ax.set_ylabel(f"${symbol}$ ({unit})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
-        return _finish(fig, axes, title, caption)
+        return finish_figure(fig, axes, title, caption)
 
 
 def equivalent_label(symbol: str = "f") -> str:
@@ -1262,7 +1468,7 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
     if agent not in agents:
         raise ScenarioError(f"agent {agent!r} not in the dataset; it has {agents}")
     with style():
-        fig = _new_figure((7.0, 3.2))
+        fig = new_figure((7.0, 3.2))
         ax = fig.subplots()
         for role, ds, _ in cases:
             f, name = _channel(ds, "f", "fault", channel)
@@ -1276,7 +1482,7 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
         ax.set_xlabel(TIME_LABEL)
         _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent),
                   departures=_earliest_departures(cases))
-        return _finish(fig, [ax], "Fault estimation error without and with wind", cases[0][2])
+        return finish_figure(fig, [ax], "Fault estimation error without and with wind", cases[0][2])
 
 
 def _rms_legend(ds: xr.Dataset, f: xr.DataArray, f_hat: xr.DataArray) -> str:
@@ -1329,7 +1535,7 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
     symbol = _symbol("u", name, ds.sizes.get("input", 1))
     agents = [str(a) for a in ds["agent"].values]
     with style():
-        fig = _new_figure(_AGENT_PANEL_SIZE)
+        fig = new_figure(_AGENT_PANEL_SIZE)
         axes = _agent_axes(fig, len(agents), share_y=True)
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             applied = u.sel(agent=agent)
@@ -1342,7 +1548,7 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
             if k % 2 == 0 or len(agents) == 1:
                 ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
-        return _finish(fig, axes, title, caption)
+        return finish_figure(fig, axes, title, caption)
 
 
 #: Health states of the timeline, by the ``flag_meanings`` of the health variable: light to dark
@@ -1377,8 +1583,8 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         Time interval to draw (s); default the whole run.
     """
     _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
-    caption = _run_caption(ds, run)
-    ds = _cut(_one_run(ds, run), window)
+    ds, caption = one_run(ds, run)
+    ds = _cut(ds, window)
     if window is not None:
         ds = _evaluations_within(ds, ds, window)
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
@@ -1387,7 +1593,7 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
     agents = [str(a) for a in ds["agent"].values]
     t = np.asarray(ds["health_time"].values, dtype=float)
     with style():
-        fig = _new_figure((7.0, 1.2 + 0.55 * len(agents)))
+        fig = new_figure((7.0, 1.2 + 0.55 * len(agents)))
         ax = fig.subplots()
         for row, agent in enumerate(agents):
             for code, spans in _state_spans(t, health.sel(agent=agent).values.astype(int)).items():
@@ -1400,15 +1606,8 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
         _mark_events([_Panel(ax, None, rows={agent: row for row, agent in enumerate(agents)})],
                      _marks(ds, agents, (t[0] - period, t[-1] + period)))
-        states = [(Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"})), meaning) for meaning in meanings]
-        return _finish(fig, [ax], title, caption, states)
-
-
-def _run_caption(ds: xr.Dataset, run: int) -> str:
-    """The provenance of a figure of one run: its seed, or its position in a batch."""
-    if "run" in ds.dims:
-        return f"run {int(run) % ds.sizes['run']} of {ds.sizes['run']}"
-    return f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+        states = [Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}), label=meaning) for meaning in meanings]
+        return finish_figure(fig, [ax], title, caption, states)
 
 
 def _state_spans(t: np.ndarray, codes: np.ndarray) -> dict[int, list[tuple[float, float]]]:
@@ -1442,15 +1641,15 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
         Time interval to draw (s); default the whole run.
     """
     statistic = detection_statistic(ds, run)
-    caption = _run_caption(ds, run)
-    ds = _cut(_one_run(ds, run), window)
+    ds, caption = one_run(ds, run)
+    ds = _cut(ds, window)
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
     statistic = _evaluations_within(statistic, ds, window).sel(agent=ds["agent"].values)
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
     with style():
-        fig = _new_figure(_AGENT_PANEL_SIZE)
+        fig = new_figure(_AGENT_PANEL_SIZE)
         axes = _agent_axes(fig, len(agents), share_y=True)
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             ax.plot(times, statistic.sel(agent=agent).values, color=OKABE_ITO[0], linewidth=0.9, zorder=2.5,
@@ -1469,7 +1668,7 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
                 ax.text(0.01, 0.03, f"J below the axis throughout (max {largest:.1e})", transform=ax.transAxes,
                         fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, floor=False)
-        return _finish(fig, axes, title, caption)
+        return finish_figure(fig, axes, title, caption)
 
 
 def _log_floor(values: np.ndarray, threshold: float) -> float:
@@ -1508,8 +1707,23 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float = PNG_DP
     return paths
 
 
-def _save(fig: Figure, out_dir: Path, name: str) -> list[Path]:
-    """:func:`save_figure`, then clear the figure to free its artists."""
+def save_and_clear(fig: Figure, out_dir: str | Path, name: str) -> list[Path]:
+    """:func:`save_figure`, then clear the figure to free its artists; how every figure module writes its files.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A finished figure, not drawn again afterwards.
+    out_dir : str or Path
+        Directory, created if needed.
+    name : str
+        File name without extension.
+
+    Returns
+    -------
+    list of Path
+        The PNG and the PDF.
+    """
     paths = save_figure(fig, out_dir, name)
     fig.clear()
     return paths
@@ -1558,7 +1772,7 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
 
 
 def _draw_job(job: FigureJob, datasets: Mapping[str, xr.Dataset]) -> list[Path]:
-    return _save(job.plot(*(datasets[key] for key in job.data), **job.options), job.directory, job.name)
+    return save_and_clear(job.plot(*(datasets[key] for key in job.data), **job.options), job.directory, job.name)
 
 
 _RECEIVED: dict[str, xr.Dataset] = {}

@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import itertools
 import json
-import textwrap
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -418,8 +417,7 @@ class _Layout:
 
 def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layout:
     """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from wingwatch.plots import new_figure
 
     cols = 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
     rows = -(-n_panels // cols)
@@ -427,9 +425,7 @@ def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layou
     legend_columns = 1 if cols == 1 or spare else 2
     legend_row = bool(legend_entries) and not spare
     legend_height = (-(-legend_entries // legend_columns) * _LEGEND_LINE + 0.1) if legend_row else 0.0
-    figure = Figure(figsize=(_COLUMN if cols == 1 else _PAGE, rows * _PANEL_HEIGHT + legend_height + _TITLE_HEIGHT),
-                    layout="constrained")
-    FigureCanvasAgg(figure)
+    figure = new_figure((_COLUMN if cols == 1 else _PAGE, rows * _PANEL_HEIGHT + legend_height + _TITLE_HEIGHT))
     grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[_PANEL_HEIGHT] * rows
                                + ([legend_height] if legend_row else []))
     axes = []
@@ -445,21 +441,16 @@ def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layou
 
 
 def _finish(layout: _Layout, summary: xr.Dataset, title: str, statistic: str = "") -> Figure:
-    """The figure's legend (one entry per label) and its title: what, then campaign, runs per point, statistic."""
-    handles = {}
-    for ax in layout.axes:
-        for handle, label in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(label, handle)
-    if layout.legend_host is not None and handles:
-        layout.legend_host.legend(list(handles.values()), list(handles), loc="center", ncols=layout.legend_columns)
+    """The figure's legend in its host (none without one) and its title: what, then campaign, runs per point,
+    statistic (:func:`wingwatch.plots.finish_figure`)."""
+    from wingwatch.plots import finish_figure
+
     runs = summary["runs_ok"].values
     counted = f"{int(runs.min())}" if runs.min() == runs.max() else f"{int(runs.min())}-{int(runs.max())}"
     caption = f"{summary.attrs.get('campaign', 'campaign')}, {counted} runs per point" + (
         f"; {statistic}" if statistic else "")
-    width = int(12 * layout.figure.get_figwidth())  # characters of the title font across the figure
-    layout.figure.suptitle("\n".join(textwrap.wrap(title, width, break_long_words=False)
-                                     + textwrap.wrap(caption, width, break_long_words=False)))
-    return layout.figure
+    return finish_figure(layout.figure, layout.axes if layout.legend_host is not None else [], title, caption,
+                         legend_axes=layout.legend_host, columns=layout.legend_columns, mark_order=())
 
 
 def _note(ax, lines: list[str]) -> None:
@@ -805,7 +796,7 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     list of pathlib.Path
         The files written.
     """
-    from wingwatch.plots import style
+    from wingwatch.plots import save_and_clear, style
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -816,22 +807,13 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
         for name in metrics or metric_names(results):
             if not np.any(np.isfinite(results[name].values)):
                 continue
-            written += _save(_distribution_figure(results, summary, name, parameters, references),
-                             out_dir / f"hist_{name}")
+            written += save_and_clear(_distribution_figure(results, summary, name, parameters, references),
+                                      out_dir, f"hist_{name}")
             for parameter in parameters:
                 others = [p for p in parameters if p is not parameter]
                 figure = _versus_figure(summary, name, parameter, others, references)
                 if figure is not None:
-                    written += _save(figure, out_dir / f"{name}_vs_{parameter.name}")
-    return written
-
-
-def _save(fig: Figure, path: Path) -> list[Path]:
-    """Save as ``path``.png (the project's resolution) and .pdf, then clear the figure."""
-    from wingwatch.plots import save_figure
-
-    written = save_figure(fig, path.parent, path.name)
-    fig.clear()
+                    written += save_and_clear(figure, out_dir, f"{name}_vs_{parameter.name}")
     return written
 
 

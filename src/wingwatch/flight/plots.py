@@ -51,15 +51,14 @@ import numpy as np
 import xarray as xr
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_times, scenario_section, selected_run,
-                             shown_agents, style, write_figures)
+from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_label, event_table, finish_figure, marked_events,
+                             new_figure, one_run, scenario_section, shown_agents, style, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
@@ -93,32 +92,24 @@ _TRACK_MARKS = {("in formation", False): ("start", "start / in formation"),
                 ("faulty", False): ("fault onset", "fault onset / faulty"),
                 ("departed", False): ("departure", "departure / departed")}
 _FLIGHT = ("pos_x", "pos_y", "heading", "slot_error_x", "slot_error_y")
+#: Legend labels of the marks of times, listed last in this order.
+_MARK_LABELS = ("fault onset", "formation event")
 
 
 # ---------------------------------------------------------------------------
 # reading the results
 # ---------------------------------------------------------------------------
 def _one_run(ds: xr.Dataset, run: int, names: Sequence[str] = _FLIGHT) -> tuple[xr.Dataset, str]:
-    """Run ``run`` of a batch (else the results themselves), checked for ``names``; and the case caption."""
+    """Run ``run`` of a batch (:func:`wingwatch.plots.one_run`), checked for ``names``; and the caption.
+
+    The caption names the scenario before the run's provenance: "collision,
+    seed 0, run 2 of 5" (the flight figures' titles do not name the case).
+    """
     for name in names:
         if name not in ds:
             raise ScenarioError(f"the results have no flight variable {name!r}; was the [flight] layer enabled?")
-    caption = _case(ds, run)
-    if "run" in ds.dims:
-        if not 0 <= run < ds.sizes["run"]:
-            raise ScenarioError(f"run {run} is not in the results (0..{ds.sizes['run'] - 1})")
-        ds = ds.isel(run=run)
-    return ds, caption
-
-
-def _case(ds: xr.Dataset, run: int) -> str:
-    """Which results a figure shows: 'collision, seed 0', with 'run 2 of 5' for a batch."""
-    parts = [str(ds.attrs["scenario_name"])] if ds.attrs.get("scenario_name") else []
-    if "seed" in ds.attrs:
-        parts.append(f"seed {ds.attrs['seed']}")
-    if "run" in ds.dims:
-        parts.append(f"run {run} of {ds.sizes['run']}")
-    return ", ".join(parts)
+    ds, provenance = one_run(ds, run)
+    return ds, ", ".join(filter(None, (str(ds.attrs.get("scenario_name") or ""), provenance)))
 
 
 def _names(ds: xr.Dataset) -> list[str]:
@@ -142,14 +133,8 @@ def _per_agent(ds: xr.Dataset, name: str) -> np.ndarray:
 
 def _agent_events(ds: xr.Dataset, kind: str) -> list[tuple[int, float]]:
     """(agent position, time s) of the run's events of ``kind`` (``link_loss``, ...) in the event table."""
-    if "event_time" not in ds.variables or ds["event_time"].size == 0:
-        return []
     names = _names(ds)
-    runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(ds["event_time"].size, dtype=int)
-    chosen = runs[0] if selected_run(ds) is None else selected_run(ds)
-    rows = zip(ds["event_time"].values, ds["event_kind"].values.astype(str), ds["event_agent"].values.astype(str),
-               runs)
-    return [(names.index(agent), float(t)) for t, k, agent, r in rows if k == kind and r == chosen and agent in names]
+    return [(names.index(agent), t) for t, k, agent in event_table(ds) if k == kind and agent in names]
 
 
 def uav_status(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
@@ -225,12 +210,6 @@ def _scenario_collision_table(ds: xr.Dataset) -> Mapping | None:
 # ---------------------------------------------------------------------------
 # drawing primitives
 # ---------------------------------------------------------------------------
-def _new_figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
-    fig = Figure(figsize=(width, height), layout=layout)
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def _shown(ds: xr.Dataset, max_agents: int) -> list[int]:
     """Positions of the agents drawn in line plots: those of :func:`wingwatch.plots.shown_agents` (all up to
     ``max_agents``; beyond, the leader and the UAVs with faults, departures or events first)."""
@@ -269,55 +248,41 @@ def _mark_handle(status: str, hollow: bool, label: str) -> Line2D:
                   markerfacecolor="white" if hollow else "#9A9A9A", markeredgecolor="#333333")
 
 
-def _finish(fig: Figure, axes: Sequence[Axes], title: str, caption: str, extra: Sequence = (),
-            columns: int = 5) -> Figure:
-    """One legend under the panels (the lines' labels, then the ``extra`` handles) and a title with the case."""
-    handles = {}
-    for ax in axes:
-        for handle, label in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(label, handle)
-    for handle in extra:
-        handles.setdefault(handle.get_label(), handle)
-    if handles:
-        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
-                   ncols=min(len(handles), columns))
-    fig.suptitle(f"{title} ({caption})" if caption else title)
-    return fig
-
-
 def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
-    """Dashed lines at fault onsets, dotted ones at formation events (:func:`wingwatch.plots.event_times`).
+    """Dashed lines at fault onsets, dotted ones at formation events (:func:`wingwatch.plots.marked_events`).
 
     With ``labelled``, each line is labelled at the top; the labels of lines
     closer than 2 % of the record are joined, right of the group's last line.
     """
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
-    marks = [(t, ", ".join(n for n, o in zip(names, onsets) if o == t) + " fault", "--", "fault onset")
-             for t in np.unique(onsets[np.isfinite(onsets)])]
-    marks += [(t, text, ":", "formation event") for t, text in event_times(ds, selected_run(ds))]
-    marks = sorted(mark for mark in marks if times[0] <= mark[0] <= times[-1])
-    for t, _, dash, kind in marks:
+    faults = [(float(t), name, "fault") for name, t in zip(names, onsets) if np.isfinite(t)]
+    events = marked_events(ds)
+    lines = {(t, "--", "fault onset") for t, _, _ in faults} | {(t, ":", "formation event") for t, _, _ in events}
+    for t, dash, kind in sorted(line for line in lines if times[0] <= line[0] <= times[-1]):
         ax.axvline(t, color=NEUTRAL, linestyle=dash, linewidth=0.9, label=kind, zorder=1.5)
     if not labelled:
         return
-    for t, text in _grouped_labels([(t, text) for t, text, _, _ in marks if text], 0.02 * np.ptp(times)):
+    marks = sorted((mark for mark in faults + events if mark[2] and times[0] <= mark[0] <= times[-1]),
+                   key=lambda mark: mark[0])
+    for t, text in _grouped_labels(marks, 0.02 * np.ptp(times)):
         ax.annotate(text, (t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -3),
                     textcoords="offset points", rotation=90, ha="left", va="top", fontsize=7.5, color=NEUTRAL)
 
 
-def _grouped_labels(marks: Sequence[tuple[float, str]], gap: float) -> list[tuple[float, str]]:
-    """(time, text) of sorted marks, those closer than ``gap`` to the previous one joined at the later time.
+def _grouped_labels(marks: Sequence[tuple[float, str | None, str]], gap: float) -> list[tuple[float, str]]:
+    """(time, label) of sorted (time, agent, what) marks, those closer than ``gap`` to the previous one joined at
+    the later time into one label (:func:`wingwatch.plots.event_label`).
 
-    >>> _grouped_labels([(30.0, "F1 fault"), (31.1, "F1 detection"), (100.0, "F3 link loss")], 4.0)
-    [(31.1, 'F1 fault, F1 detection'), (100.0, 'F3 link loss')]
+    >>> _grouped_labels([(30.0, "F1", "fault"), (31.1, "F1", "detection"), (100.0, "F3", "link loss")], 4.0)
+    [(31.1, 'F1 fault, detection'), (100.0, 'F3 link loss')]
     """
-    groups: list[tuple[float, str]] = []
-    for t, text in marks:
+    groups: list[tuple[float, list[tuple[str | None, str]]]] = []
+    for t, agent, text in marks:
         if groups and t - groups[-1][0] < gap:
-            groups[-1] = (t, f"{groups[-1][1]}, {text}")
+            groups[-1] = (t, [*groups[-1][1], (agent, text)])
         else:
-            groups.append((t, text))
-    return groups
+            groups.append((t, [(agent, text)]))
+    return [(t, event_label(events)) for t, events in groups]
 
 
 def _record(times: np.ndarray, t: float) -> int:
@@ -408,8 +373,8 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         handles.append(Line2D([], [], linestyle="none", marker="o", markersize=10, markerfacecolor="none",
                               markeredgecolor="#333333", label="slot (panels)"))
         subset = [] if len(shown) == ds.sizes["agent"] else [f"tracks of {len(shown)} of {ds.sizes['agent']} UAVs"]
-        return _finish(fig, [track], "Ground tracks and formation", "; ".join([caption, *subset]).strip("; "),
-                       handles, columns=3)
+        return finish_figure(fig, [track], "Ground tracks and formation", "; ".join([caption, *subset]).strip("; "),
+                             handles, columns=3, mark_order=_MARK_LABELS)
 
 
 def _snapshot_records(times: np.ndarray, snapshots: int | Sequence[float]) -> list[int]:
@@ -429,11 +394,11 @@ def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
     aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
     if aspect < 0.6:
         track_height, panel_height = 6.6 * aspect, min(2.2, 6.6 / n_panels)
-        fig = _new_figure(7.0, track_height + panel_height + 2.0)
+        fig = new_figure((7.0, track_height + panel_height + 2.0))
         grid = fig.add_gridspec(2, n_panels, height_ratios=(track_height, panel_height))
         return fig, fig.add_subplot(grid[0, :]), [fig.add_subplot(grid[1, k]) for k in range(n_panels)]
     track_height = float(np.clip(4.6 * aspect, 3.6, 6.5))
-    fig = _new_figure(7.0, track_height + 1.9)
+    fig = new_figure((7.0, track_height + 1.9))
     grid = fig.add_gridspec(n_panels, 2, width_ratios=(4.6, 2.0))
     return fig, fig.add_subplot(grid[:, 0]), [fig.add_subplot(grid[k, 1]) for k in range(n_panels)]
 
@@ -546,7 +511,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     shown = _shown(ds, max_agents)
     with style():
-        fig = _new_figure(7.0, 5.4)
+        fig = new_figure((7.0, 5.4))
         top, bottom = fig.subplots(2, 1, sharex=True)
         for rank, j in enumerate(shown):
             line = _marked_style(j, rank, len(shown), times.size)
@@ -561,7 +526,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
         top.set_ylabel(r"slot error $|e_F|$ (m)")
         bottom.set_ylabel(r"$|e_F|$ (m), log scale")
         bottom.set_xlabel(TIME_LABEL)
-        return _finish(fig, [top, bottom], r"Slot error $|e_F|$", caption)
+        return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", caption, mark_order=_MARK_LABELS)
 
 
 def _log_floor(ds: xr.Dataset, error: np.ndarray) -> float | None:
@@ -608,7 +573,7 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     levels, shown = collision_distances(ds, collision), _shown(ds, max_agents)
     with style():
-        fig = _new_figure(7.0, 5.4)
+        fig = new_figure((7.0, 5.4))
         top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
         for rank, j in enumerate(shown):
             line = _marked_style(j, rank, len(shown), times.size)
@@ -624,7 +589,8 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         top.set_ylabel("distance to nearest UAV (m)")
         bottom.set_ylabel("collision reward")
         bottom.set_xlabel(TIME_LABEL)
-        return _finish(fig, [top, bottom], "Separation and collision reward, eq. 22", caption)
+        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption,
+                             mark_order=_MARK_LABELS)
 
 
 _LEVELS = (("contact", r"contact $2r$", "-", 1.3), ("r_min", r"$r_\mathrm{min}$", "--", 0.9),
@@ -763,7 +729,7 @@ def _animation_figure(ds: xr.Dataset, caption: str, trail: float):
     codes, colours = uav_status(ds).values, _colours(names.size)
     n_trail = max(1, int(round(trail / max(times[1] - times[0], 1e-12)))) if times.size > 1 else 1
     labelled, camera = names.size <= 12, _camera(ds, x, y)
-    fig = _new_figure(6.4, 5.6, layout=None)
+    fig = new_figure((6.4, 5.6), layout="none")
     ax = fig.add_axes((0.12, 0.16, 0.84, 0.72))
     ax.set(xlabel=GROUND_X, ylabel=GROUND_Y)
     ax.set_aspect("equal", adjustable="box")
@@ -778,9 +744,8 @@ def _animation_figure(ds: xr.Dataset, caption: str, trail: float):
     texts = [ax.text(x[0, j], y[0, j], f"  {name}", fontsize=8.5, va="bottom", clip_on=True)
              for j, name in enumerate(names)] if labelled else []
     clock = ax.set_title("", fontsize=9, loc="left")
-    fig.suptitle(f"Formation flight ({caption})" if caption else "Formation flight")
-    fig.legend(handles=[_mark_handle(status, False, status) for status in STATUS_MARKERS], loc="lower center",
-               ncols=len(STATUS_MARKERS))
+    statuses = [_mark_handle(status, False, status) for status in STATUS_MARKERS]
+    finish_figure(fig, [], "Formation flight", caption, statuses, columns=len(statuses))
 
     def draw(k: int):
         xy = np.column_stack([x[k], y[k]])
