@@ -24,7 +24,7 @@ from wingwatch.campaign import load_campaign, load_campaign_results, parse_campa
 from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.cluster import local_cluster
 from wingwatch.campaign.plan import Batch, set_field
-from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK
+from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK, campaign_warnings
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
 from wingwatch.cli import app
 from wingwatch.errors import ScenarioError, SimulationError
@@ -1386,7 +1386,7 @@ def test_resuming_reports_the_warnings_of_the_batches_written_before(campaign_di
 
 @pytest.mark.filterwarnings("default::wingwatch.scenario.BelowThresholdWarning")  # shown, as outside the tests
 def test_the_command_line_prints_each_batch_warning_once_with_the_batches_that_raised_it(
-        campaign_dir, threads_cluster, tmp_path, monkeypatch):
+        campaign_dir, cluster, tmp_path, monkeypatch):
     """The build advice is shown by the points' checks, before the cluster starts, and not again after the
     batches; the warning only point 1's batch raised is shown once, with its count, after the runs."""
     import wingwatch.campaign
@@ -1397,7 +1397,7 @@ def test_the_command_line_prints_each_batch_warning_once_with_the_batches_that_r
     monkeypatch.setattr(wingwatch.campaign, "run_campaign",
                         functools.partial(run_campaign, batch_function=functools.partial(warns_at, {1})))
     result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(tmp_path), "--scheduler",
-                                 threads_cluster.scheduler_address, "--batch-size", "1"])
+                                 cluster.scheduler_address, "--batch-size", "1"])
     assert result.exit_code == 0, result.output
     output = said(result)
     assert output.count("an odd sweep point") == 1
@@ -1420,3 +1420,15 @@ def test_spawned_workers_show_no_warning_and_the_command_line_shows_it_once(camp
     shown = " ".join(done.stderr.split())
     assert shown.count(" ".join(advice.split())) == 1 and "warning: health:" in shown
     assert "Warning" not in shown  # Python's format names the class: file:line: BelowThresholdWarning: ...
+
+
+def test_a_threaded_cluster_in_this_process_leaves_the_batches_warnings_to_it(campaign_dir, threads_cluster, tmp_path):
+    """A worker thread of the caller's own process records nothing: recording there swaps the process's warning
+    state under the caller's own blocks (a `pytest.warns` around a resume lost its warning, 2 runs in 8 under
+    load). The batch's warning reaches the caller's block instead, and the files record none."""
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "threads.toml")
+    with pytest.warns(OddPointWarning, match="an odd sweep point"):
+        report = run_campaign(load_campaign(path), tmp_path, scheduler=threads_cluster.scheduler_address,
+                              batch_size=1, batch_function=functools.partial(warns_at, {1}))
+    assert report.runs_failed == 0 and list(report.warnings) == []
+    assert campaign_warnings(tmp_path) == []

@@ -105,6 +105,7 @@ from matplotlib.patches import Patch
 
 import wingwatch
 from wingwatch.errors import ScenarioError
+from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
@@ -425,8 +426,9 @@ def event_label(events: Iterable[tuple[str | None, str]]) -> str:
 MARKED_EVENTS = frozenset({"link_loss", "link_restored", "departure", "collision", "detection", "redesign",
                            "gains_uncertified"})
 
-#: Event kinds of the whole formation (the simulator files them under the leader).
-FORMATION_EVENTS = frozenset({"redesign", "gains_uncertified"})
+#: Event kinds of the whole formation (``event_agent`` FORMATION_AGENT; earlier files put them under the leader,
+#: which :func:`wingwatch.results.load_results` mends).
+FORMATION_EVENTS = FORMATION_EVENT_KINDS
 
 #: Event kinds that concern only their own UAV's estimate, drawn on its panel alone; the
 #: others change the communication graph, hence every UAV's estimate, and are drawn on every panel.
@@ -543,7 +545,7 @@ def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
     found = [_Mark(time, "event", text)
              for time, text in map(_parse_event, _attribute_events(ds.attrs.get("events", [])))]
     found += [_Mark(t, "detection" if kind == "detection" else "event", kind.replace("_", " "),
-                    None if kind in FORMATION_EVENTS else agent, kind in OWN_PANEL_EVENTS)
+                    None if kind in FORMATION_EVENTS or agent == FORMATION_AGENT else agent, kind in OWN_PANEL_EVENTS)
               for t, kind, agent in event_table(ds, run) if kind in MARKED_EVENTS]
     return [mark for mark in found if math.isfinite(mark.time)]
 

@@ -22,7 +22,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
-from wingwatch.supervision import FORMATION_AGENT, FORMATION_EVENT_KINDS
+from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
 __all__ = ["write_results", "load_results"]
 

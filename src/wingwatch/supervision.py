@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Literal
 
 import numpy as np
 import xarray as xr
 
 from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
@@ -32,34 +32,6 @@ if TYPE_CHECKING:
 
 __all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS",
            "FORMATION_EVENT_KINDS", "FORMATION_AGENT"]
-
-#: Every kind of event the simulator and the shipped supervisors record.
-EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
-               "gains_reverified", "gains_uncertified", "redesign", "detection", "isolation",
-               "recovery", "collision", "accommodation")
-
-#: The kinds of :data:`EVENT_KINDS` that concern the whole formation, not one UAV: the gain checks
-#: and redesigns after a change of the graph, which hold for the estimator every UAV runs.
-FORMATION_EVENT_KINDS = frozenset({"gains_reverified", "gains_uncertified", "redesign"})
-
-#: The ``event_agent`` of a formation-wide event in the results (no UAV may be labelled so).
-FORMATION_AGENT = "formation"
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happened to one UAV of one run at one time (s), or to the whole formation.
-
-    ``agent`` is the UAV's index, or None for an event of the whole
-    formation (recorded with ``event_agent`` = :data:`FORMATION_AGENT`).
-    """
-
-    time: float
-    run: int
-    agent: int | None
-    kind: str
-    detail: str = ""
-
 
 class Supervisor(ABC):
     """Template for a component that acts between blocks at a fixed period.

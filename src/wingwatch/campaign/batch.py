@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import sys
 import threading
 import warnings
 from collections import Counter
@@ -323,6 +324,19 @@ class _Capture:
     logs = threading.local()  # per thread: the lists of the blocks recording in it, innermost last
 
 
+def _shares_process_with_a_client() -> bool:
+    """True in a dask worker's thread when this process also runs a dask Client or Scheduler (a threaded cluster)."""
+    if "distributed" not in sys.modules:
+        return False
+    from distributed import Client, Scheduler, get_worker
+
+    try:
+        get_worker()
+    except ValueError:  # not in a worker's task: a direct call of run_batch
+        return False
+    return bool(Client._instances) or bool(Scheduler._instances)
+
+
 def _route(message, category, filename, lineno, file=None, line=None) -> None:
     """``warnings.showwarning`` while a block records: into the innermost log of this thread, else shown as before."""
     logs = getattr(_Capture.logs, "stack", None)
@@ -349,12 +363,23 @@ def recorded_warnings() -> Iterator[list[warnings.WarningMessage]]:
     thread, saves them, sets ``always`` and a display that gives each
     warning to the innermost block of the thread that raised it; the last
     block to end restores them. Meanwhile a warning of a thread that records
-    nothing (the worker's event loop; the caller, with an in-process cluster)
-    is shown as before, though past the filter ``always`` too. Code in a
-    block that sets filters of its own (``catch_warnings`` around a solver
-    message to ignore) sets them for every thread until it ends.
+    nothing (the worker's event loop) is shown as before, though past the
+    filter ``always`` too. Code in a block that sets filters of its own
+    (``catch_warnings`` around a solver message to ignore) sets them for
+    every thread until it ends.
+
+    A dask worker thread in a process that also runs a Client or a
+    Scheduler (``LocalCluster(processes=False)``, a notebook's threaded
+    cluster) records nothing and leaves the warnings alone: there the
+    process's warning state is also the user's, whose own blocks
+    (``pytest.warns``, ``catch_warnings``) the saving and restoring above
+    would undo. The warnings of its batches are then shown as any warning
+    of that process is, and the batch files record none.
     """
     log: list[warnings.WarningMessage] = []
+    if _shares_process_with_a_client():
+        yield log
+        return
     with _Capture.lock:
         if _Capture.depth == 0:
             _Capture.saved = warnings.catch_warnings()
