@@ -23,6 +23,7 @@ from wingwatch.errors import ScenarioError, SimulationError, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import SignalInput
 from wingwatch.presets import paper_gains, paper_model
+from wingwatch.scenario import BUILTIN_SCENARIOS, load_scenario
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, Sinusoid,
                                Step, WindModel)
 from wingwatch.simulate import Simulation
@@ -583,3 +584,27 @@ def test_simulations_in_threads_equal_those_run_one_after_the_other():
             if name in one:
                 np.testing.assert_array_equal(other[name].values, one[name].values)
     assert not np.array_equal(alone[0]["f_hat"].values, alone[1]["f_hat"].values)  # two different simulations
+
+
+def _run_events(ds, run):
+    return sorted((float(t), str(a), str(k), str(d)) for t, r, a, k, d in
+                  zip(ds.event_time.values, ds.event_run.values, ds.event_agent.values, ds.event_kind.values,
+                      ds.event_detail.values) if r == run)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_SCENARIOS))
+def test_every_run_of_a_batch_is_the_run_simulated_alone(name):
+    """Bit for bit, trajectories and events: what a campaign's batch size must not change (65 s covers the
+    departure of comf_follower2 at 60 s and the faults of every scenario)."""
+    scenario = load_scenario(name)
+    scenario = scenario.with_overrides(simulation={"duration": min(65.0, scenario.simulation.duration)})
+    sim = scenario.build()
+    batch = sim.run(3)
+    for run in range(3):
+        alone = sim.run([run])
+        for name_, variable in alone.data_vars.items():
+            if "event" in variable.dims:
+                continue
+            in_batch = batch[name_].sel(run=run) if "run" in batch[name_].dims else batch[name_]
+            np.testing.assert_array_equal(in_batch.values, variable.values, err_msg=f"{name_} of run {run}")
+        assert _run_events(batch, run) == _run_events(alone, run)
