@@ -1432,3 +1432,20 @@ def test_a_threaded_cluster_in_this_process_leaves_the_batches_warnings_to_it(ca
                               batch_size=1, batch_function=functools.partial(warns_at, {1}))
     assert report.runs_failed == 0 and list(report.warnings) == []
     assert campaign_warnings(tmp_path) == []
+
+
+def test_a_sweep_of_a_renamed_fault_key_sets_the_new_key_with_a_warning():
+    """`faults[2].rate` (the old name of an exponential fault's rate_constant) added a second key, refused as
+    given twice; it now sweeps rate_constant, as the path with the new name does."""
+    from wingwatch.scenario import RenamedKeyWarning
+
+    def points(path):
+        data = {"name": "rates", "scenario": "paper_no_wind", "runs": 1,
+                "sweep": [{"path": path, "name": "rate", "values": [0.1, 0.3]}]}
+        return plan_campaign(parse_campaign(data)).points
+
+    with pytest.warns(RenamedKeyWarning, match=r"faults\[2\]\.rate: rate is now called rate_constant"):
+        old = points("faults[2].rate")
+    new = points("faults[2].rate_constant")
+    assert [p.scenario.faults[2].rate_constant for p in old] == [0.1, 0.3]
+    assert [p.fingerprint for p in old] == [p.fingerprint for p in new]

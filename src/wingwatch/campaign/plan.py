@@ -46,6 +46,7 @@ import hashlib
 import itertools
 import json
 import re
+import warnings
 from dataclasses import dataclass
 from typing import Any, Iterable
 
@@ -54,7 +55,7 @@ import numpy as np
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError
 from wingwatch.metrics import window_starts
-from wingwatch.scenario import Scenario, parse_scenario
+from wingwatch.scenario import RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, parse_scenario
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "simulate_first_step",
@@ -108,12 +109,26 @@ def set_field(data: dict, path: str, value: Any) -> dict:
             if key not in node and not last:
                 raise ScenarioError(f"{where}: no field {key!r}; fields are {', '.join(map(str, node))}")
         if last:
-            node[key] = value
+            node[_current_name(node, key, where)] = value
         else:
             if node[key] is None:
                 node[key] = {}
             node = node[key]
     return out
+
+
+def _current_name(node: dict, key: str, where: str) -> str:
+    """``key`` of the table ``node``, or its new name when it is a renamed key of a fault (warned of).
+
+    A sweep of ``faults[k].rate`` would otherwise add the old key beside the
+    scenario's ``rate_constant``, which the scenario refuses as given twice.
+    """
+    new = RENAMED_FAULT_KEYS.get(node.get("kind"), {}).get(key) if isinstance(key, str) else None
+    if new is None or key in node:
+        return key
+    warnings.warn(f"{where}: {key} is now called {new}; the sweep sets {new} (rename the path in the campaign "
+                  "file)", RenamedKeyWarning, stacklevel=4)
+    return new
 
 
 def _join(parts: list[str | int]) -> str:
