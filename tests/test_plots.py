@@ -573,8 +573,10 @@ def test_no_equivalent_fault_is_drawn_where_B_reaches_outside_the_range_of_F(mon
     fig = plots.plot_faults(monitored)
     assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
     assert "onset 5 s" in fig.get_axes()[3].get_title()
-    ax = plots.plot_faults(monitored, model=paper_model()).get_axes()[3]
-    assert "B lies outside the range of F: no equivalent fault" in ax.get_title()
+    fig = plots.plot_faults(monitored, model=paper_model())
+    caption = " ".join(fig.get_suptitle().split())
+    assert "F3: u differs from u_cmd, and B lies outside the range of F: no equivalent fault is drawn" in caption
+    assert all("\n" not in ax.get_title() for ax in fig.get_axes())  # a second title line ran into its neighbour
 
 
 def test_equivalent_fault_is_the_recorded_one_or_computed_from_a_given_model():
@@ -599,8 +601,9 @@ def test_equivalent_fault_is_the_recorded_one_or_computed_from_a_given_model():
         np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(), expected, rtol=0, atol=1e-12)
     fig = plots.plot_faults(ds.drop_vars("f_equivalent"))  # neither recorded nor a model given
     assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
-    assert "equivalent fault not drawn" in fig.get_axes()[1].get_title()
-    assert "not drawn" not in fig.get_axes()[2].get_title()
+    caption = " ".join(fig.get_suptitle().split())
+    assert "F1: u differs from u_cmd; the equivalent fault is not drawn" in caption
+    assert "F2" not in caption and "F3" not in caption  # their u is u_cmd
     told_applied = ds.drop_vars("f_equivalent").assign_attrs(estimator_input="applied")
     assert plots.equivalent_fault(told_applied, model).identical(told_applied["f"])
 

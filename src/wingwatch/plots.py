@@ -1359,8 +1359,9 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         Time interval to draw (s); default the whole run.
     model : LinearModel, optional
         Agent model giving B and F for the equivalent fault; default: the
-        scenario stored with the results. Without either, a panel with an
-        input error says that the equivalent fault is not drawn.
+        scenario stored with the results. Without either, the caption names
+        the UAVs with an input error and says that the equivalent fault is
+        not drawn.
     """
     _require(ds, ("f", "f_hat"), "plot_faults")
     ds, caption = _select_run(ds, run, window)
@@ -1384,10 +1385,12 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
             _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",
                   **estimate_kw)
-            note = missing if missing and _has_input_error(ds, agent) else ""
-            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted) + note)
+            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted))
             ax.set_ylabel(f"${symbol}$ ({unit})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
+        noted = [agent for agent in agents if missing and _has_input_error(ds, agent)]
+        if noted:  # in the figure's caption: a second line in a panel title ran into the panel beside it
+            caption = f"{caption}; {', '.join(noted)}: {missing}" if caption else f"{', '.join(noted)}: {missing}"
         return finish_figure(fig, axes, title, caption)
 
 
@@ -1408,15 +1411,16 @@ def equivalent_label(symbol: str = "f") -> str:
 
 
 def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[xr.DataArray | None, str]:
-    """The equivalent fault of the drawn channel, or None and why not (a panel-title note)."""
+    """The equivalent fault of the drawn channel, or None and why not (a note for the figure's caption)."""
     if model is not None and not model.input_errors_are_faults():
-        return None, "\n(u differs from u_cmd; B lies outside the range of F: no equivalent fault)"
+        return None, "u differs from u_cmd, and B lies outside the range of F: no equivalent fault is drawn"
     try:
         equivalent = equivalent_fault(ds, model)
     except ScenarioError:
         if model is not None:  # a model that does not fit the results: said, not drawn as "no model"
             raise
-        return None, "\n(u differs from u_cmd; no f_equivalent, no model: equivalent fault not drawn)"
+        return None, ("u differs from u_cmd; the equivalent fault is not drawn (the results hold no f_equivalent, "
+                      "and no model was given)")
     return _channel(ds.assign(f=equivalent), "f", "fault", channel)[0], ""
 
 
