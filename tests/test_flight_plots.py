@@ -5,6 +5,7 @@ import math
 import shutil
 
 import numpy as np
+import xarray as xr
 import pytest
 from PIL import Image
 from scipy.spatial.distance import pdist, squareform
@@ -263,3 +264,22 @@ def test_animation_view_follows_a_formation_on_a_long_track(flight):
     assert np.all((xy[:, 0] > ax.get_xlim()[0]) & (xy[:, 0] < ax.get_xlim()[1]))
     view = ax.child_axes[0].patches[0]  # the overview's rectangle of the view
     np.testing.assert_allclose([view.get_x(), view.get_x() + view.get_width()], ax.get_xlim())
+
+
+def test_a_batch_run_is_drawn_with_its_own_events(flight):
+    """Run 1 of a two-run batch loses F3's link at 9 s instead of 8 s: its slot-error figure and status mark
+    9 s, run 0's mark 8 s (a figure reading run 0's events for every run passed the other tests)."""
+    events = flight[[v for v in flight.data_vars if "event" in flight[v].dims]]
+    moved = events.assign(event_run=events["event_run"] * 0 + 1,
+                          event_time=events["event_time"].where(
+                              (events["event_kind"] != "link_loss") | (events["event_agent"] != "F3"),
+                              events["event_time"] + 1.0))
+    table = xr.concat([events, moved], dim="event")
+    two = xr.concat([flight.drop_dims("event")] * 2, dim="run").assign_coords(run=[0, 1]).merge(table)
+    for run, loss in ((0, 8.0), (1, 9.0)):
+        fig = fp.plot_slot_errors(two, run=run)
+        marked = {float(line.get_xdata()[0]) for line in fig.get_axes()[0].get_lines() if line.get_label() == "event"}
+        assert loss in marked and ({8.0, 9.0} - {loss}).isdisjoint(marked)
+        status = fp.uav_status(two, run=run).sel(agent="F3").values
+        times = two["time"].values
+        assert status[np.searchsorted(times, loss - 0.05)] == 0 and status[np.searchsorted(times, loss)] != 0

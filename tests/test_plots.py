@@ -779,8 +779,9 @@ def _event_lines(ax) -> set[float]:
 
 def test_a_band_marks_the_events_all_its_runs_share_and_says_when_they_differ(batch):
     """Every run loses F2's link at 12 s; at 25 s, runs 0 and 2 lose F3's and run 1 F2's (same time and kind,
-    another agent). The band marks 12 s alone, on every panel, and its title names the runs whose events
-    differ; run 0 drawn alone keeps both of its own."""
+    another agent). The band marks 12 s alone, on every panel, and its title names the events left out and
+    how many runs have them; run 0 drawn alone keeps both of its own. A window without the 25 s events
+    needs no note."""
     rows = [(0, 12.0, "F2"), (0, 25.0, "F3"), (1, 12.0, "F2"), (1, 25.0, "F2"), (2, 12.0, "F2"), (2, 25.0, "F3")]
     runs, times, agents = zip(*rows)
     table = xr.Dataset({"event_run": ("event", list(runs)), "event_time": ("event", list(times)),
@@ -789,11 +790,13 @@ def test_a_band_marks_the_events_all_its_runs_share_and_says_when_they_differ(ba
     varied = batch.drop_dims("event").merge(table)
     per_run = [{(t, a) for r, t, a in rows if r == run} for run in range(3)]
     common = set.intersection(*per_run)
-    differ = [run for run in range(3) if per_run[run] != common]
-    assert common == {(12.0, "F2")} and differ == [0, 1, 2]
+    assert common == {(12.0, "F2")}
     fig = plots.plot_faults(varied, run="band")
     assert all(_event_lines(ax) == {t for t, _ in common} for ax in fig.get_axes())
-    assert "events of runs 0, 1, 2 differ; marked: those common to all runs" in fig.get_suptitle().replace("\n", " ")
+    title = " ".join(fig.get_suptitle().split())
+    assert ("not marked, as not shared by every run: F3 link loss at 25 s (in 2 of 3 runs), "
+            "F2 link loss at 25 s (in 1 of 3 runs)") in title
+    assert "not marked" not in plots.plot_faults(varied, run="band", window=(0.0, 20.0)).get_suptitle()
     assert _event_lines(plots.plot_faults(varied, run=0).get_axes()[0]) == {12.0, 25.0}
     same = batch.drop_dims("event").merge(table.isel(event=[0, 2, 4]))  # F2 at 12 s in every run
     fig = plots.plot_states(same, "X", run="band")
@@ -805,7 +808,7 @@ def test_a_bad_run_gets_one_error_in_every_figure_module(monitored):
     which names the positions of the batch (and "band" where a band is drawn)."""
     from wingwatch.flight import plots as flight_plots
 
-    two = xr.concat([monitored, monitored], dim="run")
+    two = xr.concat([monitored, monitored], dim="run").assign_coords(run=[0, 1])
     for draw in (plots.plot_health_timeline, plots.plot_detection_statistic, plots.detection_statistic,
                  flight_plots.plot_slot_errors, flight_plots.plot_trajectories, flight_plots.uav_status):
         for bad in (2, -3, True, "band"):
@@ -865,3 +868,72 @@ def test_the_health_timeline_draws_the_window_it_is_given(monitored):
     inside = monitored["health_time"].values[(monitored["health_time"].values >= 15.0)
                                               & (monitored["health_time"].values <= 25.0)]
     assert min(starts) == pytest.approx(inside[0]) and max(ends) <= 25.0 + 0.2
+
+
+def _left_spans(ax) -> list[float]:
+    return [p.get_x() for p in ax.patches if p.get_label() == "left the formation"]
+
+
+def test_a_band_shades_a_departure_only_when_every_run_has_it_from_the_last(batch):
+    """F2 leaves in run 1 only: the band shades nothing (the title names the departure left out); when it leaves
+    in every run (at 20, 22 and 25 s) the band shades F2's panel from 25 s, when every run's F2 has left."""
+    agents = [str(a) for a in batch["agent"].values]
+    f2 = agents.index("F2")
+
+    def departing(times, events=()):
+        departure = np.full((3, len(agents)), np.inf)
+        departure[:, f2] = times
+        runs, event_times = zip(*events) if events else ((), ())
+        table = xr.Dataset({"event_run": ("event", list(runs)), "event_time": ("event", list(event_times)),
+                            "event_agent": ("event", ["F2"] * len(runs)),
+                            "event_kind": ("event", ["departure"] * len(runs)),
+                            "event_detail": ("event", [""] * len(runs))})
+        return batch.drop_dims("event").merge(table).assign(departure_time=(("run", "agent"), departure))
+
+    one = departing([np.inf, 20.0, np.inf], [(1, 20.0)])
+    fig = plots.plot_faults(one, run="band")
+    assert all(_left_spans(ax) == [] for ax in fig.get_axes())
+    assert "F2 departure at 20 s (in 1 of 3 runs)" in " ".join(fig.get_suptitle().split())
+    assert _left_spans(plots.plot_faults(one, run=1).get_axes()[f2]) == [20.0]
+    every = departing([20.0, 22.0, 25.0], [(0, 20.0), (1, 22.0), (2, 25.0)])
+    fig = plots.plot_faults(every, run="band")
+    assert _left_spans(fig.get_axes()[f2]) == [25.0]
+    assert "F2 departure (at 3 different times)" in " ".join(fig.get_suptitle().split())
+
+
+def test_a_band_comparison_names_each_cases_left_out_events_and_its_marks_say_every_run(batch):
+    """Both cases are bands. The case with wind has F1's detection at another time in one run: its caption note
+    is named by its role, and the shared detection of the case without wind is "(every run without wind)", not
+    "(without wind)", which would say the runs with wind had none."""
+    def detections(times):
+        return batch.drop_dims("event").merge(xr.Dataset({
+            "event_run": ("event", [0, 1, 2]), "event_time": ("event", list(times)),
+            "event_agent": ("event", ["F1"] * 3), "event_kind": ("event", ["detection"] * 3),
+            "event_detail": ("event", [""] * 3)}))
+
+    same, varied = detections([10.5, 10.5, 10.5]), detections([10.5, 10.8, 10.5])
+    fig = plots.plot_fault_error_comparison(same, varied, run="band")
+    title = " ".join(fig.get_suptitle().split())
+    assert "with wind: not marked, as not shared by every run: F1 detection" in title
+    assert "without wind: not marked" not in title
+    labels = [text.get_text() for text in fig.get_axes()[0].texts]
+    assert any("detection (every run without wind)" in label for label in labels), labels
+
+
+def test_a_run_taken_without_its_run_number_is_refused_rather_than_drawn_with_another_runs_events(batch):
+    """isel(run=1, drop=True) keeps the events of every run and loses the run number: drawing run 0's events on
+    run 1's data would be wrong, so the figure asks for the run."""
+    rows = xr.Dataset({"event_run": ("event", [0, 1]), "event_time": ("event", [5.0, 7.0]),
+                       "event_agent": ("event", ["F2", "F2"]), "event_kind": ("event", ["link_loss"] * 2),
+                       "event_detail": ("event", ["", ""])})
+    varied = batch.drop_dims("event").merge(rows)
+    with pytest.raises(ScenarioError, match=r"hold the events of runs 0, 1 but no run is selected"):
+        plots.plot_faults(varied.isel(run=1, drop=True))
+    assert _event_lines(plots.plot_faults(varied.isel(run=1)).get_axes()[0]) == {7.0}
+
+
+def test_the_caption_gives_the_run_number_where_it_is_not_the_position(batch):
+    """Run numbers seed the random streams: a batch of runs [1, 2] drawn at position 0 is run 1."""
+    part = batch.isel(run=[1, 2])
+    assert "run 1 (position 0 of 2)" in plots.plot_faults(part, run=0).get_suptitle()
+    assert "run 2 of 3" in plots.plot_faults(batch, run=2).get_suptitle()

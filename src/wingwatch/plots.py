@@ -241,7 +241,9 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     (xarray.Dataset, str)
         The run (a batch's ``isel(run=k)``, which keeps the run number as a
         scalar coordinate: :func:`selected_run`), and "seed 3", "seed 3, run 2
-        of 5" or "seed 3, mean and 5-95 % band over 5 runs" ("" without a seed).
+        of 5" (the run number, as the seed's streams are; "run 7 (position 0
+        of 2)" when it is not the position) or "seed 3, mean and 5-95 % band
+        over 5 runs" ("" without a seed).
 
     Raises
     ------
@@ -259,11 +261,14 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         return ds, seed
     n_runs = ds.sizes["run"]
     if band and isinstance(run, str) and run == "band":
-        return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} runs")))
+        return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}")))
     if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
         choices = f"0..{n_runs - 1} in the batch" + (" or 'band'" if band else "")
         raise ScenarioError(f"run must be a position {choices}, got {run!r}")
-    return ds.isel(run=int(run)), ", ".join(filter(None, (seed, f"run {int(run) % n_runs} of {n_runs}")))
+    position = int(run) % n_runs
+    number = int(ds["run"].values[position]) if "run" in ds.coords else position
+    which = f"run {number} of {n_runs}" if number == position else f"run {number} (position {position} of {n_runs})"
+    return ds.isel(run=position), ", ".join(filter(None, (seed, which)))
 
 
 def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
@@ -489,7 +494,13 @@ def event_table(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     chosen = next((r for r in (run, selected_run(ds)) if r is not None), None)
     if chosen is None and "run" in ds.dims:
         return _common_rows(rows, [int(r) for r in ds["run"].values])
-    chosen = rows[0][3] if chosen is None else chosen
+    if chosen is None:
+        held = sorted({row[3] for row in rows})
+        if len(held) > 1:  # a run taken from a batch without its run coordinate (isel(run=k, drop=True))
+            raise ScenarioError(f"the results hold the events of runs {', '.join(map(str, held))} but no run "
+                                "is selected: take a run with ds.isel(run=k), which keeps its run number, or pass "
+                                "the run's position to the figure")
+        chosen = held[0]
     return [(t, kind, agent) for t, kind, agent, r in rows if r == chosen]
 
 
@@ -511,16 +522,34 @@ def _common_rows(rows: Sequence[tuple[float, str, str, int]], runs: Sequence[int
 
 
 def _band_events_note(batch: xr.Dataset) -> str:
-    """For a band over the runs of ``batch``: which runs have marked events that not all share ("" if none)."""
-    rows = [row for row in _table_rows(batch) if row[1] in MARKED_EVENTS]
+    """For a band over the runs of ``batch``: the marked events inside its time span that not every run shares.
+
+    "" when the runs agree. Else, e.g. "not marked, as not shared by every
+    run: F1 detection (at 2 different times), F2 departure at 60 s (in 1 of
+    3 runs)":
+    what is left out, not which runs differ (when one run lacks an event, every
+    other run differs from the shared set).
+    """
+    start, end = _time(batch)[[0, -1]]
+    rows = [row for row in _table_rows(batch) if row[1] in MARKED_EVENTS and start <= row[0] <= end]
     runs = [int(r) for r in batch["run"].values]
     common = set(_common_rows(rows, runs))
-    differ = [r for r in runs if {row[:3] for row in rows if row[3] == r} != common]
-    if not differ:
+    left_out: dict[tuple[str, str], list[tuple[float, int]]] = {}
+    for t, kind, agent, run in rows:
+        if (t, kind, agent) not in common:
+            left_out.setdefault((agent, kind), []).append((t, run))
+    items = []
+    for (agent, kind), found in left_out.items():
+        having, times = {run for _, run in found}, sorted({t for t, _ in found})
+        what = " ".join(filter(None, ("" if agent == FORMATION_AGENT else agent, kind.replace("_", " "))))
+        when = f" at {times[0]:g} s" if len(times) == 1 else ""
+        share = f"in {len(having)} of {len(runs)} runs" if len(having) < len(runs) else ""
+        spread = f"at {len(times)} different times" if len(times) > 1 else ""
+        items.append(f"{what}{when} ({', '.join(filter(None, (share, spread)))})")
+    if not items:
         return ""
-    which = (f"run{'s' if len(differ) > 1 else ''} {', '.join(map(str, differ))}" if len(differ) <= 5
-             else f"{len(differ)} of {len(runs)} runs")
-    return f"events of {which} differ; marked: those common to all runs"
+    shown = items if len(items) <= 4 else [*items[:3], f"{len(items) - 3} more"]
+    return f"not marked, as not shared by every run: {', '.join(shown)}"
 
 
 def marked_events(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str | None, str]]:
@@ -587,23 +616,41 @@ def _marks(ds: xr.Dataset, agents: Sequence[str], span: tuple[float, float] | No
 
 
 def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str) -> list[_Mark]:
-    """The marks of ``agent`` in every case; a mark found in only some cases names them, e.g. "(without wind)"."""
+    """The marks of ``agent`` in every case; a mark found in only some cases names them, e.g. "(without wind)".
+
+    For bands (batches) a case's marks are those all its runs share, so a
+    mark of one case only reads "(every run without wind)": the other case's
+    runs may have it at other times.
+    """
     found: dict[_Mark, list[str]] = {}
     for role, ds, _ in cases:
         for mark in _marks(ds, [agent]):
             found.setdefault(mark, []).append(role)
+    every = "every run " if any("run" in ds.dims for _, ds, _ in cases) else ""
     return [mark if len(roles) == len(cases) else
-            replace(mark, text=f"{mark.text or mark.kind} ({', '.join(roles)})")
+            replace(mark, text=f"{mark.text or mark.kind} ({every}{', '.join(roles)})")
             for mark, roles in found.items()]
 
 
+def _cases_caption(cases: Sequence[tuple[str, xr.Dataset, str]]) -> str:
+    """One caption for the cases of a comparison: the first's, and each case's band note named by its role."""
+    provenance = [caption.split("; ", 1) for _, _, caption in cases]
+    notes = [f"{role}: {parts[1]}" for (role, _, _), parts in zip(cases, provenance) if len(parts) > 1]
+    return "; ".join([provenance[0][0], *notes])
+
+
 def _departures(ds: xr.Dataset) -> dict[str, float]:
-    """When each UAV left the formation (s; the earliest run's for a batch), for those that did."""
+    """When each UAV left the formation (s), for those that did.
+
+    For a batch (a band), only the UAVs that left in every run, from the
+    time the last of them left: a band marks what all its runs share, and
+    the band note names a departure that some runs lack.
+    """
     if "departure_time" not in ds.variables:
         return {}
     times = ds["departure_time"]
     if "run" in times.dims:
-        times = times.min("run")
+        times = times.max("run")
     return {str(agent): float(t) for agent, t in zip(ds["agent"].values, times.values) if math.isfinite(t)}
 
 
@@ -1303,7 +1350,8 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
                   departures=_earliest_departures(cases))
         definition = Line2D([], [], linestyle="none", label=PEAK_RATIO_DEFINITION)
-        return finish_figure(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", cases[0][2], [definition])
+        return finish_figure(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", _cases_caption(cases),
+                             [definition])
 
 
 def _earliest_departures(cases) -> dict[str, float]:
@@ -1488,7 +1536,7 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
         ax.set_xlabel(TIME_LABEL)
         _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent),
                   departures=_earliest_departures(cases))
-        return finish_figure(fig, [ax], "Fault estimation error without and with wind", cases[0][2])
+        return finish_figure(fig, [ax], "Fault estimation error without and with wind", _cases_caption(cases))
 
 
 def _rms_legend(ds: xr.Dataset, f: xr.DataArray, f_hat: xr.DataArray) -> str:

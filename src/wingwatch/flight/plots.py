@@ -77,7 +77,7 @@ AGENT_MARKERS = ("", "v", "D", "P", "h", "<", ">", "*")
 #: Marker shape of each status of a UAV, in rising precedence (the code of :func:`uav_status`).
 STATUS_MARKERS = {"in formation": "o", "link lost": "s", "faulty": "X", "departed": "^"}
 
-#: Colour of the marks of times (fault onsets dashed, formation events dotted) and distance levels.
+#: Colour of the marks of times (fault onsets dashed, other events dotted) and distance levels.
 NEUTRAL = "#555555"
 
 #: Resolution of the animation frames (dots per inch).
@@ -93,7 +93,7 @@ _TRACK_MARKS = {("in formation", False): ("start", "start / in formation"),
                 ("departed", False): ("departure", "departure / departed")}
 _FLIGHT = ("pos_x", "pos_y", "heading", "slot_error_x", "slot_error_y")
 #: Legend labels of the marks of times, listed last in this order.
-_MARK_LABELS = ("fault onset", "formation event")
+_MARK_LABELS = ("fault onset", "event")
 
 
 # ---------------------------------------------------------------------------
@@ -249,7 +249,7 @@ def _mark_handle(status: str, hollow: bool, label: str) -> Line2D:
 
 
 def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
-    """Dashed lines at fault onsets, dotted ones at formation events (:func:`wingwatch.plots.marked_events`).
+    """Dashed lines at fault onsets, dotted ones at the other events (:func:`wingwatch.plots.marked_events`).
 
     With ``labelled``, each line is labelled at the top; the labels of lines
     closer than 2 % of the record are joined, right of the group's last line.
@@ -257,7 +257,7 @@ def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     faults = [(float(t), name, "fault") for name, t in zip(names, onsets) if np.isfinite(t)]
     events = marked_events(ds)
-    lines = {(t, "--", "fault onset") for t, _, _ in faults} | {(t, ":", "formation event") for t, _, _ in events}
+    lines = {(t, "--", "fault onset") for t, _, _ in faults} | {(t, ":", "event") for t, _, _ in events}
     for t, dash, kind in sorted(line for line in lines if times[0] <= line[0] <= times[-1]):
         ax.axvline(t, color=NEUTRAL, linestyle=dash, linewidth=0.9, label=kind, zorder=1.5)
     if not labelled:
@@ -488,7 +488,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     are left out of the logarithmic panel (not clamped), and so are the NaN
     errors of a UAV that has left; the panel starts at 10 times the
     round-off of the largest position when errors go below it (smaller ones
-    are not resolved). Fault onsets are dashed, formation events (link loss
+    are not resolved). Fault onsets are dashed, the other events (link loss
     and restoration, departures, detections) dotted.
 
     Parameters
