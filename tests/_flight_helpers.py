@@ -37,3 +37,17 @@ def fly(config: FlightConfig, n_agents: int = 4, duration: float = 60.0, dt: flo
 def slot_error(extra) -> np.ndarray:
     """|e_F| (K, R, N) in m."""
     return np.hypot(extra["slot_error_x"], extra["slot_error_y"])
+
+
+def parting_collisions(**changes):
+    """The collision scenario without avoidance and with a constant wind drawn per run and per UAV: F1 and F2
+    touch at different times in different runs (or not at all), so the runs' graphs part."""
+    from wingwatch.scenario import load_scenario
+
+    base = load_scenario("collision")
+    flight = {**base.flight, "collision": {**base.flight["collision"], "avoidance_gain": 0.0}}
+    wind = {"enabled": True, "t0": 0.0, "constant_range": [-3.0, 3.0], "static_max_range": [0.0, 0.0],
+            "dynamic_max_range": [0.0, 0.0], "shared": False, "direction_deg": 0.0}
+    simulation = {**base.simulation.model_dump(), "duration": 5.0, **changes.pop("simulation", {})}
+    return base.with_overrides(simulation=simulation, flight=flight,
+                               disturbances={**base.disturbances.model_dump(), "wind": wind}, **changes)

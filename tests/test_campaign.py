@@ -1449,3 +1449,29 @@ def test_a_sweep_of_a_renamed_fault_key_sets_the_new_key_with_a_warning():
     new = points("faults[2].rate_constant")
     assert [p.scenario.faults[2].rate_constant for p in old] == [0.1, 0.3]
     assert [p.fingerprint for p in old] == [p.fingerprint for p in new]
+
+
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_an_embedded_clusters_workers_record_their_warnings_however_they_start(campaign_dir, tmp_path, start_method):
+    """A forked worker inherits copies of the campaign's Scheduler and Client: they run nothing there, and must not
+    make the worker take itself for a thread of the caller's process (it then recorded nothing: the default,
+    forked, cluster lost every warning of its batches)."""
+    path = write_campaign(campaign_dir, 'name = "embedded"\nscenario = "short.toml"\nruns = 2\n', "embedded.toml")
+    expected = {message for _, message in build_warnings(load_scenario(campaign_dir / "short.toml"))}
+    report = run_campaign(load_campaign(path), tmp_path, workers=1, start_method=start_method)
+    assert report.start_method == start_method and expected
+    assert {w.message for w in report.warnings} == expected
+    assert {row.message for row in campaign_warnings(tmp_path)} == expected
+
+
+def test_the_warm_up_on_a_threaded_cluster_leaves_the_callers_warnings_alone(campaign_dir, threads_cluster):
+    """client.run's function runs on the event loop of the caller's own process there: recording would swap the
+    process's warning state under the caller's block, which then saw nothing."""
+    from distributed import Client
+
+    from wingwatch.campaign.execute import _warm_worker
+    from wingwatch.scenario import BelowThresholdWarning
+
+    scenario = load_scenario(campaign_dir / "short.toml")
+    with Client(threads_cluster) as client, pytest.warns(BelowThresholdWarning):
+        client.run(_warm_worker, scenario)

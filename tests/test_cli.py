@@ -305,3 +305,27 @@ def test_the_paper_jobs_seed_campaign_shows_its_batches_warnings_once(tmp_path, 
     rows = _paper_seed_rows(tmp_path, 2, True, lambda message, note="": shown.append((message, note)))
     assert rows == ["row"]
     assert shown == [("the step is too long", "raised 3 times in 2 of 4 batches")]
+
+
+def test_a_batch_whose_runs_would_be_coupled_by_a_redesign_says_what_to_do_from_the_command_line(tmp_path,
+                                                                                                 monkeypatch):
+    """runs = 4 with redesigns on per-run collisions: the Python advice (Simulation.run([r])) is no use here.
+    The designed gains stay certified when F1 and F2 leave, so the check is made to fail on a smaller graph."""
+    from _flight_helpers import parting_collisions
+
+    from wingwatch.cli import _run_one
+    from wingwatch.errors import SimulationError
+    from wingwatch.supervision import GainGuard
+
+    monkeypatch.setattr(GainGuard, "check", lambda self, estimator, topologies:
+                        (all(t.n_agents == 4 for t in topologies), "made to fail on a smaller graph"))
+
+    base = parting_collisions()
+    scenario = parting_collisions(
+        simulation={"runs": 4},
+        reconfiguration={**base.reconfiguration.model_dump(), "on_uncertified": "redesign"},
+        estimator={**base.estimator.model_dump(), "gains": "design"})
+    with pytest.raises(SimulationError, match=r"redesigned for run .*: set \[simulation\] runs = 1 and vary seed, "
+                                              r"or run the runs as a campaign") as raised:
+        _run_one(scenario, tmp_path / "out", quiet=True, figures=False)
+    assert "Simulation.run" not in str(raised.value)

@@ -395,3 +395,42 @@ def test_a_graph_met_again_in_another_run_is_not_checked_again():
     rows = [(float(t), int(r)) for t, r, k in zip(ds.event_time.values, ds.event_run.values,
                                                   ds.event_kind.values.astype(str)) if k == "gains_reverified"]
     assert rows == [(5.0, 0), (6.5, 2)]
+
+
+def test_departures_of_several_runs_at_one_instant_are_checked_together_and_redesigned_once():
+    """F2 leaves at 5 s in both runs: the graphs are the same again once every supervisor has acted, so the batch
+    redesigns once, as each run alone does (checking after each departure saw run 1's graph still whole and
+    refused the redesign as coupling the runs)."""
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
+    sim = Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=8.0, dt=0.01,
+                     supervisors=[_LeavesAt({0: 5.0, 1: 5.0})], supervisor_period=0.5)
+    model = paper_model()
+    sim.estimator = IntermediateEstimator(model, synthesize_gains(model, Topology.paper_fig4()).gains)
+    sim.gain_guard = GainGuard(sim.estimator, sim.topology, "redesign", certified_gamma=1e-3,
+                               redesign=lambda topologies: synthesize_gains(model, topologies[0]).gains)
+    batch = sim.run(2)
+    for run in range(2):
+        alone = sim.run([run])
+        assert _run_rows(batch, run) == _run_rows(alone, run)
+        assert [k for _, _, k, _ in _run_rows(alone, run)].count("redesign") == 1
+        np.testing.assert_array_equal(batch.f_hat.sel(run=run).values, alone.f_hat.values)
+
+
+class _FilesItsOwnRedesign(Supervisor):
+    """A user's supervisor that records a "redesign" of its own for F1 at 2 s."""
+
+    def update(self, t, view):
+        if abs(t - 2.0) < 1e-9:
+            view.emit(t, 0, 1, "redesign", "F1's own controller retuned")
+
+
+def test_a_file_written_now_keeps_its_events_agents_as_recorded(tmp_path):
+    """Only files of earlier versions (whose event_agent does not describe the formation's label) are converted:
+    a user's "redesign" of F1 written today reads back as F1's."""
+    from wingwatch.results import load_results, write_results
+
+    faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
+    sim = Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=3.0, dt=0.01,
+                     supervisors=[_FilesItsOwnRedesign()], supervisor_period=0.5)
+    loaded = load_results(write_results(sim.run(), tmp_path / "now.nc"))
+    assert [(t, a) for t, a, k, _ in _events(loaded, "redesign")] == [(2.0, "F1")]

@@ -405,3 +405,12 @@ def test_the_scenarios_with_the_paper_gains_on_the_paper_model_do_not_warn(name)
     with warnings.catch_warnings():
         warnings.simplefilter("error", PaperGainsOnOtherModelWarning)
         load_scenario(name).with_overrides(simulation={"duration": 10.0}).build()
+
+
+@pytest.mark.parametrize("kind", [["exponential"], {"a": 1}])
+def test_a_fault_kind_that_is_not_a_string_is_refused_by_name(kind):
+    """The check of renamed keys looked the kind up in a table: a list or a table crashed (unhashable)."""
+    data = load_scenario("paper_no_wind").model_dump()
+    data["faults"][2]["kind"] = kind
+    with pytest.raises(ScenarioError, match=r"faults\[2\]"):
+        parse_scenario(data)

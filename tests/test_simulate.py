@@ -24,6 +24,7 @@ from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimat
 from wingwatch.inputs import SignalInput
 from wingwatch.presets import paper_gains, paper_model
 from wingwatch.scenario import BUILTIN_SCENARIOS, load_scenario
+from _flight_helpers import parting_collisions
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, Sinusoid,
                                Step, WindModel)
 from wingwatch.simulate import Simulation
@@ -608,3 +609,14 @@ def test_every_run_of_a_batch_is_the_run_simulated_alone(name):
             in_batch = batch[name_].sel(run=run) if "run" in batch[name_].dims else batch[name_]
             np.testing.assert_array_equal(in_batch.values, variable.values, err_msg=f"{name_} of run {run}")
         assert _run_events(batch, run) == _run_events(alone, run)
+
+
+def test_runs_whose_collisions_differ_are_in_a_batch_what_they_are_alone():
+    sim = parting_collisions().build()
+    batch = sim.run(4)
+    departures = batch["departure_time"].values
+    assert len({tuple(row) for row in departures}) > 1  # the runs' graphs do part
+    for run in range(4):
+        alone = sim.run([run])
+        assert _run_events(batch, run) == _run_events(alone, run)
+        np.testing.assert_array_equal(batch["f_hat"].sel(run=run).values, alone["f_hat"].values)

@@ -184,3 +184,20 @@ def test_the_default_mean_degree_suits_every_formation_size():
     """mean_degree = 6 (the scenario default) is accepted even where it exceeds N - 1, as before."""
     assert Topology.family("random", 4).n_agents == 4
     assert Topology.family("random", 30, mean_degree=2.0, seed=1).adjacency_sparse.nnz == 60  # the bare ring
+
+
+def test_the_signature_is_the_same_for_one_graph_however_built_and_differs_otherwise():
+    import scipy.sparse as sp
+
+    fig4 = Topology.paper_fig4()
+    dense = fig4.adjacency
+    coo = sp.coo_array(dense)
+    halves = sp.coo_array((np.r_[coo.data, coo.data] / 2, (np.r_[coo.row, coo.row], np.r_[coo.col, coo.col])),
+                          shape=dense.shape)  # duplicates summing to the same matrix
+    same = [Topology(dense), Topology(coo), Topology(sp.csr_array(halves)), Topology(sp.csr_array(dense))]
+    assert all(t.signature() == fig4.signature() for t in same)
+    heavier = dense.copy()
+    heavier[0, 1] = heavier[1, 0] = 2.0
+    assert Topology(heavier).signature() != fig4.signature()
+    assert Topology(dense, labels=["L", "A", "B", "C"]).signature() != fig4.signature()
+    assert Topology.paper_both_way().signature() != fig4.signature()

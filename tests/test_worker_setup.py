@@ -50,10 +50,22 @@ def _has_filter() -> bool:
 
 
 @pytest.mark.parametrize("start_method", ["fork", "spawn"])
-def test_every_embedded_worker_installs_the_filter(worker_logger, start_method):
+def test_embedded_workers_get_the_filter_only_when_the_cluster_is_about_to_close(worker_logger, start_method):
+    """While the campaign runs, a failed heartbeat (a stalled scheduler) is still logged; connect's exit installs
+    the filter on every worker just before the cluster closes."""
+    import wingwatch.campaign.cluster as cluster_module
+
     assert not _has_filter()  # so that a forked worker cannot have inherited it from this process
+    seen = []
     with local_cluster(1, start_method) as cluster:
         from distributed import Client
 
         with Client(cluster) as client:
+            assert set(client.run(_has_filter).values()) == {False}
+            cluster_module.quiet_shutdown_of(client)
             assert set(client.run(_has_filter).values()) == {True}
+    with cluster_module.connect(1, None, None, start_method) as (client, _, _):
+        assert set(client.run(_has_filter).values()) == {False}
+        original = client.run
+        client.run = lambda function, *args, **kwargs: seen.append(function) or original(function, *args, **kwargs)
+    assert quiet_shutdown in seen

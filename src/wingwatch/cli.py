@@ -25,7 +25,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingwatch.errors import SimulationError, WingwatchError
+from wingwatch.errors import BatchCouplingError, SimulationError, WingwatchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Fault estimation and health monitoring for leader-follower UAV formations.")
@@ -171,6 +171,10 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
         except MemoryError as exc:
             raise SimulationError(f"the run needs more memory than is available ({exc}); raise [simulation] "
                                   "record_dt or shorten the run") from None
+        except BatchCouplingError as exc:
+            raise SimulationError(f"{exc.cause}: set [simulation] runs = 1 and "
+                                  "vary seed, or run the runs as a campaign (wingwatch campaign run), whose "
+                                  "batches fall back to single runs") from None
     out_dir.mkdir(parents=True, exist_ok=True)
     write_results(ds, out_dir / "results.nc")
     single = ds.isel(run=0) if "run" in ds.dims else ds

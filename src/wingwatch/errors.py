@@ -34,7 +34,15 @@ class SimulationError(WingwatchError):
 
 
 class BatchCouplingError(SimulationError):
-    """The runs of a batch would affect one another (a redesign for some of them): simulate them one at a time."""
+    """The runs of a batch would affect one another (a redesign for some of them): simulate them one at a time.
+
+    ``cause`` says what would couple them; the message adds what to do from Python.
+    """
+
+    def __init__(self, cause: str) -> None:
+        self.cause = cause
+        super().__init__(f"{cause}: simulate these runs one at a time (Simulation.run([r]) for each r, or a "
+                         "campaign, whose batches fall back to single runs)")
 
 
 class ClusterError(WingwatchError):

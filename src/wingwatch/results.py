@@ -126,10 +126,13 @@ def _formation_events(ds: xr.Dataset) -> xr.Dataset:
     (:data:`~wingwatch.supervision.FORMATION_EVENT_KINDS`) under the leader
     (``event_agent`` = its label); read back, their files hold the same
     representation as new ones, so that no reader mistakes them for the
-    leader's events.
+    leader's events. Files written since (their ``event_agent`` describes
+    the formation's label) are left as they are.
     """
     if "event_agent" not in ds.variables or "event_kind" not in ds.variables:
         return ds
+    if FORMATION_AGENT in ds["event_agent"].attrs.get("long_name", ""):  # written with the formation's agent
+        return ds  # as recorded: a user's supervisor may file its own "redesign" under a UAV
     agents = ds["event_agent"].values.astype(str)
     formation = np.isin(ds["event_kind"].values.astype(str), list(FORMATION_EVENT_KINDS))
     if not np.any(formation & (agents != FORMATION_AGENT)):

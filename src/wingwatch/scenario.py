@@ -294,7 +294,8 @@ RENAMED_FAULT_KEYS = {"exponential": {"rate": "rate_constant"}}
 
 def _renamed_fault_keys(k: int, entry):
     """Fault entry ``k`` with its old key names (:data:`RENAMED_FAULT_KEYS`) replaced, each warned of."""
-    renamed = RENAMED_FAULT_KEYS.get(entry.get("kind"), {}) if isinstance(entry, dict) else {}
+    kind = entry.get("kind") if isinstance(entry, dict) else None
+    renamed = RENAMED_FAULT_KEYS.get(kind, {}) if isinstance(kind, str) else {}  # a bad kind: validation says so
     for old, new in renamed.items():
         if old not in entry:
             continue

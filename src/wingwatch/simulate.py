@@ -405,6 +405,7 @@ class _BatchRun:
         self.graphs = [FormationGraph(sim.topology, sim.rewire) for _ in range(self.n_runs)]
         self._active_links: frozenset[int] = frozenset()
         self._verified = [sim.topology.signature()] * self.n_runs  # per run: the graph its gains were checked on
+        self.graph_changed = False  # a supervisor made a UAV leave: reconfigure once they have all acted
 
     # estimator and graph -------------------------------------------------
     def set_estimator(self, estimator: IntermediateEstimator) -> None:
@@ -543,8 +544,7 @@ class _BatchRun:
             raise BatchCouplingError(
                 f"at t = {t:.6g} s the gains must be redesigned for run {runs}, whose graph now differs from "
                 "other runs' of the batch; the runs of a batch share one estimator, so a redesign for some would "
-                "change the others: simulate these runs one at a time (Simulation.run([r]) for each r, or a "
-                "campaign, whose batches fall back to single runs)")
+                "change the others")
         gains = guard.redesign([active[0]])
         self.set_estimator(IntermediateEstimator(self.estimator.model, gains))
         for run in range(self.n_runs):
@@ -702,6 +702,9 @@ class _BatchRun:
                 supervisor.watch(np.array(times), sampled)
             else:
                 supervisor.update(t_end, view)
+        if self.graph_changed:  # departures at this instant (SupervisorView.depart), in any run
+            self.graph_changed = False
+            self.after_graph_change(t_end)
 
     def _record_fault_onsets(self) -> None:
         onsets = self.sim.faults.onsets()

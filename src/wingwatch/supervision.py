@@ -156,9 +156,11 @@ class SupervisorView:
         self._batch.compensation = values
 
     def depart(self, t: float, run: int, agent: int, reason: str) -> None:
-        """Make a UAV leave the formation now (graph reconfigured, gains re-verified)."""
+        """Make a UAV leave the formation now; its graph is reconfigured and the gains re-verified once every
+        supervisor has acted at this instant (so that departures of several runs at one instant are checked
+        together, as each run alone would check its own)."""
         self._batch.depart(t, run, agent, reason)
-        self._batch.after_graph_change(t)
+        self._batch.graph_changed = True
 
 
 class SampledView(SupervisorView):

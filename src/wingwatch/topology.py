@@ -179,8 +179,9 @@ class Topology:
         """A hashable key equal for two topologies exactly when their labels, weights and direction are.
 
         Built from the sparse adjacency (no dense copy: cheap at 10,000
-        agents), with explicit zeros dropped and indices sorted so that the
-        same graph always gives the same key. The pinning gains are left out:
+        agents), with duplicate entries summed, explicit zeros dropped,
+        indices sorted and of one integer type, so that the same graph
+        always gives the same key however it was built. The pinning gains are left out:
         the simulated estimator does not use them (eq. 10).
 
         Examples
@@ -189,12 +190,14 @@ class Topology:
         True
         >>> Topology.paper_both_way().signature() == Topology.paper_fig4().signature()
         False
+        >>> Topology(Topology.paper_fig4().adjacency).signature() == Topology.paper_fig4().signature()  # dense, int32
+        True
         """
-        gamma = self.adjacency_sparse.copy()
+        gamma = sp.csr_array(self.adjacency_sparse, copy=True)
+        gamma.sum_duplicates()  # sorts the indices too
         gamma.eliminate_zeros()
-        gamma.sort_indices()
-        return (self.labels, self.directed, gamma.shape, gamma.indptr.tobytes(), gamma.indices.tobytes(),
-                gamma.data.astype(float).tobytes())
+        return (self.labels, self.directed, gamma.shape, gamma.indptr.astype(np.int64).tobytes(),
+                gamma.indices.astype(np.int64).tobytes(), gamma.data.astype(float).tobytes())
 
     # matrices -----------------------------------------------------------
     @property

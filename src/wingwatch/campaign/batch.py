@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import sys
 import threading
 import warnings
@@ -325,16 +326,52 @@ class _Capture:
 
 
 def _shares_process_with_a_client() -> bool:
-    """True in a dask worker's thread when this process also runs a dask Client or Scheduler (a threaded cluster)."""
+    """True where a batch's recording would swap the warning state of a user's process: a dask worker thread
+    (a task, or the event loop of ``client.run``) in a process that runs a dask Client or Scheduler of its own.
+
+    A worker process forked from the campaign's process holds copies of its
+    Scheduler and Client, which run nothing there (:data:`_INHERITED`); they do
+    not count. A call that is no dask task, in the main thread or in a
+    thread without an event loop (``run_batch`` called directly), records,
+    as ``catch_warnings`` would.
+    """
     if "distributed" not in sys.modules:
         return False
     from distributed import Client, Scheduler, get_worker
 
     try:
         get_worker()
-    except ValueError:  # not in a worker's task: a direct call of run_batch
+    except ValueError:  # no task: a direct call, or client.run on the event loop of a threaded cluster
+        if threading.current_thread() is threading.main_thread() or not _in_event_loop():
+            return False
+    live = {id(instance) for instance in (*Client._instances, *Scheduler._instances)}
+    return bool(live - _INHERITED)
+
+
+def _in_event_loop() -> bool:
+    """Whether this thread runs an asyncio event loop now (dask's, for a function of ``client.run``)."""
+    import asyncio
+
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
         return False
-    return bool(Client._instances) or bool(Scheduler._instances)
+    return True
+
+
+#: ids of the dask Clients and Schedulers this process inherited through fork (copies that run nothing here).
+_INHERITED: set[int] = set()
+
+
+def _note_inherited() -> None:
+    """In a child just forked: the dask objects that exist now are the parent's."""
+    distributed = sys.modules.get("distributed")
+    if distributed is not None:
+        _INHERITED.update(id(instance) for instance in (*distributed.Client._instances,
+                                                        *distributed.Scheduler._instances))
+
+
+os.register_at_fork(after_in_child=_note_inherited)
 
 
 def _route(message, category, filename, lineno, file=None, line=None) -> None:

@@ -34,8 +34,9 @@ dies is restarted by spawning, whatever the method: the restart comes at a
 moment when the threads of this process are busy.
 
 Every embedded worker runs :mod:`wingwatch.campaign.worker_setup` (one thread
-for BLAS and OpenMP: a forked worker inherits the parent's thread pools; and
-no heartbeat traceback when the campaign closes the scheduler).
+for BLAS and OpenMP: a forked worker inherits the parent's thread pools), and
+just before the campaign closes the cluster :func:`quiet_shutdown_of` spares
+the workers dask's heartbeat traceback of the closing scheduler.
 """
 
 from __future__ import annotations
@@ -304,7 +305,31 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
         before_fork()
         method = worker_start_method(start_method, workers)  # what it loaded may have started a thread
     with local_cluster(workers, method) as cluster, Client(cluster) as local:
-        yield local, _threads(local), method
+        try:
+            yield local, _threads(local), method
+        finally:
+            quiet_shutdown_of(local)
+
+
+def quiet_shutdown_of(client) -> None:
+    """Just before an embedded cluster closes: its workers drop dask's heartbeat traceback of the closing scheduler.
+
+    Installed then, not when the workers start, so that a heartbeat failing
+    while the campaign runs (a stalled scheduler) is still logged
+    (:mod:`wingwatch.campaign.worker_setup`). A worker that cannot be
+    reached any more is left alone.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client of the embedded cluster about to close.
+    """
+    from wingwatch.campaign.worker_setup import quiet_shutdown
+
+    try:
+        client.run(quiet_shutdown, on_error="ignore")
+    except Exception:  # noqa: BLE001 - closing anyway: the filter only spares a log record
+        pass
 
 
 def _threads(client) -> int:

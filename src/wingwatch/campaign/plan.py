@@ -123,7 +123,8 @@ def _current_name(node: dict, key: str, where: str) -> str:
     A sweep of ``faults[k].rate`` would otherwise add the old key beside the
     scenario's ``rate_constant``, which the scenario refuses as given twice.
     """
-    new = RENAMED_FAULT_KEYS.get(node.get("kind"), {}).get(key) if isinstance(key, str) else None
+    kind = node.get("kind")
+    new = RENAMED_FAULT_KEYS.get(kind, {}).get(key) if isinstance(key, str) and isinstance(kind, str) else None
     if new is None or key in node:
         return key
     warnings.warn(f"{where}: {key} is now called {new}; the sweep sets {new} (rename the path in the campaign "

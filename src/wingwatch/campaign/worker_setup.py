@@ -1,4 +1,4 @@
-"""Set-up of every embedded worker process (a dask preload): one thread for BLAS and OpenMP, a quiet shutdown.
+"""Set-up of every embedded worker process (a dask preload): one thread for BLAS and OpenMP; its quiet shutdown.
 
 A spawned worker gets one thread from the environment
 (:data:`~wingwatch.campaign.cluster.WORKER_ENVIRONMENT`) when it loads
@@ -11,12 +11,13 @@ closes when the campaign ends. A worker whose heartbeat is under way at
 that moment logs dask's "Failed to communicate with scheduler during
 heartbeat" with a 40-line traceback after a campaign that succeeded (a
 known race of dask's shutdown, seen here about once in a few dozen
-campaigns). In an embedded worker the message can mean nothing else: the
-scheduler is in the process that started the worker, so it is gone only
-when that process closes it or ends. The record is dropped
-(:class:`SchedulerClosedFilter`); every other record of the worker's logs
-passes. Workers of a cluster given by ``--scheduler`` are not embedded and
-keep dask's logging as it is.
+campaigns). Just before it closes the cluster, the campaign has its
+workers drop that record (:func:`quiet_shutdown`, called through
+:func:`wingwatch.campaign.cluster.quiet_shutdown_of`); before then it is
+logged, since dask logs it for any failed heartbeat, a stalled scheduler's
+included. Every other record of the worker's logs passes. Workers of a
+cluster given by ``--scheduler`` are not embedded and keep dask's logging
+as it is.
 """
 
 from __future__ import annotations
@@ -45,8 +46,7 @@ def quiet_shutdown() -> None:
 
 
 def dask_setup(worker) -> None:
-    """Called by dask in each worker as it starts: native thread pools of one thread, a quiet shutdown."""
+    """Called by dask in each worker as it starts: native thread pools of one thread."""
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
-    quiet_shutdown()
