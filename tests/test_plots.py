@@ -937,3 +937,24 @@ def test_the_caption_gives_the_run_number_where_it_is_not_the_position(batch):
     part = batch.isel(run=[1, 2])
     assert "run 1 (position 0 of 2)" in plots.plot_faults(part, run=0).get_suptitle()
     assert "run 2 of 3" in plots.plot_faults(batch, run=2).get_suptitle()
+
+
+def test_the_legend_has_as_many_columns_as_fit_the_figure():
+    """Long labels in a column-wide figure: three columns of them spilled past both edges (-153..853 px of a
+    700 px figure); the legend now takes fewer columns until it fits, measured, and keeps five short ones."""
+    fig = plots.new_figure((7.0, 2.5))
+    ax = fig.subplots()
+    for k in range(4):
+        ax.plot([0, 1], [k, k], label=f"case {k} (mean over runs of the RMS for t >= onset + 5 s: 0.18{k})")
+    plots.finish_figure(fig, [ax], "Long labels")
+    fig.canvas.draw()
+    (legend,) = fig.legends
+    extent = legend.get_window_extent(fig.canvas.get_renderer())
+    assert 0 <= extent.x0 and extent.x1 <= fig.bbox.width
+    assert 1 <= legend._ncols < 3  # three columns of these do not fit 7 inches
+    short = plots.new_figure((7.0, 2.5))
+    ax = short.subplots()
+    for k in range(5):
+        ax.plot([0, 1], [k, k], label=f"F{k}")
+    plots.finish_figure(short, [ax], "Short labels")
+    assert short.legends[0]._ncols == 5

@@ -375,7 +375,7 @@ def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     left out (fault onsets are per agent and come from ``fault_onset``).
     ``run`` selects one run's events (default: the selected run of a batch,
     else, for a whole batch, the events common to all its runs, else the
-    table's only run: :func:`event_table`).
+    one run whose events the table holds: :func:`event_table`).
     An attribute that was turned into text by a netCDF round trip (as
     :func:`wingwatch.results.write_results` does with lists) is read back.
     Events of the whole formation (:data:`FORMATION_EVENTS`) are labelled
@@ -407,7 +407,8 @@ def event_label(events: Iterable[tuple[str | None, str]]) -> str:
     Parameters
     ----------
     events : iterable of (str or None, str)
-        Agent label (or None) and what happened, in the order to write them.
+        Agent label (or None) and what happened; the kinds are written in
+        the order they first appear, each with its agents.
 
     Examples
     --------
@@ -895,8 +896,19 @@ def new_figure(size: tuple[float, float], layout: str = "constrained") -> Figure
 
     No pyplot: nothing is displayed, the global backend is left alone and
     no registry keeps the figure alive, so that figures can be drawn in
-    worker processes. ``layout`` is matplotlib's layout engine: "none" for
-    a fixed layout (an animation's, which would be solved again per frame).
+    worker processes.
+
+    Parameters
+    ----------
+    size : (float, float)
+        Width and height in inches.
+    layout : str
+        matplotlib's layout engine: "none" for a fixed layout (an
+        animation's, which would be solved again per frame).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig = Figure(figsize=size, layout=layout)
     FigureCanvasAgg(fig)
@@ -1132,7 +1144,8 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
     legend_axes : Axes, optional
         A spare panel to centre the legend in; default under the panels.
     columns : int
-        Most legend columns (3 at most when a label has 30 characters or more).
+        Most legend columns; fewer when the legend would be wider than the
+        figure (or than ``legend_axes``).
     mark_order : sequence of str
         Labels of the marks of times, listed last in this order.
 
@@ -1143,13 +1156,21 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
     """
     labels, handles = _legend_entries(axes, extra, mark_order)
     if labels:
-        ncols = min(len(labels), columns, 5 if max(map(len, labels)) < 30 else 3)
-        if legend_axes is None:
-            fig.legend(handles, labels, loc="outside lower center", ncols=ncols)
-        else:
-            legend_axes.legend(handles, labels, loc="center", ncols=ncols)
+        _fitted_legend(fig, legend_axes, handles, labels, min(len(labels), columns))
     fig.suptitle(_title_text(title, caption, int(TITLE_CHARACTERS_PER_INCH * fig.get_figwidth())))
     return fig
+
+
+def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels: list[str], ncols: int) -> None:
+    """The legend with the most columns, up to ``ncols``, whose width fits the figure (or its panel), measured."""
+    renderer = fig.canvas.get_renderer()
+    room = (fig.bbox if legend_axes is None else legend_axes.bbox).width
+    for columns in range(ncols, 0, -1):
+        legend = (fig.legend(handles, labels, loc="outside lower center", ncols=columns) if legend_axes is None
+                  else legend_axes.legend(handles, labels, loc="center", ncols=columns))
+        if columns == 1 or legend.get_window_extent(renderer).width <= room:
+            return
+        legend.remove()
 
 
 def _legend_entries(axes: Sequence[Axes], extra: Sequence, mark_order: Sequence[str]) -> tuple[list[str], list]:
@@ -1912,11 +1933,11 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
                               f"fig{18 if wind else 17}_control_inputs{suffix}{stem}",
                               {"title": f"Control inputs {case}", "channel": channel, **window_and_run}))
     if "health" in ds.data_vars:
-        one_run = run if isinstance(run, (int, np.integer)) and not isinstance(run, bool) else 0  # "band": run 0
+        position = run if isinstance(run, (int, np.integer)) and not isinstance(run, bool) else 0  # "band": run 0
         jobs.append(FigureJob(plot_health_timeline, (key,), out_dir, f"health_timeline{stem}",
-                              {"title": f"Health timeline {case}", "run": one_run, "window": window}))
+                              {"title": f"Health timeline {case}", "run": position, "window": window}))
         jobs.append(FigureJob(plot_detection_statistic, (key,), out_dir, f"detection_statistic{stem}",
-                              {"title": f"Detection statistic and threshold {case}", "run": one_run,
+                              {"title": f"Detection statistic and threshold {case}", "run": position,
                                "window": window}))
     return jobs
 
