@@ -171,7 +171,10 @@ def test_slot_error_log_panel_masks_zero_errors(flight):
              for line in top.get_lines()[4:]}
     assert (6.0, "--", "fault onset") in marks
     assert {(8.0, ":"), (12.0, ":"), (15.0, ":")} <= {(t, dash) for t, dash, _ in marks}
-    assert all(line.get_color() == fp.NEUTRAL for line in top.get_lines()[4:])
+    from wingwatch.plots import MARK_STYLE
+
+    assert all(line.get_color() == MARK_STYLE[line.get_label()]["color"] for line in top.get_lines()[4:])  # as in
+    # the paper figures: a detection is told apart from the other events there too
     texts = [text.get_text() for text in top.texts]
     assert "F1 fault" in texts and "F3 link loss" in texts and "F2 link loss, departure" in texts
     assert "$|e_F|$" in top.get_ylabel() and "flight_plots, seed 3" in fig.get_suptitle()
@@ -283,3 +286,16 @@ def test_a_batch_run_is_drawn_with_its_own_events(flight):
         status = fp.uav_status(two, run=run).sel(agent="F3").values
         times = two["time"].values
         assert status[np.searchsorted(times, loss - 0.05)] == 0 and status[np.searchsorted(times, loss)] != 0
+
+
+def test_a_detection_is_drawn_as_in_the_paper_figures(flight):
+    from wingwatch.plots import MARK_STYLE
+
+    row = xr.Dataset({"event_time": ("event", [7.0]), "event_run": ("event", [0]), "event_agent": ("event", ["F1"]),
+                      "event_kind": ("event", ["detection"]), "event_detail": ("event", [""])})
+    events = flight[[v for v in flight.data_vars if "event" in flight[v].dims]]
+    ds = flight.drop_dims("event").merge(xr.concat([events, row], dim="event"))
+    top = fp.plot_slot_errors(ds).get_axes()[0]
+    (line,) = [line for line in top.get_lines() if line.get_label() == "detection"]
+    assert float(line.get_xdata()[0]) == 7.0
+    assert (line.get_color(), line.get_linestyle()) == (MARK_STYLE["detection"]["color"], "-.")

@@ -57,8 +57,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_label, event_table, finish_figure, marked_events,
-                             new_figure, one_run, scenario_section, shown_agents, style, write_figures)
+from wingwatch.plots import (MARK_STYLE, OKABE_ITO, TIME_LABEL, FigureJob, event_label, event_table,
+                             finish_figure, marked_events, new_figure, one_run, scenario_section, shown_agents, style, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
@@ -92,8 +92,6 @@ _TRACK_MARKS = {("in formation", False): ("start", "start / in formation"),
                 ("faulty", False): ("fault onset", "fault onset / faulty"),
                 ("departed", False): ("departure", "departure / departed")}
 _FLIGHT = ("pos_x", "pos_y", "heading", "slot_error_x", "slot_error_y")
-#: Legend labels of the marks of times, listed last in this order.
-_MARK_LABELS = ("fault onset", "event")
 
 
 # ---------------------------------------------------------------------------
@@ -249,7 +247,8 @@ def _mark_handle(status: str, hollow: bool, label: str) -> Line2D:
 
 
 def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
-    """Dashed lines at fault onsets, dotted ones at the other events (:func:`wingwatch.plots.marked_events`).
+    """Lines at fault onsets, detections and the other events (:func:`wingwatch.plots.marked_events`), styled
+    as the paper figures' (:data:`wingwatch.plots.MARK_STYLE`).
 
     With ``labelled``, each line is labelled at the top; the labels of lines
     closer than 2 % of the record are joined, right of the group's last line.
@@ -257,9 +256,10 @@ def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     faults = [(float(t), name, "fault") for name, t in zip(names, onsets) if np.isfinite(t)]
     events = marked_events(ds)
-    lines = {(t, "--", "fault onset") for t, _, _ in faults} | {(t, ":", "event") for t, _, _ in events}
-    for t, dash, kind in sorted(line for line in lines if times[0] <= line[0] <= times[-1]):
-        ax.axvline(t, color=NEUTRAL, linestyle=dash, linewidth=0.9, label=kind, zorder=1.5)
+    lines = {(t, "fault onset") for t, _, _ in faults} | {(t, "detection" if what == "detection" else "event")
+                                                            for t, _, what in events}
+    for t, kind in sorted(line for line in lines if times[0] <= line[0] <= times[-1]):
+        ax.axvline(t, label=kind, zorder=1.5, **MARK_STYLE[kind])  # as in every figure of wingwatch.plots
     if not labelled:
         return
     marks = sorted((mark for mark in faults + events if mark[2] and times[0] <= mark[0] <= times[-1]),
@@ -374,7 +374,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
                               markeredgecolor="#333333", label="slot (panels)"))
         subset = [] if len(shown) == ds.sizes["agent"] else [f"tracks of {len(shown)} of {ds.sizes['agent']} UAVs"]
         return finish_figure(fig, [track], "Ground tracks and formation", "; ".join([caption, *subset]).strip("; "),
-                             handles, columns=3, mark_order=_MARK_LABELS)
+                             handles, columns=3)
 
 
 def _snapshot_records(times: np.ndarray, snapshots: int | Sequence[float]) -> list[int]:
@@ -526,7 +526,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
         top.set_ylabel(r"slot error $|e_F|$ (m)")
         bottom.set_ylabel(r"$|e_F|$ (m), log scale")
         bottom.set_xlabel(TIME_LABEL)
-        return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", caption, mark_order=_MARK_LABELS)
+        return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", caption)
 
 
 def _log_floor(ds: xr.Dataset, error: np.ndarray) -> float | None:
@@ -589,8 +589,7 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         top.set_ylabel("distance to nearest UAV (m)")
         bottom.set_ylabel("collision reward")
         bottom.set_xlabel(TIME_LABEL)
-        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption,
-                             mark_order=_MARK_LABELS)
+        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption)
 
 
 _LEVELS = (("contact", r"contact $2r$", "-", 1.3), ("r_min", r"$r_\mathrm{min}$", "--", 0.9),
