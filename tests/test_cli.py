@@ -329,3 +329,20 @@ def test_a_batch_whose_runs_would_be_coupled_by_a_redesign_says_what_to_do_from_
                                               r"or run the runs as a campaign") as raised:
         _run_one(scenario, tmp_path / "out", quiet=True, figures=False)
     assert "Simulation.run" not in str(raised.value)
+
+
+def test_a_batchs_printed_events_are_run_0s_as_its_metrics_and_figures_and_metrics_json_has_every_runs(tmp_path):
+    """Collisions that differ per run: with seed 1, run 3's F1 leaves first. The table took the run of the
+    earliest event row (run 3) while the metrics and figures are run 0's; metrics.json kept that run alone."""
+    from _flight_helpers import parting_collisions
+
+    from wingwatch.cli import _event_rows, _run_one
+
+    scenario = parting_collisions(simulation={"runs": 4, "duration": 10.0}).with_overrides(seed=1)
+    ds, metrics = _run_one(scenario, tmp_path / "out", quiet=True, figures=False)
+    first = sorted(zip(ds.event_time.values, ds.event_run.values))[0]
+    assert first[1] != 0  # the case the rule got wrong
+    printed = _event_rows(ds.isel(run=0))
+    assert printed and {row[1] for row in printed} == {0}
+    assert {row["run"] for row in metrics["events"]} == set(ds.event_run.values.tolist())
+    assert len(metrics["events"]) == ds.event_time.size

@@ -958,3 +958,15 @@ def test_the_legend_has_as_many_columns_as_fit_the_figure():
         ax.plot([0, 1], [k, k], label=f"F{k}")
     plots.finish_figure(short, [ax], "Short labels")
     assert short.legends[0]._ncols == 5
+
+
+def test_one_run_taken_from_a_batch_is_named_and_a_single_run_takes_no_other_position(batch):
+    """Run k draws from (seed, k): a figure of batch.isel(run=2) said "seed N" alone, which reproduces run 0.
+    And run=1 on the results of one run drew run 0 without a word."""
+    seed = batch.attrs["seed"]
+    assert f"(seed {seed}, run 2)" in plots.plot_faults(batch.isel(run=2), "Faults").get_suptitle()
+    assert plots.plot_faults(batch.isel(run=0), "Faults").get_suptitle() == f"Faults (seed {seed})"  # as one run
+    for bad in (1, True, "Band"):
+        with pytest.raises(ScenarioError, match=r"^run must be 0 or 'band' for the results of one run"):
+            plots.plot_faults(batch.isel(run=0), run=bad)
+    assert plots.plot_faults(batch.isel(run=0), run="band") is not None

@@ -188,8 +188,9 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
         _warn(late)
         metrics["fault_estimation_skipped"] = late
     metrics.update(_extra_metrics(single))
-    events = _event_rows(single)
-    metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row)) for row in events]
+    events = _event_rows(single)  # printed: the run of the metrics and figures; metrics.json: every run's
+    metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row))
+                         for row in _event_rows(single, every_run=True)]
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True), encoding="utf-8")
     written = _figures(single, out_dir) if figures else []
     if not quiet:
@@ -228,14 +229,16 @@ def _figure_workers() -> int:
     return min(available_cores(), MAX_FIGURE_PROCESSES)
 
 
-def _event_rows(ds) -> list[tuple]:
-    """(time, run, agent, kind, detail) of the first run's events; agent is a UAV's label or ``formation``."""
+def _event_rows(ds, every_run: bool = False) -> list[tuple]:
+    """(time, run, agent, kind, detail) of the events of the run ``ds`` holds (its run coordinate: run 0 of a
+    batch, as the metrics and figures), or of every run; agent is a UAV's label or ``formation``."""
     if "event_time" not in ds or ds["event_time"].size == 0:
         return []
     runs = ds["event_run"].values
+    chosen = int(ds["run"]) if "run" in ds.coords and ds["run"].ndim == 0 else int(runs[0])
     rows = zip(ds["event_time"].values, runs, ds["event_agent"].values.astype(str),
                ds["event_kind"].values.astype(str), ds["event_detail"].values.astype(str))
-    return [(float(t), int(r), a, k, d) for t, r, a, k, d in rows if r == runs[0]]
+    return [(float(t), int(r), a, k, d) for t, r, a, k, d in rows if every_run or r == chosen]
 
 
 #: The fault-estimation table's columns: heading, metric, number format.
@@ -272,7 +275,8 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
     if "fault_estimation" in metrics:
         Console().print(_fault_table(name, metrics))
     if events:
-        listing = Table(title=f"{name}: events (run {events[0][1]})")
+        others = "; every run's in metrics.json and results.nc" if metrics.get("runs", 1) > 1 else ""
+        listing = Table(title=f"{name}: events (run {events[0][1]}{others})")
         for column in ("t [s]", "UAV", "event", "detail"):
             listing.add_column(escape(column), justify="left")
         for time, _, agent, kind, detail in events:

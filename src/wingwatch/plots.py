@@ -242,13 +242,16 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         The run (a batch's ``isel(run=k)``, which keeps the run number as a
         scalar coordinate: :func:`selected_run`), and "seed 3", "seed 3, run 2
         of 5" (the run number, as the seed's streams are; "run 7 (position 0
-        of 2)" when it is not the position) or "seed 3, mean and 5-95 % band
-        over 5 runs" ("" without a seed).
+        of 2)" when it is not the position), "seed 3, run 2" for one run taken
+        from a batch (run 0 draws what a single run of the seed draws, and is
+        "seed 3"), or "seed 3, mean and 5-95 % band over 5 runs" ("" without a
+        seed).
 
     Raises
     ------
     ScenarioError
-        If ``ds`` is a batch and ``run`` is not a position in it (nor "band", with ``band``).
+        If ``ds`` is a batch and ``run`` is not a position in it (nor "band", with ``band``);
+        if ``ds`` is one run and ``run`` is not 0 (or -1, or "band" with ``band``).
 
     Examples
     --------
@@ -258,7 +261,12 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     """
     seed = f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
     if "run" not in ds.dims:
-        return ds, seed
+        if isinstance(run, bool) or not (isinstance(run, (int, np.integer)) and run in (0, -1)
+                                         or band and isinstance(run, str) and run == "band"):
+            choices = "0" + (" or 'band'" if band else "")
+            raise ScenarioError(f"run must be {choices} for the results of one run, got {run!r}")
+        number = selected_run(ds)  # one run taken from a batch: its streams are (seed, number); run 0's are a
+        return ds, ", ".join(filter(None, (seed, f"run {number}" if number else None)))  # single run's
     n_runs = ds.sizes["run"]
     if band and isinstance(run, str) and run == "band":
         return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}")))
