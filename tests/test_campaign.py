@@ -1475,3 +1475,13 @@ def test_the_warm_up_on_a_threaded_cluster_leaves_the_callers_warnings_alone(cam
     scenario = load_scenario(campaign_dir / "short.toml")
     with Client(threads_cluster) as client, pytest.warns(BelowThresholdWarning):
         client.run(_warm_worker, scenario)
+
+
+def test_sweeping_a_renamed_key_by_both_names_is_refused():
+    """faults[2].rate and faults[2].rate_constant passed the swept-twice check; the first was recorded as a
+    sweep parameter and never applied."""
+    data = {"name": "both", "scenario": "paper_no_wind", "runs": 1,
+            "sweep": [{"path": "faults[2].rate", "values": [0.1]}, {"path": "faults[2].rate_constant", "values": [0.2]}]}
+    with pytest.raises(ScenarioError, match=r"faults\[2\]\.rate and faults\[2\]\.rate_constant both set "
+                                            r"faults\[2\]\.rate_constant"):
+        plan_campaign(parse_campaign(data))

@@ -123,13 +123,32 @@ def _current_name(node: dict, key: str, where: str) -> str:
     A sweep of ``faults[k].rate`` would otherwise add the old key beside the
     scenario's ``rate_constant``, which the scenario refuses as given twice.
     """
-    kind = node.get("kind")
-    new = RENAMED_FAULT_KEYS.get(kind, {}).get(key) if isinstance(key, str) and isinstance(kind, str) else None
-    if new is None or key in node:
+    new = _new_name(node, key)
+    if new is None:
         return key
     warnings.warn(f"{where}: {key} is now called {new}; the sweep sets {new} (rename the path in the campaign "
                   "file)", RenamedKeyWarning, stacklevel=4)
     return new
+
+
+def _new_name(node: Any, key: str | int) -> str | None:
+    """The new name of ``key`` in the table ``node`` when it is a fault's renamed key it does not hold, else None."""
+    if not isinstance(node, dict) or not isinstance(key, str) or key in node:
+        return None
+    kind = node.get("kind")
+    return RENAMED_FAULT_KEYS.get(kind, {}).get(key) if isinstance(kind, str) else None
+
+
+def _target(data: dict, path: str) -> str:
+    """The field a sweep of ``path`` sets in the scenario dict ``data`` (a renamed key's new name)."""
+    parts, node = parse_path(path), data
+    for key in parts[:-1]:
+        try:
+            node = node[key]
+        except (KeyError, IndexError, TypeError):
+            return path  # set_field names what is missing
+    new = _new_name(node, parts[-1])
+    return path if new is None else _join([*parts[:-1], new])
 
 
 def _join(parts: list[str | int]) -> str:
@@ -366,6 +385,13 @@ def _point_scenario(campaign: Campaign, values: dict[str, Any], index: int) -> S
     base = campaign.scenario
     data = base.model_dump()
     by_name = {p.name: p for p in campaign.config.sweep}
+    targets: dict[str, str] = {}
+    for name in values:
+        target = _target(data, by_name[name].path)
+        if target in targets:
+            raise ScenarioError(f"sweep paths {targets[target]} and {by_name[name].path} both set {target} (an old "
+                                "name and its new one): sweep it once")
+        targets[target] = by_name[name].path
     for name, value in values.items():
         where = f"sweep[{campaign.config.sweep.index(by_name[name])}] ({by_name[name].path} = {_format(value)})"
         try:
