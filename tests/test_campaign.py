@@ -1485,3 +1485,22 @@ def test_sweeping_a_renamed_key_by_both_names_is_refused():
     with pytest.raises(ScenarioError, match=r"faults\[2\]\.rate and faults\[2\]\.rate_constant both set "
                                             r"faults\[2\]\.rate_constant"):
         plan_campaign(parse_campaign(data))
+
+
+def test_an_infinite_metric_is_left_out_of_every_statistic_alike():
+    """A run whose RMSE overflowed to inf (finite states): n and the mean left it out, the quantiles kept it
+    (q50 of the wrong set, q95 NaN) with numpy's RuntimeWarning."""
+    from scipy import stats as scipy_stats
+
+    from wingwatch.campaign.summary import STATISTICS, _statistics
+
+    values = np.array([[2.0, np.inf, 5.0, 3.0, np.nan, 7.0]])
+    finite = np.array([2.0, 5.0, 3.0, 7.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = dict(zip(STATISTICS, _statistics(values, 0.95)[0]))
+    half = scipy_stats.t.ppf(0.975, finite.size - 1) * finite.std(ddof=1) / np.sqrt(finite.size)
+    expected = {"n": 4, "mean": finite.mean(), "std": finite.std(ddof=1), "q05": np.quantile(finite, 0.05),
+                "q50": np.median(finite), "q95": np.quantile(finite, 0.95), "ci_low": finite.mean() - half,
+                "ci_high": finite.mean() + half}
+    assert got == pytest.approx(expected)

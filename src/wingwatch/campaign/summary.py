@@ -50,8 +50,13 @@ def metric_names(results: xr.Dataset) -> list[str]:
 
 
 def _statistics(values: np.ndarray, confidence: float) -> np.ndarray:
-    """Statistics over axis 1 (runs) of ``values`` (NaN = excluded); statistic last."""
+    """Statistics over axis 1 (runs) of ``values``; statistic last.
+
+    Non-finite values (NaN: a failed run; infinity: a metric that overflowed)
+    are left out of every statistic alike, and ``n`` counts the others.
+    """
     finite = np.isfinite(values)
+    values = np.where(finite, values, np.nan)
     n = finite.sum(axis=1)
     total = np.where(finite, values, 0.0).sum(axis=1)
     mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
