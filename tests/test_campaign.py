@@ -413,6 +413,15 @@ def test_failing_point_is_recorded_and_the_others_complete(campaign_dir, cluster
     assert np.isnan(results["rmse"].values[bad]).all() and np.isfinite(results["rmse"].values[~bad]).all()
     result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
     assert result.exit_code == 0 and "10 runs ok, 10 failed" in result.output
+    from wingwatch.cli import console
+    from wingwatch.cli_campaign import _print_failures
+
+    with console.capture() as captured:
+        _print_failures(tmp_path, limit=2)
+    text = " ".join(captured.get().split())
+    bad_label = str(results["point_label"].values[np.flatnonzero(bad)[0]])
+    assert text.count(f"1 run(s) failed at sweep point {bad_label} with SimulationError") == 2  # the point named
+    assert "and 8 more failed run(s)" in text  # the 8 other messages (one per run) are not left unsaid
 
 
 def test_a_batch_whose_point_cannot_be_built_records_every_run_as_failed(campaign_dir):

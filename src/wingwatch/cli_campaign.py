@@ -100,15 +100,23 @@ def _started(report) -> str:
 def _print_failures(out: Path, limit: int = 5) -> None:
     from collections import Counter
 
+    import numpy as np
+
     from wingwatch.campaign import load_campaign_results
     from wingwatch.campaign.store import STATUS_FAILED
     from wingwatch.cli import console
 
     results = load_campaign_results(out)
-    failed = results["status"].values == STATUS_FAILED
-    kinds = Counter(zip(results["error_type"].values[failed], results["error_message"].values[failed]))
-    for (kind, message), count in kinds.most_common(limit):
-        console.print(f"[red]{count} run(s) failed[/] with {escape(f'{kind}: {message}')}", highlight=False)
+    failed = results["status"].values == STATUS_FAILED  # (point, run)
+    labels = np.broadcast_to(results["point_label"].values.astype(str)[:, None], failed.shape)
+    kinds = Counter(zip(labels[failed], results["error_type"].values[failed], results["error_message"].values[failed]))
+    for (label, kind, message), count in kinds.most_common(limit):
+        console.print(f"[red]{count} run(s) failed[/] at sweep point {escape(label)} with "
+                      f"{escape(f'{kind}: {message}')}", highlight=False)
+    rest = sum(count for _, count in kinds.most_common()[limit:])
+    if rest:
+        console.print(f"[red]and {rest} more failed run(s)[/], with other messages: see error_type and "
+                      "error_message in the results (load_campaign_results)", highlight=False)
 
 
 @campaign_app.command("check")
