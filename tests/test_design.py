@@ -422,7 +422,7 @@ def test_still_certified_explains_a_change_outside_the_region(paper_design):
     # a follower leaving without rewiring: the reason says who lost the leader
     cut, _ = Topology.paper_fig4().remove_agent(2, rewire="none")
     ok, reason = still_certified(paper_design, cut)
-    assert "no longer receive the leader" in reason
+    assert "no longer receive" in reason
 
 
 def test_still_certified_samples_the_excess_interval_of_a_large_graph(paper_design, monkeypatch):

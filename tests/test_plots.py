@@ -898,7 +898,7 @@ def test_a_band_shades_a_departure_only_when_every_run_has_it_from_the_last(batc
     every = departing([20.0, 22.0, 25.0], [(0, 20.0), (1, 22.0), (2, 25.0)])
     fig = plots.plot_faults(every, run="band")
     assert _left_spans(fig.get_axes()[f2]) == [25.0]
-    assert "F2 departure (at 3 different times)" in " ".join(fig.get_suptitle().split())
+    assert "F2 departure (at 3 different times, 20-25 s)" in " ".join(fig.get_suptitle().split())
 
 
 def test_a_band_comparison_names_each_cases_left_out_events_and_its_marks_say_every_run(batch):

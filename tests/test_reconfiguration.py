@@ -59,7 +59,7 @@ def test_without_rewiring_the_cut_off_follower_is_named_with_given_gains_as_with
     re-verification of the printed gains says so, as still_certified does for designed gains."""
     ds = _fig4_simulation(rewire="none").run()
     (_, _, _, detail), = _events(ds, "gains_reverified")
-    assert detail.startswith("warning: agents F3 no longer receive the leader's information; Hurwitz on")
+    assert detail.startswith("warning: agent F3 no longer receives the leader's information; Hurwitz on")
     (_, _, _, detail), = _events(_fig4_simulation().run(), "gains_reverified")
     assert "no longer receive" not in detail  # eq. 21's rewiring keeps F3 reached
 
@@ -266,12 +266,13 @@ def test_a_departure_re_verifies_the_gains_of_the_whole_formation_not_the_leader
 
 def test_a_uav_labelled_as_the_formation_is_refused():
     fig4 = Topology.paper_fig4()
-    clash = Topology(fig4.adjacency_sparse, fig4.directed, fig4.pinning, ("L", "F1", "formation", "F3"))
-    with pytest.raises(ScenarioError, match="topology labels: 'formation' is the name the results give the whole"):
-        Simulation(paper_estimator(), clash, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0)
+    for label in ("formation", "Formation", " FORMATION "):
+        with pytest.raises(TopologyError, match=rf"labels: {label!r} is too close to 'formation', the name the "
+                                                "results give the whole formation"):
+            Topology(fig4.adjacency_sparse, fig4.directed, fig4.pinning, ("L", "F1", label, "F3"))
     scenario = load_scenario("paper_no_wind")
     topology = dict(scenario.topology.model_dump(), labels=["L", "F1", "formation", "F3"])
-    with pytest.raises(ScenarioError, match="'formation' is the name"):
+    with pytest.raises(ScenarioError, match=r"^topology: labels: 'formation' is too close"):
         scenario.with_overrides(topology=topology).build()
 
 

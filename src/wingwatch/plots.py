@@ -534,8 +534,8 @@ def _band_events_note(batch: xr.Dataset) -> str:
     """For a band over the runs of ``batch``: the marked events inside its time span that not every run shares.
 
     "" when the runs agree. Else, e.g. "not marked, as not shared by every
-    run: F1 detection (at 2 different times), F2 departure at 60 s (in 1 of
-    3 runs)":
+    run: F1 detection (at 2 different times, 10.3-10.6 s), F2 departure at
+    60 s (in 1 of 3 runs)":
     what is left out, not which runs differ (when one run lacks an event, every
     other run differs from the shared set).
     """
@@ -553,7 +553,7 @@ def _band_events_note(batch: xr.Dataset) -> str:
         what = " ".join(filter(None, ("" if agent == FORMATION_AGENT else agent, kind.replace("_", " "))))
         when = f" at {times[0]:g} s" if len(times) == 1 else ""
         share = f"in {len(having)} of {len(runs)} runs" if len(having) < len(runs) else ""
-        spread = f"at {len(times)} different times" if len(times) > 1 else ""
+        spread = f"at {len(times)} different times, {times[0]:g}-{times[-1]:g} s" if len(times) > 1 else ""
         items.append(f"{what}{when} ({', '.join(filter(None, (share, spread)))})")
     if not items:
         return ""

@@ -260,9 +260,6 @@ class Simulation:
         if not np.all(np.isfinite(x0)):
             raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
-        if FORMATION_AGENT in self.topology.labels:
-            raise ScenarioError(f"topology labels: {FORMATION_AGENT!r} is the name the results give the whole "
-                                "formation (the event_agent of gain checks and redesigns); label the UAV otherwise")
         self.topology.require_connected()
         self._warn_if_estimates_diverge()
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)

@@ -25,6 +25,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
+from wingwatch.events import FORMATION_AGENT
 from wingwatch.errors import TopologyError
 
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
@@ -292,8 +293,9 @@ class Topology:
         lost = self.unreachable_from_leader()
         if not lost:
             return ""
-        return "warning: agents " + ", ".join(self.labels[k] for k in lost) + " no longer receive the leader's " \
-               "information; "
+        names = ", ".join(self.labels[k] for k in lost)
+        who = f"agents {names} no longer receive" if len(lost) > 1 else f"agent {names} no longer receives"
+        return f"warning: {who} the leader's information; "
 
     def is_connected(self) -> bool:
         """True when every agent is reachable from the leader."""
@@ -428,6 +430,11 @@ def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
     if len(set(names)) < n:
         repeated = sorted(name for name, count in Counter(names).items() if count > 1)
         raise TopologyError(f"labels must be unique; {', '.join(map(repr, repeated))} name several agents")
+    clash = [name for name in names if name.strip().casefold() == FORMATION_AGENT]
+    if clash:
+        raise TopologyError(f"labels: {clash[0]!r} is too close to {FORMATION_AGENT!r}, the name the results give "
+                            "the whole formation (the event_agent of gain checks and redesigns); label the UAV "
+                            "otherwise")
     return names
 
 
