@@ -970,3 +970,14 @@ def test_one_run_taken_from_a_batch_is_named_and_a_single_run_takes_no_other_pos
         with pytest.raises(ScenarioError, match=r"^run must be 0 or 'band' for the results of one run"):
             plots.plot_faults(batch.isel(run=0), run=bad)
     assert plots.plot_faults(batch.isel(run=0), run="band") is not None
+
+
+def test_a_band_disturbance_comparison_gives_the_mean_of_the_runs_own_peak_ratios(batch):
+    """A band's panel title gave max over every run with wind / max over every run without (pooled), which is
+    none of the runs' ratios; the paper's ratio is per run."""
+    assert batch.sizes["run"] == 3
+    calm = batch.assign(d=batch["d"] * xr.DataArray([0.5, 0.25, 0.1], dims="run"))  # runs' ratios 2, 4 and 10
+    fig = plots.plot_disturbance_comparison(calm, batch, run="band")
+    for ax, agent in zip(fig.get_axes(), [str(a) for a in batch["agent"].values]):
+        pooled = float(np.abs(batch["d"].sel(agent=agent)).max() / np.abs(calm["d"].sel(agent=agent)).max())
+        assert "mean peak ratio over runs 5.3" in ax.get_title() and f"{pooled:.1f}" != "5.3"

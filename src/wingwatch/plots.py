@@ -1371,9 +1371,8 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
             for role, ds, _ in cases:
                 d, name = _channel(ds, "d", "disturbance", channel)
                 _draw(ax, _time(ds), d.sel(agent=agent), role, role)
-                peaks.append(float(np.max(np.abs(d.sel(agent=agent).values))))
-            ratio = f": peak ratio {peaks[1] / peaks[0]:.1f}" if peaks[0] > 0 else ""
-            ax.set_title(f"{agent_title(agent)}{ratio}")
+                peaks.append(np.abs(d.sel(agent=agent)).max([dim for dim in d.dims if dim not in ("run", "agent")]))
+            ax.set_title(f"{agent_title(agent)}{_peak_ratio_text(*peaks)}")
             symbol = _symbol("d", name, cases[0][1].sizes.get("disturbance", 1))
             ax.set_ylabel(f"${symbol}$ ({_units(cases[0][1]['d'], 'm/s')})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
@@ -1381,6 +1380,14 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
         definition = Line2D([], [], linestyle="none", label=PEAK_RATIO_DEFINITION)
         return finish_figure(fig, axes, r"Disturbance $d = d_D + d_w$ without and with wind", _cases_caption(cases),
                              [definition])
+
+
+def _peak_ratio_text(without: xr.DataArray, with_wind: xr.DataArray) -> str:
+    """": peak ratio 19.3" of one run's peaks; for bands, the mean of the runs' own ratios (the paper's is per run)."""
+    if "run" not in without.dims:
+        return f": peak ratio {float(with_wind) / float(without):.1f}" if float(without) > 0 else ""
+    ratios = (with_wind / without.where(without > 0)).values
+    return f": mean peak ratio over runs {np.nanmean(ratios):.1f}" if np.isfinite(ratios).any() else ""
 
 
 def _earliest_departures(cases) -> dict[str, float]:
