@@ -811,9 +811,12 @@ def test_a_bad_run_gets_one_error_in_every_figure_module(monitored):
     two = xr.concat([monitored, monitored], dim="run").assign_coords(run=[0, 1])
     for draw in (plots.plot_health_timeline, plots.plot_detection_statistic, plots.detection_statistic,
                  flight_plots.plot_slot_errors, flight_plots.plot_trajectories, flight_plots.uav_status):
-        for bad in (2, -3, True, "band"):
+        for bad in (2, -3, True):
             with pytest.raises(ScenarioError, match=rf"^run must be a position 0\.\.1 in the batch, got {bad!r}$"):
                 draw(two, run=bad)
+        with pytest.raises(ScenarioError, match=r"^run must be a position 0\.\.1 in the batch, got 'band'; this "
+                                                r"figure draws one run, not a band$"):
+            draw(two, run="band")
     with pytest.raises(ScenarioError, match=r"^run must be a position 0\.\.1 in the batch or 'band', got 2$"):
         plots.plot_faults(two, run=2)
     with pytest.raises(ScenarioError, match=r"^run must be a position 0\.\.1 in the batch, got 2$"):

@@ -272,7 +272,8 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}")))
     if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
         choices = f"0..{n_runs - 1} in the batch" + (" or 'band'" if band else "")
-        raise ScenarioError(f"run must be a position {choices}, got {run!r}")
+        unsupported = "; this figure draws one run, not a band" if not band and run == "band" else ""
+        raise ScenarioError(f"run must be a position {choices}, got {run!r}{unsupported}")
     position = int(run) % n_runs
     number = int(ds["run"].values[position]) if "run" in ds.coords else position
     which = f"run {number} of {n_runs}" if number == position else f"run {number} (position {position} of {n_runs})"
