@@ -346,3 +346,16 @@ def test_a_batchs_printed_events_are_run_0s_as_its_metrics_and_figures_and_metri
     assert printed and {row[1] for row in printed} == {0}
     assert {row["run"] for row in metrics["events"]} == set(ds.event_run.values.tolist())
     assert len(metrics["events"]) == ds.event_time.size
+
+
+def test_a_metric_without_a_value_shows_as_in_the_batch_table():
+    """The single-run table printed "nan" where the batch table prints "-"."""
+    from wingwatch.cli import _fault_table
+
+    metrics = {"runs": 1, "fault_estimation": {"F2": {"f1": {"rmse": 0.1, "max_abs_error": 0.3, "mean_error": 0.01,
+                                                             "relative_mean_error_pct": float("nan"),
+                                                             "convergence_time": float("inf")}}}}
+    console = Console(record=True, width=200)
+    console.print(_fault_table("case", metrics))
+    text = console.export_text()
+    assert "nan" not in text and " - " in text and "inf" in text  # inf: never converged, a value

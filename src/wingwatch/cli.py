@@ -256,10 +256,15 @@ def _fault_table(name: str, metrics: dict) -> Table:
         table.add_column(escape(column), justify="right")
     for agent, per_fault in (spread or metrics["fault_estimation"]).items():
         for fault, values in per_fault.items():
-            cells = [_spread_cell(values[key], form, metrics["runs"]) if spread else f"{values[key]:{form}}"
+            cells = [_spread_cell(values[key], form, metrics["runs"]) if spread else _value_cell(values[key], form)
                      for _, key, form in FAULT_COLUMNS]
             table.add_row(escape(agent), escape(fault), *cells)
     return table
+
+
+def _value_cell(value: float, form: str) -> str:
+    """One run's metric, "-" where it has none (NaN: a relative error of a fault-free UAV), as the batch table."""
+    return "-" if value is None or value != value else f"{value:{form}}"
 
 
 def _spread_cell(statistics: dict, form: str, runs: int) -> str:
