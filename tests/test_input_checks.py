@@ -16,7 +16,8 @@ from wingwatch.health import PartialAccommodationWarning
 from wingwatch.presets import paper_estimator
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, RenamedKeyWarning,
-                                ShortRunWarning, UnusedSettingWarning, builtin_scenario_path, parse_scenario)
+                                ShortRunWarning, UnusedSettingWarning, builtin_scenario_path, load_scenario,
+                                parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
@@ -355,3 +356,13 @@ def test_check_leaves_switched_off_faults_out_of_the_count(tmp_path):
     path.write_text(text.replace("[[communication_failures]]", "[[communication_failures]]\nenabled = false"))
     result = runner.invoke(app, ["check", str(path)])
     assert "3 additive fault(s), 0 actuator failure(s), 0 communication failure(s)" in _said(result), result.output
+
+
+@pytest.mark.parametrize("section, key, text", [("simulation", "duration", "30"), ("simulation", "runs", "3"),
+                                                ("estimator", "mu", "1.2")])
+def test_a_number_in_quotes_is_refused_where_only_a_number_is_wanted(section, key, text):
+    """Lax validation read "30" as 30; a campaign file refuses it, so does a scenario now."""
+    data = load_scenario("paper_no_wind").model_dump()
+    data[section][key] = text
+    with pytest.raises(ScenarioError, match=rf"{section}: {key} = '{text}': a number in quotes; write it without"):
+        parse_scenario(data)
