@@ -312,3 +312,15 @@ def test_summary_panels_follow_the_formation_order_and_stop_at_twelve_agents():
     assert _panel_agents(var) == ["L"] + [f"F{k}" for k in range(1, 12)]
     assert _agents_note(var) == " (12 of 20 UAVs; choose them with [metrics] agents)"
     assert _agents_note(var.isel(agent=slice(0, 5))) == ""
+
+
+def test_a_matrix_valued_sweep_is_ticked_by_its_place_in_the_sweep():
+    """A sweep of a 4 x 4 model.A wrote each matrix as a tick: the texts ran over every panel."""
+    from wingwatch.campaign.summary import MAX_TICK_CHARACTERS, _Parameter, _positions, sweep_axis
+
+    a1, a2 = np.eye(4).tolist(), (2 * np.eye(4)).tolist()
+    parameter = _Parameter("A", sweep_axis("A", "model.A"), [a1, a2, a1])
+    positions, ticks = _positions(parameter)
+    assert positions.tolist() == [0.0, 1.0, 0.0] and ticks == ["value 1", "value 2"]
+    short = _Parameter("graph", sweep_axis("graph", "topology.family"), ["line", "star"])
+    assert _positions(short)[1] == ["line", "star"] and max(map(len, ["line", "star"])) <= MAX_TICK_CHARACTERS

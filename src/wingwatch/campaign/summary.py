@@ -633,19 +633,28 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
     return _finish(layout, summary, _metric_title(name, before="distribution of the ") + _agents_note(var))
 
 
+#: Longest tick text of a categorical sweep axis; longer values (matrices) are ticked "value 1", "value 2", ...
+MAX_TICK_CHARACTERS = 24
+
+
 def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
     """Axis coordinate of every point (category index, the value, or its logarithm) and the tick texts.
 
-    Categories keep the sweep's order (booleans: False first); a numeric
-    axis gets a tick at each value when there are at most 8 of them.
+    Categories keep the sweep's order (booleans: False first); values whose
+    text is longer than :data:`MAX_TICK_CHARACTERS` are ticked by their
+    place in the sweep ("value 2": the second value of the campaign file).
+    A numeric axis gets a tick at each value when there are at most 8 of
+    them.
     """
     if parameter.categorical:
         keys = [json.dumps(v) for v in parameter.values]
         order = list(dict.fromkeys(keys))
         if all(isinstance(v, bool) for v in parameter.values):
             order.sort()  # "false" < "true"
-        return np.array([order.index(k) for k in keys], dtype=float), [parameter.axis.tick(json.loads(k))
-                                                                        for k in order]
+        ticks = [parameter.axis.tick(json.loads(k)) for k in order]
+        if max(map(len, ticks)) > MAX_TICK_CHARACTERS:  # a matrix: its text would run over the other panels
+            ticks = [f"value {k + 1}" for k in range(len(order))]
+        return np.array([order.index(k) for k in keys], dtype=float), ticks
     values = np.asarray(parameter.values, dtype=float)
     base = _log_base(parameter)
     distinct = sorted(set(parameter.values))
