@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 from wingwatch.campaign import load_campaign, load_campaign_results, parse_campaign, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.cluster import local_cluster
-from wingwatch.campaign.plan import Batch, set_field
+from wingwatch.campaign.plan import Batch, point_message, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK, campaign_warnings
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
 from wingwatch.cli import app
@@ -1362,10 +1362,11 @@ def test_a_warning_some_batches_raise_is_reported_with_their_number_and_the_resu
     campaign = load_campaign(campaign_dir / "small.toml")
     plan = plan_campaign(campaign)
     batches = Counter(batch.point for batch in plan.batches(3))
-    expected_count, expected_batches = Counter({("OddPointWarning", "an odd sweep point"): 2 * batches[1]}), \
-        Counter({("OddPointWarning", "an odd sweep point"): batches[1]})
+    odd = ("OddPointWarning", point_message(plan, 1, "an odd sweep point"))  # named by its point
+    expected_count, expected_batches = Counter({odd: 2 * batches[1]}), Counter({odd: batches[1]})
     for point in plan.points:
-        built = build_warnings(point.scenario)
+        built = {(category, point_message(plan, point.index, message)): n
+                 for (category, message), n in build_warnings(point.scenario).items()}
         expected_count.update({kind: n * batches[point.index] for kind, n in built.items()})
         expected_batches.update(dict.fromkeys(built, batches[point.index]))
     report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=3,
@@ -1387,8 +1388,8 @@ def test_resuming_reports_the_warnings_of_the_batches_written_before(campaign_di
                      batch_function=functools.partial(warns_at, {0, 1, 2, 3}))
     report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=1, resume=True)
     assert (report.earlier_batches, report.batches) == (2, 2)
-    found = {w.message: w for w in report.warnings}
-    assert (found["an odd sweep point"].count, found["an odd sweep point"].batches) == (4, 2)  # the first session's
+    odd = [w for w in report.warnings if w.message.endswith(": an odd sweep point")]  # one per sweep point
+    assert (sum(w.count for w in odd), sum(w.batches for w in odd)) == (4, 2)  # the first session's
     advice = [w for w in report.warnings if w.category == "BelowThresholdWarning"]
     assert sum(w.batches for w in advice) == 4  # each point's batch records its point's advice, in either session
 
@@ -1401,7 +1402,8 @@ def test_the_command_line_prints_each_batch_warning_once_with_the_batches_that_r
     import wingwatch.campaign
 
     path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml")
-    advice = {message for point in plan_campaign(load_campaign(path)).points
+    plan = plan_campaign(load_campaign(path))
+    advice = {point_message(plan, point.index, message) for point in plan.points
               for _, message in build_warnings(point.scenario)}
     monkeypatch.setattr(wingwatch.campaign, "run_campaign",
                         functools.partial(run_campaign, batch_function=functools.partial(warns_at, {1})))
@@ -1410,7 +1412,7 @@ def test_the_command_line_prints_each_batch_warning_once_with_the_batches_that_r
     assert result.exit_code == 0, result.output
     output = said(result)
     assert output.count("an odd sweep point") == 1
-    assert "warning: an odd sweep point (raised 2 times in 1 of 4 batches)" in output
+    assert f"warning: {point_message(plan, 1, 'an odd sweep point')} (raised 2 times in 1 of 4 batches)" in output
     assert output.index("an odd sweep point") < output.index("4 runs in 4 batches")
     assert advice and all(output.count(" ".join(message.split())) == 1 for message in advice)
 
@@ -1513,3 +1515,21 @@ def test_an_infinite_metric_is_left_out_of_every_statistic_alike():
                 "q50": np.median(finite), "q95": np.quantile(finite, 0.95), "ci_low": finite.mean() - half,
                 "ci_high": finite.mean() + half}
     assert got == pytest.approx(expected)
+
+
+def test_the_points_checks_name_the_point_of_each_warning_when_there_are_several(campaign_dir):
+    """A warning of one sweep point's scenario (its faults below J_th, say) named no point: the user could not
+    tell which of the points it belonged to. A campaign of one point keeps the message as it is."""
+    from wingwatch.campaign.plan import check_points
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    assert len(plan.points) > 1
+    with warnings.catch_warnings(record=True) as shown:
+        warnings.simplefilter("always")
+        check_points(plan)
+    expected = {point_message(plan, p.index, message) for p in plan.points for _, message in build_warnings(p.scenario)}
+    assert expected and {str(w.message) for w in shown} == expected
+    assert all(any(str(w.message).startswith(f"sweep point {p.label}: ") for p in plan.points) for w in shown)
+    one = plan_campaign(load_campaign(write_campaign(campaign_dir, 'name = "one"\nscenario = "short.toml"\nruns = 1\n',
+                                                     "one_point.toml")))
+    assert point_message(one, 0, "as it is") == "as it is"

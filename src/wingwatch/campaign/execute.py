@@ -47,7 +47,7 @@ from wingwatch.campaign.batch import (BatchTask, batch_warnings, code_version, r
 from wingwatch.campaign.cluster import check_connection, connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
-                                     simulate_first_step)
+                                     point_message, simulate_first_step)
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
 from wingwatch.errors import ClusterError
 
@@ -68,6 +68,18 @@ class CampaignWarning:
     message: str
     count: int
     batches: int
+
+
+def _named_by_point(plan: CampaignPlan, point: int, records: Iterable[tuple[str, str, int]]
+                    ) -> list[tuple[str, str, int]]:
+    """A batch's (category, message, count) records, each message naming the point (:func:`point_message`)."""
+    return [(category, point_message(plan, point, message), count) for category, message, count in records]
+
+
+def _stored_warnings(plan: CampaignPlan, store: CampaignStore) -> list[list[tuple[str, str, int]]]:
+    """The records of the batches written before (resume), named by point as this call's batches are."""
+    points = {path: point for point, _, path in store.batch_files()}
+    return [_named_by_point(plan, points[path], records) for path, records in store.stored_warnings().items()]
 
 
 def distinct_warnings(per_batch: Iterable[Iterable[tuple[str, str, int]]]) -> tuple[CampaignWarning, ...]:
@@ -201,7 +213,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     store = CampaignStore(out_dir)
     previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
     done = store.finished()
-    earlier = list(store.stored_warnings().values()) if previous is not None else []
+    earlier = _stored_warnings(plan, store) if previous is not None else []
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
     pending = _pending_points(plan, done)
@@ -362,7 +374,7 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
             store.write_batch(batch, result)
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
-            raised.append(batch_warnings(result))
+            raised.append(_named_by_point(plan, batch.point, batch_warnings(result)))
             if progress is not None:
                 progress(skipped + finished, plan.n_runs, failed)
             if on_batch is not None:

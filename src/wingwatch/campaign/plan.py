@@ -277,6 +277,25 @@ def simulate_first_step(scenario: Scenario) -> Simulation:
     return sim
 
 
+def point_message(plan: CampaignPlan, point: int, message: str) -> str:
+    """The text of a warning raised for sweep point ``point``: naming the point when the campaign has several.
+
+    The points' checks and the batches' records (in the campaign's report)
+    name them the same way, so that a warning the check showed is known again
+    after the batches.
+
+    Parameters
+    ----------
+    plan : CampaignPlan
+        The campaign's plan.
+    point : int
+        Index of the sweep point.
+    message : str
+        The warning's message.
+    """
+    return message if len(plan.points) < 2 else f"sweep point {plan.points[point].label}: {message}"
+
+
 def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> None:
     """Refuse a sweep point (of ``points``, default all) that is not a valid simulation.
 
@@ -300,14 +319,19 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
         Naming the first such point's label and its error.
     """
     for point in plan.points if points is None else points:
-        try:
-            sim = simulate_first_step(point.scenario)
-        except (DesignError, SimulationError):
-            continue  # an outcome of the study: its batches record it
-        except Exception as exc:  # noqa: BLE001 - whatever else the simulator raises, named with the point
-            reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
-            raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
-        _check_metric_window(plan.campaign, point, sim)
+        with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
+            warnings.simplefilter("always")
+            try:
+                sim = simulate_first_step(point.scenario)
+            except (DesignError, SimulationError):
+                sim = None  # an outcome of the study: its batches record it
+            except Exception as exc:  # noqa: BLE001 - whatever else the simulator raises, named with the point
+                reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
+                raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
+        for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
+            warnings.warn(point_message(plan, point.index, message), category, stacklevel=2)
+        if sim is not None:
+            _check_metric_window(plan.campaign, point, sim)
 
 
 def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
