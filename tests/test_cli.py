@@ -359,3 +359,17 @@ def test_a_metric_without_a_value_shows_as_in_the_batch_table():
     console.print(_fault_table("case", metrics))
     text = console.export_text()
     assert "nan" not in text and " - " in text and "inf" in text  # inf: never converged, a value
+
+
+def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_message_alone():
+    """run paper shows each case's advice when it builds the case, then its seed campaign checks the same
+    scenarios as sweep points: the advice came a second time, prefixed with the point."""
+    from wingwatch.cli import _user_errors, console
+
+    with console.capture() as captured, _user_errors() as show_once:
+        show_once("faults stay below J_th")
+        show_once("sweep point wind=True: faults stay below J_th")
+        show_once("sweep point wind=True: another point's advice")
+        show_once("sweep point wind=True: another point's advice")
+    text = captured.get()
+    assert text.count("faults stay below J_th") == 1 and text.count("another point's advice") == 1

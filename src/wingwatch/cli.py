@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import warnings
 from collections.abc import Callable
@@ -54,13 +55,17 @@ def _user_errors():
     raises it (``run paper`` builds each case's scenario several times).
     Yields that display, ``show_once(message, note="")``, for warnings that
     come from elsewhere (a campaign's workers): a message already shown is
-    not shown again, a new one with ``note`` in parentheses after it.
+    not shown again, a new one with ``note`` in parentheses after it; nor
+    is a campaign's warning naming its sweep point whose message was shown
+    without the point (``run paper`` builds its cases, then their campaign).
     """
     shown: set[str] = set()
 
     def show_once(message, *_, note: str = ""):
-        if str(message) not in shown:
-            shown.add(str(message))
+        text = str(message)
+        point = re.match(r"sweep point [^:]+: ", text)  # run paper's seed campaign repeats its cases' advice
+        if text not in shown and (point is None or text[point.end():] not in shown):
+            shown.add(text)
             _warn(f"{message} ({note})" if note else message)
 
     with warnings.catch_warnings():
