@@ -518,7 +518,7 @@ class _BatchRun:
         failing = [run for run in changed if not verdicts[signatures[run]][0]]
         if failing:
             self._uncertified(t, failing, active, signatures, verdicts[signatures[failing[0]]][1])
-        self._warn_if_step_too_long(t, [active[run] for run in changed])
+        self._warn_if_step_too_long(t, {signatures[run]: active[run] for run in changed})
 
     def _checked_topologies(self, t: float) -> list[Topology]:
         """Per run, the graph its gains must hold on at ``t``: the UAVs still in formation, links in force."""
@@ -547,13 +547,14 @@ class _BatchRun:
         for run in range(self.n_runs):
             self.emit(t, run, None, "redesign", f"gains redesigned for the graph over ({', '.join(active[0].labels)})")
 
-    def _warn_if_step_too_long(self, t: float, topologies: list[Topology]) -> None:
-        """After a reconfiguration or a redesign: the check of :func:`step_too_long` on each new graph."""
-        checked = set()
-        for topology in topologies:
-            if topology.n_agents > STABILITY_CHECK_LIMIT or (key := topology.signature()) in checked:
+    def _warn_if_step_too_long(self, t: float, topologies: dict[tuple, Topology]) -> None:
+        """After a reconfiguration or a redesign: the check of :func:`step_too_long` on each new graph.
+
+        ``topologies``: the new graphs by signature (each distinct graph once).
+        """
+        for topology in topologies.values():
+            if topology.n_agents > STABILITY_CHECK_LIMIT:
                 continue
-            checked.add(key)
             errors = ErrorSystem(self.estimator, topology)
             if errors.is_hurwitz() and (reason := step_too_long(errors, self.sim.dt)):
                 warnings.warn(f"at t = {t:.6g} s, on the graph over ({', '.join(topology.labels)}): {reason}",

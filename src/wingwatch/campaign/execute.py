@@ -78,8 +78,7 @@ def _named_by_point(plan: CampaignPlan, point: int, records: Iterable[tuple[str,
 
 def _stored_warnings(plan: CampaignPlan, store: CampaignStore) -> list[list[tuple[str, str, int]]]:
     """The records of the batches written before (resume), named by point as this call's batches are."""
-    points = {path: point for point, _, path in store.batch_files()}
-    return [_named_by_point(plan, points[path], records) for path, records in store.stored_warnings().items()]
+    return [_named_by_point(plan, point, records) for point, _, records in store.stored_warnings()]
 
 
 def distinct_warnings(per_batch: Iterable[Iterable[tuple[str, str, int]]]) -> tuple[CampaignWarning, ...]:

@@ -281,8 +281,10 @@ class CampaignStore:
                 done.setdefault(point, set()).update(runs)
         return done
 
-    def stored_warnings(self) -> dict[Path, list[tuple[str, str, int]]]:
-        """Batch file -> the (category, message, count) of the warnings it records (:func:`batch_warnings`).
+    def stored_warnings(self) -> list[tuple[int, Path, list[tuple[str, str, int]]]]:
+        """(sweep point, batch file, the (category, message, count) of the warnings it records) per batch file.
+
+        The records are :func:`~wingwatch.campaign.batch.batch_warnings`'.
 
         Every finished batch, unreadable files left out (about 3 ms a file:
         only the warning variables are read).
@@ -292,13 +294,13 @@ class CampaignStore:
         SimulationError
             A batch file that cannot be read, naming it.
         """
-        out = {}
-        for _, _, path in self.batch_files():
+        out = []
+        for point, _, path in self.batch_files():
             if path in self.unreadable:
                 continue
             try:
                 with xr.open_dataset(path, engine="netcdf4") as ds:
-                    out[path] = batch_warnings(ds)
+                    out.append((point, path, batch_warnings(ds)))
             except (OSError, ValueError) as exc:
                 raise SimulationError(f"cannot read the warnings of batch file {path}: {exc}") from None
         return out
@@ -338,9 +340,8 @@ def campaign_warnings(directory: str | Path) -> list[StoredWarning]:
     """
     store = CampaignStore(directory)
     store.manifest()
-    points = {path: point for point, _, path in store.batch_files()}
-    return [StoredWarning(points[path], path, category, message, count)
-            for path, records in store.stored_warnings().items() for category, message, count in records]
+    return [StoredWarning(point, path, category, message, count)
+            for point, path, records in store.stored_warnings() for category, message, count in records]
 
 
 def load_campaign_results(directory: str | Path, trajectories: bool = False) -> xr.Dataset:
