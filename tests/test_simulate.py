@@ -439,12 +439,13 @@ def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
 
 
 def test_zero_gains_are_marginal_not_hurwitz():
-    """With K = 0 the error system keeps the model's pole at 0, computed at about -8e-14 1/s: marginal,
-    so the estimates never converge. Rounding must not make it count as stable."""
+    """With K = 0 the error system keeps the model's pole at 0, computed within about 1e-13 1/s of it, on
+    either side by the machine's rounding (-8e-14 on one, +5e-14 on another): marginal, so the estimates
+    never converge. Rounding must not make it count as stable."""
     zero = IntermediateEstimator(paper_model(), EstimatorGains(np.zeros((4, 3)), np.zeros((4, 3)),
                                                                np.zeros((1, 3)), np.zeros((1, 3))))
     errors = ErrorSystem(zero, Topology.paper_both_way())
-    assert -1e-12 < errors.spectral_abscissa() <= 0 and not errors.is_hurwitz()
+    assert abs(errors.spectral_abscissa()) < 1e-12 and not errors.is_hurwitz()
     with pytest.warns(UnstableEstimatorWarning, match="not below 0 by more than rounding"):
         simple(estimator=zero)
 

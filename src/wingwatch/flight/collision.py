@@ -51,28 +51,32 @@ import numpy as np
 __all__ = ["collision_reward"]
 
 
-@numba.vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+@numba.njit(cache=True, nogil=True)
 def collision_reward(r, r_min, r_desire, r_max):
     """Reward of eq. 22 at distance ``r`` (m), piecewise linear between the break points.
 
-    A numpy ufunc (broadcasts over arrays) that compiled kernels call on
-    scalars too, so there is a single definition. Requires
+    Written without branches, as the two linear pieces clipped to [-1, 1],
+    so that a single definition serves the compiled kernels (on scalars) and
+    numpy arrays alike. A jitted function rather than a numba ufunc: a
+    ufunc's loop is compiled anew whenever this module is imported (about
+    0.2 s, numba caches the kernel but not the loop), in every process that
+    flies a formation; a jitted function is compiled (or loaded from
+    numba's cache) only when first called with new argument types, and the
+    kernels that call it carry its code in their own cache. Requires
     r_min < r_desire < r_max (checked by :class:`~wingwatch.flight.config.CollisionConfig`).
 
     Parameters
     ----------
-    r : distance between two UAVs, m.
-    r_min, r_desire, r_max : break points of eq. 22, m.
+    r : float or array
+        Distance between two UAVs, m (NaN gives NaN).
+    r_min, r_desire, r_max : float
+        Break points of eq. 22, m.
 
     Returns
     -------
-    float
+    float or array
         In [-1, 1]: -1 closer than r_min, 0 at r_desire, 1 beyond r_max.
     """
-    if r <= r_min:
-        return -1.0
-    if r < r_desire:
-        return (r - r_desire) / (r_desire - r_min)
-    if r < r_max:
-        return (r - r_desire) / (r_max - r_desire)
-    return 1.0
+    closer = (r - r_desire) / (r_desire - r_min)  # the piece on [r_min, r_desire]: -1 .. 0
+    farther = (r - r_desire) / (r_max - r_desire)  # the piece on [r_desire, r_max]: 0 .. 1
+    return np.minimum(np.maximum(np.minimum(closer, 0.0) + np.maximum(farther, 0.0), -1.0), 1.0)
