@@ -1,5 +1,7 @@
-"""Every warning class wingwatch defines derives from WingwatchWarning, so that one filter reaches them all."""
+"""Every warning class wingwatch defines derives from WingwatchWarning, so that one filter reaches them all;
+every warning names the user's line that led to it, not the library's."""
 
+import ast
 import importlib
 import inspect
 import pkgutil
@@ -58,3 +60,69 @@ def test_one_filter_on_the_base_class_reaches_a_scenario_s_advice():
         with pytest.raises(WingwatchWarning, match="at or after the end of the run"):
             parse_scenario(data).build()
     assert wingwatch.WingwatchWarning is WingwatchWarning
+
+
+def _warn_calls() -> list[tuple[str, int, ast.Call]]:
+    """Every ``warnings.warn(...)`` call in the package's source: (file, line, call)."""
+    root = importlib.import_module("wingwatch").__path__[0]
+    found = []
+    for path in sorted(__import__("pathlib").Path(root).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and ast.unparse(node.func) == "warnings.warn":
+                found.append((path.name, node.lineno, node))
+    return found
+
+
+def test_every_warning_of_the_package_is_attributed_to_the_caller_outside_it():
+    calls = _warn_calls()
+    assert len(calls) >= 20  # the scan sees the package's warnings
+    wrong = [f"{name}:{line}" for name, line, call in calls
+             if not any(k.arg == "stacklevel" and ast.unparse(k.value) == "caller_stacklevel()" for k in call.keywords)]
+    assert not wrong, f"warnings.warn without stacklevel=caller_stacklevel(): {', '.join(wrong)}"
+
+
+def _build_paper_wind(duration: float):
+    from wingwatch.scenario import builtin_scenario_path, parse_scenario
+
+    import tomllib
+
+    data = tomllib.loads(builtin_scenario_path("paper_wind").read_text())
+    data["simulation"]["duration"] = duration
+    return parse_scenario(data).build()  # the line a warning of the build must name
+
+
+def test_a_scenario_s_advice_names_the_user_s_line_not_the_library_s():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _build_paper_wind(2.0)  # a ShortRunWarning, raised three calls deep in scenario.py
+    short = [w for w in caught if "at or after the end of the run" in str(w.message)]
+    assert short and all(w.filename == __file__ for w in caught), [(w.filename, w.lineno) for w in caught]
+    lines, first = inspect.getsourcelines(_build_paper_wind)
+    assert short[0].lineno == first + next(k for k, line in enumerate(lines) if "return parse_scenario" in line)
+
+
+def test_a_campaign_s_renamed_key_warning_names_the_user_s_line():
+    from wingwatch.campaign import parse_campaign
+    from wingwatch.campaign.plan import plan_campaign
+    from wingwatch.scenario import RenamedKeyWarning
+
+    data = {"name": "rates", "scenario": "paper_no_wind", "runs": 1,
+            "sweep": [{"path": "faults[2].rate", "name": "rate", "values": [0.1]}]}
+    with pytest.warns(RenamedKeyWarning) as caught:
+        plan_campaign(parse_campaign(data))
+    assert {w.filename for w in caught} == {__file__}
+
+
+def test_the_level_skips_every_frame_of_the_package():
+    """Code compiled as if it were a module of the package, two functions deep, calling caller_stacklevel:
+    the level names this test's line (3: the inner function, the outer one, then this frame)."""
+    import os
+
+    from wingwatch.errors import caller_stacklevel
+
+    inside = os.path.join(os.path.dirname(wingwatch.__file__), "made_up_module.py")
+    namespace = {"caller_stacklevel": caller_stacklevel}
+    exec(compile("def inner():\n    return caller_stacklevel()\ndef outer():\n    return inner()\n", inside, "exec"),
+         namespace)
+    assert namespace["outer"]() == 3
+    assert caller_stacklevel() == 1  # called from outside the package: the caller's own line

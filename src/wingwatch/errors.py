@@ -5,8 +5,16 @@ Every error a user can trigger with bad input derives from
 and print its message, which always names the offending quantity. Every
 warning class wingwatch defines derives from :class:`WingwatchWarning`, so
 that one filter reaches them all, e.g. ``warnings.simplefilter("error",
-WingwatchWarning)``.
+WingwatchWarning)``. Each warning is attributed to the first line outside
+the package that led to it, the user's own (:func:`caller_stacklevel`).
 """
+
+from __future__ import annotations
+
+import os
+import sys
+
+_PACKAGE_DIRECTORY = os.path.dirname(os.path.abspath(__file__)) + os.sep
 
 
 class WingwatchError(ValueError):
@@ -51,3 +59,28 @@ class ClusterError(WingwatchError):
 
 class WingwatchWarning(UserWarning):
     """Base class of the warnings wingwatch defines (a scenario's advice, a degenerate or unstable estimator, ...)."""
+
+
+def caller_stacklevel() -> int:
+    """The ``stacklevel`` of ``warnings.warn`` that names the first caller outside wingwatch.
+
+    Called as ``warnings.warn(message, category, stacklevel=caller_stacklevel())``
+    from any depth in the package: the warning then shows the user's line
+    (their script's ``scenario.build()``, say) rather than the library's, and
+    a filter by ``module`` matches the user's module, whatever path inside
+    wingwatch led to the warning (pandas' ``find_stack_level`` does the same).
+    With no frame outside the package, the outermost frame is named.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     warnings.warn("advice", WingwatchWarning, stacklevel=caller_stacklevel())
+    >>> caught[0].filename == __file__ or caught[0].filename.startswith("<doctest")
+    True
+    """
+    frame, level = sys._getframe(1), 1  # the function that warns: stacklevel 1
+    while frame.f_back is not None and frame.f_code.co_filename.startswith(_PACKAGE_DIRECTORY):
+        frame, level = frame.f_back, level + 1
+    return level

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wingwatch.errors import DesignError, ModelError, WingwatchWarning
+from wingwatch.errors import DesignError, ModelError, WingwatchWarning, caller_stacklevel
 from wingwatch.model import LinearModel, as_matrix
 from wingwatch.systems import hinf_norm, is_hurwitz, marginal_band, spectral_abscissa, zoh_discretize
 from wingwatch.topology import Topology
@@ -233,7 +233,7 @@ class IntermediateEstimator:
     def warn_degenerate(self) -> None:
         """Issue a :class:`DegenerateGainWarning` for each inactive gain."""
         for message in self.warnings_:
-            warnings.warn(message, DegenerateGainWarning, stacklevel=2)
+            warnings.warn(message, DegenerateGainWarning, stacklevel=caller_stacklevel())
 
 
 @dataclass(frozen=True)

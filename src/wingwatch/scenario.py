@@ -29,7 +29,7 @@ from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, Actua
                                  unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import DesignError, ScenarioError, WingwatchError, WingwatchWarning
+from wingwatch.errors import DesignError, ScenarioError, WingwatchError, WingwatchWarning, caller_stacklevel
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
                               uncancellable_fault_fraction)
@@ -304,7 +304,7 @@ def _renamed_fault_keys(k: int, entry):
                              "alone")
         warnings.warn(f"faults[{k}].{old} is now called {new} (as in wingwatch.signals.{entry['kind'].capitalize()});"
                       f" {old} is read for one more release: rename it in the scenario file", RenamedKeyWarning,
-                      stacklevel=2)
+                      stacklevel=caller_stacklevel())
         entry = {new if key == old else key: value for key, value in entry.items()}
     return entry
 
@@ -572,7 +572,7 @@ class Scenario(Section):
                           f"eq. 29, and this model's {names} {'differ' if len(differ) > 1 else 'differs'} from "
                           "eq. 29's; on it only the numerical check of eq. 14's stability vouches for them. Set "
                           "gains = 'design' to synthesise gains for this model", PaperGainsOnOtherModelWarning,
-                          stacklevel=3)
+                          stacklevel=caller_stacklevel())
 
     def build_gains(self, model: LinearModel, topology: Topology) -> tuple[EstimatorGains, dict]:
         """Estimator gains as the ``estimator`` section says, and design info (if designed)."""
@@ -594,7 +594,7 @@ class Scenario(Section):
             if given := [name for name in WEIGHT_DEFAULTS if getattr(est, name) is not None]:
                 warnings.warn(f"estimator.{', estimator.'.join(given)} not used: with gains = 'file' the design "
                               "file's weights, those its gains were designed for, are used", UnusedSettingWarning,
-                              stacklevel=2)
+                              stacklevel=caller_stacklevel())
             path = self.design_file_path()
             return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
                     {"design_file": str(path)})
@@ -616,7 +616,7 @@ class Scenario(Section):
         if self.control.source == "zero":
             if self.flight is not None:
                 warnings.warn("the [flight] table is not used: control.source = 'zero' (set it to 'flight' to fly "
-                              "the formation, or remove the table)", UnusedTableWarning, stacklevel=2)
+                              "the formation, or remove the table)", UnusedTableWarning, stacklevel=caller_stacklevel())
             return ZeroInput()
         from wingwatch.flight.config import FlightConfig
 
@@ -653,7 +653,8 @@ class Scenario(Section):
                                         "threshold's calibration runs are as long, so they hold no complete window; "
                                         "shorten the window or lengthen the run")
                 warnings.warn(f"{given} is longer than the run ({end}): J is never the RMS of a "
-                              "whole window, only of the evaluations so far", ShortRunWarning, stacklevel=3)
+                              "whole window, only of the evaluations so far", ShortRunWarning,
+                              stacklevel=caller_stacklevel())
         late = [f"faults[{k}].onset = {e.onset:g} s" for k, e in enumerate(self.faults)
                 if e.enabled and e.onset >= duration]
         late += [f"actuator_failures[{k}].onset = {e.onset:g} s" for k, e in enumerate(self.actuator_failures)
@@ -663,14 +664,14 @@ class Scenario(Section):
         if late:
             warnings.warn(f"{', '.join(late)}: at or after the end of the run ({end}), so "
                           f"{'it never acts' if len(late) == 1 else 'they never act'}", ShortRunWarning,
-                          stacklevel=3)
+                          stacklevel=caller_stacklevel())
         nyquist = math.pi / dt
         for k, entry in enumerate(self.faults):
             if entry.enabled and entry.kind == "sinusoid" and entry.angular_frequency >= nyquist:
                 warnings.warn(f"faults[{k}].angular_frequency = {entry.angular_frequency:g} rad/s is at or above the "
                               f"Nyquist rate pi / simulation.dt = {nyquist:.4g} rad/s: steps of {dt:g} s cannot "
                               "resolve the sinusoid, and the run simulates a slower alias of it; shorten dt",
-                              AliasedSignalWarning, stacklevel=3)
+                              AliasedSignalWarning, stacklevel=caller_stacklevel())
 
     def build(self) -> Simulation:
         """Construct the runnable simulation (validates everything that needs the model)."""
@@ -690,7 +691,8 @@ class Scenario(Section):
             if entry.enabled:
                 agent = self.agent_index(entry.agent, f"actuator_failures[{k}]", topology)
                 for setting in entry.unused_settings():
-                    warnings.warn(f"actuator_failures[{k}]: {setting}", UnusedSettingWarning, stacklevel=2)
+                    warnings.warn(f"actuator_failures[{k}]: {setting}", UnusedSettingWarning,
+                                  stacklevel=caller_stacklevel())
                 failures.setdefault(agent, []).append(_named(f"actuator_failures[{k}]", lambda e=entry: ActuatorFailure(
                     e.kind, e.onset, *e.read_settings(), e.channel)))
         damage_cfg, wind_cfg = self.disturbances.damage, self.disturbances.wind
@@ -744,7 +746,7 @@ class Scenario(Section):
         monitor = None
         if self.health is not None and self.health.enabled:
             for setting in self.health.unused_settings():
-                warnings.warn(f"health.{setting} is not used", UnusedSettingWarning, stacklevel=2)
+                warnings.warn(f"health.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
             threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
             monitor = _named("health", lambda: HealthMonitor(
                 threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
@@ -754,7 +756,7 @@ class Scenario(Section):
             if self.health.accommodate and (rest := uncancellable_fault_fraction(estimator.model)) > 1e-9:
                 warnings.warn(f"health.accommodate: {rest:.0%} of the fault channel F lies outside the range of B "
                               "(||(I - B B^+) F|| / ||F||), so the command correction B^+ F f_hat cancels only the "
-                              "rest of each fault", PartialAccommodationWarning, stacklevel=2)
+                              "rest of each fault", PartialAccommodationWarning, stacklevel=caller_stacklevel())
             if self.health.accommodate:
                 self._warn_of_command_ignoring_failures(topology)
         if self.collisions is not None and self.collisions.enabled:
@@ -778,7 +780,7 @@ class Scenario(Section):
                           "output does not depend on the command, so the correction B^+ F f_hat cannot act through "
                           "it and only winds the command up (to the flight layer's saturation); accommodation "
                           "can compensate a loss_of_effectiveness, or act through the other inputs",
-                          IneffectiveAccommodationWarning, stacklevel=3)
+                          IneffectiveAccommodationWarning, stacklevel=caller_stacklevel())
 
     def _warn_of_faults_below(self, threshold: DetectionThreshold, topology: Topology) -> None:
         """Warn (:class:`BelowThresholdWarning`) of additive faults whose peak |f| over the run stays below J_th.
@@ -801,7 +803,7 @@ class Scenario(Section):
                           f"detection threshold J_th = "
                           f"{threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own (only "
                           f"the estimate's transient overshoot, or the disturbance's share of J, can); "
-                          f"{threshold.explanation}", BelowThresholdWarning, stacklevel=3)
+                          f"{threshold.explanation}", BelowThresholdWarning, stacklevel=caller_stacklevel())
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:

@@ -35,7 +35,7 @@ import xarray as xr
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import BatchCouplingError, ScenarioError, SimulationError
+from wingwatch.errors import BatchCouplingError, ScenarioError, SimulationError, caller_stacklevel
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
@@ -342,9 +342,9 @@ class Simulation:
             warnings.warn(f"the estimation error system (eq. 14) is not Hurwitz on this graph (spectral abscissa "
                           f"{errors.spectral_abscissa():.4g} 1/s, not below 0 by more than rounding): the state "
                           "and fault estimates will not converge; check the gains (wingwatch design verifies "
-                          "them)", UnstableEstimatorWarning, stacklevel=3)
+                          "them)", UnstableEstimatorWarning, stacklevel=caller_stacklevel())
         elif reason := step_too_long(errors, self.dt):
-            warnings.warn(reason, UnstableEstimatorWarning, stacklevel=3)
+            warnings.warn(reason, UnstableEstimatorWarning, stacklevel=caller_stacklevel())
 
     def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None,
             variables: Collection[str] | None = None) -> xr.Dataset:
@@ -558,7 +558,7 @@ class _BatchRun:
             errors = ErrorSystem(self.estimator, topology)
             if errors.is_hurwitz() and (reason := step_too_long(errors, self.sim.dt)):
                 warnings.warn(f"at t = {t:.6g} s, on the graph over ({', '.join(topology.labels)}): {reason}",
-                              UnstableEstimatorWarning, stacklevel=2)
+                              UnstableEstimatorWarning, stacklevel=caller_stacklevel())
                 return
 
     def apply_communication(self, t: float) -> None:

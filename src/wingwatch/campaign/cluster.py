@@ -49,7 +49,7 @@ import warnings
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
-from wingwatch.errors import ClusterError, ScenarioError
+from wingwatch.errors import ClusterError, ScenarioError, caller_stacklevel
 from wingwatch.machine import available_cores
 
 __all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "EMBEDDED_CLUSTER_CONFIG", "default_workers", "local_cluster",
@@ -175,7 +175,7 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
             return _started_cluster(n_workers, "fork", death_timeout=timeout)
         except Exception as exc:  # noqa: BLE001 - whatever kept the forked workers from starting
             warnings.warn(f"the forked campaign workers did not start within {timeout:g} s ({exc}); "
-                          "spawning them instead", RuntimeWarning, stacklevel=2)
+                          "spawning them instead", RuntimeWarning, stacklevel=caller_stacklevel())
             method = "spawn"
     timeout = SPAWN_START_TIMEOUT if spawn_timeout is None else spawn_timeout
     try:

@@ -53,7 +53,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
-from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError
+from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError, caller_stacklevel
 from wingwatch.metrics import window_starts
 from wingwatch.scenario import RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, parse_scenario
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
@@ -127,7 +127,7 @@ def _current_name(node: dict, key: str, where: str) -> str:
     if new is None:
         return key
     warnings.warn(f"{where}: {key} is now called {new}; the sweep sets {new} (rename the path in the campaign "
-                  "file)", RenamedKeyWarning, stacklevel=4)
+                  "file)", RenamedKeyWarning, stacklevel=caller_stacklevel())
     return new
 
 
@@ -329,7 +329,7 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
                 reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
                 raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
         for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
-            warnings.warn(point_message(plan, point.index, message), category, stacklevel=2)
+            warnings.warn(point_message(plan, point.index, message), category, stacklevel=caller_stacklevel())
         if sim is not None:
             _check_metric_window(plan.campaign, point, sim)
 

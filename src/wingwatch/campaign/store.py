@@ -41,7 +41,7 @@ import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
 from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
-from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.errors import ScenarioError, SimulationError, caller_stacklevel
 from wingwatch.results import load_results, write_results
 
 __all__ = ["CampaignStore", "load_campaign_results", "campaign_warnings", "StoredWarning", "STATUS_OK",
@@ -196,7 +196,7 @@ class CampaignStore:
                           f"{', '.join(sorted(before))}, with wingwatch {current}: its runs may differ from those "
                           "already stored; each batch file records the version that computed it (attribute "
                           "wingwatch_version)",
-                          RuntimeWarning, stacklevel=4)
+                          RuntimeWarning, stacklevel=caller_stacklevel())
 
     def _unreadable_batches(self) -> list[Path]:
         """The batch files that cannot be opened, each named in a warning."""
@@ -210,7 +210,7 @@ class CampaignStore:
             except Exception as exc:  # noqa: BLE001 - HDF5's OSError for a truncated file, no status, ...
                 warnings.warn(f"{path} cannot be read ({type(exc).__name__}: {exc}): its runs will be run again "
                               f"and the file is renamed to {path.name}{UNREADABLE_SUFFIX}", RuntimeWarning,
-                              stacklevel=4)
+                              stacklevel=caller_stacklevel())
                 unreadable.append(path)
         return unreadable
 

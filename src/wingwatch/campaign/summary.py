@@ -29,7 +29,7 @@ from scipy import stats
 
 from wingwatch.campaign.batch import RATIO_VARIABLES
 from wingwatch.campaign.store import STATUS_FAILED, STATUS_MISSING, STATUS_OK
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ScenarioError, caller_stacklevel
 from wingwatch.report import ComparisonRow
 
 if TYPE_CHECKING:
@@ -84,7 +84,7 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
     if "," in versions:
         warnings.warn(f"the runs were computed by wingwatch {versions} (the campaign was resumed with another "
                       "version); each batch file's attribute wingwatch_version says which", RuntimeWarning,
-                      stacklevel=2)
+                      stacklevel=caller_stacklevel())
     ok = results["status"] == STATUS_OK
     out = {}
     for name in metric_names(results):
