@@ -1381,6 +1381,37 @@ def test_a_warning_some_batches_raise_is_reported_with_their_number_and_the_resu
     xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
 
 
+class BrokenPointError(RuntimeError):
+    """What :func:`warns_then_raises` raises."""
+
+
+def warns_then_raises(points: set, task):
+    """run_batch, except for a batch of one of ``points``: it warns, then raises before simulating."""
+    if task.point in points:
+        warnings.warn("an odd sweep point", OddPointWarning)
+        raise BrokenPointError("this point cannot be run today")
+    return run_batch(task)
+
+
+def test_a_batch_function_that_raises_fails_its_runs_and_keeps_the_warnings_it_raised(campaign_dir, cluster,
+                                                                                     tmp_path):
+    campaign = load_campaign(campaign_dir / "small.toml")
+    plan = plan_campaign(campaign)
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=3,
+                          batch_function=functools.partial(warns_then_raises, {1}))
+    results = load_campaign_results(tmp_path)
+    failed = results["status"].sel(point=1).values
+    assert (failed == STATUS_FAILED).all() and (results["status"].sel(point=0).values == STATUS_OK).all()
+    assert report.runs_failed == failed.size
+    assert all(kind == "BrokenPointError" for kind in results["error_type"].sel(point=1).values.ravel())
+    assert all("cannot be run today" in message for message in results["error_message"].sel(point=1).values.ravel())
+    odd = [w for w in report.warnings if w.category == "OddPointWarning"]
+    batches = sum(batch.point == 1 for batch in plan.batches(3))
+    assert [(w.message, w.count, w.batches) for w in odd] == [
+        (point_message(plan, 1, "an odd sweep point"), batches, batches)]
+    assert sum(row.count for row in campaign_warnings(tmp_path) if row.category == "OddPointWarning") == batches
+
+
 def test_resuming_reports_the_warnings_of_the_batches_written_before(campaign_dir, cluster, tmp_path):
     campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
     with pytest.raises(KeyboardInterrupt):

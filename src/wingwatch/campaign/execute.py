@@ -148,7 +148,7 @@ def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
 
 
 def _failed_batch(task: BatchTask, exc: BaseException) -> xr.Dataset:
-    """A batch whose task could not complete (e.g. it killed its worker every time)."""
+    """A batch whose task could not complete: it raised, or it killed its worker every time."""
     n = task.runs.size
     message = f"the batch's task failed on the cluster: {exc}"
     return xr.Dataset({"status": ("run", np.full(n, STATUS_FAILED, dtype=np.int8)),
@@ -191,8 +191,8 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         Called with each batch and its results after they are written.
     batch_function : callable
         What a worker runs per batch (default :func:`~wingwatch.campaign.batch.run_batch`); the
-        warnings it raises are recorded in the batch's results, as run_batch's own are (and lost
-        with them when it raises: the batch is then recorded as failed).
+        warnings it raises are recorded in the batch's results, as run_batch's own are; when it
+        raises, the batch's runs are recorded as failed with its error, and its warnings are kept.
 
     Raises
     ------
@@ -318,7 +318,9 @@ def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, v
 
     The result records the warnings ``batch_function`` raised outside its own
     recording (:func:`~wingwatch.campaign.batch.with_warnings`; run_batch
-    records its own), so that the worker shows none. Raises
+    records its own), so that the worker shows none; a ``batch_function``
+    that raises gives a failed batch (:func:`_failed_batch`) that still
+    records the warnings raised before. Raises
     :class:`~wingwatch.errors.ClusterError` instead on a worker whose
     :func:`~wingwatch.campaign.batch.code_version` is not ``version`` (the
     client's): one that joined after
@@ -332,7 +334,10 @@ def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, v
                            "worker and resume")
     started, started_cpu = time.perf_counter(), time.thread_time()
     with recorded_warnings() as raised:
-        result = batch_function(task)
+        try:
+            result = batch_function(task)
+        except Exception as exc:  # noqa: BLE001 - recorded as the batch's failure, with the warnings it raised
+            result = _failed_batch(task, exc)
     wall, cpu = time.perf_counter() - started, time.thread_time() - started_cpu
     return with_warnings(result, raised), wall, cpu
 
