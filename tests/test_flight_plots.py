@@ -245,13 +245,6 @@ def test_mp4_without_ffmpeg_and_bad_suffix_are_refused(flight, tmp_path):
             fp.animate(flight, tmp_path / "flight.mp4")
 
 
-def test_grouped_event_labels():
-    marks = [(30.0, "F1", "fault"), (31.1, "F1", "detection"), (100.0, "F3", "link loss"),
-             (140.0, "F3", "link restored"), (200.0, "F1", "fault"), (201.0, "F2", "fault"), (202.0, None, "redesign")]
-    assert fp._grouped_labels(marks, 4.0) == [(31.1, "F1 fault, detection"), (100.0, "F3 link loss"),
-                                              (140.0, "F3 link restored"), (202.0, "F1, F2 fault, redesign")]
-
-
 def test_animation_view_follows_a_formation_on_a_long_track(flight):
     """Stretched along x by 100 m/s (slot errors unchanged), the track is far wider than the formation."""
     stretched = flight.assign(pos_x=flight["pos_x"] + 100.0 * flight["time"])

@@ -114,7 +114,7 @@ __all__ = [
     "shown_agents", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label", "new_figure",
-    "finish_figure", "save_and_clear",
+    "finish_figure", "save_and_clear", "mark_times",
 ]
 
 RunSelection = int | Literal["band"]
@@ -1037,6 +1037,28 @@ def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark]) -> None:
     if any(labelled.values()):  # lay the figure out first: the labels are placed by the panels' drawn widths
         panels[0].ax.get_figure().get_layout_engine().execute(panels[0].ax.get_figure())
     _add_headroom({ax: _label_marks(ax, marks) for ax, marks in labelled.items()})
+
+
+def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = ()) -> None:
+    """Mark one run's fault onsets and events on time axes that each show every UAV (a flight figure's panels).
+
+    The lines and labels of the paper figures (:data:`MARK_STYLE`, labels
+    staggered where they would overlap, headroom above the data); an onset is
+    labelled "F1 fault", since no panel is a single UAV's. Labels go on the
+    axes in ``labelled`` only.
+
+    Parameters
+    ----------
+    axes : sequence of matplotlib Axes
+        Panels with time (s) on x, of a figure with a layout engine.
+    ds : xarray.Dataset
+        Results of one run (:func:`one_run`).
+    labelled : sequence of matplotlib Axes
+        Those of ``axes`` that carry the labels (the top panel, say).
+    """
+    agents = [str(agent) for agent in ds["agent"].values] if "agent" in ds.coords else []
+    marks = [replace(mark, text="fault") if mark.kind == "fault onset" else mark for mark in _marks(ds, agents)]
+    _mark_events([_Panel(ax, None, labelled=any(ax is other for other in labelled)) for ax in axes], marks)
 
 
 def _mark_line(panel: _Panel, mark: _Mark) -> None:

@@ -37,7 +37,9 @@ link lost, fault onset, departure; a hollow square where a link is restored);
 in the formation panels and the animation, each UAV's status at that time
 (:func:`uav_status`). The ground axes are the flight layer's ground frame
 (``pos_x``, ``pos_y``; the heading is measured from +x towards +y), not the
-states X, Y of the linearised model of the paper's Figs. 9-10.
+states X, Y of the linearised model of the paper's Figs. 9-10. The time
+plots mark fault onsets, detections and the other events with the paper
+figures' lines and labels (:func:`wingwatch.plots.mark_times`).
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import (MARK_STYLE, OKABE_ITO, TIME_LABEL, FigureJob, event_label, event_table,
-                             finish_figure, marked_events, new_figure, one_run, scenario_section, shown_agents, style, write_figures)
+from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_table, finish_figure, mark_times, new_figure,
+                             one_run, scenario_section, shown_agents, style, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
@@ -244,45 +246,6 @@ def _mark_handle(status: str, hollow: bool, label: str) -> Line2D:
     """Legend entry of a status marker, in grey (the colour is the UAV's)."""
     return Line2D([], [], linestyle="none", marker=STATUS_MARKERS[status], markersize=7, label=label,
                   markerfacecolor="white" if hollow else "#9A9A9A", markeredgecolor="#333333")
-
-
-def _mark_times(ax: Axes, ds: xr.Dataset, labelled: bool) -> None:
-    """Lines at fault onsets, detections and the other events (:func:`wingwatch.plots.marked_events`), styled
-    as the paper figures' (:data:`wingwatch.plots.MARK_STYLE`).
-
-    With ``labelled``, each line is labelled at the top; the labels of lines
-    closer than 2 % of the record are joined, right of the group's last line.
-    """
-    times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
-    faults = [(float(t), name, "fault") for name, t in zip(names, onsets) if np.isfinite(t)]
-    events = marked_events(ds)
-    lines = {(t, "fault onset") for t, _, _ in faults} | {(t, "detection" if what == "detection" else "event")
-                                                            for t, _, what in events}
-    for t, kind in sorted(line for line in lines if times[0] <= line[0] <= times[-1]):
-        ax.axvline(t, label=kind, zorder=1.5, **MARK_STYLE[kind])  # as in every figure of wingwatch.plots
-    if not labelled:
-        return
-    marks = sorted((mark for mark in faults + events if mark[2] and times[0] <= mark[0] <= times[-1]),
-                   key=lambda mark: mark[0])
-    for t, text in _grouped_labels(marks, 0.02 * np.ptp(times)):
-        ax.annotate(text, (t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -3),
-                    textcoords="offset points", rotation=90, ha="left", va="top", fontsize=7.5, color=NEUTRAL)
-
-
-def _grouped_labels(marks: Sequence[tuple[float, str | None, str]], gap: float) -> list[tuple[float, str]]:
-    """(time, label) of sorted (time, agent, what) marks, those closer than ``gap`` to the previous one joined at
-    the later time into one label (:func:`wingwatch.plots.event_label`).
-
-    >>> _grouped_labels([(30.0, "F1", "fault"), (31.1, "F1", "detection"), (100.0, "F3", "link loss")], 4.0)
-    [(31.1, 'F1 fault, detection'), (100.0, 'F3 link loss')]
-    """
-    groups: list[tuple[float, list[tuple[str | None, str]]]] = []
-    for t, agent, text in marks:
-        if groups and t - groups[-1][0] < gap:
-            groups[-1] = (t, [*groups[-1][1], (agent, text)])
-        else:
-            groups.append((t, [(agent, text)]))
-    return [(t, event_label(events)) for t, events in groups]
 
 
 def _record(times: np.ndarray, t: float) -> int:
@@ -522,10 +485,10 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
         for ax in (top, bottom):
             if tolerance is not None:
                 ax.axhline(tolerance, color=NEUTRAL, linewidth=0.8, linestyle="-.", label=f"{tolerance:g} m")
-            _mark_times(ax, ds, labelled=ax is top)
         top.set_ylabel(r"slot error $|e_F|$ (m)")
         bottom.set_ylabel(r"$|e_F|$ (m), log scale")
         bottom.set_xlabel(TIME_LABEL)
+        mark_times([top, bottom], ds, labelled=[top])
         return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", caption)
 
 
@@ -580,8 +543,6 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
             top.plot(times, distance[:, j], label=_label(names[j], onsets[j]), gid=f"distance {names[j]}", **line)
             bottom.plot(times, reward[:, j], gid=f"reward {names[j]}", **line)
         _distance_levels(top, levels)
-        for ax in (top, bottom):
-            _mark_times(ax, ds, labelled=ax is top)
         bottom.axhline(0.0, color=NEUTRAL, linewidth=0.6)
         top.set_ylim(0.0, None if levels is None else 1.12 * levels["r_max"])
         bottom.set_ylim(-1.1, 1.1)
@@ -589,6 +550,7 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         top.set_ylabel("distance to nearest UAV (m)")
         bottom.set_ylabel("collision reward")
         bottom.set_xlabel(TIME_LABEL)
+        mark_times([top, bottom], ds, labelled=[top])
         return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption)
 
 
