@@ -222,6 +222,40 @@ def test_in_formation_pass_equals_the_general_reference_pass(per_uav_wind, colli
         assert regular[0].extra["reward"][:, :2].min() < 0.0  # UAVs inside r_desire: pushed apart
 
 
+def _slot_errors_of_eq_1(flight, block) -> tuple[np.ndarray, np.ndarray]:
+    """e_F = P_L + R(psi_L) o_i - P_i (m, ground x and y) of every UAV from the recorded positions and headings."""
+    x, y, psi = (block.extra[name] for name in ("pos_x", "pos_y", "heading"))  # (time, run, agent)
+    forward, left = flight.offsets[:, 0], flight.offsets[:, 1]
+    c, s = np.cos(psi[..., :1]), np.sin(psi[..., :1])
+    return x[..., :1] + forward * c - left * s - x, y[..., :1] + forward * s + left * c - y
+
+
+@pytest.mark.parametrize("case", ["link cut in a turn", "collision avoidance", "nominal"])
+def test_the_recorded_slot_error_is_eq_1_s_against_the_leader_s_true_state(case):
+    """A follower that lost its leader's broadcast steers to a predicted slot, and one avoiding a neighbour to a
+    shifted one; what is recorded is still e_F of eq. 1, the error to its slot of the leader as it really flies
+    (it was the error to the point steered to: small through a link loss, then a jump of many metres when the
+    broadcast came back)."""
+    collision = case == "collision avoidance"
+    config = FlightConfig(formation={"shape": "v", "spacing": 10.0}, initial_offset=(-20.0, 10.0),
+                          initial_position_spread=6.0 if collision else 0.0,
+                          leader_path={"kind": "turn", "turn_rate_deg_s": 4.0, "turn_start": 5.0},
+                          collision={"enabled": collision, "r_min": 2.0, "r_desire": 8.0, "r_max": 12.0})
+    flight = config.build(5)
+    flight.reset(2, 5, 1, ActuatorBank({}, 2, 5, 1), [np.random.default_rng(r) for r in range(2)])
+    start = flight.advance(np.arange(300) * 0.01, 0.01, None)  # the UAVs closing on their slots, 6 m apart
+    if case == "link cut in a turn":
+        flight.leader_link[1, 3] = False
+    for block in (start, flight.advance(3.0 + np.arange(3000) * 0.01, 0.01, None)):
+        ex, ey = _slot_errors_of_eq_1(flight, block)
+        np.testing.assert_allclose(block.extra["slot_error_x"][..., 1:], ex[..., 1:], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(block.extra["slot_error_y"][..., 1:], ey[..., 1:], rtol=0, atol=1e-9)
+        along, cross = block.extra["slot_error_along"], block.extra["slot_error_cross"]
+        np.testing.assert_allclose(np.hypot(along, cross)[..., 1:], np.hypot(ex, ey)[..., 1:], rtol=0, atol=1e-9)
+    drift = np.hypot(ex, ey)[-1, 1, 3]
+    assert drift > 5.0 if case == "link cut in a turn" else drift < 1.0  # F3 of run 1 flew on its prediction
+
+
 def _true_slot_distance(flight, block, follower):
     s = flight.state()
     psi = s["heading"][0, 0]

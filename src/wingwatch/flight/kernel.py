@@ -128,11 +128,45 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
                          speed, gp[0], gp[2] != 0.0)
     if gp[3] != 0.0:
         u += c * say - s * sax
-    ex, ey = sx - x, sy - y
-    along = ex * ux + ey * uy
+    ex, ey, along, cross = _slot_error(sx, sy, ux, uy, x, y)
     airspeed_needed = math.sqrt((svx - wx) ** 2 + (svy - wy) ** 2)
     speed_cmd = _clip(airspeed_needed + gp[4] * along, gp[6], gp[7])
-    return u, speed_cmd, ex, ey, along, ey * ux - ex * uy
+    return u, speed_cmd, ex, ey, along, cross
+
+
+@numba.njit(cache=True, nogil=True)
+def _slot_error(sx, sy, ux, uy, x, y):
+    """Error (m) from a UAV at (x, y) to a reference point (sx, sy) moving along (ux, uy): ground x, y, along, left."""
+    ex, ey = sx - x, sy - y
+    return ex, ey, ex * ux + ey * uy, ey * ux - ex * uy
+
+
+@numba.njit(cache=True, nogil=True)
+def _true_slot_errors(lane_data, info, link, mode, slots, n_agents, collisions):
+    """Slot errors e_F of eq. 1 against the slot of the leader's true state, for the followers whose guidance
+    steered to another point: a leader predicted from its last broadcast (link lost) or a slot shifted to avoid
+    a collision (every follower, with collision handling on).
+
+    Followers of a departed leader keep the slot errors of their reference:
+    they fly in formation on its predicted state, and the true position of a
+    leader heading home is no formation's.
+    """
+    d = lane_data
+    for r in range(info.shape[0]):
+        leader = r * n_agents
+        if mode[leader] != _FORMATION:
+            continue
+        lx, ly, lc, ls, lv, lw, lvx, lvy = _leader_fields(info, r)
+        for lane in range(leader + 1, leader + n_agents):
+            if mode[lane] != _FORMATION or (link[lane] and not collisions):
+                continue
+            sx, sy, svx, svy, _, _, fx, fy = _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy,
+                                                             slots[lane, 0], slots[lane, 1], 0.0, 0.0)
+            rel_x, rel_y = svx - fx, svy - fy
+            slot_speed = math.sqrt(rel_x * rel_x + rel_y * rel_y)
+            ux, uy = (rel_x / slot_speed, rel_y / slot_speed) if slot_speed > 1e-9 else (d[_LC, lane], d[_LS, lane])
+            d[_GX, lane], d[_GY, lane], d[_GA, lane], d[_GC, lane] = _slot_error(sx, sy, ux, uy, d[_LX, lane],
+                                                                                 d[_LY, lane])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -618,6 +652,8 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
             _off_formation(special[q], d, mode, escape, ep, gp)
         j = record_slot[k]
         if j >= 0:
+            if collisions or not in_formation:
+                _true_slot_errors(d, info, link, mode, slots, n_agents, collisions)
             _record(extra, j, d, collisions, reward, nearest)
         if collisions:
             n_contacts[0] = min(n_current, contacts.shape[0])

@@ -733,8 +733,8 @@ def _camera(ds: xr.Dataset, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, f
     The centre is that of the box round the leader and the followers' slots
     (P + e_F; none once departed), the half-width 1.5 times the distance of
     the farthest slot from the leader (its 90th percentile over the records,
-    so that a transient, such as a slot dead-reckoned during a link loss,
-    does not zoom out the whole animation; 30 m at least). None (show the
+    so that a short stretch far out does not zoom out the whole animation;
+    30 m at least). None (show the
     whole track) when the track is less than six times that wide, or the
     results have no slot errors to place the slots.
     """
