@@ -30,10 +30,25 @@ def short_scenario(tmp_path):
     return path
 
 
+def _number(written):
+    """A metric as metrics.json writes it (standard JSON: null for NaN, "inf" for an infinity) as a float."""
+    return float("nan") if written is None else float(written)
+
+
+def _standard_json(text: str):
+    """``text`` parsed as standard JSON: NaN, Infinity and -Infinity (Python's extensions) refused."""
+    def refuse(constant):
+        raise ValueError(f"{constant} is not standard JSON")
+
+    return json.loads(text, parse_constant=refuse)
+
+
 def test_run_writes_results_and_metrics(short_scenario, tmp_path):
     out = tmp_path / "out"
     result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "--quiet", "--no-figures"])
     assert result.exit_code == 0, result.output
+    assert _standard_json((out / "metrics.json").read_text())["fault_estimation"]["L"]["f1"]["convergence_time"] \
+        is None  # NaN: no fault, the leader's channel has no convergence time
     with xr.open_dataset(out / "results.nc", engine="h5netcdf") as ds:
         assert set(ds.data_vars) >= {"x", "x_hat", "f", "f_hat", "d", "u", "y"}
         assert ds.attrs["seed"] == 2021 and "paper_wind" in ds.attrs["scenario"]
@@ -52,7 +67,7 @@ def test_run_writes_results_and_metrics(short_scenario, tmp_path):
             written = metrics["fault_estimation"][agent][fault]
             assert written.keys() == values.keys()
             for name, value in values.items():
-                np.testing.assert_array_equal(written[name], value, err_msg=f"{agent} {fault} {name}")
+                np.testing.assert_array_equal(_number(written[name]), value, err_msg=f"{agent} {fault} {name}")
     assert metrics["fault_estimation"]["F1"]["f1"]["window_start"] == 15.0  # F1's onset 10 s + 5 s
     assert metrics["fault_estimation"]["F1"]["f1"]["fault_scale"] == 2.0  # Table 1: a step of 2.0
 

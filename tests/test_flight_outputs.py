@@ -147,7 +147,7 @@ def test_scenario_file_through_wingwatch_run_and_animate(tmp_path):
     result = runner.invoke(app, ["run", str(scenario), "--out", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert metrics["flight"]["agents"]["F2"]["settling_time_s"] == float("inf")  # locked, then the turn
+    assert metrics["flight"]["agents"]["F2"]["settling_time_s"] == "inf"  # locked, then the turn (standard JSON)
     assert metrics["flight"]["agents"]["F1"]["settling_time_s"] < 30.0
     assert (tmp_path / "out" / "figures" / "flight_trajectories.png").is_file()
     gif = tmp_path / "out" / "flight.gif"

@@ -196,11 +196,35 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     events = _event_rows(single)  # printed: the run of the metrics and figures; metrics.json: every run's
     metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row))
                          for row in _event_rows(single, every_run=True)]
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=True), encoding="utf-8")
+    (out_dir / "metrics.json").write_text(json.dumps(standard_json(metrics), indent=2, allow_nan=False),
+                                          encoding="utf-8")
     written = _figures(single, out_dir) if figures else []
     if not quiet:
         _print_summary(scenario.name, metrics, out_dir, written, events)
     return ds, metrics
+
+
+def standard_json(value):
+    """``value`` with what standard JSON cannot hold replaced: NaN (no value) by null, an infinity by "inf" or "-inf".
+
+    Python's json writes NaN and Infinity, which other readers (JavaScript,
+    jq, most JSON libraries) refuse; an infinite metric keeps its meaning
+    (a slot error that never settles, say) as a string that
+    ``float()`` reads back.
+
+    >>> standard_json({"rmse": float("nan"), "settle": [float("inf"), -float("inf"), 1.5], "agent": "F1"})
+    {'rmse': None, 'settle': ['inf', '-inf', 1.5], 'agent': 'F1'}
+    """
+    if isinstance(value, dict):
+        return {key: standard_json(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [standard_json(item) for item in value]
+    if isinstance(value, float):
+        if value != value:
+            return None
+        if value in (float("inf"), -float("inf")):
+            return "inf" if value > 0 else "-inf"
+    return value
 
 
 def _extra_metrics(ds) -> dict:
