@@ -221,6 +221,15 @@ def test_animate_refuses_a_run_not_in_the_results_and_a_bad_output(results_file,
     assert not gif.exists()
 
 
+def test_animate_names_a_file_that_is_not_results(results_file, tmp_path):
+    """metrics.json given instead of results.nc: xarray's advice to install IO backends was shown."""
+    metrics = results_file.parent / "metrics.json"
+    result = runner.invoke(app, ["animate", str(metrics), "--out", str(tmp_path / "a.gif")])
+    assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+    assert "it is not a netCDF file of results" in result.output and "metrics.json" in result.output
+    assert "IO backends" not in result.output and "installing" not in result.output
+
+
 def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collisions(tmp_path):
     from wingwatch.scenario import builtin_scenario_path
 

@@ -42,7 +42,7 @@ def test_unreadable_files_are_named(tmp_path):
         load_results(tmp_path / "missing.nc")
     broken = tmp_path / "broken.nc"
     broken.write_bytes(b"CDF\x01 not really netCDF")
-    with pytest.raises(SimulationError, match="cannot read results file .*broken.nc"):
+    with pytest.raises(SimulationError, match="cannot read results file .*broken.nc: it is not a netCDF file"):
         load_results(broken)
 
 

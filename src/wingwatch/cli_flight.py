@@ -15,17 +15,6 @@ from wingwatch.errors import WingwatchError
 __all__ = ["register"]
 
 
-def _load(results: Path):
-    import xarray as xr
-
-    if not results.is_file():
-        raise WingwatchError(f"results file {str(results)!r} does not exist")
-    try:
-        return xr.load_dataset(results)
-    except (OSError, ValueError) as error:
-        raise WingwatchError(f"cannot read results file {str(results)!r} as netCDF: {error}") from None
-
-
 def animate_command(
     results: Path = typer.Argument(..., help="Results file (netCDF) written by `wingwatch run`."),
     out: Path = typer.Option(..., "--out", "-o", help="Output animation, .gif (or .mp4 with ffmpeg)."),
@@ -37,9 +26,10 @@ def animate_command(
     """Animate the formation flight of RESULTS; faulty UAVs turn red at their fault onset."""
     from wingwatch.cli import _check_writable, _user_errors
     from wingwatch.flight.plots import animate
+    from wingwatch.results import load_results
 
     with _user_errors():
-        dataset = _load(results)
+        dataset = load_results(results)
         n_runs = dataset.sizes.get("run", 1)
         if not 0 <= run < n_runs:
             raise WingwatchError(f"--run {run} is not in {results}: it holds {n_runs} run(s), 0..{n_runs - 1}")

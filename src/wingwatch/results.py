@@ -111,7 +111,8 @@ def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset
         with xr.open_dataset(path, engine="netcdf4") as ds:
             ds = ds.load()
     except (OSError, ValueError) as exc:
-        raise SimulationError(f"cannot read results file {path}: {exc}") from None
+        raise SimulationError(f"cannot read results file {path}: it is not a netCDF file of results ({exc}); "
+                              "wingwatch run writes one as results.nc") from None
     missing = [name for name in required if name not in ds.variables]
     if missing:
         raise SimulationError(f"results file {path} lacks variable(s) {', '.join(missing)} "
