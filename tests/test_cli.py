@@ -79,6 +79,20 @@ def test_seed_option_changes_the_draws(short_scenario, tmp_path):
     with xr.open_dataset(tmp_path / "1" / "results.nc") as a, xr.open_dataset(tmp_path / "2" / "results.nc") as b:
         assert a.attrs["seed"] == 1 and b.attrs["seed"] == 2
         assert not (a.d.values == b.d.values).all()
+        # the stored scenario is the one simulated: the file's text said seed = 2021
+        assert json.loads(a.attrs["scenario"])["seed"] == 1 and json.loads(b.attrs["scenario"])["seed"] == 2
+    same = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "same"), "--seed", "2021", "-q",
+                               "--no-figures"])
+    assert same.exit_code == 0, same.output
+    with xr.open_dataset(tmp_path / "same" / "results.nc") as ds:
+        assert ds.attrs["scenario"] == short_scenario.read_text()  # unchanged by the override: the file's text
+
+
+def test_seeds_is_refused_for_a_scenario_other_than_paper(short_scenario, tmp_path):
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "o"), "--seeds", "5", "-q"])
+    assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+    assert "--seeds is for 'wingwatch run paper' only" in result.output and "runs = N" in result.output
+    assert not (tmp_path / "o").exists()
 
 
 def test_check_accepts_and_refuses(short_scenario, tmp_path):

@@ -167,7 +167,9 @@ def test_file_errors(tmp_path):
 def test_seed_override_keeps_everything_else():
     scenario = load_scenario("paper_wind")
     other = scenario.with_overrides(seed=5)
-    assert other.seed == 5 and other.faults == scenario.faults and other.source_text == scenario.source_text
+    assert other.seed == 5 and other.faults == scenario.faults and other.source_dir == scenario.source_dir
+    assert other.source_text == ""  # the file's text says seed = 2021: the results carry the JSON of seed 5
+    assert scenario.with_overrides(seed=scenario.seed).source_text == scenario.source_text  # nothing changed
 
 
 def test_a_sweep_over_graph_edges_replaces_the_preset():

@@ -320,6 +320,10 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
     console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'}{written}", markup=False)
 
 
+#: Seeds per case of the campaign that ``wingwatch run paper`` runs by default.
+PAPER_SEEDS = 100
+
+
 @app.command()
 def run(
     scenario: Annotated[str, typer.Argument(help="scenario TOML file, a built-in name, or 'paper' for both paper cases")],
@@ -327,16 +331,21 @@ def run(
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bars or tables")] = False,
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="write PNG and PDF figures")] = True,
-    seeds: Annotated[int, typer.Option(help="for 'paper': also run this many seeds of both cases as a campaign "
-                                            "and quote mean and spread in comparison.md (0: skip)", min=0)] = 100,
+    seeds: Annotated[Optional[int], typer.Option(
+        help=f"for 'paper' only: also run this many seeds of both cases as a campaign and quote mean and spread "
+             f"in comparison.md (0: skip; default {PAPER_SEEDS})", min=0, show_default=False)] = None,
 ) -> None:
     """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
     from wingwatch.scenario import load_scenario
 
     with _user_errors() as show_once:
         if scenario == "paper":
-            _run_paper(out, seed, quiet, figures, seeds, show_once)
+            _run_paper(out, seed, quiet, figures, PAPER_SEEDS if seeds is None else seeds, show_once)
             return
+        if seeds is not None:
+            raise WingwatchError(f"--seeds is for 'wingwatch run paper' only, not {scenario!r}: for several "
+                                 "seeds of a scenario set [simulation] runs = N (one batch, run r drawing from "
+                                 "the streams (seed, r)), or run it as a campaign (wingwatch campaign run)")
         loaded = load_scenario(scenario)
         if seed is not None:
             loaded = loaded.with_overrides(seed=seed)

@@ -831,10 +831,19 @@ class Scenario(Section):
         return json.dumps(self.model_dump(mode="json"), indent=1)
 
     def with_overrides(self, **changes) -> "Scenario":
-        """A copy with top-level fields replaced (for example ``seed``), re-validated."""
+        """A copy with top-level fields replaced (for example ``seed``), re-validated.
+
+        The copy keeps its file's text only if the changes leave the scenario
+        as the file gives it: else the results would carry a text that
+        differs from what was simulated (the seed of ``wingwatch run
+        --seed``, a campaign's swept values), and they carry the copy's JSON
+        rendering instead (:meth:`to_toml_comment`).
+        """
         data = self.model_dump()
         data.update(changes)
-        return parse_scenario(data, source_text=self.source_text, source_dir=self.source_dir)
+        changed = parse_scenario(data, source_dir=self.source_dir)
+        same = changed.model_dump() == self.model_dump()
+        return changed.model_copy(update={"source_text": self.source_text}) if same else changed
 
 
 def _named(where: str, build):

@@ -180,8 +180,7 @@ def collision_distances(ds: xr.Dataset, collision=None) -> dict[str, float] | No
         or its JSON rendering) is read when ``collision`` is not given.
     collision : CollisionConfig or mapping, optional
         The ``[flight.collision]`` settings, which take precedence: results of
-        a Simulation built in Python carry no scenario, and a scenario changed
-        by ``with_overrides`` still carries its file's text.
+        a Simulation built in Python carry no scenario.
 
     Returns
     -------
