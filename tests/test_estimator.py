@@ -69,7 +69,24 @@ def test_hinf_norm_against_frequency_sweep_and_python_control():
     sys = control.ss(Ak, est.E1, est.Cf, np.zeros((1, 2)))
     mag = np.abs(control.frequency_response(sys, omega).complex).reshape(2, -1)
     assert norm == pytest.approx(np.sqrt((mag ** 2).sum(axis=0)).max(), rel=1e-4)
-    assert abs(peak) == pytest.approx(omega[np.argmax(sweep)], abs=0.05)
+    assert peak == pytest.approx(omega[np.argmax(sweep)], abs=0.05)  # real system: the peak at w >= 0
+
+
+def test_a_real_system_peaks_at_a_positive_frequency_a_complex_one_where_it_does():
+    """The paper's mode matrices peaked at -33.5 rad/s (the bisection's midpoints come in pairs +-w); a real
+    system's gain is even in w. 1 / (s + 1 + 2j) is not: its peak is at w = -2 only."""
+    est = paper_estimator()
+    for lam in (0.0, 2.0, 4.0):
+        norm, peak = hinf_norm(est.mode_matrix(lam), est.E1, est.Cf)
+        assert peak > 0 and peak == pytest.approx(33.5, abs=0.1)
+    norm, peak = hinf_norm([[-1.0 - 2.0j]], [[1.0]], [[1.0]])
+    assert norm == pytest.approx(1.0, rel=1e-7) and peak == pytest.approx(-2.0, abs=1e-3)
+
+
+def test_the_report_prints_the_graph_s_zero_eigenvalue_and_real_poles_without_rounding():
+    text = ErrorSystem(paper_estimator(), Topology.paper_both_way()).report()
+    assert "lambda = 0: poles [-83.799, -74.342, -10.522, -6.673+33.235j, -6.673-33.235j]" in text
+    assert "e-15" not in text and "+0.000j" not in text and "at 33.5 rad/s" in text
 
 
 def test_hinf_norm_closed_form_second_order():

@@ -375,10 +375,27 @@ class ErrorSystem:
     def report(self) -> str:
         """A readable multi-line summary: modes, poles, norms, degeneracies."""
         lines = [f"error system: {len(self.eigenvalues)} modes of size {self.estimator.A1.shape[0]}"]
+        graph_scale = float(np.max(np.abs(self.eigenvalues), initial=0.0))
         for mode in self.modes():
-            poles = ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in sorted(mode.poles, key=lambda z: z.real))
-            lines.append(f"  lambda = {mode.eigenvalue.real:.4g}{mode.eigenvalue.imag:+.4g}j: "
+            pole_scale = float(np.max(np.abs(mode.poles), initial=0.0))
+            poles = ", ".join(_complex_text(p, pole_scale, ".3f") for p in sorted(mode.poles, key=lambda z: z.real))
+            lines.append(f"  lambda = {_complex_text(mode.eigenvalue, graph_scale, '.4g')}: "
                          f"poles [{poles}], |T_wef|_inf = {mode.hinf:.4g} at {mode.peak_frequency:.3g} rad/s")
         lines.append(f"Hurwitz: {self.is_hurwitz()} (spectral abscissa {self.spectral_abscissa():.4g})")
         lines.extend(f"warning: {m}" for m in self.estimator.warnings_)
         return "\n".join(lines)
+
+
+def _complex_text(z: complex, scale: float, form: str) -> str:
+    """``z`` in ``form`` without its rounding: a part below 1e-12 ``scale`` is 0, a zero imaginary part left out.
+
+    A Laplacian's eigenvalue 0 is computed as about -1e-15, and a real pole
+    as x+0j.
+
+    >>> _complex_text(complex(-1.017e-15, 0.0), 4.0, ".4g"), _complex_text(complex(-6.673, 33.235), 84.0, ".3f")
+    ('0', '-6.673+33.235j')
+    """
+    tiny = 1e-12 * max(scale, 1.0)
+    real = 0.0 if abs(z.real) < tiny else z.real
+    imaginary = 0.0 if abs(z.imag) < tiny else z.imag
+    return f"{real:{form}}" if imaginary == 0.0 else f"{real:{form}}{imaginary:+{form}}j"

@@ -81,7 +81,9 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
     norm : float
         sup over w of the largest singular value of G(j w).
     peak_frequency : float
-        A frequency (rad/s) where the supremum is attained (to ``rel_tol``).
+        A frequency (rad/s) where the supremum is attained (to ``rel_tol``);
+        for a real system, whose gain is even in w, the one >= 0. A complex
+        system (a mode of a directed graph) may peak at a negative frequency.
 
     Examples
     --------
@@ -94,6 +96,13 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=complex)) for M in (A, B, C))
     m, p = B.shape[1], C.shape[0]
     D = np.zeros((p, m), dtype=complex) if D is None else np.atleast_2d(np.asarray(D, dtype=complex))
+    norm, peak = _hinf_bisection(A, B, C, D, rel_tol, max_iter)
+    real = not any(np.any(M.imag) for M in (A, B, C, D))
+    return norm, abs(peak) if real else peak
+
+
+def _hinf_bisection(A, B, C, D, rel_tol: float, max_iter: int) -> tuple[float, float]:
+    """:func:`hinf_norm` of complex matrices: the norm and a frequency of the peak, of either sign."""
     poles = np.linalg.eigvals(A)
     if np.max(poles.real) >= 0:
         return float("inf"), float(abs(poles[np.argmax(poles.real)].imag))
