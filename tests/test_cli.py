@@ -399,6 +399,18 @@ def test_a_metric_without_a_value_shows_as_in_the_batch_table():
     assert "nan" not in text and " - " in text and "inf" in text  # inf: never converged, a value
 
 
+def test_a_narrow_terminal_wraps_the_tables_numbers_rather_than_cutting_them_short():
+    """A run with a fault of amplitude 1e160 printed its mean error as "-2.86e+1…" in an 80-column terminal."""
+    from wingwatch.cli import _fault_table
+
+    values = {"rmse": 1.234e160, "max_abs_error": 5.678e160, "mean_error": -2.86e160,
+              "relative_mean_error_pct": 12.5, "convergence_time": float("inf")}
+    console = Console(record=True, width=60)
+    console.print(_fault_table("case", {"runs": 1, "fault_estimation": {"F1": {"f1": values}}}))
+    text = console.export_text()
+    assert "…" not in text and text.count("160") == 3  # each exponent whole, on the cell's second line
+
+
 def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_message_alone():
     """run paper shows each case's advice when it builds the case, then its seed campaign checks the same
     scenarios as sweep points: the advice came a second time, prefixed with the point."""

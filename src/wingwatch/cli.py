@@ -282,7 +282,7 @@ def _fault_table(name: str, metrics: dict) -> Table:
     table = Table(title=f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)"
                         + (f"\n{which}" if which else ""))
     for column in ("agent", "fault") + tuple(heading for heading, _, _ in FAULT_COLUMNS):
-        table.add_column(escape(column), justify="right")
+        table.add_column(escape(column), justify="right", overflow="fold")  # a number is never cut short
     for agent, per_fault in (spread or metrics["fault_estimation"]).items():
         for fault, values in per_fault.items():
             cells = [_spread_cell(values[key], form, metrics["runs"]) if spread else _value_cell(values[key], form)
@@ -312,7 +312,7 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
         others = "; every run's in metrics.json and results.nc" if metrics.get("runs", 1) > 1 else ""
         listing = Table(title=f"{name}: events (run {events[0][1]}{others})")
         for column in ("t [s]", "UAV", "event", "detail"):
-            listing.add_column(escape(column), justify="left")
+            listing.add_column(escape(column), justify="left", overflow="fold")
         for time, _, agent, kind, detail in events:
             listing.add_row(f"{time:.6g}", *map(escape, (agent, kind, detail)))
         Console().print(listing)

@@ -163,7 +163,7 @@ def summarize_command(
     written += _paper_rows(summary, out)
     table = Table(title=f"{escape(results.attrs['campaign'])}: statistics over runs ({confidence:.0%} CI of the mean)")
     for column in ("point", "agent", "fault", "metric", "n", "mean", "std", "q05", "q50", "q95", "CI"):
-        table.add_column(column, justify="left" if column in ("point", "metric") else "right")
+        table.add_column(column, justify="left" if column in ("point", "metric") else "right", overflow="fold")
     for row in render_summary_table(summary):
         table.add_row(*map(escape, row))
     Console(width=200).print(table)

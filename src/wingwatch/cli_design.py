@@ -68,7 +68,7 @@ def _comparison_table(comparison) -> Table:
     table = Table(title=f"designs compared on {escape(comparison.where)}")
     table.add_column("quantity")
     for s in comparison.summaries:
-        table.add_column(escape(s.name), justify="right")
+        table.add_column(escape(s.name), justify="right", overflow="fold")
     rows = [("slowest pole real part (1/s)", lambda s: f"{s.spectral_abscissa:.4g}"),
             ("fastest pole |s| (rad/s)", lambda s: f"{s.fastest_pole:.4g}"),
             ("H-inf norm w=[d; df/dt] -> e_f", lambda s: f"{s.hinf_norm:.4g}"),
