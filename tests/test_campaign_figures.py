@@ -20,7 +20,7 @@ from scipy import stats
 
 import wingwatch.plots
 from wingwatch.campaign.batch import RATIO_VARIABLES
-from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, metric_label,
+from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, _bin_edges, metric_label,
                                         paper_campaign_rows, summarize, sweep_axis, write_summary_figures)
 from wingwatch.plots import OKABE_ITO, PNG_DPI
 
@@ -191,6 +191,29 @@ def test_values_over_decades_get_log_bins(figures):
     assert ax.get_xscale() == "log"
     edges = histogram_edges(ax)[0]
     np.testing.assert_allclose(np.diff(np.log10(edges)), np.diff(np.log10(edges))[0])
+
+
+#: Values that 10 ** log10(x) gives back above themselves (a smallest value that bin edges computed in
+#: logarithms would leave out; the first is that of the bug report) and below themselves (a largest one).
+ROUND_TRIP_ABOVE = (0.24719597021382902, 6.646975414115485, 0.2447616322545208, 0.009561013438962129)
+ROUND_TRIP_BELOW = (0.15827033096192528, 50.426490033347484, 36.71809699785709, 0.08061012119548389)
+
+
+@pytest.mark.parametrize("log", [False, True], ids=["linear", "log"])
+def test_the_bin_edges_hold_every_value_whatever_the_round_off(log):
+    assert all(10.0 ** np.log10(v) > v for v in ROUND_TRIP_ABOVE)
+    assert all(10.0 ** np.log10(v) < v for v in ROUND_TRIP_BELOW)
+    for low, high in itertools.product(ROUND_TRIP_ABOVE, ROUND_TRIP_BELOW):
+        if low >= high:
+            continue
+        middle = np.sqrt(low * high)
+        for samples in ([np.array([low, middle, high])], [np.array([low, middle]), np.array([middle, high])],
+                        [np.array([middle, high]), np.array([]), np.array([low])]):
+            edges = _bin_edges(samples, log)
+            counted = [int(np.histogram(values, bins=edges)[0].sum()) for values in samples]
+            assert counted == [values.size for values in samples], (low, high)
+    constant = [np.full(3, ROUND_TRIP_ABOVE[0])]  # one value: padded edges
+    assert np.histogram(constant[0], bins=_bin_edges(constant, log))[0].sum() == 3
 
 
 def test_many_points_are_box_and_strip_plots_with_readable_rows(figures):

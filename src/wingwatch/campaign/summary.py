@@ -547,7 +547,10 @@ def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
 
     Binning each point on its own would draw a narrow distribution as a
     hairline next to a wide one; common bins as wide as the wide one's would
-    put the narrow one in one bin.
+    put the narrow one in one bin. The outer edges enclose every value:
+    ``10 ** log10(x)`` can land just inside ``x`` (0.24719597021382902 comes
+    back as ...905), and np.histogram would leave such a smallest or largest
+    run out of the panel.
     """
     data = [np.log10(s) if log else s for s in samples if s.size]
     low, high = min(float(d.min()) for d in data), max(float(d.max()) for d in data)
@@ -557,7 +560,15 @@ def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
     widths = [np.diff(np.histogram_bin_edges(d, bins="auto")[:2])[0] for d in data if np.ptp(d) > 0]
     count = int(np.clip(np.ceil((high - low) / min(widths)), 8, 40)) if widths else 8
     edges = np.linspace(low, high, count + 1)
-    return 10.0 ** edges if log else edges
+    return _enclosing(10.0 ** edges if log else edges, samples)
+
+
+def _enclosing(edges: np.ndarray, samples: list[np.ndarray]) -> np.ndarray:
+    """``edges`` with the outer ones moved out to the smallest and largest value where they fall inside."""
+    present = [s for s in samples if s.size]
+    edges[0] = min(edges[0], min(float(s.min()) for s in present))
+    edges[-1] = max(edges[-1], max(float(s.max()) for s in present))
+    return edges
 
 
 def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[str], log: bool) -> None:
