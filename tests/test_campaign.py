@@ -239,6 +239,34 @@ def test_resume_refuses_a_changed_campaign(campaign_dir, cluster, tmp_path):
 
 
 
+def test_resume_with_more_runs_extends_the_campaign(reference, campaign_dir, cluster, tmp_path):
+    one = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
+    run_campaign(one, tmp_path, scheduler=cluster.scheduler_address)
+    two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
+    report = run_campaign(two, tmp_path, scheduler=cluster.scheduler_address, resume=True)
+    assert report.runs_total == 8 and report.runs_skipped == 4 and report.runs_done == 4
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference.isel(run=[0, 1]))
+
+
+@pytest.mark.parametrize("change,told", [
+    ("runs = 2", "asks for runs = 2 (runs 0-1), but the campaign stored there has 5 runs per point (runs 0-4), and "
+                 "runs 2-4 would be dropped from it; keep runs >= 5 to finish or extend it"),
+    ("runs = 5\nfirst_run = 2", "asks for runs = 5 (runs 2-6), but the campaign stored there has 5 runs per point "
+                                 "(runs 0-4), and runs 0-1 would be dropped from it; keep runs >= 5 and first_run = 0"),
+], ids=["fewer runs", "later first run"])
+def test_resume_refuses_a_campaign_without_some_of_the_stored_runs_before_writing_anything(campaign_dir, tmp_path,
+                                                                                          change, told):
+    store = CampaignStore(tmp_path)
+    store.prepare(plan_campaign(load_campaign(campaign_dir / "small.toml")), resume=False)  # 5 runs, none done yet
+    manifest = store.manifest_path.read_text()
+    fewer = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", change), "fewer.toml")
+    result = runner.invoke(app, ["campaign", "run", str(fewer), "--out", str(tmp_path), "--resume", "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert told in said(result) and "or use another output directory" in said(result)
+    assert "Traceback" not in result.output
+    assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
+
+
 @pytest.fixture()
 def threads_cluster():
     """A LocalCluster whose one worker is a thread of this process: it sees what a test patches here."""

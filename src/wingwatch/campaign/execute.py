@@ -199,8 +199,9 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     ScenarioError
         Bad arguments, a sweep point with runs to do that cannot be simulated
         (:func:`~wingwatch.campaign.plan.check_points`), or ``out_dir``
-        holding other results (or a changed campaign, on resume); all before
-        anything is written or the cluster starts.
+        holding other results (or, on resume, a changed campaign or one
+        without some of the stored runs); all before anything is written or
+        the cluster starts.
     ClusterError
         The embedded cluster's workers did not start, or a worker cannot run
         the batches (:func:`check_workers`).

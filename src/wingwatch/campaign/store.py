@@ -140,8 +140,10 @@ class CampaignStore:
     def check(self, plan: CampaignPlan, resume: bool) -> dict | None:
         """Whether ``plan`` may start (or, with ``resume``, finish) here; the stored manifest when resuming.
 
-        Runs may be added on resume (a larger ``runs``); the sweep points and
-        everything that determines their results must be unchanged. Resuming
+        Runs may be added on resume (a larger ``runs``), never left out: a
+        smaller ``runs`` would rewrite the manifest to fewer runs and
+        summaries would ignore the others without a word. The sweep points
+        and everything that determines their results must be unchanged. Resuming
         with a wingwatch version that none of the campaign's earlier sessions
         ran warns (:class:`RuntimeWarning`): the runs already stored may differ
         from what this version computes, by rounding or more. So does each
@@ -152,7 +154,8 @@ class CampaignStore:
         Raises
         ------
         ScenarioError
-            Results already here without ``resume``, or a changed campaign.
+            Results already here without ``resume``, a changed campaign, or
+            one without some of the stored runs.
         """
         exists = self.manifest_path.exists()
         if exists and not resume:
@@ -162,6 +165,7 @@ class CampaignStore:
             return None
         previous = self.manifest()
         self._check_same_points(plan, previous)
+        self._check_runs_kept(plan, previous)
         self._warn_of_other_versions(previous)
         self.unreadable = self._unreadable_batches()
         return previous
@@ -186,6 +190,18 @@ class CampaignStore:
                       else f"changed sweep point(s): {', '.join(changed)}")
             raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
                                 f"there ({detail}); only runs may be added. Use another output directory")
+
+    def _check_runs_kept(self, plan: CampaignPlan, manifest: dict) -> None:
+        """Every run of the stored campaign must stay in ``plan`` (``runs`` may grow, not shrink)."""
+        stored, planned = manifest["runs"], plan.run_indices.tolist()
+        left_out = sorted(set(stored) - set(planned))
+        if left_out:
+            first = f" and first_run = {min(stored)}" if min(stored) != min(planned) else ""
+            raise ScenarioError(f"cannot resume in {self.directory}: the campaign file asks for runs = {len(planned)} "
+                                f"(runs {_runs_text(planned)}), but the campaign stored there has {len(stored)} "
+                                f"runs per point (runs {_runs_text(stored)}), and runs {_runs_text(left_out)} would "
+                                f"be dropped from it; keep runs >= {len(stored)}{first} to finish or extend it, or "
+                                "use another output directory")
 
     def _warn_of_other_versions(self, manifest: dict) -> None:
         """Warn the first time this wingwatch version resumes a campaign that others ran."""
