@@ -971,6 +971,11 @@ BAD = [
     ('path = "estimator.mu"', 'path = "faults[7].amplitude"', "faults has 3 entries"),
     ("values = [1.2, 2.0]", "values = [1.2, -2.0]", "estimator.mu"),
     ("values = [1.2, 2.0]", "values = [1.2, 2.0]\nuniform = [0.5, 1.0]", "sweep[1]"),
+    # each grid value once: a repeated one would make identical points with the same label
+    ("values = [false, true]", "values = [true, true]",
+     "sweep[0]: sweep wind (disturbances.wind.enabled) gives the value true twice (values[0] and values[1])"),
+    ("values = [1.2, 2.0]", "values = [0.1, 2.0, 0.1]",
+     "sweep estimator_mu (estimator.mu) gives the value 0.1 twice (values[0] and values[2])"),
     ("runs = 5", "runs = 0", "runs"),
     ("runs = 5", "runs = 5\n[metrics]\nfault = ['rmse', 'accuracy']", "metrics.fault"),
     ("runs = 5", "runs = 5\n[metrics]\nagents = ['F7']", "metrics.agents"),

@@ -19,6 +19,7 @@ Example
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -59,6 +60,14 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _first_repeat(values: list) -> tuple[int, int] | None:
+    """The indices (earlier, later) of the first value given twice (``==``: 1 and 1.0 set a float field alike)."""
+    for k, value in enumerate(values):
+        if value in values[:k]:
+            return values.index(value), k
+    return None
+
+
 class SweepParameter(_Section):
     """One swept scenario field: a grid axis (``values``) or a random one (``uniform``, ...)."""
 
@@ -89,6 +98,18 @@ class SweepParameter(_Section):
             object.__setattr__(self, "name", re.sub(r"\W+", "_", self.path).strip("_") or "parameter")
         elif not _IDENTIFIER.match(self.name):
             raise ValueError(f"name {self.name!r} must be an identifier (letters, digits, _)")
+        return self
+
+    @model_validator(mode="after")
+    def _distinct_values(self):
+        """Each grid value once: a repeated one would make identical sweep points with the same label."""
+        repeat = None if self.values is None else _first_repeat(self.values)
+        if repeat is not None:
+            earlier, later = repeat
+            raise ValueError(f"sweep {self.name} ({self.path}) gives the value "
+                             f"{json.dumps(self.values[later], default=str)} twice (values[{earlier}] and "
+                             f"values[{later}]): a repeated value makes an identical sweep point with the same "
+                             "label; give each value once")
         return self
 
     @property
