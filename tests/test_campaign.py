@@ -1080,6 +1080,23 @@ def test_summary_statistics_match_an_independent_computation(reference, tmp_path
     assert all(p.stat().st_size > 1000 for p in written)
 
 
+def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
+    import csv
+
+    from wingwatch.campaign.summary import write_summary
+
+    rmse = np.array([0.1, 0.2, np.nan]).reshape(1, 3, 1, 1)  # (point, run, agent, fault): a run without a value
+    results = xr.Dataset({"status": (("point", "run"), np.zeros((1, 3), dtype=np.int8)),
+                          "rmse": (("point", "run", "agent", "fault"), rmse)},
+                         coords={"point": [0], "run": [0, 1, 2], "agent": ["F1"], "fault": ["f1"],
+                                 "point_label": ("point", np.array(["base"], dtype=object)),
+                                 "has_wind": ("point", [False])})
+    write_summary(summarize(results), tmp_path)
+    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        (row,) = csv.DictReader(handle)
+    assert row["n"] == "2" and float(row["mean"]) == pytest.approx(0.15)
+
+
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
     from wingwatch.campaign.summary import _spread

@@ -101,7 +101,12 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
 
 
 def summary_rows(summary: xr.Dataset) -> list[dict]:
-    """The summary as flat rows (point, agent, fault, metric, statistics...)."""
+    """The summary as flat rows (point, agent, fault, metric, statistics...).
+
+    The count ``n`` is an int (summary.csv writes ``10``, not ``10.0``), the
+    other statistics floats; the summary Dataset keeps them all as floats
+    in one array.
+    """
     rows = []
     for name, var in summary.data_vars.items():
         if "statistic" not in var.dims:
@@ -115,7 +120,7 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
                 row = {"point": int(point), "point_label": str(summary["point_label"].values[point]),
                        "agent": str(cell["agent"].values) if "agent" in extra else "",
                        "fault": str(cell["fault"].values) if "fault" in extra else "", "metric": name}
-                row.update({s: float(v) for s, v in zip(STATISTICS, cell.values)})
+                row.update({s: int(v) if s == "n" else float(v) for s, v in zip(STATISTICS, cell.values)})
                 rows.append(row)
     return rows
 
