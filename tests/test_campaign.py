@@ -1139,6 +1139,24 @@ def test_paper_rows_quote_the_paper_against_our_spread(reference):
     assert rows[1].ours.startswith(f"{mean:.3g} ± ")
 
 
+def test_one_seed_is_written_alone_without_a_spread(reference):
+    """`wingwatch run paper --seeds 1`: the standard deviation and interval of one value are NaN; the rows say
+    that there is no spread instead of printing "± nan"."""
+    from wingwatch.campaign.summary import _spread
+    from wingwatch.report import render_comparison
+
+    one = reference.isel(point=[0, 2], run=[0])
+    summary = summarize(one)
+    value = one["rmse"].isel(point=1).sel(agent="F1", fault="f1").item()
+    assert _spread(summary, "rmse", 1, agent="F1", fault="f1") == f"{value:.3g} (1 seed: no spread)"
+    rows = paper_campaign_rows(summary)
+    mean = one["relative_mean_error_pct"].isel(point=1).sel(agent="F1", fault="f1").item()
+    assert rows[1].ours.startswith(f"{mean:.3g} (1 seed: no spread) % (signed mean); ")
+    assert all("±" not in row.ours and "(1 seed: no spread)" in row.ours for row in rows)
+    assert "nan" not in render_comparison(rows) and rows[2].remark.startswith("1 run;")
+    assert "so does this row (1 seed)" in rows[0].remark
+
+
 def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):
     path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "cli.toml")
     out = tmp_path / "out"

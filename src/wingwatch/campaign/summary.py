@@ -907,11 +907,19 @@ def _reference_marks(ax, references, x: np.ndarray) -> None:
 
 
 def _spread(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell) -> str:
+    """Mean ± standard deviation of a metric at a point, with the CI of the mean, 5-95 % range and n.
+
+    One value (a campaign of one seed, or one run with a value) has no
+    spread: its standard deviation and interval are NaN, so it is written
+    alone, ``0.0566 (1 seed: no spread)``; no value at all is ``n/a``.
+    """
     values = summary[name].isel(point=point).sel(cell)
     s = {stat: float(values.sel(statistic=stat)) for stat in STATISTICS}
     if not s["n"]:
         return "n/a"
     g = f".{digits}g"
+    if s["n"] == 1:
+        return f"{s['mean']:{g}} (1 seed: no spread)"
     level = float(summary.attrs.get("confidence", 0.95))
     return (f"{s['mean']:{g}} ± {s['std']:{g}} ({level * 100:g} % CI of the mean "
             f"[{s['ci_low']:{g}}, {s['ci_high']:{g}}]; "
@@ -951,7 +959,10 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
             f"{_spread(summary, 'relative_mean_abs_error_pct', point, **cell)} % (mean |e_f|)",
             "per run: 100 |mean(f - f_hat)| / max|f| and 100 mean|f - f_hat| / max|f| over t >= onset + 5 s; "
             "then mean ± standard deviation over runs, t-interval of the mean, 5 and 95 % quantiles",
-            "the paper reports one simulation; our spread shows how much one draw can differ"))
+            "the paper reports one simulation; our spread shows how much one draw can differ"
+            if summary["runs_ok"].values[point] > 1 else
+            "the paper reports one simulation, and so does this row (1 seed): more seeds show how much one draw "
+            "can differ"))
     ratio = "; ".join(f"{key.replace('_', ' ')}: {_spread(summary, variable, windy)}"
                       for key, variable in RATIO_VARIABLES.items())
     rows.append(ComparisonRow(
@@ -959,7 +970,8 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         f"up to {PAPER_DISTURBANCE_RATIO:g}", ratio,
         "per run: wingwatch.metrics.disturbance_ratio of the run's d against the same run's d with the wind "
         "switched off (same damage draws); then statistics over runs",
-        f"{n_runs} runs; the pointwise ratio depends on the 5 % floor, see the single-run row"))
+        f"{n_runs} run{'' if n_runs == 1 else 's'}; the pointwise ratio depends on the 5 % floor, see the "
+        "single-run row"))
     return rows
 
 
