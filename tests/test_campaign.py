@@ -1157,6 +1157,20 @@ def test_one_seed_is_written_alone_without_a_spread(reference):
     assert "so does this row (1 seed)" in rows[0].remark
 
 
+def test_the_paper_rows_refer_to_a_single_run_row_only_beside_one(reference, tmp_path):
+    """paper_comparison.md (campaign summarize) has no single-run row; `wingwatch run paper`'s comparison.md has."""
+    from wingwatch.cli_campaign import _paper_rows
+
+    summary = summarize(reference.isel(point=[0, 2]))
+    alone, beside = paper_campaign_rows(summary)[2].remark, paper_campaign_rows(summary, beside_single_run=True)[2].remark
+    assert beside == "5 runs; the pointwise ratio depends on the 5 % floor, see the single-run row"
+    assert alone.startswith("5 runs; the pointwise ratio depends on the 5 % floor: it is taken only where |d| without")
+    assert alone.endswith("(docs/metrics.md)")
+    (written,) = _paper_rows(summary, tmp_path)
+    text = written.read_text(encoding="utf-8")
+    assert "single-run" not in text and "(docs/metrics.md)" in text
+
+
 def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):
     path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "cli.toml")
     out = tmp_path / "out"

@@ -48,3 +48,6 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
         assert reported == pytest.approx(expected, rel=5e-3), ours  # printed to 3 significant digits
     spread = _comparison_cell(report, "F1 maximum average fault estimation error, no wind (Fig. 16), over seeds", 2)
     assert "n = 8" in spread
+    _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13)", 4)  # the single-run row
+    remark = _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds", 4)
+    assert remark.endswith("see the single-run row")

@@ -408,7 +408,7 @@ def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[...
         report = run_campaign(campaign, out, progress=None if callback is None else
                               (lambda done, total, failed: callback(done / total)))
     _print_batch_warnings(report, show_once)
-    return paper_campaign_rows(summarize(load_campaign_results(out)))
+    return paper_campaign_rows(summarize(load_campaign_results(out)), beside_single_run=True)
 
 
 def _flight_rows(datasets):

@@ -934,13 +934,26 @@ def _paper_points(summary: xr.Dataset) -> tuple[int, int]:
     return int(np.flatnonzero(~wind)[0]), int(np.flatnonzero(wind)[0])
 
 
-def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1") -> list[ComparisonRow]:
-    """Rows for comparison.md: the paper's numbers against our mean, spread and CI over seeds.
+def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1",
+                        beside_single_run: bool = False) -> list[ComparisonRow]:
+    """Rows for a comparison table: the paper's numbers against our mean, spread and CI over seeds.
 
     ``summary`` comes from a campaign with one point without wind and one with
     (``campaigns/paper_wind_seeds.toml``). Quantities: the F1 "maximum average
     fault estimation error" (paper: 0.26 % / 0.51 %, Fig. 16) and the
     disturbance amplitude ratio with / without wind (paper: up to 60.99, Fig. 13).
+
+    Parameters
+    ----------
+    summary : xarray.Dataset
+        The campaign's :func:`summarize`.
+    agent, fault : str
+        The fault channel of the error rows.
+    beside_single_run : bool
+        The rows go below the single-run rows of ``wingwatch run paper``'s
+        comparison.md, whose remark on the pointwise ratio they then refer
+        to; otherwise (the campaign's paper_comparison.md, which has no
+        such row) they point to docs/metrics.md.
     """
     for name in ("relative_mean_error_pct", "relative_mean_abs_error_pct", *RATIO_VARIABLES.values()):
         if name not in summary:
@@ -949,7 +962,6 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         raise ScenarioError(f"agent {agent!r} not kept by the campaign; kept: {summary['agent'].values.tolist()}")
     still, windy = _paper_points(summary)
     cell = {"agent": agent, "fault": fault}
-    n_runs = int(summary["runs_ok"].values[windy])
     rows = []
     for label, point, wind in (("no wind", still, False), ("with wind", windy, True)):
         paper = f"{PAPER_FAULT_ERROR_PCT[wind]:g} %"
@@ -970,9 +982,15 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         f"up to {PAPER_DISTURBANCE_RATIO:g}", ratio,
         "per run: wingwatch.metrics.disturbance_ratio of the run's d against the same run's d with the wind "
         "switched off (same damage draws); then statistics over runs",
-        f"{n_runs} run{'' if n_runs == 1 else 's'}; the pointwise ratio depends on the 5 % floor, see the "
-        "single-run row"))
+        _ratio_remark(int(summary["runs_ok"].values[windy]), beside_single_run)))
     return rows
+
+
+def _ratio_remark(n_runs: int, beside_single_run: bool) -> str:
+    """The disturbance ratio row's remark: the runs, and where the pointwise ratio's 5 % floor is explained."""
+    where = (", see the single-run row" if beside_single_run else ": it is taken only where |d| without wind "
+             "exceeds 5 % of its peak, since it grows without bound near the zero crossings of d (docs/metrics.md)")
+    return f"{n_runs} run{'' if n_runs == 1 else 's'}; the pointwise ratio depends on the 5 % floor{where}"
 
 
 def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]]:
