@@ -239,6 +239,34 @@ def test_resume_refuses_a_changed_campaign(campaign_dir, cluster, tmp_path):
 
 
 
+def test_resume_with_more_runs_extends_the_campaign(reference, campaign_dir, cluster, tmp_path):
+    one = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
+    run_campaign(one, tmp_path, scheduler=cluster.scheduler_address)
+    two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
+    report = run_campaign(two, tmp_path, scheduler=cluster.scheduler_address, resume=True)
+    assert report.runs_total == 8 and report.runs_skipped == 4 and report.runs_done == 4
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference.isel(run=[0, 1]))
+
+
+@pytest.mark.parametrize("change,told", [
+    ("runs = 2", "asks for runs = 2 (runs 0-1), but the campaign stored there has 5 runs per point (runs 0-4), and "
+                 "runs 2-4 would be dropped from it; keep runs >= 5 to finish or extend it"),
+    ("runs = 5\nfirst_run = 2", "asks for runs = 5 (runs 2-6), but the campaign stored there has 5 runs per point "
+                                 "(runs 0-4), and runs 0-1 would be dropped from it; keep runs >= 5 and first_run = 0"),
+], ids=["fewer runs", "later first run"])
+def test_resume_refuses_a_campaign_without_some_of_the_stored_runs_before_writing_anything(campaign_dir, tmp_path,
+                                                                                          change, told):
+    store = CampaignStore(tmp_path)
+    store.prepare(plan_campaign(load_campaign(campaign_dir / "small.toml")), resume=False)  # 5 runs, none done yet
+    manifest = store.manifest_path.read_text()
+    fewer = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", change), "fewer.toml")
+    result = runner.invoke(app, ["campaign", "run", str(fewer), "--out", str(tmp_path), "--resume", "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert told in said(result) and "or use another output directory" in said(result)
+    assert "Traceback" not in result.output
+    assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
+
+
 @pytest.fixture()
 def threads_cluster():
     """A LocalCluster whose one worker is a thread of this process: it sees what a test patches here."""
@@ -943,6 +971,11 @@ BAD = [
     ('path = "estimator.mu"', 'path = "faults[7].amplitude"', "faults has 3 entries"),
     ("values = [1.2, 2.0]", "values = [1.2, -2.0]", "estimator.mu"),
     ("values = [1.2, 2.0]", "values = [1.2, 2.0]\nuniform = [0.5, 1.0]", "sweep[1]"),
+    # each grid value once: a repeated one would make identical points with the same label
+    ("values = [false, true]", "values = [true, true]",
+     "sweep[0]: sweep wind (disturbances.wind.enabled) gives the value true twice (values[0] and values[1])"),
+    ("values = [1.2, 2.0]", "values = [0.1, 2.0, 0.1]",
+     "sweep estimator_mu (estimator.mu) gives the value 0.1 twice (values[0] and values[2])"),
     ("runs = 5", "runs = 0", "runs"),
     ("runs = 5", "runs = 5\n[metrics]\nfault = ['rmse', 'accuracy']", "metrics.fault"),
     ("runs = 5", "runs = 5\n[metrics]\nagents = ['F7']", "metrics.agents"),
@@ -1047,6 +1080,23 @@ def test_summary_statistics_match_an_independent_computation(reference, tmp_path
     assert all(p.stat().st_size > 1000 for p in written)
 
 
+def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
+    import csv
+
+    from wingwatch.campaign.summary import write_summary
+
+    rmse = np.array([0.1, 0.2, np.nan]).reshape(1, 3, 1, 1)  # (point, run, agent, fault): a run without a value
+    results = xr.Dataset({"status": (("point", "run"), np.zeros((1, 3), dtype=np.int8)),
+                          "rmse": (("point", "run", "agent", "fault"), rmse)},
+                         coords={"point": [0], "run": [0, 1, 2], "agent": ["F1"], "fault": ["f1"],
+                                 "point_label": ("point", np.array(["base"], dtype=object)),
+                                 "has_wind": ("point", [False])})
+    write_summary(summarize(results), tmp_path)
+    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        (row,) = csv.DictReader(handle)
+    assert row["n"] == "2" and float(row["mean"]) == pytest.approx(0.15)
+
+
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
     from wingwatch.campaign.summary import _spread
@@ -1087,6 +1137,38 @@ def test_paper_rows_quote_the_paper_against_our_spread(reference):
     assert [row.paper for row in rows] == ["0.26 %", "0.51 %", "up to 60.99"]
     mean = float(reference["relative_mean_error_pct"].isel(point=2).sel(agent="F1", fault="f1").mean())
     assert rows[1].ours.startswith(f"{mean:.3g} ± ")
+
+
+def test_one_seed_is_written_alone_without_a_spread(reference):
+    """`wingwatch run paper --seeds 1`: the standard deviation and interval of one value are NaN; the rows say
+    that there is no spread instead of printing "± nan"."""
+    from wingwatch.campaign.summary import _spread
+    from wingwatch.report import render_comparison
+
+    one = reference.isel(point=[0, 2], run=[0])
+    summary = summarize(one)
+    value = one["rmse"].isel(point=1).sel(agent="F1", fault="f1").item()
+    assert _spread(summary, "rmse", 1, agent="F1", fault="f1") == f"{value:.3g} (1 seed: no spread)"
+    rows = paper_campaign_rows(summary)
+    mean = one["relative_mean_error_pct"].isel(point=1).sel(agent="F1", fault="f1").item()
+    assert rows[1].ours.startswith(f"{mean:.3g} (1 seed: no spread) % (signed mean); ")
+    assert all("±" not in row.ours and "(1 seed: no spread)" in row.ours for row in rows)
+    assert "nan" not in render_comparison(rows) and rows[2].remark.startswith("1 run;")
+    assert "so does this row (1 seed)" in rows[0].remark
+
+
+def test_the_paper_rows_refer_to_a_single_run_row_only_beside_one(reference, tmp_path):
+    """paper_comparison.md (campaign summarize) has no single-run row; `wingwatch run paper`'s comparison.md has."""
+    from wingwatch.cli_campaign import _paper_rows
+
+    summary = summarize(reference.isel(point=[0, 2]))
+    alone, beside = paper_campaign_rows(summary)[2].remark, paper_campaign_rows(summary, beside_single_run=True)[2].remark
+    assert beside == "5 runs; the pointwise ratio depends on the 5 % floor, see the single-run row"
+    assert alone.startswith("5 runs; the pointwise ratio depends on the 5 % floor: it is taken only where |d| without")
+    assert alone.endswith("(docs/metrics.md)")
+    (written,) = _paper_rows(summary, tmp_path)
+    text = written.read_text(encoding="utf-8")
+    assert "single-run" not in text and "(docs/metrics.md)" in text
 
 
 def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):

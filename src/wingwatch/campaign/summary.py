@@ -101,7 +101,12 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
 
 
 def summary_rows(summary: xr.Dataset) -> list[dict]:
-    """The summary as flat rows (point, agent, fault, metric, statistics...)."""
+    """The summary as flat rows (point, agent, fault, metric, statistics...).
+
+    The count ``n`` is an int (summary.csv writes ``10``, not ``10.0``), the
+    other statistics floats; the summary Dataset keeps them all as floats
+    in one array.
+    """
     rows = []
     for name, var in summary.data_vars.items():
         if "statistic" not in var.dims:
@@ -115,7 +120,7 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
                 row = {"point": int(point), "point_label": str(summary["point_label"].values[point]),
                        "agent": str(cell["agent"].values) if "agent" in extra else "",
                        "fault": str(cell["fault"].values) if "fault" in extra else "", "metric": name}
-                row.update({s: float(v) for s, v in zip(STATISTICS, cell.values)})
+                row.update({s: int(v) if s == "n" else float(v) for s, v in zip(STATISTICS, cell.values)})
                 rows.append(row)
     return rows
 
@@ -547,7 +552,10 @@ def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
 
     Binning each point on its own would draw a narrow distribution as a
     hairline next to a wide one; common bins as wide as the wide one's would
-    put the narrow one in one bin.
+    put the narrow one in one bin. The outer edges enclose every value:
+    ``10 ** log10(x)`` can land just inside ``x`` (0.24719597021382902 comes
+    back as ...905), and np.histogram would leave such a smallest or largest
+    run out of the panel.
     """
     data = [np.log10(s) if log else s for s in samples if s.size]
     low, high = min(float(d.min()) for d in data), max(float(d.max()) for d in data)
@@ -557,7 +565,15 @@ def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
     widths = [np.diff(np.histogram_bin_edges(d, bins="auto")[:2])[0] for d in data if np.ptp(d) > 0]
     count = int(np.clip(np.ceil((high - low) / min(widths)), 8, 40)) if widths else 8
     edges = np.linspace(low, high, count + 1)
-    return 10.0 ** edges if log else edges
+    return _enclosing(10.0 ** edges if log else edges, samples)
+
+
+def _enclosing(edges: np.ndarray, samples: list[np.ndarray]) -> np.ndarray:
+    """``edges`` with the outer ones moved out to the smallest and largest value where they fall inside."""
+    present = [s for s in samples if s.size]
+    edges[0] = min(edges[0], min(float(s.min()) for s in present))
+    edges[-1] = max(edges[-1], max(float(s.max()) for s in present))
+    return edges
 
 
 def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[str], log: bool) -> None:
@@ -891,11 +907,19 @@ def _reference_marks(ax, references, x: np.ndarray) -> None:
 
 
 def _spread(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell) -> str:
+    """Mean ± standard deviation of a metric at a point, with the CI of the mean, 5-95 % range and n.
+
+    One value (a campaign of one seed, or one run with a value) has no
+    spread: its standard deviation and interval are NaN, so it is written
+    alone, ``0.0566 (1 seed: no spread)``; no value at all is ``n/a``.
+    """
     values = summary[name].isel(point=point).sel(cell)
     s = {stat: float(values.sel(statistic=stat)) for stat in STATISTICS}
     if not s["n"]:
         return "n/a"
     g = f".{digits}g"
+    if s["n"] == 1:
+        return f"{s['mean']:{g}} (1 seed: no spread)"
     level = float(summary.attrs.get("confidence", 0.95))
     return (f"{s['mean']:{g}} ± {s['std']:{g}} ({level * 100:g} % CI of the mean "
             f"[{s['ci_low']:{g}}, {s['ci_high']:{g}}]; "
@@ -910,13 +934,26 @@ def _paper_points(summary: xr.Dataset) -> tuple[int, int]:
     return int(np.flatnonzero(~wind)[0]), int(np.flatnonzero(wind)[0])
 
 
-def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1") -> list[ComparisonRow]:
-    """Rows for comparison.md: the paper's numbers against our mean, spread and CI over seeds.
+def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1",
+                        beside_single_run: bool = False) -> list[ComparisonRow]:
+    """Rows for a comparison table: the paper's numbers against our mean, spread and CI over seeds.
 
     ``summary`` comes from a campaign with one point without wind and one with
     (``campaigns/paper_wind_seeds.toml``). Quantities: the F1 "maximum average
     fault estimation error" (paper: 0.26 % / 0.51 %, Fig. 16) and the
     disturbance amplitude ratio with / without wind (paper: up to 60.99, Fig. 13).
+
+    Parameters
+    ----------
+    summary : xarray.Dataset
+        The campaign's :func:`summarize`.
+    agent, fault : str
+        The fault channel of the error rows.
+    beside_single_run : bool
+        The rows go below the single-run rows of ``wingwatch run paper``'s
+        comparison.md, whose remark on the pointwise ratio they then refer
+        to; otherwise (the campaign's paper_comparison.md, which has no
+        such row) they point to docs/metrics.md.
     """
     for name in ("relative_mean_error_pct", "relative_mean_abs_error_pct", *RATIO_VARIABLES.values()):
         if name not in summary:
@@ -925,7 +962,6 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         raise ScenarioError(f"agent {agent!r} not kept by the campaign; kept: {summary['agent'].values.tolist()}")
     still, windy = _paper_points(summary)
     cell = {"agent": agent, "fault": fault}
-    n_runs = int(summary["runs_ok"].values[windy])
     rows = []
     for label, point, wind in (("no wind", still, False), ("with wind", windy, True)):
         paper = f"{PAPER_FAULT_ERROR_PCT[wind]:g} %"
@@ -935,7 +971,10 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
             f"{_spread(summary, 'relative_mean_abs_error_pct', point, **cell)} % (mean |e_f|)",
             "per run: 100 |mean(f - f_hat)| / max|f| and 100 mean|f - f_hat| / max|f| over t >= onset + 5 s; "
             "then mean ± standard deviation over runs, t-interval of the mean, 5 and 95 % quantiles",
-            "the paper reports one simulation; our spread shows how much one draw can differ"))
+            "the paper reports one simulation; our spread shows how much one draw can differ"
+            if summary["runs_ok"].values[point] > 1 else
+            "the paper reports one simulation, and so does this row (1 seed): more seeds show how much one draw "
+            "can differ"))
     ratio = "; ".join(f"{key.replace('_', ' ')}: {_spread(summary, variable, windy)}"
                       for key, variable in RATIO_VARIABLES.items())
     rows.append(ComparisonRow(
@@ -943,8 +982,15 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         f"up to {PAPER_DISTURBANCE_RATIO:g}", ratio,
         "per run: wingwatch.metrics.disturbance_ratio of the run's d against the same run's d with the wind "
         "switched off (same damage draws); then statistics over runs",
-        f"{n_runs} runs; the pointwise ratio depends on the 5 % floor, see the single-run row"))
+        _ratio_remark(int(summary["runs_ok"].values[windy]), beside_single_run)))
     return rows
+
+
+def _ratio_remark(n_runs: int, beside_single_run: bool) -> str:
+    """The disturbance ratio row's remark: the runs, and where the pointwise ratio's 5 % floor is explained."""
+    where = (", see the single-run row" if beside_single_run else ": it is taken only where |d| without wind "
+             "exceeds 5 % of its peak, since it grows without bound near the zero crossings of d (docs/metrics.md)")
+    return f"{n_runs} run{'' if n_runs == 1 else 's'}; the pointwise ratio depends on the 5 % floor{where}"
 
 
 def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]]:
