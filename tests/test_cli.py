@@ -338,7 +338,7 @@ def test_the_paper_jobs_seed_campaign_shows_its_batches_warnings_once(tmp_path, 
     monkeypatch.setattr(wingwatch.campaign, "run_campaign", lambda *args, **kwargs: report)
     monkeypatch.setattr(wingwatch.campaign, "load_campaign_results", lambda out: None)
     monkeypatch.setattr(wingwatch.campaign.summary, "summarize", lambda results: None)
-    monkeypatch.setattr(wingwatch.campaign.summary, "paper_campaign_rows", lambda summary: ["row"])
+    monkeypatch.setattr(wingwatch.campaign.summary, "paper_campaign_rows", lambda summary, **options: ["row"])
     shown = []
     rows = _paper_seed_rows(tmp_path, 2, True, lambda message, note="": shown.append((message, note)))
     assert rows == ["row"]
