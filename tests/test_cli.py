@@ -305,7 +305,7 @@ def test_a_warning_repeated_in_one_command_is_printed_once(capsys):
 
 def test_a_spread_cell_says_over_how_many_runs_the_metric_had_a_value():
     assert cli._spread_cell({"mean": 12.5, "std": 0.25, "runs": 3}, ".4g", 3) == "12.5 ± 0.25"
-    assert cli._spread_cell({"mean": 12.5, "std": float("nan"), "runs": 1}, ".4g", 3) == "12.5 ± nan (1/3 runs)"
+    assert cli._spread_cell({"mean": 12.5, "std": float("nan"), "runs": 1}, ".4g", 3) == "12.5 (1/3 runs)"  # no ± nan
     assert cli._spread_cell({"mean": float("nan"), "std": float("nan"), "runs": 0}, ".4g", 3) == "-"
 
 

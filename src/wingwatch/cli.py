@@ -297,10 +297,11 @@ def _value_cell(value: float, form: str) -> str:
 
 
 def _spread_cell(statistics: dict, form: str, runs: int) -> str:
-    """Mean ± standard deviation, and over how many of the runs when the metric has no value in some."""
+    """Mean ± standard deviation (the value alone where one run has one), and over how many of the runs when
+    the metric has no value in some."""
     if not statistics["runs"]:
         return "-"
-    cell = f"{statistics['mean']:{form}} ± {statistics['std']:.2g}"
+    cell = f"{statistics['mean']:{form}}" + (f" ± {statistics['std']:.2g}" if statistics["runs"] > 1 else "")
     return cell if statistics["runs"] == runs else f"{cell} ({statistics['runs']}/{runs} runs)"
 
 
