@@ -51,3 +51,4 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
     _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13)", 4)  # the single-run row
     remark = _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds", 4)
     assert remark.endswith("see the single-run row")
+    assert 'one random draw, except in the rows marked "over seeds" (8 seeds of each case)' in report

@@ -394,8 +394,9 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         rows += _paper_seed_rows(out / "campaign", seeds, quiet, show_once)
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
-              f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw; "
-              "definitions in docs/metrics.md.")
+              f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw"
+              + (f", except in the rows marked \"over seeds\" ({seeds} seeds of each case)" if seeds else "")
+              + "; definitions in docs/metrics.md.")
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
     if not quiet:
         console.print(f"wrote {out / 'comparison.md'}", markup=False)
