@@ -1,5 +1,6 @@
 """Input checks from a user test: nonsense refused, or warned of where a campaign sweep can produce it, by field."""
 
+import dataclasses
 import json
 import tomllib
 import warnings
@@ -11,13 +12,14 @@ from typer.testing import CliRunner
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.cli import app
 from wingwatch.comms import CommunicationFailure
+from wingwatch.design.options import DesignOptions
 from wingwatch.errors import ScenarioError
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.presets import paper_estimator
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, RenamedKeyWarning,
-                                ShortRunWarning, UnusedSettingWarning, builtin_scenario_path, load_scenario,
-                                parse_scenario)
+from wingwatch.scenario import (WEIGHT_DEFAULTS, AliasedSignalWarning, EstimatorSection,
+                                IneffectiveAccommodationWarning, RenamedKeyWarning, ShortRunWarning,
+                                UnusedSettingWarning, builtin_scenario_path, load_scenario, parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
@@ -366,3 +368,24 @@ def test_a_number_in_quotes_is_refused_where_only_a_number_is_wanted(section, ke
     data[section][key] = text
     with pytest.raises(ScenarioError, match=rf"{section}: {key} = '{text}': a number in quotes; write it without"):
         parse_scenario(data)
+
+
+# 7. settings given twice, and runs too long to check or simulate ----------------------------------------
+#: The keys both [estimator] and [estimator.design] accept: the weights of the design.
+SHARED_ESTIMATOR_KEYS = sorted(set(EstimatorSection.model_fields) & {f.name for f in dataclasses.fields(DesignOptions)})
+
+
+@pytest.mark.parametrize("weight", SHARED_ESTIMATOR_KEYS)
+def test_a_weight_given_in_estimator_and_in_its_design_table_with_two_values_is_refused(weight):
+    """[estimator.design]'s value silently won: rho1 = 0.5 with design.rho1 = 0.9 designed for 0.9."""
+    estimator = {"gains": "design", weight: 0.5, "design": {weight: 0.9}}
+    with pytest.raises(ScenarioError, match=rf"estimator: {weight} = 0\.5 and design\.{weight} = 0\.9 differ: "
+                                            r"both are a weight the design uses"):
+        parse_scenario(_data(estimator=estimator))
+    estimator["design"][weight] = 0.5  # the same value twice says one thing
+    assert parse_scenario(_data(estimator=estimator)).estimator.design == {weight: 0.5}
+
+
+def test_the_shared_estimator_keys_are_the_weights():
+    assert SHARED_ESTIMATOR_KEYS == sorted(WEIGHT_DEFAULTS)
+

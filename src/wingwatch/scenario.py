@@ -114,6 +114,13 @@ def _rectangular(rows: list[list[float]]) -> list[list[float]]:
     return rows
 
 
+def _setting(value) -> str:
+    """A setting's value for a message: a number as ``%g`` (no float noise), anything else as its repr."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{value:g}"
+    return repr(value)
+
+
 Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
 AgentRef = Union[StrictInt, StrictStr]  # an index or a label; strict, so that true is not read as agent 1
 
@@ -240,6 +247,22 @@ class EstimatorSection(Section):
             raise ValueError("gains = 'file' needs file = 'path/to/design.json'")
         if self.gains != "design" and self.design:
             raise ValueError("design options given but gains is not 'design'")
+        return self
+
+    @model_validator(mode="after")
+    def _weights_given_once(self):
+        """Refuse a weight given in this table and in ``[estimator.design]`` with different values.
+
+        With ``gains = "design"`` both are the design's rho1, rho2 and mu
+        (eq. 9, S = mu F^T): the design table's value would silently win
+        over this table's, so a file that gives two values is ambiguous.
+        """
+        twice = [name for name in WEIGHT_DEFAULTS if getattr(self, name) is not None and name in self.design]
+        clashes = [f"{name} = {_setting(getattr(self, name))} and design.{name} = {_setting(self.design[name])}"
+                   for name in twice if self.design[name] != getattr(self, name)]
+        if clashes:
+            raise ValueError(f"{'; '.join(clashes)} differ: both are a weight the design uses (rho1 and rho2 of "
+                             "eq. 9, mu of S = mu F^T), and [estimator.design]'s would win; give each weight once")
         return self
 
     @property
