@@ -2,7 +2,9 @@
 
 import dataclasses
 import json
+import re
 import tomllib
+import tracemalloc
 import warnings
 
 import numpy as np
@@ -17,7 +19,7 @@ from wingwatch.errors import ScenarioError
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.presets import paper_estimator
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.scenario import (WEIGHT_DEFAULTS, AliasedSignalWarning, EstimatorSection,
+from wingwatch.scenario import (WEIGHT_DEFAULTS, AliasedSignalWarning, BelowThresholdWarning, EstimatorSection,
                                 IneffectiveAccommodationWarning, RenamedKeyWarning, ShortRunWarning,
                                 UnusedSettingWarning, builtin_scenario_path, load_scenario, parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
@@ -389,3 +391,51 @@ def test_a_weight_given_in_estimator_and_in_its_design_table_with_two_values_is_
 def test_the_shared_estimator_keys_are_the_weights():
     assert SHARED_ESTIMATOR_KEYS == sorted(WEIGHT_DEFAULTS)
 
+
+@pytest.mark.parametrize("duration, dt, steps", [(1e12, 0.01, "1e+14"), (400.0, 1e-9, "4e+11")])
+def test_a_run_of_more_steps_than_a_run_can_take_is_refused_naming_duration_dt_and_steps(duration, dt, steps):
+    """check allocated the whole grid (728 TiB for 1e12 s) and died of a MemoryError instead."""
+    message = re.escape(f"duration = {duration:g} s at dt = {dt:g} s is {steps} steps; a run takes at most 2**32")
+    with pytest.raises(ScenarioError, match=rf"simulation: {message}"):
+        parse_scenario(_data(simulation={"duration": duration, "dt": dt, "record_dt": 0.1}))
+    with pytest.raises(ScenarioError, match=rf"^{message}"):
+        Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                   duration=duration, dt=dt)
+    parse_scenario(_data(simulation={"duration": 4e7, "dt": 0.01}))  # 4e9 steps: long, but a run
+
+
+def _long_run(duration: float = 1e5, **simulation) -> dict:
+    """paper_no_wind without flight for ``duration`` s (1e7 steps of 0.01 s), plus a sinusoid of period 62,832 s."""
+    data = _data(simulation={"duration": duration, **simulation}, control={"source": "zero"})
+    del data["flight"]
+    data["faults"].append({"agent": "F2", "kind": "sinusoid", "amplitude": 0.5, "angular_frequency": 1e-4})
+    return data
+
+
+def _peak_traced_memory(action) -> float:
+    """The peak memory (MB) that numpy and Python allocate while ``action()`` runs."""
+    tracemalloc.start()
+    try:
+        action()
+        return tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        tracemalloc.stop()
+
+
+def test_the_faults_below_the_threshold_of_a_long_run_are_found_from_a_bounded_sample():
+    """The peak |f| was taken on all 1e7 steps of the run (250 MB here, 24 GB for 1e7 s); the advice is the same."""
+    scenario = parse_scenario(_long_run())
+    with pytest.warns(BelowThresholdWarning) as caught:
+        assert _peak_traced_memory(scenario.build) < 50
+    message, = [str(w.message) for w in caught if w.category is BelowThresholdWarning]
+    assert message.startswith(f"health: faults[0] (L, peak |f| 0.5), faults[2] (F3, peak |f| {2 * np.exp(-4):.3g}), "
+                              "faults[3] (F2, peak |f| 0.5) stay below")  # F2's period is longer than 1e5 steps
+
+
+def test_check_of_a_long_run_allocates_neither_its_steps_nor_its_records(tmp_path):
+    path = tmp_path / "long.toml"  # 1e7 steps, and as many records: 160 MB of record times
+    path.write_text(builtin_scenario_path("paper_no_wind").read_text().replace(
+        "duration = 400.0", "duration = 1e5").replace("record_dt = 0.1 ", "record_dt = 0.01 "))
+    results = []
+    assert _peak_traced_memory(lambda: results.append(runner.invoke(app, ["check", str(path)]))) < 50
+    assert results[0].exit_code == 0, results[0].output

@@ -437,7 +437,7 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
     report.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
                  f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")
     report.print(str(model.structure()), markup=False)
-    late = _late_metrics_window(simulation.fault_onsets(), float(simulation.record_times()[-1]))
+    late = _late_metrics_window(simulation.fault_onsets(), simulation.last_record_time())
     for message in [*simulation.estimator.warnings_, late]:
         if message:
             _warn(message)

@@ -39,7 +39,7 @@ from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.sections import Section
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
-from wingwatch.simulate import Simulation
+from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
@@ -104,6 +104,11 @@ class IneffectiveAccommodationWarning(PartialAccommodationWarning):
 #: that the calibration's random draws are independent of those of the runs the threshold then watches.
 CALIBRATION_FIRST_RUN = 2 ** 62
 
+#: Instants of each of the two sets at which a fault is sampled for its peak |f| (:meth:`Scenario._sampled_peak`):
+#: the steps after its onset, and instants spread over the run. All the steps of the shipped scenarios (40,000 at
+#: most); bounded, so that ``wingwatch check`` of a long run stays quick and small.
+PEAK_SAMPLES = 100_000
+
 #: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
 BUILTIN_SCENARIOS = packaged_names("scenarios")
 
@@ -140,6 +145,11 @@ class SimulationSection(Section):
             raise ValueError(f"record_dt ({self.record_dt:g} s) must be shorter than duration ({self.duration:g} s): "
                              "the run records every record_dt from t = 0 on, so it would hold the one record at "
                              "t = 0")
+        return self
+
+    @model_validator(mode="after")
+    def _steps_within_reach(self):
+        check_step_count(self.duration, self.dt)  # a ScenarioError is a ValueError
         return self
 
 
@@ -812,12 +822,13 @@ class Scenario(Section):
         value for ``peak``) of such a fault stays below J_th; only the
         estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
         with the paper's gains) or the disturbance's share of J can cross it.
+        The peak is sampled (:meth:`_sampled_peak`), not taken on the whole
+        time grid, which a long run or a short step makes too large to hold.
         """
-        times = np.arange(0.0, self.simulation.duration + 1e-9, self.simulation.dt)
         below = []
         for k, entry in enumerate(self.faults):
             if entry.enabled and entry.onset < self.simulation.duration:
-                peak = float(np.max(np.abs(entry.signal().value(times))))
+                peak = self._sampled_peak(entry)
                 if peak < threshold.value:
                     label = topology.labels[self.agent_index(entry.agent, f"faults[{k}]", topology)]
                     below.append(f"faults[{k}] ({label}, peak |f| {peak:.3g})")
@@ -827,6 +838,23 @@ class Scenario(Section):
                           f"{threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own (only "
                           f"the estimate's transient overshoot, or the disturbance's share of J, can); "
                           f"{threshold.explanation}", BelowThresholdWarning, stacklevel=caller_stacklevel())
+
+    def _sampled_peak(self, entry) -> float:
+        """The peak |f| of fault ``entry`` over the run, from at most 2 x :data:`PEAK_SAMPLES` instants.
+
+        The instants are the run's first PEAK_SAMPLES steps from the onset
+        (all of them in a run of up to that many steps, as in the shipped
+        scenarios) and PEAK_SAMPLES instants spread evenly from the onset to
+        the end. The peak of a step (constant from its onset) and of an
+        exponential (decaying from it, rate_constant >= 0) is exact, and so
+        is a sinusoid's whose period the steps after the onset cover. A
+        slower sinusoid's is the largest of the spread instants, which may
+        fall a little below |amplitude|: the check then errs towards warning.
+        """
+        onset, duration, dt = entry.onset, self.simulation.duration, self.simulation.dt
+        steps = onset + dt * np.arange(min(PEAK_SAMPLES, math.ceil((duration - onset) / dt) + 1))
+        times = np.concatenate([steps[steps <= duration], np.linspace(onset, duration, PEAK_SAMPLES)])
+        return float(np.max(np.abs(entry.signal().value(times))))
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:

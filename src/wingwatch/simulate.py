@@ -90,6 +90,26 @@ BLOCK_ELEMENT_BUDGET = 4_000_000
 #: Largest formation whose error system (eq. 14) a Simulation checks for stability when built.
 STABILITY_CHECK_LIMIT = 500
 
+#: Most steps of dt a run may take. Below 2**32 steps float64 resolves the step count duration / dt to 2**-20 of
+#: a step, within the 1e-6 of a step by which a Simulation takes duration as a whole number of steps; from about
+#: 2**33 on, rounding alone decides that (duration = 536964678.18 s at dt = 0.07 s is refused). A run that long
+#: takes half an hour for 4 UAVs at the simulator's 1e7 agent-steps/s.
+MAX_STEPS = 2 ** 32
+
+
+def check_step_count(duration: float, dt: float) -> None:
+    """Refuse (:class:`~wingwatch.errors.ScenarioError`) a run of more than :data:`MAX_STEPS` steps of ``dt``.
+
+    Checked before anything is sized by the run's length, so that a
+    mistyped duration (1e12 s) or step (1e-9 s) is an error naming both
+    rather than an allocation of terabytes.
+    """
+    steps = duration / dt
+    if steps > MAX_STEPS:
+        raise ScenarioError(f"duration = {duration:g} s at dt = {dt:g} s is {steps:.3g} steps; a run takes at most "
+                            f"2**32 = {MAX_STEPS:.3g}, beyond which float64 cannot tell whether the duration is a "
+                            "whole number of steps: shorten the duration or lengthen dt")
+
 
 @dataclass(frozen=True)
 class Block:
@@ -234,6 +254,7 @@ class Simulation:
             if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise ScenarioError(f"{name} must be a positive number of seconds, got {value!r}")
             setattr(self, name, float(value))  # a numpy scalar as well
+        check_step_count(self.duration, self.dt)
         if abs(self.duration / self.dt - round(self.duration / self.dt)) > 1e-6:
             raise ScenarioError(f"duration {self.duration} s is not a multiple of dt {self.dt} s")
         self.record_every = int(round(self.record_dt / self.dt))
@@ -318,10 +339,18 @@ class Simulation:
             onset[agent] = min([onset[agent]] + [item.onset for item in items])
         return onset
 
+    @property
+    def n_records(self) -> int:
+        """The number of recorded samples: one every ``record_dt`` from t = 0 to before ``duration``."""
+        return -(-int(round(self.duration / self.dt)) // self.record_every)
+
     def record_times(self) -> np.ndarray:
         """The times of the recorded samples (s): the results' ``time`` coordinate."""
-        n_records = -(-int(round(self.duration / self.dt)) // self.record_every)
-        return np.arange(n_records) * self.record_dt
+        return np.arange(self.n_records) * self.record_dt
+
+    def last_record_time(self) -> float:
+        """The time of the last recorded sample (s), without allocating :meth:`record_times` (``wingwatch check``)."""
+        return (self.n_records - 1) * self.record_dt
 
     def _warn_if_estimates_diverge(self) -> None:
         """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when the estimates cannot converge.
@@ -395,7 +424,7 @@ class _BatchRun:
                                                   model.n_disturbances, model.n_outputs)
         self.Cz = np.hstack([model.C, -model.C, np.zeros((self.p, self.q))])
         self.set_estimator(sim.estimator)
-        self.n_records = sim.record_times().size
+        self.n_records = sim.n_records
         self.events: list[Event] = []
         self.departure_time = np.full((self.n_runs, self.n_agents), np.inf)
         self.compensation: np.ndarray | None = None
