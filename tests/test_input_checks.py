@@ -15,9 +15,10 @@ from wingwatch.actuators import ActuatorFailure
 from wingwatch.cli import app
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design.options import DesignOptions
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ModelError, ScenarioError
 from wingwatch.health import PartialAccommodationWarning
-from wingwatch.presets import paper_estimator
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.scenario import (WEIGHT_DEFAULTS, AliasedSignalWarning, BelowThresholdWarning, EstimatorSection,
                                 IneffectiveAccommodationWarning, RenamedKeyWarning, ShortRunWarning,
@@ -439,3 +440,23 @@ def test_check_of_a_long_run_allocates_neither_its_steps_nor_its_records(tmp_pat
     results = []
     assert _peak_traced_memory(lambda: results.append(runner.invoke(app, ["check", str(path)]))) < 50
     assert results[0].exit_code == 0, results[0].output
+
+
+# 8. names of the model's channels, references of switched-off entries ---------------------------------
+@pytest.mark.parametrize("names, labels, message", [
+    ("state_names", ("X", "X", "omega", "psi"), "state_names must be unique; 'X' names several states"),
+    ("output_names", ("y", "y", "y"), "output_names must be unique; 'y' names several outputs")])
+def test_a_name_given_to_two_channels_of_the_model_is_refused(names, labels, message):
+    """Two states named X were accepted, and `run` failed drawing the figures (the results' state coordinate)."""
+    base = paper_model()
+    with pytest.raises(ModelError, match=rf"^{message}$"):
+        LinearModel(*(getattr(base, name) for name in "ABCEF"), **{names: labels})
+
+
+def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(builtin_scenario_path("multi_fault").read_text().replace(
+        'state_names = ["X", "Y"', 'state_names = ["X", "X"'))
+    result = runner.invoke(app, ["check", str(path)])
+    assert result.exit_code == 2 and "error: model: state_names must be unique; 'X' names several states" in _said(
+        result), result.output

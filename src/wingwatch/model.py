@@ -13,6 +13,7 @@ observer matching condition, detectability of the augmented pair).
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,7 +22,8 @@ import scipy.linalg
 from wingwatch.errors import ModelError
 from wingwatch.systems import marginal_band
 
-__all__ = ["LinearModel", "StructureReport", "as_matrix", "observability_rank", "unobservable_eigenvalues"]
+__all__ = ["LinearModel", "StructureReport", "as_matrix", "channel_labels", "observability_rank",
+           "unobservable_eigenvalues"]
 
 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
@@ -53,6 +55,22 @@ def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = No
                     f"{shape[1] or 'any'} (axis {axis} must be {want})"
                 )
     return array
+
+
+def channel_labels(given, count: int, name: str, channels: str, prefix: str) -> tuple[str, ...]:
+    """The labels ``given`` for ``count`` channels (``prefix`` 1, 2, ... where none are), or raise naming ``name``.
+
+    One label per channel, each once: the labels are the coordinates of
+    the results (``state``, ``output``) and the figures' legends, where a
+    repeated label makes two channels one (``run`` failed drawing figures).
+    """
+    labels = tuple(given) or tuple(f"{prefix}{k + 1}" for k in range(count))
+    if len(labels) != count:
+        raise ModelError(f"{name} has {len(labels)} labels for {count} {channels}")
+    repeated = sorted(label for label, times in Counter(labels).items() if times > 1)
+    if repeated:
+        raise ModelError(f"{name} must be unique; {', '.join(map(repr, repeated))} names several {channels}")
+    return labels
 
 
 def observability_rank(A: np.ndarray, C: np.ndarray) -> int:
@@ -162,14 +180,9 @@ class LinearModel:
         for name, value in (("A", A), ("B", B), ("C", C), ("E", E), ("F", F)):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
-        states = tuple(self.state_names) or tuple(f"x{k + 1}" for k in range(n))
-        outputs = tuple(self.output_names) or tuple(f"y{k + 1}" for k in range(C.shape[0]))
-        if len(states) != n:
-            raise ModelError(f"state_names has {len(states)} labels for {n} states")
-        if len(outputs) != C.shape[0]:
-            raise ModelError(f"output_names has {len(outputs)} labels for {C.shape[0]} outputs")
-        object.__setattr__(self, "state_names", states)
-        object.__setattr__(self, "output_names", outputs)
+        object.__setattr__(self, "state_names", channel_labels(self.state_names, n, "state_names", "states", "x"))
+        object.__setattr__(self, "output_names", channel_labels(self.output_names, C.shape[0], "output_names",
+                                                                "outputs", "y"))
 
     @property
     def n_states(self) -> int:
