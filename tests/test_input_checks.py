@@ -170,11 +170,19 @@ def test_a_switched_off_late_fault_is_not_warned_of():
         parse_scenario(data).build()
 
 
-def test_a_health_period_longer_than_the_run_is_refused():
-    data = _data(simulation={"duration": 1.0}, health={"period": 2.0, "window": 2.0}, faults=[])
-    with pytest.raises(ScenarioError, match=r"^health\.period \(2 s\) is longer than the run "
-                                            r"\(simulation\.duration = 1 s\)"):
-        parse_scenario(data).build()
+@pytest.mark.parametrize("health", [{"period": 2.0, "window": 2.0}, {"period": 2.0}])
+def test_a_health_period_longer_than_the_run_is_refused(health):
+    """Refused whatever the window: with the default window of 2 s and a period of 500 s (multi_fault, a run of
+    200 s) the window was blamed, for being no whole number of periods."""
+    data = _data(simulation={"duration": 1.0}, health=health, faults=[])
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health: period \(2 s\) is longer than the run "
+                                            r"\(simulation\.duration = 1 s\): the monitor .* would never evaluate"):
+        parse_scenario(data)
+    with pytest.raises(ScenarioError, match=r"health: period \(500 s\) is longer than the run \(simulation\.duration "
+                                            r"= 200 s\)"):
+        parse_scenario(_data("multi_fault", health={"period": 500.0, "accommodate": True}))
+    data["health"]["enabled"] = False  # a monitor switched off never evaluates anyway
+    parse_scenario(data)
 
 
 def test_a_health_window_longer_than_the_run_is_warned_of_or_refused_for_the_empirical_threshold():

@@ -460,14 +460,23 @@ class HealthSection(Section):
             raise ValueError("disturbance_bound must be > 0 or 'auto'")
         return value
 
-    @model_validator(mode="after")
-    def _whole_window(self):
-        """Refuse a window that J's evaluation would round to a whole number of periods, instead of rounding it."""
+    def check_period(self, duration: float) -> None:
+        """Refuse (ValueError) a period longer than a run of ``duration`` s, then a window of no whole periods.
+
+        The window is refused rather than rounded to a whole number of
+        periods by J's evaluation. The period comes first: one longer than the
+        run is the mistake, and the default window of 2 s, no whole number of
+        such periods, would otherwise be blamed for it. ``duration`` None (the
+        run's is invalid) or a switched-off monitor skips the period.
+        """
+        if self.enabled and duration is not None and self.period > duration:
+            raise ValueError(f"period ({self.period:g} s) is longer than the run (simulation.duration = "
+                             f"{duration:g} s): the monitor evaluates every period from t = period on, so it would "
+                             "never evaluate and the health timeline would be empty; shorten the period")
         periods = self.evaluation_window / self.period
         if self.threshold != "peak" and (periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6):
             raise ValueError(f"window ({self.evaluation_window:g} s) must be a whole number >= 1 of evaluation "
                              f"periods ({self.period:g} s): J is the RMS of the last window / period evaluations")
-        return self
 
     @property
     def evaluation_window(self) -> float:
@@ -537,6 +546,15 @@ class Scenario(Section):
         if not isinstance(value, list):
             return value
         return [_renamed_fault_keys(k, entry) for k, entry in enumerate(value)]
+
+    @field_validator("health")
+    @classmethod
+    def _health_period_within_the_run(cls, health, info):
+        """The health period against the run's duration, then its window (:meth:`HealthSection.check_period`)."""
+        if health is not None:
+            simulation = info.data.get("simulation")  # validated before health, absent if invalid
+            health.check_period(None if simulation is None else simulation.duration)
+        return health
 
     @field_validator("initial_state", mode="before")
     @classmethod
@@ -661,9 +679,10 @@ class Scenario(Section):
     def check_run_length(self) -> None:
         """Refuse, or warn about, what the run's duration or step makes meaningless.
 
-        Refused: a health ``period`` longer than the run (the monitor would
-        never evaluate), and an empirical threshold's ``window`` longer than
-        the run (its calibration runs, as long, hold no complete window).
+        Refused: an empirical threshold's ``window`` longer than the run
+        (its calibration runs, as long, hold no complete window); a health
+        ``period`` longer than the run is refused when the scenario is
+        validated (:meth:`HealthSection.check_period`).
         Warned (:class:`ShortRunWarning`; a campaign sweeping the duration
         makes such points): fault onsets and radio failure starts at or after
         the end, which never act, and an RMS ``window`` longer than the run,
@@ -674,10 +693,6 @@ class Scenario(Section):
         end = f"simulation.duration = {duration:g} s"
         health = self.health
         if health is not None and health.enabled:
-            if health.period > duration:
-                raise ScenarioError(f"health.period ({health.period:g} s) is longer than the run ({end}): the "
-                                    "monitor evaluates every period from t = period on, so it would never evaluate "
-                                    "and the health timeline would be empty; shorten the period")
             window = health.evaluation_window
             given = f"health.window ({window:g} s{'' if health.window is not None else ', the default'})"
             if health.threshold != "peak" and window > duration:
