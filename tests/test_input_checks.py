@@ -468,3 +468,37 @@ def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_p
     result = runner.invoke(app, ["check", str(path)])
     assert result.exit_code == 2 and "error: model: state_names must be unique; 'X' names several states" in _said(
         result), result.output
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["faults"][1].update(agent="F9"), r"faults\[1\]\.agent: unknown agent 'F9'; agents are"),
+    (lambda d: d["faults"][1].update(channel=1), r"faults\[1\]\.channel: 1 outside 0\.\.0: the model has 1 fault "
+                                                 r"channel$"),
+    (lambda d: d.update(actuator_failures=[{"agent": 4, "kind": "lock_in_place", "onset": 5.0}]),
+     r"actuator_failures\[0\]\.agent: index 4 outside 0\.\.3"),
+    (lambda d: d.update(actuator_failures=[{"agent": "F1", "kind": "floating", "onset": 5.0, "channel": 2}]),
+     r"actuator_failures\[0\]\.channel: 2 outside 0\.\.0: the model has 1 input$"),
+    (lambda d: d.update(communication_failures=[{"agent": "F9", "kind": "receiver", "start": 5.0}]),
+     r"communication_failures\[0\]\.agent: unknown agent 'F9'"),
+    (lambda d: d["disturbances"]["damage"].update(channel=1), r"disturbances\.damage\.channel: 1 outside 0\.\.0"),
+    (lambda d: d["disturbances"]["wind"].update(channel=1), r"disturbances\.wind\.channel: 1 outside 0\.\.0"),
+])
+def test_the_references_of_a_switched_off_entry_are_checked(edit, message):
+    """A fault of agent F9 switched off passed, and failed only at the campaign sweep point that switched it on."""
+    data = _data()
+    edit(data)
+    for enabled in (False, True):  # the same message either way
+        for entry in [data["faults"][1], *data.get("actuator_failures", []),
+                      *data.get("communication_failures", []), *data["disturbances"].values()]:
+            entry["enabled"] = enabled
+        with pytest.raises(ScenarioError, match=rf"^{message}"):
+            parse_scenario(data).build()
+
+
+def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(builtin_scenario_path("paper_no_wind").read_text().replace(
+        'agent = "F1"\nkind = "step"', 'agent = "F9"\nkind = "step"\nenabled = false'))
+    result = runner.invoke(app, ["check", str(path)])
+    assert result.exit_code == 2, result.output
+    assert "error: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)

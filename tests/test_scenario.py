@@ -126,7 +126,7 @@ def test_build_errors_name_the_field(edit, message):
     (lambda d: d.update(estimator={"gains": "design", "design": {"bogus": 1}}),
      r"estimator\.design: unknown option\(s\) bogus; known: rho1"),
     (lambda d: d.update(actuator_failures=[{"agent": "F1", "kind": "floating", "onset": 1.0, "channel": 5}]),
-     r"actuator failure on input 5; the model has 1"),
+     r"actuator_failures\[0\]\.channel: 5 outside 0\.\.0: the model has 1 input"),
 ])
 def test_errors_found_when_the_simulation_is_built_before_it_runs(edit, message):
     data = _paper_data()

@@ -592,6 +592,36 @@ class Scenario(Section):
             raise ScenarioError(f"{where}.agent: index {agent} outside 0..{topology.n_agents - 1}")
         return agent
 
+    def check_references(self, model: LinearModel, topology: Topology) -> None:
+        """Refuse an agent or a channel that the formation or the model lacks, in switched-off entries too.
+
+        A campaign can sweep ``enabled`` (``faults[1].enabled``): an entry
+        switched off here is checked as if it were on, so that a wrong
+        reference fails now rather than at the sweep point that switches it
+        on. Faults, actuator and communication failures name an agent; faults,
+        actuator failures and the disturbance tables name a channel. (The
+        other tables that can be switched off, health and collisions, name
+        neither.)
+        """
+        channels = {"faults": (model.n_faults, "fault channel"), "actuator_failures": (model.n_inputs, "input"),
+                    "disturbances": (model.n_disturbances, "disturbance channel")}
+        for section, where, entry in self._switchable_entries():
+            if section != "disturbances":
+                self.agent_index(entry.agent, where, topology)
+            if section in channels and entry.channel >= channels[section][0]:
+                count, kind = channels[section]
+                raise ScenarioError(f"{where}.channel: {entry.channel} outside 0..{count - 1}: the model has {count} "
+                                    f"{kind}{'' if count == 1 else 's'}")
+
+    def _switchable_entries(self):
+        """(section, field, entry) of every entry and table that names an agent or a channel, switched on or off."""
+        for section in ("faults", "actuator_failures", "communication_failures"):
+            for k, entry in enumerate(getattr(self, section)):
+                yield section, f"{section}[{k}]", entry
+        for name in ("damage", "wind"):
+            if (table := getattr(self.disturbances, name)) is not None:
+                yield "disturbances", f"disturbances.{name}", table
+
     def design_file_path(self) -> Path | None:
         """The design file of ``gains = "file"``, relative paths taken from the scenario file's folder (else None)."""
         if self.estimator.file is None:
@@ -726,6 +756,7 @@ class Scenario(Section):
         self.check_run_length()
         model = self.build_model()
         topology = self.build_topology()
+        self.check_references(model, topology)
         gains, info = self.build_gains(model, topology)
         estimator = _named("estimator", lambda: IntermediateEstimator(model, gains))
         schedule: dict[int, list] = {}
