@@ -502,3 +502,24 @@ def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
     result = runner.invoke(app, ["check", str(path)])
     assert result.exit_code == 2, result.output
     assert "error: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
+
+
+# 9. times in messages ---------------------------------------------------------------------------------
+def test_a_window_outside_the_run_names_the_run_s_times_without_float_noise():
+    """The last record of a 400 s run at 0.1 s is at 3999 * 0.1 s: it read "(0.0..399.90000000000003 s)"."""
+    from wingwatch import plots
+
+    ds = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1)).run()
+    assert float(ds.time[-1]) == 3999 * 0.1 != 399.9
+    with pytest.raises(ScenarioError, match=r"window \(500\.0, 600\.0\) s holds fewer than 2 records of the run "
+                                            r"\(0\.\.399\.9 s\)$"):
+        plots.plot_faults(ds, "f", window=(500.0, 600.0))
+
+
+@pytest.mark.parametrize("grid, message", [
+    ({"duration": 0.1 + 0.2, "dt": 0.07}, "duration 0.3 s is not a multiple of dt 0.07 s"),
+    ({"duration": 1.0, "dt": 0.01, "record_dt": 0.1 + 0.2 + 0.005}, "record_dt 0.305 s must be a multiple of dt 0.01 s"),
+])
+def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, message):
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}$"):
+        Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1), **grid)

@@ -172,7 +172,7 @@ def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depen
                                                err_msg=f"{name} run {r} agent {a} fault {c}")
     assert np.isnan(together["convergence_time"][3, 2, 1]) and np.isnan(together["convergence_time"][1, 0, 0])
     assert np.isnan(together["relative_mean_error_pct"][:, 1, 0]).all()
-    with pytest.raises(SimulationError, match="settling window starts at 45.0 s"):
+    with pytest.raises(SimulationError, match="settling window starts at 45 s"):
         fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0)
 
 

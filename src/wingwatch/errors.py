@@ -57,6 +57,23 @@ class ClusterError(WingwatchError):
     """A campaign's Dask cluster cannot run it: its workers did not start, or one cannot run wingwatch's batches."""
 
 
+def seconds(start: float, end: float | None = None) -> str:
+    """A time (``start s``) or a range of times (``start..end s``) for a message, to 10 significant digits.
+
+    Neither float noise nor lost precision: a record time such as
+    3999 * 0.1 = 399.90000000000003 reads 399.9, and a long run's
+    39999999.9 stays itself, where ``%g`` would print 4e+07.
+
+    Examples
+    --------
+    >>> seconds(0.0, 3999 * 0.1)
+    '0..399.9 s'
+    >>> seconds(0.1 + 0.2)
+    '0.3 s'
+    """
+    return f"{start:.10g} s" if end is None else f"{start:.10g}..{end:.10g} s"
+
+
 class WingwatchWarning(UserWarning):
     """Base class of the warnings wingwatch defines (a scenario's advice, a degenerate or unstable estimator, ...)."""
 

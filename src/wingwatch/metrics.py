@@ -30,7 +30,7 @@ import numba
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import SimulationError
+from wingwatch.errors import SimulationError, seconds
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
@@ -199,7 +199,7 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     start = window_starts(onsets, settle)
     if np.any(start > t[-1]):
         late = float(start[start > t[-1]][0])
-        raise SimulationError(f"settling window starts at {late} s, after the end of the run")
+        raise SimulationError(f"settling window starts at {seconds(late)}, after the end of the run")
     count = np.count_nonzero(t >= start[:, None], axis=1)[:, None]  # (N, 1) records in each agent's window
     shape = (n_times, n_runs, n_agents, n_faults)
     total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
@@ -244,7 +244,7 @@ def _record_times(t) -> np.ndarray:
     good[1:] &= np.diff(t) > 0
     if not good.all():
         raise SimulationError(f"the record times must be finite and strictly increasing (at record "
-                              f"{np.flatnonzero(~good)[0]}: {t[~good][0]} s)")
+                              f"{np.flatnonzero(~good)[0]}: {seconds(t[~good][0])})")
     return t
 
 

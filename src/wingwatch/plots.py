@@ -104,7 +104,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 import wingwatch
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ScenarioError, seconds
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
 __all__ = [
@@ -337,7 +337,7 @@ def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
     cut = ds.sel(time=slice(start, end))
     if cut.sizes["time"] < 2:
         raise ScenarioError(f"window ({start}, {end}) s holds fewer than 2 records of the run "
-                            f"({float(ds.time[0])}..{float(ds.time[-1])} s)")
+                            f"({seconds(float(ds.time[0]), float(ds.time[-1]))})")
     return cut
 
 

@@ -35,7 +35,7 @@ import xarray as xr
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import BatchCouplingError, ScenarioError, SimulationError, caller_stacklevel
+from wingwatch.errors import BatchCouplingError, ScenarioError, SimulationError, caller_stacklevel, seconds
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
@@ -106,9 +106,9 @@ def check_step_count(duration: float, dt: float) -> None:
     """
     steps = duration / dt
     if steps > MAX_STEPS:
-        raise ScenarioError(f"duration = {duration:g} s at dt = {dt:g} s is {steps:.3g} steps; a run takes at most "
-                            f"2**32 = {MAX_STEPS:.3g}, beyond which float64 cannot tell whether the duration is a "
-                            "whole number of steps: shorten the duration or lengthen dt")
+        raise ScenarioError(f"duration = {seconds(duration)} at dt = {seconds(dt)} is {steps:.3g} steps; a run takes "
+                            f"at most 2**32 = {MAX_STEPS:.3g}, beyond which float64 cannot tell whether the duration "
+                            "is a whole number of steps: shorten the duration or lengthen dt")
 
 
 @dataclass(frozen=True)
@@ -256,10 +256,10 @@ class Simulation:
             setattr(self, name, float(value))  # a numpy scalar as well
         check_step_count(self.duration, self.dt)
         if abs(self.duration / self.dt - round(self.duration / self.dt)) > 1e-6:
-            raise ScenarioError(f"duration {self.duration} s is not a multiple of dt {self.dt} s")
+            raise ScenarioError(f"duration {seconds(self.duration)} is not a multiple of dt {seconds(self.dt)}")
         self.record_every = int(round(self.record_dt / self.dt))
         if self.record_every < 1 or abs(self.record_dt / self.dt - self.record_every) > 1e-6:
-            raise ScenarioError(f"record_dt {self.record_dt} s must be a multiple of dt {self.dt} s")
+            raise ScenarioError(f"record_dt {seconds(self.record_dt)} must be a multiple of dt {seconds(self.dt)}")
         if self.estimator_input not in ("commanded", "applied"):
             raise ScenarioError(f"estimator_input must be 'commanded' or 'applied', got {self.estimator_input!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 63:
@@ -287,7 +287,8 @@ class Simulation:
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
             raise ScenarioError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
         if self.supervisors and abs(self.supervisor_period / self.dt - round(self.supervisor_period / self.dt)) > 1e-6:
-            raise ScenarioError(f"supervisor_period {self.supervisor_period} s must be a multiple of dt {self.dt} s")
+            raise ScenarioError(f"supervisor_period {seconds(self.supervisor_period)} must be a multiple of dt "
+                                f"{seconds(self.dt)}")
         if self.gain_guard is None:
             self.gain_guard = GainGuard(self.estimator, self.topology)
 
