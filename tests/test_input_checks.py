@@ -1,7 +1,10 @@
 """Input checks from a user test: nonsense refused, or warned of where a campaign sweep can produce it, by field."""
 
+import dataclasses
 import json
+import re
 import tomllib
+import tracemalloc
 import warnings
 
 import numpy as np
@@ -11,13 +14,15 @@ from typer.testing import CliRunner
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.cli import app
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import ScenarioError
+from wingwatch.design.options import DesignOptions
+from wingwatch.errors import ModelError, ScenarioError
 from wingwatch.health import PartialAccommodationWarning
-from wingwatch.presets import paper_estimator
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.scenario import (AliasedSignalWarning, IneffectiveAccommodationWarning, RenamedKeyWarning,
-                                ShortRunWarning, UnusedSettingWarning, builtin_scenario_path, load_scenario,
-                                parse_scenario)
+from wingwatch.scenario import (WEIGHT_DEFAULTS, AliasedSignalWarning, BelowThresholdWarning, EstimatorSection,
+                                IneffectiveAccommodationWarning, RenamedKeyWarning, ShortRunWarning,
+                                UnusedSettingWarning, builtin_scenario_path, load_scenario, parse_scenario)
 from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
@@ -165,11 +170,19 @@ def test_a_switched_off_late_fault_is_not_warned_of():
         parse_scenario(data).build()
 
 
-def test_a_health_period_longer_than_the_run_is_refused():
-    data = _data(simulation={"duration": 1.0}, health={"period": 2.0, "window": 2.0}, faults=[])
-    with pytest.raises(ScenarioError, match=r"^health\.period \(2 s\) is longer than the run "
-                                            r"\(simulation\.duration = 1 s\)"):
-        parse_scenario(data).build()
+@pytest.mark.parametrize("health", [{"period": 2.0, "window": 2.0}, {"period": 2.0}])
+def test_a_health_period_longer_than_the_run_is_refused(health):
+    """Refused whatever the window: with the default window of 2 s and a period of 500 s (multi_fault, a run of
+    200 s) the window was blamed, for being no whole number of periods."""
+    data = _data(simulation={"duration": 1.0}, health=health, faults=[])
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health: period \(2 s\) is longer than the run "
+                                            r"\(simulation\.duration = 1 s\): the monitor .* would never evaluate"):
+        parse_scenario(data)
+    with pytest.raises(ScenarioError, match=r"health: period \(500 s\) is longer than the run \(simulation\.duration "
+                                            r"= 200 s\)"):
+        parse_scenario(_data("multi_fault", health={"period": 500.0, "accommodate": True}))
+    data["health"]["enabled"] = False  # a monitor switched off never evaluates anyway
+    parse_scenario(data)
 
 
 def test_a_health_window_longer_than_the_run_is_warned_of_or_refused_for_the_empirical_threshold():
@@ -366,3 +379,147 @@ def test_a_number_in_quotes_is_refused_where_only_a_number_is_wanted(section, ke
     data[section][key] = text
     with pytest.raises(ScenarioError, match=rf"{section}: {key} = '{text}': a number in quotes; write it without"):
         parse_scenario(data)
+
+
+# 7. settings given twice, and runs too long to check or simulate ----------------------------------------
+#: The keys both [estimator] and [estimator.design] accept: the weights of the design.
+SHARED_ESTIMATOR_KEYS = sorted(set(EstimatorSection.model_fields) & {f.name for f in dataclasses.fields(DesignOptions)})
+
+
+@pytest.mark.parametrize("weight", SHARED_ESTIMATOR_KEYS)
+def test_a_weight_given_in_estimator_and_in_its_design_table_with_two_values_is_refused(weight):
+    """[estimator.design]'s value silently won: rho1 = 0.5 with design.rho1 = 0.9 designed for 0.9."""
+    estimator = {"gains": "design", weight: 0.5, "design": {weight: 0.9}}
+    with pytest.raises(ScenarioError, match=rf"estimator: {weight} = 0\.5 and design\.{weight} = 0\.9 differ: "
+                                            r"both are a weight the design uses"):
+        parse_scenario(_data(estimator=estimator))
+    estimator["design"][weight] = 0.5  # the same value twice says one thing
+    assert parse_scenario(_data(estimator=estimator)).estimator.design == {weight: 0.5}
+
+
+def test_the_shared_estimator_keys_are_the_weights():
+    assert SHARED_ESTIMATOR_KEYS == sorted(WEIGHT_DEFAULTS)
+
+
+@pytest.mark.parametrize("duration, dt, steps", [(1e12, 0.01, "1e+14"), (400.0, 1e-9, "4e+11")])
+def test_a_run_of_more_steps_than_a_run_can_take_is_refused_naming_duration_dt_and_steps(duration, dt, steps):
+    """check allocated the whole grid (728 TiB for 1e12 s) and died of a MemoryError instead."""
+    message = re.escape(f"duration = {duration:g} s at dt = {dt:g} s is {steps} steps; a run takes at most 2**32")
+    with pytest.raises(ScenarioError, match=rf"simulation: {message}"):
+        parse_scenario(_data(simulation={"duration": duration, "dt": dt, "record_dt": 0.1}))
+    with pytest.raises(ScenarioError, match=rf"^{message}"):
+        Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                   duration=duration, dt=dt)
+    parse_scenario(_data(simulation={"duration": 4e7, "dt": 0.01}))  # 4e9 steps: long, but a run
+
+
+def _long_run(duration: float = 1e5, **simulation) -> dict:
+    """paper_no_wind without flight for ``duration`` s (1e7 steps of 0.01 s), plus a sinusoid of period 62,832 s."""
+    data = _data(simulation={"duration": duration, **simulation}, control={"source": "zero"})
+    del data["flight"]
+    data["faults"].append({"agent": "F2", "kind": "sinusoid", "amplitude": 0.5, "angular_frequency": 1e-4})
+    return data
+
+
+def _peak_traced_memory(action) -> float:
+    """The peak memory (MB) that numpy and Python allocate while ``action()`` runs."""
+    tracemalloc.start()
+    try:
+        action()
+        return tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        tracemalloc.stop()
+
+
+def test_the_faults_below_the_threshold_of_a_long_run_are_found_from_a_bounded_sample():
+    """The peak |f| was taken on all 1e7 steps of the run (250 MB here, 24 GB for 1e7 s); the advice is the same."""
+    scenario = parse_scenario(_long_run())
+    with pytest.warns(BelowThresholdWarning) as caught:
+        assert _peak_traced_memory(scenario.build) < 50
+    message, = [str(w.message) for w in caught if w.category is BelowThresholdWarning]
+    assert message.startswith(f"health: faults[0] (L, peak |f| 0.5), faults[2] (F3, peak |f| {2 * np.exp(-4):.3g}), "
+                              "faults[3] (F2, peak |f| 0.5) stay below")  # F2's period is longer than 1e5 steps
+
+
+def test_check_of_a_long_run_allocates_neither_its_steps_nor_its_records(tmp_path):
+    path = tmp_path / "long.toml"  # 1e7 steps, and as many records: 160 MB of record times
+    path.write_text(builtin_scenario_path("paper_no_wind").read_text().replace(
+        "duration = 400.0", "duration = 1e5").replace("record_dt = 0.1 ", "record_dt = 0.01 "))
+    results = []
+    assert _peak_traced_memory(lambda: results.append(runner.invoke(app, ["check", str(path)]))) < 50
+    assert results[0].exit_code == 0, results[0].output
+
+
+# 8. names of the model's channels, references of switched-off entries ---------------------------------
+@pytest.mark.parametrize("names, labels, message", [
+    ("state_names", ("X", "X", "omega", "psi"), "state_names must be unique; 'X' names several states"),
+    ("output_names", ("y", "y", "y"), "output_names must be unique; 'y' names several outputs")])
+def test_a_name_given_to_two_channels_of_the_model_is_refused(names, labels, message):
+    """Two states named X were accepted, and `run` failed drawing the figures (the results' state coordinate)."""
+    base = paper_model()
+    with pytest.raises(ModelError, match=rf"^{message}$"):
+        LinearModel(*(getattr(base, name) for name in "ABCEF"), **{names: labels})
+
+
+def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(builtin_scenario_path("multi_fault").read_text().replace(
+        'state_names = ["X", "Y"', 'state_names = ["X", "X"'))
+    result = runner.invoke(app, ["check", str(path)])
+    assert result.exit_code == 2 and "error: model: state_names must be unique; 'X' names several states" in _said(
+        result), result.output
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["faults"][1].update(agent="F9"), r"faults\[1\]\.agent: unknown agent 'F9'; agents are"),
+    (lambda d: d["faults"][1].update(channel=1), r"faults\[1\]\.channel: 1 outside 0\.\.0: the model has 1 fault "
+                                                 r"channel$"),
+    (lambda d: d.update(actuator_failures=[{"agent": 4, "kind": "lock_in_place", "onset": 5.0}]),
+     r"actuator_failures\[0\]\.agent: index 4 outside 0\.\.3"),
+    (lambda d: d.update(actuator_failures=[{"agent": "F1", "kind": "floating", "onset": 5.0, "channel": 2}]),
+     r"actuator_failures\[0\]\.channel: 2 outside 0\.\.0: the model has 1 input$"),
+    (lambda d: d.update(communication_failures=[{"agent": "F9", "kind": "receiver", "start": 5.0}]),
+     r"communication_failures\[0\]\.agent: unknown agent 'F9'"),
+    (lambda d: d["disturbances"]["damage"].update(channel=1), r"disturbances\.damage\.channel: 1 outside 0\.\.0"),
+    (lambda d: d["disturbances"]["wind"].update(channel=1), r"disturbances\.wind\.channel: 1 outside 0\.\.0"),
+])
+def test_the_references_of_a_switched_off_entry_are_checked(edit, message):
+    """A fault of agent F9 switched off passed, and failed only at the campaign sweep point that switched it on."""
+    data = _data()
+    edit(data)
+    for enabled in (False, True):  # the same message either way
+        for entry in [data["faults"][1], *data.get("actuator_failures", []),
+                      *data.get("communication_failures", []), *data["disturbances"].values()]:
+            entry["enabled"] = enabled
+        with pytest.raises(ScenarioError, match=rf"^{message}"):
+            parse_scenario(data).build()
+
+
+def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(builtin_scenario_path("paper_no_wind").read_text().replace(
+        'agent = "F1"\nkind = "step"', 'agent = "F9"\nkind = "step"\nenabled = false'))
+    result = runner.invoke(app, ["check", str(path)])
+    assert result.exit_code == 2, result.output
+    assert "error: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
+
+
+# 9. times in messages ---------------------------------------------------------------------------------
+def test_a_window_outside_the_run_names_the_run_s_times_without_float_noise():
+    """The last record of a 400 s run at 0.1 s is at 3999 * 0.1 s: it read "(0.0..399.90000000000003 s)"."""
+    from wingwatch import plots
+
+    ds = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1)).run()
+    assert float(ds.time[-1]) == 3999 * 0.1 != 399.9
+    with pytest.raises(ScenarioError, match=r"window \(500\.0, 600\.0\) s holds fewer than 2 records of the run "
+                                            r"\(0\.\.399\.9 s\)$"):
+        plots.plot_faults(ds, "f", window=(500.0, 600.0))
+
+
+@pytest.mark.parametrize("grid, message", [
+    ({"duration": 0.1 + 0.2, "dt": 0.07}, "duration 0.3 s is not a multiple of dt 0.07 s"),
+    ({"duration": 1.0, "dt": 0.01, "record_dt": 0.1 + 0.2 + 0.005}, "record_dt 0.305 s must be a multiple of dt 0.01 s"),
+])
+def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, message):
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}$"):
+        Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1), **grid)

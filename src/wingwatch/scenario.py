@@ -39,7 +39,7 @@ from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.sections import Section
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
-from wingwatch.simulate import Simulation
+from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
 from wingwatch.topology import GraphFamily, Topology
@@ -104,6 +104,11 @@ class IneffectiveAccommodationWarning(PartialAccommodationWarning):
 #: that the calibration's random draws are independent of those of the runs the threshold then watches.
 CALIBRATION_FIRST_RUN = 2 ** 62
 
+#: Instants of each of the two sets at which a fault is sampled for its peak |f| (:meth:`Scenario._sampled_peak`):
+#: the steps after its onset, and instants spread over the run. All the steps of the shipped scenarios (40,000 at
+#: most); bounded, so that ``wingwatch check`` of a long run stays quick and small.
+PEAK_SAMPLES = 100_000
+
 #: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
 BUILTIN_SCENARIOS = packaged_names("scenarios")
 
@@ -112,6 +117,13 @@ def _rectangular(rows: list[list[float]]) -> list[list[float]]:
     if len({len(row) for row in rows}) > 1:
         raise ValueError(f"rows have different lengths ({', '.join(str(len(row)) for row in rows)})")
     return rows
+
+
+def _setting(value) -> str:
+    """A setting's value for a message: a number as ``%g`` (no float noise), anything else as its repr."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{value:g}"
+    return repr(value)
 
 
 Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
@@ -133,6 +145,11 @@ class SimulationSection(Section):
             raise ValueError(f"record_dt ({self.record_dt:g} s) must be shorter than duration ({self.duration:g} s): "
                              "the run records every record_dt from t = 0 on, so it would hold the one record at "
                              "t = 0")
+        return self
+
+    @model_validator(mode="after")
+    def _steps_within_reach(self):
+        check_step_count(self.duration, self.dt)  # a ScenarioError is a ValueError
         return self
 
 
@@ -240,6 +257,22 @@ class EstimatorSection(Section):
             raise ValueError("gains = 'file' needs file = 'path/to/design.json'")
         if self.gains != "design" and self.design:
             raise ValueError("design options given but gains is not 'design'")
+        return self
+
+    @model_validator(mode="after")
+    def _weights_given_once(self):
+        """Refuse a weight given in this table and in ``[estimator.design]`` with different values.
+
+        With ``gains = "design"`` both are the design's rho1, rho2 and mu
+        (eq. 9, S = mu F^T): the design table's value would silently win
+        over this table's, so a file that gives two values is ambiguous.
+        """
+        twice = [name for name in WEIGHT_DEFAULTS if getattr(self, name) is not None and name in self.design]
+        clashes = [f"{name} = {_setting(getattr(self, name))} and design.{name} = {_setting(self.design[name])}"
+                   for name in twice if self.design[name] != getattr(self, name)]
+        if clashes:
+            raise ValueError(f"{'; '.join(clashes)} differ: both are a weight the design uses (rho1 and rho2 of "
+                             "eq. 9, mu of S = mu F^T), and [estimator.design]'s would win; give each weight once")
         return self
 
     @property
@@ -427,14 +460,23 @@ class HealthSection(Section):
             raise ValueError("disturbance_bound must be > 0 or 'auto'")
         return value
 
-    @model_validator(mode="after")
-    def _whole_window(self):
-        """Refuse a window that J's evaluation would round to a whole number of periods, instead of rounding it."""
+    def check_period(self, duration: float) -> None:
+        """Refuse (ValueError) a period longer than a run of ``duration`` s, then a window of no whole periods.
+
+        The window is refused rather than rounded to a whole number of
+        periods by J's evaluation. The period comes first: one longer than the
+        run is the mistake, and the default window of 2 s, no whole number of
+        such periods, would otherwise be blamed for it. ``duration`` None (the
+        run's is invalid) or a switched-off monitor skips the period.
+        """
+        if self.enabled and duration is not None and self.period > duration:
+            raise ValueError(f"period ({self.period:g} s) is longer than the run (simulation.duration = "
+                             f"{duration:g} s): the monitor evaluates every period from t = period on, so it would "
+                             "never evaluate and the health timeline would be empty; shorten the period")
         periods = self.evaluation_window / self.period
         if self.threshold != "peak" and (periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6):
             raise ValueError(f"window ({self.evaluation_window:g} s) must be a whole number >= 1 of evaluation "
                              f"periods ({self.period:g} s): J is the RMS of the last window / period evaluations")
-        return self
 
     @property
     def evaluation_window(self) -> float:
@@ -505,6 +547,15 @@ class Scenario(Section):
             return value
         return [_renamed_fault_keys(k, entry) for k, entry in enumerate(value)]
 
+    @field_validator("health")
+    @classmethod
+    def _health_period_within_the_run(cls, health, info):
+        """The health period against the run's duration, then its window (:meth:`HealthSection.check_period`)."""
+        if health is not None:
+            simulation = info.data.get("simulation")  # validated before health, absent if invalid
+            health.check_period(None if simulation is None else simulation.duration)
+        return health
+
     @field_validator("initial_state", mode="before")
     @classmethod
     def _state(cls, value):
@@ -540,6 +591,36 @@ class Scenario(Section):
         if not 0 <= agent < topology.n_agents:
             raise ScenarioError(f"{where}.agent: index {agent} outside 0..{topology.n_agents - 1}")
         return agent
+
+    def check_references(self, model: LinearModel, topology: Topology) -> None:
+        """Refuse an agent or a channel that the formation or the model lacks, in switched-off entries too.
+
+        A campaign can sweep ``enabled`` (``faults[1].enabled``): an entry
+        switched off here is checked as if it were on, so that a wrong
+        reference fails now rather than at the sweep point that switches it
+        on. Faults, actuator and communication failures name an agent; faults,
+        actuator failures and the disturbance tables name a channel. (The
+        other tables that can be switched off, health and collisions, name
+        neither.)
+        """
+        channels = {"faults": (model.n_faults, "fault channel"), "actuator_failures": (model.n_inputs, "input"),
+                    "disturbances": (model.n_disturbances, "disturbance channel")}
+        for section, where, entry in self._switchable_entries():
+            if section != "disturbances":
+                self.agent_index(entry.agent, where, topology)
+            if section in channels and entry.channel >= channels[section][0]:
+                count, kind = channels[section]
+                raise ScenarioError(f"{where}.channel: {entry.channel} outside 0..{count - 1}: the model has {count} "
+                                    f"{kind}{'' if count == 1 else 's'}")
+
+    def _switchable_entries(self):
+        """(section, field, entry) of every entry and table that names an agent or a channel, switched on or off."""
+        for section in ("faults", "actuator_failures", "communication_failures"):
+            for k, entry in enumerate(getattr(self, section)):
+                yield section, f"{section}[{k}]", entry
+        for name in ("damage", "wind"):
+            if (table := getattr(self.disturbances, name)) is not None:
+                yield "disturbances", f"disturbances.{name}", table
 
     def design_file_path(self) -> Path | None:
         """The design file of ``gains = "file"``, relative paths taken from the scenario file's folder (else None)."""
@@ -628,9 +709,10 @@ class Scenario(Section):
     def check_run_length(self) -> None:
         """Refuse, or warn about, what the run's duration or step makes meaningless.
 
-        Refused: a health ``period`` longer than the run (the monitor would
-        never evaluate), and an empirical threshold's ``window`` longer than
-        the run (its calibration runs, as long, hold no complete window).
+        Refused: an empirical threshold's ``window`` longer than the run
+        (its calibration runs, as long, hold no complete window); a health
+        ``period`` longer than the run is refused when the scenario is
+        validated (:meth:`HealthSection.check_period`).
         Warned (:class:`ShortRunWarning`; a campaign sweeping the duration
         makes such points): fault onsets and radio failure starts at or after
         the end, which never act, and an RMS ``window`` longer than the run,
@@ -641,10 +723,6 @@ class Scenario(Section):
         end = f"simulation.duration = {duration:g} s"
         health = self.health
         if health is not None and health.enabled:
-            if health.period > duration:
-                raise ScenarioError(f"health.period ({health.period:g} s) is longer than the run ({end}): the "
-                                    "monitor evaluates every period from t = period on, so it would never evaluate "
-                                    "and the health timeline would be empty; shorten the period")
             window = health.evaluation_window
             given = f"health.window ({window:g} s{'' if health.window is not None else ', the default'})"
             if health.threshold != "peak" and window > duration:
@@ -678,6 +756,7 @@ class Scenario(Section):
         self.check_run_length()
         model = self.build_model()
         topology = self.build_topology()
+        self.check_references(model, topology)
         gains, info = self.build_gains(model, topology)
         estimator = _named("estimator", lambda: IntermediateEstimator(model, gains))
         schedule: dict[int, list] = {}
@@ -789,12 +868,13 @@ class Scenario(Section):
         value for ``peak``) of such a fault stays below J_th; only the
         estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
         with the paper's gains) or the disturbance's share of J can cross it.
+        The peak is sampled (:meth:`_sampled_peak`), not taken on the whole
+        time grid, which a long run or a short step makes too large to hold.
         """
-        times = np.arange(0.0, self.simulation.duration + 1e-9, self.simulation.dt)
         below = []
         for k, entry in enumerate(self.faults):
             if entry.enabled and entry.onset < self.simulation.duration:
-                peak = float(np.max(np.abs(entry.signal().value(times))))
+                peak = self._sampled_peak(entry)
                 if peak < threshold.value:
                     label = topology.labels[self.agent_index(entry.agent, f"faults[{k}]", topology)]
                     below.append(f"faults[{k}] ({label}, peak |f| {peak:.3g})")
@@ -804,6 +884,23 @@ class Scenario(Section):
                           f"{threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own (only "
                           f"the estimate's transient overshoot, or the disturbance's share of J, can); "
                           f"{threshold.explanation}", BelowThresholdWarning, stacklevel=caller_stacklevel())
+
+    def _sampled_peak(self, entry) -> float:
+        """The peak |f| of fault ``entry`` over the run, from at most 2 x :data:`PEAK_SAMPLES` instants.
+
+        The instants are the run's first PEAK_SAMPLES steps from the onset
+        (all of them in a run of up to that many steps, as in the shipped
+        scenarios) and PEAK_SAMPLES instants spread evenly from the onset to
+        the end. The peak of a step (constant from its onset) and of an
+        exponential (decaying from it, rate_constant >= 0) is exact, and so
+        is a sinusoid's whose period the steps after the onset cover. A
+        slower sinusoid's is the largest of the spread instants, which may
+        fall a little below |amplitude|: the check then errs towards warning.
+        """
+        onset, duration, dt = entry.onset, self.simulation.duration, self.simulation.dt
+        steps = onset + dt * np.arange(min(PEAK_SAMPLES, math.ceil((duration - onset) / dt) + 1))
+        times = np.concatenate([steps[steps <= duration], np.linspace(onset, duration, PEAK_SAMPLES)])
+        return float(np.max(np.abs(entry.signal().value(times))))
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:
