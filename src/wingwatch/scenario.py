@@ -15,6 +15,7 @@ The paper's two cases are shipped as ``scenarios/paper_no_wind.toml`` and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import warnings
@@ -804,16 +805,7 @@ class Scenario(Section):
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
                          options, certificate=None) -> GainGuard:
         """The re-verification policy of the ``reconfiguration`` section."""
-        redesign = None
-        if options is not None:
-            from wingwatch import design
-
-            def redesign(topologies):
-                values = np.concatenate([t.laplacian_eigenvalues() for t in topologies])
-                region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
-                          if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
-                return design.synthesize_gains(estimator.model, region, options).gains
-
+        redesign = None if options is None else functools.partial(_redesigned_gains, estimator.model, options)
         section = self.reconfiguration
         return GainGuard(estimator, topology, section.on_uncertified, section.tolerance,
                          certified_gamma=info.get("design_gamma"), redesign=redesign, certificate=certificate)
@@ -941,6 +933,16 @@ class Scenario(Section):
         changed = parse_scenario(data, source_dir=self.source_dir)
         same = changed.model_dump() == self.model_dump()
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
+
+
+def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -> EstimatorGains:
+    """Gains designed with ``options`` for the spectra of ``topologies`` (a reconfigured graph's ``redesign``)."""
+    from wingwatch import design
+
+    values = np.concatenate([t.laplacian_eigenvalues() for t in topologies])
+    region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
+              if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
+    return design.synthesize_gains(model, region, options).gains
 
 
 def _named(where: str, build):

@@ -341,7 +341,7 @@ def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation)
         return
     onsets = sim.fault_onsets()
     starts = window_starts(onsets, settle)
-    agent, last = int(np.argmax(starts)), float(sim.record_times()[-1])
+    agent, last = int(np.argmax(starts)), sim.last_record_time()
     if starts[agent] > last:
         onset = f"fault onset {onsets[agent]:g} s + " if np.isfinite(onsets[agent]) else ""
         raise ScenarioError(f"sweep point {point.label}: the fault metrics' window of agent "
