@@ -470,6 +470,18 @@ def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_p
         result), result.output
 
 
+def test_state_names_given_with_the_paper_preset_name_its_states():
+    """[model] state_names beside the preset (or without matrices) were ignored without a word."""
+    from wingwatch.scenario import parse_scenario
+
+    for model in ({"state_names": ["x", "y", "w", "p"]}, {"preset": "paper", "state_names": ["x", "y", "w", "p"]}):
+        built = parse_scenario({"name": "named", "model": model}).build_model()
+        assert built.state_names == ("x", "y", "w", "p")
+        np.testing.assert_array_equal(built.A, paper_model().A)
+    with pytest.raises(ScenarioError, match="state_names must be unique; 'x' names several states"):
+        parse_scenario({"name": "named", "model": {"state_names": ["x", "x", "w", "p"]}}).build_model()
+
+
 @pytest.mark.parametrize("edit, message", [
     (lambda d: d["faults"][1].update(agent="F9"), r"faults\[1\]\.agent: unknown agent 'F9'; agents are"),
     (lambda d: d["faults"][1].update(channel=1), r"faults\[1\]\.channel: 1 outside 0\.\.0: the model has 1 fault "

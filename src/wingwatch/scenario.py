@@ -176,9 +176,13 @@ class ModelSection(Section):
         return self
 
     def build(self) -> LinearModel:
-        if self.preset == "paper" or not any(getattr(self, name) is not None for name in "ABCEF"):
-            return paper_model()
+        """The preset's model (its state names replaced by ``state_names`` if given), or the matrices'."""
         names = tuple(self.state_names or ())
+        if self.preset == "paper" or not any(getattr(self, name) is not None for name in "ABCEF"):
+            paper = paper_model()
+            if not names:
+                return paper
+            return LinearModel(paper.A, paper.B, paper.C, paper.E, paper.F, state_names=names)
         return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
 
 
