@@ -859,23 +859,44 @@ class _Recorder:
     def __init__(self, batch: _BatchRun, extra_variables: dict[str, str], keep: frozenset[str]) -> None:
         self.b = batch
         self.keep = keep
-        shape = (batch.n_records, batch.n_runs, batch.n_agents)
 
         def kept(names, channels):
-            return np.zeros(shape + (channels,)) if keep & set(names) else None
+            return channels if keep & set(names) else 0
 
-        self.z = kept(("x", "x_hat", "y"), batch.nz)
-        self.f_hat = kept(("f_hat",), batch.q) if self.z is None else None  # else derived from z at the end
-        self.residual = kept(("residual",), batch.p)
-        self.u = kept(("u",), batch.m)
-        self.u_cmd = kept(("u_cmd",), batch.m)
-        self.f = kept(("f",), batch.q)
-        self.f_equivalent = kept(("f_equivalent",), batch.q) if batch.sim.records_equivalent_fault() else None
-        self.fault_input_gain = batch.sim.estimator.model.fault_input_gain().T  # (m, q), for f_equivalent
-        self.d = kept(("d",), batch.r)
-        self.wind = None
-        self.extra = {name: np.zeros(shape) for name in extra_variables if name in keep}
+        z = kept(("x", "x_hat", "y"), batch.nz)
+        channels = {"z": z, "f_hat": 0 if z else kept(("f_hat",), batch.q),  # else derived from z at the end
+                    "residual": kept(("residual",), batch.p), "u": kept(("u",), batch.m),
+                    "u_cmd": kept(("u_cmd",), batch.m), "f": kept(("f",), batch.q),
+                    "f_equivalent": kept(("f_equivalent",), batch.q) if batch.sim.records_equivalent_fault() else 0,
+                    "d": kept(("d",), batch.r)}
         self.extra_units = dict(extra_variables)
+        extras = [name for name in extra_variables if name in keep]
+        shape = (batch.n_records, batch.n_runs, batch.n_agents)
+        self._check_memory(8 * math.prod(shape) * (sum(channels.values()) + len(extras)))
+        for name, count in channels.items():
+            setattr(self, name, np.zeros(shape + (count,)) if count else None)
+        self.extra = {name: np.zeros(shape) for name in extras}
+        self.fault_input_gain = batch.sim.estimator.model.fault_input_gain().T  # (m, q), for f_equivalent
+        self.wind = None
+
+    def _check_memory(self, needed: int) -> None:
+        """Refuse records of ``needed`` bytes beyond the memory available now (SimulationError), before the run.
+
+        The arrays are allocated lazily (``np.zeros``: pages are only taken
+        when written), so a run whose records cannot fit would otherwise
+        start, and fail (or be killed by the system) once the records grow
+        past the memory, minutes or hours later.
+        """
+        import psutil
+
+        available = psutil.virtual_memory().available
+        if needed > available:
+            b = self.b
+            raise SimulationError(
+                f"the records of this run take {needed / 1e9:.3g} GB ({b.n_records} records x {b.n_runs} run(s) x "
+                f"{b.n_agents} UAVs), more than the {available / 1e9:.3g} GB of memory available: raise "
+                "[simulation] record_dt, record fewer variables (Simulation.run(variables=...)), or simulate "
+                "fewer runs at a time")
 
     def state_buffers(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         """Buffers for ``n_samples`` state samples of a block: stacked states z and residuals, per lane."""
