@@ -92,6 +92,54 @@ def test_neighbourhood_max_against_a_loop_over_the_adjacency():
         np.testing.assert_array_equal(monitor._neighbourhood_max(J), expected)
 
 
+def test_the_crosstalk_bound_against_shortest_walks_through_the_graph():
+    """The bound at UAV i is max over j of c ** d x worst_j, d the fewest links (>= 1) by which i hears j,
+    over the hops that can matter (c ** d x max(worst) > 1); computed here with scipy's shortest paths."""
+    from scipy.sparse.csgraph import shortest_path
+
+    from _graphs import random_topologies
+    from wingwatch.health import DetectionThreshold
+
+    c = 0.1
+    for rng, topology in random_topologies(seed=1, trials=30, max_agents=20, edges_per_agent=2):
+        n = topology.n_agents
+        monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1, crosstalk_fraction=c,
+                                topology=topology)
+        worst = 10.0 ** rng.uniform(-2.0, 4.0, size=(2, n))  # up to 1e4 J_th: up to 4 hops matter
+        A = topology.adjacency
+        hops = max(1, int(np.ceil(np.log10(worst.max()))))
+        paths = shortest_path(A != 0, unweighted=True, directed=True)  # paths[i, j]: links from i to j
+        walks = np.array([[min([1 + paths[k, j] for k in range(n) if A[i, k]] + [np.inf]) for j in range(n)]
+                          for i in range(n)])  # the fewest links >= 1 by which i hears j
+        powers = np.where(walks <= hops, c ** np.minimum(walks, 50), 0.0)
+        expected = np.maximum((powers[None] * worst[:, None, :]).max(axis=-1), c * worst)  # c x its own: no matter
+        np.testing.assert_allclose(monitor.crosstalk_bound(worst), expected, rtol=1e-12, atol=0)
+
+
+def test_a_large_fault_does_not_get_the_uavs_two_links_away_declared_faulty():
+    """A star (L hears F1..F5, each hears L), a fault of 1445 J_th on F2: L shows 13 J_th of it, and F3
+    and F5 1.4 and 1.3 J_th (about 10 % of L's). Comparing with their neighbour L alone declared them
+    faulty (a user's 6-UAV star with designed gains, a step of 100 on F2); F2's fault reaches them
+    through two links, so c ** 2 x 1445 = 14.45 J_th is crosstalk. A second fault of its own, 5 J_th on
+    F4 of a line, five links from a fault of 1000 J_th, is still found."""
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.topology import Topology
+
+    star = Topology.from_edges(6, [(0, k) for k in range(1, 6)])
+    monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1, topology=star)
+    worst = np.array([[13.0, 0.5, 1445.0, 1.4, 0.9, 1.3]])
+    bound = monitor.crosstalk_bound(worst)
+    assert ((worst > 1.0) & (worst >= bound)).tolist() == [[False, False, True, False, False, False]]
+    np.testing.assert_allclose(bound[0, [3, 5]], 0.01 * 1445.0)  # two links from F2
+    one_hop = 0.1 * monitor._neighbourhood_max(worst)  # the rule before: F3 and F5 above it
+    assert ((worst > 1.0) & (worst >= one_hop)).tolist() == [[False, False, True, True, False, True]]
+    line = Topology.from_edges(6, [(k, k + 1) for k in range(5)])
+    monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1, topology=line)
+    worst = np.array([[1000.0, 90.0, 9.0, 0.9, 0.1, 5.0]])  # each just below c of the one before
+    assert ((worst > 1.0) & (worst >= monitor.crosstalk_bound(worst))).tolist() == [
+        [True, False, False, False, False, True]]
+
+
 class _Acting(HealthMonitor):
     """The health monitor as an active supervisor: the simulator then ends a block at every instant."""
 

@@ -22,6 +22,7 @@ disturbance w = [d; df/dt] (df/dt = 0), so a bound on w gives a threshold:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -190,10 +191,10 @@ class HealthMonitor(Supervisor):
     the simulator) or collision (reported by the collision supervisor).
 
     The distributed term couples the estimators, so one UAV's fault leaks
-    into its neighbours' estimates (crosstalk). A UAV is therefore only
-    declared faulty if its J is at least ``crosstalk_fraction`` of the largest
-    J among itself and its graph neighbours; a smaller excess counts as
-    degraded.
+    into the estimates of the UAVs that hear it, and on from them (crosstalk).
+    A UAV is therefore only declared faulty if its J / J_th is at least
+    ``crosstalk_fraction`` ** d times that of every UAV it hears through d
+    links (:meth:`crosstalk_bound`); a smaller excess counts as degraded.
 
     With ``accommodate=True`` a detected UAV's command is corrected by
     c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
@@ -234,6 +235,33 @@ class HealthMonitor(Supervisor):
         rows = np.ascontiguousarray(J, dtype=float).reshape(-1, n_agents)
         maxima = _csr_neighbourhood_max(rows, gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64))
         return maxima.reshape(J.shape)
+
+    def crosstalk_bound(self, worst: np.ndarray) -> np.ndarray:
+        """The largest J / J_th that crosstalk can explain in each UAV's estimate, (..., N) like ``worst``.
+
+        ``worst``: each UAV's largest J / J_th over its fault channels. With
+        c = ``crosstalk_fraction``, a fault leaks into the estimate of a UAV
+        that hears its UAV by at most c of its J, and on to the next hop by c
+        of that: the bound at UAV i is the largest c ** d x worst_j over the
+        UAVs j that i hears through d >= 1 links (its own J, echoed back by
+        its neighbours, at c ** 2; the bound also holds c x its own J, which
+        never decides, since J >= c J). One hop alone let a large fault leak two
+        hops into UAVs that then exceeded J_th and c of their neighbours'
+        smaller J, and were declared faulty. Only hops with c ** d x max(worst)
+        > 1 can raise a UAV above J_th, so those are the only ones followed
+        (one hop when nothing exceeds 100 J_th with c = 0.1). Without a
+        topology, every UAV is taken to hear every other.
+        """
+        c = self.crosstalk_fraction
+        if c == 0 or worst.size == 0:
+            return np.zeros_like(worst)
+        largest, n_agents = float(np.nanmax(worst, initial=0.0)), worst.shape[-1]
+        needed = math.ceil(math.log(largest) / math.log(1.0 / c)) if 1.0 < largest < math.inf else n_agents
+        hops = min(max(1, needed), n_agents)  # a walk of more than n_agents links reaches no UAV a shorter one misses
+        reach = worst  # the largest c ** d x worst_j over the UAVs within d < hops links, j = i included
+        for _ in range(hops - 1):
+            reach = np.maximum(worst, c * self._neighbourhood_max(reach))
+        return c * self._neighbourhood_max(reach)
 
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
@@ -289,7 +317,7 @@ class HealthMonitor(Supervisor):
         J = self.evaluate(f_hat)
         ratio = J / self.threshold.value
         worst = ratio.max(axis=-1)
-        above = (worst > 1.0) & (worst >= self.crosstalk_fraction * self._neighbourhood_max(worst))
+        above = (worst > 1.0) & (worst >= self.crosstalk_bound(worst))
         below = worst < self.recovery_fraction
         departed = view.departed
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
