@@ -33,6 +33,15 @@ def test_eq20_to_eq21_follower2_leaves():
     assert added == [(2, 1)]  # "follower 3 links to follower 1"
 
 
+def test_a_group_is_linked_to_a_follower_that_still_reaches_the_leader():
+    """L - F1, F1 - F2, F1 - F3, F3 - F4, F2 - F5; F1 leaves: {F2, F5} and {F3, F4} are cut off, and F1's
+    lowest surviving follower neighbour, F2, is itself cut off, so both groups link to the leader."""
+    topo = Topology.from_edges(6, [(0, 1), (1, 2), (1, 3), (3, 4), (2, 5)])
+    reduced, added = topo.remove_agent(1)
+    assert reduced.labels == ("L", "F2", "F3", "F4", "F5")
+    assert sorted(added) == [(1, 0), (2, 0)] and reduced.is_connected()
+
+
 def test_removal_without_orphans_adds_no_link():
     reduced, added = Topology.paper_both_way().remove_agent(3)
     assert added == []

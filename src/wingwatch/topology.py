@@ -333,8 +333,9 @@ class Topology:
         links to follower 1") is ``rewire="lowest_follower"``: every group of
         agents that lost its path to the leader links its lowest-index member
         that was a neighbour of the removed agent to the lowest-index
-        surviving *follower* neighbour of the removed agent (to the leader if
-        there is none), both ways. ``"leader"`` links it to the leader,
+        surviving *follower* neighbour of the removed agent that still reaches
+        the leader (to the leader if there is none: a neighbour cut off itself
+        would connect the group to nothing), both ways. ``"leader"`` links it to the leader,
         ``"none"`` adds no link. A callable ``rewire(topology, orphan_groups,
         former_neighbours)`` returns new undirected edges in the re-indexed
         numbering.
