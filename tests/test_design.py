@@ -261,18 +261,47 @@ def test_zero_gains_fail_verification_as_marginal():
     assert any("not left of 0 by more than rounding" in failure for failure in check.failures)
 
 
-def test_undetectable_model_is_refused_with_the_reason():
+@pytest.mark.parametrize("mu", [1.2, 100.0, 1e4])
+def test_undetectable_model_is_refused_with_the_reason(mu):
     m = paper_model()
+    options = DesignOptions(mu=mu)
     unstable = LinearModel(A=np.diag([1.0, -1.0, -2.0]), B=np.ones((3, 1)), C=[[0.0, 1.0, 0.0], [0, 0, 1.0]],
                            E=np.ones((3, 1)), F=[[0.0], [1.0], [0.0]])
     with pytest.raises(UndetectableModelError, match=r"\(A, C\) is not detectable.*1\+0j"):
-        synthesize_gains(unstable, Topology.paper_both_way())
+        synthesize_gains(unstable, Topology.paper_both_way(), options)
     # a fault that a constant state offset hides: A F = 0 and C F = 0
     hidden = LinearModel(A=[[0.0, 0.0], [0.0, -1.0]], B=[[0.0], [1.0]], C=[[0.0, 1.0]], E=[[0.0], [1.0]],
                          F=[[1.0], [0.0]])
     with pytest.raises(UndetectableModelError, match=r"rank \[\[A, F\], \[C, 0\]\] = 2 < n \+ q = 3"):
-        synthesize_gains(hidden, Topology.paper_both_way())
+        synthesize_gains(hidden, Topology.paper_both_way(), options)
     assert m.structure().augmented_detectable
+
+
+@pytest.mark.parametrize("mu", [1.2, 100.0, 1e4])
+def test_detectability_of_the_paper_model_does_not_depend_on_mu(mu):
+    """A1 = T^-1 [[A, F], [0, 0]] T with T = [[I, 0], [mu F^T, I]]: the paper's model is detectable for every mu.
+
+    At mu = 100 and 1e4 the SDP may still fail numerically (A1 grows like mu^2), but then the reason
+    given is that failure, naming mu, not an undetectable model.
+    """
+    model = paper_model()
+    A, C, F = model.A, model.C, model.F
+    n, q = model.n_states, model.n_faults
+    est = IntermediateEstimator(model, _zero_gains(model, mu=mu))
+    T = np.block([[np.eye(n), np.zeros((n, q))], [mu * F.T, np.eye(q)]])
+    np.testing.assert_allclose(T @ est.A1 @ np.linalg.inv(T), np.block([[A, F], [np.zeros((q, n + q))]]),
+                               atol=1e-9 * max(1.0, np.abs(est.A1).max()))
+    # PBH by hand on the mu-free pair: every eigenvalue with Re >= 0 (only the fault integrator 0) is observable
+    A_aug, C_aug = np.block([[A, F], [np.zeros((q, n + q))]]), np.hstack([C, np.zeros((C.shape[0], q))])
+    for lam in np.linalg.eigvals(A_aug)[np.linalg.eigvals(A_aug).real > -1e-7]:
+        sv = np.linalg.svd(np.vstack([lam * np.eye(n + q) - A_aug, C_aug]), compute_uv=False)
+        assert sv[-1] > 1e-6 * sv[0]
+    try:
+        result = synthesize_gains(model, Topology.paper_both_way(), DesignOptions(mu=mu))
+    except InfeasibleDesignError as exc:
+        assert mu > 10 and "failed numerically" in str(exc) and f"mu = {mu:g}" in str(exc)
+    else:
+        assert result.verification.ok
 
 
 def test_pbh_on_A1_matches_the_model_level_condition():
@@ -306,11 +335,9 @@ def test_pbh_on_A1_matches_the_model_level_condition():
     assert outcomes == {True, False}  # both verdicts were exercised
 
 
-def _zero_gains(model):
-    from wingwatch.estimator import EstimatorGains
-
+def _zero_gains(model, mu=1.2):
     n, q, p = model.n_states, model.n_faults, model.n_outputs
-    return EstimatorGains(np.zeros((n, p)), np.zeros((n, p)), np.zeros((q, p)), np.zeros((q, p)))
+    return EstimatorGains(np.zeros((n, p)), np.zeros((n, p)), np.zeros((q, p)), np.zeros((q, p)), mu=mu)
 
 
 def test_disconnected_graph_is_refused_naming_the_agents():

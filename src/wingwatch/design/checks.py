@@ -24,7 +24,7 @@ from wingwatch.model import LinearModel, unobservable_eigenvalues
 from wingwatch.systems import marginal_band
 from wingwatch.topology import Topology
 
-__all__ = ["check_detectable", "check_graph", "OutputReduction", "reduce_outputs",
+__all__ = ["check_detectable", "check_graph", "fault_augmented_pair", "OutputReduction", "reduce_outputs",
            "unstable_unobservable_modes"]
 
 
@@ -37,16 +37,34 @@ def unstable_unobservable_modes(A: np.ndarray, C: np.ndarray, tol: float = 1e-9)
     return unobservable[unobservable.real >= -marginal_band(A)] if unobservable.size else unobservable
 
 
-def check_detectable(model: LinearModel, A1: np.ndarray, C1: np.ndarray) -> list[str]:
-    """Raise :class:`UndetectableModelError` unless (A1, C1) is detectable.
+def fault_augmented_pair(model: LinearModel) -> tuple[np.ndarray, np.ndarray]:
+    """The mu-free pair ([[A, F], [0, 0]], [C, 0]) similar to (A1, C1) of eq. 16 for every mu.
 
-    The test is PBH on (A1, C1) directly; the message explains the failure
-    in terms of the model: an unstable mode of A invisible in y, or a fault
-    that a constant state offset can hide (rank [[A, F], [C, 0]] < n + q).
-    Returns the model's structure messages when it passes.
+    With S = mu F^T and T = [[I, 0], [S, I]], A1 = T^-1 [[A, F], [0, 0]] T
+    and C1 = [C, 0] T, so both pairs have the same (un)detectable modes.
+    """
+    n, q, p = model.n_states, model.n_faults, model.n_outputs
+    A_aug = np.block([[model.A, model.F], [np.zeros((q, n)), np.zeros((q, q))]])
+    return A_aug, np.hstack([model.C, np.zeros((p, q))])
+
+
+def check_detectable(model: LinearModel) -> list[str]:
+    """Raise :class:`UndetectableModelError` unless (A1, C1) of eq. 16 is detectable.
+
+    The PBH test is made on the similar pair of :func:`fault_augmented_pair`,
+    not on A1 itself: detectability is invariant under the similarity, so
+    the verdict cannot depend on mu, but a numerical rank test of A1 does.
+    The entries of A1 grow like mu^2 ||F||^2, and with them the rank
+    tolerance and the marginal band, until stable modes (and the fault
+    integrator at -1e-9 for mu = 100 on the paper's model) count as
+    unobservable and unstable. The mu-free pair has the model's own scale.
+    The message explains a failure in terms of the model: an unstable mode
+    of A invisible in y, or a fault that a constant state offset can hide
+    (rank [[A, F], [C, 0]] < n + q). Returns the model's structure messages
+    when it passes.
     """
     structure = model.structure()
-    bad = unstable_unobservable_modes(A1, C1)
+    bad = unstable_unobservable_modes(*fault_augmented_pair(model))
     if bad.size == 0:
         return list(structure.messages)
     reasons = []
@@ -63,7 +81,7 @@ def check_detectable(model: LinearModel, A1: np.ndarray, C1: np.ndarray) -> list
                        "balanced by a constant state offset that leaves y unchanged, so no "
                        "estimator can tell the fault from that offset")
     if not reasons:
-        reasons.append(f"(A1, C1) has undetectable modes {bad.tolist()}")
+        reasons.append(f"([[A, F], [0, 0]], [C, 0]) has undetectable modes {bad.tolist()}")
     raise UndetectableModelError(
         "no estimator gains exist: (A1, C1) of eq. 16 is not detectable, because "
         + "; and ".join(reasons))

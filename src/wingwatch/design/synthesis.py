@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wingwatch.design.checks import OutputReduction, check_detectable, check_graph, reduce_outputs
+from wingwatch.design.checks import (OutputReduction, check_detectable, check_graph, fault_augmented_pair,
+                                     reduce_outputs)
 from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
 from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
 from wingwatch.design.options import DesignOptions
@@ -30,6 +31,10 @@ __all__ = ["DesignInfo", "DesignResult", "synthesize_gains", "centralized_design
 
 #: Largest multiplier tried when bracketing the smallest feasible gain bound.
 _MAX_GAIN_BOUND = 1e9
+
+#: ||A1|| / ||[[A, F], [0, 0]]|| above which a solver failure is blamed on mu. On the paper's model
+#: mu = 1.2 gives 53 and mu = 10 (the largest mu Clarabel solves there) 4,200; mu = 20 gives 17,000.
+_MU_SCALE_LIMIT = 1e4
 
 
 @dataclass
@@ -270,7 +275,7 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     region, topology = _target_region(region_or_topology, options)
     outputs = reduce_outputs(model, options.reduce_outputs)
     data, base = error_data(model, options, outputs.T)
-    messages = check_detectable(model, base.A1, base.C1)
+    messages = check_detectable(model)
     if outputs.reduced:
         messages.append(outputs.message)
     problem = _Problem(data, region.vertices, options)
@@ -282,7 +287,7 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
         status = problem.solve()
     solution = problem.solution()
     if solution is None or not status.startswith("optimal"):
-        raise InfeasibleDesignError(_infeasible_message(status, region, options))
+        raise InfeasibleDesignError(_infeasible_message(status, region, options, model, data))
     P, Y1, Y2, solver_gamma = solution
     estimator = _estimator(model, outputs, options, P, Y1, Y2)
     verification = _verify(estimator, topology, region, P, options)
@@ -354,7 +359,9 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
     return problem.solve(), hi
 
 
-def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOptions) -> str:
+def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOptions, model: LinearModel,
+                        data: ErrorData) -> str:
+    """Why no gains were returned, and what to change: relax the targets, or (solver failure) rescale."""
     asks = [f"decay rate {options.decay_rate:g} 1/s"]
     if options.disk_radius:
         asks.append(f"poles within {options.disk_radius:g} rad/s of -{options.disk_center:g}")
@@ -362,9 +369,29 @@ def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOpti
         asks.append(f"gain bound {options.gain_bound:g}")
     if options.objective == "min_gain":
         asks.append(f"gamma = {options.gamma:g}")
+    advice = _solver_failure_advice(options, model, data) if status.startswith("solver_error") else (
+        "Relax the pole region (smaller decay rate, larger disk) or the gain bound, or narrow the spectrum region")
     return (f"no gains found for the {region.describe()} with " + ", ".join(asks)
-            + f" ({options.solver} status: {status}). Relax the pole region (smaller decay rate, "
-            "larger disk) or the gain bound, or narrow the spectrum region")
+            + f" ({options.solver} status: {status}). " + advice)
+
+
+def _solver_failure_advice(options: DesignOptions, model: LinearModel, data: ErrorData) -> str:
+    """What a solver failure (no infeasibility certificate) means, naming mu when it scales the LMIs badly.
+
+    A1 of eq. 16 grows like mu^2 ||F||^2 while the mu-free
+    [[A, F], [0, 0]] it is similar to keeps the model's scale; when A1 is
+    far larger, the SDP's data span many orders of magnitude and the solver
+    breaks down (``--mu 20`` and above on the paper's model). mu is a change
+    of coordinates, so a smaller one is the remedy.
+    """
+    advice = f"{options.solver} failed numerically, which does not show that no gains exist"
+    A_aug, _ = fault_augmented_pair(model)
+    growth = float(np.linalg.norm(data.A1, 2)) / max(float(np.linalg.norm(A_aug, 2)), 1e-300)
+    if growth > _MU_SCALE_LIMIT:
+        return (advice + f": mu = {options.mu:g} makes ||A1|| (eq. 16, growing like mu^2 ||F||^2) "
+                f"{growth:.3g} times ||[[A, F], [0, 0]]||, too badly scaled for the SDP. Choose a smaller mu "
+                "(a change of coordinates, docs/design.md section 4)")
+    return advice + ". Try the other solver, or rescale the model"
 
 
 def centralized_design(model: LinearModel, topology: Topology, options: DesignOptions | None = None
