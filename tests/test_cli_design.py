@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,6 +45,24 @@ def test_design_preset_paper_writes_a_usable_design_file(tmp_path):
     assert system.is_hurwitz() and system.hinf_norm() <= data["gamma"]
     assert data["verification"]["ok"] and np.isclose(data["verification"]["hinf_norm"], system.hinf_norm(),
                                                       rtol=1e-6)
+
+
+@pytest.mark.skipif(shutil.which("head") is None, reason="needs the head command")
+def test_design_piped_into_head_writes_the_file_and_exits_cleanly(tmp_path):
+    """`wingwatch design --json F | head -1`: head closes the pipe after one line, which must cost neither F
+    nor the exit status (rich's default answer to the broken pipe was exit code 1, before F was written)."""
+    out = tmp_path / "pipe.json"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    design = subprocess.Popen([sys.executable, "-m", "wingwatch", "design", "--preset", "paper", "--json", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    head = subprocess.Popen(["head", "-1"], stdin=design.stdout, stdout=subprocess.PIPE)
+    design.stdout.close()  # head alone reads the pipe: when it exits, the pipe is closed
+    first_line = head.communicate(timeout=300)[0].decode()
+    stderr = design.communicate(timeout=300)[1].decode()
+    assert design.returncode == 0, stderr
+    assert first_line.startswith("estimator gains for the interval [0, 4]")
+    assert "error" not in stderr.lower() and f"design written to {out}" in stderr
+    assert np.asarray(load_design_file(out).K1).shape == (4, 3)
 
 
 def test_design_command_reports_errors_without_traceback():

@@ -30,10 +30,31 @@ from wingwatch.errors import BatchCouplingError, SimulationError, WingwatchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Fault estimation and health monitoring for leader-follower UAV formations.")
+
+
+class ReportConsole(Console):
+    """A console for stdout that falls silent when its reader closes the pipe (``wingwatch ... | head``).
+
+    rich's default answer to a broken pipe is ``SystemExit(1)`` from inside
+    the print, which skips the rest of the command: ``design --json`` then
+    wrote no file. A reader that has seen enough is no error, so the
+    command finishes its work, writes its files and exits as it would have;
+    what it still prints goes to the null device (so does Python's final
+    flush of stdout, which would otherwise fail too).
+    """
+
+    def on_broken_pipe(self) -> None:
+        """Print nothing more, and point stdout at the null device."""
+        self.quiet = True
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
 #: Messages (progress, warnings, errors, what was written) go to stderr, and reports (check's findings) to
 #: stdout, so that ``wingwatch check FILE > report.txt`` keeps the report.
 console = Console(stderr=True, soft_wrap=True)
-report = Console(soft_wrap=True)
+report = ReportConsole(soft_wrap=True)
 
 
 #: Seconds after a fault's onset left out of the fault-estimation metrics (their transient).

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
@@ -101,11 +100,12 @@ def design_command(
     compare: Annotated[bool, typer.Option(help="Compare with the preset's printed gains.")] = True,
 ) -> None:
     """Synthesise distributed-estimator gains with an LMI certificate, verify them, and report."""
-    from wingwatch.cli import _check_writable, _user_errors, _warn
+    from wingwatch.cli import ReportConsole, _check_writable, _user_errors, _warn
+    from wingwatch.cli import console as messages
     from wingwatch.design import (DesignOptions, SpectrumRegion, compare_designs, synthesize_gains,
                                   write_design_file)
 
-    console = Console()
+    console = ReportConsole()  # a closed stdout (| head) silences it rather than ending the command
     with _user_errors():
         model, topology, references, given = _problem(preset, scenario)
         if json_out is not None:
@@ -120,15 +120,15 @@ def design_command(
                   "`wingwatch design` takes its options from the command line only (see --help)")
         target = SpectrumRegion.from_topology(topology, pinned=pinned, margin=margin) if margin else topology
         result = synthesize_gains(model, target, options)
+        if json_out is not None:  # first: the work is kept whatever happens to stdout
+            write_design_file(result, json_out)
+            messages.print(f"design written to {json_out}", markup=False, highlight=False)
         console.print(result.report(), markup=False, highlight=False, soft_wrap=True)
         for name in ("K1", "K2", "K3", "K4"):
             console.print(f"{name} =\n{getattr(result.gains, name).round(4)}", markup=False, highlight=False)
         if compare and topology.n_agents <= 64:
             designs = {**references, "wingwatch (LMI)": result} if references else {"wingwatch (LMI)": result}
             console.print(_comparison_table(compare_designs(designs, topology, pinned)))
-        if json_out is not None:
-            write_design_file(result, json_out)
-            console.print(f"design written to {json_out}", markup=False)
 
 
 def register(app: typer.Typer) -> None:
