@@ -551,11 +551,25 @@ def test_design_file_round_trip(paper_design, tmp_path):
     ({"K3": [[1, "a"]]}, "K3 must be a matrix of numbers"),
     ({"K4": [[float("nan")] * 3]}, "K4 must hold finite numbers"),
     ({"K1": [[1e308] * 3] * 4}, "K1 has an entry of 1e[+]308"),
+    ({"format": "other"}, "format is 'other', not 'wingwatch-design'"),
+    ({"version": 99}, "version 99 is newer than this wingwatch reads [(]version 1[)]"),
+    ({"version": "1"}, "version must be the integer 1, got '1'"),
 ])
 def test_malformed_design_file_values_name_the_file_and_field(tmp_path, change, message):
     path = tmp_path / "design.json"
     path.write_text(json.dumps({**paper_estimator().gains.to_dict(), **change}))
     with pytest.raises(DesignError, match=f"design file {path}: {message}"):
+        load_design_file(path)
+
+
+@pytest.mark.parametrize("weight", ["rho1", "rho2", "mu"])
+def test_design_file_without_a_weight_is_refused_naming_it(paper_design, tmp_path, weight):
+    """The gains mean something only with their weights: a file lacking one is not read with a default."""
+    data = json.loads(write_design_file(paper_design, tmp_path / "design.json").read_text())
+    del data[weight]
+    path = tmp_path / "without.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(DesignError, match=f"design file {path} lacks {weight}: .*weights rho1, rho2, mu"):
         load_design_file(path)
 
 

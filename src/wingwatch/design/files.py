@@ -8,8 +8,10 @@ Format (all matrices as nested lists, complex numbers as [re, im])::
      "poles": [{"lambda": [re, im], "poles": [[re, im], ...]}, ...],
      "verification": {...}, "P": [[...]], "options": {...}, "solver": .., "status": ..}
 
-Only K1..K4, rho1, rho2 and mu are needed to load gains; the rest documents
-the certificate.
+Only K1..K4, rho1, rho2 and mu are needed to load gains (the gains mean
+nothing without the weights they were designed for); the rest documents the
+certificate. ``format`` and ``version`` may be left out of a hand-written
+file, but when present they must be this format's.
 """
 
 from __future__ import annotations
@@ -25,6 +27,12 @@ from wingwatch.estimator import EstimatorGains
 __all__ = ["PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file"]
 
 FORMAT = "wingwatch-design"
+
+#: The format version written, and the only one read: a newer file may mean its keys differently.
+VERSION = 1
+
+#: Keys a design file must hold: the gains and the weights of eq. 9 and 13 they were designed for.
+REQUIRED = ("K1", "K2", "K3", "K4", "rho1", "rho2", "mu")
 
 PINNED_NOT_SIMULATED = (
     "the simulated estimator's distributed term is the paper's zeta2_i = sum_j a_ij (zeta1_i - zeta1_j) "
@@ -46,7 +54,7 @@ def design_to_dict(result) -> dict:
     """The JSON-ready content of a design file for a :class:`DesignResult`."""
     info = result.info
     v = info.verification
-    data = {"format": FORMAT, "version": 1, **result.gains.to_dict(), "gamma": float(result.gamma),
+    data = {"format": FORMAT, "version": VERSION, **result.gains.to_dict(), "gamma": float(result.gamma),
             "spectrum_region": info.region.to_dict(),
             "poles": [{"lambda": _pair(lam), "poles": [_pair(p) for p in sorted(poles, key=np.real)]}
                       for lam, poles in zip(v.eigenvalues, v.poles)
@@ -71,8 +79,10 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
     With ``for_laplacian``, also refuse a file whose certificate is for the
     leader-pinned L + G (see :data:`PINNED_NOT_SIMULATED`).
 
-    Raises :class:`DesignError` naming the problem when the file is missing,
-    is not JSON, lacks a gain or holds a malformed value or a gain entry above
+    Raises :class:`DesignError` naming the file and the key when the file
+    is missing, is not JSON, is of another format or a newer version, lacks
+    a gain or a weight (:data:`REQUIRED`: default weights would silently
+    change what the gains do), holds a malformed value or a gain entry above
     :data:`MAX_GAIN`, or (``for_laplacian``) certifies L + G.
     """
     path = Path(path)
@@ -84,13 +94,15 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
         raise DesignError(f"design file {path} is not readable JSON: {exc}") from None
     if not isinstance(data, dict):
         raise DesignError(f"design file {path} must hold a JSON object")
-    missing = [k for k in ("K1", "K2", "K3", "K4") if k not in data]
+    _check_format(path, data)
+    missing = [k for k in REQUIRED if k not in data]
     if missing:
-        raise DesignError(f"design file {path} lacks {', '.join(missing)}")
+        raise DesignError(f"design file {path} lacks {', '.join(missing)}: the gains K1..K4 are only "
+                          "meaningful with the weights rho1, rho2, mu they were designed for")
     region = data.get("spectrum_region")
     if for_laplacian and isinstance(region, dict) and region.get("pinned"):
         raise DesignError(f"design file {path} certifies the leader-pinned L + G: {PINNED_NOT_SIMULATED}")
-    weights = {k: data[k] for k in ("rho1", "rho2", "mu") if k in data}
+    weights = {k: data[k] for k in ("rho1", "rho2", "mu")}
     for key, value in weights.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise DesignError(f"design file {path}: {key} must be a number, got {value!r}")
@@ -109,3 +121,24 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
     except ModelError as exc:
         raise DesignError(f"design file {path}: {exc}") from None
 
+
+
+def _check_format(path: Path, data: dict) -> None:
+    """Refuse a file whose ``format`` is not :data:`FORMAT` or whose ``version`` is not :data:`VERSION`.
+
+    Either key may be absent (a hand-written file); a present one that
+    differs means a file of another tool, or of a newer wingwatch whose keys
+    this one may misread.
+    """
+    if "format" in data and data["format"] != FORMAT:
+        raise DesignError(f"design file {path}: format is {data['format']!r}, not {FORMAT!r}: "
+                          "not a wingwatch design file")
+    version = data.get("version", VERSION)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise DesignError(f"design file {path}: version must be the integer {VERSION}, got {version!r}")
+    if version > VERSION:
+        raise DesignError(f"design file {path}: version {version} is newer than this wingwatch reads "
+                          f"(version {VERSION}); update wingwatch to read it")
+    if version < VERSION:
+        raise DesignError(f"design file {path}: version {version} is unknown; design files have version "
+                          f"{VERSION}")
