@@ -99,6 +99,25 @@ def test_hinf_norm_closed_form_second_order():
     assert abs(peak) == pytest.approx(w * np.sqrt(1 - 2 * zeta ** 2), rel=1e-4)
 
 
+def test_hinf_norm_of_a_feedthrough_supremum_peaks_at_infinity():
+    """G = -s / (s + 1) = -1 + 1 / (s + 1): |G(jw)| = w / sqrt(1 + w^2) < 1 = ||D||, approached only as w -> inf.
+
+    Reporting w = 1 (where |G| = 0.707) as the peak was wrong; the peak frequency is inf.
+    """
+    norm, peak = hinf_norm([[-1.0]], [[1.0]], [[1.0]], [[-1.0]])
+    assert norm == pytest.approx(1.0, rel=1e-12) and peak == np.inf
+    omega = np.logspace(-2, 4, 200)
+    assert np.all(omega / np.sqrt(1 + omega ** 2) < norm)  # no finite frequency attains it
+
+
+@pytest.mark.parametrize("pole, peak_at", [(-1.0, 0.0), (-1.0 - 2.0j, -2.0)])
+def test_hinf_norm_with_feedthrough_and_a_finite_peak(pole, peak_at):
+    """G = 1/2 + 1 / (s - p): |G(jw)| <= 1/2 + 1 / |jw - p| <= 1/2 + 1 / |Re p|, with equality at w = Im p only."""
+    norm, peak = hinf_norm([[pole]], [[1.0]], [[1.0]], [[0.5]])
+    assert norm == pytest.approx(0.5 + 1.0 / abs(np.real(pole)), rel=1e-7)
+    assert np.isfinite(peak) and peak == pytest.approx(peak_at, abs=1e-3)
+
+
 def test_dc_gain_matches_frequency_response_at_zero():
     errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
     dc = errors.dc_gain()

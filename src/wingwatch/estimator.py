@@ -238,7 +238,11 @@ class IntermediateEstimator:
 
 @dataclass(frozen=True)
 class ModeAnalysis:
-    """Stability and gain of one graph mode of the error system."""
+    """Stability and gain of one graph mode of the error system.
+
+    ``peak_frequency`` (rad/s) is where ``hinf`` is attained, ``inf`` when it
+    is approached only as w -> inf (:func:`~wingwatch.systems.hinf_norm`).
+    """
 
     eigenvalue: complex
     poles: np.ndarray

@@ -84,6 +84,9 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
         A frequency (rad/s) where the supremum is attained (to ``rel_tol``);
         for a real system, whose gain is even in w, the one >= 0. A complex
         system (a mode of a directed graph) may peak at a negative frequency.
+        ``inf`` when the supremum is the feedthrough norm ||D||, which the
+        gain approaches as w -> inf without exceeding it at any finite w:
+        no finite frequency attains it.
 
     Examples
     --------
@@ -92,6 +95,11 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
     >>> norm, w = hinf_norm([[-2.0]], [[1.0]], [[1.0]])
     >>> round(norm, 8), round(w, 6)
     (0.5, 0.0)
+
+    High-pass -s/(s + 1) = -1 + 1/(s + 1): |G(jw)| = w / sqrt(1 + w^2) < 1, the supremum 1 at w -> inf.
+
+    >>> hinf_norm([[-1.0]], [[1.0]], [[1.0]], [[-1.0]])
+    (1.0, inf)
     """
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=complex)) for M in (A, B, C))
     m, p = B.shape[1], C.shape[0]
@@ -113,8 +121,9 @@ def _hinf_bisection(A, B, C, D, rel_tol: float, max_iter: int) -> tuple[float, f
     for sign in (1.0, -1.0):
         candidates += [sign * c for c in candidates]
     gains = [_sigma_max(A, B, C, D, w) for w in candidates]
-    lower = max(max(gains), float(np.linalg.norm(D, 2)))
-    peak = candidates[int(np.argmax(gains))]
+    feedthrough = float(np.linalg.norm(D, 2))  # the gain's limit as w -> inf
+    lower, peak = (max(gains), candidates[int(np.argmax(gains))]) if max(gains) >= feedthrough \
+        else (feedthrough, float("inf"))
     if lower == 0.0:
         return 0.0, 0.0
     for _ in range(max_iter):
