@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from _error_system import mode_by_hand
-from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, PerModeNormWarning
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.presets import paper_estimator, paper_gains, paper_model
 from wingwatch.systems import frequency_response, hinf_norm
@@ -154,6 +154,56 @@ def test_dc_gain_is_the_signed_gain_of_the_worst_mode_with_an_active_distributed
     assert max(norms) > 1.015 * min(norms)  # choosing the wrong mode would show
     assert expected[0, 0] > 0.19  # e_f = f - f_hat follows d with a positive DC gain of about 0.2
     np.testing.assert_allclose(errors.dc_gain(), expected, rtol=1e-9, atol=1e-12)
+
+
+def _directed_chain(n_agents):
+    """L <- F1 <- F2 <- ...: each follower hears the one before it (L = [[0], [-1, 1], ...], a Jordan block)."""
+    return Topology.from_edges(n_agents, [(k, k - 1) for k in range(1, n_agents)], directed=True)
+
+
+def _active_paper_gains():
+    """The paper's gains with K2 = K1, K4 = K3 (an active distributed term; the paper's K2 C = 0 couples nothing)."""
+    g = paper_gains()
+    return EstimatorGains(g.K1, g.K1, g.K3, g.K3, rho1=g.rho1, rho2=g.rho2, mu=g.mu)
+
+
+def _stacked_sweep(model, gains, laplacian, columns, n=4000):
+    """sup_w sigma_max of eq. 14 assembled by hand with Kronecker products (a lower bound of its H-infinity norm)."""
+    A0, E1, Cf = mode_by_hand(model, gains, 0.0)
+    coupling = A0 - mode_by_hand(model, gains, 1.0)[0]  # rho2 Kb2 C1
+    N = laplacian.shape[0]
+    A = np.kron(np.eye(N), A0) - np.kron(laplacian, coupling)
+    B, C = np.kron(np.eye(N), E1[:, columns]), np.kron(np.eye(N), Cf)
+    top = 10 * np.abs(np.linalg.eigvals(A)).max()
+    grid = np.concatenate([[0.0], np.logspace(-3, np.log10(top), n)])
+    gains_ = np.linalg.svd(frequency_response(A, B, C, omega=grid), compute_uv=False)[:, 0]
+    k = int(np.argmax(gains_))
+    fine = np.linspace(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], 400)
+    return max(gains_.max(), np.linalg.svd(frequency_response(A, B, C, omega=fine), compute_uv=False)[:, 0].max())
+
+
+@pytest.mark.parametrize("columns", [slice(None), slice(0, 1)])
+def test_hinf_norm_on_a_directed_chain_is_the_stacked_system_s(columns):
+    """A directed chain's L is not normal: the formation's norm (w or d alone -> e_f) exceeds every mode's,
+    and ErrorSystem.hinf_norm must give the former, not the per-mode value (0.867 against 1.05 for w)."""
+    model, gains = paper_model(), _active_paper_gains()
+    topology = _directed_chain(6)
+    adjacency = np.diag(np.ones(5), -1)  # F(k) hears F(k-1)
+    laplacian = np.diag(adjacency.sum(axis=1)) - adjacency
+    errors = ErrorSystem(IntermediateEstimator(model, gains), topology)
+    swept = _stacked_sweep(model, gains, laplacian, columns)
+    norm = errors.hinf_norm(columns)
+    assert norm >= swept * (1 - 1e-6) and norm == pytest.approx(swept, rel=1e-3)
+    assert norm > 1.05 * errors.mode_hinf_norm(columns)  # the per-mode value understates it
+
+
+def test_hinf_norm_is_the_per_mode_one_on_undirected_graphs_and_warns_on_large_directed_ones():
+    est = IntermediateEstimator(paper_model(), _active_paper_gains())
+    by_mode = max(hinf_norm(*mode_by_hand(paper_model(), est.gains, lam))[0] for lam in (0.0, 2.0, 4.0))
+    assert ErrorSystem(est, Topology.paper_both_way()).hinf_norm() == pytest.approx(by_mode, rel=1e-9)
+    large = ErrorSystem(est, _directed_chain(30))
+    with pytest.warns(PerModeNormWarning, match="30 agents is its largest per-mode norm, a lower bound"):
+        assert large.hinf_norm() == pytest.approx(large.mode_hinf_norm(), rel=1e-12)
 
 
 def test_error_system_from_eigenvalues_equals_from_topology():

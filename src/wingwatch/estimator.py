@@ -31,11 +31,20 @@ from wingwatch.systems import hinf_norm, is_hurwitz, marginal_band, spectral_abs
 from wingwatch.topology import Topology
 
 __all__ = ["EstimatorGains", "IntermediateEstimator", "ErrorSystem", "DegenerateGainWarning",
-           "UnstableEstimatorWarning"]
+           "PerModeNormWarning", "STACKED_NORM_LIMIT", "UnstableEstimatorWarning"]
+
+#: Directed graphs of up to this many agents get the H-infinity norm of the stacked system of eq. 14
+#: (N (n + q) states, 120 for 24 agents of the paper's model: a fraction of a second); larger ones the
+#: largest per-mode norm, a lower bound (:meth:`ErrorSystem.hinf_norm`).
+STACKED_NORM_LIMIT = 24
 
 
 class DegenerateGainWarning(WingwatchWarning):
     """A gain has no effect (for example K2 C = 0: the distributed term is inactive)."""
+
+
+class PerModeNormWarning(WingwatchWarning):
+    """A large directed formation's H-infinity norm is its largest per-mode norm, which may understate it."""
 
 
 class UnstableEstimatorWarning(WingwatchWarning):
@@ -329,13 +338,50 @@ class ErrorSystem:
         """The widest band around the imaginary axis (1/s) in which a mode's pole counts as marginal."""
         return max(marginal_band(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues)
 
-    def hinf_norm(self) -> float:
-        """Largest per-mode H-infinity norm from w = [d; df/dt] to e_f.
+    def hinf_norm(self, inputs: slice | None = None) -> float:
+        """H-infinity norm of the formation from w = [d; df/dt] (its columns ``inputs``) to e_f.
 
-        For an undirected graph (orthogonal eigenvectors) this equals the norm
-        of the full stacked system.
+        On an undirected graph, or given only eigenvalues, this is the largest
+        per-mode norm (:meth:`mode_hinf_norm`). It is exact there: with
+        orthogonal eigenvectors the stacked system of eq. 14 is orthogonally
+        similar to the block-diagonal system of its modes. A directed graph's
+        L need not be normal, and then the coupled formation's norm can exceed
+        every mode's (a directed chain of 6 with designed gains: 0.1062
+        against 0.1031); it is never below it, since in Schur coordinates of
+        L the stacked transfer matrix is block triangular with the modes on
+        its diagonal. So on a directed graph of up to
+        :data:`STACKED_NORM_LIMIT` agents the stacked system's norm is
+        returned (:meth:`stacked_hinf_norm`); on a larger one, the largest
+        per-mode norm, a lower bound, with a :class:`PerModeNormWarning`.
+
+        ``inputs`` selects columns of w, e.g. ``slice(0, r)`` for the
+        disturbances d only.
         """
-        return max(mode.hinf for mode in self.modes())
+        if self.topology is None or not self.topology.directed:
+            return self.mode_hinf_norm(inputs)
+        if self.topology.n_agents <= STACKED_NORM_LIMIT:
+            return self.stacked_hinf_norm(inputs)
+        warnings.warn(f"the H-infinity norm of this directed formation of {self.topology.n_agents} agents is "
+                      "its largest per-mode norm, a lower bound: the stacked system's norm, which can exceed it "
+                      f"when L is not normal, is computed up to {STACKED_NORM_LIMIT} agents only",
+                      PerModeNormWarning, stacklevel=caller_stacklevel())
+        return self.mode_hinf_norm(inputs)
+
+    def mode_hinf_norm(self, inputs: slice | None = None) -> float:
+        """Largest per-mode H-infinity norm from w (its columns ``inputs``) to e_f, over the eigenvalues."""
+        est = self.estimator
+        E1 = est.E1[:, slice(None) if inputs is None else inputs]
+        return max(hinf_norm(est.mode_matrix(lam), E1, est.Cf)[0] for lam in self.eigenvalues)
+
+    def stacked_hinf_norm(self, inputs: slice | None = None) -> float:
+        """H-infinity norm of the stacked N-agent system (:meth:`stacked_matrices`) from w (its columns ``inputs``).
+
+        The formation's norm on any graph, at the cost of N (n + q) states; needs a topology.
+        """
+        A, B, C = self.stacked_matrices()
+        N, columns = self.topology.n_agents, self.estimator.E1.shape[1]
+        picked = np.arange(columns)[slice(None) if inputs is None else inputs]
+        return float(hinf_norm(A, B[:, (np.arange(N)[:, None] * columns + picked).ravel()], C)[0])
 
     def sampled_mode_matrices(self, dt: float) -> np.ndarray:
         """Step maps of the estimator's modes as the simulator advances them, shape (N, n + q, n + q).

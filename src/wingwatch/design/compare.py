@@ -131,7 +131,12 @@ def fault_step_response(estimator: IntermediateEstimator, target, pinned: bool =
 
 @dataclass(frozen=True)
 class DesignSummary:
-    """One design's figures in a comparison."""
+    """One design's figures in a comparison.
+
+    ``hinf_norm`` is the formation's norm w -> e_f: the stacked system's where
+    the verification computed it (a small directed graph, whose coupled norm
+    can exceed every mode's), else the largest per-mode norm.
+    """
 
     name: str
     poles: dict
@@ -201,9 +206,15 @@ def compare_designs(designs: dict, target, pinned: bool = False) -> DesignCompar
         summaries.append(DesignSummary(
             name=name, poles={complex(l): p for l, p in zip(check.eigenvalues, check.poles)},
             spectral_abscissa=check.spectral_abscissa, fastest_pole=float(np.abs(check.poles).max()),
-            hinf_norm=system.hinf_norm() if check.hurwitz else float("inf"), dc_gain_disturbance=dc,
+            hinf_norm=_formation_norm(system, check) if check.hurwitz else float("inf"), dc_gain_disturbance=dc,
             step=step, gain_norm=float(np.linalg.norm(np.block([[g.K1, g.K2], [g.K3, g.K4]]), 2)),
             warnings=tuple(check.warnings)))
     where = "the given Laplacian eigenvalues" if not isinstance(target, Topology) else \
         f"a {target.n_agents}-agent graph (eigenvalues of {'L + G' if pinned else 'L'})"
     return DesignComparison(tuple(summaries), where)
+
+
+def _formation_norm(system: ErrorSystem, check) -> float:
+    """The stacked system's norm where ``check`` (a Verification) holds it, else the largest per-mode norm."""
+    per_mode = system.hinf_norm()
+    return per_mode if check.global_hinf_norm is None else max(per_mode, check.global_hinf_norm)

@@ -19,16 +19,13 @@ import numpy as np
 from wingwatch.design.lmi import certified_bounds
 from wingwatch.design.region import SpectrumRegion, gershgorin_disks, region_for
 from wingwatch.errors import DesignError
-from wingwatch.estimator import ErrorSystem, IntermediateEstimator
-from wingwatch.systems import hinf_norm
+from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 __all__ = ["Certificate", "Verification", "verify_gains", "still_certified"]
 
 #: Graphs up to this size are verified at every actual eigenvalue (dense).
 DIRECT_EIGENVALUE_LIMIT = 100
-#: Directed graphs up to this size also get the H-infinity norm of the full stacked system.
-STACKED_NORM_LIMIT = 24
 #: Relative slack when comparing computed values with certified ones.
 REL_TOL = 1e-6
 #: Condition number of P beyond which the certificate is reported as fragile.
@@ -333,8 +330,7 @@ def _stacked_norm(estimator, target, pinned) -> float | None:
     """H-infinity norm of the full N-agent system for small directed graphs."""
     if not (isinstance(target, Topology) and target.directed and target.n_agents <= STACKED_NORM_LIMIT):
         return None
-    A, B, C = ErrorSystem(estimator, target, pinned=pinned).stacked_matrices()
-    return float(hinf_norm(A, B, C)[0])
+    return ErrorSystem(estimator, target, pinned=pinned).stacked_hinf_norm()
 
 
 def _fmt(z: complex) -> str:
