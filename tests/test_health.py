@@ -162,3 +162,32 @@ def test_auto_disturbance_bound_of_a_negative_damage_scale():
 
     for method, expected in (("rms", 0.5 * 2.0 / np.sqrt(3.0)), ("peak", 1.0)):
         assert disturbance_bound(DisturbanceModel(1, ComponentDamage(scale=-0.5)), method) == pytest.approx(expected)
+
+
+def test_the_rms_threshold_of_a_directed_formation_uses_the_stacked_norm():
+    """On a directed chain the coupled formation's gain from d to e_f exceeds every mode's; gamma_d was the
+    worst mode's. Checked against the stacked system built here with Kronecker products (eq. 14)."""
+    import numpy as np
+
+    from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.presets import paper_gains, paper_model
+    from wingwatch.systems import hinf_norm
+    from wingwatch.topology import Topology
+
+    g = paper_gains()
+    estimator = IntermediateEstimator(paper_model(), EstimatorGains(g.K1, g.K1, g.K3, g.K3, g.rho1, g.rho2))
+    chain = Topology.from_edges(6, [(k, k + 1) for k in range(5)], directed=True)
+    errors = ErrorSystem(estimator, chain)
+    n_d = paper_model().n_disturbances
+    L = chain.laplacian()
+    A1, Kb2, C1 = estimator.A1, estimator.gains.Kbar2, estimator.C1
+    A = np.kron(np.eye(6), A1 - estimator.gains.rho1 * estimator.gains.Kbar1 @ C1) \
+        - estimator.gains.rho2 * np.kron(L, Kb2 @ C1)
+    stacked, _ = hinf_norm(A, np.kron(np.eye(6), estimator.E1[:, :n_d]), np.kron(np.eye(6), estimator.Cf))
+    worst_mode = max(hinf_norm(estimator.mode_matrix(lam), estimator.E1[:, :n_d], estimator.Cf)[0]
+                     for lam in errors.eigenvalues)
+    assert stacked > 1.05 * worst_mode  # the case matters: the modes understate the formation
+    threshold = DetectionThreshold.from_error_system(errors, 1.0)
+    assert threshold.value == pytest.approx(1.2 * stacked, rel=1e-6)
+    assert "stacked formation" in threshold.explanation

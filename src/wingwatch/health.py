@@ -32,7 +32,7 @@ import scipy.linalg
 import xarray as xr
 
 from wingwatch.errors import DesignError, SimulationError, WingwatchWarning
-from wingwatch.estimator import ErrorSystem
+from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem
 from wingwatch.supervision import Supervisor
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
@@ -129,11 +129,12 @@ class DetectionThreshold:
         est = errors.estimator
         n_d = est.model.n_disturbances
         if method == "rms":
-            gains = [max_column_gain(errors, lam, n_d) for lam in errors.eigenvalues]
-            gamma = max(gains)
+            gamma = errors.hinf_norm(inputs=slice(0, n_d))  # the formation's, on a directed graph too
+            stacked = errors.topology is not None and errors.topology.directed and \
+                errors.topology.n_agents <= STACKED_NORM_LIMIT
             return cls(margin * gamma * disturbance_bound, "rms", window,
-                       f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, worst mode) x RMS bound "
-                       f"{disturbance_bound:g} of d")
+                       f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, "
+                       f"{'stacked formation' if stacked else 'worst mode'}) x RMS bound {disturbance_bound:g} of d")
         if method == "peak":
             gains = [peak_to_peak_gain(est.mode_matrix(lam), est.E1[:, :n_d], est.Cf).max()
                      for lam in errors.eigenvalues]
@@ -164,15 +165,6 @@ class DetectionThreshold:
         level = float(np.quantile(np.abs(j), quantile))
         return cls(margin * level, "empirical", window,
                    f"{margin} x {quantile:.3%} quantile {level:.4g} of the windowed RMS of f_hat in fault-free runs")
-
-
-def max_column_gain(errors: ErrorSystem, eigenvalue: complex, n_disturbances: int) -> float:
-    """H-infinity norm from the disturbance part d of w to e_f for one mode."""
-    from wingwatch.systems import hinf_norm
-
-    est = errors.estimator
-    norm, _ = hinf_norm(est.mode_matrix(eigenvalue), est.E1[:, :n_disturbances], est.Cf)
-    return norm
 
 
 #: Codes of the health timeline, in increasing severity.
