@@ -116,6 +116,29 @@ def test_the_crosstalk_bound_against_shortest_walks_through_the_graph():
         np.testing.assert_allclose(monitor.crosstalk_bound(worst), expected, rtol=1e-12, atol=0)
 
 
+def test_the_crosstalk_bound_follows_only_the_hops_that_can_matter(monkeypatch):
+    """Nothing above J_th: one pass over the graph, as the one-hop rule made (the first multi-hop version
+    made N - 1 at every evaluation: minutes for 10,000 UAVs). Largest 2000 J_th, c = 0.1: 4 hops."""
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.topology import Topology
+
+    monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1,
+                            topology=Topology.from_edges(50, [(k, k + 1) for k in range(49)]))
+    passes = []
+    original = monitor._neighbourhood_max
+    monkeypatch.setattr(monitor, "_neighbourhood_max", lambda J: passes.append(1) or original(J))
+    worst = np.full((1, 50), 0.5)
+    monitor.crosstalk_bound(worst)
+    assert len(passes) == 1
+    passes.clear()
+    worst[0, 10] = 2000.0
+    monitor.crosstalk_bound(worst)
+    assert len(passes) == 4
+    passes.clear()
+    worst[0, 20] = np.inf  # a diverged estimate: as far as the finite values reach
+    assert monitor.crosstalk_bound(worst)[0, 24] == np.inf and len(passes) == 4
+
+
 def test_a_large_fault_does_not_get_the_uavs_two_links_away_declared_faulty():
     """A star (L hears F1..F5, each hears L), a fault of 1445 J_th on F2: L shows 13 J_th of it, and F3
     and F5 1.4 and 1.3 J_th (about 10 % of L's). Comparing with their neighbour L alone declared them

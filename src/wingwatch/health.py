@@ -247,9 +247,10 @@ class HealthMonitor(Supervisor):
         c = self.crosstalk_fraction
         if c == 0 or worst.size == 0:
             return np.zeros_like(worst)
-        largest, n_agents = float(np.nanmax(worst, initial=0.0)), worst.shape[-1]
-        needed = math.ceil(math.log(largest) / math.log(1.0 / c)) if 1.0 < largest < math.inf else n_agents
-        hops = min(max(1, needed), n_agents)  # a walk of more than n_agents links reaches no UAV a shorter one misses
+        finite = worst[np.isfinite(worst)]
+        largest = float(finite.max()) if finite.size else 1.0  # an infinite J spreads as far as the finite ones
+        needed = math.ceil(math.log(largest) / math.log(1.0 / c)) if largest > 1.0 else 1
+        hops = min(max(1, needed), worst.shape[-1])  # more links than UAVs reach no UAV a shorter walk misses
         reach = worst  # the largest c ** d x worst_j over the UAVs within d < hops links, j = i included
         for _ in range(hops - 1):
             reach = np.maximum(worst, c * self._neighbourhood_max(reach))
