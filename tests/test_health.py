@@ -191,3 +191,32 @@ def test_the_rms_threshold_of_a_directed_formation_uses_the_stacked_norm():
     threshold = DetectionThreshold.from_error_system(errors, 1.0)
     assert threshold.value == pytest.approx(1.2 * stacked, rel=1e-6)
     assert "stacked formation" in threshold.explanation
+
+
+def test_a_large_formation_s_threshold_samples_its_spectrum_instead_of_computing_it(monkeypatch):
+    """Above DENSE_SPECTRUM_LIMIT agents J_th takes the worst mode over 64 points of the spectrum's interval,
+    as the gain check does: the dense spectrum of 10,000 agents took a minute of the build. Here the limit is
+    lowered to 10 for a random graph of 30, whose dense threshold is known: the sampled one covers it."""
+    import wingwatch.scenario as scenario_module
+    from wingwatch.scenario import parse_scenario
+
+    scenario = parse_scenario({"name": "thirty", "topology": {"family": "random", "n_agents": 30},
+                               "health": {"enabled": True}})
+    simulation = scenario.build()
+    dense = scenario.build_threshold(simulation.estimator, simulation.topology, simulation.disturbances)
+    monkeypatch.setattr(scenario_module, "DENSE_SPECTRUM_LIMIT", 10)
+    built = []
+
+    class Recorded(scenario_module.ErrorSystem):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self)
+
+    monkeypatch.setattr(scenario_module, "ErrorSystem", Recorded)
+    sampled = scenario.build_threshold(simulation.estimator, simulation.topology, simulation.disturbances)
+    (errors,) = built
+    assert errors.topology is None and len(errors.eigenvalues) == 64  # the interval's points, not the 30 modes
+    top = simulation.topology.laplacian_eigenvalues().real.max()
+    assert errors.eigenvalues.real.min() == 0.0 and errors.eigenvalues.real.max() == pytest.approx(top)
+    assert sampled.value >= dense.value * (1 - 1e-9)  # the samples include the interval's ends
+    assert sampled.value == pytest.approx(dense.value, rel=1e-3)  # the paper's gain barely depends on the mode

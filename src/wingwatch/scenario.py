@@ -43,7 +43,7 @@ from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, F
 from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
-from wingwatch.topology import GraphFamily, Topology
+from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
@@ -902,7 +902,6 @@ class Scenario(Section):
                         disturbances: DisturbanceModel) -> DetectionThreshold:
         """The detection threshold of the ``health`` section."""
         health = self.health
-        errors = ErrorSystem(estimator, topology)
         if health.threshold == "empirical":
             calm = self.with_overrides(faults=[], actuator_failures=[], communication_failures=[], health=None,
                                        collisions=None)
@@ -916,8 +915,8 @@ class Scenario(Section):
         bound = health.disturbance_bound
         if bound == "auto":
             bound = disturbance_bound(disturbances, health.threshold)
-        return DetectionThreshold.from_error_system(errors, bound, health.threshold, health.evaluation_window,
-                                                    health.margin)
+        return DetectionThreshold.from_error_system(_threshold_error_system(estimator, topology), bound,
+                                                    health.threshold, health.evaluation_window, health.margin)
 
     def to_toml_comment(self) -> str:
         """A JSON rendering of the validated scenario (stored in results when no file text exists)."""
@@ -937,6 +936,18 @@ class Scenario(Section):
         changed = parse_scenario(data, source_dir=self.source_dir)
         same = changed.model_dump() == self.model_dump()
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
+
+
+def _threshold_error_system(estimator: IntermediateEstimator, topology: Topology) -> ErrorSystem:
+    """The error system whose worst mode sets J_th: on every eigenvalue up to ``DENSE_SPECTRUM_LIMIT`` agents,
+    beyond on 64 points of the region that holds the spectrum (as the gain check after a reconfiguration,
+    :meth:`~wingwatch.supervision.GainGuard.mode_check`): the dense spectrum of 10,000 agents and a norm per
+    mode took over a minute of the scenario's build."""
+    if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+        return ErrorSystem(estimator, topology)
+    from wingwatch.design import SpectrumRegion
+
+    return ErrorSystem(estimator, eigenvalues=SpectrumRegion.from_topology(topology).sample())
 
 
 def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -> EstimatorGains:
