@@ -1027,6 +1027,15 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert not (tmp_path / "out").exists()
 
 
+def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(campaign_dir, tmp_path):
+    """tls:// without dask's TLS settings crashed with TypeError: TLS expects a ssl_context argument."""
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "out"),
+                                 "--scheduler", "tls://127.0.0.1:8799", "--quiet"])
+    assert result.exit_code == 2 and not isinstance(result.exception, TypeError), result.output
+    assert "tls://127.0.0.1:8799" in said(result) and "distributed.comm.tls.ca-file" in said(result)
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_bad_batch_size_is_refused_before_anything_is_written(campaign_dir, tmp_path):
     for size in ("-5", "0"):
         result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path),
