@@ -1036,6 +1036,28 @@ def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(camp
     assert not (tmp_path / "out").exists()
 
 
+def test_a_text_sweep_is_a_text_coordinate_that_selects_and_a_matrix_one_json(tmp_path):
+    """A swept graph family was stored JSON-quoted ('"star"'), so results.where(results.graph == "star")
+    selected nothing; text is now text, and what is neither text nor number stays JSON (encoding attribute)."""
+    from wingwatch.campaign.summary import _varying_parameters
+
+    campaign = parse_campaign({"name": "texts", "scenario": "paper_no_wind", "runs": 1,
+                               "sweep": [{"path": "simulation.duration", "values": [30.0]},
+                                         {"path": "topology.family", "name": "graph", "values": ["line", "star"]},
+                                         {"path": "topology.n_agents", "name": "uavs", "values": [4]},
+                                         {"path": "estimator.gains", "name": "gains", "values": ["design"]},
+                                         {"path": "model.state_names", "name": "names",
+                                          "values": [["a", "b", "c", "d"]]}]})
+    run_campaign(campaign, tmp_path, workers=1)
+    results = load_campaign_results(tmp_path)
+    assert results["graph"].values.tolist() == ["line", "star"] and results["graph"].attrs["encoding"] == "text"
+    assert results.where(results.graph == "star", drop=True).sizes["point"] == 1
+    assert results["names"].attrs["encoding"] == "json"
+    assert json.loads(results["names"].values[0]) == ["a", "b", "c", "d"]
+    (graph,) = _varying_parameters(summarize(results))
+    assert graph.name == "graph" and graph.values == ["line", "star"]
+
+
 def test_a_bad_batch_size_is_refused_before_anything_is_written(campaign_dir, tmp_path):
     for size in ("-5", "0"):
         result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path),

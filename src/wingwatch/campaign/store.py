@@ -444,8 +444,20 @@ def _point_coords(manifest: dict) -> dict:
               "has_wind": ("point", np.array([p["has_wind"] for p in points]))}
     for parameter in manifest["parameters"]:
         values = [p["values"][parameter["name"]] for p in points]
-        numeric = all(isinstance(v, (int, float)) for v in values)
-        coords[parameter["name"]] = ("point", np.array(values) if numeric else
-                                     np.array([json.dumps(v) for v in values], dtype=object),
-                                     {"path": parameter["path"]})
+        coords[parameter["name"]] = ("point", *_coordinate(values, parameter["path"]))
     return coords
+
+
+def _coordinate(values: list, path: str) -> tuple[np.ndarray, dict]:
+    """A swept parameter's values as a point coordinate, and its attributes (``path``, ``encoding``).
+
+    Numbers as numbers and text as text (``encoding = "text"``), so that
+    ``results.where(results.graph == "star")`` selects; anything else (a
+    matrix, a mix of types, null) as JSON text (``encoding = "json"``),
+    which netCDF can hold.
+    """
+    if all(isinstance(v, (int, float)) for v in values):
+        return np.array(values), {"path": path}
+    if all(isinstance(v, str) for v in values):
+        return np.array(values, dtype=object), {"path": path, "encoding": "text"}
+    return np.array([json.dumps(v) for v in values], dtype=object), {"path": path, "encoding": "json"}

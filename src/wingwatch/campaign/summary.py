@@ -326,9 +326,10 @@ class _Parameter:
         return not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in self.values)
 
 
-def _decoded(values: np.ndarray) -> list:
-    """Python values of a point coordinate (the store keeps non-numbers as JSON text)."""
-    if values.dtype != object:
+def _decoded(values: np.ndarray, encoding: str | None = None) -> list:
+    """Python values of a point coordinate: numbers and text as they are, JSON text (``encoding`` "json", or
+    none given: results of earlier versions kept every non-number as JSON) decoded."""
+    if values.dtype != object or encoding == "text":
         return values.tolist()
     out = []
     for value in values:
@@ -343,7 +344,8 @@ def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
     """The swept parameters with more than one value (fixed overrides left out)."""
     names = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
                                                     "statistic") and summary[c].dims == ("point",)]
-    return [_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), _decoded(summary[c].values))
+    return [_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))),
+                       _decoded(summary[c].values, summary[c].attrs.get("encoding")))
             for c in names if len(set(map(str, summary[c].values))) > 1]
 
 
