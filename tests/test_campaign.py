@@ -918,6 +918,19 @@ def test_a_bad_start_method_is_refused_with_a_clear_error(campaign_dir, cluster,
     assert not list((tmp_path / "c").glob("batches/*.nc"))
 
 
+def test_the_closing_line_gives_the_largest_batch_that_ran_and_counts_batches_in_words(campaign_dir, tmp_path):
+    """--batch-size 1000000 with 5 runs per point printed "20 runs in 4 batches of up to 1000000"."""
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "a"),
+                                 "--batch-size", "1000000", "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    assert "20 runs in 4 batches of up to 5 on 1 worker(s)" in said(result)
+    campaign = write_campaign(campaign_dir, CAMPAIGN.replace("values = [false, true]", "values = [false]")
+                              .replace("values = [1.2, 2.0]", "values = [1.2]"), "one_point.toml")
+    result = runner.invoke(app, ["campaign", "run", str(campaign), "--out", str(tmp_path / "b"), "--workers", "1",
+                                 "--batch-size", "5"])
+    assert result.exit_code == 0 and "5 runs in 1 batch of up to 5 on" in said(result), result.output
+
+
 def test_a_worker_count_below_one_is_refused_before_anything_is_simulated(campaign_dir, tmp_path, monkeypatch):
     from wingwatch.campaign import execute
 

@@ -84,7 +84,9 @@ def run_command(
             raise typer.Exit(code=130) from None
     _print_batch_warnings(report, show_once)
     if not quiet:
-        console.print(f"{report.runs_done} runs in {report.batches} batches of up to {report.batch_size} on "
+        largest = min(report.batch_size, report.runs_total // max(report.points, 1))  # runs per point at most
+        batches = f"{report.batches} batch{'' if report.batches == 1 else 'es'}"
+        console.print(f"{report.runs_done} runs in {batches} of up to {largest} on "
                       f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
                       f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; "
                       f"{report.runs_failed} failed")

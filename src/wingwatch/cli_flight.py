@@ -23,7 +23,8 @@ def animate_command(
     max_frames: int = typer.Option(200, help="Largest number of frames."),
     trail: float = typer.Option(20.0, help="Track length drawn behind each UAV, s."),
 ) -> None:
-    """Animate the formation flight of RESULTS; faulty UAVs turn red at their fault onset."""
+    """Animate the formation flight of RESULTS; each UAV keeps its colour, its marker tells its status (faulty
+    from its fault onset, link lost, departed)."""
     from wingwatch.cli import _check_writable, _user_errors
     from wingwatch.flight.plots import animate
     from wingwatch.results import load_results
