@@ -411,6 +411,22 @@ def test_a_narrow_terminal_wraps_the_tables_numbers_rather_than_cutting_them_sho
     assert "…" not in text and text.count("160") == 3  # each exponent whole, on the cell's second line
 
 
+def test_a_large_formation_s_table_lists_its_faulty_uavs_and_the_first_others():
+    """A run of 10,000 UAVs printed a 10,000-row table; metrics.json keeps every UAV."""
+    from wingwatch.cli import TABLE_AGENTS, _fault_table
+
+    def values(scale):
+        return {"rmse": 0.1, "max_abs_error": 0.2, "mean_error": 0.0, "relative_mean_error_pct": 1.0,
+                "convergence_time": 3.0, "fault_scale": scale}
+
+    per_agent = {f"F{k}": {"f1": values(2.0 if k in (50, 300) else 0.0)} for k in range(400)}
+    console = Console(record=True, width=200)
+    console.print(_fault_table("big", {"runs": 1, "fault_estimation": per_agent}))
+    rows = [line.split("│")[1].strip() for line in console.export_text().splitlines() if line.startswith("│")]
+    assert rows == ["F0", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F50", "F300"]
+    assert len(rows) == TABLE_AGENTS and "12 of 400 UAVs" in console.export_text()
+
+
 def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_message_alone():
     """run paper shows each case's advice when it builds the case, then its seed campaign checks the same
     scenarios as sweep points: the advice came a second time, prefixed with the point."""

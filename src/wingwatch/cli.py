@@ -299,17 +299,36 @@ FAULT_COLUMNS = (("RMSE", "rmse", ".4g"), ("max |e_f|", "max_abs_error", ".4g"),
 def _fault_table(name: str, metrics: dict) -> Table:
     """The fault-estimation metrics of run 0, or their mean ± standard deviation over the runs of a batch."""
     spread = metrics.get("fault_estimation_over_runs")
-    which = (f"mean ± standard deviation over {metrics['runs']} runs" if spread else "")
-    table = Table(title=f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)"
-                        + (f"\n{which}" if which else ""))
+    per_agent = spread or metrics["fault_estimation"]
+    shown = _table_agents(metrics["fault_estimation"])
+    notes = ([f"mean ± standard deviation over {metrics['runs']} runs"] if spread else []) + (
+        [f"{len(shown)} of {len(per_agent)} UAVs: those with a fault, then the first; every UAV in metrics.json"]
+        if len(shown) < len(per_agent) else [])
+    table = Table(title="\n".join([f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)", *notes]))
     for column in ("agent", "fault") + tuple(heading for heading, _, _ in FAULT_COLUMNS):
         table.add_column(escape(column), justify="right", overflow="fold")  # a number is never cut short
-    for agent, per_fault in (spread or metrics["fault_estimation"]).items():
-        for fault, values in per_fault.items():
+    for agent in shown:
+        for fault, values in per_agent[agent].items():
             cells = [_spread_cell(values[key], form, metrics["runs"]) if spread else _value_cell(values[key], form)
                      for _, key, form in FAULT_COLUMNS]
             table.add_row(escape(agent), escape(fault), *cells)
     return table
+
+
+#: Most UAVs the printed fault-estimation table lists (a formation of 10,000 printed 10,000 rows).
+TABLE_AGENTS = 12
+
+
+def _table_agents(single_run: dict) -> list[str]:
+    """The UAVs the table lists, in order: all up to :data:`TABLE_AGENTS`, else those with a fault first
+    (a fault scale above 0 in run 0's window), then the first others."""
+    agents = list(single_run)
+    if len(agents) <= TABLE_AGENTS:
+        return agents
+    faulty = [a for a in agents if any(values["fault_scale"] > 0 for values in single_run[a].values())]
+    others = [a for a in agents if a not in set(faulty)]
+    chosen = set(faulty[:TABLE_AGENTS] + others[:max(0, TABLE_AGENTS - len(faulty))])
+    return [a for a in agents if a in chosen]
 
 
 def _value_cell(value: float, form: str) -> str:
