@@ -422,9 +422,10 @@ def test_a_large_formation_s_table_lists_its_faulty_uavs_and_the_first_others():
     per_agent = {f"F{k}": {"f1": values(2.0 if k in (50, 300) else 0.0)} for k in range(400)}
     console = Console(record=True, width=200)
     console.print(_fault_table("big", {"runs": 1, "fault_estimation": per_agent}))
-    rows = [line.split("│")[1].strip() for line in console.export_text().splitlines() if line.startswith("│")]
+    text = console.export_text()
+    rows = [line.split("│")[1].strip() for line in text.splitlines() if line.startswith("│")]
     assert rows == ["F0", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F50", "F300"]
-    assert len(rows) == TABLE_AGENTS and "12 of 400 UAVs" in console.export_text()
+    assert len(rows) == TABLE_AGENTS and "12 of 400 UAVs" in text
 
 
 def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_message_alone():
