@@ -1049,6 +1049,15 @@ def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(camp
     assert not (tmp_path / "out").exists()
 
 
+def test_an_entry_of_a_preset_s_matrix_cannot_be_swept_and_the_error_says_why():
+    """model.A[0][0] on paper_wind (the preset model) said "model.A is not a list"."""
+    data = {"name": "m", "scenario": "paper_wind", "runs": 1, "sweep": [{"path": "model.A[0][0]", "values": [-0.5]}]}
+    with pytest.raises(ScenarioError, match=r"model\.A\[0\]\[0\]: the scenario gives no model\.A \(its preset "
+                                            r"provides it\), so it has no entries to set; give the model's A, B, C, E "
+                                            r"and F in the scenario, or sweep the whole model\.A"):
+        plan_campaign(parse_campaign(data))
+
+
 def test_a_text_sweep_is_a_text_coordinate_that_selects_and_a_matrix_one_json(tmp_path):
     """A swept graph family was stored JSON-quoted ('"star"'), so results.where(results.graph == "star")
     selected nothing; text is now text, and what is neither text nor number stays JSON (encoding attribute)."""

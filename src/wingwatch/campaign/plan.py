@@ -112,6 +112,11 @@ def set_field(data: dict, path: str, value: Any) -> dict:
             node[_current_name(node, key, where)] = value
         else:
             if node[key] is None:
+                if isinstance(parts[depth + 1], int):  # an entry of a matrix or list the file does not give
+                    provided = " (its preset provides it)" if parts[0] in explicit else ""
+                    given = "the model's A, B, C, E and F" if parts[0] == "model" else where
+                    raise ScenarioError(f"{path}: the scenario gives no {where}{provided}, so it has no entries to "
+                                        f"set; give {given} in the scenario, or sweep the whole {where}")
                 node[key] = {}
             node = node[key]
     return out
