@@ -210,3 +210,34 @@ def test_the_signature_is_the_same_for_one_graph_however_built_and_differs_other
     assert Topology(heavier).signature() != fig4.signature()
     assert Topology(dense, labels=["L", "A", "B", "C"]).signature() != fig4.signature()
     assert Topology.paper_both_way().signature() != fig4.signature()
+
+
+def test_the_largest_eigenvalue_of_a_long_path_is_bounded_within_a_tenth_of_a_percent():
+    """Lanczos took 285,000 iterations (40 s) for the clustered top of a path of 10,000; the interval now ends at
+    Anderson and Morley's bound when a rough estimate lies within 0.1 % of it. Against the closed form of the
+    path's spectrum, 2 - 2 cos(pi k / N), and a ring's, 2 - 2 cos(2 pi k / N)."""
+    import math
+
+    import scipy.sparse.linalg as spla
+
+    n = 3000  # above DENSE_SPECTRUM_LIMIT: the sparse path
+    for family, top in (("line", 2 - 2 * math.cos(math.pi * (n - 1) / n)), ("ring", 4.0)):
+        lo, hi = Topology.family(family, n).spectrum_interval()
+        assert lo == 0.0 and top <= hi <= top * (1 + 1e-3)
+    random = Topology.family("random", n)
+    exact = spla.eigsh(random.laplacian_sparse(), k=1, which="LA", return_eigenvectors=False, tol=1e-10)[0]
+    assert random.spectrum_interval()[1] == pytest.approx(exact, rel=1e-7)  # far from its bound: refined
+
+
+def test_the_laplacian_upper_bound_holds_on_random_weighted_and_unweighted_graphs():
+    from _graphs import random_topologies
+
+    rng = np.random.default_rng(4)
+    for _, topology in random_topologies(seed=3, trials=20, max_agents=30, edges_per_agent=3):
+        if topology.directed:
+            continue
+        weights = np.triu(rng.uniform(0.1, 3.0, size=topology.adjacency.shape), 1)
+        weighted = Topology(topology.adjacency * (weights + weights.T), directed=False)  # Gershgorin's case
+        for graph in (topology, weighted):
+            top = np.linalg.eigvalsh(graph.laplacian()).max() if graph.n_agents else 0.0
+            assert top <= graph.laplacian_upper_bound() + 1e-9

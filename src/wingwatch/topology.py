@@ -248,14 +248,46 @@ class Topology:
         matrix = self.laplacian_sparse()
         if pinned:
             matrix = (matrix + sp.diags_array(self.pinning)).tocsr()
-        hi = spla.eigsh(matrix, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0]
         if not pinned:
-            return 0.0, float(hi)
+            return 0.0, self._largest_laplacian_eigenvalue(matrix)
+        hi = spla.eigsh(matrix, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0]
         # smallest eigenvalue of a positive semi-definite matrix: shift-free, via hi*I - M
         shifted = spla.LinearOperator(matrix.shape, matvec=lambda v: hi * v - matrix @ v,
                                       dtype=float)
         top = spla.eigsh(shifted, k=1, which="LA", return_eigenvectors=False, tol=1e-10)[0]
         return float(max(hi - top, 0.0)), float(hi)
+
+    def _largest_laplacian_eigenvalue(self, laplacian) -> float:
+        """The largest eigenvalue of the sparse L, or an upper bound within 0.1 % of it.
+
+        Lanczos converges slowly where the top of the spectrum is clustered
+        (a path or ring of 10,000 agents: 285,000 iterations and 40 s for
+        tol = 1e-8), so a rough estimate (tol = 1e-4, a few ms) is compared
+        with :meth:`laplacian_upper_bound` first; when they agree to 0.1 %
+        the bound is returned: a superset of the spectrum by at most that
+        much, which is what the checks and designs need. Otherwise the
+        estimate is refined.
+        """
+        rough = float(spla.eigsh(laplacian, k=1, which="LA", return_eigenvectors=False, tol=1e-4)[0])
+        bound = self.laplacian_upper_bound()
+        if bound - rough <= 1e-3 * bound:
+            return bound
+        return float(spla.eigsh(laplacian, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0])
+
+    def laplacian_upper_bound(self) -> float:
+        """An upper bound of the largest eigenvalue of the symmetric L.
+
+        For 0/1 weights, Anderson and Morley's (1985) largest d_i + d_j over
+        the links (4 for a path or ring, N for a star, whose spectra reach
+        it or nearly); for other weights, Gershgorin's 2 max d_i.
+        """
+        adjacency = self.adjacency_sparse.tocoo()
+        if adjacency.nnz == 0:
+            return 0.0
+        degrees = np.asarray(self.adjacency_sparse.sum(axis=1)).ravel()
+        if np.all(adjacency.data == 1.0):
+            return float((degrees[adjacency.row] + degrees[adjacency.col]).max())
+        return float(2.0 * degrees.max())
 
     # graph properties ---------------------------------------------------
     def graph(self) -> nx.DiGraph | nx.Graph:
