@@ -1049,6 +1049,25 @@ def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(camp
     assert not (tmp_path / "out").exists()
 
 
+def test_a_sweep_of_a_watching_health_monitor_s_settings_is_warned_of():
+    """A health monitor that does not accommodate changes nothing a campaign keeps: sweeping its settings gave
+    identical points without a word. With accommodation on (multi_fault), or sweeping accommodate, no warning."""
+    from wingwatch.campaign.plan import IneffectiveSweepWarning
+
+    def planned(scenario, path, values):
+        return plan_campaign(parse_campaign({"name": "h", "scenario": scenario, "runs": 1,
+                                             "sweep": [{"path": path, "values": values}]}))
+
+    with pytest.warns(IneffectiveSweepWarning, match=r"sweep health_confirm \(health\.confirm\): the campaign keeps no "
+                                                     r"detection metrics"):
+        planned("paper_wind", "health.confirm", [2, 3])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IneffectiveSweepWarning)
+        planned("multi_fault", "health.confirm", [2, 3])
+        planned("paper_wind", "health.accommodate", [False, True])
+        planned("paper_wind", "health.confirm", [3])  # one value: an override, not a sweep
+
+
 def test_an_entry_of_a_preset_s_matrix_cannot_be_swept_and_the_error_says_why():
     """model.A[0][0] on paper_wind (the preset model) said "model.A is not a list"."""
     data = {"name": "m", "scenario": "paper_wind", "runs": 1, "sweep": [{"path": "model.A[0][0]", "values": [-0.5]}]}

@@ -53,7 +53,8 @@ from typing import Any, Iterable
 import numpy as np
 
 from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
-from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchError, caller_stacklevel
+from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
+                              caller_stacklevel)
 from wingwatch.metrics import window_starts
 from wingwatch.scenario import RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, parse_scenario
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
@@ -472,5 +473,30 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             _check_agents(campaign, point)
             _check_trajectories(campaign, point)
             points.append(point)
+    _warn_of_sweeps_without_effect(campaign, points)
     runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
     return CampaignPlan(campaign, tuple(points), runs)
+
+
+class IneffectiveSweepWarning(WingwatchWarning):
+    """A swept setting cannot change anything the campaign keeps: every value gives the same results."""
+
+
+def _warn_of_sweeps_without_effect(campaign: Campaign, points: list[SweepPoint]) -> None:
+    """Warn of a sweep of ``[health]`` settings where no point's monitor accommodates.
+
+    A campaign keeps fault-estimation metrics (and trajectories), no
+    detection metrics, and a monitor that only watches leaves the simulation
+    unchanged, so its threshold, window or confirmation count cannot move a
+    kept number. (``health.accommodate`` itself, or a swept fault, does.)
+    """
+    acting = any(point.scenario.health is not None and point.scenario.health.enabled and
+                 point.scenario.health.accommodate for point in points)
+    for parameter in campaign.config.sweep:
+        swept = parameter.is_random or len(parameter.values) > 1
+        if swept and parameter.path.startswith("health.") and parameter.path != "health.accommodate" and not acting:
+            warnings.warn(f"sweep {parameter.name} ({parameter.path}): the campaign keeps no detection metrics, and a "
+                          "health monitor that does not accommodate (health.accommodate = false at every point) "
+                          "leaves the simulation unchanged, so every value gives the same results; set "
+                          "health.accommodate = true to study its effect on the estimates",
+                          IneffectiveSweepWarning, stacklevel=caller_stacklevel())
