@@ -347,3 +347,18 @@ def test_a_matrix_valued_sweep_is_ticked_by_its_place_in_the_sweep():
     assert positions.tolist() == [0.0, 1.0, 0.0] and ticks == ["value 1", "value 2"]
     short = _Parameter("graph", sweep_axis("graph", "topology.family"), ["line", "star"])
     assert _positions(short)[1] == ["line", "star"] and max(map(len, ["line", "star"])) <= MAX_TICK_CHARACTERS
+
+
+def test_points_with_x_values_of_their_own_are_drawn_at_them_shared_ones_side_by_side():
+    """A randomly sampled parameter gives every point its own x; the series were shifted sideways anyway,
+    drawing a point at 0.2102 visibly left of it. Points that share an x are still set apart."""
+    from wingwatch.campaign.summary import _dodged
+
+    sampled = np.array([0.2102, 2.26139, 3.98013])
+    for group in range(3):
+        np.testing.assert_array_equal(_dodged(sampled[[group]], group, 3, sampled, None), sampled[[group]])
+        np.testing.assert_allclose(_dodged(np.log10(sampled[[group]]), group, 3, np.log10(sampled), 10),
+                                   sampled[[group]])
+    grid = np.array([1.0, 2.0, 1.0, 2.0])  # two series over the same two values
+    left, right = _dodged(grid[:2], 0, 2, grid, None), _dodged(grid[2:], 1, 2, grid, None)
+    assert np.all(left < grid[:2]) and np.all(right > grid[2:])

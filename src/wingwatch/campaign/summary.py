@@ -689,8 +689,15 @@ def _log_base(parameter: _Parameter) -> int | None:
 
 
 def _dodged(u: np.ndarray, group: int, n_groups: int, all_u: np.ndarray, base: int | None) -> np.ndarray:
-    """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible."""
+    """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible.
+
+    Only where two points share an x: a randomly sampled parameter gives
+    every point its own, and shifting them drew points visibly off their
+    values.
+    """
     distinct = np.unique(all_u)
+    if distinct.size == all_u.size:
+        return base ** u if base else u
     spacing = float(np.diff(distinct).min()) if distinct.size > 1 else 1.0
     shifted = u + (group - (n_groups - 1) / 2) * min(0.08, 0.5 / n_groups) * spacing
     return base ** shifted if base else shifted
