@@ -984,3 +984,21 @@ def test_a_band_disturbance_comparison_gives_the_mean_of_the_runs_own_peak_ratio
     for ax, agent in zip(fig.get_axes(), [str(a) for a in batch["agent"].values]):
         pooled = float(np.abs(batch["d"].sel(agent=agent)).max() / np.abs(calm["d"].sel(agent=agent)).max())
         assert "mean peak ratio over runs 5.3" in ax.get_title() and f"{pooled:.1f}" != "5.3"
+
+
+def test_twelve_uav_panels_get_the_height_they_need_and_their_y_labels_do_not_overlap():
+    """Twelve panels (six rows) were drawn in the 2 x 2 figure's height: each panel a sliver, and the y labels
+    of neighbouring rows ran into each other."""
+    from wingwatch.plots import plot_faults
+    from wingwatch.scenario import parse_scenario
+
+    ds = parse_scenario({"name": "ring", "topology": {"family": "ring", "n_agents": 12},
+                         "simulation": {"duration": 12.0}}).build().run()
+    fig = plot_faults(ds, "faults")
+    assert tuple(fig.get_size_inches()) == pytest.approx((7.0, 4.6 * 3))  # six rows: three 2 x 2 heights
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [ax.yaxis.label.get_window_extent(renderer) for ax in fig.axes if ax.get_ylabel()]
+    assert len(boxes) == 12
+    overlapping = [(a, b) for k, a in enumerate(boxes) for b in boxes[k + 1:] if a.overlaps(b)]
+    assert not overlapping

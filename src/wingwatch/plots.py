@@ -924,6 +924,15 @@ def new_figure(size: tuple[float, float], layout: str = "constrained") -> Figure
     return fig
 
 
+def _agent_figure(n_agents: int) -> Figure:
+    """An empty figure for one panel per agent (:func:`_agent_axes`): 2 x 2 panels in ``_AGENT_PANEL_SIZE``,
+    taller by as much per row beyond two, so that twelve panels (six rows) are not squeezed into one
+    double-column height, where their y labels ran into each other."""
+    rows = math.ceil(n_agents / (1 if n_agents == 1 else 2))
+    width, height = _AGENT_PANEL_SIZE
+    return new_figure((width, height * max(rows, 2) / 2))
+
+
 def _agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]:
     """One panel per agent on a grid with two columns, sharing the time axis (and y with ``share_y``)."""
     n_cols = 1 if n_agents == 1 else 2
@@ -1299,7 +1308,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
     agents = [str(a) for a in ds["agent"].values]
     with style():
         if state is not None:
-            fig = new_figure(_AGENT_PANEL_SIZE)
+            fig = _agent_figure(len(agents))
             axes = _agent_axes(fig, len(agents))
             for ax, agent in zip(axes, agents):
                 _state_panel(ax, ds, agent, state)
@@ -1387,7 +1396,7 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
                               marks_events=False)
     agents = [str(a) for a in cases[0][1]["agent"].values]
     with style():
-        fig = new_figure(_AGENT_PANEL_SIZE)
+        fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             peaks = []
@@ -1479,7 +1488,7 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     symbol = _symbol("f", name, ds.sizes.get("fault", 1))
     agents = [str(a) for a in ds["agent"].values]
     with style():
-        fig = new_figure(_AGENT_PANEL_SIZE)
+        fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
@@ -1648,7 +1657,7 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
     symbol = _symbol("u", name, ds.sizes.get("input", 1))
     agents = [str(a) for a in ds["agent"].values]
     with style():
-        fig = new_figure(_AGENT_PANEL_SIZE)
+        fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents), share_y=True)
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             applied = u.sel(agent=agent)
@@ -1762,7 +1771,7 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
     with style():
-        fig = new_figure(_AGENT_PANEL_SIZE)
+        fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents), share_y=True)
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             ax.plot(times, statistic.sel(agent=agent).values, color=OKABE_ITO[0], linewidth=0.9, zorder=2.5,
