@@ -174,6 +174,17 @@ def _progress_display(quiet: bool, *columns, description: str = ""):
 
 
 @contextmanager
+def _status(message: str, quiet: bool):
+    """A spinner with ``message`` while a step without a progress bar runs (building a large formation's
+    scenario, writing its results: a minute each at 10,000 UAVs); nothing when ``quiet``."""
+    if quiet:
+        yield
+        return
+    with console.status(escape(message)):
+        yield
+
+
+@contextmanager
 def _progress(label: str, quiet: bool):
     """A progress bar over simulated time; yields a callback taking the done fraction (None if quiet)."""
     with _progress_display(quiet, TextColumn("[bold]{task.description}"), BarColumn(),
@@ -189,7 +200,8 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
 
     for name in ("results.nc", "metrics.json"):
         _check_writable(out_dir / name)
-    simulation = scenario.build()
+    with _status(f"building {scenario.name} (model, graph, gains, threshold)", quiet):
+        simulation = scenario.build()
     runs = scenario.simulation.runs
     with _progress(f"{scenario.name}", quiet) as callback:
         try:
@@ -202,7 +214,8 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
                                   "vary seed, or run the runs as a campaign (wingwatch campaign run), whose "
                                   "batches fall back to single runs") from None
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_results(ds, out_dir / "results.nc")
+    with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet):
+        write_results(ds, out_dir / "results.nc")
     single = ds.isel(run=0) if "run" in ds.dims else ds
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
     late = _late_metrics_window(single["fault_onset"].values, float(single["time"][-1]))
