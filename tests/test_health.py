@@ -44,15 +44,23 @@ def _peak_gain_of_real_form(A, B, C, horizon=40.0, samples=400_001) -> float:
     return float(scipy.integrate.trapezoid(np.hypot(y[:, :q], y[:, q:]), t, axis=0).max())
 
 
-def test_peak_threshold_of_a_directed_graph_uses_the_complex_modes():
-    """The worst mode is complex here: its peak gain (6.76) is four times that of its real part (1.60)."""
+def test_peak_threshold_of_a_directed_graph_bounds_the_formation_not_its_worst_mode():
+    """The worst mode is complex here: its peak gain (6.76) is four times that of its real part (1.60), and
+    still below the formation's: one UAV's fault error gathers the three UAVs' disturbances, 8.64 per unit
+    peak of each (the stacked system's impulse responses, integrated here by scipy)."""
     est, ring = _directed_ring_estimator()
     errors = ErrorSystem(est, ring)
     assert np.abs(errors.eigenvalues.imag).max() > 0.8
-    expected = max(_peak_gain_of_real_form(est.mode_matrix(lam), est.E1[:, :1], est.Cf) for lam in errors.eigenvalues)
-    assert expected > 6.0
+    worst_mode = max(_peak_gain_of_real_form(est.mode_matrix(lam), est.E1[:, :1], est.Cf) for lam in errors.eigenvalues)
+    assert worst_mode > 6.0
+    A, B, C = errors.stacked_matrices()
+    B = B[:, [k * est.E1.shape[1] for k in range(3)]]
+    t = np.linspace(0.0, 40.0, 400_001)
+    columns = [scipy.signal.impulse((A, B[:, [j]], C, np.zeros((3, 1))), T=t)[1] for j in range(3)]
+    formation = max(sum(scipy.integrate.trapezoid(np.abs(h[:, i]), t) for h in columns) for i in range(3))
+    assert formation > 1.2 * worst_mode
     peak = DetectionThreshold.from_error_system(errors, 0.5, "peak", margin=1.0)
-    assert peak.value == pytest.approx(0.5 * expected, rel=1e-3)
+    assert peak.value == pytest.approx(0.5 * formation, rel=1e-3)
 
 
 def test_peak_to_peak_gain_bounds_hinf_norm():
@@ -220,3 +228,33 @@ def test_a_large_formation_s_threshold_samples_its_spectrum_instead_of_computing
     assert errors.eigenvalues.real.min() == 0.0 and errors.eigenvalues.real.max() == pytest.approx(top)
     assert sampled.value >= dense.value * (1 - 1e-9)  # the samples include the interval's ends
     assert sampled.value == pytest.approx(dense.value, rel=1e-3)  # the paper's gain barely depends on the mode
+
+
+def test_the_peak_threshold_of_a_directed_formation_is_the_stacked_system_s_l1_gain():
+    """On a directed chain the peak-to-peak gain is taken over the stacked formation, here against its impulse
+    response integrated with scipy: the largest sum over the UAVs' disturbances j of the integral of |h_ij|
+    for one UAV's fault error i."""
+    import numpy as np
+    import scipy.linalg
+
+    from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.presets import paper_gains, paper_model
+    from wingwatch.topology import Topology
+
+    g = paper_gains()
+    estimator = IntermediateEstimator(paper_model(), EstimatorGains(g.K1, g.K1, g.K3, g.K3, g.rho1, g.rho2))
+    chain = Topology.from_edges(4, [(k, k + 1) for k in range(3)], directed=True)
+    errors = ErrorSystem(estimator, chain)
+    A, B, C = errors.stacked_matrices()
+    B = B[:, [k * estimator.E1.shape[1] for k in range(4)]]  # d of each UAV (one channel each)
+    times = np.linspace(0.0, 6.0, 60001)
+    step = scipy.linalg.expm(A * (times[1] - times[0]))
+    state, responses = B.copy(), []
+    for _ in times:
+        responses.append(np.abs(C @ state))
+        state = step @ state
+    l1 = scipy.integrate.trapezoid(np.array(responses), times, axis=0).sum(axis=1).max()  # over the UAVs' d
+    threshold = DetectionThreshold.from_error_system(errors, 1.0, "peak")
+    assert threshold.value == pytest.approx(1.2 * l1, rel=1e-3)
+    assert "stacked formation" in threshold.explanation

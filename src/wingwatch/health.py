@@ -136,11 +136,9 @@ class DetectionThreshold:
                        f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, "
                        f"{'stacked formation' if stacked else 'worst mode'}) x RMS bound {disturbance_bound:g} of d")
         if method == "peak":
-            gains = [peak_to_peak_gain(est.mode_matrix(lam), est.E1[:, :n_d], est.Cf).max()
-                     for lam in errors.eigenvalues]
-            l1 = max(gains)
+            l1, which = _peak_gain(errors, n_d)
             return cls(margin * l1 * disturbance_bound, "peak", 0.0,
-                       f"{margin} x ||h||_1 {l1:.4g} (peak-to-peak gain d -> e_f, worst mode) x peak bound "
+                       f"{margin} x ||h||_1 {l1:.4g} (peak-to-peak gain d -> e_f, {which}) x peak bound "
                        f"{disturbance_bound:g} of d")
         raise DesignError(f"unknown threshold method {method!r}; use rms or peak (or DetectionThreshold.empirical)")
 
@@ -165,6 +163,30 @@ class DetectionThreshold:
         level = float(np.quantile(np.abs(j), quantile))
         return cls(margin * level, "empirical", window,
                    f"{margin} x {quantile:.3%} quantile {level:.4g} of the windowed RMS of f_hat in fault-free runs")
+
+
+def _peak_gain(errors: ErrorSystem, n_disturbances: int) -> tuple[float, str]:
+    """A bound of the peak of one UAV's fault error per unit peak of every disturbance, and what it was taken over.
+
+    With a topology of up to :data:`~wingwatch.estimator.STACKED_NORM_LIMIT`
+    UAVs, the stacked formation's: the largest sum, over every UAV's
+    disturbance channels j, of the integral of |h_ij| for one UAV's fault
+    error i, so that |e_f,i| <= gain x max_j |d_j| holds for any
+    disturbances of that peak at once. The worst mode's largest entry was
+    used before: equal to it when the modes are alike (the paper's gains,
+    K2 C = 0), below it otherwise (a directed 3-ring: 6.76 per mode, 8.64
+    over the formation). Beyond that size, or given only eigenvalues, the
+    worst mode's (the stacked impulse response would cost N^2 integrals).
+    """
+    est, topology = errors.estimator, errors.topology
+    if topology is not None and topology.n_agents <= STACKED_NORM_LIMIT:
+        A, B, C = errors.stacked_matrices()
+        columns = est.E1.shape[1]
+        picked = (np.arange(topology.n_agents)[:, None] * columns + np.arange(n_disturbances)).ravel()
+        return float(peak_to_peak_gain(A, B[:, picked], C).sum(axis=1).max()), "stacked formation"
+    gains = [peak_to_peak_gain(est.mode_matrix(lam), est.E1[:, :n_disturbances], est.Cf).max()
+             for lam in errors.eigenvalues]
+    return float(max(gains)), "worst mode"
 
 
 #: Codes of the health timeline, in increasing severity.
