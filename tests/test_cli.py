@@ -412,20 +412,24 @@ def test_a_narrow_terminal_wraps_the_tables_numbers_rather_than_cutting_them_sho
 
 
 def test_a_large_formation_s_table_lists_its_faulty_uavs_and_the_first_others():
-    """A run of 10,000 UAVs printed a 10,000-row table; metrics.json keeps every UAV."""
-    from wingwatch.cli import TABLE_AGENTS, _fault_table
+    """A run of 10,000 UAVs printed a 10,000-row table; it lists the UAVs of the figures, metrics.json all."""
+    from wingwatch.cli import _fault_table, _table_agents
+    from wingwatch.plots import MAX_AGENT_PANELS
 
     def values(scale):
         return {"rmse": 0.1, "max_abs_error": 0.2, "mean_error": 0.0, "relative_mean_error_pct": 1.0,
                 "convergence_time": 3.0, "fault_scale": scale}
 
-    per_agent = {f"F{k}": {"f1": values(2.0 if k in (50, 300) else 0.0)} for k in range(400)}
+    labels = [f"F{k}" for k in range(400)]
+    onsets = np.where(np.isin(np.arange(400), [50, 300]), 10.0, np.inf)
+    ds = xr.Dataset({"fault_onset": ("agent", onsets)}, coords={"agent": labels})
+    per_agent = {label: {"f1": values(2.0 if np.isfinite(onset) else 0.0)} for label, onset in zip(labels, onsets)}
     console = Console(record=True, width=200)
-    console.print(_fault_table("big", {"runs": 1, "fault_estimation": per_agent}))
+    console.print(_fault_table("big", {"runs": 1, "fault_estimation": per_agent}, _table_agents(ds)))
     text = console.export_text()
     rows = [line.split("│")[1].strip() for line in text.splitlines() if line.startswith("│")]
     assert rows == ["F0", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F50", "F300"]
-    assert len(rows) == TABLE_AGENTS and "12 of 400 UAVs" in text
+    assert len(rows) == MAX_AGENT_PANELS and "12 of 400 UAVs" in text
 
 
 def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_message_alone():

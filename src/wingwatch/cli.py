@@ -234,7 +234,7 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
                                           encoding="utf-8")
     written = _figures(single, out_dir) if figures else []
     if not quiet:
-        _print_summary(scenario.name, metrics, out_dir, written, events)
+        _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single))
     return ds, metrics
 
 
@@ -309,13 +309,16 @@ FAULT_COLUMNS = (("RMSE", "rmse", ".4g"), ("max |e_f|", "max_abs_error", ".4g"),
                  ("rel. mean %", "relative_mean_error_pct", ".3g"), ("t_conv [s]", "convergence_time", ".4g"))
 
 
-def _fault_table(name: str, metrics: dict) -> Table:
-    """The fault-estimation metrics of run 0, or their mean ± standard deviation over the runs of a batch."""
+def _fault_table(name: str, metrics: dict, agents: list[str] | None = None) -> Table:
+    """The fault-estimation metrics of run 0, or their mean ± standard deviation over the runs of a batch.
+
+    ``agents``: the UAVs listed (default all; :func:`_table_agents`).
+    """
     spread = metrics.get("fault_estimation_over_runs")
     per_agent = spread or metrics["fault_estimation"]
-    shown = _table_agents(metrics["fault_estimation"])
+    shown = list(per_agent) if agents is None else agents
     notes = ([f"mean ± standard deviation over {metrics['runs']} runs"] if spread else []) + (
-        [f"{len(shown)} of {len(per_agent)} UAVs: those with a fault, then the first; every UAV in metrics.json"]
+        [f"{len(shown)} of {len(per_agent)} UAVs, those of the figures; every UAV in metrics.json"]
         if len(shown) < len(per_agent) else [])
     table = Table(title="\n".join([f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)", *notes]))
     for column in ("agent", "fault") + tuple(heading for heading, _, _ in FAULT_COLUMNS):
@@ -328,20 +331,13 @@ def _fault_table(name: str, metrics: dict) -> Table:
     return table
 
 
-#: Most UAVs the printed fault-estimation table lists (a formation of 10,000 printed 10,000 rows).
-TABLE_AGENTS = 12
+def _table_agents(ds) -> list[str]:
+    """The UAVs the printed table lists: those the figures draw (:func:`wingwatch.plots.shown_agents`: all of
+    up to 12, else the leader and those with a fault, a departure or an event first, then by index); a
+    formation of 10,000 printed 10,000 rows."""
+    from wingwatch.plots import shown_agents
 
-
-def _table_agents(single_run: dict) -> list[str]:
-    """The UAVs the table lists, in order: all up to :data:`TABLE_AGENTS`, else those with a fault first
-    (a fault scale above 0 in run 0's window), then the first others."""
-    agents = list(single_run)
-    if len(agents) <= TABLE_AGENTS:
-        return agents
-    faulty = [a for a in agents if any(values["fault_scale"] > 0 for values in single_run[a].values())]
-    others = [a for a in agents if a not in set(faulty)]
-    chosen = set(faulty[:TABLE_AGENTS] + others[:max(0, TABLE_AGENTS - len(faulty))])
-    return [a for a in agents if a in chosen]
+    return shown_agents(ds)
 
 
 def _value_cell(value: float, form: str) -> str:
@@ -358,10 +354,11 @@ def _spread_cell(statistics: dict, form: str, runs: int) -> str:
     return cell if statistics["runs"] == runs else f"{cell} ({statistics['runs']}/{runs} runs)"
 
 
-def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=()) -> None:
+def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=(),
+                   agents: list[str] | None = None) -> None:
     name = escape(name)
     if "fault_estimation" in metrics:
-        Console().print(_fault_table(name, metrics))
+        Console().print(_fault_table(name, metrics, agents))
     if events:
         others = "; every run's in metrics.json and results.nc" if metrics.get("runs", 1) > 1 else ""
         listing = Table(title=f"{name}: events (run {events[0][1]}{others})")
