@@ -313,15 +313,19 @@ class ErrorSystem:
         """Poles of every mode, shape (N, n + q)."""
         return np.array([np.linalg.eigvals(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues])
 
-    def stacked_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The full eq. 14 system (A_xi, B_w, C_f) of size N (n + q); needs a topology."""
+    def stacked_matrices(self, inputs: slice | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The full eq. 14 system (A_xi, B_w, C_f) of size N (n + q); needs a topology.
+
+        ``inputs`` keeps those columns of each agent's w in B_w (``slice(0, r)``: the disturbances d).
+        """
         if self.topology is None:
             raise DesignError("the stacked system needs a topology, not only eigenvalues")
         est, g = self.estimator, self.estimator.gains
         L = self.topology.pinned_laplacian() if self.pinned else self.topology.laplacian()
         N = L.shape[0]
         A_xi = np.kron(np.eye(N), est.A1 - g.rho1 * g.Kbar1 @ est.C1) - np.kron(L, g.rho2 * g.Kbar2 @ est.C1)
-        return A_xi, np.kron(np.eye(N), est.E1), np.kron(np.eye(N), est.Cf)
+        E1 = est.E1[:, slice(None) if inputs is None else inputs]
+        return A_xi, np.kron(np.eye(N), E1), np.kron(np.eye(N), est.Cf)
 
     def spectral_abscissa(self) -> float:
         """Largest real part over all mode poles (negative: the error converges)."""
@@ -359,13 +363,19 @@ class ErrorSystem:
         """
         if self.topology is None or not self.topology.directed:
             return self.mode_hinf_norm(inputs)
-        if self.topology.n_agents <= STACKED_NORM_LIMIT:
+        if self.norm_is_stacked:
             return self.stacked_hinf_norm(inputs)
         warnings.warn(f"the H-infinity norm of this directed formation of {self.topology.n_agents} agents is "
                       "its largest per-mode norm, a lower bound: the stacked system's norm, which can exceed it "
                       f"when L is not normal, is computed up to {STACKED_NORM_LIMIT} agents only",
                       PerModeNormWarning, stacklevel=caller_stacklevel())
         return self.mode_hinf_norm(inputs)
+
+    @property
+    def norm_is_stacked(self) -> bool:
+        """Whether :meth:`hinf_norm` is the stacked system's: a directed graph of up to ``STACKED_NORM_LIMIT``."""
+        return self.topology is not None and self.topology.directed and \
+            self.topology.n_agents <= STACKED_NORM_LIMIT
 
     def mode_hinf_norm(self, inputs: slice | None = None) -> float:
         """Largest per-mode H-infinity norm from w (its columns ``inputs``) to e_f, over the eigenvalues."""
@@ -378,10 +388,7 @@ class ErrorSystem:
 
         The formation's norm on any graph, at the cost of N (n + q) states; needs a topology.
         """
-        A, B, C = self.stacked_matrices()
-        N, columns = self.topology.n_agents, self.estimator.E1.shape[1]
-        picked = np.arange(columns)[slice(None) if inputs is None else inputs]
-        return float(hinf_norm(A, B[:, (np.arange(N)[:, None] * columns + picked).ravel()], C)[0])
+        return float(hinf_norm(*self.stacked_matrices(inputs))[0])
 
     def sampled_mode_matrices(self, dt: float) -> np.ndarray:
         """Step maps of the estimator's modes as the simulator advances them, shape (N, n + q, n + q).

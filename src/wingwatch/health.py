@@ -130,11 +130,10 @@ class DetectionThreshold:
         n_d = est.model.n_disturbances
         if method == "rms":
             gamma = errors.hinf_norm(inputs=slice(0, n_d))  # the formation's, on a directed graph too
-            stacked = errors.topology is not None and errors.topology.directed and \
-                errors.topology.n_agents <= STACKED_NORM_LIMIT
             return cls(margin * gamma * disturbance_bound, "rms", window,
                        f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, "
-                       f"{'stacked formation' if stacked else 'worst mode'}) x RMS bound {disturbance_bound:g} of d")
+                       f"{'stacked formation' if errors.norm_is_stacked else 'worst mode'}) x RMS bound "
+                       f"{disturbance_bound:g} of d")
         if method == "peak":
             l1, which = _peak_gain(errors, n_d)
             return cls(margin * l1 * disturbance_bound, "peak", 0.0,
@@ -180,10 +179,8 @@ def _peak_gain(errors: ErrorSystem, n_disturbances: int) -> tuple[float, str]:
     """
     est, topology = errors.estimator, errors.topology
     if topology is not None and topology.n_agents <= STACKED_NORM_LIMIT:
-        A, B, C = errors.stacked_matrices()
-        columns = est.E1.shape[1]
-        picked = (np.arange(topology.n_agents)[:, None] * columns + np.arange(n_disturbances)).ravel()
-        return float(peak_to_peak_gain(A, B[:, picked], C).sum(axis=1).max()), "stacked formation"
+        stacked = peak_to_peak_gain(*errors.stacked_matrices(inputs=slice(0, n_disturbances)))
+        return float(stacked.sum(axis=1).max()), "stacked formation"
     gains = [peak_to_peak_gain(est.mode_matrix(lam), est.E1[:, :n_disturbances], est.Cf).max()
              for lam in errors.eigenvalues]
     return float(max(gains)), "worst mode"
