@@ -928,15 +928,20 @@ def _agent_figure(n_agents: int) -> Figure:
     """An empty figure for one panel per agent (:func:`_agent_axes`): 2 x 2 panels in ``_AGENT_PANEL_SIZE``,
     taller by as much per row beyond two, so that twelve panels (six rows) are not squeezed into one
     double-column height, where their y labels ran into each other."""
-    rows = math.ceil(n_agents / (1 if n_agents == 1 else 2))
+    rows, _ = _agent_grid(n_agents)
     width, height = _AGENT_PANEL_SIZE
     return new_figure((width, height * max(rows, 2) / 2))
 
 
+def _agent_grid(n_agents: int) -> tuple[int, int]:
+    """Rows and columns of one panel per agent: two columns, one for a single agent."""
+    n_cols = 1 if n_agents == 1 else 2
+    return math.ceil(n_agents / n_cols), n_cols
+
+
 def _agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]:
     """One panel per agent on a grid with two columns, sharing the time axis (and y with ``share_y``)."""
-    n_cols = 1 if n_agents == 1 else 2
-    n_rows = math.ceil(n_agents / n_cols)
+    n_rows, n_cols = _agent_grid(n_agents)
     grid = fig.subplots(n_rows, n_cols, sharex=True, sharey=share_y, squeeze=False)
     axes = list(grid.ravel())
     for ax in axes[n_agents:]:
