@@ -931,10 +931,9 @@ class Scenario(Section):
         --seed``, a campaign's swept values), and they carry the copy's JSON
         rendering instead (:meth:`to_toml_comment`).
         """
-        data = self.model_dump()
-        data.update(changes)
-        changed = parse_scenario(data, source_dir=self.source_dir)
-        same = changed.model_dump() == self.model_dump()
+        original = self.model_dump()
+        changed = parse_scenario({**original, **changes}, source_dir=self.source_dir)
+        same = changed.model_dump() == original
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
 
 
