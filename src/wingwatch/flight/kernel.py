@@ -103,6 +103,20 @@ def _clip(value, low, high):
 
 
 @numba.njit(cache=True, nogil=True)
+def _motion_direction(rel_x, rel_y, c, s):
+    """Unit direction (ux, uy) of a reference point moving at (rel_x, rel_y) m/s in its frame, and 1/speed (s/m).
+
+    A point that does not move has the UAV's heading (c, s) as direction and
+    0 as inverse speed. One division, not three: they dominate the step's cost.
+    """
+    speed = math.sqrt(rel_x * rel_x + rel_y * rel_y)
+    if speed > 1e-9:
+        inverse = 1.0 / speed
+        return rel_x * inverse, rel_y * inverse, inverse
+    return c, s, 0.0
+
+
+@numba.njit(cache=True, nogil=True)
 def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
     """PNG command (before compensation and limits) and speed command of one UAV toward its reference.
 
@@ -115,13 +129,8 @@ def _guide(sx, sy, svx, svy, sax, say, fx, fy, wx, wy, x, y, c, s, speed, gp):
     """
     lookahead = gp[1]
     rel_x, rel_y = svx - fx, svy - fy
-    slot_speed = math.sqrt(rel_x * rel_x + rel_y * rel_y)
-    if slot_speed > 1e-9:
-        inverse = 1.0 / slot_speed  # one division, not three: they dominate the step's cost
-        ux, uy = rel_x * inverse, rel_y * inverse
-        course_rate = (ux * say - uy * sax) * inverse  # turn rate of the slot's direction of motion
-    else:
-        ux, uy, course_rate = c, s, 0.0
+    ux, uy, inverse = _motion_direction(rel_x, rel_y, c, s)
+    course_rate = (ux * say - uy * sax) * inverse  # turn rate of the slot's direction of motion
     vx, vy = speed * c + wx - fx, speed * s + wy - fy
     u = png_acceleration(sx + lookahead * ux - x, sy + lookahead * uy - y, vx, vy,
                          rel_x - lookahead * course_rate * uy, rel_y + lookahead * course_rate * ux,
@@ -162,9 +171,7 @@ def _true_slot_errors(lane_data, info, link, mode, slots, n_agents, collisions):
                 continue
             sx, sy, svx, svy, _, _, fx, fy = _slot_reference(lx, ly, lc, ls, lv, lw, lvx, lvy,
                                                              slots[lane, 0], slots[lane, 1], 0.0, 0.0)
-            rel_x, rel_y = svx - fx, svy - fy
-            slot_speed = math.sqrt(rel_x * rel_x + rel_y * rel_y)
-            ux, uy = (rel_x / slot_speed, rel_y / slot_speed) if slot_speed > 1e-9 else (d[_LC, lane], d[_LS, lane])
+            ux, uy, _ = _motion_direction(svx - fx, svy - fy, d[_LC, lane], d[_LS, lane])
             d[_GX, lane], d[_GY, lane], d[_GA, lane], d[_GC, lane] = _slot_error(sx, sy, ux, uy, d[_LX, lane],
                                                                                  d[_LY, lane])
 
