@@ -187,6 +187,59 @@ def test_an_os_error_while_writing_is_one_line(short_scenario, tmp_path, monkeyp
     assert errors == [f"error: {out / 'results.nc'}: No space left on device"]
 
 
+def test_an_interrupted_run_writes_what_it_simulated_apart_from_results(short_scenario, tmp_path, monkeypatch):
+    """Ctrl-C: exit code 130, results_partial.nc up to where the run stopped, no results.nc; a finished run
+    afterwards removes the stale partial file."""
+    import os
+    import signal
+
+    original = Simulation.run
+
+    def interrupted_run(self, runs=1, progress=None, variables=None):
+        def pressing(fraction):
+            if fraction > 0.3 and not pressed:
+                pressed.append(fraction)
+                os.kill(os.getpid(), signal.SIGINT)
+            if progress is not None:
+                progress(fraction)
+        return original(self, runs, pressing, variables)
+
+    pressed = []
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        monkeypatch.setattr(Simulation, "run", interrupted_run)
+        out = tmp_path / "out"
+        result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "--no-figures"])
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert result.exit_code == 130, result.output
+    ds = xr.open_dataset(out / "results_partial.nc")
+    until = ds.attrs["simulated_until"]
+    assert 0.3 * 30.0 < until < 30.0 and ds.attrs["complete"] == 0 and ds.time.values[-1] < until
+    assert " ".join(result.output.split()).count(f"interrupted at t = {until:.10g} s of 30 s: what was simulated "
+                                                 f"before t = {until:.10g} s is in {out / 'results_partial.nc'}") == 1
+    assert not (out / "results.nc").exists() and not (out / "metrics.json").exists()
+    ds.close()
+    monkeypatch.setattr(Simulation, "run", original)
+    assert runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"]).exit_code == 0
+    assert (out / "results.nc").exists() and not (out / "results_partial.nc").exists()
+
+
+def test_a_diverged_run_says_where_what_it_simulated_before_is(short_scenario, tmp_path):
+    """The leader's fault of 1e308 from 20 s overflows the state: the error names results_partial.nc."""
+    text = short_scenario.read_text()
+    diverging = tmp_path / "diverging.toml"
+    diverging.write_text(text.replace("amplitude = 0.5", "amplitude = 1e308", 1))
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(diverging), "--out", str(out), "-q", "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    message = " ".join(result.output.split())
+    assert "the simulation diverged" in message
+    assert f"what was simulated before t = 20 s is in {out / 'results_partial.nc'}" in message
+    with xr.open_dataset(out / "results_partial.nc") as ds:
+        assert ds.attrs["simulated_until"] == pytest.approx(20.0) and np.isfinite(ds.x.values).all() and "health" not in ds
+
+
 def test_a_run_too_large_for_memory_is_a_clear_error(short_scenario, tmp_path, monkeypatch):
     def run(*_, **__):
         raise MemoryError("Unable to allocate 268. GiB for an array with shape (30000000000, 1, 4, 9)")

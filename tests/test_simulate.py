@@ -9,6 +9,8 @@ paper's equations in ``tests/stacked_reference.py``.
 
 from __future__ import annotations
 
+import os
+import signal
 import warnings
 
 import numpy as np
@@ -19,7 +21,7 @@ from stacked_reference import stacked_closed_loop, stacked_inputs
 
 import wingwatch.simulate as simulate
 from wingwatch.actuators import ActuatorFailure
-from wingwatch.errors import ScenarioError, SimulationError, TopologyError
+from wingwatch.errors import ScenarioError, SimulationError, SimulationInterrupted, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import SignalInput
 from wingwatch.presets import paper_gains, paper_model
@@ -436,6 +438,71 @@ def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
         simple(faults=faults, duration=20.0).run()
     with pytest.raises(SimulationError, match=r"by t = 20 s in run 0, agent F2, the first to overflow"):
         simple(faults=faults, duration=20.0, record_dt=5.0).run()  # no record between 15 s and the block's end
+
+
+def test_a_divergence_keeps_what_was_simulated_before_it():
+    """The error of a diverged run carries the records of the blocks before the one that overflowed."""
+    faults = FaultSchedule(4, 1, {1: [(0, Step(0.5, onset=0.5))], 2: [(0, _Growing(onset=1.0))]})
+    with pytest.raises(SimulationError, match="diverged") as raised:
+        simple(faults=faults, duration=20.0).run()
+    partial = raised.value.partial
+    assert partial.until == pytest.approx(1.0) and "diverged" in partial.reason  # blocks end at the onsets
+    ds = partial.dataset()
+    assert ds.attrs["complete"] == 0 and ds.attrs["simulated_until"] == partial.until
+    assert ds.time.values[-1] < partial.until and ds.time.size == 10
+    assert np.isfinite(ds.x.values).all() and np.isfinite(ds.f_hat.values).all()
+
+
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler (a test runner's worker may ignore SIGINT), restored afterwards."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def pressing_ctrl_c(at: float, times: int = 1):
+    """A progress callback that sends this process SIGINT ``times`` times once the run is ``at`` done."""
+    sent = []
+
+    def progress(fraction: float) -> None:
+        while fraction >= at and len(sent) < times:
+            sent.append(fraction)
+            os.kill(os.getpid(), signal.SIGINT)
+    return progress
+
+
+def test_ctrl_c_stops_at_the_end_of_a_block_with_what_was_simulated(python_sigint):
+    """The interrupted run's records, health timeline and events are those of the uninterrupted run up to
+    where it stopped; a second Ctrl-C is not deferred."""
+    scenario = load_scenario("multi_fault").with_overrides(simulation={"duration": 60.0})
+    whole = scenario.build().run()
+    with pytest.raises(SimulationInterrupted) as raised:
+        scenario.build().run(progress=pressing_ctrl_c(0.4))
+    partial = raised.value.partial
+    assert 0.4 * 60.0 <= partial.until < 60.0 and partial.reason.startswith("interrupted")
+    ds = partial.dataset()
+    n = ds.time.size
+    assert ds.time.values[-1] < partial.until <= ds.time.values[-1] + scenario.simulation.record_dt + 1e-9
+    for name in ("x", "f_hat", "pos_x", "slot_error_along"):
+        np.testing.assert_array_equal(ds[name].values, whole[name].values[:n])
+    health = whole.health_time.values <= partial.until
+    np.testing.assert_array_equal(ds.health.values, whole.health.values[health])
+    events = whole.event_time.values <= partial.until
+    assert events.sum() < whole.event.size and list(ds.event_kind.values) == list(whole.event_kind.values[events])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(KeyboardInterrupt) as twice:
+        scenario.build().run(progress=pressing_ctrl_c(0.4, times=2))
+    assert not isinstance(twice.value, SimulationInterrupted)
+
+
+def test_ctrl_c_is_not_deferred_under_another_handler(python_sigint):
+    """A program with its own SIGINT handler keeps it: the run is not stopped by wingwatch."""
+    heard = []
+    signal.signal(signal.SIGINT, lambda *_: heard.append(1))
+    faults = FaultSchedule(4, 1, {1: [(0, Step(0.5, onset=1.0))]})
+    ds = simple(faults=faults, duration=3.0).run(progress=pressing_ctrl_c(0.2))
+    assert heard == [1] and "complete" not in ds.attrs and ds.time.size == 30
 
 
 def test_zero_gains_are_marginal_not_hurwitz():

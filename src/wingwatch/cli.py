@@ -26,7 +26,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingwatch.errors import BatchCouplingError, SimulationError, WingwatchError
+from wingwatch.errors import BatchCouplingError, SimulationError, SimulationInterrupted, WingwatchError, seconds
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Fault estimation and health monitoring for leader-follower UAV formations.")
@@ -98,6 +98,9 @@ def _user_errors():
             console.print(f"[bold red]error:[/] {escape(f'{exc.filename}: {exc.strerror}' if named else str(exc))}",
                           highlight=False)
             raise typer.Exit(code=2) from None
+        except KeyboardInterrupt:  # where no step says what it kept (a run, a campaign say so themselves)
+            console.print("[yellow]interrupted[/]", highlight=False)
+            raise typer.Exit(code=130) from None
 
 
 def _print_batch_warnings(report, show_once: Callable[..., None]) -> None:
@@ -193,6 +196,22 @@ def _progress(label: str, quiet: bool):
         yield None if update is None else (lambda fraction: update(fraction, 1.0))
 
 
+def _write_partial(partial, out_dir: Path, quiet: bool) -> str:
+    """Write a run's partial results (:class:`~wingwatch.simulate.PartialResults`) to OUT/results_partial.nc.
+
+    Returns the sentence that says where they are, for the message of the
+    interruption or of the error. A name apart from results.nc, so that no
+    tool takes them for a finished run's, nor do they replace one.
+    """
+    from wingwatch.results import write_results
+
+    path = out_dir / "results_partial.nc"
+    with _status(f"writing what was simulated to {path}", quiet):
+        write_results(partial.dataset(), path)
+    return (f"what was simulated before t = {seconds(partial.until)} is in {path} (attribute simulated_until; "
+            "no metrics or figures)")
+
+
 def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     """Build, simulate and write one scenario's results, metrics and figures."""
     from wingwatch.metrics import fault_estimation_metrics, fault_estimation_spread
@@ -213,9 +232,19 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
             raise SimulationError(f"{exc.cause}: set [simulation] runs = 1 and "
                                   "vary seed, or run the runs as a campaign (wingwatch campaign run), whose "
                                   "batches fall back to single runs") from None
+        except SimulationInterrupted as exc:
+            written = _write_partial(exc.partial, out_dir, quiet)
+            console.print(f"[yellow]interrupted[/] at t = {escape(seconds(exc.partial.until))} of "
+                          f"{scenario.simulation.duration:.10g} s: {escape(written)}", highlight=False)
+            raise typer.Exit(code=130) from None
+        except SimulationError as exc:
+            if exc.partial is None or exc.partial.until <= 0:
+                raise
+            raise SimulationError(f"{exc}; {_write_partial(exc.partial, out_dir, quiet)}") from None
     out_dir.mkdir(parents=True, exist_ok=True)
     with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet):
         write_results(ds, out_dir / "results.nc")
+    (out_dir / "results_partial.nc").unlink(missing_ok=True)  # an earlier interrupted run's, now superseded
     single = ds.isel(run=0) if "run" in ds.dims else ds
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
     late = _late_metrics_window(single["fault_onset"].values, float(single["time"][-1]))
@@ -490,8 +519,13 @@ def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[...
     data["runs"] = seeds
     campaign = parse_campaign(data, source_text=text, source_dir=path.parent)
     with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:
-        report = run_campaign(campaign, out, progress=None if callback is None else
-                              (lambda done, total, failed: callback(done / total)))
+        try:
+            report = run_campaign(campaign, out, progress=None if callback is None else
+                                  (lambda done, total, failed: callback(done / total)))
+        except KeyboardInterrupt:
+            console.print(f"[yellow]interrupted[/]: the campaign's finished batches are in {escape(str(out))}; "
+                          "both cases' results are written", highlight=False)
+            raise typer.Exit(code=130) from None
     _print_batch_warnings(report, show_once)
     return paper_campaign_rows(summarize(load_campaign_results(out)), beside_single_run=True)
 

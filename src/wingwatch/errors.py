@@ -38,7 +38,28 @@ class ScenarioError(WingwatchError):
 
 
 class SimulationError(WingwatchError):
-    """A simulation produced non-finite values or was asked something impossible."""
+    """A simulation produced non-finite values or was asked something impossible.
+
+    ``partial``: when raised while a run was being simulated, what had been
+    simulated before it (:class:`~wingwatch.simulate.PartialResults`: the
+    records of the blocks completed and the events), else None.
+    """
+
+    partial = None
+
+
+class SimulationInterrupted(KeyboardInterrupt):
+    """A simulation stopped by the user (Ctrl-C, SIGINT) at the end of a block.
+
+    ``partial`` (:class:`~wingwatch.simulate.PartialResults`) holds what had
+    been simulated: the records, events and supervisor outputs up to
+    ``partial.until`` s. A KeyboardInterrupt, so that code that stops on one
+    stops on it too; a second Ctrl-C stops at once, without partial results.
+    """
+
+    def __init__(self, partial) -> None:
+        self.partial = partial
+        super().__init__(f"interrupted at t = {seconds(partial.until)}")
 
 
 class BatchCouplingError(SimulationError):

@@ -22,8 +22,12 @@ inside long blocks instead (``Supervisor.watch``).
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 import numbers
+import signal
+import threading
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Collection, Iterator, Literal
@@ -35,7 +39,8 @@ import xarray as xr
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import BatchCouplingError, ScenarioError, SimulationError, caller_stacklevel, seconds
+from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
+                              caller_stacklevel, seconds)
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
@@ -46,7 +51,7 @@ from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
 
-__all__ = ["Simulation", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS", "result_channels"]
+__all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS", "result_channels"]
 
 #: The channel dimension of each trajectory variable of :meth:`Simulation.run` (dims time, run, agent, then
 #: this one; None: no channel dimension). The control source's extras and the event table come besides.
@@ -401,6 +406,15 @@ class Simulation:
             ``u_cmd``, ``y``, ``residual`` (and ``wind_speed``, control-source
             extras) over ``time``, ``agent`` and channel dimensions, with a
             leading ``run`` dimension when more than one run is simulated.
+
+        Raises
+        ------
+        SimulationInterrupted
+            Ctrl-C during the run: it stops at the end of the block under way;
+            ``exc.partial.dataset()`` holds what was simulated (:class:`PartialResults`).
+        SimulationError
+            The run cannot go on (e.g. it diverged); ``exc.partial`` holds what
+            was simulated before.
         """
         run_indices = _run_indices(runs)
         known = RESULT_VARIABLES + tuple(self.control.extra_variables)
@@ -410,6 +424,58 @@ class Simulation:
             raise ScenarioError(f"unknown result variable(s) {', '.join(map(str, unknown))}; "
                                 f"known: {', '.join(known)}")
         return _BatchRun(self, run_indices).execute(progress, frozenset(keep))
+
+
+@dataclass(frozen=True)
+class PartialResults:
+    """What a run stopped early had simulated (:class:`~wingwatch.errors.SimulationInterrupted`, and the
+    ``partial`` of a :class:`~wingwatch.errors.SimulationError` raised during a run).
+
+    ``until``: the end (s) of the last block simulated; ``reason``: why the
+    run stopped. :meth:`dataset` builds the results as ``Simulation.run``
+    would have, on the records before ``until`` and the events up to it,
+    with the attributes ``simulated_until`` (s) and ``complete = 0``; after
+    an error, without the supervisors' outputs (the error may have stopped
+    one halfway through an instant). It is built only when asked for: a
+    large run's records would otherwise be copied at every error.
+    """
+
+    until: float
+    reason: str
+    _build: Callable[[], xr.Dataset] = field(repr=False)
+
+    def dataset(self) -> xr.Dataset:
+        """The results of the part simulated (xarray.Dataset, as ``Simulation.run`` returns)."""
+        return self._build()
+
+
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[Callable[[], bool]]:
+    """Defer a first Ctrl-C (SIGINT) to the end of the current block; yields ``interrupted()``.
+
+    The simulation loop asks ``interrupted()`` between blocks, where the
+    records, events and supervisors agree, and stops there with its partial
+    results. A second Ctrl-C interrupts at once (the previous handler is back).
+    Only Python's own handler, in the main thread, is replaced: elsewhere
+    (a campaign's worker threads, a program with its own handler), the
+    first Ctrl-C acts as it would without wingwatch and ``interrupted()``
+    stays False.
+    """
+    pressed = []
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield lambda: False
+        return
+
+    def defer(signum, frame):
+        pressed.append(signum)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    signal.signal(signal.SIGINT, defer)
+    try:
+        yield lambda: bool(pressed)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 class _BatchRun:
@@ -679,36 +745,67 @@ class _BatchRun:
         per_step = self.lanes * (2 * self.m + self.q + self.r + 8)
         max_steps = max(1, BLOCK_ELEMENT_BUDGET // per_step)
         self._record_fault_onsets()
-        for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps,
-                                 None if watching_only else period):
-            self.apply_communication(float(block.times[0]))
-            f = sim.faults.values(block.times)
-            d, wind = sim.disturbances.values(block.times)
-            wind_velocity = None if wind is None or not sim.control.uses_wind else _wind_velocity(wind, wind_direction)
-            recorded = block.record_slot >= 0
-            control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation, record=recorded)
-            u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
-            Ad, Bd = self._zoh(block.dt)
-            instants = _instants_inside(block, period if watching_only else None)
-            sample_slot = _sample_slots(recorded, instants)
-            samples_z, samples_res = rec.state_buffers(int(np.count_nonzero(sample_slot >= 0)))
-            advance_plant_estimator(z, Ad, Bd, self.Cz, self._lanes(control.u_applied), self._lanes(u_est), f,
-                                    self._lanes(d), *self.csr, self.n_agents, sample_slot, samples_z, samples_res)
-            t_end = float(block.times[-1] + block.dt)
-            if not np.all(np.isfinite(z)):
-                t_bad, lane = _first_non_finite(block, sample_slot, samples_z, z, t_end)
-                raise SimulationError(
-                    f"the simulation diverged (non-finite state) by t = {t_bad:.4g} s "
-                    f"in run {self.run_indices[lane // self.n_agents]}, agent "
-                    f"{sim.topology.labels[lane % self.n_agents]}, the first to overflow; check the gains, the "
-                    "step dt and the faults and inputs (a growing signal)")
-            rec.store(block, recorded, sample_slot[recorded], samples_z, samples_res, control, f, d, wind)
-            if period is not None:
-                self._supervise(block, instants, samples_z[sample_slot[instants]], t_end, period, view)
-            if progress is not None:
-                progress(min(1.0, t_end / sim.duration))
-        ds = rec.dataset()
-        return _with_events(ds, self, [s.outputs() for s in sim.supervisors])
+        completed = 0.0  # s: the end of the last block simulated, recorded and supervised
+        try:
+            with _deferred_interrupt() as interrupted:
+                for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps,
+                                         None if watching_only else period):
+                    self._advance(block, rec, view, period, watching_only, wind_direction)
+                    completed = float(block.times[-1] + block.dt)
+                    if progress is not None:
+                        progress(min(1.0, completed / sim.duration))
+                    if interrupted():
+                        raise SimulationInterrupted(PartialResults(completed, "interrupted (Ctrl-C)",
+                                                                   functools.partial(self._results, rec, completed)))
+        except SimulationError as exc:
+            if exc.partial is None:
+                exc.partial = PartialResults(completed, str(exc),
+                                             functools.partial(self._results, rec, completed, supervisors=False))
+            raise
+        return self._results(rec)
+
+    def _results(self, rec: "_Recorder", until: float | None = None, supervisors: bool = True) -> xr.Dataset:
+        """The results Dataset, of the whole run or of its records before ``until`` s and events up to it.
+
+        ``supervisors``: with their outputs (False for a run stopped by an
+        error, which may have stopped one of them halfway through an instant).
+        """
+        outputs = [s.outputs() for s in self.sim.supervisors] if supervisors else []
+        ds = _with_events(rec.dataset(), self, outputs)
+        if until is None:
+            return ds
+        ds = ds.isel(time=slice(0, rec.filled), event=ds["event_time"].values <= until)
+        ds.attrs.update(simulated_until=until, complete=0)
+        return ds
+
+    def _advance(self, block: Block, rec: "_Recorder", view: SupervisorView, period: float | None,
+                 watching_only: bool, wind_direction: np.ndarray | None) -> None:
+        """Simulate, record and supervise one block of steps."""
+        sim, z = self.sim, self.z
+        self.apply_communication(float(block.times[0]))
+        f = sim.faults.values(block.times)
+        d, wind = sim.disturbances.values(block.times)
+        wind_velocity = None if wind is None or not sim.control.uses_wind else _wind_velocity(wind, wind_direction)
+        recorded = block.record_slot >= 0
+        control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation, record=recorded)
+        u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
+        Ad, Bd = self._zoh(block.dt)
+        instants = _instants_inside(block, period if watching_only else None)
+        sample_slot = _sample_slots(recorded, instants)
+        samples_z, samples_res = rec.state_buffers(int(np.count_nonzero(sample_slot >= 0)))
+        advance_plant_estimator(z, Ad, Bd, self.Cz, self._lanes(control.u_applied), self._lanes(u_est), f,
+                                self._lanes(d), *self.csr, self.n_agents, sample_slot, samples_z, samples_res)
+        t_end = float(block.times[-1] + block.dt)
+        if not np.all(np.isfinite(z)):
+            t_bad, lane = _first_non_finite(block, sample_slot, samples_z, z, t_end)
+            raise SimulationError(
+                f"the simulation diverged (non-finite state) by t = {t_bad:.4g} s "
+                f"in run {self.run_indices[lane // self.n_agents]}, agent "
+                f"{sim.topology.labels[lane % self.n_agents]}, the first to overflow; check the gains, the "
+                "step dt and the faults and inputs (a growing signal)")
+        rec.store(block, recorded, sample_slot[recorded], samples_z, samples_res, control, f, d, wind)
+        if period is not None:
+            self._supervise(block, instants, samples_z[sample_slot[instants]], t_end, period, view)
 
     def _supervise(self, block: Block, instants: np.ndarray, samples_z: np.ndarray, t_end: float, period: float,
                    view: SupervisorView) -> None:
@@ -878,6 +975,7 @@ class _Recorder:
         self.extra = {name: np.zeros(shape) for name in extras}
         self.fault_input_gain = batch.sim.estimator.model.fault_input_gain().T  # (m, q), for f_equivalent
         self.wind = None
+        self.filled = 0  # records written: those of the blocks stored so far
 
     def _check_memory(self, needed: int) -> None:
         """Refuse records of ``needed`` bytes beyond the memory available now (SimulationError), before the run.
@@ -920,6 +1018,7 @@ class _Recorder:
             return
         first = int(block.record_slot[recorded][0])
         out = slice(first, first + count)
+        self.filled = first + count
         recorded = _as_slice(recorded)
         b = self.b
         z = _sample_rows(samples_z, rows).reshape(count, b.n_runs, b.n_agents, b.nz)
