@@ -8,7 +8,7 @@ import scipy.stats
 
 from wingwatch.errors import ScenarioError
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, HeldUniform,
-                               Sinusoid, Step, WindModel, component_rng)
+                               Sinusoid, SteadyWind, Step, WindField, WindModel, component_rng)
 
 
 def blocks(times: np.ndarray, size: int):
@@ -222,3 +222,70 @@ def test_zero_damage_time_constant_is_a_constant_envelope():
     model = DisturbanceModel(1, damage=ComponentDamage(time_constant=0.0, low=1.0, high=1.0))
     model.reset(0, np.array([0]), 1)
     np.testing.assert_array_equal(model.values(np.array([0.0, 0.5, 2.0]))[0][:, 0, 0, 0], [0.0, 0.5, 0.5])
+
+
+# a wind model of one's own ----------------------------------------------------
+class _RandomGust(WindField):
+    """d_w = a_r sin(t) per run, a_r uniform on [1, 2] from its own stream; a break at 2 s; no bound."""
+
+    channel, direction_deg = 0, 90.0
+
+    def draw(self, seed, run_indices, n_agents):
+        amplitude = np.array([component_rng(seed, r, "wind_parameters").uniform(1.0, 2.0) for r in run_indices])
+        return lambda times: (amplitude[None, :] * np.sin(times)[:, None])[..., None]
+
+    def event_times(self):
+        return [2.0]
+
+
+def test_a_wind_field_of_ones_own_plugs_into_the_simulation():
+    """Its speed is the disturbance's channel and the recorded wind speed, its break a block boundary, and a run
+    draws the same wind alone as in a batch."""
+    from wingwatch.presets import paper_estimator
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    sim = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1),
+                     DisturbanceModel(1, wind=_RandomGust()), duration=4.0, dt=0.01, record_dt=0.1, seed=5)
+    assert 2.0 in sim.event_times()
+    batch = sim.run(runs=3)
+    t = batch.time.values
+    for r in range(3):
+        amplitude = component_rng(5, r, "wind_parameters").uniform(1.0, 2.0)
+        expected = amplitude * np.sin(t)[:, None] * np.ones(4)
+        np.testing.assert_allclose(batch.d.values[r, :, :, 0], expected, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(batch.wind_speed.values[r], expected, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(sim.run(runs=[2]).d.values, batch.d.values[2])
+
+
+def test_steady_wind_is_constant_and_bounds_itself():
+    from wingwatch.health import disturbance_bound
+
+    model = DisturbanceModel(2, damage=ComponentDamage(channel=1), wind=SteadyWind(-3.5, channel=0))
+    model.reset(0, np.array([0, 1]), 4)
+    d, wind = model.values(np.arange(0.0, 1.0, 0.01))
+    assert (d[..., 0] == -3.5).all() and (wind == -3.5).all() and wind.shape == (100, 2, 4)
+    assert disturbance_bound(DisturbanceModel(1, wind=SteadyWind(-3.5)), "peak") == 3.5
+    assert SteadyWind().bound("rms") == 0.0  # calm air
+
+
+def test_a_wind_field_is_checked_where_it_plugs_in():
+    from wingwatch.health import disturbance_bound
+
+    with pytest.raises(ScenarioError, match="wind must be a WindField .* got dict"):
+        DisturbanceModel(1, wind={"speed": 3.0})
+    with pytest.raises(ScenarioError, match="rms detection threshold needs a bound on the disturbance: _RandomGust "
+                                            r"gives no rms bound on its wind speed: define _RandomGust.bound"):
+        disturbance_bound(DisturbanceModel(1, wind=_RandomGust()), "rms")
+
+    class Flat(_RandomGust):
+        def draw(self, seed, run_indices, n_agents):
+            return lambda times: np.zeros(times.size)
+
+    model = DisturbanceModel(1, wind=Flat())
+    model.reset(0, np.array([0, 1]), 4)
+    with pytest.raises(ScenarioError, match=r"Flat: the wind speed of 3 times must have shape \(3, 2, 4\) or "
+                                            r"\(3, 2, 1\) \(times, runs, UAVs\), got \(3,\)"):
+        model.values(np.array([0.0, 0.1, 0.2]))
+    with pytest.raises(ScenarioError, match="SteadyWind speed must be a finite number, got nan"):
+        SteadyWind(np.nan)

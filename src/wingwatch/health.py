@@ -31,7 +31,7 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import DesignError, SimulationError, WingwatchWarning
+from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem
 from wingwatch.supervision import Supervisor
 
@@ -432,10 +432,14 @@ def disturbance_bound(disturbances, method: str) -> float:
 
     Damage (eq. 31): |d_D| <= scale max(|low|, |high|); for a uniform factor
     on [low, high] its RMS is at most scale sqrt((low^2 + low high + high^2) / 3).
-    Wind (eqs. 23-26): |V_s| <= max|V_const| + max|V_smax|, and the gust
-    |V_d| <= max|V_dmax| + pi (additive form); the RMS of the gust's product
-    of two independent factors is at most max|V_dmax| / sqrt(6) plus pi / sqrt(3).
-    The bounds of the parts add (triangle inequality).
+    Wind: the wind model's own bound (:meth:`~wingwatch.signals.WindField.bound`;
+    for eqs. 23-26, :meth:`~wingwatch.signals.WindModel.bound`). The bounds of
+    the parts add (triangle inequality).
+
+    Raises
+    ------
+    ScenarioError
+        A wind model that gives no such bound.
     """
     total = 0.0
     damage, wind = disturbances.damage, disturbances.wind
@@ -444,13 +448,10 @@ def disturbance_bound(disturbances, method: str) -> float:
         total += abs(damage.scale) * (max(abs(low), abs(high)) if method == "peak"
                                       else np.sqrt((low * low + low * high + high * high) / 3.0))
     if wind is not None:
-        v_const = max(abs(v) for v in wind.constant_range)
-        v_static = max(abs(v) for v in wind.static_max_range)
-        v_dynamic = max(abs(v) for v in wind.dynamic_max_range)
-        if method == "peak":
-            total += v_const + v_static + v_dynamic + np.pi
-        else:
-            total += v_const + v_static + v_dynamic / np.sqrt(6.0) + np.pi / np.sqrt(3.0)
+        try:
+            total += wind.bound(method)
+        except NotImplementedError as exc:
+            raise ScenarioError(f"the {method} detection threshold needs a bound on the disturbance: {exc}") from None
     if total == 0.0:
         # no disturbance modelled: any positive level separates faults from noise-free residuals
         total = 1e-3

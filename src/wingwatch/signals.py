@@ -9,6 +9,10 @@ Two kinds of signal enter the per-agent model of eq. 3:
   :class:`ComponentDamage`) and wind (eqs. 23-26, :class:`WindModel`),
   summed by :class:`DisturbanceModel` (eq. 27); they are random.
 
+A wind model of one's own plugs in as a subclass of :class:`WindField` (the
+template: the wind speed of every run and UAV over time); :class:`SteadyWind`
+is the simplest one (a constant speed, 0 for calm air).
+
 Every random number is drawn from a numpy Generator seeded by
 :func:`component_rng` from the run's seed, the run index and a fixed
 component number, and the per-sample random factors ("rand" in eqs. 25 and
@@ -22,7 +26,7 @@ from __future__ import annotations
 import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Callable, Literal
 
 import numba
 import numpy as np
@@ -31,7 +35,7 @@ from wingwatch.errors import ScenarioError
 
 __all__ = [
     "Step", "Exponential", "Sinusoid", "FaultSchedule", "HeldUniform", "ComponentDamage",
-    "WindModel", "DisturbanceModel", "component_rng", "COMPONENT_IDS",
+    "WindField", "WindModel", "SteadyWind", "DisturbanceModel", "component_rng", "COMPONENT_IDS",
 ]
 
 TimeOrigin = Literal["absolute", "onset"]
@@ -403,8 +407,92 @@ class ComponentDamage:
             raise ScenarioError(f"ComponentDamage needs low <= high, got low={self.low}, high={self.high}")
 
 
+#: What :meth:`WindField.draw` returns: the wind speed (m/s) at consecutive blocks of times, (K, R, N) or (K, R, 1).
+WindSpeed = Callable[[np.ndarray], np.ndarray]
+
+
+class WindField(ABC):
+    """Template of a wind model: the wind speed d_w (m/s) of every run and UAV, blowing toward ``direction_deg``.
+
+    The wind enters the model of eq. 3 as the disturbance channel
+    ``channel`` of d (eq. 27), and the formation flight (docs/flight.md) as
+    a ground velocity of that speed toward ``direction_deg`` (degrees from
+    the x axis). A subclass sets both attributes and implements
+    :meth:`draw`; :meth:`event_times` and :meth:`bound` have defaults.
+    :class:`DisturbanceModel` takes any subclass, and the simulator needs
+    nothing else, so a new wind plugs in without touching it.
+    """
+
+    channel: int = 0
+    direction_deg: float = 0.0
+
+    @abstractmethod
+    def draw(self, seed: int, run_indices: np.ndarray, n_agents: int) -> WindSpeed:
+        """Draw each run's random wind; return its speed as a function of time.
+
+        Parameters
+        ----------
+        seed : int
+            The simulation's base seed.
+        run_indices : ndarray of int
+            The runs of the batch: run r draws from
+            ``component_rng(seed, r, component)`` with components of its own,
+            so that a run is the same whatever batch it is simulated in.
+        n_agents : int
+            UAVs of the formation.
+
+        Returns
+        -------
+        callable
+            ``speed(times)`` for consecutive blocks of times (s, one array per
+            block, non-decreasing from one call to the next): the speed in m/s
+            of shape (K, R, N), or (K, R, 1) when every UAV flies in the same wind.
+        """
+
+    def event_times(self) -> list[float]:
+        """Times (s) where the wind changes abruptly, at which the simulator starts a step (default: none)."""
+        return []
+
+    def bound(self, method: Literal["rms", "peak"]) -> float:
+        """An upper bound on the RMS (``rms``) or the peak (``peak``) of the speed over any run, in m/s.
+
+        The health monitor's detection threshold scales it (docs/failures.md);
+        the default says that this wind gives none, so such a threshold is refused.
+        """
+        raise NotImplementedError(f"{type(self).__name__} gives no {method} bound on its wind speed: define "
+                                  f"{type(self).__name__}.bound(method), give the bound yourself "
+                                  "(DetectionThreshold.from_error_system's disturbance_bound), or calibrate the "
+                                  "threshold on fault-free runs (DetectionThreshold.empirical)")
+
+
 @dataclass(frozen=True)
-class WindModel:
+class SteadyWind(WindField):
+    """A wind of constant speed (m/s) toward ``direction_deg``, the same for every run and UAV; 0 is calm air.
+
+    Examples
+    --------
+    >>> speed = SteadyWind(3.0).draw(seed=0, run_indices=np.array([0, 1]), n_agents=4)
+    >>> speed(np.array([0.0, 0.01, 0.02])).shape
+    (3, 2, 1)
+    """
+
+    speed: float = 0.0
+    direction_deg: float = 0.0
+    channel: int = 0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, "finite", "speed", "direction_deg")
+        _check_fields(self, "index", "channel")
+
+    def draw(self, seed: int, run_indices: np.ndarray, n_agents: int) -> WindSpeed:
+        return lambda times: np.full((np.size(times), len(run_indices), 1), float(self.speed))
+
+    def bound(self, method: Literal["rms", "peak"]) -> float:
+        return abs(float(self.speed))
+
+
+@dataclass(frozen=True)
+class WindModel(WindField):
     """Static ramp plus dynamic gust wind speed (eqs. 23-26), in m/s.
 
     V_s(t) = V_const + V_a(t) (eq. 23) with the ramp V_a of eq. 24:
@@ -469,6 +557,42 @@ class WindModel:
         down = (t - end) / (self.t1 - self.t2)
         return np.where(t <= self.t0, 0.0, np.where(t <= self.t1, up, np.where(t <= self.t2, down, 0.0)))
 
+    def draw(self, seed: int, run_indices: np.ndarray, n_agents: int) -> WindSpeed:
+        """Each run's V_const, V_smax, V_dmax (Table 2 ranges) and held gust factors; d_w(t) of eq. 26."""
+        width = 1 if self.shared else n_agents
+        rngs = [component_rng(seed, r, "wind_parameters") for r in run_indices]
+        params = np.stack([np.stack([rng.uniform(*self.constant_range, size=width),
+                                     rng.uniform(*self.static_max_range, size=width),
+                                     rng.uniform(*self.dynamic_max_range, size=width)]) for rng in rngs])
+        constant, static_max, dynamic_max = (np.ascontiguousarray(params[:, k]) for k in range(3))
+        gust_factor = HeldUniform([component_rng(seed, r, "wind_gust_factor") for r in run_indices],
+                                  width, -1.0, 1.0, self.sample_period)
+        gust_uniform = HeldUniform([component_rng(seed, r, "wind_gust_uniform") for r in run_indices],
+                                   width, -np.pi, np.pi, self.sample_period)
+
+        def speed(times: np.ndarray) -> np.ndarray:
+            factor, rows = gust_factor.window(times)
+            uniform, _ = gust_uniform.window(times)
+            out = np.empty((times.size,) + constant.shape)
+            _wind_rows(constant.ravel(), static_max.ravel(), dynamic_max.ravel(), self.ramp_profile(times),
+                       2.0 * np.pi * self.gust_frequency_hz * np.asarray(times, dtype=float),
+                       _flat_rows(factor), _flat_rows(uniform), rows, self.gust_form == "additive", _flat_rows(out))
+            return out
+        return speed
+
+    def event_times(self) -> list[float]:
+        """The ramp's break points t0, t1, t2 (eq. 24)."""
+        return [self.t0, self.t1, self.t2]
+
+    def bound(self, method: Literal["rms", "peak"]) -> float:
+        """|V_s| <= max|V_const| + max|V_smax|; the gust |V_d| <= max|V_dmax| + pi (additive form), and the RMS
+        of its product of two independent factors is at most max|V_dmax| / sqrt(6), plus pi / sqrt(3)."""
+        v_const, v_static, v_dynamic = (max(abs(v) for v in values) for values in
+                                        (self.constant_range, self.static_max_range, self.dynamic_max_range))
+        if method == "peak":
+            return float(v_const + v_static + v_dynamic + np.pi)
+        return float(v_const + v_static + v_dynamic / np.sqrt(6.0) + np.pi / np.sqrt(3.0))
+
 
 class DisturbanceModel:
     """The total disturbance d_i = d_Di + d_wi (eq. 27) of every run and agent.
@@ -478,9 +602,12 @@ class DisturbanceModel:
     """
 
     def __init__(self, n_disturbances: int, damage: ComponentDamage | None = None,
-                 wind: WindModel | None = None) -> None:
+                 wind: WindField | None = None) -> None:
         self.n_disturbances = n_disturbances
         self.damage, self.wind = damage, wind
+        if wind is not None and not isinstance(wind, WindField):
+            raise ScenarioError(f"wind must be a WindField (WindModel, SteadyWind or a subclass of your own), got "
+                                f"{type(wind).__name__}")
         for part in (damage, wind):
             if part is not None and not 0 <= part.channel < n_disturbances:
                 raise ScenarioError(f"disturbance on channel {part.channel}; the model has {n_disturbances}")
@@ -494,28 +621,17 @@ class DisturbanceModel:
             self._damage_noise = HeldUniform(rngs, width, self.damage.low, self.damage.high,
                                              self.damage.sample_period)
         if self.wind is not None:
-            w = self.wind
-            width = 1 if w.shared else n_agents
-            rngs = [component_rng(seed, r, "wind_parameters") for r in run_indices]
-            params = np.stack([np.stack([rng.uniform(*w.constant_range, size=width),
-                                         rng.uniform(*w.static_max_range, size=width),
-                                         rng.uniform(*w.dynamic_max_range, size=width)]) for rng in rngs])
-            self.wind_constant, self.wind_static_max, self.wind_dynamic_max = (params[:, k] for k in range(3))
-            self._gust_factor = HeldUniform([component_rng(seed, r, "wind_gust_factor") for r in run_indices],
-                                            width, -1.0, 1.0, w.sample_period)
-            self._gust_uniform = HeldUniform([component_rng(seed, r, "wind_gust_uniform") for r in run_indices],
-                                             width, -np.pi, np.pi, w.sample_period)
+            self._wind_speed = self.wind.draw(seed, np.asarray(run_indices), n_agents)
 
     def wind_speed(self, times: np.ndarray) -> np.ndarray:
-        """d_w(t) = V_s(t) + V_d(t) (eq. 26) in m/s: shape (K, R, N), or (K, R, 1) for a shared wind."""
-        w = self.wind
-        factor, rows = self._gust_factor.window(times)
-        uniform, _ = self._gust_uniform.window(times)
-        out = np.empty((times.size,) + self.wind_constant.shape)
-        _wind_rows(self.wind_constant.ravel(), self.wind_static_max.ravel(), self.wind_dynamic_max.ravel(),
-                   w.ramp_profile(times), 2.0 * np.pi * w.gust_frequency_hz * np.asarray(times, dtype=float),
-                   _flat_rows(factor), _flat_rows(uniform), rows, w.gust_form == "additive", _flat_rows(out))
-        return out
+        """d_w(t) of the wind model (eq. 26 for :class:`WindModel`) in m/s: shape (K, R, N), or (K, R, 1) for a
+        wind the same for every UAV."""
+        speed = self._wind_speed(times)
+        expected = [(times.size, self.n_runs, n) for n in (self.n_agents, 1)]
+        if np.shape(speed) not in expected:
+            raise ScenarioError(f"{type(self.wind).__name__}: the wind speed of {times.size} times must have shape "
+                                f"{expected[0]} or {expected[1]} (times, runs, UAVs), got {np.shape(speed)}")
+        return speed
 
     def damage_value(self, times: np.ndarray) -> np.ndarray:
         """d_D(t) of eq. 31: shape (K, R, N), or (K, R, 1) for shared damage."""
@@ -550,6 +666,6 @@ class DisturbanceModel:
         return d, wind
 
     def event_times(self) -> list[float]:
-        """Break points of the wind ramp, where the simulator aligns a step boundary."""
-        return [] if self.wind is None else [self.wind.t0, self.wind.t1, self.wind.t2]
+        """Where the wind changes abruptly (the ramp's break points of eq. 24), where the simulator starts a step."""
+        return [] if self.wind is None else list(self.wind.event_times())
 
