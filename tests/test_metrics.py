@@ -176,6 +176,51 @@ def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depen
         fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0)
 
 
+def test_an_agents_window_ends_when_it_leaves():
+    """Per (run, agent) departures: the metrics are the definitions on the records before the departure, and
+    NaN for an agent that left before its window began; a batch's run equals it alone."""
+    from wingwatch.metrics import fault_metrics_of_runs
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 40, 0.1)
+    onsets = np.array([10.0, math.inf])
+    f = np.where(t[None, :, None, None] >= onsets[None, None, :, None], 1.5, 0.0) * np.ones((3, 1, 2, 1))
+    f_hat = f - np.exp(-np.clip(t - 10.0, 0.0, None))[None, :, None, None] - 0.02 * rng.normal(size=f.shape)
+    ends = np.array([[30.0, np.inf], [12.0, 33.35], [np.inf, 2.0]])  # 12 s: before F1's window (15 s)
+    together = fault_metrics_of_runs(t, f, f_hat, onsets, settle=5.0, ends=ends)
+    for r in range(3):
+        alone = fault_metrics_of_runs(t, f[r:r + 1], f_hat[r:r + 1], onsets, settle=5.0, ends=ends[r:r + 1])
+        for name, values in together.items():
+            np.testing.assert_array_equal(values[r], alone[name][0], err_msg=name)
+        for a in range(2):
+            kept = t < ends[r, a]
+            if t[kept][-1] < 5.0 + (onsets[a] if math.isfinite(onsets[a]) else 0.0):
+                assert np.isnan([together[name][r, a, 0] for name in ("rmse", "max_abs_error", "fault_scale",
+                                                                      "convergence_time")]).all()
+                continue
+            expected = _reference_metrics(t[kept], f[r, kept, a, 0], f_hat[r, kept, a, 0], onsets[a], 5.0, 0.05, 5.0)
+            for name, value in expected.items():
+                np.testing.assert_allclose(together[name][r, a, 0], value, rtol=1e-12, atol=1e-15,
+                                           err_msg=f"{name} run {r} agent {a}")
+    assert together["rmse"][0, 0, 0] != fault_metrics_of_runs(t, f, f_hat, onsets, settle=5.0)["rmse"][0, 0, 0]
+    with pytest.raises(SimulationError, match=r"window ends must be \(runs, agents\) = \(3, 2\)"):
+        fault_metrics_of_runs(t, f, f_hat, onsets, ends=np.zeros(2))
+
+
+def test_the_metrics_of_a_uav_that_left_stop_at_its_departure():
+    """comf_follower2: F2 leaves at 60 s; its metrics are those of the records before, computed by hand."""
+    from wingwatch.scenario import load_scenario
+
+    ds = load_scenario("comf_follower2").with_overrides(simulation={"duration": 80.0}).build().run()
+    left = float(ds.departure_time.sel(agent="F2"))
+    assert left == pytest.approx(60.0)
+    metrics = fault_estimation_metrics(ds)["F2"]["f1"]
+    window = ds.sel(agent="F2", fault="f1").where((ds.time >= 5.0) & (ds.time < left), drop=True)
+    error = (window.f - window.f_hat).values
+    assert metrics["rmse"] == pytest.approx(np.sqrt(np.mean(error ** 2)), rel=1e-12)
+    assert metrics["max_abs_error"] == pytest.approx(np.abs(error).max(), rel=1e-12)
+
+
 def test_disturbance_ratios_of_many_runs_equal_the_definitions():
     from wingwatch.metrics import disturbance_ratios_of_runs
 

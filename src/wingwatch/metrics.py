@@ -2,7 +2,9 @@
 
 Definitions (e_f = f - f_hat, per agent and fault channel, with f the
 equivalent fault where actuator failures act (:func:`fault_reference`); the *window* is
-t >= onset + settle, or t >= settle for an agent without a fault):
+t >= onset + settle, or t >= settle for an agent without a fault, and ends
+when the agent leaves the formation (``departure_time``: its estimate is no
+longer the formation's), or at the end of the run):
 
 - ``rmse``: sqrt(mean(e_f^2)) over the window;
 - ``max_abs_error``, ``mean_abs_error``: max and mean of |e_f| over the window;
@@ -16,10 +18,12 @@ t >= onset + settle, or t >= settle for an agent without a fault):
   it is the only one of these definitions that can be as small as the
   paper's numbers with the paper's disturbance levels (see docs/metrics.md);
 - ``convergence_time``: time after onset until |e_f| stays below
-  ``tolerance`` (absolute, default 5 % of fault_scale) for the rest of the
-  run; NaN if it never does, or if it does for less than ``hold`` seconds
-  (default 5 s) before the record ends: a noisy error that happens to be
+  ``tolerance`` (absolute, default 5 % of fault_scale) up to the window's
+  end; NaN if it never does, or if it does for less than ``hold`` seconds
+  (default 5 s) before the window ends: a noisy error that happens to be
   inside the band in the last samples has not converged.
+
+An agent that leaves before its window starts has no window: NaN.
 """
 
 from __future__ import annotations
@@ -34,7 +38,8 @@ from wingwatch.errors import SimulationError, seconds
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
-           "fault_estimation_spread", "fault_reference", "time_major", "window_starts", "REQUIRED_VARIABLES"]
+           "fault_estimation_spread", "fault_reference", "time_major", "window_starts", "window_ends",
+           "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -77,7 +82,7 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
     return fault_metrics_of_arrays(ds["time"].values, fault_reference(ds).values, ds["f_hat"].values,
                                    ds["fault_onset"].values,
                                    ds["agent"].values.tolist(), ds["fault"].values.tolist(), settle,
-                                   tolerance_fraction, hold)
+                                   tolerance_fraction, hold, window_ends(ds))
 
 
 def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fraction: float = 0.05,
@@ -103,7 +108,7 @@ def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fract
         raise SimulationError("fault_estimation_spread takes a batch of runs (a 'run' dimension)")
     per_run = fault_metrics_of_runs(ds["time"].values, fault_reference(ds).transpose("run", "time", ...).values,
                                     ds["f_hat"].transpose("run", "time", ...).values, ds["fault_onset"].values,
-                                    settle, tolerance_fraction, hold, ds["agent"].values.tolist())
+                                    settle, tolerance_fraction, hold, ds["agent"].values.tolist(), window_ends(ds))
     out: dict = {}
     for i, agent in enumerate(ds["agent"].values.tolist()):
         for k, fault in enumerate(ds["fault"].values.tolist()):
@@ -134,14 +139,16 @@ def fault_reference(ds: xr.Dataset) -> xr.DataArray:
 
 def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, agents: list,
                             faults: list, settle: float = 5.0, tolerance_fraction: float = 0.05,
-                            hold: float = 5.0) -> dict:
+                            hold: float = 5.0, ends: np.ndarray | None = None) -> dict:
     """:func:`fault_estimation_metrics` of plain arrays of one run.
 
     ``t`` (T,) record times (s); ``f`` and ``f_hat`` (T, N, q) injected and
     estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
-    none); ``agents`` and ``faults`` the N and q labels.
+    none); ``agents`` and ``faults`` the N and q labels; ``ends`` (N,) where
+    each agent's window ends (s: its departure; inf or None: the run's end).
     """
-    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction, hold, agents)
+    ends = None if ends is None else np.asarray(ends, dtype=float)[None]
+    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction, hold, agents, ends)
     return {agent: {fault: {name: float(values[0, a, c]) for name, values in per_run.items()}
                     for c, fault in enumerate(faults)}
             for a, agent in enumerate(agents)}
@@ -151,6 +158,14 @@ def window_starts(onsets, settle: float = 5.0) -> np.ndarray:
     """(N,) where each agent's error window begins (s): onset + settle, or settle for an agent without a fault."""
     onsets = np.asarray(onsets, dtype=float)
     return np.where(np.isfinite(onsets), onsets, 0.0) + settle
+
+
+def window_ends(ds: xr.Dataset) -> np.ndarray | None:
+    """Where each agent's error window ends in results ``ds``: its ``departure_time`` (s, inf: never left),
+    (N,) for one run or (R, N) for a batch; None for results without departures recorded."""
+    if "departure_time" not in ds:
+        return None
+    return ds["departure_time"].transpose(*(("run",) if "run" in ds["departure_time"].dims else ()), "agent").values
 
 
 def time_major(values: np.ndarray) -> np.ndarray:
@@ -168,8 +183,8 @@ def finite_runs(values: np.ndarray) -> np.ndarray:
 
 
 def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, settle: float = 5.0,
-                          tolerance_fraction: float = 0.05, hold: float = 5.0, agents: list | None = None
-                          ) -> dict[str, np.ndarray]:
+                          tolerance_fraction: float = 0.05, hold: float = 5.0, agents: list | None = None,
+                          ends: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The metrics of :func:`fault_estimation_metrics` for many runs at once, as arrays.
 
     ``t`` (T,) record times (s, finite, strictly increasing, T >= 1); ``f``
@@ -177,7 +192,9 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     a run that is not raises; callers that want to keep the others select them
     with :func:`finite_runs`); ``onsets`` (N,) earliest fault onset per agent
     (s, finite, or +inf: none), the same for every run; ``agents`` the N labels
-    that errors name (default: the indices).
+    that errors name (default: the indices); ``ends`` (R, N) where each
+    agent's window ends in each run (s: its departure, not NaN; +inf or None:
+    the run's end), records at or after it left out.
     Returns metric name -> (R, N, q) array. A run's values do not depend on the
     other runs, bit for bit: each sum runs over time in order, one (run, agent,
     fault) at a time.
@@ -200,30 +217,46 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     if np.any(start > t[-1]):
         late = float(start[start > t[-1]][0])
         raise SimulationError(f"settling window starts at {seconds(late)}, after the end of the run")
-    count = np.count_nonzero(t >= start[:, None], axis=1)[:, None]  # (N, 1) records in each agent's window
+    last = _last_records(t, ends, n_runs, n_agents)  # (R, N) the last record of each window, -1: none
+    count = np.maximum(last + 1 - np.searchsorted(t, start)[None, :], 0)[..., None]  # (R, N, 1) records in it
     shape = (n_times, n_runs, n_agents, n_faults)
     total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
-        t, time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start, reference,
+        t, time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start, reference, last,
         tolerance_fraction)
-    mean_abs = total_abs / count
     with np.errstate(divide="ignore", invalid="ignore"):
+        mean_abs = total_abs / count
         relative_abs = np.where(scale > 0, 100.0 * mean_abs / scale, math.nan)
         relative_mean = np.where(scale > 0, 100.0 * np.abs(total / count) / scale, math.nan)
+        rmse, mean_error = np.sqrt(total_squares / count), total / count
+    last = last[..., None]  # (R, N, 1), against the (R, N, q) channels
+    window_end = t[np.maximum(last, 0)]
     converged_at = np.where(last_outside < 0, reference[:, None], t[np.minimum(last_outside + 1, n_times - 1)])
-    held = t[-1] - converged_at >= hold - 1e-9 * max(1.0, abs(float(t[-1])))  # (1e-9: the grid's rounding)
-    ends_outside = last_outside + 1 >= n_times
+    held = window_end - converged_at >= hold - 1e-9 * max(1.0, abs(float(t[-1])))  # (1e-9: the grid's rounding)
+    ends_outside = last_outside >= last
+    no_window = count == 0
     return {
         "window_start": np.broadcast_to(start[None, :, None], scale.shape).copy(),
-        "rmse": np.sqrt(total_squares / count),
-        "max_abs_error": largest,
+        "rmse": rmse,
+        "max_abs_error": np.where(no_window, math.nan, largest),
         "mean_abs_error": mean_abs,
-        "mean_error": total / count,
-        "fault_scale": scale,
+        "mean_error": mean_error,
+        "fault_scale": np.where(no_window, math.nan, scale),
         "relative_mean_abs_error_pct": relative_abs,
         "relative_mean_error_pct": relative_mean,
         "convergence_tolerance": tolerance,
-        "convergence_time": np.where(held & ~ends_outside, converged_at - reference[:, None], math.nan),
+        "convergence_time": np.where(held & ~ends_outside & ~no_window, converged_at - reference[:, None], math.nan),
     }
+
+
+def _last_records(t: np.ndarray, ends: np.ndarray | None, n_runs: int, n_agents: int) -> np.ndarray:
+    """(R, N) int: the index of each agent's last record before its window's end (``ends``, s; None: the run's)."""
+    if ends is None:
+        return np.full((n_runs, n_agents), t.size - 1, dtype=np.int64)
+    ends = np.asarray(ends, dtype=float)
+    if ends.shape != (n_runs, n_agents) or np.isnan(ends).any():
+        raise SimulationError(f"window ends must be (runs, agents) = ({n_runs}, {n_agents}) times in s (inf: the "
+                              f"run's end), not NaN; got shape {ends.shape}")
+    return np.searchsorted(t, ends, side="left").astype(np.int64) - 1
 
 
 def _check_window_settings(settle: float, tolerance_fraction: float, hold: float) -> None:
@@ -281,15 +314,16 @@ def _finite_runs(values):
 
 
 @numba.njit(cache=True, nogil=True)
-def _fault_error_sums(t, f, f_hat, start, reference, tolerance_fraction):
+def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
     """Sums and extremes of e_f = f - f_hat over each agent's window, and the last record outside the band.
 
     ``f``, ``f_hat`` (T, R, N, q), finite; ``start`` (N,) window starts and
-    ``reference`` (N,) convergence origins (s). Returns (R, N, q) arrays: sum e,
-    sum |e|, sum e^2, max |e| and max |f| over the window, the convergence band
-    and the index of the last record at or after the origin with |e| >= band (-1: none).
-    Records outside the window enter the sums as exact zeros (e times 0), so
-    that the inner loop has no branch.
+    ``reference`` (N,) convergence origins (s); ``last`` (R, N) the index of
+    each window's last record. Returns (R, N, q) arrays: sum e, sum |e|,
+    sum e^2, max |e| and max |f| over the window, the convergence band and
+    the index of the last record from the origin to the window's last with
+    |e| >= band (-1: none). Records outside the window enter the sums as
+    exact zeros (e times 0), so that the inner loop has no branch.
     """
     n_times, n_runs, n_agents, n_faults = f.shape
     channels = n_agents * n_faults
@@ -303,12 +337,13 @@ def _fault_error_sums(t, f, f_hat, start, reference, tolerance_fraction):
             inside[j] = 1.0 if t[k] >= start[j // n_faults] else 0.0
         for r in range(n_runs):
             for j in range(channels):
-                e = (f[k, r, j] - f_hat[k, r, j]) * inside[j]
+                weight = inside[j] if k <= last[r, j // n_faults] else 0.0
+                e = (f[k, r, j] - f_hat[k, r, j]) * weight
                 total[r, j] += e
                 total_abs[r, j] += abs(e)
                 total_squares[r, j] += e * e
                 largest[r, j] = max(largest[r, j], abs(e))
-                scale[r, j] = max(scale[r, j], abs(f[k, r, j]) * inside[j])
+                scale[r, j] = max(scale[r, j], abs(f[k, r, j]) * weight)
     tolerance = np.where(scale > 0, tolerance_fraction * scale, tolerance_fraction)
     last_outside = np.full((n_runs, channels), -1, dtype=np.int64)
     for k in range(n_times):
@@ -316,7 +351,8 @@ def _fault_error_sums(t, f, f_hat, start, reference, tolerance_fraction):
             after[j] = t[k] >= reference[j // n_faults]
         for r in range(n_runs):
             for j in range(channels):
-                outside = after[j] and abs(f[k, r, j] - f_hat[k, r, j]) >= tolerance[r, j]
+                outside = after[j] and k <= last[r, j // n_faults] and abs(f[k, r, j] - f_hat[k, r, j]) >= \
+                    tolerance[r, j]
                 last_outside[r, j] = k if outside else last_outside[r, j]
     shape = (n_runs, n_agents, n_faults)
     return (total.reshape(shape), total_abs.reshape(shape), total_squares.reshape(shape), largest.reshape(shape),

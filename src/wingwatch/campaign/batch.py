@@ -50,7 +50,7 @@ import wingwatch
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import (disturbance_ratios_of_runs, fault_metrics_of_runs, fault_reference, finite_runs,
-                               non_finite_message)
+                               non_finite_message, window_ends)
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
@@ -193,25 +193,29 @@ def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask
         good &= finite
     if not good.any():
         return {}
+    ends = window_ends(chunk)
+    ends = None if ends is None else np.broadcast_to(ends, (runs.size, onsets.size))[good]
     if not good.all():
         arrays = {name: values[good] for name, values in arrays.items()}
     try:
-        per_run = _runs_metrics(t, arrays, onsets, chunk["agent"].values.tolist(), task)
+        per_run = _runs_metrics(t, arrays, onsets, ends, chunk["agent"].values.tolist(), task)
     except Exception as exc:
         errors.update(dict.fromkeys(runs[good].tolist(), exc))
         return {}
     return {run: {name: values[k] for name, values in per_run.items()} for k, run in enumerate(runs[good].tolist())}
 
 
-def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, agents: list, task: BatchTask) -> dict[str, np.ndarray]:
+def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, ends, agents: list, task: BatchTask
+                  ) -> dict[str, np.ndarray]:
     """Kept metrics of R runs from their arrays (R, T, ...): name -> (R, agent, fault) or (R,).
 
     ``arrays`` holds ``f`` and ``f_hat``, and ``d`` and ``d_without_wind`` for
-    the disturbance ratios (NaN without ``d_without_wind``: no wind).
+    the disturbance ratios (NaN without ``d_without_wind``: no wind); ``ends``
+    (R, N) the agents' departure times (None: none recorded).
     """
     config = task.metrics
     per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
-                                    tolerance_fraction=config.tolerance_fraction, hold=config.hold) \
+                                    tolerance_fraction=config.tolerance_fraction, hold=config.hold, ends=ends) \
         if config.fault else {}  # none kept: a window without records is no failure
     kept = [agents.index(agent) for agent in config.agents] if config.agents else slice(None)
     out = {name: per_run[name][:, kept] for name in config.fault}
