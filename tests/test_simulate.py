@@ -395,6 +395,25 @@ def test_actuator_failure_on_missing_agent_raises():
         simple(actuator_failures={9: [ActuatorFailure("floating", onset=0.1)]}).run()
 
 
+@pytest.mark.parametrize("settings, message", [
+    (dict(channel=True), r"channel must be an integer >= 0 \(the input that fails, 0-based\), got True"),
+    (dict(channel=0.5), r"channel must be an integer >= 0 \(the input that fails, 0-based\), got 0\.5"),
+    (dict(onset=None), r"onset must be a time >= 0 s, got None"),
+    (dict(onset="1"), r"onset must be a time >= 0 s, got '1'"),
+    (dict(kind="hard_over", value="x"), r"value must be a finite number, got 'x'"),
+    (dict(kind="loss_of_effectiveness", effectiveness="0.5"), r"effectiveness < 1, got '0\.5'"),
+])
+def test_an_actuator_failure_setting_of_the_wrong_type_is_refused_naming_it(settings, message):
+    """channel = True failed every input (numpy reads it as a mask); 0.5, None, "1" failed inside numpy."""
+    with pytest.raises(ScenarioError, match=message):
+        ActuatorFailure(**{"kind": "floating", "onset": 1.0, **settings})
+
+
+def test_an_actuator_failure_under_an_agent_that_is_no_index_is_refused():
+    with pytest.raises(ScenarioError, match=r"actuator failure names agent True; the formation has 0\.\.3"):
+        simple(actuator_failures={True: [ActuatorFailure("floating", onset=0.1)]})
+
+
 def test_disconnected_topology_raises():
     with pytest.raises(TopologyError, match="F2, F3"):
         simple(topology=Topology.from_edges(4, [(0, 1), (2, 3)]))
