@@ -63,7 +63,11 @@ def channel_labels(given, count: int, name: str, channels: str, prefix: str) -> 
     One label per channel, each once: the labels are the coordinates of
     the results (``state``, ``output``) and the figures' legends, where a
     repeated label makes two channels one (``run`` failed drawing figures).
+    A single string is refused, as Topology's labels are: ``'xyz'`` is not
+    read as the names x, y, z.
     """
+    if isinstance(given, str):
+        raise ModelError(f"{name} must be a sequence of {count} names, not the single string {given!r}")
     labels = tuple(given) or tuple(f"{prefix}{k + 1}" for k in range(count))
     if len(labels) != count:
         raise ModelError(f"{name} has {len(labels)} labels for {count} {channels}")
