@@ -435,3 +435,44 @@ def test_a_file_written_now_keeps_its_events_agents_as_recorded(tmp_path):
                      supervisors=[_FilesItsOwnRedesign()], supervisor_period=0.5)
     loaded = load_results(write_results(sim.run(), tmp_path / "now.nc"))
     assert [(t, a) for t, a, k, _ in _events(loaded, "redesign")] == [(2.0, "F1")]
+
+
+class _ActsOnce(Supervisor):
+    """A user's supervisor that calls ``act(t, view)`` once, at 1 s."""
+
+    def __init__(self, act) -> None:
+        self.act = act
+
+    def update(self, t, view):
+        if abs(t - 1.0) < 1e-9:
+            self.act(t, view)
+
+
+def _acting_once(act) -> Simulation:
+    return Simulation(paper_estimator(), Topology.paper_fig4(), FaultSchedule(4, 1), DisturbanceModel(1),
+                      duration=2.0, dt=0.01, supervisors=[_ActsOnce(act)], supervisor_period=0.5)
+
+
+@pytest.mark.parametrize("act, message", [
+    (lambda t, view: view.depart(t, 0, -1, "told to leave"),
+     r"^SupervisorView\.depart: agent -1 is no UAV index of the formation; use 0\.\.3 \(L\.\.F3\)$"),
+    (lambda t, view: view.depart(t, 0, 7, "told to leave"),
+     r"^SupervisorView\.depart: agent 7 is no UAV index of the formation; use 0\.\.3 \(L\.\.F3\)$"),
+    (lambda t, view: view.depart(t, 0, 1.0, "told to leave"), r"^SupervisorView\.depart: agent 1\.0 is no UAV"),
+    (lambda t, view: view.depart(t, 1, 2, "told to leave"),
+     r"^SupervisorView\.depart: run 1 is no position in the batch; use 0\.\.0 \(positions, not run indices"),
+    (lambda t, view: view.emit(t, 0, 9, "note", "x"),
+     r"^SupervisorView\.emit: agent 9 is no UAV index of the formation; use 0\.\.3 \(L\.\.F3\) or None for the "
+     r"whole formation$"),
+    (lambda t, view: view.emit(t, -1, None, "note", "x"), r"^SupervisorView\.emit: run -1 is no position"),
+])
+def test_a_supervisor_s_run_or_uav_out_of_the_batch_is_refused_naming_the_method_and_the_range(act, message):
+    """-1 wrapped around to F3 ("F3 has already left"), 7 was a bare IndexError, and an event of UAV 9 was kept
+    until the event table failed at the end of the run."""
+    with pytest.raises(SimulationError, match=message):
+        _acting_once(act).run()
+
+
+def test_an_event_of_the_whole_formation_from_a_supervisor_is_kept():
+    ds = _acting_once(lambda t, view: view.emit(t, 0, None, "note", "all well")).run()
+    assert [(t, a, d) for t, a, k, d in _events(ds, "note")] == [(1.0, "formation", "all well")]

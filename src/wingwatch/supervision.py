@@ -25,6 +25,7 @@ import xarray as xr
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.signals import _is_index
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 if TYPE_CHECKING:
@@ -144,6 +145,7 @@ class SupervisorView:
 
     def emit(self, t: float, run: int, agent: int | None, kind: str, detail: str = "") -> None:
         """Record an event of UAV ``agent`` (its index), or of the whole formation with ``agent=None``."""
+        self._check_position("emit", run, agent, formation=True)
         self._batch.emit(t, run, agent, kind, detail)
 
     def set_compensation(self, values: np.ndarray | None) -> None:
@@ -159,8 +161,26 @@ class SupervisorView:
         """Make a UAV leave the formation now; its graph is reconfigured and the gains re-verified once every
         supervisor has acted at this instant (so that departures of several runs at one instant are checked
         together, as each run alone would check its own)."""
+        self._check_position("depart", run, agent)
         self._batch.depart(t, run, agent, reason)
         self._batch.graph_changed = True
+
+    def _check_position(self, method: str, run: int, agent: int | None, formation: bool = False) -> None:
+        """Refuse (SimulationError) a ``run`` position or UAV index ``agent`` out of the batch, naming ``method``.
+
+        ``formation``: ``agent = None`` (the whole formation) is accepted.
+        A negative index would wrap around to the last run or UAV.
+        """
+        if not _is_index(run, self.n_runs):
+            raise SimulationError(f"SupervisorView.{method}: run {run!r} is no position in the batch; use "
+                                  f"0..{self.n_runs - 1} (positions, not run indices: see view.run_indices)")
+        if formation and agent is None:
+            return
+        if not _is_index(agent, self.n_agents):
+            labels = self.labels
+            whole = " or None for the whole formation" if formation else ""
+            raise SimulationError(f"SupervisorView.{method}: agent {agent!r} is no UAV index of the formation; use "
+                                  f"0..{self.n_agents - 1} ({labels[0]}..{labels[-1]}){whole}")
 
 
 class SampledView(SupervisorView):
