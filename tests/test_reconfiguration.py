@@ -476,3 +476,15 @@ def test_a_supervisor_s_run_or_uav_out_of_the_batch_is_refused_naming_the_method
 def test_an_event_of_the_whole_formation_from_a_supervisor_is_kept():
     ds = _acting_once(lambda t, view: view.emit(t, 0, None, "note", "all well")).run()
     assert [(t, a, d) for t, a, k, d in _events(ds, "note")] == [(1.0, "formation", "all well")]
+
+
+@pytest.mark.parametrize("values, message", [
+    (np.full((1, 4, 2), 0.1), r"^compensation must have shape \(R, N, m\) = \(1, 4, 1\), got \(1, 4, 2\)$"),
+    (np.where(np.arange(4)[None, :, None] >= 2, np.nan, 0.0),
+     r"^compensation must be finite; it holds 2 non-finite value\(s\) of 4, the first nan for run 0, UAV F2, "
+     r"input u1$"),
+])
+def test_a_compensation_of_the_wrong_shape_or_with_non_finite_values_says_which(values, message):
+    """Both said "compensation must be finite with shape (1, 4, 1), got (1, 4, 1)"."""
+    with pytest.raises(SimulationError, match=message):
+        _acting_once(lambda t, view: view.set_compensation(values)).run()

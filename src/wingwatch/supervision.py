@@ -153,9 +153,18 @@ class SupervisorView:
         if values is not None:
             values = np.asarray(values, dtype=float)
             expected = (self.n_runs, self.n_agents, self._batch.m)
-            if values.shape != expected or not np.all(np.isfinite(values)):
-                raise SimulationError(f"compensation must be finite with shape {expected}, got {values.shape}")
+            if values.shape != expected:
+                raise SimulationError(f"compensation must have shape (R, N, m) = {expected}, got {values.shape}")
+            if not np.all(np.isfinite(values)):
+                raise SimulationError(f"compensation must be finite; it holds {self._non_finite(values)}")
         self._batch.compensation = values
+
+    def _non_finite(self, values: np.ndarray) -> str:
+        """Where (R, N, m) ``values`` are not finite: how many, and the first one's run, UAV and input."""
+        bad = np.argwhere(~np.isfinite(values))
+        run, agent, channel = bad[0]
+        return (f"{len(bad)} non-finite value(s) of {values.size}, the first {values[run, agent, channel]} for "
+                f"run {self._batch.run_indices[run]}, UAV {self.labels[agent]}, input u{channel + 1}")
 
     def depart(self, t: float, run: int, agent: int, reason: str) -> None:
         """Make a UAV leave the formation now; its graph is reconfigured and the gains re-verified once every
