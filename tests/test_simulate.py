@@ -10,6 +10,7 @@ paper's equations in ``tests/stacked_reference.py``.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import warnings
 
@@ -23,7 +24,7 @@ import wingwatch.simulate as simulate
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.errors import ScenarioError, SimulationError, SimulationInterrupted, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
-from wingwatch.inputs import SignalInput
+from wingwatch.inputs import ControlBlock, ControlSource, SignalInput
 from wingwatch.presets import paper_gains, paper_model
 from wingwatch.scenario import BUILTIN_SCENARIOS, load_scenario
 from _flight_helpers import parting_collisions
@@ -412,6 +413,76 @@ def test_an_actuator_failure_setting_of_the_wrong_type_is_refused_naming_it(sett
 def test_an_actuator_failure_under_an_agent_that_is_no_index_is_refused():
     with pytest.raises(ScenarioError, match=r"actuator failure names agent True; the formation has 0\.\.3"):
         simple(actuator_failures={True: [ActuatorFailure("floating", onset=0.1)]})
+
+
+class _ShapedControl(ControlSource):
+    """A user's control source whose inputs, all ones, have the shape ``shape(K, R, N, m)``."""
+
+    uses_wind = False
+
+    def __init__(self, shape) -> None:
+        self.shape = shape
+
+    def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
+        self.sizes = (n_runs, n_agents, n_inputs)
+
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
+        u = np.ones(self.shape(times.size, *self.sizes))
+        return ControlBlock(u, u)
+
+
+class _ShapedDisturbance(DisturbanceModel):
+    """A user's disturbance model whose d, all zeros, has the shape ``shape(K, R, N, r)``."""
+
+    def __init__(self, shape) -> None:
+        super().__init__(1)
+        self.shape = shape
+
+    def reset(self, seed, run_indices, n_agents) -> None:
+        self.sizes = (len(run_indices), n_agents, self.n_disturbances)
+
+    def values(self, times):
+        return np.zeros(self.shape(times.size, *self.sizes)), None
+
+
+@pytest.mark.parametrize("shape, got", [
+    (lambda K, R, N, m: (K, R, N, m + 1), "(100, 1, 4, 2)"),  # a bare broadcast ValueError
+    (lambda K, R, N, m: (K - 1, R, N, m), "(99, 1, 4, 1)"),  # a bare reshape ValueError in the kernel
+    (lambda K, R, N, m: (K, R, N, m, 1), "(100, 1, 4, 1, 1)"),
+    (lambda K, R, N, m: (K, R, N), "(100, 1, 4)"),
+])
+def test_a_control_source_s_inputs_of_the_wrong_shape_are_refused_naming_it_and_both_shapes(shape, got):
+    """For m = 2, u of shape (K, R, N, 1) failed in the compiled kernel ("NameError: name 's15' is not defined")."""
+    with pytest.raises(SimulationError, match=rf"^_ShapedControl\.advance returned ControlBlock\.u_cmd of shape "
+                                              rf"{re.escape(got)}; expected \(K, R, N, m\) = \(100, 1, 4, 1\) "
+                                              rf"\(K = 100 steps of the block, R = 1 run\(s\), N = 4 UAVs\)$"):
+        simple(control=_ShapedControl(shape)).run()
+
+
+def test_a_control_source_that_returns_no_control_block_is_refused_naming_it():
+    class Tuple(_ShapedControl):
+        def advance(self, *args, **kwargs):
+            block = super().advance(*args, **kwargs)
+            return block.u_cmd, block.u_applied
+
+    with pytest.raises(SimulationError, match=r"^Tuple\.advance returned a tuple; expected a ControlBlock$"):
+        simple(control=Tuple(lambda K, R, N, m: (K, R, N, m))).run()
+
+
+@pytest.mark.parametrize("shape, got", [(lambda K, R, N, r: (K, R, N, r + 1), "(100, 1, 4, 2)"),
+                                        (lambda K, R, N, r: (K, R, N + 1, r), "(100, 1, 5, 1)")])
+def test_a_disturbance_model_s_values_of_the_wrong_shape_are_refused_naming_it_and_both_shapes(shape, got):
+    with pytest.raises(SimulationError, match=rf"^_ShapedDisturbance\.values returned d of shape {re.escape(got)}; "
+                                              rf"expected \(K, R, N, r\) = \(100, 1, 4, 1\)"):
+        simple(disturbances=_ShapedDisturbance(shape)).run()
+
+
+@pytest.mark.parametrize("signal, got", [(lambda t: np.ones((t.size, 3)), r"\(100, 3\)"),
+                                         (lambda t: 1.0, r"\(\)")])
+def test_a_signal_input_of_the_wrong_shape_is_refused_naming_both_shapes(signal, got):
+    with pytest.raises(SimulationError, match=rf"^SignalInput signal returned shape {got} at 100 times; expected "
+                                              r"\(K,\) or \(K, m\) = \(100,\) or \(100, 1\)"):
+        simple(control=SignalInput(signal)).run()
 
 
 def test_disconnected_topology_raises():

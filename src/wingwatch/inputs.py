@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from wingwatch.actuators import ActuatorBank
+from wingwatch.errors import SimulationError
 
 __all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput"]
 
@@ -108,7 +109,13 @@ class SignalInput(ControlSource):
         self._actuators = actuators
 
     def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
-        values = np.asarray(self.signal(times), dtype=float).reshape(times.size, 1, 1, -1)
+        values = np.asarray(self.signal(times), dtype=float)
+        steps, inputs = times.size, self._shape[2]
+        if values.shape not in ((steps,), (steps, 1), (steps, inputs)):
+            raise SimulationError(f"SignalInput signal returned shape {values.shape} at {steps} times; expected "
+                                  f"(K,) or (K, m) = ({steps},) or ({steps}, {inputs}), the model having m = "
+                                  f"{inputs} input(s)")
+        values = values.reshape(steps, 1, 1, -1)
         u_cmd = np.broadcast_to(values, (times.size,) + self._shape).copy()
         if compensation is not None:
             u_cmd -= compensation[None]

@@ -42,7 +42,7 @@ from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
                               caller_stacklevel, seconds)
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
-from wingwatch.inputs import ControlSource, ZeroInput
+from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
 from wingwatch.reconfigure import FormationGraph
@@ -784,10 +784,15 @@ class _BatchRun:
         sim, z = self.sim, self.z
         self.apply_communication(float(block.times[0]))
         f = sim.faults.values(block.times)
+        lanes = (block.times.size, self.n_runs, self.n_agents)
         d, wind = sim.disturbances.values(block.times)
+        _check_shape(sim.disturbances, "values", "d", d, lanes + (self.r,), "(K, R, N, r)")
+        if wind is not None:
+            _check_shape(sim.disturbances, "values", "the wind speed", wind, lanes, "(K, R, N)")
         wind_velocity = None if wind is None or not sim.control.uses_wind else _wind_velocity(wind, wind_direction)
         recorded = block.record_slot >= 0
         control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation, record=recorded)
+        _check_control(sim.control, control, lanes + (self.m,))
         u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
         Ad, Bd = self._zoh(block.dt)
         instants = _instants_inside(block, period if watching_only else None)
@@ -840,6 +845,29 @@ class _BatchRun:
         for agent in np.flatnonzero(np.isfinite(onsets)):
             for run in range(self.n_runs):
                 self.emit(onsets[agent], run, int(agent), "fault_onset", "additive fault (through F)")
+
+
+def _check_shape(source, method: str, name: str, values, expected: tuple[int, ...], layout: str) -> None:
+    """Refuse (SimulationError) ``values`` returned by ``source.method`` unless of shape ``expected``, naming both.
+
+    ``layout`` spells the expected shape (``"(K, R, N, m)"``). A shape read
+    per block, nothing per value: a plug-in's wrong shape would otherwise fail
+    inside numpy or the compiled kernel (a numba TypingError).
+    """
+    if np.shape(values) != expected:
+        steps, runs, agents = expected[:3]
+        raise SimulationError(f"{type(source).__name__}.{method} returned {name} of shape {np.shape(values)}; "
+                              f"expected {layout} = {expected} (K = {steps} steps of the block, R = {runs} "
+                              f"run(s), N = {agents} UAVs)")
+
+
+def _check_control(source: ControlSource, control, expected: tuple[int, int, int, int]) -> None:
+    """Refuse (SimulationError) a ControlBlock from ``source`` whose inputs are not of shape ``expected`` (K, R, N, m)."""
+    if not isinstance(control, ControlBlock):
+        raise SimulationError(f"{type(source).__name__}.advance returned a {type(control).__name__}; "
+                              "expected a ControlBlock")
+    for name in ("u_cmd", "u_applied"):
+        _check_shape(source, "advance", f"ControlBlock.{name}", getattr(control, name), expected, "(K, R, N, m)")
 
 
 def _estimated_fault(z: np.ndarray, S: np.ndarray, n: int) -> np.ndarray:
