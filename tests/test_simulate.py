@@ -530,6 +530,75 @@ def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
         simple(faults=faults, duration=20.0, record_dt=5.0).run()  # no record between 15 s and the block's end
 
 
+class _Constant(FaultSignal):
+    """``value`` from the onset on: a user's signal that gives NaN or infinity."""
+
+    def __init__(self, value: float, onset: float) -> None:
+        self.amount, self.onset = value, onset
+
+    def shape(self, t):
+        return np.full_like(t, self.amount)
+
+    def shape_rate(self, t):
+        return np.zeros_like(t)
+
+
+class _NanDisturbance(DisturbanceModel):
+    """A user's disturbance model: zero, and NaN on d1 of UAV F1 in the batch's second run from 0.3 s."""
+
+    def __init__(self) -> None:
+        super().__init__(1)
+
+    def reset(self, seed, run_indices, n_agents) -> None:
+        self.sizes = (len(run_indices), n_agents, 1)
+
+    def values(self, times):
+        d = np.zeros((times.size,) + self.sizes)
+        d[times >= 0.3, 1, 1, 0] = np.nan
+        return d, None
+
+
+class _NanCommand(_ShapedControl):
+    """A user's control source: one, and NaN for F3 from 0.7 s."""
+
+    def __init__(self) -> None:
+        super().__init__(lambda K, R, N, m: (K, R, N, m))
+
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
+        block = super().advance(times, dt, wind_velocity)
+        block.u_cmd[times >= 0.7, :, 3] = np.nan
+        return block
+
+
+@pytest.mark.parametrize("settings, runs, message", [
+    (dict(faults=FaultSchedule(4, 1, {2: [(0, _Constant(np.nan, onset=0.5))]})), 1,
+     r"the fault f1 of UAV F2 in run 0 is NaN from t = 0\.5 s, as FaultSchedule faults\[2\]\[0\] \(_Constant\) "
+     r"gives it"),
+    (dict(disturbances=_NanDisturbance()), [0, 5],
+     r"the disturbance d1 of UAV F1 in run 5 is NaN from t = 0\.3 s, as _NanDisturbance\.values gives it"),
+    (dict(control=_NanCommand()), 1, r"the commanded input u1 of UAV F3 in run 0 is NaN from t = 0\.7 s, as "
+                                     r"_NanCommand\.advance gives it"),
+    (dict(control=_NanCommand(), estimator_input="applied"), 1,
+     r"the applied input u1 of UAV F3 in run 0 is NaN from t = 0\.7 s, as _NanCommand\.advance gives it"),
+])
+def test_a_nan_input_is_named_with_its_source_uav_run_and_time_not_as_a_divergence(settings, runs, message):
+    """A NaN fault on F2 was "the simulation diverged ... agent L, the first to overflow": the lane largest
+    before the state turned non-finite means nothing for an injected NaN."""
+    with pytest.raises(SimulationError, match=rf"^{message}: the state turned non-finite through this input, not by "
+                                              r"a divergence; check that source$"):
+        simple(estimator=estimator(0.1), **settings).run(runs)
+
+
+def test_an_input_that_turns_infinite_is_a_divergence_led_by_its_uav():
+    """An infinite fault on F3 from 0.5 s was said to overflow first on the leader."""
+    faults = FaultSchedule(4, 1, {3: [(0, _Constant(np.inf, onset=0.5))]})
+    with pytest.raises(SimulationError, match=r"^the simulation diverged \(non-finite state\) by t = 0\.6 s in run 0, "
+                                              r"agent F3, the first to overflow; check the gains, the step dt and the "
+                                              r"faults and inputs \(its fault f1 from FaultSchedule faults\[3\]\[0\] "
+                                              r"\(_Constant\) reached inf at t = 0\.5 s\)$"):
+        simple(estimator=estimator(0.1), faults=faults).run()
+
+
 def test_a_divergence_keeps_what_was_simulated_before_it():
     """The error of a diverged run carries the records of the blocks before the one that overflowed."""
     faults = FaultSchedule(4, 1, {1: [(0, Step(0.5, onset=0.5))], 2: [(0, _Growing(onset=1.0))]})

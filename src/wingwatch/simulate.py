@@ -802,15 +802,63 @@ class _BatchRun:
                                 self._lanes(d), *self.csr, self.n_agents, sample_slot, samples_z, samples_res)
         t_end = float(block.times[-1] + block.dt)
         if not np.all(np.isfinite(z)):
-            t_bad, lane = _first_non_finite(block, sample_slot, samples_z, z, t_end)
-            raise SimulationError(
-                f"the simulation diverged (non-finite state) by t = {t_bad:.4g} s "
-                f"in run {self.run_indices[lane // self.n_agents]}, agent "
-                f"{sim.topology.labels[lane % self.n_agents]}, the first to overflow; check the gains, the "
-                "step dt and the faults and inputs (a growing signal)")
+            raise self._non_finite_state(block, sample_slot, samples_z, t_end, f, d, control)
         rec.store(block, recorded, sample_slot[recorded], samples_z, samples_res, control, f, d, wind)
         if period is not None:
             self._supervise(block, instants, samples_z[sample_slot[instants]], t_end, period, view)
+
+    def _non_finite_state(self, block: Block, sample_slot: np.ndarray, samples_z: np.ndarray, t_end: float,
+                          f: np.ndarray, d: np.ndarray, control: ControlBlock) -> SimulationError:
+        """The error for a block whose state turned non-finite: a NaN input it was fed, else a divergence.
+
+        The block's inputs are looked at only now, once the state is known
+        to be non-finite. A NaN input is named with its source, UAV, run and
+        time; the lane largest before the overflow would be meaningless for
+        it. An input that overflowed to infinity is a growing signal: the
+        divergence is reported, led by that input's UAV.
+        """
+        sim = self.sim
+        labels = sim.topology.labels
+        first = _first_non_finite_input(block, self._fed_inputs(f, d, control))
+        if first is not None and np.isnan(first.value):
+            return SimulationError(
+                f"the {first.input} {first.label} of UAV {labels[first.agent]} in run "
+                f"{self.run_indices[first.run]} is NaN from t = {seconds(first.time)}, as "
+                f"{self._input_source(first)} gives it: the state turned non-finite through this input, "
+                "not by a divergence; check that source")
+        t_bad, lane = _first_non_finite(block, sample_slot, samples_z, self.z, t_end)
+        run, agent = divmod(lane, self.n_agents)
+        growing = "a growing signal"
+        if first is not None:  # an input overflowed to infinity: its UAV led the growth
+            run, agent = first.run, first.agent
+            growing = (f"its {first.input} {first.label} from {self._input_source(first)} reached "
+                       f"{first.value} at t = {seconds(first.time)}")
+        return SimulationError(
+            f"the simulation diverged (non-finite state) by t = {t_bad:.4g} s in run {self.run_indices[run]}, "
+            f"agent {labels[agent]}, the first to overflow; check the gains, the step dt and the faults and "
+            f"inputs ({growing})")
+
+    def _fed_inputs(self, f: np.ndarray, d: np.ndarray, control: ControlBlock) -> list[tuple[str, str, np.ndarray]]:
+        """(input, channel prefix, values (K, R, N, c)) of each input the kernel was fed, a command before its
+        applied input (a NaN command reaches the applied one)."""
+        inputs = [("fault", "f", np.broadcast_to(f[:, None], f.shape[:1] + (self.n_runs,) + f.shape[1:])),
+                  ("disturbance", "d", d)]
+        if self.sim.estimator_input == "commanded":
+            inputs.append(("commanded input", "u", control.u_cmd))
+        return inputs + [("applied input", "u", control.u_applied)]
+
+    def _input_source(self, first: "_InputValue") -> str:
+        """The plug-in that gave the input value ``first``: the fault signal, disturbance model or control source."""
+        sim = self.sim
+        if first.input == "fault":
+            items = sim.faults.faults.get(first.agent, [])
+            signals = [f"{type(sim.faults).__name__} faults[{first.agent}][{k}] ({type(signal).__name__})"
+                       for k, (channel, signal) in enumerate(items) if channel == first.channel
+                       and not np.all(np.isfinite(signal.value(np.array([first.time]))))]
+            return signals[0] if signals else type(sim.faults).__name__
+        if first.input == "disturbance":
+            return f"{type(sim.disturbances).__name__}.values"
+        return f"{type(sim.control).__name__}.advance"
 
     def _supervise(self, block: Block, instants: np.ndarray, samples_z: np.ndarray, t_end: float, period: float,
                    view: SupervisorView) -> None:
@@ -929,6 +977,41 @@ def _first_non_finite(block: Block, sample_slot: np.ndarray, samples_z: np.ndarr
     if row == 0:  # no finite sample before it in the block
         return time, int(np.argmax(~np.all(np.isfinite(rows[0] if bad_rows.size else z.T), axis=1)))
     return time, int(np.argmax(np.abs(rows[row - 1]).max(axis=1)))
+
+
+@dataclass(frozen=True)
+class _InputValue:
+    """One value of a block's input: which input and channel, of which lane (run position, UAV), when, and the value."""
+
+    input: str
+    prefix: str
+    channel: int
+    run: int
+    agent: int
+    time: float
+    value: float
+
+    @property
+    def label(self) -> str:
+        """The channel as the results name it (``u1``, ``f2``, ...)."""
+        return f"{self.prefix}{self.channel + 1}"
+
+
+def _first_non_finite_input(block: Block, inputs: list[tuple[str, str, np.ndarray]]) -> _InputValue | None:
+    """The earliest non-finite value among a block's ``inputs`` ((input, channel prefix, values (K, R, N, c))).
+
+    Earliest in time; at one step, in the order of ``inputs``, then of the
+    runs, UAVs and channels. None when every input is finite.
+    """
+    found = []
+    for position, (name, prefix, values) in enumerate(inputs):
+        bad = ~np.isfinite(values)
+        if bad.any():
+            step, run, agent, channel = np.unravel_index(int(np.argmax(bad)), bad.shape)
+            found.append((step, position, _InputValue(name, prefix, int(channel), int(run), int(agent),
+                                                      float(block.times[step]),
+                                                      float(values[step, run, agent, channel]))))
+    return min(found, key=lambda item: item[:2])[2] if found else None
 
 
 def _sample_slots(recorded: np.ndarray, instants: np.ndarray) -> np.ndarray:
