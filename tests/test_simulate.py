@@ -10,6 +10,7 @@ paper's equations in ``tests/stacked_reference.py``.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import warnings
 
@@ -23,7 +24,7 @@ import wingwatch.simulate as simulate
 from wingwatch.actuators import ActuatorFailure
 from wingwatch.errors import ScenarioError, SimulationError, SimulationInterrupted, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
-from wingwatch.inputs import SignalInput
+from wingwatch.inputs import ControlBlock, ControlSource, SignalInput
 from wingwatch.presets import paper_gains, paper_model
 from wingwatch.scenario import BUILTIN_SCENARIOS, load_scenario
 from _flight_helpers import parting_collisions
@@ -395,6 +396,95 @@ def test_actuator_failure_on_missing_agent_raises():
         simple(actuator_failures={9: [ActuatorFailure("floating", onset=0.1)]}).run()
 
 
+@pytest.mark.parametrize("settings, message", [
+    (dict(channel=True), r"channel must be an integer >= 0 \(the input that fails, 0-based\), got True"),
+    (dict(channel=0.5), r"channel must be an integer >= 0 \(the input that fails, 0-based\), got 0\.5"),
+    (dict(onset=None), r"onset must be a time >= 0 s, got None"),
+    (dict(onset="1"), r"onset must be a time >= 0 s, got '1'"),
+    (dict(kind="hard_over", value="x"), r"value must be a finite number, got 'x'"),
+    (dict(kind="loss_of_effectiveness", effectiveness="0.5"), r"effectiveness < 1, got '0\.5'"),
+])
+def test_an_actuator_failure_setting_of_the_wrong_type_is_refused_naming_it(settings, message):
+    """channel = True failed every input (numpy reads it as a mask); 0.5, None, "1" failed inside numpy."""
+    with pytest.raises(ScenarioError, match=message):
+        ActuatorFailure(**{"kind": "floating", "onset": 1.0, **settings})
+
+
+def test_an_actuator_failure_under_an_agent_that_is_no_index_is_refused():
+    with pytest.raises(ScenarioError, match=r"actuator failure names agent True; the formation has 0\.\.3"):
+        simple(actuator_failures={True: [ActuatorFailure("floating", onset=0.1)]})
+
+
+class _ShapedControl(ControlSource):
+    """A user's control source whose inputs, all ones, have the shape ``shape(K, R, N, m)``."""
+
+    uses_wind = False
+
+    def __init__(self, shape) -> None:
+        self.shape = shape
+
+    def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
+        self.sizes = (n_runs, n_agents, n_inputs)
+
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
+        u = np.ones(self.shape(times.size, *self.sizes))
+        return ControlBlock(u, u)
+
+
+class _ShapedDisturbance(DisturbanceModel):
+    """A user's disturbance model whose d, all zeros, has the shape ``shape(K, R, N, r)``."""
+
+    def __init__(self, shape) -> None:
+        super().__init__(1)
+        self.shape = shape
+
+    def reset(self, seed, run_indices, n_agents) -> None:
+        self.sizes = (len(run_indices), n_agents, self.n_disturbances)
+
+    def values(self, times):
+        return np.zeros(self.shape(times.size, *self.sizes)), None
+
+
+@pytest.mark.parametrize("shape, got", [
+    (lambda K, R, N, m: (K, R, N, m + 1), "(100, 1, 4, 2)"),  # a bare broadcast ValueError
+    (lambda K, R, N, m: (K - 1, R, N, m), "(99, 1, 4, 1)"),  # a bare reshape ValueError in the kernel
+    (lambda K, R, N, m: (K, R, N, m, 1), "(100, 1, 4, 1, 1)"),
+    (lambda K, R, N, m: (K, R, N), "(100, 1, 4)"),
+])
+def test_a_control_source_s_inputs_of_the_wrong_shape_are_refused_naming_it_and_both_shapes(shape, got):
+    """For m = 2, u of shape (K, R, N, 1) failed in the compiled kernel ("NameError: name 's15' is not defined")."""
+    with pytest.raises(SimulationError, match=rf"^_ShapedControl\.advance returned ControlBlock\.u_cmd of shape "
+                                              rf"{re.escape(got)}; expected \(K, R, N, m\) = \(100, 1, 4, 1\) "
+                                              rf"\(K = 100 steps of the block, R = 1 run\(s\), N = 4 UAVs\)$"):
+        simple(control=_ShapedControl(shape)).run()
+
+
+def test_a_control_source_that_returns_no_control_block_is_refused_naming_it():
+    class Tuple(_ShapedControl):
+        def advance(self, *args, **kwargs):
+            block = super().advance(*args, **kwargs)
+            return block.u_cmd, block.u_applied
+
+    with pytest.raises(SimulationError, match=r"^Tuple\.advance returned a tuple; expected a ControlBlock$"):
+        simple(control=Tuple(lambda K, R, N, m: (K, R, N, m))).run()
+
+
+@pytest.mark.parametrize("shape, got", [(lambda K, R, N, r: (K, R, N, r + 1), "(100, 1, 4, 2)"),
+                                        (lambda K, R, N, r: (K, R, N + 1, r), "(100, 1, 5, 1)")])
+def test_a_disturbance_model_s_values_of_the_wrong_shape_are_refused_naming_it_and_both_shapes(shape, got):
+    with pytest.raises(SimulationError, match=rf"^_ShapedDisturbance\.values returned d of shape {re.escape(got)}; "
+                                              rf"expected \(K, R, N, r\) = \(100, 1, 4, 1\)"):
+        simple(disturbances=_ShapedDisturbance(shape)).run()
+
+
+@pytest.mark.parametrize("signal, got", [(lambda t: np.ones((t.size, 3)), r"\(100, 3\)"),
+                                         (lambda t: 1.0, r"\(\)")])
+def test_a_signal_input_of_the_wrong_shape_is_refused_naming_both_shapes(signal, got):
+    with pytest.raises(SimulationError, match=rf"^SignalInput signal returned shape {got} at 100 times; expected "
+                                              r"\(K,\) or \(K, m\) = \(100,\) or \(100, 1\)"):
+        simple(control=SignalInput(signal)).run()
+
+
 def test_disconnected_topology_raises():
     with pytest.raises(TopologyError, match="F2, F3"):
         simple(topology=Topology.from_edges(4, [(0, 1), (2, 3)]))
@@ -438,6 +528,75 @@ def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
         simple(faults=faults, duration=20.0).run()
     with pytest.raises(SimulationError, match=r"by t = 20 s in run 0, agent F2, the first to overflow"):
         simple(faults=faults, duration=20.0, record_dt=5.0).run()  # no record between 15 s and the block's end
+
+
+class _Constant(FaultSignal):
+    """``value`` from the onset on: a user's signal that gives NaN or infinity."""
+
+    def __init__(self, value: float, onset: float) -> None:
+        self.amount, self.onset = value, onset
+
+    def shape(self, t):
+        return np.full_like(t, self.amount)
+
+    def shape_rate(self, t):
+        return np.zeros_like(t)
+
+
+class _NanDisturbance(DisturbanceModel):
+    """A user's disturbance model: zero, and NaN on d1 of UAV F1 in the batch's second run from 0.3 s."""
+
+    def __init__(self) -> None:
+        super().__init__(1)
+
+    def reset(self, seed, run_indices, n_agents) -> None:
+        self.sizes = (len(run_indices), n_agents, 1)
+
+    def values(self, times):
+        d = np.zeros((times.size,) + self.sizes)
+        d[times >= 0.3, 1, 1, 0] = np.nan
+        return d, None
+
+
+class _NanCommand(_ShapedControl):
+    """A user's control source: one, and NaN for F3 from 0.7 s."""
+
+    def __init__(self) -> None:
+        super().__init__(lambda K, R, N, m: (K, R, N, m))
+
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
+        block = super().advance(times, dt, wind_velocity)
+        block.u_cmd[times >= 0.7, :, 3] = np.nan
+        return block
+
+
+@pytest.mark.parametrize("settings, runs, message", [
+    (dict(faults=FaultSchedule(4, 1, {2: [(0, _Constant(np.nan, onset=0.5))]})), 1,
+     r"the fault f1 of UAV F2 in run 0 is NaN from t = 0\.5 s, as FaultSchedule faults\[2\]\[0\] \(_Constant\) "
+     r"gives it"),
+    (dict(disturbances=_NanDisturbance()), [0, 5],
+     r"the disturbance d1 of UAV F1 in run 5 is NaN from t = 0\.3 s, as _NanDisturbance\.values gives it"),
+    (dict(control=_NanCommand()), 1, r"the commanded input u1 of UAV F3 in run 0 is NaN from t = 0\.7 s, as "
+                                     r"_NanCommand\.advance gives it"),
+    (dict(control=_NanCommand(), estimator_input="applied"), 1,
+     r"the applied input u1 of UAV F3 in run 0 is NaN from t = 0\.7 s, as _NanCommand\.advance gives it"),
+])
+def test_a_nan_input_is_named_with_its_source_uav_run_and_time_not_as_a_divergence(settings, runs, message):
+    """A NaN fault on F2 was "the simulation diverged ... agent L, the first to overflow": the lane largest
+    before the state turned non-finite means nothing for an injected NaN."""
+    with pytest.raises(SimulationError, match=rf"^{message}: the state turned non-finite through this input, not by "
+                                              r"a divergence; check that source$"):
+        simple(estimator=estimator(0.1), **settings).run(runs)
+
+
+def test_an_input_that_turns_infinite_is_a_divergence_led_by_its_uav():
+    """An infinite fault on F3 from 0.5 s was said to overflow first on the leader."""
+    faults = FaultSchedule(4, 1, {3: [(0, _Constant(np.inf, onset=0.5))]})
+    with pytest.raises(SimulationError, match=r"^the simulation diverged \(non-finite state\) by t = 0\.6 s in run 0, "
+                                              r"agent F3, the first to overflow; check the gains, the step dt and the "
+                                              r"faults and inputs \(its fault f1 from FaultSchedule faults\[3\]\[0\] "
+                                              r"\(_Constant\) reached inf at t = 0\.5 s\)$"):
+        simple(estimator=estimator(0.1), faults=faults).run()
 
 
 def test_a_divergence_keeps_what_was_simulated_before_it():
