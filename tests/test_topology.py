@@ -154,16 +154,69 @@ def test_the_random_family_is_the_ring_with_chords_and_bad_families_are_refused(
         Topology.family("grid", 9)
 
 
+def _networkx_orphan_groups(g: nx.Graph | nx.DiGraph) -> list[set[int]]:
+    """networkx's groups cut off from agent 0: the components without it (undirected), or the source
+    strongly connected components that agent 0 does not reach (directed)."""
+    if not g.is_directed():
+        return sorted((set(c) for c in nx.connected_components(g) if 0 not in c), key=min)
+    lost = set(g) - nx.descendants(g, 0) - {0}
+    condensation = nx.condensation(g)
+    sources = [set(condensation.nodes[c]["members"]) for c in condensation if condensation.in_degree(c) == 0]
+    return sorted((s for s in sources if s <= lost), key=min)
+
+
 def test_orphan_groups_against_networkx_components():
-    """The groups cut off from the leader equal networkx's (weakly) connected components without agent 0."""
+    """The groups cut off from the leader equal networkx's connected components without agent 0, or on a
+    directed graph its source strongly connected components among the agents agent 0 does not reach."""
     from _graphs import random_topologies
 
     from wingwatch.topology import _orphan_groups
 
     for _, topology in random_topologies(seed=7, trials=40, max_agents=30, edges_per_agent=2):
-        g = topology.graph()
-        components = nx.weakly_connected_components(g) if topology.directed else nx.connected_components(g)
-        assert _orphan_groups(topology) == sorted((set(c) for c in components if 0 not in c), key=min)
+        assert _orphan_groups(topology) == _networkx_orphan_groups(topology.graph())
+
+
+@pytest.mark.parametrize("n, edges", [
+    (5, [(1, 0), (2, 1), (3, 2), (4, 3), (1, 4)]),  # L -> F1 -> F2 -> F3 -> F4 -> F1
+    (4, [(1, 0), (2, 1), (3, 2), (1, 3)]),  # L -> F1 -> F2 -> F3 -> F1
+])
+@pytest.mark.parametrize("rule, target", [("lowest_follower", 1), ("leader", 0)])
+def test_a_directed_group_that_still_sends_but_no_longer_hears_is_relinked(n, edges, rule, target):
+    """F2 leaves; F3 (and F4) still send to F1 but hear no one: F3, which heard F2, is linked, once."""
+    reduced, added = Topology.from_edges(n, edges, directed=True).remove_agent(2, rule)
+    assert added == [(2, target)]
+    assert nx.descendants(reduced.graph(), 0) == set(range(1, n - 1))
+
+
+def test_each_source_of_a_directed_group_gets_its_own_link():
+    """L -> F1 -> F2, F1 -> F3, F2 -> F4 <- F3; F1 leaves: F2 and F3 both feed F4, neither hears anyone."""
+    topo = Topology.from_edges(5, [(1, 0), (2, 1), (3, 1), (4, 2), (4, 3)], directed=True)
+    reduced, added = topo.remove_agent(1)
+    assert sorted(added) == [(1, 0), (2, 0)]  # F2 and F3; F4 hears them
+    assert nx.descendants(reduced.graph(), 0) == {1, 2, 3}
+
+
+def _without_link(topology: Topology, link: tuple[int, int]) -> nx.DiGraph:
+    """``topology`` as networkx information flow without the flow the new link ``(i, j)`` brings i from j."""
+    g = topology.graph().to_directed()
+    g.remove_edge(link[1], link[0])
+    return g
+
+
+@pytest.mark.parametrize("rule", ["lowest_follower", "leader"])
+def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link_is_needed(rule):
+    """Random graphs, each follower removed in turn: networkx finds every agent reachable from the leader
+    along the information flow, and without any one of the new links some agent is not."""
+    from _graphs import random_topologies
+
+    for _, topology in random_topologies(seed=11, trials=40, max_agents=16, edges_per_agent=2):
+        for agent in range(1, topology.n_agents):
+            reduced, added = topology.remove_agent(agent, rule)
+            g = reduced.graph()
+            assert nx.descendants(g, 0) == set(range(1, reduced.n_agents)), (topology.adjacency, agent)
+            for link in added:
+                assert len(nx.descendants(_without_link(reduced, link), 0)) < reduced.n_agents - 1, link
+            assert all(reduced.adjacency[i, j] == reduced.adjacency[j, i] == 1 for i, j in added)
 
 
 @pytest.mark.parametrize("build, message", [

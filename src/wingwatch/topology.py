@@ -361,15 +361,27 @@ class Topology:
                      ) -> tuple["Topology", list[tuple[int, int]]]:
         """Remove ``agent``, re-index the rest, and reconnect agents it cut off.
 
+        An agent is cut off when no directed information path from the leader
+        reaches it any more (on an undirected graph: when it is no longer
+        connected to the leader). Every *orphan group* gets one new link: a
+        group is a strongly connected set of cut-off agents that receives from
+        no agent outside itself, so that every cut-off agent hears one of the
+        groups and no link into one group reaches another. On an undirected
+        graph the groups are the connected components without the leader; on
+        a directed one a set of cut-off agents that only hears one group
+        needs no link of its own, and one that hears several groups gets
+        their links.
+
         The paper's rule (eq. 20 -> eq. 21, follower 2 leaves and "follower 3
-        links to follower 1") is ``rewire="lowest_follower"``: every group of
-        agents that lost its path to the leader links its lowest-index member
-        that was a neighbour of the removed agent to the lowest-index
-        surviving *follower* neighbour of the removed agent that still reaches
-        the leader (to the leader if there is none: a neighbour cut off itself
-        would connect the group to nothing), both ways. ``"leader"`` links it to the leader,
-        ``"none"`` adds no link. A callable ``rewire(topology, orphan_groups,
-        former_neighbours)`` returns new undirected edges in the re-indexed
+        links to follower 1") is ``rewire="lowest_follower"``: every orphan
+        group links its lowest-index member that was a neighbour of the
+        removed agent (its lowest-index member if none was) to the
+        lowest-index surviving *follower* neighbour of the removed agent that
+        the leader still reaches (to the leader if there is none: a neighbour
+        cut off itself would connect the group to nothing), both ways, also
+        on a directed graph. ``"leader"`` links it to the leader, ``"none"``
+        adds no link. A callable ``rewire(topology, orphan_groups,
+        former_neighbours)`` returns new links, both ways, in the re-indexed
         numbering.
 
         Returns
@@ -377,7 +389,15 @@ class Topology:
         topology : Topology
             The re-indexed graph with N - 1 agents.
         added : list of (int, int)
-            The new links, in the new numbering.
+            The new links ``(group member, agent it now hears and that hears
+            it)``, in the new numbering.
+
+        Examples
+        --------
+        >>> ring = Topology.from_edges(5, [(1, 0), (2, 1), (3, 2), (4, 3), (1, 4)], directed=True)
+        >>> reduced, added = ring.remove_agent(2)  # F3 and F4 still send to F1 but hear no one
+        >>> added, reduced.unreachable_from_leader()
+        ([(2, 1)], [])
         """
         n = self.n_agents
         if not 0 < agent < n:
@@ -394,15 +414,8 @@ class Topology:
         groups = _orphan_groups(reduced)
         if callable(rewire):
             added = [tuple(e) for e in rewire(reduced, groups, former_new)]
-        elif rewire == "none":
-            added = []
-        elif rewire in ("lowest_follower", "leader"):
-            added = []
-            followers = [k for k in former_new if k != 0 and not any(k in g for g in groups)]
-            target = followers[0] if (rewire == "lowest_follower" and followers) else 0
-            for group in groups:
-                candidates = [k for k in former_new if k in group] or sorted(group)
-                added.append((candidates[0], target))
+        elif rewire in get_args(RewireRule):
+            added = _rule_links(reduced, groups, former_new, rewire)
         else:
             raise TopologyError(f"unknown rewire rule {rewire!r}; use lowest_follower, leader or none")
         if added:
@@ -413,6 +426,23 @@ class Topology:
             gamma = gamma.tocsr()
         return Topology(gamma, self.directed, self.pinning[keep],
                         [self.labels[k] for k in keep]), added
+
+
+def _rule_links(reduced: Topology, groups: list[set[int]], former: list[int],
+                rule: RewireRule) -> list[tuple[int, int]]:
+    """The links a named rewire rule adds: one per orphan group, from its member to the rule's target.
+
+    ``former`` are the removed agent's neighbours in the re-indexed
+    numbering; the group's member is its lowest-index one among them (its
+    lowest-index one if none is), and the target, for ``lowest_follower``,
+    the lowest-index of them that the leader still reaches, else the leader.
+    """
+    if rule == "none":
+        return []
+    lost = set(reduced.unreachable_from_leader())
+    followers = [k for k in former if k != 0 and k not in lost]
+    target = followers[0] if (rule == "lowest_follower" and followers) else 0
+    return [(([k for k in former if k in group] or sorted(group))[0], target) for group in groups]
 
 
 def default_labels(n: int) -> tuple[str, ...]:
@@ -472,10 +502,22 @@ def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
 
 
 def _orphan_groups(topology: Topology) -> list[set[int]]:
-    """Groups of agents (weakly connected components) that do not contain the leader."""
+    """The orphan groups: strongly connected sets of agents cut off from the leader that hear no one else.
+
+    Each is a source of the condensation among the agents no information path
+    from the leader reaches, so that every such agent is reached from one of
+    them and each needs a link of its own; on an undirected graph they are
+    the connected components without the leader. Sorted by lowest member.
+    """
+    lost = topology.unreachable_from_leader()
+    if not lost:
+        return []
     _, component = csgraph.connected_components(topology.adjacency_sparse, directed=topology.directed,
-                                                connection="weak")
-    groups = [set(np.flatnonzero(component == c).tolist()) for c in np.unique(component) if c != component[0]]
+                                                connection="strong")
+    gamma = topology.adjacency_sparse.tocoo()  # the agent gamma.row hears gamma.col
+    hears_outside = np.unique(component[gamma.row[component[gamma.row] != component[gamma.col]]])
+    sources = np.setdiff1d(np.unique(component[lost]), hears_outside)
+    groups = [set(np.flatnonzero(component == c).tolist()) for c in sources]
     return sorted(groups, key=min)
 
 
