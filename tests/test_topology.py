@@ -128,6 +128,14 @@ def test_leader_cannot_be_removed():
         Topology.paper_both_way().remove_agent(0)
 
 
+@pytest.mark.parametrize("agent", [9, 4, -1])
+def test_removing_an_agent_that_does_not_exist_says_so(agent):
+    with pytest.raises(TopologyError, match=rf"not agent {agent}: there is no agent {agent} \(the 4 agents are 0..3\)"
+                       ) as caught:
+        Topology.paper_both_way().remove_agent(agent)
+    assert "leader" not in str(caught.value)
+
+
 @pytest.mark.parametrize("n", [2, 5, 12])
 def test_generated_families_have_their_textbook_laplacian_spectra(n):
     """Path P_n: 2 - 2 cos(k pi / n); star: 0, 1 (n - 2 times), n; complete: 0, n (n - 1 times); cycle C_n:

@@ -400,9 +400,7 @@ class Topology:
         ([(2, 1)], [])
         """
         n = self.n_agents
-        if not 0 < agent < n:
-            raise TopologyError(f"can remove a follower 1..{n - 1}, not agent {agent} "
-                                "(the leader cannot leave its own formation)")
+        _check_removable(agent, n)
         keep = np.array([k for k in range(n) if k != agent])
         new_index = {old: new for new, old in enumerate(keep)}
         gamma = self.adjacency_sparse[keep][:, keep].tocsr()
@@ -426,6 +424,17 @@ class Topology:
             gamma = gamma.tocsr()
         return Topology(gamma, self.directed, self.pinning[keep],
                         [self.labels[k] for k in keep]), added
+
+
+def _check_removable(agent: int, n_agents: int) -> None:
+    """Raise a TopologyError unless ``agent`` is a follower of a formation of ``n_agents``, with the reason."""
+    followers = f"can remove a follower 1..{n_agents - 1}, not agent {agent!r}"
+    if not isinstance(agent, numbers.Integral):
+        raise TopologyError(f"{followers}: agents are numbered by integers")
+    if agent == 0:
+        raise TopologyError(f"{followers}: the leader cannot leave its own formation")
+    if not 0 < agent < n_agents:
+        raise TopologyError(f"{followers}: there is no agent {agent} (the {n_agents} agents are 0..{n_agents - 1})")
 
 
 def _rule_links(reduced: Topology, groups: list[set[int]], former: list[int],
