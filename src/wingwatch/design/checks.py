@@ -19,6 +19,7 @@ import numpy as np
 import scipy.linalg
 
 from wingwatch.design.errors import UndetectableModelError
+from wingwatch.design.formatting import complex_number, number
 from wingwatch.errors import TopologyError
 from wingwatch.model import LinearModel, unobservable_eigenvalues
 from wingwatch.systems import marginal_band
@@ -71,7 +72,7 @@ def check_detectable(model: LinearModel) -> list[str]:
     hidden = unstable_unobservable_modes(model.A, model.C)
     if hidden.size:
         reasons.append("(A, C) is not detectable: the modes "
-                       f"{', '.join(f'{z.real:.4g}{z.imag:+.4g}j' for z in hidden)} of A are unstable "
+                       f"{', '.join(complex_number(z) for z in hidden)} of A are unstable "
                        "and do not appear in the outputs y = C x")
     n, q, p = model.n_states, model.n_faults, model.n_outputs
     rosenbrock = np.block([[model.A, model.F], [model.C, np.zeros((p, q))]])
@@ -146,7 +147,7 @@ def reduce_outputs(model: LinearModel, enabled: bool = True, tol: float = 1e-9) 
     readable = np.array(readable).reshape(-1, p)
     if rank == p:
         return OutputReduction(np.eye(p), readable, f"C has full row rank {p}")
-    combos = "; ".join(" ".join(f"{c:+.4g} {name}" for c, name in zip(v, model.output_names)
+    combos = "; ".join(" ".join(f"{number(c, '+.4g')} {name}" for c, name in zip(v, model.output_names)
                                 if abs(c) > 1e-9) + " = 0" for v in readable)
     if enabled:
         message = (f"C has rank {rank} < {p} outputs ({combos} for every state), so the design "

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from wingwatch.design.formatting import complex_number, number
 from wingwatch.design.verify import verify_gains
 from wingwatch.errors import DesignError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
@@ -123,7 +124,7 @@ def fault_step_response(estimator: IntermediateEstimator, target, pinned: bool =
         A = estimator.mode_matrix(lam)
         times = _horizon(A, n_steps)
         fhat = 1.0 - (_free_response(A, jump.astype(A.dtype), times) @ estimator.Cf.T)[:, channel].real
-        m = _metrics(times, fhat, 0.0, f"mode lambda = {complex(lam).real:.4g}{complex(lam).imag:+.4g}j")
+        m = _metrics(times, fhat, 0.0, f"mode lambda = {complex_number(complex(lam))}")
         if worst is None or m.settling_time > worst.settling_time:
             worst = m
     return worst
@@ -160,22 +161,22 @@ class DesignComparison:
         """Fixed-width table, one column per design, then each design's poles."""
         names = [s.name for s in self.summaries]
         width = max(14, *(len(n) + 2 for n in names))
-        rows = [("slowest pole real part (1/s)", [f"{s.spectral_abscissa:.4g}" for s in self.summaries]),
-                ("fastest pole |s| (rad/s)", [f"{s.fastest_pole:.4g}" for s in self.summaries]),
-                ("H-inf norm w -> e_f", [f"{s.hinf_norm:.4g}" for s in self.summaries]),
-                ("DC gain d -> e_f", [f"{s.dc_gain_disturbance:.4g}" for s in self.summaries]),
-                ("step fault: overshoot (%)", [f"{s.step.overshoot:.3g}" for s in self.summaries]),
-                ("step fault: 2% settling (s)", [f"{s.step.settling_time:.4g}" for s in self.summaries]),
-                ("step fault: crosstalk", [f"{s.step.crosstalk:.3g}" for s in self.summaries]),
-                ("gain norm |[K1 K2; K3 K4]|", [f"{s.gain_norm:.4g}" for s in self.summaries])]
+        rows = [("slowest pole real part (1/s)", [number(s.spectral_abscissa, ".4g") for s in self.summaries]),
+                ("fastest pole |s| (rad/s)", [number(s.fastest_pole, ".4g") for s in self.summaries]),
+                ("H-inf norm w -> e_f", [number(s.hinf_norm, '.4g') for s in self.summaries]),
+                ("DC gain d -> e_f", [number(s.dc_gain_disturbance, '.4g') for s in self.summaries]),
+                ("step fault: overshoot (%)", [number(s.step.overshoot, ".3g") for s in self.summaries]),
+                ("step fault: 2% settling (s)", [number(s.step.settling_time, ".4g") for s in self.summaries]),
+                ("step fault: crosstalk", [number(s.step.crosstalk, ".3g") for s in self.summaries]),
+                ("gain norm |[K1 K2; K3 K4]|", [number(s.gain_norm, ".4g") for s in self.summaries])]
         label = max(len(r[0]) for r in rows) + 2
         lines = [f"comparison on {self.where}", " " * label + "".join(n.rjust(width) for n in names)]
         lines += [name.ljust(label) + "".join(v.rjust(width) for v in values) for name, values in rows]
         for s in self.summaries:
             lines.append(f"{s.name} poles ({s.step.where} for the step):")
             for lam, poles in s.poles.items():
-                text = ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in sorted(poles, key=lambda z: z.real))
-                lines.append(f"  lambda = {lam.real:.4g}: {text}")
+                text = ", ".join(complex_number(p, ".3f") for p in sorted(poles, key=lambda z: z.real))
+                lines.append(f"  lambda = {number(lam.real, '.4g')}: {text}")
             lines.extend(f"  warning: {w}" for w in s.warnings)
         return "\n".join(lines)
 

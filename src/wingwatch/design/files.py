@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wingwatch.design.formatting import number
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.estimator import EstimatorGains
 
@@ -114,8 +115,8 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
         if not np.all(np.isfinite(gain)):
             raise DesignError(f"design file {path}: {key} must hold finite numbers")
         if gain.size and np.max(np.abs(gain)) > MAX_GAIN:
-            raise DesignError(f"design file {path}: {key} has an entry of {np.max(np.abs(gain)):.3g}, above "
-                              f"{MAX_GAIN:g}: the estimator matrices built from it are not finite or resolvable")
+            raise DesignError(f"design file {path}: {key} has an entry of {number(np.max(np.abs(gain)), '.3g')}, above "
+                              f"{number(MAX_GAIN)}: the estimator matrices built from it are not finite or resolvable")
     try:
         return EstimatorGains(data["K1"], data["K2"], data["K3"], data["K4"], **weights)
     except ModelError as exc:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wingwatch.design.formatting import complex_number, number
 from wingwatch.errors import DesignError, TopologyError
 from wingwatch.topology import Topology
 
@@ -69,11 +70,11 @@ class SpectrumRegion:
         scale = max(1.0, float(np.abs(vertices).max()))
         if vertices.real.min() < -1e-9 * scale:
             raise DesignError("SpectrumRegion vertices must have non-negative real parts (Laplacian "
-                              f"eigenvalues do), got a vertex with real part {vertices.real.min():.6g}")
+                              f"eigenvalues do), got a vertex with real part {number(vertices.real.min(), '.6g')}")
         vertices = np.where(vertices.real < 0, 1j * vertices.imag, vertices)  # rounding noise to 0
         if vertices.size == 2 and np.all(vertices.imag == 0) and vertices[0].real > vertices[1].real:
             raise DesignError(f"SpectrumRegion interval vertices must be [lo, hi] with lo <= hi, got "
-                              f"[{vertices[0].real:g}, {vertices[1].real:g}]")
+                              f"[{number(vertices[0].real)}, {number(vertices[1].real)}]")
         if vertices.size >= 3 and not _is_convex_ccw(vertices):
             raise DesignError("SpectrumRegion vertices must be the corners of a convex polygon in "
                               "counter-clockwise order; use SpectrumRegion.polygon(points) for arbitrary points")
@@ -116,7 +117,7 @@ class SpectrumRegion:
         scale = max(1.0, float(np.abs(points).max()))
         if points.real.min() < -1e-9 * scale:
             raise DesignError("polygon vertices must have non-negative real parts (Laplacian eigenvalues "
-                              f"do), got a vertex with real part {points.real.min():.6g}")
+                              f"do), got a vertex with real part {number(points.real.min(), '.6g')}")
         points = np.where(points.real < 0, 1j * points.imag, points)
         if np.all(np.abs(points.imag) <= 1e-12 * max(1.0, np.abs(points).max())):
             return cls.interval(max(points.real.min(), 0.0), points.real.max(), pinned, margin)
@@ -240,8 +241,8 @@ class SpectrumRegion:
         which = "L + G" if self.pinned else "L"
         if self.is_interval:
             lo, hi = self.vertices.real
-            return f"interval [{lo:.6g}, {hi:.6g}] of the eigenvalues of {which}"
-        corners = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in self.vertices)
+            return f"interval [{number(lo, '.6g')}, {number(hi, '.6g')}] of the eigenvalues of {which}"
+        corners = ", ".join(complex_number(z) for z in self.vertices)
         return f"polygon with corners {corners} containing the eigenvalues of {which}"
 
     def to_dict(self) -> dict:

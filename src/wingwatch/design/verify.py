@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wingwatch.design.formatting import complex_number, number
 from wingwatch.design.lmi import certified_bounds
 from wingwatch.design.region import SpectrumRegion, gershgorin_disks, region_for
 from wingwatch.errors import DesignError
@@ -127,19 +128,20 @@ class Verification:
         """Readable multi-line summary."""
         lines = [f"verification: {'PASSED' if self.ok else 'FAILED'} ({self.checked})",
                  f"  Hurwitz for every checked mode: {self.hurwitz} "
-                 f"(spectral abscissa {self.spectral_abscissa:.4g} 1/s)",
-                 f"  H-infinity norm w -> e_f (independent): {self.hinf_norm:.6g}"
-                 + (f" vs certified gamma {self.gamma:.6g}" if self.gamma is not None else "")]
+                 f"(spectral abscissa {number(self.spectral_abscissa, '.4g')} 1/s)",
+                 f"  H-infinity norm w -> e_f (independent): {number(self.hinf_norm, '.6g')}"
+                 + (f" vs certified gamma {number(self.gamma, '.6g')}" if self.gamma is not None else "")]
         if self.global_hinf_norm is not None:
-            lines.append(f"  H-infinity norm of the full stacked system: {self.global_hinf_norm:.6g}")
+            lines.append(f"  H-infinity norm of the full stacked system: {number(self.global_hinf_norm, '.6g')}")
         if self.certified is not None:
             c = self.certified
-            lines.append(f"  certificate P: gamma <= {c['gamma']:.6g}, decay rate >= {c['decay']:.4g}, "
-                         f"pole radius <= {c['radius']:.4g} on the whole region")
+            lines.append(f"  certificate P: gamma <= {number(c['gamma'], '.6g')}, "
+                         f"decay rate >= {number(c['decay'], '.4g')}, "
+                         f"pole radius <= {number(c['radius'], '.4g')} on the whole region")
         if self.P_condition is not None:
-            lines.append(f"  cond(P) = {self.P_condition:.3g}")
-        lines.append("  margins: " + ", ".join(f"{k} {v:.4g}" for k, v in self.margins.items()))
-        lines.append("  gain norms: " + ", ".join(f"|{k}| {v:.4g}" for k, v in self.gain_norms.items()))
+            lines.append(f"  cond(P) = {number(self.P_condition, '.3g')}")
+        lines.append("  margins: " + ", ".join(f"{k} {number(v, '.4g')}" for k, v in self.margins.items()))
+        lines.append("  gain norms: " + ", ".join(f"|{k}| {number(v, '.4g')}" for k, v in self.gain_norms.items()))
         lines.extend(f"  warning: {w}" for w in self.warnings)
         lines.extend(f"  FAILED: {f}" for f in self.failures)
         return "\n".join(lines)
@@ -265,23 +267,25 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
     hurwitz = abscissa < -band
     if not hurwitz:
         worst = points[int(np.argmax(poles.real.max(axis=1)))]
-        failures.append(f"not Hurwitz: the mode of eigenvalue {_fmt(worst)} has a pole with real part "
-                        f"{abscissa:.4g}, not left of 0 by more than rounding ({band:.1g}), so the estimation "
-                        "error does not converge")
+        failures.append(f"not Hurwitz: the mode of eigenvalue {complex_number(worst, real_alone=True)} has a pole "
+                        f"with real part {number(abscissa, '.4g')}, not left of 0 by more than rounding "
+                        f"({number(band, '.1g')}), so the estimation error does not converge")
     if gamma is not None:
         margins["gamma"] = float(gamma) - hinf
         if hinf > float(gamma) * (1 + REL_TOL) + 1e-12:
-            failures.append(f"the computed H-infinity norm {hinf:.6g} exceeds gamma = {gamma:.6g}")
+            failures.append(f"the computed H-infinity norm {number(hinf, '.6g')} exceeds "
+                            f"gamma = {number(gamma, '.6g')}")
     if decay_rate is not None:
         margins["decay"] = -abscissa - decay_rate
         if -abscissa < decay_rate * (1 - REL_TOL):
-            failures.append(f"slowest pole real part {abscissa:.4g} is not left of -{decay_rate:g}")
+            failures.append(f"slowest pole real part {number(abscissa, '.4g')} is not left of {number(-decay_rate)}")
     if disk is not None:
         centre, radius = disk
         reach = float(np.abs(poles + centre).max())
         margins["disk"] = radius - reach
         if reach > radius * (1 + REL_TOL):
-            failures.append(f"a pole lies {reach:.4g} from -{centre:g}, outside the disk of radius {radius:g}")
+            failures.append(f"a pole lies {number(reach, '.4g')} from {number(-centre)}, outside the disk of "
+                            f"radius {number(radius)}")
     certified, condition = None, None
     if P is not None:
         certified, condition = _check_certificate(estimator, P, region if region is not None else
@@ -289,8 +293,8 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
                                                   disk, failures, warn)
     global_norm = _stacked_norm(estimator, target, pinned)
     if global_norm is not None and global_norm > hinf * (1 + 1e-4):
-        warn.append(f"the full stacked system has H-infinity norm {global_norm:.4g} above the largest "
-                    f"per-mode norm {hinf:.4g}: the directed Laplacian is not normal, and the "
+        warn.append(f"the full stacked system has H-infinity norm {number(global_norm, '.4g')} above the largest "
+                    f"per-mode norm {number(hinf, '.4g')}: the directed Laplacian is not normal, and the "
                     "certificate bounds each mode, not the coupled formation")
     certificate = None
     if not failures and (gamma is not None or P is not None):
@@ -308,7 +312,7 @@ def _check_certificate(estimator, P, region, gamma, decay_rate, disk, failures, 
     P = np.asarray(P, dtype=float)
     condition = float(np.linalg.cond(P))
     if condition > P_CONDITION_WARN:
-        warn.append(f"cond(P) = {condition:.2g}: the Lyapunov certificate is numerically fragile")
+        warn.append(f"cond(P) = {number(condition, '.2g')}: the Lyapunov certificate is numerically fragile")
     centre = disk[0] if disk is not None else 0.0
     bounds = certified_bounds(P, [estimator.mode_matrix(v) for v in region.vertices],
                               estimator.E1, estimator.Cf, centre)
@@ -318,11 +322,11 @@ def _check_certificate(estimator, P, region, gamma, decay_rate, disk, failures, 
                         "negative definite)")
         return bounds, condition
     if gamma is not None and bounds["gamma"] > gamma * (1 + REL_TOL):
-        failures.append(f"P proves only gamma <= {bounds['gamma']:.6g}, not {gamma:.6g}")
+        failures.append(f"P proves only gamma <= {number(bounds['gamma'], '.6g')}, not {number(gamma, '.6g')}")
     if decay_rate is not None and bounds["decay"] < decay_rate * (1 - REL_TOL):
-        failures.append(f"P proves only decay rate {bounds['decay']:.4g}, not {decay_rate:g}")
+        failures.append(f"P proves only decay rate {number(bounds['decay'], '.4g')}, not {number(decay_rate)}")
     if disk is not None and bounds["radius"] > disk[1] * (1 + REL_TOL):
-        failures.append(f"P proves only pole radius {bounds['radius']:.4g}, not {disk[1]:g}")
+        failures.append(f"P proves only pole radius {number(bounds['radius'], '.4g')}, not {number(disk[1])}")
     return bounds, condition
 
 
@@ -332,9 +336,6 @@ def _stacked_norm(estimator, target, pinned) -> float | None:
         return None
     return ErrorSystem(estimator, target, pinned=pinned).stacked_hinf_norm()
 
-
-def _fmt(z: complex) -> str:
-    return f"{z.real:.4g}" if z.imag == 0 else f"{z.real:.4g}{z.imag:+.4g}j"
 
 
 #: Relative widening of sparse (Lanczos) extreme-eigenvalue estimates, which converge from inside the spectrum.
@@ -399,7 +400,7 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     """
     cert = _certificate_of(source)
     prefix = ""
-    gamma_text = f"gamma = {cert.gamma:.6g}" if cert.gamma is not None else "stability"
+    gamma_text = f"gamma = {number(cert.gamma, '.6g')}" if cert.gamma is not None else "stability"
     hull = None
     if isinstance(new_eigenvalues, Topology):
         prefix = new_eigenvalues.leader_reach_warning()
@@ -409,9 +410,9 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
                                    f"still holds")
         hull = _spectrum_hull(cert, new_eigenvalues)
         if hull is not None and cert.region.contains(list(hull)):
-            return True, prefix + (f"all {new_eigenvalues.n_agents} eigenvalues lie in [{hull[0]:.6g}, "
-                                   f"{hull[1]:.6g}], in the certified {cert.region.describe()}; {gamma_text} "
-                                   f"still holds")
+            return True, prefix + (f"all {new_eigenvalues.n_agents} eigenvalues lie in "
+                                   f"[{number(hull[0], '.6g')}, {number(hull[1], '.6g')}], in the certified "
+                                   f"{cert.region.describe()}; {gamma_text} still holds")
         values = (new_eigenvalues.laplacian_eigenvalues(pinned=cert.pinned) if hull is None
                   else _excess_samples(cert.region, hull))
     else:
@@ -424,7 +425,8 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
                                f"{cert.region.describe()}; {gamma_text} still holds")
     outside = _distinct(values[~np.array([cert.region.contains([v]) for v in values])])
     where = (f"{outside.size} eigenvalue(s) lie outside the certified region" if hull is None else
-             f"the spectrum, within [{hull[0]:.6g}, {hull[1]:.6g}], reaches outside the certified region "
+             f"the spectrum, within [{number(hull[0], '.6g')}, {number(hull[1], '.6g')}], reaches outside the "
+             "certified region "
              f"({outside.size} points sampled there; the dense spectrum is not computed above "
              f"{DENSE_SPECTRUM_LIMIT} agents)")
     est = cert.estimator
@@ -437,8 +439,8 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     check = verify_gains(est, outside, gamma=cert.gamma, decay_rate=cert.decay_rate, disk=cert.disk)
     if check.ok:
         return True, prefix + (f"{where}; not covered by the certificate, but a direct check of those modes "
-                               f"passes (H-infinity norm {check.hinf_norm:.6g}, spectral abscissa "
-                               f"{check.spectral_abscissa:.4g})")
+                               f"passes (H-infinity norm {number(check.hinf_norm, '.6g')}, spectral abscissa "
+                               f"{number(check.spectral_abscissa, '.4g')})")
     return False, prefix + (f"{where} ({cert.region.describe()}), and the new modes fail: "
                             + "; ".join(check.failures))
 

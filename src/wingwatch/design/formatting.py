@@ -1,0 +1,39 @@
+"""Numbers as the design's messages and reports print them.
+
+``format(-0.0, "g")`` is ``"-0"``, and a negated zero option (the disk
+centre, "of -0") or a real part rounded by the solver to -0.0 (a polygon
+corner ``-0-0.04751j``) printed that way. Every number in the design's
+messages and reports goes through :func:`number` or :func:`complex_number`,
+which print such a zero as ``0``.
+"""
+
+from __future__ import annotations
+
+__all__ = ["number", "complex_number"]
+
+
+def number(value: float, spec: str = "g") -> str:
+    """``format(value, spec)``, with a negative zero (or a negative number that rounds to 0) printed as 0.
+
+    Examples
+    --------
+    >>> number(-0.0), number(-0.0001, ".2f"), number(-2.5), number(0.1234567, ".3g")
+    ('0', '0.00', '-2.5', '0.123')
+    """
+    text = format(float(value), spec)
+    return text[1:] if text.startswith("-") and float(text) == 0 else text
+
+
+def complex_number(value: complex, spec: str = ".4g", real_alone: bool = False) -> str:
+    """``a+bj`` with both parts formatted by :func:`number`; just ``a`` for a real value if ``real_alone``.
+
+    Examples
+    --------
+    >>> complex_number(complex(-0.0, -0.04751)), complex_number(2 - 0j), complex_number(2, real_alone=True)
+    ('0-0.04751j', '2+0j', '2')
+    """
+    z = complex(value)
+    real, imag = number(z.real, spec), number(z.imag, spec)
+    if real_alone and z.imag == 0:
+        return real
+    return f"{real}{imag if imag.startswith('-') else '+' + imag}j"
