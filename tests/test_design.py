@@ -10,6 +10,7 @@ step, the PBH test for detectability, and the paper's printed poles
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -352,6 +353,53 @@ def test_disconnected_graph_is_refused_naming_the_agents():
 def test_impossible_pole_region_is_infeasible_not_a_result():
     with pytest.raises(InfeasibleDesignError, match="decay rate 50"):
         synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(decay_rate=50.0))
+
+
+def test_a_decay_rate_the_gain_bound_forbids_is_reported_infeasible_naming_both():
+    """docs/design.md section 4: alpha = 5 with the gain bound 200 is infeasible on the paper's model. Clarabel
+    fails numerically there; the error says infeasible and names the two requirements, not only the failure,
+    and the largest decay rate it names is one a design then achieves (verified independently)."""
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(decay_rate=5.0))
+    message = str(caught.value)
+    assert "infeasible: decay rate 5 1/s and gain bound 200 are too demanding together" in message
+    assert "failed numerically" not in message
+    largest = float(re.search(r"finds gains up to decay rate ([0-9.]+) 1/s", message).group(1))
+    assert 4.5 < largest < 5.0
+    achieved = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(decay_rate=largest))
+    assert -np.linalg.eigvals(achieved.estimator.mode_matrix(4.0)).real.max() >= largest * (1 - 1e-6)
+    free = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(decay_rate=5.0, gain_bound=None))
+    assert free.verification.ok  # "when any one of them is dropped": here the gain bound
+
+
+def test_a_huge_mu_is_named_when_the_gains_fail_verification():
+    """A 3-state model at mu = 1e6: the solver returns gains that are not even stable, and the error names
+    mu with ||A1|| / ||[[A, F], [0, 0]]|| computed here from A1 = T^-1 [[A, F], [0, 0]] T."""
+    A = np.array([[-1.0, 1.0, 0.0], [0.0, -2.0, 1.0], [0.5, 0.0, -3.0]])
+    F = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    model = LinearModel(A, np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]), np.array([[1.0, 0, 0], [0, 1.0, 1.0]]),
+                        np.array([[0.2], [0.1], [0.3]]), F)
+    mu = 1e6
+    with pytest.raises((UnverifiedDesignError, InfeasibleDesignError)) as caught:
+        synthesize_gains(model, Topology.family("star", 4), DesignOptions(mu=mu))
+    T = np.block([[np.eye(3), np.zeros((3, 2))], [mu * F.T, np.eye(2)]])
+    A_aug = np.block([[A, F], [np.zeros((2, 5))]])
+    growth = np.linalg.norm(np.linalg.solve(T, A_aug @ T), 2) / np.linalg.norm(A_aug, 2)
+    message = str(caught.value)
+    assert f"mu = 1e+06 makes ||A1|| (eq. 16, growing like mu^2 ||F||^2) {growth:.3g} times" in message
+    assert "Choose a smaller mu" in message
+    if isinstance(caught.value, UnverifiedDesignError):
+        assert "(design options: rho1 = 0.5, rho2 = 0.5, mu = 1e+06, decay rate 1 1/s" in message
+
+
+def test_negative_zero_is_printed_as_zero_in_messages_and_reports():
+    """The disk centre 0 negated ("of -0") and a corner's real part -0.0 ("-0-0.04751j") read as 0."""
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(decay_rate=50.0))
+    assert "poles within 100 rad/s of 0," in str(caught.value)
+    region = SpectrumRegion.polygon([complex(-0.0, -0.04751), 2 + 0j, complex(-0.0, 0.04751)])
+    assert "corners 0-0.04751j, 2+0j, 0+0.04751j" in region.describe()
+    assert not re.search(r"-0(?![.\d])", region.describe())
 
 
 def test_bad_options_are_refused():

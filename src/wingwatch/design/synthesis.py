@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from wingwatch.design.checks import (OutputReduction, check_detectable, check_graph, fault_augmented_pair,
                                      reduce_outputs)
 from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
+from wingwatch.design.formatting import number
 from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.region import SpectrumRegion
@@ -31,6 +32,9 @@ __all__ = ["DesignInfo", "DesignResult", "synthesize_gains", "centralized_design
 
 #: Largest multiplier tried when bracketing the smallest feasible gain bound.
 _MAX_GAIN_BOUND = 1e9
+
+#: Relative precision of the largest decay rate a failed design's diagnosis finds feasible (bisection).
+_DECAY_BISECTION_TOL = 0.02
 
 #: ||A1|| / ||[[A, F], [0, 0]]|| above which a solver failure is blamed on mu. On the paper's model
 #: mu = 1.2 gives 53 and mu = 10 (the largest mu Clarabel solves there) 4,200; mu = 20 gives 17,000.
@@ -115,14 +119,11 @@ class DesignResult:
         """Readable summary of the design and its verification."""
         info, o = self.info, self.info.options
         lines = [f"estimator gains for the {info.region.describe()}",
-                 f"  objective {o.objective}, rho1 = {o.rho1:g}, rho2 = {o.rho2:g}, mu = {o.mu:g}, "
-                 f"decay rate {o.decay_rate:g} 1/s"
-                 + (f", disk |s + {o.disk_center:g}| < {o.disk_radius:g}" if o.disk_radius else "")
-                 + (f", gain bound {o.gain_bound:g}" if o.gain_bound else ""),
-                 f"  certified gamma (w = [d; df/dt] -> e_f) = {self.gamma:.6g} "
-                 f"(solver reported {info.solver_gamma:.6g})",
+                 f"  objective {o.objective}, {_options_text(o)}",
+                 f"  certified gamma (w = [d; df/dt] -> e_f) = {number(self.gamma, '.6g')} "
+                 f"(solver reported {number(info.solver_gamma, '.6g')})",
                  f"  {info.solver}: status {info.status}, {info.n_solves} SDP(s), LMI rows {info.lmi_size}, "
-                 f"solve {info.solve_time * 1e3:.0f} ms, total {info.total_time * 1e3:.0f} ms"]
+                 f"solve {number(info.solve_time * 1e3, '.0f')} ms, total {number(info.total_time * 1e3, '.0f')} ms"]
         lines.extend(f"  note: {m}" for m in info.messages)
         lines.append(info.verification.report())
         return "\n".join(lines)
@@ -140,7 +141,12 @@ def error_data(model: LinearModel, options: DesignOptions, T: np.ndarray) -> tup
 class _Problem:
     """The cvxpy SDP at the region corners, built once and re-solved (DPP) for bisection."""
 
-    def __init__(self, data: ErrorData, vertices, options: DesignOptions) -> None:
+    def __init__(self, data: ErrorData, vertices, options: DesignOptions, feasibility: bool = False) -> None:
+        """``feasibility``: for objective min_gamma, only the pole region and gain bound (no gamma).
+
+        Those imply the bounded-real LMI for a large enough gamma, so the
+        problem without it is feasible exactly when the design's is.
+        """
         import cvxpy as cp  # imported lazily: cvxpy is slow to import
 
         nx, p = data.n_xi, data.C1.shape[0]
@@ -149,6 +155,7 @@ class _Problem:
         self.Y1 = cp.Variable((nx, p), name="Y1")
         self.Y2 = cp.Variable((nx, p), name="Y2")
         fixed_gamma = options.objective == "min_gain"
+        feasibility = feasibility and not fixed_gamma
         self.gamma = cp.Parameter(nonneg=True, value=options.gamma) if fixed_gamma else cp.Variable(name="gamma")
         bounded = fixed_gamma or options.gain_bound is not None
         self.kappa = cp.Parameter(nonneg=True, value=options.gain_bound or 1.0)
@@ -167,10 +174,12 @@ class _Problem:
         self.lmi_size += nx
         decay, disk = options.solver_pole_region()
         for lam in vertices:
-            for lmi in mode_lmis(self.P, self.Y1, self.Y2, self.gamma, data, lam, decay, disk).values():
+            for name, lmi in mode_lmis(self.P, self.Y1, self.Y2, self.gamma, data, lam, decay, disk).items():
+                if feasibility and name == "hinf":
+                    continue
                 constraints.append(0.5 * (lmi + lmi.T) << -eps * np.eye(lmi.shape[0]))
                 self.lmi_size += lmi.shape[0]
-        objective = cp.Minimize(0) if fixed_gamma else cp.Minimize(self.gamma)
+        objective = cp.Minimize(0) if fixed_gamma or feasibility else cp.Minimize(self.gamma)
         self.problem = cp.Problem(objective, constraints)
         self.options = options
         self.solve_time = 0.0
@@ -281,7 +290,7 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     problem = _Problem(data, region.vertices, options)
     if options.objective == "min_gain":
         status, kappa = _bisect_gain_bound(problem, model, outputs, options, region)
-        messages.append(f"smallest gain bound keeping gamma = {options.gamma:g}: {kappa:.4g} "
+        messages.append(f"smallest gain bound keeping gamma = {number(options.gamma)}: {number(kappa, '.4g')} "
                         "(bisection to 2 %)")
     else:
         status = problem.solve()
@@ -292,9 +301,8 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     estimator = _estimator(model, outputs, options, P, Y1, Y2)
     verification = _verify(estimator, topology, region, P, options)
     if not verification.ok:
-        raise UnverifiedDesignError(
-            f"{options.solver} returned status '{status}', but the gains fail verification: "
-            + "; ".join(verification.failures), verification)
+        raise UnverifiedDesignError(_unverified_message(status, verification, region, options, model, data),
+                                    verification)
     gamma = verification.gamma
     info = DesignInfo(P=P, solver=options.solver, status=status, solve_time=problem.solve_time,
                       total_time=time.perf_counter() - start, n_solves=problem.n_solves,
@@ -345,8 +353,8 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
         hi *= 4.0
         if hi > _MAX_GAIN_BOUND:
             raise InfeasibleDesignError(
-                f"gamma = {options.gamma:g} is not achievable with the requested pole region for any "
-                f"gain bound up to {_MAX_GAIN_BOUND:g}; ask for a larger gamma (objective 'min_gamma' "
+                f"gamma = {number(options.gamma)} is not achievable with the requested pole region for any "
+                f"gain bound up to {number(_MAX_GAIN_BOUND)}; ask for a larger gamma (objective 'min_gamma' "
                 "gives the smallest one)")
     lo = 0.0 if hi == (options.gain_bound or 1.0) else hi / 4.0
     while hi - lo > 0.02 * hi:
@@ -359,39 +367,122 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
     return problem.solve(), hi
 
 
+def _options_text(options: DesignOptions) -> str:
+    """The option values a design used: weights, mu and the pole region and gain bound it asked for."""
+    return (f"rho1 = {number(options.rho1)}, rho2 = {number(options.rho2)}, mu = {number(options.mu)}, "
+            + ", ".join(_requirements(options).values()))
+
+
+def _requirements(options: DesignOptions) -> dict[str, str]:
+    """What the design asks for, by option name: decay rate, disk, gain bound and (min_gain) gamma."""
+    asks = {"decay_rate": f"decay rate {number(options.decay_rate)} 1/s"}
+    if options.disk_radius:
+        asks["disk_radius"] = f"poles within {number(options.disk_radius)} rad/s of {number(-options.disk_center)}"
+    if options.gain_bound:
+        asks["gain_bound"] = f"gain bound {number(options.gain_bound)}"
+    if options.objective == "min_gain":
+        asks["gamma"] = f"gamma = {number(options.gamma)}"
+    return asks
+
+
 def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOptions, model: LinearModel,
                         data: ErrorData) -> str:
-    """Why no gains were returned, and what to change: relax the targets, or (solver failure) rescale."""
-    asks = [f"decay rate {options.decay_rate:g} 1/s"]
-    if options.disk_radius:
-        asks.append(f"poles within {options.disk_radius:g} rad/s of -{options.disk_center:g}")
-    if options.gain_bound:
-        asks.append(f"gain bound {options.gain_bound:g}")
-    if options.objective == "min_gain":
-        asks.append(f"gamma = {options.gamma:g}")
-    advice = _solver_failure_advice(options, model, data) if status.startswith("solver_error") else (
-        "Relax the pole region (smaller decay rate, larger disk) or the gain bound, or narrow the spectrum region")
-    return (f"no gains found for the {region.describe()} with " + ", ".join(asks)
-            + f" ({options.solver} status: {status}). " + advice)
+    """Why no gains were returned, and what to change: the requirements that conflict, or (mu) rescale."""
+    head = (f"no gains found for the {region.describe()} with " + ", ".join(_requirements(options).values())
+            + f" ({options.solver} status: {status}). ")
+    mu_note = _mu_scaling_note(options, model, data)
+    if status.startswith("solver_error") and mu_note:
+        return head + f"{options.solver} failed numerically, which does not show that no gains exist: " + mu_note
+    diagnosis = _diagnosis(data, region, options, certified=status == "infeasible")
+    if diagnosis:
+        return head + diagnosis
+    if status.startswith("solver_error"):
+        return head + (f"{options.solver} failed numerically, which does not show that no gains exist. "
+                       "Try the other solver, or rescale the model")
+    return head + ("Relax the pole region (smaller decay rate, larger disk) or the gain bound, or narrow the "
+                   "spectrum region")
 
 
-def _solver_failure_advice(options: DesignOptions, model: LinearModel, data: ErrorData) -> str:
-    """What a solver failure (no infeasibility certificate) means, naming mu when it scales the LMIs badly.
+def _unverified_message(status: str, verification: Verification, region: SpectrumRegion,
+                        options: DesignOptions, model: LinearModel, data: ErrorData) -> str:
+    """Why the solver's gains were refused, with the option values used and what they probably cause."""
+    message = (f"{options.solver} returned status '{status}', but the gains fail verification: "
+               + "; ".join(verification.failures) + f" (design options: {_options_text(options)})")
+    mu_note = _mu_scaling_note(options, model, data)
+    hint = mu_note or _diagnosis(data, region, options, certified=False)
+    return message + (". " + hint if hint else "")
+
+
+def _mu_scaling_note(options: DesignOptions, model: LinearModel, data: ErrorData) -> str:
+    """A sentence naming mu when it scales the LMIs badly, or "".
 
     A1 of eq. 16 grows like mu^2 ||F||^2 while the mu-free
     [[A, F], [0, 0]] it is similar to keeps the model's scale; when A1 is
     far larger, the SDP's data span many orders of magnitude and the solver
-    breaks down (``--mu 20`` and above on the paper's model). mu is a change
-    of coordinates, so a smaller one is the remedy.
+    breaks down or returns gains that fail verification (``--mu 20`` and
+    above on the paper's model). mu is a change of coordinates, so a smaller
+    one is the remedy.
     """
-    advice = f"{options.solver} failed numerically, which does not show that no gains exist"
     A_aug, _ = fault_augmented_pair(model)
     growth = float(np.linalg.norm(data.A1, 2)) / max(float(np.linalg.norm(A_aug, 2)), 1e-300)
-    if growth > _MU_SCALE_LIMIT:
-        return (advice + f": mu = {options.mu:g} makes ||A1|| (eq. 16, growing like mu^2 ||F||^2) "
-                f"{growth:.3g} times ||[[A, F], [0, 0]]||, too badly scaled for the SDP. Choose a smaller mu "
-                "(a change of coordinates, docs/design.md section 4)")
-    return advice + ". Try the other solver, or rescale the model"
+    if growth <= _MU_SCALE_LIMIT:
+        return ""
+    return (f"mu = {number(options.mu)} makes ||A1|| (eq. 16, growing like mu^2 ||F||^2) {number(growth, '.3g')} "
+            "times ||[[A, F], [0, 0]]||, too badly scaled for the SDP. Choose a smaller mu "
+            "(a change of coordinates, docs/design.md section 4)")
+
+
+def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, certified: bool) -> str:
+    """Which requirements cannot hold together, found by feasibility problems; "" when none is to blame.
+
+    An interior-point solver fails numerically near the edge of feasibility
+    instead of certifying infeasibility (the paper's model: decay rate 5
+    with gain bound 200, feasible up to about 4.9). Clarabel then solves the
+    problem without gamma (:class:`_Problem` with ``feasibility``) with all
+    requirements, and with each one dropped in turn: those whose drop makes
+    it feasible conflict. A conflicting decay rate is bisected for the
+    largest one found feasible with the rest unchanged. Only for objective
+    min_gamma (min_gain bisects its gain bound itself).
+    """
+    if options.objective != "min_gamma":
+        return ""
+    trial = options if options.solver == "CLARABEL" else replace(options, solver="CLARABEL", solver_options={})
+    if _feasible(data, region, trial):
+        return (f"{trial.solver} finds gains that meet these requirements (a feasibility problem without "
+                "gamma), so the failure is numerical, in the search for the smallest gamma. Try the other "
+                "solver, or rescale the model")
+    dropped = {"decay_rate": 0.0, "disk_radius": None, "gain_bound": None}
+    asks = _requirements(options)
+    conflicting = [name for name in asks if _feasible(data, region, replace(trial, **{name: dropped[name]}))]
+    if not conflicting:
+        return ""
+    verdict = f"infeasible ({trial.solver} certifies it)" if certified else "probably infeasible"
+    together = " and ".join(asks[name] for name in conflicting)
+    text = (f"The requirements are {verdict}: {together} are too demanding together, and {trial.solver} finds "
+            "gains when any one of them is dropped" if len(conflicting) > 1 else
+            f"The requirements are {verdict}: {together} is too demanding, and {trial.solver} finds gains "
+            "without it")
+    if "decay_rate" in conflicting:
+        text += (f"; with the rest unchanged it finds gains up to decay rate "
+                 f"{number(_largest_decay_rate(data, region, trial), '.3g')} 1/s")
+    return text + ". Relax one of them"
+
+
+def _feasible(data: ErrorData, region: SpectrumRegion, options: DesignOptions) -> bool:
+    """True when the solver finds (status 'optimal') a point meeting the pole region and gain bound."""
+    return _Problem(data, region.vertices, options, feasibility=True).solve() == "optimal"
+
+
+def _largest_decay_rate(data: ErrorData, region: SpectrumRegion, options: DesignOptions) -> float:
+    """The largest decay rate below ``options.decay_rate`` found feasible with the rest unchanged (bisection)."""
+    lo, hi = 0.0, options.decay_rate
+    while hi - lo > _DECAY_BISECTION_TOL * hi:
+        mid = 0.5 * (lo + hi)
+        if _feasible(data, region, replace(options, decay_rate=mid)):
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def centralized_design(model: LinearModel, topology: Topology, options: DesignOptions | None = None
