@@ -415,6 +415,26 @@ def test_an_actuator_failure_under_an_agent_that_is_no_index_is_refused():
         simple(actuator_failures={True: [ActuatorFailure("floating", onset=0.1)]})
 
 
+def test_two_failures_of_one_input_are_refused_and_of_two_inputs_kept():
+    """One lane holds one failure: a second on F1's input 0 would silently replace the first."""
+    from wingwatch.inputs import SignalInput
+    from wingwatch.presets import paper_model
+
+    with pytest.raises(ScenarioError, match=r"agent 1 has 2 actuator failures of input 0 \(loss_of_effectiveness "
+                                            r"from 3 s, hard_over from 8 s\): an input fails once in a run"):
+        simple(actuator_failures={1: [ActuatorFailure("loss_of_effectiveness", 3.0, effectiveness=0.3),
+                                      ActuatorFailure("hard_over", 8.0, value=5.0)]})
+    model = paper_model()
+    two_inputs = type(model)(model.A, np.hstack([model.B, model.B]), model.C, model.E, model.F)
+    gains = paper_gains()
+    sim = simple(estimator=IntermediateEstimator(two_inputs, gains), duration=2.0,
+                 control=SignalInput(lambda t: np.ones((t.size, 2))),
+                 actuator_failures={1: [ActuatorFailure("hard_over", 0.5, value=5.0, channel=0),
+                                        ActuatorFailure("loss_of_effectiveness", 1.0, effectiveness=0.3, channel=1)]})
+    u = sim.run().u.sel(agent="F1").values
+    np.testing.assert_allclose(u[15], [5.0, 0.3])  # t = 1.5 s: both act
+
+
 class _ShapedControl(ControlSource):
     """A user's control source whose inputs, all ones, have the shape ``shape(K, R, N, m)``."""
 

@@ -136,6 +136,7 @@ class ActuatorBank:
         for agent, items in failures.items():
             if not _is_index(agent, n_agents):
                 raise ScenarioError(f"actuator failure names agent {agent!r}; the formation has 0..{n_agents - 1}")
+            _check_one_per_input(agent, items)
             for failure in items:
                 if failure.channel >= n_inputs:
                     raise ScenarioError(f"actuator failure on input {failure.channel}; the model has {n_inputs}")
@@ -164,6 +165,19 @@ class ActuatorBank:
         for k in range(times.size):
             actuator_step(u_cmd[k].reshape(-1), times[k], *lanes, out[k].reshape(-1))
         return out
+
+
+def _check_one_per_input(agent: int, failures: list[ActuatorFailure]) -> None:
+    """Refuse two failures of one input of ``agent`` (ScenarioError naming both): a lane holds one failure, so the
+    later entry would replace the earlier one, which would never act although listed."""
+    by_channel: dict[int, list[ActuatorFailure]] = {}
+    for failure in failures:
+        by_channel.setdefault(failure.channel, []).append(failure)
+    for channel, same in by_channel.items():
+        if len(same) > 1:
+            listed = ", ".join(f"{f.kind} from {f.onset:g} s" for f in same)
+            raise ScenarioError(f"agent {agent} has {len(same)} actuator failures of input {channel} ({listed}): an "
+                                "input fails once in a run; keep one of them")
 
 
 @numba.njit(cache=True, nogil=True)
