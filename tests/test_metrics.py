@@ -172,8 +172,12 @@ def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depen
                                                err_msg=f"{name} run {r} agent {a} fault {c}")
     assert np.isnan(together["convergence_time"][3, 2, 1]) and np.isnan(together["convergence_time"][1, 0, 0])
     assert np.isnan(together["relative_mean_error_pct"][:, 1, 0]).all()
-    with pytest.raises(SimulationError, match="settling window starts at 45 s"):
-        fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0)
+    with pytest.raises(SimulationError, match=r"the settling window of agent F2 starts at 45 s \(its fault onset "
+                                              r"40 s \+ settle 5 s\), after the end of the run \(last record "
+                                              r"39.9 s\): lengthen the run, or lower settle"):
+        fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0, agents=["F1", "F2", "F3"])
+    with pytest.raises(SimulationError, match=r"agent 0 starts at 50 s \(settle = 50 s\)"):
+        fault_metrics_of_runs(t, f, f_hat, np.full(3, math.inf), settle=50.0)
 
 
 def test_an_agents_window_ends_when_it_leaves():

@@ -215,8 +215,13 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     reference = window_starts(onsets, 0.0)  # (N,) where the convergence time counts from
     start = window_starts(onsets, settle)
     if np.any(start > t[-1]):
-        late = float(start[start > t[-1]][0])
-        raise SimulationError(f"settling window starts at {seconds(late)}, after the end of the run")
+        first = int(np.flatnonzero(start > t[-1])[0])
+        agent = first if agents is None else agents[first]
+        cause = (f"its fault onset {seconds(onsets[first])} + settle {seconds(settle)}" if np.isfinite(onsets[first])
+                 else f"settle = {seconds(settle)}")
+        raise SimulationError(f"the settling window of agent {agent} starts at {seconds(float(start[first]))} "
+                              f"({cause}), after the end of the run (last record {seconds(float(t[-1]))}): "
+                              "lengthen the run, or lower settle")
     last = _last_records(t, ends, n_runs, n_agents)  # (R, N) the last record of each window, -1: none
     count = np.maximum(last + 1 - np.searchsorted(t, start)[None, :], 0)[..., None]  # (R, N, 1) records in it
     shape = (n_times, n_runs, n_agents, n_faults)
