@@ -736,3 +736,12 @@ def test_spectrum_region_refuses_malformed_fields_naming_them():
     poly = SpectrumRegion.covering_disks([2.0, 5.0], [2.5, 3.0])
     assert poly.vertices.real.min() >= 0.0 and poly.contains([0.0, 8.0, 2 + 2.4j])
     assert SpectrumRegion.from_dict(poly.to_dict()).contains(poly.vertices)
+
+
+def test_the_design_objects_repr_in_one_line(paper_design):
+    """The reprs name the verdict and numbers instead of dumping P and every mode (they were 13-15 kB)."""
+    gains, gamma, info = paper_design
+    for text in (repr(paper_design), repr(info), repr(info.verification)):
+        assert "\n" not in text and len(text) < 500
+    assert repr(paper_design).startswith(f"DesignResult(gamma={gamma:.6g}, region='interval [0, 4] of the eigenvalues")
+    assert f"hinf_norm={info.verification.hinf_norm:.6g}" in repr(info.verification)

@@ -89,6 +89,19 @@ def test_the_report_prints_the_graph_s_zero_eigenvalue_and_real_poles_without_ro
     assert "e-15" not in text and "+0.000j" not in text and "at 33.5 rad/s" in text
 
 
+def test_the_report_lists_a_repeated_eigenvalue_once_and_at_most_16_eigenvalues():
+    """A star of 8: eigenvalues 0, 1 (6 times), 8, so three lines; a ring of 40: 21 distinct eigenvalues
+    2 - 2 cos(2 pi k / 40), so 16 lines and the worst norm, which is the largest of the modes' norms."""
+    star = ErrorSystem(paper_estimator(), Topology.family("star", 8)).report()
+    assert [line.split(":")[0].strip() for line in star.splitlines() if "lambda" in line] == [
+        "lambda = 0", "lambda = 1 (6 modes)", "lambda = 8"]
+    ring = ErrorSystem(paper_estimator(), Topology.family("ring", 40))
+    text = ring.report()
+    assert sum("lambda =" in line and "poles" in line for line in text.splitlines()) == 16
+    worst = max(mode.hinf for mode in ring.modes())
+    assert f"... 5 more distinct eigenvalues; the largest |T_wef|_inf is {worst:.4g}" in text
+
+
 def test_hinf_norm_closed_form_second_order():
     # 1 / (s^2 + 2 zeta w s + w^2) peaks at 1 / (2 zeta sqrt(1 - zeta^2) w^2)
     w, zeta = 3.0, 0.1

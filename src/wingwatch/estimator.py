@@ -298,6 +298,12 @@ class ErrorSystem:
                 raise DesignError("Laplacian eigenvalues contain NaN or infinity")
             self.eigenvalues = values
 
+    def __repr__(self) -> str:
+        graph = "L + G" if self.pinned else "L"
+        source = f"the graph of {self.topology.n_agents} agents" if self.topology is not None else "given eigenvalues"
+        return (f"<ErrorSystem: {len(self.eigenvalues)} modes of size {self.estimator.A1.shape[0]}, eigenvalues of "
+                f"{graph} from {source}; report() for poles and norms>")
+
     def modes(self) -> list[ModeAnalysis]:
         """Poles and H-infinity norm from w to e_f of each graph mode."""
         est = self.estimator
@@ -429,15 +435,31 @@ class ErrorSystem:
         gains = [-est.Cf @ np.linalg.solve(est.mode_matrix(lam), est.E1) for lam in self.eigenvalues]
         return max(gains, key=lambda G: np.linalg.norm(G, 2)).real
 
+    #: Distinct modes :meth:`report` lists one per line; beyond, it says how many more and which is the worst.
+    REPORTED_MODES = 16
+
     def report(self) -> str:
-        """A readable multi-line summary: modes, poles, norms, degeneracies."""
+        """A readable multi-line summary: modes, poles, norms, degeneracies.
+
+        Modes of a repeated eigenvalue (a star's 1, a complete graph's N)
+        are one line with their count; at most :attr:`REPORTED_MODES` lines.
+        """
         lines = [f"error system: {len(self.eigenvalues)} modes of size {self.estimator.A1.shape[0]}"]
         graph_scale = float(np.max(np.abs(self.eigenvalues), initial=0.0))
+        distinct: dict[str, list] = {}
         for mode in self.modes():
+            distinct.setdefault(_complex_text(mode.eigenvalue, graph_scale, ".4g"), []).append(mode)
+        for eigenvalue, same in list(distinct.items())[:self.REPORTED_MODES]:
+            mode = same[0]
             pole_scale = float(np.max(np.abs(mode.poles), initial=0.0))
             poles = ", ".join(_complex_text(p, pole_scale, ".3f") for p in sorted(mode.poles, key=lambda z: z.real))
-            lines.append(f"  lambda = {_complex_text(mode.eigenvalue, graph_scale, '.4g')}: "
+            count = f" ({len(same)} modes)" if len(same) > 1 else ""
+            lines.append(f"  lambda = {eigenvalue}{count}: "
                          f"poles [{poles}], |T_wef|_inf = {mode.hinf:.4g} at {mode.peak_frequency:.3g} rad/s")
+        if len(distinct) > self.REPORTED_MODES:
+            worst_text, worst = max(((text, same[0]) for text, same in distinct.items()), key=lambda e: e[1].hinf)
+            lines.append(f"  ... {len(distinct) - self.REPORTED_MODES} more distinct eigenvalues; the largest "
+                         f"|T_wef|_inf is {worst.hinf:.4g}, at lambda = {worst_text}")
         lines.append(f"Hurwitz: {self.is_hurwitz()} (spectral abscissa {self.spectral_abscissa():.4g})")
         lines.extend(f"warning: {m}" for m in self.estimator.warnings_)
         return "\n".join(lines)

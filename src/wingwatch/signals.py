@@ -612,6 +612,9 @@ class DisturbanceModel:
             if part is not None and not 0 <= part.channel < n_disturbances:
                 raise ScenarioError(f"disturbance on channel {part.channel}; the model has {n_disturbances}")
 
+    def __repr__(self) -> str:
+        return f"DisturbanceModel({self.n_disturbances}, damage={self.damage!r}, wind={self.wind!r})"
+
     def reset(self, seed: int, run_indices: np.ndarray, n_agents: int) -> None:
         """Draw each run's random parameters and start its held samples at t = 0."""
         self.n_runs, self.n_agents = len(run_indices), n_agents

@@ -84,6 +84,11 @@ class DesignInfo:
     verification: Verification
     lmi_size: int
 
+    def __repr__(self) -> str:
+        """One line: solver, status, size and region (the fields hold P and the verification in full)."""
+        return (f"DesignInfo(solver={self.solver!r}, status={self.status!r}, n_solves={self.n_solves}, "
+                f"lmi_size={self.lmi_size}, region={self.region.describe()!r}, verification={self.verification!r})")
+
 
 @dataclass
 class DesignResult:
@@ -99,6 +104,12 @@ class DesignResult:
 
     def __iter__(self):
         return iter((self.gains, self.gamma, self.info))
+
+    def __repr__(self) -> str:
+        """One line: gamma, region and verdict (:meth:`report` for the whole design)."""
+        info = self.info
+        return (f"DesignResult(gamma={self.gamma:.6g}, region={info.region.describe()!r}, solver={info.solver!r}, "
+                f"status={info.status!r}, verified={info.verification.ok})")
 
     @property
     def certificate(self) -> Certificate:

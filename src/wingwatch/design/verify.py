@@ -124,6 +124,12 @@ class Verification:
     global_hinf_norm: float | None = None
     certificate: Certificate | None = field(default=None, repr=False)
 
+    def __repr__(self) -> str:
+        """One line: the verdict and its numbers (:meth:`report` gives every mode and gain norm)."""
+        gamma = "None" if self.gamma is None else f"{self.gamma:.6g}"
+        return (f"Verification(ok={self.ok}, hurwitz={self.hurwitz}, spectral_abscissa={self.spectral_abscissa:.6g}, "
+                f"hinf_norm={self.hinf_norm:.6g}, gamma={gamma}, checked={self.checked!r})")
+
     def report(self) -> str:
         """Readable multi-line summary."""
         lines = [f"verification: {'PASSED' if self.ok else 'FAILED'} ({self.checked})",
