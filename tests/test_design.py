@@ -378,7 +378,7 @@ def test_a_huge_mu_is_named_when_the_gains_fail_verification():
     A = np.array([[-1.0, 1.0, 0.0], [0.0, -2.0, 1.0], [0.5, 0.0, -3.0]])
     F = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
     model = LinearModel(A, np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]), np.array([[1.0, 0, 0], [0, 1.0, 1.0]]),
-                        np.array([[0.2], [0.1], [0.3]]), F)
+                        E=np.array([[0.2], [0.1], [0.3]]), F=F)
     mu = 1e6
     with pytest.raises((UnverifiedDesignError, InfeasibleDesignError)) as caught:
         synthesize_gains(model, Topology.family("star", 4), DesignOptions(mu=mu))

@@ -458,7 +458,7 @@ def test_a_name_given_to_two_channels_of_the_model_is_refused(names, labels, mes
     """Two states named X were accepted, and `run` failed drawing the figures (the results' state coordinate)."""
     base = paper_model()
     with pytest.raises(ModelError, match=rf"^{message}$"):
-        LinearModel(*(getattr(base, name) for name in "ABCEF"), **{names: labels})
+        LinearModel(**{name: getattr(base, name) for name in "ABCEF"}, **{names: labels})
 
 
 @pytest.mark.parametrize("names, given", [("state_names", "xyzw"), ("output_names", "abc")])
@@ -468,7 +468,7 @@ def test_the_model_s_names_given_as_one_string_are_refused_as_a_topology_s_label
     count = {"state_names": 4, "output_names": 3}[names]
     with pytest.raises(ModelError, match=rf"^{names} must be a sequence of {count} names, not the single string "
                                          rf"'{given}'$"):
-        LinearModel(*(getattr(base, name) for name in "ABCEF"), **{names: given})
+        LinearModel(**{name: getattr(base, name) for name in "ABCEF"}, **{names: given})
 
 
 def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_path):

@@ -46,6 +46,16 @@ def test_undetectable_model_reported_in_words():
     assert "unstable" in str(report)
 
 
+def test_e_and_f_are_keywords_only():
+    """Eq. 3 reads B u + F f + E d: with the paper's q = r = 1, E and F swapped positionally built another
+    model without an error."""
+    m = paper_model()
+    with pytest.raises(TypeError, match="positional"):
+        LinearModel(m.A, m.B, m.C, m.F, m.E)
+    named = LinearModel(m.A, m.B, m.C, F=m.F, E=m.E)
+    assert np.array_equal(named.E, m.E) and np.array_equal(named.F, m.F)
+
+
 def test_an_unobservable_mode_left_of_the_axis_only_by_rounding_is_not_detectable():
     """A pole at -1e-14 1/s is marginal (a time constant of 3 million years): not detectable."""
     from wingwatch.design.checks import unstable_unobservable_modes

@@ -425,7 +425,7 @@ def test_two_failures_of_one_input_are_refused_and_of_two_inputs_kept():
         simple(actuator_failures={1: [ActuatorFailure("loss_of_effectiveness", 3.0, effectiveness=0.3),
                                       ActuatorFailure("hard_over", 8.0, value=5.0)]})
     model = paper_model()
-    two_inputs = type(model)(model.A, np.hstack([model.B, model.B]), model.C, model.E, model.F)
+    two_inputs = type(model)(model.A, np.hstack([model.B, model.B]), model.C, E=model.E, F=model.F)
     gains = paper_gains()
     sim = simple(estimator=IntermediateEstimator(two_inputs, gains), duration=2.0,
                  control=SignalInput(lambda t: np.ones((t.size, 2))),

@@ -143,11 +143,13 @@ class LinearModel:
     C : array_like, shape (p, n)
         Output matrix.
     E : array_like, shape (n, r)
-        Disturbance input matrix (d: damage and wind, m/s in the paper).
+        Disturbance input matrix (d: damage and wind, m/s in the paper); keyword only.
     F : array_like, shape (n, q)
-        Fault input matrix (f: actuator fault).
+        Fault input matrix (f: actuator fault); keyword only, as E: eq. 3
+        reads B u + F f + E d, and with as many faults as disturbances E and
+        F given in the wrong order would build another model without error.
     state_names, output_names : sequence of str, optional
-        Labels used in results files and figures.
+        Labels used in results files and figures; keyword only.
 
     Examples
     --------
@@ -162,10 +164,10 @@ class LinearModel:
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
-    E: np.ndarray
-    F: np.ndarray
-    state_names: tuple[str, ...] = ()
-    output_names: tuple[str, ...] = ()
+    E: np.ndarray = field(kw_only=True)  # keywords only: with r = q (the paper's model) swapped positional
+    F: np.ndarray = field(kw_only=True)  # E and F would build another model without an error
+    state_names: tuple[str, ...] = field(default=(), kw_only=True)
+    output_names: tuple[str, ...] = field(default=(), kw_only=True)
 
     def __post_init__(self) -> None:
         A = as_matrix(self.A, "A")

@@ -182,8 +182,8 @@ class ModelSection(Section):
             paper = paper_model()
             if not names:
                 return paper
-            return LinearModel(paper.A, paper.B, paper.C, paper.E, paper.F, state_names=names)
-        return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
+            return LinearModel(paper.A, paper.B, paper.C, E=paper.E, F=paper.F, state_names=names)
+        return LinearModel(self.A, self.B, self.C, E=self.E, F=self.F, state_names=names)
 
 
 class TopologySection(Section):
