@@ -175,10 +175,10 @@ def test_a_health_period_longer_than_the_run_is_refused(health):
     """Refused whatever the window: with the default window of 2 s and a period of 500 s (multi_fault, a run of
     200 s) the window was blamed, for being no whole number of periods."""
     data = _data(simulation={"duration": 1.0}, health=health, faults=[])
-    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health: period \(2 s\) is longer than the run "
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health\.period: 2 s is longer than the run "
                                             r"\(simulation\.duration = 1 s\): the monitor .* would never evaluate"):
         parse_scenario(data)
-    with pytest.raises(ScenarioError, match=r"health: period \(500 s\) is longer than the run \(simulation\.duration "
+    with pytest.raises(ScenarioError, match=r"health\.period: 500 s is longer than the run \(simulation\.duration "
                                             r"= 200 s\)"):
         parse_scenario(_data("multi_fault", health={"period": 500.0, "accommodate": True}))
     data["health"]["enabled"] = False  # a monitor switched off never evaluates anyway
@@ -278,17 +278,17 @@ def test_a_sinusoid_at_or_above_the_nyquist_rate_of_the_step_is_warned_of():
 
 @pytest.mark.parametrize("where, edit, message", [
     ("damage", lambda d: d["disturbances"]["damage"].update(shared="yes"),
-     r"disturbances\.damage: shared = 'yes': a switch takes true or false"),
+     r"disturbances\.damage\.shared: got 'yes'; a switch takes true or false"),
     ("damage", lambda d: d["disturbances"]["damage"].update(enabled=1),
-     r"disturbances\.damage: enabled = 1: a switch takes true or false"),
+     r"disturbances\.damage\.enabled: got 1; a switch takes true or false"),
     ("faults", lambda d: d["faults"][0].update(enabled="false"),
-     r"faults\[0\]: enabled = 'false': a switch takes true or false"),
-    ("health", lambda d: d.update(health={"accommodate": 1}), r"health: accommodate = 1: a switch"),
+     r"faults\[0\]\.enabled: got 'false'; a switch takes true or false"),
+    ("health", lambda d: d.update(health={"accommodate": 1}), r"health\.accommodate: got 1; a switch"),
     ("comms", lambda d: d.update(communication_failures=[{"agent": "F1", "kind": "receiver", "start": 1.0,
                                                           "leave": 0}]),
-     r"communication_failures\[0\]: leave = 0: a switch takes true or false"),
+     r"communication_failures\[0\]\.leave: got 0; a switch takes true or false"),
     ("flight", lambda d: d.update(flight={"leader_path": {"kind": "turn", "loop": "no"}}),
-     r"flight\.leader_path: loop = 'no': a switch takes true or false"),
+     r"flight\.leader_path\.loop: got 'no'; a switch takes true or false"),
 ])
 def test_switches_take_only_true_or_false(where, edit, message):
     data = _data()
@@ -377,7 +377,7 @@ def test_a_number_in_quotes_is_refused_where_only_a_number_is_wanted(section, ke
     """Lax validation read "30" as 30; a campaign file refuses it, so does a scenario now."""
     data = load_scenario("paper_no_wind").model_dump()
     data[section][key] = text
-    with pytest.raises(ScenarioError, match=rf"{section}: {key} = '{text}': a number in quotes; write it without"):
+    with pytest.raises(ScenarioError, match=rf"{section}\.{key}: '{text}' is a number in quotes; write it without"):
         parse_scenario(data)
 
 
@@ -535,3 +535,23 @@ def test_a_window_outside_the_run_names_the_run_s_times_without_float_noise():
 def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, message):
     with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}$"):
         Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1), **grid)
+
+
+# 10. errors name the file and the key as the user wrote it -------------------------------------------------
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"seed": "3"}, "seed: '3' is a number in quotes; write it without them"),
+    ({"simulation": {"duration": "10"}}, "simulation.duration: '10' is a number in quotes; write it without them"),
+    ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: Extra inputs are not permitted (seed is a "
+                                                     "top-level key: top-level keys must come before the first [table])"),
+    ({"control": {"source": "flight"}, "flight": {"name": "x"}}, "flight.name: Extra inputs are not permitted (name "
+                                                                 "is a top-level key: top-level keys must come "
+                                                                 "before the first [table])"),
+    ({"colour": "red"}, "colour: Extra inputs are not permitted"),
+])
+def test_errors_are_located_by_the_dotted_key(data, message):
+    """`seed = "3"` was located at `(file)`, a quoted number at `simulation: duration = '10'`; a key written after
+    a [table] header, which TOML puts in that table, is told where top-level keys go."""
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}$"):
+        parse_scenario(data)

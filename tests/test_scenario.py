@@ -88,13 +88,13 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["disturbances"]["damage"].update(scale=np.inf), r"disturbances\.damage\.scale: .* finite number"),
     (lambda d: d["health"].update(window=np.inf), r"health\.window: Input should be a finite number"),
     (lambda d: d["health"].update(disturbance_bound=np.inf), r"health\.disturbance_bound: Input should be a finite number or Input should be 'auto'$"),
-    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]: agent = true: a boolean where a number or a name"),
-    (lambda d: d["health"].update(confirm=True), r"health: confirm = true: a boolean where a number or a name"),
-    (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]: amplitude = false: a boolean where a number"),
-    (lambda d: d["flight"].update(png_gain=True), r"flight: png_gain = true: a boolean where a number or a name"),
-    (lambda d: d["health"].update(window=0.05), r"health: window \(0\.05 s\) must be a whole number >= 1 of "
-                                                 r"evaluation periods \(0\.1 s\)"),
-    (lambda d: d["health"].update(window=2.05), r"health: window \(2\.05 s\) must be a whole number"),
+    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]\.agent: true is a boolean where a number or a name"),
+    (lambda d: d["health"].update(confirm=True), r"health\.confirm: true is a boolean where a number or a name"),
+    (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]\.amplitude: false is a boolean where a number"),
+    (lambda d: d["flight"].update(png_gain=True), r"flight\.png_gain: true is a boolean where a number or a name"),
+    (lambda d: d["health"].update(window=0.05), r"health\.window: 0\.05 s must be a whole number >= 1 of "
+                                                 r"evaluation periods \(health\.period = 0\.1 s\)"),
+    (lambda d: d["health"].update(window=2.05), r"health\.window: 2\.05 s must be a whole number"),
 
     (lambda d: d.update(seed=10 ** 23), r"seed: Input should be less than 9223372036854775808"),
     (lambda d: d["model"].update(preset=None, A=[[0.0, 1.0], [0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]],

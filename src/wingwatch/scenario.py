@@ -37,7 +37,7 @@ from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommod
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
-from wingwatch.sections import Section
+from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
 from wingwatch.simulate import Simulation, check_step_count
@@ -125,6 +125,12 @@ def _setting(value) -> str:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return f"{value:g}"
     return repr(value)
+
+
+def _whole_multiple(period: float, step: float) -> bool:
+    """Whether ``period`` is a whole number >= 1 of ``step`` (to 1e-6 of a step, as the simulation's own checks)."""
+    ratio = period / step
+    return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6
 
 
 Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
@@ -475,13 +481,13 @@ class HealthSection(Section):
         run's is invalid) or a switched-off monitor skips the period.
         """
         if self.enabled and duration is not None and self.period > duration:
-            raise ValueError(f"period ({self.period:g} s) is longer than the run (simulation.duration = "
-                             f"{duration:g} s): the monitor evaluates every period from t = period on, so it would "
-                             "never evaluate and the health timeline would be empty; shorten the period")
-        periods = self.evaluation_window / self.period
-        if self.threshold != "peak" and (periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6):
-            raise ValueError(f"window ({self.evaluation_window:g} s) must be a whole number >= 1 of evaluation "
-                             f"periods ({self.period:g} s): J is the RMS of the last window / period evaluations")
+            raise setting_error("period", f"{self.period:g} s is longer than the run (simulation.duration = "
+                                f"{duration:g} s): the monitor evaluates every period from t = period on, so it "
+                                "would never evaluate and the health timeline would be empty; shorten the period")
+        if self.threshold != "peak" and not _whole_multiple(self.evaluation_window, self.period):
+            raise setting_error("window", f"{self.evaluation_window:g} s must be a whole number >= 1 of evaluation "
+                                f"periods (health.period = {self.period:g} s): J is the RMS of the last window / "
+                                "period evaluations")
 
     @property
     def evaluation_window(self) -> float:
@@ -975,33 +981,56 @@ def _validated(where: str, model_type, data):
     try:
         return model_type.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, prefix=where)) from None
+        raise ScenarioError(_format_validation(exc, prefix=where, top_level_keys=_top_level_keys())) from None
 
 
 #: Names pydantic gives the members of a union in an error's location; they are not fields.
 _UNION_MEMBERS = {"int", "str", "float", "bool", "list", "dict", "none"}
 
+#: What an extra key inside a table that is a top-level key is told: TOML puts every key after a [table]
+#: header into that table.
+TOP_LEVEL_HINT = "top-level keys must come before the first [table]"
 
-def _format_validation(exc: ValidationError, prefix: str = "") -> str:
+
+def _top_level_keys() -> set[str]:
+    """The keys a scenario file gives at its top level (``name``, ``seed``, ``initial_state``, the tables)."""
+    return {name for name, field in Scenario.model_fields.items() if not field.exclude}
+
+
+def _error_location(error: dict, prefix: str) -> list[str]:
+    """The dotted path of a pydantic error's location, as parts (``faults[1]``, ``amplitude``).
+
+    The setting of a :func:`~wingwatch.sections.setting_error` ends it.
+    """
+    parts = [prefix] if prefix else []
+    for loc in error["loc"]:
+        tag = str(loc)
+        if isinstance(loc, int):
+            parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
+        elif (tag in ("step", "exponential", "sinusoid") or tag.startswith("function-") or "[" in tag
+              or tag in _UNION_MEMBERS):
+            continue
+        else:
+            parts.append(tag)
+    if error["type"] == SETTING_ERROR:
+        parts.append(error["ctx"]["setting"])
+    return parts
+
+
+def _format_validation(exc: ValidationError, prefix: str = "", top_level_keys=frozenset()) -> str:
     """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong.
 
     The alternatives of a union (``agent``: an index or a label) are told
-    on one line, joined by "or".
+    on one line, joined by "or". An extra key inside a table that is one of
+    ``top_level_keys`` is told :data:`TOP_LEVEL_HINT`.
     """
     messages: dict[str, list[str]] = {}
     for error in exc.errors():
-        parts = [prefix] if prefix else []
-        for loc in error["loc"]:
-            tag = str(loc)
-            if isinstance(loc, int):
-                parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
-            elif (tag in ("step", "exponential", "sinusoid") or tag.startswith("function-") or "[" in tag
-                  or tag in _UNION_MEMBERS):
-                continue
-            else:
-                parts.append(tag)
-        field = ".".join(parts) or "(file)"
-        messages.setdefault(field, []).append(error["msg"].removeprefix("Value error, "))
+        parts = _error_location(error, prefix)
+        text = error["msg"].removeprefix("Value error, ")
+        if error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys:
+            text += f" ({parts[-1]} is a top-level key: {TOP_LEVEL_HINT})"
+        messages.setdefault(".".join(parts) or "(file)", []).append(text)
     lines = [f"{field}: {' or '.join(dict.fromkeys(texts))}" for field, texts in messages.items()]
     return "invalid scenario:\n  " + "\n  ".join(lines)
 
@@ -1011,7 +1040,7 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc)) from None
+        raise ScenarioError(_format_validation(exc, top_level_keys=_top_level_keys())) from None
     if scenario.flight is not None:  # checked whatever the control source, so that a misspelt key is never ignored
         from wingwatch.flight.config import FlightConfig
 

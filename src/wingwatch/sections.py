@@ -7,7 +7,8 @@ Conversely a switch (a field that holds only true or false) takes only
 ``true``/``false``: lax mode would read ``shared = "yes"`` or
 ``enabled = 1`` as true. And a number in quotes (``duration = "30"``),
 which lax mode reads as the number, is refused where only a number is
-wanted: a campaign file refuses it too.
+wanted: a campaign file refuses it too. Each such error is located at the
+setting (:func:`setting_error`): ``simulation.duration: ...``.
 """
 
 from __future__ import annotations
@@ -18,8 +19,31 @@ from typing import Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, model_validator
+from pydantic_core import PydanticCustomError
 
-__all__ = ["Section"]
+__all__ = ["Section", "setting_error", "SETTING_ERROR"]
+
+#: The pydantic error type of :func:`setting_error`.
+SETTING_ERROR = "wingwatch_setting"
+
+
+def setting_error(setting: str, message: str) -> PydanticCustomError:
+    """A validation error of the setting ``setting`` of the table being validated, to raise in a validator.
+
+    A validator of a table (or one of a field that checks another field)
+    is located by pydantic at the table: the error carries the setting,
+    and the scenario's messages locate it there (``health.period: ...``,
+    :func:`wingwatch.scenario._format_validation`). A ValueError, as
+    pydantic's own errors.
+
+    Parameters
+    ----------
+    setting : str
+        The key inside the table, as the user writes it (``period``).
+    message : str
+        What is wrong with it, without the key.
+    """
+    return PydanticCustomError(SETTING_ERROR, "{message}", {"setting": setting, "message": message})
 
 
 def _admits_bool(annotation) -> bool:
@@ -84,9 +108,9 @@ class Section(BaseModel):
                 if field is None:
                     continue
                 if isinstance(value, bool) and not _admits_bool(field.annotation):
-                    raise ValueError(f"{name} = {str(value).lower()}: a boolean where a number or a name is wanted")
+                    raise setting_error(name, f"{str(value).lower()} is a boolean where a number or a name is wanted")
                 if _only_bool(field.annotation) and not (_is_bool(value) or value is None):
-                    raise ValueError(f"{name} = {value!r}: a switch takes true or false (without quotes)")
+                    raise setting_error(name, f"got {value!r}; a switch takes true or false (without quotes)")
                 if isinstance(value, str) and _reads_as_number(value) and not _admits_str(field.annotation):
-                    raise ValueError(f"{name} = {value!r}: a number in quotes; write it without them")
+                    raise setting_error(name, f"{value!r} is a number in quotes; write it without them")
         return data
