@@ -540,6 +540,62 @@ def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, messag
 # 10. errors name the file and the key as the user wrote it -------------------------------------------------
 
 
+@pytest.mark.parametrize("topology, message", [
+    ({"n_agents": 4, "edges": [[0, 1], [2, 3]]}, "topology.edges: agents F2, F3 are not connected to the leader L"),
+    ({"n_agents": 4, "edges": []}, "topology.edges: agents F1, F2, F3 are not connected to the leader L"),
+    ({"n_agents": 3, "edges": [[1, 0], [1, 2]], "directed": True},
+     "topology.edges: agents F2 are not reachable from the leader L"),
+    ({"n_agents": 3, "edges": [[0, 1], [0, 2]], "directed": True},
+     "topology.edges: agents F1, F2 are not reachable from the leader L"),
+    ({"adjacency": [[0, 1, 0], [1, 0, 0], [0, 0, 0]]}, "topology.adjacency: agents F2 are not connected"),
+])
+def test_a_graph_the_leader_does_not_reach_is_refused_under_the_key_that_gives_it(topology, message):
+    """It was filed under `simulation:`, found when the Simulation was built."""
+    scenario = parse_scenario(_data(topology=topology, faults=[], communication_failures=[]))
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}"):
+        scenario.build_topology()
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"initial_state": [1.0, 2.0]}, "initial_state: must be 4 numbers (a state of the model, the same for every "
+                                    "UAV) or 4 rows of 4 (one state per UAV); got 2 numbers"),
+    ({"initial_state": [[0.0] * 4] * 4, "topology": {"family": "line", "n_agents": 3}},
+     "initial_state: must be 4 numbers (a state of the model, the same for every UAV) or 3 rows of 4 (one state per "
+     "UAV); got 4 rows of 4"),
+    ({"initial_state": [[0.0] * 4] * 4, "model": SMALL_MODEL, "estimator": {"gains": "design"}},
+     "initial_state: must be 2 numbers (a state of the model, the same for every UAV) or 4 rows of 2"),
+])
+def test_an_initial_state_of_the_wrong_shape_is_refused_when_the_file_is_read(changes, message):
+    """It was found when the Simulation was built: `simulation: initial_state must have shape (4,) or (4, 4)`."""
+    data = _data(**changes)
+    data.pop("flight")
+    data["control"] = {"source": "zero"}
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}"):
+        parse_scenario(data)
+
+
+def test_an_initial_state_of_either_right_shape_is_accepted():
+    assert parse_scenario(_data(initial_state=[1.0, 0.0, 0.0, 0.0])).build().initial_state.shape == (4, 4)
+    assert parse_scenario(_data(initial_state=[[1.0, 0.0, 0.0, 0.0]] * 4)).build().initial_state.shape == (4, 4)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"health": {"period": 0.015, "window": 0.03}}, "health.period: 0.015 s must be a whole number >= 1 of steps of "
+                                                    "simulation.dt = 0.01 s"),
+    ({"health": {"period": 0.005}}, "health.period: 0.005 s must be a whole number >= 1 of steps"),
+    ({"health": {}, "simulation": {"duration": 3.0, "dt": 0.03, "record_dt": 0.3}},
+     "health.period: 0.1 s (the default) must be a whole number >= 1 of steps of simulation.dt = 0.03 s"),
+    ({"health": None, "collisions": {}, "simulation": {"duration": 3.0, "dt": 0.03, "record_dt": 0.3}},
+     "collisions: the collision supervisor's period, 0.1 s without a health monitor, must be a whole number"),
+])
+def test_a_supervisor_period_between_steps_is_refused_naming_health_period(changes, message):
+    """It was `simulation: supervisor_period 0.015 s must be a multiple of dt 0.01 s`, an internal name."""
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}"):
+        parse_scenario(_data(**changes))
+    unsupervised = {**changes, "health": {**(changes["health"] or {}), "enabled": False}, "collisions": None}
+    assert parse_scenario(_data(**unsupervised)).supervisor_period is None  # no supervisor: no period to check
+
+
 @pytest.mark.parametrize("data, message", [
     ({"seed": "3"}, "seed: '3' is a number in quotes; write it without them"),
     ({"simulation": {"duration": "10"}}, "simulation.duration: '10' is a number in quotes; write it without them"),

@@ -113,7 +113,7 @@ def test_validation_errors_name_the_field(edit, message):
     (lambda d: d["disturbances"]["wind"].update(t1=500.0), r"disturbances\.wind: wind times need 0 <= t0 < t1 < t2"),
     (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
     (lambda d: d.update(topology={"n_agents": 4, "edges": [[0, 1], [2, 3]]}),
-     r"simulation: agents F2, F3 are not connected to the leader"),
+     r"^topology\.edges: agents F2, F3 are not connected to the leader L"),
 ])
 def test_build_errors_name_the_field(edit, message):
     data = _paper_data()

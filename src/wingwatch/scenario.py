@@ -30,7 +30,8 @@ from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, Actua
                                  unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import DesignError, ScenarioError, WingwatchError, WingwatchWarning, caller_stacklevel
+from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
+                              caller_stacklevel)
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
                               uncancellable_fault_fraction)
@@ -181,6 +182,11 @@ class ModelSection(Section):
             raise ValueError(f"give either preset or matrices, not both (found preset and {', '.join(given)})")
         return self
 
+    @property
+    def n_states(self) -> int:
+        """The number of states of each UAV's model, read from A or from the preset without building the model."""
+        return paper_model().n_states if self.A is None else len(self.A)
+
     def build(self) -> LinearModel:
         """The preset's model (its state names replaced by ``state_names`` if given), or the matrices'."""
         names = tuple(self.state_names or ())
@@ -190,6 +196,10 @@ class ModelSection(Section):
                 return paper
             return LinearModel(paper.A, paper.B, paper.C, paper.E, paper.F, state_names=names)
         return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
+
+
+#: The topology presets: name -> constructor.
+TOPOLOGY_PRESETS = {"paper_both_way": Topology.paper_both_way, "paper_fig4": Topology.paper_fig4}
 
 
 class TopologySection(Section):
@@ -222,21 +232,39 @@ class TopologySection(Section):
             raise ValueError("the generated families are undirected; give edges for a directed graph")
         return self
 
+    @property
+    def source(self) -> str:
+        """The key that gives the graph: ``family``, ``edges``, ``adjacency`` or ``preset`` (also the default)."""
+        return next((name for name in ("family", "edges", "adjacency") if getattr(self, name) is not None), "preset")
+
+    @property
+    def agent_count(self) -> int:
+        """The number of UAVs the section gives, read without building the graph."""
+        if self.n_agents is not None:
+            return self.n_agents
+        if self.adjacency is not None:
+            return len(self.adjacency)
+        return TOPOLOGY_PRESETS[self.preset or "paper_both_way"]().n_agents
+
     def build(self) -> Topology:
+        """The graph, labelled; refused (ScenarioError naming ``edges`` or ``adjacency``) if the leader's
+        information does not reach every UAV."""
         labels = tuple(self.labels or ())
         if self.family is not None:
             topo = Topology.family(self.family, self.n_agents, self.mean_degree, self.graph_seed)
-        elif self.preset == "paper_fig4":
-            topo = Topology.paper_fig4()
         elif self.edges is not None:
             topo = Topology.from_edges(self.n_agents, self.edges, directed=self.directed)
         elif self.adjacency is not None:
             topo = Topology(self.adjacency, directed=self.directed)
         else:
-            topo = Topology.paper_both_way()
+            topo = TOPOLOGY_PRESETS[self.preset or "paper_both_way"]()
         if labels:
             topo = Topology(topo.adjacency_sparse, topo.directed, topo.pinning, labels)
-        return topo
+        try:
+            return topo.require_connected()
+        except TopologyError as exc:
+            raise ScenarioError(f"topology.{self.source}: {exc}: every UAV needs an information path from the "
+                                "leader") from None
 
 
 #: The estimator's weights where a scenario gives none (Table 2).
@@ -446,6 +474,9 @@ class ReconfigurationSection(Section):
 DEFAULT_WINDOW = 2.0
 DEFAULT_CALIBRATION_RUNS = 4
 
+#: The period (s) of the supervisors when no health monitor sets it (the collision supervisor alone).
+DEFAULT_SUPERVISOR_PERIOD = 0.1
+
 
 class HealthSection(Section):
     """The health monitor: detection threshold, evaluation, accommodation."""
@@ -567,6 +598,35 @@ class Scenario(Section):
             health.check_period(None if simulation is None else simulation.duration)
         return health
 
+    @model_validator(mode="after")
+    def _supervised_on_the_time_grid(self):
+        """Refuse a supervisor period (``health.period``) that is no whole number of steps ``simulation.dt``.
+
+        The supervisors (health monitor, collision supervisor) are called at
+        steps of the run: a period between steps was refused when the
+        simulation was built, as its internal ``supervisor_period``.
+        """
+        supervised = self.supervisor_period is not None
+        if supervised and not _whole_multiple(self.supervisor_period, self.simulation.dt):
+            monitored = self.health is not None and self.health.enabled
+            given = "" if monitored and "period" in self.health.model_fields_set else " (the default)"
+            key = "health.period" if monitored else "collisions"
+            what = f"{self.supervisor_period:g} s{given}" if monitored else (
+                f"the collision supervisor's period, {self.supervisor_period:g} s without a health monitor,")
+            raise setting_error(key, f"{what} must be a whole number >= 1 of steps of simulation.dt = "
+                                f"{self.simulation.dt:g} s: the supervisors are called at steps of the run")
+        return self
+
+    @property
+    def supervisor_period(self) -> float | None:
+        """The period (s) of the supervisors: ``health.period``, else :data:`DEFAULT_SUPERVISOR_PERIOD`; None
+        when neither a health monitor nor a collision supervisor is switched on."""
+        if self.health is not None and self.health.enabled:
+            return self.health.period
+        if self.collisions is not None and self.collisions.enabled:
+            return DEFAULT_SUPERVISOR_PERIOD
+        return None
+
     @field_validator("initial_state", mode="before")
     @classmethod
     def _state(cls, value):
@@ -582,6 +642,21 @@ class Scenario(Section):
             raise ValueError(f"must be a list or a list of lists, got {state.ndim} levels of lists")
         if not np.all(np.isfinite(state)):
             raise ValueError("must be finite; it holds NaN or infinity")
+        return value
+
+    @field_validator("initial_state")
+    @classmethod
+    def _state_of_every_uav(cls, value, info):
+        """The state's shape against the model's states and the graph's UAVs (validated before it)."""
+        model, topology = info.data.get("model"), info.data.get("topology")
+        if value is None or model is None or topology is None:
+            return value
+        n_states, n_agents = model.n_states, topology.agent_count
+        shape = np.shape(value)
+        if shape not in ((n_states,), (n_agents, n_states)):
+            got = f"{shape[0]} numbers" if len(shape) == 1 else f"{shape[0]} rows of {shape[1]}"
+            raise ValueError(f"must be {n_states} numbers (a state of the model, the same for every UAV) or "
+                             f"{n_agents} rows of {n_states} (one state per UAV); got {got}")
         return value
 
     # built objects ------------------------------------------------------
@@ -803,7 +878,7 @@ class Scenario(Section):
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
         supervisors = self.build_supervisors(estimator, topology, disturbances)
-        period = self.health.period if self.health is not None and self.health.enabled else 0.1
+        period = self.supervisor_period or DEFAULT_SUPERVISOR_PERIOD
         sim = self.simulation
         return _named("simulation", lambda: Simulation(
             estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
