@@ -466,8 +466,8 @@ def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_p
     path.write_text(builtin_scenario_path("multi_fault").read_text().replace(
         'state_names = ["X", "Y"', 'state_names = ["X", "X"'))
     result = runner.invoke(app, ["check", str(path)])
-    assert result.exit_code == 2 and "error: model: state_names must be unique; 'X' names several states" in _said(
-        result), result.output
+    assert result.exit_code == 2 and f"error: {path}: model: state_names must be unique; 'X' names several states" in (
+        _said(result)), result.output
 
 
 def test_state_names_given_with_the_paper_preset_name_its_states():
@@ -513,7 +513,7 @@ def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
         'agent = "F1"\nkind = "step"', 'agent = "F9"\nkind = "step"\nenabled = false'))
     result = runner.invoke(app, ["check", str(path)])
     assert result.exit_code == 2, result.output
-    assert "error: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
+    assert f"error: {path}: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
 
 
 # 9. times in messages ---------------------------------------------------------------------------------
@@ -538,8 +538,6 @@ def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, messag
 
 
 # 10. errors name the file and the key as the user wrote it -------------------------------------------------
-
-
 @pytest.mark.parametrize("topology, message", [
     ({"n_agents": 4, "edges": [[0, 1], [2, 3]]}, "topology.edges: agents F2, F3 are not connected to the leader L"),
     ({"n_agents": 4, "edges": []}, "topology.edges: agents F1, F2, F3 are not connected to the leader L"),
@@ -594,6 +592,59 @@ def test_a_supervisor_period_between_steps_is_refused_naming_health_period(chang
         parse_scenario(_data(**changes))
     unsupervised = {**changes, "health": {**(changes["health"] or {}), "enabled": False}, "collisions": None}
     assert parse_scenario(_data(**unsupervised)).supervisor_period is None  # no supervisor: no period to check
+
+
+def _file(tmp_path, text: str, name: str = "s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("text, message", [
+    ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: Extra inputs are not "
+                                                  "permitted"),
+    ('[simulation]\nduration = 20.0\n[topology]\nn_agents = 4\nedges = [[0, 1], [2, 3]]\n',
+     "topology.edges: agents F2, F3 are not connected to the leader L"),
+    ('initial_state = [1.0, 2.0]\n[simulation]\nduration = 20.0\n', "invalid scenario: initial_state: must be 4"),
+    ('[simulation]\nduration = 20.0\n[health]\nperiod = 0.015\nwindow = 0.03\n', "invalid scenario: health.period:"),
+])
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_check_and_run_name_the_file_before_the_key(tmp_path, monkeypatch, command, text, message):
+    """Only a TOML syntax error named the file; `invalid scenario: simulation.duraton: ...` did not."""
+    monkeypatch.chdir(tmp_path)
+    _file(tmp_path, text, "typo_key.toml")
+    result = runner.invoke(app, [command, "typo_key.toml", "--out", "out"][:2 if command == "check" else 4])
+    assert result.exit_code == 2, result.output
+    assert _said(result).startswith(f"error: typo_key.toml: {message}"), result.output
+    assert "simulation: " not in result.output
+
+
+def test_load_scenario_names_the_file_as_given_and_a_built_in_by_name(tmp_path):
+    path = _file(tmp_path, 'seed = -1\n')
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(str(path))}: invalid scenario:\n  seed: Input should be"):
+        load_scenario(path)
+    from wingwatch.tomlfiles import file_label
+
+    assert file_label("paper_wind", "scenario", ["paper_wind"]) == "built-in scenario paper_wind"
+    assert load_scenario("paper_wind").source_file == "built-in scenario paper_wind"
+    assert load_scenario("paper_wind").with_overrides(seed=4).source_file == "built-in scenario paper_wind"
+    assert parse_scenario({}).source_file == ""  # not from a file: the errors name no file
+
+
+def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path, monkeypatch):
+    from wingwatch.campaign import load_campaign
+
+    monkeypatch.chdir(tmp_path)
+    _file(tmp_path, 'scenario = "paper_wind"\nruns = 1\n[sampling]\nruns = 3\n', "c.toml")
+    with pytest.raises(ScenarioError, match=r"^c\.toml: invalid campaign:\n  sampling\.runs: Extra inputs are not "
+                                            r"permitted \(runs is a top-level key: top-level keys must come before "
+                                            r"the first \[table\]\)"):
+        load_campaign("c.toml")
+    _file(tmp_path, '[simulation]\nduraton = 3.0\n', "base.toml")
+    _file(tmp_path, 'scenario = "base.toml"\nruns = 1\n', "c.toml")
+    with pytest.raises(ScenarioError, match=rf"^c\.toml: scenario: {re.escape(str(tmp_path / 'base.toml'))}: "
+                                            r"invalid scenario:\n  simulation\.duraton"):
+        load_campaign("c.toml")
 
 
 @pytest.mark.parametrize("data, message", [

@@ -27,6 +27,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from wingwatch.errors import BatchCouplingError, SimulationError, SimulationInterrupted, WingwatchError, seconds
+from wingwatch.tomlfiles import naming_file
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Fault estimation and health monitoring for leader-follower UAV formations.")
@@ -219,7 +220,8 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
 
     for name in ("results.nc", "metrics.json"):
         _check_writable(out_dir / name)
-    with _status(f"building {scenario.name} (model, graph, gains, threshold)", quiet):
+    building = f"building {scenario.name} (model, graph, gains, threshold)"
+    with _status(building, quiet), naming_file(scenario.source_file):
         simulation = scenario.build()
     runs = scenario.simulation.runs
     with _progress(f"{scenario.name}", quiet) as callback:
@@ -428,7 +430,8 @@ def run(
                                  "the streams (seed, r)), or run it as a campaign (wingwatch campaign run)")
         loaded = load_scenario(scenario)
         if seed is not None:
-            loaded = loaded.with_overrides(seed=seed)
+            with naming_file(loaded.source_file):
+                loaded = loaded.with_overrides(seed=seed)
         _run_one(loaded, out, quiet, figures)
 
 
@@ -551,7 +554,8 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
 
     with _user_errors():
         loaded = load_scenario(scenario)
-        simulation = loaded.build()
+        with naming_file(loaded.source_file):
+            simulation = loaded.build()
     model = simulation.estimator.model
     report.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
                  f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")

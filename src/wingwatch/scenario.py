@@ -43,7 +43,7 @@ from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, F
                                WindModel)
 from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
-from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
+from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
@@ -573,6 +573,7 @@ class Scenario(Section):
     collisions: CollisionSection | None = None
     source_text: str = Field("", exclude=True, repr=False)
     source_dir: str = Field(".", exclude=True, repr=False)
+    source_file: str = Field("", exclude=True, repr=False, description="the file's label in messages (file_label)")
 
     @field_validator("name")
     @classmethod
@@ -1013,7 +1014,8 @@ class Scenario(Section):
         rendering instead (:meth:`to_toml_comment`).
         """
         original = self.model_dump()
-        changed = parse_scenario({**original, **changes}, source_dir=self.source_dir)
+        changed = parse_scenario({**original, **changes}, source_dir=self.source_dir).model_copy(
+            update={"source_file": self.source_file})
         same = changed.model_dump() == original
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
 
@@ -1129,6 +1131,15 @@ def builtin_scenario_path(name: str) -> Path:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (or a built-in name)."""
+    """Read and validate a scenario TOML file (or a built-in name).
+
+    Its errors start with the file's path as given (``studies/typo.toml:
+    invalid scenario: ...``), or ``built-in scenario NAME``; the scenario
+    keeps that label (``source_file``) for the errors of building it
+    (``wingwatch check`` and ``run`` name the file for those too).
+    """
     data, text, resolved = read_toml(path, "scenario", BUILTIN_SCENARIOS, builtin_scenario_path)
-    return parse_scenario(data, source_text=text, source_dir=str(resolved.parent))
+    label = file_label(path, "scenario", BUILTIN_SCENARIOS)
+    with naming_file(label):
+        scenario = parse_scenario(data, source_text=text, source_dir=str(resolved.parent))
+    return scenario.model_copy(update={"source_file": label})

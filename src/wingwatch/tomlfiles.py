@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import tomllib
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable, Iterable
 
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ScenarioError, WingwatchError
 
-__all__ = ["read_toml", "packaged_names", "packaged_file"]
+__all__ = ["read_toml", "packaged_names", "packaged_file", "file_label", "naming_file"]
 
 
 def packaged_names(folder: str) -> tuple[str, ...]:
@@ -36,7 +37,7 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
     ``kind`` ("scenario", "campaign") names the file in error messages.
     """
     path = Path(path)
-    if not path.exists() and path.suffix == "" and builtin_path is not None and str(path) in set(builtin_names):
+    if builtin_path is not None and _builtin_name(path, builtin_names):
         path = builtin_path(str(path))
     try:
         text = path.read_text(encoding="utf-8")
@@ -49,3 +50,35 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path} is not valid TOML: {exc}") from None
     return data, text, path.resolve()
+
+
+def _builtin_name(path: str | Path, builtin_names: Iterable[str]) -> bool:
+    """Whether ``path`` names a built-in file: no such file, no suffix, and one of ``builtin_names``."""
+    path = Path(path)
+    return not path.exists() and path.suffix == "" and str(path) in set(builtin_names)
+
+
+def file_label(path: str | Path, kind: str, builtin_names: Iterable[str] = ()) -> str:
+    """How messages name an input file: its path as given, or ``built-in <kind> <name>`` for a shipped one.
+
+    Examples
+    --------
+    >>> file_label("studies/typo.toml", "scenario"), file_label("paper_wind", "scenario", ["paper_wind"])
+    ('studies/typo.toml', 'built-in scenario paper_wind')
+    """
+    return f"built-in {kind} {path}" if _builtin_name(path, builtin_names) else str(path)
+
+
+@contextmanager
+def naming_file(label: str):
+    """Start the message of a wingwatch error raised inside with ``label: `` (:func:`file_label`).
+
+    The error keeps its type (a DesignError stays one) and is not prefixed
+    twice; an empty label (a scenario not read from a file) changes nothing.
+    """
+    try:
+        yield
+    except WingwatchError as exc:
+        if label and not str(exc).startswith(f"{label}: "):
+            exc.args = (f"{label}: {exc}",)
+        raise

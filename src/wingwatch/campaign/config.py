@@ -28,7 +28,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from wingwatch.errors import ScenarioError
-from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
+from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
 from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
 from wingwatch.simulate import RESULT_VARIABLES
 
@@ -236,7 +236,8 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
     try:
         config = CampaignFile.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc).replace("invalid scenario:", "invalid campaign:", 1)) from None
+        raise ScenarioError(_format_validation(exc, top_level_keys=set(CampaignFile.model_fields))
+                            .replace("invalid scenario:", "invalid campaign:", 1)) from None
     scenario = _base_scenario(config.scenario, Path(source_dir))
     if config.seed is not None:
         scenario = scenario.with_overrides(seed=config.seed)
@@ -251,7 +252,5 @@ def builtin_campaign_path(name: str) -> Path:
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign TOML file (or a built-in name)."""
     data, text, resolved = read_toml(path, "campaign", BUILTIN_CAMPAIGNS, builtin_campaign_path)
-    try:
+    with naming_file(file_label(path, "campaign", BUILTIN_CAMPAIGNS)):
         return parse_campaign(data, source_text=text, source_dir=resolved.parent)
-    except ScenarioError as exc:
-        raise ScenarioError(f"{resolved}: {exc}") from None
