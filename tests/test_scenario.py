@@ -218,6 +218,42 @@ def test_bad_graph_definitions_are_refused(topology, message):
         parse_scenario(data)
 
 
+@pytest.mark.parametrize("topology, graph", [
+    ({"preset": "paper_fig4", "mean_degree": 3.0, "graph_seed": 5}, "the preset 'paper_fig4'"),
+    ({"family": "line", "n_agents": 5, "graph_seed": 5, "mean_degree": 4.0}, "family = 'line'"),
+    ({"n_agents": 4, "edges": [[0, 1], [1, 2], [2, 3]], "mean_degree": 3.0}, "given by edges"),
+])
+def test_the_random_family_s_settings_on_another_graph_are_warned_of(topology, graph):
+    """They were ignored without a word; warned of, not refused, so that a campaign can sweep the family."""
+    from wingwatch.scenario import UnusedSettingWarning
+
+    scenario = parse_scenario({"topology": topology})
+    with pytest.warns(UnusedSettingWarning) as caught:
+        scenario.build_topology()
+    given = [name for name in ("mean_degree", "graph_seed") if name in topology]
+    assert [str(w.message) for w in caught] == [f"topology.{name} (only family = 'random' reads it; this graph is "
+                                               f"{graph}) is not used" for name in given]
+
+
+def test_the_random_family_s_settings_are_not_warned_of_where_read_nor_after_an_override():
+    random = {"family": "random", "n_agents": 8, "mean_degree": 3.0, "graph_seed": 5}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parse_scenario({"topology": random}).build_topology()
+        load_scenario("paper_wind").with_overrides(seed=4).build_topology()  # the defaults are not given settings
+
+
+def test_directed_is_refused_on_a_preset_as_on_a_family():
+    """directed = true with a preset was ignored: the graph stayed undirected."""
+    with pytest.raises(ScenarioError, match=r"topology\.directed: true, but the presets \(eqs\. 28 and 20\) are "
+                                            r"undirected; give edges or adjacency for a directed graph"):
+        parse_scenario({"topology": {"preset": "paper_fig4", "directed": True}})
+    with pytest.raises(ScenarioError, match=r"topology\.directed: true, but the presets"):
+        parse_scenario({"topology": {"directed": True}})  # the default preset
+    with pytest.raises(ScenarioError, match=r"topology\.directed: true, but the generated families are undirected"):
+        parse_scenario({"topology": {"family": "line", "n_agents": 5, "directed": True}})
+
+
 def test_a_family_too_small_for_its_kind_names_the_field():
     data = _paper_data()
     data["faults"], data["topology"] = [], {"family": "ring", "n_agents": 2}

@@ -198,6 +198,9 @@ class ModelSection(Section):
         return LinearModel(self.A, self.B, self.C, self.E, self.F, state_names=names)
 
 
+#: The random family's mean degree where a scenario gives none.
+DEFAULT_MEAN_DEGREE = 6.0
+
 #: The topology presets: name -> constructor.
 TOPOLOGY_PRESETS = {"paper_both_way": Topology.paper_both_way, "paper_fig4": Topology.paper_fig4}
 
@@ -209,8 +212,9 @@ class TopologySection(Section):
         None, description="default 'paper_both_way' when no family, edges or adjacency are given")
     family: GraphFamily | None = Field(None, description="a graph generated for n_agents UAVs (Topology.family)")
     n_agents: int | None = Field(None, ge=1)
-    mean_degree: float = Field(6.0, gt=2, description="mean degree of the random family")
-    graph_seed: int = Field(0, ge=0, description="seed of the random family's chords")
+    mean_degree: float | None = Field(None, gt=2, description="mean degree of the random family, in [2, "
+                                      "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
+    graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
     edges: list[tuple[int, int]] | None = None
     adjacency: Matrix | None = None
     directed: bool = False
@@ -228,9 +232,24 @@ class TopologySection(Section):
             raise ValueError(f"{sources[0]} needs n_agents")
         if self.n_agents is not None and self.edges is None and self.family is None:
             raise ValueError("n_agents needs edges or family (the presets have 4 agents)")
-        if self.family is not None and self.directed:
-            raise ValueError("the generated families are undirected; give edges for a directed graph")
+        if self.source in ("family", "preset") and self.directed:
+            graphs = "the generated families" if self.family is not None else "the presets (eqs. 28 and 20)"
+            raise setting_error("directed", f"true, but {graphs} are undirected; give edges or adjacency for a "
+                                "directed graph")
         return self
+
+    def unused_settings(self) -> list[str]:
+        """The given settings of the random family that the graph does not read, each with why.
+
+        Not refused, so that a campaign can sweep ``family`` over a base
+        scenario that sets them.
+        """
+        if self.family == "random":
+            return []
+        graph = (f"family = {self.family!r}" if self.family is not None else f"given by {self.source}"
+                 if self.source != "preset" else f"the preset {self.preset or 'paper_both_way'!r}")
+        return [f"{name} (only family = 'random' reads it; this graph is {graph})"
+                for name in ("mean_degree", "graph_seed") if getattr(self, name) is not None]
 
     @property
     def source(self) -> str:
@@ -251,7 +270,9 @@ class TopologySection(Section):
         information does not reach every UAV."""
         labels = tuple(self.labels or ())
         if self.family is not None:
-            topo = Topology.family(self.family, self.n_agents, self.mean_degree, self.graph_seed)
+            topo = Topology.family(self.family, self.n_agents,
+                                   DEFAULT_MEAN_DEGREE if self.mean_degree is None else self.mean_degree,
+                                   self.graph_seed or 0)
         elif self.edges is not None:
             topo = Topology.from_edges(self.n_agents, self.edges, directed=self.directed)
         elif self.adjacency is not None:
@@ -666,7 +687,8 @@ class Scenario(Section):
         return _named("model", self.model.build)
 
     def build_topology(self) -> Topology:
-        """The graph, with errors naming the ``topology`` section."""
+        """The graph, with errors naming the ``topology`` section; its unused settings warned of."""
+        _warn_of_unused("topology", self.topology.unused_settings())
         return _named("topology", self.topology.build)
 
     def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
@@ -902,8 +924,7 @@ class Scenario(Section):
         supervisors = []
         monitor = None
         if self.health is not None and self.health.enabled:
-            for setting in self.health.unused_settings():
-                warnings.warn(f"health.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
+            _warn_of_unused("health", self.health.unused_settings())
             threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
             monitor = _named("health", lambda: HealthMonitor(
                 threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
@@ -1040,6 +1061,12 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
               if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
     return design.synthesize_gains(model, region, options).gains
+
+
+def _warn_of_unused(section: str, settings: list[str]) -> None:
+    """Warn (:class:`UnusedSettingWarning`) of each of a section's ``settings`` that nothing reads (with why)."""
+    for setting in settings:
+        warnings.warn(f"{section}.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
 
 
 def _named(where: str, build):
