@@ -254,6 +254,19 @@ def test_directed_is_refused_on_a_preset_as_on_a_family():
         parse_scenario({"topology": {"family": "line", "n_agents": 5, "directed": True}})
 
 
+@pytest.mark.parametrize("mean_degree, message", [
+    (1.5, r"topology\.mean_degree: Input should be greater than or equal to 2"),
+    (9.0, r"topology: mean_degree must be a number in \[2, 7\] for 8 agents, got 9\.0"),
+])
+def test_the_random_family_s_mean_degree_bounds_agree(mean_degree, message):
+    """2 was refused ("greater than 2") when the file was read, yet the generator's range [2, 7] includes it: the
+    bare ring."""
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": mean_degree}}).build_topology()
+    ring = parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": 2.0}}).build_topology()
+    assert ring.adjacency_sparse.nnz == 16
+
+
 def test_a_family_too_small_for_its_kind_names_the_field():
     data = _paper_data()
     data["faults"], data["topology"] = [], {"family": "ring", "n_agents": 2}

@@ -212,7 +212,7 @@ class TopologySection(Section):
         None, description="default 'paper_both_way' when no family, edges or adjacency are given")
     family: GraphFamily | None = Field(None, description="a graph generated for n_agents UAVs (Topology.family)")
     n_agents: int | None = Field(None, ge=1)
-    mean_degree: float | None = Field(None, gt=2, description="mean degree of the random family, in [2, "
+    mean_degree: float | None = Field(None, ge=2, description="mean degree of the random family, in [2, "
                                       "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
     graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
     edges: list[tuple[int, int]] | None = None
