@@ -276,6 +276,47 @@ def test_a_sinusoid_at_or_above_the_nyquist_rate_of_the_step_is_warned_of():
         parse_scenario(data).build()
 
 
+def _with_disturbance(name: str, **settings):
+    """paper_no_wind without flight, with [disturbances.<name>] switched on and given ``settings``."""
+    data = _data(control={"source": "zero"})
+    del data["flight"]
+    data["disturbances"][name] = {**data["disturbances"].get(name, {}), "enabled": True, **settings}
+    return parse_scenario(data)
+
+
+def test_a_wind_gust_at_or_above_the_nyquist_rate_of_the_step_is_warned_of_as_a_sinusoid():
+    """80 Hz at dt = 0.01 s (Nyquist 50 Hz) passed without a word, where a sinusoidal fault above pi / dt warns."""
+    with pytest.warns(AliasedSignalWarning, match=r"^disturbances\.wind\.gust_frequency_hz = 80 Hz is at or above the "
+                                                  r"Nyquist rate 1 / \(2 simulation\.dt\) = 50 Hz: steps of 0\.01 s "
+                                                  r"cannot resolve the gust"):
+        _with_disturbance("wind", gust_frequency_hz=80.0).check_run_length()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AliasedSignalWarning)
+        _with_disturbance("wind", gust_frequency_hz=49.0).check_run_length()
+        _with_disturbance("wind", gust_frequency_hz=80.0, enabled=False).check_run_length()
+
+
+@pytest.mark.parametrize("name, period, message", [
+    ("damage", 0.001, r"disturbances\.damage\.sample_period = 0\.001 s is shorter than simulation\.dt = 0\.01 s: the "
+                      r"run reads one sample per step and skips those in between"),
+    ("damage", 0.015, r"disturbances\.damage\.sample_period = 0\.015 s is no whole number of steps of simulation\.dt "
+                      r"= 0\.01 s: .* unequal times \(1 or 2 steps\)"),
+    ("wind", 0.005, r"disturbances\.wind\.sample_period = 0\.005 s is shorter than simulation\.dt"),
+    ("wind", 0.025, r"disturbances\.wind\.sample_period = 0\.025 s is no whole number .* \(2 or 3 steps\)"),
+])
+def test_a_held_sample_period_shorter_than_the_step_or_between_steps_is_warned_of(name, period, message):
+    """Accepted silently: a period below dt skips samples, one between steps holds them for unequal times."""
+    from wingwatch.scenario import SamplePeriodWarning
+
+    with pytest.warns(SamplePeriodWarning, match=rf"^{message}"):
+        _with_disturbance(name, sample_period=period).check_run_length()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SamplePeriodWarning)
+        for whole in (0.01, 0.03, 0.1):
+            _with_disturbance(name, sample_period=whole).check_run_length()
+        _with_disturbance(name, sample_period=period, enabled=False).check_run_length()
+
+
 @pytest.mark.parametrize("where, edit, message", [
     ("damage", lambda d: d["disturbances"]["damage"].update(shared="yes"),
      r"disturbances\.damage\.shared: got 'yes'; a switch takes true or false"),

@@ -48,7 +48,7 @@ from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
-           "AliasedSignalWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
+           "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
            "PaperGainsOnOtherModelWarning"]
 
 
@@ -73,7 +73,17 @@ class ShortRunWarning(WingwatchWarning):
 
 
 class AliasedSignalWarning(WingwatchWarning):
-    """A sinusoidal fault at or above the Nyquist rate pi / dt of the integration step: the run samples an alias."""
+    """A sinusoidal fault or the wind's gust at or above the Nyquist rate of the integration step (pi / dt rad/s,
+    1 / (2 dt) Hz): the run samples an alias."""
+
+
+class SamplePeriodWarning(WingwatchWarning):
+    """A held random factor's ``sample_period`` shorter than the step dt, or no whole number of steps.
+
+    The run reads the held samples at its steps: a shorter period skips
+    samples (each is held for one step), one between steps holds them for
+    unequal numbers of steps.
+    """
 
 
 class RenamedKeyWarning(WingwatchWarning, FutureWarning):
@@ -825,10 +835,10 @@ class Scenario(Section):
         Warned (:class:`ShortRunWarning`; a campaign sweeping the duration
         makes such points): fault onsets and radio failure starts at or after
         the end, which never act, and an RMS ``window`` longer than the run,
-        which J never fills. Warned (:class:`AliasedSignalWarning`): a
-        sinusoidal fault at or above the Nyquist rate pi / dt.
+        which J never fills. Warned: what the step cannot resolve
+        (:meth:`_warn_of_sampling`).
         """
-        duration, dt = self.simulation.duration, self.simulation.dt
+        duration = self.simulation.duration
         end = f"simulation.duration = {duration:g} s"
         health = self.health
         if health is not None and health.enabled:
@@ -852,13 +862,28 @@ class Scenario(Section):
             warnings.warn(f"{', '.join(late)}: at or after the end of the run ({end}), so "
                           f"{'it never acts' if len(late) == 1 else 'they never act'}", ShortRunWarning,
                           stacklevel=caller_stacklevel())
-        nyquist = math.pi / dt
+        self._warn_of_sampling()
+
+    def _warn_of_sampling(self) -> None:
+        """Warn of what the step ``simulation.dt`` cannot resolve as the scenario gives it.
+
+        :class:`AliasedSignalWarning`: a sinusoidal fault's
+        ``angular_frequency`` at or above the Nyquist rate pi / dt, and the
+        wind's ``gust_frequency_hz`` at or above 1 / (2 dt).
+        :class:`SamplePeriodWarning`: a held random factor's ``sample_period``
+        (damage, wind) shorter than dt or no whole number of steps.
+        """
+        dt = self.simulation.dt
         for k, entry in enumerate(self.faults):
-            if entry.enabled and entry.kind == "sinusoid" and entry.angular_frequency >= nyquist:
-                warnings.warn(f"faults[{k}].angular_frequency = {entry.angular_frequency:g} rad/s is at or above the "
-                              f"Nyquist rate pi / simulation.dt = {nyquist:.4g} rad/s: steps of {dt:g} s cannot "
-                              "resolve the sinusoid, and the run simulates a slower alias of it; shorten dt",
-                              AliasedSignalWarning, stacklevel=caller_stacklevel())
+            if entry.enabled and entry.kind == "sinusoid":
+                _warn_if_aliased(f"faults[{k}].angular_frequency", entry.angular_frequency, "rad/s", "sinusoid", dt)
+        for name in ("damage", "wind"):
+            table = getattr(self.disturbances, name)
+            if table is not None and table.enabled:
+                _warn_of_sample_period(f"disturbances.{name}.sample_period", table.sample_period, dt)
+        wind = self.disturbances.wind
+        if wind is not None and wind.enabled:
+            _warn_if_aliased("disturbances.wind.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", dt)
 
     def build(self) -> Simulation:
         """Construct the runnable simulation (validates everything that needs the model)."""
@@ -1061,6 +1086,33 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
               if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
     return design.synthesize_gains(model, region, options).gains
+
+
+#: The Nyquist rate of a step dt in each unit a scenario gives a frequency in: (rate, how it is written).
+NYQUIST_RATES = {"rad/s": (lambda dt: math.pi / dt, "pi / simulation.dt"),
+                 "Hz": (lambda dt: 1 / (2 * dt), "1 / (2 simulation.dt)")}
+
+
+def _warn_if_aliased(setting: str, frequency: float, unit: str, signal: str, dt: float) -> None:
+    """Warn (:class:`AliasedSignalWarning`) of a frequency at or above the Nyquist rate of the step ``dt``."""
+    rate, written = NYQUIST_RATES[unit]
+    if frequency >= rate(dt):
+        warnings.warn(f"{setting} = {frequency:g} {unit} is at or above the Nyquist rate {written} = "
+                      f"{rate(dt):.4g} {unit}: steps of {dt:g} s cannot resolve the {signal}, and the run simulates "
+                      "a slower alias of it; shorten dt", AliasedSignalWarning, stacklevel=caller_stacklevel())
+
+
+def _warn_of_sample_period(setting: str, period: float, dt: float) -> None:
+    """Warn (:class:`SamplePeriodWarning`) of a hold period shorter than the step ``dt`` or between steps."""
+    if period < dt * (1 - 1e-9):
+        warnings.warn(f"{setting} = {period:g} s is shorter than simulation.dt = {dt:g} s: the run reads one sample "
+                      "per step and skips those in between, so each is held for one step, not for the sample period",
+                      SamplePeriodWarning, stacklevel=caller_stacklevel())
+    elif not _whole_multiple(period, dt):
+        steps = math.floor(period / dt)
+        warnings.warn(f"{setting} = {period:g} s is no whole number of steps of simulation.dt = {dt:g} s: at the "
+                      f"step's resolution the samples are held for unequal times ({steps} or {steps + 1} steps); "
+                      "give a multiple of dt", SamplePeriodWarning, stacklevel=caller_stacklevel())
 
 
 def _warn_of_unused(section: str, settings: list[str]) -> None:
