@@ -703,3 +703,43 @@ def test_errors_are_located_by_the_dotted_key(data, message):
     a [table] header, which TOML puts in that table, is told where top-level keys go."""
     with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}$"):
         parse_scenario(data)
+
+
+# 11. entries that can never act ---------------------------------------------------------------------------
+def _radio_failures(*failures: dict):
+    """paper_no_wind without flight or health, with these communication failures (F2's, by default)."""
+    data = _data(control={"source": "zero"}, health=None)
+    del data["flight"]
+    data["communication_failures"] = [{"agent": "F2", "kind": "transceiver", **failure} for failure in failures]
+    return parse_scenario(data)
+
+
+@pytest.mark.parametrize("failures, unused", [
+    ([{"start": 5.0}, {"start": 10.0}], ["communication_failures[1] (F2's transceiver from 10 s) is not used: F2 has "
+                                         "left the formation at 5 s (communication_failures[0]), so its radio is shut "
+                                         "down and the failure never acts"]),
+    ([{"start": 10.0, "end": 12.0}, {"start": 5.0}], ["communication_failures[0] (F2's transceiver from 10 s) is not "
+                                                      "used: F2 has left the formation at 5 s (communication_failures"
+                                                      "[1])"]),
+    ([{"start": 5.0}, {"start": 5.0, "kind": "receiver"}], ["communication_failures[1] (F2's receiver from 5 s) is not "
+                                                            "used: F2 has left the formation at 5 s"]),
+    ([{"start": 5.0}, {"start": 8.0}, {"start": 9.0, "agent": "F1"}], ["communication_failures[1] (F2's transceiver "
+                                                                       "from 8 s)"]),
+])
+def test_a_radio_failure_of_a_uav_that_has_left_by_its_start_is_warned_of(failures, unused):
+    """F2 failing for good at 5 s, and again at 10 s: the second was dropped without an event or a warning."""
+    with pytest.warns(UnusedSettingWarning) as caught:
+        _radio_failures(*failures).build()
+    said = [str(w.message) for w in caught if w.category is UnusedSettingWarning]
+    assert len(said) == len(unused) and all(text.startswith(start) for text, start in zip(said, unused)), said
+
+
+@pytest.mark.parametrize("failures", [
+    [{"start": 5.0, "end": 8.0}, {"start": 10.0}],  # the first ends: F2 stays until 10 s
+    [{"start": 5.0, "leave": False}, {"start": 10.0}],  # the first keeps F2 in the formation
+    [{"start": 5.0}, {"start": 10.0, "enabled": False}],
+])
+def test_radio_failures_that_act_are_not_warned_of(failures):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        _radio_failures(*failures).build()

@@ -919,10 +919,11 @@ class Scenario(Section):
         certificate = info.pop("design_result", None)
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
                  "description": self.description, **info}
-        communication = [_named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
+        communication = {k: _named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
             self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
             math.inf if e.end is None else e.end, e.leave))
-            for k, entry in enumerate(self.communication_failures) if entry.enabled]
+            for k, entry in enumerate(self.communication_failures) if entry.enabled}
+        _warn_of_radio_failures_after_departure(communication, topology)
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
         supervisors = self.build_supervisors(estimator, topology, disturbances)
@@ -932,7 +933,7 @@ class Scenario(Section):
             estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
-            attrs=attrs, communication=communication, supervisors=supervisors, supervisor_period=period,
+            attrs=attrs, communication=list(communication.values()), supervisors=supervisors, supervisor_period=period,
             rewire=self.reconfiguration.rewire, gain_guard=guard))
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
@@ -1113,6 +1114,28 @@ def _warn_of_sample_period(setting: str, period: float, dt: float) -> None:
         warnings.warn(f"{setting} = {period:g} s is no whole number of steps of simulation.dt = {dt:g} s: at the "
                       f"step's resolution the samples are held for unequal times ({steps} or {steps + 1} steps); "
                       "give a multiple of dt", SamplePeriodWarning, stacklevel=caller_stacklevel())
+
+
+def _warn_of_radio_failures_after_departure(failures: dict[int, CommunicationFailure], topology: Topology) -> None:
+    """Warn (:class:`UnusedSettingWarning`) of each communication failure that starts once its UAV has left.
+
+    ``failures``: the switched-on entries by their index in
+    ``communication_failures``. A UAV leaves at the start of its first
+    failure that makes it leave (a permanent one by default; of two at the
+    same time, the first given); a later failure of its radio, shut down by
+    then, never acts (the run drops it without an event).
+    """
+    departures: dict[int, tuple[float, int]] = {}  # agent -> (time, entry) of its departure
+    for k, failure in sorted(failures.items(), key=lambda item: (item[1].start, item[0])):
+        label = topology.labels[failure.agent]
+        if failure.agent in departures:
+            left, j = departures[failure.agent]
+            warnings.warn(f"communication_failures[{k}] ({label}'s {failure.kind} from {failure.start:g} s) is not "
+                          f"used: {label} has left the formation at {left:g} s (communication_failures[{j}]), so "
+                          "its radio is shut down and the failure never acts", UnusedSettingWarning,
+                          stacklevel=caller_stacklevel())
+        elif failure.leaves_formation:
+            departures[failure.agent] = (failure.start, k)
 
 
 def _warn_of_unused(section: str, settings: list[str]) -> None:
