@@ -297,6 +297,21 @@ def test_animate_names_a_file_that_is_not_results(results_file, tmp_path):
     assert "IO backends" not in result.output and "installing" not in result.output
 
 
+def test_animate_of_results_that_did_not_fly_names_the_switch(tmp_path):
+    """It asked "was the [flight] layer enabled?"; the switch is control.source, a [flight] table alone does not fly."""
+    text = builtin_scenario_path("paper_no_wind").read_text().replace("duration = 400.0", "duration = 2.0")
+    path = tmp_path / "calm.toml"
+    path.write_text(text.replace('source = "flight"', 'source = "zero"').split("[flight]")[0])
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "run"), "-q", "--no-figures"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["animate", str(tmp_path / "run" / "results.nc"), "--out", str(tmp_path / "a.gif")])
+    assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+    said = " ".join(result.output.split())
+    assert ("the run did not fly: set control.source = 'flight' (a [flight] table alone does not fly the formation)"
+            in said), result.output
+    assert "was the [flight] layer enabled" not in said
+
+
 def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collisions(tmp_path):
     from wingwatch.scenario import builtin_scenario_path
 

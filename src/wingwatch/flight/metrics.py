@@ -93,7 +93,8 @@ def closest_approach(pos_x: np.ndarray, pos_y: np.ndarray) -> tuple[float, int, 
 def _require(ds: xr.Dataset, names: tuple[str, ...]) -> None:
     missing = [name for name in names if name not in ds]
     if missing:
-        raise ScenarioError(f"the results have no flight variables {missing}; was the [flight] layer enabled?")
+        raise ScenarioError(f"the results have no flight variables {missing}; the run did not fly: set "
+                            "control.source = 'flight' (a [flight] table alone does not fly the formation)")
 
 
 def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolerance: float = 0.05,

@@ -107,7 +107,8 @@ def _one_run(ds: xr.Dataset, run: int, names: Sequence[str] = _FLIGHT) -> tuple[
     """
     for name in names:
         if name not in ds:
-            raise ScenarioError(f"the results have no flight variable {name!r}; was the [flight] layer enabled?")
+            raise ScenarioError(f"the results have no flight variable {name!r}; the run did not fly: set "
+                                "control.source = 'flight' (a [flight] table alone does not fly the formation)")
     ds, provenance = one_run(ds, run)
     return ds, ", ".join(filter(None, (str(ds.attrs.get("scenario_name") or ""), provenance)))
 
