@@ -175,10 +175,10 @@ def test_a_health_period_longer_than_the_run_is_refused(health):
     """Refused whatever the window: with the default window of 2 s and a period of 500 s (multi_fault, a run of
     200 s) the window was blamed, for being no whole number of periods."""
     data = _data(simulation={"duration": 1.0}, health=health, faults=[])
-    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health: period \(2 s\) is longer than the run "
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health\.period: 2 s is longer than the run "
                                             r"\(simulation\.duration = 1 s\): the monitor .* would never evaluate"):
         parse_scenario(data)
-    with pytest.raises(ScenarioError, match=r"health: period \(500 s\) is longer than the run \(simulation\.duration "
+    with pytest.raises(ScenarioError, match=r"health\.period: 500 s is longer than the run \(simulation\.duration "
                                             r"= 200 s\)"):
         parse_scenario(_data("multi_fault", health={"period": 500.0, "accommodate": True}))
     data["health"]["enabled"] = False  # a monitor switched off never evaluates anyway
@@ -276,19 +276,60 @@ def test_a_sinusoid_at_or_above_the_nyquist_rate_of_the_step_is_warned_of():
         parse_scenario(data).build()
 
 
+def _with_disturbance(name: str, **settings):
+    """paper_no_wind without flight, with [disturbances.<name>] switched on and given ``settings``."""
+    data = _data(control={"source": "zero"})
+    del data["flight"]
+    data["disturbances"][name] = {**data["disturbances"].get(name, {}), "enabled": True, **settings}
+    return parse_scenario(data)
+
+
+def test_a_wind_gust_at_or_above_the_nyquist_rate_of_the_step_is_warned_of_as_a_sinusoid():
+    """80 Hz at dt = 0.01 s (Nyquist 50 Hz) passed without a word, where a sinusoidal fault above pi / dt warns."""
+    with pytest.warns(AliasedSignalWarning, match=r"^disturbances\.wind\.gust_frequency_hz = 80 Hz is at or above the "
+                                                  r"Nyquist rate 1 / \(2 simulation\.dt\) = 50 Hz: steps of 0\.01 s "
+                                                  r"cannot resolve the gust"):
+        _with_disturbance("wind", gust_frequency_hz=80.0).check_run_length()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AliasedSignalWarning)
+        _with_disturbance("wind", gust_frequency_hz=49.0).check_run_length()
+        _with_disturbance("wind", gust_frequency_hz=80.0, enabled=False).check_run_length()
+
+
+@pytest.mark.parametrize("name, period, message", [
+    ("damage", 0.001, r"disturbances\.damage\.sample_period = 0\.001 s is shorter than simulation\.dt = 0\.01 s: the "
+                      r"run reads one sample per step and skips those in between"),
+    ("damage", 0.015, r"disturbances\.damage\.sample_period = 0\.015 s is no whole number of steps of simulation\.dt "
+                      r"= 0\.01 s: .* unequal times \(1 or 2 steps\)"),
+    ("wind", 0.005, r"disturbances\.wind\.sample_period = 0\.005 s is shorter than simulation\.dt"),
+    ("wind", 0.025, r"disturbances\.wind\.sample_period = 0\.025 s is no whole number .* \(2 or 3 steps\)"),
+])
+def test_a_held_sample_period_shorter_than_the_step_or_between_steps_is_warned_of(name, period, message):
+    """Accepted silently: a period below dt skips samples, one between steps holds them for unequal times."""
+    from wingwatch.scenario import SamplePeriodWarning
+
+    with pytest.warns(SamplePeriodWarning, match=rf"^{message}"):
+        _with_disturbance(name, sample_period=period).check_run_length()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SamplePeriodWarning)
+        for whole in (0.01, 0.03, 0.1):
+            _with_disturbance(name, sample_period=whole).check_run_length()
+        _with_disturbance(name, sample_period=period, enabled=False).check_run_length()
+
+
 @pytest.mark.parametrize("where, edit, message", [
     ("damage", lambda d: d["disturbances"]["damage"].update(shared="yes"),
-     r"disturbances\.damage: shared = 'yes': a switch takes true or false"),
+     r"disturbances\.damage\.shared: got 'yes'; a switch takes true or false"),
     ("damage", lambda d: d["disturbances"]["damage"].update(enabled=1),
-     r"disturbances\.damage: enabled = 1: a switch takes true or false"),
+     r"disturbances\.damage\.enabled: got 1; a switch takes true or false"),
     ("faults", lambda d: d["faults"][0].update(enabled="false"),
-     r"faults\[0\]: enabled = 'false': a switch takes true or false"),
-    ("health", lambda d: d.update(health={"accommodate": 1}), r"health: accommodate = 1: a switch"),
+     r"faults\[0\]\.enabled: got 'false'; a switch takes true or false"),
+    ("health", lambda d: d.update(health={"accommodate": 1}), r"health\.accommodate: got 1; a switch"),
     ("comms", lambda d: d.update(communication_failures=[{"agent": "F1", "kind": "receiver", "start": 1.0,
                                                           "leave": 0}]),
-     r"communication_failures\[0\]: leave = 0: a switch takes true or false"),
+     r"communication_failures\[0\]\.leave: got 0; a switch takes true or false"),
     ("flight", lambda d: d.update(flight={"leader_path": {"kind": "turn", "loop": "no"}}),
-     r"flight\.leader_path: loop = 'no': a switch takes true or false"),
+     r"flight\.leader_path\.loop: got 'no'; a switch takes true or false"),
 ])
 def test_switches_take_only_true_or_false(where, edit, message):
     data = _data()
@@ -377,7 +418,7 @@ def test_a_number_in_quotes_is_refused_where_only_a_number_is_wanted(section, ke
     """Lax validation read "30" as 30; a campaign file refuses it, so does a scenario now."""
     data = load_scenario("paper_no_wind").model_dump()
     data[section][key] = text
-    with pytest.raises(ScenarioError, match=rf"{section}: {key} = '{text}': a number in quotes; write it without"):
+    with pytest.raises(ScenarioError, match=rf"{section}\.{key}: '{text}' is a number in quotes; write it without"):
         parse_scenario(data)
 
 
@@ -476,8 +517,8 @@ def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_p
     path.write_text(builtin_scenario_path("multi_fault").read_text().replace(
         'state_names = ["X", "Y"', 'state_names = ["X", "X"'))
     result = runner.invoke(app, ["check", str(path)])
-    assert result.exit_code == 2 and "error: model: state_names must be unique; 'X' names several states" in _said(
-        result), result.output
+    assert result.exit_code == 2 and f"error: {path}: model: state_names must be unique; 'X' names several states" in (
+        _said(result)), result.output
 
 
 def test_state_names_given_with_the_paper_preset_name_its_states():
@@ -523,7 +564,7 @@ def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
         'agent = "F1"\nkind = "step"', 'agent = "F9"\nkind = "step"\nenabled = false'))
     result = runner.invoke(app, ["check", str(path)])
     assert result.exit_code == 2, result.output
-    assert "error: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
+    assert f"error: {path}: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
 
 
 # 9. times in messages ---------------------------------------------------------------------------------
@@ -545,3 +586,170 @@ def test_a_window_outside_the_run_names_the_run_s_times_without_float_noise():
 def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, message):
     with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}$"):
         Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1), **grid)
+
+
+# 10. errors name the file and the key as the user wrote it -------------------------------------------------
+@pytest.mark.parametrize("topology, message", [
+    ({"n_agents": 4, "edges": [[0, 1], [2, 3]]}, "topology.edges: agents F2, F3 are not connected to the leader L"),
+    ({"n_agents": 4, "edges": []}, "topology.edges: agents F1, F2, F3 are not connected to the leader L"),
+    ({"n_agents": 3, "edges": [[1, 0], [1, 2]], "directed": True},
+     "topology.edges: agents F2 are not reachable from the leader L"),
+    ({"n_agents": 3, "edges": [[0, 1], [0, 2]], "directed": True},
+     "topology.edges: agents F1, F2 are not reachable from the leader L"),
+    ({"adjacency": [[0, 1, 0], [1, 0, 0], [0, 0, 0]]}, "topology.adjacency: agents F2 are not connected"),
+])
+def test_a_graph_the_leader_does_not_reach_is_refused_under_the_key_that_gives_it(topology, message):
+    """It was filed under `simulation:`, found when the Simulation was built."""
+    scenario = parse_scenario(_data(topology=topology, faults=[], communication_failures=[]))
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}"):
+        scenario.build_topology()
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"initial_state": [1.0, 2.0]}, "initial_state: must be 4 numbers (a state of the model, the same for every "
+                                    "UAV) or 4 rows of 4 (one state per UAV); got 2 numbers"),
+    ({"initial_state": [[0.0] * 4] * 4, "topology": {"family": "line", "n_agents": 3}},
+     "initial_state: must be 4 numbers (a state of the model, the same for every UAV) or 3 rows of 4 (one state per "
+     "UAV); got 4 rows of 4"),
+    ({"initial_state": [[0.0] * 4] * 4, "model": SMALL_MODEL, "estimator": {"gains": "design"}},
+     "initial_state: must be 2 numbers (a state of the model, the same for every UAV) or 4 rows of 2"),
+])
+def test_an_initial_state_of_the_wrong_shape_is_refused_when_the_file_is_read(changes, message):
+    """It was found when the Simulation was built: `simulation: initial_state must have shape (4,) or (4, 4)`."""
+    data = _data(**changes)
+    data.pop("flight")
+    data["control"] = {"source": "zero"}
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}"):
+        parse_scenario(data)
+
+
+def test_an_initial_state_of_either_right_shape_is_accepted():
+    assert parse_scenario(_data(initial_state=[1.0, 0.0, 0.0, 0.0])).build().initial_state.shape == (4, 4)
+    assert parse_scenario(_data(initial_state=[[1.0, 0.0, 0.0, 0.0]] * 4)).build().initial_state.shape == (4, 4)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"health": {"period": 0.015, "window": 0.03}}, "health.period: 0.015 s must be a whole number >= 1 of steps of "
+                                                    "simulation.dt = 0.01 s"),
+    ({"health": {"period": 0.005}}, "health.period: 0.005 s must be a whole number >= 1 of steps"),
+    ({"health": {}, "simulation": {"duration": 3.0, "dt": 0.03, "record_dt": 0.3}},
+     "health.period: 0.1 s (the default) must be a whole number >= 1 of steps of simulation.dt = 0.03 s"),
+    ({"health": None, "collisions": {}, "simulation": {"duration": 3.0, "dt": 0.03, "record_dt": 0.3}},
+     "collisions: the collision supervisor's period, 0.1 s without a health monitor, must be a whole number"),
+])
+def test_a_supervisor_period_between_steps_is_refused_naming_health_period(changes, message):
+    """It was `simulation: supervisor_period 0.015 s must be a multiple of dt 0.01 s`, an internal name."""
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}"):
+        parse_scenario(_data(**changes))
+    unsupervised = {**changes, "health": {**(changes["health"] or {}), "enabled": False}, "collisions": None}
+    assert parse_scenario(_data(**unsupervised)).supervisor_period is None  # no supervisor: no period to check
+
+
+def _file(tmp_path, text: str, name: str = "s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("text, message", [
+    ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: Extra inputs are not "
+                                                  "permitted"),
+    ('[simulation]\nduration = 20.0\n[topology]\nn_agents = 4\nedges = [[0, 1], [2, 3]]\n',
+     "topology.edges: agents F2, F3 are not connected to the leader L"),
+    ('initial_state = [1.0, 2.0]\n[simulation]\nduration = 20.0\n', "invalid scenario: initial_state: must be 4"),
+    ('[simulation]\nduration = 20.0\n[health]\nperiod = 0.015\nwindow = 0.03\n', "invalid scenario: health.period:"),
+])
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_check_and_run_name_the_file_before_the_key(tmp_path, monkeypatch, command, text, message):
+    """Only a TOML syntax error named the file; `invalid scenario: simulation.duraton: ...` did not."""
+    monkeypatch.chdir(tmp_path)
+    _file(tmp_path, text, "typo_key.toml")
+    result = runner.invoke(app, [command, "typo_key.toml", "--out", "out"][:2 if command == "check" else 4])
+    assert result.exit_code == 2, result.output
+    assert _said(result).startswith(f"error: typo_key.toml: {message}"), result.output
+    assert "simulation: " not in result.output
+
+
+def test_load_scenario_names_the_file_as_given_and_a_built_in_by_name(tmp_path):
+    path = _file(tmp_path, 'seed = -1\n')
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(str(path))}: invalid scenario:\n  seed: Input should be"):
+        load_scenario(path)
+    from wingwatch.tomlfiles import file_label
+
+    assert file_label("paper_wind", "scenario", ["paper_wind"]) == "built-in scenario paper_wind"
+    assert load_scenario("paper_wind").source_file == "built-in scenario paper_wind"
+    assert load_scenario("paper_wind").with_overrides(seed=4).source_file == "built-in scenario paper_wind"
+    assert parse_scenario({}).source_file == ""  # not from a file: the errors name no file
+
+
+def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path, monkeypatch):
+    from wingwatch.campaign import load_campaign
+
+    monkeypatch.chdir(tmp_path)
+    _file(tmp_path, 'scenario = "paper_wind"\nruns = 1\n[sampling]\nruns = 3\n', "c.toml")
+    with pytest.raises(ScenarioError, match=r"^c\.toml: invalid campaign:\n  sampling\.runs: Extra inputs are not "
+                                            r"permitted \(runs is a top-level key: top-level keys must come before "
+                                            r"the first \[table\]\)"):
+        load_campaign("c.toml")
+    _file(tmp_path, '[simulation]\nduraton = 3.0\n', "base.toml")
+    _file(tmp_path, 'scenario = "base.toml"\nruns = 1\n', "c.toml")
+    with pytest.raises(ScenarioError, match=rf"^c\.toml: scenario: {re.escape(str(tmp_path / 'base.toml'))}: "
+                                            r"invalid scenario:\n  simulation\.duraton"):
+        load_campaign("c.toml")
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"seed": "3"}, "seed: '3' is a number in quotes; write it without them"),
+    ({"simulation": {"duration": "10"}}, "simulation.duration: '10' is a number in quotes; write it without them"),
+    ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: Extra inputs are not permitted (seed is a "
+                                                     "top-level key: top-level keys must come before the first [table])"),
+    ({"control": {"source": "flight"}, "flight": {"name": "x"}}, "flight.name: Extra inputs are not permitted (name "
+                                                                 "is a top-level key: top-level keys must come "
+                                                                 "before the first [table])"),
+    ({"colour": "red"}, "colour: Extra inputs are not permitted"),
+])
+def test_errors_are_located_by_the_dotted_key(data, message):
+    """`seed = "3"` was located at `(file)`, a quoted number at `simulation: duration = '10'`; a key written after
+    a [table] header, which TOML puts in that table, is told where top-level keys go."""
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}$"):
+        parse_scenario(data)
+
+
+# 11. entries that can never act ---------------------------------------------------------------------------
+def _radio_failures(*failures: dict):
+    """paper_no_wind without flight or health, with these communication failures (F2's, by default)."""
+    data = _data(control={"source": "zero"}, health=None)
+    del data["flight"]
+    data["communication_failures"] = [{"agent": "F2", "kind": "transceiver", **failure} for failure in failures]
+    return parse_scenario(data)
+
+
+@pytest.mark.parametrize("failures, unused", [
+    ([{"start": 5.0}, {"start": 10.0}], ["communication_failures[1] (F2's transceiver from 10 s) is not used: F2 has "
+                                         "left the formation at 5 s (communication_failures[0]), so its radio is shut "
+                                         "down and the failure never acts"]),
+    ([{"start": 10.0, "end": 12.0}, {"start": 5.0}], ["communication_failures[0] (F2's transceiver from 10 s) is not "
+                                                      "used: F2 has left the formation at 5 s (communication_failures"
+                                                      "[1])"]),
+    ([{"start": 5.0}, {"start": 5.0, "kind": "receiver"}], ["communication_failures[1] (F2's receiver from 5 s) is not "
+                                                            "used: F2 has left the formation at 5 s"]),
+    ([{"start": 5.0}, {"start": 8.0}, {"start": 9.0, "agent": "F1"}], ["communication_failures[1] (F2's transceiver "
+                                                                       "from 8 s)"]),
+])
+def test_a_radio_failure_of_a_uav_that_has_left_by_its_start_is_warned_of(failures, unused):
+    """F2 failing for good at 5 s, and again at 10 s: the second was dropped without an event or a warning."""
+    with pytest.warns(UnusedSettingWarning) as caught:
+        _radio_failures(*failures).build()
+    said = [str(w.message) for w in caught if w.category is UnusedSettingWarning]
+    assert len(said) == len(unused) and all(text.startswith(start) for text, start in zip(said, unused)), said
+
+
+@pytest.mark.parametrize("failures", [
+    [{"start": 5.0, "end": 8.0}, {"start": 10.0}],  # the first ends: F2 stays until 10 s
+    [{"start": 5.0, "leave": False}, {"start": 10.0}],  # the first keeps F2 in the formation
+    [{"start": 5.0}, {"start": 10.0, "enabled": False}],
+])
+def test_radio_failures_that_act_are_not_warned_of(failures):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        _radio_failures(*failures).build()

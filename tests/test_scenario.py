@@ -88,13 +88,13 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["disturbances"]["damage"].update(scale=np.inf), r"disturbances\.damage\.scale: .* finite number"),
     (lambda d: d["health"].update(window=np.inf), r"health\.window: Input should be a finite number"),
     (lambda d: d["health"].update(disturbance_bound=np.inf), r"health\.disturbance_bound: Input should be a finite number or Input should be 'auto'$"),
-    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]: agent = true: a boolean where a number or a name"),
-    (lambda d: d["health"].update(confirm=True), r"health: confirm = true: a boolean where a number or a name"),
-    (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]: amplitude = false: a boolean where a number"),
-    (lambda d: d["flight"].update(png_gain=True), r"flight: png_gain = true: a boolean where a number or a name"),
-    (lambda d: d["health"].update(window=0.05), r"health: window \(0\.05 s\) must be a whole number >= 1 of "
-                                                 r"evaluation periods \(0\.1 s\)"),
-    (lambda d: d["health"].update(window=2.05), r"health: window \(2\.05 s\) must be a whole number"),
+    (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]\.agent: true is a boolean where a number or a name"),
+    (lambda d: d["health"].update(confirm=True), r"health\.confirm: true is a boolean where a number or a name"),
+    (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]\.amplitude: false is a boolean where a number"),
+    (lambda d: d["flight"].update(png_gain=True), r"flight\.png_gain: true is a boolean where a number or a name"),
+    (lambda d: d["health"].update(window=0.05), r"health\.window: 0\.05 s must be a whole number >= 1 of "
+                                                 r"evaluation periods \(health\.period = 0\.1 s\)"),
+    (lambda d: d["health"].update(window=2.05), r"health\.window: 2\.05 s must be a whole number"),
 
     (lambda d: d.update(seed=10 ** 23), r"seed: Input should be less than 9223372036854775808"),
     (lambda d: d["model"].update(preset=None, A=[[0.0, 1.0], [0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]],
@@ -113,7 +113,7 @@ def test_validation_errors_name_the_field(edit, message):
     (lambda d: d["disturbances"]["wind"].update(t1=500.0), r"disturbances\.wind: wind times need 0 <= t0 < t1 < t2"),
     (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
     (lambda d: d.update(topology={"n_agents": 4, "edges": [[0, 1], [2, 3]]}),
-     r"simulation: agents F2, F3 are not connected to the leader"),
+     r"^topology\.edges: agents F2, F3 are not connected to the leader L"),
 ])
 def test_build_errors_name_the_field(edit, message):
     data = _paper_data()
@@ -216,6 +216,55 @@ def test_bad_graph_definitions_are_refused(topology, message):
     data["topology"] = topology
     with pytest.raises(ScenarioError, match=message):
         parse_scenario(data)
+
+
+@pytest.mark.parametrize("topology, graph", [
+    ({"preset": "paper_fig4", "mean_degree": 3.0, "graph_seed": 5}, "the preset 'paper_fig4'"),
+    ({"family": "line", "n_agents": 5, "graph_seed": 5, "mean_degree": 4.0}, "family = 'line'"),
+    ({"n_agents": 4, "edges": [[0, 1], [1, 2], [2, 3]], "mean_degree": 3.0}, "given by edges"),
+])
+def test_the_random_family_s_settings_on_another_graph_are_warned_of(topology, graph):
+    """They were ignored without a word; warned of, not refused, so that a campaign can sweep the family."""
+    from wingwatch.scenario import UnusedSettingWarning
+
+    scenario = parse_scenario({"topology": topology})
+    with pytest.warns(UnusedSettingWarning) as caught:
+        scenario.build_topology()
+    given = [name for name in ("mean_degree", "graph_seed") if name in topology]
+    assert [str(w.message) for w in caught] == [f"topology.{name} (only family = 'random' reads it; this graph is "
+                                               f"{graph}) is not used" for name in given]
+
+
+def test_the_random_family_s_settings_are_not_warned_of_where_read_nor_after_an_override():
+    random = {"family": "random", "n_agents": 8, "mean_degree": 3.0, "graph_seed": 5}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parse_scenario({"topology": random}).build_topology()
+        load_scenario("paper_wind").with_overrides(seed=4).build_topology()  # the defaults are not given settings
+
+
+def test_directed_is_refused_on_a_preset_as_on_a_family():
+    """directed = true with a preset was ignored: the graph stayed undirected."""
+    with pytest.raises(ScenarioError, match=r"topology\.directed: true, but the presets \(eqs\. 28 and 20\) are "
+                                            r"undirected; give edges or adjacency for a directed graph"):
+        parse_scenario({"topology": {"preset": "paper_fig4", "directed": True}})
+    with pytest.raises(ScenarioError, match=r"topology\.directed: true, but the presets"):
+        parse_scenario({"topology": {"directed": True}})  # the default preset
+    with pytest.raises(ScenarioError, match=r"topology\.directed: true, but the generated families are undirected"):
+        parse_scenario({"topology": {"family": "line", "n_agents": 5, "directed": True}})
+
+
+@pytest.mark.parametrize("mean_degree, message", [
+    (1.5, r"topology\.mean_degree: Input should be greater than or equal to 2"),
+    (9.0, r"topology: mean_degree must be a number in \[2, 7\] for 8 agents, got 9\.0"),
+])
+def test_the_random_family_s_mean_degree_bounds_agree(mean_degree, message):
+    """2 was refused ("greater than 2") when the file was read, yet the generator's range [2, 7] includes it: the
+    bare ring."""
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": mean_degree}}).build_topology()
+    ring = parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": 2.0}}).build_topology()
+    assert ring.adjacency_sparse.nnz == 16
 
 
 def test_a_family_too_small_for_its_kind_names_the_field():

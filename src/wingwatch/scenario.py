@@ -30,24 +30,25 @@ from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, Actua
                                  unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import DesignError, ScenarioError, WingwatchError, WingwatchWarning, caller_stacklevel
+from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
+                              caller_stacklevel)
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
                               uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
-from wingwatch.sections import Section
+from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
 from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
-from wingwatch.tomlfiles import packaged_file, packaged_names, read_toml
+from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
-           "AliasedSignalWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
+           "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
            "PaperGainsOnOtherModelWarning"]
 
 
@@ -72,7 +73,17 @@ class ShortRunWarning(WingwatchWarning):
 
 
 class AliasedSignalWarning(WingwatchWarning):
-    """A sinusoidal fault at or above the Nyquist rate pi / dt of the integration step: the run samples an alias."""
+    """A sinusoidal fault or the wind's gust at or above the Nyquist rate of the integration step (pi / dt rad/s,
+    1 / (2 dt) Hz): the run samples an alias."""
+
+
+class SamplePeriodWarning(WingwatchWarning):
+    """A held random factor's ``sample_period`` shorter than the step dt, or no whole number of steps.
+
+    The run reads the held samples at its steps: a shorter period skips
+    samples (each is held for one step), one between steps holds them for
+    unequal numbers of steps.
+    """
 
 
 class RenamedKeyWarning(WingwatchWarning, FutureWarning):
@@ -127,6 +138,12 @@ def _setting(value) -> str:
     return repr(value)
 
 
+def _whole_multiple(period: float, step: float) -> bool:
+    """Whether ``period`` is a whole number >= 1 of ``step`` (to 1e-6 of a step, as the simulation's own checks)."""
+    ratio = period / step
+    return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6
+
+
 Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
 AgentRef = Union[StrictInt, StrictStr]  # an index or a label; strict, so that true is not read as agent 1
 
@@ -175,6 +192,11 @@ class ModelSection(Section):
             raise ValueError(f"give either preset or matrices, not both (found preset and {', '.join(given)})")
         return self
 
+    @property
+    def n_states(self) -> int:
+        """The number of states of each UAV's model, read from A or from the preset without building the model."""
+        return paper_model().n_states if self.A is None else len(self.A)
+
     def build(self) -> LinearModel:
         """The preset's model (its state names replaced by ``state_names`` if given), or the matrices'."""
         names = tuple(self.state_names or ())
@@ -186,6 +208,13 @@ class ModelSection(Section):
         return LinearModel(self.A, self.B, self.C, E=self.E, F=self.F, state_names=names)
 
 
+#: The random family's mean degree where a scenario gives none.
+DEFAULT_MEAN_DEGREE = 6.0
+
+#: The topology presets: name -> constructor.
+TOPOLOGY_PRESETS = {"paper_both_way": Topology.paper_both_way, "paper_fig4": Topology.paper_fig4}
+
+
 class TopologySection(Section):
     """The communication graph: a preset, a generated family, an edge list or an adjacency matrix."""
 
@@ -193,8 +222,9 @@ class TopologySection(Section):
         None, description="default 'paper_both_way' when no family, edges or adjacency are given")
     family: GraphFamily | None = Field(None, description="a graph generated for n_agents UAVs (Topology.family)")
     n_agents: int | None = Field(None, ge=1)
-    mean_degree: float = Field(6.0, gt=2, description="mean degree of the random family")
-    graph_seed: int = Field(0, ge=0, description="seed of the random family's chords")
+    mean_degree: float | None = Field(None, ge=2, description="mean degree of the random family, in [2, "
+                                      "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
+    graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
     edges: list[tuple[int, int]] | None = None
     adjacency: Matrix | None = None
     directed: bool = False
@@ -212,25 +242,60 @@ class TopologySection(Section):
             raise ValueError(f"{sources[0]} needs n_agents")
         if self.n_agents is not None and self.edges is None and self.family is None:
             raise ValueError("n_agents needs edges or family (the presets have 4 agents)")
-        if self.family is not None and self.directed:
-            raise ValueError("the generated families are undirected; give edges for a directed graph")
+        if self.source in ("family", "preset") and self.directed:
+            graphs = "the generated families" if self.family is not None else "the presets (eqs. 28 and 20)"
+            raise setting_error("directed", f"true, but {graphs} are undirected; give edges or adjacency for a "
+                                "directed graph")
         return self
 
+    def unused_settings(self) -> list[str]:
+        """The given settings of the random family that the graph does not read, each with why.
+
+        Not refused, so that a campaign can sweep ``family`` over a base
+        scenario that sets them.
+        """
+        if self.family == "random":
+            return []
+        graph = (f"family = {self.family!r}" if self.family is not None else f"given by {self.source}"
+                 if self.source != "preset" else f"the preset {self.preset or 'paper_both_way'!r}")
+        return [f"{name} (only family = 'random' reads it; this graph is {graph})"
+                for name in ("mean_degree", "graph_seed") if getattr(self, name) is not None]
+
+    @property
+    def source(self) -> str:
+        """The key that gives the graph: ``family``, ``edges``, ``adjacency`` or ``preset`` (also the default)."""
+        return next((name for name in ("family", "edges", "adjacency") if getattr(self, name) is not None), "preset")
+
+    @property
+    def agent_count(self) -> int:
+        """The number of UAVs the section gives, read without building the graph."""
+        if self.n_agents is not None:
+            return self.n_agents
+        if self.adjacency is not None:
+            return len(self.adjacency)
+        return TOPOLOGY_PRESETS[self.preset or "paper_both_way"]().n_agents
+
     def build(self) -> Topology:
+        """The graph, labelled; refused (ScenarioError naming ``edges`` or ``adjacency``) if the leader's
+        information does not reach every UAV."""
         labels = tuple(self.labels or ())
         if self.family is not None:
-            topo = Topology.family(self.family, self.n_agents, self.mean_degree, self.graph_seed)
-        elif self.preset == "paper_fig4":
-            topo = Topology.paper_fig4()
+            topo = Topology.family(self.family, self.n_agents,
+                                   DEFAULT_MEAN_DEGREE if self.mean_degree is None else self.mean_degree,
+                                   self.graph_seed or 0)
         elif self.edges is not None:
             topo = Topology.from_edges(self.n_agents, self.edges, directed=self.directed)
         elif self.adjacency is not None:
             topo = Topology(self.adjacency, directed=self.directed)
         else:
-            topo = Topology.paper_both_way()
+            topo = TOPOLOGY_PRESETS[self.preset or "paper_both_way"]()
         if labels:
             topo = Topology(topo.adjacency_sparse, topo.directed, topo.pinning, labels)
-        return topo
+        try:
+            return topo.require_connected()
+        except TopologyError as exc:
+            raise ScenarioError(f"topology.{self.source}: {exc}: every UAV needs an information path from the "
+                                "leader") from None
 
 
 #: The estimator's weights where a scenario gives none (Table 2).
@@ -440,6 +505,9 @@ class ReconfigurationSection(Section):
 DEFAULT_WINDOW = 2.0
 DEFAULT_CALIBRATION_RUNS = 4
 
+#: The period (s) of the supervisors when no health monitor sets it (the collision supervisor alone).
+DEFAULT_SUPERVISOR_PERIOD = 0.1
+
 
 class HealthSection(Section):
     """The health monitor: detection threshold, evaluation, accommodation."""
@@ -475,13 +543,13 @@ class HealthSection(Section):
         run's is invalid) or a switched-off monitor skips the period.
         """
         if self.enabled and duration is not None and self.period > duration:
-            raise ValueError(f"period ({self.period:g} s) is longer than the run (simulation.duration = "
-                             f"{duration:g} s): the monitor evaluates every period from t = period on, so it would "
-                             "never evaluate and the health timeline would be empty; shorten the period")
-        periods = self.evaluation_window / self.period
-        if self.threshold != "peak" and (periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6):
-            raise ValueError(f"window ({self.evaluation_window:g} s) must be a whole number >= 1 of evaluation "
-                             f"periods ({self.period:g} s): J is the RMS of the last window / period evaluations")
+            raise setting_error("period", f"{self.period:g} s is longer than the run (simulation.duration = "
+                                f"{duration:g} s): the monitor evaluates every period from t = period on, so it "
+                                "would never evaluate and the health timeline would be empty; shorten the period")
+        if self.threshold != "peak" and not _whole_multiple(self.evaluation_window, self.period):
+            raise setting_error("window", f"{self.evaluation_window:g} s must be a whole number >= 1 of evaluation "
+                                f"periods (health.period = {self.period:g} s): J is the RMS of the last window / "
+                                "period evaluations")
 
     @property
     def evaluation_window(self) -> float:
@@ -536,6 +604,7 @@ class Scenario(Section):
     collisions: CollisionSection | None = None
     source_text: str = Field("", exclude=True, repr=False)
     source_dir: str = Field(".", exclude=True, repr=False)
+    source_file: str = Field("", exclude=True, repr=False, description="the file's label in messages (file_label)")
 
     @field_validator("name")
     @classmethod
@@ -561,6 +630,35 @@ class Scenario(Section):
             health.check_period(None if simulation is None else simulation.duration)
         return health
 
+    @model_validator(mode="after")
+    def _supervised_on_the_time_grid(self):
+        """Refuse a supervisor period (``health.period``) that is no whole number of steps ``simulation.dt``.
+
+        The supervisors (health monitor, collision supervisor) are called at
+        steps of the run: a period between steps was refused when the
+        simulation was built, as its internal ``supervisor_period``.
+        """
+        supervised = self.supervisor_period is not None
+        if supervised and not _whole_multiple(self.supervisor_period, self.simulation.dt):
+            monitored = self.health is not None and self.health.enabled
+            given = "" if monitored and "period" in self.health.model_fields_set else " (the default)"
+            key = "health.period" if monitored else "collisions"
+            what = f"{self.supervisor_period:g} s{given}" if monitored else (
+                f"the collision supervisor's period, {self.supervisor_period:g} s without a health monitor,")
+            raise setting_error(key, f"{what} must be a whole number >= 1 of steps of simulation.dt = "
+                                f"{self.simulation.dt:g} s: the supervisors are called at steps of the run")
+        return self
+
+    @property
+    def supervisor_period(self) -> float | None:
+        """The period (s) of the supervisors: ``health.period``, else :data:`DEFAULT_SUPERVISOR_PERIOD`; None
+        when neither a health monitor nor a collision supervisor is switched on."""
+        if self.health is not None and self.health.enabled:
+            return self.health.period
+        if self.collisions is not None and self.collisions.enabled:
+            return DEFAULT_SUPERVISOR_PERIOD
+        return None
+
     @field_validator("initial_state", mode="before")
     @classmethod
     def _state(cls, value):
@@ -578,13 +676,29 @@ class Scenario(Section):
             raise ValueError("must be finite; it holds NaN or infinity")
         return value
 
+    @field_validator("initial_state")
+    @classmethod
+    def _state_of_every_uav(cls, value, info):
+        """The state's shape against the model's states and the graph's UAVs (validated before it)."""
+        model, topology = info.data.get("model"), info.data.get("topology")
+        if value is None or model is None or topology is None:
+            return value
+        n_states, n_agents = model.n_states, topology.agent_count
+        shape = np.shape(value)
+        if shape not in ((n_states,), (n_agents, n_states)):
+            got = f"{shape[0]} numbers" if len(shape) == 1 else f"{shape[0]} rows of {shape[1]}"
+            raise ValueError(f"must be {n_states} numbers (a state of the model, the same for every UAV) or "
+                             f"{n_agents} rows of {n_states} (one state per UAV); got {got}")
+        return value
+
     # built objects ------------------------------------------------------
     def build_model(self) -> LinearModel:
         """The agent model, with errors naming the ``model`` section."""
         return _named("model", self.model.build)
 
     def build_topology(self) -> Topology:
-        """The graph, with errors naming the ``topology`` section."""
+        """The graph, with errors naming the ``topology`` section; its unused settings warned of."""
+        _warn_of_unused("topology", self.topology.unused_settings())
         return _named("topology", self.topology.build)
 
     def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
@@ -721,10 +835,10 @@ class Scenario(Section):
         Warned (:class:`ShortRunWarning`; a campaign sweeping the duration
         makes such points): fault onsets and radio failure starts at or after
         the end, which never act, and an RMS ``window`` longer than the run,
-        which J never fills. Warned (:class:`AliasedSignalWarning`): a
-        sinusoidal fault at or above the Nyquist rate pi / dt.
+        which J never fills. Warned: what the step cannot resolve
+        (:meth:`_warn_of_sampling`).
         """
-        duration, dt = self.simulation.duration, self.simulation.dt
+        duration = self.simulation.duration
         end = f"simulation.duration = {duration:g} s"
         health = self.health
         if health is not None and health.enabled:
@@ -748,13 +862,28 @@ class Scenario(Section):
             warnings.warn(f"{', '.join(late)}: at or after the end of the run ({end}), so "
                           f"{'it never acts' if len(late) == 1 else 'they never act'}", ShortRunWarning,
                           stacklevel=caller_stacklevel())
-        nyquist = math.pi / dt
+        self._warn_of_sampling()
+
+    def _warn_of_sampling(self) -> None:
+        """Warn of what the step ``simulation.dt`` cannot resolve as the scenario gives it.
+
+        :class:`AliasedSignalWarning`: a sinusoidal fault's
+        ``angular_frequency`` at or above the Nyquist rate pi / dt, and the
+        wind's ``gust_frequency_hz`` at or above 1 / (2 dt).
+        :class:`SamplePeriodWarning`: a held random factor's ``sample_period``
+        (damage, wind) shorter than dt or no whole number of steps.
+        """
+        dt = self.simulation.dt
         for k, entry in enumerate(self.faults):
-            if entry.enabled and entry.kind == "sinusoid" and entry.angular_frequency >= nyquist:
-                warnings.warn(f"faults[{k}].angular_frequency = {entry.angular_frequency:g} rad/s is at or above the "
-                              f"Nyquist rate pi / simulation.dt = {nyquist:.4g} rad/s: steps of {dt:g} s cannot "
-                              "resolve the sinusoid, and the run simulates a slower alias of it; shorten dt",
-                              AliasedSignalWarning, stacklevel=caller_stacklevel())
+            if entry.enabled and entry.kind == "sinusoid":
+                _warn_if_aliased(f"faults[{k}].angular_frequency", entry.angular_frequency, "rad/s", "sinusoid", dt)
+        for name in ("damage", "wind"):
+            table = getattr(self.disturbances, name)
+            if table is not None and table.enabled:
+                _warn_of_sample_period(f"disturbances.{name}.sample_period", table.sample_period, dt)
+        wind = self.disturbances.wind
+        if wind is not None and wind.enabled:
+            _warn_if_aliased("disturbances.wind.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", dt)
 
     def build(self) -> Simulation:
         """Construct the runnable simulation (validates everything that needs the model)."""
@@ -790,20 +919,21 @@ class Scenario(Section):
         certificate = info.pop("design_result", None)
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
                  "description": self.description, **info}
-        communication = [_named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
+        communication = {k: _named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
             self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
             math.inf if e.end is None else e.end, e.leave))
-            for k, entry in enumerate(self.communication_failures) if entry.enabled]
+            for k, entry in enumerate(self.communication_failures) if entry.enabled}
+        _warn_of_radio_failures_after_departure(communication, topology)
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
         supervisors = self.build_supervisors(estimator, topology, disturbances)
-        period = self.health.period if self.health is not None and self.health.enabled else 0.1
+        period = self.supervisor_period or DEFAULT_SUPERVISOR_PERIOD
         sim = self.simulation
         return _named("simulation", lambda: Simulation(
             estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
-            attrs=attrs, communication=communication, supervisors=supervisors, supervisor_period=period,
+            attrs=attrs, communication=list(communication.values()), supervisors=supervisors, supervisor_period=period,
             rewire=self.reconfiguration.rewire, gain_guard=guard))
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
@@ -820,8 +950,7 @@ class Scenario(Section):
         supervisors = []
         monitor = None
         if self.health is not None and self.health.enabled:
-            for setting in self.health.unused_settings():
-                warnings.warn(f"health.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
+            _warn_of_unused("health", self.health.unused_settings())
             threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
             monitor = _named("health", lambda: HealthMonitor(
                 threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
@@ -932,7 +1061,8 @@ class Scenario(Section):
         rendering instead (:meth:`to_toml_comment`).
         """
         original = self.model_dump()
-        changed = parse_scenario({**original, **changes}, source_dir=self.source_dir)
+        changed = parse_scenario({**original, **changes}, source_dir=self.source_dir).model_copy(
+            update={"source_file": self.source_file})
         same = changed.model_dump() == original
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
 
@@ -959,6 +1089,61 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     return design.synthesize_gains(model, region, options).gains
 
 
+#: The Nyquist rate of a step dt in each unit a scenario gives a frequency in: (rate, how it is written).
+NYQUIST_RATES = {"rad/s": (lambda dt: math.pi / dt, "pi / simulation.dt"),
+                 "Hz": (lambda dt: 1 / (2 * dt), "1 / (2 simulation.dt)")}
+
+
+def _warn_if_aliased(setting: str, frequency: float, unit: str, signal: str, dt: float) -> None:
+    """Warn (:class:`AliasedSignalWarning`) of a frequency at or above the Nyquist rate of the step ``dt``."""
+    rate, written = NYQUIST_RATES[unit]
+    if frequency >= rate(dt):
+        warnings.warn(f"{setting} = {frequency:g} {unit} is at or above the Nyquist rate {written} = "
+                      f"{rate(dt):.4g} {unit}: steps of {dt:g} s cannot resolve the {signal}, and the run simulates "
+                      "a slower alias of it; shorten dt", AliasedSignalWarning, stacklevel=caller_stacklevel())
+
+
+def _warn_of_sample_period(setting: str, period: float, dt: float) -> None:
+    """Warn (:class:`SamplePeriodWarning`) of a hold period shorter than the step ``dt`` or between steps."""
+    if period < dt * (1 - 1e-9):
+        warnings.warn(f"{setting} = {period:g} s is shorter than simulation.dt = {dt:g} s: the run reads one sample "
+                      "per step and skips those in between, so each is held for one step, not for the sample period",
+                      SamplePeriodWarning, stacklevel=caller_stacklevel())
+    elif not _whole_multiple(period, dt):
+        steps = math.floor(period / dt)
+        warnings.warn(f"{setting} = {period:g} s is no whole number of steps of simulation.dt = {dt:g} s: at the "
+                      f"step's resolution the samples are held for unequal times ({steps} or {steps + 1} steps); "
+                      "give a multiple of dt", SamplePeriodWarning, stacklevel=caller_stacklevel())
+
+
+def _warn_of_radio_failures_after_departure(failures: dict[int, CommunicationFailure], topology: Topology) -> None:
+    """Warn (:class:`UnusedSettingWarning`) of each communication failure that starts once its UAV has left.
+
+    ``failures``: the switched-on entries by their index in
+    ``communication_failures``. A UAV leaves at the start of its first
+    failure that makes it leave (a permanent one by default; of two at the
+    same time, the first given); a later failure of its radio, shut down by
+    then, never acts (the run drops it without an event).
+    """
+    departures: dict[int, tuple[float, int]] = {}  # agent -> (time, entry) of its departure
+    for k, failure in sorted(failures.items(), key=lambda item: (item[1].start, item[0])):
+        label = topology.labels[failure.agent]
+        if failure.agent in departures:
+            left, j = departures[failure.agent]
+            warnings.warn(f"communication_failures[{k}] ({label}'s {failure.kind} from {failure.start:g} s) is not "
+                          f"used: {label} has left the formation at {left:g} s (communication_failures[{j}]), so "
+                          "its radio is shut down and the failure never acts", UnusedSettingWarning,
+                          stacklevel=caller_stacklevel())
+        elif failure.leaves_formation:
+            departures[failure.agent] = (failure.start, k)
+
+
+def _warn_of_unused(section: str, settings: list[str]) -> None:
+    """Warn (:class:`UnusedSettingWarning`) of each of a section's ``settings`` that nothing reads (with why)."""
+    for setting in settings:
+        warnings.warn(f"{section}.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
+
+
 def _named(where: str, build):
     """Call ``build()``; re-raise wingwatch errors prefixed with the scenario field."""
     try:
@@ -975,33 +1160,56 @@ def _validated(where: str, model_type, data):
     try:
         return model_type.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, prefix=where)) from None
+        raise ScenarioError(_format_validation(exc, prefix=where, top_level_keys=_top_level_keys())) from None
 
 
 #: Names pydantic gives the members of a union in an error's location; they are not fields.
 _UNION_MEMBERS = {"int", "str", "float", "bool", "list", "dict", "none"}
 
+#: What an extra key inside a table that is a top-level key is told: TOML puts every key after a [table]
+#: header into that table.
+TOP_LEVEL_HINT = "top-level keys must come before the first [table]"
 
-def _format_validation(exc: ValidationError, prefix: str = "") -> str:
+
+def _top_level_keys() -> set[str]:
+    """The keys a scenario file gives at its top level (``name``, ``seed``, ``initial_state``, the tables)."""
+    return {name for name, field in Scenario.model_fields.items() if not field.exclude}
+
+
+def _error_location(error: dict, prefix: str) -> list[str]:
+    """The dotted path of a pydantic error's location, as parts (``faults[1]``, ``amplitude``).
+
+    The setting of a :func:`~wingwatch.sections.setting_error` ends it.
+    """
+    parts = [prefix] if prefix else []
+    for loc in error["loc"]:
+        tag = str(loc)
+        if isinstance(loc, int):
+            parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
+        elif (tag in ("step", "exponential", "sinusoid") or tag.startswith("function-") or "[" in tag
+              or tag in _UNION_MEMBERS):
+            continue
+        else:
+            parts.append(tag)
+    if error["type"] == SETTING_ERROR:
+        parts.append(error["ctx"]["setting"])
+    return parts
+
+
+def _format_validation(exc: ValidationError, prefix: str = "", top_level_keys=frozenset()) -> str:
     """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong.
 
     The alternatives of a union (``agent``: an index or a label) are told
-    on one line, joined by "or".
+    on one line, joined by "or". An extra key inside a table that is one of
+    ``top_level_keys`` is told :data:`TOP_LEVEL_HINT`.
     """
     messages: dict[str, list[str]] = {}
     for error in exc.errors():
-        parts = [prefix] if prefix else []
-        for loc in error["loc"]:
-            tag = str(loc)
-            if isinstance(loc, int):
-                parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
-            elif (tag in ("step", "exponential", "sinusoid") or tag.startswith("function-") or "[" in tag
-                  or tag in _UNION_MEMBERS):
-                continue
-            else:
-                parts.append(tag)
-        field = ".".join(parts) or "(file)"
-        messages.setdefault(field, []).append(error["msg"].removeprefix("Value error, "))
+        parts = _error_location(error, prefix)
+        text = error["msg"].removeprefix("Value error, ")
+        if error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys:
+            text += f" ({parts[-1]} is a top-level key: {TOP_LEVEL_HINT})"
+        messages.setdefault(".".join(parts) or "(file)", []).append(text)
     lines = [f"{field}: {' or '.join(dict.fromkeys(texts))}" for field, texts in messages.items()]
     return "invalid scenario:\n  " + "\n  ".join(lines)
 
@@ -1011,7 +1219,7 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc)) from None
+        raise ScenarioError(_format_validation(exc, top_level_keys=_top_level_keys())) from None
     if scenario.flight is not None:  # checked whatever the control source, so that a misspelt key is never ignored
         from wingwatch.flight.config import FlightConfig
 
@@ -1025,6 +1233,15 @@ def builtin_scenario_path(name: str) -> Path:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (or a built-in name)."""
+    """Read and validate a scenario TOML file (or a built-in name).
+
+    Its errors start with the file's path as given (``studies/typo.toml:
+    invalid scenario: ...``), or ``built-in scenario NAME``; the scenario
+    keeps that label (``source_file``) for the errors of building it
+    (``wingwatch check`` and ``run`` name the file for those too).
+    """
     data, text, resolved = read_toml(path, "scenario", BUILTIN_SCENARIOS, builtin_scenario_path)
-    return parse_scenario(data, source_text=text, source_dir=str(resolved.parent))
+    label = file_label(path, "scenario", BUILTIN_SCENARIOS)
+    with naming_file(label):
+        scenario = parse_scenario(data, source_text=text, source_dir=str(resolved.parent))
+    return scenario.model_copy(update={"source_file": label})
