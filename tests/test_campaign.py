@@ -460,7 +460,8 @@ def test_a_batch_whose_point_cannot_be_built_records_every_run_as_failed(campaig
 
     plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
     task = _task(plan, plan.batches(3)[0])
-    bad = task.scenario.with_overrides(simulation={"dt": 0.03})
+    simulation = task.scenario.simulation.model_copy(update={"dt": 0.03})  # not validated: it fails when built
+    bad = task.scenario.model_copy(update={"simulation": simulation})
     result = run_batch(dataclasses.replace(task, scenario=bad, fingerprint=task.fingerprint + "-dt"))
     assert (result["status"].values == STATUS_FAILED).all()
     assert all("multiple of dt 0.03 s" in message for message in result["error_message"].values)
@@ -808,14 +809,17 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
     started = []
     monkeypatch.setattr(execute, "connect", lambda *args, **kwargs: started.append(args))
     text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
-                            'path = "simulation.dt"\nvalues = [0.01, 0.03]')
+                            'path = "simulation.record_dt"\nvalues = [0.1, 0.105]')
+    text = text.replace("keep = true", "keep = false")  # trajectories every 1 s would be refused first
     path = write_campaign(campaign_dir, text, "unbuildable.toml")
     for command in (["check", str(path)], ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]):
         result = runner.invoke(app, ["campaign", *command])
         assert result.exit_code == 2, result.output
-        assert "sweep point wind=False, simulation_dt=0.03 cannot be simulated" in said(result)
-        assert "record_dt 0.1 s must be a multiple of dt 0.03 s" in said(result) and "Traceback" not in result.output
+        assert "sweep point wind=False, simulation_record_dt=0.105 cannot be simulated" in said(result)
+        assert "record_dt 0.105 s must be a multiple of dt 0.01 s" in said(result)
+        assert "Traceback" not in result.output
     assert not (tmp_path / "out").exists() and started == []
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.01, 0.02]')
     real_run = Simulation.run
 
     def fails_at_dt_002(self, *args, **kwargs):  # as a supervisor's reset with a window of inf s did
@@ -824,7 +828,7 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
         return real_run(self, *args, **kwargs)
 
     monkeypatch.setattr(Simulation, "run", fails_at_dt_002)
-    path.write_text(text.replace("0.03", "0.02"))
+    path.write_text(text)
     result = runner.invoke(app, ["campaign", "check", str(path)])
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "simulation_dt=0.02 cannot be simulated: OverflowError: cannot convert float infinity to integer" in \
@@ -859,7 +863,9 @@ def test_the_warm_up_never_raises_so_that_dask_logs_no_traceback(campaign_dir):
     """An exception raised in ``client.run`` has each worker log it with its traceback."""
     from wingwatch.campaign.execute import _warm_worker
 
-    assert _warm_worker(load_scenario(campaign_dir / "short.toml").with_overrides(simulation={"dt": 0.03})) is None
+    scenario = load_scenario(campaign_dir / "short.toml")
+    unbuildable = scenario.model_copy(update={"simulation": scenario.simulation.model_copy(update={"dt": 0.03})})
+    assert _warm_worker(unbuildable) is None
 
 
 AUTO_DECISIONS = """
