@@ -51,7 +51,8 @@ from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
 
-__all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS", "result_channels"]
+__all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS",
+           "result_channels"]
 
 #: The channel dimension of each trajectory variable of :meth:`Simulation.run` (dims time, run, agent, then
 #: this one; None: no channel dimension). The control source's extras and the event table come besides.
@@ -910,7 +911,8 @@ def _check_shape(source, method: str, name: str, values, expected: tuple[int, ..
 
 
 def _check_control(source: ControlSource, control, expected: tuple[int, int, int, int]) -> None:
-    """Refuse (SimulationError) a ControlBlock from ``source`` whose inputs are not of shape ``expected`` (K, R, N, m)."""
+    """Refuse (SimulationError) a ControlBlock from ``source`` whose inputs are not of shape ``expected``
+    (K, R, N, m)."""
     if not isinstance(control, ControlBlock):
         raise SimulationError(f"{type(source).__name__}.advance returned a {type(control).__name__}; "
                               "expected a ControlBlock")
