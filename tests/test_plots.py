@@ -532,7 +532,7 @@ def test_detection_and_fault_onset_look_different(monitored):
 
 def test_event_labels_close_in_time_are_staggered(no_wind):
     ds = no_wind.copy()
-    ds.attrs["events"] = [(12.0, "link F1-F2 lost"), (12.5, "link F1-F2 restored"), (25.0, "gust")]
+    ds.attrs["events"] = [(12.0, "link F1-F2 lost"), (12.05, "link F1-F2 restored"), (25.0, "gust")]
     fig = plots.plot_faults(ds, "f")
     labels = fig.get_axes()[0].texts
     assert [t.get_text() for t in labels] == ["link F1-F2 lost", "link F1-F2 restored", "gust"]
@@ -542,6 +542,65 @@ def test_event_labels_close_in_time_are_staggered(no_wind):
     assert not boxes[0].overlaps(boxes[1])
     assert labels[0].xyann[1] != labels[1].xyann[1]  # the second is moved down a row
     assert labels[2].xyann[1] == labels[0].xyann[1]  # far enough apart: the first row again
+
+
+def _mark_line_pixels(ax) -> list[float]:
+    """Display x of every vertical mark line of ``ax`` (after a draw)."""
+    return [ax.transData.transform((ln.get_xdata()[0], 0.0))[0] for ln in ax.get_lines()
+            if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] == ln.get_xdata()[1]]
+
+
+def test_an_event_label_sits_after_its_line_else_before_it_else_is_numbered_with_a_key(no_wind):
+    """multi_fault's "F3 link restored" (140 s) had no room after its line and was written before it, across the
+    100 s line of "F3 link loss", as if it belonged to the gap between the two. One rule now places every event
+    label: after its line; before it where it would run past the axes or across another mark line; else
+    numbered at its line, the number's key in the legend."""
+    ds = no_wind.copy()
+    ds.attrs["events"] = [(5.0, "gust"), (20.0, "link F3 lost"), (25.0, "link F3 restored")]
+    fig = plots.plot_faults(ds, "f")
+    ax = fig.get_axes()[0]  # the leader's: its fault onset is at 20 s too
+    fig.canvas.draw()
+    texts = {text.get_text(): text for text in ax.texts}
+    assert set(texts) == {"gust", "link F3 lost", "①"}
+    assert texts["gust"].xy[0] == 5.0 and texts["gust"].get_ha() == "left"  # room after its line
+    assert texts["link F3 lost"].xy[0] == 20.0 and texts["link F3 lost"].get_ha() == "right"  # 25 s is in the way
+    assert texts["①"].xy[0] == 25.0 and texts["①"].get_ha() == "center"
+    assert "① link F3 restored (25 s)" in _legend_labels(fig)
+    assert _legend_labels(fig)[-1] == "① link F3 restored (25 s)"  # after the marks
+    renderer = fig.canvas.get_renderer()
+    lines = _mark_line_pixels(ax)
+    for text in texts.values():
+        box = text.get_window_extent(renderer)
+        line = ax.transData.transform((text.xy[0], 0.0))[0]
+        assert not [x for x in lines if box.x0 < x < box.x1 and abs(x - line) > 1.0], text.get_text()
+        gap = box.x0 - line if text.get_ha() == "left" else line - box.x1
+        if text.get_ha() != "center":  # beside its line: within 4 points (the line's half width, a gap, the box)
+            assert 0.0 < gap <= 4.0 * renderer.points_to_pixels(1.0), (text.get_text(), gap)
+    assert box.x0 < line < box.x1  # the number is centred on its line
+
+
+def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(monitored):
+    """The timeline's onset and detection lines ran along the border of two bars (the state changes there) in
+    colours close to theirs, and seemed hidden behind them; the detection's label sat at the top of the axes,
+    away from its row's triangle, a few seconds to its right. The lines are now drawn over the bars with a white
+    edge, and the label beside the triangle, in the gap above the UAV's row."""
+    fig = plots.plot_health_timeline(monitored)
+    (ax,) = fig.get_axes()
+    marks = [ln for ln in ax.get_lines() if ln.get_label() in plots.MARK_STYLE]
+    assert {ln.get_label() for ln in marks} >= {"fault onset", "detection"}
+    assert max(c.get_zorder() for c in ax.collections) < min(ln.get_zorder() for ln in marks)
+    assert all(any(isinstance(effect, plots._Halo) for effect in ln.get_path_effects()) for ln in marks)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (label,) = [text for text in ax.texts if text.get_text() == "F1 detection"]
+    (detection,) = [ln for ln in marks if ln.get_label() == "detection"]
+    time, row = float(detection.get_xdata()[0]), 1  # F1's row
+    assert label.xy == (time, row - 0.5) and label.get_ha() == "left"
+    box = label.get_window_extent(renderer)
+    line = ax.transData.transform((time, row))[0]
+    assert 0.0 < box.x0 - line <= 5.0 * renderer.points_to_pixels(1.0)  # after the triangle, not seconds away
+    bars_above, bars_below = (ax.transData.transform((time, y))[1] for y in (row - 1 + 0.35, row - 0.35))
+    assert bars_below < box.y0 and box.y1 < bars_above  # in the gap between F1's bar and the one above
 
 
 def test_legend_lists_the_marks_in_a_fixed_order_whichever_panel_comes_first(monitored):
@@ -702,8 +761,10 @@ def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     shades = [lightness(plots.HEALTH_STYLE[s]["facecolor"]) for s in ("nominal", "degraded", "faulty")]
     assert shades[0] > 2 * shades[1] > 4 * shades[2]  # apart in grayscale
     onsets = [ln for ln in ax.get_lines() if ln.get_label() == "fault onset"]
-    assert sorted((float(ln.get_xdata()[0]), float(np.mean(ln.get_ydata()))) for ln in onsets) == [(5.0, 3.0),
-                                                                                                  (10.0, 1.0)]
+    assert sorted((float(ln.get_xdata()[0]), round(float(np.mean(ln.get_ydata())))) for ln in onsets) == [
+        (5.0, 3), (10.0, 1)]
+    assert all(min(ln.get_ydata()) < round(np.mean(ln.get_ydata())) - 0.35 < round(np.mean(ln.get_ydata())) + 0.35
+               < max(ln.get_ydata()) for ln in onsets)  # across the whole bar of its row
 
 
 def _trailing_rms(values, window):

@@ -61,7 +61,13 @@ at the top) on that UAV's panel, and the other events of
 :data:`MARKED_EVENTS`, for the drawn run; a band marks the events common
 to all its runs, and its title says which runs have others. Each event is
 labelled once, on its UAV's panel (a formation event on the first panel),
-with labels close in time staggered. A UAV's panels are shaded from its
+by one rule (:func:`_label_marks`): just after its line, else just before
+it where it would run past the axes or across another mark line, else as
+a number at its line whose key ("① F3 link restored (140 s)") ends the
+legend; labels that would overlap are moved down a row. On the health
+timeline, a UAV's own marks (onset, detection) lie over its row's bar
+with a white edge, and their labels beside the detection's triangle, in
+the gap above the row. A UAV's panels are shaded from its
 ``departure_time`` on ("left"). Values below :data:`NUMERICAL_ZERO` are
 drawn as a flat zero, and every panel spans at least
 :data:`MIN_RELATIVE_SPAN` of its figure's largest span, so that round-off
@@ -97,6 +103,7 @@ from typing import Literal
 import matplotlib
 import numpy as np
 import xarray as xr
+from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -1036,28 +1043,30 @@ def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark]) -> None:
     An agent's fault onset and detection go on its own panel only (its own
     row of a timeline); the other events on every panel. An event is
     labelled on its agent's panel, or, for one of the whole formation or of
-    an agent without a panel, on the first labelled panel; labels close in
-    time are staggered, and the plot gets headroom for them.
+    an agent without a panel, on the first labelled panel, by the one rule
+    of :func:`_label_marks`; the plot gets headroom for the labels.
     """
     shown = {panel.agent for panel in panels}
     first = next((panel for panel in panels if panel.labelled), None)
-    labelled = {}
+    labelled, lines = {}, {}
     for panel in panels:
         drawn = [mark for mark in marks if panel.shows(mark)]
         for mark in {(mark.time, mark.kind, panel.rows.get(mark.agent)): mark for mark in drawn}.values():
             _mark_line(panel, mark)  # one line for the events of a kind at one instant
+        lines[panel.ax] = sorted({(mark.time, _mark_row(panel, mark)) for mark in drawn},
+                                 key=lambda line: (line[0], -1 if line[1] is None else line[1]))
         labelled[panel.ax] = [mark for mark in drawn if mark.text and panel.labelled and (
             panel.agent is None or mark.agent == panel.agent or (mark.agent not in shown and panel is first))]
     if any(labelled.values()):  # lay the figure out first: the labels are placed by the panels' drawn widths
         panels[0].ax.get_figure().get_layout_engine().execute(panels[0].ax.get_figure())
-    _add_headroom({ax: _label_marks(ax, marks) for ax, marks in labelled.items()})
+    _add_headroom({panel.ax: _label_marks(panel, labelled[panel.ax], lines[panel.ax]) for panel in panels})
 
 
 def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = ()) -> None:
     """Mark one run's fault onsets and events on time axes that each show every UAV (a flight figure's panels).
 
     The lines and labels of the paper figures (:data:`MARK_STYLE`, labels
-    staggered where they would overlap, headroom above the data); an onset is
+    placed by :func:`_label_marks`, headroom above the data); an onset is
     labelled "F1 fault", since no panel is a single UAV's. Labels go on the
     axes in ``labelled`` only.
 
@@ -1075,64 +1084,162 @@ def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = 
     _mark_events([_Panel(ax, None, labelled=any(ax is other for other in labelled)) for ax in axes], marks)
 
 
+def _mark_row(panel: _Panel, mark: _Mark) -> int | None:
+    """The timeline row a mark is drawn on (its agent's, for a mark of its own row), or None: across the axes."""
+    return panel.rows.get(mark.agent) if mark.agent is not None else None
+
+
+#: Points added to the width of a timeline's mark lines by their white edge (:class:`_Halo`).
+MARK_HALO = 1.4
+_TIMELINE_MARK_ZORDER = 4.5  # above the bars (zorder 1) and the grid
+
+
+class _Halo(patheffects.AbstractPathEffect):
+    """A solid white edge under a (dashed) line and its markers, drawn first: the line stays visible on bars of any
+    colour and along the border of two (a dashed white stroke, ``patheffects.withStroke``, frays the dashes)."""
+
+    def __init__(self, width: float):
+        super().__init__()
+        self.width = width
+
+    def draw_path(self, renderer, gc, tpath, affine, rgbFace=None):
+        edge = renderer.new_gc()
+        edge.copy_properties(gc)
+        edge.set_dashes(0, None)
+        edge.set_foreground("white")
+        edge.set_linewidth(gc.get_linewidth() + self.width)
+        renderer.draw_path(edge, tpath, affine, None if rgbFace is None else (1.0, 1.0, 1.0, 1.0))
+        edge.restore()
+
+
 def _mark_line(panel: _Panel, mark: _Mark) -> None:
-    """A vertical line at the mark: across the axes, or across its agent's row of a timeline."""
-    style = MARK_STYLE[mark.kind]
-    row = panel.rows.get(mark.agent) if mark.agent is not None else None
+    """A vertical line at the mark: across the axes, or across its agent's row of a timeline, its detection
+    triangle at the row's top, in the gap above the bar where its label goes (:func:`_label_marks`).
+
+    On a timeline the lines lie over the bars, with a white edge: a state changes at an onset or a
+    detection, so that its line runs along the border of two bars."""
+    style = dict(MARK_STYLE[mark.kind])
+    row = _mark_row(panel, mark)
+    if panel.rows:
+        style |= {"zorder": _TIMELINE_MARK_ZORDER, "path_effects": [_Halo(MARK_HALO), patheffects.Normal()]}
     if row is None:
         panel.ax.axvline(mark.time, label=mark.kind, clip_on=False, **style)
     else:  # the top of a row is its smaller y: timelines are drawn with the first row on top
-        panel.ax.plot([mark.time, mark.time], [row + 0.45, row - 0.45], label=mark.kind, zorder=4.5, **style)
+        panel.ax.plot([mark.time, mark.time], [row + 0.45, row - _LANE], label=mark.kind, **style)
 
 
-def _label_marks(ax: Axes, marks: Sequence[_Mark]) -> float:
-    """Write the marks' labels at the top of ``ax``, staggered where they would overlap; return their height share.
+#: Half a timeline bar's height (rows are 1 apart), and where above its row's centre a row's labels go.
+_BAR_HALF = 0.35
+_LANE = 0.5
 
-    Marks at the same time share one label ("F2 link loss, departure").
+#: Points between a mark (its line, or its detection triangle) and its label.
+_LABEL_GAP = 1.5
+_LABEL_PAD = 0.1  # of the font size: the white box round a label
+_TAG_FONT_SIZE = 9.0  # the number of a numbered mark
+_LABEL_SPACING = 6.0  # points between two labels of a row, so that each reads as its own
+
+#: Tag of the key entries of numbered marks in the legend (:func:`_label_marks`).
+EVENT_KEY = "event key"
+
+
+def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[float, int | None]]) -> float:
+    """Label the ``marks`` of a panel; return the share of its height the labels take at the top.
+
+    The rule, the same in every figure: a label is written beside its
+    mark, starting just after the line (left-aligned; after the detection
+    triangle); where it would run past the right edge of the axes or across
+    another marked line, it ends just before its line (right-aligned)
+    instead; where that fails too, the line gets a number at its top and
+    the label goes, numbered, into the figure's legend. Labels go at the
+    top of the axes, staggered down a row where they would overlap, or,
+    for a mark on one row of a timeline, in the gap above that row, beside
+    its triangle. Marks at the same time share one label ("F2 link loss,
+    departure").
+
+    Parameters
+    ----------
+    panel : _Panel
+        The panel, laid out (the labels are measured).
+    marks : sequence of _Mark
+        Those to label.
+    lines : sequence of (float, int or None)
+        Every mark line drawn on the panel: its time and its timeline row (None: across the axes).
     """
+    ax = panel.ax
     groups: dict[tuple[float, int], list[_Mark]] = {}
     for k, mark in enumerate(marks):
         groups.setdefault((mark.time, -1) if mark.joins else (mark.time, k), []).append(mark)
+    if not groups:
+        return 0.0
     x0, x1 = ax.get_xlim()
     renderer = ax.get_figure().canvas.get_renderer()
     box = ax.get_window_extent(renderer)
-    gap = 3.0 * renderer.points_to_pixels(1.0) / box.width  # between a line and its label
-    row_ends: list[float] = []
+    pixels = renderer.points_to_pixels(1.0) / box.width  # one point in axes fraction
+    rows: list[list[tuple[float, float]]] = []  # the labels' extents in each row at the top
+    lanes: dict[int, list[tuple[float, float]]] = {}  # and in each timeline row's gap
     for key in sorted(groups):
-        time, text = key[0], event_label((mark.agent, mark.text) for mark in groups[key])
+        time, group = key[0], groups[key]
+        text = event_label((mark.agent, mark.text) for mark in group)
+        lane = _mark_row(panel, group[0]) if len({_mark_row(panel, mark) for mark in group}) == 1 else None
+        x = (time - x0) / (x1 - x0)
+        detection = all(mark.kind == "detection" for mark in group)
+        colour = MARK_STYLE["detection"]["color"] if detection else "#444444"
+        reach = (MARK_STYLE["detection"]["markersize"] if detection else MARK_STYLE[group[0].kind]["linewidth"]) / 2
+        gap = (reach + _LABEL_GAP + _LABEL_PAD * _EVENT_FONT_SIZE) * pixels  # line centre to text
+        size = _EVENT_FONT_SIZE
         width = _text_width(ax, text, renderer) / box.width
-        start = _label_start((time - x0) / (x1 - x0), width, gap)
-        end = start + width + gap
-        row = next((k for k, row_end in enumerate(row_ends) if row_end <= start), len(row_ends))
-        row_ends[row:row + 1] = [end]
-        detection = all(mark.kind == "detection" for mark in groups[key])
-        ax.annotate(text, (start, 1.0), xycoords="axes fraction", xytext=(0.0, -2.0 - _EVENT_ROW_HEIGHT * row),
-                    textcoords="offset points", ha="left", va="top", fontsize=_EVENT_FONT_SIZE, zorder=6,
-                    color=MARK_STYLE["detection"]["color"] if detection else "#444444", annotation_clip=False,
-                    bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "edgecolor": "none", "alpha": 0.85})
+        crossing = [(t - x0) / (x1 - x0) for t, row in lines if row is None or row == lane]
+        crossing = [p for p in crossing if abs(p - x) > (reach + _LABEL_GAP) * pixels]  # not another at x
+        side = _label_side(x, width, gap, crossing)
+        if side is None:  # numbered, the number's key in the legend
+            number = 1 + sum(line.get_gid() == EVENT_KEY for other in ax.get_figure().axes for line in other.lines)
+            tag = chr(0x2460 + number - 1) if number <= 10 else f"({number})"  # circled digits: DejaVu Sans
+            ax.plot([], [], linestyle="none", gid=EVENT_KEY, label=f"{tag} {text} ({time:g} s)")
+            text, size, side = tag, _TAG_FONT_SIZE, 0
+            width = _text_width(ax, tag, renderer, size) / box.width
+        start = {1: x + gap, -1: x - gap - width, 0: x - width / 2}[side]
+        margin = (_LABEL_PAD * _EVENT_FONT_SIZE + _LABEL_SPACING / 2) * pixels  # labels this far apart at least
+        extent = (start - margin, start + width + margin)
+        kw = {"ha": {1: "left", -1: "right", 0: "center"}[side], "fontsize": size, "zorder": 6,
+              "color": colour, "annotation_clip": False, "textcoords": "offset points",
+              "bbox": {"boxstyle": f"square,pad={_LABEL_PAD}", "facecolor": "white", "edgecolor": "none",
+                       "alpha": 0.85}}
+        offset = side * gap / pixels  # points from the line to the text
+        if lane is not None:
+            lanes.setdefault(lane, []).append(extent)
+            ax.annotate(text, (time, lane - _LANE), xycoords="data",
+                        xytext=(offset, 0.0), va="center", **kw)
+            continue
+        row = next((k for k, taken in enumerate(rows) if not any(a < extent[1] and extent[0] < b for a, b in taken)),
+                   len(rows))
+        rows[row:row + 1] = [[*(rows[row] if row < len(rows) else []), extent]]
+        ax.annotate(text, (time, 1.0), xycoords=ax.get_xaxis_transform(),
+                    xytext=(offset, -2.0 - _EVENT_ROW_HEIGHT * row), va="top", **kw)
     height_pt = box.height / renderer.points_to_pixels(1.0)
-    return min(0.45, (len(row_ends) * _EVENT_ROW_HEIGHT + 4.0) / height_pt) if row_ends else 0.0
+    return min(0.45, (len(rows) * _EVENT_ROW_HEIGHT + 4.0) / height_pt) if rows else 0.0
 
 
-def _label_start(x: float, width: float, gap: float) -> float:
-    """Where (axes fraction) a label of ``width`` for a line at ``x`` begins: right of the line, else left of it,
-    else flush with the right edge of the axes.
+def _label_side(x: float, width: float, gap: float, lines: Sequence[float]) -> int | None:
+    """Where a label of ``width`` goes for its line at ``x`` (axes fractions): 1 after the line, -1 before it,
+    None when neither fits inside the axes without crossing one of the other ``lines``.
 
     Examples
     --------
-    >>> [round(_label_start(x, width, 0.01), 6) for x, width in ((0.2, 0.3), (0.9, 0.3), (0.1, 0.95))]
-    [0.21, 0.59, 0.05]
+    >>> [_label_side(x, 0.3, 0.01, []) for x in (0.2, 0.9, 0.5)]
+    [1, -1, 1]
+    >>> _label_side(0.8, 0.3, 0.01, [0.6]), _label_side(0.5, 0.3, 0.01, [0.1, 0.7]), _label_side(0.5, 0.95, 0.01, [])
+    (None, -1, None)
     """
-    if x + gap + width <= 1.0:
-        return x + gap
-    if x - gap - width >= 0.0:
-        return x - gap - width
-    return max(0.0, 1.0 - width)
+    for side, start in ((1, x + gap), (-1, x - gap - width)):
+        end = start + width
+        if start >= 0.0 and end <= 1.0 and not any(start < line < end for line in lines):
+            return side
+    return None
 
 
-def _text_width(ax: Axes, text: str, renderer) -> float:
-    """Width in pixels of ``text`` written in the event labels' font."""
-    probe = ax.text(0.0, 0.0, text, fontsize=_EVENT_FONT_SIZE, transform=ax.transAxes)
+def _text_width(ax: Axes, text: str, renderer, size: float = _EVENT_FONT_SIZE) -> float:
+    """Width in pixels of ``text`` written in the event labels' font (of ``size`` points)."""
+    probe = ax.text(0.0, 0.0, text, fontsize=size, transform=ax.transAxes)
     width = probe.get_window_extent(renderer).width
     probe.remove()
     return width
@@ -1219,18 +1326,25 @@ def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels:
 
 
 def _legend_entries(axes: Sequence[Axes], extra: Sequence, mark_order: Sequence[str]) -> tuple[list[str], list]:
-    """Labels and handles of a figure's legend: the data in merged panel order, ``extra``, then the marks."""
+    """Labels and handles of a figure's legend: the data in merged panel order, ``extra``, the marks, then the
+    key of the numbered marks (:func:`_label_marks`)."""
     handles, panels = {}, []
     for ax in axes:
         entries = dict(zip(*reversed(ax.get_legend_handles_labels())))
         handles.update({label: handle for label, handle in entries.items() if label not in handles})
-        panels.append([label for label in entries if label not in mark_order])
+        panels.append([label for label in entries if label not in mark_order and not _is_key(entries[label])])
     added = [handle.get_label() for handle in extra]
     for handle in extra:
         handles.setdefault(handle.get_label(), handle)
+    keys = [label for label, handle in handles.items() if _is_key(handle)]
     order = list(dict.fromkeys([*_merged_order(panels), *(label for label in added if label not in mark_order),
-                                *(label for label in mark_order if label in handles)]))
+                                *(label for label in mark_order if label in handles), *keys]))
     return order, [handles[label] for label in order]
+
+
+def _is_key(handle) -> bool:
+    """Whether a legend handle is the key of a numbered mark (containers, an errorbar's, have no gid)."""
+    return getattr(handle, "get_gid", lambda: None)() == EVENT_KEY
 
 
 def _title_text(title: str, caption: str, width: int) -> str:
@@ -1725,9 +1839,10 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         for row, agent in enumerate(agents):
             for code, spans in _state_spans(t, health.sel(agent=agent).values.astype(int)).items():
                 meaning = meanings[code] if 0 <= code < len(meanings) else str(code)
-                ax.broken_barh(spans, (row - 0.4, 0.8), **HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}))
+                ax.broken_barh(spans, (row - _BAR_HALF, 2 * _BAR_HALF), zorder=1.0,
+                               **HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}))
         ax.set_yticks(range(len(agents)), [agent_title(a) for a in agents])
-        ax.set_ylim(len(agents) - 0.4, -0.6)
+        ax.set_ylim(len(agents) - 0.5, -0.75)  # room above the first row for its labels
         ax.set_xlabel(TIME_LABEL)
         ax.grid(False, axis="y")
         period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
