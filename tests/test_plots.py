@@ -579,6 +579,21 @@ def test_an_event_label_sits_after_its_line_else_before_it_else_is_numbered_with
     assert box.x0 < line < box.x1  # the number is centred on its line
 
 
+def test_the_legend_stays_within_the_panels_extent(no_wind):
+    """multi_fault's fault figure: the legend, centred on the figure, was as wide as the figure; its second row
+    (the long equivalent-fault entry) began left of the panels, under the y labels. It now takes the columns
+    that fit under the panels."""
+    shift = xr.where(no_wind["agent"] == "F1", 0.5, 0.0)
+    fig = plots.plot_faults(no_wind.assign(f_equivalent=no_wind["f"] + shift))
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (legend,) = fig.legends
+    box = legend.get_window_extent(renderer)
+    assert plots.equivalent_label() in _legend_labels(fig)
+    assert min(ax.bbox.x0 for ax in fig.axes) <= box.x0 and box.x1 <= max(ax.bbox.x1 for ax in fig.axes)
+    assert 0.0 <= box.y0 and box.y1 <= min(ax.bbox.y0 for ax in fig.axes)  # under the panels, inside the figure
+
+
 def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(monitored):
     """The timeline's onset and detection lines ran along the border of two bars (the state changes there) in
     colours close to theirs, and seemed hidden behind them; the detection's label sat at the top of the axes,

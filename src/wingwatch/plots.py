@@ -1314,15 +1314,32 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
 
 
 def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels: list[str], ncols: int) -> None:
-    """The legend with the most columns, up to ``ncols``, whose width fits the figure (or its panel), measured."""
+    """The legend with the most columns, up to ``ncols``, that fits under the panels (or in its panel), measured.
+
+    A figure's legend is centred under the figure; it must not reach past the panels' left or right edge (the
+    y labels make the panels sit off centre), where an entry would read as belonging to no panel.
+    """
     renderer = fig.canvas.get_renderer()
-    room = (fig.bbox if legend_axes is None else legend_axes.bbox).width
+    room = legend_axes.bbox.width if legend_axes is not None else _room_under_panels(fig)
     for columns in range(ncols, 0, -1):
         legend = (fig.legend(handles, labels, loc="outside lower center", ncols=columns) if legend_axes is None
                   else legend_axes.legend(handles, labels, loc="center", ncols=columns))
         if columns == 1 or legend.get_window_extent(renderer).width <= room:
             return
         legend.remove()
+
+
+def _room_under_panels(fig: Figure) -> float:
+    """Width (pixels) of the widest box centred on the figure that stays within the panels' horizontal extent
+    (the figure's width without panels), the figure laid out first."""
+    axes = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+    if not axes:
+        return fig.bbox.width
+    if fig.get_layout_engine() is not None:
+        fig.get_layout_engine().execute(fig)
+    left, right = min(ax.bbox.x0 for ax in axes), max(ax.bbox.x1 for ax in axes)
+    centre = fig.bbox.width / 2
+    return max(0.0, 2 * min(centre - left, right - centre))
 
 
 def _legend_entries(axes: Sequence[Axes], extra: Sequence, mark_order: Sequence[str]) -> tuple[list[str], list]:
