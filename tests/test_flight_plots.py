@@ -152,6 +152,34 @@ def test_formation_panels_show_the_uavs_and_slots_in_the_leaders_frame(flight):
     assert by_gid(last, "slots").get_offsets().shape == (2, 2)
 
 
+def test_formation_panels_share_their_axes_and_point_to_a_uav_off_view(flight):
+    """The panels of a flight whose F2 leaves had the limits of each snapshot's slots: the panel after the
+    departure lost F2's slot and so showed another x-range than the one before. They now share one view, and a
+    UAV outside it gets an arrow in its colour at the panel's edge, pointing towards it."""
+    far = flight.copy(deep=True)  # F2, gone at 15 s, 300 m further out by 24 s (comf_follower2's is 1.1 km away)
+    far["pos_x"].loc[{"agent": "F2"}] = far["pos_x"].sel(agent="F2") + np.clip(far["time"] - 15.0, 0.0, None) * 33.0
+    flight = far
+    fig = fp.plot_trajectories(flight, snapshots=[10.0, 24.0])
+    panels = fig.axes[1:3]
+    assert panels[0].get_xlim() == panels[1].get_xlim() and panels[0].get_ylim() == panels[1].get_ylim()
+    k = record(flight, 24.0)
+    p = positions(flight)[k]
+    psi = float(flight["heading"].sel(agent="L").values[k])
+    f2 = np.array([(p[2] - p[0]) @ np.array([math.sin(psi), -math.cos(psi)]),
+                   (p[2] - p[0]) @ np.array([math.cos(psi), math.sin(psi)])])
+    (x0, x1), (y0, y1) = panels[1].get_xlim(), panels[1].get_ylim()
+    assert not (x0 <= f2[0] <= x1 and y0 <= f2[1] <= y1), "the fixture's F2 should have flown off view by 24 s"
+    arrow = by_gid(panels[1], "off view F2")
+    head, tail = np.array(arrow.xy), np.array(arrow.xyann)
+    assert x0 - 1e-9 <= head[0] <= x1 + 1e-9 and y0 - 1e-9 <= head[1] <= y1 + 1e-9  # at the edge
+    assert min(head[0] - x0, x1 - head[0], head[1] - y0, y1 - head[1]) == pytest.approx(0.0, abs=1e-9)
+    direction = (head - tail) / np.linalg.norm(head - tail)
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+    np.testing.assert_allclose(direction, (f2 - centre) / np.linalg.norm(f2 - centre), atol=1e-9)
+    assert any(text.get_text().startswith("off view: F2") for text in panels[1].texts)
+    assert not [a for a in panels[0].get_children() if str(a.get_gid()).startswith("off view")]
+
+
 def test_slot_error_log_panel_masks_zero_errors(flight):
     fig = fp.plot_slot_errors(flight)
     top, bottom = fig.axes[:2]

@@ -16,7 +16,8 @@ Figure files
 
 =======================  =============================================================
 ``flight_trajectories``  ground tracks, and the formation in the leader's frame at
-                         snapshot times
+                         snapshot times (every panel on the same axes; an arrow at
+                         the edge points to a UAV off view)
 ``flight_slot_errors``   slot error abs(e_F) against time, linear and logarithmic
 ``flight_separation``    distance to the nearest UAV and the collision reward (eq. 22),
                          with r_min, r_desire, r_max and the contact distance; only
@@ -293,8 +294,10 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
     lost and restored, fault onset, departure). A km-long track hides the
     formation's tens of metres, so the formation panels show, at each
     snapshot time (numbered on the leader's track), every UAV and its slot
-    relative to the leader, forward up; UAVs outside a panel are listed in it
-    with their distance.
+    relative to the leader, forward up, all panels on the same axes (round
+    the slots of every snapshot), so that the formations compare; a UAV outside
+    them (one that left, say) is listed in the panel with its distance, and an
+    arrow in its colour at the panel's edge points towards it.
 
     Parameters
     ----------
@@ -322,9 +325,10 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         xlim, ylim = _track_limits(x, y)
         fig, track, panels = _track_figure(xlim, ylim, len(picks))
         marks = _draw_tracks(track, ds, shown)
+        view = _formation_limits(np.vstack([_formation(ds, k)[1] for k in picks]))  # one view: they compare
         for number, (ax, k) in enumerate(zip(panels, picks), start=1):
             marks |= {(_STATUS[code], False) for code in np.unique(status[k])}
-            _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents)
+            _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents, view=view)
             ax.set_title(f"({number}) t = {times[k]:.4g} s")
             track.annotate(str(number), (x[k, 0], y[k, 0]), xytext=(0, 9), textcoords="offset points", ha="center",
                            fontsize=8, bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": NEUTRAL, "lw": 0.6})
@@ -399,37 +403,65 @@ def _leader_frame(px: np.ndarray, py: np.ndarray, origin: tuple[float, float], h
     return np.column_stack([s * dx - c * dy, c * dx + s * dy])
 
 
-def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool) -> None:
-    """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it."""
+def _formation(ds: xr.Dataset, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The UAVs and their slots at record ``k`` in the leader's frame (right, ahead; m), and which have a slot
+    (a follower in the formation: not the leader, whose slot is its path point, nor a UAV that left)."""
     x, y, psi, ex, ey = (_series(ds, name)[k] for name in _FLIGHT)
     frame = ((x[0], y[0]), float(psi[0]))
     here, slot = _leader_frame(x, y, *frame), _leader_frame(x + ex, y + ey, *frame)  # slot = P + e_F
-    has_slot = np.isfinite(slot).all(axis=1) & (np.arange(x.size) > 0)  # the leader's is its path point
-    colours = _colours(x.size)
+    has_slot = np.isfinite(slot).all(axis=1) & (np.arange(x.size) > 0)
+    return here, np.where(has_slot[:, None], slot, np.nan), has_slot
+
+
+def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool,
+                    view: tuple[tuple[float, float], tuple[float, float]] | None = None) -> None:
+    """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it, in ``view``
+    (x and y limits, m; default round this record's slots)."""
+    here, slot, has_slot = _formation(ds, k)
+    colours = _colours(here.shape[0])
     ax.add_collection(LineCollection(np.stack([here[has_slot], slot[has_slot]], axis=1), colors=colours[has_slot],
                                      linewidths=0.7, zorder=2))
     ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
                edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
     _show_status(_status_scatters(ax, 36 if labelled else 6), here, codes, colours)
-    xlim, ylim = _formation_limits(slot[has_slot])
-    _name_uavs(ax, here, _names(ds), xlim, ylim, labelled)
+    xlim, ylim = _formation_limits(slot[has_slot]) if view is None else view
+    _name_uavs(ax, here, _names(ds), xlim, ylim, labelled, colours)
     ax.set(xlim=xlim, ylim=ylim, xlabel="right of L (m)", ylabel="ahead of L (m)")
     ax.set_aspect("equal", adjustable="box")
 
 
-def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, labelled: bool) -> None:
-    """Name the UAVs inside the limits (if ``labelled``); list up to four outside, with their distance from L."""
+def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, labelled: bool,
+               colours: np.ndarray) -> None:
+    """Name the UAVs inside the limits (if ``labelled``); list up to four outside, with their distance from L,
+    each with an arrow at the edge of the panel pointing towards it, in its colour."""
     inside = (xlim[0] <= here[:, 0]) & (here[:, 0] <= xlim[1]) & (ylim[0] <= here[:, 1]) & (here[:, 1] <= ylim[1])
     for j in np.flatnonzero(inside) if labelled else ():
         ax.annotate(names[j], here[j], xytext=(4, 3), textcoords="offset points", fontsize=7.5)
-    away = [f"{names[j]} {_distance_text(float(np.hypot(*here[j])))}" for j in np.flatnonzero(~inside)[:4]]
-    if away:
-        ax.text(0.03, 0.03, "off view: " + ", ".join(away), transform=ax.transAxes, fontsize=7.5, color=NEUTRAL)
+    outside = np.flatnonzero(~inside & np.isfinite(here).all(axis=1))[:4]
+    for j in outside:
+        ax.annotate("", _edge_point(here[j], xlim, ylim, 0.0), xytext=_edge_point(here[j], xlim, ylim, 0.16),
+                    arrowprops={"arrowstyle": "-|>", "color": colours[j], "linewidth": 1.2, "shrinkA": 0,
+                                "shrinkB": 0}, gid=f"off view {names[j]}", annotation_clip=False)
+    away = [f"{names[j]} {_distance_text(float(np.hypot(*here[j])))}" for j in outside]
+    if away:  # in a corner away from the first arrow
+        top = _edge_point(here[outside[0]], xlim, ylim, 0.0)[1] < np.mean(ylim)
+        ax.text(0.03, 0.97 if top else 0.03, "off view: " + ", ".join(away), transform=ax.transAxes, fontsize=7.5,
+                color=NEUTRAL, va="top" if top else "bottom")
+
+
+def _edge_point(point: np.ndarray, xlim, ylim, inset: float) -> tuple[float, float]:
+    """Where the ray from the view's centre towards ``point`` (outside the view) meets its border, moved
+    ``inset`` of the view's half-width back towards the centre (m)."""
+    centre = np.array([np.mean(xlim), np.mean(ylim)])
+    half = np.array([xlim[1] - xlim[0], ylim[1] - ylim[0]]) / 2.0
+    direction = point - centre
+    scale = 1.0 / max(float(np.max(np.abs(direction) / half)), 1e-12)
+    return tuple(centre + direction * scale * (1.0 - inset))
 
 
 def _formation_limits(slots: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Square limits round the leader and the slots, with a margin of a quarter of the extent (10 m at least)."""
-    points = np.vstack([np.zeros((1, 2)), slots])
+    """Square limits round the leader and the (finite) slots, with a margin of a quarter of the extent (10 m at least)."""
+    points = np.vstack([np.zeros((1, 2)), slots[np.isfinite(slots).all(axis=1)]])
     low, high = points.min(axis=0), points.max(axis=0)
     half = float(np.max(high - low)) / 2 + max(10.0, 0.25 * float(np.max(high - low)))
     centre = (low + high) / 2
