@@ -132,8 +132,20 @@ def test_metrics_and_common_parameters_have_readable_labels_with_units():
     assert sweep_axis("graph", "topology.family").describe("star") == "star graph"
     onset = sweep_axis("faults_1_onset", "faults[1].onset")
     assert (onset.axis_label(), onset.describe(12.5)) == ("faults 1 onset (s)", "faults 1 onset = 12.5 s")
-    other = sweep_axis("static_max", "disturbances.wind.static_max_range")
-    assert (other.axis_label(), other.describe([-2.5, 2.5])) == ("static max", "static max = [-2.5, 2.5]")
+    other = sweep_axis("scale", "disturbances.damage.scale")
+    assert (other.axis_label(), other.describe(0.25)) == ("scale", "scale = 0.25")
+
+
+def test_swept_fields_of_known_unit_carry_it_under_their_sweep_name():
+    """The wind's speed ranges and a fault's amplitude were labelled ``static max`` and ``faults 1 amplitude``,
+    without units."""
+    wind = sweep_axis("static_max", "disturbances.wind.static_max_range")
+    assert (wind.axis_label(), wind.describe([-2.5, 2.5])) == ("static max (m/s)", "static max = [-2.5, 2.5] m/s")
+    for k in (1, 3):  # whichever fault
+        amplitude = sweep_axis(f"faults_{k}_amplitude", f"faults[{k}].amplitude")
+        assert amplitude.axis_label() == f"faults {k} amplitude (model units)"
+    assert sweep_axis("gusts", "disturbances.wind.gust_frequency_hz").axis_label() == "gusts (Hz)"
+    assert sweep_axis("stop", "actuator_failures[0].value").unit == "m/s²"
 
 
 def test_figures_use_the_labels_agent_titles_and_a_title_with_campaign_and_runs(figures):
@@ -155,6 +167,21 @@ def test_figures_use_the_labels_agent_titles_and_a_title_with_campaign_and_runs(
     assert not any('"' in text for fig in figures.values() for text in legend_texts(fig))
     assert all(fig.get_figwidth() <= 7.0 for fig in figures.values())
     assert ax.xaxis.get_gridlines()[0].get_visible()  # the project's style: grid on
+
+
+def test_one_run_per_point_is_counted_in_the_singular_and_claims_no_interval(figures):
+    """Captions read "1 runs per point", and the versus title "mean and 95 % CI" with no interval drawn."""
+    draw(campaign_results({"wind": WIND}, runs=1, agents=("F1",)), figures, metrics=["rmse"])
+    versus, hist = (figures[name]._suptitle.get_text().replace("\n", " ") for name in ("rmse_vs_wind", "hist_rmse"))
+    assert "made_up, 1 run per point; mean (1 run per point: no interval)" in versus and "CI" not in versus
+    assert "1 run per point" in hist and "runs" not in hist
+    several = campaign_results({"wind": WIND}, runs=3, agents=("F1",))
+    several["status"][0, 2] = 1  # a failed run: 2-3 runs per point
+    several["rmse"][1, 1:] = np.nan  # one value at the second point
+    draw(several, figures, metrics=["rmse"])
+    versus = figures["rmse_vs_wind"]._suptitle.get_text().replace("\n", " ")
+    assert "made_up, 2-3 runs per point; mean and 95\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI (none from 1 value)" \
+        in versus
 
 
 def test_figure_files_have_the_project_resolution(tmp_path):

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
-           "METRIC_LABELS", "SWEEP_AXES", "MAX_HISTOGRAMS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
+           "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
@@ -220,6 +220,30 @@ SWEEP_AXES = {
 
 _SECONDS = ("onset", "duration", "dt", "record_dt", "settle", "hold")  # fields (last path part) in seconds
 
+#: Units of scenario fields swept under their sweep name, by path ("[*]": any list index), for the fields
+#: that :data:`SWEEP_AXES` and the seconds of ``_SECONDS`` leave out. A fault is in the model's fault units
+#: (f enters eq. 3 through F; the paper gives it no physical unit), as the fault metrics are.
+FIELD_UNITS = {
+    "disturbances.wind.constant_range": "m/s",
+    "disturbances.wind.static_max_range": "m/s",
+    "disturbances.wind.dynamic_max_range": "m/s",
+    "disturbances.wind.gust_frequency_hz": "Hz",
+    "disturbances.wind.direction_deg": "deg",
+    "disturbances.wind.t0": "s",
+    "disturbances.wind.t1": "s",
+    "disturbances.wind.t2": "s",
+    "disturbances.wind.sample_period": "s",
+    "disturbances.damage.time_constant": "s",
+    "disturbances.damage.sample_period": "s",
+    "faults[*].amplitude": "model units",
+    "faults[*].rate_constant": "1/s",
+    "faults[*].angular_frequency": "rad/s",
+    "faults[*].phase": "rad",
+    "actuator_failures[*].value": "m/s²",
+    "communication_failures[*].start": "s",
+    "communication_failures[*].end": "s",
+}
+
 #: Most sweep points drawn as overlaid histograms; beyond, a box and strip plot per point.
 MAX_HISTOGRAMS = 3
 
@@ -234,7 +258,9 @@ def sweep_axis(name: str, path: str) -> SweepAxis:
 
     A path of :data:`SWEEP_AXES` gets its entry; a switch ``X.enabled`` reads
     "with X" / "without X" (``disturbances.wind.enabled``: "with wind"); any
-    other field is labelled by its sweep name, in seconds if the field is one
+    other field is labelled by its sweep name, with its unit where
+    :data:`FIELD_UNITS` knows it (m/s for the wind's speed ranges, the
+    model's units for a fault amplitude) or in seconds if the field is one
     (onset, duration, dt, ...).
 
     Parameters
@@ -250,14 +276,18 @@ def sweep_axis(name: str, path: str) -> SweepAxis:
     'without wind'
     >>> sweep_axis("onset", "faults[1].onset").axis_label()
     'onset (s)'
+    >>> sweep_axis("static_max", "disturbances.wind.static_max_range").describe([-2.5, 2.5])
+    'static max = [-2.5, 2.5] m/s'
     """
+    import re
+
     if path in SWEEP_AXES:
         return SWEEP_AXES[path]
     head, _, field = path.rpartition(".")
     if field == "enabled" and head:
         switched = head.rpartition(".")[2]
         return SweepAxis(switched, yes=f"with {switched}", no=f"without {switched}")
-    unit = "s" if field.split("[")[0] in _SECONDS else ""
+    unit = FIELD_UNITS.get(re.sub(r"\[\d+\]", "[*]", path), "s" if field.split("[")[0] in _SECONDS else "")
     return SweepAxis(name.replace("_", " "), unit, "{label} = {value} {unit}" if unit else "{label} = {value}")
 
 
@@ -452,15 +482,33 @@ def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layou
     return _Layout(figure, axes, host, legend_columns)
 
 
-def _finish(layout: _Layout, summary: xr.Dataset, title: str, statistic: str = "") -> Figure:
-    """The figure's legend in its host (none without one) and its title: what, then campaign, runs per point,
-    statistic (:func:`wingwatch.plots.finish_figure`)."""
+def _caption(summary: xr.Dataset, statistic: str = "") -> str:
+    """A figure's provenance: campaign, runs per point (``1 run``, ``4 runs``, ``3-4 runs``), statistic."""
+    runs = summary["runs_ok"].values
+    low, high = int(runs.min()), int(runs.max())
+    counted = f"{low} run{'' if low == 1 else 's'}" if low == high else f"{low}-{high} runs"
+    return f"{summary.attrs.get('campaign', 'campaign')}, {counted} per point" + (f"; {statistic}" if statistic else "")
+
+
+def _statistic(summary: xr.Dataset, name: str) -> str:
+    """What a versus figure draws: the mean and its confidence interval, or the mean alone where a point has a
+    single value (one run, or one finite value), from which no interval can be drawn."""
+    confidence = f"{100 * float(summary.attrs.get('confidence', 0.95)):.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI"
+    n = summary[name].sel(statistic="n").values
+    n = n[n > 0]
+    if n.size and n.max() <= 1:
+        alone = "1 run" if summary["runs_ok"].values.max() <= 1 else "1 value"
+        return f"mean ({alone} per point: no interval)"
+    if n.size and n.min() <= 1:
+        return f"mean and {confidence} (none from 1 value)"
+    return f"mean and {confidence}"
+
+
+def _finish(layout: _Layout, title: str, caption: str) -> Figure:
+    """The figure's legend in its host (none without one) and its title: what, then :func:`_caption`
+    (:func:`wingwatch.plots.finish_figure`)."""
     from wingwatch.plots import finish_figure
 
-    runs = summary["runs_ok"].values
-    counted = f"{int(runs.min())}" if runs.min() == runs.max() else f"{int(runs.min())}-{int(runs.max())}"
-    caption = f"{summary.attrs.get('campaign', 'campaign')}, {counted} runs per point" + (
-        f"; {statistic}" if statistic else "")
     return finish_figure(layout.figure, layout.axes if layout.legend_host is not None else [], title, caption,
                          legend_axes=layout.legend_host, columns=layout.legend_columns, mark_order=())
 
@@ -648,7 +696,7 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         cell_scale = None if scale is None else scale.sel(selection).values
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
               + _large_relative_note(name, samples, cell_scale))
-    return _finish(layout, summary, _metric_title(name, before="distribution of the ") + _agents_note(var))
+    return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var), _caption(summary))
 
 
 #: Longest tick text of a categorical sweep axis; longer values (matrices) are ticked "value 1", "value 2", ...
@@ -739,9 +787,8 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
         ax.set_title(title)
         _versus_panel(ax, summary, name, selection, parameter, groups,
                       references.get(_reference_key(name, selection), ()))
-    confidence = 100 * float(summary.attrs.get("confidence", 0.95))
-    return _finish(layout, summary, _metric_title(name, after=f" against {parameter.axis.label}") + _agents_note(var),
-                   f"mean and {confidence:.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI")
+    return _finish(layout, _metric_title(name, after=f" against {parameter.axis.label}") + _agents_note(var),
+                   _caption(summary, _statistic(summary, name)))
 
 
 def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter,
