@@ -30,15 +30,22 @@ GRAPH = ("topology.family", ["line", "star"])
 UAVS = ("topology.n_agents", [4, 8, 16, 32])
 
 
-def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3"), seed: int = 0) -> xr.Dataset:
+def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3"), seed: int = 0,
+                     sampled: dict | None = None) -> xr.Dataset:
     """Made-up results of a grid campaign ``sweep`` = {name: (path, values)}, as load_campaign_results gives.
+
+    ``sampled`` = {name: (path, draws)}: random axes, their draws taken together (the k-th of each) and
+    crossed with the grid, first (as a campaign's ``[sampling]`` does).
 
     Fault metrics (point, run, agent, fault): rmse, relative_mean_error_pct,
     relative_mean_abs_error_pct (NaN for F2, which has no fault) and convergence_time;
     the disturbance ratios (point, run) are NaN at the points without wind.
     """
     rng = np.random.default_rng(seed)
-    grid = list(itertools.product(*(values for _, values in sweep.values())))
+    draws = list(zip(*(values for _, values in (sampled or {}).values())))
+    grid = [(*draw, *point) for point in itertools.product(*(values for _, values in sweep.values()))
+            for draw in (draws or [()])]
+    sweep = {**(sampled or {}), **sweep}
     n_points, shape = len(grid), (len(grid), runs, len(agents), 1)
     values = {name: [point[k] for point in grid] for k, name in enumerate(sweep)}
     wind = np.array(values.get("wind", [False] * n_points), dtype=bool)
@@ -256,6 +263,75 @@ def test_many_points_are_box_and_strip_plots_with_readable_rows(figures):
     colours = {tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in strips}
     assert len(colours) == 2  # coloured by graph family, the rows give the size
     assert not legend_texts(fig)
+
+
+def random_sweep(points: int = 15, seed: int = 3) -> dict:
+    """A random estimator.mu (log-uniform) and fault onset (uniform), as the campaign file's sampled axes."""
+    rng = np.random.default_rng(seed)
+    return {"mu": ("estimator.mu", np.exp(rng.uniform(np.log(0.3), np.log(5.0), points)).tolist()),
+            "onset_F1": ("faults[1].onset", rng.uniform(5.0, 15.0, points).tolist())}
+
+
+DAMAGE = ("disturbances.damage.scale", [0.25, 0.5])
+
+
+def extent(artist, fig):
+    """An artist's box on the drawn figure, in pixels."""
+    return artist.get_window_extent(fig.canvas.get_renderer())
+
+
+def box_rows(ax) -> int:
+    return len([p for p in ax.patches if isinstance(p, PathPatch)])
+
+
+def test_box_panels_grow_with_their_rows_and_keep_labels_and_title_inside_the_figure(figures):
+    """30 box rows (a random sweep crossed with a grid) were packed into one fixed 2.3 in panel of a 3.5 in
+    figure: labels cut off at the left, the title over the panel and the x label below the figure."""
+    heights = {}
+    for sampled in (4, 15):
+        results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(sampled))
+        fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+        ax = panels(fig)["Follower 1"]
+        assert box_rows(ax) == 2 * sampled
+        fig.draw_without_rendering()  # the constrained layout, as when saved
+        height = ax.get_position().height * fig.get_figheight()
+        heights[sampled] = height
+        assert height / (2 * sampled) >= 0.14  # inches per row: 8 pt labels clear of each other
+        ticks = [t for t in ax.get_yticklabels() if t.get_text()]
+        assert len(ticks) == 2 * sampled
+        mu, onset = (results[name].values[0] for name in ("mu", "onset_F1"))  # 3 digits: readable
+        digits = 3 if sampled == 4 else 4  # two of the 15 mu read 1.01
+        assert ticks[0].get_text() == f"$\\mu$ = {mu:.{digits}g}, onset F1 = {onset:.3g} s, damage scale = 0.25"
+        inside = fig.bbox.padded(0.5)
+        for box in (*(extent(t, fig) for t in ticks), extent(ax.xaxis.label, fig), extent(fig._suptitle, fig),
+                    ax.get_tightbbox(fig.canvas.get_renderer())):  # the panel with its ticks, labels and title
+            assert inside.containsx(box.x0) and inside.containsx(box.x1)
+            assert inside.containsy(box.y0) and inside.containsy(box.y1)
+        title = extent(fig._suptitle, fig)
+        assert title.y0 >= extent(ax.title, fig).y1 and title.y0 >= ax.get_window_extent().y1
+        assert fig.get_figwidth() <= 7.0
+    assert heights[15] > 2.5 * heights[4]
+
+
+def test_box_rows_stop_at_the_cap_and_the_title_says_how_many(figures, monkeypatch):
+    import wingwatch.campaign.summary as summary
+
+    monkeypatch.setattr(summary, "MAX_BOX_ROWS", 12)
+    results = campaign_results({"damage_scale": DAMAGE}, runs=3, agents=("F1",), sampled=random_sweep(10))
+    fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+    ax = panels(fig)["Follower 1"]
+    assert box_rows(ax) == 12 and len(ax.get_yticklabels()) == 12
+    assert "(the first 12 of 20 sweep points)" in fig._suptitle.get_text().replace("\n", " ")
+    assert fig.get_figheight() <= 12 * 0.16 + 0.8 + 0.5 + 1e-9
+
+
+def test_box_rows_of_a_random_sweep_are_coloured_by_its_grid_axis(figures):
+    """They were coloured by the first parameter, a random mu: 15 values over 8 colours meant nothing."""
+    results = campaign_results({"damage_scale": DAMAGE}, runs=3, agents=("F1",), sampled=random_sweep(15))
+    ax = panels(draw(results, figures, metrics=["rmse"])["hist_rmse"])["Follower 1"]
+    strips = [c for c in ax.collections if isinstance(c, PathCollection)]
+    colours = [tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in strips]
+    assert len(set(colours[:15])) == 1 and len(set(colours[15:])) == 1 and colours[0] != colours[15]
 
 
 def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figures):

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
-           "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
+           "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
@@ -247,8 +247,14 @@ FIELD_UNITS = {
 #: Most sweep points drawn as overlaid histograms; beyond, a box and strip plot per point.
 MAX_HISTOGRAMS = 3
 
+#: Most box rows of a distribution panel (the first sweep points; the title says how many are left out):
+#: the panel grows by a row's height per point up to them (40 rows: 7.2 in).
+MAX_BOX_ROWS = 40
+
 _COLUMN, _PAGE = 3.5, 7.0  # in: figure width of one journal column, of a double-column page
 _PANEL_HEIGHT, _TITLE_HEIGHT, _LEGEND_LINE = 2.3, 0.5, 0.19  # in
+_BOX_ROW, _BOX_MARGIN = 0.16, 0.8  # in: a box row (8 pt labels, 0.05 in apart), a box panel's title and x axis
+_MIN_PANEL_WIDTH, _LABEL_MARGIN = 2.0, 0.4  # in: a panel's data at the least, y ticks and figure edge
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 _PAPER = "Shen et al. (2021)"
 
@@ -380,10 +386,23 @@ def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
 
 
 def _point_labels(parameters: list[_Parameter], n_points: int) -> list[str]:
-    """Legend text of every sweep point: ``star graph, 16 UAVs``."""
+    """Legend text of every sweep point: ``star graph, 16 UAVs``; a parameter's numbers (a random one's draws:
+    0.326738) to 3 significant digits (0.327), or more where they would read the same, so that the labels of a
+    random sweep's box rows stay readable (summary.csv has the values)."""
     if not parameters:
         return ["all runs"] * n_points
-    return [", ".join(p.axis.describe(p.values[k]) for p in parameters) for k in range(n_points)]
+    values = [_rounded(p.values) for p in parameters]
+    return [", ".join(p.axis.describe(v[k]) for p, v in zip(parameters, values)) for k in range(n_points)]
+
+
+def _rounded(values: list) -> list:
+    """Floats to the fewest significant digits, 3 at least, that keep distinct values apart; others as they are."""
+    distinct = len({json.dumps(v) for v in values})
+    for digits in range(3, 6):
+        rounded = [float(f"{v:.{digits}g}") if isinstance(v, float) else v for v in values]
+        if len({json.dumps(v) for v in rounded}) == distinct:
+            return rounded
+    return values
 
 
 def _formation_order(label: str) -> tuple[int, int, str]:
@@ -426,18 +445,31 @@ def _cells(var: xr.DataArray) -> list[tuple[str, dict]]:
 
 
 def _point_colours(parameters: list[_Parameter], n_points: int, boxes: bool) -> list[str]:
-    """A colour per sweep point: its own as a histogram; as a box, that of its first parameter's value.
+    """A colour per sweep point: its own as a histogram; as a box, that of its :func:`_grouping` parameter's value.
 
     The box rows are labelled, so colour only groups them (by graph family,
-    say); a single parameter's boxes share one colour.
+    say, or by the grid axis of a random sweep); boxes without such a
+    parameter (a single parameter's, or randomly sampled ones') share one
+    colour.
     """
     if not boxes:
         return [_colour(k) for k in range(n_points)]
-    if len(parameters) < 2:
+    grouping = _grouping(parameters, n_points)
+    if grouping is None:
         return [_colour(0)] * n_points
-    keys = [json.dumps(v) for v in parameters[0].values]
+    keys = [json.dumps(v) for v in grouping.values]
     order = list(dict.fromkeys(keys))
     return [_colour(order.index(key)) for key in keys]
+
+
+def _grouping(parameters: list[_Parameter], n_points: int) -> _Parameter | None:
+    """The first parameter that groups the points: 2 to ``len(_MARKERS)`` values, shared by several points
+    (a grid axis crossed with others, not a single grid axis nor a randomly sampled one); None without one."""
+    for parameter in parameters:
+        distinct = len({json.dumps(v) for v in parameter.values})
+        if 1 < distinct <= len(_MARKERS) and distinct < n_points:
+            return parameter
+    return None
 
 
 def _colour(k: int) -> str:
@@ -457,18 +489,43 @@ class _Layout:
     legend_columns: int
 
 
-def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layout:
-    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns."""
+def _columns(n_panels: int) -> int:
+    """Panel columns: one for one panel, 2 up to 4 panels, else 3."""
+    return 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
+
+
+def _width(n_panels: int, label_width: float = 0.0) -> float:
+    """Figure width: a column for one panel, a page for more; wider, up to a page, when y tick labels
+    ``label_width`` in wide (of the first column's panels) would leave the data less than
+    ``_MIN_PANEL_WIDTH`` (long point labels of box rows), rounded up to a quarter inch."""
+    cols = _columns(n_panels)
+    need = np.ceil(4 * (label_width + _LABEL_MARGIN + cols * _MIN_PANEL_WIDTH)) / 4 if label_width else 0.0
+    return float(min(_PAGE, max(_COLUMN if cols == 1 else _PAGE, need)))
+
+
+def _text_width(texts: list[str], size: float) -> float:
+    """Width in inches of the widest of ``texts`` at font ``size`` (points) in the current style's font."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextPath
+
+    return max((TextPath((0, 0), text, size=size, prop=FontProperties()).get_extents().width
+                for text in texts if text.strip()), default=0.0) / 72.0
+
+
+def _layout(n_panels: int, legend_entries: int, share_y: bool = False, panel_height: float = _PANEL_HEIGHT,
+            width: float | None = None) -> _Layout:
+    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns (or ``width``),
+    ``panel_height`` per row of panels."""
     from wingwatch.plots import new_figure
 
-    cols = 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
+    cols = _columns(n_panels)
     rows = -(-n_panels // cols)
     spare = rows * cols - n_panels
     legend_columns = 1 if cols == 1 or spare else 2
     legend_row = bool(legend_entries) and not spare
     legend_height = (-(-legend_entries // legend_columns) * _LEGEND_LINE + 0.1) if legend_row else 0.0
-    figure = new_figure((_COLUMN if cols == 1 else _PAGE, rows * _PANEL_HEIGHT + legend_height + _TITLE_HEIGHT))
-    grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[_PANEL_HEIGHT] * rows
+    figure = new_figure((width or _width(n_panels), rows * panel_height + legend_height + _TITLE_HEIGHT))
+    grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[panel_height] * rows
                                + ([legend_height] if legend_row else []))
     axes = []
     for k in range(n_panels):
@@ -667,14 +724,19 @@ def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
 def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[_Parameter],
                          references: dict) -> Figure:
     """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault."""
-    var = results[name].where(results["status"] == STATUS_OK)
-    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
-    labels = _point_labels(parameters, results.sizes["point"])
-    boxes = len(labels) > MAX_HISTOGRAMS
-    colours = _point_colours(parameters, len(labels), boxes)
+    n_points = results.sizes["point"]
+    boxes = n_points > MAX_HISTOGRAMS
+    kept = min(n_points, MAX_BOX_ROWS) if boxes else n_points  # the first points, a box row each
+    ok = results["status"] == STATUS_OK
+    var = results[name].where(ok).isel(point=slice(0, kept))
+    scale = results["fault_scale"].where(ok).isel(point=slice(0, kept)) if "fault_scale" in results else None
+    labels = _point_labels(parameters, n_points)[:kept]
+    colours = _point_colours(parameters, n_points, boxes)[:kept]
     cells = _cells(var)
     shown = sum(len(references.get(_reference_key(name, selection), ())) for _, selection in cells)
-    layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, share_y=boxes)
+    size = {"share_y": True, "panel_height": max(_PANEL_HEIGHT, kept * _BOX_ROW + _BOX_MARGIN),
+            "width": _width(len(cells), _text_width(labels, _tick_size("y")))} if boxes else {}
+    layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, **size)
     for ax, (title, selection) in zip(layout.axes, cells):
         cell = var.sel(selection).transpose("point", "run").values
         samples = [row[np.isfinite(row)] for row in cell]
@@ -696,7 +758,17 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         cell_scale = None if scale is None else scale.sel(selection).values
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
               + _large_relative_note(name, samples, cell_scale))
-    return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var), _caption(summary))
+    left_out = f" (the first {kept} of {n_points} sweep points)" if kept < n_points else ""
+    return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var) + left_out,
+                   _caption(summary))
+
+
+def _tick_size(axis: str) -> float:
+    """Font size (points) of the current style's tick labels of ``axis`` ("x" or "y")."""
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+
+    return FontProperties(size=rcParams[f"{axis}tick.labelsize"]).get_size_in_points()
 
 
 #: Longest tick text of a categorical sweep axis; longer values (matrices) are ticked "value 1", "value 2", ...
