@@ -180,7 +180,7 @@ def test_one_run_per_point_is_counted_in_the_singular_and_claims_no_interval(fig
     """Captions read "1 runs per point", and the versus title "mean and 95 % CI" with no interval drawn."""
     draw(campaign_results({"wind": WIND}, runs=1, agents=("F1",)), figures, metrics=["rmse"])
     versus, hist = (figures[name]._suptitle.get_text().replace("\n", " ") for name in ("rmse_vs_wind", "hist_rmse"))
-    assert "made_up, 1 run per point; mean (1 run per point: no interval)" in versus and "CI" not in versus
+    assert "made_up, 1 run per point; mean, no interval" in versus and "CI" not in versus
     assert "1 run per point" in hist and "runs" not in hist
     several = campaign_results({"wind": WIND}, runs=3, agents=("F1",))
     several["status"][0, 2] = 1  # a failed run: 2-3 runs per point
@@ -195,9 +195,12 @@ def test_figure_files_have_the_project_resolution(tmp_path):
     results = campaign_results({"wind": WIND}, agents=("F1",))
     written = write_summary_figures(results, summarize(results), tmp_path, metrics=["rmse"])
     assert {p.name for p in written} == {"hist_rmse.png", "hist_rmse.pdf", "rmse_vs_wind.png", "rmse_vs_wind.pdf"}
-    with Image.open(tmp_path / "rmse_vs_wind.png") as image:
+    with Image.open(tmp_path / "hist_rmse.png") as image:
         assert image.info["dpi"] == pytest.approx((PNG_DPI, PNG_DPI), abs=0.1)
         assert image.size[0] == pytest.approx(3.5 * PNG_DPI, abs=2)  # one panel: a journal column
+    with Image.open(tmp_path / "rmse_vs_wind.png") as image:  # widened for its title, up to 1.5 columns
+        assert image.info["dpi"] == pytest.approx((PNG_DPI, PNG_DPI), abs=0.1)
+        assert 3.5 * PNG_DPI - 2 <= image.size[0] <= 5.25 * PNG_DPI + 2
 
 
 # --- distributions -------------------------------------------------------------
@@ -389,6 +392,76 @@ def test_equal_series_are_set_side_by_side_with_their_own_markers(figures):
     assert len({c.lines[0].get_marker() for c in series}) == 4
     assert np.all(np.diff(xs, axis=0) > 0.05)  # dodged apart at each category
     assert np.all(np.abs(xs - np.round(xs)) < 0.5)  # and still at their category
+
+
+def title_lines(fig) -> int:
+    return fig._suptitle.get_text().count("\n") + 1
+
+
+def scatters(ax) -> list[PathCollection]:
+    return [c for c in ax.collections if isinstance(c, PathCollection)]
+
+
+def test_against_a_grid_axis_a_random_sweep_is_one_scatter_at_the_true_x_coloured_by_a_random_parameter(figures):
+    """Every random combination was its own series (15 of them, colours and markers repeating, no legend),
+    offset by up to 0.06 from the grid values 0.25 and 0.5."""
+    results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(15))
+    fig = draw(results, figures, metrics=["rmse"])["rmse_vs_damage_scale"]
+    ax = panels(fig)["Follower 1"]
+    (points,) = scatters(ax)
+    np.testing.assert_array_equal(points.get_offsets()[:, 0], results["damage_scale"].values)  # at their x
+    np.testing.assert_allclose(points.get_offsets()[:, 1],
+                               summarize(results)["rmse"].sel(agent="F1", fault="f1", statistic="mean").values)
+    np.testing.assert_array_equal(points.get_array(), results["mu"].values)  # coloured by mu
+    (bars,) = errorbars(ax)  # the intervals, one container
+    np.testing.assert_array_equal(bar_ends(bars)[:, 0], results["damage_scale"].values)
+    colour_bars = [a for a in fig.axes if a is not ax and a.axison]
+    assert [a.get_ylabel() for a in colour_bars] == ["estimator weight $\\mu$"]
+    assert points.norm.vmin == min(results["mu"].values) and points.norm.vmax == max(results["mu"].values)
+    assert not legend_texts(fig) and title_lines(fig) <= 2 and fig.get_figwidth() <= 7.0
+
+
+def test_against_a_random_parameter_the_points_are_grouped_by_the_grid_axis_with_a_legend(figures):
+    results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(15))
+    drawn = draw(results, figures, metrics=["rmse"])
+    for name in ("mu", "onset_F1"):
+        fig = drawn[f"rmse_vs_{name}"]
+        series = errorbars(panels(fig)["Follower 1"])
+        assert legend_texts(fig) == ["damage scale = 0.25", "damage scale = 0.5"]
+        assert len(series) == 2 and all(c.lines[0].get_linestyle() == "None" for c in series)  # no line
+        for container, damage in zip(series, DAMAGE[1]):
+            at = results["damage_scale"].values == damage
+            np.testing.assert_array_equal(container.lines[0].get_xdata(), results[name].values[at])
+        assert title_lines(fig) <= 2 and fig.get_figwidth() <= 7.0
+
+
+def test_a_random_sweep_against_a_category_spreads_its_points_within_the_category(figures):
+    results = campaign_results({"wind": WIND}, runs=3, agents=("F1", "F3"), sampled=random_sweep(12))
+    drawn = draw(results, figures, metrics=["rmse"])
+    fig = drawn["rmse_vs_wind"]
+    for ax in (panels(fig)[title] for title in ("Follower 1", "Follower 3")):
+        (points,) = scatters(ax)
+        x = points.get_offsets()[:, 0]
+        np.testing.assert_array_equal(np.round(x), results["wind"].values.astype(float))  # at their category
+        assert np.all(np.abs(x - np.round(x)) <= 0.3 + 1e-12) and len(np.unique(x)) == x.size  # spread, not piled up
+    assert len([a for a in fig.axes if a.get_ylabel() == "estimator weight $\\mu$"]) == 1  # one colour bar
+    assert legend_texts(drawn["rmse_vs_mu"]) == ["without wind", "with wind"]
+
+
+def test_versus_titles_take_two_lines_at_most(figures):
+    """The title of a one-panel figure wrapped to four lines in its 3.5 in column."""
+    for sweep, sampled in (({"damage_scale": DAMAGE}, random_sweep(15)), ({"wind": WIND, "estimator_mu": MU}, None),
+                           ({"graph": GRAPH, "uavs": UAVS}, None)):
+        for agents in (("F1",), ("L", "F1", "F2", "F3")):
+            figures.clear()
+            draw(campaign_results(sweep, runs=3, agents=agents, sampled=sampled), figures,
+                 metrics=["relative_mean_abs_error_pct"])  # the longest description
+            for name, fig in figures.items():
+                if "_vs_" in name:
+                    assert title_lines(fig) <= 2 and 3.5 <= fig.get_figwidth() <= 7.0, name
+    figures.clear()
+    one = draw(campaign_results({"wind": WIND}, runs=3, agents=("F1",)), figures, metrics=["rmse"])["rmse_vs_wind"]
+    assert "against wind" in one._suptitle.get_text() and one.get_figwidth() <= 5.25  # where 1.5 columns hold it
 
 
 def test_a_versus_figure_with_values_at_one_parameter_value_only_is_not_written(figures):

@@ -553,9 +553,8 @@ def _statistic(summary: xr.Dataset, name: str) -> str:
     confidence = f"{100 * float(summary.attrs.get('confidence', 0.95)):.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI"
     n = summary[name].sel(statistic="n").values
     n = n[n > 0]
-    if n.size and n.max() <= 1:
-        alone = "1 run" if summary["runs_ok"].values.max() <= 1 else "1 value"
-        return f"mean ({alone} per point: no interval)"
+    if n.size and n.max() <= 1:  # the caption says "1 run per point" already, or not
+        return "mean, no interval" if summary["runs_ok"].values.max() <= 1 else "mean (1 value per point: no interval)"
     if n.size and n.min() <= 1:
         return f"mean and {confidence} (none from 1 value)"
     return f"mean and {confidence}"
@@ -842,62 +841,161 @@ def _drawable(var: xr.DataArray, parameter: _Parameter) -> bool:
     return False
 
 
+@dataclass(frozen=True)
+class _Sweep:
+    """How a versus figure tells its points apart: a series per group, or, for a random sweep (or other
+    parameters of many values), one scatter at the true x, grouped by ``groups`` or coloured by ``shade``."""
+
+    groups: dict[str, list[int]]
+    scatter: bool = False
+    shade: _Parameter | None = None  # coloured by this parameter's value, with a colour bar
+
+    def norm(self):
+        """The colour scale of ``shade``: logarithmic where its axis would be."""
+        from matplotlib.colors import LogNorm, Normalize
+
+        values = np.asarray(self.shade.values, dtype=float)
+        return (LogNorm if _log_base(self.shade) else Normalize)(values.min(), values.max())
+
+
+#: Colour map of the points of a random sweep by a parameter's value (perceptually uniform, colour-blind safe).
+SHADE_MAP = "viridis"
+
+
+def _sweep(others: list[_Parameter], n_points: int) -> _Sweep:
+    """A series per combination of the other parameters' values while they are few (up to ``len(_MARKERS)``)
+    and hold several points each; else one scatter, grouped by a grid parameter (:func:`_grouping`) or
+    coloured by the first numeric other parameter (the draws of a random one)."""
+    groups = _groups(others, n_points)
+    if len(groups) <= len(_MARKERS) and (len(groups) == 1 or max(map(len, groups.values())) > 1):
+        return _Sweep(groups)
+    grouping = _grouping(others, n_points)
+    if grouping is not None:
+        return _Sweep(_groups([grouping], n_points), scatter=True)
+    return _Sweep(_groups([], n_points), scatter=True, shade=next((o for o in others if not o.categorical), None))
+
+
 def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
                    references: dict) -> Figure | None:
-    """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values.
+    """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values
+    (or one scatter, :func:`_sweep`).
 
     None when no panel has values at two or more of the parameter's values.
     """
     var = summary[name]
     if not _drawable(var, parameter):
         return None
-    groups = _groups(others, summary.sizes["point"])
+    sweep = _sweep(others, summary.sizes["point"])
     cells = _cells(var)
     shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
-    layout = _layout(len(cells), (len(groups) if 1 < len(groups) <= len(_MARKERS) else 0) + shown)
-    for ax, (title, selection) in zip(layout.axes, cells):
-        ax.set_title(title)
-        _versus_panel(ax, summary, name, selection, parameter, groups,
-                      references.get(_reference_key(name, selection), ()))
-    return _finish(layout, _metric_title(name, after=f" against {parameter.axis.label}") + _agents_note(var),
-                   _caption(summary, _statistic(summary, name)))
+    caption = _caption(summary, _statistic(summary, name))
+    title, width = _versus_title(name, parameter, var, len(cells), caption)
+    layout = _layout(len(cells), (len(sweep.groups) if 1 < len(sweep.groups) <= len(_MARKERS) else 0) + shown,
+                     width=width)
+    shaded = None
+    for ax, (panel, selection) in zip(layout.axes, cells):
+        ax.set_title(panel)
+        shaded = _versus_panel(ax, summary, name, selection, parameter, sweep,
+                               references.get(_reference_key(name, selection), ())) or shaded
+    if shaded is not None:
+        layout.figure.colorbar(shaded, ax=layout.axes, label=sweep.shade.axis.axis_label(), aspect=30, pad=0.02)
+    return _finish(layout, title, caption)
 
 
-def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter,
-                  groups: dict[str, list[int]], references) -> None:
-    """One agent/fault panel of a versus figure: a series per group, the paper's values, notes."""
+def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels: int,
+                  caption: str) -> tuple[str, float]:
+    """Title and width of a versus figure, the title in two lines at most: "<metric> against <parameter>",
+    a one-panel figure widened up to 1.5 columns for it; else without "against ..." (the x axis names the
+    parameter) in the narrowest figure that holds it."""
+    from wingwatch.plots import TITLE_CHARACTERS_PER_INCH, _title_text
+
+    note = _agents_note(var)
+    narrowest = _width(n_panels)
+    for title, widest in ((_metric_title(name, after=f" against {parameter.axis.label}") + note,
+                           max(narrowest, 1.5 * _COLUMN)), (_metric_title(name) + note, _PAGE)):
+        for width in np.arange(narrowest, widest + 0.01, 0.25):
+            if _title_text(title, caption, int(TITLE_CHARACTERS_PER_INCH * width)).count("\n") < 2:
+                return title, float(width)
+    return title, float(widest)
+
+
+def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter, sweep: _Sweep,
+                  references):
+    """One agent/fault panel of a versus figure: a series per group (or the scatter), the paper's values,
+    notes. Returns the scatter coloured by ``sweep.shade`` (for the colour bar), if drawn."""
     cell = summary[name].sel(selection)
     mean = cell.sel(statistic="mean").values
     if not np.isfinite(mean).any():
         reasons = _by_reason(_point_reasons(name, summary, [False] * mean.size),
                              _point_labels(_varying_parameters(summary), mean.size))
         _empty(ax, "\n".join(_missing_text(reasons, everywhere=True)))
-        return
+        return None
     u, ticks = _positions(parameter)
     base = _log_base(parameter)
-    absent = []  # per group: why it has no value, or None
-    for g, (key, points) in enumerate(groups.items()):
-        shown = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
-        absent.append(None if shown else _no_value_reason(name, summary, points[0]))
-        if shown:
-            _series(ax, cell, shown, _dodged(u[shown], g, len(groups), u, base), g,
-                    "-" if not parameter.categorical and len(shown) > 1 else "none",
-                    (key or "campaign mean") if len(groups) <= len(_MARKERS) else None)
+    shaded = None
+    if sweep.scatter:
+        finite = [p for p in range(mean.size) if np.isfinite(mean[p])]
+        group = {p: g for g, points in enumerate(sweep.groups.values()) for p in points}
+        shade = None if sweep.shade is None else np.asarray(sweep.shade.values, dtype=float)
+        x = _strip(u, finite, lambda p: (group[p], p if shade is None else shade[p])) if parameter.categorical \
+            else base ** u if base else u
+        for g, (key, points) in enumerate(sweep.groups.items()):
+            drawn = [p for p in points if np.isfinite(mean[p])]
+            if drawn and shade is None:  # open markers: a group's points do not hide another's at the same place
+                _series(ax, cell, drawn, x[drawn], g, "none", key or None, open_markers=True)
+            elif drawn:
+                shaded = _shaded(ax, cell, drawn, x[drawn], shade[drawn], sweep.norm())
+        missing = _by_reason(_point_reasons(name, summary, np.isfinite(mean)), [""] * mean.size)
+        notes = [f"{len(points)} of {mean.size} points: no value ({reason})" for reason, points in missing.items()]
+        empty = [key for key, points in sweep.groups.items() if key and not np.isfinite(mean[points]).any()]
+        notes += [f"none at {', '.join(empty)}"] if empty else []
+    else:
+        absent = []  # per group: why it has no value, or None
+        for g, (key, points) in enumerate(sweep.groups.items()):
+            drawn = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
+            absent.append(None if drawn else _no_value_reason(name, summary, points[0]))
+            if drawn:
+                _series(ax, cell, drawn, _dodged(u[drawn], g, len(sweep.groups), u, base), g,
+                        "-" if not parameter.categorical and len(drawn) > 1 else "none", key or "campaign mean")
+        notes = _missing_text(_by_reason(absent, list(sweep.groups)), everywhere=False)
     _reference_marks(ax, references, base ** u if base else u)
     _parameter_axis(ax, parameter, ticks, base)
     ax.set_ylabel(metric_label(name))
     _scale_y(ax, cell)
-    _note(ax, _missing_text(_by_reason(absent, list(groups)), everywhere=False))
+    _note(ax, notes)
+    return shaded
+
+
+def _strip(u: np.ndarray, points: list[int], key) -> np.ndarray:
+    """x of the points of a categorical axis in a scatter: each at its category, those of a category spread
+    evenly over 0.6 of its width in the order of ``key`` (their group, then the colour's value)."""
+    x = u.astype(float).copy()
+    for category in np.unique(u[points]):
+        members = sorted((p for p in points if u[p] == category), key=key)
+        if len(members) > 1:
+            x[members] = category + np.linspace(-0.3, 0.3, len(members))
+    return x
+
+
+def _shaded(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, values: np.ndarray, norm):
+    """Means as one scatter coloured by ``values`` (:data:`SHADE_MAP`), their confidence intervals grey."""
+    mean = cell.sel(statistic="mean").values[points]
+    low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
+    ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), fmt="none", ecolor="#9E9E9E",
+                elinewidth=0.8, capsize=2.0, zorder=2)
+    return ax.scatter(x, mean, c=values, cmap=SHADE_MAP, norm=norm, s=18, edgecolors="#333333", linewidths=0.4,
+                      zorder=3)
 
 
 def _series(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, group: int, linestyle: str,
-            label: str | None) -> None:
+            label: str | None, open_markers: bool = False) -> None:
     """Means with their confidence intervals as error bars; a line only along a numeric parameter."""
     mean = cell.sel(statistic="mean").values[points]
     low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
     ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), color=_colour(group),
-                marker=_MARKERS[group % len(_MARKERS)], markersize=4, linestyle=linestyle, linewidth=0.9,
-                elinewidth=0.9, capsize=2.5, label=label)
+                marker=_MARKERS[group % len(_MARKERS)], markersize=5 if open_markers else 4, linestyle=linestyle,
+                linewidth=0.9, elinewidth=0.9, capsize=2.5, label=label,
+                **({"markerfacecolor": "none", "markeredgewidth": 1.0} if open_markers else {}))
 
 
 def _parameter_axis(ax, parameter: _Parameter, ticks: list[str], base: int | None) -> None:
@@ -931,9 +1029,13 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
 
     ``hist_<metric>``: a panel per agent and fault; overlaid histograms with
     common bin edges for up to :data:`MAX_HISTOGRAMS` sweep points, a box and
-    strip plot per point beyond. ``<metric>_vs_<parameter>``: the mean and
-    its confidence interval over runs, markers only for a categorical or
-    boolean parameter, joined by lines along a numeric one; not written when
+    strip plot per point beyond (a row each, up to :data:`MAX_BOX_ROWS`).
+    ``<metric>_vs_<parameter>``: the mean and its confidence interval over
+    runs, markers only for a categorical or boolean parameter, joined by
+    lines along a numeric one, a series per combination of the other
+    parameters' values; one scatter at the true values for a random sweep
+    (or other parameters of many values), grouped by a grid parameter with
+    a legend or coloured by a random one with a colour bar; not written when
     no panel has values at two of the parameter's values. A metric without
     any finite value gets no figure. For a paper study (one point without
     wind, one with) the paper's values are drawn too.
