@@ -30,15 +30,22 @@ GRAPH = ("topology.family", ["line", "star"])
 UAVS = ("topology.n_agents", [4, 8, 16, 32])
 
 
-def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3"), seed: int = 0) -> xr.Dataset:
+def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3"), seed: int = 0,
+                     sampled: dict | None = None) -> xr.Dataset:
     """Made-up results of a grid campaign ``sweep`` = {name: (path, values)}, as load_campaign_results gives.
+
+    ``sampled`` = {name: (path, draws)}: random axes, their draws taken together (the k-th of each) and
+    crossed with the grid, first (as a campaign's ``[sampling]`` does).
 
     Fault metrics (point, run, agent, fault): rmse, relative_mean_error_pct,
     relative_mean_abs_error_pct (NaN for F2, which has no fault) and convergence_time;
     the disturbance ratios (point, run) are NaN at the points without wind.
     """
     rng = np.random.default_rng(seed)
-    grid = list(itertools.product(*(values for _, values in sweep.values())))
+    draws = list(zip(*(values for _, values in (sampled or {}).values())))
+    grid = [(*draw, *point) for point in itertools.product(*(values for _, values in sweep.values()))
+            for draw in (draws or [()])]
+    sweep = {**(sampled or {}), **sweep}
     n_points, shape = len(grid), (len(grid), runs, len(agents), 1)
     values = {name: [point[k] for point in grid] for k, name in enumerate(sweep)}
     wind = np.array(values.get("wind", [False] * n_points), dtype=bool)
@@ -132,8 +139,20 @@ def test_metrics_and_common_parameters_have_readable_labels_with_units():
     assert sweep_axis("graph", "topology.family").describe("star") == "star graph"
     onset = sweep_axis("faults_1_onset", "faults[1].onset")
     assert (onset.axis_label(), onset.describe(12.5)) == ("faults 1 onset (s)", "faults 1 onset = 12.5 s")
-    other = sweep_axis("static_max", "disturbances.wind.static_max_range")
-    assert (other.axis_label(), other.describe([-2.5, 2.5])) == ("static max", "static max = [-2.5, 2.5]")
+    other = sweep_axis("scale", "disturbances.damage.scale")
+    assert (other.axis_label(), other.describe(0.25)) == ("scale", "scale = 0.25")
+
+
+def test_swept_fields_of_known_unit_carry_it_under_their_sweep_name():
+    """The wind's speed ranges and a fault's amplitude were labelled ``static max`` and ``faults 1 amplitude``,
+    without units."""
+    wind = sweep_axis("static_max", "disturbances.wind.static_max_range")
+    assert (wind.axis_label(), wind.describe([-2.5, 2.5])) == ("static max (m/s)", "static max = [-2.5, 2.5] m/s")
+    for k in (1, 3):  # whichever fault
+        amplitude = sweep_axis(f"faults_{k}_amplitude", f"faults[{k}].amplitude")
+        assert amplitude.axis_label() == f"faults {k} amplitude (model units)"
+    assert sweep_axis("gusts", "disturbances.wind.gust_frequency_hz").axis_label() == "gusts (Hz)"
+    assert sweep_axis("stop", "actuator_failures[0].value").unit == "m/s²"
 
 
 def test_figures_use_the_labels_agent_titles_and_a_title_with_campaign_and_runs(figures):
@@ -157,13 +176,31 @@ def test_figures_use_the_labels_agent_titles_and_a_title_with_campaign_and_runs(
     assert ax.xaxis.get_gridlines()[0].get_visible()  # the project's style: grid on
 
 
+def test_one_run_per_point_is_counted_in_the_singular_and_claims_no_interval(figures):
+    """Captions read "1 runs per point", and the versus title "mean and 95 % CI" with no interval drawn."""
+    draw(campaign_results({"wind": WIND}, runs=1, agents=("F1",)), figures, metrics=["rmse"])
+    versus, hist = (figures[name]._suptitle.get_text().replace("\n", " ") for name in ("rmse_vs_wind", "hist_rmse"))
+    assert "made_up, 1 run per point; mean, no interval" in versus and "CI" not in versus
+    assert "1 run per point" in hist and "runs" not in hist
+    several = campaign_results({"wind": WIND}, runs=3, agents=("F1",))
+    several["status"][0, 2] = 1  # a failed run: 2-3 runs per point
+    several["rmse"][1, 1:] = np.nan  # one value at the second point
+    draw(several, figures, metrics=["rmse"])
+    versus = figures["rmse_vs_wind"]._suptitle.get_text().replace("\n", " ")
+    assert "made_up, 2-3 runs per point; mean and 95\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI (none from 1 value)" \
+        in versus
+
+
 def test_figure_files_have_the_project_resolution(tmp_path):
     results = campaign_results({"wind": WIND}, agents=("F1",))
     written = write_summary_figures(results, summarize(results), tmp_path, metrics=["rmse"])
     assert {p.name for p in written} == {"hist_rmse.png", "hist_rmse.pdf", "rmse_vs_wind.png", "rmse_vs_wind.pdf"}
-    with Image.open(tmp_path / "rmse_vs_wind.png") as image:
+    with Image.open(tmp_path / "hist_rmse.png") as image:
         assert image.info["dpi"] == pytest.approx((PNG_DPI, PNG_DPI), abs=0.1)
         assert image.size[0] == pytest.approx(3.5 * PNG_DPI, abs=2)  # one panel: a journal column
+    with Image.open(tmp_path / "rmse_vs_wind.png") as image:  # widened for its title, up to 1.5 columns
+        assert image.info["dpi"] == pytest.approx((PNG_DPI, PNG_DPI), abs=0.1)
+        assert 3.5 * PNG_DPI - 2 <= image.size[0] <= 5.25 * PNG_DPI + 2
 
 
 # --- distributions -------------------------------------------------------------
@@ -231,6 +268,75 @@ def test_many_points_are_box_and_strip_plots_with_readable_rows(figures):
     assert not legend_texts(fig)
 
 
+def random_sweep(points: int = 15, seed: int = 3) -> dict:
+    """A random estimator.mu (log-uniform) and fault onset (uniform), as the campaign file's sampled axes."""
+    rng = np.random.default_rng(seed)
+    return {"mu": ("estimator.mu", np.exp(rng.uniform(np.log(0.3), np.log(5.0), points)).tolist()),
+            "onset_F1": ("faults[1].onset", rng.uniform(5.0, 15.0, points).tolist())}
+
+
+DAMAGE = ("disturbances.damage.scale", [0.25, 0.5])
+
+
+def extent(artist, fig):
+    """An artist's box on the drawn figure, in pixels."""
+    return artist.get_window_extent(fig.canvas.get_renderer())
+
+
+def box_rows(ax) -> int:
+    return len([p for p in ax.patches if isinstance(p, PathPatch)])
+
+
+def test_box_panels_grow_with_their_rows_and_keep_labels_and_title_inside_the_figure(figures):
+    """30 box rows (a random sweep crossed with a grid) were packed into one fixed 2.3 in panel of a 3.5 in
+    figure: labels cut off at the left, the title over the panel and the x label below the figure."""
+    heights = {}
+    for sampled in (4, 15):
+        results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(sampled))
+        fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+        ax = panels(fig)["Follower 1"]
+        assert box_rows(ax) == 2 * sampled
+        fig.draw_without_rendering()  # the constrained layout, as when saved
+        height = ax.get_position().height * fig.get_figheight()
+        heights[sampled] = height
+        assert height / (2 * sampled) >= 0.14  # inches per row: 8 pt labels clear of each other
+        ticks = [t for t in ax.get_yticklabels() if t.get_text()]
+        assert len(ticks) == 2 * sampled
+        mu, onset = (results[name].values[0] for name in ("mu", "onset_F1"))  # 3 digits: readable
+        digits = 3 if sampled == 4 else 4  # two of the 15 mu read 1.01
+        assert ticks[0].get_text() == f"$\\mu$ = {mu:.{digits}g}, onset F1 = {onset:.3g} s, damage scale = 0.25"
+        inside = fig.bbox.padded(0.5)
+        for box in (*(extent(t, fig) for t in ticks), extent(ax.xaxis.label, fig), extent(fig._suptitle, fig),
+                    ax.get_tightbbox(fig.canvas.get_renderer())):  # the panel with its ticks, labels and title
+            assert inside.containsx(box.x0) and inside.containsx(box.x1)
+            assert inside.containsy(box.y0) and inside.containsy(box.y1)
+        title = extent(fig._suptitle, fig)
+        assert title.y0 >= extent(ax.title, fig).y1 and title.y0 >= ax.get_window_extent().y1
+        assert fig.get_figwidth() <= 7.0
+    assert heights[15] > 2.5 * heights[4]
+
+
+def test_box_rows_stop_at_the_cap_and_the_title_says_how_many(figures, monkeypatch):
+    import wingwatch.campaign.summary as summary
+
+    monkeypatch.setattr(summary, "MAX_BOX_ROWS", 12)
+    results = campaign_results({"damage_scale": DAMAGE}, runs=3, agents=("F1",), sampled=random_sweep(10))
+    fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+    ax = panels(fig)["Follower 1"]
+    assert box_rows(ax) == 12 and len(ax.get_yticklabels()) == 12
+    assert "(the first 12 of 20 sweep points)" in fig._suptitle.get_text().replace("\n", " ")
+    assert fig.get_figheight() <= 12 * 0.16 + 0.8 + 0.5 + 1e-9
+
+
+def test_box_rows_of_a_random_sweep_are_coloured_by_its_grid_axis(figures):
+    """They were coloured by the first parameter, a random mu: 15 values over 8 colours meant nothing."""
+    results = campaign_results({"damage_scale": DAMAGE}, runs=3, agents=("F1",), sampled=random_sweep(15))
+    ax = panels(draw(results, figures, metrics=["rmse"])["hist_rmse"])["Follower 1"]
+    strips = [c for c in ax.collections if isinstance(c, PathCollection)]
+    colours = [tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in strips]
+    assert len(set(colours[:15])) == 1 and len(set(colours[15:])) == 1 and colours[0] != colours[15]
+
+
 def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figures):
     results = campaign_results({"wind": WIND})
     results["convergence_time"].loc[{"agent": "L"}] = np.nan
@@ -286,6 +392,76 @@ def test_equal_series_are_set_side_by_side_with_their_own_markers(figures):
     assert len({c.lines[0].get_marker() for c in series}) == 4
     assert np.all(np.diff(xs, axis=0) > 0.05)  # dodged apart at each category
     assert np.all(np.abs(xs - np.round(xs)) < 0.5)  # and still at their category
+
+
+def title_lines(fig) -> int:
+    return fig._suptitle.get_text().count("\n") + 1
+
+
+def scatters(ax) -> list[PathCollection]:
+    return [c for c in ax.collections if isinstance(c, PathCollection)]
+
+
+def test_against_a_grid_axis_a_random_sweep_is_one_scatter_at_the_true_x_coloured_by_a_random_parameter(figures):
+    """Every random combination was its own series (15 of them, colours and markers repeating, no legend),
+    offset by up to 0.06 from the grid values 0.25 and 0.5."""
+    results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(15))
+    fig = draw(results, figures, metrics=["rmse"])["rmse_vs_damage_scale"]
+    ax = panels(fig)["Follower 1"]
+    (points,) = scatters(ax)
+    np.testing.assert_array_equal(points.get_offsets()[:, 0], results["damage_scale"].values)  # at their x
+    np.testing.assert_allclose(points.get_offsets()[:, 1],
+                               summarize(results)["rmse"].sel(agent="F1", fault="f1", statistic="mean").values)
+    np.testing.assert_array_equal(points.get_array(), results["mu"].values)  # coloured by mu
+    (bars,) = errorbars(ax)  # the intervals, one container
+    np.testing.assert_array_equal(bar_ends(bars)[:, 0], results["damage_scale"].values)
+    colour_bars = [a for a in fig.axes if a is not ax and a.axison]
+    assert [a.get_ylabel() for a in colour_bars] == ["estimator weight $\\mu$"]
+    assert points.norm.vmin == min(results["mu"].values) and points.norm.vmax == max(results["mu"].values)
+    assert not legend_texts(fig) and title_lines(fig) <= 2 and fig.get_figwidth() <= 7.0
+
+
+def test_against_a_random_parameter_the_points_are_grouped_by_the_grid_axis_with_a_legend(figures):
+    results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(15))
+    drawn = draw(results, figures, metrics=["rmse"])
+    for name in ("mu", "onset_F1"):
+        fig = drawn[f"rmse_vs_{name}"]
+        series = errorbars(panels(fig)["Follower 1"])
+        assert legend_texts(fig) == ["damage scale = 0.25", "damage scale = 0.5"]
+        assert len(series) == 2 and all(c.lines[0].get_linestyle() == "None" for c in series)  # no line
+        for container, damage in zip(series, DAMAGE[1]):
+            at = results["damage_scale"].values == damage
+            np.testing.assert_array_equal(container.lines[0].get_xdata(), results[name].values[at])
+        assert title_lines(fig) <= 2 and fig.get_figwidth() <= 7.0
+
+
+def test_a_random_sweep_against_a_category_spreads_its_points_within_the_category(figures):
+    results = campaign_results({"wind": WIND}, runs=3, agents=("F1", "F3"), sampled=random_sweep(12))
+    drawn = draw(results, figures, metrics=["rmse"])
+    fig = drawn["rmse_vs_wind"]
+    for ax in (panels(fig)[title] for title in ("Follower 1", "Follower 3")):
+        (points,) = scatters(ax)
+        x = points.get_offsets()[:, 0]
+        np.testing.assert_array_equal(np.round(x), results["wind"].values.astype(float))  # at their category
+        assert np.all(np.abs(x - np.round(x)) <= 0.3 + 1e-12) and len(np.unique(x)) == x.size  # spread, not piled up
+    assert len([a for a in fig.axes if a.get_ylabel() == "estimator weight $\\mu$"]) == 1  # one colour bar
+    assert legend_texts(drawn["rmse_vs_mu"]) == ["without wind", "with wind"]
+
+
+def test_versus_titles_take_two_lines_at_most(figures):
+    """The title of a one-panel figure wrapped to four lines in its 3.5 in column."""
+    for sweep, sampled in (({"damage_scale": DAMAGE}, random_sweep(15)), ({"wind": WIND, "estimator_mu": MU}, None),
+                           ({"graph": GRAPH, "uavs": UAVS}, None)):
+        for agents in (("F1",), ("L", "F1", "F2", "F3")):
+            figures.clear()
+            draw(campaign_results(sweep, runs=3, agents=agents, sampled=sampled), figures,
+                 metrics=["relative_mean_abs_error_pct"])  # the longest description
+            for name, fig in figures.items():
+                if "_vs_" in name:
+                    assert title_lines(fig) <= 2 and 3.5 <= fig.get_figwidth() <= 7.0, name
+    figures.clear()
+    one = draw(campaign_results({"wind": WIND}, runs=3, agents=("F1",)), figures, metrics=["rmse"])["rmse_vs_wind"]
+    assert "against wind" in one._suptitle.get_text() and one.get_figwidth() <= 5.25  # where 1.5 columns hold it
 
 
 def test_a_versus_figure_with_values_at_one_parameter_value_only_is_not_written(figures):

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
-           "METRIC_LABELS", "SWEEP_AXES", "MAX_HISTOGRAMS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
+           "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
@@ -220,11 +220,41 @@ SWEEP_AXES = {
 
 _SECONDS = ("onset", "duration", "dt", "record_dt", "settle", "hold")  # fields (last path part) in seconds
 
+#: Units of scenario fields swept under their sweep name, by path ("[*]": any list index), for the fields
+#: that :data:`SWEEP_AXES` and the seconds of ``_SECONDS`` leave out. A fault is in the model's fault units
+#: (f enters eq. 3 through F; the paper gives it no physical unit), as the fault metrics are.
+FIELD_UNITS = {
+    "disturbances.wind.constant_range": "m/s",
+    "disturbances.wind.static_max_range": "m/s",
+    "disturbances.wind.dynamic_max_range": "m/s",
+    "disturbances.wind.gust_frequency_hz": "Hz",
+    "disturbances.wind.direction_deg": "deg",
+    "disturbances.wind.t0": "s",
+    "disturbances.wind.t1": "s",
+    "disturbances.wind.t2": "s",
+    "disturbances.wind.sample_period": "s",
+    "disturbances.damage.time_constant": "s",
+    "disturbances.damage.sample_period": "s",
+    "faults[*].amplitude": "model units",
+    "faults[*].rate_constant": "1/s",
+    "faults[*].angular_frequency": "rad/s",
+    "faults[*].phase": "rad",
+    "actuator_failures[*].value": "m/s²",
+    "communication_failures[*].start": "s",
+    "communication_failures[*].end": "s",
+}
+
 #: Most sweep points drawn as overlaid histograms; beyond, a box and strip plot per point.
 MAX_HISTOGRAMS = 3
 
+#: Most box rows of a distribution panel (the first sweep points; the title says how many are left out):
+#: the panel grows by a row's height per point up to them (40 rows: 7.2 in).
+MAX_BOX_ROWS = 40
+
 _COLUMN, _PAGE = 3.5, 7.0  # in: figure width of one journal column, of a double-column page
 _PANEL_HEIGHT, _TITLE_HEIGHT, _LEGEND_LINE = 2.3, 0.5, 0.19  # in
+_BOX_ROW, _BOX_MARGIN = 0.16, 0.8  # in: a box row (8 pt labels, 0.05 in apart), a box panel's title and x axis
+_MIN_PANEL_WIDTH, _LABEL_MARGIN = 2.0, 0.4  # in: a panel's data at the least, y ticks and figure edge
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 _PAPER = "Shen et al. (2021)"
 
@@ -234,7 +264,9 @@ def sweep_axis(name: str, path: str) -> SweepAxis:
 
     A path of :data:`SWEEP_AXES` gets its entry; a switch ``X.enabled`` reads
     "with X" / "without X" (``disturbances.wind.enabled``: "with wind"); any
-    other field is labelled by its sweep name, in seconds if the field is one
+    other field is labelled by its sweep name, with its unit where
+    :data:`FIELD_UNITS` knows it (m/s for the wind's speed ranges, the
+    model's units for a fault amplitude) or in seconds if the field is one
     (onset, duration, dt, ...).
 
     Parameters
@@ -250,14 +282,18 @@ def sweep_axis(name: str, path: str) -> SweepAxis:
     'without wind'
     >>> sweep_axis("onset", "faults[1].onset").axis_label()
     'onset (s)'
+    >>> sweep_axis("static_max", "disturbances.wind.static_max_range").describe([-2.5, 2.5])
+    'static max = [-2.5, 2.5] m/s'
     """
+    import re
+
     if path in SWEEP_AXES:
         return SWEEP_AXES[path]
     head, _, field = path.rpartition(".")
     if field == "enabled" and head:
         switched = head.rpartition(".")[2]
         return SweepAxis(switched, yes=f"with {switched}", no=f"without {switched}")
-    unit = "s" if field.split("[")[0] in _SECONDS else ""
+    unit = FIELD_UNITS.get(re.sub(r"\[\d+\]", "[*]", path), "s" if field.split("[")[0] in _SECONDS else "")
     return SweepAxis(name.replace("_", " "), unit, "{label} = {value} {unit}" if unit else "{label} = {value}")
 
 
@@ -350,10 +386,23 @@ def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
 
 
 def _point_labels(parameters: list[_Parameter], n_points: int) -> list[str]:
-    """Legend text of every sweep point: ``star graph, 16 UAVs``."""
+    """Legend text of every sweep point: ``star graph, 16 UAVs``; a parameter's numbers (a random one's draws:
+    0.326738) to 3 significant digits (0.327), or more where they would read the same, so that the labels of a
+    random sweep's box rows stay readable (summary.csv has the values)."""
     if not parameters:
         return ["all runs"] * n_points
-    return [", ".join(p.axis.describe(p.values[k]) for p in parameters) for k in range(n_points)]
+    values = [_rounded(p.values) for p in parameters]
+    return [", ".join(p.axis.describe(v[k]) for p, v in zip(parameters, values)) for k in range(n_points)]
+
+
+def _rounded(values: list) -> list:
+    """Floats to the fewest significant digits, 3 at least, that keep distinct values apart; others as they are."""
+    distinct = len({json.dumps(v) for v in values})
+    for digits in range(3, 6):
+        rounded = [float(f"{v:.{digits}g}") if isinstance(v, float) else v for v in values]
+        if len({json.dumps(v) for v in rounded}) == distinct:
+            return rounded
+    return values
 
 
 def _formation_order(label: str) -> tuple[int, int, str]:
@@ -396,18 +445,31 @@ def _cells(var: xr.DataArray) -> list[tuple[str, dict]]:
 
 
 def _point_colours(parameters: list[_Parameter], n_points: int, boxes: bool) -> list[str]:
-    """A colour per sweep point: its own as a histogram; as a box, that of its first parameter's value.
+    """A colour per sweep point: its own as a histogram; as a box, that of its :func:`_grouping` parameter's value.
 
     The box rows are labelled, so colour only groups them (by graph family,
-    say); a single parameter's boxes share one colour.
+    say, or by the grid axis of a random sweep); boxes without such a
+    parameter (a single parameter's, or randomly sampled ones') share one
+    colour.
     """
     if not boxes:
         return [_colour(k) for k in range(n_points)]
-    if len(parameters) < 2:
+    grouping = _grouping(parameters, n_points)
+    if grouping is None:
         return [_colour(0)] * n_points
-    keys = [json.dumps(v) for v in parameters[0].values]
+    keys = [json.dumps(v) for v in grouping.values]
     order = list(dict.fromkeys(keys))
     return [_colour(order.index(key)) for key in keys]
+
+
+def _grouping(parameters: list[_Parameter], n_points: int) -> _Parameter | None:
+    """The first parameter that groups the points: 2 to ``len(_MARKERS)`` values, shared by several points
+    (a grid axis crossed with others, not a single grid axis nor a randomly sampled one); None without one."""
+    for parameter in parameters:
+        distinct = len({json.dumps(v) for v in parameter.values})
+        if 1 < distinct <= len(_MARKERS) and distinct < n_points:
+            return parameter
+    return None
 
 
 def _colour(k: int) -> str:
@@ -427,18 +489,43 @@ class _Layout:
     legend_columns: int
 
 
-def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layout:
-    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns."""
+def _columns(n_panels: int) -> int:
+    """Panel columns: one for one panel, 2 up to 4 panels, else 3."""
+    return 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
+
+
+def _width(n_panels: int, label_width: float = 0.0) -> float:
+    """Figure width: a column for one panel, a page for more; wider, up to a page, when y tick labels
+    ``label_width`` in wide (of the first column's panels) would leave the data less than
+    ``_MIN_PANEL_WIDTH`` (long point labels of box rows), rounded up to a quarter inch."""
+    cols = _columns(n_panels)
+    need = np.ceil(4 * (label_width + _LABEL_MARGIN + cols * _MIN_PANEL_WIDTH)) / 4 if label_width else 0.0
+    return float(min(_PAGE, max(_COLUMN if cols == 1 else _PAGE, need)))
+
+
+def _text_width(texts: list[str], size: float) -> float:
+    """Width in inches of the widest of ``texts`` at font ``size`` (points) in the current style's font."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextPath
+
+    return max((TextPath((0, 0), text, size=size, prop=FontProperties()).get_extents().width
+                for text in texts if text.strip()), default=0.0) / 72.0
+
+
+def _layout(n_panels: int, legend_entries: int, share_y: bool = False, panel_height: float = _PANEL_HEIGHT,
+            width: float | None = None) -> _Layout:
+    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns (or ``width``),
+    ``panel_height`` per row of panels."""
     from wingwatch.plots import new_figure
 
-    cols = 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
+    cols = _columns(n_panels)
     rows = -(-n_panels // cols)
     spare = rows * cols - n_panels
     legend_columns = 1 if cols == 1 or spare else 2
     legend_row = bool(legend_entries) and not spare
     legend_height = (-(-legend_entries // legend_columns) * _LEGEND_LINE + 0.1) if legend_row else 0.0
-    figure = new_figure((_COLUMN if cols == 1 else _PAGE, rows * _PANEL_HEIGHT + legend_height + _TITLE_HEIGHT))
-    grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[_PANEL_HEIGHT] * rows
+    figure = new_figure((width or _width(n_panels), rows * panel_height + legend_height + _TITLE_HEIGHT))
+    grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[panel_height] * rows
                                + ([legend_height] if legend_row else []))
     axes = []
     for k in range(n_panels):
@@ -452,15 +539,32 @@ def _layout(n_panels: int, legend_entries: int, share_y: bool = False) -> _Layou
     return _Layout(figure, axes, host, legend_columns)
 
 
-def _finish(layout: _Layout, summary: xr.Dataset, title: str, statistic: str = "") -> Figure:
-    """The figure's legend in its host (none without one) and its title: what, then campaign, runs per point,
-    statistic (:func:`wingwatch.plots.finish_figure`)."""
+def _caption(summary: xr.Dataset, statistic: str = "") -> str:
+    """A figure's provenance: campaign, runs per point (``1 run``, ``4 runs``, ``3-4 runs``), statistic."""
+    runs = summary["runs_ok"].values
+    low, high = int(runs.min()), int(runs.max())
+    counted = f"{low} run{'' if low == 1 else 's'}" if low == high else f"{low}-{high} runs"
+    return f"{summary.attrs.get('campaign', 'campaign')}, {counted} per point" + (f"; {statistic}" if statistic else "")
+
+
+def _statistic(summary: xr.Dataset, name: str) -> str:
+    """What a versus figure draws: the mean and its confidence interval, or the mean alone where a point has a
+    single value (one run, or one finite value), from which no interval can be drawn."""
+    confidence = f"{100 * float(summary.attrs.get('confidence', 0.95)):.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI"
+    n = summary[name].sel(statistic="n").values
+    n = n[n > 0]
+    if n.size and n.max() <= 1:  # the caption says "1 run per point" already, or not
+        return "mean, no interval" if summary["runs_ok"].values.max() <= 1 else "mean (1 value per point: no interval)"
+    if n.size and n.min() <= 1:
+        return f"mean and {confidence} (none from 1 value)"
+    return f"mean and {confidence}"
+
+
+def _finish(layout: _Layout, title: str, caption: str) -> Figure:
+    """The figure's legend in its host (none without one) and its title: what, then :func:`_caption`
+    (:func:`wingwatch.plots.finish_figure`)."""
     from wingwatch.plots import finish_figure
 
-    runs = summary["runs_ok"].values
-    counted = f"{int(runs.min())}" if runs.min() == runs.max() else f"{int(runs.min())}-{int(runs.max())}"
-    caption = f"{summary.attrs.get('campaign', 'campaign')}, {counted} runs per point" + (
-        f"; {statistic}" if statistic else "")
     return finish_figure(layout.figure, layout.axes if layout.legend_host is not None else [], title, caption,
                          legend_axes=layout.legend_host, columns=layout.legend_columns, mark_order=())
 
@@ -619,14 +723,19 @@ def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
 def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[_Parameter],
                          references: dict) -> Figure:
     """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault."""
-    var = results[name].where(results["status"] == STATUS_OK)
-    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
-    labels = _point_labels(parameters, results.sizes["point"])
-    boxes = len(labels) > MAX_HISTOGRAMS
-    colours = _point_colours(parameters, len(labels), boxes)
+    n_points = results.sizes["point"]
+    boxes = n_points > MAX_HISTOGRAMS
+    kept = min(n_points, MAX_BOX_ROWS) if boxes else n_points  # the first points, a box row each
+    ok = results["status"] == STATUS_OK
+    var = results[name].where(ok).isel(point=slice(0, kept))
+    scale = results["fault_scale"].where(ok).isel(point=slice(0, kept)) if "fault_scale" in results else None
+    labels = _point_labels(parameters, n_points)[:kept]
+    colours = _point_colours(parameters, n_points, boxes)[:kept]
     cells = _cells(var)
     shown = sum(len(references.get(_reference_key(name, selection), ())) for _, selection in cells)
-    layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, share_y=boxes)
+    size = {"share_y": True, "panel_height": max(_PANEL_HEIGHT, kept * _BOX_ROW + _BOX_MARGIN),
+            "width": _width(len(cells), _text_width(labels, _tick_size("y")))} if boxes else {}
+    layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, **size)
     for ax, (title, selection) in zip(layout.axes, cells):
         cell = var.sel(selection).transpose("point", "run").values
         samples = [row[np.isfinite(row)] for row in cell]
@@ -648,7 +757,17 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         cell_scale = None if scale is None else scale.sel(selection).values
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
               + _large_relative_note(name, samples, cell_scale))
-    return _finish(layout, summary, _metric_title(name, before="distribution of the ") + _agents_note(var))
+    left_out = f" (the first {kept} of {n_points} sweep points)" if kept < n_points else ""
+    return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var) + left_out,
+                   _caption(summary))
+
+
+def _tick_size(axis: str) -> float:
+    """Font size (points) of the current style's tick labels of ``axis`` ("x" or "y")."""
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+
+    return FontProperties(size=rcParams[f"{axis}tick.labelsize"]).get_size_in_points()
 
 
 #: Longest tick text of a categorical sweep axis; longer values (matrices) are ticked "value 1", "value 2", ...
@@ -722,63 +841,161 @@ def _drawable(var: xr.DataArray, parameter: _Parameter) -> bool:
     return False
 
 
+@dataclass(frozen=True)
+class _Sweep:
+    """How a versus figure tells its points apart: a series per group, or, for a random sweep (or other
+    parameters of many values), one scatter at the true x, grouped by ``groups`` or coloured by ``shade``."""
+
+    groups: dict[str, list[int]]
+    scatter: bool = False
+    shade: _Parameter | None = None  # coloured by this parameter's value, with a colour bar
+
+    def norm(self):
+        """The colour scale of ``shade``: logarithmic where its axis would be."""
+        from matplotlib.colors import LogNorm, Normalize
+
+        values = np.asarray(self.shade.values, dtype=float)
+        return (LogNorm if _log_base(self.shade) else Normalize)(values.min(), values.max())
+
+
+#: Colour map of the points of a random sweep by a parameter's value (perceptually uniform, colour-blind safe).
+SHADE_MAP = "viridis"
+
+
+def _sweep(others: list[_Parameter], n_points: int) -> _Sweep:
+    """A series per combination of the other parameters' values while they are few (up to ``len(_MARKERS)``)
+    and hold several points each; else one scatter, grouped by a grid parameter (:func:`_grouping`) or
+    coloured by the first numeric other parameter (the draws of a random one)."""
+    groups = _groups(others, n_points)
+    if len(groups) <= len(_MARKERS) and (len(groups) == 1 or max(map(len, groups.values())) > 1):
+        return _Sweep(groups)
+    grouping = _grouping(others, n_points)
+    if grouping is not None:
+        return _Sweep(_groups([grouping], n_points), scatter=True)
+    return _Sweep(_groups([], n_points), scatter=True, shade=next((o for o in others if not o.categorical), None))
+
+
 def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
                    references: dict) -> Figure | None:
-    """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values.
+    """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values
+    (or one scatter, :func:`_sweep`).
 
     None when no panel has values at two or more of the parameter's values.
     """
     var = summary[name]
     if not _drawable(var, parameter):
         return None
-    groups = _groups(others, summary.sizes["point"])
+    sweep = _sweep(others, summary.sizes["point"])
     cells = _cells(var)
     shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
-    layout = _layout(len(cells), (len(groups) if 1 < len(groups) <= len(_MARKERS) else 0) + shown)
-    for ax, (title, selection) in zip(layout.axes, cells):
-        ax.set_title(title)
-        _versus_panel(ax, summary, name, selection, parameter, groups,
-                      references.get(_reference_key(name, selection), ()))
-    confidence = 100 * float(summary.attrs.get("confidence", 0.95))
-    return _finish(layout, summary, _metric_title(name, after=f" against {parameter.axis.label}") + _agents_note(var),
-                   f"mean and {confidence:.3g}\N{NO-BREAK SPACE}%\N{NO-BREAK SPACE}CI")
+    caption = _caption(summary, _statistic(summary, name))
+    title, width = _versus_title(name, parameter, var, len(cells), caption)
+    layout = _layout(len(cells), (len(sweep.groups) if 1 < len(sweep.groups) <= len(_MARKERS) else 0) + shown,
+                     width=width)
+    shaded = None
+    for ax, (panel, selection) in zip(layout.axes, cells):
+        ax.set_title(panel)
+        shaded = _versus_panel(ax, summary, name, selection, parameter, sweep,
+                               references.get(_reference_key(name, selection), ())) or shaded
+    if shaded is not None:
+        layout.figure.colorbar(shaded, ax=layout.axes, label=sweep.shade.axis.axis_label(), aspect=30, pad=0.02)
+    return _finish(layout, title, caption)
 
 
-def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter,
-                  groups: dict[str, list[int]], references) -> None:
-    """One agent/fault panel of a versus figure: a series per group, the paper's values, notes."""
+def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels: int,
+                  caption: str) -> tuple[str, float]:
+    """Title and width of a versus figure, the title in two lines at most: "<metric> against <parameter>",
+    a one-panel figure widened up to 1.5 columns for it; else without "against ..." (the x axis names the
+    parameter) in the narrowest figure that holds it."""
+    from wingwatch.plots import TITLE_CHARACTERS_PER_INCH, _title_text
+
+    note = _agents_note(var)
+    narrowest = _width(n_panels)
+    for title, widest in ((_metric_title(name, after=f" against {parameter.axis.label}") + note,
+                           max(narrowest, 1.5 * _COLUMN)), (_metric_title(name) + note, _PAGE)):
+        for width in np.arange(narrowest, widest + 0.01, 0.25):
+            if _title_text(title, caption, int(TITLE_CHARACTERS_PER_INCH * width)).count("\n") < 2:
+                return title, float(width)
+    return title, float(widest)
+
+
+def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter, sweep: _Sweep,
+                  references):
+    """One agent/fault panel of a versus figure: a series per group (or the scatter), the paper's values,
+    notes. Returns the scatter coloured by ``sweep.shade`` (for the colour bar), if drawn."""
     cell = summary[name].sel(selection)
     mean = cell.sel(statistic="mean").values
     if not np.isfinite(mean).any():
         reasons = _by_reason(_point_reasons(name, summary, [False] * mean.size),
                              _point_labels(_varying_parameters(summary), mean.size))
         _empty(ax, "\n".join(_missing_text(reasons, everywhere=True)))
-        return
+        return None
     u, ticks = _positions(parameter)
     base = _log_base(parameter)
-    absent = []  # per group: why it has no value, or None
-    for g, (key, points) in enumerate(groups.items()):
-        shown = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
-        absent.append(None if shown else _no_value_reason(name, summary, points[0]))
-        if shown:
-            _series(ax, cell, shown, _dodged(u[shown], g, len(groups), u, base), g,
-                    "-" if not parameter.categorical and len(shown) > 1 else "none",
-                    (key or "campaign mean") if len(groups) <= len(_MARKERS) else None)
+    shaded = None
+    if sweep.scatter:
+        finite = [p for p in range(mean.size) if np.isfinite(mean[p])]
+        group = {p: g for g, points in enumerate(sweep.groups.values()) for p in points}
+        shade = None if sweep.shade is None else np.asarray(sweep.shade.values, dtype=float)
+        x = _strip(u, finite, lambda p: (group[p], p if shade is None else shade[p])) if parameter.categorical \
+            else base ** u if base else u
+        for g, (key, points) in enumerate(sweep.groups.items()):
+            drawn = [p for p in points if np.isfinite(mean[p])]
+            if drawn and shade is None:  # open markers: a group's points do not hide another's at the same place
+                _series(ax, cell, drawn, x[drawn], g, "none", key or None, open_markers=True)
+            elif drawn:
+                shaded = _shaded(ax, cell, drawn, x[drawn], shade[drawn], sweep.norm())
+        missing = _by_reason(_point_reasons(name, summary, np.isfinite(mean)), [""] * mean.size)
+        notes = [f"{len(points)} of {mean.size} points: no value ({reason})" for reason, points in missing.items()]
+        empty = [key for key, points in sweep.groups.items() if key and not np.isfinite(mean[points]).any()]
+        notes += [f"none at {', '.join(empty)}"] if empty else []
+    else:
+        absent = []  # per group: why it has no value, or None
+        for g, (key, points) in enumerate(sweep.groups.items()):
+            drawn = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
+            absent.append(None if drawn else _no_value_reason(name, summary, points[0]))
+            if drawn:
+                _series(ax, cell, drawn, _dodged(u[drawn], g, len(sweep.groups), u, base), g,
+                        "-" if not parameter.categorical and len(drawn) > 1 else "none", key or "campaign mean")
+        notes = _missing_text(_by_reason(absent, list(sweep.groups)), everywhere=False)
     _reference_marks(ax, references, base ** u if base else u)
     _parameter_axis(ax, parameter, ticks, base)
     ax.set_ylabel(metric_label(name))
     _scale_y(ax, cell)
-    _note(ax, _missing_text(_by_reason(absent, list(groups)), everywhere=False))
+    _note(ax, notes)
+    return shaded
+
+
+def _strip(u: np.ndarray, points: list[int], key) -> np.ndarray:
+    """x of the points of a categorical axis in a scatter: each at its category, those of a category spread
+    evenly over 0.6 of its width in the order of ``key`` (their group, then the colour's value)."""
+    x = u.astype(float).copy()
+    for category in np.unique(u[points]):
+        members = sorted((p for p in points if u[p] == category), key=key)
+        if len(members) > 1:
+            x[members] = category + np.linspace(-0.3, 0.3, len(members))
+    return x
+
+
+def _shaded(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, values: np.ndarray, norm):
+    """Means as one scatter coloured by ``values`` (:data:`SHADE_MAP`), their confidence intervals grey."""
+    mean = cell.sel(statistic="mean").values[points]
+    low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
+    ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), fmt="none", ecolor="#9E9E9E",
+                elinewidth=0.8, capsize=2.0, zorder=2)
+    return ax.scatter(x, mean, c=values, cmap=SHADE_MAP, norm=norm, s=18, edgecolors="#333333", linewidths=0.4,
+                      zorder=3)
 
 
 def _series(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, group: int, linestyle: str,
-            label: str | None) -> None:
+            label: str | None, open_markers: bool = False) -> None:
     """Means with their confidence intervals as error bars; a line only along a numeric parameter."""
     mean = cell.sel(statistic="mean").values[points]
     low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
     ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), color=_colour(group),
-                marker=_MARKERS[group % len(_MARKERS)], markersize=4, linestyle=linestyle, linewidth=0.9,
-                elinewidth=0.9, capsize=2.5, label=label)
+                marker=_MARKERS[group % len(_MARKERS)], markersize=5 if open_markers else 4, linestyle=linestyle,
+                linewidth=0.9, elinewidth=0.9, capsize=2.5, label=label,
+                **({"markerfacecolor": "none", "markeredgewidth": 1.0} if open_markers else {}))
 
 
 def _parameter_axis(ax, parameter: _Parameter, ticks: list[str], base: int | None) -> None:
@@ -812,9 +1029,13 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
 
     ``hist_<metric>``: a panel per agent and fault; overlaid histograms with
     common bin edges for up to :data:`MAX_HISTOGRAMS` sweep points, a box and
-    strip plot per point beyond. ``<metric>_vs_<parameter>``: the mean and
-    its confidence interval over runs, markers only for a categorical or
-    boolean parameter, joined by lines along a numeric one; not written when
+    strip plot per point beyond (a row each, up to :data:`MAX_BOX_ROWS`).
+    ``<metric>_vs_<parameter>``: the mean and its confidence interval over
+    runs, markers only for a categorical or boolean parameter, joined by
+    lines along a numeric one, a series per combination of the other
+    parameters' values; one scatter at the true values for a random sweep
+    (or other parameters of many values), grouped by a grid parameter with
+    a legend or coloured by a random one with a colour bar; not written when
     no panel has values at two of the parameter's values. A metric without
     any finite value gets no figure. For a paper study (one point without
     wind, one with) the paper's values are drawn too.
