@@ -1718,3 +1718,155 @@ def test_the_points_checks_name_the_point_of_each_warning_when_there_are_several
     one = plan_campaign(load_campaign(write_campaign(campaign_dir, 'name = "one"\nscenario = "short.toml"\nruns = 1\n',
                                                      "one_point.toml")))
     assert point_message(one, 0, "as it is") == "as it is"
+
+
+# --- writing fails, reading fails, resuming with other settings ---------------------------------------------------
+def test_a_full_disk_stops_the_run_with_one_line_naming_the_file_and_the_resume(campaign_dir, cluster, tmp_path,
+                                                                                 monkeypatch):
+    """netCDF-C raises RuntimeError('NetCDF: HDF error') on a full disk: it was a traceback naming no file."""
+    real, calls = xr.Dataset.to_netcdf, []
+
+    def full_disk(self, path, *args, **kwargs):
+        calls.append(path)
+        if len(calls) < 2:
+            return real(self, path, *args, **kwargs)
+        Path(path).write_bytes(b"\x89HDF\r\n")  # what reached the disk before it filled
+        raise RuntimeError("NetCDF: HDF error")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", full_disk)
+    out, file = tmp_path / "out", campaign_dir / "small.toml"
+    result = runner.invoke(app, ["campaign", "run", str(file), "--out", str(out), "--scheduler",
+                                 cluster.scheduler_address, "--batch-size", "5", "--quiet"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert result.output.startswith("error: cannot write batch file") and said(result).count("error:") == 1
+    assert f"{out / 'batches'}/p000" in said(result) and "(RuntimeError: NetCDF: HDF error)" in said(result)
+    assert "the disk is full or HDF5 failed; the batches finished before are kept in" in said(result)
+    assert f"finish with: wingwatch campaign run {file} --out {out} --resume" in said(result)
+    assert len(list((out / "batches").glob("*.nc"))) == 1 and not list((out / "batches").glob("*.partial"))
+
+
+def test_summarize_prints_the_table_first_and_writes_elsewhere_with_out(campaign_dir, tmp_path, monkeypatch):
+    """On a read-only results directory it was a traceback (OSError: Read-only file system) and no table."""
+    from wingwatch.campaign import summary as summary_module
+
+    _stored_campaign(campaign_dir, tmp_path / "c")
+    monkeypatch.setattr(summary_module, "write_summary", lambda summary, out: (_ for _ in ()).throw(
+        OSError(30, "Read-only file system", str(out))))
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path / "c"), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert "statistics over runs" in result.output and result.output.index("statistics") < result.output.index(
+        "error:")
+    assert f"cannot write the summary to {tmp_path / 'c' / 'summary'} ({tmp_path / 'c' / 'summary'}: Read-only " \
+        "file system); the table above is complete; write the summary files elsewhere with --out DIR" in said(result)
+    monkeypatch.undo()
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path / "c"), "--no-figures", "--out",
+                                 str(tmp_path / "elsewhere")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "elsewhere" / "summary.csv").exists() and not (tmp_path / "c" / "summary").exists()
+
+
+def test_a_truncated_batch_file_is_named_with_the_resume_that_runs_it_again(campaign_dir, tmp_path):
+    """It said "...is not a netCDF file of results (...); wingwatch run writes one as results.nc"."""
+    _, store = _stored_campaign(campaign_dir, tmp_path)
+    cut = store.batch_dir / "p0000_r0000003-0000004.nc"
+    cut.write_bytes(cut.read_bytes()[:100])
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert f"batch file {cut} cannot be read" in said(result) and "results.nc" not in said(result)
+    assert f"'wingwatch campaign run CAMPAIGN_FILE --out {tmp_path} --resume' runs its runs again (and renames " \
+        "the file to p0000_r0000003-0000004.nc.unreadable)" in said(result)
+    for reading in (lambda: load_campaign_results(tmp_path), lambda: campaign_warnings(tmp_path)):
+        with pytest.raises(SimulationError, match="resume' runs its runs again"):
+            reading()
+
+
+@pytest.mark.parametrize("old,new,told", [
+    ("every = 1.0", "every = 2.0", "trajectories.every: 1.0 then, 2.0 now"),
+    ("[trajectories]", "[metrics]\nhold = 3.0\n[trajectories]", "metrics.hold: 5.0 then, 3.0 now"),
+], ids=["trajectories", "metrics"])
+def test_resuming_with_other_metrics_or_trajectories_settings_names_them_not_the_points(campaign_dir, tmp_path,
+                                                                                         old, new, told):
+    """It said "changed sweep point(s): ..." naming every point, whose scenarios had not changed."""
+    _, store = _stored_campaign(campaign_dir, tmp_path)
+    plan = plan_campaign(parse_campaign(tomllib.loads(CAMPAIGN.replace(old, new)), source_dir=campaign_dir))
+    with pytest.raises(ScenarioError, match=re.escape(f"keeps differ from those its stored runs were computed with "
+                                                      f"({told}),")) as caught:
+        store.check(plan, resume=True)
+    assert "sweep point" not in str(caught.value) and "another output directory" in str(caught.value)
+    moved = plan_campaign(parse_campaign(tomllib.loads(CAMPAIGN.replace("[1.2, 2.0]", "[1.2, 3.0]")),
+                                         source_dir=campaign_dir))
+    with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): wind=False, estimator_mu=3, "):
+        store.check(moved, resume=True)
+
+
+# --- what a resumed campaign says, how it sizes its batches -------------------------------------------------------
+def test_resuming_sizes_the_default_batches_by_the_runs_left(reference, campaign_dir, cluster, tmp_path):
+    """One point left with 200 runs on two workers ran as one batch of 200: the size went by all the runs."""
+    paper = plan_campaign(load_campaign("paper_wind_seeds"))  # 2 points x 1000 runs
+    assert paper.default_batch_size(2) == 200 and paper.default_batch_size(2, runs_to_do=200) == 25
+    two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
+    run_campaign(two, tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                          resume=True)
+    assert report.runs_done == 12 and report.batch_size == 2  # 12 runs left: 4 batches per worker, not 20 runs
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+
+
+def test_the_closing_line_of_a_resume_gives_the_largest_batch_run_and_the_failures_then_and_in_all(
+        campaign_dir, cluster, tmp_path):
+    """It said "of up to 4" for batches of 3, and "2 failed" above "... failed" lines counting earlier runs too."""
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
+                            'path = "faults[0].amplitude"\nname = "amplitude"\nvalues = [0.5, 1e308]\n'
+                            '[[sweep]]\npath = "health.enabled"\nvalues = [false]')
+    run_campaign(load_campaign(write_campaign(campaign_dir, text.replace("runs = 5", "runs = 2"), "fail2.toml")),
+                 tmp_path, scheduler=cluster.scheduler_address)
+    result = runner.invoke(app, ["campaign", "run", str(write_campaign(campaign_dir, text, "fail5.toml")), "--out",
+                                 str(tmp_path), "--scheduler", cluster.scheduler_address, "--batch-size", "4",
+                                 "--resume"])
+    assert result.exit_code == 0, result.output
+    assert "12 runs in 4 batches of up to 3 on 2 worker(s)" in said(result)
+    assert "8 already done; 6 failed in this call, 10 in all" in said(result)
+
+
+def test_a_ctrl_c_while_a_batch_is_written_lets_the_file_be_written_then_stops(campaign_dir, cluster, tmp_path,
+                                                                               monkeypatch):
+    """A KeyboardInterrupt inside xarray's write left its file lock taken: closing the file then waited forever."""
+    import signal
+
+    real = CampaignStore.write_batch
+
+    def interrupted(self, batch, result):
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C as the write begins
+        return real(self, batch, result)
+
+    monkeypatch.setattr(CampaignStore, "write_batch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                     batch_size=5)
+    assert len(CampaignStore(tmp_path).batch_files()) == 1 and int((load_campaign_results(tmp_path)["status"]
+                                                                   == STATUS_OK).sum()) == 5
+
+
+def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_last(campaign_dir, tmp_path):
+    """A terminal sends SIGINT to the whole process group: the workers printed tracebacks and dask's
+    "Async instruction ... ended with CancelledError", and the progress bar's last line came after ours."""
+    import signal
+    import subprocess
+
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 30"), "long.toml")
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "wingwatch", "campaign", "run", str(path), "--out", str(out), "--workers", "2",
+               "--batch-size", "1"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True, env=os.environ | {"COLUMNS": "200"})
+    try:
+        while not list(out.glob("batches/*.nc")) and process.poll() is None:
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGINT)
+        output = process.communicate(timeout=120)[0]
+    finally:
+        process.kill()
+    lines = [line for line in output.splitlines() if line.strip() and not line.startswith("warning:")]
+    assert process.returncode == 130, output
+    assert lines[-1].startswith("interrupted: finished batches are saved in") and "--resume" in lines[-1], output
+    assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output

@@ -72,27 +72,37 @@ def run_command(
     """Run a campaign; every finished batch is written to OUT at once."""
     from wingwatch.campaign import load_campaign, run_campaign
     from wingwatch.cli import _user_errors, console, _print_batch_warnings
+    from wingwatch.errors import ResultsWriteError
 
-    with _user_errors() as show_once, _runs_progress(quiet) as update:
+    with _user_errors() as show_once:
         campaign = load_campaign(file)
         try:
-            report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
-                                  batch_size=batch_size, resume=resume, progress=update)
+            with _runs_progress(quiet) as update:  # stopped before the lines below, which follow its last line
+                report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
+                                      batch_size=batch_size, resume=resume, progress=update)
         except KeyboardInterrupt:
             console.print(f"[yellow]interrupted[/]: finished batches are saved in {escape(str(out))}; "
-                          f"finish with: wingwatch campaign run {escape(str(file))} --out {escape(str(out))} --resume")
+                          f"{escape(_finish_with(file, out))}")
             raise typer.Exit(code=130) from None
+        except ResultsWriteError as exc:
+            raise ResultsWriteError(f"{exc}; once there is room, {_finish_with(file, out)}", exc.path) from None
     _print_batch_warnings(report, show_once)
     if not quiet:
-        largest = min(report.batch_size, report.runs_total // max(report.points, 1))  # runs per point at most
         batches = f"{report.batches} batch{'' if report.batches == 1 else 'es'}"
-        console.print(f"{report.runs_done} runs in {batches} of up to {largest} on "
+        failed_in_all = report.runs_failed + report.runs_failed_before
+        failed = (f"{report.runs_failed} failed" if failed_in_all == report.runs_failed else
+                  f"{report.runs_failed} failed in this call, {failed_in_all} in all")
+        console.print(f"{report.runs_done} runs in {batches} of up to {report.largest_batch} on "
                       f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
-                      f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; "
-                      f"{report.runs_failed} failed")
-        if report.runs_failed:
+                      f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; {failed}")
+        if failed_in_all:
             _print_failures(out)
         console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
+
+
+def _finish_with(file: str, out: Path) -> str:
+    """The command that finishes the campaign ``file`` in ``out``."""
+    return f"finish with: wingwatch campaign run {file} --out {out} --resume"
 
 
 def _started(report) -> str:
@@ -146,32 +156,62 @@ def summarize_command(
     directory: Annotated[Path, typer.Argument(help="a campaign's results directory")],
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="write PNG and PDF figures")] = True,
     confidence: Annotated[float, typer.Option(help="confidence level of the interval of the mean")] = 0.95,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="where to write the summary files "
+                                                "(default: DIRECTORY/summary)")] = None,
 ) -> None:
     """Print per-point statistics over runs and write DIR/summary (summary.nc, summary.csv, figures)."""
-    from rich.console import Console
-    from rich.table import Table
-
     from wingwatch.campaign import load_campaign_results
-    from wingwatch.campaign.summary import render_summary_table, summarize, write_summary, write_summary_figures
+    from wingwatch.campaign.summary import summarize
     from wingwatch.cli import _user_errors, console
 
     with _user_errors():
         results = load_campaign_results(directory)
         summary = summarize(results, confidence)
-    out = directory / "summary"
-    written = write_summary(summary, out)
-    if figures:
-        written += write_summary_figures(results, summary, out / "figures")
-    written += _paper_rows(summary, out)
+        _print_table(results, summary, confidence)
+        out = directory / "summary" if out is None else out
+        written = _write_summary_files(results, summary, out, figures)
+        counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
+        console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
+                      f"wrote {len(written)} files to {out}", markup=False)
+
+
+def _print_table(results, summary, confidence: float) -> None:
+    """The statistics per point, agent, fault and metric, as a table on the terminal."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from wingwatch.campaign.summary import render_summary_table
+
     table = Table(title=f"{escape(results.attrs['campaign'])}: statistics over runs ({confidence:.0%} CI of the mean)")
     for column in ("point", "agent", "fault", "metric", "n", "mean", "std", "q05", "q50", "q95", "CI"):
         table.add_column(column, justify="left" if column in ("point", "metric") else "right", overflow="fold")
     for row in render_summary_table(summary):
         table.add_row(*map(escape, row))
     Console(width=200).print(table)
-    counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
-    console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
-                  f"wrote {len(written)} files to {out}", markup=False)
+
+
+def _write_summary_files(results, summary, out: Path, figures: bool) -> list[Path]:
+    """summary.nc, summary.csv, the figures and paper_comparison.md in ``out``; the files written.
+
+    Raises
+    ------
+    WingwatchError
+        ``out`` cannot be written (a read-only results directory, a full
+        disk), naming it and the option that writes elsewhere.
+    """
+    from wingwatch.campaign.summary import write_summary, write_summary_figures
+    from wingwatch.errors import WingwatchError
+
+    try:
+        written = write_summary(summary, out)
+        if figures:
+            written += write_summary_figures(results, summary, out / "figures")
+        return written + _paper_rows(summary, out)
+    except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error
+        reason = f"{exc.filename}: {exc.strerror}" if isinstance(exc, OSError) and exc.strerror else \
+            f"{type(exc).__name__}: {exc}"
+        raise WingwatchError(f"cannot write the summary to {out} ({reason}); the table above is complete; write "
+                             "the summary files elsewhere with --out DIR") from None
 
 
 def _paper_rows(summary, out: Path) -> list[Path]:

@@ -74,6 +74,14 @@ class BatchCouplingError(SimulationError):
                          "campaign, whose batches fall back to single runs)")
 
 
+class ResultsWriteError(WingwatchError):
+    """A campaign's batch file could not be written (a full disk, an HDF error); ``path`` names it."""
+
+    def __init__(self, message: str, path) -> None:
+        self.path = path
+        super().__init__(message)
+
+
 class ClusterError(WingwatchError):
     """A campaign's Dask cluster cannot run it: its workers did not start, or one cannot run wingwatch's batches."""
 

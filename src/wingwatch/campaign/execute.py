@@ -32,9 +32,12 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
+import threading
 import time
 from collections import Counter
 from collections.abc import Iterable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -120,7 +123,10 @@ class CampaignReport:
     warnings raised while the campaign's batches were computed, gathered
     from this call's batches and, on resume, from the ``earlier_batches``
     batch files written before it (:func:`distinct_warnings`); none of them
-    is shown by :func:`run_campaign`.
+    is shown by :func:`run_campaign`. ``largest_batch``: the most runs of a
+    batch this call ran (``batch_size`` is the most it could hold: a
+    point's runs still to do may be fewer); ``runs_failed_before``: on
+    resume, the failed runs of the batches written before.
     """
 
     directory: Path
@@ -139,6 +145,8 @@ class CampaignReport:
     batch_cpu_seconds: float = 0.0
     warnings: tuple[CampaignWarning, ...] = ()
     earlier_batches: int = 0
+    largest_batch: int = 0
+    runs_failed_before: int = 0
 
 
 def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
@@ -225,7 +233,8 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
                                                                                        method):
         check_workers(dask_client)
         store.begin(plan, previous)
-        size = (campaign.config.batch_size or plan.default_batch_size(n_workers)) if batch_size is None else batch_size
+        size = (campaign.config.batch_size or plan.default_batch_size(n_workers, plan.n_runs - skipped)
+                if batch_size is None else batch_size)
         batches = plan.batches(size, done)
         if batches and batch_function is run_batch:
             _warm_up(plan.points[batches[0].point].scenario, dask_client.run)
@@ -235,7 +244,9 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         ended = time.perf_counter()
     return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, finished, failed, size, len(batches),
                           n_workers, connected - started, ended - connected, method, *timing,
-                          warnings=distinct_warnings(earlier + raised), earlier_batches=len(earlier))
+                          warnings=distinct_warnings(earlier + raised), earlier_batches=len(earlier),
+                          largest_batch=max((b.runs.size for b in batches), default=0),
+                          runs_failed_before=store.failed_before)
 
 
 def check_workers(client) -> None:
@@ -343,6 +354,29 @@ def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, v
     return with_warnings(result, raised), wall, cpu
 
 
+@contextmanager
+def _interrupt_deferred():
+    """Hold a Ctrl-C (SIGINT) until the block is done, then deliver it as it would have been.
+
+    For the writing of a batch: a KeyboardInterrupt raised inside xarray's
+    netCDF write leaves its file lock taken, and closing the file then waits
+    for it forever (the campaign hangs instead of stopping). Two signal
+    calls, microseconds a batch; outside the main thread (where no signal
+    handler can be set, nor a SIGINT arrives) the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if held:
+            signal.raise_signal(signal.SIGINT)
+
+
 def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function
              ) -> tuple[int, int, list[float], list[list[tuple[str, str, int]]]]:
     """Submit the batches, write each as it arrives.
@@ -376,7 +410,8 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
                 result, seconds = _failed_batch(task, exc), (0.0, 0.0)
             future.release()
             timing = [total + part for total, part in zip(timing, seconds)]
-            store.write_batch(batch, result)
+            with _interrupt_deferred():
+                store.write_batch(batch, result)
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
             raised.append(_named_by_point(plan, batch.point, batch_warnings(result)))

@@ -211,8 +211,12 @@ class CampaignPlan:
         """Total number of runs (points x runs per point)."""
         return len(self.points) * self.run_indices.size
 
-    def default_batch_size(self, n_workers: int) -> int:
+    def default_batch_size(self, n_workers: int, runs_to_do: int | None = None) -> int:
         """Runs per batch: at most ``MAX_BATCH_RUNS``, at least 4 batches per worker (balance), within memory.
+
+        The balance is of ``runs_to_do`` (default: every run of the
+        campaign), the runs still without results on resume: one point left
+        with 200 runs makes 8 batches of 25 on two workers, not one of 200.
 
         Large batches pay the simulator's per-block work (Python, about 1 ms a
         block) once for many runs, which matters most when a supervisor cuts
@@ -222,7 +226,8 @@ class CampaignPlan:
         The simulator's other buffers do not grow with the runs of a batch
         (``wingwatch.simulate.BLOCK_ELEMENT_BUDGET`` bounds them).
         """
-        per_worker = -(-self.n_runs // (4 * max(1, n_workers)))
+        runs = self.n_runs if runs_to_do is None else runs_to_do
+        per_worker = -(-runs // (4 * max(1, n_workers)))
         within_memory = BATCH_RECORD_BUDGET // max([1] + [self._record_bytes_or_zero(p) for p in self.points])
         return int(max(1, min(MAX_BATCH_RUNS, per_worker, within_memory, self.run_indices.size)))
 

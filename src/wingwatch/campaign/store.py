@@ -31,18 +31,19 @@ from __future__ import annotations
 import json
 import os
 import re
+import tomllib
 import warnings
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
 from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
-from wingwatch.errors import ScenarioError, SimulationError, caller_stacklevel
-from wingwatch.results import load_results, write_results
+from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel
+from wingwatch.results import write_results
 
 __all__ = ["CampaignStore", "load_campaign_results", "campaign_warnings", "StoredWarning", "STATUS_OK",
            "STATUS_FAILED", "STATUS_MISSING"]
@@ -60,6 +61,27 @@ def _json_value(value: Any) -> Any:
     if isinstance(value, (np.integer, np.floating, np.bool_)):
         return value.item()
     return value
+
+
+def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
+    """The ``[metrics]`` and ``[trajectories]`` settings that differ from the stored campaign file's, as text.
+
+    ``["metrics.hold: 5 then, 3 now"]``; none when the stored file cannot be
+    read (a manifest written by hand).
+    """
+    from wingwatch.campaign.config import CampaignFile
+
+    try:
+        stored = CampaignFile.model_validate(tomllib.loads(manifest.get("campaign_file", "")))
+    except (tomllib.TOMLDecodeError, ValueError):
+        return []
+    out = []
+    for section in ("metrics", "trajectories"):
+        then = getattr(stored, section).model_dump(mode="json")
+        now = getattr(plan.campaign.config, section).model_dump(mode="json")
+        out += [f"{section}.{key}: {json.dumps(then[key])} then, {json.dumps(now[key])} now"
+                for key in now if then.get(key) != now[key]]
+    return out
 
 
 def _sessions(manifest: dict) -> list[dict]:
@@ -118,6 +140,7 @@ class CampaignStore:
         self.batch_dir = self.directory / "batches"
         self.manifest_path = self.directory / "manifest.json"
         self.unreadable: list[Path] = []  # batch files check() could not read on resume; begin() renames them
+        self.failed_before = 0  # failed runs in the batch files check() read on resume
 
     # manifest -------------------------------------------------------------
     def manifest(self) -> dict:
@@ -149,7 +172,8 @@ class CampaignStore:
         from what this version computes, by rounding or more. So does each
         batch file that cannot be read (about 4 ms a file): its runs count as
         not done (:meth:`finished`) and :meth:`begin` renames it to
-        ``*.nc.unreadable``. Writes nothing.
+        ``*.nc.unreadable``; the failed runs of the others are counted
+        (``failed_before``). Writes nothing.
 
         Raises
         ------
@@ -167,7 +191,7 @@ class CampaignStore:
         self._check_same_points(plan, previous)
         self._check_runs_kept(plan, previous)
         self._warn_of_other_versions(previous)
-        self.unreadable = self._unreadable_batches()
+        self.unreadable, self.failed_before = self._read_batches()
         return previous
 
     def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
@@ -180,16 +204,32 @@ class CampaignStore:
         self._write_manifest(plan, previous)
 
     def _check_same_points(self, plan: CampaignPlan, manifest: dict) -> None:
-        """The points must be those stored, in order; their fingerprints say so (labels are for reading only)."""
+        """The points must be those stored, in order; their fingerprints say so (labels are for reading only).
+
+        A fingerprint also covers the campaign's ``[metrics]`` and
+        ``[trajectories]``: when only they changed, the error names their
+        changed settings rather than every point.
+        """
         stored = manifest["points"]
         current = [(p.label, p.fingerprint) for p in plan.points]
         previous = [(p["label"], p["fingerprint"]) for p in stored]
-        if [fp for _, fp in current] != [fp for _, fp in previous]:
+        if [fp for _, fp in current] == [fp for _, fp in previous]:
+            return
+        settings = _changed_settings(plan, manifest)
+        moved = [p.label for p, entry in zip(plan.points, stored) if p.fingerprint != entry["fingerprint"]
+                 and json.loads(json.dumps(self._point_entry(p)["scenario"])) != entry.get("scenario")]
+        if len(current) != len(previous):
+            detail = f"{len(previous)} sweep points then, {len(current)} now"
+        elif settings and not moved:
+            raise ScenarioError(f"cannot resume in {self.directory}: the campaign's settings of what each run keeps "
+                                f"differ from those its stored runs were computed with ({'; '.join(settings)}), so "
+                                "the runs to do would not be comparable with them; set them back to finish this "
+                                "campaign, or run the new settings in another output directory")
+        else:
             changed = [label for (label, fp), (_, old) in zip(current, previous) if fp != old]
-            detail = (f"{len(previous)} sweep points then, {len(current)} now" if len(current) != len(previous)
-                      else f"changed sweep point(s): {', '.join(changed)}")
-            raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
-                                f"there ({detail}); only runs may be added. Use another output directory")
+            detail = f"changed sweep point(s): {', '.join(changed)}" + (f"; {'; '.join(settings)}" if settings else "")
+        raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
+                            f"there ({detail}); only runs may be added. Use another output directory")
 
     def _check_runs_kept(self, plan: CampaignPlan, manifest: dict) -> None:
         """Every run of the stored campaign must stay in ``plan`` (``runs`` may grow, not shrink)."""
@@ -214,21 +254,21 @@ class CampaignStore:
                           "wingwatch_version)",
                           RuntimeWarning, stacklevel=caller_stacklevel())
 
-    def _unreadable_batches(self) -> list[Path]:
-        """The batch files that cannot be opened, each named in a warning."""
+    def _read_batches(self) -> tuple[list[Path], int]:
+        """The batch files that cannot be opened, each named in a warning, and the failed runs the others hold."""
         import netCDF4
 
-        unreadable = []
+        unreadable, failed = [], 0
         for _, _, path in self.batch_files():
             try:
                 with netCDF4.Dataset(path) as ds:
-                    ds["status"][:]
+                    failed += int(np.count_nonzero(np.asarray(ds["status"][:]) == STATUS_FAILED))
             except Exception as exc:  # noqa: BLE001 - HDF5's OSError for a truncated file, no status, ...
                 warnings.warn(f"{path} cannot be read ({type(exc).__name__}: {exc}): its runs will be run again "
                               f"and the file is renamed to {path.name}{UNREADABLE_SUFFIX}", RuntimeWarning,
                               stacklevel=caller_stacklevel())
                 unreadable.append(path)
-        return unreadable
+        return unreadable, failed
 
     def _write_manifest(self, plan: CampaignPlan, previous: dict | None) -> None:
         campaign = plan.campaign
@@ -263,8 +303,22 @@ class CampaignStore:
         return self.batch_dir / f"{batch.key}.nc"
 
     def write_batch(self, batch: Batch, result: xr.Dataset) -> Path:
-        """Write one finished batch atomically."""
-        return write_results(result, self.batch_path(batch))
+        """Write one finished batch atomically.
+
+        Raises
+        ------
+        ResultsWriteError
+            The file could not be written (netCDF-C raises RuntimeError
+            ``NetCDF: HDF error`` on a full disk, the system an OSError);
+            nothing of it is left, and the batches written before are kept.
+        """
+        path = self.batch_path(batch)
+        try:
+            return write_results(result, path)
+        except (OSError, RuntimeError) as exc:
+            reason = f"{exc.strerror}" if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
+            raise ResultsWriteError(f"cannot write batch file {path} ({reason}): the disk is full or HDF5 failed; "
+                                    f"the batches finished before are kept in {self.batch_dir}", path) from None
 
     def batch_files(self) -> list[tuple[int, range, Path]]:
         """(point, runs, path) of every finished batch, from the file names.
@@ -314,11 +368,7 @@ class CampaignStore:
         for point, _, path in self.batch_files():
             if path in self.unreadable:
                 continue
-            try:
-                with xr.open_dataset(path, engine="netcdf4") as ds:
-                    out.append((point, path, batch_warnings(ds)))
-            except (OSError, ValueError) as exc:
-                raise SimulationError(f"cannot read the warnings of batch file {path}: {exc}") from None
+            out.append((point, path, _read_batch(path, batch_warnings)))
         return out
 
 
@@ -392,7 +442,7 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
     for point, names, path in store.batch_files():
         if point >= len(points):
             raise SimulationError(f"{path} belongs to point {point}, but the manifest has {len(points)} points")
-        ds = load_results(path)
+        ds = _read_batch(path, lambda opened: opened.load())
         held = ds["run"].values.tolist() if "run" in ds.coords else []
         if held != list(names) or int(ds.attrs.get("point", point)) != point:
             raise SimulationError(f"{path} holds runs {_runs_text(held)} of sweep point {ds.attrs.get('point', point)},"
@@ -416,6 +466,25 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
                       "wingwatch_version": manifest["wingwatch_version"],
                       "batch_wingwatch_versions": ", ".join(sorted(versions))}
     return combined.assign_coords(_point_coords(manifest))
+
+
+def _read_batch(path: Path, read: Callable[[xr.Dataset], Any]) -> Any:
+    """``read(dataset)`` of the batch file ``path`` opened lazily.
+
+    Raises
+    ------
+    SimulationError
+        The file cannot be read (cut short by a full disk or a bad copy),
+        naming it and saying that resuming the campaign runs its runs again.
+    """
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            return read(ds)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SimulationError(f"batch file {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
+                              "disk or a bad copy?): 'wingwatch campaign run CAMPAIGN_FILE --out "
+                              f"{path.parent.parent} --resume' runs its runs again (and renames the file to "
+                              f"{path.name}{UNREADABLE_SUFFIX})") from None
 
 
 def _runs_text(runs) -> str:
