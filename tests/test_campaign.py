@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 from wingwatch.campaign import load_campaign, load_campaign_results, parse_campaign, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.cluster import local_cluster
-from wingwatch.campaign.plan import Batch, point_message, set_field
+from wingwatch.campaign.plan import Batch, FailingPointWarning, point_message, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK, campaign_warnings
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
 from wingwatch.cli import app
@@ -416,7 +416,11 @@ values = [1.0, 60.0]
     path = write_campaign(campaign_dir, text, "designs.toml")
     checked = runner.invoke(app, ["campaign", "check", str(path)])
     assert checked.exit_code == 0, checked.output
-    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    note = "warning: sweep point decay=60: every run will be recorded as failed with DesignError: "
+    note += "estimator.design: no gains found"
+    assert note in said(checked) and said(checked).count("every run will be recorded as failed") == 1  # it said "ok"
+    with pytest.warns(FailingPointWarning, match="sweep point decay=60: every run will be recorded as failed"):
+        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
     results = load_campaign_results(tmp_path)
     infeasible = results["decay"].values == 60.0
     assert report.runs_failed == 2 and (results["status"].values[infeasible] == STATUS_FAILED).all()
@@ -1870,3 +1874,31 @@ def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_la
     assert process.returncode == 130, output
     assert lines[-1].startswith("interrupted: finished batches are saved in") and "--resume" in lines[-1], output
     assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
+
+
+def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid_point_refused(campaign_dir, cluster,
+                                                                                                tmp_path):
+    """A draw of mu = 3.4 (the error system not Hurwitz: the health monitor has no threshold) refused the whole
+    campaign, which the file cannot drop; with the monitor off the same point ran, and failed as it diverged."""
+    random = CAMPAIGN.replace("values = [1.2, 2.0]", "uniform = [1.5, 3.5]").replace("runs = 5", "runs = 1") + \
+        "[sampling]\npoints = 3\nseed = 1\n"  # mu = 2.52364, 3.40093, 1.78832
+    path = write_campaign(campaign_dir, random, "random_mu.toml")
+    checked = runner.invoke(app, ["campaign", "check", str(path)])
+    assert checked.exit_code == 0, checked.output
+    for wind in ("False", "True"):
+        assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
+               "ScenarioError: health: the error system is not Hurwitz; no threshold exists" in said(checked)
+    with pytest.warns(FailingPointWarning, match="estimator_mu=3.40093"):
+        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    results = load_campaign_results(tmp_path)
+    bad = results["estimator_mu"].values > 3
+    assert report.runs_failed == 2 and (results["status"].values[bad] == STATUS_FAILED).all()
+    assert (results["status"].values[~bad] == STATUS_OK).all()
+    assert all("not Hurwitz" in message for message in results["error_message"].values[bad].ravel())
+    for text, told in ((CAMPAIGN.replace("values = [1.2, 2.0]", "values = [1.2, 3.4]"),  # a grid point: the file's
+                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system is "
+                        "not Hurwitz"),
+                       (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: not the draws' doing
+                        "and so is every other sweep point: the error does not depend on the random draws")):
+        refused = runner.invoke(app, ["campaign", "check", str(write_campaign(campaign_dir, text, "refused.toml"))])
+        assert refused.exit_code == 2 and told in said(refused) and "Traceback" not in refused.output, refused.output

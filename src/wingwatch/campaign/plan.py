@@ -59,8 +59,8 @@ from wingwatch.metrics import window_starts
 from wingwatch.scenario import RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, parse_scenario
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 
-__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "simulate_first_step",
-           "check_batch_size", "set_field", "parse_path"]
+__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
+           "simulate_first_step", "check_batch_size", "set_field", "parse_path"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
 BATCH_RECORD_BUDGET = 256 * 2**20
@@ -307,42 +307,65 @@ def point_message(plan: CampaignPlan, point: int, message: str) -> str:
     return message if len(plan.points) < 2 else f"sweep point {plan.points[point].label}: {message}"
 
 
+class FailingPointWarning(WingwatchWarning):
+    """Every run of a sweep point will be recorded as failed: what the study finds there (an infeasible design, a
+    random draw that cannot be simulated); the campaign goes on with the other points."""
+
+
 def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> None:
-    """Refuse a sweep point (of ``points``, default all) that is not a valid simulation.
+    """Refuse a sweep point (of ``points``, default all) that is not a valid simulation; warn of one whose runs will fail.
 
     Each point's simulation is built and simulated for one record step
     (:func:`simulate_first_step`), as its batches would begin, so that a
-    point no batch could run (``simulation.dt`` not dividing the record step,
-    an unknown design option, a ragged initial state: a mistake in the
-    campaign) is refused before anything runs instead of having all its runs
-    recorded as failed. So is a point whose fault metrics' window
+    grid point no batch could run (``simulation.dt`` not dividing the record
+    step, an unknown design option, a ragged initial state: a mistake in the
+    campaign file) is refused before anything runs instead of having all its
+    runs recorded as failed. So is a point whose fault metrics' window
     (t >= onset + ``metrics.settle``) starts after its last record, when
-    fault metrics are kept. What the study finds is not refused: a design that is
-    infeasible at a point (:class:`~wingwatch.errors.DesignError`) or runs that
-    diverge (:class:`~wingwatch.errors.SimulationError`) are the point's
-    results, recorded with their error as every failed run is. About 0.02-0.1 s
-    a point, 0.5 s for gains designed by the LMI (and 1-2 s to load the
-    compiled kernels, at the first).
+    fault metrics are kept. What the study finds is not refused: a design
+    that is infeasible at a point (:class:`~wingwatch.errors.DesignError`),
+    runs that diverge (:class:`~wingwatch.errors.SimulationError`), and a
+    point of random draws (``uniform``, ...) that cannot be simulated (an
+    error system that is not Hurwitz at the mu drawn: the file cannot drop
+    one draw) are the point's results, recorded with their error as every
+    failed run is; a :class:`FailingPointWarning` names each such point and
+    its error. When no point can be simulated at all, the campaign is
+    refused all the same: the error does not depend on the draws. About
+    0.02-0.1 s a point, 0.5 s for gains designed by the LMI (and 1-2 s to
+    load the compiled kernels, at the first).
 
     Raises
     ------
     ScenarioError
         Naming the first such point's label and its error.
     """
+    random_draws = any(parameter.is_random for parameter in plan.campaign.config.sweep)
+    checked, unbuildable = 0, []
     for point in plan.points if points is None else points:
+        checked += 1
+        failure = None
         with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
             warnings.simplefilter("always")
             try:
                 sim = simulate_first_step(point.scenario)
-            except (DesignError, SimulationError):
-                sim = None  # an outcome of the study: its batches record it
-            except Exception as exc:  # noqa: BLE001 - whatever else the simulator raises, named with the point
-                reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
-                raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
+            except Exception as exc:  # noqa: BLE001 - whatever the simulator raises, named with the point
+                sim, failure = None, exc
         for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
             warnings.warn(point_message(plan, point.index, message), category, stacklevel=caller_stacklevel())
+        if failure is not None and not isinstance(failure, (DesignError, SimulationError)):
+            reason = str(failure) if isinstance(failure, WingwatchError) else f"{type(failure).__name__}: {failure}"
+            refusal = f"sweep point {point.label} cannot be simulated: {reason}"
+            if not random_draws:
+                raise ScenarioError(refusal) from None
+            unbuildable.append(refusal)
+        if failure is not None:
+            warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with "
+                          f"{type(failure).__name__}: {failure}", FailingPointWarning, stacklevel=caller_stacklevel())
         if sim is not None:
             _check_metric_window(plan.campaign, point, sim)
+    if unbuildable and len(unbuildable) == checked:
+        raise ScenarioError(f"{unbuildable[0]} (and so is every other sweep point: the error does not depend on "
+                            "the random draws)" if checked > 1 else unbuildable[0])
 
 
 def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
