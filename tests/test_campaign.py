@@ -1902,3 +1902,28 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
                         "and so is every other sweep point: the error does not depend on the random draws")):
         refused = runner.invoke(app, ["campaign", "check", str(write_campaign(campaign_dir, text, "refused.toml"))])
         assert refused.exit_code == 2 and told in said(refused) and "Traceback" not in refused.output, refused.output
+
+
+def test_sampling_settings_without_a_random_axis_are_warned_of():
+    """[sampling] points = 5 with a grid only gave 2 points without a word."""
+    from wingwatch.scenario import UnusedSettingWarning
+
+    grid = {"scenario": "paper_wind", "runs": 1, "sweep": [{"path": "estimator.mu", "values": [1.0, 1.2]}]}
+    with pytest.warns(UnusedSettingWarning, match=r"sampling.points = 5 unused: no sweep parameter is random .* the "
+                                                  r"grid gives 2 sweep point\(s\)"):
+        assert len(plan_campaign(parse_campaign(grid | {"sampling": {"points": 5}})).points) == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        plan_campaign(parse_campaign(grid))  # no [sampling]: nothing to warn of
+        plan_campaign(parse_campaign({**grid, "sweep": grid["sweep"] + [{"path": "faults[1].amplitude",
+                                                                        "uniform": [1, 3]}], "sampling": {"points": 2}}))
+
+
+def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(reference):
+    """Without wind at any point every disturbance_* row read n = 0 and nan."""
+    from wingwatch.campaign.summary import render_summary_table
+
+    windless = reference.isel(point=np.flatnonzero(~reference["has_wind"].values))
+    metrics = {row[3] for row in render_summary_table(summarize(windless))}
+    assert "rmse" in metrics and not {m for m in metrics if m.startswith("disturbance_")}
+    assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(summarize(reference))}

@@ -56,7 +56,8 @@ from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variabl
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.metrics import window_starts
-from wingwatch.scenario import RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, parse_scenario
+from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, UnusedSettingWarning,
+                                parse_scenario)
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
@@ -502,8 +503,20 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             _check_trajectories(campaign, point)
             points.append(point)
     _warn_of_sweeps_without_effect(campaign, points)
+    _warn_of_sampling_without_random_axis(campaign, len(points))
     runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
     return CampaignPlan(campaign, tuple(points), runs)
+
+
+def _warn_of_sampling_without_random_axis(campaign: Campaign, n_points: int) -> None:
+    """Warn (:class:`~wingwatch.scenario.UnusedSettingWarning`) of ``[sampling]`` settings with no random axis."""
+    sampling = campaign.config.sampling
+    given = sorted(sampling.model_fields_set)
+    if given and not any(parameter.is_random for parameter in campaign.config.sweep):
+        settings = ", ".join(f"sampling.{name} = {getattr(sampling, name)}" for name in given)
+        warnings.warn(f"{settings} unused: no sweep parameter is random (uniform, log_uniform or integers), so "
+                      f"nothing is sampled and the grid gives {n_points} sweep point(s); remove [sampling] or give "
+                      "an axis a random range", UnusedSettingWarning, stacklevel=caller_stacklevel())
 
 
 class IneffectiveSweepWarning(WingwatchWarning):

@@ -1003,9 +1003,16 @@ def _ratio_remark(n_runs: int, beside_single_run: bool) -> str:
 
 
 def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]]:
-    """Rows of strings (point, agent, fault, metric, n, mean, std, q05, q50, q95, CI) for printing."""
+    """Rows of strings (point, agent, fault, metric, n, mean, std, q05, q50, q95, CI) for printing.
+
+    The disturbance ratios (defined with wind only) are left out when no
+    point has wind, rather than listed as n = 0 at every point.
+    """
     out = []
+    windless = "has_wind" in summary.coords and not summary["has_wind"].values.any()
     for row in summary_rows(summary):
+        if windless and row["metric"].startswith("disturbance_"):
+            continue
         g = f".{digits}g"
         out.append([row["point_label"], row["agent"], row["fault"], row["metric"], f"{int(row['n'])}",
                     f"{row['mean']:{g}}", f"{row['std']:{g}}", f"{row['q05']:{g}}", f"{row['q50']:{g}}",
