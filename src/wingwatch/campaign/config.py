@@ -46,6 +46,17 @@ TRAJECTORY_VARIABLES = RESULT_VARIABLES
 BUILTIN_CAMPAIGNS = packaged_names("campaigns")
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
+#: A scenario field's path: tables by dots, list entries by [k] (``faults[1].amplitude``).
+FIELD_PATH = re.compile(rf"{_NAME}(\[\d+\])*(\.{_NAME}(\[\d+\])*)*")
+#: One step of a field path: a name or an [index].
+PATH_STEP = re.compile(rf"({_NAME})|\[(\d+)\]")
+
+
+def path_problem(path: str) -> str | None:
+    """Why ``path`` is not a field path (for an error message), or None."""
+    return None if FIELD_PATH.fullmatch(path) else \
+        f"{path!r} is not a field path like 'estimator.mu' or 'faults[1].amplitude'"
 
 #: The largest run index: run indices are int64.
 MAX_RUN_INDEX = 2**63 - 1
@@ -77,6 +88,14 @@ class SweepParameter(_Section):
     uniform: tuple[_Float, _Float] | None = Field(None, description="random, uniform on [low, high]")
     log_uniform: tuple[_Float, _Float] | None = Field(None, description="random, log-uniform on [low, high] (> 0)")
     integers: tuple[_Int64, _Int64] | None = Field(None, description="random integers on [low, high] inclusive")
+
+    @field_validator("path")
+    @classmethod
+    def _a_field_path(cls, path: str) -> str:
+        problem = path_problem(path)
+        if problem:
+            raise ValueError(problem)
+        return path
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -198,8 +217,12 @@ class CampaignFile(_Section):
         if repeated:
             raise ValueError(f"sweep parameter names repeat: {', '.join(repeated)} (set name = ... to tell them apart)")
         paths = [p.path for p in self.sweep]
-        if len(set(paths)) != len(paths):
-            raise ValueError("a scenario field is swept twice")
+        repeat = _first_repeat(paths)
+        if repeat is not None:
+            earlier, later = repeat
+            raise ValueError(f"sweep[{earlier}] ({self.sweep[earlier].name}) and sweep[{later}] "
+                             f"({self.sweep[later].name}) both sweep {paths[later]}: sweep a field once (a grid axis "
+                             "of all its values, or one random range)")
         return self
 
 

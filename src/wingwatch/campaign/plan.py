@@ -45,14 +45,13 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import re
 import warnings
 from dataclasses import dataclass
 from typing import Any, Iterable
 
 import numpy as np
 
-from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
+from wingwatch.campaign.config import PATH_STEP, Campaign, SweepParameter, path_problem, recorded_variables
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.metrics import window_starts
@@ -68,16 +67,12 @@ BATCH_RECORD_BUDGET = 256 * 2**20
 #: Most runs in a batch by default: a crash loses at most this many per worker, and progress is reported per batch.
 MAX_BATCH_RUNS = 200
 
-_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
-_PATH = re.compile(rf"{_NAME}(\[\d+\])*(\.{_NAME}(\[\d+\])*)*")
-_STEP = re.compile(rf"({_NAME})|\[(\d+)\]")
-
-
 def parse_path(path: str) -> list[str | int]:
     """Split ``"faults[1].amplitude"`` into ``["faults", 1, "amplitude"]``."""
-    if not _PATH.fullmatch(path):
-        raise ScenarioError(f"{path!r} is not a field path like 'estimator.mu' or 'faults[1].amplitude'")
-    return [name if name else int(index) for name, index in _STEP.findall(path)]
+    problem = path_problem(path)
+    if problem:
+        raise ScenarioError(problem)
+    return [name if name else int(index) for name, index in PATH_STEP.findall(path)]
 
 
 def set_field(data: dict, path: str, value: Any) -> dict:
