@@ -1051,6 +1051,17 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert not (tmp_path / "out").exists()
 
 
+def test_a_scheduler_address_without_its_scheme_is_taken_as_tcp_as_the_docs_say(campaign_dir, cluster, tmp_path):
+    """The docs said an address not of the form tcp://host:port was refused; dask (and the campaign) take it."""
+    address = cluster.scheduler_address.removeprefix("tcp://")
+    assert address != cluster.scheduler_address
+    result = runner.invoke(app, ["campaign", "run", str(write_campaign(campaign_dir, CAMPAIGN.replace(
+        "runs = 5", "runs = 1"), "one_run.toml")), "--out", str(tmp_path / "out"), "--scheduler", address])
+    assert result.exit_code == 0 and "4 runs in" in said(result) and "on 2 worker(s)" in said(result), result.output
+    docs = " ".join((Path(__file__).parents[1] / "docs" / "campaigns.md").read_text().split())
+    assert "`host:port` without a scheme is taken as `tcp://host:port`" in docs
+
+
 def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(campaign_dir, tmp_path):
     """tls:// without dask's TLS settings crashed with TypeError: TLS expects a ssl_context argument."""
     result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "out"),

@@ -61,7 +61,7 @@ def run_command(
     workers: Annotated[Optional[int], typer.Option(help="worker processes of the local cluster "
                                                    "(default: one per core)")] = None,
     scheduler: Annotated[Optional[str], typer.Option(help="address of an existing Dask scheduler, "
-                                                     "e.g. tcp://host:8786")] = None,
+                                                     "e.g. tcp://host:8786 (or host:8786)")] = None,
     batch_size: Annotated[Optional[int], typer.Option("--batch-size", help="runs per batch")] = None,
     start_method: Annotated[str, typer.Option("--start-method", help="how the local cluster starts its workers: "
                                               "auto (fork where safe, else spawn), fork, forkserver or spawn")

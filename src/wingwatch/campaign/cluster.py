@@ -292,8 +292,8 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
         try:
             remote = Client(scheduler, timeout="20s")
         except ValueError as exc:  # dask's parse of the address: no port, an unknown scheme, ...
-            raise ScenarioError(f"{scheduler!r} is not a Dask scheduler address ({exc}); expected tcp://host:port, "
-                                "e.g. tcp://10.0.0.5:8786") from None
+            raise ScenarioError(f"{scheduler!r} is not a Dask scheduler address ({exc}); expected tcp://host:port "
+                                "(or host:port), e.g. tcp://10.0.0.5:8786") from None
         except TypeError as exc:  # a tls:// address without the credentials in dask's configuration
             raise ScenarioError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}; a tls:// scheduler "
                                 "needs the client's TLS credentials in dask's configuration "

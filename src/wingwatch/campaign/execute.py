@@ -182,7 +182,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     workers : int, optional
         Worker processes of the embedded LocalCluster (default: one per core).
     scheduler : str, optional
-        Address of an existing Dask scheduler (``tcp://host:8786``) to run on instead.
+        Address of an existing Dask scheduler (``tcp://host:8786``, or ``host:8786`` as dask reads it) to run on instead.
     client : distributed.Client, optional
         An existing client to use instead (neither cluster is created nor closed).
     start_method : {"auto", "fork", "forkserver", "spawn"}
