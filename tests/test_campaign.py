@@ -1945,3 +1945,10 @@ def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(refe
     metrics = {row[3] for row in render_summary_table(summarize(windless))}
     assert "rmse" in metrics and not {m for m in metrics if m.startswith("disturbance_")}
     assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(summarize(reference))}
+
+
+def test_the_paper_campaign_keeps_no_convergence_time_which_its_gains_never_reach():
+    """Its table had rows of nan: with the paper's gains the error never stays in the 5 % band for 5 s."""
+    campaign = load_campaign("paper_wind_seeds")
+    assert "convergence_time" not in campaign.config.metrics.fault
+    assert "never stays within the 5 % band" in " ".join(campaign.source_text.replace("#", "").split())
