@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 from wingwatch.campaign import load_campaign, load_campaign_results, parse_campaign, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.cluster import local_cluster
-from wingwatch.campaign.plan import Batch, point_message, set_field
+from wingwatch.campaign.plan import Batch, FailingPointWarning, point_message, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK, campaign_warnings
 from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
 from wingwatch.cli import app
@@ -416,7 +416,11 @@ values = [1.0, 60.0]
     path = write_campaign(campaign_dir, text, "designs.toml")
     checked = runner.invoke(app, ["campaign", "check", str(path)])
     assert checked.exit_code == 0, checked.output
-    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    note = "warning: sweep point decay=60: every run will be recorded as failed with DesignError: "
+    note += "estimator.design: no gains found"
+    assert note in said(checked) and said(checked).count("every run will be recorded as failed") == 1  # it said "ok"
+    with pytest.warns(FailingPointWarning, match="sweep point decay=60: every run will be recorded as failed"):
+        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
     results = load_campaign_results(tmp_path)
     infeasible = results["decay"].values == 60.0
     assert report.runs_failed == 2 and (results["status"].values[infeasible] == STATUS_FAILED).all()
@@ -996,6 +1000,13 @@ BAD = [
     ("values = [1.2, 2.0]", "values = [0.1, 2.0, 0.1]",
      "sweep estimator_mu (estimator.mu) gives the value 0.1 twice (values[0] and values[2])"),
     ("runs = 5", "runs = 0", "runs"),
+    # the file and the sweep entry named: they said "'estimator..mu' is not a field path", "(file): a scenario field
+    # is swept twice"
+    ('path = "estimator.mu"', 'path = "estimator..mu"',
+     "bad.toml: invalid campaign: sweep[1].path: 'estimator..mu' is not a field path like 'estimator.mu'"),
+    ('path = "estimator.mu"', 'path = "disturbances.wind.enabled"',
+     "bad.toml: invalid campaign: (file): sweep[0] (wind) and sweep[1] (disturbances_wind_enabled) both sweep "
+     "disturbances.wind.enabled: sweep a field once"),
     ("runs = 5", "runs = 5\n[metrics]\nfault = ['rmse', 'accuracy']", "metrics.fault"),
     ("runs = 5", "runs = 5\n[metrics]\nagents = ['F7']", "metrics.agents"),
     ("runs = 5", "runs = 5\nbogus = 1", "bogus"),
@@ -1044,6 +1055,17 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "'notanaddress' is not a Dask scheduler address" in said(result) and "tcp://host:port" in said(result)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_scheduler_address_without_its_scheme_is_taken_as_tcp_as_the_docs_say(campaign_dir, cluster, tmp_path):
+    """The docs said an address not of the form tcp://host:port was refused; dask (and the campaign) take it."""
+    address = cluster.scheduler_address.removeprefix("tcp://")
+    assert address != cluster.scheduler_address
+    result = runner.invoke(app, ["campaign", "run", str(write_campaign(campaign_dir, CAMPAIGN.replace(
+        "runs = 5", "runs = 1"), "one_run.toml")), "--out", str(tmp_path / "out"), "--scheduler", address])
+    assert result.exit_code == 0 and "4 runs in" in said(result) and "on 2 worker(s)" in said(result), result.output
+    docs = " ".join((Path(__file__).parents[1] / "docs" / "campaigns.md").read_text().split())
+    assert "`host:port` without a scheme is taken as `tcp://host:port`" in docs
 
 
 def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(campaign_dir, tmp_path):
@@ -1724,3 +1746,215 @@ def test_the_points_checks_name_the_point_of_each_warning_when_there_are_several
     one = plan_campaign(load_campaign(write_campaign(campaign_dir, 'name = "one"\nscenario = "short.toml"\nruns = 1\n',
                                                      "one_point.toml")))
     assert point_message(one, 0, "as it is") == "as it is"
+
+
+# --- writing fails, reading fails, resuming with other settings ---------------------------------------------------
+def test_a_full_disk_stops_the_run_with_one_line_naming_the_file_and_the_resume(campaign_dir, cluster, tmp_path,
+                                                                                 monkeypatch):
+    """netCDF-C raises RuntimeError('NetCDF: HDF error') on a full disk: it was a traceback naming no file."""
+    real, calls = xr.Dataset.to_netcdf, []
+
+    def full_disk(self, path, *args, **kwargs):
+        calls.append(path)
+        if len(calls) < 2:
+            return real(self, path, *args, **kwargs)
+        Path(path).write_bytes(b"\x89HDF\r\n")  # what reached the disk before it filled
+        raise RuntimeError("NetCDF: HDF error")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", full_disk)
+    out, file = tmp_path / "out", campaign_dir / "small.toml"
+    result = runner.invoke(app, ["campaign", "run", str(file), "--out", str(out), "--scheduler",
+                                 cluster.scheduler_address, "--batch-size", "5", "--quiet"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert result.output.startswith("error: cannot write batch file") and said(result).count("error:") == 1
+    assert f"{out / 'batches'}/p000" in said(result) and "(RuntimeError: NetCDF: HDF error)" in said(result)
+    assert "the disk is full or HDF5 failed; the batches finished before are kept in" in said(result)
+    assert f"finish with: wingwatch campaign run {file} --out {out} --resume" in said(result)
+    assert len(list((out / "batches").glob("*.nc"))) == 1 and not list((out / "batches").glob("*.partial"))
+
+
+def test_summarize_prints_the_table_first_and_writes_elsewhere_with_out(campaign_dir, tmp_path, monkeypatch):
+    """On a read-only results directory it was a traceback (OSError: Read-only file system) and no table."""
+    from wingwatch.campaign import summary as summary_module
+
+    _stored_campaign(campaign_dir, tmp_path / "c")
+    monkeypatch.setattr(summary_module, "write_summary", lambda summary, out: (_ for _ in ()).throw(
+        OSError(30, "Read-only file system", str(out))))
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path / "c"), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert "statistics over runs" in result.output and result.output.index("statistics") < result.output.index(
+        "error:")
+    assert f"cannot write the summary to {tmp_path / 'c' / 'summary'} ({tmp_path / 'c' / 'summary'}: Read-only " \
+        "file system); the table above is complete; write the summary files elsewhere with --out DIR" in said(result)
+    monkeypatch.undo()
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path / "c"), "--no-figures", "--out",
+                                 str(tmp_path / "elsewhere")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "elsewhere" / "summary.csv").exists() and not (tmp_path / "c" / "summary").exists()
+
+
+def test_a_truncated_batch_file_is_named_with_the_resume_that_runs_it_again(campaign_dir, tmp_path):
+    """It said "...is not a netCDF file of results (...); wingwatch run writes one as results.nc"."""
+    _, store = _stored_campaign(campaign_dir, tmp_path)
+    cut = store.batch_dir / "p0000_r0000003-0000004.nc"
+    cut.write_bytes(cut.read_bytes()[:100])
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert f"batch file {cut} cannot be read" in said(result) and "results.nc" not in said(result)
+    assert f"'wingwatch campaign run CAMPAIGN_FILE --out {tmp_path} --resume' runs its runs again (and renames " \
+        "the file to p0000_r0000003-0000004.nc.unreadable)" in said(result)
+    for reading in (lambda: load_campaign_results(tmp_path), lambda: campaign_warnings(tmp_path)):
+        with pytest.raises(SimulationError, match="resume' runs its runs again"):
+            reading()
+
+
+@pytest.mark.parametrize("old,new,told", [
+    ("every = 1.0", "every = 2.0", "trajectories.every: 1.0 then, 2.0 now"),
+    ("[trajectories]", "[metrics]\nhold = 3.0\n[trajectories]", "metrics.hold: 5.0 then, 3.0 now"),
+], ids=["trajectories", "metrics"])
+def test_resuming_with_other_metrics_or_trajectories_settings_names_them_not_the_points(campaign_dir, tmp_path,
+                                                                                         old, new, told):
+    """It said "changed sweep point(s): ..." naming every point, whose scenarios had not changed."""
+    _, store = _stored_campaign(campaign_dir, tmp_path)
+    plan = plan_campaign(parse_campaign(tomllib.loads(CAMPAIGN.replace(old, new)), source_dir=campaign_dir))
+    with pytest.raises(ScenarioError, match=re.escape(f"keeps differ from those its stored runs were computed with "
+                                                      f"({told}),")) as caught:
+        store.check(plan, resume=True)
+    assert "sweep point" not in str(caught.value) and "another output directory" in str(caught.value)
+    moved = plan_campaign(parse_campaign(tomllib.loads(CAMPAIGN.replace("[1.2, 2.0]", "[1.2, 3.0]")),
+                                         source_dir=campaign_dir))
+    with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): wind=False, estimator_mu=3, "):
+        store.check(moved, resume=True)
+
+
+# --- what a resumed campaign says, how it sizes its batches -------------------------------------------------------
+def test_resuming_sizes_the_default_batches_by_the_runs_left(reference, campaign_dir, cluster, tmp_path):
+    """One point left with 200 runs on two workers ran as one batch of 200: the size went by all the runs."""
+    paper = plan_campaign(load_campaign("paper_wind_seeds"))  # 2 points x 1000 runs
+    assert paper.default_batch_size(2) == 200 and paper.default_batch_size(2, runs_to_do=200) == 25
+    two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
+    run_campaign(two, tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                          resume=True)
+    assert report.runs_done == 12 and report.batch_size == 2  # 12 runs left: 4 batches per worker, not 20 runs
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
+
+
+def test_the_closing_line_of_a_resume_gives_the_largest_batch_run_and_the_failures_then_and_in_all(
+        campaign_dir, cluster, tmp_path):
+    """It said "of up to 4" for batches of 3, and "2 failed" above "... failed" lines counting earlier runs too."""
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
+                            'path = "faults[0].amplitude"\nname = "amplitude"\nvalues = [0.5, 1e308]\n'
+                            '[[sweep]]\npath = "health.enabled"\nvalues = [false]')
+    run_campaign(load_campaign(write_campaign(campaign_dir, text.replace("runs = 5", "runs = 2"), "fail2.toml")),
+                 tmp_path, scheduler=cluster.scheduler_address)
+    result = runner.invoke(app, ["campaign", "run", str(write_campaign(campaign_dir, text, "fail5.toml")), "--out",
+                                 str(tmp_path), "--scheduler", cluster.scheduler_address, "--batch-size", "4",
+                                 "--resume"])
+    assert result.exit_code == 0, result.output
+    assert "12 runs in 4 batches of up to 3 on 2 worker(s)" in said(result)
+    assert "8 already done; 6 failed in this call, 10 in all" in said(result)
+
+
+def test_a_ctrl_c_while_a_batch_is_written_lets_the_file_be_written_then_stops(campaign_dir, cluster, tmp_path,
+                                                                               monkeypatch):
+    """A KeyboardInterrupt inside xarray's write left its file lock taken: closing the file then waited forever."""
+    import signal
+
+    real = CampaignStore.write_batch
+
+    def interrupted(self, batch, result):
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C as the write begins
+        return real(self, batch, result)
+
+    monkeypatch.setattr(CampaignStore, "write_batch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                     batch_size=5)
+    assert len(CampaignStore(tmp_path).batch_files()) == 1 and int((load_campaign_results(tmp_path)["status"]
+                                                                   == STATUS_OK).sum()) == 5
+
+
+def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_last(campaign_dir, tmp_path):
+    """A terminal sends SIGINT to the whole process group: the workers printed tracebacks and dask's
+    "Async instruction ... ended with CancelledError", and the progress bar's last line came after ours."""
+    import signal
+    import subprocess
+
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 30"), "long.toml")
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "wingwatch", "campaign", "run", str(path), "--out", str(out), "--workers", "2",
+               "--batch-size", "1"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True, env=os.environ | {"COLUMNS": "200"})
+    try:
+        while not list(out.glob("batches/*.nc")) and process.poll() is None:
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGINT)
+        output = process.communicate(timeout=120)[0]
+    finally:
+        process.kill()
+    lines = [line for line in output.splitlines() if line.strip() and not line.startswith("warning:")]
+    assert process.returncode == 130, output
+    assert lines[-1].startswith("interrupted: finished batches are saved in") and "--resume" in lines[-1], output
+    assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
+
+
+def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid_point_refused(campaign_dir, cluster,
+                                                                                                tmp_path):
+    """A draw of mu = 3.4 (the error system not Hurwitz: the health monitor has no threshold) refused the whole
+    campaign, which the file cannot drop; with the monitor off the same point ran, and failed as it diverged."""
+    random = CAMPAIGN.replace("values = [1.2, 2.0]", "uniform = [1.5, 3.5]").replace("runs = 5", "runs = 1") + \
+        "[sampling]\npoints = 3\nseed = 1\n"  # mu = 2.52364, 3.40093, 1.78832
+    path = write_campaign(campaign_dir, random, "random_mu.toml")
+    checked = runner.invoke(app, ["campaign", "check", str(path)])
+    assert checked.exit_code == 0, checked.output
+    for wind in ("False", "True"):
+        assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
+               "ScenarioError: health: the error system is not Hurwitz; no threshold exists" in said(checked)
+    with pytest.warns(FailingPointWarning, match="estimator_mu=3.40093"):
+        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    results = load_campaign_results(tmp_path)
+    bad = results["estimator_mu"].values > 3
+    assert report.runs_failed == 2 and (results["status"].values[bad] == STATUS_FAILED).all()
+    assert (results["status"].values[~bad] == STATUS_OK).all()
+    assert all("not Hurwitz" in message for message in results["error_message"].values[bad].ravel())
+    for text, told in ((CAMPAIGN.replace("values = [1.2, 2.0]", "values = [1.2, 3.4]"),  # a grid point: the file's
+                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system is "
+                        "not Hurwitz"),
+                       (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: not the draws' doing
+                        "and so is every other sweep point: the error does not depend on the random draws")):
+        refused = runner.invoke(app, ["campaign", "check", str(write_campaign(campaign_dir, text, "refused.toml"))])
+        assert refused.exit_code == 2 and told in said(refused) and "Traceback" not in refused.output, refused.output
+
+
+def test_sampling_settings_without_a_random_axis_are_warned_of():
+    """[sampling] points = 5 with a grid only gave 2 points without a word."""
+    from wingwatch.scenario import UnusedSettingWarning
+
+    grid = {"scenario": "paper_wind", "runs": 1, "sweep": [{"path": "estimator.mu", "values": [1.0, 1.2]}]}
+    with pytest.warns(UnusedSettingWarning, match=r"sampling.points = 5 unused: no sweep parameter is random .* the "
+                                                  r"grid gives 2 sweep point\(s\)"):
+        assert len(plan_campaign(parse_campaign(grid | {"sampling": {"points": 5}})).points) == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        plan_campaign(parse_campaign(grid))  # no [sampling]: nothing to warn of
+        plan_campaign(parse_campaign({**grid, "sweep": grid["sweep"] + [{"path": "faults[1].amplitude",
+                                                                        "uniform": [1, 3]}], "sampling": {"points": 2}}))
+
+
+def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(reference):
+    """Without wind at any point every disturbance_* row read n = 0 and nan."""
+    from wingwatch.campaign.summary import render_summary_table
+
+    windless = reference.isel(point=np.flatnonzero(~reference["has_wind"].values))
+    metrics = {row[3] for row in render_summary_table(summarize(windless))}
+    assert "rmse" in metrics and not {m for m in metrics if m.startswith("disturbance_")}
+    assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(summarize(reference))}
+
+
+def test_the_paper_campaign_keeps_no_convergence_time_which_its_gains_never_reach():
+    """Its table had rows of nan: with the paper's gains the error never stays in the 5 % band for 5 s."""
+    campaign = load_campaign("paper_wind_seeds")
+    assert "convergence_time" not in campaign.config.metrics.fault
+    assert "never stays within the 5 % band" in " ".join(campaign.source_text.replace("#", "").split())

@@ -45,38 +45,34 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import re
 import warnings
 from dataclasses import dataclass
 from typing import Any, Iterable
 
 import numpy as np
 
-from wingwatch.campaign.config import Campaign, SweepParameter, recorded_variables
+from wingwatch.campaign.config import PATH_STEP, Campaign, SweepParameter, path_problem, recorded_variables
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.metrics import window_starts
-from wingwatch.scenario import RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, parse_scenario
+from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, UnusedSettingWarning,
+                                parse_scenario)
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 
-__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "simulate_first_step",
-           "check_batch_size", "set_field", "parse_path"]
+__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
+           "simulate_first_step", "check_batch_size", "set_field", "parse_path"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
 BATCH_RECORD_BUDGET = 256 * 2**20
 #: Most runs in a batch by default: a crash loses at most this many per worker, and progress is reported per batch.
 MAX_BATCH_RUNS = 200
 
-_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
-_PATH = re.compile(rf"{_NAME}(\[\d+\])*(\.{_NAME}(\[\d+\])*)*")
-_STEP = re.compile(rf"({_NAME})|\[(\d+)\]")
-
-
 def parse_path(path: str) -> list[str | int]:
     """Split ``"faults[1].amplitude"`` into ``["faults", 1, "amplitude"]``."""
-    if not _PATH.fullmatch(path):
-        raise ScenarioError(f"{path!r} is not a field path like 'estimator.mu' or 'faults[1].amplitude'")
-    return [name if name else int(index) for name, index in _STEP.findall(path)]
+    problem = path_problem(path)
+    if problem:
+        raise ScenarioError(problem)
+    return [name if name else int(index) for name, index in PATH_STEP.findall(path)]
 
 
 def set_field(data: dict, path: str, value: Any) -> dict:
@@ -211,8 +207,12 @@ class CampaignPlan:
         """Total number of runs (points x runs per point)."""
         return len(self.points) * self.run_indices.size
 
-    def default_batch_size(self, n_workers: int) -> int:
+    def default_batch_size(self, n_workers: int, runs_to_do: int | None = None) -> int:
         """Runs per batch: at most ``MAX_BATCH_RUNS``, at least 4 batches per worker (balance), within memory.
+
+        The balance is of ``runs_to_do`` (default: every run of the
+        campaign), the runs still without results on resume: one point left
+        with 200 runs makes 8 batches of 25 on two workers, not one of 200.
 
         Large batches pay the simulator's per-block work (Python, about 1 ms a
         block) once for many runs, which matters most when a supervisor cuts
@@ -222,7 +222,8 @@ class CampaignPlan:
         The simulator's other buffers do not grow with the runs of a batch
         (``wingwatch.simulate.BLOCK_ELEMENT_BUDGET`` bounds them).
         """
-        per_worker = -(-self.n_runs // (4 * max(1, n_workers)))
+        runs = self.n_runs if runs_to_do is None else runs_to_do
+        per_worker = -(-runs // (4 * max(1, n_workers)))
         within_memory = BATCH_RECORD_BUDGET // max([1] + [self._record_bytes_or_zero(p) for p in self.points])
         return int(max(1, min(MAX_BATCH_RUNS, per_worker, within_memory, self.run_indices.size)))
 
@@ -302,42 +303,65 @@ def point_message(plan: CampaignPlan, point: int, message: str) -> str:
     return message if len(plan.points) < 2 else f"sweep point {plan.points[point].label}: {message}"
 
 
+class FailingPointWarning(WingwatchWarning):
+    """Every run of a sweep point will be recorded as failed: what the study finds there (an infeasible design, a
+    random draw that cannot be simulated); the campaign goes on with the other points."""
+
+
 def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> None:
-    """Refuse a sweep point (of ``points``, default all) that is not a valid simulation.
+    """Refuse a sweep point (of ``points``, default all) that is not a valid simulation; warn of one whose runs will fail.
 
     Each point's simulation is built and simulated for one record step
     (:func:`simulate_first_step`), as its batches would begin, so that a
-    point no batch could run (``simulation.dt`` not dividing the record step,
-    an unknown design option, a ragged initial state: a mistake in the
-    campaign) is refused before anything runs instead of having all its runs
-    recorded as failed. So is a point whose fault metrics' window
+    grid point no batch could run (``simulation.dt`` not dividing the record
+    step, an unknown design option, a ragged initial state: a mistake in the
+    campaign file) is refused before anything runs instead of having all its
+    runs recorded as failed. So is a point whose fault metrics' window
     (t >= onset + ``metrics.settle``) starts after its last record, when
-    fault metrics are kept. What the study finds is not refused: a design that is
-    infeasible at a point (:class:`~wingwatch.errors.DesignError`) or runs that
-    diverge (:class:`~wingwatch.errors.SimulationError`) are the point's
-    results, recorded with their error as every failed run is. About 0.02-0.1 s
-    a point, 0.5 s for gains designed by the LMI (and 1-2 s to load the
-    compiled kernels, at the first).
+    fault metrics are kept. What the study finds is not refused: a design
+    that is infeasible at a point (:class:`~wingwatch.errors.DesignError`),
+    runs that diverge (:class:`~wingwatch.errors.SimulationError`), and a
+    point of random draws (``uniform``, ...) that cannot be simulated (an
+    error system that is not Hurwitz at the mu drawn: the file cannot drop
+    one draw) are the point's results, recorded with their error as every
+    failed run is; a :class:`FailingPointWarning` names each such point and
+    its error. When no point can be simulated at all, the campaign is
+    refused all the same: the error does not depend on the draws. About
+    0.02-0.1 s a point, 0.5 s for gains designed by the LMI (and 1-2 s to
+    load the compiled kernels, at the first).
 
     Raises
     ------
     ScenarioError
         Naming the first such point's label and its error.
     """
+    random_draws = any(parameter.is_random for parameter in plan.campaign.config.sweep)
+    checked, unbuildable = 0, []
     for point in plan.points if points is None else points:
+        checked += 1
+        failure = None
         with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
             warnings.simplefilter("always")
             try:
                 sim = simulate_first_step(point.scenario)
-            except (DesignError, SimulationError):
-                sim = None  # an outcome of the study: its batches record it
-            except Exception as exc:  # noqa: BLE001 - whatever else the simulator raises, named with the point
-                reason = str(exc) if isinstance(exc, WingwatchError) else f"{type(exc).__name__}: {exc}"
-                raise ScenarioError(f"sweep point {point.label} cannot be simulated: {reason}") from None
+            except Exception as exc:  # noqa: BLE001 - whatever the simulator raises, named with the point
+                sim, failure = None, exc
         for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
             warnings.warn(point_message(plan, point.index, message), category, stacklevel=caller_stacklevel())
+        if failure is not None and not isinstance(failure, (DesignError, SimulationError)):
+            reason = str(failure) if isinstance(failure, WingwatchError) else f"{type(failure).__name__}: {failure}"
+            refusal = f"sweep point {point.label} cannot be simulated: {reason}"
+            if not random_draws:
+                raise ScenarioError(refusal) from None
+            unbuildable.append(refusal)
+        if failure is not None:
+            warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with "
+                          f"{type(failure).__name__}: {failure}", FailingPointWarning, stacklevel=caller_stacklevel())
         if sim is not None:
             _check_metric_window(plan.campaign, point, sim)
+    if unbuildable and len(unbuildable) == checked:
+        raise ScenarioError(f"{unbuildable[0]} (and so is every other sweep point: the error does not depend on "
+                            "the random draws)" if checked > 1 else unbuildable[0])
 
 
 def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
@@ -474,8 +498,20 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             _check_trajectories(campaign, point)
             points.append(point)
     _warn_of_sweeps_without_effect(campaign, points)
+    _warn_of_sampling_without_random_axis(campaign, len(points))
     runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
     return CampaignPlan(campaign, tuple(points), runs)
+
+
+def _warn_of_sampling_without_random_axis(campaign: Campaign, n_points: int) -> None:
+    """Warn (:class:`~wingwatch.scenario.UnusedSettingWarning`) of ``[sampling]`` settings with no random axis."""
+    sampling = campaign.config.sampling
+    given = sorted(sampling.model_fields_set)
+    if given and not any(parameter.is_random for parameter in campaign.config.sweep):
+        settings = ", ".join(f"sampling.{name} = {getattr(sampling, name)}" for name in given)
+        warnings.warn(f"{settings} unused: no sweep parameter is random (uniform, log_uniform or integers), so "
+                      f"nothing is sampled and the grid gives {n_points} sweep point(s); remove [sampling] or give "
+                      "an axis a random range", UnusedSettingWarning, stacklevel=caller_stacklevel())
 
 
 class IneffectiveSweepWarning(WingwatchWarning):
