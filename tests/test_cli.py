@@ -3,6 +3,7 @@
 import errno
 import io
 import json
+import re
 import tomllib
 import warnings
 
@@ -512,3 +513,14 @@ def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_messa
         show_once("sweep point wind=True: another point's advice")
     text = captured.get()
     assert text.count("faults stay below J_th") == 1 and text.count("another point's advice") == 1
+
+
+def test_the_table_says_when_a_uav_s_window_ends_at_its_departure(tmp_path):
+    """comf_follower2: F2 leaves at 60 s, and its metrics stop there (docs/metrics.md); the table says so."""
+    text = builtin_scenario_path("comf_follower2").read_text()
+    short = tmp_path / "comf.toml"
+    short.write_text(re.sub(r"(?m)^duration = .*$", "duration = 80.0", text, count=1))
+    result = runner.invoke(app, ["run", str(short), "--out", str(tmp_path / "out"), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert "the windows of F2 end at their departure (-: it left before its window began)" in " ".join(
+        result.output.split())

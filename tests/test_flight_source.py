@@ -302,3 +302,26 @@ def test_record_mask_returns_only_the_recorded_steps():
     for name in full.extra:
         assert decimated.extra[name].shape == (5, 1, 4)
         np.testing.assert_array_equal(decimated.extra[name], full.extra[name][::10])
+
+
+def test_a_non_finite_wind_is_named_as_such_not_as_the_flight_diverging():
+    """A wind model giving NaN from 25 s: the flight's positions turn NaN, and the error says the wind did it."""
+    import dataclasses
+    import warnings
+
+    from wingwatch.errors import SimulationError
+    from wingwatch.scenario import load_scenario
+    from wingwatch.signals import DisturbanceModel, WindField
+
+    class NanAfter25(WindField):
+        def draw(self, seed, run_indices, n_agents):
+            return lambda t: np.where(t[:, None, None] > 25.0, np.nan, 1.0) * np.ones((1, len(run_indices), 1))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = load_scenario("paper_wind").with_overrides(simulation={"duration": 40.0}, health=None).build()
+    sim = dataclasses.replace(sim, disturbances=DisturbanceModel(1, wind=NanAfter25()))
+    with pytest.raises(SimulationError, match=r"the wind velocity the formation flies in is not finite \(nan, nan "
+                                              r"m/s\) from t = 25.01 s \(run position 0, UAV index 0\): check the "
+                                              r"wind model's speed and direction; the flight did not diverge"):
+        sim.run()

@@ -52,3 +52,15 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
     remark = _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds", 4)
     assert remark.endswith("see the single-run row")
     assert 'one random draw, except in the rows marked "over seeds" (8 seeds of each case)' in report
+    # the same command again finishes (here: keeps) the campaign it finds; more seeds add runs; fewer are
+    # refused before anything is simulated
+    again = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "10", "--quiet"])
+    assert again.exit_code == 0, again.output
+    assert "n = 10" in _comparison_cell((out / "comparison.md").read_text(encoding="utf-8"),
+                                        "F1 maximum average fault estimation error, no wind (Fig. 16), over seeds", 2)
+    manifest = (out / "campaign" / "manifest.json").read_text(encoding="utf-8")
+    assert "runs = 10" in manifest and "10 seeds" in manifest
+    stamp = (out / "wind" / "results.nc").stat().st_mtime_ns
+    fewer = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "4", "--quiet"])
+    assert fewer.exit_code == 2 and "cannot resume in" in fewer.output, fewer.output
+    assert (out / "wind" / "results.nc").stat().st_mtime_ns == stamp  # refused before the cases were run again

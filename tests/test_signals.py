@@ -289,3 +289,45 @@ def test_a_wind_field_is_checked_where_it_plugs_in():
         model.values(np.array([0.0, 0.1, 0.2]))
     with pytest.raises(ScenarioError, match="SteadyWind speed must be a finite number, got nan"):
         SteadyWind(np.nan)
+
+
+def test_a_wind_fields_attributes_and_answers_are_checked_naming_it():
+    """A float channel silently replaced the damage (assigned instead of added); bad returns failed in numba."""
+    from wingwatch.health import disturbance_bound
+
+    def gust(**attributes):
+        return type("Gust", (_RandomGust,), attributes)()
+
+    for attributes, message in [({"channel": 0.5}, r"Gust acts on disturbance channel 0.5; the model has the "
+                                                   r"channels 0..1 \(an integer index\)"),
+                                ({"channel": True}, "Gust acts on disturbance channel True"),
+                                ({"direction_deg": np.nan}, "Gust.direction_deg must be a finite number of degrees")]:
+        with pytest.raises(ScenarioError, match=message):
+            DisturbanceModel(2, damage=ComponentDamage(), wind=gust(**attributes))
+    with pytest.raises(ScenarioError, match="Gust.draw must return the wind speed as a function of time"):
+        DisturbanceModel(1, wind=gust(draw=lambda self, *args: 3.0)).reset(0, np.array([0]), 4)
+    listed = DisturbanceModel(1, wind=gust(draw=lambda self, seed, runs, n: lambda t: [[[1.0]]] * t.size))
+    listed.reset(0, np.array([0]), 4)
+    assert (listed.values(np.array([0.0, 0.1]))[0] == 1.0).all()  # a list of the right shape is read as numbers
+    complex_wind = DisturbanceModel(1, wind=gust(draw=lambda self, seed, runs, n: lambda t: np.ones((t.size, 1, 1))
+                                                 * 1j))
+    complex_wind.reset(0, np.array([0]), 4)
+    with pytest.raises(ScenarioError, match="Gust: the wind speed must be real numbers"):
+        complex_wind.values(np.array([0.0]))
+    with pytest.raises(ScenarioError, match=r"Gust.event_times must give finite times >= 0 s, got \[nan\]"):
+        DisturbanceModel(1, wind=gust(event_times=lambda self: [np.nan])).event_times()
+    for bound in (-0.5, np.inf, "3"):
+        with pytest.raises(ScenarioError, match=r"Gust.bound\('rms'\) must be a finite number of m/s >= 0, got"):
+            disturbance_bound(DisturbanceModel(1, wind=gust(bound=lambda self, method, b=bound: b)), "rms")
+
+
+def test_a_plug_in_draws_from_streams_of_its_own_names():
+    """Stable across calls, apart from each other and from the built-in components; a name is a string."""
+    from wingwatch.signals import component_id
+
+    own = component_rng(3, 2, "dryden_gust").random(4)
+    np.testing.assert_array_equal(own, component_rng(3, 2, "dryden_gust").random(4))
+    assert not np.array_equal(own, component_rng(3, 2, "gust_front").random(4))
+    assert component_id("dryden_gust") > 2 ** 32 and component_id("damage") == 1
+    with pytest.raises(ScenarioError, match="a random component is named by a non-empty string, got 7"):
+        component_rng(3, 2, 7)

@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 from wingwatch.errors import ScenarioError
-from wingwatch.signals import _is_index, _is_number
+from wingwatch.values import is_index, is_number
 
 __all__ = ["ActuatorFailure", "ActuatorBank", "actuator_step", "FAILURE_CODES", "FAILURE_SETTINGS",
            "COMMAND_IGNORING_KINDS", "check_failure_settings"]
@@ -108,13 +108,13 @@ class ActuatorFailure:
 
     def __post_init__(self) -> None:
         check_failure_settings(self.kind, self.value, self.effectiveness)
-        if not (_is_number(self.onset) and self.onset >= 0):
+        if not (is_number(self.onset) and self.onset >= 0):
             raise ScenarioError(f"actuator failure onset must be a time >= 0 s, got {self.onset!r}")
-        if self.value is not None and not _is_number(self.value):
+        if self.value is not None and not is_number(self.value):
             raise ScenarioError(f"actuator failure value must be a finite number, got {self.value!r}")
-        if self.effectiveness is not None and not (_is_number(self.effectiveness) and 0.0 <= self.effectiveness < 1.0):
+        if self.effectiveness is not None and not (is_number(self.effectiveness) and 0.0 <= self.effectiveness < 1.0):
             raise ScenarioError(f"loss_of_effectiveness needs 0 <= effectiveness < 1, got {self.effectiveness!r}")
-        if not _is_index(self.channel):  # a bool would index every input as a mask, a float none
+        if not is_index(self.channel):  # a bool would index every input as a mask, a float none
             raise ScenarioError(f"actuator failure channel must be an integer >= 0 (the input that fails, "
                                 f"0-based), got {self.channel!r}")
 
@@ -134,7 +134,7 @@ class ActuatorBank:
         self.value = np.zeros(shape)
         self.effectiveness = np.ones(shape)
         for agent, items in failures.items():
-            if not _is_index(agent, n_agents):
+            if not is_index(agent, n_agents):
                 raise ScenarioError(f"actuator failure names agent {agent!r}; the formation has 0..{n_agents - 1}")
             _check_one_per_input(agent, items)
             for failure in items:

@@ -351,6 +351,10 @@ def _fault_table(name: str, metrics: dict, agents: list[str] | None = None) -> T
     notes = ([f"mean ± standard deviation over {metrics['runs']} runs"] if spread else []) + (
         [f"{len(shown)} of {len(per_agent)} UAVs, those of the figures; every UAV in metrics.json"]
         if len(shown) < len(per_agent) else [])
+    departed = sorted({event["agent"] for event in metrics.get("events", []) if event["kind"] == "departure"})
+    if departed:
+        notes.append(f"the windows of {', '.join(departed)} end at their departure (-: it left before its window "
+                     "began)")
     table = Table(title="\n".join([f"{name}: fault estimation (window: onset + {SETTLE:g} s to end)", *notes]))
     for column in ("agent", "fault") + tuple(heading for heading, _, _ in FAULT_COLUMNS):
         table.add_column(escape(column), justify="right", overflow="fold")  # a number is never cut short
@@ -447,6 +451,8 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     from wingwatch.scenario import load_scenario
 
     _check_writable(out / "comparison.md")
+    if seeds:
+        _check_paper_campaign(out / "campaign", seeds)
     datasets = {}
     scenarios = {}
     for case in ("no_wind", "wind"):
@@ -505,29 +511,54 @@ def _designed_gain_rows(scenarios: dict):
         f"the designed estimator's DC gain from d to e_f is {dc_designed:.2g} (printed gains: 0.20)")]
 
 
-def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[..., None]):
-    """Run campaigns/paper_wind_seeds with ``seeds`` runs per case; its comparison rows.
-
-    The warnings its batches recorded are shown with ``show_once`` after the progress bar.
-    """
+def _paper_campaign(seeds: int):
+    """campaigns/paper_wind_seeds with ``seeds`` runs per case; its stored text says so (runs, description)."""
     import tomllib
 
-    from wingwatch.campaign import load_campaign_results, parse_campaign, run_campaign
+    from wingwatch.campaign import parse_campaign
     from wingwatch.campaign.config import builtin_campaign_path
-    from wingwatch.campaign.summary import paper_campaign_rows, summarize
 
     path = builtin_campaign_path("paper_wind_seeds")
     text = path.read_text(encoding="utf-8")
     data = tomllib.loads(text)
-    data["runs"] = seeds
-    campaign = parse_campaign(data, source_text=text, source_dir=path.parent)
+    shipped = data["runs"]
+    text = re.sub(rf"(?m)^runs = {shipped}$", f"runs = {seeds}", text).replace(f"{shipped} seeds", f"{seeds} seeds")
+    data = tomllib.loads(text)
+    data["runs"] = seeds  # should the file's layout ever change
+    return parse_campaign(data, source_text=text, source_dir=path.parent)
+
+
+def _check_paper_campaign(out: Path, seeds: int) -> None:
+    """Refuse, before anything is simulated, a paper campaign that cannot go on in ``out`` (ScenarioError).
+
+    ``run paper`` finishes the campaign it finds there (it resumes it): the
+    same command again, after an interruption or with more ``--seeds``,
+    runs only what is missing. Fewer seeds than stored are refused.
+    """
+    from wingwatch.campaign.plan import plan_campaign
+    from wingwatch.campaign.store import CampaignStore
+
+    CampaignStore(out).check(plan_campaign(_paper_campaign(seeds)), resume=True)
+
+
+def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[..., None]):
+    """Run (or finish: runs already in ``out`` are kept) campaigns/paper_wind_seeds with ``seeds`` runs per case;
+    its comparison rows.
+
+    The warnings its batches recorded are shown with ``show_once`` after the progress bar.
+    """
+    from wingwatch.campaign import load_campaign_results, run_campaign
+    from wingwatch.campaign.summary import paper_campaign_rows, summarize
+
+    campaign = _paper_campaign(seeds)
     with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:
         try:
-            report = run_campaign(campaign, out, progress=None if callback is None else
+            report = run_campaign(campaign, out, resume=True, progress=None if callback is None else
                                   (lambda done, total, failed: callback(done / total)))
         except KeyboardInterrupt:
-            console.print(f"[yellow]interrupted[/]: the campaign's finished batches are in {escape(str(out))}; "
-                          "both cases' results are written", highlight=False)
+            console.print(f"[yellow]interrupted[/]: the campaign's finished batches are in {escape(str(out))} and "
+                          "both cases' results are written; the same command again finishes the campaign",
+                          highlight=False)
             raise typer.Exit(code=130) from None
     _print_batch_warnings(report, show_once)
     return paper_campaign_rows(summarize(load_campaign_results(out)), beside_single_run=True)

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.errors import ScenarioError
-from wingwatch.signals import _is_index, _is_number
+from wingwatch.values import is_index, is_number
 from wingwatch.topology import Topology
 
 __all__ = ["CommunicationFailure", "CommunicationSchedule"]
@@ -52,13 +52,13 @@ class CommunicationFailure:
     leave: bool | None = None
 
     def __post_init__(self) -> None:
-        if not _is_index(self.agent):  # a float failed the run at its start, a bool inside numpy
+        if not is_index(self.agent):  # a float failed the run at its start, a bool inside numpy
             raise ScenarioError(f"communication failure agent must be a UAV index (an integer >= 0), "
                                 f"got {self.agent!r}")
         if self.kind not in ("transmitter", "receiver", "transceiver"):
             raise ScenarioError(f"communication failure kind must be transmitter, receiver or transceiver, "
                                 f"got {self.kind!r}")
-        if not (_is_number(self.start) and self.start >= 0):
+        if not (is_number(self.start) and self.start >= 0):
             raise ScenarioError(f"communication failure start must be a time >= 0 s, got {self.start!r}")
         if not self.end > self.start:
             raise ScenarioError(f"communication failure end ({self.end}) must be after its start ({self.start})")

@@ -34,6 +34,7 @@ import xarray as xr
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem
 from wingwatch.supervision import Supervisor
+from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning"]
@@ -449,9 +450,13 @@ def disturbance_bound(disturbances, method: str) -> float:
                                       else np.sqrt((low * low + low * high + high * high) / 3.0))
     if wind is not None:
         try:
-            total += wind.bound(method)
+            bound = wind.bound(method)
         except NotImplementedError as exc:
             raise ScenarioError(f"the {method} detection threshold needs a bound on the disturbance: {exc}") from None
+        if not (is_number(bound) and 0 <= bound):
+            raise ScenarioError(f"{type(wind).__name__}.bound({method!r}) must be a finite number of m/s >= 0, got "
+                                f"{bound!r}: the detection threshold scales it")
+        total += float(bound)
     if total == 0.0:
         # no disturbance modelled: any positive level separates faults from noise-free residuals
         total = 1e-3

@@ -23,7 +23,7 @@ integration step changes.
 
 from __future__ import annotations
 
-import numbers
+import hashlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Callable, Literal
@@ -32,10 +32,11 @@ import numba
 import numpy as np
 
 from wingwatch.errors import ScenarioError
+from wingwatch.values import is_index, is_number
 
 __all__ = [
     "Step", "Exponential", "Sinusoid", "FaultSchedule", "HeldUniform", "ComponentDamage",
-    "WindField", "WindModel", "SteadyWind", "DisturbanceModel", "component_rng", "COMPONENT_IDS",
+    "WindField", "WindModel", "SteadyWind", "DisturbanceModel", "component_rng", "component_id", "COMPONENT_IDS",
 ]
 
 TimeOrigin = Literal["absolute", "onset"]
@@ -50,12 +51,32 @@ def component_rng(seed: int, run_index: int, component: str) -> np.random.Genera
 
     Built from ``SeedSequence(seed, spawn_key=(run_index, component_id))``,
     so a run's draws depend only on (seed, run index, component), never on
-    how runs are batched or distributed over workers.
+    how runs are batched or distributed over workers. ``component`` is one
+    of :data:`COMPONENT_IDS`, or a name of one's own (a plug-in's, e.g.
+    ``"dryden_gust"``), whose stream is numbered from the name itself
+    (:func:`component_id`), apart from the built-in ones.
+
+    Examples
+    --------
+    >>> a, b = component_rng(1, 0, "dryden_gust").random(), component_rng(1, 0, "dryden_gust").random()
+    >>> a == b, a == component_rng(1, 0, "wind_parameters").random()
+    (True, False)
     """
     if seed < 0:
         raise ScenarioError(f"seed must be a non-negative integer, got {seed}")
-    sequence = np.random.SeedSequence(int(seed), spawn_key=(int(run_index), COMPONENT_IDS[component]))
+    sequence = np.random.SeedSequence(int(seed), spawn_key=(int(run_index), component_id(component)))
     return np.random.Generator(np.random.PCG64(sequence))
+
+
+def component_id(component: str) -> int:
+    """The stream number of a random component: :data:`COMPONENT_IDS`'s for a built-in one, else one above
+    2**32 derived from the name (BLAKE2b), the same on every machine and in every version."""
+    if not (isinstance(component, str) and component):
+        raise ScenarioError(f"a random component is named by a non-empty string, got {component!r}")
+    if component in COMPONENT_IDS:
+        return COMPONENT_IDS[component]
+    digest = hashlib.blake2b(component.encode("utf-8"), digest_size=8).digest()
+    return 2 ** 32 + int.from_bytes(digest, "little")
 
 
 def _check_time(name: str, value: float) -> float:
@@ -65,21 +86,11 @@ def _check_time(name: str, value: float) -> float:
     return value
 
 
-def _is_number(value) -> bool:
-    """True for a finite real number (not a bool)."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and bool(np.isfinite(value))
-
-
-def _is_index(value, size: float = np.inf) -> bool:
-    """True for an integer in 0..size-1 (not a bool)."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and 0 <= value < size
-
-
 #: What :func:`_check_fields` accepts: a description and a test.
-_FIELD_RULES = {"finite": ("a finite number", _is_number),
-                "positive": ("a finite number > 0", lambda v: _is_number(v) and v > 0),
-                "non-negative": ("a finite number >= 0", lambda v: _is_number(v) and v >= 0),
-                "index": ("an integer >= 0", _is_index)}
+_FIELD_RULES = {"finite": ("a finite number", is_number),
+                "positive": ("a finite number > 0", lambda v: is_number(v) and v > 0),
+                "non-negative": ("a finite number >= 0", lambda v: is_number(v) and v >= 0),
+                "index": ("an integer >= 0", is_index)}
 
 
 def _check_fields(owner, rule: str, *names: str) -> None:
@@ -225,7 +236,7 @@ class FaultSchedule:
 
     def __post_init__(self) -> None:
         for agent, items in self.faults.items():
-            if not _is_index(agent, self.n_agents):
+            if not is_index(agent, self.n_agents):
                 raise ScenarioError(f"fault assigned to agent {agent!r}; the formation has 0..{self.n_agents - 1}")
             if not isinstance(items, (list, tuple)):
                 raise ScenarioError(f"FaultSchedule faults[{agent}] must be a list of (channel, signal) pairs, "
@@ -235,7 +246,7 @@ class FaultSchedule:
                 if not (isinstance(item, (tuple, list)) and len(item) == 2):
                     raise ScenarioError(f"{where} must be a (channel, signal) pair, got {type(item).__name__} {item!r}")
                 channel, signal = item
-                if not _is_index(channel, self.n_faults):
+                if not is_index(channel, self.n_faults):
                     raise ScenarioError(f"{where}: fault on channel {channel!r}; "
                                         f"the model has {self.n_faults} fault channels")
                 if not isinstance(signal, FaultSignal):
@@ -537,7 +548,7 @@ class WindModel(WindField):
             raise ScenarioError(f"wind times need 0 <= t0 < t1 < t2, got t0={self.t0}, t1={self.t1}, t2={self.t2}")
         for name in ("constant_range", "static_max_range", "dynamic_max_range"):
             value = getattr(self, name)
-            if not (isinstance(value, (tuple, list)) and len(value) == 2 and all(map(_is_number, value))
+            if not (isinstance(value, (tuple, list)) and len(value) == 2 and all(map(is_number, value))
                     and value[0] <= value[1]):
                 raise ScenarioError(f"wind {name} must be finite [low, high] with low <= high, got {value!r}")
         if self.ramp_form not in ("continuous", "literal"):
@@ -608,9 +619,13 @@ class DisturbanceModel:
         if wind is not None and not isinstance(wind, WindField):
             raise ScenarioError(f"wind must be a WindField (WindModel, SteadyWind or a subclass of your own), got "
                                 f"{type(wind).__name__}")
+        if wind is not None and not is_number(wind.direction_deg):
+            raise ScenarioError(f"{type(wind).__name__}.direction_deg must be a finite number of degrees, got "
+                                f"{wind.direction_deg!r}")
         for part in (damage, wind):
-            if part is not None and not 0 <= part.channel < n_disturbances:
-                raise ScenarioError(f"disturbance on channel {part.channel}; the model has {n_disturbances}")
+            if part is not None and not is_index(part.channel, n_disturbances):
+                raise ScenarioError(f"{type(part).__name__} acts on disturbance channel {part.channel!r}; the model "
+                                    f"has the channels 0..{n_disturbances - 1} (an integer index)")
 
     def __repr__(self) -> str:
         return f"DisturbanceModel({self.n_disturbances}, damage={self.damage!r}, wind={self.wind!r})"
@@ -625,15 +640,25 @@ class DisturbanceModel:
                                              self.damage.sample_period)
         if self.wind is not None:
             self._wind_speed = self.wind.draw(seed, np.asarray(run_indices), n_agents)
+            if not callable(self._wind_speed):
+                raise ScenarioError(f"{type(self.wind).__name__}.draw must return the wind speed as a function of "
+                                    f"time, speed(times); it returned a {type(self._wind_speed).__name__}")
 
     def wind_speed(self, times: np.ndarray) -> np.ndarray:
         """d_w(t) of the wind model (eq. 26 for :class:`WindModel`) in m/s: shape (K, R, N), or (K, R, 1) for a
         wind the same for every UAV."""
+        name = type(self.wind).__name__
         speed = self._wind_speed(times)
+        if not (isinstance(speed, np.ndarray) and speed.dtype == np.float64):
+            given = np.asarray(speed)
+            if not (np.issubdtype(given.dtype, np.floating) or np.issubdtype(given.dtype, np.integer)):
+                raise ScenarioError(f"{name}: the wind speed must be real numbers (m/s); got "
+                                    f"{type(speed).__name__} of {given.dtype}")
+            speed = given.astype(float)
         expected = [(times.size, self.n_runs, n) for n in (self.n_agents, 1)]
-        if np.shape(speed) not in expected:
-            raise ScenarioError(f"{type(self.wind).__name__}: the wind speed of {times.size} times must have shape "
-                                f"{expected[0]} or {expected[1]} (times, runs, UAVs), got {np.shape(speed)}")
+        if speed.shape not in expected:
+            raise ScenarioError(f"{name}: the wind speed of {times.size} times must have shape "
+                                f"{expected[0]} or {expected[1]} (times, runs, UAVs), got {speed.shape}")
         return speed
 
     def damage_value(self, times: np.ndarray) -> np.ndarray:
@@ -670,5 +695,8 @@ class DisturbanceModel:
 
     def event_times(self) -> list[float]:
         """Where the wind changes abruptly (the ramp's break points of eq. 24), where the simulator starts a step."""
-        return [] if self.wind is None else list(self.wind.event_times())
+        times = [] if self.wind is None else list(self.wind.event_times())
+        if not all(is_number(t) and t >= 0 for t in times):
+            raise ScenarioError(f"{type(self.wind).__name__}.event_times must give finite times >= 0 s, got {times!r}")
+        return [float(t) for t in times]
 

@@ -25,7 +25,7 @@ import xarray as xr
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
-from wingwatch.signals import _is_index
+from wingwatch.values import is_index
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 if TYPE_CHECKING:
@@ -180,12 +180,12 @@ class SupervisorView:
         ``formation``: ``agent = None`` (the whole formation) is accepted.
         A negative index would wrap around to the last run or UAV.
         """
-        if not _is_index(run, self.n_runs):
+        if not is_index(run, self.n_runs):
             raise SimulationError(f"SupervisorView.{method}: run {run!r} is no position in the batch; use "
                                   f"0..{self.n_runs - 1} (positions, not run indices: see view.run_indices)")
         if formation and agent is None:
             return
-        if not _is_index(agent, self.n_agents):
+        if not is_index(agent, self.n_agents):
             labels = self.labels
             whole = " or None for the whole formation" if formation else ""
             raise SimulationError(f"SupervisorView.{method}: agent {agent!r} is no UAV index of the formation; use "

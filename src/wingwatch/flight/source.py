@@ -335,8 +335,7 @@ class FormationFlight(ControlSource):
                   u_cmd, u_applied, extra, record_slot)
         self._collect_hits(times[-1] + dt if K else math.nan)
         if not (np.all(np.isfinite(self._x)) and np.all(np.isfinite(self._y))):
-            raise SimulationError(f"the formation flight diverged (non-finite position) by "
-                                  f"t = {times[-1] + dt:.4g} s; check the limits and the step dt")
+            raise SimulationError(_non_finite_flight(times, dt, wind_velocity))
         return ControlBlock(u_cmd.reshape(K, R, N, 1), u_applied.reshape(K, R, N, 1),
                             {name: extra[j].reshape(n_records, R, N) for j, name in enumerate(names)})
 
@@ -372,3 +371,18 @@ def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> No
         raise ScenarioError(f"flight.collision.r_desire = {r_desire} m exceeds the distance between the slots "
                             f"of agents {min(i, j)} and {max(i, j)} ({distance[i]:.3g} m): the avoidance "
                             "would push the formation apart; lower r_desire or widen the spacing")
+
+
+def _non_finite_flight(times: np.ndarray, dt: float, wind_velocity: np.ndarray | None) -> str:
+    """Why the formation's positions turned non-finite: a wind velocity that was not finite (the wind model's),
+    else a divergence of the flight itself. Looked at only once the positions are non-finite."""
+    if wind_velocity is not None:
+        bad = ~np.isfinite(wind_velocity).all(axis=-1)  # (K, R, N)
+        if bad.any():
+            step, run, agent = np.unravel_index(int(np.argmax(bad)), bad.shape)
+            value = wind_velocity[step, run, agent]
+            return (f"the wind velocity the formation flies in is not finite ({value[0]}, {value[1]} m/s) from "
+                    f"t = {times[step]:.10g} s (run position {run}, UAV index {agent}): check the wind model's "
+                    "speed and direction; the flight did not diverge")
+    return (f"the formation flight diverged (non-finite position) by t = {times[-1] + dt:.4g} s; check the limits "
+            "and the step dt")
