@@ -127,3 +127,9 @@ def test_design_warns_about_scenario_design_options_it_does_not_use(tmp_path):
     assert result.exit_code == 0, result.output
     warning = next(line for line in result.output.splitlines() if line.startswith("warning:"))
     assert "estimator.rho1, estimator.design.gain_bound differ" in warning and "decay_rate" not in warning
+
+
+def test_a_design_error_names_the_command_s_flag_beside_the_python_option():
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--decay-rate", "200"])
+    assert result.exit_code == 2
+    assert "no pole can satisfy both; enlarge disk_radius (--disk-radius)" in " ".join(result.output.split())

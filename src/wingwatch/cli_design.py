@@ -7,6 +7,8 @@ prints.
 
 from __future__ import annotations
 
+import contextlib
+import re
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -107,7 +109,7 @@ def design_command(
                                   write_design_file)
 
     console = ReportConsole()  # a closed stdout (| head) silences it rather than ending the command
-    with _user_errors():
+    with _user_errors(), _options_as_flags():
         model, topology, references, given = _problem(preset, scenario)
         if json_out is not None:
             _check_writable(json_out)
@@ -130,6 +132,27 @@ def design_command(
         if compare and topology.n_agents <= 64:
             designs = {**references, "wingwatch (LMI)": result} if references else {"wingwatch (LMI)": result}
             console.print(_comparison_table(compare_designs(designs, topology, pinned)))
+
+
+#: The design options a message may name by their Python names (DesignOptions' fields) that are this command's
+#: options too; single words (mu, gamma) read as the quantities they are.
+_OPTION_FLAGS = ("disk_radius", "disk_center", "decay_rate", "gain_bound")
+
+
+@contextlib.contextmanager
+def _options_as_flags():
+    """Re-raise a DesignError whose message names a design option (``enlarge disk_radius``) with the command's
+    flag beside it (``disk_radius (--disk-radius)``): the messages are the Python API's."""
+    from wingwatch.errors import DesignError
+
+    try:
+        yield
+    except DesignError as exc:
+        pattern = r"(?<![\w-])(" + "|".join(_OPTION_FLAGS) + r")(?![\w(])"
+        text = re.sub(pattern, lambda m: f"{m.group(1)} (--{m.group(1).replace('_', '-')})", str(exc))
+        if text == str(exc):
+            raise
+        raise DesignError(text) from None
 
 
 def register(app: typer.Typer) -> None:
