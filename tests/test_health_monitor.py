@@ -126,7 +126,7 @@ def test_the_crosstalk_bound_follows_only_the_hops_that_can_matter(monkeypatch):
                             topology=Topology.from_edges(50, [(k, k + 1) for k in range(49)]))
     passes = []
     original = monitor._neighbourhood_max
-    monkeypatch.setattr(monitor, "_neighbourhood_max", lambda J: passes.append(1) or original(J))
+    monkeypatch.setattr(monitor, "_neighbourhood_max", lambda J, links=None: passes.append(1) or original(J, links))
     worst = np.full((1, 50), 0.5)
     monitor.crosstalk_bound(worst)
     assert len(passes) == 1
@@ -487,3 +487,57 @@ def test_crosstalk_recovery_and_degraded_rules_on_a_constructed_residual(blocks)
     assert [d for _, a, k, d in view.events if k == "isolation"] == [
         "actuator fault on channel f1 (J / J_th = 20)", "actuator fault on channel f1 (J / J_th = 1.5)"]
     np.testing.assert_allclose(monitor.outputs()["health_time"].values, times, rtol=0, atol=1e-12)
+
+
+def _line_with_a_leaving_f2(faults: list[dict], gains: str) -> dict:
+    """L <- F1 <- F2 <- F3 (each hears the one before), F2's transceiver fails at 3 s and F2 leaves: F3 is
+    rewired to F1 (lowest_follower)."""
+    return {"name": "line", "seed": 1, "simulation": {"duration": 20.0, "dt": 0.01, "record_dt": 0.1},
+            "topology": {"n_agents": 4, "edges": [[1, 0], [2, 1], [3, 2]]}, "estimator": {"gains": gains},
+            "faults": faults, "disturbances": {"damage": {"enabled": True}},
+            "communication_failures": [{"agent": "F2", "kind": "transceiver", "start": 3.0}],
+            "reconfiguration": {"on_uncertified": "continue"}, "health": {"enabled": True}}
+
+
+def test_a_uav_that_left_no_longer_hides_its_former_neighbours_faults():
+    """F2's fault of 200 before it leaves; F1's of 2 at 10 s, after: F1 hears no one that is faulty any more,
+    and is detected as it is without F2's fault (the crosstalk rule read the starting graph, where F1 heard
+    F2's J of 150 J_th, and never detected F1)."""
+    f1 = {"agent": "F1", "kind": "step", "amplitude": 2.0, "onset": 10.0}
+    f2 = {"agent": "F2", "kind": "step", "amplitude": 200.0, "onset": 2.0}
+    times = {}
+    for name, faults in (("both", [f2, f1]), ("F1 alone", [f1])):
+        ds = parse_scenario(_line_with_a_leaving_f2(faults, "paper")).build().run()
+        times[name] = [t for t, agent in _events(ds, "detection") if agent == "F1"]
+    assert times["both"] == times["F1 alone"] and len(times["both"]) == 1 and 10.0 < times["both"][0] < 11.0
+
+
+def test_a_uav_a_rewiring_linked_to_a_faulty_one_is_not_declared_faulty_for_its_crosstalk():
+    """F3, rewired to F1 at 3 s, shows about 3 J_th of F1's fault of 20 (designed gains leak): compared with
+    F1 over the new link, it is not isolated (on the starting graph F1 was two links away, and F3 was)."""
+    ds = parse_scenario(_line_with_a_leaving_f2([{"agent": "F1", "kind": "step", "amplitude": 20.0,
+                                                  "onset": 10.0}], "design")).build().run()
+    assert "new links: F3-F1" in " ".join(ds.event_detail.values.astype(str))
+    assert [agent for _, agent in _events(ds, "isolation")] == ["F1"]
+
+
+def test_the_neighbourhood_maximum_reads_each_runs_links():
+    """Two runs of a 3-UAV ring, run 1 with the link F1 hears F2 down: against a numpy loop over the runs."""
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.topology import Topology
+
+    ring = Topology.from_edges(3, [(0, 1), (1, 2), (2, 0)], directed=True)  # i hears the next
+    gamma = ring.adjacency_sparse
+    linked = np.ones((2, gamma.indices.size), dtype=bool)
+    linked[1, gamma.indptr[1]:gamma.indptr[2]] = False  # F1 hears nobody in run 1
+    monitor = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"), 0.1, topology=ring)
+    J = np.random.default_rng(0).random((4, 2, 3))  # (instants, runs, UAVs)
+    got = monitor._neighbourhood_max(J, (gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64), linked))
+    expected = J.copy()
+    for r in range(2):
+        for i in range(3):
+            for position in range(gamma.indptr[i], gamma.indptr[i + 1]):
+                if linked[r, position]:
+                    expected[:, r, i] = np.maximum(expected[:, r, i], J[:, r, gamma.indices[position]])
+    np.testing.assert_array_equal(got, expected)
+    assert (got[:, 1, 1] == J[:, 1, 1]).all() and (got[:, 0, 1] == np.maximum(J[:, 0, 1], J[:, 0, 2])).all()

@@ -197,16 +197,18 @@ class HealthMonitor(Supervisor):
     Every ``period`` the monitor evaluates J = windowed RMS of f_hat per UAV
     and fault channel. A UAV is *detected* faulty when J exceeds the
     threshold at ``confirm`` consecutive evaluations, and *recovers* when J
-    stays below ``recovery_fraction`` of it as long. Isolation names the UAV,
-    the fault channel with the largest J / J_th, and the class of failure:
-    actuator (from the residual), communication (a radio failure reported by
-    the simulator) or collision (reported by the collision supervisor).
+    stays below ``recovery_fraction`` of it as long. Isolation names the UAV
+    and the fault channel with the largest J / J_th: an actuator fault (the
+    ``isolation`` event). A radio failure in force, reported by the
+    simulator, makes the UAV degraded, and a collision, reported by the
+    collision supervisor (:meth:`mark`), faulty, in the health timeline.
 
     The distributed term couples the estimators, so one UAV's fault leaks
     into the estimates of the UAVs that hear it, and on from them (crosstalk).
     A UAV is therefore only declared faulty if its J / J_th is at least
     ``crosstalk_fraction`` ** d times that of every UAV it hears through d
-    links (:meth:`crosstalk_bound`); a smaller excess counts as degraded.
+    links of the graph in force (:meth:`crosstalk_bound`); a smaller excess
+    counts as degraded.
 
     With ``accommodate=True`` a detected UAV's command is corrected by
     c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
@@ -238,17 +240,25 @@ class HealthMonitor(Supervisor):
         """True unless it accommodates: detection alone does not change the simulation."""
         return not self.accommodate
 
-    def _neighbourhood_max(self, J: np.ndarray) -> np.ndarray:
-        """max of J over each UAV and its graph neighbours, (..., N)."""
-        if self.topology is None:
+    def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
+        """max of J (..., R, N) over each UAV and the UAVs it hears, run by run, (..., R, N).
+
+        ``links``: the graph in force (:meth:`~wingwatch.supervision.SupervisorView.links`);
+        None: the monitor's ``topology``, or every UAV without one.
+        """
+        if links is None and self.topology is None:
             return J.max(axis=-1, keepdims=True) * np.ones_like(J)
-        gamma = self.topology.adjacency_sparse
-        n_agents = J.shape[-1]
+        if links is None:
+            gamma = self.topology.adjacency_sparse
+            links = (gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64),
+                     np.ones((1, gamma.indices.size), dtype=bool))
+        indptr, indices, linked = links
+        n_runs, n_agents = (J.shape[-2] if J.ndim > 1 else 1), J.shape[-1]
         rows = np.ascontiguousarray(J, dtype=float).reshape(-1, n_agents)
-        maxima = _csr_neighbourhood_max(rows, gamma.indptr.astype(np.int64), gamma.indices.astype(np.int64))
+        maxima = _csr_neighbourhood_max(rows, n_runs, indptr, indices, np.ascontiguousarray(linked))
         return maxima.reshape(J.shape)
 
-    def crosstalk_bound(self, worst: np.ndarray) -> np.ndarray:
+    def crosstalk_bound(self, worst: np.ndarray, links=None) -> np.ndarray:
         """The largest J / J_th that crosstalk can explain in each UAV's estimate, (..., N) like ``worst``.
 
         ``worst``: each UAV's largest J / J_th over its fault channels. With
@@ -261,8 +271,13 @@ class HealthMonitor(Supervisor):
         hops into UAVs that then exceeded J_th and c of their neighbours'
         smaller J, and were declared faulty. Only hops with c ** d x max(worst)
         > 1 can raise a UAV above J_th, so those are the only ones followed
-        (one hop when nothing exceeds 100 J_th with c = 0.1). Without a
-        topology, every UAV is taken to hear every other.
+        (one hop when nothing exceeds 100 J_th with c = 0.1). ``worst`` has
+        the runs on its second-to-last axis; ``links`` is the graph in force
+        (:meth:`~wingwatch.supervision.SupervisorView.links`: after a UAV has
+        left, or while a radio is down, a fault leaks only along the links
+        that remain, and into the UAVs a rewiring linked); without it the
+        monitor's ``topology`` is used, and without a topology every UAV is
+        taken to hear every other.
         """
         c = self.crosstalk_fraction
         if c == 0 or worst.size == 0:
@@ -273,8 +288,8 @@ class HealthMonitor(Supervisor):
         hops = min(max(1, needed), worst.shape[-1])  # more links than UAVs reach no UAV a shorter walk misses
         reach = worst  # the largest c ** d x worst_j over the UAVs within d < hops links, j = i included
         for _ in range(hops - 1):
-            reach = np.maximum(worst, c * self._neighbourhood_max(reach))
-        return c * self._neighbourhood_max(reach)
+            reach = np.maximum(worst, c * self._neighbourhood_max(reach, links))
+        return c * self._neighbourhood_max(reach, links)
 
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
@@ -330,7 +345,7 @@ class HealthMonitor(Supervisor):
         J = self.evaluate(f_hat)
         ratio = J / self.threshold.value
         worst = ratio.max(axis=-1)
-        above = (worst > 1.0) & (worst >= self.crosstalk_bound(worst))
+        above = (worst > 1.0) & (worst >= self.crosstalk_bound(worst, _links_in_force(view)))
         below = worst < self.recovery_fraction
         departed = view.departed
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
@@ -379,17 +394,28 @@ class HealthMonitor(Supervisor):
                 "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
 
 
-@numba.njit(cache=True, nogil=True)
-def _csr_neighbourhood_max(rows, indptr, indices):
-    """Per row of ``rows`` (M, N), the max over each UAV and its neighbours in the CSR graph (indptr, indices).
+def _links_in_force(view):
+    """The graph in force from a supervisor's view, or None from a view that does not give it (a user's)."""
+    links = getattr(view, "links", None)
+    return links() if callable(links) else None
 
-    NaN propagates, as with np.maximum.
+
+@numba.njit(cache=True, nogil=True)
+def _csr_neighbourhood_max(rows, n_runs, indptr, indices, linked):
+    """out[m, i] = max of rows[m, i] and rows[m, j] over the UAVs j that i hears in run m % n_runs.
+
+    ``rows`` (M, N): values of M (instant, run) pairs, runs varying fastest;
+    ``indptr``, ``indices``: CSR of who may hear whom; ``linked`` (R or 1, L):
+    which links carry information in each run. NaN propagates, as with np.maximum.
     """
     out = rows.copy()
-    for i in range(rows.shape[0]):
+    shared = linked.shape[0] == 1
+    for m in range(rows.shape[0]):
+        in_run = linked[0] if shared else linked[m % n_runs]
         for agent in range(rows.shape[1]):
             for position in range(indptr[agent], indptr[agent + 1]):
-                out[i, agent] = np.maximum(out[i, agent], rows[i, indices[position]])
+                if in_run[position]:
+                    out[m, agent] = np.maximum(out[m, agent], rows[m, indices[position]])
     return out
 
 

@@ -130,6 +130,20 @@ class SupervisorView:
         """(R, N) bool: UAVs with a radio failure in force now."""
         return self._batch.communication_failed()
 
+    def links(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The communication graph in force now, as the estimators use it: ``(indptr, indices, linked)``.
+
+        CSR over the N UAVs, row i listing the UAVs i may hear (``indptr``
+        (N + 1,), ``indices`` (L,)); ``linked`` (R, L) bool says which of those
+        links carry information in each run, or (1, L) when the runs share
+        the graph. Departures (with the links a rewiring added) and radio
+        failures in force are applied.
+        """
+        indptr, indices, weights = self._batch.csr
+        weights = np.asarray(weights)
+        linked = (weights[None] if weights.ndim == 1 else weights) != 0
+        return indptr.astype(np.int64), indices.astype(np.int64), linked
+
     @property
     def control(self):
         """The control source (for example the formation flight layer)."""
