@@ -488,3 +488,59 @@ def test_a_compensation_of_the_wrong_shape_or_with_non_finite_values_says_which(
     """Both said "compensation must be finite with shape (1, 4, 1), got (1, 4, 1)"."""
     with pytest.raises(SimulationError, match=message):
         _acting_once(lambda t, view: view.set_compensation(values)).run()
+
+
+def test_on_a_directed_graph_the_gain_check_says_gamma_holds_per_mode_and_gives_the_coupled_norm():
+    """A directed chain of 6 designed with rho1 = 0.1, rho2 = 5: gamma 0.2687 bounds each mode, while the coupled
+    formation's norm is 0.354 (0.345 once F5 has left); the messages said "gamma still holds" and nothing more."""
+    from wingwatch.design import DesignOptions, synthesize_gains
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.presets import paper_model
+    from wingwatch.supervision import GainGuard
+    from wingwatch.topology import Topology
+
+    chain = Topology.from_edges(6, [(i + 1, i) for i in range(5)], directed=True)
+    design = synthesize_gains(paper_model(), chain, DesignOptions(rho1=0.1, rho2=5.0))
+    coupled = ErrorSystem(design.estimator, chain).hinf_norm()
+    assert coupled > 1.2 * design.gamma
+    assert any(f"above gamma = {design.gamma:.4g}, which therefore holds per mode only" in warning
+               for warning in design.verification.warnings)
+    reduced, _ = chain.remove_agent(5)
+    ok, reason = GainGuard(design.estimator, chain, certificate=design).check(design.estimator, [reduced])
+    assert ok and f"gamma = {design.gamma:.6g} per mode (on a directed graph the coupled formation's norm may " \
+        "exceed it) still holds" in reason
+    assert reason.endswith(f"the coupled formation's H-infinity norm on it is "
+                           f"{ErrorSystem(design.estimator, reduced).hinf_norm():.6g}")
+    assert f"coupled formation (stacked system, directed graph): |T_wef|_inf = {coupled:.4g}" in \
+        ErrorSystem(design.estimator, chain).report()
+
+
+def test_the_reconfiguration_names_at_most_8_new_links_and_counts_the_rest():
+    """A hub F1 with 10 leaves leaves: 10 new links (each leaf to the leader), 8 named, as the removed ones."""
+    from wingwatch.reconfigure import FormationGraph
+    from wingwatch.topology import Topology
+
+    hub = Topology.from_edges(12, [(0, 1)] + [(1, k) for k in range(2, 12)])
+    graph = FormationGraph(hub, "leader")
+    added = graph.remove(1)
+    text = graph.describe(added)
+    assert len(added) == 10
+    assert text.startswith("new links: F2-L, F3-L, F4-L, F5-L, F6-L, F7-L, F8-L, F9-L and 2 more; removed links: ")
+    assert "and 3 more; 11 UAVs remain" in text
+
+
+def test_a_gain_check_without_a_certificate_names_the_starting_graphs_norm_not_a_certified_one():
+    """Inline gains have no certificate: their reference is the starting graph's norm ("above the certified"
+    was said). With no tolerance, the complete graph's norm (equal up to rounding) is above it."""
+    from wingwatch.design import synthesize_gains
+    from wingwatch.presets import paper_model
+    from wingwatch.supervision import GainGuard
+    from wingwatch.topology import Topology
+
+    estimator = synthesize_gains(paper_model(), Topology.paper_both_way()).estimator
+    complete = Topology.family("complete", 4)
+    ok, reason = GainGuard(estimator, Topology.paper_both_way(), tolerance=0.0).check(estimator, [complete])
+    assert not ok and "above the starting graph's norm 0.1234 (+0% allowed)" in reason
+    ok, reason = GainGuard(estimator, Topology.paper_both_way(), tolerance=0.0, certified_gamma=0.1).check(
+        estimator, [complete])
+    assert not ok and "above the certified gamma 0.1 (+0% allowed)" in reason

@@ -460,6 +460,9 @@ class ErrorSystem:
             worst_text, worst = max(((text, same[0]) for text, same in distinct.items()), key=lambda e: e[1].hinf)
             lines.append(f"  ... {len(distinct) - self.REPORTED_MODES} more distinct eigenvalues; the largest "
                          f"|T_wef|_inf is {worst.hinf:.4g}, at lambda = {worst_text}")
+        if self.norm_is_stacked:  # a directed graph: the coupling can exceed every mode's norm
+            lines.append(f"  coupled formation (stacked system, directed graph): |T_wef|_inf = "
+                         f"{self.stacked_hinf_norm():.4g}")
         lines.append(f"Hurwitz: {self.is_hurwitz()} (spectral abscissa {self.spectral_abscissa():.4g})")
         lines.extend(f"warning: {m}" for m in self.estimator.warnings_)
         return "\n".join(lines)

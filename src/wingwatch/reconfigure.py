@@ -75,10 +75,12 @@ class FormationGraph:
         return [f"{me}-{labels[k]}" if k in hears and k in heard else
                 f"{labels[k]}->{me}" if k in hears else f"{me}->{labels[k]}" for k in sorted(hears | heard)]
 
-    def describe(self) -> str:
+    def describe(self, added: list[tuple[int, int]] | None = None) -> str:
         """The last change, as one short line: the links the departure removed and the UAVs that remain.
 
-        At most :attr:`DESCRIBE_LIMIT` links and UAVs are named, so that the
+        ``added``: the new links :meth:`remove` returned (original numbering),
+        named first (``new links: F3-F1; ...``) when given. At most
+        :attr:`DESCRIBE_LIMIT` links of each kind and UAVs are named, so that the
         line stays short in a large formation (the whole matrix, 20,000
         characters at 100 UAVs, made every event row as wide); ``a-b`` is a
         link both ways, ``a->b`` one that only b receives. The graph itself is
@@ -90,7 +92,10 @@ class FormationGraph:
             remain += f": {', '.join(self.current.labels)}"
         if not self.departed:
             return f"no UAV has left; {remain}"
-        return f"removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}"
+        labels = self.nominal.labels
+        new = "" if added is None else (
+            f"new links: {_listed([f'{labels[i]}-{labels[j]}' for i, j in added], self.DESCRIBE_LIMIT) or 'none'}; ")
+        return f"{new}removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}"
 
 
 def _listed(items: list[str], limit: int) -> str:

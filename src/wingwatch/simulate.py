@@ -581,10 +581,8 @@ class _BatchRun:
         graph = self.graphs[run]
         added = graph.remove(agent)
         self.departure_time[run, agent] = t
-        labels = self.sim.topology.labels
         self.emit(t, run, agent, "departure", reason)
-        links = ", ".join(f"{labels[i]}-{labels[j]}" for i, j in added) or "none"
-        self.emit(t, run, agent, "reconfiguration", f"new links: {links}; {graph.describe()}")
+        self.emit(t, run, agent, "reconfiguration", graph.describe(added))
         depart = getattr(self.sim.control, "depart", None)
         if depart is not None:
             depart(run, agent, t)

@@ -250,6 +250,15 @@ class SampledView(SupervisorView):
                               "make it active (passive = False) to act on the simulation")
 
 
+def _coupled_norm_note(estimator: IntermediateEstimator, topology: Topology) -> str:
+    """For a directed graph small enough to stack (:attr:`ErrorSystem.norm_is_stacked`), its coupled formation's
+    H-infinity norm, which a per-mode certificate does not bound; else ""."""
+    errors = ErrorSystem(estimator, topology)
+    if not (topology.directed and errors.norm_is_stacked):
+        return ""
+    return f"; the coupled formation's H-infinity norm on it is {errors.hinf_norm():.6g}"
+
+
 class GainGuard:
     """Re-verifies estimator gains on reconfigured graphs.
 
@@ -288,6 +297,7 @@ class GainGuard:
         self.certificate = certificate
         self._estimator, self._nominal = estimator, nominal
         self._reference = None if certified_gamma is None else float(certified_gamma)
+        self._reference_text = "the certified gamma" if certified_gamma is not None else "the starting graph's norm"
 
     @property
     def reference(self) -> float:
@@ -331,7 +341,7 @@ class GainGuard:
                 ok, reason = still_certified(self.certificate, topology)
                 if not ok:
                     return False, reason
-                reasons.append(reason)
+                reasons.append(reason + _coupled_norm_note(estimator, topology))
             return True, "; ".join(dict.fromkeys(reasons))
         worst, checked = 0.0, []
         for topology in topologies:
@@ -344,8 +354,8 @@ class GainGuard:
         limit = self.reference * (1.0 + self.tolerance)
         prefix = "".join(dict.fromkeys(topology.leader_reach_warning() for topology in topologies))
         if worst > limit:
-            return False, prefix + (f"H-infinity norm w -> e_f rose to {worst:.4g}, above the certified "
-                                    f"{self.reference:.4g} (+{self.tolerance:.0%})")
+            return False, prefix + (f"H-infinity norm w -> e_f rose to {worst:.4g}, above {self._reference_text} "
+                                    f"{self.reference:.4g} (+{self.tolerance:.0%} allowed)")
         return True, prefix + (f"Hurwitz on {'; '.join(dict.fromkeys(checked))}; H-infinity norm {worst:.4g} <= "
                                f"{limit:.4g}")
 

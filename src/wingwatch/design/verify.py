@@ -299,9 +299,11 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
                                                   disk, failures, warn)
     global_norm = _stacked_norm(estimator, target, pinned)
     if global_norm is not None and global_norm > hinf * (1 + 1e-4):
+        above_gamma = (f", and above gamma = {number(gamma, '.4g')}, which therefore holds per mode only"
+                       if gamma is not None and global_norm > gamma * (1 + REL_TOL) else "")
         warn.append(f"the full stacked system has H-infinity norm {number(global_norm, '.4g')} above the largest "
-                    f"per-mode norm {number(hinf, '.4g')}: the directed Laplacian is not normal, and the "
-                    "certificate bounds each mode, not the coupled formation")
+                    f"per-mode norm {number(hinf, '.4g')}{above_gamma}: the directed Laplacian is not normal, and "
+                    "the certificate bounds each mode, not the coupled formation")
     certificate = None
     if not failures and (gamma is not None or P is not None):
         certificate = Certificate(estimator, region if region is not None else region_for(target, pinned),
@@ -410,6 +412,8 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     hull = None
     if isinstance(new_eigenvalues, Topology):
         prefix = new_eigenvalues.leader_reach_warning()
+        if new_eigenvalues.directed and cert.gamma is not None:  # the LMIs bound each mode, not the coupling
+            gamma_text += " per mode (on a directed graph the coupled formation's norm may exceed it)"
         if _gershgorin_inside(cert, new_eigenvalues):
             return True, prefix + (f"the Gershgorin disks of all {new_eigenvalues.n_agents} rows lie in the "
                                    f"certified {cert.region.describe()}, so every eigenvalue does; {gamma_text} "
