@@ -1057,6 +1057,23 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert not (tmp_path / "out").exists()
 
 
+def test_a_scheduler_address_without_its_port_is_refused_and_a_cluster_without_workers_warned_of(campaign_dir,
+                                                                                                 tmp_path):
+    """The docs said a host alone was taken with dask's port 8786; dask's client refuses it. A scheduler with no
+    worker let the campaign wait silently."""
+    from distributed import Client, LocalCluster
+
+    from wingwatch.campaign.execute import check_workers
+
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "out"),
+                                 "--scheduler", "127.0.0.1", "--quiet"])
+    assert result.exit_code == 2 and "'127.0.0.1' is not a Dask scheduler address" in said(result)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as empty, Client(empty) as client:
+        with pytest.warns(RuntimeWarning, match="the Dask cluster has no worker connected: the batches wait until "
+                                                "one joins"):
+            check_workers(client)
+
+
 def test_a_scheduler_address_without_its_scheme_is_taken_as_tcp_as_the_docs_say(campaign_dir, cluster, tmp_path):
     """The docs said an address not of the form tcp://host:port was refused; dask (and the campaign) take it."""
     address = cluster.scheduler_address.removeprefix("tcp://")
@@ -1786,6 +1803,10 @@ def test_summarize_prints_the_table_first_and_writes_elsewhere_with_out(campaign
         "error:")
     assert f"cannot write the summary to {tmp_path / 'c' / 'summary'} ({tmp_path / 'c' / 'summary'}: Read-only " \
         "file system); the table above is complete; write the summary files elsewhere with --out DIR" in said(result)
+    monkeypatch.setattr(summary_module, "write_summary", lambda summary, out: (_ for _ in ()).throw(
+        OSError(28, "No space left on device")))  # no file name: it said "(None: No space left on device)"
+    result = runner.invoke(app, ["campaign", "summarize", str(tmp_path / "c"), "--no-figures"])
+    assert f"cannot write the summary to {tmp_path / 'c' / 'summary'} (No space left on device)" in said(result)
     monkeypatch.undo()
     result = runner.invoke(app, ["campaign", "summarize", str(tmp_path / "c"), "--no-figures", "--out",
                                  str(tmp_path / "elsewhere")])
@@ -1922,10 +1943,18 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     for text, told in ((CAMPAIGN.replace("values = [1.2, 2.0]", "values = [1.2, 3.4]"),  # a grid point: the file's
                         "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system is "
                         "not Hurwitz"),
-                       (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: not the draws' doing
-                        "and so is every other sweep point: the error does not depend on the random draws")):
+                       (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: the range's doing
+                        "at wind = False, every random draw of the sweep cannot be simulated (sweep point "
+                        "wind=False, estimator_mu=3."),
+                       (random.replace('path = "disturbances.wind.enabled"\nname = "wind"\nvalues = [false, true]',
+                                       'path = "simulation.record_dt"\nname = "rdt"\nvalues = [0.1, 0.105]').replace(
+                           "keep = true", "keep = false"),  # a grid value no draw can run with: the file's
+                        "at rdt = 0.105, every random draw of the sweep cannot be simulated (sweep point rdt=0.105, "
+                        "estimator_mu=2.52364 cannot be simulated: simulation: record_dt 0.105 s must be a multiple "
+                        "of dt 0.01 s): drop these values from the sweep, or change the random ranges")):
         refused = runner.invoke(app, ["campaign", "check", str(write_campaign(campaign_dir, text, "refused.toml"))])
         assert refused.exit_code == 2 and told in said(refused) and "Traceback" not in refused.output, refused.output
+        assert "every run will be recorded as failed" not in said(refused)  # no warning the refusal contradicts
 
 
 def test_sampling_settings_without_a_random_axis_are_warned_of():
@@ -1958,3 +1987,38 @@ def test_the_paper_campaign_keeps_no_convergence_time_which_its_gains_never_reac
     campaign = load_campaign("paper_wind_seeds")
     assert "convergence_time" not in campaign.config.metrics.fault
     assert "never stays within the 5 % band" in " ".join(campaign.source_text.replace("#", "").split())
+
+
+def test_a_manifest_that_cannot_be_written_is_one_error_naming_it(campaign_dir, tmp_path, monkeypatch):
+    """A full disk at the manifest was a bare "[Errno 28] No space left on device", and left manifest.json.partial."""
+    from wingwatch.errors import ResultsWriteError
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    real = Path.write_text
+
+    def full_disk(self, *args, **kwargs):
+        if self.name.endswith(".partial"):
+            real(self, "")  # as a full disk leaves it: created, empty
+            raise OSError(28, "No space left on device")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    with pytest.raises(ResultsWriteError, match=r"cannot write the campaign's manifest .*manifest.json \(No space "
+                                                r"left on device\): the disk is full"):
+        CampaignStore(tmp_path / "c").prepare(plan, resume=False)
+    assert not list((tmp_path / "c").glob("*.partial"))
+
+
+def test_random_draws_that_repeat_a_point_are_warned_of():
+    """integers = [10, 11] with 6 points must repeat values: those points were counted twice without a word."""
+    from wingwatch.campaign.plan import RepeatedDrawWarning
+
+    data = {"scenario": "paper_wind", "runs": 1, "sampling": {"points": 6, "seed": 1},
+            "sweep": [{"path": "faults[1].onset", "integers": [10, 11]}]}
+    with pytest.warns(RepeatedDrawWarning, match=r"sweep point\(s\) repeat another's values"):
+        plan = plan_campaign(parse_campaign(data))
+    onsets = [point.values["faults_1_onset"] for point in plan.points]
+    assert len(set(onsets)) < len(onsets)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RepeatedDrawWarning)
+        plan_campaign(parse_campaign({**data, "sweep": [{"path": "faults[1].onset", "uniform": [10, 11]}]}))

@@ -51,7 +51,8 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
     _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13)", 4)  # the single-run row
     remark = _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds", 4)
     assert remark.endswith("see the single-run row")
-    assert 'one random draw, except in the rows marked "over seeds" (8 seeds of each case)' in report
+    assert 'one random draw, except in the rows marked "over seeds" (8 seeds of each case: runs 0..7 of ' \
+        'campaigns/paper_wind_seeds, seed 2021, whatever --seed)' in report
     # the same command again finishes (here: keeps) the campaign it finds; more seeds add runs; fewer are
     # refused before anything is simulated
     again = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "10", "--quiet"])
@@ -62,5 +63,6 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
     assert "runs = 10" in manifest and "10 seeds" in manifest
     stamp = (out / "wind" / "results.nc").stat().st_mtime_ns
     fewer = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "4", "--quiet"])
-    assert fewer.exit_code == 2 and "cannot resume in" in fewer.output, fewer.output
+    assert fewer.exit_code == 2 and "holds the seed campaign of 10 seeds of each case, more than --seeds 4: give " \
+        "--seeds 10 or more" in " ".join(fewer.output.split()), fewer.output
     assert (out / "wind" / "results.nc").stat().st_mtime_ns == stamp  # refused before the cases were run again

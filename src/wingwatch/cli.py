@@ -26,7 +26,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingwatch.errors import BatchCouplingError, SimulationError, SimulationInterrupted, WingwatchError, seconds
+from wingwatch.errors import (BatchCouplingError, ResultsWriteError, ScenarioError, SimulationError,
+                              SimulationInterrupted, WingwatchError, seconds)
 from wingwatch.tomlfiles import naming_file
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -483,7 +484,9 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
               f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw"
-              + (f", except in the rows marked \"over seeds\" ({seeds} seeds of each case)" if seeds else "")
+              + (f", except in the rows marked \"over seeds\" ({seeds} seeds of each case: runs 0..{seeds - 1} of "
+                 f"campaigns/paper_wind_seeds, seed {_paper_campaign(seeds).scenario.seed}, whatever --seed)"
+                 if seeds else "")
               + "; definitions in docs/metrics.md.")
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
     if not quiet:
@@ -538,7 +541,16 @@ def _check_paper_campaign(out: Path, seeds: int) -> None:
     from wingwatch.campaign.plan import plan_campaign
     from wingwatch.campaign.store import CampaignStore
 
-    CampaignStore(out).check(plan_campaign(_paper_campaign(seeds)), resume=True)
+    store = CampaignStore(out)
+    try:
+        store.check(plan_campaign(_paper_campaign(seeds)), resume=True)
+    except ScenarioError:
+        stored = len(store.manifest().get("runs", [])) if store.manifest_path.exists() else 0
+        if stored <= seeds:
+            raise
+        raise ScenarioError(f"{out} holds the seed campaign of {stored} seeds of each case, more than --seeds "
+                            f"{seeds}: give --seeds {stored} or more (the same command again keeps them), or "
+                            "another --out") from None
 
 
 def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[..., None]):
@@ -551,15 +563,18 @@ def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[...
     from wingwatch.campaign.summary import paper_campaign_rows, summarize
 
     campaign = _paper_campaign(seeds)
-    with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:
-        try:
+    try:
+        with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:  # stopped before the lines below
             report = run_campaign(campaign, out, resume=True, progress=None if callback is None else
                                   (lambda done, total, failed: callback(done / total)))
-        except KeyboardInterrupt:
-            console.print(f"[yellow]interrupted[/]: the campaign's finished batches are in {escape(str(out))} and "
-                          "both cases' results are written; the same command again finishes the campaign",
-                          highlight=False)
-            raise typer.Exit(code=130) from None
+    except KeyboardInterrupt:
+        console.print(f"[yellow]interrupted[/]: the campaign's finished batches are in {escape(str(out))} and "
+                      "both cases' results are written; the same command again finishes the campaign",
+                      highlight=False)
+        raise typer.Exit(code=130) from None
+    except ResultsWriteError as exc:
+        raise ResultsWriteError(f"{exc}; once there is room, the same command again finishes the campaign",
+                                exc.path) from None
     _print_batch_warnings(report, show_once)
     return paper_campaign_rows(summarize(load_campaign_results(out)), beside_single_run=True)
 

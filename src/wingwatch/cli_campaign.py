@@ -81,8 +81,10 @@ def run_command(
                 report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
                                       batch_size=batch_size, resume=resume, progress=update)
         except KeyboardInterrupt:
+            kept = (out / "manifest.json").exists()  # the manifest is written once the cluster runs
             console.print(f"[yellow]interrupted[/]: finished batches are saved in {escape(str(out))}; "
-                          f"{escape(_finish_with(file, out))}")
+                          f"{escape(_finish_with(file, out))}" if kept else
+                          "[yellow]interrupted[/] before the campaign started: nothing was written")
             raise typer.Exit(code=130) from None
         except ResultsWriteError as exc:
             raise ResultsWriteError(f"{exc}; once there is room, {_finish_with(file, out)}", exc.path) from None
@@ -208,7 +210,8 @@ def _write_summary_files(results, summary, out: Path, figures: bool) -> list[Pat
             written += write_summary_figures(results, summary, out / "figures")
         return written + _paper_rows(summary, out)
     except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error
-        reason = f"{exc.filename}: {exc.strerror}" if isinstance(exc, OSError) and exc.strerror else \
+        named = isinstance(exc, OSError) and exc.strerror
+        reason = (f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror) if named else \
             f"{type(exc).__name__}: {exc}"
         raise WingwatchError(f"cannot write the summary to {out} ({reason}); the table above is complete; write "
                              "the summary files elsewhere with --out DIR") from None

@@ -235,6 +235,21 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
     except Exception:
         _stop(_worker_processes() - before)
         raise
+    except KeyboardInterrupt:  # Ctrl-C while the cluster starts
+        _stop(_worker_processes() - before)
+        _forget_unstarted_clusters()
+        raise
+
+
+def _forget_unstarted_clusters() -> None:
+    """Drop the clusters whose start was interrupted from dask's register: its exit hook closes each cluster
+    there, and one still starting fails an assertion (a traceback after the interruption's message)."""
+    from distributed.core import Status
+    from distributed.deploy.spec import SpecCluster
+
+    for cluster in list(SpecCluster._instances):
+        if getattr(cluster, "status", Status.closed) in (Status.created, Status.init, Status.starting):
+            SpecCluster._instances.discard(cluster)
 
 
 def _cluster(n_workers: int, method: str, death_timeout: float | None):

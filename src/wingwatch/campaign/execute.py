@@ -35,6 +35,7 @@ import os
 import signal
 import threading
 import time
+import warnings
 from collections import Counter
 from collections.abc import Iterable
 from contextlib import contextmanager
@@ -52,7 +53,7 @@ from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
                                      point_message, simulate_first_step)
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
-from wingwatch.errors import ClusterError
+from wingwatch.errors import ClusterError, caller_stacklevel
 
 __all__ = ["run_campaign", "check_workers", "CampaignReport", "CampaignWarning", "distinct_warnings"]
 
@@ -254,8 +255,8 @@ def check_workers(client) -> None:
 
     Asks the workers connected now; a worker that joins later (as an
     adaptive cluster's) is checked by each batch it is given, which then
-    stops the campaign with the same error. A cluster without workers passes:
-    its batches wait for workers, as dask's tasks do.
+    stops the campaign with the same error. A cluster without workers passes,
+    with a RuntimeWarning: its batches wait for workers, as dask's tasks do.
 
     Raises
     ------
@@ -263,6 +264,9 @@ def check_workers(client) -> None:
         Naming each such worker and what it answered.
     """
     answers, expected = client.run(code_version, on_error="return"), code_version()
+    if not answers:
+        warnings.warn("the Dask cluster has no worker connected: the batches wait until one joins (start one with "
+                      f"`dask worker {client.scheduler.address}`)", RuntimeWarning, stacklevel=caller_stacklevel())
     wrong = {address: answer for address, answer in answers.items() if answer != expected}
     if wrong:
         said = "; ".join(f"{address}: " + (f"wingwatch {answer}" if isinstance(answer, str) else

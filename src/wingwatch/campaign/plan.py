@@ -60,6 +60,7 @@ from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario,
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
+           "RepeatedDrawWarning",
            "simulate_first_step", "check_batch_size", "set_field", "parse_path"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
@@ -325,43 +326,73 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     error system that is not Hurwitz at the mu drawn: the file cannot drop
     one draw) are the point's results, recorded with their error as every
     failed run is; a :class:`FailingPointWarning` names each such point and
-    its error. When no point can be simulated at all, the campaign is
-    refused all the same: the error does not depend on the draws. About
-    0.02-0.1 s a point, 0.5 s for gains designed by the LMI (and 1-2 s to
-    load the compiled kernels, at the first).
+    its error. With random axes the rule is by the grid's values: when
+    every draw at some grid values cannot be simulated, those values are
+    the cause (the file can drop them), and the campaign is refused, naming
+    them; without a grid, when every draw fails (the ranges are the cause).
+    About 0.02-0.1 s a point, 0.5 s for gains designed by the LMI (and 1-2 s
+    to load the compiled kernels, at the first).
 
     Raises
     ------
     ScenarioError
-        Naming the first such point's label and its error.
+        Naming the first such point's label (or grid values) and its error.
     """
-    random_draws = any(parameter.is_random for parameter in plan.campaign.config.sweep)
-    checked, unbuildable = 0, []
+    sweep = plan.campaign.config.sweep
+    random_draws = any(parameter.is_random for parameter in sweep)
+    grid = [parameter.name for parameter in sweep if not parameter.is_random]
+    failing, refused = [], {}  # (point, error) whose runs will fail; grid values -> [(point, refusal)]
+    checked: dict[tuple, int] = {}
     for point in plan.points if points is None else points:
-        checked += 1
-        failure = None
-        with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
-            warnings.simplefilter("always")
-            try:
-                sim = simulate_first_step(point.scenario)
-            except Exception as exc:  # noqa: BLE001 - whatever the simulator raises, named with the point
-                sim, failure = None, exc
-        for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
-            warnings.warn(point_message(plan, point.index, message), category, stacklevel=caller_stacklevel())
-        if failure is not None and not isinstance(failure, (DesignError, SimulationError)):
-            reason = str(failure) if isinstance(failure, WingwatchError) else f"{type(failure).__name__}: {failure}"
-            refusal = f"sweep point {point.label} cannot be simulated: {reason}"
-            if not random_draws:
-                raise ScenarioError(refusal) from None
-            unbuildable.append(refusal)
+        key = tuple(json.dumps(point.values[name], sort_keys=True) for name in grid)
+        checked[key] = checked.get(key, 0) + 1
+        failure, refusal = _first_step_outcome(plan, point)
+        if refusal is not None and not random_draws:
+            raise ScenarioError(refusal) from None
+        if refusal is not None:
+            refused.setdefault(key, []).append((point, refusal))
         if failure is not None:
-            warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with "
-                          f"{type(failure).__name__}: {failure}", FailingPointWarning, stacklevel=caller_stacklevel())
-        if sim is not None:
-            _check_metric_window(plan.campaign, point, sim)
-    if unbuildable and len(unbuildable) == checked:
-        raise ScenarioError(f"{unbuildable[0]} (and so is every other sweep point: the error does not depend on "
-                            "the random draws)" if checked > 1 else unbuildable[0])
+            failing.append((point, failure))
+    for key, refusals in refused.items():
+        if len(refusals) == checked[key]:  # every draw fails at these grid values: they are the cause
+            where = (f"at {', '.join(f'{name} = {json.loads(value)}' for name, value in zip(grid, key))}, "
+                     if grid else "")
+            raise ScenarioError(f"{where}every random draw of the sweep cannot be simulated ({refusals[0][1]}): "
+                                + ("drop these values from the sweep, or change the random ranges" if grid else
+                                   "change the random ranges"))
+    for point, failure in failing:
+        warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with {failure}",
+                      FailingPointWarning, stacklevel=caller_stacklevel())
+
+
+def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | None, str | None]:
+    """Simulate a point's first record step: (why its runs will fail, or None; why the file is wrong, or None).
+
+    The point's warnings are shown again, naming it. An infeasible design or
+    a run that diverges is the point's outcome (its runs are recorded as
+    failed); any other error, or a fault metrics' window after the last
+    record, makes the point one no batch can run.
+    """
+    failure = sim = None
+    with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
+        warnings.simplefilter("always")
+        try:
+            sim = simulate_first_step(point.scenario)
+        except Exception as exc:  # noqa: BLE001 - whatever the simulator raises, named with the point
+            failure = exc
+    for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
+        warnings.warn(point_message(plan, point.index, message), category, stacklevel=caller_stacklevel())
+    if failure is not None:
+        text = f"{type(failure).__name__}: {failure}"
+        if isinstance(failure, (DesignError, SimulationError)):
+            return text, None
+        reason = str(failure) if isinstance(failure, WingwatchError) else text
+        return text, f"sweep point {point.label} cannot be simulated: {reason}"
+    try:
+        _check_metric_window(plan.campaign, point, sim)
+    except ScenarioError as exc:
+        return f"ScenarioError: {exc}", str(exc)
+    return None, None
 
 
 def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
@@ -499,8 +530,37 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             points.append(point)
     _warn_of_sweeps_without_effect(campaign, points)
     _warn_of_sampling_without_random_axis(campaign, len(points))
+    _warn_of_repeated_draws(points)
     runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
     return CampaignPlan(campaign, tuple(points), runs)
+
+
+class RepeatedDrawWarning(WingwatchWarning):
+    """Random sampling drew the same values for two sweep points (``integers`` over a short range): they are one
+    point, counted twice in the statistics across points."""
+
+
+def _warn_of_repeated_draws(points: list[SweepPoint]) -> None:
+    """Warn (:class:`RepeatedDrawWarning`) of sweep points whose values are the same (grid values are distinct,
+    so only draws repeat)."""
+    first: dict[str, str] = {}
+    repeats = []
+    for point in points:
+        key = json.dumps({name: _json_safe(value) for name, value in point.values.items()}, sort_keys=True)
+        if key in first:
+            repeats.append(f"{point.label} (as the point before)")
+        else:
+            first[key] = point.label
+    if repeats:
+        warnings.warn(f"{len(repeats)} sweep point(s) repeat another's values: {', '.join(repeats[:5])}"
+                      f"{' ...' if len(repeats) > 5 else ''}; the random draws repeat (an integers range shorter "
+                      "than sampling.points?), so those points are counted twice in the statistics; widen the range "
+                      "or draw fewer points", RepeatedDrawWarning, stacklevel=caller_stacklevel())
+
+
+def _json_safe(value):
+    """A swept value as JSON can hold it (numpy numbers as Python ones)."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _warn_of_sampling_without_random_axis(campaign: Campaign, n_points: int) -> None:

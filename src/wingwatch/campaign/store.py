@@ -288,8 +288,14 @@ class CampaignStore:
             "points": [self._point_entry(p) for p in plan.points],
         }
         tmp = self.manifest_path.with_name("manifest.json.partial")
-        tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
-        os.replace(tmp, self.manifest_path)
+        try:
+            tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+            os.replace(tmp, self.manifest_path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise ResultsWriteError(f"cannot write the campaign's manifest {self.manifest_path} "
+                                    f"({exc.strerror or exc}): the disk is full or the directory not writable; the "
+                                    "batches finished before are kept", self.manifest_path) from None
 
     @staticmethod
     def _point_entry(point: SweepPoint) -> dict:
