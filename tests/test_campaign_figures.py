@@ -316,6 +316,66 @@ def test_box_panels_grow_with_their_rows_and_keep_labels_and_title_inside_the_fi
     assert heights[15] > 2.5 * heights[4]
 
 
+def disjoint(boxes) -> bool:
+    """No two of the window extents overlap."""
+    return not any(a.overlaps(b) for a, b in itertools.combinations(boxes, 2))
+
+
+def shown_ticks(axis) -> list:
+    return [t for t in axis.get_ticklabels() if t.get_visible() and t.get_text()]
+
+
+def test_box_rows_of_three_parameters_leave_the_panels_their_width_and_every_text_apart_and_inside(figures):
+    """Three parameters' row labels (4.5 in) left two panels 0.5-1 in of a 7 in page: the x labels ran into
+    each other, the log ticks read "1002000 5001000" and the 100 % note was cut at the right edge."""
+    sampled = {"mu": ("estimator.mu", [0.468, 1.737, 0.4753, 0.9623, 1.537, 0.8193, 0.8806, 1.546, 0.6734,
+                                       1.433, 0.4011, 0.6911]),
+               "faults_1_amplitude": ("faults[1].amplitude", np.linspace(1.2, 2.9, 12).round(3).tolist())}
+    static_max = ("disturbances.wind.static_max_range", [[-2.5, 2.5], [-10.0, 10.0]])
+    results = campaign_results({"static_max": static_max}, runs=3, agents=("F1", "F3"), sampled=sampled)
+    results["relative_mean_error_pct"].loc[{"agent": "F3"}] *= 300.0  # 90-2000 %: log axis, the note
+    drawn = draw(results, figures, metrics=["rmse", "relative_mean_error_pct"])
+    for name in ("hist_rmse", "hist_relative_mean_error_pct"):
+        fig = drawn[name]
+        fig.draw_without_rendering()
+        axes = [panels(fig)[title] for title in ("Follower 1", "Follower 3")]
+        for ax in axes:
+            assert ax.get_position().width * fig.get_figwidth() >= 2.0  # the documented data width
+            assert disjoint([extent(t, fig) for t in shown_ticks(ax.xaxis)])
+        labels = [t.get_text() for t in shown_ticks(axes[0].yaxis)]
+        assert labels[0] == "0.468; 1.2; [-2.5, 2.5]" and len(labels) == 24  # the values, named above them
+        assert axes[0].get_ylabel().replace("\n", " ") == \
+            "estimator weight $\\mu$; faults 1 amplitude (model units); static max (m/s)"
+        assert disjoint([extent(ax.xaxis.label, fig) for ax in axes])
+        inside = fig.bbox
+        texts_drawn = [fig._suptitle, axes[0].yaxis.label, *shown_ticks(axes[0].yaxis),
+                       *(t for ax in axes for t in (ax.xaxis.label, ax.title, *ax.texts, *shown_ticks(ax.xaxis)))]
+        for text in texts_drawn:
+            box = extent(text, fig)
+            assert inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1, \
+                text.get_text()
+    (note,) = panels(drawn["hist_relative_mean_error_pct"])["Follower 3"].texts
+    assert note.get_text().replace("\n", " ") == "above 100 %: the fault is small in the error window"
+
+
+def test_log_ticks_are_thinned_where_their_labels_would_run_together():
+    """Ticks at 1, 2 and 5 times powers of 10 over 2.5 decades of a 2 in axis: "1002000 5001000"."""
+    from wingwatch.campaign.summary import _log_axis
+    from wingwatch.plots import new_figure, style
+
+    with style():
+        for width, values in ((2.0, np.array([90.0, 9000.0])), (2.0, np.array([3.0, 900.0])),
+                              (6.0, np.array([3.0, 900.0]))):
+            fig = new_figure((width, 2.0))
+            ax = fig.add_subplot()
+            ax.plot(values, [0, 1])
+            _log_axis(ax, "x", values)
+            fig.draw_without_rendering()
+            ticks = shown_ticks(ax.xaxis)
+            assert len(ticks) >= 3 and disjoint([extent(t, fig) for t in ticks])
+        assert [t.get_text() for t in ticks] == ["5", "10", "20", "50", "100", "200", "500", "1000"]  # wide: 1-2-5 kept
+
+
 def test_box_rows_stop_at_the_cap_and_the_title_says_how_many(figures, monkeypatch):
     import wingwatch.campaign.summary as summary
 
@@ -352,11 +412,13 @@ def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figure
 
 
 def test_relative_errors_far_above_100_percent_are_explained(figures):
+    """The note was on the distribution only, not beside follower 3's 2000 % against wind."""
     results = campaign_results({"wind": WIND}, agents=("F1", "F3"))
     results["relative_mean_error_pct"].loc[{"agent": "F3"}] *= 5000.0
-    fig = draw(results, figures, metrics=["relative_mean_error_pct"])["hist_relative_mean_error_pct"]
-    assert texts(panels(fig)["Follower 3"]) == ["above 100 %: the fault is small in the error window"]
-    assert texts(panels(fig)["Follower 1"]) == []
+    drawn = draw(results, figures, metrics=["relative_mean_error_pct"])
+    for name in ("hist_relative_mean_error_pct", "relative_mean_error_pct_vs_wind"):
+        assert texts(panels(drawn[name])["Follower 3"]) == ["above 100 %: the fault is small in the error window"]
+        assert texts(panels(drawn[name])["Follower 1"]) == []
 
 
 # --- against a parameter -------------------------------------------------------
@@ -422,6 +484,8 @@ def test_against_a_grid_axis_a_random_sweep_is_one_scatter_at_the_true_x_coloure
 
 
 def test_against_a_random_parameter_the_points_are_grouped_by_the_grid_axis_with_a_legend(figures):
+    """The draws crossed with the grid put both groups at the same x: the second group's error bars hid the
+    first's. The groups are set 2.5 % of the axis apart, as the title says."""
     results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",), sampled=random_sweep(15))
     drawn = draw(results, figures, metrics=["rmse"])
     for name in ("mu", "onset_F1"):
@@ -429,9 +493,15 @@ def test_against_a_random_parameter_the_points_are_grouped_by_the_grid_axis_with
         series = errorbars(panels(fig)["Follower 1"])
         assert legend_texts(fig) == ["damage scale = 0.25", "damage scale = 0.5"]
         assert len(series) == 2 and all(c.lines[0].get_linestyle() == "None" for c in series)  # no line
-        for container, damage in zip(series, DAMAGE[1]):
+        values = results[name].values
+        step = 0.025 * np.ptp(values)  # both axes linear
+        for container, damage, side in zip(series, DAMAGE[1], (-1, 1)):
             at = results["damage_scale"].values == damage
-            np.testing.assert_array_equal(container.lines[0].get_xdata(), results[name].values[at])
+            np.testing.assert_allclose(container.lines[0].get_xdata(), values[at] + side * step / 2, rtol=1e-12)
+            np.testing.assert_allclose(bar_ends(container)[:, 0], values[at] + side * step / 2, rtol=1e-12)
+        bars = [bar_ends(c)[:, 0] for c in series]
+        assert np.all(bars[1] - bars[0] == pytest.approx(step))  # each draw's two bars side by side, not one
+        assert "groups 2.5 % of the x axis apart" in fig._suptitle.get_text().replace("\n", " ")
         assert title_lines(fig) <= 2 and fig.get_figwidth() <= 7.0
 
 
@@ -446,6 +516,28 @@ def test_a_random_sweep_against_a_category_spreads_its_points_within_the_categor
         assert np.all(np.abs(x - np.round(x)) <= 0.3 + 1e-12) and len(np.unique(x)) == x.size  # spread, not piled up
     assert len([a for a in fig.axes if a.get_ylabel() == "estimator weight $\\mu$"]) == 1  # one colour bar
     assert legend_texts(drawn["rmse_vs_mu"]) == ["without wind", "with wind"]
+
+
+def test_one_random_parameter_is_on_an_ordinary_axis_and_its_points_without_value_are_counted(figures):
+    """Six or eight random draws were each ticked with six digits ("1.054851.288991.47483"), and the points
+    where no run succeeded were not mentioned."""
+    draws = {"mu": ("estimator.mu", [0.948638, 1.05485, 1.28899, 1.47483, 0.701234, 2.39127, 3.07928, 4.32975])}
+    results = campaign_results({}, runs=2, agents=("F1",), sampled=draws)
+    failed = [5, 6, 7]
+    results["status"][failed] = 1  # failed: no metric
+    for name in ("rmse", "relative_mean_error_pct"):
+        results[name][failed] = np.nan
+    fig = draw(results, figures, metrics=["rmse"])["rmse_vs_mu"]
+    ax = panels(fig)["Follower 1"]
+    fig.draw_without_rendering()
+    ticks = shown_ticks(ax.xaxis)
+    assert disjoint([extent(t, fig) for t in ticks]) and len(ticks) >= 3
+    assert not {t.get_text() for t in ticks} & {f"{v:g}" for v in draws["mu"][1]}  # no tick at a draw
+    assert texts(ax) == ["3 of 8 points: no value (no run succeeded)"]
+    grid = campaign_results({"estimator_mu": ("estimator.mu", [0.5, 1.2, 2.0])}, runs=2, agents=("F1",))
+    figures.clear()
+    ticked = panels(draw(grid, figures, metrics=["rmse"])["rmse_vs_estimator_mu"])["Follower 1"]
+    assert [t.get_text() for t in ticked.get_xticklabels()] == ["0.5", "1.2", "2"]  # a grid: at its values
 
 
 def test_versus_titles_take_two_lines_at_most(figures):

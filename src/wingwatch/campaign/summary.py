@@ -494,13 +494,18 @@ def _columns(n_panels: int) -> int:
     return 1 if n_panels == 1 else 2 if n_panels <= 4 else 3
 
 
-def _width(n_panels: int, label_width: float = 0.0) -> float:
-    """Figure width: a column for one panel, a page for more; wider, up to a page, when y tick labels
-    ``label_width`` in wide (of the first column's panels) would leave the data less than
+def _width(n_panels: int, label_width: float = 0.0, columns: int | None = None) -> float:
+    """Figure width: a column for one panel, a page for more (or ``columns`` of panels); wider, up to a page,
+    when y tick labels ``label_width`` in wide (of the first column's panels) would leave the data less than
     ``_MIN_PANEL_WIDTH`` (long point labels of box rows), rounded up to a quarter inch."""
-    cols = _columns(n_panels)
-    need = np.ceil(4 * (label_width + _LABEL_MARGIN + cols * _MIN_PANEL_WIDTH)) / 4 if label_width else 0.0
-    return float(min(_PAGE, max(_COLUMN if cols == 1 else _PAGE, need)))
+    cols = columns or _columns(n_panels)
+    need = np.ceil(4 * _needed_width(label_width, cols)) / 4 if label_width else 0.0
+    return float(min(_PAGE, max(_COLUMN if cols == 1 and n_panels == 1 else _PAGE, need)))
+
+
+def _needed_width(label_width: float, columns: int) -> float:
+    """Figure width (in) that gives ``columns`` panels ``_MIN_PANEL_WIDTH`` of data beside labels ``label_width`` wide."""
+    return label_width + _LABEL_MARGIN + columns * _MIN_PANEL_WIDTH
 
 
 def _text_width(texts: list[str], size: float) -> float:
@@ -512,19 +517,31 @@ def _text_width(texts: list[str], size: float) -> float:
                 for text in texts if text.strip()), default=0.0) / 72.0
 
 
+def _wrapped(text: str, width: float, size: float, separator: str = " ") -> list[str]:
+    """``text`` broken after ``separator`` into lines at most ``width`` in wide at font ``size`` (points);
+    a part wider than that keeps a line of its own."""
+    lines: list[str] = []
+    for part in text.split(separator):
+        if lines and _text_width([lines[-1] + separator + part], size) <= width:
+            lines[-1] += separator + part
+        else:
+            lines.append(part)
+    return [line + separator.rstrip() if k < len(lines) - 1 else line for k, line in enumerate(lines)]
+
+
 def _layout(n_panels: int, legend_entries: int, share_y: bool = False, panel_height: float = _PANEL_HEIGHT,
-            width: float | None = None) -> _Layout:
-    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns (or ``width``),
-    ``panel_height`` per row of panels."""
+            width: float | None = None, columns: int | None = None) -> _Layout:
+    """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns (or ``width``,
+    ``columns``), ``panel_height`` per row of panels."""
     from wingwatch.plots import new_figure
 
-    cols = _columns(n_panels)
+    cols = columns or _columns(n_panels)
     rows = -(-n_panels // cols)
     spare = rows * cols - n_panels
     legend_columns = 1 if cols == 1 or spare else 2
     legend_row = bool(legend_entries) and not spare
     legend_height = (-(-legend_entries // legend_columns) * _LEGEND_LINE + 0.1) if legend_row else 0.0
-    figure = new_figure((width or _width(n_panels), rows * panel_height + legend_height + _TITLE_HEIGHT))
+    figure = new_figure((width or _width(n_panels, columns=cols), rows * panel_height + legend_height + _TITLE_HEIGHT))
     grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[panel_height] * rows
                                + ([legend_height] if legend_row else []))
     axes = []
@@ -569,11 +586,18 @@ def _finish(layout: _Layout, title: str, caption: str) -> Figure:
                          legend_axes=layout.legend_host, columns=layout.legend_columns, mark_order=())
 
 
-def _note(ax, lines: list[str]) -> None:
-    """Remarks on a panel, in small grey type below its x label."""
+_NOTE_SIZE = 6.5  # pt
+
+
+def _note(ax, lines: list[str], width: float | None = None) -> None:
+    """Remarks on a panel, in small grey type below its x label, each wrapped to ``width`` in (default: the
+    panel's share of the figure's width less its y labels), so that it stays under its panel."""
     if lines:
+        if width is None:
+            width = ax.get_figure().get_figwidth() / ax.get_subplotspec().get_gridspec().ncols - 0.6
+        lines = [wrapped for line in lines for wrapped in _wrapped(line, width, _NOTE_SIZE)]
         ax.annotate("\n".join(lines), (0.5, 0.0), xycoords=ax.xaxis.label, xytext=(0, -2),
-                    textcoords="offset points", ha="center", va="top", fontsize=6.5, color="#555555")
+                    textcoords="offset points", ha="center", va="top", fontsize=_NOTE_SIZE, color="#555555")
 
 
 def _empty(ax, text: str, keep_y: bool = False) -> None:
@@ -623,9 +647,17 @@ def _missing_text(reasons: dict[str, list[str]], everywhere: bool) -> list[str]:
     return [f"{', '.join(points)}: no value ({reason})" for reason, points in reasons.items()]
 
 
-def _large_relative_note(name: str, samples: list[np.ndarray], scale: np.ndarray | None) -> list[str]:
-    """A remark when a relative error is mostly above 100 % at some point: the fault is small in the window."""
-    if not name.endswith("_pct") or max((np.median(s) for s in samples if s.size), default=0.0) <= 100.0:
+def _missing_count(name: str, summary: xr.Dataset, has_value) -> list[str]:
+    """Notes counting the points without a value, per reason: ``3 of 8 points: no value (no run succeeded)``."""
+    missing = _by_reason(_point_reasons(name, summary, has_value), [""] * len(has_value))
+    return [f"{len(points)} of {len(has_value)} points: no value ({reason})" for reason, points in missing.items()]
+
+
+def _large_relative_note(name: str, medians, scale: np.ndarray | None) -> list[str]:
+    """A remark when a relative error is mostly above 100 % at some point (its ``medians`` over runs, NaN
+    where none): the fault is small in the window (``scale``: the runs' max|f|, if kept)."""
+    medians = np.asarray(medians, dtype=float)
+    if not name.endswith("_pct") or not (medians[np.isfinite(medians)] > 100.0).any():
         return []
     note = "above 100 %: the fault is small in the error window"
     if scale is not None and np.isfinite(scale).any():
@@ -639,18 +671,67 @@ def _spans_decades(values: np.ndarray, decades: int = 1) -> bool:
 
 
 def _log_axis(ax, which: str, values: np.ndarray) -> None:
-    """A base-10 logarithmic axis; over two decades or less its ticks are at 1, 2 and 5 times powers of 10.
+    """A base-10 logarithmic axis; over three decades or less its ticks are at 1, 2 and 5 times powers of 10,
+    fewer where their labels would run together (:func:`_fitting_log_locator`).
 
     (matplotlib would label its minor ticks then, and their labels overlap.)
     """
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    from matplotlib.ticker import FuncFormatter, NullFormatter
 
     getattr(ax, f"set_{which}scale")("log")
     axis = getattr(ax, f"{which}axis")
     if not _spans_decades(values, decades=3):
-        axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        axis.set_major_locator(_fitting_log_locator(which, _tick_size(which)))
         axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
         axis.set_minor_formatter(NullFormatter())
+
+
+def _fitting_log_locator(which: str, size: float):
+    """Ticks of a logarithmic axis at 1, 2 and 5 times powers of 10, or at 1 and 3 times, or at powers of 10
+    (every one, every other, ...): the densest whose ``{value:g}`` labels (font ``size``, pt) stay apart along
+    the ``which`` axis as drawn, so measured at every draw, after the layout.
+
+    (Over 2.5 decades of a 2 in panel the 1-2-5 labels ran together: "1002000 5001000".)
+    """
+    from matplotlib.ticker import Locator
+
+    class FittingLogLocator(Locator):
+        _SUBS = ((1.0, 2.0, 5.0), (1.0, 3.0), (1.0,))
+
+        def __init__(self, which: str, size: float):
+            self.which, self.size = which, size  # the tick labels' font size (pt), of the style in force
+
+        def __call__(self):
+            return self.tick_values(*self.axis.get_view_interval())
+
+        def tick_values(self, vmin, vmax):
+            vmin, vmax = sorted((float(vmin), float(vmax)))
+            if not vmin > 0:
+                return np.array([])
+            decades = np.arange(np.floor(np.log10(vmin)), np.ceil(np.log10(vmax)) + 1)
+            candidates = [[s * 10.0 ** d for d in decades for s in subs] for subs in self._SUBS]
+            candidates += [[10.0 ** d for d in decades if d % stride == 0] for stride in range(2, decades.size + 1)]
+            ticks = []
+            for ticks in ([t for t in c if vmin <= t * (1 + 1e-9) and t <= vmax * (1 + 1e-9)] for c in candidates):
+                if self._apart(ticks, vmin, vmax):
+                    break
+            return np.array(ticks)
+
+        def _apart(self, ticks: list[float], vmin: float, vmax: float) -> bool:
+            """Whether the labels of ``ticks`` stay apart on the drawn axis: half their font size between
+            neighbours along x, a fifth between lines (1.2 font sizes high) along y."""
+            if len(ticks) < 2 or vmax <= vmin:
+                return True
+            box = self.axis.axes.bbox
+            length = (box.width if self.which == "x" else box.height) * 72.0 / self.axis.axes.get_figure().dpi
+            at = (np.log10(ticks) - np.log10(vmin)) / (np.log10(vmax) - np.log10(vmin)) * length  # points
+            sizes = ([72.0 * _text_width([f"{t:g}"], self.size) for t in ticks] if self.which == "x"
+                     else [1.2 * self.size] * len(ticks))
+            gap = (0.5 if self.which == "x" else 0.2) * self.size
+            return all(a1 - a0 >= (s0 + s1) / 2 + gap
+                       for a0, a1, s0, s1 in zip(at, at[1:], sizes, sizes[1:]))
+
+    return FittingLogLocator(which, size)
 
 
 def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
@@ -720,6 +801,52 @@ def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
     ax.grid(False, axis="y")
 
 
+@dataclass(frozen=True)
+class _BoxRows:
+    """The row labels of box panels, the header naming their values ("" for none), the panel columns and the
+    labels' width (in)."""
+
+    labels: list[str]
+    header: str
+    columns: int
+    label_width: float
+
+    def data_width(self, figure_width: float) -> float:
+        """Width (in) of a panel's data in a figure ``figure_width`` wide."""
+        return (figure_width - self.label_width - _LABEL_MARGIN) / self.columns
+
+
+def _box_rows(parameters: list[_Parameter], n_points: int, kept: int, n_panels: int) -> _BoxRows:
+    """Row labels that leave every panel ``_MIN_PANEL_WIDTH`` of data in a page: the point labels
+    (``static max = [-2.5, 2.5] m/s, $\\mu$ = 0.468``) where they do; else the values alone
+    (``[-2.5, 2.5]; 0.468``) under a header naming them (``static max (m/s); estimator weight $\\mu$``),
+    in one column of panels if two or three still leave less.
+
+    (Three parameters' labels, 4.5 in, left two panels 0.5-1 in of a 7 in page: the x labels ran together.)
+    """
+    size, columns = _tick_size("y"), _columns(n_panels)
+    labels = _point_labels(parameters, n_points)[:kept]
+    width = _text_width(labels, size)
+    if _needed_width(width, columns) <= _PAGE or not parameters:
+        return _BoxRows(labels, "", columns, width)
+    values = [_rounded(p.values) for p in parameters]
+    labels = ["; ".join(p.axis.tick(v[k]) for p, v in zip(parameters, values)) for k in range(kept)]
+    names = [p.axis.axis_label() for p in parameters]
+    width = max(_text_width(labels, size), _text_width(names, size))
+    if _needed_width(width, columns) > _PAGE:
+        columns = 1
+    return _BoxRows(labels, "\n".join(_wrapped("; ".join(names), width, size, separator="; ")), columns, width)
+
+
+def _row_header(ax, header: str) -> None:
+    """The names of the row labels' values, above them (right-aligned to the panel's left edge)."""
+    from matplotlib.transforms import offset_copy
+
+    ax.set_ylabel(header, rotation=0, ha="right", va="bottom", fontsize=_tick_size("y"))
+    ax.yaxis.set_label_coords(0.0, 1.0, transform=offset_copy(ax.transAxes, ax.get_figure(), x=-3.5, y=3.0,
+                                                                units="points"))
+
+
 def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[_Parameter],
                          references: dict) -> Figure:
     """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault."""
@@ -733,10 +860,17 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
     colours = _point_colours(parameters, n_points, boxes)[:kept]
     cells = _cells(var)
     shown = sum(len(references.get(_reference_key(name, selection), ())) for _, selection in cells)
+    rows = _BoxRows(labels, "", _columns(len(cells)), 0.0)
+    if boxes:
+        rows = _box_rows(parameters, n_points, kept, len(cells))
+        labels = rows.labels
     size = {"share_y": True, "panel_height": max(_PANEL_HEIGHT, kept * _BOX_ROW + _BOX_MARGIN),
-            "width": _width(len(cells), _text_width(labels, _tick_size("y")))} if boxes else {}
+            "width": _width(len(cells), rows.label_width, rows.columns), "columns": rows.columns} if boxes else {}
     layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, **size)
+    data_width = rows.data_width(layout.figure.get_figwidth()) if boxes else None
     for ax, (title, selection) in zip(layout.axes, cells):
+        if rows.header and ax.get_subplotspec().is_first_col():
+            _row_header(ax, rows.header)
         cell = var.sel(selection).transpose("point", "run").values
         samples = [row[np.isfinite(row)] for row in cell]
         reasons = _point_reasons(name, summary, [s.size > 0 for s in samples])
@@ -756,7 +890,8 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         ax.set_xlabel(metric_label(name))
         cell_scale = None if scale is None else scale.sel(selection).values
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
-              + _large_relative_note(name, samples, cell_scale))
+              + _large_relative_note(name, [np.median(s) if s.size else np.nan for s in samples], cell_scale),
+              width=data_width)
     left_out = f" (the first {kept} of {n_points} sweep points)" if kept < n_points else ""
     return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var) + left_out,
                    _caption(summary))
@@ -781,7 +916,8 @@ def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
     text is longer than :data:`MAX_TICK_CHARACTERS` are ticked by their
     place in the sweep ("value 2": the second value of the campaign file).
     A numeric axis gets a tick at each value when there are at most 8 of
-    them.
+    them and they are a grid's (:func:`_sampled`: random draws, 1.05485,
+    1.28899, ..., ticked each ran together), else matplotlib's ticks.
     """
     if parameter.categorical:
         keys = [json.dumps(v) for v in parameter.values]
@@ -795,8 +931,14 @@ def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
     values = np.asarray(parameter.values, dtype=float)
     base = _log_base(parameter)
     distinct = sorted(set(parameter.values))
-    ticks = [parameter.axis.tick(v) for v in distinct] if len(distinct) <= 8 else []
+    ticks = [parameter.axis.tick(v) for v in distinct] if len(distinct) <= 8 and not _sampled(parameter) else []
     return (np.log(values) / np.log(base) if base else values), ticks
+
+
+def _sampled(parameter: _Parameter) -> bool:
+    """A randomly drawn numeric parameter: some value has more than 4 significant digits (a draw of uniform,
+    log_uniform); a grid's values are those the campaign file writes (0.25, 1.2, 16)."""
+    return any(isinstance(v, float) and float(f"{v:.4g}") != v for v in parameter.values)
 
 
 def _log_base(parameter: _Parameter) -> int | None:
@@ -807,8 +949,10 @@ def _log_base(parameter: _Parameter) -> int | None:
     return parameter.axis.log_base or (10 if _spans_decades(values, decades=2) else None)
 
 
-def _dodged(u: np.ndarray, group: int, n_groups: int, all_u: np.ndarray, base: int | None) -> np.ndarray:
-    """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible.
+def _dodged(u: np.ndarray, group: int, n_groups: int, all_u: np.ndarray, base: int | None,
+            step: float | None = None) -> np.ndarray:
+    """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible:
+    ``step`` (axis coordinates) between neighbouring groups, by default a fraction of the closest values' spacing.
 
     Only where two points share an x: a randomly sampled parameter gives
     every point its own, and shifting them drew points visibly off their
@@ -818,8 +962,18 @@ def _dodged(u: np.ndarray, group: int, n_groups: int, all_u: np.ndarray, base: i
     if distinct.size == all_u.size:
         return base ** u if base else u
     spacing = float(np.diff(distinct).min()) if distinct.size > 1 else 1.0
-    shifted = u + (group - (n_groups - 1) / 2) * min(0.08, 0.5 / n_groups) * spacing
+    shifted = u + (group - (n_groups - 1) / 2) * (min(0.08, 0.5 / n_groups) * spacing if step is None else step)
     return base ** shifted if base else shifted
+
+
+def _scatter_step(sweep: _Sweep, parameter: _Parameter) -> float:
+    """The sideways step (a fraction of the axis span) between the groups of a grouped scatter along a numeric
+    parameter whose points share values (random draws crossed with a grid axis: each draw once per grid
+    value, the groups' error bars on top of each other); 0 where no two points share an x."""
+    if not sweep.scatter or sweep.shade is not None or parameter.categorical or len(sweep.groups) < 2 \
+            or len(set(parameter.values)) == len(parameter.values):
+        return 0.0
+    return min(0.025, 0.1 / len(sweep.groups))
 
 
 def _groups(others: list[_Parameter], n_points: int) -> dict[str, list[int]]:
@@ -876,7 +1030,7 @@ def _sweep(others: list[_Parameter], n_points: int) -> _Sweep:
 
 
 def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
-                   references: dict) -> Figure | None:
+                   references: dict, scale: xr.DataArray | None = None) -> Figure | None:
     """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values
     (or one scatter, :func:`_sweep`).
 
@@ -888,7 +1042,9 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
     sweep = _sweep(others, summary.sizes["point"])
     cells = _cells(var)
     shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
-    caption = _caption(summary, _statistic(summary, name))
+    step = _scatter_step(sweep, parameter)
+    caption = _caption(summary, _statistic(summary, name)
+                       + (f"; groups {100 * step:.2g} % of the x axis apart" if step else ""))
     title, width = _versus_title(name, parameter, var, len(cells), caption)
     layout = _layout(len(cells), (len(sweep.groups) if 1 < len(sweep.groups) <= len(_MARKERS) else 0) + shown,
                      width=width)
@@ -896,7 +1052,8 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
     for ax, (panel, selection) in zip(layout.axes, cells):
         ax.set_title(panel)
         shaded = _versus_panel(ax, summary, name, selection, parameter, sweep,
-                               references.get(_reference_key(name, selection), ())) or shaded
+                               references.get(_reference_key(name, selection), ()),
+                               None if scale is None else scale.sel(selection).values) or shaded
     if shaded is not None:
         layout.figure.colorbar(shaded, ax=layout.axes, label=sweep.shade.axis.axis_label(), aspect=30, pad=0.02)
     return _finish(layout, title, caption)
@@ -920,9 +1077,10 @@ def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels:
 
 
 def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter, sweep: _Sweep,
-                  references):
+                  references, scale: np.ndarray | None = None):
     """One agent/fault panel of a versus figure: a series per group (or the scatter), the paper's values,
-    notes. Returns the scatter coloured by ``sweep.shade`` (for the colour bar), if drawn."""
+    notes (points without a value, a relative error above 100 %: ``scale``, the runs' max|f|). Returns the
+    scatter coloured by ``sweep.shade`` (for the colour bar), if drawn."""
     cell = summary[name].sel(selection)
     mean = cell.sel(statistic="mean").values
     if not np.isfinite(mean).any():
@@ -938,15 +1096,17 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
         group = {p: g for g, points in enumerate(sweep.groups.values()) for p in points}
         shade = None if sweep.shade is None else np.asarray(sweep.shade.values, dtype=float)
         x = _strip(u, finite, lambda p: (group[p], p if shade is None else shade[p])) if parameter.categorical \
-            else base ** u if base else u
+            else base ** u if base else u.copy()
+        step = _scatter_step(sweep, parameter) * float(np.ptp(u))
         for g, (key, points) in enumerate(sweep.groups.items()):
             drawn = [p for p in points if np.isfinite(mean[p])]
+            if step:  # random draws crossed with a grid: each group set aside, else one's bars hide another's
+                x[drawn] = _dodged(u[drawn], g, len(sweep.groups), u, base, step)
             if drawn and shade is None:  # open markers: a group's points do not hide another's at the same place
                 _series(ax, cell, drawn, x[drawn], g, "none", key or None, open_markers=True)
             elif drawn:
                 shaded = _shaded(ax, cell, drawn, x[drawn], shade[drawn], sweep.norm())
-        missing = _by_reason(_point_reasons(name, summary, np.isfinite(mean)), [""] * mean.size)
-        notes = [f"{len(points)} of {mean.size} points: no value ({reason})" for reason, points in missing.items()]
+        notes = _missing_count(name, summary, np.isfinite(mean))
         empty = [key for key, points in sweep.groups.items() if key and not np.isfinite(mean[points]).any()]
         notes += [f"none at {', '.join(empty)}"] if empty else []
     else:
@@ -958,6 +1118,11 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
                 _series(ax, cell, drawn, _dodged(u[drawn], g, len(sweep.groups), u, base), g,
                         "-" if not parameter.categorical and len(drawn) > 1 else "none", key or "campaign mean")
         notes = _missing_text(_by_reason(absent, list(sweep.groups)), everywhere=False)
+        named = np.zeros(mean.size, dtype=bool)  # the points of the groups named as without any value
+        for reason, points in zip(absent, sweep.groups.values()):
+            named[points] = reason is not None
+        notes += _missing_count(name, summary, np.isfinite(mean) | named)  # the others, counted
+    notes += _large_relative_note(name, cell.sel(statistic="q50").values, scale)
     _reference_marks(ax, references, base ** u if base else u)
     _parameter_axis(ax, parameter, ticks, base)
     ax.set_ylabel(metric_label(name))
@@ -1035,7 +1200,8 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     lines along a numeric one, a series per combination of the other
     parameters' values; one scatter at the true values for a random sweep
     (or other parameters of many values), grouped by a grid parameter with
-    a legend or coloured by a random one with a colour bar; not written when
+    a legend (groups that share the draws set 2.5 % of the axis apart) or
+    coloured by a random one with a colour bar; not written when
     no panel has values at two of the parameter's values. A metric without
     any finite value gets no figure. For a paper study (one point without
     wind, one with) the paper's values are drawn too.
@@ -1062,6 +1228,7 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     out_dir.mkdir(parents=True, exist_ok=True)
     parameters = _varying_parameters(summary)
     references = _paper_references(summary)
+    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
     written = []
     with style():
         for name in metrics or metric_names(results):
@@ -1071,7 +1238,7 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
                                       out_dir, f"hist_{name}")
             for parameter in parameters:
                 others = [p for p in parameters if p is not parameter]
-                figure = _versus_figure(summary, name, parameter, others, references)
+                figure = _versus_figure(summary, name, parameter, others, references, scale)
                 if figure is not None:
                     written += save_and_clear(figure, out_dir, f"{name}_vs_{parameter.name}")
     return written
