@@ -544,3 +544,60 @@ def test_a_gain_check_without_a_certificate_names_the_starting_graphs_norm_not_a
     ok, reason = GainGuard(estimator, Topology.paper_both_way(), tolerance=0.0, certified_gamma=0.1).check(
         estimator, [complete])
     assert not ok and "above the certified gamma 0.1 (+0% allowed)" in reason
+
+
+class _Calls(Supervisor):
+    """An active supervisor that calls ``act(t, view)`` at every instant and records what the view shows."""
+
+    passive = False
+
+    def __init__(self, act=None, outputs=None) -> None:
+        self.act, self._outputs, self.seen = act, outputs, {}
+
+    def update(self, t, view):
+        self.seen[round(t, 6)] = view.fault_estimate().copy()
+        if self.act is not None:
+            self.act(t, view)
+
+    def outputs(self):
+        return {} if self._outputs is None else self._outputs
+
+
+def _supervised(supervisor, duration=3.0):
+    from wingwatch.signals import ComponentDamage, DisturbanceModel, FaultSchedule, Step
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    return Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1, {1: [(0, Step(2.0, 1.0))]}),
+                      DisturbanceModel(1, damage=ComponentDamage()), duration=duration, seed=3,
+                      supervisors=[supervisor], supervisor_period=0.5)
+
+
+def test_an_active_supervisor_sees_exactly_the_recorded_fault_estimates():
+    """The current state was a transposed view, summed in another order: 1.8e-15 off the recorded f_hat."""
+    watcher = _Calls()
+    ds = _supervised(watcher).run()
+    for t in (0.5, 1.0, 1.5, 2.0, 2.5):
+        np.testing.assert_array_equal(watcher.seen[t][0], ds.f_hat.sel(time=t).values)
+
+
+@pytest.mark.parametrize("act, message", [
+    (lambda t, view: view.depart(float("nan"), 0, 2, "x"), r"SupervisorView.depart: t must be the instant \(s\)"),
+    (lambda t, view: view.depart(t, 0, 0, "x"), r"SupervisorView.depart: the leader \(agent 0\) cannot leave"),
+    (lambda t, view: view.emit(float("nan"), 0, 1, "mine"), r"SupervisorView.emit: t must be a finite time"),
+    (lambda t, view: view.emit(t, 0, 1, 5, None), r"SupervisorView.emit: kind must be a non-empty string"),
+])
+def test_a_supervisors_bad_calls_are_refused_naming_the_method(act, message):
+    with pytest.raises(SimulationError, match=message):
+        _supervised(_Calls(act)).run()
+
+
+@pytest.mark.parametrize("outputs, message", [
+    ({"x": None}, r"_Calls.outputs names x, already in the results: give its outputs names of their own"),
+    ({"event_time": None}, r"_Calls.outputs names event_time, already in the results"),
+    ([], r"_Calls.outputs must return a dict of name -> xarray.Variable, got list"),
+])
+def test_a_supervisors_outputs_may_not_replace_the_results(outputs, message):
+    """An output named x replaced the recorded plant state without a word."""
+    with pytest.raises(SimulationError, match=message):
+        _supervised(_Calls(outputs=outputs)).run()

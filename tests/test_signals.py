@@ -7,7 +7,7 @@ import pytest
 import scipy.stats
 
 from wingwatch.errors import ScenarioError
-from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, HeldUniform,
+from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, HeldUniform,
                                Sinusoid, SteadyWind, Step, WindField, WindModel, component_rng)
 
 
@@ -331,3 +331,43 @@ def test_a_plug_in_draws_from_streams_of_its_own_names():
     assert component_id("dryden_gust") > 2 ** 32 and component_id("damage") == 1
     with pytest.raises(ScenarioError, match="a random component is named by a non-empty string, got 7"):
         component_rng(3, 2, 7)
+
+
+class _Wide(FaultSignal):
+    """A user's fault signal whose shape() gives two values per time."""
+
+    def __init__(self, onset=1.0) -> None:
+        self.onset = onset
+
+    def shape(self, t):
+        return np.ones((np.size(t), 2))
+
+    def shape_rate(self, t):
+        return np.zeros((np.size(t), 2))
+
+
+def test_a_fault_signal_of_ones_own_is_checked_naming_it():
+    """A wrong shape() was a bare numpy broadcast error, a NaN onset 'cannot convert float NaN to integer'."""
+    with pytest.raises(ScenarioError, match=r"FaultSchedule faults\[1\]\[0\] \(_Wide\): its onset must be a finite "
+                                            r"time >= 0 s, got nan"):
+        FaultSchedule(4, 1, {1: [(0, _Wide(onset=np.nan))]})
+    with pytest.raises(ScenarioError, match=r"FaultSchedule faults\[1\]\[0\] \(_Wide\): its value at 3 times failed"):
+        FaultSchedule(4, 1, {1: [(0, _Wide())]}).values(np.array([0.0, 1.0, 2.0]))
+
+
+def test_a_nan_wind_is_named_as_the_winds():
+    """It was blamed on DisturbanceModel.values, not the wind class the user wrote."""
+    from wingwatch.errors import SimulationError
+    from wingwatch.presets import paper_estimator
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    class NanGust(WindField):
+        def draw(self, seed, run_indices, n_agents):
+            return lambda t: np.where(t >= 1.0, np.nan, 0.0)[:, None, None] * np.ones((1, len(run_indices), 1))
+
+    sim = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1),
+                     DisturbanceModel(1, wind=NanGust()), duration=3.0)
+    with pytest.raises(SimulationError, match=r"is NaN from t = 1 s, as DisturbanceModel.values \(its wind, "
+                                              r"NanGust\) gives it"):
+        sim.run()

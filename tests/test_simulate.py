@@ -886,3 +886,45 @@ def test_records_larger_than_the_available_memory_are_refused_before_the_run(mon
         sim.run(3, variables=["f", "f_hat"])
     monkeypatch.setattr(psutil, "virtual_memory", lambda: memory(recorded))
     assert sim.run(3, variables=["f", "f_hat"])["f_hat"].shape == (3, 1000, 4, 1)
+
+
+class _ExtraControl(_ShapedControl):
+    """Declares an extra variable ``e`` (m) and returns ``extra(K, R, N)`` for it (None: leaves it out)."""
+
+    extra_variables = {"e": "m"}
+
+    def __init__(self, extra, listed: bool = False) -> None:
+        super().__init__(lambda K, R, N, m: (K, R, N, m))
+        self.extra, self.listed = extra, listed
+
+    def advance(self, times, dt, wind_velocity, compensation=None, record=None) -> ControlBlock:
+        block = super().advance(times, dt, wind_velocity, compensation, record)
+        values = self.extra(times.size, *self.sizes[:2])
+        u = block.u_cmd.tolist() if self.listed else block.u_cmd
+        return ControlBlock(u, u, {} if values is None else {"e": values})
+
+
+@pytest.mark.parametrize("source, message", [
+    (_ExtraControl(lambda K, R, N: None), r"_ExtraControl.advance returned no ControlBlock.extra\['e'\], which "
+                                          r"_ExtraControl.extra_variables declares"),  # recorded as zeros
+    (_ExtraControl(lambda K, R, N: np.ones((K, R, N, 1))), r"ControlBlock.extra\['e'\] of shape \(100, 1, 4, 1\); "
+                                                            r"expected \(K, R, N\) = \(100, 1, 4\)"),
+    (_ExtraControl(lambda K, R, N: np.ones((K, R, N)), listed=True), r"ControlBlock.u_cmd as a list; expected a "
+                                                                      r"numpy array"),
+])
+def test_a_control_sources_extras_and_arrays_are_checked(source, message):
+    with pytest.raises(SimulationError, match=message):
+        simple(control=source).run()
+    assert (simple(control=_ExtraControl(lambda K, R, N: np.full((K, R, N), 2.0))).run().e == 2.0).all()
+
+
+def test_variables_given_as_one_name_are_that_name():
+    """variables="f_hat" was read letter by letter: "unknown result variable(s) _, h, a, t"."""
+    ds = simple().run(variables="f_hat")
+    assert "f_hat" in ds and "x" not in ds
+
+
+def test_a_ctrl_c_during_the_last_block_leaves_the_run_complete(python_sigint):
+    """The run had simulated everything, yet was reported interrupted with complete = 0."""
+    ds = simple(duration=3.0).run(progress=pressing_ctrl_c(1.0))
+    assert "complete" not in ds.attrs and ds.time.size == 30

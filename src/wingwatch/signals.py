@@ -252,6 +252,10 @@ class FaultSchedule:
                 if not isinstance(signal, FaultSignal):
                     raise ScenarioError(f"{where}: the signal must be a FaultSignal (Step, Exponential, Sinusoid), "
                                         f"got {type(signal).__name__} {signal!r}")
+                onset = getattr(signal, "onset", None)
+                if not (is_number(onset) and onset >= 0):
+                    raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
+                                        f"got {onset!r}")
 
     def values(self, times: np.ndarray) -> np.ndarray:
         """f at ``times``: shape (K, N, q)."""
@@ -265,8 +269,17 @@ class FaultSchedule:
         """``signal.<method>(times)`` summed per agent and channel: shape (K, N, q)."""
         out = np.zeros((times.size, self.n_agents, self.n_faults))
         for agent, items in self.faults.items():
-            for channel, signal in items:
-                out[:, agent, channel] += getattr(signal, method)(times)
+            for k, (channel, signal) in enumerate(items):
+                try:
+                    values = getattr(signal, method)(times)
+                except ValueError as exc:  # numpy's broadcast of a shape() of the wrong shape against the onset mask
+                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its {method} "
+                                        f"at {times.size} times failed ({exc}); shape() must give one value per "
+                                        "time") from None
+                if np.shape(values) != times.shape:
+                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its {method} "
+                                        f"at {times.size} times has shape {np.shape(values)}, not {times.shape}")
+                out[:, agent, channel] += values
         return out
 
     def onsets(self) -> np.ndarray:

@@ -225,6 +225,9 @@ class Simulation:
         monitor, collision handling). One that acts ends a block at each of
         its instants; passive ones (``Supervisor.passive``: they only watch)
         get the states sampled at their instants after each block.
+    supervisor_period : float
+        Seconds between the supervisors' instants, a whole number of steps
+        ``dt`` (the first instant is at t = supervisor_period).
     rewire : str
         Rule for the links that replace a leaving UAV's (Topology.remove_agent).
     gain_guard : GainGuard, optional
@@ -419,7 +422,7 @@ class Simulation:
         """
         run_indices = _run_indices(runs)
         known = RESULT_VARIABLES + tuple(self.control.extra_variables)
-        keep = known if variables is None else tuple(variables)
+        keep = known if variables is None else (variables,) if isinstance(variables, str) else tuple(variables)
         unknown = [name for name in keep if name not in known]
         if unknown:
             raise ScenarioError(f"unknown result variable(s) {', '.join(map(str, unknown))}; "
@@ -697,7 +700,12 @@ class _BatchRun:
     # the loop ----------------------------------------------------------------
     def current_estimates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_hat, f_hat, residual) now, shapes (R, N, n), (R, N, q), (R, N, p)."""
-        return self.estimates(self.z.T)
+        return self.estimates(self.current_lanes())
+
+    def current_lanes(self) -> np.ndarray:
+        """The stacked states now, (lanes, nz) in C order: laid out as the recorded samples are, so that the
+        estimates computed from them are bit for bit those recorded (a transposed view sums in another order)."""
+        return np.ascontiguousarray(self.z.T)
 
     def estimates(self, z_lanes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_hat, f_hat, residual) of the stacked states ``z_lanes`` (..., lanes, nz), shapes (..., R, N, c)."""
@@ -749,13 +757,13 @@ class _BatchRun:
             with _deferred_interrupt() as interrupted:
                 for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps,
                                          None if watching_only else period):
+                    if interrupted():  # before a block: a Ctrl-C during the last one leaves the run complete
+                        raise SimulationInterrupted(PartialResults(completed, "interrupted (Ctrl-C)",
+                                                                   functools.partial(self._results, rec, completed)))
                     self._advance(block, rec, view, period, watching_only, wind_direction)
                     completed = float(block.times[-1] + block.dt)
                     if progress is not None:
                         progress(min(1.0, completed / sim.duration))
-                    if interrupted():
-                        raise SimulationInterrupted(PartialResults(completed, "interrupted (Ctrl-C)",
-                                                                   functools.partial(self._results, rec, completed)))
         except SimulationError as exc:
             if exc.partial is None:
                 exc.partial = PartialResults(completed, str(exc),
@@ -791,7 +799,7 @@ class _BatchRun:
         wind_velocity = None if wind is None or not sim.control.uses_wind else _wind_velocity(wind, wind_direction)
         recorded = block.record_slot >= 0
         control = sim.control.advance(block.times, block.dt, wind_velocity, self.compensation, record=recorded)
-        _check_control(sim.control, control, lanes + (self.m,))
+        _check_control(sim.control, control, lanes + (self.m,), int(np.count_nonzero(recorded)))
         u_est = control.u_cmd if sim.estimator_input == "commanded" else control.u_applied
         Ad, Bd = self._zoh(block.dt)
         instants = _instants_inside(block, period if watching_only else None)
@@ -856,7 +864,10 @@ class _BatchRun:
                        and not np.all(np.isfinite(signal.value(np.array([first.time]))))]
             return signals[0] if signals else type(sim.faults).__name__
         if first.input == "disturbance":
-            return f"{type(sim.disturbances).__name__}.values"
+            wind = getattr(sim.disturbances, "wind", None)
+            by_wind = wind is not None and getattr(wind, "channel", None) == first.channel
+            return f"{type(sim.disturbances).__name__}.values" + (f" (its wind, {type(wind).__name__})" if by_wind
+                                                                   else "")
         return f"{type(sim.control).__name__}.advance"
 
     def _supervise(self, block: Block, instants: np.ndarray, samples_z: np.ndarray, t_end: float, period: float,
@@ -908,14 +919,29 @@ def _check_shape(source, method: str, name: str, values, expected: tuple[int, ..
                               f"run(s), N = {agents} UAVs)")
 
 
-def _check_control(source: ControlSource, control, expected: tuple[int, int, int, int]) -> None:
-    """Refuse (SimulationError) a ControlBlock from ``source`` whose inputs are not of shape ``expected``
-    (K, R, N, m)."""
+def _check_control(source: ControlSource, control, expected: tuple[int, int, int, int], n_recorded: int) -> None:
+    """Refuse (SimulationError) a ControlBlock from ``source`` whose inputs are not arrays of shape ``expected``
+    (K, R, N, m), or that lacks an extra variable the source declares, or gives one of another shape than
+    (K, R, N) or (``n_recorded``, R, N) (the block's recorded steps only)."""
+    name = type(source).__name__
     if not isinstance(control, ControlBlock):
-        raise SimulationError(f"{type(source).__name__}.advance returned a {type(control).__name__}; "
-                              "expected a ControlBlock")
-    for name in ("u_cmd", "u_applied"):
-        _check_shape(source, "advance", f"ControlBlock.{name}", getattr(control, name), expected, "(K, R, N, m)")
+        raise SimulationError(f"{name}.advance returned a {type(control).__name__}; expected a ControlBlock")
+    for field_name in ("u_cmd", "u_applied"):
+        values = getattr(control, field_name)
+        if not isinstance(values, np.ndarray):
+            raise SimulationError(f"{name}.advance returned ControlBlock.{field_name} as a {type(values).__name__}; "
+                                  "expected a numpy array")
+        _check_shape(source, "advance", f"ControlBlock.{field_name}", values, expected, "(K, R, N, m)")
+    lanes = expected[1:3]
+    for extra in source.extra_variables:
+        values = control.extra.get(extra)
+        if values is None:
+            raise SimulationError(f"{name}.advance returned no ControlBlock.extra[{extra!r}], which "
+                                  f"{name}.extra_variables declares")
+        if np.shape(values) not in ((expected[0],) + lanes, (n_recorded,) + lanes):
+            raise SimulationError(f"{name}.advance returned ControlBlock.extra[{extra!r}] of shape "
+                                  f"{np.shape(values)}; expected (K, R, N) = {(expected[0],) + lanes} or, for the "
+                                  f"recorded steps only, {(n_recorded,) + lanes}")
 
 
 def _estimated_fault(z: np.ndarray, S: np.ndarray, n: int) -> np.ndarray:
@@ -1056,9 +1082,23 @@ def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Data
     dims = ("run", "agent") if batch.n_runs > 1 else ("agent",)
     variables["departure_time"] = xr.Variable(dims, departure, {"units": "s",
                                                               "long_name": "time the UAV left the formation (inf: never)"})
-    for outputs in extra:
-        variables.update(outputs)
+    for supervisor, outputs in zip(batch.sim.supervisors, extra):
+        variables.update(_checked_outputs(supervisor, outputs, set(ds.variables) | set(variables)))
     return ds.assign(variables)
+
+
+def _checked_outputs(supervisor, outputs, taken: set) -> dict:
+    """A supervisor's ``outputs()``: a dict of new variable names (SimulationError naming it otherwise: a name
+    already in the results would replace the recorded trajectories or the event table)."""
+    name = type(supervisor).__name__
+    if not isinstance(outputs, dict):
+        raise SimulationError(f"{name}.outputs must return a dict of name -> xarray.Variable, got "
+                              f"{type(outputs).__name__}")
+    clash = sorted(set(outputs) & taken)
+    if clash:
+        raise SimulationError(f"{name}.outputs names {', '.join(map(str, clash))}, already in the results: give "
+                              "its outputs names of their own")
+    return outputs
 
 
 class _Recorder:

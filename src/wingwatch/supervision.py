@@ -25,7 +25,7 @@ import xarray as xr
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
-from wingwatch.values import is_index
+from wingwatch.values import is_index, is_number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 if TYPE_CHECKING:
@@ -127,7 +127,12 @@ class SupervisorView:
         return np.isfinite(self._batch.departure_time)
 
     def communication_failed(self) -> np.ndarray:
-        """(R, N) bool: UAVs with a radio failure in force now."""
+        """(R, N) bool: UAVs with a radio failure in force now.
+
+        At an instant where a failure starts or ends, the block that ends there
+        is seen: the failure takes effect with the next block (as the graph of
+        :meth:`links` does).
+        """
         return self._batch.communication_failed()
 
     def links(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -155,11 +160,16 @@ class SupervisorView:
 
     def fault_estimate(self) -> np.ndarray:
         """Current f_hat (R, N, q), without the rest of :meth:`state`."""
-        return self._batch.fault_estimates(self._batch.z.T)
+        return self._batch.fault_estimates(self._batch.current_lanes())
 
     def emit(self, t: float, run: int, agent: int | None, kind: str, detail: str = "") -> None:
         """Record an event of UAV ``agent`` (its index), or of the whole formation with ``agent=None``."""
         self._check_position("emit", run, agent, formation=True)
+        if not is_number(t):
+            raise SimulationError(f"SupervisorView.emit: t must be a finite time (s), got {t!r}")
+        if not (isinstance(kind, str) and kind and isinstance(detail, str)):
+            raise SimulationError(f"SupervisorView.emit: kind must be a non-empty string and detail a string, got "
+                                  f"{kind!r} and {detail!r}")
         self._batch.emit(t, run, agent, kind, detail)
 
     def set_compensation(self, values: np.ndarray | None) -> None:
@@ -185,6 +195,11 @@ class SupervisorView:
         supervisor has acted at this instant (so that departures of several runs at one instant are checked
         together, as each run alone would check its own)."""
         self._check_position("depart", run, agent)
+        if agent == 0:
+            raise SimulationError("SupervisorView.depart: the leader (agent 0) cannot leave its own formation")
+        if not is_number(t):
+            raise SimulationError(f"SupervisorView.depart: t must be the instant (s) the supervisor was called "
+                                  f"at, a finite number; got {t!r}")
         self._batch.depart(t, run, agent, reason)
         self._batch.graph_changed = True
 
