@@ -82,4 +82,4 @@ def test_paper_control_rows_for_comparison_md():
     calm, windy = synthetic(t, np.exp(-t), 2.0 * np.exp(-t)), synthetic(t, np.exp(-t), 13.0 * np.exp(-t))
     rows = paper_control_rows(calm, windy)
     assert [r.paper for r in rows[:3]] == ["below 7 m/s^2", "above 12 m/s^2", "nearly 150 s"]
-    assert rows[0].ours == "2 (F1) m/s^2" and rows[1].ours == "13 (F1) m/s^2"
+    assert rows[0].ours == "2 m/s^2 (F1)" and rows[1].ours == "13 m/s^2 (F1)"

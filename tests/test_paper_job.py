@@ -52,7 +52,7 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
     remark = _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds", 4)
     assert remark.endswith("see the single-run row")
     assert 'one random draw, except in the rows marked "over seeds" (8 seeds of each case: runs 0..7 of ' \
-        'campaigns/paper_wind_seeds, seed 2021, whatever --seed)' in report
+        'campaigns/paper_wind_seeds with its own seed 2021, also when --seed is given)' in report
     # the same command again finishes (here: keeps) the campaign it finds; more seeds add runs; fewer are
     # refused before anything is simulated
     again = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "10", "--quiet"])

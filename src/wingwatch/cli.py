@@ -485,7 +485,8 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
               f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw"
               + (f", except in the rows marked \"over seeds\" ({seeds} seeds of each case: runs 0..{seeds - 1} of "
-                 f"campaigns/paper_wind_seeds, seed {_paper_campaign(seeds).scenario.seed}, whatever --seed)"
+                 f"campaigns/paper_wind_seeds with its own seed {_paper_campaign(seeds).scenario.seed}, also when "
+                 "--seed is given)"
                  if seeds else "")
               + "; definitions in docs/metrics.md.")
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")

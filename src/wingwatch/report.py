@@ -38,7 +38,7 @@ def _fmt(value: float, digits: int = 3) -> str:
 def _error_system_rows(errors: ErrorSystem) -> list[ComparisonRow]:
     poles = np.concatenate(list(errors.mode_poles()))
     distinct = sorted({(round(p.real, 2), round(abs(p.imag), 2)) for p in poles})
-    text = ", ".join(f"{re:g}" + (f" ± {im:g}j" if im else "") for re, im in distinct)
+    text = ", ".join(f"{re:.2f}" + (f" ± {im:.2f}j" if im else "") for re, im in distinct)
     dc = errors.dc_gain()
     return [
         ComparisonRow("Error-system poles (eq. 14, printed gains, eq. 28 graph)",

@@ -198,21 +198,25 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset) -> list:
     if "runs" in calm or "runs" in windy:
         raise ScenarioError("paper_control_rows compares single runs; select one run of each batch")
 
-    def worst(m: dict, key: str) -> str:
+    def worst(m: dict, key: str, unit: str) -> str:
         name = max(m["agents"], key=lambda a: m["agents"][a][key])
-        return f"{m['agents'][name][key]:.3g} ({name})"
+        return f"{m['agents'][name][key]:.3g} {unit} ({name})"
 
     definition = ("5 % settling time of u_cmd to its mean over the last 10 % of the record "
                   "(docs/flight.md); largest over the UAVs")
     return [
         ComparisonRow("Peak control input, no wind (Fig. 17)", PAPER_CONTROL_FIGURES["peak_no_wind"][0],
-                      f"{worst(calm, 'peak_control_mps2')} m/s^2", "max |u_cmd| over time and UAVs",
+                      worst(calm, 'peak_control_mps2', "m/s^2"), "max |u_cmd| over time and UAVs",
                       "PNG lateral acceleration; depends on the start geometry and path, which the paper does not give"),
         ComparisonRow("Peak control input, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["peak_wind"][0],
-                      f"{worst(windy, 'peak_control_mps2')} m/s^2", "max |u_cmd| over time and UAVs", ""),
+                      worst(windy, 'peak_control_mps2', "m/s^2"), "max |u_cmd| over time and UAVs",
+                      "in the leader's turn (from 200 s in the scenarios): the wind, one field for the whole "
+                      "formation, acts on the commands only as the headings turn through it; on the straight "
+                      "before, it shifts every UAV alike and u stays flat"),
         ComparisonRow("Control convergence time, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["convergence_wind"][0],
-                      f"{worst(windy, 'control_convergence_time_s')} s", definition,
-                      "inf: the input never stays in the band (sustained gusts)"),
+                      worst(windy, 'control_convergence_time_s', "s"), definition,
+                      "inf: from the turn on, the command follows the wind's direction relative to the heading "
+                      "and never stays in the band; the paper's inputs settle within about 150 s"),
         ComparisonRow("Closest approach between two UAVs (ours only)", "not reported",
                       f"{calm['closest_approach']['distance_m']:.3g} m (no wind), "
                       f"{windy['closest_approach']['distance_m']:.3g} m (wind)",
