@@ -12,6 +12,7 @@ from scipy.spatial.distance import pdist, squareform
 
 from wingwatch.errors import ScenarioError
 from wingwatch.flight import plots as fp
+from wingwatch.plots import NUMERICAL_ZERO
 from wingwatch.scenario import load_scenario
 
 #: F1's actuator locks at 6 s, F3's receiver fails 8-12 s, F2's transceiver fails for good at 15 s (it
@@ -187,8 +188,9 @@ def test_slot_error_log_panel_masks_zero_errors(flight):
     leader = bottom.get_lines()[0]
     assert (error[:, 0] == 0).sum() >= 2, "the fixture should start with the leader exactly on its path"
     values = np.asarray(leader.get_ydata(), dtype=float)
-    assert np.all(np.isnan(values[error[:, 0] == 0]))  # left out, not clamped
-    np.testing.assert_array_equal(values[error[:, 0] > 0], error[error[:, 0] > 0, 0])
+    assert np.all(np.isnan(values[error[:, 0] < NUMERICAL_ZERO]))  # left out, not clamped: zero and round-off
+    resolved = error[:, 0] >= NUMERICAL_ZERO
+    np.testing.assert_array_equal(values[resolved], error[resolved, 0])
     assert not np.any(np.isclose(values, 1e-4))
     np.testing.assert_array_equal(top.get_lines()[0].get_ydata(), error[:, 0])
     labels = [line.get_label() for line in top.get_lines()[:4]]
@@ -206,6 +208,26 @@ def test_slot_error_log_panel_masks_zero_errors(flight):
     texts = [text.get_text() for text in top.texts]
     assert "F1 fault" in texts and "F3 link loss" in texts and "F2 link loss, departure" in texts
     assert "$|e_F|$" in top.get_ylabel() and "flight_plots, seed 3" in fig.get_suptitle()
+
+
+def test_slot_error_log_panel_draws_no_round_off(flight):
+    """collision's slot errors: the leader's path error and F3's, 1e-10 to 1e-12 m, were drawn as curves, and
+    stretched the log axis from 1e-12 to 1e2, the errors squeezed into its top quarter. By the rule of the fault
+    panels, values below NUMERICAL_ZERO are not drawn, the axis starts there, and a UAV whose error is round-off
+    throughout is named as such."""
+    error = np.hypot(flight["slot_error_x"].values, flight["slot_error_y"].values)  # (time, agent)
+    assert np.any((error[:, 0] > 0) & (error[:, 0] < NUMERICAL_ZERO)), "the leader's error should reach round-off"
+    tiny = flight.copy(deep=True)
+    for name in ("slot_error_x", "slot_error_y"):  # the leader's error round-off throughout, as in collision
+        tiny[name][:, 0] = 1e-11 * np.sign(tiny[name].values[:, 0])
+    for ds, zero in ((flight, []), (tiny, ["L"])):
+        bottom = fp.plot_slot_errors(ds).get_axes()[1]
+        drawn = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in bottom.get_lines()[:4]])
+        assert np.nanmin(drawn) >= NUMERICAL_ZERO
+        assert bottom.get_ylim()[0] == pytest.approx(NUMERICAL_ZERO)
+        notes = [text.get_text() for text in bottom.texts if "round-off" in text.get_text()]
+        assert notes == ([f"L: zero to round-off (all |values| < {NUMERICAL_ZERO:.0e})"] if zero else []), notes
+    assert np.all(np.isnan(np.asarray(bottom.get_lines()[0].get_ydata(), dtype=float)))
 
 
 def test_separation_figure_against_distances_from_the_positions(flight):
@@ -309,14 +331,39 @@ def test_a_batch_run_is_drawn_with_its_own_events(flight):
         assert status[np.searchsorted(times, loss - 0.05)] == 0 and status[np.searchsorted(times, loss)] != 0
 
 
+def _with_detection(flight, time: float, agent: str = "F1") -> xr.Dataset:
+    """``flight`` with a detection of ``agent`` at ``time`` added to its event table."""
+    row = xr.Dataset({"event_time": ("event", [time]), "event_run": ("event", [0]), "event_agent": ("event", [agent]),
+                      "event_kind": ("event", ["detection"]), "event_detail": ("event", [""])})
+    events = flight[[v for v in flight.data_vars if "event" in flight[v].dims]]
+    return flight.drop_dims("event").merge(xr.concat([events, row], dim="event"))
+
+
+def test_labels_of_an_onset_and_its_detection_just_after_it_sit_by_their_own_lines(flight):
+    """comf_follower2's slot errors: F1's fault onset (10 s) and detection (10.3 s) read, left to right, "F1
+    detection", the two lines, "F1 fault": each label against the other's line. A line a fraction of a second
+    from a label's own used to count as the same line, so that "after" and "before" let the other line lie
+    between a label and its own. Here F1's onset is at 5.5 s and its detection at 5.55 s (as few pixels apart on this
+    24 s axis as 0.3 s on comf_follower2's 100 s), 2.5 s before the 8 s line of F3's link loss: as there, "F1 fault"
+    fits in the gap after the detection, "F1 detection" does not."""
+    from _mark_labels import assert_labels_beside_their_lines
+
+    ds = _with_detection(flight, 5.55)
+    ds["fault_onset"] = ds["fault_onset"].where(ds["agent"] != "F1", 5.5)
+    fig = fp.plot_slot_errors(ds)
+    top = fig.get_axes()[0]
+    assert assert_labels_beside_their_lines(top) >= 3
+    texts = {text.get_text(): text for text in top.texts}
+    assert texts["F1 fault"].xy[0] == 5.5 and texts["F1 fault"].get_ha() == "right"  # the detection's line after it
+    (detection,) = [text for text in top.texts if text.xy[0] == pytest.approx(5.55)]  # no room on either side
+    assert detection.get_text() == "①" and detection.get_ha() == "center"
+    assert "① F1 detection (5.55 s)" in [text.get_text() for text in fig.legends[0].get_texts()]
+
+
 def test_a_detection_is_drawn_as_in_the_paper_figures(flight):
     from wingwatch.plots import MARK_STYLE
 
-    row = xr.Dataset({"event_time": ("event", [7.0]), "event_run": ("event", [0]), "event_agent": ("event", ["F1"]),
-                      "event_kind": ("event", ["detection"]), "event_detail": ("event", [""])})
-    events = flight[[v for v in flight.data_vars if "event" in flight[v].dims]]
-    ds = flight.drop_dims("event").merge(xr.concat([events, row], dim="event"))
-    top = fp.plot_slot_errors(ds).get_axes()[0]
+    top = fp.plot_slot_errors(_with_detection(flight, 7.0)).get_axes()[0]
     (line,) = [line for line in top.get_lines() if line.get_label() == "detection"]
     assert float(line.get_xdata()[0]) == 7.0
     assert (line.get_color(), line.get_linestyle()) == (MARK_STYLE["detection"]["color"], "-.")

@@ -531,11 +531,20 @@ def test_detection_and_fault_onset_look_different(monitored):
 
 
 def test_event_labels_close_in_time_are_staggered(no_wind):
+    """Two labels between their lines, the first after its line at 2 s, the second before its line at 19 s (the
+    leader's onset at 20 s leaves no room after it), overlap: the second goes down a row. (Lines 0.05 s apart
+    used to be labelled side by side, each label after its own line, the first across the second's line; now one
+    label could not lie on either side of its line without the other line between them, see
+    test_an_event_label_sits_after_its_line_else_before_it_else_is_numbered_with_a_key.)"""
+    from _mark_labels import assert_labels_beside_their_lines
+
     ds = no_wind.copy()
-    ds.attrs["events"] = [(12.0, "link F1-F2 lost"), (12.05, "link F1-F2 restored"), (25.0, "gust")]
+    ds.attrs["events"] = [(2.0, "link F1-F2 lost"), (19.0, "link F1-F2 restored"), (25.0, "gust")]
     fig = plots.plot_faults(ds, "f")
     labels = fig.get_axes()[0].texts
     assert [t.get_text() for t in labels] == ["link F1-F2 lost", "link F1-F2 restored", "gust"]
+    assert [t.get_ha() for t in labels] == ["left", "right", "left"]
+    assert assert_labels_beside_their_lines(fig.get_axes()[0]) == 3
     assert all(not _labels(ax) for ax in fig.get_axes()[1:])  # formation events: the first panel only
     fig.canvas.draw()
     boxes = [t.get_window_extent() for t in labels]
@@ -555,11 +564,13 @@ def test_an_event_label_sits_after_its_line_else_before_it_else_is_numbered_with
     100 s line of "F3 link loss", as if it belonged to the gap between the two. One rule now places every event
     label: after its line; before it where it would run past the axes or across another mark line; else
     numbered at its line, the number's key in the legend."""
+    from _mark_labels import assert_labels_beside_their_lines
+
     ds = no_wind.copy()
     ds.attrs["events"] = [(5.0, "gust"), (20.0, "link F3 lost"), (25.0, "link F3 restored")]
     fig = plots.plot_faults(ds, "f")
     ax = fig.get_axes()[0]  # the leader's: its fault onset is at 20 s too
-    fig.canvas.draw()
+    assert assert_labels_beside_their_lines(ax) == 2
     texts = {text.get_text(): text for text in ax.texts}
     assert set(texts) == {"gust", "link F3 lost", "①"}
     assert texts["gust"].xy[0] == 5.0 and texts["gust"].get_ha() == "left"  # room after its line
@@ -734,6 +745,25 @@ def test_disturbance_comparison_defines_the_peak_ratio_and_marks_no_onsets(no_wi
     assert all(_vertical_lines(ax) == [] for ax in fig.get_axes())
     assert plots.PEAK_RATIO_DEFINITION in _legend_labels(fig)
     assert "max|d| with wind / max|d| without wind" in plots.PEAK_RATIO_DEFINITION
+
+
+def test_a_dense_injected_fault_is_drawn_thin_over_its_translucent_estimate(no_wind):
+    """Figs. 14-15 over 400 s: the leader's 0.5 cos t (about 64 periods) was drawn as the thick black reference
+    line over its estimate, a solid black band between -0.5 and 0.5 hiding f_hat. A dense fault is now drawn as
+    every dense reference: thin, over a translucent estimate. Here a fault as dense over the 30 s of the fixture."""
+    dense = no_wind.copy(deep=True)
+    dense["f"][:, 0, 0] = 0.5 * np.cos(12.0 * dense["time"].values)  # L: 1.2 rad per record, > 100 reversals
+    axes = plots.plot_faults(dense, "f").get_axes()
+    fault, estimate = _lines(axes[0], "fault $f$"), _lines(axes[0], r"estimate $\hat{f}$")
+    assert fault.get_linewidth() < estimate.get_linewidth() and fault.get_zorder() > estimate.get_zorder()
+    assert (fault.get_linewidth(), fault.get_zorder()) == (plots.DENSE_REFERENCE["linewidth"],
+                                                           plots.DENSE_REFERENCE["zorder"])
+    assert estimate.get_alpha() < 1
+    for ax in axes[1:]:  # F1's step, F3's exponential and F2's zero, and the zoom's sinusoid: the thick line
+        assert _lines(ax, "fault $f$").get_linewidth() == plots.ROLE["reference"]["linewidth"]
+        assert _lines(ax, r"estimate $\hat{f}$").get_alpha() is None
+    zoom = plots.plot_faults(no_wind, "f", window=(0.0, 30.0)).get_axes()[0]
+    assert _lines(zoom, "fault $f$").get_linewidth() == plots.ROLE["reference"]["linewidth"]
 
 
 def test_fault_error_comparison_names_the_case_of_each_event(monitored):

@@ -62,7 +62,9 @@ at the top) on that UAV's panel, and the other events of
 to all its runs, and its title says which runs have others. Each event is
 labelled once, on its UAV's panel (a formation event on the first panel),
 by one rule (:func:`_label_marks`): just after its line, else just before
-it where it would run past the axes or across another mark line, else as
+it where it would run past the axes, or where another mark's line (even
+one a fraction of a second away) would lie between the label and its
+line or nearer to the label than its own, else as
 a number at its line whose key ("① F3 link restored (140 s)") ends the
 legend; labels that would overlap are moved down a row. On the health
 timeline, a UAV's own marks (onset, detection) lie over its row's bar
@@ -121,7 +123,7 @@ __all__ = [
     "shown_agents", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label", "new_figure",
-    "finish_figure", "save_and_clear", "mark_times",
+    "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off", "NUMERICAL_ZERO",
 ]
 
 RunSelection = int | Literal["band"]
@@ -1023,11 +1025,33 @@ def _floor_spans(axes: Sequence[Axes]) -> None:
             half = 0.5 * largest if largest >= NUMERICAL_ZERO else 1.0
             group[0].set_ylim(-half, half)
             for ax in group:
-                ax.text(0.01, 0.03, f"zero to round-off (all |values| < {NUMERICAL_ZERO:.0e})",
-                        transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
+                note_round_off(ax)
         elif high - low < MIN_RELATIVE_SPAN * largest:
             centre = 0.5 * (low + high)
             group[0].set_ylim(centre - 0.5 * MIN_RELATIVE_SPAN * largest, centre + 0.5 * MIN_RELATIVE_SPAN * largest)
+
+
+def without_round_off(values: np.ndarray, floor: float = NUMERICAL_ZERO) -> np.ndarray:
+    """``values`` with those of magnitude below ``floor`` (round-off, default :data:`NUMERICAL_ZERO`) as NaN.
+
+    The rule of the fault panels for a line of its own, on a logarithmic
+    axis (the flight slot errors): round-off is not drawn as a signal.
+
+    Examples
+    --------
+    >>> without_round_off(np.array([2.0, 3e-10, 0.0, -1e-3]))
+    array([ 2.e+00,     nan,     nan, -1.e-03])
+    """
+    values = np.asarray(values, dtype=float)
+    return np.where(np.abs(values) < floor, np.nan, values)
+
+
+def note_round_off(ax: Axes, who: Sequence[str] = (), floor: float = NUMERICAL_ZERO) -> None:
+    """Say at the bottom left of ``ax`` that its values (those of the lines ``who``, say "L") below ``floor`` are
+    zero to round-off, and so not drawn as a signal (:func:`_floor_spans`, :func:`without_round_off`)."""
+    prefix = f"{', '.join(who)}: " if who else ""
+    ax.text(0.01, 0.03, f"{prefix}zero to round-off (all |values| < {floor:.0e})",
+            transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
 
 
 def _data_range(axes: Sequence[Axes]) -> tuple[float, float]:
@@ -1147,9 +1171,12 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
 
     The rule, the same in every figure: a label is written beside its
     mark, starting just after the line (left-aligned; after the detection
-    triangle); where it would run past the right edge of the axes or across
-    another marked line, it ends just before its line (right-aligned)
-    instead; where that fails too, the line gets a number at its top and
+    triangle); where it would run past the right edge of the axes, or
+    where another mark's line (of another instant, however close: an onset
+    and its detection 0.3 s later) would lie between the label and its own
+    line, under the label, or nearer to its far end than its own line is
+    to its near end (:func:`_label_side`), it ends just before its line
+    (right-aligned) instead; where that fails too, the line gets a number at its top and
     the label goes, numbered, into the figure's legend. Labels go at the
     top of the axes, staggered down a row where they would overlap, or,
     for a mark on one row of a timeline, in the gap above that row, beside
@@ -1188,9 +1215,8 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
         gap = (reach + _LABEL_GAP + _LABEL_PAD * _EVENT_FONT_SIZE) * pixels  # line centre to text
         size = _EVENT_FONT_SIZE
         width = _text_width(ax, text, renderer) / box.width
-        crossing = [(t - x0) / (x1 - x0) for t, row in lines if row is None or row == lane]
-        crossing = [p for p in crossing if abs(p - x) > (reach + _LABEL_GAP) * pixels]  # not another at x
-        side = _label_side(x, width, gap, crossing)
+        others = [(t - x0) / (x1 - x0) for t, row in lines if (row is None or row == lane) and t != time]
+        side = _label_side(x, width, gap, others)
         if side is None:  # numbered, the number's key in the legend
             number = 1 + sum(line.get_gid() == EVENT_KEY for other in ax.get_figure().axes for line in other.lines)
             tag = chr(0x2460 + number - 1) if number <= 10 else f"({number})"  # circled digits: DejaVu Sans
@@ -1221,7 +1247,12 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
 
 def _label_side(x: float, width: float, gap: float, lines: Sequence[float]) -> int | None:
     """Where a label of ``width`` goes for its line at ``x`` (axes fractions): 1 after the line, -1 before it,
-    None when neither fits inside the axes without crossing one of the other ``lines``.
+    None when neither fits inside the axes with its own line the nearest.
+
+    A side fits when no other of ``lines`` (those of other instants; one
+    just beside ``x`` counts) lies between the line and the label, under
+    it, or within ``gap`` (the label's distance from its own line) of its
+    far end: the label never reads as another line's.
 
     Examples
     --------
@@ -1229,10 +1260,13 @@ def _label_side(x: float, width: float, gap: float, lines: Sequence[float]) -> i
     [1, -1, 1]
     >>> _label_side(0.8, 0.3, 0.01, [0.6]), _label_side(0.5, 0.3, 0.01, [0.1, 0.7]), _label_side(0.5, 0.95, 0.01, [])
     (None, -1, None)
+    >>> [_label_side(x, 0.05, 0.01, [line]) for x, line in ((0.1, 0.103), (0.103, 0.1), (0.1, 0.165))]
+    [-1, 1, -1]
     """
     for side, start in ((1, x + gap), (-1, x - gap - width)):
         end = start + width
-        if start >= 0.0 and end <= 1.0 and not any(start < line < end for line in lines):
+        near, far = (x, end + gap) if side == 1 else (start - gap, x)
+        if start >= 0.0 and end <= 1.0 and not any(near < line < far for line in lines):
             return side
     return None
 
@@ -1595,7 +1629,12 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     equivalent fault f + F^+ B (u - u_cmd) (:func:`equivalent_fault`): the
     reference f_hat should be compared with. A panel title gives the value
     of the injected fault at its onset (small ones, such as follower 3's
-    -2 exp(-0.2 t) at 20 s, are hard to see at full scale).
+    -2 exp(-0.2 t) at 20 s, are hard to see at full scale). A dense fault
+    (more than :data:`DENSE_REVERSALS` reversals: the leader's 0.5 cos t
+    over 400 s) is drawn as a thin line over its translucent estimate, as
+    a dense reference is everywhere; a smooth one (a step, or the sinusoid
+    of a window of seconds) stays the thick black reference line, over its
+    estimate.
 
     Parameters
     ----------
@@ -1628,11 +1667,12 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
-            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$")
+            fault_kw, estimate_kw = _overlay(fault)  # a dense fault (0.5 cos t over 400 s): thin, over f_hat
+            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", **fault_kw)
             shifted = equivalent is not None and not np.array_equal(equivalent.sel(agent=agent).values, fault.values)
-            estimate_kw = {}
             if shifted:
-                reference_kw, estimate_kw = _overlay(equivalent.sel(agent=agent))
+                reference_kw, equivalent_kw = _overlay(equivalent.sel(agent=agent))
+                estimate_kw = estimate_kw or equivalent_kw
                 _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
             _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",

@@ -60,8 +60,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots import (OKABE_ITO, TIME_LABEL, FigureJob, event_table, finish_figure, mark_times, new_figure,
-                             one_run, scenario_section, shown_agents, style, write_figures)
+from wingwatch.plots import (NUMERICAL_ZERO, OKABE_ITO, TIME_LABEL, FigureJob, event_table, finish_figure, mark_times,
+                             new_figure, note_round_off, one_run, scenario_section, shown_agents, style,
+                             without_round_off, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
@@ -479,12 +480,15 @@ def _distance_text(metres: float) -> str:
 def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, tolerance: float | None = None) -> Figure:
     """Slot error abs(e_F) (m) of every UAV against time, on a linear and a logarithmic scale.
 
-    The leader's is its error from its path's reference point. Zero errors
-    are left out of the logarithmic panel (not clamped), and so are the NaN
-    errors of a UAV that has left; the panel starts at 10 times the
-    round-off of the largest position when errors go below it (smaller ones
-    are not resolved). Fault onsets are dashed, the other events (link loss
-    and restoration, departures, detections) dotted.
+    The leader's is its error from its path's reference point. Round-off
+    is not drawn as a signal, by the rule of the fault panels: errors below
+    the floor of :func:`_log_floor` (:data:`wingwatch.plots.NUMERICAL_ZERO`
+    = 1e-9 m, or 10 times the round-off of the largest position if more),
+    zero ones among them, are left out of the logarithmic panel (not
+    clamped), which then starts at the floor and names the UAVs whose error
+    is round-off throughout ("L: zero to round-off"); so are the NaN errors
+    of a UAV that has left. Fault onsets are dashed, the other events (link
+    loss and restoration, departures, detections) dotted.
 
     Parameters
     ----------
@@ -508,12 +512,17 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     with style():
         fig = new_figure((7.0, 5.4))
         top, bottom = fig.subplots(2, 1, sharex=True)
+        floor = _log_floor(ds)
         for rank, j in enumerate(shown):
             line = _marked_style(j, rank, len(shown), times.size)
             top.plot(times, error[:, j], label=_label(names[j], onsets[j], "path error" if j == 0 else ""), **line)
-            bottom.plot(times, np.where(error[:, j] > 0, error[:, j], np.nan), **line)
+            bottom.plot(times, without_round_off(error[:, j], floor), **line)
         bottom.set_yscale("log")
-        bottom.set_ylim(bottom=_log_floor(ds, error))
+        if np.any(error[:, shown] < floor):  # some left out: the axis ends at the floor, not at the last drawn value
+            bottom.set_ylim(bottom=floor)
+        zero = [names[j] for j in shown if not np.any(error[:, j] >= floor)]
+        if zero:
+            note_round_off(bottom, zero, floor)
         for ax in (top, bottom):
             if tolerance is not None:
                 ax.axhline(tolerance, color=NEUTRAL, linewidth=0.8, linestyle="-.", label=f"{tolerance:g} m")
@@ -524,16 +533,11 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
         return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", caption)
 
 
-def _log_floor(ds: xr.Dataset, error: np.ndarray) -> float | None:
-    """Lower limit of a logarithmic error panel: 10 x the round-off of the largest position, if errors go below.
-
-    An error of a position of 4 km is not resolved below about 1e-12 m, so
-    smaller values are noise; None (autoscale) when no error is that small.
-    """
+def _log_floor(ds: xr.Dataset) -> float:
+    """Smallest error a logarithmic error panel draws (m): NUMERICAL_ZERO, or 10 x the round-off of the largest
+    position if more (an error of a position of 4 km is not resolved below about 1e-12 m; of 1e8 m, 2e-7 m)."""
     positions = np.abs(np.concatenate([_series(ds, "pos_x").ravel(), _series(ds, "pos_y").ravel()]))
-    floor = 10.0 * np.finfo(float).eps * max(float(np.nanmax(positions)), 1.0)
-    positive = error[error > 0]
-    return floor if positive.size and positive.min() < floor else None
+    return max(NUMERICAL_ZERO, 10.0 * np.finfo(float).eps * max(float(np.nanmax(positions)), 1.0))
 
 
 def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collision=None) -> Figure:
