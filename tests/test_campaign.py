@@ -2022,3 +2022,16 @@ def test_random_draws_that_repeat_a_point_are_warned_of():
     with warnings.catch_warnings():
         warnings.simplefilter("error", RepeatedDrawWarning)
         plan_campaign(parse_campaign({**data, "sweep": [{"path": "faults[1].onset", "uniform": [10, 11]}]}))
+
+
+def test_resuming_a_finished_campaign_runs_nothing_and_starts_no_cluster(campaign_dir, tmp_path, monkeypatch):
+    """It printed "0 runs in 0 batches of up to 0 on 2 worker(s)" after starting a cluster for nothing."""
+    from wingwatch.campaign import execute
+
+    every = tuple((point, list(range(5))) for point in range(4))  # small.toml: 4 points of 5 runs
+    _stored_campaign(campaign_dir, tmp_path / "c", batches=every)
+    monkeypatch.setattr(execute, "connect", lambda *args, **kwargs: pytest.fail("a cluster was started"))
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "c"),
+                                 "--resume"])
+    assert result.exit_code == 0, result.output
+    assert "nothing to run: all 20 runs already have results in" in " ".join(result.output.split())

@@ -89,7 +89,11 @@ def run_command(
         except ResultsWriteError as exc:
             raise ResultsWriteError(f"{exc}; once there is room, {_finish_with(file, out)}", exc.path) from None
     _print_batch_warnings(report, show_once)
-    if not quiet:
+    if not quiet and report.runs_done == 0 and report.runs_skipped == report.runs_total:
+        failed = f" ({report.runs_failed_before} of them failed)" if report.runs_failed_before else ""
+        console.print(f"nothing to run: all {report.runs_total} runs already have results in {out}{failed}; "
+                      f"statistics: wingwatch campaign summarize {out}", markup=False)
+    elif not quiet:
         batches = f"{report.batches} batch{'' if report.batches == 1 else 'es'}"
         failed_in_all = report.runs_failed + report.runs_failed_before
         failed = (f"{report.runs_failed} failed" if failed_in_all == report.runs_failed else

@@ -226,6 +226,10 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
     pending = _pending_points(plan, done)
+    if not pending:  # a resume of a finished campaign: nothing to run, no cluster to start
+        return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, 0, 0, 0, 0, 0, 0.0, 0.0,
+                              warnings=distinct_warnings(earlier), earlier_batches=len(earlier),
+                              runs_failed_before=store.failed_before)
     check_points(plan, pending)
     warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels: the
     if batch_function is run_batch and pending:  # metrics' (check_points has just simulated the points here)
