@@ -601,3 +601,21 @@ def test_a_supervisors_outputs_may_not_replace_the_results(outputs, message):
     """An output named x replaced the recorded plant state without a word."""
     with pytest.raises(SimulationError, match=message):
         _supervised(_Calls(outputs=outputs)).run()
+
+
+def test_a_simulation_copied_with_another_graph_gets_a_guard_for_that_graph():
+    """dataclasses.replace(sim, topology=...) kept the guard of the first graph, whose reference norm it cached."""
+    import dataclasses
+
+    from wingwatch.supervision import GainGuard
+    from wingwatch.topology import Topology
+
+    base = _supervised(_Calls())
+    base = dataclasses.replace(base, gain_guard=GainGuard(base.estimator, base.topology, "continue", 0.05))
+    assert base.gain_guard.guards(base.estimator, base.topology)
+    star = Topology.family("star", 4)
+    copy = dataclasses.replace(base, topology=star)
+    guard = copy.gain_guard
+    assert guard is not base.gain_guard and guard.guards(copy.estimator, star)
+    assert (guard.policy, guard.tolerance) == ("continue", 0.05) and base.gain_guard.guards(base.estimator,
+                                                                                            base.topology)

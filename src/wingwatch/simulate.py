@@ -300,6 +300,8 @@ class Simulation:
                                 f"{seconds(self.dt)}")
         if self.gain_guard is None:
             self.gain_guard = GainGuard(self.estimator, self.topology)
+        elif not self.gain_guard.guards(self.estimator, self.topology):  # a copy with another graph or estimator
+            self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
 
     # ------------------------------------------------------------------
     def event_times(self) -> list[float]:

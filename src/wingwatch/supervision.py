@@ -311,8 +311,20 @@ class GainGuard:
         self.policy, self.tolerance, self.redesign = policy, tolerance, redesign
         self.certificate = certificate
         self._estimator, self._nominal = estimator, nominal
-        self._reference = None if certified_gamma is None else float(certified_gamma)
+        self._certified_gamma = None if certified_gamma is None else float(certified_gamma)
+        self._reference = self._certified_gamma
         self._reference_text = "the certified gamma" if certified_gamma is not None else "the starting graph's norm"
+
+    def guards(self, estimator: IntermediateEstimator, nominal: Topology) -> bool:
+        """Whether this guard was made for ``estimator`` starting on ``nominal`` (its reference norm is theirs)."""
+        return estimator is self._estimator and nominal is self._nominal
+
+    def for_start(self, estimator: IntermediateEstimator, nominal: Topology) -> "GainGuard":
+        """The same guard (policy, tolerance, redesign, certificate, certified gamma) for another start: an
+        estimator or a starting graph the simulation was given in its place (``dataclasses.replace``), whose
+        uncertified reference norm is then its own, not this one's."""
+        return GainGuard(estimator, nominal, self.policy, self.tolerance, self._certified_gamma, self.redesign,
+                         self.certificate)
 
     @property
     def reference(self) -> float:
