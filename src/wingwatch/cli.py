@@ -452,8 +452,9 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     from wingwatch.scenario import load_scenario
 
     _check_writable(out / "comparison.md")
-    if seeds:
-        _check_paper_campaign(out / "campaign", seeds)
+    campaign = _paper_campaign(seeds) if seeds else None  # read once: checked now, run after the cases
+    if campaign is not None:
+        _check_paper_campaign(out / "campaign", campaign)
     datasets = {}
     scenarios = {}
     for case in ("no_wind", "wind"):
@@ -479,13 +480,13 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
     rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows)
     rows += _designed_gain_rows(scenarios)
-    if seeds:
-        rows += _paper_seed_rows(out / "campaign", seeds, quiet, show_once)
+    if campaign is not None:
+        rows += _paper_seed_rows(out / "campaign", campaign, quiet, show_once)
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
               f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw"
               + (f", except in the rows marked \"over seeds\" ({seeds} seeds of each case: runs 0..{seeds - 1} of "
-                 f"campaigns/paper_wind_seeds with its own seed {_paper_campaign(seeds).scenario.seed}, also when "
+                 f"campaigns/paper_wind_seeds with its own seed {campaign.scenario.seed}, also when "
                  "--seed is given)"
                  if seeds else "")
               + "; definitions in docs/metrics.md.")
@@ -532,8 +533,9 @@ def _paper_campaign(seeds: int):
     return parse_campaign(data, source_text=text, source_dir=path.parent)
 
 
-def _check_paper_campaign(out: Path, seeds: int) -> None:
-    """Refuse, before anything is simulated, a paper campaign that cannot go on in ``out`` (ScenarioError).
+def _check_paper_campaign(out: Path, campaign) -> None:
+    """Refuse, before anything is simulated, the paper campaign (:func:`_paper_campaign`) if it cannot go on in
+    ``out`` (ScenarioError).
 
     ``run paper`` finishes the campaign it finds there (it resumes it): the
     same command again, after an interruption or with more ``--seeds``,
@@ -542,9 +544,10 @@ def _check_paper_campaign(out: Path, seeds: int) -> None:
     from wingwatch.campaign.plan import plan_campaign
     from wingwatch.campaign.store import CampaignStore
 
+    seeds = campaign.config.runs
     store = CampaignStore(out)
     try:
-        store.check(plan_campaign(_paper_campaign(seeds)), resume=True)
+        store.check(plan_campaign(campaign), resume=True)
     except ScenarioError:
         stored = len(store.manifest().get("runs", [])) if store.manifest_path.exists() else 0
         if stored <= seeds:
@@ -554,18 +557,17 @@ def _check_paper_campaign(out: Path, seeds: int) -> None:
                             "another --out") from None
 
 
-def _paper_seed_rows(out: Path, seeds: int, quiet: bool, show_once: Callable[..., None]):
-    """Run (or finish: runs already in ``out`` are kept) campaigns/paper_wind_seeds with ``seeds`` runs per case;
-    its comparison rows.
+def _paper_seed_rows(out: Path, campaign, quiet: bool, show_once: Callable[..., None]):
+    """Run (or finish: runs already in ``out`` are kept) the paper campaign (:func:`_paper_campaign`); its
+    comparison rows.
 
     The warnings its batches recorded are shown with ``show_once`` after the progress bar.
     """
     from wingwatch.campaign import load_campaign_results, run_campaign
     from wingwatch.campaign.summary import paper_campaign_rows, summarize
 
-    campaign = _paper_campaign(seeds)
     try:
-        with _progress(f"paper_wind_seeds ({2 * seeds} runs)", quiet) as callback:  # stopped before the lines below
+        with _progress(f"paper_wind_seeds ({2 * campaign.config.runs} runs)", quiet) as callback:  # stopped before the lines below
             report = run_campaign(campaign, out, resume=True, progress=None if callback is None else
                                   (lambda done, total, failed: callback(done / total)))
     except KeyboardInterrupt:
