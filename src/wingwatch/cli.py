@@ -567,7 +567,8 @@ def _paper_seed_rows(out: Path, campaign, quiet: bool, show_once: Callable[..., 
     from wingwatch.campaign.summary import paper_campaign_rows, summarize
 
     try:
-        with _progress(f"paper_wind_seeds ({2 * campaign.config.runs} runs)", quiet) as callback:  # stopped before the lines below
+        # the progress display stops before the lines below
+        with _progress(f"paper_wind_seeds ({2 * campaign.config.runs} runs)", quiet) as callback:
             report = run_campaign(campaign, out, resume=True, progress=None if callback is None else
                                   (lambda done, total, failed: callback(done / total)))
     except KeyboardInterrupt:
