@@ -198,7 +198,6 @@ def compare_designs(designs: dict, target, pinned: bool = False) -> DesignCompar
         if not isinstance(est, IntermediateEstimator):
             raise DesignError(f"design {name!r} is not an IntermediateEstimator or a design result")
         check = verify_gains(est, target, pinned=pinned)
-        system = ErrorSystem(est, eigenvalues=check.eigenvalues)
         r = est.model.n_disturbances
         dc = max(float(np.linalg.norm((-est.Cf @ np.linalg.solve(est.mode_matrix(lam), est.E1))[:, :r], 2))
                  for lam in check.eigenvalues) if check.hurwitz else float("inf")
@@ -207,7 +206,7 @@ def compare_designs(designs: dict, target, pinned: bool = False) -> DesignCompar
         summaries.append(DesignSummary(
             name=name, poles={complex(l): p for l, p in zip(check.eigenvalues, check.poles)},
             spectral_abscissa=check.spectral_abscissa, fastest_pole=float(np.abs(check.poles).max()),
-            hinf_norm=_formation_norm(system, check) if check.hurwitz else float("inf"), dc_gain_disturbance=dc,
+            hinf_norm=_formation_norm(check) if check.hurwitz else float("inf"), dc_gain_disturbance=dc,
             step=step, gain_norm=float(np.linalg.norm(np.block([[g.K1, g.K2], [g.K3, g.K4]]), 2)),
             warnings=tuple(check.warnings)))
     where = "the given Laplacian eigenvalues" if not isinstance(target, Topology) else \
@@ -215,7 +214,6 @@ def compare_designs(designs: dict, target, pinned: bool = False) -> DesignCompar
     return DesignComparison(tuple(summaries), where)
 
 
-def _formation_norm(system: ErrorSystem, check) -> float:
-    """The stacked system's norm where ``check`` (a Verification) holds it, else the largest per-mode norm."""
-    per_mode = system.hinf_norm()
-    return per_mode if check.global_hinf_norm is None else max(per_mode, check.global_hinf_norm)
+def _formation_norm(check) -> float:
+    """The stacked system's norm where ``check`` (a Verification) holds it, else its largest per-mode norm."""
+    return check.hinf_norm if check.global_hinf_norm is None else max(check.hinf_norm, check.global_hinf_norm)
