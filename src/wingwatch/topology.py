@@ -409,11 +409,12 @@ class Topology:
         former_new = [new_index[k] for k in former if k != agent]
         reduced = Topology(gamma, self.directed, self.pinning[keep],
                            [self.labels[k] for k in keep])
-        groups = _orphan_groups(reduced)
+        lost = reduced.unreachable_from_leader()
+        groups = _orphan_groups(reduced, lost)
         if callable(rewire):
             added = [tuple(e) for e in rewire(reduced, groups, former_new)]
         elif rewire in get_args(RewireRule):
-            added = _rule_links(reduced, groups, former_new, rewire)
+            added = _rule_links(groups, set(lost), former_new, rewire)
         else:
             raise TopologyError(f"unknown rewire rule {rewire!r}; use lowest_follower, leader or none")
         if added:
@@ -437,18 +438,17 @@ def _check_removable(agent: int, n_agents: int) -> None:
         raise TopologyError(f"{followers}: there is no agent {agent} (the {n_agents} agents are 0..{n_agents - 1})")
 
 
-def _rule_links(reduced: Topology, groups: list[set[int]], former: list[int],
+def _rule_links(groups: list[set[int]], lost: set[int], former: list[int],
                 rule: RewireRule) -> list[tuple[int, int]]:
     """The links a named rewire rule adds: one per orphan group, from its member to the rule's target.
 
-    ``former`` are the removed agent's neighbours in the re-indexed
+    ``lost``: the agents the leader no longer reaches; ``former`` are the removed agent's neighbours in the re-indexed
     numbering; the group's member is its lowest-index one among them (its
     lowest-index one if none is), and the target, for ``lowest_follower``,
     the lowest-index of them that the leader still reaches, else the leader.
     """
     if rule == "none":
         return []
-    lost = set(reduced.unreachable_from_leader())
     followers = [k for k in former if k != 0 and k not in lost]
     target = followers[0] if (rule == "lowest_follower" and followers) else 0
     return [(([k for k in former if k in group] or sorted(group))[0], target) for group in groups]
@@ -510,15 +510,16 @@ def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
     return names
 
 
-def _orphan_groups(topology: Topology) -> list[set[int]]:
+def _orphan_groups(topology: Topology, lost: list[int] | None = None) -> list[set[int]]:
     """The orphan groups: strongly connected sets of agents cut off from the leader that hear no one else.
 
     Each is a source of the condensation among the agents no information path
     from the leader reaches, so that every such agent is reached from one of
     them and each needs a link of its own; on an undirected graph they are
     the connected components without the leader. Sorted by lowest member.
+    ``lost``: the agents the leader does not reach, when already known.
     """
-    lost = topology.unreachable_from_leader()
+    lost = topology.unreachable_from_leader() if lost is None else lost
     if not lost:
         return []
     _, component = csgraph.connected_components(topology.adjacency_sparse, directed=topology.directed,
