@@ -232,12 +232,10 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
     before = _worker_processes()
     try:
         return _cluster(n_workers, method, death_timeout)
-    except Exception:
+    except BaseException as exc:  # an error, or Ctrl-C while the cluster starts
         _stop(_worker_processes() - before)
-        raise
-    except KeyboardInterrupt:  # Ctrl-C while the cluster starts
-        _stop(_worker_processes() - before)
-        _forget_unstarted_clusters()
+        if isinstance(exc, KeyboardInterrupt):
+            _forget_unstarted_clusters()
         raise
 
 
