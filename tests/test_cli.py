@@ -400,7 +400,7 @@ def test_the_paper_jobs_seed_campaign_shows_its_batches_warnings_once(tmp_path, 
     import wingwatch.campaign
     import wingwatch.campaign.summary
     from wingwatch.campaign.execute import CampaignWarning
-    from wingwatch.cli import _paper_seed_rows
+    from wingwatch.cli import _paper_campaign, _paper_seed_rows
 
     raised = CampaignWarning("UnstableEstimatorWarning", "the step is too long", count=3, batches=2)
     report = types.SimpleNamespace(warnings=[raised], batches=4, earlier_batches=0)
@@ -409,7 +409,7 @@ def test_the_paper_jobs_seed_campaign_shows_its_batches_warnings_once(tmp_path, 
     monkeypatch.setattr(wingwatch.campaign.summary, "summarize", lambda results: None)
     monkeypatch.setattr(wingwatch.campaign.summary, "paper_campaign_rows", lambda summary, **options: ["row"])
     shown = []
-    rows = _paper_seed_rows(tmp_path, 2, True, lambda message, note="": shown.append((message, note)))
+    rows = _paper_seed_rows(tmp_path, _paper_campaign(2), True, lambda message, note="": shown.append((message, note)))
     assert rows == ["row"]
     assert shown == [("the step is too long", "raised 3 times in 2 of 4 batches")]
 

@@ -526,11 +526,10 @@ def _paper_campaign(seeds: int):
     path = builtin_campaign_path("paper_wind_seeds")
     text = path.read_text(encoding="utf-8")
     data = tomllib.loads(text)
-    shipped = data["runs"]
+    shipped, data["runs"] = data["runs"], seeds
+    data["description"] = data["description"].replace(f"{shipped} seeds", f"{seeds} seeds")
     text = re.sub(rf"(?m)^runs = {shipped}$", f"runs = {seeds}", text).replace(f"{shipped} seeds", f"{seeds} seeds")
-    data = tomllib.loads(text)
-    data["runs"] = seeds  # should the file's layout ever change
-    return parse_campaign(data, source_text=text, source_dir=path.parent)
+    return parse_campaign(data, source_text=text, source_dir=path.parent)  # the text stored says what was run
 
 
 def _check_paper_campaign(out: Path, campaign) -> None:
