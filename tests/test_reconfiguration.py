@@ -612,10 +612,10 @@ def test_a_simulation_copied_with_another_graph_gets_a_guard_for_that_graph():
 
     base = _supervised(_Calls())
     base = dataclasses.replace(base, gain_guard=GainGuard(base.estimator, base.topology, "continue", 0.05))
-    assert base.gain_guard.guards(base.estimator, base.topology)
+    assert base.gain_guard.for_start(base.estimator, base.topology) is base.gain_guard
     star = Topology.family("star", 4)
     copy = dataclasses.replace(base, topology=star)
     guard = copy.gain_guard
-    assert guard is not base.gain_guard and guard.guards(copy.estimator, star)
-    assert (guard.policy, guard.tolerance) == ("continue", 0.05) and base.gain_guard.guards(base.estimator,
-                                                                                            base.topology)
+    assert guard is not base.gain_guard and guard.for_start(copy.estimator, star) is guard
+    assert (guard.policy, guard.tolerance) == ("continue", 0.05)
+    assert base.gain_guard.for_start(base.estimator, base.topology) is base.gain_guard

@@ -300,7 +300,7 @@ class Simulation:
                                 f"{seconds(self.dt)}")
         if self.gain_guard is None:
             self.gain_guard = GainGuard(self.estimator, self.topology)
-        elif not self.gain_guard.guards(self.estimator, self.topology):  # a copy with another graph or estimator
+        else:  # a copy with another graph or estimator (dataclasses.replace) gets a guard of its own
             self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
 
     # ------------------------------------------------------------------

@@ -15,7 +15,6 @@ warning event.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Callable, Literal
 
@@ -269,7 +268,7 @@ def _coupled_norm_note(estimator: IntermediateEstimator, topology: Topology) -> 
     """For a directed graph small enough to stack (:attr:`ErrorSystem.norm_is_stacked`), its coupled formation's
     H-infinity norm, which a per-mode certificate does not bound; else ""."""
     errors = ErrorSystem(estimator, topology)
-    if not (topology.directed and errors.norm_is_stacked):
+    if not errors.norm_is_stacked:
         return ""
     return f"; the coupled formation's H-infinity norm on it is {errors.hinf_norm():.6g}"
 
@@ -313,16 +312,14 @@ class GainGuard:
         self._estimator, self._nominal = estimator, nominal
         self._certified_gamma = None if certified_gamma is None else float(certified_gamma)
         self._reference = self._certified_gamma
-        self._reference_text = "the certified gamma" if certified_gamma is not None else "the starting graph's norm"
-
-    def guards(self, estimator: IntermediateEstimator, nominal: Topology) -> bool:
-        """Whether this guard was made for ``estimator`` starting on ``nominal`` (its reference norm is theirs)."""
-        return estimator is self._estimator and nominal is self._nominal
 
     def for_start(self, estimator: IntermediateEstimator, nominal: Topology) -> "GainGuard":
-        """The same guard (policy, tolerance, redesign, certificate, certified gamma) for another start: an
-        estimator or a starting graph the simulation was given in its place (``dataclasses.replace``), whose
-        uncertified reference norm is then its own, not this one's."""
+        """This guard if it was made for ``estimator`` starting on ``nominal``; else the same guard (policy,
+        tolerance, redesign, certificate, certified gamma) for them: an estimator or a starting graph the
+        simulation was given in its place (``dataclasses.replace``), whose uncertified reference norm is then
+        its own, not this one's."""
+        if estimator is self._estimator and nominal is self._nominal:
+            return self
         return GainGuard(estimator, nominal, self.policy, self.tolerance, self._certified_gamma, self.redesign,
                          self.certificate)
 
@@ -381,12 +378,8 @@ class GainGuard:
         limit = self.reference * (1.0 + self.tolerance)
         prefix = "".join(dict.fromkeys(topology.leader_reach_warning() for topology in topologies))
         if worst > limit:
-            return False, prefix + (f"H-infinity norm w -> e_f rose to {worst:.4g}, above {self._reference_text} "
+            reference = "the certified gamma" if self._certified_gamma is not None else "the starting graph's norm"
+            return False, prefix + (f"H-infinity norm w -> e_f rose to {worst:.4g}, above {reference} "
                                     f"{self.reference:.4g} (+{self.tolerance:.0%} allowed)")
         return True, prefix + (f"Hurwitz on {'; '.join(dict.fromkeys(checked))}; H-infinity norm {worst:.4g} <= "
                                f"{limit:.4g}")
-
-
-def format_time(t: float) -> str:
-    """A time for event details, e.g. ``12.5 s``."""
-    return "never" if math.isinf(t) else f"{t:.6g} s"
