@@ -75,6 +75,14 @@ def test_design_command_reports_errors_without_traceback():
     assert neither.exit_code == 2 and "--preset" in neither.output
 
 
+def test_min_gain_with_a_gain_bound_cap_too_low_names_gamma_and_the_flag():
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--objective", "min_gain", "--gamma", "0.3",
+                                         "--gain-bound", "10"])
+    assert result.exit_code != 0 and "Traceback" not in result.output
+    assert "gamma = 0.3 is not achievable" in result.output and "gain bound 10, the cap" in result.output
+    assert "raise gain_bound (--gain-bound)" in result.output
+
+
 def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     """`wingwatch design --scenario` designs for the scenario's model and graph; the written file
     is then usable as the scenario's gains = "file"."""

@@ -554,6 +554,30 @@ def test_min_gain_keeps_gamma_and_lowers_the_gain(paper_design):
     assert max(norms["Kbar1"], norms["Kbar2"]) < max(ref["Kbar1"], ref["Kbar2"])
 
 
+def test_min_gain_refuses_a_gain_bound_cap_too_low_for_its_gamma_naming_both():
+    # independent evidence that no gains within the bound 10 keep gamma = 0.3: minimising gamma under that
+    # bound (the same LMIs, gamma free) gives more than 0.3
+    model, topology = paper_model(), Topology.paper_both_way()
+    assert synthesize_gains(model, topology, DesignOptions(gain_bound=10.0)).gamma > 0.3
+    with pytest.raises(InfeasibleDesignError, match=r"gamma = 0\.3 is not achievable .* within gain bound 10, the cap"):
+        synthesize_gains(model, topology, DesignOptions(objective="min_gain", gamma=0.3, gain_bound=10.0))
+
+
+def test_min_gain_finds_a_bound_below_its_cap_that_its_gains_and_report_keep():
+    model, topology, cap = paper_model(), Topology.paper_both_way(), 50.0
+    result = synthesize_gains(model, topology, DesignOptions(objective="min_gain", gamma=0.3, gain_bound=cap))
+    found, gains = result.info.gain_bound, result.gains
+    norms = [np.linalg.norm(np.vstack([gains.K1, gains.K3]), 2), np.linalg.norm(np.vstack([gains.K2, gains.K4]), 2)]
+    assert max(norms) <= found <= cap
+    assert result.verification.hinf_norm <= 0.3
+    # the smallest to 5 %: minimising gamma under a bound 5 % lower cannot reach 0.3
+    assert synthesize_gains(model, topology, DesignOptions(gain_bound=0.95 * found)).gamma > 0.3
+    # the header prints the bound found (to 4 digits, never below it), not the cap
+    header = result.report().splitlines()[1]
+    printed = float(re.search(r"gain bound ([\d.]+) \(the smallest found, cap 50\)", header).group(1))
+    assert max(norms) <= found <= printed <= found * (1 + 1e-3) and "gain bound 50," not in header
+
+
 @pytest.mark.slow
 def test_scs_design_is_verified_or_refused():
     result = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(solver="SCS"))

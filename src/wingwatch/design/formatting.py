@@ -9,7 +9,9 @@ which print such a zero as ``0``.
 
 from __future__ import annotations
 
-__all__ = ["number", "complex_number"]
+import math
+
+__all__ = ["number", "complex_number", "bound_number"]
 
 
 def number(value: float, spec: str = "g") -> str:
@@ -37,3 +39,17 @@ def complex_number(value: complex, spec: str = ".4g", real_alone: bool = False) 
     if real_alone and z.imag == 0:
         return real
     return f"{real}{imag if imag.startswith('-') else '+' + imag}j"
+
+
+def bound_number(value: float, digits: int = 4) -> str:
+    """A positive upper bound to ``digits`` significant digits, rounded up: the text never reads below the value.
+
+    Rounding to nearest would print a bound of 28.904 as 28.9, below gains of norm 28.903 it bounds.
+
+    Examples
+    --------
+    >>> bound_number(28.904), bound_number(28.90625), bound_number(200.0), bound_number(0.012341)
+    ('28.91', '28.91', '200', '0.01235')
+    """
+    step = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
+    return number(math.ceil(value / step) * step, f".{digits}g")

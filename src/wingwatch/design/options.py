@@ -51,9 +51,13 @@ class DesignOptions:
     gain_bound : float or None
         Bound on the spectral norms of [K1; K3] and [K2; K4] (sufficient
         condition: ||P^-1 Y|| <= ||Y|| / lambda_min(P)). None disables it.
+        With ``objective="min_gain"`` it caps the search: the bound found is
+        at most this one, and a cap too low for ``gamma`` is an
+        :class:`~wingwatch.design.errors.InfeasibleDesignError`; None searches
+        without a cap.
     objective : {"min_gamma", "min_gain"}
         Minimise the H-infinity bound gamma, or fix ``gamma`` and minimise
-        the gain bound (by bisection on the bound).
+        the gain bound (by bisection on the bound, below ``gain_bound``).
     gamma : float or None
         The fixed H-infinity bound for ``objective="min_gain"`` (refused with
         ``"min_gamma"``, which minimises it).

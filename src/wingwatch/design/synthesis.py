@@ -18,7 +18,7 @@ import numpy as np
 from wingwatch.design.checks import (OutputReduction, check_detectable, check_graph, fault_augmented_pair,
                                      reduce_outputs)
 from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
-from wingwatch.design.formatting import number
+from wingwatch.design.formatting import bound_number, number
 from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.region import SpectrumRegion
@@ -68,6 +68,9 @@ class DesignInfo:
     verification : Verification
     lmi_size : int
         Total rows of all LMI blocks (independent of the number of agents).
+    gain_bound : float or None
+        The bound the gains were designed under: ``options.gain_bound``, or for
+        ``objective="min_gain"`` the smallest one found (at most that option, its cap).
     """
 
     P: np.ndarray
@@ -83,6 +86,7 @@ class DesignInfo:
     messages: list[str]
     verification: Verification
     lmi_size: int
+    gain_bound: float | None
 
     def __repr__(self) -> str:
         """One line: solver, status, size and region (the fields hold P and the verification in full)."""
@@ -130,7 +134,7 @@ class DesignResult:
         """Readable summary of the design and its verification."""
         info, o = self.info, self.info.options
         lines = [f"estimator gains for the {info.region.describe()}",
-                 f"  objective {o.objective}, {_options_text(o)}",
+                 f"  objective {o.objective}, {_options_text(o, info.gain_bound)}",
                  f"  certified gamma (w = [d; df/dt] -> e_f) = {number(self.gamma, '.6g')} "
                  f"(solver reported {number(info.solver_gamma, '.6g')})",
                  f"  {info.solver}: status {info.status}, {info.n_solves} SDP(s), LMI rows {info.lmi_size}, "
@@ -299,10 +303,11 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     if outputs.reduced:
         messages.append(outputs.message)
     problem = _Problem(data, region.vertices, options)
+    gain_bound = options.gain_bound
     if options.objective == "min_gain":
-        status, kappa = _bisect_gain_bound(problem, model, outputs, options, region)
-        messages.append(f"smallest gain bound keeping gamma = {number(options.gamma)}: {number(kappa, '.4g')} "
-                        "(bisection to 2 %)")
+        status, gain_bound = _bisect_gain_bound(problem, model, outputs, options, region)
+        messages.append(f"smallest gain bound keeping gamma = {number(options.gamma)}: {bound_number(gain_bound)} "
+                        f"(bisection to 2 %{_cap_text(options)})")
     else:
         status = problem.solve()
     solution = problem.solution()
@@ -318,7 +323,8 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     info = DesignInfo(P=P, solver=options.solver, status=status, solve_time=problem.solve_time,
                       total_time=time.perf_counter() - start, n_solves=problem.n_solves,
                       solver_gamma=solver_gamma, region=region, options=options, outputs=outputs,
-                      messages=messages, verification=verification, lmi_size=problem.lmi_size)
+                      messages=messages, verification=verification, lmi_size=problem.lmi_size,
+                      gain_bound=gain_bound)
     return DesignResult(estimator.gains, gamma, info, estimator)
 
 
@@ -349,7 +355,15 @@ def _bounds(estimator, P, region, disk) -> dict:
 
 
 def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tuple[str, float]:
-    """Smallest gain bound (to 2 %) for which the LMIs hold at the fixed gamma."""
+    """Smallest gain bound (to 2 %) for which the LMIs hold at the fixed gamma; (final status, bound).
+
+    ``options.gain_bound`` caps the search: the bisection looks below it,
+    and a cap at which even the LMIs fail is an error naming gamma and the
+    cap (the gains never exceed the bound the user asked for). Without a
+    cap the search brackets the bound by factors of 4 from 1, up to
+    :data:`_MAX_GAIN_BOUND`. Feasibility is monotone in the bound (a larger
+    one only relaxes the LMIs), which is what makes bisection valid.
+    """
     def feasible(kappa: float) -> bool:
         problem.kappa.value = kappa
         status = problem.solve()
@@ -359,15 +373,22 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
         bounds = _bounds(_estimator(model, outputs, options, *sol[:3]), sol[0], region, None)
         return bounds["lyapunov"] and bounds["gamma"] <= options.gamma * (1 + 1e-6)
 
-    hi = options.gain_bound or 1.0
-    while not feasible(hi):
-        hi *= 4.0
-        if hi > _MAX_GAIN_BOUND:
+    if options.gain_bound is not None:
+        lo, hi = 0.0, float(options.gain_bound)
+        if not feasible(hi):
             raise InfeasibleDesignError(
-                f"gamma = {number(options.gamma)} is not achievable with the requested pole region for any "
-                f"gain bound up to {number(_MAX_GAIN_BOUND)}; ask for a larger gamma (objective 'min_gamma' "
-                "gives the smallest one)")
-    lo = 0.0 if hi == (options.gain_bound or 1.0) else hi / 4.0
+                f"gamma = {number(options.gamma)} is not achievable with the requested pole region within gain "
+                f"bound {number(hi)}, the cap of the search for the smallest gain bound (gain_bound): raise "
+                "gain_bound, disable it for an uncapped search, or ask for a larger gamma")
+    else:
+        lo, hi = 0.0, 1.0
+        while not feasible(hi):
+            lo, hi = hi, 4.0 * hi
+            if hi > _MAX_GAIN_BOUND:
+                raise InfeasibleDesignError(
+                    f"gamma = {number(options.gamma)} is not achievable with the requested pole region for any "
+                    f"gain bound up to {number(_MAX_GAIN_BOUND)}; ask for a larger gamma (objective 'min_gamma' "
+                    "gives the smallest one)")
     while hi - lo > 0.02 * hi:
         mid = 0.5 * (lo + hi)
         if feasible(mid):
@@ -378,18 +399,32 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
     return problem.solve(), hi
 
 
-def _options_text(options: DesignOptions) -> str:
-    """The option values a design used: weights, mu and the pole region and gain bound it asked for."""
+def _cap_text(options: DesignOptions) -> str:
+    """", cap <gain_bound>" or ", uncapped": the limit of objective min_gain's search for the gain bound."""
+    return f", cap {number(options.gain_bound)}" if options.gain_bound is not None else ", uncapped"
+
+
+def _options_text(options: DesignOptions, found_bound: float | None = None) -> str:
+    """The option values a design used: weights, mu and the pole region and gain bound it asked for.
+
+    ``found_bound``: the gain bound objective min_gain found, printed instead of its cap.
+    """
     return (f"rho1 = {number(options.rho1)}, rho2 = {number(options.rho2)}, mu = {number(options.mu)}, "
-            + ", ".join(_requirements(options).values()))
+            + ", ".join(_requirements(options, found_bound).values()))
 
 
-def _requirements(options: DesignOptions) -> dict[str, str]:
-    """What the design asks for, by option name: decay rate, disk, gain bound and (min_gain) gamma."""
+def _requirements(options: DesignOptions, found_bound: float | None = None) -> dict[str, str]:
+    """What the design asks for, by option name: decay rate, disk, gain bound and (min_gain) gamma.
+
+    For objective min_gain with ``found_bound`` (the smallest bound found) the gain bound is that one,
+    with the cap of the search: a design's gains never break the bound its report prints.
+    """
     asks = {"decay_rate": f"decay rate {number(options.decay_rate)} 1/s"}
     if options.disk_radius:
         asks["disk_radius"] = f"poles within {number(options.disk_radius)} rad/s of {number(-options.disk_center)}"
-    if options.gain_bound:
+    if options.objective == "min_gain" and found_bound is not None:
+        asks["gain_bound"] = f"gain bound {bound_number(found_bound)} (the smallest found{_cap_text(options)})"
+    elif options.gain_bound:
         asks["gain_bound"] = f"gain bound {number(options.gain_bound)}"
     if options.objective == "min_gain":
         asks["gamma"] = f"gamma = {number(options.gamma)}"
