@@ -458,6 +458,29 @@ def test_the_scenarios_with_the_paper_gains_on_the_paper_model_do_not_warn(name)
         load_scenario(name).with_overrides(simulation={"duration": 10.0}).build()
 
 
+def test_a_ramp_fault_entry_gives_its_closed_form_from_its_onset():
+    data = _paper_data("paper_no_wind")
+    data["faults"] = [{"agent": "F1", "kind": "ramp", "onset": 10.0, "slope": -0.25, "limit": -1.0}]
+    (channel, ramp), = parse_scenario(data).build().faults.faults[1]
+    t = np.array([9.0, 10.0, 12.0, 14.0, 20.0])
+    np.testing.assert_allclose(ramp.value(t), [0.0, 0.0, -0.5, -1.0, -1.0], rtol=1e-15)
+    assert channel == 0
+
+
+@pytest.mark.parametrize("entry, message", [
+    ({}, r"faults\[0\]\.slope: Field required"),
+    ({"slope": 0.5, "limit": -1.0}, r"faults\[0\]\.limit: must be non-zero and of the sign of slope = 0\.5"),
+    ({"slope": 0.5, "limit": 0.0}, r"faults\[0\]\.limit: must be non-zero and of the sign of slope"),
+    ({"slope": 0.0, "limit": 1.0}, r"faults\[0\]\.limit: 1 is never reached by a ramp of slope 0"),
+    ({"slope": 0.5, "amplitude": 1.0}, r"faults\[0\]\.amplitude: Extra inputs are not permitted"),
+])
+def test_a_ramp_fault_entrys_bad_keys_are_named(entry, message):
+    data = _paper_data("paper_no_wind")
+    data["faults"] = [{"agent": "F1", "kind": "ramp", "onset": 1.0, **entry}]
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data)
+
+
 @pytest.mark.parametrize("kind", [["exponential"], {"a": 1}])
 def test_a_fault_kind_that_is_not_a_string_is_refused_by_name(kind):
     """The check of renamed keys looked the kind up in a table: a list or a table crashed (unhashable)."""

@@ -6,9 +6,14 @@ import numpy as np
 import pytest
 import scipy.stats
 
+from _error_system import mode_by_hand
 from wingwatch.errors import ScenarioError
+from wingwatch.estimator import IntermediateEstimator
+from wingwatch.presets import paper_gains, paper_model
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, HeldUniform,
-                               Sinusoid, SteadyWind, Step, WindField, WindModel, component_rng)
+                               Ramp, Sinusoid, SteadyWind, Step, WindField, WindModel, component_rng)
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
 
 
 def blocks(times: np.ndarray, size: int):
@@ -163,6 +168,60 @@ def test_fault_signals_by_hand():
     cosine = Sinusoid(0.5, 1.0, onset=20.0)
     np.testing.assert_allclose(cosine.value(t), [0, 0, 0, 0.5 * np.cos(20.0), 0.5 * np.cos(25.0)], rtol=1e-15)
     np.testing.assert_allclose(cosine.rate(t), [0, 0, 0, -0.5 * np.sin(20.0), -0.5 * np.sin(25.0)], rtol=1e-15)
+
+
+def test_ramp_by_hand_rising_falling_and_saturated():
+    t = np.array([0.0, 1.99, 2.0, 3.0, 5.0, 6.0, 10.0])
+    rising = Ramp(0.5, onset=2.0)
+    np.testing.assert_allclose(rising.value(t), [0, 0, 0, 0.5, 1.5, 2.0, 4.0], rtol=1e-15)
+    np.testing.assert_array_equal(rising.rate(t), [0, 0, 0.5, 0.5, 0.5, 0.5, 0.5])
+    # falling at -2 per s from 2 s, held at -3 from 2 + 3 / 2 = 3.5 s on
+    falling = Ramp(-2.0, onset=2.0, limit=-3.0)
+    np.testing.assert_allclose(falling.value(t), [0, 0, 0, -2.0, -3.0, -3.0, -3.0], rtol=1e-15)
+    np.testing.assert_array_equal(falling.rate(t), [0, 0, -2.0, -2.0, 0, 0, 0])
+    assert rising.event_times() == [2.0] and falling.event_times() == [2.0, 3.5]
+    schedule = FaultSchedule(2, 1, {0: [(0, falling)], 1: [(0, Step(1.0, onset=1.0))]})
+    assert schedule.event_times() == [1.0, 2.0, 3.5]
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: Ramp(0.5, limit=-1.0), r"Ramp limit must be non-zero and of the sign of slope = 0\.5 .*got -1"),
+    (lambda: Ramp(-0.5, limit=0.0), r"Ramp limit must be non-zero and of the sign of slope = -0\.5"),
+    (lambda: Ramp(0.0, limit=1.0), r"Ramp limit 1 is never reached by a ramp of slope 0"),
+    (lambda: Ramp(np.nan), "Ramp slope must be a finite number, got nan"),
+    (lambda: Ramp(1.0, limit=np.inf), "Ramp limit must be a finite number, got inf"),
+    (lambda: Ramp(1.0, onset=-1.0), "ramp onset must be a finite time >= 0 s"),
+])
+def test_bad_ramp_parameters_are_named(build, message):
+    with pytest.raises(ScenarioError, match=message):
+        build()
+
+
+def test_ramp_fault_estimate_lags_by_the_error_systems_dc_gain_then_catches_up_at_the_limit():
+    """The steady lag of the estimate behind a ramp f = s t is s G(0), G the error system's df/dt -> e_f.
+
+    With w = [d; df/dt] = [0; s] constant, eq. 14 settles at e_f = G(0) s,
+    G(0) = -Cf A_0^-1 E1[:, df/dt] for the mode lambda = 0 (the same ramp on
+    every agent started at rest keeps zeta2 = 0, so only that mode is
+    excited; A_0 is built by hand). The simulator holds f over each step: the
+    staircase is the ramp delayed by dt / 2 plus a zero-mean sawtooth, so at
+    the samples the lag is s (G(0) + dt / 2), the sawtooth adding a term of
+    second order in dt (tolerance s dt^2). Once the ramp is held at its
+    limit the fault is constant and the lag decays to 0. Transients have
+    decayed by exp(-6.67 x 4) ~ 3e-12 at the times compared.
+    """
+    model, gains = paper_model(), paper_gains()
+    A0, E1, Cf = mode_by_hand(model, gains, 0.0)
+    G0 = float((-Cf @ np.linalg.solve(A0, E1[:, model.n_disturbances:]))[0, 0])
+    slope, dt = 0.5, 0.002
+    faults = FaultSchedule(4, 1, {i: [(0, Ramp(slope, onset=1.0, limit=3.0))] for i in range(4)})
+    ds = Simulation(IntermediateEstimator(model, gains), Topology.paper_both_way(), faults, DisturbanceModel(1),
+                    duration=12.0, dt=dt, record_dt=dt).run()
+    lag = (ds.f - ds.f_hat).isel(fault=0)
+    ramping = lag.sel(time=slice(5.0, 6.99)).values
+    assert G0 > 10 * dt / 2  # the lag is the error system's, not the discretisation's
+    np.testing.assert_allclose(ramping, slope * (G0 + dt / 2), rtol=0, atol=slope * dt**2)
+    assert float(abs(lag.isel(time=-1)).max()) < 1e-9
 
 
 def test_fault_schedule_sums_channels_and_reports_onsets():

@@ -39,8 +39,8 @@ from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.sections import SETTING_ERROR, Section, setting_error
-from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
-                               WindModel)
+from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
+                               WindModel, ramp_limit_problem)
 from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
@@ -388,7 +388,23 @@ class SinusoidFault(_FaultBase):
         return Sinusoid(self.amplitude, self.angular_frequency, self.phase, self.onset, self.time_origin)
 
 
-FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault], Field(discriminator="kind")]
+class RampFault(_FaultBase):
+    kind: Literal["ramp"]
+    slope: float = Field(description="fault units per s")
+    limit: float | None = Field(None, description="saturation level (fault units), the sign of slope; none: unbounded")
+
+    @model_validator(mode="after")
+    def _limit_reachable(self):
+        problem = ramp_limit_problem(self.slope, self.limit)
+        if problem:
+            raise setting_error("limit", problem)
+        return self
+
+    def signal(self):
+        return Ramp(self.slope, self.onset, self.limit)
+
+
+FaultEntry = Annotated[Union[StepFault, ExponentialFault, SinusoidFault, RampFault], Field(discriminator="kind")]
 
 #: Keys of ``[[faults]]`` renamed, per kind: old name -> new name (the field of the signal in wingwatch.signals).
 #: The old names are read, with a :class:`RenamedKeyWarning`, for one release.
@@ -1016,10 +1032,10 @@ class Scenario(Section):
         The instants are the run's first PEAK_SAMPLES steps from the onset
         (all of them in a run of up to that many steps, as in the shipped
         scenarios) and PEAK_SAMPLES instants spread evenly from the onset to
-        the end. The peak of a step (constant from its onset) and of an
-        exponential (decaying from it, rate_constant >= 0) is exact, and so
-        is a sinusoid's whose period the steps after the onset cover. A
-        slower sinusoid's is the largest of the spread instants, which may
+        the end. The peak of a step (constant from its onset), of an
+        exponential (decaying from it, rate_constant >= 0) and of a ramp
+        (monotone, the end included) is exact, and so is a sinusoid's whose
+        period the steps after the onset cover. A slower sinusoid's is the largest of the spread instants, which may
         fall a little below |amplitude|: the check then errs towards warning.
         """
         onset, duration, dt = entry.onset, self.simulation.duration, self.simulation.dt
@@ -1186,7 +1202,7 @@ def _error_location(error: dict, prefix: str) -> list[str]:
         tag = str(loc)
         if isinstance(loc, int):
             parts[-1:] = [f"{parts[-1]}[{loc}]"] if parts else [f"[{loc}]"]
-        elif (tag in ("step", "exponential", "sinusoid") or tag.startswith("function-") or "[" in tag
+        elif (tag in ("step", "exponential", "sinusoid", "ramp") or tag.startswith("function-") or "[" in tag
               or tag in _UNION_MEMBERS):
             continue
         else:

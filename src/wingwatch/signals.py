@@ -3,7 +3,7 @@
 Two kinds of signal enter the per-agent model of eq. 3:
 
 - additive faults f_i(t) through F (Table 1, "AF" column): :class:`Step`,
-  :class:`Exponential`, :class:`Sinusoid`, collected per agent by
+  :class:`Exponential`, :class:`Sinusoid`, :class:`Ramp`, collected per agent by
   :class:`FaultSchedule`; they are deterministic;
 - disturbances d_i(t) through E: component damage (eq. 31,
   :class:`ComponentDamage`) and wind (eqs. 23-26, :class:`WindModel`),
@@ -35,8 +35,9 @@ from wingwatch.errors import ScenarioError
 from wingwatch.values import is_index, is_number
 
 __all__ = [
-    "Step", "Exponential", "Sinusoid", "FaultSchedule", "HeldUniform", "ComponentDamage",
-    "WindField", "WindModel", "SteadyWind", "DisturbanceModel", "component_rng", "component_id", "COMPONENT_IDS",
+    "Step", "Exponential", "Sinusoid", "Ramp", "ramp_limit_problem", "FaultSchedule", "HeldUniform",
+    "ComponentDamage", "WindField", "WindModel", "SteadyWind", "DisturbanceModel", "component_rng", "component_id",
+    "COMPONENT_IDS",
 ]
 
 TimeOrigin = Literal["absolute", "onset"]
@@ -127,6 +128,10 @@ class FaultSignal(ABC):
         """df/dt away from the onset."""
         t = np.asarray(t, dtype=float)
         return np.where(t >= self.onset, self.shape_rate(t), 0.0)
+
+    def event_times(self) -> list[float]:
+        """Times (s) where f or df/dt jumps, at which the simulator starts a step: the onset."""
+        return [self.onset]
 
 
 def _check_shifted(signal, kind: str) -> None:
@@ -222,6 +227,64 @@ class Sinusoid(FaultSignal):
         return -self.amplitude * self.angular_frequency * np.sin(self._arg(t))
 
 
+def ramp_limit_problem(slope: float, limit: float | None) -> str | None:
+    """What is wrong with a ramp's saturation ``limit`` for its ``slope``, or None when it is usable.
+
+    The ramp rises (or falls) from 0 towards the limit, so a limit needs
+    the slope's sign, and a non-zero slope to reach it; 0 would be no fault.
+    """
+    if limit is None or (slope != 0 and limit != 0 and np.sign(limit) == np.sign(slope)):
+        return None
+    if slope == 0:
+        return f"{limit:g} is never reached by a ramp of slope 0: remove limit or give a non-zero slope"
+    return (f"must be non-zero and of the sign of slope = {slope:g} (the level the ramp rises or falls to from 0), "
+            f"got {limit:g}")
+
+
+@dataclass(frozen=True)
+class Ramp(FaultSignal):
+    """f(t) = slope (t - onset) for t >= onset, held at ``limit`` once it gets there (if given).
+
+    ``slope`` in fault units per second; ``limit`` (fault units, the sign of
+    the slope) saturates the ramp from onset + limit / slope on. A ramp
+    fault of slope s is the case of docs/design.md's "steady lag of at most
+    gamma s": its df/dt = s is constant, a DC input of the error system.
+
+    Examples
+    --------
+    >>> Ramp(0.5, onset=2.0, limit=1.0).value(np.array([1.0, 2.0, 3.0, 4.0, 6.0]))
+    array([0. , 0. , 0.5, 1. , 1. ])
+    """
+
+    slope: float
+    onset: float = 0.0
+    limit: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "onset", _check_time("ramp onset", self.onset))
+        _check_fields(self, "finite", "slope")
+        if self.limit is not None:
+            _check_fields(self, "finite", "limit")
+            problem = ramp_limit_problem(self.slope, self.limit)
+            if problem:
+                raise ScenarioError(f"Ramp limit {problem}")
+
+    @property
+    def saturation_time(self) -> float:
+        """The time (s) the ramp reaches its limit, inf without one."""
+        return np.inf if self.limit is None else self.onset + self.limit / self.slope
+
+    def shape(self, t):
+        return self.slope * (np.minimum(t, self.saturation_time) - self.onset)
+
+    def shape_rate(self, t):
+        return np.where(t < self.saturation_time, float(self.slope), 0.0)
+
+    def event_times(self) -> list[float]:
+        """The onset, and the kink where the ramp reaches its limit."""
+        return [self.onset] + ([self.saturation_time] if self.limit is not None else [])
+
+
 @dataclass
 class FaultSchedule:
     """Additive faults per agent and fault channel.
@@ -250,8 +313,8 @@ class FaultSchedule:
                     raise ScenarioError(f"{where}: fault on channel {channel!r}; "
                                         f"the model has {self.n_faults} fault channels")
                 if not isinstance(signal, FaultSignal):
-                    raise ScenarioError(f"{where}: the signal must be a FaultSignal (Step, Exponential, Sinusoid), "
-                                        f"got {type(signal).__name__} {signal!r}")
+                    raise ScenarioError(f"{where}: the signal must be a FaultSignal (Step, Exponential, Sinusoid, "
+                                        f"Ramp), got {type(signal).__name__} {signal!r}")
                 onset = getattr(signal, "onset", None)
                 if not (is_number(onset) and onset >= 0):
                     raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
@@ -291,8 +354,9 @@ class FaultSchedule:
         return out
 
     def event_times(self) -> list[float]:
-        """Onset times, where the simulator aligns a step boundary."""
-        return sorted({signal.onset for items in self.faults.values() for _, signal in items})
+        """The signals' :meth:`~FaultSignal.event_times` (onsets, a ramp's saturation), where the simulator aligns a
+        step boundary."""
+        return sorted({t for items in self.faults.values() for _, signal in items for t in signal.event_times()})
 
 
 # ---------------------------------------------------------------------------
