@@ -114,6 +114,25 @@ def test_a_uav_that_has_left_has_no_more_radio_events():
     assert _radio_events(left) == [(2.0, "F1", "link_loss"), (2.0, "F1", "departure")]
 
 
+def test_rewiring_reads_the_graph_without_the_temporary_radio_failure_and_the_event_says_who_is_cut_off():
+    """An 8-UAV line L-F1-...-F7; F3's receiver fails 3-8 s, F6 leaves at 5 s (docs/math.md, Graph).
+
+    Without the failure the leader reaches F5 (L-F1-...-F5), F6's lowest follower neighbour, so F7 links to
+    F5; read on the graph in force (F3 hearing no one) F5 would be cut off and F7 linked to the leader. F7
+    then hears the leader again only when F3's receiver works, at 8 s, and the events say so meanwhile.
+    """
+    line = Topology.family("line", 8)
+    failures = [CommunicationFailure(3, "receiver", 3.0, 8.0), CommunicationFailure(6, "transceiver", 5.0)]
+    ds = Simulation(paper_estimator(), line, FaultSchedule(8, 1), DisturbanceModel(1), duration=9.0, dt=0.01,
+                    communication=failures).run()
+    (_, _, _, detail), = _events(ds, "reconfiguration")
+    assert detail.startswith("new links: F7-F5;")
+    checks = {t: d for t, _, _, d in _events(ds, "gains_reverified")}
+    cut_off = "warning: agents {} no longer receive the leader's information"
+    assert checks[3.0].startswith(cut_off.format("F3, F4, F5, F6, F7"))
+    assert checks[5.0].startswith(cut_off.format("F3, F4, F5, F7")) and "warning" not in checks[8.0]
+
+
 def test_uncertified_gains_stop_the_run_with_a_message():
     sim = _fig4_simulation()
     sim.gain_guard = GainGuard(sim.estimator, sim.topology, "stop", certified_gamma=0.5)

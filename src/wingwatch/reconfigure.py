@@ -47,7 +47,12 @@ class FormationGraph:
         return [k for k in range(self.nominal.n_agents) if k not in self.active]
 
     def remove(self, agent: int) -> list[tuple[int, int]]:
-        """Remove the UAV with original index ``agent``; return the new links (original numbering)."""
+        """Remove the UAV with original index ``agent``; return the new links (original numbering).
+
+        The rewiring reads :attr:`current`, which has the departures but none of the radio failures (the
+        simulator removes their links only from the graph it estimates on), so no link added for good
+        depends on a failure that ends (:meth:`Topology.remove_agent`).
+        """
         if agent not in self.active:
             raise TopologyError(f"agent {self.nominal.labels[agent]} has already left the formation")
         position = self.active.index(agent)

@@ -380,7 +380,21 @@ class Topology:
         the leader still reaches (to the leader if there is none: a neighbour
         cut off itself would connect the group to nothing), both ways, also
         on a directed graph. ``"leader"`` links it to the leader, ``"none"``
-        adds no link. A callable ``rewire(topology, orphan_groups,
+        adds no link.
+
+        "Cut off" and "still reaches" are read on this graph (``self``
+        without ``agent``). In a simulation that is the formation's graph with
+        the departures applied but *without* the radio failures in force that
+        do not make their UAV leave (a time window, or ``leave = false``):
+        :class:`~wingwatch.reconfigure.FormationGraph` keeps that graph and
+        calls this method on it, and the simulator removes the failed links
+        from it only for the estimator. A link added for good therefore never
+        depends on a failure that ends. A neighbour cut off only by such a
+        failure is still a target, and the group linked to it stays cut off
+        until the failure ends; meanwhile the ``gains_reverified`` (or
+        ``gains_uncertified``) event of the change begins with "warning:
+        agents ... no longer receive the leader's information"
+        (:meth:`leader_reach_warning`, on the graph in force). A callable ``rewire(topology, orphan_groups,
         former_neighbours)`` returns new links, both ways, in the re-indexed
         numbering.
 
