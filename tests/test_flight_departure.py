@@ -11,6 +11,7 @@ from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.flight import FlightConfig, load_flight_config
 from wingwatch.flight.formation import assign_slots, slot_offsets
+from wingwatch.flight.source import _track_clearance
 from wingwatch.presets import paper_estimator
 from wingwatch.signals import DisturbanceModel, FaultSchedule
 from wingwatch.simulate import Simulation
@@ -96,6 +97,54 @@ def test_departure_keeps_clear_of_the_formation():
     gap = np.hypot(px[:, [2]] - px, py[:, [2]] - py)
     gap[:, 2] = np.inf
     assert gap.min() > 10.0
+
+
+
+def test_a_collided_pair_does_not_meet_again_on_its_way_out():
+    """Both UAVs of a contact leave at once; their exit tracks must take them apart, not across each other.
+
+    The collision scenario without avoidance: F1 and F2 touch while crossing
+    the leader's track at about 10 m/s each across it, and both leave at
+    the next supervisor instant (3 s). With the station ahead and to the left, the
+    second to choose its track used to ignore the first and cross it (2.2 m apart at 6.8 s).
+    """
+    from wingwatch.scenario import load_scenario
+
+    base = load_scenario("collision")
+    station = 3000.0 * np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
+    flight = {**base.flight, "ground_station": station.tolist(),
+              "collision": {**base.flight["collision"], "avoidance_gain": 0.0}}
+    scenario = base.with_overrides(simulation={**base.simulation.model_dump(), "duration": 200.0}, flight=flight)
+    ds = scenario.build().run()
+    departed = ds["departure_time"].sel(agent=["F1", "F2"]).values
+    np.testing.assert_array_equal(departed.ravel(), [3.0, 3.0])  # both left after their contact
+    separation = np.hypot(ds["pos_x"].sel(agent="F1").values - ds["pos_x"].sel(agent="F2").values,
+                          ds["pos_y"].sel(agent="F1").values - ds["pos_y"].sel(agent="F2").values)
+    contact = 2.0 * base.flight["collision"]["radius"]
+    times = ds["time"].values
+    touching = (times >= 3.0) & (separation < contact)
+    apart = times > times[touching].max()  # from when they first got apart after leaving
+    assert times[touching].max() < 3.5
+    assert separation[apart].min() > contact
+
+
+def test_track_clearance_against_the_geometry_of_point_and_segment():
+    """Closest approaches worked out by hand (point to segment), and the rule for a point already close."""
+    start = np.array([1.0, 2.0])
+    tracks = np.array([[[10.0, 0.0], [0.0, 0.0], [-3.0, 4.0]]])  # the same three tracks for both points
+    points = np.array([[5.0, 5.0], [-2.0, 6.0]])  # 3-4-5 triangles from the start
+    clear, closest = _track_clearance(start, np.broadcast_to(tracks, (2, 3, 2)), points, 1.0)
+    # track 0 passes 3 m below (5, 5) and starts 5 m from (-2, 6), which lies behind it; track 1 (empty) is
+    # its start, 5 m from both; track 2 runs at right angles to (5, 5) and ends at (-2, 6)
+    np.testing.assert_allclose(closest, [3.0, 5.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(clear, [True, True, False])
+    # a point 2 m off the start, inside a clearance of 10 m: a track straight away from it that ends 10 m off
+    # clears it; one sideways (ending sqrt(40) m off), one away ending 8 m off, or one towards it, does not
+    point = np.array([[1.0, 0.0]])
+    tracks = np.array([[[0.0, 8.0], [6.0, 0.0], [0.0, 6.0], [3.0, -4.0]]])
+    clear, closest = _track_clearance(start, tracks, point, 10.0)
+    np.testing.assert_array_equal(clear, [True, False, False, False])
+    np.testing.assert_allclose(closest, [2.0, 2.0, 2.0, 1.2], atol=1e-12)  # (-0.96, -0.72) off the last one
 
 
 def test_assignment_minimises_the_sum_of_squared_distances():

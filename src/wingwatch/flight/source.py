@@ -31,6 +31,7 @@ from wingwatch.inputs import ControlBlock, ControlSource
 __all__ = ["FormationFlight"]
 
 _NO_WIND = np.zeros((1, 1, 1, 2))
+_FORMATION, _EXIT = MODES.index("formation"), MODES.index("exit")
 
 
 class FormationFlight(ControlSource):
@@ -199,37 +200,106 @@ class FormationFlight(ControlSource):
     def _exit_track(self, run: int, agent: int, t: float) -> np.ndarray:
         """Start, direction, time and homing turn side of the exit track (a row of ``escape``), in the slot frame.
 
-        Among ``escape.directions`` evenly spaced directions, the track of
-        length ``escape.distance`` from the UAV's current position that keeps
-        at least ``escape.clearance`` from every other UAV in the formation
-        (where they are now and where their slots are) and points closest to
-        the ground station; if none clears by that much, the one with the
-        largest clearance.
+        The track starts where the UAV's present motion relative to the
+        formation takes it in the reaction time (:meth:`_after_reaction`;
+        where it is, for a UAV holding its slot). Among ``escape.directions``
+        evenly spaced directions, the one whose track of length
+        ``escape.distance`` clears every other UAV of the run
+        (:func:`_track_clearance`: never closer than ``escape.clearance``, or
+        for one already closer, never closer than then and that far apart at
+        the end) and points closest to the ground station; if none clears them
+        all, the one with the largest closest approach. The UAVs in the
+        formation count where they are and where their slots are, those on
+        their own exit tracks where they will be (:meth:`_exit_obstacles`).
         """
         escape = self.config.escape
-        x0, y0, c, s = self._frame(run, agent, t)
-        base = run * self.n_agents
-
-        def to_frame(px, py):
-            dx, dy = np.asarray(px) - x0, np.asarray(py) - y0
-            return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
-
-        here = to_frame(self._x[base + agent], self._y[base + agent])
-        others = np.flatnonzero(self._mode[base:base + self.n_agents] == 0)
-        points = np.vstack([to_frame(self._x[base + others], self._y[base + others]),
-                            self._slots[base + others[others > 0]]]) if others.size else np.zeros((0, 2))
+        frame = self._frame(run, agent, t)
+        here = self._after_reaction(run, agent, frame, np.array([agent]))[0]
         angles = 2.0 * math.pi * np.arange(escape.directions) / escape.directions
         directions = np.column_stack([np.cos(angles), np.sin(angles)])
-        clearance = _segment_clearance(here, directions, escape.distance, points)
-        station = to_frame(*self.config.ground_station) - here
+        points, displacement = self._exit_obstacles(run, agent, t, frame, directions)
+        clear, closest = _track_clearance(here, displacement, points, escape.clearance)
+        station = _into_frame(frame, *self.config.ground_station) - here
         bearing = math.atan2(station[1], station[0])
         off_bearing = np.abs(np.angle(np.exp(1j * (angles - bearing))))
-        clear = clearance >= escape.clearance
-        best = np.argmin(np.where(clear, off_bearing, np.inf)) if clear.any() else np.argmax(clearance)
+        best = np.argmin(np.where(clear, off_bearing, np.inf)) if clear.any() else np.argmax(closest)
         # homing turns away from the formation: to the side the exit track went
         side_of = directions[best, 1] if abs(directions[best, 1]) > 1e-9 else station[1]
         return np.array([here[0], here[1], directions[best, 0], directions[best, 1], t,
                          1.0 if side_of >= 0 else -1.0])
+
+    def _exit_obstacles(self, run: int, agent: int, t: float, frame: tuple[float, float, float, float],
+                        directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What an exit track of ``agent`` starting at ``t`` (s) must keep clear of, in the track's ``frame``.
+
+        A UAV in the formation stays where it is in the leader's frame, as
+        does the slot of a follower, so the track relative to it is the track
+        itself: ``escape.distance`` along each candidate direction d. A UAV on
+        its own exit track (direction d_q) slides at ``escape.speed`` too, so
+        relative to it the track runs along d - d_q, for as long as both are on
+        their tracks (the rest of its exit). After its exit track a UAV flies
+        home, out of the formation's frame, and no longer counts. The UAVs
+        count from where they will be after the reaction time, the slots
+        where they are.
+
+        Parameters
+        ----------
+        frame : origin (m) and heading (cos, sin) of the track's frame (:meth:`_frame`).
+        directions : (D, 2) unit candidate directions of the track, in that frame.
+
+        Returns
+        -------
+        points : (P, 2) the UAVs and slots in the frame (forward, left), m.
+        displacement : (P, D, 2) the track relative to each of them, start to end, m.
+        """
+        escape = self.config.escape
+        base = run * self.n_agents
+        modes = self._mode[base:base + self.n_agents]
+        formation = np.flatnonzero(modes == _FORMATION)
+        leaving = np.flatnonzero((modes == _EXIT) & (np.arange(self.n_agents) != agent))
+        points = np.vstack([self._after_reaction(run, agent, frame, formation),
+                            self._slots[base + formation[formation > 0]],
+                            self._after_reaction(run, agent, frame, leaving)])
+        n_fixed = points.shape[0] - leaving.size
+        displacement = np.empty((points.shape[0], directions.shape[0], 2))
+        displacement[:n_fixed] = escape.distance * directions
+        exit_time = escape.distance / escape.speed
+        for row, other in zip(range(n_fixed, points.shape[0]), leaving):
+            track = self._escape[base + other]
+            remaining = min(max(track[4] + exit_time - t, 0.0), exit_time)
+            own = _turned(track[2:4], self._frame(run, int(other), t), frame)
+            displacement[row] = escape.speed * remaining * (directions - own)
+        return points, displacement
+
+    def _after_reaction(self, run: int, agent: int, frame: tuple[float, float, float, float],
+                        agents: np.ndarray) -> np.ndarray:
+        """Where ``agents`` of run ``run`` will be after the reaction time, in ``agent``'s slot ``frame``: (Q, 2) m.
+
+        Each keeps its present velocity relative to the formation (its own
+        less the leader's, as ``agent`` knows it, and less the frame's turn
+        about the leader) for the reaction time 1 / omega_max (s), the time it
+        takes to turn its velocity by a radian at the turn-rate limit
+        omega_max. Two UAVs that have just touched are still moving through
+        each other: exit tracks that started where they are, or that
+        reversed that motion, would bring them back together.
+        """
+        config = self.config
+        reaction = 1.0 / min(config.max_turn_rate, config.max_lateral_accel / config.airspeed)
+        lx, ly, lvx, lvy, omega = self._leader_motion(run, agent)
+        lanes = run * self.n_agents + agents
+        x, y = self._x[lanes], self._y[lanes]
+        vx = self._speed[lanes] * self._c[lanes] - lvx + omega * (y - ly)
+        vy = self._speed[lanes] * self._s[lanes] - lvy - omega * (x - lx)
+        return _into_frame(frame, x + reaction * vx, y + reaction * vy)
+
+    def _leader_motion(self, run: int, agent: int) -> tuple[float, float, float, float, float]:
+        """Position x, y (m), air velocity (m/s) and turn rate (rad/s) of the leader, as ``agent`` knows it."""
+        if agent != 0:
+            lead = self._known[run * self.n_agents + agent]
+            return lead[0], lead[1], lead[5] * lead[3], lead[5] * lead[4], lead[6]
+        lane = run * self.n_agents
+        return (self._x[lane], self._y[lane], self._speed[lane] * self._c[lane], self._speed[lane] * self._s[lane],
+                self._omega[lane])
 
     def _reassign(self, run: int, t_effective: float) -> None:
         """Slots of the run's remaining followers after a departure (``slot_reassignment``).
@@ -349,15 +419,40 @@ class FormationFlight(ControlSource):
             self._collisions.append((float(t), int(run), int(i), int(j), float(distance)))
 
 
-def _segment_clearance(start: np.ndarray, directions: np.ndarray, length: float, points: np.ndarray) -> np.ndarray:
-    """Smallest distance from ``points`` (P, 2) to each segment start + [0, length] direction, shape (D,)."""
-    if points.shape[0] == 0:
-        return np.full(directions.shape[0], np.inf)
-    rel = points - start
-    along = np.clip(rel @ directions.T, 0.0, length)  # (P, D)
-    dx = rel[:, None, 0] - along * directions[None, :, 0]
-    dy = rel[:, None, 1] - along * directions[None, :, 1]
-    return np.hypot(dx, dy).min(axis=0)
+def _into_frame(frame: tuple[float, float, float, float], px, py) -> np.ndarray:
+    """Ground positions ``px``, ``py`` (m) in a frame (origin x0, y0 m, heading cos, sin): (..., 2) forward, left."""
+    x0, y0, c, s = frame
+    dx, dy = np.asarray(px) - x0, np.asarray(py) - y0
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+def _turned(vector: np.ndarray, source: tuple[float, float, float, float],
+            target: tuple[float, float, float, float]) -> np.ndarray:
+    """A vector (forward, left) of frame ``source`` in frame ``target`` (frames as in :func:`_into_frame`)."""
+    cs, ss, ct, st = source[2], source[3], target[2], target[3]
+    cos, sin = ct * cs + st * ss, ct * ss - st * cs  # of the source heading less the target heading
+    return np.array([cos * vector[0] - sin * vector[1], sin * vector[0] + cos * vector[1]])
+
+
+def _track_clearance(start: np.ndarray, displacement: np.ndarray, points: np.ndarray,
+                     clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each candidate track keeps clear of every point, and its closest approach to any (m); each (D,).
+
+    Relative to point p, the track runs from ``start`` (2,) to start +
+    ``displacement[p, d]`` (m). It clears the point if it never comes closer
+    than ``clearance`` (m); or, for a point already closer than that (a UAV
+    it has just touched), if it never comes closer than it is now and ends
+    at least ``clearance`` away: it moves off, rather than staying alongside.
+    """
+    rel = points - start  # (P, 2)
+    # a zero-length segment (projection 0) is its start
+    length2 = np.maximum(np.sum(displacement ** 2, axis=-1), np.finfo(float).tiny)  # (P, D)
+    fraction = np.clip(np.sum(rel[:, None] * displacement, axis=-1) / length2, 0.0, 1.0)
+    closest = np.hypot(*np.moveaxis(rel[:, None] - fraction[..., None] * displacement, -1, 0))
+    final = np.hypot(*np.moveaxis(rel[:, None] - displacement, -1, 0))
+    now = np.hypot(rel[:, 0], rel[:, 1])[:, None]  # equal to closest where the track moves straight off
+    clear = np.all((closest >= np.minimum(now, clearance)) & (final >= clearance), axis=0)
+    return clear, closest.min(axis=0, initial=np.inf)
 
 
 def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> None:
