@@ -1001,11 +1001,11 @@ BAD = [
      "sweep estimator_mu (estimator.mu) gives the value 0.1 twice (values[0] and values[2])"),
     ("runs = 5", "runs = 0", "runs"),
     # the file and the sweep entry named: they said "'estimator..mu' is not a field path", "(file): a scenario field
-    # is swept twice"
+    # is swept twice"; an error of the whole file follows the file's name without a "(file)" key
     ('path = "estimator.mu"', 'path = "estimator..mu"',
      "bad.toml: invalid campaign: sweep[1].path: 'estimator..mu' is not a field path like 'estimator.mu'"),
     ('path = "estimator.mu"', 'path = "disturbances.wind.enabled"',
-     "bad.toml: invalid campaign: (file): sweep[0] (wind) and sweep[1] (disturbances_wind_enabled) both sweep "
+     "bad.toml: invalid campaign: sweep[0] (wind) and sweep[1] (disturbances_wind_enabled) both sweep "
      "disturbances.wind.enabled: sweep a field once"),
     ("runs = 5", "runs = 5\n[metrics]\nfault = ['rmse', 'accuracy']", "metrics.fault"),
     ("runs = 5", "runs = 5\n[metrics]\nagents = ['F7']", "metrics.agents"),

@@ -38,6 +38,18 @@ def test_formation_graph_keeps_both_numberings():
         graph.remove(2)
 
 
+
+def test_on_a_directed_graph_new_links_are_both_ways_and_named_so():
+    """A directed chain L -> F1 -> F2 -> F3 loses F2: F3 is linked to F1, in both directions (Topology.remove_agent
+    sets both entries, directed or not), so ``F3-F1`` is right where the removed links have a direction."""
+    chain = Topology.from_edges(4, [(1, 0), (2, 1), (3, 2)], directed=True)  # (i, j): i receives j
+    graph = FormationGraph(chain)
+    added = graph.remove(2)
+    full = graph.full().adjacency
+    assert added == [(3, 1)] and full[3, 1] == full[1, 3] == 1
+    assert graph.describe(added) == "new links: F3-F1; removed links: F1->F2, F2->F3; 3 UAVs remain: L, F1, F3"
+
+
 def _fig4_simulation(duration=12.0, **kwargs):
     faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
     return Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=duration,

@@ -256,7 +256,9 @@ def test_directed_is_refused_on_a_preset_as_on_a_family():
 
 @pytest.mark.parametrize("mean_degree, message", [
     (1.5, r"topology\.mean_degree: Input should be greater than or equal to 2"),
-    (9.0, r"topology: mean_degree must be a number in \[2, 7\] for 8 agents, got 9\.0"),
+    (9.0, r"topology\.mean_degree: 9 is more than 7, the largest for 8 UAVs \(n_agents - 1, every UAV linked to "
+          r"every other, or 6 if that is less\)"),
+    (7.5, r"topology\.mean_degree: 7\.5 is more than 7, the largest for 8 UAVs"),
 ])
 def test_the_random_family_s_mean_degree_bounds_agree(mean_degree, message):
     """2 was refused ("greater than 2") when the file was read, yet the generator's range [2, 7] includes it: the
@@ -265,6 +267,14 @@ def test_the_random_family_s_mean_degree_bounds_agree(mean_degree, message):
         parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": mean_degree}}).build_topology()
     ring = parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": 2.0}}).build_topology()
     assert ring.adjacency_sparse.nnz == 16
+    # 7 (each of the 8 UAVs linked to the 7 others) is accepted
+    assert parse_scenario({"topology": {"family": "random", "n_agents": 8, "mean_degree": 7.0}}).build_topology()
+
+
+def test_an_error_of_the_whole_scenario_names_no_key():
+    """Errors not of one key were told under a "(file)" key."""
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  Input should be a valid dictionary"):
+        parse_scenario([])
 
 
 def test_a_family_too_small_for_its_kind_names_the_field():

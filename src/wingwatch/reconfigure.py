@@ -83,8 +83,10 @@ class FormationGraph:
         :attr:`DESCRIBE_LIMIT` links of each kind and UAVs are named, so that the
         line stays short in a large formation (the whole matrix, 20,000
         characters at 100 UAVs, made every event row as wide); ``a-b`` is a
-        link both ways, ``a->b`` one that only b receives. The graph itself is
-        :attr:`current` (re-indexed) or :meth:`full` (original numbering).
+        link both ways, ``a->b`` one that only b receives. New links are
+        always both ways, on a directed graph too (:meth:`Topology.remove_agent`).
+        The graph itself is :attr:`current` (re-indexed) or :meth:`full`
+        (original numbering).
         """
         n = len(self.active)
         remain = f"{n} UAV{'s' if n != 1 else ''} remain{'s' if n == 1 else ''}"

@@ -44,7 +44,7 @@ from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, F
 from wingwatch.simulate import Simulation, check_step_count
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
-from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
+from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology, largest_mean_degree
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
@@ -246,6 +246,17 @@ class TopologySection(Section):
             graphs = "the generated families" if self.family is not None else "the presets (eqs. 28 and 20)"
             raise setting_error("directed", f"true, but {graphs} are undirected; give edges or adjacency for a "
                                 "directed graph")
+        return self
+
+    @model_validator(mode="after")
+    def _mean_degree_within_reach(self):
+        """Refuse a random family's ``mean_degree`` above the largest its ``n_agents`` can have."""
+        if self.family == "random" and self.mean_degree is not None and self.n_agents is not None:
+            most = largest_mean_degree(self.n_agents)
+            if self.mean_degree > most:
+                raise setting_error("mean_degree", f"{self.mean_degree:g} is more than {most}, the largest for "
+                                    f"{self.n_agents} UAVs (n_agents - 1, every UAV linked to every other, "
+                                    "or 6 if that is less)")
         return self
 
     def unused_settings(self) -> list[str]:
@@ -1197,7 +1208,7 @@ def _error_location(error: dict, prefix: str) -> list[str]:
 
 
 def _format_validation(exc: ValidationError, prefix: str = "", top_level_keys=frozenset()) -> str:
-    """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong.
+    """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong (only that for the file).
 
     The alternatives of a union (``agent``: an index or a label) are told
     on one line, joined by "or". An extra key inside a table that is one of
@@ -1209,8 +1220,11 @@ def _format_validation(exc: ValidationError, prefix: str = "", top_level_keys=fr
         text = error["msg"].removeprefix("Value error, ")
         if error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys:
             text += f" ({parts[-1]} is a top-level key: {TOP_LEVEL_HINT})"
-        messages.setdefault(".".join(parts) or "(file)", []).append(text)
-    lines = [f"{field}: {' or '.join(dict.fromkeys(texts))}" for field, texts in messages.items()]
+        messages.setdefault(".".join(parts), []).append(text)
+    lines = []
+    for field, texts in messages.items():
+        told = " or ".join(dict.fromkeys(texts))
+        lines.append(f"{field}: {told}" if field else told)  # an error of the whole file has no key to name
     return "invalid scenario:\n  " + "\n  ".join(lines)
 
 

@@ -31,7 +31,7 @@ from wingwatch.errors import TopologyError
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
     import networkx as nx
 
-__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES"]
+__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "largest_mean_degree"]
 
 RewireRule = Literal["lowest_follower", "leader", "none"]
 
@@ -164,7 +164,7 @@ class Topology:
         :meth:`family` is accepted for every formation size).
         """
         n_agents, seed = _integer("n_agents (a ring)", n_agents, 3), _integer("seed", seed, 0)
-        most = max(n_agents - 1, 6)
+        most = largest_mean_degree(n_agents)
         if not (isinstance(mean_degree, numbers.Real) and 2 <= mean_degree <= most):
             raise TopologyError(f"mean_degree must be a number in [2, {most}] for {n_agents} agents, "
                                 f"got {mean_degree!r}")
@@ -425,6 +425,21 @@ class Topology:
             gamma = gamma.tocsr()
         return Topology(gamma, self.directed, self.pinning[keep],
                         [self.labels[k] for k in keep]), added
+
+
+def largest_mean_degree(n_agents: int) -> int:
+    """The largest ``mean_degree`` of :meth:`Topology.random_geometric_like` for ``n_agents`` UAVs.
+
+    n_agents - 1, where every agent is linked to every other (more chords
+    only repeat links), and at least 6, the default of :meth:`Topology.family`,
+    so that the default suits every formation size.
+
+    Examples
+    --------
+    >>> largest_mean_degree(8), largest_mean_degree(4)
+    (7, 6)
+    """
+    return max(n_agents - 1, 6)
 
 
 def _check_removable(agent: int, n_agents: int) -> None:
