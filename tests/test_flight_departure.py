@@ -104,9 +104,9 @@ def test_a_collided_pair_does_not_meet_again_on_its_way_out():
     """Both UAVs of a contact leave at once; their exit tracks must take them apart, not across each other.
 
     The collision scenario without avoidance: F1 and F2 touch while crossing
-    the leader's track at about 10 m/s each across it, and both leave at
-    the next supervisor instant (3 s). With the station ahead and to the left, the
-    second to choose its track used to ignore the first and cross it (2.2 m apart at 6.8 s).
+    the leader's track from opposite sides, and both leave at the next
+    supervisor instant (3 s). With the station ahead and to the left, the
+    second to choose its track ignored the first and crossed it (2.2 m apart at 6.8 s).
     """
     from wingwatch.scenario import load_scenario
 
