@@ -494,7 +494,11 @@ def test_check_of_a_long_run_allocates_neither_its_steps_nor_its_records(tmp_pat
 # 8. names of the model's channels, references of switched-off entries ---------------------------------
 @pytest.mark.parametrize("names, labels, message", [
     ("state_names", ("X", "X", "omega", "psi"), "state_names must be unique; 'X' names several states"),
-    ("output_names", ("y", "y", "y"), "output_names must be unique; 'y' names several outputs")])
+    ("output_names", ("y", "y", "y"), "output_names must be unique; 'y' names several outputs"),
+    ("state_names", ("X", "X", "w", "w"), "state_names must be unique; 'X', 'w' name several states"),
+    ("state_names", ("X", "Y", "w"), "state_names has 3 names for 4 states"),
+    ("state_names", ("X", "Y", " ", "w"), "state_names must be non-empty strings, got ' '"),
+    ("output_names", ("y", 2, "z"), "output_names must be non-empty strings, got 2")])
 def test_a_name_given_to_two_channels_of_the_model_is_refused(names, labels, message):
     """Two states named X were accepted, and `run` failed drawing the figures (the results' state coordinate)."""
     base = paper_model()

@@ -240,10 +240,14 @@ def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link
     (lambda: Topology.paper_both_way().neighbours(9), r"agent must be an integer in 0..3, got 9"),
     (lambda: Topology.paper_both_way().neighbours(-1), r"agent must be an integer in 0..3, got -1"),
     (lambda: Topology.paper_both_way().without_edges([(0, 9)]), r"edge list must be integers in 0..3, got 9"),
-    (lambda: Topology([[0, 1], [1, 0]], labels=("a", "a")), r"labels must be unique; 'a' name several agents"),
+    (lambda: Topology([[0, 1], [1, 0]], labels=("a", "a")), r"labels must be unique; 'a' names several agents"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", " ")), r"labels must be non-empty strings, got ' '"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", 3)), r"labels must be non-empty strings, got 3"),
     (lambda: Topology([[0, 1], [1, 0]], labels="ab"), r"not the single string 'ab'"),
+    (lambda: Topology.from_edges(4, [(0, 1), (1, 2), (2, 3)], labels="aabb"), r"not the single string 'aabb'"),
+    (lambda: Topology.from_edges(4, [(0, 1), (1, 2), (2, 3)], labels=("a", "a", "b", "b")),
+     r"labels must be unique; 'a', 'b' name several agents"),
+    (lambda: Topology([[0, 1], [1, 0]], labels=("a", "b", "c")), r"labels has 3 names for 2 agents"),
 ])
 def test_bad_family_parameters_agents_and_labels_are_named(build, message):
     with pytest.raises(TopologyError, match=message):

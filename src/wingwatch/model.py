@@ -13,7 +13,6 @@ observer matching condition, detectability of the augmented pair).
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +20,7 @@ import scipy.linalg
 
 from wingwatch.errors import ModelError
 from wingwatch.systems import marginal_band
+from wingwatch.values import checked_labels
 
 __all__ = ["LinearModel", "StructureReport", "as_matrix", "channel_labels", "observability_rank",
            "unobservable_eigenvalues"]
@@ -60,21 +60,10 @@ def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = No
 def channel_labels(given, count: int, name: str, channels: str, prefix: str) -> tuple[str, ...]:
     """The labels ``given`` for ``count`` channels (``prefix`` 1, 2, ... where none are), or raise naming ``name``.
 
-    One label per channel, each once: the labels are the coordinates of
-    the results (``state``, ``output``) and the figures' legends, where a
-    repeated label makes two channels one (``run`` failed drawing figures).
-    A single string is refused, as Topology's labels are: ``'xyz'`` is not
-    read as the names x, y, z.
+    The checks are :func:`~wingwatch.values.checked_labels`' (Topology's labels pass the same).
     """
-    if isinstance(given, str):
-        raise ModelError(f"{name} must be a sequence of {count} names, not the single string {given!r}")
-    labels = tuple(given) or tuple(f"{prefix}{k + 1}" for k in range(count))
-    if len(labels) != count:
-        raise ModelError(f"{name} has {len(labels)} labels for {count} {channels}")
-    repeated = sorted(label for label, times in Counter(labels).items() if times > 1)
-    if repeated:
-        raise ModelError(f"{name} must be unique; {', '.join(map(repr, repeated))} names several {channels}")
-    return labels
+    return checked_labels(given, count, name=name, channels=channels,
+                          default=[f"{prefix}{k + 1}" for k in range(count)], error=ModelError)
 
 
 def observability_rank(A: np.ndarray, C: np.ndarray) -> int:

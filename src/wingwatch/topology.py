@@ -16,7 +16,6 @@ component contains a pinned agent.
 from __future__ import annotations
 
 import numbers
-from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Literal, Sequence, get_args
 
@@ -27,6 +26,7 @@ import scipy.sparse.linalg as spla
 
 from wingwatch.events import FORMATION_AGENT
 from wingwatch.errors import TopologyError
+from wingwatch.values import checked_labels
 
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
     import networkx as nx
@@ -491,17 +491,7 @@ def _edge_array(edges, n_agents: int) -> np.ndarray:
 
 def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
     """Agent names: ``labels``, unique non-empty strings, one per agent; default ``L, F1, ...``."""
-    if isinstance(labels, str):
-        raise TopologyError(f"labels must be a sequence of {n} names, not the single string {labels!r}")
-    names = tuple(labels) or default_labels(n)
-    if len(names) != n:
-        raise TopologyError(f"labels has {len(names)} names for {n} agents")
-    bad = [name for name in names if not (isinstance(name, str) and name.strip())]
-    if bad:
-        raise TopologyError(f"labels must be non-empty strings, got {bad[0]!r}")
-    if len(set(names)) < n:
-        repeated = sorted(name for name, count in Counter(names).items() if count > 1)
-        raise TopologyError(f"labels must be unique; {', '.join(map(repr, repeated))} name several agents")
+    names = checked_labels(labels, n, name="labels", channels="agents", default=default_labels(n), error=TopologyError)
     clash = [name for name in names if name.strip().casefold() == FORMATION_AGENT]
     if clash:
         raise TopologyError(f"labels: {clash[0]!r} is too close to {FORMATION_AGENT!r}, the name the results give "

@@ -1,17 +1,20 @@
-"""Tests of the values users give: a finite real number, an index.
+"""Tests of the values users give: a finite real number, an index, a set of labels.
 
 Shared by the modules that check their inputs (signals, actuators,
-communication failures, supervisors, the health monitor), so that each
-refuses a bool, a NaN or a float index the same way.
+communication failures, supervisors, the health monitor, the model's and
+the graph's labels), so that each refuses a bool, a NaN, a float index or a
+repeated label the same way.
 """
 
 from __future__ import annotations
 
 import numbers
+from collections import Counter
+from typing import Sequence
 
 import numpy as np
 
-__all__ = ["is_number", "is_index"]
+__all__ = ["is_number", "is_index", "checked_labels"]
 
 
 def is_number(value) -> bool:
@@ -30,3 +33,27 @@ def is_index(value, size: float = np.inf) -> bool:
     (True, False, False, False)
     """
     return isinstance(value, numbers.Integral) and not isinstance(value, bool) and 0 <= value < size
+
+
+def checked_labels(given, count: int, *, name: str, channels: str, default: Sequence[str],
+                   error: type[Exception]) -> tuple[str, ...]:
+    """The labels ``given`` for ``count`` ``channels`` (``default`` where none are), or raise ``error`` naming ``name``.
+
+    One non-empty string per channel, each once: the labels are the
+    coordinates of the results and the figures' legends, where a repeated
+    label makes two channels one. A single string is refused: ``'xyz'`` is
+    not read as the names x, y, z.
+    """
+    if isinstance(given, str):
+        raise error(f"{name} must be a sequence of {count} names, not the single string {given!r}")
+    labels = tuple(given) or tuple(default)
+    if len(labels) != count:
+        raise error(f"{name} has {len(labels)} names for {count} {channels}")
+    blank = [label for label in labels if not (isinstance(label, str) and label.strip())]
+    if blank:
+        raise error(f"{name} must be non-empty strings, got {blank[0]!r}")
+    repeated = sorted(label for label, times in Counter(labels).items() if times > 1)
+    if repeated:
+        verb = "names" if len(repeated) == 1 else "name"
+        raise error(f"{name} must be unique; {', '.join(map(repr, repeated))} {verb} several {channels}")
+    return labels
