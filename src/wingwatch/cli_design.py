@@ -16,8 +16,8 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from wingwatch.design.formatting import number
 from wingwatch.errors import WingwatchError
+from wingwatch.formatting import number
 
 __all__ = ["design_command", "register", "PRESETS"]
 

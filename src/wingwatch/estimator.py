@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wingwatch.errors import DesignError, ModelError, WingwatchWarning, caller_stacklevel
+from wingwatch.formatting import complex_number
 from wingwatch.model import LinearModel, as_matrix
 from wingwatch.systems import hinf_norm, is_hurwitz, marginal_band, spectral_abscissa, zoh_discretize
 from wingwatch.topology import Topology
@@ -472,12 +473,15 @@ def _complex_text(z: complex, scale: float, form: str) -> str:
     """``z`` in ``form`` without its rounding: a part below 1e-12 ``scale`` is 0, a zero imaginary part left out.
 
     A Laplacian's eigenvalue 0 is computed as about -1e-15, and a real pole
-    as x+0j.
+    as x+0j; a part that rounds to zero prints as 0, not -0
+    (:func:`~wingwatch.formatting.complex_number`).
 
     >>> _complex_text(complex(-1.017e-15, 0.0), 4.0, ".4g"), _complex_text(complex(-6.673, 33.235), 84.0, ".3f")
     ('0', '-6.673+33.235j')
+    >>> _complex_text(complex(-2e-4, 1.0), 1.0, ".3f")
+    '0.000+1.000j'
     """
     tiny = 1e-12 * max(scale, 1.0)
     real = 0.0 if abs(z.real) < tiny else z.real
     imaginary = 0.0 if abs(z.imag) < tiny else z.imag
-    return f"{real:{form}}" if imaginary == 0.0 else f"{real:{form}}{imaginary:+{form}}j"
+    return complex_number(complex(real, imaginary), form, real_alone=True)

@@ -19,8 +19,8 @@ import numpy as np
 import scipy.linalg
 
 from wingwatch.design.errors import UndetectableModelError
-from wingwatch.design.formatting import complex_number, number
 from wingwatch.errors import TopologyError
+from wingwatch.formatting import complex_number, number
 from wingwatch.model import LinearModel, unobservable_eigenvalues
 from wingwatch.systems import marginal_band
 from wingwatch.topology import Topology

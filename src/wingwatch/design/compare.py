@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from wingwatch.design.formatting import complex_number, number
 from wingwatch.design.verify import verify_gains
 from wingwatch.errors import DesignError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.formatting import complex_number, number
 from wingwatch.topology import Topology
 
 __all__ = ["StepMetrics", "fault_step_response", "DesignSummary", "DesignComparison", "compare_designs"]

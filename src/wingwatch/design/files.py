@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from wingwatch.design.formatting import number
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.estimator import EstimatorGains
+from wingwatch.formatting import number
 
 __all__ = ["PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file"]
 

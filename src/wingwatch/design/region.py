@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wingwatch.design.formatting import complex_number, number
 from wingwatch.errors import DesignError, TopologyError
+from wingwatch.formatting import complex_number, number
 from wingwatch.topology import Topology
 
 __all__ = ["SpectrumRegion", "gershgorin_disks"]

@@ -18,13 +18,13 @@ import numpy as np
 from wingwatch.design.checks import (OutputReduction, check_detectable, check_graph, fault_augmented_pair,
                                      reduce_outputs)
 from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
-from wingwatch.design.formatting import number
 from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.region import SpectrumRegion
 from wingwatch.design.verify import Certificate, Verification, verify_gains
 from wingwatch.errors import DesignError
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
+from wingwatch.formatting import number
 from wingwatch.model import LinearModel
 from wingwatch.topology import Topology
 

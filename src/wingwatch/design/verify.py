@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wingwatch.design.formatting import complex_number, number
 from wingwatch.design.lmi import certified_bounds
 from wingwatch.design.region import SpectrumRegion, gershgorin_disks, region_for
 from wingwatch.errors import DesignError
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
+from wingwatch.formatting import complex_number, number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
 __all__ = ["Certificate", "Verification", "verify_gains", "still_certified"]

@@ -1,10 +1,12 @@
-"""Numbers as the design's messages and reports print them.
+"""Numbers as the design's and the error system's messages and reports print them.
 
 ``format(-0.0, "g")`` is ``"-0"``, and a negated zero option (the disk
 centre, "of -0") or a real part rounded by the solver to -0.0 (a polygon
 corner ``-0-0.04751j``) printed that way. Every number in the design's
-messages and reports goes through :func:`number` or :func:`complex_number`,
-which print such a zero as ``0``.
+messages and reports, and every eigenvalue and pole of
+:meth:`~wingwatch.estimator.ErrorSystem.report`, goes through :func:`number`
+or :func:`complex_number`, which print such a zero as ``0``. Outside
+``design/``, so that the estimator, which the design imports, may use it.
 """
 
 from __future__ import annotations
