@@ -205,22 +205,22 @@ def test_a_large_formation_s_threshold_samples_its_spectrum_instead_of_computing
     """Above DENSE_SPECTRUM_LIMIT agents J_th takes the worst mode over 64 points of the spectrum's interval,
     as the gain check does: the dense spectrum of 10,000 agents took a minute of the build. Here the limit is
     lowered to 10 for a random graph of 30, whose dense threshold is known: the sampled one covers it."""
-    import wingwatch.scenario as scenario_module
+    import wingwatch.supervision as supervision  # where the scenario's threshold chooses the modes to check
     from wingwatch.scenario import parse_scenario
 
     scenario = parse_scenario({"name": "thirty", "topology": {"family": "random", "n_agents": 30},
                                "health": {"enabled": True}})
     simulation = scenario.build()
     dense = scenario.build_threshold(simulation.estimator, simulation.topology, simulation.disturbances)
-    monkeypatch.setattr(scenario_module, "DENSE_SPECTRUM_LIMIT", 10)
+    monkeypatch.setattr(supervision, "DENSE_SPECTRUM_LIMIT", 10)
     built = []
 
-    class Recorded(scenario_module.ErrorSystem):
+    class Recorded(supervision.ErrorSystem):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             built.append(self)
 
-    monkeypatch.setattr(scenario_module, "ErrorSystem", Recorded)
+    monkeypatch.setattr(supervision, "ErrorSystem", Recorded)
     sampled = scenario.build_threshold(simulation.estimator, simulation.topology, simulation.disturbances)
     (errors,) = built
     assert errors.topology is None and len(errors.eigenvalues) == 64  # the interval's points, not the 30 modes

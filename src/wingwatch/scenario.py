@@ -32,7 +32,7 @@ from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
-from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
                               uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
@@ -42,9 +42,9 @@ from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
 from wingwatch.simulate import Simulation, check_step_count
-from wingwatch.supervision import GainGuard
+from wingwatch.supervision import GainGuard, graph_error_system
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
-from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
+from wingwatch.topology import GraphFamily, Topology
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
@@ -1044,7 +1044,7 @@ class Scenario(Section):
         bound = health.disturbance_bound
         if bound == "auto":
             bound = disturbance_bound(disturbances, health.threshold)
-        return DetectionThreshold.from_error_system(_threshold_error_system(estimator, topology), bound,
+        return DetectionThreshold.from_error_system(graph_error_system(estimator, topology)[0], bound,
                                                     health.threshold, health.evaluation_window, health.margin)
 
     def to_toml_comment(self) -> str:
@@ -1065,18 +1065,6 @@ class Scenario(Section):
             update={"source_file": self.source_file})
         same = changed.model_dump() == original
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
-
-
-def _threshold_error_system(estimator: IntermediateEstimator, topology: Topology) -> ErrorSystem:
-    """The error system whose worst mode sets J_th: on every eigenvalue up to ``DENSE_SPECTRUM_LIMIT`` agents,
-    beyond on 64 points of the region that holds the spectrum (as the gain check after a reconfiguration,
-    :meth:`~wingwatch.supervision.GainGuard.mode_check`): the dense spectrum of 10,000 agents and a norm per
-    mode took over a minute of the scenario's build."""
-    if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
-        return ErrorSystem(estimator, topology)
-    from wingwatch.design import SpectrumRegion
-
-    return ErrorSystem(estimator, eigenvalues=SpectrumRegion.from_topology(topology).sample())
 
 
 def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -> EstimatorGains:

@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from wingwatch.simulate import _BatchRun
 
 __all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS",
-           "FORMATION_EVENT_KINDS", "FORMATION_AGENT"]
+           "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "graph_error_system"]
 
 class Supervisor(ABC):
     """Template for a component that acts between blocks at a fixed period.
@@ -273,6 +273,29 @@ def _coupled_norm_note(estimator: IntermediateEstimator, topology: Topology) -> 
     return f"; the coupled formation's H-infinity norm on it is {errors.hinf_norm():.6g}"
 
 
+def graph_error_system(estimator: IntermediateEstimator, topology: Topology) -> tuple[ErrorSystem, str]:
+    """The error system to check on a graph, and which of its modes that is, in words.
+
+    Up to ``DENSE_SPECTRUM_LIMIT`` agents, every eigenvalue of the graph's
+    Laplacian (dense; seconds at 2,000 agents). Beyond, 64 points covering
+    the region that holds the spectrum, its corners among them
+    (:meth:`~wingwatch.design.SpectrumRegion.from_topology`: for an undirected
+    graph the interval between its extreme eigenvalues, from sparse Lanczos),
+    the sweep :func:`~wingwatch.design.verify_gains` makes for large graphs:
+    the dense spectrum and a norm per mode took minutes at 10,000 agents.
+    The sweep samples a superset of the spectrum rather than the spectrum.
+    Serves the gain check after a reconfiguration
+    (:meth:`GainGuard.mode_check`) and the detection threshold J_th.
+    """
+    if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
+        return ErrorSystem(estimator, topology), "every mode"
+    from wingwatch.design import SpectrumRegion
+
+    region = SpectrumRegion.from_topology(topology)
+    points = region.sample()
+    return ErrorSystem(estimator, eigenvalues=points), f"{points.size} points of the {region.describe()}"
+
+
 class GainGuard:
     """Re-verifies estimator gains on reconfigured graphs.
 
@@ -338,22 +361,10 @@ class GainGuard:
     def mode_check(estimator: IntermediateEstimator, topology: Topology) -> tuple[bool, float, float, str]:
         """(Hurwitz, spectral abscissa 1/s, H-infinity norm w -> e_f, what was checked) of the error system on a graph.
 
-        Up to ``DENSE_SPECTRUM_LIMIT`` agents, at every eigenvalue of the
-        graph's Laplacian (dense; seconds at 2,000 agents). Beyond, at the
-        corners and 64 points of the region that holds the spectrum
-        (:meth:`~wingwatch.design.SpectrumRegion.from_topology`: for an undirected
-        graph the interval between its extreme eigenvalues, from sparse Lanczos),
-        the sweep :func:`~wingwatch.design.verify_gains` makes for large graphs:
-        the dense spectrum and a norm per mode took minutes at 10,000 agents.
-        The sweep samples a superset of the spectrum rather than the spectrum.
+        On the modes :func:`graph_error_system` chooses.
         """
-        if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
-            errors = ErrorSystem(estimator, topology)
-            return errors.is_hurwitz(), errors.spectral_abscissa(), errors.hinf_norm(), "every mode"
-        from wingwatch.design import SpectrumRegion, verify_gains
-
-        checked = verify_gains(estimator, SpectrumRegion.from_topology(topology))
-        return checked.hurwitz, checked.spectral_abscissa, checked.hinf_norm, checked.checked
+        errors, checked = graph_error_system(estimator, topology)
+        return errors.is_hurwitz(), errors.spectral_abscissa(), errors.hinf_norm(), checked
 
     def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
         """Whether the gains stay certified on every graph, with the reason in words."""
