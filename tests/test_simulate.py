@@ -684,6 +684,31 @@ def test_ctrl_c_is_not_deferred_under_another_handler(python_sigint):
     assert heard == [1] and "complete" not in ds.attrs and ds.time.size == 30
 
 
+def test_a_campaign_s_write_holds_every_ctrl_c_and_says_it_was_pressed(python_sigint):
+    """hold_every_press (a batch's write): a second Ctrl-C is held too, and Python's handler is back after."""
+    with simulate.deferred_interrupt(hold_every_press=True) as interrupted:
+        signal.raise_signal(signal.SIGINT)
+        signal.raise_signal(signal.SIGINT)
+        pressed = interrupted()
+    assert pressed and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_ctrl_c_is_not_deferred_outside_the_main_thread(python_sigint):
+    """No handler can be set in another thread (a campaign's worker threads): the block runs as it is."""
+    import threading
+
+    seen = []
+
+    def deferring() -> None:
+        with simulate.deferred_interrupt(hold_every_press=True) as interrupted:
+            seen.append((interrupted(), signal.getsignal(signal.SIGINT)))
+
+    thread = threading.Thread(target=deferring)
+    thread.start()
+    thread.join()
+    assert seen == [(False, signal.default_int_handler)]
+
+
 def test_zero_gains_are_marginal_not_hurwitz():
     """With K = 0 the error system keeps the model's pole at 0, computed within about 1e-13 1/s of it, on
     either side by the machine's rounding (-8e-14 on one, +5e-14 on another): marginal, so the estimates

@@ -456,16 +456,18 @@ class PartialResults:
 
 
 @contextlib.contextmanager
-def _deferred_interrupt() -> Iterator[Callable[[], bool]]:
+def deferred_interrupt(hold_every_press: bool = False) -> Iterator[Callable[[], bool]]:
     """Defer a first Ctrl-C (SIGINT) to the end of the current block; yields ``interrupted()``.
 
     The simulation loop asks ``interrupted()`` between blocks, where the
     records, events and supervisors agree, and stops there with its partial
-    results. A second Ctrl-C interrupts at once (the previous handler is back).
-    Only Python's own handler, in the main thread, is replaced: elsewhere
-    (a campaign's worker threads, a program with its own handler), the
-    first Ctrl-C acts as it would without wingwatch and ``interrupted()``
-    stays False.
+    results. A second Ctrl-C interrupts at once (the previous handler is back),
+    unless ``hold_every_press``: a campaign writing a batch holds them all,
+    since a KeyboardInterrupt inside xarray's netCDF write leaves its file lock
+    taken and closing the file then waits for it forever. Only Python's own
+    handler, in the main thread, is replaced: elsewhere (a campaign's worker
+    threads, a program with its own handler), Ctrl-C acts as it would without
+    wingwatch and ``interrupted()`` stays False.
     """
     pressed = []
     if threading.current_thread() is not threading.main_thread() or \
@@ -475,7 +477,8 @@ def _deferred_interrupt() -> Iterator[Callable[[], bool]]:
 
     def defer(signum, frame):
         pressed.append(signum)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if not hold_every_press:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
     signal.signal(signal.SIGINT, defer)
     try:
@@ -756,7 +759,7 @@ class _BatchRun:
         self._record_fault_onsets()
         completed = 0.0  # s: the end of the last block simulated, recorded and supervised
         try:
-            with _deferred_interrupt() as interrupted:
+            with deferred_interrupt() as interrupted:
                 for block in time_blocks(sim.duration, sim.dt, sim.record_every, sim.event_times(), max_steps,
                                          None if watching_only else period):
                     if interrupted():  # before a block: a Ctrl-C during the last one leaves the run complete

@@ -32,13 +32,10 @@ from __future__ import annotations
 
 import functools
 import os
-import signal
-import threading
 import time
 import warnings
 from collections import Counter
 from collections.abc import Iterable
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -54,6 +51,7 @@ from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, chec
                                      point_message, simulate_first_step)
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
 from wingwatch.errors import ClusterError, caller_stacklevel
+from wingwatch.simulate import deferred_interrupt
 
 __all__ = ["run_campaign", "check_workers", "CampaignReport", "CampaignWarning", "distinct_warnings"]
 
@@ -362,29 +360,6 @@ def _timed(batch_function: Callable[[BatchTask], xr.Dataset], task: BatchTask, v
     return with_warnings(result, raised), wall, cpu
 
 
-@contextmanager
-def _interrupt_deferred():
-    """Hold a Ctrl-C (SIGINT) until the block is done, then deliver it as it would have been.
-
-    For the writing of a batch: a KeyboardInterrupt raised inside xarray's
-    netCDF write leaves its file lock taken, and closing the file then waits
-    for it forever (the campaign hangs instead of stopping). Two signal
-    calls, microseconds a batch; outside the main thread (where no signal
-    handler can be set, nor a SIGINT arrives) the block runs as it is.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if held:
-            signal.raise_signal(signal.SIGINT)
-
-
 def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_function
              ) -> tuple[int, int, list[float], list[list[tuple[str, str, int]]]]:
     """Submit the batches, write each as it arrives.
@@ -418,8 +393,10 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
                 result, seconds = _failed_batch(task, exc), (0.0, 0.0)
             future.release()
             timing = [total + part for total, part in zip(timing, seconds)]
-            with _interrupt_deferred():
+            with deferred_interrupt(hold_every_press=True) as interrupted:
                 store.write_batch(batch, result)
+            if interrupted():  # the batch is written: now stop, as the Ctrl-C would have
+                raise KeyboardInterrupt
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
             raised.append(_named_by_point(plan, batch.point, batch_warnings(result)))
