@@ -188,6 +188,19 @@ def test_an_os_error_while_writing_is_one_line(short_scenario, tmp_path, monkeyp
     assert errors == [f"error: {out / 'results.nc'}: No space left on device"]
 
 
+@pytest.mark.parametrize("error, said", [
+    (OSError(errno.ENOSPC, "No space left on device"), "No space left on device"),  # was "[Errno 28] No space ..."
+    (OSError("stream closed"), "OSError: stream closed")])
+def test_an_os_error_naming_no_file_is_its_reason(short_scenario, tmp_path, monkeypatch, error, said):
+    def failing(ds, path):
+        raise error
+
+    monkeypatch.setattr("wingwatch.results.write_results", failing)
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "out"), "-q", "--no-figures"])
+    errors = [line for line in result.output.splitlines() if not line.startswith("warning:")]
+    assert result.exit_code == 2 and errors == [f"error: {said}"]
+
+
 def test_an_interrupted_run_writes_what_it_simulated_apart_from_results(short_scenario, tmp_path, monkeypatch):
     """Ctrl-C: exit code 130, results_partial.nc up to where the run stopped, no results.nc; a finished run
     afterwards removes the stale partial file."""

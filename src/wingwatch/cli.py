@@ -27,7 +27,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from wingwatch.errors import (BatchCouplingError, ResultsWriteError, ScenarioError, SimulationError,
-                              SimulationInterrupted, WingwatchError, seconds)
+                              SimulationInterrupted, WingwatchError, failure_reason, seconds)
 from wingwatch.tomlfiles import naming_file
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -96,9 +96,8 @@ def _user_errors():
         try:
             yield show_once
         except (WingwatchError, OSError) as exc:
-            named = isinstance(exc, OSError) and exc.filename and exc.strerror
-            console.print(f"[bold red]error:[/] {escape(f'{exc.filename}: {exc.strerror}' if named else str(exc))}",
-                          highlight=False)
+            reason = failure_reason(exc) if isinstance(exc, OSError) else str(exc)
+            console.print(f"[bold red]error:[/] {escape(reason)}", highlight=False)
             raise typer.Exit(code=2) from None
         except KeyboardInterrupt:  # where no step says what it kept (a run, a campaign say so themselves)
             console.print("[yellow]interrupted[/]", highlight=False)

@@ -206,7 +206,7 @@ def _write_summary_files(results, summary, out: Path, figures: bool) -> list[Pat
         disk), naming it and the option that writes elsewhere.
     """
     from wingwatch.campaign.summary import write_summary, write_summary_figures
-    from wingwatch.errors import WingwatchError
+    from wingwatch.errors import WingwatchError, failure_reason
 
     try:
         written = write_summary(summary, out)
@@ -214,11 +214,8 @@ def _write_summary_files(results, summary, out: Path, figures: bool) -> list[Pat
             written += write_summary_figures(results, summary, out / "figures")
         return written + _paper_rows(summary, out)
     except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error
-        named = isinstance(exc, OSError) and exc.strerror
-        reason = (f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror) if named else \
-            f"{type(exc).__name__}: {exc}"
-        raise WingwatchError(f"cannot write the summary to {out} ({reason}); the table above is complete; write "
-                             "the summary files elsewhere with --out DIR") from None
+        raise WingwatchError(f"cannot write the summary to {out} ({failure_reason(exc)}); the table above is "
+                             "complete; write the summary files elsewhere with --out DIR") from None
 
 
 def _paper_rows(summary, out: Path) -> list[Path]:

@@ -103,6 +103,25 @@ def seconds(start: float, end: float | None = None) -> str:
     return f"{start:.10g} s" if end is None else f"{start:.10g}..{end:.10g} s"
 
 
+def failure_reason(exc: BaseException, with_file: bool = True) -> str:
+    """Why a file could not be written or read, for a message: the system's reason, else the error's type and text.
+
+    An OSError says ``strerror`` (after the file it names, if ``with_file``),
+    not its ``[Errno 28]`` prefix nor a ``None`` for a missing file name;
+    anything else (netCDF-C's RuntimeError for an HDF error) ``Type: text``.
+
+    Examples
+    --------
+    >>> failure_reason(OSError(28, "No space left on device", "out.nc")), failure_reason(OSError(28, "Full"))
+    ('out.nc: No space left on device', 'Full')
+    >>> failure_reason(OSError(28, "Full", "out.nc"), with_file=False), failure_reason(RuntimeError("HDF error"))
+    ('Full', 'RuntimeError: HDF error')
+    """
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}" if with_file and exc.filename else exc.strerror
+    return f"{type(exc).__name__}: {exc}"
+
+
 class WingwatchWarning(UserWarning):
     """Base class of the warnings wingwatch defines (a scenario's advice, a degenerate or unstable estimator, ...)."""
 

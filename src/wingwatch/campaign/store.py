@@ -42,7 +42,7 @@ import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
 from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
-from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel
+from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
 __all__ = ["CampaignStore", "load_campaign_results", "campaign_warnings", "StoredWarning", "STATUS_OK",
@@ -294,8 +294,8 @@ class CampaignStore:
         except OSError as exc:
             tmp.unlink(missing_ok=True)
             raise ResultsWriteError(f"cannot write the campaign's manifest {self.manifest_path} "
-                                    f"({exc.strerror or exc}): the disk is full or the directory not writable; the "
-                                    "batches finished before are kept", self.manifest_path) from None
+                                    f"({failure_reason(exc, with_file=False)}): the disk is full or the directory "
+                                    "not writable; the batches finished before are kept", self.manifest_path) from None
 
     @staticmethod
     def _point_entry(point: SweepPoint) -> dict:
@@ -322,9 +322,9 @@ class CampaignStore:
         try:
             return write_results(result, path)
         except (OSError, RuntimeError) as exc:
-            reason = f"{exc.strerror}" if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
-            raise ResultsWriteError(f"cannot write batch file {path} ({reason}): the disk is full or HDF5 failed; "
-                                    f"the batches finished before are kept in {self.batch_dir}", path) from None
+            raise ResultsWriteError(f"cannot write batch file {path} ({failure_reason(exc, with_file=False)}): the "
+                                    f"disk is full or HDF5 failed; the batches finished before are kept in "
+                                    f"{self.batch_dir}", path) from None
 
     def batch_files(self) -> list[tuple[int, range, Path]]:
         """(point, runs, path) of every finished batch, from the file names.
