@@ -50,6 +50,7 @@ from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.topology import Topology
+from wingwatch.values import first_non_finite
 
 __all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS",
            "result_channels"]
@@ -1036,10 +1037,10 @@ def _first_non_finite_input(block: Block, inputs: list[tuple[str, str, np.ndarra
     """
     found = []
     for position, (name, prefix, values) in enumerate(inputs):
-        bad = ~np.isfinite(values)
-        if bad.any():
-            step, run, agent, channel = np.unravel_index(int(np.argmax(bad)), bad.shape)
-            found.append((step, position, _InputValue(name, prefix, int(channel), int(run), int(agent),
+        index = first_non_finite(values)
+        if index is not None:
+            step, run, agent, channel = index
+            found.append((step, position, _InputValue(name, prefix, channel, run, agent,
                                                       float(block.times[step]),
                                                       float(values[step, run, agent, channel]))))
     return min(found, key=lambda item: item[:2])[2] if found else None

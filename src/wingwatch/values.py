@@ -1,4 +1,4 @@
-"""Tests of the values users give: a finite real number, an index, a set of labels.
+"""Tests of the values users give: a finite real number, an index, a set of labels, finite arrays.
 
 Shared by the modules that check their inputs (signals, actuators,
 communication failures, supervisors, the health monitor, the model's and
@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["is_number", "is_index", "checked_labels"]
+__all__ = ["is_number", "is_index", "checked_labels", "first_non_finite"]
 
 
 def is_number(value) -> bool:
@@ -33,6 +33,21 @@ def is_index(value, size: float = np.inf) -> bool:
     (True, False, False, False)
     """
     return isinstance(value, numbers.Integral) and not isinstance(value, bool) and 0 <= value < size
+
+
+def first_non_finite(values: np.ndarray) -> tuple[int, ...] | None:
+    """The index of the first NaN or infinite entry of ``values`` in C order, or None when all are finite.
+
+    For an input of a block, shape (K steps, R runs, N UAVs, channels): the
+    earliest step, then the first run, UAV and channel at that step.
+
+    >>> first_non_finite(np.array([[1.0, 2.0], [np.inf, np.nan]])), first_non_finite(np.zeros(3))
+    ((1, 0), None)
+    """
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return None
+    return tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), bad.shape))
 
 
 def checked_labels(given, count: int, *, name: str, channels: str, default: Sequence[str],

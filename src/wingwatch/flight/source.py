@@ -27,6 +27,7 @@ from wingwatch.flight.formation import assign_slots, nearest_neighbours, slot_of
 from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, EXTRA_VARIABLES, LANE_FIELDS, LANE_ROWS,
                                      MODES, fly_block)
 from wingwatch.inputs import ControlBlock, ControlSource
+from wingwatch.values import first_non_finite
 
 __all__ = ["FormationFlight"]
 
@@ -376,13 +377,12 @@ def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> No
 def _non_finite_flight(times: np.ndarray, dt: float, wind_velocity: np.ndarray | None) -> str:
     """Why the formation's positions turned non-finite: a wind velocity that was not finite (the wind model's),
     else a divergence of the flight itself. Looked at only once the positions are non-finite."""
-    if wind_velocity is not None:
-        bad = ~np.isfinite(wind_velocity).all(axis=-1)  # (K, R, N)
-        if bad.any():
-            step, run, agent = np.unravel_index(int(np.argmax(bad)), bad.shape)
-            value = wind_velocity[step, run, agent]
-            return (f"the wind velocity the formation flies in is not finite ({value[0]}, {value[1]} m/s) from "
-                    f"t = {times[step]:.10g} s (run position {run}, UAV index {agent}): check the wind model's "
-                    "speed and direction; the flight did not diverge")
+    first = None if wind_velocity is None else first_non_finite(wind_velocity)  # (K, R, N, 2)
+    if first is not None:
+        step, run, agent, _ = first
+        value = wind_velocity[step, run, agent]
+        return (f"the wind velocity the formation flies in is not finite ({value[0]}, {value[1]} m/s) from "
+                f"t = {times[step]:.10g} s (run position {run}, UAV index {agent}): check the wind model's "
+                "speed and direction; the flight did not diverge")
     return (f"the formation flight diverged (non-finite position) by t = {times[-1] + dt:.4g} s; check the limits "
             "and the step dt")
