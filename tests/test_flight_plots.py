@@ -367,3 +367,16 @@ def test_a_detection_is_drawn_as_in_the_paper_figures(flight):
     (line,) = [line for line in top.get_lines() if line.get_label() == "detection"]
     assert float(line.get_xdata()[0]) == 7.0
     assert (line.get_color(), line.get_linestyle()) == (MARK_STYLE["detection"]["color"], "-.")
+
+
+def test_a_figure_of_results_that_did_not_fly_names_every_flight_variable_missing():
+    """A flight figure named only the first variable missing; the flight's metrics named them all."""
+    from wingwatch.flight.metrics import flight_metrics
+
+    calm = xr.Dataset({"x": (("time", "agent"), np.zeros((3, 2)))}, coords={"time": [0.0, 0.1, 0.2],
+                                                                           "agent": ["L", "F1"]})
+    expected = r"no flight variables \['pos_x', 'pos_y', 'slot_error_x', 'slot_error_y'\]; the run did not fly"
+    with pytest.raises(ScenarioError, match=expected):
+        fp.plot_slot_errors(calm)
+    with pytest.raises(ScenarioError, match=expected):
+        flight_metrics(calm)

@@ -37,7 +37,7 @@ from wingwatch.errors import ScenarioError
 from wingwatch.flight.formation import nearest_neighbours
 
 __all__ = ["flight_metrics", "settling_time", "closest_approach", "PAPER_CONTROL_FIGURES",
-           "paper_control_comparison", "paper_control_rows"]
+           "paper_control_comparison", "paper_control_rows", "require_flight_variables"]
 
 #: The paper's control-input figures (Section 3, Figs. 17-18), in words and numbers.
 PAPER_CONTROL_FIGURES = {
@@ -90,7 +90,11 @@ def closest_approach(pos_x: np.ndarray, pos_y: np.ndarray) -> tuple[float, int, 
     return best
 
 
-def _require(ds: xr.Dataset, names: tuple[str, ...]) -> None:
+def require_flight_variables(ds: xr.Dataset, names) -> None:
+    """Raise a ScenarioError naming the variables of ``names`` that ``ds`` lacks: the run did not fly; how to fly.
+
+    For the flight's metrics and figures, which read what only a formation flight records.
+    """
     missing = [name for name in names if name not in ds]
     if missing:
         raise ScenarioError(f"the results have no flight variables {missing}; the run did not fly: set "
@@ -124,7 +128,7 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
         (largest over agents) and ``settling_time_s`` (largest over followers).
         The definitions are in the module docstring.
     """
-    _require(ds, ("pos_x", "pos_y", "slot_error_x", "slot_error_y"))
+    require_flight_variables(ds, ("pos_x", "pos_y", "slot_error_x", "slot_error_y"))
     if "u_cmd" not in ds and "u" not in ds:
         raise ScenarioError("the results have no control input (u_cmd or u)")
     if not (settle_tolerance > 0 and control_tolerance > 0 and control_floor >= 0 and 0 < final_window <= 1):

@@ -60,6 +60,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
+from wingwatch.flight.metrics import require_flight_variables
 from wingwatch.plots import (NUMERICAL_ZERO, OKABE_ITO, TIME_LABEL, FigureJob, event_table, finish_figure, mark_times,
                              new_figure, note_round_off, one_run, scenario_section, shown_agents, style,
                              without_round_off, write_figures)
@@ -107,10 +108,7 @@ def _one_run(ds: xr.Dataset, run: int, names: Sequence[str] = _FLIGHT) -> tuple[
     The caption names the scenario before the run's provenance: "collision,
     seed 0, run 2 of 5" (the flight figures' titles do not name the case).
     """
-    for name in names:
-        if name not in ds:
-            raise ScenarioError(f"the results have no flight variable {name!r}; the run did not fly: set "
-                                "control.source = 'flight' (a [flight] table alone does not fly the formation)")
+    require_flight_variables(ds, names)
     ds, provenance = one_run(ds, run)
     return ds, ", ".join(filter(None, (str(ds.attrs.get("scenario_name") or ""), provenance)))
 
