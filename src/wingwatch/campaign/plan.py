@@ -61,7 +61,7 @@ from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_cha
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
            "RepeatedDrawWarning",
-           "simulate_first_step", "check_batch_size", "set_field", "parse_path"]
+           "simulate_first_step", "check_batch_size", "set_field", "parse_path", "json_value"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
 BATCH_RECORD_BUDGET = 256 * 2**20
@@ -546,7 +546,7 @@ def _warn_of_repeated_draws(points: list[SweepPoint]) -> None:
     first: dict[str, str] = {}
     repeats = []
     for point in points:
-        key = json.dumps({name: _json_safe(value) for name, value in point.values.items()}, sort_keys=True)
+        key = json.dumps({name: json_value(value) for name, value in point.values.items()}, sort_keys=True)
         if key in first:
             repeats.append(f"{point.label} (as the point before)")
         else:
@@ -558,8 +558,16 @@ def _warn_of_repeated_draws(points: list[SweepPoint]) -> None:
                       "or draw fewer points", RepeatedDrawWarning, stacklevel=caller_stacklevel())
 
 
-def _json_safe(value):
-    """A swept value as JSON can hold it (numpy numbers as Python ones)."""
+def json_value(value):
+    """A swept value as JSON can hold it: numpy numbers as Python ones, a tuple (a matrix's row) as a list.
+
+    For the manifest's points (:mod:`~wingwatch.campaign.store`) and the test of repeated draws.
+
+    >>> json_value((np.int64(2), (np.float64(0.5), np.bool_(True)))), json_value("text")
+    ([2, [0.5, True]], 'text')
+    """
+    if isinstance(value, tuple):
+        return [json_value(v) for v in value]
     return value.item() if isinstance(value, np.generic) else value
 
 

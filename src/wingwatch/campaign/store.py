@@ -41,7 +41,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
-from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
+from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint, json_value
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
@@ -53,14 +53,6 @@ _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
 #: Appended to the name of a batch file found unreadable on resume (its runs are run again).
 UNREADABLE_SUFFIX = ".unreadable"
 FORMAT = "wingwatch-campaign/1"
-
-
-def _json_value(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return [_json_value(v) for v in value]
-    if isinstance(value, (np.integer, np.floating, np.bool_)):
-        return value.item()
-    return value
 
 
 def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
@@ -300,7 +292,7 @@ class CampaignStore:
     @staticmethod
     def _point_entry(point: SweepPoint) -> dict:
         return {"index": point.index, "label": point.label, "fingerprint": point.fingerprint,
-                "values": {k: _json_value(v) for k, v in point.values.items()}, "has_wind": point.has_wind,
+                "values": {k: json_value(v) for k, v in point.values.items()}, "has_wind": point.has_wind,
                 "seed": point.scenario.seed, "scenario": point.scenario.model_dump(mode="json")}
 
     # batches --------------------------------------------------------------
