@@ -136,14 +136,13 @@ class ActuatorBank:
         for agent, items in failures.items():
             if not is_index(agent, n_agents):
                 raise ScenarioError(f"actuator failure names agent {agent!r}; the formation has 0..{n_agents - 1}")
-            _check_one_per_input(agent, items)
-            for failure in items:
-                if failure.channel >= n_inputs:
-                    raise ScenarioError(f"actuator failure on input {failure.channel}; the model has {n_inputs}")
-                self.onset[:, agent, failure.channel] = failure.onset
-                self.kind[:, agent, failure.channel] = FAILURE_CODES[failure.kind]
-                self.value[:, agent, failure.channel] = 0.0 if failure.value is None else failure.value
-                self.effectiveness[:, agent, failure.channel] = (
+            for channel, failure in _one_per_input(agent, items).items():
+                if channel >= n_inputs:
+                    raise ScenarioError(f"actuator failure on input {channel}; the model has {n_inputs}")
+                self.onset[:, agent, channel] = failure.onset
+                self.kind[:, agent, channel] = FAILURE_CODES[failure.kind]
+                self.value[:, agent, channel] = 0.0 if failure.value is None else failure.value
+                self.effectiveness[:, agent, channel] = (
                     1.0 if failure.effectiveness is None else failure.effectiveness)  # read by its kind only
         self.held = np.zeros(shape)
         self.is_held = np.zeros(shape, dtype=np.bool_)
@@ -167,9 +166,10 @@ class ActuatorBank:
         return out
 
 
-def _check_one_per_input(agent: int, failures: list[ActuatorFailure]) -> None:
-    """Refuse two failures of one input of ``agent`` (ScenarioError naming both): a lane holds one failure, so the
-    later entry would replace the earlier one, which would never act although listed."""
+def _one_per_input(agent: int, failures: list[ActuatorFailure]) -> dict[int, ActuatorFailure]:
+    """The failure of each input of ``agent``, in the order listed; a ScenarioError naming them where an input has
+    several: a lane holds one failure, so the later entry would replace the earlier one, which would never act
+    although listed."""
     by_channel: dict[int, list[ActuatorFailure]] = {}
     for failure in failures:
         by_channel.setdefault(failure.channel, []).append(failure)
@@ -178,6 +178,7 @@ def _check_one_per_input(agent: int, failures: list[ActuatorFailure]) -> None:
             listed = ", ".join(f"{f.kind} from {f.onset:g} s" for f in same)
             raise ScenarioError(f"agent {agent} has {len(same)} actuator failures of input {channel} ({listed}): an "
                                 "input fails once in a run; keep one of them")
+    return {channel: failure for channel, (failure,) in by_channel.items()}
 
 
 @numba.njit(cache=True, nogil=True)
