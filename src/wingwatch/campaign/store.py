@@ -41,8 +41,8 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
-from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
-from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel
+from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint, json_value
+from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
 __all__ = ["CampaignStore", "load_campaign_results", "campaign_warnings", "StoredWarning", "STATUS_OK",
@@ -53,14 +53,6 @@ _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
 #: Appended to the name of a batch file found unreadable on resume (its runs are run again).
 UNREADABLE_SUFFIX = ".unreadable"
 FORMAT = "wingwatch-campaign/1"
-
-
-def _json_value(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return [_json_value(v) for v in value]
-    if isinstance(value, (np.integer, np.floating, np.bool_)):
-        return value.item()
-    return value
 
 
 def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
@@ -294,13 +286,13 @@ class CampaignStore:
         except OSError as exc:
             tmp.unlink(missing_ok=True)
             raise ResultsWriteError(f"cannot write the campaign's manifest {self.manifest_path} "
-                                    f"({exc.strerror or exc}): the disk is full or the directory not writable; the "
-                                    "batches finished before are kept", self.manifest_path) from None
+                                    f"({failure_reason(exc, with_file=False)}): the disk is full or the directory "
+                                    "not writable; the batches finished before are kept", self.manifest_path) from None
 
     @staticmethod
     def _point_entry(point: SweepPoint) -> dict:
         return {"index": point.index, "label": point.label, "fingerprint": point.fingerprint,
-                "values": {k: _json_value(v) for k, v in point.values.items()}, "has_wind": point.has_wind,
+                "values": {k: json_value(v) for k, v in point.values.items()}, "has_wind": point.has_wind,
                 "seed": point.scenario.seed, "scenario": point.scenario.model_dump(mode="json")}
 
     # batches --------------------------------------------------------------
@@ -322,9 +314,9 @@ class CampaignStore:
         try:
             return write_results(result, path)
         except (OSError, RuntimeError) as exc:
-            reason = f"{exc.strerror}" if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
-            raise ResultsWriteError(f"cannot write batch file {path} ({reason}): the disk is full or HDF5 failed; "
-                                    f"the batches finished before are kept in {self.batch_dir}", path) from None
+            raise ResultsWriteError(f"cannot write batch file {path} ({failure_reason(exc, with_file=False)}): the "
+                                    f"disk is full or HDF5 failed; the batches finished before are kept in "
+                                    f"{self.batch_dir}", path) from None
 
     def batch_files(self) -> list[tuple[int, range, Path]]:
         """(point, runs, path) of every finished batch, from the file names.
