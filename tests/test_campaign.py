@@ -184,9 +184,15 @@ def test_two_batch_files_holding_the_same_run_are_refused_naming_both(campaign_d
         store.finished()
 
 
-def _stored_campaign(campaign_dir, folder: Path, batches=((0, [0, 1, 2]), (0, [3, 4]))):
-    """The small campaign's manifest and tiny batch files (status only), without simulating."""
-    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+def _plan(campaign_dir, text: str):
+    """The plan of the campaign file ``text`` (its scenario file in ``campaign_dir``)."""
+    return plan_campaign(parse_campaign(tomllib.loads(text), source_text=text, source_dir=campaign_dir))
+
+
+def _stored_campaign(campaign_dir, folder: Path, batches=((0, [0, 1, 2]), (0, [3, 4])), text: str = CAMPAIGN):
+    """The manifest of the campaign file ``text`` (default: the small campaign) and tiny batch files (status only),
+    without simulating."""
+    plan = _plan(campaign_dir, text)
     store = CampaignStore(folder)
     store.prepare(plan, resume=False)
     for point, runs in batches:
@@ -1846,6 +1852,137 @@ def test_resuming_with_other_metrics_or_trajectories_settings_names_them_not_the
                                          source_dir=campaign_dir))
     with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): wind=False, estimator_mu=3, "):
         store.check(moved, resume=True)
+
+
+FOUR_METRICS = 'fault = ["rmse", "mean_error", "fault_scale", "convergence_time"]'
+TWO_METRICS = 'fault = ["rmse", "mean_error"]'
+
+
+def _with(metrics: str = "", edits: dict[str, str] | None = None) -> str:
+    """The small campaign with ``metrics`` as its ``[metrics]`` section and the ``edits`` (old text: new) made."""
+    text = CAMPAIGN.replace("[trajectories]", f"[metrics]\n{metrics}\n[trajectories]")
+    for old, new in (edits or {}).items():
+        text = text.replace(old, new)
+    return text
+
+
+WITHOUT_TRAJECTORIES = {"keep = true": "keep = false"}
+
+
+@pytest.mark.parametrize("stored,resumed", [
+    (_with(FOUR_METRICS), _with('fault = ["convergence_time", "fault_scale", "rmse", "mean_error"]')),
+    (_with(), _with('agents = ["L", "F1", "F2", "F3"]')),
+    (_with(edits=WITHOUT_TRAJECTORIES),
+     _with(edits={**WITHOUT_TRAJECTORIES, "every = 1.0": "every = 7.0", '"wind_speed", ': ""})),
+    (_with(), _with("settle = 5\nhold = 5.0\ntolerance_fraction = 0.05\ndisturbance_ratio = true",
+                    edits={"runs = 5": "runs = 5\nfirst_run = 0\ncommon_random_numbers = true"})),
+    (_with(TWO_METRICS), _with(TWO_METRICS + "\nhold = 2.0\ntolerance_fraction = 0.2")),
+    (_with(), _with(edits={'["d", "wind_speed", "f_hat"]': '["f_hat", "d", "wind_speed", "d"]'})),
+], ids=["fault-order", "agents-default", "trajectories-not-kept", "explicit-defaults", "unread-convergence-settings",
+        "variables-order"])
+def test_resuming_accepts_a_campaign_file_changed_in_what_cannot_alter_a_stored_result(campaign_dir, tmp_path,
+                                                                                     stored, resumed):
+    """Resume refused metrics.fault in another order, agents written out as the default, trajectory settings
+    changed while keep = false, and settings given explicitly as their defaults."""
+    assert list(load_scenario(campaign_dir / "short.toml").build_topology().labels) == ["L", "F1", "F2", "F3"]
+    _, store = _stored_campaign(campaign_dir, tmp_path, text=stored)
+    store.prepare(_plan(campaign_dir, resumed), resume=True)
+    assert store.finished() == {0: {0, 1, 2, 3, 4}}  # the stored runs count as done
+    assert store.manifest()["campaign_file"] == resumed
+    then, now = (_batch_of_first_run(_plan(campaign_dir, text)) for text in (stored, resumed))
+    xr.testing.assert_identical(then[sorted(then.data_vars)], now[sorted(now.data_vars)])  # what a batch stores
+
+
+def _batch_of_first_run(plan) -> xr.Dataset:
+    """What a batch of run 0 of the plan's first point stores (its warnings and attributes left out)."""
+    from wingwatch.campaign.batch import BatchTask
+
+    point, config = plan.points[0], plan.campaign.config
+    task = BatchTask(point.index, point.fingerprint, point.scenario, np.array([0]), config.metrics,
+                     config.trajectories)
+    result = run_batch(task)
+    return result.drop_vars([name for name in result.variables if str(name).startswith("warning")]).drop_attrs()
+
+
+@pytest.mark.parametrize("stored,resumed,told", [
+    (_with('agents = ["L", "F1"]'), _with('agents = ["F1", "L"]'),
+     'metrics.agents: ["L", "F1"] then, ["F1", "L"] now'),  # the order of the stored agent coordinate
+    (_with(FOUR_METRICS), _with(TWO_METRICS),
+     'metrics.fault: ["rmse", "mean_error", "fault_scale", "convergence_time"] then, ["rmse", "mean_error"] now'),
+    (_with(TWO_METRICS), _with(TWO_METRICS + "\nsettle = 2.0"), "metrics.settle: 5.0 then, 2.0 now"),
+    (_with(TWO_METRICS), _with(TWO_METRICS.replace('"]', '", "convergence_time"]')),  # hold is read now, unchanged
+     'metrics.fault: ["rmse", "mean_error"] then, ["rmse", "mean_error", "convergence_time"] now'),
+    (_with(), _with(edits=WITHOUT_TRAJECTORIES), "trajectories.keep: true then, false now"),
+    (_with(), _with(edits={'["d", "wind_speed", "f_hat"]': '["d", "f_hat"]'}),
+     'trajectories.variables: ["d", "wind_speed", "f_hat"] then, ["d", "f_hat"] now'),
+], ids=["agents-order", "fewer-metrics", "settle", "convergence-time-added", "keep", "fewer-variables"])
+def test_resuming_still_refuses_a_change_of_what_each_run_keeps_naming_it(campaign_dir, tmp_path, stored, resumed,
+                                                                          told):
+    _, store = _stored_campaign(campaign_dir, tmp_path, text=stored)
+    with pytest.raises(ScenarioError, match=re.escape(f"computed with ({told}),")):
+        store.check(_plan(campaign_dir, resumed), resume=True)
+
+
+def test_resuming_refuses_sweep_values_in_another_order_as_they_number_the_points(campaign_dir, tmp_path):
+    _, store = _stored_campaign(campaign_dir, tmp_path)
+    swapped = _plan(campaign_dir, CAMPAIGN.replace("[1.2, 2.0]", "[2.0, 1.2]"))
+    with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): wind=False, estimator_mu=2, "
+                                            r"wind=False, estimator_mu=1.2, wind=True, estimator_mu=2, "
+                                            r"wind=True, estimator_mu=1.2\)"):
+        store.check(swapped, resume=True)
+
+
+def _fingerprint_as_written(point, config) -> str:
+    """A point's fingerprint as wingwatch 0.1.0 wrote it: its scenario and the settings as written, hashed."""
+    import hashlib
+
+    content = {"scenario": point.scenario.model_dump(mode="json"), "source_dir": point.scenario.source_dir,
+               "metrics": config.metrics.model_dump(mode="json"),
+               "trajectories": config.trajectories.model_dump(mode="json")}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _as_written_by_0_1_0(directory: Path, plan) -> list[str]:
+    """Give the campaign in ``directory`` the fingerprints wingwatch 0.1.0 wrote, in its manifest and batch files."""
+    import netCDF4
+
+    fingerprints = [_fingerprint_as_written(point, plan.campaign.config) for point in plan.points]
+    manifest_path = directory / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    for entry, old in zip(manifest["points"], fingerprints):
+        entry["fingerprint"] = old
+    manifest_path.write_text(json.dumps(manifest))
+    for path in (directory / "batches").glob("*.nc"):
+        with netCDF4.Dataset(path, "a") as ds:
+            ds.setncattr("fingerprint", fingerprints[int(ds.getncattr("point"))])
+    return fingerprints
+
+
+def test_a_campaign_directory_written_by_wingwatch_0_1_0_still_resumes(reference, campaign_dir, cluster, tmp_path):
+    """Its fingerprints hash the settings as written: resuming it unchanged goes on with them; a change is refused
+    naming what changed, the settings as written included."""
+    two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
+    run_campaign(two, tmp_path, scheduler=cluster.scheduler_address)
+    old = _as_written_by_0_1_0(tmp_path, plan_campaign(two))
+    assert old != [point.fingerprint for point in plan_campaign(two).points]
+    store = CampaignStore(tmp_path)
+    with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): wind=False, estimator_mu=3, "
+                                            r"wind=True, estimator_mu=3\)"):
+        store.check(_plan(campaign_dir, CAMPAIGN.replace("[1.2, 2.0]", "[3.0, 2.0]")), resume=True)
+    with pytest.raises(ScenarioError, match=re.escape("computed with (trajectories.variables: "
+                                                      '["d", "wind_speed", "f_hat"] then, ["f_hat", "d", '
+                                                      '"wind_speed"] now),')):
+        store.check(_plan(campaign_dir, CAMPAIGN.replace('"d", "wind_speed", "f_hat"', '"f_hat", "d", "wind_speed"')),
+                    resume=True)
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                          resume=True)
+    assert report.runs_done == 12
+    assert [entry["fingerprint"] for entry in store.manifest()["points"]] == old
+    for path in store.batch_dir.glob("*.nc"):
+        with xr.open_dataset(path) as ds:
+            assert ds.attrs["fingerprint"] == old[ds.attrs["point"]], path.name
+    xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True).drop_attrs(),
+                                reference.drop_attrs())
 
 
 # --- what a resumed campaign says, how it sizes its batches -------------------------------------------------------

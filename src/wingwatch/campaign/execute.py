@@ -52,7 +52,7 @@ from wingwatch.campaign.cluster import check_connection, connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
                                      point_message, simulate_first_step)
-from wingwatch.campaign.store import STATUS_FAILED, CampaignStore
+from wingwatch.campaign.store import STATUS_FAILED, CampaignStore, with_stored_fingerprints
 from wingwatch.errors import ClusterError, caller_stacklevel
 
 __all__ = ["run_campaign", "check_workers", "CampaignReport", "CampaignWarning", "distinct_warnings"]
@@ -221,6 +221,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     plan = plan_campaign(campaign)
     store = CampaignStore(out_dir)
     previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
+    plan = with_stored_fingerprints(plan, previous)
     done = store.finished()
     earlier = _stored_warnings(plan, store) if previous is not None else []
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)

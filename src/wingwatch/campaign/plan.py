@@ -51,7 +51,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from wingwatch.campaign.config import PATH_STEP, Campaign, SweepParameter, path_problem, recorded_variables
+from wingwatch.campaign.config import (PATH_STEP, Campaign, CampaignFile, SweepParameter, path_problem,
+                                       recorded_variables)
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.metrics import window_starts
@@ -166,7 +167,8 @@ class SweepPoint:
     """One combination of swept values and its validated scenario.
 
     ``fingerprint`` hashes everything that determines the point's results
-    (scenario, seed, metrics and trajectory settings); resuming checks it.
+    (scenario, seed, metrics and trajectory settings in their canonical form:
+    :func:`result_settings`); resuming checks it.
     """
 
     index: int
@@ -492,11 +494,44 @@ def _point_scenario(campaign: Campaign, values: dict[str, Any], index: int) -> S
     return scenario.with_overrides(seed=seed) if seed != scenario.seed else scenario
 
 
-def _fingerprint(campaign: Campaign, scenario: Scenario) -> str:
-    config = campaign.config
-    content = {"scenario": scenario.model_dump(mode="json"), "source_dir": scenario.source_dir,
-               "metrics": config.metrics.model_dump(mode="json"),
-               "trajectories": config.trajectories.model_dump(mode="json")}
+def result_settings(config: CampaignFile, scenario: Scenario) -> dict[str, dict]:
+    """The ``[metrics]`` and ``[trajectories]`` settings of ``config`` in the form that decides what a run of
+    ``scenario`` stores: equal forms, equal stored results.
+
+    Defaults are filled in; ``metrics.fault`` and ``trajectories.variables``
+    are sorted sets (their order orders only a batch file's variables);
+    ``metrics.agents`` listing every agent of the point's graph in the
+    graph's order is the default, all agents (another order orders the
+    stored agents, and counts); ``hold`` and ``tolerance_fraction`` are left
+    out without ``convergence_time``, the only metric that reads them, and
+    ``settle`` without any fault metric; ``every`` and ``variables`` are left
+    out when no trajectory is kept.
+    """
+    metrics = config.metrics.model_dump(mode="json")
+    metrics["fault"] = sorted(metrics["fault"])
+    if metrics["agents"] is not None and metrics["agents"] == list(scenario.build_topology().labels):
+        metrics["agents"] = None
+    if "convergence_time" not in metrics["fault"]:
+        del metrics["hold"], metrics["tolerance_fraction"]
+    if not metrics["fault"]:
+        del metrics["settle"]
+    trajectories = config.trajectories.model_dump(mode="json")
+    trajectories["variables"] = sorted(set(trajectories["variables"]))
+    return {"metrics": metrics, "trajectories": trajectories if trajectories["keep"] else {"keep": False}}
+
+
+def written_settings(config: CampaignFile) -> dict[str, dict]:
+    """The ``[metrics]`` and ``[trajectories]`` settings of ``config`` as written, with the defaults filled in."""
+    return {"metrics": config.metrics.model_dump(mode="json"),
+            "trajectories": config.trajectories.model_dump(mode="json")}
+
+
+def fingerprint(scenario: Scenario, settings: dict[str, dict]) -> str:
+    """A hash of what determines a sweep point's results: its scenario (and the directory its files are read
+    from) and the campaign's ``settings`` (:func:`result_settings`; :func:`written_settings` for the points of a
+    campaign directory written by wingwatch 0.1.0 and earlier, whose fingerprints hashed the settings as written).
+    """
+    content = {"scenario": scenario.model_dump(mode="json"), "source_dir": scenario.source_dir, **settings}
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -524,7 +559,7 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             scenario = _point_scenario(campaign, ordered, len(points))
             varying = {name: value for name, value in ordered.items() if name not in fixed}
             point = SweepPoint(len(points), _label(varying or ordered), ordered, scenario,
-                               _fingerprint(campaign, scenario))
+                               fingerprint(scenario, result_settings(config, scenario)))
             _check_agents(campaign, point)
             _check_trajectories(campaign, point)
             points.append(point)

@@ -28,6 +28,7 @@ every netCDF tool without extra libraries.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -41,7 +42,8 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
-from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint
+from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, fingerprint, result_settings,
+                                     written_settings)
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel
 from wingwatch.results import write_results
 
@@ -63,25 +65,74 @@ def _json_value(value: Any) -> Any:
     return value
 
 
-def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
-    """The ``[metrics]`` and ``[trajectories]`` settings that differ from the stored campaign file's, as text.
-
-    ``["metrics.hold: 5 then, 3 now"]``; none when the stored file cannot be
-    read (a manifest written by hand).
-    """
+def _stored_config(manifest: dict):
+    """The stored campaign file's settings (a CampaignFile), or None when they cannot be read (a manifest written
+    by hand)."""
     from wingwatch.campaign.config import CampaignFile
 
     try:
-        stored = CampaignFile.model_validate(tomllib.loads(manifest.get("campaign_file", "")))
+        return CampaignFile.model_validate(tomllib.loads(manifest.get("campaign_file", "")))
     except (tomllib.TOMLDecodeError, ValueError):
+        return None
+
+
+def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
+    """The ``[metrics]`` and ``[trajectories]`` settings that differ from the stored campaign file's, as text.
+
+    ``["metrics.hold: 5.0 then, 3.0 now"]``: those whose canonical form
+    (:func:`~wingwatch.campaign.plan.result_settings`) differs at some point;
+    in a directory written by wingwatch 0.1.0 or earlier, whose fingerprints
+    cover the settings as written, those written otherwise. None when the
+    stored file cannot be read (a manifest written by hand).
+    """
+    stored = _stored_config(manifest)
+    if stored is None:
         return []
-    out = []
-    for section in ("metrics", "trajectories"):
-        then = getattr(stored, section).model_dump(mode="json")
-        now = getattr(plan.campaign.config, section).model_dump(mode="json")
-        out += [f"{section}.{key}: {json.dumps(then[key])} then, {json.dumps(now[key])} now"
-                for key in now if then.get(key) != now[key]]
-    return out
+    now = plan.campaign.config
+    then_written, now_written = written_settings(stored), written_settings(now)
+
+    def differs(section: str, key: str, then: dict, current: dict) -> bool:
+        """A setting of both canonical forms that differs, or one of only one (``hold`` once ``convergence_time``
+        is kept) written otherwise."""
+        if key in then and key in current:
+            return then[key] != current[key]
+        return then_written[section][key] != now_written[section][key]
+
+    differing = set()
+    for point in plan.points:
+        then, current = result_settings(stored, point.scenario), result_settings(now, point.scenario)
+        differing |= {(section, key) for section in current for key in {*then[section], *current[section]}
+                      if differs(section, key, then[section], current[section])}
+    if not differing and any(entry["fingerprint"] == fingerprint(point.scenario, then_written)
+                             for point, entry in zip(plan.points, manifest["points"])):
+        differing = {(section, key) for section, settings in now_written.items() for key, value in settings.items()
+                     if then_written[section][key] != value}
+    return [f"{section}.{key}: {json.dumps(then_written[section][key])} then, {json.dumps(value)} now"
+            for section, settings in now_written.items() for key, value in settings.items()
+            if (section, key) in differing]
+
+
+def _resumes(point: SweepPoint, stored: str, config) -> bool:
+    """Whether ``point`` goes on with the stored point of fingerprint ``stored``: the same canonical fingerprint,
+    or, for a directory written by wingwatch 0.1.0 or earlier, the same fingerprint of the settings as written in
+    ``config`` (the current campaign file's)."""
+    return stored == point.fingerprint or stored == fingerprint(point.scenario, written_settings(config))
+
+
+def with_stored_fingerprints(plan: CampaignPlan, manifest: dict | None) -> CampaignPlan:
+    """``plan`` with its points' fingerprints as ``manifest`` stores them, the manifest that
+    :meth:`CampaignStore.check` accepted for ``plan`` (None: a new campaign, ``plan`` as it is).
+
+    They differ in a directory written by wingwatch 0.1.0 or earlier, whose
+    fingerprints hash the settings as written (:func:`_resumes`): the
+    batches still to run carry the stored fingerprint, as the manifest
+    does, so that loading finds them of the same campaign.
+    """
+    if manifest is None:
+        return plan
+    points = tuple(dataclasses.replace(point, fingerprint=entry["fingerprint"])
+                   for point, entry in zip(plan.points, manifest["points"]))
+    return dataclasses.replace(plan, points=points)
 
 
 def _sessions(manifest: dict) -> list[dict]:
@@ -157,8 +208,10 @@ class CampaignStore:
         return manifest
 
     def prepare(self, plan: CampaignPlan, resume: bool) -> None:
-        """:meth:`check` the directory for ``plan``, then :meth:`begin` the session."""
-        self.begin(plan, self.check(plan, resume))
+        """:meth:`check` the directory for ``plan``, then :meth:`begin` the session (of the plan with the stored
+        fingerprints: :func:`with_stored_fingerprints`)."""
+        previous = self.check(plan, resume)
+        self.begin(with_stored_fingerprints(plan, previous), previous)
 
     def check(self, plan: CampaignPlan, resume: bool) -> dict | None:
         """Whether ``plan`` may start (or, with ``resume``, finish) here; the stored manifest when resuming.
@@ -207,27 +260,29 @@ class CampaignStore:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only).
 
         A fingerprint also covers the campaign's ``[metrics]`` and
-        ``[trajectories]``: when only they changed, the error names their
-        changed settings rather than every point.
+        ``[trajectories]``, in their canonical form (a change that cannot
+        alter a stored result, such as ``metrics.fault`` in another order, is
+        no change): when only they changed, the error names their changed
+        settings rather than every point.
         """
-        stored = manifest["points"]
-        current = [(p.label, p.fingerprint) for p in plan.points]
-        previous = [(p["label"], p["fingerprint"]) for p in stored]
-        if [fp for _, fp in current] == [fp for _, fp in previous]:
+        stored, config = manifest["points"], plan.campaign.config
+        changed = [(point, entry) for point, entry in zip(plan.points, stored)
+                   if not _resumes(point, entry["fingerprint"], config)]
+        if len(plan.points) == len(stored) and not changed:
             return
         settings = _changed_settings(plan, manifest)
-        moved = [p.label for p, entry in zip(plan.points, stored) if p.fingerprint != entry["fingerprint"]
-                 and json.loads(json.dumps(self._point_entry(p)["scenario"])) != entry.get("scenario")]
-        if len(current) != len(previous):
-            detail = f"{len(previous)} sweep points then, {len(current)} now"
+        moved = [point.label for point, entry in changed
+                 if json.loads(json.dumps(self._point_entry(point)["scenario"])) != entry.get("scenario")]
+        if len(plan.points) != len(stored):
+            detail = f"{len(stored)} sweep points then, {len(plan.points)} now"
         elif settings and not moved:
             raise ScenarioError(f"cannot resume in {self.directory}: the campaign's settings of what each run keeps "
                                 f"differ from those its stored runs were computed with ({'; '.join(settings)}), so "
                                 "the runs to do would not be comparable with them; set them back to finish this "
                                 "campaign, or run the new settings in another output directory")
         else:
-            changed = [label for (label, fp), (_, old) in zip(current, previous) if fp != old]
-            detail = f"changed sweep point(s): {', '.join(changed)}" + (f"; {'; '.join(settings)}" if settings else "")
+            detail = (f"changed sweep point(s): {', '.join(point.label for point, _ in changed)}"
+                      + (f"; {'; '.join(settings)}" if settings else ""))
         raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
                             f"there ({detail}); only runs may be added. Use another output directory")
 
