@@ -1933,7 +1933,8 @@ def test_resuming_refuses_sweep_values_in_another_order_as_they_number_the_point
 
 
 def _fingerprint_as_written(point, config) -> str:
-    """A point's fingerprint as wingwatch 0.1.0 wrote it: its scenario and the settings as written, hashed."""
+    """A point's fingerprint as earlier code (up to commit 6672003) wrote it: its scenario and the settings as
+    written, hashed."""
     import hashlib
 
     content = {"scenario": point.scenario.model_dump(mode="json"), "source_dir": point.scenario.source_dir,
@@ -1942,8 +1943,8 @@ def _fingerprint_as_written(point, config) -> str:
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _as_written_by_0_1_0(directory: Path, plan) -> list[str]:
-    """Give the campaign in ``directory`` the fingerprints wingwatch 0.1.0 wrote, in its manifest and batch files."""
+def _as_written_by_earlier_code(directory: Path, plan) -> list[str]:
+    """Give the campaign in ``directory`` the fingerprints earlier code wrote, in its manifest and batch files."""
     import netCDF4
 
     fingerprints = [_fingerprint_as_written(point, plan.campaign.config) for point in plan.points]
@@ -1958,12 +1959,12 @@ def _as_written_by_0_1_0(directory: Path, plan) -> list[str]:
     return fingerprints
 
 
-def test_a_campaign_directory_written_by_wingwatch_0_1_0_still_resumes(reference, campaign_dir, cluster, tmp_path):
+def test_a_campaign_directory_written_by_earlier_code_still_resumes(reference, campaign_dir, cluster, tmp_path):
     """Its fingerprints hash the settings as written: resuming it unchanged goes on with them; a change is refused
     naming what changed, the settings as written included."""
     two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
     run_campaign(two, tmp_path, scheduler=cluster.scheduler_address)
-    old = _as_written_by_0_1_0(tmp_path, plan_campaign(two))
+    old = _as_written_by_earlier_code(tmp_path, plan_campaign(two))
     assert old != [point.fingerprint for point in plan_campaign(two).points]
     store = CampaignStore(tmp_path)
     with pytest.raises(ScenarioError, match=r"changed sweep point\(s\): wind=False, estimator_mu=3, "
@@ -1983,6 +1984,28 @@ def test_a_campaign_directory_written_by_wingwatch_0_1_0_still_resumes(reference
             assert ds.attrs["fingerprint"] == old[ds.attrs["point"]], path.name
     xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True).drop_attrs(),
                                 reference.drop_attrs())
+
+
+def test_the_manifest_and_the_results_say_which_sweep_axes_are_random(campaign_dir, tmp_path):
+    """The figures guessed it from the values; the campaign file says it."""
+    text = CAMPAIGN.replace("[trajectories]", "[[sweep]]\npath = \"faults[1].amplitude\"\nname = \"amplitude\"\n"
+                                              "uniform = [1.0, 3.0]\n[sampling]\npoints = 2\n[trajectories]")
+    _, store = _stored_campaign(campaign_dir, tmp_path, text=text)
+    assert [(p["name"], p["random"]) for p in store.manifest()["parameters"]] == [
+        ("wind", False), ("estimator_mu", False), ("amplitude", True)]
+    results = load_campaign_results(tmp_path)
+    assert {name: results[name].attrs["sweep"] for name in ("wind", "estimator_mu", "amplitude")} == {
+        "wind": "grid", "estimator_mu": "grid", "amplitude": "random"}
+    assert summarize(results)["amplitude"].attrs["sweep"] == "random"  # summary.nc keeps it for the figures
+    manifest = store.manifest()
+    for parameter in manifest["parameters"]:  # as written by earlier code
+        del parameter["random"]
+    store.manifest_path.write_text(json.dumps(manifest))
+    assert "sweep" not in load_campaign_results(tmp_path)["amplitude"].attrs  # the figures then guess
+    manifest["parameters"][0]["random"] = "no"
+    store.manifest_path.write_text(json.dumps(manifest))
+    with pytest.raises(ScenarioError, match=r"parameters\[0\]: 'random' is str, not bool"):
+        store.manifest()
 
 
 # --- what a resumed campaign says, how it sizes its batches -------------------------------------------------------

@@ -22,6 +22,7 @@ import wingwatch.plots
 from wingwatch.campaign.batch import RATIO_VARIABLES
 from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, _bin_edges, metric_label,
                                         paper_campaign_rows, summarize, sweep_axis, write_summary_figures)
+from wingwatch.errors import ScenarioError
 from wingwatch.plots import OKABE_ITO, PNG_DPI
 
 WIND = ("disturbances.wind.enabled", [False, True])
@@ -31,11 +32,13 @@ UAVS = ("topology.n_agents", [4, 8, 16, 32])
 
 
 def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3"), seed: int = 0,
-                     sampled: dict | None = None) -> xr.Dataset:
+                     sampled: dict | None = None, marked: bool = True) -> xr.Dataset:
     """Made-up results of a grid campaign ``sweep`` = {name: (path, values)}, as load_campaign_results gives.
 
     ``sampled`` = {name: (path, draws)}: random axes, their draws taken together (the k-th of each) and
-    crossed with the grid, first (as a campaign's ``[sampling]`` does).
+    crossed with the grid, first (as a campaign's ``[sampling]`` does). ``marked``: each coordinate says
+    which it is (attribute ``sweep``, "random" or "grid"), as load_campaign_results gives from the manifest
+    (False: as it gives for a directory whose manifest does not say, written by earlier code).
 
     Fault metrics (point, run, agent, fault): rmse, relative_mean_error_pct,
     relative_mean_abs_error_pct (NaN for F2, which has no fault) and convergence_time;
@@ -70,8 +73,9 @@ def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3")
     for name, (path, _) in sweep.items():
         column = values[name]
         numeric = all(isinstance(v, (int, float)) for v in column)
+        kind = {"sweep": "random" if name in (sampled or {}) else "grid"} if marked else {}
         coords[name] = ("point", np.array(column) if numeric else np.array([json.dumps(v) for v in column],
-                                                                            dtype=object), {"path": path})
+                                                                            dtype=object), {"path": path, **kind})
     return xr.Dataset(data, coords=coords, attrs={"campaign": "made_up", "description": "",
                                                   "wingwatch_version": "test", "batch_wingwatch_versions": "test"})
 
@@ -395,6 +399,44 @@ def test_box_rows_of_a_random_sweep_are_coloured_by_its_grid_axis(figures):
     strips = [c for c in ax.collections if isinstance(c, PathCollection)]
     colours = [tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in strips]
     assert len(set(colours[:15])) == 1 and len(set(colours[15:])) == 1 and colours[0] != colours[15]
+
+
+def test_the_figures_tell_random_axes_from_grid_ones_as_the_results_say_and_guess_only_where_they_do_not(figures):
+    """Which axes were random was guessed from the values: draws of a few digits were ticked each as a grid's,
+    and a grid of many digits was taken for draws."""
+    look_like_a_grid, look_drawn = [0.75, 1.5, 2.25, 3.5], [0.123456, 0.654321, 1.234567]
+    axis = sweep_axis("mu", "estimator.mu")
+    for marked in (True, False):
+        figures.clear()
+        drawn = campaign_results({}, runs=2, agents=("F1",), sampled={"mu": ("estimator.mu", look_like_a_grid)},
+                                 marked=marked)
+        ticks = [t.get_text() for t in panels(draw(drawn, figures, metrics=["rmse"])["rmse_vs_mu"])[
+            "Follower 1"].get_xticklabels()]
+        assert (ticks != [axis.tick(v) for v in look_like_a_grid]) == marked, ticks  # unmarked: taken for a grid
+        figures.clear()
+        grid = campaign_results({"mu": ("estimator.mu", look_drawn)}, runs=2, agents=("F1",), marked=marked)
+        ticks = [t.get_text() for t in panels(draw(grid, figures, metrics=["rmse"])["rmse_vs_mu"])[
+            "Follower 1"].get_xticklabels()]
+        assert (ticks == [axis.tick(v) for v in look_drawn]) == marked, ticks  # unmarked: taken for draws
+    grid["mu"].attrs["sweep"] = "sampled"
+    with pytest.raises(ScenarioError, match="sweep parameter mu: attribute sweep = 'sampled', expected 'random' or "
+                                            "'grid'"):
+        draw(grid, figures)
+
+
+def test_random_integer_draws_that_repeat_do_not_group_the_boxes_the_grid_axis_does(figures):
+    """Draws 1, 2, 1, 2 of a random integer axis grouped (coloured) the boxes, like a grid axis."""
+    for marked in (True, False):
+        figures.clear()
+        results = campaign_results({"damage_scale": DAMAGE}, runs=3, agents=("F1",), marked=marked,
+                                   sampled={"amplitude": ("faults[1].amplitude", [1, 2, 1, 2])})
+        assert results["damage_scale"].values.tolist() == [0.25] * 4 + [0.5] * 4
+        ax = panels(draw(results, figures, metrics=["rmse"])["hist_rmse"])["Follower 1"]
+        colours = [tuple(np.round(c.get_facecolor()[0][:3], 3)) for c in ax.collections
+                   if isinstance(c, PathCollection)]
+        by_damage = colours[:4] == [colours[0]] * 4 and colours[4:] == [colours[4]] * 4 != colours[:4]
+        by_draw = colours[0::2] == [colours[0]] * 4 and colours[1::2] == [colours[1]] * 4 != colours[0::2]
+        assert (by_damage, by_draw) == ((True, False) if marked else (False, True))  # unmarked: the guess
 
 
 def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figures):

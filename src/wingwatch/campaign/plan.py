@@ -529,7 +529,8 @@ def written_settings(config: CampaignFile) -> dict[str, dict]:
 def fingerprint(scenario: Scenario, settings: dict[str, dict]) -> str:
     """A hash of what determines a sweep point's results: its scenario (and the directory its files are read
     from) and the campaign's ``settings`` (:func:`result_settings`; :func:`written_settings` for the points of a
-    campaign directory written by wingwatch 0.1.0 and earlier, whose fingerprints hashed the settings as written).
+    campaign directory written by earlier code, up to commit 6672003, whose fingerprints hashed the settings as
+    written).
     """
     content = {"scenario": scenario.model_dump(mode="json"), "source_dir": scenario.source_dir, **settings}
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]

@@ -81,8 +81,8 @@ def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
 
     ``["metrics.hold: 5.0 then, 3.0 now"]``: those whose canonical form
     (:func:`~wingwatch.campaign.plan.result_settings`) differs at some point;
-    in a directory written by wingwatch 0.1.0 or earlier, whose fingerprints
-    cover the settings as written, those written otherwise. None when the
+    in a directory written by earlier code, whose fingerprints cover the
+    settings as written, those written otherwise. None when the
     stored file cannot be read (a manifest written by hand).
     """
     stored = _stored_config(manifest)
@@ -114,8 +114,8 @@ def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
 
 def _resumes(point: SweepPoint, stored: str, config) -> bool:
     """Whether ``point`` goes on with the stored point of fingerprint ``stored``: the same canonical fingerprint,
-    or, for a directory written by wingwatch 0.1.0 or earlier, the same fingerprint of the settings as written in
-    ``config`` (the current campaign file's)."""
+    or, for a directory written by earlier code (up to commit 6672003), the same fingerprint of the settings as
+    written in ``config`` (the current campaign file's)."""
     return stored == point.fingerprint or stored == fingerprint(point.scenario, written_settings(config))
 
 
@@ -123,7 +123,7 @@ def with_stored_fingerprints(plan: CampaignPlan, manifest: dict | None) -> Campa
     """``plan`` with its points' fingerprints as ``manifest`` stores them, the manifest that
     :meth:`CampaignStore.check` accepted for ``plan`` (None: a new campaign, ``plan`` as it is).
 
-    They differ in a directory written by wingwatch 0.1.0 or earlier, whose
+    They differ in a directory written by earlier code (up to commit 6672003), whose
     fingerprints hash the settings as written (:func:`_resumes`): the
     batches still to run carry the stored fingerprint, as the manifest
     does, so that loading finds them of the same campaign.
@@ -174,6 +174,8 @@ def _manifest_problem(manifest: Any) -> str | None:
         if not isinstance(parameter, dict) or (problem := wrong(parameter, {"name": str, "path": str},
                                                                   f"parameters[{k}]: ")):
             return problem or f"parameters[{k}] is not an object"
+        if not isinstance(parameter.get("random", False), bool):  # absent in manifests written by earlier code
+            return f"parameters[{k}]: 'random' is {type(parameter['random']).__name__}, not bool"
     for k, point in enumerate(manifest["points"]):
         if not isinstance(point, dict) or (problem := wrong(point, _POINT_FIELDS, f"points[{k}]: ")):
             return problem or f"points[{k}] is not an object"
@@ -339,7 +341,7 @@ class CampaignStore:
             "sessions": sessions,
             "campaign_file": campaign.source_text,
             "runs": plan.run_indices.tolist(),
-            "parameters": [{"name": p.name, "path": p.path} for p in campaign.config.sweep],
+            "parameters": [{"name": p.name, "path": p.path, "random": p.is_random} for p in campaign.config.sweep],
             "points": [self._point_entry(p) for p in plan.points],
         }
         tmp = self.manifest_path.with_name("manifest.json.partial")
@@ -574,7 +576,10 @@ def _point_coords(manifest: dict) -> dict:
               "has_wind": ("point", np.array([p["has_wind"] for p in points]))}
     for parameter in manifest["parameters"]:
         values = [p["values"][parameter["name"]] for p in points]
-        coords[parameter["name"]] = ("point", *_coordinate(values, parameter["path"]))
+        array, attrs = _coordinate(values, parameter["path"])
+        if "random" in parameter:  # manifests written by earlier code do not say; figures guess
+            attrs["sweep"] = "random" if parameter["random"] else "grid"
+        coords[parameter["name"]] = ("point", array, attrs)
     return coords
 
 

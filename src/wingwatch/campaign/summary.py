@@ -355,6 +355,7 @@ class _Parameter:
     name: str
     axis: SweepAxis
     values: list
+    random: bool = False  # drawn (uniform, log_uniform, integers), not a grid's values
 
     @property
     def categorical(self) -> bool:
@@ -380,9 +381,27 @@ def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
     """The swept parameters with more than one value (fixed overrides left out)."""
     names = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
                                                     "statistic") and summary[c].dims == ("point",)]
-    return [_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))),
-                       _decoded(summary[c].values, summary[c].attrs.get("encoding")))
-            for c in names if len(set(map(str, summary[c].values))) > 1]
+    parameters = []
+    for c in names:
+        if len(set(map(str, summary[c].values))) > 1:
+            values = _decoded(summary[c].values, summary[c].attrs.get("encoding"))
+            parameters.append(_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), values,
+                                         _random(summary[c], values)))
+    return parameters
+
+
+def _random(coordinate: xr.DataArray, values: list) -> bool:
+    """Whether a swept parameter is a random axis: as its coordinate's attribute ``sweep`` says ("random" or
+    "grid", from the campaign file), or, in results of earlier code that lack it, guessed from the values:
+    some float has more than 4 significant digits (a draw of uniform, log_uniform; a grid's values are those
+    the campaign file writes, 0.25, 1.2, 16)."""
+    sweep = coordinate.attrs.get("sweep")
+    if sweep is not None:
+        if sweep not in ("random", "grid"):
+            raise ScenarioError(f"sweep parameter {coordinate.name}: attribute sweep = {sweep!r}, expected "
+                                "'random' or 'grid'")
+        return sweep == "random"
+    return any(isinstance(v, float) and float(f"{v:.4g}") != v for v in values)
 
 
 def _point_labels(parameters: list[_Parameter], n_points: int) -> list[str]:
@@ -464,10 +483,11 @@ def _point_colours(parameters: list[_Parameter], n_points: int, boxes: bool) -> 
 
 def _grouping(parameters: list[_Parameter], n_points: int) -> _Parameter | None:
     """The first parameter that groups the points: 2 to ``len(_MARKERS)`` values, shared by several points
-    (a grid axis crossed with others, not a single grid axis nor a randomly sampled one); None without one."""
+    (a grid axis crossed with others, not a single grid axis nor a randomly sampled one, even one whose draws
+    repeat: integers); None without one."""
     for parameter in parameters:
         distinct = len({json.dumps(v) for v in parameter.values})
-        if 1 < distinct <= len(_MARKERS) and distinct < n_points:
+        if not parameter.random and 1 < distinct <= len(_MARKERS) and distinct < n_points:
             return parameter
     return None
 
@@ -916,7 +936,7 @@ def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
     text is longer than :data:`MAX_TICK_CHARACTERS` are ticked by their
     place in the sweep ("value 2": the second value of the campaign file).
     A numeric axis gets a tick at each value when there are at most 8 of
-    them and they are a grid's (:func:`_sampled`: random draws, 1.05485,
+    them and they are a grid's (not ``random``: random draws, 1.05485,
     1.28899, ..., ticked each ran together), else matplotlib's ticks.
     """
     if parameter.categorical:
@@ -931,14 +951,8 @@ def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
     values = np.asarray(parameter.values, dtype=float)
     base = _log_base(parameter)
     distinct = sorted(set(parameter.values))
-    ticks = [parameter.axis.tick(v) for v in distinct] if len(distinct) <= 8 and not _sampled(parameter) else []
+    ticks = [parameter.axis.tick(v) for v in distinct] if len(distinct) <= 8 and not parameter.random else []
     return (np.log(values) / np.log(base) if base else values), ticks
-
-
-def _sampled(parameter: _Parameter) -> bool:
-    """A randomly drawn numeric parameter: some value has more than 4 significant digits (a draw of uniform,
-    log_uniform); a grid's values are those the campaign file writes (0.25, 1.2, 16)."""
-    return any(isinstance(v, float) and float(f"{v:.4g}") != v for v in parameter.values)
 
 
 def _log_base(parameter: _Parameter) -> int | None:
