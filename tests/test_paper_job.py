@@ -11,6 +11,7 @@ import pytest
 import xarray as xr
 from typer.testing import CliRunner
 
+from wingwatch.campaign.store import CampaignStore
 from wingwatch.cli import app
 
 
@@ -32,7 +33,7 @@ def _signed_mean_error_pct(results: xr.Dataset, agent: str, settle: float = 5.0)
     return 100 * abs(np.mean(f[window] - f_hat[window])) / np.max(np.abs(f[window]))
 
 
-def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them(tmp_path):
+def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them(tmp_path, monkeypatch):
     out = tmp_path / "paper"
     result = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "8", "--quiet"])
     assert result.exit_code == 0, result.output
@@ -55,8 +56,14 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
         'campaigns/paper_wind_seeds with its own seed 2021, also when --seed is given)' in report
     # the same command again finishes (here: keeps) the campaign it finds; more seeds add runs; fewer are
     # refused before anything is simulated
+    opened = []  # the batch files each check of the stored campaign opens: they were read twice
+    stored = len(list((out / "campaign" / "batches").glob("*.nc")))
+    read_batches = CampaignStore._read_batches
+    monkeypatch.setattr(CampaignStore, "_read_batches",
+                        lambda store: opened.append(len(store.batch_files())) or read_batches(store))
     again = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "10", "--quiet"])
     assert again.exit_code == 0, again.output
+    assert stored > 0 and opened == [stored]  # once
     assert "n = 10" in _comparison_cell((out / "comparison.md").read_text(encoding="utf-8"),
                                         "F1 maximum average fault estimation error, no wind (Fig. 16), over seeds", 2)
     manifest = (out / "campaign" / "manifest.json").read_text(encoding="utf-8")

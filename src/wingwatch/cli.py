@@ -538,7 +538,9 @@ def _check_paper_campaign(out: Path, campaign) -> None:
 
     ``run paper`` finishes the campaign it finds there (it resumes it): the
     same command again, after an interruption or with more ``--seeds``,
-    runs only what is missing. Fewer seeds than stored are refused.
+    runs only what is missing. Fewer seeds than stored are refused. The
+    batch files are not opened here: :func:`run_campaign` reads them once,
+    when it runs the campaign (:meth:`CampaignStore.check_manifest`).
     """
     from wingwatch.campaign.plan import plan_campaign
     from wingwatch.campaign.store import CampaignStore
@@ -546,7 +548,7 @@ def _check_paper_campaign(out: Path, campaign) -> None:
     seeds = campaign.config.runs
     store = CampaignStore(out)
     try:
-        store.check(plan_campaign(campaign), resume=True)
+        store.check_manifest(plan_campaign(campaign), resume=True)
     except ScenarioError:
         stored = len(store.manifest().get("runs", [])) if store.manifest_path.exists() else 0
         if stored <= seeds:

@@ -218,23 +218,45 @@ class CampaignStore:
     def check(self, plan: CampaignPlan, resume: bool) -> dict | None:
         """Whether ``plan`` may start (or, with ``resume``, finish) here; the stored manifest when resuming.
 
+        The refusals of :meth:`check_manifest`; then resuming with a wingwatch
+        version that none of the campaign's earlier sessions ran warns
+        (:class:`RuntimeWarning`): the runs already stored may differ from
+        what this version computes, by rounding or more. So does each batch
+        file that cannot be read (every file is opened, about 4 ms a file): its
+        runs count as not done (:meth:`finished`) and :meth:`begin` renames it
+        to ``*.nc.unreadable``; the failed runs of the others are counted
+        (``failed_before``). Writes nothing.
+
+        Raises
+        ------
+        ScenarioError, SimulationError
+            As :meth:`check_manifest`.
+        """
+        previous = self.check_manifest(plan, resume)
+        if previous is not None:
+            self._warn_of_other_versions(previous)
+            self.unreadable, self.failed_before = self._read_batches()
+        return previous
+
+    def check_manifest(self, plan: CampaignPlan, resume: bool) -> dict | None:
+        """What :meth:`check` refuses, without opening a batch file; the stored manifest when resuming.
+
         Runs may be added on resume (a larger ``runs``), never left out: a
         smaller ``runs`` would rewrite the manifest to fewer runs and
         summaries would ignore the others without a word. The sweep points
-        and everything that determines their results must be unchanged. Resuming
-        with a wingwatch version that none of the campaign's earlier sessions
-        ran warns (:class:`RuntimeWarning`): the runs already stored may differ
-        from what this version computes, by rounding or more. So does each
-        batch file that cannot be read (about 4 ms a file): its runs count as
-        not done (:meth:`finished`) and :meth:`begin` renames it to
-        ``*.nc.unreadable``; the failed runs of the others are counted
-        (``failed_before``). Writes nothing.
+        and everything that determines their results must be unchanged, and
+        no run may be stored twice (:meth:`batch_files`). For a caller that
+        must refuse early and runs the campaign later (``wingwatch run
+        paper``), whose :func:`~wingwatch.campaign.execute.run_campaign` then
+        checks (and reads the batch files) once.
 
         Raises
         ------
         ScenarioError
             Results already here without ``resume``, a changed campaign, or
             one without some of the stored runs.
+        SimulationError
+            Two batch files holding the same run of a point.
         """
         exists = self.manifest_path.exists()
         if exists and not resume:
@@ -245,8 +267,7 @@ class CampaignStore:
         previous = self.manifest()
         self._check_same_points(plan, previous)
         self._check_runs_kept(plan, previous)
-        self._warn_of_other_versions(previous)
-        self.unreadable, self.failed_before = self._read_batches()
+        self.batch_files()
         return previous
 
     def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
