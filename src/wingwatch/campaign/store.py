@@ -28,6 +28,7 @@ every netCDF tool without extra libraries.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -41,7 +42,8 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
-from wingwatch.campaign.plan import Batch, CampaignPlan, SweepPoint, json_value
+from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, fingerprint, json_value, result_settings,
+                                     written_settings)
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
@@ -55,25 +57,74 @@ UNREADABLE_SUFFIX = ".unreadable"
 FORMAT = "wingwatch-campaign/1"
 
 
-def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
-    """The ``[metrics]`` and ``[trajectories]`` settings that differ from the stored campaign file's, as text.
-
-    ``["metrics.hold: 5 then, 3 now"]``; none when the stored file cannot be
-    read (a manifest written by hand).
-    """
+def _stored_config(manifest: dict):
+    """The stored campaign file's settings (a CampaignFile), or None when they cannot be read (a manifest written
+    by hand)."""
     from wingwatch.campaign.config import CampaignFile
 
     try:
-        stored = CampaignFile.model_validate(tomllib.loads(manifest.get("campaign_file", "")))
+        return CampaignFile.model_validate(tomllib.loads(manifest.get("campaign_file", "")))
     except (tomllib.TOMLDecodeError, ValueError):
+        return None
+
+
+def _changed_settings(plan: CampaignPlan, manifest: dict) -> list[str]:
+    """The ``[metrics]`` and ``[trajectories]`` settings that differ from the stored campaign file's, as text.
+
+    ``["metrics.hold: 5.0 then, 3.0 now"]``: those whose canonical form
+    (:func:`~wingwatch.campaign.plan.result_settings`) differs at some point;
+    in a directory written by earlier code, whose fingerprints cover the
+    settings as written, those written otherwise. None when the
+    stored file cannot be read (a manifest written by hand).
+    """
+    stored = _stored_config(manifest)
+    if stored is None:
         return []
-    out = []
-    for section in ("metrics", "trajectories"):
-        then = getattr(stored, section).model_dump(mode="json")
-        now = getattr(plan.campaign.config, section).model_dump(mode="json")
-        out += [f"{section}.{key}: {json.dumps(then[key])} then, {json.dumps(now[key])} now"
-                for key in now if then.get(key) != now[key]]
-    return out
+    now = plan.campaign.config
+    then_written, now_written = written_settings(stored), written_settings(now)
+
+    def differs(section: str, key: str, then: dict, current: dict) -> bool:
+        """A setting of both canonical forms that differs, or one of only one (``hold`` once ``convergence_time``
+        is kept) written otherwise."""
+        if key in then and key in current:
+            return then[key] != current[key]
+        return then_written[section][key] != now_written[section][key]
+
+    differing = set()
+    for point in plan.points:
+        then, current = result_settings(stored, point.scenario), result_settings(now, point.scenario)
+        differing |= {(section, key) for section in current for key in {*then[section], *current[section]}
+                      if differs(section, key, then[section], current[section])}
+    if not differing and any(entry["fingerprint"] == fingerprint(point.scenario, then_written)
+                             for point, entry in zip(plan.points, manifest["points"])):
+        differing = {(section, key) for section, settings in now_written.items() for key, value in settings.items()
+                     if then_written[section][key] != value}
+    return [f"{section}.{key}: {json.dumps(then_written[section][key])} then, {json.dumps(value)} now"
+            for section, settings in now_written.items() for key, value in settings.items()
+            if (section, key) in differing]
+
+
+def _resumes(point: SweepPoint, stored: str, config) -> bool:
+    """Whether ``point`` goes on with the stored point of fingerprint ``stored``: the same canonical fingerprint,
+    or, for a directory written by earlier code (up to commit 6672003), the same fingerprint of the settings as
+    written in ``config`` (the current campaign file's)."""
+    return stored == point.fingerprint or stored == fingerprint(point.scenario, written_settings(config))
+
+
+def with_stored_fingerprints(plan: CampaignPlan, manifest: dict | None) -> CampaignPlan:
+    """``plan`` with its points' fingerprints as ``manifest`` stores them, the manifest that
+    :meth:`CampaignStore.check` accepted for ``plan`` (None: a new campaign, ``plan`` as it is).
+
+    They differ in a directory written by earlier code (up to commit 6672003), whose
+    fingerprints hash the settings as written (:func:`_resumes`): the
+    batches still to run carry the stored fingerprint, as the manifest
+    does, so that loading finds them of the same campaign.
+    """
+    if manifest is None:
+        return plan
+    points = tuple(dataclasses.replace(point, fingerprint=entry["fingerprint"])
+                   for point, entry in zip(plan.points, manifest["points"]))
+    return dataclasses.replace(plan, points=points)
 
 
 def _sessions(manifest: dict) -> list[dict]:
@@ -115,6 +166,8 @@ def _manifest_problem(manifest: Any) -> str | None:
         if not isinstance(parameter, dict) or (problem := wrong(parameter, {"name": str, "path": str},
                                                                   f"parameters[{k}]: ")):
             return problem or f"parameters[{k}] is not an object"
+        if not isinstance(parameter.get("random", False), bool):  # absent in manifests written by earlier code
+            return f"parameters[{k}]: 'random' is {type(parameter['random']).__name__}, not bool"
     for k, point in enumerate(manifest["points"]):
         if not isinstance(point, dict) or (problem := wrong(point, _POINT_FIELDS, f"points[{k}]: ")):
             return problem or f"points[{k}] is not an object"
@@ -149,29 +202,53 @@ class CampaignStore:
         return manifest
 
     def prepare(self, plan: CampaignPlan, resume: bool) -> None:
-        """:meth:`check` the directory for ``plan``, then :meth:`begin` the session."""
-        self.begin(plan, self.check(plan, resume))
+        """:meth:`check` the directory for ``plan``, then :meth:`begin` the session (of the plan with the stored
+        fingerprints: :func:`with_stored_fingerprints`)."""
+        previous = self.check(plan, resume)
+        self.begin(with_stored_fingerprints(plan, previous), previous)
 
     def check(self, plan: CampaignPlan, resume: bool) -> dict | None:
         """Whether ``plan`` may start (or, with ``resume``, finish) here; the stored manifest when resuming.
 
+        The refusals of :meth:`check_manifest`; then resuming with a wingwatch
+        version that none of the campaign's earlier sessions ran warns
+        (:class:`RuntimeWarning`): the runs already stored may differ from
+        what this version computes, by rounding or more. So does each batch
+        file that cannot be read (every file is opened, about 4 ms a file): its
+        runs count as not done (:meth:`finished`) and :meth:`begin` renames it
+        to ``*.nc.unreadable``; the failed runs of the others are counted
+        (``failed_before``). Writes nothing.
+
+        Raises
+        ------
+        ScenarioError, SimulationError
+            As :meth:`check_manifest`.
+        """
+        previous = self.check_manifest(plan, resume)
+        if previous is not None:
+            self._warn_of_other_versions(previous)
+            self.unreadable, self.failed_before = self._read_batches()
+        return previous
+
+    def check_manifest(self, plan: CampaignPlan, resume: bool) -> dict | None:
+        """What :meth:`check` refuses, without opening a batch file; the stored manifest when resuming.
+
         Runs may be added on resume (a larger ``runs``), never left out: a
         smaller ``runs`` would rewrite the manifest to fewer runs and
         summaries would ignore the others without a word. The sweep points
-        and everything that determines their results must be unchanged. Resuming
-        with a wingwatch version that none of the campaign's earlier sessions
-        ran warns (:class:`RuntimeWarning`): the runs already stored may differ
-        from what this version computes, by rounding or more. So does each
-        batch file that cannot be read (about 4 ms a file): its runs count as
-        not done (:meth:`finished`) and :meth:`begin` renames it to
-        ``*.nc.unreadable``; the failed runs of the others are counted
-        (``failed_before``). Writes nothing.
+        and everything that determines their results must be unchanged, and
+        no run may be stored twice (:meth:`batch_files`). For a caller that
+        must refuse early and runs the campaign later (``wingwatch run
+        paper``), whose :func:`~wingwatch.campaign.execute.run_campaign` then
+        checks (and reads the batch files) once.
 
         Raises
         ------
         ScenarioError
             Results already here without ``resume``, a changed campaign, or
             one without some of the stored runs.
+        SimulationError
+            Two batch files holding the same run of a point.
         """
         exists = self.manifest_path.exists()
         if exists and not resume:
@@ -182,8 +259,7 @@ class CampaignStore:
         previous = self.manifest()
         self._check_same_points(plan, previous)
         self._check_runs_kept(plan, previous)
-        self._warn_of_other_versions(previous)
-        self.unreadable, self.failed_before = self._read_batches()
+        self.batch_files()
         return previous
 
     def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
@@ -199,27 +275,29 @@ class CampaignStore:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only).
 
         A fingerprint also covers the campaign's ``[metrics]`` and
-        ``[trajectories]``: when only they changed, the error names their
-        changed settings rather than every point.
+        ``[trajectories]``, in their canonical form (a change that cannot
+        alter a stored result, such as ``metrics.fault`` in another order, is
+        no change): when only they changed, the error names their changed
+        settings rather than every point.
         """
-        stored = manifest["points"]
-        current = [(p.label, p.fingerprint) for p in plan.points]
-        previous = [(p["label"], p["fingerprint"]) for p in stored]
-        if [fp for _, fp in current] == [fp for _, fp in previous]:
+        stored, config = manifest["points"], plan.campaign.config
+        changed = [(point, entry) for point, entry in zip(plan.points, stored)
+                   if not _resumes(point, entry["fingerprint"], config)]
+        if len(plan.points) == len(stored) and not changed:
             return
         settings = _changed_settings(plan, manifest)
-        moved = [p.label for p, entry in zip(plan.points, stored) if p.fingerprint != entry["fingerprint"]
-                 and json.loads(json.dumps(self._point_entry(p)["scenario"])) != entry.get("scenario")]
-        if len(current) != len(previous):
-            detail = f"{len(previous)} sweep points then, {len(current)} now"
+        moved = [point.label for point, entry in changed
+                 if json.loads(json.dumps(self._point_entry(point)["scenario"])) != entry.get("scenario")]
+        if len(plan.points) != len(stored):
+            detail = f"{len(stored)} sweep points then, {len(plan.points)} now"
         elif settings and not moved:
             raise ScenarioError(f"cannot resume in {self.directory}: the campaign's settings of what each run keeps "
                                 f"differ from those its stored runs were computed with ({'; '.join(settings)}), so "
                                 "the runs to do would not be comparable with them; set them back to finish this "
                                 "campaign, or run the new settings in another output directory")
         else:
-            changed = [label for (label, fp), (_, old) in zip(current, previous) if fp != old]
-            detail = f"changed sweep point(s): {', '.join(changed)}" + (f"; {'; '.join(settings)}" if settings else "")
+            detail = (f"changed sweep point(s): {', '.join(point.label for point, _ in changed)}"
+                      + (f"; {'; '.join(settings)}" if settings else ""))
         raise ScenarioError(f"cannot resume in {self.directory}: the campaign differs from the one stored "
                             f"there ({detail}); only runs may be added. Use another output directory")
 
@@ -276,7 +354,7 @@ class CampaignStore:
             "sessions": sessions,
             "campaign_file": campaign.source_text,
             "runs": plan.run_indices.tolist(),
-            "parameters": [{"name": p.name, "path": p.path} for p in campaign.config.sweep],
+            "parameters": [{"name": p.name, "path": p.path, "random": p.is_random} for p in campaign.config.sweep],
             "points": [self._point_entry(p) for p in plan.points],
         }
         tmp = self.manifest_path.with_name("manifest.json.partial")
@@ -511,7 +589,10 @@ def _point_coords(manifest: dict) -> dict:
               "has_wind": ("point", np.array([p["has_wind"] for p in points]))}
     for parameter in manifest["parameters"]:
         values = [p["values"][parameter["name"]] for p in points]
-        coords[parameter["name"]] = ("point", *_coordinate(values, parameter["path"]))
+        array, attrs = _coordinate(values, parameter["path"])
+        if "random" in parameter:  # manifests written by earlier code do not say; figures guess
+            attrs["sweep"] = "random" if parameter["random"] else "grid"
+        coords[parameter["name"]] = ("point", array, attrs)
     return coords
 
 
