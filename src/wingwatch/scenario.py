@@ -42,6 +42,8 @@ from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step,
                                WindModel)
 from wingwatch.simulate import Simulation, check_step_count
+from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, warn_if_aliased,
+                              warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.supervision import GainGuard
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, GraphFamily, Topology
@@ -62,28 +64,6 @@ class UnusedSettingWarning(WingwatchWarning):
 
 class UnusedTableWarning(UnusedSettingWarning):
     """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
-
-
-class ShortRunWarning(WingwatchWarning):
-    """The run ends before something the scenario schedules: a fault onset at or after its end, a longer RMS window.
-
-    A warning, not an error: a campaign that sweeps ``simulation.duration``
-    over a base scenario produces such points legitimately.
-    """
-
-
-class AliasedSignalWarning(WingwatchWarning):
-    """A sinusoidal fault or the wind's gust at or above the Nyquist rate of the integration step (pi / dt rad/s,
-    1 / (2 dt) Hz): the run samples an alias."""
-
-
-class SamplePeriodWarning(WingwatchWarning):
-    """A held random factor's ``sample_period`` shorter than the step dt, or no whole number of steps.
-
-    The run reads the held samples at its steps: a shorter period skips
-    samples (each is held for one step), one between steps holds them for
-    unequal numbers of steps.
-    """
 
 
 class RenamedKeyWarning(WingwatchWarning, FutureWarning):
@@ -136,12 +116,6 @@ def _setting(value) -> str:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return f"{value:g}"
     return repr(value)
-
-
-def _whole_multiple(period: float, step: float) -> bool:
-    """Whether ``period`` is a whole number >= 1 of ``step`` (to 1e-6 of a step, as the simulation's own checks)."""
-    ratio = period / step
-    return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6
 
 
 Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
@@ -546,7 +520,7 @@ class HealthSection(Section):
             raise setting_error("period", f"{self.period:g} s is longer than the run (simulation.duration = "
                                 f"{duration:g} s): the monitor evaluates every period from t = period on, so it "
                                 "would never evaluate and the health timeline would be empty; shorten the period")
-        if self.threshold != "peak" and not _whole_multiple(self.evaluation_window, self.period):
+        if self.threshold != "peak" and not whole_multiple(self.evaluation_window, self.period):
             raise setting_error("window", f"{self.evaluation_window:g} s must be a whole number >= 1 of evaluation "
                                 f"periods (health.period = {self.period:g} s): J is the RMS of the last window / "
                                 "period evaluations")
@@ -639,7 +613,7 @@ class Scenario(Section):
         simulation was built, as its internal ``supervisor_period``.
         """
         supervised = self.supervisor_period is not None
-        if supervised and not _whole_multiple(self.supervisor_period, self.simulation.dt):
+        if supervised and not whole_multiple(self.supervisor_period, self.simulation.dt):
             monitored = self.health is not None and self.health.enabled
             given = "" if monitored and "period" in self.health.model_fields_set else " (the default)"
             key = "health.period" if monitored else "collisions"
@@ -833,10 +807,11 @@ class Scenario(Section):
         ``period`` longer than the run is refused when the scenario is
         validated (:meth:`HealthSection.check_period`).
         Warned (:class:`ShortRunWarning`; a campaign sweeping the duration
-        makes such points): fault onsets and radio failure starts at or after
-        the end, which never act, and an RMS ``window`` longer than the run,
-        which J never fills. Warned: what the step cannot resolve
-        (:meth:`_warn_of_sampling`).
+        makes such points): fault and actuator failure onsets and radio
+        failure starts at or after the end, which never act, and an RMS
+        ``window`` longer than the run, which J never fills. Warned: what the
+        step cannot resolve (:meth:`_warn_of_sampling`). The simulation built
+        (:meth:`build`) does not warn of these again, in its own terms.
         """
         duration = self.simulation.duration
         end = f"simulation.duration = {duration:g} s"
@@ -852,16 +827,12 @@ class Scenario(Section):
                 warnings.warn(f"{given} is longer than the run ({end}): J is never the RMS of a "
                               "whole window, only of the evaluations so far", ShortRunWarning,
                               stacklevel=caller_stacklevel())
-        late = [f"faults[{k}].onset = {e.onset:g} s" for k, e in enumerate(self.faults)
-                if e.enabled and e.onset >= duration]
-        late += [f"actuator_failures[{k}].onset = {e.onset:g} s" for k, e in enumerate(self.actuator_failures)
-                 if e.enabled and e.onset >= duration]
-        late += [f"communication_failures[{k}].start = {e.start:g} s"
-                 for k, e in enumerate(self.communication_failures) if e.enabled and e.start >= duration]
-        if late:
-            warnings.warn(f"{', '.join(late)}: at or after the end of the run ({end}), so "
-                          f"{'it never acts' if len(late) == 1 else 'they never act'}", ShortRunWarning,
-                          stacklevel=caller_stacklevel())
+        starts = [(e.onset, f"faults[{k}].onset = {e.onset:g} s") for k, e in enumerate(self.faults) if e.enabled]
+        starts += [(e.onset, f"actuator_failures[{k}].onset = {e.onset:g} s")
+                   for k, e in enumerate(self.actuator_failures) if e.enabled]
+        starts += [(e.start, f"communication_failures[{k}].start = {e.start:g} s")
+                   for k, e in enumerate(self.communication_failures) if e.enabled]
+        warn_of_late_starts(starts, duration, "simulation.duration")
         self._warn_of_sampling()
 
     def _warn_of_sampling(self) -> None:
@@ -876,14 +847,16 @@ class Scenario(Section):
         dt = self.simulation.dt
         for k, entry in enumerate(self.faults):
             if entry.enabled and entry.kind == "sinusoid":
-                _warn_if_aliased(f"faults[{k}].angular_frequency", entry.angular_frequency, "rad/s", "sinusoid", dt)
+                warn_if_aliased(f"faults[{k}].angular_frequency", entry.angular_frequency, "rad/s", "sinusoid", dt,
+                                "simulation.dt")
         for name in ("damage", "wind"):
             table = getattr(self.disturbances, name)
             if table is not None and table.enabled:
-                _warn_of_sample_period(f"disturbances.{name}.sample_period", table.sample_period, dt)
+                warn_of_sample_period(f"disturbances.{name}.sample_period", table.sample_period, dt, "simulation.dt")
         wind = self.disturbances.wind
         if wind is not None and wind.enabled:
-            _warn_if_aliased("disturbances.wind.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", dt)
+            warn_if_aliased("disturbances.wind.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", dt,
+                            "simulation.dt")
 
     def build(self) -> Simulation:
         """Construct the runnable simulation (validates everything that needs the model)."""
@@ -934,7 +907,7 @@ class Scenario(Section):
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
             attrs=attrs, communication=list(communication.values()), supervisors=supervisors, supervisor_period=period,
-            rewire=self.reconfiguration.rewire, gain_guard=guard))
+            rewire=self.reconfiguration.rewire, gain_guard=guard, time_grid_checked=True))
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
                          options, certificate=None) -> GainGuard:
@@ -1087,33 +1060,6 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
               if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
     return design.synthesize_gains(model, region, options).gains
-
-
-#: The Nyquist rate of a step dt in each unit a scenario gives a frequency in: (rate, how it is written).
-NYQUIST_RATES = {"rad/s": (lambda dt: math.pi / dt, "pi / simulation.dt"),
-                 "Hz": (lambda dt: 1 / (2 * dt), "1 / (2 simulation.dt)")}
-
-
-def _warn_if_aliased(setting: str, frequency: float, unit: str, signal: str, dt: float) -> None:
-    """Warn (:class:`AliasedSignalWarning`) of a frequency at or above the Nyquist rate of the step ``dt``."""
-    rate, written = NYQUIST_RATES[unit]
-    if frequency >= rate(dt):
-        warnings.warn(f"{setting} = {frequency:g} {unit} is at or above the Nyquist rate {written} = "
-                      f"{rate(dt):.4g} {unit}: steps of {dt:g} s cannot resolve the {signal}, and the run simulates "
-                      "a slower alias of it; shorten dt", AliasedSignalWarning, stacklevel=caller_stacklevel())
-
-
-def _warn_of_sample_period(setting: str, period: float, dt: float) -> None:
-    """Warn (:class:`SamplePeriodWarning`) of a hold period shorter than the step ``dt`` or between steps."""
-    if period < dt * (1 - 1e-9):
-        warnings.warn(f"{setting} = {period:g} s is shorter than simulation.dt = {dt:g} s: the run reads one sample "
-                      "per step and skips those in between, so each is held for one step, not for the sample period",
-                      SamplePeriodWarning, stacklevel=caller_stacklevel())
-    elif not _whole_multiple(period, dt):
-        steps = math.floor(period / dt)
-        warnings.warn(f"{setting} = {period:g} s is no whole number of steps of simulation.dt = {dt:g} s: at the "
-                      f"step's resolution the samples are held for unequal times ({steps} or {steps + 1} steps); "
-                      "give a multiple of dt", SamplePeriodWarning, stacklevel=caller_stacklevel())
 
 
 def _warn_of_radio_failures_after_departure(failures: dict[int, CommunicationFailure], topology: Topology) -> None:

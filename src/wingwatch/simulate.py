@@ -47,8 +47,9 @@ from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
-from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
+from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
 from wingwatch.systems import zoh_discretize
+from wingwatch.timing import warn_if_aliased, warn_of_late_starts, warn_of_sample_period
 from wingwatch.topology import Topology
 
 __all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS",
@@ -233,6 +234,17 @@ class Simulation:
     gain_guard : GainGuard, optional
         Re-verifies the gains after every reconfiguration and decides what
         happens when they are no longer certified (default: stop the run).
+    time_grid_checked : bool
+        Whether the caller has already warned of what the time grid leaves
+        out: faults and failures starting at or after the end
+        (:class:`~wingwatch.timing.ShortRunWarning`), sinusoidal faults and
+        gusts at or above the Nyquist rate of dt
+        (:class:`~wingwatch.timing.AliasedSignalWarning`), hold periods of
+        the damage and wind shorter than dt or between steps
+        (:class:`~wingwatch.timing.SamplePeriodWarning`). False (default):
+        the simulation warns of them, naming the objects it was given;
+        :meth:`~wingwatch.scenario.Scenario.build` gives True, having warned
+        in the terms of the scenario file's keys.
     """
 
     estimator: IntermediateEstimator
@@ -253,6 +265,7 @@ class Simulation:
     supervisor_period: float = 0.1
     rewire: str = "lowest_follower"
     gain_guard: GainGuard | None = None
+    time_grid_checked: bool = False
 
     def __post_init__(self) -> None:
         self._check_types()
@@ -302,6 +315,31 @@ class Simulation:
             self.gain_guard = GainGuard(self.estimator, self.topology)
         else:  # a copy with another graph or estimator (dataclasses.replace) gets a guard of its own
             self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
+        if not self.time_grid_checked:
+            self._warn_of_what_the_time_grid_leaves_out()
+
+    def _warn_of_what_the_time_grid_leaves_out(self) -> None:
+        """Warn of the faults and failures that start at or after the end of the run and of the signals and hold
+        periods the step dt misses, each named by the object given and its UAV's label (``time_grid_checked``)."""
+        labels = self.topology.labels
+        faults = [(f"{labels[agent]}: {fault!r} on fault channel {channel}", fault)
+                  for agent, items in self.faults.faults.items() for channel, fault in items]
+        starts = [(fault.onset, name) for name, fault in faults]
+        starts += [(failure.onset, f"{labels[agent]}: {failure!r}")
+                   for agent, items in self.actuator_failures.items() for failure in items]
+        starts += [(failure.start, f"{labels[failure.agent]}: {failure!r}") for failure in self.communication]
+        warn_of_late_starts(starts, self.duration, "duration")
+        for name, fault in faults:
+            if isinstance(fault, Sinusoid):
+                warn_if_aliased(f"{name}: angular_frequency", fault.angular_frequency, "rad/s", "sinusoid", self.dt,
+                                "dt")
+        wind = self.disturbances.wind
+        for part in (self.disturbances.damage, wind):
+            if getattr(part, "sample_period", None) is not None:  # SteadyWind holds no random factor
+                warn_of_sample_period(f"{type(part).__name__}.sample_period", part.sample_period, self.dt, "dt")
+        if getattr(wind, "gust_frequency_hz", None) is not None:  # WindModel's; SteadyWind has none
+            warn_if_aliased(f"{type(wind).__name__}.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", self.dt,
+                            "dt")
 
     # ------------------------------------------------------------------
     def event_times(self) -> list[float]:

@@ -1,0 +1,118 @@
+"""What a run's time grid leaves out: starts at or after its end, signals and hold periods its step misses.
+
+A :class:`~wingwatch.simulate.Simulation` built in Python and a scenario
+file (:meth:`~wingwatch.scenario.Scenario.check_run_length`) warn of the
+same things with the functions here; each names the items in its user's
+terms, the objects built (``F1: Step(amplitude=2.0, onset=500.0) on fault
+channel 0``) or the file's keys (``faults[0].onset = 500 s``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Iterable
+
+from wingwatch.errors import WingwatchWarning, caller_stacklevel
+
+__all__ = ["ShortRunWarning", "AliasedSignalWarning", "SamplePeriodWarning", "NYQUIST_RATES", "whole_multiple",
+           "warn_of_late_starts", "warn_if_aliased", "warn_of_sample_period"]
+
+
+class ShortRunWarning(WingwatchWarning):
+    """The run ends before something scheduled: a fault onset at or after its end, a scenario's longer RMS window.
+
+    A warning, not an error: a campaign that sweeps ``simulation.duration``
+    over a base scenario produces such points legitimately.
+    """
+
+
+class AliasedSignalWarning(WingwatchWarning):
+    """A sinusoidal fault or the wind's gust at or above the Nyquist rate of the integration step (pi / dt rad/s,
+    1 / (2 dt) Hz): the run samples an alias."""
+
+
+class SamplePeriodWarning(WingwatchWarning):
+    """A held random factor's ``sample_period`` shorter than the step dt, or no whole number of steps.
+
+    The run reads the held samples at its steps: a shorter period skips
+    samples (each is held for one step), one between steps holds them for
+    unequal numbers of steps.
+    """
+
+
+def whole_multiple(period: float, step: float) -> bool:
+    """Whether ``period`` is a whole number >= 1 of ``step`` (to 1e-6 of a step, as the simulation's own checks)."""
+    ratio = period / step
+    return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6
+
+
+#: The Nyquist rate of a step dt in each unit a frequency is given in: (rate, how it is written given the step's
+#: name).
+NYQUIST_RATES = {"rad/s": (lambda dt: math.pi / dt, "pi / {step}"),
+                 "Hz": (lambda dt: 1 / (2 * dt), "1 / (2 {step})")}
+
+
+def warn_of_late_starts(starts: Iterable[tuple[float, str]], duration: float, duration_name: str) -> None:
+    """Warn (:class:`ShortRunWarning`) of the scheduled items that start at or after the end of the run.
+
+    Such an item (a fault onset, an actuator failure onset, a radio
+    failure's start) never acts.
+
+    Parameters
+    ----------
+    starts : iterable of (float, str)
+        Each item's start (s) and how its user gave it.
+    duration : float
+        The run's length (s).
+    duration_name : str
+        How the user gave the duration (``duration``, ``simulation.duration``).
+    """
+    late = [item for start, item in starts if start >= duration]
+    if late:
+        warnings.warn(f"{', '.join(late)}: at or after the end of the run ({duration_name} = {duration:g} s), so "
+                      f"{'it never acts' if len(late) == 1 else 'they never act'}", ShortRunWarning,
+                      stacklevel=caller_stacklevel())
+
+
+def warn_if_aliased(setting: str, frequency: float, unit: str, signal: str, dt: float, step_name: str) -> None:
+    """Warn (:class:`AliasedSignalWarning`) of a frequency at or above the Nyquist rate of the step ``dt``.
+
+    Parameters
+    ----------
+    setting : str
+        The frequency as its user gave it (``faults[0].angular_frequency``).
+    frequency : float
+        Its value, in ``unit``.
+    unit : {"rad/s", "Hz"}
+        The unit of ``frequency`` (a key of :data:`NYQUIST_RATES`).
+    signal : str
+        What oscillates at it (``sinusoid``, ``gust``).
+    dt : float
+        The integration step (s).
+    step_name : str
+        How the user gave the step (``dt``, ``simulation.dt``).
+    """
+    rate, written = NYQUIST_RATES[unit]
+    if frequency >= rate(dt):
+        warnings.warn(f"{setting} = {frequency:g} {unit} is at or above the Nyquist rate "
+                      f"{written.format(step=step_name)} = {rate(dt):.4g} {unit}: steps of {dt:g} s cannot resolve "
+                      f"the {signal}, and the run simulates a slower alias of it; shorten dt", AliasedSignalWarning,
+                      stacklevel=caller_stacklevel())
+
+
+def warn_of_sample_period(setting: str, period: float, dt: float, step_name: str) -> None:
+    """Warn (:class:`SamplePeriodWarning`) of a hold period shorter than the step ``dt`` or between steps.
+
+    ``setting``: the period (s) as its user gave it; ``step_name``: how the
+    user gave the step (``dt``, ``simulation.dt``).
+    """
+    if period < dt * (1 - 1e-9):
+        warnings.warn(f"{setting} = {period:g} s is shorter than {step_name} = {dt:g} s: the run reads one sample "
+                      "per step and skips those in between, so each is held for one step, not for the sample period",
+                      SamplePeriodWarning, stacklevel=caller_stacklevel())
+    elif not whole_multiple(period, dt):
+        steps = math.floor(period / dt)
+        warnings.warn(f"{setting} = {period:g} s is no whole number of steps of {step_name} = {dt:g} s: at the "
+                      f"step's resolution the samples are held for unequal times ({steps} or {steps + 1} steps); "
+                      "give a multiple of dt", SamplePeriodWarning, stacklevel=caller_stacklevel())
