@@ -541,3 +541,24 @@ def test_the_neighbourhood_maximum_reads_each_runs_links():
                     expected[:, r, i] = np.maximum(expected[:, r, i], J[:, r, gamma.indices[position]])
     np.testing.assert_array_equal(got, expected)
     assert (got[:, 1, 1] == J[:, 1, 1]).all() and (got[:, 0, 1] == np.maximum(J[:, 0, 1], J[:, 0, 2])).all()
+
+
+@pytest.mark.parametrize("monitor_class", [HealthMonitor, _Acting])
+def test_supervisor_instants_are_the_decimal_multiples_of_the_period(monitor_class):
+    """Instant k is the float nearest to k x 0.1 s (0.3, not 3 x 0.1 = 0.30000000000000004), in long blocks
+    (passive) and in blocks cut at every instant (acting); as many instants as periods in the run, as before."""
+    import dataclasses
+    from fractions import Fraction
+
+    from wingwatch.health import DetectionThreshold
+
+    sim = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 12.0, "dt": 0.01}, control={"source": "zero"}, flight=None,
+        disturbances={"damage": {"enabled": False}}, health={"enabled": True, "period": 0.1}).build()
+    monitor = monitor_class(DetectionThreshold(0.5, "rms", 1.0, "test"), 0.1, topology=sim.topology)
+    ds = dataclasses.replace(sim, supervisors=[monitor]).run()
+    exact = [float(Fraction(k) * Fraction("0.1")) for k in range(1, 121)]
+    assert 3 * 0.1 != exact[2]  # the noise the instants carried
+    assert ds.health_time.values.tolist() == exact
+    detected = ds.event_time.values[ds.event_kind.values == "detection"].tolist()
+    assert detected and all(t in exact for t in detected)

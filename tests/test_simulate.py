@@ -928,3 +928,16 @@ def test_a_ctrl_c_during_the_last_block_leaves_the_run_complete(python_sigint):
     """The run had simulated everything, yet was reported interrupted with complete = 0."""
     ds = simple(duration=3.0).run(progress=pressing_ctrl_c(1.0))
     assert "complete" not in ds.attrs and ds.time.size == 30
+
+
+@pytest.mark.parametrize("period, dt", [(0.1, 0.01), (0.3, 0.1), (0.07, 0.01), (0.5, 0.5), (1e-3, 1e-4)])
+def test_supervisor_instant_times_are_the_floats_nearest_to_the_decimal_multiples(period, dt):
+    """The block ends (sums of steps, as the simulator forms them) of instants k = 1 .. 10^6 become the float
+    nearest to k times the period's decimal, computed with exact fractions."""
+    from fractions import Fraction
+
+    every = round(period / dt)
+    k = np.concatenate([np.arange(1, 2000), np.random.default_rng(0).integers(2000, 10 ** 6, 200)])
+    ends = (k * every - 1) * dt + dt  # the start of an instant's last step plus the step
+    times = simulate._instant_times(ends, period)
+    assert times.tolist() == [float(Fraction(int(j)) * Fraction(str(period))) for j in k]

@@ -30,6 +30,7 @@ import signal
 import threading
 import warnings
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Callable, Collection, Iterator, Literal
 
 import numpy as np
@@ -918,18 +919,19 @@ class _BatchRun:
         (otherwise blocks end at each); the end of the block counts when it
         falls on a multiple of ``period``.
         """
-        times = (block.times[instants - 1] + block.dt).tolist()  # as a block ending before step j would end
+        ends = (block.times[instants - 1] + block.dt).tolist()  # as a block ending before step j would end
         if _is_multiple(t_end, period):
-            times.append(t_end)
+            ends.append(t_end)
             samples_z = np.concatenate([samples_z, self.z.T[None]])
-        if not times:
+        if not ends:
             return
+        times = _instant_times(np.array(ends), period)
         sampled = SampledView(self, samples_z)
         for supervisor in self.sim.supervisors:
             if supervisor.passive:
-                supervisor.watch(np.array(times), sampled)
-            else:
-                supervisor.update(t_end, view)
+                supervisor.watch(times, sampled)
+            else:  # blocks end at every instant when one acts: the block's end is its one instant
+                supervisor.update(float(times[-1]), view)
         if self.graph_changed:  # departures at this instant (SupervisorView.depart), in any run
             self.graph_changed = False
             self.after_graph_change(t_end)
@@ -1093,6 +1095,19 @@ def _is_multiple(t, period: float):
     """Whether ``t`` (s; a float or an array) is a multiple of ``period``, to within rounding."""
     ratio = np.asarray(t) / period
     return np.abs(ratio - np.round(ratio)) < 1e-7
+
+
+def _instant_times(ends: np.ndarray, period: float) -> np.ndarray:
+    """The supervisor instants k period (s) at the block ends ``ends`` (s, each a multiple of ``period`` to within
+    rounding), each the float nearest to k times the decimal the period is written as.
+
+    The ends are sums of steps, k period in floats is rounded too: 7 x 0.1 s is 0.7000000000000001, the instant
+    is 0.7. Python's division of two integers rounds correctly, so k m / q (the period m / q) is the float nearest
+    to it.
+    """
+    period_exact = Fraction(repr(period))  # the shortest decimal that reads back as the float period
+    m, q = period_exact.numerator, period_exact.denominator
+    return np.array([round(t / period) * m / q for t in ends.tolist()], dtype=float)
 
 
 def _restrict(topology: Topology, active: list[int]) -> Topology:
