@@ -70,3 +70,17 @@ def test_parameter_parser_reads_numpydoc_sections():
 
     assert _documented_parameters(inspect.getdoc(hinf_norm)) == ["A", "B", "C", "D", "rel_tol"]
     assert sum(bool(_documented_parameters(inspect.getdoc(obj) or "")) for _, obj in OBJECTS) > 30
+
+
+def test_the_supervision_examples_pass_under_python_m_doctest():
+    """``python -m doctest`` imports the file as a module of its own beside wingwatch.supervision, whose Supervisor
+    is the class a Simulation accepts: the example must subclass that one."""
+    import os
+    import subprocess
+    import sys
+
+    import wingwatch.supervision
+
+    done = subprocess.run([sys.executable, "-m", "doctest", wingwatch.supervision.__file__], capture_output=True,
+                          text=True, timeout=600, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    assert done.returncode == 0, done.stdout[-2000:]

@@ -43,6 +43,7 @@ class Supervisor(ABC):
     >>> import dataclasses
     >>> import numpy as np
     >>> from wingwatch.scenario import load_scenario
+    >>> from wingwatch.supervision import Supervisor  # the class a Simulation accepts, also under python -m doctest
     >>> class PeakWatch(Supervisor):
     ...     passive = True
     ...     def reset(self, view):
