@@ -2035,3 +2035,20 @@ def test_resuming_a_finished_campaign_runs_nothing_and_starts_no_cluster(campaig
                                  "--resume"])
     assert result.exit_code == 0, result.output
     assert "nothing to run: all 20 runs already have results in" in " ".join(result.output.split())
+
+
+def test_kept_trajectories_keep_the_units_of_their_channels(reference, campaign_dir, tmp_path):
+    """The paper's d is in m/s (docs/math.md), its fault f has no unit the paper gives: a batch file holds the units
+    as coordinates and attributes, the loaded campaign the coordinates (load_campaign_results drops attributes)."""
+    from wingwatch.campaign.execute import _task
+    from wingwatch.results import write_results
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    task = _task(plan, next(b for b in plan.batches(3) if plan.points[b.point].has_wind))
+    with xr.open_dataset(write_results(run_batch(task), tmp_path / "batch.nc")) as batch:
+        assert batch["traj_d"]["disturbance_units"].values.tolist() == ["m/s"]
+        assert batch["traj_d"].attrs["units"] == batch["traj_wind_speed"].attrs["units"] == "m/s"
+        assert batch["traj_f_hat"]["fault_units"].values.tolist() == [""] and "units" not in batch["traj_f_hat"].attrs
+        assert batch["traj_time"].attrs["units"] == "s"
+    assert reference["traj_d"]["disturbance_units"].values.tolist() == ["m/s"]
+    assert reference["traj_f_hat"]["fault_units"].values.tolist() == [""]

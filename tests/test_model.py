@@ -92,3 +92,35 @@ def test_a_one_row_output_matrix_may_be_written_flat_and_complex_matrices_are_re
     np.testing.assert_array_equal(model.C, [[1.0, 0.0, 0.0, 0.0]])
     with pytest.raises(ModelError, match="A has complex entries; the model's matrices are real"):
         LinearModel(**{**kwargs, "A": base.A + 1j, "C": base.C})
+
+
+def test_channel_units_default_to_unknown_and_are_kept_per_channel():
+    base = paper_model()
+    kwargs = {name: getattr(base, name) for name in "ABCEF"}
+    unknown = LinearModel(**kwargs)
+    assert (unknown.state_units, unknown.input_units, unknown.fault_units, unknown.disturbance_units,
+            unknown.output_units) == (("",) * 4, ("",), ("",), ("",), ("",) * 3)  # n, m, q, r, p channels
+    given = LinearModel(**kwargs, state_units=["m", "m", "rad/s", "rad"], output_units=("", "m", ""))
+    assert given.state_units == ("m", "m", "rad/s", "rad") and given.output_units == ("", "m", "")
+
+
+def test_the_paper_model_s_units_are_those_of_docs_math():
+    """x = [X, Y, omega, psi] in m, m, rad/s, rad; u a lateral acceleration (m/s^2); d (damage and wind) in m/s;
+    f and y have no unit the paper gives."""
+    model = paper_model()
+    assert model.state_units == ("m", "m", "rad/s", "rad")
+    assert model.input_units == ("m/s^2",) and model.disturbance_units == ("m/s",)
+    assert model.fault_units == ("",) and model.output_units == ("", "", "")
+
+
+@pytest.mark.parametrize("units, message", [
+    ({"state_units": ("m", "m", "rad/s")}, r"state_units has 3 units for 4 states; give one per channel, or none"),
+    ({"input_units": "m/s^2"}, r"input_units must be a sequence of 1 unit strings .* not the single string"),
+    ({"fault_units": [1.0]}, r"fault_units must hold strings \('' for an unknown unit\), got 1\.0"),
+    ({"disturbance_units": 3}, r"disturbance_units must be a sequence of 1 unit strings, got int"),
+    ({"output_units": ("m",) * 4}, r"output_units has 4 units for 3 outputs"),
+])
+def test_bad_units_name_the_keyword(units, message):
+    base = paper_model()
+    with pytest.raises(ModelError, match=message):
+        LinearModel(**{name: getattr(base, name) for name in "ABCEF"}, **units)

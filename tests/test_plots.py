@@ -1108,3 +1108,12 @@ def test_twelve_uav_panels_get_the_height_they_need_and_their_y_labels_do_not_ov
     assert len(boxes) == 12
     overlapping = [(a, b) for k, a in enumerate(boxes) for b in boxes[k + 1:] if a.overlaps(b)]
     assert not overlapping
+
+
+def test_a_unit_s_powers_are_drawn_as_superscripts():
+    """The results' units (m/s^2, plain text for netCDF readers) as mathtext: m/s$^2$, the figures' default."""
+    def label(units):
+        return plots._units(xr.DataArray([0.0], attrs={"units": units}), "default")
+
+    assert label("m/s^2") == "m/s$^2$" and label("m s^-2") == "m s$^{-2}$" and label("rad/s") == "rad/s"
+    assert plots._units(xr.DataArray([0.0]), "m/s$^2$") == "m/s$^2$"  # no units attribute: the default

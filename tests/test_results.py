@@ -90,3 +90,48 @@ def test_missing_variables_are_named(dataset, tmp_path):
     with pytest.raises(SimulationError, match=r"r.nc lacks variable\(s\) f, f_hat, fault_onset"):
         load_results(path, required=("f", "f_hat", "fault_onset"))  # ... unless the caller needs more
     assert "rmse" in load_results(path, required=["rmse", "run"])
+
+
+def _paper_results(**model_changes) -> xr.Dataset:
+    """Two seconds of paper_no_wind without flight (its model changed by ``model_changes``), one run."""
+    import dataclasses
+    import warnings
+
+    from wingwatch.scenario import load_scenario
+
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 2.0}, control={"source": "zero"},
+                                                        flight=None).build()
+    estimator = dataclasses.replace(sim.estimator, model=dataclasses.replace(sim.estimator.model, **model_changes))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # faults after the end of the run: not the point here
+        return dataclasses.replace(sim, estimator=estimator).run()
+
+
+@pytest.mark.parametrize("engine", ["netcdf4", "h5netcdf"])
+def test_the_units_of_each_channel_are_coordinates_and_survive_a_file(tmp_path, engine):
+    """x mixes m, rad/s and rad: its units are the coordinate state_units along state (CF: units holds for every
+    value, so x has none); u and d have one unit each, as their units attribute too."""
+    ds = _paper_results()
+    path = tmp_path / "r.nc"
+    if engine == "netcdf4":
+        write_results(ds, path)
+    else:
+        ds.to_netcdf(path, engine=engine)
+    with xr.open_dataset(path, engine=engine) as back:
+        for read in (ds, back):
+            assert read["state_units"].dims == ("state",)
+            assert dict(zip(read["state"].values.tolist(), read["state_units"].values.tolist())) == {
+                "X": "m", "Y": "m", "omega": "rad/s", "psi": "rad"}
+            assert read["input_units"].values.tolist() == ["m/s^2"]
+            assert read["output_units"].values.tolist() == ["", "", ""]  # y = C x adds m to rad
+            assert "units" not in read["x"].attrs and "state_units" in read["x"].attrs["comment"]
+            assert read["x"].sel(state="omega")["state_units"].item() == "rad/s"
+            assert read["u"].attrs["units"] == read["u_cmd"].attrs["units"] == "m/s^2"
+            assert read["d"].attrs["units"] == "m/s"
+            assert "units" not in read["f"].attrs and "comment" not in read["f"].attrs  # unknown: nothing to name
+
+
+def test_a_single_unit_of_every_channel_is_the_variable_s_units():
+    ds = _paper_results(state_units=("m",) * 4, fault_units=("m/s^2",))
+    assert ds["x"].attrs["units"] == ds["x_hat"].attrs["units"] == "m" and "comment" not in ds["x"].attrs
+    assert ds["f"].attrs["units"] == ds["f_hat"].attrs["units"] == "m/s^2"

@@ -465,3 +465,21 @@ def test_a_fault_kind_that_is_not_a_string_is_refused_by_name(kind):
     data["faults"][2]["kind"] = kind
     with pytest.raises(ScenarioError, match=r"faults\[2\]"):
         parse_scenario(data)
+
+
+def test_a_model_table_gives_the_units_of_its_channels():
+    from wingwatch.presets import paper_model
+
+    paper = paper_model()
+    matrices = {name: getattr(paper, name).tolist() for name in "ABCEF"}
+    model = parse_scenario({"model": {**matrices, "state_units": ["m", "m", "rad/s", "rad"],
+                                      "fault_units": ["m/s^2"]}}).build_model()
+    assert model.state_units == ("m", "m", "rad/s", "rad") and model.fault_units == ("m/s^2",)
+    assert model.input_units == ("",)  # not given for a model of matrices: unknown
+    preset = parse_scenario({"model": {"preset": "paper", "fault_units": ["m/s^2"]}}).build_model()
+    assert preset.fault_units == ("m/s^2",)
+    units = ("state_units", "input_units", "disturbance_units", "output_units")
+    assert [getattr(preset, key) for key in units] == [getattr(paper, key) for key in units]  # the preset's kept
+    np.testing.assert_array_equal(preset.F, paper.F)
+    with pytest.raises(ScenarioError, match=r"model.*state_units has 2 units for 4 states"):
+        parse_scenario({"model": {**matrices, "state_units": ["m", "m"]}}).build_model()

@@ -22,7 +22,7 @@ import scipy.linalg
 from wingwatch.errors import ModelError
 from wingwatch.systems import marginal_band
 
-__all__ = ["LinearModel", "StructureReport", "as_matrix", "channel_labels", "observability_rank",
+__all__ = ["LinearModel", "StructureReport", "as_matrix", "channel_labels", "channel_units", "observability_rank",
            "unobservable_eigenvalues"]
 
 
@@ -75,6 +75,29 @@ def channel_labels(given, count: int, name: str, channels: str, prefix: str) -> 
     if repeated:
         raise ModelError(f"{name} must be unique; {', '.join(map(repr, repeated))} names several {channels}")
     return labels
+
+
+def channel_units(given, count: int, name: str, channels: str) -> tuple[str, ...]:
+    """The units ``given`` for ``count`` channels, one string each ("" where unknown), or raise naming ``name``.
+
+    An empty sequence means every unit unknown. The channels of one vector
+    may differ in unit (the paper's state mixes m, rad/s and rad), so the
+    results carry them per channel. A single string is refused, as for the
+    labels: ``'m'`` is not read as the unit of every channel.
+    """
+    if isinstance(given, str):
+        raise ModelError(f"{name} must be a sequence of {count} unit strings (one per channel), not the single "
+                         f"string {given!r}")
+    try:
+        units = tuple(given)
+    except TypeError:
+        raise ModelError(f"{name} must be a sequence of {count} unit strings, got {type(given).__name__}") from None
+    wrong = [repr(unit) for unit in units if not isinstance(unit, str)]
+    if wrong:
+        raise ModelError(f"{name} must hold strings ('' for an unknown unit), got {', '.join(wrong)}")
+    if units and len(units) != count:
+        raise ModelError(f"{name} has {len(units)} units for {count} {channels}; give one per channel, or none")
+    return units or ("",) * count
 
 
 def observability_rank(A: np.ndarray, C: np.ndarray) -> int:
@@ -150,6 +173,10 @@ class LinearModel:
         F given in the wrong order would build another model without error.
     state_names, output_names : sequence of str, optional
         Labels used in results files and figures; keyword only.
+    state_units, input_units, fault_units, disturbance_units, output_units : sequence of str, optional
+        The unit of each channel of x, u, f, d and y (``"m"``, ``"rad/s"``;
+        ``""`` where unknown, an empty sequence when all are), written into
+        the results (:meth:`wingwatch.simulate.Simulation.run`); keyword only.
 
     Examples
     --------
@@ -168,6 +195,11 @@ class LinearModel:
     F: np.ndarray = field(kw_only=True)  # E and F would build another model without an error
     state_names: tuple[str, ...] = field(default=(), kw_only=True)
     output_names: tuple[str, ...] = field(default=(), kw_only=True)
+    state_units: tuple[str, ...] = field(default=(), kw_only=True)
+    input_units: tuple[str, ...] = field(default=(), kw_only=True)
+    fault_units: tuple[str, ...] = field(default=(), kw_only=True)
+    disturbance_units: tuple[str, ...] = field(default=(), kw_only=True)
+    output_units: tuple[str, ...] = field(default=(), kw_only=True)
 
     def __post_init__(self) -> None:
         A = as_matrix(self.A, "A")
@@ -189,6 +221,12 @@ class LinearModel:
         object.__setattr__(self, "state_names", channel_labels(self.state_names, n, "state_names", "states", "x"))
         object.__setattr__(self, "output_names", channel_labels(self.output_names, C.shape[0], "output_names",
                                                                 "outputs", "y"))
+        for vector, count, channels in (("state", n, "states"), ("input", B.shape[1], "inputs"),
+                                        ("fault", F.shape[1], "fault channels"),
+                                        ("disturbance", E.shape[1], "disturbance channels"),
+                                        ("output", C.shape[0], "outputs")):
+            name = f"{vector}_units"
+            object.__setattr__(self, name, channel_units(getattr(self, name), count, name, channels))
 
     @property
     def n_states(self) -> int:

@@ -93,6 +93,7 @@ import itertools
 import json
 import math
 import multiprocessing
+import re
 import textwrap
 import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -382,7 +383,12 @@ def _symbol(letter: str, channel: str, n_channels: int) -> str:
 
 
 def _units(da: xr.DataArray, default: str) -> str:
-    return str(da.attrs.get("units", default))
+    """The axis label's unit of ``da``: its ``units`` attribute (powers as mathtext, m/s^2 as m/s$^2$), or
+    ``default`` (mathtext already) without one."""
+    if "units" not in da.attrs:
+        return default
+    return re.sub(r"\^([-+]?\w+)", lambda power: f"$^{{{power[1]}}}$" if len(power[1]) > 1 else f"$^{power[1]}$",
+                  str(da.attrs["units"]))
 
 
 def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str]]:

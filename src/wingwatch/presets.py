@@ -30,7 +30,14 @@ PAPER_PARAMETERS = {
 
 
 def paper_model() -> LinearModel:
-    """The linearized per-UAV model of eq. 29, state x = [X, Y, omega, psi]."""
+    """The linearized per-UAV model of eq. 29, state x = [X, Y, omega, psi].
+
+    Units (docs/math.md): positions X, Y in m, turn rate omega in rad/s,
+    heading psi in rad; u a lateral acceleration in m/s^2; d (damage and
+    wind) in m/s. The paper gives none for the fault f (an actuator fault
+    entering through F, not through B) nor for the outputs (y = C x adds
+    positions to the heading): those stay unknown ("").
+    """
     return LinearModel(
         A=[[-3.5, 7.0, 0.0, -3.5], [3.5, -7.0, 3.5, 0.0], [0.0, 3.5, -3.5, 0.0], [3.5, 0.0, 3.5, -3.5]],
         B=[[0.0], [3.5], [3.5], [3.5]],
@@ -38,6 +45,9 @@ def paper_model() -> LinearModel:
         E=[[3.5], [3.5], [3.5], [3.5]],
         F=[[3.5], [-7.0], [3.5], [0.0]],
         state_names=("X", "Y", "omega", "psi"),
+        state_units=("m", "m", "rad/s", "rad"),
+        input_units=("m/s^2",),
+        disturbance_units=("m/s",),
     )
 
 

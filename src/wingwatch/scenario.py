@@ -145,6 +145,10 @@ class SimulationSection(Section):
         return self
 
 
+#: The keys of ``[model]`` that label its channels (LinearModel's keywords of the same names).
+MODEL_LABEL_KEYS = ("state_names", "state_units", "input_units", "fault_units", "disturbance_units", "output_units")
+
+
 class ModelSection(Section):
     """The per-agent linear model: a preset or explicit matrices."""
 
@@ -155,6 +159,11 @@ class ModelSection(Section):
     E: Matrix | None = None
     F: Matrix | None = None
     state_names: list[str] | None = None
+    state_units: list[str] | None = Field(None, description="one per state; '' where unknown")
+    input_units: list[str] | None = Field(None, description="one per input of B")
+    fault_units: list[str] | None = Field(None, description="one per fault channel of F")
+    disturbance_units: list[str] | None = Field(None, description="one per disturbance channel of E")
+    output_units: list[str] | None = Field(None, description="one per output of C")
 
     @model_validator(mode="after")
     def _preset_or_matrices(self):
@@ -172,14 +181,11 @@ class ModelSection(Section):
         return paper_model().n_states if self.A is None else len(self.A)
 
     def build(self) -> LinearModel:
-        """The preset's model (its state names replaced by ``state_names`` if given), or the matrices'."""
-        names = tuple(self.state_names or ())
+        """The preset's model (its state names and units replaced where given), or the matrices'."""
+        given = {key: tuple(getattr(self, key)) for key in MODEL_LABEL_KEYS if getattr(self, key)}
         if self.preset == "paper" or not any(getattr(self, name) is not None for name in "ABCEF"):
-            paper = paper_model()
-            if not names:
-                return paper
-            return LinearModel(paper.A, paper.B, paper.C, E=paper.E, F=paper.F, state_names=names)
-        return LinearModel(self.A, self.B, self.C, E=self.E, F=self.F, state_names=names)
+            return dataclasses.replace(paper_model(), **given)
+        return LinearModel(self.A, self.B, self.C, E=self.E, F=self.F, **given)
 
 
 #: The random family's mean degree where a scenario gives none.

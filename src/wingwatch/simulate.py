@@ -1275,7 +1275,9 @@ class _Recorder:
                              "estimator sees, actuator failures included (recorded where B lies in the range of "
                              "F, so that it is exact)"),
         }
-        variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values, {"long_name": text})
+        units = _result_units(model)
+        variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values,
+                                       _unit_attrs(text, RESULT_CHANNELS[name], units[RESULT_CHANNELS[name]]))
                      for name, (values, text) in data.items() if name in self.keep and values is not None}
         if self.wind is not None:
             variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
@@ -1293,6 +1295,8 @@ class _Recorder:
             "fault": ("fault", [f"f{k + 1}" for k in range(b.q)]),
             "input": ("input", [f"u{k + 1}" for k in range(b.m)]),
             "disturbance": ("disturbance", [f"d{k + 1}" for k in range(b.r)]),
+            **{f"{channel}_units": (channel, list(given), {"long_name": f"unit of each {channel} ('': unknown)"})
+               for channel, given in units.items()},
         }
         attrs = {"wingwatch_version": wingwatch.__version__, "seed": int(sim.seed), "dt": sim.dt,
                  "record_dt": sim.record_dt, "duration": sim.duration,
@@ -1301,6 +1305,28 @@ class _Recorder:
         attrs.update(sim.attrs)
         ds = xr.Dataset(variables, coords=coords, attrs=attrs)
         return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
+
+
+def _result_units(model: LinearModel) -> dict[str, tuple[str, ...]]:
+    """The unit of each channel ("" where unknown) of ``model``'s vectors, by the results' channel dimension."""
+    return {"state": model.state_units, "input": model.input_units, "fault": model.fault_units,
+            "disturbance": model.disturbance_units, "output": model.output_units}
+
+
+def _unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str, str]:
+    """The attributes of a results variable along ``channel`` whose channels have the units ``units``.
+
+    CF's ``units`` holds for every value of a variable: it is given when
+    all its channels share one known unit. Where they differ (the paper's
+    state: m, m, rad/s, rad) the units are those of the coordinate
+    ``<channel>_units``, which ``comment`` names for readers that do not
+    show coordinates (MATLAB's ``ncread``).
+    """
+    if len(set(units)) == 1 and units[0]:
+        return {"long_name": long_name, "units": units[0]}
+    if not any(units):
+        return {"long_name": long_name}
+    return {"long_name": long_name, "comment": f"units per {channel} channel in the coordinate {channel}_units"}
 
 
 def _run_indices(runs) -> np.ndarray:

@@ -313,8 +313,9 @@ def _batch_trajectories(runs, chunks, kept_runs, config, agents) -> xr.Dataset:
     out = {}
     for name, template in templates.items():
         dims = template.dims[1:]
-        out[name] = xr.DataArray(data[name], dims=("run",) + dims, coords={d: template[d].values for d in dims},
-                                 attrs=template.attrs)
+        coords = {key: (coord.dims, coord.values, coord.attrs) for key, coord in template.coords.items()
+                  if coord.dims and set(coord.dims) <= set(dims)}  # with the channels' units (state_units, ...)
+        out[name] = xr.DataArray(data[name], dims=("run",) + dims, coords=coords, attrs=template.attrs)
     return xr.Dataset(out, coords={"run": runs})
 
 
