@@ -30,6 +30,7 @@ import signal
 import threading
 import warnings
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Callable, Collection, Iterator, Literal
 
 import numpy as np
@@ -47,8 +48,9 @@ from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
-from wingwatch.signals import DisturbanceModel, FaultSchedule, component_rng
+from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
 from wingwatch.systems import zoh_discretize
+from wingwatch.timing import warn_if_aliased, warn_of_late_starts, warn_of_sample_period
 from wingwatch.topology import Topology
 from wingwatch.values import first_non_finite
 
@@ -234,6 +236,17 @@ class Simulation:
     gain_guard : GainGuard, optional
         Re-verifies the gains after every reconfiguration and decides what
         happens when they are no longer certified (default: stop the run).
+    time_grid_checked : bool
+        Whether the caller has already warned of what the time grid leaves
+        out: faults and failures starting at or after the end
+        (:class:`~wingwatch.timing.ShortRunWarning`), sinusoidal faults and
+        gusts at or above the Nyquist rate of dt
+        (:class:`~wingwatch.timing.AliasedSignalWarning`), hold periods of
+        the damage and wind shorter than dt or between steps
+        (:class:`~wingwatch.timing.SamplePeriodWarning`). False (default):
+        the simulation warns of them, naming the objects it was given;
+        :meth:`~wingwatch.scenario.Scenario.build` gives True, having warned
+        in the terms of the scenario file's keys.
     """
 
     estimator: IntermediateEstimator
@@ -254,6 +267,7 @@ class Simulation:
     supervisor_period: float = 0.1
     rewire: str = "lowest_follower"
     gain_guard: GainGuard | None = None
+    time_grid_checked: bool = False
 
     def __post_init__(self) -> None:
         self._check_types()
@@ -303,6 +317,31 @@ class Simulation:
             self.gain_guard = GainGuard(self.estimator, self.topology)
         else:  # a copy with another graph or estimator (dataclasses.replace) gets a guard of its own
             self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
+        if not self.time_grid_checked:
+            self._warn_of_what_the_time_grid_leaves_out()
+
+    def _warn_of_what_the_time_grid_leaves_out(self) -> None:
+        """Warn of the faults and failures that start at or after the end of the run and of the signals and hold
+        periods the step dt misses, each named by the object given and its UAV's label (``time_grid_checked``)."""
+        labels = self.topology.labels
+        faults = [(f"{labels[agent]}: {fault!r} on fault channel {channel}", fault)
+                  for agent, items in self.faults.faults.items() for channel, fault in items]
+        starts = [(fault.onset, name) for name, fault in faults]
+        starts += [(failure.onset, f"{labels[agent]}: {failure!r}")
+                   for agent, items in self.actuator_failures.items() for failure in items]
+        starts += [(failure.start, f"{labels[failure.agent]}: {failure!r}") for failure in self.communication]
+        warn_of_late_starts(starts, self.duration, "duration")
+        for name, fault in faults:
+            if isinstance(fault, Sinusoid):
+                warn_if_aliased(f"{name}: angular_frequency", fault.angular_frequency, "rad/s", "sinusoid", self.dt,
+                                "dt")
+        wind = self.disturbances.wind
+        for part in (self.disturbances.damage, wind):
+            if getattr(part, "sample_period", None) is not None:  # SteadyWind holds no random factor
+                warn_of_sample_period(f"{type(part).__name__}.sample_period", part.sample_period, self.dt, "dt")
+        if getattr(wind, "gust_frequency_hz", None) is not None:  # WindModel's; SteadyWind has none
+            warn_if_aliased(f"{type(wind).__name__}.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", self.dt,
+                            "dt")
 
     # ------------------------------------------------------------------
     def event_times(self) -> list[float]:
@@ -884,18 +923,19 @@ class _BatchRun:
         (otherwise blocks end at each); the end of the block counts when it
         falls on a multiple of ``period``.
         """
-        times = (block.times[instants - 1] + block.dt).tolist()  # as a block ending before step j would end
+        ends = (block.times[instants - 1] + block.dt).tolist()  # as a block ending before step j would end
         if _is_multiple(t_end, period):
-            times.append(t_end)
+            ends.append(t_end)
             samples_z = np.concatenate([samples_z, self.z.T[None]])
-        if not times:
+        if not ends:
             return
+        times = _instant_times(np.array(ends), period)
         sampled = SampledView(self, samples_z)
         for supervisor in self.sim.supervisors:
             if supervisor.passive:
-                supervisor.watch(np.array(times), sampled)
-            else:
-                supervisor.update(t_end, view)
+                supervisor.watch(times, sampled)
+            else:  # blocks end at every instant when one acts: the block's end is its one instant
+                supervisor.update(float(times[-1]), view)
         if self.graph_changed:  # departures at this instant (SupervisorView.depart), in any run
             self.graph_changed = False
             self.after_graph_change(t_end)
@@ -1059,6 +1099,19 @@ def _is_multiple(t, period: float):
     """Whether ``t`` (s; a float or an array) is a multiple of ``period``, to within rounding."""
     ratio = np.asarray(t) / period
     return np.abs(ratio - np.round(ratio)) < 1e-7
+
+
+def _instant_times(ends: np.ndarray, period: float) -> np.ndarray:
+    """The supervisor instants k period (s) at the block ends ``ends`` (s, each a multiple of ``period`` to within
+    rounding), each the float nearest to k times the decimal the period is written as.
+
+    The ends are sums of steps, k period in floats is rounded too: 7 x 0.1 s is 0.7000000000000001, the instant
+    is 0.7. Python's division of two integers rounds correctly, so k m / q (the period m / q) is the float nearest
+    to it.
+    """
+    period_exact = Fraction(repr(period))  # the shortest decimal that reads back as the float period
+    m, q = period_exact.numerator, period_exact.denominator
+    return np.array([round(t / period) * m / q for t in ends.tolist()], dtype=float)
 
 
 def _restrict(topology: Topology, active: list[int]) -> Topology:
@@ -1226,7 +1279,9 @@ class _Recorder:
                              "estimator sees, actuator failures included (recorded where B lies in the range of "
                              "F, so that it is exact)"),
         }
-        variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values, {"long_name": text})
+        units = _result_units(model)
+        variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values,
+                                       _unit_attrs(text, RESULT_CHANNELS[name], units[RESULT_CHANNELS[name]]))
                      for name, (values, text) in data.items() if name in self.keep and values is not None}
         if self.wind is not None:
             variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
@@ -1244,6 +1299,8 @@ class _Recorder:
             "fault": ("fault", [f"f{k + 1}" for k in range(b.q)]),
             "input": ("input", [f"u{k + 1}" for k in range(b.m)]),
             "disturbance": ("disturbance", [f"d{k + 1}" for k in range(b.r)]),
+            **{f"{channel}_units": (channel, list(given), {"long_name": f"unit of each {channel} ('': unknown)"})
+               for channel, given in units.items()},
         }
         attrs = {"wingwatch_version": wingwatch.__version__, "seed": int(sim.seed), "dt": sim.dt,
                  "record_dt": sim.record_dt, "duration": sim.duration,
@@ -1252,6 +1309,28 @@ class _Recorder:
         attrs.update(sim.attrs)
         ds = xr.Dataset(variables, coords=coords, attrs=attrs)
         return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
+
+
+def _result_units(model: LinearModel) -> dict[str, tuple[str, ...]]:
+    """The unit of each channel ("" where unknown) of ``model``'s vectors, by the results' channel dimension."""
+    return {"state": model.state_units, "input": model.input_units, "fault": model.fault_units,
+            "disturbance": model.disturbance_units, "output": model.output_units}
+
+
+def _unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str, str]:
+    """The attributes of a results variable along ``channel`` whose channels have the units ``units``.
+
+    CF's ``units`` holds for every value of a variable: it is given when
+    all its channels share one known unit. Where they differ (the paper's
+    state: m, m, rad/s, rad) the units are those of the coordinate
+    ``<channel>_units``, which ``comment`` names for readers that do not
+    show coordinates (MATLAB's ``ncread``).
+    """
+    if len(set(units)) == 1 and units[0]:
+        return {"long_name": long_name, "units": units[0]}
+    if not any(units):
+        return {"long_name": long_name}
+    return {"long_name": long_name, "comment": f"units per {channel} channel in the coordinate {channel}_units"}
 
 
 def _run_indices(runs) -> np.ndarray:
