@@ -338,7 +338,7 @@ def test_run_of_several_runs_reports_their_mean_and_spread(tmp_path):
     assert "mean ± standard deviation over 3 runs" in result.output
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     ds = xr.open_dataset(tmp_path / "out" / "results.nc", engine="h5netcdf")
-    window = ds["time"] >= float(ds["fault_onset"].sel(agent="F1")) + 5.0
+    window = ds["time"] >= float(ds["fault_onset"].sel(agent="F1", fault="f1")) + 5.0
     error = (ds["f"] - ds["f_hat"]).sel(agent="F1", fault="f1").where(window, drop=True).transpose("run", "time")
     rmse = np.sqrt(np.mean(error.values ** 2, axis=1))
     spread = metrics["fault_estimation_over_runs"]["F1"]["f1"]["rmse"]

@@ -34,7 +34,7 @@ def test_flight_variables_are_recorded_with_units(faulty_results):
     ds = faulty_results
     for name, unit in FormationFlight.extra_variables.items():
         assert ds[name].dims == ("time", "agent") and ds[name].attrs["units"] == unit
-    assert ds["fault_onset"].values.tolist() == [np.inf, 30.0, np.inf, np.inf]
+    assert ds["fault_onset"].sel(fault="f1").values.tolist() == [np.inf, 30.0, np.inf, np.inf]
     # what the airframe flies is the applied input (not turn-rate limited here), the estimator's is the command
     np.testing.assert_allclose(ds["lateral_accel"].values, ds["u"].isel(input=0).values, atol=1e-12)
     locked = ds["u"].sel(agent="F1", time=slice(30.0, None)).values

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from _metric_definitions import reference_metrics as _reference_metrics
+
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
 
@@ -120,30 +122,6 @@ def test_lagging_estimate_closed_form():
     assert np.isnan(no_fault["F1"]["f1"]["relative_mean_error_pct"])
 
 
-def _reference_metrics(t, f, f_hat, onset, settle, tolerance_fraction, hold):
-    """The module docstring's definitions, one (agent, fault) channel at a time, written out plainly."""
-    origin = onset if math.isfinite(onset) else 0.0
-    inside = t >= origin + settle
-    error = f - f_hat
-    e = error[inside]
-    scale = np.abs(f[inside]).max()
-    tolerance = tolerance_fraction * scale if scale > 0 else tolerance_fraction
-    outside = [k for k in range(t.size) if t[k] >= origin and abs(error[k]) >= tolerance]
-    if not outside:
-        converged = 0.0
-    elif outside[-1] == t.size - 1:
-        converged = math.nan
-    else:
-        converged = t[outside[-1] + 1] - origin
-    if t[-1] - (origin + converged) < hold - 1e-9:  # in the band for less than hold before the end
-        converged = math.nan
-    return {"window_start": origin + settle, "rmse": math.sqrt(np.mean(e ** 2)), "max_abs_error": np.abs(e).max(),
-            "mean_abs_error": np.mean(np.abs(e)), "mean_error": np.mean(e), "fault_scale": scale,
-            "relative_mean_abs_error_pct": 100 * np.mean(np.abs(e)) / scale if scale > 0 else math.nan,
-            "relative_mean_error_pct": 100 * abs(np.mean(e)) / scale if scale > 0 else math.nan,
-            "convergence_tolerance": tolerance, "convergence_time": converged}
-
-
 def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depend_on_the_other_runs():
     from wingwatch.metrics import fault_metrics_of_runs
 
@@ -172,11 +150,11 @@ def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depen
                                                err_msg=f"{name} run {r} agent {a} fault {c}")
     assert np.isnan(together["convergence_time"][3, 2, 1]) and np.isnan(together["convergence_time"][1, 0, 0])
     assert np.isnan(together["relative_mean_error_pct"][:, 1, 0]).all()
-    with pytest.raises(SimulationError, match=r"the settling window of agent F2 starts at 45 s \(its fault onset "
-                                              r"40 s \+ settle 5 s\), after the end of the run \(last record "
-                                              r"39.9 s\): lengthen the run, or lower settle"):
+    with pytest.raises(SimulationError, match=r"the settling window of agent F2, fault channel 0, starts at 45 s "
+                                              r"\(its fault onset 40 s \+ settle 5 s\), after the end of the run "
+                                              r"\(last record 39.9 s\): lengthen the run, or lower settle"):
         fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0, agents=["F1", "F2", "F3"])
-    with pytest.raises(SimulationError, match=r"agent 0 starts at 50 s \(settle = 50 s\)"):
+    with pytest.raises(SimulationError, match=r"agent 0, fault channel 0, starts at 50 s \(settle = 50 s\)"):
         fault_metrics_of_runs(t, f, f_hat, np.full(3, math.inf), settle=50.0)
 
 
@@ -258,8 +236,11 @@ def test_metrics_of_many_runs_refuse_bad_shapes_and_name_the_runs_that_are_not_f
         fault_metrics_of_runs(t, f[..., 0], f[..., 0], np.array([1.0, 2.0]))
     with pytest.raises(SimulationError, match=r"f_hat must have shape \(3, 200, 2, 1\); got \(3, 199, 2, 1\)"):
         fault_metrics_of_runs(t, f, f[:, 1:], np.array([1.0, 2.0]))
-    with pytest.raises(SimulationError, match=r"onsets must have one value per agent, shape \(2,\); got \(3,\)"):
+    with pytest.raises(SimulationError, match=r"onsets must have one value per agent and fault channel, shape "
+                                              r"\(2, 1\), or one per agent, \(2,\); got \(3,\)"):
         fault_metrics_of_runs(t, f, f, np.zeros(3))
+    with pytest.raises(SimulationError, match=r"shape \(2, 1\), or one per agent, \(2,\); got \(2, 2\)"):
+        fault_metrics_of_runs(t, f, f, np.zeros((2, 2)))
     f_hat = f.copy()
     f_hat[2, 7, 1, 0] = np.inf
     with pytest.raises(SimulationError, match=r"f_hat contains NaN or infinite values \(run\(s\) 2\)"):

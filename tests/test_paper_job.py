@@ -28,7 +28,7 @@ def _signed_mean_error_pct(results: xr.Dataset, agent: str, settle: float = 5.0)
     f = results["f"].sel(agent=agent, fault="f1").values
     f_hat = results["f_hat"].sel(agent=agent, fault="f1").values
     t = results["time"].values
-    window = t >= float(results["fault_onset"].sel(agent=agent)) + settle
+    window = t >= float(results["fault_onset"].sel(agent=agent, fault="f1")) + settle
     return 100 * abs(np.mean(f[window] - f_hat[window])) / np.max(np.abs(f[window]))
 
 

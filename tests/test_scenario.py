@@ -392,7 +392,7 @@ def test_multi_fault_scenario_loads_builds_and_runs():
     for name, values in ds.data_vars.items():
         if values.dtype.kind == "f" and name not in ("fault_onset", "departure_time"):  # inf: no fault / stayed
             assert np.isfinite(values.values).all(), name
-    assert ds.fault_onset.values.tolist() == [np.inf, 30.0, np.inf, np.inf]
+    assert ds.fault_onset.sel(fault="f1").values.tolist() == [np.inf, 30.0, np.inf, np.inf]
     assert np.isinf(ds.departure_time.values).all()  # F3's receiver failure starts at 100 s
     t = ds.time.values
     u, u_cmd = ds.u.sel(agent="F1").values[:, 0], ds.u_cmd.sel(agent="F1").values[:, 0]

@@ -173,6 +173,7 @@ def test_fault_schedule_sums_channels_and_reports_onsets():
     np.testing.assert_array_equal(values[:, 2, 1], [0.0, -1.0, -1.0])
     assert np.count_nonzero(values) == 4
     np.testing.assert_array_equal(schedule.onsets(), [np.inf, 2.0, 3.0])
+    np.testing.assert_array_equal(schedule.channel_onsets(), [[np.inf, np.inf], [2.0, np.inf], [np.inf, 3.0]])
     assert schedule.event_times() == [2.0, 3.0, 4.0]
 
 

@@ -137,9 +137,9 @@ def _check_writable(path: Path) -> Path:
 def _late_metrics_window(onsets, last_record: float) -> str | None:
     """Why the fault-estimation metrics cannot be computed, or None.
 
-    They cannot when an agent's window, t >= onset + ``SETTLE`` (t >=
-    ``SETTLE`` without a fault), starts after ``last_record``, the time of
-    the run's last record.
+    They cannot when the window of an agent's fault channel, t >= onset +
+    ``SETTLE`` (t >= ``SETTLE`` without a fault; ``onsets`` (N, q) s), starts
+    after ``last_record``, the time of the run's last record.
     """
     from wingwatch.metrics import window_starts
 

@@ -2,7 +2,8 @@
 
 Definitions (e_f = f - f_hat, per agent and fault channel, with f the
 equivalent fault where actuator failures act (:func:`fault_reference`); the *window* is
-t >= onset + settle, or t >= settle for an agent without a fault, and ends
+t >= onset + settle, with the onset that of the agent's fault on that
+channel, or t >= settle for a channel without a fault, and ends
 when the agent leaves the formation (``departure_time``: its estimate is no
 longer the formation's), or at the end of the run):
 
@@ -17,7 +18,8 @@ longer the formation's), or at the end of the run):
   the signed error cancels the zero-mean random part of the disturbance, and
   it is the only one of these definitions that can be as small as the
   paper's numbers with the paper's disturbance levels (see docs/metrics.md);
-- ``convergence_time``: time after onset until |e_f| stays below
+- ``convergence_time``: time after the channel's onset (t = 0 without a
+  fault) until |e_f| stays below
   ``tolerance`` (absolute, default 5 % of fault_scale) up to the window's
   end; NaN if it never does, or if it does for less than ``hold`` seconds
   (default 5 s) before the window ends: a noisy error that happens to be
@@ -35,6 +37,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError, seconds
+from wingwatch.results import fault_onsets
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
@@ -80,7 +83,7 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
     if "run" in ds.dims:
         raise SimulationError("fault_estimation_metrics takes one run; select one with ds.isel(run=k)")
     return fault_metrics_of_arrays(ds["time"].values, fault_reference(ds).values, ds["f_hat"].values,
-                                   ds["fault_onset"].values,
+                                   fault_onsets(ds).values,
                                    ds["agent"].values.tolist(), ds["fault"].values.tolist(), settle,
                                    tolerance_fraction, hold, window_ends(ds))
 
@@ -107,7 +110,7 @@ def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fract
     if "run" not in ds.dims:
         raise SimulationError("fault_estimation_spread takes a batch of runs (a 'run' dimension)")
     per_run = fault_metrics_of_runs(ds["time"].values, fault_reference(ds).transpose("run", "time", ...).values,
-                                    ds["f_hat"].transpose("run", "time", ...).values, ds["fault_onset"].values,
+                                    ds["f_hat"].transpose("run", "time", ...).values, fault_onsets(ds).values,
                                     settle, tolerance_fraction, hold, ds["agent"].values.tolist(), window_ends(ds))
     out: dict = {}
     for i, agent in enumerate(ds["agent"].values.tolist()):
@@ -143,8 +146,9 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
     """:func:`fault_estimation_metrics` of plain arrays of one run.
 
     ``t`` (T,) record times (s); ``f`` and ``f_hat`` (T, N, q) injected and
-    estimated faults; ``onsets`` (N,) earliest fault onset per agent (s, inf:
-    none); ``agents`` and ``faults`` the N and q labels; ``ends`` (N,) where
+    estimated faults; ``onsets`` (N, q) earliest fault onset per agent and
+    channel, or (N,) one for all the channels of an agent (s, inf: none);
+    ``agents`` and ``faults`` the N and q labels; ``ends`` (N,) where
     each agent's window ends (s: its departure; inf or None: the run's end).
     """
     ends = None if ends is None else np.asarray(ends, dtype=float)[None]
@@ -155,7 +159,7 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
 
 
 def window_starts(onsets, settle: float = 5.0) -> np.ndarray:
-    """(N,) where each agent's error window begins (s): onset + settle, or settle for an agent without a fault."""
+    """Where each error window begins (s): onset + settle, or settle without a fault; the shape of ``onsets``."""
     onsets = np.asarray(onsets, dtype=float)
     return np.where(np.isfinite(onsets), onsets, 0.0) + settle
 
@@ -190,8 +194,9 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     ``t`` (T,) record times (s, finite, strictly increasing, T >= 1); ``f``
     and ``f_hat`` (R, T, N, q) injected and estimated faults of R runs (finite:
     a run that is not raises; callers that want to keep the others select them
-    with :func:`finite_runs`); ``onsets`` (N,) earliest fault onset per agent
-    (s, finite, or +inf: none), the same for every run; ``agents`` the N labels
+    with :func:`finite_runs`); ``onsets`` (N, q) earliest fault onset per agent
+    and channel (s, finite, or +inf: none), the same for every run, or (N,)
+    one for all the channels of an agent; ``agents`` the N labels
     that errors name (default: the indices); ``ends`` (R, N) where each
     agent's window ends in each run (s: its departure, not NaN; +inf or None:
     the run's end), records at or after it left out.
@@ -204,30 +209,16 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     f = _runs_array("f", f, t, ndim=4)
     f_hat = _runs_array("f_hat", f_hat, t, f.shape)
     n_runs, n_times, n_agents, n_faults = f.shape
-    onsets = np.asarray(onsets, dtype=float)
-    if onsets.shape != (n_agents,):
-        raise SimulationError(f"onsets must have one value per agent, shape ({n_agents},); got {onsets.shape}")
-    bad = np.flatnonzero(np.isnan(onsets) | (onsets == -np.inf))
-    if bad.size:
-        agent = bad[0] if agents is None else agents[bad[0]]
-        raise SimulationError(f"fault onset of agent {agent} is {onsets[bad[0]]}; "
-                              "an onset is a finite time, or inf for no fault")
-    reference = window_starts(onsets, 0.0)  # (N,) where the convergence time counts from
+    onsets = _channel_onsets(onsets, n_agents, n_faults, agents)
+    reference = window_starts(onsets, 0.0)  # (N, q) where the convergence time counts from
     start = window_starts(onsets, settle)
-    if np.any(start > t[-1]):
-        first = int(np.flatnonzero(start > t[-1])[0])
-        agent = first if agents is None else agents[first]
-        cause = (f"its fault onset {seconds(onsets[first])} + settle {seconds(settle)}" if np.isfinite(onsets[first])
-                 else f"settle = {seconds(settle)}")
-        raise SimulationError(f"the settling window of agent {agent} starts at {seconds(float(start[first]))} "
-                              f"({cause}), after the end of the run (last record {seconds(float(t[-1]))}): "
-                              "lengthen the run, or lower settle")
+    _require_window_records(start, onsets, settle, t, agents)
     last = _last_records(t, ends, n_runs, n_agents)  # (R, N) the last record of each window, -1: none
-    count = np.maximum(last + 1 - np.searchsorted(t, start)[None, :], 0)[..., None]  # (R, N, 1) records in it
+    count = np.maximum(last[..., None] + 1 - np.searchsorted(t, start)[None], 0)  # (R, N, q) records in it
     shape = (n_times, n_runs, n_agents, n_faults)
     total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
-        t, time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start, reference, last,
-        tolerance_fraction)
+        t, time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start.reshape(-1),
+        reference.reshape(-1), last, tolerance_fraction)
     with np.errstate(divide="ignore", invalid="ignore"):
         mean_abs = total_abs / count
         relative_abs = np.where(scale > 0, 100.0 * mean_abs / scale, math.nan)
@@ -235,12 +226,12 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         rmse, mean_error = np.sqrt(total_squares / count), total / count
     last = last[..., None]  # (R, N, 1), against the (R, N, q) channels
     window_end = t[np.maximum(last, 0)]
-    converged_at = np.where(last_outside < 0, reference[:, None], t[np.minimum(last_outside + 1, n_times - 1)])
+    converged_at = np.where(last_outside < 0, reference, t[np.minimum(last_outside + 1, n_times - 1)])
     held = window_end - converged_at >= hold - 1e-9 * max(1.0, abs(float(t[-1])))  # (1e-9: the grid's rounding)
     ends_outside = last_outside >= last
     no_window = count == 0
     return {
-        "window_start": np.broadcast_to(start[None, :, None], scale.shape).copy(),
+        "window_start": np.broadcast_to(start[None], scale.shape).copy(),
         "rmse": rmse,
         "max_abs_error": np.where(no_window, math.nan, largest),
         "mean_abs_error": mean_abs,
@@ -249,8 +240,48 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         "relative_mean_abs_error_pct": relative_abs,
         "relative_mean_error_pct": relative_mean,
         "convergence_tolerance": tolerance,
-        "convergence_time": np.where(held & ~ends_outside & ~no_window, converged_at - reference[:, None], math.nan),
+        "convergence_time": np.where(held & ~ends_outside & ~no_window, converged_at - reference, math.nan),
     }
+
+
+def _channel_onsets(onsets, n_agents: int, n_faults: int, agents: list | None) -> np.ndarray:
+    """``onsets`` as an (N, q) float array: given (N, q), or (N,) for every channel of an agent; checked.
+
+    Raises SimulationError for another shape, and for NaN or -inf (naming the agent and channel).
+    """
+    onsets = np.asarray(onsets, dtype=float)
+    if onsets.shape == (n_agents,):
+        onsets = np.repeat(onsets[:, None], n_faults, axis=1)
+    if onsets.shape != (n_agents, n_faults):
+        raise SimulationError(f"onsets must have one value per agent and fault channel, shape ({n_agents}, "
+                              f"{n_faults}), or one per agent, ({n_agents},); got {onsets.shape}")
+    bad = np.argwhere(np.isnan(onsets) | (onsets == -np.inf))
+    if bad.size:
+        agent, channel = bad[0]
+        raise SimulationError(f"fault onset of {_channel_name(agents, agent, channel, n_faults)} is "
+                              f"{onsets[agent, channel]}; an onset is a finite time, or inf for no fault")
+    return onsets
+
+
+def _channel_name(agents: list | None, agent: int, channel: int, n_faults: int) -> str:
+    """'agent F2' (its label, or its index without ``agents``), with ', fault channel 1,' when there are several."""
+    name = f"agent {agent if agents is None else agents[agent]}"
+    return f"{name}, fault channel {channel}," if n_faults > 1 else name
+
+
+def _require_window_records(start: np.ndarray, onsets: np.ndarray, settle: float, t: np.ndarray,
+                            agents: list | None) -> None:
+    """Refuse (SimulationError) window starts ``start`` (N, q, s) after the last record ``t[-1]``, naming the first."""
+    late = np.argwhere(start > t[-1])
+    if not late.size:
+        return
+    agent, channel = late[0]
+    onset = onsets[agent, channel]
+    cause = (f"its fault onset {seconds(onset)} + settle {seconds(settle)}" if np.isfinite(onset)
+             else f"settle = {seconds(settle)}")
+    raise SimulationError(f"the settling window of {_channel_name(agents, agent, channel, start.shape[1])} starts "
+                          f"at {seconds(float(start[agent, channel]))} ({cause}), after the end of the run (last "
+                          f"record {seconds(float(t[-1]))}): lengthen the run, or lower settle")
 
 
 def _last_records(t: np.ndarray, ends: np.ndarray | None, n_runs: int, n_agents: int) -> np.ndarray:
@@ -322,8 +353,9 @@ def _finite_runs(values):
 def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
     """Sums and extremes of e_f = f - f_hat over each agent's window, and the last record outside the band.
 
-    ``f``, ``f_hat`` (T, R, N, q), finite; ``start`` (N,) window starts and
-    ``reference`` (N,) convergence origins (s); ``last`` (R, N) the index of
+    ``f``, ``f_hat`` (T, R, N, q), finite; ``start`` (N q,) window starts and
+    ``reference`` (N q,) convergence origins of the channels (s, agent-major);
+    ``last`` (R, N) the index of
     each window's last record. Returns (R, N, q) arrays: sum e, sum |e|,
     sum e^2, max |e| and max |f| over the window, the convergence band and
     the index of the last record from the origin to the window's last with
@@ -339,7 +371,7 @@ def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
     inside, after = np.zeros(channels), np.zeros(channels, dtype=np.bool_)
     for k in range(n_times):
         for j in range(channels):
-            inside[j] = 1.0 if t[k] >= start[j // n_faults] else 0.0
+            inside[j] = 1.0 if t[k] >= start[j] else 0.0
         for r in range(n_runs):
             for j in range(channels):
                 weight = inside[j] if k <= last[r, j // n_faults] else 0.0
@@ -353,7 +385,7 @@ def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
     last_outside = np.full((n_runs, channels), -1, dtype=np.int64)
     for k in range(n_times):
         for j in range(channels):
-            after[j] = t[k] >= reference[j // n_faults]
+            after[j] = t[k] >= reference[j]
         for r in range(n_runs):
             for j in range(channels):
                 outside = after[j] and k <= last[r, j // n_faults] and abs(f[k, r, j] - f_hat[k, r, j]) >= \

@@ -623,19 +623,35 @@ def _parse_event(item) -> tuple[float, str]:
         raise ScenarioError(f"events entry {item!r} is not a time, (time, label) or {{'time', 'label'}}") from exc
 
 
-def _marks(ds: xr.Dataset, agents: Sequence[str], span: tuple[float, float] | None = None) -> list[_Mark]:
-    """Fault onsets of ``agents`` and the events of ``ds``, inside ``span`` (s; default the records' time span)."""
-    marks = []
-    if "fault_onset" in ds.variables:
-        marks += [_Mark(onset, "fault onset", "", agent, own_panel=True) for agent in agents
-                  if math.isfinite(onset := float(ds["fault_onset"].sel(agent=agent)))]
+def _marks(ds: xr.Dataset, agents: Sequence[str], span: tuple[float, float] | None = None,
+           channel: str | None = None) -> list[_Mark]:
+    """Fault onsets of ``agents`` (on fault channel ``channel`` only, when given) and the events of ``ds``, inside
+    ``span`` (s; default the records' time span)."""
+    marks = [_Mark(onset, "fault onset", "", agent, own_panel=True) for agent in agents
+             for onset in _fault_onsets(ds, agent, channel)]
     marks += _event_rows(ds)
     start, end = _time(ds)[[0, -1]] if span is None else span
     return [mark for mark in marks if start <= mark.time <= end]
 
 
-def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str) -> list[_Mark]:
-    """The marks of ``agent`` in every case; a mark found in only some cases names them, e.g. "(without wind)".
+def _fault_onsets(ds: xr.Dataset, agent: str, channel: str | None = None) -> list[float]:
+    """The distinct fault onsets of ``agent`` in ``ds`` (s, sorted; none without ``fault_onset``): those of fault
+    channel ``channel`` (a label) when given, else of any of its channels.
+
+    Results of older versions hold one onset per agent, the earliest of its channels: it serves every channel.
+    """
+    if "fault_onset" not in ds.variables:
+        return []
+    onset = ds["fault_onset"].sel(agent=agent)
+    if channel is not None and "fault" in onset.dims:
+        onset = onset.sel(fault=channel)
+    return sorted({float(value) for value in np.ravel(onset.values) if math.isfinite(value)})
+
+
+def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str, channel: str | None = None
+                ) -> list[_Mark]:
+    """The marks of ``agent`` (its onsets on fault channel ``channel``, when given) in every case; a mark found in
+    only some cases names them, e.g. "(without wind)".
 
     For bands (batches) a case's marks are those all its runs share, so a
     mark of one case only reads "(every run without wind)": the other case's
@@ -643,7 +659,7 @@ def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str) -> lis
     """
     found: dict[_Mark, list[str]] = {}
     for role, ds, _ in cases:
-        for mark in _marks(ds, [agent]):
+        for mark in _marks(ds, [agent], channel=channel):
             found.setdefault(mark, []).append(role)
     every = "every run " if any("run" in ds.dims for _, ds, _ in cases) else ""
     return [mark if len(roles) == len(cases) else
@@ -1677,9 +1693,9 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
             _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",
                   **estimate_kw)
-            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted))
+            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted, name or None))
             ax.set_ylabel(f"${symbol}$ ({unit})")
-        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
+        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, _marks(ds, agents, channel=name or None))
         noted = [agent for agent in agents if missing and _has_input_error(ds, agent)]
         if noted:  # in the figure's caption: a second line in a panel title ran into the panel beside it
             caption = f"{caption}; {', '.join(noted)}: {missing}" if caption else f"{', '.join(noted)}: {missing}"
@@ -1721,12 +1737,13 @@ def _has_input_error(ds: xr.Dataset, agent: str) -> bool:
                                                                        ds["u_cmd"].sel(agent=agent).values)
 
 
-def _fault_panel_title(ds: xr.Dataset, agent: str, fault: xr.DataArray, symbol: str, shifted: bool) -> str:
-    """The agent's name, and what its fault is at onset (or that it has none)."""
+def _fault_panel_title(ds: xr.Dataset, agent: str, fault: xr.DataArray, symbol: str, shifted: bool,
+                       channel: str | None) -> str:
+    """The agent's name, and what its fault on the drawn ``channel`` is at onset (or that it has none)."""
     title = agent_title(agent)
     if "fault_onset" not in ds.variables:
         return title
-    onset = float(ds["fault_onset"].sel(agent=agent))
+    onset = min(_fault_onsets(ds, agent, channel), default=math.inf)
     if not math.isfinite(onset):
         return f"{title} (no fault injected)"
     values = fault.mean("run") if "run" in fault.dims else fault
@@ -1778,7 +1795,7 @@ def plot_fault_error_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, age
         ax.set_ylabel(rf"$e_f = {symbol} - \hat{{{symbol}}}$ ({_units(cases[0][1]['f'], 'model units')})")
         ax.set_title(agent_title(agent))
         ax.set_xlabel(TIME_LABEL)
-        _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent),
+        _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent, name or None),
                   departures=_earliest_departures(cases))
         return finish_figure(fig, [ax], "Fault estimation error without and with wind", _cases_caption(cases))
 
@@ -1792,7 +1809,8 @@ def _rms_legend(ds: xr.Dataset, f: xr.DataArray, f_hat: xr.DataArray) -> str:
     from wingwatch.errors import SimulationError
     from wingwatch.metrics import fault_metrics_of_runs
 
-    onset = float(ds["fault_onset"].sel(agent=f["agent"].item())) if "fault_onset" in ds.variables else math.inf
+    channel = str(f["fault"].item()) if "fault" in f.coords else None
+    onset = min(_fault_onsets(ds, f["agent"].item(), channel), default=math.inf)
     runs = [f.transpose("run", "time").values, f_hat.transpose("run", "time").values] if "run" in f.dims else [
         f.values[None], f_hat.values[None]]
     try:

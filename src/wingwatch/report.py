@@ -14,6 +14,7 @@ import xarray as xr
 
 from wingwatch.estimator import ErrorSystem
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
+from wingwatch.results import agent_fault_onsets
 
 __all__ = ["ComparisonRow", "paper_comparison", "render_comparison"]
 
@@ -59,7 +60,7 @@ def _detections(ds: xr.Dataset) -> str:
     """'F1 at 10.3 s (onset 10 s)' for every detection event of the run, or 'none'."""
     if "event_kind" not in ds:
         return "monitor off"
-    onsets = dict(zip(ds["agent"].values.tolist(), ds["fault_onset"].values.tolist()))
+    onsets = dict(zip(ds["agent"].values.tolist(), agent_fault_onsets(ds).values.tolist()))
     found = [f"{agent} at {t:.4g} s (onset {onsets[agent]:.4g} s)"
              for t, agent, kind in zip(ds["event_time"].values, ds["event_agent"].values.astype(str),
                                        ds["event_kind"].values.astype(str)) if kind == "detection"]

@@ -24,7 +24,7 @@ import xarray as xr
 from wingwatch.errors import SimulationError
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
-__all__ = ["write_results", "load_results"]
+__all__ = ["write_results", "load_results", "fault_onsets", "agent_fault_onsets"]
 
 
 def _netcdf_safe_attrs(attrs: dict) -> dict:
@@ -94,7 +94,9 @@ def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset
     xarray.Dataset
         The file's contents; in files of earlier versions, the formation-wide
         events filed under the leader are filed under
-        :data:`~wingwatch.supervision.FORMATION_AGENT`.
+        :data:`~wingwatch.supervision.FORMATION_AGENT`, and a ``fault_onset``
+        per agent (the earliest of its channels) is given to every fault
+        channel of the agent (:func:`fault_onsets`).
 
     Raises
     ------
@@ -117,7 +119,42 @@ def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset
     if missing:
         raise SimulationError(f"results file {path} lacks variable(s) {', '.join(missing)} "
                               f"(it holds {', '.join(map(str, ds.data_vars)) or 'no variables'})")
-    return _formation_events(ds)
+    ds = _formation_events(ds)
+    return ds.assign(fault_onset=fault_onsets(ds)) if "fault_onset" in ds.variables and "fault" in ds.dims else ds
+
+
+def fault_onsets(ds: xr.Dataset) -> xr.DataArray:
+    """The ``fault_onset`` of results ``ds`` per agent and fault channel, dims (agent, fault) (s; inf: none).
+
+    Results written before onsets were per channel hold one per agent, the
+    earliest of its channels; it is given to each of them (as those versions
+    scored every channel from it).
+
+    Raises
+    ------
+    SimulationError
+        ``ds`` holds no ``fault_onset``, or one per agent without a ``fault``
+        dimension to give it to.
+    """
+    if "fault_onset" not in ds.variables:
+        raise SimulationError("results lack variable(s) fault_onset")
+    onset = ds["fault_onset"]
+    if "fault" in onset.dims:
+        return onset.transpose(..., "agent", "fault")
+    if "fault" not in ds.dims:
+        raise SimulationError(f"results hold fault_onset over {onset.dims} and no fault dimension to give it to; "
+                              "fault_onset is over (agent, fault)")
+    return onset.expand_dims(fault=ds["fault"]).transpose(..., "agent", "fault")
+
+
+def agent_fault_onsets(ds: xr.Dataset) -> xr.DataArray:
+    """Each agent's earliest fault onset over its channels in results ``ds``, dims (agent,) (s; inf: none).
+
+    For what is per UAV (its line in a flight figure, an event's report); a
+    ``fault_onset`` per agent of older results is already that.
+    """
+    onset = ds["fault_onset"]
+    return onset.min("fault") if "fault" in onset.dims else onset
 
 
 def _formation_events(ds: xr.Dataset) -> xr.Dataset:

@@ -284,10 +284,14 @@ class FaultSchedule:
 
     def onsets(self) -> np.ndarray:
         """Earliest fault onset per agent (s), inf where an agent has no fault."""
-        out = np.full(self.n_agents, np.inf)
+        return self.channel_onsets().min(axis=1, initial=np.inf)
+
+    def channel_onsets(self) -> np.ndarray:
+        """(N, q) earliest fault onset per agent and fault channel (s), inf where a channel has no fault."""
+        out = np.full((self.n_agents, self.n_faults), np.inf)
         for agent, items in self.faults.items():
-            for _, signal in items:
-                out[agent] = min(out[agent], signal.onset)
+            for channel, signal in items:
+                out[agent, channel] = min(out[agent, channel], signal.onset)
         return out
 
     def event_times(self) -> list[float]:

@@ -84,6 +84,19 @@ def equivalent_fault_recorded(model: LinearModel, estimator_input: str, actuator
     return estimator_input == "commanded" and actuator_failures and model.input_errors_are_faults()
 
 
+def _fault_channels_reached(model: LinearModel) -> np.ndarray:
+    """(q, m) bool: the fault channels an error on each input reaches (:meth:`Simulation.fault_onsets`).
+
+    Those where the input's column of F^+ B is not zero (relative to the
+    column's largest entry: round-off of the pseudo-inverse is not a reach)
+    when the model's input errors are faults through F; every channel when not.
+    """
+    if not model.input_errors_are_faults():
+        return np.ones((model.n_faults, model.n_inputs), dtype=bool)
+    gain = np.abs(model.fault_input_gain())
+    return gain > 1e-9 * gain.max(axis=0, initial=0.0)
+
+
 def result_channels(model: LinearModel, name: str) -> int:
     """Channels per agent and record of the trajectory variable ``name`` (``RESULT_CHANNELS``) for ``model``."""
     sizes = {"state": model.n_states, "fault": model.n_faults, "disturbance": model.n_disturbances,
@@ -342,13 +355,22 @@ class Simulation:
                                          any(self.actuator_failures.values()))
 
     def fault_onsets(self) -> np.ndarray:
-        """(N,) each agent's earliest fault onset, additive faults and actuator failures (s; inf: none).
+        """(N, q) the earliest fault onset of each agent and fault channel (s; inf: none).
 
-        The results' ``fault_onset``; the fault metrics' windows start from it.
+        The results' ``fault_onset``; the fault metrics' window and convergence
+        clock of each channel start from it. An additive fault starts its own
+        channel. An actuator failure on input j starts the channels its
+        equivalent fault F^+ B (u - u_cmd) reaches (column j of F^+ B) where
+        the model's input errors are faults through F; otherwise (the paper's
+        model) no equivalent fault says which channels the estimate's response
+        reaches, and it starts every channel of its agent.
         """
-        onset = self.faults.onsets()
+        onset = self.faults.channel_onsets()
+        reached = _fault_channels_reached(self.estimator.model)
         for agent, items in self.actuator_failures.items():
-            onset[agent] = min([onset[agent]] + [item.onset for item in items])
+            for item in items:
+                channels = reached[:, item.channel]
+                onset[agent, channels] = np.minimum(onset[agent, channels], item.onset)
         return onset
 
     @property
@@ -1229,8 +1251,8 @@ class _Recorder:
                                                                    "units": "m/s"})
         for name, values in self.extra.items():
             variables[name] = xr.Variable(base, values, {"units": self.extra_units[name]})
-        variables["fault_onset"] = xr.Variable(("agent",), sim.fault_onsets(), {"units": "s",
-                                                                  "long_name": "earliest fault onset (inf: none)"})
+        variables["fault_onset"] = xr.Variable(("agent", "fault"), sim.fault_onsets(), {
+            "units": "s", "long_name": "earliest fault onset of each agent and fault channel (inf: none)"})
         coords = {
             "time": ("time", sim.record_times(), {"units": "s"}),
             "run": ("run", b.run_indices),

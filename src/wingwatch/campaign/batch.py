@@ -51,6 +51,7 @@ from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorde
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import (disturbance_ratios_of_runs, fault_metrics_of_runs, fault_reference, finite_runs,
                                non_finite_message, window_ends)
+from wingwatch.results import fault_onsets
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
@@ -176,8 +177,8 @@ def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask
     on the others); a run whose trajectories are not finite is left out with
     the error it would raise alone.
     """
-    onset = chunk["fault_onset"]  # the scenario's, the same for every run (expand_dims gives it a run axis)
-    t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values
+    onset = fault_onsets(chunk)  # the scenario's, the same for every run (expand_dims gives it a run axis)
+    t, onsets = chunk["time"].values, (onset.isel(run=0) if "run" in onset.dims else onset).values  # (N, q)
     runs = chunk["run"].values
     read = {"f": fault_reference(chunk), "f_hat": chunk["f_hat"]} | (
         {"d": chunk["d"]} if task.metrics.disturbance_ratio else {})
@@ -194,7 +195,7 @@ def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask
     if not good.any():
         return {}
     ends = window_ends(chunk)
-    ends = None if ends is None else np.broadcast_to(ends, (runs.size, onsets.size))[good]
+    ends = None if ends is None else np.broadcast_to(ends, (runs.size, chunk.sizes["agent"]))[good]
     if not good.all():
         arrays = {name: values[good] for name, values in arrays.items()}
     try:

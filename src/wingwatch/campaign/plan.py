@@ -396,19 +396,21 @@ def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | No
 
 
 def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
-    """The fault metrics' window, t >= onset + settle (settle for an agent without a fault), must hold a record."""
+    """The fault metrics' window of every agent and fault channel, t >= onset + settle (settle for a channel
+    without a fault), must hold a record."""
     settle = campaign.config.metrics.settle
     if not campaign.config.metrics.fault:
         return
-    onsets = sim.fault_onsets()
+    onsets = sim.fault_onsets()  # (N, q)
     starts = window_starts(onsets, settle)
-    agent, last = int(np.argmax(starts)), sim.last_record_time()
-    if starts[agent] > last:
-        onset = f"fault onset {onsets[agent]:g} s + " if np.isfinite(onsets[agent]) else ""
+    (agent, channel), last = np.unravel_index(np.argmax(starts), starts.shape), sim.last_record_time()
+    if starts[agent, channel] > last:
+        onset = f"fault onset {onsets[agent, channel]:g} s + " if np.isfinite(onsets[agent, channel]) else ""
+        which = f", fault channel {channel}," if starts.shape[1] > 1 else ""
         raise ScenarioError(f"sweep point {point.label}: the fault metrics' window of agent "
-                            f"{sim.topology.labels[agent]} starts at {starts[agent]:g} s ({onset}metrics.settle "
-                            f"{settle:g} s), after the last record at {last:g} s; lengthen the run "
-                            "(simulation.duration) or lower metrics.settle")
+                            f"{sim.topology.labels[agent]}{which} starts at {starts[agent, channel]:g} s "
+                            f"({onset}metrics.settle {settle:g} s), after the last record at {last:g} s; lengthen "
+                            "the run (simulation.duration) or lower metrics.settle")
 
 
 def _check_trajectories(campaign: Campaign, point: SweepPoint) -> None:

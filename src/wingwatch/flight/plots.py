@@ -60,6 +60,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
 from wingwatch.errors import ScenarioError
+from wingwatch.results import agent_fault_onsets
 from wingwatch.plots import (NUMERICAL_ZERO, OKABE_ITO, TIME_LABEL, FigureJob, event_table, finish_figure, mark_times,
                              new_figure, note_round_off, one_run, scenario_section, shown_agents, style,
                              without_round_off, write_figures)
@@ -128,9 +129,11 @@ def _series(ds: xr.Dataset, name: str) -> np.ndarray:
 
 
 def _per_agent(ds: xr.Dataset, name: str) -> np.ndarray:
-    """Per-agent time (s) of ``name`` (``fault_onset``, ``departure_time``), inf where none or absent."""
+    """Per-agent time (s) of ``name`` (``fault_onset``: the earliest of the agent's channels, ``departure_time``),
+    inf where none or absent."""
     if name in ds:
-        return np.asarray(ds[name].values, dtype=float).reshape(-1)
+        values = agent_fault_onsets(ds) if name == "fault_onset" else ds[name]
+        return np.asarray(values.values, dtype=float).reshape(-1)
     return np.full(ds.sizes["agent"], np.inf)
 
 
