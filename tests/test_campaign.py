@@ -30,6 +30,7 @@ from wingwatch.cli import app
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
 from wingwatch.scenario import builtin_scenario_path, load_scenario
+from wingwatch.timing import ShortRunWarning
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
 runner = CliRunner()
@@ -845,28 +846,27 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
         said(result)
 
 
-def test_check_and_run_refuse_a_point_whose_metrics_window_starts_after_the_last_record(campaign_dir, tmp_path,
-                                                                                          monkeypatch):
+def test_a_point_whose_metrics_window_starts_after_the_last_record_is_warned_of_and_keeps_the_other_metrics(
+        campaign_dir):
     from wingwatch.campaign import execute
 
-    started = []
-    monkeypatch.setattr(execute, "connect", lambda *args, **kwargs: started.append(args))
     text = builtin_scenario_path("paper_wind").read_text().replace("duration = 400.0", "duration = 22.0")
-    (campaign_dir / "short22.toml").write_text(text)  # faults begin at 20 s; metrics.settle is 5 s
+    (campaign_dir / "short22.toml").write_text(text)  # L's and F3's faults begin at 20 s; metrics.settle is 5 s
     path = write_campaign(campaign_dir, CAMPAIGN.replace("short.toml", "short22.toml"), "late_window.toml")
-    for command in (["check", str(path)], ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]):
-        result = runner.invoke(app, ["campaign", *command])
-        assert result.exit_code == 2 and "Traceback" not in result.output, result.output
-        assert "sweep point wind=False, estimator_mu=1.2: the fault metrics' window of agent" in said(result)
-        assert "starts at 25 s (fault onset 20 s + metrics.settle 5 s), after the last record at 21.9 s; " \
-            "lengthen the run (simulation.duration) or lower metrics.settle" in said(result)
-    assert not (tmp_path / "out").exists() and started == []
-    for fits in ('[metrics]\nsettle = 1.5\n', '[metrics]\nfault = []\n'):  # a window that holds records, none kept
-        path.write_text(CAMPAIGN.replace("short.toml", "short22.toml") + fits)
+    late = ("the fault metrics' window of agent L starts at 25 s (its fault onset 20 s + metrics.settle 5 s) (and of "
+            "1 other channel), after the end of the run (last record 21.9 s): their metrics are NaN; lengthen the "
+            "run, or lower metrics.settle")
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ShortRunWarning)  # pytest's configuration ignores it
         result = runner.invoke(app, ["campaign", "check", str(path)])
-        assert result.exit_code == 0 and "ok:" in result.output, result.output
-    plan = plan_campaign(load_campaign(path))  # without fault metrics the runs succeed
-    assert (run_batch(execute._task(plan, plan.batches(2)[0]))["status"].values == STATUS_OK).all()
+    assert result.exit_code == 0 and "ok:" in result.output, result.output
+    assert f"sweep point wind=False, estimator_mu=1.2: {late}" in said(result)
+    plan = plan_campaign(load_campaign(path))
+    batch = run_batch(execute._task(plan, plan.batches(2)[0]))  # records its warnings
+    assert (batch["status"].values == STATUS_OK).all()
+    rmse = batch["rmse"].sel(fault="f1")
+    assert np.isnan(rmse.sel(agent=["L", "F3"])).all() and np.isfinite(rmse.sel(agent=["F1", "F2"])).all()
+    assert not any("window" in message for message in batch["warning_message"].values.tolist())  # said once
 
 
 def test_the_warm_up_never_raises_so_that_dask_logs_no_traceback(campaign_dir):

@@ -3,6 +3,7 @@
 import errno
 import io
 import json
+import math
 import re
 import tomllib
 import warnings
@@ -17,6 +18,8 @@ from typer.testing import CliRunner
 import wingwatch.cli as cli
 from wingwatch.cli import app
 from wingwatch.errors import ScenarioError
+from wingwatch.results import load_results
+from wingwatch.timing import ShortRunWarning
 from wingwatch.scenario import builtin_scenario_path
 from wingwatch.simulate import Simulation
 
@@ -265,20 +268,29 @@ def test_a_run_too_large_for_memory_is_a_clear_error(short_scenario, tmp_path, m
     assert "raise [simulation] record_dt or shorten the run" in result.output
 
 
-def test_a_run_too_short_for_the_metrics_keeps_its_results(tmp_path):
-    short = tmp_path / "five.toml"
-    short.write_text(builtin_scenario_path("paper_wind").read_text().replace("duration = 400.0", "duration = 5.0"))
-    late = "no fault-estimation metrics: their window t >= onset + settle (5 s) starts at 25 s, after the end of " \
-           "the run (last record at 4.9 s); lengthen [simulation] duration"
+def test_a_run_too_short_for_some_metrics_keeps_the_others(tmp_path):
+    """paper_no_wind's faults start at 10 s (F1) and 20 s (L, F3): in 18 s only F1's and F2's windows hold records."""
+    short = tmp_path / "eighteen.toml"
+    short.write_text(builtin_scenario_path("paper_no_wind").read_text().replace("duration = 400.0", "duration = 18.0"))
+    late = "the fault metrics' window of agent L starts at 25 s (its fault onset 20 s + settle 5 s) (and of 1 other " \
+           "channel), after the end of the run (last record 17.9 s): their metrics are NaN"
     check = runner.invoke(app, ["check", str(short)])
-    assert check.exit_code == 0 and late in check.output
+    assert check.exit_code == 0 and late in " ".join(check.output.split())
     out = tmp_path / "out"
-    result = runner.invoke(app, ["run", str(short), "--out", str(out), "-q", "--no-figures"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ShortRunWarning)  # pytest's configuration ignores it
+        result = runner.invoke(app, ["run", str(short), "--out", str(out), "--no-figures"])
     assert result.exit_code == 0, result.output
-    assert late in result.output
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert "fault_estimation" not in metrics and metrics["fault_estimation_skipped"].startswith(late)
-    assert (out / "results.nc").is_file()
+    assert " ".join(result.output.split()).count(late) == 1  # the run's metrics and their spread: said once
+    scored = json.loads((out / "metrics.json").read_text())["fault_estimation"]
+    assert scored["L"]["f1"]["rmse"] is None and scored["F3"]["f1"]["rmse"] is None  # NaN, as JSON's null
+    ds = load_results(out / "results.nc")
+    for agent in ("F1", "F2"):  # scored from their onset + 5 s (F2: no fault, from 5 s) to the end
+        one = ds.sel(agent=agent, fault="f1")
+        onset = float(one["fault_onset"])
+        window = one["time"].values >= (onset if math.isfinite(onset) else 0.0) + 5.0
+        error = (one["f"] - one["f_hat"]).values[window]
+        assert scored[agent]["f1"]["rmse"] == pytest.approx(np.sqrt(np.mean(error ** 2)), rel=1e-12)
 
 
 @pytest.fixture()

@@ -10,6 +10,7 @@ from _metric_definitions import reference_metrics as _reference_metrics
 
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
+from wingwatch.timing import ShortRunWarning
 
 
 def _dataset(t, f, f_hat, onset, d=None):
@@ -150,12 +151,21 @@ def test_metrics_of_many_runs_equal_the_definitions_per_channel_and_do_not_depen
                                                err_msg=f"{name} run {r} agent {a} fault {c}")
     assert np.isnan(together["convergence_time"][3, 2, 1]) and np.isnan(together["convergence_time"][1, 0, 0])
     assert np.isnan(together["relative_mean_error_pct"][:, 1, 0]).all()
-    with pytest.raises(SimulationError, match=r"the settling window of agent F2, fault channel 0, starts at 45 s "
-                                              r"\(its fault onset 40 s \+ settle 5 s\), after the end of the run "
-                                              r"\(last record 39.9 s\): lengthen the run, or lower settle"):
-        fault_metrics_of_runs(t, f, f_hat, np.array([10.0, 40.0, 25.0]), settle=5.0, agents=["F1", "F2", "F3"])
-    with pytest.raises(SimulationError, match=r"agent 0, fault channel 0, starts at 50 s \(settle = 50 s\)"):
-        fault_metrics_of_runs(t, f, f_hat, np.full(3, math.inf), settle=50.0)
+    late_onsets = np.array([[10.0, math.inf], [40.0, 36.0], [25.0, 25.0]])  # F2's windows begin after the run
+    with pytest.warns(ShortRunWarning, match=r"the fault metrics' window of agent F2, fault channel 0, starts at "
+                                             r"45 s \(its fault onset 40 s \+ settle 5 s\) \(and of 1 other "
+                                             r"channel\), after the end of the run \(last record 39.9 s\): their "
+                                             r"metrics are NaN; lengthen the run, or lower settle"):
+        partly = fault_metrics_of_runs(t, f, f_hat, late_onsets, settle=5.0, agents=["F1", "F2", "F3"])
+    for name, values in partly.items():
+        if name != "window_start":
+            assert np.isnan(values[:, 1]).all(), name  # no record to score
+    for r, a, c in [(0, 0, 0), (2, 0, 1), (4, 2, 0), (1, 2, 1)]:  # the others: as their definitions
+        expected = _reference_metrics(t, f[r, :, a, c], f_hat[r, :, a, c], late_onsets[a, c], 5.0, 0.05, 5.0)
+        for name, value in expected.items():
+            np.testing.assert_allclose(partly[name][r, a, c], value, rtol=1e-12, atol=1e-15, err_msg=name)
+    with pytest.warns(ShortRunWarning, match=r"agent 0, fault channel 0, starts at 50 s \(settle = 50 s\)"):
+        assert np.isnan(fault_metrics_of_runs(t, f, f_hat, np.full(3, math.inf), settle=50.0)["rmse"]).all()
 
 
 def test_an_agents_window_ends_when_it_leaves():

@@ -240,7 +240,7 @@ def test_missing_optional_variables_are_tolerated(no_wind):
 def test_several_fault_channels_need_a_choice(no_wind):
     second = (3.0 * no_wind[["f", "f_hat"]]).assign_coords(fault=["f2"])
     doubled = xr.merge([no_wind.drop_vars(["f", "f_hat"]), xr.concat([no_wind[["f", "f_hat"]], second], dim="fault")],
-                       join="outer")
+                       join="outer", compat="no_conflicts")
     with pytest.raises(ScenarioError, match="2 fault channels"):
         plots.plot_faults(doubled, "f")
     ax = plots.plot_faults(doubled, "f", channel="f2").get_axes()[1]

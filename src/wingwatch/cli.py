@@ -133,23 +133,6 @@ def _check_writable(path: Path) -> Path:
     return path
 
 
-def _late_metrics_window(onsets, last_record: float) -> str | None:
-    """Why the fault-estimation metrics cannot be computed, or None.
-
-    They cannot when the window of an agent's fault channel, t >= onset +
-    ``SETTLE`` (t >= ``SETTLE`` without a fault; ``onsets`` (N, q) s), starts
-    after ``last_record``, the time of the run's last record.
-    """
-    from wingwatch.metrics import window_starts
-
-    start = float(window_starts(onsets, SETTLE).max())
-    if start <= last_record:
-        return None
-    return (f"no fault-estimation metrics: their window t >= onset + settle ({SETTLE:g} s) starts at "
-            f"{start:g} s, after the end of the run (last record at {last_record:g} s); lengthen "
-            "[simulation] duration or move the fault onsets earlier")
-
-
 @contextmanager
 def _progress_display(quiet: bool, *columns, description: str = ""):
     """A rich progress display of one task with ``columns``; yields ``update(completed, total, **fields)``.
@@ -249,14 +232,9 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     (out_dir / "results_partial.nc").unlink(missing_ok=True)  # an earlier interrupted run's, now superseded
     single = ds.isel(run=0) if "run" in ds.dims else ds
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
-    late = _late_metrics_window(single["fault_onset"].values, float(single["time"][-1]))
-    if late is None:
-        metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
-        if "run" in ds.dims:
-            metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
-    else:
-        _warn(late)
-        metrics["fault_estimation_skipped"] = late
+    metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
+    if "run" in ds.dims:
+        metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
     metrics.update(_extra_metrics(single))
     events = _event_rows(single)  # printed: the run of the metrics and figures; metrics.json: every run's
     metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row))
@@ -610,7 +588,10 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
     report.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
                  f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")
     report.print(str(model.structure()), markup=False)
-    late = _late_metrics_window(simulation.fault_onsets(), simulation.last_record_time())
+    from wingwatch.metrics import late_windows
+
+    late = late_windows(simulation.fault_onsets(), SETTLE, simulation.last_record_time(),
+                        list(simulation.topology.labels))
     for message in [*simulation.estimator.warnings_, late]:
         if message:
             _warn(message)

@@ -31,18 +31,20 @@ An agent that leaves before its window starts has no window: NaN.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numba
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import SimulationError, seconds
+from wingwatch.errors import SimulationError, caller_stacklevel, seconds
 from wingwatch.results import fault_onsets
+from wingwatch.timing import ShortRunWarning
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
            "fault_estimation_spread", "fault_reference", "time_major", "window_starts", "window_ends",
-           "REQUIRED_VARIABLES"]
+           "late_windows", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -200,7 +202,10 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     that errors name (default: the indices); ``ends`` (R, N) where each
     agent's window ends in each run (s: its departure, not NaN; +inf or None:
     the run's end), records at or after it left out.
-    Returns metric name -> (R, N, q) array. A run's values do not depend on the
+    Returns metric name -> (R, N, q) array, NaN for a channel whose window
+    holds no record (its UAV left before it began, or it begins after the
+    last record: :func:`late_windows`, warned of as a
+    :class:`~wingwatch.timing.ShortRunWarning`). A run's values do not depend on the
     other runs, bit for bit: each sum runs over time in order, one (run, agent,
     fault) at a time.
     """
@@ -212,7 +217,9 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     onsets = _channel_onsets(onsets, n_agents, n_faults, agents)
     reference = window_starts(onsets, 0.0)  # (N, q) where the convergence time counts from
     start = window_starts(onsets, settle)
-    _require_window_records(start, onsets, settle, t, agents)
+    late = late_windows(onsets, settle, float(t[-1]), agents)
+    if late:
+        warnings.warn(late, ShortRunWarning, stacklevel=caller_stacklevel())
     last = _last_records(t, ends, n_runs, n_agents)  # (R, N) the last record of each window, -1: none
     count = np.maximum(last[..., None] + 1 - np.searchsorted(t, start)[None], 0)  # (R, N, q) records in it
     shape = (n_times, n_runs, n_agents, n_faults)
@@ -239,7 +246,7 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         "fault_scale": np.where(no_window, math.nan, scale),
         "relative_mean_abs_error_pct": relative_abs,
         "relative_mean_error_pct": relative_mean,
-        "convergence_tolerance": tolerance,
+        "convergence_tolerance": np.where(no_window, math.nan, tolerance),
         "convergence_time": np.where(held & ~ends_outside & ~no_window, converged_at - reference, math.nan),
     }
 
@@ -269,19 +276,38 @@ def _channel_name(agents: list | None, agent: int, channel: int, n_faults: int) 
     return f"{name}, fault channel {channel}," if n_faults > 1 else name
 
 
-def _require_window_records(start: np.ndarray, onsets: np.ndarray, settle: float, t: np.ndarray,
-                            agents: list | None) -> None:
-    """Refuse (SimulationError) window starts ``start`` (N, q, s) after the last record ``t[-1]``, naming the first."""
-    late = np.argwhere(start > t[-1])
+def late_windows(onsets, settle: float, last_record: float, agents: list | None = None,
+                 settle_name: str = "settle") -> str | None:
+    """Why some metrics are NaN: the channels whose window t >= onset + settle starts after ``last_record`` (s).
+
+    ``onsets`` (N, q) per agent and fault channel, or (N,) one per agent (s,
+    inf: no fault); ``agents`` the N labels to name them by; ``settle_name``
+    how the caller's user sets settle (``metrics.settle`` in a campaign file). None when every
+    window holds a record. A channel whose window begins after the run has
+    no value to score, as a UAV that leaves before its window begins: its
+    metrics are NaN and the others are computed.
+
+    Examples
+    --------
+    >>> print(late_windows([[10.0], [28.0]], 5.0, 29.9, ["F1", "F2"]))  # doctest: +NORMALIZE_WHITESPACE
+    the fault metrics' window of agent F2 starts at 33 s (its fault onset 28 s + settle 5 s), after the end of
+    the run (last record 29.9 s): its metrics are NaN; lengthen the run, or lower settle
+    """
+    onsets = np.asarray(onsets, dtype=float)
+    onsets = onsets[:, None] if onsets.ndim == 1 else onsets
+    start = window_starts(onsets, settle)
+    late = np.argwhere(start > last_record)
     if not late.size:
-        return
+        return None
     agent, channel = late[0]
     onset = onsets[agent, channel]
-    cause = (f"its fault onset {seconds(onset)} + settle {seconds(settle)}" if np.isfinite(onset)
-             else f"settle = {seconds(settle)}")
-    raise SimulationError(f"the settling window of {_channel_name(agents, agent, channel, start.shape[1])} starts "
-                          f"at {seconds(float(start[agent, channel]))} ({cause}), after the end of the run (last "
-                          f"record {seconds(float(t[-1]))}): lengthen the run, or lower settle")
+    cause = (f"its fault onset {seconds(onset)} + {settle_name} {seconds(settle)}" if np.isfinite(onset)
+             else f"{settle_name} = {seconds(settle)}")
+    more = f" (and of {len(late) - 1} other channel{'s' if len(late) > 2 else ''})" if len(late) > 1 else ""
+    return (f"the fault metrics' window of {_channel_name(agents, agent, channel, onsets.shape[1])} starts at "
+            f"{seconds(float(start[agent, channel]))} ({cause}){more}, after the end of the run (last record "
+            f"{seconds(float(last_record))}): {'their' if more else 'its'} metrics are NaN; lengthen the run, or "
+            f"lower {settle_name}")
 
 
 def _last_records(t: np.ndarray, ends: np.ndarray | None, n_runs: int, n_agents: int) -> np.ndarray:

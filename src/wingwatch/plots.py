@@ -96,6 +96,7 @@ import multiprocessing
 import re
 import textwrap
 import tomllib
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -1814,14 +1815,19 @@ def _rms_legend(ds: xr.Dataset, f: xr.DataArray, f_hat: xr.DataArray) -> str:
     """
     from wingwatch.errors import SimulationError
     from wingwatch.metrics import fault_metrics_of_runs
+    from wingwatch.timing import ShortRunWarning
 
     channel = str(f["fault"].item()) if "fault" in f.coords else None
     onset = min(_fault_onsets(ds, f["agent"].item(), channel), default=math.inf)
     runs = [f.transpose("run", "time").values, f_hat.transpose("run", "time").values] if "run" in f.dims else [
         f.values[None], f_hat.values[None]]
     try:
-        metrics = fault_metrics_of_runs(_time(ds), runs[0][..., None, None], runs[1][..., None, None], [onset])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ShortRunWarning)  # a window after the drawn records: no legend
+            metrics = fault_metrics_of_runs(_time(ds), runs[0][..., None, None], runs[1][..., None, None], [onset])
     except SimulationError:
+        return ""
+    if np.isnan(metrics["rmse"]).all():
         return ""
     start = float(metrics["window_start"].ravel()[0])
     since = f"onset + {start - onset:g} s" if math.isfinite(onset) else f"{start:g} s"

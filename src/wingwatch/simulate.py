@@ -963,14 +963,19 @@ class _BatchRun:
             self.after_graph_change(t_end)
 
     def _record_fault_onsets(self) -> None:
-        onsets = self.sim.faults.onsets()
-        for agent, items in self.sim.actuator_failures.items():
-            for failure in items:
+        """A ``fault_onset`` event at every actuator failure's onset and at each fault channel's first onset (the
+        channel named when the model has several), those before the end of the run: later ones never act."""
+        onsets = self.sim.faults.channel_onsets()  # (N, q)
+        several = onsets.shape[1] > 1
+        found = [(failure.onset, agent, f"actuator {failure.kind}")
+                 for agent, items in self.sim.actuator_failures.items() for failure in items]
+        found += [(onsets[agent, channel], int(agent),
+                   "additive fault (through F)" + (f" on fault channel {channel}" if several else ""))
+                  for agent, channel in np.argwhere(np.isfinite(onsets))]
+        for onset, agent, detail in found:
+            if onset < self.sim.duration:
                 for run in range(self.n_runs):
-                    self.emit(failure.onset, run, agent, "fault_onset", f"actuator {failure.kind}")
-        for agent in np.flatnonzero(np.isfinite(onsets)):
-            for run in range(self.n_runs):
-                self.emit(onsets[agent], run, int(agent), "fault_onset", "additive fault (through F)")
+                    self.emit(onset, run, agent, "fault_onset", detail)
 
 
 def _check_shape(source, method: str, name: str, values, expected: tuple[int, ...], layout: str) -> None:

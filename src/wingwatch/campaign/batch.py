@@ -55,6 +55,7 @@ from wingwatch.results import fault_onsets
 from wingwatch.scenario import Scenario
 from wingwatch.signals import DisturbanceModel
 from wingwatch.simulate import Simulation
+from wingwatch.timing import ShortRunWarning
 
 __all__ = ["BatchTask", "run_batch", "code_version", "source_digest", "RATIO_VARIABLES", "recorded_warnings",
            "with_warnings", "batch_warnings", "WARNING_VARIABLES"]
@@ -215,9 +216,13 @@ def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, ends, agents: list, 
     (R, N) the agents' departure times (None: none recorded).
     """
     config = task.metrics
-    per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
-                                    tolerance_fraction=config.tolerance_fraction, hold=config.hold, ends=ends) \
-        if config.fault else {}  # none kept: a window without records is no failure
+    per_run = {}
+    if config.fault:  # none kept: a window without records is no failure
+        with warnings.catch_warnings():  # a window after the last record: the point's check warned of it
+            warnings.simplefilter("ignore", ShortRunWarning)
+            per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
+                                            tolerance_fraction=config.tolerance_fraction, hold=config.hold,
+                                            agents=agents, ends=ends)
     kept = [agents.index(agent) for agent in config.agents] if config.agents else slice(None)
     out = {name: per_run[name][:, kept] for name in config.fault}
     if config.disturbance_ratio:

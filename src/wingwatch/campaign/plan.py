@@ -55,10 +55,11 @@ from wingwatch.campaign.config import (PATH_STEP, Campaign, CampaignFile, SweepP
                                        recorded_variables)
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
-from wingwatch.metrics import window_starts
+from wingwatch.metrics import late_windows
 from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, UnusedSettingWarning,
                                 parse_scenario)
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
+from wingwatch.timing import ShortRunWarning
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
            "RepeatedDrawWarning",
@@ -319,9 +320,10 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     grid point no batch could run (``simulation.dt`` not dividing the record
     step, an unknown design option, a ragged initial state: a mistake in the
     campaign file) is refused before anything runs instead of having all its
-    runs recorded as failed. So is a point whose fault metrics' window
-    (t >= onset + ``metrics.settle``) starts after its last record, when
-    fault metrics are kept. What the study finds is not refused: a design
+    runs recorded as failed. A point where a fault metrics' window
+    (t >= onset + ``metrics.settle``) starts after its last record is warned
+    of (:class:`~wingwatch.timing.ShortRunWarning`): that channel's metrics
+    are NaN, the others' are computed. What the study finds is not refused: a design
     that is infeasible at a point (:class:`~wingwatch.errors.DesignError`),
     runs that diverge (:class:`~wingwatch.errors.SimulationError`), and a
     point of random draws (``uniform``, ...) that cannot be simulated (an
@@ -370,10 +372,11 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
 def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | None, str | None]:
     """Simulate a point's first record step: (why its runs will fail, or None; why the file is wrong, or None).
 
-    The point's warnings are shown again, naming it. An infeasible design or
-    a run that diverges is the point's outcome (its runs are recorded as
-    failed); any other error, or a fault metrics' window after the last
-    record, makes the point one no batch can run.
+    The point's warnings are shown again, naming it, and a fault metrics'
+    window after the last record is warned of (:func:`_warn_of_late_windows`).
+    An infeasible design or a run that diverges is the point's outcome (its
+    runs are recorded as failed); any other error makes the point one no
+    batch can run.
     """
     failure = sim = None
     with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
@@ -390,29 +393,21 @@ def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | No
             return text, None
         reason = str(failure) if isinstance(failure, WingwatchError) else text
         return text, f"sweep point {point.label} cannot be simulated: {reason}"
-    try:
-        _check_metric_window(plan.campaign, point, sim)
-    except ScenarioError as exc:
-        return f"ScenarioError: {exc}", str(exc)
+    _warn_of_late_windows(plan, point, sim)
     return None, None
 
 
-def _check_metric_window(campaign: Campaign, point: SweepPoint, sim: Simulation) -> None:
-    """The fault metrics' window of every agent and fault channel, t >= onset + settle (settle for a channel
-    without a fault), must hold a record."""
-    settle = campaign.config.metrics.settle
-    if not campaign.config.metrics.fault:
+def _warn_of_late_windows(plan: CampaignPlan, point: SweepPoint, sim: Simulation) -> None:
+    """Warn (ShortRunWarning) of fault metrics' windows, t >= onset + settle (settle for a channel without a
+    fault), that begin after the point's last record: those channels' metrics are NaN in every run, the other
+    channels' are computed (:func:`~wingwatch.metrics.late_windows`)."""
+    metrics = plan.campaign.config.metrics
+    if not metrics.fault:
         return
-    onsets = sim.fault_onsets()  # (N, q)
-    starts = window_starts(onsets, settle)
-    (agent, channel), last = np.unravel_index(np.argmax(starts), starts.shape), sim.last_record_time()
-    if starts[agent, channel] > last:
-        onset = f"fault onset {onsets[agent, channel]:g} s + " if np.isfinite(onsets[agent, channel]) else ""
-        which = f", fault channel {channel}," if starts.shape[1] > 1 else ""
-        raise ScenarioError(f"sweep point {point.label}: the fault metrics' window of agent "
-                            f"{sim.topology.labels[agent]}{which} starts at {starts[agent, channel]:g} s "
-                            f"({onset}metrics.settle {settle:g} s), after the last record at {last:g} s; lengthen "
-                            "the run (simulation.duration) or lower metrics.settle")
+    late = late_windows(sim.fault_onsets(), metrics.settle, sim.last_record_time(), list(sim.topology.labels),
+                        "metrics.settle")
+    if late:
+        warnings.warn(point_message(plan, point.index, late), ShortRunWarning, stacklevel=caller_stacklevel())
 
 
 def _check_trajectories(campaign: Campaign, point: SweepPoint) -> None:
