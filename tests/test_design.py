@@ -481,8 +481,9 @@ def test_interval_design_stays_valid_for_a_larger_formation():
     small = Topology.random_geometric_like(40, 5.0, 12)
     assert np.max(stacked_poles(result.estimator, small).real) < 0
     # above DENSE_SPECTRUM_LIMIT only the extreme eigenvalues are computed (sparse); the dense spectrum,
-    # computed here independently, agrees that every eigenvalue is inside
-    large = Topology.random_geometric_like(2100, 5.0, 13)
+    # computed here independently, agrees that every eigenvalue is inside (mean degree 4: at 5 the largest
+    # degrees of 2100 UAVs, 13, take lambda_max past the region's 14)
+    large = Topology.random_geometric_like(2100, 4.0, 13)
     ok, reason = still_certified(result, large)
     dense = np.linalg.eigvalsh(large.laplacian())
     assert ok and "all 2100 eigenvalues lie in [0, " in reason

@@ -260,6 +260,35 @@ def test_the_default_mean_degree_suits_every_formation_size():
     assert Topology.family("random", 30, mean_degree=2.0, seed=1).adjacency_sparse.nnz == 60  # the bare ring
 
 
+@pytest.mark.parametrize("n, mean_degree", [(4, 3.0), (4, 6.0), (8, 7.0), (20, 6.0), (7, 5.5), (30, 2.0),
+                                             (101, 4.5), (3, 6.0)])
+def test_the_random_family_has_the_requested_number_of_links_capped_at_the_complete_graph(n, mean_degree):
+    """round(mean_degree n / 2) distinct links, at most n (n - 1) / 2, the ring among them: symmetric, connected."""
+    topo = Topology.family("random", n, mean_degree, seed=4)
+    graph = nx.from_numpy_array(topo.adjacency)
+    assert graph.number_of_edges() == min(round(mean_degree * n / 2), n * (n - 1) // 2)
+    assert topo.adjacency_sparse.nnz == 2 * graph.number_of_edges()  # every link once, no self-loop
+    assert not topo.directed and (topo.adjacency == topo.adjacency.T).all() and nx.is_connected(graph)
+    assert all(graph.has_edge(i, (i + 1) % n) for i in range(n))
+
+
+@pytest.mark.parametrize("n, mean_degree", [(6, 3.0), (7, 4.0)])
+def test_the_random_family_draws_its_chords_uniformly_from_the_pairs_off_the_ring(n, mean_degree):
+    """Over many seeds every non-ring pair is a chord with probability chords / non-ring pairs (even and odd n)."""
+    seeds = 600
+    off_ring = [(i, j) for i in range(n) for j in range(i + 2, n) if (i, j) != (0, n - 1)]
+    chords = round(mean_degree * n / 2) - n
+    counts = sum(Topology.family("random", n, mean_degree, seed).adjacency for seed in range(seeds))
+    share = chords / len(off_ring)
+    spread = 5 * np.sqrt(seeds * share * (1 - share))
+    assert all(abs(counts[i, j] - seeds * share) < spread for i, j in off_ring)
+
+
+def test_the_random_family_is_reproducible_from_its_seed():
+    first, again, other = (Topology.family("random", 20, 6.0, seed) for seed in (3, 3, 4))
+    assert first.signature() == again.signature() and first.signature() != other.signature()
+
+
 def test_the_signature_is_the_same_for_one_graph_however_built_and_differs_otherwise():
     import scipy.sparse as sp
 

@@ -154,27 +154,35 @@ class Topology:
     def random_geometric_like(cls, n_agents: int, mean_degree: float, seed: int) -> "Topology":
         """A connected sparse random undirected graph: a ring plus random chords.
 
-        The ring guarantees connectivity; ``mean_degree - 2`` extra random
-        links per agent on average make it a small-world graph. Used for
-        large-formation benchmarks.
+        The ring guarantees connectivity; distinct chords, drawn uniformly
+        without replacement from the pairs the ring does not link, are added
+        until the graph has round(``mean_degree`` * ``n_agents`` / 2) links,
+        so that its mean degree is ``mean_degree`` (to the rounding), capped
+        at the complete graph's n_agents - 1. Used for large-formation
+        benchmarks; the same ``seed`` gives the same graph.
 
         ``n_agents`` is an integer >= 3 and ``seed`` one >= 0; ``mean_degree``
-        lies in [2, max(n_agents - 1, 6)]: 2 is the bare ring, and beyond
-        n_agents - 1 chords only repeat links (the default 6 of
+        lies in [2, max(n_agents - 1, 6)]: 2 is the bare ring, and above
+        n_agents - 1 the graph is the complete one (so the default 6 of
         :meth:`family` is accepted for every formation size).
+
+        Examples
+        --------
+        >>> Topology.random_geometric_like(20, 6.0, seed=0).adjacency_sparse.nnz // 2  # 6 * 20 / 2 links
+        60
+        >>> Topology.random_geometric_like(4, 6.0, seed=0).adjacency_sparse.nnz // 2  # capped: complete
+        6
         """
         n_agents, seed = _integer("n_agents (a ring)", n_agents, 3), _integer("seed", seed, 0)
         most = largest_mean_degree(n_agents)
         if not (isinstance(mean_degree, numbers.Real) and 2 <= mean_degree <= most):
             raise TopologyError(f"mean_degree must be a number in [2, {most}] for {n_agents} agents, "
                                 f"got {mean_degree!r}")
-        rng = np.random.default_rng(seed)
         idx = np.arange(n_agents)
         ring = np.column_stack([idx, (idx + 1) % n_agents])
-        n_extra = max(0, int(round((mean_degree - 2.0) * n_agents / 2)))
-        chords = rng.integers(0, n_agents, size=(n_extra, 2))
-        chords = chords[chords[:, 0] != chords[:, 1]]
-        return cls.from_edges(n_agents, np.vstack([ring, chords]))
+        links = min(int(round(mean_degree * n_agents / 2)), n_agents * (n_agents - 1) // 2)
+        chosen = np.random.default_rng(seed).choice(_chord_count(n_agents), size=links - n_agents, replace=False)
+        return cls.from_edges(n_agents, np.vstack([ring, _chords(n_agents, chosen)]))
 
     def signature(self) -> tuple:
         """A hashable key equal for two topologies exactly when their labels, weights and direction are.
@@ -444,8 +452,8 @@ class Topology:
 def largest_mean_degree(n_agents: int) -> int:
     """The largest ``mean_degree`` of :meth:`Topology.random_geometric_like` for ``n_agents`` UAVs.
 
-    n_agents - 1, where every agent is linked to every other (more chords
-    only repeat links), and at least 6, the default of :meth:`Topology.family`,
+    n_agents - 1, where every agent is linked to every other (a larger one
+    accepted here gives that complete graph), and at least 6, the default of :meth:`Topology.family`,
     so that the default suits every formation size.
 
     Examples
@@ -486,6 +494,24 @@ def _rule_links(groups: list[set[int]], lost: set[int], former: list[int],
 def default_labels(n: int) -> tuple[str, ...]:
     """The paper's agent names: ``L`` for the leader, ``F1..F(N-1)`` for followers."""
     return ("L",) + tuple(f"F{k}" for k in range(1, n))
+
+
+def _chord_count(n_agents: int) -> int:
+    """Number of pairs of a ring of ``n_agents`` that are not ring links: n (n - 1) / 2 - n."""
+    return n_agents * (n_agents - 3) // 2
+
+
+def _chords(n_agents: int, index: np.ndarray) -> np.ndarray:
+    """The non-ring pairs numbered ``index`` (each in 0.._chord_count - 1), as an (E, 2) array.
+
+    Pair number t links agent i = t mod n to agent i + s (mod n), s = 2 + t // n
+    being the number of ring steps between them, 2..n // 2 (a ring link is
+    one step); for an even n the n / 2 pairs of s = n / 2 come last, once
+    each. The numbering needs no list of the n^2 pairs, so that a 10,000-agent
+    graph draws its chords in memory proportional to their number.
+    """
+    start, steps = index % n_agents, 2 + index // n_agents
+    return np.column_stack([start, (start + steps) % n_agents])
 
 
 def _integers(name: str, values, low: int, high: float = np.inf) -> np.ndarray:
