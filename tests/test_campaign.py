@@ -80,12 +80,31 @@ def write_campaign(folder: Path, text: str, name: str = "variant.toml") -> Path:
 
 
 @pytest.fixture(scope="module")
-def reference(campaign_dir, tmp_path_factory):
-    """The small campaign on an embedded one-worker cluster, batches of 3."""
+def reference_dir(campaign_dir, tmp_path_factory):
+    """The output directory of the small campaign on an embedded one-worker cluster, batches of 3."""
     out = tmp_path_factory.mktemp("reference")
     report = run_campaign(load_campaign(campaign_dir / "small.toml"), out, workers=1, batch_size=3)
     assert report.workers == 1 and report.runs_done == 20 and report.runs_failed == 0
-    return load_campaign_results(out, trajectories=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(reference_dir):
+    """The small campaign's results with its trajectories."""
+    return load_campaign_results(reference_dir, trajectories=True)
+
+
+def test_the_kept_trajectories_are_loaded_only_when_asked_for(reference_dir, reference):
+    """CAMPAIGN keeps d, wind_speed and f_hat every 1 s of its 30 s: trajectories=True adds them, the default
+    leaves them out."""
+    plain = load_campaign_results(reference_dir)
+    assert {"traj_d", "traj_wind_speed", "traj_f_hat"} <= set(reference.data_vars)
+    assert not [name for name in plain.variables if str(name).startswith("traj_")]
+    assert reference["traj_f_hat"].dims == ("point", "run", "traj_time", "agent", "fault")
+    assert reference["traj_time"][0] == 0.0 and np.allclose(np.diff(reference["traj_time"]), 1.0)
+    kept = [name for name in reference.data_vars if not str(name).startswith("traj_")]
+    assert sorted(plain.data_vars) == sorted(kept)
+    xr.testing.assert_identical(plain[kept], reference[kept])
 
 
 # --- reproducibility --------------------------------------------------------

@@ -494,7 +494,10 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
     directory : path
         A campaign's output directory.
     trajectories : bool
-        Also load the kept trajectories (``traj_*`` variables; can be large).
+        Also load the trajectories a campaign with ``[trajectories] keep =
+        true`` stored: the ``traj_*`` variables on ``traj_time`` (s). Off by
+        default, as they can be large; without it they are left out even
+        where stored.
 
     Returns
     -------
