@@ -145,17 +145,22 @@ def test_the_progress_bar_shows_a_label_with_braces_as_it_is(shown):
     assert "gusts {strong} [x]" in shown.getvalue()
 
 
-def test_messages_with_square_brackets_are_printed_as_they_are(shown, short_scenario, tmp_path):
+def test_messages_with_square_brackets_are_printed_as_they_are(shown):
     with pytest.raises(typer.Exit) as stop, cli._user_errors():
         warnings.warn("wind gust must be [low, high]")
         raise ScenarioError("faults[x].amplitude: got [nan, 1.0]")
     assert stop.value.exit_code == 2
     assert shown.getvalue().splitlines() == ["warning: wind gust must be [low, high]",
                                              "error: faults[x].amplitude: got [nan, 1.0]"]
+
+
+def test_a_flight_without_a_flight_table_is_accepted(short_scenario, tmp_path):
+    """control.source = 'flight' with no [flight] table flies with the table's defaults."""
     no_flight = tmp_path / "no_flight.toml"
     no_flight.write_text(short_scenario.read_text().split("[flight]")[0])
+    assert 'source = "flight"' in no_flight.read_text()
     result = runner.invoke(app, ["check", str(no_flight)])
-    assert result.exit_code == 2 and "needs a [flight] table" in shown.getvalue()
+    assert result.exit_code == 0, result.output
 
 
 @pytest.fixture()

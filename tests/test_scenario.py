@@ -319,6 +319,20 @@ def test_a_flight_table_that_nothing_flies_is_warned_of():
         scenario.with_overrides(flight=None).build()
 
 
+def test_a_flight_without_a_flight_table_flies_with_the_documented_defaults():
+    """control.source = 'flight' alone: an absent [flight] table is an empty one, every key at its default
+    (docs/flight.md, section 13: png_gain 3.0, airspeed 20 m/s, lookahead 60 m)."""
+    def flown(**flight):
+        scenario = parse_scenario({"simulation": {"duration": 5.0}, "control": {"source": "flight"}, **flight})
+        return scenario.build().run()[["pos_x", "pos_y", "speed"]]
+
+    alone = flown()
+    assert np.isfinite(alone.to_array()).all()
+    assert alone.equals(flown(flight={}))  # the values; the attributes hold each scenario as given
+    assert alone.equals(flown(flight={"png_gain": 3.0, "airspeed": 20.0, "lookahead": 60.0}))
+    assert not alone.equals(flown(flight={"airspeed": 22.0}))
+
+
 @pytest.mark.parametrize("health, unused", [
     ({"threshold": "peak", "window": 4.0}, r"health.window \(the peak threshold bounds \|f_hat\| at every "),
     ({"threshold": "empirical", "disturbance_bound": 0.3, "calibration_runs": 1},

@@ -827,9 +827,7 @@ class Scenario(Section):
             return ZeroInput()
         from wingwatch.flight.config import FlightConfig
 
-        if self.flight is None:
-            raise ScenarioError("control.source = 'flight' needs a [flight] table")
-        config = _validated("flight", FlightConfig, self.flight)
+        config = _validated("flight", FlightConfig, self.flight or {})  # no table: every key's default
         return _named("flight", lambda: config.build(n_agents))
 
     def check_run_length(self) -> None:
