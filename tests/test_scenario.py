@@ -319,6 +319,15 @@ def test_a_flight_table_that_nothing_flies_is_warned_of():
         scenario.with_overrides(flight=None).build()
 
 
+@pytest.mark.parametrize("disturbances, disturbed", [(None, False), ({"damage": {}}, True), ({"wind": {}}, True),
+                                                     ({"damage": {"enabled": False}}, False)])
+def test_a_disturbance_acts_only_where_its_table_is_given(disturbances, disturbed):
+    """No [disturbances.damage] or [disturbances.wind] table: d = 0; an empty one: on, at its defaults."""
+    data = {"simulation": {"duration": 5.0}} | ({"disturbances": disturbances} if disturbances else {})
+    d = parse_scenario(data).build().run()["d"].values
+    assert np.any(d != 0) == disturbed
+
+
 def test_a_flight_without_a_flight_table_flies_with_the_documented_defaults():
     """control.source = 'flight' alone: an absent [flight] table is an empty one, every key at its default
     (docs/flight.md, section 13: png_gain 3.0, airspeed 20 m/s, lookahead 60 m)."""
