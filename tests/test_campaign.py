@@ -1042,11 +1042,12 @@ BAD = [
     ("values = [1.2, 2.0]", "uniform = [-1e308, 1e308]", "high - low is not a finite number"),
     ("values = [1.2, 2.0]", "integers = [0, 9223372036854775808]", "sweep[1].integers[1]"),
     # strict numbers and booleans
-    ("runs = 5", 'runs = "5"', "runs: Input should be a valid integer"),
-    ("runs = 5", "runs = true", "runs: Input should be a valid integer"),
+    ("runs = 5", 'runs = "5"', "runs: '5' is a number in quotes; write it without them"),  # as a scenario says
+    ("runs = 5", "runs = true", "runs: true is a boolean where a number or a name is wanted"),
     ("runs = 5", "runs = 5.0", "runs: Input should be a valid integer"),
-    ("keep = true", 'keep = "yes"', "trajectories.keep: Input should be a valid boolean"),
-    ("every = 1.0", 'every = "1.0"', "trajectories.every: Input should be a valid number"),
+    ("keep = true", 'keep = "yes"', "trajectories.keep: got 'yes'; a switch takes true or false (without quotes)"),
+    ("every = 1.0", 'every = "1.0"', "trajectories.every: '1.0' is a number in quotes"),
+    ("runs = 5", 'runs = 5\nseed = "3"', "seed: '3' is a number in quotes"),  # an optional strict integer
     # finite seconds, a whole number of record steps
     ("runs = 5", "runs = 5\n[metrics]\nsettle = inf", "metrics.settle: Input should be a finite number"),
     ("every = 1.0", "every = inf", "trajectories.every: Input should be a finite number"),

@@ -1,4 +1,4 @@
-"""The base of the TOML tables that wingwatch validates (scenario sections, the ``[flight]`` table).
+"""The base of the TOML tables that wingwatch validates (scenario sections, the ``[flight]`` table, campaign tables).
 
 Unknown keys are refused, numbers must be finite, and ``true``/``false``
 are refused where a number or a name is wanted: pydantic's lax mode would
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import types
 from pathlib import PurePath
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, model_validator
@@ -46,8 +46,14 @@ def setting_error(setting: str, message: str) -> PydanticCustomError:
     return PydanticCustomError(SETTING_ERROR, "{message}", {"setting": setting, "message": message})
 
 
+def _bare(annotation):
+    """``annotation`` without ``Annotated[...]`` (a constrained type, ``Annotated[int, Field(strict=True)]``)."""
+    return get_args(annotation)[0] if get_origin(annotation) is Annotated else annotation
+
+
 def _admits_bool(annotation) -> bool:
     """Whether a field of this type may hold true/false (bool itself, a union or optional with bool, or Any)."""
+    annotation = _bare(annotation)
     if annotation is bool or annotation is Any:
         return True
     return any(_admits_bool(member) for member in get_args(annotation))
@@ -55,16 +61,18 @@ def _admits_bool(annotation) -> bool:
 
 def _only_bool(annotation) -> bool:
     """Whether a field of this type holds true/false and nothing else (bool, or optional bool)."""
+    annotation = _bare(annotation)
     if annotation is bool:
         return True
     if get_origin(annotation) in (Union, types.UnionType):
-        members = set(get_args(annotation)) - {type(None)}
+        members = {_bare(member) for member in get_args(annotation)} - {type(None)}
         return members == {bool}
     return False
 
 
 def _admits_str(annotation) -> bool:
     """Whether a field of this type may hold a string (str, a name of a Literal, a path, Any, or a union with one)."""
+    annotation = _bare(annotation)
     if annotation is type(None):
         return False
     if annotation is Any or (isinstance(annotation, type) and issubclass(annotation, (str, PurePath))):

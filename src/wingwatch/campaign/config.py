@@ -25,9 +25,10 @@ import re
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from wingwatch.errors import ScenarioError
+from wingwatch.sections import Section
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
 from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
 from wingwatch.simulate import RESULT_VARIABLES
@@ -67,8 +68,8 @@ _Bool = Annotated[bool, Field(strict=True)]
 _Int64 = Annotated[int, Field(strict=True, ge=-MAX_RUN_INDEX - 1, le=MAX_RUN_INDEX)]
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class _Section(Section):
+    """A campaign table: a scenario table's checks (:class:`wingwatch.sections.Section`), strict types."""
 
 
 def _first_repeat(values: list) -> tuple[int, int] | None:
