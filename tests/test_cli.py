@@ -128,6 +128,24 @@ def test_missing_file_is_a_clear_error(tmp_path):
     assert result.exit_code == 2 and "does not exist" in result.output
 
 
+@pytest.mark.parametrize("command", [["check", "nosuch"], ["run", "nosuch", "--out", "OUT"],
+                                     ["campaign", "check", "nosuch"], ["campaign", "run", "nosuch", "--out", "OUT"]])
+def test_a_name_neither_a_file_nor_a_built_in_one_is_said_to_be_neither_with_the_built_in_names(command, tmp_path):
+    kind = "campaign" if command[0] == "campaign" else "scenario"
+    shipped = sorted(path.stem for path in builtin_scenario_path("paper_wind").parent.parent.glob(f"{kind}s/*.toml"))
+    command = [str(tmp_path / "out") if word == "OUT" else word for word in command]
+    result = runner.invoke(app, command)
+    assert result.exit_code == 2 and not (tmp_path / "out").exists()
+    assert f"{kind} file nosuch does not exist, nor is it a built-in {kind} name (those are " \
+           f"{', '.join(shipped)})" in " ".join(result.output.split())
+
+
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_both_campaign_commands_say_they_take_a_built_in_name(command):
+    result = runner.invoke(app, ["campaign", command, "--help"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0 and "campaign TOML file (or a built-in campaign name)" in result.output
+
+
 @pytest.fixture()
 def shown(monkeypatch):
     """What the command line prints to its console (stderr), as text."""

@@ -54,9 +54,13 @@ def _runs_progress(quiet: bool):
         yield update
 
 
+#: The campaign argument of the commands that read a campaign file.
+CampaignArgument = Annotated[str, typer.Argument(help="campaign TOML file (or a built-in campaign name)")]
+
+
 @campaign_app.command("run")
 def run_command(
-    file: Annotated[str, typer.Argument(help="campaign TOML file (or a built-in campaign name)")],
+    file: CampaignArgument,
     out: Annotated[Path, typer.Option("--out", "-o", help="results directory")],
     workers: Annotated[Optional[int], typer.Option(help="worker processes of the local cluster "
                                                    "(default: one per core)")] = None,
@@ -138,7 +142,7 @@ def _print_failures(out: Path, limit: int = 5) -> None:
 
 
 @campaign_app.command("check")
-def check_command(file: Annotated[str, typer.Argument(help="campaign TOML file")]) -> None:
+def check_command(file: CampaignArgument) -> None:
     """Validate a campaign file, build every sweep point's simulation and list the points, without running runs."""
     from wingwatch.campaign import load_campaign, plan_campaign
     from wingwatch.campaign.plan import check_points

@@ -42,7 +42,7 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ScenarioError(f"{kind} file {path} does not exist") from None
+        raise ScenarioError(_missing(path, kind, builtin_names)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"cannot read {kind} file {path}: {exc}") from None
     try:
@@ -50,6 +50,19 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path} is not valid TOML: {exc}") from None
     return data, text, path.resolve()
+
+
+def _missing(path: Path, kind: str, builtin_names: Iterable[str]) -> str:
+    """What to say of a ``kind`` file ``path`` that does not exist: neither a file nor, where any, a built-in name.
+
+    Examples
+    --------
+    >>> _missing(Path("nosuch"), "campaign", ["formation_size", "paper_seeds"])
+    'campaign file nosuch does not exist, nor is it a built-in campaign name (those are formation_size, paper_seeds)'
+    """
+    names = ", ".join(builtin_names)
+    return f"{kind} file {path} does not exist" + (f", nor is it a built-in {kind} name (those are {names})"
+                                                   if names else "")
 
 
 def _builtin_name(path: str | Path, builtin_names: Iterable[str]) -> bool:
