@@ -128,6 +128,20 @@ def test_missing_file_is_a_clear_error(tmp_path):
     assert result.exit_code == 2 and "does not exist" in result.output
 
 
+def test_records_too_large_for_the_memory_get_a_remedy_a_cli_user_can_apply(short_scenario, tmp_path, monkeypatch):
+    """Python's remedy (Simulation.run(variables=...)) cannot be given to wingwatch run: it names the file's keys."""
+    import collections
+
+    import psutil
+
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: collections.namedtuple("memory", "available")(1000))
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "GB of memory available: raise [simulation] record_dt, or lower [simulation] " \
+                                     "runs or duration" in said
+    assert "Simulation.run" not in said and not (tmp_path / "out" / "results.nc").exists()
+
+
 @pytest.mark.parametrize("command", [["check", "nosuch"], ["run", "nosuch", "--out", "OUT"],
                                      ["campaign", "check", "nosuch"], ["campaign", "run", "nosuch", "--out", "OUT"]])
 def test_a_name_neither_a_file_nor_a_built_in_one_is_said_to_be_neither_with_the_built_in_names(command, tmp_path):

@@ -26,8 +26,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingwatch.errors import (BatchCouplingError, ResultsWriteError, ScenarioError, SimulationError,
-                              SimulationInterrupted, WingwatchError, failure_reason, seconds)
+from wingwatch.errors import (BatchCouplingError, RecordMemoryError, ResultsWriteError, ScenarioError,
+                              SimulationError, SimulationInterrupted, WingwatchError, failure_reason, seconds)
 from wingwatch.tomlfiles import naming_file
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -230,6 +230,9 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
         except MemoryError as exc:
             raise SimulationError(f"the run needs more memory than is available ({exc}); raise [simulation] "
                                   "record_dt or shorten the run") from None
+        except RecordMemoryError as exc:
+            raise SimulationError(f"{exc.size}: raise [simulation] record_dt, or lower [simulation] runs or "
+                                  "duration") from None
         except BatchCouplingError as exc:
             raise SimulationError(f"{exc.cause}: set [simulation] runs = 1 and "
                                   "vary seed, or run the runs as a campaign (wingwatch campaign run), whose "

@@ -74,6 +74,20 @@ class BatchCouplingError(SimulationError):
                          "campaign, whose batches fall back to single runs)")
 
 
+class RecordMemoryError(SimulationError):
+    """The records of a run would take more memory than is available: refused before the run.
+
+    ``size`` says how much they take and how much is available; the message
+    adds what to do from Python (the command line says what to change in the
+    scenario file instead).
+    """
+
+    def __init__(self, size: str) -> None:
+        self.size = size
+        super().__init__(f"{size}: raise [simulation] record_dt, record fewer variables "
+                         "(Simulation.run(variables=...)), or simulate fewer runs at a time")
+
+
 class ResultsWriteError(WingwatchError):
     """A campaign's batch file could not be written (a full disk, an HDF error); ``path`` names it."""
 

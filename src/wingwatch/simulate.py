@@ -40,8 +40,8 @@ import xarray as xr
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
-                              caller_stacklevel, seconds)
+from wingwatch.errors import (BatchCouplingError, RecordMemoryError, ScenarioError, SimulationError,
+                              SimulationInterrupted, caller_stacklevel, seconds)
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
@@ -1222,11 +1222,9 @@ class _Recorder:
         available = psutil.virtual_memory().available
         if needed > available:
             b = self.b
-            raise SimulationError(
+            raise RecordMemoryError(
                 f"the records of this run take {needed / 1e9:.3g} GB ({b.n_records} records x {b.n_runs} run(s) x "
-                f"{b.n_agents} UAVs), more than the {available / 1e9:.3g} GB of memory available: raise "
-                "[simulation] record_dt, record fewer variables (Simulation.run(variables=...)), or simulate "
-                "fewer runs at a time")
+                f"{b.n_agents} UAVs), more than the {available / 1e9:.3g} GB of memory available")
 
     def state_buffers(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         """Buffers for ``n_samples`` state samples of a block: stacked states z and residuals, per lane."""
