@@ -131,6 +131,38 @@ def test_missing_file_is_a_clear_error(tmp_path):
     assert result.exit_code == 2 and "does not exist" in result.output
 
 
+def test_records_too_large_for_the_memory_get_a_remedy_a_cli_user_can_apply(short_scenario, tmp_path, monkeypatch):
+    """Python's remedy (Simulation.run(variables=...)) cannot be given to wingwatch run: it names the file's keys."""
+    import collections
+
+    import psutil
+
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: collections.namedtuple("memory", "available")(1000))
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "GB of memory available: raise [simulation] record_dt, or lower [simulation] " \
+                                     "runs or duration" in said
+    assert "Simulation.run" not in said and not (tmp_path / "out" / "results.nc").exists()
+
+
+@pytest.mark.parametrize("command", [["check", "nosuch"], ["run", "nosuch", "--out", "OUT"],
+                                     ["campaign", "check", "nosuch"], ["campaign", "run", "nosuch", "--out", "OUT"]])
+def test_a_name_neither_a_file_nor_a_built_in_one_is_said_to_be_neither_with_the_built_in_names(command, tmp_path):
+    kind = "campaign" if command[0] == "campaign" else "scenario"
+    shipped = sorted(path.stem for path in builtin_scenario_path("paper_wind").parent.parent.glob(f"{kind}s/*.toml"))
+    command = [str(tmp_path / "out") if word == "OUT" else word for word in command]
+    result = runner.invoke(app, command)
+    assert result.exit_code == 2 and not (tmp_path / "out").exists()
+    assert f"{kind} file nosuch does not exist, nor is it a built-in {kind} name (those are " \
+           f"{', '.join(shipped)})" in " ".join(result.output.split())
+
+
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_both_campaign_commands_say_they_take_a_built_in_name(command):
+    result = runner.invoke(app, ["campaign", command, "--help"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0 and "campaign TOML file (or a built-in campaign name)" in result.output
+
+
 @pytest.fixture()
 def shown(monkeypatch):
     """What the command line prints to its console (stderr), as text."""
@@ -148,17 +180,22 @@ def test_the_progress_bar_shows_a_label_with_braces_as_it_is(shown):
     assert "gusts {strong} [x]" in shown.getvalue()
 
 
-def test_messages_with_square_brackets_are_printed_as_they_are(shown, short_scenario, tmp_path):
+def test_messages_with_square_brackets_are_printed_as_they_are(shown):
     with pytest.raises(typer.Exit) as stop, cli._user_errors():
         warnings.warn("wind gust must be [low, high]")
         raise ScenarioError("faults[x].amplitude: got [nan, 1.0]")
     assert stop.value.exit_code == 2
     assert shown.getvalue().splitlines() == ["warning: wind gust must be [low, high]",
                                              "error: faults[x].amplitude: got [nan, 1.0]"]
+
+
+def test_a_flight_without_a_flight_table_is_accepted(short_scenario, tmp_path):
+    """control.source = 'flight' with no [flight] table flies with the table's defaults."""
     no_flight = tmp_path / "no_flight.toml"
     no_flight.write_text(short_scenario.read_text().split("[flight]")[0])
+    assert 'source = "flight"' in no_flight.read_text()
     result = runner.invoke(app, ["check", str(no_flight)])
-    assert result.exit_code == 2 and "needs a [flight] table" in shown.getvalue()
+    assert result.exit_code == 0, result.output
 
 
 @pytest.fixture()

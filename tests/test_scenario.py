@@ -319,6 +319,29 @@ def test_a_flight_table_that_nothing_flies_is_warned_of():
         scenario.with_overrides(flight=None).build()
 
 
+@pytest.mark.parametrize("disturbances, disturbed", [(None, False), ({"damage": {}}, True), ({"wind": {}}, True),
+                                                     ({"damage": {"enabled": False}}, False)])
+def test_a_disturbance_acts_only_where_its_table_is_given(disturbances, disturbed):
+    """No [disturbances.damage] or [disturbances.wind] table: d = 0; an empty one: on, at its defaults."""
+    data = {"simulation": {"duration": 5.0}} | ({"disturbances": disturbances} if disturbances else {})
+    d = parse_scenario(data).build().run()["d"].values
+    assert np.any(d != 0) == disturbed
+
+
+def test_a_flight_without_a_flight_table_flies_with_the_documented_defaults():
+    """control.source = 'flight' alone: an absent [flight] table is an empty one, every key at its default
+    (docs/flight.md, section 13: png_gain 3.0, airspeed 20 m/s, lookahead 60 m)."""
+    def flown(**flight):
+        scenario = parse_scenario({"simulation": {"duration": 5.0}, "control": {"source": "flight"}, **flight})
+        return scenario.build().run()[["pos_x", "pos_y", "speed"]]
+
+    alone = flown()
+    assert np.isfinite(alone.to_array()).all()
+    assert alone.equals(flown(flight={}))  # the values; the attributes hold each scenario as given
+    assert alone.equals(flown(flight={"png_gain": 3.0, "airspeed": 20.0, "lookahead": 60.0}))
+    assert not alone.equals(flown(flight={"airspeed": 22.0}))
+
+
 @pytest.mark.parametrize("health, unused", [
     ({"threshold": "peak", "window": 4.0}, r"health.window \(the peak threshold bounds \|f_hat\| at every "),
     ({"threshold": "empirical", "disturbance_bound": 0.3, "calibration_runs": 1},
