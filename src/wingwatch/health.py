@@ -306,6 +306,7 @@ class HealthMonitor(Supervisor):
         self._labels = view.labels
         model = view.estimator.model
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
+        self._fault_names = model.fault_names  # to name the channel isolated
         self._accommodating = np.zeros((R, N), dtype=bool)
 
     def evaluate(self, f_hat: np.ndarray) -> np.ndarray:
@@ -359,7 +360,7 @@ class HealthMonitor(Supervisor):
             view.emit(t, run, agent, "detection",
                       f"J = {J[k, run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
                       f"({self.threshold.method}, {self.confirm} evaluations)")
-            view.emit(t, run, agent, "isolation", f"actuator fault on channel f{channel + 1} "
+            view.emit(t, run, agent, "isolation", f"actuator fault on channel {self._fault_names[channel]} "
                                                   f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
         if self.accommodate:  # then every instant ends a block: one instant per call
             for k, t in enumerate(times.tolist()):

@@ -22,8 +22,11 @@ from wingwatch.errors import ModelError
 from wingwatch.systems import marginal_band
 from wingwatch.values import checked_labels
 
-__all__ = ["LinearModel", "StructureReport", "as_matrix", "channel_labels", "channel_units", "observability_rank",
-           "unobservable_eigenvalues"]
+__all__ = ["LinearModel", "StructureReport", "CHANNEL_VECTORS", "as_matrix", "channel_labels", "channel_units",
+           "observability_rank", "unobservable_eigenvalues"]
+
+#: The model's vectors whose channels are named and given units (``<vector>_names``, ``<vector>_units``).
+CHANNEL_VECTORS = ("state", "input", "fault", "disturbance", "output")
 
 
 def as_matrix(value, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
@@ -160,8 +163,12 @@ class LinearModel:
         Fault input matrix (f: actuator fault); keyword only, as E: eq. 3
         reads B u + F f + E d, and with as many faults as disturbances E and
         F given in the wrong order would build another model without error.
-    state_names, output_names : sequence of str, optional
-        Labels used in results files and figures; keyword only.
+    state_names, input_names, fault_names, disturbance_names, output_names : sequence of str, optional
+        The name of each channel of x, u, f, d and y: the coordinates of
+        the results (``state``, ``input``, ``fault``, ``disturbance``,
+        ``output``), the keys of the metrics and the figures' labels; keyword
+        only. Unique non-empty strings, one per channel; by default ``x1``,
+        ``u1``, ``f1``, ``d1``, ``y1``, ... (numbered from 1).
     state_units, input_units, fault_units, disturbance_units, output_units : sequence of str, optional
         The unit of each channel of x, u, f, d and y (``"m"``, ``"rad/s"``;
         ``""`` where unknown, an empty sequence when all are), written into
@@ -183,6 +190,9 @@ class LinearModel:
     E: np.ndarray = field(kw_only=True)  # keywords only: with r = q (the paper's model) swapped positional
     F: np.ndarray = field(kw_only=True)  # E and F would build another model without an error
     state_names: tuple[str, ...] = field(default=(), kw_only=True)
+    input_names: tuple[str, ...] = field(default=(), kw_only=True)
+    fault_names: tuple[str, ...] = field(default=(), kw_only=True)
+    disturbance_names: tuple[str, ...] = field(default=(), kw_only=True)
     output_names: tuple[str, ...] = field(default=(), kw_only=True)
     state_units: tuple[str, ...] = field(default=(), kw_only=True)
     input_units: tuple[str, ...] = field(default=(), kw_only=True)
@@ -207,15 +217,13 @@ class LinearModel:
         for name, value in (("A", A), ("B", B), ("C", C), ("E", E), ("F", F)):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "state_names", channel_labels(self.state_names, n, "state_names", "states", "x"))
-        object.__setattr__(self, "output_names", channel_labels(self.output_names, C.shape[0], "output_names",
-                                                                "outputs", "y"))
-        for vector, count, channels in (("state", n, "states"), ("input", B.shape[1], "inputs"),
-                                        ("fault", F.shape[1], "fault channels"),
-                                        ("disturbance", E.shape[1], "disturbance channels"),
-                                        ("output", C.shape[0], "outputs")):
-            name = f"{vector}_units"
-            object.__setattr__(self, name, channel_units(getattr(self, name), count, name, channels))
+        for vector, count, channels, prefix in (("state", n, "states", "x"), ("input", B.shape[1], "inputs", "u"),
+                                                ("fault", F.shape[1], "fault channels", "f"),
+                                                ("disturbance", E.shape[1], "disturbance channels", "d"),
+                                                ("output", C.shape[0], "outputs", "y")):
+            names, units = f"{vector}_names", f"{vector}_units"
+            object.__setattr__(self, names, channel_labels(getattr(self, names), count, names, channels, prefix))
+            object.__setattr__(self, units, channel_units(getattr(self, units), count, units, channels))
 
     @property
     def n_states(self) -> int:

@@ -376,10 +376,12 @@ def agent_title(label: str) -> str:
 
 
 def _symbol(letter: str, channel: str, n_channels: int) -> str:
-    """TeX symbol of a channel: ``f`` for a model's only fault channel, ``f_{2}`` for channel 'f2'."""
-    if n_channels <= 1 or not channel:
+    """TeX symbol of a channel: ``f`` for a model's only fault channel 'f1', ``f_{2}`` for channel 'f2', the name
+    upright for a channel the model names (``LinearModel.fault_names``: 'flap' is no f_{lap})."""
+    number = channel[len(letter):] if channel.startswith(letter) else ""
+    if not channel or (n_channels <= 1 and number == "1"):
         return letter
-    return f"{letter}_{{{channel[len(letter):]}}}" if channel.startswith(letter) else rf"\mathrm{{{channel}}}"
+    return f"{letter}_{{{number}}}" if number.isdigit() else rf"\mathrm{{{channel}}}"
 
 
 def _units(da: xr.DataArray, default: str) -> str:

@@ -36,7 +36,7 @@ from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
                               uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
-from wingwatch.model import LinearModel
+from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
@@ -146,7 +146,7 @@ class SimulationSection(Section):
 
 
 #: The keys of ``[model]`` that label its channels (LinearModel's keywords of the same names).
-MODEL_LABEL_KEYS = ("state_names", "state_units", "input_units", "fault_units", "disturbance_units", "output_units")
+MODEL_LABEL_KEYS = tuple(f"{vector}_{label}" for vector in CHANNEL_VECTORS for label in ("names", "units"))
 
 
 class ModelSection(Section):
@@ -158,7 +158,11 @@ class ModelSection(Section):
     C: Matrix | None = None
     E: Matrix | None = None
     F: Matrix | None = None
-    state_names: list[str] | None = None
+    state_names: list[str] | None = Field(None, description="one per state (default x1, x2, ...)")
+    input_names: list[str] | None = Field(None, description="one per input of B (default u1, u2, ...)")
+    fault_names: list[str] | None = Field(None, description="one per fault channel of F (default f1, f2, ...)")
+    disturbance_names: list[str] | None = Field(None, description="one per disturbance channel of E (default d1, ...)")
+    output_names: list[str] | None = Field(None, description="one per output of C (default y1, y2, ...)")
     state_units: list[str] | None = Field(None, description="one per state; '' where unknown")
     input_units: list[str] | None = Field(None, description="one per input of B")
     fault_units: list[str] | None = Field(None, description="one per fault channel of F")
@@ -181,7 +185,7 @@ class ModelSection(Section):
         return paper_model().n_states if self.A is None else len(self.A)
 
     def build(self) -> LinearModel:
-        """The preset's model (its state names and units replaced where given), or the matrices'."""
+        """The preset's model (its channels' names and units replaced where given), or the matrices'."""
         given = {key: tuple(getattr(self, key)) for key in MODEL_LABEL_KEYS if getattr(self, key)}
         if self.preset == "paper" or not any(getattr(self, name) is not None for name in "ABCEF"):
             return dataclasses.replace(paper_model(), **given)

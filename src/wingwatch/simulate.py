@@ -473,7 +473,9 @@ class Simulation:
             Variables ``x``, ``x_hat``, ``f``, ``f_hat``, ``d``, ``u``,
             ``u_cmd``, ``y``, ``residual`` (and ``wind_speed``, control-source
             extras) over ``time``, ``agent`` and channel dimensions, with a
-            leading ``run`` dimension when more than one run is simulated.
+            leading ``run`` dimension when more than one run is simulated;
+            the channels named as the model names them (``fault`` coordinate
+            ``model.fault_names``, ...).
 
         Raises
         ------
@@ -912,14 +914,17 @@ class _BatchRun:
             f"agent {labels[agent]}, the first to overflow; check the gains, the step dt and the faults and "
             f"inputs ({growing})")
 
-    def _fed_inputs(self, f: np.ndarray, d: np.ndarray, control: ControlBlock) -> list[tuple[str, str, np.ndarray]]:
-        """(input, channel prefix, values (K, R, N, c)) of each input the kernel was fed, a command before its
+    def _fed_inputs(self, f: np.ndarray, d: np.ndarray, control: ControlBlock
+                    ) -> list[tuple[str, tuple[str, ...], np.ndarray]]:
+        """(input, channel names, values (K, R, N, c)) of each input the kernel was fed, a command before its
         applied input (a NaN command reaches the applied one)."""
-        inputs = [("fault", "f", np.broadcast_to(f[:, None], f.shape[:1] + (self.n_runs,) + f.shape[1:])),
-                  ("disturbance", "d", d)]
+        model = self.sim.estimator.model
+        inputs = [("fault", model.fault_names,
+                   np.broadcast_to(f[:, None], f.shape[:1] + (self.n_runs,) + f.shape[1:])),
+                  ("disturbance", model.disturbance_names, d)]
         if self.sim.estimator_input == "commanded":
-            inputs.append(("commanded input", "u", control.u_cmd))
-        return inputs + [("applied input", "u", control.u_applied)]
+            inputs.append(("commanded input", model.input_names, control.u_cmd))
+        return inputs + [("applied input", model.input_names, control.u_applied)]
 
     def _input_source(self, first: "_InputValue") -> str:
         """The plug-in that gave the input value ``first``: the fault signal, disturbance model or control source."""
@@ -1078,7 +1083,7 @@ class _InputValue:
     """One value of a block's input: which input and channel, of which lane (run position, UAV), when, and the value."""
 
     input: str
-    prefix: str
+    names: tuple[str, ...]  # of the input's channels (LinearModel.fault_names, ...)
     channel: int
     run: int
     agent: int
@@ -1087,22 +1092,22 @@ class _InputValue:
 
     @property
     def label(self) -> str:
-        """The channel as the results name it (``u1``, ``f2``, ...)."""
-        return f"{self.prefix}{self.channel + 1}"
+        """The channel as the results name it (``u1``, ``f2``, ... by default)."""
+        return self.names[self.channel]
 
 
-def _first_non_finite_input(block: Block, inputs: list[tuple[str, str, np.ndarray]]) -> _InputValue | None:
-    """The earliest non-finite value among a block's ``inputs`` ((input, channel prefix, values (K, R, N, c))).
+def _first_non_finite_input(block: Block, inputs: list[tuple[str, tuple[str, ...], np.ndarray]]) -> _InputValue | None:
+    """The earliest non-finite value among a block's ``inputs`` ((input, channel names, values (K, R, N, c))).
 
     Earliest in time; at one step, in the order of ``inputs``, then of the
     runs, UAVs and channels. None when every input is finite.
     """
     found = []
-    for position, (name, prefix, values) in enumerate(inputs):
+    for position, (name, channel_names, values) in enumerate(inputs):
         index = first_non_finite(values)
         if index is not None:
             step, run, agent, channel = index
-            found.append((step, position, _InputValue(name, prefix, channel, run, agent,
+            found.append((step, position, _InputValue(name, channel_names, channel, run, agent,
                                                       float(block.times[step]),
                                                       float(values[step, run, agent, channel]))))
     return min(found, key=lambda item: item[:2])[2] if found else None
@@ -1318,9 +1323,9 @@ class _Recorder:
             "agent": ("agent", list(sim.topology.labels)),
             "state": ("state", list(model.state_names)),
             "output": ("output", list(model.output_names)),
-            "fault": ("fault", [f"f{k + 1}" for k in range(b.q)]),
-            "input": ("input", [f"u{k + 1}" for k in range(b.m)]),
-            "disturbance": ("disturbance", [f"d{k + 1}" for k in range(b.r)]),
+            "fault": ("fault", list(model.fault_names)),
+            "input": ("input", list(model.input_names)),
+            "disturbance": ("disturbance", list(model.disturbance_names)),
             **{f"{channel}_units": (channel, list(given), {"long_name": f"unit of each {channel} ('': unknown)"})
                for channel, given in units.items()},
         }

@@ -1,0 +1,130 @@
+"""Named input, fault and disturbance channels: from a scenario's [model] to the results, metrics, events, figures."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import warnings
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from wingwatch import plots
+from wingwatch.errors import ModelError, ScenarioError, SimulationError
+from wingwatch.metrics import fault_estimation_metrics
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_model
+from wingwatch.scenario import load_scenario, parse_scenario
+from wingwatch.signals import FaultSchedule, FaultSignal
+
+NAMES = {"input_names": ["a_lat"], "fault_names": ["aileron"], "disturbance_names": ["gust"],
+         "output_names": ["X", "Y", "psi"]}
+
+
+def _matrices() -> dict:
+    return {name: getattr(paper_model(), name) for name in "ABCEF"}
+
+
+def test_the_channels_are_numbered_from_one_unless_named():
+    model = LinearModel(**_matrices())
+    assert (model.input_names, model.fault_names, model.disturbance_names, model.output_names) == (
+        ("u1",), ("f1",), ("d1",), ("y1", "y2", "y3"))
+    named = LinearModel(**_matrices(), **NAMES)
+    assert (named.input_names, named.fault_names, named.disturbance_names, named.output_names) == (
+        ("a_lat",), ("aileron",), ("gust",), ("X", "Y", "psi"))
+
+
+@pytest.mark.parametrize("names, message", [
+    ({"fault_names": ["f1", "f2"]}, r"fault_names has 2 names for 1 fault channels"),
+    ({"input_names": "u"}, r"input_names must be a sequence of 1 names, not the single string 'u'"),
+    ({"disturbance_names": [" "]}, r"disturbance_names must be non-empty strings, got ' '"),
+    ({"output_names": ["y", "y", "z"]}, r"output_names must be unique; 'y' names several outputs"),
+])
+def test_bad_channel_names_name_the_keyword(names, message):
+    with pytest.raises(ModelError, match=message):
+        LinearModel(**_matrices(), **names)
+
+
+def test_a_scenario_s_model_table_names_all_five_vectors():
+    """[model] output_names was refused ("Extra inputs are not permitted") though LinearModel takes it."""
+    text = """
+[model]
+preset = "paper"
+state_names = ["x", "y", "w", "h"]
+input_names = ["a_lat"]
+fault_names = ["aileron"]
+disturbance_names = ["gust"]
+output_names = ["X", "Y", "psi"]
+"""
+    model = parse_scenario(tomllib.loads(text)).build_model()
+    assert model.state_names == ("x", "y", "w", "h")
+    assert {key: list(getattr(model, key)) for key in NAMES} == NAMES
+    np.testing.assert_array_equal(model.C, paper_model().C)
+    given = {name: matrix.tolist() for name, matrix in _matrices().items()}
+    assert parse_scenario({"model": {**given, "fault_names": ["aileron"]}}).build_model().fault_names == ("aileron",)
+    with pytest.raises(ScenarioError, match=r"fault_names has 2 names for 1 fault channels"):
+        parse_scenario({"model": {"preset": "paper", "fault_names": ["a", "b"]}}).build_model()
+
+
+def _scenario(named: bool):
+    model = {"preset": "paper", **(NAMES if named else {})}
+    return load_scenario("paper_no_wind").with_overrides(model=model, simulation={"duration": 30.0},
+                                                         control={"source": "zero"}, flight=None)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """30 s of paper_no_wind (faults from 10 s, the health monitor on) with its channels named, and unnamed."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return _scenario(True).build().run(), _scenario(False).build().run()
+
+
+def test_the_results_coordinates_are_the_model_s_names_and_the_values_unchanged(runs):
+    named, numbered = runs
+    assert named["fault"].values.tolist() == ["aileron"] and numbered["fault"].values.tolist() == ["f1"]
+    assert named["input"].values.tolist() == ["a_lat"] and numbered["input"].values.tolist() == ["u1"]
+    assert named["disturbance"].values.tolist() == ["gust"] and numbered["disturbance"].values.tolist() == ["d1"]
+    assert named["output"].values.tolist() == ["X", "Y", "psi"]
+    for name in ("f", "f_hat", "u", "d", "y"):
+        np.testing.assert_array_equal(named[name].values, numbered[name].values)
+
+
+def test_metrics_and_isolation_events_name_the_channel(runs):
+    named, numbered = runs
+    metrics, reference = fault_estimation_metrics(named), fault_estimation_metrics(numbered)
+    assert list(metrics["F1"]) == ["aileron"] and list(reference["F1"]) == ["f1"]
+    np.testing.assert_equal(metrics["F1"]["aileron"], reference["F1"]["f1"])  # NaN where both are
+    details = [str(d) for k, d in zip(named["event_kind"].values, named["event_detail"].values) if k == "isolation"]
+    assert details and all(d.startswith("actuator fault on channel aileron ") for d in details)
+
+
+def test_figures_label_a_named_channel_by_its_name(runs):
+    named, numbered = runs
+    for ds, label in ((named, r"fault $\mathrm{aileron}$"), (numbered, "fault $f$")):
+        fig = plots.plot_faults(ds)
+        assert label in [line.get_label() for ax in fig.axes for line in ax.get_lines()]
+        plt.close(fig)
+
+
+class _NanFault(FaultSignal):
+    """A user's fault signal: NaN from its onset on."""
+
+    def __init__(self, onset: float) -> None:
+        self.onset = onset
+
+    def shape(self, t):
+        return np.full_like(t, np.nan)
+
+    def shape_rate(self, t):
+        return np.zeros_like(t)
+
+
+def test_a_nan_input_is_named_by_the_model_s_channel_name():
+    sim = _scenario(True).build()
+    sim = dataclasses.replace(sim, faults=FaultSchedule(4, 1, {2: [(0, _NanFault(onset=0.5))]}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(SimulationError, match=r"^the fault aileron of UAV F2 in run 0 is NaN from t = 0\.5 s"):
+            sim.run()
