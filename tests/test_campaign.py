@@ -2197,6 +2197,20 @@ def test_resuming_a_finished_campaign_runs_nothing_and_starts_no_cluster(campaig
     assert "nothing to run: all 20 runs already have results in" in " ".join(result.output.split())
 
 
+def test_batch_files_and_loaded_campaigns_hold_no_set_up_of_the_runs(reference, campaign_dir):
+    """The model, gains and graph that Simulation.run records (wingwatch.provenance) stay out of the batches: each
+    point's scenario is in the manifest, and a graph's edges, one list per batch, would not concatenate over
+    points of other formation sizes."""
+    from wingwatch.campaign.execute import _task
+    from wingwatch.provenance import SETUP_VARIABLES
+
+    plan = plan_campaign(load_campaign(campaign_dir / "small.toml"))
+    batch = run_batch(_task(plan, next(iter(plan.batches(3)))))
+    for ds in (batch, reference):
+        assert not set(SETUP_VARIABLES) & set(ds.variables) and not {"edge", "state_from"} & set(ds.dims)
+    assert "traj_f_hat" in batch and "traj_f_hat" in reference  # trajectories kept, set-up not
+
+
 def test_kept_trajectories_keep_the_units_of_their_channels(reference, campaign_dir, tmp_path):
     """The paper's d is in m/s (docs/math.md), its fault f has no unit the paper gives: a batch file holds the units
     as coordinates and attributes, the loaded campaign the coordinates (load_campaign_results drops attributes)."""

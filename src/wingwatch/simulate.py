@@ -46,6 +46,7 @@ from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEsti
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
+from wingwatch.provenance import setup_variables
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
@@ -475,7 +476,9 @@ class Simulation:
             extras) over ``time``, ``agent`` and channel dimensions, with a
             leading ``run`` dimension when more than one run is simulated;
             the channels named as the model names them (``fault`` coordinate
-            ``model.fault_names``, ...).
+            ``model.fault_names``, ...). Also, once for all runs, the model,
+            the gains and the starting graph
+            (:data:`wingwatch.provenance.SETUP_VARIABLES`).
 
         Raises
         ------
@@ -1315,6 +1318,7 @@ class _Recorder:
                                                                    "units": "m/s"})
         for name, values in self.extra.items():
             variables[name] = xr.Variable(base, values, {"units": self.extra_units[name]})
+        variables.update(setup_variables(model, sim.estimator.gains, sim.topology))
         variables["fault_onset"] = xr.Variable(("agent", "fault"), sim.fault_onsets(), {
             "units": "s", "long_name": "earliest fault onset of each agent and fault channel (inf: none)"})
         coords = {

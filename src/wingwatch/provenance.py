@@ -1,0 +1,143 @@
+"""The set-up a results file carries: the model, the estimator's gains and the starting graph.
+
+:meth:`wingwatch.simulate.Simulation.run` adds these variables to its
+results, so that a run can be interpreted and rebuilt from its file alone
+(designed gains differ between machines in their last digits, and a
+scenario's text names ``gains = "design"``, not the gains):
+
+=================== ===================== =====================================================
+variable            dims                  meaning
+=================== ===================== =====================================================
+``A``               (state, state_from)   x' = A x + B u + F f + E d (eq. 3); A[i, j] multiplies
+                                          state j (``state_from``) in the derivative of state i
+``B``               (state, input)        control input matrix
+``C``               (output, state)       output matrix, y = C x
+``E``               (state, disturbance)  disturbance input matrix
+``F``               (state, fault)        fault input matrix
+``K1``, ``K2``      (state, output)       state-equation gains on zeta1, zeta2 (eq. 9)
+``K3``, ``K4``      (fault, output)       intermediate-variable gains on zeta1, zeta2 (eq. 9)
+``rho1``, ``rho2``  ()                    weights of zeta1 and zeta2 (eq. 9)
+``mu``              ()                    the scalar of S = mu F^T (eq. 13)
+``edge_receiver``   (edge)                label of agent i of each nonzero Gamma[i, j] (eq. 5)
+``edge_sender``     (edge)                label of agent j, whose information i receives
+``edge_weight``     (edge)                Gamma[i, j]; attribute ``directed`` (0 or 1)
+``pinning``         (agent)               leader pinning gain g_i (diagonal of G)
+=================== ===================== =====================================================
+
+The graph is the one the run starts on (reconfigurations are in the event
+table). It is stored as an edge list, one entry per nonzero of the
+adjacency Gamma in row order (an undirected link appears twice, once per
+direction), not as the dense N x N matrix: that would take 8 N^2 bytes
+(800 MB for 10,000 UAVs) where the edges take a few per UAV. The agents
+are named by their labels (the ``agent`` coordinate), so that a file whose
+agents were selected or reordered cannot rebuild another graph silently.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import xarray as xr
+
+from wingwatch.errors import SimulationError
+from wingwatch.estimator import EstimatorGains
+from wingwatch.model import CHANNEL_VECTORS, LinearModel
+from wingwatch.topology import Topology
+
+__all__ = ["SETUP_VARIABLES", "setup_variables", "model_from_results", "gains_from_results", "topology_from_results"]
+
+#: Dims of the model's matrices in the results (:func:`setup_variables`).
+MATRIX_DIMS = {"A": ("state", "state_from"), "B": ("state", "input"), "C": ("output", "state"),
+               "E": ("state", "disturbance"), "F": ("state", "fault")}
+
+#: Dims of the estimator's gains (its weights rho1, rho2, mu are scalars).
+GAIN_DIMS = {"K1": ("state", "output"), "K2": ("state", "output"), "K3": ("fault", "output"),
+             "K4": ("fault", "output")}
+#: The long_name of each gain and weight, and of each matrix of the model.
+GAIN_LONG_NAMES = {"K1": "estimator state gain on the centralized output error zeta1 (eq. 9)",
+              "K2": "estimator state gain on the distributed output error zeta2 (eq. 9)",
+              "K3": "intermediate-variable gain on the centralized output error zeta1 (eq. 9)",
+              "K4": "intermediate-variable gain on the distributed output error zeta2 (eq. 9)",
+              "rho1": "weight of the centralized output error zeta1 (eq. 9)",
+              "rho2": "weight of the distributed output error zeta2 (eq. 9)",
+              "mu": "scalar of S = mu F^T (eq. 13)"}
+MATRIX_LONG_NAMES = {"A": "state matrix of the agent model (eq. 3)", "B": "control input matrix (eq. 3)",
+                "C": "output matrix (eq. 3)", "E": "disturbance input matrix (eq. 3)",
+                "F": "fault input matrix (eq. 3)"}
+GRAPH_VARIABLES = ("edge_receiver", "edge_sender", "edge_weight", "pinning")
+
+#: The variables of :func:`setup_variables`.
+SETUP_VARIABLES = (*MATRIX_DIMS, *GAIN_LONG_NAMES, *GRAPH_VARIABLES)
+
+
+def setup_variables(model: LinearModel, gains: EstimatorGains, topology: Topology) -> dict[str, xr.Variable]:
+    """The results variables recording ``model``, ``gains`` and ``topology`` (see the module's table)."""
+    variables = {name: xr.Variable(dims, getattr(model, name), {"long_name": MATRIX_LONG_NAMES[name]})
+                 for name, dims in MATRIX_DIMS.items()}
+    variables["state_from"] = xr.Variable("state_from", list(model.state_names), {
+        "long_name": "the state a column of A multiplies"})  # a coordinate: named as its dimension
+    variables.update({name: xr.Variable(GAIN_DIMS.get(name, ()), getattr(gains, name), {"long_name": text})
+                      for name, text in GAIN_LONG_NAMES.items()})
+    return {**variables, **_graph_variables(topology)}
+
+
+def _graph_variables(topology: Topology) -> dict[str, xr.Variable]:
+    """The edge list of ``topology``'s adjacency and its pinning gains."""
+    gamma = topology.adjacency_sparse.tocoo()  # of a CSR array: in row order
+    labels = np.array(topology.labels, dtype=object)
+    return {
+        "edge_receiver": xr.Variable("edge", labels[gamma.row], {
+            "long_name": "agent i receiving along the edge: the row of adjacency Gamma[i, j] (eq. 5)"}),
+        "edge_sender": xr.Variable("edge", labels[gamma.col], {
+            "long_name": "agent j whose information agent i receives: the column of Gamma[i, j] (eq. 5)"}),
+        "edge_weight": xr.Variable("edge", gamma.data.astype(float), {
+            "long_name": "adjacency weight Gamma[i, j] of the starting graph (eq. 5)",
+            "directed": int(topology.directed)}),
+        "pinning": xr.Variable("agent", np.asarray(topology.pinning), {
+            "long_name": "leader pinning gain g_i of the starting graph (diagonal of G)"}),
+    }
+
+
+def model_from_results(ds: xr.Dataset) -> LinearModel:
+    """The agent model that ``ds`` (results of :meth:`Simulation.run`) was simulated with, channels named."""
+    _require(ds, (*MATRIX_DIMS, *CHANNEL_VECTORS, *(f"{vector}_units" for vector in CHANNEL_VECTORS)))
+    channels = {f"{vector}_names": tuple(map(str, ds[vector].values)) for vector in CHANNEL_VECTORS}
+    channels.update({f"{vector}_units": tuple(map(str, ds[f"{vector}_units"].values)) for vector in CHANNEL_VECTORS})
+    matrices = {name: ds[name].transpose(*dims).values for name, dims in MATRIX_DIMS.items()}
+    return LinearModel(matrices["A"], matrices["B"], matrices["C"], E=matrices["E"], F=matrices["F"], **channels)
+
+
+def gains_from_results(ds: xr.Dataset) -> EstimatorGains:
+    """The estimator gains and weights that ``ds`` (results of :meth:`Simulation.run`) was simulated with."""
+    _require(ds, tuple(GAIN_LONG_NAMES))
+    return EstimatorGains(**{name: ds[name].transpose(*GAIN_DIMS.get(name, ())).values for name in GAIN_LONG_NAMES})
+
+
+def topology_from_results(ds: xr.Dataset) -> Topology:
+    """The graph that ``ds`` (results of :meth:`Simulation.run`) started on, with its labels and pinning.
+
+    Raises SimulationError when an edge names an agent the file's ``agent``
+    coordinate lacks (agents selected out of the results).
+    """
+    _require(ds, GRAPH_VARIABLES)
+    labels = [str(label) for label in ds["agent"].values]
+    position = {label: k for k, label in enumerate(labels)}
+    ends = []
+    for name in ("edge_receiver", "edge_sender"):
+        named = [str(label) for label in ds[name].values]
+        unknown = sorted(set(named) - set(position))
+        if unknown:
+            raise SimulationError(f"{name} names agent(s) {', '.join(unknown)} that the results' agent coordinate "
+                                  f"({', '.join(labels)}) lacks: were agents selected out of the results?")
+        ends.append(np.array([position[label] for label in named], dtype=np.int64))
+    gamma = sp.csr_array((ds["edge_weight"].values, tuple(ends)), shape=(len(labels), len(labels)))
+    return Topology(gamma, directed=bool(ds["edge_weight"].attrs["directed"]),
+                    pinning=ds["pinning"].transpose("agent").values, labels=labels)
+
+
+def _require(ds: xr.Dataset, names: tuple[str, ...]) -> None:
+    """Refuse (SimulationError) results that lack any of ``names`` (written before they recorded the set-up)."""
+    missing = [name for name in names if name not in ds.variables]
+    if missing:
+        raise SimulationError(f"the results lack {', '.join(missing)}: files written before wingwatch recorded "
+                              "the model, gains and graph of a run cannot rebuild them")
