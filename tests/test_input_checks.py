@@ -498,7 +498,10 @@ def test_check_of_a_long_run_allocates_neither_its_steps_nor_its_records(tmp_pat
     ("state_names", ("X", "X", "w", "w"), "state_names must be unique; 'X', 'w' name several states"),
     ("state_names", ("X", "Y", "w"), "state_names has 3 names for 4 states"),
     ("state_names", ("X", "Y", " ", "w"), "state_names must be non-empty strings, got ' '"),
-    ("output_names", ("y", 2, "z"), "output_names must be non-empty strings, got 2")])
+    ("output_names", ("y", 2, "z"), "output_names must be non-empty strings, got 2"),
+    ("state_names", ("X", "Y", "w/s", "psi"), r"state_names: 'w/s' holds a '/', a '\\' or a NUL character; labels "
+                                              r"name figure files \(fig09_states_X.png\), where these break the path"),
+    ("fault_names", ("a\\b",), r"fault_names: 'a\\\\b' holds a '/'.*")])
 def test_a_name_given_to_two_channels_of_the_model_is_refused(names, labels, message):
     """Two states named X were accepted, and `run` failed drawing the figures (the results' state coordinate)."""
     base = paper_model()

@@ -241,6 +241,8 @@ def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link
     (lambda: Topology.paper_both_way().neighbours(-1), r"agent must be an integer in 0..3, got -1"),
     (lambda: Topology.paper_both_way().without_edges([(0, 9)]), r"edge list must be integers in 0..3, got 9"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", "a")), r"labels must be unique; 'a' names several agents"),
+    (lambda: Topology([[0, 1], [1, 0]], labels=("L", "F/1")), r"labels: 'F/1' holds a '/', a '\\' or a NUL "
+                                                               r"character; labels name figure files"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", " ")), r"labels must be non-empty strings, got ' '"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", 3)), r"labels must be non-empty strings, got 3"),
     (lambda: Topology([[0, 1], [1, 0]], labels="ab"), r"not the single string 'ab'"),

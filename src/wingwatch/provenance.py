@@ -53,17 +53,18 @@ MATRIX_DIMS = {"A": ("state", "state_from"), "B": ("state", "input"), "C": ("out
 #: Dims of the estimator's gains (its weights rho1, rho2, mu are scalars).
 GAIN_DIMS = {"K1": ("state", "output"), "K2": ("state", "output"), "K3": ("fault", "output"),
              "K4": ("fault", "output")}
-#: The long_name of each gain and weight, and of each matrix of the model.
+#: The long_name of each gain and weight.
 GAIN_LONG_NAMES = {"K1": "estimator state gain on the centralized output error zeta1 (eq. 9)",
-              "K2": "estimator state gain on the distributed output error zeta2 (eq. 9)",
-              "K3": "intermediate-variable gain on the centralized output error zeta1 (eq. 9)",
-              "K4": "intermediate-variable gain on the distributed output error zeta2 (eq. 9)",
-              "rho1": "weight of the centralized output error zeta1 (eq. 9)",
-              "rho2": "weight of the distributed output error zeta2 (eq. 9)",
-              "mu": "scalar of S = mu F^T (eq. 13)"}
+                   "K2": "estimator state gain on the distributed output error zeta2 (eq. 9)",
+                   "K3": "intermediate-variable gain on the centralized output error zeta1 (eq. 9)",
+                   "K4": "intermediate-variable gain on the distributed output error zeta2 (eq. 9)",
+                   "rho1": "weight of the centralized output error zeta1 (eq. 9)",
+                   "rho2": "weight of the distributed output error zeta2 (eq. 9)",
+                   "mu": "scalar of S = mu F^T (eq. 13)"}
+#: The long_name of each matrix of the model.
 MATRIX_LONG_NAMES = {"A": "state matrix of the agent model (eq. 3)", "B": "control input matrix (eq. 3)",
-                "C": "output matrix (eq. 3)", "E": "disturbance input matrix (eq. 3)",
-                "F": "fault input matrix (eq. 3)"}
+                     "C": "output matrix (eq. 3)", "E": "disturbance input matrix (eq. 3)",
+                     "F": "fault input matrix (eq. 3)"}
 GRAPH_VARIABLES = ("edge_receiver", "edge_sender", "edge_weight", "pinning")
 
 #: The variables of :func:`setup_variables`.

@@ -50,13 +50,18 @@ def first_non_finite(values: np.ndarray) -> tuple[int, ...] | None:
     return tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), bad.shape))
 
 
+#: Characters a label may not hold: labels become parts of file names (figures), where these break the path.
+FILE_NAME_BREAKERS = ("/", "\\", "\0")
+
+
 def checked_labels(given, count: int, *, name: str, channels: str, default: Sequence[str],
                    error: type[Exception]) -> tuple[str, ...]:
     """The labels ``given`` for ``count`` ``channels`` (``default`` where none are), or raise ``error`` naming ``name``.
 
     One non-empty string per channel, each once: the labels are the
     coordinates of the results and the figures' legends, where a repeated
-    label makes two channels one. A single string is refused: ``'xyz'`` is
+    label makes two channels one, and parts of the figures' file names,
+    where a path separator (:data:`FILE_NAME_BREAKERS`) breaks the path. A single string is refused: ``'xyz'`` is
     not read as the names x, y, z.
     """
     if isinstance(given, str):
@@ -67,6 +72,10 @@ def checked_labels(given, count: int, *, name: str, channels: str, default: Sequ
     blank = [label for label in labels if not (isinstance(label, str) and label.strip())]
     if blank:
         raise error(f"{name} must be non-empty strings, got {blank[0]!r}")
+    separated = [label for label in labels if any(mark in label for mark in FILE_NAME_BREAKERS)]
+    if separated:
+        raise error(f"{name}: {separated[0]!r} holds a '/', a '\\' or a NUL character; labels name figure files "
+                    "(fig09_states_X.png), where these break the path")
     repeated = sorted(label for label, times in Counter(labels).items() if times > 1)
     if repeated:
         verb = "names" if len(repeated) == 1 else "name"
