@@ -45,14 +45,16 @@ def test_departed_uav_flies_to_the_ground_station_in_the_expected_time():
     distance = np.hypot(x - station[0], y - station[1])
     escape = config.escape
     t_exit = 20.0 + escape.distance / escape.speed
-    # bound: exit track, a half turn at the turn-rate limit, then straight at airspeed,
-    # plus the lateral displacement of that half turn (two turn radii)
+    # bound: exit track, a half turn at the turn-rate limit, then straight at airspeed to the tangent point of
+    # the loiter circle (the tangent length), plus the lateral displacement of that half turn (two turn radii);
+    # it joins the circle tangentially, so it counts as arrived within 1 m of it
     rate = min(config.max_turn_rate, config.max_lateral_accel / config.airspeed)
     radius = config.airspeed / rate
     at_exit = distance[np.searchsorted(times, t_exit)]
-    arrival = times[np.argmax(distance <= escape.loiter_radius)]
+    arrival = times[np.argmax(distance <= escape.loiter_radius + 1.0)]
     assert distance.min() <= escape.loiter_radius
-    assert arrival <= t_exit + math.pi / rate + (at_exit + 2 * radius - escape.loiter_radius) / config.airspeed
+    tangent = math.sqrt(at_exit ** 2 - escape.loiter_radius ** 2)
+    assert arrival <= t_exit + math.pi / rate + (tangent + 2 * radius) / config.airspeed
     assert arrival >= t_exit + (at_exit - 2 * radius - escape.loiter_radius) / config.airspeed
     homing = (times >= t_exit + math.pi / rate) & (times < arrival)
     assert np.all(np.diff(distance[homing]) < 0)
@@ -100,32 +102,98 @@ def test_departure_keeps_clear_of_the_formation():
 
 
 
-def test_a_collided_pair_does_not_meet_again_on_its_way_out():
-    """Both UAVs of a contact leave at once; their exit tracks must take them apart, not across each other.
+def fly_collided_pair(station_bearing_deg: float, duration: float):
+    """The collision scenario without avoidance, its ground station 3 km away at ``station_bearing_deg``.
 
-    The collision scenario without avoidance: F1 and F2 touch while crossing
-    the leader's track from opposite sides, and both leave at the next
-    supervisor instant (3 s). With the station ahead and to the left, the
-    second to choose its track ignored the first and crossed it (2.2 m apart at 6.8 s).
+    F1 and F2 touch while crossing the leader's track from opposite sides,
+    and both leave at the next supervisor instant (3 s). Returns the
+    dataset, the station (x, y m), the contact distance (m) and the F1-F2
+    distance at each recorded time (m).
     """
     from wingwatch.scenario import load_scenario
 
     base = load_scenario("collision")
-    station = 3000.0 * np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
+    bearing = math.radians(station_bearing_deg)
+    station = 3000.0 * np.array([math.cos(bearing), math.sin(bearing)])
     flight = {**base.flight, "ground_station": station.tolist(),
               "collision": {**base.flight["collision"], "avoidance_gain": 0.0}}
-    scenario = base.with_overrides(simulation={**base.simulation.model_dump(), "duration": 200.0}, flight=flight)
+    scenario = base.with_overrides(simulation={**base.simulation.model_dump(), "duration": duration}, flight=flight)
     ds = scenario.build().run()
     departed = ds["departure_time"].sel(agent=["F1", "F2"]).values
     np.testing.assert_array_equal(departed.ravel(), [3.0, 3.0])  # both left after their contact
     separation = np.hypot(ds["pos_x"].sel(agent="F1").values - ds["pos_x"].sel(agent="F2").values,
                           ds["pos_y"].sel(agent="F1").values - ds["pos_y"].sel(agent="F2").values)
-    contact = 2.0 * base.flight["collision"]["radius"]
-    times = ds["time"].values
+    return ds, station, 2.0 * base.flight["collision"]["radius"], separation
+
+
+def assert_apart_once_separated(times: np.ndarray, separation: np.ndarray, contact: float) -> None:
+    """After their contact ends (within 0.5 s of leaving at 3 s) the pair never comes within ``contact`` again."""
     touching = (times >= 3.0) & (separation < contact)
-    apart = times > times[touching].max()  # from when they first got apart after leaving
     assert times[touching].max() < 3.5
+    apart = times > times[touching].max()  # from when they first got apart after leaving
     assert separation[apart].min() > contact
+
+
+def test_a_collided_pair_does_not_meet_again_on_its_way_out():
+    """Both UAVs of a contact leave at once; their exit tracks must take them apart, not across each other.
+
+    With the station ahead and to the left, the second to choose its track
+    ignored the first and crossed it (2.2 m apart at 6.8 s).
+    """
+    ds, _, contact, separation = fly_collided_pair(30.0, 200.0)
+    assert_apart_once_separated(ds["time"].values, separation, contact)
+
+
+def test_a_pair_sent_to_one_station_circles_it_on_two_circles():
+    """With the station straight ahead the pair homed together and shared the loiter circle (0.7 m apart at
+    146 s). Now each joins its own circle: the radii flown in the last minute differ by more than the exit
+    clearance, and the two never come within the contact distance again."""
+    ds, station, contact, separation = fly_collided_pair(0.0, 240.0)
+    times = ds["time"].values
+    assert_apart_once_separated(times, separation, contact)
+    last_minute = times >= times[-1] - 60.0
+    radius = {agent: np.hypot(ds["pos_x"].sel(agent=agent).values[last_minute] - station[0],
+                              ds["pos_y"].sel(agent=agent).values[last_minute] - station[1])
+              for agent in ("F1", "F2")}
+    escape = FlightConfig().escape
+    assert radius["F1"].max() < escape.loiter_radius  # the first to leave: pure pursuit circles inside
+    assert radius["F2"].min() - radius["F1"].max() > escape.clearance
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bearing", range(0, 360, 30))
+def test_a_collided_pair_keeps_apart_on_its_way_home_and_circling(bearing):
+    """The station in twelve directions; 300 s include at least two minutes of loitering for both."""
+    ds, _, contact, separation = fly_collided_pair(float(bearing), 300.0)
+    assert_apart_once_separated(ds["time"].values, separation, contact)
+
+
+def test_each_uav_that_leaves_homes_along_the_tangent_to_its_own_circle():
+    """Three UAVs leave one after another: the k-th (from 0) circles at loiter_radius + k loiter_spacing, and
+    its course home, measured from its recorded positions, runs along a tangent of that circle, the station
+    to its left (counter-clockwise)."""
+    station = np.array([-1500.0, -800.0])
+    config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=tuple(station))
+    escape = config.escape
+    flight = start(config, 5, [0])
+    fly_span(flight, 0.0, 20.0)
+    order = (3, 1, 4)
+    for k, agent in enumerate(order):
+        flight.depart(0, agent, 20.0 + 10.0 * k)
+        fly_span(flight, 20.0 + 10.0 * k, 30.0 + 10.0 * k)
+    times, block = fly_span(flight, 50.0, 300.0)
+    for k, agent in enumerate(order):
+        circle = escape.loiter_radius + k * escape.loiter_spacing
+        x, y = block.extra["pos_x"][:, 0, agent], block.extra["pos_y"][:, 0, agent]
+        distance = np.hypot(x - station[0], y - station[1])
+        course = np.arctan2(np.diff(y), np.diff(x))
+        # the station's distance from the line of the course, + when it lies to the left
+        offset = np.cos(course) * (station[1] - y[:-1]) - np.sin(course) * (station[0] - x[:-1])
+        homing = (distance[:-1] < 1000.0) & (distance[:-1] > circle + 2.0 * config.lookahead)
+        assert homing.sum() > 1000
+        np.testing.assert_allclose(offset[homing], circle, atol=0.5)
+        flown = distance[times >= 240.0]
+        assert circle - 8.0 < flown.min() and flown.max() < circle
 
 
 def test_track_clearance_against_the_geometry_of_point_and_segment():

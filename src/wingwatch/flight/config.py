@@ -114,7 +114,8 @@ class EscapeConfig(Section):
     the leader's frame (``speed`` relative to the formation, for ``distance``
     m, in the direction of the candidates that clears every other UAV by
     ``clearance`` m and points closest to the ground station), then flies to
-    the ground station and circles it at ``loiter_radius``.
+    the ground station and circles it: the first UAV of a run to leave at
+    ``loiter_radius``, each later one ``loiter_spacing`` m further out.
     """
 
     model_config = _STRICT
@@ -124,6 +125,8 @@ class EscapeConfig(Section):
     clearance: float = Field(10.0, ge=0, description="distance the exit track keeps from the other UAVs, m")
     directions: int = Field(24, ge=4, description="candidate exit directions, evenly spaced")
     loiter_radius: float = Field(100.0, gt=0, description="radius of the circle flown around the ground station, m")
+    loiter_spacing: float = Field(20.0, gt=0, description="radius added to the loiter circle of each later UAV "
+                                  "leaving the same run, m (more than the distance two must keep)")
 
 
 class CollisionConfig(Section):

@@ -57,7 +57,7 @@ MODES = ("formation", "exit", "homing", "loiter")
 _FORMATION, _EXIT, _HOMING, _LOITER = range(len(MODES))
 
 #: Order of the escape parameters in the kernel's ``ep`` array.
-ESCAPE_PARAMETERS = ("exit_speed", "exit_distance", "station_x", "station_y", "loiter_radius", "airspeed")
+ESCAPE_PARAMETERS = ("exit_speed", "exit_distance", "station_x", "station_y", "airspeed")
 
 #: Order of the collision parameters in the kernel's ``cp`` array (contact distance = 2 radius).
 COLLISION_PARAMETERS = ("enabled", "r_min", "r_desire", "r_max", "avoidance_gain", "contact_distance",
@@ -66,8 +66,10 @@ COLLISION_PARAMETERS = ("enabled", "r_min", "r_desire", "r_max", "avoidance_gain
 #: Formations up to this size use the brute-force pair loop; larger ones the grid.
 BRUTE_FORCE_AGENTS = 48
 
-#: Columns of a lane's ``escape`` row: exit track start (forward, left) m, direction, start time s.
-ESCAPE_FIELDS = ("start_forward", "start_left", "direction_forward", "direction_left", "start_time", "turn_side")
+#: Columns of a lane's ``escape`` row: exit track start (forward, left) m, direction, start time s, the side
+#: (+1 left, -1 right) homing turns to while its target is behind, and the radius of the lane's loiter circle m.
+ESCAPE_FIELDS = ("start_forward", "start_left", "direction_forward", "direction_left", "start_time", "turn_side",
+                 "loiter_radius")
 
 #: Order of the guidance and limit parameters in the kernel's ``gp`` array.
 GUIDANCE_PARAMETERS = ("png_gain", "lookahead", "relative_los", "feedforward", "speed_gain",
@@ -363,19 +365,42 @@ def _exit_offset(row, ep, t):
 
 
 @numba.njit(cache=True, nogil=True)
-def _home(loiter, side, x, y, c, s, speed, wx, wy, ep, gp):
-    """PPN command toward the ground station, or toward a point one lookahead ahead on the loiter circle.
+def _entry_offset(rx, ry, radius):
+    """From a UAV to where it joins its loiter circle: the tangent point of the circle, flown counter-clockwise.
+
+    (rx, ry): the station relative to the UAV (m), at range D > ``radius``
+    (m). The tangent point lies a tangent length l = sqrt(D^2 - radius^2)
+    away, at the angle asin(radius / D) to the right of the station
+    (cos = l / D): a UAV flying straight to it joins the circle along it,
+    without crossing the circles inside its own.
+    """
+    range_sq = rx * rx + ry * ry
+    tangent = math.sqrt(range_sq - radius * radius)
+    scale = tangent / range_sq
+    return scale * (tangent * rx + radius * ry), scale * (tangent * ry - radius * rx)
+
+
+@numba.njit(cache=True, nogil=True)
+def _home(loiter, side, radius, x, y, c, s, speed, wx, wy, ep, gp):
+    """PPN command toward the lane's loiter circle (``radius`` m round the station), or along it.
+
+    Homing, the UAV flies to the tangent point of its circle
+    (:func:`_entry_offset`); loitering, it chases a point one lookahead ahead
+    on it, counter-clockwise. Each departed UAV of a run has a circle of its
+    own (docs/flight.md, section 8).
 
     The virtual target sits on the line of sight at most one lookahead away,
     so the command is as firm far from the station as near it (PPN toward a
     target R away commands N V^2 sin(sigma) / R, which fades with R). While
-    the station is behind the UAV's beam, it turns at the limit to ``side``
+    the tangent point is behind the UAV's beam, it turns at the limit to ``side``
     (+1 left, -1 right: away from the formation) instead of the shorter way.
     """
     rx, ry = ep[2] - x, ep[3] - y
     if loiter:
-        angle = math.atan2(-ry, -rx) + gp[1] / ep[4]  # counter-clockwise round the station
-        rx, ry = ep[2] + ep[4] * math.cos(angle) - x, ep[3] + ep[4] * math.sin(angle) - y
+        angle = math.atan2(-ry, -rx) + gp[1] / radius  # counter-clockwise round the station
+        rx, ry = ep[2] + radius * math.cos(angle) - x, ep[3] + radius * math.sin(angle) - y
+    else:
+        rx, ry = _entry_offset(rx, ry, radius)
     vx, vy = speed * c + wx, speed * s + wy
     if not loiter and rx * vx + ry * vy < 0.0:
         return side * gp[9]
@@ -386,13 +411,21 @@ def _home(loiter, side, x, y, c, s, speed, wx, wy, ep, gp):
 
 
 @numba.njit(cache=True, nogil=True)
-def _advance_mode(lane, t, x, y, mode, escape, ep):
-    """Switch exit -> homing at the end of the exit track, homing -> loiter on reaching the circle; the new mode."""
+def _advance_mode(lane, t, x, y, mode, escape, ep, lookahead):
+    """Switch exit -> homing at the end of the exit track, homing -> loiter near its circle; the new mode.
+
+    Homing ends where the tangent point of the lane's circle is one
+    ``lookahead`` (m) away or less, where the loiter target (one lookahead
+    ahead on the circle) takes over from it.
+    """
     if mode[lane] == _EXIT and t >= escape[lane, 4] + ep[1] / ep[0]:
         mode[lane] = _HOMING
-    if mode[lane] == _HOMING and (x[lane] - ep[2]) ** 2 + (y[lane] - ep[3]) ** 2 <= ep[4] * ep[4]:
+    radius = escape[lane, 6]
+    if (mode[lane] == _HOMING and
+            (x[lane] - ep[2]) ** 2 + (y[lane] - ep[3]) ** 2 <= radius * radius + lookahead * lookahead):
         mode[lane] = _LOITER
     return mode[lane]
+
 
 @numba.njit(cache=True, nogil=True)
 def _limited(u, compensation, speed, accel_limit, rate_limit):
@@ -426,10 +459,10 @@ def _off_formation(lane, lane_data, mode, escape, ep, gp):
     d[_GX, lane], d[_GY, lane], d[_GA, lane], d[_GC, lane] = math.nan, math.nan, math.nan, math.nan
     m = mode[lane]
     if m >= _HOMING:
-        u = _home(m == _LOITER, escape[lane, 5], d[_LX, lane], d[_LY, lane], d[_LC, lane], d[_LS, lane],
-                  d[_LV, lane], d[_WX, lane], d[_WY, lane], ep, gp)
+        u = _home(m == _LOITER, escape[lane, 5], escape[lane, 6], d[_LX, lane], d[_LY, lane], d[_LC, lane],
+                  d[_LS, lane], d[_LV, lane], d[_WX, lane], d[_WY, lane], ep, gp)
         d[_U, lane] = _limited(u, d[_COMP, lane], d[_LV, lane], gp[9], gp[10])
-        d[_VCMD_ROW, lane] = _clip(ep[5], gp[6], gp[7])
+        d[_VCMD_ROW, lane] = _clip(ep[4], gp[6], gp[7])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -550,7 +583,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     slots : (R * N, 2) slot of every lane (forward, left), m.
     pending : (R * N, 3) reassigned slot (forward, left) m and the time (s) it comes into force (inf: none).
     mode : (R * N,) int flight mode (``MODES``), updated in place.
-    escape : (R * N, 6) exit track of every departed lane, columns ``ESCAPE_FIELDS``.
+    escape : (R * N, 7) exit track and loiter circle of every departed lane, columns ``ESCAPE_FIELDS``.
     ep, cp : escape and collision parameters (``ESCAPE_PARAMETERS``, ``COLLISION_PARAMETERS``).
     avoid, nearest, reward : (R * N, 2), (R * N,), (R * N,) work arrays of the neighbour pass.
     contacts, n_contacts : (C, 3) pairs (run, i, j) in contact at the last step and their count (1,).
@@ -621,7 +654,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
                 d[_WY, lane] = wind[k, r, i if per_uav_wind else 0, 1] if has_wind else 0.0
                 m = mode[lane]
                 if m != _FORMATION and m != _LOITER:  # the test first: the rare write to mode costs 2x otherwise
-                    m = _advance_mode(lane, t, d[_LX], d[_LY], mode, escape, ep)
+                    m = _advance_mode(lane, t, d[_LX], d[_LY], mode, escape, ep, gp[1])
                     leader_in = mode[leader] == _FORMATION
                 if t >= pending[lane, 2]:
                     slots[lane, 0], slots[lane, 1], pending[lane, 2] = pending[lane, 0], pending[lane, 1], math.inf

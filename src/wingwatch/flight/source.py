@@ -92,8 +92,7 @@ class FormationFlight(ControlSource):
                                     f"formation has {n_agents - 1} followers")
             self._initial_offsets = np.asarray(config.initial_offsets, dtype=float).reshape(-1, 2)
         escape = config.escape
-        self._ep = np.array([escape.speed, escape.distance, *config.ground_station, escape.loiter_radius,
-                             config.airspeed])
+        self._ep = np.array([escape.speed, escape.distance, *config.ground_station, config.airspeed])
         self.path = config.path()
         self._path_arrays = self.path.kernel_arrays()
         self._gp = np.array([
@@ -134,7 +133,7 @@ class FormationFlight(ControlSource):
         self._pending = np.zeros((lanes, 3))
         self._pending[:, 2] = np.inf
         self._mode = np.zeros(lanes, dtype=np.int64)
-        self._escape = np.zeros((lanes, 6))
+        self._escape = np.zeros((lanes, 7))
         self._avoid, self._nearest, self._reward = np.zeros((lanes, 2)), np.zeros(lanes), np.zeros(lanes)
         capacity = self.contact_capacity
         self._contacts, self._n_contacts = np.zeros((capacity, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
@@ -169,7 +168,8 @@ class FormationFlight(ControlSource):
         """UAV ``agent`` of batch position ``run`` leaves the formation at time ``t`` (s).
 
         From the next step on it flies the escape manoeuvre (exit track, then
-        the ground station, then a loiter circle round it), and the leader
+        the ground station, then a loiter circle round it, its own:
+        :meth:`_loiter_radius`), and the leader
         reassigns the slots of the run's remaining followers by
         ``slot_reassignment`` (docs/flight.md, section 8). Other runs are not
         affected. Leaving twice is a no-op. When the leader leaves, its
@@ -184,10 +184,23 @@ class FormationFlight(ControlSource):
         lane = run * self.n_agents + agent
         if self._mode[lane] != 0:
             return
+        radius = self._loiter_radius(run)
         self._mode[lane] = 1
-        self._escape[lane] = self._exit_track(run, agent, t)
+        self._escape[lane] = [*self._exit_track(run, agent, t), radius]
         if agent != 0:
             self._reassign(run, t + self.config.escape.distance / self.config.escape.speed)
+
+    def _loiter_radius(self, run: int) -> float:
+        """Radius (m) of the loiter circle of the next UAV to leave run ``run``: one circle per UAV, in departure order.
+
+        The first to leave circles at ``escape.loiter_radius``, each later one
+        ``escape.loiter_spacing`` further out, so that UAVs sent to the same
+        station do not share a circle (docs/flight.md, section 8).
+        """
+        escape = self.config.escape
+        base = run * self.n_agents
+        departed = np.count_nonzero(self._mode[base:base + self.n_agents] != _FORMATION)
+        return escape.loiter_radius + departed * escape.loiter_spacing
 
     def _frame(self, run: int, agent: int, t: float) -> tuple[float, float, float, float]:
         """Origin (m) and heading (cos, sin) of the frame the UAV's slot is defined in, as the UAV knows it."""
