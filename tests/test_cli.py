@@ -157,6 +157,19 @@ def test_a_name_neither_a_file_nor_a_built_in_one_is_said_to_be_neither_with_the
            f"{', '.join(shipped)})" in " ".join(result.output.split())
 
 
+def test_run_names_paper_beside_the_built_in_scenarios_and_check_which_does_not_take_it_does_not(tmp_path):
+    """``run`` takes a file, a built-in scenario or ``paper``; ``check`` only the first two, and says of ``paper``
+    what it says of any other name."""
+    ran = runner.invoke(app, ["run", "nosuch", "--out", str(tmp_path / "out")])
+    assert ran.exit_code == 2 and not (tmp_path / "out").exists()
+    assert " ".join(ran.output.split()).endswith("paper_wind), nor 'paper' (both of the paper's cases, which "
+                                                 "'wingwatch run paper' runs)")
+    for name in ("nosuch", "paper"):
+        checked = " ".join(runner.invoke(app, ["check", name]).output.split())
+        assert checked.startswith(f"error: scenario file {name} does not exist, nor is it a built-in scenario name")
+        assert checked.endswith("paper_wind)") and "'paper'" not in checked
+
+
 @pytest.mark.parametrize("command", ["check", "run"])
 def test_both_campaign_commands_say_they_take_a_built_in_name(command):
     result = runner.invoke(app, ["campaign", command, "--help"], env={"COLUMNS": "200"})

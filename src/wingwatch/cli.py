@@ -26,8 +26,9 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingwatch.errors import (BatchCouplingError, RecordMemoryError, ResultsWriteError, ScenarioError,
-                              SimulationError, SimulationInterrupted, WingwatchError, failure_reason, seconds)
+from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordMemoryError, ResultsWriteError,
+                              ScenarioError, SimulationError, SimulationInterrupted, WingwatchError, failure_reason,
+                              seconds)
 from wingwatch.tomlfiles import naming_file
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -403,8 +404,6 @@ def run(
              f"in comparison.md (0: skip; default {PAPER_SEEDS})", min=0, show_default=False)] = None,
 ) -> None:
     """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
-    from wingwatch.scenario import load_scenario
-
     with _user_errors() as show_once:
         if scenario == "paper":
             _run_paper(out, seed, quiet, figures, PAPER_SEEDS if seeds is None else seeds, show_once)
@@ -413,11 +412,23 @@ def run(
             raise WingwatchError(f"--seeds is for 'wingwatch run paper' only, not {scenario!r}: for several "
                                  "seeds of a scenario set [simulation] runs = N (one batch, run r drawing from "
                                  "the streams (seed, r)), or run it as a campaign (wingwatch campaign run)")
-        loaded = load_scenario(scenario)
+        loaded = _scenario_to_run(scenario)
         if seed is not None:
             with naming_file(loaded.source_file):
                 loaded = loaded.with_overrides(seed=seed)
         _run_one(loaded, out, quiet, figures)
+
+
+def _scenario_to_run(scenario: str):
+    """``load_scenario(scenario)``; when no such file or built-in scenario exists, the error also names ``paper``,
+    which ``run`` (and only ``run``) takes as well."""
+    from wingwatch.scenario import load_scenario
+
+    try:
+        return load_scenario(scenario)
+    except InputFileMissingError as exc:
+        raise InputFileMissingError(f"{exc}, nor 'paper' (both of the paper's cases, which 'wingwatch run paper' "
+                                    "runs)") from None
 
 
 def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds: int,

@@ -37,6 +37,10 @@ class ScenarioError(WingwatchError):
     """A scenario or campaign file is malformed or inconsistent."""
 
 
+class InputFileMissingError(ScenarioError):
+    """A scenario or campaign file that does not exist, whose name is no built-in one either."""
+
+
 class SimulationError(WingwatchError):
     """A simulation produced non-finite values or was asked something impossible.
 

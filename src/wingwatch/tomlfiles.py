@@ -7,7 +7,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable, Iterable
 
-from wingwatch.errors import ScenarioError, WingwatchError
+from wingwatch.errors import InputFileMissingError, ScenarioError, WingwatchError
 
 __all__ = ["read_toml", "packaged_names", "packaged_file", "file_label", "naming_file"]
 
@@ -34,7 +34,8 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
               builtin_path: Callable[[str], Path] | None = None) -> tuple[dict, str, Path]:
     """Read a TOML file, or a built-in one by name; return (data, text, resolved path).
 
-    ``kind`` ("scenario", "campaign") names the file in error messages.
+    ``kind`` ("scenario", "campaign") names the file in error messages;
+    one that does not exist is an :class:`~wingwatch.errors.InputFileMissingError`.
     """
     path = Path(path)
     if builtin_path is not None and _builtin_name(path, builtin_names):
@@ -42,7 +43,7 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ScenarioError(_missing(path, kind, builtin_names)) from None
+        raise InputFileMissingError(_missing(path, kind, builtin_names)) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"cannot read {kind} file {path}: {exc}") from None
     try:
