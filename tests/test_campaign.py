@@ -425,20 +425,24 @@ def test_the_report_sums_the_batches_wall_and_cpu_times(campaign_dir, cluster, t
 
 
 # --- failures ---------------------------------------------------------------
-def test_a_point_whose_design_is_infeasible_is_recorded_and_not_refused(campaign_dir, cluster, tmp_path):
-    """An infeasible LMI at a sweep point is what the study found there, not a mistake in the campaign file."""
-    text = f"""
+#: Gains designed by the LMI at two decay rates (RUNS runs a point; short.toml beside the campaign file).
+DESIGNED = """
 name = "designs"
-scenario = "{campaign_dir / 'short.toml'}"
-runs = 2
+scenario = "short.toml"
+runs = RUNS
 [[sweep]]
 path = "estimator.gains"
 values = ["design"]
 [[sweep]]
 path = "estimator.design.decay_rate"
 name = "decay"
-values = [1.0, 60.0]
+values = [1.0, 2.0]
 """
+
+
+def test_a_point_whose_design_is_infeasible_is_recorded_and_not_refused(campaign_dir, cluster, tmp_path):
+    """An infeasible LMI at a sweep point is what the study found there, not a mistake in the campaign file."""
+    text = DESIGNED.replace("RUNS", "2").replace("[1.0, 2.0]", "[1.0, 60.0]")
     path = write_campaign(campaign_dir, text, "designs.toml")
     checked = runner.invoke(app, ["campaign", "check", str(path)])
     assert checked.exit_code == 0, checked.output
@@ -1794,12 +1798,13 @@ def test_the_points_checks_name_the_point_of_each_warning_when_there_are_several
 # --- writing fails, reading fails, resuming with other settings ---------------------------------------------------
 def test_a_full_disk_stops_the_run_with_one_line_naming_the_file_and_the_resume(campaign_dir, cluster, tmp_path,
                                                                                  monkeypatch):
-    """netCDF-C raises RuntimeError('NetCDF: HDF error') on a full disk: it was a traceback naming no file."""
+    """netCDF-C raises RuntimeError('NetCDF: HDF error') on a full disk: it was a traceback naming no file. The disk
+    fills at the second batch file (after the points' set-up files, written first)."""
     real, calls = xr.Dataset.to_netcdf, []
 
     def full_disk(self, path, *args, **kwargs):
         calls.append(path)
-        if len(calls) < 2:
+        if len([call for call in calls if "batches" in str(call)]) < 2:
             return real(self, path, *args, **kwargs)
         Path(path).write_bytes(b"\x89HDF\r\n")  # what reached the disk before it filled
         raise RuntimeError("NetCDF: HDF error")
@@ -2233,7 +2238,7 @@ def test_batch_files_and_loaded_campaigns_hold_no_set_up_of_the_runs(reference, 
 
 def test_kept_trajectories_keep_the_units_of_their_channels(reference, campaign_dir, tmp_path):
     """The paper's d is in m/s (docs/math.md), its fault f has no unit the paper gives: a batch file holds the units
-    as coordinates and attributes, the loaded campaign the coordinates (load_campaign_results drops attributes)."""
+    as coordinates and attributes, and so does the loaded campaign."""
     from wingwatch.campaign.execute import _task
     from wingwatch.results import write_results
 
@@ -2246,3 +2251,79 @@ def test_kept_trajectories_keep_the_units_of_their_channels(reference, campaign_
         assert batch["traj_time"].attrs["units"] == "s"
     assert reference["traj_d"]["disturbance_units"].values.tolist() == ["m/s"]
     assert reference["traj_f_hat"]["fault_units"].values.tolist() == [""]
+    assert reference["traj_d"].attrs["units"] == reference["traj_wind_speed"].attrs["units"] == "m/s"
+    assert "units" not in reference["traj_f_hat"].attrs
+
+
+def test_a_loaded_campaign_keeps_the_attributes_of_the_batch_files_variables(reference_dir, reference):
+    """Every variable of the loaded campaign has the attributes it has in each batch file (units, long_name, the
+    status flags); the dataset's own are the campaign's, not those of one batch (its point, fingerprint)."""
+    files = CampaignStore(reference_dir).batch_files()
+    manifest = CampaignStore(reference_dir).manifest()
+    versions = set()
+    for _, _, path in files:
+        with xr.open_dataset(path, engine="netcdf4") as batch:
+            versions.add(batch.attrs["wingwatch_version"])
+            for name in set(batch.variables) & set(reference.variables):
+                assert reference[name].attrs.keys() == batch[name].attrs.keys(), name
+                for key, value in batch[name].attrs.items():
+                    np.testing.assert_equal(reference[name].attrs[key], value)
+    assert reference["status"].attrs["long_name"] == "run status"
+    assert reference["traj_f_hat"].attrs["long_name"].startswith("estimated fault")
+    assert reference.attrs == {"campaign": manifest["name"], "description": manifest["description"],
+                               "wingwatch_version": manifest["wingwatch_version"],
+                               "batch_wingwatch_versions": ", ".join(sorted(versions))}
+
+
+
+def _designed_sim(campaign_dir, decay_rate: float):
+    """short.toml with gains designed at ``decay_rate``, built apart from any campaign."""
+    base = load_scenario(campaign_dir / "short.toml")
+    estimator = {**base.estimator.model_dump(), "gains": "design", "design": {"decay_rate": decay_rate}}
+    return base.with_overrides(estimator=estimator).build()
+
+
+def _file_state(path: Path) -> tuple[int, int, bytes]:
+    return path.stat().st_ino, path.stat().st_mtime_ns, path.read_bytes()
+
+
+def test_a_campaign_stores_each_point_s_designed_gains_once(campaign_dir, cluster, tmp_path):
+    """The gains the LMI designs at each sweep point are stored to the bit, once per point: a resume keeps the
+    files it finds and writes only those missing."""
+    from wingwatch.campaign.store import load_point_setup
+    from wingwatch.provenance import gains_from_results, model_from_results, topology_from_results
+
+    first = write_campaign(campaign_dir, DESIGNED.replace("RUNS", "1"), "designed.toml")
+    run_campaign(load_campaign(first), tmp_path, scheduler=cluster.scheduler_address)
+    setups = [load_point_setup(tmp_path, point) for point in (0, 1)]
+    for setup, decay_rate in zip(setups, (1.0, 2.0)):
+        sim = _designed_sim(campaign_dir, decay_rate)
+        gains, expected = gains_from_results(setup), sim.estimator.gains
+        for name in ("K1", "K2", "K3", "K4", "rho1", "rho2", "mu"):
+            assert np.array_equal(getattr(gains, name), getattr(expected, name)), name
+        model = model_from_results(setup)
+        assert all(np.array_equal(getattr(model, name), getattr(sim.estimator.model, name)) for name in "ABCEF")
+        assert (topology_from_results(setup).adjacency_sparse != sim.topology.adjacency_sparse).nnz == 0
+        assert setup.attrs["point_label"] == f"decay={decay_rate:g}"
+    assert not np.allclose(setups[0]["K1"], setups[1]["K1"])
+    kept = _file_state(tmp_path / "points" / "p0000_setup.nc")
+    (tmp_path / "points" / "p0001_setup.nc").unlink()
+    more = write_campaign(campaign_dir, DESIGNED.replace("RUNS", "2"), "designed_more.toml")
+    report = run_campaign(load_campaign(more), tmp_path, scheduler=cluster.scheduler_address, resume=True)
+    assert report.runs_skipped == 2 and report.runs_done == 2
+    assert sorted(path.name for path in (tmp_path / "points").iterdir()) == ["p0000_setup.nc", "p0001_setup.nc"]
+    assert _file_state(tmp_path / "points" / "p0000_setup.nc") == kept
+    xr.testing.assert_identical(load_point_setup(tmp_path, 1), setups[1])
+
+
+def test_reading_the_set_up_of_a_point_the_campaign_has_not_is_refused_saying_why(campaign_dir, tmp_path):
+    from wingwatch.campaign.store import load_point_setup
+
+    _stored_campaign(campaign_dir, tmp_path)  # small.toml's four points, written without set-ups
+    with pytest.raises(ScenarioError, match=r"one of the campaign's 4 sweep points \(0 to 3\), got 4"):
+        load_point_setup(tmp_path, 4)
+    with pytest.raises(ScenarioError, match="p0001_setup.nc does not exist: sweep point 1's simulation could not be "
+                                            "built"):
+        load_point_setup(tmp_path, 1)
+    with pytest.raises(ScenarioError, match="holds no campaign results"):
+        load_point_setup(tmp_path / "elsewhere", 0)

@@ -44,7 +44,8 @@ from wingwatch.estimator import EstimatorGains
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.topology import Topology
 
-__all__ = ["SETUP_VARIABLES", "setup_variables", "model_from_results", "gains_from_results", "topology_from_results"]
+__all__ = ["SETUP_VARIABLES", "setup_variables", "setup_dataset", "channel_coordinates", "model_from_results",
+           "gains_from_results", "topology_from_results"]
 
 #: Dims of the model's matrices in the results (:func:`setup_variables`).
 MATRIX_DIMS = {"A": ("state", "state_from"), "B": ("state", "input"), "C": ("output", "state"),
@@ -80,6 +81,27 @@ def setup_variables(model: LinearModel, gains: EstimatorGains, topology: Topolog
     variables.update({name: xr.Variable(GAIN_DIMS.get(name, ()), getattr(gains, name), {"long_name": text})
                       for name, text in GAIN_LONG_NAMES.items()})
     return {**variables, **_graph_variables(topology)}
+
+
+def channel_coordinates(model: LinearModel, agents) -> dict[str, tuple]:
+    """The coordinates naming ``agents`` (labels) and ``model``'s channels, with each channel's unit.
+
+    ``agent``, ``state``, ``input``, ``fault``, ``disturbance``, ``output``
+    and ``<vector>_units`` on each vector's dimension ('' where unknown):
+    those :func:`model_from_results` and :func:`topology_from_results` read.
+    """
+    coords: dict[str, tuple] = {"agent": ("agent", list(agents))}
+    coords.update({vector: (vector, list(getattr(model, f"{vector}_names"))) for vector in CHANNEL_VECTORS})
+    coords.update({f"{vector}_units": (vector, list(getattr(model, f"{vector}_units")),
+                                       {"long_name": f"unit of each {vector} ('': unknown)"})
+                   for vector in CHANNEL_VECTORS})
+    return coords
+
+
+def setup_dataset(model: LinearModel, gains: EstimatorGains, topology: Topology) -> xr.Dataset:
+    """The set-up of a simulation alone: :func:`setup_variables` on the coordinates that name its agents and
+    channels (:func:`channel_coordinates`), from which the ``*_from_results`` readers rebuild it."""
+    return xr.Dataset(setup_variables(model, gains, topology), coords=channel_coordinates(model, topology.labels))
 
 
 def _graph_variables(topology: Topology) -> dict[str, xr.Variable]:

@@ -46,7 +46,7 @@ from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEsti
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import LinearModel
-from wingwatch.provenance import setup_variables
+from wingwatch.provenance import channel_coordinates, setup_variables
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
@@ -1327,14 +1327,7 @@ class _Recorder:
         coords = {
             "time": ("time", sim.record_times(), {"units": "s"}),
             "run": ("run", b.run_indices),
-            "agent": ("agent", list(sim.topology.labels)),
-            "state": ("state", list(model.state_names)),
-            "output": ("output", list(model.output_names)),
-            "fault": ("fault", list(model.fault_names)),
-            "input": ("input", list(model.input_names)),
-            "disturbance": ("disturbance", list(model.disturbance_names)),
-            **{f"{channel}_units": (channel, list(given), {"long_name": f"unit of each {channel} ('': unknown)"})
-               for channel, given in units.items()},
+            **channel_coordinates(model, sim.topology.labels),
         }
         attrs = {"wingwatch_version": wingwatch.__version__, "seed": int(sim.seed), "dt": sim.dt,
                  "record_dt": sim.record_dt, "duration": sim.duration,

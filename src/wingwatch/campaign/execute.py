@@ -229,14 +229,14 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, 0, 0, 0, 0, 0, 0.0, 0.0,
                               warnings=distinct_warnings(earlier), earlier_batches=len(earlier),
                               runs_failed_before=store.failed_before)
-    check_points(plan, pending)
+    setups = check_points(plan, pending)  # the points' set-ups, built here: stored by begin
     warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels: the
     if batch_function is run_batch and pending:  # metrics' (check_points has just simulated the points here)
         warm_here = functools.partial(_warm_up, None)
     with connect(workers, scheduler, client, start_method, before_fork=warm_here) as (dask_client, n_workers,
                                                                                        method):
         check_workers(dask_client)
-        store.begin(plan, previous)
+        store.begin(plan, previous, setups)
         size = (campaign.config.batch_size or plan.default_batch_size(n_workers, plan.n_runs - skipped)
                 if batch_size is None else batch_size)
         batches = plan.batches(size, done)

@@ -50,12 +50,14 @@ from dataclasses import dataclass
 from typing import Any, Iterable
 
 import numpy as np
+import xarray as xr
 
 from wingwatch.campaign.config import (PATH_STEP, Campaign, CampaignFile, SweepParameter, path_problem,
                                        recorded_variables)
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.metrics import late_windows
+from wingwatch.provenance import setup_dataset
 from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, UnusedSettingWarning,
                                 parse_scenario)
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
@@ -284,8 +286,13 @@ def simulate_first_step(scenario: Scenario) -> Simulation:
     Returns the simulation built.
     """
     sim = scenario.build()
-    dataclasses.replace(sim, duration=sim.record_dt).run(2)
+    _simulate_first_step_of(sim)
     return sim
+
+
+def _simulate_first_step_of(sim: Simulation) -> None:
+    """Simulate two runs of ``sim`` for one record step (raises what they raise)."""
+    dataclasses.replace(sim, duration=sim.record_dt).run(2)
 
 
 def point_message(plan: CampaignPlan, point: int, message: str) -> str:
@@ -312,7 +319,7 @@ class FailingPointWarning(WingwatchWarning):
     random draw that cannot be simulated); the campaign goes on with the other points."""
 
 
-def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> None:
+def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> dict[int, xr.Dataset]:
     """Refuse a sweep point (of ``points``, default all) that is not a valid simulation; warn of one whose runs will fail.
 
     Each point's simulation is built and simulated for one record step
@@ -337,6 +344,14 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     About 0.02-0.1 s a point, 0.5 s for gains designed by the LMI (and 1-2 s
     to load the compiled kernels, at the first).
 
+    Returns
+    -------
+    dict of int to xarray.Dataset
+        By point index, the set-up of each point whose simulation could be
+        built (:func:`~wingwatch.provenance.setup_dataset`: its model, gains
+        designed here and starting graph), for the campaign's store to keep;
+        a point whose design is infeasible has none.
+
     Raises
     ------
     ScenarioError
@@ -347,10 +362,13 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     grid = [parameter.name for parameter in sweep if not parameter.is_random]
     failing, refused = [], {}  # (point, error) whose runs will fail; grid values -> [(point, refusal)]
     checked: dict[tuple, int] = {}
+    setups: dict[int, xr.Dataset] = {}
     for point in plan.points if points is None else points:
         key = tuple(json.dumps(point.values[name], sort_keys=True) for name in grid)
         checked[key] = checked.get(key, 0) + 1
-        failure, refusal = _first_step_outcome(plan, point)
+        sim, failure, refusal = _first_step_outcome(plan, point)
+        if sim is not None:
+            setups[point.index] = setup_dataset(sim.estimator.model, sim.estimator.gains, sim.topology)
         if refusal is not None and not random_draws:
             raise ScenarioError(refusal) from None
         if refusal is not None:
@@ -367,10 +385,13 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     for point, failure in failing:
         warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with {failure}",
                       FailingPointWarning, stacklevel=caller_stacklevel())
+    return setups
 
 
-def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | None, str | None]:
-    """Simulate a point's first record step: (why its runs will fail, or None; why the file is wrong, or None).
+def _first_step_outcome(plan: CampaignPlan, point: SweepPoint
+                        ) -> tuple[Simulation | None, str | None, str | None]:
+    """Simulate a point's first record step: (its simulation, None if it cannot be built; why its runs will fail,
+    or None; why the file is wrong, or None).
 
     The point's warnings are shown again, naming it, and a fault metrics'
     window after the last record is warned of (:func:`_warn_of_late_windows`).
@@ -382,7 +403,8 @@ def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | No
     with warnings.catch_warnings(record=True) as caught:  # shown again below, naming the point
         warnings.simplefilter("always")
         try:
-            sim = simulate_first_step(point.scenario)
+            sim = point.scenario.build()
+            _simulate_first_step_of(sim)
         except Exception as exc:  # noqa: BLE001 - whatever the simulator raises, named with the point
             failure = exc
     for category, message in dict.fromkeys((w.category, str(w.message)) for w in caught):
@@ -390,11 +412,11 @@ def _first_step_outcome(plan: CampaignPlan, point: SweepPoint) -> tuple[str | No
     if failure is not None:
         text = f"{type(failure).__name__}: {failure}"
         if isinstance(failure, (DesignError, SimulationError)):
-            return text, None
+            return sim, text, None
         reason = str(failure) if isinstance(failure, WingwatchError) else text
-        return text, f"sweep point {point.label} cannot be simulated: {reason}"
+        return sim, text, f"sweep point {point.label} cannot be simulated: {reason}"
     _warn_of_late_windows(plan, point, sim)
-    return None, None
+    return sim, None, None
 
 
 def _warn_of_late_windows(plan: CampaignPlan, point: SweepPoint, sim: Simulation) -> None:

@@ -9,6 +9,8 @@ Layout of a campaign directory::
                                 one finished batch: point 1, runs 50..99, per-run metrics,
                                 status and errors, optional trajectories, the warnings
                                 raised while it was computed (:func:`campaign_warnings`)
+    DIR/points/p0001_setup.nc   the set-up of point 1: its model, estimator gains (as designed,
+                                for ``gains = "design"``) and starting graph (:func:`load_point_setup`)
     DIR/summary/                written by ``wingwatch campaign summarize``
 
 A batch file is written to ``*.partial`` and renamed into place
@@ -36,7 +38,7 @@ import tomllib
 import warnings
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -47,8 +49,8 @@ from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, fingerprin
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
-__all__ = ["CampaignStore", "load_campaign_results", "campaign_warnings", "StoredWarning", "STATUS_OK",
-           "STATUS_FAILED", "STATUS_MISSING"]
+__all__ = ["CampaignStore", "load_campaign_results", "load_point_setup", "campaign_warnings", "StoredWarning",
+           "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
 
 STATUS_OK, STATUS_FAILED, STATUS_MISSING = 0, 1, 2
 _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
@@ -183,6 +185,7 @@ class CampaignStore:
     def __init__(self, directory: str | Path) -> None:
         self.directory = Path(directory)
         self.batch_dir = self.directory / "batches"
+        self.setup_dir = self.directory / "points"
         self.manifest_path = self.directory / "manifest.json"
         self.unreadable: list[Path] = []  # batch files check() could not read on resume; begin() renames them
         self.failed_before = 0  # failed runs in the batch files check() read on resume
@@ -201,11 +204,11 @@ class CampaignStore:
             raise ScenarioError(f"{self.manifest_path} is not a valid campaign manifest: {problem}")
         return manifest
 
-    def prepare(self, plan: CampaignPlan, resume: bool) -> None:
+    def prepare(self, plan: CampaignPlan, resume: bool, setups: Mapping[int, xr.Dataset] | None = None) -> None:
         """:meth:`check` the directory for ``plan``, then :meth:`begin` the session (of the plan with the stored
-        fingerprints: :func:`with_stored_fingerprints`)."""
+        fingerprints: :func:`with_stored_fingerprints`), keeping ``setups``."""
         previous = self.check(plan, resume)
-        self.begin(with_stored_fingerprints(plan, previous), previous)
+        self.begin(with_stored_fingerprints(plan, previous), previous, setups)
 
     def check(self, plan: CampaignPlan, resume: bool) -> dict | None:
         """Whether ``plan`` may start (or, with ``resume``, finish) here; the stored manifest when resuming.
@@ -262,14 +265,31 @@ class CampaignStore:
         self.batch_files()
         return previous
 
-    def begin(self, plan: CampaignPlan, previous: dict | None) -> None:
-        """Record a session of ``plan`` and clear unfinished files; ``previous``: the manifest :meth:`check` gave."""
+    def begin(self, plan: CampaignPlan, previous: dict | None, setups: Mapping[int, xr.Dataset] | None = None
+              ) -> None:
+        """Record a session of ``plan``, clear unfinished files and keep the points' set-ups.
+
+        Parameters
+        ----------
+        plan : CampaignPlan
+            The campaign's plan (with the stored fingerprints on resume).
+        previous : dict or None
+            The manifest :meth:`check` gave (None: a new campaign).
+        setups : mapping of int to xarray.Dataset, optional
+            By point index, the set-up of the point
+            (:func:`~wingwatch.campaign.plan.check_points` returns them):
+            written to ``points/pNNNN_setup.nc`` for each point that has no
+            such file yet, so that resuming neither rewrites nor repeats one.
+        """
         self.batch_dir.mkdir(parents=True, exist_ok=True)
-        for stale in self.batch_dir.glob("*.partial"):
+        for stale in [*self.batch_dir.glob("*.partial"), *self.setup_dir.glob("*.partial")]:
             stale.unlink()
         for path in self.unreadable:  # kept for a look, out of the way of the batch that replaces it
             path.replace(path.with_name(path.name + UNREADABLE_SUFFIX))
         self._write_manifest(plan, previous)
+        for index, setup in (setups or {}).items():
+            if not self.setup_path(index).exists():
+                self._write_setup(plan.points[index], setup)
 
     def _check_same_points(self, plan: CampaignPlan, manifest: dict) -> None:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only).
@@ -373,6 +393,18 @@ class CampaignStore:
                 "values": {k: json_value(v) for k, v in point.values.items()}, "has_wind": point.has_wind,
                 "seed": point.scenario.seed, "scenario": point.scenario.model_dump(mode="json")}
 
+    # set-ups --------------------------------------------------------------
+    def setup_path(self, point: int) -> Path:
+        """Where the set-up (model, gains, graph) of sweep point ``point`` goes."""
+        return self.setup_dir / f"p{point:04d}_setup.nc"
+
+    def _write_setup(self, point: SweepPoint, setup: xr.Dataset) -> Path:
+        """Write ``point``'s set-up atomically, its attributes naming the point and the version that built it."""
+        attrs = {"point": point.index, "point_label": point.label, "fingerprint": point.fingerprint,
+                 "wingwatch_version": code_version()}
+        return self._write(setup.assign_attrs(attrs), self.setup_path(point.index), "set-up file",
+                           "the set-ups and batches written before are kept")
+
     # batches --------------------------------------------------------------
     def batch_path(self, batch: Batch) -> Path:
         """Where a batch's results go."""
@@ -388,13 +420,17 @@ class CampaignStore:
             ``NetCDF: HDF error`` on a full disk, the system an OSError);
             nothing of it is left, and the batches written before are kept.
         """
-        path = self.batch_path(batch)
+        return self._write(result, self.batch_path(batch), "batch file",
+                           f"the batches finished before are kept in {self.batch_dir}")
+
+    @staticmethod
+    def _write(ds: xr.Dataset, path: Path, what: str, kept: str) -> Path:
+        """Write ``ds`` to ``path`` atomically; ResultsWriteError naming ``what`` it is and what is ``kept``."""
         try:
-            return write_results(result, path)
+            return write_results(ds, path)
         except (OSError, RuntimeError) as exc:
-            raise ResultsWriteError(f"cannot write batch file {path} ({failure_reason(exc, with_file=False)}): the "
-                                    f"disk is full or HDF5 failed; the batches finished before are kept in "
-                                    f"{self.batch_dir}", path) from None
+            raise ResultsWriteError(f"cannot write {what} {path} ({failure_reason(exc, with_file=False)}): the "
+                                    f"disk is full or HDF5 failed; {kept}", path) from None
 
     def batch_files(self) -> list[tuple[int, range, Path]]:
         """(point, runs, path) of every finished batch, from the file names.
@@ -510,7 +546,11 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ``wingwatch_version`` (the version that began the campaign) and
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
-        The warnings the batches recorded are left out (:func:`campaign_warnings`).
+        Each variable keeps the attributes it has in the batch files
+        (``units``, ``long_name``); those of a batch (its point, fingerprint,
+        version) are left out. The warnings the batches recorded are left
+        out too (:func:`campaign_warnings`), and so are the points' set-ups
+        (:func:`load_point_setup`).
     """
     store = CampaignStore(directory)
     manifest = store.manifest()
@@ -538,13 +578,62 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
             ds = ds.drop_vars([c for c in ds.coords if not set(ds[c].dims) <= used])
         per_point.setdefault(point, []).append(ds)
     blocks = [_point_block(per_point.get(k, []), runs) for k in range(len(points))]
-    combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal",
-                         compat="override", fill_value={"status": STATUS_MISSING, "error_type": "",
-                                                      "error_message": ""})
+    combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal", compat="override",
+                         combine_attrs="drop_conflicts",
+                         fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
                       "wingwatch_version": manifest["wingwatch_version"],
                       "batch_wingwatch_versions": ", ".join(sorted(versions))}
     return combined.assign_coords(_point_coords(manifest))
+
+
+def load_point_setup(directory: str | Path, point: int) -> xr.Dataset:
+    """The set-up that sweep point ``point`` of a campaign was run with: its model, gains and starting graph.
+
+    The variables of :func:`wingwatch.provenance.setup_variables` (``A`` ..
+    ``F``, ``K1`` .. ``K4``, ``rho1``, ``rho2``, ``mu``, the graph's edge
+    list and pinning gains) on the coordinates naming the point's agents and
+    channels, with the channels' units; ``model_from_results``,
+    ``gains_from_results`` and ``topology_from_results`` of
+    :mod:`wingwatch.provenance` rebuild the objects from it. Gains designed
+    by the LMI (``gains = "design"``) are those the campaign's first session
+    designed in the process that ran it, to the bit. Attributes:
+    ``point``, ``point_label``, ``fingerprint`` and ``wingwatch_version``
+    (the version that built it).
+
+    Parameters
+    ----------
+    directory : path
+        A campaign's output directory.
+    point : int
+        Index of the sweep point (the ``point`` coordinate of
+        :func:`load_campaign_results`).
+
+    Raises
+    ------
+    ScenarioError
+        The directory holds no campaign, ``point`` is not one of its
+        points, or the point has no set-up file (its design is infeasible,
+        or the directory was written before campaigns stored set-ups).
+    SimulationError
+        The set-up file cannot be read.
+    """
+    store = CampaignStore(directory)
+    count = len(store.manifest()["points"])
+    if isinstance(point, bool) or not isinstance(point, (int, np.integer)) or not 0 <= point < count:
+        raise ScenarioError(f"point must be the index of one of the campaign's {count} sweep points (0 to "
+                            f"{count - 1}), got {point!r}")
+    path = store.setup_path(int(point))
+    if not path.exists():
+        raise ScenarioError(f"{path} does not exist: sweep point {point}'s simulation could not be built (an "
+                            "infeasible design: its runs' error says why), or the campaign was written before "
+                            "wingwatch stored the points' set-ups")
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            return ds.load()
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SimulationError(f"set-up file {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
+                              "disk or a bad copy?)") from None
 
 
 def _read_batch(path: Path, read: Callable[[xr.Dataset], Any]) -> Any:
@@ -580,7 +669,7 @@ def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:
                            "error_message": ("run", np.array([""] * runs.size, dtype=object))},
                           coords={"run": runs})
     ds = xr.concat(batches, dim="run", join="outer", data_vars="minimal", coords="minimal", compat="override",
-                   combine_attrs="drop")
+                   combine_attrs="drop_conflicts")  # keeps each variable's units and long_name
     ds = ds.sortby("run").sel(run=np.intersect1d(ds["run"].values, runs))
     return ds.reindex(run=runs, fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
 
