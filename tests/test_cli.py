@@ -586,3 +586,41 @@ def test_the_table_says_when_a_uav_s_window_ends_at_its_departure(tmp_path):
     assert result.exit_code == 0, result.output
     assert "the windows of F2 end at their departure (-: it left before its window began)" in " ".join(
         result.output.split())
+
+
+def test_run_writes_and_prints_the_detection_metrics_of_its_health_monitor(tmp_path):
+    """paper_no_wind for 30 s: F1's fault (10 s) detected at 10.3 s, L's and F3's (20 s) missed; metrics.json
+    holds what the results' events give, and the printed table says it."""
+    text = builtin_scenario_path("paper_no_wind").read_text().replace("duration = 400.0", "duration = 30.0")
+    (tmp_path / "short.toml").write_text(text)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(tmp_path / "short.toml"), "--out", str(out), "--no-figures"],
+                           terminal_width=200)
+    assert result.exit_code == 0, result.output
+    written = _standard_json((out / "metrics.json").read_text())["detection"]
+    ds = load_results(out / "results.nc")
+    events = list(zip(ds.event_time.values, ds.event_agent.values.astype(str), ds.event_kind.values.astype(str)))
+    detections = {agent: [float(t) for t, a, k in events if a == agent and k == "detection"]
+                  for agent in ds.agent.values.tolist()}
+    onsets = {agent: float(ds.fault_onset.sel(agent=agent).min()) for agent in ds.agent.values.tolist()}
+    assert detections == {"L": [], "F1": [10.3], "F2": [], "F3": []} and onsets["F1"] == 10.0
+    for agent, times in detections.items():
+        assert written["agents"][agent]["detected"] == bool(times)
+        assert _number(written["agents"][agent]["detection_delay"]) == pytest.approx(
+            times[0] - onsets[agent] if times else math.nan, nan_ok=True)
+        assert written["agents"][agent]["false_alarms"] == 0
+    assert written["formation"] == {"faulty_agents": 3, "missed_detections": 2, "false_alarms": 0}
+    assert "2 of 3 faulty UAVs missed, 0 false alarms" in result.output
+    assert re.search(r"F1 │ +0\.3 │ +yes │ +0 │ +- │", result.output)
+    assert re.search(r"F3 │ +missed │", result.output) and re.search(r"F2 │ +- │", result.output)
+
+
+def test_run_without_a_health_monitor_writes_no_detection_metrics(tmp_path):
+    text = builtin_scenario_path("paper_no_wind").read_text().replace("duration = 400.0", "duration = 12.0")
+    (tmp_path / "short.toml").write_text(text.replace("[health]\nenabled = true", "[health]\nenabled = false"))
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(tmp_path / "short.toml"), "--out", str(out), "--no-figures"],
+                           terminal_width=200)
+    assert result.exit_code == 0, result.output
+    assert "detection" not in _standard_json((out / "metrics.json").read_text())
+    assert "fault detection" not in result.output

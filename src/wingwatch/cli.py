@@ -198,6 +198,7 @@ def _write_partial(partial, out_dir: Path, quiet: bool) -> str:
 
 def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     """Build, simulate and write one scenario's results, metrics and figures."""
+    from wingwatch.detection import detection_metrics
     from wingwatch.metrics import fault_estimation_metrics, fault_estimation_spread
     from wingwatch.results import write_results
 
@@ -238,6 +239,8 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
     if "run" in ds.dims:
         metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
+    if "health" in single:  # a health monitor ran
+        metrics["detection"] = detection_metrics(single)  # run 0, as the fault estimation
     metrics.update(_extra_metrics(single))
     events = _event_rows(single)  # printed: the run of the metrics and figures; metrics.json: every run's
     metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row))
@@ -347,6 +350,26 @@ def _fault_table(name: str, metrics: dict, agents: list[str] | None = None) -> T
     return table
 
 
+def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) -> Table:
+    """The detection metrics of run 0 (:func:`wingwatch.detection.detection_metrics`), a row per UAV.
+
+    ``agents``: the UAVs listed (default all; :func:`_table_agents`).
+    """
+    per_agent, formation = metrics["detection"]["agents"], metrics["detection"]["formation"]
+    shown = list(per_agent) if agents is None else agents
+    table = Table(title=f"{name}: fault detection (run 0)\n{formation['missed_detections']} of "
+                        f"{formation['faulty_agents']} faulty UAVs missed, {formation['false_alarms']} false alarms")
+    for column in ("agent", "delay [s]", "isolated", "false alarms", "first false alarm [s]"):
+        table.add_column(escape(column), justify="right", overflow="fold")
+    for agent in shown:
+        values = per_agent[agent]
+        delay = (_value_cell(values["detection_delay"], ".3g") if values["detected"]
+                 else "missed" if values["faulty"] else "-")
+        table.add_row(escape(agent), delay, "yes" if values["isolated"] else "-", str(values["false_alarms"]),
+                      _value_cell(values["first_false_alarm"], ".4g"))
+    return table
+
+
 def _table_agents(ds) -> list[str]:
     """The UAVs the printed table lists: those the figures draw (:func:`wingwatch.plots.shown_agents`: all of
     up to 12, else the leader and those with a fault, a departure or an event first, then by index); a
@@ -375,6 +398,8 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
     name = escape(name)
     if "fault_estimation" in metrics:
         Console().print(_fault_table(name, metrics, agents))
+    if "detection" in metrics:
+        Console().print(_detection_table(name, metrics, agents))
     if events:
         others = "; every run's in metrics.json and results.nc" if metrics.get("runs", 1) > 1 else ""
         listing = Table(title=f"{name}: events (run {events[0][1]}{others})")
