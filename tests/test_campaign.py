@@ -1958,7 +1958,8 @@ def _fingerprint_as_written(point, config) -> str:
     import hashlib
 
     content = {"scenario": point.scenario.model_dump(mode="json"), "source_dir": point.scenario.source_dir,
-               "metrics": config.metrics.model_dump(mode="json"),
+               "metrics": {name: value for name, value in config.metrics.model_dump(mode="json").items()
+                           if name != "detection"},  # a setting earlier code did not have
                "trajectories": config.trajectories.model_dump(mode="json")}
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -2246,3 +2247,52 @@ def test_kept_trajectories_keep_the_units_of_their_channels(reference, campaign_
         assert batch["traj_time"].attrs["units"] == "s"
     assert reference["traj_d"]["disturbance_units"].values.tolist() == ["m/s"]
     assert reference["traj_f_hat"]["fault_units"].values.tolist() == [""]
+
+
+def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates(tmp_path):
+    """paper_no_wind for 30 s with a low disturbance bound (false alarms that differ per run): each run's
+    stored values against the events of the same runs simulated directly, and the summary's means as rates."""
+    import dataclasses
+
+    from wingwatch.campaign.execute import _task
+
+    text = builtin_scenario_path("paper_no_wind").read_text().replace("duration = 400.0", "duration = 30.0")
+    low_bound = text.replace('threshold = "rms"', 'threshold = "rms"\ndisturbance_bound = 0.12')
+    (tmp_path / "short.toml").write_text(low_bound)
+    (tmp_path / "c.toml").write_text('scenario = "short.toml"\nruns = 4\n[metrics]\nfault = []\n'
+                                     'disturbance_ratio = false\ndetection = ["detection_delay", "missed_detection", '
+                                     '"false_alarms", "first_false_alarm"]\n')
+    plan = plan_campaign(load_campaign(tmp_path / "c.toml"))
+    task = _task(plan, plan.batches(4)[0])
+    batch = run_batch(task)
+    assert batch["false_alarms"].dims == ("run", "agent") and set(batch.data_vars) >= {"missed_detection"}
+    ds = plan.points[0].scenario.build().run(np.arange(4))
+    onsets = {agent: float(ds.fault_onset.sel(agent=agent).min()) for agent in ds.agent.values.tolist()}
+    for run in range(4):
+        for agent, onset in onsets.items():
+            times = sorted(float(t) for t, r, a, k in zip(ds.event_time.values, ds.event_run.values,
+                                                          ds.event_agent.values, ds.event_kind.values)
+                           if r == run and a == agent and k == "detection")
+            true, false = [t for t in times if t >= onset], [t for t in times if t < onset]
+            stored = batch.sel(run=run, agent=agent)
+            assert stored["false_alarms"].item() == len(false)
+            assert stored["first_false_alarm"].item() == pytest.approx(false[0] if false else np.nan, nan_ok=True)
+            assert stored["detection_delay"].item() == pytest.approx(true[0] - onset if true else np.nan, nan_ok=True)
+            missed = float(not true) if onset < 30.0 else np.nan
+            assert stored["missed_detection"].item() == pytest.approx(missed, nan_ok=True)
+    assert 0 < batch["false_alarms"].sum() and len(set(batch["false_alarms"].sum("agent").values.tolist())) > 1
+    alone = run_batch(dataclasses.replace(task, runs=np.array([2])))  # a run alone: no run axis from the simulator
+    xr.testing.assert_equal(alone["false_alarms"], batch["false_alarms"].sel(run=[2]))
+    summary = summarize(batch.expand_dims(point=[0]))
+    for name in ("false_alarms", "missed_detection", "detection_delay"):
+        values = batch[name].values  # (run, agent)
+        for k, agent in enumerate(batch.agent.values.tolist()):
+            found = values[:, k][np.isfinite(values[:, k])]
+            assert summary[name].sel(point=0, agent=agent, statistic="mean").item() == pytest.approx(
+                found.mean() if found.size else np.nan, nan_ok=True)
+            assert summary[name].sel(point=0, agent=agent, statistic="n").item() == found.size
+
+
+def test_an_unknown_detection_metric_is_refused_with_the_known_ones():
+    with pytest.raises(ScenarioError, match="unknown metric.*detected.*known: detection_delay, missed_detection"):
+        parse_campaign({"scenario": "paper_no_wind", "runs": 2, "metrics": {"detection": ["detected"]}})

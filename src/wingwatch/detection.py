@@ -31,14 +31,17 @@ import xarray as xr
 from wingwatch.errors import SimulationError
 from wingwatch.results import agent_fault_onsets
 
-__all__ = ["detection_metrics", "detection_metrics_over_runs", "detection_metrics_of_events",
-           "DETECTION_METRICS", "FORMATION_DETECTION_METRICS"]
+__all__ = ["detection_metrics", "detection_metrics_over_runs", "detection_metrics_of_events", "detection_rates",
+           "DETECTION_METRICS", "FORMATION_DETECTION_METRICS", "RATE_METRICS"]
 
 #: Per-run, per-UAV detection metrics, in the order reports list them.
 DETECTION_METRICS = ("faulty", "detected", "detection_delay", "isolated", "false_alarms", "first_false_alarm")
 
 #: Per-run counts over the formation's UAVs.
 FORMATION_DETECTION_METRICS = ("faulty_agents", "missed_detections", "false_alarms")
+
+#: The metrics of :func:`detection_rates`, those a campaign keeps per run (``[metrics] detection``).
+RATE_METRICS = ("detection_delay", "missed_detection", "false_alarms", "first_false_alarm")
 
 _EVENT_VARIABLES = ("event_time", "event_run", "event_agent", "event_kind")
 
@@ -201,3 +204,19 @@ def _events_of_kind(kind: str, times, event_runs, event_agents, kinds, row: dict
         if t < ends[r, i]:
             found.append((t, r, i))
     return found
+
+
+def detection_rates(metrics: xr.Dataset) -> dict[str, np.ndarray]:
+    """Of :func:`detection_metrics_over_runs`, the :data:`RATE_METRICS` as floats (R, N) whose mean over runs is a
+    rate, NaN where a run has no value.
+
+    ``detection_delay`` and ``first_false_alarm`` (s) as they are (NaN: no detection, no false alarm): their
+    mean is over the runs with one; ``missed_detection`` 1 for a missed detection, 0 for a detected fault, NaN
+    for a UAV without a fault to detect: its mean is the fraction of missed detections; ``false_alarms`` the
+    count: its mean is the false-alarm rate per run.
+    """
+    faulty, detected = metrics["faulty"].values, metrics["detected"].values
+    return {"detection_delay": metrics["detection_delay"].values.astype(float),
+            "missed_detection": np.where(faulty, (~detected).astype(float), math.nan),
+            "false_alarms": metrics["false_alarms"].values.astype(float),
+            "first_false_alarm": metrics["first_false_alarm"].values.astype(float)}

@@ -9,6 +9,8 @@ returned Dataset has a ``run`` dimension and holds:
 - ``status`` (run): 0 for a run that succeeded, 1 for a failed one; ``error_type`` and
   ``error_message`` (run): empty strings for runs that succeeded;
 - one variable per kept fault metric, dims (run, agent, fault), NaN for failed runs;
+- one variable per kept detection metric (:data:`wingwatch.detection.RATE_METRICS`), dims (run, agent),
+  NaN for failed runs;
 - ``disturbance_peak_ratio``, ``disturbance_pointwise_max_ratio``,
   ``disturbance_envelope_ratio_max`` (run): :func:`wingwatch.metrics.disturbance_ratio`
   of the run's d against the d of the same run without wind (same damage
@@ -48,6 +50,7 @@ import xarray as xr
 
 import wingwatch
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
+from wingwatch.detection import detection_metrics_over_runs, detection_rates
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import (disturbance_ratios_of_runs, fault_metrics_of_runs, fault_reference, finite_runs,
                                non_finite_message, window_ends)
@@ -201,6 +204,8 @@ def _chunk_metrics(chunk: xr.Dataset, calm: xr.DataArray | None, task: BatchTask
         arrays = {name: values[good] for name, values in arrays.items()}
     try:
         per_run = _runs_metrics(t, arrays, onsets, ends, chunk["agent"].values.tolist(), task)
+        if task.metrics.detection:
+            per_run |= {name: values[good] for name, values in _detection_metrics(chunk, task).items()}
     except Exception as exc:
         errors.update(dict.fromkeys(runs[good].tolist(), exc))
         return {}
@@ -223,14 +228,27 @@ def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, ends, agents: list, 
             per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
                                             tolerance_fraction=config.tolerance_fraction, hold=config.hold,
                                             agents=agents, ends=ends)
-    kept = [agents.index(agent) for agent in config.agents] if config.agents else slice(None)
-    out = {name: per_run[name][:, kept] for name in config.fault}
+    out = {name: per_run[name][:, _kept_agents(agents, config)] for name in config.fault}
     if config.disturbance_ratio:
         n_runs = arrays["f"].shape[0]
         ratios = (disturbance_ratios_of_runs(t, arrays["d_without_wind"], arrays["d"]) if "d_without_wind" in arrays
                   else dict.fromkeys(RATIO_VARIABLES, np.full(n_runs, np.nan)))
         out.update({variable: ratios[key] for key, variable in RATIO_VARIABLES.items()})
     return out
+
+
+def _detection_metrics(chunk: xr.Dataset, task: BatchTask) -> dict[str, np.ndarray]:
+    """The kept detection metrics of every run of ``chunk``: name -> (R, kept agents)."""
+    # one run's results, given a run axis by _simulate, hold their events over (run, event): a single run's
+    events = chunk.isel(run=0) if "run" in chunk["event_time"].dims else chunk
+    rates = detection_rates(detection_metrics_over_runs(events))
+    kept = _kept_agents(chunk["agent"].values.tolist(), task.metrics)
+    return {name: rates[name][:, kept] for name in task.metrics.detection}
+
+
+def _kept_agents(agents: list, config: MetricsSection) -> list[int] | slice:
+    """The positions in ``agents`` of the agents whose metrics are kept (``metrics.agents``; default all)."""
+    return [agents.index(agent) for agent in config.agents] if config.agents else slice(None)
 
 
 def _trajectories(ds: xr.Dataset, config: TrajectorySection, agents: list[str]) -> dict[str, xr.DataArray]:
@@ -294,7 +312,7 @@ def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
             for k, r in enumerate(runs):
                 if r in per_run:
                     data[k] = per_run[r][name]
-            dims = ("run",) if np.ndim(value) == 0 else ("run", "agent", "fault")
+            dims = ("run", "agent", "fault")[:1 + np.ndim(value)]  # (run,), detection (run, agent), fault
             ds[name] = (dims, data)
         ds = ds.assign_coords(agent=agents, fault=list(sample["fault"].values))
         if task.trajectories.keep:

@@ -27,6 +27,7 @@ from typing import Annotated, Any
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from wingwatch.detection import RATE_METRICS
 from wingwatch.errors import ScenarioError
 from wingwatch.sections import Section
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
@@ -155,16 +156,28 @@ class MetricsSection(_Section):
     hold: _Float = Field(5.0, ge=0,
                          description="s the error must stay in the band before the record ends for a convergence time")
     disturbance_ratio: _Bool = Field(True, description="|d| with wind over |d| of the same run without wind")
+    detection: list[str] = Field(default_factory=list, description="detection metrics per run and UAV (of the "
+                                                                   "health monitor: [health] enabled = true)")
 
     @field_validator("fault")
     @classmethod
     def _known(cls, names: list[str]) -> list[str]:
-        unknown = [name for name in names if name not in FAULT_METRICS]
-        if unknown:
-            raise ValueError(f"unknown metric(s) {', '.join(unknown)}; known: {', '.join(FAULT_METRICS)}")
-        if len(set(names)) != len(names):
-            raise ValueError("metric names repeat")
-        return names
+        return _known_metrics(names, FAULT_METRICS)
+
+    @field_validator("detection")
+    @classmethod
+    def _known_detection(cls, names: list[str]) -> list[str]:
+        return _known_metrics(names, RATE_METRICS)
+
+
+def _known_metrics(names: list[str], known: tuple[str, ...]) -> list[str]:
+    """``names``, checked: each in ``known``, none repeated (ValueError otherwise)."""
+    unknown = [name for name in names if name not in known]
+    if unknown:
+        raise ValueError(f"unknown metric(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    if len(set(names)) != len(names):
+        raise ValueError("metric names repeat")
+    return names
 
 
 class TrajectorySection(_Section):

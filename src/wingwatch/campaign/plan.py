@@ -502,9 +502,9 @@ def result_settings(config: CampaignFile, scenario: Scenario) -> dict[str, dict]
     stored agents, and counts); ``hold`` and ``tolerance_fraction`` are left
     out without ``convergence_time``, the only metric that reads them, and
     ``settle`` without any fault metric; ``every`` and ``variables`` are left
-    out when no trajectory is kept.
+    out when no trajectory is kept; ``metrics.detection`` is a sorted set, left out when empty.
     """
-    metrics = config.metrics.model_dump(mode="json")
+    metrics = _metrics_settings(config)
     metrics["fault"] = sorted(metrics["fault"])
     if metrics["agents"] is not None and metrics["agents"] == list(scenario.build_topology().labels):
         metrics["agents"] = None
@@ -512,6 +512,8 @@ def result_settings(config: CampaignFile, scenario: Scenario) -> dict[str, dict]
         del metrics["hold"], metrics["tolerance_fraction"]
     if not metrics["fault"]:
         del metrics["settle"]
+    if "detection" in metrics:
+        metrics["detection"] = sorted(metrics["detection"])
     trajectories = config.trajectories.model_dump(mode="json")
     trajectories["variables"] = sorted(set(trajectories["variables"]))
     return {"metrics": metrics, "trajectories": trajectories if trajectories["keep"] else {"keep": False}}
@@ -519,8 +521,16 @@ def result_settings(config: CampaignFile, scenario: Scenario) -> dict[str, dict]
 
 def written_settings(config: CampaignFile) -> dict[str, dict]:
     """The ``[metrics]`` and ``[trajectories]`` settings of ``config`` as written, with the defaults filled in."""
-    return {"metrics": config.metrics.model_dump(mode="json"),
-            "trajectories": config.trajectories.model_dump(mode="json")}
+    return {"metrics": _metrics_settings(config), "trajectories": config.trajectories.model_dump(mode="json")}
+
+
+def _metrics_settings(config: CampaignFile) -> dict:
+    """``config``'s ``[metrics]`` with the defaults filled in, ``detection`` left out when empty: as the
+    settings, and fingerprints, of campaigns from before detection metrics were."""
+    metrics = config.metrics.model_dump(mode="json")
+    if not metrics["detection"]:
+        del metrics["detection"]
+    return metrics
 
 
 def fingerprint(scenario: Scenario, settings: dict[str, dict]) -> str:
