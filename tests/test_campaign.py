@@ -2377,3 +2377,16 @@ def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates
 def test_an_unknown_detection_metric_is_refused_with_the_known_ones():
     with pytest.raises(ScenarioError, match="unknown metric.*detected.*known: detection_delay, missed_detection"):
         parse_campaign({"scenario": "paper_no_wind", "runs": 2, "metrics": {"detection": ["detected"]}})
+
+
+def test_detection_metrics_of_a_point_without_a_health_monitor_are_refused_before_anything_runs(tmp_path):
+    """Every run was recorded as failed ("the results hold no health timeline")."""
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    assert "[health]" in text
+    (tmp_path / "unwatched.toml").write_text(re.sub(r"\[health\][^\[]*", "", text))
+    path = write_campaign(tmp_path, 'scenario = "unwatched.toml"\nruns = 2\n[metrics]\ndetection = ["false_alarms"]\n')
+    with pytest.raises(ScenarioError, match=r"sweep point base: metrics.detection keeps false_alarms, read from the "
+                                            r"health monitor's events, but the point's scenario runs none"):
+        plan_campaign(load_campaign(path))
+    path.write_text('scenario = "paper_no_wind"\nruns = 2\n[metrics]\ndetection = ["false_alarms"]\n')
+    assert plan_campaign(load_campaign(path)).points  # with its monitor

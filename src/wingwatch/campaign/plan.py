@@ -432,6 +432,16 @@ def _warn_of_late_windows(plan: CampaignPlan, point: SweepPoint, sim: Simulation
         warnings.warn(point_message(plan, point.index, late), ShortRunWarning, stacklevel=caller_stacklevel())
 
 
+def _check_detection(campaign: Campaign, point: SweepPoint) -> None:
+    """``[metrics] detection`` is read from the health monitor's events: a point without one is refused, rather
+    than every one of its runs recorded as failed."""
+    kept, health = campaign.config.metrics.detection, point.scenario.health
+    if kept and (health is None or not health.enabled):
+        raise ScenarioError(f"sweep point {point.label}: metrics.detection keeps {', '.join(kept)}, read from the "
+                            "health monitor's events, but the point's scenario runs none: set [health] enabled = "
+                            "true in the scenario, or leave metrics.detection out")
+
+
 def _check_trajectories(campaign: Campaign, point: SweepPoint) -> None:
     """Kept trajectories are sampled every ``trajectories.every`` s: a whole number of the point's record steps."""
     every, record_dt = campaign.config.trajectories.every, point.scenario.simulation.record_dt
@@ -592,6 +602,7 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
                                fingerprint(scenario, result_settings(config, scenario)))
             _check_agents(campaign, point)
             _check_trajectories(campaign, point)
+            _check_detection(campaign, point)
             points.append(point)
     _warn_of_sweeps_without_effect(campaign, points)
     _warn_of_sampling_without_random_axis(campaign, len(points))
