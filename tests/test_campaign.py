@@ -1126,12 +1126,13 @@ def test_a_tls_scheduler_without_credentials_is_refused_naming_the_settings(camp
 
 def test_a_sweep_of_a_watching_health_monitor_s_settings_is_warned_of():
     """A health monitor that does not accommodate changes nothing a campaign keeps: sweeping its settings gave
-    identical points without a word. With accommodation on (multi_fault), or sweeping accommodate, no warning."""
+    identical points without a word. With accommodation on (multi_fault), sweeping accommodate, or detection metrics
+    kept, no warning."""
     from wingwatch.campaign.plan import IneffectiveSweepWarning
 
-    def planned(scenario, path, values):
+    def planned(scenario, path, values, metrics=None):
         return plan_campaign(parse_campaign({"name": "h", "scenario": scenario, "runs": 1,
-                                             "sweep": [{"path": path, "values": values}]}))
+                                             "sweep": [{"path": path, "values": values}], **(metrics or {})}))
 
     with pytest.warns(IneffectiveSweepWarning, match=r"sweep health_confirm \(health\.confirm\): the campaign keeps no "
                                                      r"detection metrics"):
@@ -1141,6 +1142,7 @@ def test_a_sweep_of_a_watching_health_monitor_s_settings_is_warned_of():
         planned("multi_fault", "health.confirm", [2, 3])
         planned("paper_wind", "health.accommodate", [False, True])
         planned("paper_wind", "health.confirm", [3])  # one value: an override, not a sweep
+        planned("paper_wind", "health.confirm", [2, 3], {"metrics": {"detection": ["detection_delay"]}})  # kept
 
 
 def test_an_entry_of_a_preset_s_matrix_cannot_be_swept_and_the_error_says_why():

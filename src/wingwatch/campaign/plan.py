@@ -663,13 +663,14 @@ class IneffectiveSweepWarning(WingwatchWarning):
 
 
 def _warn_of_sweeps_without_effect(campaign: Campaign, points: list[SweepPoint]) -> None:
-    """Warn of a sweep of ``[health]`` settings where no point's monitor accommodates.
+    """Warn of a sweep of ``[health]`` settings where no point's monitor accommodates and no detection metric is kept.
 
-    A campaign keeps fault-estimation metrics (and trajectories), no
-    detection metrics, and a monitor that only watches leaves the simulation
-    unchanged, so its threshold, window or confirmation count cannot move a
-    kept number. (``health.accommodate`` itself, or a swept fault, does.)
+    A monitor that only watches leaves the simulation unchanged, so without
+    ``metrics.detection`` its threshold, window or confirmation count cannot
+    move a kept number. (``health.accommodate`` itself, or a swept fault, does.)
     """
+    if campaign.config.metrics.detection:
+        return
     acting = any(point.scenario.health is not None and point.scenario.health.enabled and
                  point.scenario.health.accommodate for point in points)
     for parameter in campaign.config.sweep:
@@ -677,6 +678,7 @@ def _warn_of_sweeps_without_effect(campaign: Campaign, points: list[SweepPoint])
         if swept and parameter.path.startswith("health.") and parameter.path != "health.accommodate" and not acting:
             warnings.warn(f"sweep {parameter.name} ({parameter.path}): the campaign keeps no detection metrics, and a "
                           "health monitor that does not accommodate (health.accommodate = false at every point) "
-                          "leaves the simulation unchanged, so every value gives the same results; set "
-                          "health.accommodate = true to study its effect on the estimates",
+                          "leaves the simulation unchanged, so every value gives the same results; keep detection "
+                          "metrics ([metrics] detection = [...]) to study the monitor, or set health.accommodate = "
+                          "true to study its effect on the estimates",
                           IneffectiveSweepWarning, stacklevel=caller_stacklevel())
