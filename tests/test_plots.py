@@ -262,6 +262,14 @@ def _assert_figure_files(paths):
             assert path.suffix == ".pdf" and head.startswith(b"%PDF-")
 
 
+def test_saved_pdf_embeds_truetype_fonts_not_type3(no_wind, tmp_path):
+    """Journals (IEEE PDF eXpress, Elsevier) reject Type 3 fonts; the figure is saved outside its plot's style."""
+    figure = plots.plot_faults(no_wind, "Faults $f$ and $\\hat f$")
+    pdf = plots.save_and_clear(figure, tmp_path, "faults")[1].read_bytes()
+    assert b"/Type3" not in pdf
+    assert b"/FontFile2" in pdf  # a TrueType font program (matplotlib embeds Type 42 as a CIDFontType2)
+
+
 PER_CASE = ["fig09_states_X", "fig10_states_Y", "fig11_states_omega", "fig12_states_psi"]
 NO_WIND_FIGURES = ["fig14_faults", "fig14_faults_zoom", "fig17_control_inputs"]
 WIND_FIGURES = ["fig15_faults", "fig15_faults_zoom", "fig18_control_inputs"]

@@ -2026,15 +2026,19 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float = PNG_DP
     The layout is solved once, by the PNG's draw, and the PDF keeps it:
     solving a constrained layout again costs as much as half a draw. The
     figure's layout stays fixed afterwards. The PDF has no creation date, so
-    the same figure gives the same file.
+    the same figure gives the same file. Both are written in :func:`style`:
+    matplotlib reads some settings only when saving (``pdf.fonttype``, so
+    that the PDF embeds TrueType fonts, which journals require, instead of
+    Type 3), after the plotting function's style has ended.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
     creator = f"wingwatch {wingwatch.__version__}"
-    fig.savefig(paths[0], dpi=dpi, metadata={"Software": creator})
-    fig.set_layout_engine("none")
-    fig.savefig(paths[1], metadata={"Creator": creator, "CreationDate": None})
+    with style():
+        fig.savefig(paths[0], dpi=dpi, metadata={"Software": creator})
+        fig.set_layout_engine("none")
+        fig.savefig(paths[1], metadata={"Creator": creator, "CreationDate": None})
     return paths
 
 
