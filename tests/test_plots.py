@@ -767,11 +767,50 @@ def test_a_dense_injected_fault_is_drawn_thin_over_its_translucent_estimate(no_w
     assert (fault.get_linewidth(), fault.get_zorder()) == (plots.DENSE_REFERENCE["linewidth"],
                                                            plots.DENSE_REFERENCE["zorder"])
     assert estimate.get_alpha() < 1
-    for ax in axes[1:]:  # F1's step, F3's exponential and F2's zero, and the zoom's sinusoid: the thick line
-        assert _lines(ax, "fault $f$").get_linewidth() == plots.ROLE["reference"]["linewidth"]
-        assert _lines(ax, r"estimate $\hat{f}$").get_alpha() is None
-    zoom = plots.plot_faults(no_wind, "f", window=(0.0, 30.0)).get_axes()[0]
-    assert _lines(zoom, "fault $f$").get_linewidth() == plots.ROLE["reference"]["linewidth"]
+    zoom = plots.plot_faults(no_wind, "f", window=(0.0, 30.0)).get_axes()  # all smooth: the thick line
+    assert {_lines(ax, "fault $f$").get_linewidth() for ax in zoom} == {plots.ROLE["reference"]["linewidth"]}
+    assert {_lines(ax, r"estimate $\hat{f}$").get_alpha() for ax in zoom} == {None}
+
+
+def _line_style(line):
+    return line.get_linewidth(), line.get_alpha(), line.get_color(), line.get_linestyle()
+
+
+def _assert_panels_drawn_as_legend(fig, labels):
+    """Each labelled quantity is drawn in every panel as its (one) legend handle shows it."""
+    handles = {text.get_text(): handle for legend in fig.legends
+               for text, handle in zip(legend.get_texts(), legend.legend_handles)}
+    for label in labels:
+        drawn = {_line_style(_lines(ax, label)) for ax in fig.get_axes() if ax.get_lines()}
+        assert drawn == {_line_style(handles[label])}, label
+
+
+def test_one_dense_panel_draws_every_panel_of_a_fault_figure_dense(no_wind):
+    """Fig. 14 over 400 s: the leader's dense 0.5 cos t was drawn thin over a translucent f_hat, the followers'
+    step and exponential thick over a solid one, and the legend showed only the leader's style."""
+    dense = no_wind.copy(deep=True)
+    dense["f"][:, 0, 0] = 0.5 * np.cos(12.0 * dense["time"].values)
+    fig = plots.plot_faults(dense, "f")
+    for ax in fig.get_axes()[:4]:  # F1's step, F2's zero and F3's exponential as the leader's sinusoid
+        assert _lines(ax, "fault $f$").get_linewidth() == plots.DENSE_REFERENCE["linewidth"]
+        assert _lines(ax, r"estimate $\hat{f}$").get_alpha() == plots.DENSE_ESTIMATE["alpha"]
+    _assert_panels_drawn_as_legend(fig, ["fault $f$", r"estimate $\hat{f}$"])
+
+
+def test_one_dense_panel_draws_every_applied_input_and_state_alike(no_wind):
+    """comf_follower2's Fig. 17: the applied u was thick in two panels and thin in two, the legend thick only."""
+    dense = no_wind.copy(deep=True)
+    dense["u"][:, 2, 0] = np.cos(12.0 * dense["time"].values)  # F2's input dense, the others smooth
+    fig = plots.plot_control_inputs(dense)
+    assert {_lines(ax, "applied $u$").get_linewidth() for ax in fig.get_axes()[:4]} == {
+        plots.DENSE_REFERENCE["linewidth"]}
+    _assert_panels_drawn_as_legend(fig, ["applied $u$"])
+    ramps = no_wind.assign(x=no_wind["x"] * 0 + no_wind["time"])
+    ramps["x"][:, 3, 0] = np.cos(12.0 * ramps["time"].values)  # F3's X dense
+    grid = plots.plot_states(ramps)  # one legend entry "true state x" for every row and column
+    assert {_lines(ax, "true state $x$").get_linewidth() for ax in grid.get_axes() if ax.get_lines()} == {
+        plots.DENSE_REFERENCE["linewidth"]}
+    _assert_panels_drawn_as_legend(grid, ["true state $x$", r"estimate $\hat x$"])
 
 
 def test_fault_error_comparison_names_the_case_of_each_event(monitored):

@@ -1000,13 +1000,23 @@ def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, *
         ax.plot(time, da.transpose("time").values, label=label, **kw)
 
 
-def _overlay(reference: xr.DataArray) -> tuple[dict, dict]:
-    """Line overrides (reference, estimate) for drawing an estimate against ``reference``: none unless it is dense."""
+def _overlay(references: Iterable[xr.DataArray]) -> tuple[dict, dict]:
+    """Line overrides (reference, estimate) for drawing estimates against ``references``: none unless one is dense.
+
+    One figure's references (a quantity's line in every panel) share one
+    style, the dense one if any of them is dense, so that the legend's
+    single entry for the quantity shows how each panel draws it.
+    """
+    dense = any(_is_dense(reference) for reference in references)
+    return (dict(DENSE_REFERENCE), dict(DENSE_ESTIMATE)) if dense else ({}, {})
+
+
+def _is_dense(reference: xr.DataArray) -> bool:
+    """Whether ``reference`` (the mean of a batch's runs) reverses its direction more than DENSE_REVERSALS times."""
     values = reference.mean("run") if "run" in reference.dims else reference
     steps = np.sign(np.diff(values.values))
     steps = steps[steps != 0]
-    dense = np.count_nonzero(steps[1:] != steps[:-1]) > DENSE_REVERSALS
-    return (dict(DENSE_REFERENCE), dict(DENSE_ESTIMATE)) if dense else ({}, {})
+    return np.count_nonzero(steps[1:] != steps[:-1]) > DENSE_REVERSALS
 
 
 def _decorate(panels: Sequence[_Panel], ds: xr.Dataset, marks: Sequence[_Mark] | None = None,
@@ -1501,12 +1511,14 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
         raise ScenarioError(f"state {state!r} not in the dataset; it has {states}")
     ds, caption = _select_run(ds, run, window)
     agents = [str(a) for a in ds["agent"].values]
+    shown = states if state is None else [state]
+    overlay = _overlay(ds["x"].sel(agent=agent, state=name) for agent in agents for name in shown)
     with style():
         if state is not None:
             fig = _agent_figure(len(agents))
             axes = _agent_axes(fig, len(agents))
             for ax, agent in zip(axes, agents):
-                _state_panel(ax, ds, agent, state)
+                _state_panel(ax, ds, agent, state, overlay)
                 ax.set_title(agent_title(agent))
             _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
             return finish_figure(fig, axes, title or state_title(state), caption)
@@ -1515,7 +1527,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
         panels = []
         for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
             ax = grid[row, col]
-            _state_panel(ax, ds, agent, name, generic_labels=True)
+            _state_panel(ax, ds, agent, name, overlay, generic_labels=True)
             panels.append(_Panel(ax, agent, labelled=row == 0))
             if row == 0:
                 ax.set_title(agent_title(agent))
@@ -1549,15 +1561,16 @@ def _state_symbol(state: str) -> str:
     return STATE_INFO[state][1] if state in STATE_INFO else rf"\mathrm{{{state}}}"
 
 
-def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, generic_labels: bool = False) -> None:
-    """True state and estimate of one agent; legend labels name the state unless ``generic_labels``."""
+def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, overlay: tuple[dict, dict],
+                 generic_labels: bool = False) -> None:
+    """True state and estimate of one agent, with the figure's ``overlay`` (:func:`_overlay`); legend labels name
+    the state unless ``generic_labels``."""
     unit = STATE_INFO[state][2] if state in STATE_INFO else "model units"
     symbol = _state_symbol(state)
     true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
         f"true ${symbol}$", rf"estimate $\hat{{{symbol}}}$")
-    true = ds["x"].sel(agent=agent, state=state)
-    reference_kw, estimate_kw = _overlay(true)
-    _draw(ax, _time(ds), true, "true", true_label, **reference_kw)
+    reference_kw, estimate_kw = overlay
+    _draw(ax, _time(ds), ds["x"].sel(agent=agent, state=state), "true", true_label, **reference_kw)
     _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label, **estimate_kw)
     ax.set_ylabel(f"${symbol}$ ({unit})")
 
@@ -1657,9 +1670,10 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     -2 exp(-0.2 t) at 20 s, are hard to see at full scale). A dense fault
     (more than :data:`DENSE_REVERSALS` reversals: the leader's 0.5 cos t
     over 400 s) is drawn as a thin line over its translucent estimate, as
-    a dense reference is everywhere; a smooth one (a step, or the sinusoid
-    of a window of seconds) stays the thick black reference line, over its
-    estimate.
+    a dense reference is everywhere, and then so is every panel's fault,
+    so that the legend's entry fits them all; a figure of smooth ones (a
+    step, or the sinusoid of a window of seconds) keeps the thick black
+    reference line, over its estimate.
 
     Parameters
     ----------
@@ -1687,22 +1701,23 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     unit = _units(ds["f"], "model units")
     symbol = _symbol("f", name, ds.sizes.get("fault", 1))
     agents = [str(a) for a in ds["agent"].values]
+    shifted = [agent for agent in agents if equivalent is not None
+               and not np.array_equal(equivalent.sel(agent=agent).values, f.sel(agent=agent).values)]
+    # a dense fault (0.5 cos t over 400 s) in any panel: every f thin, over f_hat
+    reference_kw, estimate_kw = _overlay([*(f.sel(agent=agent) for agent in agents),
+                                          *(equivalent.sel(agent=agent) for agent in shifted)])
     with style():
         fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
-            fault_kw, estimate_kw = _overlay(fault)  # a dense fault (0.5 cos t over 400 s): thin, over f_hat
-            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", **fault_kw)
-            shifted = equivalent is not None and not np.array_equal(equivalent.sel(agent=agent).values, fault.values)
-            if shifted:
-                reference_kw, equivalent_kw = _overlay(equivalent.sel(agent=agent))
-                estimate_kw = estimate_kw or equivalent_kw
+            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", **reference_kw)
+            if agent in shifted:
                 _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
             _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",
                   **estimate_kw)
-            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted, name or None))
+            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, agent in shifted, name or None))
             ax.set_ylabel(f"${symbol}$ ({unit})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, _marks(ds, agents, channel=name or None))
         noted = [agent for agent in agents if missing and _has_input_error(ds, agent)]
@@ -1864,12 +1879,12 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
     u_cmd = _channel(ds, "u_cmd", "input", channel)[0] if "u_cmd" in ds.data_vars else None
     symbol = _symbol("u", name, ds.sizes.get("input", 1))
     agents = [str(a) for a in ds["agent"].values]
+    applied_kw, _ = _overlay(u.sel(agent=agent) for agent in agents)
     with style():
         fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents), share_y=True)
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             applied = u.sel(agent=agent)
-            applied_kw, _ = _overlay(applied)
             _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$", **applied_kw)
             if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
                 _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
