@@ -637,6 +637,17 @@ def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(m
     assert bars_below < box.y0 and box.y1 < bars_above  # in the gap between F1's bar and the one above
 
 
+def test_a_fault_onset_is_drawn_over_its_detection(monitored):
+    """F1's onset at 10 s was hidden under its detection line at 10.3 s (under a pixel apart on a 400 s axis),
+    though the legend listed "fault onset"; the onset now lies over it, the detection shown by its triangle."""
+    for ax in (plots.plot_health_timeline(monitored).get_axes()[0], plots.plot_faults(monitored).get_axes()[1]):
+        (onset,) = [ln for ln in _marks_at(ax, 10.0) if ln.get_label() == "fault onset"]
+        (detection,) = [ln for ln in ax.get_lines() if ln.get_label() == "detection"]
+        assert 10.0 < detection.get_xdata()[0] < 11.0
+        assert onset.get_zorder() > detection.get_zorder()
+        assert detection.get_marker() == "v"
+
+
 def test_legend_lists_the_marks_in_a_fixed_order_whichever_panel_comes_first(monitored):
     marks = ["fault onset", "detection", "event", "left the formation"]
     for order in ([0, 1, 2, 3], [1, 2, 0, 3], [3, 2, 1, 0]):

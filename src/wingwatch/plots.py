@@ -1150,7 +1150,12 @@ def _mark_row(panel: _Panel, mark: _Mark) -> int | None:
 
 #: Points added to the width of a timeline's mark lines by their white edge (:class:`_Halo`).
 MARK_HALO = 1.4
+_MARK_ZORDER = 2.0  # matplotlib's of a line: over the data lines drawn before at that zorder
 _TIMELINE_MARK_ZORDER = 4.5  # above the bars (zorder 1) and the grid
+
+#: Raise of a fault onset's line over the other marks: a detection follows its onset by tenths of a second, under a
+#: pixel on a 400 s axis, and its line hid the onset's; the detection stays recognisable by its triangle.
+ONSET_RAISE = 0.1
 
 
 class _Halo(patheffects.AbstractPathEffect):
@@ -1176,11 +1181,14 @@ def _mark_line(panel: _Panel, mark: _Mark) -> None:
     triangle at the row's top, in the gap above the bar where its label goes (:func:`_label_marks`).
 
     On a timeline the lines lie over the bars, with a white edge: a state changes at an onset or a
-    detection, so that its line runs along the border of two bars."""
+    detection, so that its line runs along the border of two bars. A fault onset lies over the other marks
+    (:data:`ONSET_RAISE`)."""
     style = dict(MARK_STYLE[mark.kind])
     row = _mark_row(panel, mark)
+    zorder = _TIMELINE_MARK_ZORDER if panel.rows else _MARK_ZORDER
+    style["zorder"] = zorder + (ONSET_RAISE if mark.kind == "fault onset" else 0.0)
     if panel.rows:
-        style |= {"zorder": _TIMELINE_MARK_ZORDER, "path_effects": [_Halo(MARK_HALO), patheffects.Normal()]}
+        style["path_effects"] = [_Halo(MARK_HALO), patheffects.Normal()]
     if row is None:
         panel.ax.axvline(mark.time, label=mark.kind, clip_on=False, **style)
     else:  # the top of a row is its smaller y: timelines are drawn with the first row on top
