@@ -230,6 +230,25 @@ def test_slot_error_log_panel_draws_no_round_off(flight):
     assert np.all(np.isnan(np.asarray(bottom.get_lines()[0].get_ydata(), dtype=float)))
 
 
+def test_slot_error_log_axis_fits_errors_far_above_round_off(flight):
+    """multi_fault's and the paper's slot errors, 1e-4 to 1e2 m after an exact zero at the start (the UAVs start
+    in their slots), had a log axis down to NUMERICAL_ZERO, 5-6 empty decades, though no line was left out there.
+    The axis now fits the errors drawn, and starts at the floor only when round-off (above 0) is left out."""
+    far = flight.copy(deep=True)
+    error = np.hypot(flight["slot_error_x"].values, flight["slot_error_y"].values)
+    lifted = np.where(error > 0, np.maximum(error, 1e-3) / np.where(error > 0, error, 1.0), 0.0)
+    for name in ("slot_error_x", "slot_error_y"):  # each error at least 1e-3 m, the exact zeros kept
+        far[name] = far[name] * lifted
+    kept = np.hypot(far["slot_error_x"].values, far["slot_error_y"].values)
+    assert np.any(kept == 0) and np.nanmin(kept[kept > 0]) == pytest.approx(1e-3)
+    bottom = fp.plot_slot_errors(far).get_axes()[1]
+    assert 1e-4 < bottom.get_ylim()[0] <= 1e-3
+    assert not [text for text in bottom.texts if "round-off" in text.get_text()]
+    near = far.copy(deep=True)
+    near["slot_error_x"][5, 1], near["slot_error_y"][5, 1] = 3e-10, 4e-10  # one error of 5e-10 m: round-off
+    assert fp.plot_slot_errors(near).get_axes()[1].get_ylim()[0] == pytest.approx(NUMERICAL_ZERO)
+
+
 def test_separation_figure_against_distances_from_the_positions(flight):
     fig = fp.plot_separation(flight)
     top, bottom = fig.axes[:2]

@@ -486,9 +486,12 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     the floor of :func:`_log_floor` (:data:`wingwatch.plots.NUMERICAL_ZERO`
     = 1e-9 m, or 10 times the round-off of the largest position if more),
     zero ones among them, are left out of the logarithmic panel (not
-    clamped), which then starts at the floor and names the UAVs whose error
-    is round-off throughout ("L: zero to round-off"); so are the NaN errors
-    of a UAV that has left. Fault onsets are dashed, the other events (link
+    clamped), which names the UAVs whose error is round-off throughout ("L:
+    zero to round-off"); so are the NaN errors of a UAV that has left. The
+    panel's axis starts at the floor when round-off is left out (an error
+    above 0 and below the floor, or a UAV named), and else fits the errors
+    drawn: the exact zero of a UAV starting in its slot gave it 5-6 decades
+    of nothing. Fault onsets are dashed, the other events (link
     loss and restoration, departures, detections) dotted.
 
     Parameters
@@ -519,9 +522,9 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
             top.plot(times, error[:, j], label=_label(names[j], onsets[j], "path error" if j == 0 else ""), **line)
             bottom.plot(times, without_round_off(error[:, j], floor), **line)
         bottom.set_yscale("log")
-        if np.any(error[:, shown] < floor):  # some left out: the axis ends at the floor, not at the last drawn value
-            bottom.set_ylim(bottom=floor)
         zero = [names[j] for j in shown if not np.any(error[:, j] >= floor)]
+        if zero or np.any((error[:, shown] > 0) & (error[:, shown] < floor)):  # round-off left out: shown down to it
+            bottom.set_ylim(bottom=floor)
         if zero:
             note_round_off(bottom, zero, floor)
         for ax in (top, bottom):
