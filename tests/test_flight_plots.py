@@ -230,6 +230,27 @@ def test_slot_error_log_panel_draws_no_round_off(flight):
     assert np.all(np.isnan(np.asarray(bottom.get_lines()[0].get_ydata(), dtype=float)))
 
 
+def test_round_off_note_is_not_struck_through_by_the_event_lines(flight):
+    """comf_follower2: "L: zero to round-off" at the bottom left was crossed by the event lines at 10 and 20 s.
+    It now lies in a white box over them."""
+    from matplotlib.colors import to_rgba
+
+    tiny = flight.copy(deep=True)
+    for name in ("slot_error_x", "slot_error_y"):
+        tiny[name][:, 0] = 0.0
+    fig = fp.plot_slot_errors(tiny)
+    bottom = fig.get_axes()[1]
+    (note,) = [text for text in bottom.texts if "round-off" in text.get_text()]
+    fig.canvas.draw()
+    box = note.get_window_extent()
+    crossing = [line for line in bottom.get_lines() if len(line.get_xdata()) == 2
+                and box.x0 < bottom.transData.transform((float(line.get_xdata()[0]), 1.0))[0] < box.x1]
+    assert crossing, "the fixture's event lines at 6 and 8 s should run through the note"
+    patch = note.get_bbox_patch()
+    assert patch is not None and to_rgba(patch.get_facecolor())[:3] == (1.0, 1.0, 1.0) and patch.get_alpha() >= 0.85
+    assert note.get_zorder() > max(line.get_zorder() for line in crossing)
+
+
 def test_slot_error_log_axis_fits_errors_far_above_round_off(flight):
     """multi_fault's and the paper's slot errors, 1e-4 to 1e2 m after an exact zero at the start (the UAVs start
     in their slots), had a log axis down to NUMERICAL_ZERO, 5-6 empty decades, though no line was left out there.

@@ -1083,10 +1083,13 @@ def without_round_off(values: np.ndarray, floor: float = NUMERICAL_ZERO) -> np.n
 
 def note_round_off(ax: Axes, who: Sequence[str] = (), floor: float = NUMERICAL_ZERO) -> None:
     """Say at the bottom left of ``ax`` that its values (those of the lines ``who``, say "L") below ``floor`` are
-    zero to round-off, and so not drawn as a signal (:func:`_floor_spans`, :func:`without_round_off`)."""
+    zero to round-off, and so not drawn as a signal (:func:`_floor_spans`, :func:`without_round_off`).
+
+    The note lies in the white box of the event labels, over the mark lines (of events at 10 and 20 s, say).
+    """
     prefix = f"{', '.join(who)}: " if who else ""
     ax.text(0.01, 0.03, f"{prefix}zero to round-off (all |values| < {floor:.0e})",
-            transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
+            transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6, bbox=_LABEL_BOX)
 
 
 def _data_range(axes: Sequence[Axes]) -> tuple[float, float]:
@@ -1202,6 +1205,8 @@ _LANE = 0.5
 #: Points between a mark (its line, or its detection triangle) and its label.
 _LABEL_GAP = 1.5
 _LABEL_PAD = 0.1  # of the font size: the white box round a label
+#: The white box round a label or a note, which the mark lines and data it lies on do not strike through.
+_LABEL_BOX = {"boxstyle": f"square,pad={_LABEL_PAD}", "facecolor": "white", "edgecolor": "none", "alpha": 0.85}
 _TAG_FONT_SIZE = 9.0  # the number of a numbered mark
 _LABEL_SPACING = 6.0  # points between two labels of a row, so that each reads as its own
 
@@ -1271,8 +1276,7 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
         extent = (start - margin, start + width + margin)
         kw = {"ha": {1: "left", -1: "right", 0: "center"}[side], "fontsize": size, "zorder": 6,
               "color": colour, "annotation_clip": False, "textcoords": "offset points",
-              "bbox": {"boxstyle": f"square,pad={_LABEL_PAD}", "facecolor": "white", "edgecolor": "none",
-                       "alpha": 0.85}}
+              "bbox": _LABEL_BOX}
         offset = side * gap / pixels  # points from the line to the text
         if lane is not None:
             lanes.setdefault(lane, []).append(extent)
