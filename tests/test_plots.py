@@ -637,6 +637,27 @@ def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(m
     assert bars_below < box.y0 and box.y1 < bars_above  # in the gap between F1's bar and the one above
 
 
+def test_control_inputs_axis_fits_the_uavs_in_the_formation(monitored):
+    """comf_follower2's Fig. 17: F2's +/-15 m/s^2 after its departure set the shared y-axis, and F1's and F3's
+    responses below 2 m/s^2 were flat. The axis now fits the inputs before each UAV's departure, and the caption
+    says what is clipped."""
+    departure = float(monitored["departure_time"].sel(agent="F2"))
+    time = monitored["time"].values
+    homing = monitored.copy(deep=True)
+    homing["u"].values[time >= departure, 2, 0] = np.linspace(-40.0, 50.0, np.count_nonzero(time >= departure))
+    fig = plots.plot_control_inputs(homing)
+    u, u_cmd = monitored["u"].values[:, :, 0], monitored["u_cmd"].values[:, :, 0]
+    assert np.any(u_cmd[:, 3] != u[:, 3]) and np.array_equal(u_cmd[:, :3], u[:, :3])  # F3's command drawn too
+    in_formation = np.concatenate([u[:, 0], u[:, 1], u[:, 3], u_cmd[:, 3], u[time < departure, 2]])
+    low, high = in_formation.min(), in_formation.max()
+    bottom, top = fig.get_axes()[0].get_ylim()
+    assert bottom == pytest.approx(low - 0.05 * (high - low))
+    assert high < top < 50.0  # above the data: headroom for the event labels, still clipping F2's 50
+    assert "F2: $u$ after it left, -40 to 50 m/s$^2$, clipped" in " ".join(fig.get_suptitle().split())
+    unchanged = plots.plot_control_inputs(monitored)  # nothing beyond the in-formation inputs: no note
+    assert "clipped" not in unchanged.get_suptitle()
+
+
 def test_a_fault_onset_is_drawn_over_its_detection(monitored):
     """F1's onset at 10 s was hidden under its detection line at 10.3 s (under a pixel apart on a 400 s axis),
     though the legend listed "fault onset"; the onset now lies over it, the detection shown by its triangle."""

@@ -1870,7 +1870,10 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
 
     The commanded input ``u_cmd`` is drawn too (dashed) where it differs from
     the applied one, i.e. where an actuator failure acts. The panels share
-    their y-axis, so that the UAVs' inputs compare at a glance.
+    their y-axis, so that the UAVs' inputs compare at a glance, fitted to
+    the inputs of the UAVs while in the formation: a departed UAV's, flying
+    home, may be larger (comf_follower2's follower 2, +/-15 m/s^2, made the
+    others' responses flat); they are clipped, and the caption says so.
 
     Parameters
     ----------
@@ -1895,17 +1898,52 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
     with style():
         fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents), share_y=True)
+        drawn = {}
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             applied = u.sel(agent=agent)
+            drawn[agent] = [applied]
             _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$", **applied_kw)
             if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
+                drawn[agent].append(u_cmd.sel(agent=agent))
                 _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
             idle = "" if np.any(applied.values) else f" (${symbol}$ = 0 throughout)"
             ax.set_title(f"{agent_title(agent)}{idle}")
             if k % 2 == 0 or len(agents) == 1:
                 ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
+        unit = _units(ds["u"], "m/s$^2$")
+        clipped = _fit_to_formation(axes[0], _time(ds), drawn, _departures(ds))
+        notes = [f"{agent}: ${symbol}$ after it left, {low:.3g} to {high:.3g} {unit}, clipped"
+                 for agent, (low, high) in clipped.items()]
+        caption = "; ".join([caption, *notes] if caption else notes)
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
         return finish_figure(fig, axes, title, caption)
+
+
+def _fit_to_formation(ax: Axes, time: np.ndarray, drawn: Mapping[str, Sequence[xr.DataArray]],
+                      departures: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+    """Fit the (shared) y-axis of ``ax`` to the lines ``drawn`` of each UAV before its departure, where those after
+    it reach beyond; return the range of each UAV's values it clips so.
+
+    The margins are matplotlib's (``axes.ymargin``); nothing changes when no departed UAV's values lie outside.
+    """
+    inside, after = [], {}
+    for agent, lines in drawn.items():
+        stays = time < departures.get(agent, math.inf)
+        values = np.concatenate([line.transpose(..., "time").values.reshape(-1, time.size) for line in lines])
+        inside.append(values[:, stays].ravel())
+        if not stays.all():
+            after[agent] = values[:, ~stays].ravel()
+    kept = np.concatenate(inside)
+    kept = kept[np.isfinite(kept)]
+    if not kept.size or kept.min() == kept.max():  # nothing to fit to: the axis spans every value
+        return {}
+    low, high = float(kept.min()), float(kept.max())
+    clipped = {agent: (float(np.nanmin(values)), float(np.nanmax(values))) for agent, values in after.items()
+               if np.nanmin(values, initial=math.inf) < low or np.nanmax(values, initial=-math.inf) > high}
+    if clipped:
+        margin = matplotlib.rcParams["axes.ymargin"] * (high - low)
+        ax.set_ylim(low - margin, high + margin)
+    return clipped
 
 
 #: Health states of the timeline, by the ``flag_meanings`` of the health variable: light to dark
