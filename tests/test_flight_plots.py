@@ -170,6 +170,12 @@ def test_formation_panels_share_their_axes_and_point_to_a_uav_off_view(flight):
                    (p[2] - p[0]) @ np.array([math.cos(psi), math.sin(psi)])])
     (x0, x1), (y0, y1) = panels[1].get_xlim(), panels[1].get_ylim()
     assert not (x0 <= f2[0] <= x1 and y0 <= f2[1] <= y1), "the fixture's F2 should have flown off view by 24 s"
+    # comf_follower2's F2, just off view, was drawn as half a triangle at the edge: now drawn whole or not at all
+    statuses = [c for c in panels[1].collections if c.get_gid() in fp.STATUS_MARKERS]
+    shown = np.vstack([c.get_offsets() for c in statuses])
+    shown = shown[np.isfinite(shown).all(axis=1)]
+    assert shown.shape[0] == flight.sizes["agent"] - 1 and not np.any(np.all(np.isclose(shown, f2), axis=1))
+    assert all(not c.get_clip_on() for c in statuses)  # one at the edge whole
     arrow = by_gid(panels[1], "off view F2")
     head, tail = np.array(arrow.xy), np.array(arrow.xyann)
     assert x0 - 1e-9 <= head[0] <= x1 + 1e-9 and y0 - 1e-9 <= head[1] <= y1 + 1e-9  # at the edge

@@ -419,15 +419,22 @@ def _formation(ds: xr.Dataset, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool,
                     view: tuple[tuple[float, float], tuple[float, float]] | None = None) -> None:
     """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it, in ``view``
-    (x and y limits, m; default round this record's slots)."""
+    (x and y limits, m; default round this record's slots).
+
+    A UAV is drawn whole where it lies in the view, even at its edge, and not at all outside it (its marker cut
+    in half by the edge, beside the note listing it off view, read as neither).
+    """
     here, slot, has_slot = _formation(ds, k)
     colours = _colours(here.shape[0])
     ax.add_collection(LineCollection(np.stack([here[has_slot], slot[has_slot]], axis=1), colors=colours[has_slot],
                                      linewidths=0.7, zorder=2))
     ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
                edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
-    _show_status(_status_scatters(ax, 36 if labelled else 6), here, codes, colours)
     xlim, ylim = _formation_limits(slot[has_slot]) if view is None else view
+    scatters = _status_scatters(ax, 36 if labelled else 6)
+    for scatter in scatters:
+        scatter.set_clip_on(False)
+    _show_status(scatters, np.where(_in_view(here, xlim, ylim)[:, None], here, np.nan), codes, colours)
     _name_uavs(ax, here, _names(ds), xlim, ylim, labelled, colours)
     ax.set(xlim=xlim, ylim=ylim, xlabel="right of L (m)", ylabel="ahead of L (m)")
     ax.set_aspect("equal", adjustable="box")
@@ -437,7 +444,7 @@ def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, lab
                colours: np.ndarray) -> None:
     """Name the UAVs inside the limits (if ``labelled``); list up to four outside, with their distance from L,
     each with an arrow at the edge of the panel pointing towards it, in its colour."""
-    inside = (xlim[0] <= here[:, 0]) & (here[:, 0] <= xlim[1]) & (ylim[0] <= here[:, 1]) & (here[:, 1] <= ylim[1])
+    inside = _in_view(here, xlim, ylim)
     for j in np.flatnonzero(inside) if labelled else ():
         ax.annotate(names[j], here[j], xytext=(4, 3), textcoords="offset points", fontsize=7.5)
     outside = np.flatnonzero(~inside & np.isfinite(here).all(axis=1))[:4]
@@ -450,6 +457,12 @@ def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, lab
         top = _edge_point(here[outside[0]], xlim, ylim, 0.0)[1] < np.mean(ylim)
         ax.text(0.03, 0.97 if top else 0.03, "off view: " + ", ".join(away), transform=ax.transAxes, fontsize=7.5,
                 color=NEUTRAL, va="top" if top else "bottom")
+
+
+def _in_view(points: np.ndarray, xlim, ylim) -> np.ndarray:
+    """Which of the ``points`` (rows of x, y; m) lie within the limits, the border included."""
+    return ((xlim[0] <= points[:, 0]) & (points[:, 0] <= xlim[1])
+            & (ylim[0] <= points[:, 1]) & (points[:, 1] <= ylim[1]))
 
 
 def _edge_point(point: np.ndarray, xlim, ylim, inset: float) -> tuple[float, float]:
