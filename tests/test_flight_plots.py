@@ -135,7 +135,7 @@ def test_formation_panels_show_the_uavs_and_slots_in_the_leaders_frame(flight):
     panels = fig.axes[1:3]
     for ax, t in zip(panels, (10.0, 20.0)):
         k = record(flight, t)
-        assert ax.get_title() == f"({1 + (t > 10)}) t = {t:g} s"
+        assert ax.get_title() == f"({1 + (t > 10)}) t = {t:.2f} s"  # to the decimals of the 0.05 s record step
         p = positions(flight)[k]
         psi = float(flight["heading"].sel(agent="L").values[k])
         ahead = (p - p[0]) @ np.array([math.cos(psi), math.sin(psi)])
@@ -151,6 +151,17 @@ def test_formation_panels_show_the_uavs_and_slots_in_the_leaders_frame(flight):
     last = panels[1]
     assert by_gid(last, "departed").get_offsets().shape == (1, 2)  # F2, gone at 15 s, with no slot
     assert by_gid(last, "slots").get_offsets().shape == (2, 2)
+
+
+def test_snapshot_times_read_to_the_record_steps_decimals(flight):
+    """collision's snapshots read "t = 20 s", "39.99 s", "59.99 s"; all now have the decimals of the record
+    step (here 0.05 s: two)."""
+    times = flight["time"].values
+    assert np.median(np.diff(times)) == pytest.approx(0.05)
+    fig = fp.plot_trajectories(flight, snapshots=[8.0, 16.0, float(times[-1])])
+    titles = [ax.get_title() for ax in fig.axes[1:4]]
+    assert titles == [f"(1) t = {8.0:.2f} s", f"(2) t = {16.0:.2f} s", f"(3) t = {times[-1]:.2f} s"]
+    assert titles[0] == "(1) t = 8.00 s"
 
 
 def test_formation_panels_share_their_axes_and_point_to_a_uav_off_view(flight):

@@ -854,12 +854,30 @@ def test_fault_error_comparison_names_the_case_of_each_event(monitored):
     assert "F1 detection" in _labels(ax)
 
 
+def test_paper_layout_titles_name_the_scenario_as_the_flight_figures_do(monitored):
+    """comf_follower2's Fig. 14 read exactly like the paper's, while its flight figures read "(comf_follower2,
+    seed 2021)". Every figure now names the scenario so; a comparison names both of its cases'."""
+    from wingwatch.flight import plots as flight_plots
+
+    name, seed = monitored.attrs["scenario_name"], monitored.attrs["seed"]
+    assert name == "plots_test"
+    figures = [plots.plot_states(monitored, "X"), plots.plot_faults(monitored), plots.plot_control_inputs(monitored),
+               plots.plot_health_timeline(monitored), plots.plot_detection_statistic(monitored),
+               flight_plots.plot_slot_errors(monitored)]
+    assert all(f"({name}, seed {seed}" in " ".join(fig.get_suptitle().split()) for fig in figures)  # then ) or ;
+    other = monitored.assign_attrs(scenario_name="plots_test_wind")
+    comparison = plots.plot_fault_error_comparison(monitored, other)
+    assert f"({name} and plots_test_wind, seed {seed})" in " ".join(comparison.get_suptitle().split())
+    same = plots.plot_disturbance_comparison(monitored, monitored)
+    assert f"({name}, seed {seed})" in " ".join(same.get_suptitle().split())
+
+
 def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     from matplotlib.colors import to_rgb
 
     fig = plots.plot_health_timeline(monitored, title="Health timeline without wind")
     (ax,) = fig.get_axes()
-    assert fig.get_suptitle() == "Health timeline without wind (seed 3)"
+    assert fig.get_suptitle() == "Health timeline without wind (plots_test, seed 3)"
     assert fig._suptitle.get_fontsize() == plots._STYLE["figure.titlesize"]  # drawn inside style()
     assert _legend_labels(fig)[:4] == ["nominal", "degraded", "faulty", "left"]  # every state, always
     assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]

@@ -256,7 +256,8 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         of 2)" when it is not the position), "seed 3, run 2" for one run taken
         from a batch (run 0 draws what a single run of the seed draws, and is
         "seed 3"), or "seed 3, mean and 5-95 % band over 5 runs" ("" without a
-        seed).
+        seed), after the name of the scenario run, if it has one
+        ("comf_follower2, seed 2021"): the title of every figure names it.
 
     Raises
     ------
@@ -270,17 +271,18 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     >>> one_run(batch, -1)[1]
     'seed 7, run 2 of 3'
     """
-    seed = f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+    source = ", ".join(filter(None, (_scenario_name(ds), f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else "")))
     if "run" not in ds.dims:
         if isinstance(run, bool) or not (isinstance(run, (int, np.integer)) and run in (0, -1)
                                          or band and isinstance(run, str) and run == "band"):
             choices = "0" + (" or 'band'" if band else "")
             raise ScenarioError(f"run must be {choices} for the results of one run, got {run!r}")
         number = selected_run(ds)  # one run taken from a batch: its streams are (seed, number); run 0's are a
-        return ds, ", ".join(filter(None, (seed, f"run {number}" if number else None)))  # single run's
+        return ds, ", ".join(filter(None, (source, f"run {number}" if number else None)))  # single run's
     n_runs = ds.sizes["run"]
     if band and isinstance(run, str) and run == "band":
-        return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}")))
+        band_of = f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}"
+        return ds, ", ".join(filter(None, (source, band_of)))
     if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
         choices = f"0..{n_runs - 1} in the batch" + (" or 'band'" if band else "")
         unsupported = "; this figure draws one run, not a band" if not band and run == "band" else ""
@@ -288,7 +290,18 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     position = int(run) % n_runs
     number = int(ds["run"].values[position]) if "run" in ds.coords else position
     which = f"run {number} of {n_runs}" if number == position else f"run {number} (position {position} of {n_runs})"
-    return ds.isel(run=position), ", ".join(filter(None, (seed, which)))
+    return ds.isel(run=position), ", ".join(filter(None, (source, which)))
+
+
+def _scenario_name(ds: xr.Dataset) -> str:
+    """The name of the scenario whose results ``ds`` are ("" for results of no scenario file).
+
+    Examples
+    --------
+    >>> _scenario_name(xr.Dataset(attrs={"scenario_name": "collision"})), _scenario_name(xr.Dataset())
+    ('collision', '')
+    """
+    return str(ds.attrs.get("scenario_name") or "")
 
 
 def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
@@ -1656,10 +1669,12 @@ def _comparison_cases(ds_without, ds_with, variables, purpose, run, window, limi
     """[(role, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``, with the
     agents shown in either case (with ``limit_agents``); ``marks_events``: whether the figure marks events."""
     cases = []
+    scenarios = " and ".join(dict.fromkeys(filter(None, (_scenario_name(ds_without), _scenario_name(ds_with)))))
     for role, ds in (("without wind", ds_without), ("with wind", ds_with)):
         _require(ds, variables, f"{purpose} ({role})")
-        selected, caption = _select_run(ds, run, window, limit_agents=False, marks_events=marks_events)
-        cases.append((role, selected, caption))
+        unnamed = ds.assign_attrs(scenario_name="")  # each caption names both cases' scenarios
+        selected, caption = _select_run(unnamed, run, window, limit_agents=False, marks_events=marks_events)
+        cases.append((role, selected, ", ".join(filter(None, (scenarios, caption)))))
     agents = [[str(a) for a in ds["agent"].values] for _, ds, _ in cases]
     if agents[0] != agents[1]:
         raise ScenarioError(f"{purpose}: the two datasets have different agents {agents[0]} and {agents[1]}")

@@ -110,8 +110,7 @@ def _one_run(ds: xr.Dataset, run: int, names: Sequence[str] = _FLIGHT) -> tuple[
     seed 0, run 2 of 5" (the flight figures' titles do not name the case).
     """
     require_flight_variables(ds, names)
-    ds, provenance = one_run(ds, run)
-    return ds, ", ".join(filter(None, (str(ds.attrs.get("scenario_name") or ""), provenance)))
+    return one_run(ds, run)
 
 
 def _names(ds: xr.Dataset) -> list[str]:
@@ -332,7 +331,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         for number, (ax, k) in enumerate(zip(panels, picks), start=1):
             marks |= {(_STATUS[code], False) for code in np.unique(status[k])}
             _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents, view=view)
-            ax.set_title(f"({number}) t = {times[k]:.4g} s")
+            ax.set_title(f"({number}) t = {_record_time(times, k)} s")
             track.annotate(str(number), (x[k, 0], y[k, 0]), xytext=(0, 9), textcoords="offset points", ha="center",
                            fontsize=8, bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": NEUTRAL, "lw": 0.6})
         track.set(xlim=xlim, ylim=ylim, xlabel=GROUND_X, ylabel=GROUND_Y)
@@ -356,6 +355,20 @@ def _snapshot_records(times: np.ndarray, snapshots: int | Sequence[float]) -> li
     if not picks:
         raise ScenarioError("need at least one formation snapshot time")
     return picks
+
+
+def _record_time(times: np.ndarray, k: int) -> str:
+    """The time of record ``k`` to the decimals of the record step, so that the snapshots' times read alike.
+
+    Examples
+    --------
+    >>> times = np.arange(6000) * 0.01
+    >>> [_record_time(times, k) for k in (2000, 3999, 5999)], _record_time(np.arange(5.0) * 0.5, 3)
+    (['20.00', '39.99', '59.99'], '1.5')
+    """
+    step = float(np.median(np.diff(times))) if times.size > 1 else 1.0
+    decimals = max(0, math.ceil(round(-math.log10(step), 6))) if step > 0 else 0
+    return f"{times[k]:.{decimals}f}"
 
 
 def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
