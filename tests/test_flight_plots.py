@@ -135,7 +135,7 @@ def test_formation_panels_show_the_uavs_and_slots_in_the_leaders_frame(flight):
     panels = fig.axes[1:3]
     for ax, t in zip(panels, (10.0, 20.0)):
         k = record(flight, t)
-        assert ax.get_title() == f"({1 + (t > 10)}) t = {t:g} s"
+        assert ax.get_title() == f"({1 + (t > 10)}) t = {t:.2f} s"  # to the decimals of the 0.05 s record step
         p = positions(flight)[k]
         psi = float(flight["heading"].sel(agent="L").values[k])
         ahead = (p - p[0]) @ np.array([math.cos(psi), math.sin(psi)])
@@ -151,6 +151,17 @@ def test_formation_panels_show_the_uavs_and_slots_in_the_leaders_frame(flight):
     last = panels[1]
     assert by_gid(last, "departed").get_offsets().shape == (1, 2)  # F2, gone at 15 s, with no slot
     assert by_gid(last, "slots").get_offsets().shape == (2, 2)
+
+
+def test_snapshot_times_read_to_the_record_steps_decimals(flight):
+    """collision's snapshots read "t = 20 s", "39.99 s", "59.99 s"; all now have the decimals of the record
+    step (here 0.05 s: two)."""
+    times = flight["time"].values
+    assert np.median(np.diff(times)) == pytest.approx(0.05)
+    fig = fp.plot_trajectories(flight, snapshots=[8.0, 16.0, float(times[-1])])
+    titles = [ax.get_title() for ax in fig.axes[1:4]]
+    assert titles == [f"(1) t = {8.0:.2f} s", f"(2) t = {16.0:.2f} s", f"(3) t = {times[-1]:.2f} s"]
+    assert titles[0] == "(1) t = 8.00 s"
 
 
 def test_formation_panels_share_their_axes_and_point_to_a_uav_off_view(flight):
@@ -170,6 +181,12 @@ def test_formation_panels_share_their_axes_and_point_to_a_uav_off_view(flight):
                    (p[2] - p[0]) @ np.array([math.cos(psi), math.sin(psi)])])
     (x0, x1), (y0, y1) = panels[1].get_xlim(), panels[1].get_ylim()
     assert not (x0 <= f2[0] <= x1 and y0 <= f2[1] <= y1), "the fixture's F2 should have flown off view by 24 s"
+    # comf_follower2's F2, just off view, was drawn as half a triangle at the edge: now drawn whole or not at all
+    statuses = [c for c in panels[1].collections if c.get_gid() in fp.STATUS_MARKERS]
+    shown = np.vstack([c.get_offsets() for c in statuses])
+    shown = shown[np.isfinite(shown).all(axis=1)]
+    assert shown.shape[0] == flight.sizes["agent"] - 1 and not np.any(np.all(np.isclose(shown, f2), axis=1))
+    assert all(not c.get_clip_on() for c in statuses)  # one at the edge whole
     arrow = by_gid(panels[1], "off view F2")
     head, tail = np.array(arrow.xy), np.array(arrow.xyann)
     assert x0 - 1e-9 <= head[0] <= x1 + 1e-9 and y0 - 1e-9 <= head[1] <= y1 + 1e-9  # at the edge
@@ -228,6 +245,46 @@ def test_slot_error_log_panel_draws_no_round_off(flight):
         notes = [text.get_text() for text in bottom.texts if "round-off" in text.get_text()]
         assert notes == ([f"L: zero to round-off (all |values| < {NUMERICAL_ZERO:.0e})"] if zero else []), notes
     assert np.all(np.isnan(np.asarray(bottom.get_lines()[0].get_ydata(), dtype=float)))
+
+
+def test_round_off_note_is_not_struck_through_by_the_event_lines(flight):
+    """comf_follower2: "L: zero to round-off" at the bottom left was crossed by the event lines at 10 and 20 s.
+    It now lies in a white box over them."""
+    from matplotlib.colors import to_rgba
+
+    tiny = flight.copy(deep=True)
+    for name in ("slot_error_x", "slot_error_y"):
+        tiny[name][:, 0] = 0.0
+    fig = fp.plot_slot_errors(tiny)
+    bottom = fig.get_axes()[1]
+    (note,) = [text for text in bottom.texts if "round-off" in text.get_text()]
+    fig.canvas.draw()
+    box = note.get_window_extent()
+    crossing = [line for line in bottom.get_lines() if len(line.get_xdata()) == 2
+                and box.x0 < bottom.transData.transform((float(line.get_xdata()[0]), 1.0))[0] < box.x1]
+    assert crossing, "the fixture's event lines at 6 and 8 s should run through the note"
+    patch = note.get_bbox_patch()
+    assert patch is not None and to_rgba(patch.get_facecolor())[:3] == (1.0, 1.0, 1.0) and patch.get_alpha() >= 0.85
+    assert note.get_zorder() > max(line.get_zorder() for line in crossing)
+
+
+def test_slot_error_log_axis_fits_errors_far_above_round_off(flight):
+    """multi_fault's and the paper's slot errors, 1e-4 to 1e2 m after an exact zero at the start (the UAVs start
+    in their slots), had a log axis down to NUMERICAL_ZERO, 5-6 empty decades, though no line was left out there.
+    The axis now fits the errors drawn, and starts at the floor only when round-off (above 0) is left out."""
+    far = flight.copy(deep=True)
+    error = np.hypot(flight["slot_error_x"].values, flight["slot_error_y"].values)
+    lifted = np.where(error > 0, np.maximum(error, 1e-3) / np.where(error > 0, error, 1.0), 0.0)
+    for name in ("slot_error_x", "slot_error_y"):  # each error at least 1e-3 m, the exact zeros kept
+        far[name] = far[name] * lifted
+    kept = np.hypot(far["slot_error_x"].values, far["slot_error_y"].values)
+    assert np.any(kept == 0) and np.nanmin(kept[kept > 0]) == pytest.approx(1e-3)
+    bottom = fp.plot_slot_errors(far).get_axes()[1]
+    assert 1e-4 < bottom.get_ylim()[0] <= 1e-3
+    assert not [text for text in bottom.texts if "round-off" in text.get_text()]
+    near = far.copy(deep=True)
+    near["slot_error_x"][5, 1], near["slot_error_y"][5, 1] = 3e-10, 4e-10  # one error of 5e-10 m: round-off
+    assert fp.plot_slot_errors(near).get_axes()[1].get_ylim()[0] == pytest.approx(NUMERICAL_ZERO)
 
 
 def test_separation_figure_against_distances_from_the_positions(flight):

@@ -262,6 +262,14 @@ def _assert_figure_files(paths):
             assert path.suffix == ".pdf" and head.startswith(b"%PDF-")
 
 
+def test_saved_pdf_embeds_truetype_fonts_not_type3(no_wind, tmp_path):
+    """Journals (IEEE PDF eXpress, Elsevier) reject Type 3 fonts; the figure is saved outside its plot's style."""
+    figure = plots.plot_faults(no_wind, "Faults $f$ and $\\hat f$")
+    pdf = plots.save_and_clear(figure, tmp_path, "faults")[1].read_bytes()
+    assert b"/Type3" not in pdf
+    assert b"/FontFile2" in pdf  # a TrueType font program (matplotlib embeds Type 42 as a CIDFontType2)
+
+
 PER_CASE = ["fig09_states_X", "fig10_states_Y", "fig11_states_omega", "fig12_states_psi"]
 NO_WIND_FIGURES = ["fig14_faults", "fig14_faults_zoom", "fig17_control_inputs"]
 WIND_FIGURES = ["fig15_faults", "fig15_faults_zoom", "fig18_control_inputs"]
@@ -629,6 +637,38 @@ def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(m
     assert bars_below < box.y0 and box.y1 < bars_above  # in the gap between F1's bar and the one above
 
 
+def test_control_inputs_axis_fits_the_uavs_in_the_formation(monitored):
+    """comf_follower2's Fig. 17: F2's +/-15 m/s^2 after its departure set the shared y-axis, and F1's and F3's
+    responses below 2 m/s^2 were flat. The axis now fits the inputs before each UAV's departure, and the caption
+    says what is clipped."""
+    departure = float(monitored["departure_time"].sel(agent="F2"))
+    time = monitored["time"].values
+    homing = monitored.copy(deep=True)
+    homing["u"].values[time >= departure, 2, 0] = np.linspace(-40.0, 50.0, np.count_nonzero(time >= departure))
+    fig = plots.plot_control_inputs(homing)
+    u, u_cmd = monitored["u"].values[:, :, 0], monitored["u_cmd"].values[:, :, 0]
+    assert np.any(u_cmd[:, 3] != u[:, 3]) and np.array_equal(u_cmd[:, :3], u[:, :3])  # F3's command drawn too
+    in_formation = np.concatenate([u[:, 0], u[:, 1], u[:, 3], u_cmd[:, 3], u[time < departure, 2]])
+    low, high = in_formation.min(), in_formation.max()
+    bottom, top = fig.get_axes()[0].get_ylim()
+    assert bottom == pytest.approx(low - 0.05 * (high - low))
+    assert high < top < 50.0  # above the data: headroom for the event labels, still clipping F2's 50
+    assert "F2: $u$ after it left, -40 to 50 m/s$^2$, clipped" in " ".join(fig.get_suptitle().split())
+    unchanged = plots.plot_control_inputs(monitored)  # nothing beyond the in-formation inputs: no note
+    assert "clipped" not in unchanged.get_suptitle()
+
+
+def test_a_fault_onset_is_drawn_over_its_detection(monitored):
+    """F1's onset at 10 s was hidden under its detection line at 10.3 s (under a pixel apart on a 400 s axis),
+    though the legend listed "fault onset"; the onset now lies over it, the detection shown by its triangle."""
+    for ax in (plots.plot_health_timeline(monitored).get_axes()[0], plots.plot_faults(monitored).get_axes()[1]):
+        (onset,) = [ln for ln in _marks_at(ax, 10.0) if ln.get_label() == "fault onset"]
+        (detection,) = [ln for ln in ax.get_lines() if ln.get_label() == "detection"]
+        assert 10.0 < detection.get_xdata()[0] < 11.0
+        assert onset.get_zorder() > detection.get_zorder()
+        assert detection.get_marker() == "v"
+
+
 def test_legend_lists_the_marks_in_a_fixed_order_whichever_panel_comes_first(monitored):
     marks = ["fault onset", "detection", "event", "left the formation"]
     for order in ([0, 1, 2, 3], [1, 2, 0, 3], [3, 2, 1, 0]):
@@ -759,11 +799,50 @@ def test_a_dense_injected_fault_is_drawn_thin_over_its_translucent_estimate(no_w
     assert (fault.get_linewidth(), fault.get_zorder()) == (plots.DENSE_REFERENCE["linewidth"],
                                                            plots.DENSE_REFERENCE["zorder"])
     assert estimate.get_alpha() < 1
-    for ax in axes[1:]:  # F1's step, F3's exponential and F2's zero, and the zoom's sinusoid: the thick line
-        assert _lines(ax, "fault $f$").get_linewidth() == plots.ROLE["reference"]["linewidth"]
-        assert _lines(ax, r"estimate $\hat{f}$").get_alpha() is None
-    zoom = plots.plot_faults(no_wind, "f", window=(0.0, 30.0)).get_axes()[0]
-    assert _lines(zoom, "fault $f$").get_linewidth() == plots.ROLE["reference"]["linewidth"]
+    zoom = plots.plot_faults(no_wind, "f", window=(0.0, 30.0)).get_axes()  # all smooth: the thick line
+    assert {_lines(ax, "fault $f$").get_linewidth() for ax in zoom} == {plots.ROLE["reference"]["linewidth"]}
+    assert {_lines(ax, r"estimate $\hat{f}$").get_alpha() for ax in zoom} == {None}
+
+
+def _line_style(line):
+    return line.get_linewidth(), line.get_alpha(), line.get_color(), line.get_linestyle()
+
+
+def _assert_panels_drawn_as_legend(fig, labels):
+    """Each labelled quantity is drawn in every panel as its (one) legend handle shows it."""
+    handles = {text.get_text(): handle for legend in fig.legends
+               for text, handle in zip(legend.get_texts(), legend.legend_handles)}
+    for label in labels:
+        drawn = {_line_style(_lines(ax, label)) for ax in fig.get_axes() if ax.get_lines()}
+        assert drawn == {_line_style(handles[label])}, label
+
+
+def test_one_dense_panel_draws_every_panel_of_a_fault_figure_dense(no_wind):
+    """Fig. 14 over 400 s: the leader's dense 0.5 cos t was drawn thin over a translucent f_hat, the followers'
+    step and exponential thick over a solid one, and the legend showed only the leader's style."""
+    dense = no_wind.copy(deep=True)
+    dense["f"][:, 0, 0] = 0.5 * np.cos(12.0 * dense["time"].values)
+    fig = plots.plot_faults(dense, "f")
+    for ax in fig.get_axes()[:4]:  # F1's step, F2's zero and F3's exponential as the leader's sinusoid
+        assert _lines(ax, "fault $f$").get_linewidth() == plots.DENSE_REFERENCE["linewidth"]
+        assert _lines(ax, r"estimate $\hat{f}$").get_alpha() == plots.DENSE_ESTIMATE["alpha"]
+    _assert_panels_drawn_as_legend(fig, ["fault $f$", r"estimate $\hat{f}$"])
+
+
+def test_one_dense_panel_draws_every_applied_input_and_state_alike(no_wind):
+    """comf_follower2's Fig. 17: the applied u was thick in two panels and thin in two, the legend thick only."""
+    dense = no_wind.copy(deep=True)
+    dense["u"][:, 2, 0] = np.cos(12.0 * dense["time"].values)  # F2's input dense, the others smooth
+    fig = plots.plot_control_inputs(dense)
+    assert {_lines(ax, "applied $u$").get_linewidth() for ax in fig.get_axes()[:4]} == {
+        plots.DENSE_REFERENCE["linewidth"]}
+    _assert_panels_drawn_as_legend(fig, ["applied $u$"])
+    ramps = no_wind.assign(x=no_wind["x"] * 0 + no_wind["time"])
+    ramps["x"][:, 3, 0] = np.cos(12.0 * ramps["time"].values)  # F3's X dense
+    grid = plots.plot_states(ramps)  # one legend entry "true state x" for every row and column
+    assert {_lines(ax, "true state $x$").get_linewidth() for ax in grid.get_axes() if ax.get_lines()} == {
+        plots.DENSE_REFERENCE["linewidth"]}
+    _assert_panels_drawn_as_legend(grid, ["true state $x$", r"estimate $\hat x$"])
 
 
 def test_fault_error_comparison_names_the_case_of_each_event(monitored):
@@ -775,12 +854,30 @@ def test_fault_error_comparison_names_the_case_of_each_event(monitored):
     assert "F1 detection" in _labels(ax)
 
 
+def test_paper_layout_titles_name_the_scenario_as_the_flight_figures_do(monitored):
+    """comf_follower2's Fig. 14 read exactly like the paper's, while its flight figures read "(comf_follower2,
+    seed 2021)". Every figure now names the scenario so; a comparison names both of its cases'."""
+    from wingwatch.flight import plots as flight_plots
+
+    name, seed = monitored.attrs["scenario_name"], monitored.attrs["seed"]
+    assert name == "plots_test"
+    figures = [plots.plot_states(monitored, "X"), plots.plot_faults(monitored), plots.plot_control_inputs(monitored),
+               plots.plot_health_timeline(monitored), plots.plot_detection_statistic(monitored),
+               flight_plots.plot_slot_errors(monitored)]
+    assert all(f"({name}, seed {seed}" in " ".join(fig.get_suptitle().split()) for fig in figures)  # then ) or ;
+    other = monitored.assign_attrs(scenario_name="plots_test_wind")
+    comparison = plots.plot_fault_error_comparison(monitored, other)
+    assert f"({name} and plots_test_wind, seed {seed})" in " ".join(comparison.get_suptitle().split())
+    same = plots.plot_disturbance_comparison(monitored, monitored)
+    assert f"({name}, seed {seed})" in " ".join(same.get_suptitle().split())
+
+
 def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     from matplotlib.colors import to_rgb
 
     fig = plots.plot_health_timeline(monitored, title="Health timeline without wind")
     (ax,) = fig.get_axes()
-    assert fig.get_suptitle() == "Health timeline without wind (seed 3)"
+    assert fig.get_suptitle() == "Health timeline without wind (plots_test, seed 3)"
     assert fig._suptitle.get_fontsize() == plots._STYLE["figure.titlesize"]  # drawn inside style()
     assert _legend_labels(fig)[:4] == ["nominal", "degraded", "faulty", "left"]  # every state, always
     assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]

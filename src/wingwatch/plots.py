@@ -256,7 +256,8 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         of 2)" when it is not the position), "seed 3, run 2" for one run taken
         from a batch (run 0 draws what a single run of the seed draws, and is
         "seed 3"), or "seed 3, mean and 5-95 % band over 5 runs" ("" without a
-        seed).
+        seed), after the name of the scenario run, if it has one
+        ("comf_follower2, seed 2021"): the title of every figure names it.
 
     Raises
     ------
@@ -270,17 +271,18 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     >>> one_run(batch, -1)[1]
     'seed 7, run 2 of 3'
     """
-    seed = f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else ""
+    source = ", ".join(filter(None, (_scenario_name(ds), f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else "")))
     if "run" not in ds.dims:
         if isinstance(run, bool) or not (isinstance(run, (int, np.integer)) and run in (0, -1)
                                          or band and isinstance(run, str) and run == "band"):
             choices = "0" + (" or 'band'" if band else "")
             raise ScenarioError(f"run must be {choices} for the results of one run, got {run!r}")
         number = selected_run(ds)  # one run taken from a batch: its streams are (seed, number); run 0's are a
-        return ds, ", ".join(filter(None, (seed, f"run {number}" if number else None)))  # single run's
+        return ds, ", ".join(filter(None, (source, f"run {number}" if number else None)))  # single run's
     n_runs = ds.sizes["run"]
     if band and isinstance(run, str) and run == "band":
-        return ds, ", ".join(filter(None, (seed, f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}")))
+        band_of = f"mean and 5-95 % band over {n_runs} run{'s' if n_runs > 1 else ''}"
+        return ds, ", ".join(filter(None, (source, band_of)))
     if isinstance(run, bool) or not isinstance(run, (int, np.integer)) or not -n_runs <= run < n_runs:
         choices = f"0..{n_runs - 1} in the batch" + (" or 'band'" if band else "")
         unsupported = "; this figure draws one run, not a band" if not band and run == "band" else ""
@@ -288,7 +290,18 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     position = int(run) % n_runs
     number = int(ds["run"].values[position]) if "run" in ds.coords else position
     which = f"run {number} of {n_runs}" if number == position else f"run {number} (position {position} of {n_runs})"
-    return ds.isel(run=position), ", ".join(filter(None, (seed, which)))
+    return ds.isel(run=position), ", ".join(filter(None, (source, which)))
+
+
+def _scenario_name(ds: xr.Dataset) -> str:
+    """The name of the scenario whose results ``ds`` are ("" for results of no scenario file).
+
+    Examples
+    --------
+    >>> _scenario_name(xr.Dataset(attrs={"scenario_name": "collision"})), _scenario_name(xr.Dataset())
+    ('collision', '')
+    """
+    return str(ds.attrs.get("scenario_name") or "")
 
 
 def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
@@ -1000,13 +1013,23 @@ def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, *
         ax.plot(time, da.transpose("time").values, label=label, **kw)
 
 
-def _overlay(reference: xr.DataArray) -> tuple[dict, dict]:
-    """Line overrides (reference, estimate) for drawing an estimate against ``reference``: none unless it is dense."""
+def _overlay(references: Iterable[xr.DataArray]) -> tuple[dict, dict]:
+    """Line overrides (reference, estimate) for drawing estimates against ``references``: none unless one is dense.
+
+    One figure's references (a quantity's line in every panel) share one
+    style, the dense one if any of them is dense, so that the legend's
+    single entry for the quantity shows how each panel draws it.
+    """
+    dense = any(_is_dense(reference) for reference in references)
+    return (dict(DENSE_REFERENCE), dict(DENSE_ESTIMATE)) if dense else ({}, {})
+
+
+def _is_dense(reference: xr.DataArray) -> bool:
+    """Whether ``reference`` (the mean of a batch's runs) reverses its direction more than DENSE_REVERSALS times."""
     values = reference.mean("run") if "run" in reference.dims else reference
     steps = np.sign(np.diff(values.values))
     steps = steps[steps != 0]
-    dense = np.count_nonzero(steps[1:] != steps[:-1]) > DENSE_REVERSALS
-    return (dict(DENSE_REFERENCE), dict(DENSE_ESTIMATE)) if dense else ({}, {})
+    return np.count_nonzero(steps[1:] != steps[:-1]) > DENSE_REVERSALS
 
 
 def _decorate(panels: Sequence[_Panel], ds: xr.Dataset, marks: Sequence[_Mark] | None = None,
@@ -1073,10 +1096,13 @@ def without_round_off(values: np.ndarray, floor: float = NUMERICAL_ZERO) -> np.n
 
 def note_round_off(ax: Axes, who: Sequence[str] = (), floor: float = NUMERICAL_ZERO) -> None:
     """Say at the bottom left of ``ax`` that its values (those of the lines ``who``, say "L") below ``floor`` are
-    zero to round-off, and so not drawn as a signal (:func:`_floor_spans`, :func:`without_round_off`)."""
+    zero to round-off, and so not drawn as a signal (:func:`_floor_spans`, :func:`without_round_off`).
+
+    The note lies in the white box of the event labels, over the mark lines (of events at 10 and 20 s, say).
+    """
     prefix = f"{', '.join(who)}: " if who else ""
     ax.text(0.01, 0.03, f"{prefix}zero to round-off (all |values| < {floor:.0e})",
-            transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
+            transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6, bbox=_LABEL_BOX)
 
 
 def _data_range(axes: Sequence[Axes]) -> tuple[float, float]:
@@ -1140,7 +1166,12 @@ def _mark_row(panel: _Panel, mark: _Mark) -> int | None:
 
 #: Points added to the width of a timeline's mark lines by their white edge (:class:`_Halo`).
 MARK_HALO = 1.4
+_MARK_ZORDER = 2.0  # matplotlib's of a line: over the data lines drawn before at that zorder
 _TIMELINE_MARK_ZORDER = 4.5  # above the bars (zorder 1) and the grid
+
+#: Raise of a fault onset's line over the other marks: a detection follows its onset by tenths of a second, under a
+#: pixel on a 400 s axis, and its line hid the onset's; the detection stays recognisable by its triangle.
+ONSET_RAISE = 0.1
 
 
 class _Halo(patheffects.AbstractPathEffect):
@@ -1166,11 +1197,14 @@ def _mark_line(panel: _Panel, mark: _Mark) -> None:
     triangle at the row's top, in the gap above the bar where its label goes (:func:`_label_marks`).
 
     On a timeline the lines lie over the bars, with a white edge: a state changes at an onset or a
-    detection, so that its line runs along the border of two bars."""
+    detection, so that its line runs along the border of two bars. A fault onset lies over the other marks
+    (:data:`ONSET_RAISE`)."""
     style = dict(MARK_STYLE[mark.kind])
     row = _mark_row(panel, mark)
+    zorder = _TIMELINE_MARK_ZORDER if panel.rows else _MARK_ZORDER
+    style["zorder"] = zorder + (ONSET_RAISE if mark.kind == "fault onset" else 0.0)
     if panel.rows:
-        style |= {"zorder": _TIMELINE_MARK_ZORDER, "path_effects": [_Halo(MARK_HALO), patheffects.Normal()]}
+        style["path_effects"] = [_Halo(MARK_HALO), patheffects.Normal()]
     if row is None:
         panel.ax.axvline(mark.time, label=mark.kind, clip_on=False, **style)
     else:  # the top of a row is its smaller y: timelines are drawn with the first row on top
@@ -1184,6 +1218,8 @@ _LANE = 0.5
 #: Points between a mark (its line, or its detection triangle) and its label.
 _LABEL_GAP = 1.5
 _LABEL_PAD = 0.1  # of the font size: the white box round a label
+#: The white box round a label or a note, which the mark lines and data it lies on do not strike through.
+_LABEL_BOX = {"boxstyle": f"square,pad={_LABEL_PAD}", "facecolor": "white", "edgecolor": "none", "alpha": 0.85}
 _TAG_FONT_SIZE = 9.0  # the number of a numbered mark
 _LABEL_SPACING = 6.0  # points between two labels of a row, so that each reads as its own
 
@@ -1253,8 +1289,7 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
         extent = (start - margin, start + width + margin)
         kw = {"ha": {1: "left", -1: "right", 0: "center"}[side], "fontsize": size, "zorder": 6,
               "color": colour, "annotation_clip": False, "textcoords": "offset points",
-              "bbox": {"boxstyle": f"square,pad={_LABEL_PAD}", "facecolor": "white", "edgecolor": "none",
-                       "alpha": 0.85}}
+              "bbox": _LABEL_BOX}
         offset = side * gap / pixels  # points from the line to the text
         if lane is not None:
             lanes.setdefault(lane, []).append(extent)
@@ -1501,12 +1536,14 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
         raise ScenarioError(f"state {state!r} not in the dataset; it has {states}")
     ds, caption = _select_run(ds, run, window)
     agents = [str(a) for a in ds["agent"].values]
+    shown = states if state is None else [state]
+    overlay = _overlay(ds["x"].sel(agent=agent, state=name) for agent in agents for name in shown)
     with style():
         if state is not None:
             fig = _agent_figure(len(agents))
             axes = _agent_axes(fig, len(agents))
             for ax, agent in zip(axes, agents):
-                _state_panel(ax, ds, agent, state)
+                _state_panel(ax, ds, agent, state, overlay)
                 ax.set_title(agent_title(agent))
             _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
             return finish_figure(fig, axes, title or state_title(state), caption)
@@ -1515,7 +1552,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
         panels = []
         for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
             ax = grid[row, col]
-            _state_panel(ax, ds, agent, name, generic_labels=True)
+            _state_panel(ax, ds, agent, name, overlay, generic_labels=True)
             panels.append(_Panel(ax, agent, labelled=row == 0))
             if row == 0:
                 ax.set_title(agent_title(agent))
@@ -1549,15 +1586,16 @@ def _state_symbol(state: str) -> str:
     return STATE_INFO[state][1] if state in STATE_INFO else rf"\mathrm{{{state}}}"
 
 
-def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, generic_labels: bool = False) -> None:
-    """True state and estimate of one agent; legend labels name the state unless ``generic_labels``."""
+def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, overlay: tuple[dict, dict],
+                 generic_labels: bool = False) -> None:
+    """True state and estimate of one agent, with the figure's ``overlay`` (:func:`_overlay`); legend labels name
+    the state unless ``generic_labels``."""
     unit = STATE_INFO[state][2] if state in STATE_INFO else "model units"
     symbol = _state_symbol(state)
     true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
         f"true ${symbol}$", rf"estimate $\hat{{{symbol}}}$")
-    true = ds["x"].sel(agent=agent, state=state)
-    reference_kw, estimate_kw = _overlay(true)
-    _draw(ax, _time(ds), true, "true", true_label, **reference_kw)
+    reference_kw, estimate_kw = overlay
+    _draw(ax, _time(ds), ds["x"].sel(agent=agent, state=state), "true", true_label, **reference_kw)
     _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label, **estimate_kw)
     ax.set_ylabel(f"${symbol}$ ({unit})")
 
@@ -1631,10 +1669,12 @@ def _comparison_cases(ds_without, ds_with, variables, purpose, run, window, limi
     """[(role, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``, with the
     agents shown in either case (with ``limit_agents``); ``marks_events``: whether the figure marks events."""
     cases = []
+    scenarios = " and ".join(dict.fromkeys(filter(None, (_scenario_name(ds_without), _scenario_name(ds_with)))))
     for role, ds in (("without wind", ds_without), ("with wind", ds_with)):
         _require(ds, variables, f"{purpose} ({role})")
-        selected, caption = _select_run(ds, run, window, limit_agents=False, marks_events=marks_events)
-        cases.append((role, selected, caption))
+        unnamed = ds.assign_attrs(scenario_name="")  # each caption names both cases' scenarios
+        selected, caption = _select_run(unnamed, run, window, limit_agents=False, marks_events=marks_events)
+        cases.append((role, selected, ", ".join(filter(None, (scenarios, caption)))))
     agents = [[str(a) for a in ds["agent"].values] for _, ds, _ in cases]
     if agents[0] != agents[1]:
         raise ScenarioError(f"{purpose}: the two datasets have different agents {agents[0]} and {agents[1]}")
@@ -1657,9 +1697,10 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     -2 exp(-0.2 t) at 20 s, are hard to see at full scale). A dense fault
     (more than :data:`DENSE_REVERSALS` reversals: the leader's 0.5 cos t
     over 400 s) is drawn as a thin line over its translucent estimate, as
-    a dense reference is everywhere; a smooth one (a step, or the sinusoid
-    of a window of seconds) stays the thick black reference line, over its
-    estimate.
+    a dense reference is everywhere, and then so is every panel's fault,
+    so that the legend's entry fits them all; a figure of smooth ones (a
+    step, or the sinusoid of a window of seconds) keeps the thick black
+    reference line, over its estimate.
 
     Parameters
     ----------
@@ -1687,22 +1728,23 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
     unit = _units(ds["f"], "model units")
     symbol = _symbol("f", name, ds.sizes.get("fault", 1))
     agents = [str(a) for a in ds["agent"].values]
+    shifted = [agent for agent in agents if equivalent is not None
+               and not np.array_equal(equivalent.sel(agent=agent).values, f.sel(agent=agent).values)]
+    # a dense fault (0.5 cos t over 400 s) in any panel: every f thin, over f_hat
+    reference_kw, estimate_kw = _overlay([*(f.sel(agent=agent) for agent in agents),
+                                          *(equivalent.sel(agent=agent) for agent in shifted)])
     with style():
         fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
-            fault_kw, estimate_kw = _overlay(fault)  # a dense fault (0.5 cos t over 400 s): thin, over f_hat
-            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", **fault_kw)
-            shifted = equivalent is not None and not np.array_equal(equivalent.sel(agent=agent).values, fault.values)
-            if shifted:
-                reference_kw, equivalent_kw = _overlay(equivalent.sel(agent=agent))
-                estimate_kw = estimate_kw or equivalent_kw
+            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", **reference_kw)
+            if agent in shifted:
                 _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
             _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",
                   **estimate_kw)
-            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, shifted, name or None))
+            ax.set_title(_fault_panel_title(ds, agent, fault, symbol, agent in shifted, name or None))
             ax.set_ylabel(f"${symbol}$ ({unit})")
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, _marks(ds, agents, channel=name or None))
         noted = [agent for agent in agents if missing and _has_input_error(ds, agent)]
@@ -1843,7 +1885,10 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
 
     The commanded input ``u_cmd`` is drawn too (dashed) where it differs from
     the applied one, i.e. where an actuator failure acts. The panels share
-    their y-axis, so that the UAVs' inputs compare at a glance.
+    their y-axis, so that the UAVs' inputs compare at a glance, fitted to
+    the inputs of the UAVs while in the formation: a departed UAV's, flying
+    home, may be larger (comf_follower2's follower 2, +/-15 m/s^2, made the
+    others' responses flat); they are clipped, and the caption says so.
 
     Parameters
     ----------
@@ -1864,21 +1909,56 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
     u_cmd = _channel(ds, "u_cmd", "input", channel)[0] if "u_cmd" in ds.data_vars else None
     symbol = _symbol("u", name, ds.sizes.get("input", 1))
     agents = [str(a) for a in ds["agent"].values]
+    applied_kw, _ = _overlay(u.sel(agent=agent) for agent in agents)
     with style():
         fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents), share_y=True)
+        drawn = {}
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             applied = u.sel(agent=agent)
-            applied_kw, _ = _overlay(applied)
+            drawn[agent] = [applied]
             _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$", **applied_kw)
             if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
+                drawn[agent].append(u_cmd.sel(agent=agent))
                 _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
             idle = "" if np.any(applied.values) else f" (${symbol}$ = 0 throughout)"
             ax.set_title(f"{agent_title(agent)}{idle}")
             if k % 2 == 0 or len(agents) == 1:
                 ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], 'm/s$^2$')})")
+        unit = _units(ds["u"], "m/s$^2$")
+        clipped = _fit_to_formation(axes[0], _time(ds), drawn, _departures(ds))
+        notes = [f"{agent}: ${symbol}$ after it left, {low:.3g} to {high:.3g} {unit}, clipped"
+                 for agent, (low, high) in clipped.items()]
+        caption = "; ".join([caption, *notes] if caption else notes)
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
         return finish_figure(fig, axes, title, caption)
+
+
+def _fit_to_formation(ax: Axes, time: np.ndarray, drawn: Mapping[str, Sequence[xr.DataArray]],
+                      departures: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+    """Fit the (shared) y-axis of ``ax`` to the lines ``drawn`` of each UAV before its departure, where those after
+    it reach beyond; return the range of each UAV's values it clips so.
+
+    The margins are matplotlib's (``axes.ymargin``); nothing changes when no departed UAV's values lie outside.
+    """
+    inside, after = [], {}
+    for agent, lines in drawn.items():
+        stays = time < departures.get(agent, math.inf)
+        values = np.concatenate([line.transpose(..., "time").values.reshape(-1, time.size) for line in lines])
+        inside.append(values[:, stays].ravel())
+        if not stays.all():
+            after[agent] = values[:, ~stays].ravel()
+    kept = np.concatenate(inside)
+    kept = kept[np.isfinite(kept)]
+    if not kept.size or kept.min() == kept.max():  # nothing to fit to: the axis spans every value
+        return {}
+    low, high = float(kept.min()), float(kept.max())
+    clipped = {agent: (float(np.nanmin(values)), float(np.nanmax(values))) for agent, values in after.items()
+               if np.nanmin(values, initial=math.inf) < low or np.nanmax(values, initial=-math.inf) > high}
+    if clipped:
+        margin = matplotlib.rcParams["axes.ymargin"] * (high - low)
+        ax.set_ylim(low - margin, high + margin)
+    return clipped
 
 
 #: Health states of the timeline, by the ``flag_meanings`` of the health variable: light to dark
@@ -2026,15 +2106,19 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float = PNG_DP
     The layout is solved once, by the PNG's draw, and the PDF keeps it:
     solving a constrained layout again costs as much as half a draw. The
     figure's layout stays fixed afterwards. The PDF has no creation date, so
-    the same figure gives the same file.
+    the same figure gives the same file. Both are written in :func:`style`:
+    matplotlib reads some settings only when saving (``pdf.fonttype``, so
+    that the PDF embeds TrueType fonts, which journals require, instead of
+    Type 3), after the plotting function's style has ended.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
     creator = f"wingwatch {wingwatch.__version__}"
-    fig.savefig(paths[0], dpi=dpi, metadata={"Software": creator})
-    fig.set_layout_engine("none")
-    fig.savefig(paths[1], metadata={"Creator": creator, "CreationDate": None})
+    with style():
+        fig.savefig(paths[0], dpi=dpi, metadata={"Software": creator})
+        fig.set_layout_engine("none")
+        fig.savefig(paths[1], metadata={"Creator": creator, "CreationDate": None})
     return paths
 
 

@@ -110,8 +110,7 @@ def _one_run(ds: xr.Dataset, run: int, names: Sequence[str] = _FLIGHT) -> tuple[
     seed 0, run 2 of 5" (the flight figures' titles do not name the case).
     """
     require_flight_variables(ds, names)
-    ds, provenance = one_run(ds, run)
-    return ds, ", ".join(filter(None, (str(ds.attrs.get("scenario_name") or ""), provenance)))
+    return one_run(ds, run)
 
 
 def _names(ds: xr.Dataset) -> list[str]:
@@ -332,7 +331,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         for number, (ax, k) in enumerate(zip(panels, picks), start=1):
             marks |= {(_STATUS[code], False) for code in np.unique(status[k])}
             _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents, view=view)
-            ax.set_title(f"({number}) t = {times[k]:.4g} s")
+            ax.set_title(f"({number}) t = {_record_time(times, k)} s")
             track.annotate(str(number), (x[k, 0], y[k, 0]), xytext=(0, 9), textcoords="offset points", ha="center",
                            fontsize=8, bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": NEUTRAL, "lw": 0.6})
         track.set(xlim=xlim, ylim=ylim, xlabel=GROUND_X, ylabel=GROUND_Y)
@@ -356,6 +355,20 @@ def _snapshot_records(times: np.ndarray, snapshots: int | Sequence[float]) -> li
     if not picks:
         raise ScenarioError("need at least one formation snapshot time")
     return picks
+
+
+def _record_time(times: np.ndarray, k: int) -> str:
+    """The time of record ``k`` to the decimals of the record step, so that the snapshots' times read alike.
+
+    Examples
+    --------
+    >>> times = np.arange(6000) * 0.01
+    >>> [_record_time(times, k) for k in (2000, 3999, 5999)], _record_time(np.arange(5.0) * 0.5, 3)
+    (['20.00', '39.99', '59.99'], '1.5')
+    """
+    step = float(np.median(np.diff(times))) if times.size > 1 else 1.0
+    decimals = max(0, math.ceil(round(-math.log10(step), 6))) if step > 0 else 0
+    return f"{times[k]:.{decimals}f}"
 
 
 def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
@@ -419,15 +432,22 @@ def _formation(ds: xr.Dataset, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool,
                     view: tuple[tuple[float, float], tuple[float, float]] | None = None) -> None:
     """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it, in ``view``
-    (x and y limits, m; default round this record's slots)."""
+    (x and y limits, m; default round this record's slots).
+
+    A UAV is drawn whole where it lies in the view, even at its edge, and not at all outside it (its marker cut
+    in half by the edge, beside the note listing it off view, read as neither).
+    """
     here, slot, has_slot = _formation(ds, k)
     colours = _colours(here.shape[0])
     ax.add_collection(LineCollection(np.stack([here[has_slot], slot[has_slot]], axis=1), colors=colours[has_slot],
                                      linewidths=0.7, zorder=2))
     ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
                edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
-    _show_status(_status_scatters(ax, 36 if labelled else 6), here, codes, colours)
     xlim, ylim = _formation_limits(slot[has_slot]) if view is None else view
+    scatters = _status_scatters(ax, 36 if labelled else 6)
+    for scatter in scatters:
+        scatter.set_clip_on(False)
+    _show_status(scatters, np.where(_in_view(here, xlim, ylim)[:, None], here, np.nan), codes, colours)
     _name_uavs(ax, here, _names(ds), xlim, ylim, labelled, colours)
     ax.set(xlim=xlim, ylim=ylim, xlabel="right of L (m)", ylabel="ahead of L (m)")
     ax.set_aspect("equal", adjustable="box")
@@ -437,7 +457,7 @@ def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, lab
                colours: np.ndarray) -> None:
     """Name the UAVs inside the limits (if ``labelled``); list up to four outside, with their distance from L,
     each with an arrow at the edge of the panel pointing towards it, in its colour."""
-    inside = (xlim[0] <= here[:, 0]) & (here[:, 0] <= xlim[1]) & (ylim[0] <= here[:, 1]) & (here[:, 1] <= ylim[1])
+    inside = _in_view(here, xlim, ylim)
     for j in np.flatnonzero(inside) if labelled else ():
         ax.annotate(names[j], here[j], xytext=(4, 3), textcoords="offset points", fontsize=7.5)
     outside = np.flatnonzero(~inside & np.isfinite(here).all(axis=1))[:4]
@@ -450,6 +470,12 @@ def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, lab
         top = _edge_point(here[outside[0]], xlim, ylim, 0.0)[1] < np.mean(ylim)
         ax.text(0.03, 0.97 if top else 0.03, "off view: " + ", ".join(away), transform=ax.transAxes, fontsize=7.5,
                 color=NEUTRAL, va="top" if top else "bottom")
+
+
+def _in_view(points: np.ndarray, xlim, ylim) -> np.ndarray:
+    """Which of the ``points`` (rows of x, y; m) lie within the limits, the border included."""
+    return ((xlim[0] <= points[:, 0]) & (points[:, 0] <= xlim[1])
+            & (ylim[0] <= points[:, 1]) & (points[:, 1] <= ylim[1]))
 
 
 def _edge_point(point: np.ndarray, xlim, ylim, inset: float) -> tuple[float, float]:
@@ -486,9 +512,12 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     the floor of :func:`_log_floor` (:data:`wingwatch.plots.NUMERICAL_ZERO`
     = 1e-9 m, or 10 times the round-off of the largest position if more),
     zero ones among them, are left out of the logarithmic panel (not
-    clamped), which then starts at the floor and names the UAVs whose error
-    is round-off throughout ("L: zero to round-off"); so are the NaN errors
-    of a UAV that has left. Fault onsets are dashed, the other events (link
+    clamped), which names the UAVs whose error is round-off throughout ("L:
+    zero to round-off"); so are the NaN errors of a UAV that has left. The
+    panel's axis starts at the floor when round-off is left out (an error
+    above 0 and below the floor, or a UAV named), and else fits the errors
+    drawn: the exact zero of a UAV starting in its slot gave it 5-6 decades
+    of nothing. Fault onsets are dashed, the other events (link
     loss and restoration, departures, detections) dotted.
 
     Parameters
@@ -519,9 +548,9 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
             top.plot(times, error[:, j], label=_label(names[j], onsets[j], "path error" if j == 0 else ""), **line)
             bottom.plot(times, without_round_off(error[:, j], floor), **line)
         bottom.set_yscale("log")
-        if np.any(error[:, shown] < floor):  # some left out: the axis ends at the floor, not at the last drawn value
-            bottom.set_ylim(bottom=floor)
         zero = [names[j] for j in shown if not np.any(error[:, j] >= floor)]
+        if zero or np.any((error[:, shown] > 0) & (error[:, shown] < floor)):  # round-off left out: shown down to it
+            bottom.set_ylim(bottom=floor)
         if zero:
             note_round_off(bottom, zero, floor)
         for ax in (top, bottom):
