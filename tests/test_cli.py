@@ -157,6 +157,14 @@ def test_a_name_neither_a_file_nor_a_built_in_one_is_said_to_be_neither_with_the
            f"{', '.join(shipped)})" in " ".join(result.output.split())
 
 
+def test_a_folder_named_as_a_built_in_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    """An output directory called paper_no_wind in the working directory made `check paper_no_wind` read it."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper_no_wind").mkdir()
+    result = runner.invoke(app, ["check", "paper_no_wind"])
+    assert result.exit_code == 0 and "ok: paper_no_wind" in result.output, result.output
+
+
 def test_run_names_paper_beside_the_built_in_scenarios_and_check_which_does_not_take_it_does_not(tmp_path):
     """``run`` takes a file, a built-in scenario or ``paper``; ``check`` only the first two, and says of ``paper``
     what it says of any other name."""

@@ -67,9 +67,10 @@ def _missing(path: Path, kind: str, builtin_names: Iterable[str]) -> str:
 
 
 def _builtin_name(path: str | Path, builtin_names: Iterable[str]) -> bool:
-    """Whether ``path`` names a built-in file: no such file, no suffix, and one of ``builtin_names``."""
+    """Whether ``path`` names a built-in file: no such file (a folder of that name, an output directory of the
+    same name, does not hide it), no suffix, and one of ``builtin_names``."""
     path = Path(path)
-    return not path.exists() and path.suffix == "" and str(path) in set(builtin_names)
+    return not path.is_file() and path.suffix == "" and str(path) in set(builtin_names)
 
 
 def file_label(path: str | Path, kind: str, builtin_names: Iterable[str] = ()) -> str:
