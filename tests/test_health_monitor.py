@@ -562,3 +562,59 @@ def test_supervisor_instants_are_the_decimal_multiples_of_the_period(monitor_cla
     assert ds.health_time.values.tolist() == exact
     detected = ds.event_time.values[ds.event_kind.values == "detection"].tolist()
     assert detected and all(t in exact for t in detected)
+
+
+def _unflown_fault_case(faults, accommodate: bool):
+    """multi_fault (F = B, flight source) without its actuator and radio failures, 30 s, with ``faults``."""
+    base = load_scenario("multi_fault")
+    scenario = base.with_overrides(faults=faults, actuator_failures=[], communication_failures=[],
+                                   health={**base.health.model_dump(), "accommodate": accommodate},
+                                   simulation={**base.simulation.model_dump(), "duration": 30.0})
+    return scenario
+
+
+def test_an_additive_fault_the_flight_does_not_feel_is_not_accommodated():
+    """Under a flight source an additive fault never reaches the aircraft (docs/flight.md section 6): correcting
+    F1's flight command by B^+ F f_hat pushed it 7 m off its slot. F1 is now detected, not accommodated, and flies
+    exactly as without any fault; the build names F1 and why."""
+    from wingwatch.scenario import UnflownFaultAccommodationWarning
+
+    step = [{"agent": "F1", "kind": "step", "amplitude": 2.0, "onset": 10.0}]
+    with pytest.warns(UnflownFaultAccommodationWarning, match=r"additive faults of F1 \(faults\[0\]\)"):
+        faulty = _unflown_fault_case(step, True).build().run()
+    calm = _unflown_fault_case([], True).build().run()
+    assert [a for _, a in _events(faulty, "detection")] == ["F1"]
+    assert _events(faulty, "accommodation") == []
+    for axis in ("pos_x", "pos_y"):  # the flown positions, as without the fault
+        np.testing.assert_allclose(faulty[axis].sel(agent="F1").values, calm[axis].sel(agent="F1").values,
+                                   rtol=0, atol=1e-6)
+
+
+def test_only_the_uavs_without_additive_faults_are_compensable_under_a_flight_source():
+    """An actuator failure acts on the flown input and stays accommodated; a UAV with an additive fault does not,
+    and under the zero source (where eq. 3 is the plant F f acts on) every UAV stays compensable."""
+    import warnings
+
+    from wingwatch.scenario import UnflownFaultAccommodationWarning
+
+    base = load_scenario("multi_fault")
+    mixed = base.with_overrides(faults=[{"agent": "F2", "kind": "step", "amplitude": 1.0, "onset": 10.0}])
+    with pytest.warns(UnflownFaultAccommodationWarning, match=r"F2 \(faults\[0\]\)"):
+        monitor = mixed.build().supervisors[0]
+    np.testing.assert_array_equal(monitor.compensable, [True, True, False, True])
+    assert not monitor.passive
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnflownFaultAccommodationWarning)
+        assert base.build().supervisors[0].compensable is None  # its actuator failure alone: every UAV
+        zero = mixed.with_overrides(control={"source": "zero"}, flight=None, collisions=None)
+        assert zero.build().supervisors[0].compensable is None
+
+
+def test_a_monitor_that_may_compensate_no_uav_is_passive():
+    from wingwatch.health import DetectionThreshold
+
+    threshold = DetectionThreshold(1.0, "rms", 2.0, "test")
+    assert HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.zeros(4, bool)).passive
+    assert not HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.eye(4, dtype=bool)[1]).passive
+    with pytest.raises(DesignError, match="one bool per UAV"):
+        HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.zeros((2, 2), bool))

@@ -215,6 +215,10 @@ class HealthMonitor(Supervisor):
     B, as for an actuator fault), subtracted from the command. Where F does
     not lie in the range of B only part of the fault is cancelled
     (:func:`uncancellable_fault_fraction`; a scenario warns when it builds such a monitor).
+    ``compensable`` (N,) bool names the UAVs whose command may be corrected
+    (all by default): under a flight source an additive fault does not act on
+    the flown aircraft, so a scenario leaves out the UAVs that have one
+    (:meth:`~wingwatch.scenario.Scenario._compensable_agents`).
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable.
@@ -222,7 +226,7 @@ class HealthMonitor(Supervisor):
 
     def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
                  recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
-                 crosstalk_fraction: float = 0.1, topology=None) -> None:
+                 crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None) -> None:
         if confirm < 1:
             raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
@@ -234,11 +238,14 @@ class HealthMonitor(Supervisor):
             raise DesignError(f"crosstalk_fraction must lie in [0, 1), got {crosstalk_fraction}")
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
+        self.compensable = None if compensable is None else np.asarray(compensable, dtype=bool)
+        if self.compensable is not None and self.compensable.ndim != 1:
+            raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
 
     @property
     def passive(self) -> bool:
-        """True unless it accommodates: detection alone does not change the simulation."""
-        return not self.accommodate
+        """True unless it accommodates some UAV: detection alone does not change the simulation."""
+        return not (self.accommodate and (self.compensable is None or self.compensable.any()))
 
     def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
         """max of J (..., R, N) over each UAV and the UAVs it hears, run by run, (..., R, N).
@@ -308,6 +315,8 @@ class HealthMonitor(Supervisor):
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
         self._accommodating = np.zeros((R, N), dtype=bool)
+        if self.compensable is not None and self.compensable.size != N:
+            raise SimulationError(f"compensable holds {self.compensable.size} UAVs, the formation {N}")
 
     def evaluate(self, f_hat: np.ndarray) -> np.ndarray:
         """Push f_hat samples (P, R, N, q), oldest first, and return J (P, R, N, q) at each, for the method in force.
@@ -373,6 +382,8 @@ class HealthMonitor(Supervisor):
 
     def _accommodation(self, t: float, view, f_hat: np.ndarray, detected: np.ndarray) -> None:
         active = detected & ~view.departed
+        if self.compensable is not None:
+            active &= self.compensable
         for run, agent in zip(*np.nonzero(active & ~self._accommodating)):
             view.emit(t, run, agent, "accommodation", "command corrected by B^+ F f_hat")
         self._accommodating = active

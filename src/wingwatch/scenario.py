@@ -51,7 +51,7 @@ from wingwatch.topology import GraphFamily, Topology, largest_mean_degree
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
            "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
-           "PaperGainsOnOtherModelWarning"]
+           "PaperGainsOnOtherModelWarning", "UnflownFaultAccommodationWarning"]
 
 
 class BelowThresholdWarning(WingwatchWarning):
@@ -89,6 +89,13 @@ class IneffectiveAccommodationWarning(PartialAccommodationWarning):
     Their output after the onset does not depend on the command, so the
     correction B^+ F f_hat cannot act through them: it only winds their
     command up (to the flight layer's saturation).
+    """
+
+
+class UnflownFaultAccommodationWarning(PartialAccommodationWarning):
+    """Under a flight source, UAVs with additive faults are not accommodated: the flown aircraft never feels them.
+
+    See :meth:`Scenario._compensable_agents`.
     """
 
 
@@ -960,9 +967,10 @@ class Scenario(Section):
         if self.health is not None and self.health.enabled:
             _warn_of_unused("health", self.health.unused_settings())
             threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
+            compensable = self._compensable_agents(topology) if self.health.accommodate else None
             monitor = _named("health", lambda: HealthMonitor(
                 threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
-                crosstalk_fraction=self.health.crosstalk_fraction, topology=topology))
+                crosstalk_fraction=self.health.crosstalk_fraction, topology=topology, compensable=compensable))
             supervisors.append(monitor)
             self._warn_of_faults_below(threshold, topology)
             if self.health.accommodate and (rest := uncancellable_fault_fraction(estimator.model)) > 1e-9:
@@ -979,6 +987,37 @@ class Scenario(Section):
                                     "add [flight.collision] with enabled = true (avoidance_gain = 0 to detect only)")
             supervisors.append(CollisionMonitor(self.collisions.damaged, monitor))
         return supervisors
+
+    def _compensable_agents(self, topology: Topology) -> np.ndarray | None:
+        """(N,) bool: the UAVs accommodation may correct; None (all of them) unless the flight layer flies u.
+
+        Under ``control.source = "flight"`` an additive fault (``[[faults]]``,
+        through F) enters eq. 3 only and never the flown aircraft
+        (docs/flight.md, section 6), while an actuator failure acts on the
+        flown input. The estimate f_hat of a UAV with an additive fault holds
+        it, and no monitor can tell that part from an actuator's: subtracting
+        B^+ F f_hat from its flight command would push the aircraft off its
+        slot by the fault it does not feel. Such UAVs are left out, with an
+        :class:`UnflownFaultAccommodationWarning` naming them and why.
+        """
+        if self.control.source != "flight":
+            return None
+        additive = {}
+        for k, entry in enumerate(self.faults):
+            if entry.enabled and entry.onset < self.simulation.duration:
+                additive.setdefault(self.agent_index(entry.agent, f"faults[{k}]", topology), []).append(f"faults[{k}]")
+        if not additive:
+            return None
+        names = ", ".join(f"{topology.labels[agent]} ({', '.join(entries)})"
+                          for agent, entries in sorted(additive.items()))
+        warnings.warn(f"health.accommodate = true with control.source = 'flight': the additive faults of {names} enter "
+                      "eq. 3 through F and never the flown aircraft, so correcting the flight command by "
+                      "B^+ F f_hat would push it off its slot by the fault; these UAVs are detected but not "
+                      "accommodated (an actuator failure of theirs, mixed into the same estimate, is left "
+                      "uncompensated too)", UnflownFaultAccommodationWarning, stacklevel=caller_stacklevel())
+        compensable = np.ones(topology.n_agents, dtype=bool)
+        compensable[list(additive)] = False
+        return compensable
 
     def _warn_of_command_ignoring_failures(self, topology: Topology) -> None:
         """Warn (:class:`IneffectiveAccommodationWarning`) of accommodating through actuators that ignore commands."""
