@@ -289,20 +289,24 @@ def _hand_windowed_rms(values, W):
     return np.array([np.sqrt(np.mean(values[k - W + 1:k + 1] ** 2, axis=0)) for k in range(W - 1, len(values))])
 
 
-@pytest.mark.parametrize("runs, period", [(1, 0.1), (2, 0.1), (1, 0.05)])
-def test_empirical_threshold_from_calibration_runs(runs, period):
-    """threshold = "empirical": margin x the 99.9 % quantile of J (RMS of f_hat over 2 s = 20 records at
-    0.1 s) over fault-free runs of the same scenario, computed here from those runs (a window of 19 or
-    21 records would be 9e-3 and 4e-4 off). An evaluation period below the record step still takes the
-    windows in seconds: 2 s are 20 records."""
-    overrides = dict(simulation={"duration": 20.0}, control={"source": "zero"}, flight=None)
+@pytest.mark.parametrize("runs, period, record_dt", [(1, 0.1, 0.1), (2, 0.1, 1.0), (1, 0.05, 0.1), (1, 0.1, 2.0)])
+def test_empirical_threshold_from_calibration_runs(runs, period, record_dt):
+    """threshold = "empirical": margin x the 99.9 % quantile of J (RMS of f_hat over the last 2 s of the monitor's
+    instants, t = period, 2 period, ...) over fault-free runs of the same scenario, computed here from those runs
+    recorded at the monitor's period (a window of 19 or 21 samples would be 9e-3 and 4e-4 off). The results'
+    record_dt, an output setting, changes nothing: calibrating on the records every record_dt gave J of fewer
+    samples than the monitor's, and J_th 0.348 / 0.456 / 0.573 at record_dt 0.1 / 1 / 2 s."""
+    overrides = dict(simulation={"duration": 20.0, "record_dt": record_dt}, control={"source": "zero"}, flight=None)
     scenario = load_scenario("paper_no_wind").with_overrides(
         **overrides, health={"threshold": "empirical", "calibration_runs": runs, "period": period})
     threshold = scenario.build().supervisors[0].threshold
-    calm = load_scenario("paper_no_wind").with_overrides(**overrides, faults=[], health=None).build().run(
-        CALIBRATION_FIRST_RUN + np.arange(runs))  # runs of their own, not those the threshold watches
-    f_hat = calm.f_hat.transpose(..., "time", "agent", "fault").values.reshape(runs, -1, 4, 1)
-    J = np.concatenate([_hand_windowed_rms(f_hat[r], 20).ravel() for r in range(runs)])
+    # recorded every period, one period longer: the monitor's last instant is the end, t = 20 s, never recorded
+    calm = load_scenario("paper_no_wind").with_overrides(
+        **overrides, faults=[], health=None).with_overrides(simulation={"duration": 20.0 + period, "record_dt": period})
+    ds = calm.build().run(CALIBRATION_FIRST_RUN + np.arange(runs))  # runs of their own, not those it watches
+    f_hat = ds.f_hat.transpose(..., "time", "agent", "fault").values.reshape(runs, -1, 4, 1)[:, 1:]  # t >= period
+    assert ds.time.values[-1] == pytest.approx(20.0)
+    J = np.concatenate([_hand_windowed_rms(f_hat[r], round(2.0 / period)).ravel() for r in range(runs)])
     assert threshold.method == "empirical"
     assert threshold.value == pytest.approx(1.2 * np.quantile(J, 0.999), rel=1e-9)
 

@@ -37,7 +37,7 @@ from wingwatch.supervision import Supervisor
 from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
-           "uncancellable_fault_fraction", "PartialAccommodationWarning"]
+           "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler"]
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -185,6 +185,30 @@ def _peak_gain(errors: ErrorSystem, n_disturbances: int) -> tuple[float, str]:
     gains = [peak_to_peak_gain(est.mode_matrix(lam), est.E1[:, :n_disturbances], est.Cf).max()
              for lam in errors.eigenvalues]
     return float(max(gains)), "worst mode"
+
+
+class FaultEstimateSampler(Supervisor):
+    """A passive supervisor that keeps f_hat at its instants: the samples the health monitor evaluates J on.
+
+    The empirical threshold's calibration runs carry one at the monitor's
+    period, so that J is calibrated on the monitor's own samples and windows
+    whatever ``record_dt`` the results are recorded at.
+    """
+
+    passive = True
+
+    def reset(self, view) -> None:
+        self._samples: list[np.ndarray] = []
+
+    def update(self, t: float, view) -> None:
+        self._samples.append(view.fault_estimate()[None])
+
+    def watch(self, times: np.ndarray, view) -> None:
+        self._samples.append(view.fault_estimates())
+
+    def samples(self) -> np.ndarray:
+        """f_hat at every instant so far, (P, R, N, q), oldest first."""
+        return np.concatenate(self._samples)
 
 
 #: Codes of the health timeline, in increasing severity.

@@ -33,8 +33,8 @@ from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
-from wingwatch.health import (DetectionThreshold, HealthMonitor, PartialAccommodationWarning, disturbance_bound,
-                              uncancellable_fault_fraction)
+from wingwatch.health import (DetectionThreshold, FaultEstimateSampler, HealthMonitor, PartialAccommodationWarning,
+                              disturbance_bound, uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
@@ -1082,11 +1082,10 @@ class Scenario(Section):
             calm = self.with_overrides(faults=[], actuator_failures=[], communication_failures=[], health=None,
                                        collisions=None)
             runs = DEFAULT_CALIBRATION_RUNS if health.calibration_runs is None else health.calibration_runs
-            ds = calm.build().run(CALIBRATION_FIRST_RUN + np.arange(runs))
-            values = ds["f_hat"].transpose("time", ...).values  # time first, then run (if any), agent, fault
-            step = max(1, int(round(health.period / self.simulation.record_dt)))  # J's samples: every step records
-            return DetectionThreshold.empirical(values[::step], step * self.simulation.record_dt,
-                                                health.evaluation_window,
+            sampler = FaultEstimateSampler()  # f_hat at the monitor's instants, whatever record_dt
+            calibration = dataclasses.replace(calm.build(), supervisors=[sampler], supervisor_period=health.period)
+            calibration.run(CALIBRATION_FIRST_RUN + np.arange(runs), variables=())
+            return DetectionThreshold.empirical(sampler.samples(), health.period, health.evaluation_window,
                                                 margin=health.margin)
         bound = health.disturbance_bound
         if bound == "auto":
