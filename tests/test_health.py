@@ -258,3 +258,11 @@ def test_the_peak_threshold_of_a_directed_formation_is_the_stacked_system_s_l1_g
     threshold = DetectionThreshold.from_error_system(errors, 1.0, "peak")
     assert threshold.value == pytest.approx(1.2 * l1, rel=1e-3)
     assert "stacked formation" in threshold.explanation
+
+
+def test_only_a_threshold_from_an_error_system_can_be_recomputed_for_another():
+    errors = ErrorSystem(paper_estimator(), Topology.paper_fig4())
+    computed = DetectionThreshold.from_error_system(errors, 0.5, "peak", margin=1.5)
+    assert computed.recomputable and computed.on(errors) == computed
+    with pytest.raises(DesignError, match="a rms threshold not computed from an error system cannot be recomputed"):
+        DetectionThreshold(1.0, "rms", 2.0, "by hand").on(errors)

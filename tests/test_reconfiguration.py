@@ -650,3 +650,59 @@ def test_a_simulation_copied_with_another_graph_gets_a_guard_for_that_graph():
     assert guard is not base.gain_guard and guard.for_start(copy.estimator, star) is guard
     assert (guard.policy, guard.tolerance) == ("continue", 0.05)
     assert base.gain_guard.for_start(base.estimator, base.topology) is base.gain_guard
+
+
+def _redesigned_comf(threshold: str, duration: float, faults):
+    """comf_follower2 (F2 leaves at 60 s) with ``faults``, its gains redesigned then for the graph left; also
+    the redesigned (gains, graph), once the run has made them."""
+    import dataclasses
+
+    base = load_scenario("comf_follower2")
+    scenario = base.with_overrides(faults=faults, simulation={**base.simulation.model_dump(), "duration": duration},
+                                   health={**base.health.model_dump(), "threshold": threshold,
+                                           **({"calibration_runs": 1} if threshold == "empirical" else {})})
+    sim = scenario.build()
+    made = []
+
+    def redesign(topologies):
+        made.append((synthesize_gains(sim.estimator.model, topologies[0]).gains, topologies[0]))
+        return made[-1][0]
+
+    guard = GainGuard(sim.estimator, sim.topology, "redesign", certified_gamma=1e-3, redesign=redesign)
+    return dataclasses.replace(sim, gain_guard=guard), made
+
+
+def test_the_threshold_is_recomputed_for_the_redesigned_gains_on_the_new_graph():
+    """After the redesign at 60 s the monitor held the old gains' J_th (0.598) while the new gains' was 0.040: F3's
+    fault of 10 times that went undetected. J_th is now 1.2 x gamma_d of the new error system x the RMS bound of the
+    damage, recomputed here from the new gains and graph, from one window (2 s) after the change, and recorded at
+    every evaluation; a step of 0.4 on F3 at 65 s is detected."""
+    from wingwatch.estimator import ErrorSystem
+
+    sim, made = _redesigned_comf("rms", 70.0, [{"agent": "F3", "kind": "step", "amplitude": 0.4, "onset": 65.0}])
+    old = sim.supervisors[0].threshold.value
+    ds = sim.run()
+    (gains, graph), = made
+    gamma = ErrorSystem(IntermediateEstimator(sim.estimator.model, gains), graph).hinf_norm(inputs=slice(0, 1))
+    damage = load_scenario("comf_follower2").disturbances.damage
+    rms_bound = damage.scale * math.sqrt((damage.low ** 2 + damage.low * damage.high + damage.high ** 2) / 3)
+    new = 1.2 * gamma * rms_bound
+    assert new < 0.1 * old
+    (t, agent, _, detail), = _events(ds, "threshold_updated")
+    assert (t, agent) == (60.0, "formation") and f"{old:.4g} -> {new:.4g} from t = 62 s" in detail
+    level, times = ds.health_threshold.values, ds.health_time.values
+    assert np.all(level[times < 62.0 - 1e-9] == old)
+    np.testing.assert_allclose(level[times >= 62.0 - 1e-9], new, rtol=1e-9)
+    assert ds.health.attrs["threshold"] == old and "health_threshold" in ds.health.attrs["threshold_note"]
+    assert [(a, t > 65.0) for t, a, _, _ in _events(ds, "detection")] == [("F3", True)]
+
+
+def test_an_empirical_threshold_is_kept_after_a_redesign_with_a_warning():
+    from wingwatch.health import StaleThresholdWarning
+
+    sim, _ = _redesigned_comf("empirical", 62.0, [])
+    kept = sim.supervisors[0].threshold.value
+    with pytest.warns(StaleThresholdWarning, match=r"at t = 60 s .* empirical detection threshold J_th = .* is kept"):
+        ds = sim.run()
+    assert _events(ds, "threshold_updated") == [] and "health_threshold" not in ds
+    assert ds.health.attrs["threshold"] == kept

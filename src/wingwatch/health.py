@@ -23,6 +23,7 @@ disturbance w = [d; df/dt] (df/dt = 0), so a bound on w gives a threshold:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -31,13 +32,22 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning
+from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem
-from wingwatch.supervision import Supervisor
+from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
-           "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler"]
+           "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
+           "StaleThresholdWarning"]
+
+
+class StaleThresholdWarning(WingwatchWarning):
+    """The graph or the gains changed during a run, and the detection threshold could not follow them.
+
+    An ``empirical`` threshold would need new calibration runs on the new
+    graph and gains; it is kept as it was.
+    """
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -108,12 +118,40 @@ class DetectionThreshold:
         Evaluation window T in seconds (RMS methods).
     explanation : str
         How the value was obtained, for reports.
+    disturbance_bound, margin : float or None
+        The bound of d (m/s) and the safety factor an analytic threshold
+        (:meth:`from_error_system`) was computed with, so that it can be
+        recomputed for another error system (:meth:`on`); None otherwise.
     """
 
     value: float
     method: Literal["rms", "peak", "empirical"]
     window: float
     explanation: str
+    disturbance_bound: float | None = None
+    margin: float | None = None
+
+    @property
+    def recomputable(self) -> bool:
+        """True for a threshold :meth:`on` can recompute: one from an error system's gain, not a calibration."""
+        return self.disturbance_bound is not None and self.margin is not None
+
+    def on(self, errors: ErrorSystem) -> "DetectionThreshold":
+        """The same kind of threshold (method, window, bound of d, margin) for the error system ``errors``.
+
+        After a redesign of the gains or a change of the graph the gain
+        gamma_d (or ||h||_1) changes, and J_th with it.
+
+        Raises
+        ------
+        DesignError
+            A threshold not from an error system (:attr:`recomputable`), or an error system that is not Hurwitz.
+        """
+        if not self.recomputable:
+            raise DesignError(f"a {self.method} threshold not computed from an error system cannot be recomputed "
+                              "for another one")
+        return DetectionThreshold.from_error_system(errors, self.disturbance_bound, self.method, self.window,
+                                                    self.margin)
 
     @classmethod
     def from_error_system(cls, errors: ErrorSystem, disturbance_bound: float, method: str = "rms",
@@ -134,12 +172,12 @@ class DetectionThreshold:
             return cls(margin * gamma * disturbance_bound, "rms", window,
                        f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, "
                        f"{'stacked formation' if errors.norm_is_stacked else 'worst mode'}) x RMS bound "
-                       f"{disturbance_bound:g} of d")
+                       f"{disturbance_bound:g} of d", disturbance_bound, margin)
         if method == "peak":
             l1, which = _peak_gain(errors, n_d)
             return cls(margin * l1 * disturbance_bound, "peak", 0.0,
                        f"{margin} x ||h||_1 {l1:.4g} (peak-to-peak gain d -> e_f, {which}) x peak bound "
-                       f"{disturbance_bound:g} of d")
+                       f"{disturbance_bound:g} of d", disturbance_bound, margin)
         raise DesignError(f"unknown threshold method {method!r}; use rms or peak (or DetectionThreshold.empirical)")
 
     @classmethod
@@ -246,6 +284,13 @@ class HealthMonitor(Supervisor):
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable.
+
+    After a change of the graph or a redesign of the gains an analytic
+    threshold (``rms``, ``peak``) is recomputed, per run, for the error system
+    of the new gains on the graph in force (:meth:`after_graph_change`): a
+    ``threshold_updated`` event says from what to what, and the results then
+    hold J_th at every evaluation (``health_threshold``). An ``empirical``
+    one is kept, with a :class:`StaleThresholdWarning`.
     """
 
     def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
@@ -339,6 +384,12 @@ class HealthMonitor(Supervisor):
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
         self._accommodating = np.zeros((R, N), dtype=bool)
+        self._levels = np.full(R, self.threshold.value)  # J_th of each run, in fault units
+        self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
+        self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
+        self._levels_changed = False
+        self._level_cache: dict[tuple, tuple[float | None, str]] = {}  # graph signature -> (J_th, how)
+        self._cached_estimator = view.estimator
         if self.compensable is not None and self.compensable.size != N:
             raise SimulationError(f"compensable holds {self.compensable.size} UAVs, the formation {N}")
 
@@ -377,7 +428,8 @@ class HealthMonitor(Supervisor):
     def _observe(self, times: np.ndarray, f_hat: np.ndarray, view) -> None:
         """Evaluate the samples f_hat (P, R, N, q) taken at ``times`` (P,) s, in order."""
         J = self.evaluate(f_hat)
-        ratio = J / self.threshold.value
+        levels = self._levels_at(times)
+        ratio = J / levels[:, :, None, None]
         worst = ratio.max(axis=-1)
         above = (worst > 1.0) & (worst >= self.crosstalk_bound(worst, _links_in_force(view)))
         below = worst < self.recovery_fraction
@@ -391,7 +443,7 @@ class HealthMonitor(Supervisor):
                 continue
             channel = int(np.argmax(ratio[k, run, agent]))
             view.emit(t, run, agent, "detection",
-                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
+                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {levels[k, run]:.4g} "
                       f"({self.threshold.method}, {self.confirm} evaluations)")
             view.emit(t, run, agent, "isolation", f"actuator fault on channel {self._fault_names[channel]} "
                                                   f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
@@ -403,6 +455,64 @@ class HealthMonitor(Supervisor):
         status = np.where(detected | self.other_failure, HEALTH_STATES["faulty"], status)
         self._times.extend(times.tolist())
         self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
+        self._level_log.append(levels)
+
+    def _levels_at(self, times: np.ndarray) -> np.ndarray:
+        """J_th (P, R) of each run at ``times`` (s, in order), the recomputed ones from when they take effect."""
+        levels = np.repeat(self._levels[None], times.size, axis=0)
+        for run, (start, level) in list(self._pending.items()):
+            levels[times >= start - 1e-9, run] = level
+            if times[-1] >= start - 1e-9:
+                self._levels[run] = level
+                del self._pending[run]
+        return levels
+
+    def after_graph_change(self, t: float, view, topologies) -> None:
+        """Recompute each run's J_th for the gains now in force on its graph ``topologies[run]``.
+
+        gamma_d (or ||h||_1) of the error system changes with the gains and
+        the graph, and J_th with it: after a redesign the threshold of the old
+        gains was 15 times the new one, and a fault of 10 times the new J_th
+        went undetected. The new J_th takes effect one window after the
+        change, once J is the RMS of samples of the new error system alone (at
+        once for ``peak``): the old gains' residuals, judged against the new
+        gains' J_th, raised alarms on every UAV. A change is recorded as a ``threshold_updated`` event
+        of the formation; a graph on which the error system is not Hurwitz
+        keeps the threshold (and says so in the event). An ``empirical``
+        threshold, which would need new calibration runs, is kept with a
+        :class:`StaleThresholdWarning`.
+        """
+        if not self.threshold.recomputable:
+            warnings.warn(f"at t = {t:.6g} s the graph or the gains changed, but the {self.threshold.method} "
+                          f"detection threshold J_th = {self.threshold.value:.4g} was calibrated on the starting "
+                          "ones and is kept: recalibrating needs fault-free runs on the new graph and gains",
+                          StaleThresholdWarning, stacklevel=caller_stacklevel())
+            return
+        if view.estimator is not self._cached_estimator:
+            self._level_cache, self._cached_estimator = {}, view.estimator
+        start = t + self.threshold.window  # J's window then holds only samples of the new error system
+        for run, topology in enumerate(topologies):
+            level, how = self._level_on(view.estimator, topology)
+            current = self._pending.get(run, (t, self._levels[run]))[1]
+            if level is None:
+                view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} kept: {how}")
+            elif level != current:
+                view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} -> {level:.4g} from "
+                                                             f"t = {start:.6g} s: {how}")
+                self._pending[run] = (start, level)
+                self._levels_changed = True
+
+    def _level_on(self, estimator, topology) -> tuple[float | None, str]:
+        """(J_th, how it was obtained) for ``estimator`` on ``topology``, once per graph and gains; (None, why)
+        where no threshold exists (an error system that is not Hurwitz)."""
+        key = topology.signature()
+        if key not in self._level_cache:
+            try:
+                threshold = self.threshold.on(graph_error_system(estimator, topology)[0])
+                self._level_cache[key] = threshold.value, threshold.explanation
+            except DesignError as exc:
+                self._level_cache[key] = None, str(exc)
+        return self._level_cache[key]
 
     def _accommodation(self, t: float, view, f_hat: np.ndarray, detected: np.ndarray) -> None:
         active = detected & ~view.departed
@@ -426,8 +536,18 @@ class HealthMonitor(Supervisor):
         attrs = {"long_name": "health state per UAV", "flag_values": list(HEALTH_STATES.values()),
                  "flag_meanings": " ".join(HEALTH_STATES), "threshold": self.threshold.value,
                  "threshold_method": self.threshold.method, "threshold_explanation": self.threshold.explanation}
-        return {"health": xr.Variable(dims, values.astype(np.int8), attrs),
-                "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+        if self._levels_changed:
+            attrs["threshold_note"] = ("threshold is J_th at the start; it was recomputed after a change of the graph "
+                                       "or the gains: health_threshold holds it at every evaluation")
+        variables = {"health": xr.Variable(dims, values.astype(np.int8), attrs),
+                     "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+        if self._levels_changed:
+            levels = np.concatenate(self._level_log) if self._level_log else np.zeros((0,) + self._levels.shape)
+            variables["health_threshold"] = xr.Variable(
+                dims[:-1], levels[:, 0] if squeeze else levels,
+                {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
+                              "or the gains)", "threshold_method": self.threshold.method})
+        return variables
 
 
 def _links_in_force(view):

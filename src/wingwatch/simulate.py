@@ -689,6 +689,9 @@ class _BatchRun:
         if failing:
             self._uncertified(t, failing, active, signatures, verdicts[signatures[failing[0]]][1])
         self._warn_if_step_too_long(t, {signatures[run]: active[run] for run in changed})
+        view = SupervisorView(self)
+        for supervisor in self.sim.supervisors:
+            supervisor.after_graph_change(t, view, active)
 
     def _checked_topologies(self, t: float) -> list[Topology]:
         """Per run, the graph its gains must hold on at ``t``: the UAVs still in formation, links in force."""

@@ -81,6 +81,12 @@ class Supervisor(ABC):
         for k, t in enumerate(times.tolist()):
             self.update(t, view.at(k))
 
+    def after_graph_change(self, t: float, view: "SupervisorView", topologies: list[Topology]) -> None:
+        """The graph in force or the estimator changed at ``t`` (s): a departure, a radio failure starting or
+        ending, a redesign of the gains (``view.estimator`` is the new one). ``topologies``: per run, the graph
+        the gains were re-verified on (the UAVs still in formation, the links in force). Does nothing by default.
+        """
+
     def outputs(self) -> dict[str, xr.Variable]:
         """Variables this supervisor adds to the results Dataset."""
         return {}
