@@ -618,3 +618,63 @@ def test_a_monitor_that_may_compensate_no_uav_is_passive():
     assert not HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.eye(4, dtype=bool)[1]).passive
     with pytest.raises(DesignError, match="one bool per UAV"):
         HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.zeros((2, 2), bool))
+
+
+def _two_faults(name: str, faults: list[dict], duration: float, **overrides):
+    """Scenario ``name`` with only ``faults`` (no actuator or radio failures, no accommodation) for ``duration`` s,
+    run once."""
+    base = load_scenario(name)
+    scenario = base.with_overrides(faults=faults, actuator_failures=[], communication_failures=[],
+                                   health={**base.health.model_dump(), "accommodate": False},
+                                   simulation={**base.simulation.model_dump(), "duration": duration}, **overrides)
+    return scenario.build().run()
+
+
+def _step(agent: str, amplitude: float, onset: float) -> dict:
+    return {"agent": agent, "kind": "step", "amplitude": amplitude, "onset": onset}
+
+
+def test_the_paper_gains_leak_nothing_so_a_large_neighbouring_fault_masks_no_fault():
+    """K2 C = 0 (the paper's gains): no estimate hears another's fault, so F2's step of 1.5 is detected beside F1's
+    of 20 (the fixed 10 % allowance took 2 J_th of F1's 33 J_th as crosstalk and never detected F2)."""
+    from wingwatch.health import fault_leak_gains
+
+    sim = load_scenario("paper_no_wind").build()
+    assert not sim.estimator.couples_estimators
+    assert not fault_leak_gains(sim.estimator, sim.topology).any()
+    ds = _two_faults("paper_no_wind", [_step("F1", 20.0, 10.0), _step("F2", 1.5, 10.0)], 20.0)
+    assert sorted(agent for _, agent in _events(ds, "detection")) == ["F1", "F2"]
+
+
+def test_the_leak_gains_bound_a_simulated_leak_and_match_an_impulse_response_by_scipy():
+    """Designed gains (multi_fault): the leak of F1's step of 10 into the other estimates, simulated without any
+    disturbance, stays below 10 x their leak gains; the gains are the L1 norms of the impulse responses of
+    s G_ij(s), here from scipy.signal (another integration)."""
+    import scipy.signal
+
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.health import fault_leak_gains
+
+    sim = load_scenario("multi_fault").build()
+    gains = fault_leak_gains(sim.estimator, sim.topology)
+    A, B, C = ErrorSystem(sim.estimator, sim.topology).stacked_matrices(inputs=slice(1, 2))
+    times = np.linspace(0.0, 40.0, 400001)
+    _, response = scipy.signal.impulse((A, B[:, 1:2], C @ A, np.zeros((4, 1))), T=times)
+    np.testing.assert_allclose(gains[[0, 2, 3], 1], np.trapezoid(np.abs(response), times, axis=0)[[0, 2, 3]],
+                               rtol=1e-3)
+    assert np.all(np.diag(gains) == 0)
+    ds = _two_faults("multi_fault", [_step("F1", 10.0, 10.0)], 25.0, disturbances={})
+    leak = np.abs(ds.f_hat.isel(fault=0).sel(agent=["L", "F2", "F3"])).max("time").values
+    assert np.all(leak > 0.01) and np.all(leak <= 10.0 * gains[[0, 2, 3], 1])
+
+
+def test_a_fault_beside_a_large_one_is_detected_with_the_leak_of_the_designed_gains():
+    """Designed gains in wind (multi_fault): F2's step of 1.0 (1.1 J_th) beside F1's of 10 (14 J_th) is detected
+    (F2 heard F1's fault leak 1.3 %, the fixed allowance took 10 %); F1's step of 100 alone leaks above J_th into
+    its neighbours, which the leak gains still explain: only F1 is detected."""
+    ds = _two_faults("multi_fault", [_step("F1", 10.0, 20.0), _step("F2", 1.0, 20.0)], 30.0)
+    assert sorted(agent for _, agent in _events(ds, "detection")) == ["F1", "F2"]
+    ds = _two_faults("multi_fault", [_step("F1", 100.0, 20.0)], 30.0)
+    ratio = np.abs(ds.f_hat.isel(fault=0).sel(agent=["L", "F2", "F3"])).max() / ds.health.attrs["threshold"]
+    assert ratio > 1.0  # the neighbours' estimates do cross J_th
+    assert [agent for _, agent in _events(ds, "detection")] == ["F1"]

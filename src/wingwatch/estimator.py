@@ -232,13 +232,19 @@ class IntermediateEstimator:
         for label, stacked, name in ((g.Kbar1, "centralized", "K1, K3"), (g.Kbar2, "distributed", "K2, K4")):
             scale = np.linalg.norm(label) * np.linalg.norm(self.C1)
             effect = np.linalg.norm(label @ self.C1)
-            if scale > 0 and effect <= rel_tol * scale:
+            if _annihilated(label, self.C1, rel_tol):
                 messages.append(
                     f"the {stacked} output-error term is inactive: [{name}] C = 0 to rounding "
                     f"(|Kbar C| / (|Kbar| |C|) = {effect / scale:.1e}); every gain row lies in the "
                     "left null space of C, so this term has no effect on the estimates"
                 )
         return messages
+
+    @property
+    def couples_estimators(self) -> bool:
+        """False when the distributed term acts on no estimate: rho2 = 0, or [K2; K4] C = 0 to rounding (the
+        paper's gains; :meth:`degeneracies`). Then one UAV's fault cannot leak into another's estimate."""
+        return self.gains.rho2 != 0 and not _annihilated(self.gains.Kbar2, self.C1)
 
     def warn_degenerate(self) -> None:
         """Issue a :class:`DegenerateGainWarning` for each inactive gain."""
@@ -485,3 +491,9 @@ def _complex_text(z: complex, scale: float, form: str) -> str:
     real = 0.0 if abs(z.real) < tiny else z.real
     imaginary = 0.0 if abs(z.imag) < tiny else z.imag
     return complex_number(complex(real, imaginary), form, real_alone=True)
+
+
+def _annihilated(gain: np.ndarray, C1: np.ndarray, rel_tol: float = 1e-4) -> bool:
+    """True when ``gain`` @ C1 vanishes to ``rel_tol`` of |gain| |C1| (a nonzero gain C annihilates)."""
+    scale = np.linalg.norm(gain) * np.linalg.norm(C1)
+    return bool(scale > 0 and np.linalg.norm(gain @ C1) <= rel_tol * scale)

@@ -33,13 +33,13 @@ import scipy.linalg
 import xarray as xr
 
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
-from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem
+from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning"]
+           "StaleThresholdWarning", "fault_leak_gains"]
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -249,6 +249,37 @@ class FaultEstimateSampler(Supervisor):
         return np.concatenate(self._samples)
 
 
+def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
+    """(N, N) bounds of how much of UAV j's fault leaks into UAV i's fault estimate, 0 on the diagonal.
+
+    In the coupled error system (eq. 14) f_j enters through df_j/dt, so the
+    estimate of another UAV i answers it through T_ij(s) = s G_ij(s), G the
+    transfer from df/dt to e_f; f_hat_i = -e_f,i and, I_N kron E1 and
+    I_N kron Cf being block diagonal, C B = 0 off the diagonal, so T_ij is
+    the strictly proper (A, B, C A). Entry (i, j) is its peak-to-peak gain
+    (:func:`peak_to_peak_gain`), summed over j's fault channels, largest
+    over i's: |f_hat_i(t)| <= sum_j gain_ij sup |f_j| for faults on the other
+    UAVs. Zero when the distributed term couples no estimators
+    (:attr:`~wingwatch.estimator.IntermediateEstimator.couples_estimators`:
+    K2 C = 0, the paper's gains, or rho2 = 0). With designed gains on the
+    paper's graph: 0.03 per neighbour (a step's actual peak leak, 0.0125).
+
+    Raises
+    ------
+    DesignError
+        An error system that is not Hurwitz: no bound exists.
+    """
+    n_agents, q = topology.n_agents, estimator.model.n_faults
+    if not estimator.couples_estimators:
+        return np.zeros((n_agents, n_agents))
+    r = estimator.model.n_disturbances
+    A, B, C = ErrorSystem(estimator, topology).stacked_matrices(inputs=slice(r, r + q))
+    gains = peak_to_peak_gain(A, B, C @ A).reshape(n_agents, q, n_agents, q)
+    leak = gains.sum(axis=3).max(axis=1)
+    np.fill_diagonal(leak, 0.0)
+    return leak
+
+
 #: Codes of the health timeline, in increasing severity.
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
 
@@ -267,10 +298,15 @@ class HealthMonitor(Supervisor):
 
     The distributed term couples the estimators, so one UAV's fault leaks
     into the estimates of the UAVs that hear it, and on from them (crosstalk).
-    A UAV is therefore only declared faulty if its J / J_th is at least
-    ``crosstalk_fraction`` ** d times that of every UAV it hears through d
-    links of the graph in force (:meth:`crosstalk_bound`); a smaller excess
-    counts as degraded.
+    A UAV is therefore only declared faulty if its J / J_th is at least what
+    the other UAVs' faults can leak into it: sum_j gain_ij x (J / J_th)_j,
+    with the leak gains of the coupled error system (:func:`fault_leak_gains`;
+    none with the paper's gains, K2 C = 0), recomputed after every change of
+    the graph or the gains. Without them (no ``topology``, a formation of more
+    than :data:`~wingwatch.estimator.STACKED_NORM_LIMIT` UAVs, an error
+    system that is not Hurwitz) the allowance is ``crosstalk_fraction`` ** d
+    times the J / J_th of every UAV it hears through d links of the graph in
+    force (:meth:`crosstalk_bound`). A smaller excess counts as degraded.
 
     With ``accommodate=True`` a detected UAV's command is corrected by
     c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
@@ -307,6 +343,7 @@ class HealthMonitor(Supervisor):
             raise DesignError(f"crosstalk_fraction must lie in [0, 1), got {crosstalk_fraction}")
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
+        self._cached_estimator = None  # the gains the per-graph results are cached for (_use_gains)
         self.compensable = None if compensable is None else np.asarray(compensable, dtype=bool)
         if self.compensable is not None and self.compensable.ndim != 1:
             raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
@@ -367,6 +404,46 @@ class HealthMonitor(Supervisor):
             reach = np.maximum(worst, c * self._neighbourhood_max(reach, links))
         return c * self._neighbourhood_max(reach, links)
 
+    def leak_bound(self, worst: np.ndarray) -> np.ndarray:
+        """The largest J / J_th the other UAVs' faults can leak into each UAV's estimate, (P, R, N) like ``worst``.
+
+        sum_j gain_ij x worst_j over the UAVs j != i, with the leak gains of
+        the gains and graph in force (:func:`fault_leak_gains`; set by
+        :meth:`reset` and :meth:`after_graph_change`). An infinite (or NaN) J
+        leaks without bound into the UAVs it reaches.
+        """
+        finite = np.isfinite(worst)
+        gains = np.broadcast_to(self._leaks, (worst.shape[-2],) + self._leaks.shape[1:])
+        bound = np.matmul(np.where(finite, worst, 0.0)[..., None, :], gains.swapaxes(-1, -2))[..., 0, :]
+        unbounded = np.matmul((~finite).astype(float)[..., None, :], (gains > 0).swapaxes(-1, -2))[..., 0, :]
+        return np.where(unbounded > 0, np.inf, bound)
+
+    def _use_gains(self, estimator) -> None:
+        """Keep what was computed per graph (J_th, leak gains) while ``estimator`` stays the one in force: from
+        batch to batch of a study, seconds for a formation of 24 UAVs; forget it after a redesign."""
+        if estimator is not self._cached_estimator:
+            self._cached_estimator = estimator
+            self._level_cache: dict[tuple, tuple[float | None, str]] = {}  # graph signature -> (J_th, how)
+            self._leak_cache: dict[tuple, np.ndarray | None] = {}  # graph signature -> leak gains (N, N)
+
+    def _leaks_on(self, estimator, topology, labels) -> np.ndarray | None:
+        """Leak gains (N, N) of ``estimator`` on ``topology`` (the UAVs of ``labels`` it holds; the others, gone,
+        leak nothing), once per graph and gains; None where none is computed (see the class)."""
+        if not isinstance(estimator, IntermediateEstimator) or topology.n_agents > STACKED_NORM_LIMIT:
+            return None
+        key = topology.signature()
+        if key not in self._leak_cache:
+            try:
+                leak = fault_leak_gains(estimator, topology)
+            except DesignError:
+                leak = None
+            if leak is not None and topology.labels != tuple(labels):
+                rows = [labels.index(label) for label in topology.labels]
+                leak, part = np.zeros((len(labels), len(labels))), leak
+                leak[np.ix_(rows, rows)] = part
+            self._leak_cache[key] = leak
+        return self._leak_cache[key]
+
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
         q = view.estimator.model.n_faults
@@ -388,8 +465,10 @@ class HealthMonitor(Supervisor):
         self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
         self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
         self._levels_changed = False
-        self._level_cache: dict[tuple, tuple[float | None, str]] = {}  # graph signature -> (J_th, how)
-        self._cached_estimator = view.estimator
+        self._use_gains(view.estimator)
+        self._leaks = None if self.topology is None else self._leaks_on(view.estimator, self.topology, view.labels)
+        if self._leaks is not None:
+            self._leaks = self._leaks[None]  # (1, N, N): one graph for every run
         if self.compensable is not None and self.compensable.size != N:
             raise SimulationError(f"compensable holds {self.compensable.size} UAVs, the formation {N}")
 
@@ -431,7 +510,9 @@ class HealthMonitor(Supervisor):
         levels = self._levels_at(times)
         ratio = J / levels[:, :, None, None]
         worst = ratio.max(axis=-1)
-        above = (worst > 1.0) & (worst >= self.crosstalk_bound(worst, _links_in_force(view)))
+        allowance = (self.leak_bound(worst) if self._leaks is not None else
+                     self.crosstalk_bound(worst, _links_in_force(view)))
+        above = (worst > 1.0) & (worst >= allowance)
         below = worst < self.recovery_fraction
         departed = view.departed
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
@@ -482,14 +563,15 @@ class HealthMonitor(Supervisor):
         threshold, which would need new calibration runs, is kept with a
         :class:`StaleThresholdWarning`.
         """
+        self._use_gains(view.estimator)
+        leaks = [self._leaks_on(view.estimator, topology, view.labels) for topology in topologies]
+        self._leaks = None if any(leak is None for leak in leaks) else np.stack(leaks)
         if not self.threshold.recomputable:
             warnings.warn(f"at t = {t:.6g} s the graph or the gains changed, but the {self.threshold.method} "
                           f"detection threshold J_th = {self.threshold.value:.4g} was calibrated on the starting "
                           "ones and is kept: recalibrating needs fault-free runs on the new graph and gains",
                           StaleThresholdWarning, stacklevel=caller_stacklevel())
             return
-        if view.estimator is not self._cached_estimator:
-            self._level_cache, self._cached_estimator = {}, view.estimator
         start = t + self.threshold.window  # J's window then holds only samples of the new error system
         for run, topology in enumerate(topologies):
             level, how = self._level_on(view.estimator, topology)

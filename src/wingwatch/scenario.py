@@ -540,8 +540,9 @@ class HealthSection(Section):
     margin: float = Field(1.2, ge=1.0, description="safety factor on the threshold")
     calibration_runs: int | None = Field(None, ge=1, description="fault-free runs for the empirical threshold "
                                          "(default 4)")
-    crosstalk_fraction: float = Field(0.1, ge=0, lt=1, description="J below this fraction of a neighbour's "
-                                      "J is taken as crosstalk from the neighbour's fault, not a fault")
+    crosstalk_fraction: float = Field(0.1, ge=0, lt=1, description="beyond 24 UAVs (no leak gains of the "
+                                      "stacked error system): J below this fraction of a neighbour's J is taken "
+                                      "as crosstalk from the neighbour's fault, not a fault")
     accommodate: bool = False
 
     @field_validator("disturbance_bound")
