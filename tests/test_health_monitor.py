@@ -678,3 +678,29 @@ def test_a_fault_beside_a_large_one_is_detected_with_the_leak_of_the_designed_ga
     ratio = np.abs(ds.f_hat.isel(fault=0).sel(agent=["L", "F2", "F3"])).max() / ds.health.attrs["threshold"]
     assert ratio > 1.0  # the neighbours' estimates do cross J_th
     assert [agent for _, agent in _events(ds, "detection")] == ["F1"]
+
+
+def _unit_step_detections(**health) -> list[float]:
+    """Detection times of a unit step on F1 at 10 s (paper_no_wind, damage, zero source, 11 s, peak threshold)."""
+    base = load_scenario("paper_no_wind")
+    scenario = base.with_overrides(faults=[_step("F1", 1.0, 10.0)], control={"source": "zero"}, flight=None,
+                                   simulation={**base.simulation.model_dump(), "duration": 11.0},
+                                   health={**base.health.model_dump(), "threshold": "peak", "window": None, **health})
+    return [t for t, agent in _events(scenario.build().run(), "detection") if agent == "F1"]
+
+
+def test_a_unit_steps_overshoot_is_caught_by_peak_only_with_confirm_evaluations_inside_it():
+    """docs/failures.md: |f_hat| of a unit step is above the peak J_th (1.28) for about 0.055 s of overshoot, less
+    than confirm = 3 evaluations at 0.1 s: never detected with the defaults, detected within 0.15 s of the onset
+    at period 0.01 s (3 evaluations in 0.03 s)."""
+    base = load_scenario("paper_no_wind")
+    calm = base.with_overrides(faults=[_step("F1", 1.0, 10.0)], disturbances={"damage": {"enabled": False}},
+                               control={"source": "zero"}, flight=None, health=None,
+                               simulation={"duration": 10.5, "dt": 0.001, "record_dt": 0.001}).build().run()
+    f_hat = calm.f_hat.sel(agent="F1").isel(fault=0)
+    threshold = base.with_overrides(health={**base.health.model_dump(), "threshold": "peak", "window": None}).build()
+    above = f_hat.time.values[f_hat.values > threshold.supervisors[0].threshold.value]
+    assert 0.04 < above.max() - above.min() < 0.1 < 3 * 0.1
+    assert _unit_step_detections() == []
+    (t,) = _unit_step_detections(period=0.01)[:1]
+    assert 10.0 < t < 10.15
