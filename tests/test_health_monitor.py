@@ -704,3 +704,23 @@ def test_a_unit_steps_overshoot_is_caught_by_peak_only_with_confirm_evaluations_
     assert _unit_step_detections() == []
     (t,) = _unit_step_detections(period=0.01)[:1]
     assert 10.0 < t < 10.15
+
+
+@pytest.mark.parametrize("damaged, state", [(False, "faulty"), (True, "left")])
+def test_a_collision_shows_in_the_health_timeline_at_the_instant_that_reports_it(damaged, state):
+    """Scenario collision without avoidance: F1 and F2 touch at 2.94 s. The first evaluation after the contact
+    (3.0 s) shows F1 faulty, or, damaged, gone (left, which supersedes faulty: it leaves at that instant); the
+    health monitor acted before the collision supervisor, and showed it one period late (3.1 s)."""
+    import copy
+
+    base = load_scenario("collision")
+    flight = copy.deepcopy(base.flight)
+    flight["collision"]["avoidance_gain"] = 0.0
+    ds = base.with_overrides(flight=flight, collisions={**base.collisions.model_dump(), "damaged": damaged},
+                             simulation={**base.simulation.model_dump(), "duration": 4.0}).build().run()
+    contact = min(t for t, agent in _events(ds, "collision") if agent == "F1")
+    times, health = ds.health_time.values, ds.health.sel(agent="F1").values
+    first = np.searchsorted(times, contact)  # the first evaluation at or after the contact
+    assert 0 < times[first] - contact <= base.health.period + 1e-9
+    assert np.all(health[:first] == HEALTH_STATES["nominal"])
+    assert health[first] == HEALTH_STATES[state] and np.all(health[first:] == HEALTH_STATES[state])

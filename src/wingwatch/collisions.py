@@ -6,6 +6,8 @@ instant this supervisor collects them, records a ``collision`` event for both
 UAVs, marks them faulty in the health monitor, and, when the scenario says
 the collided UAVs are damaged, makes them leave the formation exactly like a
 communication failure does (eq. 20 -> eq. 21 rewiring, gains re-verified).
+A scenario puts it before the health monitor, so that the health timeline
+shows a collision at the instant that reports it.
 """
 
 from __future__ import annotations

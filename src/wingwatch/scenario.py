@@ -962,7 +962,7 @@ class Scenario(Section):
 
     def build_supervisors(self, estimator: IntermediateEstimator, topology: Topology,
                           disturbances: DisturbanceModel) -> list:
-        """The health monitor and collision supervisor the scenario asks for."""
+        """The collision supervisor and health monitor the scenario asks for, in the order they act at an instant."""
         supervisors = []
         monitor = None
         if self.health is not None and self.health.enabled:
@@ -986,7 +986,9 @@ class Scenario(Section):
             if not (self.flight or {}).get("collision", {}).get("enabled", False):
                 raise ScenarioError("collisions: contacts are detected by the flight layer; "
                                     "add [flight.collision] with enabled = true (avoidance_gain = 0 to detect only)")
-            supervisors.append(CollisionMonitor(self.collisions.damaged, monitor))
+            # first: a collision reported at an instant marks the UAV (or makes it leave) in the health timeline of
+            # that instant, not of the next one
+            supervisors.insert(0, CollisionMonitor(self.collisions.damaged, monitor))
         return supervisors
 
     def _compensable_agents(self, topology: Topology) -> np.ndarray | None:
