@@ -562,3 +562,165 @@ def test_supervisor_instants_are_the_decimal_multiples_of_the_period(monitor_cla
     assert ds.health_time.values.tolist() == exact
     detected = ds.event_time.values[ds.event_kind.values == "detection"].tolist()
     assert detected and all(t in exact for t in detected)
+
+
+def _unflown_fault_case(faults, accommodate: bool):
+    """multi_fault (F = B, flight source) without its actuator and radio failures, 30 s, with ``faults``."""
+    base = load_scenario("multi_fault")
+    scenario = base.with_overrides(faults=faults, actuator_failures=[], communication_failures=[],
+                                   health={**base.health.model_dump(), "accommodate": accommodate},
+                                   simulation={**base.simulation.model_dump(), "duration": 30.0})
+    return scenario
+
+
+def test_an_additive_fault_the_flight_does_not_feel_is_not_accommodated():
+    """Under a flight source an additive fault never reaches the aircraft (docs/flight.md section 6): correcting
+    F1's flight command by B^+ F f_hat pushed it 7 m off its slot. F1 is now detected, not accommodated, and flies
+    exactly as without any fault; the build names F1 and why."""
+    from wingwatch.scenario import UnflownFaultAccommodationWarning
+
+    step = [{"agent": "F1", "kind": "step", "amplitude": 2.0, "onset": 10.0}]
+    with pytest.warns(UnflownFaultAccommodationWarning, match=r"additive faults of F1 \(faults\[0\]\)"):
+        faulty = _unflown_fault_case(step, True).build().run()
+    calm = _unflown_fault_case([], True).build().run()
+    assert [a for _, a in _events(faulty, "detection")] == ["F1"]
+    assert _events(faulty, "accommodation") == []
+    for axis in ("pos_x", "pos_y"):  # the flown positions, as without the fault
+        np.testing.assert_allclose(faulty[axis].sel(agent="F1").values, calm[axis].sel(agent="F1").values,
+                                   rtol=0, atol=1e-6)
+
+
+def test_only_the_uavs_without_additive_faults_are_compensable_under_a_flight_source():
+    """An actuator failure acts on the flown input and stays accommodated; a UAV with an additive fault does not,
+    and under the zero source (where eq. 3 is the plant F f acts on) every UAV stays compensable."""
+    import warnings
+
+    from wingwatch.scenario import UnflownFaultAccommodationWarning
+
+    base = load_scenario("multi_fault")
+    mixed = base.with_overrides(faults=[{"agent": "F2", "kind": "step", "amplitude": 1.0, "onset": 10.0}])
+    with pytest.warns(UnflownFaultAccommodationWarning, match=r"F2 \(faults\[0\]\)"):
+        monitor = mixed.build().supervisors[0]
+    np.testing.assert_array_equal(monitor.compensable, [True, True, False, True])
+    assert not monitor.passive
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnflownFaultAccommodationWarning)
+        assert base.build().supervisors[0].compensable is None  # its actuator failure alone: every UAV
+        zero = mixed.with_overrides(control={"source": "zero"}, flight=None, collisions=None)
+        assert zero.build().supervisors[0].compensable is None
+
+
+def test_a_monitor_that_may_compensate_no_uav_is_passive():
+    from wingwatch.health import DetectionThreshold
+
+    threshold = DetectionThreshold(1.0, "rms", 2.0, "test")
+    assert HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.zeros(4, bool)).passive
+    assert not HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.eye(4, dtype=bool)[1]).passive
+    with pytest.raises(DesignError, match="one bool per UAV"):
+        HealthMonitor(threshold, 0.1, accommodate=True, compensable=np.zeros((2, 2), bool))
+
+
+def _two_faults(name: str, faults: list[dict], duration: float, **overrides):
+    """Scenario ``name`` with only ``faults`` (no actuator or radio failures, no accommodation) for ``duration`` s,
+    run once."""
+    base = load_scenario(name)
+    scenario = base.with_overrides(faults=faults, actuator_failures=[], communication_failures=[],
+                                   health={**base.health.model_dump(), "accommodate": False},
+                                   simulation={**base.simulation.model_dump(), "duration": duration}, **overrides)
+    return scenario.build().run()
+
+
+def _step(agent: str, amplitude: float, onset: float) -> dict:
+    return {"agent": agent, "kind": "step", "amplitude": amplitude, "onset": onset}
+
+
+def test_the_paper_gains_leak_nothing_so_a_large_neighbouring_fault_masks_no_fault():
+    """K2 C = 0 (the paper's gains): no estimate hears another's fault, so F2's step of 1.5 is detected beside F1's
+    of 20 (the fixed 10 % allowance took 2 J_th of F1's 33 J_th as crosstalk and never detected F2)."""
+    from wingwatch.health import fault_leak_gains
+
+    sim = load_scenario("paper_no_wind").build()
+    assert not sim.estimator.couples_estimators
+    assert not fault_leak_gains(sim.estimator, sim.topology).any()
+    ds = _two_faults("paper_no_wind", [_step("F1", 20.0, 10.0), _step("F2", 1.5, 10.0)], 20.0)
+    assert sorted(agent for _, agent in _events(ds, "detection")) == ["F1", "F2"]
+
+
+def test_the_leak_gains_bound_a_simulated_leak_and_match_an_impulse_response_by_scipy():
+    """Designed gains (multi_fault): the leak of F1's step of 10 into the other estimates, simulated without any
+    disturbance, stays below 10 x their leak gains; the gains are the L1 norms of the impulse responses of
+    s G_ij(s), here from scipy.signal (another integration)."""
+    import scipy.signal
+
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.health import fault_leak_gains
+
+    sim = load_scenario("multi_fault").build()
+    gains = fault_leak_gains(sim.estimator, sim.topology)
+    A, B, C = ErrorSystem(sim.estimator, sim.topology).stacked_matrices(inputs=slice(1, 2))
+    times = np.linspace(0.0, 40.0, 400001)
+    _, response = scipy.signal.impulse((A, B[:, 1:2], C @ A, np.zeros((4, 1))), T=times)
+    np.testing.assert_allclose(gains[[0, 2, 3], 1], np.trapezoid(np.abs(response), times, axis=0)[[0, 2, 3]],
+                               rtol=1e-3)
+    assert np.all(np.diag(gains) == 0)
+    ds = _two_faults("multi_fault", [_step("F1", 10.0, 10.0)], 25.0, disturbances={})
+    leak = np.abs(ds.f_hat.isel(fault=0).sel(agent=["L", "F2", "F3"])).max("time").values
+    assert np.all(leak > 0.01) and np.all(leak <= 10.0 * gains[[0, 2, 3], 1])
+
+
+def test_a_fault_beside_a_large_one_is_detected_with_the_leak_of_the_designed_gains():
+    """Designed gains in wind (multi_fault): F2's step of 1.0 (1.1 J_th) beside F1's of 10 (14 J_th) is detected
+    (F2 heard F1's fault leak 1.3 %, the fixed allowance took 10 %); F1's step of 100 alone leaks above J_th into
+    its neighbours, which the leak gains still explain: only F1 is detected."""
+    ds = _two_faults("multi_fault", [_step("F1", 10.0, 20.0), _step("F2", 1.0, 20.0)], 30.0)
+    assert sorted(agent for _, agent in _events(ds, "detection")) == ["F1", "F2"]
+    ds = _two_faults("multi_fault", [_step("F1", 100.0, 20.0)], 30.0)
+    ratio = np.abs(ds.f_hat.isel(fault=0).sel(agent=["L", "F2", "F3"])).max() / ds.health.attrs["threshold"]
+    assert ratio > 1.0  # the neighbours' estimates do cross J_th
+    assert [agent for _, agent in _events(ds, "detection")] == ["F1"]
+
+
+def _unit_step_detections(**health) -> list[float]:
+    """Detection times of a unit step on F1 at 10 s (paper_no_wind, damage, zero source, 11 s, peak threshold)."""
+    base = load_scenario("paper_no_wind")
+    scenario = base.with_overrides(faults=[_step("F1", 1.0, 10.0)], control={"source": "zero"}, flight=None,
+                                   simulation={**base.simulation.model_dump(), "duration": 11.0},
+                                   health={**base.health.model_dump(), "threshold": "peak", "window": None, **health})
+    return [t for t, agent in _events(scenario.build().run(), "detection") if agent == "F1"]
+
+
+def test_a_unit_steps_overshoot_is_caught_by_peak_only_with_confirm_evaluations_inside_it():
+    """docs/failures.md: |f_hat| of a unit step is above the peak J_th (1.28) for about 0.055 s of overshoot, less
+    than confirm = 3 evaluations at 0.1 s: never detected with the defaults, detected within 0.15 s of the onset
+    at period 0.01 s (3 evaluations in 0.03 s)."""
+    base = load_scenario("paper_no_wind")
+    calm = base.with_overrides(faults=[_step("F1", 1.0, 10.0)], disturbances={"damage": {"enabled": False}},
+                               control={"source": "zero"}, flight=None, health=None,
+                               simulation={"duration": 10.5, "dt": 0.001, "record_dt": 0.001}).build().run()
+    f_hat = calm.f_hat.sel(agent="F1").isel(fault=0)
+    threshold = base.with_overrides(health={**base.health.model_dump(), "threshold": "peak", "window": None}).build()
+    above = f_hat.time.values[f_hat.values > threshold.supervisors[0].threshold.value]
+    assert 0.04 < above.max() - above.min() < 0.1 < 3 * 0.1
+    assert _unit_step_detections() == []
+    (t,) = _unit_step_detections(period=0.01)[:1]
+    assert 10.0 < t < 10.15
+
+
+@pytest.mark.parametrize("damaged, state", [(False, "faulty"), (True, "left")])
+def test_a_collision_shows_in_the_health_timeline_at_the_instant_that_reports_it(damaged, state):
+    """Scenario collision without avoidance: F1 and F2 touch at 2.94 s. The first evaluation after the contact
+    (3.0 s) shows F1 faulty, or, damaged, gone (left, which supersedes faulty: it leaves at that instant); the
+    health monitor acted before the collision supervisor, and showed it one period late (3.1 s)."""
+    import copy
+
+    base = load_scenario("collision")
+    flight = copy.deepcopy(base.flight)
+    flight["collision"]["avoidance_gain"] = 0.0
+    ds = base.with_overrides(flight=flight, collisions={**base.collisions.model_dump(), "damaged": damaged},
+                             simulation={**base.simulation.model_dump(), "duration": 4.0}).build().run()
+    contact = min(t for t, agent in _events(ds, "collision") if agent == "F1")
+    times, health = ds.health_time.values, ds.health.sel(agent="F1").values
+    first = np.searchsorted(times, contact)  # the first evaluation at or after the contact
+    assert 0 < times[first] - contact <= base.health.period + 1e-9
+    assert np.all(health[:first] == HEALTH_STATES["nominal"])
+    assert health[first] == HEALTH_STATES[state] and np.all(health[first:] == HEALTH_STATES[state])

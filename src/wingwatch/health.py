@@ -23,6 +23,7 @@ disturbance w = [d; df/dt] (df/dt = 0), so a bound on w gives a threshold:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -31,13 +32,22 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning
-from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem
-from wingwatch.supervision import Supervisor
+from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
+from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
+from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
-           "uncancellable_fault_fraction", "PartialAccommodationWarning"]
+           "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
+           "StaleThresholdWarning", "fault_leak_gains"]
+
+
+class StaleThresholdWarning(WingwatchWarning):
+    """The graph or the gains changed during a run, and the detection threshold could not follow them.
+
+    An ``empirical`` threshold would need new calibration runs on the new
+    graph and gains; it is kept as it was.
+    """
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -108,12 +118,40 @@ class DetectionThreshold:
         Evaluation window T in seconds (RMS methods).
     explanation : str
         How the value was obtained, for reports.
+    disturbance_bound, margin : float or None
+        The bound of d (m/s) and the safety factor an analytic threshold
+        (:meth:`from_error_system`) was computed with, so that it can be
+        recomputed for another error system (:meth:`on`); None otherwise.
     """
 
     value: float
     method: Literal["rms", "peak", "empirical"]
     window: float
     explanation: str
+    disturbance_bound: float | None = None
+    margin: float | None = None
+
+    @property
+    def recomputable(self) -> bool:
+        """True for a threshold :meth:`on` can recompute: one from an error system's gain, not a calibration."""
+        return self.disturbance_bound is not None and self.margin is not None
+
+    def on(self, errors: ErrorSystem) -> "DetectionThreshold":
+        """The same kind of threshold (method, window, bound of d, margin) for the error system ``errors``.
+
+        After a redesign of the gains or a change of the graph the gain
+        gamma_d (or ||h||_1) changes, and J_th with it.
+
+        Raises
+        ------
+        DesignError
+            A threshold not from an error system (:attr:`recomputable`), or an error system that is not Hurwitz.
+        """
+        if not self.recomputable:
+            raise DesignError(f"a {self.method} threshold not computed from an error system cannot be recomputed "
+                              "for another one")
+        return DetectionThreshold.from_error_system(errors, self.disturbance_bound, self.method, self.window,
+                                                    self.margin)
 
     @classmethod
     def from_error_system(cls, errors: ErrorSystem, disturbance_bound: float, method: str = "rms",
@@ -134,12 +172,12 @@ class DetectionThreshold:
             return cls(margin * gamma * disturbance_bound, "rms", window,
                        f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, "
                        f"{'stacked formation' if errors.norm_is_stacked else 'worst mode'}) x RMS bound "
-                       f"{disturbance_bound:g} of d")
+                       f"{disturbance_bound:g} of d", disturbance_bound, margin)
         if method == "peak":
             l1, which = _peak_gain(errors, n_d)
             return cls(margin * l1 * disturbance_bound, "peak", 0.0,
                        f"{margin} x ||h||_1 {l1:.4g} (peak-to-peak gain d -> e_f, {which}) x peak bound "
-                       f"{disturbance_bound:g} of d")
+                       f"{disturbance_bound:g} of d", disturbance_bound, margin)
         raise DesignError(f"unknown threshold method {method!r}; use rms or peak (or DetectionThreshold.empirical)")
 
     @classmethod
@@ -187,6 +225,61 @@ def _peak_gain(errors: ErrorSystem, n_disturbances: int) -> tuple[float, str]:
     return float(max(gains)), "worst mode"
 
 
+class FaultEstimateSampler(Supervisor):
+    """A passive supervisor that keeps f_hat at its instants: the samples the health monitor evaluates J on.
+
+    The empirical threshold's calibration runs carry one at the monitor's
+    period, so that J is calibrated on the monitor's own samples and windows
+    whatever ``record_dt`` the results are recorded at.
+    """
+
+    passive = True
+
+    def reset(self, view) -> None:
+        self._samples: list[np.ndarray] = []
+
+    def update(self, t: float, view) -> None:
+        self._samples.append(view.fault_estimate()[None])
+
+    def watch(self, times: np.ndarray, view) -> None:
+        self._samples.append(view.fault_estimates())
+
+    def samples(self) -> np.ndarray:
+        """f_hat at every instant so far, (P, R, N, q), oldest first."""
+        return np.concatenate(self._samples)
+
+
+def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
+    """(N, N) bounds of how much of UAV j's fault leaks into UAV i's fault estimate, 0 on the diagonal.
+
+    In the coupled error system (eq. 14) f_j enters through df_j/dt, so the
+    estimate of another UAV i answers it through T_ij(s) = s G_ij(s), G the
+    transfer from df/dt to e_f; f_hat_i = -e_f,i and, I_N kron E1 and
+    I_N kron Cf being block diagonal, C B = 0 off the diagonal, so T_ij is
+    the strictly proper (A, B, C A). Entry (i, j) is its peak-to-peak gain
+    (:func:`peak_to_peak_gain`), summed over j's fault channels, largest
+    over i's: |f_hat_i(t)| <= sum_j gain_ij sup |f_j| for faults on the other
+    UAVs. Zero when the distributed term couples no estimators
+    (:attr:`~wingwatch.estimator.IntermediateEstimator.couples_estimators`:
+    K2 C = 0, the paper's gains, or rho2 = 0). With designed gains on the
+    paper's graph: 0.03 per neighbour (a step's actual peak leak, 0.0125).
+
+    Raises
+    ------
+    DesignError
+        An error system that is not Hurwitz: no bound exists.
+    """
+    n_agents, q = topology.n_agents, estimator.model.n_faults
+    if not estimator.couples_estimators:
+        return np.zeros((n_agents, n_agents))
+    r = estimator.model.n_disturbances
+    A, B, C = ErrorSystem(estimator, topology).stacked_matrices(inputs=slice(r, r + q))
+    gains = peak_to_peak_gain(A, B, C @ A).reshape(n_agents, q, n_agents, q)
+    leak = gains.sum(axis=3).max(axis=1)
+    np.fill_diagonal(leak, 0.0)
+    return leak
+
+
 #: Codes of the health timeline, in increasing severity.
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
 
@@ -205,24 +298,40 @@ class HealthMonitor(Supervisor):
 
     The distributed term couples the estimators, so one UAV's fault leaks
     into the estimates of the UAVs that hear it, and on from them (crosstalk).
-    A UAV is therefore only declared faulty if its J / J_th is at least
-    ``crosstalk_fraction`` ** d times that of every UAV it hears through d
-    links of the graph in force (:meth:`crosstalk_bound`); a smaller excess
-    counts as degraded.
+    A UAV is therefore only declared faulty if its J / J_th is at least what
+    the other UAVs' faults can leak into it: sum_j gain_ij x (J / J_th)_j,
+    with the leak gains of the coupled error system (:func:`fault_leak_gains`;
+    none with the paper's gains, K2 C = 0), recomputed after every change of
+    the graph or the gains. Without them (no ``topology``, a formation of more
+    than :data:`~wingwatch.estimator.STACKED_NORM_LIMIT` UAVs, an error
+    system that is not Hurwitz) the allowance is ``crosstalk_fraction`` ** d
+    times the J / J_th of every UAV it hears through d links of the graph in
+    force (:meth:`crosstalk_bound`). A smaller excess counts as degraded.
 
     With ``accommodate=True`` a detected UAV's command is corrected by
     c = B^+ F f_hat (least squares: B c = F f_hat when F lies in the range of
     B, as for an actuator fault), subtracted from the command. Where F does
     not lie in the range of B only part of the fault is cancelled
     (:func:`uncancellable_fault_fraction`; a scenario warns when it builds such a monitor).
+    ``compensable`` (N,) bool names the UAVs whose command may be corrected
+    (all by default): under a flight source an additive fault does not act on
+    the flown aircraft, so a scenario leaves out the UAVs that have one
+    (:meth:`~wingwatch.scenario.Scenario._compensable_agents`).
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable.
+
+    After a change of the graph or a redesign of the gains an analytic
+    threshold (``rms``, ``peak``) is recomputed, per run, for the error system
+    of the new gains on the graph in force (:meth:`after_graph_change`): a
+    ``threshold_updated`` event says from what to what, and the results then
+    hold J_th at every evaluation (``health_threshold``). An ``empirical``
+    one is kept, with a :class:`StaleThresholdWarning`.
     """
 
     def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
                  recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
-                 crosstalk_fraction: float = 0.1, topology=None) -> None:
+                 crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None) -> None:
         if confirm < 1:
             raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
@@ -234,11 +343,15 @@ class HealthMonitor(Supervisor):
             raise DesignError(f"crosstalk_fraction must lie in [0, 1), got {crosstalk_fraction}")
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
+        self._cached_estimator = None  # the gains the per-graph results are cached for (_use_gains)
+        self.compensable = None if compensable is None else np.asarray(compensable, dtype=bool)
+        if self.compensable is not None and self.compensable.ndim != 1:
+            raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
 
     @property
     def passive(self) -> bool:
-        """True unless it accommodates: detection alone does not change the simulation."""
-        return not self.accommodate
+        """True unless it accommodates some UAV: detection alone does not change the simulation."""
+        return not (self.accommodate and (self.compensable is None or self.compensable.any()))
 
     def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
         """max of J (..., R, N) over each UAV and the UAVs it hears, run by run, (..., R, N).
@@ -291,6 +404,46 @@ class HealthMonitor(Supervisor):
             reach = np.maximum(worst, c * self._neighbourhood_max(reach, links))
         return c * self._neighbourhood_max(reach, links)
 
+    def leak_bound(self, worst: np.ndarray) -> np.ndarray:
+        """The largest J / J_th the other UAVs' faults can leak into each UAV's estimate, (P, R, N) like ``worst``.
+
+        sum_j gain_ij x worst_j over the UAVs j != i, with the leak gains of
+        the gains and graph in force (:func:`fault_leak_gains`; set by
+        :meth:`reset` and :meth:`after_graph_change`). An infinite (or NaN) J
+        leaks without bound into the UAVs it reaches.
+        """
+        finite = np.isfinite(worst)
+        gains = np.broadcast_to(self._leaks, (worst.shape[-2],) + self._leaks.shape[1:])
+        bound = np.matmul(np.where(finite, worst, 0.0)[..., None, :], gains.swapaxes(-1, -2))[..., 0, :]
+        unbounded = np.matmul((~finite).astype(float)[..., None, :], (gains > 0).swapaxes(-1, -2))[..., 0, :]
+        return np.where(unbounded > 0, np.inf, bound)
+
+    def _use_gains(self, estimator) -> None:
+        """Keep what was computed per graph (J_th, leak gains) while ``estimator`` stays the one in force: from
+        batch to batch of a study, seconds for a formation of 24 UAVs; forget it after a redesign."""
+        if estimator is not self._cached_estimator:
+            self._cached_estimator = estimator
+            self._level_cache: dict[tuple, tuple[float | None, str]] = {}  # graph signature -> (J_th, how)
+            self._leak_cache: dict[tuple, np.ndarray | None] = {}  # graph signature -> leak gains (N, N)
+
+    def _leaks_on(self, estimator, topology, labels) -> np.ndarray | None:
+        """Leak gains (N, N) of ``estimator`` on ``topology`` (the UAVs of ``labels`` it holds; the others, gone,
+        leak nothing), once per graph and gains; None where none is computed (see the class)."""
+        if not isinstance(estimator, IntermediateEstimator) or topology.n_agents > STACKED_NORM_LIMIT:
+            return None
+        key = topology.signature()
+        if key not in self._leak_cache:
+            try:
+                leak = fault_leak_gains(estimator, topology)
+            except DesignError:
+                leak = None
+            if leak is not None and topology.labels != tuple(labels):
+                rows = [labels.index(label) for label in topology.labels]
+                leak, part = np.zeros((len(labels), len(labels))), leak
+                leak[np.ix_(rows, rows)] = part
+            self._leak_cache[key] = leak
+        return self._leak_cache[key]
+
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
         q = view.estimator.model.n_faults
@@ -308,6 +461,16 @@ class HealthMonitor(Supervisor):
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
         self._accommodating = np.zeros((R, N), dtype=bool)
+        self._levels = np.full(R, self.threshold.value)  # J_th of each run, in fault units
+        self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
+        self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
+        self._levels_changed = False
+        self._use_gains(view.estimator)
+        self._leaks = None if self.topology is None else self._leaks_on(view.estimator, self.topology, view.labels)
+        if self._leaks is not None:
+            self._leaks = self._leaks[None]  # (1, N, N): one graph for every run
+        if self.compensable is not None and self.compensable.size != N:
+            raise SimulationError(f"compensable holds {self.compensable.size} UAVs, the formation {N}")
 
     def evaluate(self, f_hat: np.ndarray) -> np.ndarray:
         """Push f_hat samples (P, R, N, q), oldest first, and return J (P, R, N, q) at each, for the method in force.
@@ -344,9 +507,12 @@ class HealthMonitor(Supervisor):
     def _observe(self, times: np.ndarray, f_hat: np.ndarray, view) -> None:
         """Evaluate the samples f_hat (P, R, N, q) taken at ``times`` (P,) s, in order."""
         J = self.evaluate(f_hat)
-        ratio = J / self.threshold.value
+        levels = self._levels_at(times)
+        ratio = J / levels[:, :, None, None]
         worst = ratio.max(axis=-1)
-        above = (worst > 1.0) & (worst >= self.crosstalk_bound(worst, _links_in_force(view)))
+        allowance = (self.leak_bound(worst) if self._leaks is not None else
+                     self.crosstalk_bound(worst, _links_in_force(view)))
+        above = (worst > 1.0) & (worst >= allowance)
         below = worst < self.recovery_fraction
         departed = view.departed
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
@@ -358,7 +524,7 @@ class HealthMonitor(Supervisor):
                 continue
             channel = int(np.argmax(ratio[k, run, agent]))
             view.emit(t, run, agent, "detection",
-                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {self.threshold.value:.4g} "
+                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {levels[k, run]:.4g} "
                       f"({self.threshold.method}, {self.confirm} evaluations)")
             view.emit(t, run, agent, "isolation", f"actuator fault on channel {self._fault_names[channel]} "
                                                   f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
@@ -370,9 +536,70 @@ class HealthMonitor(Supervisor):
         status = np.where(detected | self.other_failure, HEALTH_STATES["faulty"], status)
         self._times.extend(times.tolist())
         self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
+        self._level_log.append(levels)
+
+    def _levels_at(self, times: np.ndarray) -> np.ndarray:
+        """J_th (P, R) of each run at ``times`` (s, in order), the recomputed ones from when they take effect."""
+        levels = np.repeat(self._levels[None], times.size, axis=0)
+        for run, (start, level) in list(self._pending.items()):
+            levels[times >= start - 1e-9, run] = level
+            if times[-1] >= start - 1e-9:
+                self._levels[run] = level
+                del self._pending[run]
+        return levels
+
+    def after_graph_change(self, t: float, view, topologies) -> None:
+        """Recompute each run's J_th for the gains now in force on its graph ``topologies[run]``.
+
+        gamma_d (or ||h||_1) of the error system changes with the gains and
+        the graph, and J_th with it: after a redesign the threshold of the old
+        gains was 15 times the new one, and a fault of 10 times the new J_th
+        went undetected. The new J_th takes effect one window after the
+        change, once J is the RMS of samples of the new error system alone (at
+        once for ``peak``): the old gains' residuals, judged against the new
+        gains' J_th, raised alarms on every UAV. A change is recorded as a ``threshold_updated`` event
+        of the formation; a graph on which the error system is not Hurwitz
+        keeps the threshold (and says so in the event). An ``empirical``
+        threshold, which would need new calibration runs, is kept with a
+        :class:`StaleThresholdWarning`.
+        """
+        self._use_gains(view.estimator)
+        leaks = [self._leaks_on(view.estimator, topology, view.labels) for topology in topologies]
+        self._leaks = None if any(leak is None for leak in leaks) else np.stack(leaks)
+        if not self.threshold.recomputable:
+            warnings.warn(f"at t = {t:.6g} s the graph or the gains changed, but the {self.threshold.method} "
+                          f"detection threshold J_th = {self.threshold.value:.4g} was calibrated on the starting "
+                          "ones and is kept: recalibrating needs fault-free runs on the new graph and gains",
+                          StaleThresholdWarning, stacklevel=caller_stacklevel())
+            return
+        start = t + self.threshold.window  # J's window then holds only samples of the new error system
+        for run, topology in enumerate(topologies):
+            level, how = self._level_on(view.estimator, topology)
+            current = self._pending.get(run, (t, self._levels[run]))[1]
+            if level is None:
+                view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} kept: {how}")
+            elif level != current:
+                view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} -> {level:.4g} from "
+                                                             f"t = {start:.6g} s: {how}")
+                self._pending[run] = (start, level)
+                self._levels_changed = True
+
+    def _level_on(self, estimator, topology) -> tuple[float | None, str]:
+        """(J_th, how it was obtained) for ``estimator`` on ``topology``, once per graph and gains; (None, why)
+        where no threshold exists (an error system that is not Hurwitz)."""
+        key = topology.signature()
+        if key not in self._level_cache:
+            try:
+                threshold = self.threshold.on(graph_error_system(estimator, topology)[0])
+                self._level_cache[key] = threshold.value, threshold.explanation
+            except DesignError as exc:
+                self._level_cache[key] = None, str(exc)
+        return self._level_cache[key]
 
     def _accommodation(self, t: float, view, f_hat: np.ndarray, detected: np.ndarray) -> None:
         active = detected & ~view.departed
+        if self.compensable is not None:
+            active &= self.compensable
         for run, agent in zip(*np.nonzero(active & ~self._accommodating)):
             view.emit(t, run, agent, "accommodation", "command corrected by B^+ F f_hat")
         self._accommodating = active
@@ -391,8 +618,18 @@ class HealthMonitor(Supervisor):
         attrs = {"long_name": "health state per UAV", "flag_values": list(HEALTH_STATES.values()),
                  "flag_meanings": " ".join(HEALTH_STATES), "threshold": self.threshold.value,
                  "threshold_method": self.threshold.method, "threshold_explanation": self.threshold.explanation}
-        return {"health": xr.Variable(dims, values.astype(np.int8), attrs),
-                "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+        if self._levels_changed:
+            attrs["threshold_note"] = ("threshold is J_th at the start; it was recomputed after a change of the graph "
+                                       "or the gains: health_threshold holds it at every evaluation")
+        variables = {"health": xr.Variable(dims, values.astype(np.int8), attrs),
+                     "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+        if self._levels_changed:
+            levels = np.concatenate(self._level_log) if self._level_log else np.zeros((0,) + self._levels.shape)
+            variables["health_threshold"] = xr.Variable(
+                dims[:-1], levels[:, 0] if squeeze else levels,
+                {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
+                              "or the gains)", "threshold_method": self.threshold.method})
+        return variables
 
 
 def _links_in_force(view):
