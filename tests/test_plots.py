@@ -929,7 +929,10 @@ def test_detection_statistic_figure_draws_j_against_the_threshold(monitored):
         np.testing.assert_allclose(line.get_ydata(), expected, rtol=1e-12)
         np.testing.assert_array_equal(line.get_xdata(), times[inside])
         (limit,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("threshold")]
-        assert set(limit.get_ydata()) == {threshold}
+        # F2 leaves at 20 s: J_th is recomputed on the graph left, in force from 22 s (health_threshold)
+        in_force = monitored["health_threshold"].sel(health_time=limit.get_xdata()).values
+        np.testing.assert_array_equal(limit.get_ydata(), in_force)
+        assert in_force[0] == threshold and len(set(in_force)) == 2
     ax = axes[1]
     line = [ln for ln in ax.get_lines() if ln.get_label().startswith("$J$")][0]
     at_detection = line.get_ydata()[np.argmin(np.abs(line.get_xdata() - 10.3))]

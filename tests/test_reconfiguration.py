@@ -695,6 +695,12 @@ def test_the_threshold_is_recomputed_for_the_redesigned_gains_on_the_new_graph()
     np.testing.assert_allclose(level[times >= 62.0 - 1e-9], new, rtol=1e-9)
     assert ds.health.attrs["threshold"] == old and "health_threshold" in ds.health.attrs["threshold_note"]
     assert [(a, t > 65.0) for t, a, _, _ in _events(ds, "detection")] == [("F3", True)]
+    from wingwatch import plots
+
+    ax = plots.plot_detection_statistic(ds).get_axes()[0]  # the figure draws the threshold in force
+    drawn, = [line for line in ax.get_lines() if line.get_label().startswith("threshold")]
+    np.testing.assert_array_equal(drawn.get_ydata(), ds.health_threshold.sel(health_time=drawn.get_xdata()).values)
+    assert "recomputed after graph changes" in drawn.get_label()
 
 
 def test_an_empirical_threshold_is_kept_after_a_redesign_with_a_warning():

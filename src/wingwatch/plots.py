@@ -2059,20 +2059,21 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
+    levels = _threshold_levels(ds, times)
+    highest = threshold if levels is None else max(threshold, float(np.nanmax(levels)))
     with style():
         fig = _agent_figure(len(agents))
         axes = _agent_axes(fig, len(agents), share_y=True)
         for k, (ax, agent) in enumerate(zip(axes, agents)):
             ax.plot(times, statistic.sel(agent=agent).values, color=OKABE_ITO[0], linewidth=0.9, zorder=2.5,
                     label=_statistic_label(statistic))
-            ax.axhline(threshold, color="#000000", linestyle=(0, (5, 2)), linewidth=1.1, zorder=3.0,
-                       label=f"threshold $J_{{th}}$ = {threshold:.3g} ({statistic.attrs['threshold_method']})")
+            _draw_threshold(ax, threshold, levels, times, statistic.attrs["threshold_method"])
             ax.set_yscale("log")
             ax.set_title(agent_title(agent))
             if k % 2 == 0 or len(agents) == 1:
                 ax.set_ylabel(f"$J$ ({_units(ds['f_hat'], 'model units')})")
-        low = _log_floor(statistic.values, threshold)
-        axes[0].set_ylim(0.7 * low, 1.6 * max(float(statistic.max()), threshold))
+        low = _log_floor(statistic.values, threshold if levels is None else float(np.nanmin(levels)))
+        axes[0].set_ylim(0.7 * low, 1.6 * max(float(statistic.max()), highest))
         for ax, agent in zip(axes, agents):
             largest = float(statistic.sel(agent=agent).max())
             if largest < 0.7 * low:
@@ -2080,6 +2081,24 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
                         fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, floor=False)
         return finish_figure(fig, axes, title, caption)
+
+
+def _threshold_levels(ds: xr.Dataset, times: np.ndarray) -> np.ndarray | None:
+    """J_th at each drawn evaluation instant ``times`` (s) where the monitor recomputed it after a change of the
+    graph or gains (``health_threshold``), else None: the threshold is the ``health`` attribute throughout."""
+    if "health_threshold" not in ds:
+        return None
+    return ds["health_threshold"].sel(health_time=times).values.astype(float)
+
+
+def _draw_threshold(ax, threshold: float, levels: np.ndarray | None, times: np.ndarray, method: str) -> None:
+    """J_th on a panel: a horizontal line, or the recomputed levels as steps from the instants they hold."""
+    line = {"color": "#000000", "linestyle": (0, (5, 2)), "linewidth": 1.1, "zorder": 3.0}
+    if levels is None:
+        ax.axhline(threshold, label=f"threshold $J_{{th}}$ = {threshold:.3g} ({method})", **line)
+    else:
+        ax.step(times, levels, where="post", label=f"threshold $J_{{th}}$ ({method}; {threshold:.3g} at the start, "
+                f"recomputed after graph changes)", **line)
 
 
 def _log_floor(values: np.ndarray, threshold: float) -> float:
