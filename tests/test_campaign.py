@@ -1087,6 +1087,18 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("address", ["notanaddress", "tls://127.0.0.1:8799"])
+def test_a_client_that_cannot_start_leaves_dask_s_scheduler_setting_as_it_was(campaign_dir, tmp_path, address):
+    """It stayed 'dask.distributed': every later dask computation of the process (xarray's netCDF writes in the
+    tests that followed) failed with "Requested dask.distributed scheduler but no Client active"."""
+    import dask
+
+    before = dask.config.get("scheduler", None)
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "out"),
+                                 "--scheduler", address, "--quiet"])
+    assert result.exit_code == 2 and dask.config.get("scheduler", None) == before
+
+
 def test_a_scheduler_address_without_its_port_is_refused_and_a_cluster_without_workers_warned_of(campaign_dir,
                                                                                                  tmp_path):
     """The docs said a host alone was taken with dask's port 8786; dask's client refuses it. A scheduler with no

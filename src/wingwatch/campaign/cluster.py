@@ -303,7 +303,9 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
         return
     if scheduler is not None:
         try:
-            remote = Client(scheduler, timeout="20s")
+            # the default client only while connected (as_current below): one that cannot connect is never
+            # closed, and as the process's default it stayed the scheduler of every later dask computation
+            remote = Client(scheduler, timeout="20s", set_as_default=False)
         except ValueError as exc:  # dask's parse of the address: no port, an unknown scheme, ...
             raise ScenarioError(f"{scheduler!r} is not a Dask scheduler address ({exc}); expected tcp://host:port "
                                 "(or host:port), e.g. tcp://10.0.0.5:8786") from None
@@ -314,7 +316,7 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
                                 "distributed.comm.tls.client.key), which the campaign's client reads") from None
         except OSError as exc:
             raise ScenarioError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-        with remote:
+        with remote, remote.as_current():
             yield remote, _threads(remote), None
         return
     workers = _worker_count(workers)
