@@ -2219,6 +2219,10 @@ def test_random_draws_that_repeat_a_point_are_warned_of():
         plan = plan_campaign(parse_campaign(data))
     onsets = [point.values["faults_1_onset"] for point in plan.points]
     assert len(set(onsets)) < len(onsets)
+    with pytest.warns(RepeatedDrawWarning) as caught:
+        plan_campaign(parse_campaign(data))
+    later = next(k for k, onset in enumerate(onsets) if onset in onsets[:k])  # names the point it repeats
+    assert f"(point {later}, as point {onsets.index(onsets[later])})" in str(caught[0].message)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RepeatedDrawWarning)
         plan_campaign(parse_campaign({**data, "sweep": [{"path": "faults[1].onset", "uniform": [10, 11]}]}))

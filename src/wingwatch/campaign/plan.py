@@ -619,14 +619,14 @@ class RepeatedDrawWarning(WingwatchWarning):
 def _warn_of_repeated_draws(points: list[SweepPoint]) -> None:
     """Warn (:class:`RepeatedDrawWarning`) of sweep points whose values are the same (grid values are distinct,
     so only draws repeat)."""
-    first: dict[str, str] = {}
+    first: dict[str, int] = {}  # the values -> the index of the first point drawing them
     repeats = []
     for point in points:
         key = json.dumps({name: json_value(value) for name, value in point.values.items()}, sort_keys=True)
         if key in first:
-            repeats.append(f"{point.label} (as the point before)")
+            repeats.append(f"{point.label} (point {point.index}, as point {first[key]})")
         else:
-            first[key] = point.label
+            first[key] = point.index
     if repeats:
         warnings.warn(f"{len(repeats)} sweep point(s) repeat another's values: {', '.join(repeats[:5])}"
                       f"{' ...' if len(repeats) > 5 else ''}; the random draws repeat (an integers range shorter "
