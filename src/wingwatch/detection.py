@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
-from wingwatch.results import agent_fault_onsets
+from wingwatch.results import agent_fault_onsets, window_ends
 
 __all__ = ["detection_metrics", "detection_metrics_over_runs", "detection_metrics_of_events", "detection_rates",
            "DETECTION_METRICS", "FORMATION_DETECTION_METRICS", "RATE_METRICS"]
@@ -111,8 +111,9 @@ def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:
         raise SimulationError(f"results lack the event variable(s) {', '.join(missing)}")
     agents = ds["agent"].values.tolist()
     runs = _runs_of(ds)
-    ends = (np.broadcast_to(ds["departure_time"].transpose(..., "agent").values, (runs.size, len(agents)))
-            if "departure_time" in ds else np.full((runs.size, len(agents)), math.inf))
+    departures = window_ends(ds)
+    ends = np.full((runs.size, len(agents)), math.inf) if departures is None else np.broadcast_to(
+        departures, (runs.size, len(agents)))
     health_time = ds["health_time"].values
     last_evaluation = float(health_time[-1]) if health_time.size else -math.inf
     per_run = detection_metrics_of_events(

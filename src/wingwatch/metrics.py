@@ -38,7 +38,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError, caller_stacklevel, seconds
-from wingwatch.results import fault_onsets
+from wingwatch.results import fault_onsets, window_ends
 from wingwatch.timing import ShortRunWarning
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
@@ -164,14 +164,6 @@ def window_starts(onsets, settle: float = 5.0) -> np.ndarray:
     """Where each error window begins (s): onset + settle, or settle without a fault; the shape of ``onsets``."""
     onsets = np.asarray(onsets, dtype=float)
     return np.where(np.isfinite(onsets), onsets, 0.0) + settle
-
-
-def window_ends(ds: xr.Dataset) -> np.ndarray | None:
-    """Where each agent's error window ends in results ``ds``: its ``departure_time`` (s, inf: never left),
-    (N,) for one run or (R, N) for a batch; None for results without departures recorded."""
-    if "departure_time" not in ds:
-        return None
-    return ds["departure_time"].transpose(*(("run",) if "run" in ds["departure_time"].dims else ()), "agent").values
 
 
 def time_major(values: np.ndarray) -> np.ndarray:

@@ -117,6 +117,7 @@ from matplotlib.patches import Patch
 import wingwatch
 from wingwatch.errors import ScenarioError, seconds
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
+from wingwatch.results import fault_onsets
 
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
@@ -660,11 +661,12 @@ def _fault_onsets(ds: xr.Dataset, agent: str, channel: str | None = None) -> lis
     """The distinct fault onsets of ``agent`` in ``ds`` (s, sorted; none without ``fault_onset``): those of fault
     channel ``channel`` (a label) when given, else of any of its channels.
 
-    Results of older versions hold one onset per agent, the earliest of its channels: it serves every channel.
+    Results of older versions hold one onset per agent, the earliest of its channels: it serves every channel
+    (:func:`wingwatch.results.fault_onsets`).
     """
     if "fault_onset" not in ds.variables:
         return []
-    onset = ds["fault_onset"].sel(agent=agent)
+    onset = (fault_onsets(ds) if "fault" in ds.dims else ds["fault_onset"]).sel(agent=agent)
     if channel is not None and "fault" in onset.dims:
         onset = onset.sel(fault=channel)
     return sorted({float(value) for value in np.ravel(onset.values) if math.isfinite(value)})

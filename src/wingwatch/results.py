@@ -24,7 +24,7 @@ import xarray as xr
 from wingwatch.errors import SimulationError
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
-__all__ = ["write_results", "load_results", "fault_onsets", "agent_fault_onsets"]
+__all__ = ["write_results", "load_results", "fault_onsets", "agent_fault_onsets", "window_ends"]
 
 
 def _netcdf_safe_attrs(attrs: dict) -> dict:
@@ -176,3 +176,11 @@ def _formation_events(ds: xr.Dataset) -> xr.Dataset:
     if not np.any(formation & (agents != FORMATION_AGENT)):
         return ds
     return ds.assign(event_agent=ds["event_agent"].copy(data=np.where(formation, FORMATION_AGENT, agents)))
+
+
+def window_ends(ds: xr.Dataset) -> np.ndarray | None:
+    """Where each agent's error window ends in results ``ds``: its ``departure_time`` (s, inf: never left),
+    (N,) for one run or (R, N) for a batch; None for results without departures recorded."""
+    if "departure_time" not in ds:
+        return None
+    return ds["departure_time"].transpose(*(("run",) if "run" in ds["departure_time"].dims else ()), "agent").values

@@ -45,7 +45,7 @@ from wingwatch.errors import (BatchCouplingError, RecordMemoryError, ScenarioErr
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
-from wingwatch.model import LinearModel
+from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.provenance import channel_coordinates, setup_variables
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
@@ -1315,7 +1315,7 @@ class _Recorder:
                              "estimator sees, actuator failures included (recorded where B lies in the range of "
                              "F, so that it is exact)"),
         }
-        units = _result_units(model)
+        units = {vector: getattr(model, f"{vector}_units") for vector in CHANNEL_VECTORS}  # by channel dim
         variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values,
                                        _unit_attrs(text, RESULT_CHANNELS[name], units[RESULT_CHANNELS[name]]))
                      for name, (values, text) in data.items() if name in self.keep and values is not None}
@@ -1339,12 +1339,6 @@ class _Recorder:
         attrs.update(sim.attrs)
         ds = xr.Dataset(variables, coords=coords, attrs=attrs)
         return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
-
-
-def _result_units(model: LinearModel) -> dict[str, tuple[str, ...]]:
-    """The unit of each channel ("" where unknown) of ``model``'s vectors, by the results' channel dimension."""
-    return {"state": model.state_units, "input": model.input_units, "fault": model.fault_units,
-            "disturbance": model.disturbance_units, "output": model.output_units}
 
 
 def _unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str, str]:
