@@ -576,14 +576,17 @@ def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
 
 # 9. times in messages ---------------------------------------------------------------------------------
 def test_a_window_outside_the_run_names_the_run_s_times_without_float_noise():
-    """The last record of a 400 s run at 0.1 s is at 3999 * 0.1 s: it read "(0.0..399.90000000000003 s)"."""
+    """The last record of a 400 s run at 0.1 s was at 3999 * 0.1 s: it read "(0.0..399.90000000000003 s)". The
+    record times are decimal multiples now; results of earlier versions keep the noisy ones."""
     from wingwatch import plots
 
     ds = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1)).run()
-    assert float(ds.time[-1]) == 3999 * 0.1 != 399.9
+    assert float(ds.time[-1]) == 399.9
+    noisy = ds.assign_coords(time=np.arange(ds.sizes["time"]) * 0.1)  # as earlier versions recorded them
+    assert float(noisy.time[-1]) == 3999 * 0.1 != 399.9
     with pytest.raises(ScenarioError, match=r"window \(500\.0, 600\.0\) s holds fewer than 2 records of the run "
                                             r"\(0\.\.399\.9 s\)$"):
-        plots.plot_faults(ds, "f", window=(500.0, 600.0))
+        plots.plot_faults(noisy, "f", window=(500.0, 600.0))
 
 
 @pytest.mark.parametrize("grid, message", [

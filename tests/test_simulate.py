@@ -955,6 +955,22 @@ def test_a_ctrl_c_during_the_last_block_leaves_the_run_complete(python_sigint):
     assert "complete" not in ds.attrs and ds.time.size == 30
 
 
+@pytest.mark.parametrize("record_dt", [0.01, 0.1])
+def test_record_times_are_the_floats_nearest_to_the_decimal_multiples_of_record_dt(record_dt):
+    """The time coordinate was arange(n) * record_dt: record 3 of 0.1 s at 0.30000000000000004 s, which
+    ``sel(time=0.3)`` did not find. Each record time is now k x 0.1 computed with exact fractions, then rounded."""
+    from fractions import Fraction
+
+    simulation = simple(duration=10.0, record_dt=record_dt)
+    times = simulation.run().time.values
+    exact = [float(Fraction(k) * Fraction(str(record_dt))) for k in range(times.size)]
+    assert times.size == round(10.0 / record_dt) and times.tolist() == exact
+    assert exact != (np.arange(times.size) * record_dt).tolist()  # the old grid differed: the test can fail
+    assert simulation.last_record_time() == exact[-1]
+    tick = Fraction(str(record_dt))
+    assert all(float(Fraction(k) * tick) == times[k] for k in (3, 35))  # 3 x 0.1 and 35 x 0.01 missed before
+
+
 @pytest.mark.parametrize("period, dt", [(0.1, 0.01), (0.3, 0.1), (0.07, 0.01), (0.5, 0.5), (1e-3, 1e-4)])
 def test_supervisor_instant_times_are_the_floats_nearest_to_the_decimal_multiples(period, dt):
     """The block ends (sums of steps, as the simulator forms them) of instants k = 1 .. 10^6 become the float

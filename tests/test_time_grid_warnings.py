@@ -6,8 +6,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from fractions import Fraction
 import warnings
 
+import numpy as np
 import pytest
 
 from wingwatch.actuators import ActuatorFailure
@@ -17,7 +19,7 @@ from wingwatch.presets import paper_gains, paper_model
 from wingwatch.scenario import builtin_scenario_path, parse_scenario
 from wingwatch.signals import ComponentDamage, DisturbanceModel, FaultSchedule, Sinusoid, SteadyWind, Step, WindModel
 from wingwatch.simulate import Simulation
-from wingwatch.timing import AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning
+from wingwatch.timing import AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, decimal_multiples
 from wingwatch.topology import Topology
 
 
@@ -115,3 +117,12 @@ def test_a_shortened_copy_of_a_scenario_s_simulation_is_not_warned_of():
     assert _messages(ShortRunWarning, lambda: dataclasses.replace(sim, duration=sim.record_dt)) == []
     own = _simulation({1: [(0, Step(2.0, onset=1.0))]})
     assert len(_messages(ShortRunWarning, lambda: dataclasses.replace(own, duration=0.5))) == 1
+
+
+@pytest.mark.parametrize("period, counts", [(0.1, range(0, 5000, 7)), (0.01, range(0, 5000, 7)),
+                                            (0.123456789, [0, 1, 3 * 10 ** 8, 10 ** 12]), (0.3, [10 ** 17])])
+def test_decimal_multiples_are_the_floats_nearest_to_k_times_the_written_decimal(period, counts):
+    """Against exact fractions, also where k m exceeds 2**53 (0.123456789 = 123456789 / 10**9 times 3 x 10**8)
+    and numpy's division of the two floats would round k m first."""
+    expected = [float(Fraction(k) * Fraction(str(period))) for k in counts]
+    assert decimal_multiples(np.array(list(counts)), period).tolist() == expected

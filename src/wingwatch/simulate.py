@@ -30,7 +30,6 @@ import signal
 import threading
 import warnings
 from dataclasses import dataclass, field
-from fractions import Fraction
 from typing import Callable, Collection, Iterator, Literal
 
 import numpy as np
@@ -51,7 +50,7 @@ from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
 from wingwatch.systems import zoh_discretize
-from wingwatch.timing import warn_if_aliased, warn_of_late_starts, warn_of_sample_period
+from wingwatch.timing import decimal_multiples, warn_if_aliased, warn_of_late_starts, warn_of_sample_period
 from wingwatch.topology import Topology
 from wingwatch.values import first_non_finite
 
@@ -420,12 +419,17 @@ class Simulation:
         return -(-int(round(self.duration / self.dt)) // self.record_every)
 
     def record_times(self) -> np.ndarray:
-        """The times of the recorded samples (s): the results' ``time`` coordinate."""
-        return np.arange(self.n_records) * self.record_dt
+        """The times of the recorded samples (s): the results' ``time`` coordinate.
+
+        Record k is at k ``record_dt`` as the decimal ``record_dt`` is written (0.3 s, not the
+        0.30000000000000004 s of 3 x 0.1; :func:`~wingwatch.timing.decimal_multiples`), as the supervisor
+        instants are, so that ``sel(time=0.3)`` and a window starting at 0.3 s find record 3.
+        """
+        return decimal_multiples(np.arange(self.n_records), self.record_dt)
 
     def last_record_time(self) -> float:
         """The time of the last recorded sample (s), without allocating :meth:`record_times` (``wingwatch check``)."""
-        return (self.n_records - 1) * self.record_dt
+        return float(decimal_multiples(self.n_records - 1, self.record_dt))
 
     def _warn_if_estimates_diverge(self) -> None:
         """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when the estimates cannot converge.
@@ -1141,15 +1145,11 @@ def _is_multiple(t, period: float):
 
 def _instant_times(ends: np.ndarray, period: float) -> np.ndarray:
     """The supervisor instants k period (s) at the block ends ``ends`` (s, each a multiple of ``period`` to within
-    rounding), each the float nearest to k times the decimal the period is written as.
+    rounding), as the decimal multiples the record times are (:func:`~wingwatch.timing.decimal_multiples`).
 
-    The ends are sums of steps, k period in floats is rounded too: 7 x 0.1 s is 0.7000000000000001, the instant
-    is 0.7. Python's division of two integers rounds correctly, so k m / q (the period m / q) is the float nearest
-    to it.
+    The ends are sums of steps: the end of the 7th 0.1 s instant is 0.7000000000000001, the instant 0.7.
     """
-    period_exact = Fraction(repr(period))  # the shortest decimal that reads back as the float period
-    m, q = period_exact.numerator, period_exact.denominator
-    return np.array([round(t / period) * m / q for t in ends.tolist()], dtype=float)
+    return decimal_multiples(np.round(ends / period), period)
 
 
 def _restrict(topology: Topology, active: list[int]) -> Topology:

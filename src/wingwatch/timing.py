@@ -1,4 +1,8 @@
-"""What a run's time grid leaves out: starts at or after its end, signals and hold periods its step misses.
+"""A run's time grid: the times it labels, and what it leaves out (starts at or after its end, signals and hold
+periods its step misses).
+
+:func:`decimal_multiples` gives the record times and the supervisor instants
+as the decimals they are written as (0.3 s, not 0.30000000000000004 s).
 
 A :class:`~wingwatch.simulate.Simulation` built in Python and a scenario
 file (:meth:`~wingwatch.scenario.Scenario.check_run_length`) warn of the
@@ -11,11 +15,15 @@ from __future__ import annotations
 
 import math
 import warnings
+from fractions import Fraction
 from typing import Iterable
+
+import numpy as np
 
 from wingwatch.errors import WingwatchWarning, caller_stacklevel
 
 __all__ = ["ShortRunWarning", "AliasedSignalWarning", "SamplePeriodWarning", "NYQUIST_RATES", "whole_multiple",
+           "decimal_multiples",
            "warn_of_late_starts", "warn_if_aliased", "warn_of_sample_period"]
 
 
@@ -45,6 +53,28 @@ def whole_multiple(period: float, step: float) -> bool:
     """Whether ``period`` is a whole number >= 1 of ``step`` (to 1e-6 of a step, as the simulation's own checks)."""
     ratio = period / step
     return ratio > 1 - 1e-9 and abs(ratio - round(ratio)) <= 1e-6
+
+
+def decimal_multiples(counts, period: float) -> np.ndarray:
+    """The times k ``period`` (s) for the whole numbers k of ``counts``, each the float nearest to k times the
+    decimal ``period`` is written as.
+
+    k ``period`` in floats is rounded twice (``period`` is not the decimal, the product is rounded): 3 x 0.1 is
+    0.30000000000000004, the time 0.3. With ``period`` = m / q, the shortest decimal that reads back as it
+    (``repr``), k m / q divides two integers, which Python rounds correctly; numpy does too while both are exact
+    in floats (below 2**53).
+
+    Examples
+    --------
+    >>> decimal_multiples([3, 7], 0.1).tolist(), (np.arange(8) * 0.1)[[3, 7]].tolist()
+    ([0.3, 0.7], [0.30000000000000004, 0.7000000000000001])
+    """
+    exact = Fraction(repr(float(period)))
+    m, q = exact.numerator, exact.denominator
+    counts = np.asarray(counts, dtype=np.int64)
+    if q < 2 ** 53 and m * int(np.abs(counts).max(initial=1)) < 2 ** 53:
+        return counts * m / q
+    return np.array([k * m / q for k in counts.reshape(-1).tolist()], dtype=float).reshape(counts.shape)
 
 
 #: The Nyquist rate of a step dt in each unit a frequency is given in: (rate, how it is written given the step's
