@@ -207,6 +207,25 @@ def test_figure_files_have_the_project_resolution(tmp_path):
         assert 3.5 * PNG_DPI - 2 <= image.size[0] <= 5.25 * PNG_DPI + 2
 
 
+def test_a_figure_whose_every_panel_has_no_value_is_not_written(tmp_path, monkeypatch):
+    """A convergence time found only in a failed run: each panel of its histograms said "never converged"."""
+    results = campaign_results({"wind": WIND}, agents=("F1", "F3"))
+    results["convergence_time"][:] = np.nan
+    results["convergence_time"][0, 0] = 0.45
+    results["status"][0, 0] = 1  # failed: its values are not drawn
+    seen, save_drawn = {}, wingwatch.plots.save_drawn
+
+    def noting_panels(fig, out_dir, name):
+        seen[name] = [texts(ax) for ax in panels(fig).values()]
+        return save_drawn(fig, out_dir, name)
+
+    monkeypatch.setattr(wingwatch.plots, "save_drawn", noting_panels)
+    written = write_summary_figures(results, summarize(results), tmp_path, metrics=["convergence_time", "rmse"])
+    assert seen["hist_convergence_time"] == [["no value: never converged"]] * 2
+    assert written.skipped == ["hist_convergence_time"]
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["hist_rmse.png", "rmse_vs_wind.png"]
+
+
 # --- distributions -------------------------------------------------------------
 def test_histograms_of_a_panel_share_bin_edges(figures):
     results = campaign_results({"wind": WIND})

@@ -406,6 +406,13 @@ def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collis
     figures = {path.name for path in (tmp_path / "out" / "figures").iterdir()}
     assert {"flight_separation.png", "flight_trajectories.png"} <= figures
     assert "flight_control_inputs.png" not in figures
+    # no fault: its estimates are round-off and J lies below its axis in every panel; not written, and said so
+    assert not figures & {f"{name}.{ext}" for name in ("fig14_faults", "detection_statistic") for ext in ("png", "pdf")}
+    assert {"fig17_control_inputs.png", "health_timeline.png"} <= figures
+    said = " ".join(result.output.split())
+    assert said.count("figures not written") == 1
+    assert "figures not written, as no panel of theirs draws data: fig14_faults, detection_statistic" in said
+    assert f"and {len(figures)} figure files" in said
 
 
 def test_run_of_several_runs_reports_their_mean_and_spread(tmp_path):

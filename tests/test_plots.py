@@ -270,6 +270,42 @@ def test_saved_pdf_embeds_truetype_fonts_not_type3(no_wind, tmp_path):
     assert b"/FontFile2" in pdf  # a TrueType font program (matplotlib embeds Type 42 as a CIDFontType2)
 
 
+@pytest.fixture(scope="module")
+def without_input() -> xr.Dataset:
+    """A run without input (u = 0 exactly) or fault, its estimates scaled to round-off (1e-12 of the estimates
+    the component damage drives), as the ``collision`` scenario's are."""
+    ds = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1),
+                    DisturbanceModel(1, ComponentDamage()), duration=5.0, dt=0.01, seed=1).run()
+    return ds.assign(f_hat=ds["f_hat"] * 1e-12)
+
+
+def test_a_figure_that_draws_no_data_is_not_written_but_the_inputs_of_a_run_without_input_are(without_input,
+                                                                                               tmp_path):
+    """The collision scenario wrote a fault figure of four empty panels (no fault, estimates of 1e-13). A run
+    without input is u = 0 exactly, which its inputs figure shows: written, although each of its panels says
+    "zero to round-off" (the rule of an earlier attempt, every panel saying so, left it out too)."""
+    assert not without_input["f"].values.any() and not without_input["u"].values.any()
+    assert 0 < np.abs(without_input["f_hat"].values).max() < plots.NUMERICAL_ZERO
+    written = plots.write_run_figures(without_input, tmp_path)
+    on_disk = sorted(path.name for path in tmp_path.iterdir())
+    assert written.skipped == ["fig14_faults"]
+    assert on_disk == sorted(path.name for path in written) == sorted(
+        f"{name}.{ext}" for name in [*PER_CASE, "fig17_control_inputs"] for ext in ("png", "pdf"))
+    inputs = plots.plot_control_inputs(without_input)
+    assert plots.draws_data(inputs) and not plots.draws_data(plots.plot_faults(without_input))
+    assert all(any("zero to round-off" in text.get_text() for text in ax.texts) for ax in inputs.axes if ax.has_data())
+
+
+def test_one_panel_with_an_estimate_above_round_off_makes_the_fault_figure_drawn(without_input, no_wind):
+    """And the injected fault counts where there is one: F1's step, its estimate round-off."""
+    one_left = without_input.copy(deep=True)
+    one_left["f_hat"][:, 1, 0] = no_wind["f_hat"].values[:one_left.sizes["time"], 1, 0]
+    assert plots.draws_data(plots.plot_faults(one_left))
+    stepped = without_input.copy(deep=True)
+    stepped["f"][:, 1, 0] = np.where(stepped["time"].values >= 2.0, 2.0, 0.0)
+    assert plots.draws_data(plots.plot_faults(stepped))
+
+
 PER_CASE = ["fig09_states_X", "fig10_states_Y", "fig11_states_omega", "fig12_states_psi"]
 NO_WIND_FIGURES = ["fig14_faults", "fig14_faults_zoom", "fig17_control_inputs"]
 WIND_FIGURES = ["fig15_faults", "fig15_faults_zoom", "fig18_control_inputs"]

@@ -15,7 +15,7 @@ import os
 import re
 import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
@@ -251,6 +251,8 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     written = _figures(single, out_dir) if figures else []
     if not quiet:
         _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single))
+        if figures:
+            _say_skipped(written.skipped)
     return ds, metrics
 
 
@@ -413,6 +415,14 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
     console.print(f"wrote {out_dir / 'results.nc'}, {out_dir / 'metrics.json'}{written}", markup=False)
 
 
+def _say_skipped(skipped: Sequence[str]) -> None:
+    """Name, once, the figures a writer left out, as no panel of theirs draws data
+    (:attr:`wingwatch.plots.FigureFiles.skipped`)."""
+    if skipped:
+        console.print(f"figures not written, as no panel of theirs draws data: {', '.join(skipped)}",
+                      markup=False)
+
+
 #: Seeds per case of the campaign that ``wingwatch run paper`` runs by default.
 PAPER_SEEDS = 100
 
@@ -490,7 +500,9 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
 
             jobs += flight_figure_jobs("without", out / "no_wind" / "figures", dataset=datasets["no_wind"])
             jobs += flight_figure_jobs("with", out / "wind" / "figures", dataset=datasets["wind"])
-        write_figures(jobs, {"without": datasets["no_wind"], "with": datasets["wind"]}, _figure_workers())
+        written = write_figures(jobs, {"without": datasets["no_wind"], "with": datasets["wind"]}, _figure_workers())
+        if not quiet:
+            _say_skipped(written.skipped)
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None

@@ -172,17 +172,18 @@ def summarize_command(
     """Print per-point statistics over runs and write DIR/summary (summary.nc, summary.csv, figures)."""
     from wingwatch.campaign import load_campaign_results
     from wingwatch.campaign.summary import summarize
-    from wingwatch.cli import _user_errors, console
+    from wingwatch.cli import _say_skipped, _user_errors, console
 
     with _user_errors():
         results = load_campaign_results(directory)
         summary = summarize(results, confidence)
         _print_table(results, summary, confidence)
         out = directory / "summary" if out is None else out
-        written = _write_summary_files(results, summary, out, figures)
+        written, skipped = _write_summary_files(results, summary, out, figures)
         counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
         console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
                       f"wrote {len(written)} files to {out}", markup=False)
+        _say_skipped(skipped)
 
 
 def _print_table(results, summary, confidence: float) -> None:
@@ -200,8 +201,9 @@ def _print_table(results, summary, confidence: float) -> None:
     Console(width=200).print(table)
 
 
-def _write_summary_files(results, summary, out: Path, figures: bool) -> list[Path]:
-    """summary.nc, summary.csv, the figures and paper_comparison.md in ``out``; the files written.
+def _write_summary_files(results, summary, out: Path, figures: bool) -> tuple[list[Path], list[str]]:
+    """summary.nc, summary.csv, the figures and paper_comparison.md in ``out``; the files written, and the names
+    of the figures not written, as no panel of theirs has a value.
 
     Raises
     ------
@@ -213,10 +215,11 @@ def _write_summary_files(results, summary, out: Path, figures: bool) -> list[Pat
     from wingwatch.errors import WingwatchError, failure_reason
 
     try:
-        written = write_summary(summary, out)
+        written, skipped = write_summary(summary, out), []
         if figures:
-            written += write_summary_figures(results, summary, out / "figures")
-        return written + _paper_rows(summary, out)
+            drawn = write_summary_figures(results, summary, out / "figures")
+            written, skipped = written + drawn, drawn.skipped
+        return written + _paper_rows(summary, out), skipped
     except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error
         raise WingwatchError(f"cannot write the summary to {out} ({failure_reason(exc)}); the table above is "
                              "complete; write the summary files elsewhere with --out DIR") from None

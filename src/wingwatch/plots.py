@@ -31,6 +31,10 @@ file name (without extension)          content                                  
 ``detection_statistic``                J(t) against J_th per UAV (health monitor)  -
 =====================================  ==========================================  ===========
 
+A figure none of whose panels draws data (:func:`draws_data`: the fault
+figure of a run without faults whose estimates are round-off) is not
+written; the writers return its name in :attr:`FigureFiles.skipped`.
+
 The paper calls psi a "pitch angle"; in the planar model it is the heading
 angle (see docs/math.md), and the figures say so. A run counts
 as "with wind" when its Dataset has a ``wind_speed`` variable, and every
@@ -97,6 +101,7 @@ import re
 import textwrap
 import tomllib
 import warnings
+import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -127,6 +132,7 @@ __all__ = [
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label", "new_figure",
     "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off", "NUMERICAL_ZERO",
+    "shows_signal", "report_data", "draws_data", "save_drawn", "FigureFiles",
 ]
 
 RunSelection = int | Literal["band"]
@@ -1001,8 +1007,13 @@ def _agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]
     return axes[:n_agents]
 
 
-def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, **overrides) -> None:
-    """Plot ``da`` over ``time`` with the ``role``'s line (``overrides`` replacing some): the line, or mean and band."""
+def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, data: bool = True,
+          **overrides) -> bool:
+    """Plot ``da`` over ``time`` with the ``role``'s line (``overrides`` replacing some): the line, or mean and band.
+
+    Returns whether the line shows data (:func:`shows_signal`), as reported on ``ax`` (:func:`report_data`);
+    never for a line that is no data (``data`` False: the zero fault of a UAV without one).
+    """
     kw = {**ROLE[role], **overrides}
     if "run" in da.dims:
         values = da.transpose("run", "time").values
@@ -1012,7 +1023,55 @@ def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, *
                             label=f"{label}, 5-95 %")
         ax.plot(time, values.mean(axis=0), label=label, **kw)
     else:
-        ax.plot(time, da.transpose("time").values, label=label, **kw)
+        values = da.transpose("time").values
+        ax.plot(time, values, label=label, **kw)
+    return report_data(ax, data and shows_signal(values))
+
+
+def shows_signal(values) -> bool:
+    """Whether a line of ``values`` shows data: it has a finite value, and is not round-off (values all below
+    :data:`NUMERICAL_ZERO` in magnitude, not all zero).
+
+    An exact zero is a value: the input of a run without input, drawn in
+    its inputs figure. Values of 1e-13 are the round-off of one (the fault
+    estimates of the ``collision`` scenario), which :func:`_floor_spans`
+    draws as a flat zero, not as a signal.
+
+    Examples
+    --------
+    >>> shows_signal(np.zeros(3)), shows_signal(np.array([0.0, -3e-13])), shows_signal(np.array([np.nan, 2.0]))
+    (True, False, True)
+    """
+    values = np.asarray(values, dtype=float)
+    finite = np.abs(values[np.isfinite(values)])
+    return bool(finite.size) and bool(finite.max() >= NUMERICAL_ZERO or not finite.any())
+
+
+#: What the plotting helpers reported of each axes (:func:`report_data`): whether they drew data on it.
+_DATA_DRAWN: weakref.WeakKeyDictionary[Axes, bool] = weakref.WeakKeyDictionary()
+
+
+def report_data(ax: Axes, drawn: bool) -> bool:
+    """Record that a plotting helper drew data on ``ax`` (``drawn``: a line or points of the results), or drew
+    none (an empty panel); return ``drawn``.
+
+    An axes on which any helper drew data keeps it. :func:`draws_data` reads the records of a figure's axes;
+    every figure module's helpers report here (a campaign panel without values, J below its axis: none).
+    """
+    _DATA_DRAWN[ax] = _DATA_DRAWN.get(ax, False) or bool(drawn)
+    return drawn
+
+
+def draws_data(fig: Figure) -> bool:
+    """Whether ``fig`` shows data: False when its helpers reported on its axes (:func:`report_data`) and drew
+    data on none.
+
+    The writers do not save a figure that draws no data (:func:`save_drawn`): the fault figure of the
+    ``collision`` scenario, which has no fault and whose estimates are round-off, was four empty panels. A
+    figure whose helpers report nothing (the health timeline, the flight figures) draws data.
+    """
+    reports = [_DATA_DRAWN[ax] for ax in fig.get_axes() if ax in _DATA_DRAWN]
+    return not reports or any(reports)
 
 
 def _overlay(references: Iterable[xr.DataArray]) -> tuple[dict, dict]:
@@ -1740,7 +1799,9 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         axes = _agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
-            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", **reference_kw)
+            # f = 0 throughout is no fault (the panel's title says "no fault injected"), not data; f_hat = 0 is
+            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", data=bool(np.any(fault.values)),
+                  **reference_kw)
             if agent in shifted:
                 _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
@@ -2076,9 +2137,10 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
                 ax.set_ylabel(f"$J$ ({_units(ds['f_hat'], 'model units')})")
         low = _log_floor(statistic.values, threshold if levels is None else float(np.nanmin(levels)))
         axes[0].set_ylim(0.7 * low, 1.6 * max(float(statistic.max()), highest))
+        bottom = axes[0].get_ylim()[0]
         for ax, agent in zip(axes, agents):
             largest = float(statistic.sel(agent=agent).max())
-            if largest < 0.7 * low:
+            if not report_data(ax, largest >= bottom):  # the points of J at or above the axis' bottom are drawn
                 ax.text(0.01, 0.03, f"J below the axis throughout (max {largest:.1e})", transform=ax.transAxes,
                         fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, floor=False)
@@ -2143,6 +2205,40 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float = PNG_DP
     return paths
 
 
+def save_drawn(fig: Figure, out_dir: str | Path, name: str) -> list[Path]:
+    """:func:`save_and_clear` ``fig`` when it draws data (:func:`draws_data`); else clear it and write nothing.
+
+    Returns the PNG and the PDF, or no files: a figure of empty panels is not written.
+    """
+    if draws_data(fig):
+        return save_and_clear(fig, out_dir, name)
+    fig.clear()
+    return []
+
+
+class FigureFiles(list):
+    """The files a writer saved, in its figures' order (a list of Paths), and :attr:`skipped`: the names of its
+    figures that draw no data (:func:`draws_data`), not written.
+
+    Examples
+    --------
+    >>> files = FigureFiles()
+    >>> files.add("fig09_states_X", [Path("fig09_states_X.png")]); files.add("fig14_faults", [])
+    >>> files == [Path("fig09_states_X.png")], files.skipped
+    (True, ['fig14_faults'])
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.skipped: list[str] = []
+
+    def add(self, name: str, files: Sequence[Path]) -> None:
+        """The ``files`` saved of figure ``name`` (:func:`save_drawn`): none when it draws no data, skipped."""
+        self.extend(files)
+        if not files:
+            self.skipped.append(name)
+
+
 def save_and_clear(fig: Figure, out_dir: str | Path, name: str) -> list[Path]:
     """:func:`save_figure`, then clear the figure to free its artists; how every figure module writes its files.
 
@@ -2182,8 +2278,9 @@ class FigureJob:
     options: Mapping = field(default_factory=dict)
 
 
-def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset], workers: int = 1) -> list[Path]:
-    """Draw and save every job (PNG and PDF), in ``workers`` processes; return the files in the jobs' order.
+def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset], workers: int = 1) -> FigureFiles:
+    """Draw and save every job (PNG and PDF), in ``workers`` processes; return the files in the jobs' order, and
+    as :attr:`FigureFiles.skipped` the names of the figures not written, as they draw no data (:func:`save_drawn`).
 
     Drawing is most of the time of ``wingwatch run`` (matplotlib's layout,
     ticks and text, about a second per figure), and figures are independent:
@@ -2196,19 +2293,31 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     instead (errors of the plotting itself are raised as they are).
     """
     jobs = list(jobs)
-    processes = min(workers, len(jobs) // FIGURES_PER_PROCESS)
-    if processes > 1:
-        try:
-            with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn"),
-                                     initializer=_receive_datasets, initargs=(dict(datasets),)) as pool:
-                return [path for paths in pool.map(_draw_received, jobs) for path in paths]
-        except (BrokenProcessPool, OSError):
-            pass
-    return [path for job in jobs for path in _draw_job(job, datasets)]
+    files = _draw_in_pool(jobs, datasets, min(workers, len(jobs) // FIGURES_PER_PROCESS))
+    if files is None:
+        files = [_draw_job(job, datasets) for job in jobs]
+    written = FigureFiles()
+    for job, paths in zip(jobs, files):
+        written.add(job.name, paths)
+    return written
+
+
+def _draw_in_pool(jobs: list[FigureJob], datasets: Mapping[str, xr.Dataset], processes: int) -> list | None:
+    """Each job's files, drawn by a pool of ``processes`` spawned processes; None for fewer than two processes,
+    or where they cannot be started or one dies."""
+    if processes < 2:
+        return None
+    try:
+        with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_receive_datasets, initargs=(dict(datasets),)) as pool:
+            return list(pool.map(_draw_received, jobs))
+    except (BrokenProcessPool, OSError):
+        return None
 
 
 def _draw_job(job: FigureJob, datasets: Mapping[str, xr.Dataset]) -> list[Path]:
-    return save_and_clear(job.plot(*(datasets[key] for key in job.data), **job.options), job.directory, job.name)
+    """Draw one job and save it (:func:`save_drawn`): its files, none for a figure that draws no data."""
+    return save_drawn(job.plot(*(datasets[key] for key in job.data), **job.options), job.directory, job.name)
 
 
 _RECEIVED: dict[str, xr.Dataset] = {}
@@ -2230,7 +2339,7 @@ def _channel_names(ds: xr.Dataset, dim: str) -> list[tuple[str | None, str]]:
 
 
 def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wind: bool | None = None,
-                      run: RunSelection = 0, window: TimeWindow | None = None, workers: int = 1) -> list[Path]:
+                      run: RunSelection = 0, window: TimeWindow | None = None, workers: int = 1) -> FigureFiles:
     """Write every per-run figure (paper Figs. 9-12, 14 or 15, 17 or 18; health figures) as PNG and PDF.
 
     Parameters
@@ -2253,8 +2362,9 @@ def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wi
 
     Returns
     -------
-    list of Path
-        The files written, PNG and PDF for each figure.
+    FigureFiles
+        The files written, PNG and PDF for each figure, and the names of
+        those not written, as they draw no data (:attr:`FigureFiles.skipped`).
     """
     return write_figures(run_figure_jobs(ds, "run", out_dir, stem, wind=wind, run=run, window=window), {"run": ds},
                          workers)
@@ -2336,7 +2446,7 @@ def onset_window(ds: xr.Dataset) -> TimeWindow | None:
 
 def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: str | Path, *,
                         agent: str = "F1", run: RunSelection = 0, window: TimeWindow | None = None,
-                        workers: int = 1) -> list[Path]:
+                        workers: int = 1) -> FigureFiles:
     """Write the paper's Figs. 9-18 for a case without and a case with wind.
 
     The comparison figures are ``fig13_disturbance_comparison`` and
@@ -2362,8 +2472,9 @@ def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: st
 
     Returns
     -------
-    list of Path
-        The files written, PNG and PDF for each figure.
+    FigureFiles
+        The files written, PNG and PDF for each figure, and the names of
+        those not written, as they draw no data (:attr:`FigureFiles.skipped`).
     """
     return write_figures(paper_figure_jobs(ds_without, ds_with, out_dir, agent=agent, run=run, window=window),
                          {"without": ds_without, "with": ds_with}, workers)

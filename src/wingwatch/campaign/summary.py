@@ -35,6 +35,8 @@ from wingwatch.report import ComparisonRow
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from wingwatch.plots import FigureFiles
+
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
@@ -620,11 +622,20 @@ def _note(ax, lines: list[str], width: float | None = None) -> None:
                     textcoords="offset points", ha="center", va="top", fontsize=_NOTE_SIZE, color="#555555")
 
 
+def _report_data(ax, drawn: bool) -> None:
+    """:func:`wingwatch.plots.report_data`: whether a panel's helper drew data on it."""
+    from wingwatch.plots import report_data
+
+    report_data(ax, drawn)
+
+
 def _empty(ax, text: str, keep_y: bool = False) -> None:
     """A panel without any value: the reason in its middle, no ticks (but the y ones with ``keep_y``).
 
-    The ticks are hidden, not removed, so that panels sharing the axis keep theirs.
+    The ticks are hidden, not removed, so that panels sharing the axis keep theirs. It draws no data
+    (:func:`wingwatch.plots.report_data`): a figure of such panels only is not written.
     """
+    _report_data(ax, False)
     ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=7.5, color="#555555",
             wrap=True)
     ax.tick_params(bottom=False, labelbottom=False)
@@ -787,6 +798,7 @@ def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[
     """One outlined histogram per sweep point, all on the same bin edges."""
     from matplotlib.colors import to_rgba
 
+    _report_data(ax, any(values.size for values in samples))
     edges = _bin_edges(samples, log)
     for k, values in enumerate(samples):
         if values.size:
@@ -800,6 +812,7 @@ def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
     """A box (quartiles, whiskers 1.5 IQR) and the runs as dots per sweep point, first point on top."""
     from matplotlib.colors import to_rgba
 
+    _report_data(ax, any(values.size for values in samples))
     rows = len(samples) - 1 - np.arange(len(samples))
     rng = np.random.default_rng(0)  # jitter only
     for k, values in enumerate(samples):
@@ -1158,6 +1171,7 @@ def _strip(u: np.ndarray, points: list[int], key) -> np.ndarray:
 
 def _shaded(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, values: np.ndarray, norm):
     """Means as one scatter coloured by ``values`` (:data:`SHADE_MAP`), their confidence intervals grey."""
+    _report_data(ax, bool(points))
     mean = cell.sel(statistic="mean").values[points]
     low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
     ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), fmt="none", ecolor="#9E9E9E",
@@ -1169,6 +1183,7 @@ def _shaded(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, values: np
 def _series(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, group: int, linestyle: str,
             label: str | None, open_markers: bool = False) -> None:
     """Means with their confidence intervals as error bars; a line only along a numeric parameter."""
+    _report_data(ax, bool(points))
     mean = cell.sel(statistic="mean").values[points]
     low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
     ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), color=_colour(group),
@@ -1203,7 +1218,7 @@ def _scale_y(ax, cell: xr.DataArray) -> None:
 
 
 def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str | Path,
-                          metrics: list[str] | None = None) -> list[Path]:
+                          metrics: list[str] | None = None) -> FigureFiles:
     """Per metric, its distribution over runs and its mean against each swept parameter (PNG + PDF).
 
     ``hist_<metric>``: a panel per agent and fault; overlaid histograms with
@@ -1233,28 +1248,30 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
 
     Returns
     -------
-    list of pathlib.Path
-        The files written.
+    wingwatch.plots.FigureFiles
+        The files written, and the names of the figures not written, as every
+        panel of theirs is without values (:attr:`~wingwatch.plots.FigureFiles.skipped`).
     """
-    from wingwatch.plots import save_and_clear, style
+    from wingwatch.plots import FigureFiles, save_drawn, style
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     parameters = _varying_parameters(summary)
     references = _paper_references(summary)
     scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
-    written = []
+    written = FigureFiles()
     with style():
         for name in metrics or metric_names(results):
             if not np.any(np.isfinite(results[name].values)):
                 continue
-            written += save_and_clear(_distribution_figure(results, summary, name, parameters, references),
-                                      out_dir, f"hist_{name}")
+            written.add(f"hist_{name}", save_drawn(_distribution_figure(results, summary, name, parameters, references),
+                                                   out_dir, f"hist_{name}"))
             for parameter in parameters:
                 others = [p for p in parameters if p is not parameter]
                 figure = _versus_figure(summary, name, parameter, others, references, scale)
                 if figure is not None:
-                    written += save_and_clear(figure, out_dir, f"{name}_vs_{parameter.name}")
+                    written.add(f"{name}_vs_{parameter.name}",
+                                save_drawn(figure, out_dir, f"{name}_vs_{parameter.name}"))
     return written
 
 
