@@ -228,17 +228,18 @@ def _require(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str =
 
 
 def _select_run(ds: xr.Dataset, run: RunSelection, window: TimeWindow | None = None,
-                limit_agents: bool = True, marks_events: bool = True) -> tuple[xr.Dataset, str]:
+                limit_agents: bool = True, marks_events: bool = True, named: bool = True) -> tuple[xr.Dataset, str]:
     """One run of a batch (by position) or the batch for ``run="band"``, cut to ``window``, its agents limited
-    to those shown (:func:`shown_agents`, with ``limit_agents``); and a caption, which for a band whose runs
-    differ in their events says so (with ``marks_events``: the figure marks them)."""
-    ds, caption = one_run(_cut(ds, window), run, band=True)
+    to those shown (:func:`shown_agents`, with ``limit_agents``); and a caption (naming the scenario, with
+    ``named``: :func:`one_run`), which for a band whose runs differ in their events says so (with
+    ``marks_events``: the figure marks them)."""
+    ds, caption = one_run(_cut(ds, window), run, band=True, named=named)
     if marks_events and "run" in ds.dims:
         caption = "; ".join(filter(None, (caption, _band_events_note(ds))))
     return _limit_agents(ds, caption, shown_agents(ds)) if limit_agents else (ds, caption)
 
 
-def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.Dataset, str]:
+def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False, named: bool = True) -> tuple[xr.Dataset, str]:
     """Run ``run`` (a position) of a batch, or ``ds`` itself for a single run; and the caption of its provenance.
 
     The figures of :mod:`wingwatch.plots` and :mod:`wingwatch.flight.plots`
@@ -253,6 +254,9 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         with ``band``, also ``"band"``: the whole batch, for mean and spread.
     band : bool
         Whether the caller draws a band over the runs.
+    named : bool
+        Whether the caption names the scenario run; a comparison of two
+        cases names both scenarios itself, once.
 
     Returns
     -------
@@ -263,8 +267,8 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
         of 2)" when it is not the position), "seed 3, run 2" for one run taken
         from a batch (run 0 draws what a single run of the seed draws, and is
         "seed 3"), or "seed 3, mean and 5-95 % band over 5 runs" ("" without a
-        seed), after the name of the scenario run, if it has one
-        ("comf_follower2, seed 2021"): the title of every figure names it.
+        seed), after the name of the scenario run, if it has one and
+        ``named`` ("comf_follower2, seed 2021"): the title of every figure names it.
 
     Raises
     ------
@@ -277,8 +281,12 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False) -> tuple[xr.D
     >>> batch = xr.Dataset({"f": (("run", "time"), np.zeros((3, 2)))}, attrs={"seed": 7})
     >>> one_run(batch, -1)[1]
     'seed 7, run 2 of 3'
+    >>> named = batch.assign_attrs(scenario_name="collision")
+    >>> one_run(named, 0)[1], one_run(named, 0, named=False)[1]
+    ('collision, seed 7, run 0 of 3', 'seed 7, run 0 of 3')
     """
-    source = ", ".join(filter(None, (_scenario_name(ds), f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else "")))
+    source = ", ".join(filter(None, (_scenario_name(ds) if named else "",
+                                     f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else "")))
     if "run" not in ds.dims:
         if isinstance(run, bool) or not (isinstance(run, (int, np.integer)) and run in (0, -1)
                                          or band and isinstance(run, str) and run == "band"):
@@ -1733,8 +1741,8 @@ def _comparison_cases(ds_without, ds_with, variables, purpose, run, window, limi
     scenarios = " and ".join(dict.fromkeys(filter(None, (_scenario_name(ds_without), _scenario_name(ds_with)))))
     for role, ds in (("without wind", ds_without), ("with wind", ds_with)):
         _require(ds, variables, f"{purpose} ({role})")
-        unnamed = ds.assign_attrs(scenario_name="")  # each caption names both cases' scenarios
-        selected, caption = _select_run(unnamed, run, window, limit_agents=False, marks_events=marks_events)
+        selected, caption = _select_run(ds, run, window, limit_agents=False, marks_events=marks_events,
+                                        named=False)  # each caption names both cases' scenarios
         cases.append((role, selected, ", ".join(filter(None, (scenarios, caption)))))
     agents = [[str(a) for a in ds["agent"].values] for _, ds, _ in cases]
     if agents[0] != agents[1]:
