@@ -261,10 +261,11 @@ def _status_marker(ax: Axes, x: float, y: float, status: str, colour: str, hollo
             markeredgewidth=1.1 if hollow else 0.6)
 
 
-def _status_scatters(ax: Axes, size: float) -> list[PathCollection]:
-    """One empty scatter per status, with its marker shape; :func:`_show_status` fills them."""
+def _status_scatters(ax: Axes, size: float, clipped: bool = True) -> list[PathCollection]:
+    """One empty scatter per status, with its marker shape; :func:`_show_status` fills them. ``clipped``: cut
+    at the edge of the axes (not in the formation panels, whose UAVs in view are drawn whole)."""
     return [ax.scatter(np.empty(0), np.empty(0), marker=marker, s=size, edgecolors="k", linewidths=0.5, zorder=4,
-                       gid=status) for status, marker in STATUS_MARKERS.items()]
+                       gid=status, clip_on=clipped) for status, marker in STATUS_MARKERS.items()]
 
 
 def _show_status(scatters: Sequence[PathCollection], xy: np.ndarray, codes: np.ndarray, colours: np.ndarray) -> None:
@@ -444,20 +445,18 @@ def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelle
     ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
                edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
     xlim, ylim = _formation_limits(slot[has_slot]) if view is None else view
-    scatters = _status_scatters(ax, 36 if labelled else 6)
-    for scatter in scatters:
-        scatter.set_clip_on(False)
-    _show_status(scatters, np.where(_in_view(here, xlim, ylim)[:, None], here, np.nan), codes, colours)
-    _name_uavs(ax, here, _names(ds), xlim, ylim, labelled, colours)
+    inside = _in_view(here, xlim, ylim)
+    scatters = _status_scatters(ax, 36 if labelled else 6, clipped=False)
+    _show_status(scatters, np.where(inside[:, None], here, np.nan), codes, colours)
+    _name_uavs(ax, here, inside, _names(ds), xlim, ylim, labelled, colours)
     ax.set(xlim=xlim, ylim=ylim, xlabel="right of L (m)", ylabel="ahead of L (m)")
     ax.set_aspect("equal", adjustable="box")
 
 
-def _name_uavs(ax: Axes, here: np.ndarray, names: Sequence[str], xlim, ylim, labelled: bool,
+def _name_uavs(ax: Axes, here: np.ndarray, inside: np.ndarray, names: Sequence[str], xlim, ylim, labelled: bool,
                colours: np.ndarray) -> None:
-    """Name the UAVs inside the limits (if ``labelled``); list up to four outside, with their distance from L,
-    each with an arrow at the edge of the panel pointing towards it, in its colour."""
-    inside = _in_view(here, xlim, ylim)
+    """Name the UAVs ``inside`` the limits (:func:`_in_view`; if ``labelled``); list up to four outside, with
+    their distance from L, each with an arrow at the edge of the panel pointing towards it, in its colour."""
     for j in np.flatnonzero(inside) if labelled else ():
         ax.annotate(names[j], here[j], xytext=(4, 3), textcoords="offset points", fontsize=7.5)
     outside = np.flatnonzero(~inside & np.isfinite(here).all(axis=1))[:4]
