@@ -117,19 +117,19 @@ def test_a_departure_is_described_by_the_links_it_removes_not_the_whole_matrix()
     graph = FormationGraph(Topology.family("complete", 100))
     graph.remove(5)
     detail = graph.describe()
-    assert detail == ("removed links: F5-L, F5-F1, F5-F2, F5-F3, F5-F4, F5-F6, F5-F7, F5-F8 and 91 more; "
-                      "99 UAVs remain")
+    assert detail == ("new links: none; removed links: F5-L, F5-F1, F5-F2, F5-F3, F5-F4, F5-F6, F5-F7, F5-F8 "
+                      "and 91 more; 99 UAVs remain")  # the others stay linked to each other: no new link
     fig4 = FormationGraph(Topology.paper_fig4())
     assert fig4.describe() == "no UAV has left; 4 UAVs remain: L, F1, F2, F3"
     fig4.remove(2)
-    assert fig4.describe() == "removed links: F2-L, F2-F1, F2-F3; 3 UAVs remain: L, F1, F3"
+    assert fig4.describe() == "new links: F3-F1; removed links: F2-L, F2-F1, F2-F3; 3 UAVs remain: L, F1, F3"
 
 
 def test_one_way_links_are_described_with_their_direction():
     # 1 receives 0, 2 receives 1, 2 and 3 receive each other
     graph = FormationGraph(Topology.from_edges(4, [(1, 0), (2, 1), (3, 2), (2, 3)], directed=True))
     graph.remove(2)
-    assert graph.describe() == "removed links: F1->F2, F2-F3; 3 UAVs remain: L, F1, F3"
+    assert graph.describe() == "new links: F3-F1; removed links: F1->F2, F2-F3; 3 UAVs remain: L, F1, F3"
 
 
 def test_the_reconfiguration_event_of_a_large_formation_is_short():

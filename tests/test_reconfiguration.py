@@ -47,7 +47,8 @@ def test_on_a_directed_graph_new_links_are_both_ways_and_named_so():
     added = graph.remove(2)
     full = graph.full().adjacency
     assert added == [(3, 1)] and full[3, 1] == full[1, 3] == 1
-    assert graph.describe(added) == "new links: F3-F1; removed links: F1->F2, F2->F3; 3 UAVs remain: L, F1, F3"
+    assert (graph.added_links, graph.removed_links) == (["F3-F1"], ["F1->F2", "F2->F3"])  # stored alike
+    assert graph.describe() == "new links: F3-F1; removed links: F1->F2, F2->F3; 3 UAVs remain: L, F1, F3"
 
 
 def _fig4_simulation(duration=12.0, **kwargs):
@@ -554,7 +555,7 @@ def test_the_reconfiguration_names_at_most_8_new_links_and_counts_the_rest():
     hub = Topology.from_edges(12, [(0, 1)] + [(1, k) for k in range(2, 12)])
     graph = FormationGraph(hub, "leader")
     added = graph.remove(1)
-    text = graph.describe(added)
+    text = graph.describe()
     assert len(added) == 10
     assert text.startswith("new links: F2-L, F3-L, F4-L, F5-L, F6-L, F7-L, F8-L, F9-L and 2 more; removed links: ")
     assert "and 3 more; 11 UAVs remain" in text

@@ -40,6 +40,7 @@ class FormationGraph:
         self.active = list(range(nominal.n_agents))
         self.current = nominal  # re-indexed graph of the active agents
         self.removed_links: list[str] = []  # the links the last departure took away, by label
+        self.added_links: list[str] = []  # the links it added in their place, by label (both ways)
 
     @property
     def departed(self) -> list[int]:
@@ -59,7 +60,9 @@ class FormationGraph:
         self.removed_links = self._links_of(position)
         self.current, added = self.current.remove_agent(position, self.rewire)
         self.active.pop(position)
-        return [(self.active[i], self.active[j]) for i, j in added]
+        new = [(self.active[i], self.active[j]) for i, j in added]
+        self.added_links = [f"{self.nominal.labels[i]}-{self.nominal.labels[j]}" for i, j in new]
+        return new
 
     def full(self) -> Topology:
         """The graph in the original numbering; departed UAVs have no links."""
@@ -80,11 +83,12 @@ class FormationGraph:
         return [f"{me}-{labels[k]}" if k in hears and k in heard else
                 f"{labels[k]}->{me}" if k in hears else f"{me}->{labels[k]}" for k in sorted(hears | heard)]
 
-    def describe(self, added: list[tuple[int, int]] | None = None) -> str:
-        """The last change, as one short line: the links the departure removed and the UAVs that remain.
+    def describe(self) -> str:
+        """The last change, as one short line: the links the departure added and removed, and the UAVs that remain.
 
-        ``added``: the new links :meth:`remove` returned (original numbering),
-        named first (``new links: F3-F1; ...``) when given. At most
+        The new links (:attr:`added_links`, ``new links: F3-F1; ...``, "none"
+        where the others stay connected) come first, then the removed ones
+        (:attr:`removed_links`), both stored by :meth:`remove`. At most
         :attr:`DESCRIBE_LIMIT` links of each kind and UAVs are named, so that the
         line stays short in a large formation (the whole matrix, 20,000
         characters at 100 UAVs, made every event row as wide); ``a-b`` is a
@@ -99,10 +103,8 @@ class FormationGraph:
             remain += f": {', '.join(self.current.labels)}"
         if not self.departed:
             return f"no UAV has left; {remain}"
-        labels = self.nominal.labels
-        new = "" if added is None else (
-            f"new links: {_listed([f'{labels[i]}-{labels[j]}' for i, j in added], self.DESCRIBE_LIMIT) or 'none'}; ")
-        return f"{new}removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}"
+        return (f"new links: {_listed(self.added_links, self.DESCRIBE_LIMIT) or 'none'}; "
+                f"removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}")
 
 
 def _listed(items: list[str], limit: int) -> str:

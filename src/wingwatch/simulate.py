@@ -658,10 +658,10 @@ class _BatchRun:
         if np.isfinite(self.departure_time[run, agent]):
             return
         graph = self.graphs[run]
-        added = graph.remove(agent)
+        graph.remove(agent)
         self.departure_time[run, agent] = t
         self.emit(t, run, agent, "departure", reason)
-        self.emit(t, run, agent, "reconfiguration", graph.describe(added))
+        self.emit(t, run, agent, "reconfiguration", graph.describe())
         depart = getattr(self.sim.control, "depart", None)
         if depart is not None:
             depart(run, agent, t)
