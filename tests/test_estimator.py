@@ -27,6 +27,11 @@ def test_paper_gains_flag_inactive_distributed_term():
     # rounding of the printed four-decimal gains leaves entries of order 1e-3 times |C|
     assert np.abs(est.gains.Kbar2 @ est.C1).max() < 2e-3
     assert np.abs(est.gains.Kbar1 @ est.C1).max() > 10
+    effect, gain, C = (np.sqrt(np.sum(M * M)) for M in (est.gains.Kbar2 @ est.C1, est.gains.Kbar2, est.C1))
+    ratio = effect / (gain * C)  # Frobenius norms, summed by hand
+    assert f"|Kbar C| / (|Kbar| |C|) = {ratio:.1e})" in est.degeneracies()[0]
+    assert est.degeneracies(rel_tol=0.5 * ratio) == []  # the term counts as inactive up to its own ratio only
+    assert len(est.degeneracies(rel_tol=2.0 * ratio)) == 1
 
 
 def test_augmented_matrices_by_definition():

@@ -229,12 +229,11 @@ class IntermediateEstimator:
         """
         messages = []
         g = self.gains
-        for label, stacked, name in ((g.Kbar1, "centralized", "K1, K3"), (g.Kbar2, "distributed", "K2, K4")):
-            scale = np.linalg.norm(label) * np.linalg.norm(self.C1)
-            effect = np.linalg.norm(label @ self.C1)
-            if _annihilated(label, self.C1, rel_tol):
+        for gain, term, names in ((g.Kbar1, "centralized", "K1, K3"), (g.Kbar2, "distributed", "K2, K4")):
+            effect, scale = _effect_through(gain, self.C1)
+            if _negligible(effect, scale, rel_tol):
                 messages.append(
-                    f"the {stacked} output-error term is inactive: [{name}] C = 0 to rounding "
+                    f"the {term} output-error term is inactive: [{names}] C = 0 to rounding "
                     f"(|Kbar C| / (|Kbar| |C|) = {effect / scale:.1e}); every gain row lies in the "
                     "left null space of C, so this term has no effect on the estimates"
                 )
@@ -495,5 +494,14 @@ def _complex_text(z: complex, scale: float, form: str) -> str:
 
 def _annihilated(gain: np.ndarray, C1: np.ndarray, rel_tol: float = 1e-4) -> bool:
     """True when ``gain`` @ C1 vanishes to ``rel_tol`` of |gain| |C1| (a nonzero gain C annihilates)."""
-    scale = np.linalg.norm(gain) * np.linalg.norm(C1)
-    return bool(scale > 0 and np.linalg.norm(gain @ C1) <= rel_tol * scale)
+    return _negligible(*_effect_through(gain, C1), rel_tol)
+
+
+def _effect_through(gain: np.ndarray, C1: np.ndarray) -> tuple[float, float]:
+    """(|gain C1|, |gain| |C1|), Frobenius norms: what a gain does through C1, and what it could do at most."""
+    return float(np.linalg.norm(gain @ C1)), float(np.linalg.norm(gain) * np.linalg.norm(C1))
+
+
+def _negligible(effect: float, scale: float, rel_tol: float) -> bool:
+    """True when a nonzero ``scale`` bounds ``effect`` to ``rel_tol`` of it (:func:`_effect_through`)."""
+    return bool(scale > 0 and effect <= rel_tol * scale)
