@@ -31,6 +31,7 @@ from _flight_helpers import parting_collisions
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, Sinusoid,
                                Step, WindModel)
 from wingwatch.simulate import Simulation
+from wingwatch.supervision import Supervisor
 from wingwatch.topology import Topology
 
 OUTPUT_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
@@ -955,6 +956,27 @@ def test_a_ctrl_c_during_the_last_block_leaves_the_run_complete(python_sigint):
     assert "complete" not in ds.attrs and ds.time.size == 30
 
 
+def test_a_run_makes_the_decimal_of_the_supervisor_period_once_and_its_instants_are_its_multiples(monkeypatch):
+    """The period's exact decimal was made again at every block; an active supervisor ends a block at each of
+    its 30 instants, and their times are k x 0.1 s as the decimals k / 10 give them (7 x 0.1 is not 0.7 in floats)."""
+    from fractions import Fraction
+
+    class Clock(Supervisor):  # active: blocks end at every instant
+        def reset(self, view):
+            self.times = []
+
+        def update(self, t, view):
+            self.times.append(t)
+
+    made = []
+    decimal = simulate._decimal
+    monkeypatch.setattr(simulate, "_decimal", lambda period: made.append(period) or decimal(period))
+    clock = Clock()
+    simple(duration=3.0, supervisors=[clock], supervisor_period=0.1).run()
+    assert made == [0.1]
+    assert clock.times == [float(Fraction(k, 10)) for k in range(1, 31)] and clock.times[6] == 0.7
+
+
 @pytest.mark.parametrize("period, dt", [(0.1, 0.01), (0.3, 0.1), (0.07, 0.01), (0.5, 0.5), (1e-3, 1e-4)])
 def test_supervisor_instant_times_are_the_floats_nearest_to_the_decimal_multiples(period, dt):
     """The block ends (sums of steps, as the simulator forms them) of instants k = 1 .. 10^6 become the float
@@ -964,5 +986,5 @@ def test_supervisor_instant_times_are_the_floats_nearest_to_the_decimal_multiple
     every = round(period / dt)
     k = np.concatenate([np.arange(1, 2000), np.random.default_rng(0).integers(2000, 10 ** 6, 200)])
     ends = (k * every - 1) * dt + dt  # the start of an instant's last step plus the step
-    times = simulate._instant_times(ends, period)
+    times = simulate._instant_times(ends, period, simulate._decimal(period))
     assert times.tolist() == [float(Fraction(int(j)) * Fraction(str(period))) for j in k]

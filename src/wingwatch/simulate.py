@@ -575,6 +575,7 @@ class _BatchRun:
         self._active_links: frozenset[int] = frozenset()
         self._verified = [sim.topology.signature()] * self.n_runs  # per run: the graph its gains were checked on
         self.graph_changed = False  # a supervisor made a UAV leave: reconfigure once they have all acted
+        self.period_decimal = _decimal(sim.supervisor_period)  # the instants' times are multiples of it
 
     # estimator and graph -------------------------------------------------
     def set_estimator(self, estimator: IntermediateEstimator) -> None:
@@ -962,7 +963,7 @@ class _BatchRun:
             samples_z = np.concatenate([samples_z, self.z.T[None]])
         if not ends:
             return
-        times = _instant_times(np.array(ends), period)
+        times = _instant_times(np.array(ends), period, self.period_decimal)
         sampled = SampledView(self, samples_z)
         for supervisor in self.sim.supervisors:
             if supervisor.passive:
@@ -1139,16 +1140,22 @@ def _is_multiple(t, period: float):
     return np.abs(ratio - np.round(ratio)) < 1e-7
 
 
-def _instant_times(ends: np.ndarray, period: float) -> np.ndarray:
+def _decimal(period: float) -> Fraction:
+    """The shortest decimal that reads back as the float ``period`` (s), exactly: 0.1 s is 1/10, not 3602879701896397 /
+    36028797018963968 (:func:`_instant_times`)."""
+    return Fraction(repr(period))
+
+
+def _instant_times(ends: np.ndarray, period: float, decimal: Fraction) -> np.ndarray:
     """The supervisor instants k period (s) at the block ends ``ends`` (s, each a multiple of ``period`` to within
-    rounding), each the float nearest to k times the decimal the period is written as.
+    rounding), each the float nearest to k times ``decimal``, the decimal the period is written as (:func:`_decimal`,
+    made once per run).
 
     The ends are sums of steps, k period in floats is rounded too: 7 x 0.1 s is 0.7000000000000001, the instant
     is 0.7. Python's division of two integers rounds correctly, so k m / q (the period m / q) is the float nearest
     to it.
     """
-    period_exact = Fraction(repr(period))  # the shortest decimal that reads back as the float period
-    m, q = period_exact.numerator, period_exact.denominator
+    m, q = decimal.numerator, decimal.denominator
     return np.array([round(t / period) * m / q for t in ends.tolist()], dtype=float)
 
 
