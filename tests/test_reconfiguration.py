@@ -274,6 +274,25 @@ def test_gain_guard_samples_the_spectrum_interval_of_a_large_graph(monkeypatch):
     assert ok and "points of" in reason
 
 
+def test_the_gain_check_of_a_large_graph_sweeps_the_points_verify_gains_checks_on_its_region(monkeypatch):
+    """Above DENSE_SPECTRUM_LIMIT agents the check after a reconfiguration (and J_th) takes the sweep verify_gains
+    makes of the region holding the spectrum, corners included, and says so in the same words: the interval's
+    ends and 62 points evenly spaced between them."""
+    import wingwatch.supervision as supervision
+    from wingwatch.design import verify_gains
+
+    graph = Topology.family("random", 60, mean_degree=4.0, seed=2)
+    monkeypatch.setattr(supervision, "DENSE_SPECTRUM_LIMIT", 20)
+    errors, checked = supervision.graph_error_system(paper_estimator(), graph)
+    verification = verify_gains(paper_estimator(), SpectrumRegion.from_topology(graph))
+    assert checked == verification.checked
+    np.testing.assert_array_equal(errors.eigenvalues, verification.eigenvalues)
+    top = graph.spectrum_interval()[1]
+    assert checked == f"66 points of the interval [0, {top:.6g}] of the eigenvalues of L"  # 2 corners, 64 samples
+    np.testing.assert_allclose(np.sort(errors.eigenvalues.real), np.arange(64) * top / 63, rtol=1e-12, atol=0)
+    assert not errors.eigenvalues.imag.any()
+
+
 def _leader_faulty_fig4(**kwargs):
     """Fig. 4 with a step fault on the leader at 2 s as well: the leader has an event of its own."""
     sim = _fig4_simulation(**kwargs)

@@ -284,23 +284,22 @@ def graph_error_system(estimator: IntermediateEstimator, topology: Topology) -> 
     """The error system to check on a graph, and which of its modes that is, in words.
 
     Up to ``DENSE_SPECTRUM_LIMIT`` agents, every eigenvalue of the graph's
-    Laplacian (dense; seconds at 2,000 agents). Beyond, 64 points covering
-    the region that holds the spectrum, its corners among them
+    Laplacian (dense; seconds at 2,000 agents). Beyond, the corners of the
+    region that holds the spectrum and 64 points covering it
     (:meth:`~wingwatch.design.SpectrumRegion.from_topology`: for an undirected
     graph the interval between its extreme eigenvalues, from sparse Lanczos),
-    the sweep :func:`~wingwatch.design.verify_gains` makes for large graphs:
-    the dense spectrum and a norm per mode took minutes at 10,000 agents.
-    The sweep samples a superset of the spectrum rather than the spectrum.
-    Serves the gain check after a reconfiguration
-    (:meth:`GainGuard.mode_check`) and the detection threshold J_th.
+    the sweep :func:`~wingwatch.design.verify_gains` makes for large graphs
+    (:func:`~wingwatch.design.points_to_check`): the dense spectrum and a norm
+    per mode took minutes at 10,000 agents. The sweep samples a superset of
+    the spectrum rather than the spectrum. Serves the gain check after a
+    reconfiguration (:meth:`GainGuard.mode_check`) and the detection threshold J_th.
     """
     if topology.n_agents <= DENSE_SPECTRUM_LIMIT:
         return ErrorSystem(estimator, topology), "every mode"
-    from wingwatch.design import SpectrumRegion
+    from wingwatch.design import SpectrumRegion, points_to_check
 
-    region = SpectrumRegion.from_topology(topology)
-    points = region.sample()
-    return ErrorSystem(estimator, eigenvalues=points), f"{points.size} points of the {region.describe()}"
+    points, checked = points_to_check(SpectrumRegion.from_topology(topology))
+    return ErrorSystem(estimator, eigenvalues=points), checked
 
 
 class GainGuard:

@@ -12,7 +12,9 @@ from wingwatch.design.files import PINNED_NOT_SIMULATED, design_to_dict, load_de
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.region import SpectrumRegion
 from wingwatch.design.synthesis import DesignInfo, DesignResult, centralized_design, synthesize_gains
-from wingwatch.design.verify import Certificate, Verification, still_certified, verify_gains
+from wingwatch.design.verify import (
+    Certificate, Verification, points_to_check, still_certified, verify_gains,
+)
 from wingwatch.errors import DesignError, TopologyError
 
 __all__ = [
@@ -21,6 +23,6 @@ __all__ = [
     "Certificate", "DesignError", "DesignInfo", "DesignOptions", "DesignResult",
     "InfeasibleDesignError", "OutputReduction", "SpectrumRegion", "TopologyError",
     "UndetectableModelError", "UnverifiedDesignError", "Verification", "centralized_design",
-    "check_detectable", "check_graph", "reduce_outputs", "still_certified", "synthesize_gains",
-    "verify_gains",
+    "check_detectable", "check_graph", "points_to_check", "reduce_outputs", "still_certified",
+    "synthesize_gains", "verify_gains",
 ]

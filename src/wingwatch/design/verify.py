@@ -23,7 +23,7 @@ from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEst
 from wingwatch.formatting import complex_number, number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
-__all__ = ["Certificate", "Verification", "verify_gains", "still_certified"]
+__all__ = ["Certificate", "Verification", "verify_gains", "still_certified", "points_to_check"]
 
 #: Graphs up to this size are verified at every actual eigenvalue (dense).
 DIRECT_EIGENVALUE_LIMIT = 100
@@ -173,8 +173,32 @@ def gain_norms(estimator: IntermediateEstimator) -> dict[str, float]:
     return norms
 
 
-def _check_points(target, pinned, region, sweep_points):
-    """Graph eigenvalues to check, and a sentence saying which."""
+def points_to_check(target, pinned: bool = False, region: SpectrumRegion | None = None,
+                    sweep_points: int = 64) -> tuple[np.ndarray, str]:
+    """The graph eigenvalues at which gains are checked, and a sentence saying which.
+
+    Parameters
+    ----------
+    target : Topology, SpectrumRegion or array_like of eigenvalues
+        A graph gives its distinct eigenvalues (of L + G if ``pinned``) up to
+        ``DIRECT_EIGENVALUE_LIMIT`` agents, the region holding its spectrum
+        (:meth:`SpectrumRegion.from_topology`) beyond; given eigenvalues are
+        taken as they are.
+    region : SpectrumRegion, optional
+        Swept too: its corners and ``sweep_points`` points spread over it
+        (:meth:`SpectrumRegion.sample`); a region ``target`` is swept so.
+
+    Returns
+    -------
+    points : ndarray of complex
+        The distinct points, rounding noise such as -1e-15 set to 0.
+    checked : str
+        Which they are, e.g. "66 points of the interval [0, 4] of the eigenvalues of L".
+
+    Serves :func:`verify_gains` and the gain check after a reconfiguration
+    (:func:`~wingwatch.supervision.graph_error_system`), so that both sweep a
+    region alike.
+    """
     which = "L + G" if pinned else "L"
     points, parts = [], []
     if isinstance(target, Topology):
@@ -260,7 +284,7 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
         raise DesignError(f"region must be a SpectrumRegion, got {type(region).__name__}")
     if isinstance(target, SpectrumRegion):
         pinned = pinned or target.pinned
-    points, checked = _check_points(target, pinned, region, sweep_points)
+    points, checked = points_to_check(target, pinned, region, sweep_points)
     system = ErrorSystem(estimator, eigenvalues=points)
     modes = system.modes()
     poles = np.array([m.poles for m in modes])
