@@ -311,6 +311,27 @@ def test_empirical_threshold_from_calibration_runs(runs, period, record_dt):
     assert threshold.value == pytest.approx(1.2 * np.quantile(J, 0.999), rel=1e-9)
 
 
+def test_the_empirical_threshold_builds_its_calibration_simulation_once(monkeypatch):
+    """The calibration simulation was built, then copied with its sampler (dataclasses.replace): two simulations,
+    two checks of the error system. Now Scenario.build takes the sampler: one calibration simulation, carrying only
+    it at health.period, beside the scenario's own with its monitor. Its J_th is checked against the recorded
+    f_hat by hand in test_empirical_threshold_from_calibration_runs."""
+    from wingwatch.health import FaultEstimateSampler, HealthMonitor
+    from wingwatch.simulate import Simulation
+
+    built = []
+    post_init = Simulation.__post_init__
+    monkeypatch.setattr(Simulation, "__post_init__", lambda sim: built.append(sim) or post_init(sim))
+    scenario = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 4.0}, control={"source": "zero"}, flight=None,
+        health={"threshold": "empirical", "calibration_runs": 1, "period": 0.2})
+    simulation = scenario.build()
+    assert len(built) == 2 and built[-1] is simulation
+    assert [type(s) for sim in built for s in sim.supervisors] == [FaultEstimateSampler, HealthMonitor]
+    assert built[0].supervisor_period == 0.2
+    assert not built[0].faults.faults  # the calibration runs are fault-free
+
+
 def test_a_flight_table_that_nothing_flies_is_warned_of():
     from wingwatch.scenario import UnusedTableWarning
 

@@ -42,7 +42,7 @@ from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
 from wingwatch.simulate import Simulation, check_step_count
-from wingwatch.supervision import GainGuard, graph_error_system
+from wingwatch.supervision import GainGuard, Supervisor, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, warn_if_aliased,
                               warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
@@ -901,8 +901,19 @@ class Scenario(Section):
             warn_if_aliased("disturbances.wind.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", dt,
                             "simulation.dt")
 
-    def build(self) -> Simulation:
-        """Construct the runnable simulation (validates everything that needs the model)."""
+    def build(self, supervisors: list[Supervisor] | None = None, supervisor_period: float | None = None) -> Simulation:
+        """Construct the runnable simulation (validates everything that needs the model).
+
+        Parameters
+        ----------
+        supervisors : list of Supervisor, optional
+            Called in place of the scenario's own (health monitor, collision
+            supervisor), which are then not built: the empirical threshold's
+            calibration runs carry a :class:`~wingwatch.health.FaultEstimateSampler` alone.
+        supervisor_period : float, optional
+            Their period (s), a whole number of steps dt; default ``health.period``
+            (:attr:`supervisor_period`).
+        """
         self.check_run_length()
         model = self.build_model()
         topology = self.build_topology()
@@ -942,15 +953,18 @@ class Scenario(Section):
         _warn_of_radio_failures_after_departure(communication, topology)
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
-        supervisors = self.build_supervisors(estimator, topology, disturbances)
-        period = self.supervisor_period or DEFAULT_SUPERVISOR_PERIOD
+        if supervisors is None:
+            supervisors = self.build_supervisors(estimator, topology, disturbances)
+        if supervisor_period is None:
+            supervisor_period = self.supervisor_period or DEFAULT_SUPERVISOR_PERIOD
         sim = self.simulation
         return _named("simulation", lambda: Simulation(
             estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
-            attrs=attrs, communication=list(communication.values()), supervisors=supervisors, supervisor_period=period,
-            rewire=self.reconfiguration.rewire, gain_guard=guard, time_grid_checked=True))
+            attrs=attrs, communication=list(communication.values()), supervisors=supervisors,
+            supervisor_period=supervisor_period, rewire=self.reconfiguration.rewire, gain_guard=guard,
+            time_grid_checked=True))
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
                          options, certificate=None) -> GainGuard:
@@ -1086,7 +1100,7 @@ class Scenario(Section):
                                        collisions=None)
             runs = DEFAULT_CALIBRATION_RUNS if health.calibration_runs is None else health.calibration_runs
             sampler = FaultEstimateSampler()  # f_hat at the monitor's instants, whatever record_dt
-            calibration = dataclasses.replace(calm.build(), supervisors=[sampler], supervisor_period=health.period)
+            calibration = calm.build(supervisors=[sampler], supervisor_period=health.period)
             calibration.run(CALIBRATION_FIRST_RUN + np.arange(runs), variables=())
             return DetectionThreshold.empirical(sampler.samples(), health.period, health.evaluation_window,
                                                 margin=health.margin)
