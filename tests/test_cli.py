@@ -507,7 +507,7 @@ def test_a_batch_whose_runs_would_be_coupled_by_a_redesign_says_what_to_do_from_
     from wingwatch.errors import SimulationError
     from wingwatch.supervision import GainGuard
 
-    monkeypatch.setattr(GainGuard, "check", lambda self, estimator, topologies:
+    monkeypatch.setattr(GainGuard, "check", lambda self, estimator, topologies, *shared:
                         (all(t.n_agents == 4 for t in topologies), "made to fail on a smaller graph"))
 
     base = parting_collisions()

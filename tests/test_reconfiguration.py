@@ -293,6 +293,72 @@ def test_the_gain_check_of_a_large_graph_sweeps_the_points_verify_gains_checks_o
     assert not errors.eigenvalues.imag.any()
 
 
+def test_each_graph_s_error_system_is_built_once_for_the_gain_guard_and_the_health_monitor(monkeypatch):
+    """After F2 leaves (2 s), then F3 (3 s), the guard checks the gains on each new graph and the monitor computes
+    J_th and its leak gains on it (gains whose distributed term couples the estimators, K2 = 0.2 K1): each error
+    system, with its dense spectrum, was built three times per graph (four with the step check; 10 builds in
+    this run). Now each graph's is built once in the run, and none for the starting graph, built with the
+    simulation. The verdicts, J_th and leak gains are those computed here on error systems of their own."""
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.health import fault_leak_gains
+
+    gains = paper_estimator().gains
+    coupling = {"gains": "inline", "K1": gains.K1.tolist(), "K2": (0.2 * gains.K1).tolist(),
+                "K3": gains.K3.tolist(), "K4": (0.2 * gains.K3).tolist()}
+    scenario = load_scenario("comf_follower2").with_overrides(
+        simulation={"duration": 4.0}, estimator=coupling, control={"source": "zero"}, flight=None,
+        communication_failures=[{"agent": "F2", "kind": "transceiver", "start": 2.0},
+                                {"agent": "F3", "kind": "transceiver", "start": 3.0}])
+    simulation = scenario.build()
+    estimator, monitor = simulation.estimator, simulation.supervisors[0]
+    assert estimator.couples_estimators and monitor.topology is not None
+    built = []
+    real = ErrorSystem.__init__
+    monkeypatch.setattr(ErrorSystem, "__init__", lambda errors, estimator, topology=None, **kwargs: built.append(
+        topology.labels) or real(errors, estimator, topology, **kwargs))
+    ds = simulation.run()
+    assert built == [("L", "F1", "F3"), ("L", "F1")]  # the graphs after each departure, once each
+    monkeypatch.setattr(ErrorSystem, "__init__", real)
+    first = Topology.paper_fig4().remove_agent(2)[0]  # F3 takes F2's links to F1 (eq. 21)
+    graphs = [first, first.remove_agent(2)[0]]
+    events = {kind: [str(d) for d, k in zip(ds.event_detail.values, ds.event_kind.values.astype(str)) if k == kind]
+              for kind in ("gains_reverified", "threshold_updated")}
+    guard = GainGuard(estimator, simulation.topology)
+    assert events["gains_reverified"] == [guard.check(estimator, [graph])[1] for graph in graphs]
+    level = monitor.threshold.on(ErrorSystem(estimator, graphs[0]))  # one window (2 s) after the change
+    assert events["threshold_updated"] == [f"J_th {monitor.threshold.value:.4g} -> {level.value:.4g} from t = 4 s: "
+                                           f"{level.explanation}"]  # on the last graph it stays as it was
+    leak = np.zeros((4, 4))
+    leak[:2, :2] = fault_leak_gains(estimator, graphs[1])  # F2 and F3, gone, leak nothing
+    np.testing.assert_array_equal(monitor._leaks[0], leak)
+    assert leak[0, 1] > 0
+
+
+def test_the_error_system_cache_keeps_one_per_graph_and_estimator_and_forgets_the_least_recently_used(monkeypatch):
+    """The same graph in another Topology object (or with other pinning gains, which eq. 14 does not use) is met
+    again; another estimator (a redesign) is not; beyond ``size`` entries the one unused longest is built again."""
+    import wingwatch.supervision as supervision
+
+    estimator, redesigned = paper_estimator(), IntermediateEstimator(paper_model(), paper_estimator().gains)
+    graphs = {"fig4": Topology.paper_fig4(), "both way": Topology.paper_both_way()}
+    names = {id(estimator): "paper", id(redesigned): "redesigned"}
+    made = []
+    build = supervision.graph_error_system
+    monkeypatch.setattr(supervision, "graph_error_system", lambda est, topology: made.append(names[id(est)]) or build(
+        est, topology))
+    cache = supervision.ErrorSystemCache(size=2)
+    errors, checked = cache(estimator, graphs["fig4"])
+    assert checked == "every mode" and errors.estimator is estimator and errors.topology is graphs["fig4"]
+    again = Topology(graphs["fig4"].adjacency, pinning=[1.0, 1.0, 0.0, 0.0])
+    assert cache(estimator, again) == (errors, checked)
+    assert cache(redesigned, graphs["fig4"])[0].estimator is redesigned  # a second entry
+    assert cache(estimator, graphs["fig4"])[0] is errors  # used last now: (redesigned, fig4) is the oldest
+    cache(estimator, graphs["both way"])  # a third entry: (redesigned, fig4) is forgotten
+    assert cache(estimator, graphs["fig4"])[0] is errors
+    cache(redesigned, graphs["fig4"])
+    assert made == ["paper", "redesigned", "paper", "redesigned"]
+
+
 def _leader_faulty_fig4(**kwargs):
     """Fig. 4 with a step fault on the leader at 2 s as well: the leader has an event of its own."""
     sim = _fig4_simulation(**kwargs)
@@ -440,7 +506,8 @@ def test_a_graph_met_again_in_another_run_is_not_checked_again():
                      supervisors=[_LeavesAt({0: 5.0, 2: 6.5})], supervisor_period=0.5)
     checked = []
     check = sim.gain_guard.check
-    sim.gain_guard.check = lambda estimator, topologies: checked.append(topologies) or check(estimator, topologies)
+    sim.gain_guard.check = lambda estimator, topologies, *shared: checked.append(topologies) or check(
+        estimator, topologies, *shared)
     ds = sim.run(3)
     assert len(checked) == 1  # run 2 meets at 6.5 s the graph run 0 met at 5 s
     rows = [(float(t), int(r)) for t, r, k in zip(ds.event_time.values, ds.event_run.values,

@@ -249,7 +249,7 @@ class FaultEstimateSampler(Supervisor):
         return np.concatenate(self._samples)
 
 
-def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
+def fault_leak_gains(estimator: IntermediateEstimator, topology, errors: ErrorSystem | None = None) -> np.ndarray:
     """(N, N) bounds of how much of UAV j's fault leaks into UAV i's fault estimate, 0 on the diagonal.
 
     In the coupled error system (eq. 14) f_j enters through df_j/dt, so the
@@ -264,6 +264,10 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
     K2 C = 0, the paper's gains, or rho2 = 0). With designed gains on the
     paper's graph: 0.03 per neighbour (a step's actual peak leak, 0.0125).
 
+    ``errors``: the error system of ``estimator`` on ``topology`` where one
+    is at hand (:meth:`~wingwatch.supervision.SupervisorView.error_system`),
+    which is then not built again.
+
     Raises
     ------
     DesignError
@@ -273,7 +277,8 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
     if not estimator.couples_estimators:
         return np.zeros((n_agents, n_agents))
     r = estimator.model.n_disturbances
-    A, B, C = ErrorSystem(estimator, topology).stacked_matrices(inputs=slice(r, r + q))
+    errors = ErrorSystem(estimator, topology) if errors is None else errors
+    A, B, C = errors.stacked_matrices(inputs=slice(r, r + q))
     gains = peak_to_peak_gain(A, B, C @ A).reshape(n_agents, q, n_agents, q)
     leak = gains.sum(axis=3).max(axis=1)
     np.fill_diagonal(leak, 0.0)
@@ -426,15 +431,16 @@ class HealthMonitor(Supervisor):
             self._level_cache: dict[tuple, tuple[float | None, str]] = {}  # graph signature -> (J_th, how)
             self._leak_cache: dict[tuple, np.ndarray | None] = {}  # graph signature -> leak gains (N, N)
 
-    def _leaks_on(self, estimator, topology, labels) -> np.ndarray | None:
-        """Leak gains (N, N) of ``estimator`` on ``topology`` (the UAVs of ``labels`` it holds; the others, gone,
-        leak nothing), once per graph and gains; None where none is computed (see the class)."""
+    def _leaks_on(self, view, topology) -> np.ndarray | None:
+        """Leak gains (N, N) of the estimator in force on ``topology`` (the UAVs of ``view.labels`` it holds; the
+        others, gone, leak nothing), once per graph and gains; None where none is computed (see the class)."""
+        estimator, labels = view.estimator, view.labels
         if not isinstance(estimator, IntermediateEstimator) or topology.n_agents > STACKED_NORM_LIMIT:
             return None
         key = topology.signature()
         if key not in self._leak_cache:
             try:
-                leak = fault_leak_gains(estimator, topology)
+                leak = fault_leak_gains(estimator, topology, _error_system(view, topology))
             except DesignError:
                 leak = None
             if leak is not None and topology.labels != tuple(labels):
@@ -466,7 +472,7 @@ class HealthMonitor(Supervisor):
         self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
         self._levels_changed = False
         self._use_gains(view.estimator)
-        self._leaks = None if self.topology is None else self._leaks_on(view.estimator, self.topology, view.labels)
+        self._leaks = None if self.topology is None else self._leaks_on(view, self.topology)
         if self._leaks is not None:
             self._leaks = self._leaks[None]  # (1, N, N): one graph for every run
         if self.compensable is not None and self.compensable.size != N:
@@ -564,7 +570,7 @@ class HealthMonitor(Supervisor):
         :class:`StaleThresholdWarning`.
         """
         self._use_gains(view.estimator)
-        leaks = [self._leaks_on(view.estimator, topology, view.labels) for topology in topologies]
+        leaks = [self._leaks_on(view, topology) for topology in topologies]
         self._leaks = None if any(leak is None for leak in leaks) else np.stack(leaks)
         if not self.threshold.recomputable:
             warnings.warn(f"at t = {t:.6g} s the graph or the gains changed, but the {self.threshold.method} "
@@ -574,7 +580,7 @@ class HealthMonitor(Supervisor):
             return
         start = t + self.threshold.window  # J's window then holds only samples of the new error system
         for run, topology in enumerate(topologies):
-            level, how = self._level_on(view.estimator, topology)
+            level, how = self._level_on(view, topology)
             current = self._pending.get(run, (t, self._levels[run]))[1]
             if level is None:
                 view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} kept: {how}")
@@ -584,13 +590,13 @@ class HealthMonitor(Supervisor):
                 self._pending[run] = (start, level)
                 self._levels_changed = True
 
-    def _level_on(self, estimator, topology) -> tuple[float | None, str]:
-        """(J_th, how it was obtained) for ``estimator`` on ``topology``, once per graph and gains; (None, why)
-        where no threshold exists (an error system that is not Hurwitz)."""
+    def _level_on(self, view, topology) -> tuple[float | None, str]:
+        """(J_th, how it was obtained) for the estimator in force on ``topology``, once per graph and gains;
+        (None, why) where no threshold exists (an error system that is not Hurwitz)."""
         key = topology.signature()
         if key not in self._level_cache:
             try:
-                threshold = self.threshold.on(graph_error_system(estimator, topology)[0])
+                threshold = self.threshold.on(_error_system(view, topology))
                 self._level_cache[key] = threshold.value, threshold.explanation
             except DesignError as exc:
                 self._level_cache[key] = None, str(exc)
@@ -630,6 +636,14 @@ class HealthMonitor(Supervisor):
                 {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
                               "or the gains)", "threshold_method": self.threshold.method})
         return variables
+
+
+def _error_system(view, topology) -> ErrorSystem:
+    """The error system of the estimator in force on ``topology``: the simulation's, shared with the gain guard
+    (:meth:`~wingwatch.supervision.SupervisorView.error_system`), or built from a view that does not give it (a
+    user's)."""
+    shared = getattr(view, "error_system", None)
+    return (shared(topology) if callable(shared) else graph_error_system(view.estimator, topology))[0]
 
 
 def _links_in_force(view):

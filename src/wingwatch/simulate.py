@@ -48,7 +48,8 @@ from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.provenance import channel_coordinates, setup_variables
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
+from wingwatch.supervision import (FORMATION_AGENT, ErrorSystemCache, Event, GainGuard, SampledView, Supervisor,
+                                   SupervisorView)
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
 from wingwatch.systems import zoh_discretize
 from wingwatch.timing import warn_if_aliased, warn_of_late_starts, warn_of_sample_period
@@ -261,6 +262,14 @@ class Simulation:
         the simulation warns of them, naming the objects it was given;
         :meth:`~wingwatch.scenario.Scenario.build` gives True, having warned
         in the terms of the scenario file's keys.
+
+    Attributes
+    ----------
+    error_systems : ErrorSystemCache
+        The error systems of the graphs its runs meet, each built once for the
+        gain guard, the step check and the supervisors
+        (:meth:`~wingwatch.supervision.SupervisorView.error_system`); its own,
+        made anew for a copy (``dataclasses.replace``).
     """
 
     estimator: IntermediateEstimator
@@ -320,6 +329,7 @@ class Simulation:
             raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
         self.topology.require_connected()
+        self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self._warn_if_estimates_diverge()
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
@@ -441,7 +451,7 @@ class Simulation:
         """
         if self.topology.n_agents > STABILITY_CHECK_LIMIT:
             return
-        errors = ErrorSystem(self.estimator, self.topology)
+        errors = self.error_systems(self.estimator, self.topology)[0]
         if not errors.is_hurwitz():
             warnings.warn(f"the estimation error system (eq. 14) is not Hurwitz on this graph (spectral abscissa "
                           f"{errors.spectral_abscissa():.4g} 1/s, not below 0 by more than rounding): the state "
@@ -682,7 +692,8 @@ class _BatchRun:
         verdicts = self._verdicts
         for run in changed:
             if signatures[run] not in verdicts:
-                verdicts[signatures[run]] = self.sim.gain_guard.check(self.estimator, [active[run]])
+                verdicts[signatures[run]] = self.sim.gain_guard.check(self.estimator, [active[run]],
+                                                                      self.sim.error_systems)
             ok, reason = verdicts[signatures[run]]
             self.emit(t, run, None, "gains_reverified" if ok else "gains_uncertified", reason)
             self._verified[run] = signatures[run]
@@ -729,7 +740,7 @@ class _BatchRun:
         for topology in topologies.values():
             if topology.n_agents > STABILITY_CHECK_LIMIT:
                 continue
-            errors = ErrorSystem(self.estimator, topology)
+            errors = self.sim.error_systems(self.estimator, topology)[0]
             if errors.is_hurwitz() and (reason := step_too_long(errors, self.sim.dt)):
                 warnings.warn(f"at t = {t:.6g} s, on the graph over ({', '.join(topology.labels)}): {reason}",
                               UnstableEstimatorWarning, stacklevel=caller_stacklevel())

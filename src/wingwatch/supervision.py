@@ -16,6 +16,7 @@ warning event.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections import OrderedDict
 from typing import TYPE_CHECKING, Callable, Literal
 
 import numpy as np
@@ -31,7 +32,11 @@ if TYPE_CHECKING:
     from wingwatch.simulate import _BatchRun
 
 __all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS",
-           "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "graph_error_system"]
+           "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "graph_error_system", "ErrorSystemCache"]
+
+#: What gives the error system of an estimator on a graph and which of its modes it holds, in words:
+#: :func:`graph_error_system`, or a simulation's :class:`ErrorSystemCache` of its results.
+ErrorSystemSource = Callable[[IntermediateEstimator, Topology], tuple[ErrorSystem, str]]
 
 class Supervisor(ABC):
     """Template for a component that acts between blocks at a fixed period.
@@ -126,6 +131,11 @@ class SupervisorView:
     def estimator(self) -> IntermediateEstimator:
         """The estimator in force (it changes after a redesign)."""
         return self._batch.estimator
+
+    def error_system(self, topology: Topology) -> tuple[ErrorSystem, str]:
+        """The error system of the estimator in force on ``topology`` and which of its modes it holds, in words
+        (:func:`graph_error_system`): built once per graph in the simulation, and shared with the gain guard."""
+        return self._batch.sim.error_systems(self._batch.estimator, topology)
 
     @property
     def departed(self) -> np.ndarray:
@@ -271,10 +281,9 @@ class SampledView(SupervisorView):
                               "make it active (passive = False) to act on the simulation")
 
 
-def _coupled_norm_note(estimator: IntermediateEstimator, topology: Topology) -> str:
-    """For a directed graph small enough to stack (:attr:`ErrorSystem.norm_is_stacked`), its coupled formation's
-    H-infinity norm, which a per-mode certificate does not bound; else ""."""
-    errors = ErrorSystem(estimator, topology)
+def _coupled_norm_note(errors: ErrorSystem) -> str:
+    """For the error system of a directed graph small enough to stack (:attr:`ErrorSystem.norm_is_stacked`), its
+    coupled formation's H-infinity norm, which a per-mode certificate does not bound; else ""."""
     if not errors.norm_is_stacked:
         return ""
     return f"; the coupled formation's H-infinity norm on it is {errors.hinf_norm():.6g}"
@@ -300,6 +309,47 @@ def graph_error_system(estimator: IntermediateEstimator, topology: Topology) -> 
 
     points, checked = points_to_check(SpectrumRegion.from_topology(topology))
     return ErrorSystem(estimator, eigenvalues=points), checked
+
+
+class ErrorSystemCache:
+    """The error systems of the graphs met in one simulation, each built once and shared (:func:`graph_error_system`).
+
+    After a change of the graph the gain guard checks the error system on
+    the new graph, and the health monitor computes its J_th and its leak
+    gains on it: three builds of one error system, each with the graph's
+    dense spectrum, before they shared this cache. A :class:`~wingwatch.simulate.Simulation`
+    owns one, so nothing is kept from one simulation to another.
+
+    Parameters
+    ----------
+    size : int
+        How many error systems are kept, the most recently used (the graphs
+        of a campaign's runs may all differ).
+
+    Notes
+    -----
+    Keyed by the estimator (it changes at a redesign) and the graph's
+    :meth:`~wingwatch.topology.Topology.signature`: the error system of
+    eq. 14 depends on the gains and the Laplacian alone, not on the pinning
+    gains (which the simulated estimator does not use) nor on which
+    :class:`~wingwatch.topology.Topology` object holds the graph.
+    """
+
+    def __init__(self, size: int = 32) -> None:
+        self.size = size
+        self._systems: OrderedDict[tuple, tuple[ErrorSystem, str]] = OrderedDict()
+
+    def __call__(self, estimator: IntermediateEstimator, topology: Topology) -> tuple[ErrorSystem, str]:
+        """:func:`graph_error_system` of ``estimator`` on ``topology``, built on the first call for that graph."""
+        # each kept error system holds its estimator, so no other estimator can take its id meanwhile
+        key = (id(estimator), topology.signature())
+        if key in self._systems:
+            self._systems.move_to_end(key)
+            return self._systems[key]
+        self._systems[key] = found = graph_error_system(estimator, topology)
+        if len(self._systems) > self.size:
+            self._systems.popitem(last=False)
+        return found
 
 
 class GainGuard:
@@ -359,21 +409,32 @@ class GainGuard:
         Computed on first use (after the first reconfiguration), not when the
         simulation is built (see :meth:`mode_check` for its cost).
         """
+        return self._reference_from(graph_error_system)
+
+    def _reference_from(self, error_systems: ErrorSystemSource) -> float:
+        """:attr:`reference`, the nominal graph's error system taken from ``error_systems`` if it is needed."""
         if self._reference is None:
-            self._reference = self.mode_check(self._estimator, self._nominal)[2]
+            self._reference = self.mode_check(self._estimator, self._nominal, error_systems)[2]
         return self._reference
 
     @staticmethod
-    def mode_check(estimator: IntermediateEstimator, topology: Topology) -> tuple[bool, float, float, str]:
+    def mode_check(estimator: IntermediateEstimator, topology: Topology,
+                   error_systems: ErrorSystemSource = graph_error_system) -> tuple[bool, float, float, str]:
         """(Hurwitz, spectral abscissa 1/s, H-infinity norm w -> e_f, what was checked) of the error system on a graph.
 
-        On the modes :func:`graph_error_system` chooses.
+        On the modes :func:`graph_error_system` chooses; ``error_systems``
+        gives that error system (a simulation's :class:`ErrorSystemCache`, so
+        that it is built once per graph).
         """
-        errors, checked = graph_error_system(estimator, topology)
+        errors, checked = error_systems(estimator, topology)
         return errors.is_hurwitz(), errors.spectral_abscissa(), errors.hinf_norm(), checked
 
-    def check(self, estimator: IntermediateEstimator, topologies: list[Topology]) -> tuple[bool, str]:
-        """Whether the gains stay certified on every graph, with the reason in words."""
+    def check(self, estimator: IntermediateEstimator, topologies: list[Topology],
+              error_systems: ErrorSystemSource = graph_error_system) -> tuple[bool, str]:
+        """Whether the gains stay certified on every graph, with the reason in words.
+
+        ``error_systems`` gives the error systems checked (see :meth:`mode_check`).
+        """
         if self.certificate is not None and estimator.gains is self.certificate.gains:
             from wingwatch.design import still_certified
 
@@ -382,17 +443,17 @@ class GainGuard:
                 ok, reason = still_certified(self.certificate, topology)
                 if not ok:
                     return False, reason
-                reasons.append(reason + _coupled_norm_note(estimator, topology))
+                reasons.append(reason + _coupled_norm_note(error_systems(estimator, topology)[0]))
             return True, "; ".join(dict.fromkeys(reasons))
         worst, checked = 0.0, []
         for topology in topologies:
-            hurwitz, abscissa, norm, what = self.mode_check(estimator, topology)
+            hurwitz, abscissa, norm, what = self.mode_check(estimator, topology, error_systems)
             if not hurwitz:
                 return False, (f"error system not Hurwitz on the graph over ({', '.join(topology.labels)}): "
                                f"spectral abscissa {abscissa:.4g}")
             worst = max(worst, norm)
             checked.append(what)
-        limit = self.reference * (1.0 + self.tolerance)
+        limit = self._reference_from(error_systems) * (1.0 + self.tolerance)
         prefix = "".join(dict.fromkeys(topology.leader_reach_warning() for topology in topologies))
         if worst > limit:
             reference = "the certified gamma" if self._certified_gamma is not None else "the starting graph's norm"
