@@ -980,5 +980,5 @@ def test_supervisor_instant_times_are_the_floats_nearest_to_the_decimal_multiple
     every = round(period / dt)
     k = np.concatenate([np.arange(1, 2000), np.random.default_rng(0).integers(2000, 10 ** 6, 200)])
     ends = (k * every - 1) * dt + dt  # the start of an instant's last step plus the step
-    times = simulate._instant_times(ends, period, simulate._decimal(period))
+    times = simulate._instant_times(ends, period)
     assert times.tolist() == [float(Fraction(int(j)) * Fraction(str(period))) for j in k]
