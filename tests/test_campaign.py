@@ -2348,6 +2348,80 @@ def test_reading_the_set_up_of_a_point_the_campaign_has_not_is_refused_saying_wh
         load_point_setup(tmp_path / "elsewhere", 0)
 
 
+def _assert_setup_of(setup: xr.Dataset, point) -> None:
+    """``setup`` (a stored set-up) is that of ``point``'s simulation built here: model, gains, graph."""
+    from wingwatch.provenance import gains_from_results, model_from_results, topology_from_results
+
+    sim = point.scenario.build()
+    gains, model = gains_from_results(setup), model_from_results(setup)
+    for name in ("K1", "K2", "K3", "K4", "rho1", "rho2", "mu"):
+        assert np.array_equal(getattr(gains, name), getattr(sim.estimator.gains, name)), name
+    assert gains.mu == point.scenario.estimator.mu
+    assert all(np.array_equal(getattr(model, name), getattr(sim.estimator.model, name)) for name in "ABCEF")
+    assert (topology_from_results(setup).adjacency_sparse != sim.topology.adjacency_sparse).nnz == 0
+    assert (setup.attrs["point"], setup.attrs["point_label"]) == (point.index, point.label)
+
+
+def test_campaign_check_builds_no_set_up(campaign_dir, monkeypatch):
+    """`campaign check` writes nothing, but built every point's set-up (model, gains, graph) all the same."""
+    from wingwatch.campaign import plan as plan_module
+
+    built = []
+    monkeypatch.setattr(plan_module, "setup_dataset", lambda *args: built.append(args))
+    result = runner.invoke(app, ["campaign", "check", str(campaign_dir / "small.toml")])
+    assert result.exit_code == 0 and "ok" in result.output, result.output
+    assert built == []
+
+
+def test_a_resume_writes_the_missing_set_up_of_every_point_finished_or_not_and_builds_no_other(
+        campaign_dir, cluster, tmp_path, monkeypatch):
+    """Points 0 and 1 finished, 2 and 3 with runs to do; 0 and 2 have a set-up file. The resume keeps those and
+    writes the set-ups of 1 (a finished point of a directory written by older code got none) and 3, each its own
+    point's, building no other: a point with a file needs none."""
+    from wingwatch.campaign import execute
+    from wingwatch.campaign import plan as plan_module
+    from wingwatch.campaign.store import load_point_setup
+
+    every = list(range(5))
+    plan, store = _stored_campaign(campaign_dir, tmp_path, batches=((0, every), (1, every), (2, [0, 1]), (3, [0])))
+    store.write_setups(plan, dict.fromkeys((0, 2), xr.Dataset(attrs={"written": "before"})))
+    kept = {k: _file_state(store.setup_path(k)) for k in (0, 2)}
+    built, checked = [], []
+    setup_dataset, check_points = plan_module.setup_dataset, execute.check_points
+    monkeypatch.setattr(plan_module, "setup_dataset", lambda *args: built.append(args) or setup_dataset(*args))
+    monkeypatch.setattr(execute, "check_points", lambda plan, points, **options: checked.append(
+        [point.index for point in points]) or check_points(plan, points, **options))
+    report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
+                          resume=True)
+    assert (report.runs_skipped, report.runs_done) == (13, 7)
+    assert checked == [[2, 3]] and len(built) == 2
+    assert {k: _file_state(store.setup_path(k)) for k in (0, 2)} == kept
+    for k in (1, 3):
+        _assert_setup_of(load_point_setup(tmp_path, k), plan.points[k])
+
+
+def test_a_resume_of_a_finished_campaign_without_set_ups_writes_them_without_a_check_or_cluster(
+        campaign_dir, tmp_path, monkeypatch):
+    """A directory written before campaigns stored set-ups gets every point's; a second resume writes nothing."""
+    from wingwatch.campaign import execute
+    from wingwatch.campaign.store import load_point_setup
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a finished campaign needs no check and no cluster")
+
+    plan, store = _stored_campaign(campaign_dir, tmp_path, batches=tuple((point, range(5)) for point in range(4)))
+    monkeypatch.setattr(execute, "check_points", refuse)
+    monkeypatch.setattr(execute, "connect", refuse)
+    campaign = load_campaign(campaign_dir / "small.toml")
+    report = run_campaign(campaign, tmp_path, resume=True)
+    assert (report.runs_skipped, report.runs_done) == (20, 0)
+    for point in plan.points:
+        _assert_setup_of(load_point_setup(tmp_path, point.index), point)
+    written = {point.index: _file_state(store.setup_path(point.index)) for point in plan.points}
+    run_campaign(campaign, tmp_path, resume=True)
+    assert {point.index: _file_state(store.setup_path(point.index)) for point in plan.points} == written
+
+
 def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates(tmp_path):
     """paper_no_wind for 30 s with a low disturbance bound (false alarms that differ per run): each run's
     stored values against the events of the same runs simulated directly, and the summary's means as rates."""

@@ -47,8 +47,8 @@ from wingwatch.campaign.batch import (BatchTask, batch_warnings, code_version, r
                                       with_warnings)
 from wingwatch.campaign.cluster import check_connection, connect
 from wingwatch.campaign.config import Campaign
-from wingwatch.campaign.plan import (Batch, CampaignPlan, check_batch_size, check_points, plan_campaign,
-                                     point_message, simulate_first_step)
+from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, built_setups, check_batch_size, check_points,
+                                     plan_campaign, point_message, simulate_first_step)
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore, with_stored_fingerprints
 from wingwatch.errors import ClusterError, caller_stacklevel
 from wingwatch.simulate import deferred_interrupt
@@ -225,11 +225,13 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
     started = time.perf_counter()
     pending = _pending_points(plan, done)
+    unstored = store.points_without_setup(plan)
     if not pending:  # a resume of a finished campaign: nothing to run, no cluster to start
+        store.write_setups(plan, built_setups(unstored))
         return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, 0, 0, 0, 0, 0, 0.0, 0.0,
                               warnings=distinct_warnings(earlier), earlier_batches=len(earlier),
                               runs_failed_before=store.failed_before)
-    setups = check_points(plan, pending)  # the points' set-ups, built here: stored by begin
+    setups = _setups_to_store(plan, pending, unstored)  # the points are built here: begin stores their set-ups
     warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels: the
     if batch_function is run_batch and pending:  # metrics' (check_points has just simulated the points here)
         warm_here = functools.partial(_warm_up, None)
@@ -278,6 +280,16 @@ def check_workers(client) -> None:
         raise ClusterError(f"{len(wrong)} of the cluster's {len(answers)} worker(s) cannot run this campaign ({said}); "
                            f"every worker needs wingwatch {expected}, the version of this process, "
                            "so that results do not depend on which worker ran a batch")
+
+
+def _setups_to_store(plan: CampaignPlan, pending: list[SweepPoint], unstored: list[SweepPoint]
+                     ) -> dict[int, xr.Dataset]:
+    """Check the ``pending`` points (:func:`~wingwatch.campaign.plan.check_points`) and return the set-ups of the
+    ``unstored`` ones, those without a set-up file, finished or not: by point index."""
+    wanted = {point.index for point in unstored}
+    setups = check_points(plan, pending, setups_for=wanted)
+    checked = {point.index for point in pending}
+    return setups | built_setups(point for point in unstored if point.index not in checked)
 
 
 def _pending_points(plan: CampaignPlan, done: dict[int, set[int]]) -> list:

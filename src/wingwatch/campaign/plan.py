@@ -47,7 +47,7 @@ import itertools
 import json
 import warnings
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any, Collection, Iterable
 
 import numpy as np
 import xarray as xr
@@ -63,8 +63,8 @@ from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario,
 from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_channels
 from wingwatch.timing import ShortRunWarning
 
-__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "FailingPointWarning",
-           "RepeatedDrawWarning",
+__all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "point_setup", "built_setups",
+           "FailingPointWarning", "RepeatedDrawWarning",
            "simulate_first_step", "check_batch_size", "set_field", "parse_path", "json_value"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
@@ -319,7 +319,8 @@ class FailingPointWarning(WingwatchWarning):
     random draw that cannot be simulated); the campaign goes on with the other points."""
 
 
-def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None) -> dict[int, xr.Dataset]:
+def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None,
+                 setups_for: Collection[int] = ()) -> dict[int, xr.Dataset]:
     """Refuse a sweep point (of ``points``, default all) that is not a valid simulation; warn of one whose runs will fail.
 
     Each point's simulation is built and simulated for one record step
@@ -344,11 +345,23 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     About 0.02-0.1 s a point, 0.5 s for gains designed by the LMI (and 1-2 s
     to load the compiled kernels, at the first).
 
+    Parameters
+    ----------
+    plan : CampaignPlan
+        The campaign's plan.
+    points : iterable of SweepPoint, optional
+        The points to check (default: all of ``plan``'s; on resume, those
+        with runs still to do).
+    setups_for : collection of int
+        Indices of the points whose set-ups to return: those the campaign's
+        store will write (a point whose ``points/pNNNN_setup.nc`` exists
+        needs none, and ``wingwatch campaign check`` writes nothing).
+
     Returns
     -------
     dict of int to xarray.Dataset
-        By point index, the set-up of each point whose simulation could be
-        built (:func:`~wingwatch.provenance.setup_dataset`: its model, gains
+        By index, for each checked point of ``setups_for`` whose simulation
+        could be built, its set-up (:func:`point_setup`: its model, gains
         designed here and starting graph), for the campaign's store to keep;
         a point whose design is infeasible has none.
 
@@ -367,8 +380,8 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
         key = tuple(json.dumps(point.values[name], sort_keys=True) for name in grid)
         checked[key] = checked.get(key, 0) + 1
         sim, failure, refusal = _first_step_outcome(plan, point)
-        if sim is not None:
-            setups[point.index] = setup_dataset(sim.estimator.model, sim.estimator.gains, sim.topology)
+        if sim is not None and point.index in setups_for:
+            setups[point.index] = point_setup(sim)
         if refusal is not None and not random_draws:
             raise ScenarioError(refusal) from None
         if refusal is not None:
@@ -385,6 +398,36 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None)
     for point, failure in failing:
         warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with {failure}",
                       FailingPointWarning, stacklevel=caller_stacklevel())
+    return setups
+
+
+def point_setup(sim: Simulation) -> xr.Dataset:
+    """The set-up of a sweep point's simulation ``sim``, as its campaign stores it: model, gains, starting graph.
+
+    :func:`~wingwatch.provenance.setup_dataset` of the gains ``sim`` holds
+    (designed in this process for ``gains = "design"``).
+    """
+    return setup_dataset(sim.estimator.model, sim.estimator.gains, sim.topology)
+
+
+def built_setups(points: Iterable[SweepPoint]) -> dict[int, xr.Dataset]:
+    """By index, the set-up (:func:`point_setup`) of each of ``points`` whose simulation can be built, silently.
+
+    For the points that need no check (their runs are all done, on resume)
+    but have no set-up file: one written by earlier code. Building a point
+    again shows nothing (its warnings were shown when it ran), and a point
+    that cannot be built (an infeasible design) gets none, as in
+    :func:`check_points`: its runs' error says why.
+    """
+    setups = {}
+    for point in points:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                sim = point.scenario.build()
+            except Exception:  # noqa: BLE001 - its stored runs hold the error
+                continue
+        setups[point.index] = point_setup(sim)
     return setups
 
 

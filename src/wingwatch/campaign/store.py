@@ -278,8 +278,7 @@ class CampaignStore:
         setups : mapping of int to xarray.Dataset, optional
             By point index, the set-up of the point
             (:func:`~wingwatch.campaign.plan.check_points` returns them):
-            written to ``points/pNNNN_setup.nc`` for each point that has no
-            such file yet, so that resuming neither rewrites nor repeats one.
+            kept by :meth:`write_setups`.
         """
         self.batch_dir.mkdir(parents=True, exist_ok=True)
         for stale in [*self.batch_dir.glob("*.partial"), *self.setup_dir.glob("*.partial")]:
@@ -287,9 +286,7 @@ class CampaignStore:
         for path in self.unreadable:  # kept for a look, out of the way of the batch that replaces it
             path.replace(path.with_name(path.name + UNREADABLE_SUFFIX))
         self._write_manifest(plan, previous)
-        for index, setup in (setups or {}).items():
-            if not self.setup_path(index).exists():
-                self._write_setup(plan.points[index], setup)
+        self.write_setups(plan, setups or {})
 
     def _check_same_points(self, plan: CampaignPlan, manifest: dict) -> None:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only).
@@ -397,6 +394,28 @@ class CampaignStore:
     def setup_path(self, point: int) -> Path:
         """Where the set-up (model, gains, graph) of sweep point ``point`` goes."""
         return self.setup_dir / f"p{point:04d}_setup.nc"
+
+    def points_without_setup(self, plan: CampaignPlan) -> list[SweepPoint]:
+        """The points of ``plan`` without a set-up file: all of them in a new campaign; on resume, those whose
+        file was lost, or every point of a directory written before campaigns stored set-ups."""
+        stored = {path.name for path in self.setup_dir.glob("p*_setup.nc")}
+        return [point for point in plan.points if self.setup_path(point.index).name not in stored]
+
+    def write_setups(self, plan: CampaignPlan, setups: Mapping[int, xr.Dataset]) -> None:
+        """Write each set-up of ``setups`` (by point index) to ``points/pNNNN_setup.nc`` where no such file is.
+
+        A stored set-up is never rewritten: it holds the gains the points'
+        runs were computed with (designed in the session that first built
+        the point), which a later design may differ from in the last digits.
+
+        Raises
+        ------
+        ResultsWriteError
+            A file could not be written; those written before are kept.
+        """
+        for index, setup in setups.items():
+            if not self.setup_path(index).exists():
+                self._write_setup(plan.points[index], setup)
 
     def _write_setup(self, point: SweepPoint, setup: xr.Dataset) -> Path:
         """Write ``point``'s set-up atomically, its attributes naming the point and the version that built it."""
