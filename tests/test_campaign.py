@@ -2422,6 +2422,16 @@ def test_a_resume_of_a_finished_campaign_without_set_ups_writes_them_without_a_c
     assert {point.index: _file_state(store.setup_path(point.index)) for point in plan.points} == written
 
 
+def test_checking_a_stored_campaign_lists_its_batch_directory_once(campaign_dir, tmp_path, monkeypatch):
+    plan, _ = _stored_campaign(campaign_dir, tmp_path)
+    listed = []
+    batch_files = CampaignStore.batch_files
+    monkeypatch.setattr(CampaignStore, "batch_files", lambda store: listed.append(store) or batch_files(store))
+    store = CampaignStore(tmp_path)
+    assert store.check(plan, resume=True)["name"] == "small"
+    assert len(listed) == 1 and store.unreadable == [] and store.failed_before == 0
+
+
 def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates(tmp_path):
     """paper_no_wind for 30 s with a low disturbance bound (false alarms that differ per run): each run's
     stored values against the events of the same runs simulated directly, and the summary's means as rates."""

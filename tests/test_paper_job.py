@@ -60,7 +60,7 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
     stored = len(list((out / "campaign" / "batches").glob("*.nc")))
     read_batches = CampaignStore._read_batches
     monkeypatch.setattr(CampaignStore, "_read_batches",
-                        lambda store: opened.append(len(store.batch_files())) or read_batches(store))
+                        lambda store, files: opened.append(len(files)) or read_batches(store, files))
     again = CliRunner().invoke(app, ["run", "paper", "--out", str(out), "--no-figures", "--seeds", "10", "--quiet"])
     assert again.exit_code == 0, again.output
     assert stored > 0 and opened == [stored]  # once

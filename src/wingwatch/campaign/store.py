@@ -227,10 +227,10 @@ class CampaignStore:
         ScenarioError, SimulationError
             As :meth:`check_manifest`.
         """
-        previous = self.check_manifest(plan, resume)
+        previous, files = self._checked_manifest(plan, resume)
         if previous is not None:
             self._warn_of_other_versions(previous)
-            self.unreadable, self.failed_before = self._read_batches()
+            self.unreadable, self.failed_before = self._read_batches(files)
         return previous
 
     def check_manifest(self, plan: CampaignPlan, resume: bool) -> dict | None:
@@ -253,17 +253,22 @@ class CampaignStore:
         SimulationError
             Two batch files holding the same run of a point.
         """
+        return self._checked_manifest(plan, resume)[0]
+
+    def _checked_manifest(self, plan: CampaignPlan, resume: bool
+                          ) -> tuple[dict | None, list[tuple[int, range, Path]]]:
+        """:meth:`check_manifest`'s stored manifest (None: a new campaign) and the :meth:`batch_files` it listed
+        (none for a new campaign), so that :meth:`check` reads them without listing the directory again."""
         exists = self.manifest_path.exists()
         if exists and not resume:
             raise ScenarioError(f"{self.directory} already holds campaign results; pass --resume to finish them "
                                 "or choose another output directory")
         if not exists:
-            return None
+            return None, []
         previous = self.manifest()
         self._check_same_points(plan, previous)
         self._check_runs_kept(plan, previous)
-        self.batch_files()
-        return previous
+        return previous, self.batch_files()
 
     def begin(self, plan: CampaignPlan, previous: dict | None, setups: Mapping[int, xr.Dataset] | None = None
               ) -> None:
@@ -341,12 +346,13 @@ class CampaignStore:
                           "wingwatch_version)",
                           RuntimeWarning, stacklevel=caller_stacklevel())
 
-    def _read_batches(self) -> tuple[list[Path], int]:
-        """The batch files that cannot be opened, each named in a warning, and the failed runs the others hold."""
+    def _read_batches(self, files: list[tuple[int, range, Path]]) -> tuple[list[Path], int]:
+        """The batch files of ``files`` (:meth:`batch_files`) that cannot be opened, each named in a warning, and
+        the failed runs the others hold."""
         import netCDF4
 
         unreadable, failed = [], 0
-        for _, _, path in self.batch_files():
+        for _, _, path in files:
             try:
                 with netCDF4.Dataset(path) as ds:
                     failed += int(np.count_nonzero(np.asarray(ds["status"][:]) == STATUS_FAILED))
