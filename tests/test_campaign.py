@@ -2432,6 +2432,18 @@ def test_checking_a_stored_campaign_lists_its_batch_directory_once(campaign_dir,
     assert len(listed) == 1 and store.unreadable == [] and store.failed_before == 0
 
 
+def test_a_set_up_file_that_cannot_be_read_is_an_error_naming_it(campaign_dir, tmp_path):
+    from wingwatch.campaign.store import load_point_setup
+
+    plan, store = _stored_campaign(campaign_dir, tmp_path)
+    store.write_setups(plan, {0: xr.Dataset({"mu": ((), 1.2)})})
+    path = store.setup_path(0)
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(SimulationError, match=rf"^set-up file {re.escape(str(path))} cannot be read \(.*; cut short "
+                                              r"by a full disk or a bad copy\?\)$"):
+        load_point_setup(tmp_path, 0)
+
+
 def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates(tmp_path):
     """paper_no_wind for 30 s with a low disturbance bound (false alarms that differ per run): each run's
     stored values against the events of the same runs simulated directly, and the summary's means as rates."""

@@ -653,12 +653,7 @@ def load_point_setup(directory: str | Path, point: int) -> xr.Dataset:
         raise ScenarioError(f"{path} does not exist: sweep point {point}'s simulation could not be built (an "
                             "infeasible design: its runs' error says why), or the campaign was written before "
                             "wingwatch stored the points' set-ups")
-    try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
-            return ds.load()
-    except (OSError, ValueError, RuntimeError) as exc:
-        raise SimulationError(f"set-up file {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
-                              "disk or a bad copy?)") from None
+    return _read_file(path, lambda opened: opened.load(), "set-up file")
 
 
 def _read_batch(path: Path, read: Callable[[xr.Dataset], Any]) -> Any:
@@ -670,14 +665,26 @@ def _read_batch(path: Path, read: Callable[[xr.Dataset], Any]) -> Any:
         The file cannot be read (cut short by a full disk or a bad copy),
         naming it and saying that resuming the campaign runs its runs again.
     """
+    return _read_file(path, read, "batch file", "'wingwatch campaign run CAMPAIGN_FILE --out "
+                      f"{path.parent.parent} --resume' runs its runs again (and renames the file to "
+                      f"{path.name}{UNREADABLE_SUFFIX})")
+
+
+def _read_file(path: Path, read: Callable[[xr.Dataset], Any], what: str, remedy: str = "") -> Any:
+    """``read(dataset)`` of the campaign's netCDF file ``path`` opened lazily.
+
+    Raises
+    ------
+    SimulationError
+        The file cannot be read (cut short by a full disk or a bad copy),
+        naming ``what`` it is (``"batch file"``) and the file, then the ``remedy``, if any.
+    """
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             return read(ds)
     except (OSError, ValueError, RuntimeError) as exc:
-        raise SimulationError(f"batch file {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
-                              "disk or a bad copy?): 'wingwatch campaign run CAMPAIGN_FILE --out "
-                              f"{path.parent.parent} --resume' runs its runs again (and renames the file to "
-                              f"{path.name}{UNREADABLE_SUFFIX})") from None
+        raise SimulationError(f"{what} {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
+                              f"disk or a bad copy?){': ' + remedy if remedy else ''}") from None
 
 
 def _runs_text(runs) -> str:
