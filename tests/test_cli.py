@@ -476,6 +476,21 @@ def test_the_run_summary_lists_the_gain_check_under_the_formation(capsys, tmp_pa
     assert [row[1:4] for row in rows] == [["5", "formation", "gains_reverified"]]  # t [s], UAV, event
 
 
+def test_the_paper_jobs_seed_campaign_runs_the_seeds_its_stored_text_says():
+    """`run paper --seeds 7`: the campaign run and the text its manifest stores are the shipped file's with 7 runs
+    (and "7 seeds" in the description), nothing else changed."""
+    from wingwatch.campaign.config import builtin_campaign_path
+    from wingwatch.cli import _paper_campaign
+
+    shipped = tomllib.loads(builtin_campaign_path("paper_wind_seeds").read_text(encoding="utf-8"))
+    campaign = _paper_campaign(7)
+    stored = tomllib.loads(campaign.source_text)
+    assert stored == {**shipped, "runs": 7, "description": shipped["description"].replace(
+        f"{shipped['runs']} seeds", "7 seeds")}
+    assert shipped["runs"] != 7 and "7 seeds" in stored["description"]
+    assert (campaign.config.runs, campaign.config.description) == (7, stored["description"])
+
+
 def test_the_paper_jobs_seed_campaign_shows_its_batches_warnings_once(tmp_path, monkeypatch):
     """run paper's campaign over seeds passes what its batches recorded to the command's warning display."""
     import types

@@ -540,12 +540,10 @@ def _paper_campaign(seeds: int):
     from wingwatch.campaign.config import builtin_campaign_path
 
     path = builtin_campaign_path("paper_wind_seeds")
-    text = path.read_text(encoding="utf-8")
-    data = tomllib.loads(text)
-    shipped, data["runs"] = data["runs"], seeds
-    data["description"] = data["description"].replace(f"{shipped} seeds", f"{seeds} seeds")
-    text = re.sub(rf"(?m)^runs = {shipped}$", f"runs = {seeds}", text).replace(f"{shipped} seeds", f"{seeds} seeds")
-    return parse_campaign(data, source_text=text, source_dir=path.parent)  # the text stored says what was run
+    shipped = path.read_text(encoding="utf-8")
+    runs = tomllib.loads(shipped)["runs"]
+    text = re.sub(rf"(?m)^runs = {runs}$", f"runs = {seeds}", shipped).replace(f"{runs} seeds", f"{seeds} seeds")
+    return parse_campaign(tomllib.loads(text), source_text=text, source_dir=path.parent)  # run as stored
 
 
 def _check_paper_campaign(out: Path, campaign) -> None:
