@@ -27,8 +27,13 @@ returned Dataset has a ``run`` dimension and holds:
   depend on which worker ran it), and a batch re-run run by run after a
   failure counts those of its failed attempt too.
 
-Its attributes name the sweep point, its fingerprint, and the wingwatch
-that computed it (:func:`code_version`).
+Every metric variable (fault, detection, disturbance ratio) has the CF
+attributes ``long_name`` and ``units``: an error of f is in its fault
+channel's unit, and where the model gives none (or its channels differ) a
+``comment`` says so instead
+(:func:`~wingwatch.campaign.metric_labels.metric_attrs`). The Dataset's
+attributes name the sweep point, its fingerprint, and the wingwatch that
+computed it (:func:`code_version`).
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ import xarray as xr
 
 import wingwatch
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
+from wingwatch.campaign.metric_labels import metric_attrs
 from wingwatch.detection import detection_metrics_over_runs, detection_rates
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import (disturbance_ratios_of_runs, fault_metrics_of_runs, fault_reference, finite_runs,
@@ -306,6 +312,7 @@ def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
         sample = chunks[0]
         agents = task.metrics.agents or list(sample["agent"].values)
         names = next(iter(per_run.values()))
+        fault_units = dict(zip(sample["fault"].values.tolist(), sample["fault_units"].values.tolist()))
         for name, value in names.items():
             shape = (runs.size,) + np.shape(value)
             data = np.full(shape, np.nan)
@@ -313,7 +320,7 @@ def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
                 if r in per_run:
                     data[k] = per_run[r][name]
             dims = ("run", "agent", "fault")[:1 + np.ndim(value)]  # (run,), detection (run, agent), fault
-            ds[name] = (dims, data)
+            ds[name] = (dims, data, metric_attrs(name, fault_units))
         ds = ds.assign_coords(agent=agents, fault=list(sample["fault"].values))
         if task.trajectories.keep:
             ds = ds.merge(_batch_trajectories(runs, chunks, set(per_run), task.trajectories, agents))

@@ -572,7 +572,9 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
         Each variable keeps the attributes it has in the batch files
-        (``units``, ``long_name``); those of a batch (its point, fingerprint,
+        (``units``, ``long_name``) where every point's agree (a metric's
+        unit differs between points whose models give their fault channels
+        different units); those of a batch (its point, fingerprint,
         version) are left out. The warnings the batches recorded are left
         out too (:func:`campaign_warnings`), and so are the points' set-ups
         (:func:`load_point_setup`).
@@ -604,7 +606,7 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         per_point.setdefault(point, []).append(ds)
     blocks = [_point_block(per_point.get(k, []), runs) for k in range(len(points))]
     combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal", compat="override",
-                         combine_attrs="drop_conflicts",
+                         combine_attrs=_shared_attrs,
                          fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
                       "wingwatch_version": manifest["wingwatch_version"],
@@ -685,6 +687,19 @@ def _read_file(path: Path, read: Callable[[xr.Dataset], Any], what: str, remedy:
     except (OSError, ValueError, RuntimeError) as exc:
         raise SimulationError(f"{what} {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
                               f"disk or a bad copy?){': ' + remedy if remedy else ''}") from None
+
+
+def _shared_attrs(attrs: list[dict], context=None) -> dict:
+    """The attributes that each of ``attrs`` (of one variable, per sweep point) holds with the same value.
+
+    A variable has one ``units`` for all its values: a fault metric's
+    differs between points whose models give their fault channels different
+    units (or one and none), and is then left out, with the ``comment``
+    that only some points have. (``context``: xarray's, unused.)
+    """
+    first, *others = attrs
+    return {key: value for key, value in first.items()
+            if all(key in other and np.array_equal(other[key], value) for other in others)}
 
 
 def _runs_text(runs) -> str:

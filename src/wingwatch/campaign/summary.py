@@ -28,6 +28,7 @@ import xarray as xr
 from scipy import stats
 
 from wingwatch.campaign.batch import RATIO_VARIABLES
+from wingwatch.campaign.metric_labels import METRIC_LABELS, metric_attrs
 from wingwatch.campaign.store import STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.errors import ScenarioError, caller_stacklevel
 from wingwatch.report import ComparisonRow
@@ -74,6 +75,7 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
     """Per-point statistics of every metric of ``results`` (from :func:`load_campaign_results`).
 
     Returns a Dataset with one variable per metric, dims (point, ..., statistic),
+    with the metric's ``long_name`` and ``units`` (:func:`_statistics_attrs`),
     and ``runs_ok``, ``runs_failed``, ``runs_missing`` per point. Warns
     (:class:`RuntimeWarning`) when the runs were computed by more than one
     wingwatch (a campaign resumed with other code).
@@ -91,13 +93,24 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
         var = results[name].where(ok)
         table = _statistics(var.values, confidence)
         dims = ("point",) + var.dims[2:] + ("statistic",)
-        out[name] = (dims, table, dict(var.attrs))
+        out[name] = (dims, table, _statistics_attrs(name, var.attrs))
     counts = {f"runs_{label}": ("point", (results["status"] == code).sum("run").values)
               for label, code in (("ok", STATUS_OK), ("failed", STATUS_FAILED), ("missing", STATUS_MISSING))}
     coords = {name: coord for name, coord in results.coords.items() if "run" not in coord.dims}
     summary = xr.Dataset({**out, **counts}, coords={**coords, "statistic": list(STATISTICS)})
     summary.attrs = {**results.attrs, "confidence": confidence}
     return summary
+
+
+def _statistics_attrs(name: str, attrs: dict) -> dict:
+    """The attributes of metric ``name``'s statistics in the summary: those of its variable in the results
+    (``attrs``; ``units`` and ``long_name``, :func:`~wingwatch.campaign.metric_labels.metric_attrs`), filled
+    in from the table where the batch files had none (written by earlier code), and a ``comment`` saying that
+    the statistic ``n`` is a count: in the same array, but not in the metric's unit."""
+    merged = {**(metric_attrs(name) if name in METRIC_LABELS else {}), **attrs}
+    count = "statistic n: the number of runs with a finite value (a count, without the unit)"
+    merged["comment"] = f"{merged['comment']}; {count}" if "comment" in merged else count
+    return merged
 
 
 def summary_rows(summary: xr.Dataset) -> list[dict]:
@@ -143,26 +156,6 @@ def write_summary(summary: xr.Dataset, out_dir: str | Path) -> list[Path]:
 
 
 # figures ---------------------------------------------------------------
-#: Description (figure titles), axis label and unit of each campaign metric on the figures, with
-#: e_f = f - f_hat; other metrics are described by their variable name (see :func:`metric_label`).
-METRIC_LABELS = {
-    "rmse": ("RMS fault estimation error", r"RMS $e_f$", "model units"),
-    "max_abs_error": ("largest fault estimation error", r"max $|e_f|$", "model units"),
-    "mean_abs_error": ("mean absolute fault estimation error", r"mean $|e_f|$", "model units"),
-    "mean_error": ("fault estimation bias", r"mean $e_f$", "model units"),
-    "fault_scale": ("fault scale", "max |f|", "model units"),
-    "relative_mean_abs_error_pct": ("relative mean absolute fault estimation error", r"mean $|e_f|$ / max |f|",
-                                    "%"),
-    "relative_mean_error_pct": ("relative average fault estimation error", r"|mean $e_f$| / max |f|", "%"),
-    "convergence_time": ("convergence time after the fault onset", "convergence time", "s"),
-    "disturbance_peak_ratio": ("disturbance peak ratio with / without wind", "peak |d| ratio", ""),
-    "disturbance_pointwise_max_ratio": ("largest pointwise disturbance ratio with / without wind",
-                                        "largest pointwise |d| ratio", ""),
-    "disturbance_envelope_ratio_max": ("largest 1 s envelope disturbance ratio with / without wind",
-                                       "largest 1 s envelope |d| ratio", ""),
-}
-
-
 @dataclass(frozen=True)
 class SweepAxis:
     """How the figures show a swept scenario field: axis label and unit, a value's text, the axis scale.
@@ -322,9 +315,10 @@ def metric_label(name: str, unit: bool = True) -> str:
 
 
 def _metric_text(name: str) -> tuple[str, str, str]:
-    """(description, axis label, unit) of a metric."""
+    """(description, axis label, unit on the figures) of a metric."""
     if name in METRIC_LABELS:
-        return METRIC_LABELS[name]
+        label = METRIC_LABELS[name]
+        return label.description, label.axis, label.figure_unit
     if name.endswith("_pct"):
         words = name[:-4].replace("_", " ")
         return words, words, "%"
