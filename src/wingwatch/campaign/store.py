@@ -227,10 +227,10 @@ class CampaignStore:
         ScenarioError, SimulationError
             As :meth:`check_manifest`.
         """
-        previous = self.check_manifest(plan, resume)
+        previous, files = self._checked_manifest(plan, resume)
         if previous is not None:
             self._warn_of_other_versions(previous)
-            self.unreadable, self.failed_before = self._read_batches()
+            self.unreadable, self.failed_before = self._read_batches(files)
         return previous
 
     def check_manifest(self, plan: CampaignPlan, resume: bool) -> dict | None:
@@ -253,17 +253,22 @@ class CampaignStore:
         SimulationError
             Two batch files holding the same run of a point.
         """
+        return self._checked_manifest(plan, resume)[0]
+
+    def _checked_manifest(self, plan: CampaignPlan, resume: bool
+                          ) -> tuple[dict | None, list[tuple[int, range, Path]]]:
+        """:meth:`check_manifest`'s stored manifest (None: a new campaign) and the :meth:`batch_files` it listed
+        (none for a new campaign), so that :meth:`check` reads them without listing the directory again."""
         exists = self.manifest_path.exists()
         if exists and not resume:
             raise ScenarioError(f"{self.directory} already holds campaign results; pass --resume to finish them "
                                 "or choose another output directory")
         if not exists:
-            return None
+            return None, []
         previous = self.manifest()
         self._check_same_points(plan, previous)
         self._check_runs_kept(plan, previous)
-        self.batch_files()
-        return previous
+        return previous, self.batch_files()
 
     def begin(self, plan: CampaignPlan, previous: dict | None, setups: Mapping[int, xr.Dataset] | None = None
               ) -> None:
@@ -278,8 +283,7 @@ class CampaignStore:
         setups : mapping of int to xarray.Dataset, optional
             By point index, the set-up of the point
             (:func:`~wingwatch.campaign.plan.check_points` returns them):
-            written to ``points/pNNNN_setup.nc`` for each point that has no
-            such file yet, so that resuming neither rewrites nor repeats one.
+            kept by :meth:`write_setups`.
         """
         self.batch_dir.mkdir(parents=True, exist_ok=True)
         for stale in [*self.batch_dir.glob("*.partial"), *self.setup_dir.glob("*.partial")]:
@@ -287,9 +291,7 @@ class CampaignStore:
         for path in self.unreadable:  # kept for a look, out of the way of the batch that replaces it
             path.replace(path.with_name(path.name + UNREADABLE_SUFFIX))
         self._write_manifest(plan, previous)
-        for index, setup in (setups or {}).items():
-            if not self.setup_path(index).exists():
-                self._write_setup(plan.points[index], setup)
+        self.write_setups(plan, setups or {})
 
     def _check_same_points(self, plan: CampaignPlan, manifest: dict) -> None:
         """The points must be those stored, in order; their fingerprints say so (labels are for reading only).
@@ -344,12 +346,13 @@ class CampaignStore:
                           "wingwatch_version)",
                           RuntimeWarning, stacklevel=caller_stacklevel())
 
-    def _read_batches(self) -> tuple[list[Path], int]:
-        """The batch files that cannot be opened, each named in a warning, and the failed runs the others hold."""
+    def _read_batches(self, files: list[tuple[int, range, Path]]) -> tuple[list[Path], int]:
+        """The batch files of ``files`` (:meth:`batch_files`) that cannot be opened, each named in a warning, and
+        the failed runs the others hold."""
         import netCDF4
 
         unreadable, failed = [], 0
-        for _, _, path in self.batch_files():
+        for _, _, path in files:
             try:
                 with netCDF4.Dataset(path) as ds:
                     failed += int(np.count_nonzero(np.asarray(ds["status"][:]) == STATUS_FAILED))
@@ -397,6 +400,28 @@ class CampaignStore:
     def setup_path(self, point: int) -> Path:
         """Where the set-up (model, gains, graph) of sweep point ``point`` goes."""
         return self.setup_dir / f"p{point:04d}_setup.nc"
+
+    def points_without_setup(self, plan: CampaignPlan) -> list[SweepPoint]:
+        """The points of ``plan`` without a set-up file: all of them in a new campaign; on resume, those whose
+        file was lost, or every point of a directory written before campaigns stored set-ups."""
+        stored = {path.name for path in self.setup_dir.glob("p*_setup.nc")}
+        return [point for point in plan.points if self.setup_path(point.index).name not in stored]
+
+    def write_setups(self, plan: CampaignPlan, setups: Mapping[int, xr.Dataset]) -> None:
+        """Write each set-up of ``setups`` (by point index) to ``points/pNNNN_setup.nc`` where no such file is.
+
+        A stored set-up is never rewritten: it holds the gains the points'
+        runs were computed with (designed in the session that first built
+        the point), which a later design may differ from in the last digits.
+
+        Raises
+        ------
+        ResultsWriteError
+            A file could not be written; those written before are kept.
+        """
+        for index, setup in setups.items():
+            if not self.setup_path(index).exists():
+                self._write_setup(plan.points[index], setup)
 
     def _write_setup(self, point: SweepPoint, setup: xr.Dataset) -> Path:
         """Write ``point``'s set-up atomically, its attributes naming the point and the version that built it."""
@@ -547,7 +572,9 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
         Each variable keeps the attributes it has in the batch files
-        (``units``, ``long_name``); those of a batch (its point, fingerprint,
+        (``units``, ``long_name``) where every point's agree (a metric's
+        unit differs between points whose models give their fault channels
+        different units); those of a batch (its point, fingerprint,
         version) are left out. The warnings the batches recorded are left
         out too (:func:`campaign_warnings`), and so are the points' set-ups
         (:func:`load_point_setup`).
@@ -579,7 +606,7 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         per_point.setdefault(point, []).append(ds)
     blocks = [_point_block(per_point.get(k, []), runs) for k in range(len(points))]
     combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal", compat="override",
-                         combine_attrs="drop_conflicts",
+                         combine_attrs=_shared_attrs,
                          fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
                       "wingwatch_version": manifest["wingwatch_version"],
@@ -628,12 +655,7 @@ def load_point_setup(directory: str | Path, point: int) -> xr.Dataset:
         raise ScenarioError(f"{path} does not exist: sweep point {point}'s simulation could not be built (an "
                             "infeasible design: its runs' error says why), or the campaign was written before "
                             "wingwatch stored the points' set-ups")
-    try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
-            return ds.load()
-    except (OSError, ValueError, RuntimeError) as exc:
-        raise SimulationError(f"set-up file {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
-                              "disk or a bad copy?)") from None
+    return _read_file(path, lambda opened: opened.load(), "set-up file")
 
 
 def _read_batch(path: Path, read: Callable[[xr.Dataset], Any]) -> Any:
@@ -645,14 +667,39 @@ def _read_batch(path: Path, read: Callable[[xr.Dataset], Any]) -> Any:
         The file cannot be read (cut short by a full disk or a bad copy),
         naming it and saying that resuming the campaign runs its runs again.
     """
+    return _read_file(path, read, "batch file", "'wingwatch campaign run CAMPAIGN_FILE --out "
+                      f"{path.parent.parent} --resume' runs its runs again (and renames the file to "
+                      f"{path.name}{UNREADABLE_SUFFIX})")
+
+
+def _read_file(path: Path, read: Callable[[xr.Dataset], Any], what: str, remedy: str = "") -> Any:
+    """``read(dataset)`` of the campaign's netCDF file ``path`` opened lazily.
+
+    Raises
+    ------
+    SimulationError
+        The file cannot be read (cut short by a full disk or a bad copy),
+        naming ``what`` it is (``"batch file"``) and the file, then the ``remedy``, if any.
+    """
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             return read(ds)
     except (OSError, ValueError, RuntimeError) as exc:
-        raise SimulationError(f"batch file {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
-                              "disk or a bad copy?): 'wingwatch campaign run CAMPAIGN_FILE --out "
-                              f"{path.parent.parent} --resume' runs its runs again (and renames the file to "
-                              f"{path.name}{UNREADABLE_SUFFIX})") from None
+        raise SimulationError(f"{what} {path} cannot be read ({type(exc).__name__}: {exc}; cut short by a full "
+                              f"disk or a bad copy?){': ' + remedy if remedy else ''}") from None
+
+
+def _shared_attrs(attrs: list[dict], context=None) -> dict:
+    """The attributes that each of ``attrs`` (of one variable, per sweep point) holds with the same value.
+
+    A variable has one ``units`` for all its values: a fault metric's
+    differs between points whose models give their fault channels different
+    units (or one and none), and is then left out, with the ``comment``
+    that only some points have. (``context``: xarray's, unused.)
+    """
+    first, *others = attrs
+    return {key: value for key, value in first.items()
+            if all(key in other and np.array_equal(other[key], value) for other in others)}
 
 
 def _runs_text(runs) -> str:
