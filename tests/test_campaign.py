@@ -363,13 +363,15 @@ def test_a_worker_of_another_version_that_joins_later_stops_the_campaign_at_its_
     from wingwatch.errors import ClusterError
 
     monkeypatch.setattr(wingwatch, "__version__", wingwatch.__version__)  # restored when the test ends
-    upgraded = []
+    upgrade = [True]  # popped by one batch only: list.pop is atomic, a check-then-append was not
 
     def upgrades_after_one(task):
         result = run_batch(task)
-        if not upgraded:  # once: a batch still queued when the test ends must not change it again
-            upgraded.append(True)
-            wingwatch.__version__ = "9999.0"
+        try:
+            upgrade.pop()
+        except IndexError:  # a later batch, perhaps still running when the test ends, must not change it again
+            return result
+        wingwatch.__version__ = "9999.0"  # before any ClusterError: that needs a batch started after this
         return result
 
     campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "one.toml"))
