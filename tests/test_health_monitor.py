@@ -196,6 +196,55 @@ def test_a_passive_monitor_sees_the_same_instants_as_with_a_block_cut_at_each():
         np.testing.assert_array_equal(passive[name].values, cut[name].values, err_msg=name)
 
 
+def test_the_window_is_counted_in_the_simulation_s_supervisor_period():
+    """A copy of paper_no_wind evaluated every 0.5 s counted its 2 s window as 2 / 0.1 = 20 evaluations (10 s):
+    F1's step at 10 s was detected at 12.0 s. J of the detection, rebuilt from the recorded f_hat at the last
+    2 s / 0.5 s = 4 instants, and the instant of the third evaluation in a row above J_th, by hand."""
+    import dataclasses
+    import re
+
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 14.0}).build()
+    ds = dataclasses.replace(sim, supervisor_period=0.5).run()
+    assert np.allclose(np.diff(ds.health_time.values), 0.5)
+    j_th = ds.health.attrs["threshold"]
+    f_hat = ds.f_hat.sel(agent="F1").values[:, 0]
+    instants = np.arange(1, 28) * 0.5  # the monitor's to 13.5 s, all recorded (record_dt = 0.1 s; none at 14 s)
+    rows = np.round(instants / 0.1).astype(int)
+    J = np.array([np.sqrt(np.mean(f_hat[rows[max(0, k - 3):k + 1]] ** 2)) for k in range(rows.size)])
+    above = J > j_th
+    third = next(k for k in range(2, above.size) if above[k - 2:k + 1].all())
+    ((t, detail),) = [(float(t), str(d)) for t, a, k, d in zip(ds.event_time.values, ds.event_agent.values,
+                                                               ds.event_kind.values, ds.event_detail.values)
+                      if k == "detection"]
+    assert t == pytest.approx(instants[third]) and 10.0 < t < 12.0
+    assert float(re.match(r"J = (\S+) ", detail).group(1)) == pytest.approx(J[third], rel=1e-3)
+
+
+def test_a_monitor_set_for_another_period_or_a_window_of_no_whole_periods_is_refused():
+    """HealthMonitor(threshold, period=0.1) in a Simulation called every 0.5 s evaluated a 10 s window silently."""
+    import dataclasses
+
+    from wingwatch.errors import ScenarioError
+    from wingwatch.health import DetectionThreshold
+
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 4.0}).build()
+    with pytest.raises(ScenarioError, match=r"^HealthMonitor\.period = 0\.1 s, but the simulation calls its "
+                                            r"supervisors every supervisor_period = 0\.5 s"):
+        dataclasses.replace(sim, supervisors=[HealthMonitor(_threshold(), period=0.1)], supervisor_period=0.5)
+    with pytest.raises(ScenarioError, match=r"the rms window 2 s must be a whole number >= 1 of the evaluation "
+                                            r"period, supervisor_period = 0\.3 s"):
+        dataclasses.replace(sim, supervisors=[HealthMonitor(_threshold())], supervisor_period=0.3)
+    peak = HealthMonitor(DetectionThreshold(1.0, "peak", 0.0, "test"))  # no window: any period
+    assert dataclasses.replace(sim, supervisors=[peak], supervisor_period=0.3).supervisor_period == 0.3
+    with pytest.raises(DesignError, match="period must be a number of seconds > 0, or None"):
+        HealthMonitor(_threshold(), period=0.0)
+    from wingwatch.errors import SimulationError
+
+    with pytest.raises(SimulationError, match=r"_ConstructedView gives no period \(s\) to count the RMS window in, "
+                                              r"and the monitor has none"):
+        HealthMonitor(_threshold()).reset(_ConstructedView())  # driven by hand, without a simulation
+
+
 def _threshold():
     from wingwatch.health import DetectionThreshold
 

@@ -32,9 +32,11 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
+from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel,
+                              seconds)
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.supervision import Supervisor, graph_error_system
+from wingwatch.timing import whole_multiple
 from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
@@ -287,7 +289,7 @@ HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
 class HealthMonitor(Supervisor):
     """Residual-based detection, isolation and (optionally) accommodation, per UAV.
 
-    Every ``period`` the monitor evaluates J = windowed RMS of f_hat per UAV
+    At every supervisor instant the monitor evaluates J = windowed RMS of f_hat per UAV
     and fault channel. A UAV is *detected* faulty when J exceeds the
     threshold at ``confirm`` consecutive evaluations, and *recovers* when J
     stays below ``recovery_fraction`` of it as long. Isolation names the UAV
@@ -321,6 +323,14 @@ class HealthMonitor(Supervisor):
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable.
 
+    The monitor evaluates at the simulation's ``supervisor_period`` and
+    counts the ``threshold.window`` (s) in it: window / period evaluations
+    (read from the view at :meth:`reset`). ``period`` (s, optional) states
+    the period it is meant for: a Simulation with another ``supervisor_period``
+    then refuses it, naming both, rather than let it count its window in
+    periods it is not called at. Either way the window must be a whole number
+    of periods (:meth:`check_period`).
+
     After a change of the graph or a redesign of the gains an analytic
     threshold (``rms``, ``peak``) is recomputed, per run, for the error system
     of the new gains on the graph in force (:meth:`after_graph_change`): a
@@ -329,11 +339,14 @@ class HealthMonitor(Supervisor):
     one is kept, with a :class:`StaleThresholdWarning`.
     """
 
-    def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
+    def __init__(self, threshold: DetectionThreshold, period: float | None = None, confirm: int = 3,
                  recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
                  crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None) -> None:
         if confirm < 1:
             raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
+        if period is not None and not (is_number(period) and period > 0):
+            raise DesignError(f"period must be a number of seconds > 0, or None to follow the simulation's "
+                              f"supervisor_period; got {period!r}")
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
             raise DesignError("recovery_fraction and degraded_fraction must lie in (0, 1]")
         self.threshold, self.period, self.confirm = threshold, period, confirm
@@ -444,10 +457,35 @@ class HealthMonitor(Supervisor):
             self._leak_cache[key] = leak
         return self._leak_cache[key]
 
+    def check_period(self, period: float) -> None:
+        """Refuse (ScenarioError) a ``supervisor_period`` (s) other than :attr:`period`, or of which the RMS
+        window is no whole number >= 1: J would be the RMS over a rounded window, not the one asked for."""
+        super().check_period(period)
+        if self._uses_window() and not whole_multiple(self.threshold.window, period):
+            raise ScenarioError(f"HealthMonitor: the {self.threshold.method} window {seconds(self.threshold.window)} "
+                                f"must be a whole number >= 1 of the evaluation period, supervisor_period = "
+                                f"{seconds(period)}: J is the RMS of the last window / period evaluations")
+
+    def _uses_window(self) -> bool:
+        """Whether J is an RMS over a window (``rms``, ``empirical`` with window > 0), not |f_hat| (``peak``)."""
+        return self.threshold.method != "peak" and self.threshold.window > 0
+
+    def _evaluation_period(self, view) -> float:
+        """The period (s) J is evaluated at: the simulation's (``view.period``), else, for a view of one's own that
+        gives none (the monitor driven by hand), :attr:`period`."""
+        period = getattr(view, "period", None)
+        period = self.period if period is None else period
+        if period is None:
+            raise SimulationError(f"HealthMonitor.reset: {type(view).__name__} gives no period (s) to count the "
+                                  "RMS window in, and the monitor has none: give the view a period or "
+                                  "HealthMonitor(period=...)")
+        return period
+
     def reset(self, view) -> None:
         R, N = view.n_runs, view.n_agents
         q = view.estimator.model.n_faults
-        self._window = max(1, int(round(self.threshold.window / self.period))) if self.threshold.window > 0 else 1
+        windowed = self._uses_window()
+        self._window = max(1, round(self.threshold.window / self._evaluation_period(view))) if windowed else 1
         self._recent = np.zeros((0, R, N, q))  # squares of the last (window - 1) f_hat samples, oldest first
         self._count = 0
         self._above = np.zeros((R, N), dtype=np.int64)

@@ -969,8 +969,10 @@ class Scenario(Section):
             _warn_of_unused("health", self.health.unused_settings())
             threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
             compensable = self._compensable_agents(topology) if self.health.accommodate else None
+            # no period of its own: it evaluates at the simulation's supervisor_period (health.period), whatever a
+            # copy of the simulation (dataclasses.replace) is given
             monitor = _named("health", lambda: HealthMonitor(
-                threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
+                threshold, confirm=self.health.confirm, accommodate=self.health.accommodate,
                 crosstalk_fraction=self.health.crosstalk_fraction, topology=topology, compensable=compensable))
             supervisors.append(monitor)
             self._warn_of_faults_below(threshold, topology)

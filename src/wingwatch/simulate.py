@@ -244,7 +244,10 @@ class Simulation:
         get the states sampled at their instants after each block.
     supervisor_period : float
         Seconds between the supervisors' instants, a whole number of steps
-        ``dt`` (the first instant is at t = supervisor_period).
+        ``dt`` (the first instant is at t = supervisor_period). The one
+        source of their timing: they read it as ``view.period`` (the health
+        monitor counts its window in it), and a supervisor set for another
+        period is refused (:meth:`Supervisor.check_period`).
     rewire : str
         Rule for the links that replace a leaving UAV's (Topology.remove_agent).
     gain_guard : GainGuard, optional
@@ -327,6 +330,8 @@ class Simulation:
         if self.supervisors and abs(self.supervisor_period / self.dt - round(self.supervisor_period / self.dt)) > 1e-6:
             raise ScenarioError(f"supervisor_period {seconds(self.supervisor_period)} must be a multiple of dt "
                                 f"{seconds(self.dt)}")
+        for supervisor in self.supervisors:
+            supervisor.check_period(self.supervisor_period)
         if self.gain_guard is None:
             self.gain_guard = GainGuard(self.estimator, self.topology)
         else:  # a copy with another graph or estimator (dataclasses.replace) gets a guard of its own

@@ -15,13 +15,14 @@ warning event.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Callable, Literal
 
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.errors import ScenarioError, SimulationError, seconds
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.values import is_index, is_number
@@ -65,8 +66,26 @@ class Supervisor(ABC):
     #: states as with blocks cut at every instant, without the per-block work of every other component).
     passive: bool = False
 
+    #: The ``supervisor_period`` (s) this supervisor was written for, or None (default): it works at the period of
+    #: the simulation it is given, which it reads as ``view.period`` (in :meth:`reset`) wherever its timing
+    #: depends on it. A Simulation refuses a supervisor whose period differs from its own (:meth:`check_period`),
+    #: so that a supervisor never counts time in periods it is not called at.
+    period: float | None = None
+
+    def check_period(self, period: float) -> None:
+        """Refuse (ScenarioError) the simulation's ``supervisor_period`` ``period`` (s) if this supervisor cannot act
+        at it; called when the Simulation is built.
+
+        The default refuses a period other than :attr:`period` (when that is set), naming both. Override it (and
+        call this one) to refuse periods that the supervisor's own settings need a multiple of.
+        """
+        if self.period is not None and not math.isclose(self.period, period, rel_tol=1e-9):
+            raise ScenarioError(f"{type(self).__name__}.period = {seconds(self.period)}, but the simulation calls its "
+                                f"supervisors every supervisor_period = {seconds(period)}: give both the same period, "
+                                f"or {type(self).__name__}(period=None) to follow the simulation's")
+
     def reset(self, view: "SupervisorView") -> None:
-        """Prepare for a new batch (sizes are in ``view``)."""
+        """Prepare for a new batch (sizes are in ``view``, and the period it is called at, ``view.period``)."""
 
     @abstractmethod
     def update(self, t: float, view: "SupervisorView") -> None:
@@ -111,6 +130,11 @@ class SupervisorView:
         that a run does the same whatever batch it is simulated in.
         """
         return self._batch.run_indices.copy()
+
+    @property
+    def period(self) -> float:
+        """Seconds between the supervisors' instants: the simulation's ``supervisor_period``."""
+        return self._batch.sim.supervisor_period
 
     @property
     def n_agents(self) -> int:
