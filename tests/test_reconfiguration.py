@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design import SpectrumRegion, synthesize_gains
@@ -632,6 +633,71 @@ def test_a_supervisors_outputs_may_not_replace_the_results(outputs, message):
     """An output named x replaced the recorded plant state without a word."""
     with pytest.raises(SimulationError, match=message):
         _supervised(_Calls(outputs=outputs)).run()
+
+
+class _PeakLog(Supervisor):
+    """A user's passive supervisor: the largest |f_hat| of each UAV at each instant, one (instants, runs, UAVs)
+    array in a batch and alone."""
+
+    passive = True
+
+    def reset(self, view):
+        self.times, self.peaks = [], []
+
+    def update(self, t, view):
+        self.times.append(t)
+        self.peaks.append(np.abs(view.fault_estimate()).max(axis=-1))
+
+    def outputs(self):
+        return {"peak": xr.Variable(("peak_time", "run", "agent"), np.array(self.peaks)),
+                "peak_time": xr.Variable(("peak_time",), np.array(self.times))}
+
+
+def test_a_supervisors_output_along_run_is_kept_in_a_batch_and_dropped_alone():
+    """A run dimension of length 1 in a single-run simulation failed after the whole run, in xarray ("dimension
+    'run' already exists as a scalar variable"). The values are those of the recorded f_hat at the instants."""
+    alone = _supervised(_PeakLog()).run()
+    assert alone.peak.dims == ("peak_time", "agent") and alone.peak_time.size == 6
+    recorded = np.abs(alone.f_hat.sel(time=alone.peak_time.values[:-1])).max("fault")  # 3.0 s: after the records
+    np.testing.assert_array_equal(alone.peak.values[:-1], recorded.values)
+    batch = _supervised(_PeakLog()).run([0, 5])
+    assert batch.peak.dims == ("peak_time", "run", "agent")
+    np.testing.assert_array_equal(batch.peak.sel(run=0).values, alone.peak.values)
+
+
+class _BadOutputs(Supervisor):
+    """A passive supervisor whose outputs() are ``make()``."""
+
+    passive = True
+
+    def __init__(self, make) -> None:
+        self.make = make
+
+    def update(self, t, view):
+        pass
+
+    def outputs(self):
+        return self.make()
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: {"mine": xr.Variable(("run", "agent"), np.zeros((2, 4)))},
+     r"_BadOutputs.outputs\(\)\['mine'\] has 2 along 'run', in a single-run simulation: its run dimension must "
+     r"have length 1"),
+    (lambda: {"mine": xr.Variable(("agent",), np.zeros(3))},
+     r"_BadOutputs.outputs\(\)\['mine'\] has 3 along 'agent', where the results have 4"),
+    (lambda: {"mine": xr.Variable(("mine_time",), np.zeros(3)), "other": xr.Variable(("mine_time",), np.zeros(2))},
+     r"\['other'\] has 2 along 'mine_time', where the results have 3"),
+    (lambda: {}["missing"], r"_BadOutputs.outputs raised KeyError: 'missing'"),
+])
+def test_a_supervisors_refused_outputs_name_it_and_keep_the_finished_run(make, message):
+    """The docs promise a long run loses no finished work: the error's partial holds every record and event."""
+    with pytest.raises(SimulationError, match=message) as caught:
+        _supervised(_BadOutputs(make)).run()
+    kept = caught.value.partial.dataset()
+    assert kept.time.size == 30 and "mine" not in kept and "other" not in kept
+    assert (kept.attrs["simulated_until"], kept.attrs["complete"]) == (3.0, 0)
+    assert "fault_onset" in kept.event_kind.values
 
 
 def test_a_simulation_copied_with_another_graph_gets_a_guard_for_that_graph():

@@ -844,12 +844,13 @@ class _BatchRun:
                     completed = float(block.times[-1] + block.dt)
                     if progress is not None:
                         progress(min(1.0, completed / sim.duration))
+            completed = sim.duration  # the whole run: a supervisor's outputs refused now leave all of it in partial
+            return self._results(rec)
         except SimulationError as exc:
             if exc.partial is None:
                 exc.partial = PartialResults(completed, str(exc),
                                              functools.partial(self._results, rec, completed, supervisors=False))
             raise
-        return self._results(rec)
 
     def _results(self, rec: "_Recorder", until: float | None = None, supervisors: bool = True) -> xr.Dataset:
         """The results Dataset, of the whole run or of its records before ``until`` s and events up to it.
@@ -857,7 +858,7 @@ class _BatchRun:
         ``supervisors``: with their outputs (False for a run stopped by an
         error, which may have stopped one of them halfway through an instant).
         """
-        outputs = [s.outputs() for s in self.sim.supervisors] if supervisors else []
+        outputs = [_outputs_of(s) for s in self.sim.supervisors] if supervisors else []
         ds = _with_events(rec.dataset(), self, outputs)
         if until is None:
             return ds
@@ -1184,14 +1185,33 @@ def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Data
     dims = ("run", "agent") if batch.n_runs > 1 else ("agent",)
     variables["departure_time"] = xr.Variable(dims, departure, {"units": "s",
                                                               "long_name": "time the UAV left the formation (inf: never)"})
+    sizes = dict(ds.sizes) | {"event": len(events)}
     for supervisor, outputs in zip(batch.sim.supervisors, extra):
-        variables.update(_checked_outputs(supervisor, outputs, set(ds.variables) | set(variables)))
+        variables.update(_checked_outputs(supervisor, outputs, set(ds.variables) | set(variables), sizes,
+                                          batch.n_runs))
     return ds.assign(variables)
 
 
-def _checked_outputs(supervisor, outputs, taken: set) -> dict:
-    """A supervisor's ``outputs()``: a dict of new variable names (SimulationError naming it otherwise: a name
-    already in the results would replace the recorded trajectories or the event table)."""
+def _outputs_of(supervisor: Supervisor):
+    """``supervisor.outputs()``; an error it raises (a bug of a supervisor of one's own) as a SimulationError naming
+    it, which keeps the run's results (``partial``)."""
+    try:
+        return supervisor.outputs()
+    except SimulationError:
+        raise
+    except Exception as exc:
+        raise SimulationError(f"{type(supervisor).__name__}.outputs raised {type(exc).__name__}: {exc}") from exc
+
+
+def _checked_outputs(supervisor, outputs, taken: set, sizes: dict[str, int], n_runs: int) -> dict[str, xr.Variable]:
+    """A supervisor's ``outputs()`` as variables that fit the results (:meth:`Supervisor.outputs`' rules), else a
+    SimulationError naming the supervisor and the rule broken.
+
+    A name already in ``taken`` would replace the recorded trajectories or
+    the event table. ``sizes``: the dimensions' sizes so far (the results',
+    then earlier outputs'), which each variable's shared dimensions must
+    have; its new ones are added. ``n_runs``: the batch's runs.
+    """
     name = type(supervisor).__name__
     if not isinstance(outputs, dict):
         raise SimulationError(f"{name}.outputs must return a dict of name -> xarray.Variable, got "
@@ -1200,7 +1220,32 @@ def _checked_outputs(supervisor, outputs, taken: set) -> dict:
     if clash:
         raise SimulationError(f"{name}.outputs names {', '.join(map(str, clash))}, already in the results: give "
                               "its outputs names of their own")
-    return outputs
+    checked = {}
+    for key, value in outputs.items():
+        checked[key] = _fitted_output(f"{name}.outputs()[{key!r}]", value, sizes, n_runs)
+        sizes.update(checked[key].sizes)
+    return checked
+
+
+def _fitted_output(where: str, value, sizes: dict[str, int], n_runs: int) -> xr.Variable:
+    """One supervisor output ``value`` as an xarray.Variable along the results' dimensions ``sizes``: a ``run``
+    dimension of length 1 dropped in a single-run simulation, as the simulator drops its own; else a
+    SimulationError naming ``where`` and the rule."""
+    try:
+        variable = xr.as_variable(value)
+    except (TypeError, ValueError) as exc:
+        raise SimulationError(f"{where} must be an xarray.Variable: {exc}") from None
+    if n_runs == 1 and "run" in variable.dims:
+        if variable.sizes["run"] != 1:
+            raise SimulationError(f"{where} has {variable.sizes['run']} along 'run', in a single-run simulation: "
+                                  "its run dimension must have length 1 (it is dropped, as the results drop theirs)")
+        variable = variable.isel(run=0)
+    for dim, size in variable.sizes.items():
+        expected = sizes.get(dim)
+        if expected is not None and size != expected:
+            raise SimulationError(f"{where} has {size} along {dim!r}, where the results have {expected}: a "
+                                  f"dimension of the results keeps its size (name a dimension of its own otherwise)")
+    return variable
 
 
 class _Recorder:

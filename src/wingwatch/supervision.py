@@ -107,7 +107,22 @@ class Supervisor(ABC):
         """
 
     def outputs(self) -> dict[str, xr.Variable]:
-        """Variables this supervisor adds to the results Dataset."""
+        """Variables this supervisor adds to the results Dataset, by names of their own (none of the results').
+
+        Called once the run is over (and for the partial results of an
+        interrupted run). Each value is an ``xarray.Variable`` (or what
+        ``xarray.as_variable`` takes: a ``(dims, values)`` tuple, a
+        DataArray). Its dimensions are the results' own, at their sizes
+        (``agent``; ``run`` in a batch, of the batch's size), or new ones of
+        its own (``health_time``, shared by the supervisor's variables). A
+        single-run simulation's results have no ``run`` dimension: a ``run``
+        dimension of length 1 is dropped there, as the simulator drops its
+        own, so that one (instants, runs, UAVs) array serves both. An output
+        that breaks these rules raises a SimulationError naming the
+        supervisor and the rule; the run is not lost: the error's
+        ``partial.dataset()`` holds its results without the supervisors'
+        outputs (``complete = 0``).
+        """
         return {}
 
 
