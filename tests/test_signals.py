@@ -415,6 +415,38 @@ def test_a_fault_signal_of_ones_own_is_checked_naming_it():
         FaultSchedule(4, 1, {1: [(0, _Wide())]}).values(np.array([0.0, 1.0, 2.0]))
 
 
+class _Listed(FaultSignal):
+    """A user's fault signal of 1 from its onset, whose event_times() are ``times``."""
+
+    def __init__(self, times) -> None:
+        self.onset, self.times = 1.0, times
+
+    def shape(self, t):
+        return np.ones_like(t)
+
+    def shape_rate(self, t):
+        return np.zeros_like(t)
+
+    def event_times(self):
+        return self.times
+
+
+@pytest.mark.parametrize("times, shown", [([np.nan], r"\[nan\]"), ([2.0, -1.0], r"\[2\.0, -1\.0\]"),
+                                          (3.0, r"3\.0"), ([np.inf], r"\[inf\]")])
+def test_a_fault_signals_event_times_are_checked_naming_it(times, shown):
+    """A NaN was a bare 'ValueError: cannot convert float NaN to integer' inside the simulator's time grid; a
+    negative time was ignored. Faults are checked by the wind's checker, with the fault's place in the schedule."""
+    faults = FaultSchedule(4, 1, {2: [(0, Step(1.0, onset=2.0)), (0, _Listed(times))]})
+    with pytest.raises(ScenarioError, match=r"^FaultSchedule faults\[2\]\[1\]: _Listed.event_times must give "
+                                            r"finite times >= 0 s, got " + shown + "$"):
+        faults.event_times()
+    assert FaultSchedule(4, 1, {2: [(0, _Listed([3.0, 1.5]))]}).event_times() == [1.5, 3.0]
+    simulation = Simulation(IntermediateEstimator(paper_model(), paper_gains()), Topology.paper_both_way(), faults,
+                            DisturbanceModel(1), duration=4.0)
+    with pytest.raises(ScenarioError, match=r"^FaultSchedule faults\[2\]\[1\]: _Listed.event_times"):
+        simulation.run()
+
+
 def test_a_nan_wind_is_named_as_the_winds():
     """It was blamed on DisturbanceModel.values, not the wind class the user wrote."""
     from wingwatch.errors import SimulationError

@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from wingwatch.errors import ScenarioError
-from wingwatch.values import is_index, is_number
+from wingwatch.values import checked_event_times, is_index, is_number
 
 __all__ = [
     "Step", "Exponential", "Sinusoid", "Ramp", "ramp_limit_problem", "FaultSchedule", "HeldUniform",
@@ -360,7 +360,8 @@ class FaultSchedule:
     def event_times(self) -> list[float]:
         """The signals' :meth:`~FaultSignal.event_times` (onsets, a ramp's saturation), where the simulator aligns a
         step boundary."""
-        return sorted({t for items in self.faults.values() for _, signal in items for t in signal.event_times()})
+        return sorted({t for agent, items in self.faults.items() for k, (_, signal) in enumerate(items)
+                       for t in checked_event_times(signal, f"FaultSchedule faults[{agent}][{k}]: ")})
 
 
 # ---------------------------------------------------------------------------
@@ -776,8 +777,5 @@ class DisturbanceModel:
 
     def event_times(self) -> list[float]:
         """Where the wind changes abruptly (the ramp's break points of eq. 24), where the simulator starts a step."""
-        times = [] if self.wind is None else list(self.wind.event_times())
-        if not all(is_number(t) and t >= 0 for t in times):
-            raise ScenarioError(f"{type(self.wind).__name__}.event_times must give finite times >= 0 s, got {times!r}")
-        return [float(t) for t in times]
+        return [] if self.wind is None else checked_event_times(self.wind)
 

@@ -14,7 +14,9 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["is_number", "is_index", "checked_labels", "first_non_finite"]
+from wingwatch.errors import ScenarioError
+
+__all__ = ["is_number", "is_index", "checked_labels", "first_non_finite", "checked_event_times"]
 
 
 def is_number(value) -> bool:
@@ -33,6 +35,31 @@ def is_index(value, size: float = np.inf) -> bool:
     (True, False, False, False)
     """
     return isinstance(value, numbers.Integral) and not isinstance(value, bool) and 0 <= value < size
+
+
+def checked_event_times(owner, where: str = "") -> list[float]:
+    """``owner.event_times()`` (a fault signal's, a wind model's, a radio failure's) as floats, each a finite time
+    >= 0 s, or a ScenarioError naming ``where`` and the owner's class.
+
+    The simulator starts a step at each; a NaN failed deep inside it
+    ("cannot convert float NaN to integer"), a negative time was ignored.
+
+    >>> class Gust:
+    ...     def event_times(self):
+    ...         return [2, float("nan")]
+    >>> checked_event_times(Gust(), "faults[1][0]: ")
+    Traceback (most recent call last):
+    ...
+    wingwatch.errors.ScenarioError: faults[1][0]: Gust.event_times must give finite times >= 0 s, got [2, nan]
+    """
+    given = owner.event_times()
+    try:
+        times = list(given)
+    except TypeError:
+        times = None
+    if times is None or not all(is_number(t) and t >= 0 for t in times):
+        raise ScenarioError(f"{where}{type(owner).__name__}.event_times must give finite times >= 0 s, got {given!r}")
+    return [float(t) for t in times]
 
 
 def first_non_finite(values: np.ndarray) -> tuple[int, ...] | None:
