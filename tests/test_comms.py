@@ -1,12 +1,18 @@
 """Communication failures change the documented adjacency entries."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from _doc_examples import run_example
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import ScenarioError
+from wingwatch.presets import paper_estimator
+from wingwatch.signals import DisturbanceModel, FaultSchedule
+from wingwatch.simulate import Simulation
+from wingwatch.supervision import Supervisor
 from wingwatch.topology import Topology
 
 
@@ -75,3 +81,60 @@ def test_a_leader_radio_failure_that_would_make_it_leave_is_refused_up_front():
     data["communication_failures"][0]["agent"] = "L"
     with pytest.raises(ScenarioError, match=r"communication_failures\[0\]: the leader"):
         parse_scenario(data).build()
+
+
+class _LinkLog(Supervisor):
+    """A passive supervisor that keeps, at each instant, whether F3 hears anyone (the graph the estimators use)."""
+
+    passive = True
+
+    def reset(self, view):
+        self.deaf = {}
+
+    def update(self, t, view):
+        indptr, indices, linked = view.links()
+        self.deaf[round(t, 6)] = not linked[0, indptr[3]:indptr[4]].any()
+
+
+def test_the_documented_intermittent_receiver_is_out_at_every_half_period():
+    """docs/failures.md's example: an active() of its own was ignored between start and end (the graph was re-read
+    there only), so F3 was deaf from 2 to 6 s. Its event_times() now say when it changes."""
+    example = run_example("failures.md", "A communication-failure pattern of your own")
+    log = _LinkLog()
+    sim = Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                     duration=8.0, communication=[example["outage"]], supervisors=[log], supervisor_period=0.25)
+    ds = sim.run()
+    events = [(float(t), str(a), str(k), str(d)) for t, a, k, d in zip(
+        ds.event_time.values, ds.event_agent.values, ds.event_kind.values, ds.event_detail.values)]
+    outages = [(2.0, 2.5), (3.0, 3.5), (4.0, 4.5), (5.0, 5.5)]
+    assert [e for e in events if e[2] == "link_loss"] == [
+        (start, "F3", "link_loss", f"receiver failure, until {end:g} s") for start, end in outages]
+    assert [e[:3] for e in events if e[2] == "link_restored"] == [(end, "F3", "link_restored") for _, end in outages]
+    assert [e[0] for e in events if e[2] == "gains_reverified"] == sorted(sum(outages, ()))
+    # an instant sees the graph of the block that ends there (SupervisorView.communication_failed)
+    expected = {t: any(start < t <= end for start, end in outages) for t in log.deaf}
+    assert log.deaf == expected and sum(expected.values()) == 8
+    assert np.isinf(ds.departure_time.values).all()  # a temporary failure: F3 stays
+
+
+def test_a_failure_that_changes_active_without_its_event_times_is_refused():
+    """The graph is re-read only at event_times(): a pattern in active() alone would be ignored."""
+
+    @dataclass(frozen=True)
+    class Flicker(CommunicationFailure):
+        def active(self, t):
+            return self.start <= t < self.end and int(t) % 2 == 0
+
+    with pytest.raises(ScenarioError, match=r"^Flicker overrides CommunicationFailure.active but not event_times"):
+        CommunicationSchedule(Topology.paper_both_way(), [Flicker(3, "receiver", 2.0, 6.0)])
+
+    @dataclass(frozen=True)
+    class Unlisted(CommunicationFailure):
+        def event_times(self):
+            return [self.start, math.nan]
+
+    schedule = CommunicationSchedule(Topology.paper_both_way(), [CommunicationFailure(1, "receiver", 1.0),
+                                                                 Unlisted(3, "receiver", 2.0, 6.0)])
+    with pytest.raises(ScenarioError, match=r"^communication\[1\]: Unlisted.event_times must give finite times >= 0 s, "
+                                            r"got \[2\.0, nan\]"):
+        schedule.event_times()

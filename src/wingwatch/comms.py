@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.errors import ScenarioError
-from wingwatch.values import is_index, is_number
+from wingwatch.values import checked_event_times, is_index, is_number
 from wingwatch.topology import Topology
 
 __all__ = ["CommunicationFailure", "CommunicationSchedule"]
@@ -86,6 +86,20 @@ class CommunicationFailure:
         """True on [start, end)."""
         return self.start <= t < self.end
 
+    def event_times(self) -> list[float]:
+        """The instants (s) at which :meth:`active` changes: ``start`` and, unless permanent, ``end``.
+
+        The simulator re-reads the graph only at these (it starts a block at
+        each), so a subclass whose :meth:`active` changes at other times (an
+        intermittent outage, docs/failures.md) lists them here.
+        """
+        return [self.start] + ([] if self.permanent else [self.end])
+
+    def restored_at(self, t: float) -> float:
+        """When the radio works again after ``t`` (s): the first of :meth:`event_times` after ``t`` at which the
+        failure is no longer in force; inf when none is (a permanent failure)."""
+        return min((e for e in self.event_times() if e > t and not self.active(e)), default=math.inf)
+
     def lost_entries(self, n_agents: int) -> list[tuple[int, int]]:
         """The adjacency entries (i, j) = "i receives j" this failure removes."""
         k = self.agent
@@ -97,6 +111,17 @@ class CommunicationFailure:
         return entries
 
 
+def _refuse_unscheduled_pattern(failure: CommunicationFailure) -> None:
+    """Refuse (ScenarioError) a failure whose class overrides ``active`` but not ``event_times``: the graph is
+    re-read only at the event times, so its pattern would be ignored between ``start`` and ``end``."""
+    kind = type(failure)
+    if kind.active is not CommunicationFailure.active and kind.event_times is CommunicationFailure.event_times:
+        raise ScenarioError(f"{kind.__name__} overrides CommunicationFailure.active but not event_times: the graph "
+                            "is re-read only at the times event_times() lists (start and end by default), so its "
+                            "pattern would be ignored; list the instants at which active() changes "
+                            "(docs/failures.md, A communication-failure pattern of your own)")
+
+
 class CommunicationSchedule:
     """The graph in force at each instant, given the nominal graph and radio failures."""
 
@@ -105,13 +130,14 @@ class CommunicationSchedule:
             if not 0 <= failure.agent < nominal.n_agents:
                 raise ScenarioError(f"communication failure names agent {failure.agent}; "
                                     f"the formation has 0..{nominal.n_agents - 1}")
+            _refuse_unscheduled_pattern(failure)
         self.nominal = nominal
         self.failures = list(failures)
 
     def event_times(self) -> list[float]:
-        """Instants at which the graph changes."""
-        times = {f.start for f in self.failures} | {f.end for f in self.failures if not f.permanent}
-        return sorted(times)
+        """Instants (s) at which the graph changes: every failure's :meth:`~CommunicationFailure.event_times`."""
+        return sorted({t for k, failure in enumerate(self.failures)
+                       for t in checked_event_times(failure, f"communication[{k}]: ")})
 
     def topology_at(self, t: float) -> Topology:
         """The nominal graph minus the entries lost to failures active at ``t``."""

@@ -759,7 +759,8 @@ class _BatchRun:
                 self.emit(t, run, failure.agent, "link_restored", f"{failure.kind} working again")
         for k in sorted(started):
             failure = schedule.failures[k]
-            span = "permanent" if failure.permanent else f"until {failure.end:.6g} s"
+            restored = failure.restored_at(t)
+            span = "permanent" if math.isinf(restored) else f"until {restored:.6g} s"
             for run in self._runs_in_formation(failure.agent):
                 self.emit(t, run, failure.agent, "link_loss", f"{failure.kind} failure, {span}")
                 if failure.leaves_formation:
