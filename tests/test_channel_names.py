@@ -117,9 +117,6 @@ class _NanFault(FaultSignal):
     def shape(self, t):
         return np.full_like(t, np.nan)
 
-    def shape_rate(self, t):
-        return np.zeros_like(t)
-
 
 def test_a_nan_input_is_named_by_the_model_s_channel_name():
     sim = _scenario(True).build()

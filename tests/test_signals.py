@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
+from _doc_examples import run_example
 from _error_system import mode_by_hand
 from wingwatch.errors import ScenarioError
 from wingwatch.estimator import IntermediateEstimator
@@ -167,18 +168,15 @@ def test_fault_signals_by_hand():
     np.testing.assert_allclose(from_onset, [0, 0, 0, -2.0, -2 * np.exp(-1.0)], rtol=1e-15)
     cosine = Sinusoid(0.5, 1.0, onset=20.0)
     np.testing.assert_allclose(cosine.value(t), [0, 0, 0, 0.5 * np.cos(20.0), 0.5 * np.cos(25.0)], rtol=1e-15)
-    np.testing.assert_allclose(cosine.rate(t), [0, 0, 0, -0.5 * np.sin(20.0), -0.5 * np.sin(25.0)], rtol=1e-15)
 
 
 def test_ramp_by_hand_rising_falling_and_saturated():
     t = np.array([0.0, 1.99, 2.0, 3.0, 5.0, 6.0, 10.0])
     rising = Ramp(0.5, onset=2.0)
     np.testing.assert_allclose(rising.value(t), [0, 0, 0, 0.5, 1.5, 2.0, 4.0], rtol=1e-15)
-    np.testing.assert_array_equal(rising.rate(t), [0, 0, 0.5, 0.5, 0.5, 0.5, 0.5])
     # falling at -2 per s from 2 s, held at -3 from 2 + 3 / 2 = 3.5 s on
     falling = Ramp(-2.0, onset=2.0, limit=-3.0)
     np.testing.assert_allclose(falling.value(t), [0, 0, 0, -2.0, -3.0, -3.0, -3.0], rtol=1e-15)
-    np.testing.assert_array_equal(falling.rate(t), [0, 0, -2.0, -2.0, 0, 0, 0])
     assert rising.event_times() == [2.0] and falling.event_times() == [2.0, 3.5]
     schedule = FaultSchedule(2, 1, {0: [(0, falling)], 1: [(0, Step(1.0, onset=1.0))]})
     assert schedule.event_times() == [1.0, 2.0, 3.5]
@@ -402,9 +400,6 @@ class _Wide(FaultSignal):
     def shape(self, t):
         return np.ones((np.size(t), 2))
 
-    def shape_rate(self, t):
-        return np.zeros((np.size(t), 2))
-
 
 def test_a_fault_signal_of_ones_own_is_checked_naming_it():
     """A wrong shape() was a bare numpy broadcast error, a NaN onset 'cannot convert float NaN to integer'."""
@@ -424,9 +419,6 @@ class _Listed(FaultSignal):
     def shape(self, t):
         return np.ones_like(t)
 
-    def shape_rate(self, t):
-        return np.zeros_like(t)
-
     def event_times(self):
         return self.times
 
@@ -445,6 +437,27 @@ def test_a_fault_signals_event_times_are_checked_naming_it(times, shown):
                             DisturbanceModel(1), duration=4.0)
     with pytest.raises(ScenarioError, match=r"^FaultSchedule faults\[2\]\[1\]: _Listed.event_times"):
         simulation.run()
+
+
+def test_the_documented_intermittent_fault_needs_only_its_shape():
+    """docs/failures.md's example: a FaultSignal had to write df/dt (shape_rate), which nothing read. f as recorded,
+    against the pattern counted in steps of dt: on for 50 steps of every 200 from step 1000 (10 s) on."""
+    example = run_example("failures.md", "A fault signal of your own")
+    sim = Simulation(IntermediateEstimator(paper_model(), paper_gains()), Topology.paper_both_way(),
+                     example["faults"], DisturbanceModel(1), duration=16.0, record_dt=0.01)
+    ds = sim.run(variables=["f"])
+    step = np.arange(1600)
+    expected = np.where((step >= 1000) & ((step - 1000) % 200 < 50), 2.0, 0.0)
+    np.testing.assert_array_equal(ds.f.sel(agent="F1", fault="f1").values, expected)
+    assert not ds.f.sel(agent=["L", "F2", "F3"]).values.any()
+    assert [(float(t), str(k)) for t, a, k in zip(ds.event_time.values, ds.event_agent.values, ds.event_kind.values)
+            if a == "F1"] == [(10.0, "fault_onset")]
+
+
+def test_a_schedule_refusing_a_signal_says_a_subclass_of_ones_own_is_accepted():
+    with pytest.raises(ScenarioError, match=r"faults\[1\]\[0\]: the signal must be a FaultSignal \(Step, Exponential, "
+                                            r"Sinusoid, Ramp, or from Python a subclass of your own\), got dict"):
+        FaultSchedule(4, 1, {1: [(0, {"kind": "step"})]})
 
 
 def test_a_nan_wind_is_named_as_the_winds():

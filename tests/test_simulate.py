@@ -535,9 +535,6 @@ class _Growing(FaultSignal):
         with np.errstate(over="ignore"):
             return np.exp(50.0 * (t - self.onset))
 
-    def shape_rate(self, t):
-        return 50.0 * self.shape(t)
-
 
 def test_a_divergence_names_the_agent_that_overflowed_first_and_when():
     """A growing fault on F2 from 1 s: the state overflows on F2 at about 15.2 s; the block ends at 20 s and
@@ -558,9 +555,6 @@ class _Constant(FaultSignal):
 
     def shape(self, t):
         return np.full_like(t, self.amount)
-
-    def shape_rate(self, t):
-        return np.zeros_like(t)
 
 
 class _NanDisturbance(DisturbanceModel):

@@ -107,30 +107,28 @@ def _check_fields(owner, rule: str, *names: str) -> None:
 # deterministic fault signals
 # ---------------------------------------------------------------------------
 class FaultSignal(ABC):
-    """A scalar fault f(t), zero before its onset."""
+    """A scalar fault f(t), zero before its onset.
+
+    A fault of one's own is a subclass with an ``onset`` (s, finite, >= 0)
+    and :meth:`shape`; :meth:`event_times` lists where it jumps, if
+    anywhere but the onset (docs/failures.md, A fault signal of your own).
+    The simulator needs f alone: the plant and the estimator are integrated
+    with f held over each step, never its derivative.
+    """
 
     onset: float
 
     @abstractmethod
     def shape(self, t: np.ndarray) -> np.ndarray:
-        """The signal's formula, valid for t >= onset."""
-
-    @abstractmethod
-    def shape_rate(self, t: np.ndarray) -> np.ndarray:
-        """d/dt of :meth:`shape` (the jump at the onset is not included)."""
+        """The signal's formula at the times ``t`` (s, an array; t >= onset), one value per time."""
 
     def value(self, t: np.ndarray) -> np.ndarray:
         """f(t): zero for t < onset (eq. 18's step), the formula from the onset on."""
         t = np.asarray(t, dtype=float)
         return np.where(t >= self.onset, self.shape(t), 0.0)
 
-    def rate(self, t: np.ndarray) -> np.ndarray:
-        """df/dt away from the onset."""
-        t = np.asarray(t, dtype=float)
-        return np.where(t >= self.onset, self.shape_rate(t), 0.0)
-
     def event_times(self) -> list[float]:
-        """Times (s) where f or df/dt jumps, at which the simulator starts a step: the onset."""
+        """Times (s) where f jumps or kinks, at which the simulator starts a step: the onset."""
         return [self.onset]
 
 
@@ -160,9 +158,6 @@ class Step(FaultSignal):
     def shape(self, t):
         return np.full_like(t, self.amplitude, dtype=float)
 
-    def shape_rate(self, t):
-        return np.zeros_like(t, dtype=float)
-
 
 @dataclass(frozen=True)
 class Exponential(FaultSignal):
@@ -170,7 +165,7 @@ class Exponential(FaultSignal):
 
     A positive ``rate_constant`` is a decay, zero a constant fault. The
     scenario key of ``kind = "exponential"`` has the same name (not
-    ``rate``: :meth:`FaultSignal.rate` is df/dt).
+    ``rate``, which reads as the rate of change df/dt).
 
     ``time_origin="absolute"`` (t_ref = 0) is the paper's printed form for
     follower 3, -2 exp(-0.2 t) from 20 s, which starts at only -0.037;
@@ -193,9 +188,6 @@ class Exponential(FaultSignal):
 
     def shape(self, t):
         return self.amplitude * np.exp(-self.rate_constant * (t - _reference_time(self)))
-
-    def shape_rate(self, t):
-        return -self.rate_constant * self.shape(t)
 
 
 @dataclass(frozen=True)
@@ -222,9 +214,6 @@ class Sinusoid(FaultSignal):
 
     def shape(self, t):
         return self.amplitude * np.cos(self._arg(t))
-
-    def shape_rate(self, t):
-        return -self.amplitude * self.angular_frequency * np.sin(self._arg(t))
 
 
 def ramp_limit_problem(slope: float, limit: float | None) -> str | None:
@@ -277,9 +266,6 @@ class Ramp(FaultSignal):
     def shape(self, t):
         return self.slope * (np.minimum(t, self.saturation_time) - self.onset)
 
-    def shape_rate(self, t):
-        return np.where(t < self.saturation_time, float(self.slope), 0.0)
-
     def event_times(self) -> list[float]:
         """The onset, and the kink where the ramp reaches its limit."""
         return [self.onset] + ([self.saturation_time] if self.limit is not None else [])
@@ -314,33 +300,26 @@ class FaultSchedule:
                                         f"the model has {self.n_faults} fault channels")
                 if not isinstance(signal, FaultSignal):
                     raise ScenarioError(f"{where}: the signal must be a FaultSignal (Step, Exponential, Sinusoid, "
-                                        f"Ramp), got {type(signal).__name__} {signal!r}")
+                                        f"Ramp, or from Python a subclass of your own), got {type(signal).__name__} "
+                                        f"{signal!r}")
                 onset = getattr(signal, "onset", None)
                 if not (is_number(onset) and onset >= 0):
                     raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
                                         f"got {onset!r}")
 
     def values(self, times: np.ndarray) -> np.ndarray:
-        """f at ``times``: shape (K, N, q)."""
-        return self._summed(times, "value")
-
-    def rates(self, times: np.ndarray) -> np.ndarray:
-        """df/dt at ``times`` (onset jumps excluded): shape (K, N, q)."""
-        return self._summed(times, "rate")
-
-    def _summed(self, times: np.ndarray, method: str) -> np.ndarray:
-        """``signal.<method>(times)`` summed per agent and channel: shape (K, N, q)."""
+        """f at ``times`` (s), the signals of each agent and channel summed: shape (K, N, q)."""
         out = np.zeros((times.size, self.n_agents, self.n_faults))
         for agent, items in self.faults.items():
             for k, (channel, signal) in enumerate(items):
                 try:
-                    values = getattr(signal, method)(times)
+                    values = signal.value(times)
                 except ValueError as exc:  # numpy's broadcast of a shape() of the wrong shape against the onset mask
-                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its {method} "
+                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its value "
                                         f"at {times.size} times failed ({exc}); shape() must give one value per "
                                         "time") from None
                 if np.shape(values) != times.shape:
-                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its {method} "
+                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its value "
                                         f"at {times.size} times has shape {np.shape(values)}, not {times.shape}")
                 out[:, agent, channel] += values
         return out
