@@ -9,6 +9,7 @@ import xarray as xr
 from wingwatch.detection import DETECTION_METRICS, detection_metrics, detection_metrics_over_runs
 from wingwatch.errors import SimulationError
 from wingwatch.scenario import BelowThresholdWarning, load_scenario, parse_scenario
+from wingwatch.supervision import Supervisor
 
 
 def _by_hand(ds, run=0):
@@ -17,7 +18,7 @@ def _by_hand(ds, run=0):
                                                               ds.event_agent.values, ds.event_kind.values)
               if int(r) == run]
     departures = ds["departure_time"].sel(run=run) if "run" in ds["departure_time"].dims else ds["departure_time"]
-    last = float(ds["health_time"].values[-1])
+    last = float(ds["health_time"].values[-1]) if "health_time" in ds else ds.attrs["duration"]
     out = {}
     for agent, end in zip(ds["agent"].values.tolist(), departures.values.tolist()):
         onset = min(ds["fault_onset"].sel(agent=agent).values.reshape(-1).tolist())
@@ -149,6 +150,56 @@ def test_a_single_run_of_a_batch_reads_only_its_own_events():
 def test_results_without_a_health_monitor_are_refused_naming_how_to_enable_it():
     ds = _synthetic([], onsets=[1.0, 5.0, math.inf], departures=[math.inf] * 3).drop_vars(["health", "health_time"])
     with pytest.raises(SimulationError, match=r"\[health\] enabled = true"):
+        detection_metrics(ds)
+
+
+class _FirstExceedance(Supervisor):
+    """A user's monitor without a health timeline: a detection event when a UAV's |f_hat| first exceeds 1."""
+
+    passive = True
+
+    def reset(self, view):
+        self.seen = np.zeros((view.n_runs, view.n_agents), dtype=bool)
+
+    def update(self, t, view):
+        new = (np.abs(view.fault_estimate()).max(axis=-1) > 1.0) & ~self.seen
+        for run, agent in zip(*np.nonzero(new)):
+            view.emit(t, int(run), int(agent), "detection", "|f_hat| > 1")
+        self.seen |= new
+
+
+def _watched_by_a_monitor_of_ones_own(faults):
+    from wingwatch.presets import paper_estimator
+    from wingwatch.signals import DisturbanceModel
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    return Simulation(paper_estimator(), Topology.paper_both_way(), faults, DisturbanceModel(1), duration=6.0,
+                      supervisors=[_FirstExceedance()], supervisor_period=0.1).run()
+
+
+def test_a_monitor_of_ones_own_is_scored_from_its_detection_events():
+    """Its results hold detection events but no health timeline: they were refused ("enable it with [health]
+    enabled = true"). A fault up to the end of the run counts, F3's at 5 s among them."""
+    from wingwatch.signals import FaultSchedule, Step
+
+    ds = _watched_by_a_monitor_of_ones_own(FaultSchedule(4, 1, {1: [(0, Step(2.0, onset=2.0))],
+                                                                3: [(0, Step(0.5, onset=5.0))]}))
+    assert "health_time" not in ds
+    got = detection_metrics(ds)
+    _assert_matches(got, _by_hand(ds))
+    assert 0 < got["agents"]["F1"]["detection_delay"] < 1.0 and not got["agents"]["F1"]["isolated"]
+    assert got["formation"] == {"faulty_agents": 2, "missed_detections": 1, "false_alarms": 0}
+
+
+def test_results_of_no_monitor_name_the_way_for_a_monitor_of_ones_own():
+    from wingwatch.signals import FaultSchedule
+
+    ds = _watched_by_a_monitor_of_ones_own(FaultSchedule(4, 1))  # no fault, so no detection event either
+    with pytest.raises(SimulationError, match=r"no health timeline \(health, health_time\) and no detection event:.*"
+                                              r"\[health\] enabled = true.*emit 'detection' events "
+                                              r"\(SupervisorView.emit\) or give its events to "
+                                              r"detection_metrics_of_events"):
         detection_metrics(ds)
 
 

@@ -15,7 +15,9 @@ is in the formation (before its ``departure_time``):
 - ``isolated``: an isolation event names the UAV at its first detection at
   or after t0 (the isolation named the UAV that was detected);
 - ``faulty``: the UAV has a fault to detect: t0 before it left and no later
-  than the monitor's last evaluation (the end of ``health_time``).
+  than the monitor's last evaluation (the end of ``health_time``; for a
+  monitor of one's own that records no health timeline, only ``detection``
+  events, the end of the run).
 
 Per run: ``faulty_agents``, ``missed_detections`` (faulty UAVs not
 detected) and ``false_alarms`` (over the UAVs). See docs/metrics.md.
@@ -53,7 +55,8 @@ def detection_metrics(ds: xr.Dataset) -> dict:
     ----------
     ds : xarray.Dataset
         Results of :meth:`Simulation.run` for one run, with a health monitor
-        (``[health] enabled = true``); of a batch, select one with ``ds.isel(run=k)``.
+        (``[health] enabled = true``, or a supervisor of one's own that emits
+        ``detection`` events); of a batch, select one with ``ds.isel(run=k)``.
 
     Returns
     -------
@@ -64,7 +67,7 @@ def detection_metrics(ds: xr.Dataset) -> dict:
     Raises
     ------
     SimulationError
-        ``ds`` has a ``run`` dimension, or holds no health timeline (no health monitor ran).
+        ``ds`` has a ``run`` dimension, or holds neither a health timeline nor a detection event (no monitor ran).
     """
     if "run" in ds.dims:
         raise SimulationError("detection_metrics takes one run; select one with ds.isel(run=k), or use "
@@ -89,7 +92,8 @@ def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:
     ds : xarray.Dataset
         Results with a ``run`` dimension, or of one run (its scalar ``run``
         coordinate, or none: then every event is taken to be of that run), with a
-        health monitor (``[health] enabled = true``).
+        health monitor (``[health] enabled = true``, or a supervisor of one's
+        own that emits ``detection`` events).
 
     Returns
     -------
@@ -100,22 +104,18 @@ def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:
     Raises
     ------
     SimulationError
-        No health timeline (``health``) in ``ds``; event variables missing; a detection or isolation
-        event naming no UAV of the results.
+        Event variables missing; neither a health timeline (``health_time``) nor a detection event in
+        ``ds``; a detection or isolation event naming no UAV of the results.
     """
-    if "health" not in ds or "health_time" not in ds:
-        raise SimulationError("the results hold no health timeline (health, health_time): detection metrics need "
-                              "the health monitor's events; enable it with [health] enabled = true in the scenario")
     missing = [name for name in _EVENT_VARIABLES if name not in ds]
     if missing:
         raise SimulationError(f"results lack the event variable(s) {', '.join(missing)}")
+    last_evaluation = _last_evaluation(ds)
     agents = ds["agent"].values.tolist()
     runs = _runs_of(ds)
     departures = window_ends(ds)
     ends = np.full((runs.size, len(agents)), math.inf) if departures is None else np.broadcast_to(
         departures, (runs.size, len(agents)))
-    health_time = ds["health_time"].values
-    last_evaluation = float(health_time[-1]) if health_time.size else -math.inf
     per_run = detection_metrics_of_events(
         ds["event_time"].values, ds["event_run"].values, ds["event_agent"].values.astype(str),
         ds["event_kind"].values.astype(str), runs, agents, agent_fault_onsets(ds).values, ends, last_evaluation)
@@ -123,6 +123,27 @@ def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:
     variables |= {f"formation_{name}": (("run",), per_run[f"formation_{name}"])
                   for name in FORMATION_DETECTION_METRICS}
     return xr.Dataset(variables, coords={"run": runs, "agent": agents})
+
+
+def _last_evaluation(ds: xr.Dataset) -> float:
+    """The monitor's last evaluation (s), after which a fault has nothing to detect.
+
+    The end of the health timeline (``health_time``); for a monitor of
+    one's own that records only ``detection`` events, the end of the run
+    (``simulated_until`` of partial results, else ``duration``; inf when the
+    results say neither). Results with neither a timeline nor a detection
+    event are refused (SimulationError): no monitor ran, and every fault
+    would count as missed.
+    """
+    if "health_time" in ds:
+        times = ds["health_time"].values
+        return float(times[-1]) if times.size else -math.inf
+    if not np.any(ds["event_kind"].values.astype(str) == "detection"):
+        raise SimulationError("the results hold no health timeline (health, health_time) and no detection event: "
+                              "detection metrics score a health monitor's detection events; enable it with [health] "
+                              "enabled = true in the scenario, or, for a monitor of your own, emit 'detection' events "
+                              "(SupervisorView.emit) or give its events to detection_metrics_of_events")
+    return float(ds.attrs.get("simulated_until", ds.attrs.get("duration", math.inf)))
 
 
 def _runs_of(ds: xr.Dataset) -> np.ndarray:
