@@ -15,6 +15,7 @@ warning event.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections import OrderedDict
 from typing import TYPE_CHECKING, Callable, Literal
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING, Callable, Literal
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import ScenarioError, SimulationError
+from wingwatch.errors import ScenarioError, SimulationError, seconds
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.values import is_index, is_number
@@ -70,8 +71,26 @@ class Supervisor(ABC):
     #: states as with blocks cut at every instant, without the per-block work of every other component).
     passive: bool = False
 
+    #: The ``supervisor_period`` (s) this supervisor was written for, or None (default): it works at the period of
+    #: the simulation it is given, which it reads as ``view.period`` (in :meth:`reset`) wherever its timing
+    #: depends on it. A Simulation refuses a supervisor whose period differs from its own (:meth:`check_period`),
+    #: so that a supervisor never counts time in periods it is not called at.
+    period: float | None = None
+
+    def check_period(self, period: float) -> None:
+        """Refuse (ScenarioError) the simulation's ``supervisor_period`` ``period`` (s) if this supervisor cannot act
+        at it; called when the Simulation is built.
+
+        The default refuses a period other than :attr:`period` (when that is set), naming both. Override it (and
+        call this one) to refuse periods that the supervisor's own settings need a multiple of.
+        """
+        if self.period is not None and not math.isclose(self.period, period, rel_tol=1e-9):
+            raise ScenarioError(f"{type(self).__name__}.period = {seconds(self.period)}, but the simulation calls its "
+                                f"supervisors every supervisor_period = {seconds(period)}: give both the same period, "
+                                f"or {type(self).__name__}(period=None) to follow the simulation's")
+
     def reset(self, view: "SupervisorView") -> None:
-        """Prepare for a new batch (sizes are in ``view``)."""
+        """Prepare for a new batch (sizes are in ``view``, and the period it is called at, ``view.period``)."""
 
     @abstractmethod
     def update(self, t: float, view: "SupervisorView") -> None:
@@ -93,7 +112,22 @@ class Supervisor(ABC):
         """
 
     def outputs(self) -> dict[str, xr.Variable]:
-        """Variables this supervisor adds to the results Dataset."""
+        """Variables this supervisor adds to the results Dataset, by names of their own (none of the results').
+
+        Called once the run is over (and for the partial results of an
+        interrupted run). Each value is an ``xarray.Variable`` (or what
+        ``xarray.as_variable`` takes: a ``(dims, values)`` tuple, a
+        DataArray). Its dimensions are the results' own, at their sizes
+        (``agent``; ``run`` in a batch, of the batch's size), or new ones of
+        its own (``health_time``, shared by the supervisor's variables). A
+        single-run simulation's results have no ``run`` dimension: a ``run``
+        dimension of length 1 is dropped there, as the simulator drops its
+        own, so that one (instants, runs, UAVs) array serves both. An output
+        that breaks these rules raises a SimulationError naming the
+        supervisor and the rule; the run is not lost: the error's
+        ``partial.dataset()`` holds its results without the supervisors'
+        outputs (``complete = 0``).
+        """
         return {}
 
 
@@ -116,6 +150,11 @@ class SupervisorView:
         that a run does the same whatever batch it is simulated in.
         """
         return self._batch.run_indices.copy()
+
+    @property
+    def period(self) -> float:
+        """Seconds between the supervisors' instants: the simulation's ``supervisor_period``."""
+        return self._batch.sim.supervisor_period
 
     @property
     def n_agents(self) -> int:
