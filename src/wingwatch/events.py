@@ -7,9 +7,11 @@ event kinds without importing the estimator stack.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
-__all__ = ["Event", "EVENT_KINDS", "FORMATION_EVENT_KINDS", "FORMATION_AGENT"]
+__all__ = ["Event", "EVENT_KINDS", "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "isolation_detail",
+           "isolated_channel"]
 
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
@@ -38,3 +40,33 @@ class Event:
     agent: int | None
     kind: str
     detail: str = ""
+
+
+#: The start of an ``isolation`` event's detail; the fault channel's name follows.
+ISOLATION_PREFIX = "actuator fault on channel "
+
+_ISOLATION_TAIL = re.compile(r" \(J / J_th = [^()]*\)$")
+
+
+def isolation_detail(channel: str, ratio: float) -> str:
+    """The detail of an ``isolation`` event naming the fault ``channel``, whose J is ``ratio`` times J_th.
+
+    >>> isolation_detail("f2", 1.7634)
+    'actuator fault on channel f2 (J / J_th = 1.76)'
+    """
+    return f"{ISOLATION_PREFIX}{channel} (J / J_th = {ratio:.3g})"
+
+
+def isolated_channel(detail: str) -> str | None:
+    """The fault channel an ``isolation`` event's ``detail`` names (:func:`isolation_detail`), None if it names none.
+
+    The name is everything between the prefix and the final ``(J / J_th = ...)``, so a channel named with
+    spaces, commas or parentheses of its own reads back whole.
+
+    >>> isolated_channel("actuator fault on channel aileron (left) (J / J_th = 20)"), isolated_channel("wind")
+    ('aileron (left)', None)
+    """
+    if not detail.startswith(ISOLATION_PREFIX):
+        return None
+    tail = _ISOLATION_TAIL.search(detail)
+    return None if tail is None else detail[len(ISOLATION_PREFIX):tail.start()]

@@ -34,12 +34,13 @@ import xarray as xr
 
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
+from wingwatch.events import isolation_detail
 from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.values import is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "fault_leak_gains"]
+           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels"]
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -291,8 +292,9 @@ class HealthMonitor(Supervisor):
     and fault channel. A UAV is *detected* faulty when J exceeds the
     threshold at ``confirm`` consecutive evaluations, and *recovers* when J
     stays below ``recovery_fraction`` of it as long. Isolation names the UAV
-    and the fault channel with the largest J / J_th: an actuator fault (the
-    ``isolation`` event). A radio failure in force, reported by the
+    and each fault channel whose J / J_th passes the detection test on its
+    own, largest first (:func:`isolated_channels`): an actuator fault on
+    that channel, one ``isolation`` event per channel. A radio failure in force, reported by the
     simulator, makes the UAV degraded, and a collision, reported by the
     collision supervisor (:meth:`mark`), faulty, in the health timeline.
 
@@ -522,12 +524,13 @@ class HealthMonitor(Supervisor):
             if recovered:
                 view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
                 continue
-            channel = int(np.argmax(ratio[k, run, agent]))
+            channels = isolated_channels(ratio[k, run, agent], allowance[k, run, agent])
             view.emit(t, run, agent, "detection",
-                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {levels[k, run]:.4g} "
+                      f"J = {J[k, run, agent, channels[0]]:.4g} > J_th = {levels[k, run]:.4g} "
                       f"({self.threshold.method}, {self.confirm} evaluations)")
-            view.emit(t, run, agent, "isolation", f"actuator fault on channel {self._fault_names[channel]} "
-                                                  f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
+            for channel in channels:
+                view.emit(t, run, agent, "isolation",
+                          isolation_detail(self._fault_names[channel], ratio[k, run, agent, channel]))
         if self.accommodate:  # then every instant ends a block: one instant per call
             for k, t in enumerate(times.tolist()):
                 self._accommodation(t, view, f_hat[k], detected[k])
@@ -630,6 +633,17 @@ class HealthMonitor(Supervisor):
                 {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
                               "or the gains)", "threshold_method": self.threshold.method})
         return variables
+
+
+def isolated_channels(ratios: np.ndarray, allowance: float) -> list[int]:
+    """The fault channels a detection names: those whose J / J_th (``ratios``, (q,)) passes the detection test on
+    its own, above 1 and at least the crosstalk ``allowance``, largest first.
+
+    The channel of the largest ratio always passes (it decided the detection). Naming only that one could never
+    isolate faults on several channels of one UAV at once.
+    """
+    order = np.argsort(-ratios, kind="stable")
+    return [int(channel) for channel in order if ratios[channel] > 1.0 and ratios[channel] >= allowance]
 
 
 def _links_in_force(view):
