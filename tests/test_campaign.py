@@ -19,6 +19,7 @@ import pytest
 import xarray as xr
 from scipy import stats
 from typer.testing import CliRunner
+from _detection_definitions import detection_by_hand
 
 from wingwatch.campaign import load_campaign, load_campaign_results, parse_campaign, plan_campaign, run_campaign
 from wingwatch.campaign.batch import _simulate, run_batch
@@ -2366,18 +2367,13 @@ def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates
     batch = run_batch(task)
     assert batch["false_alarms"].dims == ("run", "agent") and set(batch.data_vars) >= {"missed_detection"}
     ds = plan.points[0].scenario.build().run(np.arange(4))
-    onsets = {agent: float(ds.fault_onset.sel(agent=agent).min()) for agent in ds.agent.values.tolist()}
     for run in range(4):
-        for agent, onset in onsets.items():
-            times = sorted(float(t) for t, r, a, k in zip(ds.event_time.values, ds.event_run.values,
-                                                          ds.event_agent.values, ds.event_kind.values)
-                           if r == run and a == agent and k == "detection")
-            true, false = [t for t in times if t >= onset], [t for t in times if t < onset]
+        for agent, expected in detection_by_hand(ds, run).items():
             stored = batch.sel(run=run, agent=agent)
-            assert stored["false_alarms"].item() == len(false)
-            assert stored["first_false_alarm"].item() == pytest.approx(false[0] if false else np.nan, nan_ok=True)
-            assert stored["detection_delay"].item() == pytest.approx(true[0] - onset if true else np.nan, nan_ok=True)
-            missed = float(not true) if onset < 30.0 else np.nan
+            assert stored["false_alarms"].item() == expected["false_alarms"]
+            assert stored["first_false_alarm"].item() == pytest.approx(expected["first_false_alarm"], nan_ok=True)
+            assert stored["detection_delay"].item() == pytest.approx(expected["detection_delay"], nan_ok=True)
+            missed = float(not expected["detected"]) if expected["faulty"] else np.nan
             assert stored["missed_detection"].item() == pytest.approx(missed, nan_ok=True)
     assert 0 < batch["false_alarms"].sum() and len(set(batch["false_alarms"].sum("agent").values.tolist())) > 1
     alone = run_batch(dataclasses.replace(task, runs=np.array([2])))  # a run alone: no run axis from the simulator

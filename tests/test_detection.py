@@ -6,30 +6,12 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from wingwatch.detection import DETECTION_METRICS, detection_metrics, detection_metrics_over_runs
+from _detection_definitions import detection_by_hand as _by_hand
+
+from wingwatch.detection import (DETECTION_METRICS, FORMATION_DETECTION_METRICS, detection_metrics,
+                                 detection_metrics_over_runs)
 from wingwatch.errors import SimulationError
 from wingwatch.scenario import BelowThresholdWarning, load_scenario, parse_scenario
-
-
-def _by_hand(ds, run=0):
-    """The metrics of one run written out from the event table: each UAV's detection times while in formation."""
-    events = [(float(t), str(a), str(k)) for t, r, a, k in zip(ds.event_time.values, ds.event_run.values,
-                                                              ds.event_agent.values, ds.event_kind.values)
-              if int(r) == run]
-    departures = ds["departure_time"].sel(run=run) if "run" in ds["departure_time"].dims else ds["departure_time"]
-    last = float(ds["health_time"].values[-1])
-    out = {}
-    for agent, end in zip(ds["agent"].values.tolist(), departures.values.tolist()):
-        onset = min(ds["fault_onset"].sel(agent=agent).values.reshape(-1).tolist())
-        times = sorted(t for t, a, k in events if a == agent and k == "detection" and t < end)
-        true = [t for t in times if t >= onset]
-        false = [t for t in times if t < onset]
-        isolations = [t for t, a, k in events if a == agent and k == "isolation"]
-        out[agent] = {"faulty": onset < end and onset <= last, "detected": bool(true),
-                      "detection_delay": true[0] - onset if true else math.nan,
-                      "isolated": bool(true) and true[0] in isolations,
-                      "false_alarms": len(false), "first_false_alarm": false[0] if false else math.nan}
-    return out
 
 
 def _assert_matches(got: dict, expected: dict):
@@ -40,7 +22,8 @@ def _assert_matches(got: dict, expected: dict):
     faulty = [agent for agent, values in expected.items() if values["faulty"]]
     assert got["formation"] == {"faulty_agents": len(faulty),
                                 "missed_detections": sum(not expected[agent]["detected"] for agent in faulty),
-                                "false_alarms": sum(values["false_alarms"] for values in expected.values())}
+                                "false_alarms": sum(values["false_alarms"] for values in expected.values()),
+                                "wrong_isolations": sum(values["wrong_isolations"] for values in expected.values())}
 
 
 def test_paper_no_wind_detects_follower1_after_0_3_s_and_misses_the_faults_below_the_threshold():
@@ -55,7 +38,7 @@ def test_paper_no_wind_detects_follower1_after_0_3_s_and_misses_the_faults_below
     assert got["agents"]["F1"]["isolated"] and not got["agents"]["F1"]["false_alarms"]
     assert [agent for agent, values in got["agents"].items() if values["faulty"] and not values["detected"]] == \
         ["L", "F3"]
-    assert got["formation"] == {"faulty_agents": 3, "missed_detections": 2, "false_alarms": 0}
+    assert got["formation"] == {"faulty_agents": 3, "missed_detections": 2, "false_alarms": 0, "wrong_isolations": 0}
 
 
 def test_a_low_disturbance_bound_gives_false_alarms_of_the_uav_without_a_fault():
@@ -90,44 +73,63 @@ def test_a_uav_that_left_before_its_fault_has_no_fault_to_detect():
     assert not got["agents"]["F2"]["faulty"] and got["agents"]["F1"]["detected"]
 
 
-def _synthetic(events, onsets, departures, runs=None):
-    """Results of UAVs L, F1, F2 with a health timeline and the given events (time, run, agent, kind)."""
-    times, event_runs, agents, kinds = zip(*events) if events else ((), (), (), ())
+def _synthetic(events, onsets, departures, runs=None, faults=("f1",)):
+    """Results of UAVs L, F1, F2 with a health timeline and the given events (time, run, agent, kind[, detail]).
+
+    ``onsets`` (3, q) per UAV and channel of ``faults`` (or (3,) with one channel); an isolation event without
+    a detail names the first channel.
+    """
+    rows = [event if len(event) == 5 else event + (_isolation(faults[0]) if event[3] == "isolation" else "",)
+            for event in events]
+    times, event_runs, agents, kinds, details = zip(*rows) if rows else ((), (), (), (), ())
     run_dims = ("run",) if runs is not None else ()
     ds = xr.Dataset({
         "event_time": ("event", np.array(times, dtype=float)), "event_run": ("event", np.array(event_runs, dtype=int)),
         "event_agent": ("event", np.array(agents, dtype=str)), "event_kind": ("event", np.array(kinds, dtype=str)),
-        "fault_onset": (("agent", "fault"), np.array(onsets, dtype=float)[:, None]),
+        "event_detail": ("event", np.array(details, dtype=str)),
+        "fault_onset": (("agent", "fault"), np.array(onsets, dtype=float).reshape(3, len(faults))),
         "departure_time": (run_dims + ("agent",), np.array(departures, dtype=float)),
         "health": (("health_time",) + run_dims + ("agent",), np.zeros((100,) + np.shape(departures), dtype=np.int8)),
-    }, coords={"agent": ["L", "F1", "F2"], "fault": ["f1"], "health_time": np.arange(1, 101) * 0.1})
+    }, coords={"agent": ["L", "F1", "F2"], "fault": list(faults), "health_time": np.arange(1, 101) * 0.1})
     return ds if runs is None else ds.assign_coords(run=runs)
+
+
+def _isolation(channel: str) -> str:
+    return f"actuator fault on channel {channel} (J / J_th = 2)"
 
 
 EVENTS = [
     (1.0, 4, "F2", "detection"), (1.0, 4, "F2", "isolation"),  # F2 has no fault: false alarms
     (2.0, 4, "F1", "detection"),  # before F1's onset: a false alarm; no isolation
-    (3.0, 4, "formation", "gains_reverified"),
+    (3.0, 4, "formation", "gains_reverified"), (3.0, 4, "F2", "recovery"), (3.5, 4, "F1", "recovery"),
     (4.0, 4, "F2", "detection"), (4.0, 4, "F2", "isolation"),
     (5.5, 4, "F1", "detection"), (5.5, 4, "F2", "isolation"),  # F1 detected, isolation names F2
-    (6.0, 4, "F1", "detection"), (6.0, 4, "F1", "isolation"),  # a second detection: no false alarm
+    (5.8, 4, "F1", "recovery"), (6.0, 4, "F1", "detection"), (6.0, 4, "F1", "isolation"),  # a second detection
     (7.0, 4, "L", "detection"), (7.0, 4, "L", "isolation"),  # after L left at 6 s: not counted
     (2.0, 9, "L", "detection"), (2.0, 9, "L", "isolation"),  # run 9: L detected 1 s after its onset
     (5.0, 9, "F1", "detection"), (5.0, 9, "F1", "isolation"),  # at F1's onset: a detection, with no delay
 ]
+RUNS = [4, 9]
+
+
+def _batch():
+    return _synthetic(EVENTS, onsets=[1.0, 5.0, math.inf], departures=[[6.0, math.inf, math.inf], [math.inf] * 3],
+                      runs=RUNS)
+
+
+def _single(got: xr.Dataset, run: int) -> dict:
+    """Run ``run`` of detection_metrics_over_runs as detection_metrics gives one run."""
+    return {"agents": {agent: {name: got[name].sel(run=run, agent=agent).item() for name in DETECTION_METRICS}
+                       for agent in got["agent"].values.tolist()},
+            "formation": {name: got[f"formation_{name}"].sel(run=run).item() for name in FORMATION_DETECTION_METRICS}}
 
 
 def test_hand_written_events_of_two_runs():
     """Run 4 and run 9 of a batch, each against the definitions written out for it."""
-    ds = _synthetic(EVENTS, onsets=[1.0, 5.0, math.inf], departures=[[6.0, math.inf, math.inf], [math.inf] * 3],
-                    runs=[4, 9])
+    ds = _batch()
     got = detection_metrics_over_runs(ds)
-    for run in (4, 9):
-        single = {"agents": {agent: {name: got[name].sel(run=run, agent=agent).item() for name in DETECTION_METRICS}
-                             for agent in ("L", "F1", "F2")},
-                  "formation": {name: got[f"formation_{name}"].sel(run=run).item()
-                                for name in ("faulty_agents", "missed_detections", "false_alarms")}}
-        _assert_matches(single, _by_hand(ds, run))
+    for run in RUNS:
+        _assert_matches(_single(got, run), _by_hand(ds, run))
     run4 = got.sel(run=4)
     assert run4["false_alarms"].values.tolist() == [0, 1, 2] and run4["first_false_alarm"].values[1:].tolist() == \
         [2.0, 1.0]
@@ -138,12 +140,45 @@ def test_hand_written_events_of_two_runs():
 
 
 def test_a_single_run_of_a_batch_reads_only_its_own_events():
-    ds = _synthetic(EVENTS, onsets=[1.0, 5.0, math.inf], departures=[[6.0, math.inf, math.inf], [math.inf] * 3],
-                    runs=[4, 9])
-    single = ds.isel(run=1)
+    single = _batch().isel(run=1)
     got = detection_metrics(single)
-    _assert_matches(got, _by_hand(ds, 9))
-    assert got["formation"] == {"faulty_agents": 2, "missed_detections": 0, "false_alarms": 0}
+    _assert_matches(got, _by_hand(_batch(), 9))
+    assert got["formation"] == {"faulty_agents": 2, "missed_detections": 0, "false_alarms": 0, "wrong_isolations": 0}
+
+
+#: Two fault channels: F1's fault is on f2 alone (from 5 s), F2's on f1 from 5 s and f2 from 7 s; L has none.
+TWO_CHANNEL_ONSETS = [[math.inf, math.inf], [math.inf, 5.0], [5.0, 7.0]]
+
+
+def _two_channel_run(named_by_f1: list[str], f2_events: list[tuple]) -> xr.Dataset:
+    """One run: F1 detected at 5.3 s with isolations naming ``named_by_f1``, and F2's events ``f2_events``."""
+    events = [(5.3, 0, "F1", "detection")] + [(5.3, 0, "F1", "isolation", _isolation(name)) for name in named_by_f1]
+    return _synthetic(events + f2_events, TWO_CHANNEL_ONSETS, [math.inf] * 3, faults=("f1", "f2"))
+
+
+@pytest.mark.parametrize("named, isolated, wrong", [(["f2"], True, 0), (["f1"], False, 1), (["f2", "f1"], False, 1),
+                                                    ([], False, 0)])
+def test_isolation_is_judged_against_the_channels_whose_fault_has_started(named, isolated, wrong):
+    """F1's fault is on f2: naming f2 isolates it; naming f1 (alone or beside f2) is a wrong isolation; naming
+    nothing neither."""
+    ds = _two_channel_run(named, [])
+    got = detection_metrics(ds)
+    _assert_matches(got, _by_hand(ds))
+    assert got["agents"]["F1"]["detected"] and got["agents"]["F1"]["isolated"] is isolated
+    assert got["agents"]["F1"]["wrong_isolations"] == wrong and got["formation"]["wrong_isolations"] == wrong
+
+
+def test_a_channel_whose_fault_has_not_started_yet_is_not_expected_of_the_isolation():
+    """F2's f1 starts at 5 s, f2 at 7 s: naming f1 at 5.2 s isolates it; after a recovery, naming f1 alone at 8 s
+    leaves out f2 (not isolated, not wrong), naming f2 and f1 at 9 s is right; no wrong isolation."""
+    f2_events = [(5.2, 0, "F2", "detection"), (5.2, 0, "F2", "isolation", _isolation("f1")),
+                 (6.0, 0, "F2", "recovery"), (8.0, 0, "F2", "detection"), (8.0, 0, "F2", "isolation", _isolation("f1")),
+                 (8.5, 0, "F2", "recovery"), (9.0, 0, "F2", "detection"), (9.0, 0, "F2", "isolation", _isolation("f2")),
+                 (9.0, 0, "F2", "isolation", _isolation("f1"))]
+    ds = _two_channel_run(["f2"], f2_events)
+    got = detection_metrics(ds)
+    _assert_matches(got, _by_hand(ds))
+    assert got["agents"]["F2"]["isolated"] and got["agents"]["F2"]["wrong_isolations"] == 0
 
 
 def test_results_without_a_health_monitor_are_refused_naming_how_to_enable_it():
@@ -160,3 +195,31 @@ def test_a_detection_of_an_unknown_uav_and_a_batch_given_as_one_run_are_refused(
         detection_metrics(_synthetic(EVENTS, onsets, [departures, departures], runs=[4, 9]))
     with pytest.raises(SimulationError, match=r"no run coordinate but hold events of runs \[4, 9\]"):
         detection_metrics(_synthetic(EVENTS, onsets, departures))
+
+
+def _step_on_the_second_channel(amplitude: float) -> xr.Dataset:
+    """A two-channel model (F = B = C = I), a line of four UAVs, designed gains, damage: F1's second channel (f2)
+    steps by ``amplitude`` at 5 s, its first has no fault."""
+    return parse_scenario({
+        "name": "two_channels", "seed": 3, "simulation": {"duration": 10.0, "dt": 0.01, "record_dt": 0.1},
+        "model": {"A": [[-1.0, 0.5], [0.0, -2.0]], "B": [[1.0, 0.0], [0.0, 1.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+                  "E": [[1.0], [1.0]], "F": [[1.0, 0.0], [0.0, 1.0]]},
+        "topology": {"family": "line", "n_agents": 4}, "estimator": {"gains": "design"},
+        "faults": [{"agent": "F1", "kind": "step", "amplitude": amplitude, "onset": 5.0, "channel": 1}],
+        "disturbances": {"damage": {"enabled": True}}, "health": {"enabled": True}}).build().run()
+
+
+@pytest.mark.parametrize("amplitude, named", [(3.0, ["f2"]), (20.0, ["f2", "f1"])])
+def test_a_fault_on_the_second_channel_is_isolated_there_unless_its_transient_spills_into_the_first(amplitude, named):
+    """A step of 3 (J of f2 at 1.43 J_th at its detection, 5.8 s) is isolated on f2 alone. A step of 20 leaks into
+    F1's estimate of f1 while the estimator converges (at the detection, 5.4 s, J of f2 at 4.31 J_th and of f1, which
+    has no fault, at 1.38 J_th): the monitor names f1 too, a wrong isolation the metrics count."""
+    ds = _step_on_the_second_channel(amplitude)
+    isolations = [(str(a), str(d)) for a, k, d in zip(ds.event_agent.values, ds.event_kind.values,
+                                                     ds.event_detail.values) if k == "isolation"]
+    assert [a for a, _ in isolations] == ["F1"] * len(named)
+    assert [d.split(" (")[0].removeprefix("actuator fault on channel ") for _, d in isolations] == named
+    got = detection_metrics(ds)
+    _assert_matches(got, _by_hand(ds))
+    assert got["agents"]["F1"]["detected"] and got["agents"]["F1"]["isolated"] is (named == ["f2"])
+    assert got["formation"]["wrong_isolations"] == (0 if named == ["f2"] else 1)

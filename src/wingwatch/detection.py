@@ -1,24 +1,27 @@
-"""Fault-detection metrics of a results Dataset: detection delays, missed detections, false alarms.
+"""Fault-detection metrics of a results Dataset: detection delays, missed detections, false alarms, isolation.
 
 They read the events a health monitor records (``detection`` and
-``isolation`` in the results' ``event_*`` variables), each UAV's earliest
-fault onset over its channels (``fault_onset``; actuator failures set it
-too) and the time it left the formation (``departure_time``). Per run and
-UAV, with the onset t0 (inf: no fault) and only the detections while the UAV
-is in the formation (before its ``departure_time``):
+``isolation`` in the results' ``event_*`` variables), each UAV's fault
+onsets per channel (``fault_onset``; actuator failures set them too) and the
+time it left the formation (``departure_time``). Per run and UAV, with t0 its
+earliest onset (inf: no fault) and only the events while the UAV is in the
+formation (before its ``departure_time``):
 
 - ``detected``: a detection at or after t0; ``detection_delay``: the first
   such detection's time minus t0 (s, NaN when there is none);
 - ``false_alarms``: the detections before t0 (every detection of a UAV
   without a fault), and ``first_false_alarm`` the first one's time (s, NaN:
   none);
-- ``isolated``: an isolation event names the UAV at its first detection at
-  or after t0 (the isolation named the UAV that was detected);
+- ``isolated``: the isolation events of that first detection name exactly
+  the fault channels whose onset has come by its time; ``wrong_isolations``:
+  the detections at or after t0 whose isolation names a channel without a
+  fault by then;
 - ``faulty``: the UAV has a fault to detect: t0 before it left and no later
   than the monitor's last evaluation (the end of ``health_time``).
 
 Per run: ``faulty_agents``, ``missed_detections`` (faulty UAVs not
-detected) and ``false_alarms`` (over the UAVs). See docs/metrics.md.
+detected), ``false_alarms`` and ``wrong_isolations`` (over the UAVs). See
+docs/metrics.md.
 """
 
 from __future__ import annotations
@@ -29,21 +32,25 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
-from wingwatch.results import agent_fault_onsets, window_ends
+from wingwatch.events import isolated_channel
+from wingwatch.results import fault_onsets, window_ends
 
 __all__ = ["detection_metrics", "detection_metrics_over_runs", "detection_metrics_of_events", "detection_rates",
            "DETECTION_METRICS", "FORMATION_DETECTION_METRICS", "RATE_METRICS"]
 
 #: Per-run, per-UAV detection metrics, in the order reports list them.
-DETECTION_METRICS = ("faulty", "detected", "detection_delay", "isolated", "false_alarms", "first_false_alarm")
+DETECTION_METRICS = ("faulty", "detected", "detection_delay", "isolated", "wrong_isolations", "false_alarms",
+                     "first_false_alarm")
 
 #: Per-run counts over the formation's UAVs.
-FORMATION_DETECTION_METRICS = ("faulty_agents", "missed_detections", "false_alarms")
+FORMATION_DETECTION_METRICS = ("faulty_agents", "missed_detections", "false_alarms", "wrong_isolations")
 
 #: The metrics of :func:`detection_rates`, those a campaign keeps per run (``[metrics] detection``).
-RATE_METRICS = ("detection_delay", "missed_detection", "false_alarms", "first_false_alarm")
+RATE_METRICS = ("detection_delay", "missed_detection", "false_alarms", "first_false_alarm", "isolated",
+                "wrong_isolations")
 
-_EVENT_VARIABLES = ("event_time", "event_run", "event_agent", "event_kind")
+_EVENT_VARIABLES = ("event_time", "event_run", "event_agent", "event_kind", "event_detail")
+_TEXT_VARIABLES = ("event_agent", "event_kind", "event_detail")
 
 
 def detection_metrics(ds: xr.Dataset) -> dict:
@@ -116,9 +123,10 @@ def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:
         departures, (runs.size, len(agents)))
     health_time = ds["health_time"].values
     last_evaluation = float(health_time[-1]) if health_time.size else -math.inf
+    onsets = fault_onsets(ds)
     per_run = detection_metrics_of_events(
-        ds["event_time"].values, ds["event_run"].values, ds["event_agent"].values.astype(str),
-        ds["event_kind"].values.astype(str), runs, agents, agent_fault_onsets(ds).values, ends, last_evaluation)
+        *(ds[name].values.astype(str) if name in _TEXT_VARIABLES else ds[name].values for name in _EVENT_VARIABLES),
+        runs, agents, onsets["fault"].values.tolist(), onsets.values, ends, last_evaluation)
     variables = {name: (("run", "agent"), per_run[name]) for name in DETECTION_METRICS}
     variables |= {f"formation_{name}": (("run",), per_run[f"formation_{name}"])
                   for name in FORMATION_DETECTION_METRICS}
@@ -136,20 +144,20 @@ def _runs_of(ds: xr.Dataset) -> np.ndarray:
     return found.astype(np.int64) if found.size else np.zeros(1, dtype=np.int64)
 
 
-def detection_metrics_of_events(times, event_runs, event_agents, kinds, runs, agents: list, onsets, ends,
-                                last_evaluation: float) -> dict[str, np.ndarray]:
+def detection_metrics_of_events(times, event_runs, event_agents, kinds, details, runs, agents: list, faults: list,
+                                onsets, ends, last_evaluation: float) -> dict[str, np.ndarray]:
     """The detection metrics of R runs from an event table (see module docstring).
 
     Parameters
     ----------
-    times, event_runs, event_agents, kinds : array_like
-        The events (E,): time (s), run index, UAV label (or ``formation``), kind.
+    times, event_runs, event_agents, kinds, details : array_like
+        The events (E,): time (s), run index, UAV label (or ``formation``), kind, detail.
     runs : array_like of int
         The R run indices reported on.
-    agents : list of str
-        The N UAV labels.
+    agents, faults : list of str
+        The N UAV labels and the q fault channel names (an isolation event's detail names one of them).
     onsets : array_like
-        (N,) each UAV's earliest fault onset (s, inf: no fault), the same in every run.
+        (N, q) each UAV's fault onset per channel (s, inf: no fault on it), the same in every run.
     ends : array_like
         (R, N) when each UAV left the formation in each run (s, inf: never).
     last_evaluation : float
@@ -161,33 +169,88 @@ def detection_metrics_of_events(times, event_runs, event_agents, kinds, runs, ag
         :data:`DETECTION_METRICS` -> (R, N) arrays and ``formation_<name>`` -> (R,) arrays.
     """
     runs = np.asarray(runs, dtype=np.int64)
-    onsets, ends = np.asarray(onsets, dtype=float), np.asarray(ends, dtype=float)
+    onsets, ends = np.asarray(onsets, dtype=float).reshape(len(agents), len(faults)), np.asarray(ends, dtype=float)
+    first_onsets = onsets.min(axis=1, initial=math.inf)
     row = {int(run): k for k, run in enumerate(runs)}
     column = {agent: i for i, agent in enumerate(agents)}
-    detections = _events_of_kind("detection", times, event_runs, event_agents, kinds, row, column, ends)
-    isolations = set(_events_of_kind("isolation", times, event_runs, event_agents, kinds, row, column, ends))
+    table = (times, event_runs, event_agents, kinds)
+    alarms = _alarms_by_uav(_events_of_kind("detection", *table, row, column, ends),
+                            _events_of_kind("recovery", *table, row, column, ends))
+    named = _isolations(_events_of_kind("isolation", *table, row, column, ends, with_index=True), details, faults)
     shape = (runs.size, len(agents))
-    delay, first_false = np.full(shape, math.nan), np.full(shape, math.nan)
-    false_alarms, isolated = np.zeros(shape, dtype=np.int64), np.zeros(shape, dtype=bool)
-    for t, r, i in detections:  # in time order: the first of each kind is met first
-        if t < onsets[i]:
-            false_alarms[r, i] += 1
-            first_false[r, i] = t if false_alarms[r, i] == 1 else first_false[r, i]
-        elif math.isnan(delay[r, i]):
-            delay[r, i] = t - onsets[i]
-            isolated[r, i] = (t, r, i) in isolations
-    faulty = (onsets[None] < ends) & (onsets[None] <= last_evaluation)
-    detected = ~np.isnan(delay)
-    return {"faulty": faulty, "detected": detected, "detection_delay": delay, "isolated": isolated,
-            "false_alarms": false_alarms, "first_false_alarm": first_false,
+    faulty = (first_onsets[None] < ends) & (first_onsets[None] <= last_evaluation)
+    per_uav = {name: np.zeros(shape, dtype=dtype) for name, dtype in (("false_alarms", np.int64), (
+        "isolated", bool), ("wrong_isolations", np.int64))}
+    per_uav |= {name: np.full(shape, math.nan) for name in ("detection_delay", "first_false_alarm")}
+    for (r, i), sequence in alarms.items():
+        scores = _scored_alarms(sequence, first_onsets[i], bool(faulty[r, i]), onsets[i], named.get((r, i), {}))
+        for name, value in scores.items():
+            per_uav[name][r, i] = value
+    detected = ~np.isnan(per_uav["detection_delay"])
+    return {"faulty": faulty, "detected": detected, **per_uav,
             "formation_faulty_agents": faulty.sum(axis=1),
             "formation_missed_detections": (faulty & ~detected).sum(axis=1),
-            "formation_false_alarms": false_alarms.sum(axis=1)}
+            "formation_false_alarms": per_uav["false_alarms"].sum(axis=1),
+            "formation_wrong_isolations": per_uav["wrong_isolations"].sum(axis=1)}
 
 
-def _events_of_kind(kind: str, times, event_runs, event_agents, kinds, row: dict, column: dict, ends) -> list:
+def _alarms_by_uav(detections: list, recoveries: list) -> dict[tuple[int, int], list[tuple[float, bool]]]:
+    """(run row, agent column) -> its (time, raised) alarm transitions in time order: a detection raises an alarm
+    (True), a recovery ends it (False)."""
+    found: dict[tuple[int, int], list[tuple[float, bool]]] = {}
+    for raised, events in ((True, detections), (False, recoveries)):
+        for t, r, i in events:
+            found.setdefault((r, i), []).append((t, raised))
+    for sequence in found.values():
+        sequence.sort(key=lambda item: item[0])  # stable: a UAV cannot detect and recover at one instant
+    return found
+
+
+def _isolations(isolations: list, details, faults: list) -> dict[tuple[int, int], dict[float, set[int]]]:
+    """(run row, agent column) -> {detection time: the fault channels (indices) its isolation events name}.
+
+    An isolation event whose detail names no channel of ``faults`` names none.
+    """
+    position = {fault: k for k, fault in enumerate(faults)}
+    found: dict[tuple[int, int], dict[float, set[int]]] = {}
+    for t, r, i, e in isolations:
+        channel = position.get(isolated_channel(str(details[e])))
+        channels = found.setdefault((r, i), {}).setdefault(t, set())
+        if channel is not None:
+            channels.add(channel)
+    return found
+
+
+def _scored_alarms(sequence: list[tuple[float, bool]], first_onset: float, faulty: bool, onsets: np.ndarray,
+                   named: dict[float, set[int]]) -> dict[str, float]:
+    """The metrics of one UAV of one run from its alarm transitions ``sequence`` (time s, raised), in time order.
+
+    Detections before ``first_onset`` are false alarms. The fault's detections are those at or after it, each
+    judged at its time: its isolation is right when the channels it names (``named``) are those whose onset
+    (``onsets``, (q,)) has come, and wrong when it names another.
+    """
+    false_alarms = [t for t, raised in sequence if raised and t < first_onset]
+    judged = [(t, t) for t, raised in sequence if raised and t >= first_onset]
+    verdicts = [_isolation_verdict(named.get(t, set()), set(np.flatnonzero(onsets <= at).tolist()))
+                for t, at in judged]
+    return {"false_alarms": len(false_alarms), "first_false_alarm": false_alarms[0] if false_alarms else math.nan,
+            "detection_delay": judged[0][1] - first_onset if judged else math.nan,
+            "isolated": bool(verdicts) and verdicts[0] == "right",
+            "wrong_isolations": sum(verdict == "wrong" for verdict in verdicts)}
+
+
+def _isolation_verdict(named: set[int], started: set[int]) -> str:
+    """"right" when the channels ``named`` are those ``started``, "wrong" when one named has no fault, else
+    "partial" (a channel with a fault left out, or none named)."""
+    if named - started:
+        return "wrong"
+    return "right" if named and named == started else "partial"
+
+
+def _events_of_kind(kind: str, times, event_runs, event_agents, kinds, row: dict, column: dict, ends,
+                    with_index: bool = False) -> list:
     """(time, run row, agent column) of the events of ``kind`` of the reported runs while their UAV was in the
-    formation (before its end), in time order.
+    formation (before its end), in time order; with the event's position in the table last if ``with_index``.
 
     Raises SimulationError for such an event naming no UAV of ``column``.
     """
@@ -203,7 +266,7 @@ def _events_of_kind(kind: str, times, event_runs, event_agents, kinds, row: dict
                                   f"{agent!r}, no UAV of the results ({', '.join(column)})")
         t, i = float(times[e]), column[agent]
         if t < ends[r, i]:
-            found.append((t, r, i))
+            found.append((t, r, i, int(e)) if with_index else (t, r, i))
     return found
 
 
@@ -213,11 +276,15 @@ def detection_rates(metrics: xr.Dataset) -> dict[str, np.ndarray]:
 
     ``detection_delay`` and ``first_false_alarm`` (s) as they are (NaN: no detection, no false alarm): their
     mean is over the runs with one; ``missed_detection`` 1 for a missed detection, 0 for a detected fault, NaN
-    for a UAV without a fault to detect: its mean is the fraction of missed detections; ``false_alarms`` the
-    count: its mean is the false-alarm rate per run.
+    for a UAV without a fault to detect: its mean is the fraction of missed detections; ``false_alarms`` and
+    ``wrong_isolations`` the counts: their mean is the rate per run; ``isolated`` 1 for a detection that named
+    the right fault channels, 0 for one that did not, NaN without a detection: its mean is the fraction of
+    detections isolated.
     """
     faulty, detected = metrics["faulty"].values, metrics["detected"].values
     return {"detection_delay": metrics["detection_delay"].values.astype(float),
             "missed_detection": np.where(faulty, (~detected).astype(float), math.nan),
             "false_alarms": metrics["false_alarms"].values.astype(float),
-            "first_false_alarm": metrics["first_false_alarm"].values.astype(float)}
+            "first_false_alarm": metrics["first_false_alarm"].values.astype(float),
+            "isolated": np.where(detected, metrics["isolated"].values.astype(float), math.nan),
+            "wrong_isolations": metrics["wrong_isolations"].values.astype(float)}
