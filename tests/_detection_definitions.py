@@ -38,9 +38,11 @@ def detection_by_hand(ds, run=0):
         onset = min(channels.values())
         mine = [(t, k) for t, a, k, _ in events if a == agent and t < end]
         detections = sorted(t for t, k in mine if k == "detection")
+        recoveries = sorted(t for t, k in mine if k == "recovery")
         false = [t for t in detections if t < onset]
         faulty = onset < end and onset <= last
-        judged = [(t, t) for t in detections if t >= onset]
+        standing = bool(false) and not any(false[-1] < t <= onset for t in recoveries)
+        judged = ([(false[-1], onset)] if standing and faulty else []) + [(t, t) for t in detections if t >= onset]
 
         def started(at):
             return {name for name, start in channels.items() if start <= at}

@@ -108,12 +108,16 @@ EVENTS = [
     (7.0, 4, "L", "detection"), (7.0, 4, "L", "isolation"),  # after L left at 6 s: not counted
     (2.0, 9, "L", "detection"), (2.0, 9, "L", "isolation"),  # run 9: L detected 1 s after its onset
     (5.0, 9, "F1", "detection"), (5.0, 9, "F1", "isolation"),  # at F1's onset: a detection, with no delay
+    (0.5, 11, "L", "detection"), (1.0, 11, "L", "recovery"),  # run 11: a false alarm of L ending at its onset
+    (1.7, 11, "L", "detection"), (1.7, 11, "L", "isolation"),
+    (4.0, 11, "F1", "detection"), (4.0, 11, "F1", "isolation"),  # a false alarm still in force at F1's onset
 ]
-RUNS = [4, 9]
+RUNS = [4, 9, 11]
 
 
 def _batch():
-    return _synthetic(EVENTS, onsets=[1.0, 5.0, math.inf], departures=[[6.0, math.inf, math.inf], [math.inf] * 3],
+    infinite = [math.inf] * 3
+    return _synthetic(EVENTS, onsets=[1.0, 5.0, math.inf], departures=[[6.0, math.inf, math.inf], infinite, infinite],
                       runs=RUNS)
 
 
@@ -124,8 +128,8 @@ def _single(got: xr.Dataset, run: int) -> dict:
             "formation": {name: got[f"formation_{name}"].sel(run=run).item() for name in FORMATION_DETECTION_METRICS}}
 
 
-def test_hand_written_events_of_two_runs():
-    """Run 4 and run 9 of a batch, each against the definitions written out for it."""
+def test_hand_written_events_of_three_runs():
+    """Runs 4, 9 and 11 of a batch, each against the definitions written out for it."""
     ds = _batch()
     got = detection_metrics_over_runs(ds)
     for run in RUNS:
@@ -137,6 +141,16 @@ def test_hand_written_events_of_two_runs():
     assert not run4["detected"].values[0] and run4["formation_missed_detections"] == 1  # L left before detection
     assert got["detection_delay"].sel(run=9, agent="L") == 1.0 and got["isolated"].sel(run=9, agent="L")
     assert got["detection_delay"].sel(run=9, agent="F1") == 0.0 and got["false_alarms"].sel(run=9).sum() == 0
+
+
+def test_a_false_alarm_in_force_at_the_onset_is_the_fault_s_detection_at_delay_0_and_a_false_alarm():
+    """Run 11: F1's alarm of 4 s stands at its onset (5 s): detected at delay 0, isolated by that alarm's isolation,
+    and counted as a false alarm. L's false alarm ends at its onset (a recovery at 1 s): L waits for 1.7 s."""
+    got = detection_metrics_over_runs(_batch()).sel(run=11)
+    assert got["detected"].sel(agent="F1") and got["detection_delay"].sel(agent="F1") == 0.0
+    assert got["isolated"].sel(agent="F1") and got["false_alarms"].sel(agent="F1") == 1
+    assert got["detection_delay"].sel(agent="L") == pytest.approx(0.7) and got["false_alarms"].sel(agent="L") == 1
+    assert got["formation_missed_detections"] == 0 and got["formation_false_alarms"] == 2
 
 
 def test_a_single_run_of_a_batch_reads_only_its_own_events():
@@ -193,7 +207,7 @@ def test_a_detection_of_an_unknown_uav_and_a_batch_given_as_one_run_are_refused(
         detection_metrics(_synthetic([(2.0, 0, "F7", "detection")], onsets, departures))
     with pytest.raises(SimulationError, match="takes one run"):
         detection_metrics(_synthetic(EVENTS, onsets, [departures, departures], runs=[4, 9]))
-    with pytest.raises(SimulationError, match=r"no run coordinate but hold events of runs \[4, 9\]"):
+    with pytest.raises(SimulationError, match=r"no run coordinate but hold events of runs \[4, 9, 11\]"):
         detection_metrics(_synthetic(EVENTS, onsets, departures))
 
 

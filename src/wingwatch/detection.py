@@ -1,21 +1,23 @@
 """Fault-detection metrics of a results Dataset: detection delays, missed detections, false alarms, isolation.
 
-They read the events a health monitor records (``detection`` and
-``isolation`` in the results' ``event_*`` variables), each UAV's fault
+They read the events a health monitor records (``detection``, ``recovery``
+and ``isolation`` in the results' ``event_*`` variables), each UAV's fault
 onsets per channel (``fault_onset``; actuator failures set them too) and the
 time it left the formation (``departure_time``). Per run and UAV, with t0 its
 earliest onset (inf: no fault) and only the events while the UAV is in the
 formation (before its ``departure_time``):
 
-- ``detected``: a detection at or after t0; ``detection_delay``: the first
-  such detection's time minus t0 (s, NaN when there is none);
+- ``detected``: a detection at or after t0, or the alarm of an earlier one
+  still in force at t0 (no ``recovery`` at or before t0); ``detection_delay``:
+  the first such detection's time minus t0, 0 for an alarm in force (s, NaN
+  when there is none);
 - ``false_alarms``: the detections before t0 (every detection of a UAV
   without a fault), and ``first_false_alarm`` the first one's time (s, NaN:
-  none);
+  none); an alarm in force at t0 is a false alarm and the fault's detection;
 - ``isolated``: the isolation events of that first detection name exactly
-  the fault channels whose onset has come by its time; ``wrong_isolations``:
-  the detections at or after t0 whose isolation names a channel without a
-  fault by then;
+  the fault channels whose onset has come by its time (by t0 for an alarm
+  in force); ``wrong_isolations``: the fault's detections whose isolation
+  names a channel without a fault by then;
 - ``faulty``: the UAV has a fault to detect: t0 before it left and no later
   than the monitor's last evaluation (the end of ``health_time``).
 
@@ -107,8 +109,8 @@ def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:
     Raises
     ------
     SimulationError
-        No health timeline (``health``) in ``ds``; event variables missing; a detection or isolation
-        event naming no UAV of the results.
+        No health timeline (``health``) in ``ds``; event variables missing; a detection, recovery or
+        isolation event naming no UAV of the results.
     """
     if "health" not in ds or "health_time" not in ds:
         raise SimulationError("the results hold no health timeline (health, health_time): detection metrics need "
@@ -225,12 +227,19 @@ def _scored_alarms(sequence: list[tuple[float, bool]], first_onset: float, fault
                    named: dict[float, set[int]]) -> dict[str, float]:
     """The metrics of one UAV of one run from its alarm transitions ``sequence`` (time s, raised), in time order.
 
-    Detections before ``first_onset`` are false alarms. The fault's detections are those at or after it, each
-    judged at its time: its isolation is right when the channels it names (``named``) are those whose onset
-    (``onsets``, (q,)) has come, and wrong when it names another.
+    Detections before ``first_onset`` are false alarms. The fault's detections are those at or after it and,
+    when the UAV is ``faulty``, the false alarm still in force at the onset (no recovery at or before it), at
+    delay 0. Each is judged at its time (the alarm in force, at the onset): its isolation is right when the
+    channels it names (``named``) are those whose onset (``onsets``, (q,)) has come, and wrong when it names
+    another.
     """
     false_alarms = [t for t, raised in sequence if raised and t < first_onset]
-    judged = [(t, t) for t, raised in sequence if raised and t >= first_onset]
+    in_force = None  # the detection whose alarm stands at the onset
+    for t, raised in sequence:
+        if t < first_onset or (t == first_onset and not raised):
+            in_force = t if raised else None
+    judged = ([(in_force, first_onset)] if in_force is not None and faulty else []) + [
+        (t, t) for t, raised in sequence if raised and t >= first_onset]
     verdicts = [_isolation_verdict(named.get(t, set()), set(np.flatnonzero(onsets <= at).tolist()))
                 for t, at in judged]
     return {"false_alarms": len(false_alarms), "first_false_alarm": false_alarms[0] if false_alarms else math.nan,
