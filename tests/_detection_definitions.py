@@ -40,7 +40,7 @@ def detection_by_hand(ds, run=0):
         detections = sorted(t for t, k in mine if k == "detection")
         recoveries = sorted(t for t, k in mine if k == "recovery")
         false = [t for t in detections if t < onset]
-        faulty = onset < end and onset <= last
+        faulty = bool(onset < end and onset <= last)
         standing = bool(false) and not any(false[-1] < t <= onset for t in recoveries)
         judged = ([(false[-1], onset)] if standing and faulty else []) + [(t, t) for t in detections if t >= onset]
 

@@ -14,6 +14,7 @@ import typer
 import xarray as xr
 from rich.console import Console
 from typer.testing import CliRunner
+from _detection_definitions import detection_by_hand
 
 import wingwatch.cli as cli
 from wingwatch.cli import app
@@ -630,10 +631,48 @@ def test_run_writes_and_prints_the_detection_metrics_of_its_health_monitor(tmp_p
         assert _number(written["agents"][agent]["detection_delay"]) == pytest.approx(
             times[0] - onsets[agent] if times else math.nan, nan_ok=True)
         assert written["agents"][agent]["false_alarms"] == 0
-    assert written["formation"] == {"faulty_agents": 3, "missed_detections": 2, "false_alarms": 0}
-    assert "2 of 3 faulty UAVs missed, 0 false alarms" in result.output
-    assert re.search(r"F1 │ +0\.3 │ +yes │ +0 │ +- │", result.output)
+    assert written["formation"] == {"faulty_agents": 3, "missed_detections": 2, "false_alarms": 0,
+                                    "wrong_isolations": 0}
+    assert "2 of 3 faulty UAVs missed, 0 false alarms, 0 wrong isolations" in result.output
+    assert re.search(r"F1 │ +0\.3 │ +yes │ +0 │ +0 │ +- │", result.output)
     assert re.search(r"F3 │ +missed │", result.output) and re.search(r"F2 │ +- │", result.output)
+
+
+def test_run_of_several_runs_writes_the_detection_metrics_of_every_run_and_their_rates(tmp_path):
+    """paper_no_wind, 30 s, runs = 3, disturbance_bound = 0.2 (false alarms that differ per run): metrics.json
+    holds each run's metrics as the events of results.nc give them by hand, and their rates over the runs."""
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    text = text.replace("duration = 400.0", "duration = 30.0", 1).replace("[simulation]", "[simulation]\nruns = 3", 1)
+    low_bound = text.replace('threshold = "rms"', 'threshold = "rms"\ndisturbance_bound = 0.2')
+    (tmp_path / "three.toml").write_text(low_bound)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(tmp_path / "three.toml"), "--out", str(out), "--no-figures"],
+                           terminal_width=200)
+    assert result.exit_code == 0, result.output
+    metrics = _standard_json((out / "metrics.json").read_text())
+    over_runs = metrics["detection_over_runs"]
+    ds = load_results(out / "results.nc")
+    expected = [detection_by_hand(ds, run) for run in range(3)]
+    assert [run["run"] for run in over_runs["runs"]] == [0, 1, 2] and over_runs["runs"][0]["agents"] == \
+        metrics["detection"]["agents"]
+    for run, by_hand in zip(over_runs["runs"], expected):
+        for agent, values in by_hand.items():
+            for name, value in values.items():
+                got = run["agents"][agent][name]
+                same = got is value if isinstance(value, bool) else _number(got) == pytest.approx(value, nan_ok=True)
+                assert same, (run["run"], agent, name, got, value)
+    false_alarms = [[values["false_alarms"] for values in by_hand.values()] for by_hand in expected]
+    assert len({sum(row) for row in false_alarms}) > 1  # the runs differ
+    for i, agent in enumerate(ds.agent.values.tolist()):
+        rates = over_runs["rates"]["agents"][agent]
+        assert rates["false_alarms"]["mean"] == pytest.approx(np.mean([row[i] for row in false_alarms]))
+        faulty = [by_hand[agent] for by_hand in expected if by_hand[agent]["faulty"]]
+        assert rates["missed_detection"]["runs"] == len(faulty)
+        if faulty:
+            assert rates["missed_detection"]["mean"] == pytest.approx(np.mean([not v["detected"] for v in faulty]))
+    totals = sum(sum(row) for row in false_alarms)
+    assert over_runs["rates"]["formation"]["false_alarms"]["mean"] == pytest.approx(totals / 3)
+    assert "over the 3 runs: " in result.output and f"{totals} false alarms" in " ".join(result.output.split())
 
 
 def test_run_without_a_health_monitor_writes_no_detection_metrics(tmp_path):

@@ -199,7 +199,7 @@ def _write_partial(partial, out_dir: Path, quiet: bool) -> str:
 
 def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     """Build, simulate and write one scenario's results, metrics and figures."""
-    from wingwatch.detection import detection_metrics
+    from wingwatch.detection import detection_metrics, detection_spread
     from wingwatch.metrics import fault_estimation_metrics, fault_estimation_spread
     from wingwatch.results import write_results
 
@@ -242,6 +242,8 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
         metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
     if "health" in single:  # a health monitor ran
         metrics["detection"] = detection_metrics(single)  # run 0, as the fault estimation
+        if "run" in ds.dims:
+            metrics["detection_over_runs"] = detection_spread(ds)
     metrics.update(_extra_metrics(single))
     events = _event_rows(single)  # printed: the run of the metrics and figures; metrics.json: every run's
     metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row))
@@ -356,19 +358,29 @@ def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) 
 
     ``agents``: the UAVs listed (default all; :func:`_table_agents`).
     """
-    per_agent, formation = metrics["detection"]["agents"], metrics["detection"]["formation"]
+    per_agent = metrics["detection"]["agents"]
     shown = list(per_agent) if agents is None else agents
-    table = Table(title=f"{name}: fault detection (run 0)\n{formation['missed_detections']} of "
-                        f"{formation['faulty_agents']} faulty UAVs missed, {formation['false_alarms']} false alarms")
-    for column in ("agent", "delay [s]", "isolated", "false alarms", "first false alarm [s]"):
+    lines = [f"{name}: fault detection (run 0)", _detection_counts(metrics["detection"]["formation"])]
+    if "detection_over_runs" in metrics:
+        runs = metrics["detection_over_runs"]["runs"]
+        totals = {key: sum(run["formation"][key] for run in runs) for key in runs[0]["formation"]}
+        lines.append(f"over the {len(runs)} runs: {_detection_counts(totals)}; every run's in metrics.json")
+    table = Table(title="\n".join(lines))
+    for column in ("agent", "delay [s]", "isolated", "wrong isolations", "false alarms", "first false alarm [s]"):
         table.add_column(escape(column), justify="right", overflow="fold")
     for agent in shown:
         values = per_agent[agent]
         delay = (_value_cell(values["detection_delay"], ".3g") if values["detected"]
                  else "missed" if values["faulty"] else "-")
-        table.add_row(escape(agent), delay, "yes" if values["isolated"] else "-", str(values["false_alarms"]),
-                      _value_cell(values["first_false_alarm"], ".4g"))
+        table.add_row(escape(agent), delay, "yes" if values["isolated"] else "-", str(values["wrong_isolations"]),
+                      str(values["false_alarms"]), _value_cell(values["first_false_alarm"], ".4g"))
     return table
+
+
+def _detection_counts(formation: dict) -> str:
+    """The formation's detection counts in words: missed of faulty, false alarms, wrong isolations."""
+    return (f"{formation['missed_detections']} of {formation['faulty_agents']} faulty UAVs missed, "
+            f"{formation['false_alarms']} false alarms, {formation['wrong_isolations']} wrong isolations")
 
 
 def _table_agents(ds) -> list[str]:

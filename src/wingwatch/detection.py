@@ -35,9 +35,11 @@ import xarray as xr
 
 from wingwatch.errors import SimulationError
 from wingwatch.events import isolated_channel
+from wingwatch.metrics import spread_statistics
 from wingwatch.results import fault_onsets, window_ends
 
-__all__ = ["detection_metrics", "detection_metrics_over_runs", "detection_metrics_of_events", "detection_rates",
+__all__ = ["detection_metrics", "detection_spread", "detection_metrics_over_runs", "detection_metrics_of_events",
+           "detection_rates",
            "DETECTION_METRICS", "FORMATION_DETECTION_METRICS", "RATE_METRICS"]
 
 #: Per-run, per-UAV detection metrics, in the order reports list them.
@@ -78,16 +80,45 @@ def detection_metrics(ds: xr.Dataset) -> dict:
     if "run" in ds.dims:
         raise SimulationError("detection_metrics takes one run; select one with ds.isel(run=k), or use "
                               "detection_metrics_over_runs")
-    values = detection_metrics_over_runs(ds).isel(run=0)
-    agents = {agent: {name: _plain(values[name].sel(agent=agent)) for name in DETECTION_METRICS}
-              for agent in values["agent"].values.tolist()}
-    formation = {name: _plain(values[f"formation_{name}"]) for name in FORMATION_DETECTION_METRICS}
-    return {"agents": agents, "formation": formation}
+    return _plain_runs(detection_metrics_over_runs(ds))[0]
 
 
-def _plain(value: xr.DataArray):
-    """A 0-d metric as a Python bool, int or float."""
-    return value.values.item()
+def detection_spread(ds: xr.Dataset) -> dict:
+    """The detection metrics of every run of a batch, and their rates over the runs, as plain Python values.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with a ``run`` dimension (or of one run), with a health monitor.
+
+    Returns
+    -------
+    dict
+        ``{"runs": [{"run": index, "agents": ..., "formation": ...}], "rates": {"agents": {agent: {metric:
+        statistics}}, "formation": {metric: statistics}}}``: each run as :func:`detection_metrics` gives it, and
+        for each UAV the :data:`RATE_METRICS` (:func:`detection_rates`), for the formation its counts, as
+        :func:`~wingwatch.metrics.spread_statistics` over the runs (the mean of ``missed_detection`` is the
+        fraction of runs with a missed detection, that of ``false_alarms`` the false alarms per run).
+    """
+    metrics = detection_metrics_over_runs(ds)
+    rates = detection_rates(metrics)
+    runs = [{"run": run, **values} for run, values in zip(metrics["run"].values.tolist(), _plain_runs(metrics))]
+    agents = {agent: {name: spread_statistics(rates[name][:, i]) for name in RATE_METRICS}
+              for i, agent in enumerate(metrics["agent"].values.tolist())}
+    formation = {name: spread_statistics(metrics[f"formation_{name}"].values) for name in FORMATION_DETECTION_METRICS}
+    return {"runs": runs, "rates": {"agents": agents, "formation": formation}}
+
+
+def _plain_runs(metrics: xr.Dataset) -> list[dict]:
+    """Each run of :func:`detection_metrics_over_runs` as ``{"agents": {agent: {metric: value}}, "formation":
+    {metric: count}}`` of Python bools, ints and floats."""
+    agents = metrics["agent"].values.tolist()
+    columns = {name: metrics[name].transpose("run", "agent").values.tolist() for name in DETECTION_METRICS}
+    counts = {name: metrics[f"formation_{name}"].values.tolist() for name in FORMATION_DETECTION_METRICS}
+    return [{"agents": {agent: {name: columns[name][r][i] for name in DETECTION_METRICS}
+                        for i, agent in enumerate(agents)},
+             "formation": {name: counts[name][r] for name in FORMATION_DETECTION_METRICS}}
+            for r in range(metrics.sizes["run"])]
 
 
 def detection_metrics_over_runs(ds: xr.Dataset) -> xr.Dataset:

@@ -44,7 +44,7 @@ from wingwatch.timing import ShortRunWarning
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
            "fault_estimation_spread", "fault_reference", "time_major", "window_starts", "window_ends",
-           "late_windows", "REQUIRED_VARIABLES"]
+           "late_windows", "spread_statistics", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
 
@@ -119,12 +119,23 @@ def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fract
         for k, fault in enumerate(ds["fault"].values.tolist()):
             cell = out.setdefault(agent, {}).setdefault(fault, {})
             for name, values in per_run.items():
-                found = values[:, i, k][np.isfinite(values[:, i, k])]
-                cell[name] = {"mean": float(found.mean()) if found.size else math.nan,
-                              "std": float(found.std(ddof=1)) if found.size > 1 else math.nan,
-                              "min": float(found.min()) if found.size else math.nan,
-                              "max": float(found.max()) if found.size else math.nan, "runs": int(found.size)}
+                cell[name] = spread_statistics(values[:, i, k])
     return out
+
+
+def spread_statistics(values: np.ndarray) -> dict:
+    """Mean, sample standard deviation, minimum and maximum of a metric over runs (``values`` (R,)), and the
+    number of runs where it has a value: ``{"mean", "std", "min", "max", "runs"}``.
+
+    NaN values (no value in that run) are left out; the statistics are NaN without values, the standard
+    deviation also with one.
+    """
+    found = np.asarray(values, dtype=float)
+    found = found[np.isfinite(found)]
+    return {"mean": float(found.mean()) if found.size else math.nan,
+            "std": float(found.std(ddof=1)) if found.size > 1 else math.nan,
+            "min": float(found.min()) if found.size else math.nan,
+            "max": float(found.max()) if found.size else math.nan, "runs": int(found.size)}
 
 
 def fault_reference(ds: xr.Dataset) -> xr.DataArray:
