@@ -724,3 +724,72 @@ def test_a_collision_shows_in_the_health_timeline_at_the_instant_that_reports_it
     assert 0 < times[first] - contact <= base.health.period + 1e-9
     assert np.all(health[:first] == HEALTH_STATES["nominal"])
     assert health[first] == HEALTH_STATES[state] and np.all(health[first:] == HEALTH_STATES[state])
+
+
+def _calm_air_monitor_in_the_paper_s_wind(**health):
+    """paper_wind for 5 s, 2 runs, without its faults, its monitor's J_th made for the damage alone (the RMS bound
+    0.577 of paper_no_wind): the shared wind raises every UAV's J above it."""
+    base = load_scenario("paper_wind")
+    return base.with_overrides(faults=[], simulation={**base.simulation.model_dump(), "duration": 5.0},
+                               health={**base.health.model_dump(), "disturbance_bound": 0.577, **health}
+                               ).build().run(2)
+
+
+def _rows(ds, kinds):
+    return [(float(t), int(r), str(a), str(k), str(d)) for t, r, a, k, d in zip(
+        ds.event_time.values, ds.event_run.values, ds.event_agent.values, ds.event_kind.values,
+        ds.event_detail.values) if k in kinds]
+
+
+def test_a_shared_wind_s_coincident_alarms_raise_a_common_cause_hint_without_changing_the_alarms():
+    """Every UAV alarms at one instant with f_hat of one sign (read from the recorded f_hat): one
+    common_cause_suspected event per run names them all (default: 3 of 4 UAVs); the per-UAV events are those of a
+    monitor that needs 5 (more than the formation: no hint)."""
+    ds = _calm_air_monitor_in_the_paper_s_wind()
+    per_uav = ("detection", "isolation", "recovery")
+    assert _rows(ds, per_uav) == _rows(_calm_air_monitor_in_the_paper_s_wind(common_cause_agents=5), per_uav)
+    hints = _rows(ds, ("common_cause_suspected",))
+    assert [(r, a) for _, r, a, _, _ in hints] == [(0, "formation"), (1, "formation")]
+    for t, run, _, _, detail in hints:
+        alarms = [(a, float(np.sign(ds.f_hat.sel(run=run, agent=a).sel(time=at, method="nearest").item())))
+                  for at, r, a, k, _ in _rows(ds, ("detection",)) if r == run and t - 2.0 <= at <= t]
+        signs = {sign for _, sign in alarms}
+        assert len(alarms) == 4 and len(signs) == 1
+        assert detail.startswith(f"4 UAVs alarmed within 2 s with {'+' if signs == {1.0} else '-'}f_hat on channel "
+                                 "f1 (L, F1, F2, F3): a common cause such as wind is possible")
+
+
+def test_one_faulty_uav_raises_no_common_cause_hint():
+    scenario = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 12.0})
+    ds = scenario.build().run()
+    assert [a for _, a in _events(ds, "detection")] == ["F1"] and _events(ds, "common_cause_suspected") == []
+
+
+class _EventList:
+    """A view that only records the events emitted to it: (t, run, agent, kind, detail)."""
+
+    def __init__(self):
+        self.events = []
+
+    def emit(self, t, run, agent, kind, detail=""):
+        self.events.append((t, run, agent, kind, detail))
+
+
+def test_the_common_cause_watch_groups_alarms_by_window_channel_and_sign_run_by_run():
+    """3 UAVs needed within 2 s: alarms of opposite signs, or on another channel, or in another run, or more than
+    2 s apart do not add up; a group that fell below 3 as the window slid raises a new hint."""
+    from wingwatch.health import CommonCauseWatch
+
+    watch, view = CommonCauseWatch(3, 2.0, 2, ("L", "F1", "F2", "F3", "F4"), ("f1", "f2")), _EventList()
+    watch.alarms(1.0, 0, [(0, 0, 1), (1, 0, -1), (2, 1, 1)], view)  # L +f1, F1 -f1, F2 +f2
+    watch.alarms(1.5, 1, [(3, 0, 1), (4, 0, 1)], view)  # run 1
+    watch.alarms(3.1, 0, [(3, 0, 1), (4, 0, 1)], view)  # L's +f1 is 2.1 s old
+    assert view.events == []
+    watch.alarms(4.0, 0, [(1, 0, 1)], view)  # F1 +f1 beside F3 and F4
+    watch.alarms(4.5, 0, [(2, 0, 1)], view)  # a fourth: the group is still above 3, no new hint
+    watch.alarms(9.0, 0, [(0, 0, 1), (1, 0, 1)], view)
+    watch.alarms(9.2, 0, [(2, 0, 1)], view)  # the earlier ones are gone: a new group of three
+    assert [(t, run, agent, kind) for t, run, agent, kind, _ in view.events] == [
+        (4.0, 0, None, "common_cause_suspected"), (9.2, 0, None, "common_cause_suspected")]
+    assert view.events[0][4].startswith("3 UAVs alarmed within 2 s with +f_hat on channel f1 (F1, F3, F4)")
+    assert "(L, F1, F2)" in view.events[1][4]

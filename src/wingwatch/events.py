@@ -16,12 +16,13 @@ __all__ = ["Event", "EVENT_KINDS", "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
                "gains_reverified", "gains_uncertified", "redesign", "detection", "isolation",
-               "recovery", "collision", "accommodation", "threshold_updated")
+               "recovery", "collision", "accommodation", "threshold_updated", "common_cause_suspected")
 
 #: The kinds of :data:`EVENT_KINDS` that concern the whole formation, not one UAV: the gain checks,
 #: redesigns and detection threshold updates after a change of the graph, which hold for the estimator
-#: every UAV runs.
-FORMATION_EVENT_KINDS = frozenset({"gains_reverified", "gains_uncertified", "redesign", "threshold_updated"})
+#: every UAV runs, and the health monitor's hint that several UAVs' alarms may share a cause.
+FORMATION_EVENT_KINDS = frozenset({"gains_reverified", "gains_uncertified", "redesign", "threshold_updated",
+                                   "common_cause_suspected"})
 
 #: The ``event_agent`` of a formation-wide event in the results (no UAV may be labelled so).
 FORMATION_AGENT = "formation"

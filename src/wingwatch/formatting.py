@@ -7,13 +7,14 @@ messages and reports, and every eigenvalue and pole of
 :meth:`~wingwatch.estimator.ErrorSystem.report`, goes through :func:`number`
 or :func:`complex_number`, which print such a zero as ``0``. Outside
 ``design/``, so that the estimator, which the design imports, may use it.
+Events that name UAVs name at most a few through :func:`listed`.
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["number", "complex_number", "bound_number"]
+__all__ = ["number", "complex_number", "bound_number", "listed"]
 
 
 def number(value: float, spec: str = "g") -> str:
@@ -55,3 +56,14 @@ def bound_number(value: float, digits: int = 4) -> str:
     """
     step = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
     return number(math.ceil(value / step) * step, f".{digits}g")
+
+
+def listed(items: list[str], limit: int) -> str:
+    """``items`` joined by commas, the first ``limit`` of them and a count of the rest: a line that stays short
+    in a large formation.
+
+    >>> listed(["F1", "F2", "F3"], 2), listed(["F1"], 2)
+    ('F1, F2 and 1 more', 'F1')
+    """
+    shown = ", ".join(items[:limit])
+    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")

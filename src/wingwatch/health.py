@@ -35,12 +35,13 @@ import xarray as xr
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.events import isolation_detail
+from wingwatch.formatting import listed
 from wingwatch.supervision import Supervisor, graph_error_system
-from wingwatch.values import is_number
+from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels"]
+           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -285,6 +286,55 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
 
 
+class CommonCauseWatch:
+    """A hint of a common cause: several UAVs of one run alarm within one evaluation window, alike.
+
+    The monitor judges each UAV on its own estimate, so a disturbance the whole formation meets (one wind
+    field, eq. 32, that the threshold was not made for) raises an actuator-fault alarm on every UAV at
+    nearly the same instant, each with f_hat of the same sign on the same channel. When at least ``agents``
+    UAVs of a run have alarmed within ``window`` s with the same channel and sign of f_hat, a
+    ``common_cause_suspected`` event of the formation names them; the per-UAV decisions stand. A group
+    that falls below ``agents`` as the window slides on can raise a new one.
+
+    Parameters
+    ----------
+    agents : int
+        UAVs that must alarm together, >= 2.
+    window : float
+        How close in time (s) their alarms must be: the monitor's evaluation window.
+    n_runs : int
+        Runs of the batch; each is watched on its own.
+    labels, fault_names : sequence of str
+        Names of the UAVs and of the fault channels, for the event's detail.
+    """
+
+    #: Most UAVs an event names; the rest are counted.
+    NAMED_LIMIT = 8
+
+    def __init__(self, agents: int, window: float, n_runs: int, labels, fault_names) -> None:
+        self.agents, self.window = agents, window
+        self.labels, self.fault_names = tuple(labels), tuple(fault_names)
+        self._recent: list[dict[tuple[int, int], list[tuple[float, int]]]] = [{} for _ in range(n_runs)]
+
+    def alarms(self, t: float, run: int, found: list[tuple[int, int, int]], view) -> None:
+        """The alarms ``found`` of run ``run`` (position) at ``t`` (s), as (agent, channel, sign of f_hat)."""
+        recent = self._recent[run]
+        for key in {(channel, sign) for _, channel, sign in found}:
+            kept = [(time, agent) for time, agent in recent.get(key, []) if t - time <= self.window + 1e-9]
+            before = {agent for _, agent in kept}
+            kept += [(t, agent) for agent, channel, sign in found if (channel, sign) == key]
+            recent[key] = kept
+            now = sorted({agent for _, agent in kept})
+            if len(before) < self.agents <= len(now):
+                view.emit(t, run, None, "common_cause_suspected", self._detail(now, *key))
+
+    def _detail(self, agents: list[int], channel: int, sign: int) -> str:
+        names = listed([self.labels[agent] for agent in agents], self.NAMED_LIMIT)
+        return (f"{len(agents)} UAVs alarmed within {self.window:g} s with {'+' if sign > 0 else '-'}f_hat on "
+                f"channel {self.fault_names[channel]} ({names}): a common cause such as wind is possible; each "
+                "is still reported as an actuator fault")
+
+
 class HealthMonitor(Supervisor):
     """Residual-based detection, isolation and (optionally) accommodation, per UAV.
 
@@ -321,7 +371,9 @@ class HealthMonitor(Supervisor):
     (:meth:`~wingwatch.scenario.Scenario._compensable_agents`).
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
-    evaluation and returned as the ``health`` variable.
+    evaluation and returned as the ``health`` variable. ``common_cause_agents``
+    UAVs alarming together alike (default 3 or half the formation, whichever
+    is more) raise a ``common_cause_suspected`` event (:class:`CommonCauseWatch`).
 
     After a change of the graph or a redesign of the gains an analytic
     threshold (``rms``, ``peak``) is recomputed, per run, for the error system
@@ -333,9 +385,13 @@ class HealthMonitor(Supervisor):
 
     def __init__(self, threshold: DetectionThreshold, period: float, confirm: int = 3,
                  recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
-                 crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None) -> None:
+                 crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None,
+                 common_cause_agents: int | None = None) -> None:
         if confirm < 1:
             raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
+        if common_cause_agents is not None and not (is_index(common_cause_agents) and common_cause_agents >= 2):
+            raise DesignError(f"common_cause_agents must be a whole number of UAVs >= 2, got {common_cause_agents!r}")
+        self.common_cause_agents = common_cause_agents
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
             raise DesignError("recovery_fraction and degraded_fraction must lie in (0, 1]")
         self.threshold, self.period, self.confirm = threshold, period, confirm
@@ -462,6 +518,10 @@ class HealthMonitor(Supervisor):
         model = view.estimator.model
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
+        self._common_cause = CommonCauseWatch(
+            self.common_cause_agents or max(3, math.ceil(N / 2)),
+            self.threshold.window if self.threshold.window > 0 else self.confirm * self.period, R, view.labels,
+            model.fault_names)
         self._accommodating = np.zeros((R, N), dtype=bool)
         self._levels = np.full(R, self.threshold.value)  # J_th of each run, in fault units
         self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
@@ -519,18 +579,7 @@ class HealthMonitor(Supervisor):
         departed = view.departed
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
                                          self.detected)
-        for k, run, agent, recovered in transitions:
-            t = float(times[k])
-            if recovered:
-                view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
-                continue
-            channels = isolated_channels(ratio[k, run, agent], allowance[k, run, agent])
-            view.emit(t, run, agent, "detection",
-                      f"J = {J[k, run, agent, channels[0]]:.4g} > J_th = {levels[k, run]:.4g} "
-                      f"({self.threshold.method}, {self.confirm} evaluations)")
-            for channel in channels:
-                view.emit(t, run, agent, "isolation",
-                          isolation_detail(self._fault_names[channel], ratio[k, run, agent, channel]))
+        self._report(transitions, times, J, ratio, allowance, levels, f_hat, view)
         if self.accommodate:  # then every instant ends a block: one instant per call
             for k, t in enumerate(times.tolist()):
                 self._accommodation(t, view, f_hat[k], detected[k])
@@ -540,6 +589,35 @@ class HealthMonitor(Supervisor):
         self._times.extend(times.tolist())
         self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
         self._level_log.append(levels)
+
+    def _report(self, transitions: list, times: np.ndarray, J: np.ndarray, ratio: np.ndarray, allowance: np.ndarray,
+                levels: np.ndarray, f_hat: np.ndarray, view) -> None:
+        """Emit the events of the confirmed ``transitions`` (instant, run, agent, recovered) at ``times`` (P,) s,
+        from J and J / J_th (P, R, N, q), the crosstalk ``allowance`` (P, R, N), J_th ``levels`` (P, R) and
+        f_hat (P, R, N, q); then hand each instant's detections to the common-cause watch."""
+        alarms: dict[tuple[int, int], list[tuple[int, int, int]]] = {}  # (instant, run) -> (agent, channel, sign)
+        for k, run, agent, recovered in transitions:
+            t = float(times[k])
+            if recovered:
+                view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
+                continue
+            channel = self._report_detection(t, run, agent, J[k, run, agent], ratio[k, run, agent],
+                                             allowance[k, run, agent], levels[k, run], view)[0]
+            sign = int(np.sign(f_hat[k, run, agent, channel]))
+            alarms.setdefault((k, run), []).append((agent, channel, sign))
+        for (k, run), found in alarms.items():
+            self._common_cause.alarms(float(times[k]), run, found, view)
+
+    def _report_detection(self, t: float, run: int, agent: int, J: np.ndarray, ratio: np.ndarray, allowance: float,
+                          level: float, view) -> list[int]:
+        """Emit the ``detection`` of ``agent`` at ``t`` (s) and an ``isolation`` per channel it names, from its J
+        and J / J_th (q,), crosstalk ``allowance`` and J_th ``level``; return those channels, largest first."""
+        channels = isolated_channels(ratio, allowance)
+        view.emit(t, run, agent, "detection", f"J = {J[channels[0]]:.4g} > J_th = {level:.4g} "
+                                              f"({self.threshold.method}, {self.confirm} evaluations)")
+        for channel in channels:
+            view.emit(t, run, agent, "isolation", isolation_detail(self._fault_names[channel], ratio[channel]))
+        return channels
 
     def _levels_at(self, times: np.ndarray) -> np.ndarray:
         """J_th (P, R) of each run at ``times`` (s, in order), the recomputed ones from when they take effect."""

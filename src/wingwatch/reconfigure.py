@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.errors import TopologyError
+from wingwatch.formatting import listed
 from wingwatch.topology import RewireRule, Topology
 
 __all__ = ["FormationGraph"]
@@ -101,11 +102,5 @@ class FormationGraph:
             return f"no UAV has left; {remain}"
         labels = self.nominal.labels
         new = "" if added is None else (
-            f"new links: {_listed([f'{labels[i]}-{labels[j]}' for i, j in added], self.DESCRIBE_LIMIT) or 'none'}; ")
-        return f"{new}removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}"
-
-
-def _listed(items: list[str], limit: int) -> str:
-    """``items`` joined by commas, the first ``limit`` of them and a count of the rest."""
-    shown = ", ".join(items[:limit])
-    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")
+            f"new links: {listed([f'{labels[i]}-{labels[j]}' for i, j in added], self.DESCRIBE_LIMIT) or 'none'}; ")
+        return f"{new}removed links: {listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}"

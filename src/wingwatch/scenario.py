@@ -544,6 +544,10 @@ class HealthSection(Section):
                                       "stacked error system): J below this fraction of a neighbour's J is taken "
                                       "as crosstalk from the neighbour's fault, not a fault")
     accommodate: bool = False
+    common_cause_agents: int | None = Field(None, ge=2, description="UAVs alarming within one evaluation window "
+                                            "with the same sign of f_hat on one channel that raise a "
+                                            "common_cause_suspected event (default: 3 or half the formation, "
+                                            "whichever is more)")
 
     @field_validator("disturbance_bound")
     @classmethod
@@ -971,7 +975,8 @@ class Scenario(Section):
             compensable = self._compensable_agents(topology) if self.health.accommodate else None
             monitor = _named("health", lambda: HealthMonitor(
                 threshold, self.health.period, self.health.confirm, accommodate=self.health.accommodate,
-                crosstalk_fraction=self.health.crosstalk_fraction, topology=topology, compensable=compensable))
+                crosstalk_fraction=self.health.crosstalk_fraction, topology=topology, compensable=compensable,
+                common_cause_agents=self.health.common_cause_agents))
             supervisors.append(monitor)
             self._warn_of_faults_below(threshold, topology)
             if self.health.accommodate and (rest := uncancellable_fault_fraction(estimator.model)) > 1e-9:
