@@ -793,3 +793,20 @@ def test_the_common_cause_watch_groups_alarms_by_window_channel_and_sign_run_by_
         (4.0, 0, None, "common_cause_suspected"), (9.2, 0, None, "common_cause_suspected")]
     assert view.events[0][4].startswith("3 UAVs alarmed within 2 s with +f_hat on channel f1 (F1, F3, F4)")
     assert "(L, F1, F2)" in view.events[1][4]
+
+
+def test_a_monitor_told_to_accommodate_where_no_uav_is_compensable_watches_without_error():
+    """multi_fault with an additive fault on every UAV under its flight source: no UAV may be compensated, so the
+    monitor is passive; it set a compensation at its first detection, which a passive supervisor may not."""
+    import warnings
+
+    base = load_scenario("multi_fault")
+    faults = [_step(agent, 2.0, 10.0) for agent in ("L", "F1", "F2", "F3")]
+    scenario = base.with_overrides(faults=faults, actuator_failures=[], communication_failures=[],
+                                   simulation={**base.simulation.model_dump(), "duration": 12.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the build names every UAV as not accommodated
+        simulation = scenario.build()
+    assert simulation.supervisors[0].passive
+    ds = simulation.run()
+    assert _events(ds, "detection") and _events(ds, "accommodation") == []

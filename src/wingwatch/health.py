@@ -407,9 +407,14 @@ class HealthMonitor(Supervisor):
             raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
 
     @property
+    def accommodates(self) -> bool:
+        """True when it corrects commands: ``accommodate`` set, and some UAV ``compensable``."""
+        return self.accommodate and (self.compensable is None or bool(self.compensable.any()))
+
+    @property
     def passive(self) -> bool:
         """True unless it accommodates some UAV: detection alone does not change the simulation."""
-        return not (self.accommodate and (self.compensable is None or self.compensable.any()))
+        return not self.accommodates
 
     def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
         """max of J (..., R, N) over each UAV and the UAVs it hears, run by run, (..., R, N).
@@ -580,7 +585,7 @@ class HealthMonitor(Supervisor):
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
                                          self.detected)
         self._report(transitions, times, J, ratio, allowance, levels, f_hat, view)
-        if self.accommodate:  # then every instant ends a block: one instant per call
+        if self.accommodates:  # then every instant ends a block: one instant per call
             for k, t in enumerate(times.tolist()):
                 self._accommodation(t, view, f_hat[k], detected[k])
         degraded = (worst > self.degraded_fraction) | view.communication_failed()
