@@ -65,6 +65,17 @@ def test_accommodation_reduces_the_slot_error_of_an_actuator_fault():
     assert rms_with < 0.2 * rms_without
     assert [a for _, a in _events(with_acc, "accommodation")] == ["F1"]
     assert _events(without, "accommodation") == []
+    start = _events(with_acc, "accommodation")[0][0]  # and never ended: the failure lasts
+    instants = _recorded_instants(with_acc)
+    law = -(np.linalg.pinv(with_acc["B"].values) @ with_acc["F"].values)[0, 0] * with_acc.f_hat.sel(
+        agent="F1", fault="f1").sel(time=instants, method="nearest").values
+    np.testing.assert_allclose(with_acc["accommodation"].sel(agent="F1", input="u1")[:instants.size].values,
+                               np.where(instants >= start - 1e-9, law, 0.0), rtol=0, atol=1e-12)
+
+
+def _recorded_instants(ds):
+    """The monitor's instants (s) that are record times too: all but the one at the end of the run."""
+    return ds.health_time.values[ds.health_time.values <= ds.time.values[-1] + 1e-9]
 
 
 def test_bad_monitor_settings():
@@ -810,3 +821,68 @@ def test_a_monitor_told_to_accommodate_where_no_uav_is_compensable_watches_witho
     assert simulation.supervisors[0].passive
     ds = simulation.run()
     assert _events(ds, "detection") and _events(ds, "accommodation") == []
+
+
+def _accommodated_line(accommodate: bool):
+    """A two-channel model (B = F = I, inputs in m/s^2) on a line of four UAVs, designed gains, damage, an open-loop
+    input (sin t, cos t): F1's f1 decays from 10 at 5 s (exp(-(t - 5))), F2's f2 steps by 5 at 5 s and F2 leaves
+    when its transceiver fails at 8 s. Results with the monitor accommodating, or only watching."""
+    import dataclasses
+
+    from wingwatch.inputs import SignalInput
+
+    data = {"name": "accommodated", "seed": 5, "simulation": {"duration": 15.0, "dt": 0.01, "record_dt": 0.1},
+            "model": {"A": [[-1.0, 0.5], [0.0, -2.0]], "B": [[1.0, 0.0], [0.0, 1.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+                      "E": [[1.0], [1.0]], "F": [[1.0, 0.0], [0.0, 1.0]], "input_units": ["m/s^2", "m/s^2"]},
+            "topology": {"family": "line", "n_agents": 4}, "estimator": {"gains": "design"},
+            "faults": [{"agent": "F1", "kind": "exponential", "amplitude": 10.0, "rate_constant": 1.0, "onset": 5.0,
+                        "time_origin": "onset", "channel": 0}, {**_step("F2", 5.0, 5.0), "channel": 1}],
+            "disturbances": {"damage": {"enabled": True}},
+            "communication_failures": [{"agent": "F2", "kind": "transceiver", "start": 8.0}],
+            "reconfiguration": {"on_uncertified": "continue"}, "health": {"enabled": True, "accommodate": accommodate}}
+    simulation = parse_scenario(data).build()
+    signal = SignalInput(lambda t: np.stack([np.sin(t), np.cos(t)], axis=-1))
+    return dataclasses.replace(simulation, control=signal).run()
+
+
+@pytest.fixture(scope="module")
+def accommodated_line():
+    return _accommodated_line(True), _accommodated_line(False)
+
+
+def test_accommodation_ends_with_its_uav_s_recovery_or_departure(accommodated_line):
+    """F1's decaying fault recovers: its accommodation ends at the recovery; F2's ends at the monitor's first
+    evaluation after it left (8 s), the first where its command is no longer corrected."""
+    ds, _ = accommodated_line
+    recoveries = {a: t for t, a in _events(ds, "recovery")}
+    assert _events(ds, "accommodation") == _events(ds, "detection") == [(5.5, "F1"), (5.6, "F2")]
+    after_departure = ds.health_time.values[ds.health_time.values > float(ds.departure_time.sel(agent="F2"))][0]
+    ended = [(float(t), str(a), str(d)) for t, a, k, d in zip(ds.event_time.values, ds.event_agent.values,
+                                                              ds.event_kind.values, ds.event_detail.values)
+             if k == "accommodation_ended"]
+    assert ended == [(pytest.approx(after_departure), "F2", "left the formation"),
+                     (recoveries["F1"], "F1", "recovered (J below 0.8 J_th for 3 evaluations)")]
+
+
+def test_the_recorded_accommodation_is_the_law_and_the_difference_it_makes_to_the_input(accommodated_line):
+    """accommodation (health_time, agent, input) is -B^+ F f_hat of the recorded f_hat while a UAV is accommodated
+    (from its accommodation event to before its accommodation_ended) and 0 otherwise; it is the difference between
+    the commands of the run with accommodation and the run without, instant by instant; its unit is the input's."""
+    ds, watched = accommodated_line
+    added = ds["accommodation"]
+    assert added.dims == ("health_time", "agent", "input") and added.attrs["units"] == "m/s^2"
+    assert "accommodation" not in watched
+    instants = _recorded_instants(ds)
+    added = added[:instants.size]
+    f_hat = ds.f_hat.sel(time=instants, method="nearest").transpose("time", "agent", "fault").values
+    law = -f_hat @ (np.linalg.pinv(ds["B"].values) @ ds["F"].values).T
+    spans = {a: [t, np.inf] for t, a in _events(ds, "accommodation")}
+    for t, a in _events(ds, "accommodation_ended"):
+        spans[a][1] = t
+    for i, agent in enumerate(ds.agent.values.tolist()):
+        start, end = spans.get(agent, (np.inf, np.inf))
+        on = (instants >= start - 1e-9) & (instants < end - 1e-9)
+        np.testing.assert_allclose(added.values[:, i], np.where(on[:, None], law[:, i], 0.0), rtol=0, atol=1e-12)
+    assert np.abs(added.sel(agent=["F1", "F2"])).max() > 1.0
+    difference = (ds.u_cmd - watched.u_cmd).sel(time=instants, method="nearest").transpose("time", "agent", "input")
+    np.testing.assert_allclose(difference.values, added.values, rtol=0, atol=1e-12)

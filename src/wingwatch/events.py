@@ -16,7 +16,8 @@ __all__ = ["Event", "EVENT_KINDS", "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
                "gains_reverified", "gains_uncertified", "redesign", "detection", "isolation",
-               "recovery", "collision", "accommodation", "threshold_updated", "common_cause_suspected")
+               "recovery", "collision", "accommodation", "accommodation_ended", "threshold_updated",
+               "common_cause_suspected")
 
 #: The kinds of :data:`EVENT_KINDS` that concern the whole formation, not one UAV: the gain checks,
 #: redesigns and detection threshold updates after a change of the graph, which hold for the estimator

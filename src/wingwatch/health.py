@@ -36,6 +36,7 @@ from wingwatch.errors import DesignError, ScenarioError, SimulationError, Wingwa
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.events import isolation_detail
 from wingwatch.formatting import listed
+from wingwatch.provenance import unit_attrs
 from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.values import is_index, is_number
 
@@ -368,7 +369,11 @@ class HealthMonitor(Supervisor):
     ``compensable`` (N,) bool names the UAVs whose command may be corrected
     (all by default): under a flight source an additive fault does not act on
     the flown aircraft, so a scenario leaves out the UAVs that have one
-    (:meth:`~wingwatch.scenario.Scenario._compensable_agents`).
+    (:meth:`~wingwatch.scenario.Scenario._compensable_agents`). A UAV's
+    accommodation lasts while it is detected and in the formation; an
+    ``accommodation_ended`` event marks its recovery or departure, and the
+    ``accommodation`` variable records what the correction added to each
+    command (-c) at every evaluation.
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable. ``common_cause_agents``
@@ -528,6 +533,8 @@ class HealthMonitor(Supervisor):
             self.threshold.window if self.threshold.window > 0 else self.confirm * self.period, R, view.labels,
             model.fault_names)
         self._accommodating = np.zeros((R, N), dtype=bool)
+        self._additions: list[np.ndarray] = []  # what accommodation adds to the commands, (1, R, N, m) per instant
+        self._input_units = model.input_units if self.accommodates else ()
         self._levels = np.full(R, self.threshold.value)  # J_th of each run, in fault units
         self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
         self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
@@ -683,13 +690,21 @@ class HealthMonitor(Supervisor):
         return self._level_cache[key]
 
     def _accommodation(self, t: float, view, f_hat: np.ndarray, detected: np.ndarray) -> None:
+        """Correct the command of every detected, compensable UAV in the formation at ``t`` (s) by
+        c = B^+ F f_hat (f_hat (R, N, q)), until the next instant; record what that adds to the command, -c,
+        and an event where a UAV's accommodation starts or ends (its recovery, or its departure)."""
         active = detected & ~view.departed
         if self.compensable is not None:
             active &= self.compensable
         for run, agent in zip(*np.nonzero(active & ~self._accommodating)):
             view.emit(t, run, agent, "accommodation", "command corrected by B^+ F f_hat")
+        for run, agent in zip(*np.nonzero(self._accommodating & ~active)):
+            view.emit(t, run, agent, "accommodation_ended", "left the formation" if view.departed[run, agent] else
+                      f"recovered (J below {self.recovery_fraction:g} J_th for {self.confirm} evaluations)")
         self._accommodating = active
-        view.set_compensation(np.where(active[..., None], f_hat @ self._B_pinv_F.T, 0.0))
+        correction = np.where(active[..., None], f_hat @ self._B_pinv_F.T, 0.0)
+        view.set_compensation(correction)
+        self._additions.append(-correction[None])
 
     def mark(self, run: int, agent: int) -> None:
         """Mark a UAV faulty for a failure found elsewhere (communication, collision)."""
@@ -709,6 +724,8 @@ class HealthMonitor(Supervisor):
                                        "or the gains: health_threshold holds it at every evaluation")
         variables = {"health": xr.Variable(dims, values.astype(np.int8), attrs),
                      "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+        if self.accommodates:
+            variables["accommodation"] = self._accommodation_output(squeeze)
         if self._levels_changed:
             levels = np.concatenate(self._level_log) if self._level_log else np.zeros((0,) + self._levels.shape)
             variables["health_threshold"] = xr.Variable(
@@ -716,6 +733,16 @@ class HealthMonitor(Supervisor):
                 {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
                               "or the gains)", "threshold_method": self.threshold.method})
         return variables
+
+    def _accommodation_output(self, squeeze: bool) -> xr.Variable:
+        """``accommodation`` (health_time, [run,] agent, input): what accommodation added to each UAV's command
+        from each evaluation to the next, in the input's units."""
+        m = self._B_pinv_F.shape[0]
+        added = np.concatenate(self._additions) if self._additions else np.zeros((0,) + self.detected.shape + (m,))
+        dims = ("health_time", "agent", "input") if squeeze else ("health_time", "run", "agent", "input")
+        attrs = unit_attrs("added to the command by fault accommodation, -B^+ F f_hat while a UAV is accommodated "
+                           "(0 otherwise), held from each evaluation to the next", "input", self._input_units)
+        return xr.Variable(dims, added[:, 0] if squeeze else added, attrs)
 
 
 def isolated_channels(ratios: np.ndarray, allowance: float) -> list[int]:

@@ -45,7 +45,7 @@ from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.topology import Topology
 
 __all__ = ["SETUP_VARIABLES", "setup_variables", "setup_dataset", "channel_coordinates", "model_from_results",
-           "gains_from_results", "topology_from_results"]
+           "gains_from_results", "topology_from_results", "unit_attrs"]
 
 #: Dims of the model's matrices in the results (:func:`setup_variables`).
 MATRIX_DIMS = {"A": ("state", "state_from"), "B": ("state", "input"), "C": ("output", "state"),
@@ -96,6 +96,22 @@ def channel_coordinates(model: LinearModel, agents) -> dict[str, tuple]:
                                        {"long_name": f"unit of each {vector} ('': unknown)"})
                    for vector in CHANNEL_VECTORS})
     return coords
+
+
+def unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str, str]:
+    """The attributes of a results variable along ``channel`` whose channels have the units ``units``.
+
+    CF's ``units`` holds for every value of a variable: it is given when
+    all its channels share one known unit. Where they differ (the paper's
+    state: m, m, rad/s, rad) the units are those of the coordinate
+    ``<channel>_units``, which ``comment`` names for readers that do not
+    show coordinates (MATLAB's ``ncread``).
+    """
+    if len(set(units)) == 1 and units[0]:
+        return {"long_name": long_name, "units": units[0]}
+    if not any(units):
+        return {"long_name": long_name}
+    return {"long_name": long_name, "comment": f"units per {channel} channel in the coordinate {channel}_units"}
 
 
 def setup_dataset(model: LinearModel, gains: EstimatorGains, topology: Topology) -> xr.Dataset:

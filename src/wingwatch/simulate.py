@@ -46,7 +46,7 @@ from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEsti
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
-from wingwatch.provenance import channel_coordinates, setup_variables
+from wingwatch.provenance import channel_coordinates, setup_variables, unit_attrs
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.supervision import FORMATION_AGENT, Event, GainGuard, SampledView, Supervisor, SupervisorView
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
@@ -1317,7 +1317,7 @@ class _Recorder:
         }
         units = {vector: getattr(model, f"{vector}_units") for vector in CHANNEL_VECTORS}  # by channel dim
         variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values,
-                                       _unit_attrs(text, RESULT_CHANNELS[name], units[RESULT_CHANNELS[name]]))
+                                       unit_attrs(text, RESULT_CHANNELS[name], units[RESULT_CHANNELS[name]]))
                      for name, (values, text) in data.items() if name in self.keep and values is not None}
         if self.wind is not None:
             variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
@@ -1339,22 +1339,6 @@ class _Recorder:
         attrs.update(sim.attrs)
         ds = xr.Dataset(variables, coords=coords, attrs=attrs)
         return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
-
-
-def _unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str, str]:
-    """The attributes of a results variable along ``channel`` whose channels have the units ``units``.
-
-    CF's ``units`` holds for every value of a variable: it is given when
-    all its channels share one known unit. Where they differ (the paper's
-    state: m, m, rad/s, rad) the units are those of the coordinate
-    ``<channel>_units``, which ``comment`` names for readers that do not
-    show coordinates (MATLAB's ``ncread``).
-    """
-    if len(set(units)) == 1 and units[0]:
-        return {"long_name": long_name, "units": units[0]}
-    if not any(units):
-        return {"long_name": long_name}
-    return {"long_name": long_name, "comment": f"units per {channel} channel in the coordinate {channel}_units"}
 
 
 def _run_indices(runs) -> np.ndarray:
