@@ -65,6 +65,17 @@ def test_accommodation_reduces_the_slot_error_of_an_actuator_fault():
     assert rms_with < 0.2 * rms_without
     assert [a for _, a in _events(with_acc, "accommodation")] == ["F1"]
     assert _events(without, "accommodation") == []
+    start = _events(with_acc, "accommodation")[0][0]  # and never ended: the failure lasts
+    instants = _recorded_instants(with_acc)
+    law = -(np.linalg.pinv(with_acc["B"].values) @ with_acc["F"].values)[0, 0] * with_acc.f_hat.sel(
+        agent="F1", fault="f1").sel(time=instants, method="nearest").values
+    np.testing.assert_allclose(with_acc["accommodation"].sel(agent="F1", input="u1")[:instants.size].values,
+                               np.where(instants >= start - 1e-9, law, 0.0), rtol=0, atol=1e-12)
+
+
+def _recorded_instants(ds):
+    """The monitor's instants (s) that are record times too: all but the one at the end of the run."""
+    return ds.health_time.values[ds.health_time.values <= ds.time.values[-1] + 1e-9]
 
 
 def test_bad_monitor_settings():
@@ -773,3 +784,154 @@ def test_a_collision_shows_in_the_health_timeline_at_the_instant_that_reports_it
     assert 0 < times[first] - contact <= base.health.period + 1e-9
     assert np.all(health[:first] == HEALTH_STATES["nominal"])
     assert health[first] == HEALTH_STATES[state] and np.all(health[first:] == HEALTH_STATES[state])
+
+
+def _calm_air_monitor_in_the_paper_s_wind(**health):
+    """paper_wind for 5 s, 2 runs, without its faults, its monitor's J_th made for the damage alone (the RMS bound
+    0.577 of paper_no_wind): the shared wind raises every UAV's J above it."""
+    base = load_scenario("paper_wind")
+    return base.with_overrides(faults=[], simulation={**base.simulation.model_dump(), "duration": 5.0},
+                               health={**base.health.model_dump(), "disturbance_bound": 0.577, **health}
+                               ).build().run(2)
+
+
+def _rows(ds, kinds):
+    return [(float(t), int(r), str(a), str(k), str(d)) for t, r, a, k, d in zip(
+        ds.event_time.values, ds.event_run.values, ds.event_agent.values, ds.event_kind.values,
+        ds.event_detail.values) if k in kinds]
+
+
+def test_a_shared_wind_s_coincident_alarms_raise_a_common_cause_hint_without_changing_the_alarms():
+    """Every UAV alarms at one instant with f_hat of one sign (read from the recorded f_hat): one
+    common_cause_suspected event per run names them all (default: 3 of 4 UAVs); the per-UAV events are those of a
+    monitor that needs 5 (more than the formation: no hint)."""
+    ds = _calm_air_monitor_in_the_paper_s_wind()
+    per_uav = ("detection", "isolation", "recovery")
+    assert _rows(ds, per_uav) == _rows(_calm_air_monitor_in_the_paper_s_wind(common_cause_agents=5), per_uav)
+    hints = _rows(ds, ("common_cause_suspected",))
+    assert [(r, a) for _, r, a, _, _ in hints] == [(0, "formation"), (1, "formation")]
+    for t, run, _, _, detail in hints:
+        alarms = [(a, float(np.sign(ds.f_hat.sel(run=run, agent=a).sel(time=at, method="nearest").item())))
+                  for at, r, a, k, _ in _rows(ds, ("detection",)) if r == run and t - 2.0 <= at <= t]
+        signs = {sign for _, sign in alarms}
+        assert len(alarms) == 4 and len(signs) == 1
+        assert detail.startswith(f"4 UAVs alarmed within 2 s with {'+' if signs == {1.0} else '-'}f_hat on channel "
+                                 "f1 (L, F1, F2, F3): a common cause such as wind is possible")
+
+
+def test_one_faulty_uav_raises_no_common_cause_hint():
+    scenario = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 12.0})
+    ds = scenario.build().run()
+    assert [a for _, a in _events(ds, "detection")] == ["F1"] and _events(ds, "common_cause_suspected") == []
+
+
+class _EventList:
+    """A view that only records the events emitted to it: (t, run, agent, kind, detail)."""
+
+    def __init__(self):
+        self.events = []
+
+    def emit(self, t, run, agent, kind, detail=""):
+        self.events.append((t, run, agent, kind, detail))
+
+
+def test_the_common_cause_watch_groups_alarms_by_window_channel_and_sign_run_by_run():
+    """3 UAVs needed within 2 s: alarms of opposite signs, or on another channel, or in another run, or more than
+    2 s apart do not add up; a group that fell below 3 as the window slid raises a new hint."""
+    from wingwatch.health import CommonCauseWatch
+
+    watch, view = CommonCauseWatch(3, 2.0, 2, ("L", "F1", "F2", "F3", "F4"), ("f1", "f2")), _EventList()
+    watch.alarms(1.0, 0, [(0, 0, 1), (1, 0, -1), (2, 1, 1)], view)  # L +f1, F1 -f1, F2 +f2
+    watch.alarms(1.5, 1, [(3, 0, 1), (4, 0, 1)], view)  # run 1
+    watch.alarms(3.1, 0, [(3, 0, 1), (4, 0, 1)], view)  # L's +f1 is 2.1 s old
+    assert view.events == []
+    watch.alarms(4.0, 0, [(1, 0, 1)], view)  # F1 +f1 beside F3 and F4
+    watch.alarms(4.5, 0, [(2, 0, 1)], view)  # a fourth: the group is still above 3, no new hint
+    watch.alarms(9.0, 0, [(0, 0, 1), (1, 0, 1)], view)
+    watch.alarms(9.2, 0, [(2, 0, 1)], view)  # the earlier ones are gone: a new group of three
+    assert [(t, run, agent, kind) for t, run, agent, kind, _ in view.events] == [
+        (4.0, 0, None, "common_cause_suspected"), (9.2, 0, None, "common_cause_suspected")]
+    assert view.events[0][4].startswith("3 UAVs alarmed within 2 s with +f_hat on channel f1 (F1, F3, F4)")
+    assert "(L, F1, F2)" in view.events[1][4]
+
+
+def test_a_monitor_told_to_accommodate_where_no_uav_is_compensable_watches_without_error():
+    """multi_fault with an additive fault on every UAV under its flight source: no UAV may be compensated, so the
+    monitor is passive; it set a compensation at its first detection, which a passive supervisor may not."""
+    import warnings
+
+    base = load_scenario("multi_fault")
+    faults = [_step(agent, 2.0, 10.0) for agent in ("L", "F1", "F2", "F3")]
+    scenario = base.with_overrides(faults=faults, actuator_failures=[], communication_failures=[],
+                                   simulation={**base.simulation.model_dump(), "duration": 12.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the build names every UAV as not accommodated
+        simulation = scenario.build()
+    assert simulation.supervisors[0].passive
+    ds = simulation.run()
+    assert _events(ds, "detection") and _events(ds, "accommodation") == []
+
+
+def _accommodated_line(accommodate: bool):
+    """A two-channel model (B = F = I, inputs in m/s^2) on a line of four UAVs, designed gains, damage, an open-loop
+    input (sin t, cos t): F1's f1 decays from 10 at 5 s (exp(-(t - 5))), F2's f2 steps by 5 at 5 s and F2 leaves
+    when its transceiver fails at 8 s. Results with the monitor accommodating, or only watching."""
+    import dataclasses
+
+    from wingwatch.inputs import SignalInput
+
+    data = {"name": "accommodated", "seed": 5, "simulation": {"duration": 15.0, "dt": 0.01, "record_dt": 0.1},
+            "model": {"A": [[-1.0, 0.5], [0.0, -2.0]], "B": [[1.0, 0.0], [0.0, 1.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+                      "E": [[1.0], [1.0]], "F": [[1.0, 0.0], [0.0, 1.0]], "input_units": ["m/s^2", "m/s^2"]},
+            "topology": {"family": "line", "n_agents": 4}, "estimator": {"gains": "design"},
+            "faults": [{"agent": "F1", "kind": "exponential", "amplitude": 10.0, "rate_constant": 1.0, "onset": 5.0,
+                        "time_origin": "onset", "channel": 0}, {**_step("F2", 5.0, 5.0), "channel": 1}],
+            "disturbances": {"damage": {"enabled": True}},
+            "communication_failures": [{"agent": "F2", "kind": "transceiver", "start": 8.0}],
+            "reconfiguration": {"on_uncertified": "continue"}, "health": {"enabled": True, "accommodate": accommodate}}
+    simulation = parse_scenario(data).build()
+    signal = SignalInput(lambda t: np.stack([np.sin(t), np.cos(t)], axis=-1))
+    return dataclasses.replace(simulation, control=signal).run()
+
+
+@pytest.fixture(scope="module")
+def accommodated_line():
+    return _accommodated_line(True), _accommodated_line(False)
+
+
+def test_accommodation_ends_with_its_uav_s_recovery_or_departure(accommodated_line):
+    """F1's decaying fault recovers: its accommodation ends at the recovery; F2's ends at the monitor's first
+    evaluation after it left (8 s), the first where its command is no longer corrected."""
+    ds, _ = accommodated_line
+    recoveries = {a: t for t, a in _events(ds, "recovery")}
+    assert _events(ds, "accommodation") == _events(ds, "detection") == [(5.5, "F1"), (5.6, "F2")]
+    after_departure = ds.health_time.values[ds.health_time.values > float(ds.departure_time.sel(agent="F2"))][0]
+    ended = [(float(t), str(a), str(d)) for t, a, k, d in zip(ds.event_time.values, ds.event_agent.values,
+                                                              ds.event_kind.values, ds.event_detail.values)
+             if k == "accommodation_ended"]
+    assert ended == [(pytest.approx(after_departure), "F2", "left the formation"),
+                     (recoveries["F1"], "F1", "recovered (J below 0.8 J_th for 3 evaluations)")]
+
+
+def test_the_recorded_accommodation_is_the_law_and_the_difference_it_makes_to_the_input(accommodated_line):
+    """accommodation (health_time, agent, input) is -B^+ F f_hat of the recorded f_hat while a UAV is accommodated
+    (from its accommodation event to before its accommodation_ended) and 0 otherwise; it is the difference between
+    the commands of the run with accommodation and the run without, instant by instant; its unit is the input's."""
+    ds, watched = accommodated_line
+    added = ds["accommodation"]
+    assert added.dims == ("health_time", "agent", "input") and added.attrs["units"] == "m/s^2"
+    assert "accommodation" not in watched
+    instants = _recorded_instants(ds)
+    added = added[:instants.size]
+    f_hat = ds.f_hat.sel(time=instants, method="nearest").transpose("time", "agent", "fault").values
+    law = -f_hat @ (np.linalg.pinv(ds["B"].values) @ ds["F"].values).T
+    spans = {a: [t, np.inf] for t, a in _events(ds, "accommodation")}
+    for t, a in _events(ds, "accommodation_ended"):
+        spans[a][1] = t
+    for i, agent in enumerate(ds.agent.values.tolist()):
+        start, end = spans.get(agent, (np.inf, np.inf))
+        on = (instants >= start - 1e-9) & (instants < end - 1e-9)
+        np.testing.assert_allclose(added.values[:, i], np.where(on[:, None], law[:, i], 0.0), rtol=0, atol=1e-12)
+    assert np.abs(added.sel(agent=["F1", "F2"])).max() > 1.0
+    difference = (ds.u_cmd - watched.u_cmd).sel(time=instants, method="nearest").transpose("time", "agent", "input")
+    np.testing.assert_allclose(difference.values, added.values, rtol=0, atol=1e-12)

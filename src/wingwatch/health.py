@@ -35,13 +35,16 @@ import xarray as xr
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel,
                               seconds)
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
+from wingwatch.events import isolation_detail
+from wingwatch.formatting import listed
+from wingwatch.provenance import unit_attrs
 from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.timing import whole_multiple
-from wingwatch.values import is_number
+from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "fault_leak_gains"]
+           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -291,6 +294,55 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology, errors: ErrorSy
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
 
 
+class CommonCauseWatch:
+    """A hint of a common cause: several UAVs of one run alarm within one evaluation window, alike.
+
+    The monitor judges each UAV on its own estimate, so a disturbance the whole formation meets (one wind
+    field, eq. 32, that the threshold was not made for) raises an actuator-fault alarm on every UAV at
+    nearly the same instant, each with f_hat of the same sign on the same channel. When at least ``agents``
+    UAVs of a run have alarmed within ``window`` s with the same channel and sign of f_hat, a
+    ``common_cause_suspected`` event of the formation names them; the per-UAV decisions stand. A group
+    that falls below ``agents`` as the window slides on can raise a new one.
+
+    Parameters
+    ----------
+    agents : int
+        UAVs that must alarm together, >= 2.
+    window : float
+        How close in time (s) their alarms must be: the monitor's evaluation window.
+    n_runs : int
+        Runs of the batch; each is watched on its own.
+    labels, fault_names : sequence of str
+        Names of the UAVs and of the fault channels, for the event's detail.
+    """
+
+    #: Most UAVs an event names; the rest are counted.
+    NAMED_LIMIT = 8
+
+    def __init__(self, agents: int, window: float, n_runs: int, labels, fault_names) -> None:
+        self.agents, self.window = agents, window
+        self.labels, self.fault_names = tuple(labels), tuple(fault_names)
+        self._recent: list[dict[tuple[int, int], list[tuple[float, int]]]] = [{} for _ in range(n_runs)]
+
+    def alarms(self, t: float, run: int, found: list[tuple[int, int, int]], view) -> None:
+        """The alarms ``found`` of run ``run`` (position) at ``t`` (s), as (agent, channel, sign of f_hat)."""
+        recent = self._recent[run]
+        for key in {(channel, sign) for _, channel, sign in found}:
+            kept = [(time, agent) for time, agent in recent.get(key, []) if t - time <= self.window + 1e-9]
+            before = {agent for _, agent in kept}
+            kept += [(t, agent) for agent, channel, sign in found if (channel, sign) == key]
+            recent[key] = kept
+            now = sorted({agent for _, agent in kept})
+            if len(before) < self.agents <= len(now):
+                view.emit(t, run, None, "common_cause_suspected", self._detail(now, *key))
+
+    def _detail(self, agents: list[int], channel: int, sign: int) -> str:
+        names = listed([self.labels[agent] for agent in agents], self.NAMED_LIMIT)
+        return (f"{len(agents)} UAVs alarmed within {self.window:g} s with {'+' if sign > 0 else '-'}f_hat on "
+                f"channel {self.fault_names[channel]} ({names}): a common cause such as wind is possible; each "
+                "is still reported as an actuator fault")
+
+
 class HealthMonitor(Supervisor):
     """Residual-based detection, isolation and (optionally) accommodation, per UAV.
 
@@ -298,8 +350,9 @@ class HealthMonitor(Supervisor):
     and fault channel. A UAV is *detected* faulty when J exceeds the
     threshold at ``confirm`` consecutive evaluations, and *recovers* when J
     stays below ``recovery_fraction`` of it as long. Isolation names the UAV
-    and the fault channel with the largest J / J_th: an actuator fault (the
-    ``isolation`` event). A radio failure in force, reported by the
+    and each fault channel whose J / J_th passes the detection test on its
+    own, largest first (:func:`isolated_channels`): an actuator fault on
+    that channel, one ``isolation`` event per channel. A radio failure in force, reported by the
     simulator, makes the UAV degraded, and a collision, reported by the
     collision supervisor (:meth:`mark`), faulty, in the health timeline.
 
@@ -323,10 +376,16 @@ class HealthMonitor(Supervisor):
     ``compensable`` (N,) bool names the UAVs whose command may be corrected
     (all by default): under a flight source an additive fault does not act on
     the flown aircraft, so a scenario leaves out the UAVs that have one
-    (:meth:`~wingwatch.scenario.Scenario._compensable_agents`).
+    (:meth:`~wingwatch.scenario.Scenario._compensable_agents`). A UAV's
+    accommodation lasts while it is detected and in the formation; an
+    ``accommodation_ended`` event marks its recovery or departure, and the
+    ``accommodation`` variable records what the correction added to each
+    command (-c) at every evaluation.
 
     The health timeline (nominal, degraded, faulty, left) is sampled at every
-    evaluation and returned as the ``health`` variable.
+    evaluation and returned as the ``health`` variable. ``common_cause_agents``
+    UAVs alarming together alike (default 3 or half the formation, whichever
+    is more) raise a ``common_cause_suspected`` event (:class:`CommonCauseWatch`).
 
     The monitor evaluates at the simulation's ``supervisor_period`` and
     counts the ``threshold.window`` (s) in it: window / period evaluations
@@ -346,12 +405,16 @@ class HealthMonitor(Supervisor):
 
     def __init__(self, threshold: DetectionThreshold, period: float | None = None, confirm: int = 3,
                  recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
-                 crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None) -> None:
+                 crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None,
+                 common_cause_agents: int | None = None) -> None:
         if confirm < 1:
             raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
         if period is not None and not (is_number(period) and period > 0):
             raise DesignError(f"period must be a number of seconds > 0, or None to follow the simulation's "
                               f"supervisor_period; got {period!r}")
+        if common_cause_agents is not None and not (is_index(common_cause_agents) and common_cause_agents >= 2):
+            raise DesignError(f"common_cause_agents must be a whole number of UAVs >= 2, got {common_cause_agents!r}")
+        self.common_cause_agents = common_cause_agents
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
             raise DesignError("recovery_fraction and degraded_fraction must lie in (0, 1]")
         self.threshold, self.period, self.confirm = threshold, period, confirm
@@ -367,9 +430,14 @@ class HealthMonitor(Supervisor):
             raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
 
     @property
+    def accommodates(self) -> bool:
+        """True when it corrects commands: ``accommodate`` set, and some UAV ``compensable``."""
+        return self.accommodate and (self.compensable is None or bool(self.compensable.any()))
+
+    @property
     def passive(self) -> bool:
         """True unless it accommodates some UAV: detection alone does not change the simulation."""
-        return not (self.accommodate and (self.compensable is None or self.compensable.any()))
+        return not self.accommodates
 
     def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
         """max of J (..., R, N) over each UAV and the UAVs it hears, run by run, (..., R, N).
@@ -504,7 +572,13 @@ class HealthMonitor(Supervisor):
         model = view.estimator.model
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
+        self._common_cause = CommonCauseWatch(
+            self.common_cause_agents or max(3, math.ceil(N / 2)),
+            self.threshold.window if self.threshold.window > 0 else self.confirm * self.period, R, view.labels,
+            model.fault_names)
         self._accommodating = np.zeros((R, N), dtype=bool)
+        self._additions: list[np.ndarray] = []  # what accommodation adds to the commands, (1, R, N, m) per instant
+        self._input_units = model.input_units if self.accommodates else ()
         self._levels = np.full(R, self.threshold.value)  # J_th of each run, in fault units
         self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
         self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
@@ -561,18 +635,8 @@ class HealthMonitor(Supervisor):
         departed = view.departed
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
                                          self.detected)
-        for k, run, agent, recovered in transitions:
-            t = float(times[k])
-            if recovered:
-                view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
-                continue
-            channel = int(np.argmax(ratio[k, run, agent]))
-            view.emit(t, run, agent, "detection",
-                      f"J = {J[k, run, agent, channel]:.4g} > J_th = {levels[k, run]:.4g} "
-                      f"({self.threshold.method}, {self.confirm} evaluations)")
-            view.emit(t, run, agent, "isolation", f"actuator fault on channel {self._fault_names[channel]} "
-                                                  f"(J / J_th = {ratio[k, run, agent, channel]:.3g})")
-        if self.accommodate:  # then every instant ends a block: one instant per call
+        self._report(transitions, times, J, ratio, allowance, levels, f_hat, view)
+        if self.accommodates:  # then every instant ends a block: one instant per call
             for k, t in enumerate(times.tolist()):
                 self._accommodation(t, view, f_hat[k], detected[k])
         degraded = (worst > self.degraded_fraction) | view.communication_failed()
@@ -581,6 +645,35 @@ class HealthMonitor(Supervisor):
         self._times.extend(times.tolist())
         self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
         self._level_log.append(levels)
+
+    def _report(self, transitions: list, times: np.ndarray, J: np.ndarray, ratio: np.ndarray, allowance: np.ndarray,
+                levels: np.ndarray, f_hat: np.ndarray, view) -> None:
+        """Emit the events of the confirmed ``transitions`` (instant, run, agent, recovered) at ``times`` (P,) s,
+        from J and J / J_th (P, R, N, q), the crosstalk ``allowance`` (P, R, N), J_th ``levels`` (P, R) and
+        f_hat (P, R, N, q); then hand each instant's detections to the common-cause watch."""
+        alarms: dict[tuple[int, int], list[tuple[int, int, int]]] = {}  # (instant, run) -> (agent, channel, sign)
+        for k, run, agent, recovered in transitions:
+            t = float(times[k])
+            if recovered:
+                view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
+                continue
+            channel = self._report_detection(t, run, agent, J[k, run, agent], ratio[k, run, agent],
+                                             allowance[k, run, agent], levels[k, run], view)[0]
+            sign = int(np.sign(f_hat[k, run, agent, channel]))
+            alarms.setdefault((k, run), []).append((agent, channel, sign))
+        for (k, run), found in alarms.items():
+            self._common_cause.alarms(float(times[k]), run, found, view)
+
+    def _report_detection(self, t: float, run: int, agent: int, J: np.ndarray, ratio: np.ndarray, allowance: float,
+                          level: float, view) -> list[int]:
+        """Emit the ``detection`` of ``agent`` at ``t`` (s) and an ``isolation`` per channel it names, from its J
+        and J / J_th (q,), crosstalk ``allowance`` and J_th ``level``; return those channels, largest first."""
+        channels = isolated_channels(ratio, allowance)
+        view.emit(t, run, agent, "detection", f"J = {J[channels[0]]:.4g} > J_th = {level:.4g} "
+                                              f"({self.threshold.method}, {self.confirm} evaluations)")
+        for channel in channels:
+            view.emit(t, run, agent, "isolation", isolation_detail(self._fault_names[channel], ratio[channel]))
+        return channels
 
     def _levels_at(self, times: np.ndarray) -> np.ndarray:
         """J_th (P, R) of each run at ``times`` (s, in order), the recomputed ones from when they take effect."""
@@ -641,13 +734,21 @@ class HealthMonitor(Supervisor):
         return self._level_cache[key]
 
     def _accommodation(self, t: float, view, f_hat: np.ndarray, detected: np.ndarray) -> None:
+        """Correct the command of every detected, compensable UAV in the formation at ``t`` (s) by
+        c = B^+ F f_hat (f_hat (R, N, q)), until the next instant; record what that adds to the command, -c,
+        and an event where a UAV's accommodation starts or ends (its recovery, or its departure)."""
         active = detected & ~view.departed
         if self.compensable is not None:
             active &= self.compensable
         for run, agent in zip(*np.nonzero(active & ~self._accommodating)):
             view.emit(t, run, agent, "accommodation", "command corrected by B^+ F f_hat")
+        for run, agent in zip(*np.nonzero(self._accommodating & ~active)):
+            view.emit(t, run, agent, "accommodation_ended", "left the formation" if view.departed[run, agent] else
+                      f"recovered (J below {self.recovery_fraction:g} J_th for {self.confirm} evaluations)")
         self._accommodating = active
-        view.set_compensation(np.where(active[..., None], f_hat @ self._B_pinv_F.T, 0.0))
+        correction = np.where(active[..., None], f_hat @ self._B_pinv_F.T, 0.0)
+        view.set_compensation(correction)
+        self._additions.append(-correction[None])
 
     def mark(self, run: int, agent: int) -> None:
         """Mark a UAV faulty for a failure found elsewhere (communication, collision)."""
@@ -667,6 +768,8 @@ class HealthMonitor(Supervisor):
                                        "or the gains: health_threshold holds it at every evaluation")
         variables = {"health": xr.Variable(dims, values.astype(np.int8), attrs),
                      "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
+        if self.accommodates:
+            variables["accommodation"] = self._accommodation_output(squeeze)
         if self._levels_changed:
             levels = np.concatenate(self._level_log) if self._level_log else np.zeros((0,) + self._levels.shape)
             variables["health_threshold"] = xr.Variable(
@@ -674,6 +777,27 @@ class HealthMonitor(Supervisor):
                 {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
                               "or the gains)", "threshold_method": self.threshold.method})
         return variables
+
+    def _accommodation_output(self, squeeze: bool) -> xr.Variable:
+        """``accommodation`` (health_time, [run,] agent, input): what accommodation added to each UAV's command
+        from each evaluation to the next, in the input's units."""
+        m = self._B_pinv_F.shape[0]
+        added = np.concatenate(self._additions) if self._additions else np.zeros((0,) + self.detected.shape + (m,))
+        dims = ("health_time", "agent", "input") if squeeze else ("health_time", "run", "agent", "input")
+        attrs = unit_attrs("added to the command by fault accommodation, -B^+ F f_hat while a UAV is accommodated "
+                           "(0 otherwise), held from each evaluation to the next", "input", self._input_units)
+        return xr.Variable(dims, added[:, 0] if squeeze else added, attrs)
+
+
+def isolated_channels(ratios: np.ndarray, allowance: float) -> list[int]:
+    """The fault channels a detection names: those whose J / J_th (``ratios``, (q,)) passes the detection test on
+    its own, above 1 and at least the crosstalk ``allowance``, largest first.
+
+    The channel of the largest ratio always passes (it decided the detection). Naming only that one could never
+    isolate faults on several channels of one UAV at once.
+    """
+    order = np.argsort(-ratios, kind="stable")
+    return [int(channel) for channel in order if ratios[channel] > 1.0 and ratios[channel] >= allowance]
 
 
 def _error_system(view, topology) -> ErrorSystem:
