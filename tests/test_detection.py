@@ -238,7 +238,7 @@ def test_a_monitor_of_ones_own_is_scored_from_its_detection_events():
     got = detection_metrics(ds)
     _assert_matches(got, _by_hand(ds))
     assert 0 < got["agents"]["F1"]["detection_delay"] < 1.0 and not got["agents"]["F1"]["isolated"]
-    assert got["formation"] == {"faulty_agents": 2, "missed_detections": 1, "false_alarms": 0}
+    assert got["formation"] == {"faulty_agents": 2, "missed_detections": 1, "false_alarms": 0, "wrong_isolations": 0}
 
 
 def test_results_of_no_monitor_name_the_way_for_a_monitor_of_ones_own():

@@ -572,10 +572,9 @@ class HealthMonitor(Supervisor):
         model = view.estimator.model
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
-        self._common_cause = CommonCauseWatch(
-            self.common_cause_agents or max(3, math.ceil(N / 2)),
-            self.threshold.window if self.threshold.window > 0 else self.confirm * self.period, R, view.labels,
-            model.fault_names)
+        together = self.threshold.window if self.threshold.window > 0 else self.confirm * self._evaluation_period(view)
+        self._common_cause = CommonCauseWatch(self.common_cause_agents or max(3, math.ceil(N / 2)), together, R,
+                                              view.labels, model.fault_names)
         self._accommodating = np.zeros((R, N), dtype=bool)
         self._additions: list[np.ndarray] = []  # what accommodation adds to the commands, (1, R, N, m) per instant
         self._input_units = model.input_units if self.accommodates else ()
