@@ -510,6 +510,19 @@ def test_disconnected_topology_raises():
         simple(topology=Topology.from_edges(4, [(0, 1), (2, 3)]))
 
 
+def test_pinning_gains_other_than_the_default_are_refused_as_not_simulated():
+    """Eq. 10 runs on L alone: a pinned graph would give the unpinned estimates and record G as if it had acted."""
+    line = Topology.family("line", 10)
+    pinning = np.r_[1.0, np.full(9, 2.0)]
+    with pytest.raises(TopologyError, match=r"^Topology.pinning gives F1 g = 2, F2 g = 2, .*F8 g = 2 and 1 more, "
+                                            r"not the default g = e_0 .*pinning is not simulated, .*eigenvalues of L"):
+        simple(topology=Topology(line.adjacency_sparse, pinning=pinning), faults=FaultSchedule(10, 1))
+    with pytest.raises(TopologyError, match=r"^Topology.pinning gives L g = 0.5, not the default"):
+        simple(topology=Topology(Topology.paper_both_way().adjacency_sparse, pinning=[0.5, 0, 0, 0]))
+    default = Topology(Topology.paper_both_way().adjacency_sparse, pinning=[1.0, 0, 0, 0])
+    assert simple(topology=default).topology is default  # the default, given explicitly, is simulated
+
+
 def test_diverging_gains_raise_simulation_error():
     """Sign-flipped K1, K3 make the error system unstable (spectral abscissa about +94 1/s)."""
     g = paper_gains()

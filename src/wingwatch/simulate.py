@@ -330,7 +330,7 @@ class Simulation:
         if not np.all(np.isfinite(x0)):
             raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
-        self.topology.require_connected()
+        self.topology.require_connected().require_default_pinning()
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self._warn_if_estimates_diverge()
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)

@@ -42,6 +42,14 @@ GRAPH_FAMILIES: tuple[str, ...] = get_args(GraphFamily)
 #: Beyond this many agents, spectra are computed by sparse eigensolvers.
 DENSE_SPECTRUM_LIMIT = 2000
 
+PINNED_NOT_SIMULATED = (
+    "the simulated estimator's distributed term is the paper's zeta2_i = sum_j a_ij (zeta1_i - zeta1_j) "
+    "(eq. 10), whose modes are the eigenvalues of L, so a certificate for L + G does not hold for it; "
+    "design with pinned = false (the default) to simulate, pinned designs are for analysis "
+    "(wingwatch design --pinned)")
+"""Why the simulator ignores the pinning gains G, and refuses gains designed for L + G and a graph pinned otherwise
+than the default."""
+
 
 @dataclass(frozen=True, eq=False)
 class Topology:
@@ -348,6 +356,29 @@ class Topology:
             names = ", ".join(self.labels[k] for k in lost)
             kind = "reachable from" if self.directed else "connected to"
             raise TopologyError(f"agents {names} are not {kind} the leader {self.labels[0]}")
+        return self
+
+    def require_default_pinning(self) -> "Topology":
+        """Return self, or raise :class:`TopologyError` when :attr:`pinning` is not the default g = e_0.
+
+        The simulator runs eq. 10 on L alone (:data:`PINNED_NOT_SIMULATED`):
+        other pinning gains would be recorded with the results as if they had
+        acted while the estimates were those of the unpinned graph.
+
+        Examples
+        --------
+        >>> Topology.paper_fig4().require_default_pinning().pinning.tolist()
+        [1.0, 0.0, 0.0, 0.0]
+        """
+        default = np.zeros(self.n_agents)
+        default[0] = 1.0
+        if not np.array_equal(self.pinning, default):
+            others = np.flatnonzero(self.pinning != default)
+            named = ", ".join(f"{self.labels[k]} g = {self.pinning[k]:g}" for k in others[:8])
+            more = f" and {others.size - 8} more" if others.size > 8 else ""
+            raise TopologyError(f"Topology.pinning gives {named}{more}, not the default g = e_0 (1 for the leader "
+                                f"{self.labels[0]}, 0 for the followers): pinning is not simulated, "
+                                f"{PINNED_NOT_SIMULATED}; build the Topology without pinning= to simulate it")
         return self
 
     def neighbours(self, agent: int) -> np.ndarray:

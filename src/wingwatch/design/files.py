@@ -24,6 +24,7 @@ import numpy as np
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.estimator import EstimatorGains
 from wingwatch.formatting import number
+from wingwatch.topology import PINNED_NOT_SIMULATED
 
 __all__ = ["PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file"]
 
@@ -35,12 +36,6 @@ VERSION = 1
 #: Keys a design file must hold: the gains and the weights of eq. 9 and 13 they were designed for.
 REQUIRED = ("K1", "K2", "K3", "K4", "rho1", "rho2", "mu")
 
-PINNED_NOT_SIMULATED = (
-    "the simulated estimator's distributed term is the paper's zeta2_i = sum_j a_ij (zeta1_i - zeta1_j) "
-    "(eq. 10), whose modes are the eigenvalues of L, so a certificate for L + G does not hold for it; "
-    "design with pinned = false (the default) to simulate, pinned designs are for analysis "
-    "(wingwatch design --pinned)")
-"""Why a scenario refuses gains designed for the leader-pinned L + G."""
 
 #: Largest gain entry a design file may hold: beyond it the estimator's poles (and its matrices,
 #: products of gains with the model, which overflow near 1e308) are far past any usable bandwidth.
