@@ -155,6 +155,35 @@ def test_gains_certified_for_the_pinned_graph_are_refused(tmp_path):
 
 
 
+def test_file_gains_are_checked_against_their_certified_region_beyond_the_dense_hurwitz_check(tmp_path):
+    """Above STABILITY_CHECK_LIMIT the dense Hurwitz check stops; the file's stored region still covers the graph.
+
+    The star's Laplacian spectrum is [0, 1, ..., 1, N] and the line's lies in [0, 2 - 2 cos(pi (N - 1) / N)]
+    (closed forms): the both-way design's interval [0, 4] holds the line of 600 UAVs and not the star."""
+    from wingwatch.design import DesignOptions, synthesize_gains, write_design_file
+    from wingwatch.estimator import UnstableEstimatorWarning
+    from wingwatch.presets import paper_model
+    from wingwatch.simulate import STABILITY_CHECK_LIMIT
+    from wingwatch.topology import Topology
+
+    design = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions())
+    lo, hi = design.info.region.vertices.real
+    n = 600
+    assert n > STABILITY_CHECK_LIMIT and lo == 0 and 2 - 2 * np.cos(np.pi * (n - 1) / n) < hi < n
+    data = _paper_data("paper_no_wind")
+    data["simulation"]["duration"], data["control"] = 1.0, {"source": "zero"}
+    del data["flight"], data["health"]  # the paper's formation flies 4 UAVs; the threshold needs a Hurwitz graph
+    data["estimator"] = {"gains": "file", "file": str(write_design_file(design, tmp_path / "both_way.json"))}
+    data["topology"] = {"family": "star", "n_agents": n}
+    with pytest.warns(UnstableEstimatorWarning, match=rf"not certified on this {n}-agent graph: 1 eigenvalue\(s\) lie "
+                                                      rf"outside the certified region .*the mode of eigenvalue {n} "):
+        parse_scenario(data).build()
+    data["topology"] = {"family": "line", "n_agents": n}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnstableEstimatorWarning)
+        assert parse_scenario(data).build().topology.n_agents == n
+
+
 def test_file_errors(tmp_path):
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario(tmp_path / "missing.toml")

@@ -944,6 +944,10 @@ class Scenario(Section):
         control = self.build_control(topology.n_agents)
         options = info.pop("design_options", None)
         certificate = info.pop("design_result", None)
+        if "design_file" in info:  # its stored region certifies the file's gains on graphs of any size
+            from wingwatch.design import load_design_certificate
+
+            certificate = _named("estimator.file", lambda: load_design_certificate(info["design_file"], estimator))
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
                  "description": self.description, **info}
         communication = {k: _named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(

@@ -345,6 +345,7 @@ class Simulation:
             self.gain_guard = GainGuard(self.estimator, self.topology)
         else:  # a copy with another graph or estimator (dataclasses.replace) gets a guard of its own
             self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
+        self._warn_if_outside_the_certified_region()
         if not self.time_grid_checked:
             self._warn_of_what_the_time_grid_leaves_out()
 
@@ -468,6 +469,30 @@ class Simulation:
                           "them)", UnstableEstimatorWarning, stacklevel=caller_stacklevel())
         elif reason := step_too_long(errors, self.dt):
             warnings.warn(reason, UnstableEstimatorWarning, stacklevel=caller_stacklevel())
+
+    def _warn_if_outside_the_certified_region(self) -> None:
+        """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when the gains' certificate does not cover
+        the graph.
+
+        The gain guard's certificate (designed gains, or a design file's
+        stored region) is checked by :func:`~wingwatch.design.still_certified`:
+        extreme eigenvalues (sparse Lanczos) or Gershgorin disks above
+        ``DENSE_SPECTRUM_LIMIT`` agents, so at any size, where the dense
+        Hurwitz check of :meth:`_warn_if_estimates_diverge` stops at
+        ``STABILITY_CHECK_LIMIT``. Below that limit it warns only if the
+        Hurwitz check did not.
+        """
+        certificate = self.gain_guard.certificate
+        if certificate is None or certificate.gains is not self.estimator.gains:
+            return
+        from wingwatch.design import still_certified  # deferred: cvxpy is only needed when designing
+
+        ok, reason = still_certified(certificate, self.topology)
+        hurwitz_checked = self.topology.n_agents <= STABILITY_CHECK_LIMIT
+        if not ok and not (hurwitz_checked and not self.error_systems(self.estimator, self.topology)[0].is_hurwitz()):
+            warnings.warn(f"the estimator gains are not certified on this {self.topology.n_agents}-agent graph: "
+                          f"{reason}; the estimates may not converge (wingwatch design certifies gains for "
+                          "a graph)", UnstableEstimatorWarning, stacklevel=caller_stacklevel())
 
     def run(self, runs: int | np.ndarray = 1, progress: Callable[[float], None] | None = None,
             variables: Collection[str] | None = None) -> xr.Dataset:

@@ -8,7 +8,9 @@ from wingwatch.design.compare import (
     DesignComparison, DesignSummary, StepMetrics, compare_designs, fault_step_response,
 )
 from wingwatch.design.errors import InfeasibleDesignError, UndetectableModelError, UnverifiedDesignError
-from wingwatch.design.files import PINNED_NOT_SIMULATED, design_to_dict, load_design_file, write_design_file
+from wingwatch.design.files import (
+    PINNED_NOT_SIMULATED, design_to_dict, load_design_certificate, load_design_file, write_design_file,
+)
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.region import SpectrumRegion
 from wingwatch.design.synthesis import DesignInfo, DesignResult, centralized_design, synthesize_gains
@@ -19,7 +21,7 @@ from wingwatch.errors import DesignError, TopologyError
 
 __all__ = [
     "DesignComparison", "DesignSummary", "StepMetrics", "compare_designs", "fault_step_response",
-    "PINNED_NOT_SIMULATED", "design_to_dict", "load_design_file", "write_design_file",
+    "PINNED_NOT_SIMULATED", "design_to_dict", "load_design_certificate", "load_design_file", "write_design_file",
     "Certificate", "DesignError", "DesignInfo", "DesignOptions", "DesignResult",
     "InfeasibleDesignError", "OutputReduction", "SpectrumRegion", "TopologyError",
     "UndetectableModelError", "UnverifiedDesignError", "Verification", "centralized_design",

@@ -26,7 +26,9 @@ from wingwatch.estimator import EstimatorGains
 from wingwatch.formatting import number
 from wingwatch.topology import PINNED_NOT_SIMULATED
 
-__all__ = ["PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file"]
+__all__ = [
+    "PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file", "load_design_certificate",
+]
 
 FORMAT = "wingwatch-design"
 
@@ -117,6 +119,38 @@ def load_design_file(path, *, for_laplacian: bool = False) -> EstimatorGains:
     except ModelError as exc:
         raise DesignError(f"design file {path}: {exc}") from None
 
+
+
+def load_design_certificate(path, estimator):
+    """The certificate a design file stores for ``estimator``, built on the file's gains; None if it stores none.
+
+    Parameters
+    ----------
+    path : path-like
+        A design file, already read by :func:`load_design_file`.
+    estimator : IntermediateEstimator
+        The estimator made of that file's gains.
+
+    Returns
+    -------
+    Certificate or None
+        The file's ``spectrum_region`` with its ``gamma`` and Lyapunov
+        matrix ``P``, for :func:`~wingwatch.design.still_certified`; None for
+        a hand-written file without a ``spectrum_region``.
+    """
+    from wingwatch.design.region import SpectrumRegion
+    from wingwatch.design.verify import Certificate
+
+    data = json.loads(Path(path).read_text())
+    if data.get("spectrum_region") is None:
+        return None
+    try:
+        region = SpectrumRegion.from_dict(data["spectrum_region"])
+    except DesignError as exc:
+        raise DesignError(f"design file {path}: {exc}") from None
+    gamma, P = data.get("gamma"), data.get("P")
+    return Certificate(estimator, region, None if gamma is None else float(gamma),
+                       None if P is None else np.asarray(P, dtype=float))
 
 
 def _check_format(path: Path, data: dict) -> None:

@@ -64,6 +64,11 @@ class Certificate:
         """True when the region describes L + G."""
         return self.region.pinned
 
+    @property
+    def gains(self):
+        """The certified gains (the estimator's), as :attr:`DesignResult.gains`."""
+        return self.estimator.gains
+
 
 @dataclass
 class Verification:
