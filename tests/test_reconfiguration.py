@@ -2,6 +2,7 @@
 
 import math
 
+import networkx as nx
 import numpy as np
 import pytest
 import xarray as xr
@@ -145,6 +146,24 @@ def test_rewiring_reads_the_graph_without_the_temporary_radio_failure_and_the_ev
     cut_off = "warning: agents {} no longer receive the leader's information"
     assert checks[3.0].startswith(cut_off.format("F3, F4, F5, F6, F7"))
     assert checks[5.0].startswith(cut_off.format("F3, F4, F5, F7")) and "warning" not in checks[8.0]
+
+
+def test_the_agents_cut_off_from_the_leader_are_named_as_the_reconfiguration_names_links_with_the_rest_counted():
+    """On a line of 20 F1 hears only the leader: with its receiver lost, no follower hears of the leader (a path
+    from the leader to each one needs F1's receiver), so 19 agents are cut off; 8 are named, 11 counted."""
+    n = 20
+    line = Topology.family("line", n)
+    failure = CommunicationFailure(1, "receiver", 1.0, 2.0)
+    ds = Simulation(paper_estimator(), line, FaultSchedule(n, 1), DisturbanceModel(1), duration=3.0, dt=0.01,
+                    communication=[failure]).run()
+    checks = {t: d for t, _, _, d in _events(ds, "gains_reverified")}
+    cut_off = [f"F{k}" for k in range(1, n)]
+    heard = nx.DiGraph([(j, i) for i, j in zip(*line.adjacency_sparse.nonzero()) if i != 1])  # j -> i: i hears j
+    assert sorted(set(range(n)) - nx.descendants(heard, 0) - {0}) == list(range(1, n))  # networkx agrees: 19
+    names = ", ".join(cut_off[:FormationGraph.DESCRIBE_LIMIT])
+    assert checks[1.0].startswith(f"warning: agents {names} and {n - 1 - FormationGraph.DESCRIBE_LIMIT} more no "
+                                  "longer receive the leader's information; ")
+    assert "F9" not in checks[1.0].split(";")[0] and "warning" not in checks[2.0]
 
 
 def test_uncertified_gains_stop_the_run_with_a_message():

@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["number", "complex_number", "bound_number"]
+__all__ = ["number", "complex_number", "bound_number", "listed", "LISTED_LIMIT"]
+
+#: Most items a message names before it counts the rest (a reconfiguration, the agents cut off from the leader).
+LISTED_LIMIT = 8
 
 
 def number(value: float, spec: str = "g") -> str:
@@ -55,3 +58,16 @@ def bound_number(value: float, digits: int = 4) -> str:
     """
     step = 10.0 ** (math.floor(math.log10(value)) - digits + 1)
     return number(math.ceil(value / step) * step, f".{digits}g")
+
+
+def listed(items, limit: int = LISTED_LIMIT) -> str:
+    """``items`` joined by commas, the first ``limit`` of them and a count of the rest.
+
+    Examples
+    --------
+    >>> listed(["F1", "F2", "F3"], 2), listed(["F1"])
+    ('F1, F2 and 1 more', 'F1')
+    """
+    items = list(items)
+    shown = ", ".join(items[:limit])
+    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.errors import TopologyError
+from wingwatch.formatting import LISTED_LIMIT, listed
 from wingwatch.topology import RewireRule, Topology
 
 __all__ = ["FormationGraph"]
@@ -32,7 +33,7 @@ class FormationGraph:
     """
 
     #: Most links or UAVs :meth:`describe` names; the rest are counted ("and 12 more").
-    DESCRIBE_LIMIT = 8
+    DESCRIBE_LIMIT = LISTED_LIMIT
 
     def __init__(self, nominal: Topology, rewire: RewireRule = "lowest_follower") -> None:
         self.nominal = nominal
@@ -103,11 +104,6 @@ class FormationGraph:
             remain += f": {', '.join(self.current.labels)}"
         if not self.departed:
             return f"no UAV has left; {remain}"
-        return (f"new links: {_listed(self.added_links, self.DESCRIBE_LIMIT) or 'none'}; "
-                f"removed links: {_listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}")
+        return (f"new links: {listed(self.added_links, self.DESCRIBE_LIMIT) or 'none'}; "
+                f"removed links: {listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}")
 
-
-def _listed(items: list[str], limit: int) -> str:
-    """``items`` joined by commas, the first ``limit`` of them and a count of the rest."""
-    shown = ", ".join(items[:limit])
-    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")

@@ -26,6 +26,7 @@ import scipy.sparse.linalg as spla
 
 from wingwatch.events import FORMATION_AGENT
 from wingwatch.errors import TopologyError
+from wingwatch.formatting import listed
 from wingwatch.values import checked_labels
 
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
@@ -335,13 +336,16 @@ class Topology:
     def leader_reach_warning(self) -> str:
         """A warning naming the agents the leader's information no longer reaches, or "" when it reaches all.
 
+        The first :data:`~wingwatch.formatting.LISTED_LIMIT` are named and the
+        rest counted, so that the event detail stays short on a large formation.
+
         Estimation goes on without a path (each agent's own output error zeta1
         drives its estimate), but those agents no longer hear of the others.
         """
         lost = self.unreachable_from_leader()
         if not lost:
             return ""
-        names = ", ".join(self.labels[k] for k in lost)
+        names = listed(self.labels[k] for k in lost)
         who = f"agents {names} no longer receive" if len(lost) > 1 else f"agent {names} no longer receives"
         return f"warning: {who} the leader's information; "
 
@@ -374,9 +378,8 @@ class Topology:
         default[0] = 1.0
         if not np.array_equal(self.pinning, default):
             others = np.flatnonzero(self.pinning != default)
-            named = ", ".join(f"{self.labels[k]} g = {self.pinning[k]:g}" for k in others[:8])
-            more = f" and {others.size - 8} more" if others.size > 8 else ""
-            raise TopologyError(f"Topology.pinning gives {named}{more}, not the default g = e_0 (1 for the leader "
+            named = listed(f"{self.labels[k]} g = {self.pinning[k]:g}" for k in others)
+            raise TopologyError(f"Topology.pinning gives {named}, not the default g = e_0 (1 for the leader "
                                 f"{self.labels[0]}, 0 for the followers): pinning is not simulated, "
                                 f"{PINNED_NOT_SIMULATED}; build the Topology without pinning= to simulate it")
         return self
