@@ -118,6 +118,43 @@ def test_bad_adjacency(adjacency, message):
         Topology(adjacency)
 
 
+def test_a_networkx_broadcast_tree_keeps_its_weights_and_the_leader_reaches_every_agent():
+    """DiGraph edge u -> v: v receives u's information, so Gamma[v, u] is its weight (eq. 5, i receives from j)."""
+    tree = nx.DiGraph()
+    tree.add_nodes_from(["c", "a", "lead", "b"])  # the leader not first: agents are lead, then c, a, b
+    tree.add_weighted_edges_from([("lead", "a", 2.0), ("lead", "b", 0.5), ("a", "c", 3.0)])
+    topo = Topology.from_networkx(tree, leader="lead")
+    assert topo.directed and topo.labels == ("lead", "c", "a", "b") and topo.is_connected()
+    by_hand = np.array([[0.0, 0.0, 0.0, 0.0],     # lead hears no one
+                        [0.0, 3.0, -3.0, 0.0],    # c hears a (3)
+                        [-2.0, 0.0, 2.0, 0.0],    # a hears lead (2)
+                        [-0.5, 0.0, 0.0, 0.5]])   # b hears lead (0.5)
+    np.testing.assert_array_equal(topo.laplacian(), by_hand)
+    unweighted = Topology.from_networkx(tree, leader="lead", weight=None)
+    np.testing.assert_array_equal(unweighted.adjacency, (by_hand < 0).astype(float))
+    transposed = Topology(nx.to_numpy_array(tree, nodelist=["lead", "c", "a", "b"]), directed=True)
+    assert transposed.unreachable_from_leader() == [1, 2, 3]  # to_numpy_array's A[u, v] is u -> v
+
+
+def test_an_undirected_networkx_graph_is_symmetric_and_its_first_node_leads():
+    ring = nx.cycle_graph(5)
+    nx.set_edge_attributes(ring, 1.5, "gain")
+    topo = Topology.from_networkx(ring, weight="gain")
+    assert not topo.directed and topo.labels == ("0", "1", "2", "3", "4")
+    np.testing.assert_array_equal(topo.laplacian(), 1.5 * nx.laplacian_matrix(ring, nodelist=range(5)).toarray())
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: Topology(nx.path_graph(4)), r"adjacency is a networkx Graph, not a matrix: .*Topology\.from_networkx"),
+    (lambda: Topology(nx.DiGraph([(0, 1)]), directed=True), r"networkx DiGraph, not a matrix"),
+    (lambda: Topology.from_networkx(nx.path_graph(3), leader="L"), r"leader 'L' is not a node .*0, 1, 2"),
+    (lambda: Topology.from_networkx(np.eye(2)), r"needs a networkx Graph or DiGraph, got ndarray"),
+])
+def test_a_networkx_graph_is_pointed_to_from_networkx(make, message):
+    with pytest.raises(TopologyError, match=message):
+        make()
+
+
 def test_disconnected_graph_is_named():
     with pytest.raises(TopologyError, match="F2, F3 are not connected"):
         Topology.from_edges(4, [(0, 1), (2, 3)]).require_connected()

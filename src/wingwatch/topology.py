@@ -120,6 +120,56 @@ class Topology:
         return cls(gamma, directed=directed, **kwargs)
 
     @classmethod
+    def from_networkx(cls, graph: nx.Graph | nx.DiGraph, leader=None, weight: str | None = "weight",
+                      labels: Sequence[str] | None = None) -> "Topology":
+        """Build from a networkx graph, its edges pointing along the information flow.
+
+        Parameters
+        ----------
+        graph : networkx.Graph or networkx.DiGraph
+            An undirected graph (links both ways), or a directed one whose
+            edge ``u -> v`` means v receives u's information (a leader
+            broadcast points away from the leader), so ``Gamma[v, u]`` is the
+            edge's weight: the transpose of ``networkx.to_numpy_array``, whose
+            ``A[u, v]`` is the edge ``u -> v``.
+        leader : node, optional
+            The node that becomes agent 0; default the first of ``graph.nodes``.
+        weight : str or None
+            Edge attribute holding the weight (1 where it is missing); None
+            gives every edge weight 1. Parallel edges of a multigraph add up.
+        labels : sequence of str, optional
+            Agent names; default ``str(node)`` of each node.
+
+        Returns
+        -------
+        Topology
+            Agent 0 is ``leader``, agents 1, 2, ... the other nodes in the
+            order of ``graph.nodes`` (their insertion order).
+
+        Examples
+        --------
+        >>> import networkx as nx
+        >>> topo = Topology.from_networkx(nx.DiGraph([("L", "a", {"weight": 2.0}), ("a", "b")]))
+        >>> topo.labels, topo.adjacency.tolist()
+        (('L', 'a', 'b'), [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        """
+        import networkx as nx
+
+        if not isinstance(graph, nx.Graph):
+            raise TopologyError(f"from_networkx needs a networkx Graph or DiGraph, got {type(graph).__name__}")
+        nodes = list(graph.nodes)
+        if not nodes:
+            raise TopologyError("from_networkx needs a graph with at least one node (the leader)")
+        if leader is None:
+            leader = nodes[0]
+        elif leader not in graph:
+            raise TopologyError(f"leader {leader!r} is not a node of the graph (nodes: {listed(map(repr, nodes))})")
+        order = [leader, *(node for node in nodes if node != leader)]
+        sent = nx.to_scipy_sparse_array(graph, nodelist=order, weight=weight, format="csr")  # [u, v]: u -> v
+        return cls(sp.csr_array(sent.T), directed=graph.is_directed(),
+                   labels=[str(node) for node in order] if labels is None else labels)
+
+    @classmethod
     def paper_both_way(cls) -> "Topology":
         """The four-UAV both-way topology of the simulation study (eq. 28, Fig. 8)."""
         return cls.from_edges(4, [(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)])
@@ -612,6 +662,10 @@ def _orphan_groups(topology: Topology, lost: list[int] | None = None) -> list[se
 
 def _validated_adjacency(adjacency, directed: bool) -> sp.csr_array:
     """Check an adjacency matrix (shape, finiteness, sign, diagonal, symmetry)."""
+    if any(kind.__module__.startswith("networkx.") for kind in type(adjacency).__mro__):  # without importing it
+        raise TopologyError(f"adjacency is a networkx {type(adjacency).__name__}, not a matrix: build the Topology "
+                            "with Topology.from_networkx(graph, leader=...), which also maps a DiGraph's edges "
+                            "u -> v (v receives u's information) to Gamma[v, u]")
     if sp.issparse(adjacency):
         gamma = sp.csr_array(adjacency, dtype=float)
     else:
