@@ -184,6 +184,18 @@ def test_file_gains_are_checked_against_their_certified_region_beyond_the_dense_
         assert parse_scenario(data).build().topology.n_agents == n
 
 
+def test_scenario_edges_take_receiver_sender_weight_triples_alongside_pairs():
+    data = _paper_data()
+    data["topology"] = {"n_agents": 4, "edges": [[1, 0, 2.5], [2, 0], [3, 1, 0.5], [3, 2]], "directed": True}
+    gamma = parse_scenario(data).build_topology().adjacency
+    expected = np.zeros((4, 4))
+    expected[1, 0], expected[2, 0], expected[3, 1], expected[3, 2] = 2.5, 1.0, 0.5, 1.0  # Gamma[receiver, sender]
+    np.testing.assert_array_equal(gamma, expected)
+    data["topology"]["edges"] = [[1, 0, -1.0]]
+    with pytest.raises(ScenarioError, match=r"topology.*the weight must be a positive finite number, got -1"):
+        parse_scenario(data).build_topology()
+
+
 def test_file_errors(tmp_path):
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario(tmp_path / "missing.toml")

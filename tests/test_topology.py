@@ -155,6 +155,27 @@ def test_a_networkx_graph_is_pointed_to_from_networkx(make, message):
         make()
 
 
+def test_weighted_edges_are_receiver_sender_weight_and_give_the_laplacian_of_networkx():
+    edges = [(1, 0, 2.5), (2, 1), (3, 2, 0.5), (3, 0, 4.0)]
+    topo = Topology.from_edges(4, edges)
+    graph = nx.Graph()
+    graph.add_weighted_edges_from([(i, j, w) for i, j, w in [(*edge, 1.0)[:3] for edge in edges]])
+    np.testing.assert_array_equal(topo.laplacian(), nx.laplacian_matrix(graph, nodelist=range(4)).toarray())
+    directed = Topology.from_edges(3, [(1, 0, 2.5), (2, 1), (2, 1)], directed=True)  # a repeat of the same weight
+    assert directed.adjacency.tolist() == [[0.0, 0.0, 0.0], [2.5, 0.0, 0.0], [0.0, 1.0, 0.0]]  # row: the receiver
+
+
+@pytest.mark.parametrize("edges, message", [
+    ([(1, 0, 2.5), (0, 1, 3.0)], r"edge \(0, 1\) is given the weights 3 and 2.5 \(an undirected edge is both ways\)"),
+    ([(1, 0, 0)], r"edge \(1, 0, 0\): the weight must be a positive finite number, got 0"),
+    ([(1, 0, "2")], r"the weight must be a positive finite number, got '2'"),
+    ([(1, 0, 1, 2)], r"edges must be a list of agent pairs \(i, j\) or triples \(i, j, w\)"),
+])
+def test_bad_weighted_edges_are_named(edges, message):
+    with pytest.raises(TopologyError, match=message):
+        Topology.from_edges(3, edges)
+
+
 def test_disconnected_graph_is_named():
     with pytest.raises(TopologyError, match="F2, F3 are not connected"):
         Topology.from_edges(4, [(0, 1), (2, 3)]).require_connected()
@@ -272,7 +293,7 @@ def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link
     (lambda: Topology.family("random", 6, np.nan), r"mean_degree must be a number in \[2, 6\]"),
     (lambda: Topology.family("random", 6, 1.0), r"mean_degree must be a number in \[2, 6\]"),
     (lambda: Topology.family("random", 20, 20.0), r"mean_degree must be a number in \[2, 19\] for 20 agents"),
-    (lambda: Topology.from_edges(3, [(0, 1, 2)]), r"edges must be a list of agent pairs"),
+    (lambda: Topology.from_edges(3, [(0, 1, 2, 3)]), r"edges must be a list of agent pairs \(i, j\) or triples"),
     (lambda: Topology.from_edges(3, [(0, 1.5)]), r"agents in the edge list must be integers in 0..2, got float64"),
     (lambda: Topology.paper_both_way().neighbours(9), r"agent must be an integer in 0..3, got 9"),
     (lambda: Topology.paper_both_way().neighbours(-1), r"agent must be an integer in 0..3, got -1"),

@@ -216,7 +216,8 @@ class TopologySection(Section):
     mean_degree: float | None = Field(None, ge=2, description="mean degree of the random family, in [2, "
                                       "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
     graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
-    edges: list[tuple[int, int]] | None = None
+    edges: list[tuple[int, int] | tuple[int, int, float]] | None = Field(
+        None, description="[receiver, sender] pairs, or [receiver, sender, weight] triples (weight 1 for a pair)")
     adjacency: Matrix | None = None
     directed: bool = False
     labels: list[str] | None = None

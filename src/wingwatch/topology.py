@@ -15,6 +15,7 @@ component contains a pinned agent.
 
 from __future__ import annotations
 
+import math
 import numbers
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Literal, Sequence, get_args
@@ -104,19 +105,32 @@ class Topology:
 
     # construction -----------------------------------------------------
     @classmethod
-    def from_edges(cls, n_agents: int, edges: Sequence[tuple[int, int]], directed: bool = False,
-                   **kwargs) -> "Topology":
-        """Build from an edge list; ``(i, j)`` means i receives from j (both ways if undirected)."""
+    def from_edges(cls, n_agents: int, edges: Sequence[tuple[int, int] | tuple[int, int, float]],
+                   directed: bool = False, **kwargs) -> "Topology":
+        """Build from an edge list; ``(i, j)`` means i receives from j (both ways if undirected).
+
+        An edge may be a triple ``(i, j, w)``: receiver, sender and the weight
+        ``Gamma[i, j] = w > 0`` (1 for a pair). An edge given twice (or both
+        ways on an undirected graph) must have the same weight both times.
+
+        Examples
+        --------
+        >>> Topology.from_edges(3, [(1, 0, 2.5), (2, 1)], directed=True).adjacency.tolist()
+        [[0.0, 0.0, 0.0], [2.5, 0.0, 0.0], [0.0, 1.0, 0.0]]
+        """
         n_agents = _integer("n_agents", n_agents, 1)
-        edges = _edge_array(edges, n_agents)
+        edges, weights = _edge_weights(edges, n_agents)
         if np.any(edges[:, 0] == edges[:, 1]):
             raise TopologyError("edge list contains a self-loop (i, i)")
         rows, cols = edges[:, 0], edges[:, 1]
         if not directed:
-            rows, cols = np.concatenate([rows, cols]), np.concatenate([cols, rows])
-        gamma = sp.csr_array((np.ones(rows.size), (rows, cols)), shape=(n_agents, n_agents))
-        gamma.sum_duplicates()
-        gamma.data[:] = 1.0
+            rows, cols, weights = np.r_[rows, cols], np.r_[cols, rows], np.r_[weights, weights]
+        keys, first, inverse = np.unique(rows * n_agents + cols, return_index=True, return_inverse=True)
+        if np.any(clash := weights != weights[first][inverse]):
+            k = np.flatnonzero(clash)[0]
+            raise TopologyError(f"edge ({rows[k]}, {cols[k]}) is given the weights {weights[first][inverse][k]:g} "
+                                f"and {weights[k]:g}" + ("" if directed else " (an undirected edge is both ways)"))
+        gamma = sp.csr_array((weights[first], (keys // n_agents, keys % n_agents)), shape=(n_agents, n_agents))
         return cls(gamma, directed=directed, **kwargs)
 
     @classmethod
@@ -626,6 +640,25 @@ def _edge_array(edges, n_agents: int) -> np.ndarray:
     if pairs is None or (pairs.size and (pairs.ndim != 2 or pairs.shape[1] != 2)):
         raise TopologyError(f"edges must be a list of agent pairs (i, j), got {edges!r:.80}")
     return _integers("agents in the edge list", pairs.reshape(-1, 2), 0, n_agents - 1)
+
+
+def _edge_weights(edges, n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """``edges`` of pairs ``(i, j)`` and triples ``(i, j, w)`` as the pairs (:func:`_edge_array`) and the weights
+    (1 for a pair), or a TopologyError naming a weight that is not a positive finite number."""
+    try:
+        items = [tuple(edge) for edge in edges]
+    except TypeError:  # not iterable, or an edge that is not
+        items = None
+    if items is None or any(len(edge) not in (2, 3) for edge in items):
+        raise TopologyError(f"edges must be a list of agent pairs (i, j) or triples (i, j, w), got {edges!r:.80}")
+    weights = []
+    for edge in items:
+        w = edge[2] if len(edge) == 3 else 1.0
+        if isinstance(w, bool) or not isinstance(w, numbers.Real) or not (math.isfinite(w) and w > 0):
+            raise TopologyError(f"edge {edge!r}: the weight must be a positive finite number, got {w!r} (leave an "
+                                "edge out rather than weigh it 0)")
+        weights.append(float(w))
+    return _edge_array([edge[:2] for edge in items], n_agents), np.array(weights)
 
 
 def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
