@@ -118,6 +118,64 @@ def test_bad_adjacency(adjacency, message):
         Topology(adjacency)
 
 
+def test_a_networkx_broadcast_tree_keeps_its_weights_and_the_leader_reaches_every_agent():
+    """DiGraph edge u -> v: v receives u's information, so Gamma[v, u] is its weight (eq. 5, i receives from j)."""
+    tree = nx.DiGraph()
+    tree.add_nodes_from(["c", "a", "lead", "b"])  # the leader not first: agents are lead, then c, a, b
+    tree.add_weighted_edges_from([("lead", "a", 2.0), ("lead", "b", 0.5), ("a", "c", 3.0)])
+    topo = Topology.from_networkx(tree, leader="lead")
+    assert topo.directed and topo.labels == ("lead", "c", "a", "b") and topo.is_connected()
+    by_hand = np.array([[0.0, 0.0, 0.0, 0.0],     # lead hears no one
+                        [0.0, 3.0, -3.0, 0.0],    # c hears a (3)
+                        [-2.0, 0.0, 2.0, 0.0],    # a hears lead (2)
+                        [-0.5, 0.0, 0.0, 0.5]])   # b hears lead (0.5)
+    np.testing.assert_array_equal(topo.laplacian(), by_hand)
+    unweighted = Topology.from_networkx(tree, leader="lead", weight=None)
+    np.testing.assert_array_equal(unweighted.adjacency, (by_hand < 0).astype(float))
+    transposed = Topology(nx.to_numpy_array(tree, nodelist=["lead", "c", "a", "b"]), directed=True)
+    assert transposed.unreachable_from_leader() == [1, 2, 3]  # to_numpy_array's A[u, v] is u -> v
+
+
+def test_an_undirected_networkx_graph_is_symmetric_and_its_first_node_leads():
+    ring = nx.cycle_graph(5)
+    nx.set_edge_attributes(ring, 1.5, "gain")
+    topo = Topology.from_networkx(ring, weight="gain")
+    assert not topo.directed and topo.labels == ("0", "1", "2", "3", "4")
+    np.testing.assert_array_equal(topo.laplacian(), 1.5 * nx.laplacian_matrix(ring, nodelist=range(5)).toarray())
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: Topology(nx.path_graph(4)), r"adjacency is a networkx Graph, not a matrix: .*Topology\.from_networkx"),
+    (lambda: Topology(nx.DiGraph([(0, 1)]), directed=True), r"networkx DiGraph, not a matrix"),
+    (lambda: Topology.from_networkx(nx.path_graph(3), leader="L"), r"leader 'L' is not a node .*0, 1, 2"),
+    (lambda: Topology.from_networkx(np.eye(2)), r"needs a networkx Graph or DiGraph, got ndarray"),
+])
+def test_a_networkx_graph_is_pointed_to_from_networkx(make, message):
+    with pytest.raises(TopologyError, match=message):
+        make()
+
+
+def test_weighted_edges_are_receiver_sender_weight_and_give_the_laplacian_of_networkx():
+    edges = [(1, 0, 2.5), (2, 1), (3, 2, 0.5), (3, 0, 4.0)]
+    topo = Topology.from_edges(4, edges)
+    graph = nx.Graph()
+    graph.add_weighted_edges_from([(i, j, w) for i, j, w in [(*edge, 1.0)[:3] for edge in edges]])
+    np.testing.assert_array_equal(topo.laplacian(), nx.laplacian_matrix(graph, nodelist=range(4)).toarray())
+    directed = Topology.from_edges(3, [(1, 0, 2.5), (2, 1), (2, 1)], directed=True)  # a repeat of the same weight
+    assert directed.adjacency.tolist() == [[0.0, 0.0, 0.0], [2.5, 0.0, 0.0], [0.0, 1.0, 0.0]]  # row: the receiver
+
+
+@pytest.mark.parametrize("edges, message", [
+    ([(1, 0, 2.5), (0, 1, 3.0)], r"edge \(0, 1\) is given the weights 3 and 2.5 \(an undirected edge is both ways\)"),
+    ([(1, 0, 0)], r"edge \(1, 0, 0\): the weight must be a positive finite number, got 0"),
+    ([(1, 0, "2")], r"the weight must be a positive finite number, got '2'"),
+    ([(1, 0, 1, 2)], r"edges must be a list of agent pairs \(i, j\) or triples \(i, j, w\)"),
+])
+def test_bad_weighted_edges_are_named(edges, message):
+    with pytest.raises(TopologyError, match=message):
+        Topology.from_edges(3, edges)
+
+
 def test_disconnected_graph_is_named():
     with pytest.raises(TopologyError, match="F2, F3 are not connected"):
         Topology.from_edges(4, [(0, 1), (2, 3)]).require_connected()
@@ -235,7 +293,7 @@ def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link
     (lambda: Topology.family("random", 6, np.nan), r"mean_degree must be a number in \[2, 6\]"),
     (lambda: Topology.family("random", 6, 1.0), r"mean_degree must be a number in \[2, 6\]"),
     (lambda: Topology.family("random", 20, 20.0), r"mean_degree must be a number in \[2, 19\] for 20 agents"),
-    (lambda: Topology.from_edges(3, [(0, 1, 2)]), r"edges must be a list of agent pairs"),
+    (lambda: Topology.from_edges(3, [(0, 1, 2, 3)]), r"edges must be a list of agent pairs \(i, j\) or triples"),
     (lambda: Topology.from_edges(3, [(0, 1.5)]), r"agents in the edge list must be integers in 0..2, got float64"),
     (lambda: Topology.paper_both_way().neighbours(9), r"agent must be an integer in 0..3, got 9"),
     (lambda: Topology.paper_both_way().neighbours(-1), r"agent must be an integer in 0..3, got -1"),

@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["number", "complex_number", "bound_number", "listed"]
+__all__ = ["number", "complex_number", "bound_number", "listed", "LISTED_LIMIT"]
+
+#: Most items a message names before it counts the rest (a reconfiguration, the agents cut off from the leader).
+LISTED_LIMIT = 8
 
 
 def number(value: float, spec: str = "g") -> str:
@@ -58,12 +61,14 @@ def bound_number(value: float, digits: int = 4) -> str:
     return number(math.ceil(value / step) * step, f".{digits}g")
 
 
-def listed(items: list[str], limit: int) -> str:
-    """``items`` joined by commas, the first ``limit`` of them and a count of the rest: a line that stays short
-    in a large formation.
+def listed(items, limit: int = LISTED_LIMIT) -> str:
+    """``items`` joined by commas, the first ``limit`` of them and a count of the rest.
 
-    >>> listed(["F1", "F2", "F3"], 2), listed(["F1"], 2)
+    Examples
+    --------
+    >>> listed(["F1", "F2", "F3"], 2), listed(["F1"])
     ('F1, F2 and 1 more', 'F1')
     """
+    items = list(items)
     shown = ", ".join(items[:limit])
     return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")
