@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.errors import TopologyError
-from wingwatch.formatting import listed
+from wingwatch.formatting import LISTED_LIMIT, listed
 from wingwatch.topology import RewireRule, Topology
 
 __all__ = ["FormationGraph"]
@@ -33,7 +33,7 @@ class FormationGraph:
     """
 
     #: Most links or UAVs :meth:`describe` names; the rest are counted ("and 12 more").
-    DESCRIBE_LIMIT = 8
+    DESCRIBE_LIMIT = LISTED_LIMIT
 
     def __init__(self, nominal: Topology, rewire: RewireRule = "lowest_follower") -> None:
         self.nominal = nominal

@@ -216,7 +216,8 @@ class TopologySection(Section):
     mean_degree: float | None = Field(None, ge=2, description="mean degree of the random family, in [2, "
                                       "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
     graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
-    edges: list[tuple[int, int]] | None = None
+    edges: list[tuple[int, int] | tuple[int, int, float]] | None = Field(
+        None, description="[receiver, sender] pairs, or [receiver, sender, weight] triples (weight 1 for a pair)")
     adjacency: Matrix | None = None
     directed: bool = False
     labels: list[str] | None = None
@@ -948,6 +949,10 @@ class Scenario(Section):
         control = self.build_control(topology.n_agents)
         options = info.pop("design_options", None)
         certificate = info.pop("design_result", None)
+        if "design_file" in info:  # its stored region certifies the file's gains on graphs of any size
+            from wingwatch.design import load_design_certificate
+
+            certificate = _named("estimator.file", lambda: load_design_certificate(info["design_file"], estimator))
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
                  "description": self.description, **info}
         communication = {k: _named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(

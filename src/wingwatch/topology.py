@@ -15,6 +15,7 @@ component contains a pinned agent.
 
 from __future__ import annotations
 
+import math
 import numbers
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable, Literal, Sequence, get_args
@@ -26,6 +27,7 @@ import scipy.sparse.linalg as spla
 
 from wingwatch.events import FORMATION_AGENT
 from wingwatch.errors import TopologyError
+from wingwatch.formatting import listed
 from wingwatch.values import checked_labels
 
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
@@ -41,6 +43,14 @@ GRAPH_FAMILIES: tuple[str, ...] = get_args(GraphFamily)
 
 #: Beyond this many agents, spectra are computed by sparse eigensolvers.
 DENSE_SPECTRUM_LIMIT = 2000
+
+PINNED_NOT_SIMULATED = (
+    "the simulated estimator's distributed term is the paper's zeta2_i = sum_j a_ij (zeta1_i - zeta1_j) "
+    "(eq. 10), whose modes are the eigenvalues of L, so a certificate for L + G does not hold for it; "
+    "design with pinned = false (the default) to simulate, pinned designs are for analysis "
+    "(wingwatch design --pinned)")
+"""Why the simulator ignores the pinning gains G, and refuses gains designed for L + G and a graph pinned otherwise
+than the default."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,20 +105,83 @@ class Topology:
 
     # construction -----------------------------------------------------
     @classmethod
-    def from_edges(cls, n_agents: int, edges: Sequence[tuple[int, int]], directed: bool = False,
-                   **kwargs) -> "Topology":
-        """Build from an edge list; ``(i, j)`` means i receives from j (both ways if undirected)."""
+    def from_edges(cls, n_agents: int, edges: Sequence[tuple[int, int] | tuple[int, int, float]],
+                   directed: bool = False, **kwargs) -> "Topology":
+        """Build from an edge list; ``(i, j)`` means i receives from j (both ways if undirected).
+
+        An edge may be a triple ``(i, j, w)``: receiver, sender and the weight
+        ``Gamma[i, j] = w > 0`` (1 for a pair). An edge given twice (or both
+        ways on an undirected graph) must have the same weight both times.
+
+        Examples
+        --------
+        >>> Topology.from_edges(3, [(1, 0, 2.5), (2, 1)], directed=True).adjacency.tolist()
+        [[0.0, 0.0, 0.0], [2.5, 0.0, 0.0], [0.0, 1.0, 0.0]]
+        """
         n_agents = _integer("n_agents", n_agents, 1)
-        edges = _edge_array(edges, n_agents)
+        edges, weights = _edge_weights(edges, n_agents)
         if np.any(edges[:, 0] == edges[:, 1]):
             raise TopologyError("edge list contains a self-loop (i, i)")
         rows, cols = edges[:, 0], edges[:, 1]
         if not directed:
-            rows, cols = np.concatenate([rows, cols]), np.concatenate([cols, rows])
-        gamma = sp.csr_array((np.ones(rows.size), (rows, cols)), shape=(n_agents, n_agents))
-        gamma.sum_duplicates()
-        gamma.data[:] = 1.0
+            rows, cols, weights = np.r_[rows, cols], np.r_[cols, rows], np.r_[weights, weights]
+        keys, first, inverse = np.unique(rows * n_agents + cols, return_index=True, return_inverse=True)
+        if np.any(clash := weights != weights[first][inverse]):
+            k = np.flatnonzero(clash)[0]
+            raise TopologyError(f"edge ({rows[k]}, {cols[k]}) is given the weights {weights[first][inverse][k]:g} "
+                                f"and {weights[k]:g}" + ("" if directed else " (an undirected edge is both ways)"))
+        gamma = sp.csr_array((weights[first], (keys // n_agents, keys % n_agents)), shape=(n_agents, n_agents))
         return cls(gamma, directed=directed, **kwargs)
+
+    @classmethod
+    def from_networkx(cls, graph: nx.Graph | nx.DiGraph, leader=None, weight: str | None = "weight",
+                      labels: Sequence[str] | None = None) -> "Topology":
+        """Build from a networkx graph, its edges pointing along the information flow.
+
+        Parameters
+        ----------
+        graph : networkx.Graph or networkx.DiGraph
+            An undirected graph (links both ways), or a directed one whose
+            edge ``u -> v`` means v receives u's information (a leader
+            broadcast points away from the leader), so ``Gamma[v, u]`` is the
+            edge's weight: the transpose of ``networkx.to_numpy_array``, whose
+            ``A[u, v]`` is the edge ``u -> v``.
+        leader : node, optional
+            The node that becomes agent 0; default the first of ``graph.nodes``.
+        weight : str or None
+            Edge attribute holding the weight (1 where it is missing); None
+            gives every edge weight 1. Parallel edges of a multigraph add up.
+        labels : sequence of str, optional
+            Agent names; default ``str(node)`` of each node.
+
+        Returns
+        -------
+        Topology
+            Agent 0 is ``leader``, agents 1, 2, ... the other nodes in the
+            order of ``graph.nodes`` (their insertion order).
+
+        Examples
+        --------
+        >>> import networkx as nx
+        >>> topo = Topology.from_networkx(nx.DiGraph([("L", "a", {"weight": 2.0}), ("a", "b")]))
+        >>> topo.labels, topo.adjacency.tolist()
+        (('L', 'a', 'b'), [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        """
+        import networkx as nx
+
+        if not isinstance(graph, nx.Graph):
+            raise TopologyError(f"from_networkx needs a networkx Graph or DiGraph, got {type(graph).__name__}")
+        nodes = list(graph.nodes)
+        if not nodes:
+            raise TopologyError("from_networkx needs a graph with at least one node (the leader)")
+        if leader is None:
+            leader = nodes[0]
+        elif leader not in graph:
+            raise TopologyError(f"leader {leader!r} is not a node of the graph (nodes: {listed(map(repr, nodes))})")
+        order = [leader, *(node for node in nodes if node != leader)]
+        sent = nx.to_scipy_sparse_array(graph, nodelist=order, weight=weight, format="csr")  # [u, v]: u -> v
+        return cls(sp.csr_array(sent.T), directed=graph.is_directed(),
+                   labels=[str(node) for node in order] if labels is None else labels)
 
     @classmethod
     def paper_both_way(cls) -> "Topology":
@@ -327,13 +400,16 @@ class Topology:
     def leader_reach_warning(self) -> str:
         """A warning naming the agents the leader's information no longer reaches, or "" when it reaches all.
 
+        The first :data:`~wingwatch.formatting.LISTED_LIMIT` are named and the
+        rest counted, so that the event detail stays short on a large formation.
+
         Estimation goes on without a path (each agent's own output error zeta1
         drives its estimate), but those agents no longer hear of the others.
         """
         lost = self.unreachable_from_leader()
         if not lost:
             return ""
-        names = ", ".join(self.labels[k] for k in lost)
+        names = listed(self.labels[k] for k in lost)
         who = f"agents {names} no longer receive" if len(lost) > 1 else f"agent {names} no longer receives"
         return f"warning: {who} the leader's information; "
 
@@ -348,6 +424,28 @@ class Topology:
             names = ", ".join(self.labels[k] for k in lost)
             kind = "reachable from" if self.directed else "connected to"
             raise TopologyError(f"agents {names} are not {kind} the leader {self.labels[0]}")
+        return self
+
+    def require_default_pinning(self) -> "Topology":
+        """Return self, or raise :class:`TopologyError` when :attr:`pinning` is not the default g = e_0.
+
+        The simulator runs eq. 10 on L alone (:data:`PINNED_NOT_SIMULATED`):
+        other pinning gains would be recorded with the results as if they had
+        acted while the estimates were those of the unpinned graph.
+
+        Examples
+        --------
+        >>> Topology.paper_fig4().require_default_pinning().pinning.tolist()
+        [1.0, 0.0, 0.0, 0.0]
+        """
+        default = np.zeros(self.n_agents)
+        default[0] = 1.0
+        if not np.array_equal(self.pinning, default):
+            others = np.flatnonzero(self.pinning != default)
+            named = listed(f"{self.labels[k]} g = {self.pinning[k]:g}" for k in others)
+            raise TopologyError(f"Topology.pinning gives {named}, not the default g = e_0 (1 for the leader "
+                                f"{self.labels[0]}, 0 for the followers): pinning is not simulated, "
+                                f"{PINNED_NOT_SIMULATED}; build the Topology without pinning= to simulate it")
         return self
 
     def neighbours(self, agent: int) -> np.ndarray:
@@ -544,6 +642,25 @@ def _edge_array(edges, n_agents: int) -> np.ndarray:
     return _integers("agents in the edge list", pairs.reshape(-1, 2), 0, n_agents - 1)
 
 
+def _edge_weights(edges, n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """``edges`` of pairs ``(i, j)`` and triples ``(i, j, w)`` as the pairs (:func:`_edge_array`) and the weights
+    (1 for a pair), or a TopologyError naming a weight that is not a positive finite number."""
+    try:
+        items = [tuple(edge) for edge in edges]
+    except TypeError:  # not iterable, or an edge that is not
+        items = None
+    if items is None or any(len(edge) not in (2, 3) for edge in items):
+        raise TopologyError(f"edges must be a list of agent pairs (i, j) or triples (i, j, w), got {edges!r:.80}")
+    weights = []
+    for edge in items:
+        w = edge[2] if len(edge) == 3 else 1.0
+        if isinstance(w, bool) or not isinstance(w, numbers.Real) or not (math.isfinite(w) and w > 0):
+            raise TopologyError(f"edge {edge!r}: the weight must be a positive finite number, got {w!r} (leave an "
+                                "edge out rather than weigh it 0)")
+        weights.append(float(w))
+    return _edge_array([edge[:2] for edge in items], n_agents), np.array(weights)
+
+
 def _validated_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
     """Agent names: ``labels``, unique non-empty strings, one per agent; default ``L, F1, ...``."""
     names = checked_labels(labels, n, name="labels", channels="agents", default=default_labels(n), error=TopologyError)
@@ -578,6 +695,10 @@ def _orphan_groups(topology: Topology, lost: list[int] | None = None) -> list[se
 
 def _validated_adjacency(adjacency, directed: bool) -> sp.csr_array:
     """Check an adjacency matrix (shape, finiteness, sign, diagonal, symmetry)."""
+    if any(kind.__module__.startswith("networkx.") for kind in type(adjacency).__mro__):  # without importing it
+        raise TopologyError(f"adjacency is a networkx {type(adjacency).__name__}, not a matrix: build the Topology "
+                            "with Topology.from_networkx(graph, leader=...), which also maps a DiGraph's edges "
+                            "u -> v (v receives u's information) to Gamma[v, u]")
     if sp.issparse(adjacency):
         gamma = sp.csr_array(adjacency, dtype=float)
     else:
