@@ -25,7 +25,7 @@ from wingwatch.campaign.batch import _simulate, run_batch
 from wingwatch.campaign.cluster import local_cluster
 from wingwatch.campaign.plan import Batch, FailingPointWarning, point_message, set_field
 from wingwatch.campaign.store import CampaignStore, STATUS_FAILED, STATUS_MISSING, STATUS_OK, campaign_warnings
-from wingwatch.campaign.summary import paper_campaign_rows, summarize, write_summary_figures
+from wingwatch.campaign.summary import paper_campaign_rows, seeds_reaching, summarize, write_summary_figures
 from wingwatch.cli import app
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
@@ -1302,6 +1302,28 @@ def test_paper_rows_quote_the_paper_against_our_spread(reference):
     assert rows[1].ours.startswith(f"{mean:.3g} ± ")
 
 
+def test_paper_rows_count_the_seeds_that_reach_the_papers_value(reference):
+    """Given the runs, each error row says how many seeds give the paper's value or below, counted here by hand
+    from values set for the purpose: a few (named), nearly all (the others named), none; a failed run (NaN) is
+    not counted."""
+    results = reference.isel(point=[0, 2]).copy(deep=True)
+    signed = results["relative_mean_error_pct"]
+    signed.loc[{"agent": "F1", "fault": "f1"}] = [[0.1, 0.2, 0.26, 0.3, np.nan], [0.6, 0.5, 9.0, 0.51, 0.52]]
+    results["relative_mean_abs_error_pct"].loc[{"agent": "F1", "fault": "f1"}] = 50.0
+    cell = {"agent": "F1", "fault": "f1"}
+    by_hand = {point: [int(r) for r, v in zip(results["run"].values, signed.isel(point=point).sel(cell).values)
+                       if v <= (0.51 if point else 0.26)] for point in (0, 1)}
+    assert by_hand == {0: [0, 1, 2], 1: [1, 3]}
+    assert seeds_reaching(results, "relative_mean_error_pct", 1, 0.51, **cell) == (by_hand[1], [0, 1, 2, 3, 4])
+    rows = paper_campaign_rows(summarize(results), results=results)
+    assert "; 3 of 4 seeds (all but run 3) give ≤ 0.26 % as the signed mean, 0 of 5 seeds as the mean |e_f|" \
+        in rows[0].remark
+    assert "; 2 of 5 seeds (runs 1, 3) give ≤ 0.51 % as the signed mean (those whose wind draw makes the mean of " \
+        "d over the window nearly 0" in rows[1].remark and rows[1].remark.endswith(", 0 of 5 seeds as the mean |e_f|")
+    assert "docs/metrics.md" in rows[1].remark and "single-run" not in rows[1].remark
+    assert "seeds" not in paper_campaign_rows(summarize(results))[1].remark.split("differ")[1]  # no runs: no count
+
+
 def test_one_seed_is_written_alone_without_a_spread(reference):
     """`wingwatch run paper --seeds 1`: the standard deviation and interval of one value are NaN; the rows say
     that there is no spread instead of printing "± nan"."""
@@ -1324,14 +1346,17 @@ def test_the_paper_rows_refer_to_a_single_run_row_only_beside_one(reference, tmp
     """paper_comparison.md (campaign summarize) has no single-run row; `wingwatch run paper`'s comparison.md has."""
     from wingwatch.cli_campaign import _paper_rows
 
-    summary = summarize(reference.isel(point=[0, 2]))
+    results = reference.isel(point=[0, 2])
+    summary = summarize(results)
     alone, beside = paper_campaign_rows(summary)[2].remark, paper_campaign_rows(summary, beside_single_run=True)[2].remark
     assert beside == "5 runs; the pointwise ratio depends on the 5 % floor, see the single-run row"
     assert alone.startswith("5 runs; the pointwise ratio depends on the 5 % floor: it is taken only where |d| without")
     assert alone.endswith("(docs/metrics.md)")
-    (written,) = _paper_rows(summary, tmp_path)
+    (written,) = _paper_rows(summary, tmp_path, results)
     text = written.read_text(encoding="utf-8")
     assert "single-run" not in text and "(docs/metrics.md)" in text
+    reaching = len(seeds_reaching(results, "relative_mean_error_pct", 1, 0.51, agent="F1", fault="f1")[0])
+    assert f"; {reaching} of 5 seeds" in text and "give ≤ 0.51 % as the signed mean (those whose wind draw" in text
 
 
 def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):

@@ -506,7 +506,8 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
-    rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows)
+    rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows,
+                            wind_field=simulation.disturbances.wind)
     rows += _designed_gain_rows(scenarios)
     if campaign is not None:
         rows += _paper_seed_rows(out / "campaign", campaign, quiet, show_once)
@@ -607,7 +608,8 @@ def _paper_seed_rows(out: Path, campaign, quiet: bool, show_once: Callable[..., 
         raise ResultsWriteError(f"{exc}; once there is room, the same command again finishes the campaign",
                                 exc.path) from None
     _print_batch_warnings(report, show_once)
-    return paper_campaign_rows(summarize(load_campaign_results(out)), beside_single_run=True)
+    results = load_campaign_results(out)
+    return paper_campaign_rows(summarize(results), beside_single_run=True, results=results)
 
 
 def _flight_rows(datasets):

@@ -219,20 +219,21 @@ def _write_summary_files(results, summary, out: Path, figures: bool) -> tuple[li
         if figures:
             drawn = write_summary_figures(results, summary, out / "figures")
             written, skipped = written + drawn, drawn.skipped
-        return written + _paper_rows(summary, out), skipped
+        return written + _paper_rows(summary, out, results), skipped
     except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error
         raise WingwatchError(f"cannot write the summary to {out} ({failure_reason(exc)}); the table above is "
                              "complete; write the summary files elsewhere with --out DIR") from None
 
 
-def _paper_rows(summary, out: Path) -> list[Path]:
-    """paper_comparison.md when the campaign is a paper study (one point with wind, one without)."""
+def _paper_rows(summary, out: Path, results=None) -> list[Path]:
+    """paper_comparison.md when the campaign is a paper study (one point with wind, one without); ``results``, the
+    campaign's runs, add how many seeds reach the paper's values."""
     from wingwatch.campaign.summary import paper_campaign_rows
     from wingwatch.errors import WingwatchError
     from wingwatch.report import render_comparison
 
     try:
-        rows = paper_campaign_rows(summary)
+        rows = paper_campaign_rows(summary, results=results)
     except WingwatchError:
         return []
     path = out / "paper_comparison.md"

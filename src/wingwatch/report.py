@@ -14,9 +14,12 @@ import xarray as xr
 
 from wingwatch.estimator import ErrorSystem
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
-from wingwatch.results import agent_fault_onsets
+from wingwatch.results import agent_fault_onsets, window_ends
 
-__all__ = ["ComparisonRow", "paper_comparison", "render_comparison"]
+__all__ = ["ComparisonRow", "paper_comparison", "render_comparison", "PAPER_FAULT_ERROR_PCT"]
+
+#: Shen et al. (2021), Fig. 16: follower 1's "maximum average fault estimation error" (%), without and with wind.
+PAPER_FAULT_ERROR_PCT = {False: 0.26, True: 0.51}
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,41 @@ def _error_system_rows(errors: ErrorSystem) -> list[ComparisonRow]:
     ]
 
 
+def _in_window(ds: xr.Dataset, agent: str, start: float) -> np.ndarray:
+    """(T,) bool: the records of ``agent``'s error window, t >= ``start`` and before it left (docs/metrics.md)."""
+    times = ds["time"].values
+    ends = window_ends(ds)
+    end = math.inf if ends is None else float(ends[list(ds["agent"].values).index(agent)])
+    return (times >= start) & (times < end)
+
+
+def _wind_bias_remark(wind: xr.Dataset, errors: ErrorSystem, metrics: dict, agent: str, wind_field=None) -> str:
+    """Why the average error with wind is what it is: the DC gain d -> e_f times the mean of d over the window.
+
+    Every number is computed: the DC gain from ``errors`` (from the wind's
+    disturbance channel to the first fault channel), the mean of d over
+    ``agent``'s error window from the run ``wind``, the ramp's mean share of
+    V_smax from ``wind_field`` (left out without one, or for a wind without
+    a ramp), and the mean of d that the paper's value allows.
+    """
+    channel = getattr(wind_field, "channel", 0)
+    dc = abs(float(errors.dc_gain()[0, channel]))
+    scale, paper = metrics["fault_scale"], PAPER_FAULT_ERROR_PCT[True]
+    if not (dc > 0 and scale > 0):  # no bias to explain, or no fault to scale it by
+        return ""
+    window = _in_window(wind, agent, metrics["window_start"])
+    mean_d = float(wind["d"].sel(agent=agent).isel(disturbance=channel).values[window].mean())
+    ramp = (f", V_a averaging {np.mean(wind_field.ramp_profile(wind['time'].values[window])):.2g} V_smax over the "
+            "window" if hasattr(wind_field, "ramp_profile") else "")
+    predicted = 100 * dc * abs(mean_d) / scale
+    return (f"with the printed gains the DC gain from d to the fault error is {_fmt(dc)}, so the estimate's "
+            f"bias is about that times the mean of d over the window: {_fmt(mean_d)} m/s in this draw (damage and "
+            f"gusts nearly average out, the static wind V_const + V_a does not{ramp}), {_fmt(predicted)} % of "
+            f"max|f|. The signed mean reaches the paper's {paper:g} % only for a wind draw whose mean d over the "
+            f"window is within ±{_fmt(paper / 100 * scale / dc, 2)} m/s of 0 (V_const nearly cancelling the ramp's "
+            "mean)")
+
+
 def _detections(ds: xr.Dataset) -> str:
     """'F1 at 10.3 s (onset 10 s)' for every detection event of the run, or 'none'."""
     if "event_kind" not in ds:
@@ -81,8 +119,25 @@ def _health_rows(no_wind: xr.Dataset, wind: xr.Dataset) -> list[ComparisonRow]:
 
 
 def paper_comparison(no_wind: xr.Dataset, wind: xr.Dataset, errors: ErrorSystem,
-                     flight_rows: list[ComparisonRow] | None = None, agent: str = "F1") -> list[ComparisonRow]:
-    """Rows comparing our two paper-case runs with Section 3 of the paper."""
+                     flight_rows: list[ComparisonRow] | None = None, agent: str = "F1",
+                     wind_field=None) -> list[ComparisonRow]:
+    """Rows comparing our two paper-case runs with Section 3 of the paper.
+
+    Parameters
+    ----------
+    no_wind, wind : xarray.Dataset
+        One run of each case (``paper_no_wind``, ``paper_wind``).
+    errors : ErrorSystem
+        The error system of the printed gains on the paper's graph.
+    flight_rows : list of ComparisonRow, optional
+        The control-input rows (:func:`wingwatch.flight.metrics.paper_control_rows`);
+        default a row saying that the scenarios fly no formation.
+    agent : str
+        The UAV of the fault-estimation rows (the paper's follower 1).
+    wind_field : wingwatch.signals.WindModel, optional
+        The wind of the case with wind: its ramp's mean over the error
+        window explains the estimate's bias (:func:`_wind_bias_remark`).
+    """
     m0 = fault_estimation_metrics(no_wind)[agent]["f1"]
     m1 = fault_estimation_metrics(wind)[agent]["f1"]
     ratio = disturbance_ratio(no_wind, wind)
@@ -95,20 +150,18 @@ def paper_comparison(no_wind: xr.Dataset, wind: xr.Dataset, errors: ErrorSystem,
                       "the paper does not define the ratio; a pointwise ratio grows without bound near zero "
                       "crossings of the damage disturbance, so only the peak ratio is free of a cut-off choice. "
                       "One random draw: see the campaign summary for the spread over seeds"),
-        ComparisonRow(f"{agent} maximum average fault estimation error, no wind (Fig. 16)", "0.26 %",
+        ComparisonRow(f"{agent} maximum average fault estimation error, no wind (Fig. 16)",
+                      f"{PAPER_FAULT_ERROR_PCT[False]:g} %",
                       f"{_fmt(m0['relative_mean_error_pct'])} % (signed mean); "
                       f"{_fmt(m0['relative_mean_abs_error_pct'])} % (mean |e_f|)",
                       "100 |mean(f - f_hat)| / max|f| over t >= onset + 5 s; and 100 mean|f - f_hat| / max|f|",
                       "the paper does not define the normalisation; the signed mean cancels the zero-mean "
                       "damage noise, the mean absolute error does not"),
-        ComparisonRow(f"{agent} maximum average fault estimation error, with wind (Fig. 16)", "0.51 %",
+        ComparisonRow(f"{agent} maximum average fault estimation error, with wind (Fig. 16)",
+                      f"{PAPER_FAULT_ERROR_PCT[True]:g} %",
                       f"{_fmt(m1['relative_mean_error_pct'])} % (signed mean); "
                       f"{_fmt(m1['relative_mean_abs_error_pct'])} % (mean |e_f|)",
-                      "as above",
-                      "with the printed gains the DC gain from d to the fault error is about 0.2, so the "
-                      "non-zero-mean static wind (|V_const + V_a| up to 7 m/s) biases the estimate by up to "
-                      "about 1.4; a sub-percent error is not reachable with these gains and Table 2's wind "
-                      "under any definition we tried"),
+                      "as above", _wind_bias_remark(wind, errors, m1, agent, wind_field)),
         ComparisonRow(f"{agent} fault estimation RMSE (ours only)", "not reported",
                       f"{_fmt(m0['rmse'])} (no wind), {_fmt(m1['rmse'])} (wind)",
                       "sqrt(mean(e_f^2)) over t >= onset + 5 s", ""),

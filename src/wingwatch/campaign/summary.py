@@ -31,7 +31,7 @@ from wingwatch.campaign.batch import RATIO_VARIABLES
 from wingwatch.campaign.metric_labels import METRIC_LABELS, metric_attrs
 from wingwatch.campaign.store import STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.errors import ScenarioError, caller_stacklevel
-from wingwatch.report import ComparisonRow
+from wingwatch.report import PAPER_FAULT_ERROR_PCT, ComparisonRow
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -39,7 +39,8 @@ if TYPE_CHECKING:
     from wingwatch.plots import FigureFiles
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
-           "paper_campaign_rows", "metric_names", "metric_label", "sweep_axis", "SweepAxis", "STATISTICS",
+           "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
+           "STATISTICS",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
@@ -1270,8 +1271,7 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
 
 
 # the paper's numbers ------------------------------------------------------
-#: Shen et al. (2021), Fig. 16: follower 1's "maximum average fault estimation error" (%), without and with wind.
-PAPER_FAULT_ERROR_PCT = {False: 0.26, True: 0.51}
+# PAPER_FAULT_ERROR_PCT (Fig. 16) comes from wingwatch.report, whose single-run rows quote it too.
 
 #: Shen et al. (2021), Fig. 13: the disturbance amplitude ratio with / without wind, "up to" this.
 PAPER_DISTURBANCE_RATIO = 60.99
@@ -1357,7 +1357,7 @@ def _paper_points(summary: xr.Dataset) -> tuple[int, int]:
 
 
 def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1",
-                        beside_single_run: bool = False) -> list[ComparisonRow]:
+                        beside_single_run: bool = False, results: xr.Dataset | None = None) -> list[ComparisonRow]:
     """Rows for a comparison table: the paper's numbers against our mean, spread and CI over seeds.
 
     ``summary`` comes from a campaign with one point without wind and one with
@@ -1376,6 +1376,10 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         comparison.md, whose remark on the pointwise ratio they then refer
         to; otherwise (the campaign's paper_comparison.md, which has no
         such row) they point to docs/metrics.md.
+    results : xarray.Dataset, optional
+        The campaign's runs (:func:`~wingwatch.campaign.store.load_campaign_results`):
+        the error rows then also say how many seeds, and which, reach the
+        paper's value or below (:func:`seeds_reaching`).
     """
     for name in ("relative_mean_error_pct", "relative_mean_abs_error_pct", *RATIO_VARIABLES.values()):
         if name not in summary:
@@ -1387,16 +1391,18 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
     rows = []
     for label, point, wind in (("no wind", still, False), ("with wind", windy, True)):
         paper = f"{PAPER_FAULT_ERROR_PCT[wind]:g} %"
+        spread = ("the paper reports one simulation; our spread shows how much one draw can differ"
+                  if summary["runs_ok"].values[point] > 1 else
+                  "the paper reports one simulation, and so does this row (1 seed): more seeds show how much one "
+                  "draw can differ")
+        reaching = "" if results is None else _reaching_remark(results, point, wind, cell, beside_single_run)
         rows.append(ComparisonRow(
             f"{agent} maximum average fault estimation error, {label} (Fig. 16), over seeds", paper,
             f"{_spread(summary, 'relative_mean_error_pct', point, **cell)} % (signed mean); "
             f"{_spread(summary, 'relative_mean_abs_error_pct', point, **cell)} % (mean |e_f|)",
             "per run: 100 |mean(f - f_hat)| / max|f| and 100 mean|f - f_hat| / max|f| over t >= onset + 5 s; "
             "then mean ± standard deviation over runs, t-interval of the mean, 5 and 95 % quantiles",
-            "the paper reports one simulation; our spread shows how much one draw can differ"
-            if summary["runs_ok"].values[point] > 1 else
-            "the paper reports one simulation, and so does this row (1 seed): more seeds show how much one draw "
-            "can differ"))
+            f"{spread}{reaching}"))
     ratio = "; ".join(f"{key.replace('_', ' ')}: {_spread(summary, variable, windy)}"
                       for key, variable in RATIO_VARIABLES.items())
     rows.append(ComparisonRow(
@@ -1406,6 +1412,64 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         "switched off (same damage draws); then statistics over runs",
         _ratio_remark(int(summary["runs_ok"].values[windy]), beside_single_run)))
     return rows
+
+
+def seeds_reaching(results: xr.Dataset, name: str, point: int, value: float, **cell) -> tuple[list[int], list[int]]:
+    """The runs of ``point`` whose metric ``name`` is at most ``value``, and the runs that have a value.
+
+    Parameters
+    ----------
+    results : xarray.Dataset
+        A campaign's runs (:func:`~wingwatch.campaign.store.load_campaign_results`):
+        a failed or missing run has NaN, and is in neither list.
+    name : str
+        A metric of ``results``.
+    point : int
+        The sweep point (by position).
+    value : float
+        The bound: a run reaches it with a value <= ``value``.
+    **cell
+        The metric's other coordinates (``agent="F1", fault="f1"``).
+
+    Returns
+    -------
+    reaching, counted : list of int
+        The ``run`` labels of the runs at or below ``value``, and of the runs
+        with a (finite) value, in order.
+    """
+    values = results[name].isel(point=point).sel(cell)
+    finite = np.isfinite(values.values)
+    runs = values["run"].values
+    return runs[finite & (values.values <= value)].tolist(), runs[finite].tolist()
+
+
+#: The most runs :func:`_runs_text` names: those that reach the value, or those that do not, whichever are fewer.
+RUNS_NAMED = 10
+
+
+def _runs_text(reaching: list[int], counted: list[int]) -> str:
+    """'2 of 100 seeds (runs 14, 74)', '99 of 100 seeds (all but run 10)', '0 of 100 seeds'.
+
+    ``reaching`` and ``counted`` are the lists of :func:`seeds_reaching`.
+    """
+    text = f"{len(reaching)} of {len(counted)} seed{'' if len(counted) == 1 else 's'}"
+    others = sorted(set(counted) - set(reaching))
+    named, prefix = (reaching, "") if len(reaching) <= len(others) else (others, "all but ")
+    if not reaching or not 0 < len(named) <= RUNS_NAMED:
+        return text
+    return f"{text} ({prefix}{'run' if len(named) == 1 else 'runs'} {', '.join(map(str, named))})"
+
+
+def _reaching_remark(results: xr.Dataset, point: int, wind: bool, cell: dict, beside_single_run: bool) -> str:
+    """How many seeds reach the paper's value or below, in either reading; with wind, why those (the wind draw)."""
+    value = PAPER_FAULT_ERROR_PCT[wind]
+    signed, absolute = (_runs_text(*seeds_reaching(results, name, point, value, **cell))
+                        for name in ("relative_mean_error_pct", "relative_mean_abs_error_pct"))
+    why = ""
+    if wind:
+        why = (" (those whose wind draw makes the mean of d over the window nearly 0, the bias being the DC gain "
+               f"d -> e_f times that mean: {'the single-run row' if beside_single_run else 'docs/metrics.md'})")
+    return f"; {signed} give ≤ {value:g} % as the signed mean{why}, {absolute} as the mean |e_f|"
 
 
 def _ratio_remark(n_runs: int, beside_single_run: bool) -> str:
