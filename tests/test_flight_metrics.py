@@ -83,3 +83,29 @@ def test_paper_control_rows_for_comparison_md():
     rows = paper_control_rows(calm, windy)
     assert [r.paper for r in rows[:3]] == ["below 7 m/s^2", "above 12 m/s^2", "nearly 150 s"]
     assert rows[0].ours == "2 m/s^2 (F1)" and rows[1].ours == "13 m/s^2 (F1)"
+
+
+def test_the_with_wind_row_states_the_wind_direction_against_the_path_and_the_straight_leg_commands():
+    """The direction and the path come from the arguments (the scenario), the peaks before the turn and the
+    peak's time from the runs, each recomputed here; along or across the track decides the explanation."""
+    from wingwatch.flight.config import LeaderPathConfig
+    from wingwatch.flight.metrics import wind_to_track
+
+    t = np.arange(0.0, 10.0, 0.1)
+    calm = synthetic(t, np.exp(-t), 2.0 * np.exp(-t))
+    windy = synthetic(t, np.exp(-t), np.where(t < 6.0, 3.0, 13.0) * np.sin(t))
+    path = LeaderPathConfig(kind="turn", heading_deg=30.0, turn_rate_deg_s=3.0, turn_start=6.0)
+    before = np.abs(np.where(t < 6.0, 3.0, 13.0) * np.sin(t))[t < 6.0].max()
+    k = np.argmax(np.abs(np.where(t < 6.0, 3.0, 13.0) * np.sin(t)))
+    along = paper_control_rows(calm, windy, 210.0, path)[1].remark
+    assert along.startswith("the paper gives the wind as a speed (eqs. 23-26), not its direction: the scenario's "
+                            "wind blows toward 210°, along the track of the leader's path (heading 30°) until its "
+                            f"turn at 6 s, where the peak |u_cmd| is {before:.3g} m/s^2 with wind and 2 without")
+    assert "changes only the ground speed" in along and f"the peak comes at t = {t[k]:.4g} s (F1)" in along
+    across = paper_control_rows(calm, windy, -60.0, path)[1].remark
+    assert "across the track" in across and "crabs against every gust" in across
+    oblique = paper_control_rows(calm, windy, 75.0, path)[1].remark
+    assert "at 45° to the track" in oblique and "ground speed" not in oblique and "crabs" not in oblique
+    assert "toward" not in paper_control_rows(calm, windy)[1].remark  # no direction given: none stated
+    assert [wind_to_track(d, 0.0) for d in (9.0, 171.0, 81.0, -99.0, 50.0)] == [
+        "along the track", "along the track", "across the track", "across the track", "at 50° to the track"]

@@ -110,6 +110,24 @@ def test_crosswind_on_a_ground_path_crabs_the_formation():
     np.testing.assert_allclose(shift, expected_shift, atol=1e-4)
 
 
+def test_a_gusty_wind_along_a_ground_track_needs_no_lateral_command_and_across_it_does():
+    """The paper scenarios' wind blows along the leader's straight path (comparison.md, Fig. 18 row): one
+    gusting field for the formation changes only the ground speed there, which the speed control takes up, so
+    no UAV turns; the same gusts across the track make the leader crab against each one."""
+    def gusts(direction):
+        def wind(times):
+            speed = 3.0 + 5.0 * np.sin(2 * np.pi * times) + 4.0 * np.sign(np.sin(0.7 * times))
+            return np.broadcast_to((speed[:, None] * direction)[:, None, None, :], (times.size, 1, 4, 2)).copy()
+        return wind
+
+    config = FlightConfig(initial_offset=(-20.0, 10.0))
+    _, along, _, _, t = fly(config, 4, duration=60.0, wind=gusts(np.array([1.0, 0.0])))
+    _, across, _, _, _ = fly(config, 4, duration=60.0, wind=gusts(np.array([0.0, 1.0])))
+    assert np.abs(along[:, 0, 0]).max() < 1e-9  # the leader, on its path from the start
+    assert np.abs(along[t >= 30.0, 0]).max() < 1e-5  # every UAV once the followers have joined their slots
+    assert np.abs(across[t >= 30.0, 0, 0]).max() > 1.0
+
+
 def test_differential_wind_is_compensated():
     """Each UAV meets its own constant wind: followers still settle on their slots (no drift)."""
     winds = np.array([[0.0, 2.0], [4.0, -3.0], [-2.0, 0.0], [1.0, 5.0]])

@@ -15,6 +15,7 @@ from _error_system import mode_by_hand
 from wingwatch.campaign.store import CampaignStore
 from wingwatch.cli import app
 from wingwatch.presets import paper_gains, paper_model
+from wingwatch.scenario import load_scenario
 
 
 def _comparison_cell(text: str, row_start: str, column: int) -> str:
@@ -84,6 +85,11 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
         reported = float(re.match(r"([0-9.e+-]+) % \(signed mean\)", ours).group(1))
         assert reported == pytest.approx(expected, rel=5e-3), ours  # printed to 3 significant digits
     _check_the_wind_bias_remark(report, results)
+    wind = load_scenario("paper_wind")  # the wind's direction and the path, as the scenario gives them
+    direction, path = wind.disturbances.wind.direction_deg, wind.flight["leader_path"]
+    remark = _comparison_cell(report, "Peak control input, with wind (Fig. 18)", 4)
+    assert f"blows toward {direction:g}°, along the track of the leader's path (heading {path['heading_deg']:g}°) " \
+        f"until its turn at {path['turn_start']:g} s" in remark, remark
     spread = _comparison_cell(report, "F1 maximum average fault estimation error, no wind (Fig. 16), over seeds", 2)
     assert "n = 8" in spread
     _comparison_cell(report, "Disturbance amplitude ratio, with / without wind (Fig. 13)", 4)  # the single-run row

@@ -505,7 +505,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
             _say_skipped(written.skipped)
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
-    flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
+    flight_rows = _flight_rows(datasets, simulation) if "pos_x" in datasets["wind"] else None
     rows = paper_comparison(datasets["no_wind"], datasets["wind"], errors, flight_rows,
                             wind_field=simulation.disturbances.wind)
     rows += _designed_gain_rows(scenarios)
@@ -612,10 +612,13 @@ def _paper_seed_rows(out: Path, campaign, quiet: bool, show_once: Callable[..., 
     return paper_campaign_rows(summarize(results), beside_single_run=True, results=results)
 
 
-def _flight_rows(datasets):
+def _flight_rows(datasets, simulation):
+    """The control-input rows of the two flown cases; ``simulation``, the case with wind, gives its wind's
+    direction and the leader's path."""
     from wingwatch.flight.metrics import paper_control_rows
 
-    return paper_control_rows(datasets["no_wind"], datasets["wind"])
+    return paper_control_rows(datasets["no_wind"], datasets["wind"], simulation.disturbances.wind.direction_deg,
+                              simulation.control.config.leader_path)
 
 
 def _failure_counts(simulation) -> str:

@@ -37,7 +37,7 @@ from wingwatch.errors import ScenarioError
 from wingwatch.flight.formation import nearest_neighbours
 
 __all__ = ["flight_metrics", "settling_time", "closest_approach", "PAPER_CONTROL_FIGURES",
-           "paper_control_comparison", "paper_control_rows", "require_flight_variables"]
+           "paper_control_comparison", "paper_control_rows", "require_flight_variables", "wind_to_track"]
 
 #: The paper's control-input figures (Section 3, Figs. 17-18), in words and numbers.
 PAPER_CONTROL_FIGURES = {
@@ -101,6 +101,13 @@ def require_flight_variables(ds: xr.Dataset, names) -> None:
                             "control.source = 'flight' (a [flight] table alone does not fly the formation)")
 
 
+def _commands(ds: xr.Dataset) -> np.ndarray:
+    """(T, N) the PNG command of input channel 0 of one run: ``u_cmd`` when recorded, else ``u``."""
+    control = ds["u_cmd"] if "u_cmd" in ds else ds["u"]
+    control = control.isel(input=0) if "input" in control.dims else control
+    return control.transpose("time", "agent").values
+
+
 def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolerance: float = 0.05,
                    control_floor: float = 0.1, final_window: float = 0.1) -> dict[str, Any]:
     """Slot-error, control-effort and separation metrics of one run (or each run of a batch).
@@ -151,9 +158,7 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
         rmse = np.sqrt(squared.sum(axis=0) / in_formation.sum(axis=0))
         kept = after & in_formation
         rmse_settled = np.sqrt(np.where(kept, squared, 0.0).sum(axis=0) / kept.sum(axis=0))
-    control = (ds["u_cmd"] if "u_cmd" in ds else ds["u"])
-    u = control.isel(input=0).transpose("time", "agent").values if "input" in control.dims else \
-        control.transpose("time", "agent").values
+    u = _commands(ds)
     tail = times >= times[0] + (1.0 - final_window) * (times[-1] - times[0])
     deviation = np.abs(u - u[tail].mean(axis=0))
     band = np.maximum(control_floor, control_tolerance * deviation.max(axis=0))
@@ -190,11 +195,28 @@ def paper_control_comparison(no_wind: dict[str, Any], wind: dict[str, Any] | Non
     return "\n".join(rows)
 
 
-def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset) -> list:
+def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg: float | None = None,
+                       leader_path=None) -> list:
     """Rows of ``comparison.md`` for the paper's control-input figures (Figs. 17-18), from two results.
 
-    Returns :class:`wingwatch.report.ComparisonRow` items: peak |u| without and
-    with wind, the control convergence time with wind, and the closest approach.
+    Parameters
+    ----------
+    no_wind, wind : xarray.Dataset
+        One run of each paper case, flown (``control.source = "flight"``).
+    wind_direction_deg : float, optional
+        The direction the wind of ``wind`` blows toward (``direction_deg``),
+        degrees from the x axis.
+    leader_path : LeaderPathConfig, optional
+        The leader's path of both cases (``[flight.leader_path]``). With the
+        direction, the with-wind row says how the wind lies to the path and
+        what that does to the commands on its straight leg
+        (:func:`_wind_direction_remark`).
+
+    Returns
+    -------
+    list of wingwatch.report.ComparisonRow
+        Peak |u| without and with wind, the control convergence time with
+        wind, and the closest approach.
     """
     from wingwatch.report import ComparisonRow
 
@@ -208,21 +230,73 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset) -> list:
 
     definition = ("5 % settling time of u_cmd to its mean over the last 10 % of the record "
                   "(docs/flight.md); largest over the UAVs")
+    never = math.isinf(windy["control_convergence_time_s"])
     return [
         ComparisonRow("Peak control input, no wind (Fig. 17)", PAPER_CONTROL_FIGURES["peak_no_wind"][0],
                       worst(calm, 'peak_control_mps2', "m/s^2"), "max |u_cmd| over time and UAVs",
                       "PNG lateral acceleration; depends on the start geometry and path, which the paper does not give"),
         ComparisonRow("Peak control input, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["peak_wind"][0],
                       worst(windy, 'peak_control_mps2', "m/s^2"), "max |u_cmd| over time and UAVs",
-                      "in the leader's turn (from 200 s in the scenarios): the wind, one field for the whole "
-                      "formation, acts on the commands only as the headings turn through it; on the straight "
-                      "before, it shifts every UAV alike and u stays flat"),
+                      _wind_direction_remark(no_wind, wind, wind_direction_deg, leader_path)),
         ComparisonRow("Control convergence time, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["convergence_wind"][0],
                       worst(windy, 'control_convergence_time_s', "s"), definition,
-                      "inf: from the turn on, the command follows the wind's direction relative to the heading "
-                      "and never stays in the band; the paper's inputs settle within about 150 s"),
+                      ("inf: with the wind, the command of some UAV never stays within the band to the end of the "
+                       "record; " if never else "") + "the paper's inputs settle within about 150 s"),
         ComparisonRow("Closest approach between two UAVs (ours only)", "not reported",
                       f"{calm['closest_approach']['distance_m']:.3g} m (no wind), "
                       f"{windy['closest_approach']['distance_m']:.3g} m (wind)",
                       "min over record samples and pairs", ""),
     ]
+
+
+#: Within this angle (degrees) of the track a wind counts as along it, within it of 90 as across it.
+ALONG_TRACK_DEG = 10.0
+
+
+def wind_to_track(wind_direction_deg: float, heading_deg: float) -> str:
+    """How a wind blowing toward ``wind_direction_deg`` lies to a track of heading ``heading_deg``, in words.
+
+    The wind speed of eqs. 23-26 takes either sign (V_const, V_smax and the
+    gusts are drawn from ranges about 0), so a wind along the track is a
+    tail- or a headwind by turns: the angle is taken modulo 180 degrees.
+
+    Examples
+    --------
+    >>> wind_to_track(0.0, 0.0), wind_to_track(90.0, 0.0), wind_to_track(185.0, 0.0), wind_to_track(135.0, 0.0)
+    ('along the track', 'across the track', 'along the track', 'at 45° to the track')
+    """
+    angle = abs((wind_direction_deg - heading_deg + 90.0) % 180.0 - 90.0)
+    if angle <= ALONG_TRACK_DEG:
+        return "along the track"
+    return "across the track" if angle >= 90.0 - ALONG_TRACK_DEG else f"at {angle:.3g}° to the track"
+
+
+def _wind_direction_remark(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg: float | None,
+                           leader_path) -> str:
+    """The with-wind peak row's remark: the wind's direction (a scenario choice), and its effect on the straight leg.
+
+    Every number comes from the arguments or the runs: the direction and
+    the path's heading and turn start, the peak |u_cmd| before the turn in
+    both runs, and when the peak with wind comes.
+    """
+    times, u = wind["time"].values, np.abs(_commands(wind))
+    k, agent = np.unravel_index(np.argmax(u), u.shape)
+    peak = f"the peak comes at t = {times[k]:.4g} s ({wind['agent'].values[agent]})"
+    if wind_direction_deg is None:
+        return f"{peak}; the paper gives the wind as a speed (eqs. 23-26), not its direction"
+    text = (f"the paper gives the wind as a speed (eqs. 23-26), not its direction: the scenario's wind blows toward "
+            f"{wind_direction_deg:g}°")
+    if leader_path is None or leader_path.kind == "waypoints":
+        return f"{text}; {peak}"
+    straight = leader_path.turn_start if leader_path.kind == "turn" else math.inf
+    relation = wind_to_track(wind_direction_deg, leader_path.heading_deg)
+    leg = "" if math.isinf(straight) else f" until its turn at {straight:g} s"
+    before = [float(np.abs(_commands(ds))[ds["time"].values < straight].max(initial=0.0)) for ds in (wind, no_wind)]
+    text += (f", {relation} of the leader's path (heading {leader_path.heading_deg:g}°){leg}, where the peak "
+             f"|u_cmd| is {before[0]:.3g} m/s^2 with wind and {before[1]:.3g} without")
+    if leader_path.frame == "ground" and relation == "along the track":
+        text += ("; along the track the wind changes only the ground speed, which the speed control absorbs, so it "
+                 "adds no lateral command there, and acts on u once the headings turn across it")
+    elif leader_path.frame == "ground" and relation == "across the track":
+        text += "; across the track the leader crabs against every gust to hold its ground path, and the slots with it"
+    return f"{text}; {peak} (docs/flight.md, section 6)"
