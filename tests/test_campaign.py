@@ -2159,7 +2159,8 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     assert checked.exit_code == 0, checked.output
     for wind in ("False", "True"):
         assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
-               "ScenarioError: health: the error system is not Hurwitz; no threshold exists" in said(checked)
+               "ScenarioError: health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = " \
+               "0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in said(checked)
     with pytest.warns(FailingPointWarning, match="estimator_mu=3.40093"):
         report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
     results = load_campaign_results(tmp_path)
@@ -2168,8 +2169,8 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     assert (results["status"].values[~bad] == STATUS_OK).all()
     assert all("not Hurwitz" in message for message in results["error_message"].values[bad].ravel())
     for text, told in ((CAMPAIGN.replace("values = [1.2, 2.0]", "values = [1.2, 3.4]"),  # a grid point: the file's
-                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system is "
-                        "not Hurwitz"),
+                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system "
+                        "(eq. 14) built from these gains with rho1 = 0.5, rho2 = 0.5, mu = 3.4 is not Hurwitz"),
                        (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: the range's doing
                         "at wind = False, every random draw of the sweep cannot be simulated (sweep point "
                         "wind=False, estimator_mu=3."),

@@ -96,8 +96,8 @@ def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     text = text.replace('gains = "paper"', 'gains = "file"\nfile = "design.json"')
     (tmp_path / "s.toml").write_text(text)
     with_weights = load_scenario(tmp_path / "s.toml")  # a sweep of gains over "paper" and "file" keeps them
-    with pytest.warns(UnusedSettingWarning, match=r"estimator.rho1, estimator.rho2, estimator.mu not used: with "
-                                                  r"gains = 'file' the design file's weights"):
+    with pytest.warns(UnusedSettingWarning, match=r"estimator.rho1 = 0.5, estimator.rho2 = 0.5, estimator.mu = 1.2 "
+                                                  r"not used: with gains = 'file' the design file's weights"):
         with_weights.build_gains(with_weights.build_model(), with_weights.build_topology())
     for weight in ("rho1 = 0.5\n", "rho2 = 0.5\n", "mu = 1.2\n"):
         text = text.replace(weight, "", 1)

@@ -509,11 +509,51 @@ def test_the_paper_gains_on_a_model_other_than_eq_29_are_warned_of_naming_the_ma
 
 @pytest.mark.parametrize("name", ["paper_no_wind", "paper_wind", "comf_follower2", "collision"])
 def test_the_scenarios_with_the_paper_gains_on_the_paper_model_do_not_warn(name):
-    from wingwatch.scenario import PaperGainsOnOtherModelWarning
+    """Nor of their weights: they give Table 2's 0.5, 0.5, 1.2, those of the printed design."""
+    from wingwatch.scenario import PaperGainsOnOtherModelWarning, PaperGainsWithOtherWeightsWarning
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", PaperGainsOnOtherModelWarning)
+        warnings.simplefilter("error", PaperGainsWithOtherWeightsWarning)
         load_scenario(name).with_overrides(simulation={"duration": 10.0}).build()
+
+
+def test_the_paper_gains_with_other_weights_are_warned_of_naming_them_and_the_printed_design():
+    from wingwatch.scenario import PaperGainsWithOtherWeightsWarning
+
+    scenario = load_scenario("paper_no_wind").with_overrides(estimator={"rho2": 0.4, "mu": 1.5}, health=None,
+                                                             simulation={"duration": 10.0})
+    with pytest.warns(PaperGainsWithOtherWeightsWarning) as caught:
+        scenario.build()
+    message, = {str(w.message) for w in caught if w.category is PaperGainsWithOtherWeightsWarning}
+    assert message.startswith("estimator.rho2 = 0.4, estimator.mu = 1.5 with estimator.gains = 'paper' (the default): "
+                              "the printed gains (eq. 30) were designed for rho1 = 0.5, rho2 = 0.5, mu = 1.2 (Table 2)")
+    assert "gains = 'design'" in message and "rho1 =" not in message.split(":")[0]
+
+
+def test_a_mu_that_makes_the_paper_gains_unstable_names_itself_and_the_slowest_pole_in_the_health_error():
+    """mu = 3 with the printed gains: eq. 14 is not Hurwitz; the health monitor's refusal says it was built from
+    these gains and weights, its largest pole real part (computed here from eqs. 14-16 by hand, on every graph
+    mode), and that the printed gains were designed for mu = 1.2."""
+    from _error_system import mode_by_hand
+    from wingwatch.estimator import EstimatorGains
+    from wingwatch.presets import paper_model
+    from wingwatch.topology import Topology
+
+    printed = paper_gains()
+    gains = EstimatorGains(printed.K1, printed.K2, printed.K3, printed.K4, rho1=0.5, rho2=0.5, mu=3.0)
+    laplacian = Topology.paper_both_way().laplacian_eigenvalues()
+    slowest = max(np.linalg.eigvals(mode_by_hand(paper_model(), gains, lam)[0]).real.max() for lam in laplacian)
+    assert slowest > 0
+    scenario = load_scenario("paper_wind").with_overrides(estimator={"mu": 3.0}, simulation={"duration": 10.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ScenarioError) as caught:
+            scenario.build()
+    assert str(caught.value) == (
+        "health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = 0.5, mu = 3 is not "
+        f"Hurwitz: the largest real part of its poles is {slowest:.4g} 1/s; no threshold exists; the printed "
+        "gains (eq. 30) were designed for rho1 = 0.5, rho2 = 0.5, mu = 1.2 (Table 2)")
 
 
 def test_a_ramp_fault_entry_gives_its_closed_form_from_its_onset():

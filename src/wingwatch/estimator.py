@@ -82,7 +82,7 @@ class EstimatorGains:
             value = as_matrix(getattr(self, name), name)
             value.setflags(write=False)
             object.__setattr__(self, name, value)
-        for name in ("rho1", "rho2", "mu"):
+        for name in self.WEIGHTS:
             value = float(getattr(self, name))
             if not np.isfinite(value) or value <= 0:
                 raise ModelError(f"{name} must be a positive finite number, got {value}")
@@ -109,6 +109,18 @@ class EstimatorGains:
         """Split stacked gains [K1; K3], [K2; K4] after ``n_states`` rows."""
         Kbar1, Kbar2 = np.asarray(Kbar1, float), np.asarray(Kbar2, float)
         return cls(Kbar1[:n_states], Kbar2[:n_states], Kbar1[n_states:], Kbar2[n_states:], **weights)
+
+    #: The weights, in the order messages name them.
+    WEIGHTS = ("rho1", "rho2", "mu")
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """rho1, rho2 and mu: the weights the gains are used with (eq. 9, S = mu F^T)."""
+        return {name: getattr(self, name) for name in self.WEIGHTS}
+
+    def weights_text(self) -> str:
+        """The weights for a message: ``rho1 = 0.5, rho2 = 0.5, mu = 1.2``."""
+        return ", ".join(f"{name} = {value:g}" for name, value in self.weights.items())
 
     def check_shapes(self, model: LinearModel) -> None:
         """Raise :class:`ModelError` if the gains do not fit ``model``."""

@@ -166,7 +166,9 @@ class DetectionThreshold:
         if not disturbance_bound > 0:
             raise DesignError(f"disturbance bound must be > 0, got {disturbance_bound}")
         if not errors.is_hurwitz():
-            raise DesignError("the error system is not Hurwitz; no threshold exists")
+            raise DesignError(f"the error system (eq. 14) built from these gains with "
+                              f"{errors.estimator.gains.weights_text()} is not Hurwitz: the largest real part of "
+                              f"its poles is {errors.spectral_abscissa():.4g} 1/s; no threshold exists")
         est = errors.estimator
         n_d = est.model.n_disturbances
         if method == "rms":

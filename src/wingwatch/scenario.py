@@ -51,7 +51,7 @@ from wingwatch.topology import GraphFamily, Topology, largest_mean_degree
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
            "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
-           "PaperGainsOnOtherModelWarning", "UnflownFaultAccommodationWarning"]
+           "PaperGainsOnOtherModelWarning", "PaperGainsWithOtherWeightsWarning", "UnflownFaultAccommodationWarning"]
 
 
 class BelowThresholdWarning(WingwatchWarning):
@@ -80,6 +80,16 @@ class PaperGainsOnOtherModelWarning(WingwatchWarning):
     The printed gains (eq. 30) were designed for eq. 29's A, B, C, E, F;
     on another model nothing but the numerical stability check of eq. 14
     vouches for them.
+    """
+
+
+class PaperGainsWithOtherWeightsWarning(WingwatchWarning):
+    """``estimator.gains = "paper"`` with rho1, rho2 or mu other than those the printed gains were designed with.
+
+    Eq. 30's gains go with rho1 = rho2 = 0.5 and mu = 1.2 (Table 2); with
+    other weights the error system of eq. 14 changes (mu enters A1 through
+    S = mu F^T), and nothing but its numerical stability check vouches for
+    the gains.
     """
 
 
@@ -793,6 +803,37 @@ class Scenario(Section):
                           "gains = 'design' to synthesise gains for this model", PaperGainsOnOtherModelWarning,
                           stacklevel=caller_stacklevel())
 
+    def _weights_off_their_gains(self) -> list[str]:
+        """The weights given (rho1, rho2, mu) that the gains were not designed with.
+
+        With ``gains = "file"``, every weight given: the design file's are
+        used instead. With ``gains = "paper"``, those that differ from the
+        printed design's, rho1 = rho2 = 0.5 and mu = 1.2. Otherwise none.
+        """
+        est = self.estimator
+        if est.gains == "file":
+            return [name for name in WEIGHT_DEFAULTS if getattr(est, name) is not None]
+        if est.gains == "paper":
+            return [name for name, value in est.weights.items() if value != paper_gains().weights[name]]
+        return []
+
+    def _warn_of_weights_off_their_gains(self) -> None:
+        """Warn of :meth:`_weights_off_their_gains`, each named with its value: not used with a design file
+        (:class:`UnusedSettingWarning`), used with gains designed for others with the printed gains
+        (:class:`PaperGainsWithOtherWeightsWarning`)."""
+        names = self._weights_off_their_gains()
+        if not names:
+            return
+        given = ", ".join(f"estimator.{name} = {_setting(getattr(self.estimator, name))}" for name in names)
+        if self.estimator.gains == "file":
+            warnings.warn(f"{given} not used: with gains = 'file' the design file's weights, those its gains were "
+                          "designed for, are used", UnusedSettingWarning, stacklevel=caller_stacklevel())
+        else:
+            warnings.warn(f"{given} with {self._paper_gains_setting()}: {_printed_design()}; with other weights only "
+                          "the numerical check of eq. 14's stability vouches for them. Set gains = 'design' to "
+                          "synthesise gains for these weights", PaperGainsWithOtherWeightsWarning,
+                          stacklevel=caller_stacklevel())
+
     def build_gains(self, model: LinearModel, topology: Topology) -> tuple[EstimatorGains, dict]:
         """Estimator gains as the ``estimator`` section says, and design info (if designed)."""
         est = self.estimator
@@ -803,6 +844,7 @@ class Scenario(Section):
                 raise ScenarioError(f"{misfit}; set gains = 'design' (synthesised at start), or 'inline' (K1..K4) "
                                     "or 'file' (from `wingwatch design --json`)")
             self._warn_of_paper_gains_on_another_model(model)
+            self._warn_of_weights_off_their_gains()
             g = paper_gains()
             return EstimatorGains(g.K1, g.K2, g.K3, g.K4, **weights), {}
         if est.gains == "inline":
@@ -810,10 +852,7 @@ class Scenario(Section):
         from wingwatch import design  # deferred: cvxpy is only needed when designing
 
         if est.gains == "file":
-            if given := [name for name in WEIGHT_DEFAULTS if getattr(est, name) is not None]:
-                warnings.warn(f"estimator.{', estimator.'.join(given)} not used: with gains = 'file' the design "
-                              "file's weights, those its gains were designed for, are used", UnusedSettingWarning,
-                              stacklevel=caller_stacklevel())
+            self._warn_of_weights_off_their_gains()
             path = self.design_file_path()
             return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
                     {"design_file": str(path)})
@@ -1109,8 +1148,13 @@ class Scenario(Section):
         bound = health.disturbance_bound
         if bound == "auto":
             bound = disturbance_bound(disturbances, health.threshold)
-        return DetectionThreshold.from_error_system(graph_error_system(estimator, topology)[0], bound,
-                                                    health.threshold, health.evaluation_window, health.margin)
+        try:
+            return DetectionThreshold.from_error_system(graph_error_system(estimator, topology)[0], bound,
+                                                        health.threshold, health.evaluation_window, health.margin)
+        except DesignError as exc:  # an error system that is not Hurwitz: say if the weights are not the gains'
+            if self.estimator.gains != "paper" or not self._weights_off_their_gains():
+                raise
+            raise DesignError(f"{exc}; {_printed_design()}") from None
 
     def to_toml_comment(self) -> str:
         """A JSON rendering of the validated scenario (stored in results when no file text exists)."""
@@ -1130,6 +1174,11 @@ class Scenario(Section):
             update={"source_file": self.source_file})
         same = changed.model_dump() == original
         return changed.model_copy(update={"source_text": self.source_text}) if same else changed
+
+
+def _printed_design() -> str:
+    """What the printed gains were designed with, for messages."""
+    return f"the printed gains (eq. 30) were designed for {paper_gains().weights_text()} (Table 2)"
 
 
 def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -> EstimatorGains:
