@@ -63,6 +63,30 @@ def test_local_dynamics_reproduce_the_error_system():
     assert np.allclose(T @ Bz[:, -3:], -g.rho2 * g.Kbar2)
 
 
+def test_eq_12_carries_the_fault_error_f_tilde_for_eq_16_to_follow():
+    """docs/math.md: eq. 12 prints F f_i in x~'; with a fault and its rate (f, df/dt != 0) the derivatives of
+    the plant (eq. 3) and the estimator (eq. 9) give x~' = A x~ + F f~ + E d - rho1 K1 zeta1, not F f, and
+    xi' = (A1 - rho1 Kb1 C1) xi + E1 [d; df/dt] with eq. 16's A1, E1 (one UAV: zeta2 = 0)."""
+    est = paper_estimator()
+    A, B, C, E, F = (np.asarray(getattr(est.model, name)) for name in "ABCEF")
+    g, S = est.gains, est.S
+    rng = np.random.default_rng(12)
+    x, xhat, etahat, u, d, f, fdot = (rng.normal(size=k) for k in (4, 4, 1, 1, 1, 1, 1))
+    fhat = etahat + S @ xhat
+    zeta1 = C @ (x - xhat)
+    x_dot = A @ x + B @ u + F @ f + E @ d
+    xhat_dot = A @ xhat + B @ u + F @ fhat + g.rho1 * g.K1 @ zeta1
+    etahat_dot = -S @ F @ etahat - (S @ A + S @ F @ S) @ xhat - S @ B @ u + g.rho1 * g.K3 @ zeta1
+    eta_dot = fdot - S @ x_dot  # eta = f - S x
+    printed = A @ (x - xhat) + F @ f + E @ d - g.rho1 * g.K1 @ zeta1
+    corrected = A @ (x - xhat) + F @ (f - fhat) + E @ d - g.rho1 * g.K1 @ zeta1
+    assert np.allclose(x_dot - xhat_dot, corrected) and not np.allclose(x_dot - xhat_dot, printed)
+    xi = np.concatenate([x - xhat, f - S @ x - etahat])
+    xi_dot = np.concatenate([x_dot - xhat_dot, eta_dot - etahat_dot])
+    mode, E1, _ = mode_by_hand(est.model, g, 0.0)  # eq. 16 written out, independently of wingwatch
+    assert np.allclose(xi_dot, mode @ xi + E1 @ np.concatenate([d, fdot]))
+
+
 def test_hinf_norm_against_frequency_sweep_and_python_control():
     est = paper_estimator()
     Ak = est.mode_matrix(2.0)
