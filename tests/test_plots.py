@@ -91,6 +91,22 @@ def test_state_figure_plots_true_and_estimated_state(no_wind, state, unit):
         np.testing.assert_array_equal(estimate.get_ydata(), no_wind["x_hat"].values[:, a, k])
 
 
+def test_state_figures_of_the_paper_model_say_whose_states_and_units_they_are(no_wind):
+    """The paper's model (eq. 29, read back from the results' A ... F): the caption says its units are the
+    paper's labels for a postulated model, not the flown aircraft's; another model's figures do not. The axis
+    unit is the results' state_units coordinate."""
+    paper = " ".join(plots.plot_states(no_wind, "omega").get_suptitle().split())
+    assert paper.endswith(f"; {plots.PAPER_STATE_NOTE})") and "not the flown aircraft's" in plots.PAPER_STATE_NOTE
+    assert plots.PAPER_STATE_NOTE in " ".join(plots.plot_states(no_wind).get_suptitle().split())  # the grid too
+    other = no_wind.assign(A=no_wind["A"] * 1.1)
+    assert plots.PAPER_STATE_NOTE not in " ".join(plots.plot_states(other, "omega").get_suptitle().split())
+    assert "not the flown" not in plots.plot_states(no_wind.drop_vars("A"), "omega").get_suptitle()  # no model
+    relabelled = no_wind.assign_coords(state_units=("state", ["m", "m", "deg s^-1", ""]))
+    axes = plots.plot_states(relabelled, "omega").get_axes()
+    assert all(ax.get_ylabel() == r"$\omega$ (deg s$^{-1}$)" for ax in axes)
+    assert plots.plot_states(relabelled, "psi").get_axes()[0].get_ylabel() == r"$\psi$ (rad)"  # none: the paper's
+
+
 def test_state_grid_has_one_panel_per_state_and_agent(no_wind):
     fig = plots.plot_states(no_wind)
     axes = fig.get_axes()

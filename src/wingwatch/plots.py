@@ -171,6 +171,10 @@ STATE_INFO = {
 #: Paper figure numbers of the state figures (Figs. 9-12).
 STATE_FIGURE_NUMBER = {"X": 9, "Y": 10, "omega": 11, "psi": 12}
 
+#: The state figures' caption note for the paper's model (eq. 29): what its units mean (docs/math.md, "Units").
+PAPER_STATE_NOTE = "eq. 29's postulated linear model: units as the paper labels them, not the flown aircraft's " \
+                   "(docs/math.md)"
+
 _STYLE = {
     "font.size": 9.0,
     "axes.titlesize": 9.5,
@@ -1604,6 +1608,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
     if state is not None and state not in states:
         raise ScenarioError(f"state {state!r} not in the dataset; it has {states}")
     ds, caption = _select_run(ds, run, window)
+    caption = "; ".join(filter(None, (caption, _paper_state_note(ds))))
     agents = [str(a) for a in ds["agent"].values]
     shown = states if state is None else [state]
     overlay = _overlay(ds["x"].sel(agent=agent, state=name) for agent in agents for name in shown)
@@ -1655,11 +1660,33 @@ def _state_symbol(state: str) -> str:
     return STATE_INFO[state][1] if state in STATE_INFO else rf"\mathrm{{{state}}}"
 
 
+def _paper_state_note(ds: xr.Dataset) -> str:
+    """:data:`PAPER_STATE_NOTE` when ``ds`` was simulated with the paper's model (its A ... F are eq. 29's);
+    "" for another model, or results that do not record one."""
+    from wingwatch.errors import WingwatchError
+    from wingwatch.presets import paper_model_differences
+    from wingwatch.provenance import model_from_results
+
+    try:
+        model = model_from_results(ds)
+    except WingwatchError:
+        return ""
+    return "" if paper_model_differences(model) else PAPER_STATE_NOTE
+
+
+def _state_unit(ds: xr.Dataset, state: str) -> str:
+    """The axis label's unit of ``state``: the results' ``state_units`` where they give one (as :func:`_units`),
+    else the paper's unit of a state it names, else "model units"."""
+    default = STATE_INFO[state][2] if state in STATE_INFO else "model units"
+    unit = str(ds["state_units"].sel(state=state).values) if "state_units" in ds.coords else ""
+    return _units(xr.DataArray(0.0, attrs={"units": unit}), default) if unit else default
+
+
 def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, overlay: tuple[dict, dict],
                  generic_labels: bool = False) -> None:
     """True state and estimate of one agent, with the figure's ``overlay`` (:func:`_overlay`); legend labels name
     the state unless ``generic_labels``."""
-    unit = STATE_INFO[state][2] if state in STATE_INFO else "model units"
+    unit = _state_unit(ds, state)
     symbol = _state_symbol(state)
     true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
         f"true ${symbol}$", rf"estimate $\hat{{{symbol}}}$")

@@ -36,7 +36,10 @@ def paper_model() -> LinearModel:
     heading psi in rad; u a lateral acceleration in m/s^2; d (damage and
     wind) in m/s. The paper gives none for the fault f (an actuator fault
     entering through F, not through B) nor for the outputs (y = C x adds
-    positions to the heading): those stay unknown ("").
+    positions to the heading): those stay unknown (""). The state units are
+    the paper's labels for a postulated perturbation model, not the flown
+    aircraft's (which the flight layer simulates): with wind, omega reaches
+    about 36 "rad/s".
     """
     return LinearModel(
         A=[[-3.5, 7.0, 0.0, -3.5], [3.5, -7.0, 3.5, 0.0], [0.0, 3.5, -3.5, 0.0], [3.5, 0.0, 3.5, -3.5]],
