@@ -1855,7 +1855,9 @@ def test_a_full_disk_stops_the_run_with_one_line_naming_the_file_and_the_resume(
     result = runner.invoke(app, ["campaign", "run", str(file), "--out", str(out), "--scheduler",
                                  cluster.scheduler_address, "--batch-size", "5", "--quiet"])
     assert result.exit_code == 2 and "Traceback" not in result.output, result.output
-    assert result.output.startswith("error: cannot write batch file") and said(result).count("error:") == 1
+    before, error = said(result).split("error: ", 1)  # the one error, after the points' warnings only (their mu
+    assert error.startswith("cannot write batch file") and "error:" not in error  # is not the printed gains')
+    assert not before.split("warning: ")[0] and all(w.startswith("sweep point ") for w in before.split("warning: ")[1:])
     assert f"{out / 'batches'}/p000" in said(result) and "(RuntimeError: NetCDF: HDF error)" in said(result)
     assert "the disk is full or HDF5 failed; the batches finished before are kept in" in said(result)
     assert f"finish with: wingwatch campaign run {file} --out {out} --resume" in said(result)
