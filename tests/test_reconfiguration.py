@@ -875,6 +875,20 @@ def test_the_threshold_is_recomputed_for_the_redesigned_gains_on_the_new_graph()
     assert "recomputed after graph changes" in drawn.get_label()
 
 
+def test_a_threshold_recomputed_equal_to_rounding_is_no_update(monkeypatch):
+    """A J_th recomputed after a graph change that differs from the one in force only in its last digits was
+    logged as "J_th 0.5975 -> 0.5975" and recorded as a new threshold."""
+    from wingwatch.health import HealthMonitor
+
+    sim, _ = _redesigned_comf("rms", 62.0, [])
+    kept = sim.supervisors[0].threshold.value
+    rounded = kept * (1 + 4e-16)
+    assert rounded != kept  # a different float: the test can fail
+    monkeypatch.setattr(HealthMonitor, "_level_on", lambda self, view, topology: (rounded, "the same to rounding"))
+    ds = sim.run()
+    assert _events(ds, "threshold_updated") == [] and "health_threshold" not in ds
+
+
 def test_an_empirical_threshold_is_kept_after_a_redesign_with_a_warning():
     from wingwatch.health import StaleThresholdWarning
 

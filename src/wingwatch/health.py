@@ -716,7 +716,7 @@ class HealthMonitor(Supervisor):
             current = self._pending.get(run, (t, self._levels[run]))[1]
             if level is None:
                 view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} kept: {how}")
-            elif level != current:
+            elif not math.isclose(level, current, rel_tol=1e-9):  # the same J_th to rounding is no update
                 view.emit(t, run, None, "threshold_updated", f"J_th {current:.4g} -> {level:.4g} from "
                                                              f"t = {start:.6g} s: {how}")
                 self._pending[run] = (start, level)
