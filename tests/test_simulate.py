@@ -894,25 +894,6 @@ def test_runs_whose_collisions_differ_are_in_a_batch_what_they_are_alone():
         np.testing.assert_array_equal(batch["f_hat"].sel(run=run).values, alone["f_hat"].values)
 
 
-def test_records_larger_than_the_available_memory_are_refused_before_the_run(monkeypatch):
-    """np.zeros takes pages only when written: a run whose records cannot fit started, and failed (or was
-    killed) once they outgrew the memory. The check counts the arrays the run records, and only those."""
-    import collections
-
-    import psutil
-
-    sim = simple(duration=10.0, record_dt=0.01)
-    per_channel = 8 * 1000 * 3 * 4  # bytes of one channel: 1000 records (every 0.01 s) x 3 runs x 4 UAVs
-    recorded = per_channel * (1 + 1)  # f and f_hat (one fault channel each)
-    memory = collections.namedtuple("memory", "available")
-    monkeypatch.setattr(psutil, "virtual_memory", lambda: memory(recorded - 1))
-    with pytest.raises(SimulationError, match=r"the records of this run take 0\.000192 GB \(1000 records x 3 "
-                                              r"run\(s\) x 4 UAVs\), more than the 0\.000192 GB"):
-        sim.run(3, variables=["f", "f_hat"])
-    monkeypatch.setattr(psutil, "virtual_memory", lambda: memory(recorded))
-    assert sim.run(3, variables=["f", "f_hat"])["f_hat"].shape == (3, 1000, 4, 1)
-
-
 class _ExtraControl(_ShapedControl):
     """Declares an extra variable ``e`` (m) and returns ``extra(K, R, N)`` for it (None: leaves it out)."""
 

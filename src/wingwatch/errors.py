@@ -79,17 +79,17 @@ class BatchCouplingError(SimulationError):
 
 
 class RecordMemoryError(SimulationError):
-    """The records of a run would take more memory than is available: refused before the run.
+    """A run would hold more memory at its peak than is available: refused before the run.
 
-    ``size`` says how much they take and how much is available; the message
-    adds what to do from Python (the command line says what to change in the
-    scenario file instead).
+    ``size`` says how much it needs (:meth:`wingwatch.memory.MemoryEstimate.describe`)
+    and how much is available; the message adds what to do from Python (the
+    command line says what to change in the scenario file instead).
     """
 
     def __init__(self, size: str) -> None:
         self.size = size
-        super().__init__(f"{size}: raise [simulation] record_dt, record fewer variables "
-                         "(Simulation.run(variables=...)), or simulate fewer runs at a time")
+        super().__init__(f"{size}: raise record_dt, record fewer variables (Simulation.run(variables=...), or "
+                         "Simulation(record=...): a scenario's [simulation] record), or simulate fewer runs at a time")
 
 
 class ResultsWriteError(WingwatchError):

@@ -34,6 +34,7 @@ import xarray as xr
 
 from wingwatch.errors import DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
+from wingwatch.memory import MemoryEstimate
 from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.values import is_number
 
@@ -282,6 +283,9 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology) -> np.ndarray:
 
 #: Codes of the health timeline, in increasing severity.
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
+
+#: The type of the health timeline's states (:data:`HEALTH_STATES`), in the monitor's log and in the results.
+HEALTH_DTYPE = np.int8
 
 
 class HealthMonitor(Supervisor):
@@ -535,7 +539,7 @@ class HealthMonitor(Supervisor):
         status = np.where(degraded, HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
         status = np.where(detected | self.other_failure, HEALTH_STATES["faulty"], status)
         self._times.extend(times.tolist())
-        self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
+        self._timeline.append(np.where(departed, HEALTH_STATES["left"], status).astype(HEALTH_DTYPE))
         self._level_log.append(levels)
 
     def _levels_at(self, times: np.ndarray) -> np.ndarray:
@@ -611,7 +615,7 @@ class HealthMonitor(Supervisor):
 
     def outputs(self) -> dict[str, xr.Variable]:
         timeline = (np.concatenate(self._timeline) if self._timeline
-                    else np.zeros((0,) + self.detected.shape, dtype=int))
+                    else np.zeros((0,) + self.detected.shape, dtype=HEALTH_DTYPE))
         squeeze = timeline.shape[1] == 1
         values = timeline[:, 0] if squeeze else timeline
         dims = ("health_time", "agent") if squeeze else ("health_time", "run", "agent")
@@ -621,7 +625,7 @@ class HealthMonitor(Supervisor):
         if self._levels_changed:
             attrs["threshold_note"] = ("threshold is J_th at the start; it was recomputed after a change of the graph "
                                        "or the gains: health_threshold holds it at every evaluation")
-        variables = {"health": xr.Variable(dims, values.astype(np.int8), attrs),
+        variables = {"health": xr.Variable(dims, values.astype(HEALTH_DTYPE, copy=False), attrs),
                      "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
         if self._levels_changed:
             levels = np.concatenate(self._level_log) if self._level_log else np.zeros((0,) + self._levels.shape)
@@ -630,6 +634,16 @@ class HealthMonitor(Supervisor):
                 {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
                               "or the gains)", "threshold_method": self.threshold.method})
         return variables
+
+
+    def memory_estimate(self, n_runs: int, n_agents: int, n_instants: int) -> MemoryEstimate:
+        """The ``health`` timeline (one byte per instant, run and UAV) and ``health_time``; besides, the
+        timeline's pieces logged at each call (as many bytes again) and ``health_threshold``, which the results
+        hold only when J_th was recomputed."""
+        states = n_instants * n_runs * n_agents * np.dtype(HEALTH_DTYPE).itemsize
+        return MemoryEstimate({"health": states, "health_time": 8 * n_instants},
+                              {"health monitor's log": states, "health_threshold (if J_th is recomputed)":
+                               8 * n_instants * n_runs})
 
 
 def _links_in_force(view):

@@ -40,11 +40,12 @@ import xarray as xr
 import wingwatch
 from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import (BatchCouplingError, RecordMemoryError, ScenarioError, SimulationError,
-                              SimulationInterrupted, caller_stacklevel, seconds)
+from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
+                              caller_stacklevel, seconds)
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
+from wingwatch.memory import MemoryEstimate, check_memory
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.provenance import channel_coordinates, setup_variables
 from wingwatch.reconfigure import FormationGraph
@@ -109,6 +110,20 @@ def result_channels(model: LinearModel, name: str) -> int:
 
 #: Largest number of (step x lane x channel) input values held in memory per block.
 BLOCK_ELEMENT_BUDGET = 4_000_000
+
+#: Values per lane and step a block's inputs hold besides u_cmd, u, f and d (the wind, the control source's own),
+#: in the rule of :func:`block_inputs`.
+BLOCK_EXTRA_CHANNELS = 8
+
+
+def block_inputs(lanes: int, model: LinearModel) -> int:
+    """Input values per step of a block of ``lanes`` (runs x UAVs) lanes of ``model``."""
+    return lanes * (2 * model.n_inputs + model.n_faults + model.n_disturbances + BLOCK_EXTRA_CHANNELS)
+
+
+def block_steps(lanes: int, model: LinearModel) -> int:
+    """Most steps of a block of ``lanes`` lanes: its inputs within ``BLOCK_ELEMENT_BUDGET`` values (one at least)."""
+    return max(1, BLOCK_ELEMENT_BUDGET // block_inputs(lanes, model))
 
 #: Largest formation whose error system (eq. 14) a Simulation checks for stability when built.
 STABILITY_CHECK_LIMIT = 500
@@ -261,6 +276,11 @@ class Simulation:
         the simulation warns of them, naming the objects it was given;
         :meth:`~wingwatch.scenario.Scenario.build` gives True, having warned
         in the terms of the scenario file's keys.
+    record : collection of str, optional
+        The trajectory variables :meth:`run` records when it is given no
+        ``variables`` (names in ``RESULT_VARIABLES`` or the control
+        source's extras; default: all of them). A scenario's ``[simulation]
+        record``.
     """
 
     estimator: IntermediateEstimator
@@ -282,9 +302,12 @@ class Simulation:
     rewire: str = "lowest_follower"
     gain_guard: GainGuard | None = None
     time_grid_checked: bool = False
+    record: Collection[str] | None = None
 
     def __post_init__(self) -> None:
         self._check_types()
+        if self.record is not None:
+            self.record = self.kept_variables(self.record)
         model = self.estimator.model
         n_agents = self.topology.n_agents
         for name in ("duration", "dt", "record_dt"):
@@ -490,13 +513,86 @@ class Simulation:
             was simulated before.
         """
         run_indices = _run_indices(runs)
+        keep = self.kept_variables(variables)
+        check_memory(self.memory_estimate(run_indices, keep), f"this run ({self.records_phrase(run_indices.size)})")
+        return _BatchRun(self, run_indices).execute(progress, keep)
+
+    def kept_variables(self, variables: Collection[str] | None = None) -> tuple[str, ...]:
+        """The trajectory variables to record: ``variables`` (one name or several), else ``record``, else all.
+
+        Raises ScenarioError naming the unknown names and listing the known
+        ones (``RESULT_VARIABLES`` and the control source's extras).
+        """
         known = RESULT_VARIABLES + tuple(self.control.extra_variables)
-        keep = known if variables is None else (variables,) if isinstance(variables, str) else tuple(variables)
+        if variables is None:
+            return known if self.record is None else tuple(self.record)
+        keep = (variables,) if isinstance(variables, str) else tuple(variables)
         unknown = [name for name in keep if name not in known]
         if unknown:
             raise ScenarioError(f"unknown result variable(s) {', '.join(map(str, unknown))}; "
                                 f"known: {', '.join(known)}")
-        return _BatchRun(self, run_indices).execute(progress, frozenset(keep))
+        return keep
+
+    def recorded_channels(self, variables: Collection[str] | None = None) -> dict[str, int | None]:
+        """The trajectory variables a run records, each with its channels per agent and record.
+
+        The one description of the records: the run allocates its arrays,
+        (records, runs, agents) and a channel dimension where the count is
+        not None, from it, and :meth:`memory_estimate` counts them from it.
+        ``variables`` as for :meth:`run`; ``f_equivalent`` only where
+        :meth:`records_equivalent_fault`, ``wind_speed`` only with a wind
+        model, each control-source extra without a channel dimension.
+        """
+        keep = set(self.kept_variables(variables))
+        model = self.estimator.model
+        recorded = {name: result_channels(model, name) if RESULT_CHANNELS[name] else None
+                    for name in _LONG_NAMES if name in keep}
+        if not self.records_equivalent_fault():
+            recorded.pop("f_equivalent", None)
+        if self.disturbances.wind is None:
+            recorded.pop("wind_speed", None)
+        recorded.update({name: None for name in self.control.extra_variables if name in keep})
+        return recorded
+
+    def memory_estimate(self, runs: int | np.ndarray = 1, variables: Collection[str] | None = None
+                        ) -> MemoryEstimate:
+        """The bytes a run of ``runs`` (as for :meth:`run`) holds at its peak: its recorded variables, and besides.
+
+        The variables are those of the results Dataset that grow with the
+        run: every trajectory of :meth:`recorded_channels` (float64, the
+        results wrap the arrays recorded without a copy) and the
+        supervisors' outputs (:meth:`~wingwatch.supervision.Supervisor.memory_estimate`).
+        Besides them: the buffers of a block of steps (bounded by
+        ``BLOCK_ELEMENT_BUDGET``, whatever the run's length) and what the
+        supervisors hold. Python, numpy and the simulation's own set-up,
+        in memory before the run starts, are not counted.
+        """
+        n_runs, n_agents = _run_indices(runs).size, self.topology.n_agents
+        per_channel = 8 * self.n_records * n_runs * n_agents
+        estimate = MemoryEstimate({name: per_channel * (count or 1)
+                                   for name, count in self.recorded_channels(variables).items()},
+                                  {"block buffers": self._block_bytes(n_runs)})
+        instants = int(math.floor(self.duration / self.supervisor_period + 1e-9)) if self.supervisors else 0
+        for supervisor in self.supervisors:
+            estimate = estimate + supervisor.memory_estimate(n_runs, n_agents, instants)
+        return estimate
+
+    def _block_bytes(self, n_runs: int) -> int:
+        """Bytes of the arrays a block of steps holds (:func:`block_steps`, and no more than the run's steps): its
+        inputs (``block_inputs`` values a step), and the state samples at its recorded steps and supervisor
+        instants with what is derived from them (as many values again)."""
+        model = self.estimator.model
+        lanes = n_runs * self.topology.n_agents
+        steps = min(block_steps(lanes, model), int(round(self.duration / self.dt)))
+        samples = steps // self.record_every + 1
+        if self.supervisors:
+            samples += int(steps * self.dt / self.supervisor_period) + 1
+        stacked = 2 * model.n_states + model.n_faults + model.n_outputs  # z = (x, x_hat, eta_hat), residual
+        return 8 * (steps * block_inputs(lanes, model) + 2 * min(samples, steps) * lanes * stacked)
+
+    def records_phrase(self, n_runs: int) -> str:
+        """The records of a run of ``n_runs``, for a message: "4000 records x 3 run(s) x 4 UAVs"."""
+        return f"{self.n_records} records x {n_runs} run(s) x {self.topology.n_agents} UAVs"
 
 
 @dataclass(frozen=True)
@@ -803,7 +899,7 @@ class _BatchRun:
         """(K, R, N, c) per-agent values as the kernel's (K, lanes, c), without a copy when contiguous."""
         return np.ascontiguousarray(values).reshape(values.shape[0], self.lanes, values.shape[-1])
 
-    def execute(self, progress, keep: frozenset[str]) -> xr.Dataset:
+    def execute(self, progress, keep: tuple[str, ...]) -> xr.Dataset:
         sim = self.sim
         sim.disturbances.reset(sim.seed, self.run_indices, self.n_agents)
         actuators = ActuatorBank(sim.actuator_failures, self.n_runs, self.n_agents, self.m)
@@ -812,7 +908,7 @@ class _BatchRun:
         self._use_graph(sim.topology)
         self.z = z = np.zeros((self.nz, self.lanes))
         z[:self.n] = np.tile(sim.initial_state, (self.n_runs, 1)).T
-        rec = _Recorder(self, sim.control.extra_variables, keep)
+        rec = _Recorder(self, sim.recorded_channels(keep))
         wind_direction = None
         if sim.disturbances.wind is not None:
             angle = math.radians(sim.disturbances.wind.direction_deg)
@@ -824,8 +920,7 @@ class _BatchRun:
         # blocks end at every supervisor instant only for supervisors that act; passive ones are called
         # after each block for the instants inside it (Supervisor.passive)
         watching_only = all(supervisor.passive for supervisor in sim.supervisors)
-        per_step = self.lanes * (2 * self.m + self.q + self.r + 8)
-        max_steps = max(1, BLOCK_ELEMENT_BUDGET // per_step)
+        max_steps = block_steps(self.lanes, sim.estimator.model)
         self._record_fault_onsets()
         completed = 0.0  # s: the end of the last block simulated, recorded and supervised
         try:
@@ -1199,48 +1294,21 @@ def _checked_outputs(supervisor, outputs, taken: set) -> dict:
 
 
 class _Recorder:
-    """Output arrays at the record instants, and their conversion to xarray."""
+    """The recorded variables' arrays at the record instants, and the results Dataset that wraps them.
 
-    def __init__(self, batch: _BatchRun, extra_variables: dict[str, str], keep: frozenset[str]) -> None:
+    One C-contiguous float64 array (records, runs, agents[, channels]) per
+    variable of :meth:`Simulation.recorded_channels`, filled block by block
+    with what the results hold (x, x_hat, f_hat and y are derived from the
+    block's state samples as they are stored), so that :meth:`dataset` wraps
+    them without a copy and a run holds no array beyond those it returns.
+    """
+
+    def __init__(self, batch: _BatchRun, channels: dict[str, int | None]) -> None:
         self.b = batch
-        self.keep = keep
-
-        def kept(names, channels):
-            return channels if keep & set(names) else 0
-
-        z = kept(("x", "x_hat", "y"), batch.nz)
-        channels = {"z": z, "f_hat": 0 if z else kept(("f_hat",), batch.q),  # else derived from z at the end
-                    "residual": kept(("residual",), batch.p), "u": kept(("u",), batch.m),
-                    "u_cmd": kept(("u_cmd",), batch.m), "f": kept(("f",), batch.q),
-                    "f_equivalent": kept(("f_equivalent",), batch.q) if batch.sim.records_equivalent_fault() else 0,
-                    "d": kept(("d",), batch.r)}
-        self.extra_units = dict(extra_variables)
-        extras = [name for name in extra_variables if name in keep]
         shape = (batch.n_records, batch.n_runs, batch.n_agents)
-        self._check_memory(8 * math.prod(shape) * (sum(channels.values()) + len(extras)))
-        for name, count in channels.items():
-            setattr(self, name, np.zeros(shape + (count,)) if count else None)
-        self.extra = {name: np.zeros(shape) for name in extras}
+        self.arrays = {name: np.zeros(shape + (() if count is None else (count,))) for name, count in channels.items()}
         self.fault_input_gain = batch.sim.estimator.model.fault_input_gain().T  # (m, q), for f_equivalent
-        self.wind = None
         self.filled = 0  # records written: those of the blocks stored so far
-
-    def _check_memory(self, needed: int) -> None:
-        """Refuse records of ``needed`` bytes beyond the memory available now (SimulationError), before the run.
-
-        The arrays are allocated lazily (``np.zeros``: pages are only taken
-        when written), so a run whose records cannot fit would otherwise
-        start, and fail (or be killed by the system) once the records grow
-        past the memory, minutes or hours later.
-        """
-        import psutil
-
-        available = psutil.virtual_memory().available
-        if needed > available:
-            b = self.b
-            raise RecordMemoryError(
-                f"the records of this run take {needed / 1e9:.3g} GB ({b.n_records} records x {b.n_runs} run(s) x "
-                f"{b.n_agents} UAVs), more than the {available / 1e9:.3g} GB of memory available")
 
     def state_buffers(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         """Buffers for ``n_samples`` state samples of a block: stacked states z and residuals, per lane."""
@@ -1265,65 +1333,33 @@ class _Recorder:
         first = int(block.record_slot[recorded][0])
         out = slice(first, first + count)
         self.filled = first + count
-        recorded = _as_slice(recorded)
+        steps = _as_slice(recorded)
         b = self.b
         z = _sample_rows(samples_z, rows).reshape(count, b.n_runs, b.n_agents, b.nz)
-        if self.z is not None:
-            self.z[out] = z
-        if self.f_hat is not None:
-            self.f_hat[out] = _estimated_fault(z, b.sim.estimator.S, b.n)
-        if self.residual is not None:
-            self.residual[out] = _sample_rows(samples_res, rows).reshape(count, b.n_runs, b.n_agents, b.p)
-        for kept, values in ((self.u, control.u_applied), (self.u_cmd, control.u_cmd), (self.d, d)):
-            if kept is not None:
-                kept[out] = values[recorded]
-        if self.f is not None:
-            self.f[out] = f[recorded][:, None]
-        if self.f_equivalent is not None:
-            input_error = control.u_applied[recorded] - control.u_cmd[recorded]
-            self.f_equivalent[out] = f[recorded][:, None] + input_error @ self.fault_input_gain
-        if wind is not None and "wind_speed" in self.keep:
-            if self.wind is None:
-                self.wind = np.zeros((b.n_records, b.n_runs, b.n_agents))
-            self.wind[out] = wind[recorded]
-        for name, values in control.extra.items():
-            if name in self.extra:  # a source may return extras for the recorded steps only (ControlSource.advance)
-                self.extra[name][out] = values[recorded] if values.shape[0] == block.times.size else values[:count]
+        values = _block_records(b, z, steps, control, f, d, wind, self.fault_input_gain)
+        values["residual"] = lambda: _sample_rows(samples_res, rows).reshape(count, b.n_runs, b.n_agents, b.p)
+        for name, extra in control.extra.items():  # a source may return extras for the recorded steps only
+            values[name] = functools.partial(_recorded_rows, extra, steps, block.times.size, count)
+        for name, array in self.arrays.items():
+            if name in values:  # wind_speed: None from a disturbance model without wind
+                array[out] = values[name]()
 
     def dataset(self) -> xr.Dataset:
+        """The results Dataset (before the event table and the supervisors' outputs), wrapping the records."""
         b, sim = self.b, self.b.sim
         model = sim.estimator.model
-        n = b.n
-        x = x_hat = y = None
-        f_hat = self.f_hat
-        if self.z is not None:
-            x, x_hat = self.z[..., :n], self.z[..., n:2 * n]
-            f_hat = _estimated_fault(self.z, sim.estimator.S, n)
-            y = np.einsum("pn,...n->...p", model.C, x)
         base = ("time", "run", "agent")
-        data = {
-            "x": (x, "plant state x (eq. 3)"),
-            "x_hat": (x_hat, "estimated state (eq. 9)"),
-            "f": (self.f, "injected fault f (Table 1)"),
-            "f_hat": (f_hat, "estimated fault, eta_hat + S x_hat (eq. 9)"),
-            "d": (self.d, "total disturbance d = d_D + d_w (eq. 27)"),
-            "u": (self.u, "control input applied to the plant (after actuator failures)"),
-            "u_cmd": (self.u_cmd, "commanded control input (told to the estimator)"),
-            "y": (y, "measured output y = C x"),
-            "residual": (self.residual, "output estimation error zeta1 = y - C x_hat (eq. 10)"),
-            "f_equivalent": (self.f_equivalent, "equivalent fault f + F^+ B (u - u_cmd): the additive fault the "
-                             "estimator sees, actuator failures included (recorded where B lies in the range of "
-                             "F, so that it is exact)"),
-        }
         units = {vector: getattr(model, f"{vector}_units") for vector in CHANNEL_VECTORS}  # by channel dim
-        variables = {name: xr.Variable(base + (RESULT_CHANNELS[name],), values,
-                                       _unit_attrs(text, RESULT_CHANNELS[name], units[RESULT_CHANNELS[name]]))
-                     for name, (values, text) in data.items() if name in self.keep and values is not None}
-        if self.wind is not None:
-            variables["wind_speed"] = xr.Variable(base, self.wind, {"long_name": "wind speed d_w (eq. 26)",
-                                                                   "units": "m/s"})
-        for name, values in self.extra.items():
-            variables[name] = xr.Variable(base, values, {"units": self.extra_units[name]})
+        variables = {}
+        for name, values in self.arrays.items():
+            channel = RESULT_CHANNELS.get(name)
+            if name in sim.control.extra_variables:
+                attrs = {"units": sim.control.extra_variables[name]}
+            elif channel is None:
+                attrs = {"long_name": _LONG_NAMES[name], "units": "m/s"}
+            else:
+                attrs = _unit_attrs(_LONG_NAMES[name], channel, units[channel])
+            variables[name] = xr.Variable(base + ((channel,) if channel else ()), values, attrs)
         variables.update(setup_variables(model, sim.estimator.gains, sim.topology))
         variables["fault_onset"] = xr.Variable(("agent", "fault"), sim.fault_onsets(), {
             "units": "s", "long_name": "earliest fault onset of each agent and fault channel (inf: none)"})
@@ -1339,6 +1375,56 @@ class _Recorder:
         attrs.update(sim.attrs)
         ds = xr.Dataset(variables, coords=coords, attrs=attrs)
         return ds.isel(run=0) if b.n_runs == 1 else ds.transpose("run", ...)
+
+
+#: The long name of each trajectory variable, in the order of the results.
+_LONG_NAMES = {
+    "x": "plant state x (eq. 3)",
+    "x_hat": "estimated state (eq. 9)",
+    "f": "injected fault f (Table 1)",
+    "f_hat": "estimated fault, eta_hat + S x_hat (eq. 9)",
+    "d": "total disturbance d = d_D + d_w (eq. 27)",
+    "u": "control input applied to the plant (after actuator failures)",
+    "u_cmd": "commanded control input (told to the estimator)",
+    "y": "measured output y = C x",
+    "residual": "output estimation error zeta1 = y - C x_hat (eq. 10)",
+    "f_equivalent": "equivalent fault f + F^+ B (u - u_cmd): the additive fault the estimator sees, actuator "
+                    "failures included (recorded where B lies in the range of F, so that it is exact)",
+    "wind_speed": "wind speed d_w (eq. 26)",
+}
+
+
+def _block_records(batch: _BatchRun, z: np.ndarray, steps, control, f: np.ndarray, d: np.ndarray, wind,
+                   fault_input_gain: np.ndarray) -> dict[str, Callable[[], np.ndarray]]:
+    """How to get each trajectory variable's values at a block's recorded steps ``steps`` (a slice or a mask).
+
+    ``z`` (count, R, N, nz): the stacked states (x, x_hat, eta_hat) sampled
+    at those steps; ``control``, ``f``, ``d``, ``wind``: the block's inputs.
+    Each is computed only when called, for the variables recorded.
+    """
+    n = batch.n
+    model = batch.sim.estimator.model
+    values = {
+        "x": lambda: z[..., :n],
+        "x_hat": lambda: z[..., n:2 * n],
+        "f_hat": lambda: _estimated_fault(z, batch.sim.estimator.S, n),
+        "y": lambda: np.einsum("pn,...n->...p", model.C, z[..., :n]),
+        "u": lambda: control.u_applied[steps],
+        "u_cmd": lambda: control.u_cmd[steps],
+        "d": lambda: d[steps],
+        "f": lambda: f[steps][:, None],
+        "f_equivalent": lambda: (f[steps][:, None]
+                                 + (control.u_applied[steps] - control.u_cmd[steps]) @ fault_input_gain),
+    }
+    if wind is not None:
+        values["wind_speed"] = lambda: wind[steps]
+    return values
+
+
+def _recorded_rows(values: np.ndarray, steps, n_steps: int, count: int) -> np.ndarray:
+    """A control-source extra's values at the recorded steps: ``values`` of the block's ``n_steps`` steps, or of
+    its ``count`` recorded steps only (ControlSource.advance)."""
+    return values[steps] if values.shape[0] == n_steps else values[:count]
 
 
 def _unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str, str]:

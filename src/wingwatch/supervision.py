@@ -24,6 +24,7 @@ import xarray as xr
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.memory import MemoryEstimate
 from wingwatch.values import is_index, is_number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
@@ -90,6 +91,16 @@ class Supervisor(ABC):
     def outputs(self) -> dict[str, xr.Variable]:
         """Variables this supervisor adds to the results Dataset."""
         return {}
+
+    def memory_estimate(self, n_runs: int, n_agents: int, n_instants: int) -> MemoryEstimate:
+        """Bytes this supervisor holds at the end of a batch of ``n_runs`` runs of ``n_agents`` UAVs that it
+        supervised at ``n_instants`` instants: its outputs by name, and what it keeps besides them.
+
+        Counted in :meth:`wingwatch.simulate.Simulation.memory_estimate`
+        before the run. Nothing by default: a supervisor whose outputs or
+        logs grow with the run should say how much they take.
+        """
+        return MemoryEstimate()
 
 
 class SupervisorView:
