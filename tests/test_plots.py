@@ -342,6 +342,41 @@ def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(no_wind, tmp_pa
     _assert_figure_files(pooled)
 
 
+def test_figure_processes_read_a_results_file_for_what_they_draw_and_draw_the_same(wind, tmp_path):
+    """Results opened lazily from their file are sent to the figure processes as what to read, far smaller than
+    the values (each process was sent the whole dataset, a copy per process); the PNGs are those drawn from
+    the results in memory."""
+    import pickle
+
+    from wingwatch.results import open_results
+
+    batch_like = wind.isel(agent=[0, 1, 3])
+    in_memory = plots.write_figures(plots.run_figure_jobs(batch_like, "case", tmp_path / "memory"),
+                                    {"case": batch_like}, workers=1)
+    write_results(batch_like, tmp_path / "results.nc")
+    with open_results(tmp_path / "results.nc") as stored:
+        assert len(pickle.dumps(stored)) < 0.2 * len(pickle.dumps(stored.load().copy()))
+    with open_results(tmp_path / "results.nc") as stored:
+        jobs = plots.run_figure_jobs(stored, "case", tmp_path / "file")
+        from_file = plots.write_figures(jobs, {"case": stored}, workers=2)
+    assert [p.name for p in from_file] == [p.name for p in in_memory]
+    for a, b in zip(in_memory, from_file):
+        if a.suffix == ".png":
+            assert np.array_equal(np.asarray(Image.open(a)), np.asarray(Image.open(b))), a.name
+
+
+def test_figures_that_draw_an_unrecorded_variable_are_set_apart_and_refused(no_wind, tmp_path):
+    slim = no_wind.drop_vars(["x", "x_hat"])
+    jobs = plots.run_figure_jobs(slim, "case", tmp_path)
+    drawable, left_out = plots.drawable_jobs(jobs, {"case": slim})
+    assert [job.name for job, _ in left_out] == [f"fig{n:02d}_states_{s}" for n, s in
+                                                 ((9, "X"), (10, "Y"), (11, "omega"), (12, "psi"))]
+    assert all(lacking == ["x", "x_hat"] for _, lacking in left_out)
+    assert [job.name for job in drawable] == ["fig14_faults", "fig17_control_inputs"]
+    with pytest.raises(ScenarioError, match=r"figure fig09_states_X needs variable\(s\) x, x_hat, missing"):
+        plots.write_figures(jobs, {"case": slim})
+
+
 @pytest.mark.slow
 def test_write_paper_figures_writes_every_file(no_wind, wind, tmp_path):
     paths = plots.write_paper_figures(no_wind, wind, tmp_path)

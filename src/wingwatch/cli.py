@@ -235,7 +235,7 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet):
         write_results(ds, out_dir / "results.nc")
     (out_dir / "results_partial.nc").unlink(missing_ok=True)  # an earlier interrupted run's, now superseded
-    single = ds.isel(run=0) if "run" in ds.dims else ds
+    single = _run_zero(ds)
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
     metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
     if "run" in ds.dims:
@@ -248,7 +248,7 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
                          for row in _event_rows(single, every_run=True)]
     (out_dir / "metrics.json").write_text(json.dumps(standard_json(metrics), indent=2, allow_nan=False),
                                           encoding="utf-8")
-    written = _figures(single, out_dir) if figures else []
+    written = _figures_from_file(_figure_jobs(single, out_dir), out_dir) if figures else []
     if not quiet:
         _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single))
     return ds, metrics
@@ -286,18 +286,34 @@ def _extra_metrics(ds) -> dict:
     return {"flight": flight_metrics(ds)}
 
 
-def _figures(ds, out_dir: Path) -> list[Path]:
-    from wingwatch.plots import run_figure_jobs, write_figures
+def _run_zero(ds):
+    """The first run of a batch's results (that of the metrics and figures), or the results of one run."""
+    return ds.isel(run=0) if "run" in ds.dims else ds
+
+
+def _figure_jobs(ds, out_dir: Path) -> list:
+    """The figures of the results ``ds``: the run's, and the flight layer's where it flew."""
+    from wingwatch.plots import run_figure_jobs
 
     jobs = run_figure_jobs(ds, "run", out_dir / "figures")
     if "pos_x" in ds:
         from wingwatch.flight.plots import flight_figure_jobs
 
         jobs += flight_figure_jobs("run", out_dir / "figures", dataset=ds)
-    return write_figures(jobs, {"run": ds}, _figure_workers())
+    return jobs
 
 
-#: Most processes drawing a command's figures (each holds matplotlib and the results, 150-200 MB).
+def _figures_from_file(jobs: list, out_dir: Path) -> list[Path]:
+    """Draw ``jobs`` from the results written to ``out_dir``/results.nc, which each figure reads for what it draws
+    (its run 0, as the metrics)."""
+    from wingwatch.plots import write_figures
+    from wingwatch.results import open_results
+
+    with open_results(out_dir / "results.nc") as stored:
+        return write_figures(jobs, {"run": _run_zero(stored)}, _figure_workers())
+
+
+#: Most processes drawing a command's figures (each holds matplotlib and the figures' data, about 0.2 GB).
 MAX_FIGURE_PROCESSES = 8
 
 
@@ -482,15 +498,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         ds, _ = _run_one(scenario, out / case, quiet, figures=False)
         datasets[case] = ds.isel(run=0) if "run" in ds.dims else ds
     if figures:
-        from wingwatch.plots import paper_figure_jobs, write_figures
-
-        jobs = paper_figure_jobs(datasets["no_wind"], datasets["wind"], out / "figures")
-        if "pos_x" in datasets["wind"]:
-            from wingwatch.flight.plots import flight_figure_jobs
-
-            jobs += flight_figure_jobs("without", out / "no_wind" / "figures", dataset=datasets["no_wind"])
-            jobs += flight_figure_jobs("with", out / "wind" / "figures", dataset=datasets["wind"])
-        write_figures(jobs, {"without": datasets["no_wind"], "with": datasets["wind"]}, _figure_workers())
+        _paper_figures(out)
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets) if "pos_x" in datasets["wind"] else None
@@ -509,6 +517,22 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     (out / "comparison.md").write_text(render_comparison(rows, header), encoding="utf-8")
     if not quiet:
         console.print(f"wrote {out / 'comparison.md'}", markup=False)
+
+
+def _paper_figures(out: Path) -> None:
+    """The paper's figures of both cases, read from their results files in ``out`` by each figure."""
+    from wingwatch.plots import paper_figure_jobs, write_figures
+    from wingwatch.results import open_results
+
+    with open_results(out / "no_wind" / "results.nc") as without, open_results(out / "wind" / "results.nc") as wind:
+        cases = {"without": _run_zero(without), "with": _run_zero(wind)}
+        jobs = paper_figure_jobs(cases["without"], cases["with"], out / "figures")
+        if "pos_x" in cases["with"]:
+            from wingwatch.flight.plots import flight_figure_jobs
+
+            jobs += flight_figure_jobs("without", out / "no_wind" / "figures", dataset=cases["without"])
+            jobs += flight_figure_jobs("with", out / "wind" / "figures", dataset=cases["with"])
+        write_figures(jobs, cases, _figure_workers())
 
 
 def _designed_gain_rows(scenarios: dict):

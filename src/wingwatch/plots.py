@@ -127,6 +127,7 @@ __all__ = [
     "state_title", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob", "write_figures",
     "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label", "new_figure",
     "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off", "NUMERICAL_ZERO",
+    "FIGURE_VARIABLES", "drawable_jobs",
 ]
 
 RunSelection = int | Literal["band"]
@@ -2053,11 +2054,15 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    statistic = detection_statistic(ds, run)
-    ds, caption = one_run(ds, run)
-    ds = _cut(ds, window)
-    ds, caption = _limit_agents(ds, caption, shown_agents(ds))
-    statistic = _evaluations_within(statistic, ds, window).sel(agent=ds["agent"].values)
+    _require(ds, ("f_hat",), "plot_detection_statistic")
+    _require(ds, ("health",), "plot_detection_statistic", time_dim="health_time")
+    records, caption = one_run(ds, run)
+    records = _cut(records, window)
+    records, caption = _limit_agents(records, caption, shown_agents(records))
+    shown = records["agent"].values
+    statistic = detection_statistic(ds.sel(agent=shown), run)  # of the UAVs shown: J is each UAV's own
+    ds = records
+    statistic = _evaluations_within(statistic, ds, window).sel(agent=shown)
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
@@ -2172,7 +2177,8 @@ class FigureJob:
     ``plot`` is a module-level plotting function (so that a job can be sent
     to another process), ``data`` names the datasets it draws from (keys of
     the mapping given to :func:`write_figures`), ``directory`` and ``name``
-    where :func:`save_figure` writes it.
+    where :func:`save_figure` writes it; ``needs``, the variables it draws
+    from each (:data:`FIGURE_VARIABLES` of its ``plot``, unless given).
     """
 
     plot: Callable[..., Figure]
@@ -2180,6 +2186,30 @@ class FigureJob:
     directory: Path
     name: str
     options: Mapping = field(default_factory=dict)
+    needs: tuple[str, ...] | None = None
+
+    def missing(self, datasets: Mapping[str, xr.Dataset]) -> list[str]:
+        """The variables this figure draws that its datasets (among ``datasets``) lack, each once."""
+        needs = FIGURE_VARIABLES.get(self.plot, ()) if self.needs is None else self.needs
+        lacking = [name for key in self.data for name in needs if name not in datasets[key].data_vars]
+        return list(dict.fromkeys(lacking))
+
+
+def drawable_jobs(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset]
+                  ) -> tuple[list[FigureJob], list[tuple[FigureJob, list[str]]]]:
+    """The ``jobs`` whose variables ``datasets`` hold, and the others, each with the variables it lacks.
+
+    For results recorded with fewer variables (``[simulation] record``):
+    ``wingwatch run`` draws the figures it can and names the others.
+    """
+    drawable, left_out = [], []
+    for job in jobs:
+        lacking = job.missing(datasets)
+        if lacking:
+            left_out.append((job, lacking))
+        else:
+            drawable.append(job)
+    return drawable, left_out
 
 
 def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset], workers: int = 1) -> list[Path]:
@@ -2194,8 +2224,21 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     ``if __name__ == "__main__":``, as for any spawned process. Where
     processes cannot be started, or one dies, the figures are drawn here
     instead (errors of the plotting itself are raised as they are).
+
+    A dataset opened lazily from its file (:func:`wingwatch.results.open_results`)
+    is sent as what to read, not as its values: each process then reads
+    from the file what its figures draw (the UAVs shown, of the run drawn),
+    and the results of a large formation are neither copied for the
+    processes nor held by each. An in-memory dataset is sent whole, a copy
+    in every process. A job whose variables its datasets lack is refused
+    (ScenarioError) before any figure is drawn (:func:`drawable_jobs` leaves
+    such jobs out).
     """
     jobs = list(jobs)
+    for job in jobs:
+        if lacking := job.missing(datasets):
+            raise ScenarioError(f"figure {job.name} needs variable(s) {', '.join(lacking)}, missing from the "
+                                "dataset")
     processes = min(workers, len(jobs) // FIGURES_PER_PROCESS)
     if processes > 1:
         try:
@@ -2221,6 +2264,18 @@ def _receive_datasets(datasets: dict[str, xr.Dataset]) -> None:
 
 def _draw_received(job: FigureJob) -> list[Path]:
     return _draw_job(job, _RECEIVED)
+
+
+#: The variables each figure of this module draws, from each dataset it is given.
+FIGURE_VARIABLES: dict[Callable[..., Figure], tuple[str, ...]] = {
+    plot_states: ("x", "x_hat"),
+    plot_faults: ("f", "f_hat"),
+    plot_control_inputs: ("u",),
+    plot_health_timeline: ("health",),
+    plot_detection_statistic: ("f_hat", "health"),
+    plot_disturbance_comparison: ("d",),
+    plot_fault_error_comparison: ("f", "f_hat"),
+}
 
 
 def _channel_names(ds: xr.Dataset, dim: str) -> list[tuple[str | None, str]]:
@@ -2270,7 +2325,6 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
     ``zoom``, a companion of each fault figure over :func:`onset_window`,
     named with ``_zoom`` before the stem (``fig14_faults_zoom_no_wind``).
     """
-    _require(ds, ("x", "x_hat", "f", "f_hat", "u"), "write_run_figures")
     out_dir = Path(out_dir)
     wind = "wind_speed" in ds.data_vars if wind is None else bool(wind)
     case = "with wind" if wind else "without wind"

@@ -24,7 +24,7 @@ import xarray as xr
 from wingwatch.errors import SimulationError
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
-__all__ = ["write_results", "load_results", "fault_onsets", "agent_fault_onsets", "window_ends"]
+__all__ = ["write_results", "load_results", "open_results", "fault_onsets", "agent_fault_onsets", "window_ends"]
 
 
 def _netcdf_safe_attrs(attrs: dict) -> dict:
@@ -104,23 +104,41 @@ def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset
         The file does not exist, is not netCDF, or lacks a ``required``
         variable; the message names the file and what is missing.
     """
+    with open_results(path, required) as ds:
+        return ds.load()
+
+
+def open_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset:
+    """Open a results file as :func:`load_results` does, but lazily: values are read from the file when used.
+
+    A selection (``ds.isel(run=0).sel(agent=["L", "F1"])``) reads only
+    what it selects, and the dataset pickles as the file's name and what to
+    read, not as its values (the figure processes of
+    :func:`wingwatch.plots.write_figures` read what they draw). Close it
+    when done: ``with open_results(path) as ds: ...``; selections of it
+    read from the file until then.
+    """
     path = _check_path(path)
     if isinstance(required, str) or not all(isinstance(name, str) for name in required):
         raise SimulationError(f"required must be a collection of variable names, got {required!r}")
     if not path.exists():
         raise SimulationError(f"results file {path} does not exist")
     try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
-            ds = ds.load()
+        stored = xr.open_dataset(path, engine="netcdf4")
     except (OSError, ValueError) as exc:
         raise SimulationError(f"cannot read results file {path}: it is not a netCDF file of results ({exc}); "
                               "wingwatch run writes one as results.nc") from None
-    missing = [name for name in required if name not in ds.variables]
+    missing = [name for name in required if name not in stored.variables]
     if missing:
+        stored.close()
         raise SimulationError(f"results file {path} lacks variable(s) {', '.join(missing)} "
-                              f"(it holds {', '.join(map(str, ds.data_vars)) or 'no variables'})")
-    ds = _formation_events(ds)
-    return ds.assign(fault_onset=fault_onsets(ds)) if "fault_onset" in ds.variables and "fault" in ds.dims else ds
+                              f"(it holds {', '.join(map(str, stored.data_vars)) or 'no variables'})")
+    ds = _formation_events(stored)
+    if "fault_onset" in ds.variables and "fault" in ds.dims:
+        ds = ds.assign(fault_onset=fault_onsets(ds))
+    if ds is not stored:  # a mended copy closes the file it reads from
+        ds.set_close(stored.close)
+    return ds
 
 
 def fault_onsets(ds: xr.Dataset) -> xr.DataArray:

@@ -98,6 +98,8 @@ _TRACK_MARKS = {("in formation", False): ("start", "start / in formation"),
                 ("faulty", False): ("fault onset", "fault onset / faulty"),
                 ("departed", False): ("departure", "departure / departed")}
 _FLIGHT = ("pos_x", "pos_y", "heading", "slot_error_x", "slot_error_y")
+SLOT_ERROR_VARIABLES = ("pos_x", "pos_y", "slot_error_x", "slot_error_y")  # of plot_slot_errors
+SEPARATION_VARIABLES = ("nearest_distance", "reward")  # of plot_separation
 
 
 # ---------------------------------------------------------------------------
@@ -535,7 +537,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     -------
     matplotlib.figure.Figure
     """
-    ds, caption = _one_run(ds, run, ("pos_x", "pos_y", "slot_error_x", "slot_error_y"))
+    ds, caption = _one_run(ds, run, SLOT_ERROR_VARIABLES)
     error = np.hypot(_series(ds, "slot_error_x"), _series(ds, "slot_error_y"))
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     shown = _shown(ds, max_agents)
@@ -595,7 +597,7 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
     -------
     matplotlib.figure.Figure
     """
-    ds, caption = _one_run(ds, run, ("nearest_distance", "reward"))
+    ds, caption = _one_run(ds, run, SEPARATION_VARIABLES)
     distance = _series(ds, "nearest_distance")
     distance[~np.isfinite(distance)] = np.nan
     reward = _series(ds, "reward")
@@ -695,7 +697,13 @@ def flight_figure_jobs(key: str, out_dir: str | Path, run: int = 0,
     figures = [("flight_trajectories", plot_trajectories), ("flight_slot_errors", plot_slot_errors)]
     if dataset is not None and "nearest_distance" in dataset and "reward" in dataset:
         figures.append(("flight_separation", plot_separation))
-    return [FigureJob(make, (key,), Path(out_dir), stem, {"run": run}) for stem, make in figures]
+    return [FigureJob(make, (key,), Path(out_dir), stem, {"run": run}, needs=FLIGHT_FIGURE_VARIABLES[make])
+            for stem, make in figures]
+
+
+#: The variables each flight figure draws (its :class:`~wingwatch.plots.FigureJob`'s ``needs``).
+FLIGHT_FIGURE_VARIABLES = {plot_trajectories: _FLIGHT, plot_slot_errors: SLOT_ERROR_VARIABLES,
+                           plot_separation: SEPARATION_VARIABLES}
 
 
 # ---------------------------------------------------------------------------
