@@ -1,16 +1,24 @@
-"""The memory a run holds: its estimate against the arrays a run returns, and the check before the run."""
+"""The memory a run holds: its estimate against the arrays a run returns, the check before the run, and the
+scenario key that records fewer variables."""
 
 import collections
 import dataclasses
+import json
+import tomllib
 import warnings
 
 import numpy as np
 import pytest
 import xarray as xr
+from typer.testing import CliRunner
 
-from wingwatch.errors import RecordMemoryError
+from wingwatch.cli import app, command_memory
+from wingwatch.errors import RecordMemoryError, ScenarioError
 from wingwatch.memory import MemoryEstimate
-from wingwatch.scenario import load_scenario
+from wingwatch.scenario import load_scenario, parse_scenario
+from wingwatch.simulate import RESULT_VARIABLES
+
+runner = CliRunner()
 
 #: Dimensions along which a results variable grows with the run.
 GROWING = {"time", "health_time"}
@@ -104,6 +112,76 @@ def test_records_larger_than_the_available_memory_are_refused_before_the_run(mon
     assert simulation.run(3, variables=["f", "f_hat"])["f_hat"].shape == (3, 240, 4, 1)
 
 
+def test_the_command_counts_its_file_metrics_and_figures_beside_the_run():
+    simulation, _ = _sized("paper_wind", 2)
+    run = simulation.memory_estimate(2)
+    with_figures, without = command_memory(simulation, 2, True), command_memory(simulation, 2, False)
+    assert with_figures.variables == without.variables == run.variables
+    assert without.peak > run.peak and with_figures.peak > without.peak
+    assert {"writing results.nc", "metrics"} <= set(without.working) and "figure processes" in with_figures.working
+
+
 def test_estimates_add_up_by_name():
     total = MemoryEstimate({"x": 3}, {"log": 1}) + MemoryEstimate({"x": 2, "f": 1}, {})
     assert total == MemoryEstimate({"x": 5, "f": 1}, {"log": 1}) and total.peak == 7 and total.records == 6
+
+
+# ---------------------------------------------------------------------------
+# [simulation] record
+# ---------------------------------------------------------------------------
+def _parsed(record: str, control: str = "zero"):
+    return parse_scenario(tomllib.loads(_scenario_text(record, control)))
+
+
+def _scenario_text(record: str, control: str = "zero") -> str:
+    return (f'name = "slim"\n[simulation]\nduration = 20.0\nrecord_dt = 0.05\nrecord = {record}\n'
+            '[[faults]]\nagent = "F1"\nkind = "step"\namplitude = 2.0\nonset = 5.0\n'
+            f'[disturbances.wind]\n[health]\n[control]\nsource = "{control}"\n')
+
+
+def test_the_scenario_key_records_only_its_variables_and_the_estimate_counts_only_them():
+    simulation = _parsed('["f_hat", "f", "wind_speed"]').build()
+    assert list(simulation.recorded_channels()) == ["f", "f_hat", "wind_speed"]
+    ds = simulation.run()
+    assert set(ds.data_vars) & set(RESULT_VARIABLES) == {"f", "f_hat", "wind_speed"}
+    estimate = simulation.memory_estimate()
+    assert {name: int(ds[name].nbytes) for name in ("f", "f_hat", "wind_speed")} == \
+        {name: estimate.variables[name] for name in ("f", "f_hat", "wind_speed")}
+    assert estimate.records < _parsed('["x", "f_hat", "f", "wind_speed"]').build() \
+        .memory_estimate().records
+
+
+@pytest.mark.parametrize("record, control, message", [
+    ('["f_hat", "fhat"]', "zero", "simulation.record: unknown variable(s) 'fhat'; a run records x, x_hat, f, f_hat"),
+    ('["f", "f"]', "zero", "simulation.record: names f more than once"),
+    ('["f", "pos_x"]', "zero", "simulation.record: pos_x is recorded by the flight layer"),
+    ('["reward"]', "flight", "simulation.record: reward is recorded by the flight layer"),
+])
+def test_a_variable_the_run_cannot_record_is_refused_naming_the_key(record, control, message):
+    with pytest.raises(ScenarioError) as raised:
+        _parsed(record, control).build()
+    assert message in " ".join(str(raised.value).split())
+
+
+def test_the_command_skips_what_needs_an_unrecorded_variable_and_says_so(tmp_path):
+    path = tmp_path / "slim.toml"
+    path.write_text(_scenario_text('["f", "f_hat"]'))
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 0, result.output
+    assert "note: skipped figure fig09_states_X: it draws x, x_hat, which [simulation] record leaves out" in said
+    assert "note: skipped figure fig18_control_inputs: it draws u" in said
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert "fault_estimation" in metrics and "detection" in metrics
+    assert "figure fig09_states_X: it draws x, x_hat (not recorded)" in metrics["skipped"]
+    drawn = sorted(p.stem for p in (tmp_path / "out" / "figures").glob("*.png"))
+    assert drawn == ["detection_statistic", "fig15_faults", "health_timeline"]
+
+
+def test_the_command_skips_the_fault_metrics_without_the_estimate(tmp_path):
+    path = tmp_path / "slim.toml"
+    path.write_text(_scenario_text('["x", "x_hat"]'))
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert "note: skipped the fault-estimation metrics: they need f, f_hat" in " ".join(result.output.split())
+    assert "fault_estimation" not in json.loads((tmp_path / "out" / "metrics.json").read_text())

@@ -29,6 +29,7 @@ from rich.table import Table
 from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordMemoryError, ResultsWriteError,
                               ScenarioError, SimulationError, SimulationInterrupted, WingwatchError, failure_reason,
                               seconds)
+from wingwatch.memory import available_memory, check_memory
 from wingwatch.tomlfiles import naming_file
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -211,13 +212,16 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
     runs = scenario.simulation.runs
     with _progress(f"{scenario.name}", quiet) as callback:
         try:
+            check_memory(command_memory(simulation, runs, figures), f"this run ({simulation.records_phrase(runs)}), "
+                         "with its results file, metrics" + (" and figures" if figures else ""))
             ds = simulation.run(runs, progress=callback)
         except MemoryError as exc:
             raise SimulationError(f"the run needs more memory than is available ({exc}); raise [simulation] "
                                   "record_dt or shorten the run") from None
         except RecordMemoryError as exc:
-            raise SimulationError(f"{exc.size}: raise [simulation] record_dt, or lower [simulation] runs or "
-                                  "duration") from None
+            raise SimulationError(f"{exc.size}: raise [simulation] record_dt, record fewer variables "
+                                  f"([simulation] record = [...], of {', '.join(simulation.kept_variables())}), "
+                                  "or lower [simulation] runs or duration") from None
         except BatchCouplingError as exc:
             raise SimulationError(f"{exc.cause}: set [simulation] runs = 1 and "
                                   "vary seed, or run the runs as a campaign (wingwatch campaign run), whose "
@@ -236,19 +240,30 @@ def _run_one(scenario, out_dir: Path, quiet: bool, figures: bool):
         write_results(ds, out_dir / "results.nc")
     (out_dir / "results_partial.nc").unlink(missing_ok=True)  # an earlier interrupted run's, now superseded
     single = _run_zero(ds)
+    flown = scenario.control.source == "flight"
     metrics = {"scenario": scenario.name, "seed": scenario.seed, "runs": runs}
-    metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
-    if "run" in ds.dims:
-        metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
+    skipped = []  # what the variables recorded ([simulation] record) leave out
+    if lacking := [name for name in FAULT_METRIC_VARIABLES if name not in single]:
+        skipped.append(f"the fault-estimation metrics: they need {', '.join(lacking)}")
+    else:
+        metrics["fault_estimation"] = fault_estimation_metrics(single, settle=SETTLE)  # run 0, as the figures
+        if "run" in ds.dims:
+            metrics["fault_estimation_over_runs"] = fault_estimation_spread(ds, settle=SETTLE)
     if "health" in single:  # a health monitor ran
         metrics["detection"] = detection_metrics(single)  # run 0, as the fault estimation
-    metrics.update(_extra_metrics(single))
+    metrics.update(_extra_metrics(single, flown, skipped))
     events = _event_rows(single)  # printed: the run of the metrics and figures; metrics.json: every run's
     metrics["events"] = [dict(zip(("time", "run", "agent", "kind", "detail"), row))
                          for row in _event_rows(single, every_run=True)]
+    jobs = _figure_jobs(single, out_dir, flown, simulation.disturbances.wind is not None, skipped) if figures else []
+    if skipped:
+        metrics["skipped"] = [f"{item} (not recorded)" for item in skipped]
     (out_dir / "metrics.json").write_text(json.dumps(standard_json(metrics), indent=2, allow_nan=False),
                                           encoding="utf-8")
-    written = _figures_from_file(_figure_jobs(single, out_dir), out_dir) if figures else []
+    written = _figures_from_file(jobs, out_dir) if jobs else []
+    for item in skipped:
+        console.print(f"note: skipped {item}, which [simulation] record leaves out", markup=False,
+                      highlight=False)
     if not quiet:
         _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single))
     return ds, metrics
@@ -277,13 +292,24 @@ def standard_json(value):
     return value
 
 
-def _extra_metrics(ds) -> dict:
-    """Metrics of optional layers (flight) when their variables are present."""
-    if "pos_x" not in ds:
+def _extra_metrics(ds, flown: bool, skipped: list[str]) -> dict:
+    """Metrics of optional layers (flight, when ``flown``); one that needs an unrecorded variable is added to
+    ``skipped`` instead."""
+    if not flown:
         return {}
-    from wingwatch.flight.metrics import flight_metrics
+    from wingwatch.flight.metrics import FLIGHT_METRIC_VARIABLES, flight_metrics
 
+    lacking = [name for name in FLIGHT_METRIC_VARIABLES if name not in ds]
+    if "u_cmd" not in ds and "u" not in ds:
+        lacking.append("u_cmd or u")
+    if lacking:
+        skipped.append(f"the flight metrics: they need {', '.join(lacking)}")
+        return {}
     return {"flight": flight_metrics(ds)}
+
+
+#: The variables the fault-estimation metrics read (``f_equivalent`` too, where recorded).
+FAULT_METRIC_VARIABLES = ("f", "f_hat")
 
 
 def _run_zero(ds):
@@ -291,16 +317,19 @@ def _run_zero(ds):
     return ds.isel(run=0) if "run" in ds.dims else ds
 
 
-def _figure_jobs(ds, out_dir: Path) -> list:
-    """The figures of the results ``ds``: the run's, and the flight layer's where it flew."""
-    from wingwatch.plots import run_figure_jobs
+def _figure_jobs(ds, out_dir: Path, flown: bool, wind: bool, skipped: list[str]) -> list:
+    """The figures of the results ``ds`` (``flown``: with the flight layer's; ``wind``: those of a case with
+    wind, whether or not its speed was recorded) whose variables it holds; the others are named in ``skipped``."""
+    from wingwatch.plots import drawable_jobs, run_figure_jobs
 
-    jobs = run_figure_jobs(ds, "run", out_dir / "figures")
-    if "pos_x" in ds:
+    jobs = run_figure_jobs(ds, "run", out_dir / "figures", wind=wind)
+    if flown:
         from wingwatch.flight.plots import flight_figure_jobs
 
         jobs += flight_figure_jobs("run", out_dir / "figures", dataset=ds)
-    return jobs
+    drawable, left_out = drawable_jobs(jobs, {"run": ds})
+    skipped += [f"figure {job.name}: it draws {', '.join(lacking)}" for job, lacking in left_out]
+    return drawable
 
 
 def _figures_from_file(jobs: list, out_dir: Path) -> list[Path]:
@@ -315,6 +344,45 @@ def _figures_from_file(jobs: list, out_dir: Path) -> list[Path]:
 
 #: Most processes drawing a command's figures (each holds matplotlib and the figures' data, about 0.2 GB).
 MAX_FIGURE_PROCESSES = 8
+
+#: Bytes a process drawing figures holds at its peak: Python, matplotlib and xarray, and the data of the figure
+#: it draws, read from the results file (the UAVs shown); measured by benchmarks/bench_memory.py.
+FIGURE_PROCESS_BYTES = 300 * 10**6
+
+#: Bytes netCDF holds besides the arrays it writes in C order (28 MB for a 192 MB array; benchmarks/bench_memory.py).
+WRITE_BUFFER_BYTES = 64 * 2**20
+
+#: Arrays of one run's records of one channel (times UAVs) that the flight metrics hold at once: the slot errors,
+#: their squares and masks, the control's deviations.
+FLIGHT_METRIC_ARRAYS = 6
+
+
+def command_memory(simulation, runs: int, figures: bool):
+    """What ``wingwatch run`` of ``simulation`` holds at its peak (:class:`~wingwatch.memory.MemoryEstimate`).
+
+    The run's own (:meth:`~wingwatch.simulate.Simulation.memory_estimate`),
+    whose records the command holds to the end, and besides them: what
+    writing results.nc takes (netCDF's buffers, and for a batch a C-ordered
+    copy of each variable in turn: a batch's are run-major views of
+    time-major records), the metrics' arrays (:func:`_metric_bytes`), and,
+    with ``figures``, the processes drawing them.
+    """
+    run = simulation.memory_estimate(runs)
+    largest = max(run.variables.values(), default=0) if runs > 1 else 0
+    working = {"writing results.nc": WRITE_BUFFER_BYTES + largest, "metrics": _metric_bytes(simulation, runs)}
+    if figures:
+        working["figure processes"] = _figure_workers() * FIGURE_PROCESS_BYTES
+    return run.with_working(working)
+
+
+def _metric_bytes(simulation, runs: int) -> int:
+    """Bytes the metrics of ``runs`` runs of ``simulation`` hold besides the results: of a batch, run 0's f and
+    f_hat copied in time order (those of one run, and of a whole batch, are read as stored); with the flight
+    layer, its metrics' arrays (``FLIGHT_METRIC_ARRAYS``)."""
+    channel = 8 * simulation.n_records * simulation.topology.n_agents  # one channel of one run's records
+    recorded = simulation.recorded_channels()
+    fault = 2 * channel * simulation.estimator.model.n_faults if runs > 1 else 0
+    return fault + (FLIGHT_METRIC_ARRAYS * channel if "pos_x" in recorded else 0)
 
 
 def _figure_workers() -> int:
@@ -651,6 +719,10 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
     report.print(f"[green]ok[/]: {escape(loaded.name)}: {simulation.topology.n_agents} agents, "
                  f"{_failure_counts(simulation)}, {simulation.duration:g} s at dt = {simulation.dt:g} s")
     report.print(str(model.structure()), markup=False)
+    runs = loaded.simulation.runs
+    report.print(f"memory: wingwatch run ({simulation.records_phrase(runs)}) needs "
+                 f"{command_memory(simulation, runs, True).describe()}; {available_memory() / 1e9:.3g} GB "
+                 "available now", markup=False)
     from wingwatch.metrics import late_windows
 
     late = late_windows(simulation.fault_onsets(), SETTLE, simulation.last_record_time(),

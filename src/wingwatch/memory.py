@@ -99,8 +99,8 @@ def _summed(first: Mapping[str, int], second: Mapping[str, int]) -> dict[str, in
 
 
 def _largest(sizes: Mapping[str, int], count: int) -> str:
-    """The ``count`` largest entries of ``sizes``, "x 3 GB, f 1 GB", and how many more."""
-    ranked = sorted(sizes.items(), key=lambda item: -item[1])
+    """The ``count`` largest entries of ``sizes`` (those of 0 bytes left out), "x 3 GB, f 1 GB", and how many more."""
+    ranked = sorted(((name, size) for name, size in sizes.items() if size), key=lambda item: -item[1])
     text = ", ".join(f"{name} {_size(size)}" for name, size in ranked[:count])
     return text + (f", {len(ranked) - count} more" if len(ranked) > count else "")
 

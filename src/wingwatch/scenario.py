@@ -41,7 +41,7 @@ from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.sections import SETTING_ERROR, Section, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
-from wingwatch.simulate import Simulation, check_step_count
+from wingwatch.simulate import RESULT_VARIABLES, Simulation, check_step_count
 from wingwatch.supervision import GainGuard, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, warn_if_aliased,
                               warn_of_late_starts, warn_of_sample_period, whole_multiple)
@@ -51,7 +51,7 @@ from wingwatch.topology import GraphFamily, Topology, largest_mean_degree
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
            "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
-           "PaperGainsOnOtherModelWarning", "UnflownFaultAccommodationWarning"]
+           "PaperGainsOnOtherModelWarning", "UnflownFaultAccommodationWarning", "recordable_variables"]
 
 
 class BelowThresholdWarning(WingwatchWarning):
@@ -137,6 +137,23 @@ class SimulationSection(Section):
     record_dt: float = Field(0.1, gt=0, description="output sample period, s")
     estimator_input: Literal["commanded", "applied"] = "commanded"
     runs: int = Field(1, ge=1, description="runs in one batch (seeds by run index)")
+    record: list[StrictStr] | None = Field(None, description="trajectory variables recorded (default: all)")
+
+    @field_validator("record")
+    @classmethod
+    def _recordable(cls, names: list[str] | None) -> list[str] | None:
+        """Names of variables a run can record (:func:`recordable_variables`), each once."""
+        if names is None:
+            return names
+        known = recordable_variables()
+        unknown = [name for name in names if name not in known]
+        if unknown:
+            raise ValueError(f"unknown variable(s) {', '.join(map(repr, unknown))}; a run records "
+                             f"{', '.join(known)}")
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise ValueError(f"names {', '.join(repeated)} more than once")
+        return names
 
     @model_validator(mode="after")
     def _records_inside_the_run(self):
@@ -150,6 +167,14 @@ class SimulationSection(Section):
     def _steps_within_reach(self):
         check_step_count(self.duration, self.dt)  # a ScenarioError is a ValueError
         return self
+
+
+def recordable_variables() -> tuple[str, ...]:
+    """The trajectory variables a scenario's run can record (``[simulation] record``): ``RESULT_VARIABLES``, then
+    those of the flight layer (``control.source = "flight"``) and of its collision handling (``[flight.collision]``)."""
+    from wingwatch.flight.kernel import COLLISION_VARIABLES, EXTRA_VARIABLES
+
+    return RESULT_VARIABLES + tuple(EXTRA_VARIABLES) + tuple(COLLISION_VARIABLES)
 
 
 #: The keys of ``[model]`` that label its channels (LinearModel's keywords of the same names).
@@ -842,6 +867,17 @@ class Scenario(Section):
         config = _validated("flight", FlightConfig, self.flight or {})  # no table: every key's default
         return _named("flight", lambda: config.build(n_agents))
 
+    def check_record(self, control: ControlSource) -> None:
+        """Refuse (ScenarioError naming ``simulation.record``) a variable to record that ``control`` does not give:
+        the flight layer's without it, those of collision handling without it."""
+        given = RESULT_VARIABLES + tuple(control.extra_variables)
+        absent = [name for name in self.simulation.record or () if name not in given]
+        if absent:
+            raise ScenarioError(f"simulation.record: {', '.join(absent)} {'is' if len(absent) == 1 else 'are'} "
+                                "recorded by the flight layer (control.source = \"flight\"; reward and "
+                                "nearest_distance with [flight.collision]), which this scenario does not fly; it "
+                                f"records {', '.join(given)}")
+
     def check_run_length(self) -> None:
         """Refuse, or warn about, what the run's duration or step makes meaningless.
 
@@ -931,6 +967,7 @@ class Scenario(Section):
             "disturbances.wind", lambda: WindModel(**wind_cfg.model_dump(exclude={"enabled"})))
         disturbances = _named("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
         control = self.build_control(topology.n_agents)
+        self.check_record(control)
         options = info.pop("design_options", None)
         certificate = info.pop("design_result", None)
         attrs = {"scenario_name": self.name, "scenario": self.source_text or self.to_toml_comment(),
@@ -950,7 +987,7 @@ class Scenario(Section):
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
             attrs=attrs, communication=list(communication.values()), supervisors=supervisors, supervisor_period=period,
-            rewire=self.reconfiguration.rewire, gain_guard=guard, time_grid_checked=True))
+            rewire=self.reconfiguration.rewire, gain_guard=guard, time_grid_checked=True, record=sim.record))
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
                          options, certificate=None) -> GainGuard:

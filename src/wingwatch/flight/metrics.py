@@ -101,6 +101,10 @@ def require_flight_variables(ds: xr.Dataset, names) -> None:
                             "control.source = 'flight' (a [flight] table alone does not fly the formation)")
 
 
+#: The flight-layer variables :func:`flight_metrics` reads (and ``u_cmd`` or ``u``).
+FLIGHT_METRIC_VARIABLES = ("pos_x", "pos_y", "slot_error_x", "slot_error_y")
+
+
 def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolerance: float = 0.05,
                    control_floor: float = 0.1, final_window: float = 0.1) -> dict[str, Any]:
     """Slot-error, control-effort and separation metrics of one run (or each run of a batch).
@@ -128,7 +132,7 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
         (largest over agents) and ``settling_time_s`` (largest over followers).
         The definitions are in the module docstring.
     """
-    require_flight_variables(ds, ("pos_x", "pos_y", "slot_error_x", "slot_error_y"))
+    require_flight_variables(ds, FLIGHT_METRIC_VARIABLES)
     if "u_cmd" not in ds and "u" not in ds:
         raise ScenarioError("the results have no control input (u_cmd or u)")
     if not (settle_tolerance > 0 and control_tolerance > 0 and control_floor >= 0 and 0 < final_window <= 1):
