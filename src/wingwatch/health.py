@@ -38,6 +38,7 @@ from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEst
 from wingwatch.events import isolation_detail
 from wingwatch.formatting import listed
 from wingwatch.provenance import unit_attrs
+from wingwatch.memory import MemoryEstimate
 from wingwatch.supervision import Supervisor, graph_error_system
 from wingwatch.timing import whole_multiple
 from wingwatch.values import is_index, is_number
@@ -294,6 +295,9 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology, errors: ErrorSy
 
 #: Codes of the health timeline, in increasing severity.
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
+
+#: The type of the health timeline's states (:data:`HEALTH_STATES`), in the monitor's log and in the results.
+HEALTH_DTYPE = np.int8
 
 
 class CommonCauseWatch:
@@ -644,7 +648,7 @@ class HealthMonitor(Supervisor):
         status = np.where(degraded, HEALTH_STATES["degraded"], HEALTH_STATES["nominal"])
         status = np.where(detected | self.other_failure, HEALTH_STATES["faulty"], status)
         self._times.extend(times.tolist())
-        self._timeline.append(np.where(departed, HEALTH_STATES["left"], status))
+        self._timeline.append(np.where(departed, HEALTH_STATES["left"], status).astype(HEALTH_DTYPE))
         self._level_log.append(levels)
 
     def _report(self, transitions: list, times: np.ndarray, J: np.ndarray, ratio: np.ndarray, allowance: np.ndarray,
@@ -757,7 +761,7 @@ class HealthMonitor(Supervisor):
 
     def outputs(self) -> dict[str, xr.Variable]:
         timeline = (np.concatenate(self._timeline) if self._timeline
-                    else np.zeros((0,) + self.detected.shape, dtype=int))
+                    else np.zeros((0,) + self.detected.shape, dtype=HEALTH_DTYPE))
         squeeze = timeline.shape[1] == 1
         values = timeline[:, 0] if squeeze else timeline
         dims = ("health_time", "agent") if squeeze else ("health_time", "run", "agent")
@@ -767,7 +771,7 @@ class HealthMonitor(Supervisor):
         if self._levels_changed:
             attrs["threshold_note"] = ("threshold is J_th at the start; it was recomputed after a change of the graph "
                                        "or the gains: health_threshold holds it at every evaluation")
-        variables = {"health": xr.Variable(dims, values.astype(np.int8), attrs),
+        variables = {"health": xr.Variable(dims, values.astype(HEALTH_DTYPE, copy=False), attrs),
                      "health_time": xr.Variable(("health_time",), np.array(self._times), {"units": "s"})}
         if self.accommodates:
             variables["accommodation"] = self._accommodation_output(squeeze)
@@ -788,6 +792,19 @@ class HealthMonitor(Supervisor):
         attrs = unit_attrs("added to the command by fault accommodation, -B^+ F f_hat while a UAV is accommodated "
                            "(0 otherwise), held from each evaluation to the next", "input", self._input_units)
         return xr.Variable(dims, added[:, 0] if squeeze else added, attrs)
+
+    def memory_estimate(self, n_runs: int, n_agents: int, n_instants: int, model=None) -> MemoryEstimate:
+        """The ``health`` timeline (one byte per instant, run and UAV) and ``health_time``, and when accommodating
+        ``accommodation`` (float64 per instant, run, UAV and input of ``model``); besides, the pieces of both
+        logged at each call (as many bytes again) and ``health_threshold``, which the results hold only when J_th
+        was recomputed."""
+        states = n_instants * n_runs * n_agents * np.dtype(HEALTH_DTYPE).itemsize
+        outputs = {"health": states, "health_time": 8 * n_instants}
+        besides = {"health monitor's log": states, "health_threshold (if J_th is recomputed)": 8 * n_instants * n_runs}
+        if self.accommodates and model is not None:
+            outputs["accommodation"] = 8 * n_instants * n_runs * n_agents * model.n_inputs
+            besides["accommodation's log"] = outputs["accommodation"]
+        return MemoryEstimate(outputs, besides)
 
 
 def isolated_channels(ratios: np.ndarray, allowance: float) -> list[int]:

@@ -26,6 +26,7 @@ import xarray as xr
 from wingwatch.errors import ScenarioError, SimulationError, seconds
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+from wingwatch.memory import MemoryEstimate
 from wingwatch.values import is_index, is_number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
 
@@ -129,6 +130,17 @@ class Supervisor(ABC):
         outputs (``complete = 0``).
         """
         return {}
+
+    def memory_estimate(self, n_runs: int, n_agents: int, n_instants: int, model=None) -> MemoryEstimate:
+        """Bytes this supervisor holds at the end of a batch of ``n_runs`` runs of ``n_agents`` UAVs that it
+        supervised at ``n_instants`` instants: its outputs by name, and what it keeps besides them. ``model``:
+        the simulation's :class:`~wingwatch.model.LinearModel` (channel counts).
+
+        Counted in :meth:`wingwatch.simulate.Simulation.memory_estimate`
+        before the run. Nothing by default: a supervisor whose outputs or
+        logs grow with the run should say how much they take.
+        """
+        return MemoryEstimate()
 
 
 class SupervisorView:
