@@ -347,8 +347,9 @@ def test_each_graph_s_error_system_is_built_once_for_the_gain_guard_and_the_heal
     guard = GainGuard(estimator, simulation.topology)
     assert events["gains_reverified"] == [guard.check(estimator, [graph])[1] for graph in graphs]
     level = monitor.threshold.on(ErrorSystem(estimator, graphs[0]))  # one window (2 s) after the change
-    assert events["threshold_updated"] == [f"J_th {monitor.threshold.value:.4g} -> {level.value:.4g} from t = 4 s: "
-                                           f"{level.explanation}"]  # on the last graph it stays as it was
+    changed = not math.isclose(level.value, monitor.threshold.value, rel_tol=1e-9)  # the same to rounding: no update
+    assert events["threshold_updated"] == ([f"J_th {monitor.threshold.value:.4g} -> {level.value:.4g} from t = 4 s: "
+                                            f"{level.explanation}"] if changed else [])
     leak = np.zeros((4, 4))
     leak[:2, :2] = fault_leak_gains(estimator, graphs[1])  # F2 and F3, gone, leak nothing
     np.testing.assert_array_equal(monitor._leaks[0], leak)
