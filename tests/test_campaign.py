@@ -1090,6 +1090,51 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("address", ["127.0.0.1", "udp://127.0.0.1:18786"])
+def test_a_malformed_scheduler_address_is_refused_before_any_planning_and_leaves_no_client(campaign_dir, tmp_path,
+                                                                                          address, monkeypatch):
+    """dask's client read the address only after every point was checked (21 s of designs), and the client that
+    could not start was left to its __del__: 40 s of waiting, then a TimeoutError traceback, before exit code 2."""
+    import subprocess
+
+    def no_planning(*_):
+        raise AssertionError("the campaign was planned before its scheduler address was read")
+
+    monkeypatch.setattr("wingwatch.campaign.execute.plan_campaign", no_planning)
+    with pytest.raises(ScenarioError, match=f"'{re.escape(address)}' is not a Dask scheduler address"):
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path / "api", scheduler=address)
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "wingwatch", "campaign", "run", str(campaign_dir / "small.toml"),
+                           "--out", str(tmp_path / "cli"), "--scheduler", address, "--quiet"], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "COLUMNS": "1000"})
+    said_there = (done.stdout + done.stderr).strip()
+    assert done.returncode == 2 and "Traceback" not in said_there, said_there
+    assert said_there.splitlines() == [said_there] and said_there.startswith(f"error: '{address}' is not a Dask")
+    assert time.perf_counter() - started < 30  # the interpreter's start and imports; 60 s and more before
+    assert not (tmp_path / "cli").exists()
+
+
+def test_a_client_whose_start_raises_is_stopped_so_that_its_del_waits_for_nothing(tmp_path):
+    """Should dask's client still refuse an address the check let through, the half-made client lived until the
+    interpreter exited, whose __del__ then waited 40 s and printed ``Exception ignored in: <function
+    Client.__del__ ...>`` with a TimeoutError (in a fresh interpreter: that is where it shows)."""
+    import subprocess
+
+    script = tmp_path / "half_made.py"
+    script.write_text("from wingwatch.campaign import cluster\n"
+                      "cluster.check_scheduler_address = lambda address: None  # as if the check let it through\n"
+                      "try:\n"
+                      "    with cluster.connect(None, '127.0.0.1', None):\n"
+                      "        pass\n"
+                      "except cluster.ScenarioError as exc:\n"
+                      "    print(exc)\n")
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "cannot connect to the Dask scheduler at 127.0.0.1" in done.stdout, done.stderr
+    assert "Traceback" not in done.stderr and "Client.__del__" not in done.stderr, done.stderr
+    assert time.perf_counter() - started < 30  # 45 s before: 40 s of them in __del__
+
+
 @pytest.mark.parametrize("address", ["notanaddress", "tls://127.0.0.1:8799"])
 def test_a_client_that_cannot_start_leaves_dask_s_scheduler_setting_as_it_was(campaign_dir, tmp_path, address):
     """It stayed 'dask.distributed': every later dask computation of the process (xarray's netCDF writes in the

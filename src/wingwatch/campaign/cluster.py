@@ -53,7 +53,7 @@ from wingwatch.errors import ClusterError, ScenarioError, caller_stacklevel
 from wingwatch.machine import available_cores
 
 __all__ = ["START_METHODS", "WORKER_ENVIRONMENT", "EMBEDDED_CLUSTER_CONFIG", "default_workers", "local_cluster",
-           "worker_start_method"]
+           "worker_start_method", "check_scheduler_address"]
 
 #: Accepted values of ``start_method``.
 START_METHODS = ("auto", "fork", "forkserver", "spawn")
@@ -273,7 +273,8 @@ def _cluster(n_workers: int, method: str, death_timeout: float | None):
 
 
 def check_connection(workers: int | None, scheduler: str | None, client, start_method: str = "auto") -> None:
-    """Refuse arguments :func:`connect` cannot use (ScenarioError), before anything is simulated or started."""
+    """Refuse arguments :func:`connect` cannot use (ScenarioError), a malformed scheduler address among them
+    (:func:`check_scheduler_address`), before anything is simulated or started."""
     if sum(x is not None for x in (scheduler, client)) > 1 or (workers is not None and scheduler is not None):
         raise ScenarioError("give at most one of workers (local cluster), scheduler (address) or client")
     if start_method != "auto" and (scheduler is not None or client is not None):
@@ -282,6 +283,85 @@ def check_connection(workers: int | None, scheduler: str | None, client, start_m
         raise ScenarioError(f"start_method must be one of {', '.join(START_METHODS)}; got {start_method!r}")
     if scheduler is None and client is None:
         _worker_count(workers)
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+
+
+def check_scheduler_address(address: str) -> None:
+    """Refuse a scheduler address dask's client cannot connect to, as dask reads it, before anything is planned.
+
+    ``host:port`` without a scheme is ``tcp://host:port``; the scheme must be
+    one of dask's (``tcp``, ``tls``, ``ws``, ``wss``, ``ucx``, ``inproc``) and,
+    but for ``inproc``, the location a host and a port in 1-65535. A
+    ``tls://`` or ``wss://`` address needs the client's TLS credentials in
+    dask's configuration. dask's client checks the same only once it is
+    started, and a client whose start fails so is never closed: its
+    ``__del__`` waited 40 s for a connection that could not be, then printed a
+    traceback. Takes milliseconds; whether the scheduler answers is for
+    :func:`connect` to find.
+
+    Parameters
+    ----------
+    address : str
+        The scheduler's address, e.g. ``tcp://10.0.0.5:8786``.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the address, what is wrong with it and the form expected.
+    """
+    from distributed.comm import registry
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        registry.get_backend(scheme)
+        port = None if scheme == "inproc" else parse_host_port(location)[1]
+    except ValueError as exc:  # dask's parse of the address: no port, an unknown scheme, ...
+        raise ScenarioError(f"{address!r} is not a Dask scheduler address ({exc}); expected tcp://host:port "
+                            "(or host:port), e.g. tcp://10.0.0.5:8786") from None
+    if port is not None and not 0 < port < 2**16:
+        raise ScenarioError(f"{address!r} is not a Dask scheduler address (port {port} is not in 1-65535); "
+                            "expected tcp://host:port (or host:port), e.g. tcp://10.0.0.5:8786")
+    if scheme in ("tls", "wss"):
+        _check_tls_credentials(address)
+
+
+def _check_tls_credentials(address: str) -> None:
+    """Refuse a TLS scheduler when dask's configuration gives the client no TLS credentials (ScenarioError)."""
+    from distributed.security import Security
+
+    if Security().get_connection_args("client").get("ssl_context") is None:
+        raise ScenarioError(f"cannot connect to the Dask scheduler at {address}: a {address.split(':')[0]}:// "
+                            "scheduler needs the client's TLS credentials in dask's configuration "
+                            "(distributed.comm.tls.ca-file, distributed.comm.tls.client.cert and "
+                            "distributed.comm.tls.client.key), which the campaign's client reads")
+
+
+def _forget_unstarted_client(exc: BaseException) -> None:
+    """Stop the event loop of the dask Client whose start raised ``exc``, so that its ``__del__`` has nothing to do.
+
+    A Client whose constructor raises keeps its event loop running and its
+    status "connecting": its ``__del__`` (at the latest when the process
+    exits) then waits twice the connection timeout for a close that cannot
+    happen, and prints ``Exception ignored in: <function Client.__del__
+    ...>`` with a ``TimeoutError``. The half-made client is found in the
+    frame of its constructor in ``exc``'s traceback; nothing is done when
+    there is none (dask's constructor closed it itself).
+    """
+    from distributed import Client
+
+    tb = exc.__traceback__
+    while tb is not None:
+        frame = tb.tb_frame
+        if frame.f_code is Client.__init__.__code__ and isinstance(frame.f_locals.get("self"), Client):
+            half_made = frame.f_locals["self"]
+            half_made.status = "closed"  # what close(), called by __del__, checks first
+            try:
+                half_made._loop_runner.stop()
+            except AttributeError:  # failed before it had a loop
+                pass
+        tb = tb.tb_next
 
 
 @contextmanager
@@ -306,16 +386,10 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
             # the default client only while connected (as_current below): one that cannot connect is never
             # closed, and as the process's default it stayed the scheduler of every later dask computation
             remote = Client(scheduler, timeout="20s", set_as_default=False)
-        except ValueError as exc:  # dask's parse of the address: no port, an unknown scheme, ...
-            raise ScenarioError(f"{scheduler!r} is not a Dask scheduler address ({exc}); expected tcp://host:port "
-                                "(or host:port), e.g. tcp://10.0.0.5:8786") from None
-        except TypeError as exc:  # a tls:// address without the credentials in dask's configuration
-            raise ScenarioError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}; a tls:// scheduler "
-                                "needs the client's TLS credentials in dask's configuration "
-                                "(distributed.comm.tls.ca-file, distributed.comm.tls.client.cert and "
-                                "distributed.comm.tls.client.key), which the campaign's client reads") from None
-        except OSError as exc:
-            raise ScenarioError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        except (ValueError, TypeError, OSError) as exc:  # the address is checked: mostly no scheduler answered
+            _forget_unstarted_client(exc)
+            raise ScenarioError(f"cannot {'reach' if isinstance(exc, OSError) else 'connect to'} the Dask scheduler "
+                                f"at {scheduler}: {exc}") from None
         with remote, remote.as_current():
             yield remote, _threads(remote), None
         return
