@@ -1306,6 +1306,68 @@ def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
     assert row["n"] == "2" and float(row["mean"]) == pytest.approx(0.15)
 
 
+SIZES = """
+name = "sizes"
+scenario = "short.toml"
+runs = 1
+[[sweep]]
+path = "topology.family"
+values = ["line"]
+[[sweep]]
+path = "flight.formation.shape"
+values = ["v"]
+[[sweep]]
+path = "topology.n_agents"
+name = "uavs"
+values = [4, 12]
+[metrics]
+fault = ["rmse"]
+disturbance_ratio = false
+"""
+
+
+def _stored_by_run_batch(campaign_dir, folder: Path, text: str):
+    """The campaign ``text`` stored in ``folder`` with each batch (of one run) computed by run_batch here, without
+    a cluster; its plan."""
+    from wingwatch.campaign.execute import _task
+
+    plan = _plan(campaign_dir, text)
+    store = CampaignStore(folder)
+    store.prepare(plan, resume=False)
+    for batch in plan.batches(1):
+        store.write_batch(batch, run_batch(_task(plan, batch)))
+    return plan
+
+
+def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_order(campaign_dir, tmp_path):
+    """With 4 and 12 UAVs the agents came sorted as text (F1, F10, F11, F2, ..., F9, L) in the results, the
+    table, summary.nc and summary.csv."""
+    import csv
+
+    from wingwatch.campaign.summary import render_summary_table, write_summary
+
+    _stored_by_run_batch(campaign_dir, tmp_path, SIZES)
+    expected = ["L", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F10", "F11"]
+    results = load_campaign_results(tmp_path)
+    assert results["agent"].values.tolist() == expected
+    for point, batch_file in enumerate(sorted((tmp_path / "batches").glob("*.nc"))):  # each label its own value
+        with xr.open_dataset(batch_file) as batch:
+            agents = batch["agent"].values.tolist()
+            assert agents == expected[:4 if point == 0 else 12]
+            np.testing.assert_array_equal(results["rmse"].sel(point=point, agent=agents).values,
+                                          batch["rmse"].values)
+    assert np.isnan(results["rmse"].sel(point=0, agent=expected[4:]).values).all()  # the 4 UAVs' point has 4
+    summary = summarize(results)
+    write_summary(summary, tmp_path / "summary")
+    with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
+        assert stored["agent"].values.tolist() == expected
+    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    for point in ("0", "1"):
+        assert [row["agent"] for row in rows if row["point"] == point] == expected
+    assert [row[1] for row in render_summary_table(summary)] == expected * 2
+
+
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
     from wingwatch.campaign.summary import _spread

@@ -38,7 +38,7 @@ import tomllib
 import warnings
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, Callable, Iterable, Mapping, NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -50,7 +50,7 @@ from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, 
 from wingwatch.results import write_results
 
 __all__ = ["CampaignStore", "load_campaign_results", "load_point_setup", "campaign_warnings", "StoredWarning",
-           "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
+           "merged_order", "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
 
 STATUS_OK, STATUS_FAILED, STATUS_MISSING = 0, 1, 2
 _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
@@ -567,7 +567,11 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         and ``error_message``; the kept metrics (point, run, agent, fault) and
         disturbance ratios (point, run), NaN where a run failed or is missing.
         Coordinates on ``point``: ``point_label``, ``has_wind`` and one per
-        swept parameter. Attributes: ``campaign``, ``description``,
+        swept parameter. ``agent`` (and ``fault``) is the union of the
+        points' labels in their order (:func:`merged_order`): for sweep
+        points of 4 and 12 UAVs L, F1, ..., F11, NaN where a point has no
+        such agent. No encoding of the batch files is kept (their string
+        widths are one file's). Attributes: ``campaign``, ``description``,
         ``wingwatch_version`` (the version that began the campaign) and
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
@@ -608,6 +612,10 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
     combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal", compat="override",
                          combine_attrs=_shared_attrs,
                          fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
+    combined = combined.reindex(_labels_in_point_order(blocks, combined))  # the outer join sorts labels as text
+    # the encodings read from one batch file do not hold for the union: its string width (<U2 for L .. F3)
+    # wrote F10 and F11 as F1 to summary.nc, and error messages cut to one character to a file of the results
+    combined = combined.drop_encoding()
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
                       "wingwatch_version": manifest["wingwatch_version"],
                       "batch_wingwatch_versions": ", ".join(sorted(versions))}
@@ -719,6 +727,42 @@ def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:
                    combine_attrs="drop_conflicts")  # keeps each variable's units and long_name
     ds = ds.sortby("run").sel(run=np.intersect1d(ds["run"].values, runs))
     return ds.reindex(run=runs, fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
+
+
+def _labels_in_point_order(blocks: list[xr.Dataset], combined: xr.Dataset) -> dict[str, list]:
+    """Per dimension of text labels of ``combined`` (``agent``, ``fault``, the channels of kept trajectories),
+    its labels in the order the points' ``blocks`` give them (:func:`merged_order`).
+
+    ``xr.concat`` with an outer join sorts the union of the points' labels as
+    text: the agents of formations of 4 and 12 UAVs came as F1, F10, F11,
+    F2, ..., F9, L.
+    """
+    dims = [dim for dim in combined.dims if dim in combined.indexes and combined.indexes[dim].dtype.kind in "OSU"]
+    return {dim: merged_order(block[dim].values.tolist() for block in blocks if dim in block.dims) for dim in dims}
+
+
+def merged_order(orders: Iterable[list]) -> list:
+    """The labels of all the lists ``orders``, each once, in their lists' order: a label the lists before did
+    not hold comes right after the label before it in its own list (first if it is its list's first).
+
+    Sweep points of 4 and 12 UAVs give the leader, then the followers by
+    number; ``metrics.agents`` in an order of the user's (the same at every
+    point) stays in it.
+
+    Parameters
+    ----------
+    orders : iterable of list
+        The labels of each sweep point (of a dimension such as ``agent``), in its order.
+
+    >>> merged_order([["L", "F1", "F3"], ["L", "F1", "F2", "F3", "F4"]])
+    ['L', 'F1', 'F2', 'F3', 'F4']
+    """
+    merged: list = []
+    for labels in orders:
+        for k, label in enumerate(labels):
+            if label not in merged:
+                merged.insert(merged.index(labels[k - 1]) + 1 if k else 0, label)
+    return merged
 
 
 def _point_coords(manifest: dict) -> dict:

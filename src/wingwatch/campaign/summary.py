@@ -429,8 +429,8 @@ def _formation_order(label: str) -> tuple[int, int, str]:
 
 
 def _panel_agents(var: xr.DataArray) -> list:
-    """The agents given panels: in formation order (a campaign's agents come sorted as text, F10 before F2),
-    the first ``MAX_AGENT_PANELS`` of them."""
+    """The agents given panels: in formation order (as a campaign's results list them; those written by hand
+    may sort them as text, F10 before F2), the first ``MAX_AGENT_PANELS`` of them."""
     from wingwatch.plots import MAX_AGENT_PANELS
 
     return sorted(var["agent"].values.tolist(), key=lambda a: _formation_order(str(a)))[:MAX_AGENT_PANELS]
