@@ -2056,6 +2056,7 @@ WITHOUT_TRAJECTORIES = {"keep = true": "keep = false"}
     (_with(), _with(edits={'["d", "wind_speed", "f_hat"]': '["f_hat", "d", "wind_speed", "d"]'})),
 ], ids=["fault-order", "agents-default", "trajectories-not-kept", "explicit-defaults", "unread-convergence-settings",
         "variables-order"])
+@pytest.mark.filterwarnings("ignore::wingwatch.scenario.UnusedSettingWarning")  # of the unread settings: tested apart
 def test_resuming_accepts_a_campaign_file_changed_in_what_cannot_alter_a_stored_result(campaign_dir, tmp_path,
                                                                                      stored, resumed):
     """Resume refused metrics.fault in another order, agents written out as the default, trajectory settings
@@ -2092,6 +2093,7 @@ def _batch_of_first_run(plan) -> xr.Dataset:
     (_with(), _with(edits={'["d", "wind_speed", "f_hat"]': '["d", "f_hat"]'}),
      'trajectories.variables: ["d", "wind_speed", "f_hat"] then, ["d", "f_hat"] now'),
 ], ids=["agents-order", "fewer-metrics", "settle", "convergence-time-added", "keep", "fewer-variables"])
+@pytest.mark.filterwarnings("ignore::wingwatch.scenario.UnusedSettingWarning")  # keep = false: tested apart
 def test_resuming_still_refuses_a_change_of_what_each_run_keeps_naming_it(campaign_dir, tmp_path, stored, resumed,
                                                                           told):
     _, store = _stored_campaign(campaign_dir, tmp_path, text=stored)
@@ -2308,6 +2310,46 @@ def test_sampling_settings_without_a_random_axis_are_warned_of():
         plan_campaign(parse_campaign(grid))  # no [sampling]: nothing to warn of
         plan_campaign(parse_campaign({**grid, "sweep": grid["sweep"] + [{"path": "faults[1].amplitude",
                                                                         "uniform": [1, 3]}], "sampling": {"points": 2}}))
+
+
+@pytest.mark.parametrize("tables, warned", [
+    ({"metrics": {"fault": ["rmse"], "hold": 2.0, "tolerance_fraction": 0.3}},
+     "metrics.hold = 2.0, metrics.tolerance_fraction = 0.3 unused: only convergence_time reads them, and "
+     "metrics.fault does not keep it; add convergence_time to metrics.fault, or remove them"),
+    ({"metrics": {"fault": [], "settle": 3.0}},
+     "metrics.settle = 3.0 unused: only the fault metrics read it, and metrics.fault keeps none; remove it"),
+    ({"trajectories": {"keep": False, "every": 0.5, "variables": ["f"]}},
+     "trajectories.every = 0.5, trajectories.variables = ['f'] unused: trajectories.keep = false keeps no "
+     "trajectory; set keep = true to keep them, or remove them"),
+    ({"trajectories": {"every": 2.0}}, "trajectories.every = 2.0 unused: trajectories.keep = false keeps no"),
+])
+def test_settings_that_nothing_reads_are_warned_of_as_sampling_without_a_random_axis(tables, warned):
+    """c9.toml's hold and tolerance_fraction without convergence_time, and every and variables with keep = false,
+    were accepted without a word; they are what the results' fingerprint leaves out."""
+    from wingwatch.campaign.plan import result_settings
+    from wingwatch.scenario import UnusedSettingWarning
+
+    campaign = parse_campaign({"scenario": "paper_wind", "runs": 1, **tables})
+    with pytest.warns(UnusedSettingWarning) as caught:
+        plan_campaign(campaign)
+    assert [str(w.message) for w in caught if w.category is UnusedSettingWarning] == [
+        next(str(w.message) for w in caught if str(w.message).startswith(warned))]
+    stored = result_settings(campaign.config, campaign.scenario)  # what resuming compares leaves them out too
+    for setting in re.findall(r"(\w+)\.(\w+) = ", warned.split(" unused:")[0]):
+        assert setting[1] not in stored[setting[0]]
+
+
+@pytest.mark.parametrize("tables", [
+    {"metrics": {"fault": ["convergence_time"], "hold": 2.0, "tolerance_fraction": 0.3, "settle": 1.0}},
+    {"trajectories": {"keep": True, "every": 1.0, "variables": ["f"]}},
+    {"metrics": {"settle": 3.0}},
+])
+def test_settings_that_are_read_are_not_warned_of(tables):
+    from wingwatch.scenario import UnusedSettingWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1, **tables}))
 
 
 def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(reference):

@@ -47,7 +47,7 @@ import itertools
 import json
 import warnings
 from dataclasses import dataclass
-from typing import Any, Collection, Iterable
+from typing import Any, Callable, Collection, Iterable
 
 import numpy as np
 import xarray as xr
@@ -648,7 +648,7 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             _check_detection(campaign, point)
             points.append(point)
     _warn_of_sweeps_without_effect(campaign, points)
-    _warn_of_sampling_without_random_axis(campaign, len(points))
+    _warn_of_unused_settings(campaign, len(points))
     _warn_of_repeated_draws(points)
     runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
     return CampaignPlan(campaign, tuple(points), runs)
@@ -690,15 +690,47 @@ def json_value(value):
     return value.item() if isinstance(value, np.generic) else value
 
 
-def _warn_of_sampling_without_random_axis(campaign: Campaign, n_points: int) -> None:
-    """Warn (:class:`~wingwatch.scenario.UnusedSettingWarning`) of ``[sampling]`` settings with no random axis."""
-    sampling = campaign.config.sampling
-    given = sorted(sampling.model_fields_set)
-    if given and not any(parameter.is_random for parameter in campaign.config.sweep):
-        settings = ", ".join(f"sampling.{name} = {getattr(sampling, name)}" for name in given)
-        warnings.warn(f"{settings} unused: no sweep parameter is random (uniform, log_uniform or integers), so "
-                      f"nothing is sampled and the grid gives {n_points} sweep point(s); remove [sampling] or give "
-                      "an axis a random range", UnusedSettingWarning, stacklevel=caller_stacklevel())
+@dataclass(frozen=True)
+class _UnusedWhen:
+    """Settings of a campaign table that nothing reads when ``unused(config)`` holds, why, and what to do."""
+
+    section: str
+    names: tuple[str, ...]
+    unused: Callable[[CampaignFile], bool]
+    reason: str
+    remedy: str
+
+
+#: The settings a campaign file may give that then change nothing: what :func:`result_settings` leaves out of
+#: the results' fingerprint (hold, tolerance_fraction, settle, every, variables), and [sampling] without a random
+#: axis. ``{points}`` in a reason is the number of sweep points.
+_UNUSED_SETTINGS = (
+    _UnusedWhen("sampling", ("points", "seed"), lambda config: not any(p.is_random for p in config.sweep),
+                "no sweep parameter is random (uniform, log_uniform or integers), so nothing is sampled and the "
+                "grid gives {points} sweep point(s)", "remove [sampling] or give an axis a random range"),
+    _UnusedWhen("metrics", ("hold", "tolerance_fraction"),
+                lambda config: "convergence_time" not in config.metrics.fault,
+                "only convergence_time reads them, and metrics.fault does not keep it",
+                "add convergence_time to metrics.fault, or remove them"),
+    _UnusedWhen("metrics", ("settle",), lambda config: not config.metrics.fault,
+                "only the fault metrics read it, and metrics.fault keeps none", "remove it"),
+    _UnusedWhen("trajectories", ("every", "variables"), lambda config: not config.trajectories.keep,
+                "trajectories.keep = false keeps no trajectory", "set keep = true to keep them, or remove them"),
+)
+
+
+def _warn_of_unused_settings(campaign: Campaign, n_points: int) -> None:
+    """Warn (:class:`~wingwatch.scenario.UnusedSettingWarning`) of each group of settings the campaign file gives
+    that nothing reads (:data:`_UNUSED_SETTINGS`): ``metrics.hold = 2.0 unused: only convergence_time reads
+    them, ...``."""
+    config = campaign.config
+    for rule in _UNUSED_SETTINGS:
+        section = getattr(config, rule.section)
+        given = [name for name in rule.names if name in section.model_fields_set]
+        if given and rule.unused(config):
+            settings = ", ".join(f"{rule.section}.{name} = {getattr(section, name)}" for name in given)
+            warnings.warn(f"{settings} unused: {rule.reason.format(points=n_points)}; {rule.remedy}",
+                          UnusedSettingWarning, stacklevel=caller_stacklevel())
 
 
 class IneffectiveSweepWarning(WingwatchWarning):
