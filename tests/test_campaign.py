@@ -224,6 +224,19 @@ def _stored_campaign(campaign_dir, folder: Path, batches=((0, [0, 1, 2]), (0, [3
     return plan, store
 
 
+def _stored_by_run_batch(campaign_dir, folder: Path, text: str, batch_size: int = 1):
+    """The campaign ``text`` stored in ``folder`` with each batch computed by run_batch here, without a cluster;
+    its plan."""
+    from wingwatch.campaign.execute import _task
+
+    plan = _plan(campaign_dir, text)
+    store = CampaignStore(folder)
+    store.prepare(plan, resume=False)
+    for batch in plan.batches(batch_size):
+        store.write_batch(batch, run_batch(_task(plan, batch)))
+    return plan
+
+
 @pytest.mark.parametrize("damage, named", [
     (lambda m: {"format": m["format"]}, "no field 'name'"),
     (lambda m: m["points"][1].pop("fingerprint") and None, "points[1]: no field 'fingerprint'"),
@@ -460,6 +473,34 @@ def test_a_point_whose_design_is_infeasible_is_recorded_and_not_refused(campaign
     assert (results["status"].values[~infeasible] == STATUS_OK).all()
     assert set(results["error_type"].values[infeasible].ravel()) == {"DesignError"}
     assert all("no gains found" in message for message in results["error_message"].values[infeasible].ravel())
+
+
+def test_every_batch_file_holds_every_kept_metric_even_where_the_design_is_infeasible(campaign_dir, tmp_path):
+    """A batch of a point whose design failed held status, error_type and error_message only: a MATLAB loop
+    of ncread(f, 'rmse') over the batch files stopped at it."""
+    import h5py
+
+    from wingwatch.campaign.batch import WARNING_VARIABLES, failed_batch
+    from wingwatch.campaign.execute import _task
+
+    text = DESIGNED.replace("RUNS", "2").replace("[1.0, 2.0]", "[1.0, 60.0]")
+    plan = _stored_by_run_batch(campaign_dir, tmp_path, text, batch_size=2)
+    feasible, infeasible = sorted((tmp_path / "batches").glob("*.nc"))
+    variables = {}
+    for path in (feasible, infeasible):
+        with h5py.File(path, "r") as opened:
+            variables[path] = {name for name, item in opened.items() if isinstance(item, h5py.Dataset)}
+            shapes = {name: opened[name].shape for name in ("rmse", "disturbance_peak_ratio")}
+            assert shapes == {"rmse": (2, 4, 1), "disturbance_peak_ratio": (2,)}  # (run, agent, fault), (run,)
+    assert variables[feasible] == variables[infeasible] and {"rmse", "convergence_time"} <= variables[infeasible]
+    with xr.open_dataset(infeasible) as batch:
+        assert batch["error_type"].values.tolist() == ["DesignError"] * 2 and np.isnan(batch["rmse"].values).all()
+        assert batch["agent"].values.tolist() == ["L", "F1", "F2", "F3"] and batch["fault"].values.tolist() == ["f1"]
+        assert batch["rmse"].attrs["long_name"] == "RMS fault estimation error"
+        per_run = set(batch.data_vars) - set(WARNING_VARIABLES)
+    killed = failed_batch(_task(plan, plan.batches(2)[0]), RuntimeError("a worker died"), "the task failed")
+    assert set(killed.data_vars) == per_run and np.isnan(killed["convergence_time"].values).all()
+    assert killed["error_message"].values.tolist() == ["the task failed"] * 2
 
 
 def test_failing_point_is_recorded_and_the_others_complete(campaign_dir, cluster, tmp_path):
@@ -1324,19 +1365,6 @@ values = [4, 12]
 fault = ["rmse"]
 disturbance_ratio = false
 """
-
-
-def _stored_by_run_batch(campaign_dir, folder: Path, text: str):
-    """The campaign ``text`` stored in ``folder`` with each batch (of one run) computed by run_batch here, without
-    a cluster; its plan."""
-    from wingwatch.campaign.execute import _task
-
-    plan = _plan(campaign_dir, text)
-    store = CampaignStore(folder)
-    store.prepare(plan, resume=False)
-    for batch in plan.batches(1):
-        store.write_batch(batch, run_batch(_task(plan, batch)))
-    return plan
 
 
 def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_order(campaign_dir, tmp_path):

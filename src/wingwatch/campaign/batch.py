@@ -8,14 +8,17 @@ returned Dataset has a ``run`` dimension and holds:
 
 - ``status`` (run): 0 for a run that succeeded, 1 for a failed one; ``error_type`` and
   ``error_message`` (run): empty strings for runs that succeeded;
-- one variable per kept fault metric, dims (run, agent, fault), NaN for failed runs;
+- one variable per kept fault metric, dims (run, agent, fault), NaN for failed runs, in every batch
+  (:func:`kept_metrics`): one whose point's design is infeasible has them on the agents and fault
+  channels of the point's scenario;
 - one variable per kept detection metric (:data:`wingwatch.detection.RATE_METRICS`), dims (run, agent),
   NaN for failed runs;
 - ``disturbance_peak_ratio``, ``disturbance_pointwise_max_ratio``,
   ``disturbance_envelope_ratio_max`` (run): :func:`wingwatch.metrics.disturbance_ratio`
   of the run's d against the d of the same run without wind (same damage
   draws, wind switched off), NaN at points without wind;
-- decimated trajectories ``traj_<name>`` (run, traj_time, ...) when asked for;
+- decimated trajectories ``traj_<name>`` (run, traj_time, ...) when asked for (none where no run was
+  simulated);
 - the distinct warnings raised while the batch was computed, dimension
   ``warning`` (:func:`recorded_warnings`, :func:`batch_warnings`):
   ``warning_category`` (the class name, as ``error_type`` is the
@@ -56,7 +59,7 @@ import xarray as xr
 import wingwatch
 from wingwatch.campaign.config import MetricsSection, TrajectorySection, recorded_variables
 from wingwatch.campaign.metric_labels import metric_attrs
-from wingwatch.detection import detection_metrics_over_runs, detection_rates
+from wingwatch.detection import RATE_METRICS, detection_metrics_over_runs, detection_rates
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import (disturbance_ratios_of_runs, fault_metrics_of_runs, fault_reference, finite_runs,
                                non_finite_message, window_ends)
@@ -67,7 +70,8 @@ from wingwatch.simulate import Simulation
 from wingwatch.timing import ShortRunWarning
 
 __all__ = ["BatchTask", "run_batch", "code_version", "source_digest", "RATIO_VARIABLES", "recorded_warnings",
-           "with_warnings", "batch_warnings", "WARNING_VARIABLES"]
+           "with_warnings", "batch_warnings", "WARNING_VARIABLES", "kept_metrics",
+           "failed_batch"]
 
 #: Per-run variables holding the readings of :func:`wingwatch.metrics.disturbance_ratio`.
 RATIO_VARIABLES = {"peak_ratio": "disturbance_peak_ratio", "pointwise_max_ratio": "disturbance_pointwise_max_ratio",
@@ -300,6 +304,8 @@ def _batch_results(task: BatchTask, sim: Simulation | Exception) -> xr.Dataset:
 
 
 def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
+    """The batch's Dataset: status and errors per run, every kept metric (NaN where a run failed, in every batch,
+    even one whose runs all failed) and the kept trajectories of the runs simulated."""
     variables = {
         "status": ("run", np.array([int(r in errors) for r in runs], dtype=np.int8),
                    {"long_name": "run status", "flag_values": np.array([0, 1, 2], dtype=np.int8),
@@ -308,24 +314,73 @@ def _assemble(task, runs, chunks, per_run, errors) -> xr.Dataset:
         "error_message": ("run", np.array([str(errors[r]) if r in errors else "" for r in runs], dtype=object)),
     }
     ds = xr.Dataset(variables, coords={"run": runs})
-    if per_run:
-        sample = chunks[0]
-        agents = task.metrics.agents or list(sample["agent"].values)
-        names = next(iter(per_run.values()))
-        fault_units = dict(zip(sample["fault"].values.tolist(), sample["fault_units"].values.tolist()))
-        for name, value in names.items():
-            shape = (runs.size,) + np.shape(value)
-            data = np.full(shape, np.nan)
-            for k, r in enumerate(runs):
-                if r in per_run:
-                    data[k] = per_run[r][name]
-            dims = ("run", "agent", "fault")[:1 + np.ndim(value)]  # (run,), detection (run, agent), fault
-            ds[name] = (dims, data, metric_attrs(name, fault_units))
-        ds = ds.assign_coords(agent=agents, fault=list(sample["fault"].values))
-        if task.trajectories.keep:
-            ds = ds.merge(_batch_trajectories(runs, chunks, set(per_run), task.trajectories, agents))
+    agents, faults, fault_units = _metric_channels(task, chunks)
+    for name in kept_metrics(task.metrics):
+        dims = ("run",) + _METRIC_CHANNELS.get(name, ("agent", "fault"))
+        data = np.full((runs.size,) + tuple(len(agents if dim == "agent" else faults) for dim in dims[1:]), np.nan)
+        for k, r in enumerate(runs):
+            if r in per_run:
+                data[k] = per_run[r][name]
+        ds[name] = (dims, data, metric_attrs(name, dict(zip(faults, fault_units))))
+    ds = ds.assign_coords(agent=agents, fault=faults)
+    if task.trajectories.keep and chunks:
+        ds = ds.merge(_batch_trajectories(runs, chunks, set(per_run), task.trajectories, agents))
     ds.attrs.update({"point": task.point, "fingerprint": task.fingerprint, "wingwatch_version": code_version()})
     return ds
+
+
+def failed_batch(task: BatchTask, error: Exception, message: str | None = None) -> xr.Dataset:
+    """The results of a batch whose every run failed with ``error``: as :func:`run_batch` gives them, every kept
+    metric NaN, the error's class name and ``message`` (default: the error's own) for each run.
+
+    Parameters
+    ----------
+    task : BatchTask
+        The batch.
+    error : Exception
+        Why its runs failed (the task raised on the cluster, or killed its worker every time).
+    message : str, optional
+        The runs' ``error_message``.
+    """
+    runs = np.asarray(task.runs, dtype=np.int64)
+    results = _assemble(task, runs, [], {}, dict.fromkeys(runs.tolist(), error))
+    if message is None:
+        return results
+    return results.assign(error_message=("run", np.array([message] * runs.size, dtype=object)))
+
+
+#: The dimensions after ``run`` of the metric variables that are not per agent and fault channel.
+_METRIC_CHANNELS = {**dict.fromkeys(RATIO_VARIABLES.values(), ()), **dict.fromkeys(RATE_METRICS, ("agent",))}
+
+
+def kept_metrics(config: MetricsSection) -> list[str]:
+    """The metric variables a batch holds for the ``[metrics]`` settings ``config``, in their order in its file:
+    the fault metrics, the disturbance ratios (with ``disturbance_ratio``), the detection metrics.
+
+    Parameters
+    ----------
+    config : MetricsSection
+        The campaign's ``[metrics]``.
+    """
+    ratios = list(RATIO_VARIABLES.values()) if config.disturbance_ratio else []
+    return [*config.fault, *ratios, *config.detection]
+
+
+def _metric_channels(task: BatchTask, chunks: list[xr.Dataset]) -> tuple[list, list, list]:
+    """The kept agents, the fault channels and their units of the batch's metrics: as its simulated runs record
+    them, else (no run simulated: its design is infeasible, or every run diverged) as the point's scenario
+    gives them; none where even its model or graph cannot be built."""
+    if chunks:
+        sample = chunks[0]
+        agents, faults = list(sample["agent"].values), sample["fault"].values.tolist()
+        units = sample["fault_units"].values.tolist()
+    else:
+        try:
+            model, topology = task.scenario.build_model(), task.scenario.build_topology()
+        except Exception:  # noqa: BLE001 - the runs' error says why; the metrics have no channel then
+            return [], [], []
+        agents, faults, units = list(topology.labels), list(model.fault_names), list(model.fault_units)
+    return (list(task.metrics.agents) if task.metrics.agents else agents), faults, units
 
 
 def _batch_trajectories(runs, chunks, kept_runs, config, agents) -> xr.Dataset:

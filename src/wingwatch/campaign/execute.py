@@ -43,8 +43,8 @@ from typing import Callable
 import numpy as np
 import xarray as xr
 
-from wingwatch.campaign.batch import (BatchTask, batch_warnings, code_version, recorded_warnings, run_batch,
-                                      with_warnings)
+from wingwatch.campaign.batch import (BatchTask, batch_warnings, code_version, failed_batch, recorded_warnings,
+                                      run_batch, with_warnings)
 from wingwatch.campaign.cluster import check_connection, connect
 from wingwatch.campaign.config import Campaign
 from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, built_setups, check_batch_size, check_points,
@@ -155,14 +155,9 @@ def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
 
 
 def _failed_batch(task: BatchTask, exc: BaseException) -> xr.Dataset:
-    """A batch whose task could not complete: it raised, or it killed its worker every time."""
-    n = task.runs.size
-    message = f"the batch's task failed on the cluster: {exc}"
-    return xr.Dataset({"status": ("run", np.full(n, STATUS_FAILED, dtype=np.int8)),
-                       "error_type": ("run", np.array([type(exc).__name__] * n, dtype=object)),
-                       "error_message": ("run", np.array([message] * n, dtype=object))},
-                      coords={"run": task.runs}, attrs={"point": task.point, "fingerprint": task.fingerprint,
-                                                         "wingwatch_version": code_version()})
+    """A batch whose task could not complete: it raised, or it killed its worker every time
+    (:func:`~wingwatch.campaign.batch.failed_batch`: its metric variables are there, NaN)."""
+    return failed_batch(task, exc, f"the batch's task failed on the cluster: {exc}")
 
 
 def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None = None, scheduler: str | None = None,
