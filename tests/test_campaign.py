@@ -1396,6 +1396,41 @@ def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_orde
     assert [row[1] for row in render_summary_table(summary)] == expected * 2
 
 
+def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary_nc_in_full(tmp_path):
+    """summary.csv had point and point_label only, whose values are rounded (amp=2.02364 for a draw of
+    2.0236432494005134 in summary.nc), though the docs say it is the same as summary.nc."""
+    import csv
+
+    from wingwatch.campaign.store import _point_coords
+    from wingwatch.campaign.summary import write_summary
+
+    manifest = {"parameters": [{"name": "amp", "path": "faults[1].amplitude", "random": True},
+                               {"name": "wind", "path": "disturbances.wind.enabled", "random": False},
+                               {"name": "graph", "path": "topology.family", "random": False},
+                               {"name": "dyn", "path": "disturbances.wind.dynamic_max_range", "random": False}],
+                "points": [{"label": label, "has_wind": wind, "values": values} for label, wind, values in [
+                    ("amp=2.02364", True, {"amp": 2.0236432494005134, "wind": True, "graph": "line",
+                                           "dyn": [-5.0, 5.0]}),
+                    ("amp=1.1", False, {"amp": 1.1, "wind": False, "graph": "star", "dyn": [-15.0, 15.0]})]]}
+    results = xr.Dataset({"status": (("point", "run"), np.zeros((2, 2), dtype=np.int8)),
+                          "rmse": (("point", "run", "agent", "fault"), np.arange(8.0).reshape(2, 2, 2, 1))},
+                         coords={"run": [0, 1], "agent": ["L", "F1"], "fault": ["f1"]}).assign_coords(
+        _point_coords(manifest))
+    write_summary(summarize(results), tmp_path)
+    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0])[:7] == ["point", "point_label", "amp", "wind", "graph", "dyn", "agent"]
+    with xr.open_dataset(tmp_path / "summary.nc") as stored:
+        for row in rows:
+            point = int(row["point"])
+            assert float(row["amp"]) == stored["amp"].values[point] and row["amp"] == repr(
+                stored["amp"].values[point].item())
+            assert row["wind"] == str(bool(stored["wind"].values[point])) and row["graph"] == stored["graph"].values[
+                point]
+            assert json.loads(row["dyn"]) == json.loads(stored["dyn"].values[point])
+    assert rows[0]["amp"] == "2.0236432494005134" and rows[0]["point_label"] == "amp=2.02364"
+
+
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
     from wingwatch.campaign.summary import _spread

@@ -40,8 +40,8 @@ if TYPE_CHECKING:
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
-           "STATISTICS",
-           "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
+           "STATISTICS", "sweep_coordinates", "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS",
+           "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
@@ -117,13 +117,18 @@ def _statistics_attrs(name: str, attrs: dict) -> dict:
 
 
 def summary_rows(summary: xr.Dataset) -> list[dict]:
-    """The summary as flat rows (point, agent, fault, metric, statistics...).
+    """The summary as flat rows (point, point_label, one column per swept parameter, agent, fault, metric,
+    statistics...).
 
-    The count ``n`` is an int (summary.csv writes ``10``, not ``10.0``), the
-    other statistics floats; the summary Dataset keeps them all as floats
-    in one array.
+    A swept parameter's value is that of its coordinate in summary.nc, in
+    full (a random draw 2.0236432494005134, not the label's 2.02364): a
+    number as a Python number (summary.csv writes its repr), text as text,
+    a matrix as its JSON text. The count ``n`` is an int (summary.csv writes
+    ``10``, not ``10.0``), the other statistics floats; the summary Dataset
+    keeps them all as floats in one array.
     """
     rows = []
+    parameters = {name: summary[name].values.tolist() for name in sweep_coordinates(summary)}
     for name, var in summary.data_vars.items():
         if "statistic" not in var.dims:
             continue
@@ -134,6 +139,7 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
             for k in range(stacked.sizes["cell"]):
                 cell = stacked.isel(cell=k)
                 row = {"point": int(point), "point_label": str(summary["point_label"].values[point]),
+                       **{parameter: values[point] for parameter, values in parameters.items()},
                        "agent": str(cell["agent"].values) if "agent" in extra else "",
                        "fault": str(cell["fault"].values) if "fault" in extra else "", "metric": name}
                 row.update({s: int(v) if s == "n" else float(v) for s, v in zip(STATISTICS, cell.values)})
@@ -142,7 +148,8 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
 
 
 def write_summary(summary: xr.Dataset, out_dir: str | Path) -> list[Path]:
-    """Write summary.nc and summary.csv (one row per point, agent, fault and metric) to ``out_dir``."""
+    """Write summary.nc and summary.csv (one row per point, agent, fault and metric: :func:`summary_rows`) to
+    ``out_dir``."""
     from wingwatch.results import write_results
 
     out_dir = Path(out_dir)
@@ -374,12 +381,25 @@ def _decoded(values: np.ndarray, encoding: str | None = None) -> list:
     return out
 
 
+#: The coordinates on ``point`` of campaign results that are not sweep parameters.
+_POINT_FACTS = ("point", "point_label", "has_wind")
+
+
+def sweep_coordinates(ds: xr.Dataset) -> list[str]:
+    """The names of the sweep parameters' coordinates of campaign results or their summary, in sweep order.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        From :func:`~wingwatch.campaign.store.load_campaign_results` or :func:`summarize`.
+    """
+    return [c for c in ds.coords if c not in _POINT_FACTS and ds[c].dims == ("point",)]
+
+
 def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
     """The swept parameters with more than one value (fixed overrides left out)."""
-    names = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
-                                                    "statistic") and summary[c].dims == ("point",)]
     parameters = []
-    for c in names:
+    for c in sweep_coordinates(summary):
         if len(set(map(str, summary[c].values))) > 1:
             values = _decoded(summary[c].values, summary[c].attrs.get("encoding"))
             parameters.append(_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), values,
