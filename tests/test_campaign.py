@@ -2291,11 +2291,13 @@ def test_a_ctrl_c_while_a_batch_is_written_lets_the_file_be_written_then_stops(c
         return real(self, batch, result)
 
     monkeypatch.setattr(CampaignStore, "write_batch", interrupted)
+    shown = []  # the progress bar showed one batch fewer than was written (5/40 with 6 batch files)
     with pytest.raises(KeyboardInterrupt):
         run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
-                     batch_size=5)
+                     batch_size=5, progress=lambda done, total, failed: shown.append((done, total)))
     assert len(CampaignStore(tmp_path).batch_files()) == 1 and int((load_campaign_results(tmp_path)["status"]
                                                                    == STATUS_OK).sum()) == 5
+    assert shown[-1] == (5, 20) and CampaignStore(tmp_path).runs_saved() == (5, 20)
 
 
 def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_last(campaign_dir, tmp_path):
@@ -2319,7 +2321,10 @@ def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_la
         process.kill()
     lines = [line for line in output.splitlines() if line.strip() and not line.startswith("warning:")]
     assert process.returncode == 130, output
-    assert lines[-1].startswith("interrupted: finished batches are saved in") and "--resume" in lines[-1], output
+    saved = len(list(out.glob("batches/*.nc")))  # batches of one run
+    assert lines[-1] == (f"interrupted: {saved} of 120 runs saved in {out}; resume with --resume: wingwatch "
+                         f"campaign run {path} --out {out} --resume"), output
+    assert re.search(rf"runs\b.* {saved}/120 ", lines[-2]), output  # the bar counts the batch written last too
     assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
 
 

@@ -85,10 +85,7 @@ def run_command(
                 report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
                                       batch_size=batch_size, resume=resume, progress=update)
         except KeyboardInterrupt:
-            kept = (out / "manifest.json").exists()  # the manifest is written once the cluster runs
-            console.print(f"[yellow]interrupted[/]: finished batches are saved in {escape(str(out))}; "
-                          f"{escape(_finish_with(file, out))}" if kept else
-                          "[yellow]interrupted[/] before the campaign started: nothing was written")
+            console.print(_interrupted_line(file, out), highlight=False)
             raise typer.Exit(code=130) from None
         except ResultsWriteError as exc:
             raise ResultsWriteError(f"{exc}; once there is room, {_finish_with(file, out)}", exc.path) from None
@@ -110,9 +107,26 @@ def run_command(
         console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
 
 
+def _interrupted_line(file: str, out: Path) -> str:
+    """What an interrupted ``campaign run`` kept, counted from the batch files in ``out`` (those of this call are
+    the progress bar's count), and the command that finishes it."""
+    from wingwatch.campaign.store import CampaignStore
+
+    if not (out / "manifest.json").exists():  # the manifest is written once the cluster runs
+        return "[yellow]interrupted[/] before the campaign started: nothing was written"
+    saved, total = CampaignStore(out).runs_saved()
+    return (f"[yellow]interrupted[/]: {saved} of {total} runs saved in {escape(str(out))}; resume with --resume: "
+            f"{escape(_resume_command(file, out))}")
+
+
 def _finish_with(file: str, out: Path) -> str:
+    """How to finish the campaign ``file`` in ``out``: ``finish with:`` its command."""
+    return f"finish with: {_resume_command(file, out)}"
+
+
+def _resume_command(file: str, out: Path) -> str:
     """The command that finishes the campaign ``file`` in ``out``."""
-    return f"finish with: wingwatch campaign run {file} --out {out} --resume"
+    return f"wingwatch campaign run {file} --out {out} --resume"
 
 
 def _started(report) -> str:

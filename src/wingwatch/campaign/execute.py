@@ -403,13 +403,13 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
             timing = [total + part for total, part in zip(timing, seconds)]
             with deferred_interrupt(hold_every_press=True) as interrupted:
                 store.write_batch(batch, result)
-            if interrupted():  # the batch is written: now stop, as the Ctrl-C would have
-                raise KeyboardInterrupt
             finished += batch.runs.size
             failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
             raised.append(_named_by_point(plan, batch.point, batch_warnings(result)))
-            if progress is not None:
+            if progress is not None:  # counting the batch just written, even when a Ctrl-C stops here
                 progress(skipped + finished, plan.n_runs, failed)
+            if interrupted():  # the batch is written: now stop, as the Ctrl-C would have
+                raise KeyboardInterrupt
             if on_batch is not None:
                 on_batch(batch, result)
     except BaseException:

@@ -488,6 +488,20 @@ class CampaignStore:
                 done.setdefault(point, set()).update(runs)
         return done
 
+    def runs_saved(self) -> tuple[int, int]:
+        """(the campaign's runs that have a batch file, the campaign's runs) as the manifest and the batch files'
+        names say: what an interrupted campaign kept.
+
+        Raises
+        ------
+        ScenarioError
+            The directory holds no campaign (or a damaged manifest).
+        """
+        manifest = self.manifest()
+        wanted = set(manifest["runs"])
+        saved = sum(len(runs & wanted) for point, runs in self.finished().items() if point < len(manifest["points"]))
+        return saved, len(manifest["points"]) * len(wanted)
+
     def stored_warnings(self) -> list[tuple[int, Path, list[tuple[str, str, int]]]]:
         """(sweep point, batch file, the (category, message, count) of the warnings it records) per batch file.
 
