@@ -182,9 +182,10 @@ def test_resume_runs_again_the_runs_of_a_batch_file_that_cannot_be_read(referenc
     run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2)
     cut = tmp_path / "batches" / "p0001_r0000002-0000003.nc"
     cut.write_bytes(cut.read_bytes()[:1000])  # a copy cut short
-    with pytest.warns(RuntimeWarning, match="p0001_r0000002-0000003.nc cannot be read .*HDF error.*run again"):
-        report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2, resume=True)
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2, resume=True)
     assert report.runs_skipped == 18 and report.runs_done == 2
+    (unreadable,) = [w for w in report.check_warnings if w.category == "RuntimeWarning"]
+    assert re.search("p0001_r0000002-0000003.nc cannot be read .*HDF error.*run again", unreadable.message)
     assert (tmp_path / "batches" / "p0001_r0000002-0000003.nc.unreadable").stat().st_size == 1000
     xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
 
@@ -329,9 +330,10 @@ def test_resuming_with_another_version_warns_and_the_results_say_which_version_c
     monkeypatch.setattr(wingwatch, "__version__", "9999.0")  # the client and its worker: a newer wingwatch
     second = code_version()
     assert second.startswith("9999.0+") and second.split("+")[1] == first.split("+")[1]
-    with pytest.warns(RuntimeWarning, match=re.escape(f"begun with wingwatch {first}, with wingwatch {second}")):
-        report = run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
+    report = run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
     assert report.runs_skipped == 2 and report.runs_done == 2
+    assert any(f"begun with wingwatch {first}, with wingwatch {second}" in w.message for w in report.check_warnings
+               if w.category == "RuntimeWarning")
     manifest = CampaignStore(tmp_path).manifest()
     assert [s["wingwatch_version"] for s in manifest["sessions"]] == [first, second]
     assert manifest["wingwatch_version"] == first
@@ -465,8 +467,9 @@ def test_a_point_whose_design_is_infeasible_is_recorded_and_not_refused(campaign
     note = "warning: sweep point decay=60: every run will be recorded as failed with DesignError: "
     note += "estimator.design: no gains found"
     assert note in said(checked) and said(checked).count("every run will be recorded as failed") == 1  # it said "ok"
-    with pytest.warns(FailingPointWarning, match="sweep point decay=60: every run will be recorded as failed"):
-        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    assert [w.message.startswith("sweep point decay=60: every run will be recorded as failed")
+            for w in report.check_warnings if w.category == FailingPointWarning.__name__] == [True]
     results = load_campaign_results(tmp_path)
     infeasible = results["decay"].values == 60.0
     assert report.runs_failed == 2 and (results["status"].values[infeasible] == STATUS_FAILED).all()
@@ -1905,6 +1908,28 @@ def test_spawned_workers_show_no_warning_and_the_command_line_shows_it_once(camp
     assert "Warning" not in shown  # Python's format names the class: file:line: BelowThresholdWarning: ...
 
 
+def test_run_campaign_shows_no_warning_of_its_points_checks_and_reports_them(campaign_dir, cluster, tmp_path):
+    """run_campaign(load_campaign("c4.toml"), dir, client=client) showed a BelowThresholdWarning per point as
+    ordinary Python warnings, though the docs say run_campaign shows none: its report lists them."""
+    from distributed import Client
+
+    from wingwatch.scenario import BelowThresholdWarning
+
+    campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "quiet.toml"))
+    expected = [point_message(plan_campaign(campaign), point.index, message)
+                for point in plan_campaign(campaign).points for category, message in build_warnings(point.scenario)
+                if category == BelowThresholdWarning.__name__]
+    told = []
+    with warnings.catch_warnings(record=True) as shown, Client(cluster) as client:
+        warnings.simplefilter("always")
+        report = run_campaign(campaign, tmp_path, client=client, on_warning=told.append)
+    assert not [w for w in shown if issubclass(w.category, BelowThresholdWarning)], [str(w.message) for w in shown]
+    reported = [w.message for w in report.check_warnings if w.category == BelowThresholdWarning.__name__]
+    assert len(expected) == 4 and reported == expected  # one per point, in the points' order, each once
+    assert [w.message for w in told if w.category == BelowThresholdWarning.__name__] == expected
+    assert all(w.count == 1 and w.batches == 0 for w in report.check_warnings)
+
+
 def test_a_threaded_cluster_in_this_process_leaves_the_batches_warnings_to_it(campaign_dir, threads_cluster, tmp_path):
     """A worker thread of the caller's own process records nothing: recording there swaps the process's warning
     state under the caller's own blocks (a `pytest.warns` around a resume lost its warning, 2 runs in 8 under
@@ -2341,8 +2366,9 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
         assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
                "ScenarioError: health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = " \
                "0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in said(checked)
-    with pytest.warns(FailingPointWarning, match="estimator_mu=3.40093"):
-        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    assert sum(w.category == FailingPointWarning.__name__ and "estimator_mu=3.40093" in w.message
+               for w in report.check_warnings) == 2  # with wind and without
     results = load_campaign_results(tmp_path)
     bad = results["estimator_mu"].values > 3
     assert report.runs_failed == 2 and (results["status"].values[bad] == STATUS_FAILED).all()

@@ -703,7 +703,8 @@ def _paper_seed_rows(out: Path, campaign, quiet: bool, show_once: Callable[..., 
         # the progress display stops before the lines below
         with _progress(f"paper_wind_seeds ({2 * campaign.config.runs} runs)", quiet) as callback:
             report = run_campaign(campaign, out, resume=True, progress=None if callback is None else
-                                  (lambda done, total, failed: callback(done / total)))
+                                  (lambda done, total, failed: callback(done / total)),
+                                  on_warning=lambda raised: show_once(raised.message))
     except KeyboardInterrupt:
         console.print(f"[yellow]interrupted[/]: the campaign's finished batches are in {escape(str(out))} and "
                       "both cases' results are written; the same command again finishes the campaign",

@@ -83,7 +83,8 @@ def run_command(
         try:
             with _runs_progress(quiet) as update:  # stopped before the lines below, which follow its last line
                 report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
-                                      batch_size=batch_size, resume=resume, progress=update)
+                                      batch_size=batch_size, resume=resume, progress=update,
+                                      on_warning=lambda raised: show_once(raised.message))
         except KeyboardInterrupt:
             console.print(_interrupted_line(file, out), highlight=False)
             raise typer.Exit(code=130) from None

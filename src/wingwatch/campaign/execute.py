@@ -24,8 +24,10 @@ computed from its own slice of the batch.
 
 Warnings raised on a worker are not shown there: each batch records its own
 (:func:`~wingwatch.campaign.batch.recorded_warnings`, stored in its file),
-and :class:`CampaignReport` gathers them (:class:`CampaignWarning`); what to
-show is the caller's choice (the command line prints each once).
+and :class:`CampaignReport` gathers them (:class:`CampaignWarning`), with
+those raised while the campaign was planned and its points checked in this
+process; what to show is the caller's choice (the command line prints each
+once).
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ import os
 import time
 import warnings
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -122,8 +125,13 @@ class CampaignReport:
     warnings raised while the campaign's batches were computed, gathered
     from this call's batches and, on resume, from the ``earlier_batches``
     batch files written before it (:func:`distinct_warnings`); none of them
-    is shown by :func:`run_campaign`. ``largest_batch``: the most runs of a
-    batch this call ran (``batch_size`` is the most it could hold: a
+    is shown by :func:`run_campaign`, nor are those of ``check_warnings``:
+    the warnings raised while the campaign was planned and its points
+    checked (their advice, which every batch of the point records again, a
+    point whose runs will all fail, settings nothing reads, a resume with
+    another version), each distinct one in the order first raised, with the
+    times it was (``batches`` 0: raised before any). ``largest_batch``: the
+    most runs of a batch this call ran (``batch_size`` is the most it could hold: a
     point's runs still to do may be fewer); ``runs_failed_before``: on
     resume, the failed runs of the batches written before.
     """
@@ -146,6 +154,7 @@ class CampaignReport:
     earlier_batches: int = 0
     largest_batch: int = 0
     runs_failed_before: int = 0
+    check_warnings: tuple[CampaignWarning, ...] = ()
 
 
 def _task(plan: CampaignPlan, batch: Batch) -> BatchTask:
@@ -164,7 +173,8 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
                  client=None, start_method: str = "auto", batch_size: int | None = None, resume: bool = False,
                  progress: ProgressCallback | None = None,
                  on_batch: Callable[[Batch, xr.Dataset], None] | None = None,
-                 batch_function: Callable[[BatchTask], xr.Dataset] = run_batch) -> CampaignReport:
+                 batch_function: Callable[[BatchTask], xr.Dataset] = run_batch,
+                 on_warning: Callable[[CampaignWarning], None] | None = None) -> CampaignReport:
     """Run (or finish) a campaign and write its results to ``out_dir``.
 
     Parameters
@@ -195,6 +205,12 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         What a worker runs per batch (default :func:`~wingwatch.campaign.batch.run_batch`); the
         warnings it raises are recorded in the batch's results, as run_batch's own are; when it
         raises, the batch's runs are recorded as failed with its error, and its warnings are kept.
+    on_warning : callable, optional
+        Called with each warning of planning the campaign and checking its
+        points as it is raised (a :class:`CampaignWarning` of count 1), before
+        the cluster starts: the command line prints it at once. None are shown
+        otherwise; the report lists them (``check_warnings``), as it lists the
+        batches' (``warnings``).
 
     Raises
     ------
@@ -211,22 +227,26 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     check_connection(workers, scheduler, client, start_method)
     if batch_size is not None:
         check_batch_size(batch_size)
-    plan = plan_campaign(campaign)
-    store = CampaignStore(out_dir)
-    previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
-    plan = with_stored_fingerprints(plan, previous)
-    done = store.finished()
-    earlier = _stored_warnings(plan, store) if previous is not None else []
-    skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
-    started = time.perf_counter()
-    pending = _pending_points(plan, done)
-    unstored = store.points_without_setup(plan)
+    with _kept_warnings(on_warning) as checked:  # planning's and the points' checks', in the report
+        plan = plan_campaign(campaign)
+        store = CampaignStore(out_dir)
+        previous = store.check(plan, resume)  # before the cluster starts; the manifest is written once it can run
+        plan = with_stored_fingerprints(plan, previous)
+        done = store.finished()
+        earlier = _stored_warnings(plan, store) if previous is not None else []
+        skipped = sum(len(done.get(p.index, set()) & set(plan.run_indices.tolist())) for p in plan.points)
+        started = time.perf_counter()
+        pending = _pending_points(plan, done)
+        unstored = store.points_without_setup(plan)
+        # the points are built here: begin stores their set-ups (those of a finished campaign without any: built
+        # silently, its warnings were those of its runs)
+        setups = _setups_to_store(plan, pending, unstored) if pending else built_setups(unstored)
+    check_warnings = _counted(checked)
     if not pending:  # a resume of a finished campaign: nothing to run, no cluster to start
-        store.write_setups(plan, built_setups(unstored))
+        store.write_setups(plan, setups)
         return CampaignReport(Path(out_dir), len(plan.points), plan.n_runs, skipped, 0, 0, 0, 0, 0, 0.0, 0.0,
                               warnings=distinct_warnings(earlier), earlier_batches=len(earlier),
-                              runs_failed_before=store.failed_before)
-    setups = _setups_to_store(plan, pending, unstored)  # the points are built here: begin stores their set-ups
+                              runs_failed_before=store.failed_before, check_warnings=check_warnings)
     warm_here = None  # in this process before forking, so that the workers inherit the loaded kernels: the
     if batch_function is run_batch and pending:  # metrics' (check_points has just simulated the points here)
         warm_here = functools.partial(_warm_up, None)
@@ -247,7 +267,35 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
                           n_workers, connected - started, ended - connected, method, *timing,
                           warnings=distinct_warnings(earlier + raised), earlier_batches=len(earlier),
                           largest_batch=max((b.runs.size for b in batches), default=0),
-                          runs_failed_before=store.failed_before)
+                          runs_failed_before=store.failed_before, check_warnings=check_warnings)
+
+
+@contextmanager
+def _kept_warnings(on_warning: Callable[[CampaignWarning], None] | None = None
+                   ) -> Iterator[list[tuple[str, str]]]:
+    """Keep the warnings raised in the block instead of showing them: yields the list of their (class name,
+    message), and hands each to ``on_warning`` as it is raised.
+
+    The caller's filters apply: a warning they ignore is not kept, one they
+    make an error raises.
+    """
+    kept: list[tuple[str, str]] = []
+
+    def keep(message, category, filename, lineno, file=None, line=None) -> None:
+        kept.append((category.__name__, str(message)))
+        if on_warning is not None:
+            on_warning(CampaignWarning(category.__name__, str(message), 1, 0))
+
+    with warnings.catch_warnings():
+        warnings.showwarning = keep
+        yield kept
+
+
+def _counted(kept: list[tuple[str, str]]) -> tuple[CampaignWarning, ...]:
+    """The distinct warnings of ``kept`` (:func:`_kept_warnings`) in the order first raised, each with how often
+    (raised before any batch: ``batches`` 0)."""
+    return tuple(CampaignWarning(category, message, count, 0)
+                 for (category, message), count in Counter(kept).items())
 
 
 def check_workers(client) -> None:
