@@ -226,13 +226,15 @@ def _stored_campaign(campaign_dir, folder: Path, batches=((0, [0, 1, 2]), (0, [3
 
 
 def _stored_by_run_batch(campaign_dir, folder: Path, text: str, batch_size: int = 1):
-    """The campaign ``text`` stored in ``folder`` with each batch computed by run_batch here, without a cluster;
-    its plan."""
+    """The campaign ``text`` stored in ``folder`` with its points' set-ups, and each batch computed by run_batch
+    here, without a cluster; its plan."""
     from wingwatch.campaign.execute import _task
+
+    from wingwatch.campaign.plan import check_points
 
     plan = _plan(campaign_dir, text)
     store = CampaignStore(folder)
-    store.prepare(plan, resume=False)
+    store.prepare(plan, resume=False, setups=check_points(plan, setups_for={point.index for point in plan.points}))
     for batch in plan.batches(batch_size):
         store.write_batch(batch, run_batch(_task(plan, batch)))
     return plan
@@ -487,7 +489,8 @@ def test_every_batch_file_holds_every_kept_metric_even_where_the_design_is_infea
     from wingwatch.campaign.execute import _task
 
     text = DESIGNED.replace("RUNS", "2").replace("[1.0, 2.0]", "[1.0, 60.0]")
-    plan = _stored_by_run_batch(campaign_dir, tmp_path, text, batch_size=2)
+    with pytest.warns(FailingPointWarning, match="sweep point decay=60: every run will be recorded as failed"):
+        plan = _stored_by_run_batch(campaign_dir, tmp_path, text, batch_size=2)
     feasible, infeasible = sorted((tmp_path / "batches").glob("*.nc"))
     variables = {}
     for path in (feasible, infeasible):
@@ -1432,6 +1435,60 @@ def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary
                 point]
             assert json.loads(row["dyn"]) == json.loads(stored["dyn"].values[point])
     assert rows[0]["amp"] == "2.0236432494005134" and rows[0]["point_label"] == "amp=2.02364"
+
+
+DIVERGING = """
+name = "diverging"
+scenario = "short.toml"
+runs = 2
+[[sweep]]
+path = "health.enabled"
+values = [false]
+[[sweep]]
+path = "estimator.mu"
+name = "mu"
+values = [1.2, 5.0]
+[metrics]
+fault = ["rmse"]
+disturbance_ratio = false
+"""
+
+
+def test_a_point_whose_estimates_diverge_without_overflowing_is_flagged_not_dropped(campaign_dir, tmp_path):
+    """c5.toml with mu = 5 (health off, error system not Hurwitz, warned of at the check): after 30-40 s the
+    RMSE was 3e125, recorded as ok and summarized as any other point without a word."""
+    import csv
+
+    from wingwatch.campaign.summary import divergence_notes, write_summary
+    from wingwatch.estimator import ErrorSystem, UnstableEstimatorWarning
+
+    with pytest.warns(UnstableEstimatorWarning, match="sweep point mu=5: the estimation error system .* is not "
+                                                      "Hurwitz"):  # warned of at the check, as in c5.toml
+        plan = _stored_by_run_batch(campaign_dir, tmp_path, DIVERGING, batch_size=2)
+    with pytest.warns(UnstableEstimatorWarning):
+        hurwitz = [ErrorSystem(sim.estimator, sim.topology).is_hurwitz()
+                   for sim in (point.scenario.build() for point in plan.points)]  # an independent verdict
+    assert hurwitz == [True, False]
+    results = load_campaign_results(tmp_path)
+    assert results["estimates_converge"].values.tolist() == [1, 0]
+    assert (results["status"].values == STATUS_OK).all()  # the runs are kept, not dropped nor failed
+    diverged = results["rmse"].sel(point=1, agent="F1").values
+    assert np.isfinite(diverged).all() and (diverged > 1e6).all()
+    summary = summarize(results)
+    assert divergence_notes(summary) == [
+        "sweep point mu=5: the estimation error system is not stable (eq. 14 not Hurwitz on its graph, or dt too "
+        "long for it; warned of when the campaign was checked): its estimates diverge, and the statistics of its "
+        "runs describe that divergence"]
+    write_summary(summary, tmp_path / "summary")
+    with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
+        assert stored["estimates_converge"].values.tolist() == [1, 0]
+        assert stored["estimates_converge"].attrs["flag_meanings"] == "unknown diverge converge"
+    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        assert {(row["mu"], row["estimates_converge"]) for row in csv.DictReader(handle)} == {("1.2", "1"),
+                                                                                               ("5.0", "0")}
+    shown = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures", "--out",
+                                str(tmp_path / "cli")])
+    assert shown.exit_code == 0 and "note: sweep point mu=5: the estimation error system is not stable" in said(shown)
 
 
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):

@@ -206,7 +206,8 @@ def _print_table(results, summary, confidence: float) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from wingwatch.campaign.summary import render_summary_table
+    from wingwatch.campaign.summary import divergence_notes, render_summary_table
+    from wingwatch.cli import console
 
     table = Table(title=f"{escape(results.attrs['campaign'])}: statistics over runs ({confidence:.0%} CI of the mean)")
     for column in ("point", "agent", "fault", "metric", "n", "mean", "std", "q05", "q50", "q95", "CI"):
@@ -214,6 +215,8 @@ def _print_table(results, summary, confidence: float) -> None:
     for row in render_summary_table(summary):
         table.add_row(*map(escape, row))
     Console(width=200).print(table)
+    for note in divergence_notes(summary):
+        console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)
 
 
 def _write_summary_files(results, summary, out: Path, figures: bool) -> tuple[list[Path], list[str]]:

@@ -292,6 +292,12 @@ class Simulation:
         gain guard, the step check and the supervisors
         (:meth:`~wingwatch.supervision.SupervisorView.error_system`); its own,
         made anew for a copy (``dataclasses.replace``).
+    estimates_converge : bool or None
+        Whether the estimation error of the starting graph decays as
+        simulated: eq. 14 Hurwitz and its sampling at ``dt`` stable (False:
+        every estimate diverges, or never converges, which was warned of;
+        None: not checked, a graph of more than ``STABILITY_CHECK_LIMIT``
+        agents).
     """
 
     estimator: IntermediateEstimator
@@ -355,7 +361,7 @@ class Simulation:
         self.initial_state = x0
         self.topology.require_connected().require_default_pinning()
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
-        self._warn_if_estimates_diverge()
+        self.estimates_converge = self._check_that_estimates_converge()
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
             raise ScenarioError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
@@ -470,28 +476,33 @@ class Simulation:
         """The time of the last recorded sample (s), without allocating :meth:`record_times` (``wingwatch check``)."""
         return float(decimal_multiples(self.n_records - 1, self.record_dt))
 
-    def _warn_if_estimates_diverge(self) -> None:
-        """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when the estimates cannot converge.
+    def _check_that_estimates_converge(self) -> bool | None:
+        """Whether the estimates can converge on the starting graph, warning
+        (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when they cannot: the attribute
+        ``estimates_converge``.
 
-        That is when eq. 14 is not Hurwitz on the graph, or when it is but the
-        step dt is too long for the simulated estimator, which holds zeta2 over
-        each step (:meth:`~wingwatch.estimator.ErrorSystem.sampled_spectral_radius`
+        They cannot when eq. 14 is not Hurwitz on the graph, or when it is but
+        the step dt is too long for the simulated estimator, which holds zeta2
+        over each step (:meth:`~wingwatch.estimator.ErrorSystem.sampled_spectral_radius`
         at least 1). Then every estimate diverges (or never converges), and a
         run would report large errors without saying why. Checked at every
         Laplacian eigenvalue for graphs up to ``STABILITY_CHECK_LIMIT``
         agents (a dense eigendecomposition, milliseconds there); larger graphs
-        are left to the design's verification (``wingwatch design``).
+        are left to the design's verification (``wingwatch design``): None.
         """
         if self.topology.n_agents > STABILITY_CHECK_LIMIT:
-            return
+            return None
         errors = self.error_systems(self.estimator, self.topology)[0]
         if not errors.is_hurwitz():
             warnings.warn(f"the estimation error system (eq. 14) is not Hurwitz on this graph (spectral abscissa "
                           f"{errors.spectral_abscissa():.4g} 1/s, not below 0 by more than rounding): the state "
                           "and fault estimates will not converge; check the gains (wingwatch design verifies "
                           "them)", UnstableEstimatorWarning, stacklevel=caller_stacklevel())
-        elif reason := step_too_long(errors, self.dt):
+            return False
+        if reason := step_too_long(errors, self.dt):
             warnings.warn(reason, UnstableEstimatorWarning, stacklevel=caller_stacklevel())
+            return False
+        return True
 
     def _warn_if_outside_the_certified_region(self) -> None:
         """Warn (:class:`~wingwatch.estimator.UnstableEstimatorWarning`) when the gains' certificate does not cover
@@ -501,7 +512,7 @@ class Simulation:
         stored region) is checked by :func:`~wingwatch.design.still_certified`:
         extreme eigenvalues (sparse Lanczos) or Gershgorin disks above
         ``DENSE_SPECTRUM_LIMIT`` agents, so at any size, where the dense
-        Hurwitz check of :meth:`_warn_if_estimates_diverge` stops at
+        Hurwitz check of :meth:`_check_that_estimates_converge` stops at
         ``STABILITY_CHECK_LIMIT``. Below that limit it warns only if the
         Hurwitz check did not.
         """

@@ -64,7 +64,7 @@ from wingwatch.simulate import Simulation, equivalent_fault_recorded, result_cha
 from wingwatch.timing import ShortRunWarning
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "point_setup", "built_setups",
-           "FailingPointWarning", "RepeatedDrawWarning",
+           "FailingPointWarning", "RepeatedDrawWarning", "CONVERGENCE_FLAGS", "CONVERGENCE_ATTRS",
            "simulate_first_step", "check_batch_size", "set_field", "parse_path", "json_value"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
@@ -401,13 +401,29 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None,
     return setups
 
 
+#: The values of a sweep point's ``estimates_converge`` (its set-up's attribute, the results' coordinate) for
+#: :attr:`~wingwatch.simulate.Simulation.estimates_converge`: 1 yes, 0 no (its estimates diverge), -1 unknown.
+CONVERGENCE_FLAGS = {True: 1, False: 0, None: -1}
+
+#: The attributes of the results' coordinate ``estimates_converge``.
+CONVERGENCE_ATTRS = {"long_name": "the estimation error of the point's starting graph decays as simulated (eq. 14 "
+                                  "Hurwitz, its sampling at dt stable)",
+                     "flag_values": np.array(sorted(CONVERGENCE_FLAGS.values()), dtype=np.int8),
+                     "flag_meanings": "unknown diverge converge"}
+
+
 def point_setup(sim: Simulation) -> xr.Dataset:
     """The set-up of a sweep point's simulation ``sim``, as its campaign stores it: model, gains, starting graph.
 
     :func:`~wingwatch.provenance.setup_dataset` of the gains ``sim`` holds
-    (designed in this process for ``gains = "design"``).
+    (designed in this process for ``gains = "design"``), with the attribute
+    ``estimates_converge`` (:data:`CONVERGENCE_FLAGS` of
+    :attr:`~wingwatch.simulate.Simulation.estimates_converge`): a point
+    whose estimates diverge is recorded as such, though its runs, which
+    may not overflow, succeed.
     """
-    return setup_dataset(sim.estimator.model, sim.estimator.gains, sim.topology)
+    setup = setup_dataset(sim.estimator.model, sim.estimator.gains, sim.topology)
+    return setup.assign_attrs(estimates_converge=CONVERGENCE_FLAGS[sim.estimates_converge])
 
 
 def built_setups(points: Iterable[SweepPoint]) -> dict[int, xr.Dataset]:

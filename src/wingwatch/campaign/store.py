@@ -44,8 +44,8 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
-from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, fingerprint, json_value, result_settings,
-                                     written_settings)
+from wingwatch.campaign.plan import (CONVERGENCE_ATTRS, CONVERGENCE_FLAGS, Batch, CampaignPlan, SweepPoint,
+                                     fingerprint, json_value, result_settings, written_settings)
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
@@ -407,6 +407,33 @@ class CampaignStore:
         stored = {path.name for path in self.setup_dir.glob("p*_setup.nc")}
         return [point for point in plan.points if self.setup_path(point.index).name not in stored]
 
+    def estimates_converge(self, n_points: int) -> np.ndarray:
+        """Per sweep point, whether its estimates converge, as its set-up file says
+        (:data:`~wingwatch.campaign.plan.CONVERGENCE_FLAGS`: 1 yes, 0 no, -1 unknown).
+
+        Unknown where the point has no set-up file (its design is infeasible,
+        or the directory was written before set-ups were stored) or one that
+        does not say (written before it did) or cannot be read. Reads the
+        files' attributes only (about 1 ms a file).
+
+        Parameters
+        ----------
+        n_points : int
+            The campaign's number of sweep points.
+        """
+        import netCDF4
+
+        flags = np.full(n_points, CONVERGENCE_FLAGS[None], dtype=np.int8)
+        for point in range(n_points):
+            path = self.setup_path(point)
+            if path.exists():
+                try:
+                    with netCDF4.Dataset(path) as ds:
+                        flags[point] = int(getattr(ds, "estimates_converge", CONVERGENCE_FLAGS[None]))
+                except OSError:  # cut short: load_point_setup names it
+                    pass
+        return flags
+
     def write_setups(self, plan: CampaignPlan, setups: Mapping[int, xr.Dataset]) -> None:
         """Write each set-up of ``setups`` (by point index) to ``points/pNNNN_setup.nc`` where no such file is.
 
@@ -580,12 +607,15 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ``status`` (point, run): 0 ok, 1 failed, 2 not run yet; ``error_type``
         and ``error_message``; the kept metrics (point, run, agent, fault) and
         disturbance ratios (point, run), NaN where a run failed or is missing.
-        Coordinates on ``point``: ``point_label``, ``has_wind`` and one per
-        swept parameter. ``agent`` (and ``fault``) is the union of the
-        points' labels in their order (:func:`merged_order`): for sweep
-        points of 4 and 12 UAVs L, F1, ..., F11, NaN where a point has no
-        such agent. No encoding of the batch files is kept (their string
-        widths are one file's). Attributes: ``campaign``, ``description``,
+        Coordinates on ``point``: ``point_label``, ``has_wind``,
+        ``estimates_converge`` (:meth:`CampaignStore.estimates_converge`: 0 at
+        a point whose estimation error system is not stable, whose runs
+        succeed though their estimates diverge) and one per swept
+        parameter. ``agent`` (and ``fault``) is the union of the points'
+        labels in their order (:func:`merged_order`): for sweep points of 4
+        and 12 UAVs L, F1, ..., F11, NaN where a point has no such agent.
+        No encoding of the batch files is kept (their string widths are one
+        file's). Attributes: ``campaign``, ``description``,
         ``wingwatch_version`` (the version that began the campaign) and
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
@@ -633,7 +663,8 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
                       "wingwatch_version": manifest["wingwatch_version"],
                       "batch_wingwatch_versions": ", ".join(sorted(versions))}
-    return combined.assign_coords(_point_coords(manifest))
+    converge = ("point", store.estimates_converge(len(points)), CONVERGENCE_ATTRS)
+    return combined.assign_coords({**_point_coords(manifest), "estimates_converge": converge})
 
 
 def load_point_setup(directory: str | Path, point: int) -> xr.Dataset:

@@ -40,7 +40,8 @@ if TYPE_CHECKING:
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
-           "STATISTICS", "sweep_coordinates", "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS",
+           "STATISTICS", "sweep_coordinates", "divergence_notes", "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS",
+           "MAX_HISTOGRAMS",
            "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
@@ -117,8 +118,8 @@ def _statistics_attrs(name: str, attrs: dict) -> dict:
 
 
 def summary_rows(summary: xr.Dataset) -> list[dict]:
-    """The summary as flat rows (point, point_label, one column per swept parameter, agent, fault, metric,
-    statistics...).
+    """The summary as flat rows (point, point_label, one column per swept parameter, estimates_converge, agent,
+    fault, metric, statistics...).
 
     A swept parameter's value is that of its coordinate in summary.nc, in
     full (a random draw 2.0236432494005134, not the label's 2.02364): a
@@ -129,6 +130,8 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
     """
     rows = []
     parameters = {name: summary[name].values.tolist() for name in sweep_coordinates(summary)}
+    if "estimates_converge" in summary.coords:
+        parameters["estimates_converge"] = summary["estimates_converge"].values.tolist()
     for name, var in summary.data_vars.items():
         if "statistic" not in var.dims:
             continue
@@ -382,7 +385,7 @@ def _decoded(values: np.ndarray, encoding: str | None = None) -> list:
 
 
 #: The coordinates on ``point`` of campaign results that are not sweep parameters.
-_POINT_FACTS = ("point", "point_label", "has_wind")
+_POINT_FACTS = ("point", "point_label", "has_wind", "estimates_converge")
 
 
 def sweep_coordinates(ds: xr.Dataset) -> list[str]:
@@ -1497,6 +1500,26 @@ def _ratio_remark(n_runs: int, beside_single_run: bool) -> str:
     where = (", see the single-run row" if beside_single_run else ": it is taken only where |d| without wind "
              "exceeds 5 % of its peak, since it grows without bound near the zero crossings of d (docs/metrics.md)")
     return f"{n_runs} run{'' if n_runs == 1 else 's'}; the pointwise ratio depends on the 5 % floor{where}"
+
+
+def divergence_notes(summary: xr.Dataset) -> list[str]:
+    """A note per sweep point whose estimates diverge (coordinate ``estimates_converge`` 0), for the table.
+
+    Such a point's runs succeed when their values stay finite (an error of
+    3e125 after 40 s): they are counted and summarized as any others, and
+    the note says what the statistics describe.
+
+    Parameters
+    ----------
+    summary : xarray.Dataset
+        From :func:`summarize`.
+    """
+    if "estimates_converge" not in summary.coords:
+        return []
+    diverging = np.flatnonzero(summary["estimates_converge"].values == 0)
+    return [f"sweep point {summary['point_label'].values[point]}: the estimation error system is not stable "
+            "(eq. 14 not Hurwitz on its graph, or dt too long for it; warned of when the campaign was checked): its "
+            "estimates diverge, and the statistics of its runs describe that divergence" for point in diverging]
 
 
 def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]]:
