@@ -463,7 +463,7 @@ def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figure
     results["convergence_time"].loc[{"agent": "L"}] = np.nan
     drawn = draw(results, figures)
     hist = panels(drawn["hist_relative_mean_error_pct"])["Follower 2"]
-    assert texts(hist) == ["no value: no fault (max|f| = 0 in the error window)"]
+    assert [" ".join(text.split()) for text in texts(hist)] == ["no value: no fault (max|f| = 0 in the error window)"]
     assert not hist.patches and not hist.lines
     assert not hist.get_legend_handles_labels()[0]
     assert texts(panels(drawn["relative_mean_error_pct_vs_wind"])["Follower 2"]) == texts(hist)
@@ -691,3 +691,29 @@ def test_points_with_x_values_of_their_own_are_drawn_at_them_shared_ones_side_by
     grid = np.array([1.0, 2.0, 1.0, 2.0])  # two series over the same two values
     left, right = _dodged(grid[:2], 0, 2, grid, None), _dodged(grid[2:], 1, 2, grid, None)
     assert np.all(left < grid[:2]) and np.all(right > grid[2:])
+
+
+def test_a_panel_without_any_value_counts_its_points_per_reason_within_its_width(figures):
+    """An empty panel named every point with its reason (two reasons: all the labels of c2's 8 points); the text,
+    wrapped to the figure's width, ran over the panels and constrained layout collapsed the axes ("warning:
+    constrained_layout not applied because axes sizes collapsed to zero")."""
+    import warnings
+
+    results = campaign_results({"graph": GRAPH, "uavs": UAVS}, runs=2, agents=("L", "F1", "F2", "F3"))
+    results["rmse"].loc[{"agent": "F2"}] = np.nan  # no finite value at any point
+    failed = np.arange(8) >= 4  # and no run succeeded at the star's 4 points
+    results["status"][failed] = 1
+    results["rmse"][failed] = np.nan
+    for sweep in ("rmse_vs_uavs", "hist_rmse"):
+        figures.clear()
+        fig = draw(results, figures, metrics=["rmse"])[sweep]
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fig.draw_without_rendering()  # the constrained layout, as when saved
+        assert not [str(w.message) for w in caught if "constrained_layout" in str(w.message)], sweep
+        ax = panels(fig)["Follower 2"]
+        (text,) = ax.texts
+        assert " ".join(text.get_text().split()) == ("4 of 8 points: no value (no finite value) 4 of 8 points: no "
+                                                     "value (no run succeeded)")
+        inside, box = ax.get_window_extent(), text.get_window_extent()
+        assert inside.x0 <= box.x0 and box.x1 <= inside.x1, sweep

@@ -647,15 +647,24 @@ def _report_data(ax, drawn: bool) -> None:
     report_data(ax, drawn)
 
 
-def _empty(ax, text: str, keep_y: bool = False) -> None:
-    """A panel without any value: the reason in its middle, no ticks (but the y ones with ``keep_y``).
+_EMPTY_SIZE = 7.5  # pt
 
-    The ticks are hidden, not removed, so that panels sharing the axis keep theirs. It draws no data
+
+def _empty(ax, text: str, keep_y: bool = False) -> None:
+    """A panel without any value: the reason in its middle, wrapped to the panel's width, no ticks (but the y
+    ones with ``keep_y``).
+
+    The ticks are hidden, not removed, so that panels sharing the axis keep
+    theirs. (matplotlib's own wrapping, to the figure's width, let a long
+    reason overflow its panel, and constrained layout then collapsed the
+    axes to make room for it.) It draws no data
     (:func:`wingwatch.plots.report_data`): a figure of such panels only is not written.
     """
     _report_data(ax, False)
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=7.5, color="#555555",
-            wrap=True)
+    width = ax.get_figure().get_figwidth() / ax.get_subplotspec().get_gridspec().ncols - 1.0  # less y labels
+    lines = [wrapped for line in text.split("\n") for wrapped in _wrapped(line, width, _EMPTY_SIZE)]
+    ax.text(0.5, 0.5, "\n".join(lines), transform=ax.transAxes, ha="center", va="center", fontsize=_EMPTY_SIZE,
+            color="#555555")
     ax.tick_params(bottom=False, labelbottom=False)
     if not keep_y:
         ax.tick_params(left=False, labelleft=False)
@@ -690,16 +699,23 @@ def _by_reason(reasons: list[str | None], names: list[str]) -> dict[str, list[st
 
 
 def _missing_text(reasons: dict[str, list[str]], everywhere: bool) -> list[str]:
-    """Notes on what has no value: one reason for a whole panel, else the names per reason."""
+    """Notes on what has no value: for a whole panel its reason, or the points counted per reason when they are
+    several (naming every point there overflowed the panel); else the names per reason."""
     if everywhere and len(reasons) == 1:
         return [f"no value: {next(iter(reasons))}"]
+    if everywhere:
+        return _counted_text(reasons, sum(len(points) for points in reasons.values()))
     return [f"{', '.join(points)}: no value ({reason})" for reason, points in reasons.items()]
+
+
+def _counted_text(reasons: dict[str, list[str]], total: int) -> list[str]:
+    """``3 of 8 points: no value (no run succeeded)`` per reason of ``reasons`` (the points without a value)."""
+    return [f"{len(points)} of {total} points: no value ({reason})" for reason, points in reasons.items()]
 
 
 def _missing_count(name: str, summary: xr.Dataset, has_value) -> list[str]:
     """Notes counting the points without a value, per reason: ``3 of 8 points: no value (no run succeeded)``."""
-    missing = _by_reason(_point_reasons(name, summary, has_value), [""] * len(has_value))
-    return [f"{len(points)} of {len(has_value)} points: no value ({reason})" for reason, points in missing.items()]
+    return _counted_text(_by_reason(_point_reasons(name, summary, has_value), [""] * len(has_value)), len(has_value))
 
 
 def _large_relative_note(name: str, medians, scale: np.ndarray | None) -> list[str]:
