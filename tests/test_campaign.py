@@ -624,6 +624,44 @@ def test_a_dead_worker_has_its_batch_retried(reference, campaign_dir, cluster, t
     xr.testing.assert_identical(load_campaign_results(out, trajectories=True), reference)
 
 
+def test_dask_s_lines_of_a_result_lost_with_its_worker_give_way_to_the_campaign_s_own(campaign_dir):
+    """A worker killed while it held a finished batch's result printed dask's raw "distributed.client - WARNING -
+    Couldn't gather 1 keys, rescheduling ('wingwatch-batch-...',)" amid the campaign's output."""
+    import logging
+
+    from wingwatch.campaign.execute import _lost_results, _warn_of_lost_results
+
+    plan = _plan(campaign_dir, CAMPAIGN)
+    batch = plan.batches(5)[1]
+    key = f"wingwatch-batch-{plan.points[batch.point].fingerprint}-{batch.key}-1-2"
+    seen = []
+
+    class Seen(logging.Handler):
+        def emit(self, record):
+            seen.append(record.getMessage())
+
+    client_log, scheduler_log = logging.getLogger("distributed.client"), logging.getLogger("distributed.scheduler")
+    handler = Seen()
+    for logger in (client_log, scheduler_log):
+        logger.addHandler(handler)
+    try:
+        with _lost_results() as lost:
+            client_log.warning("Couldn't gather %s keys, rescheduling %s", 1, (key,))
+            scheduler_log.error("Couldn't gather keys: %s", {key: "queued"})
+            client_log.warning("another record")
+            with pytest.warns(RuntimeWarning) as told:
+                _warn_of_lost_results(lost.taken(), {key: (batch, None)}, plan)
+            assert lost.taken() == []
+        client_log.warning("Couldn't gather %s keys, rescheduling %s", 1, (key,))  # the filter is gone
+    finally:
+        for logger in (client_log, scheduler_log):
+            logger.removeHandler(handler)
+    assert seen == ["another record", f"Couldn't gather 1 keys, rescheduling ('{key}',)"]
+    assert [str(w.message) for w in told] == [  # once, though both dask's client and scheduler said it
+        f"sweep point {plan.points[batch.point].label}: batch {batch.key}: the worker that computed it was lost "
+        "before its result reached this process; the scheduler runs it again"]
+
+
 # --- how the embedded cluster starts its workers ----------------------------
 # Forking is tested in fresh interpreters, as the command line runs it: this one runs the module's cluster and
 # pytest's threads, and a fork copies a lock another thread holds (a worker forked from here once hung on the

@@ -33,11 +33,13 @@ once).
 from __future__ import annotations
 
 import functools
+import logging
 import os
+import threading
 import time
 import warnings
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -438,29 +440,86 @@ def _execute(client, plan, store, batches, skipped, progress, on_batch, batch_fu
     raised = []
     if progress is not None:
         progress(skipped, plan.n_runs, 0)
-    try:
-        for future in as_completed(futures):
-            batch, task = by_key[future.key]
-            try:
-                result, *seconds = future.result()
-            except ClusterError:  # a worker that cannot run the campaign: stop, as check_workers would have
-                raise
-            except Exception as exc:  # the task itself failed, e.g. KilledWorker
-                result, seconds = _failed_batch(task, exc), (0.0, 0.0)
-            future.release()
-            timing = [total + part for total, part in zip(timing, seconds)]
-            with deferred_interrupt(hold_every_press=True) as interrupted:
-                store.write_batch(batch, result)
-            finished += batch.runs.size
-            failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
-            raised.append(_named_by_point(plan, batch.point, batch_warnings(result)))
-            if progress is not None:  # counting the batch just written, even when a Ctrl-C stops here
-                progress(skipped + finished, plan.n_runs, failed)
-            if interrupted():  # the batch is written: now stop, as the Ctrl-C would have
-                raise KeyboardInterrupt
-            if on_batch is not None:
-                on_batch(batch, result)
-    except BaseException:
-        client.cancel(futures)
-        raise
+    with _lost_results() as lost:
+        try:
+            for future in as_completed(futures):
+                batch, task = by_key[future.key]
+                try:
+                    result, *seconds = future.result()
+                except ClusterError:  # a worker that cannot run the campaign: stop, as check_workers would have
+                    raise
+                except Exception as exc:  # the task itself failed, e.g. KilledWorker
+                    result, seconds = _failed_batch(task, exc), (0.0, 0.0)
+                future.release()
+                _warn_of_lost_results(lost.taken(), by_key, plan)
+                timing = [total + part for total, part in zip(timing, seconds)]
+                with deferred_interrupt(hold_every_press=True) as interrupted:
+                    store.write_batch(batch, result)
+                finished += batch.runs.size
+                failed += int(np.count_nonzero(result["status"].values == STATUS_FAILED))
+                raised.append(_named_by_point(plan, batch.point, batch_warnings(result)))
+                if progress is not None:  # counting the batch just written, even when a Ctrl-C stops here
+                    progress(skipped + finished, plan.n_runs, failed)
+                if interrupted():  # the batch is written: now stop, as the Ctrl-C would have
+                    raise KeyboardInterrupt
+                if on_batch is not None:
+                    on_batch(batch, result)
+        except BaseException:
+            client.cancel(futures)
+            raise
     return finished, failed, timing, raised
+
+
+#: dask's log records of a result that could not be fetched from the worker that computed it (that worker was
+#: lost): the client's "Couldn't gather 1 keys, rescheduling (...)", the scheduler's "Couldn't gather keys: ...".
+_LOST_RESULT_RECORDS = {"distributed.client": "Couldn't gather %s keys, rescheduling %s",
+                        "distributed.scheduler": "Couldn't gather keys: %s"}
+
+
+class _LostResults(logging.Filter):
+    """Drops dask's records of results lost with their worker (:data:`_LOST_RESULT_RECORDS`), keeping their keys
+    for the campaign's own message (:func:`_warn_of_lost_results`); lets every other record through."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._keys: list[str] = []
+        self._lock = threading.Lock()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.msg != _LOST_RESULT_RECORDS.get(record.name):
+            return True
+        keys = record.args if isinstance(record.args, Mapping) else (record.args or ((),))[-1]
+        with self._lock:
+            self._keys.extend(str(key) for key in keys)
+        return False
+
+    def taken(self) -> list[str]:
+        """The keys recorded since the last call, each once."""
+        with self._lock:
+            keys, self._keys = list(dict.fromkeys(self._keys)), []
+        return keys
+
+
+@contextmanager
+def _lost_results() -> Iterator[_LostResults]:
+    """A :class:`_LostResults` filter on dask's client and scheduler loggers for the block."""
+    lost = _LostResults()
+    loggers = [logging.getLogger(name) for name in _LOST_RESULT_RECORDS]
+    for logger in loggers:
+        logger.addFilter(lost)
+    try:
+        yield lost
+    finally:
+        for logger in loggers:
+            logger.removeFilter(lost)
+
+
+def _warn_of_lost_results(keys: list[str], by_key: dict, plan: CampaignPlan) -> None:
+    """Warn (RuntimeWarning) of each batch of ``keys`` whose result was lost with its worker and is computed
+    again: the campaign's own line for dask's "Couldn't gather 1 keys, rescheduling (...)"."""
+    for key in keys:
+        if key in by_key:
+            batch, _ = by_key[key]
+            warnings.warn(point_message(plan, batch.point, f"batch {batch.key}: the worker that computed it was lost "
+                                        "before its result reached this process; the scheduler runs it again"),
+                          RuntimeWarning, stacklevel=caller_stacklevel())
