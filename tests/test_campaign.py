@@ -182,9 +182,10 @@ def test_resume_runs_again_the_runs_of_a_batch_file_that_cannot_be_read(referenc
     run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2)
     cut = tmp_path / "batches" / "p0001_r0000002-0000003.nc"
     cut.write_bytes(cut.read_bytes()[:1000])  # a copy cut short
-    with pytest.warns(RuntimeWarning, match="p0001_r0000002-0000003.nc cannot be read .*HDF error.*run again"):
-        report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2, resume=True)
+    report = run_campaign(campaign, tmp_path, scheduler=cluster.scheduler_address, batch_size=2, resume=True)
     assert report.runs_skipped == 18 and report.runs_done == 2
+    (unreadable,) = [w for w in report.check_warnings if w.category == "RuntimeWarning"]
+    assert re.search("p0001_r0000002-0000003.nc cannot be read .*HDF error.*run again", unreadable.message)
     assert (tmp_path / "batches" / "p0001_r0000002-0000003.nc.unreadable").stat().st_size == 1000
     xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
 
@@ -222,6 +223,21 @@ def _stored_campaign(campaign_dir, folder: Path, batches=((0, [0, 1, 2]), (0, [3
         store.write_batch(batch, xr.Dataset({"status": status},
                                             attrs={"fingerprint": plan.points[point].fingerprint}))
     return plan, store
+
+
+def _stored_by_run_batch(campaign_dir, folder: Path, text: str, batch_size: int = 1):
+    """The campaign ``text`` stored in ``folder`` with its points' set-ups, and each batch computed by run_batch
+    here, without a cluster; its plan."""
+    from wingwatch.campaign.execute import _task
+
+    from wingwatch.campaign.plan import check_points
+
+    plan = _plan(campaign_dir, text)
+    store = CampaignStore(folder)
+    store.prepare(plan, resume=False, setups=check_points(plan, setups_for={point.index for point in plan.points}))
+    for batch in plan.batches(batch_size):
+        store.write_batch(batch, run_batch(_task(plan, batch)))
+    return plan
 
 
 @pytest.mark.parametrize("damage, named", [
@@ -316,9 +332,10 @@ def test_resuming_with_another_version_warns_and_the_results_say_which_version_c
     monkeypatch.setattr(wingwatch, "__version__", "9999.0")  # the client and its worker: a newer wingwatch
     second = code_version()
     assert second.startswith("9999.0+") and second.split("+")[1] == first.split("+")[1]
-    with pytest.warns(RuntimeWarning, match=re.escape(f"begun with wingwatch {first}, with wingwatch {second}")):
-        report = run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
+    report = run_campaign(campaign, tmp_path, scheduler=threads_cluster.scheduler_address, resume=True)
     assert report.runs_skipped == 2 and report.runs_done == 2
+    assert any(f"begun with wingwatch {first}, with wingwatch {second}" in w.message for w in report.check_warnings
+               if w.category == "RuntimeWarning")
     manifest = CampaignStore(tmp_path).manifest()
     assert [s["wingwatch_version"] for s in manifest["sessions"]] == [first, second]
     assert manifest["wingwatch_version"] == first
@@ -452,14 +469,44 @@ def test_a_point_whose_design_is_infeasible_is_recorded_and_not_refused(campaign
     note = "warning: sweep point decay=60: every run will be recorded as failed with DesignError: "
     note += "estimator.design: no gains found"
     assert note in said(checked) and said(checked).count("every run will be recorded as failed") == 1  # it said "ok"
-    with pytest.warns(FailingPointWarning, match="sweep point decay=60: every run will be recorded as failed"):
-        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    assert [w.message.startswith("sweep point decay=60: every run will be recorded as failed")
+            for w in report.check_warnings if w.category == FailingPointWarning.__name__] == [True]
     results = load_campaign_results(tmp_path)
     infeasible = results["decay"].values == 60.0
     assert report.runs_failed == 2 and (results["status"].values[infeasible] == STATUS_FAILED).all()
     assert (results["status"].values[~infeasible] == STATUS_OK).all()
     assert set(results["error_type"].values[infeasible].ravel()) == {"DesignError"}
     assert all("no gains found" in message for message in results["error_message"].values[infeasible].ravel())
+
+
+def test_every_batch_file_holds_every_kept_metric_even_where_the_design_is_infeasible(campaign_dir, tmp_path):
+    """A batch of a point whose design failed held status, error_type and error_message only: a MATLAB loop
+    of ncread(f, 'rmse') over the batch files stopped at it."""
+    import h5py
+
+    from wingwatch.campaign.batch import WARNING_VARIABLES, failed_batch
+    from wingwatch.campaign.execute import _task
+
+    text = DESIGNED.replace("RUNS", "2").replace("[1.0, 2.0]", "[1.0, 60.0]")
+    with pytest.warns(FailingPointWarning, match="sweep point decay=60: every run will be recorded as failed"):
+        plan = _stored_by_run_batch(campaign_dir, tmp_path, text, batch_size=2)
+    feasible, infeasible = sorted((tmp_path / "batches").glob("*.nc"))
+    variables = {}
+    for path in (feasible, infeasible):
+        with h5py.File(path, "r") as opened:
+            variables[path] = {name for name, item in opened.items() if isinstance(item, h5py.Dataset)}
+            shapes = {name: opened[name].shape for name in ("rmse", "disturbance_peak_ratio")}
+            assert shapes == {"rmse": (2, 4, 1), "disturbance_peak_ratio": (2,)}  # (run, agent, fault), (run,)
+    assert variables[feasible] == variables[infeasible] and {"rmse", "convergence_time"} <= variables[infeasible]
+    with xr.open_dataset(infeasible) as batch:
+        assert batch["error_type"].values.tolist() == ["DesignError"] * 2 and np.isnan(batch["rmse"].values).all()
+        assert batch["agent"].values.tolist() == ["L", "F1", "F2", "F3"] and batch["fault"].values.tolist() == ["f1"]
+        assert batch["rmse"].attrs["long_name"] == "RMS fault estimation error"
+        per_run = set(batch.data_vars) - set(WARNING_VARIABLES)
+    killed = failed_batch(_task(plan, plan.batches(2)[0]), RuntimeError("a worker died"), "the task failed")
+    assert set(killed.data_vars) == per_run and np.isnan(killed["convergence_time"].values).all()
+    assert killed["error_message"].values.tolist() == ["the task failed"] * 2
 
 
 def test_failing_point_is_recorded_and_the_others_complete(campaign_dir, cluster, tmp_path):
@@ -575,6 +622,44 @@ def test_a_dead_worker_has_its_batch_retried(reference, campaign_dir, cluster, t
                           batch_size=5, batch_function=functools.partial(dies_once, tmp_path / "died"))
     assert (tmp_path / "died").exists() and report.runs_failed == 0
     xr.testing.assert_identical(load_campaign_results(out, trajectories=True), reference)
+
+
+def test_dask_s_lines_of_a_result_lost_with_its_worker_give_way_to_the_campaign_s_own(campaign_dir):
+    """A worker killed while it held a finished batch's result printed dask's raw "distributed.client - WARNING -
+    Couldn't gather 1 keys, rescheduling ('wingwatch-batch-...',)" amid the campaign's output."""
+    import logging
+
+    from wingwatch.campaign.execute import _lost_results, _warn_of_lost_results
+
+    plan = _plan(campaign_dir, CAMPAIGN)
+    batch = plan.batches(5)[1]
+    key = f"wingwatch-batch-{plan.points[batch.point].fingerprint}-{batch.key}-1-2"
+    seen = []
+
+    class Seen(logging.Handler):
+        def emit(self, record):
+            seen.append(record.getMessage())
+
+    client_log, scheduler_log = logging.getLogger("distributed.client"), logging.getLogger("distributed.scheduler")
+    handler = Seen()
+    for logger in (client_log, scheduler_log):
+        logger.addHandler(handler)
+    try:
+        with _lost_results() as lost:
+            client_log.warning("Couldn't gather %s keys, rescheduling %s", 1, (key,))
+            scheduler_log.error("Couldn't gather keys: %s", {key: "queued"})
+            client_log.warning("another record")
+            with pytest.warns(RuntimeWarning) as told:
+                _warn_of_lost_results(lost.taken(), {key: (batch, None)}, plan)
+            assert lost.taken() == []
+        client_log.warning("Couldn't gather %s keys, rescheduling %s", 1, (key,))  # the filter is gone
+    finally:
+        for logger in (client_log, scheduler_log):
+            logger.removeHandler(handler)
+    assert seen == ["another record", f"Couldn't gather 1 keys, rescheduling ('{key}',)"]
+    assert [str(w.message) for w in told] == [  # once, though both dask's client and scheduler said it
+        f"sweep point {plan.points[batch.point].label}: batch {batch.key}: the worker that computed it was lost "
+        "before its result reached this process; the scheduler runs it again"]
 
 
 # --- how the embedded cluster starts its workers ----------------------------
@@ -1090,6 +1175,51 @@ def test_a_bad_scheduler_address_is_refused_with_the_form_expected(campaign_dir,
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("address", ["127.0.0.1", "udp://127.0.0.1:18786"])
+def test_a_malformed_scheduler_address_is_refused_before_any_planning_and_leaves_no_client(campaign_dir, tmp_path,
+                                                                                          address, monkeypatch):
+    """dask's client read the address only after every point was checked (21 s of designs), and the client that
+    could not start was left to its __del__: 40 s of waiting, then a TimeoutError traceback, before exit code 2."""
+    import subprocess
+
+    def no_planning(*_):
+        raise AssertionError("the campaign was planned before its scheduler address was read")
+
+    monkeypatch.setattr("wingwatch.campaign.execute.plan_campaign", no_planning)
+    with pytest.raises(ScenarioError, match=f"'{re.escape(address)}' is not a Dask scheduler address"):
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path / "api", scheduler=address)
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "wingwatch", "campaign", "run", str(campaign_dir / "small.toml"),
+                           "--out", str(tmp_path / "cli"), "--scheduler", address, "--quiet"], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "COLUMNS": "1000"})
+    said_there = (done.stdout + done.stderr).strip()
+    assert done.returncode == 2 and "Traceback" not in said_there, said_there
+    assert said_there.splitlines() == [said_there] and said_there.startswith(f"error: '{address}' is not a Dask")
+    assert time.perf_counter() - started < 30  # the interpreter's start and imports; 60 s and more before
+    assert not (tmp_path / "cli").exists()
+
+
+def test_a_client_whose_start_raises_is_stopped_so_that_its_del_waits_for_nothing(tmp_path):
+    """Should dask's client still refuse an address the check let through, the half-made client lived until the
+    interpreter exited, whose __del__ then waited 40 s and printed ``Exception ignored in: <function
+    Client.__del__ ...>`` with a TimeoutError (in a fresh interpreter: that is where it shows)."""
+    import subprocess
+
+    script = tmp_path / "half_made.py"
+    script.write_text("from wingwatch.campaign import cluster\n"
+                      "cluster.check_scheduler_address = lambda address: None  # as if the check let it through\n"
+                      "try:\n"
+                      "    with cluster.connect(None, '127.0.0.1', None):\n"
+                      "        pass\n"
+                      "except cluster.ScenarioError as exc:\n"
+                      "    print(exc)\n")
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "cannot connect to the Dask scheduler at 127.0.0.1" in done.stdout, done.stderr
+    assert "Traceback" not in done.stderr and "Client.__del__" not in done.stderr, done.stderr
+    assert time.perf_counter() - started < 30  # 45 s before: 40 s of them in __del__
+
+
 @pytest.mark.parametrize("address", ["notanaddress", "tls://127.0.0.1:8799"])
 def test_a_client_that_cannot_start_leaves_dask_s_scheduler_setting_as_it_was(campaign_dir, tmp_path, address):
     """It stayed 'dask.distributed': every later dask computation of the process (xarray's netCDF writes in the
@@ -1259,6 +1389,144 @@ def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
     with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
         (row,) = csv.DictReader(handle)
     assert row["n"] == "2" and float(row["mean"]) == pytest.approx(0.15)
+
+
+SIZES = """
+name = "sizes"
+scenario = "short.toml"
+runs = 1
+[[sweep]]
+path = "topology.family"
+values = ["line"]
+[[sweep]]
+path = "flight.formation.shape"
+values = ["v"]
+[[sweep]]
+path = "topology.n_agents"
+name = "uavs"
+values = [4, 12]
+[metrics]
+fault = ["rmse"]
+disturbance_ratio = false
+"""
+
+
+def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_order(campaign_dir, tmp_path):
+    """With 4 and 12 UAVs the agents came sorted as text (F1, F10, F11, F2, ..., F9, L) in the results, the
+    table, summary.nc and summary.csv."""
+    import csv
+
+    from wingwatch.campaign.summary import render_summary_table, write_summary
+
+    _stored_by_run_batch(campaign_dir, tmp_path, SIZES)
+    expected = ["L", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F10", "F11"]
+    results = load_campaign_results(tmp_path)
+    assert results["agent"].values.tolist() == expected
+    for point, batch_file in enumerate(sorted((tmp_path / "batches").glob("*.nc"))):  # each label its own value
+        with xr.open_dataset(batch_file) as batch:
+            agents = batch["agent"].values.tolist()
+            assert agents == expected[:4 if point == 0 else 12]
+            np.testing.assert_array_equal(results["rmse"].sel(point=point, agent=agents).values,
+                                          batch["rmse"].values)
+    assert np.isnan(results["rmse"].sel(point=0, agent=expected[4:]).values).all()  # the 4 UAVs' point has 4
+    summary = summarize(results)
+    write_summary(summary, tmp_path / "summary")
+    with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
+        assert stored["agent"].values.tolist() == expected
+    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    for point in ("0", "1"):
+        assert [row["agent"] for row in rows if row["point"] == point] == expected
+    assert [row[1] for row in render_summary_table(summary)] == expected * 2
+
+
+def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary_nc_in_full(tmp_path):
+    """summary.csv had point and point_label only, whose values are rounded (amp=2.02364 for a draw of
+    2.0236432494005134 in summary.nc), though the docs say it is the same as summary.nc."""
+    import csv
+
+    from wingwatch.campaign.store import _point_coords
+    from wingwatch.campaign.summary import write_summary
+
+    manifest = {"parameters": [{"name": "amp", "path": "faults[1].amplitude", "random": True},
+                               {"name": "wind", "path": "disturbances.wind.enabled", "random": False},
+                               {"name": "graph", "path": "topology.family", "random": False},
+                               {"name": "dyn", "path": "disturbances.wind.dynamic_max_range", "random": False}],
+                "points": [{"label": label, "has_wind": wind, "values": values} for label, wind, values in [
+                    ("amp=2.02364", True, {"amp": 2.0236432494005134, "wind": True, "graph": "line",
+                                           "dyn": [-5.0, 5.0]}),
+                    ("amp=1.1", False, {"amp": 1.1, "wind": False, "graph": "star", "dyn": [-15.0, 15.0]})]]}
+    results = xr.Dataset({"status": (("point", "run"), np.zeros((2, 2), dtype=np.int8)),
+                          "rmse": (("point", "run", "agent", "fault"), np.arange(8.0).reshape(2, 2, 2, 1))},
+                         coords={"run": [0, 1], "agent": ["L", "F1"], "fault": ["f1"]}).assign_coords(
+        _point_coords(manifest))
+    write_summary(summarize(results), tmp_path)
+    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0])[:7] == ["point", "point_label", "amp", "wind", "graph", "dyn", "agent"]
+    with xr.open_dataset(tmp_path / "summary.nc") as stored:
+        for row in rows:
+            point = int(row["point"])
+            assert float(row["amp"]) == stored["amp"].values[point] and row["amp"] == repr(
+                stored["amp"].values[point].item())
+            assert row["wind"] == str(bool(stored["wind"].values[point])) and row["graph"] == stored["graph"].values[
+                point]
+            assert json.loads(row["dyn"]) == json.loads(stored["dyn"].values[point])
+    assert rows[0]["amp"] == "2.0236432494005134" and rows[0]["point_label"] == "amp=2.02364"
+
+
+DIVERGING = """
+name = "diverging"
+scenario = "short.toml"
+runs = 2
+[[sweep]]
+path = "health.enabled"
+values = [false]
+[[sweep]]
+path = "estimator.mu"
+name = "mu"
+values = [1.2, 5.0]
+[metrics]
+fault = ["rmse"]
+disturbance_ratio = false
+"""
+
+
+def test_a_point_whose_estimates_diverge_without_overflowing_is_flagged_not_dropped(campaign_dir, tmp_path):
+    """c5.toml with mu = 5 (health off, error system not Hurwitz, warned of at the check): after 30-40 s the
+    RMSE was 3e125, recorded as ok and summarized as any other point without a word."""
+    import csv
+
+    from wingwatch.campaign.summary import divergence_notes, write_summary
+    from wingwatch.estimator import ErrorSystem, UnstableEstimatorWarning
+
+    with pytest.warns(UnstableEstimatorWarning, match="sweep point mu=5: the estimation error system .* is not "
+                                                      "Hurwitz"):  # warned of at the check, as in c5.toml
+        plan = _stored_by_run_batch(campaign_dir, tmp_path, DIVERGING, batch_size=2)
+    with pytest.warns(UnstableEstimatorWarning):
+        hurwitz = [ErrorSystem(sim.estimator, sim.topology).is_hurwitz()
+                   for sim in (point.scenario.build() for point in plan.points)]  # an independent verdict
+    assert hurwitz == [True, False]
+    results = load_campaign_results(tmp_path)
+    assert results["estimates_converge"].values.tolist() == [1, 0]
+    assert (results["status"].values == STATUS_OK).all()  # the runs are kept, not dropped nor failed
+    diverged = results["rmse"].sel(point=1, agent="F1").values
+    assert np.isfinite(diverged).all() and (diverged > 1e6).all()
+    summary = summarize(results)
+    assert divergence_notes(summary) == [
+        "sweep point mu=5: the estimation error system is not stable (eq. 14 not Hurwitz on its graph, or dt too "
+        "long for it; warned of when the campaign was checked): its estimates diverge, and the statistics of its "
+        "runs describe that divergence"]
+    write_summary(summary, tmp_path / "summary")
+    with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
+        assert stored["estimates_converge"].values.tolist() == [1, 0]
+        assert stored["estimates_converge"].attrs["flag_meanings"] == "unknown diverge converge"
+    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        assert {(row["mu"], row["estimates_converge"]) for row in csv.DictReader(handle)} == {("1.2", "1"),
+                                                                                               ("5.0", "0")}
+    shown = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures", "--out",
+                                str(tmp_path / "cli")])
+    assert shown.exit_code == 0 and "note: sweep point mu=5: the estimation error system is not stable" in said(shown)
 
 
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
@@ -1735,6 +2003,28 @@ def test_spawned_workers_show_no_warning_and_the_command_line_shows_it_once(camp
     assert "Warning" not in shown  # Python's format names the class: file:line: BelowThresholdWarning: ...
 
 
+def test_run_campaign_shows_no_warning_of_its_points_checks_and_reports_them(campaign_dir, cluster, tmp_path):
+    """run_campaign(load_campaign("c4.toml"), dir, client=client) showed a BelowThresholdWarning per point as
+    ordinary Python warnings, though the docs say run_campaign shows none: its report lists them."""
+    from distributed import Client
+
+    from wingwatch.scenario import BelowThresholdWarning
+
+    campaign = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 1"), "quiet.toml"))
+    expected = [point_message(plan_campaign(campaign), point.index, message)
+                for point in plan_campaign(campaign).points for category, message in build_warnings(point.scenario)
+                if category == BelowThresholdWarning.__name__]
+    told = []
+    with warnings.catch_warnings(record=True) as shown, Client(cluster) as client:
+        warnings.simplefilter("always")
+        report = run_campaign(campaign, tmp_path, client=client, on_warning=told.append)
+    assert not [w for w in shown if issubclass(w.category, BelowThresholdWarning)], [str(w.message) for w in shown]
+    reported = [w.message for w in report.check_warnings if w.category == BelowThresholdWarning.__name__]
+    assert len(expected) == 4 and reported == expected  # one per point, in the points' order, each once
+    assert [w.message for w in told if w.category == BelowThresholdWarning.__name__] == expected
+    assert all(w.count == 1 and w.batches == 0 for w in report.check_warnings)
+
+
 def test_a_threaded_cluster_in_this_process_leaves_the_batches_warnings_to_it(campaign_dir, threads_cluster, tmp_path):
     """A worker thread of the caller's own process records nothing: recording there swaps the process's warning
     state under the caller's own blocks (a `pytest.warns` around a resume lost its warning, 2 runs in 8 under
@@ -1949,6 +2239,7 @@ WITHOUT_TRAJECTORIES = {"keep = true": "keep = false"}
     (_with(), _with(edits={'["d", "wind_speed", "f_hat"]': '["f_hat", "d", "wind_speed", "d"]'})),
 ], ids=["fault-order", "agents-default", "trajectories-not-kept", "explicit-defaults", "unread-convergence-settings",
         "variables-order"])
+@pytest.mark.filterwarnings("ignore::wingwatch.scenario.UnusedSettingWarning")  # of the unread settings: tested apart
 def test_resuming_accepts_a_campaign_file_changed_in_what_cannot_alter_a_stored_result(campaign_dir, tmp_path,
                                                                                      stored, resumed):
     """Resume refused metrics.fault in another order, agents written out as the default, trajectory settings
@@ -1985,6 +2276,7 @@ def _batch_of_first_run(plan) -> xr.Dataset:
     (_with(), _with(edits={'["d", "wind_speed", "f_hat"]': '["d", "f_hat"]'}),
      'trajectories.variables: ["d", "wind_speed", "f_hat"] then, ["d", "f_hat"] now'),
 ], ids=["agents-order", "fewer-metrics", "settle", "convergence-time-added", "keep", "fewer-variables"])
+@pytest.mark.filterwarnings("ignore::wingwatch.scenario.UnusedSettingWarning")  # keep = false: tested apart
 def test_resuming_still_refuses_a_change_of_what_each_run_keeps_naming_it(campaign_dir, tmp_path, stored, resumed,
                                                                           told):
     _, store = _stored_campaign(campaign_dir, tmp_path, text=stored)
@@ -2119,11 +2411,13 @@ def test_a_ctrl_c_while_a_batch_is_written_lets_the_file_be_written_then_stops(c
         return real(self, batch, result)
 
     monkeypatch.setattr(CampaignStore, "write_batch", interrupted)
+    shown = []  # the progress bar showed one batch fewer than was written (5/40 with 6 batch files)
     with pytest.raises(KeyboardInterrupt):
         run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
-                     batch_size=5)
+                     batch_size=5, progress=lambda done, total, failed: shown.append((done, total)))
     assert len(CampaignStore(tmp_path).batch_files()) == 1 and int((load_campaign_results(tmp_path)["status"]
                                                                    == STATUS_OK).sum()) == 5
+    assert shown[-1] == (5, 20) and CampaignStore(tmp_path).runs_saved() == (5, 20)
 
 
 def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_last(campaign_dir, tmp_path):
@@ -2147,7 +2441,10 @@ def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_la
         process.kill()
     lines = [line for line in output.splitlines() if line.strip() and not line.startswith("warning:")]
     assert process.returncode == 130, output
-    assert lines[-1].startswith("interrupted: finished batches are saved in") and "--resume" in lines[-1], output
+    saved = len(list(out.glob("batches/*.nc")))  # batches of one run
+    assert lines[-1] == (f"interrupted: {saved} of 120 runs saved in {out}; resume with --resume: wingwatch "
+                         f"campaign run {path} --out {out} --resume"), output
+    assert re.search(rf"runs\b.* {saved}/120 ", lines[-2]), output  # the bar counts the batch written last too
     assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
 
 
@@ -2164,8 +2461,9 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
         assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
                "ScenarioError: health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = " \
                "0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in said(checked)
-    with pytest.warns(FailingPointWarning, match="estimator_mu=3.40093"):
-        report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
+    assert sum(w.category == FailingPointWarning.__name__ and "estimator_mu=3.40093" in w.message
+               for w in report.check_warnings) == 2  # with wind and without
     results = load_campaign_results(tmp_path)
     bad = results["estimator_mu"].values > 3
     assert report.runs_failed == 2 and (results["status"].values[bad] == STATUS_FAILED).all()
@@ -2201,6 +2499,46 @@ def test_sampling_settings_without_a_random_axis_are_warned_of():
         plan_campaign(parse_campaign(grid))  # no [sampling]: nothing to warn of
         plan_campaign(parse_campaign({**grid, "sweep": grid["sweep"] + [{"path": "faults[1].amplitude",
                                                                         "uniform": [1, 3]}], "sampling": {"points": 2}}))
+
+
+@pytest.mark.parametrize("tables, warned", [
+    ({"metrics": {"fault": ["rmse"], "hold": 2.0, "tolerance_fraction": 0.3}},
+     "metrics.hold = 2.0, metrics.tolerance_fraction = 0.3 unused: only convergence_time reads them, and "
+     "metrics.fault does not keep it; add convergence_time to metrics.fault, or remove them"),
+    ({"metrics": {"fault": [], "settle": 3.0}},
+     "metrics.settle = 3.0 unused: only the fault metrics read it, and metrics.fault keeps none; remove it"),
+    ({"trajectories": {"keep": False, "every": 0.5, "variables": ["f"]}},
+     "trajectories.every = 0.5, trajectories.variables = ['f'] unused: trajectories.keep = false keeps no "
+     "trajectory; set keep = true to keep them, or remove them"),
+    ({"trajectories": {"every": 2.0}}, "trajectories.every = 2.0 unused: trajectories.keep = false keeps no"),
+])
+def test_settings_that_nothing_reads_are_warned_of_as_sampling_without_a_random_axis(tables, warned):
+    """c9.toml's hold and tolerance_fraction without convergence_time, and every and variables with keep = false,
+    were accepted without a word; they are what the results' fingerprint leaves out."""
+    from wingwatch.campaign.plan import result_settings
+    from wingwatch.scenario import UnusedSettingWarning
+
+    campaign = parse_campaign({"scenario": "paper_wind", "runs": 1, **tables})
+    with pytest.warns(UnusedSettingWarning) as caught:
+        plan_campaign(campaign)
+    assert [str(w.message) for w in caught if w.category is UnusedSettingWarning] == [
+        next(str(w.message) for w in caught if str(w.message).startswith(warned))]
+    stored = result_settings(campaign.config, campaign.scenario)  # what resuming compares leaves them out too
+    for setting in re.findall(r"(\w+)\.(\w+) = ", warned.split(" unused:")[0]):
+        assert setting[1] not in stored[setting[0]]
+
+
+@pytest.mark.parametrize("tables", [
+    {"metrics": {"fault": ["convergence_time"], "hold": 2.0, "tolerance_fraction": 0.3, "settle": 1.0}},
+    {"trajectories": {"keep": True, "every": 1.0, "variables": ["f"]}},
+    {"metrics": {"settle": 3.0}},
+])
+def test_settings_that_are_read_are_not_warned_of(tables):
+    from wingwatch.scenario import UnusedSettingWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1, **tables}))
 
 
 def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(reference):

@@ -83,12 +83,10 @@ def run_command(
         try:
             with _runs_progress(quiet) as update:  # stopped before the lines below, which follow its last line
                 report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
-                                      batch_size=batch_size, resume=resume, progress=update)
+                                      batch_size=batch_size, resume=resume, progress=update,
+                                      on_warning=lambda raised: show_once(raised.message))
         except KeyboardInterrupt:
-            kept = (out / "manifest.json").exists()  # the manifest is written once the cluster runs
-            console.print(f"[yellow]interrupted[/]: finished batches are saved in {escape(str(out))}; "
-                          f"{escape(_finish_with(file, out))}" if kept else
-                          "[yellow]interrupted[/] before the campaign started: nothing was written")
+            console.print(_interrupted_line(file, out), highlight=False)
             raise typer.Exit(code=130) from None
         except ResultsWriteError as exc:
             raise ResultsWriteError(f"{exc}; once there is room, {_finish_with(file, out)}", exc.path) from None
@@ -110,9 +108,26 @@ def run_command(
         console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
 
 
+def _interrupted_line(file: str, out: Path) -> str:
+    """What an interrupted ``campaign run`` kept, counted from the batch files in ``out`` (those of this call are
+    the progress bar's count), and the command that finishes it."""
+    from wingwatch.campaign.store import CampaignStore
+
+    if not (out / "manifest.json").exists():  # the manifest is written once the cluster runs
+        return "[yellow]interrupted[/] before the campaign started: nothing was written"
+    saved, total = CampaignStore(out).runs_saved()
+    return (f"[yellow]interrupted[/]: {saved} of {total} runs saved in {escape(str(out))}; resume with --resume: "
+            f"{escape(_resume_command(file, out))}")
+
+
 def _finish_with(file: str, out: Path) -> str:
+    """How to finish the campaign ``file`` in ``out``: ``finish with:`` its command."""
+    return f"finish with: {_resume_command(file, out)}"
+
+
+def _resume_command(file: str, out: Path) -> str:
     """The command that finishes the campaign ``file`` in ``out``."""
-    return f"finish with: wingwatch campaign run {file} --out {out} --resume"
+    return f"wingwatch campaign run {file} --out {out} --resume"
 
 
 def _started(report) -> str:
@@ -191,7 +206,8 @@ def _print_table(results, summary, confidence: float) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from wingwatch.campaign.summary import render_summary_table
+    from wingwatch.campaign.summary import divergence_notes, render_summary_table
+    from wingwatch.cli import console
 
     table = Table(title=f"{escape(results.attrs['campaign'])}: statistics over runs ({confidence:.0%} CI of the mean)")
     for column in ("point", "agent", "fault", "metric", "n", "mean", "std", "q05", "q50", "q95", "CI"):
@@ -199,6 +215,8 @@ def _print_table(results, summary, confidence: float) -> None:
     for row in render_summary_table(summary):
         table.add_row(*map(escape, row))
     Console(width=200).print(table)
+    for note in divergence_notes(summary):
+        console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)
 
 
 def _write_summary_files(results, summary, out: Path, figures: bool) -> tuple[list[Path], list[str]]:

@@ -38,19 +38,19 @@ import tomllib
 import warnings
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, Callable, Iterable, Mapping, NamedTuple
 
 import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.batch import batch_warnings, code_version
-from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, fingerprint, json_value, result_settings,
-                                     written_settings)
+from wingwatch.campaign.plan import (CONVERGENCE_ATTRS, CONVERGENCE_FLAGS, Batch, CampaignPlan, SweepPoint,
+                                     fingerprint, json_value, result_settings, written_settings)
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.results import write_results
 
 __all__ = ["CampaignStore", "load_campaign_results", "load_point_setup", "campaign_warnings", "StoredWarning",
-           "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
+           "merged_order", "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
 
 STATUS_OK, STATUS_FAILED, STATUS_MISSING = 0, 1, 2
 _BATCH_NAME = re.compile(r"^p(\d{4,})_r(\d{7,})-(\d{7,})\.nc$")
@@ -407,6 +407,33 @@ class CampaignStore:
         stored = {path.name for path in self.setup_dir.glob("p*_setup.nc")}
         return [point for point in plan.points if self.setup_path(point.index).name not in stored]
 
+    def estimates_converge(self, n_points: int) -> np.ndarray:
+        """Per sweep point, whether its estimates converge, as its set-up file says
+        (:data:`~wingwatch.campaign.plan.CONVERGENCE_FLAGS`: 1 yes, 0 no, -1 unknown).
+
+        Unknown where the point has no set-up file (its design is infeasible,
+        or the directory was written before set-ups were stored) or one that
+        does not say (written before it did) or cannot be read. Reads the
+        files' attributes only (about 1 ms a file).
+
+        Parameters
+        ----------
+        n_points : int
+            The campaign's number of sweep points.
+        """
+        import netCDF4
+
+        flags = np.full(n_points, CONVERGENCE_FLAGS[None], dtype=np.int8)
+        for point in range(n_points):
+            path = self.setup_path(point)
+            if path.exists():
+                try:
+                    with netCDF4.Dataset(path) as ds:
+                        flags[point] = int(getattr(ds, "estimates_converge", CONVERGENCE_FLAGS[None]))
+                except OSError:  # cut short: load_point_setup names it
+                    pass
+        return flags
+
     def write_setups(self, plan: CampaignPlan, setups: Mapping[int, xr.Dataset]) -> None:
         """Write each set-up of ``setups`` (by point index) to ``points/pNNNN_setup.nc`` where no such file is.
 
@@ -488,6 +515,20 @@ class CampaignStore:
                 done.setdefault(point, set()).update(runs)
         return done
 
+    def runs_saved(self) -> tuple[int, int]:
+        """(the campaign's runs that have a batch file, the campaign's runs) as the manifest and the batch files'
+        names say: what an interrupted campaign kept.
+
+        Raises
+        ------
+        ScenarioError
+            The directory holds no campaign (or a damaged manifest).
+        """
+        manifest = self.manifest()
+        wanted = set(manifest["runs"])
+        saved = sum(len(runs & wanted) for point, runs in self.finished().items() if point < len(manifest["points"]))
+        return saved, len(manifest["points"]) * len(wanted)
+
     def stored_warnings(self) -> list[tuple[int, Path, list[tuple[str, str, int]]]]:
         """(sweep point, batch file, the (category, message, count) of the warnings it records) per batch file.
 
@@ -566,8 +607,15 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ``status`` (point, run): 0 ok, 1 failed, 2 not run yet; ``error_type``
         and ``error_message``; the kept metrics (point, run, agent, fault) and
         disturbance ratios (point, run), NaN where a run failed or is missing.
-        Coordinates on ``point``: ``point_label``, ``has_wind`` and one per
-        swept parameter. Attributes: ``campaign``, ``description``,
+        Coordinates on ``point``: ``point_label``, ``has_wind``,
+        ``estimates_converge`` (:meth:`CampaignStore.estimates_converge`: 0 at
+        a point whose estimation error system is not stable, whose runs
+        succeed though their estimates diverge) and one per swept
+        parameter. ``agent`` (and ``fault``) is the union of the points'
+        labels in their order (:func:`merged_order`): for sweep points of 4
+        and 12 UAVs L, F1, ..., F11, NaN where a point has no such agent.
+        No encoding of the batch files is kept (their string widths are one
+        file's). Attributes: ``campaign``, ``description``,
         ``wingwatch_version`` (the version that began the campaign) and
         ``batch_wingwatch_versions`` (those that computed the stored batches,
         comma-separated: more than one after resuming with another version).
@@ -608,10 +656,15 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
     combined = xr.concat(blocks, dim="point", join="outer", data_vars="all", coords="minimal", compat="override",
                          combine_attrs=_shared_attrs,
                          fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
+    combined = combined.reindex(_labels_in_point_order(blocks, combined))  # the outer join sorts labels as text
+    # the encodings read from one batch file do not hold for the union: its string width (<U2 for L .. F3)
+    # wrote F10 and F11 as F1 to summary.nc, and error messages cut to one character to a file of the results
+    combined = combined.drop_encoding()
     combined.attrs = {"campaign": manifest["name"], "description": manifest["description"],
                       "wingwatch_version": manifest["wingwatch_version"],
                       "batch_wingwatch_versions": ", ".join(sorted(versions))}
-    return combined.assign_coords(_point_coords(manifest))
+    converge = ("point", store.estimates_converge(len(points)), CONVERGENCE_ATTRS)
+    return combined.assign_coords({**_point_coords(manifest), "estimates_converge": converge})
 
 
 def load_point_setup(directory: str | Path, point: int) -> xr.Dataset:
@@ -719,6 +772,42 @@ def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:
                    combine_attrs="drop_conflicts")  # keeps each variable's units and long_name
     ds = ds.sortby("run").sel(run=np.intersect1d(ds["run"].values, runs))
     return ds.reindex(run=runs, fill_value={"status": STATUS_MISSING, "error_type": "", "error_message": ""})
+
+
+def _labels_in_point_order(blocks: list[xr.Dataset], combined: xr.Dataset) -> dict[str, list]:
+    """Per dimension of text labels of ``combined`` (``agent``, ``fault``, the channels of kept trajectories),
+    its labels in the order the points' ``blocks`` give them (:func:`merged_order`).
+
+    ``xr.concat`` with an outer join sorts the union of the points' labels as
+    text: the agents of formations of 4 and 12 UAVs came as F1, F10, F11,
+    F2, ..., F9, L.
+    """
+    dims = [dim for dim in combined.dims if dim in combined.indexes and combined.indexes[dim].dtype.kind in "OSU"]
+    return {dim: merged_order(block[dim].values.tolist() for block in blocks if dim in block.dims) for dim in dims}
+
+
+def merged_order(orders: Iterable[list]) -> list:
+    """The labels of all the lists ``orders``, each once, in their lists' order: a label the lists before did
+    not hold comes right after the label before it in its own list (first if it is its list's first).
+
+    Sweep points of 4 and 12 UAVs give the leader, then the followers by
+    number; ``metrics.agents`` in an order of the user's (the same at every
+    point) stays in it.
+
+    Parameters
+    ----------
+    orders : iterable of list
+        The labels of each sweep point (of a dimension such as ``agent``), in its order.
+
+    >>> merged_order([["L", "F1", "F3"], ["L", "F1", "F2", "F3", "F4"]])
+    ['L', 'F1', 'F2', 'F3', 'F4']
+    """
+    merged: list = []
+    for labels in orders:
+        for k, label in enumerate(labels):
+            if label not in merged:
+                merged.insert(merged.index(labels[k - 1]) + 1 if k else 0, label)
+    return merged
 
 
 def _point_coords(manifest: dict) -> dict:

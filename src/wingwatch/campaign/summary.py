@@ -40,8 +40,9 @@ if TYPE_CHECKING:
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
-           "STATISTICS",
-           "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
+           "STATISTICS", "sweep_coordinates", "divergence_notes", "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS",
+           "MAX_HISTOGRAMS",
+           "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO"]
 
 STATISTICS = ("n", "mean", "std", "q05", "q50", "q95", "ci_low", "ci_high")
 _NOT_METRICS = ("status", "error_type", "error_message")
@@ -117,13 +118,20 @@ def _statistics_attrs(name: str, attrs: dict) -> dict:
 
 
 def summary_rows(summary: xr.Dataset) -> list[dict]:
-    """The summary as flat rows (point, agent, fault, metric, statistics...).
+    """The summary as flat rows (point, point_label, one column per swept parameter, estimates_converge, agent,
+    fault, metric, statistics...).
 
-    The count ``n`` is an int (summary.csv writes ``10``, not ``10.0``), the
-    other statistics floats; the summary Dataset keeps them all as floats
-    in one array.
+    A swept parameter's value is that of its coordinate in summary.nc, in
+    full (a random draw 2.0236432494005134, not the label's 2.02364): a
+    number as a Python number (summary.csv writes its repr), text as text,
+    a matrix as its JSON text. The count ``n`` is an int (summary.csv writes
+    ``10``, not ``10.0``), the other statistics floats; the summary Dataset
+    keeps them all as floats in one array.
     """
     rows = []
+    parameters = {name: summary[name].values.tolist() for name in sweep_coordinates(summary)}
+    if "estimates_converge" in summary.coords:
+        parameters["estimates_converge"] = summary["estimates_converge"].values.tolist()
     for name, var in summary.data_vars.items():
         if "statistic" not in var.dims:
             continue
@@ -134,6 +142,7 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
             for k in range(stacked.sizes["cell"]):
                 cell = stacked.isel(cell=k)
                 row = {"point": int(point), "point_label": str(summary["point_label"].values[point]),
+                       **{parameter: values[point] for parameter, values in parameters.items()},
                        "agent": str(cell["agent"].values) if "agent" in extra else "",
                        "fault": str(cell["fault"].values) if "fault" in extra else "", "metric": name}
                 row.update({s: int(v) if s == "n" else float(v) for s, v in zip(STATISTICS, cell.values)})
@@ -142,7 +151,8 @@ def summary_rows(summary: xr.Dataset) -> list[dict]:
 
 
 def write_summary(summary: xr.Dataset, out_dir: str | Path) -> list[Path]:
-    """Write summary.nc and summary.csv (one row per point, agent, fault and metric) to ``out_dir``."""
+    """Write summary.nc and summary.csv (one row per point, agent, fault and metric: :func:`summary_rows`) to
+    ``out_dir``."""
     from wingwatch.results import write_results
 
     out_dir = Path(out_dir)
@@ -374,12 +384,25 @@ def _decoded(values: np.ndarray, encoding: str | None = None) -> list:
     return out
 
 
+#: The coordinates on ``point`` of campaign results that are not sweep parameters.
+_POINT_FACTS = ("point", "point_label", "has_wind", "estimates_converge")
+
+
+def sweep_coordinates(ds: xr.Dataset) -> list[str]:
+    """The names of the sweep parameters' coordinates of campaign results or their summary, in sweep order.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        From :func:`~wingwatch.campaign.store.load_campaign_results` or :func:`summarize`.
+    """
+    return [c for c in ds.coords if c not in _POINT_FACTS and ds[c].dims == ("point",)]
+
+
 def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
     """The swept parameters with more than one value (fixed overrides left out)."""
-    names = [c for c in summary.coords if c not in ("point", "point_label", "has_wind", "agent", "fault",
-                                                    "statistic") and summary[c].dims == ("point",)]
     parameters = []
-    for c in names:
+    for c in sweep_coordinates(summary):
         if len(set(map(str, summary[c].values))) > 1:
             values = _decoded(summary[c].values, summary[c].attrs.get("encoding"))
             parameters.append(_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), values,
@@ -429,8 +452,8 @@ def _formation_order(label: str) -> tuple[int, int, str]:
 
 
 def _panel_agents(var: xr.DataArray) -> list:
-    """The agents given panels: in formation order (a campaign's agents come sorted as text, F10 before F2),
-    the first ``MAX_AGENT_PANELS`` of them."""
+    """The agents given panels: in formation order (as a campaign's results list them; those written by hand
+    may sort them as text, F10 before F2), the first ``MAX_AGENT_PANELS`` of them."""
     from wingwatch.plots import MAX_AGENT_PANELS
 
     return sorted(var["agent"].values.tolist(), key=lambda a: _formation_order(str(a)))[:MAX_AGENT_PANELS]
@@ -624,15 +647,24 @@ def _report_data(ax, drawn: bool) -> None:
     report_data(ax, drawn)
 
 
-def _empty(ax, text: str, keep_y: bool = False) -> None:
-    """A panel without any value: the reason in its middle, no ticks (but the y ones with ``keep_y``).
+_EMPTY_SIZE = 7.5  # pt
 
-    The ticks are hidden, not removed, so that panels sharing the axis keep theirs. It draws no data
+
+def _empty(ax, text: str, keep_y: bool = False) -> None:
+    """A panel without any value: the reason in its middle, wrapped to the panel's width, no ticks (but the y
+    ones with ``keep_y``).
+
+    The ticks are hidden, not removed, so that panels sharing the axis keep
+    theirs. (matplotlib's own wrapping, to the figure's width, let a long
+    reason overflow its panel, and constrained layout then collapsed the
+    axes to make room for it.) It draws no data
     (:func:`wingwatch.plots.report_data`): a figure of such panels only is not written.
     """
     _report_data(ax, False)
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=7.5, color="#555555",
-            wrap=True)
+    width = ax.get_figure().get_figwidth() / ax.get_subplotspec().get_gridspec().ncols - 1.0  # less y labels
+    lines = [wrapped for line in text.split("\n") for wrapped in _wrapped(line, width, _EMPTY_SIZE)]
+    ax.text(0.5, 0.5, "\n".join(lines), transform=ax.transAxes, ha="center", va="center", fontsize=_EMPTY_SIZE,
+            color="#555555")
     ax.tick_params(bottom=False, labelbottom=False)
     if not keep_y:
         ax.tick_params(left=False, labelleft=False)
@@ -667,16 +699,23 @@ def _by_reason(reasons: list[str | None], names: list[str]) -> dict[str, list[st
 
 
 def _missing_text(reasons: dict[str, list[str]], everywhere: bool) -> list[str]:
-    """Notes on what has no value: one reason for a whole panel, else the names per reason."""
+    """Notes on what has no value: for a whole panel its reason, or the points counted per reason when they are
+    several (naming every point there overflowed the panel); else the names per reason."""
     if everywhere and len(reasons) == 1:
         return [f"no value: {next(iter(reasons))}"]
+    if everywhere:
+        return _counted_text(reasons, sum(len(points) for points in reasons.values()))
     return [f"{', '.join(points)}: no value ({reason})" for reason, points in reasons.items()]
+
+
+def _counted_text(reasons: dict[str, list[str]], total: int) -> list[str]:
+    """``3 of 8 points: no value (no run succeeded)`` per reason of ``reasons`` (the points without a value)."""
+    return [f"{len(points)} of {total} points: no value ({reason})" for reason, points in reasons.items()]
 
 
 def _missing_count(name: str, summary: xr.Dataset, has_value) -> list[str]:
     """Notes counting the points without a value, per reason: ``3 of 8 points: no value (no run succeeded)``."""
-    missing = _by_reason(_point_reasons(name, summary, has_value), [""] * len(has_value))
-    return [f"{len(points)} of {len(has_value)} points: no value ({reason})" for reason, points in missing.items()]
+    return _counted_text(_by_reason(_point_reasons(name, summary, has_value), [""] * len(has_value)), len(has_value))
 
 
 def _large_relative_note(name: str, medians, scale: np.ndarray | None) -> list[str]:
@@ -1477,6 +1516,26 @@ def _ratio_remark(n_runs: int, beside_single_run: bool) -> str:
     where = (", see the single-run row" if beside_single_run else ": it is taken only where |d| without wind "
              "exceeds 5 % of its peak, since it grows without bound near the zero crossings of d (docs/metrics.md)")
     return f"{n_runs} run{'' if n_runs == 1 else 's'}; the pointwise ratio depends on the 5 % floor{where}"
+
+
+def divergence_notes(summary: xr.Dataset) -> list[str]:
+    """A note per sweep point whose estimates diverge (coordinate ``estimates_converge`` 0), for the table.
+
+    Such a point's runs succeed when their values stay finite (an error of
+    3e125 after 40 s): they are counted and summarized as any others, and
+    the note says what the statistics describe.
+
+    Parameters
+    ----------
+    summary : xarray.Dataset
+        From :func:`summarize`.
+    """
+    if "estimates_converge" not in summary.coords:
+        return []
+    diverging = np.flatnonzero(summary["estimates_converge"].values == 0)
+    return [f"sweep point {summary['point_label'].values[point]}: the estimation error system is not stable "
+            "(eq. 14 not Hurwitz on its graph, or dt too long for it; warned of when the campaign was checked): its "
+            "estimates diverge, and the statistics of its runs describe that divergence" for point in diverging]
 
 
 def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]]:
