@@ -69,3 +69,63 @@ def test_embedded_workers_get_the_filter_only_when_the_cluster_is_about_to_close
         original = client.run
         client.run = lambda function, *args, **kwargs: seen.append(function) or original(function, *args, **kwargs)
     assert quiet_shutdown in seen
+
+
+def test_a_cancelled_callback_of_the_event_loop_is_dropped_and_any_other_exception_passes(caplog):
+    """A Ctrl-C closes the cluster while batches run: tornado logged "Exception in callback" with a CancelledError
+    traceback (the test of the terminal's Ctrl-C failed on it now and then)."""
+    import asyncio
+
+    from wingwatch.campaign.worker_setup import CALLBACK_LOGGER, CancelledCallbackFilter
+
+    logger = logging.getLogger(CALLBACK_LOGGER)
+    kept = list(logger.filters)
+    try:
+        quiet_shutdown()
+        quiet_shutdown()
+        assert sum(isinstance(f, CancelledCallbackFilter) for f in logger.filters) == 1
+        with caplog.at_level(logging.DEBUG, logger=CALLBACK_LOGGER):
+            for error in (asyncio.CancelledError(), OSError("Stream is closed")):
+                try:
+                    raise error
+                except BaseException:  # noqa: BLE001 - as tornado's ioloop logs a callback's exception
+                    logger.exception("Exception in callback %r", "comm")
+        assert [record.exc_info[0] for record in caplog.records] == [OSError]
+    finally:
+        for existing in list(logger.filters):
+            logger.removeFilter(existing)
+        for existing in kept:
+            logger.addFilter(existing)
+
+
+def test_while_a_cluster_closes_this_process_drops_its_cancelled_work_and_logs_as_dask_does_after(caplog):
+    """After a Ctrl-C the scheduler of the campaign's own process logged a CancelledError traceback (the graph it
+    was being sent) and "Removing worker ... lose already computed task(s)" as the cluster closed."""
+    import asyncio
+
+    from wingwatch.campaign.worker_setup import LOST_TASKS, quiet_closing
+
+    scheduler = logging.getLogger("distributed.scheduler")
+    before = list(scheduler.filters)
+
+    def log_all():
+        try:
+            try:
+                raise asyncio.CancelledError()
+            except asyncio.CancelledError:
+                raise OSError("comm closed")  # raised while handling the cancellation: part of its chain
+        except OSError:
+            scheduler.exception("update_graph")
+        scheduler.warning(f"{LOST_TASKS}'tcp://127.0.0.1:1' caused the cluster to lose already computed task(s)")
+        scheduler.error("Compute Failed")
+
+    with caplog.at_level(logging.DEBUG, logger="distributed.scheduler"):
+        with quiet_closing() as quiet:
+            log_all()  # before the close: everything is logged
+            quiet()
+            log_all()
+        log_all()  # after it: as dask does again
+    messages = [record.getMessage() for record in caplog.records]
+    assert messages.count("update_graph") == 2 and messages.count("Compute Failed") == 3
+    assert sum(message.startswith(LOST_TASKS) for message in messages) == 2
+    assert scheduler.filters == before

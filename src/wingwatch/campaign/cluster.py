@@ -398,11 +398,14 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
     if method == "fork" and before_fork is not None:
         before_fork()
         method = worker_start_method(start_method, workers)  # what it loaded may have started a thread
-    with local_cluster(workers, method) as cluster, Client(cluster) as local:
+    from wingwatch.campaign.worker_setup import quiet_closing
+
+    with quiet_closing() as quiet, local_cluster(workers, method) as cluster, Client(cluster) as local:
         try:
             yield local, _threads(local), method
         finally:
             quiet_shutdown_of(local)
+            quiet()  # this process's scheduler and client: what the close cancels, until the cluster is closed
 
 
 def quiet_shutdown_of(client) -> None:

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import logging
 import signal
+from contextlib import contextmanager
+from typing import Callable, Iterator
 
 #: The start of the record dask's worker logs when its heartbeat cannot reach the scheduler.
 HEARTBEAT_FAILURE = "Failed to communicate with scheduler during heartbeat"
@@ -62,12 +64,72 @@ class SchedulerClosedFilter(logging.Filter):
         return not (message.startswith(self.start) and message.endswith(self.end))
 
 
+#: The logger of tornado's "Exception in callback": a callback of dask's event loop that raised.
+CALLBACK_LOGGER = "tornado.application"
+#: Loggers of the campaign's own process that log a closing cluster's cancelled work: its scheduler (a graph
+#: being sent when Ctrl-C came, the tasks of the workers it removes) and tornado's event loop.
+CLOSING_LOGGERS = ("distributed.scheduler", "distributed.core", "distributed.client", CALLBACK_LOGGER)
+#: The start of the scheduler's record of a worker removed with the results it held (closing after a Ctrl-C).
+LOST_TASKS = "Removing worker "
+
+
+class CancelledCallbackFilter(logging.Filter):
+    """Drops a record whose exception is, or was raised while handling, a ``CancelledError``: a cluster closed
+    while batches run (Ctrl-C) cancels its pending comms and the graph it was being sent, which is no error (dask's
+    scheduler and tornado's "Exception in callback" logged their tracebacks). Any other exception passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        """False (drop) for a record whose exception's chain holds a ``CancelledError``."""
+        import asyncio
+
+        error = record.exc_info[1] if record.exc_info else None
+        seen = set()
+        while error is not None and id(error) not in seen:
+            if isinstance(error, asyncio.CancelledError):
+                return False
+            seen.add(id(error))
+            error = error.__cause__ or error.__context__
+        return True
+
+
 def quiet_shutdown() -> None:
-    """Install :class:`SchedulerClosedFilter` on each logger of :data:`SHUTDOWN_RECORDS` (once per process)."""
+    """Install :class:`SchedulerClosedFilter` on each logger of :data:`SHUTDOWN_RECORDS` and
+    :func:`quiet_cancelled_callbacks` (once per process)."""
     for name, (start, end) in SHUTDOWN_RECORDS.items():
         logger = logging.getLogger(name)
         if not any(isinstance(existing, SchedulerClosedFilter) for existing in logger.filters):
             logger.addFilter(SchedulerClosedFilter(start, end))
+    quiet_cancelled_callbacks()
+
+
+@contextmanager
+def quiet_closing() -> Iterator[Callable[[], None]]:
+    """A function that, called just before an embedded cluster closes, drops from this process's logs the records
+    of the work its closing cancels (:data:`CLOSING_LOGGERS`: cancelled comms and graphs, workers removed with
+    their results); the filters are removed again when the block ends, so a later cluster logs as dask does."""
+    installed: list[tuple[logging.Logger, logging.Filter]] = []
+
+    def install() -> None:
+        for name in CLOSING_LOGGERS:
+            installed.append((logging.getLogger(name), CancelledCallbackFilter()))
+        installed.append((logging.getLogger("distributed.scheduler"), SchedulerClosedFilter(LOST_TASKS, "")))
+        for logger, dropped in installed:
+            logger.addFilter(dropped)
+
+    try:
+        yield install
+    finally:
+        for logger, dropped in installed:
+            logger.removeFilter(dropped)
+
+
+def quiet_cancelled_callbacks() -> None:
+    """Install :class:`CancelledCallbackFilter` on tornado's callback logger (once per process): in the workers
+    and in the campaign's own process, whose scheduler and client close their comms too. Never a reason to log
+    (a cancelled callback is no error), so a worker forked later may inherit it."""
+    callbacks = logging.getLogger(CALLBACK_LOGGER)
+    if not any(isinstance(existing, CancelledCallbackFilter) for existing in callbacks.filters):
+        callbacks.addFilter(CancelledCallbackFilter())
 
 
 def dask_setup(worker) -> None:
