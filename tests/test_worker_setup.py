@@ -116,6 +116,12 @@ def test_while_a_cluster_closes_this_process_drops_its_cancelled_work_and_logs_a
                 raise OSError("comm closed")  # raised while handling the cancellation: part of its chain
         except OSError:
             scheduler.exception("update_graph")
+        try:
+            from distributed.comm.core import CommClosedError
+
+            raise CommClosedError("Comm <TCP (closed) Scheduler->Client> already closed.")
+        except CommClosedError:  # the client closes before the scheduler
+            scheduler.critical("Closed comm <BatchedSend: closed> while trying to write", exc_info=True)
         scheduler.warning(f"{LOST_TASKS}'tcp://127.0.0.1:1' caused the cluster to lose already computed task(s)")
         scheduler.error("Compute Failed")
 
@@ -127,5 +133,6 @@ def test_while_a_cluster_closes_this_process_drops_its_cancelled_work_and_logs_a
         log_all()  # after it: as dask does again
     messages = [record.getMessage() for record in caplog.records]
     assert messages.count("update_graph") == 2 and messages.count("Compute Failed") == 3
+    assert messages.count("Closed comm <BatchedSend: closed> while trying to write") == 2
     assert sum(message.startswith(LOST_TASKS) for message in messages) == 2
     assert scheduler.filters == before

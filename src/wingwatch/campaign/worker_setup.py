@@ -78,14 +78,18 @@ class CancelledCallbackFilter(logging.Filter):
     while batches run (Ctrl-C) cancels its pending comms and the graph it was being sent, which is no error (dask's
     scheduler and tornado's "Exception in callback" logged their tracebacks). Any other exception passes."""
 
-    def filter(self, record: logging.LogRecord) -> bool:
-        """False (drop) for a record whose exception's chain holds a ``CancelledError``."""
+    def __init__(self, errors: tuple[type[BaseException], ...] = ()) -> None:
+        super().__init__()
         import asyncio
 
+        self.errors = (asyncio.CancelledError,) + tuple(errors)
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        """False (drop) for a record whose exception's chain holds a ``CancelledError`` (or one of ``errors``)."""
         error = record.exc_info[1] if record.exc_info else None
         seen = set()
         while error is not None and id(error) not in seen:
-            if isinstance(error, asyncio.CancelledError):
+            if isinstance(error, self.errors):
                 return False
             seen.add(id(error))
             error = error.__cause__ or error.__context__
@@ -105,13 +109,16 @@ def quiet_shutdown() -> None:
 @contextmanager
 def quiet_closing() -> Iterator[Callable[[], None]]:
     """A function that, called just before an embedded cluster closes, drops from this process's logs the records
-    of the work its closing cancels (:data:`CLOSING_LOGGERS`: cancelled comms and graphs, workers removed with
-    their results); the filters are removed again when the block ends, so a later cluster logs as dask does."""
+    of the work its closing cancels (:data:`CLOSING_LOGGERS`: cancelled comms and graphs, messages to the client
+    closed first, workers removed with their results); the filters are removed again when the block ends, so a
+    later cluster logs as dask does."""
     installed: list[tuple[logging.Logger, logging.Filter]] = []
 
     def install() -> None:
+        from distributed.comm.core import CommClosedError
+
         for name in CLOSING_LOGGERS:
-            installed.append((logging.getLogger(name), CancelledCallbackFilter()))
+            installed.append((logging.getLogger(name), CancelledCallbackFilter((CommClosedError,))))
         installed.append((logging.getLogger("distributed.scheduler"), SchedulerClosedFilter(LOST_TASKS, "")))
         for logger, dropped in installed:
             logger.addFilter(dropped)
