@@ -322,9 +322,6 @@ class CommonCauseWatch:
         Names of the UAVs and of the fault channels, for the event's detail.
     """
 
-    #: Most UAVs an event names; the rest are counted.
-    NAMED_LIMIT = 8
-
     def __init__(self, agents: int, window: float, n_runs: int, labels, fault_names) -> None:
         self.agents, self.window = agents, window
         self.labels, self.fault_names = tuple(labels), tuple(fault_names)
@@ -343,7 +340,7 @@ class CommonCauseWatch:
                 view.emit(t, run, None, "common_cause_suspected", self._detail(now, *key))
 
     def _detail(self, agents: list[int], channel: int, sign: int) -> str:
-        names = listed([self.labels[agent] for agent in agents], self.NAMED_LIMIT)
+        names = listed([self.labels[agent] for agent in agents])  # LISTED_LIMIT named, the rest counted
         return (f"{len(agents)} UAVs alarmed within {self.window:g} s with {'+' if sign > 0 else '-'}f_hat on "
                 f"channel {self.fault_names[channel]} ({names}): a common cause such as wind is possible; each "
                 "is still reported as an actuator fault")
