@@ -586,7 +586,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         scenarios[case] = scenario
         # per-case figures are written once, below, with _no_wind / _wind suffixes
         ds, _ = _run_one(scenario, out / case, quiet, figures=False)
-        datasets[case] = ds.isel(run=0) if "run" in ds.dims else ds
+        datasets[case] = _run_zero(ds)
     if figures:
         written = _paper_figures(out)
         if not quiet:
