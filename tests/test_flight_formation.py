@@ -113,3 +113,53 @@ def test_nearest_neighbours_match_a_k_d_tree(n_points, monkeypatch):
 def test_coincident_slots_are_each_others_nearest():
     distance, index = formation.nearest_neighbours(np.array([[0.0, 0.0], [5.0, 5.0], [5.0, 5.0]]))
     assert distance.tolist()[1:] == [0.0, 0.0] and index.tolist()[1:] == [2, 1]
+
+
+#: A turn of 20 deg/s at the default 20 m/s: the leader's circle has radius V / omega = 57.3 m.
+_TURN_RATE_DEG_S, _AIRSPEED = 20.0, 20.0
+
+
+def _turning(max_lateral_accel, rate_deg_s=_TURN_RATE_DEG_S, offsets=None):
+    formation = {"shape": "explicit", "offsets": offsets} if offsets else {"shape": "column", "spacing": 30.0}
+    return load_flight_config({"leader_path": {"kind": "turn", "turn_rate_deg_s": rate_deg_s},
+                               "formation": formation, "max_lateral_accel": max_lateral_accel})
+
+
+@pytest.mark.parametrize("rate_deg_s", [_TURN_RATE_DEG_S, -_TURN_RATE_DEG_S])
+def test_a_turn_beyond_the_leaders_lateral_limit_is_refused(rate_deg_s):
+    """The leader's steady turn needs V omega (closed form): a limit just above is accepted, just below refused
+    with V, omega, V omega and the limit in the message."""
+    omega = math.radians(abs(rate_deg_s))
+    demand = _AIRSPEED * omega
+    assert _turning(demand * (1 + 1e-6), rate_deg_s).max_lateral_accel == demand * (1 + 1e-6)
+    limit = demand * (1 - 1e-6)
+    with pytest.raises(ScenarioError) as info:
+        _turning(limit, rate_deg_s)
+    assert (f"flight.leader_path.turn_rate_deg_s: {rate_deg_s:g} deg/s at airspeed 20 m/s makes the leader fly the "
+            f"turn at V = 20 m/s and omega = {omega:.4g} rad/s, needing a lateral acceleration V omega = "
+            f"{demand:.4g} m/s^2, more than max_lateral_accel = {limit:g} m/s^2") in str(info.value)
+
+
+def test_a_slot_outside_the_turn_needs_more_than_the_leader():
+    """A slot 30 m behind and 20 m right of a leader turning left lies on a circle of radius
+    r = hypot(30, V / omega + 20) about the turn's centre; holding it needs omega^2 r (> V omega). A limit just
+    above is accepted, one just below refused naming the slot. A limit between V omega and that demand refuses it
+    too, while the same slot in a right turn is inside (radius hypot(30, V / omega - 20), needing less than the
+    leader) and is accepted."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    offsets = [[-30.0, -20.0]]
+    demand = omega ** 2 * math.hypot(30.0, _AIRSPEED / omega + 20.0)
+    inside = omega ** 2 * math.hypot(30.0, _AIRSPEED / omega - 20.0)
+    assert inside < _AIRSPEED * omega < demand
+    assert _turning(demand * (1 + 1e-6), offsets=offsets).build(2).offsets.tolist() == [[0, 0], *offsets]
+    config = _turning(demand * (1 - 1e-6), offsets=offsets)  # the leader alone is within the limit
+    with pytest.raises(ScenarioError) as info:
+        config.build(2)
+    speed = demand / omega
+    assert (f"makes agent 1 in its slot (-30, -20) m fly the turn at V = {speed:.4g} m/s and omega = {omega:.4g} "
+            f"rad/s, needing a lateral acceleration V omega = {demand:.4g} m/s^2, more than max_lateral_accel = "
+            f"{demand * (1 - 1e-6):g} m/s^2") in str(info.value)
+    between = (_AIRSPEED * omega + demand) / 2
+    with pytest.raises(ScenarioError, match="agent 1"):
+        _turning(between, offsets=offsets).build(2)
+    assert _turning(between, -_TURN_RATE_DEG_S, offsets).build(2).n_agents == 2

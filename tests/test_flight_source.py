@@ -368,3 +368,21 @@ def test_a_simulation_the_flight_layer_cannot_drive_is_refused_when_built():
         simulation(IntermediateEstimator(two_inputs, paper_gains()), Topology.paper_both_way())
     with pytest.raises(ScenarioError, match="built for 4 UAVs; the simulation has 5"):
         simulation(paper_estimator(), Topology.family("line", 5))
+
+
+@pytest.mark.parametrize("margin, held", [(1.1, True), (0.99, False)])
+def test_a_follower_short_of_its_slots_lateral_demand_loses_the_formation(margin, held, monkeypatch):
+    """Why FlightConfig refuses such a turn (check bypassed here): a slot 20 m outside a 20 deg/s turn at
+    20 m/s needs omega^2 (V / omega + 20) = 9.42 m/s^2. With 10 % more the follower holds it to a centimetre
+    from 30 s on; with 1 % less it never comes back (more than 10 m off all along, and drifting further)."""
+    omega = math.radians(20.0)
+    demand = omega ** 2 * (20.0 / omega + 20.0)
+    monkeypatch.setattr(FlightConfig, "check_turn_slots", lambda self, offsets: None)
+    config = FlightConfig(formation={"shape": "explicit", "offsets": [[0.0, -20.0]]},
+                          max_lateral_accel=margin * demand, leader_path={"kind": "turn", "turn_rate_deg_s": 20.0})
+    _, _, _, extra, _ = fly(config, 2, duration=120.0)
+    error = np.hypot(extra["slot_error_along"], extra["slot_error_cross"])[3000:, 0, 1]
+    if held:
+        assert error.max() < TOLERANCE
+    else:
+        assert error.min() > 10.0 and error[-1000:].max() > 2 * error[:1000].max()

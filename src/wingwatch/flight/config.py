@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
 from wingwatch.errors import ScenarioError
@@ -32,7 +33,7 @@ if TYPE_CHECKING:
     from wingwatch.flight.source import FormationFlight
 
 __all__ = ["FormationConfig", "LeaderPathConfig", "EscapeConfig", "CollisionConfig", "FlightConfig",
-           "load_flight_config"]
+           "load_flight_config", "steady_turn_demand"]
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -244,6 +245,62 @@ class FlightConfig(Section):
                                 "UAV can fly the path; lower the turn rate or raise the limit")
         return self
 
+    @model_validator(mode="after")
+    def _leader_within_the_lateral_limit(self) -> "FlightConfig":
+        """Refuse a turn that needs more lateral acceleration V omega of the leader than ``max_lateral_accel``
+        (:meth:`turn_beyond_lateral_limit`, the leader's slot alone; the followers' are checked when the
+        formation is built, :meth:`check_turn_slots`)."""
+        beyond = self.turn_beyond_lateral_limit(np.zeros((1, 2)))
+        if beyond is not None:
+            raise setting_error("leader_path.turn_rate_deg_s", beyond)
+        return self
+
+    def turn_beyond_lateral_limit(self, offsets: np.ndarray) -> str | None:
+        """Why a slot of ``offsets`` ((n, 2) forward, left, m; the leader's is the origin) cannot be held in the
+        leader's steady turn, or None when every slot can (also when the path does not turn).
+
+        In a steady turn at rate omega the slots turn rigidly with the
+        leader's frame, so a slot at (forward, left) moves at
+        V_i = sqrt((V - omega left)^2 + (omega forward)^2) (m/s,
+        :func:`steady_turn_demand`) and holding it takes the lateral
+        acceleration V_i omega: V omega for the leader, more for a slot
+        outside the turn (at a larger radius). A demand above
+        ``max_lateral_accel`` is refused, not warned of: the PNG command
+        saturates, the follower drops behind its slot, and its speed law
+        (more airspeed for an along-track error ahead) makes it worse,
+        since a UAV at its acceleration limit turns at a / V, slower the
+        faster it flies. It does not settle on a tighter circle at the cost
+        of its slot: it drops further and further behind and chases the
+        formation in loops (1 % short of the demand: tens of metres off after
+        a minute, and drifting further). Within a few per cent above the
+        demand the lag taken at the turn's entry, while the airspeed changes,
+        is made up slowly or not at all (docs/flight.md, section 3), but the
+        slot can be held, so that is not refused. The demand is that of still
+        air (or of an air-frame path, which drifts with the wind); a
+        ground-fixed turn in wind needs more on the downwind side.
+        """
+        path = self.leader_path
+        if path.kind != "turn":
+            return None
+        omega = math.radians(path.turn_rate_deg_s)
+        speed, demand = steady_turn_demand(self.airspeed, omega, offsets)
+        i = int(np.argmax(demand))
+        if demand[i] <= self.max_lateral_accel:
+            return None
+        who = "the leader" if i == 0 else f"agent {i} in its slot ({offsets[i, 0]:g}, {offsets[i, 1]:g}) m"
+        return (f"{path.turn_rate_deg_s:g} deg/s at airspeed {self.airspeed:g} m/s makes {who} fly the turn at "
+                f"V = {speed[i]:.4g} m/s and omega = {abs(omega):.4g} rad/s, needing a lateral acceleration "
+                f"V omega = {demand[i]:.4g} m/s^2, more than max_lateral_accel = {self.max_lateral_accel:g} m/s^2, "
+                f"so it cannot hold its place in the turn; lower the turn rate or the airspeed"
+                f"{'' if i == 0 else ', bring the slot closer to the inside of the turn'}, or raise the limit")
+
+    def check_turn_slots(self, offsets: np.ndarray) -> None:
+        """Raise ScenarioError if a slot of ``offsets`` ((n, 2), m) cannot be held in the turn
+        (:meth:`turn_beyond_lateral_limit`)."""
+        beyond = self.turn_beyond_lateral_limit(offsets)
+        if beyond is not None:
+            raise ScenarioError(f"flight.leader_path.turn_rate_deg_s: {beyond}")
+
     @property
     def max_turn_rate(self) -> float:
         """Turn-rate limit in rad/s."""
@@ -258,6 +315,25 @@ class FlightConfig(Section):
         from wingwatch.flight.source import FormationFlight
 
         return FormationFlight(self, n_agents)
+
+
+def steady_turn_demand(speed: float, turn_rate: float, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ground speed (m/s) and lateral acceleration (m/s^2) of each slot of a steady turn, in still air.
+
+    The leader flies at ``speed`` V and ``turn_rate`` omega (rad/s, > 0
+    left); a slot o = (forward, left) of ``offsets`` (n, 2) turns with its
+    frame, so it moves at v_L + omega J o = (V - omega left, omega forward)
+    in that frame, and its acceleration is the centripetal |omega| |v|.
+
+    Examples
+    --------
+    A slot 20 m right of a leader turning left at 0.1 rad/s, 20 m/s: 22 m/s and 2.2 m/s^2.
+
+    >>> [value.round(9).tolist() for value in steady_turn_demand(20.0, 0.1, np.array([[0.0, 0.0], [0.0, -20.0]]))]
+    [[20.0, 22.0], [2.0, 2.2]]
+    """
+    slot_speed = np.hypot(speed - turn_rate * offsets[:, 1], turn_rate * offsets[:, 0])
+    return slot_speed, abs(turn_rate) * slot_speed
 
 
 def load_flight_config(data: dict[str, Any]) -> FlightConfig:

@@ -78,6 +78,7 @@ class FormationFlight(ControlSource):
         self.config = config
         self.n_agents = n_agents
         self.offsets = np.ascontiguousarray(config.formation.offsets_for(n_agents))
+        config.check_turn_slots(self.offsets)
         collision = config.collision
         self.extra_variables = dict(EXTRA_VARIABLES)
         if collision.enabled:
