@@ -1,5 +1,7 @@
 """Health monitor: detection delay, no false alarm, isolation, accommodation."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -86,6 +88,10 @@ def test_bad_monitor_settings():
         HealthMonitor(threshold, 0.1, confirm=0)
     with pytest.raises(DesignError, match="crosstalk_fraction"):
         HealthMonitor(threshold, 0.1, crosstalk_fraction=1.5)
+    for agents in (1, -2, 2.5, True):
+        with pytest.raises(DesignError, match=r"common_cause_agents must be a whole number of UAVs >= 2, or 0 to "
+                                              rf"raise no common_cause_suspected event; got {agents!r}"):
+            HealthMonitor(threshold, 0.1, common_cause_agents=agents)
 
 
 def test_neighbourhood_max_against_a_loop_over_the_adjacency():
@@ -803,12 +809,15 @@ def _rows(ds, kinds):
 
 def test_a_shared_wind_s_coincident_alarms_raise_a_common_cause_hint_without_changing_the_alarms():
     """Every UAV alarms at one instant with f_hat of one sign (read from the recorded f_hat): one
-    common_cause_suspected event per run names them all (default: 3 of 4 UAVs); the per-UAV events are those of a
-    monitor that needs 5 (more than the formation: no hint)."""
+    common_cause_suspected event per run names them all (default: 3 of 4 UAVs). With common_cause_agents = 0
+    (off) there is none, without a warning, and the per-UAV events are the same."""
     ds = _calm_air_monitor_in_the_paper_s_wind()
     per_uav = ("detection", "isolation", "recovery")
-    with pytest.warns(UnusedSettingWarning, match=r"health.common_cause_agents \(5 is more than the formation's 4"):
-        no_hint = _calm_air_monitor_in_the_paper_s_wind(common_cause_agents=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnusedSettingWarning)
+        no_hint = _calm_air_monitor_in_the_paper_s_wind(common_cause_agents=0)
+    assert _rows(no_hint, ("common_cause_suspected",)) == []
+    assert len(_rows(no_hint, ("detection",))) == 8  # all four UAVs of both runs still alarm, together
     assert _rows(ds, per_uav) == _rows(no_hint, per_uav)
     hints = _rows(ds, ("common_cause_suspected",))
     assert [(r, a) for _, r, a, _, _ in hints] == [(0, "formation"), (1, "formation")]

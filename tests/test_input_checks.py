@@ -792,8 +792,16 @@ def test_more_common_cause_agents_than_uavs_is_warned_of():
     """common_cause_agents = 10 on 4 UAVs was accepted silently: no event can ever be raised."""
     assert _health_warnings({"common_cause_agents": 10}) == [
         "health.common_cause_agents (10 is more than the formation's 4 UAVs, so no common_cause_suspected event can "
-        "be raised; give at most 4, or leave it out for the default) is not used"]
+        "be raised; give at most 4, 0 to switch the event off, or leave it out for the default) is not used"]
     assert _health_warnings({"common_cause_agents": 4}) == []
+    assert _health_warnings({"common_cause_agents": 0}) == []  # off, said so: nothing to warn of
+
+
+def test_one_common_cause_agent_is_refused():
+    """1 is neither a group of UAVs nor the off value 0."""
+    with pytest.raises(ScenarioError, match=r"health.common_cause_agents: 1 UAV alarming alone is no common cause: "
+                                            "give at least 2 UAVs, or 0 to raise no common_cause_suspected event"):
+        parse_scenario(_data(health={"common_cause_agents": 1}))
 
 
 def test_a_confirm_count_beyond_the_run_s_evaluations_is_warned_of():

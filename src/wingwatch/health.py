@@ -421,7 +421,9 @@ class HealthMonitor(Supervisor):
     The health timeline (nominal, degraded, faulty, left) is sampled at every
     evaluation and returned as the ``health`` variable. ``common_cause_agents``
     UAVs alarming together alike (default 3 or half the formation, whichever
-    is more) raise a ``common_cause_suspected`` event (:class:`CommonCauseWatch`).
+    is more) raise a ``common_cause_suspected`` event (:class:`CommonCauseWatch`);
+    0 raises none (a study whose formation is meant to meet a disturbance, or
+    one that counts its alarms alone).
 
     The monitor evaluates at the simulation's ``supervisor_period`` and
     counts the ``threshold.window`` (s) in it: window / period evaluations
@@ -451,8 +453,10 @@ class HealthMonitor(Supervisor):
         if period is not None and not (is_number(period) and period > 0):
             raise DesignError(f"period must be a number of seconds > 0, or None to follow the simulation's "
                               f"supervisor_period; got {period!r}")
-        if common_cause_agents is not None and not (is_index(common_cause_agents) and common_cause_agents >= 2):
-            raise DesignError(f"common_cause_agents must be a whole number of UAVs >= 2, got {common_cause_agents!r}")
+        if common_cause_agents is not None and not (is_index(common_cause_agents) and common_cause_agents != 1
+                                                    and common_cause_agents >= 0):
+            raise DesignError(f"common_cause_agents must be a whole number of UAVs >= 2, or 0 to raise no "
+                              f"common_cause_suspected event; got {common_cause_agents!r}")
         self.common_cause_agents = common_cause_agents
         if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
             raise DesignError("recovery_fraction and degraded_fraction must lie in (0, 1]")
@@ -663,8 +667,8 @@ class HealthMonitor(Supervisor):
         self._B_pinv_F = np.linalg.pinv(model.B) @ model.F
         self._fault_names = model.fault_names  # to name the channel isolated
         together = self.threshold.window if self.threshold.window > 0 else self.confirm * self._evaluation_period(view)
-        self._common_cause = CommonCauseWatch(self.common_cause_agents or max(3, math.ceil(N / 2)), together, R,
-                                              view.labels, model.fault_names)
+        agents = max(3, math.ceil(N / 2)) if self.common_cause_agents is None else self.common_cause_agents
+        self._common_cause = CommonCauseWatch(agents, together, R, view.labels, model.fault_names) if agents else None
         self._accommodating = np.zeros((R, N), dtype=bool)
         self._additions: list[np.ndarray] = []  # what accommodation adds to the commands, (1, R, N, m) per instant
         self._input_units = model.input_units if self.accommodates else ()
@@ -739,7 +743,7 @@ class HealthMonitor(Supervisor):
                 levels: np.ndarray, f_hat: np.ndarray, view) -> None:
         """Emit the events of the confirmed ``transitions`` (instant, run, agent, recovered) at ``times`` (P,) s,
         from J and J / J_th (P, R, N, q), the crosstalk ``allowance`` (P, R, N), J_th ``levels`` (P, R) and
-        f_hat (P, R, N, q); then hand each instant's detections to the common-cause watch."""
+        f_hat (P, R, N, q); then hand each instant's detections to the common-cause watch, if there is one."""
         alarms: dict[tuple[int, int], list[tuple[int, int, int]]] = {}  # (instant, run) -> (agent, channel, sign)
         for k, run, agent, recovered in transitions:
             t = float(times[k])
@@ -750,6 +754,8 @@ class HealthMonitor(Supervisor):
                                              allowance[k, run, agent], levels[k, run], view)[0]
             sign = int(np.sign(f_hat[k, run, agent, channel]))
             alarms.setdefault((k, run), []).append((agent, channel, sign))
+        if self._common_cause is None:  # common_cause_agents = 0
+            return
         for (k, run), found in alarms.items():
             self._common_cause.alarms(float(times[k]), run, found, view)
 

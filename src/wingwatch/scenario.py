@@ -681,10 +681,19 @@ class HealthSection(Section):
                                       "stacked error system): J below this fraction of a neighbour's J is taken "
                                       "as crosstalk from the neighbour's fault, not a fault")
     accommodate: bool = False
-    common_cause_agents: int | None = Field(None, ge=2, description="UAVs alarming within one evaluation window "
+    common_cause_agents: int | None = Field(None, ge=0, description="UAVs alarming within one evaluation window "
                                             "with the same sign of f_hat on one channel that raise a "
                                             "common_cause_suspected event (default: 3 or half the formation, "
-                                            "whichever is more)")
+                                            "whichever is more; 0: no such event)")
+
+    @field_validator("common_cause_agents")
+    @classmethod
+    def _a_group(cls, value):
+        """Refuse 1: one UAV alarming is no common cause, and 1 would read as neither a group nor off (0)."""
+        if value == 1:
+            raise ValueError("1 UAV alarming alone is no common cause: give at least 2 UAVs, or 0 to raise no "
+                             "common_cause_suspected event")
+        return value
 
     @field_validator("disturbance_bound")
     @classmethod
@@ -728,7 +737,7 @@ class HealthSection(Section):
         if self.common_cause_agents is not None and self.common_cause_agents > n_agents:
             unused.append(f"common_cause_agents ({self.common_cause_agents} is more than the formation's {n_agents} "
                           "UAVs, so no common_cause_suspected event can be raised; give at most "
-                          f"{n_agents}, or leave it out for the default)")
+                          f"{n_agents}, 0 to switch the event off, or leave it out for the default)")
         if self.threshold == "peak" and self.window is not None:
             unused.append("window (the peak threshold bounds |f_hat| at every evaluation, it has no window)")
         if self.threshold == "empirical" and self.disturbance_bound != "auto":
