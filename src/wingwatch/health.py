@@ -453,8 +453,8 @@ class HealthMonitor(Supervisor):
         if period is not None and not (is_number(period) and period > 0):
             raise DesignError(f"period must be a number of seconds > 0, or None to follow the simulation's "
                               f"supervisor_period; got {period!r}")
-        if common_cause_agents is not None and not (is_index(common_cause_agents) and common_cause_agents != 1
-                                                    and common_cause_agents >= 0):
+        if common_cause_agents is not None and not (is_index(common_cause_agents)
+                                                    and (common_cause_agents == 0 or common_cause_agents >= 2)):
             raise DesignError(f"common_cause_agents must be a whole number of UAVs >= 2, or 0 to raise no "
                               f"common_cause_suspected event; got {common_cause_agents!r}")
         self.common_cause_agents = common_cause_agents
