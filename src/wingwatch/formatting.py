@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["number", "complex_number", "bound_number", "distinct_numbers", "listed", "and_listed", "LISTED_LIMIT"]
+__all__ = ["number", "complex_number", "bound_number", "counted", "distinct_numbers", "listed", "and_listed",
+           "LISTED_LIMIT"]
 
 #: Most items a message names before it counts the rest (a reconfiguration, the agents cut off from the leader).
 LISTED_LIMIT = 8
@@ -64,6 +65,15 @@ def complex_number(value: complex, spec: str = ".4g", real_alone: bool = False) 
     if real_alone and z.imag == 0:
         return real
     return f"{real}{imag if imag.startswith('-') else '+' + imag}j"
+
+
+def counted(count: int, thing: str) -> str:
+    """``count`` and ``thing``, plural but for one.
+
+    >>> counted(1, "link"), counted(4, "state")
+    ('1 link', '4 states')
+    """
+    return f"{count} {thing}" + ("" if count == 1 else "s")
 
 
 def bound_number(value: float, digits: int = 4) -> str:

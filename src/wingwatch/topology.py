@@ -28,7 +28,7 @@ import scipy.sparse.linalg as spla
 
 from wingwatch.events import FORMATION_AGENT
 from wingwatch.errors import TopologyError, WingwatchWarning, caller_stacklevel
-from wingwatch.formatting import listed
+from wingwatch.formatting import counted, listed
 from wingwatch.values import checked_labels, magnitude_problem
 
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
@@ -164,7 +164,7 @@ class Topology:
         kind, links = _link_texts(self)
         pinned = np.flatnonzero(self.pinning != np.eye(1, self.n_agents)[0])
         gains = listed(f"{self.labels[k]} g = {self.pinning[k]:g}" for k in pinned)
-        return (f"Topology({_counted(self.n_agents, 'agent')} {listed(self.labels)}; leader {self.labels[0]}; {kind}"
+        return (f"Topology({counted(self.n_agents, 'agent')} {listed(self.labels)}; leader {self.labels[0]}; {kind}"
                 + (f": {listed(links)}" if links else "") + (f"; pinning {gains}" if len(pinned) else "") + ")")
 
     # construction -----------------------------------------------------
@@ -819,19 +819,14 @@ def _link_texts(topology: Topology) -> tuple[str, list[str]]:
         gamma = topology.adjacency_sparse.tocoo()  # gamma.row receives from gamma.col
         order = np.lexsort((gamma.row, gamma.col))
         senders, receivers, weights = gamma.col[order], gamma.row[order], gamma.data[order]
-        kind, arrow = f"directed, {_counted(len(weights), 'edge')} sender -> receiver", "->"
+        kind, arrow = f"directed, {counted(len(weights), 'edge')} sender -> receiver", "->"
     else:
         upper = sp.triu(topology.adjacency_sparse, k=1).tocoo()
         senders, receivers, weights = upper.row, upper.col, upper.data
-        kind, arrow = f"undirected, {_counted(len(weights), 'link')}", "-"
+        kind, arrow = f"undirected, {counted(len(weights), 'link')}", "-"
     names = topology.labels
     return kind, [f"{names[j]} {arrow} {names[i]}" + ("" if w == 1 else f" w={w:g}")
                   for j, i, w in zip(senders.tolist(), receivers.tolist(), weights.tolist())]
-
-
-def _counted(count: int, thing: str) -> str:
-    """"1 link", "2 links": ``count`` and ``thing``, plural but for one."""
-    return f"{count} {thing}" + ("" if count == 1 else "s")
 
 
 def _node_labels(graph: nx.Graph, nodes: list, label: str | None) -> list[str]:

@@ -8,12 +8,13 @@ from wingwatch.design.compare import (
     DesignComparison, DesignSummary, StepMetrics, compare_designs, fault_step_response,
 )
 from wingwatch.design.errors import (
-    InfeasibleDesignError, PinnedDesignWarning, UndetectableModelError, UnverifiedDesignError,
+    InfeasibleDesignError, PinnedDesignWarning, UndetectableModelError, UnobservableModelError, UnverifiedDesignError,
 )
 from wingwatch.design.files import (
     PINNED_NOT_SIMULATED, design_to_dict, load_design_certificate, load_design_file, write_design_file,
 )
 from wingwatch.design.options import DesignOptions
+from wingwatch.design.poles import check_observable, place_estimator_poles
 from wingwatch.design.region import SpectrumRegion
 from wingwatch.design.synthesis import DesignInfo, DesignResult, centralized_design, synthesize_gains
 from wingwatch.design.verify import (
@@ -26,7 +27,7 @@ __all__ = [
     "PINNED_NOT_SIMULATED", "design_to_dict", "load_design_certificate", "load_design_file", "write_design_file",
     "Certificate", "DesignError", "DesignInfo", "DesignOptions", "DesignResult",
     "InfeasibleDesignError", "OutputReduction", "PinnedDesignWarning", "SpectrumRegion", "TopologyError",
-    "UndetectableModelError", "UnverifiedDesignError", "Verification", "centralized_design",
-    "check_detectable", "check_graph", "points_to_check", "reduce_outputs", "still_certified",
-    "synthesize_gains", "verify_gains",
+    "UndetectableModelError", "UnobservableModelError", "UnverifiedDesignError", "Verification",
+    "centralized_design", "check_detectable", "check_graph", "check_observable", "place_estimator_poles",
+    "points_to_check", "reduce_outputs", "still_certified", "synthesize_gains", "verify_gains",
 ]

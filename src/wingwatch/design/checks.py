@@ -19,14 +19,21 @@ import numpy as np
 import scipy.linalg
 
 from wingwatch.design.errors import UndetectableModelError
-from wingwatch.errors import TopologyError
+from wingwatch.errors import DesignError, TopologyError
 from wingwatch.formatting import complex_number, number
 from wingwatch.model import LinearModel, unobservable_eigenvalues
 from wingwatch.systems import marginal_band
 from wingwatch.topology import Topology
 
-__all__ = ["check_detectable", "check_graph", "fault_augmented_pair", "OutputReduction", "reduce_outputs",
-           "unstable_unobservable_modes"]
+__all__ = ["require_model", "check_detectable", "check_graph", "fault_augmented_pair", "OutputReduction",
+           "reduce_outputs", "unstable_unobservable_modes"]
+
+
+def require_model(model) -> None:
+    """Raise :class:`~wingwatch.errors.DesignError` unless ``model`` is a :class:`~wingwatch.model.LinearModel`."""
+    if not isinstance(model, LinearModel):
+        raise DesignError(f"model must be a LinearModel, got {type(model).__name__}"
+                          + (f" {model!r}" if isinstance(model, str) else ""))
 
 
 def unstable_unobservable_modes(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> np.ndarray:

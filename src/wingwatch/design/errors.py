@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from wingwatch.errors import DesignError, WingwatchWarning
 
-__all__ = ["InfeasibleDesignError", "UnverifiedDesignError", "UndetectableModelError", "PinnedDesignWarning"]
+__all__ = ["InfeasibleDesignError", "UnverifiedDesignError", "UndetectableModelError", "UnobservableModelError",
+           "PinnedDesignWarning"]
 
 
 class InfeasibleDesignError(DesignError):
@@ -33,6 +34,15 @@ class UndetectableModelError(DesignError):
     """(A1, C1) is not detectable: no gains can make the error converge (reason ``"undetectable"``)."""
 
     reason = "undetectable"
+
+
+class UnobservableModelError(DesignError):
+    """(A1, C1) is not observable: some pole of the error dynamics cannot be placed (reason ``"unobservable"``).
+
+    The pair may still be detectable (every hidden mode stable), and the LMI design then still applies.
+    """
+
+    reason = "unobservable"
 
 
 class PinnedDesignWarning(WingwatchWarning):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from wingwatch.design.checks import (OutputReduction, check_detectable, check_graph, fault_augmented_pair,
-                                     reduce_outputs)
+                                     reduce_outputs, require_model)
 from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
 from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
 from wingwatch.design.options import DesignOptions
@@ -280,9 +280,7 @@ def _short_repr(value, limit: int = 60) -> str:
 
 def _check_inputs(model, options) -> DesignOptions:
     """Type checks of a design's model and options; the options to use."""
-    if not isinstance(model, LinearModel):
-        raise DesignError(f"model must be a LinearModel, got {type(model).__name__}"
-                          + (f" {model!r}" if isinstance(model, str) else ""))
+    require_model(model)
     if options is None:
         return DesignOptions()
     if not isinstance(options, DesignOptions):
