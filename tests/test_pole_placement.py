@@ -155,3 +155,98 @@ def test_bad_weights_are_refused(weights, message):
 def test_a_model_that_is_no_linear_model_is_refused():
     with pytest.raises(DesignError, match="model must be a LinearModel, got str 'paper'"):
         place_estimator_poles("paper", POLES)
+
+
+# the scenario option: [estimator] gains = "poles" ---------------------------------------------------------------
+
+def placed_scenario(**estimator) -> dict:
+    """A 3 s scenario of the paper's model and graph with F1's step fault of 2 at 1 s, no disturbance, zero
+    control and no health monitor: each UAV's estimation error is its error system's response alone."""
+    return {"name": "placed", "simulation": {"duration": 3.0, "dt": 0.01, "record_dt": 0.01},
+            "model": {"preset": "paper"}, "topology": {"preset": "paper_both_way"},
+            "estimator": {"gains": "poles", "poles": [-10, -12, -15, "-8+6j", "-8 - 6j"], **estimator},
+            "faults": [{"agent": "F1", "kind": "step", "amplitude": 2.0, "onset": 1.0}],
+            "disturbances": {}, "health": {"enabled": False}}
+
+
+def test_a_scenario_with_placed_poles_simulates_the_placed_error_dynamics():
+    """The scenario's gains are place_estimator_poles' for its poles and weights, and the simulated fault
+    estimation error of F1 is the closed form Cf expm(A (t - 1)) xi0 of the hand-built mode, where the step's
+    df/dt = 2 delta(t - 1) sets xi0 = [0; 2] (the simulator's zero-order hold is exact for a held step). With
+    rho2 = 0 the other UAVs' estimates never see F1's fault: their errors stay exactly 0."""
+    import scipy.linalg
+
+    from wingwatch.scenario import parse_scenario
+
+    simulation = parse_scenario(placed_scenario(rho1=0.7, mu=2.0)).build()
+    model, gains = simulation.estimator.model, simulation.estimator.gains
+    direct = place_estimator_poles(paper_model(), POLES, rho1=0.7, mu=2.0)
+    assert np.array_equal(gains.K1, direct.K1) and np.array_equal(gains.K3, direct.K3)
+    assert (gains.rho1, gains.rho2, gains.mu) == (0.7, 0.0, 2.0)
+    results = simulation.run()
+    error = (results.f - results.f_hat).values[:, :, 0]  # time x agent
+    t = results.time.values
+    A, _, Cf = mode_by_hand(model, gains, 0.0)
+    xi0 = np.zeros(A.shape[0])
+    xi0[-1] = 2.0
+    after = t >= 1.0
+    closed = np.array([(Cf @ scipy.linalg.expm(A * (tk - 1.0)) @ xi0)[0] for tk in t[after]])
+    np.testing.assert_allclose(error[after, 1], closed, atol=1e-9)
+    assert not np.any(error[~after, 1])
+    assert abs(error[-1, 1]) < 1e-4 * 2.0  # decayed as exp(-8 t) (the slowest pole) over 2 s
+    assert not np.any(error[:, [0, 2, 3]])
+
+
+def test_a_scenario_with_placed_poles_is_written_back_as_given():
+    """to_toml keeps the complex poles' text ('-8 - 6j'), and the text read back builds the same gains."""
+    import tomllib
+
+    from wingwatch.scenario import parse_scenario
+
+    scenario = parse_scenario(placed_scenario())
+    text = scenario.to_toml()
+    assert 'poles = [-10, -12, -15, "-8+6j", "-8 - 6j"]' in text
+    again = parse_scenario(tomllib.loads(text)).build().estimator.gains
+    assert np.array_equal(again.Kbar1, scenario.build().estimator.gains.Kbar1)
+
+
+@pytest.mark.parametrize("estimator, message", [
+    ({"poles": None}, r"estimator: gains = 'poles' needs poles = \[\.\.\.\]"),
+    ({"gains": "design"}, r"estimator: poles given but gains = 'design' \(use gains = 'poles'\)"),
+    ({"rho2": 0.5}, r"estimator: rho2 = 0\.5 with gains = 'poles': pole placement gives the decentralised "
+                    r"estimator \(rho2 = 0\)"),
+    ({"poles": [-1, -2, -3, -4, "-5i"]}, r"estimator\.poles\[4\]: '-5i' is not a pole: give a number, or a "
+                                          r"complex pole as text such as '-3\+4j'"),
+    ({"poles": [-1, -2, -3, -4, True]}, r"estimator\.poles\[4\]: True is not a pole"),
+    ({"poles": [-1, -2, -3, -4]}, r"^estimator: poles: 4 given, but .* n \+ q = 5 poles"),
+    ({"poles": [-1, -2, -3, "-4+1j", "-4+1j"]}, r"^estimator: poles: -4\+1j comes without its conjugate"),
+], ids=["no-poles", "poles-without-gains-poles", "rho2", "bad-text", "bool", "count", "conjugate"])
+def test_a_scenario_with_bad_poles_is_refused_naming_the_setting(estimator, message):
+    from wingwatch.errors import ScenarioError
+    from wingwatch.scenario import parse_scenario
+
+    data = placed_scenario(**estimator)
+    data["estimator"] = {key: value for key, value in data["estimator"].items() if value is not None}
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(data).build()
+
+
+def test_rho2_zero_is_accepted_with_placed_poles():
+    from wingwatch.scenario import parse_scenario
+
+    assert parse_scenario(placed_scenario(rho2=0.0)).build().estimator.gains.rho2 == 0.0
+
+
+def test_the_design_page_comparison_gives_the_numbers_it_prints():
+    """docs/design.md, "Pole placement": its block's norms d -> e_f are those of its table (the placements' to the
+    digits printed; the LMI's, which follow the solver's iterates, to 1 %), and its claim holds: placed at the LMI
+    design's own poles, the gains let d through more than 20 times more."""
+    from _doc_examples import run_example
+
+    norms = run_example("design.md", "10. Pole placement: a non-LMI baseline")["norms"]
+    printed = {"placed at -10, -12, -15, -8 +/- 6j": 1.626, "placed at the LMI's poles": 1.515,
+               "paper (eq. 30)": 0.8625, "placed at eq. 30's poles": 1.385}
+    for name, value in printed.items():
+        assert norms[name] == pytest.approx(value, abs=6e-4), name
+    assert norms["LMI (rho2 = 0)"] == pytest.approx(0.0571, rel=0.01)
+    assert norms["placed at the LMI's poles"] > 20 * norms["LMI (rho2 = 0)"]

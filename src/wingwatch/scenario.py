@@ -422,10 +422,38 @@ class TopologySection(Section):
 WEIGHT_DEFAULTS = {"rho1": 0.5, "rho2": 0.5, "mu": 1.2}
 
 
-class EstimatorSection(Section):
-    """Estimator gains: the paper's, inline, from a design file, or designed at start."""
+def _complex_pole(value) -> complex:
+    """A pole as a scenario gives it: a number, or a complex one as text (``"-3+4j"``, ``"-3 - 4j"``).
 
-    gains: Literal["paper", "inline", "file", "design"] = "paper"
+    TOML has no complex numbers; Python's own spelling of one (``j``) is read, spaces allowed.
+
+    >>> _complex_pole(-5.0), _complex_pole("-3 - 4j")
+    ((-5+0j), (-3-4j))
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return complex(value)
+    try:
+        if isinstance(value, str):
+            return complex(value.replace(" ", ""))
+    except ValueError:
+        pass
+    raise ValueError(f"{value!r} is not a pole: give a number, or a complex pole as text such as '-3+4j'")
+
+
+def _checked_pole(value):
+    """``value`` if :func:`_complex_pole` reads it (the scenario keeps the text, so that it is written back as
+    given), else the ValueError naming it."""
+    _complex_pole(value)
+    return value
+
+
+Pole = Annotated[Any, AfterValidator(_checked_pole)]
+
+
+class EstimatorSection(Section):
+    """Estimator gains: the paper's, inline, from a design file, designed at start, or placed poles."""
+
+    gains: Literal["paper", "inline", "file", "design", "poles"] = "paper"
     K1: Matrix | None = None
     K2: Matrix | None = None
     K3: Matrix | None = None
@@ -436,6 +464,8 @@ class EstimatorSection(Section):
                                "estimator, each UAV using its own output alone")
     mu: float | None = Field(None, gt=0, description="S = mu F^T (default 1.2, Table 2)")
     design: dict[str, Any] = Field(default_factory=dict, description="options of wingwatch.design.DesignOptions")
+    poles: list[Pole] | None = Field(
+        None, description="gains = 'poles': the poles of A1 - rho1 [K1; K3] C1 (1/s), complex ones as text '-3+4j'")
 
     @field_validator("rho1", "rho2", "mu", "K1", "K2", "K3", "K4")
     @classmethod
@@ -457,6 +487,14 @@ class EstimatorSection(Section):
             raise ValueError("gains = 'file' needs file = 'path/to/design.json'")
         if self.gains != "design" and self.design:
             raise ValueError("design options given but gains is not 'design'")
+        if (self.gains == "poles") != (self.poles is not None):
+            raise ValueError("gains = 'poles' needs poles = [...] (n + q poles of A1 - rho1 [K1; K3] C1)"
+                             if self.gains == "poles" else
+                             f"poles given but gains = '{self.gains}' (use gains = 'poles')")
+        if self.gains == "poles" and self.rho2:
+            raise ValueError(f"rho2 = {_setting(self.rho2)} with gains = 'poles': pole placement gives the "
+                             "decentralised estimator (rho2 = 0), as the distributed one's graph modes depend on the "
+                             "Laplacian's eigenvalues and are not placed; remove rho2 or set it to 0")
         return self
 
     @model_validator(mode="after")
@@ -477,9 +515,10 @@ class EstimatorSection(Section):
 
     @property
     def weights(self) -> dict[str, float]:
-        """rho1, rho2 and mu as given, Table 2's values where not."""
+        """rho1, rho2 and mu as given, Table 2's values where not (rho2 = 0 for gains = 'poles', decentralised)."""
+        defaults = {**WEIGHT_DEFAULTS, "rho2": 0.0} if self.gains == "poles" else WEIGHT_DEFAULTS
         return {name: default if getattr(self, name) is None else getattr(self, name)
-                for name, default in WEIGHT_DEFAULTS.items()}
+                for name, default in defaults.items()}
 
 
 class _FaultBase(Section):
@@ -994,6 +1033,9 @@ class Scenario(Section):
             return _named("estimator", lambda: EstimatorGains(est.K1, est.K2, est.K3, est.K4, **weights)), {}
         from wingwatch import design  # deferred: cvxpy is only needed when designing
 
+        if est.gains == "poles":
+            return _named("estimator", lambda: design.place_estimator_poles(
+                model, [_complex_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
         if est.gains == "file":
             self._warn_of_weights_off_their_gains()
             path = self.design_file_path()
