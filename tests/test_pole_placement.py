@@ -53,6 +53,20 @@ def test_the_error_dynamics_have_the_requested_poles(poles, rho1, mu):
     assert (gains.rho1, gains.rho2, gains.mu) == (rho1, 0.0, mu)
 
 
+def test_a_model_with_independent_outputs_and_two_faults_gets_its_poles():
+    """A model of other sizes (n = 3, q = 2, p = 2, rank C = p, an unstable A): n + q = 5 poles, one repeated
+    p times, and a pole repeated p + 1 times refused naming the number of outputs."""
+    rng = np.random.default_rng(5)
+    model = LinearModel(A=rng.normal(size=(3, 3)) + np.eye(3), B=rng.normal(size=(3, 1)), C=rng.normal(size=(2, 3)),
+                        E=rng.normal(size=(3, 1)), F=rng.normal(size=(3, 2)))
+    poles = [-2.0, -2.0, -5.0, -1 + 3j, -1 - 3j]
+    gains = place_estimator_poles(model, poles, rho1=0.3)
+    assert gains.K1.shape == (3, 2) and gains.K3.shape == (2, 2)
+    assert np.allclose(placed_poles(model, gains), sorted_poles(poles), rtol=1e-8, atol=1e-8)
+    with pytest.raises(DesignError, match=r"-2 is repeated 3 times, more than rank C = 2 \(the number of outputs\)"):
+        place_estimator_poles(model, [-2.0, -2.0, -2.0, -1 + 3j, -1 - 3j])
+
+
 def test_the_paper_model_gets_decentralised_gains_on_its_independent_outputs():
     """K2 = K4 = 0 (rho2 = 0), the shapes of the paper's model, and no gain along the output combination
     y1 - 2 y2 + 4 y3 that C makes identically zero (the placement works on C's two independent combinations)."""
@@ -130,7 +144,7 @@ def test_an_undetectable_model_is_refused_as_such():
     ([-1, -2, -3, 2j, -2j], r"poles 0\+2j, 0-2j are not in the open left half-plane"),
     ([-1, -2, -3, -4 + 1j, -4 + 1j], r"-4\+1j comes without its conjugate -4-1j"),
     ([-1, -2, -4 + 1j, -4 + 1j, -4 - 1j], r"-4\+1j comes without its conjugate -4-1j as often as itself"),
-    ([-1, -1, -1, -2, -3], r"-1 is repeated 3 times, more than rank C = 2 \(the independent outputs of the 3\)"),
+    ([-1, -1, -1, -2, -3], r"-1 is repeated 3 times, more than rank C = 2 \(2 of the 3 outputs are independent\)"),
     ([-1, -2, -3, -4, float("nan")], r"poles must be finite numbers \(complex allowed\), got nan"),
     ([-1, -2, -3, -4, True], r"got True"),
     (["-1"] * 5, r"got '-1'"),
@@ -150,6 +164,22 @@ def test_bad_poles_are_refused_naming_the_problem(poles, message):
 def test_bad_weights_are_refused(weights, message):
     with pytest.raises(DesignError, match=message):
         place_estimator_poles(paper_model(), POLES, **weights)
+
+
+def test_an_inaccurate_placement_is_refused_rather_than_returned():
+    """-1 twice and -1 - 1e-6 are three distinct poles to place_poles, but nearly one repeated three times with
+    two independent outputs: the gains it returns put a pole far from any asked for, which the check finds."""
+    model = paper_model()
+    with pytest.raises(DesignError, match=r"the placement is inaccurate: .* one of them [0-9.e+-]+ from the pole "
+                                          r"asked for \(more than 1e-06 of the largest \|pole\|, 3\); poles "
+                                          r"nearly repeated more than rank C times place badly"):
+        place_estimator_poles(model, [-1, -1, -1 - 1e-6, -2, -3])
+
+
+def test_poles_that_need_gains_beyond_the_largest_are_refused_as_a_design_error():
+    with pytest.raises(DesignError, match=r"poles -1e\+07, .* need gains too large for the estimator: K1 has an "
+                                          r"entry of [0-9.e+]+, above 1e\+12"):
+        place_estimator_poles(paper_model(), [-1e7, -2e7, -3e7, -4e7, -5e7])
 
 
 def test_a_model_that_is_no_linear_model_is_refused():

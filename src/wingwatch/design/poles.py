@@ -23,7 +23,7 @@ from wingwatch.design.checks import fault_augmented_pair, reduce_outputs, requir
 from wingwatch.design.errors import UnobservableModelError
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.synthesis import error_data
-from wingwatch.errors import DesignError
+from wingwatch.errors import DesignError, ModelError
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.formatting import complex_number, counted, number
 from wingwatch.model import LinearModel, unobservable_eigenvalues
@@ -87,7 +87,10 @@ def place_estimator_poles(model: LinearModel, poles, rho1: float = 0.5, mu: floa
     DesignError
         ``poles`` is not n + q finite numbers in the open left half-plane, a
         complex pole lacks its conjugate, a pole is repeated more than rank C
-        times, or (a weight) rho1 or mu is not a positive finite number.
+        times, or (a weight) rho1 or mu is not a positive finite number; or
+        the poles need a gain entry above 1e12
+        (:data:`~wingwatch.values.MAX_MAGNITUDE`), or place_poles placed
+        them inaccurately (a pole nearly repeated more than rank C times).
 
     Examples
     --------
@@ -109,8 +112,12 @@ def place_estimator_poles(model: LinearModel, poles, rho1: float = 0.5, mu: floa
     check_observable(model)
     placing = _placing_gain(data.A1, data.C1, wanted)  # (n + q) x rank C, on the output combinations T y
     Kbar1 = placing @ outputs.T / options.rho1
-    gains = EstimatorGains.from_stacked(Kbar1, np.zeros_like(Kbar1), model.n_states, rho1=options.rho1, rho2=0.0,
-                                        mu=options.mu)
+    try:
+        gains = EstimatorGains.from_stacked(Kbar1, np.zeros_like(Kbar1), model.n_states, rho1=options.rho1,
+                                            rho2=0.0, mu=options.mu)
+    except ModelError as exc:  # a gain entry above MAX_MAGNITUDE
+        raise DesignError(f"poles {_poles_text(wanted)} need gains too large for the estimator: {exc}; place the "
+                          "poles nearer the model's own") from None
     _check_placed(IntermediateEstimator(model, gains).mode_matrix(0.0), wanted)
     return gains
 
@@ -143,9 +150,9 @@ def check_observable(model: LinearModel) -> None:
 
 def _requested_poles(poles, n_xi: int, rank: int, model: LinearModel) -> np.ndarray:
     """The poles as a complex array, or a :class:`DesignError` naming what is wrong with them."""
-    values = np.asarray(poles, dtype=object).reshape(-1) if np.ndim(poles) <= 1 else None
-    if values is None:
+    if np.ndim(poles) > 1:
         raise DesignError(f"poles must be a list of numbers, got an array of shape {np.shape(poles)}")
+    values = np.asarray(poles, dtype=object).reshape(-1)
     bad = [v for v in values if isinstance(v, bool) or not isinstance(v, numbers.Number)
            or not np.isfinite(complex(v))]
     if bad:
@@ -154,22 +161,29 @@ def _requested_poles(poles, n_xi: int, rank: int, model: LinearModel) -> np.ndar
     if wanted.size != n_xi:
         raise DesignError(f"poles: {wanted.size} given, but the error dynamics A1 - rho1 [K1; K3] C1 have n + q = "
                           f"{n_xi} poles ({counted(model.n_states, 'state')} and {counted(model.n_faults, 'fault')})")
-    right = wanted[wanted.real >= 0]
+    _check_placeable(wanted, rank, model.n_outputs)
+    return wanted
+
+
+def _check_placeable(poles: np.ndarray, rank: int, n_outputs: int) -> None:
+    """Raise :class:`DesignError` for a pole with Re >= 0, a complex pole without as many conjugates, or a pole
+    repeated more than ``rank`` (rank C) times, naming the first."""
+    right = poles[poles.real >= 0]
     if right.size:
         raise DesignError(f"{'pole' if right.size == 1 else 'poles'} {_poles_text(right)} "
                           f"{'is' if right.size == 1 else 'are'} not in the open left "
                           "half-plane (Re < 0): the estimation error would not decay")
-    lonely = [z for z in wanted if z.imag != 0 and np.sum(wanted == z) != np.sum(wanted == np.conj(z))]
+    lonely = [z for z in poles if z.imag != 0 and np.sum(poles == z) != np.sum(poles == np.conj(z))]
     if lonely:
         raise DesignError(f"poles: {_poles_text(lonely[:1])} comes without its conjugate "
                           f"{_poles_text([np.conj(lonely[0])])} as often as itself; the gains are real, so "
                           "complex poles come in conjugate pairs")
-    repeated = [z for z in wanted if np.sum(wanted == z) > rank]
+    repeated = [z for z in poles if np.sum(poles == z) > rank]
     if repeated:
-        raise DesignError(f"poles: {_poles_text(repeated[:1])} is repeated {np.sum(wanted == repeated[0])} times, "
-                          f"more than rank C = {rank} (the independent outputs of the {model.n_outputs}): each output "
-                          "places one eigenvector of a repeated pole, so spread the poles a little")
-    return wanted
+        independent = f"{rank} of the {n_outputs} outputs are independent" if rank < n_outputs else "the number of outputs"
+        raise DesignError(f"poles: {_poles_text(repeated[:1])} is repeated {np.sum(poles == repeated[0])} times, "
+                          f"more than rank C = {rank} ({independent}): each output places one eigenvector of a "
+                          "repeated pole, so spread the poles a little")
 
 
 def _placing_gain(A1: np.ndarray, C1: np.ndarray, poles: np.ndarray) -> np.ndarray:
@@ -194,10 +208,10 @@ def _check_placed(mode: np.ndarray, wanted: np.ndarray) -> None:
     error = float(distance[rows, cols].max())
     scale = float(np.abs(wanted).max())
     if error > PLACEMENT_RTOL * scale:
-        raise DesignError(f"the placement is inaccurate: A1 - rho1 [K1; K3] C1 has poles {_poles_text(got)}, "
-                          f"{number(error, '.3g')} from those asked for (more than {number(PLACEMENT_RTOL)} of "
-                          f"{number(scale, '.4g')}); poles nearly repeated more than rank C times place badly, "
-                          "so spread them")
+        raise DesignError(f"the placement is inaccurate: A1 - rho1 [K1; K3] C1 has poles {_poles_text(got)}, one "
+                          f"of them {number(error, '.3g')} from the pole asked for (more than {number(PLACEMENT_RTOL)} "
+                          f"of the largest |pole|, {number(scale, '.4g')}); poles nearly repeated more than rank C "
+                          "times place badly, so spread them")
 
 
 def _hidden_modes(A_aug: np.ndarray, C_aug: np.ndarray, eigenvalues: np.ndarray, tol: float = 1e-9):
