@@ -268,15 +268,16 @@ def test_rho2_zero_is_accepted_with_placed_poles():
 
 
 def test_the_design_page_comparison_gives_the_numbers_it_prints():
-    """docs/design.md, "Pole placement": its block's norms d -> e_f are those of its table (the placements' to the
-    digits printed; the LMI's, which follow the solver's iterates, to 1 %), and its claim holds: placed at the LMI
-    design's own poles, the gains let d through more than 20 times more."""
+    """docs/design.md, "Pole placement": its block's norms d -> e_f are those of its table (those of fixed gains or
+    poles to the digits printed; the LMI's and the placement at its poles, which follow the solver's iterates, to
+    1 %), and its claim holds: placed at the LMI design's own poles, the gains let d through more than 20 times
+    more."""
     from _doc_examples import run_example
 
     norms = run_example("design.md", "10. Pole placement: a non-LMI baseline")["norms"]
-    printed = {"placed at -10, -12, -15, -8 +/- 6j": 1.626, "placed at the LMI's poles": 1.515,
-               "paper (eq. 30)": 0.8625, "placed at eq. 30's poles": 1.385}
+    printed = {"placed at -10, -12, -15, -8 +/- 6j": 1.626, "paper (eq. 30)": 0.8625, "placed at eq. 30's poles": 1.385}
     for name, value in printed.items():
         assert norms[name] == pytest.approx(value, abs=6e-4), name
     assert norms["LMI (rho2 = 0)"] == pytest.approx(0.0571, rel=0.01)
+    assert norms["placed at the LMI's poles"] == pytest.approx(1.515, rel=0.01)
     assert norms["placed at the LMI's poles"] > 20 * norms["LMI (rho2 = 0)"]
