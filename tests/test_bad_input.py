@@ -323,13 +323,13 @@ def test_edges_take_agent_labels_as_the_other_agent_fields_do():
 
 
 @pytest.mark.parametrize("edges, said", [
-    ([["F1", "L"], ["F9", "F1"], ["F3", "F2"]], "topology.edges[1]: unknown agent 'F9'; an edge names agents by "
-                                                "index (0 .. 3) or label (L, F1, F2, F3)"),
+    ([["F1", "L"], ["F9", "F1"], ["F3", "F2"]], "topology.edges[1]: unknown agent 'F9'; agents are L, F1, F2, F3 "
+                                                "(indices 0..3)"),
     ([[1, 0], [2, 1, "x"], [3, 2]], "topology.edges[1]: [2, 1, 'x'] is not an edge: write [receiver, sender] or "
                                     "[receiver, sender, weight]"),
-    ([[1, 0], [4, 1], [3, 2]], "topology.edges[1]: agent index 4 is not one of the 4 UAVs (n_agents); an edge "
-                               "names agents by index (0 .. 3) or label (L, F1, F2, F3)"),
-    ([[1, 0], [2, 1], [3, 7, 0.5]], "topology.edges[2]: agent index 7 is not one of the 4 UAVs (n_agents)"),
+    ([[1, 0], [4, 1], [3, 2]], "topology.edges[1]: unknown agent 4; agents are L, F1, F2, F3 (indices 0..3)"),
+    ([[1, 0], [2, 1], [3, 7, 0.5]], "topology.edges[2]: unknown agent 7; agents are"),
+    ([[1, 0], [2, 1], ["F4", 9]], "topology.edges[2]: unknown agents 'F4', 9; agents are"),
     ([[1, 0], [2], [3, 2]], "topology.edges[1]: [2] is not an edge"),
     ([[1, 0], [2, 1, True], [3, 2]], "topology.edges[1]: [2, 1, True] is not an edge"),
 ])
@@ -338,3 +338,13 @@ def test_a_malformed_edge_is_one_error_naming_it(edges, said):
         parse_scenario(_edges(edges))
     message = str(caught.value)
     assert said in message and message.count("topology.edges") == 1
+
+
+@pytest.mark.parametrize("labels", [["a", "b", "c"], ["a", "b", "c", "d", "e"]])
+def test_edges_are_not_resolved_against_labels_of_another_formation_size(labels):
+    """Three labels for n_agents = 4 read the edge [3, "c"] as an unknown agent 3 (of a, b, c), not the labels' count
+    that is wrong."""
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario(_edges([[1, 0], [2, 1], [3, "c"]], labels=labels))
+    assert f"topology.labels: {len(labels)} names for 4 agents (n_agents)" in str(caught.value)
+    assert "unknown agent" not in str(caught.value)

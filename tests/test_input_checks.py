@@ -545,7 +545,7 @@ def test_state_names_given_with_the_paper_preset_name_its_states():
     (lambda d: d["faults"][1].update(channel=1), r"faults\[1\]\.channel: 1 outside 0\.\.0: the model has 1 fault "
                                                  r"channel$"),
     (lambda d: d.update(actuator_failures=[{"agent": 4, "kind": "lock_in_place", "onset": 5.0}]),
-     r"actuator_failures\[0\]\.agent: index 4 outside 0\.\.3"),
+     r"actuator_failures\[0\]\.agent: unknown agent 4; agents are L, F1, F2, F3 \(indices 0\.\.3\)$"),
     (lambda d: d.update(actuator_failures=[{"agent": "F1", "kind": "floating", "onset": 5.0, "channel": 2}]),
      r"actuator_failures\[0\]\.channel: 2 outside 0\.\.0: the model has 1 input$"),
     (lambda d: d.update(communication_failures=[{"agent": "F9", "kind": "receiver", "start": 5.0}]),
@@ -571,7 +571,8 @@ def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
         'agent = "F1"\nkind = "step"', 'agent = "F9"\nkind = "step"\nenabled = false'))
     result = runner.invoke(app, ["check", str(path)])
     assert result.exit_code == 2, result.output
-    assert f"error: {path}: faults[1].agent: unknown agent 'F9'; agents are ['L', 'F1', 'F2', 'F3']" in _said(result)
+    said = f"error: {path}: faults[1].agent: unknown agent 'F9'; agents are L, F1, F2, F3 (indices 0..3)"
+    assert said in _said(result)
 
 
 # 9. times in messages ---------------------------------------------------------------------------------

@@ -129,12 +129,12 @@ def test_every_uav_named_records_as_the_default():
 
 
 @pytest.mark.parametrize("agents, message", [
-    (["L", "F9", 7], "record_agents names UAV(s) 'F9', 7 that the formation lacks; its UAVs are L, F1, F2, F3"),
+    (["L", "F9", 7], "record_agents: unknown agents 'F9', 7; agents are L, F1, F2, F3 (indices 0..3)"),
     (["F1", 1], "record_agents names F1 more than once"),
     (["F2", "L"], "record_agents must list the UAVs in the formation's order, as the results hold them: L, F2, "
                   "not F2, L"),
     ([], "record_agents is empty"),
-    ([True], "record_agents names UAV(s) True that the formation lacks"),
+    ([True], "record_agents: unknown agent True (a bool: an index is an integer, a label a string)"),
 ])
 def test_a_list_of_uavs_the_run_cannot_record_is_refused_naming_them(agents, message):
     with pytest.raises(ScenarioError) as raised:
@@ -146,7 +146,7 @@ def test_the_scenario_key_is_checked_against_the_formation_naming_the_key():
     text = ('name = "few"\n[simulation]\nduration = 4.0\nrecord_agents = ["F1", "F12"]\n')
     with pytest.raises(ScenarioError) as raised:
         parse_scenario(tomllib.loads(text)).build()
-    assert "simulation: record_agents names UAV(s) 'F12' that the formation lacks" in str(raised.value)
+    assert "simulation: record_agents: unknown agent 'F12'; agents are L, F1, F2, F3" in str(raised.value)
     with pytest.raises(ScenarioError, match="record_agents"):
         parse_scenario(tomllib.loads(text.replace('"F12"', "1.5")))
 

@@ -109,7 +109,8 @@ def test_validation_errors_name_the_field(edit, message):
 
 @pytest.mark.parametrize("edit, message", [
     (lambda d: d["faults"][0].update(agent="F9"), r"faults\[0\]\.agent: unknown agent 'F9'"),
-    (lambda d: d["faults"][0].update(agent=7), r"faults\[0\]\.agent: index 7 outside 0\.\.3"),
+    (lambda d: d["faults"][0].update(agent=7), r"faults\[0\]\.agent: unknown agent 7; agents are L, F1, F2, F3 "
+                                                    r"\(indices 0\.\.3\)$"),
     (lambda d: d["disturbances"]["wind"].update(t1=500.0), r"disturbances\.wind: wind times need 0 <= t0 < t1 < t2"),
     (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
     (lambda d: d.update(topology={"n_agents": 4, "edges": [[0, 1], [2, 3]]}),

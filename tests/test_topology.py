@@ -4,8 +4,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from wingwatch.errors import TopologyError
-from wingwatch.topology import NodeLabelWarning, Topology
+from wingwatch.errors import ScenarioError, TopologyError
+from wingwatch.scenario import parse_scenario
+from wingwatch.topology import NodeLabelWarning, Topology, agent_index, agent_indices
 
 EQ20_GAMMA = [[0, 1, 1, 0], [1, 0, 1, 0], [1, 1, 0, 1], [0, 0, 1, 0]]
 EQ20_L = [[2, -1, -1, 0], [-1, 2, -1, 0], [-1, -1, 3, -1], [0, 0, -1, 1]]
@@ -199,8 +200,8 @@ def test_leader_cannot_be_removed():
 
 @pytest.mark.parametrize("agent", [9, 4, -1])
 def test_removing_an_agent_that_does_not_exist_says_so(agent):
-    with pytest.raises(TopologyError, match=rf"not agent {agent}: there is no agent {agent} \(the 4 agents are 0..3\)"
-                       ) as caught:
+    with pytest.raises(TopologyError, match=rf"^remove_agent: unknown agent {agent}; agents are L, F1, F2, F3 "
+                                            r"\(indices 0..3\)$") as caught:
         Topology.paper_both_way().remove_agent(agent)
     assert "leader" not in str(caught.value)
 
@@ -306,8 +307,9 @@ def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link
     (lambda: Topology.family("random", 20, 20.0), r"mean_degree must be a number in \[2, 19\] for 20 agents"),
     (lambda: Topology.from_edges(3, [(0, 1, 2, 3)]), r"edges must be a list of agent pairs \(i, j\) or triples"),
     (lambda: Topology.from_edges(3, [(0, 1.5)]), r"agents in the edge list must be integers in 0..2, got float64"),
-    (lambda: Topology.paper_both_way().neighbours(9), r"agent must be an integer in 0..3, got 9"),
-    (lambda: Topology.paper_both_way().neighbours(-1), r"agent must be an integer in 0..3, got -1"),
+    (lambda: Topology.paper_both_way().neighbours(9), r"neighbours: unknown agent 9; agents are L, F1, F2, F3 "
+                                                      r"\(indices 0..3\)"),
+    (lambda: Topology.paper_both_way().neighbours(-1), r"neighbours: unknown agent -1; agents are"),
     (lambda: Topology.paper_both_way().without_edges([(0, 9)]), r"edge list must be integers in 0..3, got 9"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", "a")), r"labels must be unique; 'a' names several agents"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("L", "F/1")), r"labels: 'F/1' holds a '/', a '\\' or a NUL "
@@ -509,13 +511,13 @@ def test_a_follower_is_removed_by_its_label_as_by_its_index():
 
 
 @pytest.mark.parametrize("agent, message", [
-    ("F9", r"can remove a follower, 1..3 or its label, not agent 'F9': no agent is labelled 'F9' \(the agents are L, "
-           r"F1, F2, F3\)"),
-    ("L", r"can remove a follower, 1..3 or its label, not agent 'L': the leader cannot leave its own formation"),
-    (1.0, r"can remove a follower, 1..3 or its label, not agent 1.0: give the follower's index \(an integer\) or its "
-          r"label \(a string\)"),
-    (True, r"can remove a follower, 1..3 or its label, not agent True: give the follower's index \(an integer\) or its "
-           r"label \(a string\)"),
+    ("F9", r"remove_agent: unknown agent 'F9'; agents are L, F1, F2, F3 \(indices 0..3\)$"),
+    ("L", r"remove_agent: L, agent 0, is the leader: the leader cannot leave its own formation; the followers are "
+          r"F1, F2, F3 \(indices 1..3\)$"),
+    (0, r"remove_agent: L, agent 0, is the leader: the leader cannot leave"),
+    (1.0, r"remove_agent: unknown agent 1.0 \(a float: an index is an integer, a label a string\); agents are L, F1, "
+          r"F2, F3 \(indices 0..3\)$"),
+    (True, r"remove_agent: unknown agent True \(a bool: an index is an integer, a label a string\); agents are"),
 ])
 def test_removing_an_agent_by_a_wrong_label_or_kind_says_what_to_give(agent, message):
     with pytest.raises(TopologyError, match=f"^{message}"):
@@ -545,3 +547,62 @@ def test_a_self_loop_in_an_edge_list_is_refused_naming_the_edge_and_the_agent():
         Topology.from_edges(3, [(1, 0), (2, 1, 2.0), (2, 2)])
     assert str(caught.value) == ("edges[2] = (2, 2) links agent 2 to itself (a self-loop): an edge joins two "
                                  "different agents (eq. 5 sets Gamma_ii = 0); remove it")
+
+
+@pytest.mark.parametrize("topology", [Topology.paper_fig4(),
+                                      Topology.from_edges(3, [(1, 0, 2.5), (2, 1)], directed=True),
+                                      Topology.from_edges(3, [(1, 0), (2, 1)], labels=("lead", "2", "1"))])
+def test_neighbours_by_label_are_the_nonzero_entries_of_the_agent_s_adjacency_row(topology):
+    """Agent i receives from j exactly where Gamma[i, j] != 0 (eq. 5), whether i is given by index or by label;
+    the labels "2" and "1" of the third graph name the agents 1 and 2, not the indices 2 and 1."""
+    gamma = topology.adjacency
+    for i, label in enumerate(topology.labels):
+        expected = [j for j in range(topology.n_agents) if gamma[i, j] != 0]
+        assert topology.neighbours(label).tolist() == topology.neighbours(i).tolist() == expected
+        assert topology.neighbours(np.int64(i)).tolist() == expected
+    if "1" in topology.labels:  # the label "1" is agent 2, hearing agent 1 (labelled "2") only
+        assert topology.neighbours("1").tolist() == [1] and topology.neighbours(1).tolist() == [0, 2]
+
+
+@pytest.mark.parametrize("agent, said", [
+    ("F9", "unknown agent 'F9'"),
+    ("f1", "unknown agent 'f1'"),  # a label is matched exactly
+    ("", "unknown agent ''"),
+    (4, "unknown agent 4"),
+    (-1, "unknown agent -1"),
+    ("2", "unknown agent '2' (a string, read as a label; the index 2 is the integer 2)"),
+    (True, "unknown agent True (a bool: an index is an integer, a label a string)"),
+    (np.bool_(False), "unknown agent np.False_ (a bool: an index is an integer, a label a string)"),
+    (1.0, "unknown agent 1.0 (a float: an index is an integer, a label a string)"),
+    (np.float64(2.0), f"unknown agent {np.float64(2.0)!r} (a float64: an index is an integer, a label a string)"),
+    (None, "unknown agent None (a NoneType: an index is an integer, a label a string)"),
+])
+def test_an_agent_that_is_no_label_nor_index_is_refused_naming_it_and_the_formation(agent, said):
+    """neighbours, remove_agent and a scenario's agent fields give the same message, after what gave the agent."""
+    topology = Topology.paper_fig4()
+    ending = "; agents are L, F1, F2, F3 (indices 0..3)"
+    for call, where in [(topology.neighbours, "neighbours"), (topology.remove_agent, "remove_agent")]:
+        with pytest.raises(TopologyError) as caught:
+            call(agent)
+        assert str(caught.value) == f"{where}: {said}{ending}"
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario({"name": "agents"}).agent_index(agent, "faults[0]", topology)
+    assert str(caught.value) == f"faults[0].agent: {said}{ending}"
+
+
+def test_the_resolver_names_every_unknown_agent_once_and_lists_a_large_formation_s_first_labels():
+    topology = Topology.family("line", 20)
+    with pytest.raises(TopologyError) as caught:
+        agent_indices(["F3", "F99", 20, 1.5], topology.labels)
+    assert str(caught.value) == ("unknown agents 'F99', 20, 1.5 (a float: an index is an integer, a label a string); "
+                                 "agents are L, F1, F2, F3, F4, F5, F6, F7 and 12 more (indices 0..19)")
+    assert agent_indices(["F19", 0, np.int32(7), "F7"], topology.labels) == [19, 0, 7, 7]
+    assert agent_index("F12", topology.labels) == agent_index(np.uint8(12), topology.labels) == 12
+
+
+def test_a_one_uav_formation_has_no_follower_to_remove():
+    alone = Topology([[0.0]])
+    with pytest.raises(TopologyError, match=r"^remove_agent: L, agent 0, is the leader: the leader cannot leave its "
+                                            r"own formation; the formation has no follower$"):
+        alone.remove_agent("L")
+    assert alone.neighbours("L").tolist() == []

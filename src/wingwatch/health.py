@@ -42,7 +42,7 @@ from wingwatch.formatting import distinct_numbers, listed
 from wingwatch.provenance import unit_attrs
 from wingwatch.memory import MemoryEstimate
 from wingwatch.supervision import ErrorSystemSource, Supervisor, graph_error_system
-from wingwatch.topology import Topology
+from wingwatch.topology import Topology, agent_indices
 from wingwatch.timing import whole_multiple
 from wingwatch.values import is_index, is_number
 
@@ -615,7 +615,7 @@ class HealthMonitor(Supervisor):
             except DesignError:
                 leak = None
             if leak is not None and topology.labels != tuple(labels):
-                rows = [labels.index(label) for label in topology.labels]
+                rows = agent_indices(topology.labels, labels)
                 leak, part = np.zeros((len(labels), len(labels))), leak
                 leak[np.ix_(rows, rows)] = part
             self._leak_cache[key] = leak

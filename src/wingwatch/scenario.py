@@ -49,7 +49,8 @@ from wingwatch.supervision import GainGuard, Supervisor, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, supervisor_instants,
                               warn_if_aliased, warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
-from wingwatch.topology import GraphFamily, Topology, default_labels, largest_mean_degree, not_reached_text
+from wingwatch.topology import (GraphFamily, Topology, agent_index, agent_indices, default_labels, largest_mean_degree,
+                                not_reached_text)
 from wingwatch.values import is_index, is_number, magnitude_problem
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
@@ -326,20 +327,17 @@ class TopologySection(Section):
 
     def edge_indices(self) -> list[tuple]:
         """``edges`` with each agent given by its label replaced by its index (:attr:`labels`, default ``L, F1,
-        ...``); a label not among them, an index outside 0 .. n_agents - 1, or an edge from a UAV to itself (a
-        self-loop) is refused naming its edge (``edges[0]``)."""
+        ...``; :func:`~wingwatch.topology.agent_indices`); a label not among them, an index outside
+        0 .. n_agents - 1, or an edge from a UAV to itself (a self-loop) is refused naming its edge (``edges[0]``),
+        and ``labels`` of another number than ``n_agents``, which would resolve the edges' agents against the
+        wrong formation, naming ``labels``."""
         labels = list(self.labels or default_labels(self.n_agents))
+        if len(labels) != self.n_agents:
+            raise setting_error("labels", f"{len(labels)} names for {self.n_agents} agents (n_agents): give one "
+                                "name per UAV, in the order of their indices")
         resolved = []
         for k, edge in enumerate(self.edges):
-            unknown = [agent for agent in edge[:2] if isinstance(agent, str) and agent not in labels]
-            outside = [agent for agent in edge[:2] if not isinstance(agent, str) and not is_index(agent, self.n_agents)]
-            if unknown or outside:
-                what = f"unknown agent {unknown[0]!r}" if unknown else \
-                    f"agent index {outside[0]} is not one of the {self.n_agents} UAVs (n_agents)"
-                raise setting_error(f"edges[{k}]", f"{what}; an edge names agents by index "
-                                    f"(0 .. {self.n_agents - 1}) or label ({', '.join(labels[:8])}"
-                                    f"{', ...' if len(labels) > 8 else ''})")
-            receiver, sender = (labels.index(a) if isinstance(a, str) else a for a in edge[:2])
+            receiver, sender = agent_indices(edge[:2], labels, error=lambda said: setting_error(f"edges[{k}]", said))
             if receiver == sender:
                 raise setting_error(f"edges[{k}]", f"{list(edge)!r} links {labels[receiver]} to itself (a "
                                     "self-loop): an edge joins two different UAVs (eq. 5 sets Gamma_ii = 0); "
@@ -874,14 +872,9 @@ class Scenario(Section):
         return _named("topology", self.topology.build)
 
     def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
-        """Resolve an agent given by index or label."""
-        if isinstance(agent, str):
-            if agent not in topology.labels:
-                raise ScenarioError(f"{where}.agent: unknown agent {agent!r}; agents are {list(topology.labels)}")
-            return topology.labels.index(agent)
-        if not 0 <= agent < topology.n_agents:
-            raise ScenarioError(f"{where}.agent: index {agent} outside 0..{topology.n_agents - 1}")
-        return agent
+        """The index in ``topology`` of the ``agent`` (an index or a label) of the entry ``where``
+        (``faults[0]``), or a ScenarioError naming ``where.agent`` (:func:`~wingwatch.topology.agent_index`)."""
+        return agent_index(agent, topology.labels, f"{where}.agent", ScenarioError)
 
     def check_references(self, model: LinearModel, topology: Topology) -> None:
         """Refuse an agent or a channel that the formation or the model lacks, in switched-off entries too.

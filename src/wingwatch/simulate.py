@@ -57,7 +57,7 @@ from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, compone
 from wingwatch.systems import zoh_discretize
 from wingwatch.timing import (decimal_multiples, supervisor_instants, warn_if_aliased, warn_of_late_starts,
                              warn_of_sample_period)
-from wingwatch.topology import Topology, check_rewire
+from wingwatch.topology import Topology, agent_indices, check_rewire
 from wingwatch.values import first_non_finite
 
 __all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS",
@@ -80,9 +80,10 @@ RESULT_VARIABLES = tuple(RESULT_CHANNELS)
 def recorded_agent_indices(labels: list[str], record_agents: Collection[str | int] | None) -> np.ndarray:
     """The indices of the UAVs ``record_agents`` names (labels or indices; None: every UAV), increasing.
 
-    Raises ScenarioError naming the UAVs the formation (``labels``) lacks,
-    those named more than once (a label and its index count as the same
-    UAV), and a list out of the formation's order, giving that order.
+    Raises ScenarioError naming the UAVs the formation (``labels``) lacks
+    (:func:`~wingwatch.topology.agent_indices`), those named more than once
+    (a label and its index count as the same UAV), and a list out of the
+    formation's order, giving that order.
     """
     if record_agents is None:
         return np.arange(len(labels))
@@ -90,19 +91,8 @@ def recorded_agent_indices(labels: list[str], record_agents: Collection[str | in
     if not given:
         raise ScenarioError("record_agents is empty: name at least one UAV to record (or leave it out to record "
                             "every UAV)")
-    index = {label: k for k, label in enumerate(labels)}
-    found, unknown = [], []
-    for agent in given:
-        if isinstance(agent, (int, np.integer)) and not isinstance(agent, (bool, np.bool_)):
-            (found if 0 <= agent < len(labels) else unknown).append(int(agent))
-        elif isinstance(agent, str) and agent in index:
-            found.append(index[agent])
-        else:
-            unknown.append(agent)
-    if unknown:
-        raise ScenarioError(f"record_agents names UAV(s) {', '.join(map(repr, unknown))} that the formation "
-                            f"lacks; its UAVs are {_label_span(labels)} (or indices 0 .. {len(labels) - 1})")
-    repeated = sorted({labels[k] for k, count in collections.Counter(found).items() if count > 1}, key=index.get)
+    found = agent_indices(given, labels, "record_agents", ScenarioError)
+    repeated = [labels[k] for k in sorted(k for k, count in collections.Counter(found).items() if count > 1)]
     if repeated:
         raise ScenarioError(f"record_agents names {', '.join(repeated)} more than once")
     if found != sorted(found):
@@ -110,11 +100,6 @@ def recorded_agent_indices(labels: list[str], record_agents: Collection[str | in
                             f"{', '.join(labels[k] for k in sorted(found))}, not "
                             f"{', '.join(labels[k] for k in found)}")
     return np.array(found, dtype=np.int64)
-
-
-def _label_span(labels: list[str]) -> str:
-    """The labels of a formation for a message: all of a small one, the first and last three of a large one."""
-    return ", ".join(labels) if len(labels) <= 8 else f"{', '.join(labels[:3])}, ..., {', '.join(labels[-3:])}"
 
 
 def step_too_long(errors: ErrorSystem, dt: float) -> str | None:

@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second 
     import networkx as nx
 
 __all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "largest_mean_degree", "check_rewire",
-           "not_reached_text", "NodeLabelWarning"]
+           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices"]
 
 
 class NodeLabelWarning(WingwatchWarning):
@@ -556,9 +556,22 @@ class Topology:
                                 f"{PINNED_NOT_SIMULATED}; build the Topology without pinning= to simulate it")
         return self
 
-    def neighbours(self, agent: int) -> np.ndarray:
-        """Agents whose information ``agent`` receives (nonzero Gamma[agent, j])."""
-        row = self.adjacency_sparse[[_integer("agent", agent, 0, self.n_agents - 1)], :]
+    def neighbours(self, agent: int | str) -> np.ndarray:
+        """The indices of the agents whose information ``agent`` receives (nonzero Gamma[agent, j]), increasing.
+
+        Parameters
+        ----------
+        agent : int or str
+            The receiving agent: its index 0..N-1 or its label (:func:`agent_index`; a bool or a float is
+            refused, not read as an index).
+
+        Examples
+        --------
+        >>> topo = Topology.paper_fig4()
+        >>> topo.neighbours("F2").tolist(), topo.neighbours(2).tolist()
+        ([0, 1, 3], [0, 1, 3])
+        """
+        row = self.adjacency_sparse[[agent_index(agent, self.labels, "neighbours")], :]
         return np.sort(row.nonzero()[1])
 
     # reconfiguration ----------------------------------------------------
@@ -702,22 +715,110 @@ def largest_mean_degree(n_agents: int) -> int:
     return max(n_agents - 1, 6)
 
 
-def _removable_index(agent: int | str, labels: tuple[str, ...]) -> int:
-    """The index of the follower ``agent`` (an index or one of ``labels``), or a TopologyError saying why it is none
-    of the followers of the formation ``labels`` names."""
-    n_agents = len(labels)
-    followers = f"can remove a follower, 1..{n_agents - 1} or its label, not agent {agent!r}"
+def agent_index(agent: int | str, labels: Sequence[str], where: str | None = None,
+                error: Callable[[str], Exception] = TopologyError) -> int:
+    """The index of ``agent``, given by its index 0..N-1 or by its label in ``labels`` (:func:`agent_indices` of
+    the one agent).
+
+    Examples
+    --------
+    >>> agent_index("F2", ("L", "F1", "F2")), agent_index(2, ("L", "F1", "F2"))
+    (2, 2)
+    >>> agent_index(True, ("L", "F1", "F2"), "neighbours")
+    Traceback (most recent call last):
+    ...
+    wingwatch.errors.TopologyError: neighbours: unknown agent True (a bool: an index is an integer, a label a \
+string); agents are L, F1, F2 (indices 0..2)
+    """
+    return agent_indices([agent], labels, where, error)[0]
+
+
+def agent_indices(agents: Sequence[int | str], labels: Sequence[str], where: str | None = None,
+                  error: Callable[[str], Exception] = TopologyError) -> list[int]:
+    """The indices of ``agents``, each given by its index 0..N-1 or by its label in ``labels``: the one resolver of
+    the agents a caller names (a scenario's ``faults[0].agent``, ``record_agents``, an edge's agents,
+    :meth:`Topology.neighbours`, :meth:`Topology.remove_agent`).
+
+    A string is a label, matched exactly; an integer (Python's or numpy's) is an index. Anything else names no
+    agent without a guess, so it is refused: a bool (``True`` is no agent 1), a float (``1.0``), None.
+
+    Parameters
+    ----------
+    agents : sequence of int or str
+        The agents, in any order (each resolved alone: a repeated one gives its index twice).
+    labels : sequence of str
+        The formation's agent names in the order of its indices (:attr:`Topology.labels`), N of them.
+    where : str, optional
+        What gave ``agents``, to begin the message (``"faults[0].agent"``, ``"remove_agent"``).
+    error : callable
+        Makes the exception raised of the message: :class:`~wingwatch.errors.TopologyError` by default,
+        :class:`~wingwatch.errors.ScenarioError` for a scenario's settings.
+
+    Returns
+    -------
+    list of int
+        The index of each of ``agents``, in their order.
+
+    Raises
+    ------
+    TopologyError
+        (or what ``error`` makes) when one of ``agents`` is no label of ``labels`` or no index 0..N-1, or is of
+        another type; one message names every such agent (why a bool or a float is refused, that a numeric string
+        such as ``'2'`` is a label, not the index 2) and lists the formation's labels and indices.
+
+    Examples
+    --------
+    >>> agent_indices(["F2", 0, "F1"], ("L", "F1", "F2"))
+    [2, 0, 1]
+    >>> agent_indices(["F9", 7, "2"], ("L", "F1", "F2", "F3"), "record_agents")
+    Traceback (most recent call last):
+    ...
+    wingwatch.errors.TopologyError: record_agents: unknown agents 'F9', 7, '2' (a string, read as a label; the \
+index 2 is the integer 2); agents are L, F1, F2, F3 (indices 0..3)
+    """
+    index = {label: k for k, label in enumerate(labels)}
+    found = [_indexed(agent, index) for agent in agents]
+    unknown = [_unknown_text(agent, len(index)) for agent, k in zip(agents, found) if k is None]
+    if unknown:
+        said = f"unknown agent{'s' if len(unknown) > 1 else ''} {listed(unknown)}; agents are {listed(labels)} " \
+               f"(indices 0..{len(index) - 1})"
+        raise error(f"{where}: {said}" if where else said)
+    return found
+
+
+def _indexed(agent, index: dict[str, int]) -> int | None:
+    """The index of ``agent``: of its label in ``index`` (label -> index), or itself if an integer in 0..N-1; None
+    if it is neither (a bool, a float and anything else, which :func:`agent_indices` refuses)."""
     if isinstance(agent, str):
-        if agent not in labels:
-            raise TopologyError(f"{followers}: no agent is labelled {agent!r} (the agents are {listed(labels)})")
-        agent = labels.index(agent)
-    elif isinstance(agent, bool) or not isinstance(agent, numbers.Integral):
-        raise TopologyError(f"{followers}: give the follower's index (an integer) or its label (a string)")
-    if agent == 0:
-        raise TopologyError(f"{followers}: the leader cannot leave its own formation")
-    if not 0 < agent < n_agents:
-        raise TopologyError(f"{followers}: there is no agent {agent} (the {n_agents} agents are 0..{n_agents - 1})")
-    return int(agent)
+        return index.get(agent)
+    if isinstance(agent, numbers.Integral) and not isinstance(agent, bool):  # numpy's bool is no Integral
+        return int(agent) if 0 <= agent < len(index) else None
+    return None
+
+
+def _unknown_text(agent, n_agents: int) -> str:
+    """``agent`` (no agent of a formation of ``n_agents``) for :func:`agent_indices`' message, with what makes it
+    none when that is its type, or a numeric string that reads as an index."""
+    if isinstance(agent, str):
+        digits = agent.strip()
+        if digits.isascii() and digits.isdigit() and int(digits) < n_agents:
+            return f"{agent!r} (a string, read as a label; the index {int(digits)} is the integer {int(digits)})"
+        return repr(agent)
+    if isinstance(agent, numbers.Integral) and not isinstance(agent, bool):
+        return repr(int(agent))
+    return f"{agent!r} (a {type(agent).__name__}: an index is an integer, a label a string)"
+
+
+def _removable_index(agent: int | str, labels: tuple[str, ...]) -> int:
+    """The index of the follower ``agent`` (an index or one of ``labels``, :func:`agent_index`), or a TopologyError
+    saying why it is none of the followers of the formation ``labels`` names (the leader cannot leave)."""
+    index = agent_index(agent, labels, "remove_agent")
+    if index == 0:
+        followers = f"the followers are {listed(labels[1:])} (indices 1..{len(labels) - 1})" if len(labels) > 1 \
+            else "the formation has no follower"
+        raise TopologyError(f"remove_agent: {labels[0]}, agent 0, is the leader: the leader cannot leave its own "
+                            f"formation; {followers}")
+    return index
 
 
 def _rule_links(groups: list[set[int]], lost: set[int], former: list[int],
