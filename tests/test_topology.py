@@ -598,6 +598,11 @@ def test_the_resolver_names_every_unknown_agent_once_and_lists_a_large_formation
                                  "agents are L, F1, F2, F3, F4, F5, F6, F7 and 12 more (indices 0..19)")
     assert agent_indices(["F19", 0, np.int32(7), "F7"], topology.labels) == [19, 0, 7, 7]
     assert agent_index("F12", topology.labels) == agent_index(np.uint8(12), topology.labels) == 12
+    table = {label: k for k, label in enumerate(topology.labels)}  # built once by a caller of many look-ups
+    assert agent_indices(["F19", 0, np.int32(7), "F7"], table) == [19, 0, 7, 7]
+    with pytest.raises(TopologyError) as from_table:
+        agent_indices(["F3", "F99", 20, 1.5], table)
+    assert str(from_table.value) == str(caught.value)
 
 
 def test_a_one_uav_formation_has_no_follower_to_remove():

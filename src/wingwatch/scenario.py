@@ -335,9 +335,10 @@ class TopologySection(Section):
         if len(labels) != self.n_agents:
             raise setting_error("labels", f"{len(labels)} names for {self.n_agents} agents (n_agents): give one "
                                 "name per UAV, in the order of their indices")
+        index = {label: k for k, label in enumerate(labels)}  # one table for every edge, not one per edge
         resolved = []
         for k, edge in enumerate(self.edges):
-            receiver, sender = agent_indices(edge[:2], labels, error=lambda said: setting_error(f"edges[{k}]", said))
+            receiver, sender = agent_indices(edge[:2], index, error=lambda said: setting_error(f"edges[{k}]", said))
             if receiver == sender:
                 raise setting_error(f"edges[{k}]", f"{list(edge)!r} links {labels[receiver]} to itself (a "
                                     "self-loop): an edge joins two different UAVs (eq. 5 sets Gamma_ii = 0); "

@@ -19,7 +19,7 @@ import math
 import numbers
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Literal, Sequence, get_args
+from typing import TYPE_CHECKING, Callable, Literal, Mapping, Sequence, get_args
 
 import numpy as np
 import scipy.sparse as sp
@@ -715,7 +715,7 @@ def largest_mean_degree(n_agents: int) -> int:
     return max(n_agents - 1, 6)
 
 
-def agent_index(agent: int | str, labels: Sequence[str], where: str | None = None,
+def agent_index(agent: int | str, labels: Sequence[str] | Mapping[str, int], where: str | None = None,
                 error: Callable[[str], Exception] = TopologyError) -> int:
     """The index of ``agent``, given by its index 0..N-1 or by its label in ``labels`` (:func:`agent_indices` of
     the one agent).
@@ -733,7 +733,7 @@ string); agents are L, F1, F2 (indices 0..2)
     return agent_indices([agent], labels, where, error)[0]
 
 
-def agent_indices(agents: Sequence[int | str], labels: Sequence[str], where: str | None = None,
+def agent_indices(agents: Sequence[int | str], labels: Sequence[str] | Mapping[str, int], where: str | None = None,
                   error: Callable[[str], Exception] = TopologyError) -> list[int]:
     """The indices of ``agents``, each given by its index 0..N-1 or by its label in ``labels``: the one resolver of
     the agents a caller names (a scenario's ``faults[0].agent``, ``record_agents``, an edge's agents,
@@ -746,8 +746,10 @@ def agent_indices(agents: Sequence[int | str], labels: Sequence[str], where: str
     ----------
     agents : sequence of int or str
         The agents, in any order (each resolved alone: a repeated one gives its index twice).
-    labels : sequence of str
-        The formation's agent names in the order of its indices (:attr:`Topology.labels`), N of them.
+    labels : sequence of str, or mapping of str to int
+        The formation's agent names in the order of its indices (:attr:`Topology.labels`), N of them; or the
+        mapping of each to its index, in that order (``{label: k for k, label in enumerate(labels)}``), which a
+        caller resolving agents one at a time (each edge of a 10,000-UAV graph) builds once.
     where : str, optional
         What gave ``agents``, to begin the message (``"faults[0].agent"``, ``"remove_agent"``).
     error : callable
@@ -776,23 +778,28 @@ def agent_indices(agents: Sequence[int | str], labels: Sequence[str], where: str
     wingwatch.errors.TopologyError: record_agents: unknown agents 'F9', 7, '2' (a string, read as a label; the \
 index 2 is the integer 2); agents are L, F1, F2, F3 (indices 0..3)
     """
-    index = {label: k for k, label in enumerate(labels)}
-    found = [_indexed(agent, index) for agent in agents]
-    unknown = [_unknown_text(agent, len(index)) for agent, k in zip(agents, found) if k is None]
+    n_agents = len(labels)
+    if isinstance(labels, Mapping):
+        index = labels
+    else:  # no table of 10,000 labels for agents given by index
+        index = {label: k for k, label in enumerate(labels)} if any(isinstance(a, str) for a in agents) else {}
+    found = [_indexed(agent, index, n_agents) for agent in agents]
+    unknown = [_unknown_text(agent, n_agents) for agent, k in zip(agents, found) if k is None]
     if unknown:
         said = f"unknown agent{'s' if len(unknown) > 1 else ''} {listed(unknown)}; agents are {listed(labels)} " \
-               f"(indices 0..{len(index) - 1})"
+               f"(indices 0..{n_agents - 1})"
         raise error(f"{where}: {said}" if where else said)
     return found
 
 
-def _indexed(agent, index: dict[str, int]) -> int | None:
-    """The index of ``agent``: of its label in ``index`` (label -> index), or itself if an integer in 0..N-1; None
-    if it is neither (a bool, a float and anything else, which :func:`agent_indices` refuses)."""
+def _indexed(agent, index: dict[str, int], n_agents: int) -> int | None:
+    """The index of ``agent``: of its label in ``index`` (label -> index), or itself if an integer in
+    0..``n_agents`` - 1; None if it is neither (a bool, a float and anything else, which :func:`agent_indices`
+    refuses)."""
     if isinstance(agent, str):
         return index.get(agent)
     if isinstance(agent, numbers.Integral) and not isinstance(agent, bool):  # numpy's bool is no Integral
-        return int(agent) if 0 <= agent < len(index) else None
+        return int(agent) if 0 <= agent < n_agents else None
     return None
 
 
