@@ -306,6 +306,25 @@ def test_separation_figure_against_distances_from_the_positions(flight):
     assert top.get_title().startswith(f"closest approach {nearest[k, j]:.2f} m at {flight['time'].values[k]:.2f} s")
 
 
+@pytest.mark.parametrize("size", ["page", "column"])
+@pytest.mark.parametrize("draw", [fp.plot_separation, fp.plot_trajectories, fp.plot_slot_errors])
+def test_the_flight_figures_titles_lie_inside_the_figure_at_every_size(flight, draw, size):
+    """The separation figure's subtitle, "closest approach 11.84 m at 22.70 s (F2, F3); no line: no UAV within
+    r_max" at 9 pt, ran from -87 to 369 px of a 350 px column-wide figure. What a gap in a line means is now a
+    legend entry, and every title (the figure's, the panels') is measured inside the figure as drawn."""
+    from _text_fit import titles_outside
+
+    from wingwatch.plots import figure_settings
+
+    with figure_settings(size=size):
+        fig = draw(flight)
+        assert titles_outside(fig) == []
+    if draw is fp.plot_separation:
+        (legend,) = fig.legends
+        assert fp.SEPARATION_GAPS in [text.get_text() for text in legend.get_texts()]
+        assert fig.axes[0].get_title().endswith("(F2, F3)")  # the pair, and no more, in the subtitle
+
+
 def test_the_collision_distance_labels_sit_outside_the_axes_beside_their_lines(flight):
     """Scenario collision: "r_min = 10 m", written inside the axes at the right end of its line, covered the UAV
     curves there. Each label now sits right of the axes (no curve is drawn there), centred on its line's height,

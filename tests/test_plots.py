@@ -1510,6 +1510,20 @@ def test_column_figures_are_a_column_wide_with_no_text_below_7_pt(no_wind, wind,
         assert image.size[0] == pytest.approx(3.5 * 600, abs=2)
 
 
+@pytest.mark.parametrize("size", ["page", "column"])
+@pytest.mark.parametrize("draw", [
+    lambda monitored, wind: plots.plot_faults(monitored),  # panel titles: f at onset, the equivalent fault
+    lambda monitored, wind: plots.plot_disturbance_comparison(monitored, wind, labels=("monitored", "wind")),
+    lambda monitored, wind: plots.plot_control_inputs(monitored)])
+def test_the_titles_of_the_figures_and_their_panels_lie_inside_the_figure(monitored, wind, draw, size):
+    """Every title (the figure's "title (caption)", the panels' with their peak ratio or onset) is measured
+    inside the figure as drawn, page-wide and column-wide (tests/_text_fit.py)."""
+    from _text_fit import titles_outside
+
+    with plots.figure_settings(size=size):
+        assert titles_outside(draw(monitored, wind)) == []
+
+
 def test_column_figures_stack_the_uav_panels_in_one_column(no_wind):
     with plots.figure_settings(size="column"):
         axes = plots.plot_control_inputs(no_wind).get_axes()

@@ -639,12 +639,18 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         bottom.axhline(0.0, color=NEUTRAL, linewidth=0.6)
         top.set_ylim(0.0, None if levels is None else 1.12 * levels["r_max"])
         bottom.set_ylim(-1.1, 1.1)
-        top.set_title(_closest_approach(distance, times, names), fontsize=9)
+        top.set_title(_closest_approach(distance, times, names))
         top.set_ylabel("distance to nearest UAV (m)")
         bottom.set_ylabel("collision reward")
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top])
-        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption)
+        gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
+        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption, [gaps])
+
+
+#: The legend's entry saying what a gap in a distance line is (it followed the closest approach in the panel's
+#: title, which ran past both edges of a column-wide figure).
+SEPARATION_GAPS = r"gap in a line: no UAV within $r_\mathrm{max}$"
 
 
 _LEVELS = (("contact", r"contact $2r$", "-", 1.3), ("r_min", r"$r_\mathrm{min}$", "--", 0.9),
@@ -672,8 +678,7 @@ def _closest_approach(distance: np.ndarray, times: np.ndarray, names: Sequence[s
         return r"no UAV within $r_\mathrm{max}$ of another"
     k, j = np.unravel_index(np.nanargmin(distance), distance.shape)
     pair = [names[i] for i in np.flatnonzero(distance[k] == distance[k, j])]
-    return (f"closest approach {distance[k, j]:.2f} m at {times[k]:.2f} s ({', '.join(pair)}); "
-            r"no line: no UAV within $r_\mathrm{max}$")
+    return f"closest approach {distance[k, j]:.2f} m at {times[k]:.2f} s ({', '.join(pair)})"
 
 
 # ---------------------------------------------------------------------------
