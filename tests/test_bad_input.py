@@ -182,6 +182,78 @@ def test_a_run_records_the_figures_it_wrote_and_a_later_run_removes_those_alone(
     assert [path.name for path in (out / "figures").iterdir()] == ["flight_notes.txt"]
 
 
+def _older_wingwatch_figures(folder):
+    """Figures an older wingwatch wrote in ``folder`` (before figures.json): PNG and PDF by plots.save_figure, the
+    second without its title, whose caption went to NAME.txt."""
+    from wingwatch import plots
+
+    written = []
+    for name, titles in (("fig09_states_X", True), ("flight_trajectories", False)):
+        with plots.figure_settings(titles=titles):
+            fig = plots.new_figure((4.0, 3.0))
+            ax = fig.subplots()
+            ax.plot([0.0, 1.0], label="x")
+            plots.finish_figure(fig, [ax], f"{name} of an older run", "paper_wind, seed 2021")
+            written += plots.save_figure(fig, folder, name)
+    return written
+
+
+def _users_figures(folder):
+    """The user's files in ``folder``: named as wingwatch's figures but not made by it (a PNG and a PDF saved by
+    matplotlib, a text file posing as a PNG), made by it but named otherwise, and notes beside a figure."""
+    import matplotlib.figure
+
+    from wingwatch import plots
+
+    figure = matplotlib.figure.Figure()
+    figure.add_subplot().plot([0.0, 1.0])
+    mine = [folder / "fig14_faults.png", folder / "fig16_fault_error_comparison.pdf"]
+    for path in mine:
+        figure.savefig(path)
+    (folder / "health_timeline.png").write_text("the user's")
+    made = plots.new_figure((2.0, 1.5))
+    made.subplots().plot([0.0, 1.0])
+    mine += [folder / "health_timeline.png", *plots.save_figure(made, folder, "health_timeline_annotated_by_me")]
+    (folder / "fig09_states_X.txt").write_text("my notes on Fig. 9\n")  # beside an older figure, not its caption
+    return mine + [folder / "fig09_states_X.txt"]
+
+
+def test_a_run_removes_the_figures_an_older_wingwatch_wrote_without_a_record_and_no_file_of_the_users(
+        short_scenario, tmp_path):
+    """An OUT written before figures.json kept its figures through every later run, beside the new ones. Those
+    named as wingwatch's figures whose metadata say wingwatch made them, and a caption beside them holding their
+    title, are now removed, as the note says; files named so but not made by wingwatch, or made by it but named
+    otherwise, are kept."""
+    out = tmp_path / "o"
+    folder = out / "figures"
+    folder.mkdir(parents=True)
+    older, mine = _older_wingwatch_figures(folder), _users_figures(folder)
+    assert sorted(path.name for path in older) == ["fig09_states_X.pdf", "fig09_states_X.png",
+                                                   "flight_trajectories.pdf", "flight_trajectories.png",
+                                                   "flight_trajectories.txt"]
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert ("note: removed 5 files of an earlier run (figures) from "
+            f"{out}, 5 of them figures of an older wingwatch that figures.json does not list (named as its figures, "
+            "and made by wingwatch as their metadata say)") in " ".join(result.output.split())
+    assert sorted(path.name for path in folder.iterdir()) == sorted(path.name for path in mine)
+    assert (folder / "fig09_states_X.txt").read_text() == "my notes on Fig. 9\n"
+
+
+def test_a_figure_of_an_older_wingwatch_beside_a_record_is_removed_with_the_recorded_ones(short_scenario, tmp_path):
+    """A directory an older wingwatch wrote, then the first one to record its figures: the older figures stayed
+    beside the record, and stay no longer."""
+    out = tmp_path / "o"
+    folder = out / "figures"
+    folder.mkdir(parents=True)
+    older = _older_wingwatch_figures(folder)
+    (folder / "detection_statistic.png").write_text("recorded")
+    (folder / "figures.json").write_text(json.dumps({"written_by": "wingwatch", "files": ["detection_statistic.png"]}))
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"])
+    assert result.exit_code == 0, result.output
+    assert list(folder.iterdir()) == [] and len(older) == 5
+
+
 # rules the Python API checks where they are given, as the scenario files do -----------------------------------------
 @pytest.fixture(scope="module")
 def simulation():

@@ -956,21 +956,62 @@ def test_a_ctrl_c_while_the_figures_are_drawn_ends_the_run_at_once_saying_what_i
     assert figure_processes.stdout == b""  # its resource tracker may still be ending
 
 
-def test_a_ctrl_c_counts_and_records_only_complete_figures_and_removes_the_partial_ones(tmp_path):
-    """A figure process ended while saving leaves its file under a temporary name (results.partial_file): the
-    figure is neither counted nor recorded, and the temporary file is removed."""
+@pytest.mark.parametrize("stop, code, said", [
+    (KeyboardInterrupt, 130, "interrupted while drawing the figures: kept {out}/results.nc, {out}/metrics.json and "
+                             "1 of 3 figures in {out}/figures (and quick1.png, whose PDF was not written)"),
+    (OSError(28, "No space left on device"), 2, "error: No space left on device")])
+def test_the_figure_record_lists_exactly_the_files_written_when_the_writing_stops(tmp_path, monkeypatch, stop, code,
+                                                                                  said):
+    """A Ctrl-C, or an error, between the PNG of a figure and its PDF: the record named the figures whose PDF was
+    written (the Ctrl-C) or was not written at all (the error, which the figures' writer did not catch), and the
+    PNG, left unrecorded, stayed through the next run. The record now lists every file in the folder, and the next
+    run removes them all."""
+    import matplotlib.figure
+    from _slow_figures import quick_figure
+
+    from wingwatch.plots import FigureJob
+
+    monkeypatch.setattr(cli, "_figure_workers", lambda: 1)
+    monkeypatch.setattr(cli, "_figure_jobs", lambda ds, out_dir, *_: [
+        FigureJob(quick_figure, ("run",), out_dir / "figures", f"quick{i}", needs=()) for i in range(3)])
+    savefig = matplotlib.figure.Figure.savefig
+
+    def stopped_before_the_second_pdf(fig, name, *args, **kwargs):
+        if Path(name).name == ".quick1.pdf.partial":
+            raise stop
+        return savefig(fig, name, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", stopped_before_the_second_pdf)
+    scenario, out = shortened_file(tmp_path, "paper_wind", 2.0), tmp_path / "out"
+    result = runner.invoke(app, ["run", str(scenario), "--out", str(out), "-q"])
+    assert result.exit_code == code
+    assert " ".join(result.output.split()).endswith(said.format(out=out))
+    folder = out / "figures"
+    on_disk = sorted(path.name for path in folder.iterdir())
+    assert on_disk == [cli.FIGURE_RECORD, "quick0.pdf", "quick0.png", "quick1.png"]
+    assert json.loads((folder / cli.FIGURE_RECORD).read_text())["files"] == on_disk[1:]
+    monkeypatch.undo()
+    again = runner.invoke(app, ["run", str(scenario), "--out", str(out), "-q", "--no-figures"])
+    assert again.exit_code == 0, again.output
+    assert list(folder.iterdir()) == []
+
+
+def test_the_files_of_the_figures_drawn_are_those_complete_and_the_partial_ones_are_removed(tmp_path):
+    """A figure process ended while saving leaves its file under a temporary name (results.partial_file): it is
+    removed, and the PNG beside it, complete, is counted as drawn; a figure counts as kept once its PDF is."""
     from types import SimpleNamespace
 
     folder = tmp_path / "figures"
     folder.mkdir()
-    for name in ("done.png", "done.pdf", "cut.png", ".cut.pdf.partial"):
+    for name in ("done.png", "done.pdf", "cut.png", ".cut.pdf.partial", "mine.png"):
         (folder / name).write_bytes(b"x")
+    jobs = [SimpleNamespace(directory=folder, name=name) for name in ("done", "cut", "unbegun")]
+    assert cli.drawn_files(jobs) == [folder / "done.png", folder / "done.pdf", folder / "cut.png"]
+    assert sorted(path.name for path in folder.iterdir()) == ["cut.png", "done.pdf", "done.png", "mine.png"]
     kept = cli._KeptOutputs(tmp_path)
-    kept.step = "drawing the figures"
-    kept.figure_jobs = [SimpleNamespace(directory=folder, name=name) for name in ("done", "cut")]
-    assert kept.sentence() == f"while drawing the figures: kept 1 of 2 figures in {folder}"
-    assert json.loads((folder / cli.FIGURE_RECORD).read_text())["files"] == ["done.pdf", "done.png"]
-    assert sorted(path.name for path in folder.iterdir()) == ["cut.png", "done.pdf", "done.png", cli.FIGURE_RECORD]
+    kept.step, kept.figure_jobs = "drawing the figures", jobs
+    assert kept.sentence() == (f"while drawing the figures: kept 1 of 3 figures in {folder} (and cut.png, whose PDF "
+                               "was not written)")
 
 
 @pytest.mark.parametrize("stopped, said", [

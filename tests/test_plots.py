@@ -1524,6 +1524,21 @@ def test_the_titles_of_the_figures_and_their_panels_lie_inside_the_figure(monito
         assert titles_outside(draw(monitored, wind)) == []
 
 
+def test_every_figure_name_is_one_a_later_run_tells_as_an_older_wingwatchs(monitored, no_wind, wind):
+    """wingwatch.cli_figures.OLDER_FIGURE_NAME names the figures a run writes, so that those of an older wingwatch,
+    which kept no figures.json, are found (with their metadata): a figure named otherwise would stay for good."""
+    from wingwatch.cli_figures import OLDER_FIGURE_NAME
+    from wingwatch.flight.plots import flight_figure_jobs
+
+    jobs = (plots.run_figure_jobs(monitored, "m", "f", zoom=True) + flight_figure_jobs("m", "f", dataset=monitored)
+            + plots.paper_figure_jobs(no_wind, wind, "f") + plots.run_figure_jobs(wind, "w", "f", "_wind"))
+    names = {job.name for job in jobs}
+    assert {"flight_slot_errors", "fig15_faults_wind", "health_timeline", "fig13_disturbance_comparison"} <= names
+    assert [name for name in names for kind in ("png", "pdf")
+            if not OLDER_FIGURE_NAME.fullmatch(f"{name}.{kind}")] == []
+    assert not OLDER_FIGURE_NAME.fullmatch("fig01_my_sketch.pdf") and not OLDER_FIGURE_NAME.fullmatch("flight_x.png")
+
+
 def test_column_figures_stack_the_uav_panels_in_one_column(no_wind):
     with plots.figure_settings(size="column"):
         axes = plots.plot_control_inputs(no_wind).get_axes()

@@ -31,7 +31,8 @@ from typer.core import TyperGroup, TyperOption
 from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordMemoryError, ResultsWriteError,
                               ScenarioError, SimulationError, SimulationInterrupted, WingwatchError, failure_reason,
                               seconds)
-from wingwatch.cli_figures import DpiOption, FigureSizeOption, TitlesOption, figure_options
+from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
+                                   earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed
 from wingwatch.memory import available_memory, check_memory
 from wingwatch.tomlfiles import naming_file
@@ -313,51 +314,25 @@ def _write_partial(partial, out_dir: Path, quiet: bool, history: str) -> str:
 #: The files ``wingwatch run`` writes in OUT: removed when a run starts there (:func:`_remove_earlier_outputs`).
 RUN_OUTPUTS = ("results.nc", "results_partial.nc", "metrics.json")
 
-#: The record a command writes beside the figures it saved in a directory (their file names): what a later run
-#: into the same OUT removes, and nothing else of that directory.
-FIGURE_RECORD = "figures.json"
-
-
-def _record_figures(files) -> None:
-    """Write, in each directory of the figure ``files`` saved (PNG, PDF, captions), :data:`FIGURE_RECORD`
-    naming those it holds."""
-    by_folder: dict[Path, list[str]] = {}
-    for path in map(Path, files):
-        by_folder.setdefault(path.parent, []).append(path.name)
-    for folder, names in by_folder.items():
-        record = {"written_by": "wingwatch", "files": sorted(names)}
-        (folder / FIGURE_RECORD).write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
-
-
-def _recorded_figures(folder: Path) -> list[Path]:
-    """The figures an earlier command recorded in ``folder`` (:data:`FIGURE_RECORD`) that are still there, and the
-    record; none where there is no readable record (a directory of the user's, or of an older wingwatch)."""
-    record = folder / FIGURE_RECORD
-    try:
-        names = json.loads(record.read_text(encoding="utf-8"))["files"]
-    except (OSError, ValueError, KeyError, TypeError):
-        return []
-    if not isinstance(names, list):
-        return []
-    plain = [name for name in names if isinstance(name, str) and name and Path(name).name == name]
-    return [folder / name for name in plain if (folder / name).is_file()] + [record]
-
-
 def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
                             removed: list[Path] | None = None) -> None:
-    """Remove what an earlier run wrote in ``out_dir`` (its ``names`` and the figures it recorded) as a run starts
+    """Remove what an earlier run wrote in ``out_dir`` (its ``names`` and the figures it wrote) as a run starts
     there.
 
     So that a run with ``--no-figures`` leaves no figures of another
     scenario beside its results, and an interrupted or failed one no
-    complete results of another beside its ``results_partial.nc``. Only the
-    figures named in ``figures/``'s :data:`FIGURE_RECORD` are removed: a
-    file of the user's is kept whatever its name. A note says how many
-    files were removed (:func:`_earlier_files`); each removed is appended to
-    ``removed`` as it goes, for a Ctrl-C's message (:class:`_Reached`).
+    complete results of another beside its ``results_partial.nc``. Only
+    wingwatch's figures are removed from ``figures/``: those its
+    :data:`FIGURE_RECORD` names, and those an older wingwatch wrote there
+    without a record, told by their names and metadata
+    (:func:`~wingwatch.cli_figures.earlier_figures`); a file of the user's
+    is kept whatever its name. A note says how many files were removed
+    (:func:`_earlier_files`), and how many of them were an older wingwatch's;
+    each removed is appended to ``removed`` as it goes, for a Ctrl-C's
+    message (:class:`_Reached`).
     """
-    earlier = [out_dir / name for name in names if (out_dir / name).is_file()]
-    earlier += _recorded_figures(out_dir / "figures")
+    recorded, older = earlier_figures(out_dir / "figures")
+    earlier = [out_dir / name for name in names if (out_dir / name).is_file()] + recorded + older
     for path in earlier:
         try:
             path.unlink()
@@ -367,7 +342,9 @@ def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
         if removed is not None:
             removed.append(path)
     if earlier and not quiet:
-        console.print(f"note: removed {_earlier_files(earlier, out_dir)} from {out_dir}", markup=False,
+        unrecorded = (f", {len(older)} of them figures of an older wingwatch that {FIGURE_RECORD} does not list "
+                      "(named as its figures, and made by wingwatch as their metadata say)" if older else "")
+        console.print(f"note: removed {_earlier_files(earlier, out_dir)} from {out_dir}{unrecorded}", markup=False,
                       highlight=False)
 
 
@@ -446,37 +423,23 @@ class _KeptOutputs:
         self.files: list[Path] = []
         self.figure_jobs: list = []
 
-    def drawn_figures(self) -> list[Path]:
-        """The files (PNG, PDF, caption) of the figures whose PDF is written, which a figure writes last; every
-        file is complete, as :func:`~wingwatch.plots.save_figure` writes each under a temporary name and renames
-        it once complete. Those temporary files a figure process stopped at the interrupt left are removed."""
-        from wingwatch.results import partial_file
-
-        for job in self.figure_jobs:
-            for name in _figure_files(job.name):
-                partial_file(job.directory / name).unlink(missing_ok=True)
-        done = [job for job in self.figure_jobs if (job.directory / f"{job.name}.pdf").is_file()]
-        return [path for job in done for path in map(job.directory.joinpath, _figure_files(job.name))
-                if path.is_file()]
-
     def sentence(self) -> str:
-        """``while STEP: kept FILES`` (recording the figures drawn, :data:`FIGURE_RECORD`, so that a later run
-        removes them), or ``nothing was kept``."""
+        """``while STEP: kept FILES``, or ``nothing was kept``. The figures count as kept once their PDF,
+        written last, is; a figure stopped before its PDF keeps its PNG, which is named apart. Every file of
+        the figures is in their :data:`FIGURE_RECORD` (:func:`~wingwatch.cli_figures.write_recorded`), for a
+        later run to remove."""
         kept = [str(path) for path in self.files]
         if self.figure_jobs:
-            drawn = self.drawn_figures()
-            _record_figures(drawn)
-            count = len({path.stem for path in drawn})
-            shown = f"{count} of {len(self.figure_jobs)}" if self.step == "drawing the figures" else str(count)
+            drawn = {path.name for path in drawn_files(self.figure_jobs)}
+            done = sum(f"{job.name}.pdf" in drawn for job in self.figure_jobs)
+            shown = f"{done} of {len(self.figure_jobs)}" if self.step == "drawing the figures" else str(done)
             kept.append(f"{shown} figures in {self.out_dir / 'figures'}")
+            if begun := [f"{job.name}.png" for job in self.figure_jobs
+                         if f"{job.name}.png" in drawn and f"{job.name}.pdf" not in drawn]:
+                kept[-1] += f" (and {and_listed(begun)}, whose PDF was not written)"
         if not kept:
             return f"while {self.step}: nothing was kept (the run's results are lost: run it again)"
         return f"while {self.step}: kept {and_listed(kept)}"
-
-
-def _figure_files(name: str) -> tuple[str, ...]:
-    """The files a figure ``name`` may be saved as (:func:`wingwatch.plots.save_figure`)."""
-    return tuple(f"{name}{suffix}" for suffix in (".png", ".pdf", ".txt"))
 
 
 def _simulate(scenario, out_dir: Path, quiet: bool, figures: bool, history: str, reached: _Reached | None = None):
@@ -668,13 +631,10 @@ def _figure_jobs(ds, out_dir: Path, flown: bool, wind: bool, skipped: list[str])
 def _figures_from_file(jobs: list, out_dir: Path):
     """Draw ``jobs`` from the results written to ``out_dir``/results.nc, which each figure reads for what it draws
     (its run 0, as the metrics)."""
-    from wingwatch.plots import write_figures
     from wingwatch.results import open_results, recorded_agents_view
 
     with open_results(out_dir / "results.nc") as stored:
-        files = write_figures(jobs, {"run": recorded_agents_view(_run_zero(stored))}, _figure_workers())
-    _record_figures(files)
-    return files
+        return write_recorded(jobs, {"run": recorded_agents_view(_run_zero(stored))}, _figure_workers())
 
 
 #: Most processes drawing a command's figures (each holds matplotlib and the figures' data, about 0.2 GB).
@@ -980,7 +940,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
 def _paper_figures(out: Path):
     """The paper's figures of both cases, read from their results files in ``out`` by each figure; the files
     written (:class:`~wingwatch.plots.FigureFiles`)."""
-    from wingwatch.plots import paper_figure_jobs, write_figures
+    from wingwatch.plots import paper_figure_jobs
     from wingwatch.results import open_results
 
     with open_results(out / "no_wind" / "results.nc") as without, open_results(out / "wind" / "results.nc") as wind:
@@ -991,9 +951,7 @@ def _paper_figures(out: Path):
 
             jobs += flight_figure_jobs("without", out / "no_wind" / "figures", dataset=cases["without"])
             jobs += flight_figure_jobs("with", out / "wind" / "figures", dataset=cases["with"])
-        files = write_figures(jobs, cases, _figure_workers())
-    _record_figures(files)
-    return files
+        return write_recorded(jobs, cases, _figure_workers())
 
 
 def _designed_gain_rows(scenarios: dict):
