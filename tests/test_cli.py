@@ -229,8 +229,8 @@ def test_records_too_large_for_the_memory_get_a_remedy_a_cli_user_can_apply(shor
     monkeypatch.setattr(psutil, "virtual_memory", lambda: collections.namedtuple("memory", "available")(1000))
     result = runner.invoke(app, ["run", str(short_scenario), "--out", str(tmp_path / "out"), "--quiet"])
     said = " ".join(result.output.split())
-    assert result.exit_code == 2 and "of memory available: raise [simulation] record_dt, record fewer variables " \
-                                     "([simulation] record = [...], of x, x_hat, f, f_hat," in said
+    assert result.exit_code == 2 and "of memory available on the system: raise [simulation] record_dt, record fewer " \
+                                     "variables ([simulation] record = [...], of x, x_hat, f, f_hat," in said
     assert "or lower [simulation] runs or duration" in said and "with its results file, metrics and figures" in said
     assert "Simulation.run" not in said and not (tmp_path / "out" / "results.nc").exists()
 

@@ -4,6 +4,8 @@ scenario key that records fewer variables."""
 import collections
 import dataclasses
 import json
+import re
+import sys
 import tomllib
 import warnings
 
@@ -107,8 +109,8 @@ def test_records_larger_than_the_available_memory_are_refused_before_the_run(mon
     assert records == 23040
     with pytest.raises(RecordMemoryError, match=r"this run \(240 records x 3 run\(s\) x 4 UAVs\) needs .* at its "
                                                 r"peak: .* of records \(f 23 kB, f_hat 23 kB, health .*\) and .* "
-                                                r"besides \(block buffers .*\), more than the .* of memory available: "
-                                                r"raise record_dt, record fewer variables"):
+                                                r"besides \(block buffers .*\), more than the .* of memory available "
+                                                r"on the system: raise record_dt, record fewer variables"):
         simulation.run(3, variables=["f", "f_hat"])
     monkeypatch.setattr(psutil, "virtual_memory", lambda: memory(peak))
     assert simulation.run(3, variables=["f", "f_hat"])["f_hat"].shape == (3, 240, 4, 1)
@@ -187,3 +189,193 @@ def test_the_command_skips_the_fault_metrics_without_the_estimate(tmp_path):
     assert result.exit_code == 0, result.output
     assert "note: skipped the fault-estimation metrics: they need f, f_hat" in " ".join(result.output.split())
     assert "fault_estimation" not in json.loads((tmp_path / "out" / "metrics.json").read_text())
+
+
+# ---------------------------------------------------------------------------
+# The memory available: the system's, and the limits on the process
+# ---------------------------------------------------------------------------
+GB = 10 ** 9
+
+
+class _Process:
+    """psutil.Process() of a process mapping ``vms`` bytes, ``data`` of them its data segment."""
+
+    def __init__(self, vms: int, data: int) -> None:
+        self.info = collections.namedtuple("pmem", "rss vms data")(data, vms, data)
+
+    def memory_info(self):
+        return self.info
+
+
+def _limited(monkeypatch, tmp_path, system: int, address_space, data, cgroup_v2, cgroup_v1=None):
+    """Readers of a process with ``system`` bytes available on the system, soft limits ``address_space`` and
+    ``data`` (bytes, None: unlimited) over 1 GB mapped, 0.6 GB of it data, and control groups under
+    ``tmp_path``: (limit, usage, inactive file cache) of a v2 job's group above the process's step group (the step
+    itself unlimited), and of a v1 group, or None."""
+    import resource
+
+    import psutil
+
+    from wingwatch import memory
+
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: collections.namedtuple("memory", "available")(system))
+    monkeypatch.setattr(psutil, "Process", lambda: _Process(GB, 6 * GB // 10))
+    soft = {resource.RLIMIT_AS: address_space, resource.RLIMIT_DATA: data}
+    monkeypatch.setattr(resource, "getrlimit", lambda which: (
+        resource.RLIM_INFINITY if soft.get(which) is None else soft[which], resource.RLIM_INFINITY))
+    lines = ["0::/job_7/step_0"]
+    _cgroup(tmp_path / "job_7", "memory.max", "memory.current", "inactive_file", cgroup_v2)
+    _cgroup(tmp_path / "job_7" / "step_0", "memory.max", "memory.current", "inactive_file", ("max", GB, 0))
+    if cgroup_v1 is not None:
+        lines.insert(0, "4:memory:/batch")
+        _cgroup(tmp_path / "memory" / "batch", "memory.limit_in_bytes", "memory.usage_in_bytes",
+                "total_inactive_file", cgroup_v1)
+    (tmp_path / "cgroup").write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(memory, "CGROUP_ROOT", tmp_path)
+    monkeypatch.setattr(memory, "PROC_CGROUP", tmp_path / "cgroup")
+
+
+def _cgroup(group, limit_file: str, usage_file: str, cache_key: str, values) -> None:
+    group.mkdir(parents=True, exist_ok=True)
+    limit, usage, cache = values
+    (group / limit_file).write_text(f"{limit}\n")
+    (group / usage_file).write_text(f"{usage}\n")
+    (group / "memory.stat").write_text(f"anon {usage - cache}\n{cache_key} {cache}\nfile {cache}\n")
+
+
+ADDRESS_SPACE_TEXT = "under the process's address-space limit (ulimit -v, RLIMIT_AS)"
+
+
+@pytest.mark.parametrize("limits, available, limit", [
+    # system, RLIMIT_AS, RLIMIT_DATA, cgroup v2 job (limit, usage, reclaimable cache), cgroup v1
+    ((20 * GB, None, None, ("max", GB, 0)), 20 * GB, "on the system"),
+    ((20 * GB, 4 * GB, None, ("max", GB, 0)), 3 * GB, ADDRESS_SPACE_TEXT),  # 4 GB less the 1 GB mapped
+    ((20 * GB, 4 * GB, 3 * GB, ("max", GB, 0)), 24 * GB // 10,  # 3 GB less the 0.6 GB of data
+     "under the process's data-segment limit (ulimit -d, RLIMIT_DATA)"),
+    ((20 * GB, 4 * GB, 3 * GB, (8 * GB, 7 * GB, GB // 2)), 15 * GB // 10,  # 8 GB less 7 GB held, 0.5 GB cache
+     "under the memory limit of the process's control group (CGROUP/job_7/memory.max: a container's, a batch "
+     "job's)"),
+    ((20 * GB, None, None, ("max", GB, 0), (5 * GB, 4 * GB, GB)), 2 * GB,
+     "under the memory limit of the process's control group (CGROUP/memory/batch/memory.limit_in_bytes: a "
+     "container's, a batch job's)"),
+    ((20 * GB, 2 * GB, None, (3 * GB, 4 * GB, 0)), 0,  # a group holding beyond its limit has no room
+     "under the memory limit of the process's control group (CGROUP/job_7/memory.max: a container's, a batch "
+     "job's)"),
+])
+def test_the_memory_available_is_the_least_the_system_and_the_process_s_limits_leave(
+        limits, available, limit, monkeypatch, tmp_path):
+    """Each source the least in turn; each limit counts less what is held under it: the process's virtual memory
+    (RLIMIT_AS), its data segment (RLIMIT_DATA), the group's usage less its reclaimable page cache (a cgroup's,
+    the job's group enclosing the process's own, which has no limit)."""
+    from wingwatch.memory import available_memory, memory_limit
+
+    _limited(monkeypatch, tmp_path, *limits)
+    found = memory_limit()
+    assert (found.available, found.limit.replace(str(tmp_path), "CGROUP")) == (available, limit)
+    assert available_memory() == available
+
+
+def test_a_run_beyond_a_limit_is_refused_naming_the_limit_to_raise(monkeypatch, tmp_path):
+    simulation, _ = _sized("paper_no_wind", 1)
+    peak = simulation.memory_estimate(1).peak
+    _limited(monkeypatch, tmp_path, 20 * GB, GB + peak - 1, None, ("max", GB, 0))  # 1 byte short of the peak
+    with pytest.raises(RecordMemoryError, match=rf"more than the .* of memory available "
+                                                rf"{re.escape(ADDRESS_SPACE_TEXT)}: raise record_dt"):
+        simulation.run()
+    _limited(monkeypatch, tmp_path, 20 * GB, GB + peak, None, ("max", GB, 0))
+    assert simulation.run()["f"].shape[0] == simulation.n_records
+
+
+def test_a_record_array_the_system_refuses_is_a_record_memory_error_naming_it(monkeypatch):
+    """The estimate can fit and the allocation still fail: numpy's bare MemoryError named no variable and no
+    remedy. Only the f array (its shape, one fault channel) is refused here, after x was allocated."""
+    simulation, _ = _sized("paper_no_wind", 2)
+    shape = (simulation.n_records, 2, simulation.topology.n_agents, simulation.estimator.model.n_faults)
+    assert shape[-1] != simulation.estimator.model.n_states  # x's shape is another
+    zeros = np.zeros
+
+    def refusing(size, *args, **kwargs):
+        if size == shape:
+            raise MemoryError(f"Unable to allocate an array with shape {shape}")
+        return zeros(size, *args, **kwargs)
+
+    monkeypatch.setattr(np, "zeros", refusing)
+    size = 8 * np.prod(shape)  # bytes of float64
+    with pytest.raises(RecordMemoryError) as raised:
+        simulation.run(2, variables=["x", "f"])
+    said = str(raised.value)
+    assert said.startswith(f"the record array f of shape {shape} ({size / 1e3:.3g} kB) could not be allocated, "
+                           "with ") and " of memory available " in said
+    assert said.endswith("raise record_dt, record fewer variables (Simulation.run(variables=...), or "
+                         "Simulation(record=...): a scenario's [simulation] record), or simulate fewer runs at a time")
+    assert raised.value.__cause__ is None and raised.value.__suppress_context__
+
+
+def test_the_command_names_a_record_array_the_system_refuses_and_the_keys_to_change(monkeypatch, tmp_path):
+    path = tmp_path / "slim.toml"
+    path.write_text(_scenario_text('["f", "f_hat"]'))
+    simulation = _parsed('["f", "f_hat"]').build()
+    shape = (simulation.n_records, 1, simulation.topology.n_agents, simulation.estimator.model.n_faults)
+    zeros = np.zeros
+
+    def refusing(size, *args, **kwargs):
+        if size == shape:
+            raise MemoryError(f"Unable to allocate an array with shape {shape}")
+        return zeros(size, *args, **kwargs)
+
+    monkeypatch.setattr(np, "zeros", refusing)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "Traceback" not in said
+    assert said.startswith(f"error: the record array f of shape {shape} (")
+    assert ": raise [simulation] record_dt, record fewer variables ([simulation] record = [...], of f, f_hat)" in said
+
+
+CHILD = """
+import resource, sys, warnings
+
+import psutil
+
+import wingwatch.simulate
+from wingwatch.errors import RecordMemoryError
+from wingwatch.scenario import load_scenario
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    simulation = load_scenario("paper_no_wind").with_overrides(
+        simulation={"duration": 2000.0, "record_dt": 0.01}).build()
+room = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_AS, (psutil.Process().memory_info().vms + room, resource.RLIM_INFINITY))
+try:
+    simulation.run()
+except RecordMemoryError as exc:
+    print("refused:", exc)
+wingwatch.simulate.check_memory = lambda *_: None  # the allocation itself, under the same limit
+try:
+    simulation.run()
+except RecordMemoryError as exc:
+    print("allocation:", exc)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="resource limits are POSIX")
+def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_process():
+    """Under ulimit -v the check passed (the system had 23.5 GB available) and numpy died with a bare MemoryError.
+    The child limits its address space to 16 MB beyond what it maps: the run (288 MB at its peak) is refused by
+    the check, and without the check the first record array (x, 25.6 MB) by the allocation, both naming the
+    limit."""
+    import os
+    import subprocess
+
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    child = subprocess.run([sys.executable, "-c", CHILD, str(16 * 10 ** 6)], capture_output=True, text=True,
+                           env=env, timeout=300)
+    assert child.returncode == 0 and "Traceback" not in child.stderr, child.stderr
+    refused, allocation = child.stdout.splitlines()
+    records = 200_000  # 2000 s every 0.01 s
+    assert re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 2\d\d MB at its peak: "
+                        rf".*, more than the \d+(\.\d+)? MB of memory available {re.escape(ADDRESS_SPACE_TEXT)}: "
+                        r"raise record_dt, .*", refused)
+    assert allocation.startswith(f"allocation: the record array x of shape ({records}, 1, 4, 4) ("
+                                 f"{8 * records * 16 / 1e6:.3g} MB) could not be allocated, with ")
+    assert ADDRESS_SPACE_TEXT in allocation

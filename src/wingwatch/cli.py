@@ -33,7 +33,7 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
                               seconds)
 from wingwatch.cli_figures import DpiOption, FigureSizeOption, TitlesOption, figure_options
 from wingwatch.formatting import and_listed
-from wingwatch.memory import available_memory, check_memory
+from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
 
@@ -1115,8 +1115,7 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
     report.print(str(model.structure()), markup=False)
     runs = loaded.simulation.runs
     report.print(f"memory: wingwatch run ({simulation.records_phrase(runs)}) needs "
-                 f"{command_memory(simulation, runs, True).describe()}; {available_memory() / 1e9:.3g} GB "
-                 "available now", markup=False)
+                 f"{command_memory(simulation, runs, True).describe()}; {memory_limit()} now", markup=False)
     from wingwatch.metrics import late_windows
 
     late = late_windows(simulation.fault_onsets(), SETTLE, simulation.last_record_time(),

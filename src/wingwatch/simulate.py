@@ -44,7 +44,7 @@ from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
-from wingwatch.memory import MemoryEstimate, check_memory
+from wingwatch.memory import MemoryEstimate, check_memory, zeroed_records
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.provenance import channel_coordinates, file_attrs, setup_variables, unit_attrs
 from wingwatch.reconfigure import FormationGraph
@@ -1635,7 +1635,8 @@ class _Recorder:
         indices = batch.sim.recorded_agent_indices
         self.agents = _evenly_spaced(indices, indices)  # the recorded UAVs: a view of a block's arrays if it can
         shape = (batch.n_records, batch.n_runs, indices.size)
-        self.arrays = {name: np.zeros(shape + (() if count is None else (count,))) for name, count in channels.items()}
+        self.arrays = {name: zeroed_records(name, shape + (() if count is None else (count,)))
+                       for name, count in channels.items()}
         self.fault_input_gain = batch.sim.estimator.model.fault_input_gain().T  # (m, q), for f_equivalent
         self.filled = 0  # records written: those of the blocks stored so far
 
