@@ -286,12 +286,8 @@ def test_a_run_beyond_a_limit_is_refused_naming_the_limit_to_raise(monkeypatch, 
     assert simulation.run()["f"].shape[0] == simulation.n_records
 
 
-def test_a_record_array_the_system_refuses_is_a_record_memory_error_naming_it(monkeypatch):
-    """The estimate can fit and the allocation still fail: numpy's bare MemoryError named no variable and no
-    remedy. Only the f array (its shape, one fault channel) is refused here, after x was allocated."""
-    simulation, _ = _sized("paper_no_wind", 2)
-    shape = (simulation.n_records, 2, simulation.topology.n_agents, simulation.estimator.model.n_faults)
-    assert shape[-1] != simulation.estimator.model.n_states  # x's shape is another
+def _refuse_zeros(monkeypatch, shape: tuple[int, ...]) -> None:
+    """np.zeros raises numpy's MemoryError for an array of ``shape``, as the system refusing its pages."""
     zeros = np.zeros
 
     def refusing(size, *args, **kwargs):
@@ -300,6 +296,15 @@ def test_a_record_array_the_system_refuses_is_a_record_memory_error_naming_it(mo
         return zeros(size, *args, **kwargs)
 
     monkeypatch.setattr(np, "zeros", refusing)
+
+
+def test_a_record_array_the_system_refuses_is_a_record_memory_error_naming_it(monkeypatch):
+    """The estimate can fit and the allocation still fail: numpy's bare MemoryError named no variable and no
+    remedy. Only the f array (its shape, one fault channel) is refused here, after x was allocated."""
+    simulation, _ = _sized("paper_no_wind", 2)
+    shape = (simulation.n_records, 2, simulation.topology.n_agents, simulation.estimator.model.n_faults)
+    assert shape[-1] != simulation.estimator.model.n_states  # x's shape is another
+    _refuse_zeros(monkeypatch, shape)
     size = 8 * np.prod(shape)  # bytes of float64
     with pytest.raises(RecordMemoryError) as raised:
         simulation.run(2, variables=["x", "f"])
@@ -316,14 +321,7 @@ def test_the_command_names_a_record_array_the_system_refuses_and_the_keys_to_cha
     path.write_text(_scenario_text('["f", "f_hat"]'))
     simulation = _parsed('["f", "f_hat"]').build()
     shape = (simulation.n_records, 1, simulation.topology.n_agents, simulation.estimator.model.n_faults)
-    zeros = np.zeros
-
-    def refusing(size, *args, **kwargs):
-        if size == shape:
-            raise MemoryError(f"Unable to allocate an array with shape {shape}")
-        return zeros(size, *args, **kwargs)
-
-    monkeypatch.setattr(np, "zeros", refusing)
+    _refuse_zeros(monkeypatch, shape)
     result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
     said = " ".join(result.output.split())
     assert result.exit_code == 2 and "Traceback" not in said

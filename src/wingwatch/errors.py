@@ -80,10 +80,12 @@ class BatchCouplingError(SimulationError):
 
 
 class RecordMemoryError(SimulationError):
-    """A run would hold more memory at its peak than is available: refused before the run.
+    """A run would hold more memory at its peak than is available, or a record array it needs was refused by the
+    system: refused before the run simulates.
 
-    ``size`` says how much it needs (:meth:`wingwatch.memory.MemoryEstimate.describe`)
-    and how much is available; the message adds what to do from Python (the
+    ``size`` says how much it needs (:meth:`wingwatch.memory.MemoryEstimate.describe`,
+    or the array refused) and how much is available under which limit
+    (:func:`wingwatch.memory.memory_limit`); the message adds what to do from Python (the
     command line says what to change in the scenario file instead).
     """
 

@@ -126,6 +126,12 @@ def memory_limit() -> MemoryLimit:
     data segment (``data``, else ``vms``), a control group's limit less its
     usage without the page cache the kernel reclaims first (the group's and
     each enclosing group's: a batch job's limit is set above its steps').
+
+    Returns
+    -------
+    MemoryLimit
+        The least bytes available, and the limit that sets them ("on the
+        system" where no limit on the process leaves less).
     """
     limits = [MemoryLimit(_system_available(), SYSTEM), _rlimit_room("RLIMIT_AS", "vms", ADDRESS_SPACE),
               _rlimit_room("RLIMIT_DATA", "data", DATA_SEGMENT), _cgroup_room()]
@@ -145,6 +151,18 @@ def zeroed_records(name: str, shape: tuple[int, ...]) -> np.ndarray:
     check cannot read): numpy's bare MemoryError becomes the refusal's
     error, which names the array (``name``, ``shape``), its size and the
     memory available, with the same remedies.
+
+    Parameters
+    ----------
+    name : str
+        The recorded variable, for the message ("x").
+    shape : tuple of int
+        The array's shape (records, runs, agents[, channels]).
+
+    Raises
+    ------
+    RecordMemoryError
+        The system refused the array's ``8 * prod(shape)`` bytes.
     """
     try:
         return np.zeros(shape)
@@ -202,6 +220,8 @@ def _cgroup_room() -> MemoryLimit | None:
         return None
     rooms = []
     for line in lines:
+        if line.count(":") < 2:  # not "id:controllers:path"
+            continue
         _, controllers, path = line.split(":", 2)
         version = "v2" if not controllers else "v1" if "memory" in controllers.split(",") else None
         if version is not None:
