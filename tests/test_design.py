@@ -840,6 +840,12 @@ def test_spectrum_region_refuses_malformed_fields_naming_them():
         SpectrumRegion([-5, 3])
     with pytest.raises(DesignError, match=r"polygon vertices must have non-negative real parts"):
         SpectrumRegion.polygon([-1 + 1j, 2, -1 - 1j])
+    for make, subject in ((SpectrumRegion, "SpectrumRegion vertices"), (SpectrumRegion.polygon, "polygon vertices")):
+        with pytest.raises(DesignError, match=rf"{subject} must be an array of \(complex\) numbers, got dict"):
+            make({"lo": 0})
+        for bad in ([], [0, np.inf], [np.nan + 1j, 2]):
+            with pytest.raises(DesignError, match=rf"{subject} must be a non-empty array of finite \(complex\) num"):
+                make(bad)
     with pytest.raises(DesignError, match=r"lo <= hi"):
         SpectrumRegion([3, 1])
     with pytest.raises(DesignError, match=r"convex polygon in counter-clockwise order"):

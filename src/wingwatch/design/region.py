@@ -60,18 +60,7 @@ class SpectrumRegion:
     margin: float = 0.0
 
     def __post_init__(self) -> None:
-        try:
-            vertices = np.asarray(self.vertices, dtype=complex).reshape(-1)
-        except (TypeError, ValueError):
-            raise DesignError("SpectrumRegion vertices must be an array of (complex) numbers, got "
-                              f"{type(self.vertices).__name__} {self.vertices!r}") from None
-        if vertices.size == 0 or not np.all(np.isfinite(vertices)):
-            raise DesignError("a spectrum region needs finite vertices")
-        scale = max(1.0, float(np.abs(vertices).max()))
-        if vertices.real.min() < -1e-9 * scale:
-            raise DesignError("SpectrumRegion vertices must have non-negative real parts (Laplacian "
-                              f"eigenvalues do), got a vertex with real part {number(vertices.real.min(), '.6g')}")
-        vertices = np.where(vertices.real < 0, 1j * vertices.imag, vertices)  # rounding noise to 0
+        vertices = _laplacian_points(self.vertices, "SpectrumRegion vertices")
         if vertices.size == 2 and np.all(vertices.imag == 0) and vertices[0].real > vertices[1].real:
             raise DesignError(f"SpectrumRegion interval vertices must be [lo, hi] with lo <= hi, got "
                               f"[{number(vertices[0].real)}, {number(vertices[1].real)}]")
@@ -107,18 +96,7 @@ class SpectrumRegion:
     @classmethod
     def polygon(cls, vertices, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
         """The convex hull of complex ``vertices`` (directed graphs)."""
-        try:
-            points = np.asarray(vertices, dtype=complex).reshape(-1)
-        except (TypeError, ValueError):
-            raise DesignError(f"polygon vertices must be an array of complex numbers, got "
-                              f"{type(vertices).__name__} {vertices!r}") from None
-        if points.size == 0 or not np.all(np.isfinite(points)):
-            raise DesignError("polygon vertices must be finite complex numbers")
-        scale = max(1.0, float(np.abs(points).max()))
-        if points.real.min() < -1e-9 * scale:
-            raise DesignError("polygon vertices must have non-negative real parts (Laplacian eigenvalues "
-                              f"do), got a vertex with real part {number(points.real.min(), '.6g')}")
-        points = np.where(points.real < 0, 1j * points.imag, points)
+        points = _laplacian_points(vertices, "polygon vertices")
         if np.all(np.abs(points.imag) <= 1e-12 * max(1.0, np.abs(points).max())):
             return cls.interval(max(points.real.min(), 0.0), points.real.max(), pinned, margin)
         return cls(_convex_hull(points), pinned=pinned, margin=margin)
@@ -276,6 +254,28 @@ class SpectrumRegion:
         if kind == "interval":
             return cls.interval(vertices.real.min(), vertices.real.max(), pinned, margin)
         return cls.polygon(vertices, pinned, margin)
+
+
+def _laplacian_points(values, subject: str) -> np.ndarray:
+    """``values`` as a flat array of candidate Laplacian eigenvalues (complex), or a DesignError naming ``subject``.
+
+    Laplacian eigenvalues have non-negative real parts: a real part below 0
+    by no more than round-off (1e-9 of the largest modulus, at least 1) is
+    set to 0, a more negative one is refused, as are non-numbers, an empty
+    array and non-finite values.
+    """
+    try:
+        points = np.asarray(values, dtype=complex).reshape(-1)
+    except (TypeError, ValueError):
+        raise DesignError(f"{subject} must be an array of (complex) numbers, got "
+                          f"{type(values).__name__} {values!r}") from None
+    if points.size == 0 or not np.all(np.isfinite(points)):
+        raise DesignError(f"{subject} must be a non-empty array of finite (complex) numbers, got {values!r}")
+    scale = max(1.0, float(np.abs(points).max()))
+    if points.real.min() < -1e-9 * scale:
+        raise DesignError(f"{subject} must have non-negative real parts (Laplacian eigenvalues do), got a "
+                          f"vertex with real part {number(points.real.min(), '.6g')}")
+    return np.where(points.real < 0, 1j * points.imag, points)  # rounding noise to 0
 
 
 def _distance_to_segment(z: np.ndarray, a: complex, b: complex) -> np.ndarray:
