@@ -34,13 +34,19 @@ def fly_span(flight, t0: float, t1: float):
     return times, block
 
 
+def fly_departure(config: FlightConfig, n_agents: int, agent: int, t_depart: float, t_end: float):
+    """Fly one run from 0 s in which UAV ``agent`` leaves at ``t_depart`` (s); return the flight and
+    :func:`fly_span`'s (times, block) of [t_depart, t_end)."""
+    flight = start(config, n_agents, [0])
+    fly_span(flight, 0.0, t_depart)
+    flight.depart(0, agent, t_depart)
+    return (flight, *fly_span(flight, t_depart, t_end))
+
+
 def test_departed_uav_flies_to_the_ground_station_in_the_expected_time():
     station = np.array([-1500.0, -800.0])
     config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=tuple(station))
-    flight = start(config, 5, [0])
-    fly_span(flight, 0.0, 20.0)
-    flight.depart(0, 1, 20.0)
-    times, block = fly_span(flight, 20.0, 200.0)
+    flight, times, block = fly_departure(config, 5, 1, 20.0, 200.0)
     x, y = block.extra["pos_x"][:, 0, 1], block.extra["pos_y"][:, 0, 1]
     distance = np.hypot(x - station[0], y - station[1])
     escape = config.escape
@@ -68,11 +74,8 @@ def test_remaining_followers_close_up_a_column_and_keep_formation():
     """A column loses its second UAV: the ones behind move up one place, after the leaver is clear."""
     config = FlightConfig(formation={"shape": "column", "spacing": 30.0}, leader_path={"kind": "turn",
                           "turn_rate_deg_s": 1.0, "turn_start": 30.0})
-    flight = start(config, 5, [0])
-    fly_span(flight, 0.0, 20.0)
-    flight.depart(0, 2, 20.0)
     t_clear = 20.0 + config.escape.distance / config.escape.speed
-    times, block = fly_span(flight, 20.0, t_clear)
+    flight, _, _ = fly_departure(config, 5, 2, 20.0, t_clear)
     np.testing.assert_array_equal(flight.slots[0], slot_offsets("column", 5, 30.0))  # not yet in force
     times, block = fly_span(flight, t_clear, t_clear + 60.0)
     expected = np.array([[0.0, 0.0], [-30.0, 0.0], [-60.0, 0.0], [-60.0, 0.0], [-90.0, 0.0]])
@@ -91,10 +94,7 @@ def test_remaining_followers_close_up_a_column_and_keep_formation():
 
 def test_departure_keeps_clear_of_the_formation():
     config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=(-2000.0, 1000.0))
-    flight = start(config, 7, [0])
-    fly_span(flight, 0.0, 20.0)
-    flight.depart(0, 2, 20.0)
-    _, block = fly_span(flight, 20.0, 120.0)
+    _, _, block = fly_departure(config, 7, 2, 20.0, 120.0)
     px, py = block.extra["pos_x"][:, 0], block.extra["pos_y"][:, 0]
     gap = np.hypot(px[:, [2]] - px, py[:, [2]] - py)
     gap[:, 2] = np.inf
@@ -260,10 +260,7 @@ def test_departures_in_one_run_leave_the_other_runs_bit_identical():
 
 def test_followers_ignore_a_departed_leader():
     config = FlightConfig(formation={"shape": "v", "spacing": 30.0}, ground_station=(-3000.0, 0.0))
-    flight = start(config, 3, [0])
-    fly_span(flight, 0.0, 10.0)
-    flight.depart(0, 0, 10.0)
-    _, block = fly_span(flight, 10.0, 60.0)
+    _, _, block = fly_departure(config, 3, 0, 10.0, 60.0)
     # the leader flew straight along +X before leaving; dead reckoning keeps the slots on that line
     np.testing.assert_allclose(block.extra["heading"][-1, 0, 1:], 0.0, atol=1e-6)
     assert np.nanmax(np.abs(block.extra["slot_error_cross"][:, 0, 1:])) < 1e-6
