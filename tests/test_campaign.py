@@ -40,6 +40,14 @@ from wingwatch.timing import ShortRunWarning
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
 runner = CliRunner()
 
+
+def summary_csv_rows(folder: Path) -> list[dict[str, str]]:
+    """The rows of ``folder``/summary.csv as the csv module reads them: a dict per row, of texts by column."""
+    import csv
+
+    with (folder / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
 CAMPAIGN = """
 name = "small"
 scenario = "short.toml"
@@ -1530,8 +1538,6 @@ def test_summary_statistics_match_an_independent_computation(reference, tmp_path
 
 
 def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
-    import csv
-
     from wingwatch.campaign.summary import write_summary
 
     rmse = np.array([0.1, 0.2, np.nan]).reshape(1, 3, 1, 1)  # (point, run, agent, fault): a run without a value
@@ -1541,8 +1547,7 @@ def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
                                  "point_label": ("point", np.array(["base"], dtype=object)),
                                  "has_wind": ("point", [False])})
     write_summary(summarize(results), tmp_path)
-    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        (row,) = csv.DictReader(handle)
+    (row,) = summary_csv_rows(tmp_path)
     assert row["n"] == "2" and float(row["mean"]) == pytest.approx(0.15)
 
 
@@ -1569,8 +1574,6 @@ disturbance_ratio = false
 def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_order(campaign_dir, tmp_path):
     """With 4 and 12 UAVs the agents came sorted as text (F1, F10, F11, F2, ..., F9, L) in the results, the
     table, summary.nc and summary.csv."""
-    import csv
-
     from wingwatch.campaign.summary import render_summary_table, write_summary
 
     _stored_by_run_batch(campaign_dir, tmp_path, SIZES)
@@ -1588,8 +1591,7 @@ def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_orde
     write_summary(summary, tmp_path / "summary")
     with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
         assert stored["agent"].values.tolist() == expected
-    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = summary_csv_rows(tmp_path / "summary")
     for point in ("0", "1"):
         assert [row["agent"] for row in rows if row["point"] == point] == expected
     assert [row[1] for row in render_summary_table(summary)] == expected * 2
@@ -1633,8 +1635,6 @@ def test_sweep_coordinates_carry_their_unit_as_cf_units_or_a_comment_in_the_resu
 def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary_nc_in_full(tmp_path):
     """summary.csv had point and point_label only, whose values are rounded (amp=2.02364 for a draw of
     2.0236432494005134 in summary.nc), though the docs say it is the same as summary.nc."""
-    import csv
-
     from wingwatch.campaign.store import _point_coords
     from wingwatch.campaign.summary import write_summary
 
@@ -1651,8 +1651,7 @@ def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary
                          coords={"run": [0, 1], "agent": ["L", "F1"], "fault": ["f1"]}).assign_coords(
         _point_coords(manifest))
     write_summary(summarize(results), tmp_path)
-    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = summary_csv_rows(tmp_path)
     assert list(rows[0])[:7] == ["point", "point_label", "amp", "wind", "graph", "dyn", "agent"]
     with xr.open_dataset(tmp_path / "summary.nc") as stored:
         for row in rows:
@@ -1689,8 +1688,6 @@ def test_a_design_sweep_records_each_point_s_gamma_d_and_certified_gamma(campaig
     """A decay-rate sweep of designed gains: the results, summary.nc and summary.csv carry per point the gains'
     H-infinity norm d -> e_f and the design's certified gamma, equal to those rebuilt by hand from the stored
     set-up (gains_from_results -> ErrorSystem) and to a design made again here."""
-    import csv
-
     from wingwatch.campaign.store import load_point_setup
     from wingwatch.campaign.summary import write_summary
     from wingwatch.design import DesignOptions, synthesize_gains
@@ -1714,8 +1711,7 @@ def test_a_design_sweep_records_each_point_s_gamma_d_and_certified_gamma(campaig
         for name in ("gamma_d", "certified_gamma"):
             np.testing.assert_array_equal(stored[name].values, results[name].values)
             assert stored[name].dims == ("point",) and stored[name].attrs["long_name"]
-    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = summary_csv_rows(tmp_path / "summary")
     for row in rows:
         point = int(row["point"])
         assert float(row["gamma_d"]) == results["gamma_d"].values[point]
@@ -1744,8 +1740,6 @@ disturbance_ratio = false
 def test_a_point_whose_estimates_diverge_without_overflowing_is_flagged_not_dropped(campaign_dir, tmp_path):
     """c5.toml with mu = 5 (health off, error system not Hurwitz, warned of at the check): after 30-40 s the
     RMSE was 3e125, recorded as ok and summarized as any other point without a word."""
-    import csv
-
     from wingwatch.campaign.summary import divergence_notes, write_summary
     from wingwatch.estimator import ErrorSystem, UnstableEstimatorWarning
 
@@ -1773,9 +1767,8 @@ def test_a_point_whose_estimates_diverge_without_overflowing_is_flagged_not_drop
     with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
         assert stored["estimates_converge"].values.tolist() == [1, 0]
         assert stored["estimates_converge"].attrs["flag_meanings"] == "unknown diverge converge"
-    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        assert {(row["mu"], row["estimates_converge"]) for row in csv.DictReader(handle)} == {("1.2", "1"),
-                                                                                               ("5.0", "0")}
+    assert {(row["mu"], row["estimates_converge"]) for row in summary_csv_rows(tmp_path / "summary")} == {
+        ("1.2", "1"), ("5.0", "0")}
     shown = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures", "--out",
                                 str(tmp_path / "cli")])
     assert shown.exit_code == 0 and "note: sweep point mu=5: the estimation error system is not stable" in said(shown)
