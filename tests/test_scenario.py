@@ -30,7 +30,8 @@ def test_paper_scenarios_encode_table_1_and_2():
     faults = sim.faults.faults
     assert set(faults) == {0, 1, 3}  # follower 2 has no fault
     (ch, leader), = faults[0]
-    assert isinstance(leader, Sinusoid) and (leader.amplitude, leader.angular_frequency, leader.onset) == (0.5, 1.0, 20.0)
+    assert isinstance(leader, Sinusoid)
+    assert (leader.amplitude, leader.angular_frequency, leader.onset) == (0.5, 1.0, 20.0)
     (_, f1), = faults[1]
     assert isinstance(f1, Step) and (f1.amplitude, f1.onset) == (2.0, 10.0)
     (_, f3), = faults[3]
@@ -87,7 +88,8 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["faults"][1].update(amplitude=np.nan), r"faults\[1\]\.amplitude: Input should be a finite number"),
     (lambda d: d["disturbances"]["damage"].update(scale=np.inf), r"disturbances\.damage\.scale: .* finite number"),
     (lambda d: d["health"].update(window=np.inf), r"health\.window: Input should be a finite number"),
-    (lambda d: d["health"].update(disturbance_bound=np.inf), r"health\.disturbance_bound: Input should be a finite number or Input should be 'auto'$"),
+    (lambda d: d["health"].update(disturbance_bound=np.inf),
+     r"health\.disturbance_bound: Input should be a finite number or Input should be 'auto'$"),
     (lambda d: d["faults"][1].update(agent=True), r"faults\[1\]\.agent: true is a boolean where a number or a name"),
     (lambda d: d["health"].update(confirm=True), r"health\.confirm: true is a boolean where a number or a name"),
     (lambda d: d["faults"][1].update(amplitude=False), r"faults\[1\]\.amplitude: false is a boolean where a number"),
@@ -98,7 +100,8 @@ def test_inline_gains_and_explicit_model_and_edges():
 
     (lambda d: d.update(seed=10 ** 23), r"seed: Input should be less than 9223372036854775808"),
     (lambda d: d["model"].update(preset=None, A=[[0.0, 1.0], [0.0]], B=[[0.0], [1.0]], C=[[1.0, 0.0]],
-                                 E=[[0.0], [1.0]], F=[[0.0], [1.0]]), r"model\.A: rows have different lengths \(2, 1\)"),
+                                 E=[[0.0], [1.0]], F=[[0.0], [1.0]]),
+     r"model\.A: rows have different lengths \(2, 1\)"),
 ])
 def test_validation_errors_name_the_field(edit, message):
     data = _paper_data()
@@ -114,21 +117,13 @@ def test_validation_errors_name_the_field(edit, message):
     (lambda d: d["simulation"].update(record_dt=0.015), r"simulation: record_dt 0\.015 s must be a multiple"),
     (lambda d: d.update(topology={"n_agents": 4, "edges": [[0, 1], [2, 3]]}),
      r"^topology\.edges: agents F2, F3 are not connected to the leader L"),
-])
-def test_build_errors_name_the_field(edit, message):
-    data = _paper_data()
-    edit(data)
-    with pytest.raises(ScenarioError, match=message):
-        parse_scenario(data).build()
-
-
-@pytest.mark.parametrize("edit, message", [
     (lambda d: d.update(estimator={"gains": "design", "design": {"bogus": 1}}),
      r"estimator\.design: unknown option\(s\) bogus; known: rho1"),
     (lambda d: d.update(actuator_failures=[{"agent": "F1", "kind": "floating", "onset": 1.0, "channel": 5}]),
      r"actuator_failures\[0\]\.channel: 5 outside 0\.\.0: the model has 1 input"),
 ])
-def test_errors_found_when_the_simulation_is_built_before_it_runs(edit, message):
+def test_build_errors_name_the_field(edit, message):
+    """Errors found when the simulation is built, before it runs, name the field."""
     data = _paper_data()
     edit(data)
     with pytest.raises(ScenarioError, match=message):
