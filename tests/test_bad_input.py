@@ -152,7 +152,8 @@ def test_an_interrupted_run_leaves_no_complete_results_of_an_earlier_run(short_s
     out = tmp_path / "o"
     earlier, mine = _earlier_run(out)
     monkeypatch.setattr("wingwatch.simulate.Simulation.run", interrupted)
-    monkeypatch.setattr("wingwatch.cli._write_partial", lambda partial, out_dir, quiet, history: "nothing was simulated")
+    monkeypatch.setattr("wingwatch.cli._write_partial",
+                        lambda partial, out_dir, quiet, history: "nothing was simulated")
     result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q"])
     assert result.exit_code == 130, result.output
     assert not any(path.exists() for path in earlier) and all(path.exists() for path in mine)

@@ -969,7 +969,8 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
         assert "record_dt 0.105 s must be a multiple of dt 0.01 s" in said(result)
         assert "Traceback" not in result.output
     assert not (tmp_path / "out").exists() and started == []
-    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.01, 0.02]')
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
+                            'path = "simulation.dt"\nvalues = [0.01, 0.02]')
     real_run = Simulation.run
 
     def fails_at_dt_002(self, *args, **kwargs):  # as a supervisor's reset with a window of inf s did
@@ -1932,7 +1933,8 @@ def test_the_paper_rows_refer_to_a_single_run_row_only_beside_one(reference, tmp
 
     results = reference.isel(point=[0, 2])
     summary = summarize(results)
-    alone, beside = paper_campaign_rows(summary)[2].remark, paper_campaign_rows(summary, beside_single_run=True)[2].remark
+    alone = paper_campaign_rows(summary)[2].remark
+    beside = paper_campaign_rows(summary, beside_single_run=True)[2].remark
     assert beside == "5 runs; the pointwise ratio depends on the 5 % floor, see the single-run row"
     assert alone.startswith("5 runs; the pointwise ratio depends on the 5 % floor: it is taken only where |d| without")
     assert alone.endswith("(docs/metrics.md)")
@@ -2010,7 +2012,8 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     paper = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000}))
     assert paper.record_bytes_per_run(paper.points[0]) == samples * 4 * 4 * 8  # f, f_hat, d and d without wind
     assert paper.default_batch_size(2) == 125 and paper.default_batch_size(1) == 200  # 4 per worker, at most 200
-    kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000, "metrics": {"disturbance_ratio": False},
+    kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000,
+                                         "metrics": {"disturbance_ratio": False},
                                          "trajectories": {"keep": True, "variables": ["x", "u"]}}))
     assert kept.record_bytes_per_run(kept.points[0]) == samples * 4 * (1 + 1 + 4 + 1) * 8  # f, f_hat, x (n = 4), u
     text = builtin_scenario_path("paper_wind").read_text()
@@ -2035,8 +2038,8 @@ def test_without_a_disturbance_ratio_a_batch_neither_records_nor_keeps_one(campa
     # a fingerprint of its own: workers cache the built simulation by fingerprint, and other tests
     # reuse this point's with a shortened scenario
     task = dataclasses.replace(task, fingerprint=task.fingerprint + "-ratio")
-    with_ratio = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": True})))
-    without = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": False})))
+    with_ratio, without = [run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(
+        update={"disturbance_ratio": ratio}))) for ratio in (True, False)]
     assert np.all(without["status"].values == STATUS_OK)
     assert "disturbance_peak_ratio" in with_ratio and not any(name.startswith("disturbance_") for name in without)
     xr.testing.assert_identical(without, with_ratio.drop_vars([n for n in with_ratio if n.startswith("disturbance_")]))
@@ -2055,7 +2058,8 @@ def test_the_formation_size_campaign_plans_its_graphs():
 def test_labels_leave_out_fixed_overrides_and_resuming_goes_by_fingerprint(tmp_path):
     import json
 
-    sweep = [{"path": "estimator.gains", "values": ["design"]}, {"path": "estimator.mu", "name": "mu", "values": [1.2, 2.0]}]
+    sweep = [{"path": "estimator.gains", "values": ["design"]},
+             {"path": "estimator.mu", "name": "mu", "values": [1.2, 2.0]}]
     plan = plan_campaign(parse_campaign({"scenario": "paper_no_wind", "runs": 2, "sweep": sweep}))
     assert [p.label for p in plan.points] == ["mu=1.2", "mu=2"]
     assert all(p.values["estimator_gains"] == "design" for p in plan.points)
@@ -2424,7 +2428,8 @@ def test_sweeping_a_renamed_key_by_both_names_is_refused():
     """faults[2].rate and faults[2].rate_constant passed the swept-twice check; the first was recorded as a
     sweep parameter and never applied."""
     data = {"name": "both", "scenario": "paper_no_wind", "runs": 1,
-            "sweep": [{"path": "faults[2].rate", "values": [0.1]}, {"path": "faults[2].rate_constant", "values": [0.2]}]}
+            "sweep": [{"path": "faults[2].rate", "values": [0.1]},
+                      {"path": "faults[2].rate_constant", "values": [0.2]}]}
     with pytest.raises(ScenarioError, match=r"faults\[2\]\.rate and faults\[2\]\.rate_constant both set "
                                             r"faults\[2\]\.rate_constant"):
         plan_campaign(parse_campaign(data))
@@ -2842,7 +2847,8 @@ def test_sampling_settings_without_a_random_axis_are_warned_of():
         warnings.simplefilter("error", UnusedSettingWarning)
         plan_campaign(parse_campaign(grid))  # no [sampling]: nothing to warn of
         plan_campaign(parse_campaign({**grid, "sweep": grid["sweep"] + [{"path": "faults[1].amplitude",
-                                                                        "uniform": [1, 3]}], "sampling": {"points": 2}}))
+                                                                        "uniform": [1, 3]}],
+                                      "sampling": {"points": 2}}))
 
 
 @pytest.mark.parametrize("tables, warned", [

@@ -470,7 +470,8 @@ def test_a_diverged_run_says_where_what_it_simulated_before_is(short_scenario, t
     assert "the simulation diverged" in message
     assert f"what was simulated before t = 20 s is in {out / 'results_partial.nc'}" in message
     with xr.open_dataset(out / "results_partial.nc") as ds:
-        assert ds.attrs["simulated_until"] == pytest.approx(20.0) and np.isfinite(ds.x.values).all() and "health" not in ds
+        assert ds.attrs["simulated_until"] == pytest.approx(20.0) and np.isfinite(ds.x.values).all()
+        assert "health" not in ds
 
 
 def test_a_run_too_large_for_memory_is_a_clear_error(short_scenario, tmp_path, monkeypatch):

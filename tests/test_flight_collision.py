@@ -42,7 +42,8 @@ def converging(gain: float, **extra) -> FlightConfig:
 
 
 def pair_distance(extra, a=1, b=2):
-    return np.hypot(extra["pos_x"][:, 0, a] - extra["pos_x"][:, 0, b], extra["pos_y"][:, 0, a] - extra["pos_y"][:, 0, b])
+    return np.hypot(extra["pos_x"][:, 0, a] - extra["pos_x"][:, 0, b],
+                    extra["pos_y"][:, 0, a] - extra["pos_y"][:, 0, b])
 
 
 def test_without_avoidance_the_followers_collide_once_at_the_right_time():

@@ -106,7 +106,8 @@ def test_crosswind_on_a_ground_path_crabs_the_formation():
     offsets = config.build(4).offsets
     rotation = np.array([[math.cos(psi), -math.sin(psi)], [math.sin(psi), math.cos(psi)]])
     expected_shift = offsets @ (rotation - np.eye(2)).T
-    shift = np.column_stack([windy["pos_x"][-1, 0] - calm["pos_x"][-1, 0], windy["pos_y"][-1, 0] - calm["pos_y"][-1, 0]])
+    shift = np.column_stack([windy["pos_x"][-1, 0] - calm["pos_x"][-1, 0],
+                             windy["pos_y"][-1, 0] - calm["pos_y"][-1, 0]])
     np.testing.assert_allclose(shift, expected_shift, atol=1e-4)
 
 

@@ -591,7 +591,8 @@ def test_a_window_outside_the_run_names_the_run_s_times_without_float_noise():
 
 @pytest.mark.parametrize("grid, message", [
     ({"duration": 0.1 + 0.2, "dt": 0.07}, "duration 0.3 s is not a multiple of dt 0.07 s"),
-    ({"duration": 1.0, "dt": 0.01, "record_dt": 0.1 + 0.2 + 0.005}, "record_dt 0.305 s must be a multiple of dt 0.01 s"),
+    ({"duration": 1.0, "dt": 0.01, "record_dt": 0.1 + 0.2 + 0.005},
+     "record_dt 0.305 s must be a multiple of dt 0.01 s"),
 ])
 def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, message):
     with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}$"):
@@ -721,7 +722,8 @@ def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path,
     ({"seed": "3"}, "seed: '3' is a number in quotes; write it without them"),
     ({"simulation": {"duration": "10"}}, "simulation.duration: '10' is a number in quotes; write it without them"),
     ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: Extra inputs are not permitted (seed is a "
-                                                     "top-level key: top-level keys must come before the first [table])"),
+                                                     "top-level key: top-level keys must come before the first "
+                                                     "[table])"),
     ({"control": {"source": "flight"}, "flight": {"name": "x"}}, "flight.name: Extra inputs are not permitted (name "
                                                                  "is a top-level key: top-level keys must come "
                                                                  "before the first [table])"),

@@ -15,7 +15,8 @@ from wingwatch.timing import ShortRunWarning
 
 def _dataset(t, f, f_hat, onset, d=None):
     ds = xr.Dataset(
-        {"f": (("time", "agent", "fault"), f[:, None, None]), "f_hat": (("time", "agent", "fault"), f_hat[:, None, None]),
+        {"f": (("time", "agent", "fault"), f[:, None, None]),
+         "f_hat": (("time", "agent", "fault"), f_hat[:, None, None]),
          "fault_onset": (("agent",), [onset])},
         coords={"time": t, "agent": ["F1"], "fault": ["f1"]})
     if d is not None:

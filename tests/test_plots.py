@@ -285,7 +285,8 @@ def test_events_from_attrs_and_variable_are_marked_on_every_panel(no_wind):
     ds.attrs["events"] = [5.0, (12.5, "link F1-F2 lost")]
     ds = ds.drop_dims("event").assign(
         event_time=("event", [3.0, 25.0, 25.0]), event_run=("event", [0, 0, 0]),
-        event_agent=("event", ["F1", "F3", "F3"]), event_kind=("event", ["fault_onset", "departure", "gains_reverified"]),
+        event_agent=("event", ["F1", "F3", "F3"]),
+        event_kind=("event", ["fault_onset", "departure", "gains_reverified"]),
         event_detail=("event", ["", "", ""]))
     assert plots.event_times(ds) == [(5.0, ""), (12.5, "link F1-F2 lost"), (25.0, "F3 departure")]
     for ax, agent in zip(plots.plot_states(ds, "psi").get_axes(), AGENTS):

@@ -147,7 +147,8 @@ def test_text_is_stored_as_char_arrays_and_read_back_as_the_same_text(dataset, t
     with netCDF4.Dataset(path) as nc:
         for name in ("error_message", "unit", "empty", "agent"):
             assert nc[name].dtype == np.dtype("S1"), name
-        assert nc["unit"].dimensions == ("agent", "unit_strlen") and nc.dimensions["unit_strlen"].size == 2  # "°" is 2 bytes of UTF-8
+        assert nc["unit"].dimensions == ("agent", "unit_strlen")
+        assert nc.dimensions["unit_strlen"].size == 2  # "°" is 2 bytes of UTF-8
         nc.set_auto_chartostring(False)
         assert bytes(nc["unit"][0].filled(b"").tobytes()) == "°".encode("utf-8")
     for engine in ("netcdf4", "h5netcdf"):

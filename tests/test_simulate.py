@@ -986,8 +986,9 @@ def test_supervisor_instant_times_are_the_floats_nearest_to_the_decimal_multiple
 
 @pytest.mark.parametrize("rho2, coupled", [(0.0, False), (0.5, True)])
 def test_a_decentralised_estimator_s_fault_estimate_ignores_the_other_uavs_faults(rho2, coupled):
-    """[estimator] rho2 = 0 (gains with K2 C != 0: 0.2 K1, 0.2 K3; health monitor on): F2's f_hat is the same whether F1 has its step
-    fault or not; with rho2 = 0.5 the same gains couple the estimators and F1's fault shows in F2's estimate."""
+    """[estimator] rho2 = 0 (gains with K2 C != 0: 0.2 K1, 0.2 K3; health monitor on): F2's f_hat is the same
+    whether F1 has its step fault or not; with rho2 = 0.5 the same gains couple the estimators and F1's fault
+    shows in F2's estimate."""
     g = paper_gains()
     inline = {"gains": "inline", "K1": g.K1.tolist(), "K2": (0.2 * g.K1).tolist(), "K3": g.K3.tolist(),
               "K4": (0.2 * g.K3).tolist(), "rho1": 0.5, "rho2": rho2, "mu": 1.2}

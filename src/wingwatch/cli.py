@@ -860,7 +860,8 @@ PAPER_SEEDS = 100
 @app.command()
 def run(
     ctx: typer.Context,
-    scenario: Annotated[str, typer.Argument(help="scenario TOML file, a built-in name, or 'paper' for both paper cases")],
+    scenario: Annotated[str, typer.Argument(
+        help="scenario TOML file, a built-in name, or 'paper' for both paper cases")],
     out: Annotated[Path, typer.Option("--out", "-o", help="output directory")] = Path("out"),
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bars or tables")] = False,

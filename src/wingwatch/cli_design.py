@@ -78,14 +78,17 @@ def _comparison_table(comparison) -> Table:
 
 def design_command(
     ctx: typer.Context,
-    preset: Annotated[Optional[str], typer.Option(help="Built-in problem: 'paper' (eq. 29 model, eq. 28 graph).")] = None,
+    preset: Annotated[Optional[str], typer.Option(
+        help="Built-in problem: 'paper' (eq. 29 model, eq. 28 graph).")] = None,
     scenario: Annotated[Optional[Path], typer.Option(help="Scenario file giving the model and the graph.")] = None,
-    json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the design (gains, gamma, region, poles, verification) to this JSON file.")] = None,
+    json_out: Annotated[Optional[Path], typer.Option(
+        "--json", help="Write the design (gains, gamma, region, poles, verification) to this JSON file.")] = None,
     solver: Annotated[str, typer.Option(help="SDP solver: CLARABEL or SCS.")] = "CLARABEL",
     objective: Annotated[str, typer.Option(help="min_gamma, or min_gain (needs --gamma).")] = "min_gamma",
     gamma: Annotated[Optional[float], typer.Option(help="Fixed H-infinity bound for --objective min_gain.")] = None,
     decay_rate: Annotated[float, typer.Option(help="Poles left of -alpha (1/s).")] = 1.0,
-    disk_radius: Annotated[float, typer.Option(help="Poles within this radius (rad/s) of -disk_center; 0 disables.")] = 100.0,
+    disk_radius: Annotated[float, typer.Option(
+        help="Poles within this radius (rad/s) of -disk_center; 0 disables.")] = 100.0,
     disk_center: Annotated[float, typer.Option(help="Centre -c of the pole disk (rad/s).")] = 0.0,
     gain_bound: Annotated[float, typer.Option(
         help="Bound on the LMI surrogate ||Y|| / lambda_min(P) of |[K1;K3]| and |[K2;K4]|, which it caps "

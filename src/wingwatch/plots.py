@@ -2718,7 +2718,8 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     ticks and text, about a second per figure), and figures are independent:
     with ``workers`` > 1 a pool of fresh (spawned) processes draws them, each
     receiving the datasets once, at most one process per
-    ``FIGURES_PER_PROCESS`` figures (a process takes about a second to start). The files are the same either way. A script
+    ``FIGURES_PER_PROCESS`` figures (a process takes about a second to
+    start). The files are the same either way. A script
     calling this with ``workers`` > 1 must guard its top level with
     ``if __name__ == "__main__":``, as for any spawned process. Where
     processes cannot be started, or one dies, the figures are drawn here

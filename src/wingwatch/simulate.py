@@ -1569,8 +1569,8 @@ def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Data
     variables = {name: xr.Variable(("event",), values, attrs) for name, (values, attrs) in table.items()}
     departure = batch.departure_time if batch.n_runs > 1 else batch.departure_time[0]
     dims = ("run", "agent") if batch.n_runs > 1 else ("agent",)
-    variables["departure_time"] = xr.Variable(dims, departure, {"units": "s",
-                                                              "long_name": "time the UAV left the formation (inf: never)"})
+    variables["departure_time"] = xr.Variable(dims, departure, {
+        "units": "s", "long_name": "time the UAV left the formation (inf: never)"})
     sizes = dict(ds.sizes) | {"event": len(events)}
     for supervisor, outputs in zip(batch.sim.supervisors, extra):
         variables.update(_checked_outputs(supervisor, outputs, set(ds.variables) | set(variables), sizes,

@@ -402,7 +402,7 @@ class FailingPointWarning(WingwatchWarning):
 
 def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None,
                  setups_for: Collection[int] = ()) -> dict[int, xr.Dataset]:
-    """Refuse a sweep point (of ``points``, default all) that is not a valid simulation; warn of one whose runs will fail.
+    """Refuse a sweep point (``points``, default all) that is not a valid simulation; warn of one whose runs will fail.
 
     Each point's simulation is built and simulated for one record step
     (:func:`simulate_first_step`), as its batches would begin, so that a

@@ -480,7 +480,7 @@ def _width(n_panels: int, label_width: float = 0.0, columns: int | None = None) 
 
 
 def _needed_width(label_width: float, columns: int) -> float:
-    """Figure width (in) that gives ``columns`` panels ``_MIN_PANEL_WIDTH`` of data beside labels ``label_width`` wide."""
+    """Figure width (in) giving ``columns`` panels ``_MIN_PANEL_WIDTH`` of data beside labels ``label_width`` wide."""
     return label_width + _LABEL_MARGIN + columns * _MIN_PANEL_WIDTH
 
 

@@ -38,7 +38,8 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["FormationShape", "slot_offsets", "check_slots", "assign_slots", "nearest_neighbours", "DIRECT_NEIGHBOUR_POINTS"]
+__all__ = ["FormationShape", "slot_offsets", "check_slots", "assign_slots", "nearest_neighbours",
+           "DIRECT_NEIGHBOUR_POINTS"]
 
 FormationShape = Literal["paper", "v", "echelon", "line", "column", "explicit"]
 SHAPES = ("paper", "v", "echelon", "line", "column", "explicit")
