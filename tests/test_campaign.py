@@ -40,6 +40,14 @@ from wingwatch.timing import ShortRunWarning
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
 runner = CliRunner()
 
+
+def summary_csv_rows(folder: Path) -> list[dict[str, str]]:
+    """The rows of ``folder``/summary.csv as the csv module reads them: a dict per row, of texts by column."""
+    import csv
+
+    with (folder / "summary.csv").open(newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
 CAMPAIGN = """
 name = "small"
 scenario = "short.toml"
@@ -961,7 +969,8 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
         assert "record_dt 0.105 s must be a multiple of dt 0.01 s" in said(result)
         assert "Traceback" not in result.output
     assert not (tmp_path / "out").exists() and started == []
-    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]', 'path = "simulation.dt"\nvalues = [0.01, 0.02]')
+    text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
+                            'path = "simulation.dt"\nvalues = [0.01, 0.02]')
     real_run = Simulation.run
 
     def fails_at_dt_002(self, *args, **kwargs):  # as a supervisor's reset with a window of inf s did
@@ -1530,8 +1539,6 @@ def test_summary_statistics_match_an_independent_computation(reference, tmp_path
 
 
 def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
-    import csv
-
     from wingwatch.campaign.summary import write_summary
 
     rmse = np.array([0.1, 0.2, np.nan]).reshape(1, 3, 1, 1)  # (point, run, agent, fault): a run without a value
@@ -1541,8 +1548,7 @@ def test_summary_csv_writes_the_count_n_as_an_integer(tmp_path):
                                  "point_label": ("point", np.array(["base"], dtype=object)),
                                  "has_wind": ("point", [False])})
     write_summary(summarize(results), tmp_path)
-    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        (row,) = csv.DictReader(handle)
+    (row,) = summary_csv_rows(tmp_path)
     assert row["n"] == "2" and float(row["mean"]) == pytest.approx(0.15)
 
 
@@ -1569,8 +1575,6 @@ disturbance_ratio = false
 def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_order(campaign_dir, tmp_path):
     """With 4 and 12 UAVs the agents came sorted as text (F1, F10, F11, F2, ..., F9, L) in the results, the
     table, summary.nc and summary.csv."""
-    import csv
-
     from wingwatch.campaign.summary import render_summary_table, write_summary
 
     _stored_by_run_batch(campaign_dir, tmp_path, SIZES)
@@ -1588,8 +1592,7 @@ def test_formations_of_several_sizes_are_loaded_and_summarized_in_formation_orde
     write_summary(summary, tmp_path / "summary")
     with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
         assert stored["agent"].values.tolist() == expected
-    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = summary_csv_rows(tmp_path / "summary")
     for point in ("0", "1"):
         assert [row["agent"] for row in rows if row["point"] == point] == expected
     assert [row[1] for row in render_summary_table(summary)] == expected * 2
@@ -1633,8 +1636,6 @@ def test_sweep_coordinates_carry_their_unit_as_cf_units_or_a_comment_in_the_resu
 def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary_nc_in_full(tmp_path):
     """summary.csv had point and point_label only, whose values are rounded (amp=2.02364 for a draw of
     2.0236432494005134 in summary.nc), though the docs say it is the same as summary.nc."""
-    import csv
-
     from wingwatch.campaign.store import _point_coords
     from wingwatch.campaign.summary import write_summary
 
@@ -1651,8 +1652,7 @@ def test_summary_csv_has_a_column_per_swept_parameter_with_the_values_of_summary
                          coords={"run": [0, 1], "agent": ["L", "F1"], "fault": ["f1"]}).assign_coords(
         _point_coords(manifest))
     write_summary(summarize(results), tmp_path)
-    with (tmp_path / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = summary_csv_rows(tmp_path)
     assert list(rows[0])[:7] == ["point", "point_label", "amp", "wind", "graph", "dyn", "agent"]
     with xr.open_dataset(tmp_path / "summary.nc") as stored:
         for row in rows:
@@ -1689,8 +1689,6 @@ def test_a_design_sweep_records_each_point_s_gamma_d_and_certified_gamma(campaig
     """A decay-rate sweep of designed gains: the results, summary.nc and summary.csv carry per point the gains'
     H-infinity norm d -> e_f and the design's certified gamma, equal to those rebuilt by hand from the stored
     set-up (gains_from_results -> ErrorSystem) and to a design made again here."""
-    import csv
-
     from wingwatch.campaign.store import load_point_setup
     from wingwatch.campaign.summary import write_summary
     from wingwatch.design import DesignOptions, synthesize_gains
@@ -1714,8 +1712,7 @@ def test_a_design_sweep_records_each_point_s_gamma_d_and_certified_gamma(campaig
         for name in ("gamma_d", "certified_gamma"):
             np.testing.assert_array_equal(stored[name].values, results[name].values)
             assert stored[name].dims == ("point",) and stored[name].attrs["long_name"]
-    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = summary_csv_rows(tmp_path / "summary")
     for row in rows:
         point = int(row["point"])
         assert float(row["gamma_d"]) == results["gamma_d"].values[point]
@@ -1744,8 +1741,6 @@ disturbance_ratio = false
 def test_a_point_whose_estimates_diverge_without_overflowing_is_flagged_not_dropped(campaign_dir, tmp_path):
     """c5.toml with mu = 5 (health off, error system not Hurwitz, warned of at the check): after 30-40 s the
     RMSE was 3e125, recorded as ok and summarized as any other point without a word."""
-    import csv
-
     from wingwatch.campaign.summary import divergence_notes, write_summary
     from wingwatch.estimator import ErrorSystem, UnstableEstimatorWarning
 
@@ -1773,9 +1768,8 @@ def test_a_point_whose_estimates_diverge_without_overflowing_is_flagged_not_drop
     with xr.open_dataset(tmp_path / "summary" / "summary.nc") as stored:
         assert stored["estimates_converge"].values.tolist() == [1, 0]
         assert stored["estimates_converge"].attrs["flag_meanings"] == "unknown diverge converge"
-    with (tmp_path / "summary" / "summary.csv").open(newline="", encoding="utf-8") as handle:
-        assert {(row["mu"], row["estimates_converge"]) for row in csv.DictReader(handle)} == {("1.2", "1"),
-                                                                                               ("5.0", "0")}
+    assert {(row["mu"], row["estimates_converge"]) for row in summary_csv_rows(tmp_path / "summary")} == {
+        ("1.2", "1"), ("5.0", "0")}
     shown = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures", "--out",
                                 str(tmp_path / "cli")])
     assert shown.exit_code == 0 and "note: sweep point mu=5: the estimation error system is not stable" in said(shown)
@@ -1939,7 +1933,8 @@ def test_the_paper_rows_refer_to_a_single_run_row_only_beside_one(reference, tmp
 
     results = reference.isel(point=[0, 2])
     summary = summarize(results)
-    alone, beside = paper_campaign_rows(summary)[2].remark, paper_campaign_rows(summary, beside_single_run=True)[2].remark
+    alone = paper_campaign_rows(summary)[2].remark
+    beside = paper_campaign_rows(summary, beside_single_run=True)[2].remark
     assert beside == "5 runs; the pointwise ratio depends on the 5 % floor, see the single-run row"
     assert alone.startswith("5 runs; the pointwise ratio depends on the 5 % floor: it is taken only where |d| without")
     assert alone.endswith("(docs/metrics.md)")
@@ -2017,7 +2012,8 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     paper = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000}))
     assert paper.record_bytes_per_run(paper.points[0]) == samples * 4 * 4 * 8  # f, f_hat, d and d without wind
     assert paper.default_batch_size(2) == 125 and paper.default_batch_size(1) == 200  # 4 per worker, at most 200
-    kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000, "metrics": {"disturbance_ratio": False},
+    kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000,
+                                         "metrics": {"disturbance_ratio": False},
                                          "trajectories": {"keep": True, "variables": ["x", "u"]}}))
     assert kept.record_bytes_per_run(kept.points[0]) == samples * 4 * (1 + 1 + 4 + 1) * 8  # f, f_hat, x (n = 4), u
     text = builtin_scenario_path("paper_wind").read_text()
@@ -2042,8 +2038,8 @@ def test_without_a_disturbance_ratio_a_batch_neither_records_nor_keeps_one(campa
     # a fingerprint of its own: workers cache the built simulation by fingerprint, and other tests
     # reuse this point's with a shortened scenario
     task = dataclasses.replace(task, fingerprint=task.fingerprint + "-ratio")
-    with_ratio = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": True})))
-    without = run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(update={"disturbance_ratio": False})))
+    with_ratio, without = [run_batch(dataclasses.replace(task, metrics=task.metrics.model_copy(
+        update={"disturbance_ratio": ratio}))) for ratio in (True, False)]
     assert np.all(without["status"].values == STATUS_OK)
     assert "disturbance_peak_ratio" in with_ratio and not any(name.startswith("disturbance_") for name in without)
     xr.testing.assert_identical(without, with_ratio.drop_vars([n for n in with_ratio if n.startswith("disturbance_")]))
@@ -2062,7 +2058,8 @@ def test_the_formation_size_campaign_plans_its_graphs():
 def test_labels_leave_out_fixed_overrides_and_resuming_goes_by_fingerprint(tmp_path):
     import json
 
-    sweep = [{"path": "estimator.gains", "values": ["design"]}, {"path": "estimator.mu", "name": "mu", "values": [1.2, 2.0]}]
+    sweep = [{"path": "estimator.gains", "values": ["design"]},
+             {"path": "estimator.mu", "name": "mu", "values": [1.2, 2.0]}]
     plan = plan_campaign(parse_campaign({"scenario": "paper_no_wind", "runs": 2, "sweep": sweep}))
     assert [p.label for p in plan.points] == ["mu=1.2", "mu=2"]
     assert all(p.values["estimator_gains"] == "design" for p in plan.points)
@@ -2431,7 +2428,8 @@ def test_sweeping_a_renamed_key_by_both_names_is_refused():
     """faults[2].rate and faults[2].rate_constant passed the swept-twice check; the first was recorded as a
     sweep parameter and never applied."""
     data = {"name": "both", "scenario": "paper_no_wind", "runs": 1,
-            "sweep": [{"path": "faults[2].rate", "values": [0.1]}, {"path": "faults[2].rate_constant", "values": [0.2]}]}
+            "sweep": [{"path": "faults[2].rate", "values": [0.1]},
+                      {"path": "faults[2].rate_constant", "values": [0.2]}]}
     with pytest.raises(ScenarioError, match=r"faults\[2\]\.rate and faults\[2\]\.rate_constant both set "
                                             r"faults\[2\]\.rate_constant"):
         plan_campaign(parse_campaign(data))
@@ -2849,7 +2847,8 @@ def test_sampling_settings_without_a_random_axis_are_warned_of():
         warnings.simplefilter("error", UnusedSettingWarning)
         plan_campaign(parse_campaign(grid))  # no [sampling]: nothing to warn of
         plan_campaign(parse_campaign({**grid, "sweep": grid["sweep"] + [{"path": "faults[1].amplitude",
-                                                                        "uniform": [1, 3]}], "sampling": {"points": 2}}))
+                                                                        "uniform": [1, 3]}],
+                                      "sampling": {"points": 2}}))
 
 
 @pytest.mark.parametrize("tables, warned", [
