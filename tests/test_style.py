@@ -9,13 +9,6 @@ CHECKED_FOLDERS = ("src", "tests", "benchmarks", "docs/figures")
 CHECKED_SUFFIXES = (".py", ".toml", ".cfg", ".ini", ".sh", ".yaml", ".yml")
 #: The longest line allowed, in characters (not bytes: "°" counts one).
 MAX_LINE = 120
-#: Lines known to be longer, by file and text (stripped), left to be rewrapped where someone else was editing:
-#: a line listed here that is no longer long fails the test, so that the list only shrinks.
-KNOWN_LONG_LINES = {
-    ("src/wingwatch/flight/plots.py",
-     '"""Square limits round the leader and the (finite) slots, with a margin of a quarter of the extent (10 m at '
-     'least)."""'),
-}
 
 
 def long_lines(root: Path, folders=CHECKED_FOLDERS, limit: int = MAX_LINE) -> list[tuple[str, int, str]]:
@@ -37,13 +30,9 @@ def long_lines(root: Path, folders=CHECKED_FOLDERS, limit: int = MAX_LINE) -> li
     return found
 
 
-def test_no_line_is_over_120_characters_but_the_known_ones():
-    found = long_lines(ROOT)
-    unknown = [f"{path}:{number} ({len(line)} characters)" for path, number, line in found
-               if (path, line.strip()) not in KNOWN_LONG_LINES]
-    assert not unknown, "lines over 120 characters (rewrap them):\n" + "\n".join(unknown)
-    gone = KNOWN_LONG_LINES - {(path, line.strip()) for path, _, line in found}
-    assert not gone, f"no longer over 120 characters, remove from KNOWN_LONG_LINES: {sorted(gone)}"
+def test_no_line_is_over_120_characters():
+    found = [f"{path}:{number} ({len(line)} characters)" for path, number, line in long_lines(ROOT)]
+    assert not found, "lines over 120 characters (rewrap them):\n" + "\n".join(found)
 
 
 def test_the_check_names_file_and_line_of_a_long_line_only(tmp_path):

@@ -180,7 +180,8 @@ def _check_placeable(poles: np.ndarray, rank: int, n_outputs: int) -> None:
                           "complex poles come in conjugate pairs")
     repeated = [z for z in poles if np.sum(poles == z) > rank]
     if repeated:
-        independent = f"{rank} of the {n_outputs} outputs are independent" if rank < n_outputs else "the number of outputs"
+        independent = (f"{rank} of the {n_outputs} outputs are independent" if rank < n_outputs
+                       else "the number of outputs")
         raise DesignError(f"poles: {_poles_text(repeated[:1])} is repeated {np.sum(poles == repeated[0])} times, "
                           f"more than rank C = {rank} ({independent}): each output places one eigenvector of a "
                           "repeated pole, so spread the poles a little")

@@ -516,7 +516,7 @@ def _edge_point(point: np.ndarray, xlim, ylim, inset: float) -> tuple[float, flo
 
 
 def _formation_limits(slots: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Square limits round the leader and the (finite) slots, with a margin of a quarter of the extent (10 m at least)."""
+    """Square limits round the leader and the (finite) slots, a margin of a quarter of the extent (10 m at least)."""
     points = np.vstack([np.zeros((1, 2)), slots[np.isfinite(slots).all(axis=1)]])
     low, high = points.min(axis=0), points.max(axis=0)
     half = float(np.max(high - low)) / 2 + max(10.0, 0.25 * float(np.max(high - low)))
