@@ -55,9 +55,9 @@ def test_temporary_failure_window():
     ({"agent": 1, "kind": "antenna", "start": 0.0}, "transmitter, receiver or transceiver"),
     ({"agent": 1, "kind": "receiver", "start": -1.0}, "start must be a time"),
     ({"agent": 1, "kind": "receiver", "start": 5.0, "end": 4.0}, "must be after its start"),
-    ({"agent": 2.0, "kind": "transceiver", "start": 1.0}, r"agent must be a UAV index \(an integer >= 0\), got 2\.0"),
-    ({"agent": True, "kind": "transceiver", "start": 1.0}, r"agent must be a UAV index \(an integer >= 0\), got True"),
-    ({"agent": -1, "kind": "receiver", "start": 1.0}, r"agent must be a UAV index \(an integer >= 0\), got -1"),
+    ({"agent": 2.0, "kind": "transceiver", "start": 1.0}, r"index \(an integer >= 0\) or label \(a string\), got 2\.0"),
+    ({"agent": True, "kind": "transceiver", "start": 1.0}, r"index \(an integer >= 0\) or label \(a string\), got True"),
+    ({"agent": -1, "kind": "receiver", "start": 1.0}, r"index \(an integer >= 0\) or label \(a string\), got -1"),
     ({"agent": 1, "kind": "receiver", "start": "1"}, r"start must be a time >= 0 s, got '1'"),
 ])
 def test_bad_failures(kwargs, message):

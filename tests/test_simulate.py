@@ -423,7 +423,8 @@ def test_an_actuator_failure_setting_of_the_wrong_type_is_refused_naming_it(sett
 
 
 def test_an_actuator_failure_under_an_agent_that_is_no_index_is_refused():
-    with pytest.raises(ScenarioError, match=r"actuator failure names agent True; the formation has 0\.\.3"):
+    with pytest.raises(ScenarioError, match=r"actuator_failures: unknown agent True \(a bool: an index is an integer, "
+                                            r"a label a string\); agents are L, F1, F2, F3 \(indices 0\.\.3\)"):
         simple(actuator_failures={True: [ActuatorFailure("floating", onset=0.1)]})
 
 

@@ -134,6 +134,10 @@ class ActuatorBank:
         self.value = np.zeros(shape)
         self.effectiveness = np.ones(shape)
         for agent, items in failures.items():
+            if isinstance(agent, str):
+                raise ScenarioError(f"actuator failure names agent {agent!r} by label, and an ActuatorBank has no "
+                                    "formation to find it in: give the failures to a Simulation, which reads labels "
+                                    "against its topology")
             if not is_index(agent, n_agents):
                 raise ScenarioError(f"actuator failure names agent {agent!r}; the formation has 0..{n_agents - 1}")
             for channel, failure in _one_per_input(agent, items).items():

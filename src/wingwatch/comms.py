@@ -21,16 +21,17 @@ implementable.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.errors import ScenarioError
 from wingwatch.values import checked_event_times, is_index, is_number
-from wingwatch.topology import Topology
+from wingwatch.topology import Topology, agent_index
 
 __all__ = ["CommunicationFailure", "CommunicationSchedule"]
 
@@ -41,20 +42,23 @@ FailureSide = Literal["transmitter", "receiver", "transceiver"]
 class CommunicationFailure:
     """A radio failure of one agent from ``start`` to ``end`` (s); ``end = inf`` is permanent.
 
+    ``agent`` is the UAV's index 0..N-1 or its label (a string), read against
+    the graph by the :class:`~wingwatch.simulate.Simulation` (or
+    :class:`CommunicationSchedule`) it is given to (:meth:`resolved`).
     ``leave`` says whether the UAV leaves the formation (default: when the
     failure is permanent, see :attr:`leaves_formation`).
     """
 
-    agent: int
+    agent: int | str
     kind: FailureSide
     start: float
     end: float = math.inf
     leave: bool | None = None
 
     def __post_init__(self) -> None:
-        if not is_index(self.agent):  # a float failed the run at its start, a bool inside numpy
-            raise ScenarioError(f"communication failure agent must be a UAV index (an integer >= 0), "
-                                f"got {self.agent!r}")
+        if not (is_index(self.agent) or isinstance(self.agent, str)):  # a float failed the run, a bool in numpy
+            raise ScenarioError(f"communication failure agent must be a UAV index (an integer >= 0) or label "
+                                f"(a string), got {self.agent!r}")
         if self.kind not in ("transmitter", "receiver", "transceiver"):
             raise ScenarioError(f"communication failure kind must be transmitter, receiver or transceiver, "
                                 f"got {self.kind!r}")
@@ -65,6 +69,20 @@ class CommunicationFailure:
         if self.agent == 0 and self.leaves_formation:
             raise ScenarioError("the leader (agent 0) cannot leave its own formation (there is no leader "
                                 "election): give its radio failure an end time, or leave = false")
+
+    def resolved(self, labels: Sequence[str], where: str = "communication failure") -> "CommunicationFailure":
+        """This failure with its agent given by index, a label read in ``labels`` (the formation's, in the order of
+        its indices); itself when its agent is an index.
+
+        Raises
+        ------
+        ScenarioError
+            When ``agent`` is no label of ``labels`` and no index (:func:`~wingwatch.topology.agent_index`'s
+            message, beginning with ``where``), or names the leader of a failure that leaves the formation.
+        """
+        index = agent_index(self.agent, labels, f"{where}.agent", ScenarioError)
+        return self if index == self.agent and not isinstance(self.agent, str) else dataclasses.replace(
+            self, agent=index)
 
     @property
     def leaves_formation(self) -> bool:
@@ -101,8 +119,13 @@ class CommunicationFailure:
         return min((e for e in self.event_times() if e > t and not self.active(e)), default=math.inf)
 
     def lost_entries(self, n_agents: int) -> list[tuple[int, int]]:
-        """The adjacency entries (i, j) = "i receives j" this failure removes."""
+        """The adjacency entries (i, j) = "i receives j" this failure removes (of an agent given by index:
+        :meth:`resolved`)."""
         k = self.agent
+        if isinstance(k, str):
+            raise ScenarioError(f"communication failure of agent {k!r}: a label, which names no adjacency entry "
+                                "until read against a graph; give the failure to a Simulation or "
+                                "CommunicationSchedule, or use failure.resolved(topology.labels)")
         entries = []
         if self.kind in ("transmitter", "transceiver"):
             entries += [(i, k) for i in range(n_agents) if i != k]
@@ -126,13 +149,11 @@ class CommunicationSchedule:
     """The graph in force at each instant, given the nominal graph and radio failures."""
 
     def __init__(self, nominal: Topology, failures: list[CommunicationFailure]) -> None:
+        failures = [failure.resolved(nominal.labels, f"communication[{k}]") for k, failure in enumerate(failures)]
         for failure in failures:
-            if not 0 <= failure.agent < nominal.n_agents:
-                raise ScenarioError(f"communication failure names agent {failure.agent}; "
-                                    f"the formation has 0..{nominal.n_agents - 1}")
             _refuse_unscheduled_pattern(failure)
         self.nominal = nominal
-        self.failures = list(failures)
+        self.failures = failures
 
     def event_times(self) -> list[float]:
         """Instants (s) at which the graph changes: every failure's :meth:`~CommunicationFailure.event_times`."""

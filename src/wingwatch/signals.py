@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import hashlib
 from abc import ABC, abstractmethod
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Callable, Literal
+from typing import Callable, Literal, Sequence
 
 import numba
 import numpy as np
 
 from wingwatch.errors import ScenarioError
+from wingwatch.topology import agent_keyed
 from wingwatch.values import checked_event_times, is_index, is_number
 
 __all__ = [
@@ -276,17 +278,29 @@ class FaultSchedule:
     """Additive faults per agent and fault channel.
 
     ``faults[agent]`` is a list of (channel, FaultSignal), the channel an
-    integer; signals on one channel add up.
+    integer; signals on one channel add up. ``agent`` is the agent's index
+    0..N-1 or its label (a string): the schedule knows no labels, so one
+    naming agents by label is read against a graph before it gives values,
+    by the :class:`~wingwatch.simulate.Simulation` it is given to (against its
+    topology) or by :meth:`resolved`.
+
+    Examples
+    --------
+    >>> from wingwatch.topology import Topology
+    >>> faults = FaultSchedule(4, 1, {"F2": [(0, Step(1.0, onset=2.0))]})
+    >>> faults.resolved(Topology.paper_fig4().labels).onsets().tolist()
+    [inf, inf, 2.0, inf]
     """
 
     n_agents: int
     n_faults: int
-    faults: dict[int, list[tuple[int, FaultSignal]]] = field(default_factory=dict)
+    faults: dict[int | str, list[tuple[int, FaultSignal]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for agent, items in self.faults.items():
-            if not is_index(agent, self.n_agents):
-                raise ScenarioError(f"fault assigned to agent {agent!r}; the formation has 0..{self.n_agents - 1}")
+            if not (is_index(agent, self.n_agents) or isinstance(agent, str)):
+                raise ScenarioError(f"fault assigned to agent {agent!r}; the formation has 0..{self.n_agents - 1} "
+                                    "(an agent is its index or its label, a string)")
             if not isinstance(items, (list, tuple)):
                 raise ScenarioError(f"FaultSchedule faults[{agent}] must be a list of (channel, signal) pairs, "
                                     f"got {type(items).__name__} {items!r}")
@@ -307,8 +321,35 @@ class FaultSchedule:
                     raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
                                         f"got {onset!r}")
 
+    def resolved(self, labels: Sequence[str]) -> "FaultSchedule":
+        """This schedule with its agents given by index, each label read in ``labels`` (the formation's, in the
+        order of its indices); itself when it names none by label.
+
+        Raises
+        ------
+        ScenarioError
+            Naming every key that is no label of ``labels`` and no index
+            (:func:`~wingwatch.topology.agent_indices`' message).
+        """
+        if not self._labelled_agents():
+            return self
+        return dataclasses.replace(self, faults=agent_keyed(self.faults, labels, "faults", ScenarioError))
+
+    def _labelled_agents(self) -> list[str]:
+        """The agents this schedule names by label (those :meth:`resolved` reads), in its order."""
+        return [agent for agent in self.faults if isinstance(agent, str)]
+
+    def _require_indices(self) -> None:
+        """Refuse (ScenarioError) to place faults on agents named by label: the schedule has no graph to read them
+        in."""
+        if labelled := self._labelled_agents():
+            raise ScenarioError(f"FaultSchedule names agents by label ({', '.join(map(repr, labelled))}) and has no "
+                                "formation to find them in: give it to a Simulation, which reads them against its "
+                                "topology, or use FaultSchedule.resolved(topology.labels)")
+
     def values(self, times: np.ndarray) -> np.ndarray:
         """f at ``times`` (s), the signals of each agent and channel summed: shape (K, N, q)."""
+        self._require_indices()
         out = np.zeros((times.size, self.n_agents, self.n_faults))
         for agent, items in self.faults.items():
             for k, (channel, signal) in enumerate(items):
@@ -330,6 +371,7 @@ class FaultSchedule:
 
     def channel_onsets(self) -> np.ndarray:
         """(N, q) earliest fault onset per agent and fault channel (s), inf where a channel has no fault."""
+        self._require_indices()
         out = np.full((self.n_agents, self.n_faults), np.inf)
         for agent, items in self.faults.items():
             for channel, signal in items:

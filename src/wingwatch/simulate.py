@@ -57,7 +57,7 @@ from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, compone
 from wingwatch.systems import zoh_discretize
 from wingwatch.timing import (decimal_multiples, supervisor_instants, warn_if_aliased, warn_of_late_starts,
                              warn_of_sample_period)
-from wingwatch.topology import Topology, agent_indices, check_rewire
+from wingwatch.topology import Topology, agent_indices, agent_keyed, check_rewire
 from wingwatch.values import first_non_finite
 
 __all__ = ["Simulation", "PartialResults", "Block", "time_blocks", "Event", "RESULT_VARIABLES", "RESULT_CHANNELS",
@@ -302,6 +302,13 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
 class Simulation:
     """A fully built simulation: estimator, graph, signals, control and time grid.
 
+    The agents of ``faults``, ``actuator_failures`` and ``communication`` are
+    each an index 0..N-1 or a label of ``topology`` (as in ``record_agents``);
+    labels are read against the topology when the simulation is built, and
+    those attributes then hold indices (a resolved copy of what named labels,
+    :meth:`FaultSchedule.resolved <wingwatch.signals.FaultSchedule.resolved>`,
+    :meth:`CommunicationFailure.resolved <wingwatch.comms.CommunicationFailure.resolved>`).
+
     Parameters
     ----------
     estimator : IntermediateEstimator
@@ -309,11 +316,12 @@ class Simulation:
     topology : Topology
         Communication graph; its adjacency weights the distributed term.
     faults : FaultSchedule
-        Additive faults f through F.
+        Additive faults f through F, per agent given by its index or its label.
     disturbances : DisturbanceModel
         Damage and wind disturbances d through E.
-    actuator_failures : dict of int to list of ActuatorFailure
-        Failures of the control input (eqs. 17-18) per agent.
+    actuator_failures : dict of int or str to list of ActuatorFailure
+        Failures of the control input (eqs. 17-18) per agent, given by its
+        index or its label.
     control : ControlSource
         Where u comes from (default: zero input).
     duration, dt, record_dt : float
@@ -330,9 +338,10 @@ class Simulation:
     attrs : dict
         Extra attributes for the results (scenario text, name).
     communication : list of CommunicationFailure
-        Radio failures; the graph in force changes at their start and end,
-        and a failure that leaves the formation removes its UAV (eq. 20 ->
-        eq. 21) with the ``rewire`` rule.
+        Radio failures, each of an agent given by its index or its label;
+        the graph in force changes at their start and end, and a failure
+        that leaves the formation removes its UAV (eq. 20 -> eq. 21) with
+        the ``rewire`` rule.
     supervisors : list of Supervisor
         Components called every ``supervisor_period`` seconds (health
         monitor, collision handling). One that acts ends a block at each of
@@ -443,6 +452,7 @@ class Simulation:
 
     def __post_init__(self) -> None:
         self._check_types()
+        self._resolve_agent_labels()
         if self.record is not None:
             self.record = self.kept_variables(self.record)
         self.recorded_agent_indices = recorded_agent_indices(self.topology.labels, self.record_agents)
@@ -469,9 +479,6 @@ class Simulation:
             raise ScenarioError(f"seed must be an integer in 0 .. 2**63 - 1, got {self.seed!r}")
         ActuatorBank(self.actuator_failures, 1, n_agents, model.n_inputs)  # refuses unknown agents and inputs now
         self.control.check_formation(n_agents, model.n_inputs)
-        if self.faults.n_agents != n_agents or self.faults.n_faults != model.n_faults:
-            raise ScenarioError(f"fault schedule is for {self.faults.n_agents} agents x {self.faults.n_faults} "
-                                f"channels; the formation has {n_agents} agents x {model.n_faults} fault channels")
         if self.disturbances.n_disturbances != model.n_disturbances:
             raise ScenarioError(f"disturbance model has {self.disturbances.n_disturbances} channels; "
                                 f"the model has {model.n_disturbances}")
@@ -537,6 +544,19 @@ class Simulation:
         actuator = [f.onset for items in self.actuator_failures.values() for f in items]
         return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
                           + self.communication_schedule.event_times()))
+
+    def _resolve_agent_labels(self) -> None:
+        """Give the agents of the faults, actuator failures and radio failures by index, each label read against
+        the topology (:func:`~wingwatch.topology.agent_indices`: an unknown one is a ScenarioError naming it);
+        a fault schedule for another formation size is refused first, its labels unread."""
+        labels, model = self.topology.labels, self.estimator.model
+        if self.faults.n_agents != len(labels) or self.faults.n_faults != model.n_faults:
+            raise ScenarioError(f"fault schedule is for {self.faults.n_agents} agents x {self.faults.n_faults} "
+                                f"channels; the formation has {len(labels)} agents x {model.n_faults} fault channels")
+        self.faults = self.faults.resolved(labels)
+        self.actuator_failures = agent_keyed(self.actuator_failures, labels, "actuator_failures", ScenarioError)
+        self.communication = [failure.resolved(labels, f"communication[{k}]")
+                              for k, failure in enumerate(self.communication)]
 
     def _check_types(self) -> None:
         """Refuse a piece of the wrong kind, naming it, before its first use fails somewhere inside."""

@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second 
     import networkx as nx
 
 __all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "largest_mean_degree", "check_rewire",
-           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices"]
+           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices", "agent_keyed"]
 
 
 class NodeLabelWarning(WingwatchWarning):
@@ -790,6 +790,25 @@ index 2 is the integer 2); agents are L, F1, F2, F3 (indices 0..3)
                f"(indices 0..{n_agents - 1})"
         raise error(f"{where}: {said}" if where else said)
     return found
+
+
+def agent_keyed(items: Mapping, labels: Sequence[str], where: str | None = None,
+                error: Callable[[str], Exception] = TopologyError) -> dict[int, list]:
+    """``items`` (agent -> list of what is given for it) keyed by index, each key an index or a label
+    (:func:`agent_indices`): what several keys give one agent (its index and its label) joined, in their order.
+
+    How a :class:`~wingwatch.simulate.Simulation` reads its ``actuator_failures`` and the faults of its
+    :class:`~wingwatch.signals.FaultSchedule` against its graph: the objects themselves know no labels.
+
+    Examples
+    --------
+    >>> agent_keyed({"F2": ["a"], 0: ["b"], 2: ["c"]}, ("L", "F1", "F2"))
+    {2: ['a', 'c'], 0: ['b']}
+    """
+    keyed: dict[int, list] = {}
+    for index, given in zip(agent_indices(list(items), labels, where, error), items.values()):
+        keyed.setdefault(index, []).extend(given)
+    return keyed
 
 
 def _indexed(agent, index: dict[str, int], n_agents: int) -> int | None:
