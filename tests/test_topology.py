@@ -222,6 +222,30 @@ def test_generated_families_have_their_textbook_laplacian_spectra(n):
     assert Topology.family("star", n).neighbours(0).tolist() == list(range(1, n))  # the leader is the hub
 
 
+@pytest.mark.parametrize("n", [4, 9, 40, 300])
+def test_the_zero_eigenvalue_of_a_path_is_exactly_zero_and_the_others_are_its_closed_form(n):
+    """P_n: 2 - 2 cos(k pi / n), k = 0..n-1, sorted ascending; eigvalsh gives the k = 0 one as +-1e-15, which is
+    within n eps max|lambda| of 0 and so given as 0; the smallest nonzero one, about (pi / n)^2, is kept."""
+    values = Topology.family("line", n).laplacian_eigenvalues()
+    assert values.dtype == np.float64 and values[0] == 0.0 and np.all(values[1:] > 0)
+    np.testing.assert_allclose(values, 2 - 2 * np.cos(np.arange(n) * np.pi / n), rtol=1e-10, atol=4 * n * 2.3e-16)
+    assert values[1] == pytest.approx((np.pi / n) ** 2, rel=1 / n)
+
+
+@pytest.mark.parametrize("n", [3, 8])
+def test_a_directed_graph_s_spectrum_is_complex_with_or_without_cycles_and_its_zero_exact(n):
+    """A directed path from the leader (no cycle: L is lower triangular, so its eigenvalues are its diagonal, the
+    in-degrees 0, 1, ..., 1) and a directed cycle (1 - exp(2 pi i k / n), k = 0..n-1) both come out complex."""
+    chain = Topology.from_edges(n, [(k + 1, k) for k in range(n - 1)], directed=True).laplacian_eigenvalues()
+    assert chain.dtype == np.complex128 and chain[0] == 0
+    np.testing.assert_allclose(chain, np.r_[0.0, np.ones(n - 1)], atol=1e-6)  # 1 is defective: error eps^(1/(n-1))
+    cycle = Topology.from_edges(n, [((k + 1) % n, k) for k in range(n)], directed=True).laplacian_eigenvalues()
+    expected = 1 - np.exp(2j * np.pi * np.arange(n) / n)
+    assert cycle.dtype == np.complex128 and cycle[0] == 0
+    order = [np.lexsort((values.imag.round(9), values.real.round(9))) for values in (cycle, expected)]
+    np.testing.assert_allclose(cycle[order[0]], expected[order[1]], atol=1e-12)
+
+
 def test_the_random_family_is_the_ring_with_chords_and_bad_families_are_refused():
     topo = Topology.family("random", 50, mean_degree=4.0, seed=3)
     same = Topology.random_geometric_like(50, 4.0, 3)

@@ -386,9 +386,13 @@ class Topology:
 
         An undirected graph's L (and L + G) is symmetric positive
         semi-definite: its eigenvalues are real (``numpy.linalg.eigvalsh``),
-        returned as floats with the round-off below 0 (-1e-15 for the zero
-        eigenvalue of L) set to 0. A directed graph's may be complex, and are
-        returned complex, sorted by real then imaginary part.
+        returned as floats with the round-off below 0 set to 0. A directed
+        graph's may be complex, and are returned complex (also when all are
+        real, as of a graph without cycles: the type follows the graph's
+        kind, not its values), sorted by real then imaginary part. Of both,
+        an eigenvalue within rounding of 0 (``|lambda| <= N eps max |lambda|``:
+        the zero eigenvalue of L comes out of the solver as +-1e-15) is
+        exactly 0, so that L's zero mode reads as one.
 
         Computed once per graph and kept (the graph cannot change): the error
         system, the certificate check and the gain guard of one simulation all
@@ -405,10 +409,10 @@ class Topology:
         if pinned not in self._spectra:
             matrix = self.pinned_laplacian() if pinned else self.laplacian()
             if self.directed:
-                values = np.linalg.eigvals(matrix)
+                values = _zero_within_rounding(np.linalg.eigvals(matrix).astype(complex))  # real if all are
                 values = values[np.lexsort((values.imag, values.real))]
             else:
-                values = np.maximum(np.linalg.eigvalsh(matrix), 0.0)  # ascending already
+                values = np.maximum(_zero_within_rounding(np.linalg.eigvalsh(matrix)), 0.0)  # ascending already
             values.setflags(write=False)
             self._spectra[pinned] = values
         return self._spectra[pinned]
@@ -790,6 +794,13 @@ index 2 is the integer 2); agents are L, F1, F2, F3 (indices 0..3)
                f"(indices 0..{n_agents - 1})"
         raise error(f"{where}: {said}" if where else said)
     return found
+
+
+def _zero_within_rounding(values: np.ndarray) -> np.ndarray:
+    """``values`` (the N eigenvalues of one matrix) with those within rounding of 0, ``|v| <= N eps max |v|``
+    (the backward error of a dense eigensolver, relative to the largest), set to exactly 0."""
+    tolerance = values.size * np.finfo(float).eps * np.abs(values).max(initial=0.0)
+    return np.where(np.abs(values) <= tolerance, 0, values)
 
 
 def agent_keyed(items: Mapping, labels: Sequence[str], where: str | None = None,
