@@ -29,6 +29,19 @@ def test_a_main_api_object_is_at_the_top_level_and_listed(name, home):
     assert name in dir(wingwatch) and name in wingwatch.__all__
 
 
+def test_dir_lists_the_public_api_and_the_submodules_imported_not_the_package_s_helpers():
+    import wingwatch.flight
+    import wingwatch.scenario  # noqa: F401  (a submodule, an attribute of the package once imported)
+
+    listed = dir(wingwatch)
+    assert set(MAIN_API) <= set(listed) and {"ScenarioError", "__version__", "scenario", "flight"} <= set(listed)
+    assert not {"PackageNotFoundError", "version", "_LAZY", "_lazy", "lazy_attributes", "lazy_dir"} & set(listed)
+    submodules = {name for name in listed if f"wingwatch.{name}" in sys.modules}
+    assert set(listed) - submodules == set(wingwatch.__all__) and listed == sorted(listed)
+    flight = {name for name in dir(wingwatch.flight) if f"wingwatch.flight.{name}" not in sys.modules}
+    assert flight == set(wingwatch.flight.__all__)
+
+
 def test_an_unknown_name_is_an_attribute_error_naming_it():
     with pytest.raises(AttributeError, match=r"^module 'wingwatch' has no attribute 'Simulations'$"):
         wingwatch.Simulations

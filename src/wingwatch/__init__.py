@@ -28,9 +28,9 @@ _LAZY = {
     "load_results": "wingwatch.results", "fault_estimation_metrics": "wingwatch.metrics",
 }
 
-__getattr__ = lazy_attributes(__name__, _LAZY)
-__dir__ = lazy_dir(globals(), _LAZY)
-
 __all__ = ["DesignError", "ModelError", "ScenarioError", "SimulationError", "TopologyError", "WingwatchError",
            "WingwatchWarning", "__version__"]
 __all__ += sorted(_LAZY)
+
+__getattr__ = lazy_attributes(__name__, _LAZY)
+__dir__ = lazy_dir(globals(), __all__)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable
+import types
+from typing import Any, Callable, Sequence
 
 
 def lazy_attributes(package: str, homes: dict[str, str]) -> Callable[[str], Any]:
@@ -20,10 +21,15 @@ def lazy_attributes(package: str, homes: dict[str, str]) -> Callable[[str], Any]
     return __getattr__
 
 
-def lazy_dir(namespace: dict[str, Any], homes: dict[str, str]) -> Callable[[], list[str]]:
-    """A module ``__dir__`` listing the names of ``namespace`` (the package's ``globals()``) and the lazy ones of
-    ``homes``, so that ``dir(package)`` and tab completion show them before their first use."""
+def lazy_dir(namespace: dict[str, Any], public: Sequence[str]) -> Callable[[], list[str]]:
+    """A module ``__dir__`` listing the package's public API: the names of ``public`` (its ``__all__``, the lazy
+    ones included, so that ``dir(package)`` and tab completion show them before their first use) and its public
+    submodules imported so far, not the helpers of its own namespace (``namespace``, its ``globals()``)."""
+    package = namespace["__name__"]
+
     def __dir__() -> list[str]:
-        return sorted(set(namespace) | set(homes))
+        modules = {name for name, value in list(namespace.items()) if isinstance(value, types.ModuleType)
+                   and not name.startswith("_") and value.__name__ == f"{package}.{name}"}
+        return sorted(set(public) | modules)
 
     return __dir__

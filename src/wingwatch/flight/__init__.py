@@ -23,4 +23,4 @@ _LAZY = {"FlightConfig": "wingwatch.flight.config", "load_flight_config": "wingw
          "FormationFlight": "wingwatch.flight.source"}
 
 __getattr__ = lazy_attributes(__name__, _LAZY)
-__dir__ = lazy_dir(globals(), _LAZY)
+__dir__ = lazy_dir(globals(), __all__)
