@@ -22,6 +22,7 @@ from stacked_reference import stacked_closed_loop, stacked_inputs
 
 import wingwatch.simulate as simulate
 from wingwatch.actuators import ActuatorFailure
+from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import ScenarioError, SimulationError, SimulationInterrupted, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, SignalInput
@@ -1015,3 +1016,16 @@ def test_a_block_ends_at_the_decimal_multiple_of_dt_it_is_on_the_grid():
     assert _block_end(steps, 0.01) == 0.06
     cut = Block(np.array([1.005]), 0.003, np.array([-1]))
     assert _block_end(cut, 0.01) == 1.005 + 0.003
+
+
+def test_a_simulation_prints_as_one_line_of_its_agents_time_grid_faults_and_weights():
+    """Not its matrices: the counts of what it was given, its weights (eq. 30's rho1, rho2, mu) and its parts."""
+    sim = simple(faults=FaultSchedule(4, 1, {1: [(0, Step(1.0, onset=0.2)), (0, Step(0.5, onset=0.4))],
+                                             "F3": [(0, Step(1.0, onset=0.3))]}),
+                 actuator_failures={2: [ActuatorFailure("floating", onset=0.5)]},
+                 communication=[CommunicationFailure("F2", "receiver", 0.2, 0.4)])
+    assert repr(sim) == ("Simulation(4 agents L, F1, F2, F3; 1 s, dt = 0.01 s, recorded every 0.1 s; 3 faults, "
+                         "1 actuator failure, 1 radio failure; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control ZeroInput; "
+                         "supervisors none)")
+    large = simple(topology=Topology.family("ring", 500), faults=FaultSchedule(500, 1))
+    assert "\n" not in repr(large) and len(repr(large)) < 300 and repr(large).startswith("Simulation(500 agents L, ")

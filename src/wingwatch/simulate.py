@@ -41,6 +41,7 @@ from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
                               caller_stacklevel, seconds)
+from wingwatch.formatting import counted, listed
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
@@ -544,6 +545,26 @@ class Simulation:
         actuator = [f.onset for items in self.actuator_failures.values() for f in items]
         return sorted(set(self.faults.event_times() + self.disturbances.event_times() + actuator
                           + self.communication_schedule.event_times()))
+
+    def __repr__(self) -> str:
+        """The simulation in one line: its UAVs, time grid, faults and failures, estimator weights, control and
+        supervisors (its matrices are the estimator's and the graph's to print).
+
+        Examples
+        --------
+        >>> from wingwatch.scenario import load_scenario
+        >>> load_scenario("paper_no_wind").build()
+        Simulation(4 agents L, F1, F2, F3; 400 s, dt = 0.01 s, recorded every 0.1 s; 3 faults, 0 actuator \
+failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationFlight; supervisors HealthMonitor)
+        """
+        faults = sum(len(items) for items in self.faults.faults.values())
+        actuator = sum(len(items) for items in self.actuator_failures.values())
+        supervisors = ", ".join(type(item).__name__ for item in self.supervisors) or "none"
+        return (f"Simulation({counted(self.topology.n_agents, 'agent')} {listed(self.topology.labels)}; "
+                f"{seconds(self.duration)}, dt = {seconds(self.dt)}, recorded every {seconds(self.record_dt)}; "
+                f"{counted(faults, 'fault')}, {counted(actuator, 'actuator failure')}, "
+                f"{counted(len(self.communication), 'radio failure')}; {self.estimator.gains.weights_text()}; "
+                f"control {type(self.control).__name__}; supervisors {supervisors})")
 
     def _resolve_agent_labels(self) -> None:
         """Give the agents of the faults, actuator failures and radio failures by index, each label read against
