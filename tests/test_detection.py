@@ -288,3 +288,11 @@ def test_a_fault_on_the_second_channel_is_isolated_there_unless_its_transient_sp
     _assert_matches(got, _by_hand(ds))
     assert got["agents"]["F1"]["detected"] and got["agents"]["F1"]["isolated"] is (named == ["f2"])
     assert got["formation"]["wrong_isolations"] == (0 if named == ["f2"] else 1)
+
+
+def test_the_detection_delay_is_the_decimal_time_from_the_onset_without_float_noise():
+    """F1's alarm at the evaluation 10.3 s of a fault from 10 s: 0.3 s, the float nearest the decimal, where
+    10.3 - 10.0 in floats is 0.3000000000000007."""
+    events = [(10.3, 0, "F1", "detection"), (10.3, 0, "F1", "isolation")]
+    got = detection_metrics(_synthetic(events, onsets=[math.inf, 10.0, math.inf], departures=[math.inf] * 3))
+    assert 10.3 - 10.0 != 0.3 and got["agents"]["F1"]["detection_delay"] == 0.3

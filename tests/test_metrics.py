@@ -10,7 +10,7 @@ from _metric_definitions import reference_metrics as _reference_metrics
 
 from wingwatch.errors import SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
-from wingwatch.timing import ShortRunWarning
+from wingwatch.timing import ShortRunWarning, decimal_multiples
 
 
 def _dataset(t, f, f_hat, onset, d=None):
@@ -55,6 +55,17 @@ def test_an_error_exactly_at_the_band_is_outside_it():
     m = fault_estimation_metrics(_dataset(t, f, f - error, 10.0), tolerance_fraction=0.25)["F1"]["f1"]
     assert m["convergence_tolerance"] == 0.25 and np.all(np.abs(f - (f - error)) == error)
     assert m["convergence_time"] == 10.0  # from the onset (10 s) to 20 s, the first record inside
+
+
+def test_the_convergence_time_is_the_decimal_time_from_the_onset_without_float_noise():
+    """The error enters the band at the record 11.9 s of a fault from 10 s: 1.9 s, the float nearest the decimal;
+    11.9 - 10.0 in floats is 1.9000000000000004 (the recorded 11.9 is off by its own rounding)."""
+    t = decimal_multiples(np.arange(400), 0.1)  # the recorded times a simulation writes: 11.9, not 119 * 0.1
+    f = np.where(t >= 10, 1.0, 0.0)
+    error = np.where(t < 11.9, 0.5, 0.0)
+    m = fault_estimation_metrics(_dataset(t, f, f - error, 10.0))["F1"]["f1"]
+    assert t[119] == 11.9 and t[119] - 10.0 != 1.9
+    assert m["convergence_time"] == 1.9 and repr(m["convergence_time"]) == "1.9"
 
 
 def test_convergence_time_of_exponential_error():

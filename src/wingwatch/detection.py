@@ -39,6 +39,7 @@ from wingwatch.errors import SimulationError
 from wingwatch.events import isolated_channel
 from wingwatch.metrics import spread_statistics
 from wingwatch.results import fault_onsets, formation_view, window_ends
+from wingwatch.timing import elapsed_time
 
 __all__ = ["detection_metrics", "detection_spread", "detection_metrics_over_runs", "detection_metrics_of_events",
            "detection_rates",
@@ -297,7 +298,7 @@ def _scored_alarms(sequence: list[tuple[float, bool]], first_onset: float, fault
     verdicts = [_isolation_verdict(named.get(t, set()), set(np.flatnonzero(onsets <= at).tolist()))
                 for t, at in judged]
     return {"false_alarms": len(false_alarms), "first_false_alarm": false_alarms[0] if false_alarms else math.nan,
-            "detection_delay": judged[0][1] - first_onset if judged else math.nan,
+            "detection_delay": float(elapsed_time(judged[0][1], first_onset)) if judged else math.nan,
             "isolated": bool(verdicts) and verdicts[0] == "right",
             "wrong_isolations": sum(verdict == "wrong" for verdict in verdicts)}
 

@@ -39,7 +39,7 @@ import xarray as xr
 
 from wingwatch.errors import SimulationError, caller_stacklevel, seconds
 from wingwatch.results import fault_onsets, recorded_agents_view, window_ends
-from wingwatch.timing import ShortRunWarning
+from wingwatch.timing import ShortRunWarning, elapsed_time
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
            "disturbance_ratio_of_arrays", "disturbance_ratios_of_runs", "finite_runs", "non_finite_message",
@@ -254,7 +254,8 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         "relative_mean_abs_error_pct": relative_abs,
         "relative_mean_error_pct": relative_mean,
         "convergence_tolerance": np.where(no_window, math.nan, tolerance),
-        "convergence_time": np.where(held & ~ends_outside & ~no_window, converged_at - reference, math.nan),
+        "convergence_time": np.where(held & ~ends_outside & ~no_window, elapsed_time(converged_at, reference),
+                                     math.nan),
     }
 
 

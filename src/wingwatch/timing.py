@@ -23,7 +23,7 @@ import numpy as np
 from wingwatch.errors import WingwatchWarning, caller_stacklevel
 
 __all__ = ["ShortRunWarning", "AliasedSignalWarning", "SamplePeriodWarning", "NYQUIST_RATES", "whole_multiple",
-           "decimal_multiples", "supervisor_instants",
+           "decimal_multiples", "supervisor_instants", "elapsed_time",
            "warn_of_late_starts", "warn_if_aliased", "warn_of_sample_period"]
 
 
@@ -81,6 +81,28 @@ def decimal_multiples(counts, period: float) -> np.ndarray:
     if q < 2 ** 53 and m * int(np.abs(counts).max(initial=1)) < 2 ** 53:
         return counts * m / q
     return np.array([k * m / q for k in counts.reshape(-1).tolist()], dtype=float).reshape(counts.shape)
+
+
+def elapsed_time(later, earlier) -> np.ndarray:
+    """``later - earlier`` (s, arrays alike or numbers), to the decimals the times are written in.
+
+    A time such as 11.9 s (a recorded sample, :func:`decimal_multiples`) is the float nearest the decimal, off by
+    up to eps / 2 times itself; the difference of two carries both errors, larger than its own rounding:
+    11.9 - 10.0 is 1.9000000000000004. It is rounded to the power of ten above 16 eps times the larger time
+    (1e-13 s here), far below any step dt, and so given as the float nearest 1.9. NaN and inf are kept.
+
+    Examples
+    --------
+    >>> float(elapsed_time(11.9, 10.0)), 11.9 - 10.0
+    (1.9, 1.9000000000000004)
+    """
+    later, earlier = np.asarray(later, dtype=float), np.asarray(earlier, dtype=float)
+    difference = later - earlier
+    with np.errstate(all="ignore"):  # inf and NaN times: kept as the difference
+        size = np.maximum(np.maximum(np.abs(later), np.abs(earlier)), 1.0)
+        scale = 10.0 ** -np.ceil(np.log10(16 * np.finfo(float).eps * size))  # a power of ten, exact up to 1e22
+        rounded = np.round(difference * scale) / scale
+    return np.where(np.isfinite(rounded), rounded, difference)
 
 
 #: The Nyquist rate of a step dt in each unit a frequency is given in: (rate, how it is written given the step's
