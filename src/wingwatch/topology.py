@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second 
     import networkx as nx
 
 __all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "largest_mean_degree", "check_rewire",
-           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices"]
+           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices", "agent_keyed"]
 
 
 class NodeLabelWarning(WingwatchWarning):
@@ -386,9 +386,13 @@ class Topology:
 
         An undirected graph's L (and L + G) is symmetric positive
         semi-definite: its eigenvalues are real (``numpy.linalg.eigvalsh``),
-        returned as floats with the round-off below 0 (-1e-15 for the zero
-        eigenvalue of L) set to 0. A directed graph's may be complex, and are
-        returned complex, sorted by real then imaginary part.
+        returned as floats with the round-off below 0 set to 0. A directed
+        graph's may be complex, and are returned complex (also when all are
+        real, as of a graph without cycles: the type follows the graph's
+        kind, not its values), sorted by real then imaginary part. Of both,
+        an eigenvalue within rounding of 0 (``|lambda| <= N eps max |lambda|``:
+        the zero eigenvalue of L comes out of the solver as +-1e-15) is
+        exactly 0, so that L's zero mode reads as one.
 
         Computed once per graph and kept (the graph cannot change): the error
         system, the certificate check and the gain guard of one simulation all
@@ -405,10 +409,10 @@ class Topology:
         if pinned not in self._spectra:
             matrix = self.pinned_laplacian() if pinned else self.laplacian()
             if self.directed:
-                values = np.linalg.eigvals(matrix)
+                values = _zero_within_rounding(np.linalg.eigvals(matrix).astype(complex))  # real if all are
                 values = values[np.lexsort((values.imag, values.real))]
             else:
-                values = np.maximum(np.linalg.eigvalsh(matrix), 0.0)  # ascending already
+                values = np.maximum(_zero_within_rounding(np.linalg.eigvalsh(matrix)), 0.0)  # ascending already
             values.setflags(write=False)
             self._spectra[pinned] = values
         return self._spectra[pinned]
@@ -790,6 +794,32 @@ index 2 is the integer 2); agents are L, F1, F2, F3 (indices 0..3)
                f"(indices 0..{n_agents - 1})"
         raise error(f"{where}: {said}" if where else said)
     return found
+
+
+def _zero_within_rounding(values: np.ndarray) -> np.ndarray:
+    """``values`` (the N eigenvalues of one matrix) with those within rounding of 0, ``|v| <= N eps max |v|``
+    (the backward error of a dense eigensolver, relative to the largest), set to exactly 0."""
+    tolerance = values.size * np.finfo(float).eps * np.abs(values).max(initial=0.0)
+    return np.where(np.abs(values) <= tolerance, 0, values)
+
+
+def agent_keyed(items: Mapping, labels: Sequence[str], where: str | None = None,
+                error: Callable[[str], Exception] = TopologyError) -> dict[int, list]:
+    """``items`` (agent -> list of what is given for it) keyed by index, each key an index or a label
+    (:func:`agent_indices`): what several keys give one agent (its index and its label) joined, in their order.
+
+    How a :class:`~wingwatch.simulate.Simulation` reads its ``actuator_failures`` and the faults of its
+    :class:`~wingwatch.signals.FaultSchedule` against its graph: the objects themselves know no labels.
+
+    Examples
+    --------
+    >>> agent_keyed({"F2": ["a"], 0: ["b"], 2: ["c"]}, ("L", "F1", "F2"))
+    {2: ['a', 'c'], 0: ['b']}
+    """
+    keyed: dict[int, list] = {}
+    for index, given in zip(agent_indices(list(items), labels, where, error), items.values()):
+        keyed.setdefault(index, []).extend(given)
+    return keyed
 
 
 def _indexed(agent, index: dict[str, int], n_agents: int) -> int | None:
