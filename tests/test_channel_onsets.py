@@ -158,7 +158,7 @@ def test_onsets_per_agent_without_fault_channels_are_refused_by_name():
     ds = xr.Dataset({"fault_onset": ("agent", [1.0, math.inf])}, coords={"agent": ["L", "F1"]})
     with pytest.raises(SimulationError, match=r"fault_onset over \('agent',\) and no fault dimension"):
         fault_onsets(ds)
-    with pytest.raises(SimulationError, match="results lack variable"):
+    with pytest.raises(SimulationError, match=r"fault_onsets needs variable\(s\) fault_onset, which the results lack"):
         fault_onsets(ds.drop_vars("fault_onset"))
 
 

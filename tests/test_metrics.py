@@ -8,8 +8,9 @@ import xarray as xr
 
 from _metric_definitions import reference_metrics as _reference_metrics
 
-from wingwatch.errors import SimulationError
+from wingwatch.errors import MissingVariableError, ScenarioError, SimulationError
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
+from wingwatch.plots import plot_faults
 from wingwatch.timing import ShortRunWarning
 
 
@@ -87,12 +88,26 @@ def test_convergence_needs_the_error_to_stay_in_the_band_for_hold_seconds():
 def test_missing_variable_and_nan_are_named():
     t = np.arange(0, 10, 0.1)
     ds = _dataset(t, np.ones_like(t), np.ones_like(t), 0.0)
-    with pytest.raises(SimulationError, match="lack variable\\(s\\) d"):
+    with pytest.raises(MissingVariableError, match=r"disturbance_ratio \(without wind\) needs variable\(s\) d, "
+                       "which the results lack"):
         disturbance_ratio(ds, ds)
     bad = ds.copy()
     bad["f_hat"][3] = np.nan
     with pytest.raises(SimulationError, match="f_hat contains NaN"):
         fault_estimation_metrics(bad)
+
+
+def test_a_metric_and_a_figure_refuse_results_without_a_variable_with_one_error_class():
+    """f_hat not recorded: fault_estimation_metrics and plot_faults both raise MissingVariableError naming it
+    and themselves, caught as SimulationError (what the metrics raised) and as ScenarioError (the figures')."""
+    t = np.arange(0, 10, 0.1)
+    slim = _dataset(t, np.ones_like(t), np.ones_like(t), 0.0).drop_vars("f_hat")
+    for call, needed_by in ((fault_estimation_metrics, "fault_estimation_metrics"), (plot_faults, "plot_faults")):
+        with pytest.raises(MissingVariableError, match=rf"^{needed_by} needs variable\(s\) f_hat, which the "
+                           r"results lack \(not recorded") as caught:
+            call(slim)
+        assert (caught.value.variables, caught.value.needed_by) == (("f_hat",), needed_by)
+        assert isinstance(caught.value, SimulationError) and isinstance(caught.value, ScenarioError)
 
 
 def test_disturbance_ratio_closed_form():

@@ -20,7 +20,7 @@ import xarray as xr
 from PIL import Image
 
 from wingwatch import plots
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import MissingVariableError, ScenarioError, SimulationError
 from wingwatch.metrics import fault_estimation_metrics
 from wingwatch.results import partial_file
 from wingwatch.presets import paper_estimator, paper_model
@@ -475,7 +475,7 @@ def test_figure_processes_read_a_results_file_for_what_they_draw_and_draw_the_sa
             assert np.array_equal(np.asarray(Image.open(a)), np.asarray(Image.open(b))), a.name
 
 
-def test_figures_that_draw_an_unrecorded_variable_are_set_apart_and_refused(no_wind, tmp_path):
+def test_figures_that_draw_an_unrecorded_variable_are_set_apart(no_wind, tmp_path):
     slim = no_wind.drop_vars(["x", "x_hat"])
     jobs = plots.run_figure_jobs(slim, "case", tmp_path)
     drawable, left_out = plots.drawable_jobs(jobs, {"case": slim})
@@ -483,8 +483,25 @@ def test_figures_that_draw_an_unrecorded_variable_are_set_apart_and_refused(no_w
                                                  ((9, "X"), (10, "Y"), (11, "omega"), (12, "psi"))]
     assert all(lacking == ["x", "x_hat"] for _, lacking in left_out)
     assert [job.name for job in drawable] == ["fig14_faults", "fig17_control_inputs"]
-    with pytest.raises(ScenarioError, match=r"figure fig09_states_X needs variable\(s\) x, x_hat, missing"):
-        plots.write_figures(jobs, {"case": slim})
+    assert plots.left_out_notes(left_out[:1]) == ["figure fig09_states_X: it draws x, x_hat"]
+
+
+def test_write_run_figures_of_fewer_variables_draws_what_it_can_and_names_the_others(tmp_path):
+    """Results recorded with only f and f_hat (Simulation.run(variables=...)): the fault figure is written, the
+    state and input figures are not, each named with the variables it draws that were not recorded, in the
+    files returned (FigureFiles.left_out) and in a FiguresLeftOutWarning attributed to this file."""
+    slim = _simulation(False).run(variables=["f", "f_hat"])
+    assert not {"x", "x_hat", "u"} & set(slim.data_vars)  # what the figures below lack, as recorded
+    with pytest.warns(plots.FiguresLeftOutWarning) as caught:
+        written = plots.write_run_figures(slim, tmp_path)
+    states = [f"fig{n:02d}_states_{s}" for n, s in ((9, "X"), (10, "Y"), (11, "omega"), (12, "psi"))]
+    assert written.left_out == {**{name: ["x", "x_hat"] for name in states}, "fig17_control_inputs": ["u"]}
+    assert sorted(p.name for p in written) == ["fig14_faults.pdf", "fig14_faults.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig14_faults.pdf", "fig14_faults.png"]
+    message = str(caught[0].message)
+    assert message.startswith("5 figures not drawn") and "figure fig17_control_inputs: it draws u" in message
+    assert all(f"figure {name}: it draws x, x_hat" in message for name in states)
+    assert caught[0].filename == __file__
 
 
 @pytest.mark.slow
@@ -503,11 +520,14 @@ def test_write_paper_figures_writes_every_file(no_wind, wind, tmp_path):
     (lambda ds, other: plots.plot_control_inputs(ds.drop_vars("u")), "u"),
     (lambda ds, other: plots.plot_disturbance_comparison(ds, other.drop_vars("d")), "d"),
     (lambda ds, other: plots.plot_fault_error_comparison(ds.drop_vars("f"), other), "f"),
-    (lambda ds, other: plots.write_run_figures(ds.drop_vars("x"), "/nonexistent/never"), "x"),
 ])
 def test_missing_required_variable_is_named(no_wind, wind, call, missing):
-    with pytest.raises(ScenarioError, match=rf"variable\(s\) {missing}, missing"):
+    """A MissingVariableError, which is a ScenarioError as the figures raised before (and a SimulationError, as
+    the metrics raise for results without a variable they need)."""
+    with pytest.raises(MissingVariableError, match=rf"variable\(s\) {missing}, which the results lack") as caught:
         call(no_wind, wind)
+    assert caught.value.variables == (missing,)
+    assert isinstance(caught.value, ScenarioError) and isinstance(caught.value, SimulationError)
 
 
 def test_bad_arguments_raise_scenario_errors(no_wind, batch):

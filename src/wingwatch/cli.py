@@ -616,7 +616,7 @@ def _run_zero(ds):
 def _figure_jobs(ds, out_dir: Path, flown: bool, wind: bool, skipped: list[str]) -> list:
     """The figures of the results ``ds`` (``flown``: with the flight layer's; ``wind``: those of a case with
     wind, whether or not its speed was recorded) whose variables it holds; the others are named in ``skipped``."""
-    from wingwatch.plots import drawable_jobs, run_figure_jobs
+    from wingwatch.plots import drawable_jobs, left_out_notes, run_figure_jobs
 
     jobs = run_figure_jobs(ds, "run", out_dir / "figures", wind=wind)
     if flown:
@@ -624,7 +624,7 @@ def _figure_jobs(ds, out_dir: Path, flown: bool, wind: bool, skipped: list[str])
 
         jobs += flight_figure_jobs("run", out_dir / "figures", dataset=ds)
     drawable, left_out = drawable_jobs(jobs, {"run": ds})
-    skipped += [f"figure {job.name}: it draws {', '.join(lacking)}" for job, lacking in left_out]
+    skipped += left_out_notes(left_out)
     return drawable
 
 

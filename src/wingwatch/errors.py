@@ -67,6 +67,38 @@ class SimulationInterrupted(KeyboardInterrupt):
         super().__init__(f"interrupted at t = {seconds(partial.until)}")
 
 
+class MissingVariableError(SimulationError, ScenarioError):
+    """Results lack a variable that what they were given to needs (a metric, a figure): the run did not record it
+    (``Simulation.run(variables=...)``, a scenario's ``[simulation] record``).
+
+    A :class:`SimulationError`, as results given to what cannot use them are;
+    a :class:`ScenarioError` too, which the figures raised for it before, so
+    that code catching either catches it. ``variables``: those lacking, and
+    ``needed_by``: what needs them (``plot_states``, ``fault_estimation_metrics``).
+    """
+
+    def __init__(self, variables, needed_by: str) -> None:
+        self.variables, self.needed_by = tuple(variables), needed_by
+        super().__init__(f"{needed_by} needs variable(s) {', '.join(self.variables)}, which the results lack "
+                         "(not recorded: Simulation.run(variables=...), [simulation] record)")
+
+
+def require_variables(ds, names, needed_by: str) -> None:
+    """Raise :class:`MissingVariableError` naming those of the variables ``names`` that the results ``ds`` (an
+    xarray Dataset) lack, each once, and ``needed_by``, what needs them.
+
+    Examples
+    --------
+    >>> try:
+    ...     require_variables({"f": 0.0}, ("f", "f_hat"), "plot_faults")
+    ... except MissingVariableError as exc:
+    ...     exc.variables, str(exc).split(" (")[0]
+    (('f_hat',), 'plot_faults needs variable(s) f_hat, which the results lack')
+    """
+    if missing := list(dict.fromkeys(name for name in names if name not in ds)):
+        raise MissingVariableError(missing, needed_by)
+
+
 class BatchCouplingError(SimulationError):
     """The runs of a batch would affect one another (a redesign for some of them): simulate them one at a time.
 

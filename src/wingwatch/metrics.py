@@ -37,7 +37,7 @@ import numba
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import SimulationError, caller_stacklevel, seconds
+from wingwatch.errors import SimulationError, caller_stacklevel, require_variables, seconds
 from wingwatch.results import fault_onsets, recorded_agents_view, window_ends
 from wingwatch.timing import ShortRunWarning
 
@@ -47,12 +47,6 @@ __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics
            "late_windows", "spread_statistics", "REQUIRED_VARIABLES"]
 
 REQUIRED_VARIABLES = ("f", "f_hat", "fault_onset")
-
-
-def _require(ds: xr.Dataset, names) -> None:
-    missing = [name for name in names if name not in ds]
-    if missing:
-        raise SimulationError(f"results lack variable(s) {', '.join(missing)}")
 
 
 def non_finite_message(name: str) -> str:
@@ -83,7 +77,7 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
         trajectories are recorded (``[simulation] record_agents``: :func:`~wingwatch.results.recorded_agents_view`).
     """
     ds = recorded_agents_view(ds)
-    _require(ds, REQUIRED_VARIABLES)
+    require_variables(ds, REQUIRED_VARIABLES, "fault_estimation_metrics")
     if "run" in ds.dims:
         raise SimulationError("fault_estimation_metrics takes one run; select one with ds.isel(run=k)")
     return fault_metrics_of_arrays(ds["time"].values, fault_reference(ds).values, ds["f_hat"].values,
@@ -112,7 +106,7 @@ def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fract
         recorded, as :func:`fault_estimation_metrics`.
     """
     ds = recorded_agents_view(ds)
-    _require(ds, REQUIRED_VARIABLES)
+    require_variables(ds, REQUIRED_VARIABLES, "fault_estimation_spread")
     if "run" not in ds.dims:
         raise SimulationError("fault_estimation_spread takes a batch of runs (a 'run' dimension)")
     per_run = fault_metrics_of_runs(ds["time"].values, fault_reference(ds).transpose("run", "time", ...).values,
@@ -444,8 +438,8 @@ def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fra
     - ``envelope_ratio_max``: max over 1 s windows of the ratio of the windows'
       peak |d| with and without wind.
     """
-    _require(without_wind, ("d",))
-    _require(with_wind, ("d",))
+    require_variables(without_wind, ("d",), "disturbance_ratio (without wind)")
+    require_variables(with_wind, ("d",), "disturbance_ratio (with wind)")
     return disturbance_ratio_of_arrays(without_wind["time"].values, without_wind["d"].values, with_wind["d"].values,
                                        floor_fraction)
 

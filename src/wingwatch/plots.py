@@ -34,7 +34,11 @@ file name (without extension)          content                                  
 
 A figure none of whose panels draws data (:func:`draws_data`: the fault
 figure of a run without faults whose estimates are round-off) is not
-written; the writers return its name in :attr:`FigureFiles.skipped`.
+written; the writers return its name in :attr:`FigureFiles.skipped`. Of
+results recorded with fewer variables (``Simulation.run(variables=...)``),
+the writers draw the figures they can and return the others, each with the
+variables it lacks, in :attr:`FigureFiles.left_out`, and warn of them
+(:class:`FiguresLeftOutWarning`).
 
 The paper calls psi a "pitch angle"; in the planar model it is the heading
 angle (see docs/math.md), and the figures say so. A run counts
@@ -122,8 +126,9 @@ from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from wingwatch.errors import ScenarioError, seconds
+from wingwatch.errors import ScenarioError, WingwatchWarning, caller_stacklevel, require_variables, seconds
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
+from wingwatch.formatting import counted
 from wingwatch.results import completed_file, fault_onsets, recorded_agents_view
 
 __all__ = [
@@ -135,7 +140,7 @@ __all__ = [
     "write_figures", "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label",
     "new_figure", "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off",
     "NUMERICAL_ZERO", "shows_signal", "report_data", "draws_data", "save_drawn", "FigureFiles", "FIGURE_VARIABLES",
-    "drawable_jobs", "FigureSettings", "figure_settings", "current_settings", "agent_colour", "AGENT_COLOURS",
+    "drawable_jobs", "left_out_notes", "FiguresLeftOutWarning", "FigureSettings", "figure_settings", "current_settings", "agent_colour", "AGENT_COLOURS",
     "CASE_COLOURS",
     "ESTIMATE_COLOUR", "FIGURE_WIDTHS", "title_characters", "case_labels", "WIND_CASES", "CASE_ROLES",
     "peak_ratio_definition",
@@ -361,12 +366,11 @@ def agent_colour(agent: str, position: int = 0) -> str:
 # input checks and data access
 # ---------------------------------------------------------------------------
 def _require(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str = "time") -> None:
-    """Raise ScenarioError unless ``ds`` is a Dataset with ``names`` over ``time_dim`` and agent."""
+    """Raise ScenarioError unless ``ds`` is a Dataset with ``names`` over ``time_dim`` and agent; one that lacks
+    some of ``names`` (not recorded), MissingVariableError (a ScenarioError too)."""
     if not isinstance(ds, xr.Dataset):
         raise ScenarioError(f"{purpose} needs an xarray Dataset from Simulation.run(), got {type(ds).__name__}")
-    missing = [name for name in names if name not in ds.data_vars]
-    if missing:
-        raise ScenarioError(f"{purpose} needs variable(s) {', '.join(missing)}, missing from the dataset")
+    require_variables(ds.data_vars, names, purpose)
     for name in names:
         absent = [dim for dim in (time_dim, "agent") if dim not in ds[name].dims]
         if absent:
@@ -2624,20 +2628,22 @@ def save_drawn(fig: Figure, out_dir: str | Path, name: str) -> list[Path]:
 
 
 class FigureFiles(list):
-    """The files a writer saved, in its figures' order (a list of Paths), and :attr:`skipped`: the names of its
-    figures that draw no data (:func:`draws_data`), not written.
+    """The files a writer saved, in its figures' order (a list of Paths), :attr:`skipped`: the names of its
+    figures that draw no data (:func:`draws_data`), not written, and :attr:`left_out`: those not drawn, as they
+    draw variables the results lack (not recorded), each with those variables (:func:`drawable_jobs`).
 
     Examples
     --------
     >>> files = FigureFiles()
     >>> files.add("fig09_states_X", [Path("fig09_states_X.png")]); files.add("fig14_faults", [])
-    >>> files == [Path("fig09_states_X.png")], files.skipped
-    (True, ['fig14_faults'])
+    >>> files == [Path("fig09_states_X.png")], files.skipped, files.left_out
+    (True, ['fig14_faults'], {})
     """
 
     def __init__(self) -> None:
         super().__init__()
         self.skipped: list[str] = []
+        self.left_out: dict[str, list[str]] = {}
 
     def add(self, name: str, files: Sequence[Path]) -> None:
         """The ``files`` saved of figure ``name`` (:func:`save_drawn`): none when it draws no data, skipped."""
@@ -2697,8 +2703,10 @@ def drawable_jobs(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset]
                   ) -> tuple[list[FigureJob], list[tuple[FigureJob, list[str]]]]:
     """The ``jobs`` whose variables ``datasets`` hold, and the others, each with the variables it lacks.
 
-    For results recorded with fewer variables (``[simulation] record``):
-    ``wingwatch run`` draws the figures it can and names the others.
+    For results recorded with fewer variables (``[simulation] record``,
+    ``Simulation.run(variables=...)``): :func:`write_figures`, and so
+    ``wingwatch run``, draws the figures it can and names the others
+    (:func:`left_out_notes`).
     """
     drawable, left_out = [], []
     for job in jobs:
@@ -2710,9 +2718,21 @@ def drawable_jobs(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset]
     return drawable, left_out
 
 
+class FiguresLeftOutWarning(WingwatchWarning):
+    """Figures a writer did not draw, as they draw variables the results lack (not recorded); it drew the others,
+    and returns those left out as :attr:`FigureFiles.left_out`."""
+
+
+def left_out_notes(left_out: Iterable[tuple[FigureJob, Sequence[str]]]) -> list[str]:
+    """What :func:`drawable_jobs` left out, a note per figure: ``figure fig09_states_X: it draws x, x_hat``."""
+    return [f"figure {job.name}: it draws {', '.join(lacking)}" for job, lacking in left_out]
+
+
 def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset], workers: int = 1) -> FigureFiles:
-    """Draw and save every job (PNG and PDF), in ``workers`` processes; return the files in the jobs' order, and
-    as :attr:`FigureFiles.skipped` the names of the figures not written, as they draw no data (:func:`save_drawn`).
+    """Draw and save every job whose variables ``datasets`` hold (PNG and PDF), in ``workers`` processes; return
+    the files in the jobs' order, as :attr:`FigureFiles.skipped` the names of the figures not written, as they
+    draw no data (:func:`save_drawn`), and as :attr:`FigureFiles.left_out` those not drawn, as they draw
+    variables the datasets lack (:func:`drawable_jobs`), of which a :class:`FiguresLeftOutWarning` tells.
 
     Drawing is most of the time of ``wingwatch run`` (matplotlib's layout,
     ticks and text, about a second per figure), and figures are independent:
@@ -2729,22 +2749,21 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     from the file what its figures draw (the UAVs shown, of the run drawn),
     and the results of a large formation are neither copied for the
     processes nor held by each. An in-memory dataset is sent whole, a copy
-    in every process. The processes draw with the :func:`figure_settings` in force here. A job whose
-    variables its datasets lack is refused
-    (ScenarioError) before any figure is drawn (:func:`drawable_jobs` leaves
-    such jobs out).
+    in every process. The processes draw with the :func:`figure_settings` in force here.
     """
-    jobs = list(jobs)
-    for job in jobs:
-        if lacking := job.missing(datasets):
-            raise ScenarioError(f"figure {job.name} needs variable(s) {', '.join(lacking)}, missing from the "
-                                "dataset")
+    jobs, left_out = drawable_jobs(jobs, datasets)
+    if left_out:
+        warnings.warn(f"{counted(len(left_out), 'figure')} not drawn, as the results lack variables they draw "
+                      f"(not recorded: Simulation.run(variables=...), [simulation] record): "
+                      f"{'; '.join(left_out_notes(left_out))}", FiguresLeftOutWarning,
+                      stacklevel=caller_stacklevel())
     files = _draw_in_pool(jobs, datasets, min(workers, len(jobs) // FIGURES_PER_PROCESS))
     if files is None:
         files = [_draw_job(job, datasets) for job in jobs]
     written = FigureFiles()
     for job, paths in zip(jobs, files):
         written.add(job.name, paths)
+    written.left_out = {job.name: lacking for job, lacking in left_out}
     return written
 
 
@@ -2863,8 +2882,11 @@ def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wi
     Returns
     -------
     FigureFiles
-        The files written, PNG and PDF for each figure, and the names of
-        those not written, as they draw no data (:attr:`FigureFiles.skipped`).
+        The files written, PNG and PDF for each figure, the names of those
+        not written, as they draw no data (:attr:`FigureFiles.skipped`), and
+        of those not drawn, as they draw variables the results lack (not
+        recorded: ``Simulation.run(variables=...)``), with those variables
+        (:attr:`FigureFiles.left_out`, told by a :class:`FiguresLeftOutWarning`).
     """
     return write_figures(run_figure_jobs(ds, "run", out_dir, stem, wind=wind, run=run, window=window), {"run": ds},
                          workers)
@@ -2973,8 +2995,11 @@ def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: st
     Returns
     -------
     FigureFiles
-        The files written, PNG and PDF for each figure, and the names of
-        those not written, as they draw no data (:attr:`FigureFiles.skipped`).
+        The files written, PNG and PDF for each figure, the names of those
+        not written, as they draw no data (:attr:`FigureFiles.skipped`), and
+        of those not drawn, as they draw variables the results lack (not
+        recorded: ``Simulation.run(variables=...)``), with those variables
+        (:attr:`FigureFiles.left_out`, told by a :class:`FiguresLeftOutWarning`).
     """
     return write_figures(paper_figure_jobs(ds_without, ds_with, out_dir, agent=agent, run=run, window=window),
                          {"without": ds_without, "with": ds_with}, workers)

@@ -36,7 +36,7 @@ import dask
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import SimulationError
+from wingwatch.errors import SimulationError, require_variables
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
 #: The dimension of the whole formation's per-UAV variables in results recording some UAVs
@@ -322,8 +322,7 @@ def fault_onsets(ds: xr.Dataset) -> xr.DataArray:
         ``ds`` holds no ``fault_onset``, or one per agent without a ``fault``
         dimension to give it to.
     """
-    if "fault_onset" not in ds.variables:
-        raise SimulationError("results lack variable(s) fault_onset")
+    require_variables(ds.variables, ("fault_onset",), "fault_onsets")
     onset = recorded_agents_view(ds)["fault_onset"]
     if "fault" in onset.dims:
         return onset.transpose(..., "agent", "fault")
