@@ -795,3 +795,31 @@ def test_column_figures_keep_every_panel_a_column_wide_with_7_pt_text(tmp_path, 
         assert image.size[0] == pytest.approx(3.5 * 400, abs=2)
     assert (tmp_path / "hist_rmse.txt").read_text(encoding="utf-8").startswith("Distribution of the RMS")
     assert [p.suffix for p in written] == [".png", ".pdf", ".txt"]
+
+
+def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, monkeypatch):
+    """`wingwatch campaign summarize` writes figures/figures.json (cli_figures.write_recorded, as `run`): it lists
+    exactly the figure files in the directory, those the command wrote; a figure with no value anywhere
+    (hist_convergence_time: only in a failed run) is neither written nor listed."""
+    from typer.testing import CliRunner
+
+    import wingwatch.campaign
+    from wingwatch.cli import app
+    from wingwatch.cli_figures import FIGURE_RECORD
+
+    results = campaign_results({"wind": WIND}, agents=("F1",))[["status", "error_type", "error_message", "rmse",
+                                                                "convergence_time"]]
+    results["convergence_time"][:] = np.nan
+    results["convergence_time"][0, 0] = 0.45
+    results["status"][0, 0] = 1  # failed: its value is not drawn
+    monkeypatch.setattr(wingwatch.campaign, "load_campaign_results", lambda directory: results)
+    out = tmp_path / "summary"
+    shown = CliRunner().invoke(app, ["campaign", "summarize", str(tmp_path), "--out", str(out)])
+    assert shown.exit_code == 0, shown.output
+    folder = out / "figures"
+    record = json.loads((folder / FIGURE_RECORD).read_text(encoding="utf-8"))
+    listing = sorted(path.name for path in folder.iterdir() if path.name != FIGURE_RECORD)
+    assert record == {"written_by": "wingwatch", "files": listing}
+    assert listing == ["hist_rmse.pdf", "hist_rmse.png", "rmse_vs_wind.pdf", "rmse_vs_wind.png"]
+    assert "figures not written, as no panel of theirs draws data: hist_convergence_time" in " ".join(
+        shown.output.split())

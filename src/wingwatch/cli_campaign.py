@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from wingwatch.cli_figures import DpiOption, FigureSizeOption, TitlesOption, figure_options
+from wingwatch.cli_figures import DpiOption, FigureSizeOption, TitlesOption, figure_options, write_recorded
 
 __all__ = ["register"]
 
@@ -242,8 +242,10 @@ def _print_table(results, summary, confidence: float, quiet: bool) -> None:
 
 
 def _write_summary_files(results, summary, out: Path, figures: bool, history: str) -> tuple[list[Path], list[str]]:
-    """summary.nc (made by the command ``history``), summary.csv, the figures and paper_comparison.md in ``out``;
-    the files written, and the names of the figures not written, as no panel of theirs has a value.
+    """summary.nc (made by the command ``history``), summary.csv, the figures (drawn in as many processes as
+    ``run``'s, and recorded in ``figures/``:data:`~wingwatch.cli_figures.FIGURE_RECORD` as ``run`` records its
+    own, :func:`~wingwatch.cli_figures.write_recorded`) and paper_comparison.md in ``out``; the files written,
+    and the names of the figures not written, as no panel of theirs has a value.
 
     Raises
     ------
@@ -251,13 +253,15 @@ def _write_summary_files(results, summary, out: Path, figures: bool, history: st
         ``out`` cannot be written (a read-only results directory, a full
         disk), naming it and the option that writes elsewhere.
     """
-    from wingwatch.campaign.summary import write_summary, write_summary_figures
+    from wingwatch.campaign.summary import summary_datasets, summary_figure_jobs, write_summary
+    from wingwatch.cli import _figure_workers
     from wingwatch.errors import WingwatchError, failure_reason
 
     try:
         written, skipped = write_summary(summary, out, history), []
         if figures:
-            drawn = write_summary_figures(results, summary, out / "figures")
+            drawn = write_recorded(summary_figure_jobs(results, summary, out / "figures"),
+                                   summary_datasets(results, summary), _figure_workers())
             written, skipped = written + drawn, drawn.skipped
         return written + _paper_rows(summary, out, results, history), skipped
     except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error

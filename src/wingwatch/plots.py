@@ -140,8 +140,8 @@ __all__ = [
     "write_figures", "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label",
     "new_figure", "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off",
     "NUMERICAL_ZERO", "shows_signal", "report_data", "draws_data", "save_drawn", "FigureFiles", "FIGURE_VARIABLES",
-    "drawable_jobs", "left_out_notes", "FiguresLeftOutWarning", "FigureSettings", "figure_settings", "current_settings", "agent_colour", "AGENT_COLOURS",
-    "CASE_COLOURS",
+    "drawable_jobs", "left_out_notes", "FiguresLeftOutWarning", "FigureSettings", "figure_settings",
+    "current_settings", "agent_colour", "AGENT_COLOURS", "CASE_COLOURS",
     "ESTIMATE_COLOUR", "FIGURE_WIDTHS", "title_characters", "case_labels", "WIND_CASES", "CASE_ROLES",
     "peak_ratio_definition",
 ]

@@ -43,9 +43,10 @@ from wingwatch.report import PAPER_FAULT_ERROR_PCT, ComparisonRow
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from wingwatch.plots import FigureFiles
+    from wingwatch.plots import FigureFiles, FigureJob
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
+           "summary_figure_jobs", "summary_datasets", "plot_distribution", "plot_versus",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
            "STATISTICS", "sweep_coordinates", "divergence_notes", "small_fault_notes", "SMALL_FAULT_NOTE",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT",
@@ -1075,15 +1076,12 @@ def _sweep(others: list[_Parameter], n_points: int) -> _Sweep:
 
 
 def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
-                   references: dict, scale: xr.DataArray | None = None) -> Figure | None:
+                   references: dict, scale: xr.DataArray | None = None) -> Figure:
     """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values
-    (or one scatter, :func:`_sweep`).
-
-    None when no panel has values at two or more of the parameter's values.
+    (or one scatter, :func:`_sweep`); of a parameter at two or more of whose values some panel has values
+    (:func:`_drawable`).
     """
     var = summary[name]
-    if not _drawable(var, parameter):
-        return None
     sweep = _sweep(others, summary.sizes["point"])
     cells = _cells(var)
     shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
@@ -1271,7 +1269,7 @@ def _bounded_y(axes: list, var: xr.DataArray, name: str) -> None:
 
 
 def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str | Path,
-                          metrics: list[str] | None = None) -> FigureFiles:
+                          metrics: list[str] | None = None, workers: int = 1) -> FigureFiles:
     """Per metric, its distribution over runs and its mean against each swept parameter (PNG + PDF).
 
     ``hist_<metric>``: a panel per agent and fault; overlaid histograms with
@@ -1298,6 +1296,8 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
         Directory of the figure files (created).
     metrics : list of str, optional
         Only these metrics (default: all kept).
+    workers : int
+        Processes drawing the figures (:func:`wingwatch.plots.write_figures`).
 
     Returns
     -------
@@ -1305,27 +1305,59 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
         The files written, and the names of the figures not written, as every
         panel of theirs is without values (:attr:`~wingwatch.plots.FigureFiles.skipped`).
     """
-    from wingwatch.plots import FigureFiles, save_drawn, style
+    from wingwatch.plots import write_figures
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    parameters = _varying_parameters(summary)
-    references = _paper_references(summary)
-    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
-    written = FigureFiles()
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    return write_figures(summary_figure_jobs(results, summary, out_dir, metrics), summary_datasets(results, summary),
+                         workers)
+
+
+def summary_datasets(results: xr.Dataset, summary: xr.Dataset) -> dict[str, xr.Dataset]:
+    """The datasets of :func:`summary_figure_jobs`, by the keys its jobs draw from: the campaign's per-run
+    ``results`` and their ``summary``."""
+    return {"results": results, "summary": summary}
+
+
+def summary_figure_jobs(results: xr.Dataset, summary: xr.Dataset, out_dir: str | Path,
+                        metrics: list[str] | None = None) -> list[FigureJob]:
+    """The figures of :func:`write_summary_figures` as jobs of :func:`wingwatch.plots.write_figures`, drawn from
+    :func:`summary_datasets`: a ``hist_<metric>`` per metric with a finite value (:func:`plot_distribution`),
+    and a ``<metric>_vs_<parameter>`` per swept parameter at two or more of whose values some panel has a
+    mean (:func:`plot_versus`)."""
+    from wingwatch.plots import FigureJob
+
+    out_dir, parameters, jobs = Path(out_dir), _varying_parameters(summary), []
+    for name in metrics or metric_names(results):
+        if not np.any(np.isfinite(results[name].values)):
+            continue
+        jobs.append(FigureJob(plot_distribution, ("results", "summary"), out_dir, f"hist_{name}", {"name": name},
+                              needs=(name,)))
+        jobs += [FigureJob(plot_versus, ("results", "summary"), out_dir, f"{name}_vs_{parameter.name}",
+                           {"name": name, "parameter": parameter.name}, needs=(name,))
+                 for parameter in parameters if _drawable(summary[name], parameter)]
+    return jobs
+
+
+def plot_distribution(results: xr.Dataset, summary: xr.Dataset, name: str) -> Figure:
+    """``hist_<name>``: the distribution over runs of the metric ``name`` at every sweep point, a panel per agent
+    and fault (:func:`write_summary_figures`)."""
+    from wingwatch.plots import style
+
     with style():
-        for name in metrics or metric_names(results):
-            if not np.any(np.isfinite(results[name].values)):
-                continue
-            written.add(f"hist_{name}", save_drawn(_distribution_figure(results, summary, name, parameters, references),
-                                                   out_dir, f"hist_{name}"))
-            for parameter in parameters:
-                others = [p for p in parameters if p is not parameter]
-                figure = _versus_figure(summary, name, parameter, others, references, scale)
-                if figure is not None:
-                    written.add(f"{name}_vs_{parameter.name}",
-                                save_drawn(figure, out_dir, f"{name}_vs_{parameter.name}"))
-    return written
+        return _distribution_figure(results, summary, name, _varying_parameters(summary), _paper_references(summary))
+
+
+def plot_versus(results: xr.Dataset, summary: xr.Dataset, name: str, parameter: str) -> Figure:
+    """``<name>_vs_<parameter>``: the mean of the metric ``name`` and its confidence interval against the swept
+    ``parameter`` (:func:`write_summary_figures`)."""
+    from wingwatch.plots import style
+
+    parameters = _varying_parameters(summary)
+    chosen = next(p for p in parameters if p.name == parameter)
+    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
+    with style():
+        return _versus_figure(summary, name, chosen, [p for p in parameters if p is not chosen],
+                              _paper_references(summary), scale)
 
 
 # the paper's numbers ------------------------------------------------------
