@@ -307,6 +307,26 @@ def test_separation_figure_against_distances_from_the_positions(flight):
 
 
 @pytest.mark.parametrize("size", ["page", "column"])
+def test_the_separation_figures_y_labels_keep_to_their_panels_at_every_size(flight, size):
+    """At column size, "distance to nearest UAV (m)" (139 px) was taller than its panel (123 px) and ran down to
+    5 px above "collision reward": the two read as one label. Each label's box, as drawn, lies within the height
+    of its own panel, and the two are apart (tests/_text_fit.y_label_clashes); the distance label is the whole
+    text, on two lines at column size."""
+    from _text_fit import y_label_clashes
+
+    from wingwatch.plots import figure_settings
+
+    with figure_settings(size=size):
+        fig = fp.plot_separation(flight)
+        assert y_label_clashes(fig) == []
+    top, bottom = fig.axes[:2]
+    assert " ".join(top.get_ylabel().split()) == "distance to nearest UAV (m)"
+    assert bottom.get_ylabel() == "collision reward"
+    # one column of labels: their edges towards the panels at one x, whatever the width of each panel's ticks
+    assert top.yaxis.label.get_window_extent().x1 == pytest.approx(bottom.yaxis.label.get_window_extent().x1, abs=1)
+
+
+@pytest.mark.parametrize("size", ["page", "column"])
 @pytest.mark.parametrize("draw", [fp.plot_separation, fp.plot_trajectories, fp.plot_slot_errors])
 def test_the_flight_figures_titles_lie_inside_the_figure_at_every_size(flight, draw, size):
     """The separation figure's subtitle, "closest approach 11.84 m at 22.70 s (F2, F3); no line: no UAV within

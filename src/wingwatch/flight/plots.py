@@ -640,13 +640,18 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         top.set_ylim(0.0, None if levels is None else 1.12 * levels["r_max"])
         bottom.set_ylim(-1.1, 1.1)
         top.set_title(_closest_approach(distance, times, names))
-        top.set_ylabel("distance to nearest UAV (m)")
+        top.set_ylabel(("\n" if current_settings().column else " ").join(DISTANCE_LABEL))
         bottom.set_ylabel("collision reward")
+        fig.align_ylabels([top, bottom])  # one column of labels, whatever the width of each panel's ticks
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top])
         gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
         return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption, [gaps])
 
+
+#: The y label of the separation figure's distance panel, taller on one line than the panel of a column-wide
+#: figure (139 px of 123 at 100 dpi, down to 5 px above "collision reward" below it): there its two lines.
+DISTANCE_LABEL = ("distance to", "nearest UAV (m)")
 
 #: The legend's entry saying what a gap in a distance line is (it followed the closest approach in the panel's
 #: title, which ran past both edges of a column-wide figure).
