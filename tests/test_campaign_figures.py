@@ -799,8 +799,9 @@ def test_column_figures_keep_every_panel_a_column_wide_with_7_pt_text(tmp_path, 
 
 def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, monkeypatch):
     """`wingwatch campaign summarize` writes figures/figures.json (cli_figures.write_recorded, as `run`): it lists
-    exactly the figure files in the directory, those the command wrote; a figure with no value anywhere
-    (hist_convergence_time: only in a failed run) is neither written nor listed."""
+    exactly the figure files the command wrote, those in the directory but a file of the user's; a figure with no
+    value anywhere (hist_convergence_time: only in a failed run) is neither written nor listed. The figures an
+    earlier summary recorded are removed first, as a run removes its own, and the user's file is kept."""
     from typer.testing import CliRunner
 
     import wingwatch.campaign
@@ -814,11 +815,17 @@ def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, m
     results["status"][0, 0] = 1  # failed: its value is not drawn
     monkeypatch.setattr(wingwatch.campaign, "load_campaign_results", lambda directory: results)
     out = tmp_path / "summary"
+    folder = out / "figures"
+    folder.mkdir(parents=True)
+    for name in ("hist_old_metric.png", "my_sketch.png"):  # an earlier summary's figure, and the user's
+        (folder / name).write_bytes(b"figure")
+    (folder / FIGURE_RECORD).write_text(json.dumps({"written_by": "wingwatch", "files": ["hist_old_metric.png"]}))
     shown = CliRunner().invoke(app, ["campaign", "summarize", str(tmp_path), "--out", str(out)])
     assert shown.exit_code == 0, shown.output
-    folder = out / "figures"
+    assert "note: removed 2 files of an earlier run (figures)" in " ".join(shown.output.split())  # with its record
     record = json.loads((folder / FIGURE_RECORD).read_text(encoding="utf-8"))
-    listing = sorted(path.name for path in folder.iterdir() if path.name != FIGURE_RECORD)
+    listing = sorted(path.name for path in folder.iterdir() if path.name not in (FIGURE_RECORD, "my_sketch.png"))
+    assert (folder / "my_sketch.png").read_bytes() == b"figure"
     assert record == {"written_by": "wingwatch", "files": listing}
     assert listing == ["hist_rmse.pdf", "hist_rmse.png", "rmse_vs_wind.pdf", "rmse_vs_wind.png"]
     assert "figures not written, as no panel of theirs draws data: hist_convergence_time" in " ".join(

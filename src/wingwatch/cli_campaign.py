@@ -205,13 +205,14 @@ def summarize_command(
     """Print per-point statistics over runs and write DIR/summary (summary.nc, summary.csv, figures)."""
     from wingwatch.campaign import load_campaign_results
     from wingwatch.campaign.summary import summarize
-    from wingwatch.cli import _say_skipped, _user_errors, command_line, console
+    from wingwatch.cli import _remove_earlier_outputs, _say_skipped, _user_errors, command_line, console
 
     with _user_errors(), figure_options(figures, figure_size, dpi, titles):
         results = load_campaign_results(directory)
         summary = summarize(results, confidence)
         _print_table(results, summary, confidence, quiet)
         out = directory / "summary" if out is None else out
+        _remove_earlier_outputs(out, (), quiet)  # the figures an earlier summary recorded: none stays out of date
         written, skipped = _write_summary_files(results, summary, out, figures, command_line(ctx))
         if quiet:
             return
