@@ -2882,11 +2882,8 @@ def write_run_figures(ds: xr.Dataset, out_dir: str | Path, stem: str = "", *, wi
     Returns
     -------
     FigureFiles
-        The files written, PNG and PDF for each figure, the names of those
-        not written, as they draw no data (:attr:`FigureFiles.skipped`), and
-        of those not drawn, as they draw variables the results lack (not
-        recorded: ``Simulation.run(variables=...)``), with those variables
-        (:attr:`FigureFiles.left_out`, told by a :class:`FiguresLeftOutWarning`).
+        The files written, PNG and PDF for each figure, and the names of
+        those not written, as they draw no data (:attr:`FigureFiles.skipped`).
     """
     return write_figures(run_figure_jobs(ds, "run", out_dir, stem, wind=wind, run=run, window=window), {"run": ds},
                          workers)
@@ -2995,11 +2992,8 @@ def write_paper_figures(ds_without: xr.Dataset, ds_with: xr.Dataset, out_dir: st
     Returns
     -------
     FigureFiles
-        The files written, PNG and PDF for each figure, the names of those
-        not written, as they draw no data (:attr:`FigureFiles.skipped`), and
-        of those not drawn, as they draw variables the results lack (not
-        recorded: ``Simulation.run(variables=...)``), with those variables
-        (:attr:`FigureFiles.left_out`, told by a :class:`FiguresLeftOutWarning`).
+        The files written, PNG and PDF for each figure, and the names of
+        those not written, as they draw no data (:attr:`FigureFiles.skipped`).
     """
     return write_figures(paper_figure_jobs(ds_without, ds_with, out_dir, agent=agent, run=run, window=window),
                          {"without": ds_without, "with": ds_with}, workers)
