@@ -25,7 +25,7 @@ from wingwatch.actuators import ActuatorFailure
 from wingwatch.errors import ScenarioError, SimulationError, SimulationInterrupted, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, SignalInput
-from wingwatch.presets import paper_gains, paper_model
+from wingwatch.presets import paper_estimator, paper_gains, paper_model
 from wingwatch.scenario import BUILTIN_SCENARIOS, load_scenario
 from _flight_helpers import parting_collisions
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, Sinusoid,
@@ -789,6 +789,51 @@ def test_a_step_too_long_for_the_gains_is_warned_of_and_its_radius_is_the_simula
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnstableEstimatorWarning)
         simple(estimator=estimator, dt=0.01, duration=2.0, initial_state=x0)
+
+
+class _ForwardEulerStep(ErrorSystem):
+    """A stand-in whose step map is forward Euler's on x' = -a x, radius |1 - a h|: stable exactly below h = 2 / a."""
+
+    rate = 4.0
+
+    def sampled_spectral_radius(self, dt: float) -> float:
+        return abs(1.0 - self.rate * dt)
+
+
+class _AlwaysContracting(_ForwardEulerStep):
+    """The exact step map exp(-a h) of x' = -a x: stable at every step."""
+
+    def sampled_spectral_radius(self, dt: float) -> float:
+        return float(np.exp(-self.rate * dt))
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.3, 0.49, 1.0, 20.0])
+def test_the_largest_stable_step_is_the_closed_form_boundary_from_a_stable_or_an_unstable_start(dt):
+    """|1 - a h| < 1 for 0 < h < 2 / a = 0.5 s: the search finds 0.5 from below it (doubling up) and from above,
+    to 2**-30 of the bracket it bisects (20 s at most here)."""
+    euler = _ForwardEulerStep(paper_estimator(), eigenvalues=[0.0])
+    assert euler.largest_stable_step(dt) == pytest.approx(2.0 / euler.rate, rel=1e-7)
+    assert euler.largest_stable_step(dt) < 2.0 / euler.rate  # a stable step, not the unstable end
+
+
+def test_a_step_map_stable_at_every_step_tried_gives_an_infinite_largest_step():
+    always = _AlwaysContracting(paper_estimator(), eigenvalues=[0.0])
+    assert always.largest_stable_step(0.1) == np.inf
+    # the paper's printed gains on its graph stay stable up to 2**10 x 10 ms (docs/math.md: up to dt = 1 s)
+    assert ErrorSystem(paper_estimator(), Topology.paper_both_way()).largest_stable_step(0.01) == np.inf
+
+
+def test_the_largest_stable_step_from_a_stable_dt_is_the_one_the_build_time_warning_gives():
+    """The coupled gains turn unstable between 10 and 20 ms: asked from 10 ms (stable) the search goes up to the
+    same boundary as from 20 ms (the simulator's warning, which reports it to 3 digits), not 10 ms."""
+    errors = ErrorSystem(_coupled_estimator(), Topology.paper_both_way())
+    upward, downward = errors.largest_stable_step(0.01), errors.largest_stable_step(0.02)
+    assert upward == pytest.approx(downward, rel=1e-8) and 0.0125 < upward < 0.0135
+    assert errors.sampled_spectral_radius(upward) < 1 <= errors.sampled_spectral_radius(upward * (1 + 1e-6))
+    with pytest.warns(UnstableEstimatorWarning) as caught:
+        simple(estimator=_coupled_estimator(), dt=0.02, record_dt=0.02, duration=0.2)
+    reported = re.search(r"steps up to about ([0-9.e-]+) s keep it stable", str(caught[0].message))
+    assert float(reported.group(1)) == float(f"{upward:.3g}")
 
 
 @pytest.mark.parametrize("runs, message", [

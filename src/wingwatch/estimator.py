@@ -20,6 +20,7 @@ analyses both the modes and the full stacked system.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -485,9 +486,43 @@ class ErrorSystem:
         simulated estimate converges."""
         return float(np.abs(np.linalg.eigvals(self.sampled_mode_matrices(dt))).max())
 
+    #: Doublings of the step :meth:`largest_stable_step` tries above a stable ``dt`` (1024 dt at most).
+    STEP_DOUBLINGS = 10
+
     def largest_stable_step(self, dt: float, iterations: int = 30) -> float:
-        """About the largest step (s) below ``dt`` whose step maps have spectral radius below 1 (bisection)."""
+        """The step (s) at which the simulated estimator turns unstable, searched from ``dt``: math.inf when no
+        step up to 2**:attr:`STEP_DOUBLINGS` ``dt`` does.
+
+        A step h is stable when its step maps (:meth:`sampled_spectral_radius`)
+        have spectral radius below 1. With an unstable ``dt`` the bisection
+        runs between 0 (the limit dt -> 0 has the poles of eq. 14) and ``dt``;
+        with a stable one the step is first doubled until it is unstable (the
+        simulator's warning asks with the unstable step it was given, and a
+        caller asking with a stable one learns how far it may go). The result
+        h is stable and h (1 + 2**-``iterations``), about, is not: the
+        boundary between the last stable and the first unstable step tried,
+        to 2**-``iterations`` of it. The radius need not grow monotonically
+        with the step, and steps between the doublings are not checked: when
+        it crosses 1 once (the usual case), every step below h is stable.
+        An error system that is not Hurwitz has no stable step: 0.
+
+        Examples
+        --------
+        >>> from wingwatch.presets import paper_estimator
+        >>> from wingwatch.topology import Topology
+        >>> ErrorSystem(paper_estimator(), Topology.paper_both_way()).largest_stable_step(0.01)  # up to 10.24 s
+        inf
+        """
+        if not self.is_hurwitz():
+            return 0.0
         stable, unstable = 0.0, float(dt)
+        for _ in range(self.STEP_DOUBLINGS):
+            if self.sampled_spectral_radius(unstable) >= 1:
+                break
+            stable, unstable = unstable, 2.0 * unstable
+        else:
+            if self.sampled_spectral_radius(unstable) < 1:
+                return math.inf
         for _ in range(iterations):
             middle = 0.5 * (stable + unstable)
             stable, unstable = (middle, unstable) if self.sampled_spectral_radius(middle) < 1 else (stable, middle)
