@@ -165,11 +165,12 @@ def test_dc_gain_matches_frequency_response_at_zero():
     dc = errors.dc_gain()
     assert dc[0, 0] == pytest.approx(0.20, abs=0.01)  # derived outside wingwatch: about +0.20 (e_f = f - f_hat)
     est = errors.estimator
-    # G(j0) = Cf (0 I - A)^-1 E1, signed; the worst mode by the 2-norm, as dc_gain defines it
-    responses = [frequency_response(est.mode_matrix(lam), est.E1, est.Cf, omega=[0.0])[0].real
-                 for lam in errors.eigenvalues]
-    G0 = max(responses, key=lambda G: np.linalg.norm(G, 2))
-    np.testing.assert_allclose(dc, G0, rtol=1e-9, atol=1e-12)
+    # G(j0) = Cf (0 I - A)^-1 E1, signed; each column from the mode where it is largest, as dc_gain defines it
+    responses = np.array([frequency_response(est.mode_matrix(lam), est.E1, est.Cf, omega=[0.0])[0].real
+                          for lam in errors.eigenvalues])
+    np.testing.assert_allclose(errors.mode_dc_gains(), responses, rtol=1e-9, atol=1e-12)
+    worst = np.argmax(np.abs(responses[:, 0, :]), axis=0)  # q = 1: the column's 2-norm is its entry's size
+    np.testing.assert_allclose(dc[0], responses[worst, 0, [0, 1]], rtol=1e-9, atol=1e-12)
 
 
 def _hand_mode_dc_gain(model, gains, lam):
@@ -178,10 +179,11 @@ def _hand_mode_dc_gain(model, gains, lam):
     return -Cf @ np.linalg.inv(A_lam) @ E1
 
 
-@pytest.mark.parametrize("scale, worst", [(1.0, 4.0), (-0.1, 0.0)])
-def test_dc_gain_is_the_signed_gain_of_the_worst_mode_with_an_active_distributed_term(scale, worst):
-    """K2 = s K1, K4 = s K3 (tests/test_simulate.py): the modes' DC gains differ (by 7 % for s = 1), and the
-    worst by the 2-norm is the mode of lambda = 4 for s = 1, of lambda = 0 for s = -0.1."""
+@pytest.mark.parametrize("scale, worst_d, worst_drift", [(1.0, 4.0, 0.0), (-0.1, 0.0, 4.0)])
+def test_dc_gain_takes_each_inputs_worst_mode_with_an_active_distributed_term(scale, worst_d, worst_drift):
+    """K2 = s K1, K4 = s K3 (tests/test_simulate.py): the modes' DC gains differ (by 7 % for s = 1), and d's
+    worst mode is not df/dt's: lambda = 4 and 0 for s = 1, 0 and 4 for s = -0.1. The mode of the largest
+    combined [d, df/dt] gain (lambda = 4 for s = 1) under-reports the df/dt column."""
     g = paper_gains()
     gains = EstimatorGains(g.K1, scale * g.K1, g.K3, scale * g.K3, rho1=g.rho1, rho2=g.rho2, mu=g.mu)
     topology = Topology.paper_both_way()
@@ -189,12 +191,16 @@ def test_dc_gain_is_the_signed_gain_of_the_worst_mode_with_an_active_distributed
     assert errors.is_hurwitz()
     adjacency = topology.adjacency
     eigenvalues = np.linalg.eigvalsh(np.diag(adjacency.sum(axis=1)) - adjacency)  # 0, 2, 4, 4
-    by_hand = [_hand_mode_dc_gain(paper_model(), gains, lam) for lam in eigenvalues]
-    norms = [np.linalg.norm(G, 2) for G in by_hand]
-    expected = by_hand[int(np.argmax(norms))]
-    assert eigenvalues[int(np.argmax(norms))] == pytest.approx(worst, abs=1e-9)
-    assert max(norms) > 1.015 * min(norms)  # choosing the wrong mode would show
+    by_hand = np.array([_hand_mode_dc_gain(paper_model(), gains, lam) for lam in eigenvalues])  # (4, q = 1, 2)
+    d_mode, drift_mode = np.argmax(np.abs(by_hand[:, 0, :]), axis=0)
+    assert (eigenvalues[d_mode], eigenvalues[drift_mode]) == pytest.approx((worst_d, worst_drift), abs=1e-9)
+    assert np.ptp(by_hand[:, 0, 0]) > 0.015 * by_hand[:, 0, 0].min()  # choosing the wrong mode would show
+    expected = np.array([[by_hand[d_mode, 0, 0], by_hand[drift_mode, 0, 1]]])
     assert expected[0, 0] > 0.19  # e_f = f - f_hat follows d with a positive DC gain of about 0.2
+    combined = by_hand[np.argmax(np.linalg.norm(by_hand, 2, axis=(1, 2)))]
+    assert scale < 0 or abs(combined[0, 1]) < abs(expected[0, 1]) * (1 - 1e-3)  # the old rule's df/dt entry
+    np.testing.assert_allclose(errors.mode_dc_gains()[np.argsort(errors.eigenvalues.real)], by_hand, rtol=1e-9,
+                               atol=1e-12)
     np.testing.assert_allclose(errors.dc_gain(), expected, rtol=1e-9, atol=1e-12)
 
 

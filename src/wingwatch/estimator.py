@@ -528,15 +528,27 @@ class ErrorSystem:
             stable, unstable = (middle, unstable) if self.sampled_spectral_radius(middle) < 1 else (stable, middle)
         return stable
 
-    def dc_gain(self) -> np.ndarray:
-        """Steady-state gain from w to e_f of the worst mode (largest 2-norm), shape (q, r + q).
+    def mode_dc_gains(self) -> np.ndarray:
+        """Steady-state gain -Cf A(lambda)^-1 E1 from w = [d; df/dt] to e_f of each graph mode, shape
+        (N, q, r + q), in the order of :attr:`eigenvalues`; complex where a directed graph's eigenvalue is."""
+        gains = np.array([self._mode_dc_gain(lam) for lam in self.eigenvalues])
+        return gains if np.any(np.imag(gains)) else gains.real
 
-        The worst over the graph's modes, which a disturbance common to every
-        UAV need not excite: see :meth:`common_mode_dc_gain`.
+    def dc_gain(self) -> np.ndarray:
+        """Steady-state gain from w to e_f, each input's column from the mode it excites most, shape (q, r + q).
+
+        Column j is the DC response of the q fault errors to a constant unit
+        input w_j (a disturbance d_j, or the fault drift df_j/dt) on one UAV,
+        in the graph mode where that response has the largest 2-norm
+        (:meth:`mode_dc_gains`; signed, its real part on a complex mode).
+        The columns may come from different modes: with K2 = K1, K4 = K3 on
+        the paper's graph, d's worst mode is lambda = 4 and df/dt's is
+        lambda = 0. A disturbance common to every UAV excites only the mode
+        of lambda = 0: see :meth:`common_mode_dc_gain`.
         """
-        est = self.estimator
-        gains = [-est.Cf @ np.linalg.solve(est.mode_matrix(lam), est.E1) for lam in self.eigenvalues]
-        return max(gains, key=lambda G: np.linalg.norm(G, 2)).real
+        gains = self.mode_dc_gains()
+        worst = np.argmax(np.linalg.norm(gains, axis=1), axis=0)  # per column, over the modes
+        return gains[worst, :, np.arange(gains.shape[2])].T.real
 
     def common_mode_dc_gain(self) -> np.ndarray:
         """Steady-state gain from w to each UAV's e_f when every UAV has the same w, shape (q, r + q).
@@ -554,8 +566,12 @@ class ErrorSystem:
         """
         if self.pinned:
             raise DesignError("the common-mode DC gain is that of L's eigenvalue 0; L + G (pinned) has none")
+        return self._mode_dc_gain(0.0).real
+
+    def _mode_dc_gain(self, eigenvalue: complex) -> np.ndarray:
+        """-Cf A(lambda)^-1 E1, the DC gain w -> e_f of the mode of graph eigenvalue ``eigenvalue``, (q, r + q)."""
         est = self.estimator
-        return (-est.Cf @ np.linalg.solve(est.mode_matrix(0.0), est.E1)).real
+        return -est.Cf @ np.linalg.solve(est.mode_matrix(eigenvalue), est.E1)
 
     #: Distinct modes :meth:`report` lists one per line; beyond, it says how many more and which is the worst.
     REPORTED_MODES = 16

@@ -150,7 +150,7 @@ class DesignSummary:
     ``hinf_norm`` is the formation's norm w -> e_f: the stacked system's where
     the verification computed it (a small directed graph, whose coupled norm
     can exceed every mode's), else the largest per-mode norm.
-    ``dc_gain_disturbance`` is the worst mode's DC gain d -> e_f (2-norm);
+    ``dc_gain_disturbance`` is the worst mode's DC gain d -> e_f (the 2-norm of its q x r matrix);
     ``dc_gain_common`` the DC gain d -> e_f of a d common to every UAV (the
     default shared wind), which acts through the mode of lambda = 0 alone
     (:meth:`~wingwatch.estimator.ErrorSystem.common_mode_dc_gain`; NaN for
@@ -216,10 +216,11 @@ class DesignComparison:
         return "\n".join(lines)
 
 
-def _dc_gain_of_d(estimator: IntermediateEstimator, eigenvalue: complex, n_disturbances: int) -> float:
-    """The 2-norm of the DC gain d -> e_f of the error system's mode of graph eigenvalue ``eigenvalue``."""
-    gain = -estimator.Cf @ np.linalg.solve(estimator.mode_matrix(eigenvalue), estimator.E1)
-    return float(np.linalg.norm(gain[:, :n_disturbances], 2))
+def _dc_gain_of_d(estimator: IntermediateEstimator, eigenvalues, n_disturbances: int) -> float:
+    """The largest 2-norm of the DC gain d -> e_f (q x r) over the error system's modes of graph eigenvalues
+    ``eigenvalues`` (:meth:`~wingwatch.estimator.ErrorSystem.mode_dc_gains`)."""
+    gains = ErrorSystem(estimator, eigenvalues=eigenvalues).mode_dc_gains()[:, :, :n_disturbances]
+    return float(np.linalg.norm(gains, 2, axis=(1, 2)).max())
 
 
 def _step_cell(metric: str, form: str):
@@ -246,8 +247,8 @@ def compare_designs(designs: dict, target, pinned: bool = False) -> DesignCompar
             raise DesignError(f"design {name!r} is not an IntermediateEstimator or a design result")
         check = verify_gains(est, target, pinned=pinned)
         r = est.model.n_disturbances
-        dc = max(_dc_gain_of_d(est, lam, r) for lam in check.eigenvalues) if check.hurwitz else float("inf")
-        common = float("nan") if pinned else _dc_gain_of_d(est, 0.0, r) if check.hurwitz else float("inf")
+        dc = _dc_gain_of_d(est, check.eigenvalues, r) if check.hurwitz else float("inf")
+        common = float("nan") if pinned else _dc_gain_of_d(est, [0.0], r) if check.hurwitz else float("inf")
         step = fault_step_response(est, target, pinned) if check.hurwitz else None
         g = est.gains
         summaries.append(DesignSummary(
