@@ -7,7 +7,7 @@ import pytest
 
 from _error_system import mode_by_hand
 from wingwatch.errors import DesignError
-from wingwatch.health import HEALTH_STATES, HealthMonitor
+from wingwatch.health import HEALTH_STATES, HealthMonitor, RecomputedThresholdWarning
 from wingwatch.scenario import UnusedSettingWarning, load_scenario, parse_scenario
 from wingwatch.supervision import Supervisor
 
@@ -973,12 +973,62 @@ def test_a_copy_with_other_gains_or_graph_gets_their_threshold_and_leaves_the_or
     assert sim.run().health.attrs["threshold"] == before.value
     # another starting graph: designed gains on eq. 28's graph moved to Fig. 4's
     fig4 = _designed(base).with_overrides(topology={"preset": "paper_fig4"}).build()
-    moved = dataclasses.replace(designed, topology=fig4.topology,
-                                estimator=IntermediateEstimator(sim.estimator.model, fig4.estimator.gains))
+    with warnings.catch_warnings():  # the documented way to compare estimators: recomputed without a warning
+        warnings.simplefilter("error", RecomputedThresholdWarning)
+        moved = dataclasses.replace(designed, topology=fig4.topology,
+                                    estimator=IntermediateEstimator(sim.estimator.model, fig4.estimator.gains))
     assert moved.supervisors[0].threshold.value == pytest.approx(fig4.supervisors[0].threshold.value, rel=1e-9)
     assert moved.supervisors[0].topology is fig4.topology and designed.supervisors[0].topology is designed.topology
     same = dataclasses.replace(sim, duration=1.0)  # the same gains and graph: the same monitor
     assert same.supervisors[0] is sim.supervisors[0]
+
+
+def _sweep_gamma_d(model, gains, eigenvalues, r):
+    """max over the modes and a dense frequency grid of the largest singular value of Cf (jw - A_lambda)^-1 E1[:, :r],
+    from the matrices assembled by hand: a lower bound of gamma_d, within a fraction of a percent of it."""
+    peak = 0.0
+    for lam in eigenvalues:
+        A_lam, E1, Cf = mode_by_hand(model, gains, lam)
+        for w in np.concatenate([[0.0], np.logspace(-2, 3, 4000)]):
+            H = Cf @ np.linalg.solve(1j * w * np.eye(A_lam.shape[0]) - A_lam, E1[:, :r])
+            peak = max(peak, np.linalg.svd(H, compute_uv=False)[0])
+    return peak
+
+
+def test_a_monitor_given_a_threshold_of_another_graph_warns_naming_the_old_and_the_new_j_th():
+    """A J_th made for eq. 28's graph, given with its monitor to a simulation on a line of 4 UAVs: the
+    simulation supervises with the line's J_th (1.2 x gamma_d there, checked by a frequency sweep) and says so;
+    on its own graph, or in a copy of that simulation, nothing is said."""
+    import dataclasses
+
+    from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.presets import paper_gains, paper_model
+    from wingwatch.signals import DisturbanceModel, FaultSchedule
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    g = paper_gains()  # K2 = -K1 / 10, K4 = -K3 / 10: gamma_d is the mode of the largest eigenvalue's
+    gains = EstimatorGains(g.K1, -0.1 * g.K1, g.K3, -0.1 * g.K3, rho1=g.rho1, rho2=g.rho2, mu=g.mu)
+    estimator = IntermediateEstimator(paper_model(), gains)
+    both_way = Topology.paper_both_way()  # eigenvalues 0, 2, 4, 4
+    line = Topology.from_edges(4, [(1, 0), (2, 1), (3, 2)])  # 0, 2 - sqrt 2, 2, 2 + sqrt 2
+    made = DetectionThreshold.from_error_system(ErrorSystem(estimator, both_way), disturbance_bound=1.0)
+    swept = 1.2 * _sweep_gamma_d(paper_model(), gains, np.linalg.eigvalsh(line.laplacian()), 1)
+    assert swept < 0.95 * made.value  # the graphs' thresholds differ
+    with pytest.warns(RecomputedThresholdWarning, match=rf"J_th = {made.value:.4g} was computed for another graph "
+                                                        rf"than the simulation's; it supervises with J_th = "
+                                                        rf"{swept:.3g}"):
+        sim = Simulation(estimator, line, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
+                         supervisors=[HealthMonitor(made)])
+    assert sim.supervisors[0].threshold.value == pytest.approx(swept, rel=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecomputedThresholdWarning)
+        own = Simulation(estimator, both_way, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
+                         supervisors=[HealthMonitor(made)])
+        assert own.supervisors[0].threshold is made
+        copied = dataclasses.replace(own, topology=line)
+        assert copied.supervisors[0].threshold.value == pytest.approx(swept, rel=1e-3)
 
 
 def test_a_copy_with_other_gains_warns_of_an_empirical_threshold_and_the_collision_supervisor_follows():

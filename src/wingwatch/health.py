@@ -48,7 +48,7 @@ from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
+           "StaleThresholdWarning", "RecomputedThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -57,6 +57,11 @@ class StaleThresholdWarning(WingwatchWarning):
     An ``empirical`` threshold would need new calibration runs on the new
     graph and gains; it is kept as it was.
     """
+
+
+class RecomputedThresholdWarning(WingwatchWarning):
+    """A health monitor given to its first simulation holds an analytic J_th computed for other gains or another
+    graph: the simulation supervises with J_th recomputed for its own, and says from what to what."""
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -379,6 +384,15 @@ class CommonCauseWatch:
                 "is still reported as an actuator fault")
 
 
+def _what_differs(threshold: DetectionThreshold, estimator: IntermediateEstimator, topology: Topology) -> str:
+    """What a threshold not :meth:`~DetectionThreshold.made_for` ``estimator`` on ``topology`` was computed for
+    instead: "other gains", "another graph" or both."""
+    parts = [] if threshold.estimator is estimator else ["other gains"]
+    if not (threshold.topology is topology or threshold.topology.signature() == topology.signature()):
+        parts.append("another graph")
+    return " and ".join(parts)
+
+
 class HealthMonitor(Supervisor):
     """Residual-based detection, isolation and (optionally) accommodation, per UAV.
 
@@ -441,7 +455,9 @@ class HealthMonitor(Supervisor):
     one is kept, with a :class:`StaleThresholdWarning`. A simulation given
     other gains or another starting graph than the monitor's threshold was
     computed for (``dataclasses.replace``) supervises with a copy of the
-    monitor adapted to them in the same way (:meth:`for_start`).
+    monitor adapted to them in the same way (:meth:`for_start`; a
+    :class:`RecomputedThresholdWarning` when the monitor is given to its first
+    simulation with a threshold of another graph or other gains).
     """
 
     def __init__(self, threshold: DetectionThreshold, period: float | None = None, confirm: int = 3,
@@ -468,6 +484,7 @@ class HealthMonitor(Supervisor):
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
         self._cached_estimator = None  # the gains the per-graph results are cached for (_use_gains)
+        self._started = False  # whether a simulation has had it (for_start): the next one is a copy's
         self.compensable = None if compensable is None else np.asarray(compensable, dtype=bool)
         if self.compensable is not None and self.compensable.ndim != 1:
             raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
@@ -500,6 +517,14 @@ class HealthMonitor(Supervisor):
         that does not say what it was computed for (:meth:`DetectionThreshold.made_for`
         is None: given by hand) is kept as it is.
 
+        A monitor given to its first simulation with an analytic J_th of other
+        gains or another graph warns (:class:`RecomputedThresholdWarning`,
+        naming the old and the new J_th): the threshold the user passed is not
+        the one used. One that a simulation has had already (the copy
+        ``dataclasses.replace(sim, estimator=...)`` makes to compare estimators,
+        the documented way, README) is recomputed without a warning, as after
+        a reconfiguration (a ``threshold_updated`` event there).
+
         Raises
         ------
         DesignError
@@ -509,6 +534,7 @@ class HealthMonitor(Supervisor):
         made_for = threshold.made_for(estimator, topology)
         same_graph = self.topology is None or self.topology is topology or \
             self.topology.signature() == topology.signature()
+        started_before, self._started = self._started, True
         if made_for is not False and same_graph:
             return self
         adapted = copy.copy(self)
@@ -524,6 +550,13 @@ class HealthMonitor(Supervisor):
             except DesignError as exc:
                 raise DesignError(f"HealthMonitor: its {threshold.method} detection threshold cannot be recomputed "
                                   f"for the simulation's estimator and graph: {exc}") from None
+            if not (started_before or math.isclose(adapted.threshold.value, threshold.value, rel_tol=1e-9)):
+                warnings.warn(f"this health monitor's {threshold.method} detection threshold J_th = "
+                              f"{threshold.value:.4g} was computed for {_what_differs(threshold, estimator, topology)} than "
+                              f"the simulation's; it supervises with J_th = {adapted.threshold.value:.4g}, "
+                              "recomputed for the simulation's gains and graph (a threshold from their "
+                              "ErrorSystem(estimator, topology) is their own)", RecomputedThresholdWarning,
+                              stacklevel=caller_stacklevel())
             return adapted
         warnings.warn(f"the {threshold.method} detection threshold J_th = {threshold.value:.4g} of this health "
                       "monitor was calibrated on other gains or another graph than the simulation's, and is kept: "
