@@ -609,11 +609,30 @@ def test_the_time_grid_s_errors_print_its_times_without_float_noise(grid, messag
      "topology.edges: agents F1, F2 are not reachable from the leader L"),
     ({"adjacency": [[0, 1, 0], [1, 0, 0], [0, 0, 0]]}, "topology.adjacency: agent F2 is not connected"),
 ])
-def test_a_graph_the_leader_does_not_reach_is_refused_under_the_key_that_gives_it(topology, message):
-    """It was filed under `simulation:`, found when the Simulation was built."""
+def test_a_graph_the_leader_does_not_reach_is_refused_under_the_key_that_gives_it_when_flying(topology, message):
+    """It was filed under `simulation:`, found when the Simulation was built. The paper's scenarios fly the
+    formation, whose slots need the leader's broadcast: the message says so."""
     scenario = parse_scenario(_data(topology=topology, faults=[], communication_failures=[]))
-    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}"):
+    assert scenario.control.source == "flight"
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}.*: the flight layer flies each follower to "
+                                            r"its slot in the leader's frame, computed from the leader's broadcast"):
         scenario.build_topology()
+
+
+def test_without_the_flight_layer_a_follower_the_leader_does_not_reach_is_simulated_with_a_warning():
+    """F3 hears no one (edges are [receiver, sender]); F2 hears F1 and F3. Without the flight layer nothing
+    needs the leader: the scenario builds, warning of F3 alone, and runs."""
+    from wingwatch.topology import CutOffAtStartWarning
+
+    data = _data(topology={"n_agents": 5, "edges": [[1, 0], [2, 1], [2, 3], [4, 2]], "directed": True},
+                 faults=[], communication_failures=[], control={"source": "zero"})
+    data.pop("flight")
+    data["simulation"]["duration"] = 2.0
+    with pytest.warns(CutOffAtStartWarning, match=r"^agent F3 is not reachable from the leader L in the starting "
+                                                  r"graph, and simulated so"):
+        simulation = parse_scenario(data).build()
+    assert simulation.topology.unreachable_from_leader() == [3]
+    assert np.isfinite(simulation.run(variables=["f_hat"]).f_hat.values).all()
 
 
 @pytest.mark.parametrize("changes, message", [
@@ -674,8 +693,9 @@ def _file(tmp_path, text: str, name: str = "s.toml"):
 @pytest.mark.parametrize("text, message", [
     ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: Extra inputs are not "
                                                   "permitted"),
-    ('[simulation]\nduration = 20.0\n[topology]\nn_agents = 4\nedges = [[0, 1], [2, 3]]\n',
-     "topology.edges: agents F2, F3 are not connected to the leader L"),
+    ('[simulation]\nduration = 20.0\n[control]\nsource = "flight"\n[topology]\nn_agents = 4\n'
+     'edges = [[0, 1], [2, 3]]\n', "topology.edges: agents F2, F3 are not connected to the leader L: the flight "
+                                   "layer flies each follower"),
     ('initial_state = [1.0, 2.0]\n[simulation]\nduration = 20.0\n', "invalid scenario: initial_state: must be 4"),
     ('[simulation]\nduration = 20.0\n[health]\nperiod = 0.015\nwindow = 0.03\n', "invalid scenario: health.period:"),
 ])

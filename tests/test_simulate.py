@@ -517,8 +517,12 @@ def test_a_signal_input_of_the_wrong_shape_is_refused_naming_both_shapes(signal,
         simple(control=SignalInput(signal)).run()
 
 
-def test_disconnected_topology_raises():
-    with pytest.raises(TopologyError, match="F2, F3"):
+def test_a_disconnected_topology_is_simulated_with_a_warning_naming_the_cut_off_agents():
+    """F2 - F3 apart from L - F1: without the flight layer nothing needs the leader (the test below checks the
+    estimates); the warning names them."""
+    from wingwatch.topology import CutOffAtStartWarning
+
+    with pytest.warns(CutOffAtStartWarning, match=r"^agents F2, F3 are not connected to the leader L"):
         simple(topology=Topology.from_edges(4, [(0, 1), (2, 3)]))
 
 
@@ -834,6 +838,38 @@ def test_the_largest_stable_step_from_a_stable_dt_is_the_one_the_build_time_warn
         simple(estimator=_coupled_estimator(), dt=0.02, record_dt=0.02, duration=0.2)
     reported = re.search(r"steps up to about ([0-9.e-]+) s keep it stable", str(caught[0].message))
     assert float(reported.group(1)) == float(f"{upward:.3g}")
+
+
+def test_a_follower_the_leader_does_not_reach_runs_its_own_estimator_and_only_a_flying_formation_refuses_it():
+    """F3 hears no one (L -> F1 -> F2 <- F3, F2 -> F4): zeta2 (eq. 10) weighs what an agent hears by L alone, so F3's
+    estimate is the decentralised estimator's (rho2 = 0) to the last bit, while F2, which hears F3, is coupled to
+    it. The simulation warns and runs; the flight layer, whose slots need the leader's broadcast, refuses."""
+    import dataclasses
+
+    import networkx as nx
+
+    from wingwatch.flight.config import FlightConfig
+    from wingwatch.topology import CutOffAtStartWarning, CutOffWarning
+
+    graph = Topology.from_networkx(nx.DiGraph([("L", "F1"), ("F1", "F2"), ("F3", "F2"), ("F2", "F4")]), leader="L")
+    coupled = _coupled_estimator()
+    faults = FaultSchedule(5, 1, {1: [(0, Step(0.5, onset=0.3))], 3: [(0, Step(1.0, onset=0.5))]})
+    x0 = np.linspace(-0.2, 0.3, 20).reshape(5, 4)
+    with pytest.warns(CutOffAtStartWarning, match=r"^agent F3 is not reachable from the leader L in the starting "
+                                                  r"graph, and simulated so"):
+        sim = Simulation(coupled, graph, faults, DisturbanceModel(1, damage=ComponentDamage()), duration=2.0,
+                         initial_state=x0)
+    assert issubclass(CutOffAtStartWarning, CutOffWarning) and sim.estimates_converge
+    decentralised = IntermediateEstimator(coupled.model, dataclasses.replace(coupled.gains, rho2=0.0))
+    with pytest.warns(CutOffAtStartWarning):
+        alone = dataclasses.replace(sim, estimator=decentralised).run(variables=["f_hat"])
+    ds = sim.run(variables=["f_hat"])
+    np.testing.assert_array_equal(ds.f_hat.sel(agent="F3").values, alone.f_hat.sel(agent="F3").values)
+    assert np.abs(ds.f_hat.sel(agent="F2") - alone.f_hat.sel(agent="F2")).max() > 1e-3
+    with pytest.raises(TopologyError, match=r"^agent F3 is not reachable from the leader L: the flight layer flies "
+                                            r"each follower to its slot in the leader's frame"):
+        flight = FlightConfig(formation={"shape": "v"}).build(5)
+        Simulation(coupled, graph, FaultSchedule(5, 1), quiet(), control=flight, duration=1.0)
 
 
 @pytest.mark.parametrize("runs, message", [

@@ -1,5 +1,7 @@
 """Topology: eqs. 20, 21 and 28 exactly, Laplacian properties, errors."""
 
+import warnings
+
 import networkx as nx
 import numpy as np
 import pytest
@@ -99,6 +101,21 @@ def test_directed_graph_reachability_follows_information_flow():
     assert broken.unreachable_from_leader() == [2]
     with pytest.raises(TopologyError, match="agent F2 is not reachable"):
         broken.require_connected()
+
+
+def test_the_leader_s_reach_is_refused_with_the_reason_given_and_otherwise_warned_of():
+    from wingwatch.topology import CutOffAtStartWarning
+
+    broken = Topology.from_edges(4, [(1, 0), (1, 2), (3, 2)], directed=True)  # F2 hears no one, F3 hears F2
+    with pytest.raises(TopologyError, match=r"^agents F2, F3 are not reachable from the leader L: flying needs it$"):
+        broken.check_leader_reach("flying needs it")
+    with pytest.warns(CutOffAtStartWarning, match=r"^agents F2, F3 are not reachable from the leader L in the "
+                                                  r"starting graph, and simulated so"):
+        assert broken.check_leader_reach() is broken
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        chain = Topology.from_edges(3, [(1, 0), (2, 1)], directed=True)
+        assert chain.check_leader_reach() is chain and chain.check_leader_reach("flying needs it") is chain
 
 
 def test_the_cut_off_agents_of_a_large_graph_are_named_up_to_the_listing_limit():

@@ -48,7 +48,8 @@ from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "RecomputedThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
+           "StaleThresholdWarning", "RecomputedThresholdWarning", "fault_leak_gains", "isolated_channels",
+           "CommonCauseWatch"]
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -551,8 +552,9 @@ class HealthMonitor(Supervisor):
                 raise DesignError(f"HealthMonitor: its {threshold.method} detection threshold cannot be recomputed "
                                   f"for the simulation's estimator and graph: {exc}") from None
             if not (started_before or math.isclose(adapted.threshold.value, threshold.value, rel_tol=1e-9)):
+                other = _what_differs(threshold, estimator, topology)
                 warnings.warn(f"this health monitor's {threshold.method} detection threshold J_th = "
-                              f"{threshold.value:.4g} was computed for {_what_differs(threshold, estimator, topology)} than "
+                              f"{threshold.value:.4g} was computed for {other} than "
                               f"the simulation's; it supervises with J_th = {adapted.threshold.value:.4g}, "
                               "recomputed for the simulation's gains and graph (a threshold from their "
                               "ErrorSystem(estimator, topology) is their own)", RecomputedThresholdWarning,

@@ -22,7 +22,15 @@ import numpy as np
 from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import SimulationError
 
-__all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput"]
+__all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput", "FORMATION_NEEDS_THE_LEADER"]
+
+#: Why the flight layer refuses a starting graph in which some follower cannot hear the leader
+#: (:attr:`ControlSource.leader_required` of :class:`~wingwatch.flight.FormationFlight`).
+FORMATION_NEEDS_THE_LEADER = (
+    "the flight layer flies each follower to its slot in the leader's frame, computed from the leader's "
+    "broadcast, which this follower would never receive (one cut off during a run dead-reckons the leader from "
+    "the last broadcast it heard; one cut off from the start has none): add links so that the leader's "
+    "information reaches every UAV, or run without the flight layer")
 
 
 @dataclass
@@ -57,6 +65,11 @@ class ControlSource(ABC):
 
     #: Whether :meth:`advance` reads ``wind_velocity`` (the simulator skips building it otherwise).
     uses_wind: bool = True
+
+    #: Why every follower must receive the leader's information from the start for this source, or None when
+    #: none needs it: a starting graph that leaves some without it is then refused with this reason
+    #: (:meth:`~wingwatch.topology.Topology.check_leader_reach`; None: simulated, with a warning).
+    leader_required: str | None = None
 
     #: Whether u is open loop, independent of the plant's states (so it cannot stabilise an unstable A: the
     #: simulation warns when it is built, :mod:`wingwatch.roundoff`). False, the default, claims nothing: a source

@@ -37,7 +37,7 @@ from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.formatting import and_listed
 from wingwatch.health import (DetectionThreshold, FaultEstimateSampler, HealthMonitor, PartialAccommodationWarning,
                               disturbance_bound, uncancellable_fault_fraction)
-from wingwatch.inputs import ControlSource, ZeroInput
+from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInput
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.reconfigure import FormationGraph
@@ -49,8 +49,8 @@ from wingwatch.supervision import GainGuard, Supervisor, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, supervisor_instants,
                               warn_if_aliased, warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
-from wingwatch.topology import (GraphFamily, Topology, agent_index, agent_indices, default_labels, largest_mean_degree,
-                                not_reached_text)
+from wingwatch.topology import (CutOffWarning, GraphFamily, Topology, agent_index, agent_indices, default_labels,
+                                largest_mean_degree, not_reached_text)
 from wingwatch.values import is_index, is_number, magnitude_problem
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
@@ -72,11 +72,11 @@ class UnusedTableWarning(UnusedSettingWarning):
     """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
 
 
-class CutOffByDepartureWarning(WingwatchWarning):
+class CutOffByDepartureWarning(CutOffWarning):
     """A planned departure (a permanent radio failure) leaves UAVs that the leader's information no longer reaches."""
 
 
-class CutOffByRadioFailureWarning(WingwatchWarning):
+class CutOffByRadioFailureWarning(CutOffWarning):
     """A radio failure that does not leave the formation (a time window, or ``leave = false``) leaves UAVs that
     the leader's information does not reach while it lasts (no rewiring: the UAV stays in the formation)."""
 
@@ -394,9 +394,11 @@ class TopologySection(Section):
             return len(self.adjacency)
         return TOPOLOGY_PRESETS[self.preset or "paper_both_way"]().n_agents
 
-    def build(self) -> Topology:
-        """The graph, labelled; refused (ScenarioError naming ``edges`` or ``adjacency``) if the leader's
-        information does not reach every UAV."""
+    def build(self, leader_required: str | None = None) -> Topology:
+        """The graph, labelled. With ``leader_required`` (why every UAV needs the leader's information: the
+        flight layer's), refused (ScenarioError naming ``edges`` or ``adjacency``) if it does not reach every
+        UAV; without, such a graph is simulated, and the Simulation warns of it
+        (:meth:`~wingwatch.topology.Topology.check_leader_reach`)."""
         labels = tuple(self.labels or ())
         if self.family is not None:
             topo = Topology.family(self.family, self.n_agents,
@@ -410,11 +412,12 @@ class TopologySection(Section):
             topo = TOPOLOGY_PRESETS[self.preset or "paper_both_way"]()
         if labels:
             topo = Topology(topo.adjacency_sparse, topo.directed, topo.pinning, labels)
+        if leader_required is None:
+            return topo
         try:
-            return topo.require_connected()
+            return topo.check_leader_reach(leader_required)
         except TopologyError as exc:
-            raise ScenarioError(f"topology.{self.source}: {exc}: every UAV needs an information path from the "
-                                "leader") from None
+            raise ScenarioError(f"topology.{self.source}: {exc}") from None
 
 
 #: The estimator's weights where a scenario gives none (Table 2).
@@ -918,7 +921,8 @@ class Scenario(Section):
     def build_topology(self) -> Topology:
         """The graph, with errors naming the ``topology`` section; its unused settings warned of."""
         _warn_of_unused("topology", self.topology.unused_settings())
-        return _named("topology", self.topology.build)
+        leader_required = FORMATION_NEEDS_THE_LEADER if self.control.source == "flight" else None
+        return _named("topology", lambda: self.topology.build(leader_required))
 
     def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
         """The index in ``topology`` of the ``agent`` (an index or a label) of the entry ``where``

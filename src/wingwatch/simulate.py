@@ -485,7 +485,7 @@ class Simulation:
         if not np.all(np.isfinite(x0)):
             raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
-        self.topology.require_connected().require_default_pinning()
+        self.topology.check_leader_reach(self.control.leader_required).require_default_pinning()
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self.estimates_converge = self._check_that_estimates_converge()
         self._warn_if_round_off_will_swamp()

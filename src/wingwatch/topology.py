@@ -35,7 +35,8 @@ if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second 
     import networkx as nx
 
 __all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "largest_mean_degree", "check_rewire",
-           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices"]
+           "not_reached_text", "NodeLabelWarning", "CutOffWarning", "CutOffAtStartWarning", "agent_index",
+           "agent_indices"]
 
 
 class NodeLabelWarning(WingwatchWarning):
@@ -43,6 +44,17 @@ class NodeLabelWarning(WingwatchWarning):
     GraphML file's numeric labels, say): :meth:`Topology.from_networkx` names them ``str(node)`` instead."""
 
 RewireRule = Literal["lowest_follower", "leader", "none"]
+
+
+class CutOffWarning(WingwatchWarning):
+    """Some UAVs do not receive the leader's information (no information path from it reaches them); the parent
+    of the warnings that say when: at the start, after a departure, during a radio failure."""
+
+
+class CutOffAtStartWarning(CutOffWarning):
+    """The starting graph leaves UAVs that the leader's information does not reach
+    (:meth:`Topology.check_leader_reach`): simulated as they are, their estimators running on the outputs of
+    the UAVs they hear (docs/math.md, Graph)."""
 
 
 def not_reached_text(labels: Sequence[str]) -> str:
@@ -526,12 +538,46 @@ class Topology:
 
     def require_connected(self) -> "Topology":
         """Return self, or raise :class:`TopologyError` naming the cut-off agents."""
+        return self.check_leader_reach("")
+
+    def check_leader_reach(self, leader_required: str | None = None) -> "Topology":
+        """Return self; with agents the leader's information does not reach, refuse them when ``leader_required``
+        says why they need it (a :class:`TopologyError` naming them and that reason; "": no reason given), else
+        warn (:class:`CutOffAtStartWarning`).
+
+        Such an agent's estimator needs no leader: zeta2 (eq. 10) weighs the
+        output errors of the agents it hears by L alone (pinning is not
+        simulated), so one that hears no one runs the decentralised
+        estimator (its mode A1 - rho1 Kb1 C1, L's eigenvalue 0, which every
+        design certifies) and a group cut off together runs the distributed
+        one among itself. What needs the leader is flying the formation
+        (``leader_required``: the flight layer's
+        :data:`~wingwatch.inputs.ControlSource.leader_required`).
+
+        Examples
+        --------
+        >>> line = Topology.from_edges(3, [(1, 0), (2, 1)], directed=True)
+        >>> line.check_leader_reach("the test needs it") is line
+        True
+        >>> Topology.from_edges(3, [(1, 0)], directed=True).check_leader_reach("the test needs it")
+        Traceback (most recent call last):
+        ...
+        wingwatch.errors.TopologyError: agent F2 is not reachable from the leader L: the test needs it
+        """
         lost = self.unreachable_from_leader()
-        if lost:
-            kind = "reachable from" if self.directed else "connected to"
-            names = listed(self.labels[k] for k in lost)
-            who = f"agents {names} are" if len(lost) > 1 else f"agent {names} is"
-            raise TopologyError(f"{who} not {kind} the leader {self.labels[0]}")
+        if not lost:
+            return self
+        kind = "reachable from" if self.directed else "connected to"
+        names = listed(self.labels[k] for k in lost)
+        who = f"agents {names} are" if len(lost) > 1 else f"agent {names} is"
+        cut = f"{who} not {kind} the leader {self.labels[0]}"
+        if leader_required is not None:
+            raise TopologyError(f"{cut}: {leader_required}" if leader_required else cut)
+        warnings.warn(f"{cut} in the starting graph, and simulated so: the estimator of an agent the leader's "
+                      "information does not reach uses the output errors of the agents it hears (zeta2, eq. 10, "
+                      "weighs them by L alone), its own alone where it hears no one (the decentralised "
+                      "estimator), as after a radio failure that cuts it off mid-run", CutOffAtStartWarning,
+                      stacklevel=caller_stacklevel())
         return self
 
     def require_default_pinning(self) -> "Topology":

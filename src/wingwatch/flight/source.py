@@ -27,7 +27,7 @@ from wingwatch.flight.config import FlightConfig
 from wingwatch.flight.formation import assign_slots, nearest_neighbours, slot_offsets
 from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, EXTRA_LONG_NAMES, EXTRA_VARIABLES,
                                      LANE_FIELDS, LANE_ROWS, MODES, fly_block)
-from wingwatch.inputs import ControlBlock, ControlSource
+from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlBlock, ControlSource
 from wingwatch.values import first_non_finite
 
 __all__ = ["FormationFlight", "CollisionGeometryWarning", "warn_of_collision_geometry"]
@@ -73,6 +73,8 @@ class FormationFlight(ControlSource):
 
     #: Largest number of new contacts one block can report (beyond it the block fails loudly).
     contact_capacity = 4096
+
+    leader_required = FORMATION_NEEDS_THE_LEADER
 
     def __init__(self, config: FlightConfig, n_agents: int) -> None:
         self.config = config
