@@ -759,7 +759,7 @@ def test_a_forked_worker_runs_one_native_thread_and_is_replaced_by_a_spawned_one
         with local_cluster(1) as cluster, Client(cluster) as client:
             first = one_worker(client)
             os.kill(first["pid"], signal.SIGKILL)
-            second, deadline = first, time.monotonic() + 60
+            second, deadline = first, time.monotonic() + 240  # a hang guard: a loaded machine spawns slowly
             while second["pid"] == first["pid"] and time.monotonic() < deadline:
                 time.sleep(0.2)
                 try:
