@@ -56,6 +56,17 @@ def fault_augmented_pair(model: LinearModel) -> tuple[np.ndarray, np.ndarray]:
     return A_aug, np.hstack([model.C, np.zeros((p, q))])
 
 
+def mu_free_coordinates(model: LinearModel, mu: float) -> np.ndarray:
+    """T = [[I_n, 0], [mu F^T, I_q]]: zeta = T xi takes the error system of eq. 16 to the mu-free one.
+
+    In zeta = [e_x; e_f] (state and fault estimation errors, the model's units)
+    A1 = T^-1 [[A, F], [0, 0]] T, E1 = T^-1 blockdiag(E, I) and Cf = [0, I] T:
+    the design LMIs written there hold no term in mu (:func:`fault_augmented_pair`).
+    """
+    n, q = model.n_states, model.n_faults
+    return np.block([[np.eye(n), np.zeros((n, q))], [mu * model.F.T, np.eye(q)]])
+
+
 def check_detectable(model: LinearModel) -> list[str]:
     """Raise :class:`UndetectableModelError` unless (A1, C1) of eq. 16 is detectable.
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from wingwatch.errors import DesignError, WingwatchWarning
 
 __all__ = ["InfeasibleDesignError", "UnverifiedDesignError", "UndetectableModelError", "UnobservableModelError",
-           "PinnedDesignWarning"]
+           "PinnedDesignWarning", "MuScaleWarning"]
 
 
 class InfeasibleDesignError(DesignError):
@@ -48,3 +48,9 @@ class UnobservableModelError(DesignError):
 class PinnedDesignWarning(WingwatchWarning):
     """Gains loaded from a design file that certifies the leader-pinned L + G, which the simulator does not run
     (:data:`~wingwatch.topology.PINNED_NOT_SIMULATED`): a scenario refuses them."""
+
+
+class MuScaleWarning(WingwatchWarning):
+    """A design at the default mu (the paper's 1.2) whose gains the gain bound holds back, on a model whose
+    mu ||F||^2 is far above the paper model's: a smaller mu would give a smaller gamma with the same bound
+    (docs/design.md section 4)."""

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.linalg
 
 
-__all__ = ["ErrorData", "mode_lmis", "certified_bounds"]
+__all__ = ["ErrorData", "mode_lmis", "certified_bounds", "transformed_data"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,18 @@ class ErrorData:
     def n_xi(self) -> int:
         """Size n + q of one agent's error state."""
         return self.A1.shape[0]
+
+
+def transformed_data(data: ErrorData, W: np.ndarray) -> ErrorData:
+    """The error system in the coordinates zeta = W xi: (W A1 W^-1, W E1, C1 W^-1, Cf W^-1).
+
+    With P = W^T P_w W and Y = W^T Y_w, M(lambda) = W^T M_w(lambda) W, so
+    each LMI of :func:`mode_lmis` for (P, Y) is the congruence by
+    blockdiag(W, I) of the one for (P_w, Y_w) on the transformed data:
+    one holds exactly when the other does.
+    """
+    W_inv = np.linalg.inv(W)
+    return ErrorData(W @ data.A1 @ W_inv, W @ data.E1, data.C1 @ W_inv, data.Cf @ W_inv, data.rho1, data.rho2)
 
 
 def mode_lmis(P, Y1, Y2, gamma, data: ErrorData, eigenvalue: complex,

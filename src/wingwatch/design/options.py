@@ -11,7 +11,20 @@ import numpy as np
 from wingwatch.errors import DesignError
 from wingwatch.values import magnitude_problem
 
-__all__ = ["DesignOptions", "SOLVERS", "BACKOFF"]
+__all__ = ["DesignOptions", "SOLVERS", "BACKOFF", "PAPER_MU", "PAPER_MU_FAULT_SCALE"]
+
+
+class _DefaultMu(float):
+    """The default mu, told apart from the same number given by the user (``DesignOptions.mu_given``)."""
+
+
+#: The paper's mu (Table 2), the default of :class:`DesignOptions`.
+PAPER_MU = _DefaultMu(1.2)
+
+#: mu ||F||^2 of the paper's model at its mu: 1.2 x 73.5 (F = [3.5, -7, 3.5, 0]^T). S = mu F^T scales the
+#: fault-estimate coordinates of eq. 16 by mu ||F||^2, in which the gain bound caps K3 and K4; a model whose
+#: mu ||F||^2 is far above this gets a design the gain bound holds back (:class:`MuScaleWarning`).
+PAPER_MU_FAULT_SCALE = 88.2
 
 #: Solvers the design accepts (cvxpy names), with settings tight enough for verification.
 SOLVERS = {
@@ -45,7 +58,13 @@ class DesignOptions:
         estimator (:class:`~wingwatch.estimator.EstimatorGains`): one mode,
         A1 - rho1 Kb1 C1, on every graph, and K2 = K4 = 0.
     mu : float
-        S = mu F^T (eq. 13). A change of coordinates for the design problem.
+        S = mu F^T (eq. 13). A change of coordinates for the design problem,
+        which matters through the gain bound: it caps the gains in the
+        coordinates [e_x; e_f - mu F^T e_x], whose scale mu ||F||^2 sets.
+        The default is the paper's 1.2 (mu ||F||^2 = 88.2 on its model); on
+        a model with a larger F, mu near 1 / ||F||^2 to 88.2 / ||F||^2 keeps
+        that scale, and a design at the default that the gain bound holds
+        back warns (:class:`~wingwatch.design.errors.MuScaleWarning`).
     decay_rate : float
         alpha (1/s): every error mode satisfies Re(pole) < -alpha.
     disk_center, disk_radius : float or None
@@ -91,7 +110,7 @@ class DesignOptions:
 
     rho1: float = 0.5
     rho2: float = 0.5
-    mu: float = 1.2
+    mu: float = PAPER_MU
     decay_rate: float = 1.0
     disk_center: float = 0.0
     disk_radius: float | None = 100.0
@@ -147,6 +166,11 @@ class DesignOptions:
             raise DesignError(f"sweep_points must be an integer, got {self.sweep_points!r}")
         if self.sweep_points < 2:
             raise DesignError(f"sweep_points must be at least 2, got {self.sweep_points}")
+
+    @property
+    def mu_given(self) -> bool:
+        """False when mu is the default (the user did not choose it), True when it was given, even as 1.2."""
+        return self.mu is not PAPER_MU
 
     def solver_kwargs(self) -> dict:
         """Solver settings: the defaults for the named solver, updated by ``solver_options``."""

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from wingwatch.design.checks import (OutputReduction, check_detectable, check_graph, fault_augmented_pair,
-                                     reduce_outputs, require_model)
-from wingwatch.design.errors import InfeasibleDesignError, UnverifiedDesignError
-from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis
-from wingwatch.design.options import DesignOptions
+                                     mu_free_coordinates, reduce_outputs, require_model)
+from wingwatch.design.errors import InfeasibleDesignError, MuScaleWarning, UnverifiedDesignError
+from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis, transformed_data
+from wingwatch.design.options import PAPER_MU_FAULT_SCALE, SOLVERS, DesignOptions
 from wingwatch.design.region import SpectrumRegion
 from wingwatch.design.verify import Certificate, Verification, verify_gains
 from wingwatch.errors import DesignError
@@ -40,6 +40,12 @@ GAIN_BOUND_SURROGATE = "||Y|| / lambda_min(P)"
 
 #: Relative precision of the largest decay rate a failed design's diagnosis finds feasible (bisection).
 _DECAY_BISECTION_TOL = 0.02
+
+#: The gains' norm, as a fraction of the gain bound, from which the bound counts as holding a design back.
+_ACTIVE_BOUND_FRACTION = 0.9
+
+#: mu ||F||^2 above this multiple of the paper model's (:data:`PAPER_MU_FAULT_SCALE`) is named as a thing to change.
+_MU_FAULT_SCALE_FACTOR = 2.0
 
 #: ||A1|| / ||[[A, F], [0, 0]]|| above which a solver failure is blamed on mu. On the paper's model
 #: mu = 1.2 gives 53 and mu = 10 (the largest mu Clarabel solves there) 4,200; mu = 20 gives 17,000.
@@ -176,19 +182,33 @@ def error_data(model: LinearModel, options: DesignOptions, T: np.ndarray) -> tup
 class _Problem:
     """The cvxpy SDP at the region corners, built once and re-solved (DPP) for bisection."""
 
-    def __init__(self, data: ErrorData, vertices, options: DesignOptions, feasibility: bool = False) -> None:
+    def __init__(self, data: ErrorData, vertices, options: DesignOptions, feasibility: bool = False,
+                 coordinates: np.ndarray | None = None) -> None:
         """``feasibility``: for objective min_gamma, only the pole region and gain bound (no gamma).
 
         Those imply the bounded-real LMI for a large enough gamma, so the
         problem without it is feasible exactly when the design's is.
+
+        ``coordinates``: an invertible W (n + q square) in which the SDP is
+        solved: its variables are W^-T P W^-1 and W^-T Y, and each mode LMI
+        is the congruence of the estimator's by W^-1, so it holds exactly
+        when the estimator's does and P, Y (:meth:`solution`) are the same
+        certificate; the gain bound is imposed on P and Y themselves. Only
+        the strictness margin ``lmi_margin`` is then taken in W's coordinates.
+        None solves in the estimator's coordinates (W = I).
         """
         import cvxpy as cp  # imported lazily: cvxpy is slow to import
 
         nx, p = data.n_xi, data.C1.shape[0]
         eps = options.lmi_margin
-        self.P = cp.Variable((nx, nx), symmetric=True, name="P")
-        self.Y1 = cp.Variable((nx, p), name="Y1")
-        self.Y2 = cp.Variable((nx, p), name="Y2")
+        W = None if coordinates is None else np.asarray(coordinates, dtype=float)
+        self.coordinates = W
+        self.P_w = cp.Variable((nx, nx), symmetric=True, name="P")
+        self.Y1_w = cp.Variable((nx, p), name="Y1")
+        self.Y2_w = cp.Variable((nx, p), name="Y2")
+        self.P = self.P_w if W is None else _symmetric(W.T @ self.P_w @ W)
+        self.Y1 = self.Y1_w if W is None else W.T @ self.Y1_w
+        self.Y2 = self.Y2_w if W is None else W.T @ self.Y2_w
         fixed_gamma = options.objective == "min_gain"
         feasibility = feasibility and not fixed_gamma
         self.gamma = cp.Parameter(nonneg=True, value=options.gamma) if fixed_gamma else cp.Variable(name="gamma")
@@ -208,8 +228,10 @@ class _Problem:
             constraints.append(self.P >> eps * np.eye(nx))
         self.lmi_size += nx
         decay, disk = options.solver_pole_region()
+        solved = data if W is None else transformed_data(data, W)
         for lam in vertices:
-            for name, lmi in mode_lmis(self.P, self.Y1, self.Y2, self.gamma, data, lam, decay, disk).items():
+            for name, lmi in mode_lmis(self.P_w, self.Y1_w, self.Y2_w, self.gamma, solved, lam, decay,
+                                       disk).items():
                 if feasibility and name == "hinf":
                     continue
                 constraints.append(0.5 * (lmi + lmi.T) << -eps * np.eye(lmi.shape[0]))
@@ -230,17 +252,27 @@ class _Problem:
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
                 _solve(self.problem, self.options)
             status = self.problem.status
-        except cp.error.SolverError as exc:
-            status = f"solver_error ({exc})"
+        except cp.error.SolverError:  # cvxpy's text only advises "Try another solver": the message says more
+            status = "solver_error"
         self.solve_time += time.perf_counter() - start
         self.n_solves += 1
         return status
 
     def solution(self):
         """(P, Y1, Y2, gamma) of the last solve, or None."""
-        if self.P.value is None or self.Y1.value is None:
+        if self.P_w.value is None or self.Y1_w.value is None:
             return None
-        return self.P.value, self.Y1.value, self.Y2.value, float(self.gamma.value)
+        gamma = float(self.gamma.value)
+        if self.coordinates is None:
+            return self.P_w.value, self.Y1_w.value, self.Y2_w.value, gamma
+        W = self.coordinates
+        P = W.T @ self.P_w.value @ W
+        return 0.5 * (P + P.T), W.T @ self.Y1_w.value, W.T @ self.Y2_w.value, gamma
+
+
+def _symmetric(P):
+    """P as cvxpy sees a symmetric matrix: W^T P_w W is symmetric, but cvxpy cannot tell from the product."""
+    return 0.5 * (P + P.T)
 
 
 def _solve(problem, options: DesignOptions) -> None:
@@ -335,23 +367,25 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     messages = check_detectable(model)
     if outputs.reduced:
         messages.append(outputs.message)
-    problem = _Problem(data, region.vertices, options)
     gain_bound = options.gain_bound
     if options.objective == "min_gain":
+        problem = _Problem(data, region.vertices, options)
         status, gain_bound = _bisect_gain_bound(problem, model, outputs, options, region)
         messages.append(f"smallest gain bound on {GAIN_BOUND_SURROGATE} keeping gamma = {number(options.gamma)}: "
                         f"{bound_number(gain_bound)} (bisection to 2 %{_cap_text(options)})")
+        attempt = _check_attempt(problem, status, model, outputs, topology, region, options)
     else:
-        status = problem.solve()
-    solution = problem.solution()
-    if solution is None or not status.startswith("optimal"):
-        raise InfeasibleDesignError(_infeasible_message(status, region, options, model, data))
-    P, Y1, Y2, solver_gamma = solution
-    estimator = _estimator(model, outputs, options, P, Y1, Y2)
-    verification = _verify(estimator, topology, region, P, options)
-    if not verification.ok:
-        raise UnverifiedDesignError(_unverified_message(status, verification, region, options, model, data),
-                                    verification)
+        attempt = _solve_min_gamma(data, model, outputs, topology, region, options, messages)
+    other_solver = None if options.objective != "min_gamma" else (
+        lambda: _other_solver_text(data, model, outputs, topology, region, options))
+    if attempt.estimator is None:
+        raise InfeasibleDesignError(_infeasible_message(attempt, region, options, model, data, other_solver))
+    if not attempt.ok:
+        raise UnverifiedDesignError(_unverified_message(attempt, region, options, model, data, other_solver),
+                                    attempt.verification)
+    problem, status, estimator, verification = attempt.problem, attempt.status, attempt.estimator, attempt.verification
+    P, solver_gamma = attempt.P, attempt.solver_gamma
+    _warn_mu_scale(model, options, verification)
     gamma = verification.gamma
     info = DesignInfo(P=P, solver=options.solver, status=status, solve_time=problem.solve_time,
                       total_time=time.perf_counter() - start, n_solves=problem.n_solves,
@@ -359,6 +393,92 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
                       messages=messages, verification=verification, lmi_size=problem.lmi_size,
                       gain_bound=gain_bound)
     return DesignResult(estimator.gains, gamma, info, estimator)
+
+
+@dataclass
+class _Attempt:
+    """One solve of a design and its check: ``estimator`` (and ``verification``, ``P``) None without a solution.
+
+    ``retry``: what the same solve did in the mu-free coordinates when it was retried there and failed too.
+    """
+
+    problem: _Problem
+    status: str
+    estimator: IntermediateEstimator | None = None
+    verification: Verification | None = None
+    P: np.ndarray | None = None
+    solver_gamma: float | None = None
+    retry: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """Verified gains were found."""
+        return self.verification is not None and self.verification.ok
+
+    def outcome(self) -> str:
+        """What the solve did, for a message: "failed (status: ...)" or "returned gains that fail verification"."""
+        if self.estimator is None:
+            return f"failed (status: {self.status})"
+        return f"returned gains that fail verification (status: {self.status})"
+
+    def statuses(self) -> str:
+        """The status, with the retry's outcome in the mu-free coordinates if there was one."""
+        return self.status + (f"; in the mu-free coordinates it {self.retry}" if self.retry else "")
+
+
+def _check_attempt(problem: _Problem, status: str, model, outputs, topology, region, options) -> _Attempt:
+    """The attempt of a solve: its gains verified (:func:`_verify`, the gain bound too), if it found any."""
+    solution = problem.solution()
+    if solution is None or not status.startswith("optimal"):
+        return _Attempt(problem, status)
+    P, Y1, Y2, solver_gamma = solution
+    estimator = _estimator(model, outputs, options, P, Y1, Y2)
+    verification = _verify(estimator, topology, region, P, options)
+    _check_gain_bound(verification, options)
+    return _Attempt(problem, status, estimator, verification, P, solver_gamma)
+
+
+def _check_gain_bound(verification: Verification, options: DesignOptions) -> None:
+    """Fail the verification of a min_gamma design whose gains exceed its gain bound.
+
+    The LMIs bound the gains' norms by the bound, but a first-order solver's residuals can break that
+    (SCS: |[K1; K3]| = 1033 under a bound of 200 on a badly scaled model) while P still certifies them.
+    """
+    if options.objective != "min_gamma" or options.gain_bound is None:
+        return
+    norms = verification.gain_norms
+    over = [f"{label} = {number(norms[key], '.4g')}" for key, label in (("Kbar1", "|[K1; K3]|"),
+                                                                          ("Kbar2", "|[K2; K4]|"))
+            if norms[key] > options.gain_bound * (1 + 1e-3)]
+    if over:
+        verification.failures.append(f"{' and '.join(over)} exceed{'s' if len(over) == 1 else ''} the gain bound "
+                                     f"{number(options.gain_bound)}")
+        verification.ok = False
+
+
+def _solve_min_gamma(data: ErrorData, model, outputs, topology, region, options, messages: list) -> _Attempt:
+    """Minimise gamma in the estimator's coordinates xi, and if that fails, in the mu-free ones zeta = T xi.
+
+    The second solve is the same LMIs after a congruence (:class:`_Problem` ``coordinates``), so its P and
+    gains are a certificate of the same problem; it only spares the solver A1's mu^2 F^T A F terms, which
+    make it fail numerically when mu ||F||^2 is large (docs/design.md section 4). A note in ``messages``
+    says when it was needed. Returns the attempt that succeeded, or the first, with the retry's outcome.
+    """
+    problem = _Problem(data, region.vertices, options)
+    first = _check_attempt(problem, problem.solve(), model, outputs, topology, region, options)
+    if first.ok:
+        return first
+    retry = _Problem(data, region.vertices, options, coordinates=mu_free_coordinates(model, options.mu))
+    second = _check_attempt(retry, retry.solve(), model, outputs, topology, region, options)
+    if not second.ok:
+        first.retry = second.outcome()
+        return first
+    retry.solve_time += problem.solve_time
+    retry.n_solves += problem.n_solves
+    messages.append(f"{options.solver} {first.outcome()} in the estimator's coordinates; these gains were "
+                    "solved for in the mu-free coordinates [e_x; e_f] = [[I, 0], [mu F^T, I]] xi (the same LMIs "
+                    "after a congruence, so the same certificate, verified as always)")
+    return second
 
 
 def _estimator(model, outputs, options, P, Y1, Y2) -> IntermediateEstimator:
@@ -468,32 +588,97 @@ def _requirements(options: DesignOptions, found_bound: float | None = None) -> d
     return asks
 
 
-def _infeasible_message(status: str, region: SpectrumRegion, options: DesignOptions, model: LinearModel,
-                        data: ErrorData) -> str:
-    """Why no gains were returned, and what to change: the requirements that conflict, or (mu) rescale."""
+def _infeasible_message(attempt: _Attempt, region: SpectrumRegion, options: DesignOptions, model: LinearModel,
+                        data: ErrorData, other_solver=None) -> str:
+    """Why no gains were returned, and what to change: the requirements that conflict, or (mu) rescale.
+
+    ``other_solver``: a callable giving what the other solver does with the same LMIs
+    (:func:`_other_solver_text`), called only when the failure is numerical.
+    """
+    status = attempt.status
     head = (f"no gains found for the {region.describe()} with " + ", ".join(_requirements(options).values())
-            + f" ({options.solver} status: {status}). ")
+            + f" ({options.solver} status: {attempt.statuses()}). ")
     mu_note = _mu_scaling_note(options, model, data)
     if status.startswith("solver_error") and mu_note:
         return head + f"{options.solver} failed numerically, which does not show that no gains exist: " + mu_note
-    diagnosis = _diagnosis(data, region, options, certified=status == "infeasible")
+    diagnosis = _diagnosis(data, region, options, certified=status == "infeasible",
+                           model=model, other_solver=other_solver)
     if diagnosis:
         return head + diagnosis
     if status.startswith("solver_error"):
         return head + (f"{options.solver} failed numerically, which does not show that no gains exist. "
-                       "Try the other solver, or rescale the model")
+                       + _numerical_advice(model, options, other_solver))
     return head + ("Relax the pole region (smaller decay rate, larger disk) or the gain bound, or narrow the "
-                   "spectrum region")
+                   "spectrum region" + _sentence(_mu_advice(model, options), "; or "))
 
 
-def _unverified_message(status: str, verification: Verification, region: SpectrumRegion,
-                        options: DesignOptions, model: LinearModel, data: ErrorData) -> str:
+def _unverified_message(attempt: _Attempt, region: SpectrumRegion, options: DesignOptions, model: LinearModel,
+                        data: ErrorData, other_solver=None) -> str:
     """Why the solver's gains were refused, with the option values used and what they probably cause."""
-    message = (f"{options.solver} returned status '{status}', but the gains fail verification: "
-               + "; ".join(verification.failures) + f" (design options: {_options_text(options)})")
+    retry = f" (in the mu-free coordinates it {attempt.retry})" if attempt.retry else ""
+    message = (f"{options.solver} returned status '{attempt.status}'{retry}, but the gains fail verification: "
+               + "; ".join(attempt.verification.failures) + f" (design options: {_options_text(options)})")
     mu_note = _mu_scaling_note(options, model, data)
-    hint = mu_note or _diagnosis(data, region, options, certified=False)
+    hint = mu_note or _diagnosis(data, region, options, certified=False, model=model, other_solver=other_solver)
     return message + (". " + hint if hint else "")
+
+
+def _numerical_advice(model: LinearModel, options: DesignOptions, other_solver) -> str:
+    """What to try after a numerical failure: what the other solver did here (never "try" it after it failed),
+    a smaller mu when mu ||F||^2 is large, and rescaling the model."""
+    other = other_solver() if other_solver is not None else "Try the other solver"
+    return other + _sentence(_mu_advice(model, options), ". Or ") + ". Or rescale the model (its units)"
+
+
+def _sentence(text: str, joint: str) -> str:
+    """``joint + text``, or "" for no text."""
+    return joint + text if text else ""
+
+
+def _other_solver_text(data: ErrorData, model, outputs, topology, region, options: DesignOptions) -> str:
+    """What the solver not chosen does with the same min_gamma LMIs, in this call: its verified gamma, or how
+    it failed too (so a message never advises a solver that has just failed)."""
+    other = next(name for name in SOLVERS if name != options.solver)
+    trial = replace(options, solver=other, solver_options={}, backoff=None)
+    attempt = _solve_min_gamma(data, model, outputs, topology, region, trial, [])
+    if attempt.ok:
+        return (f"{other}, tried here, solves the same LMIs (gamma = {number(attempt.verification.gamma, '.4g')}, "
+                f"verified): choose solver {other!r}")
+    return f"{other}, tried here, fails too: it {attempt.outcome()}" + (
+        f", and in the mu-free coordinates it {attempt.retry}" if attempt.retry else "")
+
+
+def _mu_advice(model: LinearModel, options: DesignOptions) -> str:
+    """A sentence proposing a smaller mu when mu ||F||^2 is far above the paper model's, or "".
+
+    S = mu F^T scales the fault-estimate coordinates of eq. 16 by mu ||F||^2 (A1 holds mu F^T A F), and the
+    gain bound caps K3, K4 in them; :data:`PAPER_MU_FAULT_SCALE` is the paper model's value at mu = 1.2.
+    """
+    fault_gain = float(np.linalg.norm(model.F, 2)) ** 2
+    scale = options.mu * fault_gain
+    if scale <= _MU_FAULT_SCALE_FACTOR * PAPER_MU_FAULT_SCALE:
+        return ""
+    return (f"mu ||F||^2 = {number(scale, '.3g')} here, against {number(PAPER_MU_FAULT_SCALE)} for the paper's "
+            f"model at its mu = 1.2 (S = mu F^T sets the scale of the fault-estimate coordinates, in which the gain "
+            f"bound caps K3 and K4; docs/design.md section 4): try a smaller mu, between "
+            f"{number(PAPER_MU_FAULT_SCALE / fault_gain, '.2g')} (the paper's mu ||F||^2) and "
+            f"1 / ||F||^2 = {number(1.0 / fault_gain, '.2g')}")
+
+
+def _warn_mu_scale(model: LinearModel, options: DesignOptions, verification: Verification) -> None:
+    """Warn (:class:`MuScaleWarning`) when the default mu leaves the gains at the gain bound on a model with a
+    large F (:func:`_mu_advice`); a mu the user gave, even 1.2, is theirs to keep."""
+    if options.mu_given or options.objective != "min_gamma" or options.gain_bound is None:
+        return
+    norms = verification.gain_norms
+    if max(norms["Kbar1"], norms["Kbar2"]) < _ACTIVE_BOUND_FRACTION * options.gain_bound:
+        return
+    advice = _mu_advice(model, options)
+    if advice:
+        warnings.warn(f"the gain bound {number(options.gain_bound)} holds this design back at the default mu = 1.2 "
+                      f"(|[K1; K3]| = {number(norms['Kbar1'], '.4g')}, |[K2; K4]| = {number(norms['Kbar2'], '.4g')})"
+                      f": {advice}. Give mu to DesignOptions to keep it without this warning",
+                      MuScaleWarning, stacklevel=3)
 
 
 def _mu_scaling_note(options: DesignOptions, model: LinearModel, data: ErrorData) -> str:
@@ -515,7 +700,8 @@ def _mu_scaling_note(options: DesignOptions, model: LinearModel, data: ErrorData
             "(a change of coordinates, docs/design.md section 4)")
 
 
-def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, certified: bool) -> str:
+def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, certified: bool,
+               model: LinearModel, other_solver=None) -> str:
     """Which requirements cannot hold together, found by feasibility problems; "" when none is to blame.
 
     An interior-point solver fails numerically near the edge of feasibility
@@ -536,8 +722,8 @@ def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, 
     trial = options if options.solver == "CLARABEL" else replace(options, solver="CLARABEL", solver_options={})
     if _feasible(data, region, trial):
         return (f"{trial.solver} finds gains that meet these requirements (a feasibility problem without "
-                "gamma), so the failure is numerical, in the search for the smallest gamma. Try the other "
-                "solver, or rescale the model")
+                "gamma), so the failure is numerical, in the search for the smallest gamma. "
+                + _numerical_advice(model, options, other_solver))
     dropped = {"decay_rate": 0.0, "disk_radius": None, "gain_bound": None}
     asks = _requirements(options)
     conflicting = [name for name in asks if _feasible(data, region, replace(trial, **{name: dropped[name]}))]
@@ -558,7 +744,8 @@ def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, 
     return text + (f". The gain bound caps {GAIN_BOUND_SURROGATE}, for Y = P [K1; K3] and P [K2; K4], which is "
                    "at least the gains' norms |[K1; K3]| and |[K2; K4]|: gains within the bound may exist that "
                    "it cannot certify. Relax one of them (a larger gain_bound: the report prints the norms of "
-                   "the gains found, often below it), or check gains of your own with verify_gains")
+                   "the gains found, often below it), or check gains of your own with verify_gains"
+                   + _sentence(_mu_advice(model, options), ". Or keep them all and change mu: "))
 
 
 def _feasible(data: ErrorData, region: SpectrumRegion, options: DesignOptions) -> bool:
