@@ -8,7 +8,8 @@ from wingwatch.design.compare import (
     DesignComparison, DesignSummary, StepMetrics, compare_designs, fault_step_response,
 )
 from wingwatch.design.errors import (
-    InfeasibleDesignError, MuScaleWarning, PinnedDesignWarning, UndetectableModelError, UnobservableModelError, UnverifiedDesignError,
+    InfeasibleDesignError, MuScaleWarning, PinnedDesignWarning, UndetectableModelError, UnobservableModelError,
+    UnverifiedDesignError,
 )
 from wingwatch.design.files import (
     PINNED_NOT_SIMULATED, design_to_dict, load_design_certificate, load_design_file, write_design_file,
@@ -26,7 +27,8 @@ __all__ = [
     "DesignComparison", "DesignSummary", "StepMetrics", "compare_designs", "fault_step_response",
     "PINNED_NOT_SIMULATED", "design_to_dict", "load_design_certificate", "load_design_file", "write_design_file",
     "Certificate", "DesignError", "DesignInfo", "DesignOptions", "DesignResult",
-    "InfeasibleDesignError", "MuScaleWarning", "OutputReduction", "PinnedDesignWarning", "SpectrumRegion", "TopologyError",
+    "InfeasibleDesignError", "MuScaleWarning", "OutputReduction", "PinnedDesignWarning", "SpectrumRegion",
+    "TopologyError",
     "UndetectableModelError", "UnobservableModelError", "UnverifiedDesignError", "Verification",
     "centralized_design", "check_detectable", "check_graph", "check_observable", "place_estimator_poles",
     "points_to_check", "reduce_outputs", "still_certified", "synthesize_gains", "verify_gains",

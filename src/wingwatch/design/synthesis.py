@@ -23,7 +23,7 @@ from wingwatch.design.lmi import ErrorData, certified_bounds, mode_lmis, transfo
 from wingwatch.design.options import PAPER_MU_FAULT_SCALE, SOLVERS, DesignOptions
 from wingwatch.design.region import SpectrumRegion
 from wingwatch.design.verify import Certificate, Verification, verify_gains
-from wingwatch.errors import DesignError
+from wingwatch.errors import DesignError, caller_stacklevel
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.formatting import bound_number, number
 from wingwatch.model import LinearModel
@@ -678,7 +678,7 @@ def _warn_mu_scale(model: LinearModel, options: DesignOptions, verification: Ver
         warnings.warn(f"the gain bound {number(options.gain_bound)} holds this design back at the default mu = 1.2 "
                       f"(|[K1; K3]| = {number(norms['Kbar1'], '.4g')}, |[K2; K4]| = {number(norms['Kbar2'], '.4g')})"
                       f": {advice}. Give mu to DesignOptions to keep it without this warning",
-                      MuScaleWarning, stacklevel=3)
+                      MuScaleWarning, stacklevel=caller_stacklevel())
 
 
 def _mu_scaling_note(options: DesignOptions, model: LinearModel, data: ErrorData) -> str:

@@ -1,0 +1,160 @@
+"""mu on a model with a large fault matrix F: the design's warning, messages and mu-free retry.
+
+The model is a lateral one (states beta, p, r, phi; one aileron input; the actuator fault F = B, ||F||^2 = 400)
+on which the paper's mu = 1.2 gives mu ||F||^2 = 480 against the paper model's 88.2 (docs/design.md section 4).
+"""
+
+import warnings
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from wingwatch.design import (DesignOptions, InfeasibleDesignError, MuScaleWarning, UnverifiedDesignError,
+                              synthesize_gains)
+from wingwatch.design import synthesis
+from wingwatch.design.options import PAPER_MU, PAPER_MU_FAULT_SCALE
+from wingwatch.estimator import ErrorSystem
+from wingwatch.model import LinearModel
+from wingwatch.presets import paper_model
+from wingwatch.topology import Topology
+
+A = np.array([[-0.5, 0, -1, 0.05], [-10, -8, 1, 0], [3, -0.2, -0.6, 0], [0, 1, 0, 0]])
+B = np.array([[0], [20], [-0.5], [0.0]])
+E = np.array([[-0.025], [0.5], [-0.15], [0.0]])
+C = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+#: The advice every message and the warning give for this model: mu ||F||^2 = 1.2 x 400, and the range of mu
+#: from 88.2 / 400 (the paper's mu ||F||^2) down to 1 / 400.
+ADVICE = ("mu ||F||^2 = 480 here, against 88.2 for the paper's model at its mu = 1.2 (S = mu F^T sets the scale "
+          "of the fault-estimate coordinates, in which the gain bound caps K3 and K4; docs/design.md section 4): "
+          "try a smaller mu, between 0.22 (the paper's mu ||F||^2) and 1 / ||F||^2 = 0.0025")
+
+
+def lateral_model(A=A):
+    return LinearModel(A, B, C, E=E, F=B.copy())
+
+
+def unstable_lateral_model():
+    unstable = A.copy()
+    unstable[0, 0] = 2.0
+    return lateral_model(unstable)
+
+
+def swept_hinf_norm(A_xi, E_xi, C_xi, frequencies=np.logspace(-3, 4, 3000)):
+    """max over a dense grid of sigma_max(C (j w I - A)^-1 E): a lower bound of the H-infinity norm."""
+    eye = np.eye(A_xi.shape[0])
+    return max(np.linalg.svd(C_xi @ np.linalg.solve(1j * w * eye - A_xi, E_xi), compute_uv=False)[0]
+               for w in frequencies)
+
+
+def assert_certified(result, topology, decay_rate=1.0, gain_bound=200.0):
+    """The gains checked without the LMI: every error mode left of -decay_rate (ErrorSystem's poles), the
+    stacked H-infinity norm by a frequency sweep below the certified gamma, and the gains within the bound."""
+    system = ErrorSystem(result.estimator, topology)
+    assert system.is_hurwitz()
+    assert system.spectral_abscissa() < -decay_rate
+    swept = swept_hinf_norm(*system.stacked_matrices())
+    assert swept <= result.gamma * (1 + 1e-9)
+    assert swept == pytest.approx(system.hinf_norm(), rel=1e-2)
+    norms = result.info.verification.gain_norms
+    assert max(norms["Kbar1"], norms["Kbar2"]) <= gain_bound * (1 + 1e-3)
+    return swept
+
+
+def test_the_paper_reference_is_the_paper_models_mu_times_its_fault_gain():
+    """88.2 = 1.2 ||F||^2 with the paper's F; its design at the default mu warns of nothing."""
+    model = paper_model()
+    assert PAPER_MU == DesignOptions().mu == 1.2
+    assert PAPER_MU_FAULT_SCALE == pytest.approx(1.2 * np.linalg.norm(model.F, 2) ** 2, rel=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MuScaleWarning)
+        result = synthesize_gains(model, Topology.paper_both_way())
+    assert result.info.verification.ok
+    assert not any("mu-free" in note for note in result.info.messages)  # solved in the estimator's coordinates
+
+
+def test_the_default_mu_on_a_large_fault_matrix_warns_and_the_advice_holds():
+    """The bound holds |[K1; K3]| at 200 with mu = 1.2 (gamma 0.47); the mu the warning proposes gives gamma
+    below 0.07 with the same decay rate and gain bound."""
+    model, graph = lateral_model(), Topology.paper_both_way()
+    with pytest.warns(MuScaleWarning) as caught:
+        default = synthesize_gains(model, graph)
+    text = str(caught[0].message)
+    assert caught[0].filename == __file__  # the user's line, not the library's
+    assert text.startswith("the gain bound 200 holds this design back at the default mu = 1.2 (|[K1; K3]| = 199.9")
+    assert ADVICE in text
+    assert default.gamma > 0.4
+    advised = {mu: synthesize_gains(model, graph, DesignOptions(mu=mu)) for mu in (0.22, 0.0025)}
+    for result in advised.values():
+        assert result.gamma < 0.07 and result.gamma < default.gamma / 6
+        assert_certified(result, graph)
+
+
+def test_a_mu_the_user_gives_is_kept_without_a_warning():
+    options = DesignOptions(mu=1.2)
+    assert options.mu_given and not DesignOptions().mu_given and options == DesignOptions()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MuScaleWarning)
+        result = synthesize_gains(lateral_model(), Topology.paper_both_way(), options)
+    assert result.gamma == pytest.approx(0.4708, rel=1e-2)
+
+
+@pytest.mark.parametrize("topology, options", [
+    (Topology.paper_both_way(), DesignOptions(rho2=0.0)),  # the decentralised baseline
+    (Topology.from_networkx(nx.empty_graph(1)), None),  # one UAV: the interval [0, 0]
+], ids=["decentralised", "one-uav"])
+def test_designs_clarabel_fails_on_in_the_estimators_coordinates_are_solved_in_the_mu_free_ones(topology, options):
+    """Both leave one mode, A1 - rho1 Kb1 C1, so both give the same gamma and norm; the gains are checked
+    without the LMI (ErrorSystem's poles, a frequency sweep of the H-infinity norm)."""
+    with pytest.warns(MuScaleWarning):
+        result = synthesize_gains(lateral_model(), topology, options)
+    assert any("CLARABEL failed (status: solver_error) in the estimator's coordinates; these gains were solved for "
+               "in the mu-free coordinates" in note for note in result.info.messages)
+    swept = assert_certified(result, topology)
+    assert result.gamma == pytest.approx(0.4593, rel=1e-3)
+    # the norm itself, below the certified bound (one P also proves the decay rate and the disk)
+    assert swept == pytest.approx(0.3651, rel=1e-2)
+
+
+def test_an_scs_failure_says_what_clarabel_did_in_the_same_call():
+    """Not "try the other solver": CLARABEL is run on the same LMIs, and its verified gamma is the one a
+    CLARABEL design gives."""
+    graph = Topology.paper_both_way()
+    with pytest.raises(UnverifiedDesignError) as caught:
+        synthesize_gains(lateral_model(), graph, DesignOptions(rho2=0.0, solver="SCS"))
+    message = str(caught.value)
+    assert "Try the other solver" not in message and "Try another solver" not in message
+    with pytest.warns(MuScaleWarning):
+        clarabel = synthesize_gains(lateral_model(), graph, DesignOptions(rho2=0.0))
+    assert f"CLARABEL, tried here, solves the same LMIs (gamma = {clarabel.gamma:.4g}, verified): choose solver " \
+           "'CLARABEL'" in message
+    assert "SCS returned status 'optimal_inaccurate' (in the mu-free coordinates it " in message
+    assert "Or " + ADVICE in message
+
+
+def test_when_every_solve_fails_the_message_says_what_both_solvers_did(monkeypatch):
+    """A solver that always fails (each solve, in both coordinates, and the feasibility problems): the message
+    reports the other solver's failure instead of advising it."""
+    monkeypatch.setattr(synthesis._Problem, "solve", lambda self: "solver_error")
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(lateral_model(), Topology.paper_both_way())
+    message = str(caught.value)
+    assert "(CLARABEL status: solver_error; in the mu-free coordinates it failed (status: solver_error))" in message
+    assert ("CLARABEL failed numerically, which does not show that no gains exist. SCS, tried here, fails too: it "
+            "failed (status: solver_error), and in the mu-free coordinates it failed (status: solver_error). Or "
+            + ADVICE + ". Or rescale the model (its units)") in message
+    assert "Try the other solver" not in message
+
+
+def test_an_unstable_plant_the_gain_bound_holds_back_is_told_to_change_mu():
+    """"Probably no solution with decay rate 1 and gain bound 200" at mu = 1.2, and the message names mu; the
+    mu it proposes meets the same decay rate and gain bound, checked without the LMI."""
+    model, graph = unstable_lateral_model(), Topology.paper_both_way()
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(model, graph)
+    message = str(caught.value)
+    assert "The design LMIs probably have no solution with decay rate 1 1/s and gain bound 200 together" in message
+    assert "Or keep them all and change mu: " + ADVICE in message
+    for mu in (0.22, 0.0025):
+        assert_certified(synthesize_gains(model, graph, DesignOptions(mu=mu)), graph)
