@@ -158,3 +158,14 @@ def test_an_unstable_plant_the_gain_bound_holds_back_is_told_to_change_mu():
     assert "Or keep them all and change mu: " + ADVICE in message
     for mu in (0.22, 0.0025):
         assert_certified(synthesize_gains(model, graph, DesignOptions(mu=mu)), graph)
+
+
+def test_the_paper_model_at_mu_20_is_solved_through_the_retry_and_keeps_its_certificate():
+    """docs/design.md section 4: Clarabel fails on the estimator's coordinates from mu = 20 on; the retry's gains
+    are certified in the estimator's own coordinates (those of mu = 20) and checked without the LMI."""
+    graph = Topology.paper_both_way()
+    result = synthesize_gains(paper_model(), graph, DesignOptions(mu=20.0))
+    assert result.gains.mu == 20.0 and result.info.verification.ok
+    assert any("solved for in the mu-free coordinates" in note for note in result.info.messages)
+    assert "note: CLARABEL failed (status: solver_error) in the estimator's coordinates" in result.report()
+    assert_certified(result, graph)
