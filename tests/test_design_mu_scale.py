@@ -130,7 +130,7 @@ def test_an_scs_failure_says_what_clarabel_did_in_the_same_call():
     assert f"CLARABEL, tried here, solves the same LMIs (gamma = {clarabel.gamma:.4g}, verified): choose solver " \
            "'CLARABEL'" in message
     assert "SCS returned status 'optimal_inaccurate' (in the mu-free coordinates it " in message
-    assert "Or " + ADVICE in message
+    assert "Or change mu: " + ADVICE in message
 
 
 def test_when_every_solve_fails_the_message_says_what_both_solvers_did(monkeypatch):
@@ -143,19 +143,23 @@ def test_when_every_solve_fails_the_message_says_what_both_solvers_did(monkeypat
     assert "(CLARABEL status: solver_error; in the mu-free coordinates it failed (status: solver_error))" in message
     assert ("CLARABEL failed numerically, which does not show that no gains exist. SCS, tried here, fails too: it "
             "failed (status: solver_error), and in the mu-free coordinates it failed (status: solver_error). Or "
-            + ADVICE + ". Or rescale the model (its units)") in message
+            "change mu: " + ADVICE + ". Or rescale the model (its units)") in message
     assert "Try the other solver" not in message
 
 
-def test_an_unstable_plant_the_gain_bound_holds_back_is_told_to_change_mu():
-    """"Probably no solution with decay rate 1 and gain bound 200" at mu = 1.2, and the message names mu; the
-    mu it proposes meets the same decay rate and gain bound, checked without the LMI."""
+def test_an_unstable_plant_is_not_called_infeasible_when_only_the_solver_fails():
+    """The tester's report: "probably no solution with decay rate 1 and gain bound 200" at mu = 1.2. The
+    feasibility problem solves in the mu-free coordinates, so the message says the failure is numerical, what
+    SCS did, and names mu; the mu it proposes meets the same decay rate and gain bound, checked without the LMI."""
     model, graph = unstable_lateral_model(), Topology.paper_both_way()
     with pytest.raises(InfeasibleDesignError) as caught:
         synthesize_gains(model, graph)
     message = str(caught.value)
-    assert "The design LMIs probably have no solution with decay rate 1 1/s and gain bound 200 together" in message
-    assert "Or keep them all and change mu: " + ADVICE in message
+    assert "probably have no solution" not in message
+    assert ("CLARABEL finds gains that meet these requirements (a feasibility problem without gamma), so the "
+            "failure is numerical, in the search for the smallest gamma. SCS, tried here, ") in message
+    assert "Or change mu: " + ADVICE + ". Or rescale the model (its units)" in message
+    assert "Try the other solver" not in message
     for mu in (0.22, 0.0025):
         assert_certified(synthesize_gains(model, graph, DesignOptions(mu=mu)), graph)
 

@@ -627,7 +627,7 @@ def _numerical_advice(model: LinearModel, options: DesignOptions, other_solver) 
     """What to try after a numerical failure: what the other solver did here (never "try" it after it failed),
     a smaller mu when mu ||F||^2 is large, and rescaling the model."""
     other = other_solver() if other_solver is not None else "Try the other solver"
-    return other + _sentence(_mu_advice(model, options), ". Or ") + ". Or rescale the model (its units)"
+    return other + _sentence(_mu_advice(model, options), ". Or change mu: ") + ". Or rescale the model (its units)"
 
 
 def _sentence(text: str, joint: str) -> str:
@@ -720,13 +720,15 @@ def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, 
     if options.objective != "min_gamma":
         return ""
     trial = options if options.solver == "CLARABEL" else replace(options, solver="CLARABEL", solver_options={})
-    if _feasible(data, region, trial):
+    coordinates = mu_free_coordinates(model, options.mu)
+    if _feasible(data, region, trial, coordinates):
         return (f"{trial.solver} finds gains that meet these requirements (a feasibility problem without "
                 "gamma), so the failure is numerical, in the search for the smallest gamma. "
                 + _numerical_advice(model, options, other_solver))
     dropped = {"decay_rate": 0.0, "disk_radius": None, "gain_bound": None}
     asks = _requirements(options)
-    conflicting = [name for name in asks if _feasible(data, region, replace(trial, **{name: dropped[name]}))]
+    conflicting = [name for name in asks
+                   if _feasible(data, region, replace(trial, **{name: dropped[name]}), coordinates)]
     if not conflicting:
         return ""
     verdict = f"have no solution ({trial.solver} certifies it)" if certified else "probably have no solution"
@@ -736,7 +738,7 @@ def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, 
             f"The design LMIs {verdict} with {together}, and {trial.solver} solves them without it")
     if "decay_rate" in conflicting:
         text += (f"; with the rest unchanged they certify gains up to decay rate "
-                 f"{number(_largest_decay_rate(data, region, trial), '.3g')} 1/s")
+                 f"{number(_largest_decay_rate(data, region, trial, coordinates), '.3g')} 1/s")
     text += (". The LMIs are sufficient conditions (one Lyapunov matrix P for every requirement and mode), so "
              "this does not show that no gains meet the requirements, only that these LMIs cannot certify any")
     if "gain_bound" not in conflicting:
@@ -748,17 +750,20 @@ def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, 
                    + _sentence(_mu_advice(model, options), ". Or keep them all and change mu: "))
 
 
-def _feasible(data: ErrorData, region: SpectrumRegion, options: DesignOptions) -> bool:
-    """True when the solver finds (status 'optimal') a point meeting the pole region and gain bound."""
-    return _Problem(data, region.vertices, options, feasibility=True).solve() == "optimal"
+def _feasible(data: ErrorData, region: SpectrumRegion, options: DesignOptions, coordinates: np.ndarray) -> bool:
+    """True when the solver finds (status 'optimal') a point meeting the pole region and gain bound, in the
+    estimator's coordinates or else in ``coordinates`` (the mu-free ones: the same LMIs, :class:`_Problem`)."""
+    return any(_Problem(data, region.vertices, options, feasibility=True, coordinates=W).solve() == "optimal"
+               for W in (None, coordinates))
 
 
-def _largest_decay_rate(data: ErrorData, region: SpectrumRegion, options: DesignOptions) -> float:
+def _largest_decay_rate(data: ErrorData, region: SpectrumRegion, options: DesignOptions,
+                        coordinates: np.ndarray) -> float:
     """The largest decay rate below ``options.decay_rate`` found feasible with the rest unchanged (bisection)."""
     lo, hi = 0.0, options.decay_rate
     while hi - lo > _DECAY_BISECTION_TOL * hi:
         mid = 0.5 * (lo + hi)
-        if _feasible(data, region, replace(options, decay_rate=mid)):
+        if _feasible(data, region, replace(options, decay_rate=mid), coordinates):
             lo = mid
         else:
             hi = mid
