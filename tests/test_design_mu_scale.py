@@ -9,6 +9,7 @@ import warnings
 import networkx as nx
 import numpy as np
 import pytest
+import scipy.linalg
 
 from wingwatch.design import (DesignOptions, InfeasibleDesignError, MuScaleWarning, UnverifiedDesignError,
                               synthesize_gains)
@@ -173,3 +174,33 @@ def test_the_paper_model_at_mu_20_is_solved_through_the_retry_and_keeps_its_cert
     assert any("solved for in the mu-free coordinates" in note for note in result.info.messages)
     assert "note: CLARABEL failed (status: solver_error) in the estimator's coordinates" in result.report()
     assert_certified(result, graph)
+
+
+def test_the_mu_free_coordinates_give_congruent_lmis_with_mu_free_data():
+    """T A1 T^-1 = [[A, F], [0, 0]] and the other data lose mu too; each mode LMI for (P, Y) = (T^T P_w T, T^T Y_w)
+    equals blockdiag(T, I)^T [the LMI for (P_w, Y_w) on the transformed data] blockdiag(T, I)."""
+    from wingwatch.design.checks import mu_free_coordinates
+    from wingwatch.design.lmi import mode_lmis, transformed_data
+    from wingwatch.design.synthesis import error_data, reduce_outputs
+
+    model, options = lateral_model(), DesignOptions()
+    data, _ = error_data(model, options, reduce_outputs(model, True).T)
+    T = mu_free_coordinates(model, options.mu)
+    free = transformed_data(data, T)
+    np.testing.assert_allclose(free.A1, np.block([[A, B], [np.zeros((1, 5))]]), atol=1e-9)
+    np.testing.assert_allclose(free.E1, np.block([[E, np.zeros((4, 1))], [np.zeros((1, 1)), np.eye(1)]]), atol=1e-12)
+    np.testing.assert_allclose(free.Cf, np.hstack([np.zeros((1, 4)), np.eye(1)]), atol=1e-12)
+    rng = np.random.default_rng(3)
+    root = rng.normal(size=(5, 5))
+    P_w, Y1_w, Y2_w = root @ root.T + np.eye(5), rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    P, Y1, Y2 = T.T @ P_w @ T, T.T @ Y1_w, T.T @ Y2_w
+    for lam in (0.0, 4.0, 1 + 2j):
+        original = mode_lmis(P, Y1, Y2, 0.3, data, lam, 1.0, (0.0, 100.0))
+        solved = mode_lmis(P_w, Y1_w, Y2_w, 0.3, free, lam, 1.0, (0.0, 100.0))
+        for name, expression in original.items():
+            lmi, size = np.asarray(getattr(expression, "value", expression)), expression.shape[0]
+            copies = size // 5 if name != "hinf" else (2 if complex(lam).imag else 1)
+            blocks = [T, np.eye(size // copies - 5)] if name == "hinf" else [T]
+            W = np.kron(np.eye(copies), scipy.linalg.block_diag(*blocks))
+            congruent = W.T @ np.asarray(getattr(solved[name], "value", solved[name])) @ W
+            np.testing.assert_allclose(lmi, congruent, rtol=1e-9, atol=1e-9 * np.abs(lmi).max())

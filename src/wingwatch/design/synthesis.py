@@ -351,6 +351,19 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     UnverifiedDesignError
         The solver's answer fails the independent checks.
 
+    Warns
+    -----
+    MuScaleWarning
+        mu is the default (the paper's 1.2), the gains reach the gain bound,
+        and mu ||F||^2 is far above the paper model's 88.2: a smaller mu
+        would give a smaller gamma under the same bound.
+
+    Notes
+    -----
+    A min_gamma solve that fails, or whose gains fail verification, is
+    solved again in the mu-free coordinates [e_x; e_f] (the same LMIs after
+    a congruence, docs/design.md section 4); ``info.messages`` says so.
+
     Examples
     --------
     >>> from wingwatch.presets import paper_model
