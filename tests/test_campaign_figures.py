@@ -83,8 +83,10 @@ def campaign_results(sweep: dict, runs: int = 12, agents=("L", "F1", "F2", "F3")
 
 
 @pytest.fixture
-def figures(monkeypatch):
-    """The figures write_summary_figures makes, by file name, caught instead of saved."""
+def figures(monkeypatch, tmp_path):
+    """The figures write_summary_figures makes, by file name, caught instead of saved (in a temporary working
+    directory, where the writer makes its ``unused`` folder)."""
+    monkeypatch.chdir(tmp_path)
     caught = {}
 
     def catch(fig, out_dir, name):
