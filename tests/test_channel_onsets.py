@@ -184,13 +184,15 @@ def test_fault_figures_title_and_mark_the_drawn_channels_onset(two_onsets):
     assert len(_vertical_lines_at(ax, 12.0)) == 1 and not _vertical_lines_at(ax, 2.0)
 
 
-def _with_a_lock_in_place_of_f2_input_1(tmp_path, second: float, onset: float):
-    """TWO_CHANNELS (channel 1's fault from ``second`` s) with F2's input 1 locked in place from ``onset`` s."""
+def _with_a_hard_over_of_f2_input_1(tmp_path, second: float, onset: float):
+    """TWO_CHANNELS (channel 1's fault from ``second`` s) with F2's input 1 hard over at 1 m/s^2 from ``onset`` s
+    (it acts under the zero command; a lock in place would hold 0 and never act)."""
     path = tmp_path / "failure.toml"
     path.write_text(TWO_CHANNELS.format(first=2.0, second=second) + f"""
 [[actuator_failures]]
 agent = "F2"
-kind = "lock_in_place"
+kind = "hard_over"
+value = 1.0
 onset = {onset}
 channel = 1
 """)
@@ -203,7 +205,7 @@ def test_an_actuator_failure_starts_the_channels_its_equivalent_fault_reaches(tm
     from wingwatch.model import LinearModel
     from wingwatch.simulate import _fault_channels_reached
 
-    path = _with_a_lock_in_place_of_f2_input_1(tmp_path, second=12.0, onset=20.0)
+    path = _with_a_hard_over_of_f2_input_1(tmp_path, second=12.0, onset=20.0)
     onsets = load_scenario(path).build().fault_onsets()
     np.testing.assert_array_equal(onsets[1:3], [[2.0, 12.0], [math.inf, 20.0]])
     outside = LinearModel(-np.eye(3), np.array([[0.0], [0.0], [1.0]]), np.eye(3), E=np.ones((3, 1)),
@@ -235,8 +237,108 @@ def test_a_fault_starting_at_the_end_of_the_run_counts_as_no_fault_with_one_warn
 
 
 def test_an_actuator_failure_at_the_end_of_the_run_starts_no_channel(tmp_path):
-    path = _with_a_lock_in_place_of_f2_input_1(tmp_path, second=40.0, onset=40.0)
+    path = _with_a_hard_over_of_f2_input_1(tmp_path, second=40.0, onset=40.0)
     with pytest.warns(ShortRunWarning, match=r"^faults\[1\]\.onset = 40 s, actuator_failures\[0\]\.onset = 40 s: "
                                              r"at or after the end of the run"):
         onsets = load_scenario(path).build().fault_onsets()
     np.testing.assert_array_equal(onsets[1:3], [[2.0, math.inf], [math.inf, math.inf]])
+
+
+def _paper_simulation_with(failure, control=None, accommodate=False):
+    """The paper's gains on the both-way graph, no additive fault, ``failure`` on F2's input from 5 s, a health
+    monitor watching (J_th for |d| <= 1), 20 s; ``control`` None: the default ZeroInput."""
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.health import DetectionThreshold, HealthMonitor
+    from wingwatch.presets import paper_estimator
+    from wingwatch.signals import ComponentDamage, DisturbanceModel, FaultSchedule
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    estimator, topology = paper_estimator(), Topology.paper_both_way()
+    threshold = DetectionThreshold.from_error_system(ErrorSystem(estimator, topology), disturbance_bound=1.0)
+    given = {} if control is None else {"control": control}
+    return Simulation(estimator, topology, FaultSchedule(4, 1), DisturbanceModel(1, damage=ComponentDamage()),
+                      actuator_failures={2: [failure]}, duration=20.0,
+                      supervisors=[HealthMonitor(threshold, accommodate=accommodate)], **given)
+
+
+def _built_warning_free_of_others(build):
+    """``build()`` and the IdleActuatorFailureWarnings it raised."""
+    from wingwatch.actuators import IdleActuatorFailureWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        built = build()
+    return built, [str(w.message) for w in caught if w.category is IdleActuatorFailureWarning]
+
+
+def _idle_failures():
+    from wingwatch.actuators import ActuatorFailure
+
+    return [ActuatorFailure("lock_in_place", onset=5.0), ActuatorFailure("loss_of_effectiveness", onset=5.0,
+                                                                          effectiveness=0.3),
+            ActuatorFailure("floating", onset=5.0), ActuatorFailure("hard_over", onset=5.0, value=0.0)]
+
+
+@pytest.mark.parametrize("index", range(4), ids=["lock_in_place", "loss_of_effectiveness", "floating_at_0",
+                                                 "hard_over_at_0"])
+def test_an_actuator_failure_under_a_zero_command_never_acts_and_counts_as_no_fault_with_one_warning(index):
+    """eq. 18 with u_in = 0 throughout: a lock holds 0, a loss of effectiveness delivers 0.3 x 0, floating and
+    hard over at 0 deliver 0: u = u_cmd = 0, the healthy actuator's output. The failure was recorded as a fault
+    onset and scored as a missed detection; it is no fault: no faulty UAV, no detection to miss."""
+    failure = _idle_failures()[index]
+    simulation, told = _built_warning_free_of_others(lambda: _paper_simulation_with(failure))
+    assert len(told) == 1 and told[0].startswith(f"F2: {failure!r}: the control source (ZeroInput) commands u = 0")
+    assert simulation.idle_actuator_failures() == [(2, failure)]
+    ds = simulation.run()
+    assert float(np.abs(ds["u"] - ds["u_cmd"]).max()) == 0.0 and float(np.abs(ds["u"]).max()) == 0.0
+    np.testing.assert_array_equal(ds["fault_onset"].values, np.full((4, 1), math.inf))
+    assert "fault_onset" not in ds["event_kind"].values.astype(str).tolist()
+    detection, by_hand = detection_metrics(ds), detection_by_hand(ds)
+    assert not any(by_hand[agent]["faulty"] for agent in by_hand)  # the definitions read from the event table
+    assert (detection["formation"]["faulty_agents"], detection["formation"]["missed_detections"]) == (0, 0)
+    assert all(not detection["agents"][agent]["faulty"] for agent in ("L", "F1", "F2", "F3"))
+
+
+@pytest.mark.parametrize("kind", ["hard_over", "floating"])
+def test_a_failure_at_a_nonzero_value_acts_under_a_zero_command_and_counts_as_a_fault(kind):
+    """hard_over and floating at 0.5 deliver 0.5 whatever the command (eq. 18): u - u_cmd = 0.5 from 5 s on F2."""
+    from wingwatch.actuators import ActuatorFailure
+
+    simulation, told = _built_warning_free_of_others(
+        lambda: _paper_simulation_with(ActuatorFailure(kind, onset=5.0, value=0.5)))
+    assert told == [] and simulation.idle_actuator_failures() == []
+    ds = simulation.run()
+    assert float(np.abs(ds["u"] - ds["u_cmd"]).sel(agent="F2").max()) == pytest.approx(0.5)
+    np.testing.assert_array_equal(ds["fault_onset"].values.reshape(-1), [math.inf, math.inf, 5.0, math.inf])
+    assert detection_metrics(ds)["formation"]["faulty_agents"] == 1 and detection_by_hand(ds)["F2"]["faulty"]
+
+
+def test_a_zero_command_that_is_not_certain_leaves_an_actuator_failure_counted():
+    """A SignalInput's function is the user's (zeros here, but not known before it runs), and an accommodating
+    monitor sets a compensation that changes the command: neither claims u = 0 throughout."""
+    from wingwatch.inputs import SignalInput
+
+    failure = _idle_failures()[1]
+    for build in (lambda: _paper_simulation_with(failure, control=SignalInput(np.zeros_like)),
+                  lambda: _paper_simulation_with(failure, accommodate=True)):
+        simulation, told = _built_warning_free_of_others(build)
+        assert told == [] and simulation.idle_actuator_failures() == []
+        np.testing.assert_array_equal(simulation.fault_onsets().reshape(-1), [math.inf, math.inf, 5.0, math.inf])
+
+
+@pytest.mark.parametrize("value", [None, 0.0, -2.5])
+def test_a_failure_s_output_under_a_zero_command_is_what_the_actuator_kernel_delivers(value):
+    """ActuatorFailure.output_under_zero_command against the simulator's own actuator step (eq. 18) at u_cmd = 0,
+    before the onset and at 3 steps after it."""
+    from wingwatch.actuators import ActuatorBank, ActuatorFailure
+
+    failures = [ActuatorFailure("lock_in_place", onset=1.0), ActuatorFailure("loss_of_effectiveness", onset=1.0,
+                                                                              effectiveness=0.25)]
+    failures += [ActuatorFailure("floating", onset=1.0, value=value)]
+    failures += [] if value is None else [ActuatorFailure("hard_over", onset=1.0, value=value)]
+    for failure in failures:
+        bank = ActuatorBank({0: [failure]}, 1, 1, 1)
+        applied = bank.apply_block(np.array([0.5, 1.0, 1.5, 2.0]), np.zeros((4, 1, 1, 1))).reshape(-1)
+        np.testing.assert_array_equal(applied, [0.0] + [failure.output_under_zero_command()] * 3)
+    assert ActuatorFailure("hard_over", onset=1.0, value=-2.5).output_under_zero_command() == -2.5

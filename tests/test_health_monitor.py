@@ -1004,3 +1004,32 @@ def test_a_copy_with_other_gains_warns_of_an_empirical_threshold_and_the_collisi
     assert collisions.health is monitor and monitor.threshold is calibrated
     assert copied_monitor.threshold.value == calibrated.value
     assert "other gains" in copied_monitor.threshold.explanation
+
+
+def test_a_python_user_s_monitor_warns_once_of_the_faults_below_its_threshold():
+    """Built in Python (no scenario), the monitor's J_th for |d| <= 1 with the paper's gains is 1.2 x 0.8625 =
+    1.035 (docs/math.md's gamma_d): F3's step of 0.5 (peak 0.5) and F1's ramp of 0.01 /s from 10 s to 20 s (peak
+    0.1) stay below it, L's step of 2 does not, and F2's step from 20 s starts at the end of the run (never acts).
+    Before, only a scenario's build said so."""
+    from wingwatch.estimator import ErrorSystem
+    from wingwatch.health import BelowThresholdWarning, DetectionThreshold
+    from wingwatch.presets import paper_estimator
+    from wingwatch.signals import DisturbanceModel, FaultSchedule, Ramp, Step
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    estimator, topology = paper_estimator(), Topology.paper_both_way()
+    threshold = DetectionThreshold.from_error_system(ErrorSystem(estimator, topology), disturbance_bound=1.0)
+    assert threshold.value == pytest.approx(1.2 * 0.8625, rel=1e-3)
+    step, ramp = Step(0.5, onset=10.0), Ramp(0.01, onset=10.0)
+    faults = FaultSchedule(4, 1, {3: [(0, step)], 0: [(0, Step(2.0, onset=10.0))], 1: [(0, ramp)],
+                                  2: [(0, Step(0.1, onset=20.0))]})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Simulation(estimator, topology, faults, DisturbanceModel(1), duration=20.0,
+                   supervisors=[HealthMonitor(threshold)])
+    told = [str(w.message) for w in caught if w.category is BelowThresholdWarning]
+    assert told == [f"health: F1: {ramp!r} (peak |f| 0.1), F3: {step!r} (peak |f| 0.5) stay below the detection "
+                    f"threshold J_th = {threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own "
+                    "(only the estimate's transient overshoot, or the disturbance's share of J, can); "
+                    f"{threshold.explanation}"]

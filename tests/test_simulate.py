@@ -1014,3 +1014,34 @@ def test_a_block_ends_at_the_decimal_multiple_of_dt_it_is_on_the_grid():
     assert _block_end(steps, 0.01) == 0.06
     cut = Block(np.array([1.005]), 0.003, np.array([-1]))
     assert _block_end(cut, 0.01) == 1.005 + 0.003
+
+
+def _degenerate_gain_warnings(estimator) -> list[str]:
+    """The DegenerateGainWarnings a 1 s simulation of ``estimator`` on the paper's graph raises when built."""
+    from wingwatch.estimator import DegenerateGainWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Simulation(estimator, Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0)
+    return [str(w.message) for w in caught if w.category is DegenerateGainWarning]
+
+
+def test_degenerate_gains_are_warned_of_once_when_the_simulation_is_built_but_not_the_paper_s_printed_ones():
+    """docs/math.md: wingwatch flags a gain term that does nothing. [K2; K4] C of the printed gains is 0 to their
+    digits (the paper's distributed term is inactive, its own design): no warning in a run of them, as
+    ``wingwatch check`` states it. Twice the printed K2, K4 (each row still a multiple of the left null vector
+    [1, -2, 4] of C) and all-zero K1, K3 are warned of, one warning per inactive term."""
+    import dataclasses
+
+    model, printed = paper_model(), paper_gains()
+    np.testing.assert_allclose(np.array([1.0, -2.0, 4.0]) @ model.C, 0.0, atol=1e-12)  # the left null vector
+    assert not IntermediateEstimator(model, printed).couples_estimators
+    assert _degenerate_gain_warnings(IntermediateEstimator(model, printed)) == []
+    doubled = IntermediateEstimator(model, dataclasses.replace(printed, K2=2 * printed.K2, K4=2 * printed.K4))
+    told = _degenerate_gain_warnings(doubled)
+    assert len(told) == 1 and told == list(doubled.warnings_)
+    assert told[0].startswith("the distributed output-error term is inactive: [K2, K4] C = 0 to rounding")
+    zero = IntermediateEstimator(model, dataclasses.replace(printed, K1=0 * printed.K1, K3=0 * printed.K3))
+    assert _degenerate_gain_warnings(zero) == [
+        "the centralized output-error term is inactive: its gains [K1, K3] are all zero, so this term has no effect "
+        "on the estimates; give nonzero gains (wingwatch design computes them)", *doubled.warnings_]

@@ -30,7 +30,7 @@ WARNING_CLASSES = _warning_classes()
 
 
 def test_the_walk_finds_the_warning_classes_of_several_modules():
-    assert {"wingwatch.scenario.BelowThresholdWarning", "wingwatch.estimator.UnstableEstimatorWarning",
+    assert {"wingwatch.health.BelowThresholdWarning", "wingwatch.estimator.UnstableEstimatorWarning",
             "wingwatch.health.PartialAccommodationWarning", "wingwatch.errors.WingwatchWarning"} <= set(WARNING_CLASSES)
 
 

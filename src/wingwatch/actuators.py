@@ -29,11 +29,11 @@ from typing import Literal
 import numba
 import numpy as np
 
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ScenarioError, WingwatchWarning
 from wingwatch.values import is_index, is_number
 
 __all__ = ["ActuatorFailure", "ActuatorBank", "actuator_step", "FAILURE_CODES", "FAILURE_SETTINGS",
-           "COMMAND_IGNORING_KINDS", "check_failure_settings"]
+           "COMMAND_IGNORING_KINDS", "check_failure_settings", "IdleActuatorFailureWarning"]
 
 FailureKind = Literal["lock_in_place", "hard_over", "floating", "loss_of_effectiveness"]
 
@@ -47,6 +47,14 @@ FAILURE_SETTINGS = {
     "floating": (("value",), "the actuator delivers value (default 0)"),
     "loss_of_effectiveness": (("effectiveness",), "the actuator delivers effectiveness times the command"),
 }
+
+class IdleActuatorFailureWarning(WingwatchWarning):
+    """An actuator failure cannot act: under a command u = 0 throughout, its output is 0, as a healthy actuator's.
+
+    See :meth:`ActuatorFailure.output_under_zero_command` and
+    :meth:`wingwatch.simulate.Simulation.idle_actuator_failures`.
+    """
+
 
 #: Kinds whose output, from the onset on, does not depend on the command (no command change can act through them).
 COMMAND_IGNORING_KINDS = ("lock_in_place", "hard_over", "floating")
@@ -117,6 +125,19 @@ class ActuatorFailure:
         if not is_index(self.channel):  # a bool would index every input as a mask, a float none
             raise ScenarioError(f"actuator failure channel must be an integer >= 0 (the input that fails, "
                                 f"0-based), got {self.channel!r}")
+
+    def output_under_zero_command(self) -> float:
+        """The failed actuator's output (m/s^2) from the onset on when the command is u_in = 0 throughout.
+
+        From eq. 18: ``lock_in_place`` holds the command at the onset, 0;
+        ``loss_of_effectiveness`` delivers effectiveness x 0 = 0; ``hard_over``
+        and ``floating`` deliver ``value`` (floating's default 0) whatever the
+        command. An output of 0 is the healthy actuator's: such a failure
+        cannot act under a zero command (:class:`IdleActuatorFailureWarning`).
+        """
+        if self.kind in ("hard_over", "floating"):
+            return 0.0 if self.value is None else float(self.value)
+        return 0.0
 
 
 class ActuatorBank:

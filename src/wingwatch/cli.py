@@ -1121,7 +1121,11 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
 
     late = late_windows(simulation.fault_onsets(), SETTLE, simulation.last_record_time(),
                         list(simulation.topology.labels))
-    for message in [*simulation.estimator.warnings_, late]:
+    from wingwatch.presets import has_printed_gain_matrices
+
+    # other degenerate gains were warned of when the simulation was built (DegenerateGainWarning), shown above
+    told = simulation.estimator.warnings_ if has_printed_gain_matrices(simulation.estimator.gains) else ()
+    for message in [*told, late]:
         if message:
             _warn(message)
 

@@ -48,7 +48,38 @@ from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
+           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch",
+           "BelowThresholdWarning", "sampled_peak", "PEAK_SAMPLES"]
+
+#: Instants of each of the two sets at which a fault is sampled for its peak |f| (:func:`sampled_peak`): the
+#: steps after its onset, and instants spread over the run. All the steps of the shipped scenarios (40,000 at
+#: most); bounded, so that building (``wingwatch check``) a long run stays quick and small.
+PEAK_SAMPLES = 100_000
+
+
+class BelowThresholdWarning(WingwatchWarning):
+    """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
+
+
+def sampled_peak(signal, duration: float, dt: float) -> float:
+    """The peak |f| of fault ``signal`` (a :class:`~wingwatch.signals.FaultSignal`) from its onset to the end of a
+    run of ``duration`` s at step ``dt`` s, from at most 2 x :data:`PEAK_SAMPLES` instants.
+
+    The instants are the run's first PEAK_SAMPLES steps from the onset (all
+    of them in a run of up to that many steps, as in the shipped scenarios)
+    and PEAK_SAMPLES instants spread evenly from the onset to the end. The
+    peak of a step (constant from its onset), of an exponential (decaying
+    from it, rate_constant >= 0) and of a ramp (monotone, the end included)
+    is exact, and so is a sinusoid's whose period the steps after the onset
+    cover. A slower sinusoid's is the largest of the spread instants, which
+    may fall a little below |amplitude|: the check then errs towards warning.
+    The whole time grid is not sampled: a long run or a short step makes it
+    too large to hold.
+    """
+    onset = signal.onset
+    steps = onset + dt * np.arange(min(PEAK_SAMPLES, math.ceil((duration - onset) / dt) + 1))
+    times = np.concatenate([steps[steps <= duration], np.linspace(onset, duration, PEAK_SAMPLES)])
+    return float(np.max(np.abs(signal.value(times))))
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -624,6 +655,32 @@ class HealthMonitor(Supervisor):
                 leak[np.ix_(rows, rows)] = part
             self._leak_cache[key] = leak
         return self._leak_cache[key]
+
+    def advise(self, simulation) -> None:
+        """Warn (:class:`BelowThresholdWarning`) of the additive faults of ``simulation`` whose peak |f| over the
+        run stays below J_th, each named by its UAV's label and signal.
+
+        Once the estimate has settled, J (the windowed RMS of f_hat, or its
+        value for ``peak``) of such a fault stays below J_th; only the
+        estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
+        with the paper's gains) or the disturbance's share of J can cross it.
+        The peak is sampled (:func:`sampled_peak`). Faults starting at or
+        after the end of the run never act and are not named.
+        """
+        faults, labels = simulation.faults, simulation.topology.labels
+        below = []
+        for agent, items in sorted(faults.faults.items()):  # in the formation's order
+            for channel, signal in items:
+                if signal.onset < simulation.duration and (
+                        peak := sampled_peak(signal, simulation.duration, simulation.dt)) < self.threshold.value:
+                    where = f" on fault channel {channel}" if faults.n_faults > 1 else ""
+                    below.append(f"{labels[agent]}: {signal!r}{where} (peak |f| {peak:.3g})")
+        if below:
+            warnings.warn(f"health: {', '.join(below)} {'stays' if len(below) == 1 else 'stay'} below the "
+                          f"detection threshold J_th = {self.threshold.value:.3g}: such a fault is unlikely to raise "
+                          "an alarm on its own (only the estimate's transient overshoot, or the disturbance's share "
+                          f"of J, can); {self.threshold.explanation}", BelowThresholdWarning,
+                          stacklevel=caller_stacklevel())
 
     def check_period(self, period: float) -> None:
         """Refuse (ScenarioError) a ``supervisor_period`` (s) other than :attr:`period`, or of which the RMS

@@ -63,6 +63,12 @@ class ControlSource(ABC):
     #: that may feed the state back, whose growth the run watches.
     open_loop: bool = False
 
+    #: Whether the command u_cmd is 0 at every step for certain, before any supervisor's compensation
+    #: (:class:`ZeroInput`). An actuator failure whose output under a zero command is 0 then cannot act
+    #: (:meth:`wingwatch.simulate.Simulation.idle_actuator_failures`). False, the default, claims nothing: a
+    #: source whose command is not known before it runs (:class:`SignalInput` calls a function of the user's).
+    commands_zero: bool = False
+
     def check_formation(self, n_agents: int, n_inputs: int) -> None:
         """Refuse (ScenarioError) a formation of ``n_agents`` agents whose model has ``n_inputs`` inputs that
         this source cannot drive; the simulation calls it when built, so a mismatch is refused before a run.
@@ -94,6 +100,7 @@ class ZeroInput(ControlSource):
 
     uses_wind = False
     open_loop = True
+    commands_zero = True
 
     def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
         self._shape = (n_runs, n_agents, n_inputs)

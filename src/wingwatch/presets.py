@@ -12,7 +12,8 @@ import numpy as np
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.model import LinearModel
 
-__all__ = ["paper_model", "paper_gains", "paper_estimator", "paper_model_differences", "PAPER_PARAMETERS"]
+__all__ = ["paper_model", "paper_gains", "paper_estimator", "paper_model_differences", "has_printed_gain_matrices",
+           "PAPER_PARAMETERS"]
 
 #: Table 2 of the paper (wind, PNG and observer parameters).
 PAPER_PARAMETERS = {
@@ -88,6 +89,18 @@ def paper_gains() -> EstimatorGains:
         K4=[[4.7801, -9.5604, 19.1207]],
         rho1=PAPER_PARAMETERS["rho1"], rho2=PAPER_PARAMETERS["rho2"], mu=PAPER_PARAMETERS["mu"],
     )
+
+
+def has_printed_gain_matrices(gains: EstimatorGains) -> bool:
+    """Whether ``gains`` hold the printed K1..K4 of eq. 30 (whatever their weights rho1, rho2, mu).
+
+    Their distributed term is inactive ([K2; K4] C = 0 to the printed digits, docs/math.md): the paper's own
+    design, which a simulation of them does not warn of (:class:`~wingwatch.estimator.DegenerateGainWarning`);
+    ``wingwatch check`` and the design report state it.
+    """
+    printed = paper_gains()
+    return all(np.shape(getattr(gains, name)) == np.shape(getattr(printed, name))
+               and np.array_equal(getattr(gains, name), getattr(printed, name)) for name in ("K1", "K2", "K3", "K4"))
 
 
 def paper_estimator() -> IntermediateEstimator:

@@ -35,8 +35,8 @@ from wingwatch.errors import (DesignError, ScenarioError, TopologyError, Wingwat
                               caller_stacklevel)
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.formatting import and_listed
-from wingwatch.health import (DetectionThreshold, FaultEstimateSampler, HealthMonitor, PartialAccommodationWarning,
-                              disturbance_bound, uncancellable_fault_fraction)
+from wingwatch.health import (BelowThresholdWarning, DetectionThreshold, FaultEstimateSampler, HealthMonitor,
+                              PartialAccommodationWarning, disturbance_bound, uncancellable_fault_fraction)
 from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
@@ -58,10 +58,6 @@ __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path
            "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
            "PaperGainsOnOtherModelWarning", "PaperGainsWithOtherWeightsWarning", "UnflownFaultAccommodationWarning",
            "recordable_variables", "CutOffByDepartureWarning", "CutOffByRadioFailureWarning"]
-
-
-class BelowThresholdWarning(WingwatchWarning):
-    """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
 
 
 class UnusedSettingWarning(WingwatchWarning):
@@ -127,11 +123,6 @@ class UnflownFaultAccommodationWarning(PartialAccommodationWarning):
 #: First run index of an empirical threshold's fault-free calibration runs: far from any study's runs, so
 #: that the calibration's random draws are independent of those of the runs the threshold then watches.
 CALIBRATION_FIRST_RUN = 2 ** 62
-
-#: Instants of each of the two sets at which a fault is sampled for its peak |f| (:meth:`Scenario._sampled_peak`):
-#: the steps after its onset, and instants spread over the run. All the steps of the shipped scenarios (40,000 at
-#: most); bounded, so that ``wingwatch check`` of a long run stays quick and small.
-PEAK_SAMPLES = 100_000
 
 #: Scenario files shipped with the package (``wingwatch run NAME`` accepts these names).
 BUILTIN_SCENARIOS = packaged_names("scenarios")
@@ -1267,8 +1258,7 @@ class Scenario(Section):
                 threshold, confirm=self.health.confirm, accommodate=self.health.accommodate,
                 crosstalk_fraction=self.health.crosstalk_fraction, topology=topology, compensable=compensable,
                 common_cause_agents=self.health.common_cause_agents))
-            supervisors.append(monitor)
-            self._warn_of_faults_below(threshold, topology)
+            supervisors.append(monitor)  # the simulation warns of faults below its J_th (HealthMonitor.advise)
             if self.health.accommodate and (rest := uncancellable_fault_fraction(estimator.model)) > 1e-9:
                 warnings.warn(f"health.accommodate: {rest:.0%} of the fault channel F lies outside the range of B "
                               "(||(I - B B^+) F|| / ||F||), so the command correction B^+ F f_hat cancels only the "
@@ -1330,47 +1320,6 @@ class Scenario(Section):
                           "it and only winds the command up (to the flight layer's saturation); accommodation "
                           "can compensate a loss_of_effectiveness, or act through the other inputs",
                           IneffectiveAccommodationWarning, stacklevel=caller_stacklevel())
-
-    def _warn_of_faults_below(self, threshold: DetectionThreshold, topology: Topology) -> None:
-        """Warn (:class:`BelowThresholdWarning`) of additive faults whose peak |f| over the run stays below J_th.
-
-        Once the estimate has settled, J (the windowed RMS of f_hat, or its
-        value for ``peak``) of such a fault stays below J_th; only the
-        estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
-        with the paper's gains) or the disturbance's share of J can cross it.
-        The peak is sampled (:meth:`_sampled_peak`), not taken on the whole
-        time grid, which a long run or a short step makes too large to hold.
-        """
-        below = []
-        for k, entry in enumerate(self.faults):
-            if entry.enabled and entry.onset < self.simulation.duration:
-                peak = self._sampled_peak(entry)
-                if peak < threshold.value:
-                    label = topology.labels[self.agent_index(entry.agent, f"faults[{k}]", topology)]
-                    below.append(f"faults[{k}] ({label}, peak |f| {peak:.3g})")
-        if below:
-            warnings.warn(f"health: {', '.join(below)} {'stays' if len(below) == 1 else 'stay'} below the "
-                          f"detection threshold J_th = "
-                          f"{threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own (only "
-                          f"the estimate's transient overshoot, or the disturbance's share of J, can); "
-                          f"{threshold.explanation}", BelowThresholdWarning, stacklevel=caller_stacklevel())
-
-    def _sampled_peak(self, entry) -> float:
-        """The peak |f| of fault ``entry`` over the run, from at most 2 x :data:`PEAK_SAMPLES` instants.
-
-        The instants are the run's first PEAK_SAMPLES steps from the onset
-        (all of them in a run of up to that many steps, as in the shipped
-        scenarios) and PEAK_SAMPLES instants spread evenly from the onset to
-        the end. The peak of a step (constant from its onset), of an
-        exponential (decaying from it, rate_constant >= 0) and of a ramp
-        (monotone, the end included) is exact, and so is a sinusoid's whose
-        period the steps after the onset cover. A slower sinusoid's is the largest of the spread instants, which may
-        fall a little below |amplitude|: the check then errs towards warning.
-        """
-        onset, duration, dt = entry.onset, self.simulation.duration, self.simulation.dt
-        steps = onset + dt * np.arange(min(PEAK_SAMPLES, math.ceil((duration - onset) / dt) + 1))
-        times = np.concatenate([steps[steps <= duration], np.linspace(onset, duration, PEAK_SAMPLES)])
-        return float(np.max(np.abs(entry.signal().value(times))))
 
     def build_threshold(self, estimator: IntermediateEstimator, topology: Topology,
                         disturbances: DisturbanceModel) -> DetectionThreshold:

@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 import xarray as xr
 
-from wingwatch.actuators import ActuatorBank, ActuatorFailure
+from wingwatch.actuators import ActuatorBank, ActuatorFailure, IdleActuatorFailureWarning
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
                               caller_stacklevel, seconds)
@@ -46,6 +46,7 @@ from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.memory import MemoryEstimate, check_memory
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
+from wingwatch.presets import has_printed_gain_matrices
 from wingwatch.provenance import channel_coordinates, file_attrs, setup_variables, unit_attrs
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.roundoff import (RoundOffWarning, fault_scale, largest_fault, open_loop_message, predicted_swamp_time,
@@ -507,6 +508,10 @@ class Simulation:
         self._warn_if_outside_the_certified_region()
         if not self.time_grid_checked:
             self._warn_of_what_the_time_grid_leaves_out()
+        self._warn_of_idle_actuator_failures()
+        self._warn_of_degenerate_gains()
+        for supervisor in self.supervisors:
+            supervisor.advise(self)
 
     def _warn_of_what_the_time_grid_leaves_out(self) -> None:
         """Warn of the faults and failures that start at or after the end of the run and of the signals and hold
@@ -530,6 +535,50 @@ class Simulation:
         if getattr(wind, "gust_frequency_hz", None) is not None:  # WindModel's; SteadyWind has none
             warn_if_aliased(f"{type(wind).__name__}.gust_frequency_hz", wind.gust_frequency_hz, "Hz", "gust", self.dt,
                             "dt")
+
+    def _warn_of_degenerate_gains(self) -> None:
+        """Warn (:class:`~wingwatch.estimator.DegenerateGainWarning`) of each gain term that has no effect on the
+        estimates (:meth:`~wingwatch.estimator.IntermediateEstimator.degeneracies`: gains all zero, Kbar C = 0).
+
+        Not for the paper's printed gains (eq. 30,
+        :func:`~wingwatch.presets.has_printed_gain_matrices`): their inactive distributed term is the paper's
+        design, documented (docs/math.md) and stated by ``wingwatch check``, not news in every run of its study.
+        """
+        if not has_printed_gain_matrices(self.estimator.gains):
+            self.estimator.warn_degenerate()
+
+    def idle_actuator_failures(self) -> list[tuple[int, ActuatorFailure]]:
+        """The actuator failures (agent, failure) before the end of the run that cannot act: none, unless u = 0
+        throughout is certain.
+
+        It is when the control source commands u = 0 at every step
+        (:attr:`~wingwatch.inputs.ControlSource.commands_zero`: :class:`~wingwatch.inputs.ZeroInput`, the
+        default) and every supervisor is passive (none can set a compensation, which would change the
+        command). A failure whose output under a zero command is 0
+        (:meth:`~wingwatch.actuators.ActuatorFailure.output_under_zero_command`: lock_in_place,
+        loss_of_effectiveness, floating at 0, hard_over at 0) then delivers what the healthy actuator does,
+        u = u_cmd = 0 at every step. Like a failure starting at or after the end (warned of as a
+        :class:`~wingwatch.timing.ShortRunWarning`), it never acts, and counts as no fault
+        (:meth:`fault_onsets`); a hard_over or floating at a nonzero value acts.
+        """
+        if not self.control.commands_zero or not all(supervisor.passive for supervisor in self.supervisors):
+            return []
+        return [(agent, failure) for agent, items in self.actuator_failures.items() for failure in items
+                if failure.onset < self.duration and failure.output_under_zero_command() == 0.0]
+
+    def _warn_of_idle_actuator_failures(self) -> None:
+        """Warn (:class:`~wingwatch.actuators.IdleActuatorFailureWarning`) of the failures that cannot act, each
+        named by the object given and its UAV's label."""
+        idle = self.idle_actuator_failures()
+        if idle:
+            names = ", ".join(f"{self.topology.labels[agent]}: {failure!r}" for agent, failure in idle)
+            warnings.warn(f"{names}: the control source ({type(self.control).__name__}) commands u = 0 throughout "
+                          "and no supervisor corrects the command, so the failed actuator delivers 0, as a healthy "
+                          f"one does: {'it never acts and counts' if len(idle) == 1 else 'they never act and count'}"
+                          " as no fault (no fault_onset event, fault_onset inf, as for a failure after the end of the "
+                          "run); a control source that commands u (SignalInput, the flight layer) exercises a "
+                          "failure",
+                          IdleActuatorFailureWarning, stacklevel=caller_stacklevel())
 
     # ------------------------------------------------------------------
     def event_times(self) -> list[float]:
@@ -583,17 +632,25 @@ class Simulation:
 
         An onset at or after ``duration`` never acts (warned of as a
         :class:`~wingwatch.timing.ShortRunWarning`, and given no ``fault_onset``
-        event): its channel counts as one without a fault, inf, so that the
+        event), nor does an actuator failure under a command u = 0 throughout
+        whose output is then 0 (:meth:`idle_actuator_failures`, warned of as an
+        :class:`~wingwatch.actuators.IdleActuatorFailureWarning`): its channel
+        counts as one without a fault, inf, so that the
         metrics score it from the start of the run and detection calls no
         alarm on it a missed detection.
         """
         onset = self.faults.channel_onsets()
         reached = _fault_channels_reached(self.estimator.model)
-        for agent, items in self.actuator_failures.items():
-            for item in items:
-                channels = reached[:, item.channel]
-                onset[agent, channels] = np.minimum(onset[agent, channels], item.onset)
+        for agent, item in self._acting_actuator_failures():
+            channels = reached[:, item.channel]
+            onset[agent, channels] = np.minimum(onset[agent, channels], item.onset)
         return np.where(onset < self.duration, onset, np.inf)
+
+    def _acting_actuator_failures(self) -> list[tuple[int, ActuatorFailure]]:
+        """The actuator failures (agent, failure) but those that cannot act (:meth:`idle_actuator_failures`)."""
+        idle = {(agent, id(failure)) for agent, failure in self.idle_actuator_failures()}
+        return [(agent, failure) for agent, items in self.actuator_failures.items() for failure in items
+                if (agent, id(failure)) not in idle]
 
     @property
     def n_records(self) -> int:
@@ -1325,11 +1382,12 @@ class _BatchRun:
 
     def _record_fault_onsets(self) -> None:
         """A ``fault_onset`` event at every actuator failure's onset and at each fault channel's first onset (the
-        channel named when the model has several), those before the end of the run: later ones never act."""
+        channel named when the model has several), those before the end of the run: later ones never act, nor do
+        the failures of :meth:`Simulation.idle_actuator_failures`."""
         onsets = self.sim.faults.channel_onsets()  # (N, q)
         several = onsets.shape[1] > 1
         found = [(failure.onset, agent, f"actuator {failure.kind}")
-                 for agent, items in self.sim.actuator_failures.items() for failure in items]
+                 for agent, failure in self.sim._acting_actuator_failures()]
         found += [(onsets[agent, channel], int(agent),
                    "additive fault (through F)" + (f" on fault channel {channel}" if several else ""))
                   for agent, channel in np.argwhere(np.isfinite(onsets))]

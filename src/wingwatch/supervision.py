@@ -31,7 +31,7 @@ from wingwatch.values import is_index, is_number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, PINNED_NOT_SIMULATED, Topology
 
 if TYPE_CHECKING:
-    from wingwatch.simulate import _BatchRun
+    from wingwatch.simulate import Simulation, _BatchRun
 
 __all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS",
            "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "graph_error_system", "ErrorSystemCache",
@@ -106,6 +106,11 @@ class Supervisor(ABC):
         default returns this supervisor.
         """
         return self
+
+    def advise(self, simulation: "Simulation") -> None:
+        """Warn of what this supervisor cannot do in ``simulation`` (the health monitor: faults that stay below
+        its J_th); called once when the Simulation is built, with this simulation's copy (:meth:`for_start`).
+        The default warns of nothing."""
 
     def following(self, copies: dict[int, "Supervisor"]) -> "Supervisor":
         """This supervisor, or a copy of it that refers to the copies :meth:`for_start` made of the supervisors it
