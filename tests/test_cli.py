@@ -1072,3 +1072,21 @@ def test_the_help_shows_no_type_beside_a_flag():
         app, ["run", "--help"], env={"COLUMNS": "200"}).output.splitlines()]
     assert "--help Show this message and exit." in shown
     assert "--quiet -q no progress bars or tables" in shown
+
+
+def test_check_states_degenerate_gains_once_whether_printed_or_warned_of_when_built(short_scenario, tmp_path):
+    """The printed gains' inactive distributed term is stated by check (the simulation does not warn of it); other
+    gains with [K2; K4] C = 0 (twice the printed K2, K4) are warned of when the simulation is built: once, not
+    again by check."""
+    from wingwatch.presets import paper_gains
+    from wingwatch.scenario import load_scenario
+
+    printed = paper_gains()
+    doubled = tmp_path / "doubled.toml"
+    doubled.write_text(load_scenario(short_scenario).with_overrides(estimator={
+        "gains": "inline", "K1": printed.K1.tolist(), "K2": (2 * printed.K2).tolist(), "K3": printed.K3.tolist(),
+        "K4": (2 * printed.K4).tolist()}).to_toml())
+    for path in (short_scenario, doubled):
+        result = runner.invoke(app, ["check", str(path)])
+        assert result.exit_code == 0, result.output
+        assert " ".join(result.output.split()).count("warning: the distributed output-error term is inactive") == 1
