@@ -126,3 +126,28 @@ def test_the_level_skips_every_frame_of_the_package():
          namespace)
     assert namespace["outer"]() == 3
     assert caller_stacklevel() == 1  # called from outside the package: the caller's own line
+
+
+def _build_in_python():
+    from wingwatch.actuators import ActuatorFailure
+    from wingwatch.presets import paper_estimator
+    from wingwatch.signals import DisturbanceModel, FaultSchedule
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    return Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                      actuator_failures={1: [ActuatorFailure("lock_in_place", onset=1.0)]}, duration=2.0)
+
+
+def test_a_simulation_s_build_warning_names_the_user_s_line_not_the_generated_init():
+    """Simulation.__post_init__ is called by the __init__ dataclasses compiles from "<string>": the warning named
+    "<string>:24", not the user's Simulation(...) line."""
+    from wingwatch.actuators import IdleActuatorFailureWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _build_in_python()
+    idle = [w for w in caught if w.category is IdleActuatorFailureWarning]
+    lines, first = inspect.getsourcelines(_build_in_python)
+    assert [(w.filename, w.lineno) for w in idle] == [
+        (__file__, first + next(k for k, line in enumerate(lines) if "return Simulation(" in line))]

@@ -165,6 +165,15 @@ def caller_stacklevel() -> int:
     True
     """
     frame, level = sys._getframe(1), 1  # the function that warns: stacklevel 1
-    while frame.f_back is not None and frame.f_code.co_filename.startswith(_PACKAGE_DIRECTORY):
+    while frame.f_back is not None and _in_package(frame):
         frame, level = frame.f_back, level + 1
     return level
+
+
+def _in_package(frame) -> bool:
+    """Whether ``frame`` runs the package's code: a function of its files, or the ``__init__`` that
+    ``dataclasses`` generates for one of its classes (compiled from ``"<string>"`` in the class's module), which
+    calls ``__post_init__`` (a ``Simulation``'s build-time warnings)."""
+    filename = frame.f_code.co_filename
+    return filename.startswith(_PACKAGE_DIRECTORY) or (
+        filename == "<string>" and str(frame.f_globals.get("__name__", "")).startswith("wingwatch."))
