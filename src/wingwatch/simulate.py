@@ -314,7 +314,9 @@ class Simulation:
     disturbances : DisturbanceModel
         Damage and wind disturbances d through E.
     actuator_failures : dict of int to list of ActuatorFailure
-        Failures of the control input (eqs. 17-18) per agent.
+        Failures of the control input (eqs. 17-18) per agent. One that
+        cannot act, its output 0 under the zero input, is warned of and
+        counts as no fault (:meth:`idle_actuator_failures`).
     control : ControlSource
         Where u comes from (default: zero input).
     duration, dt, record_dt : float
@@ -336,7 +338,9 @@ class Simulation:
         eq. 21) with the ``rewire`` rule.
     supervisors : list of Supervisor
         Components called every ``supervisor_period`` seconds (health
-        monitor, collision handling). One that acts ends a block at each of
+        monitor, collision handling), each asked once when the simulation is
+        built to warn of what it cannot do in it (:meth:`Supervisor.advise`:
+        the health monitor's faults below J_th). One that acts ends a block at each of
         its instants; passive ones (``Supervisor.passive``: they only watch)
         get the states sampled at their instants after each block. A
         supervisor made for other gains or another starting graph (a copy by
