@@ -30,7 +30,7 @@ def _assert_matches(got: dict, expected: dict):
 def test_paper_no_wind_detects_follower1_after_0_3_s_and_misses_the_faults_below_the_threshold():
     """F1's step at 10 s is detected at 10.3 s; L's and F3's faults (20 s) stay below J_th: missed."""
     scenario = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 40.0})
-    with pytest.warns(BelowThresholdWarning, match=r"health: L: Sinusoid\(.*\(peak \|f\| 0\.5\), F3: Exponential\("):
+    with pytest.warns(BelowThresholdWarning, match=r"faults\[0\] \(L.*faults\[2\] \(F3"):
         simulation = scenario.build()
     ds = simulation.run()
     got = detection_metrics(ds)

@@ -1009,8 +1009,8 @@ def test_a_copy_with_other_gains_warns_of_an_empirical_threshold_and_the_collisi
 def test_a_python_user_s_monitor_warns_once_of_the_faults_below_its_threshold():
     """Built in Python (no scenario), the monitor's J_th for |d| <= 1 with the paper's gains is 1.2 x 0.8625 =
     1.035 (docs/math.md's gamma_d): F3's step of 0.5 (peak 0.5) and F1's ramp of 0.01 /s from 10 s to 20 s (peak
-    0.1) stay below it, L's step of 2 does not, and F2's step from 20 s starts at the end of the run (never acts).
-    Before, only a scenario's build said so."""
+    0.1) stay below it, L's step of 2 does not, and F2's step from 20 s starts at the end of the run (never acts);
+    each is named by its signal, in the order given. Before, only a scenario's build said so."""
     from wingwatch.estimator import ErrorSystem
     from wingwatch.health import BelowThresholdWarning, DetectionThreshold
     from wingwatch.presets import paper_estimator
@@ -1029,7 +1029,18 @@ def test_a_python_user_s_monitor_warns_once_of_the_faults_below_its_threshold():
         Simulation(estimator, topology, faults, DisturbanceModel(1), duration=20.0,
                    supervisors=[HealthMonitor(threshold)])
     told = [str(w.message) for w in caught if w.category is BelowThresholdWarning]
-    assert told == [f"health: F1: {ramp!r} (peak |f| 0.1), F3: {step!r} (peak |f| 0.5) stay below the detection "
+    assert told == [f"health: {step!r} (F3, peak |f| 0.5), {ramp!r} (F1, peak |f| 0.1) stay below the detection "
                     f"threshold J_th = {threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own "
                     "(only the estimate's transient overshoot, or the disturbance's share of J, can); "
                     f"{threshold.explanation}"]
+
+
+def test_a_fault_schedule_s_names_must_name_each_signal_of_their_agent():
+    from wingwatch.errors import ScenarioError
+    from wingwatch.signals import FaultSchedule, Step
+
+    faults = {1: [(0, Step(1.0, onset=1.0)), (0, Step(2.0, onset=2.0))]}
+    assert FaultSchedule(4, 1, faults, {1: ["first", "second"]}).signal_names(1) == ["first", "second"]
+    assert FaultSchedule(4, 1, faults).signal_names(1) == [repr(Step(1.0, onset=1.0)), repr(Step(2.0, onset=2.0))]
+    with pytest.raises(ScenarioError, match=r"names\[1\] must be a list of one name per signal of faults\[1\] \(2\)"):
+        FaultSchedule(4, 1, faults, {1: ["first"]})

@@ -478,9 +478,8 @@ def test_the_faults_below_the_threshold_of_a_long_run_are_found_from_a_bounded_s
     with pytest.warns(BelowThresholdWarning) as caught:
         assert _peak_traced_memory(scenario.build) < 50
     message, = [str(w.message) for w in caught if w.category is BelowThresholdWarning]
-    peaks = re.findall(r"(?:^health: |, )(\w+): \w+\([^()]*\) \(peak \|f\| ([^()]*)\)", message)
-    assert peaks == [("L", "0.5"), ("F2", "0.5"), ("F3", f"{2 * np.exp(-4):.3g}")]  # F2's period is longer than 1e5
-    assert " stay below" in message
+    assert message.startswith(f"health: faults[0] (L, peak |f| 0.5), faults[2] (F3, peak |f| {2 * np.exp(-4):.3g}), "
+                              "faults[3] (F2, peak |f| 0.5) stay below")  # F2's period is longer than 1e5 steps
 
 
 def test_check_of_a_long_run_allocates_neither_its_steps_nor_its_records(tmp_path):

@@ -547,9 +547,8 @@ def test_faults_whose_peak_stays_below_the_detection_threshold_are_warned_of():
     assert len(told) == 1  # once: the simulation warns of it (HealthMonitor.advise), the scenario no longer does
     message = told[0]
     assert 0.5 < threshold.value < 2.0
-    assert f"L: {simulation.faults.faults[0][0][1]!r} (peak |f| 0.5)" in message
-    assert f"F3: {simulation.faults.faults[3][0][1]!r} (peak |f| {2 * np.exp(-4):.3g})" in message
-    assert "F1:" not in message and f"J_th = {threshold.value:.3g}" in message
+    assert "faults[0] (L, peak |f| 0.5)" in message and f"faults[2] (F3, peak |f| {2 * np.exp(-4):.3g})" in message
+    assert "faults[1]" not in message and f"J_th = {threshold.value:.3g}" in message
 
 
 def test_the_paper_gains_on_a_model_other_than_eq_29_are_warned_of_naming_the_matrices():

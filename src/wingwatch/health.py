@@ -658,7 +658,8 @@ class HealthMonitor(Supervisor):
 
     def advise(self, simulation) -> None:
         """Warn (:class:`BelowThresholdWarning`) of the additive faults of ``simulation`` whose peak |f| over the
-        run stays below J_th, each named by its UAV's label and signal.
+        run stays below J_th, each named as the user gave it (a scenario's ``faults[2]``, else its signal:
+        :meth:`~wingwatch.signals.FaultSchedule.signal_names`) with its UAV's label.
 
         Once the estimate has settled, J (the windowed RMS of f_hat, or its
         value for ``peak``) of such a fault stays below J_th; only the
@@ -669,12 +670,11 @@ class HealthMonitor(Supervisor):
         """
         faults, labels = simulation.faults, simulation.topology.labels
         below = []
-        for agent, items in sorted(faults.faults.items()):  # in the formation's order
-            for channel, signal in items:
+        for agent, items in faults.faults.items():
+            for (_, signal), name in zip(items, faults.signal_names(agent)):
                 if signal.onset < simulation.duration and (
                         peak := sampled_peak(signal, simulation.duration, simulation.dt)) < self.threshold.value:
-                    where = f" on fault channel {channel}" if faults.n_faults > 1 else ""
-                    below.append(f"{labels[agent]}: {signal!r}{where} (peak |f| {peak:.3g})")
+                    below.append(f"{name} ({labels[agent]}, peak |f| {peak:.3g})")
         if below:
             warnings.warn(f"health: {', '.join(below)} {'stays' if len(below) == 1 else 'stay'} below the "
                           f"detection threshold J_th = {self.threshold.value:.3g}: such a fault is unlikely to raise "

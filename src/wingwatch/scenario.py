@@ -1181,11 +1181,13 @@ class Scenario(Section):
         gains, info = self.build_gains(model, topology)
         estimator = _named("estimator", lambda: IntermediateEstimator(model, gains))
         schedule: dict[int, list] = {}
+        names: dict[int, list[str]] = {}  # each signal's key, for the warnings that name it
         for k, entry in enumerate(self.faults):
             if entry.enabled:
                 agent = self.agent_index(entry.agent, f"faults[{k}]", topology)
                 schedule.setdefault(agent, []).append((entry.channel, _named(f"faults[{k}]", entry.signal)))
-        faults = _named("faults", lambda: FaultSchedule(topology.n_agents, model.n_faults, schedule))
+                names.setdefault(agent, []).append(f"faults[{k}]")
+        faults = _named("faults", lambda: FaultSchedule(topology.n_agents, model.n_faults, schedule, names))
         failures: dict[int, list[ActuatorFailure]] = {}
         for k, entry in enumerate(self.actuator_failures):
             if entry.enabled:

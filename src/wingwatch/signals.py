@@ -276,12 +276,15 @@ class FaultSchedule:
     """Additive faults per agent and fault channel.
 
     ``faults[agent]`` is a list of (channel, FaultSignal), the channel an
-    integer; signals on one channel add up.
+    integer; signals on one channel add up. ``names[agent]``, optional,
+    says how the user gave each of them, in the same order (a scenario's
+    ``faults[2]``), for the warnings that name a fault (:meth:`signal_names`).
     """
 
     n_agents: int
     n_faults: int
     faults: dict[int, list[tuple[int, FaultSignal]]] = field(default_factory=dict)
+    names: dict[int, list[str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for agent, items in self.faults.items():
@@ -306,6 +309,20 @@ class FaultSchedule:
                 if not (is_number(onset) and onset >= 0):
                     raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
                                         f"got {onset!r}")
+
+        for agent, names in self.names.items():
+            if not (isinstance(names, (list, tuple)) and all(isinstance(name, str) for name in names)
+                    and len(names) == len(self.faults.get(agent, ()))):
+                raise ScenarioError(f"FaultSchedule names[{agent!r}] must be a list of one name per signal of "
+                                    f"faults[{agent!r}] ({len(self.faults.get(agent, ()))}), got {names!r}")
+
+    def signal_names(self, agent: int) -> list[str]:
+        """How each signal of ``faults[agent]`` is named in a message: its ``names`` entry, else its repr (with its
+        channel when the model has several)."""
+        if agent in self.names:
+            return list(self.names[agent])
+        return [f"{signal!r}" + (f" on fault channel {channel}" if self.n_faults > 1 else "")
+                for channel, signal in self.faults.get(agent, ())]
 
     def values(self, times: np.ndarray) -> np.ndarray:
         """f at ``times`` (s), the signals of each agent and channel summed: shape (K, N, q)."""
