@@ -911,16 +911,18 @@ def test_no_equivalent_fault_is_drawn_where_B_reaches_outside_the_range_of_F(mon
     fig = plots.plot_faults(monitored)
     assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
     assert "onset 5 s" in fig.get_axes()[3].get_title()
-    fig = plots.plot_faults(monitored, model=paper_model())
-    caption = " ".join(fig.get_suptitle().split())
-    assert "F3: u differs from u_cmd, and B lies outside the range of F: no equivalent fault is drawn" in caption
+    for given in (paper_model(), None):  # None: the model recorded with the results, as for `wingwatch run`
+        fig = plots.plot_faults(monitored, model=given)
+        caption = " ".join(fig.get_suptitle().split())
+        assert "no equivalent fault for F3: B is outside the range of F" in caption
+        assert caption.count("(") == 1  # the caption's own parentheses, none nested in them
     assert all("\n" not in ax.get_title() for ax in fig.get_axes())  # a second title line ran into its neighbour
 
 
 def test_equivalent_fault_is_the_recorded_one_or_computed_from_a_given_model():
     """multi_fault (F = B): F1's loss of effectiveness from 30 s is the fault u - u_cmd exactly. The dashed
     reference is f + u - u_cmd, recorded by the simulator or, for results without it, computed from the
-    given model; without either the panel says it is not drawn."""
+    given model or the one recorded with them; without any the caption says it is not shown."""
     import warnings
 
     from wingwatch.scenario import load_scenario
@@ -934,13 +936,14 @@ def test_equivalent_fault_is_the_recorded_one_or_computed_from_a_given_model():
     error = ds["u"].values[:, :, 0] - ds["u_cmd"].values[:, :, 0]
     assert np.any(error[:, 1]) and not np.any(error[:, [0, 2, 3]])
     expected = ds["f"].values[:, 1, 0] + error[:, 1]
-    for results, given in ((ds, None), (ds.drop_vars("f_equivalent"), model)):
+    unrecorded = ds.drop_vars("f_equivalent")
+    for results, given in ((ds, None), (unrecorded, model), (unrecorded, None)):  # None: the recorded model
         ax = plots.plot_faults(results, model=given).get_axes()[1]
         np.testing.assert_allclose(_lines(ax, plots.equivalent_label()).get_ydata(), expected, rtol=0, atol=1e-12)
-    fig = plots.plot_faults(ds.drop_vars("f_equivalent"))  # neither recorded nor a model given
+    fig = plots.plot_faults(unrecorded.drop_vars(["B", "F"]))  # neither f_equivalent nor a model recorded
     assert all(ln.get_label() != plots.equivalent_label() for ax in fig.get_axes() for ln in ax.get_lines())
     caption = " ".join(fig.get_suptitle().split())
-    assert "F1: u differs from u_cmd; the equivalent fault is not drawn" in caption
+    assert "no equivalent fault for F1: the results record no model" in caption
     assert "F2" not in caption and "F3" not in caption  # their u is u_cmd
     told_applied = ds.drop_vars("f_equivalent").assign_attrs(estimator_input="applied")
     assert plots.equivalent_fault(told_applied, model).identical(told_applied["f"])

@@ -2114,9 +2114,12 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         Time interval to draw (s); default the whole run.
     model : LinearModel, optional
         Agent model giving B and F for the equivalent fault; default: the
-        scenario stored with the results. Without either, the caption names
-        the UAVs with an input error and says that the equivalent fault is
-        not drawn.
+        results' ``f_equivalent``, else the model recorded with them
+        (:func:`wingwatch.provenance.model_from_results`). Where B lies
+        outside the range of F, or the results record neither, the caption
+        names the UAVs whose u differs from u_cmd and says why they have no
+        equivalent fault drawn ("no equivalent fault for F3: B is outside
+        the range of F").
     """
     _require(ds, ("f", "f_hat"), "plot_faults")
     ds, caption = _select_run(ds, run, window)
@@ -2149,7 +2152,7 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, _marks(ds, agents, channel=name or None))
         noted = [agent for agent in agents if missing and _has_input_error(ds, agent)]
         if noted:  # in the figure's caption: a second line in a panel title ran into the panel beside it
-            caption = f"{caption}; {', '.join(noted)}: {missing}" if caption else f"{', '.join(noted)}: {missing}"
+            caption = "; ".join(filter(None, (caption, f"no equivalent fault for {', '.join(noted)}: {missing}")))
         return finish_figure(fig, axes, title, caption)
 
 
@@ -2170,16 +2173,24 @@ def equivalent_label(symbol: str = "f") -> str:
 
 
 def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[xr.DataArray | None, str]:
-    """The equivalent fault of the drawn channel, or None and why not (a note for the figure's caption)."""
+    """The equivalent fault of the drawn channel, or None and why not (for the figure's caption).
+
+    Without ``model`` and a recorded ``f_equivalent``, the model recorded
+    with the results (:func:`_recorded_model`): results of a run that did
+    not record ``f_equivalent`` still get it drawn, and those of a model
+    whose B lies outside the range of F say so. The reason is one short
+    clause without parentheses: the caption is drawn in them.
+    """
+    if model is None and "f_equivalent" not in ds.data_vars:
+        model = _recorded_model(ds)
     if model is not None and not model.input_errors_are_faults():
-        return None, "u differs from u_cmd, and B lies outside the range of F: no equivalent fault is drawn"
+        return None, "B is outside the range of F"
     try:
         equivalent = equivalent_fault(ds, model)
     except ScenarioError:
         if model is not None:  # a model that does not fit the results: said, not drawn as "no model"
             raise
-        return None, ("u differs from u_cmd; the equivalent fault is not drawn (the results hold no f_equivalent, "
-                      "and no model was given)")
+        return None, "the results record no model"
     return _channel(ds.assign(f=equivalent), "f", "fault", channel)[0], ""
 
 
