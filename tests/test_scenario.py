@@ -741,3 +741,42 @@ def test_a_changed_scenario_s_text_names_in_its_header_the_settings_changed_sinc
     header = [line for line in changed.to_toml().splitlines() if line.startswith("#")]
     assert header[1] == "# based on built-in scenario paper_wind, with seed = 8, [estimator] changed since"
     assert scenario.with_overrides(seed=scenario.seed).stored_text() == scenario.source_text
+
+
+#: Recorded variables that carry no unit in a shipped scenario, and why (docs/math.md, "Units of the results").
+_WITHOUT_UNITS = {
+    "y": "the paper's y = C x adds positions (m) to the heading (rad): no unit",
+    "residual": "y - C x_hat, in the units of y: none",
+    "health": "a status (flag_values, flag_meanings), not a quantity",
+}
+#: The same for the fault channel of the paper's F (not B): the paper gives f no unit.
+_PAPER_FAULT_WITHOUT_UNITS = {"f", "f_hat"}
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_SCENARIOS))
+def test_every_recorded_variable_of_a_shipped_scenario_has_its_units(name):
+    """A unit for each channel of every trajectory variable (``units``, or for mixed ones a ``comment`` naming
+    the units coordinate, each entry of which is then given), bar the documented exceptions: a MATLAB reader's
+    ``ncreadatt(f, 'u', 'units')`` fails on a variable without one (multi_fault gave none for x, u, d)."""
+    from wingwatch.presets import paper_model
+
+    scenario = load_scenario(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # faults after the 2 s: units do not depend on them
+        ds = scenario.with_overrides(simulation={"duration": 2.0}).build().run()
+    exempt = set(_WITHOUT_UNITS)
+    if np.array_equal(scenario.build_model().F, paper_model().F):
+        exempt |= _PAPER_FAULT_WITHOUT_UNITS
+    missing = []
+    for variable, values in ds.data_vars.items():
+        if not {"time", "health_time"} & set(values.dims) or variable in exempt:
+            continue
+        channel = next((dim for dim in values.dims if f"{dim}_units" in ds.coords), None)
+        if values.attrs.get("units"):
+            continue
+        if "comment" in values.attrs and channel and all(ds[f"{channel}_units"].values):
+            assert f"{channel}_units" in values.attrs["comment"]
+            continue
+        missing.append(variable)
+    assert missing == [], f"{name}: no units for {missing}"
+    assert {"x", "u", "d", "f", "f_hat"} <= set(ds.data_vars)
