@@ -281,6 +281,16 @@ def test_a_figure_whose_every_panel_has_no_value_is_not_written(tmp_path, monkey
     assert sorted(p.name for p in tmp_path.glob("*.png")) == ["hist_rmse.png", "rmse_vs_wind.png"]
 
 
+def test_the_figures_of_a_metric_without_a_finite_value_are_named_as_left_out(tmp_path):
+    """No run converged or detected (mc2 of the CLI test): the metrics asked for get no figure, and summarize's
+    note names each they would have had, rather than leaving them out without a word."""
+    results = campaign_results({"wind": WIND}, agents=("F1",))
+    results["convergence_time"][:] = np.nan
+    written = write_summary_figures(results, summarize(results), tmp_path, metrics=["convergence_time", "rmse"])
+    assert written.skipped == ["hist_convergence_time", "convergence_time_vs_wind"]
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["hist_rmse.png", "rmse_vs_wind.png"]
+
+
 # --- distributions -------------------------------------------------------------
 def test_histograms_of_a_panel_share_bin_edges(figures):
     results = campaign_results({"wind": WIND})

@@ -1285,8 +1285,9 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     a legend (groups that share the draws set 2.5 % of the axis apart) or
     coloured by a random one with a colour bar; not written when
     no panel has values at two of the parameter's values. A metric without
-    any finite value gets no figure. For a paper study (one point without
-    wind, one with) the paper's values are drawn too.
+    any finite value gets no figure, and its figures are among the
+    ``skipped``. For a paper study (one point without wind, one with) the
+    paper's values are drawn too.
 
     Parameters
     ----------
@@ -1303,7 +1304,8 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     -------
     wingwatch.plots.FigureFiles
         The files written, and the names of the figures not written, as every
-        panel of theirs is without values (:attr:`~wingwatch.plots.FigureFiles.skipped`).
+        panel of theirs is without values, or their metric has no finite value
+        in any run (:attr:`~wingwatch.plots.FigureFiles.skipped`).
     """
     from wingwatch.plots import FigureFiles, save_drawn, style
 
@@ -1315,7 +1317,8 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
     written = FigureFiles()
     with style():
         for name in metrics or metric_names(results):
-            if not np.any(np.isfinite(results[name].values)):
+            if not np.any(np.isfinite(results[name].values)):  # named as left out, as a figure of no value is
+                written.skipped.extend([f"hist_{name}", *(f"{name}_vs_{p.name}" for p in parameters)])
                 continue
             written.add(f"hist_{name}", save_drawn(_distribution_figure(results, summary, name, parameters, references),
                                                    out_dir, f"hist_{name}"))
