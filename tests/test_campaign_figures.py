@@ -7,6 +7,7 @@ The figures are caught before they are saved, except where the files are checked
 
 import itertools
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -431,7 +432,8 @@ def test_box_rows_of_three_parameters_leave_the_panels_their_width_and_every_tex
             assert ax.get_position().width * fig.get_figwidth() >= 2.0  # the documented data width
             assert disjoint([extent(t, fig) for t in shown_ticks(ax.xaxis)])
         labels = [t.get_text() for t in shown_ticks(axes[0].yaxis)]
-        assert labels[0] == "0.468; 1.2; [-2.5, 2.5]" and len(labels) == 24  # the values, named above them
+        # the values, named above them; the draws sorted by mu: 0.4011 with the 11th amplitude, 2.745, first
+        assert labels[0] == "0.401; 2.75; [-2.5, 2.5]" and len(labels) == 24
         assert axes[0].get_ylabel().replace("\n", " ") == \
             f"{MU_LABEL}; faults 1 amplitude (model units); static max (m/s)"
         assert disjoint([extent(ax.xaxis.label, fig) for ax in axes])
@@ -745,17 +747,54 @@ def test_a_matrix_valued_sweep_is_ticked_by_its_place_in_the_sweep():
 
 def test_points_with_x_values_of_their_own_are_drawn_at_them_shared_ones_side_by_side():
     """A randomly sampled parameter gives every point its own x; the series were shifted sideways anyway,
-    drawing a point at 0.2102 visibly left of it. Points that share an x are still set apart."""
-    from wingwatch.campaign.summary import _dodged
+    drawing a point at 0.2102 visibly left of it. Points that share an x are still set apart, by 8 % of the
+    closest values' spacing between two series."""
+    from wingwatch.campaign.summary import _dodged, _group_step, _Parameter, _Sweep
 
-    sampled = np.array([0.2102, 2.26139, 3.98013])
-    for group in range(3):
-        np.testing.assert_array_equal(_dodged(sampled[[group]], group, 3, sampled, None), sampled[[group]])
-        np.testing.assert_allclose(_dodged(np.log10(sampled[[group]]), group, 3, np.log10(sampled), 10),
-                                   sampled[[group]])
-    grid = np.array([1.0, 2.0, 1.0, 2.0])  # two series over the same two values
-    left, right = _dodged(grid[:2], 0, 2, grid, None), _dodged(grid[2:], 1, 2, grid, None)
-    assert np.all(left < grid[:2]) and np.all(right > grid[2:])
+    axis = sweep_axis("mu", "estimator.mu")
+    sampled = _Parameter("mu", axis, [0.2102, 2.26139, 3.98013], random=True)
+    assert _group_step(_Sweep({"a": [0], "b": [1], "c": [2]}), sampled) == 0.0
+    grid = _Parameter("mu", axis, [1.0, 2.0, 1.0, 3.0])  # two series over shared values, spacing 1 of a span 2
+    step = _group_step(_Sweep({"a": [0, 1], "b": [2, 3]}), grid)
+    assert step == pytest.approx(0.08 * 1.0 / 2.0)
+    u = np.array(grid.values)
+    left, right = _dodged(u[:2], 0, 2, None, step * 2.0), _dodged(u[2:], 1, 2, None, step * 2.0)
+    np.testing.assert_allclose(left, u[:2] - 0.04)  # each half the step off its value
+    np.testing.assert_allclose(right, u[2:] + 0.04)
+    np.testing.assert_allclose(_dodged(np.log10(u[:2]), 0, 2, 10, 0.0), u[:2])  # no step: at the values
+
+
+def test_series_of_random_draws_crossed_with_a_grid_say_they_are_set_apart_and_by_how_much(figures):
+    """mc2: three draws of f1_amp crossed with two grid values, one series per grid value; the draw at 1.29 was
+    drawn at 1.26 and 1.32 and the title did not say so. It says the step, the shift measured on the figure."""
+    draws = [2.02, 2.9, 1.29]
+    results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",),
+                               sampled={"f1_amp": ("faults[1].amplitude", draws)})
+    fig = draw(results, figures, metrics=["rmse"])["rmse_vs_f1_amp"]
+    fraction = 0.08 * (2.02 - 1.29) / (2.9 - 1.29)  # 8 % of the closest draws' spacing, over the axis span
+    assert f"groups {100 * fraction:.2g} % of the x axis apart" in fig._suptitle.get_text().replace("\n", " ")
+    left, right = (container.lines[0].get_xdata() for container in errorbars(panels(fig)["Follower 1"]))
+    np.testing.assert_allclose(right - left, fraction * (2.9 - 1.29), rtol=1e-12)
+    np.testing.assert_allclose((left + right) / 2, sorted(draws), rtol=1e-12)  # centred on the true draws
+
+
+def test_box_rows_list_a_random_axis_s_draws_sorted_within_each_grid_value(figures):
+    """mc2's hist_rmse listed the draws as drawn, 2.02, 2.9, 1.29; each row still shows its own point's runs."""
+    draws = [2.02, 2.9, 1.29]
+    results = campaign_results({"damage_scale": DAMAGE}, runs=4, agents=("F1",),
+                               sampled={"f1_amp": ("faults[1].amplitude", draws)})
+    ax = panels(draw(results, figures, metrics=["rmse"])["hist_rmse"])["Follower 1"]
+    top_down = [(row, text.get_text()) for row, text in sorted(zip(ax.get_yticks(), ax.get_yticklabels()),
+                                                               key=lambda pair: -pair[0])]
+    read = [(float(re.search(r"f1 amp = ([\d.]+)", text)[1]), float(re.search(r"damage scale = ([\d.]+)", text)[1]))
+            for _, text in top_down]
+    assert read == [(amp, scale) for scale in DAMAGE[1] for amp in sorted(draws)]
+    rmse = results["rmse"].sel(agent="F1", fault="f1").values
+    for (row, _), (amp, scale) in zip(top_down, read):
+        point = int(np.flatnonzero((results["f1_amp"].values == amp) & (results["damage_scale"].values == scale))[0])
+        dots = np.vstack([c.get_offsets() for c in ax.collections if isinstance(c, PathCollection)])
+        at_row = np.sort(dots[np.abs(dots[:, 1] - row) < 0.3, 0])
+        np.testing.assert_array_equal(at_row, np.sort(rmse[point]))  # the row's dots are its point's runs
 
 
 def test_a_panel_without_any_value_counts_its_points_per_reason_within_its_width(figures):

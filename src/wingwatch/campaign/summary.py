@@ -23,7 +23,7 @@ import csv
 import itertools
 import json
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -898,9 +898,45 @@ def _row_header(ax, header: str) -> None:
                                                                 units="points"))
 
 
+def _row_order(parameters: list[_Parameter], n_points: int) -> list[int]:
+    """The sweep points in the order a distribution lists them: grouped by the grid's values (in the order they
+    first come), the draws of the random axes sorted by value within each group.
+
+    A campaign's points come in draw order (2.02, 2.9, 1.29), which rows of
+    a distribution read as a sequence; without a random axis, the points' own order.
+
+    Examples
+    --------
+    >>> from wingwatch.campaign.metric_labels import sweep_axis
+    >>> grid = _Parameter("wind", sweep_axis("wind", "disturbances.wind.enabled"), [False] * 3 + [True] * 3)
+    >>> drawn = _Parameter("amp", sweep_axis("amp", "faults[1].amplitude"), [2.02, 2.9, 1.29] * 2, random=True)
+    >>> _row_order([drawn, grid], 6)
+    [2, 0, 1, 5, 3, 4]
+    """
+    drawn = [p for p in parameters if p.random and not p.categorical]
+    if not drawn:
+        return list(range(n_points))
+    keys = [json.dumps([p.values[k] for p in parameters if p not in drawn]) for k in range(n_points)]
+    rank = {key: position for position, key in enumerate(dict.fromkeys(keys))}
+    return sorted(range(n_points), key=lambda k: (rank[keys[k]], *(float(p.values[k]) for p in drawn)))
+
+
+def _in_row_order(results: xr.Dataset, summary: xr.Dataset, parameters: list[_Parameter], references: dict):
+    """``results``, ``summary``, ``parameters`` and the ``references``' points in :func:`_row_order`."""
+    order = _row_order(parameters, results.sizes["point"])
+    if order == sorted(order):
+        return results, summary, parameters, references
+    position = {point: k for k, point in enumerate(order)}
+    return (results.isel(point=order), summary.isel(point=order),
+            [replace(p, values=[p.values[k] for k in order]) for p in parameters],
+            {key: [replace(r, point=position[r.point]) for r in refs] for key, refs in references.items()})
+
+
 def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[_Parameter],
                          references: dict) -> Figure:
-    """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault."""
+    """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault; a
+    random axis's draws sorted within each grid value (:func:`_row_order`)."""
+    results, summary, parameters, references = _in_row_order(results, summary, parameters, references)
     n_points = results.sizes["point"]
     boxes = n_points > MAX_HISTOGRAMS
     kept = min(n_points, MAX_BOX_ROWS) if boxes else n_points  # the first points, a box row each
@@ -994,31 +1030,40 @@ def _log_base(parameter: _Parameter) -> int | None:
     return parameter.axis.log_base or (10 if _spans_decades(values, decades=2) else None)
 
 
-def _dodged(u: np.ndarray, group: int, n_groups: int, all_u: np.ndarray, base: int | None,
-            step: float | None = None) -> np.ndarray:
+def _dodged(u: np.ndarray, group: int, n_groups: int, base: int | None, step: float) -> np.ndarray:
     """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible:
-    ``step`` (axis coordinates) between neighbouring groups, by default a fraction of the closest values' spacing.
-
-    Only where two points share an x: a randomly sampled parameter gives
-    every point its own, and shifting them drew points visibly off their
-    values.
-    """
-    distinct = np.unique(all_u)
-    if distinct.size == all_u.size:
-        return base ** u if base else u
-    spacing = float(np.diff(distinct).min()) if distinct.size > 1 else 1.0
-    shifted = u + (group - (n_groups - 1) / 2) * (min(0.08, 0.5 / n_groups) * spacing if step is None else step)
+    ``step`` (axis coordinates, :func:`_group_step`) between neighbouring groups, centred on the true x."""
+    shifted = u + (group - (n_groups - 1) / 2) * step
     return base ** shifted if base else shifted
 
 
-def _scatter_step(sweep: _Sweep, parameter: _Parameter) -> float:
-    """The sideways step (a fraction of the axis span) between the groups of a grouped scatter along a numeric
-    parameter whose points share values (random draws crossed with a grid axis: each draw once per grid
-    value, the groups' error bars on top of each other); 0 where no two points share an x."""
-    if not sweep.scatter or sweep.shade is not None or parameter.categorical or len(sweep.groups) < 2 \
-            or len(set(parameter.values)) == len(parameter.values):
+def _group_step(sweep: _Sweep, parameter: _Parameter) -> float:
+    """The sideways step between neighbouring groups of a versus figure, a fraction of the span of the axis
+    coordinates (:func:`_positions`); 0 where the points are drawn at their true x.
+
+    Groups are set apart only where two points share an x (equal series, or
+    random draws crossed with a grid axis: each draw once per grid value, the
+    groups' error bars on top of each other): a randomly sampled parameter
+    alone gives every point its own, and shifting them drew points visibly
+    off their values. A grouped scatter's step is at most 2.5 % of the axis;
+    series' a fraction of the closest values' spacing (a category's width
+    along a categorical axis). A coloured scatter is never shifted.
+    """
+    u = _positions(parameter)[0]
+    distinct = np.unique(u)
+    if len(sweep.groups) < 2 or distinct.size == u.size or sweep.shade is not None \
+            or (sweep.scatter and parameter.categorical):
         return 0.0
-    return min(0.025, 0.1 / len(sweep.groups))
+    if sweep.scatter:
+        return min(0.025, 0.1 / len(sweep.groups))
+    spacing = float(np.diff(distinct).min()) if distinct.size > 1 else 1.0
+    return min(0.08, 0.5 / len(sweep.groups)) * spacing / (float(np.ptp(u)) or 1.0)
+
+
+def _shift_note(step: float, parameter: _Parameter) -> str:
+    """The caption's note that the groups are drawn off their true x (:func:`_group_step`), along a numeric axis:
+    along a categorical one, markers side by side at their category are read as such."""
+    return f"; groups {100 * step:.2g} % of the x axis apart" if step and not parameter.categorical else ""
 
 
 def _groups(others: list[_Parameter], n_points: int) -> dict[str, list[int]]:
@@ -1087,9 +1132,7 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
     sweep = _sweep(others, summary.sizes["point"])
     cells = _cells(var)
     shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
-    step = _scatter_step(sweep, parameter)
-    caption = _caption(summary, _statistic(summary, name)
-                       + (f"; groups {100 * step:.2g} % of the x axis apart" if step else ""))
+    caption = _caption(summary, _statistic(summary, name) + _shift_note(_group_step(sweep, parameter), parameter))
     title, width = _versus_title(name, parameter, var, len(cells), caption)
     layout = _layout(len(cells), (len(sweep.groups) if 1 < len(sweep.groups) <= len(_MARKERS) else 0) + shown,
                      width=width)
@@ -1136,6 +1179,7 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
         return None
     u, ticks = _positions(parameter)
     base = _log_base(parameter)
+    step = _group_step(sweep, parameter) * (float(np.ptp(u)) or 1.0)
     shaded = None
     if sweep.scatter:
         finite = [p for p in range(mean.size) if np.isfinite(mean[p])]
@@ -1143,11 +1187,10 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
         shade = None if sweep.shade is None else np.asarray(sweep.shade.values, dtype=float)
         x = _strip(u, finite, lambda p: (group[p], p if shade is None else shade[p])) if parameter.categorical \
             else base ** u if base else u.copy()
-        step = _scatter_step(sweep, parameter) * float(np.ptp(u))
         for g, (key, points) in enumerate(sweep.groups.items()):
             drawn = [p for p in points if np.isfinite(mean[p])]
             if step:  # random draws crossed with a grid: each group set aside, else one's bars hide another's
-                x[drawn] = _dodged(u[drawn], g, len(sweep.groups), u, base, step)
+                x[drawn] = _dodged(u[drawn], g, len(sweep.groups), base, step)
             if drawn and shade is None:  # open markers: a group's points do not hide another's at the same place
                 _series(ax, cell, drawn, x[drawn], g, "none", key or None, open_markers=True)
             elif drawn:
@@ -1161,7 +1204,7 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
             drawn = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
             absent.append(None if drawn else _no_value_reason(name, summary, points[0]))
             if drawn:
-                _series(ax, cell, drawn, _dodged(u[drawn], g, len(sweep.groups), u, base), g,
+                _series(ax, cell, drawn, _dodged(u[drawn], g, len(sweep.groups), base, step), g,
                         "-" if not parameter.categorical and len(drawn) > 1 else "none", key or "campaign mean",
                         single=len(sweep.groups) == 1)
         notes = _missing_text(_by_reason(absent, list(sweep.groups)), everywhere=False)
