@@ -230,6 +230,45 @@ def test_assignment_minimises_the_sum_of_squared_distances():
         assert ((current - candidates[sparse]) ** 2).sum() >= best * (1 - 1e-12)
 
 
+def _side_changes(current: np.ndarray, assigned: np.ndarray) -> int:
+    """Followers whose new slot is across the leader's track (the other sign of the lateral offset)."""
+    return int(np.sum(np.sign(current[:, 1]) != np.sign(assigned[:, 1])))
+
+
+def test_a_v_that_loses_a_right_arm_uav_sends_one_follower_across_the_nearest_to_the_leader():
+    """The tester's six.toml: F4 (right arm, rank 2) leaves a 5-follower V (30 m, 45 deg), leaving three
+    followers on the left for the two left slots of a 4-follower V: one must cross the leader's track. In
+    closed form, with s = 30 / sqrt(2) m (a slot's forward and lateral step): F1 crossing to the right arm's
+    first slot, (2 s)^2, as F2 drops back one place and F3, F5 move up one, 2 s^2 each, costs 10 s^2 =
+    4500 m^2; F5 crossing from the tail to F4's old slot alone costs s^2 + (5 s)^2 = 26 s^2 = 11700 m^2.
+    The rule takes the first: the fewest crossings the counts allow, then the shortest moves."""
+    s2 = (30.0 / math.sqrt(2.0)) ** 2
+    current = np.delete(slot_offsets("v", 6, 30.0, 45.0)[1:], 3, axis=0)  # F1, F2, F3, F5
+    candidates = slot_offsets("v", 5, 30.0, 45.0)[1:]  # L1, R1, L2, R2
+    chosen = assign_slots(current, candidates)
+    np.testing.assert_array_equal(chosen, [1, 3, 0, 2])  # F1 -> R1, F2 -> R2, F3 -> L1, F5 -> L2
+    assert ((current - candidates[chosen]) ** 2).sum() == pytest.approx(10 * s2, rel=1e-12)
+    tail_crossing = ((current - candidates) ** 2).sum()  # F1, F2, F3 stay; F5 -> R2
+    assert tail_crossing == pytest.approx(26 * s2, rel=1e-12)
+    assert _side_changes(current, candidates[chosen]) == 1
+
+
+@pytest.mark.parametrize("shape, angles", [("v", (10.0, 30.0, 45.0, 60.0, 80.0)), ("line", (45.0,))])
+def test_after_any_departure_only_as_many_followers_change_sides_as_the_counts_force(shape, angles):
+    """docs/flight.md rejects index-order assignment for sending followers across the leader's wake: the rule
+    sends across only the excess of one arm over its new slots (|left followers - left slots|), for every
+    single departure from V and line formations of 2 to 30 followers."""
+    for angle in angles:
+        for n in range(2, 31):
+            slots = slot_offsets(shape, n + 1, 30.0, angle)[1:]
+            candidates = slot_offsets(shape, n, 30.0, angle)[1:]
+            for leaver in range(n):
+                current = np.delete(slots, leaver, axis=0)
+                forced = abs(int(np.sum(current[:, 1] > 0)) - int(np.sum(candidates[:, 1] > 0)))
+                assert _side_changes(current, candidates[assign_slots(current, candidates)]) == forced, \
+                    (shape, angle, n, leaver)
+
+
 def test_sparse_assignment_is_exact_when_everyone_moves_up_one_place():
     """A 3,000-UAV column closing up (sparse path): the optimum is everyone behind the gap moving up."""
     current = slot_offsets("column", 3001, 10.0)[1:]
