@@ -254,7 +254,7 @@ def _write_summary_files(results, summary, out: Path, figures: bool, history: st
         ``out`` cannot be written (a read-only results directory, a full
         disk), naming it and the option that writes elsewhere.
     """
-    from wingwatch.campaign.summary import summary_datasets, summary_figure_jobs, write_summary
+    from wingwatch.campaign.summary import summary_datasets, summary_figure_jobs, valueless_figures, write_summary
     from wingwatch.cli import _figure_workers
     from wingwatch.errors import WingwatchError, failure_reason
 
@@ -263,7 +263,7 @@ def _write_summary_files(results, summary, out: Path, figures: bool, history: st
         if figures:
             drawn = write_recorded(summary_figure_jobs(results, summary, out / "figures"),
                                    summary_datasets(results, summary), _figure_workers())
-            written, skipped = written + drawn, drawn.skipped
+            written, skipped = written + drawn, drawn.skipped + valueless_figures(results, summary)
         return written + _paper_rows(summary, out, results, history), skipped
     except (OSError, RuntimeError) as exc:  # netCDF-C raises RuntimeError for an HDF error
         raise WingwatchError(f"cannot write the summary to {out} ({failure_reason(exc)}); the table above is "
