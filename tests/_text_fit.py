@@ -1,21 +1,62 @@
-"""Check that a figure's titles (its own and its panels') lie inside the figure as drawn."""
+"""Check that a figure's texts lie inside the figure as drawn, and that no two of them overlap."""
 
 from __future__ import annotations
+
+from matplotlib.text import Text
 
 
 def titles_outside(fig) -> list[str]:
     """The titles of ``fig`` (its suptitle, and each panel's centre, left and right title) whose rendered box
     reaches past the figure's edges, drawn at the figure's size."""
-    fig.canvas.draw()
-    renderer = fig.canvas.get_renderer()
     titles = [fig._suptitle] if fig._suptitle is not None else []  # matplotlib keeps no public handle on it
     titles += [text for ax in fig.axes for text in (ax.title, ax._left_title, ax._right_title)]
-    bounds = fig.bbox
+    return texts_outside(fig, titles)
+
+
+def drawn_texts(fig) -> list[Text]:
+    """Every text of ``fig`` drawn with some characters: titles, axis and tick labels, annotations, legend
+    entries, notes (each artist of the figure's tree that is a visible Text, the axes' not cut off by them)."""
+    fig.canvas.draw()
+    hidden = {id(label) for ax in fig.axes for label in _undrawn_tick_labels(ax)}
+    return [artist for artist in fig.findobj(Text)
+            if artist.get_visible() and artist.get_text().strip() and id(artist) not in hidden]
+
+
+def _undrawn_tick_labels(ax) -> list[Text]:
+    """The tick labels of ``ax`` that matplotlib keeps but does not draw: those of ticks past the axis limits."""
+    labels = []
+    for axis in (ax.xaxis, ax.yaxis):
+        low, high = sorted(axis.get_view_interval())
+        margin = 1e-9 * max(high - low, 1e-300)
+        for tick in [*axis.get_major_ticks(), *axis.get_minor_ticks()]:
+            if not low - margin <= tick.get_loc() <= high + margin:
+                labels += [tick.label1, tick.label2]
+    return labels
+
+
+def texts_outside(fig, texts=None) -> list[str]:
+    """The texts (default :func:`drawn_texts`) whose rendered box reaches past the edges of ``fig``."""
+    fig.canvas.draw()
+    renderer, bounds = fig.canvas.get_renderer(), fig.bbox
     outside = []
-    for text in titles:
+    for text in drawn_texts(fig) if texts is None else texts:
         if not (text.get_visible() and text.get_text()):
             continue
         box = text.get_window_extent(renderer)
         if box.x0 < bounds.x0 or box.x1 > bounds.x1 or box.y0 < bounds.y0 or box.y1 > bounds.y1:
             outside.append(text.get_text())
     return outside
+
+
+def overlapping_texts(fig, slack: float = 0.5) -> list[tuple[str, str]]:
+    """The pairs of :func:`drawn_texts` of ``fig`` whose rendered boxes overlap by more than ``slack`` pixels each
+    way (boxes that only touch, as the lines of a legend do, are not counted)."""
+    texts = drawn_texts(fig)
+    renderer = fig.canvas.get_renderer()
+    boxes = [text.get_window_extent(renderer) for text in texts]
+    pairs = []
+    for i, (first, a) in enumerate(zip(texts, boxes)):
+        for second, b in zip(texts[i + 1:], boxes[i + 1:]):
+            if min(a.x1, b.x1) - max(a.x0, b.x0) > slack and min(a.y1, b.y1) - max(a.y0, b.y0) > slack:
+                pairs.append((first.get_text(), second.get_text()))
+    return pairs

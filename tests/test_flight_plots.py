@@ -288,6 +288,8 @@ def test_slot_error_log_axis_fits_errors_far_above_round_off(flight):
 
 
 def test_separation_figure_against_distances_from_the_positions(flight):
+    """The distances to the nearest UAV, from the positions, and the rewards, each up to the UAV's departure: F2,
+    gone at 15 s, had its reward drawn at 1 for the rest of the run; nothing of it is drawn after it left."""
     fig = fp.plot_separation(flight)
     top, bottom = fig.axes[:2]
     xy = positions(flight)
@@ -296,10 +298,15 @@ def test_separation_figure_against_distances_from_the_positions(flight):
     nearest = distances.min(axis=2)
     nearest[nearest > 45.0] = np.nan  # no neighbour within r_max
     assert np.isnan(nearest[:, 0]).any() and np.isfinite(nearest[:, 0]).any()
+    gone = flight["time"].values >= 15.0  # F2's transceiver fails for good
+    assert flight["departure_time"].sel(agent="F2") == pytest.approx(15.0)
+    nearest[gone, 2] = np.nan
     for j, name in enumerate(["L", "F1", "F2", "F3"]):
+        reward = flight["reward"].sel(agent=name).values.copy()
+        reward[gone & (name == "F2")] = np.nan
         np.testing.assert_allclose(by_gid(top, f"distance {name}").get_ydata(), nearest[:, j], rtol=1e-12)
-        np.testing.assert_array_equal(by_gid(bottom, f"reward {name}").get_ydata(),
-                                      flight["reward"].sel(agent=name).values)
+        np.testing.assert_array_equal(by_gid(bottom, f"reward {name}").get_ydata(), reward)
+    assert np.isfinite(flight["reward"].sel(agent="F2").values[gone]).all()  # recorded, and not drawn
     for gid, value in (("r_min", 7.0), ("r_desire", 18.0), ("r_max", 45.0), ("contact", 2.4)):
         np.testing.assert_allclose(by_gid(top, gid).get_ydata(), [value, value])
     k, j = np.unravel_index(np.nanargmin(nearest), nearest.shape)
@@ -325,19 +332,105 @@ def test_the_flight_figures_titles_lie_inside_the_figure_at_every_size(flight, d
         assert fig.axes[0].get_title().endswith("(F2, F3)")  # the pair, and no more, in the subtitle
 
 
-def test_the_collision_distance_labels_sit_outside_the_axes_beside_their_lines(flight):
+@pytest.fixture(scope="module")
+def all_left(tmp_path_factory):
+    """The fixture's flight with every follower's transceiver failing for good at 10 s: all of them leave."""
+    text = SCENARIO.replace('kind = "receiver"\nstart = 8.0\nend = 12.0', 'kind = "transceiver"\nstart = 10.0')
+    text = text.replace('start = 15.0', 'start = 10.0') + '[[communication_failures]]\nagent = "F1"\n' \
+        'kind = "transceiver"\nstart = 10.0\n'
+    path = tmp_path_factory.mktemp("scenario") / "all_left.toml"
+    path.write_text(text.replace('name = "flight_plots"', 'name = "all_left"'), encoding="utf-8")
+    ds = load_scenario(path).build().run()
+    np.testing.assert_array_equal(ds["departure_time"].values, [np.inf, 10.0, 10.0, 10.0])
+    return ds
+
+
+@pytest.mark.parametrize("size", ["page", "column"])
+@pytest.mark.parametrize("draw", [fp.plot_separation, fp.plot_trajectories])
+@pytest.mark.parametrize("case", ["flight", "all_left"])
+def test_no_text_of_a_flight_figure_leaves_the_figure_or_covers_another(flight, all_left, case, draw, size):
+    """Every text drawn (titles, axis and tick labels, the levels' labels, the off-view notes, the legend), by its
+    rendered box, at both sizes: "r_min = 5 m" printed over "contact 2r = 3 m", and when every follower had left
+    the notes "off view: F1 44 m, F2 44 m, F3 62 m" ran past their panels into the next and out of the figure."""
+    from _text_fit import overlapping_texts, texts_outside
+
+    from wingwatch.plots import figure_settings
+
+    with figure_settings(size=size):
+        fig = draw({"flight": flight, "all_left": all_left}[case])
+        assert texts_outside(fig) == []
+        overlaps = overlapping_texts(fig)
+    # the two y labels of the separation figure at column size are another change's (the labels' own layout)
+    labels = {"distance to nearest UAV (m)", "collision reward"}
+    assert [pair for pair in overlaps if set(pair) != labels] == []
+    if draw is fp.plot_trajectories and case == "all_left":
+        notes = [text for ax in fig.axes[1:] for text in ax.texts if text.get_gid() == "off view"]
+        assert notes and all(text.get_text().startswith("off view: ") or text.get_text().startswith("off view:\n")
+                             for text in notes)
+
+
+def test_formation_panels_show_the_formation_flown_when_every_follower_has_left(all_left):
+    """With no slot left at any snapshot, the panels showed 10 m round the leader and only arrows: they now span
+    the slots the followers flew (here the start's, from the positions and slot errors in the leader's frame)."""
+    fig = fp.plot_trajectories(all_left, snapshots=[12.0, 20.0])
+    p, e = positions(all_left)[0], np.stack([all_left[f"slot_error_{c}"].values[0] for c in "xy"], axis=-1)
+    psi = float(all_left["heading"].sel(agent="L").values[0])
+    slots = (p + e - p[0]) @ np.array([[math.sin(psi), math.cos(psi)], [-math.cos(psi), math.sin(psi)]])
+    for ax in fig.axes[1:3]:
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        assert np.all((x0 <= slots[1:, 0]) & (slots[1:, 0] <= x1) & (y0 <= slots[1:, 1]) & (slots[1:, 1] <= y1))
+        assert x1 - x0 > 40.0  # not the 20 m of the default view
+
+
+def test_without_titles_the_closest_approach_goes_to_the_caption(flight, tmp_path):
+    """--no-titles left the separation figure's subtitle drawn (and cut at both edges of a column); it is a
+    description, like the figure's title, and goes with it into name.txt."""
+    from wingwatch.plots import figure_settings, save_figure
+
+    with figure_settings(size="column", titles=False):
+        fig = fp.plot_separation(flight)
+        assert [ax.get_title() for ax in fig.axes] == ["", ""] and fig._suptitle is None
+        save_figure(fig, tmp_path, "separation")
+    with_titles = fp.plot_separation(flight).axes[0].get_title()
+    assert with_titles.startswith("closest approach ")
+    caption = (tmp_path / "separation.txt").read_text(encoding="utf-8").splitlines()
+    assert caption[0] == "Separation and collision reward, eq. 22" and caption[1].endswith(f"; {with_titles}")
+
+
+@pytest.mark.parametrize("size", ["page", "column"])
+def test_the_collision_distance_labels_sit_outside_the_axes_beside_their_lines(flight, size):
     """Scenario collision: "r_min = 10 m", written inside the axes at the right end of its line, covered the UAV
-    curves there. Each label now sits right of the axes (no curve is drawn there), centred on its line's height,
-    inside the figure."""
-    fig = fp.plot_separation(flight)
+    curves there. Each label now sits right of the axes (no curve is drawn there), inside the figure, centred on
+    its line's height; where two lines lie closer than a line of text ("r_min = 5 m" was printed over "contact
+    2r = 3 m"), the labels are moved apart, in the lines' order, the lower one kept at its line."""
+    from wingwatch.plots import figure_settings
+
+    with figure_settings(size=size):
+        fig = fp.plot_separation(flight)
     top = fig.axes[0]
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
-    for key, value in fp.collision_distances(flight).items():
+    boxes, lines = [], []
+    for key, value in sorted(fp.collision_distances(flight).items(), key=lambda item: item[1]):
         (label,) = [text for text in top.texts if text.get_text().endswith(f" = {value:g} m")]
-        box = label.get_window_extent(renderer)
-        assert top.bbox.x1 < box.x0 and box.x1 <= fig.bbox.x1, key
-        assert (box.y0 + box.y1) / 2 == pytest.approx(top.transData.transform((0.0, value))[1], abs=1.0), key
+        boxes.append(label.get_window_extent(renderer))
+        lines.append(top.transData.transform((0.0, value))[1])
+        assert top.bbox.x1 < boxes[-1].x0 and boxes[-1].x1 <= fig.bbox.x1, key
+    centres = [(box.y0 + box.y1) / 2 for box in boxes]
+    gap = 1.2 * top.texts[0].get_fontsize() * fig.dpi / 72.0  # a line of the labels' text (px)
+    assert centres[0] == pytest.approx(lines[0], abs=1.0)  # contact 2r = 2.4 m, the lowest, at its line
+    for k in range(1, 4):  # each at its line, or a line of text above the one below if that is closer
+        assert centres[k] == pytest.approx(max(lines[k], centres[k - 1] + gap), abs=1.0)
+    assert all(low.y1 <= high.y0 + 0.5 for low, high in zip(boxes, boxes[1:]))  # in order, none over another
+    assert (centres[1] - lines[1] > 1.0) == (size == "column")  # r_min, 4.6 m above: too close in a column only
+
+
+def test_labels_of_close_levels_spread_apart_by_the_least_move():
+    """spread_apart against the hand-worked placements: none move when apart, a pair too close moves its upper
+    one up, a stack pushed above the top comes back down under it."""
+    np.testing.assert_array_equal(fp.spread_apart([30.0, 0.0, 10.0], 5.0), [30.0, 0.0, 10.0])
+    np.testing.assert_array_equal(fp.spread_apart([2.0, 0.0], 5.0), [5.0, 0.0])
+    np.testing.assert_array_equal(fp.spread_apart([0.0, 1.0, 2.0], 4.0, top=6.0), [-2.0, 2.0, 6.0])
 
 
 def test_collision_distances_from_the_stored_scenario_or_given(flight):
@@ -489,3 +582,26 @@ def test_a_uav_keeps_its_colour_in_every_figure_and_no_role_takes_it(flight):
     roles = {plots.ESTIMATE_COLOUR, plots.MARK_STYLE["detection"]["color"], plots.CASE_COLOURS[1]}
     assert not drawn & roles
     assert plots.agent_colour("F2") == plots.agent_colour("x", 2)  # a label of another form: by its position
+
+
+def test_eight_uavs_have_eight_colours_and_24_have_24_looks():
+    """F1 and F5 were drawn in one blue, and the formation panels and the animation have no dash pattern to tell
+    them apart: the leader and F1-F7 each have their own colour, none a role's; from F8 a colour returns with
+    another dash pattern, so that no two of 24 UAVs pair colour and dash alike, in the lines of every flight
+    figure (their line style), the formation panels' links and the animation's trails."""
+    from matplotlib.colors import to_hex
+
+    from wingwatch import plots
+
+    names = ["L", *[f"F{k}" for k in range(1, 24)]]
+    colours = [plots.agent_colour(name) for name in names]
+    assert len(set(colours[:8])) == 8 and set(colours) == set(colours[:8])
+    looks = {(fp._line_style(j, name)["color"], str(fp._line_style(j, name)["linestyle"]))
+             for j, name in enumerate(names)}
+    assert len(looks) == 24
+    assert set(colours[1:8]) <= set(plots.TOL_MUTED) and colours[0] == "#000000"
+    roles = {to_hex(c).upper() for c in (plots.ESTIMATE_COLOUR, plots.MARK_STYLE["detection"]["color"])}
+    assert not roles & set(colours)
+    # the same looks in the drawn formation panel: each link in its UAV's colour and dash pattern
+    assert [str(dash) for dash in fp._dashes(names)] == [str(fp._line_style(j, n)["linestyle"])
+                                                        for j, n in enumerate(names)]

@@ -136,6 +136,7 @@ __all__ = [
     "new_figure", "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off",
     "NUMERICAL_ZERO", "shows_signal", "report_data", "draws_data", "save_drawn", "FigureFiles", "FIGURE_VARIABLES",
     "drawable_jobs", "FigureSettings", "figure_settings", "current_settings", "agent_colour", "AGENT_COLOURS",
+    "agent_dash", "agent_index", "AGENT_DASHES", "TOL_MUTED",
     "CASE_COLOURS",
     "ESTIMATE_COLOUR", "FIGURE_WIDTHS", "title_characters", "case_labels", "WIND_CASES", "CASE_ROLES",
     "peak_ratio_definition",
@@ -158,11 +159,22 @@ FIGURES_PER_PROCESS = 3
 #: Okabe & Ito (2008) palette, distinguishable with the common colour-vision deficiencies.
 OKABE_ITO = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
 
+#: Paul Tol's "muted" qualitative scheme, in his order (rose, indigo, sand, green, cyan, wine, teal, olive,
+#: purple), distinguishable with the common colour-vision deficiencies and on white: P. Tol, "Colour schemes",
+#: SRON technical note SRON/EPS/TN/09-002 (2021), https://personal.sron.nl/~pault/#sec:qualitative.
+TOL_MUTED = ("#CC6677", "#332288", "#DDCC77", "#117733", "#88CCEE", "#882255", "#44AA99", "#999933", "#AA4499")
+
 #: Colour of each UAV in turn, leader first, wherever UAVs are told apart by colour (the flight figures and the
-#: animation; :func:`agent_colour`): black, then the Okabe-Ito blue, bluish green, orange and sky blue. The
-#: vermillion and the reddish purple are kept for roles (the estimate and what is computed from it, the
-#: detection mark), so that a line of a role never reads as a UAV's; the yellow is too pale on white.
-AGENT_COLOURS = (OKABE_ITO[6], OKABE_ITO[0], OKABE_ITO[2], OKABE_ITO[4], OKABE_ITO[5])
+#: animation; :func:`agent_colour`): black, then seven of Tol's muted colours (:data:`TOL_MUTED`), the dark ones
+#: first: indigo, teal, wine, olive, cyan, green, sand, so that eight UAVs have eight colours. Its rose and purple
+#: are left out, near the Okabe-Ito vermillion and reddish purple kept for roles (the estimate and what is
+#: computed from it, the detection mark), so that a line of a role never reads as a UAV's. From F8 on the
+#: colours repeat, each time with another dash pattern (:func:`agent_dash`).
+AGENT_COLOURS = ("#000000", *(TOL_MUTED[k] for k in (1, 6, 5, 7, 4, 3, 2)))
+
+#: Dash pattern of each agent in turn (:func:`agent_dash`). Six, against the followers' seven colours, so that
+#: colour and dash pair differently for 42 agents; lines that coincide stay distinguishable.
+AGENT_DASHES = ("-", (0, (6, 2)), (0, (5, 1.5, 1.2, 1.5)), (0, (1.2, 1.2)), (0, (8, 2, 1.2, 2, 1.2, 2)), (0, (3, 3)))
 
 #: Colours of the series of a figure that are neither UAVs nor roles (a campaign's sweep points), in turn: the
 #: Okabe-Ito palette without its yellow, too pale on white.
@@ -340,21 +352,46 @@ def style() -> Iterator[None]:
         yield
 
 
+def agent_index(agent: str, position: int = 0) -> int:
+    """The number of a UAV, which chooses its colour and dash pattern: 0 for the leader ``L``, k for follower
+    ``Fk``; for another label, its ``position`` (0 the leader's), so that a figure of some of the UAVs keeps the
+    marks of each.
+
+    Examples
+    --------
+    >>> agent_index("L", 3), agent_index("F12"), agent_index("x", 2)
+    (0, 12, 2)
+    """
+    match = re.fullmatch(r"F(\d+)", str(agent))
+    return 0 if str(agent) == "L" else int(match.group(1)) if match else position
+
+
 def agent_colour(agent: str, position: int = 0) -> str:
-    """The colour of a UAV wherever UAVs are told apart by colour (:data:`AGENT_COLOURS`), by its label: the
-    leader ``L`` black, follower ``Fk`` the k-th of the others, in turn (F5 as F1: the flight figures tell them
-    apart by their dash pattern too); another label by its ``position`` (0 the leader's).
+    """The colour of a UAV wherever UAVs are told apart by colour (:data:`AGENT_COLOURS`), by its number
+    (:func:`agent_index`): the leader black, the followers F1-F7 each its own, then again from F8 (with another
+    dash pattern, :func:`agent_dash`).
 
     A UAV keeps its colour in every figure, also one that draws a subset of the formation.
 
     Examples
     --------
-    >>> agent_colour("L"), agent_colour("F1"), agent_colour("F5") == agent_colour("F1"), agent_colour("x", 2)
-    ('#000000', '#0072B2', True, '#009E73')
+    >>> agent_colour("L"), agent_colour("F1"), agent_colour("F8") == agent_colour("F1"), agent_colour("x", 2)
+    ('#000000', '#332288', True, '#44AA99')
     """
-    match = re.fullmatch(r"F(\d+)", str(agent))
-    index = 0 if str(agent) == "L" else int(match.group(1)) if match else position
+    index = agent_index(agent, position)
     return AGENT_COLOURS[0] if index == 0 else AGENT_COLOURS[1 + (index - 1) % (len(AGENT_COLOURS) - 1)]
+
+
+def agent_dash(agent: str, position: int = 0):
+    """The dash pattern of a UAV's lines (:data:`AGENT_DASHES`), by its number (:func:`agent_index`): with its
+    colour (:func:`agent_colour`), no two of the first 42 UAVs look the same.
+
+    Examples
+    --------
+    >>> agent_dash("L"), agent_dash("F8") != agent_dash("F1"), agent_dash("F6") == agent_dash("L")
+    ('-', True, True)
+    """
+    return AGENT_DASHES[agent_index(agent, position) % len(AGENT_DASHES)]
 
 
 # ---------------------------------------------------------------------------

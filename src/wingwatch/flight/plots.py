@@ -31,9 +31,9 @@ drawn where an actuator failure makes it differ from the applied input).
 Marks
 -----
 A UAV has the same colour and dash pattern in every flight figure
-(:func:`wingwatch.plots.agent_colour`, :data:`AGENT_DASHES`: the leader black, the followers
-in four colours of the Okabe-Ito palette, not those of the estimate and the
-detection mark). A marker's shape tells a status
+(:func:`wingwatch.plots.agent_colour`, :func:`wingwatch.plots.agent_dash`: the leader black, the
+followers F1-F7 in seven colours of Paul Tol's muted scheme, none of them those of the estimate and the
+detection mark; from F8 on a colour comes back with another dash pattern). A marker's shape tells a status
 (:data:`STATUS_MARKERS`): on the ground tracks, where the status begins (start,
 link lost, fault onset, departure; a hollow square where a link is restored);
 in the formation panels and the animation, each UAV's status at that time
@@ -46,6 +46,7 @@ figures' lines and labels (:func:`wingwatch.plots.mark_times`).
 
 from __future__ import annotations
 
+import functools
 import math
 import shutil
 from collections.abc import Mapping, Sequence
@@ -59,21 +60,17 @@ from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
+from matplotlib.transforms import Affine2D
 
 from wingwatch.errors import ScenarioError
 from wingwatch.flight.metrics import require_flight_variables
 from wingwatch.results import FORMATION_AGENT_DIM, agent_fault_onsets, recorded_agents_view
-from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour, current_settings,
-                             event_table, finish_figure, mark_times, new_figure, note_round_off, one_run,
-                             scenario_section, shown_agents, style, without_round_off, write_figures)
+from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour, agent_dash, agent_index,
+                             current_settings, event_table, finish_figure, mark_times, new_figure, note_round_off,
+                             one_run, scenario_section, shown_agents, style, without_round_off, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate"]
-
-#: Dash pattern of each agent in turn. Six, against the followers' four colours (:data:`wingwatch.plots.AGENT_COLOURS`,
-#: :func:`wingwatch.plots.agent_colour`), so that the next agents pair colour and dash differently (12 followers
-#: before a pair repeats); lines that coincide stay distinguishable.
-AGENT_DASHES = ("-", (0, (6, 2)), (0, (5, 1.5, 1.2, 1.5)), (0, (1.2, 1.2)), (0, (8, 2, 1.2, 2, 1.2, 2)), (0, (3, 3)))
 
 #: Marker of each agent's lines in the time plots, sparse and staggered between the lines.
 AGENT_MARKERS = ("", "v", "D", "P", "h", "<", ">", "*")
@@ -241,16 +238,23 @@ def _colours(names: Sequence[str]) -> np.ndarray:
     return np.array([agent_colour(name, j) for j, name in enumerate(names)])
 
 
+def _dashes(names: Sequence[str]) -> list:
+    """The dash pattern of each of the UAVs ``names`` (:func:`wingwatch.plots.agent_dash`), which tells apart
+    two UAVs of one colour (F1 and F8) where no other line style does (the formation panels, the animation)."""
+    return [agent_dash(name, j) for j, name in enumerate(names)]
+
+
 def _line_style(j: int, name: str) -> dict:
     """Colour, dash pattern and width of agent ``j``'s lines (named ``name``), the same in every flight figure."""
-    return {"color": agent_colour(name, j), "linestyle": AGENT_DASHES[j % len(AGENT_DASHES)],
+    return {"color": agent_colour(name, j), "linestyle": agent_dash(name, j),
             "linewidth": 1.3 if j == 0 else 1.0}
 
 
 def _marked_style(j: int, name: str, rank: int, n_lines: int, n_records: int, marks: int = 10) -> dict:
     """:func:`_line_style` with sparse markers, staggered between the ``n_lines`` lines of a panel."""
     step = max(1, n_records // marks)
-    return {**_line_style(j, name), "marker": AGENT_MARKERS[j % len(AGENT_MARKERS)], "markersize": 3.5,
+    marker = AGENT_MARKERS[agent_index(name, j) % len(AGENT_MARKERS)]
+    return {**_line_style(j, name), "marker": marker, "markersize": 3.5,
             "markevery": (rank * step // max(n_lines, 1), step)}
 
 
@@ -346,7 +350,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         xlim, ylim = _track_limits(x, y)
         fig, track, panels = _track_figure(xlim, ylim, len(picks))
         marks = _draw_tracks(track, ds, shown)
-        view = _formation_limits(np.vstack([_formation(ds, k)[1] for k in picks]))  # one view: they compare
+        view = _formation_view(ds, picks)
         for number, (ax, k) in enumerate(zip(panels, picks), start=1):
             marks |= {(_STATUS[code], False) for code in np.unique(status[k])}
             _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents, view=view)
@@ -395,12 +399,12 @@ def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
     single-column figure, in rows of up to three under the track."""
     aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
     settings = current_settings()
-    if settings.column:
-        columns = min(n_panels, 3)
+    if settings.column:  # two panels a row: three left each about an inch, crowded by its tick labels
+        columns = min(n_panels, 2)
         rows = -(-n_panels // columns)
-        track_height = float(np.clip(settings.width * aspect, 1.4, 3.2))
-        fig = new_figure((7.0, 7.0), column=(settings.width, track_height + 1.45 * rows + 1.2))
-        grid = fig.add_gridspec(1 + rows, columns, height_ratios=(track_height, *[1.45] * rows))
+        track_height = float(np.clip((settings.width - 0.6) * aspect + 0.6, 1.0, 3.2))  # the track's box and labels
+        fig = new_figure((7.0, 7.0), column=(settings.width, track_height + 1.8 * rows + 1.2))
+        grid = fig.add_gridspec(1 + rows, columns, height_ratios=(track_height, *[1.8] * rows))
         return fig, fig.add_subplot(grid[0, :]), [fig.add_subplot(grid[1 + k // columns, k % columns])
                                                   for k in range(n_panels)]
     if aspect < 0.6:
@@ -441,11 +445,12 @@ def _status_changes(ds: xr.Dataset, j: int) -> list[tuple[float, str, bool]]:
     return [mark for mark in marks if mark[0] <= end]
 
 
-def _leader_frame(px: np.ndarray, py: np.ndarray, origin: tuple[float, float], heading: float) -> np.ndarray:
-    """Ground points (m) in the frame of a leader at ``origin`` flying ``heading`` (rad): (right, ahead)."""
+def _leader_frame(px: np.ndarray, py: np.ndarray, origin: tuple, heading) -> np.ndarray:
+    """Ground points (m) in the frame of a leader at ``origin`` flying ``heading`` (rad): (right, ahead), along
+    a last axis; the arguments broadcast (a record per row: the leader's as columns of one)."""
     dx, dy = px - origin[0], py - origin[1]
-    c, s = math.cos(heading), math.sin(heading)
-    return np.column_stack([s * dx - c * dy, c * dx + s * dy])
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([s * dx - c * dy, c * dx + s * dy], axis=-1)
 
 
 def _formation(ds: xr.Dataset, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -458,6 +463,17 @@ def _formation(ds: xr.Dataset, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return here, np.where(has_slot[:, None], slot, np.nan), has_slot
 
 
+def _formation_view(ds: xr.Dataset, picks: Sequence[int]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The one view (x and y limits, m) of every formation panel, so that they compare: round the slots at the
+    records ``picks``; when no UAV has a slot at any of them (every follower has left), round the slots of the
+    whole flight, the formation the UAVs flew (the panels showed 10 m round the leader, and only arrows)."""
+    slots = np.vstack([_formation(ds, k)[1] for k in picks])
+    if not np.isfinite(slots).any():
+        x, y, psi, ex, ey = (_series(ds, name) for name in _FLIGHT)
+        slots = _leader_frame(x + ex, y + ey, (x[:, :1], y[:, :1]), psi[:, :1])[:, 1:].reshape(-1, 2)
+    return _formation_limits(slots)
+
+
 def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool,
                     view: tuple[tuple[float, float], tuple[float, float]] | None = None) -> None:
     """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it, in ``view``
@@ -467,9 +483,10 @@ def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelle
     in half by the edge, beside the note listing it off view, read as neither).
     """
     here, slot, has_slot = _formation(ds, k)
-    colours = _colours(_names(ds))
+    colours, dashes = _colours(_names(ds)), _dashes(_names(ds))
     ax.add_collection(LineCollection(np.stack([here[has_slot], slot[has_slot]], axis=1), colors=colours[has_slot],
-                                     linewidths=0.7, zorder=2))
+                                     linestyles=[dashes[j] for j in np.flatnonzero(has_slot)], linewidths=0.7,
+                                     zorder=2))
     ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
                edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
     xlim, ylim = _formation_limits(slot[has_slot]) if view is None else view
@@ -493,10 +510,74 @@ def _name_uavs(ax: Axes, here: np.ndarray, inside: np.ndarray, names: Sequence[s
                     arrowprops={"arrowstyle": "-|>", "color": colours[j], "linewidth": 1.2, "shrinkA": 0,
                                 "shrinkB": 0}, gid=f"off view {names[j]}", annotation_clip=False)
     away = [f"{names[j]} {_distance_text(float(np.hypot(*here[j])))}" for j in outside]
-    if away:  # in a corner away from the first arrow
-        top = _edge_point(here[outside[0]], xlim, ylim, 0.0)[1] < np.mean(ylim)
-        ax.text(0.03, 0.97 if top else 0.03, "off view: " + ", ".join(away), transform=ax.transAxes, fontsize=7.5,
-                color=NEUTRAL, va="top" if top else "bottom")
+    if away:
+        size = 7.0 if current_settings().column else 7.5
+        side = _panel_side(ax) * 72.0 / size  # the panel's side in ems of the note's font
+        drawn = np.vstack([here[inside], [_edge_point(here[j], xlim, ylim, 0.08) for j in outside]])
+        scaled = (drawn - [xlim[0], ylim[0]]) / [xlim[1] - xlim[0], ylim[1] - ylim[0]]
+        for width in (int(0.9 * side / _EM_PER_CHARACTER), 0):  # as wide as the panel, else a UAV a line
+            note = _off_view_note(away, width)
+            lines = note.split("\n")
+            box = (max(map(len, lines)) * _EM_PER_CHARACTER / side, 1.25 * len(lines) / side)
+            (covered, _), ((x, ha), (y, va)) = _free_corner(scaled, box)
+            if not covered:
+                break
+        ax.text(x, y, note, transform=ax.transAxes, fontsize=size, color=NEUTRAL, ha=ha, va=va,
+                multialignment="left", gid="off view")
+
+
+#: Width of a character of the notes, in ems (DejaVu Sans' digits and capitals: 0.6 to 0.7).
+_EM_PER_CHARACTER = 0.62
+
+
+def _panel_side(ax: Axes) -> float:
+    """The side (inches) of the square panel ``ax`` once laid out, estimated before the layout: the shorter of its
+    grid cell's width and height, less the room of its tick and axis labels."""
+    fig, cell = ax.get_figure(), ax.get_position()
+    return max(min(cell.width * fig.get_figwidth(), cell.height * fig.get_figheight()) - 0.45, 0.5)
+
+
+def _free_corner(points: np.ndarray, box: tuple[float, float]) -> tuple[tuple[int, float], tuple]:
+    """The corner of a panel for a note of ``box`` (width, height; axes fractions) that covers the fewest of the
+    ``points`` (axes fractions: the UAVs in view with their names, the arrows; the note on the side of the first
+    arrow covered the leader's name), of those the one farthest from them: (how many it covers, minus the
+    clearance) and the corner, (axes fraction, alignment) along x and y."""
+    corners = [((0.03, "left"), (0.97, "top")), ((0.97, "right"), (0.97, "top")),
+               ((0.03, "left"), (0.03, "bottom")), ((0.97, "right"), (0.03, "bottom"))]
+    margin = 0.1  # a UAV's name, right of and above its marker
+
+    def score(corner) -> tuple[int, float]:
+        (x, ha), (y, va) = corner
+        x0, y0 = (x - box[0] if ha == "right" else x), (y - box[1] if va == "top" else y)
+        covered = ((points[:, 0] > x0 - margin) & (points[:, 0] < x0 + box[0] + margin / 4)
+                   & (points[:, 1] > y0 - margin) & (points[:, 1] < y0 + box[1] + margin / 4))
+        clearance = float(np.min(np.hypot(points[:, 0] - x, points[:, 1] - y), initial=np.inf))
+        return int(covered.sum()), -clearance
+
+    return min((score(corner), corner) for corner in corners)
+
+
+def _off_view_note(away: Sequence[str], width: int) -> str:
+    """'off view: F1 44 m, F2 44 m' in lines of up to ``width`` characters, broken between UAVs (0: a UAV a line).
+
+    Examples
+    --------
+    >>> print(_off_view_note(["F1 44 m", "F2 44 m", "F3 62 m"], 20))
+    off view: F1 44 m,
+    F2 44 m, F3 62 m
+    >>> print(_off_view_note(["F1 44 m", "F2 44 m"], 0))
+    off view:
+    F1 44 m,
+    F2 44 m
+    """
+    items = [f"{item}," for item in away[:-1]] + list(away[-1:])
+    lines = ["off view:"] if width == 0 else ["off view: " + items.pop(0)]
+    for item in items:
+        if width and len(lines[-1]) + 1 + len(item) <= width:
+            lines[-1] += " " + item
+        else:
+            lines.append(item)
+    return "\n".join(lines)
 
 
 def _in_view(points: np.ndarray, xlim, ylim) -> np.ndarray:
@@ -604,8 +685,12 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
     within r_max (gaps: none in range); the reward, ``reward``, is the
     minimum over them. The distance panel marks r_min (reward -1 below),
     r_desire (reward 0), r_max and the contact distance (twice the UAV
-    radius), from :func:`collision_distances`; contacts and other formation
-    events are dotted lines.
+    radius), from :func:`collision_distances`, their labels moved apart where
+    two lie closer than a line of text; contacts and other formation
+    events are dotted lines. A UAV that left is drawn up to its departure.
+    The closest approach (over every UAV, those that left included: they
+    still fly) is the top panel's title, or, without titles
+    (:func:`wingwatch.plots.figure_settings`), part of the caption.
 
     Parameters
     ----------
@@ -623,10 +708,9 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
     matplotlib.figure.Figure
     """
     ds, caption = _one_run(ds, run, SEPARATION_VARIABLES)
-    distance = _series(ds, "nearest_distance")
-    distance[~np.isfinite(distance)] = np.nan
-    reward = _series(ds, "reward")
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
+    nearest = _series(ds, "nearest_distance")
+    distance, reward = _until_departure(ds, nearest), _until_departure(ds, _series(ds, "reward"))
     levels, shown = collision_distances(ds, collision), _shown(ds, max_agents)
     with style():
         fig = new_figure((7.0, 5.4), column=(current_settings().width, 4.6))
@@ -639,13 +723,25 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         bottom.axhline(0.0, color=NEUTRAL, linewidth=0.6)
         top.set_ylim(0.0, None if levels is None else 1.12 * levels["r_max"])
         bottom.set_ylim(-1.1, 1.1)
-        top.set_title(_closest_approach(distance, times, names))
+        closest = _closest_approach(np.where(np.isfinite(nearest), nearest, np.nan), times, names)  # a UAV that
+        # left still flies: its own line is not drawn, the distance of another UAV to it is
+        if current_settings().titles:
+            top.set_title(closest)
+        else:  # a description, not a panel's name: the caption's, with the figure's title (name.txt)
+            caption = f"{caption}; {closest}"
         top.set_ylabel("distance to nearest UAV (m)")
         bottom.set_ylabel("collision reward")
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top])
         gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
         return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption, [gaps])
+
+
+def _until_departure(ds: xr.Dataset, series: np.ndarray) -> np.ndarray:
+    """A (time, agent) series with NaN where it is not finite and from each UAV's departure on: a UAV that has
+    left is drawn no more (its reward read 1 for the rest of the run, as if it flew clear of every UAV)."""
+    gone = _times(ds)[:, None] >= _per_agent(ds, "departure_time")[None, :]
+    return np.where(np.isfinite(series) & ~gone, series, np.nan)
 
 
 #: The legend's entry saying what a gap in a distance line is (it followed the closest approach in the panel's
@@ -665,11 +761,51 @@ def _distance_levels(ax: Axes, levels: Mapping[str, float] | None) -> None:
         ax.text(0.99, 0.97, "collision distances unknown (no scenario in the results)", transform=ax.transAxes,
                 ha="right", va="top", fontsize=7.5, color=NEUTRAL)
         return
-    for key, symbol, dash, width in _LEVELS:
+    size = 7.0 if current_settings().column else 7.5
+    places = _level_label_places(ax, [levels[key] for key, *_ in _LEVELS], size)
+    for (key, symbol, dash, width), place in zip(_LEVELS, places):
         ax.axhline(levels[key], color=NEUTRAL, linestyle=dash, linewidth=width, gid=key, zorder=1.5)
-        ax.annotate(f"{symbol} = {levels[key]:g} m", (1.0, levels[key]), xycoords=("axes fraction", "data"),
-                    xytext=(3, 0), textcoords="offset points", ha="left", va="center", fontsize=7.5, color=NEUTRAL,
-                    annotation_clip=False, gid=f"{key} label")
+        ax.annotate(f"{symbol} = {levels[key]:g} m", (0.0, 0.0), xycoords=place, ha="left", va="center",
+                    fontsize=size, color=NEUTRAL, annotation_clip=False, gid=f"{key} label")
+
+
+def _level_label_places(ax: Axes, values: Sequence[float], size: float) -> list:
+    """Where the labels of the distance levels ``values`` (m) go, as the callables an annotation takes for its
+    coordinates (each returns the translation to the label's place, evaluated when drawn, once the layout is
+    known): 3 pt right of the axes, at the level's height, moved apart where two levels lie closer than a line
+    of text of ``size`` pt (:func:`spread_apart`; r_min = 5 m printed over contact 2r = 3 m)."""
+    def place(renderer, i: int) -> Affine2D:
+        heights = ax.transData.transform(np.column_stack([np.zeros(len(values)), values]))[:, 1]
+        spread = spread_apart(heights, 1.2 * renderer.points_to_pixels(size), ax.bbox.y1)
+        return Affine2D().translate(ax.bbox.x1 + renderer.points_to_pixels(3.0), spread[i])
+
+    return [functools.partial(place, i=i) for i in range(len(values))]
+
+
+def spread_apart(heights: Sequence[float], gap: float, top: float = math.inf) -> np.ndarray:
+    """Heights moved as little as it takes to lie ``gap`` apart, in their order: each pushed up past the one
+    below it, then, if the highest went above ``top``, each pushed down under the one above it (as far as the
+    gaps allow: the lowest may end below where it was).
+
+    Examples
+    --------
+    >>> spread_apart([3.0, 5.0, 15.0, 40.0], 4.0).tolist()
+    [3.0, 7.0, 15.0, 40.0]
+    >>> spread_apart([0.0, 9.0, 10.0], 2.0, top=10.0).tolist()
+    [0.0, 8.0, 10.0]
+    """
+    heights = np.asarray(heights, dtype=float)
+    order = np.argsort(heights, kind="stable")
+    placed = heights[order].copy()
+    for k in range(1, placed.size):
+        placed[k] = max(placed[k], placed[k - 1] + gap)
+    if placed.size:
+        placed[-1] = min(placed[-1], max(top, heights.max()))
+    for k in range(placed.size - 2, -1, -1):
+        placed[k] = min(placed[k], placed[k + 1] - gap)
+    out = np.empty_like(placed)
+    out[order] = placed
+    return out
 
 
 def _closest_approach(distance: np.ndarray, times: np.ndarray, names: Sequence[str]) -> str:
@@ -806,7 +942,8 @@ def _animation_figure(ds: xr.Dataset, caption: str, trail: float, follow: bool =
         xlim, ylim = _track_limits(x, y)
         ax.set(xlim=xlim, ylim=ylim)
     view = None if camera is None else _overview(ax, x, y, colours, labelled)
-    trails = [ax.plot([], [], linewidth=0.9, color=c, alpha=0.8)[0] for c in colours] if labelled else []
+    trails = [ax.plot([], [], linewidth=0.9, color=c, linestyle=dash, alpha=0.8)[0]
+              for c, dash in zip(colours, _dashes(list(names)))] if labelled else []
     scatters = _status_scatters(ax, 50 if labelled else 6)
     quiver = ax.quiver(x[0], y[0], np.cos(heading[0]), np.sin(heading[0]), angles="xy", scale=25, width=0.004,
                        color="0.25", zorder=3) if heading is not None and labelled else None
