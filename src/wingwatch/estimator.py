@@ -20,6 +20,7 @@ analyses both the modes and the full stacked system.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -485,23 +486,69 @@ class ErrorSystem:
         simulated estimate converges."""
         return float(np.abs(np.linalg.eigvals(self.sampled_mode_matrices(dt))).max())
 
+    #: Doublings of the step :meth:`largest_stable_step` tries above a stable ``dt`` (1024 dt at most).
+    STEP_DOUBLINGS = 10
+
     def largest_stable_step(self, dt: float, iterations: int = 30) -> float:
-        """About the largest step (s) below ``dt`` whose step maps have spectral radius below 1 (bisection)."""
+        """The step (s) at which the simulated estimator turns unstable, searched from ``dt``: math.inf when no
+        step up to 2**:attr:`STEP_DOUBLINGS` ``dt`` does.
+
+        A step h is stable when its step maps (:meth:`sampled_spectral_radius`)
+        have spectral radius below 1. With an unstable ``dt`` the bisection
+        runs between 0 (the limit dt -> 0 has the poles of eq. 14) and ``dt``;
+        with a stable one the step is first doubled until it is unstable (the
+        simulator's warning asks with the unstable step it was given, and a
+        caller asking with a stable one learns how far it may go). The result
+        h is stable and h (1 + 2**-``iterations``), about, is not: the
+        boundary between the last stable and the first unstable step tried,
+        to 2**-``iterations`` of it. The radius need not grow monotonically
+        with the step, and steps between the doublings are not checked: when
+        it crosses 1 once (the usual case), every step below h is stable.
+        An error system that is not Hurwitz has no stable step: 0.
+
+        Examples
+        --------
+        >>> from wingwatch.presets import paper_estimator
+        >>> from wingwatch.topology import Topology
+        >>> ErrorSystem(paper_estimator(), Topology.paper_both_way()).largest_stable_step(0.01)  # up to 10.24 s
+        inf
+        """
+        if not self.is_hurwitz():
+            return 0.0
         stable, unstable = 0.0, float(dt)
+        for _ in range(self.STEP_DOUBLINGS):
+            if self.sampled_spectral_radius(unstable) >= 1:
+                break
+            stable, unstable = unstable, 2.0 * unstable
+        else:
+            if self.sampled_spectral_radius(unstable) < 1:
+                return math.inf
         for _ in range(iterations):
             middle = 0.5 * (stable + unstable)
             stable, unstable = (middle, unstable) if self.sampled_spectral_radius(middle) < 1 else (stable, middle)
         return stable
 
-    def dc_gain(self) -> np.ndarray:
-        """Steady-state gain from w to e_f of the worst mode (largest 2-norm), shape (q, r + q).
+    def mode_dc_gains(self) -> np.ndarray:
+        """Steady-state gain -Cf A(lambda)^-1 E1 from w = [d; df/dt] to e_f of each graph mode, shape
+        (N, q, r + q), in the order of :attr:`eigenvalues`; complex where a directed graph's eigenvalue is."""
+        gains = np.array([self._mode_dc_gain(lam) for lam in self.eigenvalues])
+        return gains if np.any(np.imag(gains)) else gains.real
 
-        The worst over the graph's modes, which a disturbance common to every
-        UAV need not excite: see :meth:`common_mode_dc_gain`.
+    def dc_gain(self) -> np.ndarray:
+        """Steady-state gain from w to e_f, each input's column from the mode it excites most, shape (q, r + q).
+
+        Column j is the DC response of the q fault errors to a constant unit
+        input w_j (a disturbance d_j, or the fault drift df_j/dt) on one UAV,
+        in the graph mode where that response has the largest 2-norm
+        (:meth:`mode_dc_gains`; signed, its real part on a complex mode).
+        The columns may come from different modes: with K2 = K1, K4 = K3 on
+        the paper's graph, d's worst mode is lambda = 4 and df/dt's is
+        lambda = 0. A disturbance common to every UAV excites only the mode
+        of lambda = 0: see :meth:`common_mode_dc_gain`.
         """
-        est = self.estimator
-        gains = [-est.Cf @ np.linalg.solve(est.mode_matrix(lam), est.E1) for lam in self.eigenvalues]
-        return max(gains, key=lambda G: np.linalg.norm(G, 2)).real
+        gains = self.mode_dc_gains()
+        worst = np.argmax(np.linalg.norm(gains, axis=1), axis=0)  # per column, over the modes
+        return gains[worst, :, np.arange(gains.shape[2])].T.real
 
     def common_mode_dc_gain(self) -> np.ndarray:
         """Steady-state gain from w to each UAV's e_f when every UAV has the same w, shape (q, r + q).
@@ -519,8 +566,12 @@ class ErrorSystem:
         """
         if self.pinned:
             raise DesignError("the common-mode DC gain is that of L's eigenvalue 0; L + G (pinned) has none")
+        return self._mode_dc_gain(0.0).real
+
+    def _mode_dc_gain(self, eigenvalue: complex) -> np.ndarray:
+        """-Cf A(lambda)^-1 E1, the DC gain w -> e_f of the mode of graph eigenvalue ``eigenvalue``, (q, r + q)."""
         est = self.estimator
-        return (-est.Cf @ np.linalg.solve(est.mode_matrix(0.0), est.E1)).real
+        return -est.Cf @ np.linalg.solve(est.mode_matrix(eigenvalue), est.E1)
 
     #: Distinct modes :meth:`report` lists one per line; beyond, it says how many more and which is the worst.
     REPORTED_MODES = 16

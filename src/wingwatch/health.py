@@ -48,7 +48,38 @@ from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
-           "StaleThresholdWarning", "fault_leak_gains", "isolated_channels", "CommonCauseWatch"]
+           "StaleThresholdWarning", "RecomputedThresholdWarning", "fault_leak_gains", "isolated_channels",
+           "CommonCauseWatch", "BelowThresholdWarning", "sampled_peak", "PEAK_SAMPLES"]
+
+#: Instants of each of the two sets at which a fault is sampled for its peak |f| (:func:`sampled_peak`): the
+#: steps after its onset, and instants spread over the run. All the steps of the shipped scenarios (40,000 at
+#: most); bounded, so that building (``wingwatch check``) a long run stays quick and small.
+PEAK_SAMPLES = 100_000
+
+
+class BelowThresholdWarning(WingwatchWarning):
+    """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
+
+
+def sampled_peak(signal, duration: float, dt: float) -> float:
+    """The peak |f| of fault ``signal`` (a :class:`~wingwatch.signals.FaultSignal`) from its onset to the end of a
+    run of ``duration`` s at step ``dt`` s, from at most 2 x :data:`PEAK_SAMPLES` instants.
+
+    The instants are the run's first PEAK_SAMPLES steps from the onset (all
+    of them in a run of up to that many steps, as in the shipped scenarios)
+    and PEAK_SAMPLES instants spread evenly from the onset to the end. The
+    peak of a step (constant from its onset), of an exponential (decaying
+    from it, rate_constant >= 0) and of a ramp (monotone, the end included)
+    is exact, and so is a sinusoid's whose period the steps after the onset
+    cover. A slower sinusoid's is the largest of the spread instants, which
+    may fall a little below |amplitude|: the check then errs towards warning.
+    The whole time grid is not sampled: a long run or a short step makes it
+    too large to hold.
+    """
+    onset = signal.onset
+    steps = onset + dt * np.arange(min(PEAK_SAMPLES, math.ceil((duration - onset) / dt) + 1))
+    times = np.concatenate([steps[steps <= duration], np.linspace(onset, duration, PEAK_SAMPLES)])
+    return float(np.max(np.abs(signal.value(times))))
 
 
 class StaleThresholdWarning(WingwatchWarning):
@@ -57,6 +88,11 @@ class StaleThresholdWarning(WingwatchWarning):
     An ``empirical`` threshold would need new calibration runs on the new
     graph and gains; it is kept as it was.
     """
+
+
+class RecomputedThresholdWarning(WingwatchWarning):
+    """A health monitor given to its first simulation holds an analytic J_th computed for other gains or another
+    graph: the simulation supervises with J_th recomputed for its own, and says from what to what."""
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -379,6 +415,15 @@ class CommonCauseWatch:
                 "is still reported as an actuator fault")
 
 
+def _what_differs(threshold: DetectionThreshold, estimator: IntermediateEstimator, topology: Topology) -> str:
+    """What a threshold not :meth:`~DetectionThreshold.made_for` ``estimator`` on ``topology`` was computed for
+    instead: "other gains", "another graph" or both."""
+    parts = [] if threshold.estimator is estimator else ["other gains"]
+    if not (threshold.topology is topology or threshold.topology.signature() == topology.signature()):
+        parts.append("another graph")
+    return " and ".join(parts)
+
+
 class HealthMonitor(Supervisor):
     """Residual-based detection, isolation and (optionally) accommodation, per UAV.
 
@@ -441,7 +486,9 @@ class HealthMonitor(Supervisor):
     one is kept, with a :class:`StaleThresholdWarning`. A simulation given
     other gains or another starting graph than the monitor's threshold was
     computed for (``dataclasses.replace``) supervises with a copy of the
-    monitor adapted to them in the same way (:meth:`for_start`).
+    monitor adapted to them in the same way (:meth:`for_start`; a
+    :class:`RecomputedThresholdWarning` when the monitor is given to its first
+    simulation with a threshold of another graph or other gains).
     """
 
     def __init__(self, threshold: DetectionThreshold, period: float | None = None, confirm: int = 3,
@@ -468,6 +515,7 @@ class HealthMonitor(Supervisor):
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
         self._cached_estimator = None  # the gains the per-graph results are cached for (_use_gains)
+        self._started = False  # whether a simulation has had it (for_start): the next one is a copy's
         self.compensable = None if compensable is None else np.asarray(compensable, dtype=bool)
         if self.compensable is not None and self.compensable.ndim != 1:
             raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
@@ -500,6 +548,14 @@ class HealthMonitor(Supervisor):
         that does not say what it was computed for (:meth:`DetectionThreshold.made_for`
         is None: given by hand) is kept as it is.
 
+        A monitor given to its first simulation with an analytic J_th of other
+        gains or another graph warns (:class:`RecomputedThresholdWarning`,
+        naming the old and the new J_th): the threshold the user passed is not
+        the one used. One that a simulation has had already (the copy
+        ``dataclasses.replace(sim, estimator=...)`` makes to compare estimators,
+        the documented way, README) is recomputed without a warning, as after
+        a reconfiguration (a ``threshold_updated`` event there).
+
         Raises
         ------
         DesignError
@@ -509,6 +565,7 @@ class HealthMonitor(Supervisor):
         made_for = threshold.made_for(estimator, topology)
         same_graph = self.topology is None or self.topology is topology or \
             self.topology.signature() == topology.signature()
+        started_before, self._started = self._started, True
         if made_for is not False and same_graph:
             return self
         adapted = copy.copy(self)
@@ -524,6 +581,14 @@ class HealthMonitor(Supervisor):
             except DesignError as exc:
                 raise DesignError(f"HealthMonitor: its {threshold.method} detection threshold cannot be recomputed "
                                   f"for the simulation's estimator and graph: {exc}") from None
+            if not (started_before or math.isclose(adapted.threshold.value, threshold.value, rel_tol=1e-9)):
+                other = _what_differs(threshold, estimator, topology)
+                warnings.warn(f"this health monitor's {threshold.method} detection threshold J_th = "
+                              f"{threshold.value:.4g} was computed for {other} than "
+                              f"the simulation's; it supervises with J_th = {adapted.threshold.value:.4g}, "
+                              "recomputed for the simulation's gains and graph (a threshold from their "
+                              "ErrorSystem(estimator, topology) is their own)", RecomputedThresholdWarning,
+                              stacklevel=caller_stacklevel())
             return adapted
         warnings.warn(f"the {threshold.method} detection threshold J_th = {threshold.value:.4g} of this health "
                       "monitor was calibrated on other gains or another graph than the simulation's, and is kept: "
@@ -624,6 +689,32 @@ class HealthMonitor(Supervisor):
                 leak[np.ix_(rows, rows)] = part
             self._leak_cache[key] = leak
         return self._leak_cache[key]
+
+    def advise(self, simulation) -> None:
+        """Warn (:class:`BelowThresholdWarning`) of the additive faults of ``simulation`` whose peak |f| over the
+        run stays below J_th, each named as the user gave it (a scenario's ``faults[2]``, else its signal:
+        :meth:`~wingwatch.signals.FaultSchedule.signal_names`) with its UAV's label.
+
+        Once the estimate has settled, J (the windowed RMS of f_hat, or its
+        value for ``peak``) of such a fault stays below J_th; only the
+        estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
+        with the paper's gains) or the disturbance's share of J can cross it.
+        The peak is sampled (:func:`sampled_peak`). Faults starting at or
+        after the end of the run never act and are not named.
+        """
+        faults, labels = simulation.faults, simulation.topology.labels
+        below = []
+        for agent, items in faults.faults.items():
+            for (_, signal), name in zip(items, faults.signal_names(agent)):
+                if signal.onset < simulation.duration and (
+                        peak := sampled_peak(signal, simulation.duration, simulation.dt)) < self.threshold.value:
+                    below.append(f"{name} ({labels[agent]}, peak |f| {peak:.3g})")
+        if below:
+            warnings.warn(f"health: {', '.join(below)} {'stays' if len(below) == 1 else 'stay'} below the "
+                          f"detection threshold J_th = {self.threshold.value:.3g}: such a fault is unlikely to raise "
+                          "an alarm on its own (only the estimate's transient overshoot, or the disturbance's share "
+                          f"of J, can); {self.threshold.explanation}", BelowThresholdWarning,
+                          stacklevel=caller_stacklevel())
 
     def check_period(self, period: float) -> None:
         """Refuse (ScenarioError) a ``supervisor_period`` (s) other than :attr:`period`, or of which the RMS

@@ -729,8 +729,9 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
             top.set_title(closest)
         else:  # a description, not a panel's name: the caption's, with the figure's title (name.txt)
             caption = f"{caption}; {closest}"
-        top.set_ylabel("distance to nearest UAV (m)")
+        top.set_ylabel(("\n" if current_settings().column else " ").join(DISTANCE_LABEL))
         bottom.set_ylabel("collision reward")
+        fig.align_ylabels([top, bottom])  # one column of labels, whatever the width of each panel's ticks
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top])
         gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
@@ -743,6 +744,10 @@ def _until_departure(ds: xr.Dataset, series: np.ndarray) -> np.ndarray:
     gone = _times(ds)[:, None] >= _per_agent(ds, "departure_time")[None, :]
     return np.where(np.isfinite(series) & ~gone, series, np.nan)
 
+
+#: The y label of the separation figure's distance panel, taller on one line than the panel of a column-wide
+#: figure (139 px of 123 at 100 dpi, down to 5 px above "collision reward" below it): there its two lines.
+DISTANCE_LABEL = ("distance to", "nearest UAV (m)")
 
 #: The legend's entry saying what a gap in a distance line is (it followed the closest approach in the panel's
 #: title, which ran past both edges of a column-wide figure).
