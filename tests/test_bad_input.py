@@ -130,11 +130,13 @@ def _earlier_run(out):
     return earlier + [record], mine
 
 
-def test_a_run_without_figures_leaves_no_figures_of_an_earlier_run(short_scenario, tmp_path):
-    """`run a.toml --out o` then `run b.toml --out o --no-figures` left a.toml's 12 figures beside b's results."""
+@pytest.mark.parametrize("quiet", [[], ["--quiet"]])
+def test_a_run_without_figures_leaves_no_figures_of_an_earlier_run(short_scenario, tmp_path, quiet):
+    """`run a.toml --out o` then `run b.toml --out o --no-figures` left a.toml's 12 figures beside b's results.
+    The note that they were removed is no progress bar nor table: --quiet removed 25 files without a word."""
     out = tmp_path / "o"
     earlier, mine = _earlier_run(out)
-    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "--no-figures"])
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "--no-figures", *quiet])
     assert result.exit_code == 0, result.output
     assert ("note: removed 8 files of an earlier run (figures, metrics.json, results.nc, results_partial.nc) "
             f"from {out}") in " ".join(result.output.split())

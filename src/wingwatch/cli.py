@@ -314,8 +314,7 @@ def _write_partial(partial, out_dir: Path, quiet: bool, history: str) -> str:
 #: The files ``wingwatch run`` writes in OUT: removed when a run starts there (:func:`_remove_earlier_outputs`).
 RUN_OUTPUTS = ("results.nc", "results_partial.nc", "metrics.json")
 
-def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
-                            removed: list[Path] | None = None) -> None:
+def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], removed: list[Path] | None = None) -> None:
     """Remove what an earlier run wrote in ``out_dir`` (its ``names`` and the figures it wrote) as a run starts
     there.
 
@@ -327,8 +326,9 @@ def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
     without a record, told by their names and metadata
     (:func:`~wingwatch.cli_figures.earlier_figures`); a file of the user's
     is kept whatever its name. A note says how many files were removed
-    (:func:`_earlier_files`), and how many of them were an older wingwatch's;
-    each removed is appended to ``removed`` as it goes, for a Ctrl-C's
+    (:func:`_earlier_files`), and how many of them were an older wingwatch's,
+    also under ``--quiet`` (which silences progress and tables, not the
+    deletion of files); each removed is appended to ``removed`` as it goes, for a Ctrl-C's
     message (:class:`_Reached`).
     """
     recorded, older = earlier_figures(out_dir / "figures")
@@ -341,7 +341,7 @@ def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
                                  f"{out_dir}: {exc.strerror}") from None
         if removed is not None:
             removed.append(path)
-    if earlier and not quiet:
+    if earlier:
         unrecorded = (f", {len(older)} of them figures of an older wingwatch that {FIGURE_RECORD} does not list "
                       "(named as its figures, and made by wingwatch as their metadata say)" if older else "")
         console.print(f"note: removed {_earlier_files(earlier, out_dir)} from {out_dir}{unrecorded}", markup=False,
@@ -451,7 +451,7 @@ def _simulate(scenario, out_dir: Path, quiet: bool, figures: bool, history: str,
     with _status(building, quiet), naming_file(scenario.source_file):
         simulation = scenario.build()
     reached.step = "removing"
-    _remove_earlier_outputs(out_dir, RUN_OUTPUTS, quiet, reached.removed)
+    _remove_earlier_outputs(out_dir, RUN_OUTPUTS, reached.removed)
     reached.step = "simulating"
     runs = scenario.simulation.runs
     with _progress(f"{scenario.name}", quiet) as callback:
@@ -902,7 +902,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     campaign = _paper_campaign(seeds) if seeds else None  # read once: checked now, run after the cases
     if campaign is not None:
         _check_paper_campaign(out / "campaign", campaign)
-    _remove_earlier_outputs(out, ("comparison.md",), quiet)  # the campaign's stay: a later run finishes it
+    _remove_earlier_outputs(out, ("comparison.md",))  # the campaign's stay: a later run finishes it
     datasets = {}
     scenarios = {}
     for case in ("no_wind", "wind"):
