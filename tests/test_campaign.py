@@ -34,7 +34,8 @@ from wingwatch.machine import available_cores
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.results import CONVENTIONS, COORDINATE_ATTRS
 from wingwatch.metrics import disturbance_ratio, fault_estimation_metrics
-from wingwatch.scenario import builtin_scenario_path, load_scenario
+from wingwatch.scenario import (Scenario, SimulationSection, SinusoidFault, WindSection, builtin_scenario_path,
+                                load_scenario)
 from wingwatch.timing import ShortRunWarning
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this test module
@@ -1403,8 +1404,45 @@ def test_set_field_changes_only_the_named_field():
     assert changed["faults"][1]["amplitude"] == 3.5 and data["faults"][1]["amplitude"] == 2.0
     changed["faults"][1]["amplitude"] = 2.0
     assert changed == data
-    with pytest.raises(ScenarioError, match="no field 'wnd'"):
+    with pytest.raises(ScenarioError, match="^disturbances.wnd: unknown key 'wnd'; keys are damage, wind "
+                                            r"\(did you mean 'wind'\?\)$"):
         set_field(data, "disturbances.wnd.enabled", True)
+
+
+@pytest.mark.parametrize("path, table, meant", [
+    ("simulation.durration", SimulationSection, "duration"),
+    ("disturbances.wind.static_max", WindSection, "static_max_range"),
+    ("faults[0].amplitud", SinusoidFault, "amplitude"),  # paper_wind's faults[0] is a sinusoid: its kind's keys
+    ("flight.airsped", None, "airspeed"),
+    ("sed", Scenario, "seed"),
+])
+def test_set_field_refuses_a_misspelt_last_key_with_the_keys_of_its_table(path, table, meant):
+    """simulation.durration was written into the scenario and refused later by pydantic as "Extra inputs are not
+    permitted", at a sweep point, without the keys the table has; an inner key was already told them."""
+    from wingwatch.flight.config import FlightConfig
+
+    data = load_scenario("paper_wind").model_dump()
+    table = FlightConfig if table is None else table
+    keys = [name for name, field in table.model_fields.items() if not field.exclude]
+    assert meant in keys and path.rsplit(".", 1)[-1] not in keys
+    with pytest.raises(ScenarioError) as refused:
+        set_field(data, path, 10.0)
+    assert str(refused.value) == (f"{path}: unknown key {path.rsplit('.', 1)[-1]!r}; keys are {', '.join(keys)} "
+                                  f"(did you mean {meant!r}?)")
+    assert set_field(data, "estimator.design.rho1", 0.4)["estimator"]["design"] == {"rho1": 0.4}  # any key there
+
+
+def test_campaign_check_names_the_sweep_entry_of_a_misspelt_last_key(tmp_path):
+    """`campaign check` of the path simulation.durration said "sweep point simulation_durration=10: invalid
+    scenario: simulation.durration: Extra inputs are not permitted": a sweep point, not the sweep entry."""
+    (tmp_path / "c.toml").write_text('scenario = "paper_wind"\nruns = 1\n[[sweep]]\npath = "simulation.durration"\n'
+                                     'values = [10.0, 20.0]\n')
+    result = runner.invoke(app, ["campaign", "check", str(tmp_path / "c.toml")])
+    assert result.exit_code == 2, result.output
+    said = " ".join(result.output.split())
+    assert said.startswith("error: sweep[0] (simulation.durration = 10): "
+                           "simulation.durration: unknown key 'durration'; keys are duration, dt, record_dt,"), said
+    assert said.endswith("(did you mean 'duration'?)") and "sweep point" not in said
 
 
 def _one_axis(scenario, path, values):
@@ -1431,8 +1469,9 @@ def test_a_sweep_goes_into_a_flight_table_the_scenario_does_not_write(tmp_path):
     assert on.scenario.flight == {**base, "collision": {"enabled": True}}
     with pytest.raises(ScenarioError) as refused:
         plan_campaign(_one_axis("paper_wind", "flight.colision.enabled", [False, True]))
-    assert str(refused.value) == ("sweep[0] (flight.colision.enabled = False): flight.colision: no field 'colision'; "
-                                  f"fields are {', '.join(FlightConfig.model_fields)}")
+    assert str(refused.value) == ("sweep[0] (flight.colision.enabled = False): flight.colision: unknown key "
+                                  f"'colision'; keys are {', '.join(FlightConfig.model_fields)} (did you mean "
+                                  "'collision'?)")
 
 
 def test_an_entry_of_a_pair_the_scenario_writes_can_be_swept():

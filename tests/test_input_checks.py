@@ -16,6 +16,7 @@ from wingwatch.cli import app
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design.options import DesignOptions
 from wingwatch.errors import ModelError, ScenarioError
+from wingwatch.flight.config import FlightConfig
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_estimator, paper_model
@@ -673,8 +674,9 @@ def _file(tmp_path, text: str, name: str = "s.toml"):
 
 
 @pytest.mark.parametrize("text, message", [
-    ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: Extra inputs are not "
-                                                  "permitted"),
+    ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: unknown key 'duraton'; "
+                                                  "keys are duration, dt, record_dt, estimator_input, runs, record, "
+                                                  "record_agents (did you mean 'duration'?)"),
     ('[simulation]\nduration = 20.0\n[topology]\nn_agents = 4\nedges = [[0, 1], [2, 3]]\n',
      "topology.edges: agents F2, F3 are not connected to the leader L"),
     ('initial_state = [1.0, 2.0]\n[simulation]\nduration = 20.0\n', "invalid scenario: initial_state: must be 4"),
@@ -708,9 +710,9 @@ def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path,
 
     monkeypatch.chdir(tmp_path)
     _file(tmp_path, 'scenario = "paper_wind"\nruns = 1\n[sampling]\nruns = 3\n', "c.toml")
-    with pytest.raises(ScenarioError, match=r"^c\.toml: invalid campaign:\n  sampling\.runs: Extra inputs are not "
-                                            r"permitted \(runs is a top-level key: top-level keys must come before "
-                                            r"the first \[table\]\)"):
+    with pytest.raises(ScenarioError, match=r"^c\.toml: invalid campaign:\n  sampling\.runs: unknown key 'runs'; "
+                                            r"keys are points, seed \(runs is a top-level key: top-level keys must "
+                                            r"come before the first \[table\]\)"):
         load_campaign("c.toml")
     _file(tmp_path, '[simulation]\nduraton = 3.0\n', "base.toml")
     _file(tmp_path, 'scenario = "base.toml"\nruns = 1\n', "c.toml")
@@ -722,17 +724,31 @@ def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path,
 @pytest.mark.parametrize("data, message", [
     ({"seed": "3"}, "seed: '3' is a number in quotes; write it without them"),
     ({"simulation": {"duration": "10"}}, "simulation.duration: '10' is a number in quotes; write it without them"),
-    ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: Extra inputs are not permitted (seed is a "
-                                                     "top-level key: top-level keys must come before the first "
+    ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: unknown key 'seed'; keys are duration, dt, "
+                                                     "record_dt, estimator_input, runs, record, record_agents (seed "
+                                                     "is a top-level key: top-level keys must come before the first "
                                                      "[table])"),
-    ({"control": {"source": "flight"}, "flight": {"name": "x"}}, "flight.name: Extra inputs are not permitted (name "
-                                                                 "is a top-level key: top-level keys must come "
-                                                                 "before the first [table])"),
-    ({"colour": "red"}, "colour: Extra inputs are not permitted"),
+    ({"control": {"source": "flight"}, "flight": {"name": "x"}}, f"flight.name: unknown key 'name'; keys are "
+                                                                 f"{', '.join(FlightConfig.model_fields)} (name is "
+                                                                 "a top-level key: top-level keys must come before "
+                                                                 "the first [table])"),
+    ({"colour": "red"}, "colour: unknown key 'colour'; keys are name, description, seed, simulation, model, topology, "
+                        "estimator, initial_state, faults, actuator_failures, disturbances, control, flight, "
+                        "communication_failures, reconfiguration, health, collisions"),
+    ({"simulation": {"duraton": 3.0, "dtt": 0.1}}, "simulation.duraton: unknown key 'duraton'; keys are duration, dt, "
+                                                   "record_dt, estimator_input, runs, record, record_agents (did you "
+                                                   "mean 'duration'?)\n  simulation.dtt: unknown key 'dtt'; keys are "
+                                                   "duration, dt, record_dt, estimator_input, runs, record, "
+                                                   "record_agents (did you mean 'dt'?)"),
+    ({"faults": [{"agent": 1, "kind": "exponential", "amplitude": 1.0, "rate_constant": 0.1, "phase": 0.0}]},
+     "faults[0].phase: unknown key 'phase'; keys are agent, channel, onset, enabled, kind, amplitude, rate_constant, "
+     "time_origin"),  # the keys of its kind (a sinusoid has a phase): none close
 ])
 def test_errors_are_located_by_the_dotted_key(data, message):
     """`seed = "3"` was located at `(file)`, a quoted number at `simulation: duration = '10'`; a key written after
-    a [table] header, which TOML puts in that table, is told where top-level keys go."""
+    a [table] header, which TOML puts in that table, is told where top-level keys go. An unknown key was "Extra
+    inputs are not permitted": it is told the keys of its table (of a fault, those of its kind) and the closest,
+    each unknown key of a table on its line."""
     with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}$"):
         parse_scenario(data)
 

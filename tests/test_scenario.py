@@ -76,12 +76,13 @@ def test_inline_gains_and_explicit_model_and_edges():
     (lambda d: d["faults"][1].update(onset=-1.0), r"faults\[1\]\.onset: Input should be greater than or equal to 0"),
     (lambda d: d["faults"][0].update(kind="sine"), r"faults\[0\]\.kind: 'sine' is not one of step, exponential"),
     (lambda d: d["simulation"].update(dt="fast"), r"simulation\.dt: Input should be a valid number"),
-    (lambda d: d.update(colour="red"), r"colour: Extra inputs are not permitted"),
+    (lambda d: d.update(colour="red"), r"colour: unknown key 'colour'; keys are name, description, seed, simulation, "
+                                       r"model, .*, collisions$"),
     (lambda d: d["disturbances"]["damage"].update(low=3.0), r"disturbances\.damage: low \(3\.0\) must not exceed high"),
     (lambda d: d["estimator"].update(gains="inline"), r"estimator: gains = 'inline' needs K1"),
     (lambda d: d["model"].update(A=[[1.0]]), r"model: give either preset or matrices"),
     (lambda d: d.update(control={"source": "zero"}, flight={"png_gainz": 3.0}),
-     r"flight\.png_gainz: Extra inputs are not permitted"),
+     r"flight\.png_gainz: unknown key 'png_gainz'; keys are formation, .* \(did you mean 'png_gain'\?\)"),
     (lambda d: d.update(initial_state=[1.0, np.nan, 0.0, 0.0]), r"initial_state: must be finite; it holds NaN"),
     (lambda d: d.update(initial_state=[[0.0] * 4] * 3 + [[0.0] * 3]),
      r"initial_state: must be a list of numbers, or a list of equally long lists"),
@@ -627,7 +628,8 @@ def test_a_ramp_fault_entry_gives_its_closed_form_from_its_onset():
     ({"slope": 0.5, "limit": -1.0}, r"faults\[0\]\.limit: must be non-zero and of the sign of slope = 0\.5"),
     ({"slope": 0.5, "limit": 0.0}, r"faults\[0\]\.limit: must be non-zero and of the sign of slope"),
     ({"slope": 0.0, "limit": 1.0}, r"faults\[0\]\.limit: 1 is never reached by a ramp of slope 0"),
-    ({"slope": 0.5, "amplitude": 1.0}, r"faults\[0\]\.amplitude: Extra inputs are not permitted"),
+    ({"slope": 0.5, "amplitude": 1.0}, r"faults\[0\]\.amplitude: unknown key 'amplitude'; keys are agent, channel, "
+                                       r"onset, enabled, kind, slope, limit$"),  # a ramp's keys, none close
 ])
 def test_a_ramp_fault_entrys_bad_keys_are_named(entry, message):
     data = _paper_data("paper_no_wind")

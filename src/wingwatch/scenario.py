@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args
 
 import numpy as np
-from pydantic import (AfterValidator, Field, StrictInt, StrictStr, ValidationError, field_validator,
+from pydantic import (AfterValidator, BaseModel, Field, StrictInt, StrictStr, ValidationError, field_validator,
                       model_validator)
 
 from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, ActuatorFailure, check_failure_settings,
@@ -41,7 +41,7 @@ from wingwatch.inputs import ControlSource, ZeroInput
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.sections import SETTING_ERROR, Section, setting_error
+from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
 from wingwatch.simulate import RESULT_VARIABLES, Simulation, check_record_period, check_step_count
@@ -1588,7 +1588,8 @@ def _validated(where: str, model_type, data):
     try:
         return model_type.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, prefix=where, top_level_keys=_top_level_keys())) from None
+        raise ScenarioError(_format_validation(exc, model_type, prefix=where,
+                                               top_level_keys=_top_level_keys())) from None
 
 
 #: Names pydantic gives the members of a union in an error's location; they are not fields.
@@ -1654,20 +1655,22 @@ def _kind_problem(error: dict) -> str | None:
     return None
 
 
-def _format_validation(exc: ValidationError, prefix: str = "", top_level_keys=frozenset()) -> str:
-    """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong (only that for the file).
+def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str = "",
+                       top_level_keys=frozenset()) -> str:
+    """One line per field of the error of validating the table ``model``: its dotted path
+    (``faults[1].amplitude``) and what is wrong (only that for the file; :func:`~wingwatch.sections.error_message`:
+    an unknown key with the keys of its table and the closest of them).
 
     The alternatives of a union (``agent``: an index or a label) are told
-    on one line, joined by "or". An extra key inside a table that is one of
-    ``top_level_keys`` is told :data:`TOP_LEVEL_HINT`. A missing or unknown
+    on one line, joined by "or". An unknown key inside a table that is one
+    of ``top_level_keys`` is told :data:`TOP_LEVEL_HINT`. A missing or unknown
     kind of an entry is told with the kinds it takes (:func:`_kind_problem`).
     """
     messages: dict[str, list[str]] = {}
     for error in exc.errors():
         parts = _error_location(error, prefix)
-        text = error["msg"].removeprefix("Value error, ")
-        if error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys:
-            text += f" ({parts[-1]} is a top-level key: {TOP_LEVEL_HINT})"
+        top_level = error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys
+        text = error_message(error, model, f"{parts[-1]} is a top-level key: {TOP_LEVEL_HINT}" if top_level else None)
         if not prefix and (kind := _kind_problem(error)):
             text, parts = kind, parts if parts[-1] == "kind" else [*parts, "kind"]
         messages.setdefault(".".join(parts), []).append(text)
@@ -1684,7 +1687,7 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, top_level_keys=_top_level_keys())) from None
+        raise ScenarioError(_format_validation(exc, Scenario, top_level_keys=_top_level_keys())) from None
     if scenario.flight is not None:  # checked whatever the control source, so that a misspelt key is never ignored
         from wingwatch.flight.config import FlightConfig
 

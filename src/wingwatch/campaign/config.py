@@ -303,7 +303,7 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
     try:
         config = CampaignFile.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, top_level_keys=set(CampaignFile.model_fields))
+        raise ScenarioError(_format_validation(exc, CampaignFile, top_level_keys=set(CampaignFile.model_fields))
                             .replace("invalid scenario:", "invalid campaign:", 1)) from None
     scenario = _base_scenario(config.scenario, Path(source_dir))
     if config.seed is not None:

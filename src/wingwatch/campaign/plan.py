@@ -46,8 +46,6 @@ import hashlib
 import itertools
 import json
 import math
-import types
-import typing
 import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Collection, Iterable
@@ -63,6 +61,7 @@ from wingwatch.errors import (DesignError, ScenarioError, SimulationError, Wingw
 from wingwatch.estimator import PerModeNormWarning
 from wingwatch.metrics import late_windows
 from wingwatch.provenance import setup_dataset
+from wingwatch.sections import field_type, table_fields, table_model, unknown_key_message
 from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario, UnusedSettingWarning,
                                 parse_scenario)
 from wingwatch.simulate import (STABILITY_CHECK_LIMIT, Simulation, equivalent_fault_recorded, record_bytes,
@@ -98,7 +97,9 @@ def set_field(data: dict, path: str, value: Any) -> dict:
     ``flight.collision.r_min`` without ``[flight.collision]``), and an array
     the scenario leaves at its default is that default
     (``flight.ground_station[0]``). Raises ScenarioError naming the first path
-    component the schema does not have, with the fields it has.
+    component the schema does not have, the last one too, with the keys it
+    has and the closest of them (:func:`~wingwatch.sections.unknown_key_message`);
+    a fault entry's are those of its kind.
     Setting explicit model matrices or a graph replaces a preset
     (``model.A``, ``topology.edges``, ``topology.family``, ... clear ``model.preset`` /
     ``topology.preset``), since a scenario may not give both.
@@ -123,7 +124,10 @@ def set_field(data: dict, path: str, value: Any) -> dict:
         elif not isinstance(node, dict):
             raise ScenarioError(f"{where}: {_join(parts[:depth])} is not a table")
         if last:
-            node[_current_name(node, key, where) if isinstance(key, str) else key] = value
+            name = _current_name(node, key, where) if isinstance(key, str) else key
+            if isinstance(name, str):
+                _check_field(_node_model(schema, node), name, where)
+            node[name] = value
             break
         if isinstance(key, str) and node.get(key) is None:
             node[key] = _absent_value(schema, node, key, parts, depth, path, explicit)
@@ -144,11 +148,11 @@ def _absent_value(schema: Any, table: dict, key: str, parts: list[str | int], de
     (``model.A[0][0]`` on the paper's model) or to its default None.
     """
     where = _join(parts[:depth + 1])
-    model = _table_model(schema)
+    model = _node_model(schema, table)
     known = model is not None and key in model.model_fields
-    if not known and (model is not None or key not in table):  # a None the schema does not type is a table
-        fields = _schema_fields(model) if model is not None else list(map(str, table))
-        raise ScenarioError(f"{where}: no field {key!r}; fields are {', '.join(fields)}")
+    if model is None and key not in table:  # a None the schema does not type is a table
+        raise ScenarioError(f"{where}: {unknown_key_message(key, list(map(str, table)))}")
+    _check_field(model, key, where)
     if not isinstance(parts[depth + 1], int):
         return {}
     default = model.model_fields[key].get_default(call_default_factory=True) if known else None
@@ -160,6 +164,21 @@ def _absent_value(schema: Any, table: dict, key: str, parts: list[str | int], de
                         f"set; give {given} in the scenario, or sweep the whole {where}")
 
 
+def _check_field(model: type[BaseModel] | None, key: str, where: str) -> None:
+    """Refuse (ScenarioError at ``where``, with the keys of the table and the closest) a ``key`` that the table
+    ``model`` does not have; any key where the schema does not say (None: a table of any keys, the design
+    options)."""
+    if model is not None and key not in model.model_fields:
+        raise ScenarioError(f"{where}: {unknown_key_message(key, table_fields(model))}")
+
+
+def _node_model(schema: Any, node: Any) -> type[BaseModel] | None:
+    """The model of the table ``node`` typed ``schema``: the table's, or, of a union of tables (a fault entry),
+    the member of the ``kind`` it gives; None where the schema does not say."""
+    kind = node.get("kind") if isinstance(node, dict) else None
+    return table_model(schema) or (table_model(schema, tag=kind) if isinstance(kind, str) else None)
+
+
 def _raw_tables() -> dict[tuple[type, str], type]:
     """The scenario's tables kept as written (a dict) and validated by a model of their own: (model, field) ->
     that model."""
@@ -168,38 +187,11 @@ def _raw_tables() -> dict[tuple[type, str], type]:
     return {(Scenario, "flight"): FlightConfig}
 
 
-def _schema_members(annotation: Any) -> list[Any]:
-    """The types a field typed ``annotation`` may hold, None left out: ``WindSection | None`` -> [WindSection]."""
-    if typing.get_origin(annotation) is typing.Annotated:
-        return _schema_members(typing.get_args(annotation)[0])
-    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
-        return [member for arg in typing.get_args(annotation) for member in _schema_members(arg)]
-    return [] if annotation is type(None) else [annotation]
-
-
-def _table_model(annotation: Any) -> type[BaseModel] | None:
-    """The pydantic model of a table typed ``annotation``; None for a value, or a union of tables (a fault's
-    kinds)."""
-    members = _schema_members(annotation)
-    single = members[0] if len(members) == 1 else None
-    return single if isinstance(single, type) and issubclass(single, BaseModel) else None
-
-
 def _field_annotation(annotation: Any, key: str | int) -> Any:
-    """The type of the field ``key`` (a name, or an entry's index) of a value typed ``annotation``; None where the
+    """The type of the field ``key`` (a name, or an entry's index) of a value typed ``annotation``
+    (:func:`~wingwatch.sections.field_type`), a table kept as written typed by its own model; None where the
     schema does not say (a fault entry, whose kind decides its fields)."""
-    model = _table_model(annotation)
-    if isinstance(key, str):
-        if model is None or key not in model.model_fields:
-            return None
-        return _raw_tables().get((model, key), model.model_fields[key].annotation)
-    arrays = [m for m in _schema_members(annotation) if typing.get_origin(m) in (list, tuple)]
-    return typing.get_args(arrays[0])[0] if arrays else None
-
-
-def _schema_fields(model: type[BaseModel]) -> list[str]:
-    """The fields of the table ``model`` that a scenario file may give."""
-    return [name for name, field in model.model_fields.items() if not field.exclude]
+    return _raw_tables().get((table_model(annotation), key)) or field_type(annotation, key)
 
 
 def _current_name(node: dict, key: str, where: str) -> str:

@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
 from wingwatch.errors import ScenarioError
-from wingwatch.sections import SETTING_ERROR, Section, setting_error
+from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
 from wingwatch.flight.formation import FormationShape, check_slots, slot_offsets
 from wingwatch.flight.guidance import LeaderPath
 
@@ -351,13 +351,14 @@ def load_flight_config(data: dict[str, Any]) -> FlightConfig:
 
 
 def format_validation_error(error: ValidationError, prefix: str) -> str:
-    """One line per problem: dotted field path, message and the offending value."""
+    """One line per problem of a [flight] table: dotted field path, message (an unknown key's with the keys of
+    its table, :func:`~wingwatch.sections.error_message`) and the offending value."""
     lines = []
     for item in error.errors():
         setting = (item["ctx"]["setting"],) if item["type"] == SETTING_ERROR else ()
         where = ".".join(str(part) for part in (prefix, *item["loc"], *setting))
-        message = item["msg"].removeprefix("Value error, ")
-        told = item["type"] in ("value_error", SETTING_ERROR)  # the message says what was given
+        message = error_message(item, FlightConfig)
+        told = item["type"] in ("value_error", SETTING_ERROR, "extra_forbidden")  # the message says what was given
         value = f" (got {item['input']!r})" if not told and "input" in item else ""
         lines.append(f"{where}: {message}{value}")
     return "; ".join(lines)
