@@ -779,6 +779,31 @@ def test_a_large_formation_s_table_lists_its_faulty_uavs_and_the_first_others():
     assert len(rows) == MAX_AGENT_PANELS and "12 of 400 UAVs" in text
 
 
+def test_a_large_formation_s_detection_table_lists_its_faulty_uavs_of_the_whole_formation_and_says_how_many():
+    """The detection table's counts are of every UAV, also those record_agents leaves out: it lists the faulty
+    ones among them (a trajectory of F1 alone recorded), and says that it lists 12 of 400."""
+    from wingwatch.cli import _detection_table, _table_agents
+
+    labels = [f"F{k}" for k in range(400)]
+    faulty = np.isin(np.arange(400), [50, 300])
+    ds = xr.Dataset({"fault_onset": ("formation_agent", np.where(faulty, 10.0, np.inf)),
+                     "f": (("time", "agent"), np.zeros((3, 1)))},
+                    coords={"formation_agent": labels, "agent": ["F1"]})
+    agents = {label: {"detection_delay": 0.5 if hit else np.nan, "detected": bool(hit), "faulty": bool(hit),
+                      "isolated": bool(hit), "wrong_isolations": 0, "false_alarms": 0, "first_false_alarm": np.nan}
+              for label, hit in zip(labels, faulty)}
+    metrics = {"runs": 1, "recorded_agents": ["F1"], "detection": {"agents": agents, "formation": {
+        "missed_detections": 0, "faulty_agents": 2, "false_alarms": 0, "wrong_isolations": 0}}}
+    console = Console(record=True, width=200)
+    console.print(_detection_table("big", metrics, _table_agents(ds, formation=True)))
+    text = console.export_text()
+    rows = [line.split("│")[1].strip() for line in text.splitlines() if line.startswith("│")]
+    assert rows == ["F0", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F50", "F300"]
+    said = " ".join(text.split())
+    assert "12 of 400 UAVs listed; every UAV in metrics.json" in said
+    assert "judges F0, F2, F3, F4, F5, F6, F7, F8 and 391 more too" in said
+
+
 def test_a_campaigns_warning_naming_its_point_is_not_shown_again_after_its_message_alone():
     """run paper shows each case's advice when it builds the case, then its seed campaign checks the same
     scenarios as sweep points: the advice came a second time, prefixed with the point."""

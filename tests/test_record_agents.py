@@ -181,6 +181,32 @@ def test_the_command_draws_the_recorded_uavs_and_skips_the_flight_layers_with_a_
         assert stored["agent"].values.tolist() == ["L", "F2"] and stored.sizes["formation_agent"] == 4
 
 
+def test_the_detection_table_lists_every_uav_its_counts_cover(tmp_path):
+    """With record_agents = ["L", "F1"] the caption said "3 of 3 faulty UAVs missed" over a table of L and F1: the
+    health monitor judges every UAV, so the table lists them all, its caption says so, and its counts are its
+    rows'."""
+    path = tmp_path / "few.toml"
+    path.write_text('name = "few"\n[simulation]\nduration = 20.0\nruns = 2\nrecord = ["f", "f_hat"]\n'
+                    'record_agents = ["L", "F1"]\n[[faults]]\nagent = "F1"\nkind = "step"\namplitude = 40.0\n'
+                    'onset = 5.0\n[[faults]]\nagent = "F3"\nkind = "step"\namplitude = 0.01\nonset = 5.0\n'
+                    '[health]\n')
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--no-figures"])
+    assert result.exit_code == 0, result.output
+    table = result.output[result.output.index("few: fault detection"):]
+    table = table[:table.index("└")]
+    rows = {cells[0]: cells[1] for cells in ([cell.strip() for cell in line.split("│")[1:-1]]
+                                             for line in table.splitlines() if line.startswith("│"))}
+    assert list(rows) == ["L", "F1", "F2", "F3"]
+    assert ("rows and counts of every UAV: the health monitor judges F2, F3 too, whose trajectories [simulation] "
+            "record_agents leaves out") in " ".join(table.split())
+    missed = [agent for agent, delay in rows.items() if delay == "missed"]
+    detected = [agent for agent, delay in rows.items() if delay not in ("missed", "-")]
+    assert sorted(missed + detected) == ["F1", "F3"]  # the faulty UAVs, and only they, by the scenario
+    assert f"{len(missed)} of 2 faulty UAVs missed" in " ".join(table.split())
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())["detection"]
+    assert metrics["formation"]["missed_detections"] == len(missed) and metrics["formation"]["faulty_agents"] == 2
+
+
 def test_a_campaign_records_every_uav_whatever_the_scenario_records(tmp_path):
     from wingwatch.campaign import parse_campaign, plan_campaign
 

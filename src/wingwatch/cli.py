@@ -33,7 +33,7 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
                               seconds)
 from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
                                    earlier_figures, figure_options, write_recorded)
-from wingwatch.formatting import and_listed
+from wingwatch.formatting import and_listed, listed
 from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
@@ -539,7 +539,8 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
     for item in whole:
         console.print(f"note: skipped {item}", markup=False, highlight=False)
     if not quiet:
-        _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single))
+        _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single),
+                       _table_agents(formation, formation=True))
         if jobs:
             _say_skipped(written.skipped)
     return metrics
@@ -736,7 +737,10 @@ def _fault_table(name: str, metrics: dict, agents: list[str] | None = None) -> T
 def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) -> Table:
     """The detection metrics of run 0 (:func:`wingwatch.detection.detection_metrics`), a row per UAV.
 
-    ``agents``: the UAVs listed (default all; :func:`_table_agents`).
+    ``agents``: the UAVs listed (default all; :func:`_table_agents` of the whole formation). The counts of the
+    caption are of every UAV, as the health monitor judges every one, those [simulation] record_agents leaves
+    out too (``metrics["recorded_agents"]``): the caption says so, and how many UAVs the table lists when it
+    lists fewer.
     """
     per_agent = metrics["detection"]["agents"]
     shown = list(per_agent) if agents is None else agents
@@ -745,6 +749,12 @@ def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) 
         runs = metrics["detection_over_runs"]["runs"]
         totals = {key: sum(run["formation"][key] for run in runs) for key in runs[0]["formation"]}
         lines.append(f"over the {len(runs)} runs: {_detection_counts(totals)}; every run's in metrics.json")
+    unrecorded = [agent for agent in per_agent if agent not in metrics.get("recorded_agents", per_agent)]
+    if unrecorded:
+        lines.append(escape(f"rows and counts of every UAV: the health monitor judges {listed(unrecorded)} "
+                            "too, whose trajectories [simulation] record_agents leaves out"))
+    if len(shown) < len(per_agent):
+        lines.append(f"{len(shown)} of {len(per_agent)} UAVs listed; every UAV in metrics.json")
     table = Table(title="\n".join(lines))
     for column in ("agent", "delay [s]", "isolated", "wrong isolations", "false alarms", "first false alarm [s]"):
         table.add_column(escape(column), justify="right", overflow="fold")
@@ -763,13 +773,16 @@ def _detection_counts(formation: dict) -> str:
             f"{formation['false_alarms']} false alarms, {formation['wrong_isolations']} wrong isolations")
 
 
-def _table_agents(ds) -> list[str]:
-    """The UAVs the printed table lists: those the figures draw (:func:`wingwatch.plots.shown_agents`: all of
+def _table_agents(ds, formation: bool = False) -> list[str]:
+    """The UAVs a printed table lists: those the figures draw (:func:`wingwatch.plots.shown_agents`: all of
     up to 12, else the leader and those with a fault, a departure or an event first, then by index); a
-    formation of 10,000 printed 10,000 rows."""
+    formation of 10,000 printed 10,000 rows. With ``formation``, chosen so from every UAV, those whose
+    trajectories [simulation] record_agents leaves out too (:func:`~wingwatch.results.formation_view`): the
+    detection table's, whose metrics are of every UAV."""
     from wingwatch.plots import shown_agents
+    from wingwatch.results import formation_view
 
-    return shown_agents(ds)
+    return shown_agents(formation_view(ds) if formation else ds)
 
 
 def _value_cell(value: float, form: str) -> str:
@@ -787,12 +800,14 @@ def _spread_cell(statistics: dict, form: str, runs: int) -> str:
 
 
 def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=(),
-                   agents: list[str] | None = None) -> None:
+                   agents: list[str] | None = None, detection_agents: list[str] | None = None) -> None:
+    """Print the tables of a run's ``metrics`` (fault estimation of ``agents``, detection of ``detection_agents``,
+    the ``events``) and what it wrote to ``out_dir``."""
     name = escape(name)
     if "fault_estimation" in metrics:
         Console().print(_fault_table(name, metrics, agents))
     if "detection" in metrics:
-        Console().print(_detection_table(name, metrics, agents))
+        Console().print(_detection_table(name, metrics, detection_agents))
     if events:
         others = "; every run's in metrics.json and results.nc" if metrics.get("runs", 1) > 1 else ""
         listing = Table(title=f"{name}: events (run {events[0][1]}{others})")
