@@ -847,3 +847,36 @@ def test_a_leader_turn_faster_than_the_turn_rate_limit_is_refused(rate):
         "max_turn_rate_deg_s = 45 deg/s, the UAVs' limit, so no UAV can fly the path; lower the turn rate or raise "
         "the limit")
     assert load_flight_config({"leader_path": {"kind": "turn", "turn_rate_deg_s": -45.0}}).leader_path.kind == "turn"
+
+
+# 12. the least formation of a graph, an empty scenario, the built-in files ----------------------------------
+@pytest.mark.parametrize("family", ["line", "star", "ring", "complete", "random"])
+def test_too_few_agents_for_a_family_are_refused_when_read_naming_the_least_it_builds(family):
+    """n_agents = 0 said "greater than or equal to 1", and then 1 was refused when built: "a line graph needs at
+    least 2 agents". The least is the family's own, as Topology.family builds it."""
+    from wingwatch.errors import TopologyError
+
+    least = next(n for n in range(1, 10) if _builds(family, n))
+    with pytest.raises(TopologyError):
+        Topology.family(family, least - 1)
+    for n in (least - 1, 0):
+        with pytest.raises(ScenarioError) as refused:
+            parse_scenario({"topology": {"family": family, "n_agents": n}})
+        assert str(refused.value) == (f"invalid scenario:\n  topology.n_agents: {n}, but a {family} graph needs at "
+                                      f"least {least} agents")
+    built = parse_scenario({"topology": {"family": family, "n_agents": least}}).topology.build()
+    assert built.n_agents == least
+    with pytest.raises(ScenarioError, match=r"topology\.n_agents: 0, but a graph of edges needs at least 1 agent"):
+        parse_scenario({"topology": {"edges": [], "n_agents": 0}})
+    assert parse_scenario({"topology": {"edges": [], "n_agents": 1}}).topology.build().n_agents == 1
+
+
+def _builds(family: str, n_agents: int) -> bool:
+    """Whether Topology.family builds a graph of ``family`` over ``n_agents``."""
+    from wingwatch.errors import TopologyError
+
+    try:
+        Topology.family(family, n_agents)
+    except TopologyError:
+        return False
+    return True

@@ -49,8 +49,8 @@ from wingwatch.supervision import GainGuard, Supervisor, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, supervisor_instants,
                               warn_if_aliased, warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
-from wingwatch.topology import (GraphFamily, Topology, agent_index, agent_indices, default_labels, largest_mean_degree,
-                                not_reached_text)
+from wingwatch.topology import (FAMILY_MINIMUM, GraphFamily, Topology, agent_index, agent_indices, default_labels,
+                                largest_mean_degree, not_reached_text)
 from wingwatch.values import is_index, is_number, magnitude_problem
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
@@ -272,7 +272,8 @@ class TopologySection(Section):
     preset: Literal["paper_both_way", "paper_fig4"] | None = Field(
         None, description="default 'paper_both_way' when no family, edges or adjacency are given")
     family: GraphFamily | None = Field(None, description="a graph generated for n_agents UAVs (Topology.family)")
-    n_agents: int | None = Field(None, ge=1)
+    n_agents: int | None = Field(None, description="UAVs of a family or an edge list, at least the fewest its graph "
+                                 "has (FAMILY_MINIMUM; 1, the leader, for edges)")
     mean_degree: float | None = Field(None, ge=2, description="mean degree of the random family, in [2, "
                                       "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
     graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
@@ -300,6 +301,11 @@ class TopologySection(Section):
                                 "the number of UAVs by its size): remove n_agents, which goes with edges or family")
         if self.n_agents is not None and self.edges is None and self.family is None:
             raise ValueError("n_agents needs edges or family (the presets have 4 agents)")
+        least = FAMILY_MINIMUM[self.family] if self.family is not None else 1
+        if self.n_agents is not None and self.n_agents < least:
+            graph = (f"a {self.family} graph needs at least {least} agents" if self.family is not None
+                     else "a graph of edges needs at least 1 agent, the leader")
+            raise setting_error("n_agents", f"{self.n_agents}, but {graph}")
         if self.source in ("family", "preset") and self.directed:
             graphs = "the generated families" if self.family is not None else "the presets (eqs. 28 and 20)"
             raise setting_error("directed", f"true, but {graphs} are undirected; give edges or adjacency for a "

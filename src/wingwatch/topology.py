@@ -34,7 +34,7 @@ from wingwatch.values import checked_labels, magnitude_problem
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
     import networkx as nx
 
-__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "largest_mean_degree", "check_rewire",
+__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "FAMILY_MINIMUM", "largest_mean_degree", "check_rewire",
            "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices", "agent_keyed"]
 
 
@@ -62,6 +62,8 @@ def not_reached_text(labels: Sequence[str]) -> str:
 #: Generated graphs for any formation size (:meth:`Topology.family`).
 GraphFamily = Literal["line", "star", "ring", "complete", "random"]
 GRAPH_FAMILIES: tuple[str, ...] = get_args(GraphFamily)
+#: The fewest agents a graph of each family has (:meth:`Topology.family`): a ring closes on a third agent.
+FAMILY_MINIMUM = {"line": 2, "star": 2, "ring": 3, "complete": 2, "random": 3}
 
 #: Beyond this many agents, spectra are computed by sparse eigensolvers.
 DENSE_SPECTRUM_LIMIT = 2000
@@ -286,9 +288,9 @@ class Topology:
         >>> Topology.family("star", 4).laplacian().astype(int).tolist()[0]
         [3, -1, -1, -1]
         """
-        minimum = 3 if kind in ("ring", "random") else 2
         if kind not in GRAPH_FAMILIES:
             raise TopologyError(f"unknown graph family {kind!r}; known: {', '.join(GRAPH_FAMILIES)}")
+        minimum = FAMILY_MINIMUM[kind]
         if _integer("n_agents", n_agents, 1) < minimum:
             raise TopologyError(f"a {kind} graph needs at least {minimum} agents, got {n_agents}")
         if kind == "random":
