@@ -880,3 +880,19 @@ def _builds(family: str, n_agents: int) -> bool:
     except TopologyError:
         return False
     return True
+
+
+@pytest.mark.parametrize("text", ["", "# saved before anything was written\n\n"])
+@pytest.mark.parametrize("command", [["check"], ["run", "--quiet", "--out", "out"]])
+def test_an_empty_scenario_file_is_told_to_set_every_setting_to_its_default(tmp_path, monkeypatch, text, command):
+    """An empty file passed check with exit code 0 and would have run the 400 s default without a word."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("wingwatch.cli._run_one", lambda *args: None)  # what run does with it is not the point
+    _file(tmp_path, text, "empty.toml")
+    result = runner.invoke(app, [command[0], "empty.toml", *command[1:]])
+    assert result.exit_code == 0, result.output
+    notes = [line for line in result.output.splitlines() if line.startswith("note:")]
+    assert notes == ["note: empty.toml gives no setting (it is empty, or comments only): every setting is its "
+                     "default, a 400 s run at dt = 0.01 s (docs/scenarios.md)"]
+    _file(tmp_path, "# a name only\nname = 'x'\n", "named.toml")
+    assert "note:" not in runner.invoke(app, [command[0], "named.toml", *command[1:]]).output

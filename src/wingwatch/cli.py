@@ -889,7 +889,7 @@ def _scenario_for(scenario: str, command: str):
     from wingwatch.scenario import load_scenario
 
     try:
-        return load_scenario(scenario)
+        loaded = load_scenario(scenario)
     except InputFileMissingError as exc:
         if command == "run":
             note = ", nor 'paper' (both of the paper's cases, which 'wingwatch run paper' runs)"
@@ -899,6 +899,20 @@ def _scenario_for(scenario: str, command: str):
         else:
             raise
         raise InputFileMissingError(f"{exc}{note}") from None
+    _note_if_empty(loaded)
+    return loaded
+
+
+def _note_if_empty(scenario) -> None:
+    """A note (stderr, also under ``--quiet``) that ``scenario``'s file gives no key, so that every setting is
+    its default: a file saved empty by mistake passed ``check`` and ran the 400 s default without a word."""
+    import tomllib
+
+    if not scenario.source_file or tomllib.loads(scenario.source_text):
+        return
+    console.print(f"note: {scenario.source_file} gives no setting (it is empty, or comments only): every setting "
+                  f"is its default, a {scenario.simulation.duration:g} s run at dt = {scenario.simulation.dt:g} s "
+                  "(docs/scenarios.md)", markup=False, highlight=False)
 
 
 def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds: int,
