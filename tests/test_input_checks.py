@@ -896,3 +896,27 @@ def test_an_empty_scenario_file_is_told_to_set_every_setting_to_its_default(tmp_
                      "default, a 400 s run at dt = 0.01 s (docs/scenarios.md)"]
     _file(tmp_path, "# a name only\nname = 'x'\n", "named.toml")
     assert "note:" not in runner.invoke(app, [command[0], "named.toml", *command[1:]]).output
+
+
+def test_list_prints_every_shipped_scenario_and_campaign_with_its_description():
+    """No command listed the built-in scenarios and campaigns: their names were in error messages and docs only.
+    The listing is compared with the files shipped in the package's folders, read here with tomllib."""
+    from pathlib import Path
+
+    import wingwatch
+
+    result = runner.invoke(app, ["list"])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    package = Path(wingwatch.__file__).parent
+    for folder, uses in (("scenarios", "(for run and check; run also takes 'paper', both of the paper's cases):"),
+                         ("campaigns", "(for campaign run and campaign check):")):
+        shipped = sorted(package.glob(f"{folder}/*.toml"))
+        start = lines.index(f"built-in {folder} {uses}")
+        listed_lines = lines[start + 1:start + 1 + len(shipped)]
+        assert len(shipped) >= 2 and len(listed_lines) == len(shipped)
+        for path, line in zip(shipped, listed_lines):
+            name, description = line.split(maxsplit=1)
+            assert (name, description) == (path.stem, tomllib.loads(path.read_text())["description"])
+            assert line.startswith("  ")
+    assert len(lines) == 2 + len(list(package.glob("scenarios/*.toml"))) + len(list(package.glob("campaigns/*.toml")))

@@ -2,7 +2,8 @@
 
 Commands: ``run`` (a scenario file, or ``paper`` for the paper's two cases
 with a comparison report), ``check`` (validate a scenario without running
-it), and the commands registered by the design, flight and campaign modules.
+it), ``list`` (the built-in scenarios and campaigns), and the commands
+registered by the design, flight and campaign modules.
 Errors in the input are printed as one readable message and exit code 2;
 warnings as a line each. Messages and echoed input are printed as they are,
 never read as rich markup (``[flight]`` is text, not a style).
@@ -1111,6 +1112,31 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
     for message in [*simulation.estimator.warnings_, late]:
         if message:
             _warn(message)
+
+
+@app.command("list")
+def list_builtins() -> None:
+    """List the built-in scenarios and campaigns, each with its description."""
+    from wingwatch.tomlfiles import packaged_file, packaged_names
+
+    for folder, kind, use in (("scenarios", "scenario", "for run and check; run also takes 'paper', both of the "
+                               "paper's cases"),
+                              ("campaigns", "campaign", "for campaign run and campaign check")):
+        names = packaged_names(folder)
+        report.print(f"built-in {folder} ({use}):", markup=False, highlight=False)
+        width = max(map(len, names), default=0)
+        for name in names:
+            report.print(f"  {name:<{width}}  {_description(packaged_file(folder, name, kind))}", markup=False,
+                         highlight=False)
+
+
+def _description(path: Path) -> str:
+    """The one-line description of the shipped TOML file ``path``: its ``description``, else its first comment."""
+    import tomllib
+
+    text = path.read_text(encoding="utf-8")
+    comments = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
+    return tomllib.loads(text).get("description") or next(iter(comments), "")
 
 
 def _register_optional_commands() -> None:

@@ -34,8 +34,8 @@ from wingwatch.values import checked_labels, magnitude_problem
 if TYPE_CHECKING:  # networkx is imported where it is used: a tenth of a second of every process's start
     import networkx as nx
 
-__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "FAMILY_MINIMUM", "largest_mean_degree", "check_rewire",
-           "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices", "agent_keyed"]
+__all__ = ["Topology", "RewireRule", "GraphFamily", "GRAPH_FAMILIES", "FAMILY_MINIMUM", "largest_mean_degree",
+           "check_rewire", "not_reached_text", "NodeLabelWarning", "agent_index", "agent_indices", "agent_keyed"]
 
 
 class NodeLabelWarning(WingwatchWarning):
