@@ -26,7 +26,7 @@ from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import ScenarioError, SimulationError, SimulationInterrupted, TopologyError
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, UnstableEstimatorWarning
 from wingwatch.inputs import ControlBlock, ControlSource, SignalInput
-from wingwatch.presets import paper_gains, paper_model
+from wingwatch.presets import paper_estimator, paper_gains, paper_model
 from wingwatch.scenario import BUILTIN_SCENARIOS, load_scenario
 from _flight_helpers import parting_collisions
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, Sinusoid,
@@ -519,8 +519,12 @@ def test_a_signal_input_of_the_wrong_shape_is_refused_naming_both_shapes(signal,
         simple(control=SignalInput(signal)).run()
 
 
-def test_disconnected_topology_raises():
-    with pytest.raises(TopologyError, match="F2, F3"):
+def test_a_disconnected_topology_is_simulated_with_a_warning_naming_the_cut_off_agents():
+    """F2 - F3 apart from L - F1: without the flight layer nothing needs the leader (the test below checks the
+    estimates); the warning names them."""
+    from wingwatch.topology import CutOffAtStartWarning
+
+    with pytest.warns(CutOffAtStartWarning, match=r"^agents F2, F3 are not connected to the leader L"):
         simple(topology=Topology.from_edges(4, [(0, 1), (2, 3)]))
 
 
@@ -793,6 +797,83 @@ def test_a_step_too_long_for_the_gains_is_warned_of_and_its_radius_is_the_simula
         simple(estimator=estimator, dt=0.01, duration=2.0, initial_state=x0)
 
 
+class _ForwardEulerStep(ErrorSystem):
+    """A stand-in whose step map is forward Euler's on x' = -a x, radius |1 - a h|: stable exactly below h = 2 / a."""
+
+    rate = 4.0
+
+    def sampled_spectral_radius(self, dt: float) -> float:
+        return abs(1.0 - self.rate * dt)
+
+
+class _AlwaysContracting(_ForwardEulerStep):
+    """The exact step map exp(-a h) of x' = -a x: stable at every step."""
+
+    def sampled_spectral_radius(self, dt: float) -> float:
+        return float(np.exp(-self.rate * dt))
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.3, 0.49, 1.0, 20.0])
+def test_the_largest_stable_step_is_the_closed_form_boundary_from_a_stable_or_an_unstable_start(dt):
+    """|1 - a h| < 1 for 0 < h < 2 / a = 0.5 s: the search finds 0.5 from below it (doubling up) and from above,
+    to 2**-30 of the bracket it bisects (20 s at most here)."""
+    euler = _ForwardEulerStep(paper_estimator(), eigenvalues=[0.0])
+    assert euler.largest_stable_step(dt) == pytest.approx(2.0 / euler.rate, rel=1e-7)
+    assert euler.largest_stable_step(dt) < 2.0 / euler.rate  # a stable step, not the unstable end
+
+
+def test_a_step_map_stable_at_every_step_tried_gives_an_infinite_largest_step():
+    always = _AlwaysContracting(paper_estimator(), eigenvalues=[0.0])
+    assert always.largest_stable_step(0.1) == np.inf
+    # the paper's printed gains on its graph stay stable up to 2**10 x 10 ms (docs/math.md: up to dt = 1 s)
+    assert ErrorSystem(paper_estimator(), Topology.paper_both_way()).largest_stable_step(0.01) == np.inf
+
+
+def test_the_largest_stable_step_from_a_stable_dt_is_the_one_the_build_time_warning_gives():
+    """The coupled gains turn unstable between 10 and 20 ms: asked from 10 ms (stable) the search goes up to the
+    same boundary as from 20 ms (the simulator's warning, which reports it to 3 digits), not 10 ms."""
+    errors = ErrorSystem(_coupled_estimator(), Topology.paper_both_way())
+    upward, downward = errors.largest_stable_step(0.01), errors.largest_stable_step(0.02)
+    assert upward == pytest.approx(downward, rel=1e-8) and 0.0125 < upward < 0.0135
+    assert errors.sampled_spectral_radius(upward) < 1 <= errors.sampled_spectral_radius(upward * (1 + 1e-6))
+    with pytest.warns(UnstableEstimatorWarning) as caught:
+        simple(estimator=_coupled_estimator(), dt=0.02, record_dt=0.02, duration=0.2)
+    reported = re.search(r"steps up to about ([0-9.e-]+) s keep it stable", str(caught[0].message))
+    assert float(reported.group(1)) == float(f"{upward:.3g}")
+
+
+def test_a_follower_the_leader_does_not_reach_runs_its_own_estimator_and_only_a_flying_formation_refuses_it():
+    """F3 hears no one (L -> F1 -> F2 <- F3, F2 -> F4): zeta2 (eq. 10) weighs what an agent hears by L alone, so F3's
+    estimate is the decentralised estimator's (rho2 = 0) to the last bit, while F2, which hears F3, is coupled to
+    it. The simulation warns and runs; the flight layer, whose slots need the leader's broadcast, refuses."""
+    import dataclasses
+
+    import networkx as nx
+
+    from wingwatch.flight.config import FlightConfig
+    from wingwatch.topology import CutOffAtStartWarning, CutOffWarning
+
+    graph = Topology.from_networkx(nx.DiGraph([("L", "F1"), ("F1", "F2"), ("F3", "F2"), ("F2", "F4")]), leader="L")
+    coupled = _coupled_estimator()
+    faults = FaultSchedule(5, 1, {1: [(0, Step(0.5, onset=0.3))], 3: [(0, Step(1.0, onset=0.5))]})
+    x0 = np.linspace(-0.2, 0.3, 20).reshape(5, 4)
+    with pytest.warns(CutOffAtStartWarning, match=r"^agent F3 is not reachable from the leader L in the starting "
+                                                  r"graph, and simulated so"):
+        sim = Simulation(coupled, graph, faults, DisturbanceModel(1, damage=ComponentDamage()), duration=2.0,
+                         initial_state=x0)
+    assert issubclass(CutOffAtStartWarning, CutOffWarning) and sim.estimates_converge
+    decentralised = IntermediateEstimator(coupled.model, dataclasses.replace(coupled.gains, rho2=0.0))
+    with pytest.warns(CutOffAtStartWarning):
+        alone = dataclasses.replace(sim, estimator=decentralised).run(variables=["f_hat"])
+    ds = sim.run(variables=["f_hat"])
+    np.testing.assert_array_equal(ds.f_hat.sel(agent="F3").values, alone.f_hat.sel(agent="F3").values)
+    assert np.abs(ds.f_hat.sel(agent="F2") - alone.f_hat.sel(agent="F2")).max() > 1e-3
+    with pytest.raises(TopologyError, match=r"^agent F3 is not reachable from the leader L: the flight layer flies "
+                                            r"each follower to its slot in the leader's frame"):
+        flight = FlightConfig(formation={"shape": "v"}).build(5)
+        Simulation(coupled, graph, FaultSchedule(5, 1), quiet(), control=flight, duration=1.0)
+
+
 @pytest.mark.parametrize("runs, message", [
     (2.7, "runs must be a positive integer"), (0, "runs must be a positive integer"), (True, "positive integer"),
     ("2", "positive integer"), ([0, 5, 5], r"run indices repeat: \[0, 5, 5\]"),
@@ -1030,3 +1111,34 @@ def test_a_simulation_prints_as_one_line_of_its_agents_time_grid_faults_and_weig
                          "supervisors none)")
     large = simple(topology=Topology.family("ring", 500), faults=FaultSchedule(500, 1))
     assert "\n" not in repr(large) and len(repr(large)) < 300 and repr(large).startswith("Simulation(500 agents L, ")
+
+
+def _degenerate_gain_warnings(estimator) -> list[str]:
+    """The DegenerateGainWarnings a 1 s simulation of ``estimator`` on the paper's graph raises when built."""
+    from wingwatch.estimator import DegenerateGainWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Simulation(estimator, Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0)
+    return [str(w.message) for w in caught if w.category is DegenerateGainWarning]
+
+
+def test_degenerate_gains_are_warned_of_once_when_the_simulation_is_built_but_not_the_paper_s_printed_ones():
+    """docs/math.md: wingwatch flags a gain term that does nothing. [K2; K4] C of the printed gains is 0 to their
+    digits (the paper's distributed term is inactive, its own design): no warning in a run of them, as
+    ``wingwatch check`` states it. Twice the printed K2, K4 (each row still a multiple of the left null vector
+    [1, -2, 4] of C) and all-zero K1, K3 are warned of, one warning per inactive term."""
+    import dataclasses
+
+    model, printed = paper_model(), paper_gains()
+    np.testing.assert_allclose(np.array([1.0, -2.0, 4.0]) @ model.C, 0.0, atol=1e-12)  # the left null vector
+    assert not IntermediateEstimator(model, printed).couples_estimators
+    assert _degenerate_gain_warnings(IntermediateEstimator(model, printed)) == []
+    doubled = IntermediateEstimator(model, dataclasses.replace(printed, K2=2 * printed.K2, K4=2 * printed.K4))
+    told = _degenerate_gain_warnings(doubled)
+    assert len(told) == 1 and told == list(doubled.warnings_)
+    assert told[0].startswith("the distributed output-error term is inactive: [K2, K4] C = 0 to rounding")
+    zero = IntermediateEstimator(model, dataclasses.replace(printed, K1=0 * printed.K1, K3=0 * printed.K3))
+    assert _degenerate_gain_warnings(zero) == [
+        "the centralized output-error term is inactive: its gains [K1, K3] are all zero, so this term has no effect "
+        "on the estimates; give nonzero gains (wingwatch design computes them)", *doubled.warnings_]

@@ -22,7 +22,15 @@ import numpy as np
 from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import SimulationError
 
-__all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput"]
+__all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput", "FORMATION_NEEDS_THE_LEADER"]
+
+#: Why the flight layer refuses a starting graph in which some follower cannot hear the leader
+#: (:attr:`ControlSource.leader_required` of :class:`~wingwatch.flight.FormationFlight`).
+FORMATION_NEEDS_THE_LEADER = (
+    "the flight layer flies each follower to its slot in the leader's frame, computed from the leader's "
+    "broadcast, which this follower would never receive (one cut off during a run dead-reckons the leader from "
+    "the last broadcast it heard; one cut off from the start has none): add links so that the leader's "
+    "information reaches every UAV, or run without the flight layer")
 
 
 @dataclass
@@ -58,10 +66,21 @@ class ControlSource(ABC):
     #: Whether :meth:`advance` reads ``wind_velocity`` (the simulator skips building it otherwise).
     uses_wind: bool = True
 
+    #: Why every follower must receive the leader's information from the start for this source, or None when
+    #: none needs it: a starting graph that leaves some without it is then refused with this reason
+    #: (:meth:`~wingwatch.topology.Topology.check_leader_reach`; None: simulated, with a warning).
+    leader_required: str | None = None
+
     #: Whether u is open loop, independent of the plant's states (so it cannot stabilise an unstable A: the
     #: simulation warns when it is built, :mod:`wingwatch.roundoff`). False, the default, claims nothing: a source
     #: that may feed the state back, whose growth the run watches.
     open_loop: bool = False
+
+    #: Whether the command u_cmd is 0 at every step for certain, before any supervisor's compensation
+    #: (:class:`ZeroInput`). An actuator failure whose output under a zero command is 0 then cannot act
+    #: (:meth:`wingwatch.simulate.Simulation.idle_actuator_failures`). False, the default, claims nothing: a
+    #: source whose command is not known before it runs (:class:`SignalInput` calls a function of the user's).
+    commands_zero: bool = False
 
     def check_formation(self, n_agents: int, n_inputs: int) -> None:
         """Refuse (ScenarioError) a formation of ``n_agents`` agents whose model has ``n_inputs`` inputs that
@@ -94,6 +113,7 @@ class ZeroInput(ControlSource):
 
     uses_wind = False
     open_loop = True
+    commands_zero = True
 
     def reset(self, n_runs, n_agents, n_inputs, actuators, rngs) -> None:
         self._shape = (n_runs, n_agents, n_inputs)

@@ -283,6 +283,9 @@ class FaultSchedule:
     naming agents by label is read against a graph before it gives values,
     by the :class:`~wingwatch.simulate.Simulation` it is given to (against its
     topology) or by :meth:`resolved`.
+    ``names[agent]``, optional, says how the user gave each of its signals, in
+    the same order (a scenario's ``faults[2]``), for the warnings that name a
+    fault (:meth:`signal_names`).
 
     Examples
     --------
@@ -295,6 +298,7 @@ class FaultSchedule:
     n_agents: int
     n_faults: int
     faults: dict[int | str, list[tuple[int, FaultSignal]]] = field(default_factory=dict)
+    names: dict[int | str, list[str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for agent, items in self.faults.items():
@@ -320,6 +324,11 @@ class FaultSchedule:
                 if not (is_number(onset) and onset >= 0):
                     raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
                                         f"got {onset!r}")
+        for agent, names in self.names.items():
+            if not (isinstance(names, (list, tuple)) and all(isinstance(name, str) for name in names)
+                    and len(names) == len(self.faults.get(agent, ()))):
+                raise ScenarioError(f"FaultSchedule names[{agent!r}] must be a list of one name per signal of "
+                                    f"faults[{agent!r}] ({len(self.faults.get(agent, ()))}), got {names!r}")
 
     def resolved(self, labels: Sequence[str]) -> "FaultSchedule":
         """This schedule with its agents given by index, each label read in ``labels`` (the formation's, in the
@@ -333,7 +342,9 @@ class FaultSchedule:
         """
         if not self._labelled_agents():
             return self
-        return dataclasses.replace(self, faults=agent_keyed(self.faults, labels, "faults", ScenarioError))
+        names = {agent: self.signal_names(agent) for agent in self.faults} if self.names else {}
+        return dataclasses.replace(self, faults=agent_keyed(self.faults, labels, "faults", ScenarioError),
+                                   names=agent_keyed(names, labels, "faults", ScenarioError))
 
     def _labelled_agents(self) -> list[str]:
         """The agents this schedule names by label (those :meth:`resolved` reads), in its order."""
@@ -346,6 +357,14 @@ class FaultSchedule:
             raise ScenarioError(f"FaultSchedule names agents by label ({', '.join(map(repr, labelled))}) and has no "
                                 "formation to find them in: give it to a Simulation, which reads them against its "
                                 "topology, or use FaultSchedule.resolved(topology.labels)")
+
+    def signal_names(self, agent: int) -> list[str]:
+        """How each signal of ``faults[agent]`` is named in a message: its ``names`` entry, else its repr (with its
+        channel when the model has several)."""
+        if agent in self.names:
+            return list(self.names[agent])
+        return [f"{signal!r}" + (f" on fault channel {channel}" if self.n_faults > 1 else "")
+                for channel, signal in self.faults.get(agent, ())]
 
     def values(self, times: np.ndarray) -> np.ndarray:
         """f at ``times`` (s), the signals of each agent and channel summed: shape (K, N, q)."""
