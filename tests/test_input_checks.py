@@ -16,6 +16,7 @@ from wingwatch.cli import app
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design.options import DesignOptions
 from wingwatch.errors import ModelError, ScenarioError
+from wingwatch.flight.config import FlightConfig
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_estimator, paper_model
@@ -692,8 +693,9 @@ def _file(tmp_path, text: str, name: str = "s.toml"):
 
 
 @pytest.mark.parametrize("text, message", [
-    ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: Extra inputs are not "
-                                                  "permitted"),
+    ('name = "x"\n[simulation]\nduraton = 3.0\n', "invalid scenario: simulation.duraton: unknown key 'duraton'; "
+                                                  "keys are duration, dt, record_dt, estimator_input, runs, record, "
+                                                  "record_agents (did you mean 'duration'?)"),
     ('[simulation]\nduration = 20.0\n[control]\nsource = "flight"\n[topology]\nn_agents = 4\n'
      'edges = [[0, 1], [2, 3]]\n', "topology.edges: agents F2, F3 are not connected to the leader L: the flight "
                                    "layer flies each follower"),
@@ -728,9 +730,9 @@ def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path,
 
     monkeypatch.chdir(tmp_path)
     _file(tmp_path, 'scenario = "paper_wind"\nruns = 1\n[sampling]\nruns = 3\n', "c.toml")
-    with pytest.raises(ScenarioError, match=r"^c\.toml: invalid campaign:\n  sampling\.runs: Extra inputs are not "
-                                            r"permitted \(runs is a top-level key: top-level keys must come before "
-                                            r"the first \[table\]\)"):
+    with pytest.raises(ScenarioError, match=r"^c\.toml: invalid campaign:\n  sampling\.runs: unknown key 'runs'; "
+                                            r"keys are points, seed \(runs is a top-level key: top-level keys must "
+                                            r"come before the first \[table\]\)"):
         load_campaign("c.toml")
     _file(tmp_path, '[simulation]\nduraton = 3.0\n', "base.toml")
     _file(tmp_path, 'scenario = "base.toml"\nruns = 1\n', "c.toml")
@@ -742,17 +744,31 @@ def test_a_campaign_names_its_file_as_given_and_then_its_base_scenario(tmp_path,
 @pytest.mark.parametrize("data, message", [
     ({"seed": "3"}, "seed: '3' is a number in quotes; write it without them"),
     ({"simulation": {"duration": "10"}}, "simulation.duration: '10' is a number in quotes; write it without them"),
-    ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: Extra inputs are not permitted (seed is a "
-                                                     "top-level key: top-level keys must come before the first "
+    ({"simulation": {"duration": 20.0, "seed": 3}}, "simulation.seed: unknown key 'seed'; keys are duration, dt, "
+                                                     "record_dt, estimator_input, runs, record, record_agents (seed "
+                                                     "is a top-level key: top-level keys must come before the first "
                                                      "[table])"),
-    ({"control": {"source": "flight"}, "flight": {"name": "x"}}, "flight.name: Extra inputs are not permitted (name "
-                                                                 "is a top-level key: top-level keys must come "
-                                                                 "before the first [table])"),
-    ({"colour": "red"}, "colour: Extra inputs are not permitted"),
+    ({"control": {"source": "flight"}, "flight": {"name": "x"}}, f"flight.name: unknown key 'name'; keys are "
+                                                                 f"{', '.join(FlightConfig.model_fields)} (name is "
+                                                                 "a top-level key: top-level keys must come before "
+                                                                 "the first [table])"),
+    ({"colour": "red"}, "colour: unknown key 'colour'; keys are name, description, seed, simulation, model, topology, "
+                        "estimator, initial_state, faults, actuator_failures, disturbances, control, flight, "
+                        "communication_failures, reconfiguration, health, collisions"),
+    ({"simulation": {"duraton": 3.0, "dtt": 0.1}}, "simulation.duraton: unknown key 'duraton'; keys are duration, dt, "
+                                                   "record_dt, estimator_input, runs, record, record_agents (did you "
+                                                   "mean 'duration'?)\n  simulation.dtt: unknown key 'dtt'; keys are "
+                                                   "duration, dt, record_dt, estimator_input, runs, record, "
+                                                   "record_agents (did you mean 'dt'?)"),
+    ({"faults": [{"agent": 1, "kind": "exponential", "amplitude": 1.0, "rate_constant": 0.1, "phase": 0.0}]},
+     "faults[0].phase: unknown key 'phase'; keys are agent, channel, onset, enabled, kind, amplitude, rate_constant, "
+     "time_origin"),  # the keys of its kind (a sinusoid has a phase): none close
 ])
 def test_errors_are_located_by_the_dotted_key(data, message):
     """`seed = "3"` was located at `(file)`, a quoted number at `simulation: duration = '10'`; a key written after
-    a [table] header, which TOML puts in that table, is told where top-level keys go."""
+    a [table] header, which TOML puts in that table, is told where top-level keys go. An unknown key was "Extra
+    inputs are not permitted": it is told the keys of its table (of a fault, those of its kind) and the closest,
+    each unknown key of a table on its line."""
     with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}$"):
         parse_scenario(data)
 
@@ -851,3 +867,76 @@ def test_a_leader_turn_faster_than_the_turn_rate_limit_is_refused(rate):
         "max_turn_rate_deg_s = 45 deg/s, the UAVs' limit, so no UAV can fly the path; lower the turn rate or raise "
         "the limit")
     assert load_flight_config({"leader_path": {"kind": "turn", "turn_rate_deg_s": -45.0}}).leader_path.kind == "turn"
+
+
+# 12. the least formation of a graph, an empty scenario, the built-in files ----------------------------------
+@pytest.mark.parametrize("family", ["line", "star", "ring", "complete", "random"])
+def test_too_few_agents_for_a_family_are_refused_when_read_naming_the_least_it_builds(family):
+    """n_agents = 0 said "greater than or equal to 1", and then 1 was refused when built: "a line graph needs at
+    least 2 agents". The least is the family's own, as Topology.family builds it."""
+    from wingwatch.errors import TopologyError
+
+    least = next(n for n in range(1, 10) if _builds(family, n))
+    with pytest.raises(TopologyError):
+        Topology.family(family, least - 1)
+    for n in (least - 1, 0):
+        with pytest.raises(ScenarioError) as refused:
+            parse_scenario({"topology": {"family": family, "n_agents": n}})
+        assert str(refused.value) == (f"invalid scenario:\n  topology.n_agents: {n}, but a {family} graph needs at "
+                                      f"least {least} agents")
+    built = parse_scenario({"topology": {"family": family, "n_agents": least}}).topology.build()
+    assert built.n_agents == least
+    with pytest.raises(ScenarioError, match=r"topology\.n_agents: 0, but a graph of edges needs at least 1 agent"):
+        parse_scenario({"topology": {"edges": [], "n_agents": 0}})
+    assert parse_scenario({"topology": {"edges": [], "n_agents": 1}}).topology.build().n_agents == 1
+
+
+def _builds(family: str, n_agents: int) -> bool:
+    """Whether Topology.family builds a graph of ``family`` over ``n_agents``."""
+    from wingwatch.errors import TopologyError
+
+    try:
+        Topology.family(family, n_agents)
+    except TopologyError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("text", ["", "# saved before anything was written\n\n"])
+@pytest.mark.parametrize("command", [["check"], ["run", "--quiet", "--out", "out"]])
+def test_an_empty_scenario_file_is_told_to_set_every_setting_to_its_default(tmp_path, monkeypatch, text, command):
+    """An empty file passed check with exit code 0 and would have run the 400 s default without a word."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("wingwatch.cli._run_one", lambda *args: None)  # what run does with it is not the point
+    _file(tmp_path, text, "empty.toml")
+    result = runner.invoke(app, [command[0], "empty.toml", *command[1:]])
+    assert result.exit_code == 0, result.output
+    notes = [line for line in result.output.splitlines() if line.startswith("note:")]
+    assert notes == ["note: empty.toml gives no setting (it is empty, or comments only): every setting is its "
+                     "default, a 400 s run at dt = 0.01 s (docs/scenarios.md)"]
+    _file(tmp_path, "# a name only\nname = 'x'\n", "named.toml")
+    assert "note:" not in runner.invoke(app, [command[0], "named.toml", *command[1:]]).output
+
+
+def test_list_prints_every_shipped_scenario_and_campaign_with_its_description():
+    """No command listed the built-in scenarios and campaigns: their names were in error messages and docs only.
+    The listing is compared with the files shipped in the package's folders, read here with tomllib."""
+    from pathlib import Path
+
+    import wingwatch
+
+    result = runner.invoke(app, ["list"])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    package = Path(wingwatch.__file__).parent
+    for folder, uses in (("scenarios", "(for run and check; run also takes 'paper', both of the paper's cases):"),
+                         ("campaigns", "(for campaign run and campaign check):")):
+        shipped = sorted(package.glob(f"{folder}/*.toml"))
+        start = lines.index(f"built-in {folder} {uses}")
+        listed_lines = lines[start + 1:start + 1 + len(shipped)]
+        assert len(shipped) >= 2 and len(listed_lines) == len(shipped)
+        for path, line in zip(shipped, listed_lines):
+            name, description = line.split(maxsplit=1)
+            assert (name, description) == (path.stem, tomllib.loads(path.read_text())["description"])
+            assert line.startswith("  ")
+    assert len(lines) == 2 + len(list(package.glob("scenarios/*.toml"))) + len(list(package.glob("campaigns/*.toml")))

@@ -2,7 +2,8 @@
 
 Commands: ``run`` (a scenario file, or ``paper`` for the paper's two cases
 with a comparison report), ``check`` (validate a scenario without running
-it), and the commands registered by the design, flight and campaign modules.
+it), ``list`` (the built-in scenarios and campaigns), and the commands
+registered by the design, flight and campaign modules.
 Errors in the input are printed as one readable message and exit code 2;
 warnings as a line each. Messages and echoed input are printed as they are,
 never read as rich markup (``[flight]`` is text, not a style).
@@ -33,7 +34,7 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
                               seconds)
 from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
                                    earlier_figures, figure_options, write_recorded)
-from wingwatch.formatting import and_listed
+from wingwatch.formatting import and_listed, listed
 from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
@@ -314,8 +315,7 @@ def _write_partial(partial, out_dir: Path, quiet: bool, history: str) -> str:
 #: The files ``wingwatch run`` writes in OUT: removed when a run starts there (:func:`_remove_earlier_outputs`).
 RUN_OUTPUTS = ("results.nc", "results_partial.nc", "metrics.json")
 
-def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
-                            removed: list[Path] | None = None) -> None:
+def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], removed: list[Path] | None = None) -> None:
     """Remove what an earlier run wrote in ``out_dir`` (its ``names`` and the figures it wrote) as a run starts
     there.
 
@@ -327,8 +327,9 @@ def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
     without a record, told by their names and metadata
     (:func:`~wingwatch.cli_figures.earlier_figures`); a file of the user's
     is kept whatever its name. A note says how many files were removed
-    (:func:`_earlier_files`), and how many of them were an older wingwatch's;
-    each removed is appended to ``removed`` as it goes, for a Ctrl-C's
+    (:func:`_earlier_files`), and how many of them were an older wingwatch's,
+    also under ``--quiet`` (which silences progress and tables, not the
+    deletion of files); each removed is appended to ``removed`` as it goes, for a Ctrl-C's
     message (:class:`_Reached`).
     """
     recorded, older = earlier_figures(out_dir / "figures")
@@ -341,7 +342,7 @@ def _remove_earlier_outputs(out_dir: Path, names: tuple[str, ...], quiet: bool,
                                  f"{out_dir}: {exc.strerror}") from None
         if removed is not None:
             removed.append(path)
-    if earlier and not quiet:
+    if earlier:
         unrecorded = (f", {len(older)} of them figures of an older wingwatch that {FIGURE_RECORD} does not list "
                       "(named as its figures, and made by wingwatch as their metadata say)" if older else "")
         console.print(f"note: removed {_earlier_files(earlier, out_dir)} from {out_dir}{unrecorded}", markup=False,
@@ -451,7 +452,7 @@ def _simulate(scenario, out_dir: Path, quiet: bool, figures: bool, history: str,
     with _status(building, quiet), naming_file(scenario.source_file):
         simulation = scenario.build()
     reached.step = "removing"
-    _remove_earlier_outputs(out_dir, RUN_OUTPUTS, quiet, reached.removed)
+    _remove_earlier_outputs(out_dir, RUN_OUTPUTS, reached.removed)
     reached.step = "simulating"
     runs = scenario.simulation.runs
     with _progress(f"{scenario.name}", quiet) as callback:
@@ -539,7 +540,8 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
     for item in whole:
         console.print(f"note: skipped {item}", markup=False, highlight=False)
     if not quiet:
-        _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single))
+        _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single),
+                       _table_agents(formation, formation=True))
         if jobs:
             _say_skipped(written.skipped)
     return metrics
@@ -736,7 +738,10 @@ def _fault_table(name: str, metrics: dict, agents: list[str] | None = None) -> T
 def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) -> Table:
     """The detection metrics of run 0 (:func:`wingwatch.detection.detection_metrics`), a row per UAV.
 
-    ``agents``: the UAVs listed (default all; :func:`_table_agents`).
+    ``agents``: the UAVs listed (default all; :func:`_table_agents` of the whole formation). The counts of the
+    caption are of every UAV, as the health monitor judges every one, those [simulation] record_agents leaves
+    out too (``metrics["recorded_agents"]``): the caption says so, and how many UAVs the table lists when it
+    lists fewer.
     """
     per_agent = metrics["detection"]["agents"]
     shown = list(per_agent) if agents is None else agents
@@ -745,6 +750,12 @@ def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) 
         runs = metrics["detection_over_runs"]["runs"]
         totals = {key: sum(run["formation"][key] for run in runs) for key in runs[0]["formation"]}
         lines.append(f"over the {len(runs)} runs: {_detection_counts(totals)}; every run's in metrics.json")
+    unrecorded = [agent for agent in per_agent if agent not in metrics.get("recorded_agents", per_agent)]
+    if unrecorded:
+        lines.append(escape(f"rows and counts of every UAV: the health monitor judges {listed(unrecorded)} "
+                            "too, whose trajectories [simulation] record_agents leaves out"))
+    if len(shown) < len(per_agent):
+        lines.append(f"{len(shown)} of {len(per_agent)} UAVs listed; every UAV in metrics.json")
     table = Table(title="\n".join(lines))
     for column in ("agent", "delay [s]", "isolated", "wrong isolations", "false alarms", "first false alarm [s]"):
         table.add_column(escape(column), justify="right", overflow="fold")
@@ -763,13 +774,16 @@ def _detection_counts(formation: dict) -> str:
             f"{formation['false_alarms']} false alarms, {formation['wrong_isolations']} wrong isolations")
 
 
-def _table_agents(ds) -> list[str]:
-    """The UAVs the printed table lists: those the figures draw (:func:`wingwatch.plots.shown_agents`: all of
+def _table_agents(ds, formation: bool = False) -> list[str]:
+    """The UAVs a printed table lists: those the figures draw (:func:`wingwatch.plots.shown_agents`: all of
     up to 12, else the leader and those with a fault, a departure or an event first, then by index); a
-    formation of 10,000 printed 10,000 rows."""
+    formation of 10,000 printed 10,000 rows. With ``formation``, chosen so from every UAV, those whose
+    trajectories [simulation] record_agents leaves out too (:func:`~wingwatch.results.formation_view`): the
+    detection table's, whose metrics are of every UAV."""
     from wingwatch.plots import shown_agents
+    from wingwatch.results import formation_view
 
-    return shown_agents(ds)
+    return shown_agents(formation_view(ds) if formation else ds)
 
 
 def _value_cell(value: float, form: str) -> str:
@@ -787,12 +801,14 @@ def _spread_cell(statistics: dict, form: str, runs: int) -> str:
 
 
 def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path], events=(),
-                   agents: list[str] | None = None) -> None:
+                   agents: list[str] | None = None, detection_agents: list[str] | None = None) -> None:
+    """Print the tables of a run's ``metrics`` (fault estimation of ``agents``, detection of ``detection_agents``,
+    the ``events``) and what it wrote to ``out_dir``."""
     name = escape(name)
     if "fault_estimation" in metrics:
         Console().print(_fault_table(name, metrics, agents))
     if "detection" in metrics:
-        Console().print(_detection_table(name, metrics, agents))
+        Console().print(_detection_table(name, metrics, detection_agents))
     if events:
         others = "; every run's in metrics.json and results.nc" if metrics.get("runs", 1) > 1 else ""
         listing = Table(title=f"{name}: events (run {events[0][1]}{others})")
@@ -874,7 +890,7 @@ def _scenario_for(scenario: str, command: str):
     from wingwatch.scenario import load_scenario
 
     try:
-        return load_scenario(scenario)
+        loaded = load_scenario(scenario)
     except InputFileMissingError as exc:
         if command == "run":
             note = ", nor 'paper' (both of the paper's cases, which 'wingwatch run paper' runs)"
@@ -884,6 +900,20 @@ def _scenario_for(scenario: str, command: str):
         else:
             raise
         raise InputFileMissingError(f"{exc}{note}") from None
+    _note_if_empty(loaded)
+    return loaded
+
+
+def _note_if_empty(scenario) -> None:
+    """A note (stderr, also under ``--quiet``) that ``scenario``'s file gives no key, so that every setting is
+    its default: a file saved empty by mistake passed ``check`` and ran the 400 s default without a word."""
+    import tomllib
+
+    if not scenario.source_file or tomllib.loads(scenario.source_text):
+        return
+    console.print(f"note: {scenario.source_file} gives no setting (it is empty, or comments only): every setting "
+                  f"is its default, a {scenario.simulation.duration:g} s run at dt = {scenario.simulation.dt:g} s "
+                  "(docs/scenarios.md)", markup=False, highlight=False)
 
 
 def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds: int,
@@ -902,7 +932,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     campaign = _paper_campaign(seeds) if seeds else None  # read once: checked now, run after the cases
     if campaign is not None:
         _check_paper_campaign(out / "campaign", campaign)
-    _remove_earlier_outputs(out, ("comparison.md",), quiet)  # the campaign's stay: a later run finishes it
+    _remove_earlier_outputs(out, ("comparison.md",))  # the campaign's stay: a later run finishes it
     datasets = {}
     scenarios = {}
     for case in ("no_wind", "wind"):
@@ -1086,6 +1116,31 @@ def check(scenario: Annotated[str, typer.Argument(help="scenario TOML file or bu
     for message in [*told, late]:
         if message:
             _warn(message)
+
+
+@app.command("list")
+def list_builtins() -> None:
+    """List the built-in scenarios and campaigns, each with its description."""
+    from wingwatch.tomlfiles import packaged_file, packaged_names
+
+    for folder, kind, use in (("scenarios", "scenario", "for run and check; run also takes 'paper', both of the "
+                               "paper's cases"),
+                              ("campaigns", "campaign", "for campaign run and campaign check")):
+        names = packaged_names(folder)
+        report.print(f"built-in {folder} ({use}):", markup=False, highlight=False)
+        width = max(map(len, names), default=0)
+        for name in names:
+            report.print(f"  {name:<{width}}  {_description(packaged_file(folder, name, kind))}", markup=False,
+                         highlight=False)
+
+
+def _description(path: Path) -> str:
+    """The one-line description of the shipped TOML file ``path``: its ``description``, else its first comment."""
+    import tomllib
+
+    text = path.read_text(encoding="utf-8")
+    comments = [line.lstrip("#").strip() for line in text.splitlines() if line.startswith("#")]
+    return tomllib.loads(text).get("description") or next(iter(comments), "")
 
 
 def _register_optional_commands() -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args
 
 import numpy as np
-from pydantic import (AfterValidator, Field, StrictInt, StrictStr, ValidationError, field_validator,
+from pydantic import (AfterValidator, BaseModel, Field, StrictInt, StrictStr, ValidationError, field_validator,
                       model_validator)
 
 from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, ActuatorFailure, check_failure_settings,
@@ -41,7 +41,7 @@ from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInpu
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.reconfigure import FormationGraph
-from wingwatch.sections import SETTING_ERROR, Section, setting_error
+from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
 from wingwatch.simulate import RESULT_VARIABLES, Simulation, check_record_period, check_step_count
@@ -49,8 +49,8 @@ from wingwatch.supervision import GainGuard, Supervisor, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, supervisor_instants,
                               warn_if_aliased, warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
-from wingwatch.topology import (CutOffWarning, GraphFamily, Topology, agent_index, agent_indices, default_labels,
-                                largest_mean_degree, not_reached_text)
+from wingwatch.topology import (FAMILY_MINIMUM, CutOffWarning, GraphFamily, Topology, agent_index, agent_indices,
+                                default_labels, largest_mean_degree, not_reached_text)
 from wingwatch.values import is_index, is_number, magnitude_problem
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
@@ -263,7 +263,8 @@ class TopologySection(Section):
     preset: Literal["paper_both_way", "paper_fig4"] | None = Field(
         None, description="default 'paper_both_way' when no family, edges or adjacency are given")
     family: GraphFamily | None = Field(None, description="a graph generated for n_agents UAVs (Topology.family)")
-    n_agents: int | None = Field(None, ge=1)
+    n_agents: int | None = Field(None, description="UAVs of a family or an edge list, at least the fewest its graph "
+                                 "has (FAMILY_MINIMUM; 1, the leader, for edges)")
     mean_degree: float | None = Field(None, ge=2, description="mean degree of the random family, in [2, "
                                       "max(n_agents - 1, 6)]: 2 is the bare ring (default 6)")
     graph_seed: int | None = Field(None, ge=0, description="seed of the random family's chords (default 0)")
@@ -291,6 +292,11 @@ class TopologySection(Section):
                                 "the number of UAVs by its size): remove n_agents, which goes with edges or family")
         if self.n_agents is not None and self.edges is None and self.family is None:
             raise ValueError("n_agents needs edges or family (the presets have 4 agents)")
+        least = FAMILY_MINIMUM[self.family] if self.family is not None else 1
+        if self.n_agents is not None and self.n_agents < least:
+            graph = (f"a {self.family} graph needs at least {least} agents" if self.family is not None
+                     else "a graph of edges needs at least 1 agent, the leader")
+            raise setting_error("n_agents", f"{self.n_agents}, but {graph}")
         if self.source in ("family", "preset") and self.directed:
             graphs = "the generated families" if self.family is not None else "the presets (eqs. 28 and 20)"
             raise setting_error("directed", f"true, but {graphs} are undirected; give edges or adjacency for a "
@@ -1543,7 +1549,8 @@ def _validated(where: str, model_type, data):
     try:
         return model_type.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, prefix=where, top_level_keys=_top_level_keys())) from None
+        raise ScenarioError(_format_validation(exc, model_type, prefix=where,
+                                               top_level_keys=_top_level_keys())) from None
 
 
 #: Names pydantic gives the members of a union in an error's location; they are not fields.
@@ -1609,20 +1616,22 @@ def _kind_problem(error: dict) -> str | None:
     return None
 
 
-def _format_validation(exc: ValidationError, prefix: str = "", top_level_keys=frozenset()) -> str:
-    """One line per field: its dotted path (``faults[1].amplitude``) and what is wrong (only that for the file).
+def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str = "",
+                       top_level_keys=frozenset()) -> str:
+    """One line per field of the error of validating the table ``model``: its dotted path
+    (``faults[1].amplitude``) and what is wrong (only that for the file; :func:`~wingwatch.sections.error_message`:
+    an unknown key with the keys of its table and the closest of them).
 
     The alternatives of a union (``agent``: an index or a label) are told
-    on one line, joined by "or". An extra key inside a table that is one of
-    ``top_level_keys`` is told :data:`TOP_LEVEL_HINT`. A missing or unknown
+    on one line, joined by "or". An unknown key inside a table that is one
+    of ``top_level_keys`` is told :data:`TOP_LEVEL_HINT`. A missing or unknown
     kind of an entry is told with the kinds it takes (:func:`_kind_problem`).
     """
     messages: dict[str, list[str]] = {}
     for error in exc.errors():
         parts = _error_location(error, prefix)
-        text = error["msg"].removeprefix("Value error, ")
-        if error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys:
-            text += f" ({parts[-1]} is a top-level key: {TOP_LEVEL_HINT})"
+        top_level = error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys
+        text = error_message(error, model, f"{parts[-1]} is a top-level key: {TOP_LEVEL_HINT}" if top_level else None)
         if not prefix and (kind := _kind_problem(error)):
             text, parts = kind, parts if parts[-1] == "kind" else [*parts, "kind"]
         messages.setdefault(".".join(parts), []).append(text)
@@ -1639,7 +1648,7 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, top_level_keys=_top_level_keys())) from None
+        raise ScenarioError(_format_validation(exc, Scenario, top_level_keys=_top_level_keys())) from None
     if scenario.flight is not None:  # checked whatever the control source, so that a misspelt key is never ignored
         from wingwatch.flight.config import FlightConfig
 
