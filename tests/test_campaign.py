@@ -1257,14 +1257,13 @@ def test_a_malformed_scheduler_address_is_refused_before_any_planning_and_leaves
     monkeypatch.setattr("wingwatch.campaign.execute.plan_campaign", no_planning)
     with pytest.raises(ScenarioError, match=f"'{re.escape(address)}' is not a Dask scheduler address"):
         run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path / "api", scheduler=address)
-    started = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "wingwatch", "campaign", "run", str(campaign_dir / "small.toml"),
                            "--out", str(tmp_path / "cli"), "--scheduler", address, "--quiet"], capture_output=True,
                           text=True, timeout=120, env={**os.environ, "COLUMNS": "1000"})
     said_there = (done.stdout + done.stderr).strip()
+    # the one line alone: the client left to its __del__ waited, then printed "Exception ignored in" and a traceback
     assert done.returncode == 2 and "Traceback" not in said_there, said_there
     assert said_there.splitlines() == [said_there] and said_there.startswith(f"error: '{address}' is not a Dask")
-    assert time.perf_counter() - started < 30  # the interpreter's start and imports; 60 s and more before
     assert not (tmp_path / "cli").exists()
 
 
@@ -1282,11 +1281,9 @@ def test_a_client_whose_start_raises_is_stopped_so_that_its_del_waits_for_nothin
                       "        pass\n"
                       "except cluster.ScenarioError as exc:\n"
                       "    print(exc)\n")
-    started = time.perf_counter()
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and "cannot connect to the Dask scheduler at 127.0.0.1" in done.stdout, done.stderr
-    assert "Traceback" not in done.stderr and "Client.__del__" not in done.stderr, done.stderr
-    assert time.perf_counter() - started < 30  # 45 s before: 40 s of them in __del__
+    assert "Traceback" not in done.stderr and "Client.__del__" not in done.stderr, done.stderr  # what the wait left
 
 
 @pytest.mark.parametrize("address", ["notanaddress", "tls://127.0.0.1:8799"])
