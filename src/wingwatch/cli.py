@@ -34,6 +34,7 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
 from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
                                    earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed
+from wingwatch.interrupts import held_interrupt
 from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
@@ -136,8 +137,10 @@ def _print_error(reason: str) -> None:
 
 
 @contextmanager
-def _user_errors():
-    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each.
+def _user_errors(kept: str = ""):
+    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each; a Ctrl-C that
+    no step of the command reports itself into the line ``interrupted`` followed by ``kept`` (what was kept and
+    where, e.g. `` while reading X: nothing was written to OUT``), exit code 130.
 
     An OSError (an output that cannot be written, a full disk) is such an
     error too: its message names the file and the reason. A warning is
@@ -166,7 +169,7 @@ def _user_errors():
             _print_error(failure_reason(exc) if isinstance(exc, OSError) else str(exc))
             raise typer.Exit(code=2) from None
         except KeyboardInterrupt:  # where no step says what it kept (a run, a campaign say so themselves)
-            _exit_interrupted()
+            _exit_interrupted(kept)
 
 
 def command_line(ctx: typer.Context) -> str:
@@ -490,10 +493,10 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
 
     out_dir = kept.out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
-    with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet):
+    with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet), held_interrupt():
         written_by = file_attrs(history)  # the same facts in metrics.json
         write_results(ds.assign_attrs(written_by), out_dir / "results.nc")
-    kept.files.append(out_dir / "results.nc")
+        kept.files.append(out_dir / "results.nc")  # a Ctrl-C during the write stops here, results.nc kept
     kept.step = "computing the metrics"
     runs = scenario.simulation.runs
     formation = _run_zero(ds)  # every UAV's variables beside the trajectories of those recorded
@@ -834,7 +837,10 @@ def run(
     titles: TitlesOption = True,
 ) -> None:
     """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
-    with _user_errors() as show_once, figure_options(figures, figure_size, dpi, titles):
+    # a Ctrl-C before the scenario is built (importing, reading it) finds nothing written; those of paper, and of
+    # a run once built, say what they kept themselves
+    reading = "" if scenario == "paper" else f" while reading {scenario}: nothing was written to {out}"
+    with _user_errors(reading) as show_once, figure_options(figures, figure_size, dpi, titles):
         _check_seed(seed)
         if scenario == "paper":
             _run_paper(out, seed, quiet, figures, PAPER_SEEDS if seeds is None else seeds, show_once,

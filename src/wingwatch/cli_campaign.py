@@ -81,53 +81,70 @@ def run_command(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Run a campaign; every finished batch is written to OUT at once."""
-    from wingwatch.campaign import load_campaign, run_campaign
-    from wingwatch.campaign.cluster import check_connection
-    from wingwatch.campaign.store import check_results_directory
-    from wingwatch.cli import _user_errors, command_line, console, _print_batch_warnings
-    from wingwatch.errors import ResultsWriteError
+    from wingwatch.cli import _user_errors, console, _print_batch_warnings
 
-    with _user_errors() as show_once:
-        check_connection(workers, scheduler, None, start_method, names=RUN_OPTION_NAMES)  # named by the options
-        check_results_directory(out)  # before the campaign's warnings
-        campaign = load_campaign(file)
-        try:
-            with _runs_progress(quiet) as update:  # stopped before the lines below, which follow its last line
-                report = run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
-                                      batch_size=batch_size, resume=resume, progress=update,
-                                      on_warning=lambda raised: show_once(raised.message),
-                                      history=command_line(ctx))
-        except KeyboardInterrupt:
-            console.print(_interrupted_line(ctx, out), highlight=False)
-            raise typer.Exit(code=130) from None
-        except ResultsWriteError as exc:
-            raise ResultsWriteError(f"{exc}; once there is room, finish with: {_resume_command(ctx)}",
-                                    exc.path) from None
-    _print_batch_warnings(report, show_once)
-    if not quiet and report.runs_done == 0 and report.runs_skipped == report.runs_total:
+    try:  # from the imports on (seconds on a busy machine): a Ctrl-C says what is saved, whenever it comes
+        with _user_errors() as show_once:
+            report = _run_campaign(ctx, file, out, workers, scheduler, batch_size, start_method, resume, quiet,
+                                   show_once)
+        _print_batch_warnings(report, show_once)
+        if not quiet:
+            _print_closing(report, out)
+    except KeyboardInterrupt:
+        console.print(_interrupted_line(ctx, out), highlight=False)
+        raise typer.Exit(code=130) from None
+
+
+def _print_closing(report, out: Path) -> None:
+    """The closing lines of ``campaign run`` into ``out``: what ``report`` (a CampaignReport) says was run, or that
+    nothing was to run, the failures, and where the results are."""
+    from wingwatch.cli import console
+
+    if report.runs_done == 0 and report.runs_skipped == report.runs_total:
         failed = f" ({report.runs_failed_before} of them failed)" if report.runs_failed_before else ""
         console.print(f"nothing to run: all {report.runs_total} runs already have results in {out}{failed}; "
                       f"statistics: wingwatch campaign summarize {out}", markup=False)
-    elif not quiet:
-        batches = f"{report.batches} batch{'' if report.batches == 1 else 'es'}"
-        failed_in_all = report.runs_failed + report.runs_failed_before
-        failed = (f"{report.runs_failed} failed" if failed_in_all == report.runs_failed else
-                  f"{report.runs_failed} failed in this call, {failed_in_all} in all")
-        console.print(f"{report.runs_done} runs in {batches} of up to {report.largest_batch} on "
-                      f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
-                      f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; {failed}")
-        if failed_in_all:
-            _print_failures(out)
-        console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
+        return
+    batches = f"{report.batches} batch{'' if report.batches == 1 else 'es'}"
+    failed_in_all = report.runs_failed + report.runs_failed_before
+    failed = (f"{report.runs_failed} failed" if failed_in_all == report.runs_failed else
+              f"{report.runs_failed} failed in this call, {failed_in_all} in all")
+    console.print(f"{report.runs_done} runs in {batches} of up to {report.largest_batch} on "
+                  f"{report.workers} worker(s){_started(report)} in {report.compute_seconds:.1f} s "
+                  f"(+ {report.startup_seconds:.1f} s start-up); {report.runs_skipped} already done; {failed}")
+    if failed_in_all:
+        _print_failures(out)
+    console.print(f"results in {out}; statistics: wingwatch campaign summarize {out}", markup=False)
+
+
+def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[int], scheduler: Optional[str],
+                  batch_size: Optional[int], start_method: str, resume: bool, quiet: bool, show_once):
+    """What ``campaign run`` does inside its error display ``show_once`` (:func:`wingwatch.cli._user_errors`):
+    check the options and OUT, read FILE and run the campaign under a progress bar; its report."""
+    from wingwatch.campaign import load_campaign, run_campaign
+    from wingwatch.campaign.cluster import check_connection
+    from wingwatch.campaign.store import check_results_directory
+    from wingwatch.cli import command_line
+    from wingwatch.errors import ResultsWriteError
+
+    check_connection(workers, scheduler, None, start_method, names=RUN_OPTION_NAMES)  # named by the options
+    check_results_directory(out)  # before the campaign's warnings
+    campaign = load_campaign(file)
+    try:
+        with _runs_progress(quiet) as update:  # stopped before the lines that follow its last line
+            return run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
+                                batch_size=batch_size, resume=resume, progress=update,
+                                on_warning=lambda raised: show_once(raised.message), history=command_line(ctx))
+    except ResultsWriteError as exc:
+        raise ResultsWriteError(f"{exc}; once there is room, finish with: {_resume_command(ctx)}", exc.path) from None
 
 
 def _interrupted_line(ctx: typer.Context, out: Path) -> str:
     """What the interrupted ``campaign run`` of ``ctx`` kept, counted from the batch files in ``out`` (those of this
     call are the progress bar's count), and the command that finishes it (:func:`_resume_command`)."""
-    from wingwatch.campaign.store import CampaignStore
-
     if not (out / "manifest.json").exists():  # the manifest is written once the cluster runs
         return "[yellow]interrupted[/] before the campaign started: nothing was written"
+    from wingwatch.campaign.store import CampaignStore  # imported once the manifest is: not cut short then
     saved, total = CampaignStore(out).runs_saved()
     return (f"[yellow]interrupted[/]: {saved} of {total} runs saved in {escape(str(out))}; resume with --resume: "
             f"{escape(_resume_command(ctx))}")

@@ -37,6 +37,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
+from wingwatch.interrupts import held_interrupt
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 
 #: The dimension of the whole formation's per-UAV variables in results recording some UAVs
@@ -176,6 +177,11 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     """Write ``ds`` to ``path`` as netCDF4 following CF (module docstring), atomically; a failed write leaves no
     partial file behind.
 
+    A Ctrl-C (SIGINT, in the main thread) while the file is written is held
+    until it is complete, then raises KeyboardInterrupt: one inside
+    xarray's write left its file lock taken and the process waiting for it
+    for ever (:mod:`wingwatch.interrupts`).
+
     Parameters
     ----------
     ds : xarray.Dataset
@@ -198,6 +204,8 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     ValueError
         A variable netCDF cannot store (text mixed with other values, ``flag_values`` that are not integers of
         its type), naming it.
+    KeyboardInterrupt
+        A Ctrl-C came while the file was written; ``path`` is complete.
     """
     if not isinstance(ds, xr.Dataset):
         hint = " (convert it with .to_dataset(name=...))" if isinstance(ds, xr.DataArray) else ""
@@ -210,7 +218,9 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     # With a dask.distributed Client active (a campaign's client writes every batch), xarray
     # guards the write with a cluster-wide lock: a scheduler round trip per variable, which
     # cost the client more CPU than the write itself. The data are in memory; a local lock does.
-    with completed_file(path) as tmp, dask.config.set(scheduler="synchronous"):
+    # a Ctrl-C inside xarray's write would leave its file lock taken and its clean-up waiting for it for ever: held
+    # until the file is complete and renamed (every press: a second one would do the same)
+    with held_interrupt(), completed_file(path) as tmp, dask.config.set(scheduler="synchronous"):
         out.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
     return path
 

@@ -23,12 +23,9 @@ inside long blocks instead (``Supervisor.watch``).
 from __future__ import annotations
 
 import collections
-import contextlib
 import functools
 import math
 import numbers
-import signal
-import threading
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Collection, Iterator, Literal
@@ -43,6 +40,7 @@ from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError
                               caller_stacklevel, seconds)
 from wingwatch.formatting import counted, listed
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
+from wingwatch.interrupts import deferred_interrupt
 from wingwatch.inputs import ControlBlock, ControlSource, ZeroInput
 from wingwatch.kernels import advance_plant_estimator
 from wingwatch.memory import MemoryEstimate, check_memory, zeroed_records
@@ -882,38 +880,6 @@ class PartialResults:
     def dataset(self) -> xr.Dataset:
         """The results of the part simulated (xarray.Dataset, as ``Simulation.run`` returns)."""
         return self._build()
-
-
-@contextlib.contextmanager
-def deferred_interrupt(hold_every_press: bool = False) -> Iterator[Callable[[], bool]]:
-    """Defer a first Ctrl-C (SIGINT) to the end of the current block; yields ``interrupted()``.
-
-    The simulation loop asks ``interrupted()`` between blocks, where the
-    records, events and supervisors agree, and stops there with its partial
-    results. A second Ctrl-C interrupts at once (the previous handler is back),
-    unless ``hold_every_press``: a campaign writing a batch holds them all,
-    since a KeyboardInterrupt inside xarray's netCDF write leaves its file lock
-    taken and closing the file then waits for it forever. Only Python's own
-    handler, in the main thread, is replaced: elsewhere (a campaign's worker
-    threads, a program with its own handler), Ctrl-C acts as it would without
-    wingwatch and ``interrupted()`` stays False.
-    """
-    pressed = []
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield lambda: False
-        return
-
-    def defer(signum, frame):
-        pressed.append(signum)
-        if not hold_every_press:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-
-    signal.signal(signal.SIGINT, defer)
-    try:
-        yield lambda: bool(pressed)
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 class _BatchRun:

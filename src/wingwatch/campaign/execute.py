@@ -57,7 +57,7 @@ from wingwatch.campaign.plan import (Batch, CampaignPlan, SweepPoint, built_setu
 from wingwatch.campaign.store import STATUS_FAILED, CampaignStore, check_results_directory, with_stored_fingerprints
 from wingwatch.errors import ClusterError, caller_stacklevel
 from wingwatch.provenance import code_version
-from wingwatch.simulate import deferred_interrupt
+from wingwatch.interrupts import held_interrupt
 
 __all__ = ["run_campaign", "check_workers", "CampaignReport", "CampaignWarning", "distinct_warnings"]
 
@@ -586,11 +586,9 @@ def _batch_result(future, task: BatchTask) -> tuple[xr.Dataset, tuple[float, flo
 def _write_counted(store: CampaignStore, tally: _Tally, batch: Batch, result: xr.Dataset, seconds) -> None:
     """Write a batch and count it (:meth:`_Tally.add`); a Ctrl-C meanwhile is held until both are done, then
     stops the campaign (KeyboardInterrupt): a batch file is never left half written."""
-    with deferred_interrupt(hold_every_press=True) as interrupted:
+    with held_interrupt():  # the batch written and counted, even when a Ctrl-C stops here
         store.write_batch(batch, result)
-    tally.add(batch, result, seconds)  # counting the batch just written, even when a Ctrl-C stops here
-    if interrupted():  # the batch is written: now stop, as the Ctrl-C would have
-        raise KeyboardInterrupt
+        tally.add(batch, result, seconds)
 
 
 @dataclass

@@ -1,0 +1,65 @@
+"""Holding Ctrl-C (SIGINT) until a step that must not be cut short is done.
+
+A KeyboardInterrupt raised inside xarray's netCDF write (between two of its
+lock operations) leaves the file's lock taken, and the write's own clean-up
+then waits for it for ever: a campaign interrupted while it wrote a point's
+set-up hung without a word until a second Ctrl-C. Such steps hold the
+interrupt (:func:`held_interrupt`) and stop once they are done.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from typing import Callable, Iterator
+
+__all__ = ["deferred_interrupt", "held_interrupt"]
+
+
+@contextlib.contextmanager
+def deferred_interrupt(hold_every_press: bool = False) -> Iterator[Callable[[], bool]]:
+    """Defer a first Ctrl-C (SIGINT) to the end of the current block; yields ``interrupted()``.
+
+    The simulation loop asks ``interrupted()`` between blocks, where the
+    records, events and supervisors agree, and stops there with its partial
+    results. A second Ctrl-C interrupts at once (the previous handler is back),
+    unless ``hold_every_press``: a campaign writing a batch holds them all,
+    since a KeyboardInterrupt inside xarray's netCDF write leaves its file lock
+    taken and closing the file then waits for it forever. Only Python's own
+    handler, in the main thread, is replaced: elsewhere (a campaign's worker
+    threads, a program with its own handler), Ctrl-C acts as it would without
+    wingwatch and ``interrupted()`` stays False.
+    """
+    pressed = []
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield lambda: False
+        return
+
+    def defer(signum, frame):
+        pressed.append(signum)
+        if not hold_every_press:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    signal.signal(signal.SIGINT, defer)
+    try:
+        yield lambda: bool(pressed)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+@contextlib.contextmanager
+def held_interrupt() -> Iterator[None]:
+    """Hold every Ctrl-C (SIGINT) until the block ends, then raise KeyboardInterrupt if one came.
+
+    For a step that must be complete or not begun: a file written (and
+    counted as kept), whose write a KeyboardInterrupt would leave waiting on
+    its lock. An error of the block propagates as it is. Where
+    :func:`deferred_interrupt` replaces no handler (another thread, a
+    program with its own handler), Ctrl-C acts as it would without it.
+    """
+    with deferred_interrupt(hold_every_press=True) as interrupted:
+        yield
+    if interrupted():
+        raise KeyboardInterrupt
