@@ -2797,6 +2797,63 @@ def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_la
     assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
 
 
+def _worker_processes(pid: int) -> int:
+    """How many child processes of ``pid`` are not multiprocessing's resource tracker (dask's worker processes)."""
+    import psutil
+
+    try:
+        return sum("resource_tracker" not in " ".join(child.cmdline()) for child in psutil.Process(pid).children())
+    except psutil.Error:  # ended meanwhile
+        return 0
+
+
+#: Moments of a campaign's start-up to press Ctrl-C at: what the command has reached, polled.
+START_UP_MOMENTS = {
+    "importing": lambda pid, out: True,  # at once: the command is still importing dask and xarray
+    "a worker forked": lambda pid, out: _worker_processes(pid) >= 1,
+    "both workers forked": lambda pid, out: _worker_processes(pid) >= 2,
+    "the manifest written": lambda pid, out: (out / "manifest.json").exists(),  # the points' set-ups are written
+}
+
+
+@pytest.mark.slow
+@two_cores
+@pytest.mark.parametrize("moment", START_UP_MOMENTS)
+def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(campaign_dir, tmp_path, moment):
+    """One SIGINT to the process group, as a terminal sends it, ended a campaign at every moment of its start-up:
+    one while a point's set-up was written left xarray's file lock taken and the campaign waiting on it without a
+    word; one inside dask's start left a half-started cluster whose close at exit printed a traceback, and forked
+    workers not yet ignoring Ctrl-C printed theirs; one while importing ended it silently (typer's exit 130)."""
+    import signal
+    import subprocess
+
+    path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 30"), "start_up.toml")
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "wingwatch", "campaign", "run", str(path), "--out", str(out),
+                                "--workers", "2", "-q"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True, env=os.environ | {"COLUMNS": "300"})
+    try:
+        while process.poll() is None and not START_UP_MOMENTS[moment](process.pid, out):
+            time.sleep(0.002)
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            output = process.communicate(timeout=60)[0]  # a guard against the hang: it takes seconds
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"the campaign interrupted at '{moment}' did not end within 60 s")
+    finally:
+        process.kill()
+        process.wait()
+    lines = [line for line in output.splitlines() if line.strip() and not line.startswith("warning:")]
+    assert process.returncode == 130, output
+    if (out / "manifest.json").exists():
+        saved = CampaignStore(out).runs_saved()[0]
+        assert lines == [f"interrupted: {saved} of 120 runs saved in {out}; resume with --resume: wingwatch campaign "
+                         f"run {path} --out {out} --workers 2 --quiet --resume"], output
+    else:
+        assert lines == ["interrupted before the campaign started: nothing was written"], output
+        assert not out.exists() or not any(out.rglob("*.nc"))
+
+
 def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid_point_refused(campaign_dir, cluster,
                                                                                                 tmp_path):
     """A draw of mu = 3.4 (the error system not Hurwitz: the health monitor has no threshold) refused the whole

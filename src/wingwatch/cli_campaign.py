@@ -83,16 +83,16 @@ def run_command(
     """Run a campaign; every finished batch is written to OUT at once."""
     from wingwatch.cli import _user_errors, console, _print_batch_warnings
 
-    try:  # from the imports on (seconds on a busy machine): a Ctrl-C says what is saved, whenever it comes
-        with _user_errors() as show_once:
+    with _user_errors() as show_once:
+        try:  # from the imports on (seconds on a busy machine): a Ctrl-C says what is saved, whenever it comes
             report = _run_campaign(ctx, file, out, workers, scheduler, batch_size, start_method, resume, quiet,
                                    show_once)
-        _print_batch_warnings(report, show_once)
-        if not quiet:
-            _print_closing(report, out)
-    except KeyboardInterrupt:
-        console.print(_interrupted_line(ctx, out), highlight=False)
-        raise typer.Exit(code=130) from None
+            _print_batch_warnings(report, show_once)
+            if not quiet:
+                _print_closing(report, out)
+        except KeyboardInterrupt:
+            console.print(_interrupted_line(ctx, out), highlight=False)
+            raise typer.Exit(code=130) from None
 
 
 def _print_closing(report, out: Path) -> None:

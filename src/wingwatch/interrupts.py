@@ -18,7 +18,8 @@ __all__ = ["deferred_interrupt", "held_interrupt"]
 
 
 @contextlib.contextmanager
-def deferred_interrupt(hold_every_press: bool = False) -> Iterator[Callable[[], bool]]:
+def deferred_interrupt(hold_every_press: bool = False, on_press: Callable[[], None] | None = None
+                       ) -> Iterator[Callable[[], bool]]:
     """Defer a first Ctrl-C (SIGINT) to the end of the current block; yields ``interrupted()``.
 
     The simulation loop asks ``interrupted()`` between blocks, where the
@@ -29,7 +30,9 @@ def deferred_interrupt(hold_every_press: bool = False) -> Iterator[Callable[[], 
     taken and closing the file then waits for it forever. Only Python's own
     handler, in the main thread, is replaced: elsewhere (a campaign's worker
     threads, a program with its own handler), Ctrl-C acts as it would without
-    wingwatch and ``interrupted()`` stays False.
+    wingwatch and ``interrupted()`` stays False. ``on_press()``, if given, is
+    called at each press held (in the signal handler: briefly), e.g. to bound
+    the wait for a step that may not end by itself.
     """
     pressed = []
     if threading.current_thread() is not threading.main_thread() or \
@@ -39,6 +42,8 @@ def deferred_interrupt(hold_every_press: bool = False) -> Iterator[Callable[[], 
 
     def defer(signum, frame):
         pressed.append(signum)
+        if on_press is not None:
+            on_press()
         if not hold_every_press:
             signal.signal(signal.SIGINT, signal.default_int_handler)
 

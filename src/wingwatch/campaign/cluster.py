@@ -72,6 +72,13 @@ FORK_START_TIMEOUT = 15.0
 #: Seconds within which spawned workers must be up (they take 2-3 s here; a slow shared filesystem takes longer).
 SPAWN_START_TIMEOUT = 300.0
 
+#: Seconds a Ctrl-C held while the embedded cluster starts waits for the start to end (about 0.2 s forked, 2-3 s
+#: spawned) before the worker processes started are stopped, which ends it.
+INTERRUPTED_START_GRACE = 10.0
+
+#: Seconds the embedded cluster may take to close (0.05-0.8 s) before its worker processes are stopped.
+CLOSE_TIMEOUT = 20.0
+
 #: Dask settings of the embedded cluster (its workers run one long batch at a time, one per core):
 #:
 #: - ``MALLOC_TRIM_THRESHOLD_`` unset: distributed sets 65536 in its workers,
@@ -248,20 +255,94 @@ def _worker_count(n_workers: int | None, names: dict[str, str] | None = None) ->
 
 def _started_cluster(n_workers: int, method: str, death_timeout: float | None = None):
     """The LocalCluster, its workers started with ``method``; if it cannot start, the worker processes it left
-    running are stopped (dask leaves one that never connected to the scheduler) and the error is raised."""
+    running are stopped (dask leaves one that never connected to the scheduler) and the error is raised.
+
+    A Ctrl-C meanwhile is held until the start ends (:func:`_start_held`),
+    then the cluster is closed (:func:`close_within`) and KeyboardInterrupt
+    raised: one raised inside dask's start left a cluster half started,
+    whose closing at exit failed with a traceback, and forked workers it
+    reached before they ignore Ctrl-C printed theirs.
+    """
     before = _worker_processes()
-    try:
-        return _cluster(n_workers, method, death_timeout)
-    except BaseException as exc:  # an error, or Ctrl-C while the cluster starts
-        _stop(_worker_processes() - before)
-        if isinstance(exc, KeyboardInterrupt):
-            _forget_unstarted_clusters()
-        raise
+
+    def started() -> set:
+        return _worker_processes() - before
+
+    with _start_held(started) as pressed:
+        try:
+            cluster = _cluster(n_workers, method, death_timeout)
+        except BaseException as exc:  # an error (the workers stopped after a Ctrl-C among them), or a Ctrl-C
+            _stop(started())
+            if pressed() or isinstance(exc, KeyboardInterrupt):
+                _forget_unstarted_clusters()
+            if pressed():
+                raise KeyboardInterrupt from None
+            raise
+    if pressed():
+        close_within(cluster, started)
+        raise KeyboardInterrupt
+    return cluster
 
 
-def _forget_unstarted_clusters() -> None:
-    """Drop the clusters whose start was interrupted from dask's register: its exit hook closes each cluster
-    there, and one still starting fails an assertion (a traceback after the interruption's message)."""
+@contextmanager
+def _start_held(started: Callable[[], set]) -> Iterator[Callable[[], bool]]:
+    """Hold every Ctrl-C while the block starts (part of) the embedded cluster; yields ``pressed()``.
+
+    The first press gives the start :data:`INTERRUPTED_START_GRACE`
+    seconds to end; then a watching thread stops the worker processes
+    ``started()``, which makes it fail at once (a hung start would otherwise
+    hold the Ctrl-C for up to :data:`SPAWN_START_TIMEOUT`). Forked workers
+    inherit the handler that holds it, so a press before they ignore Ctrl-C
+    (:mod:`~wingwatch.campaign.worker_setup`) stops none of them.
+    """
+    from wingwatch.interrupts import deferred_interrupt
+
+    presses: list[float] = []  # appended by the signal handler, which must not start a thread or take a lock
+    ended = threading.Event()
+
+    def bound_the_start() -> None:
+        while not ended.wait(0.1):
+            if presses and time.monotonic() - presses[0] > INTERRUPTED_START_GRACE:
+                _stop(started())
+                return
+
+    watch = threading.Thread(target=bound_the_start, name="wingwatch interrupted start", daemon=True)
+    with deferred_interrupt(hold_every_press=True, on_press=lambda: presses.append(time.monotonic())) as pressed:
+        watch.start()
+        try:
+            yield pressed
+        finally:
+            ended.set()
+            watch.join()
+
+
+def close_within(cluster, started: Callable[[], set], timeout: float = CLOSE_TIMEOUT) -> None:
+    """Close the embedded ``cluster`` within ``timeout`` seconds, Ctrl-C held meanwhile (then raised).
+
+    dask's own close waits without a bound (``with cluster:``); one that
+    does not end in time, or fails (a worker still starting), is given up:
+    the worker processes ``started()`` are stopped and the cluster is
+    dropped from dask's register (:func:`_forget_unstarted_clusters`), so
+    that its exit hook does not try again.
+    """
+    from distributed.core import Status
+
+    from wingwatch.interrupts import held_interrupt
+
+    with held_interrupt():
+        try:
+            cluster.close(timeout=timeout)
+        except Exception:  # noqa: BLE001 - TimeoutError, or dask's assertion on a worker still starting
+            pass
+        if getattr(cluster, "status", Status.closed) != Status.closed:
+            _stop(started())
+            _forget_unstarted_clusters(cluster)
+
+
+def _forget_unstarted_clusters(given=None) -> None:
+    """Drop the clusters whose start was interrupted (and ``given``, one that did not close) from dask's register:
+    its exit hook closes each cluster there, and one still starting fails an assertion (a traceback after the
+    interruption's message)."""
     from distributed.core import Status
     from distributed.deploy.spec import SpecCluster
 
@@ -269,7 +350,8 @@ def _forget_unstarted_clusters() -> None:
     if register is None:  # a dask without it: its exit hook has nothing of ours to close
         return
     for cluster in list(register):
-        if getattr(cluster, "status", Status.closed) in (Status.created, Status.init, Status.starting):
+        if cluster is given or getattr(cluster, "status", Status.closed) in (Status.created, Status.init,
+                                                                             Status.starting):
             register.discard(cluster)
 
 
@@ -446,12 +528,41 @@ def connect(workers: int | None, scheduler: str | None, client, start_method: st
         method = worker_start_method(start_method, workers)  # what it loaded may have started a thread
     from wingwatch.campaign.worker_setup import quiet_closing
 
-    with quiet_closing() as quiet, local_cluster(workers, method) as cluster, Client(cluster) as local:
+    with quiet_closing() as quiet, _embedded_client(workers, method) as local:
         try:
             yield local, _threads(local), method
         finally:
             quiet_shutdown_of(local)
             quiet()  # this process's scheduler and client: what the close cancels, until the cluster is closed
+
+
+@contextmanager
+def _embedded_client(n_workers: int, method: str) -> Iterator[object]:
+    """A Client of a new embedded cluster (:func:`local_cluster`), both started with a Ctrl-C held
+    (:func:`_start_held`: KeyboardInterrupt once they are closed again) and closed within
+    :data:`CLOSE_TIMEOUT` when the block ends (:func:`close_within`)."""
+    from distributed import Client
+
+    before = _worker_processes()
+
+    def started() -> set:
+        return _worker_processes() - before
+
+    cluster = local_cluster(n_workers, method)
+    try:
+        with _start_held(started) as pressed:
+            local = Client(cluster)
+        try:
+            if pressed():
+                raise KeyboardInterrupt
+            yield local
+        finally:
+            try:
+                local.close(timeout=CLOSE_TIMEOUT)
+            except Exception:  # noqa: BLE001 - the cluster's close below ends what is left
+                pass
+    finally:
+        close_within(cluster, started)
 
 
 def quiet_shutdown_of(client) -> None:
