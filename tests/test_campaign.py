@@ -2807,9 +2807,18 @@ def _worker_processes(pid: int) -> int:
         return 0
 
 
+def _importing_dask(pid: int) -> bool:
+    """Whether process ``pid`` has loaded asyncio's C module, which ``wingwatch.cli`` does not import and the
+    campaign's modules (dask's distributed) do: the command is importing them (seconds on a busy machine)."""
+    try:
+        return "/_asyncio." in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:  # ended meanwhile, or no /proc
+        return True
+
+
 #: Moments of a campaign's start-up to press Ctrl-C at: what the command has reached, polled.
 START_UP_MOMENTS = {
-    "importing": lambda pid, out: True,  # at once: the command is still importing dask and xarray
+    "importing": lambda pid, out: _importing_dask(pid),
     "a worker forked": lambda pid, out: _worker_processes(pid) >= 1,
     "both workers forked": lambda pid, out: _worker_processes(pid) >= 2,
     "the manifest written": lambda pid, out: (out / "manifest.json").exists(),  # the points' set-ups are written
@@ -2850,7 +2859,8 @@ def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(cam
         assert lines == [f"interrupted: {saved} of 120 runs saved in {out}; resume with --resume: wingwatch campaign "
                          f"run {path} --out {out} --workers 2 --quiet --resume"], output
     else:
-        assert lines == ["interrupted before the campaign started: nothing was written"], output
+        assert len(lines) == 1 and lines[0] in ("interrupted before the campaign started: nothing was written",
+                                                "interrupted before the command started: nothing was written"), output
         assert not out.exists() or not any(out.rglob("*.nc"))
 
 

@@ -43,6 +43,10 @@ from wingwatch.tomlfiles import naming_file
 _USAGE_ERROR = next(kind for kind in typer.BadParameter.__mro__ if kind.__name__ == "UsageError")
 
 
+#: What a Ctrl-C before any command began says after ``interrupted`` (``python -m wingwatch`` says it too).
+NOT_STARTED = " before the command started: nothing was written"
+
+
 @contextmanager
 def _usage_errors():
     """Print a usage error of click's own parsing (an unknown option, a value out of its range) as the one
@@ -50,10 +54,16 @@ def _usage_errors():
 
     typer printed a Usage line, a "Try ... --help" line and a boxed panel.
     A command given no arguments still prints its help (click's
-    NoArgsIsHelpError).
+    NoArgsIsHelpError). A Ctrl-C that reaches here came before the command
+    began (every command says what it kept from its first line on: its
+    :func:`_user_errors`), while typer still read the arguments (importing
+    pydantic for them, a second or more on a busy machine): typer ended
+    with code 130 without a word.
     """
     try:
         yield
+    except KeyboardInterrupt:
+        _exit_interrupted(NOT_STARTED)
     except _USAGE_ERROR as exc:  # BadParameter (--dpi 5) is one
         if type(exc).__name__ == "NoArgsIsHelpError":  # as typer tells it (it is not public)
             raise
