@@ -222,3 +222,27 @@ def test_the_time_coordinates_are_elapsed_seconds_that_xarray_keeps_as_numbers(t
         "long_name": "elapsed time of the record since the start of the run", "units": "s",
         "comment": "records every record_dt s from 0 to before the end of the run (0 to 39.9 s of a 40 s run at "
                    "0.1 s): a record at t holds the state at t and the inputs held over [t, t + dt)"}
+
+
+def test_a_ctrl_c_during_the_write_is_held_until_the_file_is_complete(dataset, tmp_path, monkeypatch):
+    """A KeyboardInterrupt inside xarray's write left its file lock taken: its clean-up then waited for it for
+    ever (a campaign writing a point's set-up hung until a second Ctrl-C). Both presses are held here."""
+    import signal
+
+    real = xr.Dataset.to_netcdf
+
+    def pressed_twice(self, *args, **kwargs):
+        signal.raise_signal(signal.SIGINT)
+        signal.raise_signal(signal.SIGINT)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", pressed_twice)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            write_results(dataset, tmp_path / "r.nc")
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert [path.name for path in tmp_path.iterdir()] == ["r.nc"]  # renamed from its partial name: complete
+    np.testing.assert_array_equal(load_results(tmp_path / "r.nc")["rmse"].values, dataset["rmse"].values)

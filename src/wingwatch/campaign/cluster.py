@@ -210,6 +210,12 @@ def _worker_processes() -> set:
     return found
 
 
+def _started_since() -> Callable[[], set]:
+    """A function that gives the worker processes of this process (:func:`_worker_processes`) started since."""
+    before = _worker_processes()
+    return lambda: _worker_processes() - before
+
+
 def _stop(processes: set, grace: float = 3.0) -> None:
     """Terminate ``processes``, then kill those still alive after ``grace`` seconds."""
     import psutil
@@ -263,11 +269,7 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
     whose closing at exit failed with a traceback, and forked workers it
     reached before they ignore Ctrl-C printed theirs.
     """
-    before = _worker_processes()
-
-    def started() -> set:
-        return _worker_processes() - before
-
+    started = _started_since()
     with _start_held(started) as pressed:
         try:
             cluster = _cluster(n_workers, method, death_timeout)
@@ -543,11 +545,7 @@ def _embedded_client(n_workers: int, method: str) -> Iterator[object]:
     :data:`CLOSE_TIMEOUT` when the block ends (:func:`close_within`)."""
     from distributed import Client
 
-    before = _worker_processes()
-
-    def started() -> set:
-        return _worker_processes() - before
-
+    started = _started_since()
     cluster = local_cluster(n_workers, method)
     try:
         with _start_held(started) as pressed:
