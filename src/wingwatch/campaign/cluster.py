@@ -36,7 +36,10 @@ moment when the threads of this process are busy.
 Every embedded worker runs :mod:`wingwatch.campaign.worker_setup` (one thread
 for BLAS and OpenMP: a forked worker inherits the parent's thread pools), and
 just before the campaign closes the cluster :func:`quiet_shutdown_of` spares
-the workers dask's heartbeat traceback of the closing scheduler.
+the workers dask's heartbeat traceback of the closing scheduler. A Ctrl-C
+while the cluster and its client start is held until they have started (at
+most :data:`INTERRUPTED_START_GRACE`), then they are closed and the campaign
+stops; the embedded cluster always closes within :data:`CLOSE_TIMEOUT`.
 """
 
 from __future__ import annotations
