@@ -35,12 +35,17 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
 from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
                                    earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed, listed
+from wingwatch.interrupts import held_interrupt
 from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
 
 #: click's UsageError, of the click that typer uses (from typer 0.29 a copy of its own, typer._click).
 _USAGE_ERROR = next(kind for kind in typer.BadParameter.__mro__ if kind.__name__ == "UsageError")
+
+
+#: What a Ctrl-C before any command began says after ``interrupted`` (``python -m wingwatch`` says it too).
+NOT_STARTED = " before the command started: nothing was written"
 
 
 @contextmanager
@@ -50,10 +55,16 @@ def _usage_errors():
 
     typer printed a Usage line, a "Try ... --help" line and a boxed panel.
     A command given no arguments still prints its help (click's
-    NoArgsIsHelpError).
+    NoArgsIsHelpError). A Ctrl-C that reaches here came before the command
+    began (every command says what it kept from its first line on: its
+    :func:`_user_errors`), while typer still read the arguments (importing
+    pydantic for them, a second or more on a busy machine): typer ended
+    with code 130 without a word.
     """
     try:
         yield
+    except KeyboardInterrupt:
+        _exit_interrupted(NOT_STARTED)
     except _USAGE_ERROR as exc:  # BadParameter (--dpi 5) is one
         if type(exc).__name__ == "NoArgsIsHelpError":  # as typer tells it (it is not public)
             raise
@@ -137,8 +148,10 @@ def _print_error(reason: str) -> None:
 
 
 @contextmanager
-def _user_errors():
-    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each.
+def _user_errors(kept: str = ""):
+    """Turn wingwatch errors into a one-line message and exit code 2, and warnings into a line each; a Ctrl-C that
+    no step of the command reports itself into the line ``interrupted`` followed by ``kept`` (what was kept and
+    where, e.g. `` while reading X: nothing was written to OUT``), exit code 130.
 
     An OSError (an output that cannot be written, a full disk) is such an
     error too: its message names the file and the reason. A warning is
@@ -167,7 +180,7 @@ def _user_errors():
             _print_error(failure_reason(exc) if isinstance(exc, OSError) else str(exc))
             raise typer.Exit(code=2) from None
         except KeyboardInterrupt:  # where no step says what it kept (a run, a campaign say so themselves)
-            _exit_interrupted()
+            _exit_interrupted(kept)
 
 
 def command_line(ctx: typer.Context) -> str:
@@ -491,10 +504,10 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
 
     out_dir = kept.out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
-    with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet):
+    with _status(f"writing {out_dir / 'results.nc'} ({ds.nbytes / 1e6:.3g} MB)", quiet), held_interrupt():
         written_by = file_attrs(history)  # the same facts in metrics.json
         write_results(ds.assign_attrs(written_by), out_dir / "results.nc")
-    kept.files.append(out_dir / "results.nc")
+        kept.files.append(out_dir / "results.nc")  # a Ctrl-C during the write stops here, results.nc kept
     kept.step = "computing the metrics"
     runs = scenario.simulation.runs
     formation = _run_zero(ds)  # every UAV's variables beside the trajectories of those recorded
@@ -850,7 +863,10 @@ def run(
     titles: TitlesOption = True,
 ) -> None:
     """Simulate a scenario and write results.nc, metrics.json and figures to OUT."""
-    with _user_errors() as show_once, figure_options(figures, figure_size, dpi, titles):
+    # a Ctrl-C before the scenario is built (importing, reading it) finds nothing written; those of paper, and of
+    # a run once built, say what they kept themselves
+    reading = "" if scenario == "paper" else f" while reading {scenario}: nothing was written to {out}"
+    with _user_errors(reading) as show_once, figure_options(figures, figure_size, dpi, titles):
         _check_seed(seed)
         if scenario == "paper":
             _run_paper(out, seed, quiet, figures, PAPER_SEEDS if seeds is None else seeds, show_once,
