@@ -229,7 +229,7 @@ def summarize_command(
         summary = summarize(results, confidence)
         _print_table(results, summary, confidence, quiet)
         out = directory / "summary" if out is None else out
-        _remove_earlier_outputs(out, (), quiet)  # the figures an earlier summary recorded: none stays out of date
+        _remove_earlier_outputs(out, ())  # the figures an earlier summary recorded: none stays out of date
         written, skipped = _write_summary_files(results, summary, out, figures, command_line(ctx))
         if quiet:
             return
