@@ -166,14 +166,26 @@ def test_bad_weights_are_refused(weights, message):
         place_estimator_poles(paper_model(), POLES, **weights)
 
 
-def test_an_inaccurate_placement_is_refused_rather_than_returned():
-    """-1 twice and -1 - 1e-6 are three distinct poles to place_poles, but nearly one repeated three times with
-    two independent outputs: the gains it returns put a pole far from any asked for, which the check finds."""
+@pytest.mark.parametrize("shift, refused", [(0.01, True), (1e-6, False)], ids=["beyond-tolerance", "within"])
+def test_an_inaccurate_placement_is_refused_rather_than_returned(monkeypatch, shift, refused):
+    """place_poles made to place -15 - shift where -15 is asked (the gains of POLES but one, well separated, so
+    placed to rounding): a shift of 0.01 is beyond 1e-6 of the largest |pole|, 15, and refused naming the pole
+    placed; one of 1e-6 is within it, and the gains are returned with that pole, by eigenvalues made by hand."""
+    from wingwatch.design import poles as placement
+
+    placing_gain = placement._placing_gain
+    shifted = np.array(POLES[:2] + [POLES[2] - shift] + POLES[3:], dtype=complex)
+    monkeypatch.setattr(placement, "_placing_gain", lambda A1, C1, poles: placing_gain(A1, C1, shifted))
     model = paper_model()
-    with pytest.raises(DesignError, match=r"the placement is inaccurate: .* one of them [0-9.e+-]+ from the pole "
-                                          r"asked for \(more than 1e-06 of the largest \|pole\|, 3\); poles "
-                                          r"nearly repeated more than rank C times place badly"):
-        place_estimator_poles(model, [-1, -1, -1 - 1e-6, -2, -3])
+    if refused:
+        with pytest.raises(DesignError, match=r"the placement is inaccurate: A1 - rho1 \[K1; K3\] C1 has poles "
+                                              r".*-15\.01.*, one of them 0\.01 from the pole asked for \(more than "
+                                              r"1e-06 of the largest \|pole\|, 15\); poles nearly repeated more than "
+                                              r"rank C times place badly, so spread them"):
+            place_estimator_poles(model, POLES)
+    else:
+        gains = place_estimator_poles(model, POLES)
+        np.testing.assert_allclose(placed_poles(model, gains), sorted_poles(shifted), atol=1e-9)
 
 
 def test_poles_that_need_gains_beyond_the_largest_are_refused_as_a_design_error():
