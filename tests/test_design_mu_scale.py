@@ -4,6 +4,7 @@ The model is a lateral one (states beta, p, r, phi; one aileron input; the actua
 on which the paper's mu = 1.2 gives mu ||F||^2 = 480 against the paper model's 88.2 (docs/design.md section 4).
 """
 
+import re
 import warnings
 
 import networkx as nx
@@ -101,43 +102,94 @@ def test_a_mu_the_user_gives_is_kept_without_a_warning():
     assert result.gamma == pytest.approx(0.4708, rel=1e-2)
 
 
+def failing_solves(monkeypatch, fails):
+    """_Problem.solve returns 'solver_error', with no solution, where ``fails(problem)`` holds, and solves as ever
+    elsewhere: which status a solver returns on hard LMIs depends on its version and BLAS, not on wingwatch."""
+    solve = synthesis._Problem.solve
+    monkeypatch.setattr(synthesis._Problem, "solve", lambda self: "solver_error" if fails(self) else solve(self))
+
+
+def in_the_estimators_coordinates(problem) -> bool:
+    return problem.coordinates is None
+
+
+def min_gamma_by_clarabel(problem) -> bool:
+    """A CLARABEL search for the smallest gamma (not a feasibility problem without gamma), in any coordinates."""
+    return problem.options.solver == "CLARABEL" and not problem.problem.objective.args[0].is_constant()
+
+
 @pytest.mark.parametrize("topology, options", [
     (Topology.paper_both_way(), DesignOptions(rho2=0.0)),  # the decentralised baseline
     (Topology.from_networkx(nx.empty_graph(1)), None),  # one UAV: the interval [0, 0]
 ], ids=["decentralised", "one-uav"])
-def test_designs_clarabel_fails_on_in_the_estimators_coordinates_are_solved_in_the_mu_free_ones(topology, options):
-    """Both leave one mode, A1 - rho1 Kb1 C1, so both give the same gamma and norm; the gains are checked
-    without the LMI (ErrorSystem's poles, a frequency sweep of the H-infinity norm)."""
+def test_designs_that_fail_in_the_estimators_coordinates_are_solved_in_the_mu_free_ones(topology, options,
+                                                                                         monkeypatch):
+    """Both leave one mode, A1 - rho1 Kb1 C1, so both give the same gamma and norm, as the design does however
+    CLARABEL solves it here (the same LMIs); the gains are checked without the LMI (ErrorSystem's poles, a
+    frequency sweep of the H-infinity norm)."""
     with pytest.warns(MuScaleWarning):
-        result = synthesize_gains(lateral_model(), topology, options)
+        solved = synthesize_gains(lateral_model(), topology, options)
+    failing_solves(monkeypatch, in_the_estimators_coordinates)
+    with pytest.warns(MuScaleWarning):
+        retried = synthesize_gains(lateral_model(), topology, options)
     assert any("CLARABEL failed (status: solver_error) in the estimator's coordinates; these gains were solved for "
-               "in the mu-free coordinates" in note for note in result.info.messages)
-    swept = assert_certified(result, topology)
-    assert result.gamma == pytest.approx(0.4593, rel=1e-3)
-    # the norm itself, below the certified bound (one P also proves the decay rate and the disk)
-    assert swept == pytest.approx(0.3651, rel=1e-2)
+               "in the mu-free coordinates" in note for note in retried.info.messages)
+    for result in (solved, retried):
+        swept = assert_certified(result, topology)
+        assert result.gamma == pytest.approx(0.4593, rel=1e-3)
+        # the norm itself, below the certified bound (one P also proves the decay rate and the disk)
+        assert swept == pytest.approx(0.3651, rel=1e-2)
 
 
-def test_an_scs_failure_says_what_clarabel_did_in_the_same_call():
+def test_an_scs_failure_says_what_clarabel_did_in_the_same_call(monkeypatch):
     """Not "try the other solver": CLARABEL is run on the same LMIs, and its verified gamma is the one a
-    CLARABEL design gives."""
+    CLARABEL design gives. SCS is made to return gains of 1e-6 (P = I, Y all 1e-6) as 'optimal_inaccurate' in
+    both coordinates: they fail verification, since A1 is similar to [[A, F], [0, 0]], whose eigenvalue 0 they
+    move by far less than the decay rate of 1 asks for."""
     graph = Topology.paper_both_way()
+    with pytest.warns(MuScaleWarning):
+        clarabel = synthesize_gains(lateral_model(), graph, DesignOptions(rho2=0.0))
+    solve = synthesis._Problem.solve
+
+    def tiny_gains_from_scs(problem):
+        if problem.options.solver != "SCS":
+            return solve(problem)
+        problem.P_w.value = np.eye(problem.P_w.shape[0])
+        problem.Y1_w.value, problem.Y2_w.value = np.full(problem.Y1_w.shape, 1e-6), np.zeros(problem.Y2_w.shape)
+        problem.gamma.value = 1.0
+        return "optimal_inaccurate"
+
+    monkeypatch.setattr(synthesis._Problem, "solve", tiny_gains_from_scs)
     with pytest.raises(UnverifiedDesignError) as caught:
         synthesize_gains(lateral_model(), graph, DesignOptions(rho2=0.0, solver="SCS"))
     message = str(caught.value)
     assert "Try the other solver" not in message and "Try another solver" not in message
-    with pytest.warns(MuScaleWarning):
-        clarabel = synthesize_gains(lateral_model(), graph, DesignOptions(rho2=0.0))
+    assert re.search(r"^SCS returned status 'optimal_inaccurate' \(in the mu-free coordinates it returned gains "
+                     r"that fail verification \(status: optimal_inaccurate\)\), but the gains fail verification: "
+                     r"slowest pole real part -?0\.00\d+ is not left of -1;", message)
     assert f"CLARABEL, tried here, solves the same LMIs (gamma = {clarabel.gamma:.4g}, verified): choose solver " \
            "'CLARABEL'" in message
-    assert "SCS returned status 'optimal_inaccurate' (in the mu-free coordinates it " in message
     assert "Or change mu: " + ADVICE in message
+
+
+def test_scs_on_a_large_fault_matrix_returns_certified_gains_or_says_what_clarabel_did():
+    """Whatever this SCS makes of the lateral model's LMIs (its status depends on its version and BLAS), the call
+    returns gains that hold without the LMI, or refuses them naming CLARABEL's verified design."""
+    graph = Topology.paper_both_way()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MuScaleWarning)
+            result = synthesize_gains(lateral_model(), graph, DesignOptions(rho2=0.0, solver="SCS"))
+    except (InfeasibleDesignError, UnverifiedDesignError) as exc:
+        assert "CLARABEL, tried here, solves the same LMIs (gamma = " in str(exc)
+    else:
+        assert_certified(result, graph)
 
 
 def test_when_every_solve_fails_the_message_says_what_both_solvers_did(monkeypatch):
     """A solver that always fails (each solve, in both coordinates, and the feasibility problems): the message
     reports the other solver's failure instead of advising it."""
-    monkeypatch.setattr(synthesis._Problem, "solve", lambda self: "solver_error")
+    failing_solves(monkeypatch, lambda problem: True)
     with pytest.raises(InfeasibleDesignError) as caught:
         synthesize_gains(lateral_model(), Topology.paper_both_way())
     message = str(caught.value)
@@ -148,11 +200,13 @@ def test_when_every_solve_fails_the_message_says_what_both_solvers_did(monkeypat
     assert "Try the other solver" not in message
 
 
-def test_an_unstable_plant_is_not_called_infeasible_when_only_the_solver_fails():
-    """The tester's report: "probably no solution with decay rate 1 and gain bound 200" at mu = 1.2. The
-    feasibility problem solves in the mu-free coordinates, so the message says the failure is numerical, what
-    SCS did, and names mu; the mu it proposes meets the same decay rate and gain bound, checked without the LMI."""
+def test_an_unstable_plant_is_not_called_infeasible_when_only_the_solver_fails(monkeypatch):
+    """The tester's report: "probably no solution with decay rate 1 and gain bound 200" at mu = 1.2. CLARABEL's
+    search for gamma is made to fail (as it did on the tester's machine) while its feasibility problems solve:
+    the message says the failure is numerical, what SCS did, and names mu; the mu it proposes meets the same
+    decay rate and gain bound, checked without the LMI."""
     model, graph = unstable_lateral_model(), Topology.paper_both_way()
+    failing_solves(monkeypatch, min_gamma_by_clarabel)
     with pytest.raises(InfeasibleDesignError) as caught:
         synthesize_gains(model, graph)
     message = str(caught.value)
@@ -161,19 +215,24 @@ def test_an_unstable_plant_is_not_called_infeasible_when_only_the_solver_fails()
             "failure is numerical, in the search for the smallest gamma. SCS, tried here, ") in message
     assert "Or change mu: " + ADVICE + ". Or rescale the model (its units)" in message
     assert "Try the other solver" not in message
+    monkeypatch.undo()
     for mu in (0.22, 0.0025):
         assert_certified(synthesize_gains(model, graph, DesignOptions(mu=mu)), graph)
 
 
-def test_the_paper_model_at_mu_20_is_solved_through_the_retry_and_keeps_its_certificate():
-    """docs/design.md section 4: Clarabel fails on the estimator's coordinates from mu = 20 on; the retry's gains
-    are certified in the estimator's own coordinates (those of mu = 20) and checked without the LMI."""
+def test_the_paper_model_at_mu_20_is_solved_through_the_retry_and_keeps_its_certificate(monkeypatch):
+    """docs/design.md section 4: Clarabel fails on the estimator's coordinates from mu = 20 on (made to here, as
+    its version decides); the retry's gains are certified in the estimator's own coordinates (those of mu = 20)
+    and checked without the LMI, as the design's are however CLARABEL solves it here."""
     graph = Topology.paper_both_way()
-    result = synthesize_gains(paper_model(), graph, DesignOptions(mu=20.0))
-    assert result.gains.mu == 20.0 and result.info.verification.ok
-    assert any("solved for in the mu-free coordinates" in note for note in result.info.messages)
-    assert "note: CLARABEL failed (status: solver_error) in the estimator's coordinates" in result.report()
-    assert_certified(result, graph)
+    solved = synthesize_gains(paper_model(), graph, DesignOptions(mu=20.0))
+    failing_solves(monkeypatch, in_the_estimators_coordinates)
+    retried = synthesize_gains(paper_model(), graph, DesignOptions(mu=20.0))
+    assert any("solved for in the mu-free coordinates" in note for note in retried.info.messages)
+    assert "note: CLARABEL failed (status: solver_error) in the estimator's coordinates" in retried.report()
+    for result in (solved, retried):
+        assert result.gains.mu == 20.0 and result.info.verification.ok
+        assert_certified(result, graph)
 
 
 def test_the_mu_free_coordinates_give_congruent_lmis_with_mu_free_data():
