@@ -338,12 +338,23 @@ import wingwatch.simulate
 from wingwatch.errors import RecordMemoryError
 from wingwatch.scenario import load_scenario
 
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore")
-    simulation = load_scenario("paper_no_wind").with_overrides(
-        simulation={"duration": 2000.0, "record_dt": 0.01}).build()
+
+def built(duration):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_scenario("paper_no_wind").with_overrides(
+            simulation={"duration": duration, "record_dt": 0.01}).build()
+
+
+built(1.0).run()  # compiles the stepping code (numba, LLVM) before the limit: the room is for this run alone
+simulation = built(2000.0)
 room = int(sys.argv[1])
-resource.setrlimit(resource.RLIMIT_AS, (psutil.Process().memory_info().vms + room, resource.RLIM_INFINITY))
+hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+limit = psutil.Process().memory_info().vms + room  # measured right before the limit is set
+if hard != resource.RLIM_INFINITY and hard < limit:
+    print(f"skip: the hard address-space limit {hard} B is below the {limit} B the test sets")
+    sys.exit(0)
+resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
 try:
     simulation.run()
 except RecordMemoryError as exc:
@@ -355,25 +366,34 @@ except RecordMemoryError as exc:
     print("allocation:", exc)
 """
 
+#: The child's address space beyond what it maps (bytes): room for Python's own allocations, and far below the
+#: run's 288 MB peak (192 MB of records), so the check refuses the run and the allocation some record array.
+CHILD_ROOM = 64 * 10 ** 6
+
 
 @pytest.mark.skipif(sys.platform == "win32", reason="resource limits are POSIX")
 def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_process():
     """Under ulimit -v the check passed (the system had 23.5 GB available) and numpy died with a bare MemoryError.
-    The child limits its address space to 16 MB beyond what it maps: the run (288 MB at its peak) is refused by
-    the check, and without the check the first record array (x, 25.6 MB) by the allocation, both naming the
-    limit."""
+    The child limits its address space (keeping its hard limit) to CHILD_ROOM beyond what it maps once the
+    stepping code is compiled: the run (288 MB at its peak) is refused by the check, and without the check a
+    record array by the allocation, both naming the limit and what is left under it (less than CHILD_ROOM)."""
     import os
     import subprocess
 
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    child = subprocess.run([sys.executable, "-c", CHILD, str(16 * 10 ** 6)], capture_output=True, text=True,
+    child = subprocess.run([sys.executable, "-c", CHILD, str(CHILD_ROOM)], capture_output=True, text=True,
                            env=env, timeout=300)
     assert child.returncode == 0 and "Traceback" not in child.stderr, child.stderr
+    if child.stdout.startswith("skip: "):
+        pytest.skip(child.stdout[len("skip: "):].strip())
     refused, allocation = child.stdout.splitlines()
     records = 200_000  # 2000 s every 0.01 s
-    assert re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 2\d\d MB at its peak: "
-                        rf".*, more than the \d+(\.\d+)? MB of memory available {re.escape(ADDRESS_SPACE_TEXT)}: "
-                        r"raise record_dt, .*", refused)
-    assert allocation.startswith(f"allocation: the record array x of shape ({records}, 1, 4, 4) ("
-                                 f"{8 * records * 16 / 1e6:.3g} MB) could not be allocated, with ")
+    found = re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 288 MB at its peak: "
+                         rf".*, more than the (\d+(\.\d+)?) MB of memory available "
+                         rf"{re.escape(ADDRESS_SPACE_TEXT)}: raise record_dt, .*", refused)
+    assert found and float(found.group(1)) <= CHILD_ROOM / 1e6, refused
+    found = re.match(rf"allocation: the record array \w+ of shape \({records}, 1, 4, (\d)\) \(([\d.]+) MB\) could "
+                     r"not be allocated, with ([\d.]+) (k?B|MB) of memory available ", allocation)
+    assert found, allocation
+    assert float(found.group(2)) == pytest.approx(8 * records * 4 * int(found.group(1)) / 1e6, rel=1e-2)  # float64
     assert ADDRESS_SPACE_TEXT in allocation
