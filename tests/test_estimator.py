@@ -141,6 +141,23 @@ def test_hinf_norm_closed_form_second_order():
     assert abs(peak) == pytest.approx(w * np.sqrt(1 - 2 * zeta ** 2), rel=1e-4)
 
 
+def test_hinf_norm_of_a_pole_on_the_axis_to_rounding_is_infinite_and_verification_reports_it():
+    """All-zero gains leave A1's fault integrators at s = 0, computed as +-1e-14: (j0 I - A) was solved near
+    singular (a norm of 9e12), or raised LinAlgError in verify_gains; a pole on the axis has no finite norm."""
+    import dataclasses
+
+    from wingwatch.design.verify import verify_gains
+
+    estimator = paper_estimator()
+    zero = IntermediateEstimator(estimator.model, dataclasses.replace(
+        estimator.gains, **{name: 0 * getattr(estimator.gains, name) for name in ("K1", "K2", "K3", "K4")}))
+    A = zero.mode_matrix(0.0)
+    assert np.abs(np.linalg.eigvals(A)).min() < 1e-10  # the integrators: 0 to rounding
+    assert hinf_norm(A, zero.E1, zero.Cf)[0] == np.inf
+    verification = verify_gains(zero, Topology.paper_both_way(), gamma=1.0)
+    assert not verification.ok and "not left of 0" in " ".join(verification.failures)
+
+
 def test_hinf_norm_of_a_feedthrough_supremum_peaks_at_infinity():
     """G = -s / (s + 1) = -1 + 1 / (s + 1): |G(jw)| = w / sqrt(1 + w^2) < 1 = ||D||, approached only as w -> inf.
 

@@ -77,7 +77,8 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
     Parameters
     ----------
     A, B, C, D : array_like
-        State-space matrices; A must be Hurwitz. D defaults to zero.
+        State-space matrices; A must be Hurwitz (a pole on the imaginary axis to rounding, or right of it,
+        gives an infinite norm). D defaults to zero.
     rel_tol : float
         Relative accuracy of the returned norm.
 
@@ -117,7 +118,7 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
 def _hinf_level_iteration(A, B, C, D, rel_tol: float, max_iter: int) -> tuple[float, float]:
     """:func:`hinf_norm` of complex matrices: the norm and a frequency of the peak, of either sign."""
     poles = np.linalg.eigvals(A)
-    if np.max(poles.real) >= 0:
+    if np.max(poles.real) >= -marginal_band(A):  # on the axis to rounding: (j w I - A) is singular there, no norm
         return float("inf"), float(abs(poles[np.argmax(poles.real)].imag))
     # initial lower bound: gain at DC, at infinity and at the least damped pole
     candidates = [0.0, float(np.max(np.abs(poles.imag)))]
