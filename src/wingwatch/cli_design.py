@@ -95,7 +95,9 @@ def design_command(
              "conservatively (with min_gain: the cap of its search); 0 disables.")] = 200.0,
     rho1: Annotated[float, typer.Option(help="Weight of the centralized output error.")] = 0.5,
     rho2: Annotated[float, typer.Option(help="Weight of the distributed output error.")] = 0.5,
-    mu: Annotated[float, typer.Option(help="S = mu F^T (eq. 13).")] = 1.2,
+    mu: Annotated[Optional[float], typer.Option(
+        help="S = mu F^T (eq. 13); default 1.2 (Table 2), with a warning if the gain bound holds the design "
+             "back on a model with a large F.")] = None,
     pinned: Annotated[bool, typer.Option(help="Design for the leader-pinned L + G.")] = False,
     margin: Annotated[float, typer.Option(help="Enlarge the certified spectrum region by this much.")] = 0.0,
     compare: Annotated[bool, typer.Option(help="Compare with the preset's printed gains.")] = True,

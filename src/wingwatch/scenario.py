@@ -513,6 +513,11 @@ class EstimatorSection(Section):
         return self
 
     @property
+    def given_weights(self) -> dict[str, float]:
+        """rho1, rho2 and mu as this table gives them, leaving out those it does not give."""
+        return {name: getattr(self, name) for name in WEIGHT_DEFAULTS if getattr(self, name) is not None}
+
+    @property
     def weights(self) -> dict[str, float]:
         """rho1, rho2 and mu as given, Table 2's values where not (rho2 = 0 for gains = 'poles', decentralised)."""
         defaults = {**WEIGHT_DEFAULTS, "rho2": 0.0} if self.gains == "poles" else WEIGHT_DEFAULTS
@@ -998,7 +1003,7 @@ class Scenario(Section):
         """
         est = self.estimator
         if est.gains == "file":
-            return [name for name in WEIGHT_DEFAULTS if getattr(est, name) is not None]
+            return list(est.given_weights)
         if est.gains == "paper":
             return [name for name, value in est.weights.items() if value != paper_gains().weights[name]]
         return []
@@ -1049,7 +1054,9 @@ class Scenario(Section):
         unknown = [name for name in est.design if name not in known]
         if unknown:
             raise ScenarioError(f"estimator.design: unknown option(s) {', '.join(unknown)}; known: {', '.join(known)}")
-        options = _named("estimator.design", lambda: design.DesignOptions(**{**weights, **est.design}))
+        # only the weights given: DesignOptions' defaults are Table 2's, and a mu not given is told apart (its
+        # MuScaleWarning)
+        options = _named("estimator.design", lambda: design.DesignOptions(**{**est.given_weights, **est.design}))
         if options.pinned:
             raise ScenarioError(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
         try:  # a DesignError stays one: an infeasible design is a finding (a campaign records it), not a typo

@@ -14,12 +14,8 @@ from wingwatch.values import magnitude_problem
 __all__ = ["DesignOptions", "SOLVERS", "BACKOFF", "PAPER_MU", "PAPER_MU_FAULT_SCALE"]
 
 
-class _DefaultMu(float):
-    """The default mu, told apart from the same number given by the user (``DesignOptions.mu_given``)."""
-
-
-#: The paper's mu (Table 2), the default of :class:`DesignOptions`.
-PAPER_MU = _DefaultMu(1.2)
+#: The paper's mu (Table 2), the mu :class:`DesignOptions` uses when none is given.
+PAPER_MU = 1.2
 
 #: mu ||F||^2 of the paper's model at its mu: 1.2 x 73.5 (F = [3.5, -7, 3.5, 0]^T). S = mu F^T scales the
 #: fault-estimate coordinates of eq. 16 by mu ||F||^2, in which the gain bound caps K3 and K4; a model whose
@@ -57,14 +53,20 @@ class DesignOptions:
         dimensionless; rho1 > 0, rho2 >= 0. rho2 = 0 designs the decentralised
         estimator (:class:`~wingwatch.estimator.EstimatorGains`): one mode,
         A1 - rho1 Kb1 C1, on every graph, and K2 = K4 = 0.
-    mu : float
+    mu : float or None
         S = mu F^T (eq. 13). A change of coordinates for the design problem,
         which matters through the gain bound: it caps the gains in the
         coordinates [e_x; e_f - mu F^T e_x], whose scale mu ||F||^2 sets.
-        The default is the paper's 1.2 (mu ||F||^2 = 88.2 on its model); on
-        a model with a larger F, mu near 1 / ||F||^2 to 88.2 / ||F||^2 keeps
-        that scale, and a design at the default that the gain bound holds
-        back warns (:class:`~wingwatch.design.errors.MuScaleWarning`).
+        None (the default) means not given: the paper's 1.2 is used
+        (mu ||F||^2 = 88.2 on its model), and ``mu`` reads 1.2 after
+        construction, as every record of the options does. On a model with a
+        larger F, mu near 1 / ||F||^2 to 88.2 / ||F||^2 keeps that scale, and
+        a design at a mu not given that the gain bound holds back warns
+        (:class:`~wingwatch.design.errors.MuScaleWarning`); a mu given, even
+        1.2, does not (:attr:`mu_given`, kept by copies and pickling).
+        ``dataclasses.replace`` and ``DesignOptions(**options.to_dict())``
+        pass the 1.2 used on, which counts as given: pass ``mu=None`` to
+        them to keep it not given.
     decay_rate : float
         alpha (1/s): every error mode satisfies Re(pole) < -alpha.
     disk_center, disk_radius : float or None
@@ -110,7 +112,7 @@ class DesignOptions:
 
     rho1: float = 0.5
     rho2: float = 0.5
-    mu: float = PAPER_MU
+    mu: float | None = None
     decay_rate: float = 1.0
     disk_center: float = 0.0
     disk_radius: float | None = 100.0
@@ -126,6 +128,9 @@ class DesignOptions:
     backoff: float | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_mu_given", self.mu is not None)  # frozen: set as the dataclass's __init__ does
+        if self.mu is None:
+            object.__setattr__(self, "mu", PAPER_MU)
         for name in ("rho1", "rho2", "mu"):
             _require(getattr(self, name), name, positive=name != "rho2")  # rho2 = 0: the decentralised estimator
             if problem := magnitude_problem(getattr(self, name)):  # the LMI's data would not be finite
@@ -169,8 +174,8 @@ class DesignOptions:
 
     @property
     def mu_given(self) -> bool:
-        """False when mu is the default (the user did not choose it), True when it was given, even as 1.2."""
-        return self.mu is not PAPER_MU
+        """False when mu was not given (None: the paper's 1.2 is used), True when it was, even as 1.2."""
+        return self._mu_given
 
     def solver_kwargs(self) -> dict:
         """Solver settings: the defaults for the named solver, updated by ``solver_options``."""

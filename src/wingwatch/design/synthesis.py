@@ -354,9 +354,9 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     Warns
     -----
     MuScaleWarning
-        mu is the default (the paper's 1.2), the gains reach the gain bound,
-        and mu ||F||^2 is far above the paper model's 88.2: a smaller mu
-        would give a smaller gamma under the same bound.
+        mu is not given (the paper's 1.2 is used), the gains reach the gain
+        bound, and mu ||F||^2 is far above the paper model's 88.2: a smaller
+        mu would give a smaller gamma under the same bound.
 
     Notes
     -----
@@ -679,7 +679,7 @@ def _mu_advice(model: LinearModel, options: DesignOptions) -> str:
 
 
 def _warn_mu_scale(model: LinearModel, options: DesignOptions, verification: Verification) -> None:
-    """Warn (:class:`MuScaleWarning`) when the default mu leaves the gains at the gain bound on a model with a
+    """Warn (:class:`MuScaleWarning`) when the mu not given (1.2) leaves the gains at the gain bound on a model with a
     large F (:func:`_mu_advice`); a mu the user gave, even 1.2, is theirs to keep."""
     if options.mu_given or options.objective != "min_gamma" or options.gain_bound is None:
         return
@@ -690,7 +690,8 @@ def _warn_mu_scale(model: LinearModel, options: DesignOptions, verification: Ver
     if advice:
         warnings.warn(f"the gain bound {number(options.gain_bound)} holds this design back at the default mu = 1.2 "
                       f"(|[K1; K3]| = {number(norms['Kbar1'], '.4g')}, |[K2; K4]| = {number(norms['Kbar2'], '.4g')})"
-                      f": {advice}. Give mu to DesignOptions to keep it without this warning",
+                      f": {advice}. Give mu (DesignOptions' mu, a scenario's estimator.mu, wingwatch design "
+                      "--mu) to keep it without this warning",
                       MuScaleWarning, stacklevel=caller_stacklevel())
 
 
