@@ -4,20 +4,27 @@ The model is a lateral one (states beta, p, r, phi; one aileron input; the actua
 on which the paper's mu = 1.2 gives mu ||F||^2 = 480 against the paper model's 88.2 (docs/design.md section 4).
 """
 
+import copy
+import json
+import pickle
 import warnings
+from dataclasses import replace
 
 import networkx as nx
 import numpy as np
 import pytest
 import scipy.linalg
 
+from typer.testing import CliRunner
+
 from wingwatch.design import (DesignOptions, InfeasibleDesignError, MuScaleWarning, UnverifiedDesignError,
-                              synthesize_gains)
+                              synthesize_gains, write_design_file)
 from wingwatch.design import synthesis
 from wingwatch.design.options import PAPER_MU, PAPER_MU_FAULT_SCALE
 from wingwatch.estimator import ErrorSystem
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_model
+from wingwatch.scenario import WEIGHT_DEFAULTS, parse_scenario
 from wingwatch.topology import Topology
 
 A = np.array([[-0.5, 0, -1, 0.05], [-10, -8, 1, 0], [3, -0.2, -0.6, 0], [0, 1, 0, 0]])
@@ -99,6 +106,72 @@ def test_a_mu_the_user_gives_is_kept_without_a_warning():
         warnings.simplefilter("error", MuScaleWarning)
         result = synthesize_gains(lateral_model(), Topology.paper_both_way(), options)
     assert result.gamma == pytest.approx(0.4708, rel=1e-2)
+
+
+def test_a_copied_or_pickled_option_set_keeps_whether_mu_was_given():
+    """mu_given is recorded at construction, not read off the value (a copy, a pickle to a campaign's worker
+    keep it), and every record holds the mu used, 1.2, given or not."""
+    for options, given in ((DesignOptions(), False), (DesignOptions(mu=None), False), (DesignOptions(mu=1.2), True)):
+        for copied in (pickle.loads(pickle.dumps(options)), copy.deepcopy(options), copy.copy(options)):
+            assert copied.mu_given is given and copied.mu == 1.2 and copied == options
+        assert json.loads(json.dumps(options.to_dict()))["mu"] == 1.2
+    assert DesignOptions(**DesignOptions().to_dict()).mu_given  # the 1.2 used, passed on, is a mu given
+    assert not replace(DesignOptions(mu=0.5), rho2=0.0, mu=None).mu_given
+
+
+def lateral_scenario(**estimator):
+    """The lateral model on the paper's graph, its gains designed at start, with ``estimator`` settings."""
+    matrices = {"A": A, "B": B, "C": C, "E": E, "F": B}
+    return parse_scenario({"name": "lateral", "model": {k: v.tolist() for k, v in matrices.items()},
+                           "topology": {"preset": "paper_both_way"}, "estimator": {"gains": "design", **estimator}})
+
+
+def test_a_scenario_designing_without_mu_warns_and_records_the_mu_used(tmp_path):
+    """The scenario passes no mu it does not give (its other defaults are DesignOptions' own, Table 2's), so the
+    design warns as the API's does; the gains, the options, the design file and the report hold mu = 1.2."""
+    assert WEIGHT_DEFAULTS == {name: getattr(DesignOptions(), name) for name in WEIGHT_DEFAULTS}
+    scenario = lateral_scenario()
+    with pytest.warns(MuScaleWarning, match=r"holds this design back at the default mu = 1\.2") as caught:
+        gains, info = scenario.build_gains(scenario.build_model(), scenario.build_topology())
+    assert ADVICE in str(caught[0].message)
+    options, result = info["design_options"], info["design_result"]
+    assert not options.mu_given and gains.mu == options.mu == 1.2
+    assert result.gamma == pytest.approx(0.4708, rel=1e-2)  # the same design as DesignOptions(mu=1.2)'s
+    written = json.loads(write_design_file(result, tmp_path / "design.json").read_text())
+    assert written["mu"] == written["options"]["mu"] == 1.2
+    assert ", mu = 1.2, " in result.report()
+    assert parse_scenario(scenario.model_dump(exclude_unset=True)).estimator.mu is None  # as a campaign copies it
+
+
+@pytest.mark.parametrize("estimator", [{"mu": 1.2}, {"design": {"mu": 1.2}}], ids=["estimator", "design-table"])
+def test_a_scenario_giving_mu_designs_without_the_warning(estimator):
+    scenario = lateral_scenario(**estimator)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MuScaleWarning)
+        gains, info = scenario.build_gains(scenario.build_model(), scenario.build_topology())
+    assert info["design_options"].mu_given and gains.mu == 1.2
+    assert info["design_result"].gamma == pytest.approx(0.4708, rel=1e-2)
+
+
+def test_wingwatch_design_warns_without_mu_and_not_with_it(tmp_path):
+    """The command's --mu defaults to not given: the warning is a `warning:` line; --mu 1.2 keeps it quiet, with
+    the same design, and the design file records mu = 1.2 either way."""
+    from wingwatch.cli import app
+
+    path = tmp_path / "lateral.toml"
+    path.write_text(lateral_scenario().to_toml())
+    outputs = {}
+    for flags in ((), ("--mu", "1.2")):
+        out = tmp_path / f"design{len(flags)}.json"
+        result = CliRunner().invoke(app, ["design", "--scenario", str(path), "--no-compare", "--json", str(out),
+                                             *flags])
+        assert result.exit_code == 0, result.output
+        outputs[flags] = [line for line in result.output.splitlines() if line.startswith("warning:")]
+        written = json.loads(out.read_text())
+        assert written["mu"] == written["options"]["mu"] == 1.2 and written["gamma"] == pytest.approx(0.4708, 1e-2)
+    assert [line.startswith("warning: the gain bound 200 holds this design back at the default mu = 1.2")
+            for line in outputs[()]] == [True]
+    assert outputs[("--mu", "1.2")] == []
 
 
 @pytest.mark.parametrize("topology, options", [
