@@ -117,7 +117,8 @@ def _record_figures(files: Iterable[Path]) -> None:
 
 def earlier_figures(folder: Path) -> tuple[list[Path], list[Path]]:
     """The figure files an earlier command wrote in ``folder``: those its :data:`FIGURE_RECORD` lists that are
-    still there, with the record; and those of an older wingwatch, which kept no record (:func:`older_figures`).
+    still there, with the record; and those of an older wingwatch, which kept no record: named as
+    :data:`OLDER_FIGURE_NAME` and made by wingwatch (:func:`made_by_wingwatch`), with their captions.
 
     Nothing else of ``folder``: a file of the user's is kept whatever its name.
     """
@@ -127,13 +128,13 @@ def earlier_figures(folder: Path) -> tuple[list[Path], list[Path]]:
     except (OSError, ValueError, KeyError, TypeError):
         names = None
     if not isinstance(names, list):
-        return [], older_figures(folder, set())
+        return [], _older_figures(folder, set())
     plain = {name for name in names if isinstance(name, str) and name and Path(name).name == name}
     recorded = [folder / name for name in sorted(plain) if (folder / name).is_file()] + [record]
-    return recorded, older_figures(folder, plain)
+    return recorded, _older_figures(folder, plain)
 
 
-def older_figures(folder: Path, recorded: set[str]) -> list[Path]:
+def _older_figures(folder: Path, recorded: set[str]) -> list[Path]:
     """The figures in ``folder`` that no record lists (not among the names ``recorded``) and an older wingwatch
     wrote, before it recorded them: named as wingwatch names its figures (:data:`OLDER_FIGURE_NAME`) and made by
     wingwatch as their metadata say (:func:`made_by_wingwatch`); and the caption beside such a figure,

@@ -30,7 +30,8 @@ import numpy as np
 
 from wingwatch.errors import RecordMemoryError
 
-__all__ = ["MemoryEstimate", "MemoryLimit", "check_memory", "available_memory", "memory_limit", "zeroed_records"]
+__all__ = ["MemoryEstimate", "MemoryLimit", "check_memory", "available_memory", "memory_limit", "zeroed_records",
+           "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
 
 #: Where the control groups are mounted, and the file naming the process's own (lines "id:controllers:path").
 CGROUP_ROOT = Path("/sys/fs/cgroup")
@@ -38,11 +39,11 @@ PROC_CGROUP = Path("/proc/self/cgroup")
 
 #: Of each cgroup version: the directory of its memory hierarchy under CGROUP_ROOT, a group's limit file, its usage
 #: file, and the key in its memory.stat of the page cache the kernel reclaims before it runs out (usage counts it).
-CGROUP_MEMORY_FILES = {"v2": ("", "memory.max", "memory.current", "inactive_file"),
+_CGROUP_MEMORY_FILES = {"v2": ("", "memory.max", "memory.current", "inactive_file"),
                        "v1": ("memory", "memory.limit_in_bytes", "memory.usage_in_bytes", "total_inactive_file")}
 
 #: A cgroup v1 limit at or above this is no limit (unlimited reads 2**63 less a page).
-CGROUP_V1_UNLIMITED = 2 ** 62
+_CGROUP_V1_UNLIMITED = 2 ** 62
 
 #: What sets the memory available, as the messages name it after "... of memory available".
 SYSTEM = "on the system"
@@ -225,13 +226,13 @@ def _cgroup_room() -> MemoryLimit | None:
         _, controllers, path = line.split(":", 2)
         version = "v2" if not controllers else "v1" if "memory" in controllers.split(",") else None
         if version is not None:
-            rooms += _cgroup_tree_rooms(CGROUP_MEMORY_FILES[version], path)
+            rooms += _cgroup_tree_rooms(_CGROUP_MEMORY_FILES[version], path)
     return min(rooms, default=None)
 
 
 def _cgroup_tree_rooms(files: tuple[str, str, str, str], path: str) -> list[MemoryLimit]:
     """The room each limit leaves from the group at ``path`` up to its hierarchy's root (``files``, of
-    :data:`CGROUP_MEMORY_FILES`); a container mounts its own group as the root, not at ``path``."""
+    :data:`_CGROUP_MEMORY_FILES`); a container mounts its own group as the root, not at ``path``."""
     hierarchy, limit_name, usage_name, cache_key = files
     root = CGROUP_ROOT / hierarchy
     group = root / path.lstrip("/")
@@ -239,7 +240,7 @@ def _cgroup_tree_rooms(files: tuple[str, str, str, str], path: str) -> list[Memo
     rooms = []
     while True:
         limit, usage = _cgroup_value(group / limit_name), _cgroup_value(group / usage_name)
-        if limit is not None and limit < CGROUP_V1_UNLIMITED and usage is not None:
+        if limit is not None and limit < _CGROUP_V1_UNLIMITED and usage is not None:
             held = usage - _cgroup_stat(group / "memory.stat").get(cache_key, 0)
             rooms.append(MemoryLimit(max(limit - held, 0), f"under the memory limit of the process's control group "
                                                            f"({group / limit_name}: a container's, a batch job's)"))

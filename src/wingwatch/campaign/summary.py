@@ -46,7 +46,7 @@ if TYPE_CHECKING:
     from wingwatch.plots import FigureFiles, FigureJob
 
 __all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
-           "summary_figure_jobs", "summary_datasets", "plot_distribution", "plot_versus",
+           "summary_figure_jobs", "valueless_figures", "summary_datasets", "plot_distribution", "plot_versus",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
            "STATISTICS", "sweep_coordinates", "divergence_notes", "small_fault_notes", "SMALL_FAULT_NOTE",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT",

@@ -26,7 +26,7 @@ from wingwatch.systems import marginal_band
 from wingwatch.topology import Topology
 
 __all__ = ["require_model", "check_detectable", "check_graph", "fault_augmented_pair", "OutputReduction",
-           "reduce_outputs", "unstable_unobservable_modes"]
+           "reduce_outputs", "mu_free_coordinates", "unstable_unobservable_modes"]
 
 
 def require_model(model) -> None:

@@ -28,7 +28,7 @@ from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.formatting import complex_number, counted, number
 from wingwatch.model import LinearModel, unobservable_eigenvalues
 
-__all__ = ["place_estimator_poles", "check_observable"]
+__all__ = ["place_estimator_poles", "check_observable", "PLACEMENT_RTOL"]
 
 #: Relative distance (to the largest requested |pole|) within which each computed pole of A1 - rho1 Kb1 C1 must
 #: lie of the pole it was asked to be: place_poles' own placement is exact to rounding, and an ill-conditioned one

@@ -70,7 +70,8 @@ from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour
                              one_run, scenario_section, shown_agents, style, without_round_off, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
-           "write_flight_figures", "flight_figure_jobs", "animate"]
+           "write_flight_figures", "flight_figure_jobs", "animate", "spread_apart",
+           "SEPARATION_GAPS"]
 
 #: Marker of each agent's lines in the time plots, sparse and staggered between the lines.
 AGENT_MARKERS = ("", "v", "D", "P", "h", "<", ">", "*")
@@ -729,7 +730,7 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
             top.set_title(closest)
         else:  # a description, not a panel's name: the caption's, with the figure's title (name.txt)
             caption = f"{caption}; {closest}"
-        top.set_ylabel(("\n" if current_settings().column else " ").join(DISTANCE_LABEL))
+        top.set_ylabel(("\n" if current_settings().column else " ").join(_DISTANCE_LABEL))
         bottom.set_ylabel("collision reward")
         fig.align_ylabels([top, bottom])  # one column of labels, whatever the width of each panel's ticks
         bottom.set_xlabel(TIME_LABEL)
@@ -747,7 +748,7 @@ def _until_departure(ds: xr.Dataset, series: np.ndarray) -> np.ndarray:
 
 #: The y label of the separation figure's distance panel, taller on one line than the panel of a column-wide
 #: figure (139 px of 123 at 100 dpi, down to 5 px above "collision reward" below it): there its two lines.
-DISTANCE_LABEL = ("distance to", "nearest UAV (m)")
+_DISTANCE_LABEL = ("distance to", "nearest UAV (m)")
 
 #: The legend's entry saying what a gap in a distance line is (it followed the closest approach in the panel's
 #: title, which ran past both edges of a column-wide figure).
