@@ -192,8 +192,7 @@ class DetectionThreshold:
         :meth:`~wingwatch.topology.Topology.signature`); None when it does not say what it was computed for."""
         if self.estimator is None or self.topology is None:
             return None
-        return self.estimator is estimator and (self.topology is topology
-                                                or self.topology.signature() == topology.signature())
+        return self.estimator is estimator and _same_graph(self.topology, topology)
 
     @property
     def recomputable(self) -> bool:
@@ -419,9 +418,15 @@ def _what_differs(threshold: DetectionThreshold, estimator: IntermediateEstimato
     """What a threshold not :meth:`~DetectionThreshold.made_for` ``estimator`` on ``topology`` was computed for
     instead: "other gains", "another graph" or both."""
     parts = [] if threshold.estimator is estimator else ["other gains"]
-    if not (threshold.topology is topology or threshold.topology.signature() == topology.signature()):
+    if not _same_graph(threshold.topology, topology):
         parts.append("another graph")
     return " and ".join(parts)
+
+
+def _same_graph(a: Topology, b: Topology) -> bool:
+    """Whether the topologies ``a`` and ``b`` are the same graph: the same object, or of equal
+    :meth:`~wingwatch.topology.Topology.signature` (a J_th and the crosstalk gains hold for either)."""
+    return a is b or a.signature() == b.signature()
 
 
 class HealthMonitor(Supervisor):
@@ -563,8 +568,7 @@ class HealthMonitor(Supervisor):
         """
         threshold = self.threshold
         made_for = threshold.made_for(estimator, topology)
-        same_graph = self.topology is None or self.topology is topology or \
-            self.topology.signature() == topology.signature()
+        same_graph = self.topology is None or _same_graph(self.topology, topology)
         started_before, self._started = self._started, True
         if made_for is not False and same_graph:
             return self

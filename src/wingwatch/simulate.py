@@ -499,7 +499,6 @@ class Simulation:
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self.estimates_converge = self._check_that_estimates_converge()
         self._warn_if_round_off_will_swamp()
-        self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
             raise ScenarioError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
         if self.supervisors and abs(self.supervisor_period / self.dt - round(self.supervisor_period / self.dt)) > 1e-6:
@@ -619,15 +618,16 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
     def _resolve_agent_labels(self) -> None:
         """Give the agents of the faults, actuator failures and radio failures by index, each label read against
         the topology (:func:`~wingwatch.topology.agent_indices`: an unknown one is a ScenarioError naming it);
-        a fault schedule for another formation size is refused first, its labels unread."""
+        a fault schedule for another formation size is refused first, its labels unread. The radio failures are
+        read by their :class:`~wingwatch.comms.CommunicationSchedule`, made here, which holds them by index."""
         labels, model = self.topology.labels, self.estimator.model
         if self.faults.n_agents != len(labels) or self.faults.n_faults != model.n_faults:
             raise ScenarioError(f"fault schedule is for {self.faults.n_agents} agents x {self.faults.n_faults} "
                                 f"channels; the formation has {len(labels)} agents x {model.n_faults} fault channels")
         self.faults = self.faults.resolved(labels)
         self.actuator_failures = agent_keyed(self.actuator_failures, labels, "actuator_failures", ScenarioError)
-        self.communication = [failure.resolved(labels, f"communication[{k}]")
-                              for k, failure in enumerate(self.communication)]
+        self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
+        self.communication = self.communication_schedule.failures
 
     def _check_types(self) -> None:
         """Refuse a piece of the wrong kind, naming it, before its first use fails somewhere inside."""

@@ -1363,8 +1363,16 @@ def valueless_figures(results: xr.Dataset, summary: xr.Dataset, metrics: list[st
     """The figures :func:`summary_figure_jobs` makes no job of as their metric has no finite value in any run
     (its ``hist_<metric>`` and a ``<metric>_vs_<parameter>`` per swept parameter), to be named as not written."""
     parameters = _varying_parameters(summary)
-    return [figure for name in metrics or metric_names(results) if not np.any(np.isfinite(results[name].values))
+    return [figure for name in _metrics_with_values(results, metrics)[1]
             for figure in (f"hist_{name}", *(f"{name}_vs_{p.name}" for p in parameters))]
+
+
+def _metrics_with_values(results: xr.Dataset, metrics: list[str] | None) -> tuple[list[str], list[str]]:
+    """The ``metrics`` (default: all of :func:`metric_names`) with a finite value in some run of ``results``, and
+    those without any: the first get figures, the second are named as not written."""
+    names = metrics or metric_names(results)
+    finite = {name: bool(np.any(np.isfinite(results[name].values))) for name in names}
+    return [name for name in names if finite[name]], [name for name in names if not finite[name]]
 
 
 def summary_datasets(results: xr.Dataset, summary: xr.Dataset) -> dict[str, xr.Dataset]:
@@ -1382,9 +1390,7 @@ def summary_figure_jobs(results: xr.Dataset, summary: xr.Dataset, out_dir: str |
     from wingwatch.plots import FigureJob
 
     out_dir, parameters, jobs = Path(out_dir), _varying_parameters(summary), []
-    for name in metrics or metric_names(results):
-        if not np.any(np.isfinite(results[name].values)):
-            continue
+    for name in _metrics_with_values(results, metrics)[0]:
         jobs.append(FigureJob(plot_distribution, ("results", "summary"), out_dir, f"hist_{name}", {"name": name},
                               needs=(name,)))
         jobs += [FigureJob(plot_versus, ("results", "summary"), out_dir, f"{name}_vs_{parameter.name}",
