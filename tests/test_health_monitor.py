@@ -1,5 +1,6 @@
 """Health monitor: detection delay, no false alarm, isolation, accommodation."""
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -1076,13 +1077,17 @@ def test_a_python_user_s_monitor_warns_once_of_the_faults_below_its_threshold():
                                   2: [(0, Step(0.1, onset=20.0))]})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        Simulation(estimator, topology, faults, DisturbanceModel(1), duration=20.0,
-                   supervisors=[HealthMonitor(threshold)])
+        simulation = Simulation(estimator, topology, faults, DisturbanceModel(1), duration=20.0,
+                                supervisors=[HealthMonitor(threshold)])
     told = [str(w.message) for w in caught if w.category is BelowThresholdWarning]
     assert told == [f"health: {step!r} (F3, peak |f| 0.5), {ramp!r} (F1, peak |f| 0.1) stay below the detection "
                     f"threshold J_th = {threshold.value:.3g}: such a fault is unlikely to raise an alarm on its own "
                     "(only the estimate's transient overshoot, or the disturbance's share of J, can); "
                     f"{threshold.explanation}"]
+    with warnings.catch_warnings(record=True) as caught:  # once per Simulation built: a copy is built anew
+        warnings.simplefilter("always")
+        dataclasses.replace(simulation, seed=1)
+    assert [str(w.message) for w in caught if w.category is BelowThresholdWarning] == told
 
 
 def test_a_fault_schedule_s_names_must_name_each_signal_of_their_agent():

@@ -704,7 +704,8 @@ class HealthMonitor(Supervisor):
         estimate's transient overshoot (a peak |f_hat| of 1.5 for a unit step
         with the paper's gains) or the disturbance's share of J can cross it.
         The peak is sampled (:func:`sampled_peak`). Faults starting at or
-        after the end of the run never act and are not named.
+        after the end of the run never act and are not named. The Simulation calls
+        it once per Simulation built: each copy of it (``dataclasses.replace``) warns again.
         """
         faults, labels = simulation.faults, simulation.topology.labels
         below = []

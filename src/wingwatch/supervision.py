@@ -109,8 +109,8 @@ class Supervisor(ABC):
 
     def advise(self, simulation: "Simulation") -> None:
         """Warn of what this supervisor cannot do in ``simulation`` (the health monitor: faults that stay below
-        its J_th); called once when the Simulation is built, with this simulation's copy (:meth:`for_start`).
-        The default warns of nothing."""
+        its J_th); called once per Simulation built, with this simulation's copy (:meth:`for_start`): a copy of
+        the Simulation (``dataclasses.replace``) is built anew and advised again. The default warns of nothing."""
 
     def following(self, copies: dict[int, "Supervisor"]) -> "Supervisor":
         """This supervisor, or a copy of it that refers to the copies :meth:`for_start` made of the supervisors it
