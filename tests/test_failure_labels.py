@@ -101,9 +101,16 @@ def test_an_unknown_label_is_refused_with_the_resolver_s_message(overrides, wher
     assert "unknown agent 'F9'; agents are 2, 0, 1, 3 (indices 0..3)" in str(refused.value)
 
 
-def test_a_label_naming_the_leader_of_a_failure_that_leaves_is_refused():
-    with pytest.raises(ScenarioError, match=r"the leader \(agent 0\) cannot leave"):
+def test_a_label_naming_the_leader_of_a_failure_that_leaves_is_refused_naming_the_failure_and_label():
+    """PATH's leader is node 2 (label "2", index 0): the error says which failure names it, and by what label."""
+    leader = r"agent '2' is the leader \(agent 0\), which cannot leave its own formation"
+    with pytest.raises(ScenarioError, match=rf"^communication\[0\]: {leader}"):
         path_simulation(communication=[CommunicationFailure("2", "transceiver", start=1.0)])
+    with pytest.raises(ScenarioError, match=rf"^communication\[1\]: {leader}"):
+        CommunicationSchedule(PATH, [CommunicationFailure("0", "receiver", 1.0),
+                                     CommunicationFailure("2", "receiver", 2.0)])
+    window = CommunicationSchedule(PATH, [CommunicationFailure("2", "receiver", 1.0, end=3.0)])  # a window may
+    assert window.failures[0].agent == 0 and not window.failures[0].leaves_formation
 
 
 def test_what_has_no_graph_refuses_agents_given_by_label_saying_so():

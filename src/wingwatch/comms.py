@@ -38,6 +38,11 @@ __all__ = ["CommunicationFailure", "CommunicationSchedule"]
 FailureSide = Literal["transmitter", "receiver", "transceiver"]
 
 
+#: Why a radio failure of the leader (``{leader}``: how it was named) that leaves the formation is refused.
+_LEADER_CANNOT_LEAVE = ("{leader} cannot leave its own formation (there is no leader election): give its radio "
+                        "failure an end time, or leave = false")
+
+
 @dataclass(frozen=True)
 class CommunicationFailure:
     """A radio failure of one agent from ``start`` to ``end`` (s); ``end = inf`` is permanent.
@@ -67,8 +72,7 @@ class CommunicationFailure:
         if not self.end > self.start:
             raise ScenarioError(f"communication failure end ({self.end}) must be after its start ({self.start})")
         if self.agent == 0 and self.leaves_formation:
-            raise ScenarioError("the leader (agent 0) cannot leave its own formation (there is no leader "
-                                "election): give its radio failure an end time, or leave = false")
+            raise ScenarioError(_LEADER_CANNOT_LEAVE.format(leader="the leader (agent 0)"))
 
     def resolved(self, labels: Sequence[str], where: str = "communication failure") -> "CommunicationFailure":
         """This failure with its agent given by index, a label read in ``labels`` (the formation's, in the order of
@@ -81,6 +85,9 @@ class CommunicationFailure:
             message, beginning with ``where``), or names the leader of a failure that leaves the formation.
         """
         index = agent_index(self.agent, labels, f"{where}.agent", ScenarioError)
+        if index == 0 and self.leaves_formation:  # a label of the leader: say which failure and label
+            raise ScenarioError(f"{where}: " + _LEADER_CANNOT_LEAVE.format(
+                leader=f"agent {self.agent!r} is the leader (agent 0), which"))
         return self if index == self.agent and not isinstance(self.agent, str) else dataclasses.replace(
             self, agent=index)
 
