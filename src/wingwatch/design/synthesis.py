@@ -266,12 +266,12 @@ class _Problem:
         if self.coordinates is None:
             return self.P_w.value, self.Y1_w.value, self.Y2_w.value, gamma
         W = self.coordinates
-        P = W.T @ self.P_w.value @ W
-        return 0.5 * (P + P.T), W.T @ self.Y1_w.value, W.T @ self.Y2_w.value, gamma
+        return _symmetric(W.T @ self.P_w.value @ W), W.T @ self.Y1_w.value, W.T @ self.Y2_w.value, gamma
 
 
 def _symmetric(P):
-    """P as cvxpy sees a symmetric matrix: W^T P_w W is symmetric, but cvxpy cannot tell from the product."""
+    """The symmetric part of P (a cvxpy expression or an array): W^T P_w W is symmetric, but neither cvxpy nor
+    rounding keeps it exactly so."""
     return 0.5 * (P + P.T)
 
 
