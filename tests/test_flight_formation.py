@@ -1,6 +1,7 @@
 """Formation shapes and the validation of bad flight definitions."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import pytest
 from wingwatch.errors import ScenarioError
 from wingwatch.flight import FlightConfig, load_flight_config
 from wingwatch.flight import formation
+from wingwatch.flight.config import TURN_COURSES, TurnSpeedWarning, steady_turn_demand
 from wingwatch.flight.formation import slot_offsets
 
 
@@ -119,10 +121,13 @@ def test_coincident_slots_are_each_others_nearest():
 _TURN_RATE_DEG_S, _AIRSPEED = 20.0, 20.0
 
 
-def _turning(max_lateral_accel, rate_deg_s=_TURN_RATE_DEG_S, offsets=None):
+def _turning(max_lateral_accel, rate_deg_s=_TURN_RATE_DEG_S, offsets=None, **settings):
+    """A turning formation (a column unless ``offsets``); ``max_speed`` 40 m/s unless set, above every slot's
+    airspeed in the lateral tests, so that those are not warned of."""
     formation = {"shape": "explicit", "offsets": offsets} if offsets else {"shape": "column", "spacing": 30.0}
     return load_flight_config({"leader_path": {"kind": "turn", "turn_rate_deg_s": rate_deg_s},
-                               "formation": formation, "max_lateral_accel": max_lateral_accel})
+                               "formation": formation, "max_lateral_accel": max_lateral_accel,
+                               "max_speed": 40.0, **settings})
 
 
 @pytest.mark.parametrize("rate_deg_s", [_TURN_RATE_DEG_S, -_TURN_RATE_DEG_S])
@@ -163,3 +168,122 @@ def test_a_slot_outside_the_turn_needs_more_than_the_leader():
     with pytest.raises(ScenarioError, match="agent 1"):
         _turning(between, offsets=offsets).build(2)
     assert _turning(between, -_TURN_RATE_DEG_S, offsets).build(2).n_agents == 2
+
+
+def _speed_messages(config, n_agents=2):
+    """The TurnSpeedWarning messages of building ``config`` (every other warning an error)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("error")
+        warnings.simplefilter("always", TurnSpeedWarning)
+        config.build(n_agents)
+    return [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize("side", ["outside", "inside"])
+def test_a_slot_s_airspeed_in_the_turn_is_checked_against_the_speed_limits(side):
+    """A slot d = 30 m right (outside) of a leader turning left lies on a circle of radius V / omega + d, so it
+    moves at omega (V / omega + d) = V + omega d (closed form); one d left (inside) at V - omega d. A limit just
+    beyond is accepted without a warning, one just short warned of, naming the slot, the speed needed and the
+    limit, and the circle |V_i - limit| / omega m inside (outside) the slot's on which its follower flies."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    if side == "outside":
+        offsets, needed, name, key = [[0.0, -30.0]], _AIRSPEED + omega * 30.0, "max_speed", "max_speed"
+        within, short, more, circle, fix = needed * (1 + 1e-6), needed * (1 - 1e-3), "more", "inside", (
+            "lower the airspeed or the turn rate", "raise")
+    else:
+        offsets, needed, name, key = [[0.0, 30.0]], _AIRSPEED - omega * 30.0, "min_speed", "min_speed"
+        within, short, more, circle, fix = needed * (1 - 1e-6), needed * (1 + 1e-3), "less", "outside", (
+            "raise the airspeed or lower the turn rate", "lower")
+    assert _speed_messages(_turning(20.0, offsets=offsets, **{key: within})) == []
+    messages = _speed_messages(_turning(20.0, offsets=offsets, **{key: short}))
+    assert messages == [
+        f"flight.{name}: 20 deg/s at airspeed 20 m/s makes agent 1 in its slot ({offsets[0][0]:g}, "
+        f"{offsets[0][1]:g}) m need an airspeed of {needed:.4g} m/s, {more} than {name} = {short:g} m/s: it flies at "
+        f"{name}, on a circle {abs(needed - short) / omega:.2g} m {circle} the slot's, a steady distance off it; "
+        f"{fix[0]}, move the slot toward the turn's {circle}, or {fix[1]} {name}"]
+
+
+def test_every_slot_beyond_a_speed_limit_is_counted_and_the_worst_named():
+    """Two slots outside the turn beyond max_speed: the one further out (faster, V + omega d) is named and both
+    counted; a straight path is never warned of."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    offsets = [[0.0, -30.0], [0.0, -40.0], [0.0, 10.0]]
+    (message,) = _speed_messages(_turning(20.0, offsets=offsets, max_speed=25.0), 4)
+    assert (f"makes agent 2 in its slot (0, -40) m need an airspeed of {_AIRSPEED + omega * 40.0:.4g} m/s, more "
+            "than max_speed = 25 m/s (2 slots in all)") in message
+    straight = load_flight_config({"formation": {"shape": "explicit", "offsets": offsets}, "max_speed": 25.0})
+    assert _speed_messages(straight, 4) == []
+
+
+def test_the_leader_s_turn_in_a_steady_wind_matches_the_closed_form():
+    """On a ground circle at omega R = V in a steady wind W the air velocity V t_hat - W runs from V - W to V + W
+    (flying down and into the wind), and the lateral acceleration V_a psi' = omega (v_g . e_psi) peaks at
+    omega V, as in still air. Exact: those courses are among the TURN_COURSES evaluated."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    for wind in (0.0, 3.0, 12.5):
+        demand = steady_turn_demand(_AIRSPEED, omega, np.zeros((1, 2)), wind)
+        np.testing.assert_allclose([demand.slowest[0], demand.fastest[0], demand.lateral[0]],
+                                   [_AIRSPEED - wind, _AIRSPEED + wind, _AIRSPEED * omega], rtol=1e-13)
+
+
+def _slots_by_finite_differences(speed, turn_rate, offsets, wind, steps=200_000):
+    """Airspeed range and peak lateral acceleration of slots in a ground-fixed turn in a wind toward +x, from the
+    slot positions alone: the leader on its ground circle, its heading that of its air velocity (crabbing), each
+    slot fixed in the heading frame; velocities and accelerations by central differences of the positions."""
+    t = np.linspace(0.0, 2.0 * np.pi / abs(turn_rate), steps + 1)
+    course = turn_rate * t
+    radius = speed / turn_rate
+    leader = np.stack([radius * np.sin(course), radius * (1.0 - np.cos(course))], axis=1)
+    heading = np.arctan2(speed * np.sin(course), speed * np.cos(course) - wind)
+    out = []
+    for forward, left in offsets:
+        slot = leader + np.stack([forward * np.cos(heading) - left * np.sin(heading),
+                                  forward * np.sin(heading) + left * np.cos(heading)], axis=1)
+        velocity = np.gradient(slot, t, axis=0)[2:-2]
+        accel = np.gradient(np.gradient(slot, t, axis=0), t, axis=0)[2:-2]
+        air = velocity - np.array([wind, 0.0])
+        airspeed = np.hypot(air[:, 0], air[:, 1])
+        out.append((airspeed.min(), airspeed.max(),
+                    np.max(np.abs(air[:, 0] * accel[:, 1] - air[:, 1] * accel[:, 0]) / airspeed)))
+    return np.array(out).T
+
+
+def test_slots_in_a_steady_wind_match_their_flown_geometry():
+    """The slots ride on the leader's heading, which swings as it crabs round a ground-fixed turn: their demand in
+    wind (analytic derivatives at TURN_COURSES courses) against central differences of the slot positions. An outer
+    slot needs more lateral acceleration than in still air (omega^2 r), and its airspeed is not omega r + W."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    offsets = np.array([[0.0, 0.0], [0.0, -20.0], [-30.0, -20.0], [0.0, 20.0], [15.0, 5.0]])
+    for wind in (3.0, 6.0):
+        demand = steady_turn_demand(_AIRSPEED, omega, offsets, wind)
+        expected = _slots_by_finite_differences(_AIRSPEED, omega, offsets, wind)
+        np.testing.assert_allclose(np.array(demand), expected, rtol=1e-5)
+    still = steady_turn_demand(_AIRSPEED, omega, offsets[1:2]).lateral[0]
+    assert demand.lateral[1] > 1.2 * still
+    assert demand.fastest[1] < omega * (_AIRSPEED / omega + 20.0) + 6.0 - 1.0
+    assert TURN_COURSES % 2 == 0  # the course straight into the wind is evaluated
+
+
+def test_a_turn_in_wind_is_checked_at_its_worst_and_an_air_frame_turn_as_in_still_air():
+    """A slot 20 m outside a 20 deg/s turn: 9.42 m/s^2 in still air, 11.95 in a steady 6 m/s wind (the geometry
+    above). A 10 m/s^2 limit passes in still air and is refused in the wind, with the demand and the wind named;
+    an air-frame turn drifts with the wind and is checked as in still air."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    offsets = np.array([[0.0, 0.0], [0.0, -20.0]])
+    demand = steady_turn_demand(_AIRSPEED, omega, offsets, 6.0).lateral[1]
+    config = _turning(10.0, offsets=offsets[1:].tolist())
+    config.check_turn_slots(offsets)
+    with pytest.raises(ScenarioError) as info:
+        config.check_turn_slots(offsets, 6.0)
+    assert str(info.value) == (
+        f"flight.leader_path.turn_rate_deg_s: 20 deg/s at airspeed 20 m/s makes agent 1 in its slot (0, -20) m need "
+        f"a lateral acceleration of up to {demand:.4g} m/s^2 round the turn at omega = {omega:.4g} rad/s in a steady "
+        "wind of up to 6 m/s, more than max_lateral_accel = 10 m/s^2, so it cannot hold its place in the turn; lower "
+        "the turn rate or the airspeed, bring the slot closer to the inside of the turn, or raise the limit")
+    air = _turning(10.0, offsets=offsets[1:].tolist(), leader_path={"kind": "turn", "turn_rate_deg_s": 20.0,
+                                                                    "frame": "air"})
+    air.check_turn_slots(offsets, 6.0)
+    with pytest.raises(ScenarioError, match=r"^flight.leader_path.frame: a ground-fixed turn in a steady wind of up "
+                                            r"to 20 m/s, at least the airspeed 20 m/s, cannot be flown"):
+        _turning(20.0).check_turn_slots(np.zeros((1, 2)), 20.0)
+

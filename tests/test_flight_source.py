@@ -1,6 +1,7 @@
 """FormationFlight driven block by block: convergence, wind, saturation, faults, coupling, bad input."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -387,3 +388,76 @@ def test_a_follower_short_of_its_slots_lateral_demand_loses_the_formation(margin
         assert error.max() < TOLERANCE
     else:
         assert error.min() > 10.0 and error[-1000:].max() > 2 * error[:1000].max()
+
+
+@pytest.mark.parametrize("margin", [1.01, 0.99])
+def test_a_follower_short_of_its_slots_airspeed_flies_a_circle_at_max_speed(margin):
+    """A slot 30 m outside a 20 deg/s turn at 20 m/s moves at V_i = V + omega 30 = 30.47 m/s (closed form). With
+    max_speed 1 % above, the follower holds it to a centimetre from 30 s on, and nothing is warned of; 1 % below,
+    it is warned of (TurnSpeedWarning) and the follower, at max_speed and still turning at omega, flies the
+    circle of radius max_speed / omega round the turn's centre (to 1 mm), a steady distance off its slot."""
+    from wingwatch.flight.config import TurnSpeedWarning
+
+    omega = math.radians(20.0)
+    needed = 20.0 + omega * 30.0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TurnSpeedWarning)
+        config = FlightConfig(formation={"shape": "explicit", "offsets": [[0.0, -30.0]]}, max_speed=margin * needed,
+                              max_longitudinal_accel=10.0, leader_path={"kind": "turn", "turn_rate_deg_s": 20.0})
+        _, _, _, extra, times = fly(config, 2, duration=50.0)
+    warned = [w for w in caught if w.category is TurnSpeedWarning]
+    after = times >= 30.0
+    error = np.hypot(extra["slot_error_along"], extra["slot_error_cross"])[after, 0, 1]
+    radius = np.hypot(extra["pos_x"][after, 0, 1], extra["pos_y"][after, 0, 1] - 20.0 / omega)  # centre (0, V / omega)
+    if margin > 1:
+        assert not warned and error.max() < TOLERANCE
+    else:
+        assert len(warned) == 1 and "need an airspeed of 30.47 m/s, more than max_speed" in str(warned[0].message)
+        np.testing.assert_allclose(radius, margin * needed / omega, atol=1e-3)
+        assert error.min() > 1.0 and np.ptp(error) < 0.01
+
+
+def test_a_slot_short_of_its_lateral_demand_in_wind_loses_the_formation_and_is_refused():
+    """A slot 20 m outside a 20 deg/s turn needs 9.42 m/s^2 in still air and 11.95 m/s^2 at its worst round a
+    ground-fixed turn in a steady 6 m/s wind (the leader's heading swings as it crabs). A 10 m/s^2 limit passes the
+    still-air check, but in that wind the follower falls hundreds of metres off: the simulation's wind check
+    refuses it. 5 % above the worst case it stays within 3 m (the demand varies round the turn)."""
+    from wingwatch.flight.config import steady_turn_demand
+    from wingwatch.signals import SteadyWind
+
+    omega = math.radians(20.0)
+    worst = steady_turn_demand(20.0, omega, np.array([[0.0, -20.0]]), 6.0).lateral[0]
+    for limit, lost in ((10.0, True), (1.05 * worst, False)):
+        config = FlightConfig(formation={"shape": "explicit", "offsets": [[0.0, -20.0]]}, max_lateral_accel=limit,
+                              max_speed=40.0, leader_path={"kind": "turn", "turn_rate_deg_s": 20.0})
+        flight, _, _, extra, _ = fly(config, 2, duration=90.0, wind=[6.0, 0.0])
+        error = np.hypot(extra["slot_error_along"], extra["slot_error_cross"])[3000:, 0, 1]
+        if lost:
+            assert error.max() > 100.0
+            with pytest.raises(ScenarioError, match=r"agent 1 in its slot \(0, -20\) m need a lateral acceleration "
+                                                    rf"of up to {worst:.4g} m/s\^2 round the turn"):
+                flight.check_wind(SteadyWind(6.0), 90.0)
+        else:
+            assert error.max() < 3.0
+            flight.check_wind(SteadyWind(6.0), 90.0)
+
+
+def test_a_simulation_checks_the_turn_in_its_wind_when_built():
+    """The 10 m/s^2 slot above is refused when a simulation in a steady 6 m/s wind is built (as `wingwatch check`
+    does), accepted in calm air, and accepted when the turn starts at or after the end of the run."""
+    from wingwatch.presets import paper_estimator
+    from wingwatch.signals import DisturbanceModel, FaultSchedule, SteadyWind
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    def simulation(wind, turn_start=0.0):
+        config = FlightConfig(formation={"shape": "explicit", "offsets": [[0.0, -20.0], [0.0, 20.0], [-20.0, 10.0]]},
+                              max_lateral_accel=10.0, min_speed=5.0, max_speed=40.0, leader_path={
+                                  "kind": "turn", "turn_rate_deg_s": 20.0, "turn_start": turn_start})
+        return Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1, {}),
+                          DisturbanceModel(1, wind=wind), duration=10.0, control=config.build(4))
+
+    assert simulation(None).duration == 10.0
+    with pytest.raises(ScenarioError, match=r"round the turn at omega = 0.3491 rad/s in a steady wind of up to 6 m/s"):
+        simulation(SteadyWind(6.0))
+    assert simulation(SteadyWind(6.0), turn_start=10.0).duration == 10.0

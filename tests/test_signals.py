@@ -327,6 +327,23 @@ def test_steady_wind_is_constant_and_bounds_itself():
     assert SteadyWind().bound("rms") == 0.0  # calm air
 
 
+def test_the_steady_wind_a_turn_meets_is_the_constant_and_the_ramp_without_the_gust():
+    """max|V_const| + max|V_smax| max|V_a / V_smax| over [start, end]: the ramp of eq. 24 rises to V_smax at t1 = 30
+    s and falls to 0 at t2 = 400 s (closed form); the literal form ends at -V_smax at t2. Against the speed drawn
+    with the ranges' extremes and no gust, sampled over the interval; a SteadyWind is all steady, a wind of
+    one's own gives none."""
+    wind = WindModel()
+    assert wind.steady_speed(200.0, 400.0) == pytest.approx(2.0 + 5.0 * 200.0 / 370.0, rel=1e-12)
+    assert [wind.steady_speed(*span) for span in ((10.0, 50.0), (0.0, 4.0), (450.0, 500.0))] == [7.0, 2.0, 2.0]
+    assert WindModel(ramp_form="literal").steady_speed(200.0, 500.0) == 7.0
+    extreme = WindModel(constant_range=(2.0, 2.0), static_max_range=(5.0, 5.0), dynamic_max_range=(0.0, 0.0),
+                        gust_form="phase")
+    times = np.linspace(200.0, 400.0, 20001)
+    drawn = extreme.draw(0, np.array([0, 1]), 4)(times)
+    assert np.abs(drawn).max() == pytest.approx(extreme.steady_speed(200.0, 400.0), rel=1e-12)
+    assert SteadyWind(-3.5).steady_speed(0.0, 1.0) == 3.5 and _RandomGust().steady_speed(0.0, 1.0) is None
+
+
 def test_a_wind_field_is_checked_where_it_plugs_in():
     from wingwatch.health import disturbance_bound
 

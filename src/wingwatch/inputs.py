@@ -15,12 +15,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import SimulationError
+
+if TYPE_CHECKING:
+    from wingwatch.signals import WindField
 
 __all__ = ["ControlBlock", "ControlSource", "ZeroInput", "SignalInput", "FORMATION_NEEDS_THE_LEADER"]
 
@@ -87,6 +90,13 @@ class ControlSource(ABC):
         this source cannot drive; the simulation calls it when built, so a mismatch is refused before a run.
 
         The default accepts any: a source that fits itself to the shapes :meth:`reset` gives.
+        """
+
+    def check_wind(self, wind: WindField | None, duration: float) -> None:
+        """Refuse (ScenarioError) or warn of a ``wind`` (None: calm air) that this source cannot fly in over a run of
+        ``duration`` s; the simulation calls it when built, after :meth:`check_formation`.
+
+        The default accepts any: a source whose command does not depend on the wind.
         """
 
     @abstractmethod

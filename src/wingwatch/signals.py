@@ -586,6 +586,15 @@ class WindField(ABC):
         """Times (s) where the wind changes abruptly, at which the simulator starts a step (default: none)."""
         return []
 
+    def steady_speed(self, start: float, end: float) -> float | None:
+        """An upper bound on the steady part of the speed (m/s) from ``start`` to ``end`` (s), over any run: the
+        wind a formation's turn is checked against (docs/flight.md, section 3), gusts left out (an airspeed loop
+        cannot follow them, and they average out over a turn).
+
+        The default, None, says nothing: the turn is then checked in still air.
+        """
+        return None
+
     def bound(self, method: Literal["rms", "peak"]) -> float:
         """An upper bound on the RMS (``rms``) or the peak (``peak``) of the speed over any run, in m/s.
 
@@ -619,6 +628,10 @@ class SteadyWind(WindField):
 
     def draw(self, seed: int, run_indices: np.ndarray, n_agents: int) -> WindSpeed:
         return lambda times: np.full((np.size(times), len(run_indices), 1), float(self.speed))
+
+    def steady_speed(self, start: float, end: float) -> float:
+        """The wind's speed: it is all steady."""
+        return abs(float(self.speed))
 
     def bound(self, method: Literal["rms", "peak"]) -> float:
         return abs(float(self.speed))
@@ -712,6 +725,14 @@ class WindModel(WindField):
                        _flat_rows(factor), _flat_rows(uniform), rows, self.gust_form == "additive", _flat_rows(out))
             return out
         return speed
+
+    def steady_speed(self, start: float, end: float) -> float:
+        """max|V_const| + max|V_smax| max|V_a / V_smax| from ``start`` to ``end`` (s): the constant wind and the
+        ramp of eq. 24 (tens to hundreds of seconds long), without the gust of eq. 25 (``gust_frequency_hz``)."""
+        v_const, v_static = (max(abs(v) for v in values) for values in (self.constant_range, self.static_max_range))
+        # the ramp is piecewise linear: its largest size on [start, end] is at an end or a break point inside
+        times = [start, end, *(t for t in (self.t0, self.t1, self.t2) if start < t < end)]
+        return float(v_const + v_static * np.abs(self.ramp_profile(np.array(times))).max())
 
     def event_times(self) -> list[float]:
         """The ramp's break points t0, t1, t2 (eq. 24)."""

@@ -482,6 +482,7 @@ class Simulation:
             raise ScenarioError(f"seed must be an integer in 0 .. 2**63 - 1, got {self.seed!r}")
         ActuatorBank(self.actuator_failures, 1, n_agents, model.n_inputs)  # refuses unknown agents and inputs now
         self.control.check_formation(n_agents, model.n_inputs)
+        self.control.check_wind(self.disturbances.wind, self.duration)
         if self.disturbances.n_disturbances != model.n_disturbances:
             raise ScenarioError(f"disturbance model has {self.disturbances.n_disturbances} channels; "
                                 f"the model has {model.n_disturbances}")

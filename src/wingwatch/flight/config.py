@@ -19,12 +19,13 @@ Examples
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+import warnings
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ScenarioError, WingwatchWarning, caller_stacklevel
 from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
 from wingwatch.flight.formation import FormationShape, check_slots, slot_offsets
 from wingwatch.flight.guidance import LeaderPath
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
     from wingwatch.flight.source import FormationFlight
 
 __all__ = ["FormationConfig", "LeaderPathConfig", "EscapeConfig", "CollisionConfig", "FlightConfig",
-           "load_flight_config", "steady_turn_demand"]
+           "load_flight_config", "steady_turn_demand", "TurnDemand", "TurnSpeedWarning"]
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -255,7 +256,7 @@ class FlightConfig(Section):
             raise setting_error("leader_path.turn_rate_deg_s", beyond)
         return self
 
-    def turn_beyond_lateral_limit(self, offsets: np.ndarray) -> str | None:
+    def turn_beyond_lateral_limit(self, offsets: np.ndarray, wind_speed: float = 0.0) -> str | None:
         """Why a slot of ``offsets`` ((n, 2) forward, left, m; the leader's is the origin) cannot be held in the
         leader's steady turn, or None when every slot can (also when the path does not turn).
 
@@ -275,31 +276,105 @@ class FlightConfig(Section):
         a minute, and drifting further). Within a few per cent above the
         demand the lag taken at the turn's entry, while the airspeed changes,
         is made up slowly or not at all (docs/flight.md, section 3), but the
-        slot can be held, so that is not refused. The demand is that of still
-        air (or of an air-frame path, which drifts with the wind); a
-        ground-fixed turn in wind needs more on the downwind side.
+        slot can be held, so that is not refused.
+
+        ``wind_speed`` (m/s) is the steady wind a ground-fixed turn is flown
+        in (:meth:`turn_wind`; 0: still air): the demand is then the worst
+        case round the turn. The leader's stays V omega, a slot's grows (the
+        slots ride on the leader's heading, which swings as it crabs), and a
+        slot short of it in part of the turn loses the formation as in still air.
         """
         path = self.leader_path
         if path.kind != "turn":
             return None
         omega = math.radians(path.turn_rate_deg_s)
-        speed, demand = steady_turn_demand(self.airspeed, omega, offsets)
+        wind = self.turn_wind(wind_speed)
+        demand = steady_turn_demand(self.airspeed, omega, offsets, wind).lateral
         i = int(np.argmax(demand))
         if demand[i] <= self.max_lateral_accel:
             return None
-        who = "the leader" if i == 0 else f"agent {i} in its slot ({offsets[i, 0]:g}, {offsets[i, 1]:g}) m"
-        return (f"{path.turn_rate_deg_s:g} deg/s at airspeed {self.airspeed:g} m/s makes {who} fly the turn at "
-                f"V = {speed[i]:.4g} m/s and omega = {abs(omega):.4g} rad/s, needing a lateral acceleration "
-                f"V omega = {demand[i]:.4g} m/s^2, more than max_lateral_accel = {self.max_lateral_accel:g} m/s^2, "
-                f"so it cannot hold its place in the turn; lower the turn rate or the airspeed"
+        if wind == 0.0:
+            needing = (f"fly the turn at V = {demand[i] / abs(omega):.4g} m/s and omega = {abs(omega):.4g} rad/s, "
+                       f"needing a lateral acceleration V omega = {demand[i]:.4g} m/s^2")
+        else:
+            needing = (f"need a lateral acceleration of up to {demand[i]:.4g} m/s^2 round the turn at omega = "
+                       f"{abs(omega):.4g} rad/s in a steady wind of up to {wind:.4g} m/s")
+        return (f"{path.turn_rate_deg_s:g} deg/s at airspeed {self.airspeed:g} m/s makes {_slot_name(offsets, i)} "
+                f"{needing}, more than max_lateral_accel = {self.max_lateral_accel:g} m/s^2, so it cannot hold its "
+                f"place in the turn; lower the turn rate or the airspeed"
                 f"{'' if i == 0 else ', bring the slot closer to the inside of the turn'}, or raise the limit")
 
-    def check_turn_slots(self, offsets: np.ndarray) -> None:
-        """Raise ScenarioError if a slot of ``offsets`` ((n, 2), m) cannot be held in the turn
-        (:meth:`turn_beyond_lateral_limit`)."""
-        beyond = self.turn_beyond_lateral_limit(offsets)
+    def turn_beyond_speed_limits(self, offsets: np.ndarray, wind_speed: float = 0.0) -> list[str]:
+        """Why slots of ``offsets`` ((n, 2), m) cannot be held at the airspeed limits in the leader's steady
+        turn: a message for ``max_speed`` and one for ``min_speed``, each naming the slot furthest beyond it;
+        none when every slot can be held (also when the path does not turn).
+
+        A slot on a circle of radius r_i round the turn's centre moves at
+        V_i = |omega| r_i (:func:`steady_turn_demand`; in a steady
+        ``wind_speed`` of a ground-fixed turn, :meth:`turn_wind`, the range
+        of airspeeds round the turn). A follower held to ``max_speed`` (or
+        ``min_speed``) still turns at omega, since its lateral acceleration
+        is not saturated, and so flies a circle of radius V_max / |omega|,
+        (V_i - V_max) / |omega| inside its slot's (outside, at ``min_speed``):
+        it holds a steady distance off its slot and keeps the formation. That
+        is why this is warned of (:class:`TurnSpeedWarning`), not refused as a
+        lateral acceleration beyond its limit is
+        (:meth:`turn_beyond_lateral_limit`). In wind the demand varies round
+        the turn, and the follower is off its slot over the part beyond the
+        limit. Only turns are checked: in still air every slot of a straight
+        path flies at the nominal airspeed, which lies within the limits.
+        """
+        path = self.leader_path
+        if path.kind != "turn":
+            return []
+        omega = math.radians(path.turn_rate_deg_s)
+        wind = self.turn_wind(wind_speed)
+        demand = steady_turn_demand(self.airspeed, omega, offsets, wind)
+        in_wind = "" if wind == 0.0 else f" round the turn in a steady wind of up to {wind:.4g} m/s"
+        messages = []
+        for excess, needed, name, limit, more, side, fix in (
+                (demand.fastest - self.max_speed, demand.fastest, "max_speed", self.max_speed, "more", "inside",
+                 ("lower the airspeed or the turn rate", "raise")),
+                (self.min_speed - demand.slowest, demand.slowest, "min_speed", self.min_speed, "less", "outside",
+                 ("raise the airspeed or lower the turn rate", "lower"))):
+            i = int(np.argmax(excess))
+            if excess[i] <= 0.0:
+                continue
+            count = int(np.count_nonzero(excess > 0.0))
+            others = "" if count == 1 else f" ({count} slots in all)"
+            held = (f"on a circle {excess[i] / abs(omega):.2g} m {side} the slot's, a steady distance off it"
+                    if wind == 0.0 else "over part of the turn, off its slot there")
+            move = "" if i == 0 else f", move the slot toward the turn's {side}"
+            messages.append(
+                f"flight.{name}: {path.turn_rate_deg_s:g} deg/s at airspeed {self.airspeed:g} m/s makes "
+                f"{_slot_name(offsets, i)} need an airspeed of {needed[i]:.4g} m/s{in_wind}, {more} than {name} "
+                f"= {limit:g} m/s{others}: it flies at {name}, {held}; {fix[0]}{move}, or {fix[1]} {name}")
+        return messages
+
+    def turn_wind(self, wind_speed: float) -> float:
+        """The steady wind (m/s) the turn checks use, given the wind's steady speed ``wind_speed`` (m/s): that
+        speed for a ground-fixed turn, 0 for an air-frame path (it turns in the air mass, as in still air)."""
+        return abs(float(wind_speed)) if self.leader_path.frame == "ground" else 0.0
+
+    def check_turn_slots(self, offsets: np.ndarray, wind_speed: float = 0.0) -> None:
+        """Raise ScenarioError if a slot of ``offsets`` ((n, 2), m) cannot be held in the turn in a steady wind of
+        ``wind_speed`` m/s (:meth:`turn_beyond_lateral_limit`), warn (:class:`TurnSpeedWarning`) if one needs an
+        airspeed beyond the limits (:meth:`turn_beyond_speed_limits`).
+
+        A ground-fixed turn in a wind of the airspeed or more is refused: the
+        leader would have to fly at zero airspeed down the wind.
+        """
+        wind = self.turn_wind(wind_speed) if self.leader_path.kind == "turn" else 0.0
+        if wind >= self.airspeed:
+            raise ScenarioError(f"flight.leader_path.frame: a ground-fixed turn in a steady wind of up to "
+                                f"{wind:.4g} m/s, at least the airspeed {self.airspeed:g} m/s, cannot be flown (the "
+                                "leader would need zero airspeed down the wind); raise the airspeed, weaken the wind, "
+                                "or set frame = 'air'")
+        beyond = self.turn_beyond_lateral_limit(offsets, wind)
         if beyond is not None:
             raise ScenarioError(f"flight.leader_path.turn_rate_deg_s: {beyond}")
+        for message in self.turn_beyond_speed_limits(offsets, wind):
+            warnings.warn(message, TurnSpeedWarning, stacklevel=caller_stacklevel())
 
     @property
     def max_turn_rate(self) -> float:
@@ -317,23 +392,99 @@ class FlightConfig(Section):
         return FormationFlight(self, n_agents)
 
 
-def steady_turn_demand(speed: float, turn_rate: float, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ground speed (m/s) and lateral acceleration (m/s^2) of each slot of a steady turn, in still air.
+def _slot_name(offsets: np.ndarray, i: int) -> str:
+    """How a message names agent ``i`` of ``offsets`` ((n, 2) forward, left, m): the leader, or the agent and
+    its slot."""
+    return "the leader" if i == 0 else f"agent {i} in its slot ({offsets[i, 0]:g}, {offsets[i, 1]:g}) m"
 
-    The leader flies at ``speed`` V and ``turn_rate`` omega (rad/s, > 0
-    left); a slot o = (forward, left) of ``offsets`` (n, 2) turns with its
-    frame, so it moves at v_L + omega J o = (V - omega left, omega forward)
-    in that frame, and its acceleration is the centripetal |omega| |v|.
+
+class TurnSpeedWarning(WingwatchWarning):
+    """A slot of the leader's turn needs an airspeed beyond ``min_speed`` .. ``max_speed``: its follower holds a
+    steady distance off it (:meth:`FlightConfig.turn_beyond_speed_limits`)."""
+
+
+#: Courses at which a ground-fixed turn in wind is evaluated (every 0.25 deg, the first into the wind's direction,
+#: so that the leader's extremes, flying down and into the wind, are among them).
+TURN_COURSES = 1440
+
+#: Slots evaluated together by :func:`steady_turn_demand` in wind (bounds its work arrays to a few MB).
+_SLOT_CHUNK = 512
+
+
+class TurnDemand(NamedTuple):
+    """What holding each slot of a steady turn takes: the least and largest airspeed (m/s) over the turn and the
+    largest lateral acceleration (m/s^2)."""
+
+    slowest: np.ndarray
+    fastest: np.ndarray
+    lateral: np.ndarray
+
+
+def steady_turn_demand(speed: float, turn_rate: float, offsets: np.ndarray, wind_speed: float = 0.0) -> TurnDemand:
+    """Airspeed range (m/s) and peak lateral acceleration (m/s^2) of each slot of a steady turn over the ground.
+
+    The leader's reference point flies a ground circle at ``speed`` V and
+    ``turn_rate`` omega (rad/s, > 0 left). A slot o = (forward, left) of
+    ``offsets`` (n, 2) is fixed in the frame of the leader's heading. In
+    still air (``wind_speed`` 0, or an air-frame path) the slot turns with
+    it at omega and moves at v_L + omega J o = (V - omega left, omega forward)
+    in that frame: a constant airspeed V_i, and a lateral acceleration
+    |omega| V_i.
+
+    In a steady wind W (m/s) of any direction the leader keeps its ground
+    speed V and crabs: its airspeed |V t_hat - W| runs from V - W to V + W
+    round the turn, its heading turns at the varying rate
+    psi' = (v_a x a_g) / V_a^2, and its lateral acceleration
+    V_a psi' = omega (v_g . e_psi) stays at most V omega (reached flying
+    straight down and into the wind). A slot rides on the heading, so it
+    moves at v_g + psi' J R(psi) o, with the acceleration
+    a_g + psi'' J R(psi) o - psi'^2 R(psi) o; its airspeed and the component
+    of its acceleration normal to its air velocity are evaluated at
+    ``TURN_COURSES`` courses round the turn (the worst case over a full
+    turn, so the wind's direction does not matter). The leader's values are
+    exact; a slot's to about 1e-6 of their spread. V > W is required
+    (the caller checks it).
 
     Examples
     --------
-    A slot 20 m right of a leader turning left at 0.1 rad/s, 20 m/s: 22 m/s and 2.2 m/s^2.
+    A slot 20 m right of a leader turning left at 0.1 rad/s, 20 m/s: 22 m/s and 2.2 m/s^2 in still air; in a
+    5 m/s wind the leader flies at 15 to 25 m/s and needs at most V omega = 2 m/s^2 still.
 
     >>> [value.round(9).tolist() for value in steady_turn_demand(20.0, 0.1, np.array([[0.0, 0.0], [0.0, -20.0]]))]
-    [[20.0, 22.0], [2.0, 2.2]]
+    [[20.0, 22.0], [20.0, 22.0], [2.0, 2.2]]
+    >>> [float(value[0].round(9)) for value in steady_turn_demand(20.0, 0.1, np.zeros((1, 2)), wind_speed=5.0)]
+    [15.0, 25.0, 2.0]
     """
-    slot_speed = np.hypot(speed - turn_rate * offsets[:, 1], turn_rate * offsets[:, 0])
-    return slot_speed, abs(turn_rate) * slot_speed
+    offsets = np.asarray(offsets, dtype=float)
+    if wind_speed == 0.0:
+        slot_speed = np.hypot(speed - turn_rate * offsets[:, 1], turn_rate * offsets[:, 0])
+        return TurnDemand(slot_speed, slot_speed.copy(), abs(turn_rate) * slot_speed)
+    parts = [_demand_in_wind(speed, turn_rate, offsets[start:start + _SLOT_CHUNK], wind_speed)
+             for start in range(0, offsets.shape[0], _SLOT_CHUNK)]
+    return TurnDemand(*(np.concatenate(values) for values in zip(*parts)))
+
+
+def _demand_in_wind(speed: float, turn_rate: float, offsets: np.ndarray, wind_speed: float) -> TurnDemand:
+    """:func:`steady_turn_demand` in a wind of ``wind_speed`` (m/s) blowing toward +x, at ``TURN_COURSES`` courses
+    (rows) for the slots of ``offsets`` (columns)."""
+    course = np.linspace(0.0, 2.0 * np.pi, TURN_COURSES, endpoint=False)[:, None]
+    gx, gy = speed * np.cos(course), speed * np.sin(course)  # ground velocity, m/s
+    ax, ay = -turn_rate * gy, turn_rate * gx  # its acceleration, m/s^2
+    wx, wy = gx - wind_speed, gy  # air velocity
+    air2 = wx * wx + wy * wy
+    cross, dot = wx * ay - wy * ax, wx * ax + wy * ay
+    rate = cross / air2  # heading rate psi', rad/s
+    rate_dot = (turn_rate ** 2 * wind_speed * gy * air2 - 2.0 * cross * dot) / air2 ** 2  # psi'', rad/s^2
+    heading = np.arctan2(wy, wx)
+    c, s = np.cos(heading), np.sin(heading)
+    qx = offsets[None, :, 0] * c - offsets[None, :, 1] * s  # the slot R(psi) o from the leader, m
+    qy = offsets[None, :, 0] * s + offsets[None, :, 1] * c
+    ux, uy = wx - rate * qy, wy + rate * qx  # the slot's air velocity
+    sx = ax - rate_dot * qy - rate ** 2 * qx  # its acceleration
+    sy = ay + rate_dot * qx - rate ** 2 * qy
+    airspeed = np.hypot(ux, uy)
+    lateral = np.abs(ux * sy - uy * sx) / airspeed
+    return TurnDemand(airspeed.min(axis=0), airspeed.max(axis=0), lateral.max(axis=0))
 
 
 def load_flight_config(data: dict[str, Any]) -> FlightConfig:

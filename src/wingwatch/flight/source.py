@@ -115,6 +115,22 @@ class FormationFlight(ControlSource):
         return np.vstack([np.zeros((1, 2)), self.offsets[1:] + self._initial_offsets])
 
     # ------------------------------------------------------------------
+    def check_wind(self, wind, duration: float) -> None:
+        """Check the turn again in the steady wind of ``wind`` (a :class:`~wingwatch.signals.WindField` or None)
+        from the turn's start to ``duration`` (s): refuse a slot beyond ``max_lateral_accel`` anywhere round the
+        turn, warn of one beyond the airspeed limits (:meth:`FlightConfig.check_turn_slots`; in still air, the
+        check of the flight's construction stands).
+
+        The wind's :meth:`~wingwatch.signals.WindField.steady_speed` gives the
+        wind, gusts left out; a turn that starts at or after the end is not flown.
+        """
+        path = self.config.leader_path
+        if wind is None or path.kind != "turn" or path.turn_start >= duration:
+            return
+        speed = wind.steady_speed(path.turn_start, duration)
+        if speed:
+            self.config.check_turn_slots(self.offsets, speed)
+
     def check_formation(self, n_agents: int, n_inputs: int) -> None:
         """Refuse a formation of another size than the flight layer's, or a model with other than one input."""
         if n_agents != self.n_agents:
