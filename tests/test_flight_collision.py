@@ -73,8 +73,11 @@ def test_avoidance_keeps_converging_followers_apart_and_they_reach_their_slots()
     assert error.max() < 0.01
 
 
-def test_no_neighbour_inside_r_desire_leaves_the_flight_unchanged():
-    base = dict(formation={"shape": "v", "spacing": 30.0}, initial_offset=(-10.0, 5.0))
+@pytest.mark.parametrize("path", [{"kind": "straight"}, {"kind": "turn", "turn_rate_deg_s": 5.0, "turn_start": 5.0}])
+def test_no_neighbour_inside_r_desire_leaves_the_flight_unchanged(path):
+    """Slots at least r_desire apart: no avoidance shift, on a straight leg or in a turn, so the slots the turn
+    checks saw are the ones flown (docs/flight.md, section 3)."""
+    base = dict(formation={"shape": "v", "spacing": 30.0}, initial_offset=(-10.0, 5.0), leader_path=path)
     collision = {"enabled": True, "r_min": 5.0, "r_desire": 12.0, "r_max": 40.0, "avoidance_gain": 20.0}
     plain = fly(FlightConfig(**base), 5, duration=20.0)
     guarded = fly(FlightConfig(**base, collision=collision), 5, duration=20.0)

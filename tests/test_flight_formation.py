@@ -287,3 +287,11 @@ def test_a_turn_in_wind_is_checked_at_its_worst_and_an_air_frame_turn_as_in_stil
                                             r"to 20 m/s, at least the airspeed 20 m/s, cannot be flown"):
         _turning(20.0).check_turn_slots(np.zeros((1, 2)), 20.0)
 
+
+@pytest.mark.parametrize("shape", ["v", "echelon", "line", "column"])
+def test_a_smaller_formation_s_slots_are_the_first_of_the_larger(shape):
+    """A departure re-forms the shape with one UAV fewer (slot_reassignment = "compact"): those slots must be slots
+    the turn checks saw when the formation was built, so that no reassignment makes a slot unflyable."""
+    larger = slot_offsets(shape, 12, 25.0, 60.0)
+    for n_agents in range(1, 12):
+        np.testing.assert_array_equal(slot_offsets(shape, n_agents, 25.0, 60.0), larger[:n_agents])
