@@ -461,3 +461,29 @@ def test_a_simulation_checks_the_turn_in_its_wind_when_built():
     with pytest.raises(ScenarioError, match=r"round the turn at omega = 0.3491 rad/s in a steady wind of up to 6 m/s"):
         simulation(SteadyWind(6.0))
     assert simulation(SteadyWind(6.0), turn_start=10.0).duration == 10.0
+
+
+@pytest.mark.parametrize("wind, warned", [(4.7, True), (3.0, False)])
+def test_an_inner_slot_below_min_speed_in_wind_is_warned_of_when_its_follower_reaches_it(wind, warned):
+    """The paper's diamond in a ground-fixed 3 deg/s turn: F1, inside the turn, needs 13.4 m/s at its slowest in a
+    steady 4.7 m/s wind (below min_speed = 14) and 15.3 m/s in 3 m/s. The wind check warns in the first only, and
+    only there does F1 fly at min_speed and fall several metres off its slot (the others stay within 1.3 m)."""
+    from wingwatch.flight.config import TurnSpeedWarning
+    from wingwatch.signals import SteadyWind
+
+    config = FlightConfig(leader_path={"kind": "turn", "turn_rate_deg_s": 3.0})
+    flight, _, _, extra, times = fly(config, 4, duration=260.0, wind=[wind, 0.0])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TurnSpeedWarning)
+        flight.check_wind(SteadyWind(wind), 260.0)
+    messages = [str(w.message) for w in caught if w.category is TurnSpeedWarning]
+    after = times >= 120.0  # a full turn (120 s) after the entry's transient
+    slowest = extra["speed"][after, 0, 1].min()
+    error = np.hypot(extra["slot_error_along"], extra["slot_error_cross"])[after, 0]
+    if warned:
+        assert len(messages) == 1 and messages[0].startswith("flight.min_speed: 3 deg/s at airspeed 20 m/s makes "
+                                                             "agent 1 in its slot (-30, 30) m need an airspeed of 13.4")
+        assert slowest == pytest.approx(config.min_speed, abs=1e-9) and error[:, 1].max() > 5.0
+    else:
+        assert messages == [] and slowest > config.min_speed + 1.0 and error[:, 1].max() < 1.0
+    assert error[:, [0, 2, 3]].max() < 1.3
