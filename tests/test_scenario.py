@@ -786,3 +786,15 @@ def test_every_recorded_variable_of_a_shipped_scenario_has_its_units(name):
         missing.append(variable)
     assert missing == [], f"{name}: no units for {missing}"
     assert {"x", "u", "d", "f", "f_hat"} <= set(ds.data_vars)
+
+
+@pytest.mark.parametrize("name", BUILTIN_SCENARIOS)
+def test_every_shipped_scenario_s_slots_are_flyable_in_its_strongest_wind(name):
+    """The shipped flights are our choices (the paper prints no geometry): none may ask a UAV for an airspeed
+    outside its limits round a turn, in the strongest steady wind its wind model can blow (TurnSpeedWarning)."""
+    from wingwatch.flight.config import TurnSpeedWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TurnSpeedWarning)
+        load_scenario(name).build()
+    assert [str(w.message) for w in caught if issubclass(w.category, TurnSpeedWarning)] == []
