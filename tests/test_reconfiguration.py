@@ -1014,3 +1014,58 @@ def test_a_guard_refuses_a_certificate_for_the_pinned_laplacian_as_a_scenario_do
     with pytest.raises(ScenarioError) as caught:
         GainGuard(estimator, Topology.paper_fig4(), certificate=load_design_certificate(path, estimator))
     assert str(caught.value) == expected
+
+
+PLACED_POLES = [-10.0, -12.0, -15.0, -8 + 6j, -8 - 6j]
+
+
+def test_placed_poles_under_redesign_are_re_verified_at_a_departure_and_hold_on_the_new_graph():
+    """gains = "poles" with on_uncertified = "redesign" (refused before): the scenario says that there is nothing
+    to redesign, F2's departure re-verifies the placed gains, and on the eq. 21 graph the stacked eq. 14 system,
+    assembled here from one mode by hand, has the requested poles once per UAV."""
+    import tomllib
+
+    from _error_system import mode_by_hand
+    from wingwatch.design import place_estimator_poles
+    from wingwatch.scenario import UnusedSettingWarning, parse_scenario
+
+    data = tomllib.loads("""
+        name = "poles_departure"
+        [simulation]
+        duration = 4.0
+        dt = 0.01
+        record_dt = 0.1
+        [topology]
+        preset = "paper_fig4"
+        [estimator]
+        gains = "poles"
+        poles = [-10, -12, -15, "-8+6j", "-8-6j"]
+        [[communication_failures]]
+        agent = "F2"
+        kind = "transceiver"
+        start = 2.0
+        [reconfiguration]
+        on_uncertified = "redesign"
+        """)
+    with pytest.warns(UnusedSettingWarning) as caught:
+        sim = parse_scenario(data).build()
+    assert str(caught[0].message).startswith(
+        "reconfiguration.on_uncertified = 'redesign' has nothing to do with estimator.gains = 'poles': the placed "
+        "gains are the decentralised estimator's (rho2 = 0), so every graph mode is the placed A1 - rho1 [K1; K3] "
+        "C1 and the poles hold whatever the graph;")
+    ds = sim.run()
+    kinds = [k for _, _, k, _ in _events(ds) if k in ("gains_reverified", "gains_uncertified", "redesign")]
+    assert kinds == ["gains_reverified"]
+    model, gains = paper_model(), sim.estimator.gains
+    direct = place_estimator_poles(model, PLACED_POLES)
+    for name in ("K1", "K2", "K3", "K4"):
+        np.testing.assert_array_equal(getattr(gains, name), getattr(direct, name))
+    eq21 = Topology(np.array(EQ21, dtype=float))
+    assert sim.gain_guard.redesign([eq21]) is gains  # re-placing the poles: the same gains on any graph
+    laplacian = np.diag(eq21.adjacency.sum(axis=1)) - eq21.adjacency
+    own, coupling = mode_by_hand(model, gains, 0.0)[0], mode_by_hand(model, gains, 1.0)[0] - mode_by_hand(
+        model, gains, 0.0)[0]
+    stacked = np.kron(np.eye(3), own) + np.kron(laplacian, coupling)
+    got = np.sort_complex(np.round(np.linalg.eigvals(stacked), 6))
+    want = np.sort_complex(np.round(np.repeat(PLACED_POLES, 3), 6))
+    np.testing.assert_allclose(got, want, atol=1e-6)

@@ -1256,9 +1256,21 @@ class Scenario(Section):
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
                          options, certificate=None) -> GainGuard:
-        """The re-verification policy of the ``reconfiguration`` section."""
-        redesign = None if options is None else functools.partial(_redesigned_gains, estimator.model, options)
+        """The re-verification policy of the ``reconfiguration`` section.
+
+        Designed gains are redesigned for the new graph's spectrum. Placed
+        poles (``gains = "poles"``) need no redesign: their estimator is the
+        decentralised one (rho2 = 0), every graph mode is the placed matrix
+        A1 - rho1 [K1; K3] C1, and re-placing the poles gives the same gains
+        on any graph; ``on_uncertified = "redesign"`` is accepted and said to
+        have nothing to do (:class:`UnusedSettingWarning`).
+        """
         section = self.reconfiguration
+        redesign = None if options is None else functools.partial(_redesigned_gains, estimator.model, options)
+        if self.estimator.gains == "poles":
+            redesign = functools.partial(_placed_gains_again, estimator.gains)
+            if section.on_uncertified == "redesign":
+                warnings.warn(PLACED_POLES_NEED_NO_REDESIGN, UnusedSettingWarning, stacklevel=caller_stacklevel())
         return GainGuard(estimator, topology, section.on_uncertified, section.tolerance,
                          certified_gamma=info.get("design_gamma"), redesign=redesign, certificate=certificate)
 
@@ -1431,6 +1443,20 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
               if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
     return design.synthesize_gains(model, region, options).gains
+
+
+#: Why ``on_uncertified = "redesign"`` has nothing to do with ``gains = "poles"``.
+PLACED_POLES_NEED_NO_REDESIGN = (
+    "reconfiguration.on_uncertified = 'redesign' has nothing to do with estimator.gains = 'poles': the placed gains "
+    "are the decentralised estimator's (rho2 = 0), so every graph mode is the placed A1 - rho1 [K1; K3] C1 and the "
+    "poles hold whatever the graph; a departure re-verifies them (gains_reverified) and re-placing would give the "
+    "same gains. Leave on_uncertified out (or 'stop') to silence this")
+
+
+def _placed_gains_again(gains: EstimatorGains, topologies: list[Topology]) -> EstimatorGains:
+    """The placed ``gains`` themselves, as the ``redesign`` of ``gains = "poles"`` for ``topologies``: the
+    placement fixes the poles of one UAV's error dynamics, which the graph does not enter (rho2 = 0)."""
+    return gains
 
 
 def _warn_of_departures_that_cut_off(departures: dict[int, tuple[float, int]], topology: Topology, rewire: str) -> None:

@@ -503,7 +503,9 @@ class GainGuard:
         if policy not in ("stop", "redesign", "continue"):
             raise ScenarioError(f"on_uncertified must be stop, redesign or continue, got {policy!r}")
         if policy == "redesign" and redesign is None:
-            raise ScenarioError("on_uncertified = 'redesign' needs designed gains (estimator.gains = 'design')")
+            raise ScenarioError("on_uncertified = 'redesign' needs gains that can be redesigned: estimator.gains = "
+                              "'design', or 'poles' (placed poles hold on every graph); from Python, give GainGuard a "
+                              "redesign callable")
         self.policy, self.tolerance, self.redesign = policy, tolerance, redesign
         self.certificate = _simulated_certificate(certificate)
         self._estimator, self._nominal = estimator, nominal
