@@ -336,3 +336,45 @@ def test_the_mu_free_coordinates_give_congruent_lmis_with_mu_free_data():
             W = np.kron(np.eye(copies), scipy.linalg.block_diag(*blocks))
             congruent = W.T @ np.asarray(getattr(solved[name], "value", solved[name])) @ W
             np.testing.assert_allclose(lmi, congruent, rtol=1e-9, atol=1e-9 * np.abs(lmi).max())
+
+
+def test_min_gain_that_fails_in_the_estimators_coordinates_is_solved_in_the_mu_free_ones(monkeypatch):
+    """objective min_gain takes min_gamma's retry: its bisection of the gain bound, made to fail in the
+    estimator's coordinates (as CLARABEL does there on badly scaled LMIs, depending on its version), is made
+    again in the mu-free ones. Its gains are checked without the LMI (ErrorSystem's poles, a frequency sweep of
+    the stacked H-infinity norm below gamma = 0.6), as are those solved here however CLARABEL solves them."""
+    graph, options = Topology.paper_both_way(), DesignOptions(objective="min_gain", gamma=0.6)
+    solved = synthesize_gains(lateral_model(), graph, options)
+    failing_solves(monkeypatch, in_the_estimators_coordinates)
+    retried = synthesize_gains(lateral_model(), graph, options)
+    assert any("CLARABEL failed (status: solver_error) in the estimator's coordinates; these gains were solved for "
+               "in the mu-free coordinates" in note for note in retried.info.messages)
+    for result in (solved, retried):
+        assert result.gamma == 0.6 and result.info.verification.ok
+        swept = assert_certified(result, graph, gain_bound=result.info.gain_bound)
+        assert swept < 0.6
+    # the same LMIs in both coordinates: the same smallest bound, to the bisection's 2 % (two steps apart at most)
+    assert retried.info.gain_bound == pytest.approx(solved.info.gain_bound, rel=0.05)
+
+
+def test_min_gain_that_fails_numerically_in_both_coordinates_does_not_say_gamma_cannot_be_certified(monkeypatch):
+    failing_solves(monkeypatch, lambda problem: True)
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(lateral_model(), Topology.paper_both_way(), DesignOptions(objective="min_gain", gamma=0.6))
+    assert str(caught.value) == (
+        "CLARABEL failed numerically on the LMIs of gamma = 0.6 with the requested pole region within gain bound "
+        "200, the cap of the search for the smallest gain bound (CLARABEL status: solver_error; in the mu-free "
+        "coordinates it failed (status: solver_error)), which does not show that no gains exist: objective "
+        "'min_gamma' (the smallest gamma under the gain bound) may solve where this search does not, or ask for a "
+        "larger gamma; or change mu: " + ADVICE)
+
+
+def test_min_gain_beyond_reach_at_mu_1_2_on_a_large_fault_matrix_names_mu():
+    """gamma = 0.3 under the bound 200 at mu = 1.2, below the 0.47 that minimising gamma gives there (the
+    independent evidence); the smaller mu the message proposes keeps it, checked without the LMI."""
+    model, graph = lateral_model(), Topology.paper_both_way()
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(model, graph, DesignOptions(objective="min_gain", gamma=0.3))
+    assert str(caught.value).endswith("or ask for a larger gamma; or change mu: " + ADVICE)
+    advised = synthesize_gains(model, graph, DesignOptions(objective="min_gain", gamma=0.3, mu=0.22))
+    assert assert_certified(advised, graph, gain_bound=advised.info.gain_bound) < 0.3

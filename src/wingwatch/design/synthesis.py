@@ -360,9 +360,10 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
 
     Notes
     -----
-    A min_gamma solve that fails, or whose gains fail verification, is
-    solved again in the mu-free coordinates [e_x; e_f] (the same LMIs after
-    a congruence, docs/design.md section 4); ``info.messages`` says so.
+    A design that fails, or whose gains fail verification, is solved again
+    in the mu-free coordinates [e_x; e_f] (the same LMIs after a congruence,
+    docs/design.md section 4): min_gamma's SDP, or min_gain's whole
+    bisection of the gain bound; ``info.messages`` says so.
 
     Examples
     --------
@@ -380,15 +381,14 @@ def synthesize_gains(model: LinearModel, region_or_topology, options: DesignOpti
     messages = check_detectable(model)
     if outputs.reduced:
         messages.append(outputs.message)
+    attempt = _solve_design(data, model, outputs, topology, region, options, messages)
     gain_bound = options.gain_bound
     if options.objective == "min_gain":
-        problem = _Problem(data, region.vertices, options)
-        status, gain_bound = _bisect_gain_bound(problem, model, outputs, options, region)
+        if attempt.gain_bound is None:
+            raise InfeasibleDesignError(_min_gain_infeasible_message(attempt, options, model))
+        gain_bound = attempt.gain_bound
         messages.append(f"smallest gain bound on {GAIN_BOUND_SURROGATE} keeping gamma = {number(options.gamma)}: "
                         f"{bound_number(gain_bound)} (bisection to 2 %{_cap_text(options)})")
-        attempt = _check_attempt(problem, status, model, outputs, topology, region, options)
-    else:
-        attempt = _solve_min_gamma(data, model, outputs, topology, region, options, messages)
     other_solver = None if options.objective != "min_gamma" else (
         lambda: _other_solver_text(data, model, outputs, topology, region, options))
     if attempt.estimator is None:
@@ -413,6 +413,7 @@ class _Attempt:
     """One solve of a design and its check: ``estimator`` (and ``verification``, ``P``) None without a solution.
 
     ``retry``: what the same solve did in the mu-free coordinates when it was retried there and failed too.
+    ``gain_bound``: for objective min_gain, the smallest gain bound its bisection found (None: none within the cap).
     """
 
     problem: _Problem
@@ -422,6 +423,7 @@ class _Attempt:
     P: np.ndarray | None = None
     solver_gamma: float | None = None
     retry: str = ""
+    gain_bound: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -469,29 +471,45 @@ def _check_gain_bound(verification: Verification, options: DesignOptions) -> Non
         verification.ok = False
 
 
-def _solve_min_gamma(data: ErrorData, model, outputs, topology, region, options, messages: list) -> _Attempt:
-    """Minimise gamma in the estimator's coordinates xi, and if that fails, in the mu-free ones zeta = T xi.
+def _solve_design(data: ErrorData, model, outputs, topology, region, options, messages: list) -> _Attempt:
+    """Solve the design in the estimator's coordinates xi, and if that fails, in the mu-free ones zeta = T xi.
 
+    For either objective (:func:`_attempt_in`: min_gamma's one SDP, min_gain's bisection of the gain bound).
     The second solve is the same LMIs after a congruence (:class:`_Problem` ``coordinates``), so its P and
     gains are a certificate of the same problem; it only spares the solver A1's mu^2 F^T A F terms, which
     make it fail numerically when mu ||F||^2 is large (docs/design.md section 4). A note in ``messages``
     says when it was needed. Returns the attempt that succeeded, or the first, with the retry's outcome.
     """
-    problem = _Problem(data, region.vertices, options)
-    first = _check_attempt(problem, problem.solve(), model, outputs, topology, region, options)
+    first = _attempt_in(None, data, model, outputs, topology, region, options)
     if first.ok:
         return first
-    retry = _Problem(data, region.vertices, options, coordinates=mu_free_coordinates(model, options.mu))
-    second = _check_attempt(retry, retry.solve(), model, outputs, topology, region, options)
+    second = _attempt_in(mu_free_coordinates(model, options.mu), data, model, outputs, topology, region, options)
     if not second.ok:
         first.retry = second.outcome()
         return first
-    retry.solve_time += problem.solve_time
-    retry.n_solves += problem.n_solves
+    second.problem.solve_time += first.problem.solve_time
+    second.problem.n_solves += first.problem.n_solves
     messages.append(f"{options.solver} {first.outcome()} in the estimator's coordinates; these gains were "
                     "solved for in the mu-free coordinates [e_x; e_f] = [[I, 0], [mu F^T, I]] xi (the same LMIs "
                     "after a congruence, so the same certificate, verified as always)")
     return second
+
+
+def _attempt_in(coordinates, data: ErrorData, model, outputs, topology, region, options) -> _Attempt:
+    """The design solved in ``coordinates`` (None: the estimator's; see :class:`_Problem`) and checked.
+
+    min_gamma solves its SDP once; min_gain bisects the gain bound at its fixed gamma
+    (:func:`_bisect_gain_bound`), and without a bound found within the cap the attempt has no gains.
+    """
+    problem = _Problem(data, region.vertices, options, coordinates=coordinates)
+    if options.objective != "min_gain":
+        return _check_attempt(problem, problem.solve(), model, outputs, topology, region, options)
+    status, bound = _bisect_gain_bound(problem, model, outputs, options, region)
+    if bound is None:
+        return _Attempt(problem, status)
+    attempt = _check_attempt(problem, status, model, outputs, topology, region, options)
+    attempt.gain_bound = bound
+    return attempt
 
 
 def _estimator(model, outputs, options, P, Y1, Y2) -> IntermediateEstimator:
@@ -521,19 +539,23 @@ def _bounds(estimator, P, region, disk) -> dict:
                             estimator.Cf, disk[0] if disk else 0.0)
 
 
-def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tuple[str, float]:
+def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tuple[str, float | None]:
     """Smallest gain bound (to 2 %) for which the LMIs hold at the fixed gamma; (final status, bound).
 
     ``options.gain_bound`` caps the search: the bisection looks below it,
-    and a cap at which even the LMIs fail is an error naming gamma and the
-    cap (the gains never exceed the bound the user asked for). Without a
-    cap the search brackets the bound by factors of 4 from 1, up to
-    :data:`_MAX_GAIN_BOUND`. Feasibility is monotone in the bound (a larger
-    one only relaxes the LMIs), which is what makes bisection valid.
+    and at a cap at which even the LMIs fail the bound is None (the gains
+    never exceed the bound the user asked for;
+    :func:`_min_gain_infeasible_message` says why). Without a cap the search
+    brackets the bound by factors of 4 from 1, up to :data:`_MAX_GAIN_BOUND`
+    (None beyond). Feasibility is monotone in the bound (a larger one only
+    relaxes the LMIs), which is what makes bisection valid.
     """
+    statuses = []  # of the solves made, for a message when none is feasible
+
     def feasible(kappa: float) -> bool:
         problem.kappa.value = kappa
         status = problem.solve()
+        statuses.append(status)
         sol = problem.solution()
         if sol is None or not status.startswith("optimal"):
             return False
@@ -543,21 +565,13 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
     if options.gain_bound is not None:
         lo, hi = 0.0, float(options.gain_bound)
         if not feasible(hi):
-            raise InfeasibleDesignError(
-                f"gamma = {number(options.gamma)} cannot be certified with the requested pole region within gain "
-                f"bound {number(hi)}, the cap of the search for the smallest gain bound (gain_bound; it caps the "
-                f"LMI surrogate {GAIN_BOUND_SURROGATE} of the gains' norms, so gains within it may exist that the "
-                "LMIs cannot certify): raise gain_bound, disable it for an uncapped search, or ask for a larger "
-                "gamma")
+            return statuses[-1], None
     else:
         lo, hi = 0.0, 1.0
         while not feasible(hi):
             lo, hi = hi, 4.0 * hi
             if hi > _MAX_GAIN_BOUND:
-                raise InfeasibleDesignError(
-                    f"gamma = {number(options.gamma)} cannot be certified with the requested pole region for any "
-                    f"gain bound up to {number(_MAX_GAIN_BOUND)}; ask for a larger gamma (objective 'min_gamma' "
-                    "gives the smallest one)")
+                return statuses[-1], None
     while hi - lo > 0.02 * hi:
         mid = 0.5 * (lo + hi)
         if feasible(mid):
@@ -566,6 +580,32 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
             lo = mid
     problem.kappa.value = hi
     return problem.solve(), hi
+
+
+def _min_gain_infeasible_message(attempt: _Attempt, options: DesignOptions, model: LinearModel) -> str:
+    """Why objective min_gain found no gain bound keeping its gamma (in either coordinates), and what to change.
+
+    Infeasible LMIs at the largest bound tried say that gamma cannot be certified; a solver that only failed
+    numerically there (in both coordinates) shows nothing of the kind, and the message says so.
+    """
+    gamma = number(options.gamma)
+    if attempt.status == "solver_error" and attempt.retry in ("", "failed (status: solver_error)"):
+        bound = (f"any gain bound up to {number(_MAX_GAIN_BOUND)}" if options.gain_bound is None else
+                 f"gain bound {number(options.gain_bound)}, the cap of the search for the smallest gain bound")
+        message = (f"{options.solver} failed numerically on the LMIs of gamma = {gamma} with the requested pole "
+                   f"region within {bound} ({options.solver} status: {attempt.statuses()}), which does not show "
+                   "that no gains exist: objective 'min_gamma' (the smallest gamma under the gain bound) may solve "
+                   "where this search does not, or ask for a larger gamma")
+    elif options.gain_bound is None:
+        message = (f"gamma = {gamma} cannot be certified with the requested pole region for any gain bound up to "
+                   f"{number(_MAX_GAIN_BOUND)}; ask for a larger gamma (objective 'min_gamma' gives the smallest one)")
+    else:
+        message = (f"gamma = {gamma} cannot be certified with the requested pole region within gain bound "
+                   f"{number(options.gain_bound)}, the cap of the search for the smallest gain bound (gain_bound; it "
+                   f"caps the LMI surrogate {GAIN_BOUND_SURROGATE} of the gains' norms, so gains within it may exist "
+                   "that the LMIs cannot certify): raise gain_bound, disable it for an uncapped search, or ask for a "
+                   "larger gamma")
+    return message + _sentence(_mu_advice(model, options), "; or change mu: ")
 
 
 def _cap_text(options: DesignOptions) -> str:
@@ -653,7 +693,7 @@ def _other_solver_text(data: ErrorData, model, outputs, topology, region, option
     it failed too (so a message never advises a solver that has just failed)."""
     other = next(name for name in SOLVERS if name != options.solver)
     trial = replace(options, solver=other, solver_options={}, backoff=None)
-    attempt = _solve_min_gamma(data, model, outputs, topology, region, trial, [])
+    attempt = _solve_design(data, model, outputs, topology, region, trial, [])
     if attempt.ok:
         return (f"{other}, tried here, solves the same LMIs (gamma = {number(attempt.verification.gamma, '.4g')}, "
                 f"verified): choose solver {other!r}")
