@@ -189,3 +189,107 @@ def test_design_warns_of_weights_that_do_not_sum_to_one_as_the_paper_takes_them(
     assert result.exit_code == 0, result.output
     shown = [line for line in result.output.splitlines() if "rho1 + rho2" in line]
     assert shown == ([] if warned is None else [warned])
+
+
+def _placed_poles_by_hand(model, gains) -> np.ndarray:
+    """Eigenvalues of A1 - rho1 [K1; K3] C1, assembled from the model (tests/_error_system.py), sorted."""
+    from _error_system import mode_by_hand
+
+    return np.sort_complex(np.round(np.linalg.eigvals(mode_by_hand(model, gains, 0.0)[0]), 8))
+
+
+def test_design_places_poles_from_the_command_line_as_place_estimator_poles_does(tmp_path):
+    """--poles writes the gains place_estimator_poles gives, whose error dynamics have the requested poles; the
+    file loads as a design file, with the placed poles and no certificate."""
+    from wingwatch.design import place_estimator_poles
+
+    out = tmp_path / "placed.json"
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--poles", "-1,-2,-3,-4,-5",
+                                         "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "pole placement: A1 - rho1 [K1; K3] C1 (eq. 16) has the poles -1, -2, -3, -4, -5 (rho1 = 0.5, " \
+           "rho2 = 0, mu = 1.2)" in result.output
+    assert "verification: PASSED" in result.output and "placed (poles)" in result.output
+    written, direct = load_design_file(out), place_estimator_poles(paper_model(), [-1, -2, -3, -4, -5])
+    for name in ("K1", "K2", "K3", "K4"):
+        np.testing.assert_allclose(getattr(written, name), getattr(direct, name), rtol=1e-12, atol=1e-12)
+    assert (written.rho1, written.rho2, written.mu) == (0.5, 0.0, 1.2)
+    np.testing.assert_allclose(_placed_poles_by_hand(paper_model(), written), [-5, -4, -3, -2, -1], atol=1e-6)
+    data = json.loads(out.read_text())
+    assert data["placed_poles"] == [[-1.0, 0.0], [-2.0, 0.0], [-3.0, 0.0], [-4.0, 0.0], [-5.0, 0.0]]
+    assert "gamma" not in data and "P" not in data and "spectrum_region" not in data
+    assert "wingwatch design --preset paper" in data["provenance"]["history"]
+    assert "--poles -1,-2,-3,-4,-5" in data["provenance"]["history"]
+
+
+@pytest.mark.parametrize("poles, message", [
+    ("-1,-2,x,-4,-5", "--poles[2]: 'x' is not a pole: give a number, or a complex pole as text such as '-3+4j'"),
+    ("-1,-2,1,-4,-5", "pole 1 is not in the open left half-plane (Re < 0): the estimation error would not decay"),
+    ("-1,-2,-3,-4", "poles: 4 given, but the error dynamics A1 - rho1 [K1; K3] C1 have n + q = 5 poles"),
+    ("-1,-2,-3,-4+1j,-5", "poles: -4+1j comes without its conjugate -4-1j"),
+], ids=["not-a-pole", "right-half-plane", "too-few", "no-conjugate"])
+def test_design_checks_poles_as_a_scenario_does(tmp_path, poles, message):
+    """The command's poles are read and checked by what reads and checks a scenario's: the same message."""
+    from wingwatch.errors import DesignError, ScenarioError
+    from wingwatch.scenario import builtin_scenario_path, load_scenario
+
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--poles", poles])
+    assert result.exit_code == 2 and not isinstance(result.exception, Exception)
+    assert message in " ".join(result.output.split())
+    entries = ", ".join(entry if entry.lstrip("-").isdigit() else f'"{entry}"' for entry in poles.split(","))
+    text = builtin_scenario_path("paper_no_wind").read_text().replace(
+        'gains = "paper"', f"gains = \"poles\"\npoles = [{entries}]").replace("rho2 = 0.5\n", "")
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises((DesignError, ScenarioError)) as caught:
+        scenario = load_scenario(tmp_path / "s.toml")
+        scenario.build_gains(scenario.build_model(), scenario.build_topology())
+    assert message.removeprefix("--poles[2]: ") in str(caught.value)
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--rho2", "0.5"], "--rho2 0.5 with --poles: pole placement gives the decentralised estimator (rho2 = 0)"),
+    (["--decay-rate", "2", "--gain-bound", "50"], "--decay-rate, --gain-bound are options of the LMI design, not "
+                                                  "used with --poles (pole placement optimises nothing"),
+])
+def test_design_refuses_lmi_options_and_rho2_with_poles(flags, message):
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--poles=-1,-2,-3,-4,-5", *flags])
+    assert result.exit_code == 2 and message in " ".join(result.output.split())
+
+
+def test_design_uses_the_scenario_s_mu_unless_mu_is_given(tmp_path):
+    """A scenario of placed poles at mu = 0.3: --poles places them at its mu (the gains place_estimator_poles
+    gives there, with the requested poles), --mu 2 overrides it with a warning, and the LMI design is made
+    for it too (before, 1.2 with the scenario's mu named as not used)."""
+    from wingwatch.design import place_estimator_poles
+    from wingwatch.scenario import builtin_scenario_path
+
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    assert "mu = 1.2\n" in text
+    text = text.replace('gains = "paper"', 'gains = "poles"\npoles = [-10, -12, -15, "-8+6j", "-8-6j"]').replace(
+        "rho2 = 0.5\n", "").replace("mu = 1.2\n", "mu = 0.3\n")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(text)
+    poles = [-10, -12, -15, -8 + 6j, -8 - 6j]
+    runs = {}
+    for name, flags in {"placed": ["--poles", "-10,-12,-15,-8+6j,-8-6j"],
+                        "placed at --mu 2": ["--poles", "-10,-12,-15,-8+6j,-8-6j", "--mu", "2"],
+                        "designed": []}.items():
+        out = tmp_path / f"{len(runs)}.json"
+        result = CliRunner().invoke(_app(), ["design", "--scenario", str(scenario), "--no-compare", "--json",
+                                             str(out), *flags])
+        assert result.exit_code == 0, result.output
+        runs[name] = (result.output, load_design_file(out))
+    output, placed = runs["placed"]
+    assert "note: mu = 0.3 from the scenario's estimator.mu (--mu to design for another)" in output
+    assert "warning:" not in output
+    direct = place_estimator_poles(paper_model(), poles, mu=0.3)
+    np.testing.assert_allclose(placed.Kbar1, direct.Kbar1, rtol=1e-12, atol=1e-12)
+    assert placed.mu == 0.3
+    want = np.sort_complex(np.round(np.array(poles, dtype=complex), 8))
+    np.testing.assert_allclose(_placed_poles_by_hand(paper_model(), placed), want, atol=1e-6)
+    output, overridden = runs["placed at --mu 2"]
+    assert overridden.mu == 2.0 and "note: mu" not in output
+    assert "warning: the scenario's estimator.mu differ from this design's options and are not used" in output
+    np.testing.assert_allclose(_placed_poles_by_hand(paper_model(), overridden), want, atol=1e-6)
+    output, designed = runs["designed"]
+    assert designed.mu == 0.3 and "note: mu = 0.3 from the scenario's estimator.mu" in output

@@ -96,8 +96,12 @@ def design_command(
     rho1: Annotated[float, typer.Option(help="Weight of the centralized output error.")] = 0.5,
     rho2: Annotated[float, typer.Option(help="Weight of the distributed output error.")] = 0.5,
     mu: Annotated[Optional[float], typer.Option(
-        help="S = mu F^T (eq. 13); default 1.2 (Table 2), with a warning if the gain bound holds the design "
-             "back on a model with a large F.")] = None,
+        help="S = mu F^T (eq. 13); default the scenario's estimator.mu (or estimator.design.mu), else 1.2 "
+             "(Table 2), with a warning if the gain bound holds the design back on a model with a large F.")] = None,
+    poles: Annotated[Optional[str], typer.Option(
+        help="Place the poles of one UAV's error dynamics A1 - rho1 [K1; K3] C1 instead of the LMI design: "
+             "n + q poles (1/s), comma-separated, complex ones as -8+6j with their conjugates, e.g. "
+             "--poles=-10,-12,-15,-8+6j,-8-6j (the decentralised estimator, rho2 = 0).")] = None,
     pinned: Annotated[bool, typer.Option(help="Design for the leader-pinned L + G.")] = False,
     margin: Annotated[float, typer.Option(help="Enlarge the certified spectrum region by this much.")] = 0.0,
     compare: Annotated[bool, typer.Option(help="Compare with the preset's printed gains.")] = True,
@@ -113,16 +117,25 @@ def design_command(
         model, topology, references, given = _problem(preset, scenario)
         if json_out is not None:
             _check_writable(json_out)
-        options = DesignOptions(rho1=rho1, rho2=rho2, mu=mu, decay_rate=decay_rate,
-                                disk_center=disk_center, disk_radius=disk_radius or None,
-                                gain_bound=gain_bound or None, objective=objective, gamma=gamma,
-                                solver=solver, pinned=pinned)
+        mu = _scenario_mu(mu, given)
+        if poles is not None:
+            _check_placement_flags(ctx, rho2)
+            options = DesignOptions(rho1=rho1, rho2=0.0, mu=mu)
+        else:
+            options = DesignOptions(rho1=rho1, rho2=rho2, mu=mu, decay_rate=decay_rate,
+                                    disk_center=disk_center, disk_radius=disk_radius or None,
+                                    gain_bound=gain_bound or None, objective=objective, gamma=gamma,
+                                    solver=solver, pinned=pinned)
         if options.rho2 > 0 and not math.isclose(options.rho1 + options.rho2, 1.0, rel_tol=1e-9):
             _warn(_weights_note(options.rho1, options.rho2, _given_weights(ctx)))
         ignored = [key for key, (name, value) in given.items() if getattr(options, name, None) != value]
-        if ignored:  # the command line is the only source of options: say so rather than drop them silently
+        if ignored:  # the command line is the only source of options but mu: say so rather than drop them silently
             _warn(f"the scenario's {', '.join(ignored)} differ from this design's options and are not used: "
-                  "`wingwatch design` takes its options from the command line only (see --help)")
+                  "`wingwatch design` takes its options from the command line only, but for mu, which it takes "
+                  "from the scenario unless --mu is given (see --help)")
+        if poles is not None:
+            _place_poles(ctx, model, topology, references, poles, options, json_out, compare, console)
+            return
         target = SpectrumRegion.from_topology(topology, pinned=pinned, margin=margin) if margin else topology
         result = synthesize_gains(model, target, options)
         if json_out is not None:  # first: the work is kept whatever happens to stdout
@@ -136,14 +149,88 @@ def design_command(
             console.print(_comparison_table(compare_designs(designs, topology, pinned)))
 
 
-def _given_weights(ctx: typer.Context) -> tuple[str, ...]:
-    """The weights (``rho1``, ``rho2``) the user gave, on the command line or in the environment, not defaults.
+def _scenario_mu(mu: float | None, given: dict) -> float | None:
+    """``--mu`` if given, else the scenario's mu (``estimator.mu`` or ``estimator.design.mu``), said in a note:
+    mu is the coordinates its gains and fault estimates live in (S = mu F^T), so a design for the scenario
+    keeps it unless told otherwise. None (the design's 1.2) when neither gives one."""
+    if mu is not None:
+        return mu
+    from wingwatch.cli import console
+
+    for key, (name, value) in given.items():
+        if name == "mu":
+            console.print(f"note: mu = {value:g} from the scenario's {key} (--mu to design for another)",
+                          markup=False, highlight=False)
+            return float(value)
+    return None
+
+
+#: The options of the LMI design, which pole placement does not use (it optimises nothing: the poles are the design).
+_LMI_OPTIONS = ("solver", "objective", "gamma", "decay_rate", "disk_radius", "disk_center", "gain_bound", "pinned",
+                "margin")
+
+
+def _check_placement_flags(ctx: typer.Context, rho2: float) -> None:
+    """Refuse, with ``--poles``, a nonzero ``--rho2`` and the LMI design's options given on the command line."""
+    from wingwatch.errors import DesignError
+
+    if "rho2" in _given_weights(ctx) and rho2 != 0:
+        raise DesignError(f"--rho2 {rho2:g} with --poles: pole placement gives the decentralised estimator "
+                          "(rho2 = 0), as the distributed one's graph modes depend on the Laplacian's eigenvalues "
+                          "and are not placed; leave --rho2 out or set it to 0")
+    given = [name for name in _LMI_OPTIONS if _given(ctx, name)]
+    if given:
+        flags = ", ".join(f"--{name.replace('_', '-')}" for name in given)
+        raise DesignError(f"{flags} {'is an option' if len(given) == 1 else 'are options'} of the LMI design, not "
+                          "used with --poles (pole placement optimises nothing: the poles are the design); leave "
+                          f"{'it' if len(given) == 1 else 'them'} out, or drop --poles for the LMI design")
+
+
+def _place_poles(ctx: typer.Context, model, topology, references: dict, poles: str, options, json_out,
+                 compare: bool, console) -> None:
+    """``--poles``: gains from :func:`~wingwatch.design.place_estimator_poles`, verified on the graph, reported,
+    written (``--json``, a design file without a certificate) and compared with the reference designs."""
+    from wingwatch.cli import command_line
+    from wingwatch.cli import console as messages
+    from wingwatch.design import compare_designs, place_estimator_poles, verify_gains, write_placement_file
+    from wingwatch.errors import DesignError
+    from wingwatch.estimator import IntermediateEstimator
+    from wingwatch.formatting import complex_number
+    from wingwatch.values import read_poles
+
+    try:
+        wanted = read_poles(poles)
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    gains = place_estimator_poles(model, wanted, rho1=options.rho1, mu=options.mu)
+    estimator = IntermediateEstimator(model, gains)
+    verification = verify_gains(estimator, topology)
+    if json_out is not None:  # first: the work is kept whatever happens to stdout
+        write_placement_file(gains, wanted, json_out, command_line(ctx), verification)
+        messages.print(f"design written to {json_out}", markup=False, highlight=False)
+    placed = ", ".join(complex_number(z, real_alone=True) for z in wanted)
+    console.print(f"pole placement: A1 - rho1 [K1; K3] C1 (eq. 16) has the poles {placed} ({gains.weights_text()}): "
+                  "the decentralised estimator, K2 = K4 = 0, whose every graph mode is that matrix",
+                  markup=False, highlight=False, soft_wrap=True)
+    console.print(verification.report(), markup=False, highlight=False, soft_wrap=True)
+    for name in ("K1", "K2", "K3", "K4"):
+        console.print(f"{name} =\n{getattr(gains, name).round(4)}", markup=False, highlight=False)
+    if compare and topology.n_agents <= 64:
+        console.print(_comparison_table(compare_designs({**references, "placed (poles)": estimator}, topology)))
+
+
+def _given(ctx: typer.Context, name: str) -> bool:
+    """Whether option ``name`` was given on the command line or in the environment, not left at its default.
 
     The sources are compared by name: typer's context may hold its own copy
     of click's ``ParameterSource``, whose members are not click's.
     """
-    given = ("COMMANDLINE", "ENVIRONMENT", "PROMPT")
-    return tuple(name for name in ("rho1", "rho2") if getattr(ctx.get_parameter_source(name), "name", None) in given)
+    return getattr(ctx.get_parameter_source(name), "name", None) in ("COMMANDLINE", "ENVIRONMENT", "PROMPT")
+
+
+def _given_weights(ctx: typer.Context) -> tuple[str, ...]:
+    """The weights (``rho1``, ``rho2``) the user gave, on the command line or in the environment (:func:`_given`)."""
+    return tuple(name for name in ("rho1", "rho2") if _given(ctx, name))
 
 
 def _weights_note(rho1: float, rho2: float, given: tuple[str, ...] = ("rho1",)) -> str:

@@ -51,7 +51,7 @@ from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRu
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
 from wingwatch.topology import (FAMILY_MINIMUM, CutOffWarning, GraphFamily, Topology, agent_index, agent_indices,
                                 default_labels, largest_mean_degree, not_reached_text)
-from wingwatch.values import is_index, is_number, magnitude_problem
+from wingwatch.values import is_index, is_number, magnitude_problem, read_pole
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
@@ -421,28 +421,10 @@ class TopologySection(Section):
 WEIGHT_DEFAULTS = {"rho1": 0.5, "rho2": 0.5, "mu": 1.2}
 
 
-def _complex_pole(value) -> complex:
-    """A pole as a scenario gives it: a number, or a complex one as text (``"-3+4j"``, ``"-3 - 4j"``).
-
-    TOML has no complex numbers; Python's own spelling of one (``j``) is read, spaces allowed.
-
-    >>> _complex_pole(-5.0), _complex_pole("-3 - 4j")
-    ((-5+0j), (-3-4j))
-    """
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return complex(value)
-    try:
-        if isinstance(value, str):
-            return complex(value.replace(" ", ""))
-    except ValueError:
-        pass
-    raise ValueError(f"{value!r} is not a pole: give a number, or a complex pole as text such as '-3+4j'")
-
-
 def _checked_pole(value):
-    """``value`` if :func:`_complex_pole` reads it (the scenario keeps the text, so that it is written back as
-    given), else the ValueError naming it."""
-    _complex_pole(value)
+    """``value`` if :func:`~wingwatch.values.read_pole` reads it (the scenario keeps the text, so that it is written
+    back as given), else the ValueError naming it."""
+    read_pole(value)
     return value
 
 
@@ -1044,7 +1026,7 @@ class Scenario(Section):
 
         if est.gains == "poles":
             return _named("estimator", lambda: design.place_estimator_poles(
-                model, [_complex_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
+                model, [read_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
         if est.gains == "file":
             self._warn_of_weights_off_their_gains()
             path = self.design_file_path()

@@ -17,7 +17,7 @@ import numpy as np
 from wingwatch.errors import ScenarioError
 
 __all__ = ["is_number", "is_index", "checked_labels", "first_non_finite", "checked_event_times", "MAX_MAGNITUDE",
-           "magnitude_problem"]
+           "magnitude_problem", "read_pole", "read_poles"]
 
 #: Largest magnitude of an estimator gain's entry, of a weight (rho1, rho2, mu) and of a link's weight. The
 #: estimator's matrices are products of them with the model and of the graph's eigenvalues (A1 of eq. 16 holds
@@ -43,6 +43,40 @@ def is_index(value, size: float = np.inf) -> bool:
     (True, False, False, False)
     """
     return isinstance(value, numbers.Integral) and not isinstance(value, bool) and 0 <= value < size
+
+
+def read_pole(value) -> complex:
+    """A pole (1/s) as a user gives it: a number, or a complex one as text (``"-3+4j"``, ``"-3 - 4j"``).
+
+    A scenario's TOML has no complex numbers, and a command line gives text; Python's own spelling of one
+    (``j``) is read, spaces allowed. Raises ValueError naming the value otherwise (a scenario adds the key).
+
+    >>> read_pole(-5.0), read_pole("-3 - 4j")
+    ((-5+0j), (-3-4j))
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return complex(value)
+    try:
+        if isinstance(value, str):
+            return complex(value.replace(" ", ""))
+    except ValueError:
+        pass
+    raise ValueError(f"{value!r} is not a pole: give a number, or a complex pole as text such as '-3+4j'")
+
+
+def read_poles(text: str, where: str = "--poles") -> list[complex]:
+    """The poles of a comma-separated list (``"-10, -12, -8+6j, -8-6j"``), each read by :func:`read_pole`.
+
+    ``where`` names the list in the ValueError of an entry that is no pole (``--poles[2]: 'x' is not a pole:
+    ...``), counted from 0 as a scenario's ``estimator.poles[2]`` is.
+    """
+    poles = []
+    for k, entry in enumerate(text.split(",")):
+        try:
+            poles.append(read_pole(entry.strip()))
+        except ValueError as exc:
+            raise ValueError(f"{where}[{k}]: {exc}") from None
+    return poles
 
 
 def magnitude_problem(values) -> str | None:

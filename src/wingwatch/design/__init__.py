@@ -12,7 +12,8 @@ from wingwatch.design.errors import (
     UnverifiedDesignError,
 )
 from wingwatch.design.files import (
-    PINNED_NOT_SIMULATED, design_to_dict, load_design_certificate, load_design_file, write_design_file,
+    PINNED_NOT_SIMULATED, design_to_dict, load_design_certificate, load_design_file, placement_to_dict,
+    write_design_file, write_placement_file,
 )
 from wingwatch.design.options import DesignOptions
 from wingwatch.design.poles import check_observable, place_estimator_poles
@@ -25,7 +26,8 @@ from wingwatch.errors import DesignError, TopologyError
 
 __all__ = [
     "DesignComparison", "DesignSummary", "StepMetrics", "compare_designs", "fault_step_response",
-    "PINNED_NOT_SIMULATED", "design_to_dict", "load_design_certificate", "load_design_file", "write_design_file",
+    "PINNED_NOT_SIMULATED", "design_to_dict", "load_design_certificate", "load_design_file",
+    "placement_to_dict", "write_design_file", "write_placement_file",
     "Certificate", "DesignError", "DesignInfo", "DesignOptions", "DesignResult",
     "InfeasibleDesignError", "MuScaleWarning", "OutputReduction", "PinnedDesignWarning", "SpectrumRegion",
     "TopologyError",

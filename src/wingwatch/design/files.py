@@ -33,7 +33,8 @@ from wingwatch.topology import PINNED_NOT_SIMULATED
 from wingwatch.values import MAX_MAGNITUDE
 
 __all__ = [
-    "PINNED_NOT_SIMULATED", "design_to_dict", "write_design_file", "load_design_file", "load_design_certificate",
+    "PINNED_NOT_SIMULATED", "design_to_dict", "placement_to_dict", "write_design_file", "write_placement_file",
+    "load_design_file", "load_design_certificate",
 ]
 
 FORMAT = "wingwatch-design"
@@ -76,11 +77,46 @@ def design_to_dict(result, history: str | None = None) -> dict:
             "verification": v.to_dict(), "P": np.asarray(info.P).tolist(),
             "options": info.options.to_dict(), "solver": info.solver, "status": info.status,
             "solve_time_s": info.solve_time, "messages": list(info.messages)}
+    return _with_provenance(data, history)
+
+
+def placement_to_dict(gains: EstimatorGains, poles, verification=None, history: str | None = None) -> dict:
+    """The JSON-ready content of a design file for gains placed by :func:`~wingwatch.design.place_estimator_poles`.
+
+    The gains and weights a scenario's ``gains = "file"`` loads, the ``placed_poles`` (1/s, as [re, im]) and,
+    given, the ``verification`` on the graph they were checked on and ``provenance`` (``history``). No
+    ``spectrum_region``, ``gamma`` or ``P``: nothing was certified, so a scenario holds the gains to their
+    H-infinity norm on its starting graph, which the placement makes the same on every graph (rho2 = 0).
+    """
+    data = {"format": FORMAT, "version": VERSION, **gains.to_dict(), "method": "pole placement",
+            "placed_poles": [_pair(p) for p in poles]}
+    if verification is not None:
+        data["verification"] = verification.to_dict()
+    return _with_provenance(data, history)
+
+
+def _with_provenance(data: dict, history: str | None) -> dict:
+    """``data`` with ``provenance`` (:func:`~wingwatch.provenance.file_attrs`) when ``history`` is given."""
     if history is not None:
         from wingwatch.provenance import file_attrs
 
         data["provenance"] = file_attrs(history)
     return data
+
+
+def _write_json(data: dict, path) -> Path:
+    """``data`` written as indented JSON to ``path`` (parent folders created); the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    return path
+
+
+def write_placement_file(gains: EstimatorGains, poles, path, history: str = "wingwatch.design.write_placement_file",
+                         verification=None) -> Path:
+    """Write placed gains (:func:`placement_to_dict`) as JSON to ``path``, a design file
+    :func:`load_design_file` reads; returns ``path``."""
+    return _write_json(placement_to_dict(gains, poles, verification, history), path)
 
 
 def write_design_file(result, path, history: str = "wingwatch.design.write_design_file") -> Path:
@@ -101,10 +137,7 @@ def write_design_file(result, path, history: str = "wingwatch.design.write_desig
     Path
         ``path``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(design_to_dict(result, history), indent=2) + "\n")
-    return path
+    return _write_json(design_to_dict(result, history), path)
 
 
 def load_design_file(path, *, for_laplacian: bool | None = None) -> EstimatorGains:
