@@ -51,7 +51,7 @@ from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRu
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
 from wingwatch.topology import (FAMILY_MINIMUM, CutOffWarning, GraphFamily, Topology, agent_index, agent_indices,
                                 default_labels, largest_mean_degree, not_reached_text)
-from wingwatch.values import is_index, is_number, magnitude_problem
+from wingwatch.values import is_index, is_number, magnitude_problem, read_pole
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
@@ -421,28 +421,10 @@ class TopologySection(Section):
 WEIGHT_DEFAULTS = {"rho1": 0.5, "rho2": 0.5, "mu": 1.2}
 
 
-def _complex_pole(value) -> complex:
-    """A pole as a scenario gives it: a number, or a complex one as text (``"-3+4j"``, ``"-3 - 4j"``).
-
-    TOML has no complex numbers; Python's own spelling of one (``j``) is read, spaces allowed.
-
-    >>> _complex_pole(-5.0), _complex_pole("-3 - 4j")
-    ((-5+0j), (-3-4j))
-    """
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return complex(value)
-    try:
-        if isinstance(value, str):
-            return complex(value.replace(" ", ""))
-    except ValueError:
-        pass
-    raise ValueError(f"{value!r} is not a pole: give a number, or a complex pole as text such as '-3+4j'")
-
-
 def _checked_pole(value):
-    """``value`` if :func:`_complex_pole` reads it (the scenario keeps the text, so that it is written back as
-    given), else the ValueError naming it."""
-    _complex_pole(value)
+    """``value`` if :func:`~wingwatch.values.read_pole` reads it (the scenario keeps the text, so that it is written
+    back as given), else the ValueError naming it."""
+    read_pole(value)
     return value
 
 
@@ -1044,7 +1026,7 @@ class Scenario(Section):
 
         if est.gains == "poles":
             return _named("estimator", lambda: design.place_estimator_poles(
-                model, [_complex_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
+                model, [read_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
         if est.gains == "file":
             self._warn_of_weights_off_their_gains()
             path = self.design_file_path()
@@ -1256,9 +1238,21 @@ class Scenario(Section):
 
     def build_gain_guard(self, estimator: IntermediateEstimator, topology: Topology, info: dict,
                          options, certificate=None) -> GainGuard:
-        """The re-verification policy of the ``reconfiguration`` section."""
-        redesign = None if options is None else functools.partial(_redesigned_gains, estimator.model, options)
+        """The re-verification policy of the ``reconfiguration`` section.
+
+        Designed gains are redesigned for the new graph's spectrum. Placed
+        poles (``gains = "poles"``) need no redesign: their estimator is the
+        decentralised one (rho2 = 0), every graph mode is the placed matrix
+        A1 - rho1 [K1; K3] C1, and re-placing the poles gives the same gains
+        on any graph; ``on_uncertified = "redesign"`` is accepted and said to
+        have nothing to do (:class:`UnusedSettingWarning`).
+        """
         section = self.reconfiguration
+        redesign = None if options is None else functools.partial(_redesigned_gains, estimator.model, options)
+        if self.estimator.gains == "poles":
+            redesign = functools.partial(_placed_gains_again, estimator.gains)
+            if section.on_uncertified == "redesign":
+                warnings.warn(PLACED_POLES_NEED_NO_REDESIGN, UnusedSettingWarning, stacklevel=caller_stacklevel())
         return GainGuard(estimator, topology, section.on_uncertified, section.tolerance,
                          certified_gamma=info.get("design_gamma"), redesign=redesign, certificate=certificate)
 
@@ -1431,6 +1425,20 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     region = (design.SpectrumRegion.interval(float(values.real.min()), float(values.real.max()))
               if np.allclose(values.imag, 0) else design.SpectrumRegion.polygon(values))
     return design.synthesize_gains(model, region, options).gains
+
+
+#: Why ``on_uncertified = "redesign"`` has nothing to do with ``gains = "poles"``.
+PLACED_POLES_NEED_NO_REDESIGN = (
+    "reconfiguration.on_uncertified = 'redesign' has nothing to do with estimator.gains = 'poles': the placed gains "
+    "are the decentralised estimator's (rho2 = 0), so every graph mode is the placed A1 - rho1 [K1; K3] C1 and the "
+    "poles hold whatever the graph; a departure re-verifies them (gains_reverified) and re-placing would give the "
+    "same gains. Leave on_uncertified out (or 'stop') to silence this")
+
+
+def _placed_gains_again(gains: EstimatorGains, topologies: list[Topology]) -> EstimatorGains:
+    """The placed ``gains`` themselves, as the ``redesign`` of ``gains = "poles"`` for ``topologies``: the
+    placement fixes the poles of one UAV's error dynamics, which the graph does not enter (rho2 = 0)."""
+    return gains
 
 
 def _warn_of_departures_that_cut_off(departures: dict[int, tuple[float, int]], topology: Topology, rewire: str) -> None:
