@@ -1982,6 +1982,28 @@ def test_the_paper_rows_refer_to_a_single_run_row_only_beside_one(reference, tmp
     assert f"; {reaching} of 5 seeds" in text and "give ≤ 0.51 % as the signed mean (those whose wind draw" in text
 
 
+def test_paper_comparison_md_cut_short_keeps_the_older_one_whole(tmp_path, monkeypatch):
+    """paper_comparison.md was written in place: a Ctrl-C half-way left half of it under its name, the older
+    complete one lost. It is written whole or not at all; uncut, it is render_comparison's text of its rows."""
+    from _cut_writes import cut_text_writes
+
+    from wingwatch.cli_campaign import _paper_rows
+    from wingwatch.report import ComparisonRow, render_comparison
+
+    rows = [ComparisonRow("F1 maximum average fault estimation error", "0.51 %", "0.5 ± 0.1 %", "signed mean")]
+    monkeypatch.setattr("wingwatch.campaign.summary.paper_campaign_rows", lambda summary, results=None: rows)
+    attrs = {"wingwatch_version": "1.0", "date_created": "2021-01-01T00:00:00Z", "history": "summarize"}
+    monkeypatch.setattr("wingwatch.provenance.file_attrs", lambda history: attrs)
+    assert _paper_rows(None, tmp_path) == [tmp_path / "paper_comparison.md"]
+    older = (tmp_path / "paper_comparison.md").read_text(encoding="utf-8")
+    assert older == render_comparison(rows, "Our numbers are statistics over the campaign's runs (seeds).", attrs)
+    cut = cut_text_writes(monkeypatch, "paper_comparison.md")
+    with pytest.raises(KeyboardInterrupt):
+        _paper_rows(None, tmp_path)
+    assert cut and [path.name for path in tmp_path.iterdir()] == ["paper_comparison.md"]
+    assert (tmp_path / "paper_comparison.md").read_text(encoding="utf-8") == older
+
+
 def test_cli_run_and_summarize(campaign_dir, cluster, tmp_path):
     path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "cli.toml")
     out = tmp_path / "out"

@@ -1057,6 +1057,71 @@ def test_a_ctrl_c_outside_the_simulation_names_the_files_complete(short_scenario
     assert result.output.splitlines()[-1] == "interrupted " + said.format(out=out)
 
 
+def test_metrics_json_cut_short_by_a_ctrl_c_is_not_left_truncated(short_scenario, tmp_path, monkeypatch):
+    """metrics.json was written in place: a Ctrl-C half-way left half of it under its name, while the line said
+    only results.nc was kept. It is written whole or not at all; a run uncut writes the metrics it computed."""
+    from _cut_writes import cut_text_writes
+
+    out = tmp_path / "out"
+    cut = cut_text_writes(monkeypatch, "metrics.json")
+    result = runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"])
+    assert result.exit_code == 130 and cut, result.output
+    assert result.output.splitlines()[-1] == f"interrupted while computing the metrics: kept {out / 'results.nc'}"
+    assert sorted(path.name for path in out.iterdir()) == ["results.nc"]
+    monkeypatch.undo()
+    computed = []
+    write_outputs = cli._write_outputs
+    monkeypatch.setattr(cli, "_write_outputs", lambda *args, **kwargs: computed.append(
+        write_outputs(*args, **kwargs)) or computed[-1])
+    assert runner.invoke(app, ["run", str(short_scenario), "--out", str(out), "-q", "--no-figures"]).exit_code == 0
+    assert json.loads((out / "metrics.json").read_text(encoding="utf-8")) == json.loads(
+        json.dumps(cli.standard_json(computed[0]), allow_nan=False))
+    assert sorted(path.name for path in out.iterdir()) == ["metrics.json", "results.nc"]
+
+
+def _paper_cases_stood_in_for(monkeypatch, rows) -> None:
+    """`run paper` without its runs: each case's results an empty dataset (and its directory empty), the
+    comparison's rows ``rows``, and the provenance of a fixed date (for the text written to be known)."""
+    def run_one(scenario, out_dir, *args, **kwargs):
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return xr.Dataset(), None
+
+    monkeypatch.setattr(cli, "_run_one", run_one)
+    monkeypatch.setattr(cli, "_run_zero", lambda ds: ds)
+    monkeypatch.setattr(cli, "_designed_gain_rows", lambda scenarios: [])
+    monkeypatch.setattr("wingwatch.report.paper_comparison", lambda *args, **kwargs: list(rows))
+    monkeypatch.setattr("wingwatch.provenance.file_attrs", lambda history: {
+        "wingwatch_version": "1.0", "date_created": "2021-01-01T00:00:00Z", "history": history})
+
+
+def test_comparison_md_cut_short_by_a_ctrl_c_is_not_left_truncated(tmp_path, monkeypatch):
+    """`run paper`'s comparison.md was written in place: a Ctrl-C half-way left half a report under its name. The
+    cases' runs are stood in for (the write is what is tested); uncut, the file is render_comparison's text."""
+    from _cut_writes import cut_text_writes
+
+    from wingwatch.report import ComparisonRow, render_comparison
+
+    rows = [ComparisonRow("F1 maximum average fault estimation error", "0.26 %", "0.25 %", "signed mean", "ok")]
+    out = tmp_path / "paper"
+    command = ["run", "paper", "--out", str(out), "--seeds", "0", "-q", "--no-figures"]
+    _paper_cases_stood_in_for(monkeypatch, rows)
+    cut = cut_text_writes(monkeypatch, "comparison.md")
+    result = runner.invoke(app, command)
+    assert result.exit_code == 130 and cut, result.output
+    assert result.output.splitlines()[-1] == "interrupted"
+    assert sorted(path.name for path in out.iterdir()) == ["no_wind", "wind"]
+    monkeypatch.undo()
+    _paper_cases_stood_in_for(monkeypatch, rows)
+    result = runner.invoke(app, command)
+    assert result.exit_code == 0, result.output
+    history = f"2021-01-01T00:00:00Z wingwatch run paper --out {out} --quiet --no-figures --seeds 0"
+    header = (out / "comparison.md").read_text(encoding="utf-8").split("\n\n")[1]  # under the title
+    assert header.startswith("Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed ")
+    assert (out / "comparison.md").read_text(encoding="utf-8") == render_comparison(rows, header, {
+        "wingwatch_version": "1.0", "date_created": "2021-01-01T00:00:00Z", "history": history})
+    assert sorted(path.name for path in out.iterdir()) == ["comparison.md", "no_wind", "wind"]
+
+
 def _interrupted_partial(*args, **kwargs):
     """A simulation stopped by its first Ctrl-C, at the end of a block (its partial results are never read)."""
     from types import SimpleNamespace

@@ -715,6 +715,27 @@ def test_design_file_round_trip(paper_design, tmp_path):
         load_design_file(tmp_path / "missing.json")
 
 
+def test_a_design_file_cut_short_keeps_the_older_one_whole(paper_design, tmp_path, monkeypatch):
+    """The design file was written in place: a Ctrl-C half-way left half a JSON file under its name, the design
+    written before lost. It is written whole or not at all; uncut, it holds design_to_dict's JSON, as before."""
+    from _cut_writes import cut_text_writes
+
+    from wingwatch.design import design_to_dict
+
+    path = write_design_file(paper_design, tmp_path / "design.json", history="older")
+    older = path.read_text(encoding="utf-8")
+    expected = design_to_dict(paper_design, "older")
+    written = json.loads(older)
+    assert written.pop("provenance")["history"].endswith(" older")  # its date, of the second written
+    assert written == json.loads(json.dumps({k: v for k, v in expected.items() if k != "provenance"}))
+    assert older.endswith("}\n") and older.count("\n") > 10  # indented, one final newline
+    cut = cut_text_writes(monkeypatch, "design.json")
+    with pytest.raises(KeyboardInterrupt):
+        write_design_file(paper_design, path, history="newer")
+    assert cut and [p.name for p in tmp_path.iterdir()] == ["design.json"]
+    assert path.read_text(encoding="utf-8") == older
+
+
 @pytest.mark.parametrize("change, message", [
     ({"mu": "x"}, "mu must be a number, got 'x'"),
     ({"rho1": True}, "rho1 must be a number"),

@@ -488,6 +488,62 @@ def test_animation_marks_status_by_shape_and_follows_the_formation(flight, tmp_p
     np.testing.assert_array_equal(scatters["link lost"].get_offsets(), positions(flight)[record(flight, 10.0)][[3]])
 
 
+@pytest.mark.parametrize("frame", [0, 1])
+def test_an_animation_cut_short_keeps_the_older_one_whole(flight, tmp_path, monkeypatch, frame):
+    """animate wrote in place, and matplotlib saves the frames grabbed when the drawing stops: a Ctrl-C at the
+    second frame replaced an older animation by one of a frame (at the first, an IndexError replaced the Ctrl-C).
+    It is written whole or not at all; uncut, the file is the one matplotlib's PillowWriter writes in place."""
+    import contextlib
+
+    from matplotlib.animation import PillowWriter
+
+    out = fp.animate(flight, tmp_path / "flight.gif", max_frames=4, trail=5.0)
+    older = out.read_bytes()
+    grab_frame, grabbed = PillowWriter.grab_frame, []
+
+    def pressed_at_the_frame(writer, **kwargs):
+        if len(grabbed) == frame:
+            raise KeyboardInterrupt
+        grabbed.append(grab_frame(writer, **kwargs))
+
+    with monkeypatch.context() as patched:
+        patched.setattr(PillowWriter, "grab_frame", pressed_at_the_frame)
+        with pytest.raises(KeyboardInterrupt):
+            fp.animate(flight, out, max_frames=3, trail=5.0)
+    assert [path.name for path in tmp_path.iterdir()] == ["flight.gif"] and out.read_bytes() == older
+
+    @contextlib.contextmanager
+    def in_place(path):
+        yield path
+
+    monkeypatch.setattr(fp, "completed_file", in_place)  # the write as it was: matplotlib's writer, in place
+    monkeypatch.setattr(fp, "_GifWriter", PillowWriter)
+    assert fp.animate(flight, tmp_path / "in_place.gif", max_frames=4, trail=5.0).read_bytes() == older
+
+
+def test_an_mp4_is_written_under_its_temporary_name_as_an_mp4(flight, tmp_path, monkeypatch):
+    """The MP4 goes to the temporary name of completed_file, whose suffix (.partial) ffmpeg cannot read a format
+    from: ffmpeg is told it (-f mp4), its other arguments those of an .mp4 written in place. (No ffmpeg is run.)"""
+    from matplotlib.animation import FFMpegWriter, FuncAnimation
+
+    saved = []
+
+    def save(animation, path, writer, dpi):
+        saved.append((path, writer))
+        animation._draw_was_started = True  # else matplotlib warns, when it is collected, that nothing was drawn
+
+    monkeypatch.setattr(fp.shutil, "which", lambda name: f"/usr/bin/{name}")
+    monkeypatch.setattr(FuncAnimation, "save", save)
+    out = tmp_path / "flight.mp4"
+    with pytest.raises(FileNotFoundError):  # nothing was written to rename
+        fp.animate(flight, out, fps=12, max_frames=3)
+    (path, writer), = saved
+    in_place = FFMpegWriter(fps=12)
+    in_place.outfile, writer.outfile = out, path
+    assert path == tmp_path / ".flight.mp4.partial" and writer.fps == 12
+    assert writer.output_args == in_place.output_args[:-2] + ["-f", "mp4", "-y", path]
+
+
 def test_mp4_without_ffmpeg_and_bad_suffix_are_refused(flight, tmp_path):
     with pytest.raises(ScenarioError, match="gif or .mp4"):
         fp.animate(flight, tmp_path / "flight.avi")

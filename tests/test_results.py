@@ -246,3 +246,23 @@ def test_a_ctrl_c_during_the_write_is_held_until_the_file_is_complete(dataset, t
         signal.signal(signal.SIGINT, before)
     assert [path.name for path in tmp_path.iterdir()] == ["r.nc"]  # renamed from its partial name: complete
     np.testing.assert_array_equal(load_results(tmp_path / "r.nc")["rmse"].values, dataset["rmse"].values)
+
+
+@pytest.mark.parametrize("stop", [KeyboardInterrupt(), OSError(28, "No space left on device")])
+def test_a_text_file_cut_short_leaves_the_older_one_whole_and_no_partial_file(tmp_path, monkeypatch, stop):
+    """write_completed_text (metrics.json, comparison.md, a design file, ...): a Ctrl-C or a full disk half-way
+    through keeps the older complete file under the name, and leaves no partial file beside it."""
+    from _cut_writes import cut_text_writes
+
+    from wingwatch.results import write_completed_text
+
+    path = tmp_path / "metrics.json"
+    older = '{"older": "complete ✓"}\n'
+    assert write_completed_text(path, older) == path
+    assert path.read_bytes() == older.encode("utf-8")  # as written, in UTF-8
+    cut = cut_text_writes(monkeypatch, path.name, stop)
+    with pytest.raises(type(stop)):
+        write_completed_text(path, '{"newer": ' + "1" * 1000 + "}\n")
+    assert [p.name for p in cut] == [".metrics.json.partial"]  # the write was indeed cut, on the partial file
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+    assert path.read_text(encoding="utf-8") == older

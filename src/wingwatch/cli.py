@@ -500,7 +500,7 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
     from wingwatch.detection import detection_metrics, detection_spread
     from wingwatch.metrics import fault_estimation_metrics, fault_estimation_spread
     from wingwatch.provenance import file_attrs
-    from wingwatch.results import recorded_agents_view, write_results
+    from wingwatch.results import recorded_agents_view, write_completed_text, write_results
 
     out_dir = kept.out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -541,8 +541,7 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
     jobs = _figure_jobs(single, out_dir, flown, simulation.disturbances.wind is not None, skipped) if figures else []
     if skipped or whole:
         metrics["skipped"] = [f"{item} (not recorded)" for item in skipped] + whole
-    (out_dir / "metrics.json").write_text(json.dumps(standard_json(metrics), indent=2, allow_nan=False),
-                                          encoding="utf-8")
+    write_completed_text(out_dir / "metrics.json", json.dumps(standard_json(metrics), indent=2, allow_nan=False))
     kept.files.append(out_dir / "metrics.json")
     kept.step, kept.figure_jobs = "drawing the figures", jobs
     written = _figures_from_file(jobs, out_dir) if jobs else []
@@ -942,6 +941,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
     from wingwatch.estimator import ErrorSystem
     from wingwatch.provenance import file_attrs
     from wingwatch.report import paper_comparison, render_comparison
+    from wingwatch.results import write_completed_text
     from wingwatch.scenario import load_scenario
 
     _check_writable(out / "comparison.md")
@@ -979,7 +979,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
                  "--seed is given)"
                  if seeds else "")
               + "; definitions in docs/metrics.md.")
-    (out / "comparison.md").write_text(render_comparison(rows, header, file_attrs(history)), encoding="utf-8")
+    write_completed_text(out / "comparison.md", render_comparison(rows, header, file_attrs(history)))
     if not quiet:
         console.print(f"wrote {out / 'comparison.md'}", markup=False)
 

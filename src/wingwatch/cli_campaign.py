@@ -295,12 +295,11 @@ def _paper_rows(summary, out: Path, results=None, history: str = "wingwatch.cli_
     from wingwatch.errors import WingwatchError
     from wingwatch.provenance import file_attrs
     from wingwatch.report import render_comparison
+    from wingwatch.results import write_completed_text
 
     try:
         rows = paper_campaign_rows(summary, results=results)
     except WingwatchError:
         return []
-    path = out / "paper_comparison.md"
-    path.write_text(render_comparison(rows, "Our numbers are statistics over the campaign's runs (seeds).",
-                                      file_attrs(history)), encoding="utf-8")
-    return [path]
+    header = "Our numbers are statistics over the campaign's runs (seeds)."
+    return [write_completed_text(out / "paper_comparison.md", render_comparison(rows, header, file_attrs(history)))]

@@ -107,15 +107,14 @@ def drawn_files(jobs: Iterable) -> list[Path]:
 def _record_figures(files: Iterable[Path]) -> None:
     """Write, in each directory of the figure ``files`` saved (PNG, PDF, captions), :data:`FIGURE_RECORD`
     naming those it holds, atomically (:func:`~wingwatch.results.completed_file`), as the figures are."""
-    from wingwatch.results import completed_file
+    from wingwatch.results import write_completed_text
 
     by_folder: dict[Path, list[str]] = {}
     for path in map(Path, files):
         by_folder.setdefault(path.parent, []).append(path.name)
     for folder, names in by_folder.items():
         record = {"written_by": "wingwatch", "files": sorted(names)}
-        with completed_file(folder / FIGURE_RECORD) as partial:
-            partial.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        write_completed_text(folder / FIGURE_RECORD, json.dumps(record, indent=1) + "\n")
 
 
 def earlier_figures(folder: Path) -> tuple[list[Path], list[Path]]:

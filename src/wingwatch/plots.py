@@ -129,7 +129,7 @@ from matplotlib.patches import Patch
 from wingwatch.errors import ScenarioError, WingwatchWarning, caller_stacklevel, require_variables, seconds
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 from wingwatch.formatting import counted
-from wingwatch.results import completed_file, fault_onsets, recorded_agents_view
+from wingwatch.results import completed_file, fault_onsets, recorded_agents_view, write_completed_text
 
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
@@ -2653,8 +2653,7 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float | None =
         fig.set_layout_engine("none")
         if title and not current_settings().titles:  # before the PDF, written last
             paths.append(out_dir / f"{name}.txt")
-            with completed_file(paths[-1]) as partial:
-                partial.write_text("\n".join(filter(None, (title, caption))) + "\n", encoding="utf-8")
+            write_completed_text(paths[-1], "\n".join(filter(None, (title, caption))) + "\n")
         with completed_file(paths[1]) as partial:
             fig.savefig(partial, format="pdf", metadata={"Creator": creator, "CreationDate": None,
                                                          **({"Subject": caption} if caption else {}),

@@ -44,8 +44,8 @@ from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 #: (``[simulation] record_agents``); the simulator names it from here.
 FORMATION_AGENT_DIM = "formation_agent"
 
-__all__ = ["write_results", "completed_file", "partial_file", "load_results", "open_results", "fault_onsets",
-           "agent_fault_onsets", "window_ends", "recorded_agents_view", "formation_view",
+__all__ = ["write_results", "completed_file", "write_completed_text", "partial_file", "load_results", "open_results",
+           "fault_onsets", "agent_fault_onsets", "window_ends", "recorded_agents_view", "formation_view",
            "CONVENTIONS", "COORDINATE_ATTRS", "ELAPSED_TIMES", "BOOLEAN_FLAGS"]
 
 #: The conventions the files follow: their global attribute ``Conventions``.
@@ -252,6 +252,19 @@ def completed_file(path: str | Path) -> Iterator[Path]:
     except BaseException:  # the rename's failure too: no partial file is left
         partial.unlink(missing_ok=True)
         raise
+
+
+def write_completed_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through :func:`completed_file`; returns ``path``.
+
+    For the project's text files (metrics.json, comparison.md, a design
+    file, a figure's caption, a campaign's manifest): a Ctrl-C or a full disk
+    mid-write leaves no truncated file, and an older complete file stays
+    until the new one is whole.
+    """
+    with completed_file(path) as partial:
+        partial.write_text(text, encoding="utf-8")
+    return Path(path)
 
 
 def load_results(path: str | Path, required: Collection[str] = ()) -> xr.Dataset:

@@ -48,7 +48,7 @@ from wingwatch.campaign.plan import (CONVERGENCE_ATTRS, CONVERGENCE_FLAGS, DESIG
                                      SweepPoint, fingerprint, json_value, result_settings, written_settings)
 from wingwatch.errors import ResultsWriteError, ScenarioError, SimulationError, caller_stacklevel, failure_reason
 from wingwatch.provenance import code_version, file_attrs
-from wingwatch.results import completed_file, write_results
+from wingwatch.results import write_completed_text, write_results
 
 __all__ = ["CampaignStore", "check_results_directory", "load_campaign_results", "load_point_setup", "campaign_warnings",
            "StoredWarning", "merged_order", "STATUS_OK", "STATUS_FAILED", "STATUS_MISSING"]
@@ -442,8 +442,7 @@ class CampaignStore:
             "points": [self._point_entry(p) for p in plan.points],
         }
         try:
-            with completed_file(self.manifest_path) as tmp:
-                tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+            write_completed_text(self.manifest_path, json.dumps(manifest, indent=1))
         except OSError as exc:
             raise ResultsWriteError(f"cannot write the campaign's manifest {self.manifest_path} "
                                     f"({failure_reason(exc, with_file=False)}): the disk is full or the directory "

@@ -84,7 +84,8 @@ def design_to_dict(result, history: str | None = None) -> dict:
 
 
 def write_design_file(result, path, history: str = "wingwatch.design.write_design_file") -> Path:
-    """Write a design result as JSON to ``path`` (parent folders are created).
+    """Write a design result as JSON to ``path`` (parent folders are created), whole or not at all
+    (:func:`~wingwatch.results.write_completed_text`: a Ctrl-C part-way keeps an older file of that name).
 
     Parameters
     ----------
@@ -101,10 +102,11 @@ def write_design_file(result, path, history: str = "wingwatch.design.write_desig
     Path
         ``path``.
     """
+    from wingwatch.results import write_completed_text
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(design_to_dict(result, history), indent=2) + "\n")
-    return path
+    return write_completed_text(path, json.dumps(design_to_dict(result, history), indent=2) + "\n")
 
 
 def load_design_file(path, *, for_laplacian: bool | None = None) -> EstimatorGains:

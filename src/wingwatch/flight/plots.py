@@ -64,7 +64,7 @@ from matplotlib.transforms import Affine2D
 
 from wingwatch.errors import ScenarioError
 from wingwatch.flight.metrics import require_flight_variables
-from wingwatch.results import FORMATION_AGENT_DIM, agent_fault_onsets, recorded_agents_view
+from wingwatch.results import FORMATION_AGENT_DIM, agent_fault_onsets, completed_file, recorded_agents_view
 from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour, agent_dash, agent_index,
                              current_settings, event_table, finish_figure, mark_times, new_figure, note_round_off,
                              one_run, scenario_section, shown_agents, style, without_round_off, write_figures)
@@ -892,6 +892,8 @@ def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 
     in formation, a square while its link is lost, a cross once faulty and a
     triangle once departed (:func:`uav_status`), and the title lists them.
     Frames are 768 x 672 pixels (6.4 x 5.6 in at :data:`ANIMATION_DPI`).
+    The file is written whole or not at all (:func:`~wingwatch.results.completed_file`):
+    a Ctrl-C while the frames are drawn keeps an older file of that name.
 
     Parameters
     ----------
@@ -927,9 +929,24 @@ def animate(dataset: xr.Dataset, out_path: str | Path, run: int = 0, fps: int = 
         fig, draw = _animation_figure(ds, caption, trail, follow=_leader_recorded(dataset))
         animation = FuncAnimation(fig, draw, frames=frames, blit=False)
         out.parent.mkdir(parents=True, exist_ok=True)
-        animation.save(out, writer=PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps),
-                       dpi=ANIMATION_DPI)
+        # written under a temporary name, whose suffix (.partial) says nothing of the format: the writers are told
+        writer = _GifWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps, extra_args=["-f", "mp4"])
+        with completed_file(out) as partial:  # a Ctrl-C mid-animation leaves no truncated file, an older one whole
+            animation.save(partial, writer=writer, dpi=ANIMATION_DPI)
     return out
+
+
+class _GifWriter(PillowWriter):
+    """matplotlib's PillowWriter, saving a GIF whatever its file's name: :func:`animate` writes it under the
+    temporary name of :func:`~wingwatch.results.completed_file` (``.NAME.gif.partial``), from whose suffix Pillow
+    cannot tell the format."""
+
+    def finish(self):
+        """Save the frames grabbed as one GIF (``1000 / fps`` ms a frame, looping), none if none was (a Ctrl-C
+        during the first frame: matplotlib calls this on the way out)."""
+        if self._frames:
+            self._frames[0].save(self.outfile, format="GIF", save_all=True, append_images=self._frames[1:],
+                                 duration=int(1000 / self.fps), loop=0)
 
 
 def _animation_figure(ds: xr.Dataset, caption: str, trail: float, follow: bool = True):
