@@ -189,3 +189,70 @@ def test_design_warns_of_weights_that_do_not_sum_to_one_as_the_paper_takes_them(
     assert result.exit_code == 0, result.output
     shown = [line for line in result.output.splitlines() if "rho1 + rho2" in line]
     assert shown == ([] if warned is None else [warned])
+
+
+@pytest.mark.parametrize("stopped", ["the solve", "the write"])
+def test_a_ctrl_c_ends_the_design_with_its_line_and_keeps_the_older_file_whole(tmp_path, monkeypatch, stopped):
+    """A Ctrl-C while the LMIs are solved, or while the design file is written, ends the command as every
+    command ends: the line `interrupted`, exit code 130, no traceback; the file (written in place, which a Ctrl-C
+    half-way left truncated) is the older one, whole, and no partial file is left beside it."""
+    from _cut_writes import cut_text_writes
+
+    out = tmp_path / "design.json"
+    assert CliRunner().invoke(_app(), ["design", "--preset", "paper", "--json", str(out), "--no-compare"]
+                              ).exit_code == 0
+    older = out.read_text(encoding="utf-8")
+    if stopped == "the solve":
+        def pressed(*args, **kwargs):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr("wingwatch.design.synthesis._solve", pressed)
+    else:
+        cut = cut_text_writes(monkeypatch, out.name)
+    result = CliRunner().invoke(_app(), ["design", "--preset", "paper", "--json", str(out), "--no-compare"])
+    assert result.exit_code == 130 and not isinstance(result.exception, Exception), result.output
+    assert result.output.splitlines() == ["interrupted"]
+    assert stopped == "the solve" or cut  # the write was indeed cut short
+    assert [path.name for path in tmp_path.iterdir()] == ["design.json"] and out.read_text(encoding="utf-8") == older
+
+
+#: `wingwatch design --solver SCS --json OUT`, touching STARTED when SCS begins to solve.
+SCS_DESIGN = """
+import pathlib, sys
+import scs
+from wingwatch import cli
+started, out = sys.argv[1:]
+solve = scs.solve
+def solving(*args, **kwargs):
+    pathlib.Path(started).touch()
+    return solve(*args, **kwargs)
+scs.solve = solving
+sys.argv = ["wingwatch", "design", "--preset", "paper", "--solver", "SCS", "--json", out, "--no-compare"]
+cli.main()
+"""
+
+
+def test_a_ctrl_c_while_scs_solves_ends_the_design(tmp_path):
+    """SCS takes SIGINT itself while it iterates and ends with status SIGINT, a solver failure to cvxpy: a Ctrl-C
+    in a terminal went unnoticed, the design went on to its other attempts and ended as they did (with gains, exit
+    code 0, or `error: no gains found ... the failure is numerical`, 2). It ends now as at any other moment."""
+    import signal
+    import time
+
+    started, out = tmp_path / "started", tmp_path / "design.json"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    design = subprocess.Popen([sys.executable, "-c", SCS_DESIGN, str(started), str(out)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not started.exists() and design.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)  # inside SCS's iterations, which take seconds on the paper's problem
+        os.killpg(design.pid, signal.SIGINT)
+        _, errors = design.communicate(timeout=60)
+    finally:
+        if design.poll() is None:
+            os.killpg(design.pid, signal.SIGKILL)
+    assert design.returncode == 130, errors
+    assert [line for line in errors.splitlines() if not line.startswith("warning:")] == ["interrupted"], errors
+    assert not out.exists()

@@ -9,6 +9,7 @@ Every solution is verified independently before it is returned.
 
 from __future__ import annotations
 
+import functools
 import numbers
 import time
 import warnings
@@ -276,14 +277,46 @@ def _symmetric(P):
 
 
 def _solve(problem, options: DesignOptions) -> None:
-    """``problem.solve`` with the options' solver; a setting the solver rejects is a DesignError naming it."""
+    """``problem.solve`` with the options' solver; a setting the solver rejects is a DesignError naming it.
+
+    A Ctrl-C during the solve is a KeyboardInterrupt, whichever the solver: SCS takes SIGINT itself while it
+    iterates and ends with its status ``SIGINT``, a solver failure to cvxpy (:func:`_interruptible_scs`).
+    """
+    solver = _interruptible_scs() if options.solver == "SCS" else options.solver
     try:
-        problem.solve(solver=options.solver, **options.solver_kwargs())
+        problem.solve(solver=solver, **options.solver_kwargs())
     except TypeError as exc:
         if not options.solver_options:
             raise
         raise DesignError(f"solver_options {', '.join(options.solver_options)}: {options.solver} refused "
                           f"a setting ({exc})") from None
+
+
+@functools.cache
+def _interruptible_scs():
+    """cvxpy's SCS, but a solve that SCS ended on a Ctrl-C raises KeyboardInterrupt (one instance, so that cvxpy
+    keeps the problem's compiled form between solves, as it does for a solver given by name).
+
+    SCS replaces the SIGINT handler while it iterates and ends early with status ``scs.SIGINT``, which cvxpy
+    reports as a solver failure: the design went on to its other attempts and ended as they did (with gains,
+    or ``no gains found ... the failure is numerical``) instead of stopping, and each further SCS solve took
+    the next Ctrl-C the same way. The name differs from ``"SCS"``, as cvxpy requires of a solver given as an
+    instance; the solve is SCS's own.
+    """
+    import scs
+    from cvxpy.reductions.solvers.conic_solvers.scs_conif import SCS
+
+    class InterruptibleSCS(SCS):
+        def name(self):
+            return "SCS (stops on Ctrl-C)"
+
+        def solve_via_data(self, data, warm_start, verbose, solver_opts, solver_cache=None):
+            results = super().solve_via_data(data, warm_start, verbose, solver_opts, solver_cache)
+            if results["info"]["status_val"] == scs.SIGINT:
+                raise KeyboardInterrupt
+            return results
+
+    return InterruptibleSCS()
 
 
 def _target_region(target, options: DesignOptions) -> tuple[SpectrumRegion, Topology | None]:
