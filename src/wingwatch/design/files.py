@@ -105,11 +105,13 @@ def _with_provenance(data: dict, history: str | None) -> dict:
 
 
 def _write_json(data: dict, path) -> Path:
-    """``data`` written as indented JSON to ``path`` (parent folders created); the path."""
+    """``data`` written as indented JSON to ``path`` (parent folders created), whole or not at all
+    (:func:`~wingwatch.results.write_completed_text`); the path."""
+    from wingwatch.results import write_completed_text
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    return path
+    return write_completed_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def write_placement_file(gains: EstimatorGains, poles, path, history: str = "wingwatch.design.write_placement_file",
@@ -120,7 +122,8 @@ def write_placement_file(gains: EstimatorGains, poles, path, history: str = "win
 
 
 def write_design_file(result, path, history: str = "wingwatch.design.write_design_file") -> Path:
-    """Write a design result as JSON to ``path`` (parent folders are created).
+    """Write a design result as JSON to ``path`` (parent folders are created), whole or not at all
+    (:func:`~wingwatch.results.write_completed_text`: a Ctrl-C part-way keeps an older file of that name).
 
     Parameters
     ----------
