@@ -1,6 +1,7 @@
 """Health monitor: detection delay, no false alarm, isolation, accommodation."""
 
 import dataclasses
+import re
 import warnings
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 
 from _error_system import mode_by_hand
 from wingwatch.errors import DesignError
+from wingwatch.formatting import distinct_numbers
 from wingwatch.health import HEALTH_STATES, HealthMonitor, RecomputedThresholdWarning
 from wingwatch.scenario import UnusedSettingWarning, load_scenario, parse_scenario
 from wingwatch.supervision import Supervisor
@@ -964,7 +966,9 @@ def test_a_copy_with_other_gains_or_graph_gets_their_threshold_and_leaves_the_or
     sim = base.build()
     before = sim.supervisors[0].threshold
     designed = _designed(base).build()
-    other = dataclasses.replace(sim, estimator=IntermediateEstimator(sim.estimator.model, designed.estimator.gains))
+    with pytest.warns(RecomputedThresholdWarning, match="was computed for other gains than the simulation's"):
+        other = dataclasses.replace(sim, estimator=IntermediateEstimator(sim.estimator.model,
+                                                                         designed.estimator.gains))
     wanted = designed.supervisors[0].threshold
     assert wanted.value < before.value / 5  # the designed gains' gamma_d is far below the printed gains'
     got = other.supervisors[0].threshold
@@ -972,10 +976,12 @@ def test_a_copy_with_other_gains_or_graph_gets_their_threshold_and_leaves_the_or
     assert other.supervisors[0] is not sim.supervisors[0] and sim.supervisors[0].threshold is before
     assert other.run().health.attrs["threshold"] == pytest.approx(wanted.value, rel=1e-9)
     assert sim.run().health.attrs["threshold"] == before.value
-    # another starting graph: designed gains on eq. 28's graph moved to Fig. 4's
+    # another starting graph: designed gains on eq. 28's graph moved to Fig. 4's; the copy says so, as any
+    # simulation given a monitor whose J_th is not its own does
     fig4 = _designed(base).with_overrides(topology={"preset": "paper_fig4"}).build()
-    with warnings.catch_warnings():  # the documented way to compare estimators: recomputed without a warning
-        warnings.simplefilter("error", RecomputedThresholdWarning)
+    said = _recomputed_warning("other gains and another graph", designed.supervisors[0].threshold.value,
+                               fig4.supervisors[0].threshold.value)
+    with pytest.warns(RecomputedThresholdWarning, match=f"^{re.escape(said)}$"):
         moved = dataclasses.replace(designed, topology=fig4.topology,
                                     estimator=IntermediateEstimator(sim.estimator.model, fig4.estimator.gains))
     assert moved.supervisors[0].threshold.value == pytest.approx(fig4.supervisors[0].threshold.value, rel=1e-9)
@@ -996,10 +1002,19 @@ def _sweep_gamma_d(model, gains, eigenvalues, r):
     return peak
 
 
+def _recomputed_warning(other: str, given: float, used: float) -> str:
+    """The RecomputedThresholdWarning of an rms J_th ``given`` computed for ``other`` than the simulation's, which
+    supervises with ``used``, written out from the values as the user reads them."""
+    before, after = distinct_numbers(given, used)
+    return (f"this health monitor's rms detection threshold J_th = {before} was computed for {other} than the "
+            f"simulation's; it supervises with J_th = {after}, recomputed for the simulation's gains and graph (a "
+            "threshold from their ErrorSystem(estimator, topology) is their own)")
+
+
 def test_a_monitor_given_a_threshold_of_another_graph_warns_naming_the_old_and_the_new_j_th():
     """A J_th made for eq. 28's graph, given with its monitor to a simulation on a line of 4 UAVs: the
     simulation supervises with the line's J_th (1.2 x gamma_d there, checked by a frequency sweep) and says so;
-    on its own graph, or in a copy of that simulation, nothing is said."""
+    on its own graph nothing is said, and a copy of that simulation on the line says the same as the first."""
     import dataclasses
 
     from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
@@ -1028,8 +1043,53 @@ def test_a_monitor_given_a_threshold_of_another_graph_warns_naming_the_old_and_t
         own = Simulation(estimator, both_way, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
                          supervisors=[HealthMonitor(made)])
         assert own.supervisors[0].threshold is made
+    with pytest.warns(RecomputedThresholdWarning, match=rf"J_th = {made.value:.4g} was computed for another graph "
+                                                        rf"than the simulation's; it supervises with J_th = "
+                                                        rf"{swept:.3g}") as said:
         copied = dataclasses.replace(own, topology=line)
-        assert copied.supervisors[0].threshold.value == pytest.approx(swept, rel=1e-3)
+    assert said[0].filename == __file__  # the user's line, not dataclasses.replace's
+    assert copied.supervisors[0].threshold.value == pytest.approx(swept, rel=1e-3)
+
+
+def test_a_monitor_passed_by_hand_to_a_second_simulation_on_another_graph_warns_as_a_fresh_one_does():
+    """One HealthMonitor, built for eq. 28's graph and used there, then passed to an unrelated Simulation on a
+    line of 4 UAVs: the line's J_th is recomputed and said, with the words and values a monitor new to the line
+    gets; the value is that of a threshold computed on the line directly, and within the sweep's 0.1% of
+    1.2 x gamma_d there. Before, a monitor that had supervised once was recomputed for any later simulation
+    without a word."""
+    from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.presets import paper_gains, paper_model
+    from wingwatch.signals import DisturbanceModel, FaultSchedule
+    from wingwatch.simulate import Simulation
+    from wingwatch.topology import Topology
+
+    g = paper_gains()
+    gains = EstimatorGains(g.K1, -0.1 * g.K1, g.K3, -0.1 * g.K3, rho1=g.rho1, rho2=g.rho2, mu=g.mu)
+    estimator = IntermediateEstimator(paper_model(), gains)
+    both_way = Topology.paper_both_way()
+    line = Topology.from_edges(4, [(1, 0), (2, 1), (3, 2)])
+    made = DetectionThreshold.from_error_system(ErrorSystem(estimator, both_way), disturbance_bound=1.0)
+    on_line = DetectionThreshold.from_error_system(ErrorSystem(estimator, line), disturbance_bound=1.0)
+    monitor = HealthMonitor(made)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecomputedThresholdWarning)
+        first = Simulation(estimator, both_way, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
+                           supervisors=[monitor])
+    assert first.supervisors[0] is monitor
+    said = _recomputed_warning("another graph", made.value, on_line.value)
+    with pytest.warns(RecomputedThresholdWarning, match=f"^{re.escape(said)}$") as reused:
+        second = Simulation(estimator, line, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
+                            supervisors=[monitor])
+    with pytest.warns(RecomputedThresholdWarning) as fresh:
+        Simulation(estimator, line, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
+                   supervisors=[HealthMonitor(made)])
+    assert [str(w.message) for w in reused] == [str(w.message) for w in fresh]
+    assert reused[0].filename == __file__  # the user's line, as for every warning of the package
+    used = second.supervisors[0].threshold
+    assert used.value == pytest.approx(on_line.value, rel=1e-12) and used.explanation == on_line.explanation
+    swept = 1.2 * _sweep_gamma_d(paper_model(), gains, np.linalg.eigvalsh(line.laplacian()), 1)
+    assert used.value == pytest.approx(swept, rel=1e-3) and monitor.threshold is made  # the user's left alone
 
 
 def test_a_copy_with_other_gains_warns_of_an_empirical_threshold_and_the_collision_supervisor_follows():

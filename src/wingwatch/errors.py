@@ -11,6 +11,7 @@ the package that led to it, the user's own (:func:`caller_stacklevel`).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 
@@ -207,7 +208,9 @@ def caller_stacklevel() -> int:
 def _in_package(frame) -> bool:
     """Whether ``frame`` runs the package's code: a function of its files, or the ``__init__`` that
     ``dataclasses`` generates for one of its classes (compiled from ``"<string>"`` in the class's module), which
-    calls ``__post_init__`` (a ``Simulation``'s build-time warnings)."""
+    calls ``__post_init__`` (a ``Simulation``'s build-time warnings); or ``dataclasses.replace`` itself, which
+    calls that ``__init__`` (a copy of a Simulation, ``dataclasses.replace(sim, estimator=...)``, warns at the
+    user's line, not at the standard library's)."""
     filename = frame.f_code.co_filename
-    return filename.startswith(_PACKAGE_DIRECTORY) or (
+    return filename.startswith(_PACKAGE_DIRECTORY) or filename == dataclasses.__file__ or (
         filename == "<string>" and str(frame.f_globals.get("__name__", "")).startswith("wingwatch."))

@@ -91,8 +91,14 @@ class StaleThresholdWarning(WingwatchWarning):
 
 
 class RecomputedThresholdWarning(WingwatchWarning):
-    """A health monitor given to its first simulation holds an analytic J_th computed for other gains or another
-    graph: the simulation supervises with J_th recomputed for its own, and says from what to what."""
+    """A health monitor given to a simulation holds an analytic J_th computed for other gains or another graph:
+    the simulation supervises with J_th recomputed for its own, and says from what to what.
+
+    J_th = margin x gamma_d x the bound of d, with gamma_d the gain of the error system (eq. 14) of the gains on
+    the graph, holds for those alone. Every simulation that recomputes it says so, whether the monitor is new or
+    has supervised another simulation already (passed by hand to a second one, or in the copy that
+    ``dataclasses.replace(sim, estimator=...)`` makes to compare estimators): to the monitor these are one case.
+    Filter it where the recomputation is meant (``warnings.simplefilter("ignore", RecomputedThresholdWarning)``)."""
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -423,6 +429,19 @@ def _what_differs(threshold: DetectionThreshold, estimator: IntermediateEstimato
     return " and ".join(parts)
 
 
+def _warn_of_recomputed_threshold(given: DetectionThreshold, used: DetectionThreshold,
+                                  estimator: IntermediateEstimator, topology: Topology) -> None:
+    """Warn (:class:`RecomputedThresholdWarning`) that a monitor's J_th ``given``, computed for other gains or
+    another graph than ``estimator`` on ``topology``, is replaced by ``used``, theirs: both values, in digits that
+    tell them apart (:func:`~wingwatch.formatting.distinct_numbers`)."""
+    before, after = distinct_numbers(given.value, used.value)
+    warnings.warn(f"this health monitor's {given.method} detection threshold J_th = {before} was computed for "
+                  f"{_what_differs(given, estimator, topology)} than the simulation's; it supervises with "
+                  f"J_th = {after}, recomputed for the simulation's gains and graph (a threshold from their "
+                  "ErrorSystem(estimator, topology) is their own)", RecomputedThresholdWarning,
+                  stacklevel=caller_stacklevel())
+
+
 def _same_graph(a: Topology, b: Topology) -> bool:
     """Whether the topologies ``a`` and ``b`` are the same graph: the same object, or of equal
     :meth:`~wingwatch.topology.Topology.signature` (a J_th and the crosstalk gains hold for either)."""
@@ -490,10 +509,9 @@ class HealthMonitor(Supervisor):
     hold J_th at every evaluation (``health_threshold``). An ``empirical``
     one is kept, with a :class:`StaleThresholdWarning`. A simulation given
     other gains or another starting graph than the monitor's threshold was
-    computed for (``dataclasses.replace``) supervises with a copy of the
-    monitor adapted to them in the same way (:meth:`for_start`; a
-    :class:`RecomputedThresholdWarning` when the monitor is given to its first
-    simulation with a threshold of another graph or other gains).
+    computed for (the monitor passed to it by hand, or ``dataclasses.replace``)
+    supervises with a copy of the monitor adapted to them in the same way
+    (:meth:`for_start`), and says so (:class:`RecomputedThresholdWarning`).
     """
 
     def __init__(self, threshold: DetectionThreshold, period: float | None = None, confirm: int = 3,
@@ -520,7 +538,6 @@ class HealthMonitor(Supervisor):
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
         self._cached_estimator = None  # the gains the per-graph results are cached for (_use_gains)
-        self._started = False  # whether a simulation has had it (for_start): the next one is a copy's
         self.compensable = None if compensable is None else np.asarray(compensable, dtype=bool)
         if self.compensable is not None and self.compensable.ndim != 1:
             raise DesignError(f"compensable must hold one bool per UAV, got shape {self.compensable.shape}")
@@ -553,13 +570,13 @@ class HealthMonitor(Supervisor):
         that does not say what it was computed for (:meth:`DetectionThreshold.made_for`
         is None: given by hand) is kept as it is.
 
-        A monitor given to its first simulation with an analytic J_th of other
-        gains or another graph warns (:class:`RecomputedThresholdWarning`,
-        naming the old and the new J_th): the threshold the user passed is not
-        the one used. One that a simulation has had already (the copy
-        ``dataclasses.replace(sim, estimator=...)`` makes to compare estimators,
-        the documented way, README) is recomputed without a warning, as after
-        a reconfiguration (a ``threshold_updated`` event there).
+        A monitor given with an analytic J_th of other gains or another graph
+        warns (:class:`RecomputedThresholdWarning`, naming the old and the new
+        J_th): the threshold it holds is not the one used. Every simulation
+        that recomputes it warns, the copy ``dataclasses.replace(sim,
+        estimator=...)`` makes to compare estimators (README) as much as one
+        the same monitor is passed to by hand: to the monitor both are a
+        simulation of other gains or another graph than its J_th's.
 
         Raises
         ------
@@ -569,7 +586,6 @@ class HealthMonitor(Supervisor):
         threshold = self.threshold
         made_for = threshold.made_for(estimator, topology)
         same_graph = self.topology is None or _same_graph(self.topology, topology)
-        started_before, self._started = self._started, True
         if made_for is not False and same_graph:
             return self
         adapted = copy.copy(self)
@@ -585,14 +601,8 @@ class HealthMonitor(Supervisor):
             except DesignError as exc:
                 raise DesignError(f"HealthMonitor: its {threshold.method} detection threshold cannot be recomputed "
                                   f"for the simulation's estimator and graph: {exc}") from None
-            if not (started_before or math.isclose(adapted.threshold.value, threshold.value, rel_tol=1e-9)):
-                other = _what_differs(threshold, estimator, topology)
-                warnings.warn(f"this health monitor's {threshold.method} detection threshold J_th = "
-                              f"{threshold.value:.4g} was computed for {other} than "
-                              f"the simulation's; it supervises with J_th = {adapted.threshold.value:.4g}, "
-                              "recomputed for the simulation's gains and graph (a threshold from their "
-                              "ErrorSystem(estimator, topology) is their own)", RecomputedThresholdWarning,
-                              stacklevel=caller_stacklevel())
+            if not math.isclose(adapted.threshold.value, threshold.value, rel_tol=1e-9):
+                _warn_of_recomputed_threshold(threshold, adapted.threshold, estimator, topology)
             return adapted
         warnings.warn(f"the {threshold.method} detection threshold J_th = {threshold.value:.4g} of this health "
                       "monitor was calibrated on other gains or another graph than the simulation's, and is kept: "

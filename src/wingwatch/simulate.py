@@ -351,10 +351,12 @@ class Simulation:
         its instants; passive ones (``Supervisor.passive``: they only watch)
         get the states sampled at their instants after each block. A
         supervisor made for other gains or another starting graph (a copy by
-        ``dataclasses.replace(sim, estimator=...)`` or ``topology=...``) is
-        replaced by a copy of it made for this simulation's
-        (:meth:`Supervisor.for_start`: the health monitor's J_th is
-        recomputed), and the original simulation keeps its own.
+        ``dataclasses.replace(sim, estimator=...)`` or ``topology=...``, or
+        one passed by hand from another simulation) is replaced by a copy of
+        it made for this simulation's (:meth:`Supervisor.for_start`: the
+        health monitor's J_th is recomputed, with a
+        :class:`~wingwatch.health.RecomputedThresholdWarning` when it
+        changes), and the original simulation keeps its own.
     supervisor_period : float
         Seconds between the supervisors' instants, a whole number of steps
         ``dt`` (the first instant is at t = supervisor_period). The one
