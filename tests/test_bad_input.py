@@ -312,6 +312,62 @@ def test_check_warns_of_a_planned_departure_that_cuts_uavs_off_from_the_leader(t
             parse_scenario(tomllib.loads(CUT_OFF.format(rewire=rewire))).build()
 
 
+CUT_OFF_AT_START = """
+[simulation]
+duration = 2.0
+[topology]
+n_agents = 6
+edges = [["F1", "L"], ["F2", "F1"], ["F3", "F2"], ["F5", "F4"]]
+[reconfiguration]
+rewire = "{rewire}"
+[[communication_failures]]
+agent = "{leaving}"
+kind = "transceiver"
+start = 1.0
+"""
+
+#: The start's warning of CUT_OFF_AT_START: F4 - F5 hear neither the leader nor the others.
+AT_START = ("agents F4, F5 are not connected to the leader L in the starting graph, and simulated so: the estimator of "
+            "an agent the leader's information does not reach uses the output errors of the agents it hears (zeta2, "
+            "eq. 10, weighs them by L alone), its own alone where it hears no one (the decentralised estimator), as "
+            "after a radio failure that cuts it off mid-run")
+
+
+def _reach_warnings(rewire: str, leaving: str) -> list[tuple[str, str]]:
+    """(class name, message) of the cut-off warnings of building CUT_OFF_AT_START, in order."""
+    from wingwatch.topology import CutOffWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        parse_scenario(tomllib.loads(CUT_OFF_AT_START.format(rewire=rewire, leaving=leaving))).build()
+    return [(w.category.__name__, str(w.message)) for w in caught
+            if issubclass(w.category, CutOffWarning)]
+
+
+def test_a_departure_is_not_blamed_for_the_followers_cut_off_from_the_start():
+    """F4 - F5 cut off from the start; F2 leaves at 1 s with rewire = "none", cutting F3 off. The departure's
+    warning named F3, F4, F5, as if the departure had cut them all off: it names F3, the start's warning
+    F4 and F5. F5 leaving cuts no one off (F4 was cut off before): only the start's warning is given."""
+    leaves = "communication_failures[0]: F2 leaves the formation at 1 s and, with reconfiguration.rewire = 'none', "
+    assert _reach_warnings("none", "F2") == [
+        ("CutOffByDepartureWarning", leaves + "agent F3 no longer receives the leader's information from then on: "
+                                              "the estimates there go on from each UAV's own outputs alone (rewire = "
+                                              "'lowest_follower' or 'leader' links them again)"),
+        ("CutOffAtStartWarning", AT_START)]
+    assert _reach_warnings("none", "F5") == [("CutOffAtStartWarning", AT_START)]
+
+
+def test_the_run_s_events_tell_the_followers_cut_off_by_the_departure_from_those_cut_off_from_the_start():
+    """The gains_reverified event after F2 leaves said "agents F3, F4, F5 no longer receive the leader's
+    information"; F4 and F5 never did."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = parse_scenario(tomllib.loads(CUT_OFF_AT_START.format(rewire="none", leaving="F2"))).build().run()
+    (detail,) = [str(d) for k, d in zip(ds.event_kind.values, ds.event_detail.values) if k == "gains_reverified"]
+    assert detail.startswith("warning: agent F3 no longer receives the leader's information; agents F4, F5 have not "
+                             "received it from the start; Hurwitz on every mode")
+
+
 WINDOWED = """
 name = "windowed"
 [simulation]

@@ -524,6 +524,23 @@ def test_still_certified_explains_a_change_outside_the_region(paper_design):
     assert "no longer receive" in reason
 
 
+def test_a_gain_check_tells_the_uavs_a_departure_cut_off_from_those_cut_off_from_the_start(paper_design):
+    """L-F1-F2-F3 with F4 alone from the start; F2 leaves without rewiring. The check of the gains (with the
+    design's certificate, still_certified, and without one) said "agents F3, F4 no longer receive the leader's
+    information", blaming the departure for F4 too."""
+    from wingwatch.supervision import GainGuard
+
+    nominal = Topology.from_edges(5, [(1, 0), (2, 1), (3, 2)])
+    after, _ = nominal.remove_agent("F2", rewire="none")
+    said = ("warning: agent F3 no longer receives the leader's information; agent F4 has not received it from the "
+            "start; ")
+    for guard in (GainGuard(paper_design.estimator, nominal, certificate=paper_design),
+                  GainGuard(paper_design.estimator, nominal)):
+        ok, reason = guard.check(paper_design.estimator, [after])
+        assert ok and reason.startswith(said), reason
+    assert still_certified(paper_design, after, {"F4"})[1].startswith(said)
+
+
 def test_still_certified_counts_the_eigenvalues_outside_with_multiplicity_and_names_them(paper_design):
     """The complete graph on 6 UAVs has L eigenvalues 0 and 6 (five times): five lie outside [0, 4], not one."""
     graph = Topology.family("complete", 6)

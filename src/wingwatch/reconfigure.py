@@ -42,6 +42,7 @@ class FormationGraph:
         self.current = nominal  # re-indexed graph of the active agents
         self.removed_links: list[str] = []  # the links the last departure took away, by label
         self.added_links: list[str] = []  # the links it added in their place, by label (both ways)
+        self.cut_off: list[str] = []  # the UAVs the last departure left without the leader's information
 
     @property
     def departed(self) -> list[int]:
@@ -51,6 +52,10 @@ class FormationGraph:
     def remove(self, agent: int) -> list[tuple[int, int]]:
         """Remove the UAV with original index ``agent``; return the new links (original numbering).
 
+        Stores what changed, by label: the links removed and added, and the
+        UAVs the departure left without the leader's information
+        (:attr:`cut_off`; not those it did not reach before).
+
         The rewiring reads :attr:`current`, which has the departures but none of the radio failures (the
         simulator removes their links only from the graph it estimates on), so no link added for good
         depends on a failure that ends (:meth:`Topology.remove_agent`).
@@ -59,11 +64,18 @@ class FormationGraph:
             raise TopologyError(f"agent {self.nominal.labels[agent]} has already left the formation")
         position = self.active.index(agent)
         self.removed_links = self._links_of(position)
+        before = self._unreached()
         self.current, added = self.current.remove_agent(position, self.rewire)
         self.active.pop(position)
+        after = self._unreached()
+        self.cut_off = [label for label in self.current.labels if label in after - before]
         new = [(self.active[i], self.active[j]) for i, j in added]
         self.added_links = [f"{self.nominal.labels[i]}-{self.nominal.labels[j]}" for i, j in new]
         return new
+
+    def _unreached(self) -> set[str]:
+        """Labels of the UAVs in :attr:`current` that the leader's information does not reach."""
+        return {self.current.labels[k] for k in self.current.unreachable_from_leader()}
 
     def full(self) -> Topology:
         """The graph in the original numbering; departed UAVs have no links."""

@@ -69,7 +69,12 @@ class UnusedTableWarning(UnusedSettingWarning):
 
 
 class CutOffByDepartureWarning(CutOffWarning):
-    """A planned departure (a permanent radio failure) leaves UAVs that the leader's information no longer reaches."""
+    """A planned departure (a permanent radio failure) leaves UAVs that the leader's information no longer reaches.
+
+    It names the UAVs the departure cuts off alone: those the starting graph leaves without the leader's
+    information are named by the :class:`~wingwatch.topology.CutOffAtStartWarning`, and not blamed on the
+    departure.
+    """
 
 
 class CutOffByRadioFailureWarning(CutOffWarning):
@@ -1440,20 +1445,23 @@ def _warn_of_departures_that_cut_off(departures: dict[int, tuple[float, int]], t
     ``departures``: agent -> (time, entry) of its departure
     (:func:`_warn_of_radio_failures_after_departure`). The graph after each is
     the simulator's: :class:`~wingwatch.reconfigure.FormationGraph` with the
-    scenario's ``rewire`` rule, the departures applied in time order. The
-    run says the same in its events, only once the UAV has left.
+    scenario's ``rewire`` rule, the departures applied in time order. A UAV
+    the leader did not reach before a departure (from the start: the
+    :class:`~wingwatch.topology.CutOffAtStartWarning` names it) is not said
+    to be cut off by it. The run says the same in its events, only once the
+    UAV has left.
     """
     if not departures:
         return
     graph = FormationGraph(topology, rewire)
     for agent, (time, k) in _in_time_order(departures):
         graph.remove(agent)
-        if reach := graph.current.leader_reach_warning():
-            said = reach.removeprefix("warning: ").removesuffix("; ")
-            warnings.warn(f"communication_failures[{k}]: {topology.labels[agent]} leaves the formation at {time:g} s "
-                          f"and, with reconfiguration.rewire = {rewire!r}, {said} from then on: the estimates "
-                          "there go on from each UAV's own outputs alone (rewire = 'lowest_follower' or 'leader' "
-                          "links them again)", CutOffByDepartureWarning, stacklevel=caller_stacklevel())
+        leaves = (f"communication_failures[{k}]: {topology.labels[agent]} leaves the formation at {time:g} s and, "
+                  f"with reconfiguration.rewire = {rewire!r}")
+        if graph.cut_off:
+            warnings.warn(f"{leaves}, {not_reached_text(graph.cut_off)} from then on: the estimates there go on "
+                          "from each UAV's own outputs alone (rewire = 'lowest_follower' or 'leader' links them "
+                          "again)", CutOffByDepartureWarning, stacklevel=caller_stacklevel())
 
 
 def _in_time_order(departures: dict[int, tuple[float, int]]) -> list[tuple[int, tuple[float, int]]]:

@@ -511,6 +511,7 @@ class GainGuard:
             certified_gamma = certificate.gamma  # the certificate's gamma is its gains' alone (for_start)
         self._certified_gamma = None if certified_gamma is None else float(certified_gamma)
         self._reference = self._certified_gamma
+        self._cut_off_at_start: frozenset[str] | None = None  # cut_off_at_start, once asked for
 
     def for_start(self, estimator: IntermediateEstimator, nominal: Topology) -> "GainGuard":
         """This guard if it was made for ``estimator`` starting on ``nominal``; else the same guard (policy,
@@ -563,7 +564,7 @@ class GainGuard:
 
             reasons = []
             for topology in topologies:
-                ok, reason = still_certified(self.certificate, topology)
+                ok, reason = still_certified(self.certificate, topology, self.cut_off_at_start)
                 if not ok:
                     return False, reason
                 reasons.append(reason + _coupled_norm_note(error_systems(estimator, topology)[0]))
@@ -577,11 +578,25 @@ class GainGuard:
             worst = max(worst, norm)
             checked.append(what)
         limit = self._reference_from(error_systems) * (1.0 + self.tolerance)
-        prefix = "".join(dict.fromkeys(topology.leader_reach_warning() for topology in topologies))
+        prefix = "".join(dict.fromkeys(topology.leader_reach_warning(self.cut_off_at_start)
+                                       for topology in topologies))
         if worst > limit:
             return False, prefix + f"H-infinity norm w -> e_f rose to {worst:.4g}, above {self._reference_text()}"
         return True, prefix + (f"Hurwitz on {'; '.join(dict.fromkeys(checked))}; H-infinity norm {worst:.4g} <= "
                                f"{limit:.4g}, {self._reference_text()}")
+
+    @property
+    def cut_off_at_start(self) -> frozenset[str]:
+        """Labels of the UAVs the starting graph leaves without the leader's information (computed once).
+
+        A check's warning says them apart from the UAVs a change of the graph
+        cut off (:func:`~wingwatch.topology.not_reached_text`): a departure
+        elsewhere is not why they do not receive it.
+        """
+        if self._cut_off_at_start is None:
+            labels = self._nominal.labels
+            self._cut_off_at_start = frozenset(labels[k] for k in self._nominal.unreachable_from_leader())
+        return self._cut_off_at_start
 
     def _reference_text(self) -> str:
         """Which bound the norm is held to, e.g. "the starting graph's norm 1.354 (+1% allowed)": the certified

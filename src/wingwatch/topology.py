@@ -19,7 +19,7 @@ import math
 import numbers
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Literal, Mapping, Sequence, get_args
+from typing import TYPE_CHECKING, Callable, Collection, Literal, Mapping, Sequence, get_args
 
 import numpy as np
 import scipy.sparse as sp
@@ -57,19 +57,36 @@ class CutOffAtStartWarning(CutOffWarning):
     the UAVs they hear (docs/math.md, Graph)."""
 
 
-def not_reached_text(labels: Sequence[str]) -> str:
+def not_reached_text(labels: Sequence[str], cut_off_at_start: Collection[str] = ()) -> str:
     """"agents F2, F3 no longer receive the leader's information": the UAVs ``labels`` (the first
     :data:`~wingwatch.formatting.LISTED_LIMIT` named, the rest counted), as a run's events and the scenario
     checks say it (:meth:`Topology.leader_reach_warning`).
+
+    Those of ``labels`` in ``cut_off_at_start`` (labels of the UAVs the starting graph leaves without the leader's
+    information) are said apart, as never having received it: what changed the graph since (a departure, a radio
+    failure) is not what cut them off.
 
     Examples
     --------
     >>> not_reached_text(["F3"])
     "agent F3 no longer receives the leader's information"
+    >>> not_reached_text(["F3", "F4", "F5"], cut_off_at_start={"F4", "F5"})
+    "agent F3 no longer receives the leader's information; agents F4, F5 have not received it from the start"
+    >>> not_reached_text(["F4"], cut_off_at_start={"F4"})
+    "agent F4 has not received the leader's information from the start"
     """
-    names = listed(labels)
-    who = f"agents {names} no longer receive" if len(labels) > 1 else f"agent {names} no longer receives"
-    return f"{who} the leader's information"
+    lost = [label for label in labels if label not in cut_off_at_start]
+    never = [label for label in labels if label in cut_off_at_start]
+    parts = [f"{_agents(lost, 'no longer receives', 'no longer receive')} the leader's information"] if lost else []
+    if never:
+        what = "it" if lost else "the leader's information"
+        parts.append(f"{_agents(never, 'has not received', 'have not received')} {what} from the start")
+    return "; ".join(parts)
+
+
+def _agents(labels: Sequence[str], singular: str, plural: str) -> str:
+    """"agent F3 <singular>" or "agents F3, F4 <plural>": the subject ``labels`` (:func:`listed`) and its verb."""
+    return f"agents {listed(labels)} {plural}" if len(labels) > 1 else f"agent {listed(labels)} {singular}"
 
 #: Generated graphs for any formation size (:meth:`Topology.family`).
 GraphFamily = Literal["line", "star", "ring", "complete", "random"]
@@ -526,17 +543,20 @@ class Topology:
         reached[order] = True
         return np.flatnonzero(~reached).tolist()
 
-    def leader_reach_warning(self) -> str:
+    def leader_reach_warning(self, cut_off_at_start: Collection[str] = ()) -> str:
         """A warning naming the agents the leader's information no longer reaches, or "" when it reaches all.
 
         The first :data:`~wingwatch.formatting.LISTED_LIMIT` are named and the
         rest counted, so that the event detail stays short on a large formation.
+        ``cut_off_at_start``: labels of the agents the starting graph already
+        left without it, said apart (:func:`not_reached_text`): no later change
+        of the graph cut them off.
 
         Estimation goes on without a path (each agent's own output error zeta1
         drives its estimate), but those agents no longer hear of the others.
         """
         lost = self.unreachable_from_leader()
-        return f"warning: {not_reached_text([self.labels[k] for k in lost])}; " if lost else ""
+        return f"warning: {not_reached_text([self.labels[k] for k in lost], cut_off_at_start)}; " if lost else ""
 
     def is_connected(self) -> bool:
         """True when every agent is reachable from the leader."""

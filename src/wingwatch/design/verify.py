@@ -12,6 +12,7 @@ the gains, what it proves on the whole region is recomputed from P
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -414,7 +415,7 @@ def _excess_samples(region: SpectrumRegion, hull: tuple[float, float], n_points:
     return np.concatenate([np.linspace(a, b, max(2, n_points // len(parts))) for a, b in parts]).astype(complex)
 
 
-def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
+def still_certified(source, new_eigenvalues, cut_off_at_start: Collection[str] = ()) -> tuple[bool, str]:
     """Do the current gains stay certified after the graph changes?
 
     Parameters
@@ -425,6 +426,11 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     new_eigenvalues : array_like or Topology
         Eigenvalues of the new L (or L + G for a pinned certificate), or the
         new graph itself.
+    cut_off_at_start : collection of str
+        For a new graph: the labels of the agents its starting graph left
+        without the leader's information, which the reason's warning of the
+        agents it no longer reaches says apart
+        (:meth:`~wingwatch.topology.Topology.leader_reach_warning`).
 
     Returns
     -------
@@ -440,7 +446,7 @@ def still_certified(source, new_eigenvalues) -> tuple[bool, str]:
     gamma_text = f"gamma = {number(cert.gamma, '.6g')}" if cert.gamma is not None else "stability"
     hull = None
     if isinstance(new_eigenvalues, Topology):
-        prefix = new_eigenvalues.leader_reach_warning()
+        prefix = new_eigenvalues.leader_reach_warning(cut_off_at_start)
         if new_eigenvalues.directed and cert.gamma is not None:  # the LMIs bound each mode, not the coupling
             gamma_text += " per mode (on a directed graph the coupled formation's norm may exceed it)"
         if _gershgorin_inside(cert, new_eigenvalues):
