@@ -18,6 +18,21 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from wingwatch.estimator import EstimatorGains
+from wingwatch.presets import paper_gains
+
+
+def scaled_gains(distributed_scale: float) -> EstimatorGains:
+    """The paper's centralized gains K1, K3 with K2 = s K1, K4 = s K3.
+
+    The printed K2, K4 satisfy K2 C = K4 C = 0 (derived outside wingwatch), so they cannot
+    exercise the distributed term; these do whenever s != 0 (and switch it
+    off exactly for s = 0).
+    """
+    g = paper_gains()
+    return EstimatorGains(g.K1, distributed_scale * g.K1, g.K3, distributed_scale * g.K3,
+                          rho1=g.rho1, rho2=g.rho2, mu=g.mu)
+
 
 @dataclass(frozen=True)
 class StackedClosedLoop:

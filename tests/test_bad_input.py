@@ -334,14 +334,15 @@ AT_START = ("agents F4, F5 are not connected to the leader L in the starting gra
 
 
 def _reach_warnings(rewire: str, leaving: str) -> list[tuple[str, str]]:
-    """(class name, message) of the cut-off warnings of building CUT_OFF_AT_START, in order."""
+    """(class name, message) of the cut-off and joining warnings of building CUT_OFF_AT_START, in order."""
     from wingwatch.topology import CutOffWarning
+    from wingwatch.scenario import JoinedByRewiringWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         parse_scenario(tomllib.loads(CUT_OFF_AT_START.format(rewire=rewire, leaving=leaving))).build()
     return [(w.category.__name__, str(w.message)) for w in caught
-            if issubclass(w.category, CutOffWarning)]
+            if issubclass(w.category, (CutOffWarning, JoinedByRewiringWarning))]
 
 
 def test_a_departure_is_not_blamed_for_the_followers_cut_off_from_the_start():
@@ -366,6 +367,20 @@ def test_the_run_s_events_tell_the_followers_cut_off_by_the_departure_from_those
     (detail,) = [str(d) for k, d in zip(ds.event_kind.values, ds.event_detail.values) if k == "gains_reverified"]
     assert detail.startswith("warning: agent F3 no longer receives the leader's information; agents F4, F5 have not "
                              "received it from the start; Hurwitz on every mode")
+
+
+@pytest.mark.parametrize("rewire, links", [("lowest_follower", "F3-F1, F4-F1"), ("leader", "F3-L, F4-L")])
+def test_a_rewiring_that_joins_followers_cut_off_from_the_start_is_warned_of(rewire, links):
+    """The rule links every group the leader does not reach after the departure, F4 - F5 (cut off from the start)
+    with F3 (cut off by it): building said nothing of F4 and F5, whose estimators then run on the new graph."""
+    assert _reach_warnings(rewire, "F2") == [
+        ("JoinedByRewiringWarning", f"communication_failures[0]: F2 leaves the formation at 1 s and, with "
+                                    f"reconfiguration.rewire = {rewire!r}, the new links ({links}) also join F4, F5 "
+                                    "(cut off from the start) to the formation: from then on the leader's "
+                                    "information reaches them, and their estimators use the outputs of the UAVs "
+                                    "they hear on the new graph (link them in [topology] to have them in the "
+                                    "formation from the start)"),
+        ("CutOffAtStartWarning", AT_START)]
 
 
 WINDOWED = """

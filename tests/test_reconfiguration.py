@@ -1014,3 +1014,88 @@ def test_a_guard_refuses_a_certificate_for_the_pinned_laplacian_as_a_scenario_do
     with pytest.raises(ScenarioError) as caught:
         GainGuard(estimator, Topology.paper_fig4(), certificate=load_design_certificate(path, estimator))
     assert str(caught.value) == expected
+
+
+def test_a_rewiring_that_joins_a_group_cut_off_from_the_start_says_so_and_its_estimators_use_the_new_graph():
+    """L-F1-F2-F3, and F4-F5 apart from them (cut off from the start); F2 leaves at 1 s with the paper's rule,
+    which links every group the leader no longer reaches: F3 (cut off by the departure) and F4-F5 (cut off
+    from the start), both to F1. networkx gives the reach of the starting graph and of the graph after it (built
+    by hand: F2's links gone, F3-F1 and F4-F1 added); the reconfiguration event names the UAVs it joined to the
+    leader, which had said nothing of them. With a distributed term that acts (K2 C != 0), the estimates of F4
+    and F5 follow the stacked closed loop (tests/stacked_reference.py) on the starting graph until 1 s and on
+    the new one after, to the O(dt) of the held zeta2, not the loop on the starting graph throughout: F1's
+    fault at 1.2 s reaches them through the new link."""
+    from stacked_reference import scaled_gains, stacked_closed_loop, stacked_inputs
+
+    from wingwatch.topology import CutOffAtStartWarning
+
+    model, gains, dt = paper_model(), scaled_gains(0.5), 0.002
+    before = nx.Graph([("L", "F1"), ("F1", "F2"), ("F2", "F3"), ("F4", "F5")])
+    after = nx.Graph([("L", "F1"), ("F1", "F3"), ("F1", "F4"), ("F4", "F5")])
+    after.add_node("F2")  # gone: no links
+    joined = (set(before) - nx.descendants(before, "L") - {"L"}) & nx.descendants(after, "L")
+    without_f2 = before.subgraph(set(before) - {"F2"})
+    assert joined == {"F4", "F5"} and nx.descendants(before, "L") - nx.descendants(without_f2, "L") == {"F2", "F3"}
+    start = Topology.from_networkx(before, leader="L")
+    faults = FaultSchedule(6, 1, {1: [(0, Step(1.0, onset=1.2))], 5: [(0, Step(0.5, onset=0.2))]})
+    with pytest.warns(CutOffAtStartWarning, match=r"^agents F4, F5 are not connected to the leader L in the "):
+        sim = Simulation(IntermediateEstimator(model, gains), start, faults, DisturbanceModel(1), duration=2.0, dt=dt,
+                         record_dt=dt, communication=[CommunicationFailure("F2", "transceiver", 1.0)])
+    ds = sim.run()
+    (_, agent, _, detail), = _events(ds, "reconfiguration")
+    assert (agent, detail) == ("F2", "new links: F3-F1, F4-F1; removed links: F2-F1, F2-F3; the leader's information "
+                                     "now reaches F4, F5 (cut off from the start); 5 UAVs remain: L, F1, F3, F4, F5")
+    (_, _, _, detail), = _events(ds, "gains_reverified")
+    assert "receive" not in detail  # the leader reaches every UAV after the rewiring
+
+    def laplacian(graph):
+        return nx.laplacian_matrix(graph, nodelist=list(start.labels)).toarray().astype(float)
+
+    times, inputs = ds.time.values, stacked_inputs(ds.u.values, ds.u_cmd.values, ds.f.values, ds.d.values)
+    switch = int(np.searchsorted(times, 1.0 - 1e-9))
+
+    def reference_f_hat(later):
+        """f_hat of the stacked loop on ``before`` until 1 s, then on the graph ``later``."""
+        first, second = (stacked_closed_loop(model, gains, laplacian(g)) for g in (before, later))
+        head = first.lsim(inputs[:switch + 1], times[:switch + 1], np.zeros(first.A.shape[0]))
+        tail = second.lsim(inputs[switch:], times[switch:] - times[switch], head[-1])
+        _, x_hat, eta_hat = first.split(np.concatenate([head, tail[1:]]))
+        return eta_hat + np.einsum("qn,kin->kiq", gains.mu * model.F.T, x_hat)
+
+    rewired, kept = reference_f_hat(after), reference_f_hat(before)
+    group = [start.labels.index(label) for label in ("F4", "F5")]
+    simulated = ds.f_hat.values[switch + 1:, group]
+    off_new = np.abs(simulated - rewired[switch + 1:, group]).max(axis=(0, 2))
+    graphs_differ = np.abs(kept - rewired)[switch + 1:, group].max(axis=(0, 2))
+    assert np.all(graphs_differ > 0.01)  # F1's fault reaches the group only through the new link
+    assert np.all(off_new < 0.05 * graphs_differ)
+
+
+@pytest.mark.parametrize("rewire", ["none", "lowest_follower", "leader"])
+@pytest.mark.parametrize("edges, directed, leaving, unwired, rewired", [
+    # F3 cut off by the departure, F4 - F5 from the start
+    ([("L", "F1"), ("F1", "F2"), ("F2", "F3"), ("F4", "F5")], False, "F2", ({"F3"}, set()), (set(), {"F4", "F5"})),
+    # F4 cut off from the start, and alone once F5 leaves
+    ([("L", "F1"), ("F1", "F2"), ("F2", "F3"), ("F4", "F5")], False, "F5", (set(), set()), (set(), {"F4"})),
+    # docs/math.md, Graph: F3 heard by F2 alone
+    ([("L", "F1"), ("F1", "F2"), ("F3", "F2"), ("F2", "F4")], True, "F4", (set(), set()), (set(), {"F3"})),
+    # F3 also hears F4 <- F5, cut off from the start: linking F5 reaches F3 again through them
+    ([("L", "F1"), ("F1", "F2"), ("F2", "F3"), ("F4", "F3"), ("F5", "F4")], True, "F2", ({"F3"}, set()),
+     (set(), {"F4", "F5"})),
+])
+def test_the_formation_graph_names_whom_a_departure_cuts_off_and_whom_its_rewiring_joins(edges, directed, leaving,
+                                                                                         unwired, rewired, rewire):
+    """FormationGraph.cut_off and .joined against networkx's reach (nx.descendants of the leader, information
+    flowing along the edges) of the starting graph and of the graph after the departure: cut off, the UAVs the
+    leader reached before and no longer reaches; joined, those it did not reach before and reaches now. They are
+    also those worked out by hand (``unwired`` for rewire = "none", ``rewired`` for the rules, which link every
+    group the leader does not reach)."""
+    before = (nx.DiGraph if directed else nx.Graph)(edges)
+    graph = FormationGraph(Topology.from_networkx(before, leader="L"), rewire)
+    graph.remove(graph.nominal.labels.index(leaving))
+    after = nx.relabel_nodes(graph.current.graph(), dict(enumerate(graph.current.labels)))  # nodes by label
+    reached_before, reached_after = nx.descendants(before, "L"), nx.descendants(after, "L")
+    remaining = set(after) - {"L"}
+    assert set(graph.cut_off) == (reached_before & remaining) - reached_after
+    assert set(graph.joined) == (remaining - reached_before) & reached_after
+    assert (set(graph.cut_off), set(graph.joined)) == (unwired if rewire == "none" else rewired)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
-from stacked_reference import stacked_closed_loop, stacked_inputs
+from stacked_reference import scaled_gains, stacked_closed_loop, stacked_inputs
 
 import wingwatch.simulate as simulate
 from wingwatch.actuators import ActuatorFailure
@@ -35,18 +35,6 @@ from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
 
 OUTPUT_VARIABLES = ("x", "x_hat", "f", "f_hat", "d", "u", "u_cmd", "y", "residual", "wind_speed")
-
-
-def scaled_gains(distributed_scale: float) -> EstimatorGains:
-    """The paper's centralized gains K1, K3 with K2 = s K1, K4 = s K3.
-
-    The printed K2, K4 satisfy K2 C = K4 C = 0 (derived outside wingwatch), so they cannot
-    exercise the distributed term; these do whenever s != 0 (and switch it
-    off exactly for s = 0).
-    """
-    g = paper_gains()
-    return EstimatorGains(g.K1, distributed_scale * g.K1, g.K3, distributed_scale * g.K3,
-                          rho1=g.rho1, rho2=g.rho2, mu=g.mu)
 
 
 def estimator(distributed_scale: float | None = None) -> IntermediateEstimator:

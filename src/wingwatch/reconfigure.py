@@ -43,6 +43,8 @@ class FormationGraph:
         self.removed_links: list[str] = []  # the links the last departure took away, by label
         self.added_links: list[str] = []  # the links it added in their place, by label (both ways)
         self.cut_off: list[str] = []  # the UAVs the last departure left without the leader's information
+        self.joined: list[str] = []  # the UAVs without it before the last departure that its new links reach
+        self._cut_off_at_start: set[str] | None = None  # cut_off_at_start, once asked for
 
     @property
     def departed(self) -> list[int]:
@@ -52,9 +54,10 @@ class FormationGraph:
     def remove(self, agent: int) -> list[tuple[int, int]]:
         """Remove the UAV with original index ``agent``; return the new links (original numbering).
 
-        Stores what changed, by label: the links removed and added, and the
-        UAVs the departure left without the leader's information
-        (:attr:`cut_off`; not those it did not reach before).
+        Stores what changed, by label: the links removed and added, the UAVs
+        the departure left without the leader's information (:attr:`cut_off`)
+        and those the leader did not reach before that its new links reach
+        (:attr:`joined`).
 
         The rewiring reads :attr:`current`, which has the departures but none of the radio failures (the
         simulator removes their links only from the graph it estimates on), so no link added for good
@@ -69,6 +72,7 @@ class FormationGraph:
         self.active.pop(position)
         after = self._unreached()
         self.cut_off = [label for label in self.current.labels if label in after - before]
+        self.joined = [label for label in self.current.labels if label in before - after]
         new = [(self.active[i], self.active[j]) for i, j in added]
         self.added_links = [f"{self.nominal.labels[i]}-{self.nominal.labels[j]}" for i, j in new]
         return new
@@ -76,6 +80,13 @@ class FormationGraph:
     def _unreached(self) -> set[str]:
         """Labels of the UAVs in :attr:`current` that the leader's information does not reach."""
         return {self.current.labels[k] for k in self.current.unreachable_from_leader()}
+
+    @property
+    def cut_off_at_start(self) -> set[str]:
+        """Labels of the UAVs the starting graph leaves without the leader's information."""
+        if self._cut_off_at_start is None:
+            self._cut_off_at_start = {self.nominal.labels[k] for k in self.nominal.unreachable_from_leader()}
+        return self._cut_off_at_start
 
     def full(self) -> Topology:
         """The graph in the original numbering; departed UAVs have no links."""
@@ -101,7 +112,11 @@ class FormationGraph:
 
         The new links (:attr:`added_links`, ``new links: F3-F1; ...``, "none"
         where the others stay connected) come first, then the removed ones
-        (:attr:`removed_links`), both stored by :meth:`remove`. At most
+        (:attr:`removed_links`), both stored by :meth:`remove`, then the UAVs
+        the leader did not reach before the departure that the new links join
+        to it (:attr:`joined`, ``the leader's information now reaches F4, F5
+        (cut off from the start)``: the rule links every group the leader does
+        not reach, not only those the departure cut off). At most
         :attr:`DESCRIBE_LIMIT` links of each kind and UAVs are named, so that the
         line stays short in a large formation (the whole matrix, 20,000
         characters at 100 UAVs, made every event row as wide); ``a-b`` is a
@@ -116,6 +131,17 @@ class FormationGraph:
             remain += f": {', '.join(self.current.labels)}"
         if not self.departed:
             return f"no UAV has left; {remain}"
+        joined = f"the leader's information now reaches {self.joined_text()}; " if self.joined else ""
         return (f"new links: {listed(self.added_links, self.DESCRIBE_LIMIT) or 'none'}; "
-                f"removed links: {listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; {remain}")
+                f"removed links: {listed(self.removed_links, self.DESCRIBE_LIMIT) or 'none'}; "
+                f"{joined}{remain}")
+
+    def joined_text(self) -> str:
+        """"F4, F5 (cut off from the start)": :attr:`joined`, the first :attr:`DESCRIBE_LIMIT` named, and since
+        when the leader's information had not reached them (from the start, or before this departure: a
+        callable rule may leave groups cut off); "" when the last departure joined no one."""
+        if not self.joined:
+            return ""
+        since = "from the start" if set(self.joined) <= self.cut_off_at_start else "before this departure"
+        return f"{listed(self.joined, self.DESCRIBE_LIMIT)} (cut off {since})"
 

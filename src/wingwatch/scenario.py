@@ -34,7 +34,7 @@ from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
-from wingwatch.formatting import and_listed
+from wingwatch.formatting import and_listed, listed
 from wingwatch.health import (BelowThresholdWarning, DetectionThreshold, FaultEstimateSampler, HealthMonitor,
                               PartialAccommodationWarning, disturbance_bound, uncancellable_fault_fraction)
 from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInput
@@ -57,7 +57,8 @@ __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path
            "BelowThresholdWarning", "UnusedSettingWarning", "UnusedTableWarning", "ShortRunWarning",
            "AliasedSignalWarning", "SamplePeriodWarning", "IneffectiveAccommodationWarning", "RenamedKeyWarning",
            "PaperGainsOnOtherModelWarning", "PaperGainsWithOtherWeightsWarning", "UnflownFaultAccommodationWarning",
-           "recordable_variables", "CutOffByDepartureWarning", "CutOffByRadioFailureWarning"]
+           "recordable_variables", "CutOffByDepartureWarning", "CutOffByRadioFailureWarning",
+           "JoinedByRewiringWarning"]
 
 
 class UnusedSettingWarning(WingwatchWarning):
@@ -74,6 +75,16 @@ class CutOffByDepartureWarning(CutOffWarning):
     It names the UAVs the departure cuts off alone: those the starting graph leaves without the leader's
     information are named by the :class:`~wingwatch.topology.CutOffAtStartWarning`, and not blamed on the
     departure.
+    """
+
+
+class JoinedByRewiringWarning(WingwatchWarning):
+    """A planned departure's rewiring links UAVs the starting graph leaves without the leader's information
+    (:class:`~wingwatch.topology.CutOffAtStartWarning`) to the formation: from then on they receive it.
+
+    The rule (``lowest_follower``, ``leader``) links every group the leader does not reach after the departure,
+    one cut off from the start included (docs/math.md, Graph), and their estimators then run on the new graph,
+    coupled to the UAVs they now hear.
     """
 
 
@@ -1240,7 +1251,7 @@ class Scenario(Section):
             math.inf if e.end is None else e.end, e.leave))
             for k, entry in enumerate(self.communication_failures) if entry.enabled}
         departures = _warn_of_radio_failures_after_departure(communication, topology)
-        _warn_of_departures_that_cut_off(departures, topology, self.reconfiguration.rewire)
+        _warn_of_departures_that_change_the_leader_s_reach(departures, topology, self.reconfiguration.rewire)
         _warn_of_radio_windows_that_cut_off(communication, departures, topology, self.reconfiguration.rewire)
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
@@ -1438,9 +1449,11 @@ def _redesigned_gains(model: LinearModel, options, topologies: list[Topology]) -
     return design.synthesize_gains(model, region, options).gains
 
 
-def _warn_of_departures_that_cut_off(departures: dict[int, tuple[float, int]], topology: Topology, rewire: str) -> None:
-    """Warn (:class:`CutOffByDepartureWarning`) of each planned departure after which the leader's information
-    no longer reaches some UAVs.
+def _warn_of_departures_that_change_the_leader_s_reach(departures: dict[int, tuple[float, int]], topology: Topology,
+                                                       rewire: str) -> None:
+    """Warn of each planned departure after which the leader's information no longer reaches some UAVs
+    (:class:`CutOffByDepartureWarning`), or reaches UAVs it did not reach before (:class:`JoinedByRewiringWarning`:
+    the rewiring linked a group cut off from the start).
 
     ``departures``: agent -> (time, entry) of its departure
     (:func:`_warn_of_radio_failures_after_departure`). The graph after each is
@@ -1462,6 +1475,12 @@ def _warn_of_departures_that_cut_off(departures: dict[int, tuple[float, int]], t
             warnings.warn(f"{leaves}, {not_reached_text(graph.cut_off)} from then on: the estimates there go on "
                           "from each UAV's own outputs alone (rewire = 'lowest_follower' or 'leader' links them "
                           "again)", CutOffByDepartureWarning, stacklevel=caller_stacklevel())
+        if graph.joined:
+            warnings.warn(f"{leaves}, the new links ({listed(graph.added_links)}) also join "
+                          f"{graph.joined_text()} to the formation: from then on the leader's information reaches "
+                          "them, and their estimators use the outputs of the UAVs they hear on the new graph (link "
+                          "them in [topology] to have them in the formation from the start)",
+                          JoinedByRewiringWarning, stacklevel=caller_stacklevel())
 
 
 def _in_time_order(departures: dict[int, tuple[float, int]]) -> list[tuple[int, tuple[float, int]]]:

@@ -54,7 +54,9 @@ class CutOffWarning(WingwatchWarning):
 class CutOffAtStartWarning(CutOffWarning):
     """The starting graph leaves UAVs that the leader's information does not reach
     (:meth:`Topology.check_leader_reach`): simulated as they are, their estimators running on the outputs of
-    the UAVs they hear (docs/math.md, Graph)."""
+    the UAVs they hear (docs/math.md, Graph), until a departure's rewiring links them to the formation (the
+    ``reconfiguration`` event then names them, and a scenario warns of it before the run:
+    :class:`~wingwatch.scenario.JoinedByRewiringWarning`)."""
 
 
 def not_reached_text(labels: Sequence[str], cut_off_at_start: Collection[str] = ()) -> str:
@@ -667,7 +669,9 @@ class Topology:
 
         An agent is cut off when no directed information path from the leader
         reaches it any more (on an undirected graph: when it is no longer
-        connected to the leader). Every *orphan group* gets one new link: a
+        connected to the leader), and so is one that no path reached before
+        (cut off from the start; :attr:`~wingwatch.reconfigure.FormationGraph.joined`
+        names those a rule links). Every *orphan group* gets one new link: a
         group is a strongly connected set of cut-off agents that receives from
         no agent outside itself, so that every cut-off agent hears one of the
         groups and no link into one group reaches another. On an undirected
