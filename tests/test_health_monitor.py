@@ -966,7 +966,8 @@ def test_a_copy_with_other_gains_or_graph_gets_their_threshold_and_leaves_the_or
     sim = base.build()
     before = sim.supervisors[0].threshold
     designed = _designed(base).build()
-    with pytest.warns(RecomputedThresholdWarning, match="was computed for other gains than the simulation's"):
+    with warnings.catch_warnings():  # the documented way to compare estimators: recomputed without a warning
+        warnings.simplefilter("error", RecomputedThresholdWarning)
         other = dataclasses.replace(sim, estimator=IntermediateEstimator(sim.estimator.model,
                                                                          designed.estimator.gains))
     wanted = designed.supervisors[0].threshold
@@ -976,12 +977,15 @@ def test_a_copy_with_other_gains_or_graph_gets_their_threshold_and_leaves_the_or
     assert other.supervisors[0] is not sim.supervisors[0] and sim.supervisors[0].threshold is before
     assert other.run().health.attrs["threshold"] == pytest.approx(wanted.value, rel=1e-9)
     assert sim.run().health.attrs["threshold"] == before.value
-    # another starting graph: designed gains on eq. 28's graph moved to Fig. 4's; the copy says so, as any
-    # simulation given a monitor whose J_th is not its own does
+    # another starting graph: designed gains on eq. 28's graph moved to Fig. 4's, in a copy too without a word;
+    # the same monitor passed by hand to a simulation of theirs says it
     fig4 = _designed(base).with_overrides(topology={"preset": "paper_fig4"}).build()
     said = _recomputed_warning("other gains and another graph", designed.supervisors[0].threshold.value,
                                fig4.supervisors[0].threshold.value)
     with pytest.warns(RecomputedThresholdWarning, match=f"^{re.escape(said)}$"):
+        dataclasses.replace(fig4, supervisors=list(designed.supervisors))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecomputedThresholdWarning)
         moved = dataclasses.replace(designed, topology=fig4.topology,
                                     estimator=IntermediateEstimator(sim.estimator.model, fig4.estimator.gains))
     assert moved.supervisors[0].threshold.value == pytest.approx(fig4.supervisors[0].threshold.value, rel=1e-9)
@@ -1014,7 +1018,8 @@ def _recomputed_warning(other: str, given: float, used: float) -> str:
 def test_a_monitor_given_a_threshold_of_another_graph_warns_naming_the_old_and_the_new_j_th():
     """A J_th made for eq. 28's graph, given with its monitor to a simulation on a line of 4 UAVs: the
     simulation supervises with the line's J_th (1.2 x gamma_d there, checked by a frequency sweep) and says so;
-    on its own graph nothing is said, and a copy of that simulation on the line says the same as the first."""
+    on its own graph nothing is said, nor in a copy of that simulation on the line (the README's way to compare
+    estimators), which supervises with the same J_th."""
     import dataclasses
 
     from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
@@ -1043,11 +1048,9 @@ def test_a_monitor_given_a_threshold_of_another_graph_warns_naming_the_old_and_t
         own = Simulation(estimator, both_way, FaultSchedule(4, 1), DisturbanceModel(1), duration=1.0,
                          supervisors=[HealthMonitor(made)])
         assert own.supervisors[0].threshold is made
-    with pytest.warns(RecomputedThresholdWarning, match=rf"J_th = {made.value:.4g} was computed for another graph "
-                                                        rf"than the simulation's; it supervises with J_th = "
-                                                        rf"{swept:.3g}") as said:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecomputedThresholdWarning)
         copied = dataclasses.replace(own, topology=line)
-    assert said[0].filename == __file__  # the user's line, not dataclasses.replace's
     assert copied.supervisors[0].threshold.value == pytest.approx(swept, rel=1e-3)
 
 

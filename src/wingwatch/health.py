@@ -41,7 +41,8 @@ from wingwatch.events import isolation_detail
 from wingwatch.formatting import distinct_numbers, listed
 from wingwatch.provenance import unit_attrs
 from wingwatch.memory import MemoryEstimate
-from wingwatch.supervision import ErrorSystemSource, Supervisor, graph_error_system
+from wingwatch.supervision import (AdaptedSupervisorWarning, ErrorSystemSource, Supervisor,
+                                  graph_error_system)
 from wingwatch.topology import Topology, agent_indices
 from wingwatch.timing import whole_multiple
 from wingwatch.values import is_index, is_number
@@ -90,15 +91,15 @@ class StaleThresholdWarning(WingwatchWarning):
     """
 
 
-class RecomputedThresholdWarning(WingwatchWarning):
+class RecomputedThresholdWarning(AdaptedSupervisorWarning):
     """A health monitor given to a simulation holds an analytic J_th computed for other gains or another graph:
     the simulation supervises with J_th recomputed for its own, and says from what to what.
 
     J_th = margin x gamma_d x the bound of d, with gamma_d the gain of the error system (eq. 14) of the gains on
-    the graph, holds for those alone. Every simulation that recomputes it says so, whether the monitor is new or
-    has supervised another simulation already (passed by hand to a second one, or in the copy that
-    ``dataclasses.replace(sim, estimator=...)`` makes to compare estimators): to the monitor these are one case.
-    Filter it where the recomputation is meant (``warnings.simplefilter("ignore", RecomputedThresholdWarning)``)."""
+    the graph, holds for those alone. A simulation given the monitor new, or by hand after it supervised another
+    simulation, says so; a copy of a built simulation (``dataclasses.replace(sim, estimator=...)``, the README's
+    way to compare estimators) recomputes it without a word, that being what the copy is for
+    (:class:`~wingwatch.supervision.StartedSupervisors`)."""
 
 
 class PartialAccommodationWarning(WingwatchWarning):
@@ -572,11 +573,11 @@ class HealthMonitor(Supervisor):
 
         A monitor given with an analytic J_th of other gains or another graph
         warns (:class:`RecomputedThresholdWarning`, naming the old and the new
-        J_th): the threshold it holds is not the one used. Every simulation
-        that recomputes it warns, the copy ``dataclasses.replace(sim,
-        estimator=...)`` makes to compare estimators (README) as much as one
-        the same monitor is passed to by hand: to the monitor both are a
-        simulation of other gains or another graph than its J_th's.
+        J_th): the threshold it holds is not the one used. So does one passed
+        by hand to a second simulation after supervising a first. The copy
+        ``dataclasses.replace(sim, estimator=...)`` makes to compare estimators
+        (README) recomputes it without the warning
+        (:func:`~wingwatch.supervision.supervisors_for_start`).
 
         Raises
         ------

@@ -356,7 +356,8 @@ class Simulation:
         it made for this simulation's (:meth:`Supervisor.for_start`: the
         health monitor's J_th is recomputed, with a
         :class:`~wingwatch.health.RecomputedThresholdWarning` when it
-        changes), and the original simulation keeps its own.
+        changes, except in a copy: :class:`~wingwatch.supervision.StartedSupervisors`),
+        and the original simulation keeps its own.
     supervisor_period : float
         Seconds between the supervisors' instants, a whole number of steps
         ``dt`` (the first instant is at t = supervisor_period). The one
@@ -514,7 +515,7 @@ class Simulation:
         else:  # a copy with another graph or estimator (dataclasses.replace) gets a guard of its own
             self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
         # and supervisors of its own where theirs were made for others (the health monitor's J_th)
-        self.supervisors = supervisors_for_start(list(self.supervisors), self.estimator, self.topology,
+        self.supervisors = supervisors_for_start(self.supervisors, self.estimator, self.topology,
                                                  self.error_systems)
         self._warn_if_outside_the_certified_region()
         if not self.time_grid_checked:

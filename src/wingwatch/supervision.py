@@ -16,14 +16,15 @@ warning event.
 from __future__ import annotations
 
 import math
+import warnings
 from abc import ABC, abstractmethod
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Callable, Literal
+from typing import TYPE_CHECKING, Callable, Iterable, Literal
 
 import numpy as np
 import xarray as xr
 
-from wingwatch.errors import ScenarioError, SimulationError, seconds
+from wingwatch.errors import ScenarioError, SimulationError, WingwatchWarning, seconds
 from wingwatch.events import EVENT_KINDS, FORMATION_AGENT, FORMATION_EVENT_KINDS, Event
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator
 from wingwatch.memory import MemoryEstimate
@@ -35,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Event", "Supervisor", "SupervisorView", "SampledView", "GainGuard", "EVENT_KINDS",
            "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "graph_error_system", "ErrorSystemCache",
-           "supervisors_for_start"]
+           "supervisors_for_start", "StartedSupervisors", "AdaptedSupervisorWarning"]
 
 #: What gives the error system of an estimator on a graph and which of its modes it holds, in words:
 #: :func:`graph_error_system`, or a simulation's :class:`ErrorSystemCache` of its results.
@@ -445,14 +446,38 @@ class ErrorSystemCache:
         return found
 
 
-def supervisors_for_start(supervisors: list[Supervisor], estimator: IntermediateEstimator, topology: Topology,
-                          error_systems: ErrorSystemSource | None = None) -> list[Supervisor]:
+class AdaptedSupervisorWarning(WingwatchWarning):
+    """A supervisor given to a simulation of other gains or another graph than it was made for changed what it
+    computed from them (:meth:`Supervisor.for_start`; the health monitor's
+    :class:`~wingwatch.health.RecomputedThresholdWarning`). Not issued in a copy of a built simulation
+    (:class:`StartedSupervisors`), whose adaptation is what the copy is made for."""
+
+
+class StartedSupervisors(list):
+    """The supervisors of a built :class:`~wingwatch.simulate.Simulation` (:func:`supervisors_for_start`).
+
+    A simulation given them is a copy of a built one (``dataclasses.replace(sim, estimator=...)``, the README's
+    way to compare estimators): it adapts them to its gains and graph without an
+    :class:`AdaptedSupervisorWarning`, since adapting them is what the copy is for. A plain list (supervisors
+    passed by hand, one of them perhaps from another simulation) is adapted with the warning.
+    """
+
+
+def supervisors_for_start(supervisors: Iterable[Supervisor], estimator: IntermediateEstimator, topology: Topology,
+                          error_systems: ErrorSystemSource | None = None) -> StartedSupervisors:
     """``supervisors`` for a simulation of ``estimator`` starting on ``topology``: each one's
     :meth:`Supervisor.for_start`, and those that refer to a supervisor copied there refer to its copy
-    (:meth:`Supervisor.following`: the collision supervisor marks the health monitor of its own simulation)."""
-    adapted = [supervisor.for_start(estimator, topology, error_systems) for supervisor in supervisors]
+    (:meth:`Supervisor.following`: the collision supervisor marks the health monitor of its own simulation).
+    ``supervisors`` of a built simulation (:class:`StartedSupervisors`) are adapted without an
+    :class:`AdaptedSupervisorWarning`."""
+    started, supervisors = isinstance(supervisors, StartedSupervisors), list(supervisors)
+    with warnings.catch_warnings():
+        if started:
+            warnings.simplefilter("ignore", AdaptedSupervisorWarning)
+        adapted = [supervisor.for_start(estimator, topology, error_systems) for supervisor in supervisors]
     copies = {id(old): new for old, new in zip(supervisors, adapted) if new is not old}
-    return [supervisor.following(copies) for supervisor in adapted] if copies else adapted
+    return StartedSupervisors(supervisor.following(copies) for supervisor in adapted) if copies else \
+        StartedSupervisors(adapted)
 
 
 class GainGuard:
