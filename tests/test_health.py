@@ -1,5 +1,7 @@
 """Detection thresholds against closed forms and the error system's gains."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.integrate
@@ -139,7 +141,8 @@ def test_auto_disturbance_bound_against_closed_forms():
 
     Damage (eq. 31) d = scale e^(-3/t) rand[low, high] with e^(-3/t) <= 1; wind (eqs. 23-26, health.py):
     |V_const| + |V_a| <= max|V_const| + max|V_smax|, and the gust V_dmax rand(-1, 1) sin(2 pi t) + U(-pi, pi),
-    whose parts have RMS max|V_dmax| sqrt(E[u^2] mean sin^2) and pi / sqrt(3); the parts add.
+    whose parts have RMS max|V_dmax| sqrt(E[u^2] mean sin^2) and pi / sqrt(3); the parts add. With
+    gust_form = "phase" the uniform number is the sine's phase, so the pi (peak) or pi / sqrt(3) (RMS) is not added.
     """
     from wingwatch.health import disturbance_bound
     from wingwatch.signals import ComponentDamage, DisturbanceModel, WindModel
@@ -160,6 +163,13 @@ def test_auto_disturbance_bound_against_closed_forms():
     assert disturbance_bound(DisturbanceModel(1, wind=wind), "peak") == pytest.approx(2 + 5 + 15 + np.pi, rel=1e-12)
     both = DisturbanceModel(1, ComponentDamage(), wind)
     assert disturbance_bound(both, "rms") == pytest.approx(0.5 * _uniform_rms(-2.0, 2.0) + expected_rms, rel=1e-9)
+    # gust_form = "phase": V_dmax rand(-1, 1) sin(2 pi t + U(-pi, pi)), U a phase (rad), not a speed to add
+    # whose sine has, at any t (0.3 here), mean square 1/2 over the uniform phase
+    phase_sin2 = scipy.integrate.quad(lambda u: np.sin(0.3 + u) ** 2 / (2 * np.pi), -np.pi, np.pi)[0]
+    phase = DisturbanceModel(1, wind=dataclasses.replace(wind, gust_form="phase"))
+    assert disturbance_bound(phase, "rms") == pytest.approx(2.0 + 5.0 + 15.0 * _uniform_rms(-1.0, 1.0)
+                                                            * np.sqrt(phase_sin2), rel=1e-9)
+    assert disturbance_bound(phase, "peak") == pytest.approx(2 + 5 + 15, rel=1e-12)
     assert disturbance_bound(DisturbanceModel(1), "rms") == 1e-3  # nothing modelled: a small positive level
 
 

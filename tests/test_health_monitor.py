@@ -1099,3 +1099,25 @@ def test_a_fault_schedule_s_names_must_name_each_signal_of_their_agent():
     assert FaultSchedule(4, 1, faults).signal_names(1) == [repr(Step(1.0, onset=1.0)), repr(Step(2.0, onset=2.0))]
     with pytest.raises(ScenarioError, match=r"names\[1\] must be a list of one name per signal of faults\[1\] \(2\)"):
         FaultSchedule(4, 1, faults, {1: ["first"]})
+
+
+
+@pytest.mark.parametrize("method, damage, sine, uniform", [
+    ("rms", 0.5 * 2.0 / np.sqrt(3.0), 15.0 / np.sqrt(6.0), np.pi / np.sqrt(3.0)),
+    ("peak", 1.0, 15.0, np.pi)])
+def test_the_threshold_of_a_phase_gust_leaves_out_the_uniform_speed(method, damage, sine, uniform):
+    """paper_wind with gust_form = "phase": J_th = margin x gain x bound of d, the gain (gamma_d or ||h||_1) that of
+    the additive form, the bound of d without U(-pi, pi)'s ``uniform`` share (a phase, not a speed): the damage's
+    bound, plus 2 + 5 for the static wind, plus the gust's sine term V_dmax rand(-1, 1) sin(...)."""
+    base = load_scenario("paper_wind")
+    values = {}
+    for form in ("additive", "phase"):
+        disturbances = base.disturbances.model_dump()
+        disturbances["wind"]["gust_form"] = form
+        health = {**base.health.model_dump(exclude_unset=True), "threshold": method}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the faults below the threshold: not what is tested here
+            sim = base.with_overrides(disturbances=disturbances, health=health).build()
+        values[form] = sim.supervisors[0].threshold.value
+    phase_bound = damage + 2.0 + 5.0 + sine
+    assert values["phase"] / values["additive"] == pytest.approx(phase_bound / (phase_bound + uniform), rel=1e-12)

@@ -327,6 +327,31 @@ def test_steady_wind_is_constant_and_bounds_itself():
     assert SteadyWind().bound("rms") == 0.0  # calm air
 
 
+@pytest.mark.parametrize("gust_form", ["additive", "phase"])
+def test_the_wind_bounds_hold_for_the_drawn_wind_and_the_peak_bound_is_approached(gust_form):
+    """WindModel.bound against a Monte Carlo of eq. 26 with Table 2's ranges, 2000 runs round the ramp's peak (t1 =
+    30 s): no |d_w| above the peak bound, the largest within 15 % of it, and the RMS of all below the RMS bound.
+    With the gust alone at V_dmax = 15 m/s the peak is reached within 3 % and the RMS is the statistical one,
+    sqrt(15^2 / 6 + pi^2 / 3) (additive: below the bound, the sum of the parts' RMS) or 15 / sqrt(6) (phase: the
+    bound itself): in the phase form U(-pi, pi) is the sine's phase and adds nothing to the speed."""
+    times = np.arange(20.0, 40.0, 0.01)
+    wind = WindModel(gust_form=gust_form)
+    drawn = wind.draw(3, np.arange(2000), 1)(times)
+    assert 0.85 * wind.bound("peak") < np.abs(drawn).max() <= wind.bound("peak")
+    assert np.sqrt(np.mean(drawn ** 2)) <= wind.bound("rms")
+
+    gust = WindModel(constant_range=(0.0, 0.0), static_max_range=(0.0, 0.0), dynamic_max_range=(15.0, 15.0),
+                     gust_form=gust_form)
+    drawn = gust.draw(3, np.arange(200), 1)(times)
+    assert 0.97 * gust.bound("peak") < np.abs(drawn).max() <= gust.bound("peak")
+    added = np.pi ** 2 / 3.0 if gust_form == "additive" else 0.0
+    statistical = np.sqrt(15.0 ** 2 / 6.0 + added)
+    assert np.sqrt(np.mean(drawn ** 2)) == pytest.approx(statistical, rel=0.01)
+    assert statistical <= gust.bound("rms") + 1e-12
+    if gust_form == "phase":
+        assert gust.bound("rms") == pytest.approx(statistical, rel=1e-12)
+
+
 def test_the_steady_wind_a_turn_meets_is_the_constant_and_the_ramp_without_the_gust():
     """max|V_const| + max|V_smax| max|V_a / V_smax| over [start, end]: the ramp of eq. 24 rises to V_smax at t1 = 30
     s and falls to 0 at t2 = 400 s (closed form); the literal form ends at -V_smax at t2. Against the speed drawn

@@ -739,13 +739,28 @@ class WindModel(WindField):
         return [self.t0, self.t1, self.t2]
 
     def bound(self, method: Literal["rms", "peak"]) -> float:
-        """|V_s| <= max|V_const| + max|V_smax|; the gust |V_d| <= max|V_dmax| + pi (additive form), and the RMS
-        of its product of two independent factors is at most max|V_dmax| / sqrt(6), plus pi / sqrt(3)."""
-        v_const, v_static, v_dynamic = (max(abs(v) for v in values) for values in
-                                        (self.constant_range, self.static_max_range, self.dynamic_max_range))
-        if method == "peak":
-            return float(v_const + v_static + v_dynamic + np.pi)
-        return float(v_const + v_static + v_dynamic / np.sqrt(6.0) + np.pi / np.sqrt(3.0))
+        """A bound on the wind speed d_w of eq. 26 (m/s): its peak (``"peak"``) or RMS (``"rms"``).
+
+        For either method the static wind |V_s| <= max|V_const| + max|V_smax| (eqs. 23-24: the ramp's profile is at
+        most 1 in size); the gust's bound (:meth:`_gust_bound`) adds to it (triangle inequality).
+        """
+        v_const, v_static = (max(abs(v) for v in values) for values in (self.constant_range, self.static_max_range))
+        return float(v_const + v_static + self._gust_bound(method))
+
+    def _gust_bound(self, method: Literal["rms", "peak"]) -> float:
+        """A bound on the gust V_d of eq. 25 (m/s), by ``gust_form``.
+
+        Its sine term V_dmax rand(-1, 1) sin(2 pi t + phase) has peak max|V_dmax| and RMS at most
+        max|V_dmax| / sqrt(6): rand(-1, 1) has RMS 1 / sqrt(3) and the sine 1 / sqrt(2), over a period in the
+        additive form and at every t over the uniform phase in the phase form. In the additive form U(-pi, pi)
+        adds to the speed: pi to the peak, its RMS pi / sqrt(3) to the RMS. In the phase form it is the sine's
+        phase (rad), not a speed, and adds nothing.
+        """
+        v_dynamic = max(abs(v) for v in self.dynamic_max_range)
+        sine = v_dynamic if method == "peak" else v_dynamic / np.sqrt(6.0)
+        if self.gust_form == "phase":
+            return float(sine)
+        return float(sine + (np.pi if method == "peak" else np.pi / np.sqrt(3.0)))
 
 
 class DisturbanceModel:
