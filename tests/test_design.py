@@ -664,23 +664,33 @@ def test_fault_step_response_matches_scipy_impulse(paper_design):
     assert step.overshoot == pytest.approx(expected_overshoot, abs=1e-6)
 
 
-def test_fault_step_response_states_the_worst_case_over_every_agent_where_the_fault_may_be(paper_design):
-    """On the paper's Fig. 4 graph the fault at F3 settles slowest (crosstalk 0.0266), but a fault at L leaks more
-    (0.0286): overshoot and crosstalk are the worst over a fault at each agent, by scipy's impulse response of the
-    stacked system (df/dt = delta at that agent) independently of the expm recursion; the estimate shown is the
-    slowest agent's. Per mode, the overshoot is the worst mode's (16 % at lambda = 4, the slowest mode's 11 %)."""
-    est, graph = paper_design.estimator, Topology.paper_fig4()
-    step = fault_step_response(est, graph)
+def _step_figures_per_faulty_agent(est, graph, time):
+    """Overshoot (%), crosstalk and 2 % settling time (s) of a unit step fault at each agent in turn, from scipy's
+    impulse response of the stacked error system (df/dt = delta at that agent), independently of the expm
+    recursion of fault_step_response."""
     A, B, Cf = ErrorSystem(est, graph).stacked_matrices()
     N, q, r, width = graph.n_agents, est.model.n_faults, est.model.n_disturbances, est.E1.shape[1]
     overshoots, crosstalks, settling = [], [], []
     for k in range(N):
-        _, y = scipy.signal.impulse((A, B[:, [k * width + r]], Cf, np.zeros((N * q, 1))), T=step.time)
+        _, y = scipy.signal.impulse((A, B[:, [k * width + r]], Cf, np.zeros((N * q, 1))), T=time)
         fhat = -y[:, 0::q]
         fhat[:, k] += 1.0
         overshoots.append(max(0.0, fhat[:, k].max() - 1.0) * 100)
         crosstalks.append(np.abs(np.delete(fhat, k, axis=1)).max())
-        settling.append(step.time[np.nonzero(np.abs(fhat[:, k] - 1.0) > 0.02)[0][-1] + 1])
+        settling.append(time[np.nonzero(np.abs(fhat[:, k] - 1.0) > 0.02)[0][-1] + 1])
+    return overshoots, crosstalks, settling
+
+
+def test_fault_step_response_states_the_worst_case_over_every_agent_where_the_fault_may_be(paper_design):
+    """With the default design (synthesized on eq. 28's graph) on the paper's Fig. 4 graph the fault at F3 settles
+    slowest (crosstalk 0.0266), but a fault at L leaks more (0.0286): overshoot and crosstalk are the worst over a
+    fault at each agent, by scipy's impulse response of the stacked system (df/dt = delta at that agent)
+    independently of the expm recursion; the estimate shown is the slowest agent's. Per mode, the overshoot is the
+    worst mode's (16 % at lambda = 4, the slowest mode's 11 %)."""
+    est, graph = paper_design.estimator, Topology.paper_fig4()
+    step = fault_step_response(est, graph)
+    N, q, r = graph.n_agents, est.model.n_faults, est.model.n_disturbances
+    overshoots, crosstalks, settling = _step_figures_per_faulty_agent(est, graph, step.time)
     slowest = int(np.argmax(settling))
     assert crosstalks[slowest] < 0.95 * max(crosstalks)  # the case the slowest agent's figure understated
     assert step.crosstalk == pytest.approx(max(crosstalks), rel=1e-4)
@@ -696,6 +706,24 @@ def test_fault_step_response_states_the_worst_case_over_every_agent_where_the_fa
         expected.append(max(0.0, (1.0 - y).max() - 1.0) * 100)
     assert per_mode.overshoot == pytest.approx(max(expected), rel=1e-4) and max(expected) > 1.2 * min(expected)
     assert per_mode.where.endswith("settles slowest; overshoot the worst over the 3 graph modes")
+
+
+def test_the_crosstalk_figures_design_md_quotes_belong_to_their_graphs(paper_design):
+    """docs/design.md, section 3: the default design (synthesized on eq. 28's graph) leaks 0.0266 from a fault at
+    any agent on eq. 28's graph; on Fig. 4's graph F3's fault settles slowest with crosstalk 0.0266 and L's leaks
+    0.0286; gains synthesized on Fig. 4's graph give 0.0260 (F3, slowest) and 0.0279 (L) there."""
+    fig4 = Topology.paper_fig4()
+    own = synthesize_gains(paper_model(), fig4)
+    for est, graph, expected in ((paper_design.estimator, Topology.paper_both_way(), [0.0266] * 4),
+                                 (paper_design.estimator, fig4, [0.0286, 0.0286, 0.0266, 0.0266]),
+                                 (own.estimator, fig4, [0.0279, 0.0279, 0.0260, 0.0260])):
+        time = fault_step_response(est, graph).time
+        _, crosstalks, settling = _step_figures_per_faulty_agent(est, graph, time)
+        np.testing.assert_allclose(crosstalks, expected, atol=5e-5)
+        if graph is fig4:
+            assert graph.labels[int(np.argmax(settling))] == "F3"
+    worst = compare_designs({"eq. 28": paper_design, "Fig. 4": own}, fig4).summaries
+    assert [summary.step.crosstalk for summary in worst] == pytest.approx([0.0286, 0.0279], abs=5e-5)
 
 
 def test_design_file_round_trip(paper_design, tmp_path):
