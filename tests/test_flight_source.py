@@ -130,6 +130,28 @@ def test_a_gusty_wind_along_a_ground_track_needs_no_lateral_command_and_across_i
     assert np.abs(across[t >= 30.0, 0, 0]).max() > 1.0
 
 
+def test_paper_winds_straight_leg_commands_are_the_joins_tail_as_docs_flight_md_says():
+    """docs/flight.md, section 6: paper_wind (seed 2021, wind along the track) after the join: the largest |u_cmd|
+    from 15 s, 0.00105 m/s^2 at 16.9 s, above 0.001 m/s^2 from 16.5 to 17.3 s alone, below 0.0001 from 25 s;
+    the join peaks at 1.85 m/s^2 (24/13) at t = 0. The straight leg runs on to the turn at 200 s; 40 s of it here."""
+    from wingwatch.scenario import load_scenario
+
+    scenario = load_scenario("paper_wind")
+    simulation = {**scenario.simulation.model_dump(exclude_unset=True), "duration": 40.0}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the health monitor's faults below its threshold: not what is tested
+        ds = scenario.with_overrides(simulation=simulation).build().run(variables=("u_cmd",))
+    size = np.abs(ds.u_cmd.isel(input=0).transpose("time", "agent").values).max(axis=1)
+    t = ds.time.values
+    assert size[0] == pytest.approx(24.0 / 13.0, rel=1e-9) and size.max() == size[0]
+    after_join = t >= 15.0
+    assert size[after_join].max() == pytest.approx(0.00105, abs=5e-6)
+    assert t[after_join][np.argmax(size[after_join])] == pytest.approx(16.9)
+    above = t[after_join & (size > 0.001)]
+    assert (above.min(), above.max()) == pytest.approx((16.5, 17.3))
+    assert size[t >= 25.0].max() < 1e-4
+
+
 def test_differential_wind_is_compensated():
     """Each UAV meets its own constant wind: followers still settle on their slots (no drift)."""
     winds = np.array([[0.0, 2.0], [4.0, -3.0], [-2.0, 0.0], [1.0, 5.0]])
