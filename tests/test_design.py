@@ -626,6 +626,7 @@ def test_min_gain_finds_a_bound_below_its_cap_that_its_gains_and_report_keep():
     found, gains = result.info.gain_bound, result.gains
     norms = [np.linalg.norm(np.vstack([gains.K1, gains.K3]), 2), np.linalg.norm(np.vstack([gains.K2, gains.K4]), 2)]
     assert max(norms) <= found <= cap
+    assert round(found, 2) == 28.91  # docs/design.md: the bound the default cap, 200, finds too
     assert result.verification.hinf_norm <= 0.3
     # the smallest to 5 %: minimising gamma under a bound 5 % lower cannot reach 0.3
     assert synthesize_gains(model, topology, DesignOptions(gain_bound=0.95 * found)).gamma > 0.3
@@ -641,6 +642,17 @@ def test_min_gain_finds_a_bound_below_its_cap_that_its_gains_and_report_keep():
                                          r"([\d.]+) caps", line).groups()]
     np.testing.assert_allclose(shown[:2], norms, rtol=1e-3)
     assert shown[2] == printed and max(norms) < 0.9 * found
+
+
+def test_min_gain_at_the_default_cap_prints_what_design_md_shows():
+    """docs/design.md, section 4: `wingwatch design --preset paper --objective min_gain --gamma 0.3`, the default
+    cap 200: 11 SDPs find the bound 28.91, which the header prints with its cap, gains of norms 23.24 and 4.5 and a
+    computed norm of 0.258."""
+    result = synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(objective="min_gain", gamma=0.3))
+    report = result.report()
+    assert "gain bound 28.91 on ||Y|| / lambda_min(P) (the smallest found, cap 200), gamma = 0.3" in report
+    assert "|[K1; K3]| = 23.24, |[K2; K4]| = 4.5 (the gain bound 28.91 caps" in report
+    assert ", 11 SDP(s), " in report and round(result.verification.hinf_norm, 3) == 0.258
 
 
 @pytest.mark.slow

@@ -96,8 +96,9 @@ def design_command(
     rho1: Annotated[float, typer.Option(help="Weight of the centralized output error.")] = 0.5,
     rho2: Annotated[float, typer.Option(help="Weight of the distributed output error.")] = 0.5,
     mu: Annotated[Optional[float], typer.Option(
-        help="S = mu F^T (eq. 13); default the scenario's estimator.mu (or estimator.design.mu), else 1.2 "
-             "(Table 2), with a warning if the gain bound holds the design back on a model with a large F.")] = None,
+        help="S = mu F^T (eq. 13). Left out: the scenario's estimator.mu (or estimator.design.mu), else 1.2 "
+             "(Table 2) with a warning (MuScaleWarning) if the gain bound holds the design back on a model with a "
+             "large F; a --mu given, even 1.2, is used without the warning.")] = None,
     poles: Annotated[Optional[str], typer.Option(
         help="Place the poles of one UAV's error dynamics A1 - rho1 [K1; K3] C1 instead of the LMI design: "
              "n + q poles (1/s), comma-separated, complex ones as -8+6j with their conjugates, e.g. "
