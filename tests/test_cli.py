@@ -602,7 +602,7 @@ def test_check_writes_its_report_to_stdout_and_its_warnings_to_stderr():
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "wingwatch.cli", "check", "paper_no_wind"], capture_output=True,
+    done = subprocess.run([sys.executable, "-m", "wingwatch", "check", "paper_no_wind"], capture_output=True,
                           text=True, check=False)
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("ok: paper_no_wind: 4 agents") and "(A, C) is observable" in done.stdout
@@ -940,7 +940,7 @@ _, scenario, out, started = sys.argv
 cli._figure_jobs = lambda ds, out_dir, *_: _slow_figures.figure_jobs(out_dir, Path(started))
 cli._figure_workers = lambda: 2
 sys.argv = ["wingwatch", "run", scenario, "--out", out, "-q"]
-cli.main()
+cli.app()
 """
 
 
@@ -1157,3 +1157,45 @@ def test_check_states_degenerate_gains_once_whether_printed_or_warned_of_when_bu
         result = runner.invoke(app, ["check", str(path)])
         assert result.exit_code == 0, result.output
         assert " ".join(result.output.split()).count("warning: the distributed output-error term is inactive") == 1
+
+
+class _InterruptedImport:
+    """A finder of modules for ``sys.meta_path`` that raises KeyboardInterrupt when ``name`` is imported: a
+    Ctrl-C while the command line is imported."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == self.name:
+            raise KeyboardInterrupt
+        return None
+
+
+def _interrupted_exit(capsys, start) -> tuple[object, str]:
+    """The exit code of ``start()`` and what it wrote to stderr."""
+    with pytest.raises(SystemExit) as ended:
+        start()
+    return ended.value.code, capsys.readouterr().err
+
+
+def test_the_script_and_python_m_wingwatch_call_one_entry_point_that_reports_a_ctrl_c_while_importing(
+        monkeypatch, capsys):
+    """The installed script, as pyproject.toml's [project.scripts] names it, is wingwatch.__main__.main, the
+    function ``python -m wingwatch`` runs; a Ctrl-C while either imported the command line ends with the one line
+    of a Ctrl-C before the command and code 130 (the script imported wingwatch.cli:app itself: a traceback)."""
+    import pkgutil
+    import runpy
+    import sys
+
+    import wingwatch.__main__
+
+    scripts = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text(encoding="utf-8"))
+    script = pkgutil.resolve_name(scripts["project"]["scripts"]["wingwatch"])
+    assert script is wingwatch.__main__.main
+    monkeypatch.delitem(sys.modules, "wingwatch.cli")
+    monkeypatch.setattr(sys, "meta_path", [_InterruptedImport("wingwatch.cli"), *sys.meta_path])
+    expected = (130, "interrupted before the command started: nothing was written\n")
+    assert _interrupted_exit(capsys, script) == expected
+    monkeypatch.delitem(sys.modules, "wingwatch.__main__")  # runpy runs it afresh, as python -m does
+    assert _interrupted_exit(capsys, lambda: runpy.run_module("wingwatch", run_name="__main__")) == expected

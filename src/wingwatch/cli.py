@@ -35,17 +35,13 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
 from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
                                    earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed, listed
-from wingwatch.interrupts import held_interrupt
+from wingwatch.interrupts import NOT_STARTED, held_interrupt
 from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
 
 #: click's UsageError, of the click that typer uses (from typer 0.29 a copy of its own, typer._click).
 _USAGE_ERROR = next(kind for kind in typer.BadParameter.__mro__ if kind.__name__ == "UsageError")
-
-
-#: What a Ctrl-C before any command began says after ``interrupted`` (``python -m wingwatch`` says it too).
-NOT_STARTED = " before the command started: nothing was written"
 
 
 @contextmanager
@@ -1175,11 +1171,3 @@ def _register_optional_commands() -> None:
 
 _register_optional_commands()
 
-
-def main() -> None:  # pragma: no cover - console entry point
-    """Entry point for ``python -m wingwatch``."""
-    app()
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -14,7 +14,11 @@ import signal
 import threading
 from typing import Callable, Iterator
 
-__all__ = ["deferred_interrupt", "held_interrupt"]
+__all__ = ["NOT_STARTED", "deferred_interrupt", "held_interrupt"]
+
+#: What a Ctrl-C before any command began says after ``interrupted``: during the import of the command line
+#: (:func:`wingwatch.__main__.main`) or its parsing of the arguments (:func:`wingwatch.cli._usage_errors`).
+NOT_STARTED = " before the command started: nothing was written"
 
 
 @contextlib.contextmanager
