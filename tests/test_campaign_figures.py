@@ -848,11 +848,13 @@ def test_column_figures_keep_every_panel_a_column_wide_with_7_pt_text(tmp_path, 
     assert [p.suffix for p in written] == [".png", ".pdf", ".txt"]
 
 
-def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, monkeypatch):
+@pytest.mark.parametrize("quiet", [[], ["-q"]])
+def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, monkeypatch, quiet):
     """`wingwatch campaign summarize` writes figures/figures.json (cli_figures.write_recorded, as `run`): it lists
     exactly the figure files the command wrote, those in the directory but a file of the user's; a figure with no
-    value anywhere (hist_convergence_time: only in a failed run) is neither written nor listed. The figures an
-    earlier summary recorded are removed first, as a run removes its own, and the user's file is kept."""
+    value anywhere (hist_convergence_time: only in a failed run) is neither written nor listed, and said so, also
+    under --quiet (which hid it). The figures an earlier summary recorded are removed first, as a run removes its
+    own, and the user's file is kept."""
     from typer.testing import CliRunner
 
     import wingwatch.campaign
@@ -871,7 +873,7 @@ def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, m
     for name in ("hist_old_metric.png", "my_sketch.png"):  # an earlier summary's figure, and the user's
         (folder / name).write_bytes(b"figure")
     (folder / FIGURE_RECORD).write_text(json.dumps({"written_by": "wingwatch", "files": ["hist_old_metric.png"]}))
-    shown = CliRunner().invoke(app, ["campaign", "summarize", str(tmp_path), "--out", str(out)])
+    shown = CliRunner().invoke(app, ["campaign", "summarize", str(tmp_path), "--out", str(out), *quiet])
     assert shown.exit_code == 0, shown.output
     assert "note: removed 2 files of an earlier run (figures)" in " ".join(shown.output.split())  # with its record
     record = json.loads((folder / FIGURE_RECORD).read_text(encoding="utf-8"))
@@ -881,3 +883,4 @@ def test_campaign_summarize_records_the_figures_it_wrote_as_run_does(tmp_path, m
     assert listing == ["hist_rmse.pdf", "hist_rmse.png", "rmse_vs_wind.pdf", "rmse_vs_wind.png"]
     assert "figures not written, as no panel of theirs draws data: hist_convergence_time" in " ".join(
         shown.output.split())
+    assert ("runs ok" in shown.output) is not quiet and ("statistics over runs" in shown.output) is not quiet

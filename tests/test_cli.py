@@ -556,12 +556,15 @@ def test_animate_of_results_that_did_not_fly_names_the_switch(tmp_path):
     assert "was the [flight] layer enabled" not in said
 
 
-def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collisions(tmp_path):
+@pytest.mark.parametrize("quiet", [[], ["-q"]])
+def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collisions(tmp_path, quiet):
+    """The figures not written, as they draw no data, are named, also under --quiet (which hid it): it silences
+    progress and tables, not what was left out."""
     from wingwatch.scenario import builtin_scenario_path
 
     text = builtin_scenario_path("collision").read_text().replace("duration = 60.0", "duration = 6.0", 1)
     (tmp_path / "collision.toml").write_text(text)
-    result = runner.invoke(app, ["run", str(tmp_path / "collision.toml"), "--out", str(tmp_path / "out")])
+    result = runner.invoke(app, ["run", str(tmp_path / "collision.toml"), "--out", str(tmp_path / "out"), *quiet])
     assert result.exit_code == 0, result.output
     figures = {path.name for path in (tmp_path / "out" / "figures").iterdir()} - {"figures.json"}  # the record
     assert {"flight_separation.png", "flight_trajectories.png"} <= figures
@@ -572,7 +575,7 @@ def test_run_writes_the_separation_figure_of_a_formation_that_watches_for_collis
     said = " ".join(result.output.split())
     assert said.count("figures not written") == 1
     assert "figures not written, as no panel of theirs draws data: fig14_faults, detection_statistic" in said
-    assert f"and {len(figures)} figure files" in said
+    assert (f"and {len(figures)} figure files" in said) is not quiet  # the closing summary
 
 
 def test_run_of_several_runs_reports_their_mean_and_spread(tmp_path):

@@ -551,8 +551,8 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
     if not quiet:
         _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single),
                        _table_agents(formation, formation=True))
-        if jobs:
-            _say_skipped(written.skipped)
+    if jobs:
+        _say_skipped(written.skipped)
     return metrics
 
 
@@ -832,7 +832,8 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
 
 def _say_skipped(skipped: Sequence[str]) -> None:
     """Name, once, the figures a writer left out, as no panel of theirs draws data
-    (:attr:`wingwatch.plots.FigureFiles.skipped`)."""
+    (:attr:`wingwatch.plots.FigureFiles.skipped`); also under ``--quiet``, which silences progress and tables,
+    not the notice of what was not written."""
     if skipped:
         console.print(f"figures not written, as no panel of theirs draws data: {', '.join(skipped)}",
                       markup=False)
@@ -956,9 +957,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         ds, _ = _run_one(scenario, out / case, quiet, figures=False, history=history)
         datasets[case] = _run_zero(ds)
     if figures:
-        written = _paper_figures(out)
-        if not quiet:
-            _say_skipped(written.skipped)
+        _say_skipped(_paper_figures(out).skipped)
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets, simulation) if "pos_x" in datasets["wind"] else None

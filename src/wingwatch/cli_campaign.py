@@ -231,12 +231,11 @@ def summarize_command(
         out = directory / "summary" if out is None else out
         _remove_earlier_outputs(out, ())  # the figures an earlier summary recorded: none stays out of date
         written, skipped = _write_summary_files(results, summary, out, figures, command_line(ctx))
-        if quiet:
-            return
-        counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
-        console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
-                      f"wrote {len(written)} files to {out}", markup=False)
-        _say_skipped(skipped)
+        if not quiet:
+            counts = {k: int(summary[f"runs_{k}"].sum()) for k in ("ok", "failed", "missing")}
+            console.print(f"{counts['ok']} runs ok, {counts['failed']} failed, {counts['missing']} not run; "
+                          f"wrote {len(written)} files to {out}", markup=False)
+        _say_skipped(skipped)  # a notice, not progress: --quiet keeps it
 
 
 def _print_table(results, summary, confidence: float, quiet: bool) -> None:
