@@ -1437,9 +1437,55 @@ def test_campaign_check_names_the_sweep_entry_of_a_misspelt_last_key(tmp_path):
     result = runner.invoke(app, ["campaign", "check", str(tmp_path / "c.toml")])
     assert result.exit_code == 2, result.output
     said = " ".join(result.output.split())
-    assert said.startswith("error: sweep[0] (simulation.durration = 10): "
+    assert said.startswith(f"error: {tmp_path / 'c.toml'}: sweep[0] (simulation.durration = 10): "
                            "simulation.durration: unknown key 'durration'; keys are duration, dt, record_dt,"), said
     assert said.endswith("(did you mean 'duration'?)") and "sweep point" not in said
+
+
+#: Campaign files whose planning is refused, by what is wrong: (the sweep they add to CAMPAIGN_BASE, the error
+#: planning it raises, which a campaign read from a file starts with the file's name).
+PLANNING_ERRORS = {
+    "a key the scenario does not have": (
+        'path = "estimator.muu"\nvalues = [1.2, 2.0]',
+        "sweep[0] (estimator.muu = 1.2): estimator.muu: unknown key 'muu'; keys are gains, K1, K2, K3, K4, file, "
+        "rho1, rho2, mu, design, poles (did you mean 'mu'?)"),
+    "values of the wrong type": (
+        'path = "estimator.mu"\nvalues = ["low", "high"]',
+        "sweep point estimator_mu=low: invalid scenario:\n  estimator.mu: Input should be a valid number, unable to "
+        "parse string as a number"),
+    "a point that cannot be built": (
+        'path = "simulation.record_dt"\nvalues = [0.1, 0.105]',
+        "sweep point simulation_record_dt=0.105 cannot be simulated: simulation: record_dt 0.105 s must be a "
+        "multiple of dt 0.01 s"),
+}
+CAMPAIGN_BASE = 'name = "refused"\nscenario = "short.toml"\nruns = 2\n[[sweep]]\n'
+
+
+def _planned_and_checked(campaign):
+    """Plan ``campaign`` and check its points, as ``campaign check`` and ``campaign run`` do before any run."""
+    from wingwatch.campaign.plan import check_points
+
+    check_points(plan_campaign(campaign))
+
+
+@pytest.mark.parametrize("wrong", sorted(PLANNING_ERRORS))
+def test_a_campaign_file_whose_planning_fails_is_named_first_in_the_error(campaign_dir, tmp_path, wrong):
+    """Errors of planning (a sweep of an unknown key, values of the wrong type, a point that cannot be built) began
+    at the sweep, without the campaign file's name, which those of reading it start with: with several campaign
+    files, a user could not tell which was wrong. The same campaign built in Python has no file to name."""
+    sweep, expected = PLANNING_ERRORS[wrong]
+    path = write_campaign(campaign_dir, CAMPAIGN_BASE + sweep + "\n", "refused.toml")
+    with pytest.raises(ScenarioError) as refused:
+        _planned_and_checked(load_campaign(path))
+    assert str(refused.value) == f"{path}: {expected}"
+    with pytest.raises(ScenarioError) as unnamed:
+        _planned_and_checked(parse_campaign(tomllib.loads(path.read_text()), source_dir=campaign_dir))
+    assert str(unnamed.value) == expected
+    result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(tmp_path / "out"), "-q"])
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.output.split("\n") if not line.startswith("warning:")]
+    assert " ".join(" ".join(errors).split()) == " ".join(f"error: {path}: {expected}".split())
+    assert not (tmp_path / "out").exists()
 
 
 def _one_axis(scenario, path, values):

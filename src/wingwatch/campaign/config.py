@@ -280,10 +280,15 @@ class Campaign:
         The base scenario (with the campaign's seed, if it sets one).
     source_text : str
         The campaign file's text (stored with the results).
+    source : str
+        How messages name the campaign file (:func:`~wingwatch.tomlfiles.file_label`: its path as given, or
+        ``built-in campaign NAME``); empty for a campaign not read from a file. The errors of planning it
+        (:func:`~wingwatch.campaign.plan.plan_campaign`, :func:`~wingwatch.campaign.plan.check_points`) start
+        with it, as those of reading it do: with several campaign files, the message says which is wrong.
     """
 
-    def __init__(self, config: CampaignFile, scenario: Scenario, source_text: str = "") -> None:
-        self.config, self.scenario, self.source_text = config, scenario, source_text
+    def __init__(self, config: CampaignFile, scenario: Scenario, source_text: str = "", source: str = "") -> None:
+        self.config, self.scenario, self.source_text, self.source = config, scenario, source_text, source
 
 
 def _base_scenario(reference: str, source_dir: Path) -> Scenario:
@@ -298,17 +303,22 @@ def _base_scenario(reference: str, source_dir: Path) -> Scenario:
         raise ScenarioError(f"scenario: {exc}") from None
 
 
-def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = ".") -> Campaign:
-    """Validate a campaign given as a dict (as read from TOML) and load its base scenario."""
-    try:
-        config = CampaignFile.model_validate(data)
-    except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, CampaignFile, top_level_keys=set(CampaignFile.model_fields))
-                            .replace("invalid scenario:", "invalid campaign:", 1)) from None
-    scenario = _base_scenario(config.scenario, Path(source_dir))
-    if config.seed is not None:
-        scenario = scenario.with_overrides(seed=config.seed)
-    return Campaign(config, scenario, source_text)
+def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = ".", source: str = "") -> Campaign:
+    """Validate a campaign given as a dict (as read from TOML) and load its base scenario.
+
+    ``source`` names the file it was read from (:attr:`Campaign.source`): its errors, and those of planning
+    it, start with ``source: ``; none for a campaign built in Python.
+    """
+    with naming_file(source):
+        try:
+            config = CampaignFile.model_validate(data)
+        except ValidationError as exc:
+            raise ScenarioError(_format_validation(exc, CampaignFile, top_level_keys=set(CampaignFile.model_fields))
+                                .replace("invalid scenario:", "invalid campaign:", 1)) from None
+        scenario = _base_scenario(config.scenario, Path(source_dir))
+        if config.seed is not None:
+            scenario = scenario.with_overrides(seed=config.seed)
+    return Campaign(config, scenario, source_text, source)
 
 
 def builtin_campaign_path(name: str) -> Path:
@@ -319,5 +329,5 @@ def builtin_campaign_path(name: str) -> Path:
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign TOML file (or a built-in name)."""
     data, text, resolved = read_toml(path, "campaign", BUILTIN_CAMPAIGNS, builtin_campaign_path)
-    with naming_file(file_label(path, "campaign", BUILTIN_CAMPAIGNS)):
-        return parse_campaign(data, source_text=text, source_dir=resolved.parent)
+    return parse_campaign(data, source_text=text, source_dir=resolved.parent,
+                          source=file_label(path, "campaign", BUILTIN_CAMPAIGNS))

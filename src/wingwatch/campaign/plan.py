@@ -67,6 +67,7 @@ from wingwatch.scenario import (RENAMED_FAULT_KEYS, RenamedKeyWarning, Scenario,
 from wingwatch.simulate import (STABILITY_CHECK_LIMIT, Simulation, equivalent_fault_recorded, record_bytes,
                                record_count, recorded_channel_counts)
 from wingwatch.timing import ShortRunWarning
+from wingwatch.tomlfiles import naming_file
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "point_setup", "built_setups",
            "FailingPointWarning", "RepeatedDrawWarning", "CONVERGENCE_FLAGS", "CONVERGENCE_ATTRS",
@@ -441,37 +442,47 @@ def check_points(plan: CampaignPlan, points: Iterable[SweepPoint] | None = None,
     Raises
     ------
     ScenarioError
-        Naming the first such point's label (or grid values) and its error.
+        Naming the campaign file (:attr:`~wingwatch.campaign.config.Campaign.source`, when it has one), the
+        first such point's label (or grid values) and its error.
     """
-    sweep = plan.campaign.config.sweep
-    random_draws = any(parameter.is_random for parameter in sweep)
-    grid = [parameter.name for parameter in sweep if not parameter.is_random]
-    failing, refused = [], {}  # (point, error) whose runs will fail; grid values -> [(point, refusal)]
-    checked: dict[tuple, int] = {}
-    setups: dict[int, xr.Dataset] = {}
-    for point in plan.points if points is None else points:
-        key = tuple(json.dumps(point.values[name], sort_keys=True) for name in grid)
-        checked[key] = checked.get(key, 0) + 1
-        sim, failure, refusal = _first_step_outcome(plan, point)
-        if sim is not None and point.index in setups_for:
-            setups[point.index] = point_setup(sim)
-        if refusal is not None and not random_draws:
-            raise ScenarioError(refusal) from None
-        if refusal is not None:
-            refused.setdefault(key, []).append((point, refusal))
-        if failure is not None:
-            failing.append((point, failure))
+    with naming_file(plan.campaign.source):  # as plan_campaign's errors
+        sweep = plan.campaign.config.sweep
+        random_draws = any(parameter.is_random for parameter in sweep)
+        grid = [parameter.name for parameter in sweep if not parameter.is_random]
+        failing, refused = [], {}  # (point, error) whose runs will fail; grid values -> [(point, refusal)]
+        checked: dict[tuple, int] = {}
+        setups: dict[int, xr.Dataset] = {}
+        for point in plan.points if points is None else points:
+            key = tuple(json.dumps(point.values[name], sort_keys=True) for name in grid)
+            checked[key] = checked.get(key, 0) + 1
+            sim, failure, refusal = _first_step_outcome(plan, point)
+            if sim is not None and point.index in setups_for:
+                setups[point.index] = point_setup(sim)
+            if refusal is not None and not random_draws:
+                raise ScenarioError(refusal) from None
+            if refusal is not None:
+                refused.setdefault(key, []).append((point, refusal))
+            if failure is not None:
+                failing.append((point, failure))
+        _refuse_grid_values_no_draw_simulates(refused, checked, grid)
+    for point, failure in failing:
+        warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with {failure}",
+                      FailingPointWarning, stacklevel=caller_stacklevel())
+    return setups
+
+
+def _refuse_grid_values_no_draw_simulates(refused: dict[tuple, list], checked: dict[tuple, int],
+                                          grid: list[str]) -> None:
+    """Refuse (ScenarioError) the first grid values (``refused``: JSON of the ``grid`` parameters' values ->
+    [(point, refusal)]) at which every random draw (``checked``: their number of points) cannot be simulated:
+    they are the cause (the file can drop them); without a grid, the random ranges are."""
     for key, refusals in refused.items():
-        if len(refusals) == checked[key]:  # every draw fails at these grid values: they are the cause
+        if len(refusals) == checked[key]:
             where = (f"at {', '.join(f'{name} = {json.loads(value)}' for name, value in zip(grid, key))}, "
                      if grid else "")
             raise ScenarioError(f"{where}every random draw of the sweep cannot be simulated ({refusals[0][1]}): "
                                 + ("drop these values from the sweep, or change the random ranges" if grid else
                                    "change the random ranges"))
-    for point, failure in failing:
-        warnings.warn(f"sweep point {point.label}: every run will be recorded as failed with {failure}",
-                      FailingPointWarning, stacklevel=caller_stacklevel())
-    return setups
 
 
 #: The values of a sweep point's ``estimates_converge`` (its set-up's attribute, the results' coordinate) for
@@ -765,7 +776,26 @@ def _check_agents(campaign: Campaign, point: SweepPoint) -> None:
 
 
 def plan_campaign(campaign: Campaign) -> CampaignPlan:
-    """Expand the campaign into validated sweep points and run indices."""
+    """Expand the campaign into validated sweep points and run indices.
+
+    Its errors (a sweep of a key the scenario does not have, a value of the
+    wrong type, a point that is not a valid scenario) start with the campaign
+    file's name (:attr:`~wingwatch.campaign.config.Campaign.source`), as
+    those of reading the file do; a campaign built in Python has none.
+    """
+    with naming_file(campaign.source):
+        points = _sweep_points(campaign)
+    _warn_of_sweeps_without_effect(campaign, points)
+    _warn_of_unused_settings(campaign, len(points))
+    _warn_of_repeated_draws(points)
+    config = campaign.config
+    runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
+    return CampaignPlan(campaign, tuple(points), runs)
+
+
+def _sweep_points(campaign: Campaign) -> list[SweepPoint]:
+    """The campaign's sweep points, each validated (ScenarioError naming the sweep or the point otherwise): the
+    grid crossed in file order, each grid point with every random draw."""
     config = campaign.config
     grid = [p for p in config.sweep if not p.is_random]
     fixed = {p.name for p in grid if len(p.values) == 1}  # overrides of the base scenario, left out of labels
@@ -782,11 +812,7 @@ def plan_campaign(campaign: Campaign) -> CampaignPlan:
             _check_trajectories(campaign, point)
             _check_detection(campaign, point)
             points.append(point)
-    _warn_of_sweeps_without_effect(campaign, points)
-    _warn_of_unused_settings(campaign, len(points))
-    _warn_of_repeated_draws(points)
-    runs = config.first_run + np.arange(config.runs, dtype=np.int64)  # the last index is at most int64's largest
-    return CampaignPlan(campaign, tuple(points), runs)
+    return points
 
 
 class RepeatedDrawWarning(WingwatchWarning):
