@@ -6,6 +6,7 @@ import itertools
 import json
 import os
 import re
+import shlex
 import sys
 import threading
 import time
@@ -2879,12 +2880,17 @@ def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_la
     assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
 
 
-def _worker_processes(pid: int) -> int:
-    """How many child processes of ``pid`` are not multiprocessing's resource tracker (dask's worker processes)."""
+def _worker_processes(pid: int, running: str = "") -> int:
+    """How many child processes of ``pid`` are not multiprocessing's resource tracker (dask's worker processes),
+    and whose command line holds ``running`` (``spawn_main``: a spawned one that runs Python, not yet its copy of
+    ``pid`` before its exec)."""
     import psutil
 
+    def worker(command: str) -> bool:
+        return "resource_tracker" not in command and running in command
+
     try:
-        return sum("resource_tracker" not in " ".join(child.cmdline()) for child in psutil.Process(pid).children())
+        return sum(worker(" ".join(child.cmdline())) for child in psutil.Process(pid).children())
     except psutil.Error:  # ended meanwhile
         return 0
 
@@ -2904,6 +2910,8 @@ START_UP_MOMENTS = {
     "a worker forked": lambda pid, out: _worker_processes(pid) >= 1,
     "both workers forked": lambda pid, out: _worker_processes(pid) >= 2,
     "the manifest written": lambda pid, out: (out / "manifest.json").exists(),  # the points' set-ups are written
+    # --start-method spawn: a new interpreter that imports site, distributed and wingwatch for seconds
+    "a spawned worker importing": lambda pid, out: _worker_processes(pid, "spawn_main") >= 1,  # then 0.3 s more
 }
 
 
@@ -2914,18 +2922,21 @@ def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(cam
     """One SIGINT to the process group, as a terminal sends it, ended a campaign at every moment of its start-up:
     one while a point's set-up was written left xarray's file lock taken and the campaign waiting on it without a
     word; one inside dask's start left a half-started cluster whose close at exit printed a traceback, and forked
-    workers not yet ignoring Ctrl-C printed theirs; one while importing ended it silently (typer's exit 130)."""
+    workers not yet ignoring Ctrl-C printed theirs; one while importing ended it silently (typer's exit 130); one
+    while spawned workers imported (--start-method spawn) let each print its KeyboardInterrupt traceback first."""
     import signal
     import subprocess
 
     path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 30"), "start_up.toml")
     out = tmp_path / "out"
+    method = ["--start-method", "spawn"] if "spawned" in moment else []
     process = subprocess.Popen([sys.executable, "-m", "wingwatch", "campaign", "run", str(path), "--out", str(out),
-                                "--workers", "2", "-q"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               start_new_session=True, env=os.environ | {"COLUMNS": "300"})
+                                "--workers", "2", *method, "-q"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True, start_new_session=True, env=os.environ | {"COLUMNS": "300"})
     try:
         while process.poll() is None and not START_UP_MOMENTS[moment](process.pid, out):
             time.sleep(0.002)
+        time.sleep(0.3 if method else 0.0)  # a new interpreter sets its Ctrl-C handler a moment after it begins
         os.killpg(process.pid, signal.SIGINT)
         try:
             output = process.communicate(timeout=60)[0]  # a guard against the hang: it takes seconds
@@ -2939,7 +2950,7 @@ def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(cam
     if (out / "manifest.json").exists():
         saved = CampaignStore(out).runs_saved()[0]
         assert lines == [f"interrupted: {saved} of 120 runs saved in {out}; resume with --resume: wingwatch campaign "
-                         f"run {path} --out {out} --workers 2 --quiet --resume"], output
+                         f"run {path} --out {out} {shlex.join(['--workers', '2', *method])} --quiet --resume"], output
     else:
         assert len(lines) == 1 and lines[0] in ("interrupted before the campaign started: nothing was written",
                                                 "interrupted before the command started: nothing was written"), output

@@ -136,3 +136,19 @@ def test_while_a_cluster_closes_this_process_drops_its_cancelled_work_and_logs_a
     assert messages.count("Closed comm <BatchedSend: closed> while trying to write") == 2
     assert sum(message.startswith(LOST_TASKS) for message in messages) == 2
     assert scheduler.filters == before
+
+
+def test_the_nanny_s_record_of_a_worker_killed_on_close_is_dropped_only_while_the_cluster_closes(caplog):
+    """A spawned worker still importing when a Ctrl-C closed its cluster was killed by its nanny, which logged
+    "Worker process still alive after 4.0 seconds, killing" after the campaign's line; its other records pass,
+    and that one too outside the close."""
+    from wingwatch.campaign.worker_setup import NANNY_LOGGER, killed_workers_unlogged
+
+    nanny = logging.getLogger(NANNY_LOGGER)
+    killed = "Worker process still alive after 4.0 seconds, killing"
+    with caplog.at_level(logging.INFO, logger=NANNY_LOGGER):
+        with killed_workers_unlogged():
+            nanny.warning(killed)
+            nanny.warning("Restarting worker")
+        nanny.warning(killed)
+    assert [record.getMessage() for record in caplog.records] == ["Restarting worker", killed]

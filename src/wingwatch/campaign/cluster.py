@@ -39,7 +39,10 @@ just before the campaign closes the cluster :func:`quiet_shutdown_of` spares
 the workers dask's heartbeat traceback of the closing scheduler. A Ctrl-C
 while the cluster and its client start is held until they have started (at
 most :data:`INTERRUPTED_START_GRACE`), then they are closed and the campaign
-stops; the embedded cluster always closes within :data:`CLOSE_TIMEOUT`.
+stops; the embedded cluster always closes within :data:`CLOSE_TIMEOUT`. Its
+worker processes start with SIGINT blocked
+(:func:`_ctrl_c_blocked_in_new_threads`): a spawned one imports for seconds
+before its set-up ignores Ctrl-C, and the campaign's process owns it.
 """
 
 from __future__ import annotations
@@ -328,13 +331,16 @@ def close_within(cluster, started: Callable[[], set], timeout: float = CLOSE_TIM
     does not end in time, or fails (a worker still starting), is given up:
     the worker processes ``started()`` are stopped and the cluster is
     dropped from dask's register (:func:`_forget_unstarted_clusters`), so
-    that its exit hook does not try again.
+    that its exit hook does not try again. A worker its nanny kills as it does
+    not close in time is not logged
+    (:func:`~wingwatch.campaign.worker_setup.killed_workers_unlogged`).
     """
     from distributed.core import Status
 
+    from wingwatch.campaign.worker_setup import killed_workers_unlogged
     from wingwatch.interrupts import held_interrupt
 
-    with held_interrupt():
+    with held_interrupt(), killed_workers_unlogged():
         try:
             cluster.close(timeout=timeout)
         except Exception:  # noqa: BLE001 - TimeoutError, or dask's assertion on a worker still starting
@@ -373,13 +379,49 @@ def _cluster(n_workers: int, method: str, death_timeout: float | None):
         # the dashboard on a free port: dask's fixed 8787 warns "already in use" for a second cluster; each
         # nanny gets a copy of these settings (its own refers to dask's, which the with block restores) to
         # start its worker again with them if it dies
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP], death_timeout=death_timeout,
-                               config=copy.deepcopy(dask.config.config))
+        with _ctrl_c_blocked_in_new_threads():
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", env=dict(WORKER_ENVIRONMENT), preload=[_WORKER_SETUP],
+                                   death_timeout=death_timeout, config=copy.deepcopy(dask.config.config))
     for nanny in cluster.workers.values():  # the bound is for the first start; restarts wait as dask's do
         nanny.death_timeout = None
     cluster.wingwatch_start_method = method
     return cluster
+
+
+@contextmanager
+def _ctrl_c_blocked_in_new_threads() -> Iterator[None]:
+    """Block SIGINT in this thread while the block runs, so that the threads it starts (dask's event loop, the
+    watchers that start the worker processes) block it for good, and so do the processes they start.
+
+    A blocked signal stays blocked through ``exec``: a spawned worker is a
+    new interpreter that imports Python's site, distributed and wingwatch
+    (2-9 s) before its set-up ignores Ctrl-C
+    (:func:`~wingwatch.campaign.worker_setup.dask_setup`); a Ctrl-C to the process group meanwhile
+    printed each worker's KeyboardInterrupt traceback before the campaign's
+    line. The campaign's process owns Ctrl-C: a press goes to one of its
+    threads that does not block it (the watcher of :func:`_start_held`,
+    then this one), and it closes the cluster. Its handler runs in this
+    thread once it returns to Python code (dask's wait for the start does
+    so every 10 s at most). Where signal masks are not offered (Windows),
+    nothing changes. multiprocessing's resource tracker is started first,
+    here: starting it (at the first worker spawned) unblocks SIGINT in the
+    thread that starts it, whatever its mask was (Python 3.11's
+    ``resource_tracker.ensure_running``); later calls find it running.
+    """
+    import signal
+
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 #: How :func:`check_connection` names its arguments by default: as :func:`~wingwatch.campaign.run_campaign`'s

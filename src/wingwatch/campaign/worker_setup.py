@@ -21,7 +21,11 @@ logs "Async instruction for <Task cancelled ...> ended with CancelledError"
 for each, which is dropped the same way. Every other record of the worker's
 logs passes. A worker ignores Ctrl-C (SIGINT, which a terminal sends to the
 whole process group): the campaign's process stops and closes the cluster,
-where a worker stopped by it would print a traceback of its own. Workers of a
+where a worker stopped by it would print a traceback of its own. A spawned
+worker is started with SIGINT blocked
+(:func:`wingwatch.campaign.cluster._ctrl_c_blocked_in_new_threads`), so
+that a Ctrl-C while its interpreter still imports (seconds, before this
+set-up runs) stops it neither. Workers of a
 cluster given by ``--scheduler`` are not embedded and keep dask's logging
 as it is.
 """
@@ -71,6 +75,29 @@ CALLBACK_LOGGER = "tornado.application"
 CLOSING_LOGGERS = ("distributed.scheduler", "distributed.core", "distributed.client", CALLBACK_LOGGER)
 #: The start of the scheduler's record of a worker removed with the results it held (closing after a Ctrl-C).
 LOST_TASKS = "Removing worker "
+#: The logger of the nanny, which closes its worker process as the cluster closes.
+NANNY_LOGGER = "distributed.nanny"
+#: The start of the nanny's record of a worker process that did not close within its time and was killed.
+KILLED_ON_CLOSE = "Worker process still alive after "
+
+
+@contextmanager
+def killed_workers_unlogged() -> Iterator[None]:
+    """Drop, while the block closes an embedded cluster, the nanny's warning of a worker process it kills as it
+    did not close in time (:data:`KILLED_ON_CLOSE`).
+
+    The campaign closes its cluster once it needs nothing more of the
+    workers (its batches are stored, or a Ctrl-C stopped it): a spawned
+    worker still importing (it holds Ctrl-C off, :func:`dask_setup`) or one
+    slow to close on a busy machine has nothing to lose, and the warning
+    was one more line after the campaign's own.
+    """
+    nanny, dropped = logging.getLogger(NANNY_LOGGER), SchedulerClosedFilter(KILLED_ON_CLOSE, "")
+    nanny.addFilter(dropped)
+    try:
+        yield
+    finally:
+        nanny.removeFilter(dropped)
 
 
 class CancelledCallbackFilter(logging.Filter):
@@ -140,7 +167,8 @@ def quiet_cancelled_callbacks() -> None:
 
 
 def dask_setup(worker) -> None:
-    """Called by dask in each worker as it starts: native thread pools of one thread; Ctrl-C ignored."""
+    """Called by dask in each worker as it starts: native thread pools of one thread; Ctrl-C ignored (a Ctrl-C
+    held off until now, SIGINT being blocked since the worker began, is dropped)."""
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
