@@ -6,6 +6,7 @@ import itertools
 import json
 import os
 import re
+import shlex
 import sys
 import threading
 import time
@@ -1437,9 +1438,55 @@ def test_campaign_check_names_the_sweep_entry_of_a_misspelt_last_key(tmp_path):
     result = runner.invoke(app, ["campaign", "check", str(tmp_path / "c.toml")])
     assert result.exit_code == 2, result.output
     said = " ".join(result.output.split())
-    assert said.startswith("error: sweep[0] (simulation.durration = 10): "
+    assert said.startswith(f"error: {tmp_path / 'c.toml'}: sweep[0] (simulation.durration = 10): "
                            "simulation.durration: unknown key 'durration'; keys are duration, dt, record_dt,"), said
     assert said.endswith("(did you mean 'duration'?)") and "sweep point" not in said
+
+
+#: Campaign files whose planning is refused, by what is wrong: (the sweep they add to CAMPAIGN_BASE, the error
+#: planning it raises, which a campaign read from a file starts with the file's name).
+PLANNING_ERRORS = {
+    "a key the scenario does not have": (
+        'path = "estimator.muu"\nvalues = [1.2, 2.0]',
+        "sweep[0] (estimator.muu = 1.2): estimator.muu: unknown key 'muu'; keys are gains, K1, K2, K3, K4, file, "
+        "rho1, rho2, mu, design, poles (did you mean 'mu'?)"),
+    "values of the wrong type": (
+        'path = "estimator.mu"\nvalues = ["low", "high"]',
+        "sweep point estimator_mu=low: invalid scenario:\n  estimator.mu: Input should be a valid number, unable to "
+        "parse string as a number"),
+    "a point that cannot be built": (
+        'path = "simulation.record_dt"\nvalues = [0.1, 0.105]',
+        "sweep point simulation_record_dt=0.105 cannot be simulated: simulation: record_dt 0.105 s must be a "
+        "multiple of dt 0.01 s"),
+}
+CAMPAIGN_BASE = 'name = "refused"\nscenario = "short.toml"\nruns = 2\n[[sweep]]\n'
+
+
+def _planned_and_checked(campaign):
+    """Plan ``campaign`` and check its points, as ``campaign check`` and ``campaign run`` do before any run."""
+    from wingwatch.campaign.plan import check_points
+
+    check_points(plan_campaign(campaign))
+
+
+@pytest.mark.parametrize("wrong", sorted(PLANNING_ERRORS))
+def test_a_campaign_file_whose_planning_fails_is_named_first_in_the_error(campaign_dir, tmp_path, wrong):
+    """Errors of planning (a sweep of an unknown key, values of the wrong type, a point that cannot be built) began
+    at the sweep, without the campaign file's name, which those of reading it start with: with several campaign
+    files, a user could not tell which was wrong. The same campaign built in Python has no file to name."""
+    sweep, expected = PLANNING_ERRORS[wrong]
+    path = write_campaign(campaign_dir, CAMPAIGN_BASE + sweep + "\n", "refused.toml")
+    with pytest.raises(ScenarioError) as refused:
+        _planned_and_checked(load_campaign(path))
+    assert str(refused.value) == f"{path}: {expected}"
+    with pytest.raises(ScenarioError) as unnamed:
+        _planned_and_checked(parse_campaign(tomllib.loads(path.read_text()), source_dir=campaign_dir))
+    assert str(unnamed.value) == expected
+    result = runner.invoke(app, ["campaign", "run", str(path), "--out", str(tmp_path / "out"), "-q"])
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.output.split("\n") if not line.startswith("warning:")]
+    assert " ".join(" ".join(errors).split()) == " ".join(f"error: {path}: {expected}".split())
+    assert not (tmp_path / "out").exists()
 
 
 def _one_axis(scenario, path, values):
@@ -2855,12 +2902,17 @@ def test_a_ctrl_c_in_a_terminal_prints_no_worker_log_and_the_interrupted_line_la
     assert "CancelledError" not in output and "Traceback" not in output and "KeyboardInterrupt" not in output
 
 
-def _worker_processes(pid: int) -> int:
-    """How many child processes of ``pid`` are not multiprocessing's resource tracker (dask's worker processes)."""
+def _worker_processes(pid: int, running: str = "") -> int:
+    """How many child processes of ``pid`` are not multiprocessing's resource tracker (dask's worker processes),
+    and whose command line holds ``running`` (``spawn_main``: a spawned one that runs Python, not yet its copy of
+    ``pid`` before its exec)."""
     import psutil
 
+    def worker(command: str) -> bool:
+        return "resource_tracker" not in command and running in command
+
     try:
-        return sum("resource_tracker" not in " ".join(child.cmdline()) for child in psutil.Process(pid).children())
+        return sum(worker(" ".join(child.cmdline())) for child in psutil.Process(pid).children())
     except psutil.Error:  # ended meanwhile
         return 0
 
@@ -2880,6 +2932,8 @@ START_UP_MOMENTS = {
     "a worker forked": lambda pid, out: _worker_processes(pid) >= 1,
     "both workers forked": lambda pid, out: _worker_processes(pid) >= 2,
     "the manifest written": lambda pid, out: (out / "manifest.json").exists(),  # the points' set-ups are written
+    # --start-method spawn: a new interpreter that imports site, distributed and wingwatch for seconds
+    "a spawned worker importing": lambda pid, out: _worker_processes(pid, "spawn_main") >= 1,  # then 0.3 s more
 }
 
 
@@ -2890,18 +2944,21 @@ def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(cam
     """One SIGINT to the process group, as a terminal sends it, ended a campaign at every moment of its start-up:
     one while a point's set-up was written left xarray's file lock taken and the campaign waiting on it without a
     word; one inside dask's start left a half-started cluster whose close at exit printed a traceback, and forked
-    workers not yet ignoring Ctrl-C printed theirs; one while importing ended it silently (typer's exit 130)."""
+    workers not yet ignoring Ctrl-C printed theirs; one while importing ended it silently (typer's exit 130); one
+    while spawned workers imported (--start-method spawn) let each print its KeyboardInterrupt traceback first."""
     import signal
     import subprocess
 
     path = write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 30"), "start_up.toml")
     out = tmp_path / "out"
+    method = ["--start-method", "spawn"] if "spawned" in moment else []
     process = subprocess.Popen([sys.executable, "-m", "wingwatch", "campaign", "run", str(path), "--out", str(out),
-                                "--workers", "2", "-q"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               start_new_session=True, env=os.environ | {"COLUMNS": "300"})
+                                "--workers", "2", *method, "-q"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True, start_new_session=True, env=os.environ | {"COLUMNS": "300"})
     try:
         while process.poll() is None and not START_UP_MOMENTS[moment](process.pid, out):
             time.sleep(0.002)
+        time.sleep(0.3 if method else 0.0)  # a new interpreter sets its Ctrl-C handler a moment after it begins
         os.killpg(process.pid, signal.SIGINT)
         try:
             output = process.communicate(timeout=60)[0]  # a guard against the hang: it takes seconds
@@ -2915,7 +2972,7 @@ def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(cam
     if (out / "manifest.json").exists():
         saved = CampaignStore(out).runs_saved()[0]
         assert lines == [f"interrupted: {saved} of 120 runs saved in {out}; resume with --resume: wingwatch campaign "
-                         f"run {path} --out {out} --workers 2 --quiet --resume"], output
+                         f"run {path} --out {out} {shlex.join(['--workers', '2', *method])} --quiet --resume"], output
     else:
         assert len(lines) == 1 and lines[0] in ("interrupted before the campaign started: nothing was written",
                                                 "interrupted before the command started: nothing was written"), output

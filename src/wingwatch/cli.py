@@ -35,17 +35,13 @@ from wingwatch.errors import (BatchCouplingError, InputFileMissingError, RecordM
 from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, TitlesOption, drawn_files,
                                    earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed, listed
-from wingwatch.interrupts import held_interrupt
+from wingwatch.interrupts import NOT_STARTED, held_interrupt
 from wingwatch.memory import available_memory, check_memory, memory_limit
 from wingwatch.tomlfiles import naming_file
 
 
 #: click's UsageError, of the click that typer uses (from typer 0.29 a copy of its own, typer._click).
 _USAGE_ERROR = next(kind for kind in typer.BadParameter.__mro__ if kind.__name__ == "UsageError")
-
-
-#: What a Ctrl-C before any command began says after ``interrupted`` (``python -m wingwatch`` says it too).
-NOT_STARTED = " before the command started: nothing was written"
 
 
 @contextmanager
@@ -554,8 +550,8 @@ def _write_outputs(scenario, simulation, ds, kept: _KeptOutputs, quiet: bool, fi
     if not quiet:
         _print_summary(scenario.name, metrics, out_dir, written, events, _table_agents(single),
                        _table_agents(formation, formation=True))
-        if jobs:
-            _say_skipped(written.skipped)
+    if jobs:
+        _say_skipped(written.skipped)
     return metrics
 
 
@@ -835,7 +831,8 @@ def _print_summary(name: str, metrics: dict, out_dir: Path, figures: list[Path],
 
 def _say_skipped(skipped: Sequence[str]) -> None:
     """Name, once, the figures a writer left out, as no panel of theirs draws data
-    (:attr:`wingwatch.plots.FigureFiles.skipped`)."""
+    (:attr:`wingwatch.plots.FigureFiles.skipped`); also under ``--quiet``, which silences progress and tables,
+    not the notice of what was not written."""
     if skipped:
         console.print(f"figures not written, as no panel of theirs draws data: {', '.join(skipped)}",
                       markup=False)
@@ -960,9 +957,7 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         ds, _ = _run_one(scenario, out / case, quiet, figures=False, history=history)
         datasets[case] = _run_zero(ds)
     if figures:
-        written = _paper_figures(out)
-        if not quiet:
-            _say_skipped(written.skipped)
+        _say_skipped(_paper_figures(out).skipped)
     simulation = scenarios["wind"].build()
     errors = ErrorSystem(simulation.estimator, simulation.topology)
     flight_rows = _flight_rows(datasets, simulation) if "pos_x" in datasets["wind"] else None
@@ -1175,11 +1170,3 @@ def _register_optional_commands() -> None:
 
 _register_optional_commands()
 
-
-def main() -> None:  # pragma: no cover - console entry point
-    """Entry point for ``python -m wingwatch``."""
-    app()
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
