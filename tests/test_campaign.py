@@ -335,6 +335,54 @@ def test_resume_refuses_a_campaign_without_some_of_the_stored_runs_before_writin
     assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
 
 
+def test_the_runs_option_runs_the_first_n_runs_of_the_file_s_campaign_and_extends_it_on_resume(
+        campaign_dir, reference, tmp_path):
+    """`campaign run small.toml --runs 1`, then `--runs 2 --resume`: the runs are runs 0 and 1 of the file's
+    5-run campaign (the reference), equal to them; the resume says it extends the campaign, and the stored
+    campaign file says runs = 2 and that --runs set it."""
+    command = ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path), "--workers", "1"]
+    first = runner.invoke(app, command + ["--runs", "1", "--quiet"])
+    assert first.exit_code == 0, first.output
+    assert load_campaign_results(tmp_path).sizes["run"] == 1
+    extended = runner.invoke(app, command + ["--runs", "2", "--resume"])
+    assert extended.exit_code == 0, extended.output
+    assert (f"note: --runs 2 extends the campaign in {tmp_path} from 1 to 2 runs per sweep point; to finish it as "
+            "it was, give --runs 1") in said(extended)
+    assert "4 runs in" in said(extended) and "; 4 already done;" in said(extended)
+    results = load_campaign_results(tmp_path, trajectories=True)
+    assert results.sizes["run"] == 2 and results["run"].values.tolist() == [0, 1]
+    assert results.attrs["campaign_file"] == CAMPAIGN.replace("runs = 5", "runs = 2  # --runs 2; the file: runs = 5")
+    xr.testing.assert_identical(_without_attrs(results, "campaign_file", "run_indices"),
+                                _without_attrs(reference.isel(run=[0, 1]), "campaign_file", "run_indices"))
+
+
+def test_resume_with_fewer_runs_than_stored_is_refused_naming_the_runs_option(campaign_dir, tmp_path):
+    """A campaign of --runs 3 resumed with --runs 2 would drop run 2: refused, naming --runs and what to give."""
+    store = CampaignStore(tmp_path)
+    store.prepare(plan_campaign(load_campaign(campaign_dir / "small.toml").with_runs(3)), resume=False)
+    manifest = store.manifest_path.read_text()
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path),
+                                 "--runs", "2", "--resume", "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert said(result) == (f"error: cannot resume in {tmp_path}: --runs 2 asks for runs 0-1, but the campaign "
+                            "stored there has 3 runs per point (runs 0-2), and runs 2 would be dropped from it; give "
+                            "--runs 3 or more to finish or extend it, or use another output directory")
+    assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
+
+
+@pytest.mark.parametrize("runs,told", [
+    ("0", "error: Invalid value for '--runs': Input should be greater than or equal to 1; see"),
+    (str(2**63 + 1), "--runs 9223372036854775809: the last run index first_run + runs - 1 = 9223372036854775808 "
+                     "exceeds 9223372036854775807, the largest run index (int64)"),
+], ids=["none", "past int64"])
+def test_a_runs_option_no_campaign_file_could_give_is_refused_before_anything_is_written(campaign_dir, tmp_path,
+                                                                                        runs, told):
+    result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path / "o"),
+                                 "--runs", runs, "--quiet"])
+    assert result.exit_code == 2 and told in said(result), result.output
+    assert not (tmp_path / "o" / "manifest.json").exists()
+
+
 @pytest.fixture()
 def threads_cluster():
     """A LocalCluster whose one worker is a thread of this process: it sees what a test patches here."""

@@ -1023,17 +1023,17 @@ def _designed_gain_rows(scenarios: dict):
 
 
 def _paper_campaign(seeds: int):
-    """campaigns/paper_wind_seeds with ``seeds`` runs per case; its stored text says so (runs, description)."""
-    import tomllib
+    """campaigns/paper_wind_seeds with ``seeds`` runs per case (:meth:`~wingwatch.campaign.config.Campaign.with_runs`
+    as ``--seeds``); its stored text says so (runs, and the seeds of its description)."""
+    from wingwatch.campaign import load_campaign
 
-    from wingwatch.campaign import parse_campaign
-    from wingwatch.campaign.config import builtin_campaign_path
-
-    path = builtin_campaign_path("paper_wind_seeds")
-    shipped = path.read_text(encoding="utf-8")
-    runs = tomllib.loads(shipped)["runs"]
-    text = re.sub(rf"(?m)^runs = {runs}$", f"runs = {seeds}", shipped).replace(f"{runs} seeds", f"{seeds} seeds")
-    return parse_campaign(tomllib.loads(text), source_text=text, source_dir=path.parent)  # run as stored
+    shipped = load_campaign("paper_wind_seeds")
+    campaign = shipped.with_runs(seeds, "--seeds")
+    before, after = f"{shipped.config.runs} seeds", f"{seeds} seeds"
+    campaign.config = campaign.config.model_copy(
+        update={"description": shipped.config.description.replace(before, after)})
+    campaign.source_text = campaign.source_text.replace(f'{before}"', f'{after}"')  # the description's
+    return campaign
 
 
 def _check_paper_campaign(out: Path, campaign) -> None:

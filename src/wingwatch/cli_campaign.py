@@ -73,6 +73,9 @@ def run_command(
                                                    "(default: one per core)")] = None,
     scheduler: Annotated[Optional[str], typer.Option(help="address of an existing Dask scheduler, "
                                                      "e.g. tcp://host:8786 (or host:8786)")] = None,
+    runs: Annotated[Optional[int], typer.Option("--runs", min=1, show_default=False, help=(
+        "runs per sweep point instead of the file's runs: runs first_run .. first_run + N - 1, each the run of "
+        "that index in the file's campaign (default: the file's)"))] = None,
     batch_size: Annotated[Optional[int], typer.Option("--batch-size", help="runs per batch")] = None,
     start_method: Annotated[str, typer.Option("--start-method", help="how the local cluster starts its workers: "
                                               "auto (fork where safe, else spawn), fork, forkserver or spawn")
@@ -85,8 +88,8 @@ def run_command(
 
     with _user_errors() as show_once:
         try:  # from the imports on (seconds on a busy machine): a Ctrl-C says what is saved, whenever it comes
-            report = _run_campaign(ctx, file, out, workers, scheduler, batch_size, start_method, resume, quiet,
-                                   show_once)
+            report = _run_campaign(ctx, file, out, workers, scheduler, runs, batch_size, start_method, resume,
+                                   quiet, show_once)
             _print_batch_warnings(report, show_once)
             if not quiet:
                 _print_closing(report, out)
@@ -118,9 +121,11 @@ def _print_closing(report, out: Path) -> None:
 
 
 def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[int], scheduler: Optional[str],
-                  batch_size: Optional[int], start_method: str, resume: bool, quiet: bool, show_once):
+                  runs: Optional[int], batch_size: Optional[int], start_method: str, resume: bool, quiet: bool,
+                  show_once):
     """What ``campaign run`` does inside its error display ``show_once`` (:func:`wingwatch.cli._user_errors`):
-    check the options and OUT, read FILE and run the campaign under a progress bar; its report."""
+    check the options and OUT, read FILE (with ``runs`` runs per point when given), say when a resume extends the
+    campaign stored in OUT, and run the campaign under a progress bar; its report."""
     from wingwatch.campaign import load_campaign, run_campaign
     from wingwatch.campaign.cluster import check_connection
     from wingwatch.campaign.store import check_results_directory
@@ -130,6 +135,10 @@ def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[in
     check_connection(workers, scheduler, None, start_method, names=RUN_OPTION_NAMES)  # named by the options
     check_results_directory(out)  # before the campaign's warnings
     campaign = load_campaign(file)
+    if runs is not None:
+        campaign = campaign.with_runs(runs)
+    if resume:
+        _note_extension(out, campaign)
     try:
         with _runs_progress(quiet) as update:  # stopped before the lines that follow its last line
             return run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
@@ -137,6 +146,28 @@ def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[in
                                 on_warning=lambda raised: show_once(raised.message), history=command_line(ctx))
     except ResultsWriteError as exc:
         raise ResultsWriteError(f"{exc}; once there is room, finish with: {_resume_command(ctx)}", exc.path) from None
+
+
+def _note_extension(out: Path, campaign) -> None:
+    """A ``note:`` line when resuming ``campaign`` in ``out`` adds runs to those of the campaign stored there (a
+    larger ``--runs`` or ``runs``, or no ``--runs`` after a shorter try with it): the extension is what was asked
+    for, but the runs to do are more than the interrupted call's."""
+    from wingwatch.campaign.store import CampaignStore
+    from wingwatch.cli import console
+
+    from wingwatch.errors import WingwatchError
+
+    store = CampaignStore(out)
+    try:
+        stored = store.manifest()["runs"] if store.manifest_path.exists() else []
+    except WingwatchError:
+        return  # run_campaign says what is wrong with the manifest
+    first, runs = campaign.config.first_run, campaign.config.runs
+    if not stored or len(stored) >= runs or not set(stored) <= set(range(first, first + runs)):
+        return  # nothing stored, nothing added, or a refused resume (run_campaign says why)
+    given = f"{campaign.runs_given_by} {runs}" if campaign.runs_given_by else f"the campaign file's runs = {runs}"
+    console.print(f"note: {given} extends the campaign in {out} from {len(stored)} to {runs} runs per sweep point; "
+                  f"to finish it as it was, give --runs {len(stored)}", markup=False, highlight=False)
 
 
 def _interrupted_line(ctx: typer.Context, out: Path) -> str:

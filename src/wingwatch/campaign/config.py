@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -280,10 +281,56 @@ class Campaign:
         The base scenario (with the campaign's seed, if it sets one).
     source_text : str
         The campaign file's text (stored with the results).
+    runs_given_by : str or None
+        The command-line option that set ``config.runs`` (``"--runs"``: :meth:`with_runs`), or None when the
+        file's ``runs`` is run; the messages of a refused resume name it.
     """
 
-    def __init__(self, config: CampaignFile, scenario: Scenario, source_text: str = "") -> None:
+    def __init__(self, config: CampaignFile, scenario: Scenario, source_text: str = "",
+                 runs_given_by: str | None = None) -> None:
         self.config, self.scenario, self.source_text = config, scenario, source_text
+        self.runs_given_by = runs_given_by
+
+    def with_runs(self, runs: int, option: str = "--runs") -> "Campaign":
+        """This campaign with ``runs`` runs per sweep point instead of its file's, as the command-line ``option``
+        asks: runs first_run .. first_run + runs - 1, each the run of that index in the file's campaign (its seeds
+        come from the run index, so a shorter campaign is the start of the longer one).
+
+        The stored text (``source_text``, which the manifest and the results keep) says ``runs = <runs>``, with a
+        comment naming ``option`` and the file's runs, so that it describes what was run.
+
+        Raises
+        ------
+        ScenarioError
+            ``runs`` is not a run count the file could give (an integer >= 1 whose last run index fits in
+            int64), naming ``option``.
+        """
+        try:
+            config = CampaignFile.model_validate({**self.config.model_dump(exclude_unset=True), "runs": runs})
+        except ValidationError as exc:
+            problem = exc.errors()[0]["msg"].removeprefix("Value error, ")
+            raise ScenarioError(f"{option} {runs!r}: {problem}") from None
+        text = _text_with_runs(self.source_text, self.config.runs, runs, option)
+        return Campaign(config, self.scenario, text, runs_given_by=option)
+
+
+#: The top-level ``runs = ...`` line of a campaign file (a table's keys come after its header, and no campaign
+#: table has a key ``runs``).
+_RUNS_LINE = re.compile(r"(?m)^runs[ \t]*=[ \t]*[^\s#]+")
+
+
+def _text_with_runs(text: str, before: int, runs: int, option: str) -> str:
+    """Campaign file ``text`` whose ``runs = before`` line says ``runs = runs``, commented as set by ``option``; a
+    text where no such line reads as ``before`` (a file written otherwise) keeps it, and a first comment line says
+    what was run."""
+    note = f"{option} {runs}; the file: runs = {before}"
+    changed = _RUNS_LINE.sub(f"runs = {runs}  # {note}", text, count=1)
+    try:
+        if tomllib.loads(changed).get("runs") == runs:
+            return changed
+    except tomllib.TOMLDecodeError:
+        pass
+    return f"# run with runs = {runs} ({note})\n{text}"
 
 
 def _base_scenario(reference: str, source_dir: Path) -> Scenario:

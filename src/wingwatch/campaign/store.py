@@ -372,12 +372,15 @@ class CampaignStore:
         stored, planned = manifest["runs"], plan.run_indices.tolist()
         left_out = sorted(set(stored) - set(planned))
         if left_out:
+            option, runs = plan.campaign.runs_given_by, _runs_text(planned)
+            asks, keep = ((f"{option} {len(planned)} asks for runs {runs}", f"give {option} {len(stored)} or more")
+                          if option else (f"the campaign file asks for runs = {len(planned)} (runs {runs})",
+                                          f"keep runs >= {len(stored)}"))
             first = f" and first_run = {min(stored)}" if min(stored) != min(planned) else ""
-            raise ScenarioError(f"cannot resume in {self.directory}: the campaign file asks for runs = {len(planned)} "
-                                f"(runs {_runs_text(planned)}), but the campaign stored there has {len(stored)} "
-                                f"runs per point (runs {_runs_text(stored)}), and runs {_runs_text(left_out)} would "
-                                f"be dropped from it; keep runs >= {len(stored)}{first} to finish or extend it, or "
-                                "use another output directory")
+            raise ScenarioError(f"cannot resume in {self.directory}: {asks}, but the campaign stored there has "
+                                f"{len(stored)} runs per point (runs {_runs_text(stored)}), and runs "
+                                f"{_runs_text(left_out)} would be dropped from it; {keep}{first} to finish or extend "
+                                "it, or use another output directory")
 
     def _warn_of_other_versions(self, manifest: dict) -> None:
         """Warn the first time this wingwatch version resumes a campaign that others ran, naming the changes of
@@ -847,9 +850,10 @@ def _shared_attrs(attrs: list[dict], context=None) -> dict:
 
 
 def _runs_text(runs) -> str:
+    """Run indices as text: ``"0-4"`` for consecutive ones, ``"2"`` for one (not ``"2-2"``), else listed."""
     runs = list(runs)
-    return "none" if not runs else f"{runs[0]}-{runs[-1]}" if runs == list(range(runs[0], runs[-1] + 1)) else \
-        ", ".join(map(str, runs))
+    consecutive = len(runs) > 1 and runs == list(range(runs[0], runs[-1] + 1))
+    return "none" if not runs else f"{runs[0]}-{runs[-1]}" if consecutive else ", ".join(map(str, runs))
 
 
 def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:
