@@ -556,6 +556,79 @@ def test_crosstalk_recovery_and_degraded_rules_on_a_constructed_residual(blocks)
     np.testing.assert_allclose(monitor.outputs()["health_time"].values, times, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("blocks", [False, True])
+def test_a_detection_the_crosstalk_rule_held_says_how_long_and_from_which_uav(blocks):
+    """The fixed rule on the line L - F1 - F2 - F3 (J_th = 1, J = |f_hat|): F1 at 300 J_th leaks up to 0.1 ** 2 x
+    300 = 3 J_th into F3, two links away; F3 at 2.5 J_th from 0.1 s passes J_th alone at 0.3 s but is held until
+    it shows 4 J_th from 0.6 s, and is detected at 0.8 s: held 0.5 s by F1. F1's own detection is not held. In
+    blocks, the last held evaluation (0.5 s) is in the block before the detection's."""
+    from wingwatch.health import DetectionThreshold
+    from wingwatch.topology import Topology
+
+    line = Topology.from_edges(4, [(0, 1), (1, 2), (2, 3)])
+    monitor = HealthMonitor(DetectionThreshold(1.0, "rms", 0.1, "test"), 0.1, confirm=3, topology=line)
+    view = _ConstructedView()
+    monitor.reset(view)
+    times = 0.1 * np.arange(1, 11)
+    f_hat = np.tile([0.1, 300.0, 0.5, 2.5], (10, 1))
+    f_hat[5:, 3] = 4.0
+    if blocks:
+        for a, b in ((0, 5), (5, 10)):
+            view.block = f_hat[a:b, None, :, None]
+            monitor.watch(times[a:b], view)
+    else:
+        for t, sample in zip(times, f_hat):
+            view.current = sample[None, :, None]
+            monitor.update(float(t), view)
+    assert [(t, a, d) for t, a, k, d in view.events if k == "detection"] == [
+        (0.3, "F1", "J = 300 > J_th = 1 (rms, 3 evaluations)"),
+        (0.8, "F3", "J = 4 > J_th = 1 (rms, 3 evaluations); held 0.5 s by crosstalk from F1: J had to exceed "
+                    "0.01 J_F1")]
+
+
+def _recorded_j(ds, window: int) -> np.ndarray:
+    """J of every UAV (time, agent) from the recorded f_hat of one run: the RMS of the last ``window`` samples
+    (fewer at the start), its largest over the fault channels."""
+    squares = ds["f_hat"].values ** 2  # (time, agent, fault)
+    sums = np.cumsum(squares, axis=0)
+    sums[window:] = sums[window:] - sums[:-window]
+    counts = np.minimum(np.arange(1, squares.shape[0] + 1), window)[:, None, None]
+    return np.sqrt(sums / counts).max(axis=-1)
+
+
+def test_a_neighbour_s_leak_holds_a_detection_as_long_as_the_recorded_j_says():
+    """multi_fault's designed gains, no wind: F1's step of 100 and F2's of 3 at 10 s. F2's J passes J_th alone at
+    once, but F1's J leaks up to 0.03 of it into F2's estimate: F2 is detected only once its J exceeds that, 2 s
+    later. The event says so; the hold, from the first instant F2's recorded J was above J_th at 3 consecutive
+    evaluations to the detection, and the leak the rule compared it with, from the recorded J of both."""
+    from wingwatch.health import fault_leak_gains
+
+    base = load_scenario("multi_fault")
+    ds = _two_faults("multi_fault", [_step("F1", 100.0, 10.0), _step("F2", 3.0, 10.0)], 14.0,
+                     disturbances={**base.disturbances.model_dump(), "wind": {"enabled": False}})
+    sim = base.build()
+    gain = fault_leak_gains(sim.estimator, sim.topology)[2, 1]  # F1 into F2
+    j_th, period = ds["health"].attrs["threshold"], 0.1
+    recorded = ds.isel(time=slice(1, None))  # the record's instants 0.1 s, 0.2 s, ...: the evaluations' (from 0.1 s)
+    times = recorded["time"].values
+    np.testing.assert_allclose(ds["health_time"].values[:times.size], times, rtol=0, atol=1e-9)
+    J = _recorded_j(recorded, round(2.0 / period))  # the default window, 2 s
+    above = J[:, 2] > j_th
+    confirmed = np.flatnonzero(above[2:] & above[1:-1] & above[:-2]) + 2  # the test alone, 3 evaluations
+    alone = float(times[confirmed[0]])
+    detections = {agent: (t, detail) for t, agent, kind, detail in zip(
+        ds.event_time.values.tolist(), ds.event_agent.values.astype(str), ds.event_kind.values.astype(str),
+        ds.event_detail.values.astype(str)) if kind == "detection"}
+    t_detect, detail = detections["F2"]
+    assert 10.0 < alone < 10.5 and t_detect - alone > 1.0
+    k = int(np.argmin(np.abs(times - t_detect)))
+    assert J[k - 3, 2] < gain * J[k - 3, 1]  # the last evaluation held: F2's J below what F1's can leak
+    assert detail == (f"J = {J[k, 2]:.4g} > J_th = {j_th:.4g} (rms, 3 evaluations); held {t_detect - alone:.3g} s "
+                      f"by crosstalk from F1: J had to exceed {gain:.2g} J_F1")
+    assert detections["F1"][1] == f"J = {J[int(np.argmin(np.abs(times - detections['F1'][0]))), 1]:.4g} > " \
+                                  f"J_th = {j_th:.4g} (rms, 3 evaluations)"
+
+
 def _line_with_a_leaving_f2(faults: list[dict], gains: str) -> dict:
     """L <- F1 <- F2 <- F3 (each hears the one before), F2's transceiver fails at 3 s and F2 leaves: F3 is
     rewired to F1 (lowest_follower)."""

@@ -49,7 +49,7 @@ from wingwatch.values import is_index, is_number
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
            "uncancellable_fault_fraction", "PartialAccommodationWarning", "FaultEstimateSampler",
            "StaleThresholdWarning", "RecomputedThresholdWarning", "fault_leak_gains", "isolated_channels",
-           "CommonCauseWatch", "BelowThresholdWarning", "sampled_peak", "PEAK_SAMPLES"]
+           "CommonCauseWatch", "CrosstalkHolds", "BelowThresholdWarning", "sampled_peak", "PEAK_SAMPLES"]
 
 #: Instants of each of the two sets at which a fault is sampled for its peak |f| (:func:`sampled_peak`): the
 #: steps after its onset, and instants spread over the run. All the steps of the shipped scenarios (40,000 at
@@ -368,6 +368,83 @@ HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
 HEALTH_DTYPE = np.int8
 
 
+class CrosstalkHolds:
+    """How long the crosstalk rule held back each UAV's detection, and by whose J: a note for the detection.
+
+    The detection test alone (J > J_th at ``confirm`` consecutive
+    evaluations, the same recovery) would have confirmed a UAV at some
+    instant; the crosstalk rule (:class:`HealthMonitor`) confirms it later,
+    once J also exceeds what the other UAVs' faults can leak into it. A ring
+    of 24 UAVs saw the leader's J above J_th over a second before its
+    detection, its neighbour F1 at 51.7 J_th leaking up to 0.098 of that into
+    it, and the event did not say why. :meth:`note` says so: the hold, from
+    that instant to the detection (s), and the UAV whose J leaked most into
+    the allowance at the last evaluation held, with its coefficient.
+    """
+
+    def __init__(self, confirm: int, n_runs: int, n_agents: int, labels) -> None:
+        self.confirm, self._labels = confirm, list(labels)
+        self._above = np.zeros((n_runs, n_agents), dtype=np.int64)  # consecutive evaluations with J > J_th
+        self._below = np.zeros((n_runs, n_agents), dtype=np.int64)  # ... below the recovery level
+        self._since = np.full((n_runs, n_agents), np.nan)  # when the test alone confirmed; NaN: it has not
+        self._last: dict[tuple[int, int], tuple] = {}  # (run, agent) -> the last held evaluation's _leaks
+        self._block = None
+
+    def observe(self, times: np.ndarray, worst: np.ndarray, above: np.ndarray, below: np.ndarray, sources) -> None:
+        """Follow a block of evaluations at ``times`` (P,) s: each UAV's largest J / J_th ``worst``, the test
+        with the crosstalk rule ``above`` and the recovery test ``below`` (P, R, N); ``sources(run, agent)``
+        gives the coefficients of the allowance of ``agent`` in ``run`` in the block
+        (:meth:`HealthMonitor._allowance_coefficients`)."""
+        plain = worst > 1.0
+        since = np.empty(plain.shape)
+        for k, t in enumerate(times.tolist()):
+            self._above = np.where(plain[k], self._above + 1, 0)
+            self._below = np.where(below[k], self._below + 1, 0)
+            self._since[self._below >= self.confirm] = np.nan  # the test alone recovers as the monitor does
+            self._since[(self._above >= self.confirm) & np.isnan(self._since)] = t
+            since[k] = self._since
+        self._block = (times, worst, since, plain & ~above, sources)
+
+    def note(self, k: int, run: int, agent: int) -> str:
+        """The note of the detection of ``agent`` in ``run`` at instant ``k`` of the block: ``"; held 2.1 s by
+        crosstalk from F1: J had to exceed 0.03 J_F1"`` (J_F1: F1's J on its channel of the largest J / J_th),
+        or ``""`` where the test alone would have confirmed it then too."""
+        times, worst, since, held, sources = self._block
+        t, start = float(times[k]), float(since[k, run, agent])
+        if not start < t - 1e-9:
+            return ""
+        earlier = np.flatnonzero(held[:k, run, agent])
+        leaks = self._leaks(earlier[-1], run, agent) if earlier.size else self._last.get((run, agent))
+        source = "" if leaks is None else f" from {self._source_text(*leaks)}"
+        return f"; held {t - start:.3g} s by crosstalk{source}"
+
+    def end_block(self, detected: np.ndarray) -> None:
+        """Keep the leaks of the last held evaluation of each UAV still held (not ``detected`` (R, N) after the
+        block, the test alone confirmed), for a detection in a later block."""
+        _, _, since, held, _ = self._block
+        waiting = held.any(axis=0) & ~detected & ~np.isnan(since[-1])
+        last = held.shape[0] - 1 - np.argmax(held[::-1], axis=0)
+        for run, agent in zip(*np.nonzero(waiting)):
+            self._last[(int(run), int(agent))] = self._leaks(int(last[run, agent]), int(run), int(agent))
+
+    def _leaks(self, k: int, run: int, agent: int) -> tuple[np.ndarray, bool, np.ndarray]:
+        """(What each UAV's J / J_th at instant ``k`` adds to the allowance of ``agent`` in ``run``, (N,); whether
+        the allowance is their sum, else their largest; the allowance's coefficients, (N,))."""
+        _, worst, _, _, sources = self._block
+        coefficients, summed = sources(run, agent)
+        return coefficients * worst[k, run], summed, coefficients
+
+    def _source_text(self, leaked: np.ndarray, summed: bool, coefficients: np.ndarray) -> str:
+        """``"F1: J had to exceed 0.03 J_F1"``: the UAV that leaked most into a UAV's allowance (``leaked``,
+        (N,), by the allowance's ``coefficients``) and its coefficient; with how many others leak a tenth of the
+        allowance or more, where it is their sum (``summed``)."""
+        source = int(np.argmax(np.where(np.isnan(leaked), np.inf, leaked)))
+        label = self._labels[source]
+        others = int(np.count_nonzero(leaked >= 0.1 * leaked.sum())) - 1 if summed else 0
+        also = f" and what {others} other UAV(s) leak" if others > 0 else ""
+        return f"{label}: J had to exceed {coefficients[source]:.2g} J_{label}{also}"
+
+
 class CommonCauseWatch:
     """A hint of a common cause: several UAVs of one run alarm within one evaluation window, alike.
 
@@ -653,6 +730,25 @@ class HealthMonitor(Supervisor):
             reach = np.maximum(worst, c * self._neighbourhood_max(reach, links))
         return c * self._neighbourhood_max(reach, links)
 
+    def _allowance_coefficients(self, run: int, agent: int, links) -> tuple[np.ndarray, bool]:
+        """(The coefficient of each UAV's J / J_th in the crosstalk allowance of ``agent`` in ``run``, (N,), 0 for
+        itself and the UAVs it does not hear; whether the allowance is their sum): its leak gains
+        (:meth:`leak_bound`, summed), or c ** d for the UAVs d links away on the graph in force ``links``
+        (:meth:`crosstalk_bound`, the largest)."""
+        if self._leaks is not None:
+            return self._leaks[run if self._leaks.shape[0] > 1 else 0, agent], True
+        n_agents = len(self._labels)
+        if links is None and self.topology is None:  # every UAV taken to hear every other
+            hops = np.ones(n_agents, dtype=np.int64)
+        else:
+            if links is None:
+                gamma = self.topology.adjacency_sparse
+                links = (gamma.indptr, gamma.indices, np.ones((1, gamma.indices.size), dtype=bool))
+            indptr, indices, linked = links
+            hops = _hops_from(agent, indptr, indices, linked[run if linked.shape[0] > 1 else 0])
+        hops[agent] = 0
+        return np.where(hops > 0, self.crosstalk_fraction ** hops.astype(float), 0.0), False
+
     def leak_bound(self, worst: np.ndarray) -> np.ndarray:
         """The largest J / J_th the other UAVs' faults can leak into each UAV's estimate, (P, R, N) like ``worst``.
 
@@ -765,6 +861,7 @@ class HealthMonitor(Supervisor):
         together = self.threshold.window if self.threshold.window > 0 else self.confirm * self._evaluation_period(view)
         agents = max(3, math.ceil(N / 2)) if self.common_cause_agents is None else self.common_cause_agents
         self._common_cause = CommonCauseWatch(agents, together, R, view.labels, model.fault_names) if agents else None
+        self._holds = CrosstalkHolds(self.confirm, R, N, view.labels)
         self._accommodating = np.zeros((R, N), dtype=bool)
         self._additions: list[np.ndarray] = []  # what accommodation adds to the commands, (1, R, N, m) per instant
         self._input_units = model.input_units if self.accommodates else ()
@@ -817,14 +914,17 @@ class HealthMonitor(Supervisor):
         levels = self._levels_at(times)
         ratio = J / levels[:, :, None, None]
         worst = ratio.max(axis=-1)
-        allowance = (self.leak_bound(worst) if self._leaks is not None else
-                     self.crosstalk_bound(worst, _links_in_force(view)))
+        links = None if self._leaks is not None else _links_in_force(view)  # the fixed rule's graph in force
+        allowance = self.leak_bound(worst) if self._leaks is not None else self.crosstalk_bound(worst, links)
         above = (worst > 1.0) & (worst >= allowance)
         below = worst < self.recovery_fraction
         departed = view.departed
+        self._holds.observe(times, worst, above, below,
+                            lambda run, agent: self._allowance_coefficients(run, agent, links))
         detected, transitions = _confirm(above, below, self.confirm, departed, self._above, self._below,
                                          self.detected)
         self._report(transitions, times, J, ratio, allowance, levels, f_hat, view)
+        self._holds.end_block(detected[-1])
         if self.accommodates:  # then every instant ends a block: one instant per call
             for k, t in enumerate(times.tolist()):
                 self._accommodation(t, view, f_hat[k], detected[k])
@@ -847,7 +947,8 @@ class HealthMonitor(Supervisor):
                 view.emit(t, run, agent, "recovery", f"J below {self.recovery_fraction:g} J_th")
                 continue
             channel = self._report_detection(t, run, agent, J[k, run, agent], ratio[k, run, agent],
-                                             allowance[k, run, agent], levels[k, run], view)[0]
+                                             allowance[k, run, agent], levels[k, run], view,
+                                             self._holds.note(k, run, agent))[0]
             sign = int(np.sign(f_hat[k, run, agent, channel]))
             alarms.setdefault((k, run), []).append((agent, channel, sign))
         if self._common_cause is None:  # common_cause_agents = 0
@@ -856,12 +957,13 @@ class HealthMonitor(Supervisor):
             self._common_cause.alarms(float(times[k]), run, found, view)
 
     def _report_detection(self, t: float, run: int, agent: int, J: np.ndarray, ratio: np.ndarray, allowance: float,
-                          level: float, view) -> list[int]:
+                          level: float, view, held: str = "") -> list[int]:
         """Emit the ``detection`` of ``agent`` at ``t`` (s) and an ``isolation`` per channel it names, from its J
-        and J / J_th (q,), crosstalk ``allowance`` and J_th ``level``; return those channels, largest first."""
+        and J / J_th (q,), crosstalk ``allowance`` and J_th ``level``, with the note ``held`` of a detection the
+        crosstalk rule delayed (:meth:`CrosstalkHolds.note`); return those channels, largest first."""
         channels = isolated_channels(ratio, allowance)
         view.emit(t, run, agent, "detection", f"J = {J[channels[0]]:.4g} > J_th = {level:.4g} "
-                                              f"({self.threshold.method}, {self.confirm} evaluations)")
+                                              f"({self.threshold.method}, {self.confirm} evaluations){held}")
         for channel in channels:
             view.emit(t, run, agent, "isolation", isolation_detail(self._fault_names[channel], ratio[channel]))
         return channels
@@ -1003,6 +1105,20 @@ def isolated_channels(ratios: np.ndarray, allowance: float) -> list[int]:
     """
     order = np.argsort(-ratios, kind="stable")
     return [int(channel) for channel in order if ratios[channel] > 1.0 and ratios[channel] >= allowance]
+
+
+def _hops_from(agent: int, indptr, indices, linked) -> np.ndarray:
+    """The fewest links (N,) from ``agent`` to each UAV it hears through a chain of UAVs that hear each other, on
+    the CSR graph ``indptr``, ``indices`` (UAV i hears ``indices[indptr[i]:indptr[i + 1]]``) whose links in use
+    are ``linked`` (L,) bool; -1 for the UAVs it does not reach (breadth first)."""
+    hops = np.full(len(indptr) - 1, -1, dtype=np.int64)
+    hops[agent], frontier, distance = 0, [agent], 0
+    while frontier:
+        distance += 1
+        reached = [int(indices[p]) for a in frontier for p in range(indptr[a], indptr[a + 1]) if linked[p]]
+        frontier = [b for b in dict.fromkeys(reached) if hops[b] < 0]
+        hops[frontier] = distance
+    return hops
 
 
 def _error_system(view, topology) -> ErrorSystem:
