@@ -370,6 +370,23 @@ def test_resume_with_fewer_runs_than_stored_is_refused_naming_the_runs_option(ca
     assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
 
 
+def test_a_resume_without_the_runs_option_of_a_shorter_try_says_it_extends_the_campaign(campaign_dir, tmp_path,
+                                                                                          capsys):
+    """Begun with --runs 2, resumed without --runs: the file's runs = 5 extends it, and a note says so and how to
+    finish it as it was; resumed with --runs 2 again, or with a campaign of other runs, no note."""
+    from wingwatch.cli_campaign import _note_extension
+
+    campaign = load_campaign(campaign_dir / "small.toml")
+    CampaignStore(tmp_path).prepare(plan_campaign(campaign.with_runs(2)), resume=False)
+    _note_extension(tmp_path, campaign)
+    assert " ".join(capsys.readouterr().err.split()) == (
+        f"note: the campaign file's runs = 5 extends the campaign in {tmp_path} from 2 to 5 runs per sweep point; "
+        "to finish it as it was, give --runs 2")
+    _note_extension(tmp_path, campaign.with_runs(2))
+    _note_extension(tmp_path / "new", campaign)
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.parametrize("runs,told", [
     ("0", "error: Invalid value for '--runs': Input should be greater than or equal to 1; see"),
     (str(2**63 + 1), "--runs 9223372036854775809: the last run index first_run + runs - 1 = 9223372036854775808 "

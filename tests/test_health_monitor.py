@@ -586,6 +586,17 @@ def test_a_detection_the_crosstalk_rule_held_says_how_long_and_from_which_uav(bl
                     "0.01 J_F1")]
 
 
+def test_a_held_detection_names_the_largest_leak_and_counts_the_others_that_matter():
+    """Leak gains sum the others' leaks: F1 adds 5 of 6.2 J_th, F2 1 (a tenth or more), F3 0.2 (less): F1 is
+    named with its gain, and one other UAV; the fixed rule takes the largest alone and counts none."""
+    from wingwatch.health import CrosstalkHolds
+
+    holds = CrosstalkHolds(3, 1, 4, ("L", "F1", "F2", "F3"))
+    leaked, gains = np.array([0.0, 5.0, 1.0, 0.2]), np.array([0.0, 0.05, 0.02, 0.01])
+    assert holds._source_text(leaked, True, gains) == "F1: J had to exceed 0.05 J_F1 and what 1 other UAV(s) leak"
+    assert holds._source_text(leaked, False, gains) == "F1: J had to exceed 0.05 J_F1"
+
+
 def _recorded_j(ds, window: int) -> np.ndarray:
     """J of every UAV (time, agent) from the recorded f_hat of one run: the RMS of the last ``window`` samples
     (fewer at the start), its largest over the fault channels."""
