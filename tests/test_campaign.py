@@ -1881,6 +1881,32 @@ def test_campaign_summarize_prints_the_small_fault_notes_under_its_table(referen
     assert notes and all(f"note: {note}" in printed for note in notes)
 
 
+def test_campaign_summarize_leaves_out_the_metrics_a_point_does_not_define_and_says_so(reference_dir, reference,
+                                                                                        tmp_path):
+    """The points without wind listed every disturbance ratio as n = 0 and nan: they are left out of the table,
+    one note names them and the points, and summary.csv keeps a row for each (n = 0, the statistics nan)."""
+    from wingwatch.campaign.batch import RATIO_VARIABLES
+
+    shown = runner.invoke(app, ["campaign", "summarize", str(reference_dir), "--no-figures", "--out", str(tmp_path)])
+    assert shown.exit_code == 0, shown.output
+    windless = [str(label) for label, wind in zip(reference["point_label"].values, reference["has_wind"].values)
+                if not wind]
+    assert windless == ["wind=False, estimator_mu=1.2", "wind=False, estimator_mu=2"]
+    ratios = list(RATIO_VARIABLES.values())
+    table = [line for line in shown.output.splitlines() if "│" in line and any(name in line for name in ratios)]
+    assert len(table) == 2 * len(ratios) and not [line for line in table if "wind=False" in line]
+    assert ("note: disturbance_peak_ratio, disturbance_pointwise_max_ratio and disturbance_envelope_ratio_max are "
+            "defined with wind only: left out of the table at 2 sweep points (wind=False, estimator_mu=1.2; "
+            "wind=False, estimator_mu=2); summary.csv keeps their rows, with n = 0 and the statistics nan") in \
+        said(shown)
+    rows = [row for row in summary_csv_rows(tmp_path) if row["metric"] in ratios]
+    assert sorted((row["point_label"], row["metric"]) for row in rows) == sorted(
+        (str(label), name) for label in reference["point_label"].values for name in ratios)
+    for row in rows:
+        ran = str(reference.sizes["run"]) if row["point_label"] not in windless else "0"
+        assert row["n"] == ran and (row["mean"] == "nan") == (ran == "0"), row
+
+
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
     from wingwatch.campaign.summary import _spread
@@ -2996,12 +3022,18 @@ def test_settings_that_are_read_are_not_warned_of(tables):
 
 def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(reference):
     """Without wind at any point every disturbance_* row read n = 0 and nan."""
-    from wingwatch.campaign.summary import render_summary_table
+    from wingwatch.campaign.summary import render_summary_table, undefined_notes
 
-    windless = reference.isel(point=np.flatnonzero(~reference["has_wind"].values))
-    metrics = {row[3] for row in render_summary_table(summarize(windless))}
+    windless = summarize(reference.isel(point=np.flatnonzero(~reference["has_wind"].values)))
+    metrics = {row[3] for row in render_summary_table(windless)}
     assert "rmse" in metrics and not {m for m in metrics if m.startswith("disturbance_")}
-    assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(summarize(reference))}
+    assert undefined_notes(windless) == [
+        "disturbance_peak_ratio, disturbance_pointwise_max_ratio and disturbance_envelope_ratio_max are defined with "
+        "wind only: left out of the table at every sweep point; summary.csv keeps their rows, with n = 0 and the "
+        "statistics nan"]
+    windy = summarize(reference.isel(point=np.flatnonzero(reference["has_wind"].values)))
+    assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(windy)}
+    assert undefined_notes(windy) == []
 
 
 def test_the_paper_campaign_keeps_no_convergence_time_which_its_gains_never_reach():

@@ -37,6 +37,7 @@ from wingwatch.campaign.metric_labels import (FIELD_UNITS, METRIC_LABELS, STATIS
 from wingwatch.campaign.plan import DESIGN_FACTS
 from wingwatch.campaign.store import STATUS_FAILED, STATUS_MISSING, STATUS_OK
 from wingwatch.errors import ScenarioError, caller_stacklevel
+from wingwatch.formatting import and_listed
 from wingwatch.provenance import FILE_ATTRS, file_attrs
 from wingwatch.report import PAPER_FAULT_ERROR_PCT, ComparisonRow
 
@@ -45,8 +46,9 @@ if TYPE_CHECKING:
 
     from wingwatch.plots import FigureFiles, FigureJob
 
-__all__ = ["summarize", "summary_rows", "render_summary_table", "write_summary", "write_summary_figures",
-           "summary_figure_jobs", "valueless_figures", "summary_datasets", "plot_distribution", "plot_versus",
+__all__ = ["summarize", "summary_rows", "render_summary_table", "undefined_notes", "write_summary",
+           "write_summary_figures", "summary_figure_jobs", "valueless_figures", "summary_datasets", "plot_distribution",
+           "plot_versus",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
            "STATISTICS", "sweep_coordinates", "divergence_notes", "small_fault_notes", "SMALL_FAULT_NOTE",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT",
@@ -624,12 +626,28 @@ def _empty(ax, text: str, keep_y: bool = False) -> None:
     ax.grid(False)
 
 
+#: Why a disturbance ratio (:data:`~wingwatch.campaign.batch.RATIO_VARIABLES`) has no value at a point without wind.
+WIND_ONLY = "defined with wind only"
+
+
+def undefined_reason(name: str, summary: xr.Dataset, point: int) -> str | None:
+    """Why the metric ``name`` is not defined at the sweep point ``point`` of ``summary``, or None where it is.
+
+    The disturbance ratios compare the disturbance d with wind to d without
+    it (docs/metrics.md, Fig. 13): at a point without wind (``has_wind`` 0)
+    they are not defined, and NaN in every run (:data:`WIND_ONLY`).
+    """
+    if name in RATIO_VARIABLES.values() and "has_wind" in summary.coords and not summary["has_wind"].values[point]:
+        return WIND_ONLY
+    return None
+
+
 def _no_value_reason(name: str, summary: xr.Dataset, point: int) -> str:
     """Why a metric has no finite value at a sweep point (for one agent/fault cell)."""
     if not summary["runs_ok"].values[point]:
         return "no run succeeded"
-    if name in RATIO_VARIABLES.values() and not summary["has_wind"].values[point]:
-        return "defined with wind only"
+    if reason := undefined_reason(name, summary, point):
+        return reason
     if name.startswith("relative_"):
         return "no fault (max|f| = 0 in the error window)"
     if name == "convergence_time":
@@ -1651,16 +1669,47 @@ def divergence_notes(summary: xr.Dataset) -> list[str]:
             "diverge, and the statistics of its runs describe that divergence" for point in diverging]
 
 
+def undefined_notes(summary: xr.Dataset) -> list[str]:
+    """A note per set of metrics that the table (:func:`render_summary_table`) leaves out at some sweep points,
+    as they are not defined there (:func:`undefined_reason`): the points, the metrics and why, the points that
+    leave out the same metrics for the same reason named together.
+
+    Parameters
+    ----------
+    summary : xarray.Dataset
+        From :func:`summarize`.
+    """
+    names = [name for name, var in summary.data_vars.items() if "statistic" in var.dims]
+    points: dict[tuple[str, tuple[str, ...]], list[str]] = {}
+    for point in range(summary.sizes["point"]):
+        by_reason: dict[str, list[str]] = {}
+        for name in names:
+            reason = undefined_reason(name, summary, point)
+            if reason and not summary[name].isel(point=point).sel(statistic="n").any():
+                by_reason.setdefault(reason, []).append(name)
+        for reason, metrics in by_reason.items():
+            points.setdefault((reason, tuple(metrics)), []).append(str(summary["point_label"].values[point]))
+    notes = []
+    for (reason, metrics), labels in points.items():
+        where = ("every sweep point" if len(labels) == summary.sizes["point"] > 1 else f"sweep point {labels[0]}"
+                 if len(labels) == 1 else f"{len(labels)} sweep points ({'; '.join(labels)})")
+        one = len(metrics) == 1
+        notes.append(f"{and_listed(metrics)} {'is' if one else 'are'} {reason}: left out of the table at {where}; "
+                     f"summary.csv keeps {'its' if one else 'their'} rows, with n = 0 and the statistics nan")
+    return notes
+
+
 def render_summary_table(summary: xr.Dataset, digits: int = 4) -> list[list[str]]:
     """Rows of strings (point, agent, fault, metric, n, mean, std, q05, q50, q95, CI) for printing.
 
-    The disturbance ratios (defined with wind only) are left out when no
-    point has wind, rather than listed as n = 0 at every point.
+    A metric not defined at a point (:func:`undefined_reason`: the
+    disturbance ratios without wind) is left out there, rather than listed
+    as n = 0 and nan; :func:`undefined_notes` says which and why, and
+    summary.csv keeps every row.
     """
     out = []
-    windless = "has_wind" in summary.coords and not summary["has_wind"].values.any()
     for row in summary_rows(summary):
-        if windless and row["metric"].startswith("disturbance_"):
+        if row["n"] == 0 and undefined_reason(row["metric"], summary, row["point"]):
             continue
         g = f".{digits}g"
         out.append([row["point_label"], row["agent"], row["fault"], row["metric"], f"{int(row['n'])}",
