@@ -140,7 +140,9 @@ def test_design_warns_about_scenario_design_options_it_does_not_use(tmp_path):
     result = CliRunner().invoke(_app(), ["design", "--scenario", str(scenario), "--no-compare"])
     assert result.exit_code == 0, result.output
     warning = next(line for line in result.output.splitlines() if line.startswith("warning:"))
-    assert "estimator.rho1, estimator.design.gain_bound differ" in warning and "decay_rate" not in warning
+    assert warning.startswith("warning: the scenario's estimator.rho1 = 0.7 and estimator.design.gain_bound = 400 "
+                              "are not used (this design has rho1 = 0.5, gain_bound = 200): `wingwatch design` takes "
+                              "its options from the command line only"), warning
 
 
 def test_a_design_error_names_the_command_s_flag_beside_the_python_option():
@@ -256,6 +258,19 @@ def test_design_refuses_lmi_options_and_rho2_with_poles(flags, message):
     assert result.exit_code == 2 and message in " ".join(result.output.split())
 
 
+def test_a_scenario_weight_the_design_does_not_use_is_named_with_both_values(tmp_path):
+    """It said "the scenario's estimator.rho2 differ from this design's options and are not used": neither value
+    (0 in the file, 0.5 on the command line), and a plural verb for one setting."""
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('name = "decentralised"\n[estimator]\ngains = "design"\nrho2 = 0.0\n')
+    result = CliRunner().invoke(_app(), ["design", "--scenario", str(scenario), "--no-compare"])
+    assert result.exit_code == 0, result.output
+    warned = [line for line in result.output.splitlines() if line.startswith("warning:")]
+    assert warned == ["warning: the scenario's estimator.rho2 = 0 is not used (this design has rho2 = 0.5): "
+                      "`wingwatch design` takes its options from the command line only, but for mu, which it takes "
+                      "from the scenario unless --mu is given (see --help)"]
+
+
 def test_design_uses_the_scenario_s_mu_unless_mu_is_given(tmp_path):
     """A scenario of placed poles at mu = 0.3: --poles places them at its mu (the gains place_estimator_poles
     gives there, with the requested poles), --mu 2 overrides it with a warning, and the LMI design is made
@@ -289,7 +304,7 @@ def test_design_uses_the_scenario_s_mu_unless_mu_is_given(tmp_path):
     np.testing.assert_allclose(_placed_poles_by_hand(paper_model(), placed), want, atol=1e-6)
     output, overridden = runs["placed at --mu 2"]
     assert overridden.mu == 2.0 and "note: mu" not in output
-    assert "warning: the scenario's estimator.mu differ from this design's options and are not used" in output
+    assert "warning: the scenario's estimator.mu = 0.3 is not used (this design has mu = 2): " in output
     np.testing.assert_allclose(_placed_poles_by_hand(paper_model(), overridden), want, atol=1e-6)
     output, designed = runs["designed"]
     assert designed.mu == 0.3 and "note: mu = 0.3 from the scenario's estimator.mu" in output

@@ -18,6 +18,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from wingwatch.errors import WingwatchError
+from wingwatch.formatting import and_listed, setting_value
 
 __all__ = ["design_command", "register", "PRESETS"]
 
@@ -128,11 +129,8 @@ def design_command(
                                     solver=solver, pinned=pinned)
         if options.rho2 > 0 and not math.isclose(options.rho1 + options.rho2, 1.0, rel_tol=1e-9):
             _warn(_weights_note(options.rho1, options.rho2, _given_weights(ctx)))
-        ignored = [key for key, (name, value) in given.items() if getattr(options, name, None) != value]
-        if ignored:  # the command line is the only source of options but mu: say so rather than drop them silently
-            _warn(f"the scenario's {', '.join(ignored)} differ from this design's options and are not used: "
-                  "`wingwatch design` takes its options from the command line only, but for mu, which it takes "
-                  "from the scenario unless --mu is given (see --help)")
+        if ignored := _unused_scenario_options(given, options):  # said rather than dropped silently
+            _warn(ignored)
         if poles is not None:
             _place_poles(ctx, model, topology, references, poles, options, json_out, compare, console)
             return
@@ -147,6 +145,33 @@ def design_command(
         if compare and topology.n_agents <= 64:
             designs = {**references, "wingwatch (LMI)": result} if references else {"wingwatch (LMI)": result}
             console.print(_comparison_table(compare_designs(designs, topology, pinned)))
+
+
+def _unused_scenario_options(given: dict, options) -> str | None:
+    """What is said of the scenario's design settings ``given`` (key -> (option, value), :func:`_problem`) that
+    differ from the design's ``options``: each with the scenario's value and the design's, and that they are not
+    used, as the command line is the only source of options but mu; None when none differ.
+
+    Examples
+    --------
+    >>> from wingwatch.design import DesignOptions
+    >>> _unused_scenario_options({"estimator.rho2": ("rho2", 0.0)}, DesignOptions(rho2=0.5)).split(": `")[0]
+    "the scenario's estimator.rho2 = 0 is not used (this design has rho2 = 0.5)"
+    >>> given = {"estimator.rho1": ("rho1", 0.3), "estimator.mu": ("mu", 1.2),
+    ...          "estimator.design.solver": ("solver", "SCS")}
+    >>> _unused_scenario_options(given, DesignOptions(rho1=0.5, mu=1.2)).split(": `")[0]
+    "the scenario's estimator.rho1 = 0.3 and estimator.design.solver = 'SCS' are not used (this design has rho1 = 0.5, \
+solver = 'CLARABEL')"
+    """
+    differ = [(key, name, value) for key, (name, value) in given.items() if getattr(options, name, None) != value]
+    if not differ:
+        return None
+    settings = and_listed([f"{key} = {setting_value(value)}" for key, _, value in differ])
+    designs = ", ".join(f"{name} = {setting_value(getattr(options, name, None))}" for _, name, _ in differ)
+    verb = "is" if len(differ) == 1 else "are"
+    return (f"the scenario's {settings} {verb} not used (this design has {designs}): `wingwatch design` takes its "
+            "options from the command line only, but for mu, which it takes from the scenario unless --mu is given "
+            "(see --help)")
 
 
 def _scenario_mu(mu: float | None, given: dict) -> float | None:

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["number", "complex_number", "bound_number", "counted", "distinct_numbers", "listed", "and_listed",
-           "LISTED_LIMIT"]
+__all__ = ["number", "complex_number", "bound_number", "counted", "setting_value", "distinct_numbers", "listed",
+           "and_listed", "LISTED_LIMIT"]
 
 #: Most items a message names before it counts the rest (a reconfiguration, the agents cut off from the leader).
 LISTED_LIMIT = 8
@@ -74,6 +74,17 @@ def counted(count: int, thing: str) -> str:
     ('1 link', '4 states')
     """
     return f"{count} {thing}" + ("" if count == 1 else "s")
+
+
+def setting_value(value) -> str:
+    """A setting's value for a message: a number as ``%g`` (no float noise), anything else as its repr.
+
+    >>> setting_value(0.1 + 0.2), setting_value(0), setting_value("SCS"), setting_value(None), setting_value(True)
+    ('0.3', '0', "'SCS'", 'None', 'True')
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{value:g}"
+    return repr(value)
 
 
 def bound_number(value: float, digits: int = 4) -> str:

@@ -34,7 +34,7 @@ from wingwatch.comms import CommunicationFailure, CommunicationSchedule
 from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
-from wingwatch.formatting import and_listed
+from wingwatch.formatting import and_listed, setting_value
 from wingwatch.health import (BelowThresholdWarning, DetectionThreshold, FaultEstimateSampler, HealthMonitor,
                               PartialAccommodationWarning, disturbance_bound, uncancellable_fault_fraction)
 from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInput
@@ -132,13 +132,6 @@ def _rectangular(rows: list[list[float]]) -> list[list[float]]:
     if len({len(row) for row in rows}) > 1:
         raise ValueError(f"rows have different lengths ({', '.join(str(len(row)) for row in rows)})")
     return rows
-
-
-def _setting(value) -> str:
-    """A setting's value for a message: a number as ``%g`` (no float noise), anything else as its repr."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return f"{value:g}"
-    return repr(value)
 
 
 Matrix = Annotated[list[list[float]], AfterValidator(_rectangular)]
@@ -473,7 +466,7 @@ class EstimatorSection(Section):
                              if self.gains == "poles" else
                              f"poles given but gains = '{self.gains}' (use gains = 'poles')")
         if self.gains == "poles" and self.rho2:
-            raise ValueError(f"rho2 = {_setting(self.rho2)} with gains = 'poles': pole placement gives the "
+            raise ValueError(f"rho2 = {setting_value(self.rho2)} with gains = 'poles': pole placement gives the "
                              "decentralised estimator (rho2 = 0), as the distributed one's graph modes depend on the "
                              "Laplacian's eigenvalues and are not placed; remove rho2 or set it to 0")
         return self
@@ -487,8 +480,8 @@ class EstimatorSection(Section):
         over this table's, so a file that gives two values is ambiguous.
         """
         twice = [name for name in WEIGHT_DEFAULTS if getattr(self, name) is not None and name in self.design]
-        clashes = [f"{name} = {_setting(getattr(self, name))} and design.{name} = {_setting(self.design[name])}"
-                   for name in twice if self.design[name] != getattr(self, name)]
+        clashes = [f"{name} = {setting_value(getattr(self, name))} and design.{name} = "
+                   f"{setting_value(self.design[name])}" for name in twice if self.design[name] != getattr(self, name)]
         if clashes:
             raise ValueError(f"{'; '.join(clashes)} differ: both are a weight the design uses (rho1 and rho2 of "
                              "eq. 9, mu of S = mu F^T), and [estimator.design]'s would win; give each weight once")
@@ -997,7 +990,7 @@ class Scenario(Section):
         names = self._weights_off_their_gains()
         if not names:
             return
-        given = ", ".join(f"estimator.{name} = {_setting(getattr(self.estimator, name))}" for name in names)
+        given = ", ".join(f"estimator.{name} = {setting_value(getattr(self.estimator, name))}" for name in names)
         if self.estimator.gains == "file":
             warnings.warn(f"{given} not used: with gains = 'file' the design file's weights, those its gains were "
                           "designed for, are used", UnusedSettingWarning, stacklevel=caller_stacklevel())
