@@ -132,6 +132,6 @@ def test_a_communication_schedule_reads_labels_against_its_graph():
 def test_resolved_keeps_a_schedule_given_by_index_and_refuses_an_agent_of_another_type():
     faults = step_fault(2)
     assert faults.resolved(PATH.labels) is faults
-    with pytest.raises(ScenarioError, match=r"fault assigned to agent 1\.0; the formation has 0\.\.3 \(an agent is "
-                                            r"its index or its label, a string\)"):
+    with pytest.raises(ScenarioError, match=r"fault assigned to agent 1\.0; the formation has 4 agents, numbered 0 "
+                                            r"to 3 \(an agent is its index or its label, a string\)"):
         step_fault(1.0)

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from wingwatch.actuators import ActuatorFailure
+from wingwatch.actuators import ActuatorBank, ActuatorFailure
 from wingwatch.cli import app
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design.options import DesignOptions
-from wingwatch.errors import ModelError, ScenarioError
+from wingwatch.errors import ConfigurationError, ModelError, ScenarioError
 from wingwatch.flight.config import FlightConfig
 from wingwatch.health import PartialAccommodationWarning
 from wingwatch.model import LinearModel
@@ -24,7 +24,7 @@ from wingwatch.reconfigure import FormationGraph
 from wingwatch.scenario import (WEIGHT_DEFAULTS, AliasedSignalWarning, BelowThresholdWarning, EstimatorSection,
                                 IneffectiveAccommodationWarning, RenamedKeyWarning, ShortRunWarning,
                                 UnusedSettingWarning, builtin_scenario_path, load_scenario, parse_scenario)
-from wingwatch.signals import DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
+from wingwatch.signals import ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Sinusoid, Step
 from wingwatch.simulate import Simulation
 from wingwatch.topology import Topology
 
@@ -940,3 +940,55 @@ def test_list_prints_every_shipped_scenario_and_campaign_with_its_description():
             assert (name, description) == (path.stem, tomllib.loads(path.read_text())["description"])
             assert line.startswith("  ")
     assert len(lines) == 2 + len(list(package.glob("scenarios/*.toml"))) + len(list(package.glob("campaigns/*.toml")))
+
+
+# 13. index ranges in messages, and the class of an error of what Python gives ------------------------------
+@pytest.mark.parametrize("build, message", [
+    (lambda: FaultSchedule(4, 1, {1: [(1, Step(1.0, onset=1.0))]}),
+     "FaultSchedule faults[1][0]: fault on channel 1; the model has 1 fault channel, numbered 0 (a channel is an "
+     "integer index)"),
+    (lambda: FaultSchedule(4, 3, {1: [(3, Step(1.0, onset=1.0))]}),
+     "FaultSchedule faults[1][0]: fault on channel 3; the model has 3 fault channels, numbered 0 to 2 (a channel is "
+     "an integer index)"),
+    (lambda: FaultSchedule(4, 1, {4: [(0, Step(1.0, onset=1.0))]}),
+     "fault assigned to agent 4; the formation has 4 agents, numbered 0 to 3 (an agent is its index or its label, "
+     "a string)"),
+    (lambda: DisturbanceModel(1, ComponentDamage(channel=1)),
+     "ComponentDamage acts on disturbance channel 1; the model has 1 disturbance channel, numbered 0 (a channel is "
+     "an integer index)"),
+    (lambda: ActuatorBank({1: [ActuatorFailure("floating", 1.0, channel=1)]}, 1, 4, 1),
+     "actuator failure on input 1; the model has 1 input, numbered 0"),
+    (lambda: ActuatorBank({5: [ActuatorFailure("floating", 1.0)]}, 1, 4, 1),
+     "actuator failure names agent 5; the formation has 4 agents, numbered 0 to 3"),
+])
+def test_an_index_out_of_range_is_told_with_the_indices_there_are(build, message):
+    """"fault on channel 1; the model has 1 fault channels" said neither that channels are numbered from 0 nor
+    in good grammar; each such message names the valid range (and the class of the Python API's errors)."""
+    with pytest.raises(ConfigurationError) as caught:
+        build()
+    assert str(caught.value) == message and type(caught.value) is ConfigurationError
+
+
+def test_the_python_api_raises_configuration_errors_that_scenario_code_still_catches(tmp_path):
+    """Simulation(...) and FaultSchedule(...) raised ScenarioError with no scenario file involved: they raise
+    ConfigurationError, a ScenarioError too (code catching that still does), and a scenario file's error stays a
+    plain ScenarioError naming its key."""
+    import wingwatch
+
+    assert wingwatch.ConfigurationError is ConfigurationError and issubclass(ConfigurationError, ScenarioError)
+    with pytest.raises(ConfigurationError) as caught:
+        Simulation(paper_estimator(), Topology.paper_both_way(), FaultSchedule(4, 1), DisturbanceModel(1),
+                   duration=10.0, dt=0.01, record_dt=0.1, seed=-1)
+    assert type(caught.value) is ConfigurationError
+    assert str(caught.value) == "seed must be an integer in 0 .. 2**63 - 1, got -1"
+    with pytest.raises(ScenarioError) as caught:
+        FaultSchedule(4, 1, {1: [(1, Step(1.0, onset=1.0))]})
+    assert type(caught.value) is ConfigurationError
+    data = _data()
+    data["faults"][1]["channel"] = 1
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario(data).build()
+    assert type(caught.value) is ScenarioError  # the file's key, whatever class its cause had
+    told = str(caught.value).splitlines()[-1].strip()
+    assert told == "faults[1].channel: 1 outside 0..0: the model has 1 fault channel"
+

@@ -373,8 +373,9 @@ def test_a_wind_fields_attributes_and_answers_are_checked_naming_it():
     def gust(**attributes):
         return type("Gust", (_RandomGust,), attributes)()
 
-    for attributes, message in [({"channel": 0.5}, r"Gust acts on disturbance channel 0.5; the model has the "
-                                                   r"channels 0..1 \(an integer index\)"),
+    for attributes, message in [({"channel": 0.5}, r"Gust acts on disturbance channel 0.5; the model has 2 "
+                                                   r"disturbance channels, numbered 0 to 1 \(a channel is an "
+                                                   r"integer index\)"),
                                 ({"channel": True}, "Gust acts on disturbance channel True"),
                                 ({"direction_deg": np.nan}, "Gust.direction_deg must be a finite number of degrees")]:
         with pytest.raises(ScenarioError, match=message):

@@ -9,7 +9,8 @@ except PackageNotFoundError:  # running from a source tree without installation
 
 from wingwatch._lazy import lazy_attributes, lazy_dir  # noqa: E402
 from wingwatch.errors import (  # noqa: E402
-    DesignError, ModelError, ScenarioError, SimulationError, TopologyError, WingwatchError, WingwatchWarning,
+    ConfigurationError, DesignError, ModelError, ScenarioError, SimulationError, TopologyError, WingwatchError,
+    WingwatchWarning,
 )
 
 #: Names of the top-level API imported from their modules at first use (PEP 562), so that ``import
@@ -28,8 +29,8 @@ _LAZY = {
     "load_results": "wingwatch.results", "fault_estimation_metrics": "wingwatch.metrics",
 }
 
-__all__ = ["DesignError", "ModelError", "ScenarioError", "SimulationError", "TopologyError", "WingwatchError",
-           "WingwatchWarning", "__version__"]
+__all__ = ["ConfigurationError", "DesignError", "ModelError", "ScenarioError", "SimulationError", "TopologyError",
+           "WingwatchError", "WingwatchWarning", "__version__"]
 __all__ += sorted(_LAZY)
 
 __getattr__ = lazy_attributes(__name__, _LAZY)

@@ -29,7 +29,8 @@ from typing import Literal
 import numba
 import numpy as np
 
-from wingwatch.errors import ScenarioError, WingwatchWarning
+from wingwatch.errors import ConfigurationError, WingwatchWarning
+from wingwatch.formatting import numbered
 from wingwatch.values import is_index, is_number
 
 __all__ = ["ActuatorFailure", "ActuatorBank", "actuator_step", "FAILURE_CODES", "FAILURE_SETTINGS",
@@ -63,7 +64,7 @@ COMMAND_IGNORING_KINDS = ("lock_in_place", "hard_over", "floating")
 def unused_failure_settings(kind: str, value: float | None, effectiveness: float | None) -> list[str]:
     """Each given setting that ``kind`` does not read, with what the kind does (``None``: not given)."""
     if kind not in FAILURE_SETTINGS:
-        raise ScenarioError(f"unknown actuator failure kind {kind!r}; use one of {', '.join(FAILURE_SETTINGS)}")
+        raise ConfigurationError(f"unknown actuator failure kind {kind!r}; use one of {', '.join(FAILURE_SETTINGS)}")
     used, meaning = FAILURE_SETTINGS[kind]
     return [f"{name} = {given!r} is not used by kind = {kind!r} ({meaning})"
             for name, given in (("value", value), ("effectiveness", effectiveness))
@@ -79,14 +80,14 @@ def check_failure_settings(kind: str, value: float | None, effectiveness: float 
     """
     unused = unused_failure_settings(kind, value, effectiveness)
     if unused:
-        raise ScenarioError(f"{unused[0]}; remove it")
+        raise ConfigurationError(f"{unused[0]}; remove it")
     if kind == "hard_over" and value is None:
-        raise ScenarioError("kind = 'hard_over' needs value, the stop the actuator runs to (signed, m/s^2); "
-                            "for an actuator that delivers nothing use kind = 'floating'")
+        raise ConfigurationError("kind = 'hard_over' needs value, the stop the actuator runs to (signed, m/s^2); "
+                                 "for an actuator that delivers nothing use kind = 'floating'")
     if kind == "loss_of_effectiveness" and effectiveness is None:
-        raise ScenarioError("kind = 'loss_of_effectiveness' needs effectiveness, the fraction of the command "
-                            "delivered (0 <= effectiveness < 1); for an actuator that delivers nothing use "
-                            "kind = 'floating'")
+        raise ConfigurationError("kind = 'loss_of_effectiveness' needs effectiveness, the fraction of the command "
+                                 "delivered (0 <= effectiveness < 1); for an actuator that delivers nothing use "
+                                 "kind = 'floating'")
 
 
 @dataclass(frozen=True)
@@ -117,14 +118,14 @@ class ActuatorFailure:
     def __post_init__(self) -> None:
         check_failure_settings(self.kind, self.value, self.effectiveness)
         if not (is_number(self.onset) and self.onset >= 0):
-            raise ScenarioError(f"actuator failure onset must be a time >= 0 s, got {self.onset!r}")
+            raise ConfigurationError(f"actuator failure onset must be a time >= 0 s, got {self.onset!r}")
         if self.value is not None and not is_number(self.value):
-            raise ScenarioError(f"actuator failure value must be a finite number, got {self.value!r}")
+            raise ConfigurationError(f"actuator failure value must be a finite number, got {self.value!r}")
         if self.effectiveness is not None and not (is_number(self.effectiveness) and 0.0 <= self.effectiveness < 1.0):
-            raise ScenarioError(f"loss_of_effectiveness needs 0 <= effectiveness < 1, got {self.effectiveness!r}")
+            raise ConfigurationError(f"loss_of_effectiveness needs 0 <= effectiveness < 1, got {self.effectiveness!r}")
         if not is_index(self.channel):  # a bool would index every input as a mask, a float none
-            raise ScenarioError(f"actuator failure channel must be an integer >= 0 (the input that fails, "
-                                f"0-based), got {self.channel!r}")
+            raise ConfigurationError(f"actuator failure channel must be an integer >= 0 (the input that fails, "
+                                     f"0-based), got {self.channel!r}")
 
     def output_under_zero_command(self) -> float:
         """The failed actuator's output (m/s^2) from the onset on when the command is u_in = 0 throughout.
@@ -156,14 +157,16 @@ class ActuatorBank:
         self.effectiveness = np.ones(shape)
         for agent, items in failures.items():
             if isinstance(agent, str):
-                raise ScenarioError(f"actuator failure names agent {agent!r} by label, and an ActuatorBank has no "
-                                    "formation to find it in: give the failures to a Simulation, which reads labels "
-                                    "against its topology")
+                raise ConfigurationError(f"actuator failure names agent {agent!r} by label, and an ActuatorBank has "
+                                         "no formation to find it in: give the failures to a Simulation, which reads "
+                                         "labels against its topology")
             if not is_index(agent, n_agents):
-                raise ScenarioError(f"actuator failure names agent {agent!r}; the formation has 0..{n_agents - 1}")
+                raise ConfigurationError(f"actuator failure names agent {agent!r}; the formation has "
+                                         f"{numbered(n_agents, 'agent')}")
             for channel, failure in _one_per_input(agent, items).items():
                 if channel >= n_inputs:
-                    raise ScenarioError(f"actuator failure on input {channel}; the model has {n_inputs}")
+                    raise ConfigurationError(f"actuator failure on input {channel}; the model has "
+                                             f"{numbered(n_inputs, 'input')}")
                 self.onset[:, agent, channel] = failure.onset
                 self.kind[:, agent, channel] = FAILURE_CODES[failure.kind]
                 self.value[:, agent, channel] = 0.0 if failure.value is None else failure.value
@@ -192,7 +195,7 @@ class ActuatorBank:
 
 
 def _one_per_input(agent: int, failures: list[ActuatorFailure]) -> dict[int, ActuatorFailure]:
-    """The failure of each input of ``agent``, in the order listed; a ScenarioError naming them where an input has
+    """The failure of each input of ``agent``, in the order listed; a ConfigurationError naming them where an input has
     several: a lane holds one failure, so the later entry would replace the earlier one, which would never act
     although listed."""
     by_channel: dict[int, list[ActuatorFailure]] = {}
@@ -201,8 +204,8 @@ def _one_per_input(agent: int, failures: list[ActuatorFailure]) -> dict[int, Act
     for channel, same in by_channel.items():
         if len(same) > 1:
             listed = ", ".join(f"{f.kind} from {f.onset:g} s" for f in same)
-            raise ScenarioError(f"agent {agent} has {len(same)} actuator failures of input {channel} ({listed}): an "
-                                "input fails once in a run; keep one of them")
+            raise ConfigurationError(f"agent {agent} has {len(same)} actuator failures of input {channel} ({listed}): "
+                                     "an input fails once in a run; keep one of them")
     return {channel: failure for channel, (failure,) in by_channel.items()}
 
 

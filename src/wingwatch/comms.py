@@ -29,7 +29,7 @@ from typing import Literal, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ConfigurationError
 from wingwatch.values import checked_event_times, is_index, is_number
 from wingwatch.topology import Topology, agent_index
 
@@ -62,17 +62,17 @@ class CommunicationFailure:
 
     def __post_init__(self) -> None:
         if not (is_index(self.agent) or isinstance(self.agent, str)):  # a float failed the run, a bool in numpy
-            raise ScenarioError(f"communication failure agent must be a UAV index (an integer >= 0) or label "
-                                f"(a string), got {self.agent!r}")
+            raise ConfigurationError(f"communication failure agent must be a UAV index (an integer >= 0) or label "
+                                     f"(a string), got {self.agent!r}")
         if self.kind not in ("transmitter", "receiver", "transceiver"):
-            raise ScenarioError(f"communication failure kind must be transmitter, receiver or transceiver, "
-                                f"got {self.kind!r}")
+            raise ConfigurationError(f"communication failure kind must be transmitter, receiver or transceiver, "
+                                     f"got {self.kind!r}")
         if not (is_number(self.start) and self.start >= 0):
-            raise ScenarioError(f"communication failure start must be a time >= 0 s, got {self.start!r}")
+            raise ConfigurationError(f"communication failure start must be a time >= 0 s, got {self.start!r}")
         if not self.end > self.start:
-            raise ScenarioError(f"communication failure end ({self.end}) must be after its start ({self.start})")
+            raise ConfigurationError(f"communication failure end ({self.end}) must be after its start ({self.start})")
         if self.agent == 0 and self.leaves_formation:
-            raise ScenarioError(_LEADER_CANNOT_LEAVE.format(leader="the leader (agent 0)"))
+            raise ConfigurationError(_LEADER_CANNOT_LEAVE.format(leader="the leader (agent 0)"))
 
     def resolved(self, labels: Sequence[str], where: str = "communication failure") -> "CommunicationFailure":
         """This failure with its agent given by index, a label read in ``labels`` (the formation's, in the order of
@@ -80,13 +80,13 @@ class CommunicationFailure:
 
         Raises
         ------
-        ScenarioError
+        ConfigurationError
             When ``agent`` is no label of ``labels`` and no index (:func:`~wingwatch.topology.agent_index`'s
             message, beginning with ``where``), or names the leader of a failure that leaves the formation.
         """
-        index = agent_index(self.agent, labels, f"{where}.agent", ScenarioError)
+        index = agent_index(self.agent, labels, f"{where}.agent", ConfigurationError)
         if index == 0 and self.leaves_formation:  # a label of the leader: say which failure and label
-            raise ScenarioError(f"{where}: " + _LEADER_CANNOT_LEAVE.format(
+            raise ConfigurationError(f"{where}: " + _LEADER_CANNOT_LEAVE.format(
                 leader=f"agent {self.agent!r} is the leader (agent 0), which"))
         return self if index == self.agent and not isinstance(self.agent, str) else dataclasses.replace(
             self, agent=index)
@@ -130,9 +130,9 @@ class CommunicationFailure:
         :meth:`resolved`)."""
         k = self.agent
         if isinstance(k, str):
-            raise ScenarioError(f"communication failure of agent {k!r}: a label, which names no adjacency entry "
-                                "until read against a graph; give the failure to a Simulation or "
-                                "CommunicationSchedule, or use failure.resolved(topology.labels)")
+            raise ConfigurationError(f"communication failure of agent {k!r}: a label, which names no adjacency entry "
+                                     "until read against a graph; give the failure to a Simulation or "
+                                     "CommunicationSchedule, or use failure.resolved(topology.labels)")
         entries = []
         if self.kind in ("transmitter", "transceiver"):
             entries += [(i, k) for i in range(n_agents) if i != k]
@@ -142,14 +142,14 @@ class CommunicationFailure:
 
 
 def _refuse_unscheduled_pattern(failure: CommunicationFailure) -> None:
-    """Refuse (ScenarioError) a failure whose class overrides ``active`` but not ``event_times``: the graph is
+    """Refuse (ConfigurationError) a failure whose class overrides ``active`` but not ``event_times``: the graph is
     re-read only at the event times, so its pattern would be ignored between ``start`` and ``end``."""
     kind = type(failure)
     if kind.active is not CommunicationFailure.active and kind.event_times is CommunicationFailure.event_times:
-        raise ScenarioError(f"{kind.__name__} overrides CommunicationFailure.active but not event_times: the graph "
-                            "is re-read only at the times event_times() lists (start and end by default), so its "
-                            "pattern would be ignored; list the instants at which active() changes "
-                            "(docs/failures.md, A communication-failure pattern of your own)")
+        raise ConfigurationError(f"{kind.__name__} overrides CommunicationFailure.active but not event_times: the "
+                                 "graph is re-read only at the times event_times() lists (start and end by default), "
+                                 "so its pattern would be ignored; list the instants at which active() changes "
+                                 "(docs/failures.md, A communication-failure pattern of your own)")
 
 
 class CommunicationSchedule:

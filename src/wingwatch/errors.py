@@ -2,7 +2,12 @@
 
 Every error a user can trigger with bad input derives from
 :class:`WingwatchError`, so a caller (or the command line) can catch one type
-and print its message, which always names the offending quantity. Every
+and print its message, which always names the offending quantity: a
+:class:`ConfigurationError` what a simulation is given from Python, a
+:class:`ScenarioError` a scenario or campaign file (of which the first is
+a kind, for code written when the API raised ScenarioError), and
+:class:`ModelError`, :class:`TopologyError`, :class:`DesignError` and
+:class:`SimulationError` the model, the graph, the design and the run. Every
 warning class wingwatch defines derives from :class:`WingwatchWarning`, so
 that one filter reaches them all, e.g. ``warnings.simplefilter("error",
 WingwatchWarning)``. Each warning is attributed to the first line outside
@@ -35,6 +40,19 @@ class DesignError(WingwatchError):
 
 class ScenarioError(WingwatchError):
     """A scenario or campaign file is malformed or inconsistent."""
+
+
+class ConfigurationError(ScenarioError):
+    """What a simulation is given from Python is malformed or inconsistent: a :class:`~wingwatch.simulate.Simulation`'s
+    arguments (the time grid, the seed, the initial state), a :class:`~wingwatch.signals.FaultSchedule` or a fault
+    signal, the disturbances, actuator or communication failures.
+
+    No file is involved: the message names the argument (``FaultSchedule
+    faults[1][0]: ...``). A :class:`ScenarioError` too, the class these were
+    raised as before, so that code catching that catches them; a scenario
+    file's own errors stay ScenarioErrors, naming the file's key
+    (``faults[1].channel: ...``), also when this class is their cause.
+    """
 
 
 class InputFileMissingError(ScenarioError):

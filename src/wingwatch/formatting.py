@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["number", "complex_number", "bound_number", "counted", "setting_value", "distinct_numbers", "listed",
-           "and_listed", "LISTED_LIMIT"]
+__all__ = ["number", "complex_number", "bound_number", "counted", "numbered", "setting_value", "distinct_numbers",
+           "listed", "and_listed", "LISTED_LIMIT"]
 
 #: Most items a message names before it counts the rest (a reconfiguration, the agents cut off from the leader).
 LISTED_LIMIT = 8
@@ -74,6 +74,18 @@ def counted(count: int, thing: str) -> str:
     ('1 link', '4 states')
     """
     return f"{count} {thing}" + ("" if count == 1 else "s")
+
+
+def numbered(count: int, thing: str) -> str:
+    """``count`` things (:func:`counted`) and the indices they go by, for the message of an index out of range:
+    a user who gave channel 1 of a model with one learns that indices start at 0.
+
+    >>> numbered(1, "fault channel"), numbered(4, "agent"), numbered(0, "input")
+    ('1 fault channel, numbered 0', '4 agents, numbered 0 to 3', '0 inputs')
+    """
+    if count < 1:
+        return counted(count, thing)
+    return f"{counted(count, thing)}, numbered 0" + (f" to {count - 1}" if count > 1 else "")
 
 
 def setting_value(value) -> str:

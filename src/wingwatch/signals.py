@@ -32,7 +32,8 @@ from typing import Callable, Literal, Sequence
 import numba
 import numpy as np
 
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ConfigurationError
+from wingwatch.formatting import numbered
 from wingwatch.topology import agent_keyed
 from wingwatch.values import checked_event_times, is_index, is_number
 
@@ -66,7 +67,7 @@ def component_rng(seed: int, run_index: int, component: str) -> np.random.Genera
     (True, False)
     """
     if seed < 0:
-        raise ScenarioError(f"seed must be a non-negative integer, got {seed}")
+        raise ConfigurationError(f"seed must be a non-negative integer, got {seed}")
     sequence = np.random.SeedSequence(int(seed), spawn_key=(int(run_index), component_id(component)))
     return np.random.Generator(np.random.PCG64(sequence))
 
@@ -75,7 +76,7 @@ def component_id(component: str) -> int:
     """The stream number of a random component: :data:`COMPONENT_IDS`'s for a built-in one, else one above
     2**32 derived from the name (BLAKE2b), the same on every machine and in every version."""
     if not (isinstance(component, str) and component):
-        raise ScenarioError(f"a random component is named by a non-empty string, got {component!r}")
+        raise ConfigurationError(f"a random component is named by a non-empty string, got {component!r}")
     if component in COMPONENT_IDS:
         return COMPONENT_IDS[component]
     digest = hashlib.blake2b(component.encode("utf-8"), digest_size=8).digest()
@@ -83,9 +84,10 @@ def component_id(component: str) -> int:
 
 
 def _check_time(name: str, value: float) -> float:
-    """``value`` as a float, or a ScenarioError naming ``name`` unless a finite number >= 0 (a string, a bool too)."""
+    """``value`` as a float, or a ConfigurationError naming ``name`` unless a finite number >= 0 (a string, a bool
+    too)."""
     if not (is_number(value) and value >= 0):
-        raise ScenarioError(f"{name} must be a finite time >= 0 s, got {value!r}")
+        raise ConfigurationError(f"{name} must be a finite time >= 0 s, got {value!r}")
     return float(value)
 
 
@@ -102,7 +104,7 @@ def _check_fields(owner, rule: str, *names: str) -> None:
     for name in names:
         value = getattr(owner, name)
         if not accept(value):
-            raise ScenarioError(f"{type(owner).__name__} {name} must be {wanted}, got {value!r}")
+            raise ConfigurationError(f"{type(owner).__name__} {name} must be {wanted}, got {value!r}")
 
 
 # ---------------------------------------------------------------------------
@@ -138,7 +140,7 @@ def _check_shifted(signal, kind: str) -> None:
     """Validate the onset and time origin of a signal written in shifted time t - t_ref."""
     object.__setattr__(signal, "onset", _check_time(f"{kind} onset", signal.onset))
     if signal.time_origin not in ("absolute", "onset"):
-        raise ScenarioError(f"time_origin must be 'absolute' or 'onset', got {signal.time_origin!r}")
+        raise ConfigurationError(f"time_origin must be 'absolute' or 'onset', got {signal.time_origin!r}")
 
 
 def _reference_time(signal) -> float:
@@ -183,10 +185,10 @@ class Exponential(FaultSignal):
         _check_shifted(self, "exponential")
         _check_fields(self, "finite", "amplitude", "rate_constant")
         if self.rate_constant < 0:
-            raise ScenarioError(f"Exponential rate_constant must be >= 0 1/s, got {self.rate_constant!r}: "
-                                "amplitude exp(-rate_constant (t - t_ref)) with a negative rate constant grows "
-                                "without bound (overflowing in a long run); a decaying fault has rate_constant > 0, "
-                                "a constant one rate_constant = 0")
+            raise ConfigurationError(f"Exponential rate_constant must be >= 0 1/s, got {self.rate_constant!r}: "
+                                     "amplitude exp(-rate_constant (t - t_ref)) with a negative rate constant grows "
+                                     "without bound (overflowing in a long run); a decaying fault has rate_constant "
+                                     "> 0, a constant one rate_constant = 0")
 
     def shape(self, t):
         return self.amplitude * np.exp(-self.rate_constant * (t - _reference_time(self)))
@@ -258,7 +260,7 @@ class Ramp(FaultSignal):
             _check_fields(self, "finite", "limit")
             problem = ramp_limit_problem(self.slope, self.limit)
             if problem:
-                raise ScenarioError(f"Ramp limit {problem}")
+                raise ConfigurationError(f"Ramp limit {problem}")
 
     @property
     def saturation_time(self) -> float:
@@ -303,32 +305,35 @@ class FaultSchedule:
     def __post_init__(self) -> None:
         for agent, items in self.faults.items():
             if not (is_index(agent, self.n_agents) or isinstance(agent, str)):
-                raise ScenarioError(f"fault assigned to agent {agent!r}; the formation has 0..{self.n_agents - 1} "
-                                    "(an agent is its index or its label, a string)")
+                raise ConfigurationError(f"fault assigned to agent {agent!r}; the formation has "
+                                         f"{numbered(self.n_agents, 'agent')} (an agent is its index or its label, a "
+                                         "string)")
             if not isinstance(items, (list, tuple)):
-                raise ScenarioError(f"FaultSchedule faults[{agent}] must be a list of (channel, signal) pairs, "
-                                    f"got {type(items).__name__} {items!r}")
+                raise ConfigurationError(f"FaultSchedule faults[{agent}] must be a list of (channel, signal) pairs, "
+                                         f"got {type(items).__name__} {items!r}")
             for k, item in enumerate(items):
                 where = f"FaultSchedule faults[{agent}][{k}]"
                 if not (isinstance(item, (tuple, list)) and len(item) == 2):
-                    raise ScenarioError(f"{where} must be a (channel, signal) pair, got {type(item).__name__} {item!r}")
+                    raise ConfigurationError(f"{where} must be a (channel, signal) pair, got {type(item).__name__} "
+                                             f"{item!r}")
                 channel, signal = item
                 if not is_index(channel, self.n_faults):
-                    raise ScenarioError(f"{where}: fault on channel {channel!r}; "
-                                        f"the model has {self.n_faults} fault channels")
+                    raise ConfigurationError(f"{where}: fault on channel {channel!r}; the model has "
+                                             f"{numbered(self.n_faults, 'fault channel')} (a channel is an integer "
+                                             "index)")
                 if not isinstance(signal, FaultSignal):
-                    raise ScenarioError(f"{where}: the signal must be a FaultSignal (Step, Exponential, Sinusoid, "
-                                        f"Ramp, or from Python a subclass of your own), got {type(signal).__name__} "
-                                        f"{signal!r}")
+                    raise ConfigurationError(f"{where}: the signal must be a FaultSignal (Step, Exponential, "
+                                             "Sinusoid, Ramp, or from Python a subclass of your own), got "
+                                             f"{type(signal).__name__} {signal!r}")
                 onset = getattr(signal, "onset", None)
                 if not (is_number(onset) and onset >= 0):
-                    raise ScenarioError(f"{where} ({type(signal).__name__}): its onset must be a finite time >= 0 s, "
-                                        f"got {onset!r}")
+                    raise ConfigurationError(f"{where} ({type(signal).__name__}): its onset must be a finite time "
+                                             f">= 0 s, got {onset!r}")
         for agent, names in self.names.items():
             if not (isinstance(names, (list, tuple)) and all(isinstance(name, str) for name in names)
                     and len(names) == len(self.faults.get(agent, ()))):
-                raise ScenarioError(f"FaultSchedule names[{agent!r}] must be a list of one name per signal of "
-                                    f"faults[{agent!r}] ({len(self.faults.get(agent, ()))}), got {names!r}")
+                raise ConfigurationError(f"FaultSchedule names[{agent!r}] must be a list of one name per signal of "
+                                         f"faults[{agent!r}] ({len(self.faults.get(agent, ()))}), got {names!r}")
 
     def resolved(self, labels: Sequence[str]) -> "FaultSchedule":
         """This schedule with its agents given by index, each label read in ``labels`` (the formation's, in the
@@ -336,27 +341,27 @@ class FaultSchedule:
 
         Raises
         ------
-        ScenarioError
+        ConfigurationError
             Naming every key that is no label of ``labels`` and no index
             (:func:`~wingwatch.topology.agent_indices`' message).
         """
         if not self._labelled_agents():
             return self
         names = {agent: self.signal_names(agent) for agent in self.faults} if self.names else {}
-        return dataclasses.replace(self, faults=agent_keyed(self.faults, labels, "faults", ScenarioError),
-                                   names=agent_keyed(names, labels, "faults", ScenarioError))
+        return dataclasses.replace(self, faults=agent_keyed(self.faults, labels, "faults", ConfigurationError),
+                                   names=agent_keyed(names, labels, "faults", ConfigurationError))
 
     def _labelled_agents(self) -> list[str]:
         """The agents this schedule names by label (those :meth:`resolved` reads), in its order."""
         return [agent for agent in self.faults if isinstance(agent, str)]
 
     def _require_indices(self) -> None:
-        """Refuse (ScenarioError) to place faults on agents named by label: the schedule has no graph to read them
+        """Refuse (ConfigurationError) to place faults on agents named by label: the schedule has no graph to read them
         in."""
         if labelled := self._labelled_agents():
-            raise ScenarioError(f"FaultSchedule names agents by label ({', '.join(map(repr, labelled))}) and has no "
-                                "formation to find them in: give it to a Simulation, which reads them against its "
-                                "topology, or use FaultSchedule.resolved(topology.labels)")
+            raise ConfigurationError(f"FaultSchedule names agents by label ({', '.join(map(repr, labelled))}) and has "
+                                     "no formation to find them in: give it to a Simulation, which reads them against "
+                                     "its topology, or use FaultSchedule.resolved(topology.labels)")
 
     def signal_names(self, agent: int) -> list[str]:
         """How each signal of ``faults[agent]`` is named in a message: its ``names`` entry, else its repr (with its
@@ -375,12 +380,12 @@ class FaultSchedule:
                 try:
                     values = signal.value(times)
                 except ValueError as exc:  # numpy's broadcast of a shape() of the wrong shape against the onset mask
-                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its value "
-                                        f"at {times.size} times failed ({exc}); shape() must give one value per "
-                                        "time") from None
+                    raise ConfigurationError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its value "
+                                             f"at {times.size} times failed ({exc}); shape() must give one value per "
+                                             "time") from None
                 if np.shape(values) != times.shape:
-                    raise ScenarioError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its value "
-                                        f"at {times.size} times has shape {np.shape(values)}, not {times.shape}")
+                    raise ConfigurationError(f"FaultSchedule faults[{agent}][{k}] ({type(signal).__name__}): its value "
+                                             f"at {times.size} times has shape {np.shape(values)}, not {times.shape}")
                 out[:, agent, channel] += values
         return out
 
@@ -424,7 +429,7 @@ class HeldUniform:
     def __init__(self, rngs: list[np.random.Generator], width: int, low: float, high: float,
                  period: float) -> None:
         if not period > 0:
-            raise ScenarioError(f"random sample period must be > 0 s, got {period}")
+            raise ConfigurationError(f"random sample period must be > 0 s, got {period}")
         self.rngs, self.width, self.low, self.high, self.period = rngs, width, low, high, period
         self._base = 0  # sample index of self._held[0]
         self._held = np.zeros((0, len(rngs), width))
@@ -438,7 +443,7 @@ class HeldUniform:
         """
         index = np.floor(np.asarray(times) / self.period + 1e-9).astype(np.int64)
         if index[0] < self._base:
-            raise ScenarioError("held random signal evaluated backwards in time")
+            raise ConfigurationError("held random signal evaluated backwards in time")
         kept = self._held[index[0] - self._base:]
         missing = index[-1] + 1 - (self._base + self._held.shape[0])
         if missing > 0:
@@ -537,7 +542,7 @@ class ComponentDamage:
         _check_fields(self, "positive", "sample_period")
         _check_fields(self, "index", "channel")
         if self.low > self.high:
-            raise ScenarioError(f"ComponentDamage needs low <= high, got low={self.low}, high={self.high}")
+            raise ConfigurationError(f"ComponentDamage needs low <= high, got low={self.low}, high={self.high}")
 
 
 #: What :meth:`WindField.draw` returns: the wind speed (m/s) at consecutive blocks of times, (K, R, N) or (K, R, 1).
@@ -680,16 +685,16 @@ class WindModel(WindField):
         _check_fields(self, "finite", "direction_deg")
         _check_fields(self, "index", "channel")
         if not 0 <= self.t0 < self.t1 < self.t2:
-            raise ScenarioError(f"wind times need 0 <= t0 < t1 < t2, got t0={self.t0}, t1={self.t1}, t2={self.t2}")
+            raise ConfigurationError(f"wind times need 0 <= t0 < t1 < t2, got t0={self.t0}, t1={self.t1}, t2={self.t2}")
         for name in ("constant_range", "static_max_range", "dynamic_max_range"):
             value = getattr(self, name)
             if not (isinstance(value, (tuple, list)) and len(value) == 2 and all(map(is_number, value))
                     and value[0] <= value[1]):
-                raise ScenarioError(f"wind {name} must be finite [low, high] with low <= high, got {value!r}")
+                raise ConfigurationError(f"wind {name} must be finite [low, high] with low <= high, got {value!r}")
         if self.ramp_form not in ("continuous", "literal"):
-            raise ScenarioError(f"ramp_form must be 'continuous' or 'literal', got {self.ramp_form!r}")
+            raise ConfigurationError(f"ramp_form must be 'continuous' or 'literal', got {self.ramp_form!r}")
         if self.gust_form not in ("additive", "phase"):
-            raise ScenarioError(f"gust_form must be 'additive' or 'phase', got {self.gust_form!r}")
+            raise ConfigurationError(f"gust_form must be 'additive' or 'phase', got {self.gust_form!r}")
 
     def ramp(self, t: np.ndarray, static_max: np.ndarray) -> np.ndarray:
         """V_a(t) of eq. 24 for per-lane maxima ``static_max`` (broadcast against t[:, None, None])."""
@@ -760,15 +765,16 @@ class DisturbanceModel:
         self.n_disturbances = n_disturbances
         self.damage, self.wind = damage, wind
         if wind is not None and not isinstance(wind, WindField):
-            raise ScenarioError(f"wind must be a WindField (WindModel, SteadyWind or a subclass of your own), got "
-                                f"{type(wind).__name__}")
+            raise ConfigurationError(f"wind must be a WindField (WindModel, SteadyWind or a subclass of your own), got "
+                                     f"{type(wind).__name__}")
         if wind is not None and not is_number(wind.direction_deg):
-            raise ScenarioError(f"{type(wind).__name__}.direction_deg must be a finite number of degrees, got "
-                                f"{wind.direction_deg!r}")
+            raise ConfigurationError(f"{type(wind).__name__}.direction_deg must be a finite number of degrees, got "
+                                     f"{wind.direction_deg!r}")
         for part in (damage, wind):
             if part is not None and not is_index(part.channel, n_disturbances):
-                raise ScenarioError(f"{type(part).__name__} acts on disturbance channel {part.channel!r}; the model "
-                                    f"has the channels 0..{n_disturbances - 1} (an integer index)")
+                raise ConfigurationError(f"{type(part).__name__} acts on disturbance channel {part.channel!r}; the "
+                                         f"model has {numbered(n_disturbances, 'disturbance channel')} (a channel is "
+                                         "an integer index)")
 
     def __repr__(self) -> str:
         return f"DisturbanceModel({self.n_disturbances}, damage={self.damage!r}, wind={self.wind!r})"
@@ -784,8 +790,8 @@ class DisturbanceModel:
         if self.wind is not None:
             self._wind_speed = self.wind.draw(seed, np.asarray(run_indices), n_agents)
             if not callable(self._wind_speed):
-                raise ScenarioError(f"{type(self.wind).__name__}.draw must return the wind speed as a function of "
-                                    f"time, speed(times); it returned a {type(self._wind_speed).__name__}")
+                raise ConfigurationError(f"{type(self.wind).__name__}.draw must return the wind speed as a function of "
+                                         f"time, speed(times); it returned a {type(self._wind_speed).__name__}")
 
     def wind_speed(self, times: np.ndarray) -> np.ndarray:
         """d_w(t) of the wind model (eq. 26 for :class:`WindModel`) in m/s: shape (K, R, N), or (K, R, 1) for a
@@ -795,13 +801,13 @@ class DisturbanceModel:
         if not (isinstance(speed, np.ndarray) and speed.dtype == np.float64):
             given = np.asarray(speed)
             if not (np.issubdtype(given.dtype, np.floating) or np.issubdtype(given.dtype, np.integer)):
-                raise ScenarioError(f"{name}: the wind speed must be real numbers (m/s); got "
-                                    f"{type(speed).__name__} of {given.dtype}")
+                raise ConfigurationError(f"{name}: the wind speed must be real numbers (m/s); got "
+                                         f"{type(speed).__name__} of {given.dtype}")
             speed = given.astype(float)
         expected = [(times.size, self.n_runs, n) for n in (self.n_agents, 1)]
         if speed.shape not in expected:
-            raise ScenarioError(f"{name}: the wind speed of {times.size} times must have shape "
-                                f"{expected[0]} or {expected[1]} (times, runs, UAVs), got {speed.shape}")
+            raise ConfigurationError(f"{name}: the wind speed of {times.size} times must have shape "
+                                     f"{expected[0]} or {expected[1]} (times, runs, UAVs), got {speed.shape}")
         return speed
 
     def damage_value(self, times: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ import xarray as xr
 
 from wingwatch.actuators import ActuatorBank, ActuatorFailure, IdleActuatorFailureWarning
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import (BatchCouplingError, ScenarioError, SimulationError, SimulationInterrupted,
+from wingwatch.errors import (BatchCouplingError, ConfigurationError, SimulationError, SimulationInterrupted,
                               caller_stacklevel, seconds)
 from wingwatch.formatting import counted, listed
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator, UnstableEstimatorWarning
@@ -80,7 +80,7 @@ RESULT_VARIABLES = tuple(RESULT_CHANNELS)
 def recorded_agent_indices(labels: list[str], record_agents: Collection[str | int] | None) -> np.ndarray:
     """The indices of the UAVs ``record_agents`` names (labels or indices; None: every UAV), increasing.
 
-    Raises ScenarioError naming the UAVs the formation (``labels``) lacks
+    Raises ConfigurationError naming the UAVs the formation (``labels``) lacks
     (:func:`~wingwatch.topology.agent_indices`), those named more than once
     (a label and its index count as the same UAV), and a list out of the
     formation's order, giving that order.
@@ -89,16 +89,17 @@ def recorded_agent_indices(labels: list[str], record_agents: Collection[str | in
         return np.arange(len(labels))
     given = [record_agents] if isinstance(record_agents, (str, int, np.integer)) else list(record_agents)
     if not given:
-        raise ScenarioError("record_agents is empty: name at least one UAV to record (or leave it out to record "
-                            "every UAV)")
-    found = agent_indices(given, labels, "record_agents", ScenarioError)
+        raise ConfigurationError("record_agents is empty: name at least one UAV to record (or leave it out to record "
+                                 "every UAV)")
+    found = agent_indices(given, labels, "record_agents", ConfigurationError)
     repeated = [labels[k] for k in sorted(k for k, count in collections.Counter(found).items() if count > 1)]
     if repeated:
-        raise ScenarioError(f"record_agents names {', '.join(repeated)} more than once")
+        raise ConfigurationError(f"record_agents names {', '.join(repeated)} more than once")
     if found != sorted(found):
-        raise ScenarioError(f"record_agents must list the UAVs in the formation's order, as the results hold them: "
-                            f"{', '.join(labels[k] for k in sorted(found))}, not "
-                            f"{', '.join(labels[k] for k in found)}")
+        raise ConfigurationError(f"record_agents must list the UAVs in the formation's order, as the results hold "
+                                 "them: "
+                                 f"{', '.join(labels[k] for k in sorted(found))}, not "
+                                 f"{', '.join(labels[k] for k in found)}")
     return np.array(found, dtype=np.int64)
 
 
@@ -203,7 +204,7 @@ MAX_STEPS = 2 ** 32
 
 
 def check_record_period(duration: float, record_dt: float) -> None:
-    """Refuse (:class:`~wingwatch.errors.ScenarioError`) a ``record_dt`` not shorter than ``duration``.
+    """Refuse (:class:`~wingwatch.errors.ConfigurationError`) a ``record_dt`` not shorter than ``duration``.
 
     The run records every record_dt from t = 0 on, so such a run would hold the
     single record at t = 0 (``time = [0.]``) and look like a result. The one
@@ -211,12 +212,12 @@ def check_record_period(duration: float, record_dt: float) -> None:
     whose keys the message names.
     """
     if record_dt >= duration:
-        raise ScenarioError(f"record_dt ({record_dt:g} s) must be shorter than duration ({duration:g} s): the run "
-                            "records every record_dt from t = 0 on, so it would hold the one record at t = 0")
+        raise ConfigurationError(f"record_dt ({record_dt:g} s) must be shorter than duration ({duration:g} s): the run "
+                                 "records every record_dt from t = 0 on, so it would hold the one record at t = 0")
 
 
 def check_step_count(duration: float, dt: float) -> None:
-    """Refuse (:class:`~wingwatch.errors.ScenarioError`) a run of more than :data:`MAX_STEPS` steps of ``dt``.
+    """Refuse (:class:`~wingwatch.errors.ConfigurationError`) a run of more than :data:`MAX_STEPS` steps of ``dt``.
 
     Checked before anything is sized by the run's length, so that a
     mistyped duration (1e12 s) or step (1e-9 s) is an error naming both
@@ -224,9 +225,9 @@ def check_step_count(duration: float, dt: float) -> None:
     """
     steps = duration / dt
     if steps > MAX_STEPS:
-        raise ScenarioError(f"duration = {seconds(duration)} at dt = {seconds(dt)} is {steps:.3g} steps; a run takes "
-                            f"at most 2**32 = {MAX_STEPS:.3g}, beyond which float64 cannot tell whether the duration "
-                            "is a whole number of steps: shorten the duration or lengthen dt")
+        raise ConfigurationError(f"duration = {seconds(duration)} at dt = {seconds(dt)} is {steps:.3g} steps; a run "
+                                 f"takes at most 2**32 = {MAX_STEPS:.3g}, beyond which float64 cannot tell whether the "
+                                 "duration is a whole number of steps: shorten the duration or lengthen dt")
 
 
 @dataclass(frozen=True)
@@ -466,45 +467,45 @@ class Simulation:
         for name in ("duration", "dt", "record_dt"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
-                raise ScenarioError(f"{name} must be a positive number of seconds, got {value!r}")
+                raise ConfigurationError(f"{name} must be a positive number of seconds, got {value!r}")
             setattr(self, name, float(value))  # a numpy scalar as well
         check_step_count(self.duration, self.dt)
         check_record_period(self.duration, self.record_dt)
         check_rewire(self.rewire)
         if abs(self.duration / self.dt - round(self.duration / self.dt)) > 1e-6:
-            raise ScenarioError(f"duration {seconds(self.duration)} is not a multiple of dt {seconds(self.dt)}")
+            raise ConfigurationError(f"duration {seconds(self.duration)} is not a multiple of dt {seconds(self.dt)}")
         self.record_every = int(round(self.record_dt / self.dt))
         if self.record_every < 1 or abs(self.record_dt / self.dt - self.record_every) > 1e-6:
-            raise ScenarioError(f"record_dt {seconds(self.record_dt)} must be a multiple of dt {seconds(self.dt)}")
+            raise ConfigurationError(f"record_dt {seconds(self.record_dt)} must be a multiple of dt {seconds(self.dt)}")
         if self.estimator_input not in ("commanded", "applied"):
-            raise ScenarioError(f"estimator_input must be 'commanded' or 'applied', got {self.estimator_input!r}")
+            raise ConfigurationError(f"estimator_input must be 'commanded' or 'applied', got {self.estimator_input!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 63:
-            raise ScenarioError(f"seed must be an integer in 0 .. 2**63 - 1, got {self.seed!r}")
+            raise ConfigurationError(f"seed must be an integer in 0 .. 2**63 - 1, got {self.seed!r}")
         ActuatorBank(self.actuator_failures, 1, n_agents, model.n_inputs)  # refuses unknown agents and inputs now
         self.control.check_formation(n_agents, model.n_inputs)
         self.control.check_wind(self.disturbances.wind, self.duration)
         if self.disturbances.n_disturbances != model.n_disturbances:
-            raise ScenarioError(f"disturbance model has {self.disturbances.n_disturbances} channels; "
-                                f"the model has {model.n_disturbances}")
+            raise ConfigurationError(f"disturbance model has {counted(self.disturbances.n_disturbances, 'channel')}; "
+                                     f"the model has {counted(model.n_disturbances, 'disturbance channel')}")
         x0 = np.zeros((n_agents, model.n_states)) if self.initial_state is None else np.array(
             self.initial_state, dtype=float)
         if x0.shape == (model.n_states,):
             x0 = np.tile(x0, (n_agents, 1))
         if x0.shape != (n_agents, model.n_states):
-            raise ScenarioError(f"initial_state must have shape ({model.n_states},) or "
-                                f"({n_agents}, {model.n_states}), got {np.shape(self.initial_state)}")
+            raise ConfigurationError(f"initial_state must have shape ({model.n_states},) or "
+                                     f"({n_agents}, {model.n_states}), got {np.shape(self.initial_state)}")
         if not np.all(np.isfinite(x0)):
-            raise ScenarioError("initial_state must be finite; it holds NaN or infinity")
+            raise ConfigurationError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
         self.topology.check_leader_reach(self.control.leader_required).require_default_pinning()
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self.estimates_converge = self._check_that_estimates_converge()
         self._warn_if_round_off_will_swamp()
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
-            raise ScenarioError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
+            raise ConfigurationError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
         if self.supervisors and abs(self.supervisor_period / self.dt - round(self.supervisor_period / self.dt)) > 1e-6:
-            raise ScenarioError(f"supervisor_period {seconds(self.supervisor_period)} must be a multiple of dt "
-                                f"{seconds(self.dt)}")
+            raise ConfigurationError(f"supervisor_period {seconds(self.supervisor_period)} must be a multiple of dt "
+                                     f"{seconds(self.dt)}")
         for supervisor in self.supervisors:
             supervisor.check_period(self.supervisor_period)
         if self.gain_guard is None:
@@ -618,15 +619,16 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
 
     def _resolve_agent_labels(self) -> None:
         """Give the agents of the faults, actuator failures and radio failures by index, each label read against
-        the topology (:func:`~wingwatch.topology.agent_indices`: an unknown one is a ScenarioError naming it);
+        the topology (:func:`~wingwatch.topology.agent_indices`: an unknown one is a ConfigurationError naming it);
         a fault schedule for another formation size is refused first, its labels unread. The radio failures are
         read by their :class:`~wingwatch.comms.CommunicationSchedule`, made here, which holds them by index."""
         labels, model = self.topology.labels, self.estimator.model
         if self.faults.n_agents != len(labels) or self.faults.n_faults != model.n_faults:
-            raise ScenarioError(f"fault schedule is for {self.faults.n_agents} agents x {self.faults.n_faults} "
-                                f"channels; the formation has {len(labels)} agents x {model.n_faults} fault channels")
+            raise ConfigurationError(f"fault schedule is for {counted(self.faults.n_agents, 'agent')} x "
+                                     f"{counted(self.faults.n_faults, 'channel')}; the formation has "
+                                     f"{counted(len(labels), 'agent')} x {counted(model.n_faults, 'fault channel')}")
         self.faults = self.faults.resolved(labels)
-        self.actuator_failures = agent_keyed(self.actuator_failures, labels, "actuator_failures", ScenarioError)
+        self.actuator_failures = agent_keyed(self.actuator_failures, labels, "actuator_failures", ConfigurationError)
         self.communication_schedule = CommunicationSchedule(self.topology, self.communication)
         self.communication = self.communication_schedule.failures
 
@@ -640,17 +642,17 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         for name, kind in expected.items():
             if not isinstance(getattr(self, name), kind):
                 given = getattr(self, name)
-                raise ScenarioError(f"Simulation {name} must be {_article(kind.__name__)} {kind.__name__}, got "
-                                    f"{type(given).__name__}{_wrong_type_hint(name, given)}")
+                raise ConfigurationError(f"Simulation {name} must be {_article(kind.__name__)} {kind.__name__}, got "
+                                         f"{type(given).__name__}{_wrong_type_hint(name, given)}")
         for name, kind in (("communication", CommunicationFailure), ("supervisors", Supervisor)):
             items = getattr(self, name)
             wrong = [type(item).__name__ for item in items if not isinstance(item, kind)] if isinstance(
                 items, (list, tuple)) else [type(items).__name__]
             if wrong:
-                raise ScenarioError(f"Simulation {name} must be a list of {kind.__name__}, got {', '.join(wrong)}")
+                raise ConfigurationError(f"Simulation {name} must be a list of {kind.__name__}, got {', '.join(wrong)}")
         for agent, items in self.actuator_failures.items():
             if not (isinstance(items, (list, tuple)) and all(isinstance(item, ActuatorFailure) for item in items)):
-                raise ScenarioError(f"Simulation actuator_failures[{agent!r}] must be a list of ActuatorFailure")
+                raise ConfigurationError(f"Simulation actuator_failures[{agent!r}] must be a list of ActuatorFailure")
 
     def records_equivalent_fault(self) -> bool:
         """Whether the results hold ``f_equivalent``, the fault the estimator sees, f + F^+ B (u - u_cmd).
@@ -843,7 +845,7 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
     def kept_variables(self, variables: Collection[str] | None = None) -> tuple[str, ...]:
         """The trajectory variables to record: ``variables`` (one name or several), else ``record``, else all.
 
-        Raises ScenarioError naming the unknown names and listing the known
+        Raises ConfigurationError naming the unknown names and listing the known
         ones (``RESULT_VARIABLES`` and the control source's extras).
         """
         known = RESULT_VARIABLES + tuple(self.control.extra_variables)
@@ -852,8 +854,8 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         keep = (variables,) if isinstance(variables, str) else tuple(variables)
         unknown = [name for name in keep if name not in known]
         if unknown:
-            raise ScenarioError(f"unknown result variable(s) {', '.join(map(str, unknown))}; "
-                                f"known: {', '.join(known)}")
+            raise ConfigurationError(f"unknown result variable(s) {', '.join(map(str, unknown))}; "
+                                     f"known: {', '.join(known)}")
         return keep
 
     def recorded_channels(self, variables: Collection[str] | None = None) -> dict[str, int | None]:
@@ -1854,17 +1856,17 @@ def _recorded_rows(values: np.ndarray, steps, n_steps: int, count: int) -> np.nd
 def _run_indices(runs) -> np.ndarray:
     """The run indices that ``Simulation.run(runs)`` simulates: 0..runs-1 for a count, else the distinct indices given.
 
-    Raises ScenarioError for a count that is not a positive integer, and for
+    Raises ConfigurationError for a count that is not a positive integer, and for
     indices that are not distinct integers in 0 .. 2**63 - 1.
     """
     if np.isscalar(runs):
         if isinstance(runs, (bool, np.bool_)) or not isinstance(runs, (int, np.integer)) or runs < 1:
-            raise ScenarioError(f"runs must be a positive integer number of runs (or a list of run indices), "
-                                f"got {runs!r}")
+            raise ConfigurationError(f"runs must be a positive integer number of runs (or a list of run indices), "
+                                     f"got {runs!r}")
         return np.arange(runs)
     given = np.asarray(runs)
     if given.ndim != 1 or given.size < 1 or given.dtype.kind not in "iu" or np.any(given < 0):
-        raise ScenarioError(f"run indices must be a non-empty list of integers >= 0, got {runs!r}")
+        raise ConfigurationError(f"run indices must be a non-empty list of integers >= 0, got {runs!r}")
     if np.unique(given).size != given.size:
-        raise ScenarioError(f"run indices repeat: {sorted(given.tolist())}")
+        raise ConfigurationError(f"run indices repeat: {sorted(given.tolist())}")
     return given.astype(np.int64)

@@ -21,7 +21,7 @@ import scipy.linalg
 from wingwatch.design.verify import verify_gains
 from wingwatch.errors import DesignError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
-from wingwatch.formatting import complex_number, number
+from wingwatch.formatting import complex_number, number, numbered
 from wingwatch.topology import Topology
 
 __all__ = ["StepMetrics", "fault_step_response", "DesignSummary", "DesignComparison", "compare_designs"]
@@ -115,7 +115,8 @@ def fault_step_response(estimator: IntermediateEstimator, target, pinned: bool =
     """
     q, r = estimator.model.n_faults, estimator.model.n_disturbances
     if not 0 <= channel < q:
-        raise DesignError(f"fault channel {channel} does not exist (q = {q})")
+        raise DesignError(f"fault channel {channel} does not exist: the model has {numbered(q, 'fault channel')} "
+                          f"(q = {q})")
     jump = estimator.E1[:, r + channel]
     if isinstance(target, Topology) and target.n_agents <= STACKED_STEP_LIMIT:
         A, _, Cf = ErrorSystem(estimator, target, pinned=pinned).stacked_matrices()
