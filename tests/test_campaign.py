@@ -2937,8 +2937,9 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     assert checked.exit_code == 0, checked.output
     for wind in ("False", "True"):
         assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
-               "ScenarioError: health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = " \
-               "0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in said(checked)
+               "ScenarioError: invalid scenario: health: the error system (eq. 14) built from these gains with " \
+               "rho1 = 0.5, rho2 = 0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in \
+               said(checked)
     report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
     assert sum(w.category == FailingPointWarning.__name__ and "estimator_mu=3.40093" in w.message
                for w in report.check_warnings) == 2  # with wind and without
@@ -2948,7 +2949,8 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     assert (results["status"].values[~bad] == STATUS_OK).all()
     assert all("not Hurwitz" in message for message in results["error_message"].values[bad].ravel())
     for text, told in ((CAMPAIGN.replace("values = [1.2, 2.0]", "values = [1.2, 3.4]"),  # a grid point: the file's
-                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system "
+                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: invalid scenario: health: the "
+                        "error system "
                         "(eq. 14) built from these gains with rho1 = 0.5, rho2 = 0.5, mu = 3.4 is not Hurwitz"),
                        (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: the range's doing
                         "at wind = False, every random draw of the sweep cannot be simulated (sweep point "
@@ -2957,8 +2959,9 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
                                        'path = "simulation.record_dt"\nname = "rdt"\nvalues = [0.1, 0.105]').replace(
                            "keep = true", "keep = false"),  # a grid value no draw can run with: the file's
                         "at rdt = 0.105, every random draw of the sweep cannot be simulated (sweep point rdt=0.105, "
-                        "estimator_mu=2.52364 cannot be simulated: simulation: record_dt 0.105 s must be a multiple "
-                        "of dt 0.01 s): drop these values from the sweep, or change the random ranges")):
+                        "estimator_mu=2.52364 cannot be simulated: invalid scenario: simulation: record_dt 0.105 s "
+                        "must be a multiple of dt 0.01 s): drop these values from the sweep, or change the random "
+                        "ranges")):
         refused = runner.invoke(app, ["campaign", "check", str(write_campaign(campaign_dir, text, "refused.toml"))])
         assert refused.exit_code == 2 and told in said(refused) and "Traceback" not in refused.output, refused.output
         assert "every run will be recorded as failed" not in said(refused)  # no warning the refusal contradicts

@@ -96,12 +96,13 @@ def test_the_paper_gains_on_a_model_of_other_sizes_are_refused_with_what_to_do()
     with pytest.raises(ScenarioError) as error:
         scenario.build()
     message = str(error.value)
-    assert message.startswith("estimator.gains = 'paper' (the default): the paper's printed gains (eq. 30) fit "
-                              "only the paper's model (eq. 29: n = 4 states, q = 1 fault, p = 3 outputs), and "
-                              "this model has n = 2, q = 1, p = 2; set gains = 'design'")
+    assert message.startswith("invalid scenario:\n  estimator.gains = 'paper' (the default): the paper's printed "
+                              "gains (eq. 30) fit only the paper's model (eq. 29: n = 4 states, q = 1 fault, p = 3 "
+                              "outputs), and this model has n = 2, q = 1, p = 2; set gains = 'design'")
     assert "K1" not in message.split(";")[0]  # not "K1 has shape (4, 3)": the user wrote no K1
     explicit = parse_scenario({"model": SMALL_MODEL, "estimator": {"gains": "paper"}})
-    with pytest.raises(ScenarioError, match=r"^estimator.gains = 'paper': the paper's printed gains"):
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  estimator.gains = 'paper': the paper's printed "
+                                            r"gains"):
         explicit.build()
 
 
@@ -192,7 +193,7 @@ def test_a_health_window_longer_than_the_run_is_warned_of_or_refused_for_the_emp
                                              r"\(simulation\.duration = 1 s\): J is never the RMS of a whole window"):
         parse_scenario(data).build()
     data["health"] = {"threshold": "empirical", "window": 1.5, "period": 0.5}
-    with pytest.raises(ScenarioError, match=r"^health\.window \(1\.5 s\) is longer than the run"):
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  health\.window \(1\.5 s\) is longer than the run"):
         parse_scenario(data).build()
     data["health"] = {"threshold": "peak", "period": 0.5, "confirm": 2}  # no window; an alarm in 2 evaluations
     with warnings.catch_warnings():
@@ -261,7 +262,8 @@ def test_a_sinusoid_with_a_negative_frequency_is_refused():
         Sinusoid(0.5, -1.0)
     data = _data()
     data["faults"][0]["angular_frequency"] = -1.0
-    with pytest.raises(ScenarioError, match=r"^faults\[0\]: Sinusoid angular_frequency must be a finite number >= 0"):
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  faults\[0\]: Sinusoid angular_frequency must be a "
+                                            r"finite number >= 0"):
         parse_scenario(data).build()
 
 
@@ -353,7 +355,8 @@ def test_an_exponential_fault_with_a_negative_rate_is_refused():
         Exponential(1.0, -0.5)
     data = _data()
     data["faults"][2]["rate_constant"] = -0.2
-    with pytest.raises(ScenarioError, match=r"^faults\[2\]: Exponential rate_constant must be >= 0"):
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  faults\[2\]: Exponential rate_constant must be "
+                                            r">= 0"):
         parse_scenario(data).build()
     assert Exponential(1.0, 0.0).value(np.array([5.0])).tolist() == [1.0]  # rate 0: a constant
 
@@ -525,8 +528,8 @@ def test_a_scenario_whose_model_names_two_states_alike_is_refused_by_check(tmp_p
     path.write_text(builtin_scenario_path("multi_fault").read_text().replace(
         'state_names = ["X", "Y"', 'state_names = ["X", "X"'))
     result = runner.invoke(app, ["check", str(path)])
-    assert result.exit_code == 2 and f"error: {path}: model: state_names must be unique; 'X' names several states" in (
-        _said(result)), result.output
+    said = f"error: {path}: invalid scenario: model: state_names must be unique; 'X' names several states"
+    assert result.exit_code == 2 and said in _said(result), result.output
 
 
 def test_state_names_given_with_the_paper_preset_name_its_states():
@@ -562,7 +565,7 @@ def test_the_references_of_a_switched_off_entry_are_checked(edit, message):
         for entry in [data["faults"][1], *data.get("actuator_failures", []),
                       *data.get("communication_failures", []), *data["disturbances"].values()]:
             entry["enabled"] = enabled
-        with pytest.raises(ScenarioError, match=rf"^{message}"):
+        with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {message}"):
             parse_scenario(data).build()
 
 
@@ -572,7 +575,8 @@ def test_check_refuses_a_switched_off_fault_of_an_unknown_agent(tmp_path):
         'agent = "F1"\nkind = "step"', 'agent = "F9"\nkind = "step"\nenabled = false'))
     result = runner.invoke(app, ["check", str(path)])
     assert result.exit_code == 2, result.output
-    said = f"error: {path}: faults[1].agent: unknown agent 'F9'; agents are L, F1, F2, F3 (indices 0..3)"
+    said = (f"error: {path}: invalid scenario: faults[1].agent: unknown agent 'F9'; agents are L, F1, F2, F3 "
+            "(indices 0..3)")
     assert said in _said(result)
 
 
@@ -616,8 +620,9 @@ def test_a_graph_the_leader_does_not_reach_is_refused_under_the_key_that_gives_i
     formation, whose slots need the leader's broadcast: the message says so."""
     scenario = parse_scenario(_data(topology=topology, faults=[], communication_failures=[]))
     assert scenario.control.source == "flight"
-    with pytest.raises(ScenarioError, match=rf"^{re.escape(message)}.*: the flight layer flies each follower to "
-                                            r"its slot in the leader's frame, computed from the leader's broadcast"):
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {re.escape(message)}.*: the flight layer flies "
+                                            r"each follower to its slot in the leader's frame, computed from the "
+                                            r"leader's broadcast"):
         scenario.build_topology()
 
 
@@ -697,8 +702,8 @@ def _file(tmp_path, text: str, name: str = "s.toml"):
                                                   "keys are duration, dt, record_dt, estimator_input, runs, record, "
                                                   "record_agents (did you mean 'duration'?)"),
     ('[simulation]\nduration = 20.0\n[control]\nsource = "flight"\n[topology]\nn_agents = 4\n'
-     'edges = [[0, 1], [2, 3]]\n', "topology.edges: agents F2, F3 are not connected to the leader L: the flight "
-                                   "layer flies each follower"),
+     'edges = [[0, 1], [2, 3]]\n', "invalid scenario: topology.edges: agents F2, F3 are not connected to the leader "
+                                   "L: the flight layer flies each follower"),
     ('initial_state = [1.0, 2.0]\n[simulation]\nduration = 20.0\n', "invalid scenario: initial_state: must be 4"),
     ('[simulation]\nduration = 20.0\n[health]\nperiod = 0.015\nwindow = 0.03\n', "invalid scenario: health.period:"),
 ])
@@ -992,3 +997,19 @@ def test_the_python_api_raises_configuration_errors_that_scenario_code_still_cat
     told = str(caught.value).splitlines()[-1].strip()
     assert told == "faults[1].channel: 1 outside 0..0: the model has 1 fault channel"
 
+
+def test_a_fault_of_an_unknown_label_is_told_as_every_error_of_a_scenario_s_fields(tmp_path, monkeypatch):
+    """`agent = "2"` (no such label) said `error: bad6.toml: faults[1].agent: unknown agent '2' ...` on one line,
+    found when the scenario is built; `agent = true`, found when the file is read, `invalid scenario:` above an
+    indented list, as docs/scenarios.md shows: both come in that format."""
+    monkeypatch.chdir(tmp_path)
+    text = builtin_scenario_path("paper_no_wind").read_text()
+    assert text.count('agent = "F1"') == 1
+    for name, agent, told in (
+            ("bad6.toml", '"2"', "unknown agent '2' (a string, read as a label; the index 2 is the integer 2); "
+                                 "agents are L, F1, F2, F3 (indices 0..3)"),
+            ("bad7.toml", "true", "true is a boolean where a number or a name is wanted")):
+        (tmp_path / name).write_text(text.replace('agent = "F1"', f"agent = {agent}"))
+        result = runner.invoke(app, ["check", name])
+        assert result.exit_code == 2, result.output
+        assert result.output == f"error: {name}: invalid scenario:\n  faults[1].agent: {told}\n"

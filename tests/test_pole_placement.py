@@ -260,8 +260,9 @@ def test_a_scenario_with_placed_poles_is_written_back_as_given():
     ({"poles": [-1, -2, -3, -4, "-5i"]}, r"estimator\.poles\[4\]: '-5i' is not a pole: give a number, or a "
                                           r"complex pole as text such as '-3\+4j'"),
     ({"poles": [-1, -2, -3, -4, True]}, r"estimator\.poles\[4\]: True is not a pole"),
-    ({"poles": [-1, -2, -3, -4]}, r"^estimator: poles: 4 given, but .* n \+ q = 5 poles"),
-    ({"poles": [-1, -2, -3, "-4+1j", "-4+1j"]}, r"^estimator: poles: -4\+1j comes without its conjugate"),
+    ({"poles": [-1, -2, -3, -4]}, r"^invalid scenario:\n  estimator: poles: 4 given, but .* n \+ q = 5 poles"),
+    ({"poles": [-1, -2, -3, "-4+1j", "-4+1j"]},
+     r"^invalid scenario:\n  estimator: poles: -4\+1j comes without its conjugate"),
 ], ids=["no-poles", "poles-without-gains-poles", "rho2", "bad-text", "bool", "count", "conjugate"])
 def test_a_scenario_with_bad_poles_is_refused_naming_the_setting(estimator, message):
     from wingwatch.errors import ScenarioError

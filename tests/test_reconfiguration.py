@@ -411,7 +411,7 @@ def test_a_uav_labelled_as_the_formation_is_refused():
             Topology(fig4.adjacency_sparse, fig4.directed, fig4.pinning, ("L", "F1", label, "F3"))
     scenario = load_scenario("paper_no_wind")
     topology = dict(scenario.topology.model_dump(), labels=["L", "F1", "formation", "F3"])
-    with pytest.raises(ScenarioError, match=r"^topology: labels: 'formation' is too close"):
+    with pytest.raises(ScenarioError, match=r"^invalid scenario:\n  topology: labels: 'formation' is too close"):
         scenario.with_overrides(topology=topology).build()
 
 

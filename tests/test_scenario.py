@@ -125,10 +125,11 @@ def test_validation_errors_name_the_field(edit, message):
      r"actuator_failures\[0\]\.channel: 5 outside 0\.\.0: the model has 1 input"),
 ])
 def test_build_errors_name_the_field(edit, message):
-    """Errors found when the simulation is built, before it runs, name the field."""
+    """Errors found when the simulation is built, before it runs, name the field, under the header of those found
+    when the file is validated (``invalid scenario:``)."""
     data = _paper_data()
     edit(data)
-    with pytest.raises(ScenarioError, match=message):
+    with pytest.raises(ScenarioError, match=rf"^invalid scenario:\n  {message.removeprefix('^')}"):
         parse_scenario(data).build()
 
 
@@ -613,7 +614,8 @@ def test_a_mu_that_makes_the_paper_gains_unstable_names_itself_and_the_slowest_p
         with pytest.raises(ScenarioError) as caught:
             scenario.build()
     assert str(caught.value) == (
-        "health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = 0.5, mu = 3 is not "
+        "invalid scenario:\n  health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = 0.5, "
+        "mu = 3 is not "
         f"Hurwitz: the largest real part of its poles is {slowest:.4g} 1/s; no threshold exists; the printed "
         "gains (eq. 30) were designed for rho1 = 0.5, rho2 = 0.5, mu = 1.2 (Table 2)")
 

@@ -628,7 +628,7 @@ def test_an_agent_that_is_no_label_nor_index_is_refused_naming_it_and_the_format
         assert str(caught.value) == f"{where}: {said}{ending}"
     with pytest.raises(ScenarioError) as caught:
         parse_scenario({"name": "agents"}).agent_index(agent, "faults[0]", topology)
-    assert str(caught.value) == f"faults[0].agent: {said}{ending}"
+    assert str(caught.value) == f"invalid scenario:\n  faults[0].agent: {said}{ending}"
 
 
 def test_the_resolver_names_every_unknown_agent_once_and_lists_a_large_formation_s_first_labels():

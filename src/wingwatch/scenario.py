@@ -6,7 +6,9 @@ switched off (``enabled = false``) without deleting it. :func:`load_scenario`
 reads and validates a file; :meth:`Scenario.build` turns it into a runnable
 :class:`~wingwatch.simulate.Simulation`. Validation errors are raised as
 :class:`~wingwatch.errors.ScenarioError` with one line per problem, each
-naming the field (``faults[1].onset: ...``).
+naming the field (``faults[1].onset: ...``), under ``invalid scenario:``;
+so are the errors of a field found when the scenario is built
+(:func:`field_error`).
 
 The paper's two cases are shipped as ``scenarios/paper_no_wind.toml`` and
 ``scenarios/paper_wind.toml`` (Tables 1 and 2).
@@ -903,8 +905,8 @@ class Scenario(Section):
 
     def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
         """The index in ``topology`` of the ``agent`` (an index or a label) of the entry ``where``
-        (``faults[0]``), or a ScenarioError naming ``where.agent`` (:func:`~wingwatch.topology.agent_index`)."""
-        return agent_index(agent, topology.labels, f"{where}.agent", ScenarioError)
+        (``faults[0]``), or a :func:`field_error` of ``where.agent`` (:func:`~wingwatch.topology.agent_index`)."""
+        return agent_index(agent, topology.labels, f"{where}.agent", field_error)
 
     def check_references(self, model: LinearModel, topology: Topology) -> None:
         """Refuse an agent or a channel that the formation or the model lacks, in switched-off entries too.
@@ -924,8 +926,8 @@ class Scenario(Section):
                 self.agent_index(entry.agent, where, topology)
             if section in channels and entry.channel >= channels[section][0]:
                 count, kind = channels[section]
-                raise ScenarioError(f"{where}.channel: {entry.channel} outside 0..{count - 1}: the model has {count} "
-                                    f"{kind}{'' if count == 1 else 's'}")
+                raise field_error(f"{where}.channel: {entry.channel} outside 0..{count - 1}: the model has {count} "
+                                  f"{kind}{'' if count == 1 else 's'}")
 
     def _switchable_entries(self):
         """(section, field, entry) of every entry and table that names an agent or a channel, switched on or off."""
@@ -1007,8 +1009,8 @@ class Scenario(Section):
         if est.gains == "paper":
             misfit = self.paper_gains_misfit(model)
             if misfit:
-                raise ScenarioError(f"{misfit}; set gains = 'design' (synthesised at start), or 'inline' (K1..K4) "
-                                    "or 'file' (from `wingwatch design --json`)")
+                raise field_error(f"{misfit}; set gains = 'design' (synthesised at start), or 'inline' (K1..K4) "
+                                  "or 'file' (from `wingwatch design --json`)")
             self._warn_of_paper_gains_on_another_model(model)
             self._warn_of_weights_off_their_gains()
             g = paper_gains()
@@ -1028,12 +1030,12 @@ class Scenario(Section):
         known = [option.name for option in dataclasses.fields(design.DesignOptions)]
         unknown = [name for name in est.design if name not in known]
         if unknown:
-            raise ScenarioError(f"estimator.design: unknown option(s) {', '.join(unknown)}; known: {', '.join(known)}")
+            raise field_error(f"estimator.design: unknown option(s) {', '.join(unknown)}; known: {', '.join(known)}")
         # only the weights given: DesignOptions' defaults are Table 2's, and a mu not given is told apart (its
         # MuScaleWarning)
         options = _named("estimator.design", lambda: design.DesignOptions(**{**est.given_weights, **est.design}))
         if options.pinned:
-            raise ScenarioError(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
+            raise field_error(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
         try:  # a DesignError stays one: an infeasible design is a finding (a campaign records it), not a typo
             result = design.synthesize_gains(model, topology, options)
         except DesignError as exc:
@@ -1058,10 +1060,10 @@ class Scenario(Section):
         given = RESULT_VARIABLES + tuple(control.extra_variables)
         absent = [name for name in self.simulation.record or () if name not in given]
         if absent:
-            raise ScenarioError(f"simulation.record: {', '.join(absent)} {'is' if len(absent) == 1 else 'are'} "
-                                "recorded by the flight layer (control.source = \"flight\"; reward and "
-                                "nearest_distance with [flight.collision]), which this scenario does not fly; it "
-                                f"records {', '.join(given)}")
+            raise field_error(f"simulation.record: {', '.join(absent)} {'is' if len(absent) == 1 else 'are'} "
+                              "recorded by the flight layer (control.source = \"flight\"; reward and "
+                              "nearest_distance with [flight.collision]), which this scenario does not fly; it "
+                              f"records {', '.join(given)}")
 
     def _warn_of_unrecorded(self, simulation: Simulation) -> None:
         """Warn (:class:`UnusedSettingWarning`) of the variables ``[simulation] record`` names that ``simulation``
@@ -1103,9 +1105,9 @@ class Scenario(Section):
             given = f"health.window ({window:g} s{'' if health.window is not None else ', the default'})"
             if health.threshold != "peak" and window > duration:
                 if health.threshold == "empirical":
-                    raise ScenarioError(f"{given} is longer than the run ({end}): the empirical "
-                                        "threshold's calibration runs are as long, so they hold no complete window; "
-                                        "shorten the window or lengthen the run")
+                    raise field_error(f"{given} is longer than the run ({end}): the empirical "
+                                      "threshold's calibration runs are as long, so they hold no complete window; "
+                                      "shorten the window or lengthen the run")
                 warnings.warn(f"{given} is longer than the run ({end}): J is never the RMS of a "
                               "whole window, only of the evaluations so far", ShortRunWarning,
                               stacklevel=caller_stacklevel())
@@ -1273,10 +1275,10 @@ class Scenario(Section):
                 self._warn_of_command_ignoring_failures(topology)
         if self.collisions is not None and self.collisions.enabled:
             if self.control.source != "flight":
-                raise ScenarioError("collisions: collision handling needs control.source = 'flight'")
+                raise field_error("collisions: collision handling needs control.source = 'flight'")
             if not (self.flight or {}).get("collision", {}).get("enabled", False):
-                raise ScenarioError("collisions: contacts are detected by the flight layer; "
-                                    "add [flight.collision] with enabled = true (avoidance_gain = 0 to detect only)")
+                raise field_error("collisions: contacts are detected by the flight layer; "
+                                  "add [flight.collision] with enabled = true (avoidance_gain = 0 to detect only)")
             # first: a collision reported at an instant marks the UAV (or makes it leave) in the health timeline of
             # that instant, not of the next one
             supervisors.insert(0, CollisionMonitor(self.collisions.damaged, monitor))
@@ -1541,16 +1543,45 @@ def _warn_of_unused(section: str, settings: list[str]) -> None:
         warnings.warn(f"{section}.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
 
 
+#: The first line of every error of a scenario's fields, above one ``field: what is wrong`` a line.
+INVALID_SCENARIO = "invalid scenario:"
+
+
+def invalid_scenario(lines) -> str:
+    """The message of errors of a scenario's fields, each line of ``lines`` naming its field (``faults[1].agent:
+    unknown agent '2' ...``): :data:`INVALID_SCENARIO` above them, indented.
+
+    The one format of such errors, whether found when the file is
+    validated (:func:`_format_validation`) or when the scenario is built
+    (:func:`field_error`), as docs/scenarios.md shows.
+
+    Examples
+    --------
+    >>> print(invalid_scenario(["simulation.dt: Input should be greater than 0", "faults[1].onset: ..."]))
+    invalid scenario:
+      simulation.dt: Input should be greater than 0
+      faults[1].onset: ...
+    """
+    return INVALID_SCENARIO + "\n  " + "\n  ".join(lines)
+
+
+def field_error(line: str) -> ScenarioError:
+    """The ScenarioError of one field found wrong when the scenario is built: ``line`` names it
+    (``faults[1].channel: ...``) and says what is wrong, told as :func:`invalid_scenario` tells them all."""
+    return ScenarioError(invalid_scenario([line]))
+
+
 def _named(where: str, build):
-    """Call ``build()``; re-raise wingwatch errors prefixed with the scenario field."""
+    """Call ``build()``; re-raise wingwatch errors as a :func:`field_error` of the scenario field ``where``
+    (``faults[0]``), unless they name it (or one inside it) already."""
     try:
         return build()
     except ScenarioError as exc:
-        if str(exc).startswith(where):
+        if str(exc).startswith(INVALID_SCENARIO):
             raise
-        raise ScenarioError(f"{where}: {exc}") from None
+        raise field_error(str(exc) if str(exc).startswith(where) else f"{where}: {exc}") from None
     except WingwatchError as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
+        raise field_error(f"{where}: {exc}") from None
 
 
 def _validated(where: str, model_type, data):
@@ -1648,7 +1679,7 @@ def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str
         told = " or ".join(dict.fromkeys(texts))
         between = " " if told.startswith(KIND_REQUIRED) else ": "
         lines.append(f"{field}{between}{told}" if field else told)  # an error of the whole file has no key to name
-    return "invalid scenario:\n  " + "\n  ".join(lines)
+    return invalid_scenario(lines)
 
 
 def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> Scenario:

@@ -32,7 +32,7 @@ from wingwatch.detection import RATE_METRICS
 from wingwatch.errors import ScenarioError
 from wingwatch.sections import Section
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
-from wingwatch.scenario import BUILTIN_SCENARIOS, Scenario, _format_validation, load_scenario
+from wingwatch.scenario import BUILTIN_SCENARIOS, INVALID_SCENARIO, Scenario, _format_validation, load_scenario
 from wingwatch.simulate import RESULT_CHANNELS, RESULT_VARIABLES
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
@@ -304,7 +304,7 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
         config = CampaignFile.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_validation(exc, CampaignFile, top_level_keys=set(CampaignFile.model_fields))
-                            .replace("invalid scenario:", "invalid campaign:", 1)) from None
+                            .replace(INVALID_SCENARIO, "invalid campaign:", 1)) from None
     scenario = _base_scenario(config.scenario, Path(source_dir))
     if config.seed is not None:
         scenario = scenario.with_overrides(seed=config.seed)
