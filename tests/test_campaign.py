@@ -1993,6 +1993,32 @@ def test_campaign_summarize_prints_the_small_fault_notes_under_its_table(referen
     assert notes and all(f"note: {note}" in printed for note in notes)
 
 
+def test_campaign_summarize_leaves_out_the_metrics_a_point_does_not_define_and_says_so(reference_dir, reference,
+                                                                                        tmp_path):
+    """The points without wind listed every disturbance ratio as n = 0 and nan: they are left out of the table,
+    one note names them and the points, and summary.csv keeps a row for each (n = 0, the statistics nan)."""
+    from wingwatch.campaign.batch import RATIO_VARIABLES
+
+    shown = runner.invoke(app, ["campaign", "summarize", str(reference_dir), "--no-figures", "--out", str(tmp_path)])
+    assert shown.exit_code == 0, shown.output
+    windless = [str(label) for label, wind in zip(reference["point_label"].values, reference["has_wind"].values)
+                if not wind]
+    assert windless == ["wind=False, estimator_mu=1.2", "wind=False, estimator_mu=2"]
+    ratios = list(RATIO_VARIABLES.values())
+    table = [line for line in shown.output.splitlines() if "│" in line and any(name in line for name in ratios)]
+    assert len(table) == 2 * len(ratios) and not [line for line in table if "wind=False" in line]
+    assert ("note: disturbance_peak_ratio, disturbance_pointwise_max_ratio and disturbance_envelope_ratio_max are "
+            "defined with wind only: left out of the table at 2 sweep points (wind=False, estimator_mu=1.2; "
+            "wind=False, estimator_mu=2); summary.csv keeps their rows, with n = 0 and the statistics nan") in \
+        said(shown)
+    rows = [row for row in summary_csv_rows(tmp_path) if row["metric"] in ratios]
+    assert sorted((row["point_label"], row["metric"]) for row in rows) == sorted(
+        (str(label), name) for label in reference["point_label"].values for name in ratios)
+    for row in rows:
+        ran = str(reference.sizes["run"]) if row["point_label"] not in windless else "0"
+        assert row["n"] == ran and (row["mean"] == "nan") == (ran == "0"), row
+
+
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
     from wingwatch.campaign.summary import _spread
@@ -3055,8 +3081,9 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     assert checked.exit_code == 0, checked.output
     for wind in ("False", "True"):
         assert f"warning: sweep point wind={wind}, estimator_mu=3.40093: every run will be recorded as failed with " \
-               "ScenarioError: health: the error system (eq. 14) built from these gains with rho1 = 0.5, rho2 = " \
-               "0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in said(checked)
+               "ScenarioError: invalid scenario: health: the error system (eq. 14) built from these gains with " \
+               "rho1 = 0.5, rho2 = 0.5, mu = 3.40093 is not Hurwitz: the largest real part of its poles is " in \
+               said(checked)
     report = run_campaign(load_campaign(path), tmp_path, scheduler=cluster.scheduler_address)
     assert sum(w.category == FailingPointWarning.__name__ and "estimator_mu=3.40093" in w.message
                for w in report.check_warnings) == 2  # with wind and without
@@ -3066,7 +3093,8 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
     assert (results["status"].values[~bad] == STATUS_OK).all()
     assert all("not Hurwitz" in message for message in results["error_message"].values[bad].ravel())
     for text, told in ((CAMPAIGN.replace("values = [1.2, 2.0]", "values = [1.2, 3.4]"),  # a grid point: the file's
-                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: health: the error system "
+                        "sweep point wind=False, estimator_mu=3.4 cannot be simulated: invalid scenario: health: the "
+                        "error system "
                         "(eq. 14) built from these gains with rho1 = 0.5, rho2 = 0.5, mu = 3.4 is not Hurwitz"),
                        (random.replace("[1.5, 3.5]", "[3.0, 4.0]"),  # no draw can be: the range's doing
                         "at wind = False, every random draw of the sweep cannot be simulated (sweep point "
@@ -3075,8 +3103,9 @@ def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid
                                        'path = "simulation.record_dt"\nname = "rdt"\nvalues = [0.1, 0.105]').replace(
                            "keep = true", "keep = false"),  # a grid value no draw can run with: the file's
                         "at rdt = 0.105, every random draw of the sweep cannot be simulated (sweep point rdt=0.105, "
-                        "estimator_mu=2.52364 cannot be simulated: simulation: record_dt 0.105 s must be a multiple "
-                        "of dt 0.01 s): drop these values from the sweep, or change the random ranges")):
+                        "estimator_mu=2.52364 cannot be simulated: invalid scenario: simulation: record_dt 0.105 s "
+                        "must be a multiple of dt 0.01 s): drop these values from the sweep, or change the random "
+                        "ranges")):
         refused = runner.invoke(app, ["campaign", "check", str(write_campaign(campaign_dir, text, "refused.toml"))])
         assert refused.exit_code == 2 and told in said(refused) and "Traceback" not in refused.output, refused.output
         assert "every run will be recorded as failed" not in said(refused)  # no warning the refusal contradicts
@@ -3140,12 +3169,18 @@ def test_settings_that_are_read_are_not_warned_of(tables):
 
 def test_the_table_leaves_out_the_disturbance_ratios_when_no_point_has_wind(reference):
     """Without wind at any point every disturbance_* row read n = 0 and nan."""
-    from wingwatch.campaign.summary import render_summary_table
+    from wingwatch.campaign.summary import render_summary_table, undefined_notes
 
-    windless = reference.isel(point=np.flatnonzero(~reference["has_wind"].values))
-    metrics = {row[3] for row in render_summary_table(summarize(windless))}
+    windless = summarize(reference.isel(point=np.flatnonzero(~reference["has_wind"].values)))
+    metrics = {row[3] for row in render_summary_table(windless)}
     assert "rmse" in metrics and not {m for m in metrics if m.startswith("disturbance_")}
-    assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(summarize(reference))}
+    assert undefined_notes(windless) == [
+        "disturbance_peak_ratio, disturbance_pointwise_max_ratio and disturbance_envelope_ratio_max are defined with "
+        "wind only: left out of the table at every sweep point; summary.csv keeps their rows, with n = 0 and the "
+        "statistics nan"]
+    windy = summarize(reference.isel(point=np.flatnonzero(reference["has_wind"].values)))
+    assert "disturbance_peak_ratio" in {row[3] for row in render_summary_table(windy)}
+    assert undefined_notes(windy) == []
 
 
 def test_the_paper_campaign_keeps_no_convergence_time_which_its_gains_never_reach():
