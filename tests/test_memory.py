@@ -367,7 +367,7 @@ except RecordMemoryError as exc:
 """
 
 #: The child's address space beyond what it maps (bytes): room for Python's own allocations, and far below the
-#: run's 288 MB peak (192 MB of records), so the check refuses the run and the allocation some record array.
+#: run's 289 MB peak (192 MB of records), so the check refuses the run and the allocation some record array.
 CHILD_ROOM = 64 * 10 ** 6
 
 
@@ -375,7 +375,7 @@ CHILD_ROOM = 64 * 10 ** 6
 def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_process():
     """Under ulimit -v the check passed (the system had 23.5 GB available) and numpy died with a bare MemoryError.
     The child limits its address space (keeping its hard limit) to CHILD_ROOM beyond what it maps once the
-    stepping code is compiled: the run (288 MB at its peak) is refused by the check, and without the check a
+    stepping code is compiled: the run (289 MB at its peak) is refused by the check, and without the check a
     record array by the allocation, both naming the limit and what is left under it (less than CHILD_ROOM)."""
     import os
     import subprocess
@@ -388,7 +388,7 @@ def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_pr
         pytest.skip(child.stdout[len("skip: "):].strip())
     refused, allocation = child.stdout.splitlines()
     records = 200_000  # 2000 s every 0.01 s
-    found = re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 288 MB at its peak: "
+    found = re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 289 MB at its peak: "
                          rf".*, more than the (\d+(\.\d+)?) MB of memory available "
                          rf"{re.escape(ADDRESS_SPACE_TEXT)}: raise record_dt, .*", refused)
     assert found and float(found.group(1)) <= CHILD_ROOM / 1e6, refused
@@ -397,3 +397,71 @@ def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_pr
     assert found, allocation
     assert float(found.group(2)) == pytest.approx(8 * records * 4 * int(found.group(1)) / 1e6, rel=1e-2)  # float64
     assert ADDRESS_SPACE_TEXT in allocation
+
+
+def _large_formation(n_agents: int):
+    """paper_no_wind on a random graph of ``n_agents`` UAVs, 2 s recorded every 0.1 s, input zero, with its
+    health monitor; recording only L and F1 (``record_agents``). 2 s are budget-limited blocks from 2,000 UAVs
+    on (BLOCK_ELEMENT_BUDGET), so the block buffers stay about the same between the two sizes measured."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario("paper_no_wind").with_overrides(
+            topology={"family": "random", "n_agents": n_agents}, control={"source": "zero"},
+            simulation={"duration": 2.0, "record_dt": 0.1, "record_agents": ["L", "F1"]})
+        return scenario.build()
+
+
+def _traced_peak(simulation) -> int:
+    """The tracemalloc peak (bytes: numpy's and Python's allocations, deterministic) of a run of ``simulation``."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            simulation.run()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+#: The sizes of formation measured, and how far above the traced peak the estimate may be (it sums what is held
+#: at different moments of a block: the block's inputs with the kernel's workspace, the fault scale's samples).
+LARGE_FORMATIONS = (2000, 6000)
+ESTIMATE_FACTOR = 2.5
+
+
+@pytest.fixture(scope="module")
+def large_formation_peaks():
+    """(estimate, traced peak) of a run recording L and F1 and of one recording every UAV, at each size."""
+    _sized("paper_no_wind", 1, duration=0.5)[0].run()  # the kernel compiled, and loaded, before tracing
+    peaks = {}
+    for n_agents in LARGE_FORMATIONS:
+        some = _large_formation(n_agents)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            every = dataclasses.replace(some, record_agents=None)
+        for label, simulation in (("record_agents", some), ("all", every)):
+            peaks[label, n_agents] = simulation.memory_estimate(1).peak, _traced_peak(simulation)
+    return peaks
+
+
+@pytest.mark.parametrize("recorded", ["record_agents", "all"])
+@pytest.mark.parametrize("n_agents", LARGE_FORMATIONS)
+def test_the_estimate_bounds_the_traced_peak_of_a_large_formation(large_formation_peaks, recorded, n_agents):
+    """What a run holds of every UAV, recorded or not, is counted: before, the round-off's fault scale sampled
+    all 1001 times of every UAV at once (16 kB a UAV, uncounted), so that a 20,000-UAV run recording 3 UAVs
+    grew by 0.41 GB against an estimate of 54 MB."""
+    estimate, traced = large_formation_peaks[recorded, n_agents]
+    assert traced <= estimate <= ESTIMATE_FACTOR * traced
+
+
+@pytest.mark.parametrize("recorded", ["record_agents", "all"])
+def test_the_estimate_grows_with_the_formation_as_the_traced_peak_does(large_formation_peaks, recorded):
+    """Bytes a UAV: the estimate's slope between the two sizes is the measured one's, to a factor 2 (the kernel's
+    workspace and the fault scale's samples are not held at once)."""
+    (small_estimate, small), (large_estimate, large) = (large_formation_peaks[recorded, n]
+                                                        for n in LARGE_FORMATIONS)
+    span = LARGE_FORMATIONS[1] - LARGE_FORMATIONS[0]
+    measured, estimated = (large - small) / span, (large_estimate - small_estimate) / span
+    assert measured <= estimated <= 2 * measured

@@ -103,3 +103,46 @@ def test_a_stable_plant_gives_no_round_off_warning():
         sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 30.0}).build()
         sim.run()
     assert sim.estimates_converge
+
+
+class _CountingFaults:
+    """A fault schedule of ``n_agents`` UAVs and one channel, f = sin(t) on UAV k scaled by k (the largest |f| is
+    n_agents - 1 near t = pi / 2), that keeps the most times it was asked for at once."""
+
+    def __init__(self, n_agents: int, nan_at: float | None = None) -> None:
+        self.n_agents, self.most_times, self.nan_at = n_agents, 0, nan_at
+
+    def event_times(self) -> list[float]:
+        return [np.pi / 2]
+
+    def values(self, times: np.ndarray) -> np.ndarray:
+        self.most_times = max(self.most_times, times.size)
+        out = np.sin(times)[:, None, None] * np.arange(self.n_agents)[None, :, None]
+        if self.nan_at is not None:
+            out[times == self.nan_at] = np.nan
+        return out
+
+
+def test_the_largest_fault_is_sampled_a_bounded_chunk_of_times_at_a_time():
+    """All 1001 times of 20,000 UAVs at once were 0.16 GB (and as much again for |f|), held during the first block
+    of a run that records only a few UAVs; the chunks hold at most SCALE_CHUNK_VALUES values, and give the
+    maximum the whole sampling gives."""
+    from wingwatch.roundoff import SCALE_CHUNK_VALUES, largest_fault, scale_times
+
+    faults = _CountingFaults(20_000)
+    times = scale_times(faults, 4.0)
+    whole = float(np.abs(np.sin(times)[:, None] * np.arange(20_000)).max())
+    assert whole == 19_999.0  # pi / 2, an event, is sampled
+    assert largest_fault(faults, 4.0, 20_000) == whole
+    assert faults.most_times == SCALE_CHUNK_VALUES // 20_000 == 50
+    few = _CountingFaults(4)
+    assert largest_fault(few, 4.0, 4) == 3.0 and few.most_times == times.size == 1002  # one chunk
+
+
+def test_a_non_finite_fault_value_in_any_chunk_gives_no_scale():
+    """A NaN in a later chunk gives 0, as a NaN in one sampling did (Python's max would skip it)."""
+    from wingwatch.roundoff import largest_fault, scale_times
+
+    last = float(scale_times(_CountingFaults(1), 4.0)[-1])
+    assert largest_fault(_CountingFaults(20_000, nan_at=last), 4.0, 20_000) == 0.0
+    assert largest_fault(_CountingFaults(20_000), 4.0, 20_000) > 0.0

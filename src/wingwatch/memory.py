@@ -4,7 +4,8 @@
 variables a run records (from the shapes the run allocates its arrays from,
 :meth:`~wingwatch.simulate.Simulation.recorded_channels`) and the
 supervisors' outputs, and besides them what the run holds while it goes
-(a block's buffers, a supervisor's logs). ``wingwatch run`` adds what it
+(a block's buffers, the state and graph of every UAV, recorded or not, a
+supervisor's logs). ``wingwatch run`` adds what it
 needs after the run (writing the file, the metrics, the figure processes).
 Both refuse, before anything is simulated, a peak beyond the memory
 available: the record arrays are taken from the system only as they fill,

@@ -29,8 +29,9 @@ from wingwatch.model import LinearModel
 from wingwatch.signals import FaultSchedule
 from wingwatch.systems import marginal_band
 
-__all__ = ["RoundOffWarning", "ROUNDOFF_FRACTION", "EPS", "largest_fault", "fault_scale", "state_limit",
-           "unstable_open_loop", "predicted_swamp_time", "open_loop_message", "swamped_message"]
+__all__ = ["RoundOffWarning", "ROUNDOFF_FRACTION", "EPS", "SCALE_CHUNK_VALUES", "largest_fault", "scale_times",
+           "scale_chunk", "fault_scale", "state_limit", "unstable_open_loop", "predicted_swamp_time",
+           "open_loop_message", "swamped_message"]
 
 #: Machine epsilon of the float64 states: their relative round-off per operation.
 EPS = float(np.finfo(float).eps)
@@ -39,24 +40,51 @@ EPS = float(np.finfo(float).eps)
 #: 5 % convergence band, so a verdict of convergence is not yet the round-off's).
 ROUNDOFF_FRACTION = 1e-3
 
-#: Times at which :func:`fault_scale` samples the fault schedule besides its events (onsets, kinks).
+#: Times at which :func:`largest_fault` samples the fault schedule besides its events (onsets, kinks).
 _SCALE_SAMPLES = 1001
+
+#: Most fault values (time x agent x channel) :func:`largest_fault` holds at once (8 MB of float64): it samples the
+#: schedule a chunk of times at a time, so that what it holds stays bounded however large the formation (all
+#: :data:`_SCALE_SAMPLES` times of 20,000 UAVs at once would be 0.16 GB a fault channel).
+SCALE_CHUNK_VALUES = 1_000_000
 
 
 class RoundOffWarning(WingwatchWarning):
     """The plant state grows so large (an open-loop unstable plant) that round-off swamps the fault estimates."""
 
 
-def largest_fault(faults: FaultSchedule, duration: float) -> float:
+def scale_times(faults: FaultSchedule, duration: float) -> np.ndarray:
+    """The times (s) at which :func:`largest_fault` samples ``faults`` over [0, ``duration``]: :data:`_SCALE_SAMPLES`
+    even times and the schedule's events."""
+    return np.union1d(np.linspace(0.0, duration, _SCALE_SAMPLES),
+                      [t for t in faults.event_times() if t <= duration])
+
+
+def scale_chunk(n_times: int, values_per_time: int) -> int:
+    """Times per chunk :func:`largest_fault` samples at once, of ``n_times``, with ``values_per_time`` fault values
+    (agents x channels) a time: as many as :data:`SCALE_CHUNK_VALUES` allows, one at least."""
+    return max(1, min(n_times, SCALE_CHUNK_VALUES // max(values_per_time, 1)))
+
+
+def largest_fault(faults: FaultSchedule, duration: float, values_per_time: int) -> float:
     """The largest |f| of ``faults`` over [0, ``duration``] s (units of f; 0 without a fault), sampled.
 
-    Sampled at :data:`_SCALE_SAMPLES` even times and at the schedule's
-    events: the scale the estimates' round-off is compared with, not a metric.
+    Sampled at :func:`scale_times`, a chunk of :func:`scale_chunk` times
+    at a time (``values_per_time``: agents x fault channels): the scale the
+    estimates' round-off is compared with, not a metric. A non-finite
+    value gives 0, as no fault does.
     """
-    times = np.union1d(np.linspace(0.0, duration, _SCALE_SAMPLES),
-                       [t for t in faults.event_times() if t <= duration])
-    largest = float(np.max(np.abs(faults.values(times)), initial=0.0))
-    return largest if math.isfinite(largest) else 0.0
+    times = scale_times(faults, duration)
+    chunk = scale_chunk(times.size, values_per_time)
+    largest = 0.0
+    for start in range(0, times.size, chunk):
+        values = faults.values(times[start:start + chunk])
+        if values.size:  # max and -min: no array of |f| besides the values
+            peak = max(float(values.max()), -float(values.min()))  # NaN if any value is
+            if not math.isfinite(peak):
+                return 0.0
+            largest = max(largest, peak)
+    return largest
 
 
 def fault_scale(largest: float) -> float:

@@ -49,7 +49,7 @@ from wingwatch.presets import has_printed_gain_matrices
 from wingwatch.provenance import channel_coordinates, file_attrs, setup_variables, unit_attrs
 from wingwatch.reconfigure import FormationGraph
 from wingwatch.roundoff import (RoundOffWarning, fault_scale, largest_fault, open_loop_message, predicted_swamp_time,
-                                state_limit, swamped_message, unstable_open_loop)
+                                scale_chunk, scale_times, state_limit, swamped_message, unstable_open_loop)
 from wingwatch.results import FORMATION_AGENT_DIM
 from wingwatch.supervision import (FORMATION_AGENT, ErrorSystemCache, Event, GainGuard, SampledView, Supervisor,
                                    SupervisorView, supervisors_for_start)
@@ -181,6 +181,14 @@ BLOCK_ELEMENT_BUDGET = 4_000_000
 #: Values per lane and step a block's inputs hold besides u_cmd, u, f and d (the wind, the control source's own),
 #: in the rule of :func:`block_inputs`.
 BLOCK_EXTRA_CHANNELS = 8
+
+
+#: Values per lane a run holds besides the stacked state z and the kernel's two residual buffers: the kernel's lane,
+#: UAV and run indices, the lane index they are computed from, and the departure times.
+LANE_VALUES = 5
+
+#: Bytes of a Python int in a list (its pointer and the int object): a run's list of the UAVs in formation.
+PYTHON_INT_BYTES = 36
 
 
 def block_inputs(lanes: int, model: LinearModel) -> int:
@@ -746,7 +754,12 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         """The largest |f| of the faults over the run (units of f; 0 without a fault), sampled
         (:func:`~wingwatch.roundoff.largest_fault`); evaluated when first needed, so that a fault signal's bad
         event times are refused by the run, naming them."""
-        return largest_fault(self.faults, self.duration)
+        return largest_fault(self.faults, self.duration, self._fault_values_per_time)
+
+    @property
+    def _fault_values_per_time(self) -> int:
+        """Fault values (agents x fault channels) the schedule gives a time."""
+        return self.topology.n_agents * self.estimator.model.n_faults
 
     @property
     def fault_scale(self) -> float:
@@ -870,28 +883,42 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
                                        self.records_equivalent_fault(), self.disturbances.wind is not None,
                                        tuple(self.control.extra_variables))
 
-    def memory_estimate(self, runs: int | np.ndarray = 1, variables: Collection[str] | None = None
-                        ) -> MemoryEstimate:
+    def memory_estimate(self, runs: int | np.ndarray = 1, variables: Collection[str] | None = None,
+                        recorded_agents: int | None = None) -> MemoryEstimate:
         """The bytes a run of ``runs`` (as for :meth:`run`) holds at its peak: its recorded variables, and besides.
 
         The variables are those of the results Dataset that grow with the
         run: every trajectory of :meth:`recorded_channels` (float64, the
-        results wrap the arrays recorded without a copy) and the
-        supervisors' outputs (:meth:`~wingwatch.supervision.Supervisor.memory_estimate`).
-        Besides them: the buffers of a block of steps (bounded by
-        ``BLOCK_ELEMENT_BUDGET``, whatever the run's length) and what the
-        supervisors hold. Python, numpy and the simulation's own set-up,
-        in memory before the run starts, are not counted.
+        results wrap the arrays recorded without a copy) of the UAVs
+        recorded (``recorded_agents`` of them: by default those of
+        ``record_agents``) and the supervisors' outputs
+        (:meth:`~wingwatch.supervision.Supervisor.memory_estimate`).
+        Besides them, what the run holds of every UAV, recorded or not
+        (:meth:`working_bytes`), and what the supervisors hold. Python,
+        numpy and the simulation's own set-up, in memory before the run
+        starts, are not counted.
         """
         n_runs, n_agents = _run_indices(runs).size, self.topology.n_agents
-        estimate = MemoryEstimate(record_bytes(self.recorded_channels(variables), self.n_records, n_runs,
-                                               self.recorded_agent_indices.size),
-                                  {"block buffers": self._block_bytes(n_runs)})
+        recorded = self.recorded_agent_indices.size if recorded_agents is None else recorded_agents
+        estimate = MemoryEstimate(record_bytes(self.recorded_channels(variables), self.n_records, n_runs, recorded),
+                                  self.working_bytes(n_runs))
         instants = supervisor_instants(self.duration, self.supervisor_period) if self.supervisors else 0
         for supervisor in self.supervisors:
             estimate = estimate + supervisor.memory_estimate(n_runs, n_agents, instants,
                                                                  model=self.estimator.model)
         return estimate
+
+    def working_bytes(self, n_runs: int) -> dict[str, int]:
+        """Bytes a run of ``n_runs`` runs holds besides its records and its supervisors, by what holds them.
+
+        All are of the whole formation, whatever ``record_agents`` records:
+        a block's buffers (bounded by ``BLOCK_ELEMENT_BUDGET``), the fault
+        samples of the round-off scale (bounded by
+        :data:`~wingwatch.roundoff.SCALE_CHUNK_VALUES`), the state of every
+        lane (runs x UAVs) and the graph the kernel and the gain guard read.
+        """
+        return {"block buffers": self._block_bytes(n_runs), "fault scale samples": self._fault_scale_bytes(),
+                "formation state": self._lane_bytes(n_runs), "formation graph": self._graph_bytes(n_runs)}
 
     def _block_bytes(self, n_runs: int) -> int:
         """Bytes of the arrays a block of steps holds (:func:`block_steps`, and no more than the run's steps): its
@@ -905,6 +932,25 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
             samples += int(steps * self.dt / self.supervisor_period) + 1
         stacked = 2 * model.n_states + model.n_faults + model.n_outputs  # z = (x, x_hat, eta_hat), residual
         return 8 * (steps * block_inputs(lanes, model) + 2 * min(samples, steps) * lanes * stacked)
+
+    def _fault_scale_bytes(self) -> int:
+        """Bytes of the fault values :attr:`largest_fault` samples at once (a chunk of its times, every UAV)."""
+        per_time = self._fault_values_per_time
+        return 8 * per_time * scale_chunk(scale_times(self.faults, self.duration).size, per_time)
+
+    def _lane_bytes(self, n_runs: int) -> int:
+        """Bytes held per lane (run x UAV) throughout the run: the stacked state z, the kernel's residuals
+        (``2 p``) and lane indices, the departure times (``LANE_VALUES`` values besides z)."""
+        model = self.estimator.model
+        stacked = 2 * model.n_states + model.n_faults  # z = (x, x_hat, eta_hat)
+        return 8 * n_runs * self.topology.n_agents * (stacked + 2 * model.n_outputs + LANE_VALUES)
+
+    def _graph_bytes(self, n_runs: int) -> int:
+        """Bytes of the formation graph during the run: the kernel's CSR adjacency and the gain guard's signature
+        of it (each ``N + 1`` offsets and ``nnz`` indices and weights, 8 bytes each), the kernel's weights per run,
+        and each run's list of the UAVs in formation (``PYTHON_INT_BYTES`` a UAV)."""
+        n_agents, links = self.topology.n_agents, self.topology.adjacency_sparse.nnz
+        return 2 * 8 * (n_agents + 1 + 2 * links) + n_runs * (8 * links + PYTHON_INT_BYTES * n_agents)
 
     def records_phrase(self, n_runs: int) -> str:
         """The records of a run of ``n_runs``, for a message: "4000 records x 3 run(s) x 4 UAVs" ("x 3 of 1000
