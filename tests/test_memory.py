@@ -465,3 +465,82 @@ def test_the_estimate_grows_with_the_formation_as_the_traced_peak_does(large_for
     span = LARGE_FORMATIONS[1] - LARGE_FORMATIONS[0]
     measured, estimated = (large - small) / span, (large_estimate - small_estimate) / span
     assert measured <= estimated <= 2 * measured
+
+
+def _wide_text(record_agents: str = "") -> str:
+    """A 12-UAV random formation without wind, every UAV recorded unless ``record_agents`` (a TOML line) says."""
+    return (f'name = "wide"\nseed = 3\n[simulation]\nduration = 20.0\nrecord_dt = 0.05\n{record_agents}\n'
+            '[topology]\nfamily = "random"\nn_agents = 12\n'
+            '[[faults]]\nagent = "F1"\nkind = "step"\namplitude = 2.0\nonset = 5.0\n'
+            '[disturbances.wind]\nenabled = false\n[health]\n[control]\nsource = "zero"\n')
+
+
+def _wide(record_agents: str = ""):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return parse_scenario(tomllib.loads(_wide_text(record_agents))).build()
+
+
+def _short_of_memory(monkeypatch, available: int) -> None:
+    import psutil
+
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: collections.namedtuple("memory", "available")(available))
+
+
+#: The variables a run without wind and without the flight layer records, in the results' order.
+WINDLESS = "x, x_hat, f, f_hat, d, u, u_cmd, y, residual"
+
+
+def test_the_command_s_refusal_names_record_agents_with_what_the_leader_alone_needs(monkeypatch, tmp_path):
+    """The documented tool for a large formation was never named, and wind_speed was offered to drop without wind.
+    The leader's peak is the command's estimate of the same scenario recording L only."""
+    path = tmp_path / "wide.toml"
+    path.write_text(_wide_text())
+    leader_only = command_memory(_wide('record_agents = ["L"]'), 1, True).peak
+    _short_of_memory(monkeypatch, 1000)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "Traceback" not in said
+    assert said.endswith(f"of memory available on the system: raise [simulation] record_dt, record fewer variables "
+                         f"([simulation] record = [...], of {WINDLESS}), record fewer UAVs ([simulation] "
+                         f'record_agents = ["L", ...]: with only the leader L recorded the run needs '
+                         f"{leader_only / 1e6:.3g} MB at its peak), or lower [simulation] runs or duration")
+
+
+def test_the_command_s_refusal_leaves_record_agents_out_where_it_is_used(monkeypatch, tmp_path):
+    path = tmp_path / "wide.toml"
+    path.write_text(_wide_text('record_agents = ["L", "F1"]'))
+    _short_of_memory(monkeypatch, 1000)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "record_agents" not in said
+    assert said.endswith(f"on the system: raise [simulation] record_dt, record fewer variables ([simulation] record "
+                         f"= [...], of {WINDLESS}), or lower [simulation] runs or duration")
+
+
+def test_the_four_uav_formation_is_not_told_of_record_agents(monkeypatch, tmp_path):
+    """The paper's formation (FEW_UAVS) records few enough UAVs; without wind, wind_speed is not offered."""
+    path = tmp_path / "slim.toml"
+    path.write_text(_wide_text().replace('family = "random"\nn_agents = 12\n', ""))
+    _short_of_memory(monkeypatch, 1000)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and said.endswith(
+        f"on the system: raise [simulation] record_dt, record fewer variables ([simulation] record = [...], of "
+        f"{WINDLESS}), or lower [simulation] runs or duration")
+
+
+def test_a_refused_run_names_record_agents_from_python_with_what_the_leader_alone_needs(monkeypatch):
+    simulation = _wide()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        leader_only = dataclasses.replace(simulation, record_agents=["L"]).memory_estimate(1).peak
+    _short_of_memory(monkeypatch, 1000)
+    with pytest.raises(RecordMemoryError) as raised:
+        simulation.run()
+    assert str(raised.value).endswith(
+        "on the system: raise record_dt, record fewer variables (Simulation.run(variables=...), or "
+        "Simulation(record=...): a scenario's [simulation] record), record fewer UAVs "
+        "(Simulation(record_agents=[...]): a scenario's [simulation] record_agents; with only the leader recorded the "
+        f"run needs "
+        f"{leader_only / 1e6:.3g} MB at its peak), or simulate fewer runs at a time")

@@ -36,7 +36,7 @@ from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, T
                                    earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed, listed
 from wingwatch.interrupts import held_interrupt
-from wingwatch.memory import available_memory, check_memory, memory_limit
+from wingwatch.memory import available_memory, check_memory, memory_limit, size_text
 from wingwatch.tomlfiles import naming_file
 
 
@@ -476,7 +476,9 @@ def _simulate(scenario, out_dir: Path, quiet: bool, figures: bool, history: str,
             raise SimulationError(f"the run needs more memory than is available ({exc}); raise [simulation] "
                                   "record_dt or shorten the run") from None
         except RecordMemoryError as exc:
-            raise _too_large_records(exc, simulation) from None
+            leader = simulation.fewer_agents_peak(lambda agents: simulation.memory_estimate(runs,
+                                                                                            recorded_agents=agents))
+            raise _too_large_records(exc, simulation, leader) from None
         except BatchCouplingError as exc:
             raise SimulationError(f"{exc.cause}: set [simulation] runs = 1 and "
                                   "vary seed, or run the runs as a campaign (wingwatch campaign run), whose "
@@ -569,15 +571,24 @@ def _check_run_memory(simulation, runs: int, figures: bool) -> None:
                      "with its results file, metrics" + (" and figures" if figures else ""))
     except RecordMemoryError as exc:
         without = figures and command_memory(simulation, runs, False).peak <= available_memory()
-        raise _too_large_records(exc, simulation, without_figures=without) from None
+        leader = simulation.fewer_agents_peak(lambda agents: command_memory(simulation, runs, figures, agents))
+        raise _too_large_records(exc, simulation, leader, without_figures=without) from None
 
 
-def _too_large_records(exc: RecordMemoryError, simulation, without_figures: bool = False) -> SimulationError:
-    """The error of records too large for the memory, with the remedies a scenario file can apply, and
-    ``--no-figures`` too when ``without_figures`` (the run fits without its figure processes)."""
+def _too_large_records(exc: RecordMemoryError, simulation, leader_peak: int | None,
+                       without_figures: bool = False) -> SimulationError:
+    """The error of records too large for the memory, with the remedies a scenario file can apply: the variables
+    recorded, ``record_agents`` where ``leader_peak`` (bytes: the peak of the same estimate recording only the
+    leader, :meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`) is given, and ``--no-figures`` too when
+    ``without_figures`` (the run fits without its figure processes)."""
+    agents = ""
+    if leader_peak is not None:
+        leader = simulation.topology.labels[0]
+        agents = (f"record fewer UAVs ([simulation] record_agents = [\"{leader}\", ...]: with only the leader "
+                  f"{leader} recorded the run needs {size_text(leader_peak)} at its peak), ")
     return SimulationError(f"{exc.size}: raise [simulation] record_dt, record fewer variables ([simulation] "
-                           f"record = [...], of {', '.join(simulation.kept_variables())}), or lower [simulation] "
-                           "runs or duration" + (", or run with --no-figures" if without_figures else ""))
+                           f"record = [...], of {', '.join(simulation.recorded_channels())}), {agents}or lower "
+                           "[simulation] runs or duration" + (", or run with --no-figures" if without_figures else ""))
 
 
 def standard_json(value):
@@ -667,7 +678,7 @@ WRITE_BUFFER_BYTES = 64 * 2**20
 FLIGHT_METRIC_ARRAYS = 6
 
 
-def command_memory(simulation, runs: int, figures: bool):
+def command_memory(simulation, runs: int, figures: bool, recorded_agents: int | None = None):
     """What ``wingwatch run`` of ``simulation`` holds at its peak (:class:`~wingwatch.memory.MemoryEstimate`).
 
     The run's own (:meth:`~wingwatch.simulate.Simulation.memory_estimate`),
@@ -675,21 +686,24 @@ def command_memory(simulation, runs: int, figures: bool):
     writing results.nc takes (netCDF's buffers, and for a batch a C-ordered
     copy of each variable in turn: a batch's are run-major views of
     time-major records), the metrics' arrays (:func:`_metric_bytes`), and,
-    with ``figures``, the processes drawing them.
+    with ``figures``, the processes drawing them. ``recorded_agents``: how
+    many UAVs the records hold (default: those of ``record_agents``).
     """
-    run = simulation.memory_estimate(runs)
+    run = simulation.memory_estimate(runs, recorded_agents=recorded_agents)
     largest = max(run.variables.values(), default=0) if runs > 1 else 0
-    working = {"writing results.nc": WRITE_BUFFER_BYTES + largest, "metrics": _metric_bytes(simulation, runs)}
+    working = {"writing results.nc": WRITE_BUFFER_BYTES + largest,
+               "metrics": _metric_bytes(simulation, runs, recorded_agents)}
     if figures:
         working["figure processes"] = _figure_workers() * FIGURE_PROCESS_BYTES
     return run.with_working(working)
 
 
-def _metric_bytes(simulation, runs: int) -> int:
+def _metric_bytes(simulation, runs: int, recorded_agents: int | None = None) -> int:
     """Bytes the metrics of ``runs`` runs of ``simulation`` hold besides the results: of a batch, run 0's f and
     f_hat copied in time order (those of one run, and of a whole batch, are read as stored); with the flight
-    layer, its metrics' arrays (``FLIGHT_METRIC_ARRAYS``)."""
-    channel = 8 * simulation.n_records * simulation.recorded_agent_indices.size  # one channel of one run's records
+    layer, its metrics' arrays (``FLIGHT_METRIC_ARRAYS``). ``recorded_agents`` as for :func:`command_memory`."""
+    agents = simulation.recorded_agent_indices.size if recorded_agents is None else recorded_agents
+    channel = 8 * simulation.n_records * agents  # one channel of one run's records
     recorded = simulation.recorded_channels()
     fault = 2 * channel * simulation.estimator.model.n_faults if runs > 1 else 0
     return fault + (FLIGHT_METRIC_ARRAYS * channel if "pos_x" in recorded else 0)

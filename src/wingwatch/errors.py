@@ -118,13 +118,18 @@ class RecordMemoryError(SimulationError):
     ``size`` says how much it needs (:meth:`wingwatch.memory.MemoryEstimate.describe`,
     or the array refused) and how much is available under which limit
     (:func:`wingwatch.memory.memory_limit`); the message adds what to do from Python (the
-    command line says what to change in the scenario file instead).
+    command line says what to change in the scenario file instead), ``record_agents``
+    among it where ``leader_peak`` (the peak recording only the leader, "1.2 GB") is given.
     """
 
-    def __init__(self, size: str) -> None:
+    def __init__(self, size: str, leader_peak: str | None = None) -> None:
         self.size = size
+        agents = "" if leader_peak is None else (
+            f"record fewer UAVs (Simulation(record_agents=[...]): a scenario's [simulation] record_agents; with only "
+            f"the leader recorded the run needs {leader_peak} at its peak), ")
         super().__init__(f"{size}: raise record_dt, record fewer variables (Simulation.run(variables=...), or "
-                         "Simulation(record=...): a scenario's [simulation] record), or simulate fewer runs at a time")
+                         f"Simulation(record=...): a scenario's [simulation] record), {agents}or simulate fewer runs "
+                         "at a time")
 
 
 class ResultsWriteError(WingwatchError):

@@ -23,7 +23,7 @@ say which to raise.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,7 +32,7 @@ import numpy as np
 from wingwatch.errors import RecordMemoryError
 
 __all__ = ["MemoryEstimate", "MemoryLimit", "check_memory", "available_memory", "memory_limit", "zeroed_records",
-           "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
+           "size_text", "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
 
 #: Where the control groups are mounted, and the file naming the process's own (lines "id:controllers:path").
 CGROUP_ROOT = Path("/sys/fs/cgroup")
@@ -93,9 +93,10 @@ class MemoryEstimate:
         >>> MemoryEstimate({"x": 3 * 10**9, "f": 10**9}, {"block buffers": 10**8}).describe()
         '4.1 GB at its peak: 4 GB of records (x 3 GB, f 1 GB) and 100 MB besides (block buffers 100 MB)'
         """
-        text = f"{_size(self.peak)} at its peak: {_size(self.records)} of records ({_largest(self.variables, largest)})"
+        text = (f"{size_text(self.peak)} at its peak: {size_text(self.records)} of records "
+                f"({_largest(self.variables, largest)})")
         if self.working:
-            text += f" and {_size(sum(self.working.values()))} besides ({_largest(self.working, largest)})"
+            text += f" and {size_text(sum(self.working.values()))} besides ({_largest(self.working, largest)})"
         return text
 
 
@@ -117,7 +118,7 @@ class MemoryLimit:
 
     def __str__(self) -> str:
         """The bytes and their limit: 1.9 GB of memory available under the process's address-space limit (...)."""
-        return f"{_size(self.available)} of memory available {self.limit}"
+        return f"{size_text(self.available)} of memory available {self.limit}"
 
 
 def memory_limit() -> MemoryLimit:
@@ -169,11 +170,12 @@ def zeroed_records(name: str, shape: tuple[int, ...]) -> np.ndarray:
     try:
         return np.zeros(shape)
     except MemoryError:
-        raise RecordMemoryError(f"the record array {name} of shape {shape} ({_size(8 * math.prod(shape))}) could "
-                                f"not be allocated, with {memory_limit()}") from None
+        raise RecordMemoryError(f"the record array {name} of shape {shape} ({size_text(8 * math.prod(shape))}) "
+                                f"could not be allocated, with {memory_limit()}") from None
 
 
-def check_memory(estimate: MemoryEstimate, subject: str) -> None:
+def check_memory(estimate: MemoryEstimate, subject: str, leader_peak: Callable[[], int | None] | None = None
+                 ) -> None:
     """Refuse (:class:`~wingwatch.errors.RecordMemoryError`) a peak beyond :func:`memory_limit`, naming the limit.
 
     Parameters
@@ -182,10 +184,16 @@ def check_memory(estimate: MemoryEstimate, subject: str) -> None:
         What the run (or the command) holds at its peak.
     subject : str
         What needs it, for the message ("this run (40000 records x 3 run(s) x 500 UAVs)").
+    leader_peak : callable, optional
+        The peak (bytes) of the same run recording only the leader, or None
+        where ``record_agents`` would not help: called only to refuse, for
+        the remedy (:meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`).
     """
     limit = memory_limit()
     if estimate.peak > limit.available:
-        raise RecordMemoryError(f"{subject} needs {estimate.describe()}, more than the {limit}")
+        leader = None if leader_peak is None else leader_peak()
+        raise RecordMemoryError(f"{subject} needs {estimate.describe()}, more than the {limit}",
+                                None if leader is None else size_text(leader))
 
 
 def _system_available() -> int:
@@ -278,11 +286,11 @@ def _summed(first: Mapping[str, int], second: Mapping[str, int]) -> dict[str, in
 def _largest(sizes: Mapping[str, int], count: int) -> str:
     """The ``count`` largest entries of ``sizes`` (those of 0 bytes left out), "x 3 GB, f 1 GB", and how many more."""
     ranked = sorted(((name, size) for name, size in sizes.items() if size), key=lambda item: -item[1])
-    text = ", ".join(f"{name} {_size(size)}" for name, size in ranked[:count])
+    text = ", ".join(f"{name} {size_text(size)}" for name, size in ranked[:count])
     return text + (f", {len(ranked) - count} more" if len(ranked) > count else "")
 
 
-def _size(size: float) -> str:
+def size_text(size: float) -> str:
     """Bytes in the largest decimal unit that keeps a digit before the point: "3.2 GB", "25.6 kB"."""
     for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if size >= scale:

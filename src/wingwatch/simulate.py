@@ -187,6 +187,9 @@ BLOCK_EXTRA_CHANNELS = 8
 #: UAV and run indices, the lane index they are computed from, and the departure times.
 LANE_VALUES = 5
 
+#: Formations larger than this (the paper's four UAVs) are told of ``record_agents`` by a refusal for memory.
+FEW_UAVS = 4
+
 #: Bytes of a Python int in a list (its pointer and the int object): a run's list of the UAVs in formation.
 PYTHON_INT_BYTES = 36
 
@@ -850,7 +853,8 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         """
         run_indices = _run_indices(runs)
         keep = self.kept_variables(variables)
-        check_memory(self.memory_estimate(run_indices, keep), f"this run ({self.records_phrase(run_indices.size)})")
+        check_memory(self.memory_estimate(run_indices, keep), f"this run ({self.records_phrase(run_indices.size)})",
+                     lambda: self.fewer_agents_peak(lambda agents: self.memory_estimate(run_indices, keep, agents)))
         return _BatchRun(self, run_indices).execute(progress, keep)
 
     def kept_variables(self, variables: Collection[str] | None = None) -> tuple[str, ...]:
@@ -958,6 +962,15 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         recorded, n_agents = self.recorded_agent_indices.size, self.topology.n_agents
         agents = f"{n_agents}" if recorded == n_agents else f"{recorded} of {n_agents}"
         return f"{self.n_records} records x {n_runs} run(s) x {agents} UAVs"
+
+    def fewer_agents_peak(self, estimate: Callable[[int], MemoryEstimate]) -> int | None:
+        """The peak (bytes) ``estimate`` gives a run recording only the leader (``estimate(1)``: the function a
+        refusal's own estimate came from, given how many UAVs are recorded), for a remedy naming
+        ``record_agents``; None where it would not help: a formation of at most ``FEW_UAVS``, or one that
+        ``record_agents`` already records part of."""
+        if self.topology.n_agents <= FEW_UAVS or self.records_some_agents:
+            return None
+        return estimate(1).peak
 
     @property
     def records_some_agents(self) -> bool:
