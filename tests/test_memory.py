@@ -493,10 +493,12 @@ WINDLESS = "x, x_hat, f, f_hat, d, u, u_cmd, y, residual"
 
 def test_the_command_s_refusal_names_record_agents_with_what_the_leader_alone_needs(monkeypatch, tmp_path):
     """The documented tool for a large formation was never named, and wind_speed was offered to drop without wind.
-    The leader's peak is the command's estimate of the same scenario recording L only."""
+    The leader's peak is the command's estimate of the same scenario recording L only, the saving its difference
+    from the command's estimate recording all."""
     path = tmp_path / "wide.toml"
     path.write_text(_wide_text())
     leader_only = command_memory(_wide('record_agents = ["L"]'), 1, True).peak
+    saved = command_memory(_wide(), 1, True).peak - leader_only  # 11 UAVs' records: kB
     _short_of_memory(monkeypatch, 1000)
     result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     said = " ".join(result.output.split())
@@ -504,7 +506,8 @@ def test_the_command_s_refusal_names_record_agents_with_what_the_leader_alone_ne
     assert said.endswith(f"of memory available on the system: raise [simulation] record_dt, record fewer variables "
                          f"([simulation] record = [...], of {WINDLESS}), record fewer UAVs ([simulation] "
                          f'record_agents = ["L", ...]: with only the leader L recorded the run needs '
-                         f"{leader_only / 1e6:.3g} MB at its peak), or lower [simulation] runs or duration")
+                         f"{leader_only / 1e6:.3g} MB at its peak, {saved / 1e3:.3g} kB less), or lower "
+                         "[simulation] runs or duration")
 
 
 def test_the_command_s_refusal_leaves_record_agents_out_where_it_is_used(monkeypatch, tmp_path):
@@ -535,6 +538,7 @@ def test_a_refused_run_names_record_agents_from_python_with_what_the_leader_alon
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         leader_only = dataclasses.replace(simulation, record_agents=["L"]).memory_estimate(1).peak
+    saved = simulation.memory_estimate(1).peak - leader_only
     _short_of_memory(monkeypatch, 1000)
     with pytest.raises(RecordMemoryError) as raised:
         simulation.run()
@@ -543,4 +547,4 @@ def test_a_refused_run_names_record_agents_from_python_with_what_the_leader_alon
         "Simulation(record=...): a scenario's [simulation] record), record fewer UAVs "
         "(Simulation(record_agents=[...]): a scenario's [simulation] record_agents; with only the leader recorded the "
         f"run needs "
-        f"{leader_only / 1e6:.3g} MB at its peak), or simulate fewer runs at a time")
+        f"{leader_only / 1e6:.3g} MB at its peak, {saved / 1e3:.3g} kB less), or simulate fewer runs at a time")

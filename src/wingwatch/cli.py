@@ -36,7 +36,7 @@ from wingwatch.cli_figures import (FIGURE_RECORD, DpiOption, FigureSizeOption, T
                                    earlier_figures, figure_options, write_recorded)
 from wingwatch.formatting import and_listed, listed
 from wingwatch.interrupts import held_interrupt
-from wingwatch.memory import available_memory, check_memory, memory_limit, size_text
+from wingwatch.memory import available_memory, check_memory, leader_only_text, memory_limit
 from wingwatch.tomlfiles import naming_file
 
 
@@ -575,17 +575,17 @@ def _check_run_memory(simulation, runs: int, figures: bool) -> None:
         raise _too_large_records(exc, simulation, leader, without_figures=without) from None
 
 
-def _too_large_records(exc: RecordMemoryError, simulation, leader_peak: int | None,
+def _too_large_records(exc: RecordMemoryError, simulation, leader_peak: tuple[int, int] | None,
                        without_figures: bool = False) -> SimulationError:
     """The error of records too large for the memory, with the remedies a scenario file can apply: the variables
     recorded, ``record_agents`` where ``leader_peak`` (bytes: the peak of the same estimate recording only the
-    leader, :meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`) is given, and ``--no-figures`` too when
-    ``without_figures`` (the run fits without its figure processes)."""
+    leader, and what that saves, :meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`) is given, and
+    ``--no-figures`` too when ``without_figures`` (the run fits without its figure processes)."""
     agents = ""
     if leader_peak is not None:
         leader = simulation.topology.labels[0]
         agents = (f"record fewer UAVs ([simulation] record_agents = [\"{leader}\", ...]: with only the leader "
-                  f"{leader} recorded the run needs {size_text(leader_peak)} at its peak), ")
+                  f"{leader} recorded the run needs {leader_only_text(*leader_peak)}), ")
     return SimulationError(f"{exc.size}: raise [simulation] record_dt, record fewer variables ([simulation] "
                            f"record = [...], of {', '.join(simulation.recorded_channels())}), {agents}or lower "
                            "[simulation] runs or duration" + (", or run with --no-figures" if without_figures else ""))

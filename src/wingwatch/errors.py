@@ -119,14 +119,15 @@ class RecordMemoryError(SimulationError):
     or the array refused) and how much is available under which limit
     (:func:`wingwatch.memory.memory_limit`); the message adds what to do from Python (the
     command line says what to change in the scenario file instead), ``record_agents``
-    among it where ``leader_peak`` (the peak recording only the leader, "1.2 GB") is given.
+    among it where ``leader_peak`` (what recording only the leader needs, "12 MB at its peak,
+    3.4 GB less") is given.
     """
 
     def __init__(self, size: str, leader_peak: str | None = None) -> None:
         self.size = size
         agents = "" if leader_peak is None else (
             f"record fewer UAVs (Simulation(record_agents=[...]): a scenario's [simulation] record_agents; with only "
-            f"the leader recorded the run needs {leader_peak} at its peak), ")
+            f"the leader recorded the run needs {leader_peak}), ")
         super().__init__(f"{size}: raise record_dt, record fewer variables (Simulation.run(variables=...), or "
                          f"Simulation(record=...): a scenario's [simulation] record), {agents}or simulate fewer runs "
                          "at a time")

@@ -32,7 +32,7 @@ import numpy as np
 from wingwatch.errors import RecordMemoryError
 
 __all__ = ["MemoryEstimate", "MemoryLimit", "check_memory", "available_memory", "memory_limit", "zeroed_records",
-           "size_text", "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
+           "size_text", "leader_only_text", "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
 
 #: Where the control groups are mounted, and the file naming the process's own (lines "id:controllers:path").
 CGROUP_ROOT = Path("/sys/fs/cgroup")
@@ -174,8 +174,8 @@ def zeroed_records(name: str, shape: tuple[int, ...]) -> np.ndarray:
                                 f"could not be allocated, with {memory_limit()}") from None
 
 
-def check_memory(estimate: MemoryEstimate, subject: str, leader_peak: Callable[[], int | None] | None = None
-                 ) -> None:
+def check_memory(estimate: MemoryEstimate, subject: str,
+                 leader_peak: Callable[[], tuple[int, int] | None] | None = None) -> None:
     """Refuse (:class:`~wingwatch.errors.RecordMemoryError`) a peak beyond :func:`memory_limit`, naming the limit.
 
     Parameters
@@ -185,15 +185,22 @@ def check_memory(estimate: MemoryEstimate, subject: str, leader_peak: Callable[[
     subject : str
         What needs it, for the message ("this run (40000 records x 3 run(s) x 500 UAVs)").
     leader_peak : callable, optional
-        The peak (bytes) of the same run recording only the leader, or None
-        where ``record_agents`` would not help: called only to refuse, for
-        the remedy (:meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`).
+        The peak (bytes) of the same run recording only the leader and the
+        bytes that saves, or None where ``record_agents`` would not help:
+        called only to refuse, for the remedy
+        (:meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`).
     """
     limit = memory_limit()
     if estimate.peak > limit.available:
         leader = None if leader_peak is None else leader_peak()
         raise RecordMemoryError(f"{subject} needs {estimate.describe()}, more than the {limit}",
-                                None if leader is None else size_text(leader))
+                                None if leader is None else leader_only_text(*leader))
+
+
+def leader_only_text(peak: int, saved: int) -> str:
+    """What a run recording only the leader needs, for the remedy naming ``record_agents``: "12 MB at its peak,
+    3.4 GB less" (``peak`` and ``saved`` in bytes)."""
+    return f"{size_text(peak)} at its peak, {size_text(saved)} less"
 
 
 def _system_available() -> int:

@@ -963,14 +963,18 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         agents = f"{n_agents}" if recorded == n_agents else f"{recorded} of {n_agents}"
         return f"{self.n_records} records x {n_runs} run(s) x {agents} UAVs"
 
-    def fewer_agents_peak(self, estimate: Callable[[int], MemoryEstimate]) -> int | None:
-        """The peak (bytes) ``estimate`` gives a run recording only the leader (``estimate(1)``: the function a
-        refusal's own estimate came from, given how many UAVs are recorded), for a remedy naming
-        ``record_agents``; None where it would not help: a formation of at most ``FEW_UAVS``, or one that
-        ``record_agents`` already records part of."""
+    def fewer_agents_peak(self, estimate: Callable[[int | None], MemoryEstimate]) -> tuple[int, int] | None:
+        """The peak (bytes) ``estimate`` gives a run recording only the leader, and the bytes that saves, for a
+        remedy naming ``record_agents``; None where it would not help: a formation of at most ``FEW_UAVS``, or
+        one that ``record_agents`` already records part of.
+
+        ``estimate(agents)`` is the function a refusal's own estimate came
+        from, given how many UAVs are recorded (None: those of ``record_agents``).
+        """
         if self.topology.n_agents <= FEW_UAVS or self.records_some_agents:
             return None
-        return estimate(1).peak
+        leader = estimate(1).peak
+        return leader, estimate(None).peak - leader
 
     @property
     def records_some_agents(self) -> bool:
