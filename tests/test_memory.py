@@ -367,7 +367,7 @@ except RecordMemoryError as exc:
 """
 
 #: The child's address space beyond what it maps (bytes): room for Python's own allocations, and far below the
-#: run's 288 MB peak (192 MB of records), so the check refuses the run and the allocation some record array.
+#: run's 289 MB peak (192 MB of records), so the check refuses the run and the allocation some record array.
 CHILD_ROOM = 64 * 10 ** 6
 
 
@@ -375,7 +375,7 @@ CHILD_ROOM = 64 * 10 ** 6
 def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_process():
     """Under ulimit -v the check passed (the system had 23.5 GB available) and numpy died with a bare MemoryError.
     The child limits its address space (keeping its hard limit) to CHILD_ROOM beyond what it maps once the
-    stepping code is compiled: the run (288 MB at its peak) is refused by the check, and without the check a
+    stepping code is compiled: the run (289 MB at its peak) is refused by the check, and without the check a
     record array by the allocation, both naming the limit and what is left under it (less than CHILD_ROOM)."""
     import os
     import subprocess
@@ -388,7 +388,7 @@ def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_pr
         pytest.skip(child.stdout[len("skip: "):].strip())
     refused, allocation = child.stdout.splitlines()
     records = 200_000  # 2000 s every 0.01 s
-    found = re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 288 MB at its peak: "
+    found = re.fullmatch(rf"refused: this run \({records} records x 1 run\(s\) x 4 UAVs\) needs 289 MB at its peak: "
                          rf".*, more than the (\d+(\.\d+)?) MB of memory available "
                          rf"{re.escape(ADDRESS_SPACE_TEXT)}: raise record_dt, .*", refused)
     assert found and float(found.group(1)) <= CHILD_ROOM / 1e6, refused
@@ -397,3 +397,154 @@ def test_a_run_beyond_the_address_space_limit_is_refused_cleanly_in_a_limited_pr
     assert found, allocation
     assert float(found.group(2)) == pytest.approx(8 * records * 4 * int(found.group(1)) / 1e6, rel=1e-2)  # float64
     assert ADDRESS_SPACE_TEXT in allocation
+
+
+def _large_formation(n_agents: int):
+    """paper_no_wind on a random graph of ``n_agents`` UAVs, 2 s recorded every 0.1 s, input zero, with its
+    health monitor; recording only L and F1 (``record_agents``). 2 s are budget-limited blocks from 2,000 UAVs
+    on (BLOCK_ELEMENT_BUDGET), so the block buffers stay about the same between the two sizes measured."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario("paper_no_wind").with_overrides(
+            topology={"family": "random", "n_agents": n_agents}, control={"source": "zero"},
+            simulation={"duration": 2.0, "record_dt": 0.1, "record_agents": ["L", "F1"]})
+        return scenario.build()
+
+
+def _traced_peak(simulation) -> int:
+    """The tracemalloc peak (bytes: numpy's and Python's allocations, deterministic) of a run of ``simulation``."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            simulation.run()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+#: The sizes of formation measured, and how far above the traced peak the estimate may be (it sums what is held
+#: at different moments of a block: the block's inputs with the kernel's workspace, the fault scale's samples).
+LARGE_FORMATIONS = (2000, 6000)
+ESTIMATE_FACTOR = 2.5
+
+
+@pytest.fixture(scope="module")
+def large_formation_peaks():
+    """(estimate, traced peak) of a run recording L and F1 and of one recording every UAV, at each size."""
+    _sized("paper_no_wind", 1, duration=0.5)[0].run()  # the kernel compiled, and loaded, before tracing
+    peaks = {}
+    for n_agents in LARGE_FORMATIONS:
+        some = _large_formation(n_agents)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            every = dataclasses.replace(some, record_agents=None)
+        for label, simulation in (("record_agents", some), ("all", every)):
+            peaks[label, n_agents] = simulation.memory_estimate(1).peak, _traced_peak(simulation)
+    return peaks
+
+
+@pytest.mark.parametrize("recorded", ["record_agents", "all"])
+@pytest.mark.parametrize("n_agents", LARGE_FORMATIONS)
+def test_the_estimate_bounds_the_traced_peak_of_a_large_formation(large_formation_peaks, recorded, n_agents):
+    """What a run holds of every UAV, recorded or not, is counted: before, the round-off's fault scale sampled
+    all 1001 times of every UAV at once (16 kB a UAV, uncounted), so that a 20,000-UAV run recording 3 UAVs
+    grew by 0.41 GB against an estimate of 54 MB."""
+    estimate, traced = large_formation_peaks[recorded, n_agents]
+    assert traced <= estimate <= ESTIMATE_FACTOR * traced
+
+
+@pytest.mark.parametrize("recorded", ["record_agents", "all"])
+def test_the_estimate_grows_with_the_formation_as_the_traced_peak_does(large_formation_peaks, recorded):
+    """Bytes a UAV: the estimate's slope between the two sizes is the measured one's, to a factor 2 (the kernel's
+    workspace and the fault scale's samples are not held at once)."""
+    (small_estimate, small), (large_estimate, large) = (large_formation_peaks[recorded, n]
+                                                        for n in LARGE_FORMATIONS)
+    span = LARGE_FORMATIONS[1] - LARGE_FORMATIONS[0]
+    measured, estimated = (large - small) / span, (large_estimate - small_estimate) / span
+    assert measured <= estimated <= 2 * measured
+
+
+def _wide_text(record_agents: str = "") -> str:
+    """A 12-UAV random formation without wind, every UAV recorded unless ``record_agents`` (a TOML line) says."""
+    return (f'name = "wide"\nseed = 3\n[simulation]\nduration = 20.0\nrecord_dt = 0.05\n{record_agents}\n'
+            '[topology]\nfamily = "random"\nn_agents = 12\n'
+            '[[faults]]\nagent = "F1"\nkind = "step"\namplitude = 2.0\nonset = 5.0\n'
+            '[disturbances.wind]\nenabled = false\n[health]\n[control]\nsource = "zero"\n')
+
+
+def _wide(record_agents: str = ""):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return parse_scenario(tomllib.loads(_wide_text(record_agents))).build()
+
+
+def _short_of_memory(monkeypatch, available: int) -> None:
+    import psutil
+
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: collections.namedtuple("memory", "available")(available))
+
+
+#: The variables a run without wind and without the flight layer records, in the results' order.
+WINDLESS = "x, x_hat, f, f_hat, d, u, u_cmd, y, residual"
+
+
+def test_the_command_s_refusal_names_record_agents_with_what_the_leader_alone_needs(monkeypatch, tmp_path):
+    """The documented tool for a large formation was never named, and wind_speed was offered to drop without wind.
+    The leader's peak is the command's estimate of the same scenario recording L only, the saving its difference
+    from the command's estimate recording all."""
+    path = tmp_path / "wide.toml"
+    path.write_text(_wide_text())
+    leader_only = command_memory(_wide('record_agents = ["L"]'), 1, True).peak
+    saved = command_memory(_wide(), 1, True).peak - leader_only  # 11 UAVs' records: kB
+    _short_of_memory(monkeypatch, 1000)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "Traceback" not in said
+    assert said.endswith(f"of memory available on the system: raise [simulation] record_dt, record fewer variables "
+                         f"([simulation] record = [...], of {WINDLESS}), record fewer UAVs ([simulation] "
+                         f'record_agents = ["L", ...]: with only the leader L recorded the run needs '
+                         f"{leader_only / 1e6:.3g} MB at its peak, {saved / 1e3:.3g} kB less), or lower "
+                         "[simulation] runs or duration")
+
+
+def test_the_command_s_refusal_leaves_record_agents_out_where_it_is_used(monkeypatch, tmp_path):
+    path = tmp_path / "wide.toml"
+    path.write_text(_wide_text('record_agents = ["L", "F1"]'))
+    _short_of_memory(monkeypatch, 1000)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and "record_agents" not in said
+    assert said.endswith(f"on the system: raise [simulation] record_dt, record fewer variables ([simulation] record "
+                         f"= [...], of {WINDLESS}), or lower [simulation] runs or duration")
+
+
+def test_the_four_uav_formation_is_not_told_of_record_agents(monkeypatch, tmp_path):
+    """The paper's formation (FEW_UAVS) records few enough UAVs; without wind, wind_speed is not offered."""
+    path = tmp_path / "slim.toml"
+    path.write_text(_wide_text().replace('family = "random"\nn_agents = 12\n', ""))
+    _short_of_memory(monkeypatch, 1000)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-figures"])
+    said = " ".join(result.output.split())
+    assert result.exit_code == 2 and said.endswith(
+        f"on the system: raise [simulation] record_dt, record fewer variables ([simulation] record = [...], of "
+        f"{WINDLESS}), or lower [simulation] runs or duration")
+
+
+def test_a_refused_run_names_record_agents_from_python_with_what_the_leader_alone_needs(monkeypatch):
+    simulation = _wide()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        leader_only = dataclasses.replace(simulation, record_agents=["L"]).memory_estimate(1).peak
+    saved = simulation.memory_estimate(1).peak - leader_only
+    _short_of_memory(monkeypatch, 1000)
+    with pytest.raises(RecordMemoryError) as raised:
+        simulation.run()
+    assert str(raised.value).endswith(
+        "on the system: raise record_dt, record fewer variables (Simulation.run(variables=...), or "
+        "Simulation(record=...): a scenario's [simulation] record), record fewer UAVs "
+        "(Simulation(record_agents=[...]): a scenario's [simulation] record_agents; with only the leader recorded the "
+        f"run needs "
+        f"{leader_only / 1e6:.3g} MB at its peak, {saved / 1e3:.3g} kB less), or simulate fewer runs at a time")

@@ -4,7 +4,8 @@
 variables a run records (from the shapes the run allocates its arrays from,
 :meth:`~wingwatch.simulate.Simulation.recorded_channels`) and the
 supervisors' outputs, and besides them what the run holds while it goes
-(a block's buffers, a supervisor's logs). ``wingwatch run`` adds what it
+(a block's buffers, the state and graph of every UAV, recorded or not, a
+supervisor's logs). ``wingwatch run`` adds what it
 needs after the run (writing the file, the metrics, the figure processes).
 Both refuse, before anything is simulated, a peak beyond the memory
 available: the record arrays are taken from the system only as they fill,
@@ -22,7 +23,7 @@ say which to raise.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +32,7 @@ import numpy as np
 from wingwatch.errors import RecordMemoryError
 
 __all__ = ["MemoryEstimate", "MemoryLimit", "check_memory", "available_memory", "memory_limit", "zeroed_records",
-           "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
+           "size_text", "leader_only_text", "SYSTEM", "ADDRESS_SPACE", "DATA_SEGMENT", "CGROUP_ROOT", "PROC_CGROUP"]
 
 #: Where the control groups are mounted, and the file naming the process's own (lines "id:controllers:path").
 CGROUP_ROOT = Path("/sys/fs/cgroup")
@@ -92,9 +93,10 @@ class MemoryEstimate:
         >>> MemoryEstimate({"x": 3 * 10**9, "f": 10**9}, {"block buffers": 10**8}).describe()
         '4.1 GB at its peak: 4 GB of records (x 3 GB, f 1 GB) and 100 MB besides (block buffers 100 MB)'
         """
-        text = f"{_size(self.peak)} at its peak: {_size(self.records)} of records ({_largest(self.variables, largest)})"
+        text = (f"{size_text(self.peak)} at its peak: {size_text(self.records)} of records "
+                f"({_largest(self.variables, largest)})")
         if self.working:
-            text += f" and {_size(sum(self.working.values()))} besides ({_largest(self.working, largest)})"
+            text += f" and {size_text(sum(self.working.values()))} besides ({_largest(self.working, largest)})"
         return text
 
 
@@ -116,7 +118,7 @@ class MemoryLimit:
 
     def __str__(self) -> str:
         """The bytes and their limit: 1.9 GB of memory available under the process's address-space limit (...)."""
-        return f"{_size(self.available)} of memory available {self.limit}"
+        return f"{size_text(self.available)} of memory available {self.limit}"
 
 
 def memory_limit() -> MemoryLimit:
@@ -168,11 +170,12 @@ def zeroed_records(name: str, shape: tuple[int, ...]) -> np.ndarray:
     try:
         return np.zeros(shape)
     except MemoryError:
-        raise RecordMemoryError(f"the record array {name} of shape {shape} ({_size(8 * math.prod(shape))}) could "
-                                f"not be allocated, with {memory_limit()}") from None
+        raise RecordMemoryError(f"the record array {name} of shape {shape} ({size_text(8 * math.prod(shape))}) "
+                                f"could not be allocated, with {memory_limit()}") from None
 
 
-def check_memory(estimate: MemoryEstimate, subject: str) -> None:
+def check_memory(estimate: MemoryEstimate, subject: str,
+                 leader_peak: Callable[[], tuple[int, int] | None] | None = None) -> None:
     """Refuse (:class:`~wingwatch.errors.RecordMemoryError`) a peak beyond :func:`memory_limit`, naming the limit.
 
     Parameters
@@ -181,10 +184,23 @@ def check_memory(estimate: MemoryEstimate, subject: str) -> None:
         What the run (or the command) holds at its peak.
     subject : str
         What needs it, for the message ("this run (40000 records x 3 run(s) x 500 UAVs)").
+    leader_peak : callable, optional
+        The peak (bytes) of the same run recording only the leader and the
+        bytes that saves, or None where ``record_agents`` would not help:
+        called only to refuse, for the remedy
+        (:meth:`~wingwatch.simulate.Simulation.fewer_agents_peak`).
     """
     limit = memory_limit()
     if estimate.peak > limit.available:
-        raise RecordMemoryError(f"{subject} needs {estimate.describe()}, more than the {limit}")
+        leader = None if leader_peak is None else leader_peak()
+        raise RecordMemoryError(f"{subject} needs {estimate.describe()}, more than the {limit}",
+                                None if leader is None else leader_only_text(*leader))
+
+
+def leader_only_text(peak: int, saved: int) -> str:
+    """What a run recording only the leader needs, for the remedy naming ``record_agents``: "12 MB at its peak,
+    3.4 GB less" (``peak`` and ``saved`` in bytes)."""
+    return f"{size_text(peak)} at its peak, {size_text(saved)} less"
 
 
 def _system_available() -> int:
@@ -277,11 +293,11 @@ def _summed(first: Mapping[str, int], second: Mapping[str, int]) -> dict[str, in
 def _largest(sizes: Mapping[str, int], count: int) -> str:
     """The ``count`` largest entries of ``sizes`` (those of 0 bytes left out), "x 3 GB, f 1 GB", and how many more."""
     ranked = sorted(((name, size) for name, size in sizes.items() if size), key=lambda item: -item[1])
-    text = ", ".join(f"{name} {_size(size)}" for name, size in ranked[:count])
+    text = ", ".join(f"{name} {size_text(size)}" for name, size in ranked[:count])
     return text + (f", {len(ranked) - count} more" if len(ranked) > count else "")
 
 
-def _size(size: float) -> str:
+def size_text(size: float) -> str:
     """Bytes in the largest decimal unit that keeps a digit before the point: "3.2 GB", "25.6 kB"."""
     for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if size >= scale:
