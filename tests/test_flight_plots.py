@@ -2,7 +2,9 @@
 
 import json
 import math
+import re
 import shutil
+from collections.abc import Sequence
 
 import numpy as np
 import xarray as xr
@@ -613,12 +615,89 @@ def test_eight_uavs_have_eight_colours_and_24_have_24_looks():
     names = ["L", *[f"F{k}" for k in range(1, 24)]]
     colours = [plots.agent_colour(name) for name in names]
     assert len(set(colours[:8])) == 8 and set(colours) == set(colours[:8])
-    looks = {(fp._line_style(j, name)["color"], str(fp._line_style(j, name)["linestyle"]))
-             for j, name in enumerate(names)}
+    looks = {(fp._line_style(name, names)["color"], str(fp._line_style(name, names)["linestyle"]))
+             for name in names}
     assert len(looks) == 24
     assert set(colours[1:8]) <= set(plots.TOL_MUTED) and colours[0] == "#000000"
     roles = {to_hex(c).upper() for c in (plots.ESTIMATE_COLOUR, plots.MARK_STYLE["detection"]["color"])}
     assert not roles & set(colours)
     # the same looks in the drawn formation panel: each link in its UAV's colour and dash pattern
-    assert [str(dash) for dash in fp._dashes(names)] == [str(fp._line_style(j, n)["linestyle"])
-                                                        for j, n in enumerate(names)]
+    assert [str(dash) for dash in fp._dashes(names, names)] == [str(fp._line_style(n, names)["linestyle"])
+                                                               for n in names]
+
+
+def v_formation(n: int = 300, faulty: Sequence[int] = (1, 43, 295), spacing: float = 10.0, duration: float = 3.0):
+    """Flight variables of a V of ``n`` UAVs flying +x at 20 m/s (heading 0), ``spacing`` m apart along each arm,
+    each 0.5 m behind and 0.2 m left of its slot, with a fault from 1 s on each of the ``faulty`` UAVs (by index):
+    drawn as a run of ``wingwatch run`` draws them, without simulating 300 UAVs."""
+    t = np.arange(0.0, duration, 0.1)
+    arm = (np.arange(n) + 1) // 2 * np.where(np.arange(n) % 2 == 1, 1.0, -1.0)  # 0, 1, -1, 2, -2, ...: + left
+    x = 20.0 * t[:, None] - spacing * np.abs(arm)[None, :]
+    onset = np.full((n, 1), np.inf)
+    onset[list(faulty)] = 1.0
+    series = {name: (("time", "agent"), np.broadcast_to(value, (t.size, n)).copy()) for name, value in
+              (("pos_x", x), ("pos_y", spacing * arm), ("heading", 0.0), ("slot_error_x", 0.5),
+               ("slot_error_y", 0.2))}
+    return xr.Dataset({**series, "fault_onset": (("agent", "fault"), onset)},
+                      coords={"time": t, "agent": ["L", *[f"F{k}" for k in range(1, n)]], "fault": ["f1"]})
+
+
+def _looks(ax) -> dict[str, tuple]:
+    """Colour and dash pattern of each UAV's line on ``ax``, by the UAV named in its label ("F1: fault at 1 s");
+    not the marks of times ("fault onset")."""
+    uavs = [line for line in ax.get_lines() if re.fullmatch(r"L|F\d+", line.get_label().split(":")[0])]
+    return {line.get_label().split(":")[0]: (line.get_color(), line._unscaled_dash_pattern)  # the pattern drawn
+            for line in uavs}
+
+
+def test_the_uavs_a_figure_of_300_shows_all_look_different_and_alike_in_every_figure():
+    """F1, F43 and F295 were drawn in one colour and one dash pattern (their label numbers modulo 7 colours and
+    6 dashes): each UAV's style is now chosen by its place among the 12 shown, which every figure of a run shows,
+    so the 12 look different and each looks the same in the tracks and the slot errors; the tracks carry sparse
+    markers as the time plots do."""
+    ds = v_formation()
+    shown = ["L", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8", "F9", "F43", "F295"]
+    tracks = _looks(fp.plot_trajectories(ds).axes[0])
+    errors = _looks(fp.plot_slot_errors(ds).axes[0])
+    assert list(tracks) == list(errors) == shown
+    assert len(set(tracks.values())) == len(shown)  # no two alike
+    assert tracks == errors
+    assert tracks["F1"] != tracks["F43"] != tracks["F295"] != tracks["F1"]
+    markers = {line.get_marker() for line in fp.plot_trajectories(ds).axes[0].get_lines()}
+    assert len(markers - {"None", ""}) >= 7
+
+
+def test_every_figure_of_some_of_the_uavs_says_so_in_its_title():
+    """flight_slot_errors drew 12 of 300 UAVs with no word of it, while the per-UAV figures say "12 of 300 UAVs"."""
+    note = "12 of 300 UAVs: the leader, those with faults or events, then by index"
+    ds = v_formation()
+    assert fp.plot_slot_errors(ds).get_suptitle().replace("\n", " ").endswith(f"({note})")
+    assert fp.plot_trajectories(ds).get_suptitle().replace("\n", " ").endswith(f"(tracks of {note})")
+    assert "UAVs:" not in fp.plot_slot_errors(v_formation(12, faulty=(1,))).get_suptitle()
+
+
+def test_the_formation_panels_of_300_uavs_fit_the_v_and_grey_the_uavs_not_shown():
+    """At 300 UAVs the panels were a solid black V, on square axes running to twice its depth (-6 km for a V
+    3.2 km deep): they now fit the slots (and the leader) with a margin of 8 % of the larger extent, the 288
+    UAVs not shown are small grey points, and only the 12 shown are joined to their slots."""
+    ds = v_formation()
+    fig = fp.plot_trajectories(ds, snapshots=1)
+    panel = fig.axes[1]
+    slots = np.column_stack([-(ds["pos_y"] + ds["slot_error_y"]).values[-1] + ds["pos_y"].values[-1, 0],
+                             (ds["pos_x"] + ds["slot_error_x"]).values[-1] - ds["pos_x"].values[-1, 0]])[1:]
+    points = np.vstack([[0.0, 0.0], slots])  # (right of L, ahead of L), heading 0
+    low, high = points.min(axis=0), points.max(axis=0)
+    margin = 0.08 * np.max(high - low)
+    np.testing.assert_allclose([panel.get_xlim(), panel.get_ylim()],
+                               np.column_stack([low - margin, high + margin]), rtol=1e-12)
+    grey = by_gid(panel, "not shown")
+    assert grey.get_offsets().shape == (288, 2)
+    assert {matplotlib_hex(c) for c in grey.get_facecolors()} == {fp.UNSHOWN_COLOUR}
+    (links,) = [c for c in panel.collections if c.get_gid() is None and len(c.get_segments())]
+    assert len(links.get_segments()) == 11  # the shown followers
+
+
+def matplotlib_hex(colour) -> str:
+    from matplotlib.colors import to_hex
+
+    return to_hex(colour).upper()

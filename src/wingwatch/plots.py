@@ -135,14 +135,14 @@ __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
-    "shown_agents", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
+    "shown_agents", "shown_note", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "paper_states", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob",
     "write_figures", "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label",
     "new_figure", "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off",
     "NUMERICAL_ZERO", "shows_signal", "report_data", "draws_data", "save_drawn", "FigureFiles", "FIGURE_VARIABLES",
     "drawable_jobs", "left_out_notes", "FiguresLeftOutWarning", "FigureSettings", "figure_settings",
-    "current_settings", "agent_colour", "AGENT_COLOURS", "agent_dash", "agent_index", "AGENT_DASHES", "TOL_MUTED",
-    "CASE_COLOURS",
+    "current_settings", "agent_colour", "AGENT_COLOURS", "agent_dash", "agent_index", "AGENT_DASHES",
+    "agent_style_number", "TOL_MUTED", "CASE_COLOURS",
     "ESTIMATE_COLOUR", "FIGURE_WIDTHS", "title_characters", "case_labels", "WIND_CASES", "CASE_ROLES",
     "peak_ratio_definition",
 ]
@@ -358,9 +358,8 @@ def style() -> Iterator[None]:
 
 
 def agent_index(agent: str, position: int = 0) -> int:
-    """The number of a UAV, which chooses its colour and dash pattern: 0 for the leader ``L``, k for follower
-    ``Fk``; for another label, its ``position`` (0 the leader's), so that a figure of some of the UAVs keeps the
-    marks of each.
+    """The number of a UAV's label: 0 for the leader ``L``, k for follower ``Fk``; for another label, its
+    ``position`` (0 the leader's).
 
     Examples
     --------
@@ -371,32 +370,56 @@ def agent_index(agent: str, position: int = 0) -> int:
     return 0 if str(agent) == "L" else int(match.group(1)) if match else position
 
 
-def agent_colour(agent: str, position: int = 0) -> str:
-    """The colour of a UAV wherever UAVs are told apart by colour (:data:`AGENT_COLOURS`), by its number
-    (:func:`agent_index`): the leader black, the followers F1-F7 each its own, then again from F8 (with another
-    dash pattern, :func:`agent_dash`).
+def agent_style_number(agent: str, position: int = 0, shown: Sequence[str] | None = None) -> int:
+    """The number that chooses a UAV's colour (:func:`agent_colour`) and dash pattern (:func:`agent_dash`): its
+    place among the UAVs ``shown`` (the leader first), else its label's number (:func:`agent_index`).
 
-    A UAV keeps its colour in every figure, also one that draws a subset of the formation.
+    A figure of a large formation draws 12 of its UAVs (:func:`shown_agents`): by their labels, F1 and F43 (of
+    the 42 pairs of colour and dash) looked alike. Their places among the UAVs shown differ, and every figure of
+    a run shows the same UAVs, so that a UAV keeps its marks from figure to figure. Where every UAV is shown,
+    the place of ``Fk`` is k, as its label's number.
+
+    Examples
+    --------
+    >>> agent_style_number("F43"), agent_style_number("F43", shown=["L", "F1", "F43"])
+    (43, 2)
+    """
+    if shown is None:
+        return agent_index(agent, position)
+    names = [str(name) for name in shown]
+    if str(agent) not in names:
+        raise ScenarioError(f"UAV {agent} is not among the UAVs shown ({', '.join(names)}): it has no style of "
+                            f"its own; draw it in the grey of the UAVs not shown, or add it to those shown")
+    return names.index(str(agent))
+
+
+def agent_colour(agent: str, position: int = 0, shown: Sequence[str] | None = None) -> str:
+    """The colour of a UAV wherever UAVs are told apart by colour (:data:`AGENT_COLOURS`), by its number
+    (:func:`agent_style_number`: its place among the UAVs ``shown``, else its label's): the leader black, the
+    next seven each its own, then again (with another dash pattern, :func:`agent_dash`).
 
     Examples
     --------
     >>> agent_colour("L"), agent_colour("F1"), agent_colour("F8") == agent_colour("F1"), agent_colour("x", 2)
     ('#000000', '#332288', True, '#44AA99')
+    >>> agent_colour("F295", shown=["L", "F1", "F295"]) == agent_colour("F2")
+    True
     """
-    index = agent_index(agent, position)
+    index = agent_style_number(agent, position, shown)
     return AGENT_COLOURS[0] if index == 0 else AGENT_COLOURS[1 + (index - 1) % (len(AGENT_COLOURS) - 1)]
 
 
-def agent_dash(agent: str, position: int = 0):
-    """The dash pattern of a UAV's lines (:data:`AGENT_DASHES`), by its number (:func:`agent_index`): with its
-    colour (:func:`agent_colour`), no two of the first 42 UAVs look the same.
+def agent_dash(agent: str, position: int = 0, shown: Sequence[str] | None = None):
+    """The dash pattern of a UAV's lines (:data:`AGENT_DASHES`), by its number (:func:`agent_style_number`):
+    with its colour (:func:`agent_colour`), no two of the first 43 numbers look the same, so no two of the 12
+    UAVs a figure shows.
 
     Examples
     --------
     >>> agent_dash("L"), agent_dash("F8") != agent_dash("F1"), agent_dash("F6") == agent_dash("L")
     ('-', True, True)
     """
-    return AGENT_DASHES[agent_index(agent, position) % len(AGENT_DASHES)]
+    return AGENT_DASHES[agent_style_number(agent, position, shown) % len(AGENT_DASHES)]
 
 
 # ---------------------------------------------------------------------------
@@ -544,11 +567,25 @@ def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
 
 def _limit_agents(ds: xr.Dataset, caption: str, shown: Sequence[str]) -> tuple[xr.Dataset, str]:
     """``ds`` with only the ``shown`` agents, and the caption saying so when some are left out."""
-    n_agents = ds.sizes["agent"]
-    if len(shown) == n_agents:
+    note = shown_note(len(shown), ds.sizes["agent"])
+    if not note:
         return ds, caption
-    note = f"{len(shown)} of {n_agents} UAVs: the leader, those with faults or events, then by index"
     return ds.sel(agent=list(shown)), f"{caption}; {note}" if caption else note
+
+
+def shown_note(n_shown: int, n_agents: int) -> str:
+    """What a figure's caption says when it draws only ``n_shown`` of the ``n_agents`` UAVs (:func:`shown_agents`),
+    so that a reader does not take 12 UAVs for the formation; "" when it draws all of them.
+
+    Examples
+    --------
+    >>> shown_note(12, 300)
+    '12 of 300 UAVs: the leader, those with faults or events, then by index'
+    >>> shown_note(4, 4)
+    ''
+    """
+    return "" if n_shown >= n_agents else (f"{n_shown} of {n_agents} UAVs: the leader, those with faults or events, "
+                                          f"then by index")
 
 
 def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:

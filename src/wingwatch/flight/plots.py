@@ -30,10 +30,12 @@ drawn where an actuator failure makes it differ from the applied input).
 
 Marks
 -----
-A UAV has the same colour and dash pattern in every flight figure
-(:func:`wingwatch.plots.agent_colour`, :func:`wingwatch.plots.agent_dash`: the leader black, the
-followers F1-F7 in seven colours of Paul Tol's muted scheme, none of them those of the estimate and the
-detection mark; from F8 on a colour comes back with another dash pattern). A marker's shape tells a status
+A UAV has the same colour and dash pattern in every flight figure of a run
+(:func:`wingwatch.plots.agent_colour`, :func:`wingwatch.plots.agent_dash`, by its place among the UAVs
+shown, :func:`wingwatch.plots.shown_agents`: the leader black, the next seven in seven colours of Paul Tol's
+muted scheme, none of them those of the estimate and the detection mark; from the eighth on a colour comes
+back with another dash pattern, so that the 12 shown all differ). The UAVs beyond those shown are grey points
+in the formation panels and the animation. A marker's shape tells a status
 (:data:`STATUS_MARKERS`): on the ground tracks, where the status begins (start,
 link lost, fault onset, departure; a hollow square where a link is restored);
 in the formation panels and the animation, each UAV's status at that time
@@ -65,16 +67,21 @@ from matplotlib.transforms import Affine2D
 from wingwatch.errors import ScenarioError
 from wingwatch.flight.metrics import require_flight_variables
 from wingwatch.results import FORMATION_AGENT_DIM, agent_fault_onsets, recorded_agents_view
-from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour, agent_dash, agent_index,
-                             current_settings, event_table, finish_figure, mark_times, new_figure, note_round_off,
-                             one_run, scenario_section, shown_agents, style, without_round_off, write_figures)
+from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour, agent_dash, current_settings,
+                             event_table, finish_figure, mark_times, new_figure, note_round_off, one_run,
+                             scenario_section, shown_agents, shown_note, style, without_round_off, write_figures)
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate", "spread_apart",
            "SEPARATION_GAPS"]
 
-#: Marker of each agent's lines in the time plots, sparse and staggered between the lines.
+#: Marker of each shown UAV's lines in the time plots and tracks, by its place among the UAVs shown (the
+#: leader's none), sparse and staggered between the lines.
 AGENT_MARKERS = ("", "v", "D", "P", "h", "<", ">", "*")
+
+#: Colour of the UAVs a formation panel or the animation draws beyond those shown (:func:`_shown`), as small
+#: points without link, slot or name: 300 UAVs in their colours and links were a solid black V.
+UNSHOWN_COLOUR = "#A8A8A8"
 
 #: Marker shape of each status of a UAV, in rising precedence (the code of :func:`uav_status`).
 STATUS_MARKERS = {"in formation": "o", "link lost": "s", "faulty": "X", "departed": "^"}
@@ -234,29 +241,37 @@ def _shown(ds: xr.Dataset, max_agents: int) -> list[int]:
     return [names.index(name) for name in shown_agents(ds, max_agents)]
 
 
-def _colours(names: Sequence[str]) -> np.ndarray:
-    """The colour of each of the UAVs ``names`` (:func:`wingwatch.plots.agent_colour`)."""
-    return np.array([agent_colour(name, j) for j, name in enumerate(names)])
+def _shown_names(ds: xr.Dataset, max_agents: int) -> list[str]:
+    """The labels of the UAVs :func:`_shown` picks, which choose each one's style (its place among them)."""
+    return [_names(ds)[j] for j in _shown(ds, max_agents)]
 
 
-def _dashes(names: Sequence[str]) -> list:
-    """The dash pattern of each of the UAVs ``names`` (:func:`wingwatch.plots.agent_dash`), which tells apart
-    two UAVs of one colour (F1 and F8) where no other line style does (the formation panels, the animation)."""
-    return [agent_dash(name, j) for j, name in enumerate(names)]
+def _colours(names: Sequence[str], shown: Sequence[str]) -> np.ndarray:
+    """The colour of each of the UAVs ``names``: a shown one's by its place among the ``shown``
+    (:func:`wingwatch.plots.agent_colour`), the others :data:`UNSHOWN_COLOUR`."""
+    return np.array([agent_colour(name, shown=shown) if name in shown else UNSHOWN_COLOUR for name in names])
 
 
-def _line_style(j: int, name: str) -> dict:
-    """Colour, dash pattern and width of agent ``j``'s lines (named ``name``), the same in every flight figure."""
-    return {"color": agent_colour(name, j), "linestyle": agent_dash(name, j),
-            "linewidth": 1.3 if j == 0 else 1.0}
+def _dashes(names: Sequence[str], shown: Sequence[str]) -> list:
+    """The dash pattern of each of the UAVs ``names`` (:func:`wingwatch.plots.agent_dash`; solid for one not
+    ``shown``), which tells apart two UAVs of one colour where no other line style does (the formation panels,
+    the animation)."""
+    return [agent_dash(name, shown=shown) if name in shown else "-" for name in names]
 
 
-def _marked_style(j: int, name: str, rank: int, n_lines: int, n_records: int, marks: int = 10) -> dict:
-    """:func:`_line_style` with sparse markers, staggered between the ``n_lines`` lines of a panel."""
-    step = max(1, n_records // marks)
-    marker = AGENT_MARKERS[agent_index(name, j) % len(AGENT_MARKERS)]
-    return {**_line_style(j, name), "marker": marker, "markersize": 3.5,
-            "markevery": (rank * step // max(n_lines, 1), step)}
+def _line_style(name: str, shown: Sequence[str]) -> dict:
+    """Colour, dash pattern and width of the lines of UAV ``name``, by its place among the ``shown`` UAVs (the
+    leader first and thicker): the same in every flight figure of a run, which all show the same UAVs."""
+    return {"color": agent_colour(name, shown=shown), "linestyle": agent_dash(name, shown=shown),
+            "linewidth": 1.3 if name == shown[0] else 1.0}
+
+
+def _marked_style(name: str, shown: Sequence[str], n_records: int, marks: int = 10) -> dict:
+    """:func:`_line_style` with about ``marks`` sparse markers over the ``n_records`` records, staggered between
+    the lines of the ``shown`` UAVs."""
+    step, rank = max(1, n_records // marks), list(shown).index(name)
+    return {**_line_style(name, shown), "marker": AGENT_MARKERS[rank % len(AGENT_MARKERS)], "markersize": 3.5,
+            "markevery": (rank * step // len(shown), step)}
 
 
 def _label(name: str, onset: float, what: str = "") -> str:
@@ -303,7 +318,13 @@ def _track_limits(x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float], tu
     """Limits round the tracks (8 % margin); the shorter side at least a quarter of the longer (to scale)."""
     low = np.array([np.nanmin(x), np.nanmin(y)])
     high = np.array([np.nanmax(x), np.nanmax(y)])
-    span = np.maximum(high - low, 1.0) * 1.08
+    return _limits_to_scale(low, high, np.maximum(high - low, 1.0) * 1.08)
+
+
+def _limits_to_scale(low: np.ndarray, high: np.ndarray, span: np.ndarray
+                     ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """x and y limits (m) of ``span`` centred on the box from ``low`` to ``high``, the shorter side widened to a
+    quarter of the longer at least (a line of UAVs is not drawn as a sliver)."""
     span = np.maximum(span, span.max() / 4.0)
     centre = (low + high) / 2.0
     return (centre[0] - span[0] / 2, centre[0] + span[0] / 2), (centre[1] - span[1] / 2, centre[1] + span[1] / 2)
@@ -333,7 +354,9 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         Run of a batch.
     max_agents : int
         Tracks drawn: all UAVs up to this number, else the first ones and the
-        faulty ones (the formation panels show every UAV).
+        faulty ones (:func:`wingwatch.plots.shown_agents`); the formation
+        panels show every UAV, those not among them as grey points, and fit
+        their axes to the slots with a margin (:data:`FORMATION_MARGIN`).
     snapshots : int or sequence of float
         Number of formation panels, evenly spaced after the start (the last at
         the end of the record), or their times in s.
@@ -346,7 +369,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
     times = _times(ds)
     x, y = _series(ds, "pos_x"), _series(ds, "pos_y")
     picks = _snapshot_records(times, snapshots)
-    status, shown = uav_status(ds).values, _shown(ds, max_agents)
+    status, shown = uav_status(ds).values, _shown_names(ds, max_agents)
     with style():
         xlim, ylim = _track_limits(x, y)
         fig, track, panels = _track_figure(xlim, ylim, len(picks))
@@ -354,7 +377,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
         view = _formation_view(ds, picks)
         for number, (ax, k) in enumerate(zip(panels, picks), start=1):
             marks |= {(_STATUS[code], False) for code in np.unique(status[k])}
-            _draw_formation(ax, ds, k, status[k], labelled=ds.sizes["agent"] <= max_agents, view=view)
+            _draw_formation(ax, ds, k, status[k], shown, view=view)
             ax.set_title(f"({number}) t = {_record_time(times, k)} s")
             track.annotate(str(number), (x[k, 0], y[k, 0]), xytext=(0, 9), textcoords="offset points", ha="center",
                            fontsize=8, bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": NEUTRAL, "lw": 0.6})
@@ -364,9 +387,19 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
                    if (s, hollow) in marks]
         handles.append(Line2D([], [], linestyle="none", marker="o", markersize=10, markerfacecolor="none",
                               markeredgecolor="#333333", label="slot (panels)"))
-        subset = [] if len(shown) == ds.sizes["agent"] else [f"tracks of {len(shown)} of {ds.sizes['agent']} UAVs"]
-        return finish_figure(fig, [track], "Ground tracks and formation", "; ".join([caption, *subset]).strip("; "),
+        if len(shown) < ds.sizes["agent"]:
+            handles.append(Line2D([], [], linestyle="none", marker="o", markersize=3, color=UNSHOWN_COLOUR,
+                                  label="UAV not shown (panels)"))
+        return finish_figure(fig, [track], "Ground tracks and formation", _shown_caption(caption, ds, shown, "tracks"),
                              handles, columns=3)
+
+
+def _shown_caption(caption: str, ds: xr.Dataset, shown: Sequence[str], what: str = "") -> str:
+    """``caption`` with what a figure drawing only the ``shown`` of the UAVs of ``ds`` says of them
+    (:func:`wingwatch.plots.shown_note`, after ``what``: "tracks of 12 of 300 UAVs: ..."), as every figure does."""
+    note = shown_note(len(shown), ds.sizes["agent"])
+    note = f"{what} of {note}" if note and what else note
+    return "; ".join(filter(None, (caption, note)))
 
 
 def _snapshot_records(times: np.ndarray, snapshots: int | Sequence[float]) -> list[int]:
@@ -419,13 +452,14 @@ def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
     return fig, fig.add_subplot(grid[:, 0]), [fig.add_subplot(grid[k, 1]) for k in range(n_panels)]
 
 
-def _draw_tracks(ax: Axes, ds: xr.Dataset, shown: Sequence[int]) -> set[tuple[str, bool]]:
-    """Each shown UAV's track with its status markers; return the (status, hollow) markers drawn."""
+def _draw_tracks(ax: Axes, ds: xr.Dataset, shown: Sequence[str]) -> set[tuple[str, bool]]:
+    """Each ``shown`` UAV's track, in its style with sparse markers (:func:`_marked_style`), and its status
+    markers; return the (status, hollow) markers drawn."""
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     x, y = _series(ds, "pos_x"), _series(ds, "pos_y")
     drawn = set()
-    for j in shown:
-        line = _line_style(j, names[j])
+    for j in map(names.index, shown):
+        line = _marked_style(names[j], shown, times.size)
         ax.plot(x[:, j], y[:, j], label=_label(names[j], onsets[j]), **line)
         for t, status, hollow in _status_changes(ds, j):
             k = _record(times, t)
@@ -475,26 +509,32 @@ def _formation_view(ds: xr.Dataset, picks: Sequence[int]) -> tuple[tuple[float, 
     return _formation_limits(slots)
 
 
-def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, labelled: bool,
+def _draw_formation(ax: Axes, ds: xr.Dataset, k: int, codes: np.ndarray, shown: Sequence[str],
                     view: tuple[tuple[float, float], tuple[float, float]] | None = None) -> None:
-    """The UAVs at record ``k`` in the leader's frame, each follower's slot (hollow) joined to it, in ``view``
-    (x and y limits, m; default round this record's slots).
+    """The UAVs at record ``k`` in the leader's frame, in ``view`` (x and y limits, m; default round this record's
+    slots): each ``shown`` UAV in its colour with its status marker, its slot (hollow) joined to it; the others
+    as small grey points (:data:`UNSHOWN_COLOUR`), without slot or link. The UAVs are named where all are shown.
 
     A UAV is drawn whole where it lies in the view, even at its edge, and not at all outside it (its marker cut
     in half by the edge, beside the note listing it off view, read as neither).
     """
+    names = _names(ds)
     here, slot, has_slot = _formation(ds, k)
-    colours, dashes = _colours(_names(ds)), _dashes(_names(ds))
-    ax.add_collection(LineCollection(np.stack([here[has_slot], slot[has_slot]], axis=1), colors=colours[has_slot],
-                                     linestyles=[dashes[j] for j in np.flatnonzero(has_slot)], linewidths=0.7,
+    colours, dashes, labelled = _colours(names, shown), _dashes(names, shown), len(shown) == len(names)
+    linked = has_slot & np.isin(names, shown)
+    ax.add_collection(LineCollection(np.stack([here[linked], slot[linked]], axis=1), colors=colours[linked],
+                                     linestyles=[dashes[j] for j in np.flatnonzero(linked)], linewidths=0.7,
                                      zorder=2))
-    ax.scatter(slot[has_slot, 0], slot[has_slot, 1], s=120 if labelled else 10, facecolors="none",
-               edgecolors=colours[has_slot], linewidths=0.9, zorder=3, gid="slots")
+    ax.scatter(slot[linked, 0], slot[linked, 1], s=120 if labelled else 30, facecolors="none",
+               edgecolors=colours[linked], linewidths=0.9, zorder=3, gid="slots")
     xlim, ylim = _formation_limits(slot[has_slot]) if view is None else view
     inside = _in_view(here, xlim, ylim)
-    scatters = _status_scatters(ax, 36 if labelled else 6, clipped=False)
-    _show_status(scatters, np.where(inside[:, None], here, np.nan), codes, colours)
-    _name_uavs(ax, here, inside, _names(ds), xlim, ylim, labelled, colours)
+    others = inside & ~np.isin(names, shown)
+    ax.scatter(here[others, 0], here[others, 1], s=2.0, color=UNSHOWN_COLOUR, linewidths=0.0, zorder=1.5,
+               clip_on=False, gid="not shown")
+    scatters = _status_scatters(ax, 36 if labelled else 16, clipped=False)
+    _show_status(scatters, np.where((inside & ~others)[:, None], here, np.nan), codes, colours)
+    _name_uavs(ax, here, inside, names, xlim, ylim, labelled, colours)
     ax.set(xlim=xlim, ylim=ylim, xlabel="right of L (m)", ylabel="ahead of L (m)")
     ax.set_aspect("equal", adjustable="box")
 
@@ -597,13 +637,19 @@ def _edge_point(point: np.ndarray, xlim, ylim, inset: float) -> tuple[float, flo
     return tuple(centre + direction * scale * (1.0 - inset))
 
 
+#: Margin of the formation panels round the leader and the slots, each side: this fraction of the larger extent,
+#: and at least FORMATION_MARGIN_M (room for a UAV's marker and name).
+FORMATION_MARGIN, FORMATION_MARGIN_M = 0.08, 10.0
+
+
 def _formation_limits(slots: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Square limits round the leader and the (finite) slots, a margin of a quarter of the extent (10 m at least)."""
+    """Limits (m) fitted to the leader and the (finite) slots, with the margin of :data:`FORMATION_MARGIN` on each
+    side (:func:`_limits_to_scale`). Square limits, a quarter of the extent beyond it, ran a V of 300 UAVs 3.2 km
+    deep to -6 km."""
     points = np.vstack([np.zeros((1, 2)), slots[np.isfinite(slots).all(axis=1)]])
     low, high = points.min(axis=0), points.max(axis=0)
-    half = float(np.max(high - low)) / 2 + max(10.0, 0.25 * float(np.max(high - low)))
-    centre = (low + high) / 2
-    return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
+    margin = max(FORMATION_MARGIN_M, FORMATION_MARGIN * float(np.max(high - low)))
+    return _limits_to_scale(low, high, high - low + 2.0 * margin)
 
 
 def _distance_text(metres: float) -> str:
@@ -647,13 +693,13 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
     ds, caption = _one_run(ds, run, SLOT_ERROR_VARIABLES)
     error = np.hypot(_series(ds, "slot_error_x"), _series(ds, "slot_error_y"))
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
-    shown = _shown(ds, max_agents)
+    shown, labels = _shown(ds, max_agents), _shown_names(ds, max_agents)
     with style():
         fig = new_figure((7.0, 5.4), column=(current_settings().width, 4.4))
         top, bottom = fig.subplots(2, 1, sharex=True)
         floor = _log_floor(ds)
-        for rank, j in enumerate(shown):
-            line = _marked_style(j, names[j], rank, len(shown), times.size)
+        for j in shown:
+            line = _marked_style(names[j], labels, times.size)
             top.plot(times, error[:, j], label=_label(names[j], onsets[j], "path error" if j == 0 else ""), **line)
             bottom.plot(times, without_round_off(error[:, j], floor), **line)
         bottom.set_yscale("log")
@@ -669,7 +715,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
         bottom.set_ylabel(r"$|e_F|$ (m), log scale")
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top])
-        return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", caption)
+        return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", _shown_caption(caption, ds, labels))
 
 
 def _log_floor(ds: xr.Dataset) -> float:
@@ -712,12 +758,12 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
     times, names, onsets = _times(ds), _names(ds), _per_agent(ds, "fault_onset")
     nearest = _series(ds, "nearest_distance")
     distance, reward = _until_departure(ds, nearest), _until_departure(ds, _series(ds, "reward"))
-    levels, shown = collision_distances(ds, collision), _shown(ds, max_agents)
+    levels, shown, labels = collision_distances(ds, collision), _shown(ds, max_agents), _shown_names(ds, max_agents)
     with style():
         fig = new_figure((7.0, 5.4), column=(current_settings().width, 4.6))
         top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
-        for rank, j in enumerate(shown):
-            line = _marked_style(j, names[j], rank, len(shown), times.size)
+        for j in shown:
+            line = _marked_style(names[j], labels, times.size)
             top.plot(times, distance[:, j], label=_label(names[j], onsets[j]), gid=f"distance {names[j]}", **line)
             bottom.plot(times, reward[:, j], gid=f"reward {names[j]}", **line)
         _distance_levels(top, levels)
@@ -736,7 +782,8 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top])
         gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
-        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22", caption, [gaps])
+        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22",
+                             _shown_caption(caption, ds, labels), [gaps])
 
 
 def _until_departure(ds: xr.Dataset, series: np.ndarray) -> np.ndarray:
@@ -937,7 +984,8 @@ def _animation_figure(ds: xr.Dataset, caption: str, trail: float, follow: bool =
     ``follow``: whether the view may follow the formation (:func:`_camera`: the leader was recorded)."""
     x, y, times, names = _series(ds, "pos_x"), _series(ds, "pos_y"), _times(ds), np.array(_names(ds))
     heading = _series(ds, "heading") if "heading" in ds else None
-    codes, colours = uav_status(ds).values, _colours(list(names))
+    codes, shown = uav_status(ds).values, shown_agents(ds)
+    colours = _colours(list(names), shown)
     n_trail = max(1, int(round(trail / max(times[1] - times[0], 1e-12)))) if times.size > 1 else 1
     labelled, camera = names.size <= 12, _camera(ds, x, y) if follow else None
     fig = new_figure((6.4, 5.6), layout="none", column=(6.4, 5.6))  # frames of a fixed size
@@ -949,7 +997,7 @@ def _animation_figure(ds: xr.Dataset, caption: str, trail: float, follow: bool =
         ax.set(xlim=xlim, ylim=ylim)
     view = None if camera is None else _overview(ax, x, y, colours, labelled)
     trails = [ax.plot([], [], linewidth=0.9, color=c, linestyle=dash, alpha=0.8)[0]
-              for c, dash in zip(colours, _dashes(list(names)))] if labelled else []
+              for c, dash in zip(colours, _dashes(list(names), shown))] if labelled else []
     scatters = _status_scatters(ax, 50 if labelled else 6)
     quiver = ax.quiver(x[0], y[0], np.cos(heading[0]), np.sin(heading[0]), angles="xy", scale=25, width=0.004,
                        color="0.25", zorder=3) if heading is not None and labelled else None
