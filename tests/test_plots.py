@@ -1600,3 +1600,48 @@ def test_figure_settings_reach_the_drawing_processes_and_are_checked(no_wind, tm
     with pytest.raises(ScenarioError, match="dpi must be a number from 10 to 2400"):
         plots.FigureSettings(dpi=0)
     assert plots.current_settings() == plots.FigureSettings()
+
+
+def _monitored_formation(n: int) -> xr.Dataset:
+    """What the run figures read of a monitored formation of ``n`` UAVs (no simulation of them): each UAV k > 0
+    degraded from 2 s and faulty from 3 s when k is a multiple of 5, left from 4 s when k is 7; onsets at 1.5 s
+    on the faulty ones."""
+    instants = np.arange(1, 51) * 0.1
+    codes = np.zeros((instants.size, n), dtype=np.int8)
+    faulty = [k for k in range(5, n, 5)]
+    codes[(instants >= 2.0)[:, None] & np.isin(np.arange(n), faulty)[None, :]] = 1
+    codes[(instants >= 3.0)[:, None] & np.isin(np.arange(n), faulty)[None, :]] = 2
+    codes[instants >= 4.0, 7] = 3
+    onset = np.full((n, 1), np.inf)
+    onset[faulty] = 1.5
+    t = np.arange(0.0, 5.01, 0.1)
+    return xr.Dataset({"health": (("health_time", "agent"), codes, {
+                           "flag_values": [0, 1, 2, 3], "flag_meanings": "nominal degraded faulty left",
+                           "threshold": 1.0, "threshold_method": "rms"}),
+                       "fault_onset": (("agent", "fault"), onset),
+                       "x": (("time", "agent", "state"), np.zeros((t.size, n, 1)))},
+                      coords={"health_time": instants, "time": t, "agent": ["L", *[f"F{k}" for k in range(1, n)]],
+                              "fault": ["f1"], "state": ["X"], "input": ["u1"]})
+
+
+def test_a_formation_of_more_than_12_uavs_gets_a_health_overview_of_every_uav(tmp_path):
+    """Every figure of a large formation drew 12 of its UAVs: a run of more than 12 now also writes
+    health_overview, an image of every UAV's recorded health state (a row each, by index) over the evaluations,
+    with the fault onsets ticked on their rows; a run of 12 does not, and docs/figures.md lists it."""
+    names = {n: [job.name for job in plots.run_figure_jobs(_monitored_formation(n), "run", tmp_path)]
+             for n in (12, 13)}
+    assert "health_overview" in names[13] and "health_overview" not in names[12]
+    assert set(names[13]) - set(names[12]) == {"health_overview"}
+    ds = _monitored_formation(40)
+    fig = plots.plot_health_overview(ds)
+    (image,) = fig.axes[0].get_images()
+    np.testing.assert_array_equal(image.get_array(), ds["health"].values.T)  # a row per UAV, a column per instant
+    np.testing.assert_allclose(image.get_extent(), (0.0, 5.0, 39.5, -0.5), atol=1e-12)  # each over (t - 0.1 s, t]
+    colours = [image.cmap(image.norm(code)) for code in range(4)]
+    assert [matplotlib.colors.to_hex(c) for c in colours] == [
+        matplotlib.colors.to_hex(plots.OVERVIEW_COLOURS[s]) for s in ("nominal", "degraded", "faulty", "left")]
+    (ticks,) = [c for c in fig.axes[0].collections if c.get_gid() == "fault onsets"]
+    np.testing.assert_array_equal(ticks.get_offsets(), [[1.5, k] for k in range(5, 40, 5)])
+    assert plots.FIGURE_VARIABLES[plots.plot_health_overview] == ("health",)
+    table = (Path(__file__).parents[1] / "docs" / "figures.md").read_text(encoding="utf-8")
+    assert "| `health_overview_no_wind`, `_wind` |" in table

@@ -121,19 +121,22 @@ import xarray as xr
 from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from wingwatch.errors import ScenarioError, WingwatchWarning, caller_stacklevel, require_variables, seconds
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 from wingwatch.formatting import counted
-from wingwatch.results import completed_file, fault_onsets, recorded_agents_view
+from wingwatch.results import agent_fault_onsets, completed_file, fault_onsets, recorded_agents_view
 
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
+    "plot_health_overview",
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
     "shown_agents", "shown_note", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "paper_states", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob",
@@ -2531,6 +2534,66 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         return finish_figure(fig, [ax], title, caption, states)
 
 
+#: Colour of each health state in the formation's overview (:func:`plot_health_overview`), an image, which cannot
+#: hatch a cell: those of :data:`HEALTH_STYLE`, and for "left" the grey that shades a departed UAV's panels.
+OVERVIEW_COLOURS = {**{state: look["facecolor"] for state, look in HEALTH_STYLE.items()},
+                    "left": LEFT_STYLE["facecolor"]}
+
+
+def plot_health_overview(ds: xr.Dataset, *, title: str = "Health of every UAV", run: int = 0,
+                         window: TimeWindow | None = None) -> Figure:
+    """The health state of every UAV of the formation over time, as one image: a row per UAV, by index.
+
+    The other figures draw 12 UAVs of a large formation (:func:`shown_agents`); this one draws all of them, the
+    recorded ``health`` codes as they are (a cell per evaluation, over the period it judges, (t - period, t], as
+    in :func:`plot_health_timeline`), in the colours of :data:`OVERVIEW_COLOURS`, with each UAV's fault onset
+    marked on its row. ``wingwatch run`` writes it for more than :data:`MAX_AGENT_PANELS` UAVs.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``health`` over (health_time, agent).
+    title : str
+        Figure title, e.g. "Health of every UAV with wind".
+    run : int
+        Batch only: run position.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    _require(ds, ("health",), "plot_health_overview", time_dim="health_time")
+    period = _evaluation_period(np.asarray(ds["health_time"].values, dtype=float))
+    ds, caption = one_run(ds, run)
+    ds = _cut(ds, window)
+    if window is not None:
+        ds = _evaluations_within(ds, ds, window)
+    health = ds["health"].transpose("agent", "health_time")
+    meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
+    t, agents = np.asarray(ds["health_time"].values, dtype=float), [str(a) for a in ds["agent"].values]
+    colours = ListedColormap([OVERVIEW_COLOURS.get(m, "#999999") for m in meanings])
+    with style():
+        fig = new_figure((7.0, 4.2), column=(current_settings().width, 3.4))
+        ax = fig.subplots()
+        ax.imshow(health.values.astype(int), cmap=colours, vmin=-0.5, vmax=len(meanings) - 0.5, aspect="auto",
+                  interpolation="nearest", extent=(t[0] - period, t[-1], len(agents) - 0.5, -0.5), gid="health")
+        _mark_onsets(ax, ds, t[0] - period, t[-1])
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
+        ax.yaxis.set_major_formatter(FuncFormatter(
+            lambda row, _: agents[int(row)] if 0 <= int(row) < len(agents) else ""))
+        ax.set(xlabel=TIME_LABEL, ylabel=f"UAV ({len(agents)}, by index)")
+        ax.grid(False)
+        states = [Patch(facecolor=OVERVIEW_COLOURS.get(m, "#999999"), label=m) for m in meanings]
+        onset = Line2D([], [], linestyle="none", marker="|", markersize=8, color="k", label="fault onset")
+        return finish_figure(fig, [ax], title, caption, [*states, onset])
+
+
+def _mark_onsets(ax: Axes, ds: xr.Dataset, start: float, end: float) -> None:
+    """A tick on each UAV's row (its position in ``ds``) at its fault onset (the earliest of its channels,
+    :func:`~wingwatch.results.agent_fault_onsets`) between ``start`` and ``end`` (s)."""
+    onsets = np.asarray(agent_fault_onsets(ds).values if "fault_onset" in ds else [], dtype=float).reshape(-1)
+    rows = np.flatnonzero((onsets >= start) & (onsets <= end))
+    ax.scatter(onsets[rows], rows, marker="|", s=40, color="k", linewidths=1.2, zorder=3, gid="fault onsets")
+
+
 def _evaluation_period(instants: np.ndarray) -> float:
     """The health monitor's period (s) from all its evaluation ``instants``: their spacing, or the first instant
     of a run it evaluated once (its first evaluation is at t = period)."""
@@ -2931,6 +2994,7 @@ FIGURE_VARIABLES: dict[Callable[..., Figure], tuple[str, ...]] = {
     plot_faults: ("f", "f_hat"),
     plot_control_inputs: ("u",),
     plot_health_timeline: ("health",),
+    plot_health_overview: ("health",),
     plot_detection_statistic: ("f_hat", "health"),
     plot_disturbance_comparison: ("d",),
     plot_fault_error_comparison: ("f", "f_hat"),
@@ -3015,6 +3079,9 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
         jobs.append(FigureJob(plot_detection_statistic, (key,), out_dir, f"detection_statistic{stem}",
                               {"title": f"Detection statistic and threshold {case}", "run": position,
                                "window": window}))
+        if ds.sizes["agent"] > MAX_AGENT_PANELS:  # the others draw 12 of its UAVs: one figure of all of them
+            jobs.append(FigureJob(plot_health_overview, (key,), out_dir, f"health_overview{stem}",
+                                  {"title": f"Health of every UAV {case}", "run": position, "window": window}))
     return jobs
 
 
