@@ -121,28 +121,32 @@ import xarray as xr
 from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from wingwatch.errors import ScenarioError, WingwatchWarning, caller_stacklevel, require_variables, seconds
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
 from wingwatch.formatting import counted
-from wingwatch.results import completed_file, fault_onsets, recorded_agents_view, write_completed_text
+from wingwatch.results import (agent_fault_onsets, completed_file, fault_onsets, recorded_agents_view,
+                               write_completed_text)
 
 __all__ = [
     "style", "plot_states", "plot_disturbance_comparison", "plot_faults",
     "plot_fault_error_comparison", "plot_control_inputs", "plot_health_timeline", "plot_detection_statistic",
+    "plot_health_overview",
     "write_run_figures", "write_paper_figures", "event_times", "equivalent_fault", "detection_statistic",
-    "shown_agents", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
+    "shown_agents", "shown_note", "selected_run", "agent_title", "scenario_section", "MAX_AGENT_PANELS",
     "state_title", "paper_states", "equivalent_label", "onset_window", "save_figure", "PNG_DPI", "FigureJob",
     "write_figures", "run_figure_jobs", "paper_figure_jobs", "one_run", "event_table", "marked_events", "event_label",
     "new_figure", "finish_figure", "save_and_clear", "mark_times", "without_round_off", "note_round_off",
     "NUMERICAL_ZERO", "shows_signal", "report_data", "draws_data", "save_drawn", "FigureFiles", "FIGURE_VARIABLES",
     "drawable_jobs", "left_out_notes", "FiguresLeftOutWarning", "FigureSettings", "figure_settings",
-    "current_settings", "agent_colour", "AGENT_COLOURS", "agent_dash", "agent_index", "AGENT_DASHES", "TOL_MUTED",
-    "CASE_COLOURS",
+    "current_settings", "agent_colour", "AGENT_COLOURS", "agent_dash", "agent_index", "AGENT_DASHES",
+    "agent_style_number", "TOL_MUTED", "CASE_COLOURS",
     "ESTIMATE_COLOUR", "FIGURE_WIDTHS", "title_characters", "case_labels", "WIND_CASES", "CASE_ROLES",
     "peak_ratio_definition",
 ]
@@ -358,9 +362,8 @@ def style() -> Iterator[None]:
 
 
 def agent_index(agent: str, position: int = 0) -> int:
-    """The number of a UAV, which chooses its colour and dash pattern: 0 for the leader ``L``, k for follower
-    ``Fk``; for another label, its ``position`` (0 the leader's), so that a figure of some of the UAVs keeps the
-    marks of each.
+    """The number of a UAV's label: 0 for the leader ``L``, k for follower ``Fk``; for another label, its
+    ``position`` (0 the leader's).
 
     Examples
     --------
@@ -371,32 +374,56 @@ def agent_index(agent: str, position: int = 0) -> int:
     return 0 if str(agent) == "L" else int(match.group(1)) if match else position
 
 
-def agent_colour(agent: str, position: int = 0) -> str:
-    """The colour of a UAV wherever UAVs are told apart by colour (:data:`AGENT_COLOURS`), by its number
-    (:func:`agent_index`): the leader black, the followers F1-F7 each its own, then again from F8 (with another
-    dash pattern, :func:`agent_dash`).
+def agent_style_number(agent: str, position: int = 0, shown: Sequence[str] | None = None) -> int:
+    """The number that chooses a UAV's colour (:func:`agent_colour`) and dash pattern (:func:`agent_dash`): its
+    place among the UAVs ``shown`` (the leader first), else its label's number (:func:`agent_index`).
 
-    A UAV keeps its colour in every figure, also one that draws a subset of the formation.
+    A figure of a large formation draws 12 of its UAVs (:func:`shown_agents`): by their labels, F1 and F43 (of
+    the 42 pairs of colour and dash) looked alike. Their places among the UAVs shown differ, and every figure of
+    a run shows the same UAVs, so that a UAV keeps its marks from figure to figure. Where every UAV is shown,
+    the place of ``Fk`` is k, as its label's number.
+
+    Examples
+    --------
+    >>> agent_style_number("F43"), agent_style_number("F43", shown=["L", "F1", "F43"])
+    (43, 2)
+    """
+    if shown is None:
+        return agent_index(agent, position)
+    names = [str(name) for name in shown]
+    if str(agent) not in names:
+        raise ScenarioError(f"UAV {agent} is not among the UAVs shown ({', '.join(names)}): it has no style of "
+                            f"its own; draw it in the grey of the UAVs not shown, or add it to those shown")
+    return names.index(str(agent))
+
+
+def agent_colour(agent: str, position: int = 0, shown: Sequence[str] | None = None) -> str:
+    """The colour of a UAV wherever UAVs are told apart by colour (:data:`AGENT_COLOURS`), by its number
+    (:func:`agent_style_number`: its place among the UAVs ``shown``, else its label's): the leader black, the
+    next seven each its own, then again (with another dash pattern, :func:`agent_dash`).
 
     Examples
     --------
     >>> agent_colour("L"), agent_colour("F1"), agent_colour("F8") == agent_colour("F1"), agent_colour("x", 2)
     ('#000000', '#332288', True, '#44AA99')
+    >>> agent_colour("F295", shown=["L", "F1", "F295"]) == agent_colour("F2")
+    True
     """
-    index = agent_index(agent, position)
+    index = agent_style_number(agent, position, shown)
     return AGENT_COLOURS[0] if index == 0 else AGENT_COLOURS[1 + (index - 1) % (len(AGENT_COLOURS) - 1)]
 
 
-def agent_dash(agent: str, position: int = 0):
-    """The dash pattern of a UAV's lines (:data:`AGENT_DASHES`), by its number (:func:`agent_index`): with its
-    colour (:func:`agent_colour`), no two of the first 42 UAVs look the same.
+def agent_dash(agent: str, position: int = 0, shown: Sequence[str] | None = None):
+    """The dash pattern of a UAV's lines (:data:`AGENT_DASHES`), by its number (:func:`agent_style_number`):
+    with its colour (:func:`agent_colour`), no two of the first 43 numbers look the same, so no two of the 12
+    UAVs a figure shows.
 
     Examples
     --------
     >>> agent_dash("L"), agent_dash("F8") != agent_dash("F1"), agent_dash("F6") == agent_dash("L")
     ('-', True, True)
     """
-    return AGENT_DASHES[agent_index(agent, position) % len(AGENT_DASHES)]
+    return AGENT_DASHES[agent_style_number(agent, position, shown) % len(AGENT_DASHES)]
 
 
 # ---------------------------------------------------------------------------
@@ -544,11 +571,25 @@ def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
 
 def _limit_agents(ds: xr.Dataset, caption: str, shown: Sequence[str]) -> tuple[xr.Dataset, str]:
     """``ds`` with only the ``shown`` agents, and the caption saying so when some are left out."""
-    n_agents = ds.sizes["agent"]
-    if len(shown) == n_agents:
+    note = shown_note(len(shown), ds.sizes["agent"])
+    if not note:
         return ds, caption
-    note = f"{len(shown)} of {n_agents} UAVs: the leader, those with faults or events, then by index"
     return ds.sel(agent=list(shown)), f"{caption}; {note}" if caption else note
+
+
+def shown_note(n_shown: int, n_agents: int) -> str:
+    """What a figure's caption says when it draws only ``n_shown`` of the ``n_agents`` UAVs (:func:`shown_agents`),
+    so that a reader does not take 12 UAVs for the formation; "" when it draws all of them.
+
+    Examples
+    --------
+    >>> shown_note(12, 300)
+    '12 of 300 UAVs: the leader, those with faults or events, then by index'
+    >>> shown_note(4, 4)
+    ''
+    """
+    return "" if n_shown >= n_agents else (f"{n_shown} of {n_agents} UAVs: the leader, those with faults or events, "
+                                          f"then by index")
 
 
 def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
@@ -2494,6 +2535,66 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         return finish_figure(fig, [ax], title, caption, states)
 
 
+#: Colour of each health state in the formation's overview (:func:`plot_health_overview`), an image, which cannot
+#: hatch a cell: those of :data:`HEALTH_STYLE`, and for "left" the grey that shades a departed UAV's panels.
+OVERVIEW_COLOURS = {**{state: look["facecolor"] for state, look in HEALTH_STYLE.items()},
+                    "left": LEFT_STYLE["facecolor"]}
+
+
+def plot_health_overview(ds: xr.Dataset, *, title: str = "Health of every UAV", run: int = 0,
+                         window: TimeWindow | None = None) -> Figure:
+    """The health state of every UAV of the formation over time, as one image: a row per UAV, by index.
+
+    The other figures draw 12 UAVs of a large formation (:func:`shown_agents`); this one draws all of them, the
+    recorded ``health`` codes as they are (a cell per evaluation, over the period it judges, (t - period, t], as
+    in :func:`plot_health_timeline`), in the colours of :data:`OVERVIEW_COLOURS`, with each UAV's fault onset
+    marked on its row. ``wingwatch run`` writes it for more than :data:`MAX_AGENT_PANELS` UAVs.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with ``health`` over (health_time, agent).
+    title : str
+        Figure title, e.g. "Health of every UAV with wind".
+    run : int
+        Batch only: run position.
+    window : (float, float), optional
+        Time interval to draw (s); default the whole run.
+    """
+    _require(ds, ("health",), "plot_health_overview", time_dim="health_time")
+    period = _evaluation_period(np.asarray(ds["health_time"].values, dtype=float))
+    ds, caption = one_run(ds, run)
+    ds = _cut(ds, window)
+    if window is not None:
+        ds = _evaluations_within(ds, ds, window)
+    health = ds["health"].transpose("agent", "health_time")
+    meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
+    t, agents = np.asarray(ds["health_time"].values, dtype=float), [str(a) for a in ds["agent"].values]
+    colours = ListedColormap([OVERVIEW_COLOURS.get(m, "#999999") for m in meanings])
+    with style():
+        fig = new_figure((7.0, 4.2), column=(current_settings().width, 3.4))
+        ax = fig.subplots()
+        ax.imshow(health.values.astype(int), cmap=colours, vmin=-0.5, vmax=len(meanings) - 0.5, aspect="auto",
+                  interpolation="nearest", extent=(t[0] - period, t[-1], len(agents) - 0.5, -0.5), gid="health")
+        _mark_onsets(ax, ds, t[0] - period, t[-1])
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
+        ax.yaxis.set_major_formatter(FuncFormatter(
+            lambda row, _: agents[int(row)] if 0 <= int(row) < len(agents) else ""))
+        ax.set(xlabel=TIME_LABEL, ylabel=f"UAV ({len(agents)}, by index)")
+        ax.grid(False)
+        states = [Patch(facecolor=OVERVIEW_COLOURS.get(m, "#999999"), label=m) for m in meanings]
+        onset = Line2D([], [], linestyle="none", marker="|", markersize=8, color="k", label="fault onset")
+        return finish_figure(fig, [ax], title, caption, [*states, onset])
+
+
+def _mark_onsets(ax: Axes, ds: xr.Dataset, start: float, end: float) -> None:
+    """A tick on each UAV's row (its position in ``ds``) at its fault onset (the earliest of its channels,
+    :func:`~wingwatch.results.agent_fault_onsets`) between ``start`` and ``end`` (s)."""
+    onsets = np.asarray(agent_fault_onsets(ds).values if "fault_onset" in ds else [], dtype=float).reshape(-1)
+    rows = np.flatnonzero((onsets >= start) & (onsets <= end))
+    ax.scatter(onsets[rows], rows, marker="|", s=40, color="k", linewidths=1.2, zorder=3, gid="fault onsets")
+
+
 def _evaluation_period(instants: np.ndarray) -> float:
     """The health monitor's period (s) from all its evaluation ``instants``: their spacing, or the first instant
     of a run it evaluated once (its first evaluation is at t = period)."""
@@ -2893,6 +2994,7 @@ FIGURE_VARIABLES: dict[Callable[..., Figure], tuple[str, ...]] = {
     plot_faults: ("f", "f_hat"),
     plot_control_inputs: ("u",),
     plot_health_timeline: ("health",),
+    plot_health_overview: ("health",),
     plot_detection_statistic: ("f_hat", "health"),
     plot_disturbance_comparison: ("d",),
     plot_fault_error_comparison: ("f", "f_hat"),
@@ -2977,6 +3079,9 @@ def run_figure_jobs(ds: xr.Dataset, key: str, out_dir: str | Path, stem: str = "
         jobs.append(FigureJob(plot_detection_statistic, (key,), out_dir, f"detection_statistic{stem}",
                               {"title": f"Detection statistic and threshold {case}", "run": position,
                                "window": window}))
+        if ds.sizes["agent"] > MAX_AGENT_PANELS:  # the others draw 12 of its UAVs: one figure of all of them
+            jobs.append(FigureJob(plot_health_overview, (key,), out_dir, f"health_overview{stem}",
+                                  {"title": f"Health of every UAV {case}", "run": position, "window": window}))
     return jobs
 
 
