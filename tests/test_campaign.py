@@ -281,7 +281,7 @@ def test_a_batch_file_holding_other_runs_than_its_name_says_is_refused_naming_it
         (store.batch_dir / "p0000_r0000000-0000004.nc").read_bytes())  # a copy renamed: runs 0-4 again
     result = runner.invoke(app, ["campaign", "summarize", str(tmp_path), "--no-figures"])
     assert result.exit_code == 2 and "Traceback" not in result.output, result.output
-    assert "p0000_r0000009-0000009.nc holds runs 0-4 of sweep point 0, not those its name says (runs 9-9 of " \
+    assert "p0000_r0000009-0000009.nc holds runs 0-4 of sweep point 0, not those its name says (run 9 of " \
         "point 0)" in said(result)
     with pytest.raises(SimulationError, match="r0000009-0000009.nc holds runs 0-4"):
         load_campaign_results(tmp_path)
@@ -366,7 +366,7 @@ def test_resume_with_fewer_runs_than_stored_is_refused_naming_the_runs_option(ca
                                  "--runs", "2", "--resume", "--quiet"])
     assert result.exit_code == 2, result.output
     assert said(result) == (f"error: cannot resume in {tmp_path}: --runs 2 asks for runs 0-1, but the campaign "
-                            "stored there has 3 runs per point (runs 0-2), and runs 2 would be dropped from it; give "
+                            "stored there has 3 runs per point (runs 0-2), and run 2 would be dropped from it; give "
                             "--runs 3 or more to finish or extend it, or use another output directory")
     assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
 

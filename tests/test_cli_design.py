@@ -339,7 +339,7 @@ def test_a_ctrl_c_ends_the_design_with_its_line_and_keeps_the_older_file_whole(t
 SCS_DESIGN = """
 import pathlib, sys
 import scs
-from wingwatch import cli
+from wingwatch.__main__ import main
 started, out = sys.argv[1:]
 solve = scs.solve
 def solving(*args, **kwargs):
@@ -347,7 +347,7 @@ def solving(*args, **kwargs):
     return solve(*args, **kwargs)
 scs.solve = solving
 sys.argv = ["wingwatch", "design", "--preset", "paper", "--solver", "SCS", "--json", out, "--no-compare"]
-cli.main()
+main()
 """
 
 

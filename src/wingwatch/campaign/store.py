@@ -372,14 +372,14 @@ class CampaignStore:
         stored, planned = manifest["runs"], plan.run_indices.tolist()
         left_out = sorted(set(stored) - set(planned))
         if left_out:
-            option, runs = plan.campaign.runs_given_by, _runs_text(planned)
-            asks, keep = ((f"{option} {len(planned)} asks for runs {runs}", f"give {option} {len(stored)} or more")
-                          if option else (f"the campaign file asks for runs = {len(planned)} (runs {runs})",
+            option, runs = plan.campaign.runs_given_by, _runs_phrase(planned)
+            asks, keep = ((f"{option} {len(planned)} asks for {runs}", f"give {option} {len(stored)} or more")
+                          if option else (f"the campaign file asks for runs = {len(planned)} ({runs})",
                                           f"keep runs >= {len(stored)}"))
             first = f" and first_run = {min(stored)}" if min(stored) != min(planned) else ""
             raise ScenarioError(f"cannot resume in {self.directory}: {asks}, but the campaign stored there has "
-                                f"{len(stored)} runs per point (runs {_runs_text(stored)}), and runs "
-                                f"{_runs_text(left_out)} would be dropped from it; {keep}{first} to finish or extend "
+                                f"{len(stored)} runs per point ({_runs_phrase(stored)}), and "
+                                f"{_runs_phrase(left_out)} would be dropped from it; {keep}{first} to finish or extend "
                                 "it, or use another output directory")
 
     def _warn_of_other_versions(self, manifest: dict) -> None:
@@ -727,8 +727,8 @@ def load_campaign_results(directory: str | Path, trajectories: bool = False) -> 
         ds = _read_batch(path, lambda opened: opened.load())
         held = ds["run"].values.tolist() if "run" in ds.coords else []
         if held != list(names) or int(ds.attrs.get("point", point)) != point:
-            raise SimulationError(f"{path} holds runs {_runs_text(held)} of sweep point {ds.attrs.get('point', point)},"
-                                  f" not those its name says (runs {_runs_text(names)} of point {point}): a file "
+            raise SimulationError(f"{path} holds {_runs_phrase(held)} of sweep point {ds.attrs.get('point', point)},"
+                                  f" not those its name says ({_runs_phrase(names)} of point {point}): a file "
                                   "renamed or copied by hand? Move it elsewhere")
         if ds.attrs.get("fingerprint") != points[point]["fingerprint"]:
             raise SimulationError(f"{path} was written for a different campaign (fingerprint mismatch)")
@@ -853,6 +853,12 @@ def _runs_text(runs) -> str:
     runs = list(runs)
     consecutive = len(runs) > 1 and runs == list(range(runs[0], runs[-1] + 1))
     return "none" if not runs else f"{runs[0]}-{runs[-1]}" if consecutive else ", ".join(map(str, runs))
+
+
+def _runs_phrase(runs) -> str:
+    """Run indices with their noun: ``"runs 0-4"``, ``"run 2"``, ``"runs 1, 3"`` (:func:`_runs_text`)."""
+    runs = list(runs)
+    return f"{'run' if len(runs) == 1 else 'runs'} {_runs_text(runs)}"
 
 
 def _point_block(batches: list[xr.Dataset], runs: np.ndarray) -> xr.Dataset:
