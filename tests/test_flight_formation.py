@@ -9,7 +9,7 @@ import pytest
 from wingwatch.errors import ScenarioError
 from wingwatch.flight import FlightConfig, load_flight_config
 from wingwatch.flight import formation
-from wingwatch.flight.config import TURN_COURSES, TurnSpeedWarning, steady_turn_demand
+from wingwatch.flight.config import TURN_COURSES, PathWind, TurnSpeedWarning, steady_turn_demand
 from wingwatch.flight.formation import slot_offsets
 
 
@@ -175,7 +175,7 @@ def _speed_messages(config, n_agents=2):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("error")
         warnings.simplefilter("always", TurnSpeedWarning)
-        config.build(n_agents)
+        config.build(n_agents).check_wind(None, 100.0)
     return [str(w.message) for w in caught]
 
 
@@ -272,9 +272,9 @@ def test_a_turn_in_wind_is_checked_at_its_worst_and_an_air_frame_turn_as_in_stil
     offsets = np.array([[0.0, 0.0], [0.0, -20.0]])
     demand = steady_turn_demand(_AIRSPEED, omega, offsets, 6.0).lateral[1]
     config = _turning(10.0, offsets=offsets[1:].tolist())
-    config.check_turn_slots(offsets)
+    config.check_slots(offsets)
     with pytest.raises(ScenarioError) as info:
-        config.check_turn_slots(offsets, 6.0)
+        config.check_slots(offsets, PathWind((6.0,)))
     assert str(info.value) == (
         f"flight.leader_path.turn_rate_deg_s: 20 deg/s at airspeed 20 m/s makes agent 1 in its slot (0, -20) m need "
         f"a lateral acceleration of up to {demand:.4g} m/s^2 round the turn at omega = {omega:.4g} rad/s in a steady "
@@ -282,10 +282,10 @@ def test_a_turn_in_wind_is_checked_at_its_worst_and_an_air_frame_turn_as_in_stil
         "the turn rate or the airspeed, bring the slot closer to the inside of the turn, or raise the limit")
     air = _turning(10.0, offsets=offsets[1:].tolist(), leader_path={"kind": "turn", "turn_rate_deg_s": 20.0,
                                                                     "frame": "air"})
-    air.check_turn_slots(offsets, 6.0)
+    air.check_slots(offsets, PathWind((6.0,)))
     with pytest.raises(ScenarioError, match=r"^flight.leader_path.frame: a ground-fixed turn in a steady wind of up "
                                             r"to 20 m/s, at least the airspeed 20 m/s, cannot be flown"):
-        _turning(20.0).check_turn_slots(np.zeros((1, 2)), 20.0)
+        _turning(20.0).check_slots(np.zeros((1, 2)), PathWind((20.0,)))
 
 
 @pytest.mark.parametrize("shape", ["v", "echelon", "line", "column"])

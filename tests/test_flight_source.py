@@ -401,7 +401,7 @@ def test_a_follower_short_of_its_slots_lateral_demand_loses_the_formation(margin
     from 30 s on; with 1 % less it never comes back (more than 10 m off all along, and drifting further)."""
     omega = math.radians(20.0)
     demand = omega ** 2 * (20.0 / omega + 20.0)
-    monkeypatch.setattr(FlightConfig, "check_turn_slots", lambda self, offsets: None)
+    monkeypatch.setattr(FlightConfig, "refuse_unflyable_slots", lambda self, offsets, wind=None: None)
     config = FlightConfig(formation={"shape": "explicit", "offsets": [[0.0, -20.0]]},
                           max_lateral_accel=margin * demand, leader_path={"kind": "turn", "turn_rate_deg_s": 20.0})
     _, _, _, extra, _ = fly(config, 2, duration=120.0)

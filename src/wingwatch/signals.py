@@ -563,6 +563,9 @@ class WindField(ABC):
 
     channel: int = 0
     direction_deg: float = 0.0
+    #: Whether every UAV of a run flies in the same wind; a model that draws each UAV's own sets it False, and
+    #: the formation's flight checks then bound each UAV's wind on its own (docs/flight.md, section 3).
+    shared: bool = True
 
     @abstractmethod
     def draw(self, seed: int, run_indices: np.ndarray, n_agents: int) -> WindSpeed:
@@ -593,10 +596,11 @@ class WindField(ABC):
 
     def steady_speed(self, start: float, end: float) -> float | None:
         """An upper bound on the steady part of the speed (m/s) from ``start`` to ``end`` (s), over any run: the
-        wind a formation's turn is checked against (docs/flight.md, section 3), gusts left out (an airspeed loop
+        wind a formation's path is checked against (docs/flight.md, section 3), gusts left out (an airspeed loop
         cannot follow them, and they average out over a turn).
 
-        The default, None, says nothing: the turn is then checked in still air.
+        The default, None, says nothing: the path is then checked in still air, with a warning
+        (:class:`~wingwatch.flight.source.StillAirCheckWarning`).
         """
         return None
 

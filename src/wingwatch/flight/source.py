@@ -23,14 +23,14 @@ import numpy as np
 
 from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
-from wingwatch.flight.config import FlightConfig
+from wingwatch.flight.config import FlightConfig, PathWind
 from wingwatch.flight.formation import assign_slots, nearest_neighbours, slot_offsets
 from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, EXTRA_LONG_NAMES, EXTRA_VARIABLES,
                                      LANE_FIELDS, LANE_ROWS, MODES, fly_block)
 from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlBlock, ControlSource
 from wingwatch.values import first_non_finite
 
-__all__ = ["FormationFlight", "CollisionGeometryWarning", "warn_of_collision_geometry"]
+__all__ = ["FormationFlight", "CollisionGeometryWarning", "StillAirCheckWarning", "warn_of_collision_geometry"]
 
 _NO_WIND = np.zeros((1, 1, 1, 2))
 _FORMATION, _EXIT = MODES.index("formation"), MODES.index("exit")
@@ -80,7 +80,8 @@ class FormationFlight(ControlSource):
         self.config = config
         self.n_agents = n_agents
         self.offsets = np.ascontiguousarray(config.formation.offsets_for(n_agents))
-        config.check_turn_slots(self.offsets)
+        config.refuse_unflyable_slots(self.offsets)
+        self._speeds_checked = False  # the airspeed limits are warned of once: in the wind (check_wind), or at reset
         collision = config.collision
         self.extra_variables = dict(EXTRA_VARIABLES)
         if collision.enabled:
@@ -116,20 +117,38 @@ class FormationFlight(ControlSource):
 
     # ------------------------------------------------------------------
     def check_wind(self, wind, duration: float) -> None:
-        """Check the turn again in the steady wind of ``wind`` (a :class:`~wingwatch.signals.WindField` or None)
-        from the turn's start to ``duration`` (s): refuse a slot beyond ``max_lateral_accel`` anywhere round the
-        turn, warn of one beyond the airspeed limits (:meth:`FlightConfig.check_turn_slots`; in still air, the
-        check of the flight's construction stands).
-
-        The wind's :meth:`~wingwatch.signals.WindField.steady_speed` gives the
-        wind, gusts left out; a turn that starts at or after the end is not flown.
+        """Check the slots again in the steady wind of ``wind`` (a :class:`~wingwatch.signals.WindField` or None)
+        over a run of ``duration`` (s): refuse a slot beyond ``max_lateral_accel`` anywhere round the turn, warn
+        of one beyond the airspeed limits on any part of the path flown (:meth:`FlightConfig.check_slots`, with
+        :meth:`path_wind`), in one warning per limit that names the worst case, in wind or in still air.
         """
-        path = self.config.leader_path
-        if wind is None or path.kind != "turn" or path.turn_start >= duration:
-            return
-        speed = wind.steady_speed(path.turn_start, duration)
-        if speed:
-            self.config.check_turn_slots(self.offsets, speed)
+        self._speeds_checked = True
+        self.config.check_slots(self.offsets, self.path_wind(wind, duration))
+
+    def path_wind(self, wind, duration: float) -> PathWind | None:
+        """The steady wind of ``wind`` (a :class:`~wingwatch.signals.WindField` or None) over each part of the
+        leader's path (:meth:`FlightConfig.path_parts`) flown before ``duration`` (s); None for still air.
+
+        The wind's :meth:`~wingwatch.signals.WindField.steady_speed` over the
+        span each part is flown gives it, gusts left out; a part first flown
+        at or after the end is not flown (0), and an air-frame path drifts
+        with the wind (None). A wind model without ``steady_speed`` is warned
+        of (:class:`StillAirCheckWarning`) and the path checked in still air.
+        """
+        if wind is None or self.config.leader_path.frame == "air":
+            return None
+        parts = self.config.path_parts()
+        speeds = [wind.steady_speed(part.start, min(part.end, duration)) if part.start < duration else 0.0
+                  for part in parts]
+        if None in speeds:
+            name = type(wind).__name__
+            warnings.warn(f"{name} gives no steady_speed, so the slots of the leader's path were checked against "
+                          "the flight limits (max_lateral_accel, min_speed, max_speed) in still air only; define "
+                          f"{name}.steady_speed(start, end), a bound on the size of its steady wind (m/s) from start "
+                          "to end (s), to have them checked in its wind", StillAirCheckWarning,
+                          stacklevel=caller_stacklevel())
+            return None
+        return PathWind(tuple(speeds), wind.direction_deg, not wind.shared)
 
     def check_formation(self, n_agents: int, n_inputs: int) -> None:
         """Refuse a formation of another size than the flight layer's, or a model with other than one input."""
@@ -143,6 +162,9 @@ class FormationFlight(ControlSource):
               rngs: list[np.random.Generator]) -> None:
         """Place every UAV at its start (followers at slot + initial offset) for a batch of ``n_runs`` runs."""
         self.check_formation(n_agents, n_inputs)
+        if not self._speeds_checked:
+            self._speeds_checked = True
+            self.config.check_slots(self.offsets)
         if actuators.shape != (n_runs, n_agents, n_inputs):
             raise ScenarioError(f"actuator bank has shape {actuators.shape}, expected {(n_runs, n_agents, n_inputs)}")
         if len(rngs) != n_runs:
@@ -512,6 +534,11 @@ def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> No
         raise ScenarioError(f"flight.collision.r_desire = {r_desire} m exceeds the distance between the slots "
                             f"of agents {min(i, j)} and {max(i, j)} ({distance[i]:.3g} m): the avoidance "
                             "would push the formation apart; lower r_desire or widen the spacing")
+
+
+class StillAirCheckWarning(WingwatchWarning):
+    """A wind model gives no ``steady_speed``: the slots of the leader's path were checked against the flight limits
+    in still air only (:meth:`FormationFlight.path_wind`)."""
 
 
 class CollisionGeometryWarning(WingwatchWarning):
