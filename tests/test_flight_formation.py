@@ -295,3 +295,109 @@ def test_a_smaller_formation_s_slots_are_the_first_of_the_larger(shape):
     larger = slot_offsets(shape, 12, 25.0, 60.0)
     for n_agents in range(1, 12):
         np.testing.assert_array_equal(slot_offsets(shape, n_agents, 25.0, 60.0), larger[:n_agents])
+
+
+def _leg_closed_form(speed, wind, angle):
+    """Least and largest airspeed |V t_hat - w| (m/s) of a ground leg at ``angle`` (rad) to a wind w of any speed
+    from -W to W along its direction: sqrt(V^2 -+ 2 V W |cos| + W^2), the least V |sin| once W >= V |cos|."""
+    along = speed * abs(math.cos(angle))
+    slowest = speed * abs(math.sin(angle)) if wind >= along else math.sqrt(speed ** 2 - 2 * along * wind + wind ** 2)
+    return slowest, math.sqrt(speed ** 2 + 2 * along * wind + wind ** 2)
+
+
+@pytest.mark.parametrize("angle_deg, wind", [(0.0, 9.0), (60.0, 5.0), (90.0, 9.0), (135.0, 17.0), (80.0, 12.0)])
+def test_a_straight_leg_in_a_steady_wind_needs_the_closed_form_airspeeds(angle_deg, wind):
+    """On a ground-fixed leg every slot moves with the leader's ground velocity V t_hat (its heading, crabbed, does
+    not turn), so each UAV needs the airspeed |V t_hat - w|, whatever its slot and whether the wind is shared (the
+    path's check of a leg in either): the closed form over w from -W to W (the bound is on the steady wind's
+    size), no lateral acceleration."""
+    offsets = np.array([[0.0, 0.0], [-30.0, 30.0], [-30.0, -30.0], [-60.0, 0.0]])
+    demand = steady_turn_demand(_AIRSPEED, 0.0, offsets, wind, np.radians([angle_deg]), own_wind=True)
+    expected = np.repeat([_leg_closed_form(_AIRSPEED, wind, math.radians(angle_deg))], 4, axis=0).T
+    np.testing.assert_allclose([demand.slowest, demand.fastest], expected, rtol=1e-12)
+    np.testing.assert_array_equal(demand.lateral, 0.0)
+    config = FlightConfig(leader_path={"kind": "straight", "heading_deg": angle_deg}, min_speed=1.0, max_speed=40.0)
+    for own in (False, True):
+        cases = config._demands(offsets, PathWind((wind,), 0.0, own))
+        np.testing.assert_allclose([cases[0].demand.slowest, cases[0].demand.fastest], expected, rtol=1e-12)
+
+
+def test_straight_legs_in_wind_are_checked_against_the_speed_limits_and_not_in_still_air():
+    """A straight path (heading 0) at 20 m/s in a wind of up to 9 m/s along it: every UAV needs 29 m/s against the
+    wind and 11 m/s with it (V +- W), both beyond the default limits 14 .. 28 m/s: two warnings naming the leader
+    and the four slots; across the path (90 deg) sqrt(20^2 + 9^2) = 21.93 m/s at most and 20 at least, within
+    them. Still air asks the nominal airspeed only: nothing."""
+    config = FlightConfig(leader_path={"kind": "straight"})
+    offsets = config.formation.offsets_for(4)
+    assert config.beyond_speed_limits(offsets) == []
+    fast, slow = config.beyond_speed_limits(offsets, PathWind((9.0,), 0.0))
+    assert fast == ("flight.max_speed: airspeed 20 m/s makes the leader need an airspeed of 29 m/s on the straight "
+                    "path in a steady wind of up to 9 m/s either way along 0 deg, more than max_speed = 28 m/s "
+                    "(4 slots in all): it flies at max_speed, falling behind its path at up to 1 m/s while it flies "
+                    "the leg; lower the airspeed, fly the path in the air mass (leader_path.frame = 'air'), or raise "
+                    "max_speed")
+    assert slow.startswith("flight.min_speed: airspeed 20 m/s makes the leader need an airspeed of 11 m/s on the "
+                           "straight path") and "running ahead of its path at up to 3 m/s" in slow
+    assert config.beyond_speed_limits(offsets, PathWind((9.0,), 90.0)) == []
+    tight = FlightConfig(leader_path={"kind": "straight"}, max_speed=21.9)
+    (message,) = tight.beyond_speed_limits(offsets, PathWind((9.0,), 90.0))
+    assert f"need an airspeed of {math.hypot(20.0, 9.0):.4g} m/s" in message
+    air = FlightConfig(leader_path={"kind": "straight", "frame": "air"})
+    assert air.beyond_speed_limits(offsets, PathWind((9.0,), 0.0)) == []
+
+
+def test_the_path_s_parts_are_its_turn_and_legs_with_the_times_they_are_flown():
+    """A turn after 30 s is a leg (heading 30 deg, 0 .. 30 s) and the turn (30 s on); waypoints (0, 0), (400, 0),
+    (400, 300) at 20 m/s are legs at 0 and 90 deg entered at 0 and 20 s, the last flown on (an open polyline
+    goes on along it); closed, the legs repeat, and the closing leg back to (0, 0) runs at atan2(-300, -400)."""
+    turn = FlightConfig(leader_path={"kind": "turn", "turn_rate_deg_s": 3.0, "turn_start": 30.0, "heading_deg": 30.0})
+    assert [(part.turn_rate, part.course, part.start, part.end) for part in turn.path_parts()] == [
+        (0.0, math.radians(30.0), 0.0, 30.0), (math.radians(3.0), None, 30.0, math.inf)]
+    points = [[0.0, 0.0], [400.0, 0.0], [400.0, 300.0]]
+    legs = FlightConfig(leader_path={"kind": "waypoints", "waypoints": points}).path_parts()
+    assert [(part.name, part.course, part.start, part.end) for part in legs] == [
+        ("on the leg from waypoint 0 to 1", 0.0, 0.0, 20.0), ("on the leg from waypoint 1 to 2", math.pi / 2, 20.0,
+                                                               math.inf)]
+    loop = FlightConfig(leader_path={"kind": "waypoints", "waypoints": points, "loop": True}).path_parts()
+    assert [part.start for part in loop] == [0.0, 20.0, 35.0] and {part.end for part in loop} == {math.inf}
+    assert loop[2].name == "on the leg from waypoint 2 to 0" and loop[2].course == math.atan2(-300.0, -400.0)
+
+
+def _own_winds_by_finite_differences(speed, turn_rate, offsets, leader_winds, follower_winds, steps=20_000):
+    """Airspeed range and peak lateral acceleration of slots whose followers fly in winds of their own: the leader
+    crabbing in each of ``leader_winds`` (toward +x), each follower's air velocity its slot's ground velocity (central
+    differences of its positions) less each of ``follower_winds``; the extremes over all."""
+    t = np.linspace(0.0, 2.0 * np.pi / abs(turn_rate), steps + 1)
+    course = turn_rate * t
+    leader = np.stack([speed / turn_rate * np.sin(course), speed / turn_rate * (1.0 - np.cos(course))], axis=1)
+    out = np.full((3, len(offsets)), [[np.inf], [-np.inf], [-np.inf]])
+    for leader_wind in leader_winds:
+        heading = np.arctan2(speed * np.sin(course), speed * np.cos(course) - leader_wind)
+        for j, (forward, left) in enumerate(offsets):
+            slot = leader + np.stack([forward * np.cos(heading) - left * np.sin(heading),
+                                      forward * np.sin(heading) + left * np.cos(heading)], axis=1)
+            velocity = np.gradient(slot, t, axis=0)[2:-2]
+            accel = np.gradient(np.gradient(slot, t, axis=0), t, axis=0)[2:-2]
+            for wind in follower_winds:
+                air = velocity - np.array([wind, 0.0])
+                airspeed = np.hypot(air[:, 0], air[:, 1])
+                lateral = np.abs(air[:, 0] * accel[:, 1] - air[:, 1] * accel[:, 0]) / airspeed
+                out[:, j] = [min(out[0, j], airspeed.min()), max(out[1, j], airspeed.max()),
+                             max(out[2, j], lateral.max())]
+    return out
+
+
+def test_per_uav_winds_of_the_same_bound_are_checked_at_each_uav_s_worst():
+    """Each UAV in a steady wind of its own, of up to 6 m/s either way (WindModel(shared=False)): a slot rides on
+    the leader's heading, crabbed in the leader's wind, and its follower flies in another. The bound is then
+    wider than the shared wind's (a slot 20 m outside a 20 deg/s turn: up to 36.0 m/s, not 31.4): against
+    central differences of the slot positions over the leader's winds 0, 3, 6 m/s and 25 follower winds -6 .. 6,
+    the bound is at least as wide and as wide to 1e-4 (the extremes lie at the ends of both ranges)."""
+    omega = math.radians(_TURN_RATE_DEG_S)
+    offsets = np.array([[0.0, 0.0], [0.0, -20.0], [-30.0, -20.0], [0.0, 20.0]])
+    own = np.array(steady_turn_demand(_AIRSPEED, omega, offsets, 6.0, own_wind=True))
+    brute = _own_winds_by_finite_differences(_AIRSPEED, omega, offsets, [0.0, 3.0, 6.0], np.linspace(-6.0, 6.0, 25))
+    assert np.all(own[0] <= brute[0] * (1 + 1e-5)) and np.all(own[1:] >= brute[1:] * (1 - 1e-5))
+    np.testing.assert_allclose(own, brute, rtol=1e-4)
+    shared = steady_turn_demand(_AIRSPEED, omega, offsets, 6.0)
+    assert own[1, 1] > shared.fastest[1] + 4.0

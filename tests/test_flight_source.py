@@ -509,3 +509,124 @@ def test_an_inner_slot_below_min_speed_in_wind_is_warned_of_when_its_follower_re
     else:
         assert messages == [] and slowest > config.min_speed + 1.0 and error[:, 1].max() < 1.0
     assert error[:, [0, 2, 3]].max() < 1.3
+
+
+@pytest.mark.parametrize("max_speed, warned", [(28.0, True), (29.5, False)])
+def test_a_straight_leg_against_the_wind_beyond_max_speed_is_warned_of_when_the_formation_reaches_it(max_speed,
+                                                                                                     warned):
+    """A straight path at 20 m/s against a steady 9 m/s wind needs V + W = 29 m/s of every UAV (closed form).
+    At max_speed 28 the wind check warns (once, for max_speed), and the leader flies at 28 m/s, falling behind
+    its path at 1 m/s, while the followers, in the same wind and at the same speed, hold the steady distance
+    off their slots that they took on the way up; at 29.5 nothing is warned of and the formation holds its path
+    and slots from 70 s on (min_speed 10 covers the same wind from behind, 11 m/s)."""
+    from wingwatch.flight.config import TurnSpeedWarning
+    from wingwatch.signals import SteadyWind
+
+    config = FlightConfig(leader_path={"kind": "straight"}, min_speed=10.0, max_speed=max_speed)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TurnSpeedWarning)
+        config.build(4).check_wind(SteadyWind(-9.0), 90.0)
+        _, _, _, extra, times = fly(config, 4, duration=90.0, wind=[-9.0, 0.0])
+    messages = [str(w.message) for w in caught if w.category is TurnSpeedWarning]
+    after = times >= 70.0
+    behind = extra["slot_error_along"][after, 0, 0]
+    followers = np.hypot(extra["slot_error_along"], extra["slot_error_cross"])[after, 0, 1:]
+    if warned:
+        assert len(messages) == 1 and "need an airspeed of 29 m/s on the straight path" in messages[0]
+        np.testing.assert_allclose(extra["speed"][after, 0], 28.0, atol=1e-9)
+        slope = np.polyfit(times[after], behind, 1)[0]
+        assert slope == pytest.approx(1.0, rel=1e-6) and np.ptp(followers, axis=0).max() < 1e-6
+    else:
+        assert messages == [] and np.abs(behind).max() < TOLERANCE and followers.max() < TOLERANCE
+
+
+def test_a_waypoint_leg_is_checked_in_the_wind_from_when_it_is_flown():
+    """Waypoints (0, 0), (400, 0), (400, 1000) at 20 m/s in a steady 9 m/s wind toward 90 deg: the first leg,
+    across the wind, needs 20 .. 21.93 m/s (sqrt(V^2 + W^2)), the second, entered at 20 s, 11 .. 29 m/s (V -+ W).
+    A run of 60 s is warned of for the second leg only; one that ends at 20 s never flies it."""
+    from wingwatch.flight.config import TurnSpeedWarning
+    from wingwatch.signals import SteadyWind
+
+    config = FlightConfig(leader_path={"kind": "waypoints", "waypoints": [[0, 0], [400, 0], [400, 1000]]},
+                          min_speed=10.0, max_speed=28.0)
+    def messages(duration):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", TurnSpeedWarning)
+            config.build(4).check_wind(SteadyWind(9.0, direction_deg=90.0), duration)
+        return [str(w.message) for w in caught if w.category is TurnSpeedWarning]
+
+    (message,) = messages(60.0)
+    assert ("makes the leader need an airspeed of 29 m/s on the leg from waypoint 1 to 2 in a steady wind of up to "
+            "9 m/s either way along 90 deg, more than max_speed = 28 m/s (4 slots in all)") in message
+    assert messages(20.0) == []
+
+
+def test_a_slot_beyond_max_speed_in_still_air_and_in_wind_draws_one_warning_naming_the_worst():
+    """A slot 30 m outside a 20 deg/s turn needs 30.47 m/s in still air (V + omega 30, closed form) and more round
+    the turn in a steady 6 m/s wind (central differences of its flown geometry). With max_speed 30 the flight
+    warns once, when the wind is known: the wind's need, and the still-air one beyond the limit too; a reset
+    afterwards adds nothing. Flown on its own (no wind check), the still-air warning comes at the first reset."""
+    from test_flight_formation import _slots_by_finite_differences
+    from wingwatch.flight.config import TurnSpeedWarning
+    from wingwatch.signals import SteadyWind
+
+    omega = math.radians(20.0)
+    offsets = [[0.0, -30.0]]
+    worst = _slots_by_finite_differences(20.0, omega, np.array(offsets), 6.0)[1][0]
+    config = FlightConfig(formation={"shape": "explicit", "offsets": offsets}, max_speed=30.0, max_lateral_accel=30.0,
+                          leader_path={"kind": "turn", "turn_rate_deg_s": 20.0})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TurnSpeedWarning)
+        flight = config.build(2)
+        flight.check_wind(SteadyWind(6.0), 60.0)
+        flight.reset(1, 2, 1, ActuatorBank({}, 1, 2, 1), [np.random.default_rng(0)])
+    (message,) = [str(w.message) for w in caught if w.category is TurnSpeedWarning]
+    assert message.startswith(f"flight.max_speed: 20 deg/s at airspeed 20 m/s makes agent 1 in its slot (0, -30) m "
+                              f"need an airspeed of {worst:.4g} m/s round the turn in a steady wind of up to 6 m/s "
+                              f"({20.0 + omega * 30.0:.4g} m/s in still air, beyond it too), more than max_speed")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", TurnSpeedWarning)
+        flight = config.build(2)
+        assert caught == []
+        flight.reset(1, 2, 1, ActuatorBank({}, 1, 2, 1), [np.random.default_rng(0)])
+    (message,) = [str(w.message) for w in caught]
+    assert "need an airspeed of 30.47 m/s, more than max_speed = 30 m/s" in message
+
+
+def test_a_wind_model_without_steady_speed_is_warned_of_once_and_the_path_checked_in_still_air():
+    """A wind model of one's own that gives no steady_speed: the ground-fixed path is checked in still air, and
+    one StillAirCheckWarning names the model's class and the method to define; an air-frame path, which drifts
+    with the wind, needs none, and a model with steady_speed draws none."""
+    from wingwatch.flight.source import StillAirCheckWarning
+    from wingwatch.signals import SteadyWind, WindField
+
+    class GustOnly(WindField):
+        def draw(self, seed, run_indices, n_agents):
+            return lambda times: np.zeros((np.size(times), len(run_indices), 1))
+
+    def caught_messages(frame, wind):
+        config = FlightConfig(leader_path={"kind": "turn", "turn_rate_deg_s": 3.0, "frame": frame})
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("error")
+            warnings.simplefilter("always", StillAirCheckWarning)
+            config.build(4).check_wind(wind, 60.0)
+        return [str(w.message) for w in caught]
+
+    (message,) = caught_messages("ground", GustOnly())
+    assert message.startswith("GustOnly gives no steady_speed, so the slots of the leader's path were checked "
+                              "against the flight limits (max_lateral_accel, min_speed, max_speed) in still air only; "
+                              "define GustOnly.steady_speed(start, end)")
+    assert caught_messages("air", GustOnly()) == [] and caught_messages("ground", SteadyWind(3.0)) == []
+
+
+def test_a_per_uav_wind_model_is_checked_with_each_uav_s_own_wind():
+    """WindModel(shared=False) draws each UAV's wind: the flight's check bounds each on its own (PathWind.own), a
+    shared one and SteadyWind together; the bound is the model's steady_speed over the span each part is flown."""
+    from wingwatch.signals import SteadyWind, WindModel
+
+    flight = FlightConfig(leader_path={"kind": "turn", "turn_rate_deg_s": 3.0, "turn_start": 10.0}).build(4)
+    own, shared = WindModel(shared=False), WindModel()
+    assert flight.path_wind(own, 300.0) == (
+        (own.steady_speed(0.0, 10.0), own.steady_speed(10.0, 300.0)), 0.0, True)
+    assert flight.path_wind(shared, 300.0).own is False and flight.path_wind(SteadyWind(2.0), 300.0).own is False
+    assert flight.path_wind(shared, 5.0).speeds == (shared.steady_speed(0.0, 5.0), 0.0)
