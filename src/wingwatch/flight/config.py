@@ -403,7 +403,8 @@ class FlightConfig(Section):
                     f"up to {excess:.2g} m/s while it flies the leg")
         lead = f"{self.leader_path.turn_rate_deg_s:g} deg/s at airspeed" if turn else "airspeed"
         others = "" if count == 1 else f" ({count} slots in all)"
-        fix = f"{change} the airspeed" + ((" or the turn rate" if sign > 0 else " or lower the turn rate") if turn else "")
+        rate = " or the turn rate" if sign > 0 else " or lower the turn rate"
+        fix = f"{change} the airspeed{rate if turn else ''}"
         move = f", move the slot toward the turn's {side}" if turn and i != 0 else ""
         air = ", fly the path in the air mass (leader_path.frame = 'air')" if case.wind > 0.0 else ""
         return (f"flight.{name}: {lead} {self.airspeed:g} m/s makes {_slot_name(offsets, i)} need an airspeed of "
