@@ -630,3 +630,29 @@ def test_a_per_uav_wind_model_is_checked_with_each_uav_s_own_wind():
         (own.steady_speed(0.0, 10.0), own.steady_speed(10.0, 300.0)), 0.0, True)
     assert flight.path_wind(shared, 300.0).own is False and flight.path_wind(SteadyWind(2.0), 300.0).own is False
     assert flight.path_wind(shared, 5.0).speeds == (shared.steady_speed(0.0, 5.0), 0.0)
+
+
+def test_the_documented_wind_of_your_own_is_flown_with_its_slots_checked_in_its_steady_wind():
+    """docs/failures.md's DrydenLikeGust defines steady_speed: a flight run in it draws no StillAirCheckWarning, and
+    the same class without it draws one naming the class; its gust reaches the records as E d (0 <= |d_w| <= 2)."""
+    import dataclasses
+
+    from _doc_examples import run_example
+    from wingwatch.flight.source import StillAirCheckWarning
+    from wingwatch.scenario import load_scenario
+    from wingwatch.signals import DisturbanceModel
+
+    gust = run_example("failures.md", "A wind model of your own")["DrydenLikeGust"]
+    without_steady_speed = type("GustOfUnknownSteadyWind", (gust,), {"steady_speed": gust.__base__.steady_speed})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        base = load_scenario("paper_wind").with_overrides(simulation={"duration": 4.0}, health=None).build()
+    for model, warned in ((gust, False), (without_steady_speed, True)):
+        with warnings.catch_warnings(record=True) as caught:  # checked when the simulation is built
+            warnings.simplefilter("always")
+            ds = dataclasses.replace(base, disturbances=DisturbanceModel(1, wind=model())).run()
+        still_air = [str(w.message) for w in caught if issubclass(w.category, StillAirCheckWarning)]
+        assert bool(still_air) == warned, still_air
+        assert all(text.startswith("GustOfUnknownSteadyWind gives no steady_speed") for text in still_air)
+        wind = ds.d.values  # (run, time, agent, disturbance): the gust alone, on its one channel
+        assert np.isfinite(wind).all() and 0 < np.abs(wind).max() <= 2.0
