@@ -236,16 +236,20 @@ def partial_file(path: str | Path) -> Path:
 
 
 @contextlib.contextmanager
-def completed_file(path: str | Path) -> Iterator[Path]:
-    """The :func:`partial_file` to write ``path`` to; renamed to ``path`` (``os.replace``) when the block ends
-    without an error, removed when the block or the rename raises (a Ctrl-C, a full disk).
+def completed_file(path: str | Path, partial: str | Path | None = None) -> Iterator[Path]:
+    """The :func:`partial_file` to write ``path`` to (or ``partial``, beside it); renamed to ``path``
+    (``os.replace``) when the block ends without an error, removed when the block or the rename raises (a
+    Ctrl-C, a full disk).
 
     So that a file of the project's (results, a figure, a campaign's
     manifest or summary) exists under its name only when complete, whenever
     its writing stops; a process killed meanwhile leaves the partial file,
-    which a caller may remove.
+    which a caller may remove. A file that several processes may write at
+    once (a compiled kernel's source, :mod:`wingwatch.kernels`) needs a
+    ``partial`` of each process's own: through a shared one, a process could
+    rename into place a file that another is still writing.
     """
-    partial = partial_file(path)
+    partial = partial_file(path) if partial is None else Path(partial)
     try:
         yield partial
         os.replace(partial, path)
