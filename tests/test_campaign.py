@@ -388,6 +388,20 @@ def test_a_resume_without_the_runs_option_of_a_shorter_try_says_it_extends_the_c
     assert capsys.readouterr().err == ""
 
 
+def test_a_resume_the_store_refuses_says_why_without_a_note_that_it_extends_the_campaign(campaign_dir, tmp_path):
+    """Begun with --runs 2, resumed without --runs (the file's runs = 5) from a file that changes a sweep point:
+    the note that the resume extends the campaign came first, then the refusal; now the refusal alone."""
+    store = CampaignStore(tmp_path)
+    store.prepare(plan_campaign(load_campaign(campaign_dir / "small.toml").with_runs(2)), resume=False)
+    manifest = store.manifest_path.read_text()
+    changed = write_campaign(campaign_dir, CAMPAIGN.replace("[1.2, 2.0]", "[1.2, 3.0]"), "changed_point.toml")
+    result = runner.invoke(app, ["campaign", "run", str(changed), "--out", str(tmp_path), "--resume", "--quiet"])
+    assert result.exit_code == 2, result.output
+    assert said(result).startswith("error: ") and "differs from the one stored" in said(result), result.output
+    assert "note:" not in result.output and "extends" not in result.output, result.output
+    assert store.manifest_path.read_text() == manifest and not any(store.batch_dir.iterdir())
+
+
 @pytest.mark.parametrize("runs,told", [
     ("0", "error: Invalid value for '--runs': Input should be greater than or equal to 1; see"),
     (str(2**63 + 1), "--runs 9223372036854775809: the last run index first_run + runs - 1 = 9223372036854775808 "

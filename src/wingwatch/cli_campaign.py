@@ -124,8 +124,9 @@ def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[in
                   runs: Optional[int], batch_size: Optional[int], start_method: str, resume: bool, quiet: bool,
                   show_once):
     """What ``campaign run`` does inside its error display ``show_once`` (:func:`wingwatch.cli._user_errors`):
-    check the options and OUT, read FILE (with ``runs`` runs per point when given), say when a resume extends the
-    campaign stored in OUT, and run the campaign under a progress bar; its report."""
+    check the options and OUT, read FILE (with ``runs`` runs per point when given), and run the campaign under a
+    progress bar, saying when a resume extends the campaign stored in OUT once run_campaign's checks have passed
+    (a note before a refusal misled); its report."""
     from wingwatch.campaign import load_campaign, run_campaign
     from wingwatch.campaign.cluster import check_connection
     from wingwatch.campaign.store import check_results_directory
@@ -137,13 +138,13 @@ def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[in
     campaign = load_campaign(file)
     if runs is not None:
         campaign = campaign.with_runs(runs)
-    if resume:
-        _note_extension(out, campaign)
+    note = (lambda: _note_extension(out, campaign)) if resume else None
     try:
         with _runs_progress(quiet) as update:  # stopped before the lines that follow its last line
             return run_campaign(campaign, out, workers=workers, scheduler=scheduler, start_method=start_method,
                                 batch_size=batch_size, resume=resume, progress=update,
-                                on_warning=lambda raised: show_once(raised.message), history=command_line(ctx))
+                                on_warning=lambda raised: show_once(raised.message), history=command_line(ctx),
+                                on_checked=note)
     except ResultsWriteError as exc:
         raise ResultsWriteError(f"{exc}; once there is room, finish with: {_resume_command(ctx)}", exc.path) from None
 
@@ -151,7 +152,8 @@ def _run_campaign(ctx: typer.Context, file: str, out: Path, workers: Optional[in
 def _note_extension(out: Path, campaign) -> None:
     """A ``note:`` line when resuming ``campaign`` in ``out`` adds runs to those of the campaign stored there (a
     larger ``--runs`` or ``runs``, or no ``--runs`` after a shorter try with it): the extension is what was asked
-    for, but the runs to do are more than the interrupted call's."""
+    for, but the runs to do are more than the interrupted call's. Called once run_campaign's checks have passed
+    (``on_checked``): a resume they refuse says only why."""
     from wingwatch.campaign.store import CampaignStore
     from wingwatch.cli import console
 

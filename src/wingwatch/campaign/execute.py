@@ -181,7 +181,7 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
                  on_batch: Callable[[Batch, xr.Dataset], None] | None = None,
                  batch_function: Callable[[BatchTask], xr.Dataset] = run_batch,
                  on_warning: Callable[[CampaignWarning], None] | None = None,
-                 history: str | None = None) -> CampaignReport:
+                 history: str | None = None, on_checked: Callable[[], None] | None = None) -> CampaignReport:
     """Run (or finish) a campaign and write its results to ``out_dir``.
 
     Parameters
@@ -224,6 +224,12 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
         session in the manifest and in the ``history`` of every file written
         (:func:`~wingwatch.provenance.file_attrs`); default: this call, ``wingwatch.campaign.run_campaign`` of the
         campaign's name and ``out_dir``.
+    on_checked : callable, optional
+        Called once every check has passed (the arguments, ``out_dir`` and,
+        on resume, the stored campaign, the points with runs to do), before
+        anything is written or the cluster starts: where a caller says what
+        a run that is not refused will do (the command line's note that a
+        resume extends the stored campaign).
 
     Raises
     ------
@@ -242,6 +248,8 @@ def run_campaign(campaign: Campaign, out_dir: str | Path, *, workers: int | None
     if batch_size is not None:
         check_batch_size(batch_size)
     session = _checked_session(campaign, out_dir, resume, history, on_warning)
+    if on_checked is not None:
+        on_checked()
     if not session.pending:  # a resume of a finished campaign: nothing to run, no cluster to start
         session.store.write_setups(session.plan, session.setups)
         return _report(out_dir, session, **_NOTHING_RUN)
