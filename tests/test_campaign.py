@@ -3084,6 +3084,53 @@ def test_one_ctrl_c_anywhere_in_the_start_up_ends_the_campaign_with_its_line(cam
         assert not out.exists() or not any(out.rglob("*.nc"))
 
 
+@pytest.mark.slow
+@linux_only
+def test_a_ctrl_c_while_spawned_workers_start_ends_the_campaign_without_waiting_for_them(campaign_dir, tmp_path):
+    """A Ctrl-C while the embedded cluster spawned its workers (here one that hangs in its sitecustomize, as an
+    import from a stalled file system would) waited for dask's wait for the start to return to Python code (every
+    10 s), then 10 s more for the start, before it stopped the workers: over 20 s. Now the campaign ends with its
+    line at once, well within the timeout, and leaves no worker behind."""
+    import signal
+    import subprocess
+
+    import psutil
+
+    hanging = tmp_path / "hanging"
+    hanging.mkdir()
+    (hanging / "sitecustomize.py").write_text(  # in the workers' interpreters only, not in multiprocessing's helpers
+        "import sys, time\nif any('spawn_main' in arg for arg in sys.orig_argv):\n    time.sleep(3600)\n")
+    out = tmp_path / "out"
+    environment = os.environ | {"PYTHONPATH": os.pathsep.join(filter(None, [str(hanging),
+                                                                        os.environ.get("PYTHONPATH")]))}
+    process = subprocess.Popen([sys.executable, "-m", "wingwatch", "campaign", "run", str(campaign_dir / "small.toml"),
+                                "--out", str(out), "--workers", "1", "--start-method", "spawn", "-q"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                               env=environment)
+    workers: list = []
+    try:
+        while process.poll() is None and not workers:
+            time.sleep(0.01)
+            workers = [child for child in psutil.Process(process.pid).children()
+                       if "spawn_main" in " ".join(child.cmdline())]
+        time.sleep(0.5)  # the worker hangs, the cluster's start waits for it
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            output = process.communicate(timeout=15)[0]  # the Ctrl-C took over 20 s
+        except subprocess.TimeoutExpired:
+            pytest.fail("the campaign interrupted while its spawned worker started did not end within 15 s")
+    finally:
+        process.kill()
+        process.wait()
+        for worker in workers:
+            with contextlib.suppress(psutil.Error):
+                worker.kill()
+    lines = [line for line in output.splitlines() if line.strip() and not line.startswith("warning:")]
+    assert workers and process.returncode == 130, output
+    assert lines == ["interrupted before the campaign started: nothing was written"], output
+    assert not [worker for worker in workers if worker.is_running() and worker.status() != psutil.STATUS_ZOMBIE]
+
+
 def test_a_random_draw_that_cannot_be_simulated_is_recorded_as_failed_and_a_grid_point_refused(campaign_dir, cluster,
                                                                                                 tmp_path):
     """A draw of mu = 3.4 (the error system not Hurwitz: the health monitor has no threshold) refused the whole

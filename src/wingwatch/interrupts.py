@@ -14,7 +14,7 @@ import signal
 import threading
 from typing import Callable, Iterator
 
-__all__ = ["NOT_STARTED", "deferred_interrupt", "held_interrupt"]
+__all__ = ["NOT_STARTED", "deferred_interrupt", "held_interrupt", "holds_here"]
 
 #: What a Ctrl-C before any command began says after ``interrupted``: during the import of the command line
 #: (:func:`wingwatch.__main__.main`) or its parsing of the arguments (:func:`wingwatch.cli._usage_errors`).
@@ -39,8 +39,7 @@ def deferred_interrupt(hold_every_press: bool = False, on_press: Callable[[], No
     the wait for a step that may not end by itself.
     """
     pressed = []
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+    if not holds_here():
         yield lambda: False
         return
 
@@ -56,6 +55,13 @@ def deferred_interrupt(hold_every_press: bool = False, on_press: Callable[[], No
         yield lambda: bool(pressed)
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def holds_here() -> bool:
+    """Whether :func:`deferred_interrupt` would hold a Ctrl-C here: in the main thread, with Python's own SIGINT
+    handler installed (elsewhere it replaces no handler, and Ctrl-C acts as it would without wingwatch)."""
+    return threading.current_thread() is threading.main_thread() and \
+        signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 @contextlib.contextmanager

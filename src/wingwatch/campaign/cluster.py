@@ -37,9 +37,11 @@ Every embedded worker runs :mod:`wingwatch.campaign.worker_setup` (one thread
 for BLAS and OpenMP: a forked worker inherits the parent's thread pools), and
 just before the campaign closes the cluster :func:`quiet_shutdown_of` spares
 the workers dask's heartbeat traceback of the closing scheduler. A Ctrl-C
-while the cluster and its client start is held until they have started (at
-most :data:`INTERRUPTED_START_GRACE`), then they are closed and the campaign
-stops; the embedded cluster always closes within :data:`CLOSE_TIMEOUT`. Its
+while the cluster starts is held for at most :data:`INTERRUPTED_START_GRACE`
+(a forked start ends within it), then the worker processes started are
+stopped, and one while its client connects until it has connected; the
+cluster is then closed and the campaign stops; the embedded cluster always
+closes within :data:`CLOSE_TIMEOUT`. Its
 worker processes start with SIGINT blocked
 (:func:`_ctrl_c_blocked_in_new_threads`): a spawned one imports for seconds
 before its set-up ignores Ctrl-C, and the campaign's process owns it.
@@ -78,9 +80,16 @@ FORK_START_TIMEOUT = 15.0
 #: Seconds within which spawned workers must be up (they take 2-3 s here; a slow shared filesystem takes longer).
 SPAWN_START_TIMEOUT = 300.0
 
-#: Seconds a Ctrl-C held while the embedded cluster starts waits for the start to end (about 0.2 s forked, 2-3 s
-#: spawned) before the worker processes started are stopped, which ends it.
-INTERRUPTED_START_GRACE = 10.0
+#: Seconds a Ctrl-C held while the embedded cluster starts its workers waits for the start to end before the worker
+#: processes started are stopped, which ends it: long enough for forked workers (about 0.2 s), which then close
+#: as a started cluster does; spawned ones take 2-9 s, and are stopped.
+INTERRUPTED_START_GRACE = 0.5
+
+#: Seconds a Ctrl-C held while the client of the started cluster connects (a fraction of a second) waits for it.
+INTERRUPTED_CONNECT_GRACE = 10.0
+
+#: Seconds between the looks of the watcher of a start (:func:`_start_held`) whether the start has ended.
+_WATCH_INTERVAL = 0.02
 
 #: Seconds the embedded cluster may take to close (0.05-0.8 s) before its worker processes are stopped.
 CLOSE_TIMEOUT = 20.0
@@ -222,8 +231,9 @@ def _started_since() -> Callable[[], set]:
     return lambda: _worker_processes() - before
 
 
-def _stop(processes: set, grace: float = 3.0) -> None:
-    """Terminate ``processes``, then kill those still alive after ``grace`` seconds."""
+def _terminate(processes: set) -> None:
+    """Send ``processes`` SIGTERM, without waiting for them (nor reaping them: their parent, multiprocessing,
+    does, and warns of a child's exit status read before it)."""
     import psutil
 
     for process in processes:
@@ -231,6 +241,13 @@ def _stop(processes: set, grace: float = 3.0) -> None:
             process.terminate()
         except psutil.Error:
             pass
+
+
+def _stop(processes: set, grace: float = 3.0) -> None:
+    """Terminate ``processes``, then kill those still alive after ``grace`` seconds."""
+    import psutil
+
+    _terminate(processes)
     for process in psutil.wait_procs(list(processes), timeout=grace)[1]:
         try:
             process.kill()
@@ -293,35 +310,58 @@ def _started_cluster(n_workers: int, method: str, death_timeout: float | None = 
 
 
 @contextmanager
-def _start_held(started: Callable[[], set]) -> Iterator[Callable[[], bool]]:
+def _start_held(started: Callable[[], set], grace: float = INTERRUPTED_START_GRACE
+                ) -> Iterator[Callable[[], bool]]:
     """Hold every Ctrl-C while the block starts (part of) the embedded cluster; yields ``pressed()``.
 
-    The first press gives the start :data:`INTERRUPTED_START_GRACE`
-    seconds to end; then a watching thread stops the worker processes
-    ``started()``, which makes it fail at once (a hung start would otherwise
-    hold the Ctrl-C for up to :data:`SPAWN_START_TIMEOUT`). Forked workers
-    inherit the handler that holds it, so a press before they ignore Ctrl-C
-    (:mod:`~wingwatch.campaign.worker_setup`) stops none of them.
+    The first press gives the start ``grace`` seconds to end; then a
+    watching thread stops the worker processes ``started()``, which makes it
+    fail at once (a hung start would otherwise hold the Ctrl-C for up to
+    :data:`SPAWN_START_TIMEOUT`). The watcher takes the presses that come
+    while every other thread blocks SIGINT (:func:`_ctrl_c_blocked_in_new_threads`)
+    itself, at once: Python's handler runs only in the main thread, which
+    ran it only when dask's wait for the start returned to Python code, up
+    to 10 s later. Forked workers inherit the handler that holds it, so a
+    press before they ignore Ctrl-C (:mod:`~wingwatch.campaign.worker_setup`)
+    stops none of them.
     """
-    from wingwatch.interrupts import deferred_interrupt
+    from wingwatch.interrupts import deferred_interrupt, holds_here
 
     presses: list[float] = []  # appended by the signal handler, which must not start a thread or take a lock
     ended = threading.Event()
+    takes_presses = holds_here()  # else Ctrl-C is the program's own, or acts as without wingwatch: left alone
 
     def bound_the_start() -> None:
-        while not ended.wait(0.1):
-            if presses and time.monotonic() - presses[0] > INTERRUPTED_START_GRACE:
-                _stop(started())
+        next_press = _blocked_presses_taken() if takes_presses else None
+        while not ended.is_set():
+            if next_press is None:
+                ended.wait(0.1)
+            elif next_press(_WATCH_INTERVAL):
+                presses.append(time.monotonic())
+            if presses and time.monotonic() - presses[0] > grace:
+                _terminate(started())  # the start fails at once; the block's end stops what is left
                 return
 
     watch = threading.Thread(target=bound_the_start, name="wingwatch interrupted start", daemon=True)
     with deferred_interrupt(hold_every_press=True, on_press=lambda: presses.append(time.monotonic())) as pressed:
         watch.start()
         try:
-            yield pressed
+            yield lambda: pressed() or bool(presses)
         finally:
             ended.set()
             watch.join()
+
+
+def _blocked_presses_taken() -> Callable[[float], bool] | None:
+    """In the calling thread: block SIGINT, and give ``press(timeout)``, which waits up to ``timeout`` seconds for
+    a SIGINT that no thread takes (all block it) and takes it, saying whether one came; None where signal masks are
+    not offered (Windows)."""
+    import signal
+
+    if not hasattr(signal, "sigtimedwait"):
+        return None
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    return lambda timeout: signal.sigtimedwait({signal.SIGINT}, timeout) is not None
 
 
 def close_within(cluster, started: Callable[[], set], timeout: float = CLOSE_TIMEOUT) -> None:
@@ -399,12 +439,11 @@ def _ctrl_c_blocked_in_new_threads() -> Iterator[None]:
     (2-9 s) before its set-up ignores Ctrl-C
     (:func:`~wingwatch.campaign.worker_setup.dask_setup`); a Ctrl-C to the process group meanwhile
     printed each worker's KeyboardInterrupt traceback before the campaign's
-    line. The campaign's process owns Ctrl-C: a press goes to one of its
-    threads that does not block it (the watcher of :func:`_start_held`,
-    then this one), and it closes the cluster. Its handler runs in this
-    thread once it returns to Python code (dask's wait for the start does
-    so every 10 s at most). Where signal masks are not offered (Windows),
-    nothing changes. multiprocessing's resource tracker is started first,
+    line. The campaign's process owns Ctrl-C: while every thread blocks it,
+    the watcher of :func:`_start_held` takes a press at once (Python's
+    handler would run only once this thread returns to Python code, which
+    dask's wait for the start does every 10 s), and it closes the cluster.
+    Where signal masks are not offered (Windows), nothing changes. multiprocessing's resource tracker is started first,
     here: starting it (at the first worker spawned) unblocks SIGINT in the
     thread that starts it, whatever its mask was (Python 3.11's
     ``resource_tracker.ensure_running``); later calls find it running.
@@ -593,7 +632,7 @@ def _embedded_client(n_workers: int, method: str) -> Iterator[object]:
     started = _started_since()
     cluster = local_cluster(n_workers, method)
     try:
-        with _start_held(started) as pressed:
+        with _start_held(started, INTERRUPTED_CONNECT_GRACE) as pressed:
             local = Client(cluster)
         try:
             if pressed():
