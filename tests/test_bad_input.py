@@ -11,12 +11,16 @@ from typer.testing import CliRunner
 
 from _scenario_texts import shortened_file
 from wingwatch.cli import app
+from wingwatch.comms import CommunicationFailure
 from wingwatch.design.options import DesignOptions
 from wingwatch.errors import DesignError, ModelError, ScenarioError, TopologyError
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
-from wingwatch.presets import paper_gains, paper_model
+from wingwatch.presets import paper_estimator, paper_gains, paper_model
 from wingwatch.scenario import (CutOffByDepartureWarning, CutOffByRadioFailureWarning, builtin_scenario_path,
                                 parse_scenario)
+from wingwatch.signals import DisturbanceModel, FaultSchedule
+from wingwatch.simulate import Simulation
+from wingwatch.topology import Topology
 from wingwatch.values import MAX_MAGNITUDE, magnitude_problem
 
 runner = CliRunner()
@@ -381,6 +385,87 @@ def test_a_rewiring_that_joins_followers_cut_off_from_the_start_is_warned_of(rew
                                     "they hear on the new graph (link them in [topology] to have them in the "
                                     "formation from the start)"),
         ("CutOffAtStartWarning", AT_START)]
+
+
+#: CUT_OFF_AT_START's graph built in Python: L-F1-F2-F3 and F4-F5 apart.
+APART = [(1, 0), (2, 1), (3, 2), (5, 4)]
+
+
+def _python_reach_warnings(rewire: str, leaving: str, **kwargs) -> tuple[list[tuple[str, str]], Simulation]:
+    """(class name, message) of the reach warnings of building CUT_OFF_AT_START as a Simulation in Python, in
+    order, and the simulation."""
+    from wingwatch.topology import CutOffWarning
+    from wingwatch.reconfigure import JoinedByRewiringWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim = Simulation(paper_estimator(), Topology.from_edges(6, APART), FaultSchedule(6, 1), DisturbanceModel(1),
+                         duration=2.0, communication=[CommunicationFailure(leaving, "transceiver", 1.0)],
+                         rewire=rewire, **kwargs)
+    return [(w.category.__name__, str(w.message)) for w in caught
+            if issubclass(w.category, (CutOffWarning, JoinedByRewiringWarning))], sim
+
+
+@pytest.mark.parametrize("rewire", ["lowest_follower", "leader"])
+def test_a_simulation_built_in_python_warns_of_the_rewiring_that_joins_followers_as_a_scenario_does(rewire):
+    """Built in Python, the Simulation said nothing before the run of F4, F5 joining the formation when F2 leaves;
+    only the reconfiguration event did. It gives the scenario's warning, naming its own arguments, and the UAVs
+    it names are those the recorded event says the leader's information now reaches."""
+    said, sim = _python_reach_warnings(rewire, "F2")
+    scenario = dict(_reach_warnings(rewire, "F2"))["JoinedByRewiringWarning"]
+    assert [name for name, _ in said] == ["CutOffAtStartWarning", "JoinedByRewiringWarning"]
+    assert said[1][1] == (scenario.replace("communication_failures[0]", "communication[0]")
+                          .replace("reconfiguration.rewire", "rewire").replace("in [topology]",
+                                                                                "in the starting topology"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = sim.run()
+    (detail,) = [str(d) for k, d in zip(ds.event_kind.values, ds.event_detail.values) if k == "reconfiguration"]
+    assert "the leader's information now reaches F4, F5 (cut off from the start)" in detail
+    assert "also join F4, F5 (cut off from the start)" in said[1][1]
+
+
+def test_a_simulation_built_in_python_warns_of_a_departure_that_cuts_followers_off():
+    """rewire = "none", F2 leaving: F3 is cut off (F4, F5 from the start, told by the start's warning alone), as
+    the scenario says and as the recorded graph after the departure shows (no path from L to F3)."""
+    said, sim = _python_reach_warnings("none", "F2")
+    assert said == [("CutOffAtStartWarning", AT_START),
+                    ("CutOffByDepartureWarning", "communication[0]: F2 leaves the formation at 1 s and, with rewire = "
+                                                 "'none', agent F3 no longer receives the leader's information from "
+                                                 "then on: the estimates there go on from each UAV's own outputs "
+                                                 "alone (rewire = 'lowest_follower' or 'leader' links them again)")]
+    reached, edges = {0}, [edge for edge in APART if 2 not in edge]  # by hand: F2's links gone, none added
+    for _ in APART:
+        reached |= {k for edge in edges if set(edge) & reached for k in edge}
+    assert sorted(set(range(6)) - reached - {2}) == [3, 4, 5]  # F3 by the departure, F4 and F5 from the start
+
+
+def test_a_scenario_s_simulation_warns_once_and_its_copies_do_not_warn_again():
+    """Scenario.build warns in the file's terms and builds its Simulation with graph_changes_checked, so that the
+    Simulation (and a copy by dataclasses.replace) does not warn a second time in its own."""
+    from wingwatch.reconfigure import JoinedByRewiringWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim = parse_scenario(tomllib.loads(CUT_OFF_AT_START.format(rewire="leader", leaving="F2"))).build()
+        dataclasses.replace(sim, duration=1.5)
+    joined = [str(w.message) for w in caught if issubclass(w.category, JoinedByRewiringWarning)]
+    assert len(joined) == 1 and joined[0].startswith("communication_failures[0]: F2 leaves")
+    said, _ = _python_reach_warnings("leader", "F2", graph_changes_checked=True)
+    assert [name for name, _ in said] == ["CutOffAtStartWarning"]
+
+
+def test_a_simulation_built_in_python_warns_of_a_radio_window_that_cuts_followers_off():
+    """A line of 4 whose F1's transceiver is off from 5 s to 8 s cuts F2 and F3 off while it lasts (by hand: F1
+    relays the leader to both); built in Python the Simulation says so before the run, as a scenario does."""
+    line = Topology.from_edges(4, [(1, 0), (2, 1), (3, 2)])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Simulation(paper_estimator(), line, FaultSchedule(4, 1), DisturbanceModel(1), duration=10.0,
+                   communication=[CommunicationFailure("F1", "transceiver", 5.0, 8.0)])
+    (said,) = [str(w.message) for w in caught if issubclass(w.category, CutOffByRadioFailureWarning)]
+    assert said.startswith("communication[0]: F1's transceiver failure from 5 s to 8 s (the UAV stays in the "
+                           "formation): agents F2, F3 no longer receive the leader's information from 5 s to 8 s")
 
 
 WINDOWED = """

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import itertools
 import json
 import math
 import warnings
@@ -32,17 +31,19 @@ from pydantic import (AfterValidator, BaseModel, Field, StrictInt, StrictStr, Va
 from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, ActuatorFailure, check_failure_settings,
                                  unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
-from wingwatch.comms import CommunicationFailure, CommunicationSchedule
+from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
                               caller_stacklevel)
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
-from wingwatch.formatting import and_listed, listed, setting_value
+from wingwatch.formatting import and_listed, setting_value
 from wingwatch.health import (BelowThresholdWarning, DetectionThreshold, FaultEstimateSampler, HealthMonitor,
                               PartialAccommodationWarning, disturbance_bound, uncancellable_fault_fraction)
 from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInput
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
-from wingwatch.reconfigure import FormationGraph
+from wingwatch.reconfigure import (CutOffByDepartureWarning, CutOffByRadioFailureWarning,
+                                    JoinedByRewiringWarning, ScheduleTerms, planned_departures,
+                                    warn_of_planned_graph_changes)
 from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
@@ -51,8 +52,8 @@ from wingwatch.supervision import GainGuard, Supervisor, graph_error_system
 from wingwatch.timing import (AliasedSignalWarning, SamplePeriodWarning, ShortRunWarning, supervisor_instants,
                               warn_if_aliased, warn_of_late_starts, warn_of_sample_period, whole_multiple)
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml, toml_text
-from wingwatch.topology import (FAMILY_MINIMUM, CutOffWarning, GraphFamily, Topology, agent_index, agent_indices,
-                                default_labels, largest_mean_degree, not_reached_text)
+from wingwatch.topology import (FAMILY_MINIMUM, GraphFamily, Topology, agent_index, agent_indices, default_labels,
+                                largest_mean_degree)
 from wingwatch.values import is_index, is_number, magnitude_problem, read_pole
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path", "BUILTIN_SCENARIOS",
@@ -69,30 +70,6 @@ class UnusedSettingWarning(WingwatchWarning):
 
 class UnusedTableWarning(UnusedSettingWarning):
     """A scenario table is given but nothing reads it (for example [flight] with control.source = 'zero')."""
-
-
-class CutOffByDepartureWarning(CutOffWarning):
-    """A planned departure (a permanent radio failure) leaves UAVs that the leader's information no longer reaches.
-
-    It names the UAVs the departure cuts off alone: those the starting graph leaves without the leader's
-    information are named by the :class:`~wingwatch.topology.CutOffAtStartWarning`, and not blamed on the
-    departure.
-    """
-
-
-class JoinedByRewiringWarning(WingwatchWarning):
-    """A planned departure's rewiring links UAVs the starting graph leaves without the leader's information
-    (:class:`~wingwatch.topology.CutOffAtStartWarning`) to the formation: from then on they receive it.
-
-    The rule (``lowest_follower``, ``leader``) links every group the leader does not reach after the departure,
-    one cut off from the start included (docs/math.md, Graph), and their estimators then run on the new graph,
-    coupled to the UAVs they now hear.
-    """
-
-
-class CutOffByRadioFailureWarning(CutOffWarning):
-    """A radio failure that does not leave the formation (a time window, or ``leave = false``) leaves UAVs that
-    the leader's information does not reach while it lasts (no rewiring: the UAV stays in the formation)."""
 
 
 class RenamedKeyWarning(WingwatchWarning, FutureWarning):
@@ -1227,9 +1204,8 @@ class Scenario(Section):
             self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
             math.inf if e.end is None else e.end, e.leave))
             for k, entry in enumerate(self.communication_failures) if entry.enabled}
-        departures = _warn_of_radio_failures_after_departure(communication, topology)
-        _warn_of_departures_that_change_the_leader_s_reach(departures, topology, self.reconfiguration.rewire)
-        _warn_of_radio_windows_that_cut_off(communication, departures, topology, self.reconfiguration.rewire)
+        _warn_of_radio_failures_after_departure(communication, topology)
+        warn_of_planned_graph_changes(communication, topology, self.reconfiguration.rewire, SCENARIO_TERMS)
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
         if supervisors is None:
@@ -1243,7 +1219,7 @@ class Scenario(Section):
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
             attrs=attrs, communication=list(communication.values()), supervisors=supervisors,
             supervisor_period=supervisor_period, rewire=self.reconfiguration.rewire, gain_guard=guard,
-            time_grid_checked=True, record=sim.record, record_agents=sim.record_agents))
+            time_grid_checked=True, graph_changes_checked=True, record=sim.record, record_agents=sim.record_agents))
         self._warn_of_unrecorded(simulation)
         return simulation
 
@@ -1452,116 +1428,24 @@ def _placed_gains_again(gains: EstimatorGains, topologies: list[Topology]) -> Es
     return gains
 
 
-def _warn_of_departures_that_change_the_leader_s_reach(departures: dict[int, tuple[float, int]], topology: Topology,
-                                                       rewire: str) -> None:
-    """Warn of each planned departure after which the leader's information no longer reaches some UAVs
-    (:class:`CutOffByDepartureWarning`), or reaches UAVs it did not reach before (:class:`JoinedByRewiringWarning`:
-    the rewiring linked a group cut off from the start).
-
-    ``departures``: agent -> (time, entry) of its departure
-    (:func:`_warn_of_radio_failures_after_departure`). The graph after each is
-    the simulator's: :class:`~wingwatch.reconfigure.FormationGraph` with the
-    scenario's ``rewire`` rule, the departures applied in time order. A UAV
-    the leader did not reach before a departure (from the start: the
-    :class:`~wingwatch.topology.CutOffAtStartWarning` names it) is not said
-    to be cut off by it. The run says the same in its events, only once the
-    UAV has left.
-    """
-    if not departures:
-        return
-    graph = FormationGraph(topology, rewire)
-    for agent, (time, k) in _in_time_order(departures):
-        graph.remove(agent)
-        leaves = (f"communication_failures[{k}]: {topology.labels[agent]} leaves the formation at {time:g} s and, "
-                  f"with reconfiguration.rewire = {rewire!r}")
-        if graph.cut_off:
-            warnings.warn(f"{leaves}, {not_reached_text(graph.cut_off)} from then on: the estimates there go on "
-                          "from each UAV's own outputs alone (rewire = 'lowest_follower' or 'leader' links them "
-                          "again)", CutOffByDepartureWarning, stacklevel=caller_stacklevel())
-        if graph.joined:
-            warnings.warn(f"{leaves}, the new links ({listed(graph.added_links)}) also join "
-                          f"{graph.joined_text()} to the formation: from then on the leader's information reaches "
-                          "them, and their estimators use the outputs of the UAVs they hear on the new graph (link "
-                          "them in [topology] to have them in the formation from the start)",
-                          JoinedByRewiringWarning, stacklevel=caller_stacklevel())
-
-
-def _in_time_order(departures: dict[int, tuple[float, int]]) -> list[tuple[int, tuple[float, int]]]:
-    """The departures (agent -> (time, entry)) in the order the simulator applies them: by time, then entry."""
-    return sorted(departures.items(), key=lambda item: item[1])
-
-
-def _warn_of_radio_windows_that_cut_off(failures: dict[int, CommunicationFailure],
-                                       departures: dict[int, tuple[float, int]], topology: Topology,
-                                       rewire: str) -> None:
-    """Warn (:class:`CutOffByRadioFailureWarning`) of each radio failure that does not leave the formation (a
-    window, or ``leave = false``) and, while it lasts, leaves other UAVs the leader's information does not
-    reach that it would reach without that failure.
-
-    ``failures``: the switched-on entries by their index in ``communication_failures``; ``departures``: agent
-    -> (time, entry) (:func:`_warn_of_radio_failures_after_departure`). The graph at each instant the failure
-    is in force at which the graph changes is the simulator's: the departures until then applied by
-    :class:`~wingwatch.reconfigure.FormationGraph` (``rewire``), then the links every failure in force removes
-    (:meth:`~wingwatch.comms.CommunicationSchedule.topology_at`). The run says the same in its events, only
-    once the failure has started.
-    """
-    staying = {k: failure for k, failure in failures.items() if not failure.leaves_formation}
-    if not staying:
-        return
-    every = list(failures.values())
-    changes = sorted({t for failure in every for t in failure.event_times()})
-    for k, failure in sorted(staying.items(), key=lambda item: (item[1].start, item[0])):
-        others = [other for j, other in failures.items() if j != k]
-        cut, since, until = [], None, failure.end
-        for t in (t for t in changes if failure.active(t)):
-            graph = FormationGraph(topology, rewire)
-            for agent, _ in itertools.takewhile(lambda item: item[1][0] <= t, _in_time_order(departures)):
-                graph.remove(agent)
-            full, left = graph.full(), set(graph.departed)  # departed UAVs have no links: not cut off, gone
-            now = [] if failure.agent in left else sorted(  # a departed UAV's radio is shut down
-                set(CommunicationSchedule(full, every).topology_at(t).unreachable_from_leader())
-                - set(CommunicationSchedule(full, others).topology_at(t).unreachable_from_leader()) - left
-                - {failure.agent})  # that its own receiver hears nothing is the failure itself, not a cut
-            if now and since is None:
-                cut, since = now, t
-            elif not now and since is not None:
-                until = t
-                break
-        if since is None:
-            continue
-        label = topology.labels[failure.agent]
-        window = f"from {failure.start:g} s" + (" on" if failure.permanent else f" to {failure.end:g} s")
-        lasting = f"from {since:g} s on" if math.isinf(until) else f"from {since:g} s to {until:g} s"
-        warnings.warn(f"communication_failures[{k}]: {label}'s {failure.kind} failure {window} (the UAV stays "
-                      f"in the formation): {not_reached_text([topology.labels[agent] for agent in cut])} "
-                      f"{lasting}, and the estimates there go on from each UAV's own outputs alone (a failure "
-                      "that does not leave is not rewired around)", CutOffByRadioFailureWarning,
-                      stacklevel=caller_stacklevel())
-
-
-def _warn_of_radio_failures_after_departure(failures: dict[int, CommunicationFailure],
-                                            topology: Topology) -> dict[int, tuple[float, int]]:
+def _warn_of_radio_failures_after_departure(failures: dict[int, CommunicationFailure], topology: Topology) -> None:
     """Warn (:class:`UnusedSettingWarning`) of each communication failure that starts once its UAV has left.
 
     ``failures``: the switched-on entries by their index in
     ``communication_failures``. A UAV leaves at the start of its first
-    failure that makes it leave (a permanent one by default; of two at the
-    same time, the first given); a later failure of its radio, shut down by
-    then, never acts (the run drops it without an event). Returns the
-    departures: agent -> (time, entry).
+    failure that makes it leave (:func:`~wingwatch.reconfigure.planned_departures`);
+    a later failure of its radio, shut down by then, never acts (the run drops
+    it without an event).
     """
-    departures: dict[int, tuple[float, int]] = {}  # agent -> (time, entry) of its departure
+    departures = planned_departures(failures)
     for k, failure in sorted(failures.items(), key=lambda item: (item[1].start, item[0])):
-        label = topology.labels[failure.agent]
-        if failure.agent in departures:
-            left, j = departures[failure.agent]
+        left, j = departures.get(failure.agent, (math.inf, k))
+        if (failure.start, k) > (left, j):
+            label = topology.labels[failure.agent]
             warnings.warn(f"communication_failures[{k}] ({label}'s {failure.kind} from {failure.start:g} s) is not "
                           f"used: {label} has left the formation at {left:g} s (communication_failures[{j}]), so "
                           "its radio is shut down and the failure never acts", UnusedSettingWarning,
                           stacklevel=caller_stacklevel())
-        elif failure.leaves_formation:
-            departures[failure.agent] = (failure.start, k)
-    return departures
 
 
 def _warn_of_unused(section: str, settings: list[str]) -> None:
@@ -1569,6 +1453,10 @@ def _warn_of_unused(section: str, settings: list[str]) -> None:
     for setting in settings:
         warnings.warn(f"{section}.{setting} is not used", UnusedSettingWarning, stacklevel=caller_stacklevel())
 
+
+#: How the warnings of the planned radio failures (:func:`~wingwatch.reconfigure.warn_of_planned_graph_changes`)
+#: name a scenario file's keys.
+SCENARIO_TERMS = ScheduleTerms("communication_failures", "reconfiguration.rewire", "[topology]")
 
 #: The first line of every error of a scenario's fields, above one ``field: what is wrong`` a line.
 INVALID_SCENARIO = "invalid scenario:"

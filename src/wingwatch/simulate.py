@@ -47,7 +47,7 @@ from wingwatch.memory import MemoryEstimate, check_memory, zeroed_records
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import has_printed_gain_matrices
 from wingwatch.provenance import channel_coordinates, file_attrs, setup_variables, unit_attrs
-from wingwatch.reconfigure import FormationGraph
+from wingwatch.reconfigure import FormationGraph, warn_of_planned_graph_changes
 from wingwatch.roundoff import (RoundOffWarning, fault_scale, largest_fault, open_loop_message, predicted_swamp_time,
                                 scale_chunk, scale_times, state_limit, swamped_message, unstable_open_loop)
 from wingwatch.results import FORMATION_AGENT_DIM
@@ -397,6 +397,18 @@ class Simulation:
         the simulation warns of them, naming the objects it was given;
         :meth:`~wingwatch.scenario.Scenario.build` gives True, having warned
         in the terms of the scenario file's keys.
+    graph_changes_checked : bool
+        Whether the caller has already warned of what the planned radio
+        failures do to the leader's reach: a departure that cuts UAVs off
+        (:class:`~wingwatch.reconfigure.CutOffByDepartureWarning`) or whose
+        rewiring joins UAVs cut off from the start
+        (:class:`~wingwatch.reconfigure.JoinedByRewiringWarning`), a failure
+        that cuts UAVs off while it lasts
+        (:class:`~wingwatch.reconfigure.CutOffByRadioFailureWarning`). False
+        (default): the simulation warns of them, naming ``communication[k]``
+        and ``rewire`` (:func:`~wingwatch.reconfigure.warn_of_planned_graph_changes`);
+        :meth:`~wingwatch.scenario.Scenario.build` gives True, having warned
+        by the same code in the terms of the scenario file's keys.
     record : collection of str, optional
         The trajectory variables :meth:`run` records when it is given no
         ``variables`` (names in ``RESULT_VARIABLES`` or the control
@@ -465,6 +477,7 @@ class Simulation:
     rewire: str = "lowest_follower"
     gain_guard: GainGuard | None = None
     time_grid_checked: bool = False
+    graph_changes_checked: bool = False
     record: Collection[str] | None = None
     record_agents: Collection[str | int] | None = None
 
@@ -512,6 +525,8 @@ class Simulation:
             raise ConfigurationError("initial_state must be finite; it holds NaN or infinity")
         self.initial_state = x0
         self.topology.check_leader_reach(self.control.leader_required).require_default_pinning()
+        if not self.graph_changes_checked:
+            warn_of_planned_graph_changes(dict(enumerate(self.communication)), self.topology, self.rewire)
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self.estimates_converge = self._check_that_estimates_converge()
         self._warn_if_round_off_will_swamp()

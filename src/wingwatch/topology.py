@@ -55,8 +55,8 @@ class CutOffAtStartWarning(CutOffWarning):
     """The starting graph leaves UAVs that the leader's information does not reach
     (:meth:`Topology.check_leader_reach`): simulated as they are, their estimators running on the outputs of
     the UAVs they hear (docs/math.md, Graph), until a departure's rewiring links them to the formation (the
-    ``reconfiguration`` event then names them, and a scenario warns of it before the run:
-    :class:`~wingwatch.scenario.JoinedByRewiringWarning`)."""
+    ``reconfiguration`` event then names them, and the simulation, from a scenario or built in Python, warns of
+    it before the run: :class:`~wingwatch.reconfigure.JoinedByRewiringWarning`)."""
 
 
 def not_reached_text(labels: Sequence[str], cut_off_at_start: Collection[str] = ()) -> str:
