@@ -9,6 +9,9 @@ import re
 #: An isolation event's detail as the health monitor writes it: the channel named, then J / J_th.
 ISOLATION = re.compile(r"^actuator fault on channel (?P<channel>.+) \(J / J_th = [^()]*\)$")
 
+#: A detection event's note of the crosstalk rule's hold (docs/failures.md), the seconds held.
+HELD = re.compile(r"; held (?P<seconds>[0-9.e+-]+) s by crosstalk")
+
 
 def _events(ds, run):
     """(time, agent, kind, detail) of run ``run``, in the table's order."""
@@ -25,6 +28,14 @@ def _named(events, agent, t):
         if who == agent and kind == "isolation" and time == t and match:
             found.add(match["channel"])
     return found
+
+
+def _held(events, agent, t):
+    """The seconds the crosstalk rule held the detection of ``agent`` at ``t``, as its detail says (0: none)."""
+    for time, who, kind, detail in events:
+        if who == agent and kind == "detection" and time == t and (match := HELD.search(detail)):
+            return float(match["seconds"])
+    return 0.0
 
 
 def detection_by_hand(ds, run=0):
@@ -49,6 +60,9 @@ def detection_by_hand(ds, run=0):
 
         out[agent] = {"faulty": faulty, "detected": bool(judged),
                       "detection_delay": judged[0][1] - onset if judged else math.nan,
+                      "crosstalk_hold": (0.0 if judged[0][0] < onset else min(_held(events, agent, judged[0][0]),
+                                                                              judged[0][1] - onset))
+                      if judged else math.nan,
                       "isolated": bool(judged) and bool(_named(events, agent, judged[0][0])) and
                       _named(events, agent, judged[0][0]) == started(judged[0][1]),
                       "wrong_isolations": sum(bool(_named(events, agent, t) - started(at)) for t, at in judged),

@@ -856,7 +856,7 @@ def test_run_writes_and_prints_the_detection_metrics_of_its_health_monitor(tmp_p
     assert written["formation"] == {"faulty_agents": 3, "missed_detections": 2, "false_alarms": 0,
                                     "wrong_isolations": 0}
     assert "2 of 3 faulty UAVs missed, 0 false alarms, 0 wrong isolations" in result.output
-    assert re.search(r"F1 │ +0\.3 │ +yes │ +0 │ +0 │ +- │", result.output)
+    assert re.search(r"F1 │ +0\.3 │ +0 │ +yes │ +0 │ +0 │ +- │", result.output)  # held 0 s: no crosstalk hold
     assert re.search(r"F3 │ +missed │", result.output) and re.search(r"F2 │ +- │", result.output)
 
 

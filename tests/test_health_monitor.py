@@ -609,18 +609,14 @@ def _recorded_j(ds, window: int) -> np.ndarray:
     return np.sqrt(sums / counts).max(axis=-1)
 
 
-def test_a_neighbour_s_leak_holds_a_detection_as_long_as_the_recorded_j_says():
-    """multi_fault's designed gains, no wind: F1's step of 100 and F2's of 3 at 10 s. F2's J passes J_th alone at
-    once, but F1's J leaks up to 0.03 of it into F2's estimate: F2 is detected only once its J exceeds that, 2 s
-    later. The event says so; the hold, from the first instant F2's recorded J was above J_th at 3 consecutive
-    evaluations to the detection, and the leak the rule compared it with, from the recorded J of both."""
-    from wingwatch.health import fault_leak_gains
-
+@pytest.fixture(scope="module")
+def held_by_a_neighbour():
+    """multi_fault's designed gains, no wind, F1's step of 100 and F2's of 3 at 10 s, for 14 s: (results, J
+    (time, agent) recomputed from the recorded f_hat at the evaluations' instants, those instants (s), J_th,
+    the instant F2's J was first above J_th at 3 consecutive evaluations: when the test alone detects it)."""
     base = load_scenario("multi_fault")
     ds = _two_faults("multi_fault", [_step("F1", 100.0, 10.0), _step("F2", 3.0, 10.0)], 14.0,
                      disturbances={**base.disturbances.model_dump(), "wind": {"enabled": False}})
-    sim = base.build()
-    gain = fault_leak_gains(sim.estimator, sim.topology)[2, 1]  # F1 into F2
     j_th, period = ds["health"].attrs["threshold"], 0.1
     recorded = ds.isel(time=slice(1, None))  # the record's instants 0.1 s, 0.2 s, ...: the evaluations' (from 0.1 s)
     times = recorded["time"].values
@@ -628,10 +624,27 @@ def test_a_neighbour_s_leak_holds_a_detection_as_long_as_the_recorded_j_says():
     J = _recorded_j(recorded, round(2.0 / period))  # the default window, 2 s
     above = J[:, 2] > j_th
     confirmed = np.flatnonzero(above[2:] & above[1:-1] & above[:-2]) + 2  # the test alone, 3 evaluations
-    alone = float(times[confirmed[0]])
-    detections = {agent: (t, detail) for t, agent, kind, detail in zip(
+    return ds, J, times, j_th, float(times[confirmed[0]])
+
+
+def _detection_events(ds) -> dict[str, tuple[float, str]]:
+    """Agent -> (time, detail) of its detection event (the last, if several)."""
+    return {agent: (t, detail) for t, agent, kind, detail in zip(
         ds.event_time.values.tolist(), ds.event_agent.values.astype(str), ds.event_kind.values.astype(str),
         ds.event_detail.values.astype(str)) if kind == "detection"}
+
+
+def test_a_neighbour_s_leak_holds_a_detection_as_long_as_the_recorded_j_says(held_by_a_neighbour):
+    """multi_fault's designed gains, no wind: F1's step of 100 and F2's of 3 at 10 s. F2's J passes J_th alone at
+    once, but F1's J leaks up to 0.03 of it into F2's estimate: F2 is detected only once its J exceeds that, 2 s
+    later. The event says so; the hold, from the first instant F2's recorded J was above J_th at 3 consecutive
+    evaluations to the detection, and the leak the rule compared it with, from the recorded J of both."""
+    from wingwatch.health import fault_leak_gains
+
+    ds, J, times, j_th, alone = held_by_a_neighbour
+    sim = load_scenario("multi_fault").build()
+    gain = fault_leak_gains(sim.estimator, sim.topology)[2, 1]  # F1 into F2
+    detections = _detection_events(ds)
     t_detect, detail = detections["F2"]
     assert 10.0 < alone < 10.5 and t_detect - alone > 1.0
     k = int(np.argmin(np.abs(times - t_detect)))
@@ -640,6 +653,31 @@ def test_a_neighbour_s_leak_holds_a_detection_as_long_as_the_recorded_j_says():
                       f"by crosstalk from F1: J had to exceed {gain:.2g} J_F1")
     assert detections["F1"][1] == f"J = {J[int(np.argmin(np.abs(times - detections['F1'][0]))), 1]:.4g} > " \
                                   f"J_th = {j_th:.4g} (rms, 3 evaluations)"
+
+
+def test_the_detection_metrics_say_how_much_of_the_delay_the_crosstalk_rule_held(held_by_a_neighbour):
+    """F2's detection delay of about 2.4 s after its onset at 10 s silently held the 2 s the crosstalk rule held
+    it back: crosstalk_hold is that hold, recomputed here from the recorded J and J_th (from the instant the test
+    alone would have detected F2 to its detection), and the rest of the delay is the test alone's; F1's detection,
+    not held, has none. The printed table shows both."""
+    from rich.console import Console
+
+    from wingwatch.cli import _detection_table
+    from wingwatch.detection import detection_metrics
+
+    ds, _, _, _, alone = held_by_a_neighbour
+    t_detect = _detection_events(ds)["F2"][0]
+    metrics = detection_metrics(ds)["agents"]
+    assert t_detect - alone > 1.0  # a hold worth the name
+    assert metrics["F2"]["crosstalk_hold"] == pytest.approx(t_detect - alone, abs=1e-6)
+    assert metrics["F2"]["detection_delay"] - metrics["F2"]["crosstalk_hold"] == pytest.approx(alone - 10.0, abs=1e-6)
+    assert metrics["F1"]["detected"] and metrics["F1"]["crosstalk_hold"] == 0.0
+    assert np.isnan(metrics["F3"]["crosstalk_hold"]) and not metrics["F3"]["detected"]
+    console = Console(width=200, record=True)
+    console.print(_detection_table("held", {"detection": detection_metrics(ds)}))
+    text = console.export_text()
+    (row,) = [line.split() for line in text.splitlines() if line.split()[:2] == ["│", "F2"]]
+    assert "held [s]" in text and row[3:6] == [f"{metrics['F2']['detection_delay']:.3g}", "│", f"{t_detect - alone:.3g}"]
 
 
 def _line_with_a_leaving_f2(faults: list[dict], gains: str) -> dict:

@@ -758,7 +758,9 @@ def _fault_table(name: str, metrics: dict, agents: list[str] | None = None) -> T
 
 
 def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) -> Table:
-    """The detection metrics of run 0 (:func:`wingwatch.detection.detection_metrics`), a row per UAV.
+    """The detection metrics of run 0 (:func:`wingwatch.detection.detection_metrics`), a row per UAV: the delay,
+    and of it the time the crosstalk rule held the detection back (``held``, ``crosstalk_hold``; "-" in the
+    metrics of a wingwatch before it).
 
     ``agents``: the UAVs listed (default all; :func:`_table_agents` of the whole formation). The counts of the
     caption are of every UAV, as the health monitor judges every one, those [simulation] record_agents leaves
@@ -779,13 +781,15 @@ def _detection_table(name: str, metrics: dict, agents: list[str] | None = None) 
     if len(shown) < len(per_agent):
         lines.append(f"{len(shown)} of {len(per_agent)} UAVs listed; every UAV in metrics.json")
     table = Table(title="\n".join(lines))
-    for column in ("agent", "delay [s]", "isolated", "wrong isolations", "false alarms", "first false alarm [s]"):
+    for column in ("agent", "delay [s]", "held [s]", "isolated", "wrong isolations", "false alarms",
+                   "first false alarm [s]"):
         table.add_column(escape(column), justify="right", overflow="fold")
     for agent in shown:
         values = per_agent[agent]
         delay = (_value_cell(values["detection_delay"], ".3g") if values["detected"]
                  else "missed" if values["faulty"] else "-")
-        table.add_row(escape(agent), delay, "yes" if values["isolated"] else "-", str(values["wrong_isolations"]),
+        table.add_row(escape(agent), delay, _value_cell(values.get("crosstalk_hold"), ".3g"),
+                      "yes" if values["isolated"] else "-", str(values["wrong_isolations"]),
                       str(values["false_alarms"]), _value_cell(values["first_false_alarm"], ".4g"))
     return table
 

@@ -10,7 +10,11 @@ formation (before its ``departure_time``):
 - ``detected``: a detection at or after t0, or the alarm of an earlier one
   still in force at t0 (no ``recovery`` at or before t0); ``detection_delay``:
   the first such detection's time minus t0, 0 for an alarm in force (s, NaN
-  when there is none);
+  when there is none); ``crosstalk_hold``: how much of that delay the
+  crosstalk rule held the detection back, from the evaluation at which the
+  detection test alone (J > J_th at ``confirm`` consecutive evaluations)
+  would have confirmed it, or t0 if later, to the detection (s, as its
+  event's detail says it; 0: not held, NaN: no detection);
 - ``false_alarms``: the detections before t0 (every detection of a UAV
   without a fault), and ``first_false_alarm`` the first one's time (s, NaN:
   none); an alarm in force at t0 is a false alarm and the fault's detection;
@@ -36,7 +40,7 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError
-from wingwatch.events import isolated_channel
+from wingwatch.events import crosstalk_hold, isolated_channel
 from wingwatch.metrics import spread_statistics
 from wingwatch.results import fault_onsets, formation_view, window_ends
 from wingwatch.timing import elapsed_time
@@ -46,15 +50,15 @@ __all__ = ["detection_metrics", "detection_spread", "detection_metrics_over_runs
            "DETECTION_METRICS", "FORMATION_DETECTION_METRICS", "RATE_METRICS"]
 
 #: Per-run, per-UAV detection metrics, in the order reports list them.
-DETECTION_METRICS = ("faulty", "detected", "detection_delay", "isolated", "wrong_isolations", "false_alarms",
-                     "first_false_alarm")
+DETECTION_METRICS = ("faulty", "detected", "detection_delay", "crosstalk_hold", "isolated", "wrong_isolations",
+                     "false_alarms", "first_false_alarm")
 
 #: Per-run counts over the formation's UAVs.
 FORMATION_DETECTION_METRICS = ("faulty_agents", "missed_detections", "false_alarms", "wrong_isolations")
 
 #: The metrics of :func:`detection_rates`, those a campaign keeps per run (``[metrics] detection``).
-RATE_METRICS = ("detection_delay", "missed_detection", "false_alarms", "first_false_alarm", "isolated",
-                "wrong_isolations")
+RATE_METRICS = ("detection_delay", "crosstalk_hold", "missed_detection", "false_alarms", "first_false_alarm",
+                "isolated", "wrong_isolations")
 
 _EVENT_VARIABLES = ("event_time", "event_run", "event_agent", "event_kind", "event_detail")
 _TEXT_VARIABLES = ("event_agent", "event_kind", "event_detail")
@@ -231,16 +235,18 @@ def detection_metrics_of_events(times, event_runs, event_agents, kinds, details,
     row = {int(run): k for k, run in enumerate(runs)}
     column = {agent: i for i, agent in enumerate(agents)}
     table = (times, event_runs, event_agents, kinds)
-    alarms = _alarms_by_uav(_events_of_kind("detection", *table, row, column, ends),
-                            _events_of_kind("recovery", *table, row, column, ends))
+    detections = _events_of_kind("detection", *table, row, column, ends, with_index=True)
+    alarms = _alarms_by_uav([event[:3] for event in detections], _events_of_kind("recovery", *table, row, column, ends))
+    holds = _holds(detections, details)
     named = _isolations(_events_of_kind("isolation", *table, row, column, ends, with_index=True), details, faults)
     shape = (runs.size, len(agents))
     faulty = (first_onsets[None] < ends) & (first_onsets[None] <= last_evaluation)
     per_uav = {name: np.zeros(shape, dtype=dtype) for name, dtype in (("false_alarms", np.int64), (
         "isolated", bool), ("wrong_isolations", np.int64))}
-    per_uav |= {name: np.full(shape, math.nan) for name in ("detection_delay", "first_false_alarm")}
+    per_uav |= {name: np.full(shape, math.nan) for name in ("detection_delay", "crosstalk_hold", "first_false_alarm")}
     for (r, i), sequence in alarms.items():
-        scores = _scored_alarms(sequence, first_onsets[i], bool(faulty[r, i]), onsets[i], named.get((r, i), {}))
+        scores = _scored_alarms(sequence, first_onsets[i], bool(faulty[r, i]), onsets[i], named.get((r, i), {}),
+                                holds.get((r, i), {}))
         for name, value in scores.items():
             per_uav[name][r, i] = value
     detected = ~np.isnan(per_uav["detection_delay"])
@@ -263,6 +269,16 @@ def _alarms_by_uav(detections: list, recoveries: list) -> dict[tuple[int, int], 
     return found
 
 
+def _holds(detections: list, details) -> dict[tuple[int, int], dict[float, float]]:
+    """(run row, agent column) -> {detection time: how long (s) the crosstalk rule held it back}, read from the
+    details of the ``detections`` (time, run row, agent column, event index)
+    (:func:`~wingwatch.events.crosstalk_hold`)."""
+    found: dict[tuple[int, int], dict[float, float]] = {}
+    for t, r, i, e in detections:
+        found.setdefault((r, i), {})[t] = crosstalk_hold(str(details[e]))
+    return found
+
+
 def _isolations(isolations: list, details, faults: list) -> dict[tuple[int, int], dict[float, set[int]]]:
     """(run row, agent column) -> {detection time: the fault channels (indices) its isolation events name}.
 
@@ -279,14 +295,15 @@ def _isolations(isolations: list, details, faults: list) -> dict[tuple[int, int]
 
 
 def _scored_alarms(sequence: list[tuple[float, bool]], first_onset: float, faulty: bool, onsets: np.ndarray,
-                   named: dict[float, set[int]]) -> dict[str, float]:
+                   named: dict[float, set[int]], holds: dict[float, float]) -> dict[str, float]:
     """The metrics of one UAV of one run from its alarm transitions ``sequence`` (time s, raised), in time order.
 
     Detections before ``first_onset`` are false alarms. The fault's detections are those at or after it and,
     when the UAV is ``faulty``, the false alarm still in force at the onset (no recovery at or before it), at
     delay 0. Each is judged at its time (the alarm in force, at the onset): its isolation is right when the
     channels it names (``named``) are those whose onset (``onsets``, (q,)) has come, and wrong when it names
-    another.
+    another. Of the delay of the first, the crosstalk hold (``holds``: by detection time) is the part after
+    the onset: none for the alarm in force.
     """
     false_alarms = [t for t, raised in sequence if raised and t < first_onset]
     in_force = None  # the detection whose alarm stands at the onset
@@ -297,8 +314,10 @@ def _scored_alarms(sequence: list[tuple[float, bool]], first_onset: float, fault
         (t, t) for t, raised in sequence if raised and t >= first_onset]
     verdicts = [_isolation_verdict(named.get(t, set()), set(np.flatnonzero(onsets <= at).tolist()))
                 for t, at in judged]
+    delay = float(elapsed_time(judged[0][1], first_onset)) if judged else math.nan
+    hold = min(holds.get(judged[0][0], 0.0), delay) if judged and judged[0][0] >= first_onset else 0.0
     return {"false_alarms": len(false_alarms), "first_false_alarm": false_alarms[0] if false_alarms else math.nan,
-            "detection_delay": float(elapsed_time(judged[0][1], first_onset)) if judged else math.nan,
+            "detection_delay": delay, "crosstalk_hold": hold if judged else math.nan,
             "isolated": bool(verdicts) and verdicts[0] == "right",
             "wrong_isolations": sum(verdict == "wrong" for verdict in verdicts)}
 
@@ -338,15 +357,16 @@ def detection_rates(metrics: xr.Dataset) -> dict[str, np.ndarray]:
     """Of :func:`detection_metrics_over_runs`, the :data:`RATE_METRICS` as floats (R, N) whose mean over runs is a
     rate, NaN where a run has no value.
 
-    ``detection_delay`` and ``first_false_alarm`` (s) as they are (NaN: no detection, no false alarm): their
-    mean is over the runs with one; ``missed_detection`` 1 for a missed detection, 0 for a detected fault, NaN
-    for a UAV without a fault to detect: its mean is the fraction of missed detections; ``false_alarms`` and
-    ``wrong_isolations`` the counts: their mean is the rate per run; ``isolated`` 1 for a detection that named
-    the right fault channels, 0 for one that did not, NaN without a detection: its mean is the fraction of
-    detections isolated.
+    ``detection_delay``, ``crosstalk_hold`` and ``first_false_alarm`` (s) as they are (NaN: no detection, no
+    false alarm): their mean is over the runs with one; ``missed_detection`` 1 for a missed detection, 0 for a
+    detected fault, NaN for a UAV without a fault to detect: its mean is the fraction of missed detections;
+    ``false_alarms`` and ``wrong_isolations`` the counts: their mean is the rate per run; ``isolated`` 1 for a
+    detection that named the right fault channels, 0 for one that did not, NaN without a detection: its mean is
+    the fraction of detections isolated.
     """
     faulty, detected = metrics["faulty"].values, metrics["detected"].values
     return {"detection_delay": metrics["detection_delay"].values.astype(float),
+            "crosstalk_hold": metrics["crosstalk_hold"].values.astype(float),
             "missed_detection": np.where(faulty, (~detected).astype(float), math.nan),
             "false_alarms": metrics["false_alarms"].values.astype(float),
             "first_false_alarm": metrics["first_false_alarm"].values.astype(float),

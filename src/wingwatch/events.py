@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass
 
 __all__ = ["Event", "EVENT_KINDS", "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "isolation_detail",
-           "isolated_channel"]
+           "isolated_channel", "crosstalk_hold_note", "crosstalk_hold"]
 
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
@@ -72,3 +72,32 @@ def isolated_channel(detail: str) -> str | None:
         return None
     tail = _ISOLATION_TAIL.search(detail)
     return None if tail is None else detail[len(ISOLATION_PREFIX):tail.start()]
+
+
+#: How a ``detection`` event's detail says the crosstalk rule held it back (:func:`crosstalk_hold_note`).
+_HOLD = re.compile(r"; held (\S+) s by crosstalk")
+
+
+def crosstalk_hold_note(seconds: float, source: str = "") -> str:
+    """The note a ``detection`` event's detail ends with when the crosstalk rule held the detection back for
+    ``seconds`` (s) (:class:`~wingwatch.health.CrosstalkHolds`), ``source`` saying by whose J.
+
+    Six significant digits, so that :func:`crosstalk_hold` reads the hold back to the evaluation period of any
+    run shorter than a day.
+
+    >>> crosstalk_hold_note(2.1000000000000014, " from F1: J had to exceed 0.03 J_F1")
+    '; held 2.1 s by crosstalk from F1: J had to exceed 0.03 J_F1'
+    """
+    return f"; held {seconds:.6g} s by crosstalk{source}"
+
+
+def crosstalk_hold(detail: str) -> float:
+    """How long (s) the crosstalk rule held back the detection whose event has this ``detail``
+    (:func:`crosstalk_hold_note`); 0 when it says no hold.
+
+    >>> crosstalk_hold("J = 4 > J_th = 1 (rms, 3 evaluations); held 0.5 s by crosstalk from F1: ..."), crosstalk_hold(
+    ...     "J = 4 > J_th = 1 (rms, 3 evaluations)")
+    (0.5, 0.0)
+    """
+    found = _HOLD.search(detail)
+    return 0.0 if found is None else float(found.group(1))

@@ -37,7 +37,7 @@ import xarray as xr
 from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel,
                               seconds)
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
-from wingwatch.events import isolation_detail
+from wingwatch.events import crosstalk_hold_note, isolation_detail
 from wingwatch.formatting import distinct_numbers, listed
 from wingwatch.provenance import unit_attrs
 from wingwatch.memory import MemoryEstimate
@@ -423,7 +423,7 @@ class CrosstalkHolds:
         earlier = np.flatnonzero(held[:k, run, agent])
         leaks = self._leaks(earlier[-1], run, agent) if earlier.size else self._last.get((run, agent))
         source = "" if leaks is None else f" from {self._source_text(*leaks)}"
-        return f"; held {t - start:.3g} s by crosstalk{source}"
+        return crosstalk_hold_note(t - start, source)
 
     def end_block(self, detected: np.ndarray) -> None:
         """Keep the leaks of the last held evaluation of each UAV still held (not ``detected`` (R, N) after the

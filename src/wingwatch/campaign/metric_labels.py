@@ -138,6 +138,8 @@ METRIC_LABELS = {
                                            "%"),
     "convergence_time": MetricLabel("convergence time after the fault onset", "convergence time", "s"),
     "detection_delay": MetricLabel("fault detection delay after the fault onset", "detection delay", "s"),
+    "crosstalk_hold": MetricLabel("part of the detection delay the crosstalk rule held the detection back",
+                                  "crosstalk hold", "s"),
     "missed_detection": MetricLabel("missed fault detection (1 missed, 0 detected)", "missed detection",
                                     DIMENSIONLESS, FRACTION),
     "false_alarms": MetricLabel("false alarms (detections before the fault onset) per run", "false alarms",
