@@ -89,8 +89,9 @@ def test_the_default_mu_on_a_large_fault_matrix_warns_and_the_advice_holds():
     model, graph = lateral_model(), Topology.paper_both_way()
     with pytest.warns(MuScaleWarning) as caught:
         default = synthesize_gains(model, graph)
-    text = str(caught[0].message)
-    assert caught[0].filename == __file__  # the user's line, not the library's
+    (warned,) = [w for w in caught if w.category is MuScaleWarning]  # not a ResourceWarning GC raises meanwhile
+    text = str(warned.message)
+    assert warned.filename == __file__  # the user's line, not the library's
     assert text.startswith("the gain bound 200 holds this design back at the default mu = 1.2 (|[K1; K3]| = 199.9")
     assert ADVICE in text
     assert default.gamma > 0.4
@@ -358,15 +359,54 @@ def test_min_gain_that_fails_in_the_estimators_coordinates_is_solved_in_the_mu_f
 
 
 def test_min_gain_that_fails_numerically_in_both_coordinates_does_not_say_gamma_cannot_be_certified(monkeypatch):
+    """Every SDP fails numerically, min_gamma's under the cap too (the fallback of the search): the message says
+    that this shows nothing of the gains, and what to try."""
     failing_solves(monkeypatch, lambda problem: True)
     with pytest.raises(InfeasibleDesignError) as caught:
         synthesize_gains(lateral_model(), Topology.paper_both_way(), DesignOptions(objective="min_gain", gamma=0.6))
     assert str(caught.value) == (
-        "CLARABEL failed numerically on the LMIs of gamma = 0.6 with the requested pole region within gain bound "
-        "200, the cap of the search for the smallest gain bound (CLARABEL status: solver_error; in the mu-free "
-        "coordinates it failed (status: solver_error)), which does not show that no gains exist: objective "
-        "'min_gamma' (the smallest gamma under the gain bound) may solve where this search does not, or ask for a "
+        "CLARABEL could not search for the smallest gain bound keeping gamma = 0.6 within gain bound 200: CLARABEL "
+        "failed numerically on the fixed-gamma LMIs of this search in both coordinates, and minimising gamma under "
+        "the bound (objective 'min_gamma', the same LMIs) failed (status: solver_error) at the cap too, in both "
+        "coordinates, which does not show that no gains exist: raise gain_bound, try solver 'SCS', or ask for a "
         "larger gamma; or change mu: " + ADVICE)
+
+
+def test_min_gain_whose_fixed_gamma_sdps_fail_numerically_judges_each_bound_by_minimising_gamma(monkeypatch):
+    """The paper's model, gamma = 0.3, with every fixed-gamma SDP failing numerically (as Clarabel's do on the
+    lateral model at mu = 3): the search judges each gain bound by min_gamma's SDP under it, and finds the bound
+    the plain search finds (28.91, both to 2 %), its gains checked without the LMI."""
+    graph = Topology.paper_both_way()
+    options = DesignOptions(objective="min_gain", gamma=0.3)
+    plain = synthesize_gains(paper_model(), graph, options)
+    failing_solves(monkeypatch, lambda problem: problem.options.objective == "min_gain")
+    result = synthesize_gains(paper_model(), graph, options)
+    assert result.info.gain_bound == pytest.approx(plain.info.gain_bound, rel=0.05)
+    assert assert_certified(result, graph, gain_bound=result.info.gain_bound) < 0.3
+    assert any("each gain bound was judged by minimising gamma under it" in note for note in result.info.messages)
+    assert not any("judged" in note for note in plain.info.messages)  # a search that solves is never re-made
+
+
+def test_min_gain_on_the_lateral_model_at_mu_3_is_designed_where_its_fixed_gamma_sdps_fail(monkeypatch):
+    """`wingwatch design --objective min_gain --gamma 2 --mu 3` on the lateral model failed ("CLARABEL failed
+    numerically ... within gain bound 200"), although min_gamma certifies 1.70 there: the search now finds gains
+    keeping gamma = 2 within the cap, checked without the LMI. Below what min_gamma certifies under the cap, with
+    the fixed-gamma SDPs failing numerically (as Clarabel's do at gamma = 1.65; at 1.6 it says infeasible), the
+    message gives that gamma, which min_gamma's own design (the public API) verifies."""
+    model, graph = lateral_model(), Topology.paper_both_way()
+    result = synthesize_gains(model, graph, DesignOptions(objective="min_gain", gamma=2.0, mu=3.0))
+    assert result.info.gain_bound <= 200.0
+    assert assert_certified(result, graph, gain_bound=result.info.gain_bound) < 2.0
+    best = synthesize_gains(model, graph, DesignOptions(mu=3.0))
+    assert assert_certified(best, graph) < best.gamma < 1.8
+    failing_solves(monkeypatch, lambda problem: problem.options.objective == "min_gain")
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(model, graph, DesignOptions(objective="min_gain", gamma=1.6, mu=3.0))
+    said = str(caught.value)
+    assert said.startswith("gamma = 1.6 cannot be certified with the requested pole region within gain bound 200")
+    asked = float(re.search(r"ask for gamma >= ([0-9.]+),", said)[1])
+    assert f"certifies gamma = {best.gamma:.6g} at best under the cap (verified)" in said
+    assert best.gamma <= asked < best.gamma + 0.01  # three digits, rounded up: what is asked for can be kept
 
 
 def test_min_gain_beyond_reach_at_mu_1_2_on_a_large_fault_matrix_names_mu():

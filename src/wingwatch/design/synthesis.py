@@ -10,6 +10,7 @@ Every solution is verified independently before it is returned.
 from __future__ import annotations
 
 import functools
+import math
 import numbers
 import time
 import warnings
@@ -447,6 +448,8 @@ class _Attempt:
 
     ``retry``: what the same solve did in the mu-free coordinates when it was retried there and failed too.
     ``gain_bound``: for objective min_gain, the smallest gain bound its bisection found (None: none within the cap).
+    ``at_the_cap``: for objective min_gain whose fixed-gamma SDPs failed numerically, min_gamma's design at the
+    cap (:func:`_min_gain_through_min_gamma`), for the message when it does not keep gamma either.
     """
 
     problem: _Problem
@@ -457,11 +460,17 @@ class _Attempt:
     solver_gamma: float | None = None
     retry: str = ""
     gain_bound: float | None = None
+    at_the_cap: "_Attempt | None" = None
 
     @property
     def ok(self) -> bool:
         """Verified gains were found."""
         return self.verification is not None and self.verification.ok
+
+    @property
+    def failed_numerically(self) -> bool:
+        """The solver failed numerically (no status that says feasible or not), and so did its retry if any."""
+        return self.status == "solver_error" and self.retry in ("", "failed (status: solver_error)")
 
     def outcome(self) -> str:
         """What the solve did, for a message: "failed (status: ...)" or "returned gains that fail verification"."""
@@ -519,13 +528,60 @@ def _solve_design(data: ErrorData, model, outputs, topology, region, options, me
     second = _attempt_in(mu_free_coordinates(model, options.mu), data, model, outputs, topology, region, options)
     if not second.ok:
         first.retry = second.outcome()
+        _add_solves(first, [second])
+        if options.objective == "min_gain" and options.gain_bound is not None and first.failed_numerically:
+            return _min_gain_through_min_gamma(first, data, model, outputs, topology, region, options, messages)
         return first
-    second.problem.solve_time += first.problem.solve_time
-    second.problem.n_solves += first.problem.n_solves
+    _add_solves(second, [first])
     messages.append(f"{options.solver} {first.outcome()} in the estimator's coordinates; these gains were "
                     "solved for in the mu-free coordinates [e_x; e_f] = [[I, 0], [mu F^T, I]] xi (the same LMIs "
                     "after a congruence, so the same certificate, verified as always)")
     return second
+
+
+def _add_solves(attempt: _Attempt, others: list[_Attempt]) -> None:
+    """Count the solver time and solves of the ``others`` in ``attempt``'s (the one a result reports)."""
+    for other in others:
+        attempt.problem.solve_time += other.problem.solve_time
+        attempt.problem.n_solves += other.problem.n_solves
+
+
+def _min_gain_through_min_gamma(failed: _Attempt, data: ErrorData, model, outputs, topology, region,
+                                options: DesignOptions, messages: list) -> _Attempt:
+    """min_gain's bisection of the gain bound, each bound judged by min_gamma's SDP under it: the bound keeps
+    gamma when the smallest gamma certified under it (verified, either coordinates: :func:`_solve_design`) is at
+    most the fixed one. Returns the gains of the smallest such bound, verified at the fixed gamma, else
+    ``failed`` with min_gamma's design at the cap (``at_the_cap``) for the message.
+
+    Made when the fixed-gamma SDPs failed numerically at the cap in both coordinates: their feasibility
+    problems (no objective) are the hardest for an interior-point solver near the edge of the feasible set,
+    and min_gamma's optimisation of the same LMIs solves where they fail (the lateral model at mu = 3,
+    docs/design.md section 4). Feasibility is still monotone in the bound, so the bisection is valid; a bound
+    at which min_gamma fails numerically counts as not keeping gamma, so the bound found may be above the
+    smallest, never below a verified one.
+    """
+    designs: dict[float, _Attempt] = {}
+
+    def keeps_gamma(kappa: float) -> bool:
+        design = _solve_design(data, model, outputs, topology, region,
+                               replace(options, objective="min_gamma", gamma=None, gain_bound=kappa), [])
+        designs[kappa] = design
+        return design.ok and design.verification.gamma <= options.gamma * (1 + 1e-6)
+
+    bound = _bisected(keeps_gamma, options.gain_bound)
+    _add_solves(failed, designs.values())
+    if bound is None:
+        failed.at_the_cap = designs[options.gain_bound]
+        return failed
+    found = designs[bound]
+    attempt = _check_attempt(found.problem, found.status, model, outputs, topology, region, options)
+    attempt.gain_bound = bound
+    attempt.problem.solve_time, attempt.problem.n_solves = failed.problem.solve_time, failed.problem.n_solves
+    messages.append(f"{options.solver} failed numerically on the fixed-gamma LMIs of this search in both "
+                    "coordinates; each gain bound was judged by minimising gamma under it (objective "
+                    "'min_gamma', the same LMIs), which it solves here, and kept if that gamma is at most "
+                    f"{number(options.gamma)}")
+    return attempt
 
 
 def _attempt_in(coordinates, data: ErrorData, model, outputs, topology, region, options) -> _Attempt:
@@ -595,24 +651,34 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
         bounds = _bounds(_estimator(model, outputs, options, *sol[:3]), sol[0], region, None)
         return bounds["lyapunov"] and bounds["gamma"] <= options.gamma * (1 + 1e-6)
 
-    if options.gain_bound is not None:
-        lo, hi = 0.0, float(options.gain_bound)
+    bound = _bisected(feasible, options.gain_bound)
+    if bound is None:
+        return statuses[-1], None
+    problem.kappa.value = bound
+    return problem.solve(), bound
+
+
+def _bisected(feasible, cap: float | None) -> float | None:
+    """The smallest gain bound, to 2 %, at which ``feasible(bound)`` holds (monotone: true above some bound),
+    looking below ``cap``; None when it fails at the cap. Without a cap it brackets the bound by factors of 4
+    from 1, up to :data:`_MAX_GAIN_BOUND` (None beyond)."""
+    if cap is not None:
+        lo, hi = 0.0, float(cap)
         if not feasible(hi):
-            return statuses[-1], None
+            return None
     else:
         lo, hi = 0.0, 1.0
         while not feasible(hi):
             lo, hi = hi, 4.0 * hi
             if hi > _MAX_GAIN_BOUND:
-                return statuses[-1], None
+                return None
     while hi - lo > 0.02 * hi:
         mid = 0.5 * (lo + hi)
         if feasible(mid):
             hi = mid
         else:
             lo = mid
-    problem.kappa.value = hi
-    return problem.solve(), hi
+    return hi
 
 
 def _min_gain_infeasible_message(attempt: _Attempt, options: DesignOptions, model: LinearModel) -> str:
@@ -622,7 +688,9 @@ def _min_gain_infeasible_message(attempt: _Attempt, options: DesignOptions, mode
     numerically there (in both coordinates) shows nothing of the kind, and the message says so.
     """
     gamma = number(options.gamma)
-    if attempt.status == "solver_error" and attempt.retry in ("", "failed (status: solver_error)"):
+    if attempt.at_the_cap is not None:
+        message = _through_min_gamma_message(attempt.at_the_cap, options)
+    elif attempt.failed_numerically:
         bound = (f"any gain bound up to {number(_MAX_GAIN_BOUND)}" if options.gain_bound is None else
                  f"gain bound {number(options.gain_bound)}, the cap of the search for the smallest gain bound")
         message = (f"{options.solver} failed numerically on the LMIs of gamma = {gamma} with the requested pole "
@@ -639,6 +707,26 @@ def _min_gain_infeasible_message(attempt: _Attempt, options: DesignOptions, mode
                    "that the LMIs cannot certify): raise gain_bound, disable it for an uncapped search, or ask for a "
                    "larger gamma")
     return message + _sentence(_mu_advice(model, options), "; or change mu: ")
+
+
+def _through_min_gamma_message(at_the_cap: _Attempt, options: DesignOptions) -> str:
+    """Why min_gain found no bound when its fixed-gamma SDPs failed numerically and min_gamma's judged the bounds
+    (:func:`_min_gain_through_min_gamma`): gamma below the smallest min_gamma certifies at the cap, or min_gamma
+    failing there too."""
+    gamma, cap = number(options.gamma), number(options.gain_bound)
+    why = (f"{options.solver} failed numerically on the fixed-gamma LMIs of this search in both coordinates, and "
+           "minimising gamma under the bound (objective 'min_gamma', the same LMIs)")
+    if at_the_cap.ok:
+        best = at_the_cap.verification.gamma
+        scale = 10.0 ** (2 - math.floor(math.log10(best)))  # three significant digits, rounded up: it keeps best
+        return (f"gamma = {gamma} cannot be certified with the requested pole region within gain bound {cap}, the "
+                f"cap of the search for the smallest gain bound: {why} certifies gamma = {number(best)} at best "
+                f"under the cap (verified); ask for gamma >= {number(math.ceil(best * scale) / scale)}, or raise "
+                "gain_bound")
+    other = " or ".join(repr(name) for name in SOLVERS if name != options.solver)
+    return (f"{options.solver} could not search for the smallest gain bound keeping gamma = {gamma} within gain "
+            f"bound {cap}: {why} {at_the_cap.outcome()} at the cap too, in both coordinates, which does not show "
+            f"that no gains exist: raise gain_bound, try solver {other}, or ask for a larger gamma")
 
 
 def _cap_text(options: DesignOptions) -> str:
