@@ -3600,7 +3600,8 @@ def test_a_campaign_keeps_detection_metrics_per_run_and_summarizes_them_as_rates
 
 
 def test_an_unknown_detection_metric_is_refused_with_the_known_ones():
-    with pytest.raises(ScenarioError, match="unknown metric.*detected.*known: detection_delay, crosstalk_hold, missed_detection"):
+    known = "known: detection_delay, crosstalk_hold, missed_detection"
+    with pytest.raises(ScenarioError, match=f"unknown metric.*detected.*{known}"):
         parse_campaign({"scenario": "paper_no_wind", "runs": 2, "metrics": {"detection": ["detected"]}})
 
 

@@ -677,7 +677,8 @@ def test_the_detection_metrics_say_how_much_of_the_delay_the_crosstalk_rule_held
     console.print(_detection_table("held", {"detection": detection_metrics(ds)}))
     text = console.export_text()
     (row,) = [line.split() for line in text.splitlines() if line.split()[:2] == ["│", "F2"]]
-    assert "held [s]" in text and row[3:6] == [f"{metrics['F2']['detection_delay']:.3g}", "│", f"{t_detect - alone:.3g}"]
+    assert "held [s]" in text
+    assert row[3:6] == [f"{metrics['F2']['detection_delay']:.3g}", "│", f"{t_detect - alone:.3g}"]
 
 
 def _line_with_a_leaving_f2(faults: list[dict], gains: str) -> dict:
