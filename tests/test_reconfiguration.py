@@ -2,6 +2,7 @@
 
 import math
 import re
+import warnings
 
 import networkx as nx
 import numpy as np
@@ -13,7 +14,8 @@ from wingwatch.design import SpectrumRegion, synthesize_gains
 from wingwatch.errors import ScenarioError, SimulationError, TopologyError
 from wingwatch.estimator import ErrorSystem, IntermediateEstimator
 from wingwatch.presets import paper_estimator, paper_model
-from wingwatch.reconfigure import FormationGraph
+from wingwatch.reconfigure import (CutOffByDepartureWarning, CutOffByRadioFailureWarning, FormationGraph,
+                                   JoinedByRewiringWarning)
 from wingwatch.scenario import load_scenario
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Step
 from wingwatch.simulate import Simulation
@@ -55,9 +57,12 @@ def test_on_a_directed_graph_new_links_are_both_ways_and_named_so():
 
 
 def _fig4_simulation(duration=12.0, **kwargs):
+    """Fig. 4's graph, F2's radio lost at 5 s (F3 cut off without rewiring: the warning is tested elsewhere)."""
     faults = FaultSchedule(4, 1, {1: [(0, Step(2.0, 2.0))]})
-    return Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=duration,
-                      dt=0.01, communication=[CommunicationFailure(2, "transceiver", 5.0)], **kwargs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CutOffByDepartureWarning)
+        return Simulation(paper_estimator(), Topology.paper_fig4(), faults, DisturbanceModel(1), duration=duration,
+                          dt=0.01, communication=[CommunicationFailure(2, "transceiver", 5.0)], **kwargs)
 
 
 def test_follower2_leaves_and_the_graph_becomes_eq21():
@@ -139,8 +144,11 @@ def test_rewiring_reads_the_graph_without_the_temporary_radio_failure_and_the_ev
     """
     line = Topology.family("line", 8)
     failures = [CommunicationFailure(3, "receiver", 3.0, 8.0), CommunicationFailure(6, "transceiver", 5.0)]
-    ds = Simulation(paper_estimator(), line, FaultSchedule(8, 1), DisturbanceModel(1), duration=9.0, dt=0.01,
-                    communication=failures).run()
+    with pytest.warns(CutOffByRadioFailureWarning, match=r"F3's receiver failure from 3 s to 8 s .*: agents F4, F5, "
+                                                          r"F6, F7 no longer receive the leader's information"):
+        sim = Simulation(paper_estimator(), line, FaultSchedule(8, 1), DisturbanceModel(1), duration=9.0, dt=0.01,
+                         communication=failures)
+    ds = sim.run()
     (_, _, _, detail), = _events(ds, "reconfiguration")
     assert detail.startswith("new links: F7-F5;")
     checks = {t: d for t, _, _, d in _events(ds, "gains_reverified")}
@@ -155,8 +163,10 @@ def test_the_agents_cut_off_from_the_leader_are_named_as_the_reconfiguration_nam
     n = 20
     line = Topology.family("line", n)
     failure = CommunicationFailure(1, "receiver", 1.0, 2.0)
-    ds = Simulation(paper_estimator(), line, FaultSchedule(n, 1), DisturbanceModel(1), duration=3.0, dt=0.01,
-                    communication=[failure]).run()
+    with pytest.warns(CutOffByRadioFailureWarning, match=r"agents F2, F3, F4, F5, F6, F7, F8, F9 and 10 more no "):
+        sim = Simulation(paper_estimator(), line, FaultSchedule(n, 1), DisturbanceModel(1), duration=3.0, dt=0.01,
+                         communication=[failure])
+    ds = sim.run()
     checks = {t: d for t, _, _, d in _events(ds, "gains_reverified")}
     cut_off = [f"F{k}" for k in range(1, n)]
     heard = nx.DiGraph([(j, i) for i, j in zip(*line.adjacency_sparse.nonzero()) if i != 1])  # j -> i: i hears j
@@ -1093,7 +1103,8 @@ def test_a_rewiring_that_joins_a_group_cut_off_from_the_start_says_so_and_its_es
     assert joined == {"F4", "F5"} and nx.descendants(before, "L") - nx.descendants(without_f2, "L") == {"F2", "F3"}
     start = Topology.from_networkx(before, leader="L")
     faults = FaultSchedule(6, 1, {1: [(0, Step(1.0, onset=1.2))], 5: [(0, Step(0.5, onset=0.2))]})
-    with pytest.warns(CutOffAtStartWarning, match=r"^agents F4, F5 are not connected to the leader L in the "):
+    with (pytest.warns(CutOffAtStartWarning, match=r"^agents F4, F5 are not connected to the leader L in the "),
+          pytest.warns(JoinedByRewiringWarning, match=r"also join F4, F5 \(cut off from the start\)")):
         sim = Simulation(IntermediateEstimator(model, gains), start, faults, DisturbanceModel(1), duration=2.0, dt=dt,
                          record_dt=dt, communication=[CommunicationFailure("F2", "transceiver", 1.0)])
     ds = sim.run()
