@@ -11,7 +11,7 @@ from wingwatch.comms import CommunicationFailure
 from wingwatch.errors import ScenarioError, SimulationError
 from wingwatch.flight import FlightConfig, load_flight_config
 from wingwatch.flight.formation import assign_slots, slot_offsets
-from wingwatch.flight.source import _track_clearance
+from wingwatch.flight.source import CollisionGeometryWarning, _track_clearance
 from wingwatch.presets import paper_estimator
 from wingwatch.signals import DisturbanceModel, FaultSchedule
 from wingwatch.simulate import Simulation
@@ -196,6 +196,74 @@ def test_each_uav_that_leaves_homes_along_the_tangent_to_its_own_circle():
         assert circle - 8.0 < flown.min() and flown.max() < circle
 
 
+def _exit_by_brute_force(flight, agent: int, earlier: dict[int, np.ndarray]) -> tuple[int, np.ndarray, np.ndarray]:
+    """The exit direction docs/flight.md section 8 prescribes for ``agent`` leaving now, from the flight's state
+    alone: every candidate track sampled every 5 mm against every obstacle moved along with it.
+
+    The leader flies straight east, so the track's frame is the leader's position with heading 0; every UAV
+    counts where its velocity relative to the leader takes it in the reaction time; those of ``earlier``
+    (agent: direction) slide along their own exit tracks, begun at the same instant. Returns the index of
+    the direction, whether each clears everything, and each one's closest approach to what it does not clear.
+    """
+    config, n = flight.config, flight.n_agents
+    escape, state = config.escape, flight.state()
+    x, y, psi, v = (state[name][0] for name in ("pos_x", "pos_y", "heading", "speed"))
+    relative_velocity = np.column_stack([v * np.cos(psi) - v[0], v * np.sin(psi)])
+    reaction = 1.0 / min(config.max_turn_rate, config.max_lateral_accel / config.airspeed)
+    ahead = np.column_stack([x - x[0], y - y[0]]) + reaction * relative_velocity
+    s = np.linspace(0.0, escape.distance / escape.speed, 12001)[:, None]  # time along the track, s
+    obstacles = [np.broadcast_to(point, s.shape[:1] + (2,)) for j in range(n) if j != agent and j not in earlier
+                 for point in ([ahead[j], flight.offsets[j]] if j else [ahead[j]])]  # a UAV in formation, its slot
+    obstacles += [ahead[j] + escape.speed * s * d for j, d in earlier.items()]
+    obstacles = np.array(obstacles)  # (P, S, 2)
+    angles = 2.0 * math.pi * np.arange(escape.directions) / escape.directions
+    clear, closest = [], []
+    for angle in angles:
+        track = ahead[agent] + escape.speed * s * np.array([math.cos(angle), math.sin(angle)])
+        distance = np.hypot(*(track - obstacles).transpose(2, 0, 1))  # (P, S)
+        cleared = ((distance.min(axis=1) >= np.minimum(distance[:, 0], escape.clearance) - 1e-9)
+                   & (distance[:, -1] >= escape.clearance))
+        clear.append(cleared.all())
+        closest.append(distance[~cleared].min(initial=np.inf))
+    clear, closest = np.array(clear), np.array(closest)
+    station = -np.array([x[0], y[0]]) - ahead[agent]  # the ground station, (0, 0), in the frame
+    off_bearing = np.abs(np.angle(np.exp(1j * (angles - math.atan2(station[1], station[0])))))
+    chosen = clear if clear.any() else closest == closest.max()
+    return int(np.argmin(np.where(chosen, off_bearing, np.inf))), clear, closest
+
+
+def test_a_pair_colliding_inside_a_column_leaves_it_as_the_rule_says_and_hits_nobody():
+    """F3 and F4 of a 10 m column start 1.5 m apart and leave at the first supervisor instant (0.1 s).
+
+    No track of the second clears everything (a 20 m clearance), so it takes the largest closest approach
+    to what it does not clear. Counted over everything, its partner (1.6 m off at the start of every track)
+    made the tracks tie and the first to reach it won: 15 degrees off straight ahead here, and straight
+    ahead along the column in a 70-UAV column, a track that touched five UAVs in turn. The chosen
+    directions are checked against a brute-force sampling of every candidate track, and nobody touches
+    anybody after the pair's own contact at t = 0.
+    """
+    offsets = [(1.4, 3.3), (1.3, -5.2), (-4.4, 1.0), (4.6, -0.1), (1.5, 1.2), (0.1, 2.2), (-2.9, -0.7)]
+    config = FlightConfig(formation={"shape": "column", "spacing": 10.0}, initial_offsets=offsets,
+                          escape={"clearance": 20.0}, collision={"enabled": True, "r_min": 4.0, "r_desire": 8.0,
+                                                                 "r_max": 20.0, "avoidance_gain": 0.0})
+    with pytest.warns(CollisionGeometryWarning, match="followers 3 and 4 start 1.49 m apart"):
+        flight = start(config, 8, [0])
+    fly_span(flight, 0.0, 0.1)
+    assert [hit[2:4] for hit in flight.pop_collisions()] == [(3, 4)]
+    earlier = {}
+    for agent in (3, 4):
+        best, clear, closest = _exit_by_brute_force(flight, agent, earlier)
+        flight.depart(0, agent, 0.1)
+        angle = 2.0 * math.pi * best / config.escape.directions
+        direction = flight._escape[agent, 2:4]
+        np.testing.assert_allclose(direction, [math.cos(angle), math.sin(angle)], atol=1e-12)
+        earlier[agent] = direction.copy()
+    assert not clear.any() and np.sort(closest)[-2] < closest.max() - 1.0  # the fallback, no near tie
+    assert np.all(closest[:3] < 2.0)  # straight ahead (and near it) would pass within 2 m of somebody
+    fly_span(flight, 0.1, 60.0)
+    assert flight.pop_collisions() == []
+
+
 def test_track_clearance_against_the_geometry_of_point_and_segment():
     """Closest approaches worked out by hand (point to segment), and the rule for a point already close."""
     start = np.array([1.0, 2.0])
@@ -204,15 +272,16 @@ def test_track_clearance_against_the_geometry_of_point_and_segment():
     clear, closest = _track_clearance(start, np.broadcast_to(tracks, (2, 3, 2)), points, 1.0)
     # track 0 passes 3 m below (5, 5) and starts 5 m from (-2, 6), which lies behind it; track 1 (empty) is
     # its start, 5 m from both; track 2 runs at right angles to (5, 5) and ends at (-2, 6)
-    np.testing.assert_allclose(closest, [3.0, 5.0, 0.0], atol=1e-12)
+    # (the closest approach counts only the points a track does not clear: none for the first two)
     np.testing.assert_array_equal(clear, [True, True, False])
+    np.testing.assert_allclose(closest, [np.inf, np.inf, 0.0], atol=1e-12)
     # a point 2 m off the start, inside a clearance of 10 m: a track straight away from it that ends 10 m off
     # clears it; one sideways (ending sqrt(40) m off), one away ending 8 m off, or one towards it, does not
     point = np.array([[1.0, 0.0]])
     tracks = np.array([[[0.0, 8.0], [6.0, 0.0], [0.0, 6.0], [3.0, -4.0]]])
     clear, closest = _track_clearance(start, tracks, point, 10.0)
     np.testing.assert_array_equal(clear, [True, False, False, False])
-    np.testing.assert_allclose(closest, [2.0, 2.0, 2.0, 1.2], atol=1e-12)  # (-0.96, -0.72) off the last one
+    np.testing.assert_allclose(closest, [np.inf, 2.0, 2.0, 1.2], atol=1e-12)  # (-0.96, -0.72) off the last one
 
 
 def test_assignment_minimises_the_sum_of_squared_distances():

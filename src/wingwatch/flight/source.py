@@ -276,7 +276,8 @@ class FormationFlight(ControlSource):
         (:func:`_track_clearance`: never closer than ``escape.clearance``, or
         for one already closer, never closer than then and that far apart at
         the end) and points closest to the ground station; if none clears them
-        all, the one with the largest closest approach. The UAVs in the
+        all, the one with the largest closest approach to those it does not
+        clear (the closest to the station among equals). The UAVs in the
         formation count where they are and where their slots are, those on
         their own exit tracks where they will be (:meth:`_exit_obstacles`).
         """
@@ -290,7 +291,9 @@ class FormationFlight(ControlSource):
         station = _into_frame(frame, *self.config.ground_station) - here
         bearing = math.atan2(station[1], station[0])
         off_bearing = np.abs(np.angle(np.exp(1j * (angles - bearing))))
-        best = np.argmin(np.where(clear, off_bearing, np.inf)) if clear.any() else np.argmax(closest)
+        # the clear ones, else the ones that come least close to what they do not clear; ties to the station
+        chosen = clear if clear.any() else closest == closest.max()
+        best = np.argmin(np.where(chosen, off_bearing, np.inf))
         # homing turns away from the formation: to the side the exit track went
         side_of = directions[best, 1] if abs(directions[best, 1]) > 1e-9 else station[1]
         return np.array([here[0], here[1], directions[best, 0], directions[best, 1], t,
@@ -504,13 +507,17 @@ def _turned(vector: np.ndarray, source: tuple[float, float, float, float],
 
 def _track_clearance(start: np.ndarray, displacement: np.ndarray, points: np.ndarray,
                      clearance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Whether each candidate track keeps clear of every point, and its closest approach to any (m); each (D,).
+    """Whether each candidate track keeps clear of every point, and its closest approach to those it does not clear
+    (m, inf for a track that clears them all); each (D,).
 
     Relative to point p, the track runs from ``start`` (2,) to start +
     ``displacement[p, d]`` (m). It clears the point if it never comes closer
     than ``clearance`` (m); or, for a point already closer than that (a UAV
     it has just touched), if it never comes closer than it is now and ends
     at least ``clearance`` away: it moves off, rather than staying alongside.
+    A point cleared does not count in the closest approach: a collided
+    partner that every track moving off it starts next to would otherwise
+    make them all tie at its present distance.
     """
     rel = points - start  # (P, 2)
     # a zero-length segment (projection 0) is its start
@@ -519,8 +526,8 @@ def _track_clearance(start: np.ndarray, displacement: np.ndarray, points: np.nda
     closest = np.hypot(*np.moveaxis(rel[:, None] - fraction[..., None] * displacement, -1, 0))
     final = np.hypot(*np.moveaxis(rel[:, None] - displacement, -1, 0))
     now = np.hypot(rel[:, 0], rel[:, 1])[:, None]  # equal to closest where the track moves straight off
-    clear = np.all((closest >= np.minimum(now, clearance)) & (final >= clearance), axis=0)
-    return clear, closest.min(axis=0, initial=np.inf)
+    cleared = (closest >= np.minimum(now, clearance)) & (final >= clearance)  # (P, D)
+    return np.all(cleared, axis=0), np.where(cleared, np.inf, closest).min(axis=0, initial=np.inf)
 
 
 def _check_slot_spacing(offsets: np.ndarray, r_desire: float, gain: float) -> None:
