@@ -1645,3 +1645,38 @@ def test_a_formation_of_more_than_12_uavs_gets_a_health_overview_of_every_uav(tm
     assert plots.FIGURE_VARIABLES[plots.plot_health_overview] == ("health",)
     table = (Path(__file__).parents[1] / "docs" / "figures.md").read_text(encoding="utf-8")
     assert "| `health_overview_no_wind`, `_wind` |" in table
+
+
+def test_a_run_of_many_events_labels_the_most_important_and_ticks_the_rest(monitored, tmp_path):
+    """col200 (200 UAVs, 48 departures, 68 collisions): the timeline numbered 45 events, a legend taller than the
+    figure, whose layout collapsed ("constrained_layout not applied" in the command's output), numbers stacked in
+    columns over the bars. Now MAX_EVENT_LABELS instants keep labels and lines, the detection of a UAV drawn
+    first, the earliest next; the others are ticks at the top, counted in the legend's last entry."""
+    import warnings
+
+    from _text_fit import overlapping_texts, texts_outside
+
+    ds = monitored.copy()
+    extra = [(0.5 + 0.9 * k, f"gust {k}") for k in range(30)]  # of the whole formation: on the timeline's top
+    ds.attrs["events"] = extra
+    table_events = {(float(t), str(a), str(k)) for t, a, k in zip(ds["event_time"].values, ds["event_agent"].values,
+                                                                  ds["event_kind"].values)
+                    if k in plots.MARKED_EVENTS and float(t) <= float(ds["time"][-1])}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # matplotlib's collapsed layout warned
+        fig = plots.plot_health_timeline(ds)
+        plots.save_figure(fig, tmp_path, "timeline")
+    (ax,) = fig.get_axes()
+    labels = [text.get_text() for text in ax.texts]
+    keys = [label for label in _legend_labels(fig) if label[0] in "①②③④⑤⑥⑦⑧⑨⑩("]
+    labelled = [label for label in labels if label[0] not in "①②③④⑤⑥⑦⑧⑨⑩("] + keys
+    assert len(labelled) == plots.MAX_EVENT_LABELS
+    assert any("F1 detection" in label for label in labelled)  # the detection of a UAV drawn outranks the gusts
+    gusts = sorted(int(label.split("gust ")[1].split()[0]) for label in labelled if "gust" in label)
+    assert gusts == list(range(len(gusts)))  # the earliest of equal rank
+    ticks = [line for line in ax.get_lines() if line.get_gid() == "unlabelled event"]
+    unlabelled = len(extra) + len(table_events) - len(labelled)  # every event drawn is labelled or ticked
+    ticked = {float(line.get_xdata()[0]) for line in ticks}
+    assert {t for t, _ in extra[len(gusts):]} <= ticked <= {t for t, _ in extra} | {t for t, _, _ in table_events}
+    assert _legend_labels(fig)[-1] == plots.unlabelled_note(unlabelled)
+    assert not overlapping_texts(fig) and not texts_outside(fig)

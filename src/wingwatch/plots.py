@@ -108,7 +108,7 @@ import textwrap
 import tomllib
 import warnings
 import weakref
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
@@ -702,7 +702,8 @@ def event_label(events: Iterable[tuple[str | None, str]]) -> str:
 
     The agent is written once when it is the same for all ("F2 link loss,
     departure"), else before each kind, and once for the agents with the
-    same kind ("F1, F3 fault, F2 link loss"); an event of no agent (None,
+    same kind ("F1, F3 fault, F2 link loss"; of more than :data:`LABEL_AGENTS`
+    agents, the first and how many more); an event of no agent (None,
     the whole formation) is its text alone. Events without text are left out.
 
     Parameters
@@ -717,6 +718,8 @@ def event_label(events: Iterable[tuple[str | None, str]]) -> str:
     'F2 link loss, departure'
     >>> event_label([("F1", "fault"), ("F3", "fault"), ("F2", "link loss"), (None, "redesign")])
     'F1, F3 fault, F2 link loss, redesign'
+    >>> event_label([(f"F{k}", "departure") for k in range(1, 19)] + [("F40", "collision")])
+    'F1, F2, F3 and 15 more departure, F40 collision'
     """
     events = list(dict.fromkeys((agent or None, text) for agent, text in events if text))
     agents = {agent for agent, _ in events}
@@ -725,7 +728,19 @@ def event_label(events: Iterable[tuple[str | None, str]]) -> str:
     by_text: dict[str, list[str]] = {}
     for agent, text in events:
         by_text.setdefault(text, []).extend([agent] if agent else [])
-    return ", ".join(f"{', '.join(names)} {text}" if names else text for text, names in by_text.items())
+    return ", ".join(f"{_some_agents(names)} {text}" if names else text for text, names in by_text.items())
+
+
+#: Most agents an event label names for one kind of event ("F1, F2, F3 and 15 more departure").
+LABEL_AGENTS = 4
+
+
+def _some_agents(names: Sequence[str]) -> str:
+    """``names`` joined, or the first of more than :data:`LABEL_AGENTS` and how many more: 18 UAVs that left at
+    one instant made a label wider than the figure."""
+    if len(names) <= LABEL_AGENTS:
+        return ", ".join(names)
+    return f"{', '.join(names[:LABEL_AGENTS - 1])} and {len(names) - LABEL_AGENTS + 1} more"
 
 
 #: Event kinds drawn as vertical lines (fault onsets have their own per-agent marks;
@@ -1452,32 +1467,122 @@ def _data_range(axes: Sequence[Axes]) -> tuple[float, float]:
     return min(lows, default=math.inf), max(highs, default=-math.inf)
 
 
-def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark]) -> None:
+def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark], drawn_agents: Collection[str] = ()) -> None:
     """Draw the marks on the panels that show them, and label each event once.
 
     An agent's fault onset and detection go on its own panel only (its own
     row of a timeline); the other events on every panel. An event is
     labelled on its agent's panel, or, for one of the whole formation or of
     an agent without a panel, on the first labelled panel, by the one rule
-    of :func:`_label_marks`; the plot gets headroom for the labels.
+    of :func:`_label_marks`; the plot gets headroom for the labels. Of more
+    than :data:`MAX_EVENT_LABELS` instants to label, the most important keep
+    their labels and lines (:func:`_most_important`: those of the UAVs drawn,
+    the panels' and the rows' and any in ``drawn_agents``, first), the others
+    are ticks at the top (:func:`_minor_tick`), which the legend counts.
     """
     shown = {panel.agent for panel in panels}
     first = next((panel for panel in panels if panel.labelled), None)
-    labelled, lines = {}, {}
+    drawn = {panel.ax: [mark for mark in marks if panel.shows(mark)] for panel in panels}
+    labelled = {panel.ax: [mark for mark in drawn[panel.ax] if mark.text and panel.labelled and (
+        panel.agent is None or mark.agent == panel.agent or (mark.agent not in shown and panel is first))]
+        for panel in panels}
+    drawn_agents = {*drawn_agents, *(agent for panel in panels for agent in (panel.agent, *panel.rows) if agent)}
+    dropped = _most_important(labelled, drawn_agents)
+    lines = {}
     for panel in panels:
-        drawn = [mark for mark in marks if panel.shows(mark)]
-        for mark in {(mark.time, mark.kind, panel.rows.get(mark.agent)): mark for mark in drawn}.values():
-            _mark_line(panel, mark)  # one line for the events of a kind at one instant
-        lines[panel.ax] = sorted({(mark.time, _mark_row(panel, mark)) for mark in drawn},
-                                 key=lambda line: (line[0], -1 if line[1] is None else line[1]))
-        labelled[panel.ax] = [mark for mark in drawn if mark.text and panel.labelled and (
-            panel.agent is None or mark.agent == panel.agent or (mark.agent not in shown and panel is first))]
+        at: dict[tuple, list[_Mark]] = {}
+        for mark in drawn[panel.ax]:
+            at.setdefault((mark.time, mark.kind, panel.rows.get(mark.agent)), []).append(mark)
+        minor = {key for key, group in at.items() if all(_event_key(mark) in dropped for mark in group)}
+        for key, group in at.items():  # one line for the events of a kind at one instant
+            (_minor_tick if key in minor else _mark_line)(panel, group[0])
+        lines[panel.ax] = sorted({(key[0], _mark_row(panel, group[0])) for key, group in at.items()
+                                  if key not in minor}, key=lambda line: (line[0], -1 if line[1] is None else line[1]))
     if any(labelled.values()):  # lay the figure out first: the labels are placed by the panels' drawn widths
         panels[0].ax.get_figure().get_layout_engine().execute(panels[0].ax.get_figure())
     _add_headroom({panel.ax: _label_marks(panel, labelled[panel.ax], lines[panel.ax]) for panel in panels})
+    if dropped:  # after the numbered marks' keys, the last entry of the legend (_legend_entries)
+        panels[-1].ax.plot([], [], linestyle="none", gid=EVENT_KEY, label=unlabelled_note(len(dropped)),
+                           **_MINOR_KEY)
 
 
-def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = ()) -> None:
+#: Most instants a figure labels (beside their lines, or numbered with a key in the legend): a run of 200 UAVs
+#: with 68 collisions and 48 departures numbered 48 of them, a legend taller than the figure, whose layout then
+#: collapsed; the others' lines are drawn unlabelled (:func:`_most_important`).
+MAX_EVENT_LABELS = 8
+
+#: Rank of the events that keep their labels where there are more than :data:`MAX_EVENT_LABELS` (lowest first, then
+#: the earliest), by their text; a fault onset and a detection come first, by their kind, and an event of
+#: ``attrs["events"]`` (a text of its own) after the gain redesigns.
+EVENT_RANK = {"redesign": 1, "gains uncertified": 1, "link loss": 3, "link restored": 3, "left": 4, "departure": 5,
+              "collision": 6}
+
+
+def _event_rank(mark: _Mark) -> int:
+    return {"fault onset": -1, "detection": 0}.get(mark.kind, EVENT_RANK.get(mark.text, 2))
+
+
+def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[str]) -> set[tuple]:
+    """Keep in ``labelled`` (the marks to label on each panel) the labels of the :data:`MAX_EVENT_LABELS` most
+    important instants of the figure, each the marks one label joins (:func:`_label_marks`).
+
+    Those of the UAVs drawn (``drawn_agents``) and of the whole formation come first, then by
+    :data:`EVENT_RANK`, then the earliest. Returns the events whose labels are dropped (:func:`_event_key`), drawn
+    as ticks (:func:`_minor_tick`).
+    """
+    groups: dict[tuple, list[_Mark]] = {}
+    for ax, marks in labelled.items():
+        for k, mark in enumerate(marks):
+            groups.setdefault((ax, mark.time, -1 if mark.joins else k), []).append(mark)
+    if len(groups) <= MAX_EVENT_LABELS:
+        return set()
+
+    def importance(key) -> tuple:
+        group = groups[key]
+        drawn = any(mark.agent is None or mark.agent in drawn_agents for mark in group)
+        return not drawn, min(map(_event_rank, group)), key[1]
+
+    kept = {id(mark) for key in sorted(groups, key=importance)[:MAX_EVENT_LABELS] for mark in groups[key]}
+    dropped = {_event_key(mark) for marks in labelled.values() for mark in marks if id(mark) not in kept}
+    for ax, marks in labelled.items():
+        labelled[ax] = [mark for mark in marks if id(mark) in kept]
+    return dropped
+
+
+def _event_key(mark: _Mark) -> tuple:
+    """One event, whichever panels draw it: its time, agent and text."""
+    return mark.time, mark.agent, mark.text
+
+
+#: An event whose label is dropped (:data:`MAX_EVENT_LABELS`): a tick this share of the axes' height down from its
+#: top (of a timeline row: across the gap above the row), not a line across the data; and its legend entry's look.
+MINOR_TICK = 0.035
+_MINOR_KEY = {"marker": "|", "markersize": 6, "color": MARK_STYLE["event"]["color"]}
+
+
+def _minor_tick(panel: _Panel, mark: _Mark) -> None:
+    """The tick of an event whose label is dropped: at the top of the axes, or in the gap above its timeline row."""
+    row, look = _mark_row(panel, mark), {"color": _MINOR_KEY["color"], "linewidth": 0.9, "gid": "unlabelled event"}
+    if row is None:
+        panel.ax.plot([mark.time, mark.time], [1.0 - MINOR_TICK, 1.0], transform=panel.ax.get_xaxis_transform(),
+                      zorder=_MARK_ZORDER, **look)
+    else:
+        panel.ax.plot([mark.time, mark.time], [row - _BAR_HALF, row - _LANE], zorder=_TIMELINE_MARK_ZORDER, **look)
+
+
+def unlabelled_note(count: int) -> str:
+    """The legend's entry for the events whose lines a figure draws unlabelled (:data:`MAX_EVENT_LABELS`).
+
+    Examples
+    --------
+    >>> unlabelled_note(38)
+    '... and 38 more events, ticks at the top (see the event table in results.nc)'
+    """
+    return f"... and {counted(count, 'more event')}, ticks at the top (see the event table in results.nc)"
+
+
+def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = (), shown: Sequence[str] = ()
+               ) -> None:
     """Mark one run's fault onsets and events on time axes that each show every UAV (a flight figure's panels).
 
     The lines and labels of the paper figures (:data:`MARK_STYLE`, labels
@@ -1493,10 +1598,13 @@ def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = 
         Results of one run (:func:`one_run`).
     labelled : sequence of matplotlib Axes
         Those of ``axes`` that carry the labels (the top panel, say).
+    shown : sequence of str
+        The UAVs whose lines the panels draw, whose events keep their labels first where there are more
+        than :data:`MAX_EVENT_LABELS` (:func:`_most_important`).
     """
     agents = [str(agent) for agent in ds["agent"].values] if "agent" in ds.coords else []
     marks = [replace(mark, text="fault") if mark.kind == "fault onset" else mark for mark in _marks(ds, agents)]
-    _mark_events([_Panel(ax, None, labelled=any(ax is other for other in labelled)) for ax in axes], marks)
+    _mark_events([_Panel(ax, None, labelled=any(ax is other for other in labelled)) for ax in axes], marks, shown)
 
 
 def _mark_row(panel: _Panel, mark: _Mark) -> int | None:
@@ -1771,7 +1879,8 @@ def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels:
     """The legend with the most columns, up to ``ncols``, that fits under the panels (or in its panel), measured.
 
     A figure's legend is centred under the figure; it must not reach past the panels' left or right edge (the
-    y labels make the panels sit off centre), where an entry would read as belonging to no panel.
+    y labels make the panels sit off centre), where an entry would read as belonging to no panel. A legend
+    taller than :data:`LEGEND_SHARE` of the figure makes the figure taller by the rest.
     """
     renderer = fig.canvas.get_renderer()
     room = legend_axes.bbox.width if legend_axes is not None else _room_under_panels(fig)
@@ -1779,8 +1888,17 @@ def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels:
         legend = (fig.legend(handles, labels, loc="outside lower center", ncols=columns) if legend_axes is None
                   else legend_axes.legend(handles, labels, loc="center", ncols=columns))
         if columns == 1 or legend.get_window_extent(renderer).width <= room:
-            return
+            break
         legend.remove()
+    if legend_axes is None:  # a legend taller than the figure left for it: the figure grows by the rest
+        extra = legend.get_window_extent(renderer).height / fig.dpi - LEGEND_SHARE * fig.get_figheight()
+        if extra > 0:
+            fig.set_figheight(fig.get_figheight() + extra)
+
+
+#: Share of a figure's height its legend takes before the figure grows (:func:`_fitted_legend`): the numbered
+#: events' keys of a run of many events made a legend of 450 px in a figure of 540, whose layout collapsed.
+LEGEND_SHARE = 0.2
 
 
 def _room_under_panels(fig: Figure) -> float:

@@ -715,7 +715,7 @@ def plot_slot_errors(ds: xr.Dataset, run: int = 0, max_agents: int = 12, toleran
         top.set_ylabel(r"slot error $|e_F|$ (m)")
         bottom.set_ylabel(r"$|e_F|$ (m), log scale")
         bottom.set_xlabel(TIME_LABEL)
-        mark_times([top, bottom], ds, labelled=[top])
+        mark_times([top, bottom], ds, labelled=[top], shown=labels)
         return finish_figure(fig, [top, bottom], r"Slot error $|e_F|$", _shown_caption(caption, ds, labels))
 
 
@@ -781,7 +781,7 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         bottom.set_ylabel("collision reward")
         fig.align_ylabels([top, bottom])  # one column of labels, whatever the width of each panel's ticks
         bottom.set_xlabel(TIME_LABEL)
-        mark_times([top, bottom], ds, labelled=[top])
+        mark_times([top, bottom], ds, labelled=[top], shown=labels)
         gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
         return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22",
                              _shown_caption(caption, ds, labels), [gaps])
