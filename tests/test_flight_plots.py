@@ -757,3 +757,16 @@ def matplotlib_hex(colour) -> str:
     from matplotlib.colors import to_hex
 
     return to_hex(colour).upper()
+
+
+def test_the_stacked_formation_panels_of_100_uavs_keep_their_texts_apart():
+    """big100 (a V of 100 UAVs 30 m apart): the formation panels, stacked beside the square track, each wrote
+    "right of L (m)" over the next one's title. Only the lowest panel of a column names its x-axis (they share
+    their axes), and no text of the figure covers another (tests/_text_fit)."""
+    from _text_fit import overlapping_texts, texts_outside
+
+    fig = fp.plot_trajectories(v_formation(100, faulty=(5,), spacing=30.0, duration=60.0))
+    panels = fig.axes[1:]
+    assert len({ax.get_subplotspec().colspan for ax in panels}) == 1  # stacked in one column
+    assert [ax.get_xlabel() for ax in panels] == ["", "", "right of L (m)"]
+    assert overlapping_texts(fig) == [] and texts_outside(fig) == []

@@ -382,6 +382,7 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
             ax.set_title(f"({number}) t = {_record_time(times, k)} s")
             track.annotate(str(number), (x[k, 0], y[k, 0]), xytext=(0, 9), textcoords="offset points", ha="center",
                            fontsize=8, bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": NEUTRAL, "lw": 0.6})
+        _name_lowest_x_axes(panels)
         track.set(xlim=xlim, ylim=ylim, xlabel=GROUND_X, ylabel=GROUND_Y)
         track.set_aspect("equal", adjustable="box")
         handles = [_mark_handle(s, hollow, legend) for (s, hollow), (_, legend) in _TRACK_MARKS.items()
@@ -393,6 +394,16 @@ def plot_trajectories(ds: xr.Dataset, run: int = 0, max_agents: int = 12,
                                   label="UAV not shown (panels)"))
         return finish_figure(fig, [track], "Ground tracks and formation", _shown_caption(caption, ds, shown, "tracks"),
                              handles, columns=3)
+
+
+def _name_lowest_x_axes(panels: Sequence[Axes]) -> None:
+    """Leave the x label ("right of L (m)") to the lowest of the formation ``panels`` of each grid column, which
+    all share one view: stacked beside a square track (100 UAVs of a V), each panel's ran into the title of the
+    one below."""
+    spans = [(ax.get_subplotspec().colspan, ax.get_subplotspec().rowspan.start) for ax in panels]
+    for ax, (columns, row) in zip(panels, spans):
+        if any(other == columns and below > row for other, below in spans):
+            ax.set_xlabel("")
 
 
 def _shown_caption(caption: str, ds: xr.Dataset, shown: Sequence[str], what: str = "") -> str:
