@@ -794,8 +794,20 @@ def plot_separation(ds: xr.Dataset, run: int = 0, max_agents: int = 12, collisio
         bottom.set_xlabel(TIME_LABEL)
         mark_times([top, bottom], ds, labelled=[top], shown=labels)
         gaps = Line2D([], [], linestyle="none", label=SEPARATION_GAPS)
-        return finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22",
-                             _shown_caption(caption, ds, labels), [gaps])
+        finish_figure(fig, [top, bottom], "Separation and collision reward, eq. 22",
+                      _shown_caption(caption, ds, labels), [gaps])
+        _fit_label_to_panel(top)
+        return fig
+
+
+def _fit_label_to_panel(ax: Axes) -> None:
+    """Break the distance label of ``ax`` onto two lines where, laid out, it is taller than its panel: the legend
+    of 12 UAVs and the marks of big100 (100 UAVs) left the page-wide panel 166 px for a label of 183."""
+    fig = ax.get_figure()
+    fig.get_layout_engine().execute(fig)
+    renderer = fig.canvas.get_renderer()
+    if ax.yaxis.label.get_window_extent(renderer).height > ax.get_window_extent(renderer).height:
+        ax.set_ylabel("\n".join(_DISTANCE_LABEL))
 
 
 def _until_departure(ds: xr.Dataset, series: np.ndarray) -> np.ndarray:
