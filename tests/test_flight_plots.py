@@ -441,7 +441,8 @@ def test_the_collision_distance_labels_sit_outside_the_axes_beside_their_lines(f
     for k in range(1, 4):  # each at its line, or a line of text above the one below if that is closer
         assert centres[k] == pytest.approx(max(lines[k], centres[k - 1] + gap), abs=1.0)
     assert all(low.y1 <= high.y0 + 0.5 for low, high in zip(boxes, boxes[1:]))  # in order, none over another
-    assert (centres[1] - lines[1] > 1.0) == (size == "column")  # r_min, 4.6 m above: too close in a column only
+    # r_min, 4.6 m above contact: moved up exactly where the two lines lie closer than a line of text
+    assert (centres[1] - lines[1] > 1.0) == (lines[1] - lines[0] < gap - 1.0)
 
 
 def test_labels_of_close_levels_spread_apart_by_the_least_move():
