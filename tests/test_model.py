@@ -24,6 +24,29 @@ def test_paper_matrices_facts():
     assert report.augmented_detectable
 
 
+def test_a_step_of_u_steps_y_omega_and_psi_but_not_x_as_docs_figures_md_says():
+    """docs/figures.md said all four states step at 200 s, where u changes: eq. 29's steady-state gain from u,
+    -A^-1 B, is [0, 2, 3, 4], so X only pulses (at most 0.44 times the step, 0.8 s after it) and returns. The
+    step response here is integrated from the matrix exponential, independently of the simulator."""
+    from pathlib import Path
+
+    from scipy.linalg import expm
+
+    model = paper_model()
+    gain = -np.linalg.solve(model.A, model.B).ravel()
+    np.testing.assert_allclose(gain, [0.0, 2.0, 3.0, 4.0], atol=1e-12)
+    augmented = np.zeros((5, 5))
+    augmented[:4, :4], augmented[:4, 4:] = model.A, model.B
+    times = np.arange(1, 2001) * 0.005  # 10 s of a unit step of u from rest
+    x = np.array([expm(augmented * t)[:4, 4] for t in times])
+    np.testing.assert_allclose(x[-1], gain, atol=1e-5)
+    peak = int(np.argmax(x[:, 0]))
+    assert round(x[peak, 0], 2) == 0.44 and round(times[peak], 1) == 0.8 and abs(x[-1, 0]) < 1e-5
+    text = " ".join((Path(__file__).parents[1] / "docs" / "figures.md").read_text(encoding="utf-8").split())
+    assert ("-A^-1 B = [0, 2, 3, 4]" in text and "X does not step, it shows a brief pulse (at most 0.44 times u's "
+            "change, 0.8 s after a step of u)" in text and "All four states step" not in text)
+
+
 def test_left_null_space_of_paper_C_is_the_redundant_combination():
     v = paper_model().output_left_null_space()
     assert v.shape == (1, 3)
