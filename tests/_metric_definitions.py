@@ -24,6 +24,7 @@ def reference_metrics(t, f, f_hat, onset, settle, tolerance_fraction, hold):
         converged = math.nan
     return {"window_start": origin + settle, "rmse": math.sqrt(np.mean(e ** 2)), "max_abs_error": np.abs(e).max(),
             "mean_abs_error": np.mean(np.abs(e)), "mean_error": np.mean(e), "fault_scale": scale,
+            "fault_mean_abs": np.mean(np.abs(f[inside])),
             "relative_mean_abs_error_pct": 100 * np.mean(np.abs(e)) / scale if scale > 0 else math.nan,
             "relative_mean_error_pct": 100 * abs(np.mean(e)) / scale if scale > 0 else math.nan,
             "convergence_tolerance": tolerance, "convergence_time": converged}

@@ -1960,36 +1960,69 @@ def test_the_interval_of_a_fraction_is_clipped_at_1():
     assert _clipped_note(statistics) == [CLIPPED_NOTE]
 
 
-def test_the_table_flags_a_relative_error_above_100_pct_of_a_small_fault_as_the_figures_do(reference):
-    """F3's -2 exp(-0.2 t), about 0.01 once its window starts, gave relative errors of thousands of % in the
-    table, unflagged, while the figures noted "above 100 %: the fault is small": the table's notes now name each
-    such cell with its median max|f|, here recomputed from the runs of the small campaign (F3's, at every point)."""
-    from wingwatch.campaign.summary import SMALL_FAULT_NOTE, small_fault_notes
+def test_the_table_says_why_a_relative_error_is_above_100_pct_from_the_fault_sizes(reference):
+    """F3's -2 exp(-0.2 t), about 0.01 once its window starts, gives relative errors of thousands of %. Each
+    such cell is named with its medians, recomputed here from the runs of the small campaign, and its reason
+    decided here from mean |f| / max |f| against 10 %: a fault that has decayed in the window is small there,
+    one that persists is poorly estimated. (In the 30 s runs F3's window is 5 s, over which it persists.)"""
+    from wingwatch.campaign.summary import POOR_ESTIMATE_NOTE, SMALL_FAULT_NOTE, large_relative_error_notes
 
     ok = reference["status"] == STATUS_OK
     expected = []
     for name in ("relative_mean_abs_error_pct", "relative_mean_error_pct"):
         medians = reference[name].where(ok).median("run")
-        scales = reference["fault_scale"].where(ok).median("run")
+        scales, means = (reference[size].where(ok).median("run") for size in ("fault_scale", "fault_mean_abs"))
         for point, agent, fault in itertools.product(range(reference.sizes["point"]), reference["agent"].values,
                                                      reference["fault"].values):
             median = float(medians.isel(point=point).sel(agent=agent, fault=fault))
             if median > 100.0:
-                scale = float(scales.isel(point=point).sel(agent=agent, fault=fault))
+                scale, mean = (float(v.isel(point=point).sel(agent=agent, fault=fault)) for v in (scales, means))
+                reason = f"{SMALL_FAULT_NOTE} (it has decayed: " if mean < 0.1 * scale else f"{POOR_ESTIMATE_NOTE} ("
                 expected.append(f"sweep point {reference['point_label'].values[point]}, {agent}, {fault}: {name} "
-                                f"median {median:.3g} %, {SMALL_FAULT_NOTE} (median max|f| = {scale:.2g})")
-    notes = small_fault_notes(summarize(reference))
+                                f"median {median:.3g} %, {reason}median mean |f| = {100 * mean / scale:.2g} % of "
+                                f"max|f| = {scale:.2g})")
+    notes = large_relative_error_notes(summarize(reference))
     assert sorted(notes) == sorted(expected) and any(", F3, f1: relative_mean_error_pct" in n for n in notes)
+
+
+def test_a_decayed_fault_is_called_small_and_a_persisting_one_poorly_estimated(reference):
+    """The leader's 0.5 cos t against wind gave 243 %, noted "the fault is small", as F3's 9050 %: over the
+    paper's 400 s the leader's mean |f| over its window is 2/pi of its max 0.5, it persists, and the note says
+    the estimate is poor; F3's -2 exp(-0.2 t) averages 10 (exp(-5) - exp(-80)) / 375 over [25, 400) s, 1.3 % of
+    its max 2 exp(-5): it has decayed, the fault is small. The fault sizes are these closed forms, the errors
+    the medians the user saw; without fault_mean_abs the note says only that the error exceeds max |f|."""
+    from wingwatch.campaign.summary import (ERROR_ABOVE_FAULT_NOTE, POOR_ESTIMATE_NOTE, SMALL_FAULT_NOTE,
+                                            large_relative_error_notes)
+
+    paper = reference.drop_vars("relative_mean_error_pct")
+    sizes = {"L": (0.5, 1 / np.pi, 243.0), "F3": (2 * np.exp(-5), 10 * (np.exp(-5) - np.exp(-80)) / 375, 9050.0)}
+    for name, column in (("fault_scale", 0), ("fault_mean_abs", 1), ("relative_mean_abs_error_pct", 2)):
+        values = xr.full_like(paper[name], 1.0)
+        for agent, given in sizes.items():
+            values.loc[{"agent": agent}] = given[column]
+        paper[name] = values
+    label = paper["point_label"].values[0]
+    notes = large_relative_error_notes(summarize(paper))
+    assert notes[:2] == [f"sweep point {label}, L, f1: relative_mean_abs_error_pct median 243 %, {POOR_ESTIMATE_NOTE}"
+                         " (median mean |f| = 64 % of max|f| = 0.5)",
+                         f"sweep point {label}, F3, f1: relative_mean_abs_error_pct median 9.05e+03 %, "
+                         f"{SMALL_FAULT_NOTE} (it has decayed: median mean |f| = 1.3 % of max|f| = 0.013)"]
+    assert len(notes) == 2 * paper.sizes["point"]
     assert SMALL_FAULT_NOTE == "above 100 %: the fault is small in the error window"  # the figures' remark
+    assert POOR_ESTIMATE_NOTE == "above 100 %: the error exceeds a fault that persists in the error window, a poor " \
+                                 "estimate"
+    unknown = large_relative_error_notes(summarize(paper.drop_vars("fault_mean_abs")))
+    assert unknown[0] == f"sweep point {label}, L, f1: relative_mean_abs_error_pct median 243 %, " \
+                         f"{ERROR_ABOVE_FAULT_NOTE} (median max|f| = 0.5)"
 
 
-def test_campaign_summarize_prints_the_small_fault_notes_under_its_table(reference_dir, reference, tmp_path):
-    from wingwatch.campaign.summary import small_fault_notes
+def test_campaign_summarize_prints_the_relative_error_notes_under_its_table(reference_dir, reference, tmp_path):
+    from wingwatch.campaign.summary import large_relative_error_notes
 
     shown = runner.invoke(app, ["campaign", "summarize", str(reference_dir), "--no-figures", "--out", str(tmp_path)])
     printed = " ".join(said(shown).split())
     assert shown.exit_code == 0
-    notes = small_fault_notes(summarize(reference))
+    notes = large_relative_error_notes(summarize(reference))
     assert notes and all(f"note: {note}" in printed for note in notes)
 
 

@@ -447,7 +447,7 @@ def test_box_rows_of_three_parameters_leave_the_panels_their_width_and_every_tex
             assert inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1, \
                 text.get_text()
     (note,) = panels(drawn["hist_relative_mean_error_pct"])["Follower 3"].texts
-    assert note.get_text().replace("\n", " ") == "above 100 %: the fault is small in the error window"
+    assert note.get_text().replace("\n", " ") == "above 100 %: the error exceeds the fault's max |f| in the error window"
 
 
 def test_log_ticks_are_thinned_where_their_labels_would_run_together():
@@ -542,12 +542,24 @@ def test_a_panel_without_values_says_why_and_partial_ones_name_the_points(figure
 
 
 def test_relative_errors_far_above_100_percent_are_explained(figures):
-    """The note was on the distribution only, not beside follower 3's 2000 % against wind."""
-    results = campaign_results({"wind": WIND}, agents=("F1", "F3"))
-    results["relative_mean_error_pct"].loc[{"agent": "F3"}] *= 5000.0
+    """The note was on the distribution only, not beside follower 3's 2000 % against wind; and it said "the fault
+    is small" of the leader's 0.5 cos t too, which persists over the window (mean |f| 2/pi of its max 0.5): the
+    estimate is poor there. F3's sizes are those of -2 exp(-0.2 t) over [25, 400) s (closed form), decayed."""
+    results = campaign_results({"wind": WIND}, agents=("L", "F1", "F3"))
+    results["relative_mean_error_pct"].loc[{"agent": ["L", "F3"]}] *= 5000.0
+    sizes = {"L": (0.5, 1 / np.pi), "F1": (2.0, 2.0), "F3": (2 * np.exp(-5), 10 * (np.exp(-5) - np.exp(-80)) / 375)}
+    for name, column in (("fault_scale", 0), ("fault_mean_abs", 1)):
+        results[name] = xr.full_like(results["rmse"], np.nan)
+        for agent, given in sizes.items():
+            results[name].loc[{"agent": agent}] = given[column]
     drawn = draw(results, figures, metrics=["relative_mean_error_pct"])
     for name in ("hist_relative_mean_error_pct", "relative_mean_error_pct_vs_wind"):
-        assert texts(panels(drawn[name])["Follower 3"]) == ["above 100 %: the fault is small in the error window"]
+        assert [" ".join(t.split()) for t in texts(panels(drawn[name])["Follower 3"])] == [
+            "above 100 %: the fault is small in the error window (it has decayed: median mean |f| = 1.3 % of "
+            "max|f| = 0.013)"]
+        assert [" ".join(t.split()) for t in texts(panels(drawn[name])["Leader"])] == [
+            "above 100 %: the error exceeds a fault that persists in the error window, a poor estimate (median "
+            "mean |f| = 64 % of max|f| = 0.5)"]
         assert texts(panels(drawn[name])["Follower 1"]) == []
 
 

@@ -20,7 +20,8 @@ FAULT_UNIT = "m/s^2"  # given to the campaign's fault channel below
 #: error in %, a time or delay in s; a ratio, a missed-detection or isolation flag and a count of false alarms or
 #: wrong isolations have none.
 EXPECTED_UNITS = {"rmse": FAULT_UNIT, "max_abs_error": FAULT_UNIT, "mean_abs_error": FAULT_UNIT,
-                  "mean_error": FAULT_UNIT, "fault_scale": FAULT_UNIT, "relative_mean_abs_error_pct": "%",
+                  "mean_error": FAULT_UNIT, "fault_scale": FAULT_UNIT, "fault_mean_abs": FAULT_UNIT,
+                  "relative_mean_abs_error_pct": "%",
                   "relative_mean_error_pct": "%", "convergence_time": "s", "detection_delay": "s",
                   "first_false_alarm": "s", "missed_detection": "1", "false_alarms": "1",
                   "isolated": "1", "wrong_isolations": "1",

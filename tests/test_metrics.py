@@ -49,6 +49,23 @@ def test_step_fault_with_sinusoidal_error_closed_form():
     assert no_hold["convergence_time"] == pytest.approx(99.76 - 10.0, abs=1e-9)
 
 
+def test_the_mean_absolute_fault_tells_a_persisting_fault_from_a_decayed_one():
+    """fault_mean_abs, mean |f| over the window, against closed forms: 0.5 cos t (Table 1's leader) over whole
+    periods is 2/pi of its max 0.5; -2 exp(-0.2 t) from 20 s in absolute time (follower 3) averages
+    10 (exp(-5) - exp(-80)) / 375 over its window [25, 400) s, 1.3 % of its max 2 exp(-5) there."""
+    t = np.linspace(0.0, 2 * np.pi * 60, 600_001)[:-1]  # 60 whole periods
+    leader = 0.5 * np.cos(t)
+    cosine = fault_estimation_metrics(_dataset(t, leader, leader, 0.0), settle=0.0)["F1"]["f1"]
+    assert cosine["fault_mean_abs"] == pytest.approx(0.5 * 2 / np.pi, rel=1e-6)
+    assert cosine["fault_scale"] == 0.5
+    t = np.arange(0, 400_000) * 0.001
+    follower = np.where(t >= 20, -2.0 * np.exp(-0.2 * t), 0.0)
+    decayed = fault_estimation_metrics(_dataset(t, follower, follower, 20.0), settle=5.0)["F1"]["f1"]
+    assert decayed["fault_mean_abs"] == pytest.approx(10 * (np.exp(-5) - np.exp(-80)) / 375, rel=1e-3)
+    assert decayed["fault_mean_abs"] / decayed["fault_scale"] == pytest.approx(5 * (1 - np.exp(-75)) / 375,
+                                                                               rel=1e-3)
+
+
 def test_an_error_exactly_at_the_band_is_outside_it():
     """|e_f| = band exactly (0.25 of a fault of 1.0, all exact in binary) counts as outside: `>=`."""
     t = np.arange(0, 400) * 0.125  # 0 .. 49.875 s, exact in binary

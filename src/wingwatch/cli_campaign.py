@@ -275,7 +275,8 @@ def _print_table(results, summary, confidence: float, quiet: bool) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from wingwatch.campaign.summary import divergence_notes, render_summary_table, small_fault_notes, undefined_notes
+    from wingwatch.campaign.summary import (divergence_notes, large_relative_error_notes, render_summary_table,
+                                            undefined_notes)
     from wingwatch.cli import console
 
     table = Table(title=f"{escape(results.attrs['campaign'])}: statistics over runs ({confidence:.0%} CI of the mean)")
@@ -285,7 +286,7 @@ def _print_table(results, summary, confidence: float, quiet: bool) -> None:
         table.add_row(*map(escape, row))
     if not quiet:
         Console(width=200).print(table)
-    for note in undefined_notes(summary) + divergence_notes(summary) + small_fault_notes(summary):
+    for note in undefined_notes(summary) + divergence_notes(summary) + large_relative_error_notes(summary):
         console.print(f"[yellow]note:[/] {escape(note)}", highlight=False)
 
 

@@ -11,6 +11,8 @@ longer the formation's), or at the end of the run):
 - ``max_abs_error``, ``mean_abs_error``: max and mean of |e_f| over the window;
 - ``mean_error``: the signed mean of e_f over the window (the estimator's bias);
 - ``fault_scale``: max |f| over the window, the normalisation of relative errors;
+- ``fault_mean_abs``: mean |f| over the window: next to ``fault_scale``, whether
+  the fault persists there (a step's is its max) or has decayed to near zero;
 - ``relative_mean_abs_error_pct`` = 100 mean|e_f| / fault_scale;
 - ``relative_mean_error_pct`` = 100 |mean e_f| / fault_scale: the relative
   *average* error. This is the definition used for the paper's "maximum
@@ -224,14 +226,14 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     last = _last_records(t, ends, n_runs, n_agents)  # (R, N) the last record of each window, -1: none
     count = np.maximum(last[..., None] + 1 - np.searchsorted(t, start)[None], 0)  # (R, N, q) records in it
     shape = (n_times, n_runs, n_agents, n_faults)
-    total, total_abs, total_squares, largest, scale, tolerance, last_outside = _fault_error_sums(
+    total, total_abs, total_squares, largest, scale, fault_abs, tolerance, last_outside = _fault_error_sums(
         t, time_major(f).reshape(shape), time_major(f_hat).reshape(shape), start.reshape(-1),
         reference.reshape(-1), last, tolerance_fraction)
     with np.errstate(divide="ignore", invalid="ignore"):
         mean_abs = total_abs / count
         relative_abs = np.where(scale > 0, 100.0 * mean_abs / scale, math.nan)
         relative_mean = np.where(scale > 0, 100.0 * np.abs(total / count) / scale, math.nan)
-        rmse, mean_error = np.sqrt(total_squares / count), total / count
+        rmse, mean_error, fault_mean_abs = np.sqrt(total_squares / count), total / count, fault_abs / count
     last = last[..., None]  # (R, N, 1), against the (R, N, q) channels
     window_end = t[np.maximum(last, 0)]
     converged_at = np.where(last_outside < 0, reference, t[np.minimum(last_outside + 1, n_times - 1)])
@@ -245,6 +247,7 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
         "mean_abs_error": mean_abs,
         "mean_error": mean_error,
         "fault_scale": np.where(no_window, math.nan, scale),
+        "fault_mean_abs": fault_mean_abs,
         "relative_mean_abs_error_pct": relative_abs,
         "relative_mean_error_pct": relative_mean,
         "convergence_tolerance": np.where(no_window, math.nan, tolerance),
@@ -385,7 +388,7 @@ def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
     ``reference`` (N q,) convergence origins of the channels (s, agent-major);
     ``last`` (R, N) the index of
     each window's last record. Returns (R, N, q) arrays: sum e, sum |e|,
-    sum e^2, max |e| and max |f| over the window, the convergence band and
+    sum e^2, max |e|, max |f| and sum |f| over the window, the convergence band and
     the index of the last record from the origin to the window's last with
     |e| >= band (-1: none). Records outside the window enter the sums as
     exact zeros (e times 0), so that the inner loop has no branch.
@@ -395,7 +398,8 @@ def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
     f, f_hat = f.reshape(n_times, n_runs, channels), f_hat.reshape(n_times, n_runs, channels)
     total, total_abs, total_squares = np.zeros((n_runs, channels)), np.zeros((n_runs, channels)), np.zeros(
         (n_runs, channels))
-    largest, scale = np.zeros((n_runs, channels)), np.zeros((n_runs, channels))
+    largest, scale, fault_abs = np.zeros((n_runs, channels)), np.zeros((n_runs, channels)), np.zeros(
+        (n_runs, channels))
     inside, after = np.zeros(channels), np.zeros(channels, dtype=np.bool_)
     for k in range(n_times):
         for j in range(channels):
@@ -409,6 +413,7 @@ def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
                 total_squares[r, j] += e * e
                 largest[r, j] = max(largest[r, j], abs(e))
                 scale[r, j] = max(scale[r, j], abs(f[k, r, j]) * weight)
+                fault_abs[r, j] += abs(f[k, r, j]) * weight
     tolerance = np.where(scale > 0, tolerance_fraction * scale, tolerance_fraction)
     last_outside = np.full((n_runs, channels), -1, dtype=np.int64)
     for k in range(n_times):
@@ -421,7 +426,7 @@ def _fault_error_sums(t, f, f_hat, start, reference, last, tolerance_fraction):
                 last_outside[r, j] = k if outside else last_outside[r, j]
     shape = (n_runs, n_agents, n_faults)
     return (total.reshape(shape), total_abs.reshape(shape), total_squares.reshape(shape), largest.reshape(shape),
-            scale.reshape(shape), tolerance.reshape(shape), last_outside.reshape(shape))
+            scale.reshape(shape), fault_abs.reshape(shape), tolerance.reshape(shape), last_outside.reshape(shape))
 
 
 def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fraction: float = 0.05) -> dict:

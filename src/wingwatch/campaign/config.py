@@ -40,7 +40,7 @@ __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse
            "FAULT_METRICS", "TRAJECTORY_VARIABLES", "BUILTIN_CAMPAIGNS", "recorded_variables"]
 
 #: Per-run, per-agent, per-fault metrics of :func:`wingwatch.metrics.fault_estimation_metrics` a campaign can keep.
-FAULT_METRICS = ("rmse", "max_abs_error", "mean_abs_error", "mean_error", "fault_scale",
+FAULT_METRICS = ("rmse", "max_abs_error", "mean_abs_error", "mean_error", "fault_scale", "fault_mean_abs",
                  "relative_mean_abs_error_pct", "relative_mean_error_pct", "convergence_time")
 
 #: Results variables of :meth:`wingwatch.simulate.Simulation.run` that can be kept as trajectories.

@@ -132,6 +132,7 @@ METRIC_LABELS = {
     "mean_abs_error": MetricLabel("mean absolute fault estimation error", r"mean $|e_f|$", FAULT_UNIT),
     "mean_error": MetricLabel("fault estimation bias", r"mean $e_f$", FAULT_UNIT, non_negative=False),
     "fault_scale": MetricLabel("fault scale", "max |f|", FAULT_UNIT),
+    "fault_mean_abs": MetricLabel("mean absolute fault", "mean |f|", FAULT_UNIT),
     "relative_mean_abs_error_pct": MetricLabel("relative mean absolute fault estimation error",
                                                r"mean $|e_f|$ / max |f|", "%"),
     "relative_mean_error_pct": MetricLabel("relative average fault estimation error", r"|mean $e_f$| / max |f|",

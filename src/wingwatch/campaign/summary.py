@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import math
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -50,7 +51,8 @@ __all__ = ["summarize", "summary_rows", "render_summary_table", "undefined_notes
            "write_summary_figures", "summary_figure_jobs", "valueless_figures", "summary_datasets", "plot_distribution",
            "plot_versus",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
-           "STATISTICS", "sweep_coordinates", "divergence_notes", "small_fault_notes", "SMALL_FAULT_NOTE",
+           "STATISTICS", "sweep_coordinates", "divergence_notes", "large_relative_error_notes",
+           "relative_error_note", "SMALL_FAULT_NOTE", "POOR_ESTIMATE_NOTE", "ERROR_ABOVE_FAULT_NOTE", "DECAYED_FRACTION",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT",
            "PAPER_DISTURBANCE_RATIO"]
 
@@ -689,29 +691,80 @@ def _missing_count(name: str, summary: xr.Dataset, has_value) -> list[str]:
     return _counted_text(_by_reason(_point_reasons(name, summary, has_value), [""] * len(has_value)), len(has_value))
 
 
-#: What a relative error above 100 % says: the fault is small in the window that normalises it (fault_scale).
+#: The fault-size metrics that say why a relative error is above 100 %, where a campaign keeps them.
+FAULT_SIZES = ("fault_scale", "fault_mean_abs")
+#: Under this fraction of its max |f| over the error window, a fault's mean |f| there says it has decayed.
+DECAYED_FRACTION = 0.1
+#: A relative error above 100 % of a fault that has decayed in the window (its mean |f| a small part of max |f|).
 SMALL_FAULT_NOTE = "above 100 %: the fault is small in the error window"
+#: A relative error above 100 % of a fault that persists in the window: the error, not the fault, is large.
+POOR_ESTIMATE_NOTE = "above 100 %: the error exceeds a fault that persists in the error window, a poor estimate"
+#: A relative error above 100 % where the campaign keeps no fault_mean_abs to say which of the two it is.
+ERROR_ABOVE_FAULT_NOTE = "above 100 %: the error exceeds the fault's max |f| in the error window"
 
 
-def _large_relative_note(name: str, medians, scale: np.ndarray | None) -> list[str]:
-    """A remark when a relative error is mostly above 100 % at some point (its ``medians`` over runs, NaN
-    where none): the fault is small in the window (``scale``: the runs' max|f|, if kept)."""
+def _relative_error_reason(scale: float, mean_abs: float) -> str:
+    """:data:`SMALL_FAULT_NOTE`, :data:`POOR_ESTIMATE_NOTE` or :data:`ERROR_ABOVE_FAULT_NOTE`, for a fault of max
+    |f| ``scale`` and mean |f| ``mean_abs`` over the error window (:func:`relative_error_note`)."""
+    if not (np.isfinite(scale) and scale > 0 and np.isfinite(mean_abs)):
+        return ERROR_ABOVE_FAULT_NOTE
+    return SMALL_FAULT_NOTE if mean_abs < DECAYED_FRACTION * scale else POOR_ESTIMATE_NOTE
+
+
+def relative_error_note(scale: float, mean_abs: float) -> str:
+    """What a relative error above 100 % says, from the fault's max |f| (``scale``, fault_scale) and mean |f|
+    (``mean_abs``, fault_mean_abs) over the error window (medians over runs, in the fault's unit; NaN: not kept).
+
+    A mean |f| under :data:`DECAYED_FRACTION` of max |f| (follower 3's -2 exp(-0.2 t): 1.3 %) is a fault
+    that has decayed to near zero over most of the window: it is small there (:data:`SMALL_FAULT_NOTE`). One
+    that persists (the leader's 0.5 cos t: 64 %, a step: 100 %) is not small: the error is larger than the
+    fault, a poor estimate (:data:`POOR_ESTIMATE_NOTE`). Without mean |f| the note says only what the value
+    says (:data:`ERROR_ABOVE_FAULT_NOTE`).
+    """
+    reason = _relative_error_reason(scale, mean_abs)
+    if reason == ERROR_ABOVE_FAULT_NOTE:
+        return f"{reason} (median max|f| = {scale:.2g})" if np.isfinite(scale) else reason
+    share = f"median mean |f| = {100.0 * mean_abs / scale:.2g} % of max|f| = {scale:.2g}"
+    return f"{reason} ({'it has decayed: ' if reason == SMALL_FAULT_NOTE else ''}{share})"
+
+
+def _fault_sizes(results: xr.Dataset) -> xr.Dataset | None:
+    """The kept :data:`FAULT_SIZES` of the runs that succeeded (NaN for the others), or None: none kept."""
+    kept = [name for name in FAULT_SIZES if name in results]
+    return results[kept].where(results["status"] == STATUS_OK) if kept else None
+
+
+def _size_medians(sizes: xr.Dataset | None, points) -> tuple[float, float]:
+    """The medians of max |f| and mean |f| over the runs of ``points`` of one cell's ``sizes`` (NaN: not kept)."""
+    if sizes is None:
+        return math.nan, math.nan
+    chosen = sizes.isel(point=list(points))
+    return tuple(float(np.nanmedian(chosen[name].values)) if name in chosen and np.isfinite(chosen[name].values)
+                 .any() else math.nan for name in FAULT_SIZES)
+
+
+def _large_relative_note(name: str, medians, sizes: xr.Dataset | None) -> list[str]:
+    """Remarks when a relative error is mostly above 100 % at some point (its ``medians`` over runs, NaN where
+    none): why (:func:`relative_error_note`), from the cell's kept fault sizes (``sizes``, (point, run), or
+    None), one remark per reason over the points it holds for."""
     medians = np.asarray(medians, dtype=float)
-    if not name.endswith("_pct") or not (medians[np.isfinite(medians)] > 100.0).any():
+    above = np.flatnonzero(np.nan_to_num(medians, nan=0.0) > 100.0)
+    if not name.endswith("_pct") or not above.size:
         return []
-    note = SMALL_FAULT_NOTE
-    if scale is not None and np.isfinite(scale).any():
-        note += f" (median max|f| = {np.nanmedian(scale):.2g})"
-    return [note]
+    kinds: dict[str, list[int]] = {}
+    for point in above.tolist():
+        kinds.setdefault(_relative_error_reason(*_size_medians(sizes, [point])), []).append(point)
+    return [relative_error_note(*_size_medians(sizes, points)) for points in kinds.values()]
 
 
-def small_fault_notes(summary: xr.Dataset) -> list[str]:
+def large_relative_error_notes(summary: xr.Dataset) -> list[str]:
     """A note per relative error (``*_pct``) of a sweep point, UAV and fault channel whose median over the runs is
-    above 100 %, for the table: the figures' remark (:data:`SMALL_FAULT_NOTE`) on the cell it is about.
+    above 100 %, for the table: the figures' remark (:func:`relative_error_note`) on the cell it is about.
 
     Such a value (3.42e+03 % for follower 3's -2 exp(-0.2 t), about 0.01 once its window starts) is no poor
-    estimate: the normalising max|f| over the window (``fault_scale``) is small. The note gives the cell's
-    median max|f| where the summary keeps ``fault_scale``.
+    estimate when the fault has decayed in the window, and is one when the fault persists there (the
+    leader's 0.5 cos t against wind): the note says which from the cell's medians of ``fault_scale`` and
+    ``fault_mean_abs`` where the summary keeps them.
 
     Parameters
     ----------
@@ -719,17 +772,16 @@ def small_fault_notes(summary: xr.Dataset) -> list[str]:
         From :func:`summarize`.
     """
     notes = []
+    sizes = {name: summary[name].sel(statistic="q50") for name in FAULT_SIZES if name in summary}
     for name in (n for n in summary.data_vars if n.endswith("_pct") and "statistic" in summary[n].dims):
         medians = summary[name].sel(statistic="q50")
-        scale = summary["fault_scale"].sel(statistic="q50") if "fault_scale" in summary else None
         for index in zip(*np.nonzero(np.nan_to_num(medians.values, nan=0.0) > 100.0)):
             where = dict(zip(medians.dims, index))
             cell = ", ".join(f"{summary[dim].values[k]}" for dim, k in where.items() if dim != "point")
-            text = (f"sweep point {summary['point_label'].values[where['point']]}, {cell}: {name} median "
-                    f"{float(medians.values[index]):.3g} %, {SMALL_FAULT_NOTE}")
-            if scale is not None and np.isfinite(scale.values[index]):
-                text += f" (median max|f| = {float(scale.values[index]):.2g})"
-            notes.append(text)
+            scale, mean_abs = (float(sizes[size].values[index]) if size in sizes else math.nan
+                               for size in FAULT_SIZES)
+            notes.append(f"sweep point {summary['point_label'].values[where['point']]}, {cell}: {name} median "
+                         f"{float(medians.values[index]):.3g} %, {relative_error_note(scale, mean_abs)}")
     return notes
 
 
@@ -961,7 +1013,8 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
     kept = min(n_points, MAX_BOX_ROWS) if boxes else n_points  # the first points, a box row each
     ok = results["status"] == STATUS_OK
     var = results[name].where(ok).isel(point=slice(0, kept))
-    scale = results["fault_scale"].where(ok).isel(point=slice(0, kept)) if "fault_scale" in results else None
+    sizes = _fault_sizes(results)
+    sizes = None if sizes is None else sizes.isel(point=slice(0, kept))
     labels = _point_labels(parameters, n_points)[:kept]
     colours = _point_colours(parameters, n_points, boxes, summary)[:kept]
     cells = _cells(var)
@@ -994,9 +1047,9 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         if log:
             _log_axis(ax, "x", values)
         ax.set_xlabel(metric_label(name))
-        cell_scale = None if scale is None else scale.sel(selection).values
+        cell_sizes = None if sizes is None else sizes.sel(selection)
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
-              + _large_relative_note(name, [np.median(s) if s.size else np.nan for s in samples], cell_scale),
+              + _large_relative_note(name, [np.median(s) if s.size else np.nan for s in samples], cell_sizes),
               width=data_width)
     left_out = f" (the first {kept} of {n_points} sweep points)" if kept < n_points else ""
     return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var) + left_out,
@@ -1139,7 +1192,7 @@ def _sweep(others: list[_Parameter], n_points: int) -> _Sweep:
 
 
 def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
-                   references: dict, scale: xr.DataArray | None = None) -> Figure:
+                   references: dict, sizes: xr.Dataset | None = None) -> Figure:
     """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values
     (or one scatter, :func:`_sweep`); of a parameter at two or more of whose values some panel has values
     (:func:`_drawable`).
@@ -1157,7 +1210,7 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
         ax.set_title(panel)
         shaded = _versus_panel(ax, summary, name, selection, parameter, sweep,
                                references.get(_reference_key(name, selection), ()),
-                               None if scale is None else scale.sel(selection).values) or shaded
+                               None if sizes is None else sizes.sel(selection)) or shaded
     _bounded_y(layout.axes, var, name)
     if shaded is not None:
         layout.figure.colorbar(shaded, ax=layout.axes, label=sweep.shade.axis.axis_label(), aspect=30, pad=0.02)
@@ -1182,9 +1235,9 @@ def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels:
 
 
 def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter, sweep: _Sweep,
-                  references, scale: np.ndarray | None = None):
+                  references, sizes: xr.Dataset | None = None):
     """One agent/fault panel of a versus figure: a series per group (or the scatter), the paper's values,
-    notes (points without a value, a relative error above 100 %: ``scale``, the runs' max|f|). Returns the
+    notes (points without a value, a relative error above 100 %: ``sizes``, the runs' fault sizes). Returns the
     scatter coloured by ``sweep.shade`` (for the colour bar), if drawn."""
     cell = summary[name].sel(selection)
     mean = cell.sel(statistic="mean").values
@@ -1228,7 +1281,7 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
         for reason, points in zip(absent, sweep.groups.values()):
             named[points] = reason is not None
         notes += _missing_count(name, summary, np.isfinite(mean) | named)  # the others, counted
-    notes += _large_relative_note(name, cell.sel(statistic="q50").values, scale) + _clipped_note(cell)
+    notes += _large_relative_note(name, cell.sel(statistic="q50").values, sizes) + _clipped_note(cell)
     _reference_marks(ax, references, base ** u if base else u)
     _parameter_axis(ax, parameter, ticks, base)
     ax.set_ylabel(metric_label(name))
@@ -1433,10 +1486,9 @@ def plot_versus(results: xr.Dataset, summary: xr.Dataset, name: str, parameter: 
 
     parameters = _varying_parameters(summary)
     chosen = next(p for p in parameters if p.name == parameter)
-    scale = results["fault_scale"].where(results["status"] == STATUS_OK) if "fault_scale" in results else None
     with style():
         return _versus_figure(summary, name, chosen, [p for p in parameters if p is not chosen],
-                              _paper_references(summary), scale)
+                              _paper_references(summary), _fault_sizes(results))
 
 
 # the paper's numbers ------------------------------------------------------
