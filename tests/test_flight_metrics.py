@@ -100,13 +100,21 @@ def test_the_control_rows_say_why_they_differ_from_the_paper():
     assert rows[0].remark == ("PNG lateral acceleration; the peak is the join transient at t = 0 s: the first command "
                               "of F1, toward its slot, which depends on the start geometry and path the paper does "
                               f"not give; {FAULTS_LEAVE_U}")
-    assert rows[1].remark.endswith(f"; {FAULTS_LEAVE_U}")
-    assert rows[2].ours == "inf s (F1)"
-    assert rows[2].remark == ("inf: with the wind, the command of some UAV never stays within the band to the end of "
+    assert FAULTS_LEAVE_U not in rows[1].remark + rows[2].remark  # said once, in the first control row
+    assert rows[2].ours == "never (F1)"  # L's zero command settles at once
+    assert rows[2].remark == ("never: with the wind, the command of F1 never stays within the band to the end of "
                               "the record, for eq. 25's gust, V_dmax rand(-1, 1) sin(2 pi t) + U(-pi, pi) with V_dmax "
                               "drawn once for the whole run, never dies out as eq. 24's ramp does at t2, and the "
                               "commands answer it once the headings turn across the wind (docs/flight.md, section "
-                              f"12); the paper's inputs settle within about 150 s; {FAULTS_LEAVE_U}")
+                              "12); the paper's inputs settle within about 150 s")
+    gusty = windy.copy(deep=True)
+    gusty["u_cmd"].loc[{"agent": "L"}] = 5.0 * np.sin(3.0 * t)[:, None]
+    everyone = paper_control_rows(calm, gusty)[2]
+    assert everyone.ours == "never (all UAVs)"  # it named L, the first of two UAVs that never settle
+    assert everyone.remark.startswith("never: with the wind, the command of every UAV never stays within the band")
+    settled = paper_control_rows(calm, calm)[2]
+    assert settled.ours == f"{flight_metrics(calm)['agents']['F1']['control_convergence_time_s']:.3g} s (F1)"
+    assert settled.remark == "the paper's inputs settle within about 150 s"
     both = xr.concat([calm, calm.assign_coords(agent=["F2", "F3"])], dim="agent")  # F1 and F3 peak alike at t = 0
     assert "the first command of F1 and F3 alike, toward their slots" in paper_control_rows(both, windy)[0].remark
     later = synthetic(t, np.exp(-t), 2.0 * np.sin(t))
@@ -147,8 +155,13 @@ def test_the_with_wind_row_states_the_wind_direction_against_the_path_and_the_st
     along = paper_control_rows(calm, windy, 210.0, path)[1].remark
     assert along.startswith("the paper gives the wind as a speed (eqs. 23-26), not its direction: the scenario's "
                             "wind blows toward 210°, along the track of the leader's path (heading 30°) until its "
-                            f"turn at 6 s, where the peak |u_cmd| is {before:.3g} m/s^2 with wind and 2 without")
+                            f"turn at 6 s; before the turn the peak |u_cmd| is {before:.3g} m/s^2 with wind and 2 "
+                            "without")  # it read "until its turn at 6 s, where the peak ...", as if at the turn
     assert "changes only the ground speed" in along and f"the peak comes at t = {t[k]:.4g} s (F1)" in along
+    straight = LeaderPathConfig(kind="straight", heading_deg=30.0)
+    whole = np.abs(np.where(t < 6.0, 3.0, 13.0) * np.sin(t)).max()
+    assert (f"(heading 30°); along it the peak |u_cmd| is {whole:.3g} m/s^2 with wind and 2 without"
+            in paper_control_rows(calm, windy, 210.0, straight)[1].remark)
     across = paper_control_rows(calm, windy, -60.0, path)[1].remark
     assert "across the track" in across and "crabs against every gust" in across
     oblique = paper_control_rows(calm, windy, 75.0, path)[1].remark

@@ -256,7 +256,7 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg
 
     definition = ("5 % settling time of u_cmd to its mean over the last 10 % of the record "
                   "(docs/flight.md); largest over the UAVs")
-    never = math.isinf(windy["control_convergence_time_s"])
+    unsettled = _never_settled(windy)
     return [
         ComparisonRow("Peak control input, no wind (Fig. 17)", PAPER_CONTROL_FIGURES["peak_no_wind"][0],
                       worst(calm, 'peak_control_mps2', "m/s^2"), "max |u_cmd| over time and UAVs",
@@ -264,12 +264,13 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg
                       f"path the paper does not give; {FAULTS_LEAVE_U}"),
         ComparisonRow("Peak control input, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["peak_wind"][0],
                       worst(windy, 'peak_control_mps2', "m/s^2"), "max |u_cmd| over time and UAVs",
-                      f"{_wind_direction_remark(no_wind, wind, wind_direction_deg, leader_path)}; {FAULTS_LEAVE_U}"),
+                      _wind_direction_remark(no_wind, wind, wind_direction_deg, leader_path)),
         ComparisonRow("Control convergence time, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["convergence_wind"][0],
-                      worst(windy, 'control_convergence_time_s', "s"), definition,
-                      (f"inf: with the wind, the command of some UAV never stays within the band to the end of the "
-                       f"record, {GUST_NEVER_ENDS}; " if never else "")
-                      + f"the paper's inputs settle within about 150 s; {FAULTS_LEAVE_U}"),
+                      f"never ({unsettled})" if unsettled else worst(windy, 'control_convergence_time_s', "s"),
+                      definition,
+                      (f"never: with the wind, the command of {_named(unsettled)} never stays within the band to the "
+                       f"end of the record, {GUST_NEVER_ENDS}; " if unsettled else "")
+                      + "the paper's inputs settle within about 150 s"),
         ComparisonRow("Closest approach between two UAVs (ours only)", "not reported",
                       f"{calm['closest_approach']['distance_m']:.3g} m (no wind), "
                       f"{windy['closest_approach']['distance_m']:.3g} m (wind)",
@@ -277,7 +278,22 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg
     ]
 
 
-#: Why no control-input row moves with the faults of Table 1 as the paper's Figs. 17-18 do (docs/flight.md, section 6).
+def _never_settled(m: dict) -> str:
+    """The UAVs of the flight metrics ``m`` whose command never settles (an infinite convergence time): ``all
+    UAVs`` when none settles, else their labels (``F1 and F3``); empty when every one settles."""
+    never = [name for name, values in m["agents"].items() if math.isinf(values["control_convergence_time_s"])]
+    if never and len(never) == len(m["agents"]):
+        return "all UAVs"
+    return and_listed(never) if never else ""
+
+
+def _named(unsettled: str) -> str:
+    """``every UAV`` for :func:`_never_settled`'s ``all UAVs``, else the labels it gives."""
+    return "every UAV" if unsettled == "all UAVs" else unsettled
+
+
+#: Why no control-input row moves with the faults of Table 1 as the paper's Figs. 17-18 do (docs/flight.md, section 6):
+#: said once, in the first control row of comparison.md.
 FAULTS_LEAVE_U = ("the paper's inputs react to the faults of Table 1 (\"leader and followers 1 and 3 need the PNG "
                   "controller to be acting more\"); here those faults enter eq. 3 through F only and never change u, "
                   "for the paper defines no path from the faulty states to the guidance (docs/flight.md, section 6)")
@@ -342,9 +358,10 @@ def _wind_direction_remark(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction
         return f"{text}; {peak}"
     straight = leader_path.turn_start if leader_path.kind == "turn" else math.inf
     relation = wind_to_track(wind_direction_deg, leader_path.heading_deg)
-    leg = "" if math.isinf(straight) else f" until its turn at {straight:g} s"
+    leg, scope = ("", "along it") if math.isinf(straight) else (f" until its turn at {straight:g} s",
+                                                                  "before the turn")
     before = [float(np.abs(_commands(ds))[ds["time"].values < straight].max(initial=0.0)) for ds in (wind, no_wind)]
-    text += (f", {relation} of the leader's path (heading {leader_path.heading_deg:g}°){leg}, where the peak "
+    text += (f", {relation} of the leader's path (heading {leader_path.heading_deg:g}°){leg}; {scope} the peak "
              f"|u_cmd| is {before[0]:.3g} m/s^2 with wind and {before[1]:.3g} without")
     if leader_path.frame == "ground" and relation == "along the track":
         text += ("; along the track the wind changes only the ground speed, which the speed control absorbs, so it "
