@@ -8,6 +8,7 @@ of linear-interpolation percentiles of three samples.
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -101,6 +102,7 @@ def test_state_figures_of_the_paper_model_say_whose_states_and_units_they_are(no
     unit is the results' state_units coordinate."""
     paper = " ".join(plots.plot_states(no_wind, "omega").get_suptitle().split())
     assert paper.endswith(f"; {plots.PAPER_STATE_NOTE})") and "not the flown aircraft's" in plots.PAPER_STATE_NOTE
+    assert ".md" not in paper and "docs/" not in paper  # it ended "(docs/math.md)": no file path in a figure
     assert plots.PAPER_STATE_NOTE in " ".join(plots.plot_states(no_wind).get_suptitle().split())  # the grid too
     other = no_wind.assign(A=no_wind["A"] * 1.1)
     assert plots.PAPER_STATE_NOTE not in " ".join(plots.plot_states(other, "omega").get_suptitle().split())
@@ -1126,6 +1128,24 @@ def test_paper_layout_titles_name_the_scenario_as_the_flight_figures_do(monitore
     assert f"({name}, seed {seed})" in " ".join(same.get_suptitle().split())
 
 
+def test_the_health_timeline_legend_says_what_degraded_means_and_the_timeline_agrees(monitored):
+    """The legend listed "degraded" without saying what it is: J above half of J_th (the monitor's
+    degraded_fraction, recorded on the health variable) or a radio failure. J recomputed from f_hat
+    (detection_statistic) is above 0.5 J_th wherever the timeline says degraded (no radio fails here) and at
+    most that where it says nominal; the legend of results without the attribute names the states alone."""
+    health, statistic = monitored["health"], plots.detection_statistic(monitored)
+    assert health.attrs["degraded_fraction"] == 0.5
+    ratio = statistic.values / statistic.attrs["threshold"]
+    codes = health.sel(health_time=statistic["health_time"]).values  # the instants J is recomputed at
+    degraded, nominal = codes == 1, codes == 0
+    assert degraded.any() and (ratio[degraded] > 0.5 - 1e-9).all() and (ratio[nominal] <= 0.5 + 1e-9).all()
+    assert "degraded: J > 0.5 J_th or radio lost" in _legend_labels(plots.plot_health_timeline(monitored))
+    older = monitored.copy()
+    older["health"] = health.copy()
+    del older["health"].attrs["degraded_fraction"]
+    assert _legend_labels(plots.plot_health_timeline(older))[:4] == ["nominal", "degraded", "faulty", "left"]
+
+
 def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     from matplotlib.colors import to_rgb
 
@@ -1133,7 +1153,8 @@ def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     (ax,) = fig.get_axes()
     assert fig.get_suptitle() == "Health timeline without wind (plots_test, seed 3)"
     assert fig._suptitle.get_fontsize() == plots._STYLE["figure.titlesize"]  # drawn inside style()
-    assert _legend_labels(fig)[:4] == ["nominal", "degraded", "faulty", "left"]  # every state, always
+    assert _legend_labels(fig)[:4] == ["nominal", "degraded: J > 0.5 J_th or radio lost",  # every state, always,
+                                       "faulty: detected or collided", "left"]  # with what puts a UAV in it
     assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]
     t = monitored["health_time"].values
     codes = monitored["health"].values
@@ -1568,6 +1589,32 @@ def test_column_figures_stack_the_uav_panels_in_one_column(no_wind):
         axes = plots.plot_control_inputs(no_wind).get_axes()
     assert len({ax.get_position().x0 for ax in axes}) == 1
     assert all(ax.get_ylabel() for ax in axes)  # each panel is in the first column: each labelled
+
+
+def test_the_grid_of_every_state_is_a_column_wide_in_a_column_figure(no_wind):
+    """plot_states(ds) was 8 x 7.7 in even with size = "column": it is the settings' width now, each state's row
+    sharing its y axis (tick labels at the left only), its text inside the figure and the time ticks apart."""
+    from matplotlib.transforms import Bbox
+
+    with plots.figure_settings(size="column") as settings:
+        fig = plots.plot_states(no_wind)
+        fig.draw_without_rendering()
+    assert fig.get_figwidth() == settings.width == 3.5 and fig.get_figheight() < 7.0
+    renderer = fig.canvas.get_renderer()
+    grid = [ax for ax in fig.axes if ax.axison]
+    columns = sorted({round(ax.get_position().x0, 3) for ax in grid})
+    assert len(grid) == 16 and len(columns) == 4
+    inside = Bbox.from_extents(0, 0, *fig.bbox.size)
+    for ax in grid:
+        labelled = [t for t in ax.get_yticklabels() if t.get_visible() and t.get_text()]
+        assert bool(labelled) == (round(ax.get_position().x0, 3) == columns[0])
+        low, high = ax.get_xlim()
+        ticks = [t.get_window_extent(renderer) for t in ax.get_xticklabels()
+                 if t.get_visible() and t.get_text() and low <= t.get_position()[0] <= high]
+        assert not any(a.overlaps(b) for a, b in itertools.combinations(ticks, 2))
+        for box in (ax.get_tightbbox(renderer), *ticks):
+            assert inside.x0 - 1 <= box.x0 and box.x1 <= inside.x1 + 1
+    assert plots.plot_states(no_wind).get_figwidth() >= 7.0  # the page-wide figure as it was
 
 
 def test_no_titles_leaves_no_title_text_and_writes_it_beside_the_figure(no_wind, tmp_path):

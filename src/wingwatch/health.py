@@ -370,6 +370,11 @@ def fault_leak_gains(estimator: IntermediateEstimator, topology, errors: ErrorSy
 
 #: Codes of the health timeline, in increasing severity.
 HEALTH_STATES = {"nominal": 0, "degraded": 1, "faulty": 2, "left": 3}
+#: What puts a UAV in each health state, the ``state_rules`` attribute of the ``health`` variable (the figures'
+#: legend): degraded above ``degraded_fraction`` of J_th (its ``degraded_fraction`` attribute) or out of radio
+#: contact, faulty once detected (J above J_th, confirmed) or collided.
+HEALTH_STATE_RULES = ("degraded: J above degraded_fraction x J_th, or a radio failure; faulty: detected (J above J_th "
+                      "at confirm evaluations in a row) or collided; left: out of the formation")
 
 #: The type of the health timeline's states (:data:`HEALTH_STATES`), in the monitor's log and in the results.
 HEALTH_DTYPE = np.int8
@@ -1067,7 +1072,8 @@ class HealthMonitor(Supervisor):
         dims = ("health_time", "agent") if squeeze else ("health_time", "run", "agent")
         attrs = {"long_name": "health state per UAV", "flag_values": list(HEALTH_STATES.values()),
                  "flag_meanings": " ".join(HEALTH_STATES), "threshold": self.threshold.value,
-                 "threshold_method": self.threshold.method, "threshold_explanation": self.threshold.explanation}
+                 "threshold_method": self.threshold.method, "threshold_explanation": self.threshold.explanation,
+                 "degraded_fraction": self.degraded_fraction, "state_rules": HEALTH_STATE_RULES}
         if self._levels_changed:
             attrs["threshold_note"] = ("threshold is J_th at the start; it was recomputed after a change of the graph "
                                        "or the gains: health_threshold holds it at every evaluation")

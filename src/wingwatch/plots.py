@@ -220,9 +220,9 @@ STATE_INFO = {
 #: Paper figure numbers of the state figures (Figs. 9-12).
 STATE_FIGURE_NUMBER = {"X": 9, "Y": 10, "omega": 11, "psi": 12}
 
-#: The state figures' caption note for the paper's model (eq. 29): what its units mean (docs/math.md, "Units").
-PAPER_STATE_NOTE = "eq. 29's postulated linear model: units as the paper labels them, not the flown aircraft's " \
-                   "(docs/math.md)"
+#: The state figures' caption note for the paper's model (eq. 29): what its units mean (docs/math.md, "Units"). No
+#: file path: a figure is read away from the repository.
+PAPER_STATE_NOTE = "eq. 29's postulated linear model: units as the paper labels them, not the flown aircraft's"
 
 _STYLE = {
     "font.size": 9.0,
@@ -1909,23 +1909,36 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
                 ax.set_title(agent_title(agent))
             _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
             return finish_figure(fig, axes, title or state_title(state, paper), caption)
-        size = (max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9)
-        fig = new_figure(size, column=size)  # a column per UAV: page-wide at either figure size
-        grid = fig.subplots(len(states), len(agents), sharex=True, squeeze=False)
-        panels = []
-        for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
-            ax = grid[row, col]
-            _state_panel(ax, ds, agent, name, overlay, paper, generic_labels=True)
-            panels.append(_Panel(ax, agent, labelled=row == 0))
-            if row == 0:
-                ax.set_title(agent_title(agent))
-            if col > 0:
-                ax.set_ylabel("")
-            if row == len(states) - 1:
-                ax.set_xlabel(TIME_LABEL)
-        for row in range(len(states)):  # spans and marks compared within a state's row
-            _decorate(panels[row * len(agents):(row + 1) * len(agents)], ds)
-        return finish_figure(fig, list(grid.ravel()), title or "States and their estimates", caption)
+        return _states_grid(ds, states, agents, overlay, paper, title, caption)
+
+
+def _states_grid(ds: xr.Dataset, states: list[str], agents: list[str], overlay, paper: bool, title: str | None,
+                 caption: str) -> Figure:
+    """:func:`plot_states`' grid: a row per state, a column per UAV. Page-wide, or a column wide
+    (:func:`figure_settings`), its rows then sharing one y axis, labelled once at the left, and three time
+    ticks a panel, so that four panels fit a row of 3.5 in."""
+    column = current_settings().column
+    fig = new_figure((max(7.0, 2.0 * len(agents)), 1.7 * len(states) + 0.9),
+                     column=(current_settings().width, 1.25 * len(states) + 1.0))
+    grid = fig.subplots(len(states), len(agents), sharex=True, sharey="row" if column else False, squeeze=False)
+    if column:
+        from matplotlib.ticker import MaxNLocator
+
+        grid[0, 0].xaxis.set_major_locator(MaxNLocator(3, steps=[1, 2, 5, 10]))
+    panels = []
+    for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
+        ax = grid[row, col]
+        _state_panel(ax, ds, agent, name, overlay, paper, generic_labels=True)
+        panels.append(_Panel(ax, agent, labelled=row == 0))
+        if row == 0:
+            ax.set_title(agent_title(agent))
+        if col > 0:
+            ax.set_ylabel("")
+        if row == len(states) - 1:
+            ax.set_xlabel(TIME_LABEL)
+    for row in range(len(states)):  # spans and marks compared within a state's row
+        _decorate(panels[row * len(agents):(row + 1) * len(agents)], ds)
+    return finish_figure(fig, list(grid.ravel()), title or "States and their estimates", caption)
 
 
 def state_title(state: str, paper: bool = False) -> str:
@@ -2531,8 +2544,22 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         ax.grid(False, axis="y")
         _mark_events([_Panel(ax, None, rows={agent: row for row, agent in enumerate(agents)})],
                      _marks(ds, agents, (t[0] - period, t[-1])))
-        states = [Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}), label=meaning) for meaning in meanings]
+        states = [Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}), label=_health_label(meaning, health))
+                  for meaning in meanings]
         return finish_figure(fig, [ax], title, caption, states)
+
+
+#: What a health state of the monitor's timeline means, for the legend: ``{fraction}`` the ``degraded_fraction``
+#: attribute of the ``health`` variable (wingwatch.health.HEALTH_STATE_RULES).
+_HEALTH_LABELS = {"degraded": "degraded: J > {fraction:g} J_th or radio lost", "faulty": "faulty: detected or collided"}
+
+
+def _health_label(meaning: str, health: xr.DataArray) -> str:
+    """The legend's label of the health state ``meaning``: what puts a UAV in it, where the results say (results
+    written before the ``degraded_fraction`` attribute give the state's name alone)."""
+    if meaning not in _HEALTH_LABELS or "degraded_fraction" not in health.attrs:
+        return meaning
+    return _HEALTH_LABELS[meaning].format(fraction=float(health.attrs["degraded_fraction"]))
 
 
 #: Colour of each health state in the formation's overview (:func:`plot_health_overview`), an image, which cannot
