@@ -447,7 +447,8 @@ def test_box_rows_of_three_parameters_leave_the_panels_their_width_and_every_tex
             assert inside.x0 <= box.x0 and box.x1 <= inside.x1 and inside.y0 <= box.y0 and box.y1 <= inside.y1, \
                 text.get_text()
     (note,) = panels(drawn["hist_relative_mean_error_pct"])["Follower 3"].texts
-    assert note.get_text().replace("\n", " ") == "above 100 %: the error exceeds the fault's max |f| in the error window"
+    assert note.get_text().replace("\n", " ") == \
+        "above 100 %: the error exceeds the fault's max |f| in the error window"  # no fault sizes kept
 
 
 def test_log_ticks_are_thinned_where_their_labels_would_run_together():

@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -102,9 +103,18 @@ def test_design_from_a_scenario_and_back_into_a_scenario(tmp_path):
     text = text.replace('gains = "paper"', 'gains = "file"\nfile = "design.json"')
     (tmp_path / "s.toml").write_text(text)
     with_weights = load_scenario(tmp_path / "s.toml")  # a sweep of gains over "paper" and "file" keeps them
-    with pytest.warns(UnusedSettingWarning, match=r"estimator.rho1 = 0.5, estimator.rho2 = 0.5, estimator.mu = 1.2 "
-                                                  r"not used: with gains = 'file' the design file's weights"):
+    file_weights = json.loads(out.read_text())  # the file's weights, read here from its JSON
+    assert [file_weights[name] for name in ("rho1", "rho2", "mu")] == [0.5, 0.5, 1.2]
+    with warnings.catch_warnings():  # the file's weights, given again: it warned that they were "not used"
+        warnings.simplefilter("error", UnusedSettingWarning)
         with_weights.build_gains(with_weights.build_model(), with_weights.build_topology())
+    other = load_scenario(tmp_path / "s.toml").with_overrides(
+        estimator={**with_weights.estimator.model_dump(exclude_unset=True), "rho1": 0.3, "mu": 1.2})
+    with pytest.warns(UnusedSettingWarning) as caught:
+        other.build_gains(other.build_model(), other.build_topology())
+    assert [str(w.message) for w in caught if w.category is UnusedSettingWarning] == [
+        "estimator.rho1 = 0.3 not used: with gains = 'file' the design file's weights (rho1 = 0.5), those its gains "
+        "were designed for, are used (leave the weights out, or give the file's)"]
     for weight in ("rho1 = 0.5\n", "rho2 = 0.5\n", "mu = 1.2\n"):
         text = text.replace(weight, "", 1)
     (tmp_path / "s.toml").write_text(text)

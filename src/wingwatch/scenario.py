@@ -987,31 +987,36 @@ class Scenario(Section):
                           "gains = 'design' to synthesise gains for this model", PaperGainsOnOtherModelWarning,
                           stacklevel=caller_stacklevel())
 
-    def _weights_off_their_gains(self) -> list[str]:
+    def _weights_off_their_gains(self, file_weights: dict[str, float] | None = None) -> list[str]:
         """The weights given (rho1, rho2, mu) that the gains were not designed with.
 
-        With ``gains = "file"``, every weight given: the design file's are
-        used instead. With ``gains = "paper"``, those that differ from the
-        printed design's, rho1 = rho2 = 0.5 and mu = 1.2. Otherwise none.
+        With ``gains = "file"``, those that differ from the design file's
+        (``file_weights``, its rho1, rho2 and mu; None: every weight given),
+        which are used instead. With ``gains = "paper"``, those that differ
+        from the printed design's, rho1 = rho2 = 0.5 and mu = 1.2. Otherwise none.
         """
         est = self.estimator
         if est.gains == "file":
-            return list(est.given_weights)
+            return [name for name, value in est.given_weights.items()
+                    if file_weights is None or not math.isclose(value, file_weights[name], rel_tol=1e-12)]
         if est.gains == "paper":
             return [name for name, value in est.weights.items() if value != paper_gains().weights[name]]
         return []
 
-    def _warn_of_weights_off_their_gains(self) -> None:
-        """Warn of :meth:`_weights_off_their_gains`, each named with its value: not used with a design file
-        (:class:`UnusedSettingWarning`), used with gains designed for others with the printed gains
-        (:class:`PaperGainsWithOtherWeightsWarning`)."""
-        names = self._weights_off_their_gains()
+    def _warn_of_weights_off_their_gains(self, file_weights: dict[str, float] | None = None) -> None:
+        """Warn of :meth:`_weights_off_their_gains`, each named with its value: not used with a design file whose
+        own differ (:class:`UnusedSettingWarning`, naming the file's), used with gains designed for others with
+        the printed gains (:class:`PaperGainsWithOtherWeightsWarning`)."""
+        names = self._weights_off_their_gains(file_weights)
         if not names:
             return
         given = ", ".join(f"estimator.{name} = {setting_value(getattr(self.estimator, name))}" for name in names)
         if self.estimator.gains == "file":
-            warnings.warn(f"{given} not used: with gains = 'file' the design file's weights, those its gains were "
-                          "designed for, are used", UnusedSettingWarning, stacklevel=caller_stacklevel())
+            used = "" if file_weights is None else " (" + ", ".join(
+                f"{name} = {file_weights[name]:g}" for name in names) + ")"
+            warnings.warn(f"{given} not used: with gains = 'file' the design file's weights{used}, those its gains "
+                          "were designed for, are used (leave the weights out, or give the file's)",
+                          UnusedSettingWarning, stacklevel=caller_stacklevel())
         else:
             warnings.warn(f"{given} with {self._paper_gains_setting()}: {_printed_design()}; with other weights only "
                           "the numerical check of eq. 14's stability vouches for them. Set gains = 'design' to "
@@ -1039,10 +1044,10 @@ class Scenario(Section):
             return _named("estimator", lambda: design.place_estimator_poles(
                 model, [read_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
         if est.gains == "file":
-            self._warn_of_weights_off_their_gains()
             path = self.design_file_path()
-            return (_named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True)),
-                    {"design_file": str(path)})
+            gains = _named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True))
+            self._warn_of_weights_off_their_gains(gains.weights)
+            return gains, {"design_file": str(path)}
         known = [option.name for option in dataclasses.fields(design.DesignOptions)]
         unknown = [name for name in est.design if name not in known]
         if unknown:

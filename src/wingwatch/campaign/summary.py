@@ -52,7 +52,8 @@ __all__ = ["summarize", "summary_rows", "render_summary_table", "undefined_notes
            "plot_versus",
            "paper_campaign_rows", "seeds_reaching", "metric_names", "metric_label", "sweep_axis", "SweepAxis",
            "STATISTICS", "sweep_coordinates", "divergence_notes", "large_relative_error_notes",
-           "relative_error_note", "SMALL_FAULT_NOTE", "POOR_ESTIMATE_NOTE", "ERROR_ABOVE_FAULT_NOTE", "DECAYED_FRACTION",
+           "relative_error_note", "SMALL_FAULT_NOTE", "POOR_ESTIMATE_NOTE", "ERROR_ABOVE_FAULT_NOTE",
+           "DECAYED_FRACTION",
            "METRIC_LABELS", "SWEEP_AXES", "FIELD_UNITS", "MAX_HISTOGRAMS", "MAX_BOX_ROWS", "PAPER_FAULT_ERROR_PCT",
            "PAPER_DISTURBANCE_RATIO"]
 
