@@ -7,11 +7,13 @@ import warnings
 import numpy as np
 import pytest
 
+from _doc_examples import run_example
 from _error_system import mode_by_hand
 from wingwatch.errors import DesignError
 from wingwatch.formatting import distinct_numbers
 from wingwatch.health import HEALTH_STATES, HealthMonitor, RecomputedThresholdWarning
 from wingwatch.scenario import UnusedSettingWarning, load_scenario, parse_scenario
+from wingwatch.signals import DisturbanceModel
 from wingwatch.supervision import Supervisor
 
 
@@ -1268,3 +1270,113 @@ def test_the_threshold_of_a_phase_gust_leaves_out_the_uniform_speed(method, dama
         values[form] = sim.supervisors[0].threshold.value
     phase_bound = damage + 2.0 + 5.0 + sine
     assert values["phase"] / values["additive"] == pytest.approx(phase_bound / (phase_bound + uniform), rel=1e-12)
+
+
+#: docs/failures.md's gust of amplitude U(1, 2) m/s: |d_w| <= 2, its RMS <= 2 / sqrt(2).
+_Gust = run_example("failures.md", "A wind model of your own")["DrydenLikeGust"]
+
+
+class _UnboundedGust(_Gust):
+    def bound(self, method):
+        raise NotImplementedError("_UnboundedGust gives no bound")
+
+
+#: The RMS bound of d with the paper's damage (0.5 x the RMS 2 / sqrt(3) of U(-2, 2)) and _Gust's wind.
+GUST_RMS_BOUND = 0.5 * 2.0 / np.sqrt(3.0) + 2.0 / np.sqrt(2.0)
+
+
+def _in_gust(sim, wind=None):
+    return DisturbanceModel(1, damage=sim.disturbances.damage, wind=_Gust() if wind is None else wind)
+
+
+def test_a_copy_in_another_wind_supervises_with_j_th_of_that_wind_s_bound():
+    """dataclasses.replace(sim, disturbances=...) with a wind of the scenario's disturbance_bound = "auto": J_th is
+    1.2 x gamma_d (a frequency sweep of the modes) x the new RMS bound of d (the closed form), without a word in
+    the copy and with a RecomputedThresholdWarning for the monitor passed by hand; the run and its recorded
+    explanation use it. Before, the copy kept the old wind's J_th unsaid."""
+    from wingwatch.presets import paper_model
+
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 2.0}, faults=[]).build()
+    before = sim.supervisors[0].threshold
+    swept = 1.2 * _sweep_gamma_d(paper_model(), sim.estimator.gains,
+                                 np.linalg.eigvalsh(sim.topology.laplacian()), 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecomputedThresholdWarning)
+        gusty = dataclasses.replace(sim, disturbances=_in_gust(sim))
+    used = gusty.supervisors[0].threshold
+    assert used.value == pytest.approx(swept * GUST_RMS_BOUND, rel=1e-3)
+    assert before.value == pytest.approx(swept * 0.5 * 2.0 / np.sqrt(3.0), rel=1e-3)  # the damage's alone
+    assert sim.supervisors[0].threshold is before and gusty.supervisors[0] is not sim.supervisors[0]
+    ds = gusty.run()
+    assert ds.health.attrs["threshold"] == used.value
+    assert f"RMS bound {GUST_RMS_BOUND:g} of d" in ds.health.attrs["threshold_explanation"]
+    said = (f"J_th = {distinct_numbers(before.value, used.value)[0]} was computed for other disturbances than the "
+            "simulation's; it supervises with J_th = ")
+    with pytest.warns(RecomputedThresholdWarning, match=re.escape(said)) as caught:
+        dataclasses.replace(sim, disturbances=_in_gust(sim), supervisors=list(sim.supervisors))
+    assert f"bound of d is {distinct_numbers(GUST_RMS_BOUND, 0.5 * 2 / np.sqrt(3))[0]}" in str(caught[0].message)
+
+
+def test_a_wind_without_a_bound_is_refused_where_j_th_scales_one_and_a_given_bound_is_kept():
+    """An "auto" bound cannot be derived for a wind whose bound() raises: the copy is refused, naming the wind and
+    what to do, rather than supervise with the old wind's J_th; a bound given in the scenario (a number) is the
+    user's and is kept, and an empirical J_th calibrated in the old disturbances is kept with a warning."""
+    from wingwatch.errors import ConfigurationError
+    from wingwatch.health import DetectionThreshold, StaleThresholdWarning
+
+    base = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 2.0}, faults=[])
+    sim = base.build()
+    with pytest.raises(ConfigurationError, match=r"rms detection threshold J_th = 0\.5976 scales the rms bound "
+                                                 r"0\.5774 of d of other disturbances .*_UnboundedGust gives no "
+                                                 r"bound\. Give the wind model a bound\(method\)"):
+        dataclasses.replace(sim, disturbances=_in_gust(sim, _UnboundedGust()))
+    given = base.with_overrides(health={"disturbance_bound": 1.0}).build()
+    for wind in (_Gust(), _UnboundedGust()):
+        assert dataclasses.replace(given, disturbances=_in_gust(given, wind)).supervisors[0] is given.supervisors[0]
+    calibrated = DetectionThreshold.empirical(np.full((40, 1, 4, 2), 0.1), 0.1, 1.0, estimator=sim.estimator,
+                                              topology=sim.topology, disturbances=sim.disturbances)
+    own = dataclasses.replace(sim, supervisors=[HealthMonitor(calibrated)])
+    assert own.supervisors[0].threshold is calibrated
+    with pytest.warns(StaleThresholdWarning, match="calibrated on other disturbances than the simulation's"):
+        kept = dataclasses.replace(own, disturbances=_in_gust(sim)).supervisors[0].threshold
+    assert kept.value == calibrated.value
+
+
+def test_after_a_departure_in_another_wind_j_th_is_recomputed_with_that_wind_s_bound():
+    """comf_follower2 (the paper's gains) with F2 leaving at 1 s, flown in _Gust: the threshold_updated event of the
+    departure goes from 1.2 x gamma_d x the new bound on Fig. 4's graph to the same on eq. 21's, each gamma_d by a
+    frequency sweep; before, it scaled the replaced wind's bound."""
+    from wingwatch.presets import paper_model
+    from wingwatch.topology import Topology
+
+    scenario = load_scenario("comf_follower2").with_overrides(
+        simulation={"duration": 3.0}, faults=[],
+        communication_failures=[{"agent": "F2", "kind": "transceiver", "start": 1.0}])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = scenario.build()
+        ds = dataclasses.replace(sim, disturbances=_in_gust(sim)).run()
+    gains = sim.estimator.gains
+    after, _ = Topology.paper_fig4().remove_agent("F2")
+    levels = [1.2 * GUST_RMS_BOUND * _sweep_gamma_d(paper_model(), gains, np.linalg.eigvalsh(graph.laplacian()), 1)
+              for graph in (Topology.paper_fig4(), after)]
+    detail = [str(d) for d, k in zip(ds.event_detail.values, ds.event_kind.values) if k == "threshold_updated"]
+    assert len(detail) == 1
+    old, new = (float(x) for x in re.match(r"J_th ([0-9.e+-]+) -> ([0-9.e+-]+) from", detail[0]).groups())
+    assert old == pytest.approx(levels[0], rel=1e-3) and new == pytest.approx(levels[1], rel=1e-3)
+    assert f"RMS bound {GUST_RMS_BOUND:g} of d" in detail[0]
+
+
+def test_multi_fault_in_the_documented_gust_supervises_with_the_j_th_docs_failures_md_gives():
+    """docs/failures.md (A wind model of your own): multi_fault's RMS bound of d falls from 11.43 to 1.992 in the
+    documented gust, and J_th in the same ratio (the same gains and graph), 0.7155 -> 0.1246."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = load_scenario("multi_fault").build()
+    damage = sim.disturbances.damage
+    assert damage.low == -2.0 and damage.high == 2.0 and damage.scale == 0.5
+    before = sim.supervisors[0].threshold
+    used = dataclasses.replace(sim, disturbances=_in_gust(sim)).supervisors[0].threshold
+    assert (round(before.disturbance_bound, 2), round(GUST_RMS_BOUND, 3)) == (11.43, 1.992)
+    assert used.value == pytest.approx(before.value * GUST_RMS_BOUND / before.disturbance_bound, rel=1e-9)
+    assert (round(before.value, 4), round(used.value, 4)) == (0.7155, 0.1246)

@@ -34,8 +34,8 @@ import numpy as np
 import scipy.linalg
 import xarray as xr
 
-from wingwatch.errors import (DesignError, ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel,
-                              seconds)
+from wingwatch.errors import (ConfigurationError, DesignError, ScenarioError, SimulationError, WingwatchWarning,
+                              caller_stacklevel, seconds)
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.events import isolation_detail
 from wingwatch.formatting import distinct_numbers, listed
@@ -45,6 +45,7 @@ from wingwatch.supervision import (AdaptedSupervisorWarning, ErrorSystemSource, 
                                   graph_error_system)
 from wingwatch.topology import Topology, agent_indices
 from wingwatch.timing import whole_multiple
+from wingwatch.signals import DisturbanceModel
 from wingwatch.values import is_index, is_number
 
 __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMonitor", "HEALTH_STATES",
@@ -183,6 +184,13 @@ class DetectionThreshold:
         ``estimator`` it tells a health monitor given to a simulation of other
         gains or another graph that its J_th is not theirs
         (:meth:`made_for`, :meth:`HealthMonitor.for_start`).
+    disturbances : DisturbanceModel or None
+        The disturbance models the bound of d was derived from
+        (:func:`disturbance_bound`, a scenario's ``disturbance_bound =
+        "auto"``), or the calibration runs simulated; a simulation of other
+        disturbances then recomputes J_th from their bound (or keeps an
+        ``empirical`` one with a warning). None: a bound given as a number,
+        which holds whatever the disturbances.
     """
 
     value: float
@@ -193,49 +201,72 @@ class DetectionThreshold:
     margin: float | None = None
     estimator: IntermediateEstimator | None = field(default=None, compare=False, repr=False)
     topology: Topology | None = field(default=None, compare=False, repr=False)
+    disturbances: DisturbanceModel | None = field(default=None, compare=False, repr=False)
 
-    def made_for(self, estimator: IntermediateEstimator, topology: Topology) -> bool | None:
+    def made_for(self, estimator: IntermediateEstimator, topology: Topology,
+                 disturbances: DisturbanceModel | None = None) -> bool | None:
         """Whether this J_th holds for ``estimator`` (the same object) on ``topology`` (the same graph:
-        :meth:`~wingwatch.topology.Topology.signature`); None when it does not say what it was computed for."""
+        :meth:`~wingwatch.topology.Topology.signature`) and, given, ``disturbances`` (the models its bound of d was
+        derived from, :attr:`disturbances`, or any for a bound given as a number); None when it does not say what
+        it was computed for."""
         if self.estimator is None or self.topology is None:
             return None
-        return self.estimator is estimator and _same_graph(self.topology, topology)
+        return self.estimator is estimator and _same_graph(self.topology, topology) and \
+            self.holds_for(disturbances)
+
+    def holds_for(self, disturbances: DisturbanceModel | None) -> bool:
+        """Whether the bound of d holds for the DisturbanceModel ``disturbances`` (None: unknown, taken to): it was
+        derived from them or from models of the same settings (:attr:`disturbances`, of the same ``repr``: the
+        built-in models and dataclasses show their settings), or given as a number."""
+        known = self.disturbances
+        return known is None or disturbances is None or disturbances is known or repr(disturbances) == repr(known)
 
     @property
     def recomputable(self) -> bool:
         """True for a threshold :meth:`on` can recompute: one from an error system's gain, not a calibration."""
         return self.disturbance_bound is not None and self.margin is not None
 
-    def on(self, errors: ErrorSystem, topology: Topology | None = None) -> "DetectionThreshold":
+    def on(self, errors: ErrorSystem, topology: Topology | None = None,
+           disturbances: DisturbanceModel | None = None) -> "DetectionThreshold":
         """The same kind of threshold (method, window, bound of d, margin) for the error system ``errors``.
 
         After a redesign of the gains or a change of the graph the gain
         gamma_d (or ||h||_1) changes, and J_th with it. ``topology``: the graph
         of ``errors`` when it was built from sampled eigenvalues (see
-        :meth:`from_error_system`).
+        :meth:`from_error_system`). ``disturbances``: a DisturbanceModel in
+        place of the one the bound of d was derived from (:attr:`disturbances`),
+        whose bound (:func:`disturbance_bound`) the new J_th then scales; a
+        bound given as a number is kept.
 
         Raises
         ------
         DesignError
             A threshold not from an error system (:attr:`recomputable`), or an error system that is not Hurwitz.
+        ScenarioError
+            ``disturbances`` whose wind model gives no bound (:func:`disturbance_bound`).
         """
         if not self.recomputable:
             raise DesignError(f"a {self.method} threshold not computed from an error system cannot be recomputed "
                               "for another one")
-        return DetectionThreshold.from_error_system(errors, self.disturbance_bound, self.method, self.window,
-                                                    self.margin, topology)
+        bound, derived_from = self.disturbance_bound, self.disturbances
+        if not self.holds_for(disturbances):
+            bound, derived_from = disturbance_bound(disturbances, self.method), disturbances
+        return DetectionThreshold.from_error_system(errors, bound, self.method, self.window, self.margin, topology,
+                                                    derived_from)
 
     @classmethod
     def from_error_system(cls, errors: ErrorSystem, disturbance_bound: float, method: str = "rms",
-                          window: float = 2.0, margin: float = 1.2,
-                          topology: Topology | None = None) -> "DetectionThreshold":
+                          window: float = 2.0, margin: float = 1.2, topology: Topology | None = None,
+                          disturbances: DisturbanceModel | None = None) -> "DetectionThreshold":
         """Threshold from the error system's gain and a disturbance bound (m/s).
 
         ``disturbance_bound`` is the RMS bound of d for ``rms`` and its peak
         bound for ``peak``. The threshold records the estimator of ``errors``
         and its graph, ``topology`` (default ``errors.topology``; give it for
         an error system of sampled eigenvalues, a large graph's), as the ones it
-        holds for (:meth:`made_for`).
+        holds for (:meth:`made_for`), and ``disturbances``, the DisturbanceModel
+        the bound was derived from (:func:`disturbance_bound`; None: a bound of
+        your own, kept whatever the simulation's disturbances).
         """
         topology = errors.topology if topology is None else topology
         if not disturbance_bound > 0:
@@ -251,18 +282,19 @@ class DetectionThreshold:
             return cls(margin * gamma * disturbance_bound, "rms", window,
                        f"{margin} x gamma_d {gamma:.4g} (H-infinity norm d -> e_f, "
                        f"{'stacked formation' if errors.norm_is_stacked else 'worst mode'}) x RMS bound "
-                       f"{disturbance_bound:g} of d", disturbance_bound, margin, est, topology)
+                       f"{disturbance_bound:g} of d", disturbance_bound, margin, est, topology, disturbances)
         if method == "peak":
             l1, which = _peak_gain(errors, n_d)
             return cls(margin * l1 * disturbance_bound, "peak", 0.0,
                        f"{margin} x ||h||_1 {l1:.4g} (peak-to-peak gain d -> e_f, {which}) x peak bound "
-                       f"{disturbance_bound:g} of d", disturbance_bound, margin, est, topology)
+                       f"{disturbance_bound:g} of d", disturbance_bound, margin, est, topology, disturbances)
         raise DesignError(f"unknown threshold method {method!r}; use rms or peak (or DetectionThreshold.empirical)")
 
     @classmethod
     def empirical(cls, fault_free_f_hat: np.ndarray, sample_period: float, window: float = 2.0,
                   quantile: float = 0.999, margin: float = 1.2, estimator: IntermediateEstimator | None = None,
-                  topology: Topology | None = None) -> "DetectionThreshold":
+                  topology: Topology | None = None,
+                  disturbances: DisturbanceModel | None = None) -> "DetectionThreshold":
         """Threshold from fault-free calibration: the ``quantile`` of windowed RMS of f_hat, times ``margin``.
 
         ``fault_free_f_hat`` has time on axis 0, sampled every
@@ -270,7 +302,8 @@ class DetectionThreshold:
         channels): each lane's windowed RMS over ``window`` s, on its complete
         windows only, enters the quantile. ``estimator``, ``topology``: the
         gains and graph the calibration runs simulated, which the threshold
-        then holds for (:meth:`made_for`).
+        then holds for (:meth:`made_for`), and ``disturbances``, their
+        DisturbanceModel (None: unknown).
         """
         values = np.asarray(fault_free_f_hat, dtype=float)
         if values.size == 0 or not np.all(np.isfinite(values)):
@@ -283,7 +316,7 @@ class DetectionThreshold:
         level = float(np.quantile(np.abs(j), quantile))
         return cls(margin * level, "empirical", window,
                    f"{margin} x {quantile:.3%} quantile {level:.4g} of the windowed RMS of f_hat in fault-free runs",
-                   estimator=estimator, topology=topology)
+                   estimator=estimator, topology=topology, disturbances=disturbances)
 
 
 def _peak_gain(errors: ErrorSystem, n_disturbances: int) -> tuple[float, str]:
@@ -498,26 +531,37 @@ class CommonCauseWatch:
                 "is still reported as an actuator fault")
 
 
-def _what_differs(threshold: DetectionThreshold, estimator: IntermediateEstimator, topology: Topology) -> str:
+def _what_differs(threshold: DetectionThreshold, estimator: IntermediateEstimator, topology: Topology,
+                  other_disturbances: bool) -> str:
     """What a threshold not :meth:`~DetectionThreshold.made_for` ``estimator`` on ``topology`` was computed for
-    instead: "other gains", "another graph" or both."""
+    instead: "other gains", "another graph", "other disturbances" (when ``other_disturbances``), or a list."""
     parts = [] if threshold.estimator is estimator else ["other gains"]
     if not _same_graph(threshold.topology, topology):
         parts.append("another graph")
-    return " and ".join(parts)
+    if other_disturbances:
+        parts.append("other disturbances")
+    return " and ".join([", ".join(parts[:-1]), parts[-1]] if len(parts) > 1 else parts)
 
 
 def _warn_of_recomputed_threshold(given: DetectionThreshold, used: DetectionThreshold,
                                   estimator: IntermediateEstimator, topology: Topology) -> None:
-    """Warn (:class:`RecomputedThresholdWarning`) that a monitor's J_th ``given``, computed for other gains or
-    another graph than ``estimator`` on ``topology``, is replaced by ``used``, theirs: both values, in digits that
-    tell them apart (:func:`~wingwatch.formatting.distinct_numbers`)."""
+    """Warn (:class:`RecomputedThresholdWarning`) that a monitor's J_th ``given``, computed for other gains, another
+    graph or other disturbances than ``estimator`` on ``topology`` and the simulation's disturbances, is replaced by
+    ``used``, theirs: both values, in digits that tell them apart (:func:`~wingwatch.formatting.distinct_numbers`),
+    and the bounds of d where they differ."""
     before, after = distinct_numbers(given.value, used.value)
+    other_disturbances = not math.isclose(given.disturbance_bound, used.disturbance_bound, rel_tol=1e-12)
+    if not other_disturbances:
+        recomputed = "gains and graph (a threshold from their ErrorSystem(estimator, topology) is their own)"
+    else:
+        old, new = distinct_numbers(given.disturbance_bound, used.disturbance_bound)
+        recomputed = (f"gains, graph and disturbances, whose {given.method} bound of d is {new}, not {old} "
+                      "(a threshold from their ErrorSystem(estimator, topology) and "
+                      "health.disturbance_bound(disturbances, method) is their own)")
     warnings.warn(f"this health monitor's {given.method} detection threshold J_th = {before} was computed for "
-                  f"{_what_differs(given, estimator, topology)} than the simulation's; it supervises with "
-                  f"J_th = {after}, recomputed for the simulation's gains and graph (a threshold from their "
-                  "ErrorSystem(estimator, topology) is their own)", RecomputedThresholdWarning,
-                  stacklevel=caller_stacklevel())
+                  f"{_what_differs(given, estimator, topology, other_disturbances)} than the simulation's; it "
+                  f"supervises with J_th = {after}, recomputed for the simulation's {recomputed}",
+                  RecomputedThresholdWarning, stacklevel=caller_stacklevel())
 
 
 def _same_graph(a: Topology, b: Topology) -> bool:
@@ -631,24 +675,30 @@ class HealthMonitor(Supervisor):
         return not self.accommodates
 
     def for_start(self, estimator: IntermediateEstimator, topology: Topology,
-                  error_systems: ErrorSystemSource | None = None) -> "HealthMonitor":
-        """This monitor if its J_th and crosstalk graph are those of ``estimator`` starting on ``topology``; else a
-        copy of it for them, this one unchanged: a simulation given other gains or another graph than the ones the
-        monitor was made for (``dataclasses.replace(sim, estimator=...)``).
+                  error_systems: ErrorSystemSource | None = None,
+                  disturbances: DisturbanceModel | None = None) -> "HealthMonitor":
+        """This monitor if its J_th and crosstalk graph are those of ``estimator`` starting on ``topology`` with
+        ``disturbances``; else a copy of it for them, this one unchanged: a simulation given other gains, another
+        graph or other disturbances than the ones the monitor was made for (``dataclasses.replace(sim,
+        estimator=...)``, ``disturbances=...``).
 
         The copy's analytic threshold (``rms``, ``peak``) is recomputed for the
         error system of ``estimator`` on ``topology`` (from ``error_systems``,
         the simulation's :class:`~wingwatch.supervision.ErrorSystemCache`;
         None: :func:`~wingwatch.supervision.graph_error_system`), as
         after a change of the graph (:meth:`after_graph_change`): the same J_th
-        and explanation as a monitor built for them. An ``empirical`` one,
-        calibrated on other gains or another graph, is kept with a
+        and explanation as a monitor built for them. A bound of d derived from
+        other disturbance models (:attr:`DetectionThreshold.disturbances`, a
+        scenario's ``disturbance_bound = "auto"``) is derived anew from
+        ``disturbances`` (:func:`disturbance_bound`); a bound given as a number
+        is kept. An ``empirical`` threshold, calibrated on other gains, another
+        graph or other disturbances, is kept with a
         :class:`StaleThresholdWarning`, and its explanation says so. The
         monitor's ``topology`` (crosstalk) becomes ``topology``. A threshold
         that does not say what it was computed for (:meth:`DetectionThreshold.made_for`
         is None: given by hand) is kept as it is.
 
-        A monitor given with an analytic J_th of other gains or another graph
+        A monitor given with an analytic J_th of other gains, another graph or other disturbances
         warns (:class:`RecomputedThresholdWarning`, naming the old and the new
         J_th): the threshold it holds is not the one used. So does one passed
         by hand to a second simulation after supervising a first. The copy
@@ -660,9 +710,11 @@ class HealthMonitor(Supervisor):
         ------
         DesignError
             The error system of ``estimator`` on ``topology`` is not Hurwitz: no analytic J_th exists for it.
+        ConfigurationError
+            A bound of d to derive anew from ``disturbances`` whose wind model gives none (``WindField.bound``).
         """
         threshold = self.threshold
-        made_for = threshold.made_for(estimator, topology)
+        made_for = threshold.made_for(estimator, topology, disturbances)
         same_graph = self.topology is None or _same_graph(self.topology, topology)
         if made_for is not False and same_graph:
             return self
@@ -673,22 +725,40 @@ class HealthMonitor(Supervisor):
         if made_for is not False:
             return adapted
         if threshold.recomputable:
-            try:
-                errors = (error_systems or graph_error_system)(estimator, topology)[0]
-                adapted.threshold = threshold.on(errors, topology)
-            except DesignError as exc:
-                raise DesignError(f"HealthMonitor: its {threshold.method} detection threshold cannot be recomputed "
-                                  f"for the simulation's estimator and graph: {exc}") from None
+            adapted.threshold = self._recomputed(estimator, topology, error_systems, disturbances)
             if not math.isclose(adapted.threshold.value, threshold.value, rel_tol=1e-9):
                 _warn_of_recomputed_threshold(threshold, adapted.threshold, estimator, topology)
             return adapted
+        what = _what_differs(threshold, estimator, topology, not threshold.holds_for(disturbances))
         warnings.warn(f"the {threshold.method} detection threshold J_th = {threshold.value:.4g} of this health "
-                      "monitor was calibrated on other gains or another graph than the simulation's, and is kept: "
-                      "recalibrating needs fault-free runs with the simulation's (build it from a scenario with "
-                      "those gains)", StaleThresholdWarning, stacklevel=caller_stacklevel())
+                      f"monitor was calibrated on {what} "
+                      "than the simulation's, and is kept: recalibrating needs fault-free runs with the "
+                      "simulation's (build it from a scenario with those)", StaleThresholdWarning,
+                      stacklevel=caller_stacklevel())
         adapted.threshold = dataclasses.replace(threshold, explanation=f"{threshold.explanation} (calibrated on "
-                                                "other gains or another graph than this simulation's)")
+                                                f"{what} than this simulation's)")
         return adapted
+
+    def _recomputed(self, estimator: IntermediateEstimator, topology: Topology,
+                    error_systems: ErrorSystemSource | None,
+                    disturbances: DisturbanceModel | None) -> DetectionThreshold:
+        """The monitor's analytic threshold recomputed for ``estimator`` on ``topology`` with ``disturbances``
+        (:meth:`for_start`), or an error naming why it cannot be."""
+        threshold = self.threshold
+        try:
+            errors = (error_systems or graph_error_system)(estimator, topology)[0]
+            return threshold.on(errors, topology, disturbances)
+        except DesignError as exc:
+            raise DesignError(f"HealthMonitor: its {threshold.method} detection threshold cannot be recomputed "
+                              f"for the simulation's estimator and graph: {exc}") from None
+        except ScenarioError as exc:  # a wind model without a bound (disturbance_bound)
+            raise ConfigurationError(
+                f"HealthMonitor: its {threshold.method} detection threshold J_th = {threshold.value:.4g} scales "
+                f"the {threshold.method} bound {threshold.disturbance_bound:.4g} of d of other disturbances than the simulation's, and "
+                f"cannot be recomputed for theirs: {exc}. Give the wind model a bound(method) (docs/failures.md, "
+                "A wind model of your own), or the monitor a threshold that needs none: "
+                "DetectionThreshold.from_error_system(ErrorSystem(estimator, topology), bound) with a bound of "
+                "your own, or DetectionThreshold.empirical") from None
 
     def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
         """max of J (..., R, N) over each UAV and the UAVs it hears, run by run, (..., R, N).

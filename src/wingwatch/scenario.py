@@ -1357,14 +1357,15 @@ class Scenario(Section):
             calibration = calm.build(supervisors=[sampler], supervisor_period=health.period)
             calibration.run(CALIBRATION_FIRST_RUN + np.arange(runs), variables=())
             return DetectionThreshold.empirical(sampler.samples(), health.period, health.evaluation_window,
-                                                margin=health.margin, estimator=estimator, topology=topology)
-        bound = health.disturbance_bound
+                                                margin=health.margin, estimator=estimator, topology=topology,
+                                                disturbances=disturbances)
+        bound, derived_from = health.disturbance_bound, None  # a bound given holds whatever the disturbances
         if bound == "auto":
-            bound = disturbance_bound(disturbances, health.threshold)
+            bound, derived_from = disturbance_bound(disturbances, health.threshold), disturbances
         try:
             return DetectionThreshold.from_error_system(graph_error_system(estimator, topology)[0], bound,
                                                         health.threshold, health.evaluation_window, health.margin,
-                                                        topology)
+                                                        topology, derived_from)
         except DesignError as exc:  # an error system that is not Hurwitz: say if the weights are not the gains'
             if self.estimator.gains != "paper" or not self._weights_off_their_gains():
                 raise

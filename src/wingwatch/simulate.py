@@ -362,11 +362,12 @@ class Simulation:
         the health monitor's faults below J_th). One that acts ends a block at each of
         its instants; passive ones (``Supervisor.passive``: they only watch)
         get the states sampled at their instants after each block. A
-        supervisor made for other gains or another starting graph (a copy by
-        ``dataclasses.replace(sim, estimator=...)`` or ``topology=...``, or
-        one passed by hand from another simulation) is replaced by a copy of
-        it made for this simulation's (:meth:`Supervisor.for_start`: the
-        health monitor's J_th is recomputed, with a
+        supervisor made for other gains, another starting graph or other
+        disturbances (a copy by ``dataclasses.replace(sim, estimator=...)``,
+        ``topology=...`` or ``disturbances=...``, or one passed by hand from
+        another simulation) is replaced by a copy of it made for this
+        simulation's (:meth:`Supervisor.for_start`: the health monitor's J_th
+        is recomputed, a wind model without a bound refused, with a
         :class:`~wingwatch.health.RecomputedThresholdWarning` when it
         changes, except in a copy: :class:`~wingwatch.supervision.StartedSupervisors`),
         and the original simulation keeps its own.
@@ -528,7 +529,7 @@ class Simulation:
             self.gain_guard = self.gain_guard.for_start(self.estimator, self.topology)
         # and supervisors of its own where theirs were made for others (the health monitor's J_th)
         self.supervisors = supervisors_for_start(self.supervisors, self.estimator, self.topology,
-                                                 self.error_systems)
+                                                 self.error_systems, self.disturbances)
         self._warn_if_outside_the_certified_region()
         if not self.time_grid_checked:
             self._warn_of_what_the_time_grid_leaves_out()

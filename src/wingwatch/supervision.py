@@ -93,18 +93,18 @@ class Supervisor(ABC):
                                 f"or {type(self).__name__}(period=None) to follow the simulation's")
 
     def for_start(self, estimator: IntermediateEstimator, topology: Topology,
-                  error_systems: ErrorSystemSource | None = None) -> "Supervisor":
-        """This supervisor, or a copy of it adapted to a simulation of ``estimator`` starting on ``topology``;
-        called when the Simulation is built.
+                  error_systems: ErrorSystemSource | None = None, disturbances=None) -> "Supervisor":
+        """This supervisor, or a copy of it adapted to a simulation of ``estimator`` starting on ``topology`` with
+        the DisturbanceModel ``disturbances``; called when the Simulation is built.
 
-        A supervisor that computed something from the gains or the graph it
-        was made for (the health monitor's J_th) and is given to a simulation
-        of others (``dataclasses.replace(sim, estimator=...)``) returns a copy
-        made for the new ones, and stays as it is for the simulation it came
-        from (:meth:`GainGuard.for_start` does the same for the gain guard).
-        ``error_systems`` gives error systems (the simulation's
-        :class:`ErrorSystemCache`; None: :func:`graph_error_system`). The
-        default returns this supervisor.
+        A supervisor that computed something from the gains, the graph or the
+        disturbances it was made for (the health monitor's J_th) and is given
+        to a simulation of others (``dataclasses.replace(sim, estimator=...)``,
+        ``disturbances=...``) returns a copy made for the new ones, and stays
+        as it is for the simulation it came from (:meth:`GainGuard.for_start`
+        does the same for the gain guard). ``error_systems`` gives error
+        systems (the simulation's :class:`ErrorSystemCache`; None:
+        :func:`graph_error_system`). The default returns this supervisor.
         """
         return self
 
@@ -447,8 +447,8 @@ class ErrorSystemCache:
 
 
 class AdaptedSupervisorWarning(WingwatchWarning):
-    """A supervisor given to a simulation of other gains or another graph than it was made for changed what it
-    computed from them (:meth:`Supervisor.for_start`; the health monitor's
+    """A supervisor given to a simulation of other gains, another graph or other disturbances than it was made for
+    changed what it computed from them (:meth:`Supervisor.for_start`; the health monitor's
     :class:`~wingwatch.health.RecomputedThresholdWarning`). Not issued in a copy of a built simulation
     (:class:`StartedSupervisors`), whose adaptation is what the copy is made for."""
 
@@ -457,15 +457,16 @@ class StartedSupervisors(list):
     """The supervisors of a built :class:`~wingwatch.simulate.Simulation` (:func:`supervisors_for_start`).
 
     A simulation given them is a copy of a built one (``dataclasses.replace(sim, estimator=...)``, the README's
-    way to compare estimators): it adapts them to its gains and graph without an
+    way to compare estimators, or ``disturbances=...``, docs/failures.md's way to fly a scenario in a wind model of
+    your own): it adapts them to its gains, graph and disturbances without an
     :class:`AdaptedSupervisorWarning`, since adapting them is what the copy is for. A plain list (supervisors
     passed by hand, one of them perhaps from another simulation) is adapted with the warning.
     """
 
 
 def supervisors_for_start(supervisors: Iterable[Supervisor], estimator: IntermediateEstimator, topology: Topology,
-                          error_systems: ErrorSystemSource | None = None) -> StartedSupervisors:
-    """``supervisors`` for a simulation of ``estimator`` starting on ``topology``: each one's
+                          error_systems: ErrorSystemSource | None = None, disturbances=None) -> StartedSupervisors:
+    """``supervisors`` for a simulation of ``estimator`` starting on ``topology`` with ``disturbances``: each one's
     :meth:`Supervisor.for_start`, and those that refer to a supervisor copied there refer to its copy
     (:meth:`Supervisor.following`: the collision supervisor marks the health monitor of its own simulation).
     ``supervisors`` of a built simulation (:class:`StartedSupervisors`) are adapted without an
@@ -474,7 +475,8 @@ def supervisors_for_start(supervisors: Iterable[Supervisor], estimator: Intermed
     with warnings.catch_warnings():
         if started:
             warnings.simplefilter("ignore", AdaptedSupervisorWarning)
-        adapted = [supervisor.for_start(estimator, topology, error_systems) for supervisor in supervisors]
+        adapted = [supervisor.for_start(estimator, topology, error_systems, disturbances)
+                   for supervisor in supervisors]
     copies = {id(old): new for old, new in zip(supervisors, adapted) if new is not old}
     return StartedSupervisors(supervisor.following(copies) for supervisor in adapted) if copies else \
         StartedSupervisors(adapted)
