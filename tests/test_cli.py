@@ -1267,3 +1267,51 @@ def test_the_script_and_python_m_wingwatch_call_one_entry_point_that_reports_a_c
     assert _interrupted_exit(capsys, script) == expected
     monkeypatch.delitem(sys.modules, "wingwatch.__main__")  # runpy runs it afresh, as python -m does
     assert _interrupted_exit(capsys, lambda: runpy.run_module("wingwatch", run_name="__main__")) == expected
+
+
+DISCONNECTED_DESIGN = """
+[simulation]
+duration = 10.0
+[topology]
+n_agents = 6
+edges = [[1, 0], [2, 1], [4, 3], [5, 4]]
+[estimator]
+gains = "design"
+"""
+
+UNDETECTABLE_DESIGN = """
+[simulation]
+duration = 10.0
+[model]
+A = [[-1.0, 0.0], [0.0, -2.0]]
+B = [[1.0], [0.0]]
+C = [[1.0, 0.0]]
+E = [[0.0], [1.0]]
+F = [[0.0], [1.0]]
+[estimator]
+gains = "design"
+"""
+
+
+def test_a_design_the_graph_or_the_model_refuses_is_told_as_an_invalid_scenario_naming_its_key(tmp_path):
+    """A graph that leaves F3, F4, F5 apart from the leader (edges 3-4-5 alone) and a model whose fault only an
+    unobserved state sees (rank [[A, F], [C, 0]] = 2 < n + q = 3) are build errors of the scenario: under
+    "invalid scenario:", naming topology.edges and estimator.gains, as docs/scenarios.md says. They named no
+    key ("cannot design for this graph: ...") or came without the header ("estimator.design: ...")."""
+    A, F, C = np.diag([-1.0, -2.0]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])
+    rank = np.linalg.matrix_rank(np.block([[A, F], [C, np.zeros((1, 1))]]))
+    expected = {
+        DISCONNECTED_DESIGN: "topology.edges: cannot design for this graph: the graph is disconnected: there is no "
+                             "chain of links from the leader to F3, F4, F5; add links (or remove those agents) so "
+                             "that every follower is reachable from the leader",
+        UNDETECTABLE_DESIGN: f"estimator.gains: no estimator gains exist: (A1, C1) of eq. 16 is not detectable, "
+                             f"because rank [[A, F], [C, 0]] = {rank} < n + q = 3: a constant fault can be balanced "
+                             "by a constant state offset that leaves y unchanged, so no estimator can tell the fault "
+                             "from that offset"}
+    for k, (text, line) in enumerate(expected.items()):
+        path = tmp_path / f"bad{k}.toml"
+        path.write_text(text)
+        result = runner.invoke(app, ["check", str(path)])
+        assert result.exit_code == 2, result.output
+        assert " ".join(result.output.split()) == f"error: {path}: invalid scenario: {line}"
+        assert f"\n  {line.split(':')[0]}:" in result.output  # the key on a line of its own, indented

@@ -1054,6 +1054,10 @@ class Scenario(Section):
             raise field_error(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
         try:  # a DesignError stays one: an infeasible design is a finding (a campaign records it), not a typo
             result = design.synthesize_gains(model, topology, options)
+        except TopologyError as exc:  # a graph that no gains serve (cut off from the leader): the key that gives it
+            raise field_error(f"topology.{self.topology.source}: {exc}") from None
+        except design.UndetectableModelError as exc:  # no gains exist for this model, whatever the design's options
+            raise field_error(f"estimator.gains: {exc}") from None
         except DesignError as exc:
             raise DesignError(f"estimator.design: {exc}") from None
         return result.gains, {"design_gamma": float(result.gamma), "design_options": options, "design_result": result}
