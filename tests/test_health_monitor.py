@@ -1380,3 +1380,37 @@ def test_multi_fault_in_the_documented_gust_supervises_with_the_j_th_docs_failur
     assert (round(before.disturbance_bound, 2), round(GUST_RMS_BOUND, 3)) == (11.43, 1.992)
     assert used.value == pytest.approx(before.value * GUST_RMS_BOUND / before.disturbance_bound, rel=1e-9)
     assert (round(before.value, 4), round(used.value, 4)) == (0.7155, 0.1246)
+
+
+def test_an_accommodated_loss_of_effectiveness_recovers_once_its_uav_commands_no_input():
+    """docs/failures.md: a loss of effectiveness shows only while its UAV commands input. _accommodated_line's model
+    (B = F = I), no additive fault, F1's first actuator at 30 % from 2 s, commanded 2 m/s^2 until 8 s and nothing
+    after (a straight leg): the fault the estimator sees, u - u_cmd (recorded), is -0.7 u_cmd, so it vanishes with
+    the command; F1 is detected and accommodated while it commands, and its accommodation ends with its recovery
+    after 8 s, not at the end of the run."""
+    from wingwatch.inputs import SignalInput
+
+    data = {"name": "idle_loss", "seed": 5, "simulation": {"duration": 16.0, "dt": 0.01, "record_dt": 0.1},
+            "model": {"A": [[-1.0, 0.5], [0.0, -2.0]], "B": [[1.0, 0.0], [0.0, 1.0]], "C": [[1.0, 0.0], [0.0, 1.0]],
+                      "E": [[1.0], [1.0]], "F": [[1.0, 0.0], [0.0, 1.0]], "input_units": ["m/s^2", "m/s^2"]},
+            "topology": {"family": "line", "n_agents": 4}, "estimator": {"gains": "design"},
+            "actuator_failures": [{"agent": "F1", "kind": "loss_of_effectiveness", "onset": 2.0,
+                                   "effectiveness": 0.3, "channel": 0}],
+            "disturbances": {"damage": {"enabled": True}}, "health": {"enabled": True, "accommodate": True}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        simulation = parse_scenario(data).build()
+    command = SignalInput(lambda t: np.stack([np.where(t < 8.0, 2.0, 0.0), np.zeros_like(t)], axis=-1))
+    ds = dataclasses.replace(simulation, control=command).run()
+    f1 = ds.sel(agent="F1")
+    seen = (f1.u - f1.u_cmd).values  # the discrepancy through B = F: the fault the estimator tracks
+    after_onset = ds.time.values >= 2.0
+    np.testing.assert_allclose(seen[after_onset, 0], -0.7 * f1.u_cmd.values[after_onset, 0], atol=1e-12)
+    assert np.abs(seen[ds.time.values < 2.0]).max() == 0.0 and np.abs(seen[:, 1]).max() == 0.0
+    detected, = [t for t, a in _events(ds, "detection") if a == "F1"]
+    ended = [(float(t), str(d)) for t, a, k, d in zip(ds.event_time.values, ds.event_agent.values,
+                                                      ds.event_kind.values, ds.event_detail.values)
+             if k == "accommodation_ended" and a == "F1"]
+    assert 2.0 < detected < 8.0 and len(ended) == 1
+    assert 8.0 < ended[0][0] < 16.0 and ended[0][1].startswith("recovered")
+    assert np.abs(seen[ds.time.values > ended[0][0]]).max() < 0.8 * ds.health.attrs["threshold"]
