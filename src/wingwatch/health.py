@@ -754,10 +754,10 @@ class HealthMonitor(Supervisor):
         except ScenarioError as exc:  # a wind model without a bound (disturbance_bound)
             raise ConfigurationError(
                 f"HealthMonitor: its {threshold.method} detection threshold J_th = {threshold.value:.4g} scales "
-                f"the {threshold.method} bound {threshold.disturbance_bound:.4g} of d of other disturbances than the simulation's, and "
-                f"cannot be recomputed for theirs: {exc}. Give the wind model a bound(method) (docs/failures.md, "
-                "A wind model of your own), or the monitor a threshold that needs none: "
-                "DetectionThreshold.from_error_system(ErrorSystem(estimator, topology), bound) with a bound of "
+                f"the {threshold.method} bound {threshold.disturbance_bound:.4g} of d of other disturbances than "
+                f"the simulation's, and cannot be recomputed for theirs: {exc}. Give the wind model a "
+                "bound(method) (docs/failures.md, A wind model of your own), or the monitor a threshold that needs "
+                "none: DetectionThreshold.from_error_system(ErrorSystem(estimator, topology), bound) with a bound of "
                 "your own, or DetectionThreshold.empirical") from None
 
     def _neighbourhood_max(self, J: np.ndarray, links=None) -> np.ndarray:
