@@ -1036,6 +1036,10 @@ class Scenario(Section):
             raise field_error(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
         try:  # a DesignError stays one: an infeasible design is a finding (a campaign records it), not a typo
             result = design.synthesize_gains(model, topology, options)
+        except TopologyError as exc:  # a graph that no gains serve (cut off from the leader): the key that gives it
+            raise field_error(f"topology.{self.topology.source}: {exc}") from None
+        except design.UndetectableModelError as exc:  # no gains exist for this model, whatever the design's options
+            raise field_error(f"estimator.gains: {exc}") from None
         except DesignError as exc:
             raise DesignError(f"estimator.design: {exc}") from None
         return result.gains, {"design_gamma": float(result.gamma), "design_options": options, "design_result": result}
@@ -1338,14 +1342,15 @@ class Scenario(Section):
             calibration = calm.build(supervisors=[sampler], supervisor_period=health.period)
             calibration.run(CALIBRATION_FIRST_RUN + np.arange(runs), variables=())
             return DetectionThreshold.empirical(sampler.samples(), health.period, health.evaluation_window,
-                                                margin=health.margin, estimator=estimator, topology=topology)
-        bound = health.disturbance_bound
+                                                margin=health.margin, estimator=estimator, topology=topology,
+                                                disturbances=disturbances)
+        bound, derived_from = health.disturbance_bound, None  # a bound given holds whatever the disturbances
         if bound == "auto":
-            bound = disturbance_bound(disturbances, health.threshold)
+            bound, derived_from = disturbance_bound(disturbances, health.threshold), disturbances
         try:
             return DetectionThreshold.from_error_system(graph_error_system(estimator, topology)[0], bound,
                                                         health.threshold, health.evaluation_window, health.margin,
-                                                        topology)
+                                                        topology, derived_from)
         except DesignError as exc:  # an error system that is not Hurwitz: say if the weights are not the gains'
             if self.estimator.gains != "paper" or not self._weights_off_their_gains():
                 raise
