@@ -1535,8 +1535,8 @@ PLANNING_ERRORS = {
         "parse string as a number"),
     "a point that cannot be built": (
         'path = "simulation.record_dt"\nvalues = [0.1, 0.105]',
-        "sweep point simulation_record_dt=0.105 cannot be simulated: simulation: record_dt 0.105 s must be a "
-        "multiple of dt 0.01 s"),
+        "sweep point simulation_record_dt=0.105 cannot be simulated: invalid scenario:\n  simulation: record_dt "
+        "0.105 s must be a multiple of dt 0.01 s"),
 }
 CAMPAIGN_BASE = 'name = "refused"\nscenario = "short.toml"\nruns = 2\n[[sweep]]\n'
 
