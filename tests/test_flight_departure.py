@@ -404,3 +404,22 @@ def test_bad_depart_call_is_refused():
         flight.depart(1, 2, 0.0)
     with pytest.raises(SimulationError, match="agent must be in 0..3"):
         flight.depart(0, 4, 0.0)
+
+
+def test_a_uav_leaving_a_long_column_keeps_clear_of_it_until_the_column_has_passed_its_circle():
+    """F20 of a 12 m column of 30 leaves at 2 s, its ground station 5 m right of the leader's path: its exit track
+    ends inside its loiter circle (100 m), which the column's last 130 m have still to fly through. Circling at
+    once, it flew across the path into F21 (0.3 m at 17.6 s); it now holds the end of its track alongside the column
+    until the column is past its circle. Its distance to every other UAV, recomputed from the recorded positions,
+    stays above escape.clearance from its departure to the end, circling included."""
+    config = FlightConfig(formation={"shape": "column", "spacing": 12.0}, ground_station=(0.0, -5.0))
+    flight, times, block = fly_departure(config, 30, 20, 2.0, 80.0)
+    x, y = block.extra["pos_x"][:, 0], block.extra["pos_y"][:, 0]
+    gap = np.hypot(x[:, [20]] - x, y[:, [20]] - y)
+    gap[:, 20] = np.inf
+    assert gap.min() > config.escape.clearance
+    release = flight._escape[20, 7]
+    tail = np.hypot(x[:, 29], y[:, 29] + 5.0)  # the last UAV's distance from the station
+    assert tail[times >= release].min() > config.escape.loiter_radius  # released only once the column is past
+    assert flight.modes[0, 20] == "loiter"
+    assert np.all(np.abs(np.hypot(x[-500:, 20], y[-500:, 20] + 5.0) - 97.0) < 6.0)  # and on its circle by 80 s

@@ -53,7 +53,7 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["LeaderPath", "png_acceleration", "path_reference", "PATH_CODES"]
+__all__ = ["LeaderPath", "png_acceleration", "path_reference", "path_block", "PATH_CODES"]
 
 #: Integer codes of the path kinds inside compiled kernels.
 PATH_CODES = {"straight": 0, "turn": 0, "waypoints": 1}
@@ -248,3 +248,14 @@ class LeaderPath:
     def reference(self, t: float) -> tuple[float, float, float, float, float, float]:
         """Reference point at time ``t`` (s): x, y, vx, vy, ax, ay (ground frame, no wind drift)."""
         return path_reference(float(t), *self.kernel_arrays())
+
+
+@numba.njit(cache=True, nogil=True)
+def path_block(times, path_kind, path_params, waypoints, arc):
+    """(K, 6) reference of the leader's path at each of ``times`` (K,) s: x, y (m), vx, vy (m/s), ax, ay (m/s^2);
+    the path given as by :meth:`LeaderPath.kernel_arrays`."""
+    out = np.empty((times.shape[0], 6))
+    for k in range(times.shape[0]):
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4], out[k, 5] = path_reference(
+            times[k], path_kind, path_params, waypoints, arc)
+    return out

@@ -32,13 +32,13 @@ import numpy as np
 
 from wingwatch.actuators import actuator_step
 from wingwatch.flight.collision import collision_reward
-from wingwatch.flight.guidance import path_reference, png_acceleration
+from wingwatch.flight.guidance import path_block, png_acceleration
 from wingwatch.flight.kinematics import (SERIES_ANGLE, arc_step, rotation, slot_state, small_turn, speed_step,
                                          turn_factors)
 
 __all__ = ["fly_block", "LANE_FIELDS", "LANE_ROWS", "COMPENSATION_ROW", "EXTRA_VARIABLES", "COLLISION_VARIABLES",
            "EXTRA_LONG_NAMES", "GUIDANCE_PARAMETERS", "KNOWN_FIELDS",
-           "ESCAPE_PARAMETERS", "COLLISION_PARAMETERS", "MODES"]
+           "ESCAPE_PARAMETERS", "COLLISION_PARAMETERS", "MODES", "ESCAPE_FIELDS", "entry_offset"]
 
 #: Per-step variables written by :func:`fly_block`, in the order of its ``extra`` output.
 EXTRA_VARIABLES = {
@@ -84,9 +84,10 @@ COLLISION_PARAMETERS = ("enabled", "r_min", "r_desire", "r_max", "avoidance_gain
 BRUTE_FORCE_AGENTS = 48
 
 #: Columns of a lane's ``escape`` row: exit track start (forward, left) m, direction, start time s, the side
-#: (+1 left, -1 right) homing turns to while its target is behind, and the radius of the lane's loiter circle m.
+#: (+1 left, -1 right) homing turns to while its target is behind, the radius of the lane's loiter circle m, and
+#: the time (s) it leaves the end of its exit track for home (it holds that end until then).
 ESCAPE_FIELDS = ("start_forward", "start_left", "direction_forward", "direction_left", "start_time", "turn_side",
-                 "loiter_radius")
+                 "loiter_radius", "release_time")
 
 #: Order of the guidance and limit parameters in the kernel's ``gp`` array.
 GUIDANCE_PARAMETERS = ("png_gain", "lookahead", "relative_los", "feedforward", "speed_gain",
@@ -382,7 +383,7 @@ def _exit_offset(row, ep, t):
 
 
 @numba.njit(cache=True, nogil=True)
-def _entry_offset(rx, ry, radius):
+def entry_offset(rx, ry, radius):
     """From a UAV to where it joins its loiter circle: the tangent point of the circle, flown counter-clockwise.
 
     (rx, ry): the station relative to the UAV (m), at range D > ``radius``
@@ -402,7 +403,7 @@ def _home(loiter, side, radius, x, y, c, s, speed, wx, wy, ep, gp):
     """PPN command toward the lane's loiter circle (``radius`` m round the station), or along it.
 
     Homing, the UAV flies to the tangent point of its circle
-    (:func:`_entry_offset`); loitering, it chases a point one lookahead ahead
+    (:func:`entry_offset`); loitering, it chases a point one lookahead ahead
     on it, counter-clockwise. Each departed UAV of a run has a circle of its
     own (docs/flight.md, section 8).
 
@@ -417,7 +418,7 @@ def _home(loiter, side, radius, x, y, c, s, speed, wx, wy, ep, gp):
         angle = math.atan2(-ry, -rx) + gp[1] / radius  # counter-clockwise round the station
         rx, ry = ep[2] + radius * math.cos(angle) - x, ep[3] + radius * math.sin(angle) - y
     else:
-        rx, ry = _entry_offset(rx, ry, radius)
+        rx, ry = entry_offset(rx, ry, radius)
     vx, vy = speed * c + wx, speed * s + wy
     if not loiter and rx * vx + ry * vy < 0.0:
         return side * gp[9]
@@ -429,13 +430,14 @@ def _home(loiter, side, radius, x, y, c, s, speed, wx, wy, ep, gp):
 
 @numba.njit(cache=True, nogil=True)
 def _advance_mode(lane, t, x, y, mode, escape, ep, lookahead):
-    """Switch exit -> homing at the end of the exit track, homing -> loiter near its circle; the new mode.
+    """Switch exit -> homing at the lane's release time (the end of its exit track, or later while the formation
+    is in its way home: it holds the track's end till then), homing -> loiter near its circle; the new mode.
 
     Homing ends where the tangent point of the lane's circle is one
     ``lookahead`` (m) away or less, where the loiter target (one lookahead
     ahead on the circle) takes over from it.
     """
-    if mode[lane] == _EXIT and t >= escape[lane, 4] + ep[1] / ep[0]:
+    if mode[lane] == _EXIT and t >= escape[lane, 7]:
         mode[lane] = _HOMING
     radius = escape[lane, 6]
     if (mode[lane] == _HOMING and
@@ -555,16 +557,6 @@ def _exit_reference(sx, sy, svx, svy, pvx, pvy, offset):
 
 
 @numba.njit(cache=True, nogil=True)
-def _path_block(times, path_kind, path_params, waypoints, arc):
-    """(K, 6) reference of the leader's path at each time: x, y (m), vx, vy (m/s), ax, ay (m/s^2)."""
-    out = np.empty((times.shape[0], 6))
-    for k in range(times.shape[0]):
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4], out[k, 5] = path_reference(
-            times[k], path_kind, path_params, waypoints, arc)
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link, drift, slots, pending,
               mode, escape, ep, cp, avoid, nearest, reward, contacts, n_contacts, hit_index, hit_value, n_hits,
               path_kind, path_params, waypoints, arc, gp, actuator_failures,
@@ -600,7 +592,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     slots : (R * N, 2) slot of every lane (forward, left), m.
     pending : (R * N, 3) reassigned slot (forward, left) m and the time (s) it comes into force (inf: none).
     mode : (R * N,) int flight mode (``MODES``), updated in place.
-    escape : (R * N, 7) exit track and loiter circle of every departed lane, columns ``ESCAPE_FIELDS``.
+    escape : (R * N, 8) exit track and loiter circle of every departed lane, columns ``ESCAPE_FIELDS``.
     ep, cp : escape and collision parameters (``ESCAPE_PARAMETERS``, ``COLLISION_PARAMETERS``).
     avoid, nearest, reward : (R * N, 2), (R * N,), (R * N,) work arrays of the neighbour pass.
     contacts, n_contacts : (C, 3) pairs (run, i, j) in contact at the last step and their count (1,).
@@ -629,7 +621,7 @@ def fly_block(times, dt, wind, has_wind, lane_data, omega_filtered, known, link,
     reckoning = np.empty(d.shape[1], dtype=np.int64)  # followers predicting their leader's state
     collisions = cp[0] != 0.0
     current = np.empty_like(contacts)
-    path = _path_block(times, path_kind, path_params, waypoints, arc)
+    path = path_block(times, path_kind, path_params, waypoints, arc)
     in_formation = times.shape[0] > 0 and _in_formation(mode, link, pending, n_agents, times[-1])
     for k in range(times.shape[0]):
         t = times[k]

@@ -25,8 +25,9 @@ from wingwatch.actuators import ActuatorBank
 from wingwatch.errors import ScenarioError, SimulationError, WingwatchWarning, caller_stacklevel
 from wingwatch.flight.config import FlightConfig, PathWind
 from wingwatch.flight.formation import assign_slots, nearest_neighbours, slot_offsets
-from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, EXTRA_LONG_NAMES, EXTRA_VARIABLES,
-                                     LANE_FIELDS, LANE_ROWS, MODES, fly_block)
+from wingwatch.flight.guidance import path_block
+from wingwatch.flight.kernel import (COLLISION_VARIABLES, COMPENSATION_ROW, ESCAPE_FIELDS, EXTRA_LONG_NAMES,
+                                     EXTRA_VARIABLES, LANE_FIELDS, LANE_ROWS, MODES, entry_offset, fly_block)
 from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlBlock, ControlSource
 from wingwatch.values import first_non_finite
 
@@ -34,6 +35,10 @@ __all__ = ["FormationFlight", "CollisionGeometryWarning", "StillAirCheckWarning"
 
 _NO_WIND = np.zeros((1, 1, 1, 2))
 _FORMATION, _EXIT = MODES.index("formation"), MODES.index("exit")
+#: Step (s) of the predicted positions that decide when a departed UAV leaves its exit track for home.
+RELEASE_STEP = 0.2
+#: How far ahead (s) those predictions look when no run duration is known (the flight used without a Simulation).
+RELEASE_HORIZON = 600.0
 
 
 class FormationFlight(ControlSource):
@@ -82,6 +87,7 @@ class FormationFlight(ControlSource):
         self.offsets = np.ascontiguousarray(config.formation.offsets_for(n_agents))
         config.refuse_unflyable_slots(self.offsets)
         self._speeds_checked = False  # the airspeed limits are warned of once: in the wind (check_wind), or at reset
+        self._duration = math.inf  # of the run, given by check_wind; bounds the predictions of _release_time
         collision = config.collision
         self.extra_variables = dict(EXTRA_VARIABLES)
         if collision.enabled:
@@ -123,6 +129,7 @@ class FormationFlight(ControlSource):
         :meth:`path_wind`), in one warning per limit that names the worst case, in wind or in still air.
         """
         self._speeds_checked = True
+        self._duration = float(duration)
         self.config.check_slots(self.offsets, self.path_wind(wind, duration))
 
     def path_wind(self, wind, duration: float) -> PathWind | None:
@@ -187,7 +194,7 @@ class FormationFlight(ControlSource):
         self._pending = np.zeros((lanes, 3))
         self._pending[:, 2] = np.inf
         self._mode = np.zeros(lanes, dtype=np.int64)
-        self._escape = np.zeros((lanes, 7))
+        self._escape = np.zeros((lanes, len(ESCAPE_FIELDS)))
         self._avoid, self._nearest, self._reward = np.zeros((lanes, 2)), np.zeros(lanes), np.zeros(lanes)
         capacity = self.contact_capacity
         self._contacts, self._n_contacts = np.zeros((capacity, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
@@ -240,9 +247,77 @@ class FormationFlight(ControlSource):
             return
         radius = self._loiter_radius(run)
         self._mode[lane] = 1
-        self._escape[lane] = [*self._exit_track(run, agent, t), radius]
+        exit_end = t + self.config.escape.distance / self.config.escape.speed
+        self._escape[lane] = [*self._exit_track(run, agent, t), radius, exit_end]
         if agent != 0:
-            self._reassign(run, t + self.config.escape.distance / self.config.escape.speed)
+            self._reassign(run, exit_end)
+        self._escape[lane, 7] = self._release_time(run, agent, exit_end)
+
+    def _release_time(self, run: int, agent: int, exit_end: float) -> float:
+        """When (s) the departed ``agent`` of run ``run`` leaves the end of its exit track (reached at ``exit_end``)
+        for home: the first whole second from then on at which its way home is predicted clear of the others
+        (docs/flight.md, section 8); inf when none is within the run, and it holds the track's end to the end.
+
+        The prediction places, on the leader's planned path every ``RELEASE_STEP`` s up to the end of the run
+        (``RELEASE_HORIZON`` s without a run duration), the UAVs in the formation at their slots and those on
+        their exit tracks at the tracks' ends; the leaver flies from its own track's end straight to the tangent
+        point of its circle at the airspeed, then circles. The way is clear when, from the release on, no UAV
+        comes within ``escape.clearance`` plus a turn radius (for the join, the pursuit cutting inside the circle
+        and UAVs off their slots) of the circle (of its radius from the station), nor, while the leaver flies to
+        it, within ``escape.clearance`` of the leaver (one closer at the release: never closer than then; the
+        half turn that starts the way home goes away from the formation, so outside the straight line).
+        """
+        config = self.config
+        horizon = min(self._duration, exit_end + RELEASE_HORIZON)
+        times = exit_end + RELEASE_STEP * np.arange(int(max(horizon - exit_end, 0.0) / RELEASE_STEP) + 1)
+        path = path_block(times, *self._path_arrays)
+        own, others, released = self._held_offsets(run, agent)
+        leaver, members = _on_path(path, own[None])[:, 0], _on_path(path, others)  # (K, 2), (K, P, 2)
+        members[times[:, None] >= released] = np.inf  # gone home: not covered (docs/flight.md, section 8)
+        station = np.asarray(config.ground_station, dtype=float)
+        radius = self._escape[run * self.n_agents + agent, 6]
+        margin = config.escape.clearance + config.airspeed / min(config.max_turn_rate,
+                                                                 config.max_lateral_accel / config.airspeed)
+        on_circle = np.abs(np.hypot(*np.moveaxis(members - station, -1, 0)) - radius) < margin  # (K, P)
+        blocked = np.flatnonzero(on_circle.any(axis=1))
+        first = int(blocked[-1]) + 1 if blocked.size else 0
+        stride = max(1, round(1.0 / RELEASE_STEP))
+        for k in range(-(-first // stride) * stride, times.size - 1, stride):  # the last sample predicts nothing
+            if self._way_home_clear(leaver[k], members[k:], station, radius, config.escape.clearance):
+                return float(times[k])
+        return math.inf
+
+    def _way_home_clear(self, start: np.ndarray, members: np.ndarray, station: np.ndarray, radius: float,
+                        margin: float) -> bool:
+        """Whether a UAV leaving ``start`` (2,) m for the tangent point of its circle (``radius`` m round
+        ``station``) at the airspeed keeps ``margin`` m from ``members`` ((K, P, 2) m, every ``RELEASE_STEP`` s
+        from its start), or, from one closer at the start, never comes closer (:meth:`_release_time`)."""
+        to_station = station - start
+        if to_station @ to_station <= radius ** 2 + self.config.lookahead ** 2:
+            return True  # it circles at once (_advance_mode in the kernel)
+        target = np.array(entry_offset(to_station[0], to_station[1], radius))
+        length = math.hypot(*target)
+        steps = np.arange(min(math.ceil(length / (self.config.airspeed * RELEASE_STEP)), members.shape[0] - 1) + 1)
+        flown = start + np.minimum(steps * RELEASE_STEP * self.config.airspeed / length, 1.0)[:, None] * target
+        gap = np.hypot(*np.moveaxis(members[:steps.size] - flown[:, None], -1, 0))  # (S, P)
+        return bool(np.all(gap.min(axis=0, initial=np.inf) >= np.minimum(gap[0], margin)))
+
+    def _held_offsets(self, run: int, agent: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where ``agent`` of run ``run`` holds, at the end of its exit track, and where the others of the run
+        still with the formation will be once its slots are reassigned (their slots, and the ends of the exit
+        tracks of those leaving), until when (s): (2,), (P, 2), (forward, left) m in the leader's frame, and (P,),
+        inf for those in the formation, the release time for those leaving."""
+        escape = self.config.escape
+        base = run * self.n_agents
+        modes = self._mode[base:base + self.n_agents]
+        others = np.arange(self.n_agents) != agent
+        formation = base + np.flatnonzero((modes == _FORMATION) & others)
+        leaving = base + np.flatnonzero((modes == _EXIT) & others)
+        slots = np.where(np.isfinite(self._pending[formation, 2:]), self._pending[formation, :2],
+                         self._slots[formation])
+        ends = self._escape[:, :2] + escape.distance * self._escape[:, 2:4]
+        released = np.concatenate([np.full(formation.size, np.inf), self._escape[leaving, 7]])
+        return ends[base + agent], np.vstack([slots, ends[leaving]]), released
 
     def _loiter_radius(self, run: int) -> float:
         """Radius (m) of the loiter circle of the next UAV to leave run ``run``: one circle per UAV, in departure order.
@@ -308,8 +383,9 @@ class FormationFlight(ControlSource):
         itself: ``escape.distance`` along each candidate direction d. A UAV on
         its own exit track (direction d_q) slides at ``escape.speed`` too, so
         relative to it the track runs along d - d_q, for as long as both are on
-        their tracks (the rest of its exit). After its exit track a UAV flies
-        home, out of the formation's frame, and no longer counts. The UAVs
+        their tracks (the rest of its exit). One holding the end of its track
+        (till its release time) stays put in the frame, as a slot does. Flying
+        home, out of the formation's frame, a UAV no longer counts. The UAVs
         count from where they will be after the reaction time, the slots
         where they are.
 
@@ -338,6 +414,9 @@ class FormationFlight(ControlSource):
         for row, other in zip(range(n_fixed, points.shape[0]), leaving):
             track = self._escape[base + other]
             remaining = min(max(track[4] + exit_time - t, 0.0), exit_time)
+            if remaining == 0.0:  # holding the end of its track (_release_time): still in the frame, as a slot
+                displacement[row] = escape.distance * directions
+                continue
             own = _turned(track[2:4], self._frame(run, int(other), t), frame)
             displacement[row] = escape.speed * remaining * (directions - own)
         return points, displacement
@@ -488,6 +567,15 @@ class FormationFlight(ControlSource):
                                   "check the formation spacing and the collision radius")
         for (run, i, j), (t, distance) in zip(self._hit_index[:count], self._hit_value[:count]):
             self._collisions.append((float(t), int(run), int(i), int(j), float(distance)))
+
+
+def _on_path(path: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Ground positions (K, P, 2) m of ``offsets`` (P, 2) (forward, left m) in the frame of the leader's planned
+    path at each of its K references ``path`` (rows x, y m, vx, vy m/s, ...: :func:`path_block`)."""
+    speed = np.hypot(path[:, 2], path[:, 3])
+    c, s = (path[:, 2] / speed)[:, None], (path[:, 3] / speed)[:, None]
+    return np.stack([path[:, :1] + c * offsets[:, 0] - s * offsets[:, 1],
+                     path[:, 1:2] + s * offsets[:, 0] + c * offsets[:, 1]], axis=-1)
 
 
 def _into_frame(frame: tuple[float, float, float, float], px, py) -> np.ndarray:
