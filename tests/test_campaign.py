@@ -2204,10 +2204,14 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     """Recorded bytes per run by hand: samples x agents x channels x 8; the default batch fits the budget."""
     from wingwatch.campaign.plan import BATCH_RECORD_BUDGET
 
-    samples = 400 * 10  # 400 s recorded every 0.1 s: t = 0, 0.1, ..., 399.9
+    samples = 400 * 100  # 400 s recorded every step of 0.01 s: t = 0, 0.01, ..., 399.99
     paper = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000}))
     assert paper.record_bytes_per_run(paper.points[0]) == samples * 4 * 4 * 8  # f, f_hat, d and d without wind
-    assert paper.default_batch_size(2) == 125 and paper.default_batch_size(1) == 200  # 4 per worker, at most 200
+    assert paper.default_batch_size(2) == paper.default_batch_size(1) == BATCH_RECORD_BUDGET // (samples * 4 * 4 * 8)
+    assert paper.default_batch_size(2) == 52  # within memory, below the 125 for 4 per worker and the 200 at most
+    coarse = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000,
+                                           "sweep": [{"path": "simulation.record_dt", "values": [0.1]}]}))
+    assert coarse.default_batch_size(2) == 125 and coarse.default_batch_size(1) == 200  # 4 per worker, at most 200
     kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000,
                                          "metrics": {"disturbance_ratio": False},
                                          "trajectories": {"keep": True, "variables": ["x", "u"]}}))
@@ -2216,9 +2220,10 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     text = text[:text.index("[[faults]]")] + text[text.index("[disturbances.damage]"):]  # no faults on named UAVs
     ring = ", ".join(f"[{i}, {(i + 1) % 400}]" for i in range(400))
     text = text.replace('preset = "paper_both_way"   # eq. 28', f"n_agents = 400\nedges = [{ring}]")
+    text = text.replace("record_dt = 0.01 ", "record_dt = 0.1 ")  # records every 0.1 s: 4000 of them
     (tmp_path / "ring.toml").write_text(text)
     large = plan_campaign(parse_campaign({"scenario": "ring.toml", "runs": 1000}, source_dir=tmp_path))
-    per_run = samples * 400 * 4 * 8
+    per_run = 4000 * 400 * 4 * 8
     assert large.record_bytes_per_run(large.points[0]) == per_run
     assert large.default_batch_size(2) == BATCH_RECORD_BUDGET // per_run == 5
 

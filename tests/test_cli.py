@@ -56,7 +56,7 @@ def test_run_writes_results_and_metrics(short_scenario, tmp_path):
     with xr.open_dataset(out / "results.nc", engine="h5netcdf") as ds:
         assert set(ds.data_vars) >= {"x", "x_hat", "f", "f_hat", "d", "u", "y"}
         assert ds.attrs["seed"] == 2021 and "paper_wind" in ds.attrs["scenario"]
-        assert float(ds.time[-1]) == pytest.approx(29.9)
+        assert float(ds.time[-1]) == 29.99  # paper_wind records every step of 0.01 s
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["fault_estimation"]) == {"L", "F1", "F2", "F3"}
     # which code wrote the metrics, when and how: the facts of results.nc's global attributes
@@ -491,7 +491,7 @@ def test_a_run_too_short_for_some_metrics_keeps_the_others(tmp_path):
     short = tmp_path / "twenty_two.toml"
     short.write_text(shortened_text("paper_no_wind", 22.0))
     late = "the fault metrics' window of agent L starts at 25 s (its fault onset 20 s + settle 5 s) (and of 1 other " \
-           "channel), after the end of the run (last record 21.9 s): their metrics are NaN"
+           "channel), after the end of the run (last record 21.99 s): their metrics are NaN"
     check = runner.invoke(app, ["check", str(short)])
     assert check.exit_code == 0 and late in " ".join(check.output.split())
     out = tmp_path / "out"

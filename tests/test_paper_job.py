@@ -3,7 +3,6 @@
 Both 400 s cases and a campaign of 8, then 15 seeds, without figures: about 15 s.
 """
 
-import math
 import re
 
 import numpy as np
@@ -78,7 +77,7 @@ def test_the_paper_job_writes_its_files_and_reports_numbers_recomputed_from_them
                       ("wind", "F1 maximum average fault estimation error, with wind (Fig. 16)")):
         with xr.open_dataset(out / case / "results.nc") as stored:
             results = stored.load()
-        assert results.sizes["time"] == 4000 and math.isclose(float(results["time"][-1]), 399.9)
+        assert results.sizes["time"] == 40000 and float(results["time"][-1]) == 399.99  # every step: docs/metrics.md
         expected = _signed_mean_error_pct(results, "F1")
         assert _comparison_cell(report, row, 1) == ("0.26 %" if case == "no_wind" else "0.51 %")  # the paper's
         ours = _comparison_cell(report, row, 2)

@@ -982,7 +982,9 @@ def _run_paper(out: Path, seed: Optional[int], quiet: bool, figures: bool, seeds
         rows += _paper_seed_rows(out / "campaign", campaign, quiet, show_once, history)
     header = (f"Both cases from the built-in scenarios `paper_no_wind` and `paper_wind`, seed "
               f"{scenarios['wind'].seed}, dt = {scenarios['wind'].simulation.dt} s, "
-              f"{scenarios['wind'].simulation.duration:g} s. Our numbers are one random draw"
+              f"{scenarios['wind'].simulation.duration:g} s, recorded every {scenarios['wind'].simulation.record_dt:g} "
+              "s (the metrics are computed on the records: docs/metrics.md, \"Metrics are computed on the records\"). "
+              "Our numbers are one random draw"
               + (f", except in the rows marked \"over seeds\" ({seeds} seeds of each case: runs 0..{seeds - 1} of "
                  f"campaigns/paper_wind_seeds with its own seed {campaign.scenario.seed}, also when "
                  "--seed is given)"

@@ -55,8 +55,8 @@ from wingwatch.supervision import (FORMATION_AGENT, ErrorSystemCache, Event, Gai
                                    SupervisorView, supervisors_for_start)
 from wingwatch.signals import DisturbanceModel, FaultSchedule, Sinusoid, component_rng
 from wingwatch.systems import zoh_discretize
-from wingwatch.timing import (decimal_multiples, supervisor_instants, warn_if_aliased, warn_of_late_starts,
-                             warn_of_sample_period)
+from wingwatch.timing import (decimal_multiples, supervisor_instants, warn_if_aliased, warn_if_records_miss_the_error,
+                              warn_of_late_starts, warn_of_sample_period)
 from wingwatch.topology import Topology, agent_indices, agent_keyed, check_rewire
 from wingwatch.values import first_non_finite
 
@@ -340,7 +340,9 @@ class Simulation:
     duration, dt, record_dt : float
         Simulated time, integration step and output sample period (s);
         ``duration`` and ``record_dt`` must be multiples of ``dt``, and
-        ``record_dt`` shorter than ``duration`` (:func:`check_record_period`).
+        ``record_dt`` shorter than ``duration`` (:func:`check_record_period`). The metrics are computed on
+        the records: a ``record_dt`` too coarse for the estimation error's fastest oscillatory mode is warned
+        of (:class:`~wingwatch.timing.CoarseRecordWarning`); ``record_dt = dt`` records the simulation itself.
     seed : int
         Base seed; run r draws from streams keyed by (seed, r, component).
     estimator_input : {"commanded", "applied"}
@@ -514,6 +516,7 @@ class Simulation:
         self.topology.check_leader_reach(self.control.leader_required).require_default_pinning()
         self.error_systems = ErrorSystemCache()  # the guard's and the supervisors', one per graph and estimator
         self.estimates_converge = self._check_that_estimates_converge()
+        self._warn_if_records_miss_the_error()
         self._warn_if_round_off_will_swamp()
         if not (math.isfinite(self.supervisor_period) and self.supervisor_period > 0):
             raise ConfigurationError(f"supervisor_period must be > 0 s, got {self.supervisor_period}")
@@ -619,7 +622,7 @@ class Simulation:
         --------
         >>> from wingwatch.scenario import load_scenario
         >>> load_scenario("paper_no_wind").build()
-        Simulation(4 agents L, F1, F2, F3; 400 s, dt = 0.01 s, recorded every 0.1 s; 3 faults, 0 actuator \
+        Simulation(4 agents L, F1, F2, F3; 400 s, dt = 0.01 s, recorded every 0.01 s; 3 faults, 0 actuator \
 failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationFlight; supervisors HealthMonitor)
         """
         faults = sum(len(items) for items in self.faults.faults.values())
@@ -861,6 +864,16 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
         check_memory(self.memory_estimate(run_indices, keep), f"this run ({self.records_phrase(run_indices.size)})",
                      lambda: self.fewer_agents_peak(lambda agents: self.memory_estimate(run_indices, keep, agents)))
         return _BatchRun(self, run_indices).execute(progress, keep)
+
+    def _warn_if_records_miss_the_error(self) -> None:
+        """Warn (:class:`~wingwatch.timing.CoarseRecordWarning`) when the records of ``f_hat``, on which the
+        metrics are computed, are too coarse for the estimation error's fastest oscillatory mode on the starting
+        graph (:func:`~wingwatch.timing.warn_if_records_miss_the_error`); graphs up to ``STABILITY_CHECK_LIMIT``
+        agents, as the stability check."""
+        if self.record_every > 1 and "f_hat" in self.kept_variables() and \
+                self.topology.n_agents <= STABILITY_CHECK_LIMIT:
+            errors = self.error_systems(self.estimator, self.topology)[0]
+            warn_if_records_miss_the_error(errors.mode_poles(), self.record_dt, self.dt)
 
     def kept_variables(self, variables: Collection[str] | None = None) -> tuple[str, ...]:
         """The trajectory variables to record: ``variables`` (one name or several), else ``record``, else all.

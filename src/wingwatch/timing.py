@@ -22,9 +22,10 @@ import numpy as np
 
 from wingwatch.errors import WingwatchWarning, caller_stacklevel
 
-__all__ = ["ShortRunWarning", "AliasedSignalWarning", "SamplePeriodWarning", "NYQUIST_RATES", "whole_multiple",
-           "decimal_multiples", "supervisor_instants", "elapsed_time",
-           "warn_of_late_starts", "warn_if_aliased", "warn_of_sample_period"]
+__all__ = ["ShortRunWarning", "AliasedSignalWarning", "SamplePeriodWarning", "CoarseRecordWarning", "NYQUIST_RATES",
+           "whole_multiple", "decimal_multiples", "supervisor_instants", "elapsed_time",
+           "warn_of_late_starts", "warn_if_aliased", "warn_of_sample_period", "fastest_oscillation",
+           "warn_if_records_miss_the_error"]
 
 
 class ShortRunWarning(WingwatchWarning):
@@ -47,6 +48,12 @@ class SamplePeriodWarning(WingwatchWarning):
     samples (each is held for one step), one between steps holds them for
     unequal numbers of steps.
     """
+
+
+class CoarseRecordWarning(WingwatchWarning):
+    """Records too coarse for the fault-estimation metrics: the records' Nyquist rate pi / record_dt (rad/s) is at
+    or below the fastest oscillatory mode of the estimation error (eq. 14), so its peaks fall between the records
+    and the metrics computed on them (docs/metrics.md) understate the error."""
 
 
 def whole_multiple(period: float, step: float) -> bool:
@@ -174,3 +181,39 @@ def warn_of_sample_period(setting: str, period: float, dt: float, step_name: str
         warnings.warn(f"{setting} = {period:g} s is no whole number of steps of {step_name} = {dt:g} s: at the "
                       f"step's resolution the samples are held for unequal times ({steps} or {steps + 1} steps); "
                       "give a multiple of dt", SamplePeriodWarning, stacklevel=caller_stacklevel())
+
+
+def fastest_oscillation(poles) -> tuple[float, complex | None]:
+    """The largest abs(imag) (rad/s) of ``poles`` (any shape, complex) and a pole with it; (0, None) when every
+    pole is real (no oscillatory mode).
+
+    >>> fastest_oscillation([-83.8, -6.67 + 33.24j, -6.67 - 33.24j])
+    (33.24, (-6.67+33.24j))
+    """
+    values = np.asarray(poles, dtype=complex).reshape(-1)
+    if not values.size or not np.any(values.imag):
+        return 0.0, None
+    pole = complex(values[int(np.argmax(np.abs(values.imag)))])
+    return abs(pole.imag), complex(pole.real, abs(pole.imag))
+
+
+def warn_if_records_miss_the_error(poles, record_dt: float, dt: float) -> None:
+    """Warn (:class:`CoarseRecordWarning`) when records every ``record_dt`` s cannot resolve the estimation error.
+
+    They cannot when ``record_dt`` is longer than the step ``dt`` and the
+    records' Nyquist rate pi / record_dt (rad/s) is at or below the fastest
+    oscillatory mode of the error dynamics, the largest abs(imag) of
+    ``poles`` (the eigenvalues of eq. 14, 1/s): such a mode is aliased by the
+    records, its peaks fall between them, and the metrics, computed on the
+    records, understate the error. Records every step (``record_dt = dt``)
+    are the simulation itself.
+    """
+    omega, pole = fastest_oscillation(poles)
+    rate = math.pi / record_dt
+    if record_dt > dt * (1 + 1e-9) and pole is not None and rate <= omega:
+        warnings.warn(f"record_dt = {record_dt:g} s is too coarse for the fault-estimation metrics: the estimation "
+                      f"error has a mode at {omega:.4g} rad/s (poles {pole.real:.3g} ± {omega:.4g}j of eq. 14), at "
+                      f"or above the records' Nyquist rate pi / record_dt = {rate:.4g} rad/s, so its peaks fall "
+                      "between the records and the metrics computed on them (rmse, max_abs_error, the relative "
+                      f"errors) understate the error; record every step, record_dt = dt = {dt:g} s",
+                      CoarseRecordWarning, stacklevel=caller_stacklevel())
