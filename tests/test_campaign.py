@@ -1037,7 +1037,8 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
         assert "Traceback" not in result.output
     assert not (tmp_path / "out").exists() and started == []
     text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
-                            'path = "simulation.dt"\nvalues = [0.01, 0.02]')
+                            'path = "simulation.dt"\nvalues = [0.01, 0.02]\n[[sweep]]\npath = "simulation.record_dt"\n'
+                            'values = [0.1]')  # a multiple of both steps
     real_run = Simulation.run
 
     def fails_at_dt_002(self, *args, **kwargs):  # as a supervisor's reset with a window of inf s did
@@ -1061,7 +1062,7 @@ def test_a_point_whose_metrics_window_starts_after_the_last_record_is_warned_of_
     (campaign_dir / "short22.toml").write_text(text)  # L's and F3's faults begin at 20 s; metrics.settle is 5 s
     path = write_campaign(campaign_dir, CAMPAIGN.replace("short.toml", "short22.toml"), "late_window.toml")
     late = ("the fault metrics' window of agent L starts at 25 s (its fault onset 20 s + metrics.settle 5 s) (and of "
-            "1 other channel), after the end of the run (last record 21.9 s): their metrics are NaN; lengthen the "
+            "1 other channel), after the end of the run (last record 21.99 s): their metrics are NaN; lengthen the "
             "run, or lower metrics.settle")
     with warnings.catch_warnings():
         warnings.simplefilter("always", ShortRunWarning)  # pytest's configuration ignores it
@@ -1086,7 +1087,7 @@ def test_a_late_metrics_window_is_warned_of_only_for_the_kept_agents(campaign_di
         result = runner.invoke(app, ["campaign", "check", str(path)])
     assert result.exit_code == 0 and "ok:" in result.output, result.output
     assert ("sweep point wind=False, estimator_mu=1.2: the fault metrics' window of agent F3 starts at 25 s (its "
-            "fault onset 20 s + metrics.settle 5 s), after the end of the run (last record 21.9 s): its metrics are "
+            "fault onset 20 s + metrics.settle 5 s), after the end of the run (last record 21.99 s): its metrics are "
             "NaN; lengthen the run, or lower metrics.settle") in said(result)
     assert "agent L" not in said(result)
 
@@ -1255,8 +1256,8 @@ BAD = [
     # finite seconds, a whole number of record steps
     ("runs = 5", "runs = 5\n[metrics]\nsettle = inf", "metrics.settle: Input should be a finite number"),
     ("every = 1.0", "every = inf", "trajectories.every: Input should be a finite number"),
-    ("every = 1.0", "every = 0.15", "trajectories.every = 0.15 s is not a multiple of the record step "
-                                    "simulation.record_dt = 0.1 s"),
+    ("every = 1.0", "every = 0.015", "trajectories.every = 0.015 s is not a multiple of the record step "
+                                     "simulation.record_dt = 0.01 s"),
     ("every = 1.0", "every = 0.001", "trajectories.every = 0.001 s is not a multiple"),
     # a sweep named like a dimension, statistic, metric or trajectory of the files: summarize crashed on 'agent'
     *[('name = "wind"', f'name = "{name}"', f"sweep[0]: name '{name}' is already a coordinate, variable or "
@@ -1521,8 +1522,8 @@ PLANNING_ERRORS = {
         "parse string as a number"),
     "a point that cannot be built": (
         'path = "simulation.record_dt"\nvalues = [0.1, 0.105]',
-        "sweep point simulation_record_dt=0.105 cannot be simulated: simulation: record_dt 0.105 s must be a "
-        "multiple of dt 0.01 s"),
+        "sweep point simulation_record_dt=0.105 cannot be simulated: invalid scenario:\n  simulation: record_dt "
+        "0.105 s must be a multiple of dt 0.01 s"),
 }
 CAMPAIGN_BASE = 'name = "refused"\nscenario = "short.toml"\nruns = 2\n[[sweep]]\n'
 
@@ -2923,7 +2924,7 @@ def test_the_manifest_and_the_results_say_which_sweep_axes_are_random(campaign_d
 def test_resuming_sizes_the_default_batches_by_the_runs_left(reference, campaign_dir, cluster, tmp_path):
     """One point left with 200 runs on two workers ran as one batch of 200: the size went by all the runs."""
     paper = plan_campaign(load_campaign("paper_wind_seeds"))  # 2 points x 1000 runs
-    assert paper.default_batch_size(2) == 200 and paper.default_batch_size(2, runs_to_do=200) == 25
+    assert paper.default_batch_size(2) == 52 and paper.default_batch_size(2, runs_to_do=200) == 25  # 52: memory
     two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
     run_campaign(two, tmp_path, scheduler=cluster.scheduler_address)
     report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,

@@ -132,7 +132,8 @@ def test_a_gusty_wind_along_a_ground_track_needs_no_lateral_command_and_across_i
 
 def test_paper_winds_straight_leg_commands_are_the_joins_tail_as_docs_flight_md_says():
     """docs/flight.md, section 6: paper_wind (seed 2021, wind along the track) after the join: the largest |u_cmd|
-    from 15 s, 0.00105 m/s^2 at 16.9 s, above 0.001 m/s^2 from 16.5 to 17.3 s alone, below 0.0001 from 25 s;
+    from 15 s, 0.00105 m/s^2 at 16.9 s, above 0.001 m/s^2 from 16.49 to 17.37 s alone (records every step), below
+    0.0001 from 25 s;
     the join peaks at 1.85 m/s^2 (24/13) at t = 0. The straight leg runs on to the turn at 200 s; 40 s of it here."""
     from wingwatch.scenario import load_scenario
 
@@ -148,7 +149,7 @@ def test_paper_winds_straight_leg_commands_are_the_joins_tail_as_docs_flight_md_
     assert size[after_join].max() == pytest.approx(0.00105, abs=5e-6)
     assert t[after_join][np.argmax(size[after_join])] == pytest.approx(16.9)
     above = t[after_join & (size > 0.001)]
-    assert (above.min(), above.max()) == pytest.approx((16.5, 17.3))
+    assert (above.min(), above.max()) == pytest.approx((16.49, 17.37))
     assert size[t >= 25.0].max() < 1e-4
 
 
