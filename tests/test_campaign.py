@@ -1051,7 +1051,8 @@ def test_check_and_run_refuse_a_point_that_cannot_be_simulated(campaign_dir, tmp
         assert "Traceback" not in result.output
     assert not (tmp_path / "out").exists() and started == []
     text = CAMPAIGN.replace('path = "estimator.mu"\nvalues = [1.2, 2.0]',
-                            'path = "simulation.dt"\nvalues = [0.01, 0.02]')
+                            'path = "simulation.dt"\nvalues = [0.01, 0.02]\n[[sweep]]\npath = "simulation.record_dt"\n'
+                            'values = [0.1]')  # a multiple of both steps
     real_run = Simulation.run
 
     def fails_at_dt_002(self, *args, **kwargs):  # as a supervisor's reset with a window of inf s did
@@ -1075,7 +1076,7 @@ def test_a_point_whose_metrics_window_starts_after_the_last_record_is_warned_of_
     (campaign_dir / "short22.toml").write_text(text)  # L's and F3's faults begin at 20 s; metrics.settle is 5 s
     path = write_campaign(campaign_dir, CAMPAIGN.replace("short.toml", "short22.toml"), "late_window.toml")
     late = ("the fault metrics' window of agent L starts at 25 s (its fault onset 20 s + metrics.settle 5 s) (and of "
-            "1 other channel), after the end of the run (last record 21.9 s): their metrics are NaN; lengthen the "
+            "1 other channel), after the end of the run (last record 21.99 s): their metrics are NaN; lengthen the "
             "run, or lower metrics.settle")
     with warnings.catch_warnings():
         warnings.simplefilter("always", ShortRunWarning)  # pytest's configuration ignores it
@@ -1100,7 +1101,7 @@ def test_a_late_metrics_window_is_warned_of_only_for_the_kept_agents(campaign_di
         result = runner.invoke(app, ["campaign", "check", str(path)])
     assert result.exit_code == 0 and "ok:" in result.output, result.output
     assert ("sweep point wind=False, estimator_mu=1.2: the fault metrics' window of agent F3 starts at 25 s (its "
-            "fault onset 20 s + metrics.settle 5 s), after the end of the run (last record 21.9 s): its metrics are "
+            "fault onset 20 s + metrics.settle 5 s), after the end of the run (last record 21.99 s): its metrics are "
             "NaN; lengthen the run, or lower metrics.settle") in said(result)
     assert "agent L" not in said(result)
 
@@ -1269,8 +1270,8 @@ BAD = [
     # finite seconds, a whole number of record steps
     ("runs = 5", "runs = 5\n[metrics]\nsettle = inf", "metrics.settle: Input should be a finite number"),
     ("every = 1.0", "every = inf", "trajectories.every: Input should be a finite number"),
-    ("every = 1.0", "every = 0.15", "trajectories.every = 0.15 s is not a multiple of the record step "
-                                    "simulation.record_dt = 0.1 s"),
+    ("every = 1.0", "every = 0.015", "trajectories.every = 0.015 s is not a multiple of the record step "
+                                     "simulation.record_dt = 0.01 s"),
     ("every = 1.0", "every = 0.001", "trajectories.every = 0.001 s is not a multiple"),
     # a sweep named like a dimension, statistic, metric or trajectory of the files: summarize crashed on 'agent'
     *[('name = "wind"', f'name = "{name}"', f"sweep[0]: name '{name}' is already a coordinate, variable or "
@@ -2251,10 +2252,14 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     """Recorded bytes per run by hand: samples x agents x channels x 8; the default batch fits the budget."""
     from wingwatch.campaign.plan import BATCH_RECORD_BUDGET
 
-    samples = 400 * 10  # 400 s recorded every 0.1 s: t = 0, 0.1, ..., 399.9
+    samples = 400 * 100  # 400 s recorded every step of 0.01 s: t = 0, 0.01, ..., 399.99
     paper = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000}))
     assert paper.record_bytes_per_run(paper.points[0]) == samples * 4 * 4 * 8  # f, f_hat, d and d without wind
-    assert paper.default_batch_size(2) == 125 and paper.default_batch_size(1) == 200  # 4 per worker, at most 200
+    assert paper.default_batch_size(2) == paper.default_batch_size(1) == BATCH_RECORD_BUDGET // (samples * 4 * 4 * 8)
+    assert paper.default_batch_size(2) == 52  # within memory, below the 125 for 4 per worker and the 200 at most
+    coarse = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000,
+                                           "sweep": [{"path": "simulation.record_dt", "values": [0.1]}]}))
+    assert coarse.default_batch_size(2) == 125 and coarse.default_batch_size(1) == 200  # 4 per worker, at most 200
     kept = plan_campaign(parse_campaign({"scenario": "paper_wind", "runs": 1000,
                                          "metrics": {"disturbance_ratio": False},
                                          "trajectories": {"keep": True, "variables": ["x", "u"]}}))
@@ -2263,9 +2268,10 @@ def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):
     text = text[:text.index("[[faults]]")] + text[text.index("[disturbances.damage]"):]  # no faults on named UAVs
     ring = ", ".join(f"[{i}, {(i + 1) % 400}]" for i in range(400))
     text = text.replace('preset = "paper_both_way"   # eq. 28', f"n_agents = 400\nedges = [{ring}]")
+    text = text.replace("record_dt = 0.01 ", "record_dt = 0.1 ")  # records every 0.1 s: 4000 of them
     (tmp_path / "ring.toml").write_text(text)
     large = plan_campaign(parse_campaign({"scenario": "ring.toml", "runs": 1000}, source_dir=tmp_path))
-    per_run = samples * 400 * 4 * 8
+    per_run = 4000 * 400 * 4 * 8
     assert large.record_bytes_per_run(large.points[0]) == per_run
     assert large.default_batch_size(2) == BATCH_RECORD_BUDGET // per_run == 5
 
@@ -2965,7 +2971,7 @@ def test_the_manifest_and_the_results_say_which_sweep_axes_are_random(campaign_d
 def test_resuming_sizes_the_default_batches_by_the_runs_left(reference, campaign_dir, cluster, tmp_path):
     """One point left with 200 runs on two workers ran as one batch of 200: the size went by all the runs."""
     paper = plan_campaign(load_campaign("paper_wind_seeds"))  # 2 points x 1000 runs
-    assert paper.default_batch_size(2) == 200 and paper.default_batch_size(2, runs_to_do=200) == 25
+    assert paper.default_batch_size(2) == 52 and paper.default_batch_size(2, runs_to_do=200) == 25  # 52: memory
     two = load_campaign(write_campaign(campaign_dir, CAMPAIGN.replace("runs = 5", "runs = 2"), "two.toml"))
     run_campaign(two, tmp_path, scheduler=cluster.scheduler_address)
     report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
