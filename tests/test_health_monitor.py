@@ -1353,7 +1353,8 @@ def test_a_copy_in_another_wind_supervises_with_j_th_of_that_wind_s_bound():
             "simulation's; it supervises with J_th = ")
     with pytest.warns(RecomputedThresholdWarning, match=re.escape(said)) as caught:
         dataclasses.replace(sim, disturbances=_in_gust(sim), supervisors=list(sim.supervisors))
-    assert f"bound of d is {distinct_numbers(GUST_RMS_BOUND, 0.5 * 2 / np.sqrt(3))[0]}" in str(caught[0].message)
+    (recomputed,) = [str(w.message) for w in caught if issubclass(w.category, RecomputedThresholdWarning)]
+    assert f"bound of d is {distinct_numbers(GUST_RMS_BOUND, 0.5 * 2 / np.sqrt(3))[0]}" in recomputed
 
 
 def test_a_wind_without_a_bound_is_refused_where_j_th_scales_one_and_a_given_bound_is_kept():
