@@ -225,7 +225,7 @@ def test_the_window_is_counted_in_the_simulation_s_supervisor_period():
     import dataclasses
     import re
 
-    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 14.0}).build()
+    sim = load_scenario("paper_no_wind").with_overrides(simulation={"duration": 14.0, "record_dt": 0.1}).build()
     ds = dataclasses.replace(sim, supervisor_period=0.5).run()
     assert np.allclose(np.diff(ds.health_time.values), 0.5)
     j_th = ds.health.attrs["threshold"]

@@ -800,3 +800,14 @@ def test_every_shipped_scenario_s_slots_are_flyable_in_its_strongest_wind(name):
         warnings.simplefilter("always", TurnSpeedWarning)
         load_scenario(name).build()
     assert [str(w.message) for w in caught if issubclass(w.category, TurnSpeedWarning)] == []
+
+
+def test_a_table_given_to_with_overrides_replaces_the_scenario_s_and_the_documented_idiom_changes_one_setting():
+    """with_overrides(simulation={...}) replaces the whole table (paper_no_wind's record_dt = 0.01 falls back to the
+    default 0.1 s); the docstring's idiom, the table's model_dump with one setting changed, keeps the others."""
+    scenario = load_scenario("paper_no_wind")
+    assert (scenario.simulation.dt, scenario.simulation.record_dt) == (0.01, 0.01)
+    replaced = scenario.with_overrides(simulation={"duration": 2.0}).simulation
+    kept = scenario.with_overrides(simulation=scenario.simulation.model_dump() | {"duration": 2.0}).simulation
+    assert (replaced.duration, replaced.record_dt) == (2.0, 0.1)
+    assert kept.model_dump() == scenario.simulation.model_dump() | {"duration": 2.0}

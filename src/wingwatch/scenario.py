@@ -1383,6 +1383,14 @@ class Scenario(Section):
     def with_overrides(self, **changes) -> "Scenario":
         """A copy with top-level fields replaced (for example ``seed``), re-validated.
 
+        A table given replaces the scenario's whole table, whose other
+        settings then take their defaults: ``simulation={"duration": 2.0}``
+        records every 0.1 s, the default, whatever ``record_dt`` the file
+        gives (a table chooses among alternatives, a topology's ``preset``
+        or ``family``, so it is not merged). To change one setting and keep
+        the others, give the table with it changed:
+        ``simulation=scenario.simulation.model_dump() | {"duration": 2.0}``.
+
         The copy keeps its file's text only if the changes leave the scenario
         as the file gives it: else the results would carry a text that
         differs from what was simulated (the seed of ``wingwatch run
