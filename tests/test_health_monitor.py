@@ -543,14 +543,7 @@ def test_crosstalk_recovery_and_degraded_rules_on_a_constructed_residual(blocks)
     view = _ConstructedView()
     monitor.reset(view)
     times, f_hat = _rules_case()
-    if blocks:
-        for a, b in ((0, 7), (7, 8), (8, 30)):
-            view.block = f_hat[a:b, None, :, None]
-            monitor.watch(times[a:b], view)
-    else:
-        for t, sample in zip(times, f_hat):
-            view.current = sample[None, :, None]
-            monitor.update(float(t), view)
+    _feed(monitor, view, times, f_hat, ((0, 7), (7, 8), (8, 30)) if blocks else None)
     timeline, kinds = _expected_rules()
     health = monitor.outputs()["health"]
     np.testing.assert_array_equal(health.values, timeline)
@@ -558,6 +551,19 @@ def test_crosstalk_recovery_and_degraded_rules_on_a_constructed_residual(blocks)
     assert [d for _, a, k, d in view.events if k == "isolation"] == [
         "actuator fault on channel f1 (J / J_th = 20)", "actuator fault on channel f1 (J / J_th = 1.5)"]
     np.testing.assert_allclose(monitor.outputs()["health_time"].values, times, rtol=0, atol=1e-12)
+
+
+def _feed(monitor, view, times, f_hat, blocks=None):
+    """Give ``monitor`` the constructed f_hat (times x agents) at ``times``: one instant at a time (update), or in
+    the blocks of rows ``blocks`` gives ((first, stop), ...: watch)."""
+    if blocks:
+        for a, b in blocks:
+            view.block = f_hat[a:b, None, :, None]
+            monitor.watch(times[a:b], view)
+        return
+    for t, sample in zip(times, f_hat):
+        view.current = sample[None, :, None]
+        monitor.update(float(t), view)
 
 
 @pytest.mark.parametrize("blocks", [False, True])
@@ -576,14 +582,7 @@ def test_a_detection_the_crosstalk_rule_held_says_how_long_and_from_which_uav(bl
     times = 0.1 * np.arange(1, 11)
     f_hat = np.tile([0.1, 300.0, 0.5, 2.5], (10, 1))
     f_hat[5:, 3] = 4.0
-    if blocks:
-        for a, b in ((0, 5), (5, 10)):
-            view.block = f_hat[a:b, None, :, None]
-            monitor.watch(times[a:b], view)
-    else:
-        for t, sample in zip(times, f_hat):
-            view.current = sample[None, :, None]
-            monitor.update(float(t), view)
+    _feed(monitor, view, times, f_hat, ((0, 5), (5, 10)) if blocks else None)
     assert [(t, a, d) for t, a, k, d in view.events if k == "detection"] == [
         (0.3, "F1", "J = 300 > J_th = 1 (rms, 3 evaluations)"),
         (0.8, "F3", "J = 4 > J_th = 1 (rms, 3 evaluations); held 0.5 s by crosstalk from F1: J had to exceed "

@@ -2637,15 +2637,9 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    _require(ds, ("health",), "plot_health_timeline", time_dim="health_time")
-    period = _evaluation_period(np.asarray(ds["health_time"].values, dtype=float))
-    ds, caption = one_run(ds, run)
-    ds = _cut(ds, window)
-    if window is not None:
-        ds = _evaluations_within(ds, ds, window)
+    ds, caption, period, meanings = _health_of_one_run(ds, "plot_health_timeline", run, window)
     ds, caption = _limit_agents(ds, caption, shown_agents(ds))
     health = ds["health"]
-    meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
     agents = [str(a) for a in ds["agent"].values]
     t = np.asarray(ds["health_time"].values, dtype=float)
     with style():
@@ -2665,6 +2659,20 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         states = [Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}), label=_health_label(meaning, health))
                   for meaning in meanings]
         return finish_figure(fig, [ax], title, caption, states)
+
+
+def _health_of_one_run(ds: xr.Dataset, figure: str, run: int, window: TimeWindow | None
+                       ) -> tuple[xr.Dataset, str, float, list[str]]:
+    """What both health figures draw: run ``run`` of ``ds`` within ``window``, its caption, the monitor's
+    evaluation period (s, from the whole record) and the meaning of each ``health`` code (``flag_meanings``)."""
+    _require(ds, ("health",), figure, time_dim="health_time")
+    period = _evaluation_period(np.asarray(ds["health_time"].values, dtype=float))
+    ds, caption = one_run(ds, run)
+    ds = _cut(ds, window)
+    if window is not None:
+        ds = _evaluations_within(ds, ds, window)
+    meanings = str(ds["health"].attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
+    return ds, caption, period, meanings
 
 
 #: What a health state of the monitor's timeline means, for the legend: ``{fraction}`` the ``degraded_fraction``
@@ -2706,14 +2714,8 @@ def plot_health_overview(ds: xr.Dataset, *, title: str = "Health of every UAV", 
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    _require(ds, ("health",), "plot_health_overview", time_dim="health_time")
-    period = _evaluation_period(np.asarray(ds["health_time"].values, dtype=float))
-    ds, caption = one_run(ds, run)
-    ds = _cut(ds, window)
-    if window is not None:
-        ds = _evaluations_within(ds, ds, window)
+    ds, caption, period, meanings = _health_of_one_run(ds, "plot_health_overview", run, window)
     health = ds["health"].transpose("agent", "health_time")
-    meanings = str(health.attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
     t, agents = np.asarray(ds["health_time"].values, dtype=float), [str(a) for a in ds["agent"].values]
     colours = ListedColormap([OVERVIEW_COLOURS.get(m, "#999999") for m in meanings])
     with style():
