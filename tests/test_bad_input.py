@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 import tomllib
 import warnings
 
@@ -526,6 +527,34 @@ def test_check_warns_of_a_radio_window_that_cuts_uavs_off_for_its_duration(tmp_p
     (after,) = _cut_off_warnings("line", _radio_failure("F1", "transceiver", 1.0),
                                  _radio_failure("F2", "transceiver", 5.0, 8.0))
     assert "agent F3 no longer receives the leader's information from 5 s to 8 s" in after and "F1" not in after
+
+
+#: What the F3 radio failures of test_a_radio_failure_after_its_uav_has_left_is_warned_of_in_python_as_in_a_file
+#: draw, with {failure} the name of the list of failures (F3 leaves at 2 s; its receiver failure at 5 s never acts).
+AFTER_DEPARTURE = ("{failure}[1] (F3's receiver from 5 s) is not used: F3 has left the formation at 2 s "
+                   "({failure}[0]), so its radio is shut down and the failure never acts")
+
+
+def test_a_radio_failure_after_its_uav_has_left_is_warned_of_in_python_as_in_a_file():
+    """A second failure of F3, once it has left at 2 s, never acts: a scenario file warned of it, a Simulation built
+    in Python said nothing. Both warn now, each naming its own list of failures, the scenario once (its Simulation
+    does not warn again), and the run shows why: F3's radio events end with its departure at 2 s."""
+    from wingwatch.scenario import UnusedSettingWarning
+
+    failures = [_radio_failure("F3", "transceiver", 2.0), _radio_failure("F3", "receiver", 5.0, 7.0)]
+    with pytest.warns(UnusedSettingWarning, match=re.escape(AFTER_DEPARTURE.format(failure="communication_failures"))
+                      ) as caught:
+        parse_scenario(tomllib.loads(WINDOWED.format(family="line", failures="\n".join(failures)))).build()
+    assert [w.category for w in caught].count(UnusedSettingWarning) == 1
+    line = Topology.from_edges(4, [(1, 0), (2, 1), (3, 2)])
+    with pytest.warns(UnusedSettingWarning, match=f"^{re.escape(AFTER_DEPARTURE.format(failure='communication'))}$"):
+        sim = Simulation(paper_estimator(), line, FaultSchedule(4, 1), DisturbanceModel(1), duration=8.0,
+                         communication=[CommunicationFailure("F3", "transceiver", 2.0),
+                                        CommunicationFailure("F3", "receiver", 5.0, 7.0)])
+    ds = sim.run()
+    radio = [(float(t), str(kind)) for t, agent, kind in zip(ds.event_time.values, ds.event_agent.values,
+                                                              ds.event_kind.values) if str(agent) == "F3"]
+    assert (2.0, "departure") in radio and [event for event in radio if event[0] != 2.0] == []  # nothing at 5, 7 s
 
 
 @pytest.mark.parametrize("build, name", [

@@ -131,8 +131,11 @@ def test_a_radio_works_again_only_when_no_failure_of_it_is_left():
 
 
 def test_a_uav_that_has_left_has_no_more_radio_events():
+    from wingwatch.errors import UnusedSettingWarning
+
     left = [CommunicationFailure(1, "transceiver", 2.0), CommunicationFailure(1, "receiver", 5.0, 7.0)]
-    assert _radio_events(left) == [(2.0, "F1", "link_loss"), (2.0, "F1", "departure")]
+    with pytest.warns(UnusedSettingWarning, match=r"^communication\[1\] \(F1's receiver from 5 s\) is not used"):
+        assert _radio_events(left) == [(2.0, "F1", "link_loss"), (2.0, "F1", "departure")]
 
 
 def test_rewiring_reads_the_graph_without_the_temporary_radio_failure_and_the_event_says_who_is_cut_off():

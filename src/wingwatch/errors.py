@@ -204,6 +204,17 @@ class WingwatchWarning(UserWarning):
     """Base class of the warnings wingwatch defines (a scenario's advice, a degenerate or unstable estimator, ...)."""
 
 
+class UnusedSettingWarning(WingwatchWarning):
+    """A setting is given but nothing reads it: a scenario file's (for example health.window with the peak
+    threshold) or a Simulation's argument built in Python (a radio failure in ``communication`` that starts once its
+    UAV has left the formation).
+
+    Defined here, where both the scenario's build and the simulation's checks reach it; imported by
+    :mod:`wingwatch.scenario`, where it was defined before (``from wingwatch.scenario import UnusedSettingWarning``
+    still works).
+    """
+
+
 def caller_stacklevel() -> int:
     """The ``stacklevel`` of ``warnings.warn`` that names the first caller outside wingwatch.
 

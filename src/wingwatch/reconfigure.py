@@ -9,9 +9,10 @@ sub-graph each time a UAV leaves.
 
 Before a run, :func:`warn_of_planned_graph_changes` says what the planned radio
 failures will do to the leader's reach (a UAV cut off by a departure, joined by
-its rewiring, cut off while a failure lasts), the same whether the simulation
-comes from a scenario file or is built in Python: the run's events say it only
-once it happens.
+its rewiring, cut off while a failure lasts) and which of them never act
+(starting once their UAV has left), the same whether the simulation comes
+from a scenario file or is built in Python: the run's events say it only once
+it happens.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import TopologyError, WingwatchWarning, caller_stacklevel
+from wingwatch.errors import TopologyError, UnusedSettingWarning, WingwatchWarning, caller_stacklevel
 from wingwatch.formatting import LISTED_LIMIT, listed
 from wingwatch.topology import CutOffWarning, RewireRule, Topology, not_reached_text
 
@@ -223,14 +224,35 @@ def warn_of_planned_graph_changes(failures: dict[int, CommunicationFailure], top
     """Warn, before the run, of what the planned radio ``failures`` do to the leader's reach: each departure
     after which it no longer reaches some UAVs (:class:`CutOffByDepartureWarning`) or reaches UAVs it did not
     reach before (:class:`JoinedByRewiringWarning`), and each failure that does not leave and cuts UAVs off
-    while it lasts (:class:`CutOffByRadioFailureWarning`).
+    while it lasts (:class:`CutOffByRadioFailureWarning`); first, of each failure that starts once its UAV has
+    left, which never acts (:class:`~wingwatch.errors.UnusedSettingWarning`).
 
     The one check of both a scenario's build and a Simulation built in Python, each naming what its user gave
     (``terms``). ``failures``: by entry, agents given by index (the switched-on entries of a scenario).
     """
     departures = planned_departures(failures)
+    _warn_of_failures_after_departure(failures, departures, topology, terms)
     _warn_of_departures_that_change_the_leader_s_reach(departures, topology, rewire, terms)
     _warn_of_radio_windows_that_cut_off(failures, departures, topology, rewire, terms)
+
+
+def _warn_of_failures_after_departure(failures: dict[int, CommunicationFailure],
+                                      departures: dict[int, tuple[float, int]], topology: Topology,
+                                      terms: ScheduleTerms) -> None:
+    """Warn (:class:`~wingwatch.errors.UnusedSettingWarning`) of each radio failure that starts once its UAV has
+    left the formation.
+
+    ``failures``: by entry; ``departures``: agent -> (time, entry) (:func:`planned_departures`). A UAV leaves at
+    the start of its first failure that makes it leave (of two at the same time, the first given); a later
+    failure of its radio, shut down by then, never acts (the run drops it without an event).
+    """
+    for k, failure in sorted(failures.items(), key=lambda item: (item[1].start, item[0])):
+        left, j = departures.get(failure.agent, (math.inf, k))
+        if (failure.start, k) > (left, j):
+            label = topology.labels[failure.agent]
+            warnings.warn(f"{terms.failure(k)} ({label}'s {failure.kind} from {failure.start:g} s) is not used: "
+                          f"{label} has left the formation at {left:g} s ({terms.failure(j)}), so its radio is shut "
+                          "down and the failure never acts", UnusedSettingWarning, stacklevel=caller_stacklevel())
 
 
 def _rule_text(rewire: RewireRule) -> str:

@@ -32,8 +32,8 @@ from wingwatch.actuators import (COMMAND_IGNORING_KINDS, FAILURE_SETTINGS, Actua
                                  unused_failure_settings)
 from wingwatch.collisions import CollisionMonitor
 from wingwatch.comms import CommunicationFailure
-from wingwatch.errors import (DesignError, ScenarioError, TopologyError, WingwatchError, WingwatchWarning,
-                              caller_stacklevel)
+from wingwatch.errors import (DesignError, ScenarioError, TopologyError, UnusedSettingWarning, WingwatchError,
+                              WingwatchWarning, caller_stacklevel)
 from wingwatch.estimator import EstimatorGains, IntermediateEstimator
 from wingwatch.formatting import and_listed, setting_value
 from wingwatch.health import (BelowThresholdWarning, DetectionThreshold, FaultEstimateSampler, HealthMonitor,
@@ -42,8 +42,7 @@ from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInpu
 from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.reconfigure import (CutOffByDepartureWarning, CutOffByRadioFailureWarning,
-                                    JoinedByRewiringWarning, ScheduleTerms, planned_departures,
-                                    warn_of_planned_graph_changes)
+                                    JoinedByRewiringWarning, ScheduleTerms, warn_of_planned_graph_changes)
 from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
@@ -62,10 +61,6 @@ __all__ = ["Scenario", "load_scenario", "parse_scenario", "builtin_scenario_path
            "PaperGainsOnOtherModelWarning", "PaperGainsWithOtherWeightsWarning", "UnflownFaultAccommodationWarning",
            "recordable_variables", "CutOffByDepartureWarning", "CutOffByRadioFailureWarning",
            "JoinedByRewiringWarning"]
-
-
-class UnusedSettingWarning(WingwatchWarning):
-    """A scenario setting is given but nothing reads it (for example health.window with the peak threshold)."""
 
 
 class UnusedTableWarning(UnusedSettingWarning):
@@ -1213,7 +1208,6 @@ class Scenario(Section):
             self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
             math.inf if e.end is None else e.end, e.leave))
             for k, entry in enumerate(self.communication_failures) if entry.enabled}
-        _warn_of_radio_failures_after_departure(communication, topology)
         warn_of_planned_graph_changes(communication, topology, self.reconfiguration.rewire, SCENARIO_TERMS)
         guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
@@ -1444,26 +1438,6 @@ def _placed_gains_again(gains: EstimatorGains, topologies: list[Topology]) -> Es
     """The placed ``gains`` themselves, as the ``redesign`` of ``gains = "poles"`` for ``topologies``: the
     placement fixes the poles of one UAV's error dynamics, which the graph does not enter (rho2 = 0)."""
     return gains
-
-
-def _warn_of_radio_failures_after_departure(failures: dict[int, CommunicationFailure], topology: Topology) -> None:
-    """Warn (:class:`UnusedSettingWarning`) of each communication failure that starts once its UAV has left.
-
-    ``failures``: the switched-on entries by their index in
-    ``communication_failures``. A UAV leaves at the start of its first
-    failure that makes it leave (:func:`~wingwatch.reconfigure.planned_departures`);
-    a later failure of its radio, shut down by then, never acts (the run drops
-    it without an event).
-    """
-    departures = planned_departures(failures)
-    for k, failure in sorted(failures.items(), key=lambda item: (item[1].start, item[0])):
-        left, j = departures.get(failure.agent, (math.inf, k))
-        if (failure.start, k) > (left, j):
-            label = topology.labels[failure.agent]
-            warnings.warn(f"communication_failures[{k}] ({label}'s {failure.kind} from {failure.start:g} s) is not "
-                          f"used: {label} has left the formation at {left:g} s (communication_failures[{j}]), so "
-                          "its radio is shut down and the failure never acts", UnusedSettingWarning,
-                          stacklevel=caller_stacklevel())
 
 
 def _warn_of_unused(section: str, settings: list[str]) -> None:

@@ -356,7 +356,9 @@ class Simulation:
         Radio failures, each of an agent given by its index or its label;
         the graph in force changes at their start and end, and a failure
         that leaves the formation removes its UAV (eq. 20 -> eq. 21) with
-        the ``rewire`` rule.
+        the ``rewire`` rule. A failure that starts once its UAV has left
+        never acts (the radio is shut down): an
+        :class:`~wingwatch.errors.UnusedSettingWarning` names it.
     supervisors : list of Supervisor
         Components called every ``supervisor_period`` seconds (health
         monitor, collision handling), each asked once when the simulation is
@@ -402,7 +404,9 @@ class Simulation:
         in the terms of the scenario file's keys.
     graph_changes_checked : bool
         Whether the caller has already warned of what the planned radio
-        failures do to the leader's reach: a departure that cuts UAVs off
+        failures do: one that starts once its UAV has left
+        (:class:`~wingwatch.errors.UnusedSettingWarning`), and their effect
+        on the leader's reach: a departure that cuts UAVs off
         (:class:`~wingwatch.reconfigure.CutOffByDepartureWarning`) or whose
         rewiring joins UAVs cut off from the start
         (:class:`~wingwatch.reconfigure.JoinedByRewiringWarning`), a failure
