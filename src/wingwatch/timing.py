@@ -1,5 +1,6 @@
 """A run's time grid: the times it labels, and what it leaves out (starts at or after its end, signals and hold
-periods its step misses).
+periods its step misses, records too coarse for the estimation error's fastest mode: :class:`CoarseRecordWarning`,
+which the simulation raises).
 
 :func:`decimal_multiples` gives the record times and the supervisor instants
 as the decimals they are written as (0.3 s, not 0.30000000000000004 s).
