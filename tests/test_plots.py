@@ -1727,3 +1727,27 @@ def test_a_run_of_many_events_labels_the_most_important_and_ticks_the_rest(monit
     assert {t for t, _ in extra[len(gusts):]} <= ticked <= {t for t, _ in extra} | {t for t, _, _ in table_events}
     assert _legend_labels(fig)[-1] == plots.unlabelled_note(unlabelled)
     assert not overlapping_texts(fig) and not texts_outside(fig)
+
+
+def test_a_collision_s_two_rows_count_as_one_of_the_more_events():
+    """A collision is recorded as two event rows, one for each UAV, each naming the other; the legend's "N more
+    events" counted both. Ten instants of collisions, two pairs colliding at the last one: MAX_EVENT_LABELS = 8
+    instants keep their labels, and the two instants left hold three collisions (counted from the table's pairs)."""
+    from wingwatch.events import collided_with, collision_detail
+
+    pairs = [(1.0 + k, "F1", "F2") for k in range(10)] + [(10.0, "F3", "F4")]
+    rows = [(t, a, collision_detail(b, 0.5)) for t, i, j in pairs for a, b in ((i, j), (j, i))]
+    times, agents, details = zip(*rows)
+    ds = xr.Dataset({"event_time": ("event", list(times)), "event_agent": ("event", list(agents)),
+                     "event_kind": ("event", ["collision"] * len(rows)), "event_detail": ("event", list(details))},
+                    coords={"time": np.linspace(0.0, 12.0, 13), "agent": ["L", "F1", "F2", "F3", "F4"]})
+    instants = sorted({t for t, _, _ in rows})
+    left = {(t, frozenset((a, collided_with(detail)))) for t, a, detail in rows
+            if t in instants[plots.MAX_EVENT_LABELS:]}  # the instants after the earliest 8, all of one rank
+    assert len(left) == 3
+    fig, ax = plt.subplots(layout="constrained")
+    plots.mark_times([ax], ds, labelled=[ax])
+    (note,) = [line.get_label() for line in ax.get_lines() if line.get_gid() == plots.EVENT_KEY
+               and "more event" in line.get_label()]
+    assert note == plots.unlabelled_note(len(left))
+    plt.close(fig)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 
 from wingwatch.errors import ScenarioError
+from wingwatch.events import collision_detail
 from wingwatch.supervision import Supervisor
 
 __all__ = ["CollisionMonitor"]
@@ -55,7 +56,7 @@ class CollisionMonitor(Supervisor):
         for time, run, i, j, distance in view.control.pop_collisions():
             self.count += 1
             for a, b in ((i, j), (j, i)):
-                view.emit(time, run, a, "collision", f"with {labels[b]} at {distance:.3g} m")
+                view.emit(time, run, a, "collision", collision_detail(labels[b], distance))
                 if self.health is not None:
                     self.health.mark(run, a)
             if self.damaged_leave:

@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass
 
 __all__ = ["Event", "EVENT_KINDS", "FORMATION_EVENT_KINDS", "FORMATION_AGENT", "isolation_detail",
-           "isolated_channel", "crosstalk_hold_note", "crosstalk_hold"]
+           "isolated_channel", "crosstalk_hold_note", "crosstalk_hold", "collision_detail", "collided_with"]
 
 #: Every kind of event the simulator and the shipped supervisors record.
 EVENT_KINDS = ("fault_onset", "link_loss", "link_restored", "departure", "reconfiguration",
@@ -101,3 +101,28 @@ def crosstalk_hold(detail: str) -> float:
     """
     found = _HOLD.search(detail)
     return 0.0 if found is None else float(found.group(1))
+
+
+_COLLISION = re.compile(r"^with (.+) at [^ ]+ m$")
+
+
+def collision_detail(other: str, distance: float) -> str:
+    """The detail of a ``collision`` event of one UAV that collided with the UAV labelled ``other``, their centres
+    ``distance`` (m) apart. A collision is recorded as two events at one instant, one for each UAV, each naming
+    the other (:class:`~wingwatch.collisions.CollisionMonitor`).
+
+    >>> collision_detail("F2", 1.23456)
+    'with F2 at 1.23 m'
+    """
+    return f"with {other} at {distance:.3g} m"
+
+
+def collided_with(detail: str) -> str | None:
+    """The label of the other UAV a ``collision`` event's ``detail`` names (:func:`collision_detail`), None if it
+    names none.
+
+    >>> collided_with("with F 2 at 1.23 m"), collided_with("lost its link")
+    ('F 2', None)
+    """
+    found = _COLLISION.match(detail)
+    return None if found is None else found.group(1)

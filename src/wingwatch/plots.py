@@ -129,7 +129,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from wingwatch.errors import ScenarioError, WingwatchWarning, caller_stacklevel, require_variables, seconds
-from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS
+from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS, collided_with
 from wingwatch.formatting import counted
 from wingwatch.results import (agent_fault_onsets, completed_file, fault_onsets, recorded_agents_view,
                                write_completed_text)
@@ -767,6 +767,7 @@ class _Mark:
     agent: str | None = None  # the UAV it concerns; None for the whole formation
     own_panel: bool = False  # drawn only on the panel (or row) of its agent
     joins: bool = True  # its label joins the other labels at the same instant
+    partner: str | None = None  # the other UAV of a collision, recorded as two rows: one for each UAV
 
     @property
     def label(self) -> str:
@@ -805,6 +806,12 @@ def event_table(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
     >>> event_table(xr.Dataset(table, coords={"run": [0, 1]}))
     [(5.0, 'link_loss', 'F2')]
     """
+    return [row[:3] for row in _run_rows(ds, run)]
+
+
+def _run_rows(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str, str, str]]:
+    """(time s, kind, agent, detail) of the rows of the run :func:`event_table` chooses; of a whole batch, the rows
+    all its runs share, each with its first run's detail."""
     rows = _table_rows(ds)
     if not rows:
         return []
@@ -818,24 +825,33 @@ def event_table(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str
                                 "is selected: take a run with ds.isel(run=k), which keeps its run number, or pass "
                                 "the run's position to the figure")
         chosen = held[0]
-    return [(t, kind, agent) for t, kind, agent, r in rows if r == chosen]
+    return [(t, kind, agent, detail) for t, kind, agent, r, detail in rows if r == chosen]
 
 
-def _table_rows(ds: xr.Dataset) -> list[tuple[float, str, str, int]]:
-    """(time s, kind, agent, run number) of every row of the event table."""
+def _table_rows(ds: xr.Dataset) -> list[tuple[float, str, str, int, str]]:
+    """(time s, kind, agent, run number, detail) of every row of the event table ("" details without
+    ``event_detail``)."""
     if "event_time" not in ds.variables or not ds["event_time"].size:
         return []
     kinds = ds["event_kind"].values.astype(str).tolist()
     runs = ds["event_run"].values if "event_run" in ds.variables else np.zeros(len(kinds), dtype=int)
-    return [(float(t), kind, agent, int(r)) for t, kind, agent, r in
-            zip(ds["event_time"].values, kinds, ds["event_agent"].values.astype(str).tolist(), runs)]
+    details = ds["event_detail"].values.astype(str).tolist() if "event_detail" in ds.variables else [""] * len(kinds)
+    return [(float(t), kind, agent, int(r), detail) for t, kind, agent, r, detail in
+            zip(ds["event_time"].values, kinds, ds["event_agent"].values.astype(str).tolist(), runs, details)]
 
 
-def _common_rows(rows: Sequence[tuple[float, str, str, int]], runs: Sequence[int]) -> list[tuple[float, str, str]]:
-    """The (time, kind, agent) rows that every run of ``runs`` has, in the order of the first run's."""
-    per_run = [[row[:3] for row in rows if row[3] == r] for r in runs]
-    shared = set.intersection(*(set(found) for found in per_run)) if per_run else set()
-    return [row for row in dict.fromkeys(per_run[0]) if row in shared] if per_run else []
+def _common_rows(rows: Sequence[tuple[float, str, str, int, str]], runs: Sequence[int]
+                 ) -> list[tuple[float, str, str, str]]:
+    """The (time, kind, agent) rows that every run of ``runs`` has, in the order of the first run's, each once and
+    with the first run's detail: (time, kind, agent, detail)."""
+    per_run = [[row for row in rows if row[3] == r] for r in runs]
+    if not per_run:
+        return []
+    shared = set.intersection(*({row[:3] for row in found} for found in per_run))
+    first: dict[tuple, tuple[float, str, str, str]] = {}
+    for t, kind, agent, _, detail in per_run[0]:
+        first.setdefault((t, kind, agent), (t, kind, agent, detail))
+    return [row for key, row in first.items() if key in shared]
 
 
 def _band_events_note(batch: xr.Dataset) -> str:
@@ -850,9 +866,9 @@ def _band_events_note(batch: xr.Dataset) -> str:
     start, end = _time(batch)[[0, -1]]
     rows = [row for row in _table_rows(batch) if row[1] in MARKED_EVENTS and start <= row[0] <= end]
     runs = [int(r) for r in batch["run"].values]
-    common = set(_common_rows(rows, runs))
+    common = {row[:3] for row in _common_rows(rows, runs)}
     left_out: dict[tuple[str, str], list[tuple[float, int]]] = {}
-    for t, kind, agent, run in rows:
+    for t, kind, agent, run, _ in rows:
         if (t, kind, agent) not in common:
             left_out.setdefault((agent, kind), []).append((t, run))
     items = []
@@ -891,8 +907,9 @@ def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
     found = [_Mark(time, "event", text)
              for time, text in map(_parse_event, _attribute_events(ds.attrs.get("events", [])))]
     found += [_Mark(t, "detection" if kind == "detection" else "event", kind.replace("_", " "),
-                    None if kind in FORMATION_EVENTS or agent == FORMATION_AGENT else agent, kind in OWN_PANEL_EVENTS)
-              for t, kind, agent in event_table(ds, run) if kind in MARKED_EVENTS]
+                    None if kind in FORMATION_EVENTS or agent == FORMATION_AGENT else agent, kind in OWN_PANEL_EVENTS,
+                    partner=collided_with(detail) if kind == "collision" else None)
+              for t, kind, agent, detail in _run_rows(ds, run) if kind in MARKED_EVENTS]
     return [mark for mark in found if math.isfinite(mark.time)]
 
 
@@ -1487,7 +1504,7 @@ def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark], drawn_agents:
         panel.agent is None or mark.agent == panel.agent or (mark.agent not in shown and panel is first))]
         for panel in panels}
     drawn_agents = {*drawn_agents, *(agent for panel in panels for agent in (panel.agent, *panel.rows) if agent)}
-    dropped = _most_important(labelled, drawn_agents)
+    dropped, unlabelled = _most_important(labelled, drawn_agents)
     lines = {}
     for panel in panels:
         at: dict[tuple, list[_Mark]] = {}
@@ -1502,7 +1519,7 @@ def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark], drawn_agents:
         panels[0].ax.get_figure().get_layout_engine().execute(panels[0].ax.get_figure())
     _add_headroom({panel.ax: _label_marks(panel, labelled[panel.ax], lines[panel.ax]) for panel in panels})
     if dropped:  # after the numbered marks' keys, the last entry of the legend (_legend_entries)
-        panels[-1].ax.plot([], [], linestyle="none", gid=EVENT_KEY, label=unlabelled_note(len(dropped)),
+        panels[-1].ax.plot([], [], linestyle="none", gid=EVENT_KEY, label=unlabelled_note(unlabelled),
                            **_MINOR_KEY)
 
 
@@ -1522,20 +1539,21 @@ def _event_rank(mark: _Mark) -> int:
     return {"fault onset": -1, "detection": 0}.get(mark.kind, EVENT_RANK.get(mark.text, 2))
 
 
-def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[str]) -> set[tuple]:
+def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[str]) -> tuple[set[tuple], int]:
     """Keep in ``labelled`` (the marks to label on each panel) the labels of the :data:`MAX_EVENT_LABELS` most
     important instants of the figure, each the marks one label joins (:func:`_label_marks`).
 
     Those of the UAVs drawn (``drawn_agents``) and of the whole formation come first, then by
     :data:`EVENT_RANK`, then the earliest. Returns the events whose labels are dropped (:func:`_event_key`), drawn
-    as ticks (:func:`_minor_tick`).
+    as ticks (:func:`_minor_tick`), and how many events they are (:func:`_one_event`: a collision's two rows
+    are one), which the legend counts (:func:`unlabelled_note`).
     """
     groups: dict[tuple, list[_Mark]] = {}
     for ax, marks in labelled.items():
         for k, mark in enumerate(marks):
             groups.setdefault((ax, mark.time, -1 if mark.joins else k), []).append(mark)
     if len(groups) <= MAX_EVENT_LABELS:
-        return set()
+        return set(), 0
 
     def importance(key) -> tuple:
         group = groups[key]
@@ -1543,15 +1561,22 @@ def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[
         return not drawn, min(map(_event_rank, group)), key[1]
 
     kept = {id(mark) for key in sorted(groups, key=importance)[:MAX_EVENT_LABELS] for mark in groups[key]}
-    dropped = {_event_key(mark) for marks in labelled.values() for mark in marks if id(mark) not in kept}
+    unlabelled = [mark for marks in labelled.values() for mark in marks if id(mark) not in kept]
     for ax, marks in labelled.items():
         labelled[ax] = [mark for mark in marks if id(mark) in kept]
-    return dropped
+    return {_event_key(mark) for mark in unlabelled}, len({_one_event(mark) for mark in unlabelled})
 
 
 def _event_key(mark: _Mark) -> tuple:
-    """One event, whichever panels draw it: its time, agent and text."""
+    """One event row, whichever panels draw it: its time, agent and text."""
     return mark.time, mark.agent, mark.text
+
+
+def _one_event(mark: _Mark) -> tuple:
+    """What the legend counts as one event: :func:`_event_key`, but the two rows of a collision (one for each UAV,
+    each naming the other) are one."""
+    return _event_key(mark) if mark.partner is None else (mark.time, frozenset((mark.agent, mark.partner)),
+                                                          mark.text)
 
 
 #: An event whose label is dropped (:data:`MAX_EVENT_LABELS`): a tick this share of the axes' height down from its
