@@ -516,8 +516,14 @@ class PartDemand(NamedTuple):
 
 
 class TurnSpeedWarning(WingwatchWarning):
-    """A slot of the leader's path (its turn, or in wind a straight leg) needs an airspeed beyond ``min_speed`` ..
-    ``max_speed``: its follower flies off it there (:meth:`FlightConfig.beyond_speed_limits`)."""
+    """A slot of the leader's path needs an airspeed beyond ``min_speed`` .. ``max_speed`` on some part of it: its
+    follower flies off it there (:meth:`FlightConfig.beyond_speed_limits`).
+
+    Not of turns alone, whatever its name says (kept for the filters that name it): a turn, in still air or in
+    wind, and in a steady wind of a ground-fixed path every straight leg too (the straight path, the leg before
+    ``turn_start``, each leg between waypoints; :meth:`FlightConfig.path_parts`), where a UAV needs V - W to
+    V + W and one held to a limit falls behind (runs ahead of) its slot, or the leader its path.
+    """
 
 
 #: Courses at which a ground-fixed turn in wind is evaluated (every 0.25 deg, the first into the wind's direction,
