@@ -928,6 +928,27 @@ def test_spawned_workers_that_do_not_start_are_an_error_that_says_so(tmp_path):
 
 
 
+def test_a_script_that_runs_a_campaign_unguarded_is_told_to_guard_it(campaign_dir, tmp_path):
+    """Without ``if __name__ == "__main__":`` each spawned worker runs the script's campaign again while it starts:
+    the worker refuses with a ClusterError saying so, and the script's own error (which said "within 300 s"
+    of workers that failed at once) names the guard."""
+    import subprocess
+
+    script = tmp_path / "unguarded.py"
+    script.write_text("import sys\nfrom wingwatch.campaign import load_campaign, run_campaign\n\n"
+                      "run_campaign(load_campaign(sys.argv[1]), sys.argv[2], workers=1, start_method='spawn')\n")
+    done = subprocess.run([sys.executable, str(script), str(campaign_dir / "small.toml"), str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")})
+    assert done.returncode != 0
+    last = done.stderr.strip().splitlines()[-1]  # the script's error, after the worker's
+    assert last.startswith("wingwatch.errors.ClusterError: the campaign's 1 worker process(es) (spawn) did not all "
+                           "start (") and " within " not in last.split("(")[0], last
+    assert f'{script} runs its campaign only under `if __name__ == "__main__":`' in last, last
+    assert ("this process is a campaign worker being started, and importing the main module of the program that "
+            "started it started a campaign again") in done.stderr, done.stderr[-3000:]
+
+
 BLOCK_WINGWATCH = """
 import sys
 

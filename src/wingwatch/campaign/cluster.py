@@ -56,6 +56,7 @@ import threading
 import time
 import warnings
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Callable, Iterator
 
 from wingwatch.errors import ClusterError, ScenarioError, caller_stacklevel
@@ -190,6 +191,7 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
     interpreter cannot start (a broken environment, a hung import) would
     otherwise keep the campaign waiting for ever.
     """
+    _refuse_in_a_starting_worker()
     n_workers = _worker_count(n_workers)
     method = worker_start_method(start_method, n_workers)
     if method == "fork":
@@ -204,11 +206,35 @@ def local_cluster(n_workers: int | None = None, start_method: str = "auto", *,
     try:
         return _started_cluster(n_workers, method, death_timeout=timeout)
     except Exception as exc:  # noqa: BLE001 - whatever kept the workers from starting, said in the message
-        reason = ("a worker did not connect to the scheduler in time" if isinstance(exc, (AssertionError, TimeoutError))
-                  else f"{type(exc).__name__}: {exc}")  # dask's timeout shows as AssertionError: Status.starting
-        raise ClusterError(f"the campaign's {n_workers} worker process(es) ({method}) did not all start within "
-                           f"{timeout:g} s ({reason}); check that `python -c 'import wingwatch'` works in this "
-                           f"environment") from exc
+        timed_out = isinstance(exc, (AssertionError, TimeoutError))  # dask's timeout: AssertionError: Status.starting
+        reason = "a worker did not connect to the scheduler in time" if timed_out else f"{type(exc).__name__}: {exc}"
+        raise ClusterError(f"the campaign's {n_workers} worker process(es) ({method}) did not all start"
+                           f"{f' within {timeout:g} s' if timed_out else ''} ({reason}); check that `python -c "
+                           f"'import wingwatch'` works in this environment{_main_module_advice()}") from exc
+
+
+def _main_module_advice() -> str:
+    """What to check when spawned workers did not start and this program runs a script: whether it guards its
+    campaign by ``if __name__ == "__main__":`` (a spawned worker imports the script first, which started a campaign
+    of its own: :func:`_refuse_in_a_starting_worker`)."""
+    script = getattr(sys.modules.get("__main__"), "__file__", None)
+    package = Path(__file__).resolve().parents[1]
+    if script is None or Path(script).stem == "wingwatch" or package in Path(script).resolve().parents:
+        return ""  # python -c, a notebook, or wingwatch's own command line
+    return (f", and that {script} runs its campaign only under `if __name__ == \"__main__\":` (each spawned "
+            "worker imports it first)")
+
+
+def _refuse_in_a_starting_worker() -> None:
+    """Refuse (ClusterError) to start a cluster in a spawned process that is still importing its parent's main
+    module: a script that runs a campaign without ``if __name__ == "__main__":`` does so in each spawned worker,
+    where multiprocessing's own error says nothing of the campaign."""
+    import multiprocessing
+
+    if getattr(multiprocessing.current_process(), "_inheriting", False):  # set by multiprocessing.spawn meanwhile
+        raise ClusterError("this process is a campaign worker being started, and importing the main module of the "
+                           "program that started it started a campaign again: run the campaign only under "
+                           "`if __name__ == \"__main__\":` in your script")
 
 
 def _worker_processes() -> set:
