@@ -44,13 +44,12 @@ SLOW = {("README.md", 0), ("figures.md", 0), ("figures.md", 1)}
 
 
 # --- set-ups: the files and names a block uses without making them ---------------------------------------
-def _small_campaign(folder: Path, name: str, keep: bool, **replacements: str) -> Path:
+def _small_campaign(folder: Path, name: str, **replacements: str) -> Path:
     """Built-in campaign ``name`` on paper_wind cut to 20 s, with 2 runs (and ``replacements`` of its text)."""
     shortened_file(folder, "paper_wind", 20.0)
     text = builtin_campaign_path(name).read_text()
     text = re.sub(r"^runs = \d+$", "runs = 2", text, count=1, flags=re.M)
     text = re.sub(r'^scenario = "[^"]*"$', 'scenario = "short.toml"', text, count=1, flags=re.M)
-    text = text.replace("keep = false", "keep = true" if keep else "keep = false")
     for old, new in replacements.items():
         assert old in text, f"campaign {name} no longer has {old!r}"
         text = text.replace(old, new)
@@ -74,14 +73,15 @@ def _two_campaign_files(tmp_path: Path) -> dict:
 
 def _formation_size_results(tmp_path: Path) -> dict:
     """campaigns.md 1 reads point 3 of results/formation_size: formation_size with 4 and 8 UAVs, 2 runs."""
-    _run(_small_campaign(tmp_path, "formation_size", False, **{"values = [4, 8, 16, 32]": "values = [4, 8]"}),
+    _run(_small_campaign(tmp_path, "formation_size", **{"values = [4, 8, 16, 32]": "values = [4, 8]"}),
          tmp_path / "results" / "formation_size")
     return {}
 
 
 def _paper_seeds_results(tmp_path: Path) -> dict:
     """campaigns.md 2 reads results/paper_seeds and results/my_campaign (with trajectories): paper_wind_seeds."""
-    _run(_small_campaign(tmp_path, "paper_wind_seeds", True), tmp_path / "results" / "paper_seeds")
+    kept = _small_campaign(tmp_path, "paper_wind_seeds", **{"keep = false": "keep = true"})
+    _run(kept, tmp_path / "results" / "paper_seeds")
     shutil.copytree(tmp_path / "results" / "paper_seeds", tmp_path / "results" / "my_campaign")
     return {}
 
