@@ -18,6 +18,7 @@ import matplotlib.text
 import numpy as np
 import pytest
 import xarray as xr
+from matplotlib.figure import Figure
 from PIL import Image
 
 from wingwatch import plots
@@ -1527,6 +1528,31 @@ def _tick_sizes(fig) -> set[float]:
 
 def _text_sizes(fig) -> list[float]:
     return [text.get_fontsize() for text in fig.findobj(matplotlib.text.Text) if text.get_visible() and text.get_text()]
+
+
+@pytest.mark.parametrize("size", ["page", "column"])
+@pytest.mark.parametrize("draw", [lambda ds: plots.plot_faults(ds), lambda ds: plots.plot_states(ds, "X"),
+                                  lambda ds: plots.plot_detection_statistic(ds)])
+def test_a_saved_figure_is_drawn_once_per_file_with_the_pixels_of_savefig_laying_it_out(
+        monitored, tmp_path, monkeypatch, size, draw):
+    """savefig of a figure with a layout engine drew it twice (once without rendering, to lay it out): save_figure
+    lays it out once at the PNG's resolution (plots.lay_out) and draws each file once. The PNG's pixels are those
+    savefig writes of the same figure laid out by its constrained layout engine, the PDF's layout that of the PNG."""
+    from matplotlib.image import imread
+
+    with plots.figure_settings(size=size):
+        reference, fig = draw(monitored), draw(monitored)
+        assert reference.get_layout_engine() is not None
+        with plots.style():
+            reference.savefig(tmp_path / "reference.png", format="png", dpi=plots.current_settings().dpi)
+        draws = []
+        original = Figure.draw
+        monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(self) or original(self, renderer))
+        png, pdf = plots.save_figure(fig, tmp_path, "figure")
+    assert draws == [fig, fig]  # the PNG's draw and the PDF's
+    assert fig.get_layout_engine() is None  # fixed: neither draw solves it again
+    np.testing.assert_array_equal(imread(png), imread(tmp_path / "reference.png"))
+    assert pdf.stat().st_size > 0
 
 
 def test_page_figures_by_default_at_300_dpi(no_wind, tmp_path):
