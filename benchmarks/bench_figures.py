@@ -18,9 +18,10 @@ and on what they show), alternating, each in a fresh process:
     PYTHONPATH=src python benchmarks/bench_figures.py --against /path/to/old/src --repeat 2
 
 draws every figure ``--repeat`` times with each code (old, new, old, new,
-...), prints the best per figure of each and their ratio, and compares the
-PNGs the two wrote pixel by pixel (the largest difference of any channel,
-in 0-1, and the share of pixels that differ). ``--profile FILE`` draws once
+...), prints the best per figure of each (to draw, to save, both) and the
+ratio of both, and compares the PNGs the two wrote pixel by pixel (the
+largest difference of any channel, in 0-1, and the share of pixels that
+differ). ``--profile FILE`` draws once
 under cProfile and writes its statistics to FILE (``python -m pstats FILE``).
 """
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -120,15 +122,19 @@ def png_difference(a: Path, b: Path) -> tuple[float, float]:
     return float(difference.max()), float((difference.max(axis=-1) > 0).mean())
 
 
-def _print_table(best: dict[str, dict[str, float]], labels: list[str]) -> None:
+def _print_table(best: dict[str, dict[str, list[float]]], labels: list[str]) -> None:
+    """Per figure and in total, the best seconds of each code to draw, to save and for both (``best[label][name]``:
+    draw, save, draw + save), and with two codes the ratio of the first's to the second's draw + save."""
     names = list(best[labels[0]])
     width = max(map(len, names + ["total"]))
-    print(f"{'figure':<{width}}  " + "  ".join(f"{label:>8}" for label in labels)
-          + ("   ratio" if len(labels) == 2 else ""))
+    parts = [f"{label} {part}" for label in labels for part in ("draw", "save", "both")]
+    heading = "  ".join(f"{part:>9}" for part in parts) + ("   ratio" if len(labels) == 2 else "")
+    print(f"{'figure':<{width}}  {heading}")
     for name in names + ["total"]:
-        values = [sum(best[label].values()) if name == "total" else best[label][name] for label in labels]
-        ratio = f"  {values[0] / values[1]:6.2f}x" if len(labels) == 2 else ""
-        print(f"{name:<{width}}  " + "  ".join(f"{value:8.2f}" for value in values) + ratio)
+        values = [[sum(best[label][figure][k] for figure in names) for k in range(3)] if name == "total"
+                  else best[label][name] for label in labels]
+        ratio = f"  {values[0][2] / values[1][2]:6.2f}x" if len(labels) == 2 else ""
+        print(f"{name:<{width}}  " + "  ".join(f"{value:9.2f}" for row in values for value in row) + ratio)
 
 
 def main() -> None:
@@ -150,13 +156,15 @@ def main() -> None:
         return
     here = str(Path(__file__).resolve().parents[1] / "src")
     codes = {"old": args.against, "new": here} if args.against else {"this": here}
-    best: dict[str, dict[str, float]] = {label: {} for label in codes}
+    best: dict[str, dict[str, list[float]]] = {label: {} for label in codes}
     for _ in range(args.repeat):
         for label, src in codes.items():
             seconds = _draw_in_fresh_process(src, results, out / label)
             for name, (drawing, saving) in seconds.items():
-                best[label][name] = min(best[label].get(name, float("inf")), drawing + saving)
-    print(f"figures of {results} (draw + save, best of {args.repeat}, s); load {os.getloadavg()[0]:.2f}")
+                so_far = best[label].get(name, [math.inf] * 3)
+                best[label][name] = [min(a, b) for a, b in zip(so_far, (drawing, saving, drawing + saving))]
+    print(f"figures of {results}: seconds to draw, to save (PNG and PDF) and both, best of {args.repeat} each; "
+          f"load average {os.getloadavg()[0]:.2f}")
     _print_table(best, list(codes))
     if args.against:
         print("PNG difference old/new (largest of any channel, 0-1; share of pixels differing):")
