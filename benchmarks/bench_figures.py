@@ -21,8 +21,9 @@ draws every figure ``--repeat`` times with each code (old, new, old, new,
 ...), prints the best per figure of each (to draw, to save, both) and the
 ratio of both, and compares the PNGs the two wrote pixel by pixel (the
 largest difference of any channel, in 0-1, and the share of pixels that
-differ). ``--profile FILE`` draws once
-under cProfile and writes its statistics to FILE (``python -m pstats FILE``).
+differ) and the PDFs byte by byte (but for their Creator, the version).
+``--profile FILE`` draws once under cProfile and writes its statistics to
+FILE (``python -m pstats FILE``).
 """
 
 from __future__ import annotations
@@ -122,6 +123,14 @@ def png_difference(a: Path, b: Path) -> tuple[float, float]:
     return float(difference.max()), float((difference.max(axis=-1) > 0).mean())
 
 
+def same_pdf(a: Path, b: Path) -> bool:
+    """Whether the PDFs ``a`` and ``b`` are the same bytes but for their Creator (the code's version)."""
+    import re
+
+    creator = re.compile(rb"/Creator \((?:[^()\\]|\\.)*\)")
+    return creator.sub(b"", a.read_bytes()) == creator.sub(b"", b.read_bytes())
+
+
 def _print_table(best: dict[str, dict[str, list[float]]], labels: list[str]) -> None:
     """Per figure and in total, the best seconds of each code to draw, to save and for both (``best[label][name]``:
     draw, save, draw + save), and with two codes the ratio of the first's to the second's draw + save."""
@@ -167,10 +176,13 @@ def main() -> None:
           f"load average {os.getloadavg()[0]:.2f}")
     _print_table(best, list(codes))
     if args.against:
-        print("PNG difference old/new (largest of any channel, 0-1; share of pixels differing):")
+        print("PNG difference old/new (largest of any channel, 0-1; share of pixels differing); PDF:")
         for png in sorted((out / "old").glob("*.png")):
             peak, share = png_difference(png, out / "new" / png.name)
-            print(f"  {png.stem}: {peak:.4f}, {share:.2e}")
+            pdf = png.with_suffix(".pdf")
+            same = same_pdf(pdf, out / "new" / pdf.name) if pdf.exists() else None
+            print(f"  {png.stem}: {peak:.4f}, {share:.2e}; PDF "
+                  + {True: "the same but for its Creator", False: "differs", None: "not written"}[same])
     print("command: PYTHONPATH=src python benchmarks/bench_figures.py " + " ".join(sys.argv[1:]))
 
 

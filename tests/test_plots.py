@@ -1537,14 +1537,21 @@ def test_a_saved_figure_is_drawn_once_per_file_with_the_pixels_of_savefig_laying
         monitored, tmp_path, monkeypatch, size, draw):
     """savefig of a figure with a layout engine drew it twice (once without rendering, to lay it out): save_figure
     lays it out once at the PNG's resolution (plots.lay_out) and draws each file once. The PNG's pixels are those
-    savefig writes of the same figure laid out by its constrained layout engine, the PDF's layout that of the PNG."""
+    savefig writes of the same figure laid out by its constrained layout engine, and the PDF is the one savefig
+    then writes of it with its layout fixed (as save_figure wrote both before)."""
     from matplotlib.image import imread
+
+    from wingwatch.provenance import code_version
 
     with plots.figure_settings(size=size):
         reference, fig = draw(monitored), draw(monitored)
         assert reference.get_layout_engine() is not None
-        with plots.style():
+        title, caption = plots._TITLES[reference]
+        with plots.style():  # as save_figure did: savefig laying the PNG out, the PDF keeping its layout
             reference.savefig(tmp_path / "reference.png", format="png", dpi=plots.current_settings().dpi)
+            reference.set_layout_engine("none")
+            reference.savefig(tmp_path / "reference.pdf", format="pdf", metadata={
+                "Creator": f"wingwatch {code_version()}", "CreationDate": None, "Subject": caption, "Title": title})
         draws = []
         original = Figure.draw
         monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(self) or original(self, renderer))
@@ -1552,7 +1559,7 @@ def test_a_saved_figure_is_drawn_once_per_file_with_the_pixels_of_savefig_laying
     assert draws == [fig, fig]  # the PNG's draw and the PDF's
     assert fig.get_layout_engine() is None  # fixed: neither draw solves it again
     np.testing.assert_array_equal(imread(png), imread(tmp_path / "reference.png"))
-    assert pdf.stat().st_size > 0
+    assert pdf.read_bytes() == (tmp_path / "reference.pdf").read_bytes()
 
 
 def test_page_figures_by_default_at_300_dpi(no_wind, tmp_path):
