@@ -4,7 +4,6 @@ import contextlib
 import functools
 import itertools
 import json
-import math
 import os
 import re
 import shlex
@@ -125,16 +124,12 @@ def test_the_kept_trajectories_are_loaded_only_when_asked_for(reference_dir, ref
 
 
 # --- reproducibility --------------------------------------------------------
-@pytest.mark.parametrize("batch_size", [2, 7, None])
+@pytest.mark.parametrize("batch_size", [2, 7])
 def test_two_workers_and_any_batch_size_give_identical_results(reference, campaign_dir, cluster, tmp_path,
                                                                batch_size):
-    """None: the default size (3 for 20 runs on 2 workers), its last batches tapered (runs of 1)."""
     report = run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, scheduler=cluster.scheduler_address,
                           batch_size=batch_size)
-    assert report.workers == 2 and report.batch_size == (batch_size or 3)
-    sizes = sorted(len(runs) for _, runs, _ in CampaignStore(tmp_path).batch_files())
-    expected = {2: [1] * 4 + [2] * 8, 7: [5] * 4, None: [1, 1] + [2] * 3 + [3] * 4}[batch_size]
-    assert sizes == expected, "a given size is kept; the default's last batch of 2 runs is cut in two"
+    assert report.workers == 2 and report.batch_size == batch_size
     xr.testing.assert_identical(load_campaign_results(tmp_path, trajectories=True), reference)
     assert (reference["status"] == STATUS_OK).all()
     assert np.isfinite(reference["rmse"]).all()
@@ -2272,29 +2267,6 @@ def test_the_plan_counts_a_runs_records_as_the_simulation_estimates_them():
     assert {"f_equivalent", "x"} <= set(recorded)  # multi_fault fails an actuator
     calm = 8 * simulation.n_records * simulation.topology.n_agents * simulation.estimator.model.n_disturbances
     assert plan.record_bytes_per_run(point) == sum(recorded.values()) + calm
-
-
-@pytest.mark.parametrize("workers", [2, 3, 8])
-def test_tapered_batches_keep_every_run_once_and_shrink_to_the_runs_left_over_the_workers(workers):
-    """Guided self-scheduling checked against its definition, batch by batch, on a two-point plan."""
-    from wingwatch.campaign.plan import tapered
-
-    plan = plan_campaign(parse_campaign({"name": "c", "scenario": "paper_no_wind", "runs": 103,
-                                         "sweep": [{"path": "estimator.mu", "values": [1.2, 2.0]}]}))
-    plain = plan.batches(20, {0: {5, 6}})  # point 0 without runs 5 and 6: a group of 5 runs, then one of 96
-    cut = tapered(plain, workers, smallest=3)
-    assert [(b.point, b.runs.tolist()) for b in cut] != [(b.point, b.runs.tolist()) for b in plain]
-    for point in (0, 1):
-        assert np.concatenate([b.runs for b in cut if b.point == point]).tolist() == np.concatenate(
-            [b.runs for b in plain if b.point == point]).tolist()
-    left = sum(b.runs.size for b in plain)
-    for batch, following in zip(cut, cut[1:] + [None]):
-        assert np.all(np.diff(batch.runs) == 1) and batch.runs.size <= 20
-        ends_a_plain_batch = any(p.point == batch.point and p.runs[-1] == batch.runs[-1] for p in plain)
-        assert batch.runs.size == min(20, max(3, math.ceil(left / workers))) or ends_a_plain_batch
-        left -= batch.runs.size
-    assert left == 0
-    assert [b.runs.tolist() for b in tapered(plain, 1)] == [b.runs.tolist() for b in plain]  # one worker: as they are
 
 
 def test_the_default_batch_size_keeps_a_batch_within_memory(tmp_path):

@@ -40,6 +40,17 @@ def test_every_warning_class_derives_from_wingwatch_warning(name):
     assert issubclass(WARNING_CLASSES[name], UserWarning)  # the parent they had: filters on UserWarning still apply
 
 
+def test_every_warning_class_is_importable_from_the_top_level_package_by_its_name():
+    """The walk above, not the package's own list, says which classes there are: one defined in a new module is
+    missed by ``wingwatch._WARNINGS`` and fails here."""
+    by_name = {qualified.rsplit(".", 1)[1]: cls for qualified, cls in WARNING_CLASSES.items()}
+    assert len(by_name) == len(WARNING_CLASSES), "two warning classes share a name: the top level holds one"
+    missing = sorted(name for name, cls in by_name.items() if getattr(wingwatch, name, None) is not cls)
+    assert not missing, f"not importable as wingwatch.<name>: {', '.join(missing)}"
+    assert set(by_name) <= set(wingwatch.__all__) and set(by_name) <= set(dir(wingwatch))
+    from wingwatch import CoarseRecordWarning, CutOffAtStartWarning  # noqa: F401 (the form docs/scenarios.md gives)
+
+
 def test_the_classes_keep_their_wingwatch_parents_so_that_existing_filters_still_apply():
     from wingwatch.health import PartialAccommodationWarning
     from wingwatch.scenario import IneffectiveAccommodationWarning, UnusedSettingWarning, UnusedTableWarning

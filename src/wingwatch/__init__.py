@@ -29,6 +29,30 @@ _LAZY = {
     "load_results": "wingwatch.results", "fault_estimation_metrics": "wingwatch.metrics",
 }
 
+#: Every warning class of the package, by the module defining it: ``from wingwatch import CoarseRecordWarning``
+#: finds the one a message names without knowing where it is raised (all derive from WingwatchWarning).
+_WARNINGS = {
+    "wingwatch.actuators": ["IdleActuatorFailureWarning"],
+    "wingwatch.campaign.plan": ["FailingPointWarning", "IneffectiveSweepWarning", "RepeatedDrawWarning"],
+    "wingwatch.design.errors": ["MuScaleWarning", "PinnedDesignWarning"],
+    "wingwatch.errors": ["UnusedSettingWarning"],
+    "wingwatch.estimator": ["DegenerateGainWarning", "PerModeNormWarning", "UnstableEstimatorWarning"],
+    "wingwatch.flight.config": ["TurnSpeedWarning"],
+    "wingwatch.flight.source": ["CollisionGeometryWarning", "StillAirCheckWarning"],
+    "wingwatch.health": ["BelowThresholdWarning", "PartialAccommodationWarning", "RecomputedThresholdWarning",
+                         "StaleThresholdWarning"],
+    "wingwatch.plots": ["FiguresLeftOutWarning"],
+    "wingwatch.reconfigure": ["CutOffByDepartureWarning", "CutOffByRadioFailureWarning", "JoinedByRewiringWarning"],
+    "wingwatch.roundoff": ["RoundOffWarning"],
+    "wingwatch.scenario": ["IneffectiveAccommodationWarning", "PaperGainsOnOtherModelWarning",
+                           "PaperGainsWithOtherWeightsWarning", "RenamedKeyWarning", "UnflownFaultAccommodationWarning",
+                           "UnusedTableWarning"],
+    "wingwatch.supervision": ["AdaptedSupervisorWarning"],
+    "wingwatch.timing": ["AliasedSignalWarning", "CoarseRecordWarning", "SamplePeriodWarning", "ShortRunWarning"],
+    "wingwatch.topology": ["CutOffAtStartWarning", "CutOffWarning", "NodeLabelWarning"],
+}
+_LAZY.update({name: module for module, names in _WARNINGS.items() for name in names})
+
 __all__ = ["ConfigurationError", "DesignError", "ModelError", "ScenarioError", "SimulationError", "TopologyError",
            "WingwatchError", "WingwatchWarning", "__version__"]
 __all__ += sorted(_LAZY)

@@ -3090,7 +3090,7 @@ def write_figures(jobs: Iterable[FigureJob], datasets: Mapping[str, xr.Dataset],
     variables the datasets lack (:func:`drawable_jobs`), of which a :class:`FiguresLeftOutWarning` tells.
 
     Drawing is most of the time of ``wingwatch run`` (matplotlib's layout,
-    ticks and text, about a second per figure), and figures are independent:
+    ticks and text, 1-5 s per figure: docs/figures.md), and figures are independent:
     with ``workers`` > 1 a pool of fresh (spawned) processes draws them, each
     receiving the datasets once, at most one process per
     ``FIGURES_PER_PROCESS`` figures (a process takes about a second to

@@ -339,16 +339,13 @@ def _begun(client, session: _Session, campaign: Campaign, batch_size: int | None
            batch_function: Callable[[BatchTask], xr.Dataset]) -> tuple[int, list[Batch]]:
     """Once connected: check the workers, begin the store's session, plan the batches and warm the workers up.
 
-    Returns the batch size and the batches: of the default size, the last
-    ones shrinking on several workers (:func:`~wingwatch.campaign.plan.tapered`);
-    of a size given, all of it but the last of a group of runs. The manifest
-    is written only here, once the cluster can run the campaign.
+    Returns the batch size and the batches. The manifest is written only
+    here, once the cluster can run the campaign.
     """
     check_workers(client)
     session.store.begin(session.plan, session.previous, session.setups)
     size = _batch_size(campaign, session.plan, batch_size, n_workers, session.skipped)
-    chosen = batch_size is not None or campaign.config.batch_size is not None  # kept as given: not tapered
-    batches = session.plan.batches(size, session.done, workers=1 if chosen else n_workers)
+    batches = session.plan.batches(size, session.done)
     if batches and batch_function is run_batch:
         _warm_up(session.plan.points[batches[0].point].scenario, client.run)
     return size, batches

@@ -71,14 +71,12 @@ from wingwatch.tomlfiles import naming_file
 
 __all__ = ["SweepPoint", "Batch", "CampaignPlan", "plan_campaign", "check_points", "point_setup", "built_setups",
            "FailingPointWarning", "RepeatedDrawWarning", "CONVERGENCE_FLAGS", "CONVERGENCE_ATTRS",
-           "simulate_first_step", "check_batch_size", "tapered", "set_field", "parse_path", "json_value"]
+           "simulate_first_step", "check_batch_size", "set_field", "parse_path", "json_value"]
 
 #: Bytes of recorded trajectories one batch may hold (the default batch size keeps within it).
 BATCH_RECORD_BUDGET = 256 * 2**20
 #: Most runs in a batch by default: a crash loses at most this many per worker, and progress is reported per batch.
 MAX_BATCH_RUNS = 200
-#: The last batches of a campaign on several workers hold at least the batch size over this (:func:`tapered`).
-TAPER_FLOOR_DIVISOR = 8
 
 def parse_path(path: str) -> list[str | int]:
     """Split ``"faults[1].amplitude"`` into ``["faults", 1, "amplitude"]``."""
@@ -335,13 +333,8 @@ class CampaignPlan:
         records = record_count(simulation.duration, simulation.dt, simulation.record_dt)
         return sum(record_bytes(channels, records, 1, n_agents).values())
 
-    def batches(self, batch_size: int, done: dict[int, set[int]] | None = None, workers: int = 1) -> list[Batch]:
-        """Batches of the runs not in ``done`` (point index -> finished run indices), in the order they run.
-
-        With ``workers`` > 1 the last batches shrink so that the workers end
-        together (:func:`tapered`); results do not depend on it (a run's
-        draws and metrics are its own).
-        """
+    def batches(self, batch_size: int, done: dict[int, set[int]] | None = None) -> list[Batch]:
+        """Batches of the runs not in ``done`` (point index -> finished run indices)."""
         check_batch_size(batch_size)
         out = []
         for point in self.points:
@@ -351,36 +344,7 @@ class CampaignPlan:
                 consecutive = np.array([r for _, r in group], dtype=np.int64)
                 for start in range(0, consecutive.size, batch_size):
                     out.append(Batch(point.index, consecutive[start:start + batch_size]))
-        return tapered(out, workers, smallest=-(-batch_size // TAPER_FLOOR_DIVISOR)) if workers > 1 else out
-
-
-def tapered(batches: list[Batch], workers: int, smallest: int = 1) -> list[Batch]:
-    """``batches`` with each cut to at most the runs still to do (it and those after) over ``workers``.
-
-    Guided self-scheduling (Polychronopoulos and Kuck, 1987): batches keep
-    their size while many runs are left and shrink towards the end, so
-    that the last batches on the workers are short and the workers end
-    together. With equal batches a worker that ends its last batch waits
-    for the other's, on average about half a batch: 0.4 s of a 10 s,
-    two-worker campaign of 20 batches. No batch is cut below ``smallest``
-    runs (each batch costs the client a file and the worker a task).
-
-    Examples
-    --------
-    >>> from wingwatch.campaign.config import parse_campaign
-    >>> plan = plan_campaign(parse_campaign({"name": "c", "scenario": "paper_no_wind", "runs": 24}))
-    >>> [batch.runs.size for batch in tapered(plan.batches(6), workers=2)]
-    [6, 6, 6, 3, 2, 1]
-    """
-    remaining = sum(batch.runs.size for batch in batches)
-    out = []
-    for batch in batches:
-        runs = batch.runs
-        while runs.size:
-            size = min(runs.size, max(smallest, -(-remaining // workers)))
-            out.append(Batch(batch.point, runs[:size]))
-            runs, remaining = runs[size:], remaining - size
-    return out
+        return out
 
 
 def check_batch_size(batch_size: int) -> None:
