@@ -48,7 +48,10 @@ def test_every_warning_class_is_importable_from_the_top_level_package_by_its_nam
     missing = sorted(name for name, cls in by_name.items() if getattr(wingwatch, name, None) is not cls)
     assert not missing, f"not importable as wingwatch.<name>: {', '.join(missing)}"
     assert set(by_name) <= set(wingwatch.__all__) and set(by_name) <= set(dir(wingwatch))
-    from wingwatch import CoarseRecordWarning, CutOffAtStartWarning  # noqa: F401 (the form docs/scenarios.md gives)
+    from wingwatch import CoarseRecordWarning, CutOffAtStartWarning  # the form docs/scenarios.md gives
+
+    assert (CoarseRecordWarning.__module__, CutOffAtStartWarning.__module__) == ("wingwatch.timing",
+                                                                                 "wingwatch.topology")
 
 
 def test_the_classes_keep_their_wingwatch_parents_so_that_existing_filters_still_apply():
