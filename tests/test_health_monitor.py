@@ -589,6 +589,47 @@ def test_a_detection_the_crosstalk_rule_held_says_how_long_and_from_which_uav(bl
                     "0.01 J_F1")]
 
 
+def _confirmed_alone_reference(plain, below, times, confirm):
+    """Since when the test alone confirmed each UAV (P, R, N), from its definition, UAV by UAV, instant by
+    instant: confirmed at the ``confirm``-th instant in a row above J_th (unless already), cleared at the
+    ``confirm``-th in a row below the recovery level."""
+    out = np.full(plain.shape, np.nan)
+    for r in range(plain.shape[1]):
+        for a in range(plain.shape[2]):
+            above_run = below_run = 0
+            since = np.nan
+            for k, t in enumerate(times):
+                above_run = above_run + 1 if plain[k, r, a] else 0
+                below_run = below_run + 1 if below[k, r, a] else 0
+                if below_run >= confirm:
+                    since = np.nan
+                if above_run >= confirm and np.isnan(since):
+                    since = t
+                out[k, r, a] = since
+    return out
+
+
+@pytest.mark.parametrize("cuts", [(), (1,), (7, 8, 30)])
+def test_the_test_alone_s_confirmations_follow_their_definition_across_blocks(cuts):
+    """CrosstalkHolds.observe in blocks cut at ``cuts`` gives, for random evaluations of 3 runs of 4 UAVs, the
+    instants the definition gives for the whole sequence at once: the counts and instants carry over."""
+    from wingwatch.health import CrosstalkHolds
+
+    rng = np.random.default_rng(7)
+    times = 0.1 * np.arange(1, 61)
+    worst = rng.choice([0.05, 0.5, 2.0], size=(60, 3, 4), p=[0.3, 0.2, 0.5])
+    below = worst < 0.1
+    expected = _confirmed_alone_reference(worst > 1.0, below, times, 3)
+    assert np.isfinite(expected).any() and np.isnan(expected).any()  # some confirmed, some not, at some instant
+    holds = CrosstalkHolds(3, 3, 4, ("L", "F1", "F2", "F3"))
+    got = []
+    for start, end in zip((0,) + cuts, cuts + (60,)):
+        holds.observe(times[start:end], worst[start:end], np.zeros((end - start, 3, 4), bool), below[start:end],
+                      lambda run, agent: (np.zeros(4), True))
+        got.append(holds._block[2])
+    np.testing.assert_array_equal(np.concatenate(got), expected)
+
+
 def test_a_held_detection_names_the_largest_leak_and_counts_the_others_that_matter():
     """Leak gains sum the others' leaks: F1 adds 5 of 6.2 J_th, F2 1 (a tenth or more), F3 0.2 (less): F1 is
     named with its gain, and one other UAV; the fixed rule takes the largest alone and counts none."""

@@ -441,13 +441,8 @@ class CrosstalkHolds:
         gives the coefficients of the allowance of ``agent`` in ``run`` in the block
         (:meth:`HealthMonitor._allowance_coefficients`)."""
         plain = worst > 1.0
-        since = np.empty(plain.shape)
-        for k, t in enumerate(times.tolist()):
-            self._above = np.where(plain[k], self._above + 1, 0)
-            self._below = np.where(below[k], self._below + 1, 0)
-            self._since[self._below >= self.confirm] = np.nan  # the test alone recovers as the monitor does
-            self._since[(self._above >= self.confirm) & np.isnan(self._since)] = t
-            since[k] = self._since
+        since = _confirmed_alone_since(plain, below, np.asarray(times, dtype=np.float64), self.confirm,
+                                       self._above, self._below, self._since)
         self._block = (times, worst, since, plain & ~above, sources)
 
     def note(self, k: int, run: int, agent: int) -> str:
@@ -1238,6 +1233,32 @@ def _csr_neighbourhood_max(rows, n_runs, indptr, indices, linked):
             for position in range(indptr[agent], indptr[agent + 1]):
                 if in_run[position]:
                     out[m, agent] = np.maximum(out[m, agent], rows[m, indices[position]])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _confirmed_alone_since(plain, below, times, confirm, above_count, below_count, since):
+    """Since when the detection test alone (``plain`` (P, R, N): J > J_th) has confirmed each UAV, after each
+    instant of ``times`` (P,) s: NaN where it has not, or has recovered (``below``: under the recovery level,
+    ``confirm`` instants in a row, as the monitor recovers).
+
+    ``above_count``, ``below_count`` (R, N) (consecutive instants so far) and
+    ``since`` (R, N) carry over between blocks and are updated in place: a
+    loop over the instants that costs the same per instant whatever the
+    number of runs (a block of the paper's scenario has about 140).
+    """
+    n_instants, n_runs, n_agents = plain.shape
+    out = np.empty((n_instants, n_runs, n_agents))
+    for k in range(n_instants):
+        for r in range(n_runs):
+            for a in range(n_agents):
+                above_count[r, a] = above_count[r, a] + 1 if plain[k, r, a] else 0
+                below_count[r, a] = below_count[r, a] + 1 if below[k, r, a] else 0
+                if below_count[r, a] >= confirm:
+                    since[r, a] = np.nan
+                if above_count[r, a] >= confirm and np.isnan(since[r, a]):
+                    since[r, a] = times[k]
+                out[k, r, a] = since[r, a]
     return out
 
 
