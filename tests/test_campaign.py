@@ -1039,6 +1039,31 @@ def test_the_embedded_cluster_runs_without_the_dashboard_s_sampling_and_only_the
     assert dask.config.get("distributed.admin.tick.interval") == "20ms"
 
 
+def test_the_embedded_cluster_leaves_no_garbage_collection_callback_where_a_ctrl_c_would_be_lost(cluster):
+    """Dask's scheduler hooks its GC diagnosis into every full collection of the campaign's process; Python
+    ignores a KeyboardInterrupt raised in such a callback (shown here with a callback of the test's own), so a
+    Ctrl-C that came during one let the campaign run on to its end. The embedded cluster's process has none."""
+    import gc
+
+    from distributed.gc import GCDiagnosis
+
+    assert not [callback for callback in gc.callbacks if isinstance(getattr(callback, "__self__", None), GCDiagnosis)]
+
+    def interrupted(phase, info):
+        if phase == "start":
+            raise KeyboardInterrupt
+
+    ignored, hook = [], sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: ignored.append(unraisable.exc_type)
+    gc.callbacks.append(interrupted)
+    try:
+        gc.collect()  # the KeyboardInterrupt raised in the callback does not reach this call
+    finally:
+        gc.callbacks.remove(interrupted)
+        sys.unraisablehook = hook
+    assert ignored == [KeyboardInterrupt]
+
+
 def test_two_embedded_clusters_in_one_process_do_not_compete_for_a_port():
     """Each embedded cluster serves its dashboard on a free port, so a second one warns of no port in use."""
     import warnings

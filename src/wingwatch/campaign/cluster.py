@@ -451,8 +451,27 @@ def _cluster(n_workers: int, method: str, death_timeout: float | None):
                                    death_timeout=death_timeout, config=copy.deepcopy(dask.config.config))
     for nanny in cluster.workers.values():  # the bound is for the first start; restarts wait as dask's do
         nanny.death_timeout = None
+    _without_gc_diagnosis()
     cluster.wingwatch_start_method = method
     return cluster
+
+
+def _without_gc_diagnosis() -> None:
+    """Undo the embedded scheduler's GC diagnosis in this process, the campaign's.
+
+    Dask's scheduler hooks a callback into every full garbage collection of
+    its process (``distributed.gc``: it reads the process's memory and logs
+    what the collection freed, at debug level). A Ctrl-C that arrives while
+    Python runs such a callback raises its KeyboardInterrupt there, where
+    Python reports it as "Exception ignored in ... _gc_callback" and goes on:
+    the campaign ignored the press and ran to its end. Without the callback
+    the press stops the campaign wherever it comes. The scheduler's close
+    asks for the same again, which then does nothing; another scheduler of
+    this process keeps its own.
+    """
+    from distributed.gc import disable_gc_diagnosis
+
+    disable_gc_diagnosis()
 
 
 @contextmanager
