@@ -440,7 +440,8 @@ def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fra
       disturbance without wind are left out);
     - ``pointwise_max_ratio``: max over time and agents of |d_with| / |d_without|,
       counting only instants where |d_without| exceeds ``floor_fraction`` of
-      its peak (otherwise the ratio is unbounded near zero crossings);
+      the run's peak over all agents (otherwise the ratio is unbounded near
+      zero crossings);
     - ``envelope_ratio_max``: max over 1 s windows of the ratio of the windows'
       peak |d| with and without wind.
     """
