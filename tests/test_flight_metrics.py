@@ -50,6 +50,33 @@ def test_settling_time_edge_cases():
     assert settling_time(t, np.array([0.1, 0.2, 0.0, 3.0]), 1.0) == np.inf
 
 
+def test_a_settling_must_last_the_hold_before_the_record_ends():
+    """paper_wind's leader 'settled' at 399.73 s of a 400 s run: inside the band for its last samples only."""
+    t = np.arange(0.0, 100.0, 0.01)
+    for enters, settles in ((97.0, False), (94.0, True)):  # 3 s and 6 s inside before the end, hold 5 s
+        error = np.where(t < enters, 3.0, 1.0)
+        u = np.where(t < enters, 4.0 * np.sin(t), 0.0)
+        f1 = flight_metrics(synthetic(t, error, u), settle_tolerance=2.0, settle_hold=5.0,
+                            final_window=0.02)["agents"]["F1"]  # the final level: u over the last 2 s
+        expected = enters if settles else math.inf
+        assert f1["settling_time_s"] == pytest.approx(expected, abs=1e-9)
+        assert f1["control_convergence_time_s"] == pytest.approx(expected, abs=1e-9)
+        without_hold = flight_metrics(synthetic(t, error, u), settle_hold=0.0)["agents"]["F1"]
+        assert without_hold["settling_time_s"] == pytest.approx(enters, abs=1e-9)
+    with pytest.raises(ScenarioError, match="settle_hold"):
+        flight_metrics(synthetic(t, error, u), settle_hold=-1.0)
+
+
+def test_a_departed_uav_settles_within_its_time_in_formation():
+    """NaN slot errors after a departure are no record: the hold ends at the last one, not at the run's end."""
+    t = np.arange(0.0, 20.0, 0.5)
+    error = np.where(t < 4.0, 3.0, 0.5)
+    left = np.where(t < 12.0, error, np.nan)  # in its slot from 4 s, left at 12 s: 7.5 s inside
+    assert settling_time(t, left, 1.0, hold=5.0) == 4.0
+    assert settling_time(t, np.where(t < 7.0, error, np.nan), 1.0, hold=5.0) == np.inf  # 2.5 s inside
+    assert settling_time(t, np.full(t.size, np.nan), 1.0) == np.inf  # never recorded
+
+
 def test_closest_approach_kd_tree_matches_brute_force():
     rng = np.random.default_rng(3)
     for n_agents in (7, 250):  # brute-force and k-d tree branches

@@ -11,7 +11,10 @@ slot offset; for the leader, its distance from its path's reference point):
 - slot-error RMSE: sqrt(mean over all samples of e(t)^2), m; also over the
   samples after the settling time (``slot_rmse_settled_m``);
 - settling time: the first sample time t_s such that e(t) <= tolerance for
-  every t >= t_s (0 if always inside, inf if it ends outside), s;
+  every t >= t_s (0 if always inside), s; inf if it ends outside, or if it
+  stays inside for less than ``settle_hold`` (5 s) before the record ends:
+  the last moments of a run inside the band say nothing of settling, as the
+  fault metrics' ``hold`` (wingwatch.metrics);
 - peak control input: max |u(t)|, m/s^2, with u the PNG command (``u_cmd``
   when recorded, else ``u``), input channel 0;
 - control convergence time: with u_inf the mean of u over the last
@@ -19,8 +22,9 @@ slot offset; for the leader, its distance from its path's reference point):
   first sample time after which delta stays within the band
   max(``control_floor``, ``control_tolerance`` * max_t delta(t)): the
   settling time of the control input to its final level (5 % band by
-  default, like a step-response settling time). Sustained gusts keep delta
-  above the band, and the convergence time then approaches the record's end;
+  default, like a step-response settling time), held for ``settle_hold``
+  as the settling time is. Sustained gusts keep delta above the band, and
+  the convergence time is then inf;
 - closest approach: min over samples and pairs of the distance between two
   UAVs, with the pair and the time.
 """
@@ -49,17 +53,31 @@ PAPER_CONTROL_FIGURES = {
 }
 
 
-def settling_time(times: np.ndarray, values: np.ndarray, band: np.ndarray | float) -> np.ndarray:
-    """First time after which ``values`` (T, ...) stay within ``band``; 0 if always, inf if never.
+def settling_time(times: np.ndarray, values: np.ndarray, band: np.ndarray | float, hold: float = 0.0
+                  ) -> np.ndarray:
+    """First time after which ``values`` (T, ...) stay within ``band`` to the end; 0 if always, inf if never.
+
+    ``times`` (T,) in s. A settling that lasts less than ``hold`` seconds
+    before the end is no settling: inf. NaN values are no record (a UAV
+    that has left its slot): a lane's end is its last finite value, and a
+    lane without one never settles.
 
     >>> settling_time(np.arange(5.0), np.array([5.0, 3.0, 0.5, 2.0, 0.1]), 1.0)
     array(4.)
+    >>> settling_time(np.arange(5.0), np.array([5.0, 3.0, 0.5, 2.0, 0.1]), 1.0, hold=1.0)
+    array(inf)
+    >>> settling_time(np.arange(5.0), np.array([5.0, 0.5, 0.1, np.nan, np.nan]), 1.0, hold=1.0)
+    array(1.)
     """
-    outside = np.abs(values) > band
-    any_outside = outside.any(axis=0)
-    last = values.shape[0] - 1 - np.argmax(outside[::-1], axis=0)
-    settled = np.where(last + 1 < times.size, times[np.minimum(last + 1, times.size - 1)], np.inf)
-    return np.where(any_outside, settled, times[0])
+    n_times = values.shape[0]
+    recorded = np.isfinite(values)
+    end = n_times - 1 - np.argmax(recorded[::-1], axis=0)  # each lane's last record
+    outside = np.abs(np.where(recorded, values, 0.0)) > band
+    first_inside = np.where(outside.any(axis=0), n_times - np.argmax(outside[::-1], axis=0), 0)
+    settles = recorded.any(axis=0) & (first_inside <= end)
+    settled = times[np.minimum(first_inside, n_times - 1)]
+    held = times[end] - settled >= hold - 1e-9 * max(1.0, abs(float(times[-1])))  # (1e-9: the grid's rounding)
+    return np.where(settles & held, settled, np.inf)
 
 
 def closest_approach(pos_x: np.ndarray, pos_y: np.ndarray) -> tuple[float, int, int, int]:
@@ -126,7 +144,8 @@ FLIGHT_METRIC_VARIABLES = ("pos_x", "pos_y", "slot_error_x", "slot_error_y")
 
 
 def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolerance: float = 0.05,
-                   control_floor: float = 0.1, final_window: float = 0.1) -> dict[str, Any]:
+                   control_floor: float = 0.1, final_window: float = 0.1, settle_hold: float = 5.0
+                   ) -> dict[str, Any]:
     """Slot-error, control-effort and separation metrics of one run (or each run of a batch).
 
     Parameters
@@ -141,6 +160,10 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
         Relative and absolute (m/s^2) band of the control convergence time.
     final_window : float
         Fraction of the record (at its end) that defines the final control level.
+    settle_hold : float
+        How long (s) the slot error and the control input must stay within
+        their bands before the record ends for the settling and convergence
+        times to be finite (else inf): one last sample inside says nothing.
 
     Returns
     -------
@@ -164,17 +187,18 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
                             f"results record {ds.sizes['agent']} ([simulation] record_agents); record every UAV")
     if "u_cmd" not in ds and "u" not in ds:
         raise ScenarioError("the results have no control input (u_cmd or u)")
-    if not (settle_tolerance > 0 and control_tolerance > 0 and control_floor >= 0 and 0 < final_window <= 1):
-        raise ScenarioError("need settle_tolerance > 0 m, control_tolerance > 0, control_floor >= 0 m/s^2 "
-                            "and 0 < final_window <= 1")
+    if not (settle_tolerance > 0 and control_tolerance > 0 and control_floor >= 0 and 0 < final_window <= 1
+            and 0 <= settle_hold < math.inf):
+        raise ScenarioError("need settle_tolerance > 0 m, control_tolerance > 0, control_floor >= 0 m/s^2, "
+                            "0 < final_window <= 1 and a finite settle_hold >= 0 s")
     if "run" in ds.dims:
         return {"runs": [flight_metrics(ds.isel(run=k), settle_tolerance, control_tolerance, control_floor,
-                                        final_window) for k in range(ds.sizes["run"])]}
+                                        final_window, settle_hold) for k in range(ds.sizes["run"])]}
     times = ds["time"].values
     names = [str(name) for name in ds["agent"].values]
     error = np.hypot(ds["slot_error_x"].transpose("time", "agent").values,
                      ds["slot_error_y"].transpose("time", "agent").values)
-    settle = settling_time(times, error, settle_tolerance)
+    settle = settling_time(times, error, settle_tolerance, settle_hold)
     after = times[:, None] >= settle[None, :]
     # a UAV that left the formation has no slot (NaN slot error): its slot
     # metrics cover the time it was in the formation
@@ -188,7 +212,7 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
     tail = times >= times[0] + (1.0 - final_window) * (times[-1] - times[0])
     deviation = np.abs(u - u[tail].mean(axis=0))
     band = np.maximum(control_floor, control_tolerance * deviation.max(axis=0))
-    converge = settling_time(times, deviation, band)
+    converge = settling_time(times, deviation, band, settle_hold)
     distance, k, a, b = closest_approach(ds["pos_x"].transpose("time", "agent").values,
                                          ds["pos_y"].transpose("time", "agent").values)
     agents = {name: {"slot_rmse_m": float(rmse[j]), "slot_rmse_settled_m": float(rmse_settled[j]),
@@ -196,6 +220,7 @@ def flight_metrics(ds: xr.Dataset, settle_tolerance: float = 2.0, control_tolera
                      "control_convergence_time_s": float(converge[j])} for j, name in enumerate(names)}
     return {
         "settle_tolerance_m": settle_tolerance,
+        "settle_hold_s": settle_hold,
         "agents": agents,
         "settling_time_s": float(settle[1:].max()) if len(names) > 1 else float(settle[0]),
         "peak_control_mps2": float(np.abs(u).max()),
