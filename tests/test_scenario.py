@@ -811,3 +811,44 @@ def test_a_table_given_to_with_overrides_replaces_the_scenario_s_and_the_documen
     kept = scenario.with_overrides(simulation=scenario.simulation.model_dump() | {"duration": 2.0}).simulation
     assert (replaced.duration, replaced.record_dt) == (2.0, 0.1)
     assert kept.model_dump() == scenario.simulation.model_dump() | {"duration": 2.0}
+
+
+def test_a_campaign_file_given_as_a_scenario_and_the_reverse_are_told_so_in_one_line(tmp_path):
+    """Each key of the other kind of file was an unknown key, with the whole key list each time (6-11 lines)."""
+    from wingwatch.campaign import load_campaign
+    from wingwatch.scenario import builtin_scenario_path
+
+    campaign = tmp_path / "mc.toml"
+    campaign.write_text('name = "mc"\nscenario = "paper_wind"\nruns = 8\n[[sweep]]\npath = "seed"\nvalues = [1, 2]\n')
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(campaign)
+    assert str(caught.value) == (f"{campaign}: this is a campaign file (its scenario = 'paper_wind' names the base "
+                                 "scenario), not a scenario: check it with 'wingwatch campaign check', run it with "
+                                 "'wingwatch campaign run'")
+    with pytest.raises(ScenarioError) as caught:
+        load_campaign(builtin_scenario_path("paper_wind"))
+    assert "\n" not in str(caught.value)
+    assert str(caught.value).endswith(
+        "paper_wind.toml: this is a scenario file ([control], [disturbances], [estimator], ...; no 'scenario' key "
+        "naming a base scenario), not a campaign: check it with 'wingwatch check', run it with 'wingwatch run'; a "
+        "campaign file names it as scenario = \"FILE\"")
+    runs_only = tmp_path / "runs.toml"
+    runs_only.write_text("runs = 5\n")  # neither kind's: the campaign's own message
+    with pytest.raises(ScenarioError, match=r"invalid campaign:\n  scenario: Field required"):
+        load_campaign(runs_only)
+
+
+def test_a_table_s_key_at_the_top_level_and_an_array_of_tables_in_single_brackets_are_told_where_they_go():
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario({"runs": 5, "amplitude": 1.0, "simulation": {"duration": 20.0}})
+    message = str(caught.value)
+    assert message.startswith("invalid scenario:\n  runs: unknown key 'runs'; keys are name, description, seed, ")
+    assert message.count("\n") == 2 and message.split("\n")[1].endswith(
+        "(a key of [simulation]: write it under that table)")
+    assert message.split("\n")[2].endswith("(a key of [[faults]]: write it under that table)")
+    with pytest.raises(ScenarioError) as caught:  # [faults] with one bracket: a table where an array is due
+        parse_scenario(tomllib.loads('[faults]\nagent = 1\nkind = "step"\namplitude = 1.0\n'))
+    assert str(caught.value) == ("invalid scenario:\n  faults: an array of tables: write each entry under its own "
+                                 "[[faults]] (two brackets), not [faults]")
+    with pytest.raises(ScenarioError, match=r"unknown key 'nonsense'; keys are [^(]*$"):  # no table has it: no note
+        parse_scenario({"nonsense": 1})

@@ -22,7 +22,7 @@ import json
 import math
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_args
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 from pydantic import (AfterValidator, BaseModel, Field, StrictInt, StrictStr, ValidationError, field_validator,
@@ -43,7 +43,8 @@ from wingwatch.model import CHANNEL_VECTORS, LinearModel
 from wingwatch.presets import paper_gains, paper_model, paper_model_differences
 from wingwatch.reconfigure import (CutOffByDepartureWarning, CutOffByRadioFailureWarning,
                                     JoinedByRewiringWarning, ScheduleTerms, warn_of_planned_graph_changes)
-from wingwatch.sections import SETTING_ERROR, Section, error_message, setting_error
+from wingwatch.sections import (SETTING_ERROR, Section, error_message, field_type, schema_members,
+                                setting_error, table_model)
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, Ramp, Sinusoid, Step,
                                WindModel, ramp_limit_problem)
 from wingwatch.simulate import RESULT_VARIABLES, Simulation, check_record_period, check_step_count
@@ -1562,6 +1563,46 @@ def _kind_problem(error: dict) -> str | None:
     return None
 
 
+def _tables_of(model: type[BaseModel]) -> dict[str, list[type[BaseModel]]]:
+    """The fields of ``model`` that are tables (``simulation``) or arrays of tables (``faults``), by name: the
+    models of their tables (one per kind of a union of kinds)."""
+    tables = {}
+    for name, field in model.model_fields.items():
+        kinds = [field.annotation, *schema_members(field_type(field.annotation, 0))]
+        found = [table for table in map(table_model, kinds) if table is not None]
+        if found and not field.exclude:
+            tables[name] = found
+    return tables
+
+
+def _is_array(model: type[BaseModel], name: str) -> bool:
+    """Whether the field ``name`` of ``model`` is an array (of tables, for a table's field)."""
+    field = model.model_fields.get(name)
+    return field is not None and any(get_origin(member) in (list, tuple) for member in schema_members(field.annotation))
+
+
+def _misplaced_key(error: dict, model: type[BaseModel]) -> str | None:
+    """For an unknown top-level key that a table of ``model`` has (``runs``: ``[simulation] runs``), where it
+    belongs; None otherwise."""
+    if error["type"] != "extra_forbidden" or len(error["loc"]) != 1:
+        return None
+    key = error["loc"][0]
+    homes = [f"[[{name}]]" if _is_array(model, name) else f"[{name}]" for name, tables in _tables_of(model).items()
+             if any(key in table.model_fields for table in tables)]
+    return f"a key of {' or '.join(homes)}: write it under that table" if homes else None
+
+
+def _array_of_tables_hint(error: dict, model: type[BaseModel]) -> str | None:
+    """For an array of tables written as one table (``[faults]`` for ``[[faults]]``), how to write it; None
+    otherwise."""
+    loc = error["loc"]
+    if error["type"] != "list_type" or len(loc) != 1 or not isinstance(error.get("input"), dict):
+        return None
+    if not _is_array(model, loc[0]):
+        return None
+    return f"an array of tables: write each entry under its own [[{loc[0]}]] (two brackets), not [{loc[0]}]"
+
+
 def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str = "",
                        top_level_keys=frozenset()) -> str:
     """One line per field of the error of validating the table ``model``: its dotted path
@@ -1577,7 +1618,8 @@ def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str
     for error in exc.errors():
         parts = _error_location(error, prefix)
         top_level = error["type"] == "extra_forbidden" and len(parts) > 1 and parts[-1] in top_level_keys
-        text = error_message(error, model, f"{parts[-1]} is a top-level key: {TOP_LEVEL_HINT}" if top_level else None)
+        note = f"{parts[-1]} is a top-level key: {TOP_LEVEL_HINT}" if top_level else _misplaced_key(error, model)
+        text = _array_of_tables_hint(error, model) or error_message(error, model, note)
         if not prefix and (kind := _kind_problem(error)):
             text, parts = kind, parts if parts[-1] == "kind" else [*parts, "kind"]
         messages.setdefault(".".join(parts), []).append(text)
@@ -1589,8 +1631,20 @@ def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str
     return invalid_scenario(lines)
 
 
+#: A campaign file's key that names its base scenario: no scenario file has it.
+CAMPAIGN_BASE_KEY = "scenario"
+
+
 def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> Scenario:
-    """Validate a scenario given as a dict (as read from TOML)."""
+    """Validate a scenario given as a dict (as read from TOML).
+
+    A campaign file given as a scenario (it names a base ``scenario``) is
+    told so in one line, instead of an unknown key for each of its keys.
+    """
+    if isinstance(data, dict) and CAMPAIGN_BASE_KEY in data:
+        raise ScenarioError(f"this is a campaign file (its {CAMPAIGN_BASE_KEY} = {data[CAMPAIGN_BASE_KEY]!r} names "
+                            "the base scenario), not a scenario: check it with 'wingwatch campaign check', run it "
+                            "with 'wingwatch campaign run'")
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:

@@ -33,7 +33,8 @@ from wingwatch.detection import RATE_METRICS
 from wingwatch.errors import ScenarioError
 from wingwatch.sections import Section
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
-from wingwatch.scenario import BUILTIN_SCENARIOS, INVALID_SCENARIO, Scenario, _format_validation, load_scenario
+from wingwatch.scenario import (BUILTIN_SCENARIOS, CAMPAIGN_BASE_KEY, INVALID_SCENARIO, Scenario, _format_validation,
+                                load_scenario)
 from wingwatch.simulate import RESULT_CHANNELS, RESULT_VARIABLES
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
@@ -357,6 +358,7 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
     it, start with ``source: ``; none for a campaign built in Python.
     """
     with naming_file(source):
+        _refuse_a_scenario_file(data)
         try:
             config = CampaignFile.model_validate(data)
         except ValidationError as exc:
@@ -366,6 +368,19 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
         if config.seed is not None:
             scenario = scenario.with_overrides(seed=config.seed)
     return Campaign(config, scenario, source_text, source)
+
+
+def _refuse_a_scenario_file(data: dict) -> None:
+    """A scenario file given as a campaign (no base ``scenario``, a scenario's sections) is told so in one line,
+    instead of an unknown key for each of its sections and a missing ``scenario`` and ``runs``."""
+    if not isinstance(data, dict) or CAMPAIGN_BASE_KEY in data:
+        return
+    sections = sorted(set(data) & (set(Scenario.model_fields) - set(CampaignFile.model_fields)))
+    if sections:
+        shown = ", ".join(f"[{name}]" for name in sections[:3]) + (", ..." if len(sections) > 3 else "")
+        raise ScenarioError(f"this is a scenario file ({shown}; no {CAMPAIGN_BASE_KEY!r} key naming a base "
+                            "scenario), not a campaign: check it with 'wingwatch check', run it with 'wingwatch "
+                            "run'; a campaign file names it as scenario = \"FILE\"")
 
 
 def builtin_campaign_path(name: str) -> Path:
