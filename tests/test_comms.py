@@ -1,6 +1,7 @@
 """Communication failures change the documented adjacency entries."""
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 
 from _doc_examples import run_example
 from wingwatch.comms import CommunicationFailure, CommunicationSchedule
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ConfigurationError, ScenarioError
 from wingwatch.presets import paper_estimator
 from wingwatch.signals import DisturbanceModel, FaultSchedule
 from wingwatch.simulate import Simulation
@@ -64,6 +65,18 @@ def test_temporary_failure_window():
 def test_bad_failures(kwargs, message):
     with pytest.raises(ScenarioError, match=message):
         CommunicationFailure(**kwargs)
+
+
+@pytest.mark.parametrize("leave", ["no", "false", 0, 1, 1.0])
+def test_a_leave_that_is_no_bool_is_refused_naming_it(leave):
+    """leave="no" made the UAV leave: leaves_formation read bool(leave), and any non-empty text is true."""
+    with pytest.raises(ConfigurationError, match=r"^communication failure leave must be True, False or None \(leave "
+                                                 rf"when the failure is permanent\), got {re.escape(repr(leave))}$"):
+        CommunicationFailure(1, "transceiver", 5.0, 8.0, leave=leave)
+    # what leave takes: a bool, numpy's too, or None (the default: leave when permanent)
+    assert CommunicationFailure(1, "transceiver", 5.0, 8.0, leave=np.bool_(True)).leaves_formation
+    assert not CommunicationFailure(1, "transceiver", 5.0, leave=False).leaves_formation
+    assert CommunicationFailure(1, "transceiver", 5.0, leave=None).leaves_formation  # permanent: leaves
 
 
 def test_failure_on_unknown_agent():

@@ -71,6 +71,9 @@ class CommunicationFailure:
             raise ConfigurationError(f"communication failure start must be a time >= 0 s, got {self.start!r}")
         if not self.end > self.start:
             raise ConfigurationError(f"communication failure end ({self.end}) must be after its start ({self.start})")
+        if not (self.leave is None or isinstance(self.leave, (bool, np.bool_))):  # bool("no") is True: it left
+            raise ConfigurationError(f"communication failure leave must be True, False or None (leave when the "
+                                     f"failure is permanent), got {self.leave!r}")
         if self.agent == 0 and self.leaves_formation:
             raise ConfigurationError(_LEADER_CANNOT_LEAVE.format(leader="the leader (agent 0)"))
 
