@@ -98,6 +98,61 @@ def test_empirical_threshold_rejects_nan():
         DetectionThreshold.empirical(np.array([0.1, np.nan]), 0.1)
 
 
+@pytest.mark.parametrize("changes, message", [
+    ({"value": np.nan}, r"value must be a finite number >= 0 \(J_th, in fault units\), got nan"),
+    ({"value": -1.0}, r"value must be a finite number >= 0 \(J_th, in fault units\), got -1\.0"),
+    ({"method": "bogus"}, r"method must be rms, peak or empirical, got 'bogus'"),
+    ({"window": -2.0}, r"window must be a finite number of s >= 0, got -2\.0"),
+    ({"window": np.nan}, r"window must be a finite number of s >= 0, got nan"),
+])
+def test_a_threshold_by_hand_is_checked(changes, message):
+    """All were accepted: a NaN J_th made the monitor never detect, a NaN window counted no evaluations."""
+    given = {"value": 1.0, "method": "rms", "window": 2.0, "explanation": "by hand", **changes}
+    with pytest.raises(DesignError, match=rf"^DetectionThreshold {message}$"):
+        DetectionThreshold(**given)
+    assert DetectionThreshold(0.0, "peak", 0.0, "by hand").window == 0.0  # peak's window, and a zero J_th, stay
+
+
+def test_an_empirical_threshold_needs_a_sample_period_and_a_window():
+    """sample_period = 0 raised ZeroDivisionError; a NaN window failed in round()."""
+    with pytest.raises(DesignError, match=r"^DetectionThreshold\.empirical sample_period must be a finite number of "
+                                          r"s > 0, got 0\.0$"):
+        DetectionThreshold.empirical(np.ones(30), 0.0)
+    with pytest.raises(DesignError, match=r"^DetectionThreshold\.empirical window must be a finite number of s >= 0, "
+                                          r"got nan$"):
+        DetectionThreshold.empirical(np.ones(30), 0.1, window=np.nan)
+
+
+@pytest.mark.parametrize("window", [-1, 0, 2.0, True])
+def test_windowed_rms_needs_a_whole_window_of_samples(window):
+    """window = -1 raised IndexError, 0 gave all NaN, a float an IndexError of a float index."""
+    with pytest.raises(DesignError, match=rf"^windowed_rms window must be a whole number of samples >= 1, "
+                                          rf"got {window!r}$"):
+        windowed_rms(np.ones((5, 2)), window)
+
+
+def test_sampled_peak_needs_a_step():
+    """dt = 0 raised ZeroDivisionError."""
+    from wingwatch.health import sampled_peak
+    from wingwatch.signals import Step
+
+    with pytest.raises(DesignError, match=r"^sampled_peak dt must be a finite number of s > 0, got 0\.0$"):
+        sampled_peak(Step(1.0), 10, 0.0)
+    with pytest.raises(DesignError, match=r"^sampled_peak duration must be a finite number of s >= 0, got nan$"):
+        sampled_peak(Step(1.0), np.nan, 0.1)
+    assert sampled_peak(Step(1.0), 10, 0.1) == 1.0
+
+
+def test_disturbance_bound_refuses_an_unknown_method():
+    """"bogus" returned the RMS bound."""
+    from wingwatch.health import disturbance_bound
+    from wingwatch.signals import ComponentDamage, DisturbanceModel
+
+    with pytest.raises(DesignError, match=r"^disturbance_bound method must be rms or peak \(the bound of d of an "
+                                          r"analytic threshold; an empirical one needs none\), got 'bogus'$"):
+        disturbance_bound(DisturbanceModel(1, ComponentDamage()), "bogus")
+
+
 def _hand_windowed_rms(values, W):
     """sqrt(mean of squares) over each complete window of W consecutive samples (k = W-1 .. T-1), by a loop."""
     return np.array([np.sqrt(np.mean(values[k - W + 1:k + 1] ** 2, axis=0)) for k in range(W - 1, len(values))])

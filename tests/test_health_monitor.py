@@ -99,6 +99,26 @@ def test_bad_monitor_settings():
             HealthMonitor(threshold, 0.1, common_cause_agents=agents)
 
 
+@pytest.mark.parametrize("setting, value, message", [
+    ("threshold", 1.0, r"HealthMonitor threshold must be a DetectionThreshold \(DetectionThreshold\.from_error_system "
+                       r"or \.empirical\), got 1\.0"),
+    ("accommodate", "no", r"accommodate must be True or False, got 'no'"),
+    ("accommodate", 1, r"accommodate must be True or False, got 1"),
+    ("confirm", 2.5, r"confirm must be a whole number of evaluations >= 1, got 2\.5"),
+    ("confirm", 0, r"confirm must be a whole number of evaluations >= 1, got 0"),
+    ("confirm", True, r"confirm must be a whole number of evaluations >= 1, got True"),
+])
+def test_monitor_settings_of_the_wrong_kind_are_refused_at_construction(setting, value, message):
+    """accommodate="no" switched accommodation on, confirm=2.5 was taken, and a float threshold failed only in run()
+    ('float' object has no attribute 'method')."""
+    from wingwatch.health import DetectionThreshold
+
+    threshold = DetectionThreshold(1.0, "rms", 2.0, "test")
+    with pytest.raises(DesignError, match=rf"^{message}$"):
+        HealthMonitor(**{"threshold": threshold, "period": 0.1, setting: value})
+    assert HealthMonitor(threshold, accommodate=np.bool_(True), confirm=np.int64(2)).accommodates  # numpy's stay valid
+
+
 def test_neighbourhood_max_against_a_loop_over_the_adjacency():
     """The crosstalk test's max of J over each UAV and the UAVs it hears, on random graphs with isolated UAVs."""
     from _graphs import random_topologies

@@ -59,6 +59,12 @@ __all__ = ["peak_to_peak_gain", "DetectionThreshold", "windowed_rms", "HealthMon
 PEAK_SAMPLES = 100_000
 
 
+def _require(ok: bool, name: str, value, expected: str) -> None:
+    """Refuse (DesignError) the ``value`` given for ``name`` unless ``ok``, saying what is ``expected``."""
+    if not ok:
+        raise DesignError(f"{name} must be {expected}, got {value!r}")
+
+
 class BelowThresholdWarning(WingwatchWarning):
     """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
 
@@ -78,6 +84,8 @@ def sampled_peak(signal, duration: float, dt: float) -> float:
     The whole time grid is not sampled: a long run or a short step makes it
     too large to hold.
     """
+    _require(is_number(duration) and duration >= 0, "sampled_peak duration", duration, "a finite number of s >= 0")
+    _require(is_number(dt) and dt > 0, "sampled_peak dt", dt, "a finite number of s > 0")
     onset = signal.onset
     steps = onset + dt * np.arange(min(PEAK_SAMPLES, math.ceil((duration - onset) / dt) + 1))
     times = np.concatenate([steps[steps <= duration], np.linspace(onset, duration, PEAK_SAMPLES)])
@@ -151,6 +159,7 @@ def peak_to_peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, decay_to: flo
 
 def windowed_rms(values: np.ndarray, window: int) -> np.ndarray:
     """Trailing RMS over ``window`` samples along axis 0 (shorter at the start)."""
+    _require(is_index(window) and window >= 1, "windowed_rms window", window, "a whole number of samples >= 1")
     squares = np.cumsum(np.concatenate([np.zeros((1,) + values.shape[1:]), values ** 2]), axis=0)
     index = np.arange(1, values.shape[0] + 1)
     start = np.maximum(index - window, 0)
@@ -202,6 +211,15 @@ class DetectionThreshold:
     estimator: IntermediateEstimator | None = field(default=None, compare=False, repr=False)
     topology: Topology | None = field(default=None, compare=False, repr=False)
     disturbances: DisturbanceModel | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # a NaN J_th never detected, and a NaN or negative window counted no evaluations
+        _require(is_number(self.value) and self.value >= 0, "DetectionThreshold value", self.value,
+                 "a finite number >= 0 (J_th, in fault units)")
+        _require(self.method in ("rms", "peak", "empirical"), "DetectionThreshold method", self.method,
+                 "rms, peak or empirical")
+        _require(is_number(self.window) and self.window >= 0, "DetectionThreshold window", self.window,
+                 "a finite number of s >= 0")
 
     def made_for(self, estimator: IntermediateEstimator, topology: Topology,
                  disturbances: DisturbanceModel | None = None) -> bool | None:
@@ -305,6 +323,10 @@ class DetectionThreshold:
         then holds for (:meth:`made_for`), and ``disturbances``, their
         DisturbanceModel (None: unknown).
         """
+        _require(is_number(sample_period) and sample_period > 0, "DetectionThreshold.empirical sample_period",
+                 sample_period, "a finite number of s > 0")
+        _require(is_number(window) and window >= 0, "DetectionThreshold.empirical window", window,
+                 "a finite number of s >= 0")
         values = np.asarray(fault_free_f_hat, dtype=float)
         if values.size == 0 or not np.all(np.isfinite(values)):
             raise DesignError("calibration data must be non-empty and finite")
@@ -640,8 +662,10 @@ class HealthMonitor(Supervisor):
                  recovery_fraction: float = 0.8, degraded_fraction: float = 0.5, accommodate: bool = False,
                  crosstalk_fraction: float = 0.1, topology=None, compensable: np.ndarray | None = None,
                  common_cause_agents: int | None = None) -> None:
-        if confirm < 1:
-            raise DesignError(f"confirm must be >= 1 evaluation, got {confirm}")
+        _require(isinstance(threshold, DetectionThreshold), "HealthMonitor threshold", threshold,
+                 "a DetectionThreshold (DetectionThreshold.from_error_system or .empirical)")
+        _require(is_index(confirm) and confirm >= 1, "confirm", confirm, "a whole number of evaluations >= 1")
+        _require(isinstance(accommodate, (bool, np.bool_)), "accommodate", accommodate, "True or False")
         if period is not None and not (is_number(period) and period > 0):
             raise DesignError(f"period must be a number of seconds > 0, or None to follow the simulation's "
                               f"supervisor_period; got {period!r}")
@@ -1308,9 +1332,13 @@ def disturbance_bound(disturbances, method: str) -> float:
 
     Raises
     ------
+    DesignError
+        A ``method`` other than rms and peak.
     ScenarioError
         A wind model that gives no such bound.
     """
+    _require(method in ("rms", "peak"), "disturbance_bound method", method,
+             "rms or peak (the bound of d of an analytic threshold; an empirical one needs none)")
     total = 0.0
     damage, wind = disturbances.damage, disturbances.wind
     if damage is not None:
