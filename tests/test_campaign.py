@@ -1483,6 +1483,34 @@ def test_a_sweep_of_a_watching_health_monitor_s_settings_is_warned_of():
         planned("paper_wind", "health.confirm", [2, 3], {"metrics": {"detection": ["detection_delay"]}})  # kept
 
 
+def test_a_sweep_of_the_flight_is_warned_of_where_nothing_kept_depends_on_the_input():
+    """A sweep of flight.png_gain gave the same numbers at every point without a word: u cancels from the
+    estimation error. No warning where an actuator failure, collision handling or kept trajectories of the states
+    or inputs let the flight matter."""
+    from wingwatch.campaign.plan import IneffectiveSweepWarning
+
+    short = load_scenario("paper_wind").with_overrides(simulation={"duration": 20.0})
+    estimates = [short.with_overrides(flight={**short.flight, "png_gain": gain}).build().run() for gain in (2.0, 5.0)]
+    assert not np.allclose(estimates[0].u.values, estimates[1].u.values)  # the premise: the flights differ ...
+    np.testing.assert_allclose(estimates[0].f_hat.values, estimates[1].f_hat.values, rtol=0, atol=1e-8)  # not f_hat
+
+    def planned(scenario, path, values, **extra):
+        return plan_campaign(parse_campaign({"name": "u", "scenario": scenario, "runs": 1,
+                                             "sweep": [{"path": path, "values": values}], **extra}))
+
+    for path, values in (("flight.png_gain", [2.0, 5.0]), ("control.source", ["zero", "flight"])):
+        with pytest.warns(IneffectiveSweepWarning, match=rf"^sweep {path.replace('.', '_')} \({path}\): it shapes "
+                                                         r"only the control input u, and u cancels"):
+            planned("paper_wind", path, values)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IneffectiveSweepWarning)
+        planned("paper_wind", "flight.png_gain", [2.0, 5.0],
+                trajectories={"keep": True, "variables": ["f_hat", "u"], "every": 1.0})  # u kept
+        planned("collision", "flight.png_gain", [2.0, 5.0])  # UAVs that collide leave: where depends on the flight
+        planned("multi_fault", "flight.png_gain", [2.0, 5.0])  # an actuator failure: the estimator is told u_cmd
+        planned("paper_wind", "flight.png_gain", [3.0])  # one value: an override, not a sweep
+
+
 def test_an_entry_of_a_preset_s_matrix_cannot_be_swept_and_the_error_says_why():
     """model.A[0][0] on paper_wind (the preset model) said "model.A is not a list"."""
     data = {"name": "m", "scenario": "paper_wind", "runs": 1, "sweep": [{"path": "model.A[0][0]", "values": [-0.5]}]}
@@ -1621,6 +1649,7 @@ def _one_axis(scenario, path, values):
                            "sweep": [{"path": path, "values": values}]})
 
 
+@pytest.mark.filterwarnings("ignore::wingwatch.campaign.plan.IneffectiveSweepWarning")  # the flight's: u alone
 def test_a_sweep_goes_into_a_flight_table_the_scenario_does_not_write(tmp_path):
     """flight.collision.r_min over a scenario without [flight.collision] said "flight.collision: no field
     'collision'; fields are " (the keys the file writes, none); the table is now created with its defaults, and an

@@ -919,13 +919,16 @@ def _warn_of_sweeps_without_effect(campaign: Campaign, points: list[SweepPoint])
     only watches leaves the simulation unchanged, so without
     ``metrics.detection`` its threshold, window or confirmation count cannot
     move a kept number. (``health.accommodate`` itself, or a swept fault, does.)
+    And ``[flight]`` and ``[control]`` settings, which only shape the input u, where nothing kept depends on u
+    (:func:`_input_only_reason`).
     """
     acting = any(point.scenario.health is not None and point.scenario.health.enabled and
                  point.scenario.health.accommodate for point in points)
     for parameter in campaign.config.sweep:
         if not (parameter.is_random or len(parameter.values) > 1):
             continue
-        reason = _campaign_setting_reason(parameter.path) or _watching_monitor_reason(campaign, parameter.path, acting)
+        reason = (_campaign_setting_reason(parameter.path) or _watching_monitor_reason(campaign, parameter.path, acting)
+                  or _input_only_reason(campaign, parameter.path, points))
         if reason:
             warnings.warn(f"sweep {parameter.name} ({parameter.path}): {reason}", IneffectiveSweepWarning,
                           stacklevel=caller_stacklevel())
@@ -939,6 +942,35 @@ def _campaign_setting_reason(path: str) -> str | None:
     instead, remedy = CAMPAIGN_SETTINGS[setting]
     return (f"{instead}, whatever the scenario's {setting}, so every value gives the same results; {remedy}, "
             "and remove the sweep")
+
+
+#: The kept trajectories that the control input u moves (the estimates, the errors and the residual do not).
+INPUT_DEPENDENT_VARIABLES = ("x", "x_hat", "u", "u_cmd", "y")
+
+
+def _input_only_reason(campaign: Campaign, path: str, points: list[SweepPoint]) -> str | None:
+    """Why sweeping the ``[flight]`` or ``[control]`` setting ``path`` changes nothing kept, else None.
+
+    Those settings shape the input u alone, and u cancels from the
+    estimation error when the estimator is told the input the plant
+    receives (docs/math.md): the fault estimates, the metrics and the
+    detections are the same, to round-off, whatever u is, unless an
+    actuator fails (the estimator is then told the command, and the
+    difference acts on the error), collisions can make UAVs leave (where
+    they meet depends on the flight), or trajectories that u moves are kept.
+    """
+    if parse_path(path)[0] not in ("flight", "control"):
+        return None
+    trajectories = campaign.config.trajectories
+    moved = [name for name in INPUT_DEPENDENT_VARIABLES if trajectories.keep and name in trajectories.variables]
+    if moved or any(point.scenario.actuator_failures or (point.scenario.collisions is not None and
+                                                         point.scenario.collisions.enabled) for point in points):
+        return None
+    return ("it shapes only the control input u, and u cancels from the estimation error when the estimator is told "
+            "the input the plant receives (docs/math.md): with no actuator failure and no collision handling at any "
+            "point, and no trajectories of x, x_hat, u, u_cmd or y kept, every value gives the same results to "
+            "round-off; add an actuator failure or [collisions] for the flight to act on the estimates, or keep "
+            "those trajectories ([trajectories] variables) to see the flight itself")
 
 
 def _watching_monitor_reason(campaign: Campaign, path: str, acting: bool) -> str | None:
