@@ -395,6 +395,48 @@ def test_a_decay_rate_the_gain_bound_forbids_is_reported_infeasible_naming_both(
     assert free.verification.ok  # "when any one of them is dropped": here the gain bound
 
 
+def test_a_gain_bound_no_stable_gains_meet_is_named_without_a_decay_rate_search(monkeypatch):
+    """Gain bound 1e-3 on the paper's model: not even stable gains (decay rate 0) exist under it, so the error
+    names the gain bound alone. The diagnosis used to drop the stability with the decay rate (the disk alone
+    holds unstable poles), blame the decay rate, and bisect it towards 0 forever, one SDP per halving (minutes);
+    the SDPs are counted here so that a search without end fails instead of hanging."""
+    import wingwatch.design.synthesis as synthesis
+
+    solves = []
+    original = synthesis._Problem.solve
+
+    def counted(self):
+        solves.append(1)
+        if len(solves) > 40:
+            raise AssertionError("the infeasibility diagnosis keeps solving SDPs")
+        return original(self)
+
+    monkeypatch.setattr(synthesis._Problem, "solve", counted)
+    with pytest.raises(InfeasibleDesignError,
+                       match=r"probably have no solution with gain bound 0\.001, and CLARABEL solves them without "
+                             r"it.*a larger gain_bound"):
+        synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(gain_bound=1e-3))
+
+
+def test_the_decay_rate_bisection_of_a_diagnosis_ends_when_only_stability_is_feasible(monkeypatch):
+    """A decay rate search whose every positive rate is infeasible stops after _DECAY_BISECTION_STEPS SDPs
+    with (0, the smallest rate tried), which the message words as stable gains but none at that rate."""
+    import wingwatch.design.synthesis as synthesis
+
+    tried = []
+
+    def only_stable(data, region, options, coordinates):
+        tried.append(options.decay_rate)
+        if len(tried) > 100:  # it used to halve hi to 5e-324 and then try 0 (feasible) forever
+            raise AssertionError("the decay rate bisection does not end")
+        return options.decay_rate == 0
+
+    monkeypatch.setattr(synthesis, "_feasible", only_stable)
+    lo, hi = synthesis._largest_decay_rate(None, None, DesignOptions(decay_rate=4.0), None)
+    assert lo == 0 and hi == 4.0 / 2 ** synthesis._DECAY_BISECTION_STEPS
+    assert len(tried) == synthesis._DECAY_BISECTION_STEPS
+
+
 def test_a_huge_mu_is_named_when_the_gains_fail_verification():
     """A 3-state model at mu = 1e6: the solver returns gains that are not even stable, and the error names
     mu with ||A1|| / ||[[A, F], [0, 0]]|| computed here from A1 = T^-1 [[A, F], [0, 0]] T."""

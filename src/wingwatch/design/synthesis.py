@@ -43,6 +43,9 @@ GAIN_BOUND_SURROGATE = "||Y|| / lambda_min(P)"
 #: Relative precision of the largest decay rate a failed design's diagnosis finds feasible (bisection).
 _DECAY_BISECTION_TOL = 0.02
 
+#: Most halvings of that bisection: it ends below 2^-20 of the requested decay rate (one SDP, two coordinates each).
+_DECAY_BISECTION_STEPS = 20
+
 #: The gains' norm, as a fraction of the gain bound, from which the bound counts as holding a design back.
 _ACTIVE_BOUND_FRACTION = 0.9
 
@@ -230,6 +233,10 @@ class _Problem:
             constraints.append(self.P >> eps * np.eye(nx))
         self.lmi_size += nx
         decay, disk = options.solver_pole_region()
+        if feasibility and decay is None:
+            # the bounded-real LMI left out holds M + M^H < 0 (stability): keep it as the decay LMI at rate 0, or
+            # a problem without a decay rate would ask nothing of the poles but the disk, which holds unstable ones
+            decay = 0.0
         solved = data if W is None else transformed_data(data, W)
         for lam in vertices:
             for name, lmi in mode_lmis(self.P_w, self.Y1_w, self.Y2_w, self.gamma, solved, lam, decay,
@@ -912,8 +919,11 @@ def _diagnosis(data: ErrorData, region: SpectrumRegion, options: DesignOptions, 
             "of these is dropped" if len(conflicting) > 1 else
             f"The design LMIs {verdict} with {together}, and {trial.solver} solves them without it")
     if "decay_rate" in conflicting:
-        text += (f"; with the rest unchanged they certify gains up to decay rate "
-                 f"{number(_largest_decay_rate(data, region, trial, coordinates), '.3g')} 1/s")
+        largest, above = _largest_decay_rate(data, region, trial, coordinates)
+        text += (f"; with the rest unchanged they certify gains up to decay rate {number(largest, '.3g')} 1/s"
+                 if largest > 0 else
+                 f"; with the rest unchanged they certify stable gains (decay rate 0), but none found with decay "
+                 f"rate {number(above, '.3g')} 1/s or more")
     text += (". The LMIs are sufficient conditions (one Lyapunov matrix P for every requirement and mode), so "
              "this does not show that no gains meet the requirements, only that these LMIs cannot certify any")
     if "gain_bound" not in conflicting:
@@ -933,16 +943,25 @@ def _feasible(data: ErrorData, region: SpectrumRegion, options: DesignOptions, c
 
 
 def _largest_decay_rate(data: ErrorData, region: SpectrumRegion, options: DesignOptions,
-                        coordinates: np.ndarray) -> float:
-    """The largest decay rate below ``options.decay_rate`` found feasible with the rest unchanged (bisection)."""
+                        coordinates: np.ndarray) -> tuple[float, float]:
+    """(lo, hi): the largest decay rate below ``options.decay_rate`` found feasible with the rest unchanged, and
+    the smallest found infeasible (bisection to :data:`_DECAY_BISECTION_TOL` of hi).
+
+    The caller has found decay rate 0 (stability alone) feasible. The bisection stops after
+    :data:`_DECAY_BISECTION_STEPS` halvings: while no rate above 0 is feasible, lo stays 0 and the relative
+    precision is never reached (hi halved down to the smallest float, one SDP per halving: the paper's model
+    under gain bound 1e-3 ran for minutes), and lo is then 0.
+    """
     lo, hi = 0.0, options.decay_rate
-    while hi - lo > _DECAY_BISECTION_TOL * hi:
+    for _ in range(_DECAY_BISECTION_STEPS):
+        if hi - lo <= _DECAY_BISECTION_TOL * hi:
+            break
         mid = 0.5 * (lo + hi)
         if _feasible(data, region, replace(options, decay_rate=mid), coordinates):
             lo = mid
         else:
             hi = mid
-    return lo
+    return lo, hi
 
 
 def centralized_design(model: LinearModel, topology: Topology, options: DesignOptions | None = None
