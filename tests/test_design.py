@@ -951,6 +951,29 @@ def test_design_entry_points_refuse_wrongly_typed_arguments_naming_them():
         still_certified(verify_gains(est, topo, gamma=10.0), "abc")
 
 
+def test_verify_gains_refuses_a_gamma_or_P_that_cannot_certify_anything_naming_it():
+    """A NaN gamma used to pass every comparison ("PASSED ... vs certified nan"); a P of the wrong shape gave
+    numpy's bare ValueError, a NaN one LinAlgError 'SVD did not converge'."""
+    est, topo = paper_estimator(), Topology.paper_both_way()
+    for gamma in (float("nan"), float("inf"), 0.0, -1.0):
+        with pytest.raises(DesignError, match=rf"gamma must be a positive finite number, got {gamma!r}"):
+            verify_gains(est, topo, gamma=gamma)
+    shape = r"P must be a real symmetric matrix of shape \(5, 5\) \(n \+ q, one agent's error state\)"
+    with pytest.raises(DesignError, match=shape + r", got shape \(3, 3\)"):
+        verify_gains(est, topo, P=np.eye(3))
+    nan = np.eye(5)
+    nan[1, 2] = np.nan
+    with pytest.raises(DesignError, match=shape + r" with finite entries, got P\[1, 2\] = nan"):
+        verify_gains(est, topo, P=nan)
+    with pytest.raises(DesignError, match=shape + r", got max \|P - P\^T\| = 1"):
+        verify_gains(est, topo, P=np.eye(5) + np.triu(np.ones((5, 5)), 1))
+    with pytest.raises(DesignError, match=shape + r", got str"):
+        verify_gains(est, topo, P="identity")
+    # a P of the right shape that proves nothing still fails verification, as before
+    check = verify_gains(est, topo, gamma=10.0, P=-np.eye(5))
+    assert not check.ok and "does not prove stability" in check.failures[0]
+
+
 def test_spectrum_region_refuses_malformed_fields_naming_them():
     with pytest.raises(DesignError, match=r"lo and hi must be real numbers, got lo = 'a'"):
         SpectrumRegion.interval("a", 3)

@@ -31,8 +31,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from wingwatch.errors import DesignError
 
-__all__ = ["ErrorData", "mode_lmis", "certified_bounds", "transformed_data"]
+__all__ = ["ErrorData", "mode_lmis", "certified_bounds", "transformed_data", "lyapunov_matrix"]
+
+#: Relative asymmetry max |P - P^T| / max |P| of a Lyapunov matrix given to check, above rounding, that is refused.
+_P_ASYMMETRY_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -102,6 +106,32 @@ def mode_lmis(P, Y1, Y2, gamma, data: ErrorData, eigenvalue: complex,
     return {name: cp.bmat([[R, -imag[name]], [imag[name], R]]) for name, R in real.items()}
 
 
+def lyapunov_matrix(P, size: int, strict: bool = True) -> np.ndarray:
+    """``P`` as a real (size, size) array, or a :class:`~wingwatch.errors.DesignError` saying what is wrong.
+
+    ``size`` is n + q, one agent's error state. ``strict`` also refuses non-finite entries and an asymmetric P
+    (beyond rounding, :data:`_P_ASYMMETRY_TOL`): a Lyapunov matrix is symmetric; without it such a P is left to
+    :func:`certified_bounds`, which finds that it proves nothing.
+    """
+    expected = f"a real symmetric matrix of shape ({size}, {size}) (n + q, one agent's error state)"
+    try:
+        array = np.asarray(P, dtype=float)
+    except (TypeError, ValueError):
+        raise DesignError(f"P must be {expected}, got {type(P).__name__}") from None
+    if array.shape != (size, size):
+        raise DesignError(f"P must be {expected}, got shape {array.shape}")
+    if not strict:
+        return array
+    if not np.all(np.isfinite(array)):
+        i, j = np.argwhere(~np.isfinite(array))[0]
+        raise DesignError(f"P must be {expected} with finite entries, got P[{i}, {j}] = {array[i, j]}")
+    asymmetry = float(np.abs(array - array.T).max())
+    if asymmetry > _P_ASYMMETRY_TOL * float(np.abs(array).max()):
+        raise DesignError(f"P must be {expected}, got max |P - P^T| = {asymmetry:.3g} "
+                          f"(max |P| = {float(np.abs(array).max()):.3g})")
+    return array
+
+
 def certified_bounds(P: np.ndarray, mode_matrices, E1: np.ndarray, Cf: np.ndarray,
                      disk_center: float = 0.0) -> dict[str, float]:
     """What the Lyapunov matrix P proves, recomputed from P and the gains only.
@@ -118,9 +148,10 @@ def certified_bounds(P: np.ndarray, mode_matrices, E1: np.ndarray, Cf: np.ndarra
     The worst value over the modes is returned; by convexity it holds on the
     whole region whose corners the modes are. ``lyapunov`` is False (and the
     bounds infinite) when P is not positive definite or X is not negative
-    definite at some corner.
+    definite at some corner. A P not of E1's row count square is a
+    :class:`~wingwatch.errors.DesignError` (:func:`lyapunov_matrix`).
     """
-    P = np.asarray(P, dtype=float)
+    P = lyapunov_matrix(P, E1.shape[0], strict=False)
     out = {"gamma": 0.0, "decay": np.inf, "radius": 0.0, "lyapunov": True, "lmi_max_eig": -np.inf}
     if not np.all(np.isfinite(P)) or np.linalg.eigvalsh(0.5 * (P + P.T)).min() <= 0:
         out.update(gamma=np.inf, decay=-np.inf, radius=np.inf, lyapunov=False)

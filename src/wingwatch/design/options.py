@@ -132,23 +132,23 @@ class DesignOptions:
         if self.mu is None:
             object.__setattr__(self, "mu", PAPER_MU)
         for name in ("rho1", "rho2", "mu"):
-            _require(getattr(self, name), name, positive=name != "rho2")  # rho2 = 0: the decentralised estimator
+            require_number(getattr(self, name), name, positive=name != "rho2")  # rho2 = 0: the decentralised estimator
             if problem := magnitude_problem(getattr(self, name)):  # the LMI's data would not be finite
                 raise DesignError(f"{name} = {problem}")
-        _require(self.decay_rate, "decay_rate", positive=False)
-        _require(self.disk_center, "disk_center", positive=False)
-        _require(self.lmi_margin, "lmi_margin", positive=False)
+        require_number(self.decay_rate, "decay_rate", positive=False)
+        require_number(self.disk_center, "disk_center", positive=False)
+        require_number(self.lmi_margin, "lmi_margin", positive=False)
         for name in ("pinned", "reduce_outputs"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise DesignError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.disk_radius is not None:
-            _require(self.disk_radius, "disk_radius", positive=True)
+            require_number(self.disk_radius, "disk_radius", positive=True)
             if self.disk_radius <= self.decay_rate - self.disk_center:
                 raise DesignError(
                     f"the disk |s + {self.disk_center}| < {self.disk_radius} lies right of "
                     f"Re(s) = -{self.decay_rate}: no pole can satisfy both; enlarge disk_radius")
         if self.gain_bound is not None:
-            _require(self.gain_bound, "gain_bound", positive=True)
+            require_number(self.gain_bound, "gain_bound", positive=True)
         if self.objective not in ("min_gamma", "min_gain"):
             raise DesignError(f"objective must be 'min_gamma' or 'min_gain', got {self.objective!r}")
         if self.objective == "min_gain" and self.gamma is None:
@@ -157,14 +157,14 @@ class DesignOptions:
             raise DesignError(f"gamma = {self.gamma!r} is only used with objective 'min_gain' (objective "
                               "'min_gamma' minimises gamma); remove it or choose objective 'min_gain'")
         if self.gamma is not None:
-            _require(self.gamma, "gamma", positive=True)
+            require_number(self.gamma, "gamma", positive=True)
         if not isinstance(self.solver, str) or self.solver.upper() not in SOLVERS:
             raise DesignError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
         object.__setattr__(self, "solver", self.solver.upper())
         if not (isinstance(self.solver_options, dict) and all(isinstance(k, str) for k in self.solver_options)):
             raise DesignError(f"solver_options must be a dict of solver keyword arguments, got {self.solver_options!r}")
         if self.backoff is not None:
-            _require(self.backoff, "backoff", positive=False)
+            require_number(self.backoff, "backoff", positive=False)
             if not self.backoff < 0.5:
                 raise DesignError(f"backoff must be in [0, 0.5), got {self.backoff!r}")
         if isinstance(self.sweep_points, bool) or not isinstance(self.sweep_points, (int, np.integer)):
@@ -204,7 +204,9 @@ class DesignOptions:
         return asdict(self)
 
 
-def _require(value, name: str, positive: bool) -> None:
+def require_number(value, name: str, positive: bool) -> None:
+    """Raise :class:`~wingwatch.errors.DesignError` naming ``name`` unless ``value`` is a finite real number,
+    at least 0 (above 0 if ``positive``)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise DesignError(f"{name} must be a number, got {value!r}")
     number = float(value)

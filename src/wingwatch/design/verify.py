@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wingwatch.design.lmi import certified_bounds
+from wingwatch.design.lmi import certified_bounds, lyapunov_matrix
+from wingwatch.design.options import require_number
 from wingwatch.design.region import SpectrumRegion, gershgorin_disks, region_for
 from wingwatch.errors import DesignError
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
@@ -267,11 +268,12 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
         a region sweep for graphs above ``DIRECT_EIGENVALUE_LIMIT`` agents), a
         region by a dense sweep including its corners.
     gamma : float, optional
-        H-infinity bound to check; the verification fails if the computed
-        norm exceeds it.
+        H-infinity bound to check (positive, finite); the verification fails
+        if the computed norm exceeds it.
     P : ndarray, optional
-        Lyapunov matrix from a synthesis; its proof over ``region`` is
-        recomputed and must agree with ``gamma``, ``decay_rate``, ``disk``.
+        Lyapunov matrix from a synthesis, real symmetric of shape
+        (n + q, n + q); its proof over ``region`` is recomputed and must
+        agree with ``gamma``, ``decay_rate``, ``disk``.
     region : SpectrumRegion, optional
         Certified region (also swept) when ``target`` is a graph.
     decay_rate, disk : optional
@@ -288,6 +290,10 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
                           f"{type(estimator).__name__}{hint}")
     if region is not None and not isinstance(region, SpectrumRegion):
         raise DesignError(f"region must be a SpectrumRegion, got {type(region).__name__}")
+    if gamma is not None:  # a NaN gamma passed every comparison: "PASSED ... vs certified nan"
+        require_number(gamma, "gamma", positive=True)
+    if P is not None:
+        P = lyapunov_matrix(P, estimator.A1.shape[0])
     if isinstance(target, SpectrumRegion):
         pinned = pinned or target.pinned
     points, checked = points_to_check(target, pinned, region, sweep_points)
