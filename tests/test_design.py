@@ -1013,6 +1013,37 @@ def test_spectrum_region_refuses_malformed_fields_naming_them():
     assert SpectrumRegion.from_dict(poly.to_dict()).contains(poly.vertices)
 
 
+def test_covering_disks_and_polygon_refuse_what_no_graph_spectrum_gives_naming_it():
+    """A negative radius was accepted, radii of another length than the centres broadcast silently, sides=2 gave
+    the corner 2+1.6e16j (its two edges are parallel), and a complex vertex without its conjugate made a polygon."""
+    with pytest.raises(DesignError, match=r"covering_disks radii must be non-negative, got -1"):
+        SpectrumRegion.covering_disks([1.0], [-1.0])
+    with pytest.raises(DesignError, match=r"covering_disks radii must be one number or one per centre \(2\), got 1"):
+        SpectrumRegion.covering_disks([1.0, 2.0], [1.0])
+    with pytest.raises(DesignError, match=r"covering_disks radii must be one number or one per centre \(1\), got 2"):
+        SpectrumRegion.covering_disks([1.0], [1.0, 2.0])
+    with pytest.raises(DesignError, match=r"covering_disks radii must be a non-empty array of finite numbers"):
+        SpectrumRegion.covering_disks([1.0], [np.nan])
+    with pytest.raises(DesignError, match=r"covering_disks centers must be a non-empty array of finite numbers"):
+        SpectrumRegion.covering_disks([], 1.0)
+    for sides in (2, 0, 3.0, True):
+        with pytest.raises(DesignError, match=rf"covering_disks sides must be an integer of at least 3, got {sides!r}"):
+            SpectrumRegion.covering_disks([1.0], [1.0], sides=sides)
+    with pytest.raises(DesignError, match=r"polygon vertices must come with their complex conjugates .*: the "
+                                          r"region's corner 1\+1j has its conjugate 1-1j outside it"):
+        SpectrumRegion.polygon([1 + 1j])
+    with pytest.raises(DesignError, match=r"polygon vertices must come with their complex conjugates"):
+        SpectrumRegion.polygon([1 + 1j, 3, 2 - 0.5j])
+    with pytest.raises(DesignError, match=r"covering_disks centers must come with their complex conjugates"):
+        SpectrumRegion.covering_disks([2 + 1j], [0.5])
+    # what is legal still is: one radius for all disks, three sides, a conjugate pair, a segment between them
+    assert SpectrumRegion.covering_disks([2.0, 5.0], 1.0).contains([1.0, 6.0, 5 + 1j])
+    triangle = SpectrumRegion.covering_disks([2.0], [1.0], sides=3)
+    assert triangle.vertices.size == 3 and triangle.contains(2 + np.exp(1j * np.linspace(0, 2 * np.pi, 50)))
+    assert SpectrumRegion.polygon([1 + 1j, 1 - 1j]).contains([1.0])
+    assert SpectrumRegion.polygon([1 + 1j, 1 - 1j, 3, 2 + 0.3j]).vertices.size == 3  # 2 - 0.3j lies in the hull
+
+
 def test_the_design_objects_repr_in_one_line(paper_design):
     """The reprs name the verdict and numbers instead of dumping P and every mode (they were 13-15 kB)."""
     gains, gamma, info = paper_design

@@ -95,11 +95,26 @@ class SpectrumRegion:
 
     @classmethod
     def polygon(cls, vertices, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
-        """The convex hull of complex ``vertices`` (directed graphs)."""
-        points = _laplacian_points(vertices, "polygon vertices")
+        """The convex hull of complex ``vertices`` (directed graphs).
+
+        The hull must be symmetric about the real axis: a complex vertex comes with its conjugate (or lies in the
+        hull of the others' conjugates), as the eigenvalues of a real L or L + G do.
+        """
+        return cls._polygon(_laplacian_points(vertices, "polygon vertices"), pinned, margin, "polygon vertices")
+
+    @classmethod
+    def _polygon(cls, points: np.ndarray, pinned: bool, margin: float, subject: str) -> "SpectrumRegion":
+        """:meth:`polygon` of checked ``points``; a hull not symmetric about the real axis is refused naming
+        ``subject``."""
         if np.all(np.abs(points.imag) <= 1e-12 * max(1.0, np.abs(points).max())):
             return cls.interval(max(points.real.min(), 0.0), points.real.max(), pinned, margin)
-        return cls(_convex_hull(points), pinned=pinned, margin=margin)
+        region = cls(_convex_hull(points), pinned=pinned, margin=margin)
+        lonely = [z for z in region.vertices if not region.contains([np.conj(z)])]
+        if lonely:
+            raise DesignError(f"{subject} must come with their complex conjugates (the eigenvalues of a real L or "
+                              f"L + G do): the region's corner {complex_number(lonely[0])} has its conjugate "
+                              f"{complex_number(np.conj(lonely[0]))} outside it")
+        return region
 
     @classmethod
     def covering_disks(cls, centers, radii, pinned: bool = False, margin: float = 0.0,
@@ -112,9 +127,20 @@ class SpectrumRegion:
         ``Re(c) - r``. The polygon is then cut at Re = 0 (Laplacian
         eigenvalues have non-negative real parts), so it contains the part of
         every disk in the closed right half-plane.
+
+        ``radii`` is one non-negative number for every disk or one per centre; ``sides`` an integer of at
+        least 3 (two opposite edges bound nothing); the disks must come with their conjugates'.
         """
-        centers = np.asarray(centers, dtype=complex).reshape(-1)
-        radii = np.broadcast_to(np.asarray(radii, dtype=float), centers.shape)
+        centers = _finite_array(centers, "covering_disks centers", complex)
+        radii = _finite_array(radii, "covering_disks radii", float, scalar=True)
+        if radii.ndim and radii.size != centers.size:
+            raise DesignError(f"covering_disks radii must be one number or one per centre ({centers.size}), "
+                              f"got {radii.size}")
+        if np.any(radii < 0):
+            raise DesignError(f"covering_disks radii must be non-negative, got {number(radii.min())}")
+        radii = np.broadcast_to(radii, centers.shape)
+        if isinstance(sides, (bool, np.bool_)) or not isinstance(sides, (int, np.integer)) or sides < 3:
+            raise DesignError(f"covering_disks sides must be an integer of at least 3, got {sides!r}")
         angles = 2 * np.pi * np.arange(sides) / sides
         normals = np.exp(1j * angles)
         support = np.array([np.max((np.conj(u) * centers).real + radii) for u in normals])
@@ -124,7 +150,8 @@ class SpectrumRegion:
             matrix = np.array([[u1.real, u1.imag], [u2.real, u2.imag]])
             x, y = np.linalg.solve(matrix, [h1, h2])
             corners.append(x + 1j * y)
-        return cls.polygon(_clip_right_half_plane(np.array(corners)), pinned=pinned, margin=margin)
+        return cls._polygon(_laplacian_points(_clip_right_half_plane(np.array(corners)), "covering polygon"),
+                            pinned, margin, "covering_disks centers")
 
     @classmethod
     def from_topology(cls, topology: Topology, pinned: bool = False, margin: float = 0.0) -> "SpectrumRegion":
@@ -276,6 +303,20 @@ def _laplacian_points(values, subject: str) -> np.ndarray:
         raise DesignError(f"{subject} must have non-negative real parts (Laplacian eigenvalues do), got a "
                           f"vertex with real part {number(points.real.min(), '.6g')}")
     return np.where(points.real < 0, 1j * points.imag, points)  # rounding noise to 0
+
+
+def _finite_array(values, subject: str, dtype, scalar: bool = False) -> np.ndarray:
+    """``values`` as a non-empty flat array of finite numbers of ``dtype`` (a 0-d one if ``scalar`` and it is
+    one number), or a DesignError naming ``subject``."""
+    try:
+        array = np.asarray(values, dtype=dtype)
+    except (TypeError, ValueError):
+        raise DesignError(f"{subject} must be an array of numbers, got {type(values).__name__} {values!r}") from None
+    if not (scalar and array.ndim == 0):
+        array = array.reshape(-1)
+    if array.size == 0 or not np.all(np.isfinite(array)):
+        raise DesignError(f"{subject} must be a non-empty array of finite numbers, got {values!r}")
+    return array
 
 
 def _distance_to_segment(z: np.ndarray, a: complex, b: complex) -> np.ndarray:
