@@ -395,6 +395,48 @@ def test_a_decay_rate_the_gain_bound_forbids_is_reported_infeasible_naming_both(
     assert free.verification.ok  # "when any one of them is dropped": here the gain bound
 
 
+def test_a_gain_bound_no_stable_gains_meet_is_named_without_a_decay_rate_search(monkeypatch):
+    """Gain bound 1e-3 on the paper's model: not even stable gains (decay rate 0) exist under it, so the error
+    names the gain bound alone. The diagnosis used to drop the stability with the decay rate (the disk alone
+    holds unstable poles), blame the decay rate, and bisect it towards 0 forever, one SDP per halving (minutes);
+    the SDPs are counted here so that a search without end fails instead of hanging."""
+    import wingwatch.design.synthesis as synthesis
+
+    solves = []
+    original = synthesis._Problem.solve
+
+    def counted(self):
+        solves.append(1)
+        if len(solves) > 40:
+            raise AssertionError("the infeasibility diagnosis keeps solving SDPs")
+        return original(self)
+
+    monkeypatch.setattr(synthesis._Problem, "solve", counted)
+    with pytest.raises(InfeasibleDesignError,
+                       match=r"probably have no solution with gain bound 0\.001, and CLARABEL solves them without "
+                             r"it.*a larger gain_bound"):
+        synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(gain_bound=1e-3))
+
+
+def test_the_decay_rate_bisection_of_a_diagnosis_ends_when_only_stability_is_feasible(monkeypatch):
+    """A decay rate search whose every positive rate is infeasible stops after _DECAY_BISECTION_STEPS SDPs
+    with (0, the smallest rate tried), which the message words as stable gains but none at that rate."""
+    import wingwatch.design.synthesis as synthesis
+
+    tried = []
+
+    def only_stable(data, region, options, coordinates):
+        tried.append(options.decay_rate)
+        if len(tried) > 100:  # it used to halve hi to 5e-324 and then try 0 (feasible) forever
+            raise AssertionError("the decay rate bisection does not end")
+        return options.decay_rate == 0
+
+    monkeypatch.setattr(synthesis, "_feasible", only_stable)
+    lo, hi = synthesis._largest_decay_rate(None, None, DesignOptions(decay_rate=4.0), None)
+    assert lo == 0 and hi == 4.0 / 2 ** synthesis._DECAY_BISECTION_STEPS
+    assert len(tried) == synthesis._DECAY_BISECTION_STEPS
+
+
 def test_a_huge_mu_is_named_when_the_gains_fail_verification():
     """A 3-state model at mu = 1e6: the solver returns gains that are not even stable, and the error names
     mu with ||A1|| / ||[[A, F], [0, 0]]|| computed here from A1 = T^-1 [[A, F], [0, 0]] T."""
@@ -909,6 +951,29 @@ def test_design_entry_points_refuse_wrongly_typed_arguments_naming_them():
         still_certified(verify_gains(est, topo, gamma=10.0), "abc")
 
 
+def test_verify_gains_refuses_a_gamma_or_P_that_cannot_certify_anything_naming_it():
+    """A NaN gamma used to pass every comparison ("PASSED ... vs certified nan"); a P of the wrong shape gave
+    numpy's bare ValueError, a NaN one LinAlgError 'SVD did not converge'."""
+    est, topo = paper_estimator(), Topology.paper_both_way()
+    for gamma in (float("nan"), float("inf"), 0.0, -1.0):
+        with pytest.raises(DesignError, match=rf"gamma must be a positive finite number, got {gamma!r}"):
+            verify_gains(est, topo, gamma=gamma)
+    shape = r"P must be a real symmetric matrix of shape \(5, 5\) \(n \+ q, one agent's error state\)"
+    with pytest.raises(DesignError, match=shape + r", got shape \(3, 3\)"):
+        verify_gains(est, topo, P=np.eye(3))
+    nan = np.eye(5)
+    nan[1, 2] = np.nan
+    with pytest.raises(DesignError, match=shape + r" with finite entries, got P\[1, 2\] = nan"):
+        verify_gains(est, topo, P=nan)
+    with pytest.raises(DesignError, match=shape + r", got max \|P - P\^T\| = 1"):
+        verify_gains(est, topo, P=np.eye(5) + np.triu(np.ones((5, 5)), 1))
+    with pytest.raises(DesignError, match=shape + r", got str"):
+        verify_gains(est, topo, P="identity")
+    # a P of the right shape that proves nothing still fails verification, as before
+    check = verify_gains(est, topo, gamma=10.0, P=-np.eye(5))
+    assert not check.ok and "does not prove stability" in check.failures[0]
+
+
 def test_spectrum_region_refuses_malformed_fields_naming_them():
     with pytest.raises(DesignError, match=r"lo and hi must be real numbers, got lo = 'a'"):
         SpectrumRegion.interval("a", 3)
@@ -946,6 +1011,37 @@ def test_spectrum_region_refuses_malformed_fields_naming_them():
     poly = SpectrumRegion.covering_disks([2.0, 5.0], [2.5, 3.0])
     assert poly.vertices.real.min() >= 0.0 and poly.contains([0.0, 8.0, 2 + 2.4j])
     assert SpectrumRegion.from_dict(poly.to_dict()).contains(poly.vertices)
+
+
+def test_covering_disks_and_polygon_refuse_what_no_graph_spectrum_gives_naming_it():
+    """A negative radius was accepted, radii of another length than the centres broadcast silently, sides=2 gave
+    the corner 2+1.6e16j (its two edges are parallel), and a complex vertex without its conjugate made a polygon."""
+    with pytest.raises(DesignError, match=r"covering_disks radii must be non-negative, got -1"):
+        SpectrumRegion.covering_disks([1.0], [-1.0])
+    with pytest.raises(DesignError, match=r"covering_disks radii must be one number or one per centre \(2\), got 1"):
+        SpectrumRegion.covering_disks([1.0, 2.0], [1.0])
+    with pytest.raises(DesignError, match=r"covering_disks radii must be one number or one per centre \(1\), got 2"):
+        SpectrumRegion.covering_disks([1.0], [1.0, 2.0])
+    with pytest.raises(DesignError, match=r"covering_disks radii must be a non-empty array of finite numbers"):
+        SpectrumRegion.covering_disks([1.0], [np.nan])
+    with pytest.raises(DesignError, match=r"covering_disks centers must be a non-empty array of finite numbers"):
+        SpectrumRegion.covering_disks([], 1.0)
+    for sides in (2, 0, 3.0, True):
+        with pytest.raises(DesignError, match=rf"covering_disks sides must be an integer of at least 3, got {sides!r}"):
+            SpectrumRegion.covering_disks([1.0], [1.0], sides=sides)
+    with pytest.raises(DesignError, match=r"polygon vertices must come with their complex conjugates .*: the "
+                                          r"region's corner 1\+1j has its conjugate 1-1j outside it"):
+        SpectrumRegion.polygon([1 + 1j])
+    with pytest.raises(DesignError, match=r"polygon vertices must come with their complex conjugates"):
+        SpectrumRegion.polygon([1 + 1j, 3, 2 - 0.5j])
+    with pytest.raises(DesignError, match=r"covering_disks centers must come with their complex conjugates"):
+        SpectrumRegion.covering_disks([2 + 1j], [0.5])
+    # what is legal still is: one radius for all disks, three sides, a conjugate pair, a segment between them
+    assert SpectrumRegion.covering_disks([2.0, 5.0], 1.0).contains([1.0, 6.0, 5 + 1j])
+    triangle = SpectrumRegion.covering_disks([2.0], [1.0], sides=3)
+    assert triangle.vertices.size == 3 and triangle.contains(2 + np.exp(1j * np.linspace(0, 2 * np.pi, 50)))
+    assert SpectrumRegion.polygon([1 + 1j, 1 - 1j]).contains([1.0])
+    assert SpectrumRegion.polygon([1 + 1j, 1 - 1j, 3, 2 + 0.3j]).vertices.size == 3  # 2 - 0.3j lies in the hull
 
 
 def test_the_design_objects_repr_in_one_line(paper_design):
