@@ -97,6 +97,8 @@ def test_an_unobservable_mode_left_of_the_axis_only_by_rounding_is_not_detectabl
     ({"F": [[1.0], [np.nan], [0.0], [0.0]]}, "F contains NaN"),
     ({"F": np.zeros((4, 1))}, "fault channels must be linearly independent"),
     ({"E": "abc"}, "E must be a numeric matrix"),
+    ({"C": np.zeros((0, 4))}, r"C has shape \(0, 4\): the model has no outputs \(p = 0\), and an estimator needs at "
+                              r"least one output"),
 ])
 def test_bad_model_input_names_the_matrix(change, message):
     base = paper_model()
@@ -104,6 +106,17 @@ def test_bad_model_input_names_the_matrix(change, message):
     kwargs.update(change)
     with pytest.raises(ModelError, match=message):
         LinearModel(**kwargs)
+
+
+def test_a_model_needs_states_and_outputs_but_may_have_no_fault_channels():
+    """p = 0 used to be accepted, and a simulation then failed compiling its kernels (IndentationError) and the
+    design with an IndexError; n = 0 likewise. q = 0, a model without fault channels, stays a model."""
+    with pytest.raises(ModelError, match=r"C has shape \(0, 2\): the model has no outputs \(p = 0\)"):
+        LinearModel(-np.eye(2), [[1.0], [0.0]], np.zeros((0, 2)), E=[[0.0], [1.0]], F=[[1.0], [0.0]])
+    with pytest.raises(ModelError, match=r"A has shape \(0, 0\): the model has no states \(n = 0\)"):
+        LinearModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), E=np.zeros((0, 1)), F=np.zeros((0, 0)))
+    model = LinearModel(-np.eye(2), [[1.0], [0.0]], np.eye(2), E=[[0.0], [1.0]], F=np.zeros((2, 0)))
+    assert (model.n_states, model.n_faults, model.n_outputs) == (2, 0, 2)
 
 
 def test_a_one_row_output_matrix_may_be_written_flat_and_complex_matrices_are_refused():

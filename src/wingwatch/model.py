@@ -205,8 +205,13 @@ class LinearModel:
         n = A.shape[0]
         if A.shape != (n, n):
             raise ModelError(f"A must be square, got shape {A.shape}")
+        if n == 0:
+            raise ModelError("A has shape (0, 0): the model has no states (n = 0); it needs at least one")
         B = as_matrix(self.B, "B", (n, None))
         C = as_matrix(self.C, "C", (None, n))
+        if C.shape[0] == 0:  # the simulator's generated kernels and the design assume p >= 1
+            raise ModelError(f"C has shape {C.shape}: the model has no outputs (p = 0), and an estimator needs "
+                             "at least one output (p >= 1) to compare its estimate with")
         E = as_matrix(self.E, "E", (n, None))
         F = as_matrix(self.F, "F", (n, None))
         if np.linalg.matrix_rank(F) < F.shape[1]:
