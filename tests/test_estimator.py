@@ -8,7 +8,8 @@ from _error_system import mode_by_hand
 from wingwatch.estimator import ErrorSystem, EstimatorGains, IntermediateEstimator, PerModeNormWarning
 from wingwatch.errors import DesignError, ModelError
 from wingwatch.presets import paper_estimator, paper_gains, paper_model
-from wingwatch.systems import frequency_response, hinf_norm
+from wingwatch.systems import (frequency_response, hinf_norm, is_hurwitz, marginal_band, spectral_abscissa,
+                               zoh_discretize)
 from wingwatch.topology import Topology
 
 
@@ -354,3 +355,55 @@ def test_all_zero_gains_are_degenerate_and_named():
     g = paper_gains()  # zero distributed gains beside active centralized ones: that term alone
     only = IntermediateEstimator(model, EstimatorGains(g.K1, 0 * g.K2, g.K3, 0 * g.K4, rho1=g.rho1, rho2=g.rho2))
     assert len(only.warnings_) == 1 and "its gains [K2, K4] are all zero" in only.warnings_[0]
+
+
+_A, _B, _C = np.array([[-1.0, 0.0], [0.0, -2.0]]), np.array([[1.0], [0.0]]), np.array([[1.0, 1.0]])
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: hinf_norm(_A[:, :1], _B, _C), r"hinf_norm: A must be a non-empty square matrix .*got shape \(2, 1\)"),
+    (lambda: hinf_norm(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))),
+     r"hinf_norm: A must be a non-empty square matrix .*got shape \(0, 0\)"),
+    (lambda: hinf_norm(_A, np.ones((3, 1)), _C), r"hinf_norm: B has shape \(3, 1\); it must have A's 2 rows"),
+    (lambda: hinf_norm(_A, _B, np.ones((1, 3))), r"hinf_norm: C has shape \(1, 3\); it must have A's 2 columns"),
+    (lambda: hinf_norm(_A, _B, _C, np.ones((2, 2))), r"hinf_norm: D has shape \(2, 2\); it must be 1 x 1"),
+    (lambda: hinf_norm([[np.nan]], [[1.0]], [[1.0]]),
+     r"hinf_norm: A contains NaN or infinite entries \(nan at \[0, 0\]\)"),
+    (lambda: hinf_norm(_A, [[np.inf], [0.0]], _C),
+     r"hinf_norm: B contains NaN or infinite entries \(inf at \[0, 0\]\)"),
+    (lambda: hinf_norm("abc", _B, _C), "hinf_norm: A must be a numeric matrix, got 'abc'"),
+    (lambda: hinf_norm(_A, _B, _C, rel_tol=0.0), "hinf_norm: rel_tol must be a positive finite number, got 0.0"),
+    (lambda: hinf_norm(_A, _B, _C, max_iter=2.5), "hinf_norm: max_iter must be an integer >= 0, got 2.5"),
+    (lambda: zoh_discretize(_A, _B, np.nan), r"zoh_discretize: dt must be a positive finite number \(s\), got nan"),
+    (lambda: zoh_discretize(_A, _B, -0.1), r"zoh_discretize: dt must be a positive finite number \(s\), got -0.1"),
+    (lambda: zoh_discretize(_A, _B, 0), r"zoh_discretize: dt must be a positive finite number \(s\), got 0"),
+    (lambda: zoh_discretize(_A, np.ones((3, 1)), 0.1), "zoh_discretize: B has shape"),
+    (lambda: zoh_discretize(_A + 1j, _B, 0.1), "zoh_discretize: A has complex entries"),
+    (lambda: spectral_abscissa(np.ones((2, 3))), r"spectral_abscissa: A must be a non-empty square .*\(2, 3\)"),
+    (lambda: is_hurwitz(np.ones((2, 3))), r"is_hurwitz: A must be a non-empty square .*\(2, 3\)"),
+    (lambda: is_hurwitz([[np.nan]]), "is_hurwitz: A contains NaN"),
+    (lambda: is_hurwitz(_A, margin=np.nan), r"is_hurwitz: margin must be a finite number \(1/s\), got nan"),
+    (lambda: marginal_band(np.ones((2, 3))), r"marginal_band: A must be a non-empty square .*\(2, 3\)"),
+    (lambda: frequency_response(_A, _B, _C, omega=[np.nan]),
+     r"frequency_response: omega must be a sequence of finite real frequencies \(rad/s\), got \[nan\]"),
+    (lambda: frequency_response(_A, _B, np.ones((1, 3))), "frequency_response: C has shape"),
+])
+def test_the_systems_functions_refuse_what_is_no_system_naming_the_function_and_the_matrix(call, message):
+    """Each used to fail deep in numpy ('Last 2 dimensions must be square', a gufunc's core dimension, 'infs or
+    NaNs', 'zero-size array to reduction operation maximum'), or to return NaN matrices (a NaN step, a NaN
+    frequency), or a hold backwards in time (dt = -0.1)."""
+    with pytest.raises(ModelError, match=message):
+        call()
+
+
+def test_the_systems_functions_keep_their_results_for_valid_input():
+    """Valid input gives what it gave: a number is a 1 x 1 matrix, as before; a system without inputs or outputs
+    has the norm 0; frequencies of either sign; the hold of a diagonal system by hand."""
+    assert hinf_norm(-2.0, 1.0, 1.0) == hinf_norm([[-2.0]], [[1.0]], [[1.0]]) == (0.5, 0.0)
+    assert hinf_norm(_A, np.zeros((2, 0)), _C) == (0.0, 0.0) == hinf_norm(_A, _B, np.zeros((0, 2)))
+    np.testing.assert_allclose(frequency_response(_A, _B, _C, omega=[-1.0, 0, 1.0])[:, 0, 0],
+                               [1 / (1 - 1j), 1.0, 1 / (1 + 1j)])
+    Ad, Bd = zoh_discretize(_A, _B, 0.5)
+    np.testing.assert_allclose(Ad, np.diag(np.exp([-0.5, -1.0])))
+    np.testing.assert_allclose(Bd, [[1 - np.exp(-0.5)], [0.0]])
+    assert is_hurwitz(_A, margin=0.5) and not is_hurwitz(_A, margin=1.5) and spectral_abscissa(_A) == -1.0

@@ -8,8 +8,13 @@ frequency sweep or python-control in the tests).
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import scipy.linalg
+
+from wingwatch.errors import ModelError
+from wingwatch.values import first_non_finite, is_number
 
 __all__ = ["frequency_response", "hinf_norm", "is_hurwitz", "marginal_band", "zoh_discretize", "spectral_abscissa"]
 
@@ -20,13 +25,91 @@ __all__ = ["frequency_response", "hinf_norm", "is_hurwitz", "marginal_band", "zo
 MARGINAL_TOLERANCE = 1e-9
 
 
+def _matrix(function: str, name: str, value) -> np.ndarray:
+    """``value`` as a numeric array of at least 2 dimensions (a number is 1 x 1), or a ModelError naming
+    ``function`` and ``name``. Real or complex, as given: the dtype is kept (eigvals of a real A stays real)."""
+    try:
+        array = np.atleast_2d(np.asarray(value))
+        if array.dtype.kind not in "iufc":  # a list of Fractions, of strings, of bools
+            if array.dtype.kind in "bSU":
+                raise TypeError(f"entries of type {array.dtype}")
+            array = array.astype(complex)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{function}: {name} must be a numeric matrix, got {value!r} ({exc})") from None
+    if array.ndim != 2:
+        raise ModelError(f"{function}: {name} must be a 2-D matrix, got an array of shape {array.shape}")
+    if not np.isfinite(array).all():
+        where = first_non_finite(array)
+        raise ModelError(f"{function}: {name} contains NaN or infinite entries ({array[where]} at {list(where)})")
+    return array
+
+
+def _state_space(function: str, A, B=None, C=None, D=None) -> tuple[np.ndarray | None, ...]:
+    """A, B, C, D checked for ``function`` (its name, for the messages), each as :func:`_matrix` returns it.
+
+    A must be square and not empty (n >= 1), B have A's n rows, C A's n
+    columns, D (where given with B and C) C's rows and B's columns; every entry
+    finite. B without columns or C without rows is a system without inputs or
+    outputs, whose transfer matrix is empty (norm 0). None stays None (not given).
+    Raises :class:`~wingwatch.errors.ModelError` naming the function, the matrix and the shape expected.
+    """
+    A = _matrix(function, "A", A)
+    n = A.shape[0]
+    if A.shape != (n, n) or n == 0:
+        raise ModelError(f"{function}: A must be a non-empty square matrix (n x n, n >= 1), got shape {A.shape}")
+    checked = [A]
+    for name, M, axis, want in (("B", B, 0, "rows"), ("C", C, 1, "columns")):
+        if M is not None:
+            M = _matrix(function, name, M)
+            if M.shape[axis] != n:
+                raise ModelError(f"{function}: {name} has shape {M.shape}; it must have A's {n} {want} "
+                                 f"(A is {n} x {n})")
+        checked.append(M)
+    if D is not None:
+        D = _matrix(function, "D", D)
+        want = (checked[2].shape[0], checked[1].shape[1])
+        if D.shape != want:
+            raise ModelError(f"{function}: D has shape {D.shape}; it must be {want[0]} x {want[1]} "
+                             "(C's rows x B's columns)")
+    checked.append(D)
+    return tuple(checked)
+
+
+def _checked_number(function: str, name: str, value, unit: str = "", *, positive: bool = True,
+                    error: type[Exception] = ModelError) -> float:
+    """``value`` as a float when it is a finite real number, above 0 if ``positive`` (a step, a tolerance; a
+    margin may be any), or ``error`` naming ``function``, ``name`` (with its ``unit``) and the value."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    if not is_number(value) or (positive and value <= 0):
+        raise error(f"{function}: {name} must be a {'positive ' if positive else ''}finite number{unit}, got "
+                    f"{value!r}")
+    return float(value)
+
+
 def marginal_band(A: np.ndarray) -> float:
-    """Real parts within this distance of zero (1/s) count as zero: ``MARGINAL_TOLERANCE`` x max(1, ||A||_2)."""
+    """Real parts within this distance of zero (1/s) count as zero: ``MARGINAL_TOLERANCE`` x max(1, ||A||_2).
+
+    A is checked (square, finite: :class:`~wingwatch.errors.ModelError` otherwise).
+    """
+    return _marginal_band(_state_space("marginal_band", A)[0])
+
+
+def _marginal_band(A: np.ndarray) -> float:
+    """:func:`marginal_band` of an A known to be square and finite (unchecked, for the loops)."""
     return MARGINAL_TOLERANCE * max(1.0, float(np.linalg.norm(np.asarray(A), 2)))
 
 
 def spectral_abscissa(A: np.ndarray) -> float:
-    """Largest real part of the eigenvalues of A (negative means Hurwitz)."""
+    """Largest real part of the eigenvalues of A (negative means Hurwitz).
+
+    A must be a non-empty finite square matrix (:class:`~wingwatch.errors.ModelError` otherwise).
+    """
+    return _spectral_abscissa(_state_space("spectral_abscissa", A)[0])
+
+
+def _spectral_abscissa(A: np.ndarray) -> float:
+    """:func:`spectral_abscissa` of an A known to be square and finite (unchecked, for the loops)."""
     return float(np.max(np.linalg.eigvals(A).real))
 
 
@@ -39,15 +122,37 @@ def is_hurwitz(A: np.ndarray, margin: float = 0.0) -> bool:
 
     >>> is_hurwitz([[-1e-14]]), is_hurwitz([[-1e-3]])
     (False, True)
+
+    A must be a non-empty finite square matrix and ``margin`` a finite number
+    (:class:`~wingwatch.errors.ModelError` otherwise).
     """
-    return spectral_abscissa(A) < -(margin + marginal_band(A))
+    A = _state_space("is_hurwitz", A)[0]
+    return _is_hurwitz(A, _checked_number("is_hurwitz", "margin", margin, " (1/s)", positive=False))
+
+
+def _is_hurwitz(A: np.ndarray, margin: float = 0.0) -> bool:
+    """:func:`is_hurwitz` of an A known to be square and finite (unchecked, for the loops)."""
+    return _spectral_abscissa(A) < -(margin + _marginal_band(A))
 
 
 def frequency_response(A, B, C, D=None, omega=(0.0,)) -> np.ndarray:
     """Transfer matrix G(j w) = C (j w I - A)^-1 B + D at each w (rad/s).
 
-    Returns an array of shape (len(omega), p, m).
+    Returns an array of shape (len(omega), p, m). The matrices are checked as
+    :func:`hinf_norm`'s; ``omega`` must be a sequence of finite real
+    frequencies (negative ones too: a complex system's gain is not even in w).
+    :class:`~wingwatch.errors.ModelError` otherwise.
     """
+    A, B, C, D = _state_space("frequency_response", A, B, C, D)
+    frequencies = np.asarray(omega)
+    if frequencies.ndim != 1 or frequencies.dtype.kind not in "iuf" or not np.all(np.isfinite(frequencies)):
+        raise ModelError(f"frequency_response: omega must be a sequence of finite real frequencies (rad/s), "
+                         f"got {omega!r}")
+    return _frequency_response(A, B, C, D, frequencies)
+
+
+def _frequency_response(A, B, C, D, omega) -> np.ndarray:
+    """:func:`frequency_response` of checked matrices and frequencies (unchecked, for the loops)."""
     A, B, C = (np.asarray(M, dtype=complex) for M in (A, B, C))
     D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.asarray(D)
     n = A.shape[0]
@@ -58,7 +163,7 @@ def frequency_response(A, B, C, D=None, omega=(0.0,)) -> np.ndarray:
 
 
 def _sigma_max(A, B, C, D, w: float) -> float:
-    return float(np.linalg.norm(frequency_response(A, B, C, D, [w])[0], 2))
+    return float(np.linalg.norm(_frequency_response(A, B, C, D, [w])[0], 2))
 
 
 def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tuple[float, float]:
@@ -80,7 +185,8 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
         State-space matrices; A must be Hurwitz (a pole on the imaginary axis to rounding, or right of it,
         gives an infinite norm). D defaults to zero.
     rel_tol : float
-        Relative accuracy of the returned norm.
+        Relative accuracy of the returned norm, positive. (``max_iter``, an
+        integer >= 0, caps the level iterations; 0 returns the initial lower bound.)
 
     Returns
     -------
@@ -106,7 +212,21 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
 
     >>> hinf_norm([[-1.0]], [[1.0]], [[1.0]], [[-1.0]])
     (1.0, inf)
+
+    Raises :class:`~wingwatch.errors.ModelError` for matrices that do not
+    form a system (A not square or empty, B without A's rows, C without its
+    columns, D not C's rows x B's columns), NaN or infinite entries, and a
+    ``rel_tol`` that is not positive or a ``max_iter`` below 0.
     """
+    A, B, C, D = _state_space("hinf_norm", A, B, C, D)
+    rel_tol = _checked_number("hinf_norm", "rel_tol", rel_tol)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, numbers.Integral) or max_iter < 0:
+        raise ModelError(f"hinf_norm: max_iter must be an integer >= 0, got {max_iter!r}")
+    return _hinf_norm(A, B, C, D, rel_tol, int(max_iter))
+
+
+def _hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tuple[float, float]:
+    """:func:`hinf_norm` of checked matrices (unchecked, for the loops: a norm per graph mode)."""
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=complex)) for M in (A, B, C))
     m, p = B.shape[1], C.shape[0]
     D = np.zeros((p, m), dtype=complex) if D is None else np.atleast_2d(np.asarray(D, dtype=complex))
@@ -118,7 +238,7 @@ def hinf_norm(A, B, C, D=None, rel_tol: float = 1e-8, max_iter: int = 100) -> tu
 def _hinf_level_iteration(A, B, C, D, rel_tol: float, max_iter: int) -> tuple[float, float]:
     """:func:`hinf_norm` of complex matrices: the norm and a frequency of the peak, of either sign."""
     poles = np.linalg.eigvals(A)
-    if np.max(poles.real) >= -marginal_band(A):  # on the axis to rounding: (j w I - A) is singular there, no norm
+    if np.max(poles.real) >= -_marginal_band(A):  # on the axis to rounding: (j w I - A) is singular there, no norm
         return float("inf"), float(abs(poles[np.argmax(poles.real)].imag))
     # initial lower bound: gain at DC, at infinity and at the least damped pole
     candidates = [0.0, float(np.max(np.abs(poles.imag)))]
@@ -167,7 +287,19 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray,
 
     ``Ad = expm(A dt)``, ``Bd = int_0^dt expm(A s) ds B``, both from one
     matrix exponential of the augmented matrix [[A, B], [0, 0]] dt.
+
+    A (n x n, n >= 1) and B (n rows) must be real and finite, and the step
+    ``dt`` (s) a positive finite number: :class:`~wingwatch.errors.ModelError` otherwise.
     """
+    A, B = _state_space("zoh_discretize", A, B)[:2]
+    for name, M in (("A", A), ("B", B)):
+        if np.iscomplexobj(M):
+            raise ModelError(f"zoh_discretize: {name} has complex entries; the hold is of a real system")
+    return _zoh_discretize(A, B, _checked_number("zoh_discretize", "dt", dt, " (s)"))
+
+
+def _zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`zoh_discretize` of checked matrices and step (unchecked, for the loops: a step's bisection)."""
     n, m = A.shape[0], B.shape[1]
     block = np.zeros((n + m, n + m))
     block[:n, :n] = A * dt
