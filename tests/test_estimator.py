@@ -407,3 +407,98 @@ def test_the_systems_functions_keep_their_results_for_valid_input():
     np.testing.assert_allclose(Ad, np.diag(np.exp([-0.5, -1.0])))
     np.testing.assert_allclose(Bd, [[1 - np.exp(-0.5)], [0.0]])
     assert is_hurwitz(_A, margin=0.5) and not is_hurwitz(_A, margin=1.5) and spectral_abscissa(_A) == -1.0
+
+
+def test_the_error_system_s_loops_over_its_modes_call_the_unchecked_forms(monkeypatch):
+    """The public systems functions check their input (:func:`wingwatch.systems._state_space`) and the
+    estimator's mode_matrix its eigenvalue; the error system's loops over its modes (a norm per mode, the
+    bisection of the largest stable step) use the unchecked forms of what it built and checked once."""
+    import wingwatch.systems as systems
+
+    def refused(*args, **kwargs):
+        raise AssertionError("a checked public function was called in a loop over the modes")
+    errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
+    monkeypatch.setattr(systems, "_state_space", refused)  # the check of every public systems function
+    monkeypatch.setattr(IntermediateEstimator, "mode_matrix", refused)  # the checked mode matrix
+    errors.modes(), errors.hinf_norm(), errors.is_hurwitz(), errors.marginal_band(), errors.spectral_abscissa()
+    assert errors.largest_stable_step(0.01) == np.inf
+
+
+_DT = r"ErrorSystem: dt must be a positive finite number \(s\), got "
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda est, es: ErrorSystem(est, eigenvalues=[]).hinf_norm(),
+     r"eigenvalues must hold at least one Laplacian eigenvalue \(a mode\), got \[\]"),
+    (lambda est, es: ErrorSystem(est, eigenvalues="abc"), "eigenvalues must be numbers .*got the string 'abc'"),
+    (lambda est, es: ErrorSystem(est, eigenvalues="4"), "eigenvalues must be numbers .*got the string '4'"),
+    (lambda est, es: ErrorSystem(est, eigenvalues=[0, None]), r"eigenvalues must be finite numbers .*got \[0, None\]"),
+    (lambda est, es: ErrorSystem(est, eigenvalues=[True]), r"eigenvalues must be numbers .*got \[True\]"),
+    (lambda est, es: ErrorSystem(est, np.eye(4)), "topology must be a Topology, got ndarray"),
+    (lambda est, es: ErrorSystem(est.gains, eigenvalues=[0.0]),
+     r"estimator must be an IntermediateEstimator, got EstimatorGains \(wrap gains"),
+    (lambda est, es: es.sampled_spectral_radius(np.nan), _DT + "nan"),
+    (lambda est, es: es.sampled_spectral_radius(np.inf), _DT + "inf"),
+    (lambda est, es: es.sampled_spectral_radius(0.0), _DT + "0.0"),
+    (lambda est, es: es.sampled_spectral_radius(-0.01), _DT + "-0.01"),
+    (lambda est, es: es.sampled_mode_matrices(-0.01), _DT + "-0.01"),
+    (lambda est, es: es.sampled_spectral_radius(1e300), "step maps over dt = 1e\\+300 s overflow"),
+    (lambda est, es: es.largest_stable_step(-1), _DT.replace("ErrorSystem", "ErrorSystem.largest_stable_step") + "-1"),
+    (lambda est, es: es.largest_stable_step(0.01, iterations=-1),
+     "largest_stable_step: iterations must be an integer >= 0, got -1"),
+    (lambda est, es: es.is_hurwitz(margin=np.nan),
+     r"ErrorSystem.is_hurwitz: margin must be a finite number \(1/s\), got nan"),
+    (lambda est, es: es.hinf_norm(inputs=slice(5, 9)),
+     r"inputs must be a slice selecting columns of w = \[d; df/dt\] \(r \+ q = 1 \+ 1 = 2 columns; slice\(0, 1\): "
+     r"the disturbances d\), got slice\(5, 9, None\), which selects none"),
+    (lambda est, es: es.hinf_norm(inputs=0), r"inputs must be a slice selecting columns .*, got 0$"),
+    (lambda est, es: es.mode_hinf_norm(inputs=[0]), r"inputs must be a slice .*, got \[0\]$"),
+    (lambda est, es: es.stacked_matrices(inputs=slice(0.5, 2)), r"inputs must be a slice .*, got slice\(0.5, 2"),
+    (lambda est, es: est.mode_matrix(np.nan), "eigenvalue must be a finite real or complex number .*, got nan"),
+    (lambda est, es: est.mode_matrix("4"), "eigenvalue must be a finite real or complex number .*, got '4'"),
+])
+def test_the_error_system_refuses_bad_input_naming_it(call, message):
+    """These failed deep inside (max() of an empty sequence, complex() of a malformed string, an AttributeError,
+    LinAlgError 'infs or NaNs', a solve's core dimension) or returned numbers with no meaning: a radius of 1.0 at
+    dt = 0 and 2.31 at dt = -0.01, a largest stable step of 0.0 ('not Hurwitz') for a Hurwitz system, a norm of
+    0.0 of an empty input selection, a mode matrix of NaN."""
+    est = paper_estimator()
+    with pytest.raises(DesignError, match=message):
+        call(est, ErrorSystem(est, Topology.paper_both_way()))
+
+
+def test_the_error_system_keeps_accepting_what_its_docstrings_allow():
+    est = paper_estimator()
+    errors = ErrorSystem(est, Topology.paper_both_way())
+    assert errors.hinf_norm(inputs=slice(0, 1)) == errors.hinf_norm(inputs=slice(0, 1, 1)) > 0
+    assert errors.hinf_norm(inputs=None) == errors.hinf_norm()
+    np.testing.assert_array_equal(est.mode_matrix(np.float64(2.0)), est.mode_matrix(2))
+    np.testing.assert_array_equal(est.mode_matrix(2 + 0j), est.mode_matrix(2.0))
+    assert ErrorSystem(est, eigenvalues=np.array([0.0, 4.0])).eigenvalues.tolist() == [0j, 4 + 0j]
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda g: IntermediateEstimator(paper_model(), {"K1": 1}),
+     r"gains must be an EstimatorGains, got dict \(EstimatorGains\(\*\*gains\) for a dict"),
+    (lambda g: IntermediateEstimator(g, g), "model must be a LinearModel, got EstimatorGains"),
+    (lambda g: EstimatorGains.from_stacked(g.Kbar1, g.Kbar2, 4.5),
+     r"n_states must be an integer from 1 to 5 \(the stacked gains' n \+ q rows\), got 4.5"),
+    (lambda g: EstimatorGains.from_stacked(g.Kbar1, g.Kbar2, -1), "n_states must be an integer from 1 to 5.*got -1"),
+    (lambda g: EstimatorGains.from_stacked(g.Kbar1, g.Kbar2, 9), "n_states must be an integer from 1 to 5.*got 9"),
+    (lambda g: EstimatorGains.from_stacked(g.Kbar1, g.Kbar2, 0), "n_states must be an integer from 1 to 5.*got 0"),
+    (lambda g: EstimatorGains.from_stacked(g.Kbar1, g.Kbar2[:4], 4), "Kbar1 = .* has 5 rows and Kbar2 = .* 4"),
+    (lambda g: EstimatorGains.from_stacked(g.Kbar1 * np.nan, g.Kbar2, 4), "Kbar1 contains NaN"),
+])
+def test_the_estimator_s_constructors_refuse_bad_input_naming_it(call, message):
+    """An AttributeError ('dict' object has no attribute 'check_shapes'), a slice's TypeError, or gains split at
+    n_states = -1 or 9 (rows the model does not have) before."""
+    with pytest.raises(ModelError, match=message):
+        call(paper_gains())
+
+
+def test_stacked_gains_split_as_before():
+    g = paper_gains()
+    split = EstimatorGains.from_stacked(g.Kbar1, g.Kbar2, np.int64(4), **g.weights)
+    assert split.to_dict() == g.to_dict()
+    no_faults = EstimatorGains.from_stacked(g.K1, g.K2, 4)  # n + q rows with q = 0: K3, K4 have no rows
+    assert no_faults.K3.shape == no_faults.K4.shape == (0, 3)

@@ -21,6 +21,7 @@ analyses both the modes and the full stacked system.
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
 
@@ -29,7 +30,8 @@ import numpy as np
 from wingwatch.errors import DesignError, ModelError, WingwatchWarning, caller_stacklevel
 from wingwatch.formatting import complex_number
 from wingwatch.model import LinearModel, as_matrix
-from wingwatch.systems import hinf_norm, is_hurwitz, marginal_band, spectral_abscissa, zoh_discretize
+from wingwatch.systems import (_checked_number, _hinf_norm, _is_hurwitz, _marginal_band, _spectral_abscissa,
+                               _zoh_discretize)
 from wingwatch.topology import Topology
 from wingwatch.values import is_number, magnitude_problem
 
@@ -127,8 +129,19 @@ class EstimatorGains:
 
     @classmethod
     def from_stacked(cls, Kbar1, Kbar2, n_states: int, **weights) -> "EstimatorGains":
-        """Split stacked gains [K1; K3], [K2; K4] after ``n_states`` rows."""
-        Kbar1, Kbar2 = np.asarray(Kbar1, float), np.asarray(Kbar2, float)
+        """Split stacked gains [K1; K3], [K2; K4] after ``n_states`` rows.
+
+        Both have n + q rows, and ``n_states`` (n) is an integer from 1 to
+        n + q (n + q: a model without fault channels); :class:`ModelError` otherwise.
+        """
+        Kbar1, Kbar2 = as_matrix(Kbar1, "Kbar1"), as_matrix(Kbar2, "Kbar2")
+        if Kbar1.shape[0] != Kbar2.shape[0]:
+            raise ModelError(f"Kbar1 = [K1; K3] has {Kbar1.shape[0]} rows and Kbar2 = [K2; K4] "
+                             f"{Kbar2.shape[0]}: both must have n + q rows")
+        rows = Kbar1.shape[0]
+        if isinstance(n_states, bool) or not isinstance(n_states, numbers.Integral) or not 1 <= n_states <= rows:
+            raise ModelError(f"n_states must be an integer from 1 to {rows} (the stacked gains' n + q rows), got "
+                             f"{n_states!r}")
         return cls(Kbar1[:n_states], Kbar2[:n_states], Kbar1[n_states:], Kbar2[n_states:], **weights)
 
     #: The weights, in the order messages name them.
@@ -175,6 +188,11 @@ class IntermediateEstimator:
     warnings_: tuple[str, ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.model, LinearModel):
+            raise ModelError(f"model must be a LinearModel, got {type(self.model).__name__}")
+        if not isinstance(self.gains, EstimatorGains):
+            hint = " (EstimatorGains(**gains) for a dict of K1..K4 and weights)" if isinstance(self.gains, dict) else ""
+            raise ModelError(f"gains must be an EstimatorGains, got {type(self.gains).__name__}{hint}")
         self.gains.check_shapes(self.model)
         self._check_finite_matrices()
         object.__setattr__(self, "warnings_", tuple(self.degeneracies()))
@@ -226,7 +244,19 @@ class IntermediateEstimator:
         return np.hstack([self.S, np.eye(self.model.n_faults)])
 
     def mode_matrix(self, eigenvalue: complex) -> np.ndarray:
-        """Error dynamics of one graph mode: A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1."""
+        """Error dynamics of one graph mode: A1 - rho1 Kb1 C1 - rho2 lambda Kb2 C1.
+
+        ``eigenvalue`` (lambda, of the graph's L or L + G) is a finite real or
+        complex number; :class:`DesignError` otherwise.
+        """
+        value = np.asarray(eigenvalue)
+        if value.ndim != 0 or value.dtype.kind not in "iufc" or not np.isfinite(value):
+            raise DesignError(f"eigenvalue must be a finite real or complex number (a Laplacian eigenvalue), got "
+                              f"{eigenvalue!r}")
+        return self._mode_matrix(eigenvalue)
+
+    def _mode_matrix(self, eigenvalue: complex) -> np.ndarray:
+        """:meth:`mode_matrix` of an eigenvalue known to be a finite number (unchecked, for the loops over modes)."""
         g = self.gains
         base = self.A1 - g.rho1 * g.Kbar1 @ self.C1
         coupling = g.rho2 * g.Kbar2 @ self.C1
@@ -335,7 +365,8 @@ class ErrorSystem:
         The communication graph; its Laplacian (or ``L + G`` if ``pinned``)
         provides the modes.
     eigenvalues : array_like, optional
-        Laplacian eigenvalues to analyse instead of a topology.
+        Laplacian eigenvalues to analyse instead of a topology: at least one
+        finite (real or complex) number.
     pinned : bool
         Use ``L + G`` instead of ``L``.
 
@@ -352,16 +383,20 @@ class ErrorSystem:
                  eigenvalues=None, pinned: bool = False) -> None:
         if (topology is None) == (eigenvalues is None):
             raise DesignError("give exactly one of topology or eigenvalues")
+        if not isinstance(estimator, IntermediateEstimator):
+            hint = (" (wrap gains as IntermediateEstimator(model, gains))"
+                    if isinstance(estimator, EstimatorGains) else "")
+            raise DesignError(f"estimator must be an IntermediateEstimator, got {type(estimator).__name__}{hint}")
+        if topology is not None and not isinstance(topology, Topology):
+            raise DesignError(f"topology must be a Topology, got {type(topology).__name__} (Topology.from_adjacency "
+                              "for an adjacency matrix; eigenvalues=... for given Laplacian eigenvalues)")
         self.estimator = estimator
         self.topology = topology
         self.pinned = pinned
         if topology is not None:
             self.eigenvalues = topology.laplacian_eigenvalues(pinned=pinned)
         else:
-            values = np.asarray(eigenvalues, dtype=complex).reshape(-1)
-            if not np.all(np.isfinite(values)):
-                raise DesignError("Laplacian eigenvalues contain NaN or infinity")
-            self.eigenvalues = values
+            self.eigenvalues = _given_eigenvalues(eigenvalues)
 
     def __repr__(self) -> str:
         graph = "L + G" if self.pinned else "L"
@@ -374,15 +409,15 @@ class ErrorSystem:
         est = self.estimator
         result = []
         for lam in self.eigenvalues:
-            Ak = est.mode_matrix(lam)
+            Ak = est._mode_matrix(lam)
             poles = np.linalg.eigvals(Ak)
-            norm, peak = hinf_norm(Ak, est.E1, est.Cf)
+            norm, peak = _hinf_norm(Ak, est.E1, est.Cf)
             result.append(ModeAnalysis(complex(lam), poles, float(np.max(poles.real)), norm, peak))
         return result
 
     def mode_poles(self) -> np.ndarray:
         """Poles of every mode, shape (N, n + q)."""
-        return np.array([np.linalg.eigvals(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues])
+        return np.array([np.linalg.eigvals(self.estimator._mode_matrix(lam)) for lam in self.eigenvalues])
 
     def stacked_matrices(self, inputs: slice | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The full eq. 14 system (A_xi, B_w, C_f) of size N (n + q); needs a topology.
@@ -391,27 +426,48 @@ class ErrorSystem:
         """
         if self.topology is None:
             raise DesignError("the stacked system needs a topology, not only eigenvalues")
+        columns = self._input_columns(inputs)
         est, g = self.estimator, self.estimator.gains
         L = self.topology.pinned_laplacian() if self.pinned else self.topology.laplacian()
         N = L.shape[0]
         A_xi = np.kron(np.eye(N), est.A1 - g.rho1 * g.Kbar1 @ est.C1) - np.kron(L, g.rho2 * g.Kbar2 @ est.C1)
-        E1 = est.E1[:, slice(None) if inputs is None else inputs]
+        E1 = est.E1[:, columns]
         return A_xi, np.kron(np.eye(N), E1), np.kron(np.eye(N), est.Cf)
+
+    def _input_columns(self, inputs) -> slice:
+        """``inputs`` (None: all of w = [d; df/dt]) as the slice of w's columns it is, or a :class:`DesignError`:
+        it must be a slice that selects at least one of w's r + q columns."""
+        if inputs is None:
+            return slice(None)
+        width = self.estimator.E1.shape[1]
+        try:
+            selected = len(range(width)[inputs]) if isinstance(inputs, slice) else None
+        except TypeError:  # slice(0.5, 2)
+            selected = None
+        if not selected:
+            model = self.estimator.model
+            raise DesignError(f"inputs must be a slice selecting columns of w = [d; df/dt] (r + q = "
+                              f"{model.n_disturbances} + {model.n_faults} = {width} columns; slice(0, "
+                              f"{model.n_disturbances}): the disturbances d), got {inputs!r}"
+                              + (", which selects none" if selected == 0 else ""))
+        return inputs
 
     def spectral_abscissa(self) -> float:
         """Largest real part over all mode poles (negative: the error converges)."""
-        return float(max(spectral_abscissa(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues))
+        return float(max(_spectral_abscissa(self.estimator._mode_matrix(lam)) for lam in self.eigenvalues))
 
     def is_hurwitz(self, margin: float = 0.0) -> bool:
         """True when every mode's poles lie left of ``-margin``, by more than rounding.
 
-        See :func:`~wingwatch.systems.is_hurwitz`.
+        See :func:`~wingwatch.systems.is_hurwitz`; ``margin`` is a finite number (1/s).
         """
-        return all(is_hurwitz(self.estimator.mode_matrix(lam), margin) for lam in self.eigenvalues)
+        margin = _checked_number("ErrorSystem.is_hurwitz", "margin", margin, " (1/s)", positive=False,
+                                 error=DesignError)
+        return all(_is_hurwitz(self.estimator._mode_matrix(lam), margin) for lam in self.eigenvalues)
 
     def marginal_band(self) -> float:
         """The widest band around the imaginary axis (1/s) in which a mode's pole counts as marginal."""
-        return max(marginal_band(self.estimator.mode_matrix(lam)) for lam in self.eigenvalues)
+        return max(_marginal_band(self.estimator._mode_matrix(lam)) for lam in self.eigenvalues)
 
     def hinf_norm(self, inputs: slice | None = None) -> float:
         """H-infinity norm of the formation from w = [d; df/dt] (its columns ``inputs``) to e_f.
@@ -451,15 +507,15 @@ class ErrorSystem:
     def mode_hinf_norm(self, inputs: slice | None = None) -> float:
         """Largest per-mode H-infinity norm from w (its columns ``inputs``) to e_f, over the eigenvalues."""
         est = self.estimator
-        E1 = est.E1[:, slice(None) if inputs is None else inputs]
-        return max(hinf_norm(est.mode_matrix(lam), E1, est.Cf)[0] for lam in self.eigenvalues)
+        E1 = est.E1[:, self._input_columns(inputs)]
+        return max(_hinf_norm(est._mode_matrix(lam), E1, est.Cf)[0] for lam in self.eigenvalues)
 
     def stacked_hinf_norm(self, inputs: slice | None = None) -> float:
         """H-infinity norm of the stacked N-agent system (:meth:`stacked_matrices`) from w (its columns ``inputs``).
 
         The formation's norm on any graph, at the cost of N (n + q) states; needs a topology.
         """
-        return float(hinf_norm(*self.stacked_matrices(inputs))[0])
+        return float(_hinf_norm(*self.stacked_matrices(inputs))[0])
 
     def sampled_mode_matrices(self, dt: float) -> np.ndarray:
         """Step maps of the estimator's modes as the simulator advances them, shape (N, n + q, n + q).
@@ -472,14 +528,24 @@ class ErrorSystem:
         own dynamics and of the zeta2 input: the plant state x enters as an input
         and does not change the map. As dt -> 0, Phi - lambda Gamma [C, 0] ->
         I + dt (mode dynamics), whose eigenvalues are those of :meth:`mode_matrix`'s.
+
+        ``dt`` is a positive finite number of seconds; :class:`DesignError` otherwise, and where the step maps
+        overflow to inf or NaN (a step so long that expm(A dt) does).
         """
+        dt = _checked_number("ErrorSystem", "dt", dt, " (s)", error=DesignError)
         est = self.estimator
         model = est.model
         n, m, q, r = model.n_states, model.n_inputs, model.n_faults, model.n_disturbances
-        Ad, Bd = zoh_discretize(*est.local_dynamics(), dt)
+        with np.errstate(over="ignore", invalid="ignore"):
+            Ad, Bd = _zoh_discretize(*est.local_dynamics(), dt)
         readout = np.hstack([model.C, np.zeros((model.n_outputs, q))])
         coupling = Bd[n:, 2 * m + q + r:] @ readout
-        return Ad[n:, n:][None] - self.eigenvalues[:, None, None] * coupling[None]
+        with np.errstate(over="ignore", invalid="ignore"):
+            maps = Ad[n:, n:][None] - self.eigenvalues[:, None, None] * coupling[None]
+        if not np.all(np.isfinite(maps)):
+            raise DesignError(f"the estimator's step maps over dt = {dt:g} s overflow to inf or NaN: the step is "
+                              "too long for expm(A dt) of the plant and estimator")
+        return maps
 
     def sampled_spectral_radius(self, dt: float) -> float:
         """Largest |eigenvalue| of the step maps over ``dt`` s (:meth:`sampled_mode_matrices`): below 1, the
@@ -504,7 +570,9 @@ class ErrorSystem:
         to 2**-``iterations`` of it. The radius need not grow monotonically
         with the step, and steps between the doublings are not checked: when
         it crosses 1 once (the usual case), every step below h is stable.
-        An error system that is not Hurwitz has no stable step: 0.
+        An error system that is not Hurwitz has no stable step: 0. ``dt`` is a
+        positive finite number of seconds and ``iterations`` an integer >= 0;
+        :class:`DesignError` otherwise.
 
         Examples
         --------
@@ -513,9 +581,13 @@ class ErrorSystem:
         >>> ErrorSystem(paper_estimator(), Topology.paper_both_way()).largest_stable_step(0.01)  # up to 10.24 s
         inf
         """
+        dt = _checked_number("ErrorSystem.largest_stable_step", "dt", dt, " (s)", error=DesignError)
+        if isinstance(iterations, bool) or not isinstance(iterations, numbers.Integral) or iterations < 0:
+            raise DesignError(f"ErrorSystem.largest_stable_step: iterations must be an integer >= 0, got "
+                              f"{iterations!r}")
         if not self.is_hurwitz():
             return 0.0
-        stable, unstable = 0.0, float(dt)
+        stable, unstable = 0.0, dt
         for _ in range(self.STEP_DOUBLINGS):
             if self.sampled_spectral_radius(unstable) >= 1:
                 break
@@ -571,7 +643,7 @@ class ErrorSystem:
     def _mode_dc_gain(self, eigenvalue: complex) -> np.ndarray:
         """-Cf A(lambda)^-1 E1, the DC gain w -> e_f of the mode of graph eigenvalue ``eigenvalue``, (q, r + q)."""
         est = self.estimator
-        return -est.Cf @ np.linalg.solve(est.mode_matrix(eigenvalue), est.E1)
+        return -est.Cf @ np.linalg.solve(est._mode_matrix(eigenvalue), est.E1)
 
     #: Distinct modes :meth:`report` lists one per line; beyond, it says how many more and which is the worst.
     REPORTED_MODES = 16
@@ -604,6 +676,28 @@ class ErrorSystem:
         lines.append(f"Hurwitz: {self.is_hurwitz()} (spectral abscissa {self.spectral_abscissa():.4g})")
         lines.extend(f"warning: {m}" for m in self.estimator.warnings_)
         return "\n".join(lines)
+
+
+def _given_eigenvalues(eigenvalues) -> np.ndarray:
+    """The Laplacian eigenvalues given to :class:`ErrorSystem` as a flat complex array, or a :class:`DesignError`:
+    at least one finite number (a string is none: ``"abc"``, and not even ``"4"``)."""
+    if isinstance(eigenvalues, (str, bytes)):
+        raise DesignError(f"eigenvalues must be numbers (the graph's Laplacian eigenvalues), got the string "
+                          f"{eigenvalues!r}")
+    try:
+        values = np.asarray(eigenvalues)
+        if values.dtype.kind in "bSU":  # bools, strings (objects such as Fractions are converted)
+            raise TypeError(f"entries of type {values.dtype}")
+        values = values.astype(complex).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f"eigenvalues must be numbers (the graph's Laplacian eigenvalues), got {eigenvalues!r} "
+                          f"({exc})") from None
+    if values.size == 0:
+        raise DesignError(f"eigenvalues must hold at least one Laplacian eigenvalue (a mode), got {eigenvalues!r}")
+    if not np.all(np.isfinite(values)):
+        raise DesignError(f"eigenvalues must be finite numbers (the graph's Laplacian eigenvalues): they contain NaN "
+                          f"or infinity, got {eigenvalues!r}")
+    return values
 
 
 def _complex_text(z: complex, scale: float, form: str) -> str:
