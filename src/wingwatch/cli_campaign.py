@@ -76,7 +76,7 @@ def run_command(
     runs: Annotated[Optional[int], typer.Option("--runs", min=1, show_default=False, help=(
         "runs per sweep point instead of the file's runs: runs first_run .. first_run + N - 1, each the run of "
         "that index in the file's campaign (default: the file's)"))] = None,
-    batch_size: Annotated[Optional[int], typer.Option("--batch-size", help="runs per batch")] = None,
+    batch_size: Annotated[Optional[int], typer.Option("--batch-size", min=1, help="runs per batch")] = None,
     start_method: Annotated[str, typer.Option("--start-method", help="how the local cluster starts its workers: "
                                               "auto (fork where safe, else spawn), fork, forkserver or spawn")
                             ] = "auto",

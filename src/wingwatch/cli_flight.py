@@ -19,9 +19,9 @@ def animate_command(
     results: Path = typer.Argument(..., help="Results file (netCDF) written by `wingwatch run`."),
     out: Path = typer.Option(..., "--out", "-o", help="Output animation, .gif (or .mp4 with ffmpeg)."),
     run: int = typer.Option(0, help="Run of a batch to show."),
-    fps: int = typer.Option(15, help="Frames per second."),
-    max_frames: int = typer.Option(200, help="Largest number of frames."),
-    trail: float = typer.Option(20.0, help="Track length drawn behind each UAV, s."),
+    fps: int = typer.Option(15, min=1, help="Frames per second."),
+    max_frames: int = typer.Option(200, min=2, help="Largest number of frames."),
+    trail: float = typer.Option(20.0, min=0.0, help="Track length drawn behind each UAV, s."),
 ) -> None:
     """Animate the formation flight of RESULTS; each UAV keeps its colour, its marker tells its status (faulty
     from its fault onset, link lost, departed)."""
