@@ -5,6 +5,7 @@ import warnings
 import networkx as nx
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from wingwatch.errors import ScenarioError, TopologyError
 from wingwatch.scenario import parse_scenario
@@ -131,6 +132,56 @@ def test_without_edges_makes_a_directed_graph():
     topo = Topology.paper_both_way().without_edges([(1, 0)])  # F1 no longer hears L
     assert topo.directed
     assert topo.adjacency[1, 0] == 0 and topo.adjacency[0, 1] == 1
+
+
+def test_without_edges_takes_labels_as_the_other_agent_arguments_do():
+    """An edge's agents are resolved as neighbours' and remove_agent's are: a label or an index, mixed freely."""
+    both = Topology.paper_both_way()
+    by_index = both.without_edges([(1, 0), (3, 2)])
+    for edges in ([("F1", "L"), ("F3", "F2")], [("F1", 0), (3, "F2")]):
+        assert both.without_edges(edges).signature() == by_index.signature()
+
+
+@pytest.mark.parametrize("edges, message", [
+    ([("F1", "F9")], r"without_edges: unknown agent 'F9'; agents are L, F1, F2, F3"),
+    ([(1, True)], r"without_edges: unknown agent True \(a bool: an index is an integer, a label a string\)"),
+    ([(1, 0, 1)], r"without_edges: edges must be a list of agent pairs \(i, j\), i receiving from j"),
+    ("F1", r"without_edges: edges must be a list of agent pairs .* got 'F1'"),
+])
+def test_without_edges_refuses_what_names_no_pair_of_agents(edges, message):
+    with pytest.raises(TopologyError, match=message):
+        Topology.paper_both_way().without_edges(edges)
+
+
+@pytest.mark.parametrize("directed", ["no", 0, 1, None, "False"])
+def test_directed_must_be_a_bool_not_a_value_read_as_one(directed):
+    """``directed="no"`` was read as True (bool("no")), and 0 or 1 as bools too."""
+    with pytest.raises(TopologyError, match=rf"directed must be True or False, got {directed!r:.4}"):
+        Topology([[0, 1], [1, 0]], directed=directed)
+    assert Topology([[0, 1], [1, 0]], directed=np.False_).directed is False
+
+
+@pytest.mark.parametrize("adjacency", [
+    [[0, 1 + 1j], [1 + 1j, 0]],
+    np.array([[0, 1 + 1j], [1 + 1j, 0]]),
+    np.array([[0, 1], [1, 0]], dtype=complex),
+    sp.csr_array(np.array([[0, 1 + 1j], [1 + 1j, 0]])),
+])
+def test_a_complex_adjacency_is_refused_rather_than_its_imaginary_part_dropped(adjacency):
+    with pytest.raises(TopologyError, match=r"adjacency has complex entries; the weights of eq\. 5 are real"):
+        Topology(adjacency)
+    with pytest.raises(TopologyError, match=r"pinning must be 2 finite non-negative gains"):
+        Topology([[0, 1], [1, 0]], pinning=np.array([1 + 1j, 0]))
+
+
+@pytest.mark.parametrize("value", ["x", None, True, [1.0]])
+def test_a_networkx_edge_weight_that_is_no_number_is_refused_naming_the_edge_and_attribute(value):
+    for graph in (nx.Graph([(0, 1, {"gain": value})]), nx.MultiDiGraph([("a", "b", {"gain": value})])):
+        with pytest.raises(TopologyError, match=r"from_networkx: edge .* has the 'gain' attribute .*not a number; "
+                                                r".*weight=None"):
+            Topology.from_networkx(graph, weight="gain")
+    assert Topology.from_networkx(nx.Graph([(0, 1, {"gain": value})]), weight=None).adjacency.tolist() == [
+        [0.0, 1.0], [1.0, 0.0]]  # the attribute unread
 
 
 @pytest.mark.parametrize("adjacency, message", [
@@ -351,7 +402,8 @@ def test_after_every_removal_the_leader_reaches_every_follower_and_each_new_link
     (lambda: Topology.paper_both_way().neighbours(9), r"neighbours: unknown agent 9; agents are L, F1, F2, F3 "
                                                       r"\(indices 0..3\)"),
     (lambda: Topology.paper_both_way().neighbours(-1), r"neighbours: unknown agent -1; agents are"),
-    (lambda: Topology.paper_both_way().without_edges([(0, 9)]), r"edge list must be integers in 0..3, got 9"),
+    (lambda: Topology.paper_both_way().without_edges([(0, 9)]), r"without_edges: unknown agent 9; agents are L, "
+                                                                 r"F1, F2, F3 \(indices 0..3\)"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("a", "a")), r"labels must be unique; 'a' names several agents"),
     (lambda: Topology([[0, 1], [1, 0]], labels=("L", "F/1")), r"labels: 'F/1' holds a '/', a '\\' or a NUL "
                                                                r"character; labels name figure files"),

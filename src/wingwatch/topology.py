@@ -144,6 +144,8 @@ class Topology:
 
     def __init__(self, adjacency, directed: bool = False, pinning=None,
                  labels: Sequence[str] = ()) -> None:
+        if not isinstance(directed, (bool, np.bool_)):
+            raise TopologyError(f"directed must be True or False, got {directed!r} (a {type(directed).__name__})")
         gamma = _validated_adjacency(adjacency, directed)
         n = gamma.shape[0]
         object.__setattr__(self, "adjacency_sparse", gamma)
@@ -153,7 +155,7 @@ class Topology:
             pin[0] = 1.0
         else:
             try:
-                pin = np.array(pinning, dtype=float).reshape(-1)
+                pin = None if _is_complex(pinning) else np.array(pinning, dtype=float).reshape(-1)
             except (TypeError, ValueError):
                 pin = None
             if pin is None or pin.shape != (n,) or not np.all(np.isfinite(pin)) or np.any(pin < 0):
@@ -288,6 +290,8 @@ class Topology:
         elif leader not in graph:
             raise TopologyError(f"leader {leader!r} is not a node of the graph (nodes: {listed(map(repr, nodes))})")
         order = [leader, *(node for node in nodes if node != leader)]
+        if weight is not None:
+            _check_edge_weights(graph, weight)
         sent = nx.to_scipy_sparse_array(graph, nodelist=order, weight=weight, format="csr")  # [u, v]: u -> v
         return cls(sp.csr_array(sent.T), directed=graph.is_directed(),
                    labels=_node_labels(graph, order, label) if labels is None else labels)
@@ -653,15 +657,34 @@ class Topology:
         """A copy with the directed entries ``Gamma[i, j]`` of ``edges`` set to zero.
 
         A pair ``(i, j)`` is :meth:`from_edges`'s (receiver, sender): i no
-        longer receives from j, while j still receives from i. Removing one
+        longer receives from j, while j still receives from i; each agent is
+        given by its index or its label (:func:`agent_index`). Removing one
         direction of an undirected link makes the copy directed.
+
+        Examples
+        --------
+        >>> Topology.paper_fig4().without_edges([("F1", "L")]).neighbours("F1").tolist()
+        [2]
         """
-        edges = _edge_array(edges, self.n_agents)
+        edges = self._edge_indices(edges, "without_edges")
         gamma = self.adjacency_sparse.tolil()
         for i, j in edges:
             gamma[i, j] = 0.0
         directed = self.directed or any(gamma[j, i] != 0 for i, j in edges)
         return Topology(gamma.tocsr(), directed=directed, pinning=self.pinning, labels=self.labels)
+
+    def _edge_indices(self, edges, where: str) -> np.ndarray:
+        """``edges``, pairs of agents each given by its index or its label (:func:`agent_indices`), as an (E, 2)
+        int64 array of indices, or a TopologyError beginning with ``where``."""
+        try:
+            pairs = [tuple(edge) for edge in edges]
+        except TypeError:  # not iterable, or an edge that is not
+            pairs = None
+        if pairs is None or isinstance(edges, str) or any(len(pair) != 2 for pair in pairs):
+            raise TopologyError(f"{where}: edges must be a list of agent pairs (i, j), i receiving from j (each an "
+                                f"index or a label), got {edges!r:.80}")
+        found = agent_indices([agent for pair in pairs for agent in pair], self.labels, where)
+        return np.array(found, dtype=np.int64).reshape(-1, 2)
 
     def remove_agent(self, agent: int | str, rewire: RewireRule | Callable = "lowest_follower"
                      ) -> tuple["Topology", list[tuple[int, int]]]:
@@ -1039,6 +1062,17 @@ def _link_texts(topology: Topology) -> tuple[str, list[str]]:
                   for j, i, w in zip(senders.tolist(), receivers.tolist(), weights.tolist())]
 
 
+def _check_edge_weights(graph: nx.Graph, weight: str) -> None:
+    """Refuse (:class:`TopologyError`) an edge of ``graph`` whose attribute ``weight`` is there but no real number
+    (a string, a bool, None), naming the edge and the attribute; the matrix's own checks refuse a negative or
+    non-finite one."""
+    for u, v, w in graph.edges(data=weight, default=1.0):
+        if isinstance(w, bool) or not isinstance(w, numbers.Real):
+            raise TopologyError(f"from_networkx: edge {u!r} -> {v!r} has the {weight!r} attribute {w!r} (a "
+                                f"{type(w).__name__}), not a number; give each edge a numeric {weight!r}, or pass "
+                                "weight=None to weigh every edge 1")
+
+
 def _node_labels(graph: nx.Graph, nodes: list, label: str | None) -> list[str]:
     """The agent names of ``nodes`` of ``graph``: their node attribute ``label`` (``str(node)`` where it is missing);
     ``str(node)`` for every node when ``label`` is None, or, with a :class:`NodeLabelWarning` naming why, when the
@@ -1097,6 +1131,8 @@ def _validated_adjacency(adjacency, directed: bool) -> sp.csr_array:
         raise TopologyError(f"adjacency is a networkx {type(adjacency).__name__}, not a matrix: build the Topology "
                             "with Topology.from_networkx(graph, leader=...), which also maps a DiGraph's edges "
                             "u -> v (v receives u's information) to Gamma[v, u]")
+    if _is_complex(adjacency):
+        raise TopologyError("adjacency has complex entries; the weights of eq. 5 are real (0/1 or positive)")
     if sp.issparse(adjacency):
         gamma = sp.csr_array(adjacency, dtype=float, copy=True)  # its own arrays, frozen below
     else:
@@ -1123,6 +1159,15 @@ def _validated_adjacency(adjacency, directed: bool) -> sp.csr_array:
         raise TopologyError("adjacency is not symmetric; pass directed=True for a directed graph")
     _freeze(gamma)
     return gamma
+
+
+def _is_complex(value) -> bool:
+    """True when ``value`` (a matrix, sparse or dense, or nested lists) holds complex numbers, whose imaginary
+    parts a conversion to float would drop; False also when it is no array at all (the conversion says so)."""
+    try:
+        return bool(np.iscomplexobj(value))
+    except (TypeError, ValueError):  # ragged lists and the like
+        return False
 
 
 def _freeze(gamma: sp.csr_array) -> None:
