@@ -8,7 +8,7 @@ import scipy.stats
 
 from _doc_examples import run_example
 from _error_system import mode_by_hand
-from wingwatch.errors import ScenarioError
+from wingwatch.errors import ConfigurationError, ScenarioError
 from wingwatch.estimator import IntermediateEstimator
 from wingwatch.presets import paper_gains, paper_model
 from wingwatch.signals import (ComponentDamage, DisturbanceModel, Exponential, FaultSchedule, FaultSignal, HeldUniform,
@@ -273,6 +273,28 @@ def test_bad_signal_parameters_raise(build, message):
 def test_non_finite_or_out_of_range_signal_fields_are_named(build, message):
     with pytest.raises(ScenarioError, match=message):
         build()
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: FaultSchedule(4, 1, None), r"FaultSchedule faults must be a dict of agent -> a list of \(channel, "
+                                        r"signal\) pairs \(\{\} for none\), got NoneType None"),
+    (lambda: FaultSchedule(4, 1, [(0, Step(1.0))]), r"FaultSchedule faults must be a dict .*, got list"),
+    (lambda: FaultSchedule(4, 1, {}, None), r"FaultSchedule names must be a dict of agent -> a list of names"),
+    (lambda: FaultSchedule(n_agents=-2, n_faults=1), r"FaultSchedule n_agents must be an integer >= 1, got -2"),
+    (lambda: FaultSchedule(n_agents=0, n_faults=1), r"FaultSchedule n_agents must be an integer >= 1, got 0"),
+    (lambda: FaultSchedule(n_agents=4.5, n_faults=1), r"FaultSchedule n_agents must be an integer >= 1, got 4\.5"),
+    (lambda: FaultSchedule(n_agents=4, n_faults=-1), r"FaultSchedule n_faults must be an integer >= 0, got -1"),
+    (lambda: FaultSchedule(n_agents=4, n_faults="1"), r"FaultSchedule n_faults must be an integer >= 0, got '1'"),
+    (lambda: DisturbanceModel(-1), r"DisturbanceModel n_disturbances must be an integer >= 0, got -1"),
+    (lambda: DisturbanceModel(1.5), r"DisturbanceModel n_disturbances must be an integer >= 0, got 1\.5"),
+    (lambda: DisturbanceModel(1, damage=1.0), r"damage must be a ComponentDamage or None, got float 1\.0"),
+    (lambda: DisturbanceModel(1, damage=WindModel()), r"damage must be a ComponentDamage or None, got WindModel"),
+])
+def test_a_schedule_s_or_disturbance_model_s_sizes_and_parts_are_checked_as_they_are_built(build, message):
+    """Each failed later (an AttributeError of None.items or of float.channel) or was accepted (a negative size)."""
+    with pytest.raises(ConfigurationError, match=message):
+        build()
+    assert FaultSchedule(np.int64(4), np.int64(1)).n_agents == 4  # numpy's integers are integers
 
 
 def test_zero_damage_time_constant_is_a_constant_envelope():

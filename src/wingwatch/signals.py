@@ -27,7 +27,7 @@ import hashlib
 from abc import ABC, abstractmethod
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Callable, Literal, Sequence
+from typing import Callable, Literal, Mapping, Sequence
 
 import numba
 import numpy as np
@@ -95,7 +95,8 @@ def _check_time(name: str, value: float) -> float:
 _FIELD_RULES = {"finite": ("a finite number", is_number),
                 "positive": ("a finite number > 0", lambda v: is_number(v) and v > 0),
                 "non-negative": ("a finite number >= 0", lambda v: is_number(v) and v >= 0),
-                "index": ("an integer >= 0", is_index)}
+                "index": ("an integer >= 0", is_index),
+                "count": ("an integer >= 1", lambda v: is_index(v) and v >= 1)}
 
 
 def _check_fields(owner, rule: str, *names: str) -> None:
@@ -303,6 +304,12 @@ class FaultSchedule:
     names: dict[int | str, list[str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        _check_fields(self, "count", "n_agents")
+        _check_fields(self, "index", "n_faults")
+        for name, what in (("faults", "a list of (channel, signal) pairs"), ("names", "a list of names")):
+            if not isinstance(getattr(self, name), Mapping):
+                raise ConfigurationError(f"FaultSchedule {name} must be a dict of agent -> {what} ({{}} for none), "
+                                         f"got {type(getattr(self, name)).__name__} {getattr(self, name)!r:.80}")
         for agent, items in self.faults.items():
             if not (is_index(agent, self.n_agents) or isinstance(agent, str)):
                 raise ConfigurationError(f"fault assigned to agent {agent!r}; the formation has "
@@ -783,6 +790,10 @@ class DisturbanceModel:
                  wind: WindField | None = None) -> None:
         self.n_disturbances = n_disturbances
         self.damage, self.wind = damage, wind
+        _check_fields(self, "index", "n_disturbances")
+        if damage is not None and not isinstance(damage, ComponentDamage):
+            raise ConfigurationError(f"damage must be a ComponentDamage or None, got {type(damage).__name__} "
+                                     f"{damage!r:.80}")
         if wind is not None and not isinstance(wind, WindField):
             raise ConfigurationError(f"wind must be a WindField (WindModel, SteadyWind or a subclass of your own), got "
                                      f"{type(wind).__name__}")
