@@ -1,6 +1,7 @@
 """Metrics against closed forms on synthetic datasets."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -339,6 +340,59 @@ def test_nan_or_minus_inf_onsets_and_bad_record_times_are_refused():
             fault_metrics_of_runs(bad, f, f, np.array([np.inf, 1.0]))
         with pytest.raises(SimulationError, match="finite and strictly increasing"):
             disturbance_ratios_of_runs(bad, f, f)
+
+
+@pytest.mark.parametrize("given, kind", [(np.zeros(3), "ndarray"), ({}, "dict"), (None, "NoneType"),
+                                         (xr.DataArray([1.0]), r"DataArray \(convert it with \.to_dataset")])
+def test_metrics_of_what_is_no_results_dataset_name_the_argument_and_its_type(given, kind):
+    """An array or a dict failed with AttributeError ('... has no attribute dims') inside recorded_agents_view."""
+    from wingwatch.metrics import fault_estimation_spread
+
+    t = np.arange(0, 10, 0.1)
+    ds = _dataset(t, np.ones_like(t), np.ones_like(t), 0.0, d=np.ones_like(t))
+    for call, name in ((lambda: fault_estimation_metrics(given), "fault_estimation_metrics: ds"),
+                       (lambda: fault_estimation_spread(given), "fault_estimation_spread: ds"),
+                       (lambda: disturbance_ratio(given, ds), "disturbance_ratio: without_wind"),
+                       (lambda: disturbance_ratio(ds, given), "disturbance_ratio: with_wind")):
+        with pytest.raises(SimulationError, match=rf"^{name} must be an xarray\.Dataset of results, got {kind}"):
+            call()
+
+
+def test_labels_that_do_not_match_the_arrays_agents_or_channels_are_refused():
+    """agents=["a"] for data of two UAVs gave the metrics of one of them, silently."""
+    from wingwatch.metrics import fault_metrics_of_arrays, fault_metrics_of_runs
+
+    t = np.arange(0, 20, 0.1)
+    f = np.ones((t.size, 2, 1))
+    with pytest.raises(SimulationError, match=r"agents must be one label per agent of f \(2\); got 1: \['a'\]"):
+        fault_metrics_of_arrays(t, f, f, np.zeros(2), ["a"], ["f1"])
+    with pytest.raises(SimulationError, match=r"agents must be one label per agent of f \(2\); got 3"):
+        fault_metrics_of_runs(t, f[None], f[None], np.zeros(2), agents=["a", "b", "c"])
+    with pytest.raises(SimulationError, match=r"faults must be one label per fault channel of f \(1\); got 2"):
+        fault_metrics_of_arrays(t, f, f, np.zeros(2), ["a", "b"], ["f1", "f2"])
+    assert set(fault_metrics_of_arrays(t, f, f, np.zeros(2), ["a", "b"], ["f1"])) == {"a", "b"}
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("hold", "5", r"hold must be a finite number of seconds >= 0, got '5'"),
+    ("settle", None, r"settle must be a finite number of seconds >= 0, got None"),
+    ("tolerance_fraction", "0.05", r"tolerance_fraction must be in \(0, 1\), got '0\.05'"),
+])
+def test_a_window_setting_that_is_no_number_is_named(name, value, message):
+    """hold="5" failed with math.isfinite's TypeError ('must be real number, not str'), which names no parameter."""
+    t = np.arange(0, 10, 0.1)
+    with pytest.raises(SimulationError, match=message):
+        fault_estimation_metrics(_dataset(t, np.ones_like(t), np.ones_like(t), 0.0), **{name: value})
+
+
+@pytest.mark.parametrize("floor_fraction", [-1, -0.01, 1.0, 2.5, math.nan, "0.05", None])
+def test_a_disturbance_ratio_floor_outside_0_to_1_is_refused(floor_fraction):
+    t = np.arange(0, 10, 0.1)
+    ds = _dataset(t, t * 0, t * 0, math.inf, d=np.sin(t) + 2.0)
+    with pytest.raises(SimulationError, match=rf"floor_fraction must be a number in \[0, 1\) .*, got "
+                                              rf"{re.escape(repr(floor_fraction))}$"):
+        disturbance_ratio(ds, ds, floor_fraction=floor_fraction)
+    assert disturbance_ratio(ds, ds, floor_fraction=0.0)["peak_ratio"] == pytest.approx(1.0)
 
 
 def test_an_actuator_failure_is_scored_against_the_equivalent_fault_the_estimator_sees():

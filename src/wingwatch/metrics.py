@@ -40,7 +40,8 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import SimulationError, caller_stacklevel, require_variables, seconds
-from wingwatch.results import fault_onsets, recorded_agents_view, window_ends
+from wingwatch.results import fault_onsets, recorded_agents_view, require_dataset, window_ends
+from wingwatch.values import is_number
 from wingwatch.timing import ShortRunWarning, elapsed_time
 
 __all__ = ["fault_estimation_metrics", "fault_metrics_of_arrays", "fault_metrics_of_runs", "disturbance_ratio",
@@ -78,6 +79,7 @@ def fault_estimation_metrics(ds: xr.Dataset, settle: float = 5.0, tolerance_frac
         ``{agent_label: {fault_label: {metric: value}}}`` with plain floats, of the UAVs whose
         trajectories are recorded (``[simulation] record_agents``: :func:`~wingwatch.results.recorded_agents_view`).
     """
+    require_dataset(ds, "fault_estimation_metrics: ds")
     ds = recorded_agents_view(ds)
     require_variables(ds, REQUIRED_VARIABLES, "fault_estimation_metrics")
     if "run" in ds.dims:
@@ -107,6 +109,7 @@ def fault_estimation_spread(ds: xr.Dataset, settle: float = 5.0, tolerance_fract
         NaN in some runs), with the sample standard deviation (NaN for fewer than two values); of the UAVs
         recorded, as :func:`fault_estimation_metrics`.
     """
+    require_dataset(ds, "fault_estimation_spread: ds")
     ds = recorded_agents_view(ds)
     require_variables(ds, REQUIRED_VARIABLES, "fault_estimation_spread")
     if "run" not in ds.dims:
@@ -165,7 +168,11 @@ def fault_metrics_of_arrays(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, ons
     each agent's window ends (s: its departure; inf or None: the run's end).
     """
     ends = None if ends is None else np.asarray(ends, dtype=float)[None]
-    per_run = fault_metrics_of_runs(t, f[None], f_hat[None], onsets, settle, tolerance_fraction, hold, agents, ends)
+    per_run = fault_metrics_of_runs(t, np.asarray(f)[None], np.asarray(f_hat)[None], onsets, settle,
+                                    tolerance_fraction, hold, agents, ends)
+    if len(faults) != (n_faults := per_run["rmse"].shape[2]):
+        raise SimulationError(f"faults must be one label per fault channel of f ({n_faults}); got "
+                              f"{len(faults)}: {faults!r:.80}")
     return {agent: {fault: {name: float(values[0, a, c]) for name, values in per_run.items()}
                     for c, fault in enumerate(faults)}
             for a, agent in enumerate(agents)}
@@ -217,6 +224,9 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     f = _runs_array("f", f, t, ndim=4)
     f_hat = _runs_array("f_hat", f_hat, t, f.shape)
     n_runs, n_times, n_agents, n_faults = f.shape
+    if agents is not None and len(agents) != n_agents:
+        raise SimulationError(f"agents must be one label per agent of f ({n_agents}); got "
+                              f"{len(agents)}: {agents!r:.80}")
     onsets = _channel_onsets(onsets, n_agents, n_faults, agents)
     reference = window_starts(onsets, 0.0)  # (N, q) where the convergence time counts from
     start = window_starts(onsets, settle)
@@ -329,9 +339,9 @@ def _last_records(t: np.ndarray, ends: np.ndarray | None, n_runs: int, n_agents:
 def _check_window_settings(settle: float, tolerance_fraction: float, hold: float) -> None:
     """Refuse settings that would make the metrics meaningless, naming them."""
     for name, value in (("settle", settle), ("hold", hold)):
-        if not (math.isfinite(value) and value >= 0):
+        if not (is_number(value) and value >= 0):
             raise SimulationError(f"{name} must be a finite number of seconds >= 0, got {value!r}")
-    if not (math.isfinite(tolerance_fraction) and 0 < tolerance_fraction < 1):
+    if not (is_number(tolerance_fraction) and 0 < tolerance_fraction < 1):
         raise SimulationError(f"tolerance_fraction must be in (0, 1), got {tolerance_fraction!r}")
 
 
@@ -445,6 +455,8 @@ def disturbance_ratio(without_wind: xr.Dataset, with_wind: xr.Dataset, floor_fra
     - ``envelope_ratio_max``: max over 1 s windows of the ratio of the windows'
       peak |d| with and without wind.
     """
+    require_dataset(without_wind, "disturbance_ratio: without_wind")
+    require_dataset(with_wind, "disturbance_ratio: with_wind")
     require_variables(without_wind, ("d",), "disturbance_ratio (without wind)")
     require_variables(with_wind, ("d",), "disturbance_ratio (with wind)")
     return disturbance_ratio_of_arrays(without_wind["time"].values, without_wind["d"].values, with_wind["d"].values,
@@ -467,6 +479,9 @@ def disturbance_ratios_of_runs(t: np.ndarray, d_without: np.ndarray, d_with: np.
     NaN where a reading is undefined (no instant or window above the floor, or
     a zero peak without wind).
     """
+    if not (is_number(floor_fraction) and 0 <= floor_fraction < 1):
+        raise SimulationError(f"floor_fraction must be a number in [0, 1) (a fraction of the run's peak |d| without "
+                              f"wind), got {floor_fraction!r}")
     t = _record_times(t)
     d_without = _runs_array("d", d_without, t)
     d_with = _runs_array("d", d_with, t, d_without.shape)

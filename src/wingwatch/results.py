@@ -46,7 +46,7 @@ FORMATION_AGENT_DIM = "formation_agent"
 
 __all__ = ["write_results", "completed_file", "write_completed_text", "partial_file", "load_results", "open_results",
            "fault_onsets", "agent_fault_onsets", "window_ends", "recorded_agents_view", "formation_view",
-           "CONVENTIONS", "COORDINATE_ATTRS", "ELAPSED_TIMES", "BOOLEAN_FLAGS"]
+           "require_dataset", "CONVENTIONS", "COORDINATE_ATTRS", "ELAPSED_TIMES", "BOOLEAN_FLAGS"]
 
 #: The conventions the files follow: their global attribute ``Conventions``.
 CONVENTIONS = "CF-1.10"
@@ -101,6 +101,20 @@ def _netcdf_safe_attrs(attrs: dict) -> dict:
         else:
             safe[key] = str(value)
     return safe
+
+
+def require_dataset(ds, name: str) -> None:
+    """Raise :class:`~wingwatch.errors.SimulationError` unless ``ds`` is an xarray Dataset (of results), naming
+    ``name`` (what was given it: ``"ds"``, ``"fault_estimation_metrics: ds"``) and the type it is instead.
+
+    >>> require_dataset({}, "fault_estimation_metrics: ds")
+    Traceback (most recent call last):
+    ...
+    wingwatch.errors.SimulationError: fault_estimation_metrics: ds must be an xarray.Dataset of results, got dict
+    """
+    if not isinstance(ds, xr.Dataset):
+        hint = " (convert it with .to_dataset(name=...))" if isinstance(ds, xr.DataArray) else ""
+        raise SimulationError(f"{name} must be an xarray.Dataset of results, got {type(ds).__name__}{hint}")
 
 
 def _check_path(path, name: str = "path") -> Path:
@@ -207,9 +221,7 @@ def write_results(ds: xr.Dataset, path: str | Path) -> Path:
     KeyboardInterrupt
         A Ctrl-C came while the file was written; ``path`` is complete.
     """
-    if not isinstance(ds, xr.Dataset):
-        hint = " (convert it with .to_dataset(name=...))" if isinstance(ds, xr.DataArray) else ""
-        raise SimulationError(f"ds must be an xarray.Dataset of results, got {type(ds).__name__}{hint}")
+    require_dataset(ds, "ds")
     path = _check_path(path)
     if path.is_dir():
         raise SimulationError(f"results path {path} is a directory; give a file name, e.g. {path / 'results.nc'}")
