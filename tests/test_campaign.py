@@ -1720,6 +1720,15 @@ def test_random_sweep_points_are_reproducible_and_in_range(campaign_dir):
     assert all(0.5 <= mu <= 5.0 for mu in mus[0]) and len(set(mus[0])) == 4
 
 
+@pytest.mark.parametrize("path", [None, 3, b"small.toml"])
+def test_a_campaign_path_that_is_no_path_is_refused_naming_the_argument(path):
+    """load_campaign(None) failed inside pathlib (TypeError: argument should be a str or an os.PathLike object)."""
+    with pytest.raises(ScenarioError, match=rf"^load_campaign: path must be a campaign file's path \(a str or "
+                                            rf"pathlib\.Path\) or a built-in campaign's name, got "
+                                            rf"{type(path).__name__} "):
+        load_campaign(path)
+
+
 def test_builtin_paper_campaign_matches_the_paper_scenarios():
     plan = plan_campaign(load_campaign("paper_wind_seeds"))
     assert plan.n_runs == 2000 and [p.has_wind for p in plan.points] == [False, True]

@@ -204,6 +204,15 @@ def test_file_errors(tmp_path):
         load_scenario(bad)
 
 
+@pytest.mark.parametrize("path", [None, 3, b"paper_wind.toml", ["paper_wind"]])
+def test_a_scenario_path_that_is_no_path_is_refused_naming_the_argument(path):
+    """load_scenario(None) failed inside pathlib (TypeError: argument should be a str or an os.PathLike object)."""
+    with pytest.raises(ScenarioError, match=rf"^load_scenario: path must be a scenario file's path \(a str or "
+                                            rf"pathlib\.Path\) or a built-in scenario's name, got "
+                                            rf"{type(path).__name__} "):
+        load_scenario(path)
+
+
 def test_seed_override_keeps_everything_else():
     scenario = load_scenario("paper_wind")
     other = scenario.with_overrides(seed=5)

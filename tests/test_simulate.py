@@ -387,6 +387,28 @@ def test_bad_settings_raise_scenario_error(overrides, message):
         simple(**overrides)
 
 
+@pytest.mark.parametrize("initial_state, said", [
+    ("abc", r"'abc' \(could not convert string to float"),
+    ([[0.0, 0.0], [0.0]], r"\[\[0\.0, 0\.0\], \[0\.0\]\] \("),
+    ([0.0, "x", 0.0, 0.0], r"\[0\.0, 'x', 0\.0, 0\.0\]"),
+])
+def test_an_initial_state_that_is_no_numbers_is_refused_naming_it(initial_state, said):
+    """initial_state="abc" failed with numpy's bare 'could not convert string to float', naming no parameter."""
+    with pytest.raises(ScenarioError, match=r"^initial_state must be numbers, of shape \(4,\) or \(4, 4\), got "
+                                            + said):
+        simple(initial_state=initial_state)
+
+
+@pytest.mark.parametrize("progress", [5, "bar", [print]])
+def test_a_progress_that_is_no_callable_is_refused_before_the_run(progress, monkeypatch):
+    """run(progress=5) failed with "'int' object is not callable" after simulating the first block."""
+    sim = simple()
+    monkeypatch.setattr(simulate._BatchRun, "execute", lambda *args: pytest.fail("the run started"))
+    with pytest.raises(ScenarioError, match=rf"^progress must be a callable progress\(fraction\) or None, got "
+                                            rf"{type(progress).__name__} "):
+        sim.run(progress=progress)
+
+
 def test_fault_on_missing_agent_raises():
     with pytest.raises(ScenarioError, match="agent 7"):
         FaultSchedule(4, 1, {7: [(0, Step(1.0))]})

@@ -521,8 +521,12 @@ class Simulation:
         if self.disturbances.n_disturbances != model.n_disturbances:
             raise ConfigurationError(f"disturbance model has {counted(self.disturbances.n_disturbances, 'channel')}; "
                                      f"the model has {counted(model.n_disturbances, 'disturbance channel')}")
-        x0 = np.zeros((n_agents, model.n_states)) if self.initial_state is None else np.array(
-            self.initial_state, dtype=float)
+        try:
+            x0 = np.zeros((n_agents, model.n_states)) if self.initial_state is None else np.array(
+                self.initial_state, dtype=float)
+        except (TypeError, ValueError) as exc:  # text, ragged lists, complex numbers
+            raise ConfigurationError(f"initial_state must be numbers, of shape ({model.n_states},) or ({n_agents}, "
+                                     f"{model.n_states}), got {self.initial_state!r:.80} ({exc})") from None
         if x0.shape == (model.n_states,):
             x0 = np.tile(x0, (n_agents, 1))
         if x0.shape != (n_agents, model.n_states):
@@ -879,6 +883,9 @@ failures, 0 radio failures; rho1 = 0.5, rho2 = 0.5, mu = 1.2; control FormationF
             The run cannot go on (e.g. it diverged); ``exc.partial`` holds what
             was simulated before.
         """
+        if progress is not None and not callable(progress):
+            raise ConfigurationError(f"progress must be a callable progress(fraction) or None, got "
+                                     f"{type(progress).__name__} {progress!r:.80}")
         run_indices = _run_indices(runs)
         keep = self.kept_variables(variables)
         check_memory(self.memory_estimate(run_indices, keep), f"this run ({self.records_phrase(run_indices.size)})",
