@@ -1546,8 +1546,11 @@ def test_a_bad_batch_size_is_refused_before_anything_is_written(campaign_dir, tm
     for size in ("-5", "0"):
         result = runner.invoke(app, ["campaign", "run", str(campaign_dir / "small.toml"), "--out", str(tmp_path),
                                      "--batch-size", size, "--quiet"])
-        assert result.exit_code == 2 and f"batch size must be >= 1, got {size}" in result.output
+        assert result.exit_code == 2 and "Invalid value for '--batch-size'" in result.output, result.output
         assert not (tmp_path / "manifest.json").exists()
+    with pytest.raises(ScenarioError, match="batch size must be >= 1, got 0"):  # from Python, the library's check
+        run_campaign(load_campaign(campaign_dir / "small.toml"), tmp_path, batch_size=0)
+    assert not (tmp_path / "manifest.json").exists()
 
 
 def test_set_field_changes_only_the_named_field():

@@ -81,9 +81,11 @@ def test_cli_animate(faulty_results, tmp_path):
     assert out.is_file()
     missing = runner.invoke(app, ["animate", str(tmp_path / "nope.nc"), "--out", str(out)])
     assert missing.exit_code == 2 and "does not exist" in missing.output
-    for trail in ("nan", "inf", "-1"):
-        bad = runner.invoke(app, ["animate", str(results), "--out", str(out), "--trail", trail])
-        assert bad.exit_code == 2 and "a finite trail >= 0 s" in bad.output, bad.output
+    bad = runner.invoke(app, ["animate", str(results), "--out", str(out), "--trail", "inf"])
+    assert bad.exit_code == 2 and "a finite trail >= 0 s" in bad.output, bad.output
+    for option, value in (("--trail", "-1"), ("--trail", "nan"), ("--fps", "0"), ("--max-frames", "1")):  # named
+        bad = runner.invoke(app, ["animate", str(results), "--out", str(out), option, value])
+        assert bad.exit_code == 2 and f"Invalid value for '{option}'" in bad.output, bad.output
 
 
 def test_metrics_on_simulated_flight(faulty_results):
