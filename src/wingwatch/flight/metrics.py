@@ -279,8 +279,9 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg
         name = max(m["agents"], key=lambda a: m["agents"][a][key])
         return f"{m['agents'][name][key]:.3g} {unit} ({name})"
 
-    definition = ("5 % settling time of u_cmd to its mean over the last 10 % of the record "
-                  "(docs/flight.md); largest over the UAVs")
+    hold = f"{windy['settle_hold_s']:g} s"
+    definition = ("5 % settling time of u_cmd to its mean over the last 10 % of the record, the band held for at "
+                  f"least {hold} before the record ends (docs/flight.md); largest over the UAVs")
     unsettled = _never_settled(windy)
     return [
         ComparisonRow("Peak control input, no wind (Fig. 17)", PAPER_CONTROL_FIGURES["peak_no_wind"][0],
@@ -293,8 +294,8 @@ def paper_control_rows(no_wind: xr.Dataset, wind: xr.Dataset, wind_direction_deg
         ComparisonRow("Control convergence time, with wind (Fig. 18)", PAPER_CONTROL_FIGURES["convergence_wind"][0],
                       f"never ({unsettled})" if unsettled else worst(windy, 'control_convergence_time_s', "s"),
                       definition,
-                      (f"never: with the wind, the command of {_named(unsettled)} never stays within the band to the "
-                       f"end of the record, {GUST_NEVER_ENDS}; " if unsettled else "")
+                      (f"never: with the wind, the command of {_named(unsettled)} never stays within the band for "
+                       f"{hold} or more to the end of the record, {GUST_NEVER_ENDS}; " if unsettled else "")
                       + "the paper's inputs settle within about 150 s"),
         ComparisonRow("Closest approach between two UAVs (ours only)", "not reported",
                       f"{calm['closest_approach']['distance_m']:.3g} m (no wind), "
