@@ -133,9 +133,9 @@ def test_the_control_rows_say_why_they_differ_from_the_paper():
                                        "largest over the UAVs")
     assert rows[2].remark == ("never: with the wind, the command of F1 never stays within the band for 5 s or more "
                               "to the end of the record, for eq. 25's gust, V_dmax rand(-1, 1) sin(2 pi t) + "
-                              "U(-pi, pi) with V_dmax drawn once for the whole run, never dies out as eq. 24's ramp does at t2, and the "
-                              "commands answer it once the headings turn across the wind (docs/flight.md, section "
-                              "12); the paper's inputs settle within about 150 s")
+                              "U(-pi, pi) with V_dmax drawn once for the whole run, never dies out as eq. 24's ramp "
+                              "does at t2, and the commands answer it once the headings turn across the wind "
+                              "(docs/flight.md, section 12); the paper's inputs settle within about 150 s")
     gusty = windy.copy(deep=True)
     gusty["u_cmd"].loc[{"agent": "L"}] = 5.0 * np.sin(3.0 * t)[:, None]
     everyone = paper_control_rows(calm, gusty)[2]
