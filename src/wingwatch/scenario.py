@@ -20,7 +20,6 @@ import dataclasses
 import functools
 import json
 import math
-import os
 import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
@@ -1670,9 +1669,6 @@ def load_scenario(path: str | Path) -> Scenario:
     keeps that label (``source_file``) for the errors of building it
     (``wingwatch check`` and ``run`` name the file for those too).
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise ScenarioError(f"load_scenario: path must be a scenario file's path (a str or pathlib.Path) or a "
-                            f"built-in scenario's name, got {type(path).__name__} {path!r:.80}")
     data, text, resolved = read_toml(path, "scenario", BUILTIN_SCENARIOS, builtin_scenario_path)
     label = file_label(path, "scenario", BUILTIN_SCENARIOS)
     with naming_file(label):

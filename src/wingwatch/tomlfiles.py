@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 import tomllib
 from collections.abc import Mapping
@@ -38,8 +39,12 @@ def read_toml(path: str | Path, kind: str, builtin_names: Iterable[str] = (),
     """Read a TOML file, or a built-in one by name; return (data, text, resolved path).
 
     ``kind`` ("scenario", "campaign") names the file in error messages;
-    one that does not exist is an :class:`~wingwatch.errors.InputFileMissingError`.
+    one that does not exist is an :class:`~wingwatch.errors.InputFileMissingError`, and a ``path`` that is
+    no path a ScenarioError naming ``load_<kind>``'s argument.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ScenarioError(f"load_{kind}: path must be a {kind} file's path (a str or pathlib.Path) or a "
+                            f"built-in {kind}'s name, got {type(path).__name__} {path!r:.80}")
     path = Path(path)
     if builtin_path is not None and _builtin_name(path, builtin_names):
         path = builtin_path(str(path))

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import tomllib
 from pathlib import Path
@@ -391,9 +390,6 @@ def builtin_campaign_path(name: str) -> Path:
 
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign TOML file (or a built-in name)."""
-    if not isinstance(path, (str, os.PathLike)):
-        raise ScenarioError(f"load_campaign: path must be a campaign file's path (a str or pathlib.Path) or a "
-                            f"built-in campaign's name, got {type(path).__name__} {path!r:.80}")
     data, text, resolved = read_toml(path, "campaign", BUILTIN_CAMPAIGNS, builtin_campaign_path)
     return parse_campaign(data, source_text=text, source_dir=resolved.parent,
                           source=file_label(path, "campaign", BUILTIN_CAMPAIGNS))
