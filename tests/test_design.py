@@ -480,11 +480,11 @@ def test_bad_options_are_refused():
     (dict(sweep_points="abc"), "sweep_points must be an integer"),
     (dict(sweep_points=True), "sweep_points must be an integer"),
     (dict(sweep_points=3.7), "sweep_points must be an integer"),
-    (dict(backoff="x"), "backoff must be a number"),
-    (dict(objective="min_gain", gamma="abc"), "gamma must be a number"),
+    (dict(backoff="x"), "backoff must be a non-negative finite number, got .x."),
+    (dict(objective="min_gain", gamma="abc"), "gamma must be a positive finite number, got .abc."),
     (dict(gamma=0.3), "gamma = 0.3 is only used with objective 'min_gain'"),
-    (dict(rho1="0.5"), "rho1 must be a number"),
-    (dict(mu=True), "mu must be a number"),
+    (dict(rho1="0.5"), "rho1 must be a positive finite number"),
+    (dict(mu=True), "mu must be a positive finite number, got True"),
     (dict(pinned="no"), "pinned must be true or false"),
     (dict(reduce_outputs="no"), "reduce_outputs must be true or false"),
     (dict(solver=3), "solver must be one of"),
@@ -836,8 +836,8 @@ def test_a_design_file_cut_short_keeps_the_older_one_whole(paper_design, tmp_pat
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"mu": "x"}, "mu must be a number, got 'x'"),
-    ({"rho1": True}, "rho1 must be a number"),
+    ({"mu": "x"}, "mu must be a positive finite number, got 'x'"),
+    ({"rho1": True}, "rho1 must be a positive finite number"),
     ({"K2": "abc"}, "K2 must be a matrix of numbers"),
     ({"K3": [[1, "a"]]}, "K3 must be a matrix of numbers"),
     ({"K4": [[float("nan")] * 3]}, "K4 must hold finite numbers"),

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 
 from wingwatch.errors import ModelError
-from wingwatch.values import first_non_finite, is_number
+from wingwatch.values import checked_number, first_non_finite
 
 __all__ = ["frequency_response", "hinf_norm", "is_hurwitz", "marginal_band", "zoh_discretize", "spectral_abscissa"]
 
@@ -77,14 +77,10 @@ def _state_space(function: str, A, B=None, C=None, D=None) -> tuple[np.ndarray |
 
 def _checked_number(function: str, name: str, value, unit: str = "", *, positive: bool = True,
                     error: type[Exception] = ModelError) -> float:
-    """``value`` as a float when it is a finite real number, above 0 if ``positive`` (a step, a tolerance; a
-    margin may be any), or ``error`` naming ``function``, ``name`` (with its ``unit``) and the value."""
-    if isinstance(value, np.ndarray) and value.ndim == 0:
-        value = value.item()
-    if not is_number(value) or (positive and value <= 0):
-        raise error(f"{function}: {name} must be a {'positive ' if positive else ''}finite number{unit}, got "
-                    f"{value!r}")
-    return float(value)
+    """:func:`~wingwatch.values.checked_number` of a step or tolerance (``positive``; a margin may be any) given to
+    ``function``, which the message names."""
+    return checked_number(value, f"{function}: {name}", sign="positive" if positive else "any", unit=unit,
+                          error=error)
 
 
 def marginal_band(A: np.ndarray) -> float:

@@ -16,7 +16,7 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["is_number", "is_index", "checked_labels", "first_non_finite", "checked_event_times", "MAX_MAGNITUDE",
+__all__ = ["is_number", "checked_number", "is_index", "checked_labels", "first_non_finite", "checked_event_times", "MAX_MAGNITUDE",
            "magnitude_problem", "read_pole", "read_poles"]
 
 #: Largest magnitude of an estimator gain's entry, of a weight (rho1, rho2, mu) and of a link's weight. The
@@ -34,6 +34,33 @@ def is_number(value) -> bool:
     (True, False, False, False)
     """
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and bool(np.isfinite(value))
+
+
+_SIGNS = {"positive": ("positive ", lambda x: x > 0), "non-negative": ("non-negative ", lambda x: x >= 0),
+          "any": ("", lambda x: True)}
+
+
+def checked_number(value, name: str, *, sign: str = "positive", unit: str = "",
+                   error: type[Exception] = ScenarioError) -> float:
+    """``value`` as a float when it is a finite real number of the given ``sign`` ("positive", "non-negative" or
+    "any"; a 0-d array counts as its entry), or ``error`` saying what ``name`` (with its ``unit``) must be.
+
+    The one check behind a step, a tolerance, a weight or a margin given to a function, so that each refuses a
+    bool, a NaN or text with the same words.
+
+    >>> checked_number(0.01, "dt", unit=" (s)")
+    0.01
+    >>> checked_number(0.0, "dt", unit=" (s)")
+    Traceback (most recent call last):
+    ...
+    wingwatch.errors.ScenarioError: dt must be a positive finite number (s), got 0.0
+    """
+    adjective, holds = _SIGNS[sign]
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    if not is_number(value) or not holds(value):
+        raise error(f"{name} must be a {adjective}finite number{unit}, got {value!r}")
+    return float(value)
 
 
 def is_index(value, size: float = np.inf) -> bool:

@@ -30,7 +30,7 @@ from wingwatch.errors import DesignError, ModelError, caller_stacklevel
 from wingwatch.estimator import EstimatorGains
 from wingwatch.formatting import number
 from wingwatch.topology import PINNED_NOT_SIMULATED
-from wingwatch.values import MAX_MAGNITUDE
+from wingwatch.values import MAX_MAGNITUDE, checked_number
 
 __all__ = [
     "PINNED_NOT_SIMULATED", "design_to_dict", "placement_to_dict", "write_design_file", "write_placement_file",
@@ -184,9 +184,9 @@ def load_design_file(path, *, for_laplacian: bool | None = None) -> EstimatorGai
                           "or for_laplacian=False to load it for analysis without this warning",
                           PinnedDesignWarning, stacklevel=caller_stacklevel())
     weights = {k: data[k] for k in ("rho1", "rho2", "mu")}
-    for key, value in weights.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise DesignError(f"design file {path}: {key} must be a number, got {value!r}")
+    for key, value in weights.items():  # rho2 = 0: the decentralised estimator
+        checked_number(value, f"design file {path}: {key}", sign="non-negative" if key == "rho2" else "positive",
+                       error=DesignError)
     for key in ("K1", "K2", "K3", "K4"):
         try:
             gain = np.asarray(data[key], dtype=float)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from wingwatch.errors import DesignError
-from wingwatch.values import magnitude_problem
+from wingwatch.values import checked_number, magnitude_problem
 
 __all__ = ["DesignOptions", "SOLVERS", "BACKOFF", "PAPER_MU", "PAPER_MU_FAULT_SCALE"]
 
@@ -206,10 +205,5 @@ class DesignOptions:
 
 def require_number(value, name: str, positive: bool) -> None:
     """Raise :class:`~wingwatch.errors.DesignError` naming ``name`` unless ``value`` is a finite real number,
-    at least 0 (above 0 if ``positive``)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise DesignError(f"{name} must be a number, got {value!r}")
-    number = float(value)
-    if not np.isfinite(number) or number < 0 or (positive and number == 0):
-        raise DesignError(f"{name} must be a {'positive' if positive else 'non-negative'} "
-                          f"finite number, got {value!r}")
+    at least 0 (above 0 if ``positive``): :func:`~wingwatch.values.checked_number`'s check."""
+    checked_number(value, name, sign="positive" if positive else "non-negative", error=DesignError)
