@@ -974,6 +974,34 @@ def test_verify_gains_refuses_a_gamma_or_P_that_cannot_certify_anything_naming_i
     assert not check.ok and "does not prove stability" in check.failures[0]
 
 
+@pytest.mark.parametrize("region, message", [
+    (dict(decay_rate=float("nan")), r"decay_rate must be a non-negative finite number \(1/s\), got nan"),
+    (dict(decay_rate=-1.0), r"decay_rate must be a non-negative finite number \(1/s\), got -1\.0"),
+    (dict(decay_rate="2"), r"decay_rate must be a non-negative finite number \(1/s\), got '2'"),
+    (dict(disk=5.0), r"disk must be a pair \(centre, radius\) in 1/s, got 5\.0"),
+    (dict(disk="ab"), r"disk must be a pair \(centre, radius\) in 1/s, got 'ab'"),
+    (dict(disk=(1.0, 2.0, 3.0)), r"disk must be a pair"),
+    (dict(disk=(np.nan, 50.0)), r"disk centre must be a non-negative finite number \(1/s\), got nan"),
+    (dict(disk=(0.0, 0.0)), r"disk radius must be a positive finite number \(1/s\), got 0\.0"),
+])
+def test_verify_gains_refuses_a_pole_region_that_cannot_be_checked_naming_it(region, message):
+    """A NaN decay rate or disk radius used to fail no comparison, so any gains passed its check."""
+    with pytest.raises(DesignError, match=message):
+        verify_gains(paper_estimator(), Topology.paper_both_way(), **region)
+
+
+def test_verify_gains_checks_a_pole_region_given_as_an_array():
+    """The disk may be any pair (a numpy array too); its check agrees with the poles computed here."""
+    est, topo = paper_estimator(), Topology.paper_both_way()
+    poles = verify_gains(est, topo).poles
+    reach = float(np.abs(poles).max())  # the distance of the farthest pole from 0
+    assert verify_gains(est, topo, disk=np.array([0.0, 1.01 * reach])).ok
+    assert not verify_gains(est, topo, disk=np.array([0.0, 0.99 * reach])).ok
+    slowest = float(-poles.real.max())
+    assert verify_gains(est, topo, decay_rate=0.99 * slowest).ok
+    assert not verify_gains(est, topo, decay_rate=1.01 * slowest).ok
+
+
 def test_spectrum_region_refuses_malformed_fields_naming_them():
     with pytest.raises(DesignError, match=r"lo and hi must be real numbers, got lo = 'a'"):
         SpectrumRegion.interval("a", 3)

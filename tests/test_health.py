@@ -89,7 +89,7 @@ def test_thresholds_follow_gain_and_bound():
     assert peak.value >= rms.value
     with pytest.raises(DesignError, match="unknown threshold method"):
         DetectionThreshold.from_error_system(errors, 0.5, "median")
-    with pytest.raises(DesignError, match="bound must be > 0"):
+    with pytest.raises(DesignError, match=r"disturbance bound must be a finite number of m/s > 0, got 0\.0"):
         DetectionThreshold.from_error_system(errors, 0.0)
 
 
@@ -121,6 +121,31 @@ def test_an_empirical_threshold_needs_a_sample_period_and_a_window():
     with pytest.raises(DesignError, match=r"^DetectionThreshold\.empirical window must be a finite number of s >= 0, "
                                           r"got nan$"):
         DetectionThreshold.empirical(np.ones(30), 0.1, window=np.nan)
+
+
+@pytest.mark.parametrize("settings, message", [
+    ({"quantile": 1.5}, r"DetectionThreshold\.empirical quantile must be a number in \[0, 1\], got 1\.5"),
+    ({"quantile": "high"}, r"DetectionThreshold\.empirical quantile must be a number in \[0, 1\], got 'high'"),
+    ({"margin": 0.0}, r"threshold margin must be a finite number > 0, got 0\.0"),
+    ({"margin": "1.2"}, r"threshold margin must be a finite number > 0, got '1\.2'"),
+])
+def test_an_empirical_threshold_refuses_a_quantile_or_margin_naming_it(settings, message):
+    """quantile = 1.5 raised numpy's bare ValueError, a margin as text a TypeError of '*'; margin 0 gave J_th = 0,
+    a monitor that alarms at once."""
+    with pytest.raises(DesignError, match=rf"^{message}$"):
+        DetectionThreshold.empirical(np.ones(30), 0.1, **settings)
+    assert DetectionThreshold.empirical(np.ones(30), 0.1, window=0.5, quantile=1.0, margin=2.0).value == 2.0
+
+
+@pytest.mark.parametrize("settings, message", [
+    ({"disturbance_bound": "1"}, r"disturbance bound must be a finite number of m/s > 0, got '1'"),
+    ({"disturbance_bound": np.inf}, r"disturbance bound must be a finite number of m/s > 0, got inf"),
+    ({"disturbance_bound": 1.0, "margin": -1.0}, r"threshold margin must be a finite number > 0, got -1\.0"),
+])
+def test_a_threshold_from_the_error_system_refuses_a_bound_or_margin_naming_it(settings, message):
+    errors = ErrorSystem(paper_estimator(), Topology.paper_both_way())
+    with pytest.raises(DesignError, match=rf"^{message}$"):
+        DetectionThreshold.from_error_system(errors, **settings)
 
 
 @pytest.mark.parametrize("window", [-1, 0, 2.0, True])

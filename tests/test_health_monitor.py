@@ -107,10 +107,15 @@ def test_bad_monitor_settings():
     ("confirm", 2.5, r"confirm must be a whole number of evaluations >= 1, got 2\.5"),
     ("confirm", 0, r"confirm must be a whole number of evaluations >= 1, got 0"),
     ("confirm", True, r"confirm must be a whole number of evaluations >= 1, got True"),
+    ("recovery_fraction", "0.5", r"recovery_fraction must be a number in \(0, 1\] \(of J_th\), got '0\.5'"),
+    ("recovery_fraction", np.nan, r"recovery_fraction must be a number in \(0, 1\] \(of J_th\), got nan"),
+    ("degraded_fraction", 0.0, r"degraded_fraction must be a number in \(0, 1\] \(of J_th\), got 0\.0"),
+    ("crosstalk_fraction", "x", r"crosstalk_fraction must be a number in \[0, 1\), got 'x'"),
+    ("crosstalk_fraction", 1.0, r"crosstalk_fraction must be a number in \[0, 1\), got 1\.0"),
 ])
 def test_monitor_settings_of_the_wrong_kind_are_refused_at_construction(setting, value, message):
-    """accommodate="no" switched accommodation on, confirm=2.5 was taken, and a float threshold failed only in run()
-    ('float' object has no attribute 'method')."""
+    """accommodate="no" switched accommodation on, confirm=2.5 was taken, a float threshold failed only in run()
+    ('float' object has no attribute 'method'), and a fraction given as text raised a bare TypeError of '<'."""
     from wingwatch.health import DetectionThreshold
 
     threshold = DetectionThreshold(1.0, "rms", 2.0, "test")

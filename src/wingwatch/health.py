@@ -65,6 +65,12 @@ def _require(ok: bool, name: str, value, expected: str) -> None:
         raise DesignError(f"{name} must be {expected}, got {value!r}")
 
 
+def _require_margin(margin) -> None:
+    """Refuse (DesignError) a threshold's ``margin`` (the factor on the level it is derived from) unless a finite
+    number > 0."""
+    _require(is_number(margin) and margin > 0, "threshold margin", margin, "a finite number > 0")
+
+
 class BelowThresholdWarning(WingwatchWarning):
     """A fault's peak stays below the health monitor's detection threshold: alone it cannot be detected."""
 
@@ -287,8 +293,9 @@ class DetectionThreshold:
         your own, kept whatever the simulation's disturbances).
         """
         topology = errors.topology if topology is None else topology
-        if not disturbance_bound > 0:
-            raise DesignError(f"disturbance bound must be > 0, got {disturbance_bound}")
+        _require(is_number(disturbance_bound) and disturbance_bound > 0, "disturbance bound", disturbance_bound,
+                 "a finite number of m/s > 0")
+        _require_margin(margin)
         if not errors.is_hurwitz():
             raise DesignError(f"the error system (eq. 14) built from these gains with "
                               f"{errors.estimator.gains.weights_text()} is not Hurwitz: the largest real part of "
@@ -327,6 +334,9 @@ class DetectionThreshold:
                  sample_period, "a finite number of s > 0")
         _require(is_number(window) and window >= 0, "DetectionThreshold.empirical window", window,
                  "a finite number of s >= 0")
+        _require(is_number(quantile) and 0 <= quantile <= 1, "DetectionThreshold.empirical quantile", quantile,
+                 "a number in [0, 1]")
+        _require_margin(margin)
         values = np.asarray(fault_free_f_hat, dtype=float)
         if values.size == 0 or not np.all(np.isfinite(values)):
             raise DesignError("calibration data must be non-empty and finite")
@@ -674,13 +684,13 @@ class HealthMonitor(Supervisor):
             raise DesignError(f"common_cause_agents must be a whole number of UAVs >= 2, or 0 to raise no "
                               f"common_cause_suspected event; got {common_cause_agents!r}")
         self.common_cause_agents = common_cause_agents
-        if not 0 < recovery_fraction <= 1 or not 0 < degraded_fraction <= 1:
-            raise DesignError("recovery_fraction and degraded_fraction must lie in (0, 1]")
+        for name, fraction in (("recovery_fraction", recovery_fraction), ("degraded_fraction", degraded_fraction)):
+            _require(is_number(fraction) and 0 < fraction <= 1, name, fraction, "a number in (0, 1] (of J_th)")
         self.threshold, self.period, self.confirm = threshold, period, confirm
         self.recovery_fraction, self.degraded_fraction = recovery_fraction, degraded_fraction
         self.accommodate = accommodate
-        if not 0 <= crosstalk_fraction < 1:
-            raise DesignError(f"crosstalk_fraction must lie in [0, 1), got {crosstalk_fraction}")
+        _require(is_number(crosstalk_fraction) and 0 <= crosstalk_fraction < 1, "crosstalk_fraction",
+                 crosstalk_fraction, "a number in [0, 1)")
         self.crosstalk_fraction = crosstalk_fraction
         self.topology = topology
         self._cached_estimator = None  # the gains the per-graph results are cached for (_use_gains)

@@ -16,8 +16,8 @@ import numpy as np
 
 from wingwatch.errors import ScenarioError
 
-__all__ = ["is_number", "checked_number", "is_index", "checked_labels", "first_non_finite", "checked_event_times", "MAX_MAGNITUDE",
-           "magnitude_problem", "read_pole", "read_poles"]
+__all__ = ["is_number", "checked_number", "is_index", "checked_labels", "first_non_finite", "checked_event_times",
+           "MAX_MAGNITUDE", "magnitude_problem", "read_pole", "read_poles"]
 
 #: Largest magnitude of an estimator gain's entry, of a weight (rho1, rho2, mu) and of a link's weight. The
 #: estimator's matrices are products of them with the model and of the graph's eigenvalues (A1 of eq. 16 holds

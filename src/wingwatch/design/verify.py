@@ -24,6 +24,7 @@ from wingwatch.errors import DesignError
 from wingwatch.estimator import STACKED_NORM_LIMIT, ErrorSystem, IntermediateEstimator
 from wingwatch.formatting import complex_number, listed, number
 from wingwatch.topology import DENSE_SPECTRUM_LIMIT, Topology
+from wingwatch.values import checked_number
 
 __all__ = ["Certificate", "Verification", "verify_gains", "still_certified", "points_to_check"]
 
@@ -292,6 +293,7 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
         raise DesignError(f"region must be a SpectrumRegion, got {type(region).__name__}")
     if gamma is not None:  # a NaN gamma passed every comparison: "PASSED ... vs certified nan"
         require_number(gamma, "gamma", positive=True)
+    decay_rate, disk = _checked_pole_region(decay_rate, disk)
     if P is not None:
         P = lyapunov_matrix(P, estimator.A1.shape[0])
     if isinstance(target, SpectrumRegion):
@@ -349,6 +351,22 @@ def verify_gains(estimator: IntermediateEstimator, target, gamma: float | None =
                         warnings=warn, failures=failures, ok=not failures, checked=checked,
                         eigenvalues=points, poles=poles, mode_hinf=mode_hinf, certified=certified,
                         global_hinf_norm=global_norm, certificate=certificate)
+
+
+def _checked_pole_region(decay_rate, disk) -> tuple[float | None, tuple[float, float] | None]:
+    """(decay rate, (disk centre, disk radius)) as floats, 1/s, each None if not asked for; DesignError naming the
+    one that is not a non-negative decay rate, or a pair of a non-negative centre and a positive radius (the disk
+    |s + centre| < radius of :class:`~wingwatch.design.options.DesignOptions`)."""
+    if decay_rate is not None:
+        decay_rate = checked_number(decay_rate, "decay_rate", sign="non-negative", unit=" (1/s)", error=DesignError)
+    if disk is not None:
+        try:
+            centre, radius = None if isinstance(disk, (str, bytes)) else disk
+        except (TypeError, ValueError):
+            raise DesignError(f"disk must be a pair (centre, radius) in 1/s, got {disk!r}") from None
+        disk = (checked_number(centre, "disk centre", sign="non-negative", unit=" (1/s)", error=DesignError),
+                checked_number(radius, "disk radius", unit=" (1/s)", error=DesignError))
+    return decay_rate, disk
 
 
 def _check_certificate(estimator, P, region, gamma, decay_rate, disk, failures, warn):
