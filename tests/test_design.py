@@ -1118,3 +1118,23 @@ def test_a_comparison_with_a_design_that_is_not_stable_says_so_instead_of_failin
     assert overshoot[1] == "not stable" and rows["H-inf norm w = [d; df/dt] -> e_f"][1] == "inf"
     assert float(rows["slowest pole real part (1/s)"][1]) > 0 and overshoot[0] != "not stable"
     assert "flipped poles (not stable: no step response):" in comparison.report()
+
+
+@pytest.mark.parametrize("smallest, cap", [(3.7, None), (3.7, 50.0), (0.02, None), (1234.5, None)])
+def test_the_gain_bound_search_finds_a_threshold_to_two_percent(smallest, cap):
+    """The search for the smallest feasible gain bound, on a predicate whose threshold is known."""
+    from wingwatch.design.synthesis import _bisected
+
+    found = _bisected(lambda bound: bound >= smallest, cap)
+    assert smallest <= found <= 1.02 * smallest
+
+
+def test_the_gain_bound_search_ends_when_every_bound_is_feasible():
+    """A predicate true down to 0 (gains near zero keep gamma) used to be halved some 1,100 times, an LMI solve each;
+    the search stops at the smallest bound it resolves, and refuses (None) a cap that is not feasible."""
+    from wingwatch.design.synthesis import _MIN_GAIN_BOUND, _bisected
+
+    calls = []
+    found = _bisected(lambda bound: calls.append(bound) or True, None)
+    assert 0 < found <= _MIN_GAIN_BOUND and len(calls) < 30  # 1 halved to 1e-6: 20 steps
+    assert _bisected(lambda bound: False, 10.0) is None

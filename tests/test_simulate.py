@@ -391,9 +391,11 @@ def test_bad_settings_raise_scenario_error(overrides, message):
     ("abc", r"'abc' \(could not convert string to float"),
     ([[0.0, 0.0], [0.0]], r"\[\[0\.0, 0\.0\], \[0\.0\]\] \("),
     ([0.0, "x", 0.0, 0.0], r"\[0\.0, 'x', 0\.0, 0\.0\]"),
+    (np.array([0.0, 1j, 0.0, 0.0]), r"array\(\[0\.\+0\.j, 0\.\+1\.j, .*\(a state is real: complex numbers"),
 ])
 def test_an_initial_state_that_is_no_numbers_is_refused_naming_it(initial_state, said):
-    """initial_state="abc" failed with numpy's bare 'could not convert string to float', naming no parameter."""
+    """initial_state="abc" failed with numpy's bare 'could not convert string to float', naming no parameter; a
+    complex one lost its imaginary part with a mere ComplexWarning."""
     with pytest.raises(ScenarioError, match=r"^initial_state must be numbers, of shape \(4,\) or \(4, 4\), got "
                                             + said):
         simple(initial_state=initial_state)

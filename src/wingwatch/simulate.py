@@ -310,6 +310,15 @@ def time_blocks(duration: float, dt: float, record_every: int, events: list[floa
         k = stop
 
 
+def _real_array(values) -> np.ndarray:
+    """``values`` as a float array; TypeError for complex numbers, whose imaginary part a cast to float drops with
+    no more than a ComplexWarning."""
+    given = np.asarray(values)
+    if np.iscomplexobj(given):
+        raise TypeError("a state is real: complex numbers have no place in it")
+    return np.array(given, dtype=float)
+
+
 @dataclass
 class Simulation:
     """A fully built simulation: estimator, graph, signals, control and time grid.
@@ -522,8 +531,8 @@ class Simulation:
             raise ConfigurationError(f"disturbance model has {counted(self.disturbances.n_disturbances, 'channel')}; "
                                      f"the model has {counted(model.n_disturbances, 'disturbance channel')}")
         try:
-            x0 = np.zeros((n_agents, model.n_states)) if self.initial_state is None else np.array(
-                self.initial_state, dtype=float)
+            x0 = np.zeros((n_agents, model.n_states)) if self.initial_state is None else _real_array(
+                self.initial_state)
         except (TypeError, ValueError) as exc:  # text, ragged lists, complex numbers
             raise ConfigurationError(f"initial_state must be numbers, of shape ({model.n_states},) or ({n_agents}, "
                                      f"{model.n_states}), got {self.initial_state!r:.80} ({exc})") from None

@@ -36,6 +36,11 @@ __all__ = ["DesignInfo", "DesignResult", "synthesize_gains", "centralized_design
 #: Largest multiplier tried when bracketing the smallest feasible gain bound.
 _MAX_GAIN_BOUND = 1e9
 
+#: Smallest gain bound the search for the smallest feasible one resolves: when every bound down to it is feasible
+#: (gains near zero keep gamma), it is the answer. Without it a search feasible all the way down halved its bound
+#: some 1,100 times, an LMI solve each, before float64 reached 0.
+_MIN_GAIN_BOUND = 1e-6
+
 #: What ``gain_bound`` caps (for Y = Y1 and Y2): ||P^-1 Y|| <= ||Y|| / lambda_min(P), so it bounds the gains'
 #: norms |[K1; K3]| and |[K2; K4]| from above, and is conservative (docs/design.md section 2).
 GAIN_BOUND_SURROGATE = "||Y|| / lambda_min(P)"
@@ -668,7 +673,7 @@ def _bisect_gain_bound(problem: _Problem, model, outputs, options, region) -> tu
 def _bisected(feasible, cap: float | None) -> float | None:
     """The smallest gain bound, to 2 %, at which ``feasible(bound)`` holds (monotone: true above some bound),
     looking below ``cap``; None when it fails at the cap. Without a cap it brackets the bound by factors of 4
-    from 1, up to :data:`_MAX_GAIN_BOUND` (None beyond)."""
+    from 1, up to :data:`_MAX_GAIN_BOUND` (None beyond); it resolves no bound below :data:`_MIN_GAIN_BOUND`."""
     if cap is not None:
         lo, hi = 0.0, float(cap)
         if not feasible(hi):
@@ -679,7 +684,7 @@ def _bisected(feasible, cap: float | None) -> float | None:
             lo, hi = hi, 4.0 * hi
             if hi > _MAX_GAIN_BOUND:
                 return None
-    while hi - lo > 0.02 * hi:
+    while hi - lo > 0.02 * hi and hi > _MIN_GAIN_BOUND:
         mid = 0.5 * (lo + hi)
         if feasible(mid):
             hi = mid
