@@ -320,6 +320,29 @@ def test_metrics_of_many_runs_refuse_bad_shapes_and_name_the_runs_that_are_not_f
         disturbance_ratios_of_runs(t, np.ones_like(d), d)
 
 
+def test_runs_known_to_be_finite_give_the_same_metrics_and_keep_the_shape_checks():
+    """known_finite (a campaign batch has selected its finite runs) skips only the second pass for NaN."""
+    from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_runs
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 20, 0.1)
+    f = np.where(t[None, :, None, None] >= 3.0, 1.0, 0.0) * np.ones((4, t.size, 2, 1))
+    f_hat = f + 0.01 * rng.standard_normal(f.shape)
+    d_without, d_with = rng.random((4, t.size, 2, 2)), rng.random((4, t.size, 2, 2))
+    for known in (False, True):  # each against the metrics of every run alone, checked
+        faults = fault_metrics_of_runs(t, f, f_hat, np.array([3.0, 3.0]), known_finite=known)
+        ratios = disturbance_ratios_of_runs(t, d_without, d_with, known_finite=known)
+        for r in range(4):
+            alone = fault_metrics_of_runs(t, f[r:r + 1], f_hat[r:r + 1], np.array([3.0, 3.0]))
+            assert all(np.array_equal(faults[name][r], alone[name][0], equal_nan=True) for name in alone)
+            ratio = disturbance_ratios_of_runs(t, d_without[r:r + 1], d_with[r:r + 1])
+            assert all(np.array_equal(ratios[name][r], ratio[name][0], equal_nan=True) for name in ratio)
+    with pytest.raises(SimulationError, match=r"f_hat must have shape \(4, 200, 2, 1\); got \(4, 199, 2, 1\)"):
+        fault_metrics_of_runs(t, f, f_hat[:, 1:], np.array([3.0, 3.0]), known_finite=True)
+    with pytest.raises(SimulationError, match=r"d must have shape \(4, 200, 2, 2\); got \(4, 200, 2, 1\)"):
+        disturbance_ratios_of_runs(t, d_without, d_with[..., :1], known_finite=True)
+
+
 def test_nan_or_minus_inf_onsets_and_bad_record_times_are_refused():
     """Only +inf means "no fault"; the time axis must be non-empty, finite and strictly increasing."""
     from wingwatch.metrics import disturbance_ratios_of_runs, fault_metrics_of_arrays, fault_metrics_of_runs

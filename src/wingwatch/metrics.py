@@ -200,7 +200,7 @@ def finite_runs(values: np.ndarray) -> np.ndarray:
 
 def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onsets: np.ndarray, settle: float = 5.0,
                           tolerance_fraction: float = 0.05, hold: float = 5.0, agents: list | None = None,
-                          ends: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                          ends: np.ndarray | None = None, *, known_finite: bool = False) -> dict[str, np.ndarray]:
     """The metrics of :func:`fault_estimation_metrics` for many runs at once, as arrays.
 
     ``t`` (T,) record times (s, finite, strictly increasing, T >= 1); ``f``
@@ -211,7 +211,9 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     one for all the channels of an agent; ``agents`` the N labels
     that errors name (default: the indices); ``ends`` (R, N) where each
     agent's window ends in each run (s: its departure, not NaN; +inf or None:
-    the run's end), records at or after it left out.
+    the run's end), records at or after it left out. ``known_finite``: the
+    caller kept only runs that :func:`finite_runs` passed, so that the check
+    is not made twice (a pass over each array; a campaign batch's does it).
     Returns metric name -> (R, N, q) array, NaN for a channel whose window
     holds no record (its UAV left before it began, or it begins after the
     last record: :func:`late_windows`, warned of as a
@@ -221,8 +223,8 @@ def fault_metrics_of_runs(t: np.ndarray, f: np.ndarray, f_hat: np.ndarray, onset
     """
     _check_window_settings(settle, tolerance_fraction, hold)
     t = _record_times(t)
-    f = _runs_array("f", f, t, ndim=4)
-    f_hat = _runs_array("f_hat", f_hat, t, f.shape)
+    f = _runs_array("f", f, t, ndim=4, known_finite=known_finite)
+    f_hat = _runs_array("f_hat", f_hat, t, f.shape, known_finite=known_finite)
     n_runs, n_times, n_agents, n_faults = f.shape
     if agents is not None and len(agents) != n_agents:
         raise SimulationError(f"agents must be one label per agent of f ({n_agents}); got "
@@ -358,12 +360,13 @@ def _record_times(t) -> np.ndarray:
     return t
 
 
-def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, ndim: int | None = None
-                ) -> np.ndarray:
+def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, ndim: int | None = None,
+                known_finite: bool = False) -> np.ndarray:
     """``values`` as a float array (R, T, ...) checked against the record times ``t`` (T,), ``shape`` and ``ndim``.
 
     Raises SimulationError naming the variable for a wrong shape, and for NaN
-    or infinite values the runs that hold them (when there are several runs).
+    or infinite values the runs that hold them (when there are several runs;
+    not looked for if ``known_finite``).
     """
     values = np.asarray(values, dtype=float)
     if (values.ndim < 2 or values.shape[1] != np.shape(t)[0] or (shape is not None and values.shape != shape)
@@ -371,7 +374,7 @@ def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, nd
         expected = (f"{tuple(shape)}" if shape is not None
                     else f"(runs, {np.shape(t)[0]}{', agent, fault' if ndim == 4 else ', ...'})")
         raise SimulationError(f"results variable {name} must have shape {expected}; got {values.shape}")
-    bad = np.flatnonzero(~finite_runs(values))
+    bad = np.flatnonzero(~finite_runs(values)) if not known_finite else np.empty(0, dtype=int)
     if bad.size:
         runs = f" (run(s) {', '.join(map(str, bad[:10].tolist()))})" if values.shape[0] > 1 else ""
         raise SimulationError(non_finite_message(name) + runs)
@@ -473,18 +476,18 @@ def disturbance_ratio_of_arrays(t: np.ndarray, d_without: np.ndarray, d_with: np
 
 
 def disturbance_ratios_of_runs(t: np.ndarray, d_without: np.ndarray, d_with: np.ndarray,
-                               floor_fraction: float = 0.05) -> dict[str, np.ndarray]:
+                               floor_fraction: float = 0.05, *, known_finite: bool = False) -> dict[str, np.ndarray]:
     """The readings of :func:`disturbance_ratio` for R runs at once: d (R, T, ...) each, finite; name -> (R,).
 
     NaN where a reading is undefined (no instant or window above the floor, or
-    a zero peak without wind).
+    a zero peak without wind). ``known_finite`` as for :func:`fault_metrics_of_runs`.
     """
     if not (is_number(floor_fraction) and 0 <= floor_fraction < 1):
         raise SimulationError(f"floor_fraction must be a number in [0, 1) (a fraction of the run's peak |d| without "
                               f"wind), got {floor_fraction!r}")
     t = _record_times(t)
-    d_without = _runs_array("d", d_without, t)
-    d_with = _runs_array("d", d_with, t, d_without.shape)
+    d_without = _runs_array("d", d_without, t, known_finite=known_finite)
+    d_with = _runs_array("d", d_with, t, d_without.shape, known_finite=known_finite)
     width = max(1, int(round(1.0 / float(t[1] - t[0])))) if t.size > 1 else 1
     lane_without, lane_with, pointwise, envelope = _disturbance_readings(time_major(d_without), time_major(d_with),
                                                                          floor_fraction, width)

@@ -212,8 +212,9 @@ def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, ends, agents: list, 
     """Kept metrics of R runs from their arrays (R, T, ...): name -> (R, agent, fault) or (R,).
 
     ``arrays`` holds ``f`` and ``f_hat``, and ``d`` and ``d_without_wind`` for
-    the disturbance ratios (NaN without ``d_without_wind``: no wind); ``ends``
-    (R, N) the agents' departure times (None: none recorded).
+    the disturbance ratios (NaN without ``d_without_wind``: no wind), of finite
+    runs only (:func:`_chunk_metrics` checked them); ``ends`` (R, N) the agents'
+    departure times (None: none recorded).
     """
     config = task.metrics
     per_run = {}
@@ -222,11 +223,12 @@ def _runs_metrics(t, arrays: dict[str, np.ndarray], onsets, ends, agents: list, 
             warnings.simplefilter("ignore", ShortRunWarning)
             per_run = fault_metrics_of_runs(t, arrays["f"], arrays["f_hat"], onsets, settle=config.settle,
                                             tolerance_fraction=config.tolerance_fraction, hold=config.hold,
-                                            agents=agents, ends=ends)
+                                            agents=agents, ends=ends, known_finite=True)
     out = {name: per_run[name][:, config.kept_positions(agents)] for name in config.fault}
     if config.disturbance_ratio:
         n_runs = arrays["f"].shape[0]
-        ratios = (disturbance_ratios_of_runs(t, arrays["d_without_wind"], arrays["d"]) if "d_without_wind" in arrays
+        ratios = (disturbance_ratios_of_runs(t, arrays["d_without_wind"], arrays["d"], known_finite=True)
+                  if "d_without_wind" in arrays
                   else dict.fromkeys(RATIO_VARIABLES, np.full(n_runs, np.nan)))
         out.update({variable: ratios[key] for key, variable in RATIO_VARIABLES.items()})
     return out
