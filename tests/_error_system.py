@@ -23,3 +23,22 @@ def bounded_real_lmi(P, A, B, C, gamma):
     return np.block([[P @ A + A.T @ P, P @ B, C.T],
                      [B.T @ P, -gamma * np.eye(nw), np.zeros((nw, nz))],
                      [C, np.zeros((nz, nw)), -gamma * np.eye(nz)]])
+
+
+def swept_norm(A, B, C, frequencies=np.logspace(-3, 3, 1200)):
+    """sup over w of sigma_max(C (j w I - A)^-1 B) by a log-spaced sweep refined around its peak (scipy's bounded
+    scalar search between the neighbouring grid points): the H-infinity norm of a stable (A, B, C), independently
+    of wingwatch.systems (no Hamiltonian bisection)."""
+    import scipy.optimize
+
+    eye = np.eye(A.shape[0])
+
+    def gain(w):
+        return np.linalg.svd(C @ np.linalg.solve(1j * w * eye - A, B), compute_uv=False)[0]
+
+    gains = [gain(w) for w in frequencies]
+    k = int(np.argmax(gains))
+    low, high = frequencies[max(k - 1, 0)], frequencies[min(k + 1, len(frequencies) - 1)]
+    found = scipy.optimize.minimize_scalar(lambda w: -gain(w), bounds=(low, high), method="bounded",
+                                           options={"xatol": 1e-10 * high})
+    return max(gains[k], -found.fun, gain(0.0))

@@ -1312,9 +1312,11 @@ def test_a_copy_with_other_gains_warns_of_an_empirical_threshold_and_the_collisi
 
 def test_a_python_user_s_monitor_warns_once_of_the_faults_below_its_threshold():
     """Built in Python (no scenario), the monitor's J_th for |d| <= 1 with the paper's gains is 1.2 x 0.8625 =
-    1.035 (docs/math.md's gamma_d): F3's step of 0.5 (peak 0.5) and F1's ramp of 0.01 /s from 10 s to 20 s (peak
+    1.035 (README.md's gamma_d): F3's step of 0.5 (peak 0.5) and F1's ramp of 0.01 /s from 10 s to 20 s (peak
     0.1) stay below it, L's step of 2 does not, and F2's step from 20 s starts at the end of the run (never acts);
     each is named by its signal, in the order given. Before, only a scenario's build said so."""
+    from _error_system import mode_by_hand, swept_norm
+
     from wingwatch.estimator import ErrorSystem
     from wingwatch.health import BelowThresholdWarning, DetectionThreshold
     from wingwatch.presets import paper_estimator
@@ -1324,7 +1326,12 @@ def test_a_python_user_s_monitor_warns_once_of_the_faults_below_its_threshold():
 
     estimator, topology = paper_estimator(), Topology.paper_both_way()
     threshold = DetectionThreshold.from_error_system(ErrorSystem(estimator, topology), disturbance_bound=1.0)
-    assert threshold.value == pytest.approx(1.2 * 0.8625, rel=1e-3)
+    # gamma_d by a frequency sweep of each graph mode d -> e_f, assembled by hand from the model (eqs. 14-16)
+    r = estimator.model.n_disturbances
+    gamma_d = max(swept_norm(A_mode, E1[:, :r], Cf) for A_mode, E1, Cf in
+                  (mode_by_hand(estimator.model, estimator.gains, lam) for lam in (0.0, 2.0, 4.0)))
+    assert gamma_d == pytest.approx(0.8625, abs=5e-5)  # README.md and docs/design.md: gamma_d = 0.8625
+    assert threshold.value == pytest.approx(1.2 * gamma_d * 1.0, rel=1e-6)
     step, ramp = Step(0.5, onset=10.0), Ramp(0.01, onset=10.0)
     faults = FaultSchedule(4, 1, {3: [(0, step)], 0: [(0, Step(2.0, onset=10.0))], 1: [(0, ramp)],
                                   2: [(0, Step(0.1, onset=20.0))]})

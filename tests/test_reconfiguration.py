@@ -12,7 +12,7 @@ import xarray as xr
 from wingwatch.comms import CommunicationFailure
 from wingwatch.design import SpectrumRegion, synthesize_gains
 from wingwatch.errors import ScenarioError, SimulationError, TopologyError
-from wingwatch.estimator import ErrorSystem, IntermediateEstimator
+from wingwatch.estimator import IntermediateEstimator
 from wingwatch.presets import paper_estimator, paper_model
 from wingwatch.reconfigure import (CutOffByDepartureWarning, CutOffByRadioFailureWarning, FormationGraph,
                                    JoinedByRewiringWarning)
@@ -449,9 +449,17 @@ def test_results_of_earlier_versions_with_formation_events_under_the_leader_load
     assert [(t, k) for t, a, k, _ in _events(loaded) if a == "L"] == [(2.0, "fault_onset")]
     expected = [(5.0, "F2 link loss, F2 departure, gains uncertified")]
     raw = xr.load_dataset(old)
+    onsets = {a: t for t, a, k, _ in _events(new) if k == "fault_onset"}
+    assert onsets == {"L": 2.0, "F1": 2.0}
     for results in (new, loaded, raw):
         assert plots.event_times(results) == expected
-        assert plots.plot_faults(results, "f") is not None
+        fig = plots.plot_faults(results, "f")
+        # each panel: its agent's fault onset, and the events at 5 s; the formation's as the formation's
+        assert [[float(line.get_xdata()[0]) for line in ax.get_lines() if line.get_label() in ("fault onset", "event")]
+                for ax in fig.get_axes()] == [[onsets[agent], 5.0] if agent in onsets else [5.0]
+                                              for agent in new.agent.values.astype(str)]
+        texts = [text.get_text() for ax in fig.get_axes() for text in ax.texts]
+        assert "gains uncertified" in texts and "F2 link loss, departure" in texts
 
 
 class _LeavesInOneRun(Supervisor):
@@ -685,7 +693,10 @@ def test_the_reconfiguration_names_at_most_8_new_links_and_counts_the_rest():
 def test_a_gain_check_without_a_certificate_names_the_starting_graphs_norm_not_a_certified_one():
     """Inline gains have no certificate: their reference is the starting graph's norm ("above the certified"
     was said). The worst mode of the starting graph is lambda = 0 (norm 0.1234); the complete graph of 20 UAVs adds
-    the eigenvalue 20, whose norm 0.1245 is above it (an independent ErrorSystem on those eigenvalues says so)."""
+    the eigenvalue 20, whose norm 0.1245 is above it (each mode's norm by a frequency sweep of the mode assembled
+    by hand from the model, eqs. 14-16, not by wingwatch's ErrorSystem)."""
+    from _error_system import mode_by_hand, swept_norm
+
     from wingwatch.design import synthesize_gains
     from wingwatch.presets import paper_model
     from wingwatch.supervision import GainGuard
@@ -693,9 +704,12 @@ def test_a_gain_check_without_a_certificate_names_the_starting_graphs_norm_not_a
 
     estimator = synthesize_gains(paper_model(), Topology.paper_both_way()).estimator
     complete = Topology.family("complete", 20)
-    assert ErrorSystem(estimator, eigenvalues=[0.0, 20.0]).hinf_norm() == pytest.approx(0.12455, abs=5e-5)
+    mode_norm = {lam: swept_norm(*mode_by_hand(paper_model(), estimator.gains, lam)) for lam in (0.0, 2.0, 4.0, 20.0)}
+    start = max(mode_norm[lam] for lam in np.linalg.eigvalsh(Topology.paper_both_way().laplacian()).round(9))
+    assert start == mode_norm[0.0] and mode_norm[20.0] > start  # L's eigenvalues 0, 2, 2, 4; K_20's 0 and 20
     ok, reason = GainGuard(estimator, Topology.paper_both_way(), tolerance=0.0).check(estimator, [complete])
-    assert not ok and "rose to 0.1245, above the starting graph's norm 0.1234 (+0% allowed)" in reason
+    assert not ok and (f"rose to {mode_norm[20.0]:.4g}, above the starting graph's norm {start:.4g} (+0% allowed)"
+                       in reason)
     ok, reason = GainGuard(estimator, Topology.paper_both_way(), tolerance=0.0, certified_gamma=0.1).check(
         estimator, [complete])
     assert not ok and "above the certified gamma 0.1 (+0% allowed)" in reason
