@@ -18,6 +18,8 @@ import scipy.linalg
 
 from typer.testing import CliRunner
 
+from _error_system import mode_by_hand, swept_norm
+
 from wingwatch.design import (DesignOptions, InfeasibleDesignError, MuScaleWarning, UnverifiedDesignError,
                               synthesize_gains, write_design_file)
 from wingwatch.design import synthesis
@@ -101,13 +103,33 @@ def test_the_default_mu_on_a_large_fault_matrix_warns_and_the_advice_holds():
         assert_certified(result, graph)
 
 
-def test_a_mu_the_user_gives_is_kept_without_a_warning():
+@pytest.fixture(scope="module")
+def default_design():
+    """The lateral model's design on the paper's graph at the default mu (1.2, not given: it warns)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MuScaleWarning)
+        return synthesize_gains(lateral_model(), Topology.paper_both_way())
+
+
+def assert_same_design(result, reference):
+    """The same LMIs solved the same way: the same gamma and gains."""
+    assert result.gamma == pytest.approx(reference.gamma, rel=1e-6)
+    for name in ("Kbar1", "Kbar2"):
+        np.testing.assert_allclose(getattr(result.estimator.gains, name), getattr(reference.estimator.gains, name),
+                                   rtol=1e-6, atol=1e-9 * np.abs(getattr(reference.estimator.gains, name)).max())
+
+
+def test_a_mu_the_user_gives_is_kept_without_a_warning(default_design):
+    """mu = 1.2 given designs what the default mu designs, without the warning; gains that hold without the LMI
+    (gamma 0.47 at the gain bound, docs/design.md section 4)."""
     options = DesignOptions(mu=1.2)
     assert options.mu_given and not DesignOptions().mu_given and options == DesignOptions()
     with warnings.catch_warnings():
         warnings.simplefilter("error", MuScaleWarning)
         result = synthesize_gains(lateral_model(), Topology.paper_both_way(), options)
-    assert result.gamma == pytest.approx(0.4708, rel=1e-2)
+    assert_same_design(result, default_design)
+    assert_certified(result, Topology.paper_both_way())
+    assert result.gamma == pytest.approx(0.47, abs=0.005)  # docs/design.md: gamma = 0.47
 
 
 def failing_solves(monkeypatch, fails):
@@ -144,7 +166,7 @@ def lateral_scenario(**estimator):
                            "topology": {"preset": "paper_both_way"}, "estimator": {"gains": "design", **estimator}})
 
 
-def test_a_scenario_designing_without_mu_warns_and_records_the_mu_used(tmp_path):
+def test_a_scenario_designing_without_mu_warns_and_records_the_mu_used(tmp_path, default_design):
     """The scenario passes no mu it does not give (its other defaults are DesignOptions' own, Table 2's), so the
     design warns as the API's does; the gains, the options, the design file and the report hold mu = 1.2."""
     assert WEIGHT_DEFAULTS == {name: getattr(DesignOptions(), name) for name in WEIGHT_DEFAULTS}
@@ -154,7 +176,7 @@ def test_a_scenario_designing_without_mu_warns_and_records_the_mu_used(tmp_path)
     assert ADVICE in str(caught[0].message)
     options, result = info["design_options"], info["design_result"]
     assert not options.mu_given and gains.mu == options.mu == 1.2
-    assert result.gamma == pytest.approx(0.4708, rel=1e-2)  # the same design as DesignOptions(mu=1.2)'s
+    assert_same_design(result, default_design)  # the same design as the API's at mu = 1.2
     written = json.loads(write_design_file(result, tmp_path / "design.json").read_text())
     assert written["mu"] == written["options"]["mu"] == 1.2
     assert ", mu = 1.2, " in result.report()
@@ -162,16 +184,16 @@ def test_a_scenario_designing_without_mu_warns_and_records_the_mu_used(tmp_path)
 
 
 @pytest.mark.parametrize("estimator", [{"mu": 1.2}, {"design": {"mu": 1.2}}], ids=["estimator", "design-table"])
-def test_a_scenario_giving_mu_designs_without_the_warning(estimator):
+def test_a_scenario_giving_mu_designs_without_the_warning(estimator, default_design):
     scenario = lateral_scenario(**estimator)
     with warnings.catch_warnings():
         warnings.simplefilter("error", MuScaleWarning)
         gains, info = scenario.build_gains(scenario.build_model(), scenario.build_topology())
     assert info["design_options"].mu_given and gains.mu == 1.2
-    assert info["design_result"].gamma == pytest.approx(0.4708, rel=1e-2)
+    assert_same_design(info["design_result"], default_design)
 
 
-def test_wingwatch_design_warns_without_mu_and_not_with_it(tmp_path):
+def test_wingwatch_design_warns_without_mu_and_not_with_it(tmp_path, default_design):
     """The command's --mu defaults to not given: the warning is a `warning:` line; --mu 1.2 keeps it quiet, with
     the same design, and the design file records mu = 1.2 either way."""
     from wingwatch.cli import app
@@ -186,7 +208,8 @@ def test_wingwatch_design_warns_without_mu_and_not_with_it(tmp_path):
         assert result.exit_code == 0, result.output
         outputs[flags] = [line for line in result.output.splitlines() if line.startswith("warning:")]
         written = json.loads(out.read_text())
-        assert written["mu"] == written["options"]["mu"] == 1.2 and written["gamma"] == pytest.approx(0.4708, 1e-2)
+        assert written["mu"] == written["options"]["mu"] == 1.2
+        assert written["gamma"] == pytest.approx(default_design.gamma, rel=1e-6)  # the API's design at mu = 1.2
     assert [line.startswith("warning: the gain bound 200 holds this design back at the default mu = 1.2")
             for line in outputs[()]] == [True]
     assert outputs[("--mu", "1.2")] == []
@@ -210,9 +233,13 @@ def test_designs_that_fail_in_the_estimators_coordinates_are_solved_in_the_mu_fr
                "in the mu-free coordinates" in note for note in retried.info.messages)
     for result in (solved, retried):
         swept = assert_certified(result, topology)
-        assert result.gamma == pytest.approx(0.4593, rel=1e-3)
-        # the norm itself, below the certified bound (one P also proves the decay rate and the disk)
-        assert swept == pytest.approx(0.3651, rel=1e-2)
+        assert result.gamma == pytest.approx(0.4593, rel=1e-3)  # docs/design.md: "(gamma = 0.4593, verified)"
+        # the norm itself, below the certified bound (one P also proves the decay rate and the disk): that of
+        # the one mode A1 - rho1 Kb1 C1, assembled by hand from the model, the same for both
+        one_mode = swept_norm(*mode_by_hand(lateral_model(), result.estimator.gains, 0.0))
+        assert swept == pytest.approx(one_mode, rel=1e-3)
+    assert retried.gamma == pytest.approx(solved.gamma, rel=1e-3)
+    assert swept_norm(*mode_by_hand(lateral_model(), solved.estimator.gains, 0.0)) == pytest.approx(one_mode, rel=1e-2)
 
 
 def test_an_scs_failure_says_what_clarabel_did_in_the_same_call(monkeypatch):
