@@ -274,7 +274,10 @@ def test_an_unknown_rewire_rule_is_refused_as_the_simulation_is_built(simulation
         dataclasses.replace(simulation, rewire="nope")
     with pytest.raises(TopologyError, match="unknown rewire rule 3"):
         simulation.topology.remove_agent(1, rewire=3)
-    assert dataclasses.replace(simulation, rewire=lambda topology, groups, former: []).rewire is not None
+    def rule(topology, groups, former):
+        return []
+
+    assert dataclasses.replace(simulation, rewire=rule).rewire is rule  # a callable rule is accepted as given
 
 
 @pytest.mark.parametrize("record_dt", [5.0, 2.0])

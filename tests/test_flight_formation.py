@@ -37,8 +37,13 @@ def test_echelon_line_and_column():
 
 
 def test_large_formation_builds():
+    """10,000 UAVs in a V (default sweep 45 deg): follower k flies on the left arm for odd k, the right for even k,
+    ceil(k / 2) spacings back along its arm, (-r s cos 45 deg, +/- r s sin 45 deg)."""
     flight = FlightConfig(formation={"shape": "v", "spacing": 10.0}).build(10_000)
-    assert flight.offsets.shape == (10_000, 2)
+    expected = [(0.0, 0.0)] + [(-math.ceil(k / 2) * 10.0 * math.cos(math.pi / 4),
+                                (1 if k % 2 else -1) * math.ceil(k / 2) * 10.0 * math.sin(math.pi / 4))
+                               for k in range(1, 10_000)]
+    np.testing.assert_allclose(flight.offsets, expected, rtol=1e-12, atol=1e-9)
 
 
 def _error(data):

@@ -661,8 +661,11 @@ def test_an_initial_state_of_the_wrong_shape_is_refused_when_the_file_is_read(ch
 
 
 def test_an_initial_state_of_either_right_shape_is_accepted():
-    assert parse_scenario(_data(initial_state=[1.0, 0.0, 0.0, 0.0])).build().initial_state.shape == (4, 4)
-    assert parse_scenario(_data(initial_state=[[1.0, 0.0, 0.0, 0.0]] * 4)).build().initial_state.shape == (4, 4)
+    """One state (n,) is every UAV's; (N, n) gives each UAV its own row."""
+    shared = parse_scenario(_data(initial_state=[1.0, 0.0, 0.0, 0.0])).build().initial_state
+    assert shared.tolist() == [[1.0, 0.0, 0.0, 0.0]] * 4
+    rows = [[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.0, 0.0, 3.0, 0.0], [0.0, 0.0, 0.0, 4.0]]
+    assert parse_scenario(_data(initial_state=rows)).build().initial_state.tolist() == rows
 
 
 @pytest.mark.parametrize("changes, message", [

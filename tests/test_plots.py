@@ -1477,7 +1477,16 @@ def test_one_run_taken_from_a_batch_is_named_and_a_single_run_takes_no_other_pos
     for bad in (1, True, "Band"):
         with pytest.raises(ScenarioError, match=r"^run must be 0 or 'band' for the results of one run"):
             plots.plot_faults(batch.isel(run=0), run=bad)
-    assert plots.plot_faults(batch.isel(run=0), run="band") is not None
+    one = batch.isel(run=0)
+    banded = plots.plot_faults(one, "Faults", run="band")  # one run has no band: it is drawn as that run
+    assert banded.get_suptitle() == f"Faults (seed {seed})"
+    alone = plots.plot_faults(one, "Faults").get_axes()
+    assert len(banded.get_axes()) == len(alone) == one.sizes["agent"]
+    for i, (ax, axis) in enumerate(zip(banded.get_axes(), alone)):  # one panel per agent, L first
+        assert not ax.collections  # no shaded 5-95 % band
+        estimate = _lines(ax, r"estimate $\hat{f}$")
+        np.testing.assert_array_equal(estimate.get_ydata(), one["f_hat"].isel(agent=i, fault=0).values)
+        np.testing.assert_array_equal(estimate.get_ydata(), _lines(axis, r"estimate $\hat{f}$").get_ydata())
 
 
 def test_a_band_disturbance_comparison_gives_the_mean_of_the_runs_own_peak_ratios(batch):

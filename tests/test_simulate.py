@@ -781,7 +781,9 @@ def test_sampled_mode_matrices_tend_to_the_mode_dynamics():
     """exp(dt x mode poles) are the eigenvalues of the step maps, to first order as dt -> 0."""
     errors = ErrorSystem(_coupled_estimator(), Topology.paper_both_way())
     dt = 1e-6
-    for lam, step in zip(errors.eigenvalues, errors.sampled_mode_matrices(dt)):
+    steps = errors.sampled_mode_matrices(dt)
+    assert len(steps) == len(errors.eigenvalues) == 4  # one step map per mode of the paper's 4-UAV graph
+    for lam, step in zip(errors.eigenvalues, steps, strict=True):
         continuous = np.linalg.eigvals(errors.estimator.mode_matrix(lam))
         sampled = np.log(np.linalg.eigvals(step).astype(complex)) / dt
         distance = np.abs(continuous[:, None] - sampled[None, :])
