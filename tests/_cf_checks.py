@@ -7,11 +7,18 @@ import re
 import netCDF4
 import numpy as np
 
+from wingwatch.campaign.metric_labels import CF_UNITS
 from wingwatch.results import CONVENTIONS
+
+#: The ``units`` the files may give, each read by UDUNITS-2 (checked with cf_units): CF's of the metrics and sweep
+#: coordinates, and the paper's m/s^2 of u.
+UDUNITS = CF_UNITS | {"m/s^2"}
 
 
 def assert_follows_cf(path) -> None:
-    """The file ``path`` has the global ``Conventions``; every variable and coordinate a ``long_name``; no
+    """The file ``path`` has the global ``Conventions``; every variable and coordinate a ``long_name``, and every
+    number that is no flag ``units`` that UDUNITS reads (:data:`UDUNITS`) or else a ``comment`` (which says why it
+    has none: its channels' units differ, or the model gives none); no
     coordinate a ``_FillValue``; ``flag_values`` are arrays of their variable's type; no text is a
     variable-length NC_STRING (netCDF4 gives ``str`` as its dtype), text is NC_CHAR; a CF time coordinate
     (``axis`` T or ``standard_name`` time) has units '<unit> since <epoch>' (CF-1.10 section 4.4), and the
@@ -27,6 +34,9 @@ def assert_follows_cf(path) -> None:
             where = f"{path}: {name}"
             assert var.dtype is not str, f"{where} is an NC_STRING"
             assert isinstance(attrs.get("long_name"), str) and attrs["long_name"].strip(), f"{where} lacks long_name"
+            if var.dtype.kind in "iuf" and "flag_values" not in attrs:
+                assert attrs.get("units") in UDUNITS or ("units" not in attrs and attrs.get("comment")), \
+                    f"{where}: units {attrs.get('units')!r}, comment {attrs.get('comment')!r}"
             if var.dtype.kind == "S":
                 assert var.dtype == np.dtype("S1") and var.dimensions[-1] == f"{name}_strlen", where
             if "flag_values" in attrs:

@@ -1868,7 +1868,7 @@ def test_sweep_coordinates_carry_their_unit_as_cf_units_or_a_comment_in_the_resu
                          coords={"run": [0], "agent": ["L", "F1"], "fault": ["f1"]}).assign_coords(
         _point_coords(manifest))
     expected = {"rate": {"units": "1/s"}, "omega": {"units": "rad/s"}, "onset": {"units": "s"},
-                "uavs": {"comment": "in UAVs"}, "amp": {"comment": "in model units"}, "mu": {}, "wind": {},
+                "uavs": {"comment": "in UAVs"}, "amp": {"comment": "in model units"}, "mu": {"units": "1"}, "wind": {},
                 "dyn": {"comment": "in m/s"}}  # a JSON text of numbers: units would be of the text
     write_summary(summarize(results), tmp_path)
     with xr.open_dataset(tmp_path / "summary.nc") as stored:
@@ -3591,6 +3591,8 @@ def test_every_file_of_a_campaign_follows_cf(reference_dir, reference, tmp_path)
     with netCDF4.Dataset(tmp_path / "summary.nc") as nc:
         for name in ("wind", "has_wind"):
             assert nc[name].dtype == np.int8 and nc[name].flag_meanings == "false true", name
+        for name in ("gamma_d", "certified_gamma"):  # gains d -> e_f, m/s to none on the paper's model: not "1"
+            assert "units" not in nc[name].ncattrs() and nc[name].comment.startswith("in model units"), name
     with xr.open_dataset(tmp_path / "summary.nc") as summary:
         assert summary["wind"].dtype == bool and summary["wind"].values.tolist() == reference["wind"].values.tolist()
         assert summary["point_label"].values.tolist() == reference["point_label"].values.tolist()

@@ -268,3 +268,14 @@ def test_the_pages_have_the_examples_listed():
     assert "sim." in EXAMPLES["README.md", 2].code and "sim = " in EXAMPLES["README.md", 1].code
     assert "DrydenLikeGust()" in EXAMPLES["failures.md", 3].code
     assert "class DrydenLikeGust" in EXAMPLES["failures.md", 2].code
+
+
+def test_the_matlab_reads_of_text_remove_its_nul_padding():
+    """Text is a char array padded with NUL bytes, which MATLAB's cellstr keeps (it removes whitespace only):
+    every cellstr(ncread(...)) a page shows is inside deblank (campaigns.md read the statistics' names without)."""
+    from _doc_examples import page_path
+
+    for page in ["README.md", *sorted(path.name for path in (TESTS.parent / "docs").glob("*.md"))]:
+        text = page_path(page).read_text()
+        for match in re.finditer(r"cellstr\(ncread", text):
+            assert text[:match.start()].endswith("deblank("), (page, text.count("\n", 0, match.start()) + 1)

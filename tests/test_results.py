@@ -128,7 +128,9 @@ def test_the_units_of_each_channel_are_coordinates_and_survive_a_file(tmp_path, 
             assert read["x"].sel(state="omega")["state_units"].item() == "rad/s"
             assert read["u"].attrs["units"] == read["u_cmd"].attrs["units"] == "m/s^2"
             assert read["d"].attrs["units"] == "m/s"
-            assert "units" not in read["f"].attrs and "comment" not in read["f"].attrs  # unknown: nothing to name
+            assert "units" not in read["f"].attrs  # unknown, which the comment says (it said nothing)
+            assert read["f"].attrs["comment"] == ("in model units: the model gives its fault channels no unit "
+                                                  "(fault_units)")
 
 
 def test_a_single_unit_of_every_channel_is_the_variable_s_units():
@@ -211,7 +213,7 @@ def test_the_time_coordinates_are_elapsed_seconds_that_xarray_keeps_as_numbers(t
     from _cf_checks import assert_follows_cf
 
     time = xr.DataArray([0.0, 0.1, 0.2, 0.3], dims="time", attrs={"units": "s", "axis": "T"})  # an older file's
-    ds = xr.Dataset({"f": ("time", np.ones(4), {"long_name": "fault"})}, coords={"time": time})
+    ds = xr.Dataset({"f": ("time", np.ones(4), {"long_name": "fault", "units": "1"})}, coords={"time": time})
     path = write_results(ds, tmp_path / "older.nc")
     assert_follows_cf(path)
     with xr.open_dataset(path) as opened:  # xarray's defaults, not load_results

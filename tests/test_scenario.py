@@ -773,8 +773,9 @@ _PAPER_FAULT_WITHOUT_UNITS = {"f", "f_hat"}
 @pytest.mark.parametrize("name", sorted(BUILTIN_SCENARIOS))
 def test_every_recorded_variable_of_a_shipped_scenario_has_its_units(name):
     """A unit for each channel of every trajectory variable (``units``, or for mixed ones a ``comment`` naming
-    the units coordinate, each entry of which is then given), bar the documented exceptions: a MATLAB reader's
-    ``ncreadatt(f, 'u', 'units')`` fails on a variable without one (multi_fault gave none for x, u, d)."""
+    the units coordinate, each entry of which is then given), bar the documented exceptions, whose ``comment``
+    says they are in model units (f, y had nothing): a MATLAB reader's ``ncreadatt(f, 'u', 'units')`` fails on a
+    variable without one (multi_fault gave none for x, u, d)."""
     from wingwatch.presets import paper_model
 
     scenario = load_scenario(name)
@@ -786,7 +787,11 @@ def test_every_recorded_variable_of_a_shipped_scenario_has_its_units(name):
         exempt |= _PAPER_FAULT_WITHOUT_UNITS
     missing = []
     for variable, values in ds.data_vars.items():
-        if not {"time", "health_time"} & set(values.dims) or variable in exempt:
+        if not {"time", "health_time"} & set(values.dims):
+            continue
+        if variable in exempt:  # said in the file too: y's, f's comment (as the campaign's metrics of such an f)
+            assert variable == "health" or values.attrs["comment"].startswith("in model units: the model gives its "),\
+                variable
             continue
         channel = next((dim for dim in values.dims if f"{dim}_units" in ds.coords), None)
         if values.attrs.get("units"):

@@ -980,6 +980,7 @@ class HealthMonitor(Supervisor):
         self._accommodating = np.zeros((R, N), dtype=bool)
         self._additions: list[np.ndarray] = []  # what accommodation adds to the commands, (1, R, N, m) per instant
         self._input_units = model.input_units if self.accommodates else ()
+        self._fault_units = model.fault_units  # those of J and J_th (health_threshold)
         self._levels = np.full(R, self.threshold.value)  # J_th of each run, in fault units
         self._pending: dict[int, tuple[float, float]] = {}  # run -> (from when, s; the J_th recomputed for it)
         self._level_log: list[np.ndarray] = []  # J_th (P, R) at the instants of each call
@@ -1182,10 +1183,10 @@ class HealthMonitor(Supervisor):
             variables["accommodation"] = self._accommodation_output(squeeze)
         if self._levels_changed:
             levels = np.concatenate(self._level_log) if self._level_log else np.zeros((0,) + self._levels.shape)
-            variables["health_threshold"] = xr.Variable(
-                dims[:-1], levels[:, 0] if squeeze else levels,
-                {"long_name": "detection threshold J_th at each evaluation (recomputed after a change of the graph "
-                              "or the gains)", "threshold_method": self.threshold.method})
+            attrs = unit_attrs("detection threshold J_th at each evaluation (recomputed after a change of the graph "
+                               "or the gains)", "fault", self._fault_units)  # J: an RMS of f_hat
+            variables["health_threshold"] = xr.Variable(dims[:-1], levels[:, 0] if squeeze else levels,
+                                                        {**attrs, "threshold_method": self.threshold.method})
         return variables
 
     def _accommodation_output(self, squeeze: bool) -> xr.Variable:

@@ -168,13 +168,24 @@ def provenance_sentence(attrs: dict[str, str]) -> str:
     return f"Written by wingwatch {attrs['wingwatch_version']} on {attrs['date_created']}: `{command}`."
 
 
+def _matrix_attrs(long_name: str, dims: tuple[str, ...]) -> dict[str, str]:
+    """The attributes of a matrix on channel dims ``dims``: its entries have no one unit (each relates its row's
+    channel to its column's), which ``comment`` says instead of CF's ``units``."""
+    row, column = (dim.removesuffix("_from") for dim in dims)
+    return {"long_name": long_name, "comment": f"no single unit: each entry relates the unit of its {row} channel "
+                                               f"to that of its {column} channel ({row}_units, {column}_units)"}
+
+
 def setup_variables(model: LinearModel, gains: EstimatorGains, topology: Topology) -> dict[str, xr.Variable]:
-    """The results variables recording ``model``, ``gains`` and ``topology`` (see the module's table)."""
-    variables = {name: xr.Variable(dims, getattr(model, name), {"long_name": MATRIX_LONG_NAMES[name]})
+    """The results variables recording ``model``, ``gains`` and ``topology`` (see the module's table): the
+    matrices with a ``comment`` on their units, the weights rho1, rho2 and the scalar mu dimensionless (``units``
+    "1")."""
+    variables = {name: xr.Variable(dims, getattr(model, name), _matrix_attrs(MATRIX_LONG_NAMES[name], dims))
                  for name, dims in MATRIX_DIMS.items()}
     variables["state_from"] = xr.Variable("state_from", list(model.state_names), {
         "long_name": "the state a column of A multiplies"})  # a coordinate: named as its dimension
-    variables.update({name: xr.Variable(GAIN_DIMS.get(name, ()), getattr(gains, name), {"long_name": text})
+    variables.update({name: xr.Variable(GAIN_DIMS[name], getattr(gains, name), _matrix_attrs(text, GAIN_DIMS[name]))
+                      if name in GAIN_DIMS else xr.Variable((), getattr(gains, name), {"long_name": text, "units": "1"})
                       for name, text in GAIN_LONG_NAMES.items()})
     return {**variables, **_graph_variables(topology)}
 
@@ -201,12 +212,18 @@ def unit_attrs(long_name: str, channel: str, units: tuple[str, ...]) -> dict[str
     all its channels share one known unit. Where they differ (the paper's
     state: m, m, rad/s, rad) the units are those of the coordinate
     ``<channel>_units``, which ``comment`` names for readers that do not
-    show coordinates (MATLAB's ``ncread``).
+    show coordinates (MATLAB's ``ncread``); where the model gives none (the
+    paper's fault and outputs), ``comment`` says so, as the campaign's
+    metrics of such a fault do.
+
+    >>> unit_attrs("fault f", "fault", ("",))["comment"]
+    'in model units: the model gives its fault channels no unit (fault_units)'
     """
     if len(set(units)) == 1 and units[0]:
         return {"long_name": long_name, "units": units[0]}
     if not any(units):
-        return {"long_name": long_name}
+        return {"long_name": long_name,
+                "comment": f"in model units: the model gives its {channel} channels no unit ({channel}_units)"}
     return {"long_name": long_name, "comment": f"units per {channel} channel in the coordinate {channel}_units"}
 
 
@@ -226,10 +243,10 @@ def _graph_variables(topology: Topology) -> dict[str, xr.Variable]:
         "edge_sender": xr.Variable("edge", labels[gamma.col], {
             "long_name": "agent j whose information agent i receives: the column of Gamma[i, j] (eq. 5)"}),
         "edge_weight": xr.Variable("edge", gamma.data.astype(float), {
-            "long_name": "adjacency weight Gamma[i, j] of the starting graph (eq. 5)",
+            "long_name": "adjacency weight Gamma[i, j] of the starting graph (eq. 5)", "units": "1",
             "directed": int(topology.directed)}),
         "pinning": xr.Variable("agent", np.asarray(topology.pinning), {
-            "long_name": "leader pinning gain g_i of the starting graph (diagonal of G)"}),
+            "long_name": "leader pinning gain g_i of the starting graph (diagonal of G)", "units": "1"}),
     }
 
 

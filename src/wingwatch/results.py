@@ -69,7 +69,7 @@ COORDINATE_ATTRS = {
                                "40 s of a 40 s run at 0.1 s): the evaluation at t judges the estimates up to t"},
     "traj_time": {"long_name": f"elapsed time of the kept trajectory sample {_SINCE_START}", "units": "s",
                   "comment": "every trajectories.every s of the records' times (time), from 0"},
-    "run": {"long_name": "run index (the run draws its random streams from the seed and this index)"},
+    "run": {"long_name": "run index (the run draws its random streams from the seed and this index)", "units": "1"},
     "agent": {"long_name": "UAV label (L the leader, F1, F2, ... the followers)"},
     FORMATION_AGENT_DIM: {"long_name": "UAV label of every UAV of the formation, where the trajectories (agent) "
                                        "are of some of them ([simulation] record_agents)"},
@@ -78,7 +78,7 @@ COORDINATE_ATTRS = {
     "fault": {"long_name": "fault channel f (eq. 3)"},
     "disturbance": {"long_name": "disturbance channel d (eq. 3)"},
     "output": {"long_name": "measured output channel y (eq. 3)"},
-    "point": {"long_name": "index of the campaign's sweep point"},
+    "point": {"long_name": "index of the campaign's sweep point", "units": "1"},
     "statistic": {"long_name": "statistic over the runs of the sweep point (n: count of finite values)"},
 }
 

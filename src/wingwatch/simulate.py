@@ -1729,7 +1729,8 @@ def _with_events(ds: xr.Dataset, batch: _BatchRun, extra: list[dict]) -> xr.Data
     table = {
         "event_time": (np.array([e.time for e in events], dtype=float),
                        {"long_name": "time of the event since the start of the run", "units": "s"}),
-        "event_run": (np.array([e.run for e in events], dtype=np.int64), {"long_name": "run of the event"}),
+        "event_run": (np.array([e.run for e in events], dtype=np.int64),
+                      {"long_name": "run of the event", "units": "1"}),
         "event_agent": (np.array([FORMATION_AGENT if e.agent is None else labels[e.agent] for e in events],
                                  dtype=str), {"long_name": f"the UAV's label, or {FORMATION_AGENT!r} for the whole "
                                                            "formation"}),

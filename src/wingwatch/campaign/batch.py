@@ -544,5 +544,6 @@ def with_warnings(results: xr.Dataset, raised: Iterable[warnings.WarningMessage]
         "warning_message": ("warning", np.array([message for _, message in kinds], dtype=str),
                             {"long_name": "message of a warning raised while the batch was computed"}),
         "warning_count": ("warning", np.array([counts[kind] for kind in kinds], dtype=np.int64),
-                          {"long_name": "times the warning was raised while the batch was computed"}),
+                          {"long_name": "times the warning was raised while the batch was computed",
+                           "units": "1"}),
     })

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 __all__ = ["MetricLabel", "METRIC_LABELS", "metric_attrs", "FAULT_UNIT", "DIMENSIONLESS", "FRACTION", "COUNT",
            "CF_UNITS", "unit_attrs",
-           "SweepAxis", "SWEEP_AXES", "FIELD_UNITS", "sweep_axis", "sweep_attrs", "METRIC_DEFINITIONS",
+           "SweepAxis", "SWEEP_AXES", "FIELD_UNITS", "DIMENSIONLESS_FIELDS", "sweep_axis", "sweep_attrs",
+           "METRIC_DEFINITIONS",
            "METRIC_DEFINITION_CHANGES"]
 
 #: :attr:`MetricLabel.unit` of a metric in the unit of its fault channel (the model's ``fault_units``).
@@ -260,6 +261,10 @@ SWEEP_AXES = {
 
 _SECONDS = ("onset", "duration", "dt", "record_dt", "settle", "hold")  # fields (last path part) in seconds
 
+#: Scenario fields that are pure numbers: the weights rho1, rho2 of eq. 9 and the scalar mu of S = mu F^T (eq. 13),
+#: whose sweep coordinates :func:`sweep_attrs` gives ``units = "1"`` (their figure axes: no unit).
+DIMENSIONLESS_FIELDS = frozenset({"estimator.mu", "estimator.rho1", "estimator.rho2"})
+
 #: Units of scenario fields swept under their sweep name, by path ("[*]": any list index), for the fields
 #: that :data:`SWEEP_AXES` and the seconds of ``_SECONDS`` leave out. A fault is in the model's fault units
 #: (f enters eq. 3 through F; the paper gives it no physical unit), as the fault metrics are.
@@ -348,7 +353,13 @@ def sweep_attrs(path: str) -> dict[str, str]:
 
     Examples
     --------
+    The estimator's weights and scalar (:data:`DIMENSIONLESS_FIELDS`), which
+    the figures label without a unit, are CF's ``units = "1"``, as the
+    set-up's ``rho1``, ``rho2`` and ``mu`` are.
+
     >>> sweep_attrs("faults[1].rate_constant"), sweep_attrs("topology.n_agents"), sweep_attrs("estimator.mu")
-    ({'units': '1/s'}, {'comment': 'in UAVs'}, {})
+    ({'units': '1/s'}, {'comment': 'in UAVs'}, {'units': '1'})
     """
+    if path in DIMENSIONLESS_FIELDS:
+        return {"units": DIMENSIONLESS}
     return unit_attrs(sweep_axis(path, path).unit)

@@ -497,16 +497,21 @@ CONVERGENCE_ATTRS = {"long_name": "the estimation error of the point's starting 
                      "flag_meanings": "unknown diverge converge"}
 
 
+#: The unit of the H-infinity norms of :data:`DESIGN_FACTS`: a gain from d (and df/dt) to e_f, not dimensionless
+#: ("1") unless the fault and disturbance channels share a unit, which the paper's do not (m/s against none).
+_NORM_UNITS = ("in model units: a gain from d (disturbance_units; for certified_gamma, d and df/dt) to the fault "
+               "estimation error e_f (fault_units)")
+
 #: The design results of a sweep point that its set-up holds as attributes and the results and summary.nc carry
 #: as coordinates on ``point`` (summary.csv as columns): name -> the coordinate's attributes. NaN where not known.
 DESIGN_FACTS = {
     "gamma_d": {"long_name": "H-infinity norm d -> e_f of the point's estimation error system on its starting graph "
                              "(eq. 14; the worst mode's, or the stacked formation's on a directed graph of up to 24 "
                              "UAVs), as the health threshold uses it; inf where not Hurwitz, NaN for a graph of "
-                             "more than 500 UAVs (not computed)", "units": "1"},
+                             "more than 500 UAVs (not computed)", "comment": _NORM_UNITS},
     "certified_gamma": {"long_name": "the design's certified bound gamma on the H-infinity norm w -> e_f, w = [d; "
                                      "df/dt] (gains = \"design\", or a design file that holds it); NaN otherwise",
-                        "units": "1"},
+                        "comment": _NORM_UNITS},
 }
 
 
