@@ -306,7 +306,7 @@ def test_windowed_rms_over_chunks_against_a_direct_window():
 
         class estimator:
             class model:
-                n_faults, B, F, fault_names = 2, np.eye(2), np.eye(2), ("f1", "f2")
+                n_faults, B, F, fault_names, fault_units = 2, np.eye(2), np.eye(2), ("f1", "f2"), ("", "")
 
     for window_s, method in ((2.0, "rms"), (0.0, "rms"), (0.2, "rms"), (2.0, "peak")):
         from wingwatch.health import DetectionThreshold
@@ -501,7 +501,7 @@ class _ConstructedView:
 
     class estimator:
         class model:
-            n_faults, B, F, fault_names = 1, np.eye(1), np.eye(1), ("f1",)
+            n_faults, B, F, fault_names, fault_units = 1, np.eye(1), np.eye(1), ("f1",), ("",)
 
     def __init__(self):
         self.departed = np.zeros((1, 4), dtype=bool)
