@@ -1,9 +1,13 @@
-"""The top-level namespace: the main API objects are there, listed, and imported at first use only."""
+"""The top-level namespace: the main API objects are there, listed, and imported at first use only; the modules
+depend on one another in one direction."""
 
+import ast
 import importlib
 import subprocess
 import sys
+from pathlib import Path
 
+import networkx as nx
 import pytest
 
 import wingwatch
@@ -55,3 +59,47 @@ def test_importing_wingwatch_imports_none_of_the_simulation_stack_until_a_name_i
             "wingwatch.Simulation\n"
             "assert 'wingwatch.simulate' in sys.modules\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+#: Imports that run against the modules' direction, each with why: a section's factory of the runtime object it
+#: describes (the runtime module reads the section at its top, the section imports it when asked to build).
+UPWARD_IMPORTS = {("wingwatch.flight.config", "wingwatch.flight.source"): "FlightConfig.build"}
+
+
+def _imported_modules(tree: ast.Module, modules: set[str]) -> set[str]:
+    """The modules of ``modules`` that ``tree`` imports, at its top or in a function; not those imported for type
+    checking only (``if TYPE_CHECKING:``), which do not run."""
+    found = set()
+
+    class Imports(ast.NodeVisitor):
+        def visit_If(self, node: ast.If) -> None:
+            type_checking = isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
+            for child in (node.orelse if type_checking else [node.test, *node.body, *node.orelse]):
+                self.visit(child)
+
+        def visit_ImportFrom(self, node: ast.ImportFrom) -> None:
+            assert node.level == 0, "wingwatch imports absolutely"
+            found.update({node.module, *(f"{node.module}.{alias.name}" for alias in node.names)} & modules)
+
+        def visit_Import(self, node: ast.Import) -> None:
+            found.update({alias.name for alias in node.names} & modules)
+
+    Imports().visit(tree)
+    return found
+
+
+def test_the_modules_depend_on_one_another_in_one_direction():
+    """The graph of wingwatch's imports (package __init__ files included) has no cycle once the listed upward
+    imports are left out, and each listed one is still there (else the list is stale)."""
+    root = Path(wingwatch.__file__).parent
+    paths = {".".join(p.relative_to(root.parent).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in root.rglob("*.py")}
+    graph = nx.DiGraph()
+    for module, path in paths.items():
+        graph.add_node(module)
+        targets = _imported_modules(ast.parse(path.read_text(encoding="utf-8")), set(paths)) - {module}
+        graph.add_edges_from((module, target) for target in targets)
+    assert graph.number_of_nodes() > 50 and graph.number_of_edges() > 300  # the walk found the imports
+    assert set(UPWARD_IMPORTS) <= set(graph.edges)
+    graph.remove_edges_from(UPWARD_IMPORTS)
+    assert nx.is_directed_acyclic_graph(graph), f"import cycles: {list(nx.simple_cycles(graph))[:5]}"
