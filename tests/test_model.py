@@ -160,3 +160,14 @@ def test_bad_units_name_the_keyword(units, message):
     base = paper_model()
     with pytest.raises(ModelError, match=message):
         LinearModel(**{name: getattr(base, name) for name in "ABCEF"}, **units)
+
+
+def test_equal_models_compare_equal_and_models_that_differ_in_a_matrix_or_a_name_do_not():
+    model = paper_model()
+    twin = LinearModel(model.A.copy(), model.B.copy(), model.C.copy(), E=model.E.copy(), F=model.F.copy(),
+                       state_names=model.state_names, state_units=model.state_units,
+                       input_units=model.input_units, disturbance_units=model.disturbance_units)
+    assert twin == model and not twin != model  # it raised: "The truth value of an array ... is ambiguous"
+    assert LinearModel(model.A * 2, model.B, model.C, E=model.E, F=model.F) != model
+    assert LinearModel(model.A, model.B, model.C, E=model.E, F=model.F, state_names=("a", "b", "c", "d")) != model
+    assert model != "model"

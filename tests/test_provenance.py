@@ -82,6 +82,9 @@ def test_the_readers_rebuild_equal_objects(written):
         assert np.array_equal(getattr(read, field.name), getattr(gains, field.name)), field.name
     graph = topology_from_results(back)
     assert graph.signature() == topology.signature() and np.array_equal(graph.pinning, topology.pinning)
+    # and == says so, as for any equal objects (it raised on the arrays: "truth value ... is ambiguous")
+    assert rebuilt == model and read == gains and IntermediateEstimator(rebuilt, read) == sim.estimator
+    assert rebuilt != dataclasses.replace(model, state_units=()) and read != dataclasses.replace(gains, rho2=0.0)
 
 
 def test_a_run_rebuilt_from_its_file_gives_the_same_estimates_bit_for_bit(written):

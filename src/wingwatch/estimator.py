@@ -29,7 +29,7 @@ import numpy as np
 
 from wingwatch.errors import DesignError, ModelError, WingwatchWarning, caller_stacklevel
 from wingwatch.formatting import complex_number
-from wingwatch.model import LinearModel, as_matrix
+from wingwatch.model import LinearModel, as_matrix, same_fields
 from wingwatch.systems import (_checked_number, _hinf_norm, _is_hurwitz, _marginal_band, _spectral_abscissa,
                                _zoh_discretize)
 from wingwatch.topology import Topology
@@ -86,6 +86,10 @@ class EstimatorGains:
     rho1: float = 0.5
     rho2: float = 0.5
     mu: float = 1.2
+
+    def __eq__(self, other: object) -> bool:
+        """Equal gains: the same K1..K4 (``np.array_equal``) and weights (the generated ``==`` raised on arrays)."""
+        return same_fields(self, other)
 
     def __post_init__(self) -> None:
         for name in ("K1", "K2", "K3", "K4"):

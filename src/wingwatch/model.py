@@ -112,6 +112,22 @@ def unobservable_eigenvalues(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) ->
     return np.array(bad)
 
 
+def same_fields(first: object, second: object) -> bool:
+    """Whether two dataclasses of one type have equal fields, arrays by ``np.array_equal`` (NotImplemented for
+    another type): the ``==`` of the dataclasses that hold arrays (:class:`LinearModel`,
+    :class:`~wingwatch.estimator.EstimatorGains`)."""
+    if type(first) is not type(second):
+        return NotImplemented
+    for name in first.__dataclass_fields__:
+        mine, theirs = getattr(first, name), getattr(second, name)
+        if isinstance(mine, np.ndarray) or isinstance(theirs, np.ndarray):
+            if not np.array_equal(mine, theirs):
+                return False
+        elif mine != theirs:
+            return False
+    return True
+
+
 @dataclass(frozen=True)
 class StructureReport:
     """Structural facts about a :class:`LinearModel`, each with a sentence.
@@ -199,6 +215,14 @@ class LinearModel:
     fault_units: tuple[str, ...] = field(default=(), kw_only=True)
     disturbance_units: tuple[str, ...] = field(default=(), kw_only=True)
     output_units: tuple[str, ...] = field(default=(), kw_only=True)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal models: the same matrices (``np.array_equal``) and channel names and units.
+
+        The generated ``==`` compared the matrices as tuples of arrays and raised "The truth value of an array with
+        more than one element is ambiguous" for two equal models that are not the same object.
+        """
+        return same_fields(self, other)
 
     def __post_init__(self) -> None:
         A = as_matrix(self.A, "A")
