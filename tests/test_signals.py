@@ -168,6 +168,10 @@ def test_fault_signals_by_hand():
     np.testing.assert_allclose(from_onset, [0, 0, 0, -2.0, -2 * np.exp(-1.0)], rtol=1e-15)
     cosine = Sinusoid(0.5, 1.0, onset=20.0)
     np.testing.assert_allclose(cosine.value(t), [0, 0, 0, 0.5 * np.cos(20.0), 0.5 * np.cos(25.0)], rtol=1e-15)
+    shifted = Sinusoid(0.5, 1.0, onset=20.0, time_origin="onset")
+    np.testing.assert_allclose(shifted.value(t), [0, 0, 0, 0.5, 0.5 * np.cos(5.0)], rtol=1e-15)
+    for signal in (Exponential, Sinusoid):  # both say what t_ref is for each time_origin (Sinusoid left it undefined)
+        assert "t_ref = 0" in signal.__doc__ and "t_ref = onset" in signal.__doc__, signal.__name__
 
 
 def test_ramp_by_hand_rising_falling_and_saturated():

@@ -199,8 +199,17 @@ class Exponential(FaultSignal):
 class Sinusoid(FaultSignal):
     """f(t) = amplitude cos(angular_frequency (t - t_ref) + phase) for t >= onset.
 
-    ``angular_frequency`` >= 0 rad/s (a negative one is the same cosine
-    with the phase negated: give that instead). The paper's leader fault is 0.5 cos t from 20 s (absolute time).
+    ``amplitude`` in fault units, ``angular_frequency`` >= 0 rad/s (a negative one is the same cosine
+    with the phase negated: give that instead), ``phase`` in rad, ``onset`` in s.
+    ``time_origin="absolute"`` (t_ref = 0, the default) is the paper's printed form: its leader fault is
+    0.5 cos t from 20 s, which starts at 0.5 cos 20 = 0.204; ``"onset"`` (t_ref = onset) starts at
+    amplitude cos(phase), the full amplitude with phase 0.
+
+    Examples
+    --------
+    >>> [round(float(Sinusoid(0.5, 1.0, onset=20.0, time_origin=origin).value(np.array([20.0]))[0]), 3)
+    ...  for origin in ("absolute", "onset")]
+    [0.204, 0.5]
     """
 
     amplitude: float
