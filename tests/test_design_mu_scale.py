@@ -297,8 +297,22 @@ def test_when_every_solve_fails_the_message_says_what_both_solvers_did(monkeypat
     assert "(CLARABEL status: solver_error; in the mu-free coordinates it failed (status: solver_error))" in message
     assert ("CLARABEL failed numerically, which does not show that no gains exist. SCS, tried here, fails too: it "
             "failed (status: solver_error), and in the mu-free coordinates it failed (status: solver_error). Or "
-            "change mu: " + ADVICE + ". Or rescale the model (its units)") in message
+            "change mu: " + ADVICE + ". Or raise the gain bound (200 here), or rescale the model (its units)"
+            ) in message
     assert "Try the other solver" not in message
+
+
+def test_a_numerical_failure_on_a_model_of_moderate_mu_scale_names_mu_and_the_gain_bound(monkeypatch):
+    """A tester's aircraft model failed numerically at mu ||F||^2 = 73 (no smaller mu proposed there: below twice
+    the paper model's) and the message ended "... fails too: .... Or rescale the model (its units)", naming
+    neither mu nor the gain bound, though a smaller mu and a larger bound each solved it."""
+    failing_solves(monkeypatch, lambda problem: True)
+    with pytest.raises(InfeasibleDesignError) as caught:
+        synthesize_gains(paper_model(), Topology.paper_both_way(), DesignOptions(mu=1.2, gain_bound=300.0))
+    assert str(caught.value).endswith(
+        "Or try another mu (1.2 here: S = mu F^T sets the scale of the fault-estimate coordinates, and the "
+        "conditioning of the LMIs with it; docs/design.md section 4), raise the gain bound (300 here), or rescale "
+        "the model (its units)")
 
 
 def test_an_unstable_plant_is_not_called_infeasible_when_only_the_solver_fails(monkeypatch):
@@ -314,7 +328,8 @@ def test_an_unstable_plant_is_not_called_infeasible_when_only_the_solver_fails(m
     assert "probably have no solution" not in message
     assert ("CLARABEL finds gains that meet these requirements (a feasibility problem without gamma), so the "
             "failure is numerical, in the search for the smallest gamma. SCS, tried here, ") in message
-    assert "Or change mu: " + ADVICE + ". Or rescale the model (its units)" in message
+    assert ("Or change mu: " + ADVICE + ". Or raise the gain bound (200 here), or rescale the model (its units)"
+            in message)
     assert "Try the other solver" not in message
     monkeypatch.undo()
     for mu in (0.22, 0.0025):

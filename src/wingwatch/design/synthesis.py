@@ -811,9 +811,16 @@ def _unverified_message(attempt: _Attempt, region: SpectrumRegion, options: Desi
 
 def _numerical_advice(model: LinearModel, options: DesignOptions, other_solver) -> str:
     """What to try after a numerical failure: what the other solver did here (never "try" it after it failed),
-    a smaller mu when mu ||F||^2 is large, and rescaling the model."""
+    then what changes the LMIs' conditioning: mu (a smaller one, named, when mu ||F||^2 is large), the gain
+    bound, the model's units."""
     other = other_solver() if other_solver is not None else "Try the other solver"
-    return other + _sentence(_mu_advice(model, options), ". Or change mu: ") + ". Or rescale the model (its units)"
+    bound = f"raise the gain bound ({number(options.gain_bound)} here), or " if options.gain_bound else ""
+    advice = _mu_advice(model, options)
+    if advice:
+        return other + ". Or change mu: " + advice + ". Or " + bound + "rescale the model (its units)"
+    return (other + f". Or try another mu ({number(options.mu)} here: S = mu F^T sets the scale of the "
+            "fault-estimate coordinates, and the conditioning of the LMIs with it; docs/design.md section 4), "
+            + bound + "rescale the model (its units)")
 
 
 def _sentence(text: str, joint: str) -> str:
