@@ -771,3 +771,23 @@ def test_the_stacked_formation_panels_of_100_uavs_keep_their_texts_apart():
     assert len({ax.get_subplotspec().colspan for ax in panels}) == 1  # stacked in one column
     assert [ax.get_xlabel() for ax in panels] == ["", "", "right of L (m)"]
     assert overlapping_texts(fig) == [] and texts_outside(fig) == []
+
+
+def test_the_track_above_the_formation_panels_keeps_its_x_label_off_their_titles():
+    """collision (four UAVs flying 1.2 km straight on, slots 30-70 m behind the leader): the track, drawn to
+    scale, was centred in its taller cell, and its "ground position x (m)" hung over the middle panel's title
+    "(2) t = 39.99 s". It sits at the bottom of its cell now, where the layout left room for its labels."""
+    from _text_fit import overlapping_texts
+    from wingwatch.plots import PNG_DPI, lay_out
+
+    ds = v_formation(4, faulty=(), duration=60.0)
+    ds["pos_x"].values[:] = 20.0 * ds["time"].values[:, None] + np.array([0.0, -30.0, -30.0, -70.0])
+    ds["pos_y"].values[:] = np.array([0.0, 20.0, -20.0, 0.0])
+    fig = fp.plot_trajectories(ds)
+    lay_out(fig, PNG_DPI)  # as save_figure lays it out
+    track, panels = fig.axes[0], fig.axes[1:3 + 1]
+    assert all(ax.get_position().y1 < track.get_position().y0 for ax in panels)  # the panels under the track
+    assert overlapping_texts(fig) == []
+    renderer = fig.canvas.get_renderer()
+    assert all(not track.xaxis.label.get_window_extent(renderer).overlaps(ax.title.get_window_extent(renderer))
+               for ax in panels)

@@ -442,7 +442,11 @@ def _record_time(times: np.ndarray, k: int) -> str:
 
 def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
     """Figure, track axes and formation axes: in a row under a wide track, else in a column beside it; in a
-    single-column figure, in rows of up to three under the track."""
+    single-column figure, in rows of up to three under the track.
+
+    A track above the panels sits at the bottom of its cell (anchor "S"): drawn to scale, it is shorter than
+    the cell, and centred in it its x label hung below the room the layout left it, over the panels' titles
+    (``collision``: "ground position x (m)" ran into "(2) t = 39.99 s")."""
     aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
     settings = current_settings()
     if settings.column:  # two panels a row: three left each about an inch, crowded by its tick labels
@@ -451,13 +455,13 @@ def _track_figure(xlim, ylim, n_panels: int) -> tuple[Figure, Axes, list[Axes]]:
         track_height = float(np.clip((settings.width - 0.6) * aspect + 0.6, 1.0, 3.2))  # the track's box and labels
         fig = new_figure((7.0, 7.0), column=(settings.width, track_height + 1.8 * rows + 1.2))
         grid = fig.add_gridspec(1 + rows, columns, height_ratios=(track_height, *[1.8] * rows))
-        return fig, fig.add_subplot(grid[0, :]), [fig.add_subplot(grid[1 + k // columns, k % columns])
-                                                  for k in range(n_panels)]
+        return fig, fig.add_subplot(grid[0, :], anchor="S"), [fig.add_subplot(grid[1 + k // columns, k % columns])
+                                                              for k in range(n_panels)]
     if aspect < 0.6:
         track_height, panel_height = 6.6 * aspect, min(2.2, 6.6 / n_panels)
         fig = new_figure((7.0, track_height + panel_height + 2.0))
         grid = fig.add_gridspec(2, n_panels, height_ratios=(track_height, panel_height))
-        return fig, fig.add_subplot(grid[0, :]), [fig.add_subplot(grid[1, k]) for k in range(n_panels)]
+        return fig, fig.add_subplot(grid[0, :], anchor="S"), [fig.add_subplot(grid[1, k]) for k in range(n_panels)]
     track_height = float(np.clip(4.6 * aspect, 3.6, 6.5))
     fig = new_figure((7.0, track_height + 1.9))
     grid = fig.add_gridspec(n_panels, 2, width_ratios=(4.6, 2.0))
