@@ -469,6 +469,41 @@ def test_log_ticks_are_thinned_where_their_labels_would_run_together():
         assert [t.get_text() for t in ticks] == ["5", "10", "20", "50", "100", "200", "500", "1000"]  # wide: 1-2-5 kept
 
 
+def test_linear_ticks_of_a_narrow_spread_are_thinned_where_their_labels_would_run_together(figures):
+    """formation_size, 2 runs a point: the leader's RMS errors, 0.0418-0.0435, were ticked every 0.00025 on the
+    linear axis of the boxes: "0.041750.042000.04225..." in a 2.8 in panel; the histograms' axes alike."""
+    from wingwatch.plots import PNG_DPI, lay_out, style
+
+    uavs = ("topology.n_agents", [4, 8])
+    for sweep, name in (({"graph": GRAPH, "uavs": uavs}, "boxes"), ({"graph": GRAPH}, "histograms")):
+        results = campaign_results(sweep, runs=2, agents=("L", "F1", "F3"))
+        drawn = np.array([[0.04197685, 0.04208219], [0.04177156, 0.04181085], [0.04252494, 0.04246812],
+                          [0.04338283, 0.04350458]])[:results.sizes["point"]]  # the leader's, as the summary drew
+        results["rmse"].values[:] = drawn[:, :, None, None]
+        fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+        lay_out(fig, PNG_DPI)
+        with style():  # as save_figure draws it: matplotlib reads the tick labels' size when it picks the ticks
+            fig.draw_without_rendering()
+            for ax in panels(fig).values():
+                assert ax.get_xscale() == "linear"
+                low, high = ax.get_xlim()
+                ticks = [t for t in shown_ticks(ax.xaxis) if low <= t.get_position()[0] <= high]
+                assert len(ticks) >= 3 and disjoint([extent(t, fig) for t in ticks]), \
+                    (name, [t.get_text() for t in ticks])
+        figures.clear()
+
+
+def test_histogram_counts_are_ticked_at_whole_runs(figures):
+    """A histogram whose bars hold one run each ticked its "runs" axis 0.0, 0.2, ..., 1.0."""
+    results = campaign_results({"wind": WIND}, runs=3, agents=("F1",))
+    results["rmse"].values[:] = np.array([0.1, 0.2, 0.4, 0.8, 1.6, 3.2]).reshape(results["rmse"].shape)
+    fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
+    fig.draw_without_rendering()
+    (ax,) = panels(fig).values()
+    ticks = [tick for tick in ax.get_yticks() if ax.get_ylim()[0] <= tick <= ax.get_ylim()[1]]
+    assert ticks and all(float(tick).is_integer() for tick in ticks), ticks
+
+
 def test_box_rows_stop_at_the_cap_and_the_title_says_how_many(figures, monkeypatch):
     import wingwatch.campaign.summary as summary
 

@@ -855,6 +855,42 @@ def _fitting_log_locator(which: str, size: float):
     return FittingLogLocator(which, size)
 
 
+def _fitting_linear_locator(size: float):
+    """Ticks of a linear x axis as matplotlib's (``MaxNLocator`` with its 1-2-2.5-5 steps), fewer where their
+    labels, as the axis formats them (font ``size``, pt), would run together, measured at every draw.
+
+    (matplotlib leaves room for labels of about three characters: the boxes of a leader's RMS error over 0.0417
+    to 0.0435 were ticked every 0.00025, "0.041750.042000.04225" in a 2.9 in panel.)
+    """
+    from matplotlib.ticker import Locator, MaxNLocator
+
+    class FittingLinearLocator(Locator):
+        def __init__(self, size: float):
+            self.size = size  # the tick labels' font size (pt), of the style in force
+
+        def __call__(self):
+            return self.tick_values(*self.axis.get_view_interval())
+
+        def tick_values(self, vmin, vmax):
+            vmin, vmax = sorted((float(vmin), float(vmax)))
+            box = self.axis.axes.bbox
+            length = box.width * 72.0 / self.axis.axes.get_figure().dpi  # points
+            for nbins in range(9, 0, -1):
+                ticks = MaxNLocator(nbins=nbins, steps=[1, 2, 2.5, 5, 10]).tick_values(vmin, vmax)
+                shown = ticks[(ticks >= vmin - 1e-9 * (vmax - vmin)) & (ticks <= vmax + 1e-9 * (vmax - vmin))]
+                if len(shown) < 2 or vmax <= vmin:
+                    break
+                texts = self.axis.get_major_formatter().format_ticks(shown)
+                at = (shown - vmin) / (vmax - vmin) * length
+                sizes = [72.0 * _text_width([text], self.size) for text in texts]
+                if all(a1 - a0 >= (s0 + s1) / 2 + 0.5 * self.size
+                       for a0, a1, s0, s1 in zip(at, at[1:], sizes, sizes[1:])):
+                    break
+            return ticks
+
+    return FittingLinearLocator(size)
+
+
 def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
     """Common bin edges of a panel's histograms: 8-40 bins, as narrow as numpy's 'auto' bins of the narrowest point.
 
@@ -887,6 +923,7 @@ def _enclosing(edges: np.ndarray, samples: list[np.ndarray]) -> np.ndarray:
 def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[str], log: bool) -> None:
     """One outlined histogram per sweep point, all on the same bin edges."""
     from matplotlib.colors import to_rgba
+    from matplotlib.ticker import MaxNLocator
 
     _report_data(ax, any(values.size for values in samples))
     edges = _bin_edges(samples, log)
@@ -895,6 +932,7 @@ def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[
             ax.hist(values, bins=edges, histtype="stepfilled", facecolor=to_rgba(colours[k], 0.3),
                     edgecolor=colours[k], linewidth=1.0, label=labels[k] if len(labels) > 1 else None)
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: 0, 1, not 0.0, 0.2, ..., 1.0
 
 
 def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
@@ -1047,6 +1085,8 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         _reference_lines(ax, references.get(_reference_key(name, selection), ()), colours)
         if log:
             _log_axis(ax, "x", values)
+        else:
+            ax.xaxis.set_major_locator(_fitting_linear_locator(_tick_size("x")))
         ax.set_xlabel(metric_label(name))
         cell_sizes = None if sizes is None else sizes.sel(selection)
         _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
