@@ -1129,6 +1129,10 @@ def test_paper_layout_titles_name_the_scenario_as_the_flight_figures_do(monitore
     assert f"({name}, seed {seed})" in " ".join(same.get_suptitle().split())
 
 
+#: The legend's degraded state, J and J_th in math text as in the detection statistic's ("J_th" was drawn literally).
+DEGRADED_LABEL = "degraded: $J$ > 0.5 $J_{th}$ or radio lost"
+
+
 def test_the_health_timeline_legend_says_what_degraded_means_and_the_timeline_agrees(monitored):
     """The legend listed "degraded" without saying what it is: J above half of J_th (the monitor's
     degraded_fraction, recorded on the health variable) or a radio failure. J recomputed from f_hat
@@ -1140,7 +1144,7 @@ def test_the_health_timeline_legend_says_what_degraded_means_and_the_timeline_ag
     codes = health.sel(health_time=statistic["health_time"]).values  # the instants J is recomputed at
     degraded, nominal = codes == 1, codes == 0
     assert degraded.any() and (ratio[degraded] > 0.5 - 1e-9).all() and (ratio[nominal] <= 0.5 + 1e-9).all()
-    assert "degraded: J > 0.5 J_th or radio lost" in _legend_labels(plots.plot_health_timeline(monitored))
+    assert DEGRADED_LABEL in _legend_labels(plots.plot_health_timeline(monitored))
     older = monitored.copy()
     older["health"] = health.copy()
     del older["health"].attrs["degraded_fraction"]
@@ -1154,7 +1158,7 @@ def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     (ax,) = fig.get_axes()
     assert fig.get_suptitle() == "Health timeline without wind (plots_test, seed 3)"
     assert fig._suptitle.get_fontsize() == plots._STYLE["figure.titlesize"]  # drawn inside style()
-    assert _legend_labels(fig)[:4] == ["nominal", "degraded: J > 0.5 J_th or radio lost",  # every state, always,
+    assert _legend_labels(fig)[:4] == ["nominal", DEGRADED_LABEL,  # every state, always,
                                        "faulty: detected or collided", "left"]  # with what puts a UAV in it
     assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]
     t = monitored["health_time"].values

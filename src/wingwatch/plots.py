@@ -2708,7 +2708,9 @@ def _health_of_one_run(ds: xr.Dataset, figure: str, run: int, window: TimeWindow
 
 #: What a health state of the monitor's timeline means, for the legend: ``{fraction}`` the ``degraded_fraction``
 #: attribute of the ``health`` variable (wingwatch.health.HEALTH_STATE_RULES).
-_HEALTH_LABELS = {"degraded": "degraded: J > {fraction:g} J_th or radio lost", "faulty": "faulty: detected or collided"}
+#: J and J_th in math text, as the detection statistic's legend writes them (a literal "J_th" read as TeX source).
+_HEALTH_LABELS = {"degraded": "degraded: $J$ > {fraction:g} $J_{{th}}$ or radio lost",
+                  "faulty": "faulty: detected or collided"}
 
 
 def _health_label(meaning: str, health: xr.DataArray) -> str:
