@@ -156,11 +156,30 @@ def test_a_fault_name_with_a_dollar_sign_is_drawn_as_written(own_names):
     """A fault f_$1 broke the figure's rendering (its '$' ended the math) and showed raw TeX in the legend."""
     fig = plots.plot_faults(own_names)
     labels = {line.get_label() for ax in fig.axes for line in ax.get_lines()}
-    assert {r"fault $\text{f_\$1}$", r"estimate $\hat{\text{f_\$1}}$"} <= labels
+    assert {r"fault $\text{f_\$1}$", r"estimate $\widehat{\text{f_\$1}}$"} <= labels
     assert _drawn_as_written(r"$\text{f_\$1}$", "f_$1")
     assert fig.axes[1].get_title() == r"Follower 1: $\text{f_\$1}$ = 2 at onset (2 s)"
     fig.savefig(io.BytesIO(), format="png")  # renders
     plt.close(fig)
+    _assert_the_hat_spans_the_name(r"\text{f_\$1}")
+    _assert_the_hat_spans_the_name(r"\text{elev_fault}")
+
+
+def _assert_the_hat_spans_the_name(symbol: str) -> None:
+    """The estimate's accent covers the whole of a channel's name: \\hat put it on the name's last letter alone
+    (a tester's 'estimate elev_fault'). Measured on the outlines mathtext draws: the accent is what lies above
+    the name's top."""
+    from matplotlib.textpath import TextPath
+
+    name = TextPath((0, 0), f"${symbol}$", size=10).vertices
+    top, name_width = name[:, 1].max(), np.ptp(name[:, 0])
+
+    def accent_width(text: str) -> float:
+        outline = TextPath((0, 0), f"${text}$", size=10).vertices
+        return float(np.ptp(outline[outline[:, 1] > top + 0.3, 0]))
+
+    assert accent_width(rf"\hat{{{symbol}}}") < 0.3 * name_width  # what it was: one letter's hat
+    assert accent_width(plots._estimate_symbol(symbol)) > 0.9 * name_width
 
 
 class _NanFault(FaultSignal):

@@ -321,6 +321,9 @@ def test_several_fault_channels_need_a_choice(no_wind):
         plots.plot_faults(doubled, "f")
     ax = plots.plot_faults(doubled, "f", channel="f2").get_axes()[1]
     np.testing.assert_array_equal(_lines(ax, "fault $f_{2}$").get_ydata(), 3.0 * no_wind["f"].values[:, 1, 0])
+    # the estimate of f_2 is written as the paper writes it, the hat on the f: \hat{f}_{2}, not \hat{f_{2}}
+    np.testing.assert_array_equal(_lines(ax, r"estimate $\hat{f}_{2}$").get_ydata(),
+                                  3.0 * no_wind["f_hat"].values[:, 1, 0])
 
 
 # ---------------------------------------------------------------------------

@@ -649,6 +649,21 @@ def _symbol(letter: str, channel: str, n_channels: int) -> str:
     return f"{letter}_{{{number}}}" if number.isdigit() else _literal_symbol(channel)
 
 
+def _estimate_symbol(symbol: str) -> str:
+    r"""Mathtext of the estimate of the quantity of TeX ``symbol`` (:func:`_symbol`): the hat on its letter,
+    ``\hat{f}_{2}`` as the paper writes it, and a wide hat over a channel's name, which ``\hat`` puts on its
+    last letter alone.
+
+    >>> _estimate_symbol("f"), _estimate_symbol("x_{3}"), _estimate_symbol(r"\omega"), _estimate_symbol(r"\text{flap}")
+    ('\\hat{f}', '\\hat{x}_{3}', '\\hat{\\omega}', '\\widehat{\\text{flap}}')
+    """
+    letter, _, subscript = symbol.partition("_")
+    one_letter = re.fullmatch(r"[A-Za-z]|\\[A-Za-z]+", letter) and not letter.startswith("\\text")
+    if one_letter and (not subscript or re.fullmatch(r"\{\d+\}", subscript)):
+        return rf"\hat{{{letter}}}" + (f"_{subscript}" if subscript else "")
+    return rf"\widehat{{{symbol}}}"
+
+
 def _literal_symbol(name: str) -> str:
     r"""Mathtext that draws a user's channel ``name`` as written, for the places a TeX symbol goes.
 
@@ -2167,7 +2182,7 @@ def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, overlay: tupl
     unit = _state_unit(ds, state, paper)
     symbol = _state_symbol(state, paper)
     true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
-        f"true ${symbol}$", rf"estimate $\hat{{{symbol}}}$")
+        f"true ${symbol}$", rf"estimate ${_estimate_symbol(symbol)}$")
     reference_kw, estimate_kw = overlay
     _draw(ax, _time(ds), ds["x"].sel(agent=agent, state=state), "true", true_label, **reference_kw)
     _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label, **estimate_kw)
@@ -2389,7 +2404,7 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
             if agent in shifted:
                 _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
                       **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
-            _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate $\hat{{{symbol}}}$",
+            _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate ${_estimate_symbol(symbol)}$",
                   **estimate_kw)
             ax.set_title(_fault_panel_title(ds, agent, fault, symbol, agent in shifted, name or None))
             ax.set_ylabel(f"${symbol}$ ({unit})")
@@ -2508,7 +2523,7 @@ def plot_fault_error_comparison(ds_a: xr.Dataset, ds_b: xr.Dataset, agent: str =
             _draw(ax, _time(ds), error, role, f"{label}{_rms_legend(ds, f.sel(agent=agent), f_hat.sel(agent=agent))}")
         ax.axhline(0.0, color="#555555", linewidth=0.6, zorder=3.5)
         symbol = _symbol("f", name, cases[0][1].sizes.get("fault", 1))
-        ax.set_ylabel(rf"$e_f = {symbol} - \hat{{{symbol}}}$ ({_units(cases[0][1]['f'], 'model units')})")
+        ax.set_ylabel(rf"$e_f = {symbol} - {_estimate_symbol(symbol)}$ ({_units(cases[0][1]['f'], 'model units')})")
         ax.set_title(agent_title(agent))
         ax.set_xlabel(TIME_LABEL)
         _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent, name or None),
