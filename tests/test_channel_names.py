@@ -165,6 +165,24 @@ def test_a_fault_name_with_a_dollar_sign_is_drawn_as_written(own_names):
     _assert_the_hat_spans_the_name(r"\text{elev_fault}")
 
 
+def test_a_long_fault_name_wraps_its_panel_title_inside_the_figure(own_names):
+    """"Follower 1: elev_fault = 0.08 at onset (35 s)" ran out of the right-hand panel and the figure; each panel
+    title now fits its panel, on more lines where it must, and the short ones keep one line."""
+    from _text_fit import titles_outside
+
+    long_name = own_names.assign_coords(fault=["elevator_actuator_fault"])
+    fig = plots.plot_faults(long_name)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    assert titles_outside(fig) == []
+    for ax in fig.axes[:4]:
+        assert ax.title.get_window_extent(renderer).width <= ax.bbox.width
+    assert "\n" in fig.axes[1].get_title() and "\n" not in fig.axes[0].get_title()  # F1's is long, L's not
+    assert " ".join(fig.axes[1].get_title().split()) == (r"Follower 1: $\text{elevator_actuator_fault}$ = 2 at "
+                                                          "onset (2 s)")
+    plt.close(fig)
+
+
 def _assert_the_hat_spans_the_name(symbol: str) -> None:
     """The estimate's accent covers the whole of a channel's name: \\hat put it on the name's last letter alone
     (a tester's 'estimate elev_fault'). Measured on the outlines mathtext draws: the accent is what lies above

@@ -1894,6 +1894,7 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
     matplotlib.figure.Figure
         ``fig``.
     """
+    _fitted_panel_titles(fig, axes)
     labels, handles = _legend_entries(axes, extra, mark_order)
     if labels:
         _fitted_legend(fig, legend_axes, handles, labels, min(len(labels), columns))
@@ -1940,6 +1941,35 @@ def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels:
         extra = legend.get_window_extent(renderer).height / fig.dpi - LEGEND_SHARE * fig.get_figheight()
         if extra > 0:
             fig.set_figheight(fig.get_figheight() + extra)
+
+
+def _fitted_panel_titles(fig: Figure, axes: Sequence[Axes]) -> None:
+    """Wrap each panel title wider than its panel onto as few lines as fit (up to three), measured.
+
+    A long channel name ("Follower 1: elev_fault = 0.08 at onset (35 s)") ran past the right-hand panel's
+    edge and out of the figure. Titles that clearly fit (under 0.8 of a grid cell's width) are not measured
+    against the laid-out panels, which would solve the layout once more for every figure.
+    """
+    renderer = fig.canvas.get_renderer()
+    long = [ax for ax in axes if ax.get_title() and ax.title.get_window_extent(renderer).width
+            > 0.8 * fig.bbox.width / _grid_columns(ax)]
+    if not long:
+        return
+    if fig.get_layout_engine() is not None:
+        fig.get_layout_engine().execute(fig)
+    for ax in long:
+        text, room = ax.get_title(), ax.bbox.width
+        for width in range(len(text), 9, -1):  # characters per line, fewer until every line fits
+            lines = _wrap(text, width)
+            ax.set_title(lines)
+            if lines.count("\n") >= 2 or ax.title.get_window_extent(renderer).width <= room:
+                break
+
+
+def _grid_columns(ax: Axes) -> int:
+    """Columns of the grid ``ax`` is a panel of (1 for a panel placed by hand)."""
+    spec = ax.get_subplotspec()
+    return spec.get_gridspec().ncols if spec is not None else 1
 
 
 #: Share of a figure's height its legend takes before the figure grows (:func:`_fitted_legend`): the numbered
