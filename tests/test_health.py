@@ -89,7 +89,7 @@ def test_thresholds_follow_gain_and_bound():
     assert peak.value >= rms.value
     with pytest.raises(DesignError, match="unknown threshold method"):
         DetectionThreshold.from_error_system(errors, 0.5, "median")
-    with pytest.raises(DesignError, match=r"disturbance bound must be a finite number of m/s > 0, got 0\.0"):
+    with pytest.raises(DesignError, match=r"disturbance bound must be a finite number > 0 \(in d's units\), got 0"):
         DetectionThreshold.from_error_system(errors, 0.0)
 
 
@@ -138,8 +138,8 @@ def test_an_empirical_threshold_refuses_a_quantile_or_margin_naming_it(settings,
 
 
 @pytest.mark.parametrize("settings, message", [
-    ({"disturbance_bound": "1"}, r"disturbance bound must be a finite number of m/s > 0, got '1'"),
-    ({"disturbance_bound": np.inf}, r"disturbance bound must be a finite number of m/s > 0, got inf"),
+    ({"disturbance_bound": "1"}, r"disturbance bound must be a finite number > 0 \(in d's units\), got '1'"),
+    ({"disturbance_bound": np.inf}, r"disturbance bound must be a finite number > 0 \(in d's units\), got inf"),
     ({"disturbance_bound": 1.0, "margin": -1.0}, r"threshold margin must be a finite number > 0, got -1\.0"),
 ])
 def test_a_threshold_from_the_error_system_refuses_a_bound_or_margin_naming_it(settings, message):

@@ -187,7 +187,7 @@ class DetectionThreshold:
     explanation : str
         How the value was obtained, for reports.
     disturbance_bound, margin : float or None
-        The bound of d (m/s) and the safety factor an analytic threshold
+        The bound of d (in d's units: m/s in the paper's model) and the safety factor an analytic threshold
         (:meth:`from_error_system`) was computed with, so that it can be
         recomputed for another error system (:meth:`on`); None otherwise.
     estimator : IntermediateEstimator or None
@@ -282,7 +282,7 @@ class DetectionThreshold:
     def from_error_system(cls, errors: ErrorSystem, disturbance_bound: float, method: str = "rms",
                           window: float = 2.0, margin: float = 1.2, topology: Topology | None = None,
                           disturbances: DisturbanceModel | None = None) -> "DetectionThreshold":
-        """Threshold from the error system's gain and a disturbance bound (m/s).
+        """Threshold from the error system's gain and a disturbance bound (in d's units: m/s in the paper's model).
 
         ``disturbance_bound`` is the RMS bound of d for ``rms`` and its peak
         bound for ``peak``. The threshold records the estimator of ``errors``
@@ -294,7 +294,7 @@ class DetectionThreshold:
         """
         topology = errors.topology if topology is None else topology
         _require(is_number(disturbance_bound) and disturbance_bound > 0, "disturbance bound", disturbance_bound,
-                 "a finite number of m/s > 0")
+                 "a finite number > 0 (in d's units)")
         _require_margin(margin)
         if not errors.is_hurwitz():
             raise DesignError(f"the error system (eq. 14) built from these gains with "
