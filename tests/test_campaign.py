@@ -1868,7 +1868,8 @@ def test_sweep_coordinates_carry_their_unit_as_cf_units_or_a_comment_in_the_resu
                          coords={"run": [0], "agent": ["L", "F1"], "fault": ["f1"]}).assign_coords(
         _point_coords(manifest))
     expected = {"rate": {"units": "1/s"}, "omega": {"units": "rad/s"}, "onset": {"units": "s"},
-                "uavs": {"comment": "in UAVs"}, "amp": {"comment": "in model units"}, "mu": {"units": "1"}, "wind": {},
+                "uavs": {"comment": "in UAVs"}, "amp": {"comment": "in model units"},
+                "mu": {"comment": "in model units"}, "wind": {},
                 "dyn": {"comment": "in m/s"}}  # a JSON text of numbers: units would be of the text
     write_summary(summarize(results), tmp_path)
     with xr.open_dataset(tmp_path / "summary.nc") as stored:

@@ -168,6 +168,11 @@ def provenance_sentence(attrs: dict[str, str]) -> str:
     return f"Written by wingwatch {attrs['wingwatch_version']} on {attrs['date_created']}: `{command}`."
 
 
+#: What a results file says of mu's unit: S = mu F^T (eq. 13) turns the state into the fault's units.
+MU_UNIT_COMMENT = ("in model units: S = mu F^T (eq. 13) turns the state into the fault's units, so mu's unit "
+                   "follows from those of x, f and F (none on the paper's model)")
+
+
 def _matrix_attrs(long_name: str, dims: tuple[str, ...]) -> dict[str, str]:
     """The attributes of a matrix on channel dims ``dims``: its entries have no one unit (each relates its row's
     channel to its column's), which ``comment`` says instead of CF's ``units``."""
@@ -178,14 +183,15 @@ def _matrix_attrs(long_name: str, dims: tuple[str, ...]) -> dict[str, str]:
 
 def setup_variables(model: LinearModel, gains: EstimatorGains, topology: Topology) -> dict[str, xr.Variable]:
     """The results variables recording ``model``, ``gains`` and ``topology`` (see the module's table): the
-    matrices with a ``comment`` on their units, the weights rho1, rho2 and the scalar mu dimensionless (``units``
-    "1")."""
+    matrices with a ``comment`` on their units, the weights rho1, rho2 dimensionless (``units`` "1"), and the
+    scalar mu in the model's units (:data:`MU_UNIT_COMMENT`)."""
     variables = {name: xr.Variable(dims, getattr(model, name), _matrix_attrs(MATRIX_LONG_NAMES[name], dims))
                  for name, dims in MATRIX_DIMS.items()}
     variables["state_from"] = xr.Variable("state_from", list(model.state_names), {
         "long_name": "the state a column of A multiplies"})  # a coordinate: named as its dimension
     variables.update({name: xr.Variable(GAIN_DIMS[name], getattr(gains, name), _matrix_attrs(text, GAIN_DIMS[name]))
-                      if name in GAIN_DIMS else xr.Variable((), getattr(gains, name), {"long_name": text, "units": "1"})
+                      if name in GAIN_DIMS else xr.Variable((), getattr(gains, name), {"long_name": text, **(
+                          {"comment": MU_UNIT_COMMENT} if name == "mu" else {"units": "1"})})
                       for name, text in GAIN_LONG_NAMES.items()})
     return {**variables, **_graph_variables(topology)}
 

@@ -261,9 +261,11 @@ SWEEP_AXES = {
 
 _SECONDS = ("onset", "duration", "dt", "record_dt", "settle", "hold")  # fields (last path part) in seconds
 
-#: Scenario fields that are pure numbers: the weights rho1, rho2 of eq. 9 and the scalar mu of S = mu F^T (eq. 13),
-#: whose sweep coordinates :func:`sweep_attrs` gives ``units = "1"`` (their figure axes: no unit).
-DIMENSIONLESS_FIELDS = frozenset({"estimator.mu", "estimator.rho1", "estimator.rho2"})
+#: Scenario fields that are pure numbers: the weights rho1, rho2 of eq. 9, whose sweep coordinates
+#: :func:`sweep_attrs` gives ``units = "1"`` (their figure axes: no unit). Not mu: S = mu F^T (eq. 13) turns the
+#: state into the fault's units, so mu's unit follows from the model's (a comment, as the set-up's mu has; its
+#: figure axes name it by S = mu F^T, without a unit).
+DIMENSIONLESS_FIELDS = frozenset({"estimator.rho1", "estimator.rho2"})
 
 #: Units of scenario fields swept under their sweep name, by path ("[*]": any list index), for the fields
 #: that :data:`SWEEP_AXES` and the seconds of ``_SECONDS`` leave out. A fault is in the model's fault units
@@ -353,13 +355,17 @@ def sweep_attrs(path: str) -> dict[str, str]:
 
     Examples
     --------
-    The estimator's weights and scalar (:data:`DIMENSIONLESS_FIELDS`), which
-    the figures label without a unit, are CF's ``units = "1"``, as the
-    set-up's ``rho1``, ``rho2`` and ``mu`` are.
+    The estimator's weights (:data:`DIMENSIONLESS_FIELDS`), which the
+    figures label without a unit, are CF's ``units = "1"``, as the set-up's
+    ``rho1`` and ``rho2`` are; mu is in the model's units.
 
-    >>> sweep_attrs("faults[1].rate_constant"), sweep_attrs("topology.n_agents"), sweep_attrs("estimator.mu")
+    >>> sweep_attrs("faults[1].rate_constant"), sweep_attrs("topology.n_agents"), sweep_attrs("estimator.rho1")
     ({'units': '1/s'}, {'comment': 'in UAVs'}, {'units': '1'})
+    >>> sweep_attrs("estimator.mu")
+    {'comment': 'in model units'}
     """
     if path in DIMENSIONLESS_FIELDS:
         return {"units": DIMENSIONLESS}
+    if path == "estimator.mu":
+        return unit_attrs("model units")
     return unit_attrs(sweep_axis(path, path).unit)
