@@ -374,7 +374,7 @@ def _runs_array(name: str, values, t: np.ndarray, shape: tuple | None = None, nd
         expected = (f"{tuple(shape)}" if shape is not None
                     else f"(runs, {np.shape(t)[0]}{', agent, fault' if ndim == 4 else ', ...'})")
         raise SimulationError(f"results variable {name} must have shape {expected}; got {values.shape}")
-    bad = np.flatnonzero(~finite_runs(values)) if not known_finite else np.empty(0, dtype=int)
+    bad = np.empty(0, dtype=int) if known_finite else np.flatnonzero(~finite_runs(values))
     if bad.size:
         runs = f" (run(s) {', '.join(map(str, bad[:10].tolist()))})" if values.shape[0] > 1 else ""
         raise SimulationError(non_finite_message(name) + runs)

@@ -658,7 +658,7 @@ def _estimate_symbol(symbol: str) -> str:
     ('\\hat{f}', '\\hat{x}_{3}', '\\hat{\\omega}', '\\widehat{\\text{flap}}')
     """
     letter, _, subscript = symbol.partition("_")
-    one_letter = re.fullmatch(r"[A-Za-z]|\\[A-Za-z]+", letter) and not letter.startswith("\\text")
+    one_letter = re.fullmatch(r"[A-Za-z]|\\[A-Za-z]+", letter)  # f, or a Greek letter's command; \text{...} is not
     if one_letter and (not subscript or re.fullmatch(r"\{\d+\}", subscript)):
         return rf"\hat{{{letter}}}" + (f"_{subscript}" if subscript else "")
     return rf"\widehat{{{symbol}}}"

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 __all__ = ["MetricLabel", "METRIC_LABELS", "metric_attrs", "FAULT_UNIT", "DIMENSIONLESS", "FRACTION", "COUNT",
            "CF_UNITS", "unit_attrs",
-           "SweepAxis", "SWEEP_AXES", "FIELD_UNITS", "DIMENSIONLESS_FIELDS", "sweep_axis", "sweep_attrs",
+           "SweepAxis", "SWEEP_AXES", "FIELD_UNITS", "FILE_UNITS", "sweep_axis", "sweep_attrs",
            "METRIC_DEFINITIONS",
            "METRIC_DEFINITION_CHANGES"]
 
@@ -261,11 +261,10 @@ SWEEP_AXES = {
 
 _SECONDS = ("onset", "duration", "dt", "record_dt", "settle", "hold")  # fields (last path part) in seconds
 
-#: Scenario fields that are pure numbers: the weights rho1, rho2 of eq. 9, whose sweep coordinates
-#: :func:`sweep_attrs` gives ``units = "1"`` (their figure axes: no unit). Not mu: S = mu F^T (eq. 13) turns the
-#: state into the fault's units, so mu's unit follows from the model's (a comment, as the set-up's mu has; its
-#: figure axes name it by S = mu F^T, without a unit).
-DIMENSIONLESS_FIELDS = frozenset({"estimator.rho1", "estimator.rho2"})
+#: Units that the files give swept fields whose figure axes (:data:`SWEEP_AXES`) show none: the weights rho1,
+#: rho2 of eq. 9 are pure numbers (CF's "1"); mu is in the model's units, as the set-up's mu is, since
+#: S = mu F^T (eq. 13) turns the state into the fault's units (its axes name it by that equation).
+FILE_UNITS = {"estimator.rho1": DIMENSIONLESS, "estimator.rho2": DIMENSIONLESS, "estimator.mu": "model units"}
 
 #: Units of scenario fields swept under their sweep name, by path ("[*]": any list index), for the fields
 #: that :data:`SWEEP_AXES` and the seconds of ``_SECONDS`` leave out. A fault is in the model's fault units
@@ -355,17 +354,13 @@ def sweep_attrs(path: str) -> dict[str, str]:
 
     Examples
     --------
-    The estimator's weights (:data:`DIMENSIONLESS_FIELDS`), which the
-    figures label without a unit, are CF's ``units = "1"``, as the set-up's
-    ``rho1`` and ``rho2`` are; mu is in the model's units.
+    The estimator's weights and mu, which the figures label without a unit,
+    have the units of :data:`FILE_UNITS`, as in the set-up: rho1 and rho2
+    are CF's ``units = "1"``, mu is in the model's units.
 
     >>> sweep_attrs("faults[1].rate_constant"), sweep_attrs("topology.n_agents"), sweep_attrs("estimator.rho1")
     ({'units': '1/s'}, {'comment': 'in UAVs'}, {'units': '1'})
     >>> sweep_attrs("estimator.mu")
     {'comment': 'in model units'}
     """
-    if path in DIMENSIONLESS_FIELDS:
-        return {"units": DIMENSIONLESS}
-    if path == "estimator.mu":
-        return unit_attrs("model units")
-    return unit_attrs(sweep_axis(path, path).unit)
+    return unit_attrs(FILE_UNITS[path] if path in FILE_UNITS else sweep_axis(path, path).unit)
