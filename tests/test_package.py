@@ -20,9 +20,9 @@ MAIN_API = {
     "paper_model": "wingwatch.presets", "paper_gains": "wingwatch.presets", "paper_estimator": "wingwatch.presets",
     "FaultSchedule": "wingwatch.signals", "Step": "wingwatch.signals", "Ramp": "wingwatch.signals",
     "Exponential": "wingwatch.signals", "Sinusoid": "wingwatch.signals", "DisturbanceModel": "wingwatch.signals",
-    "CommunicationFailure": "wingwatch.comms", "Simulation": "wingwatch.simulate", "Scenario": "wingwatch.scenario",
-    "load_scenario": "wingwatch.scenario", "load_results": "wingwatch.results",
-    "fault_estimation_metrics": "wingwatch.metrics",
+    "CommunicationFailure": "wingwatch.comms", "Simulation": "wingwatch.simulate",
+    "Scenario": "wingwatch.scenario.build", "load_scenario": "wingwatch.scenario.files",
+    "load_results": "wingwatch.results", "fault_estimation_metrics": "wingwatch.metrics",
 }
 
 

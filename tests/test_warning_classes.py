@@ -108,7 +108,7 @@ def _build_paper_wind(duration: float):
 def test_a_scenario_s_advice_names_the_user_s_line_not_the_library_s():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        _build_paper_wind(2.0)  # a ShortRunWarning, raised three calls deep in scenario.py
+        _build_paper_wind(2.0)  # a ShortRunWarning, raised three calls deep in wingwatch.scenario
     short = [w for w in caught if "at or after the end of the run" in str(w.message)]
     assert short and all(w.filename == __file__ for w in caught), [(w.filename, w.lineno) for w in caught]
     lines, first = inspect.getsourcelines(_build_paper_wind)

@@ -40,8 +40,8 @@ def setting_error(setting: str, message: str) -> PydanticCustomError:
     A validator of a table (or one of a field that checks another field)
     is located by pydantic at the table: the error carries the setting,
     and the scenario's messages locate it there (``health.period: ...``,
-    :func:`wingwatch.scenario._format_validation`). A ValueError, as
-    pydantic's own errors.
+    :func:`wingwatch.scenario.field_errors._format_validation`). A
+    ValueError, as pydantic's own errors.
 
     Parameters
     ----------

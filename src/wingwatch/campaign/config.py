@@ -33,8 +33,8 @@ from wingwatch.detection import RATE_METRICS
 from wingwatch.errors import ScenarioError
 from wingwatch.sections import Section
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
-from wingwatch.scenario import (BUILTIN_SCENARIOS, CAMPAIGN_BASE_KEY, INVALID_SCENARIO, Scenario, _format_validation,
-                                load_scenario)
+from wingwatch.scenario import BUILTIN_SCENARIOS, CAMPAIGN_BASE_KEY, INVALID_SCENARIO, Scenario, load_scenario
+from wingwatch.scenario.field_errors import _format_validation
 from wingwatch.simulate import RESULT_CHANNELS, RESULT_VARIABLES
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
