@@ -416,6 +416,8 @@ class EstimatorSection(Section):
 
 
 class _FaultBase(Section):
+    """What every ``[[faults]]`` entry has: the UAV, its fault channel, the onset (s) and a switch."""
+
     agent: AgentRef = Field(description="agent index (0 = leader) or label (L, F1, ...)")
     channel: int = Field(0, ge=0)
     onset: float = Field(0.0, ge=0, description="s")
@@ -423,6 +425,8 @@ class _FaultBase(Section):
 
 
 class StepFault(_FaultBase):
+    """A step of ``amplitude`` (fault units) from ``onset`` on (:class:`~wingwatch.signals.Step`)."""
+
     kind: Literal["step"]
     amplitude: float
 
@@ -431,6 +435,9 @@ class StepFault(_FaultBase):
 
 
 class ExponentialFault(_FaultBase):
+    """``amplitude`` exp(-``rate_constant`` (t - t_ref)) from ``onset`` on, t_ref set by ``time_origin``
+    (:class:`~wingwatch.signals.Exponential`)."""
+
     kind: Literal["exponential"]
     amplitude: float
     rate_constant: float = Field(description="decay rate constant, 1/s (Exponential.rate_constant)")
@@ -441,6 +448,9 @@ class ExponentialFault(_FaultBase):
 
 
 class SinusoidFault(_FaultBase):
+    """``amplitude`` cos(``angular_frequency`` (t - t_ref) + ``phase``) from ``onset`` on, t_ref set by
+    ``time_origin`` (:class:`~wingwatch.signals.Sinusoid`)."""
+
     kind: Literal["sinusoid"]
     amplitude: float
     angular_frequency: float = Field(description="rad/s")
@@ -452,6 +462,9 @@ class SinusoidFault(_FaultBase):
 
 
 class RampFault(_FaultBase):
+    """A ramp of ``slope`` (fault units per s) from ``onset`` on, held at ``limit`` once it reaches it
+    (:class:`~wingwatch.signals.Ramp`)."""
+
     kind: Literal["ramp"]
     slope: float = Field(description="fault units per s")
     limit: float | None = Field(None, description="saturation level (fault units), the sign of slope; none: unbounded")
@@ -560,6 +573,8 @@ class WindSection(Section):
 
 
 class DisturbanceSection(Section):
+    """``[disturbances]``: the component damage and the wind (Section 2.2.2 (2) and (5)); either may be left out."""
+
     damage: DamageSection | None = None
     wind: WindSection | None = None
 
