@@ -1523,7 +1523,7 @@ def test_an_entry_of_a_preset_s_matrix_cannot_be_swept_and_the_error_says_why():
 def test_a_text_sweep_is_a_text_coordinate_that_selects_and_a_matrix_one_json(tmp_path):
     """A swept graph family was stored JSON-quoted ('"star"'), so results.where(results.graph == "star")
     selected nothing; text is now text, and what is neither text nor number stays JSON (encoding attribute)."""
-    from wingwatch.campaign.summary import _varying_parameters
+    from wingwatch.campaign.summary_sweep import _varying_parameters
 
     campaign = parse_campaign({"name": "texts", "scenario": "paper_no_wind", "runs": 1,
                                "sweep": [{"path": "simulation.duration", "values": [30.0]},
@@ -2030,7 +2030,7 @@ def test_the_interval_of_a_metric_that_cannot_be_negative_is_clipped_at_0_and_th
     """A relative mean error (100 |mean e_f| / max|f|) had the 95 % t-interval [-21.9, 115]: a mean of non-negative
     values below 0. Its lower end is now clipped at 0 (scipy's interval otherwise), a signed metric's is not, and
     the versus figures' notes say so where an interval was."""
-    from wingwatch.campaign.summary import CLIPPED_NOTE, _clipped_note
+    from wingwatch.campaign.summary_figures import CLIPPED_NOTE, _clipped_note
 
     skewed = reference.copy(deep=True)
     runs = skewed.sizes["run"]
@@ -2052,7 +2052,9 @@ def test_the_interval_of_a_metric_that_cannot_be_negative_is_clipped_at_0_and_th
 def test_the_interval_of_a_fraction_is_clipped_at_1():
     """A missed detection is a 0/1 flag: 9 misses in 10 runs gave the t-interval [0.67, 1.13] of a fraction."""
     from wingwatch.campaign.metric_labels import METRIC_LABELS
-    from wingwatch.campaign.summary import CLIPPED_NOTE, STATISTICS, _clipped_note, _statistics
+    from wingwatch.campaign.seed_statistics import _statistics
+    from wingwatch.campaign.summary import STATISTICS
+    from wingwatch.campaign.summary_figures import CLIPPED_NOTE, _clipped_note
 
     flags = np.array([[1.0] * 9 + [0.0]])
     low, high = stats.t.interval(0.95, 9, loc=flags.mean(), scale=stats.sem(flags[0]))
@@ -2157,7 +2159,7 @@ def test_campaign_summarize_leaves_out_the_metrics_a_point_does_not_define_and_s
 
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
-    from wingwatch.campaign.summary import _spread
+    from wingwatch.campaign.paper_numbers import _spread
 
     summary = summarize(reference, confidence=0.5)
     cell = reference["rmse"].isel(point=3).sel(agent="F1", fault="f1").values
@@ -2222,7 +2224,7 @@ def test_paper_rows_count_the_seeds_that_reach_the_papers_value(reference):
 def test_one_seed_is_written_alone_without_a_spread(reference):
     """`wingwatch run paper --seeds 1`: the standard deviation and interval of one value are NaN; the rows say
     that there is no spread instead of printing "± nan"."""
-    from wingwatch.campaign.summary import _spread
+    from wingwatch.campaign.paper_numbers import _spread
     from wingwatch.report import render_comparison
 
     one = reference.isel(point=[0, 2], run=[0])
@@ -2777,7 +2779,8 @@ def test_an_infinite_metric_is_left_out_of_every_statistic_alike():
     (q50 of the wrong set, q95 NaN) with numpy's RuntimeWarning."""
     from scipy import stats as scipy_stats
 
-    from wingwatch.campaign.summary import STATISTICS, _statistics
+    from wingwatch.campaign.seed_statistics import _statistics
+    from wingwatch.campaign.summary import STATISTICS
 
     values = np.array([[2.0, np.inf, 5.0, 3.0, np.nan, 7.0]])
     finite = np.array([2.0, 5.0, 3.0, 7.0])

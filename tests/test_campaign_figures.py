@@ -21,8 +21,9 @@ from scipy import stats
 
 import wingwatch.plots
 from wingwatch.campaign.batch import RATIO_VARIABLES
-from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, _bin_edges, metric_label,
+from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, metric_label,
                                         paper_campaign_rows, summarize, sweep_axis, write_summary_figures)
+from wingwatch.campaign.summary_figures import _bin_edges
 from wingwatch.errors import ScenarioError
 from wingwatch.plots import PNG_DPI
 
@@ -453,7 +454,7 @@ def test_box_rows_of_three_parameters_leave_the_panels_their_width_and_every_tex
 
 def test_log_ticks_are_thinned_where_their_labels_would_run_together():
     """Ticks at 1, 2 and 5 times powers of 10 over 2.5 decades of a 2 in axis: "1002000 5001000"."""
-    from wingwatch.campaign.summary import _log_axis
+    from wingwatch.campaign.summary_layout import _log_axis
     from wingwatch.plots import new_figure, style
 
     with style():
@@ -505,9 +506,9 @@ def test_histogram_counts_are_ticked_at_whole_runs(figures):
 
 
 def test_box_rows_stop_at_the_cap_and_the_title_says_how_many(figures, monkeypatch):
-    import wingwatch.campaign.summary as summary
+    import wingwatch.campaign.summary_figures as summary_figures
 
-    monkeypatch.setattr(summary, "MAX_BOX_ROWS", 12)
+    monkeypatch.setattr(summary_figures, "MAX_BOX_ROWS", 12)  # where the distribution figure reads it
     results = campaign_results({"damage_scale": DAMAGE}, runs=3, agents=("F1",), sampled=random_sweep(10))
     fig = draw(results, figures, metrics=["rmse"])["hist_rmse"]
     ax = panels(fig)["Follower 1"]
@@ -774,7 +775,7 @@ def test_other_campaigns_show_no_paper_values(figures):
 def test_summary_panels_follow_the_formation_order_and_stop_at_twelve_agents():
     """Agents come sorted as text from a campaign (F10 before F2): panels put the leader first, then the
     followers by number, twelve at most, and the title says how many are left out."""
-    from wingwatch.campaign.summary import _agents_note, _panel_agents
+    from wingwatch.campaign.summary_sweep import _agents_note, _panel_agents
 
     labels = sorted(["L"] + [f"F{k}" for k in range(1, 20)])
     var = xr.DataArray(np.zeros((1, 20)), dims=("point", "agent"), coords={"agent": labels})
@@ -785,7 +786,9 @@ def test_summary_panels_follow_the_formation_order_and_stop_at_twelve_agents():
 
 def test_a_matrix_valued_sweep_is_ticked_by_its_place_in_the_sweep():
     """A sweep of a 4 x 4 model.A wrote each matrix as a tick: the texts ran over every panel."""
-    from wingwatch.campaign.summary import MAX_TICK_CHARACTERS, _Parameter, _positions, sweep_axis
+    from wingwatch.campaign.summary import sweep_axis
+    from wingwatch.campaign.summary_figures import MAX_TICK_CHARACTERS, _positions
+    from wingwatch.campaign.summary_sweep import _Parameter
 
     a1, a2 = np.eye(4).tolist(), (2 * np.eye(4)).tolist()
     parameter = _Parameter("A", sweep_axis("A", "model.A"), [a1, a2, a1])
@@ -799,7 +802,8 @@ def test_points_with_x_values_of_their_own_are_drawn_at_them_shared_ones_side_by
     """A randomly sampled parameter gives every point its own x; the series were shifted sideways anyway,
     drawing a point at 0.2102 visibly left of it. Points that share an x are still set apart, by 8 % of the
     closest values' spacing between two series."""
-    from wingwatch.campaign.summary import _dodged, _group_step, _Parameter, _Sweep
+    from wingwatch.campaign.summary_figures import _dodged, _group_step, _Sweep
+    from wingwatch.campaign.summary_sweep import _Parameter
 
     axis = sweep_axis("mu", "estimator.mu")
     sampled = _Parameter("mu", axis, [0.2102, 2.26139, 3.98013], random=True)

@@ -12,7 +12,8 @@ from wingwatch.campaign.config import FAULT_METRICS
 from wingwatch.campaign.execute import _task
 from wingwatch.campaign.metric_labels import METRIC_LABELS
 from wingwatch.campaign.store import CampaignStore
-from wingwatch.campaign.summary import _metric_title, summarize, write_summary
+from wingwatch.campaign.summary import summarize, write_summary
+from wingwatch.campaign.summary_figures import _metric_title
 from wingwatch.detection import RATE_METRICS
 
 FAULT_UNIT = "m/s^2"  # given to the campaign's fault channel below

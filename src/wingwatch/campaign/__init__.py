@@ -5,7 +5,11 @@
 - :mod:`~wingwatch.campaign.batch`: one batch on a worker (simulation and metrics);
 - :mod:`~wingwatch.campaign.execute`: dask.distributed execution;
 - :mod:`~wingwatch.campaign.store`: per-batch netCDF files, manifest, resume;
-- :mod:`~wingwatch.campaign.summary`: statistics over seeds, tables and figures.
+- :mod:`~wingwatch.campaign.summary`: the summary over seeds, its public names gathered from
+  :mod:`~wingwatch.campaign.seed_statistics` (statistics, summary files, table),
+  :mod:`~wingwatch.campaign.summary_figures` (figures; with :mod:`~wingwatch.campaign.summary_sweep` and
+  :mod:`~wingwatch.campaign.summary_layout`) and :mod:`~wingwatch.campaign.paper_numbers` (the paper's
+  numbers against the campaign's).
 
 See docs/campaigns.md.
 """

@@ -2,9 +2,9 @@
 
 A batch file's metric variables carry it as netCDF (CF) attributes,
 ``long_name`` and ``units``, which ``ncdisp`` and ``ncreadatt`` show in
-MATLAB; :func:`~wingwatch.campaign.summary.summarize` keeps them in
+MATLAB; :func:`~wingwatch.campaign.seed_statistics.summarize` keeps them in
 ``summary.nc``, and the summary figures label their axes and titles from the
-same entries (:func:`~wingwatch.campaign.summary.metric_label`).
+same entries (:func:`~wingwatch.campaign.summary_figures.metric_label`).
 
 A fault metric that is an error or a size of f (``rmse``, ``mean_error``,
 ``fault_scale``, ...) is in the unit of its fault channel, which the point's
@@ -82,7 +82,7 @@ class MetricLabel:
     non_negative : bool
         Whether no run can give it a negative value (an RMS, a |mean|, a time after the onset, a count, a
         ratio of magnitudes). With ``value_range``, it gives :attr:`bounds`, to which the confidence interval
-        of its mean is clipped (``wingwatch.campaign.summary``).
+        of its mean is clipped (``wingwatch.campaign.seed_statistics``).
     """
 
     description: str
