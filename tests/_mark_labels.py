@@ -1,4 +1,4 @@
-"""Check the placement rule of the event labels (wingwatch.plots._label_marks) on drawn axes."""
+"""Check the placement rule of the event labels (wingwatch.plots.marks._label_marks) on drawn axes."""
 
 from __future__ import annotations
 

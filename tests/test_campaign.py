@@ -2170,16 +2170,16 @@ def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
 
 
 def test_summary_figures_leave_fixed_overrides_out_of_axes_and_legends(reference, tmp_path, monkeypatch):
-    import wingwatch.plots
+    import wingwatch.plots.files
 
     legends = {}
-    real_save = wingwatch.plots.save_and_clear
+    real_save = wingwatch.plots.files.save_and_clear
 
     def save(fig, out_dir, name):
         legends[name] = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
         return real_save(fig, out_dir, name)
 
-    monkeypatch.setattr(wingwatch.plots, "save_and_clear", save)
+    monkeypatch.setattr(wingwatch.plots.files, "save_and_clear", save)
     fixed = {"estimator_gains": ("point", np.array(["design"] * reference.sizes["point"], dtype=object))}
     results = reference.assign_coords(fixed)
     written = write_summary_figures(results, summarize(results), tmp_path, metrics=["rmse"])

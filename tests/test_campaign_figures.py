@@ -94,7 +94,7 @@ def figures(monkeypatch, tmp_path):
         caught[name] = fig
         return [Path(out_dir) / f"{name}.png"]
 
-    monkeypatch.setattr(wingwatch.plots, "save_and_clear", catch)
+    monkeypatch.setattr(wingwatch.plots.files, "save_and_clear", catch)
     return caught
 
 
@@ -271,13 +271,13 @@ def test_a_figure_whose_every_panel_has_no_value_is_not_written(tmp_path, monkey
     results["convergence_time"][:] = np.nan
     results["convergence_time"][0, 0] = 0.45
     results["status"][0, 0] = 1  # failed: its values are not drawn
-    seen, save_drawn = {}, wingwatch.plots.save_drawn
+    seen, save_drawn = {}, wingwatch.plots.jobs.save_drawn
 
     def noting_panels(fig, out_dir, name):
         seen[name] = [texts(ax) for ax in panels(fig).values()]
         return save_drawn(fig, out_dir, name)
 
-    monkeypatch.setattr(wingwatch.plots, "save_drawn", noting_panels)
+    monkeypatch.setattr(wingwatch.plots.jobs, "save_drawn", noting_panels)
     written = write_summary_figures(results, summarize(results), tmp_path, metrics=["convergence_time", "rmse"])
     assert seen["hist_convergence_time"] == [["no value: never converged"]] * 2
     assert written.skipped == ["hist_convergence_time"]

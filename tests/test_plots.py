@@ -402,7 +402,7 @@ def saved_names(monkeypatch):
         names[name] = len(fig.get_axes())
         return [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
 
-    monkeypatch.setattr(plots, "save_and_clear", record)
+    monkeypatch.setattr(plots.files, "save_and_clear", record)
     return names
 
 
@@ -436,12 +436,12 @@ def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(no_wind, tmp_pa
     PNG bytes as drawn in this process (each figure is drawn from the datasets the pool received once)."""
     pools = []
 
-    class Recorded(plots.ProcessPoolExecutor):
+    class Recorded(plots.jobs.ProcessPoolExecutor):
         def __init__(self, max_workers, **kwargs):
             pools.append(max_workers)
             super().__init__(max_workers, **kwargs)
 
-    monkeypatch.setattr(plots, "ProcessPoolExecutor", Recorded)
+    monkeypatch.setattr(plots.jobs, "ProcessPoolExecutor", Recorded)
     one_agent = no_wind.isel(agent=[1])
     jobs = plots.run_figure_jobs(one_agent, "case", tmp_path / "here")
     here = plots.write_figures(jobs, {"case": one_agent}, workers=1)
@@ -559,7 +559,7 @@ def test_figures_are_drawn_here_when_no_process_can_start(no_wind, tmp_path, mon
     def refuse(*args, **kwargs):
         raise OSError("process creation refused")
 
-    monkeypatch.setattr(plots, "ProcessPoolExecutor", refuse)
+    monkeypatch.setattr(plots.jobs, "ProcessPoolExecutor", refuse)
     one_agent = no_wind.isel(agent=[1])
     paths = plots.write_figures(plots.run_figure_jobs(one_agent, "case", tmp_path), {"case": one_agent}, workers=2)
     assert len(paths) == 12
@@ -629,7 +629,7 @@ def test_stopping_a_pool_needs_none_of_the_executor_s_private_attributes(held):
 
     pool = Pool()
     pool.__dict__.update(held)
-    plots._stop_pool(pool)
+    plots.jobs._stop_pool(pool)
     assert pool.shut == (False, True)
 
 
@@ -746,7 +746,7 @@ def test_run_figure_titles_name_the_case(monitored, wind, saved_names, monkeypat
         titles[name] = fig.get_suptitle()
         return []
 
-    monkeypatch.setattr(plots, "save_and_clear", record)
+    monkeypatch.setattr(plots.files, "save_and_clear", record)
     plots.write_run_figures(monitored, tmp_path)
     assert {"health_timeline", "detection_statistic"} <= set(titles)
     assert all("without wind" in title for title in titles.values()), titles
@@ -862,7 +862,7 @@ def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(m
     marks = [ln for ln in ax.get_lines() if ln.get_label() in plots.MARK_STYLE]
     assert {ln.get_label() for ln in marks} >= {"fault onset", "detection"}
     assert max(c.get_zorder() for c in ax.collections) < min(ln.get_zorder() for ln in marks)
-    assert all(any(isinstance(effect, plots._Halo) for effect in ln.get_path_effects()) for ln in marks)
+    assert all(any(isinstance(effect, plots.marks._Halo) for effect in ln.get_path_effects()) for ln in marks)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     (label,) = [text for text in ax.texts if text.get_text() == "F1 detection"]
@@ -1160,7 +1160,7 @@ def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     fig = plots.plot_health_timeline(monitored, title="Health timeline without wind")
     (ax,) = fig.get_axes()
     assert fig.get_suptitle() == "Health timeline without wind (plots_test, seed 3)"
-    assert fig._suptitle.get_fontsize() == plots._STYLE["figure.titlesize"]  # drawn inside style()
+    assert fig._suptitle.get_fontsize() == plots.appearance._STYLE["figure.titlesize"]  # drawn inside style()
     assert _legend_labels(fig)[:4] == ["nominal", DEGRADED_LABEL,  # every state, always,
                                        "faulty: detected or collided", "left"]  # with what puts a UAV in it
     assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]
@@ -1528,10 +1528,10 @@ def test_twelve_uav_panels_get_the_height_they_need_and_their_y_labels_do_not_ov
 def test_a_unit_s_powers_are_drawn_as_superscripts():
     """The results' units (m/s^2, plain text for netCDF readers) as mathtext: m/s$^2$, the figures' default."""
     def label(units):
-        return plots._units(xr.DataArray([0.0], attrs={"units": units}), "default")
+        return plots.data._units(xr.DataArray([0.0], attrs={"units": units}), "default")
 
     assert label("m/s^2") == "m/s$^2$" and label("m s^-2") == "m s$^{-2}$" and label("rad/s") == "rad/s"
-    assert plots._units(xr.DataArray([0.0]), "m/s$^2$") == "m/s$^2$"  # no units attribute: the default
+    assert plots.data._units(xr.DataArray([0.0]), "m/s$^2$") == "m/s$^2$"  # no units attribute: the default
 
 
 # ---------------------------------------------------------------------------
@@ -1562,7 +1562,7 @@ def test_a_saved_figure_is_drawn_once_per_file_with_the_pixels_of_savefig_laying
     with plots.figure_settings(size=size):
         reference, fig = draw(monitored), draw(monitored)
         assert reference.get_layout_engine() is not None
-        title, caption = plots._TITLES[reference]
+        title, caption = plots.finishing._TITLES[reference]
         with plots.style():  # as save_figure did: savefig laying the PNG out, the PDF keeping its layout
             reference.savefig(tmp_path / "reference.png", format="png", dpi=plots.current_settings().dpi)
             reference.set_layout_engine("none")

@@ -41,7 +41,7 @@ _WARNINGS = {
     "wingwatch.flight.source": ["CollisionGeometryWarning", "StillAirCheckWarning"],
     "wingwatch.health": ["BelowThresholdWarning", "PartialAccommodationWarning", "RecomputedThresholdWarning",
                          "StaleThresholdWarning"],
-    "wingwatch.plots": ["FiguresLeftOutWarning"],
+    "wingwatch.plots.jobs": ["FiguresLeftOutWarning"],
     "wingwatch.reconfigure": ["CutOffByDepartureWarning", "CutOffByRadioFailureWarning", "JoinedByRewiringWarning"],
     "wingwatch.roundoff": ["RoundOffWarning"],
     "wingwatch.scenario": ["IneffectiveAccommodationWarning", "PaperGainsOnOtherModelWarning",

@@ -67,10 +67,10 @@ from matplotlib.transforms import Affine2D
 from wingwatch.errors import ScenarioError
 from wingwatch.flight.metrics import require_flight_variables
 from wingwatch.results import FORMATION_AGENT_DIM, agent_fault_onsets, completed_file, recorded_agents_view
-from wingwatch.plots import (NUMERICAL_ZERO, TIME_LABEL, FigureJob, agent_colour, agent_dash,
-                             current_settings, event_table, finish_figure, mark_times, new_figure, note_round_off,
-                             one_run, scenario_section, shown_agents, shown_note, style, without_round_off,
-                             write_figures)
+from wingwatch.plots import (NUMERICAL_ZERO, FigureJob, agent_colour, agent_dash, current_settings, event_table,
+                             finish_figure, mark_times, new_figure, note_round_off, one_run, scenario_section,
+                             shown_agents, shown_note, style, without_round_off, write_figures)
+from wingwatch.plots.appearance import TIME_LABEL
 
 __all__ = ["plot_trajectories", "plot_slot_errors", "plot_separation", "uav_status", "collision_distances",
            "write_flight_figures", "flight_figure_jobs", "animate", "spread_apart",
