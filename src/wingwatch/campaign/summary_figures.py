@@ -577,7 +577,8 @@ def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels:
     """Title and width of a versus figure, the title in two lines at most: "<metric> against <parameter>",
     a one-panel figure widened up to 1.5 columns for it; else without "against ..." (the x axis names the
     parameter) in the narrowest figure that holds it."""
-    from wingwatch.plots import _title_text, title_characters
+    from wingwatch.plots import title_characters
+    from wingwatch.plots.finishing import _title_text
 
     note = _agents_note(var)
     narrowest = _width(n_panels)

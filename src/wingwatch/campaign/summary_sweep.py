@@ -179,6 +179,6 @@ def _grouping(parameters: list[_Parameter], n_points: int) -> _Parameter | None:
 
 def _colour(k: int) -> str:
     """Colour of sweep point or series ``k``: the project's colour-blind-safe series palette, in order."""
-    from wingwatch.plots import SERIES_COLOURS
+    from wingwatch.plots.appearance import SERIES_COLOURS
 
     return SERIES_COLOURS[k % len(SERIES_COLOURS)]

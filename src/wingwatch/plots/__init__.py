@@ -139,8 +139,7 @@ __all__ = [
 ]
 
 #: The modules' other names, attributes of wingwatch.plots since it was one module, each found in its module at
-#: first use (PEP 562): documents name them (``plots.OKABE_ITO``, ``plots.MARKED_EVENTS``), and the campaign summary
-#: imports SERIES_COLOURS and _title_text from here.
+#: first use (PEP 562): documents name them (``plots.OKABE_ITO``, ``plots.MARKED_EVENTS``).
 _ELSEWHERE = {
     "appearance": ["OKABE_ITO", "ROLE", "SERIES_COLOURS", "TIME_LABEL"],
     "data": ["RunSelection", "TimeWindow"],
@@ -148,7 +147,7 @@ _ELSEWHERE = {
     "drawing": ["COLUMN_HEIGHT", "DENSE_ESTIMATE", "DENSE_REFERENCE", "DENSE_REVERSALS", "MIN_RELATIVE_SPAN"],
     "marks": ["EVENT_KEY", "EVENT_RANK", "LEFT_LABEL", "LEFT_STYLE", "MARK_HALO", "MARK_ORDER", "MARK_STYLE",
               "MAX_EVENT_LABELS", "MINOR_TICK", "ONSET_RAISE", "unlabelled_note"],
-    "finishing": ["LEGEND_SHARE", "TITLE_CHARACTERS_PER_INCH", "_title_text"],
+    "finishing": ["LEGEND_SHARE", "TITLE_CHARACTERS_PER_INCH"],
     "estimation_figures": ["PAPER_STATE_NOTE", "PEAK_RATIO_DEFINITION", "STATE_INFO"],
     "health_figures": ["HEALTH_STYLE", "OVERVIEW_COLOURS"],
     "jobs": ["FIGURES_PER_PROCESS", "POOL_STOP_SECONDS"],
