@@ -12,7 +12,9 @@ before the call excluded (printed apart). Prints wall-clock times (total,
 start-up, computation) and the speed-up against the first worker count
 measured in the same invocation, per start method. With ``--repeat N`` the
 configurations run N times in turn and the best of each is kept, so that a
-drift of this machine's speed during the invocation biases none of them.
+drift of this machine's speed during the invocation biases none of them;
+the speed-up within each round (its campaigns back to back) and the
+median of those are printed too.
 With ``--machine``, each round also times the two-worker campaign's batches
 in plain processes without dask, one alone and then two started together
 (each with half the batches): how much a batch slows down when both cores
@@ -31,6 +33,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -141,6 +144,20 @@ def measured(args, workers: int, start_method: str) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def print_round_speed_ups(args, rounds: list[dict[tuple[str, int], float]]) -> None:
+    """The total's speed-up against the first worker count within each round, and their median.
+
+    The campaigns of a round run one after the other, so a drift of the
+    machine's speed between rounds cancels in their ratio, which the best
+    of each configuration over all rounds does not ensure.
+    """
+    for method in args.start_method:
+        for workers in args.workers[1:]:
+            ratios = [done[method, args.workers[0]] / done[method, workers] for done in rounds]
+            print(f"\nSpeed-up of the total, {args.workers[0]} -> {workers} workers ({method}), per round: "
+                  f"{', '.join(f'{r:.2f}' for r in ratios)}; median {statistics.median(ratios):.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=1000)
@@ -168,6 +185,7 @@ def main() -> None:
     best: dict[tuple[str, int], dict] = {}
     machine: dict[str, float] = {}
     ceilings: list[float] = []  # per round: 2 x (one process alone) / (each of two together)
+    rounds: list[dict[tuple[str, int], float]] = []  # per round: each configuration's total, s
     for _ in range(args.repeat):
         if args.machine:  # half the batches of the two-worker campaign, in each of the two plain processes
             size = args.batch_size or plan_batch_size(args, 2)
@@ -176,8 +194,10 @@ def main() -> None:
             ceilings.append(2 * reading["alone"] / reading["paired"])
             print(f"  plain processes, {size}-run batches: alone {reading['alone']:.1f} s, two together "
                   f"{reading['paired']:.1f} s", file=sys.stderr, flush=True)
+        rounds.append({})
         for method, workers in configurations:
             result = measured(args, workers, method)
+            rounds[-1][method, workers] = result["total"]
             if (method, workers) not in best or result["total"] < best[method, workers]["total"]:
                 best[method, workers] = result
             print(f"  {workers} worker(s), {method} ({result['method']}): {result['total']:.1f} s",
@@ -197,6 +217,8 @@ def main() -> None:
                   f"{r['startup']:.1f} | {r['compute']:.1f} | {args.runs / r['total']:.1f} | "
                   f"{base['total'] / r['total']:.2f} | {base['compute'] / r['compute']:.2f} | {r['imports']:.1f} | "
                   f"{r['wall_per_cpu']:.3f} | {r['other_cpu']:.2f} |")
+    if args.repeat > 1:
+        print_round_speed_ups(args, rounds)
     if machine:
         print(f"\nThis machine's own ceiling (plain processes, no dask, the two-worker campaign's batches split in "
               f"two): one process alone {machine['alone']:.2f} s, each of two together {machine['paired']:.2f} s, "
