@@ -197,7 +197,7 @@ def _assert_the_hat_spans_the_name(symbol: str) -> None:
         return float(np.ptp(outline[outline[:, 1] > top + 0.3, 0]))
 
     assert accent_width(rf"\hat{{{symbol}}}") < 0.3 * name_width  # what it was: one letter's hat
-    assert accent_width(plots.data._estimate_symbol(symbol)) > 0.9 * name_width
+    assert accent_width(plots.data.estimate_symbol(symbol)) > 0.9 * name_width
 
 
 class _NanFault(FaultSignal):

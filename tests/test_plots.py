@@ -574,7 +574,7 @@ from wingwatch import plots
 original = Figure.savefig
 
 
-def savefig(self, target, **kwargs):  # a figure process ended (SIGTERM, _stop_pool) half-way through its PDF
+def savefig(self, target, **kwargs):  # a figure process ended (SIGTERM, stop_pool) half-way through its PDF
     if kwargs.get("format", str(target).rpartition(".")[2]) == "pdf":
         with open(target, "wb") as file:
             file.write(b"%PDF-1.4 truncated")
@@ -620,7 +620,7 @@ def test_a_figure_interrupted_while_saved_leaves_no_file_of_its_own(tmp_path, mo
 
 @pytest.mark.parametrize("held", [{}, {"_processes": None}, {"_executor_manager_thread": None}])
 def test_stopping_a_pool_needs_none_of_the_executor_s_private_attributes(held):
-    """_stop_pool reads ProcessPoolExecutor's private _processes and _executor_manager_thread, which another
+    """stop_pool reads ProcessPoolExecutor's private _processes and _executor_manager_thread, which another
     Python may lack (or have deleted once shut down): a missing one is no process, no thread, not an
     AttributeError in the middle of a Ctrl-C."""
     class Pool:
@@ -629,7 +629,7 @@ def test_stopping_a_pool_needs_none_of_the_executor_s_private_attributes(held):
 
     pool = Pool()
     pool.__dict__.update(held)
-    plots.jobs._stop_pool(pool)
+    plots.jobs.stop_pool(pool)
     assert pool.shut == (False, True)
 
 
@@ -862,7 +862,7 @@ def test_health_timeline_marks_lie_over_the_bars_and_labels_sit_at_their_marks(m
     marks = [ln for ln in ax.get_lines() if ln.get_label() in plots.MARK_STYLE]
     assert {ln.get_label() for ln in marks} >= {"fault onset", "detection"}
     assert max(c.get_zorder() for c in ax.collections) < min(ln.get_zorder() for ln in marks)
-    assert all(any(isinstance(effect, plots.marks._Halo) for effect in ln.get_path_effects()) for ln in marks)
+    assert all(any(isinstance(effect, plots.marks.LineHalo) for effect in ln.get_path_effects()) for ln in marks)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     (label,) = [text for text in ax.texts if text.get_text() == "F1 detection"]
@@ -1160,7 +1160,7 @@ def test_health_timeline_draws_full_rows_in_lightness_order(monitored):
     fig = plots.plot_health_timeline(monitored, title="Health timeline without wind")
     (ax,) = fig.get_axes()
     assert fig.get_suptitle() == "Health timeline without wind (plots_test, seed 3)"
-    assert fig._suptitle.get_fontsize() == plots.appearance._STYLE["figure.titlesize"]  # drawn inside style()
+    assert fig._suptitle.get_fontsize() == plots.appearance.BASE_STYLE["figure.titlesize"]  # drawn inside style()
     assert _legend_labels(fig)[:4] == ["nominal", DEGRADED_LABEL,  # every state, always,
                                        "faulty: detected or collided", "left"]  # with what puts a UAV in it
     assert _legend_labels(fig)[4:] == ["fault onset", "detection", "event"]
@@ -1528,10 +1528,10 @@ def test_twelve_uav_panels_get_the_height_they_need_and_their_y_labels_do_not_ov
 def test_a_unit_s_powers_are_drawn_as_superscripts():
     """The results' units (m/s^2, plain text for netCDF readers) as mathtext: m/s$^2$, the figures' default."""
     def label(units):
-        return plots.data._units(xr.DataArray([0.0], attrs={"units": units}), "default")
+        return plots.data.axis_unit(xr.DataArray([0.0], attrs={"units": units}), "default")
 
     assert label("m/s^2") == "m/s$^2$" and label("m s^-2") == "m s$^{-2}$" and label("rad/s") == "rad/s"
-    assert plots.data._units(xr.DataArray([0.0]), "m/s$^2$") == "m/s$^2$"  # no units attribute: the default
+    assert plots.data.axis_unit(xr.DataArray([0.0]), "m/s$^2$") == "m/s$^2$"  # no units attribute: the default
 
 
 # ---------------------------------------------------------------------------
@@ -1562,7 +1562,7 @@ def test_a_saved_figure_is_drawn_once_per_file_with_the_pixels_of_savefig_laying
     with plots.figure_settings(size=size):
         reference, fig = draw(monitored), draw(monitored)
         assert reference.get_layout_engine() is not None
-        title, caption = plots.finishing._TITLES[reference]
+        title, caption = plots.finishing.FIGURE_TITLES[reference]
         with plots.style():  # as save_figure did: savefig laying the PNG out, the PDF keeping its layout
             reference.savefig(tmp_path / "reference.png", format="png", dpi=plots.current_settings().dpi)
             reference.set_layout_engine("none")

@@ -7,8 +7,9 @@ pyplot registry (the writers additionally clear each figure after saving it).
 
 Modules
 -------
-Every public name of these modules is importable from :mod:`wingwatch.plots` itself; each module imports only
-modules listed above it:
+Every public name of these modules is importable from :mod:`wingwatch.plots` itself, but for the helpers they
+share with one another (the names that end each module's ``__all__``); each module imports only modules listed
+above it:
 
 =========================================  ===============================================================
 module                                     what it holds

@@ -22,6 +22,7 @@ __all__ = [
     "PNG_DPI", "FIGURE_WIDTHS", "OKABE_ITO", "TOL_MUTED", "AGENT_COLOURS", "AGENT_DASHES", "SERIES_COLOURS",
     "ESTIMATE_COLOUR", "CASE_COLOURS", "ROLE", "TIME_LABEL", "FigureSettings", "current_settings",
     "figure_settings", "style", "agent_index", "agent_style_number", "agent_colour", "agent_dash",
+    "EVENT_FONT_SIZE", "LABEL_BOX", "LABEL_PAD", "SETTINGS_STACK", "BASE_STYLE",
 ]
 
 
@@ -77,7 +78,7 @@ ROLE = {
     "commanded": {"color": ESTIMATE_COLOUR, "linewidth": 0.8, "linestyle": "--", "zorder": 3.0},
 }
 
-_STYLE = {
+BASE_STYLE = {
     "font.size": 9.0,
     "axes.titlesize": 9.5,
     "axes.labelsize": 9.0,
@@ -98,7 +99,7 @@ _STYLE = {
     "savefig.dpi": PNG_DPI,
 }
 
-#: What a single-column figure changes of :data:`_STYLE`: no text below 7 pt at print size (the figure is drawn at
+#: What a single-column figure changes of :data:`BASE_STYLE`: no text below 7 pt at print size (the figure is drawn at
 #: the size it is printed), thinner lines, tighter legend spacing.
 _COLUMN_STYLE = {
     "font.size": 7.5,
@@ -123,10 +124,10 @@ _COLUMN_STYLE = {
 TIME_LABEL = "time t (s)"
 
 #: Font size (points) of the event labels and of the notes on a panel (:mod:`wingwatch.plots.marks`).
-_EVENT_FONT_SIZE = 7.0
-_LABEL_PAD = 0.1  # of the font size: the white box round a label
+EVENT_FONT_SIZE = 7.0
+LABEL_PAD = 0.1  # of the font size: the white box round a label
 #: The white box round a label or a note, which the mark lines and data it lies on do not strike through.
-_LABEL_BOX = {"boxstyle": f"square,pad={_LABEL_PAD}", "facecolor": "white", "edgecolor": "none", "alpha": 0.85}
+LABEL_BOX = {"boxstyle": f"square,pad={LABEL_PAD}", "facecolor": "white", "edgecolor": "none", "alpha": 0.85}
 
 
 @dataclass(frozen=True)
@@ -160,12 +161,12 @@ class FigureSettings:
         return self.size == "column"
 
 
-_SETTINGS = [FigureSettings()]  # the settings in force: the last of the stack
+SETTINGS_STACK = [FigureSettings()]  # the settings in force: the last of the stack
 
 
 def current_settings() -> FigureSettings:
     """The :class:`FigureSettings` in force (:func:`figure_settings`; default page size, 300 dpi, titles)."""
-    return _SETTINGS[-1]
+    return SETTINGS_STACK[-1]
 
 
 @contextlib.contextmanager
@@ -192,11 +193,11 @@ def figure_settings(settings: FigureSettings | None = None, **changes) -> Iterat
     'page'
     """
     chosen = replace(settings or current_settings(), **changes)
-    _SETTINGS.append(chosen)
+    SETTINGS_STACK.append(chosen)
     try:
         yield chosen
     finally:
-        _SETTINGS.pop()
+        SETTINGS_STACK.pop()
 
 
 @contextlib.contextmanager
@@ -214,7 +215,7 @@ def style() -> Iterator[None]:
     7.0
     """
     settings = current_settings()
-    rc = {**_STYLE, **(_COLUMN_STYLE if settings.column else {}), "savefig.dpi": settings.dpi}
+    rc = {**BASE_STYLE, **(_COLUMN_STYLE if settings.column else {}), "savefig.dpi": settings.dpi}
     with matplotlib.rc_context(rc):
         yield
 

@@ -18,7 +18,9 @@ from wingwatch.errors import ScenarioError, require_variables, seconds
 from wingwatch.results import recorded_agents_view
 
 __all__ = ["RunSelection", "TimeWindow", "MAX_AGENT_PANELS", "one_run", "selected_run", "shown_agents",
-           "shown_note", "agent_title"]
+           "shown_note", "agent_title",
+           "channel_variable", "cut_to_window", "estimate_symbol", "keep_shown_agents", "literal_symbol",
+           "require_figure_variables", "scenario_name_of", "channel_symbol", "time_values", "axis_unit"]
 
 
 RunSelection = int | Literal["band"]
@@ -28,7 +30,7 @@ TimeWindow = tuple[float, float]
 MAX_AGENT_PANELS = 12
 
 
-def _require(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str = "time") -> None:
+def require_figure_variables(ds: xr.Dataset, names: Sequence[str], purpose: str, time_dim: str = "time") -> None:
     """Raise ScenarioError unless ``ds`` is a Dataset with ``names`` over ``time_dim`` and agent; one that lacks
     some of ``names`` (not recorded), MissingVariableError (a ScenarioError too)."""
     if not isinstance(ds, xr.Dataset):
@@ -86,7 +88,7 @@ def one_run(ds: xr.Dataset, run: RunSelection, band: bool = False, named: bool =
     >>> one_run(named, 0)[1], one_run(named, 0, named=False)[1]
     ('collision, seed 7, run 0 of 3', 'seed 7, run 0 of 3')
     """
-    source = ", ".join(filter(None, (_scenario_name(ds) if named else "",
+    source = ", ".join(filter(None, (scenario_name_of(ds) if named else "",
                                      f"seed {ds.attrs['seed']}" if "seed" in ds.attrs else "")))
     if "run" not in ds.dims:
         if isinstance(run, bool) or not (isinstance(run, (int, np.integer)) and run in (0, -1)
@@ -118,12 +120,12 @@ def selected_run(ds: xr.Dataset) -> int | None:
     return int(ds["run"]) if "run" in ds.coords and ds["run"].ndim == 0 else None
 
 
-def _scenario_name(ds: xr.Dataset) -> str:
+def scenario_name_of(ds: xr.Dataset) -> str:
     """The name of the scenario whose results ``ds`` are ("" for results of no scenario file).
 
     Examples
     --------
-    >>> _scenario_name(xr.Dataset(attrs={"scenario_name": "collision"})), _scenario_name(xr.Dataset())
+    >>> scenario_name_of(xr.Dataset(attrs={"scenario_name": "collision"})), scenario_name_of(xr.Dataset())
     ('collision', '')
     """
     return str(ds.attrs.get("scenario_name") or "")
@@ -165,7 +167,7 @@ def shown_agents(ds: xr.Dataset, limit: int | None = None) -> list[str]:
     return [label for label in labels if label in set(chosen)]
 
 
-def _limit_agents(ds: xr.Dataset, caption: str, shown: Sequence[str]) -> tuple[xr.Dataset, str]:
+def keep_shown_agents(ds: xr.Dataset, caption: str, shown: Sequence[str]) -> tuple[xr.Dataset, str]:
     """``ds`` with only the ``shown`` agents, and the caption saying so when some are left out."""
     note = shown_note(len(shown), ds.sizes["agent"])
     if not note:
@@ -188,7 +190,7 @@ def shown_note(n_shown: int, n_agents: int) -> str:
                                           f"then by index")
 
 
-def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
+def cut_to_window(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
     """The records with window[0] <= time <= window[1] (all of them for None)."""
     if window is None:
         return ds
@@ -205,7 +207,7 @@ def _cut(ds: xr.Dataset, window: TimeWindow | None) -> xr.Dataset:
     return cut
 
 
-def _channel(ds: xr.Dataset, name: str, dim: str, channel: str | None) -> tuple[xr.DataArray, str]:
+def channel_variable(ds: xr.Dataset, name: str, dim: str, channel: str | None) -> tuple[xr.DataArray, str]:
     """Variable ``name`` with its channel dimension ``dim`` removed (the one channel, or ``channel``)."""
     da = ds[name]
     if dim not in da.dims:
@@ -229,22 +231,22 @@ def agent_title(label: str) -> str:
     return label
 
 
-def _symbol(letter: str, channel: str, n_channels: int) -> str:
+def channel_symbol(letter: str, channel: str, n_channels: int) -> str:
     """TeX symbol of a channel: ``f`` for a model's only fault channel 'f1', ``f_{2}`` for channel 'f2', the name
     as written for a channel the model names (``LinearModel.fault_names``: 'flap' is no f_{lap},
-    :func:`_literal_symbol`)."""
+    :func:`literal_symbol`)."""
     number = channel[len(letter):] if channel.startswith(letter) else ""
     if not channel or (n_channels <= 1 and number == "1"):
         return letter
-    return f"{letter}_{{{number}}}" if number.isdigit() else _literal_symbol(channel)
+    return f"{letter}_{{{number}}}" if number.isdigit() else literal_symbol(channel)
 
 
-def _estimate_symbol(symbol: str) -> str:
-    r"""Mathtext of the estimate of the quantity of TeX ``symbol`` (:func:`_symbol`): the hat on its letter,
+def estimate_symbol(symbol: str) -> str:
+    r"""Mathtext of the estimate of the quantity of TeX ``symbol`` (:func:`channel_symbol`): the hat on its letter,
     ``\hat{f}_{2}`` as the paper writes it, and a wide hat over a channel's name, which ``\hat`` puts on its
     last letter alone.
 
-    >>> _estimate_symbol("f"), _estimate_symbol("x_{3}"), _estimate_symbol(r"\omega"), _estimate_symbol(r"\text{flap}")
+    >>> estimate_symbol("f"), estimate_symbol("x_{3}"), estimate_symbol(r"\omega"), estimate_symbol(r"\text{flap}")
     ('\\hat{f}', '\\hat{x}_{3}', '\\hat{\\omega}', '\\widehat{\\text{flap}}')
     """
     letter, _, subscript = symbol.partition("_")
@@ -254,7 +256,7 @@ def _estimate_symbol(symbol: str) -> str:
     return rf"\widehat{{{symbol}}}"
 
 
-def _literal_symbol(name: str) -> str:
+def literal_symbol(name: str) -> str:
     r"""Mathtext that draws a user's channel ``name`` as written, for the places a TeX symbol goes.
 
     A model's own names are no TeX: 'x_dot' is no x with subscript d, and
@@ -264,13 +266,13 @@ def _literal_symbol(name: str) -> str:
 
     Examples
     --------
-    >>> print(_literal_symbol("x_dot"), _literal_symbol("f_$1"))
+    >>> print(literal_symbol("x_dot"), literal_symbol("f_$1"))
     \text{x_dot} \text{f_\$1}
     """
     return r"\text{" + re.sub(r"([\\{}$])", r"\\\1", name) + "}"
 
 
-def _units(da: xr.DataArray, default: str) -> str:
+def axis_unit(da: xr.DataArray, default: str) -> str:
     """The axis label's unit of ``da``: its ``units`` attribute (powers as mathtext, m/s^2 as m/s$^2$), or
     ``default`` (mathtext already) without one."""
     if "units" not in da.attrs:
@@ -279,5 +281,6 @@ def _units(da: xr.DataArray, default: str) -> str:
                   str(da.attrs["units"]))
 
 
-def _time(ds: xr.Dataset) -> np.ndarray:
+def time_values(ds: xr.Dataset) -> np.ndarray:
+    """The record times of ``ds`` (s) as floats: the x values of every line drawn over time."""
     return np.asarray(ds["time"].values, dtype=float)

@@ -17,11 +17,13 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from wingwatch.plots.appearance import _EVENT_FONT_SIZE, _LABEL_BOX, ROLE, TIME_LABEL, current_settings
+from wingwatch.plots.appearance import EVENT_FONT_SIZE, LABEL_BOX, ROLE, TIME_LABEL, current_settings
 
 __all__ = ["NUMERICAL_ZERO", "MIN_RELATIVE_SPAN", "DENSE_REVERSALS", "DENSE_REFERENCE", "DENSE_ESTIMATE",
            "COLUMN_HEIGHT", "new_figure", "shows_signal", "report_data", "draws_data", "without_round_off",
-           "note_round_off"]
+           "note_round_off",
+           "agent_axes", "agent_figure", "draw_role", "in_first_column", "floor_spans", "overlay_styles",
+           "shared_y_groups"]
 
 
 _AGENT_PANEL_SIZE = (7.0, 4.6)  # inches: a double-column figure with 2 x 2 panels
@@ -78,8 +80,8 @@ def new_figure(size: tuple[float, float], layout: str = "constrained",
 COLUMN_HEIGHT = 0.8
 
 
-def _agent_figure(n_agents: int) -> Figure:
-    """An empty figure for one panel per agent (:func:`_agent_axes`): 2 x 2 panels in ``_AGENT_PANEL_SIZE``,
+def agent_figure(n_agents: int) -> Figure:
+    """An empty figure for one panel per agent (:func:`agent_axes`): 2 x 2 panels in ``_AGENT_PANEL_SIZE``,
     taller by as much per row beyond two, so that twelve panels (six rows) are not squeezed into one
     double-column height, where their y labels ran into each other; a column wide, ``_COLUMN_PANEL_HEIGHT``
     per row and the room of the title and legend."""
@@ -97,7 +99,7 @@ def _agent_grid(n_agents: int) -> tuple[int, int]:
     return math.ceil(n_agents / n_cols), n_cols
 
 
-def _agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]:
+def agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]:
     """One panel per agent on a grid of :func:`_agent_grid`, sharing the time axis (and y with ``share_y``)."""
     n_rows, n_cols = _agent_grid(n_agents)
     grid = fig.subplots(n_rows, n_cols, sharex=True, sharey=share_y, squeeze=False)
@@ -110,13 +112,13 @@ def _agent_axes(fig: Figure, n_agents: int, share_y: bool = False) -> list[Axes]
     return axes[:n_agents]
 
 
-def _first_column(ax: Axes) -> bool:
+def in_first_column(ax: Axes) -> bool:
     """Whether ``ax`` is in the first column of its grid (where a shared y-axis is labelled)."""
     return ax.get_subplotspec().is_first_col()
 
 
-def _draw(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, data: bool = True,
-          **overrides) -> bool:
+def draw_role(ax: Axes, time: np.ndarray, da: xr.DataArray, role: str, label: str, data: bool = True,
+              **overrides) -> bool:
     """Plot ``da`` over ``time`` with the ``role``'s line (``overrides`` replacing some): the line, or mean and band.
 
     Returns whether the line shows data (:func:`shows_signal`), as reported on ``ax`` (:func:`report_data`);
@@ -142,7 +144,7 @@ def shows_signal(values) -> bool:
 
     An exact zero is a value: the input of a run without input, drawn in
     its inputs figure. Values of 1e-13 are the round-off of one (the fault
-    estimates of the ``collision`` scenario), which :func:`_floor_spans`
+    estimates of the ``collision`` scenario), which :func:`floor_spans`
     draws as a flat zero, not as a signal.
 
     Examples
@@ -182,7 +184,7 @@ def draws_data(fig: Figure) -> bool:
     return not reports or any(reports)
 
 
-def _overlay(references: Iterable[xr.DataArray]) -> tuple[dict, dict]:
+def overlay_styles(references: Iterable[xr.DataArray]) -> tuple[dict, dict]:
     """Line overrides (reference, estimate) for drawing estimates against ``references``: none unless one is dense.
 
     One figure's references (a quantity's line in every panel) share one
@@ -201,7 +203,7 @@ def _is_dense(reference: xr.DataArray) -> bool:
     return np.count_nonzero(steps[1:] != steps[:-1]) > DENSE_REVERSALS
 
 
-def _y_groups(axes: Sequence[Axes]) -> list[list[Axes]]:
+def shared_y_groups(axes: Sequence[Axes]) -> list[list[Axes]]:
     """The axes grouped by shared y-axis, in order (each axes alone when none is shared)."""
     groups: dict[frozenset, list[Axes]] = {}
     for ax in axes:
@@ -210,14 +212,14 @@ def _y_groups(axes: Sequence[Axes]) -> list[list[Axes]]:
     return list(groups.values())
 
 
-def _floor_spans(axes: Sequence[Axes]) -> None:
+def floor_spans(axes: Sequence[Axes]) -> None:
     """Give every panel a y-span of at least MIN_RELATIVE_SPAN of the figure's largest, and round-off a flat zero.
 
     A panel whose values all lie below NUMERICAL_ZERO (an estimate that is
     zero up to round-off) gets the figure's largest span around 0, or
     (-1, 1) when every panel is zero, and says so.
     """
-    groups = [(group, _data_range(group)) for group in _y_groups(axes)]
+    groups = [(group, _data_range(group)) for group in shared_y_groups(axes)]
     spans = [high - low for _, (low, high) in groups if math.isfinite(high - low)]
     largest = max(spans, default=0.0)
     for group, (low, high) in groups:
@@ -250,13 +252,13 @@ def without_round_off(values: np.ndarray, floor: float = NUMERICAL_ZERO) -> np.n
 
 def note_round_off(ax: Axes, who: Sequence[str] = (), floor: float = NUMERICAL_ZERO) -> None:
     """Say at the bottom left of ``ax`` that its values (those of the lines ``who``, say "L") below ``floor`` are
-    zero to round-off, and so not drawn as a signal (:func:`_floor_spans`, :func:`without_round_off`).
+    zero to round-off, and so not drawn as a signal (:func:`floor_spans`, :func:`without_round_off`).
 
     The note lies in the white box of the event labels, over the mark lines (of events at 10 and 20 s, say).
     """
     prefix = f"{', '.join(who)}: " if who else ""
     ax.text(0.01, 0.03, f"{prefix}zero to round-off (all |values| < {floor:.0e})",
-            transform=ax.transAxes, fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6, bbox=_LABEL_BOX)
+            transform=ax.transAxes, fontsize=EVENT_FONT_SIZE, color="#555555", zorder=6, bbox=LABEL_BOX)
 
 
 def _data_range(axes: Sequence[Axes]) -> tuple[float, float]:

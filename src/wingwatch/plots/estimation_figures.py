@@ -23,14 +23,14 @@ from matplotlib.lines import Line2D
 
 from wingwatch.errors import ScenarioError
 from wingwatch.plots.appearance import TIME_LABEL, current_settings, style
-from wingwatch.plots.data import (MAX_AGENT_PANELS, RunSelection, TimeWindow, _channel, _cut, _estimate_symbol,
-                                  _limit_agents, _literal_symbol, _require, _scenario_name, _symbol, _time,
-                                  _units, agent_title, one_run, shown_agents)
-from wingwatch.plots.drawing import _agent_axes, _agent_figure, _draw, _first_column, _overlay, new_figure
-from wingwatch.plots.events import _band_events_note, _case_marks, _departures, _fault_onsets, _marks
+from wingwatch.plots.data import (MAX_AGENT_PANELS, RunSelection, TimeWindow, agent_title, axis_unit, channel_symbol,
+                                  channel_variable, cut_to_window, estimate_symbol, keep_shown_agents, literal_symbol,
+                                  one_run, require_figure_variables, scenario_name_of, shown_agents, time_values)
+from wingwatch.plots.drawing import agent_axes, agent_figure, draw_role, in_first_column, new_figure, overlay_styles
+from wingwatch.plots.events import band_events_note, case_marks, departure_times, fault_onset_times, figure_marks
 from wingwatch.plots.finishing import finish_figure
-from wingwatch.plots.marks import _decorate, _Panel
-from wingwatch.plots.readback import _recorded_model, equivalent_fault, paper_states
+from wingwatch.plots.marks import MarkedPanel, decorate_panels
+from wingwatch.plots.readback import equivalent_fault, paper_states, recorded_model
 
 __all__ = ["STATE_INFO", "PAPER_STATE_NOTE", "CASE_ROLES", "WIND_CASES", "PEAK_RATIO_DEFINITION", "plot_states",
            "state_title", "plot_disturbance_comparison", "peak_ratio_definition", "case_labels", "plot_faults",
@@ -56,10 +56,10 @@ def _select_run(ds: xr.Dataset, run: RunSelection, window: TimeWindow | None = N
     to those shown (:func:`shown_agents`, with ``limit_agents``); and a caption (naming the scenario, with
     ``named``: :func:`one_run`), which for a band whose runs differ in their events says so (with
     ``marks_events``: the figure marks them)."""
-    ds, caption = one_run(_cut(ds, window), run, band=True, named=named)
+    ds, caption = one_run(cut_to_window(ds, window), run, band=True, named=named)
     if marks_events and "run" in ds.dims:
-        caption = "; ".join(filter(None, (caption, _band_events_note(ds))))
-    return _limit_agents(ds, caption, shown_agents(ds)) if limit_agents else (ds, caption)
+        caption = "; ".join(filter(None, (caption, band_events_note(ds))))
+    return keep_shown_agents(ds, caption, shown_agents(ds)) if limit_agents else (ds, caption)
 
 
 def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None = None, run: RunSelection = 0,
@@ -86,7 +86,7 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
     -------
     matplotlib.figure.Figure
     """
-    _require(ds, ("x", "x_hat"), "plot_states")
+    require_figure_variables(ds, ("x", "x_hat"), "plot_states")
     states = [str(s) for s in ds["state"].values]
     if state is not None and state not in states:
         raise ScenarioError(f"state {state!r} not in the dataset; it has {states}")
@@ -95,15 +95,15 @@ def plot_states(ds: xr.Dataset, state: str | None = None, *, title: str | None =
     caption = "; ".join(filter(None, (caption, PAPER_STATE_NOTE if paper else "")))
     agents = [str(a) for a in ds["agent"].values]
     shown = states if state is None else [state]
-    overlay = _overlay(ds["x"].sel(agent=agent, state=name) for agent in agents for name in shown)
+    overlay = overlay_styles(ds["x"].sel(agent=agent, state=name) for agent in agents for name in shown)
     with style():
         if state is not None:
-            fig = _agent_figure(len(agents))
-            axes = _agent_axes(fig, len(agents))
+            fig = agent_figure(len(agents))
+            axes = agent_axes(fig, len(agents))
             for ax, agent in zip(axes, agents):
                 _state_panel(ax, ds, agent, state, overlay, paper)
                 ax.set_title(agent_title(agent))
-            _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
+            decorate_panels([MarkedPanel(ax, agent) for ax, agent in zip(axes, agents)], ds)
             return finish_figure(fig, axes, title or state_title(state, paper), caption)
         return _states_grid(ds, states, agents, overlay, paper, title, caption)
 
@@ -125,7 +125,7 @@ def _states_grid(ds: xr.Dataset, states: list[str], agents: list[str], overlay, 
     for (row, name), (col, agent) in itertools.product(enumerate(states), enumerate(agents)):
         ax = grid[row, col]
         _state_panel(ax, ds, agent, name, overlay, paper, generic_labels=True)
-        panels.append(_Panel(ax, agent, labelled=row == 0))
+        panels.append(MarkedPanel(ax, agent, labelled=row == 0))
         if row == 0:
             ax.set_title(agent_title(agent))
         if col > 0:
@@ -133,7 +133,7 @@ def _states_grid(ds: xr.Dataset, states: list[str], agents: list[str], overlay, 
         if row == len(states) - 1:
             ax.set_xlabel(TIME_LABEL)
     for row in range(len(states)):  # spans and marks compared within a state's row
-        _decorate(panels[row * len(agents):(row + 1) * len(agents)], ds)
+        decorate_panels(panels[row * len(agents):(row + 1) * len(agents)], ds)
     return finish_figure(fig, list(grid.ravel()), title or "States and their estimates", caption)
 
 
@@ -164,7 +164,7 @@ def state_title(state: str, paper: bool = False) -> str:
 
 def _state_symbol(state: str, paper: bool) -> str:
     """TeX symbol of ``state``: the paper's (:data:`STATE_INFO`) for a state of its model, else the name as written."""
-    return STATE_INFO[state][1] if paper and state in STATE_INFO else _literal_symbol(state)
+    return STATE_INFO[state][1] if paper and state in STATE_INFO else literal_symbol(state)
 
 
 def _paper_unit(ds: xr.Dataset, unit: str) -> str:
@@ -174,24 +174,24 @@ def _paper_unit(ds: xr.Dataset, unit: str) -> str:
 
 
 def _state_unit(ds: xr.Dataset, state: str, paper: bool) -> str:
-    """The axis label's unit of ``state``: the results' ``state_units`` where they give one (as :func:`_units`),
+    """The axis label's unit of ``state``: the results' ``state_units`` where they give one (as :func:`axis_unit`),
     else the paper's unit of a state of its model (``paper``), else "model units"."""
     default = STATE_INFO[state][2] if paper and state in STATE_INFO else "model units"
     unit = str(ds["state_units"].sel(state=state).values) if "state_units" in ds.coords else ""
-    return _units(xr.DataArray(0.0, attrs={"units": unit}), default) if unit else default
+    return axis_unit(xr.DataArray(0.0, attrs={"units": unit}), default) if unit else default
 
 
 def _state_panel(ax: Axes, ds: xr.Dataset, agent: str, state: str, overlay: tuple[dict, dict], paper: bool,
                  generic_labels: bool = False) -> None:
-    """True state and estimate of one agent, with the figure's ``overlay`` (:func:`_overlay`); legend labels name
+    """True state and estimate of one agent, with the figure's ``overlay`` (:func:`overlay_styles`); legend labels name
     the state unless ``generic_labels``; ``paper``: the states are the paper's (:func:`paper_states`)."""
     unit = _state_unit(ds, state, paper)
     symbol = _state_symbol(state, paper)
     true_label, estimate_label = ("true state $x$", r"estimate $\hat x$") if generic_labels else (
-        f"true ${symbol}$", rf"estimate ${_estimate_symbol(symbol)}$")
+        f"true ${symbol}$", rf"estimate ${estimate_symbol(symbol)}$")
     reference_kw, estimate_kw = overlay
-    _draw(ax, _time(ds), ds["x"].sel(agent=agent, state=state), "true", true_label, **reference_kw)
-    _draw(ax, _time(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label, **estimate_kw)
+    draw_role(ax, time_values(ds), ds["x"].sel(agent=agent, state=state), "true", true_label, **reference_kw)
+    draw_role(ax, time_values(ds), ds["x_hat"].sel(agent=agent, state=state), "estimate", estimate_label, **estimate_kw)
     ax.set_ylabel(f"${symbol}$ ({unit})")
 
 
@@ -238,19 +238,19 @@ def plot_disturbance_comparison(ds_without: xr.Dataset, ds_with: xr.Dataset, *, 
     cases = _comparison_cases(ds_without, ds_with, ("d",), purpose, run, window, marks_events=False, labels=names)
     agents = [str(a) for a in cases[0][1]["agent"].values]
     with style():
-        fig = _agent_figure(len(agents))
-        axes = _agent_axes(fig, len(agents))
+        fig = agent_figure(len(agents))
+        axes = agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             peaks = []
             for (label, ds, _), role in zip(cases, CASE_ROLES):
-                d, name = _channel(ds, "d", "disturbance", channel)
-                _draw(ax, _time(ds), d.sel(agent=agent), role, label)
+                d, name = channel_variable(ds, "d", "disturbance", channel)
+                draw_role(ax, time_values(ds), d.sel(agent=agent), role, label)
                 peaks.append(np.abs(d.sel(agent=agent)).max([dim for dim in d.dims if dim not in ("run", "agent")]))
             ax.set_title(f"{agent_title(agent)}{_peak_ratio_text(*peaks)}")
-            symbol = _symbol("d", name, cases[0][1].sizes.get("disturbance", 1))
-            ax.set_ylabel(f"${symbol}$ ({_units(cases[0][1]['d'], _paper_unit(cases[0][1], 'm/s'))})")
-        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
-                  departures=_earliest_departures(cases))
+            symbol = channel_symbol("d", name, cases[0][1].sizes.get("disturbance", 1))
+            ax.set_ylabel(f"${symbol}$ ({axis_unit(cases[0][1]['d'], _paper_unit(cases[0][1], 'm/s'))})")
+        decorate_panels([MarkedPanel(ax, agent) for ax, agent in zip(axes, agents)], cases[1][1], marks=[],
+                        departures=_earliest_departures(cases))
         definition = Line2D([], [], linestyle="none", label=peak_ratio_definition(names))
         return finish_figure(fig, axes, _comparison_title(r"Disturbance $d = d_D + d_w$", names),
                              _cases_caption(cases), [definition])
@@ -292,7 +292,7 @@ def _earliest_departures(cases) -> dict[str, float]:
     """Each UAV's earliest departure over the cases."""
     found: dict[str, float] = {}
     for _, ds, _ in cases:
-        for agent, t in _departures(ds).items():
+        for agent, t in departure_times(ds).items():
             found[agent] = min(t, found.get(agent, math.inf))
     return found
 
@@ -333,9 +333,9 @@ def _comparison_cases(ds_a, ds_b, variables, purpose, run, window, limit_agents:
     """[(label, dataset, caption)] of the two cases, checked, run-selected and cut to ``window``, with the
     agents shown in either case (with ``limit_agents``); ``marks_events``: whether the figure marks events."""
     cases = []
-    scenarios = " and ".join(dict.fromkeys(filter(None, (_scenario_name(ds_a), _scenario_name(ds_b)))))
+    scenarios = " and ".join(dict.fromkeys(filter(None, (scenario_name_of(ds_a), scenario_name_of(ds_b)))))
     for role, ds in zip(labels, (ds_a, ds_b)):
-        _require(ds, variables, f"{purpose} ({role})")
+        require_figure_variables(ds, variables, f"{purpose} ({role})")
         selected, caption = _select_run(ds, run, window, limit_agents=False, marks_events=marks_events,
                                         named=False)  # each caption names both cases' scenarios
         cases.append((role, selected, ", ".join(filter(None, (scenarios, caption)))))
@@ -346,7 +346,7 @@ def _comparison_cases(ds_a, ds_b, variables, purpose, run, window, limit_agents:
         return cases
     shown = sorted(set(shown_agents(cases[0][1])) | set(shown_agents(cases[1][1])), key=agents[0].index)
     shown = shown_agents(cases[0][1].sel(agent=shown)) if len(shown) > MAX_AGENT_PANELS else shown
-    return [(role, *_limit_agents(ds, caption, shown)) for role, ds, caption in cases]
+    return [(role, *keep_shown_agents(ds, caption, shown)) for role, ds, caption in cases]
 
 
 def _cases_caption(cases: Sequence[tuple[str, xr.Dataset, str]]) -> str:
@@ -394,35 +394,36 @@ def plot_faults(ds: xr.Dataset, title: str = "Faults and their estimates", *, ch
         equivalent fault drawn ("no equivalent fault for F3: B is outside
         the range of F").
     """
-    _require(ds, ("f", "f_hat"), "plot_faults")
+    require_figure_variables(ds, ("f", "f_hat"), "plot_faults")
     ds, caption = _select_run(ds, run, window)
-    f, name = _channel(ds, "f", "fault", channel)
-    f_hat, _ = _channel(ds, "f_hat", "fault", channel)
+    f, name = channel_variable(ds, "f", "fault", channel)
+    f_hat, _ = channel_variable(ds, "f_hat", "fault", channel)
     equivalent, missing = _equivalent_reference(ds, channel, model)
-    unit = _units(ds["f"], "model units")
-    symbol = _symbol("f", name, ds.sizes.get("fault", 1))
+    unit = axis_unit(ds["f"], "model units")
+    symbol = channel_symbol("f", name, ds.sizes.get("fault", 1))
     agents = [str(a) for a in ds["agent"].values]
     shifted = [agent for agent in agents if equivalent is not None
                and not np.array_equal(equivalent.sel(agent=agent).values, f.sel(agent=agent).values)]
     # a dense fault (0.5 cos t over 400 s) in any panel: every f thin, over f_hat
-    reference_kw, estimate_kw = _overlay([*(f.sel(agent=agent) for agent in agents),
-                                          *(equivalent.sel(agent=agent) for agent in shifted)])
+    reference_kw, estimate_kw = overlay_styles([*(f.sel(agent=agent) for agent in agents),
+                                                *(equivalent.sel(agent=agent) for agent in shifted)])
     with style():
-        fig = _agent_figure(len(agents))
-        axes = _agent_axes(fig, len(agents))
+        fig = agent_figure(len(agents))
+        axes = agent_axes(fig, len(agents))
         for ax, agent in zip(axes, agents):
             fault = f.sel(agent=agent)
             # f = 0 throughout is no fault (the panel's title says "no fault injected"), not data; f_hat = 0 is
-            _draw(ax, _time(ds), fault, "reference", f"fault ${symbol}$", data=bool(np.any(fault.values)),
-                  **reference_kw)
+            draw_role(ax, time_values(ds), fault, "reference", f"fault ${symbol}$", data=bool(np.any(fault.values)),
+                      **reference_kw)
             if agent in shifted:
-                _draw(ax, _time(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
-                      **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
-            _draw(ax, _time(ds), f_hat.sel(agent=agent), "noisy estimate", rf"estimate ${_estimate_symbol(symbol)}$",
-                  **estimate_kw)
+                draw_role(ax, time_values(ds), equivalent.sel(agent=agent), "reference", equivalent_label(symbol),
+                          **{"linestyle": "--", "linewidth": 1.1, **reference_kw})
+            draw_role(ax, time_values(ds), f_hat.sel(agent=agent), "noisy estimate",
+                      rf"estimate ${estimate_symbol(symbol)}$", **estimate_kw)
             ax.set_title(_fault_panel_title(ds, agent, fault, symbol, agent in shifted, name or None))
             ax.set_ylabel(f"${symbol}$ ({unit})")
-        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, _marks(ds, agents, channel=name or None))
+        decorate_panels([MarkedPanel(ax, agent) for ax, agent in zip(axes, agents)], ds,
+                        figure_marks(ds, agents, channel=name or None))
         noted = [agent for agent in agents if missing and _has_input_error(ds, agent)]
         if noted:  # in the figure's caption: a second line in a panel title ran into the panel beside it
             caption = "; ".join(filter(None, (caption, f"no equivalent fault for {', '.join(noted)}: {missing}")))
@@ -449,13 +450,13 @@ def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[x
     """The equivalent fault of the drawn channel, or None and why not (for the figure's caption).
 
     Without ``model`` and a recorded ``f_equivalent``, the model recorded
-    with the results (:func:`_recorded_model`): results of a run that did
+    with the results (:func:`recorded_model`): results of a run that did
     not record ``f_equivalent`` still get it drawn, and those of a model
     whose B lies outside the range of F say so. The reason is one short
     clause without parentheses: the caption is drawn in them.
     """
     if model is None and "f_equivalent" not in ds.data_vars:
-        model = _recorded_model(ds)
+        model = recorded_model(ds)
     if model is not None and not model.input_errors_are_faults():
         return None, "B is outside the range of F"
     try:
@@ -464,7 +465,7 @@ def _equivalent_reference(ds: xr.Dataset, channel: str | None, model) -> tuple[x
         if model is not None:  # a model that does not fit the results: said, not drawn as "no model"
             raise
         return None, "the results record no model"
-    return _channel(ds.assign(f=equivalent), "f", "fault", channel)[0], ""
+    return channel_variable(ds.assign(f=equivalent), "f", "fault", channel)[0], ""
 
 
 def _has_input_error(ds: xr.Dataset, agent: str) -> bool:
@@ -478,11 +479,11 @@ def _fault_panel_title(ds: xr.Dataset, agent: str, fault: xr.DataArray, symbol: 
     title = agent_title(agent)
     if "fault_onset" not in ds.variables:
         return title
-    onset = min(_fault_onsets(ds, agent, channel), default=math.inf)
+    onset = min(fault_onset_times(ds, agent, channel), default=math.inf)
     if not math.isfinite(onset):
         return f"{title} (no fault injected)"
     values = fault.mean("run") if "run" in fault.dims else fault
-    after = values.values[_time(ds) >= onset]
+    after = values.values[time_values(ds) >= onset]
     if after.size and after[0] != 0:
         return f"{title}: ${symbol}$ = {after[0]:.3g} at onset ({onset:g} s)"
     return f"{title}: actuator failure at {onset:g} s" if shifted else f"{title}: onset {onset:g} s"
@@ -531,17 +532,18 @@ def plot_fault_error_comparison(ds_a: xr.Dataset, ds_b: xr.Dataset, agent: str =
         fig = new_figure((7.0, 3.2), column=(current_settings().width, 3.0))
         ax = fig.subplots()
         for (label, ds, _), role in zip(cases, CASE_ROLES):
-            f, name = _channel(ds, "f", "fault", channel)
-            f_hat, _ = _channel(ds, "f_hat", "fault", channel)
+            f, name = channel_variable(ds, "f", "fault", channel)
+            f_hat, _ = channel_variable(ds, "f_hat", "fault", channel)
             error = (f - f_hat).sel(agent=agent)
-            _draw(ax, _time(ds), error, role, f"{label}{_rms_legend(ds, f.sel(agent=agent), f_hat.sel(agent=agent))}")
+            draw_role(ax, time_values(ds), error, role,
+                      f"{label}{_rms_legend(ds, f.sel(agent=agent), f_hat.sel(agent=agent))}")
         ax.axhline(0.0, color="#555555", linewidth=0.6, zorder=3.5)
-        symbol = _symbol("f", name, cases[0][1].sizes.get("fault", 1))
-        ax.set_ylabel(rf"$e_f = {symbol} - {_estimate_symbol(symbol)}$ ({_units(cases[0][1]['f'], 'model units')})")
+        symbol = channel_symbol("f", name, cases[0][1].sizes.get("fault", 1))
+        ax.set_ylabel(rf"$e_f = {symbol} - {estimate_symbol(symbol)}$ ({axis_unit(cases[0][1]['f'], 'model units')})")
         ax.set_title(agent_title(agent))
         ax.set_xlabel(TIME_LABEL)
-        _decorate([_Panel(ax, agent)], cases[0][1], marks=_case_marks(cases, agent, name or None),
-                  departures=_earliest_departures(cases))
+        decorate_panels([MarkedPanel(ax, agent)], cases[0][1], marks=case_marks(cases, agent, name or None),
+                        departures=_earliest_departures(cases))
         return finish_figure(fig, [ax], _comparison_title("Fault estimation error", names), _cases_caption(cases))
 
 
@@ -559,12 +561,12 @@ def _rms_legend(ds: xr.Dataset, f: xr.DataArray, f_hat: xr.DataArray) -> str:
 
     agent = f["agent"].item()
     channel = str(f["fault"].item()) if "fault" in f.coords else None
-    onset = min(_fault_onsets(ds, agent, channel), default=math.inf)
+    onset = min(fault_onset_times(ds, agent, channel), default=math.inf)
     runs = [f.transpose("run", "time").values, f_hat.transpose("run", "time").values] if "run" in f.dims else [
         f.values[None], f_hat.values[None]]
     ends = window_ends(ds.sel(agent=[agent])) if "departure_time" in ds else None
     ends = None if ends is None else np.asarray(ends, dtype=float).reshape(runs[0].shape[0], 1)
-    t = _time(ds)
+    t = time_values(ds)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ShortRunWarning)  # a window after the drawn records: no legend
@@ -606,34 +608,35 @@ def plot_control_inputs(ds: xr.Dataset, *, title: str = "Control inputs", channe
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    _require(ds, ("u",), "plot_control_inputs")
+    require_figure_variables(ds, ("u",), "plot_control_inputs")
     ds, caption = _select_run(ds, run, window)
-    u, name = _channel(ds, "u", "input", channel)
-    u_cmd = _channel(ds, "u_cmd", "input", channel)[0] if "u_cmd" in ds.data_vars else None
-    symbol = _symbol("u", name, ds.sizes.get("input", 1))
+    u, name = channel_variable(ds, "u", "input", channel)
+    u_cmd = channel_variable(ds, "u_cmd", "input", channel)[0] if "u_cmd" in ds.data_vars else None
+    symbol = channel_symbol("u", name, ds.sizes.get("input", 1))
     agents = [str(a) for a in ds["agent"].values]
-    applied_kw, _ = _overlay(u.sel(agent=agent) for agent in agents)
+    applied_kw, _ = overlay_styles(u.sel(agent=agent) for agent in agents)
     with style():
-        fig = _agent_figure(len(agents))
-        axes = _agent_axes(fig, len(agents), share_y=True)
+        fig = agent_figure(len(agents))
+        axes = agent_axes(fig, len(agents), share_y=True)
         drawn = {}
         for ax, agent in zip(axes, agents):
             applied = u.sel(agent=agent)
             drawn[agent] = [applied]
-            _draw(ax, _time(ds), applied, "true", f"applied ${symbol}$", **applied_kw)
+            draw_role(ax, time_values(ds), applied, "true", f"applied ${symbol}$", **applied_kw)
             if u_cmd is not None and not np.array_equal(u_cmd.sel(agent=agent).values, applied.values):
                 drawn[agent].append(u_cmd.sel(agent=agent))
-                _draw(ax, _time(ds), u_cmd.sel(agent=agent), "commanded", rf"commanded ${symbol}_\mathrm{{cmd}}$")
+                draw_role(ax, time_values(ds), u_cmd.sel(agent=agent), "commanded",
+                          rf"commanded ${symbol}_\mathrm{{cmd}}$")
             idle = "" if np.any(applied.values) else f" (${symbol}$ = 0 throughout)"
             ax.set_title(f"{agent_title(agent)}{idle}")
-            if _first_column(ax):
-                ax.set_ylabel(f"${symbol}$ ({_units(ds['u'], _paper_unit(ds, 'm/s$^2$'))})")
-        unit = _units(ds["u"], _paper_unit(ds, "m/s$^2$"))
-        clipped = _fit_to_formation(axes[0], _time(ds), drawn, _departures(ds))
+            if in_first_column(ax):
+                ax.set_ylabel(f"${symbol}$ ({axis_unit(ds['u'], _paper_unit(ds, 'm/s$^2$'))})")
+        unit = axis_unit(ds["u"], _paper_unit(ds, "m/s$^2$"))
+        clipped = _fit_to_formation(axes[0], time_values(ds), drawn, departure_times(ds))
         notes = [f"{agent}: ${symbol}$ after it left, {low:.3g} to {high:.3g} {unit}, clipped"
                  for agent, (low, high) in clipped.items()]
         caption = "; ".join([caption, *notes] if caption else notes)
-        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds)
+        decorate_panels([MarkedPanel(ax, agent) for ax, agent in zip(axes, agents)], ds)
         return finish_figure(fig, axes, title, caption)
 
 

@@ -18,11 +18,12 @@ import xarray as xr
 
 from wingwatch.errors import ScenarioError
 from wingwatch.events import FORMATION_AGENT, FORMATION_EVENT_KINDS, collided_with
-from wingwatch.plots.data import _time, selected_run
+from wingwatch.plots.data import selected_run, time_values
 from wingwatch.results import fault_onsets, recorded_agents_view
 
 __all__ = ["event_times", "event_label", "LABEL_AGENTS", "MARKED_EVENTS", "FORMATION_EVENTS", "OWN_PANEL_EVENTS",
-           "event_table", "marked_events"]
+           "event_table", "marked_events",
+           "EventMark", "band_events_note", "case_marks", "departure_times", "fault_onset_times", "figure_marks"]
 
 
 def event_times(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, str]]:
@@ -115,7 +116,7 @@ OWN_PANEL_EVENTS = frozenset({"detection", "collision"})
 
 
 @dataclass(frozen=True)
-class _Mark:
+class EventMark:
     """One instant marked on a time axis: a fault onset, a detection or another event."""
 
     time: float
@@ -202,7 +203,7 @@ def _common_rows(rows: Sequence[tuple[float, str, str, int, str]], runs: Sequenc
     return [row for key, row in first.items() if key in shared]
 
 
-def _band_events_note(batch: xr.Dataset) -> str:
+def band_events_note(batch: xr.Dataset) -> str:
     """For a band over the runs of ``batch``: the marked events inside its time span that not every run shares.
 
     "" when the runs agree. Else, e.g. "not marked, as not shared by every
@@ -211,7 +212,7 @@ def _band_events_note(batch: xr.Dataset) -> str:
     what is left out, not which runs differ (when one run lacks an event, every
     other run differs from the shared set).
     """
-    start, end = _time(batch)[[0, -1]]
+    start, end = time_values(batch)[[0, -1]]
     rows = [row for row in _table_rows(batch) if row[1] in MARKED_EVENTS and start <= row[0] <= end]
     runs = [int(r) for r in batch["run"].values]
     common = {row[:3] for row in _common_rows(rows, runs)}
@@ -250,13 +251,13 @@ def marked_events(ds: xr.Dataset, run: int | None = None) -> list[tuple[float, s
     return [(mark.time, mark.agent, mark.text) for mark in _event_rows(ds, run)]
 
 
-def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[_Mark]:
+def _event_rows(ds: xr.Dataset, run: int | None = None) -> list[EventMark]:
     """The events of ``attrs["events"]`` and of the event table's kinds in MARKED_EVENTS, for one run, in order."""
-    found = [_Mark(time, "event", text)
+    found = [EventMark(time, "event", text)
              for time, text in map(_parse_event, _attribute_events(ds.attrs.get("events", [])))]
-    found += [_Mark(t, "detection" if kind == "detection" else "event", kind.replace("_", " "),
-                    None if kind in FORMATION_EVENTS or agent == FORMATION_AGENT else agent, kind in OWN_PANEL_EVENTS,
-                    partner=collided_with(detail) if kind == "collision" else None)
+    found += [EventMark(t, "detection" if kind == "detection" else "event", kind.replace("_", " "),
+                        None if kind in FORMATION_EVENTS or agent == FORMATION_AGENT else agent,
+                        kind in OWN_PANEL_EVENTS, partner=collided_with(detail) if kind == "collision" else None)
               for t, kind, agent, detail in _run_rows(ds, run) if kind in MARKED_EVENTS]
     return [mark for mark in found if math.isfinite(mark.time)]
 
@@ -286,18 +287,18 @@ def _parse_event(item) -> tuple[float, str]:
         raise ScenarioError(f"events entry {item!r} is not a time, (time, label) or {{'time', 'label'}}") from exc
 
 
-def _marks(ds: xr.Dataset, agents: Sequence[str], span: tuple[float, float] | None = None,
-           channel: str | None = None) -> list[_Mark]:
+def figure_marks(ds: xr.Dataset, agents: Sequence[str], span: tuple[float, float] | None = None,
+                 channel: str | None = None) -> list[EventMark]:
     """Fault onsets of ``agents`` (on fault channel ``channel`` only, when given) and the events of ``ds``, inside
     ``span`` (s; default the records' time span)."""
-    marks = [_Mark(onset, "fault onset", "", agent, own_panel=True) for agent in agents
-             for onset in _fault_onsets(ds, agent, channel)]
+    marks = [EventMark(onset, "fault onset", "", agent, own_panel=True) for agent in agents
+             for onset in fault_onset_times(ds, agent, channel)]
     marks += _event_rows(ds)
-    start, end = _time(ds)[[0, -1]] if span is None else span
+    start, end = time_values(ds)[[0, -1]] if span is None else span
     return [mark for mark in marks if start <= mark.time <= end]
 
 
-def _fault_onsets(ds: xr.Dataset, agent: str, channel: str | None = None) -> list[float]:
+def fault_onset_times(ds: xr.Dataset, agent: str, channel: str | None = None) -> list[float]:
     """The distinct fault onsets of ``agent`` in ``ds`` (s, sorted; none without ``fault_onset``): those of fault
     channel ``channel`` (a label) when given, else of any of its channels.
 
@@ -313,8 +314,8 @@ def _fault_onsets(ds: xr.Dataset, agent: str, channel: str | None = None) -> lis
     return sorted({float(value) for value in np.ravel(onset.values) if math.isfinite(value)})
 
 
-def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str, channel: str | None = None
-                ) -> list[_Mark]:
+def case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str, channel: str | None = None
+               ) -> list[EventMark]:
     """The marks of ``agent`` (its onsets on fault channel ``channel``, when given) in every case; a mark found in
     only some cases names them, e.g. "(without wind)".
 
@@ -322,9 +323,9 @@ def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str, channe
     mark of one case only reads "(every run without wind)": the other case's
     runs may have it at other times.
     """
-    found: dict[_Mark, list[str]] = {}
+    found: dict[EventMark, list[str]] = {}
     for role, ds, _ in cases:
-        for mark in _marks(ds, [agent], channel=channel):
+        for mark in figure_marks(ds, [agent], channel=channel):
             found.setdefault(mark, []).append(role)
     every = "every run " if any("run" in ds.dims for _, ds, _ in cases) else ""
     return [mark if len(roles) == len(cases) else
@@ -332,7 +333,7 @@ def _case_marks(cases: Sequence[tuple[str, xr.Dataset, str]], agent: str, channe
             for mark, roles in found.items()]
 
 
-def _departures(ds: xr.Dataset) -> dict[str, float]:
+def departure_times(ds: xr.Dataset) -> dict[str, float]:
     """When each UAV left the formation (s), for those that did.
 
     For a batch (a band), only the UAVs that left in every run, from the

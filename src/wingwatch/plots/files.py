@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 
 from wingwatch.plots.appearance import current_settings, style
 from wingwatch.plots.drawing import draws_data
-from wingwatch.plots.finishing import _TITLES
+from wingwatch.plots.finishing import FIGURE_TITLES
 from wingwatch.results import completed_file, write_completed_text
 
 __all__ = ["PNG_COMPRESSION", "save_figure", "lay_out", "save_drawn", "FigureFiles", "save_and_clear"]
@@ -66,7 +66,7 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: float | None =
     from wingwatch.provenance import code_version  # here: the plotting modules import without the simulation stack
 
     creator = f"wingwatch {code_version()}"  # as every netCDF file says it (provenance.file_attrs)
-    title, caption = _TITLES.get(fig, ("", ""))
+    title, caption = FIGURE_TITLES.get(fig, ("", ""))
     described = {key: value for key, value in (("Title", title), ("Description", caption)) if value}
     dpi = current_settings().dpi if dpi is None else dpi
     with style():

@@ -17,10 +17,11 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
 
-from wingwatch.plots.appearance import _STYLE, current_settings
+from wingwatch.plots.appearance import BASE_STYLE, current_settings
 from wingwatch.plots.marks import EVENT_KEY, MARK_ORDER
 
-__all__ = ["TITLE_CHARACTERS_PER_INCH", "LEGEND_SHARE", "finish_figure", "title_characters"]
+__all__ = ["TITLE_CHARACTERS_PER_INCH", "LEGEND_SHARE", "finish_figure", "title_characters",
+           "FIGURE_TITLES"]
 
 
 #: Characters of the figure title (the page style's figure.titlesize) across one inch of figure width.
@@ -65,7 +66,7 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
     labels, handles = _legend_entries(axes, extra, mark_order)
     if labels:
         _fitted_legend(fig, legend_axes, handles, labels, min(len(labels), columns))
-    _TITLES[fig] = (title, caption)
+    FIGURE_TITLES[fig] = (title, caption)
     if current_settings().titles:
         fig.suptitle(_title_text(title, caption, title_characters(fig.get_figwidth())))
     return fig
@@ -74,7 +75,7 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
 #: The title and caption of each finished figure (:func:`finish_figure`), which
 #: :func:`~wingwatch.plots.save_figure` writes into the files' metadata (and, for a figure without its title, beside
 #: it).
-_TITLES: weakref.WeakKeyDictionary[Figure, tuple[str, str]] = weakref.WeakKeyDictionary()
+FIGURE_TITLES: weakref.WeakKeyDictionary[Figure, tuple[str, str]] = weakref.WeakKeyDictionary()
 
 
 def title_characters(width: float) -> int:
@@ -88,7 +89,7 @@ def title_characters(width: float) -> int:
     84
     """
     size = FontProperties(size=matplotlib.rcParams["figure.titlesize"]).get_size_in_points()
-    return int(TITLE_CHARACTERS_PER_INCH * width * _STYLE["figure.titlesize"] / size)
+    return int(TITLE_CHARACTERS_PER_INCH * width * BASE_STYLE["figure.titlesize"] / size)
 
 
 def _fitted_legend(fig: Figure, legend_axes: Axes | None, handles: list, labels: list[str], ncols: int) -> None:

@@ -17,14 +17,14 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-from wingwatch.plots.appearance import _EVENT_FONT_SIZE, ESTIMATE_COLOUR, TIME_LABEL, current_settings, style
-from wingwatch.plots.data import (TimeWindow, _cut, _limit_agents, _require, _units, agent_title, one_run,
-                                  shown_agents)
-from wingwatch.plots.drawing import _agent_axes, _agent_figure, _first_column, new_figure, report_data
-from wingwatch.plots.events import _marks
+from wingwatch.plots.appearance import ESTIMATE_COLOUR, EVENT_FONT_SIZE, TIME_LABEL, current_settings, style
+from wingwatch.plots.data import (TimeWindow, agent_title, axis_unit, cut_to_window, keep_shown_agents, one_run,
+                                  require_figure_variables, shown_agents)
+from wingwatch.plots.drawing import agent_axes, agent_figure, in_first_column, new_figure, report_data
+from wingwatch.plots.events import figure_marks
 from wingwatch.plots.finishing import finish_figure
-from wingwatch.plots.marks import _BAR_HALF, LEFT_STYLE, _decorate, _mark_events, _Panel
-from wingwatch.plots.readback import _evaluations_within, detection_statistic
+from wingwatch.plots.marks import BAR_HALF_HEIGHT, LEFT_STYLE, MarkedPanel, decorate_panels, mark_events
+from wingwatch.plots.readback import detection_statistic, evaluations_within
 from wingwatch.results import agent_fault_onsets
 
 __all__ = ["HEALTH_STYLE", "OVERVIEW_COLOURS", "plot_health_timeline", "plot_health_overview",
@@ -65,7 +65,7 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         Time interval to draw (s); default the whole run.
     """
     ds, caption, period, meanings = _health_of_one_run(ds, "plot_health_timeline", run, window)
-    ds, caption = _limit_agents(ds, caption, shown_agents(ds))
+    ds, caption = keep_shown_agents(ds, caption, shown_agents(ds))
     health = ds["health"]
     agents = [str(a) for a in ds["agent"].values]
     t = np.asarray(ds["health_time"].values, dtype=float)
@@ -75,14 +75,14 @@ def plot_health_timeline(ds: xr.Dataset, *, title: str = "Health timeline", run:
         for row, agent in enumerate(agents):
             for code, spans in _state_spans(t, health.sel(agent=agent).values.astype(int), period).items():
                 meaning = meanings[code] if 0 <= code < len(meanings) else str(code)
-                ax.broken_barh(spans, (row - _BAR_HALF, 2 * _BAR_HALF), zorder=1.0,
+                ax.broken_barh(spans, (row - BAR_HALF_HEIGHT, 2 * BAR_HALF_HEIGHT), zorder=1.0,
                                **HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}))
         ax.set_yticks(range(len(agents)), [agent_title(a) for a in agents])
         ax.set_ylim(len(agents) - 0.5, -0.75)  # room above the first row for its labels
         ax.set_xlabel(TIME_LABEL)
         ax.grid(False, axis="y")
-        _mark_events([_Panel(ax, None, rows={agent: row for row, agent in enumerate(agents)})],
-                     _marks(ds, agents, (t[0] - period, t[-1])))
+        mark_events([MarkedPanel(ax, None, rows={agent: row for row, agent in enumerate(agents)})],
+                    figure_marks(ds, agents, (t[0] - period, t[-1])))
         states = [Patch(**HEALTH_STYLE.get(meaning, {"facecolor": "#999999"}), label=_health_label(meaning, health))
                   for meaning in meanings]
         return finish_figure(fig, [ax], title, caption, states)
@@ -92,12 +92,12 @@ def _health_of_one_run(ds: xr.Dataset, figure: str, run: int, window: TimeWindow
                        ) -> tuple[xr.Dataset, str, float, list[str]]:
     """What both health figures draw: run ``run`` of ``ds`` within ``window``, its caption, the monitor's
     evaluation period (s, from the whole record) and the meaning of each ``health`` code (``flag_meanings``)."""
-    _require(ds, ("health",), figure, time_dim="health_time")
+    require_figure_variables(ds, ("health",), figure, time_dim="health_time")
     period = _evaluation_period(np.asarray(ds["health_time"].values, dtype=float))
     ds, caption = one_run(ds, run)
-    ds = _cut(ds, window)
+    ds = cut_to_window(ds, window)
     if window is not None:
-        ds = _evaluations_within(ds, ds, window)
+        ds = evaluations_within(ds, ds, window)
     meanings = str(ds["health"].attrs.get("flag_meanings", " ".join(HEALTH_STYLE))).split()
     return ds, caption, period, meanings
 
@@ -212,31 +212,31 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
     window : (float, float), optional
         Time interval to draw (s); default the whole run.
     """
-    _require(ds, ("f_hat",), "plot_detection_statistic")
-    _require(ds, ("health",), "plot_detection_statistic", time_dim="health_time")
+    require_figure_variables(ds, ("f_hat",), "plot_detection_statistic")
+    require_figure_variables(ds, ("health",), "plot_detection_statistic", time_dim="health_time")
     records, caption = one_run(ds, run)
-    records = _cut(records, window)
-    records, caption = _limit_agents(records, caption, shown_agents(records))
+    records = cut_to_window(records, window)
+    records, caption = keep_shown_agents(records, caption, shown_agents(records))
     shown = records["agent"].values
     statistic = detection_statistic(ds.sel(agent=shown), run)  # of the UAVs shown: J is each UAV's own
     ds = records
-    statistic = _evaluations_within(statistic, ds, window).sel(agent=shown)
+    statistic = evaluations_within(statistic, ds, window).sel(agent=shown)
     threshold = statistic.attrs["threshold"]
     agents = [str(a) for a in ds["agent"].values]
     times = np.asarray(statistic["health_time"].values, dtype=float)
     levels = _threshold_levels(ds, times)
     highest = threshold if levels is None else max(threshold, float(np.nanmax(levels)))
     with style():
-        fig = _agent_figure(len(agents))
-        axes = _agent_axes(fig, len(agents), share_y=True)
+        fig = agent_figure(len(agents))
+        axes = agent_axes(fig, len(agents), share_y=True)
         for ax, agent in zip(axes, agents):
             ax.plot(times, statistic.sel(agent=agent).values, color=ESTIMATE_COLOUR, linewidth=0.9, zorder=2.5,
                     label=_statistic_label(statistic))
             _draw_threshold(ax, threshold, levels, times, statistic.attrs["threshold_method"])
             ax.set_yscale("log")
             ax.set_title(agent_title(agent))
-            if _first_column(ax):
-                ax.set_ylabel(f"$J$ ({_units(ds['f_hat'], 'model units')})")
+            if in_first_column(ax):
+                ax.set_ylabel(f"$J$ ({axis_unit(ds['f_hat'], 'model units')})")
         low = _log_floor(statistic.values, threshold if levels is None else float(np.nanmin(levels)))
         axes[0].set_ylim(0.7 * low, 1.6 * max(float(statistic.max()), highest))
         bottom = axes[0].get_ylim()[0]
@@ -244,8 +244,8 @@ def plot_detection_statistic(ds: xr.Dataset, *, title: str = "Detection statisti
             largest = float(statistic.sel(agent=agent).max())
             if not report_data(ax, largest >= bottom):  # the points of J at or above the axis' bottom are drawn
                 ax.text(0.01, 0.03, f"J below the axis throughout (max {largest:.1e})", transform=ax.transAxes,
-                        fontsize=_EVENT_FONT_SIZE, color="#555555", zorder=6)
-        _decorate([_Panel(ax, agent) for ax, agent in zip(axes, agents)], ds, floor=False)
+                        fontsize=EVENT_FONT_SIZE, color="#555555", zorder=6)
+        decorate_panels([MarkedPanel(ax, agent) for ax, agent in zip(axes, agents)], ds, floor=False)
         return finish_figure(fig, axes, title, caption)
 
 

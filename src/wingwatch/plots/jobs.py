@@ -23,14 +23,15 @@ from matplotlib.figure import Figure
 
 from wingwatch.errors import WingwatchWarning, caller_stacklevel
 from wingwatch.formatting import counted
-from wingwatch.plots.appearance import _SETTINGS, FigureSettings, current_settings
+from wingwatch.plots.appearance import SETTINGS_STACK, FigureSettings, current_settings
 from wingwatch.plots.estimation_figures import (plot_control_inputs, plot_disturbance_comparison,
                                                 plot_fault_error_comparison, plot_faults, plot_states)
 from wingwatch.plots.files import FigureFiles, save_drawn
 from wingwatch.plots.health_figures import plot_detection_statistic, plot_health_overview, plot_health_timeline
 
 __all__ = ["FIGURES_PER_PROCESS", "POOL_STOP_SECONDS", "FIGURE_VARIABLES", "FigureJob", "drawable_jobs",
-           "FiguresLeftOutWarning", "left_out_notes", "write_figures"]
+           "FiguresLeftOutWarning", "left_out_notes", "write_figures",
+           "stop_pool"]
 
 
 #: Fewest figures per drawing process of :func:`write_figures` (each costs about a second to start).
@@ -154,7 +155,7 @@ def _draw_in_pool(jobs: list[FigureJob], datasets: Mapping[str, xr.Dataset], pro
             try:
                 return list(pool.map(_draw_received, jobs))
             except KeyboardInterrupt:
-                _stop_pool(pool)
+                stop_pool(pool)
                 raise
     except (BrokenProcessPool, OSError):
         return None
@@ -164,7 +165,7 @@ def _draw_in_pool(jobs: list[FigureJob], datasets: Mapping[str, xr.Dataset], pro
 POOL_STOP_SECONDS = 2.0
 
 
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
+def stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel the figures ``pool`` has not begun and end its processes now, for a Ctrl-C while they draw.
 
     Leaving the block of the pool would wait for every figure, and a process
@@ -203,12 +204,12 @@ def _receive_datasets(datasets: dict[str, xr.Dataset], settings: FigureSettings)
     figure ``settings`` (:func:`~wingwatch.plots.figure_settings`).
 
     A Ctrl-C is ignored here: the command's process, which a terminal
-    interrupts too, ends the pool (:func:`_stop_pool`); a figure process
+    interrupts too, ends the pool (:func:`stop_pool`); a figure process
     interrupted besides it printed its traceback, and the pool's closing one.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _RECEIVED.update(datasets)
-    _SETTINGS.append(settings)
+    SETTINGS_STACK.append(settings)
 
 
 def _draw_received(job: FigureJob) -> list[Path]:

@@ -24,13 +24,14 @@ from matplotlib import patheffects
 from matplotlib.axes import Axes
 
 from wingwatch.formatting import counted
-from wingwatch.plots.appearance import _EVENT_FONT_SIZE, _LABEL_BOX, _LABEL_PAD, OKABE_ITO
-from wingwatch.plots.data import _time
-from wingwatch.plots.drawing import _floor_spans, _y_groups
-from wingwatch.plots.events import _departures, _Mark, _marks, event_label
+from wingwatch.plots.appearance import EVENT_FONT_SIZE, LABEL_BOX, LABEL_PAD, OKABE_ITO
+from wingwatch.plots.data import time_values
+from wingwatch.plots.drawing import floor_spans, shared_y_groups
+from wingwatch.plots.events import EventMark, departure_times, event_label, figure_marks
 
 __all__ = ["MARK_STYLE", "LEFT_LABEL", "LEFT_STYLE", "MARK_ORDER", "MAX_EVENT_LABELS", "EVENT_RANK", "MINOR_TICK",
-           "MARK_HALO", "ONSET_RAISE", "EVENT_KEY", "unlabelled_note", "mark_times"]
+           "MARK_HALO", "ONSET_RAISE", "EVENT_KEY", "unlabelled_note", "mark_times",
+           "BAR_HALF_HEIGHT", "MarkedPanel", "decorate_panels", "mark_events", "LineHalo"]
 
 
 #: Vertical marks on the time axes, in their fixed legend order after the plotted data. A
@@ -53,7 +54,7 @@ _EVENT_ROW_HEIGHT = 9.0  # points between staggered rows of event labels
 
 
 @dataclass(frozen=True)
-class _Panel:
+class MarkedPanel:
     """An axes and the UAV it shows (None: all of them, one row each as given by ``rows``).
 
     ``labelled``: whether event labels go on it (the top row of a grid of panels).
@@ -64,26 +65,26 @@ class _Panel:
     labelled: bool = True
     rows: Mapping[str, int] = field(default_factory=dict)
 
-    def shows(self, mark: _Mark) -> bool:
+    def shows(self, mark: EventMark) -> bool:
         return not mark.own_panel or self.agent is None or mark.agent == self.agent
 
 
-def _decorate(panels: Sequence[_Panel], ds: xr.Dataset, marks: Sequence[_Mark] | None = None,
-              departures: Mapping[str, float] | None = None, floor: bool = True) -> None:
+def decorate_panels(panels: Sequence[MarkedPanel], ds: xr.Dataset, marks: Sequence[EventMark] | None = None,
+                    departures: Mapping[str, float] | None = None, floor: bool = True) -> None:
     """Finish the data panels: a minimum y-span (with ``floor``), the marks (default: those of ``ds``), and
     each departed UAV's panels shaded from its departure on, labelled "left"."""
     if floor:
-        _floor_spans([panel.ax for panel in panels])
+        floor_spans([panel.ax for panel in panels])
     agents = [panel.agent for panel in panels if panel.agent is not None]
-    departures = _departures(ds) if departures is None else departures
-    start, end = (float(t) for t in _time(ds)[[0, -1]])
-    left = [_Mark(t, "event", "left", agent, own_panel=True, joins=False) for agent, t in departures.items()
+    departures = departure_times(ds) if departures is None else departures
+    start, end = (float(t) for t in time_values(ds)[[0, -1]])
+    left = [EventMark(t, "event", "left", agent, own_panel=True, joins=False) for agent, t in departures.items()
             if agent in agents and start <= t < end]  # a departure before a window's start: shaded, not marked
-    _mark_events(panels, [*(_marks(ds, agents) if marks is None else marks), *left])
+    mark_events(panels, [*(figure_marks(ds, agents) if marks is None else marks), *left])
     _shade_departures(panels, departures, start, end)
 
 
-def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark], drawn_agents: Collection[str] = ()) -> None:
+def mark_events(panels: Sequence[MarkedPanel], marks: Sequence[EventMark], drawn_agents: Collection[str] = ()) -> None:
     """Draw the marks on the panels that show them, and label each event once.
 
     An agent's fault onset and detection go on its own panel only (its own
@@ -106,7 +107,7 @@ def _mark_events(panels: Sequence[_Panel], marks: Sequence[_Mark], drawn_agents:
     dropped, unlabelled = _most_important(labelled, drawn_agents)
     lines = {}
     for panel in panels:
-        at: dict[tuple, list[_Mark]] = {}
+        at: dict[tuple, list[EventMark]] = {}
         for mark in drawn[panel.ax]:
             at.setdefault((mark.time, mark.kind, panel.rows.get(mark.agent)), []).append(mark)
         minor = {key for key, group in at.items() if all(_event_key(mark) in dropped for mark in group)}
@@ -134,11 +135,11 @@ EVENT_RANK = {"redesign": 1, "gains uncertified": 1, "link loss": 3, "link resto
               "collision": 6}
 
 
-def _event_rank(mark: _Mark) -> int:
+def _event_rank(mark: EventMark) -> int:
     return {"fault onset": -1, "detection": 0}.get(mark.kind, EVENT_RANK.get(mark.text, 2))
 
 
-def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[str]) -> tuple[set[tuple], int]:
+def _most_important(labelled: dict[Axes, list[EventMark]], drawn_agents: Collection[str]) -> tuple[set[tuple], int]:
     """Keep in ``labelled`` (the marks to label on each panel) the labels of the :data:`MAX_EVENT_LABELS` most
     important instants of the figure, each the marks one label joins (:func:`_label_marks`).
 
@@ -147,7 +148,7 @@ def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[
     as ticks (:func:`_minor_tick`), and how many events they are (:func:`_one_event`: a collision's two rows
     are one), which the legend counts (:func:`unlabelled_note`).
     """
-    groups: dict[tuple, list[_Mark]] = {}
+    groups: dict[tuple, list[EventMark]] = {}
     for ax, marks in labelled.items():
         for k, mark in enumerate(marks):
             groups.setdefault((ax, mark.time, -1 if mark.joins else k), []).append(mark)
@@ -166,12 +167,12 @@ def _most_important(labelled: dict[Axes, list[_Mark]], drawn_agents: Collection[
     return {_event_key(mark) for mark in unlabelled}, len({_one_event(mark) for mark in unlabelled})
 
 
-def _event_key(mark: _Mark) -> tuple:
+def _event_key(mark: EventMark) -> tuple:
     """One event row, whichever panels draw it: its time, agent and text."""
     return mark.time, mark.agent, mark.text
 
 
-def _one_event(mark: _Mark) -> tuple:
+def _one_event(mark: EventMark) -> tuple:
     """What the legend counts as one event: :func:`_event_key`, but the two rows of a collision (one for each UAV,
     each naming the other) are one."""
     return _event_key(mark) if mark.partner is None else (mark.time, frozenset((mark.agent, mark.partner)),
@@ -184,14 +185,15 @@ MINOR_TICK = 0.035
 _MINOR_KEY = {"marker": "|", "markersize": 6, "color": MARK_STYLE["event"]["color"]}
 
 
-def _minor_tick(panel: _Panel, mark: _Mark) -> None:
+def _minor_tick(panel: MarkedPanel, mark: EventMark) -> None:
     """The tick of an event whose label is dropped: at the top of the axes, or in the gap above its timeline row."""
     row, look = _mark_row(panel, mark), {"color": _MINOR_KEY["color"], "linewidth": 0.9, "gid": "unlabelled event"}
     if row is None:
         panel.ax.plot([mark.time, mark.time], [1.0 - MINOR_TICK, 1.0], transform=panel.ax.get_xaxis_transform(),
                       zorder=_MARK_ZORDER, **look)
     else:
-        panel.ax.plot([mark.time, mark.time], [row - _BAR_HALF, row - _LANE], zorder=_TIMELINE_MARK_ZORDER, **look)
+        panel.ax.plot([mark.time, mark.time], [row - BAR_HALF_HEIGHT, row - _LANE], zorder=_TIMELINE_MARK_ZORDER,
+                      **look)
 
 
 def unlabelled_note(count: int) -> str:
@@ -227,16 +229,16 @@ def mark_times(axes: Sequence[Axes], ds: xr.Dataset, labelled: Sequence[Axes] = 
         than :data:`MAX_EVENT_LABELS` (:func:`_most_important`).
     """
     agents = [str(agent) for agent in ds["agent"].values] if "agent" in ds.coords else []
-    marks = [replace(mark, text="fault") if mark.kind == "fault onset" else mark for mark in _marks(ds, agents)]
-    _mark_events([_Panel(ax, None, labelled=any(ax is other for other in labelled)) for ax in axes], marks, shown)
+    marks = [replace(mark, text="fault") if mark.kind == "fault onset" else mark for mark in figure_marks(ds, agents)]
+    mark_events([MarkedPanel(ax, None, labelled=any(ax is other for other in labelled)) for ax in axes], marks, shown)
 
 
-def _mark_row(panel: _Panel, mark: _Mark) -> int | None:
+def _mark_row(panel: MarkedPanel, mark: EventMark) -> int | None:
     """The timeline row a mark is drawn on (its agent's, for a mark of its own row), or None: across the axes."""
     return panel.rows.get(mark.agent) if mark.agent is not None else None
 
 
-#: Points added to the width of a timeline's mark lines by their white edge (:class:`_Halo`).
+#: Points added to the width of a timeline's mark lines by their white edge (:class:`LineHalo`).
 MARK_HALO = 1.4
 _MARK_ZORDER = 2.0  # matplotlib's of a line: over the data lines drawn before at that zorder
 _TIMELINE_MARK_ZORDER = 4.5  # above the bars (zorder 1) and the grid
@@ -246,7 +248,7 @@ _TIMELINE_MARK_ZORDER = 4.5  # above the bars (zorder 1) and the grid
 ONSET_RAISE = 0.1
 
 
-class _Halo(patheffects.AbstractPathEffect):
+class LineHalo(patheffects.AbstractPathEffect):
     """A solid white edge under a (dashed) line and its markers, drawn first: the line stays visible on bars of any
     colour and along the border of two (a dashed white stroke, ``patheffects.withStroke``, frays the dashes)."""
 
@@ -264,7 +266,7 @@ class _Halo(patheffects.AbstractPathEffect):
         edge.restore()
 
 
-def _mark_line(panel: _Panel, mark: _Mark) -> None:
+def _mark_line(panel: MarkedPanel, mark: EventMark) -> None:
     """A vertical line at the mark: across the axes, or across its agent's row of a timeline, its detection
     triangle at the row's top, in the gap above the bar where its label goes (:func:`_label_marks`).
 
@@ -276,7 +278,7 @@ def _mark_line(panel: _Panel, mark: _Mark) -> None:
     zorder = _TIMELINE_MARK_ZORDER if panel.rows else _MARK_ZORDER
     style["zorder"] = zorder + (ONSET_RAISE if mark.kind == "fault onset" else 0.0)
     if panel.rows:
-        style["path_effects"] = [_Halo(MARK_HALO), patheffects.Normal()]
+        style["path_effects"] = [LineHalo(MARK_HALO), patheffects.Normal()]
     if row is None:
         panel.ax.axvline(mark.time, label=mark.kind, clip_on=False, **style)
     else:  # the top of a row is its smaller y: timelines are drawn with the first row on top
@@ -284,7 +286,7 @@ def _mark_line(panel: _Panel, mark: _Mark) -> None:
 
 
 #: Half a timeline bar's height (rows are 1 apart), and where above its row's centre a row's labels go.
-_BAR_HALF = 0.35
+BAR_HALF_HEIGHT = 0.35
 _LANE = 0.5
 
 #: Points between a mark (its line, or its detection triangle) and its label.
@@ -297,7 +299,7 @@ _LABEL_SPACING = 6.0  # points between two labels of a row, so that each reads a
 EVENT_KEY = "event key"
 
 
-def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[float, int | None]]) -> float:
+def _label_marks(panel: MarkedPanel, marks: Sequence[EventMark], lines: Sequence[tuple[float, int | None]]) -> float:
     """Label the ``marks`` of a panel; return the share of its height the labels take at the top.
 
     The rule, the same in every figure: a label is written beside its
@@ -316,15 +318,15 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
 
     Parameters
     ----------
-    panel : _Panel
+    panel : MarkedPanel
         The panel, laid out (the labels are measured).
-    marks : sequence of _Mark
+    marks : sequence of EventMark
         Those to label.
     lines : sequence of (float, int or None)
         Every mark line drawn on the panel: its time and its timeline row (None: across the axes).
     """
     ax = panel.ax
-    groups: dict[tuple[float, int], list[_Mark]] = {}
+    groups: dict[tuple[float, int], list[EventMark]] = {}
     for k, mark in enumerate(marks):
         groups.setdefault((mark.time, -1) if mark.joins else (mark.time, k), []).append(mark)
     if not groups:
@@ -343,8 +345,8 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
         detection = all(mark.kind == "detection" for mark in group)
         colour = MARK_STYLE["detection"]["color"] if detection else "#444444"
         reach = (MARK_STYLE["detection"]["markersize"] if detection else MARK_STYLE[group[0].kind]["linewidth"]) / 2
-        gap = (reach + _LABEL_GAP + _LABEL_PAD * _EVENT_FONT_SIZE) * pixels  # line centre to text
-        size = _EVENT_FONT_SIZE
+        gap = (reach + _LABEL_GAP + LABEL_PAD * EVENT_FONT_SIZE) * pixels  # line centre to text
+        size = EVENT_FONT_SIZE
         width = _text_width(ax, text, renderer) / box.width
         others = [(t - x0) / (x1 - x0) for t, row in lines if (row is None or row == lane) and t != time]
         side = _label_side(x, width, gap, others)
@@ -355,11 +357,11 @@ def _label_marks(panel: _Panel, marks: Sequence[_Mark], lines: Sequence[tuple[fl
             text, size, side = tag, _TAG_FONT_SIZE, 0
             width = _text_width(ax, tag, renderer, size) / box.width
         start = {1: x + gap, -1: x - gap - width, 0: x - width / 2}[side]
-        margin = (_LABEL_PAD * _EVENT_FONT_SIZE + _LABEL_SPACING / 2) * pixels  # labels this far apart at least
+        margin = (LABEL_PAD * EVENT_FONT_SIZE + _LABEL_SPACING / 2) * pixels  # labels this far apart at least
         extent = (start - margin, start + width + margin)
         kw = {"ha": {1: "left", -1: "right", 0: "center"}[side], "fontsize": size, "zorder": 6,
               "color": colour, "annotation_clip": False, "textcoords": "offset points",
-              "bbox": _LABEL_BOX}
+              "bbox": LABEL_BOX}
         offset = side * gap / pixels  # points from the line to the text
         if lane is not None:
             lanes.setdefault(lane, []).append(extent)
@@ -401,7 +403,7 @@ def _label_side(x: float, width: float, gap: float, lines: Sequence[float]) -> i
     return None
 
 
-def _text_width(ax: Axes, text: str, renderer, size: float = _EVENT_FONT_SIZE) -> float:
+def _text_width(ax: Axes, text: str, renderer, size: float = EVENT_FONT_SIZE) -> float:
     """Width in pixels of ``text`` written in the event labels' font (of ``size`` points)."""
     probe = ax.text(0.0, 0.0, text, fontsize=size, transform=ax.transAxes)
     width = probe.get_window_extent(renderer).width
@@ -411,7 +413,7 @@ def _text_width(ax: Axes, text: str, renderer, size: float = _EVENT_FONT_SIZE) -
 
 def _add_headroom(shares: Mapping[Axes, float]) -> None:
     """Raise the top of each (shared) y-axis so that the labels take ``shares`` of the height above the data."""
-    for group in _y_groups(list(shares)):
+    for group in shared_y_groups(list(shares)):
         share = max(shares[ax] for ax in group)
         if share <= 0:
             continue
@@ -423,7 +425,7 @@ def _add_headroom(shares: Mapping[Axes, float]) -> None:
             ax.set_ylim(low, low + (high - low) / (1.0 - share))
 
 
-def _shade_departures(panels: Sequence[_Panel], departures: Mapping[str, float], start: float, end: float) -> None:
+def _shade_departures(panels: Sequence[MarkedPanel], departures: Mapping[str, float], start: float, end: float) -> None:
     """Shade each departed UAV's panels from its departure (or ``start``, if later) to ``end`` (s)."""
     for panel in panels:
         departure = departures.get(panel.agent) if panel.agent is not None else None

@@ -17,9 +17,10 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.errors import ScenarioError
-from wingwatch.plots.data import TimeWindow, _require, _time, one_run
+from wingwatch.plots.data import TimeWindow, one_run, require_figure_variables, time_values
 
-__all__ = ["scenario_section", "equivalent_fault", "detection_statistic", "paper_states"]
+__all__ = ["scenario_section", "equivalent_fault", "detection_statistic", "paper_states",
+           "evaluations_within", "recorded_model"]
 
 
 def scenario_section(ds: xr.Dataset, name: str) -> dict | None:
@@ -85,7 +86,7 @@ def equivalent_fault(ds: xr.Dataset, model=None) -> xr.DataArray:
     ScenarioError
         If u differs from u_cmd and the results hold no ``f_equivalent`` and no ``model`` is given.
     """
-    _require(ds, ("f",), "equivalent_fault")
+    require_figure_variables(ds, ("f",), "equivalent_fault")
     if model is None and "f_equivalent" in ds.data_vars:
         return ds["f_equivalent"]
     f = ds["f"]
@@ -137,10 +138,10 @@ def detection_statistic(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
         J over (``health_time``, ``agent``), with attributes ``threshold``
         (J_th), ``threshold_method``, ``window`` (s), ``window_source`` and ``evaluated_on``.
     """
-    _require(ds, ("f_hat",), "detection_statistic")
-    _require(ds, ("health",), "detection_statistic", time_dim="health_time")
+    require_figure_variables(ds, ("f_hat",), "detection_statistic")
+    require_figure_variables(ds, ("health",), "detection_statistic", time_dim="health_time")
     ds = one_run(ds, run)[0]
-    health, t = ds["health"], _time(ds)
+    health, t = ds["health"], time_values(ds)
     instants = np.asarray(ds["health_time"].values, dtype=float)
     method = str(health.attrs.get("threshold_method", "rms"))
     window, source = _evaluation_window(ds)
@@ -162,10 +163,10 @@ def detection_statistic(ds: xr.Dataset, run: int = 0) -> xr.DataArray:
                                "evaluated_on": evaluated_on})
 
 
-def _evaluations_within(health, records: xr.Dataset, window: TimeWindow | None):
+def evaluations_within(health, records: xr.Dataset, window: TimeWindow | None):
     """``health`` (over ``health_time``) at the monitor's evaluations within the time span of ``records``, the
     results cut to ``window``; a clear error when there is none."""
-    inside = health.sel(health_time=slice(*_time(records)[[0, -1]]))
+    inside = health.sel(health_time=slice(*time_values(records)[[0, -1]]))
     if inside.sizes["health_time"] == 0:
         raise ScenarioError(f"window {window} s holds no evaluation instant of the health monitor; widen it")
     return inside
@@ -201,7 +202,7 @@ def _evaluation_rows(t: np.ndarray, instants: np.ndarray) -> tuple[np.ndarray, s
     return np.full(instants.size, -1), "records"
 
 
-def _recorded_model(ds: xr.Dataset):
+def recorded_model(ds: xr.Dataset):
     """The agent model recorded in ``ds`` (:func:`wingwatch.provenance.model_from_results`), or None without one."""
     from wingwatch.errors import WingwatchError
     from wingwatch.provenance import model_from_results
@@ -222,6 +223,6 @@ def paper_states(ds: xr.Dataset) -> bool:
     """
     from wingwatch.presets import paper_model, paper_model_differences
 
-    model = _recorded_model(ds)
+    model = recorded_model(ds)
     return model is not None and not paper_model_differences(model) and \
         model.state_names == paper_model().state_names

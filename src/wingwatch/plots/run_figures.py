@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from wingwatch.plots.data import MAX_AGENT_PANELS, RunSelection, TimeWindow, _time
+from wingwatch.plots.data import MAX_AGENT_PANELS, RunSelection, TimeWindow, time_values
 from wingwatch.plots.estimation_figures import (WIND_CASES, plot_control_inputs, plot_disturbance_comparison,
                                                 plot_fault_error_comparison, plot_faults, plot_states, state_title)
 from wingwatch.plots.files import FigureFiles
@@ -138,7 +138,7 @@ def onset_window(ds: xr.Dataset) -> TimeWindow | None:
     onsets = onsets[np.isfinite(onsets)]
     if not onsets.size:
         return None
-    t = _time(ds)
+    t = time_values(ds)
     start, end = max(float(t[0]), float(onsets.min()) - ZOOM_MARGINS[0]), min(float(t[-1]),
                                                                                float(onsets.max()) + ZOOM_MARGINS[1])
     return (start, end) if np.count_nonzero((t >= start) & (t <= end)) >= 2 else None
