@@ -1523,7 +1523,7 @@ def test_an_entry_of_a_preset_s_matrix_cannot_be_swept_and_the_error_says_why():
 def test_a_text_sweep_is_a_text_coordinate_that_selects_and_a_matrix_one_json(tmp_path):
     """A swept graph family was stored JSON-quoted ('"star"'), so results.where(results.graph == "star")
     selected nothing; text is now text, and what is neither text nor number stays JSON (encoding attribute)."""
-    from wingwatch.campaign.summary_sweep import _varying_parameters
+    from wingwatch.campaign.summary_sweep import varying_parameters
 
     campaign = parse_campaign({"name": "texts", "scenario": "paper_no_wind", "runs": 1,
                                "sweep": [{"path": "simulation.duration", "values": [30.0]},
@@ -1538,7 +1538,7 @@ def test_a_text_sweep_is_a_text_coordinate_that_selects_and_a_matrix_one_json(tm
     assert results.where(results.graph == "star", drop=True).sizes["point"] == 1
     assert results["names"].attrs["encoding"] == "json"
     assert json.loads(results["names"].values[0]) == ["a", "b", "c", "d"]
-    (graph,) = _varying_parameters(summarize(results))
+    (graph,) = varying_parameters(summarize(results))
     assert graph.name == "graph" and graph.values == ["line", "star"]
 
 
@@ -2030,7 +2030,7 @@ def test_the_interval_of_a_metric_that_cannot_be_negative_is_clipped_at_0_and_th
     """A relative mean error (100 |mean e_f| / max|f|) had the 95 % t-interval [-21.9, 115]: a mean of non-negative
     values below 0. Its lower end is now clipped at 0 (scipy's interval otherwise), a signed metric's is not, and
     the versus figures' notes say so where an interval was."""
-    from wingwatch.campaign.summary_figures import CLIPPED_NOTE, _clipped_note
+    from wingwatch.campaign.summary_figures import CLIPPED_NOTE, clipped_interval_note
 
     skewed = reference.copy(deep=True)
     runs = skewed.sizes["run"]
@@ -2044,25 +2044,26 @@ def test_the_interval_of_a_metric_that_cannot_be_negative_is_clipped_at_0_and_th
     assert (got.sel(statistic="ci_low").item(), got.sel(statistic="ci_high").item()) == (0.0, pytest.approx(high))
     signed = summary["mean_error"].isel(point=3).sel(agent="F1", fault="f1")
     assert signed.sel(statistic="ci_low").item() == pytest.approx(low - 1.0)
-    assert _clipped_note(summary["rmse"]) == [CLIPPED_NOTE] == [
+    assert clipped_interval_note(summary["rmse"]) == [CLIPPED_NOTE] == [
         "intervals clipped to the values a mean can take (0 and up; a fraction at most 1)"]
-    assert _clipped_note(summarize(reference)["rmse"]) == [] and _clipped_note(summary["mean_error"]) == []
+    assert clipped_interval_note(summarize(reference)["rmse"]) == []
+    assert clipped_interval_note(summary["mean_error"]) == []
 
 
 def test_the_interval_of_a_fraction_is_clipped_at_1():
     """A missed detection is a 0/1 flag: 9 misses in 10 runs gave the t-interval [0.67, 1.13] of a fraction."""
     from wingwatch.campaign.metric_labels import METRIC_LABELS
-    from wingwatch.campaign.seed_statistics import _statistics
+    from wingwatch.campaign.seed_statistics import run_statistics
     from wingwatch.campaign.summary import STATISTICS
-    from wingwatch.campaign.summary_figures import CLIPPED_NOTE, _clipped_note
+    from wingwatch.campaign.summary_figures import CLIPPED_NOTE, clipped_interval_note
 
     flags = np.array([[1.0] * 9 + [0.0]])
     low, high = stats.t.interval(0.95, 9, loc=flags.mean(), scale=stats.sem(flags[0]))
     assert high > 1.0
-    table = _statistics(flags, 0.95, METRIC_LABELS["missed_detection"].bounds)
+    table = run_statistics(flags, 0.95, METRIC_LABELS["missed_detection"].bounds)
     assert table[0, -2:].tolist() == [pytest.approx(low), 1.0]
     statistics = xr.DataArray(table, dims=("point", "statistic"), coords={"statistic": list(STATISTICS)})
-    assert _clipped_note(statistics) == [CLIPPED_NOTE]
+    assert clipped_interval_note(statistics) == [CLIPPED_NOTE]
 
 
 def test_the_table_says_why_a_relative_error_is_above_100_pct_from_the_fault_sizes(reference):
@@ -2159,7 +2160,7 @@ def test_campaign_summarize_leaves_out_the_metrics_a_point_does_not_define_and_s
 
 def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     """--confidence 0.5: the interval is scipy's 50 % t-interval, and the text that quotes it says 50 %."""
-    from wingwatch.campaign.paper_numbers import _spread
+    from wingwatch.campaign.paper_numbers import spread_text
 
     summary = summarize(reference, confidence=0.5)
     cell = reference["rmse"].isel(point=3).sel(agent="F1", fault="f1").values
@@ -2168,7 +2169,7 @@ def test_another_confidence_level_is_the_one_computed_and_quoted(reference):
     assert (got.sel(statistic="ci_low").item(), got.sel(statistic="ci_high").item()) == (
         pytest.approx(low, rel=1e-12), pytest.approx(high, rel=1e-12))
     assert summary.attrs["confidence"] == 0.5
-    assert "(50 % CI of the mean [" in _spread(summary, "rmse", 3, agent="F1", fault="f1")
+    assert "(50 % CI of the mean [" in spread_text(summary, "rmse", 3, agent="F1", fault="f1")
 
 
 def test_summary_figures_leave_fixed_overrides_out_of_axes_and_legends(reference, tmp_path, monkeypatch):
@@ -2224,13 +2225,13 @@ def test_paper_rows_count_the_seeds_that_reach_the_papers_value(reference):
 def test_one_seed_is_written_alone_without_a_spread(reference):
     """`wingwatch run paper --seeds 1`: the standard deviation and interval of one value are NaN; the rows say
     that there is no spread instead of printing "± nan"."""
-    from wingwatch.campaign.paper_numbers import _spread
+    from wingwatch.campaign.paper_numbers import spread_text
     from wingwatch.report import render_comparison
 
     one = reference.isel(point=[0, 2], run=[0])
     summary = summarize(one)
     value = one["rmse"].isel(point=1).sel(agent="F1", fault="f1").item()
-    assert _spread(summary, "rmse", 1, agent="F1", fault="f1") == f"{value:.3g} (1 seed: no spread)"
+    assert spread_text(summary, "rmse", 1, agent="F1", fault="f1") == f"{value:.3g} (1 seed: no spread)"
     rows = paper_campaign_rows(summary)
     mean = one["relative_mean_error_pct"].isel(point=1).sel(agent="F1", fault="f1").item()
     assert rows[1].ours.startswith(f"{mean:.3g} (1 seed: no spread) % (signed mean); ")
@@ -2779,14 +2780,14 @@ def test_an_infinite_metric_is_left_out_of_every_statistic_alike():
     (q50 of the wrong set, q95 NaN) with numpy's RuntimeWarning."""
     from scipy import stats as scipy_stats
 
-    from wingwatch.campaign.seed_statistics import _statistics
+    from wingwatch.campaign.seed_statistics import run_statistics
     from wingwatch.campaign.summary import STATISTICS
 
     values = np.array([[2.0, np.inf, 5.0, 3.0, np.nan, 7.0]])
     finite = np.array([2.0, 5.0, 3.0, 7.0])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        got = dict(zip(STATISTICS, _statistics(values, 0.95)[0]))
+        got = dict(zip(STATISTICS, run_statistics(values, 0.95)[0]))
     half = scipy_stats.t.ppf(0.975, finite.size - 1) * finite.std(ddof=1) / np.sqrt(finite.size)
     expected = {"n": 4, "mean": finite.mean(), "std": finite.std(ddof=1), "q05": np.quantile(finite, 0.05),
                 "q50": np.median(finite), "q95": np.quantile(finite, 0.95), "ci_low": finite.mean() - half,

@@ -23,7 +23,7 @@ import wingwatch.plots
 from wingwatch.campaign.batch import RATIO_VARIABLES
 from wingwatch.campaign.summary import (PAPER_DISTURBANCE_RATIO, PAPER_FAULT_ERROR_PCT, metric_label,
                                         paper_campaign_rows, summarize, sweep_axis, write_summary_figures)
-from wingwatch.campaign.summary_figures import _bin_edges
+from wingwatch.campaign.summary_figures import shared_bin_edges
 from wingwatch.errors import ScenarioError
 from wingwatch.plots import PNG_DPI
 
@@ -338,11 +338,11 @@ def test_the_bin_edges_hold_every_value_whatever_the_round_off(log):
         middle = np.sqrt(low * high)
         for samples in ([np.array([low, middle, high])], [np.array([low, middle]), np.array([middle, high])],
                         [np.array([middle, high]), np.array([]), np.array([low])]):
-            edges = _bin_edges(samples, log)
+            edges = shared_bin_edges(samples, log)
             counted = [int(np.histogram(values, bins=edges)[0].sum()) for values in samples]
             assert counted == [values.size for values in samples], (low, high)
     constant = [np.full(3, ROUND_TRIP_ABOVE[0])]  # one value: padded edges
-    assert np.histogram(constant[0], bins=_bin_edges(constant, log))[0].sum() == 3
+    assert np.histogram(constant[0], bins=shared_bin_edges(constant, log))[0].sum() == 3
 
 
 def test_many_points_are_box_and_strip_plots_with_readable_rows(figures):
@@ -454,7 +454,7 @@ def test_box_rows_of_three_parameters_leave_the_panels_their_width_and_every_tex
 
 def test_log_ticks_are_thinned_where_their_labels_would_run_together():
     """Ticks at 1, 2 and 5 times powers of 10 over 2.5 decades of a 2 in axis: "1002000 5001000"."""
-    from wingwatch.campaign.summary_layout import _log_axis
+    from wingwatch.campaign.summary_layout import set_log_axis
     from wingwatch.plots import new_figure, style
 
     with style():
@@ -463,7 +463,7 @@ def test_log_ticks_are_thinned_where_their_labels_would_run_together():
             fig = new_figure((width, 2.0))
             ax = fig.add_subplot()
             ax.plot(values, [0, 1])
-            _log_axis(ax, "x", values)
+            set_log_axis(ax, "x", values)
             fig.draw_without_rendering()
             ticks = shown_ticks(ax.xaxis)
             assert len(ticks) >= 3 and disjoint([extent(t, fig) for t in ticks])
@@ -775,47 +775,47 @@ def test_other_campaigns_show_no_paper_values(figures):
 def test_summary_panels_follow_the_formation_order_and_stop_at_twelve_agents():
     """Agents come sorted as text from a campaign (F10 before F2): panels put the leader first, then the
     followers by number, twelve at most, and the title says how many are left out."""
-    from wingwatch.campaign.summary_sweep import _agents_note, _panel_agents
+    from wingwatch.campaign.summary_sweep import agents_left_out_note, panel_agents
 
     labels = sorted(["L"] + [f"F{k}" for k in range(1, 20)])
     var = xr.DataArray(np.zeros((1, 20)), dims=("point", "agent"), coords={"agent": labels})
-    assert _panel_agents(var) == ["L"] + [f"F{k}" for k in range(1, 12)]
-    assert _agents_note(var) == " (12 of 20 UAVs; choose them with [metrics] agents)"
-    assert _agents_note(var.isel(agent=slice(0, 5))) == ""
+    assert panel_agents(var) == ["L"] + [f"F{k}" for k in range(1, 12)]
+    assert agents_left_out_note(var) == " (12 of 20 UAVs; choose them with [metrics] agents)"
+    assert agents_left_out_note(var.isel(agent=slice(0, 5))) == ""
 
 
 def test_a_matrix_valued_sweep_is_ticked_by_its_place_in_the_sweep():
     """A sweep of a 4 x 4 model.A wrote each matrix as a tick: the texts ran over every panel."""
     from wingwatch.campaign.summary import sweep_axis
-    from wingwatch.campaign.summary_figures import MAX_TICK_CHARACTERS, _positions
-    from wingwatch.campaign.summary_sweep import _Parameter
+    from wingwatch.campaign.summary_figures import MAX_TICK_CHARACTERS, parameter_positions
+    from wingwatch.campaign.summary_sweep import SweptParameter
 
     a1, a2 = np.eye(4).tolist(), (2 * np.eye(4)).tolist()
-    parameter = _Parameter("A", sweep_axis("A", "model.A"), [a1, a2, a1])
-    positions, ticks = _positions(parameter)
+    parameter = SweptParameter("A", sweep_axis("A", "model.A"), [a1, a2, a1])
+    positions, ticks = parameter_positions(parameter)
     assert positions.tolist() == [0.0, 1.0, 0.0] and ticks == ["value 1", "value 2"]
-    short = _Parameter("graph", sweep_axis("graph", "topology.family"), ["line", "star"])
-    assert _positions(short)[1] == ["line", "star"] and max(map(len, ["line", "star"])) <= MAX_TICK_CHARACTERS
+    short = SweptParameter("graph", sweep_axis("graph", "topology.family"), ["line", "star"])
+    assert parameter_positions(short)[1] == ["line", "star"] and max(map(len, ["line", "star"])) <= MAX_TICK_CHARACTERS
 
 
 def test_points_with_x_values_of_their_own_are_drawn_at_them_shared_ones_side_by_side():
     """A randomly sampled parameter gives every point its own x; the series were shifted sideways anyway,
     drawing a point at 0.2102 visibly left of it. Points that share an x are still set apart, by 8 % of the
     closest values' spacing between two series."""
-    from wingwatch.campaign.summary_figures import _dodged, _group_step, _Sweep
-    from wingwatch.campaign.summary_sweep import _Parameter
+    from wingwatch.campaign.summary_figures import VersusSweep, dodged_positions, group_step
+    from wingwatch.campaign.summary_sweep import SweptParameter
 
     axis = sweep_axis("mu", "estimator.mu")
-    sampled = _Parameter("mu", axis, [0.2102, 2.26139, 3.98013], random=True)
-    assert _group_step(_Sweep({"a": [0], "b": [1], "c": [2]}), sampled) == 0.0
-    grid = _Parameter("mu", axis, [1.0, 2.0, 1.0, 3.0])  # two series over shared values, spacing 1 of a span 2
-    step = _group_step(_Sweep({"a": [0, 1], "b": [2, 3]}), grid)
+    sampled = SweptParameter("mu", axis, [0.2102, 2.26139, 3.98013], random=True)
+    assert group_step(VersusSweep({"a": [0], "b": [1], "c": [2]}), sampled) == 0.0
+    grid = SweptParameter("mu", axis, [1.0, 2.0, 1.0, 3.0])  # two series over shared values, spacing 1 of a span 2
+    step = group_step(VersusSweep({"a": [0, 1], "b": [2, 3]}), grid)
     assert step == pytest.approx(0.08 * 1.0 / 2.0)
     u = np.array(grid.values)
-    left, right = _dodged(u[:2], 0, 2, None, step * 2.0), _dodged(u[2:], 1, 2, None, step * 2.0)
+    left, right = dodged_positions(u[:2], 0, 2, None, step * 2.0), dodged_positions(u[2:], 1, 2, None, step * 2.0)
     np.testing.assert_allclose(left, u[:2] - 0.04)  # each half the step off its value
     np.testing.assert_allclose(right, u[2:] + 0.04)
-    np.testing.assert_allclose(_dodged(np.log10(u[:2]), 0, 2, 10, 0.0), u[:2])  # no step: at the values
+    np.testing.assert_allclose(dodged_positions(np.log10(u[:2]), 0, 2, 10, 0.0), u[:2])  # no step: at the values
 
 
 def test_series_of_random_draws_crossed_with_a_grid_say_they_are_set_apart_and_by_how_much(figures):

@@ -13,7 +13,7 @@ from wingwatch.campaign.execute import _task
 from wingwatch.campaign.metric_labels import METRIC_LABELS
 from wingwatch.campaign.store import CampaignStore
 from wingwatch.campaign.summary import summarize, write_summary
-from wingwatch.campaign.summary_figures import _metric_title
+from wingwatch.campaign.summary_figures import metric_title
 from wingwatch.detection import RATE_METRICS
 
 FAULT_UNIT = "m/s^2"  # given to the campaign's fault channel below
@@ -73,7 +73,7 @@ def test_every_metric_of_a_batch_file_has_its_unit_and_long_name_read_by_xarray_
         for name in metrics:
             for attrs in (batch[name].attrs, _h5_attrs(path, name)):
                 assert attrs["units"] == EXPECTED_UNITS[name], name
-                assert attrs["long_name"] and _metric_title(name).lower().startswith(attrs["long_name"].lower())
+                assert attrs["long_name"] and metric_title(name).lower().startswith(attrs["long_name"].lower())
 
 
 def test_summary_nc_keeps_each_metric_s_unit_and_says_that_n_is_a_count(store, tmp_path):

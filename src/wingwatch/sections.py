@@ -40,7 +40,7 @@ def setting_error(setting: str, message: str) -> PydanticCustomError:
     A validator of a table (or one of a field that checks another field)
     is located by pydantic at the table: the error carries the setting,
     and the scenario's messages locate it there (``health.period: ...``,
-    :func:`wingwatch.scenario.field_errors._format_validation`). A
+    :func:`wingwatch.scenario.field_errors.format_validation_error`). A
     ValueError, as pydantic's own errors.
 
     Parameters

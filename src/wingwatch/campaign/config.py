@@ -34,7 +34,7 @@ from wingwatch.errors import ScenarioError
 from wingwatch.sections import Section
 from wingwatch.tomlfiles import file_label, naming_file, packaged_file, packaged_names, read_toml
 from wingwatch.scenario import BUILTIN_SCENARIOS, CAMPAIGN_BASE_KEY, INVALID_SCENARIO, Scenario, load_scenario
-from wingwatch.scenario.field_errors import _format_validation
+from wingwatch.scenario.field_errors import format_validation_error
 from wingwatch.simulate import RESULT_CHANNELS, RESULT_VARIABLES
 
 __all__ = ["CampaignFile", "Campaign", "SweepParameter", "load_campaign", "parse_campaign",
@@ -362,8 +362,8 @@ def parse_campaign(data: dict, source_text: str = "", source_dir: str | Path = "
         try:
             config = CampaignFile.model_validate(data)
         except ValidationError as exc:
-            raise ScenarioError(_format_validation(exc, CampaignFile, top_level_keys=set(CampaignFile.model_fields))
-                                .replace(INVALID_SCENARIO, "invalid campaign:", 1)) from None
+            message = format_validation_error(exc, CampaignFile, top_level_keys=set(CampaignFile.model_fields))
+            raise ScenarioError(message.replace(INVALID_SCENARIO, "invalid campaign:", 1)) from None
         scenario = _base_scenario(config.scenario, Path(source_dir))
         if config.seed is not None:
             scenario = scenario.with_overrides(seed=config.seed)

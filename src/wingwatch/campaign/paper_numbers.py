@@ -26,7 +26,8 @@ from wingwatch.errors import ScenarioError
 # PAPER_FAULT_ERROR_PCT (Fig. 16) comes from wingwatch.report, whose single-run rows quote it too.
 from wingwatch.report import PAPER_FAULT_ERROR_PCT, ComparisonRow
 
-__all__ = ["paper_campaign_rows", "seeds_reaching", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO", "RUNS_NAMED"]
+__all__ = ["paper_campaign_rows", "seeds_reaching", "PAPER_FAULT_ERROR_PCT", "PAPER_DISTURBANCE_RATIO", "RUNS_NAMED",
+           "paper_references", "reference_key", "spread_text"]
 
 _PAPER = "Shen et al. (2021)"
 
@@ -44,11 +45,12 @@ class _Reference:
     source: str  # for a versus figure's legend, whose position gives the case
 
 
-def _reference_key(name: str, selection: dict) -> tuple:
+def reference_key(name: str, selection: dict) -> tuple:
+    """The key of :func:`paper_references` for metric ``name`` in a panel's ``selection``: (metric, agent, fault)."""
     return name, selection.get("agent"), selection.get("fault")
 
 
-def _paper_references(summary: xr.Dataset) -> dict[tuple, list[_Reference]]:
+def paper_references(summary: xr.Dataset) -> dict[tuple, list[_Reference]]:
     """The paper's values on the figures of a paper study (as for :func:`paper_campaign_rows`), else none.
 
     Keyed by (metric, agent, fault): F1's relative average error (Fig. 16) at
@@ -71,7 +73,7 @@ def _paper_references(summary: xr.Dataset) -> dict[tuple, list[_Reference]]:
     return references
 
 
-def _spread(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell) -> str:
+def spread_text(summary: xr.Dataset, name: str, point: int, digits: int = 3, **cell) -> str:
     """Mean ± standard deviation of a metric at a point, with the CI of the mean, 5-95 % range and n.
 
     One value (a campaign of one seed, or one run with a value) has no
@@ -141,12 +143,12 @@ def paper_campaign_rows(summary: xr.Dataset, agent: str = "F1", fault: str = "f1
         reaching = "" if results is None else _reaching_remark(results, point, wind, cell, beside_single_run)
         rows.append(ComparisonRow(
             f"{agent} maximum average fault estimation error, {label} (Fig. 16), over seeds", paper,
-            f"{_spread(summary, 'relative_mean_error_pct', point, **cell)} % (signed mean); "
-            f"{_spread(summary, 'relative_mean_abs_error_pct', point, **cell)} % (mean |e_f|)",
+            f"{spread_text(summary, 'relative_mean_error_pct', point, **cell)} % (signed mean); "
+            f"{spread_text(summary, 'relative_mean_abs_error_pct', point, **cell)} % (mean |e_f|)",
             "per run: 100 |mean(f - f_hat)| / max|f| and 100 mean|f - f_hat| / max|f| over t >= onset + 5 s; "
             "then mean ± standard deviation over runs, t-interval of the mean, 5 and 95 % quantiles",
             f"{spread}{reaching}"))
-    ratio = "; ".join(f"{key.replace('_', ' ')}: {_spread(summary, variable, windy)}"
+    ratio = "; ".join(f"{key.replace('_', ' ')}: {spread_text(summary, variable, windy)}"
                       for key, variable in RATIO_VARIABLES.items())
     rows.append(ComparisonRow(
         "Disturbance amplitude ratio, with / without wind (Fig. 13), over seeds",

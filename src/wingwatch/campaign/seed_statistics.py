@@ -45,7 +45,7 @@ from wingwatch.provenance import FILE_ATTRS, file_attrs
 __all__ = ["summarize", "summary_rows", "write_summary", "metric_names", "sweep_coordinates", "render_summary_table",
            "undefined_notes", "undefined_reason", "WIND_ONLY", "divergence_notes", "large_relative_error_notes",
            "relative_error_note", "FAULT_SIZES", "DECAYED_FRACTION", "SMALL_FAULT_NOTE", "POOR_ESTIMATE_NOTE",
-           "ERROR_ABOVE_FAULT_NOTE"]
+           "ERROR_ABOVE_FAULT_NOTE", "run_statistics", "relative_error_reason"]
 
 _NOT_METRICS = ("status", "error_type", "error_message")
 
@@ -56,7 +56,7 @@ def metric_names(results: xr.Dataset) -> list[str]:
             if name not in _NOT_METRICS and not name.startswith("traj_") and var.dims[:2] == ("point", "run")]
 
 
-def _statistics(values: np.ndarray, confidence: float,
+def run_statistics(values: np.ndarray, confidence: float,
                 bounds: tuple[float | None, float | None] = (None, None)) -> np.ndarray:
     """Statistics over axis 1 (runs) of ``values``; statistic last.
 
@@ -105,7 +105,7 @@ def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
     out = {}
     for name in metric_names(results):
         var = results[name].where(ok)
-        table = _statistics(var.values, confidence, METRIC_LABELS[name].bounds if name in METRIC_LABELS else
+        table = run_statistics(var.values, confidence, METRIC_LABELS[name].bounds if name in METRIC_LABELS else
                             (None, None))
         dims = ("point",) + var.dims[2:] + ("statistic",)
         out[name] = (dims, table, _statistics_attrs(name, var.attrs))
@@ -243,7 +243,7 @@ POOR_ESTIMATE_NOTE = "above 100 %: the error exceeds a fault that persists in th
 ERROR_ABOVE_FAULT_NOTE = "above 100 %: the error exceeds the fault's max |f| in the error window"
 
 
-def _relative_error_reason(scale: float, mean_abs: float) -> str:
+def relative_error_reason(scale: float, mean_abs: float) -> str:
     """:data:`SMALL_FAULT_NOTE`, :data:`POOR_ESTIMATE_NOTE` or :data:`ERROR_ABOVE_FAULT_NOTE`, for a fault of max
     |f| ``scale`` and mean |f| ``mean_abs`` over the error window (:func:`relative_error_note`)."""
     if not (np.isfinite(scale) and scale > 0 and np.isfinite(mean_abs)):
@@ -261,7 +261,7 @@ def relative_error_note(scale: float, mean_abs: float) -> str:
     fault, a poor estimate (:data:`POOR_ESTIMATE_NOTE`). Without mean |f| the note says only what the value
     says (:data:`ERROR_ABOVE_FAULT_NOTE`).
     """
-    reason = _relative_error_reason(scale, mean_abs)
+    reason = relative_error_reason(scale, mean_abs)
     if reason == ERROR_ABOVE_FAULT_NOTE:
         return f"{reason} (median max|f| = {scale:.2g})" if np.isfinite(scale) else reason
     share = f"median mean |f| = {100.0 * mean_abs / scale:.2g} % of max|f| = {scale:.2g}"

@@ -29,16 +29,18 @@ import numpy as np
 import xarray as xr
 
 from wingwatch.campaign.metric_labels import METRIC_LABELS
-from wingwatch.campaign.paper_numbers import _paper_references, _reference_key
-from wingwatch.campaign.seed_statistics import (FAULT_SIZES, _relative_error_reason, metric_names, relative_error_note,
+from wingwatch.campaign.paper_numbers import paper_references, reference_key
+from wingwatch.campaign.seed_statistics import (FAULT_SIZES, metric_names, relative_error_note, relative_error_reason,
                                                 undefined_reason)
 from wingwatch.campaign.store import STATUS_OK
-from wingwatch.campaign.summary_layout import (_COLUMN, _LABEL_MARGIN, _NOTE_SIZE, _columns, _empty, _finish,
-                                               _fitting_linear_locator, _layout, _log_axis, _needed_width, _note,
-                                               _page, _panel_height, _report_data, _spans_decades, _text_width,
-                                               _tick_size, _width, _wrapped)
-from wingwatch.campaign.summary_sweep import (_MARKERS, _agents_note, _cells, _colour, _grouping, _Parameter,
-                                              _point_colours, _point_labels, _rounded, _varying_parameters)
+from wingwatch.campaign.summary_layout import (COLUMN_WIDTH, LABEL_MARGIN, NOTE_FONT_SIZE, add_note, empty_panel,
+                                               finish_layout, fitting_linear_locator, needed_figure_width, page_width,
+                                               panel_columns, panel_layout, panel_row_height, report_panel_data,
+                                               set_log_axis, spans_decades, text_width, tick_font_size,
+                                               width_for_panels, wrapped_lines)
+from wingwatch.campaign.summary_sweep import (GROUP_MARKERS, SweptParameter, agents_left_out_note, grouping_parameter,
+                                              panel_cells, point_colours, point_labels, rounded_values, series_colour,
+                                              varying_parameters)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -47,7 +49,8 @@ if TYPE_CHECKING:
 
 __all__ = ["write_summary_figures", "summary_figure_jobs", "valueless_figures", "summary_datasets",
            "plot_distribution", "plot_versus", "metric_label", "CLIPPED_NOTE", "MAX_HISTOGRAMS", "MAX_BOX_ROWS",
-           "MAX_TICK_CHARACTERS", "SHADE_MAP"]
+           "MAX_TICK_CHARACTERS", "SHADE_MAP", "metric_title", "clipped_interval_note", "shared_bin_edges",
+           "parameter_positions", "dodged_positions", "group_step", "VersusSweep"]
 
 #: Most sweep points drawn as overlaid histograms; beyond, a box and strip plot per point.
 MAX_HISTOGRAMS = 3
@@ -94,7 +97,7 @@ def _metric_text(name: str) -> tuple[str, str, str]:
     return words, words, "s" if name.endswith("_time") else ""
 
 
-def _metric_title(name: str, before: str = "", after: str = "") -> str:
+def metric_title(name: str, before: str = "", after: str = "") -> str:
     """A figure title around the metric's description; e_f is defined where the axis label uses it."""
     description, label, _ = _metric_text(name)
     title = f"{before}{description}{after}"
@@ -110,13 +113,13 @@ def _caption(summary: xr.Dataset, statistic: str = "") -> str:
 
 
 #: The versus figures' note on a metric whose interval
-#: :func:`~wingwatch.campaign.seed_statistics._statistics` clipped somewhere.
+#: :func:`~wingwatch.campaign.seed_statistics.run_statistics` clipped somewhere.
 CLIPPED_NOTE = "intervals clipped to the values a mean can take (0 and up; a fraction at most 1)"
 
 
-def _clipped_note(statistics: xr.DataArray) -> list[str]:
+def clipped_interval_note(statistics: xr.DataArray) -> list[str]:
     """[:data:`CLIPPED_NOTE`] when some interval of a metric's ``statistics`` (a panel's, or all) was clipped
-    (:func:`~wingwatch.campaign.seed_statistics._statistics`): one of its ends lies closer to the mean than the
+    (:func:`~wingwatch.campaign.seed_statistics.run_statistics`): one of its ends lies closer to the mean than the
     other; else []."""
     low, mean, high = (statistics.sel(statistic=s).values for s in ("ci_low", "mean", "ci_high"))
     with np.errstate(invalid="ignore"):
@@ -209,11 +212,11 @@ def _large_relative_note(name: str, medians, sizes: xr.Dataset | None) -> list[s
         return []
     kinds: dict[str, list[int]] = {}
     for point in above.tolist():
-        kinds.setdefault(_relative_error_reason(*_size_medians(sizes, [point])), []).append(point)
+        kinds.setdefault(relative_error_reason(*_size_medians(sizes, [point])), []).append(point)
     return [relative_error_note(*_size_medians(sizes, points)) for points in kinds.values()]
 
 
-def _bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
+def shared_bin_edges(samples: list[np.ndarray], log: bool) -> np.ndarray:
     """Common bin edges of a panel's histograms: 8-40 bins, as narrow as numpy's 'auto' bins of the narrowest point.
 
     Binning each point on its own would draw a narrow distribution as a
@@ -247,8 +250,8 @@ def _histograms(ax, samples: list[np.ndarray], labels: list[str], colours: list[
     from matplotlib.colors import to_rgba
     from matplotlib.ticker import MaxNLocator
 
-    _report_data(ax, any(values.size for values in samples))
-    edges = _bin_edges(samples, log)
+    report_panel_data(ax, any(values.size for values in samples))
+    edges = shared_bin_edges(samples, log)
     for k, values in enumerate(samples):
         if values.size:
             ax.hist(values, bins=edges, histtype="stepfilled", facecolor=to_rgba(colours[k], 0.3),
@@ -262,7 +265,7 @@ def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
     """A box (quartiles, whiskers 1.5 IQR) and the runs as dots per sweep point, first point on top."""
     from matplotlib.colors import to_rgba
 
-    _report_data(ax, any(values.size for values in samples))
+    report_panel_data(ax, any(values.size for values in samples))
     rows = len(samples) - 1 - np.arange(len(samples))
     rng = np.random.default_rng(0)  # jitter only
     for k, values in enumerate(samples):
@@ -278,7 +281,7 @@ def _boxes(ax, samples: list[np.ndarray], labels: list[str], colours: list[str],
     for row, reason in zip(rows, reasons):
         if reason is not None:
             ax.text(0.02, row, f"no value: {reason}", transform=ax.get_yaxis_transform(), va="center",
-                    fontsize=_NOTE_SIZE, color="#555555")
+                    fontsize=NOTE_FONT_SIZE, color="#555555")
     ax.set_yticks(rows, labels)
     ax.set_ylim(-0.6, len(samples) - 0.4)
     ax.grid(False, axis="y")
@@ -296,10 +299,10 @@ class _BoxRows:
 
     def data_width(self, figure_width: float) -> float:
         """Width (in) of a panel's data in a figure ``figure_width`` wide."""
-        return (figure_width - self.label_width - _LABEL_MARGIN) / self.columns
+        return (figure_width - self.label_width - LABEL_MARGIN) / self.columns
 
 
-def _box_rows(parameters: list[_Parameter], n_points: int, kept: int, n_panels: int) -> _BoxRows:
+def _box_rows(parameters: list[SweptParameter], n_points: int, kept: int, n_panels: int) -> _BoxRows:
     """Row labels that leave every panel ``_MIN_PANEL_WIDTH`` of data in a page: the point labels
     (``static max = [-2.5, 2.5] m/s, $\\mu$ = 0.468``) where they do; else the values alone
     (``[-2.5, 2.5]; 0.468``) under a header naming them (``static max (m/s); fault-estimation scale $\\mu$``),
@@ -307,30 +310,30 @@ def _box_rows(parameters: list[_Parameter], n_points: int, kept: int, n_panels: 
 
     (Three parameters' labels, 4.5 in, left two panels 0.5-1 in of a 7 in page: the x labels ran together.)
     """
-    size, columns = _tick_size("y"), _columns(n_panels)
-    labels = _point_labels(parameters, n_points)[:kept]
-    width = _text_width(labels, size)
-    if _needed_width(width, columns) <= _page() or not parameters:
+    size, columns = tick_font_size("y"), panel_columns(n_panels)
+    labels = point_labels(parameters, n_points)[:kept]
+    width = text_width(labels, size)
+    if needed_figure_width(width, columns) <= page_width() or not parameters:
         return _BoxRows(labels, "", columns, width)
-    values = [_rounded(p.values) for p in parameters]
+    values = [rounded_values(p.values) for p in parameters]
     labels = ["; ".join(p.axis.tick(v[k]) for p, v in zip(parameters, values)) for k in range(kept)]
     names = [p.axis.axis_label() for p in parameters]
-    width = max(_text_width(labels, size), _text_width(names, size))
-    if _needed_width(width, columns) > _page():
+    width = max(text_width(labels, size), text_width(names, size))
+    if needed_figure_width(width, columns) > page_width():
         columns = 1
-    return _BoxRows(labels, "\n".join(_wrapped("; ".join(names), width, size, separator="; ")), columns, width)
+    return _BoxRows(labels, "\n".join(wrapped_lines("; ".join(names), width, size, separator="; ")), columns, width)
 
 
 def _row_header(ax, header: str) -> None:
     """The names of the row labels' values, above them (right-aligned to the panel's left edge)."""
     from matplotlib.transforms import offset_copy
 
-    ax.set_ylabel(header, rotation=0, ha="right", va="bottom", fontsize=_tick_size("y"))
+    ax.set_ylabel(header, rotation=0, ha="right", va="bottom", fontsize=tick_font_size("y"))
     ax.yaxis.set_label_coords(0.0, 1.0, transform=offset_copy(ax.transAxes, ax.get_figure(), x=-3.5, y=3.0,
                                                                 units="points"))
 
 
-def _row_order(parameters: list[_Parameter], n_points: int) -> list[int]:
+def _row_order(parameters: list[SweptParameter], n_points: int) -> list[int]:
     """The sweep points in the order a distribution lists them: grouped by the grid's values (in the order they
     first come), the draws of the random axes sorted by value within each group.
 
@@ -340,8 +343,8 @@ def _row_order(parameters: list[_Parameter], n_points: int) -> list[int]:
     Examples
     --------
     >>> from wingwatch.campaign.metric_labels import sweep_axis
-    >>> grid = _Parameter("wind", sweep_axis("wind", "disturbances.wind.enabled"), [False] * 3 + [True] * 3)
-    >>> drawn = _Parameter("amp", sweep_axis("amp", "faults[1].amplitude"), [2.02, 2.9, 1.29] * 2, random=True)
+    >>> grid = SweptParameter("wind", sweep_axis("wind", "disturbances.wind.enabled"), [False] * 3 + [True] * 3)
+    >>> drawn = SweptParameter("amp", sweep_axis("amp", "faults[1].amplitude"), [2.02, 2.9, 1.29] * 2, random=True)
     >>> _row_order([drawn, grid], 6)
     [2, 0, 1, 5, 3, 4]
     """
@@ -353,7 +356,7 @@ def _row_order(parameters: list[_Parameter], n_points: int) -> list[int]:
     return sorted(range(n_points), key=lambda k: (rank[keys[k]], *(float(p.values[k]) for p in drawn)))
 
 
-def _in_row_order(results: xr.Dataset, summary: xr.Dataset, parameters: list[_Parameter], references: dict):
+def _in_row_order(results: xr.Dataset, summary: xr.Dataset, parameters: list[SweptParameter], references: dict):
     """``results``, ``summary``, ``parameters`` and the ``references``' points in :func:`_row_order`."""
     order = _row_order(parameters, results.sizes["point"])
     if order == sorted(order):
@@ -364,7 +367,7 @@ def _in_row_order(results: xr.Dataset, summary: xr.Dataset, parameters: list[_Pa
             {key: [replace(r, point=position[r.point]) for r in refs] for key, refs in references.items()})
 
 
-def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[_Parameter],
+def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, parameters: list[SweptParameter],
                          references: dict) -> Figure:
     """hist_<metric>: the metric's distribution over runs at every sweep point, a panel per agent/fault; a
     random axis's draws sorted within each grid value (:func:`_row_order`)."""
@@ -376,17 +379,18 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
     var = results[name].where(ok).isel(point=slice(0, kept))
     sizes = _fault_sizes(results)
     sizes = None if sizes is None else sizes.isel(point=slice(0, kept))
-    labels = _point_labels(parameters, n_points)[:kept]
-    colours = _point_colours(parameters, n_points, boxes, summary)[:kept]
-    cells = _cells(var)
-    shown = sum(len(references.get(_reference_key(name, selection), ())) for _, selection in cells)
-    rows = _BoxRows(labels, "", _columns(len(cells)), 0.0)
+    labels = point_labels(parameters, n_points)[:kept]
+    colours = point_colours(parameters, n_points, boxes, summary)[:kept]
+    cells = panel_cells(var)
+    shown = sum(len(references.get(reference_key(name, selection), ())) for _, selection in cells)
+    rows = _BoxRows(labels, "", panel_columns(len(cells)), 0.0)
     if boxes:
         rows = _box_rows(parameters, n_points, kept, len(cells))
         labels = rows.labels
-    size = {"share_y": True, "panel_height": max(_panel_height(), kept * _BOX_ROW + _BOX_MARGIN),
-            "width": _width(len(cells), rows.label_width, rows.columns), "columns": rows.columns} if boxes else {}
-    layout = _layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, **size)
+    size = {"share_y": True, "panel_height": max(panel_row_height(), kept * _BOX_ROW + _BOX_MARGIN),
+            "width": width_for_panels(len(cells), rows.label_width, rows.columns),
+            "columns": rows.columns} if boxes else {}
+    layout = panel_layout(len(cells), (0 if boxes or len(labels) == 1 else len(labels)) + shown, **size)
     data_width = rows.data_width(layout.figure.get_figwidth()) if boxes else None
     for ax, (title, selection) in zip(layout.axes, cells):
         if rows.header and ax.get_subplotspec().is_first_col():
@@ -396,34 +400,35 @@ def _distribution_figure(results: xr.Dataset, summary: xr.Dataset, name: str, pa
         reasons = _point_reasons(name, summary, [s.size > 0 for s in samples])
         ax.set_title(title)
         if not any(s.size for s in samples):
-            _empty(ax, "\n".join(_missing_text(_by_reason(reasons, labels), everywhere=True)), keep_y=boxes)
+            empty_panel(ax, "\n".join(_missing_text(_by_reason(reasons, labels), everywhere=True)), keep_y=boxes)
             continue
         values = np.concatenate(samples)
-        log = _spans_decades(values)
+        log = spans_decades(values)
         if boxes:
             _boxes(ax, samples, labels, colours, reasons)
         else:
             _histograms(ax, samples, labels, colours, log)
-        _reference_lines(ax, references.get(_reference_key(name, selection), ()), colours)
+        _reference_lines(ax, references.get(reference_key(name, selection), ()), colours)
         if log:
-            _log_axis(ax, "x", values)
+            set_log_axis(ax, "x", values)
         else:
-            ax.xaxis.set_major_locator(_fitting_linear_locator(_tick_size("x")))
+            ax.xaxis.set_major_locator(fitting_linear_locator(tick_font_size("x")))
         ax.set_xlabel(metric_label(name))
         cell_sizes = None if sizes is None else sizes.sel(selection)
-        _note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
+        add_note(ax, ([] if boxes else _missing_text(_by_reason(reasons, labels), everywhere=False))
               + _large_relative_note(name, [np.median(s) if s.size else np.nan for s in samples], cell_sizes),
               width=data_width)
     left_out = f" (the first {kept} of {n_points} sweep points)" if kept < n_points else ""
-    return _finish(layout, _metric_title(name, before="distribution of the ") + _agents_note(var) + left_out,
-                   _caption(summary))
+    return finish_layout(layout,
+                         metric_title(name, before="distribution of the ") + agents_left_out_note(var) + left_out,
+                         _caption(summary))
 
 
 #: Longest tick text of a categorical sweep axis; longer values (matrices) are ticked "value 1", "value 2", ...
 MAX_TICK_CHARACTERS = 24
 
 
-def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
+def parameter_positions(parameter: SweptParameter) -> tuple[np.ndarray, list[str]]:
     """Axis coordinate of every point (category index, the value, or its logarithm) and the tick texts.
 
     Categories keep the sweep's order (booleans: False first); values whose
@@ -449,24 +454,24 @@ def _positions(parameter: _Parameter) -> tuple[np.ndarray, list[str]]:
     return (np.log(values) / np.log(base) if base else values), ticks
 
 
-def _log_base(parameter: _Parameter) -> int | None:
+def _log_base(parameter: SweptParameter) -> int | None:
     """The logarithm base of a numeric parameter's axis: the SweepAxis's, 10 over two decades, else None."""
     if parameter.categorical:
         return None
     values = np.asarray(parameter.values, dtype=float)
-    return parameter.axis.log_base or (10 if _spans_decades(values, decades=2) else None)
+    return parameter.axis.log_base or (10 if spans_decades(values, decades=2) else None)
 
 
-def _dodged(u: np.ndarray, group: int, n_groups: int, base: int | None, step: float) -> np.ndarray:
+def dodged_positions(u: np.ndarray, group: int, n_groups: int, base: int | None, step: float) -> np.ndarray:
     """Data x of axis coordinates ``u``, shifted sideways per group so that equal series stay visible:
-    ``step`` (axis coordinates, :func:`_group_step`) between neighbouring groups, centred on the true x."""
+    ``step`` (axis coordinates, :func:`group_step`) between neighbouring groups, centred on the true x."""
     shifted = u + (group - (n_groups - 1) / 2) * step
     return base ** shifted if base else shifted
 
 
-def _group_step(sweep: _Sweep, parameter: _Parameter) -> float:
+def group_step(sweep: VersusSweep, parameter: SweptParameter) -> float:
     """The sideways step between neighbouring groups of a versus figure, a fraction of the span of the axis
-    coordinates (:func:`_positions`); 0 where the points are drawn at their true x.
+    coordinates (:func:`parameter_positions`); 0 where the points are drawn at their true x.
 
     Groups are set apart only where two points share an x (equal series, or
     random draws crossed with a grid axis: each draw once per grid value, the
@@ -476,7 +481,7 @@ def _group_step(sweep: _Sweep, parameter: _Parameter) -> float:
     series' a fraction of the closest values' spacing (a category's width
     along a categorical axis). A coloured scatter is never shifted.
     """
-    u = _positions(parameter)[0]
+    u = parameter_positions(parameter)[0]
     distinct = np.unique(u)
     if len(sweep.groups) < 2 or distinct.size == u.size or sweep.shade is not None \
             or (sweep.scatter and parameter.categorical):
@@ -487,13 +492,13 @@ def _group_step(sweep: _Sweep, parameter: _Parameter) -> float:
     return min(0.08, 0.5 / len(sweep.groups)) * spacing / (float(np.ptp(u)) or 1.0)
 
 
-def _shift_note(step: float, parameter: _Parameter) -> str:
-    """The caption's note that the groups are drawn off their true x (:func:`_group_step`), along a numeric axis:
+def _shift_note(step: float, parameter: SweptParameter) -> str:
+    """The caption's note that the groups are drawn off their true x (:func:`group_step`), along a numeric axis:
     along a categorical one, markers side by side at their category are read as such."""
     return f"; groups {100 * step:.2g} % of the x axis apart" if step and not parameter.categorical else ""
 
 
-def _groups(others: list[_Parameter], n_points: int) -> dict[str, list[int]]:
+def _groups(others: list[SweptParameter], n_points: int) -> dict[str, list[int]]:
     """The points of each combination of the other parameters' values (one line or marker series each)."""
     groups: dict[str, list[int]] = {}
     for point in range(n_points):
@@ -501,11 +506,11 @@ def _groups(others: list[_Parameter], n_points: int) -> dict[str, list[int]]:
     return groups
 
 
-def _drawable(var: xr.DataArray, parameter: _Parameter) -> bool:
+def _drawable(var: xr.DataArray, parameter: SweptParameter) -> bool:
     """Some panel has a mean at two or more values of the parameter (else the figure shows nothing)."""
     means = var.sel(statistic="mean")
     keys = np.array([json.dumps(v) for v in parameter.values])
-    for _, selection in _cells(var):
+    for _, selection in panel_cells(var):
         finite = np.isfinite(means.sel(selection).values)
         if np.unique(keys[finite]).size > 1:
             return True
@@ -513,13 +518,13 @@ def _drawable(var: xr.DataArray, parameter: _Parameter) -> bool:
 
 
 @dataclass(frozen=True)
-class _Sweep:
+class VersusSweep:
     """How a versus figure tells its points apart: a series per group, or, for a random sweep (or other
     parameters of many values), one scatter at the true x, grouped by ``groups`` or coloured by ``shade``."""
 
     groups: dict[str, list[int]]
     scatter: bool = False
-    shade: _Parameter | None = None  # coloured by this parameter's value, with a colour bar
+    shade: SweptParameter | None = None  # coloured by this parameter's value, with a colour bar
 
     def norm(self):
         """The colour scale of ``shade``: logarithmic where its axis would be."""
@@ -533,20 +538,20 @@ class _Sweep:
 SHADE_MAP = "viridis"
 
 
-def _sweep(others: list[_Parameter], n_points: int) -> _Sweep:
-    """A series per combination of the other parameters' values while they are few (up to ``len(_MARKERS)``)
-    and hold several points each; else one scatter, grouped by a grid parameter (:func:`_grouping`) or
+def _sweep(others: list[SweptParameter], n_points: int) -> VersusSweep:
+    """A series per combination of the other parameters' values while they are few (up to ``len(GROUP_MARKERS)``)
+    and hold several points each; else one scatter, grouped by a grid parameter (:func:`grouping_parameter`) or
     coloured by the first numeric other parameter (the draws of a random one)."""
     groups = _groups(others, n_points)
-    if len(groups) <= len(_MARKERS) and (len(groups) == 1 or max(map(len, groups.values())) > 1):
-        return _Sweep(groups)
-    grouping = _grouping(others, n_points)
+    if len(groups) <= len(GROUP_MARKERS) and (len(groups) == 1 or max(map(len, groups.values())) > 1):
+        return VersusSweep(groups)
+    grouping = grouping_parameter(others, n_points)
     if grouping is not None:
-        return _Sweep(_groups([grouping], n_points), scatter=True)
-    return _Sweep(_groups([], n_points), scatter=True, shade=next((o for o in others if not o.categorical), None))
+        return VersusSweep(_groups([grouping], n_points), scatter=True)
+    return VersusSweep(_groups([], n_points), scatter=True, shade=next((o for o in others if not o.categorical), None))
 
 
-def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others: list[_Parameter],
+def _versus_figure(summary: xr.Dataset, name: str, parameter: SweptParameter, others: list[SweptParameter],
                    references: dict, sizes: xr.Dataset | None = None) -> Figure:
     """<metric>_vs_<parameter>: mean and CI of the metric against one parameter, a series per other values
     (or one scatter, :func:`_sweep`); of a parameter at two or more of whose values some panel has values
@@ -554,25 +559,25 @@ def _versus_figure(summary: xr.Dataset, name: str, parameter: _Parameter, others
     """
     var = summary[name]
     sweep = _sweep(others, summary.sizes["point"])
-    cells = _cells(var)
-    shown = any(references.get(_reference_key(name, selection)) for _, selection in cells)
-    caption = _caption(summary, _statistic(summary, name) + _shift_note(_group_step(sweep, parameter), parameter))
+    cells = panel_cells(var)
+    shown = any(references.get(reference_key(name, selection)) for _, selection in cells)
+    caption = _caption(summary, _statistic(summary, name) + _shift_note(group_step(sweep, parameter), parameter))
     title, width = _versus_title(name, parameter, var, len(cells), caption)
-    layout = _layout(len(cells), (len(sweep.groups) if 1 < len(sweep.groups) <= len(_MARKERS) else 0) + shown,
+    layout = panel_layout(len(cells), (len(sweep.groups) if 1 < len(sweep.groups) <= len(GROUP_MARKERS) else 0) + shown,
                      width=width)
     shaded = None
     for ax, (panel, selection) in zip(layout.axes, cells):
         ax.set_title(panel)
         shaded = _versus_panel(ax, summary, name, selection, parameter, sweep,
-                               references.get(_reference_key(name, selection), ()),
+                               references.get(reference_key(name, selection), ()),
                                None if sizes is None else sizes.sel(selection)) or shaded
     _bounded_y(layout.axes, var, name)
     if shaded is not None:
         layout.figure.colorbar(shaded, ax=layout.axes, label=sweep.shade.axis.axis_label(), aspect=30, pad=0.02)
-    return _finish(layout, title, caption)
+    return finish_layout(layout, title, caption)
 
 
-def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels: int,
+def _versus_title(name: str, parameter: SweptParameter, var: xr.DataArray, n_panels: int,
                   caption: str) -> tuple[str, float]:
     """Title and width of a versus figure, the title in two lines at most: "<metric> against <parameter>",
     a one-panel figure widened up to 1.5 columns for it; else without "against ..." (the x axis names the
@@ -580,17 +585,18 @@ def _versus_title(name: str, parameter: _Parameter, var: xr.DataArray, n_panels:
     from wingwatch.plots import title_characters
     from wingwatch.plots.finishing import _title_text
 
-    note = _agents_note(var)
-    narrowest = _width(n_panels)
-    for title, widest in ((_metric_title(name, after=f" against {parameter.axis.label}") + note,
-                           min(_page(), max(narrowest, 1.5 * _COLUMN))), (_metric_title(name) + note, _page())):
+    note = agents_left_out_note(var)
+    narrowest = width_for_panels(n_panels)
+    for title, widest in ((metric_title(name, after=f" against {parameter.axis.label}") + note,
+                           min(page_width(), max(narrowest, 1.5 * COLUMN_WIDTH))),
+                          (metric_title(name) + note, page_width())):
         for width in np.arange(narrowest, widest + 0.01, 0.25):
             if _title_text(title, caption, title_characters(width)).count("\n") < 2:
                 return title, float(width)
     return title, float(widest)
 
 
-def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: _Parameter, sweep: _Sweep,
+def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter: SweptParameter, sweep: VersusSweep,
                   references, sizes: xr.Dataset | None = None):
     """One agent/fault panel of a versus figure: a series per group (or the scatter), the paper's values,
     notes (points without a value, a relative error above 100 %: ``sizes``, the runs' fault sizes). Returns the
@@ -599,12 +605,12 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
     mean = cell.sel(statistic="mean").values
     if not np.isfinite(mean).any():
         reasons = _by_reason(_point_reasons(name, summary, [False] * mean.size),
-                             _point_labels(_varying_parameters(summary), mean.size))
-        _empty(ax, "\n".join(_missing_text(reasons, everywhere=True)))
+                             point_labels(varying_parameters(summary), mean.size))
+        empty_panel(ax, "\n".join(_missing_text(reasons, everywhere=True)))
         return None
-    u, ticks = _positions(parameter)
+    u, ticks = parameter_positions(parameter)
     base = _log_base(parameter)
-    step = _group_step(sweep, parameter) * (float(np.ptp(u)) or 1.0)
+    step = group_step(sweep, parameter) * (float(np.ptp(u)) or 1.0)
     shaded = None
     if sweep.scatter:
         finite = [p for p in range(mean.size) if np.isfinite(mean[p])]
@@ -615,7 +621,7 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
         for g, (key, points) in enumerate(sweep.groups.items()):
             drawn = [p for p in points if np.isfinite(mean[p])]
             if step:  # random draws crossed with a grid: each group set aside, else one's bars hide another's
-                x[drawn] = _dodged(u[drawn], g, len(sweep.groups), base, step)
+                x[drawn] = dodged_positions(u[drawn], g, len(sweep.groups), base, step)
             if drawn and shade is None:  # open markers: a group's points do not hide another's at the same place
                 _series(ax, cell, drawn, x[drawn], g, "none", key or None, open_markers=True)
             elif drawn:
@@ -629,7 +635,7 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
             drawn = [p for p in sorted(points, key=lambda p: u[p]) if np.isfinite(mean[p])]
             absent.append(None if drawn else _no_value_reason(name, summary, points[0]))
             if drawn:
-                _series(ax, cell, drawn, _dodged(u[drawn], g, len(sweep.groups), base, step), g,
+                _series(ax, cell, drawn, dodged_positions(u[drawn], g, len(sweep.groups), base, step), g,
                         "-" if not parameter.categorical and len(drawn) > 1 else "none", key or "campaign mean",
                         single=len(sweep.groups) == 1)
         notes = _missing_text(_by_reason(absent, list(sweep.groups)), everywhere=False)
@@ -637,12 +643,12 @@ def _versus_panel(ax, summary: xr.Dataset, name: str, selection: dict, parameter
         for reason, points in zip(absent, sweep.groups.values()):
             named[points] = reason is not None
         notes += _missing_count(name, summary, np.isfinite(mean) | named)  # the others, counted
-    notes += _large_relative_note(name, cell.sel(statistic="q50").values, sizes) + _clipped_note(cell)
+    notes += _large_relative_note(name, cell.sel(statistic="q50").values, sizes) + clipped_interval_note(cell)
     _reference_marks(ax, references, base ** u if base else u)
     _parameter_axis(ax, parameter, ticks, base)
     ax.set_ylabel(metric_label(name))
     _scale_y(ax, cell)
-    _note(ax, notes)
+    add_note(ax, notes)
     return shaded
 
 
@@ -659,7 +665,7 @@ def _strip(u: np.ndarray, points: list[int], key) -> np.ndarray:
 
 def _shaded(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, values: np.ndarray, norm):
     """Means as one scatter coloured by ``values`` (:data:`SHADE_MAP`), their confidence intervals grey."""
-    _report_data(ax, bool(points))
+    report_panel_data(ax, bool(points))
     mean = cell.sel(statistic="mean").values[points]
     low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
     ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), fmt="none", ecolor="#9E9E9E",
@@ -672,16 +678,17 @@ def _series(ax, cell: xr.DataArray, points: list[int], x: np.ndarray, group: int
             label: str | None, open_markers: bool = False, single: bool = False) -> None:
     """Means with their confidence intervals as error bars; a line only along a numeric parameter; black when it is
     the ``single`` series (no colour to tell apart: the blue of the first would read as F1's)."""
-    _report_data(ax, bool(points))
+    report_panel_data(ax, bool(points))
     mean = cell.sel(statistic="mean").values[points]
     low, high = (cell.sel(statistic=s).values[points] for s in ("ci_low", "ci_high"))
-    ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]), color="#000000" if single else _colour(group),
-                marker=_MARKERS[group % len(_MARKERS)], markersize=5 if open_markers else 4, linestyle=linestyle,
-                linewidth=0.9, elinewidth=0.9, capsize=2.5, label=label,
+    ax.errorbar(x, mean, yerr=np.vstack([mean - low, high - mean]),
+                color="#000000" if single else series_colour(group), marker=GROUP_MARKERS[group % len(GROUP_MARKERS)],
+                markersize=5 if open_markers else 4, linestyle=linestyle, linewidth=0.9, elinewidth=0.9, capsize=2.5,
+                label=label,
                 **({"markerfacecolor": "none", "markeredgewidth": 1.0} if open_markers else {}))
 
 
-def _parameter_axis(ax, parameter: _Parameter, ticks: list[str], base: int | None) -> None:
+def _parameter_axis(ax, parameter: SweptParameter, ticks: list[str], base: int | None) -> None:
     """Label, scale and ticks of the swept parameter's axis."""
     from matplotlib.ticker import NullLocator
 
@@ -705,8 +712,8 @@ def _scale_y(ax, cell: xr.DataArray) -> None:
         return
     ends = cell.sel(statistic=["ci_low", "ci_high", "mean"]).values
     ends = ends[np.isfinite(ends)]
-    if _spans_decades(ends):
-        _log_axis(ax, "y", ends)
+    if spans_decades(ends):
+        set_log_axis(ax, "y", ends)
 
 
 #: The margin of a bounded metric's value axis beyond its range, as a fraction of it: a rate's 0 and 1 inside
@@ -789,7 +796,7 @@ def write_summary_figures(results: xr.Dataset, summary: xr.Dataset, out_dir: str
 def valueless_figures(results: xr.Dataset, summary: xr.Dataset, metrics: list[str] | None = None) -> list[str]:
     """The figures :func:`summary_figure_jobs` makes no job of as their metric has no finite value in any run
     (its ``hist_<metric>`` and a ``<metric>_vs_<parameter>`` per swept parameter), to be named as not written."""
-    parameters = _varying_parameters(summary)
+    parameters = varying_parameters(summary)
     return [figure for name in _metrics_with_values(results, metrics)[1]
             for figure in (f"hist_{name}", *(f"{name}_vs_{p.name}" for p in parameters))]
 
@@ -816,7 +823,7 @@ def summary_figure_jobs(results: xr.Dataset, summary: xr.Dataset, out_dir: str |
     mean (:func:`plot_versus`)."""
     from wingwatch.plots import FigureJob
 
-    out_dir, parameters, jobs = Path(out_dir), _varying_parameters(summary), []
+    out_dir, parameters, jobs = Path(out_dir), varying_parameters(summary), []
     for name in _metrics_with_values(results, metrics)[0]:
         jobs.append(FigureJob(plot_distribution, ("results", "summary"), out_dir, f"hist_{name}", {"name": name},
                               needs=(name,)))
@@ -832,7 +839,7 @@ def plot_distribution(results: xr.Dataset, summary: xr.Dataset, name: str) -> Fi
     from wingwatch.plots import style
 
     with style():
-        return _distribution_figure(results, summary, name, _varying_parameters(summary), _paper_references(summary))
+        return _distribution_figure(results, summary, name, varying_parameters(summary), paper_references(summary))
 
 
 def plot_versus(results: xr.Dataset, summary: xr.Dataset, name: str, parameter: str) -> Figure:
@@ -840,11 +847,11 @@ def plot_versus(results: xr.Dataset, summary: xr.Dataset, name: str, parameter: 
     ``parameter`` (:func:`write_summary_figures`)."""
     from wingwatch.plots import style
 
-    parameters = _varying_parameters(summary)
+    parameters = varying_parameters(summary)
     chosen = next(p for p in parameters if p.name == parameter)
     with style():
         return _versus_figure(summary, name, chosen, [p for p in parameters if p is not chosen],
-                              _paper_references(summary), _fault_sizes(results))
+                              paper_references(summary), _fault_sizes(results))
 
 
 def _reference_lines(ax, references, colours: list[str]) -> None:

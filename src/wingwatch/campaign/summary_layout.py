@@ -18,10 +18,15 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-_COLUMN = 3.5  # in: figure width of one journal column (a page's: that of the figure size, _page())
+__all__ = ["COLUMN_WIDTH", "LABEL_MARGIN", "NOTE_FONT_SIZE", "page_width", "panel_row_height", "panel_columns",
+           "width_for_panels", "needed_figure_width", "text_width", "wrapped_lines", "panel_layout", "finish_layout",
+           "add_note", "report_panel_data", "empty_panel", "spans_decades", "set_log_axis", "fitting_linear_locator",
+           "tick_font_size"]
+
+COLUMN_WIDTH = 3.5  # in: figure width of one journal column (a page's: that of the figure size, page_width())
 _PANEL_HEIGHT, _TITLE_HEIGHT, _LEGEND_LINE = 2.3, 0.5, 0.19  # in
 _COLUMN_PANEL_HEIGHT = 1.9  # in: a panel's height in a single-column figure (wingwatch.plots.figure_settings)
-_MIN_PANEL_WIDTH, _LABEL_MARGIN = 2.0, 0.4  # in: a panel's data at the least, y ticks and figure edge
+_MIN_PANEL_WIDTH, LABEL_MARGIN = 2.0, 0.4  # in: a panel's data at the least, y ticks and figure edge
 
 
 @dataclass
@@ -41,38 +46,38 @@ def _single_column() -> bool:
     return current_settings().column
 
 
-def _page() -> float:
+def page_width() -> float:
     """The widest figure (in): a double-column page, or a column for single-column figures."""
     from wingwatch.plots import current_settings
 
     return current_settings().width
 
 
-def _panel_height() -> float:
+def panel_row_height() -> float:
     """Height (in) of a row of panels: less in a single-column figure, whose text is smaller."""
     return _COLUMN_PANEL_HEIGHT if _single_column() else _PANEL_HEIGHT
 
 
-def _columns(n_panels: int) -> int:
+def panel_columns(n_panels: int) -> int:
     """Panel columns: one for one panel, 2 up to 4 panels, else 3; one in a single-column figure."""
     return 1 if n_panels == 1 or _single_column() else 2 if n_panels <= 4 else 3
 
 
-def _width(n_panels: int, label_width: float = 0.0, columns: int | None = None) -> float:
+def width_for_panels(n_panels: int, label_width: float = 0.0, columns: int | None = None) -> float:
     """Figure width: a column for one panel, a page for more (or ``columns`` of panels); wider, up to a page,
     when y tick labels ``label_width`` in wide (of the first column's panels) would leave the data less than
     ``_MIN_PANEL_WIDTH`` (long point labels of box rows), rounded up to a quarter inch."""
-    cols = columns or _columns(n_panels)
-    need = np.ceil(4 * _needed_width(label_width, cols)) / 4 if label_width else 0.0
-    return float(min(_page(), max(_COLUMN if cols == 1 and n_panels == 1 else _page(), need)))
+    cols = columns or panel_columns(n_panels)
+    need = np.ceil(4 * needed_figure_width(label_width, cols)) / 4 if label_width else 0.0
+    return float(min(page_width(), max(COLUMN_WIDTH if cols == 1 and n_panels == 1 else page_width(), need)))
 
 
-def _needed_width(label_width: float, columns: int) -> float:
+def needed_figure_width(label_width: float, columns: int) -> float:
     """Figure width (in) giving ``columns`` panels ``_MIN_PANEL_WIDTH`` of data beside labels ``label_width`` wide."""
-    return label_width + _LABEL_MARGIN + columns * _MIN_PANEL_WIDTH
+    return label_width + LABEL_MARGIN + columns * _MIN_PANEL_WIDTH
 
 
-def _text_width(texts: list[str], size: float) -> float:
+def text_width(texts: list[str], size: float) -> float:
     """Width in inches of the widest of ``texts`` at font ``size`` (points) in the current style's font."""
     from matplotlib.font_manager import FontProperties
     from matplotlib.textpath import TextPath
@@ -81,33 +86,33 @@ def _text_width(texts: list[str], size: float) -> float:
                 for text in texts if text.strip()), default=0.0) / 72.0
 
 
-def _wrapped(text: str, width: float, size: float, separator: str = " ") -> list[str]:
+def wrapped_lines(text: str, width: float, size: float, separator: str = " ") -> list[str]:
     """``text`` broken after ``separator`` into lines at most ``width`` in wide at font ``size`` (points);
     a part wider than that keeps a line of its own."""
     lines: list[str] = []
     for part in text.split(separator):
-        if lines and _text_width([lines[-1] + separator + part], size) <= width:
+        if lines and text_width([lines[-1] + separator + part], size) <= width:
             lines[-1] += separator + part
         else:
             lines.append(part)
     return [line + separator.rstrip() if k < len(lines) - 1 else line for k, line in enumerate(lines)]
 
 
-def _layout(n_panels: int, legend_entries: int, share_y: bool = False, panel_height: float | None = None,
+def panel_layout(n_panels: int, legend_entries: int, share_y: bool = False, panel_height: float | None = None,
             width: float | None = None, columns: int | None = None) -> _Layout:
     """A column-wide figure for one panel, a page-wide one with 2 (up to 4 panels) or 3 columns (or ``width``,
     ``columns``), ``panel_height`` per row of panels."""
     from wingwatch.plots import current_settings, new_figure
 
-    cols = columns or _columns(n_panels)
-    panel_height = panel_height or _panel_height()
+    cols = columns or panel_columns(n_panels)
+    panel_height = panel_height or panel_row_height()
     rows = -(-n_panels // cols)
     spare = rows * cols - n_panels
     legend_columns = 1 if cols == 1 or spare else 2
     legend_row = bool(legend_entries) and not spare
     legend_height = (-(-legend_entries // legend_columns) * _LEGEND_LINE + 0.1) if legend_row else 0.0
     title_height = _TITLE_HEIGHT if current_settings().titles else 0.1
-    size = (width or _width(n_panels, columns=cols), rows * panel_height + legend_height + title_height)
+    size = (width or width_for_panels(n_panels, columns=cols), rows * panel_height + legend_height + title_height)
     figure = new_figure(size, column=size)  # sized for the figure size in force already
     grid = figure.add_gridspec(rows + legend_row, cols, height_ratios=[panel_height] * rows
                                + ([legend_height] if legend_row else []))
@@ -123,7 +128,7 @@ def _layout(n_panels: int, legend_entries: int, share_y: bool = False, panel_hei
     return _Layout(figure, axes, host, legend_columns)
 
 
-def _finish(layout: _Layout, title: str, caption: str) -> Figure:
+def finish_layout(layout: _Layout, title: str, caption: str) -> Figure:
     """The figure's legend in its host (none without one) and its title: what, then
     :func:`~wingwatch.campaign.summary_figures._caption` (:func:`wingwatch.plots.finish_figure`)."""
     from wingwatch.plots import finish_figure
@@ -132,21 +137,21 @@ def _finish(layout: _Layout, title: str, caption: str) -> Figure:
                          legend_axes=layout.legend_host, columns=layout.legend_columns, mark_order=())
 
 
-_NOTE_SIZE = 7.0  # pt: the least a journal prints
+NOTE_FONT_SIZE = 7.0  # pt: the least a journal prints
 
 
-def _note(ax, lines: list[str], width: float | None = None) -> None:
+def add_note(ax, lines: list[str], width: float | None = None) -> None:
     """Remarks on a panel, in small grey type below its x label, each wrapped to ``width`` in (default: the
     panel's share of the figure's width less its y labels), so that it stays under its panel."""
     if lines:
         if width is None:
             width = ax.get_figure().get_figwidth() / ax.get_subplotspec().get_gridspec().ncols - 0.6
-        lines = [wrapped for line in lines for wrapped in _wrapped(line, width, _NOTE_SIZE)]
+        lines = [wrapped for line in lines for wrapped in wrapped_lines(line, width, NOTE_FONT_SIZE)]
         ax.annotate("\n".join(lines), (0.5, 0.0), xycoords=ax.xaxis.label, xytext=(0, -2),
-                    textcoords="offset points", ha="center", va="top", fontsize=_NOTE_SIZE, color="#555555")
+                    textcoords="offset points", ha="center", va="top", fontsize=NOTE_FONT_SIZE, color="#555555")
 
 
-def _report_data(ax, drawn: bool) -> None:
+def report_panel_data(ax, drawn: bool) -> None:
     """:func:`wingwatch.plots.report_data`: whether a panel's helper drew data on it."""
     from wingwatch.plots import report_data
 
@@ -156,7 +161,7 @@ def _report_data(ax, drawn: bool) -> None:
 _EMPTY_SIZE = 7.5  # pt
 
 
-def _empty(ax, text: str, keep_y: bool = False) -> None:
+def empty_panel(ax, text: str, keep_y: bool = False) -> None:
     """A panel without any value: the reason in its middle, wrapped to the panel's width, no ticks (but the y
     ones with ``keep_y``).
 
@@ -166,9 +171,9 @@ def _empty(ax, text: str, keep_y: bool = False) -> None:
     axes to make room for it.) It draws no data
     (:func:`wingwatch.plots.report_data`): a figure of such panels only is not written.
     """
-    _report_data(ax, False)
+    report_panel_data(ax, False)
     width = ax.get_figure().get_figwidth() / ax.get_subplotspec().get_gridspec().ncols - 1.0  # less y labels
-    lines = [wrapped for line in text.split("\n") for wrapped in _wrapped(line, width, _EMPTY_SIZE)]
+    lines = [wrapped for line in text.split("\n") for wrapped in wrapped_lines(line, width, _EMPTY_SIZE)]
     ax.text(0.5, 0.5, "\n".join(lines), transform=ax.transAxes, ha="center", va="center", fontsize=_EMPTY_SIZE,
             color="#555555")
     ax.tick_params(bottom=False, labelbottom=False)
@@ -177,12 +182,12 @@ def _empty(ax, text: str, keep_y: bool = False) -> None:
     ax.grid(False)
 
 
-def _spans_decades(values: np.ndarray, decades: int = 1) -> bool:
+def spans_decades(values: np.ndarray, decades: int = 1) -> bool:
     """Positive values over ``decades`` decades or more: drawn on a logarithmic axis."""
     return bool(values.size) and bool((values > 0).all()) and values.max() >= 10.0 ** decades * values.min()
 
 
-def _log_axis(ax, which: str, values: np.ndarray) -> None:
+def set_log_axis(ax, which: str, values: np.ndarray) -> None:
     """A base-10 logarithmic axis; over three decades or less its ticks are at 1, 2 and 5 times powers of 10,
     fewer where their labels would run together (:func:`_fitting_log_locator`).
 
@@ -192,8 +197,8 @@ def _log_axis(ax, which: str, values: np.ndarray) -> None:
 
     getattr(ax, f"set_{which}scale")("log")
     axis = getattr(ax, f"{which}axis")
-    if not _spans_decades(values, decades=3):
-        axis.set_major_locator(_fitting_log_locator(which, _tick_size(which)))
+    if not spans_decades(values, decades=3):
+        axis.set_major_locator(_fitting_log_locator(which, tick_font_size(which)))
         axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
         axis.set_minor_formatter(NullFormatter())
 
@@ -237,7 +242,7 @@ def _fitting_log_locator(which: str, size: float):
             box = self.axis.axes.bbox
             length = (box.width if self.which == "x" else box.height) * 72.0 / self.axis.axes.get_figure().dpi
             at = (np.log10(ticks) - np.log10(vmin)) / (np.log10(vmax) - np.log10(vmin)) * length  # points
-            sizes = ([72.0 * _text_width([f"{t:g}"], self.size) for t in ticks] if self.which == "x"
+            sizes = ([72.0 * text_width([f"{t:g}"], self.size) for t in ticks] if self.which == "x"
                      else [1.2 * self.size] * len(ticks))
             gap = (0.5 if self.which == "x" else 0.2) * self.size
             return all(a1 - a0 >= (s0 + s1) / 2 + gap
@@ -246,7 +251,7 @@ def _fitting_log_locator(which: str, size: float):
     return FittingLogLocator(which, size)
 
 
-def _fitting_linear_locator(size: float):
+def fitting_linear_locator(size: float):
     """Ticks of a linear x axis as matplotlib's (``MaxNLocator`` with its 1-2-2.5-5 steps), fewer where their
     labels, as the axis formats them (font ``size``, pt), would run together, measured at every draw.
 
@@ -273,7 +278,7 @@ def _fitting_linear_locator(size: float):
                     break
                 texts = self.axis.get_major_formatter().format_ticks(shown)
                 at = (shown - vmin) / (vmax - vmin) * length
-                sizes = [72.0 * _text_width([text], self.size) for text in texts]
+                sizes = [72.0 * text_width([text], self.size) for text in texts]
                 if all(a1 - a0 >= (s0 + s1) / 2 + 0.5 * self.size
                        for a0, a1, s0, s1 in zip(at, at[1:], sizes, sizes[1:])):
                     break
@@ -282,7 +287,7 @@ def _fitting_linear_locator(size: float):
     return FittingLinearLocator(size)
 
 
-def _tick_size(axis: str) -> float:
+def tick_font_size(axis: str) -> float:
     """Font size (points) of the current style's tick labels of ``axis`` ("x" or "y")."""
     from matplotlib import rcParams
     from matplotlib.font_manager import FontProperties

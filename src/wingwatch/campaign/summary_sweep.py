@@ -1,6 +1,6 @@
 """The sweep as the campaign summary figures show it: the parameters that vary and the panels' cells.
 
-A :class:`_Parameter` is a swept parameter with more than one value: its
+A :class:`SweptParameter` is a swept parameter with more than one value: its
 values per sweep point (decoded from the coordinates of the results), its
 axis (:class:`~wingwatch.campaign.metric_labels.SweepAxis`) and whether it
 is drawn at random or a grid's. From them come each point's legend label,
@@ -23,12 +23,15 @@ from wingwatch.campaign.metric_labels import SweepAxis, sweep_axis
 from wingwatch.campaign.seed_statistics import sweep_coordinates
 from wingwatch.errors import ScenarioError
 
-#: The markers of the groups of points, in order: the most groups a figure tells apart (:func:`_grouping`).
-_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+__all__ = ["GROUP_MARKERS", "SweptParameter", "varying_parameters", "point_labels", "rounded_values", "panel_agents",
+           "agents_left_out_note", "panel_cells", "point_colours", "grouping_parameter", "series_colour"]
+
+#: The markers of the groups of points, in order: the most groups a figure tells apart (:func:`grouping_parameter`).
+GROUP_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
 @dataclass(frozen=True)
-class _Parameter:
+class SweptParameter:
     """A parameter that varies over the sweep points: coordinate name, axis, value per point."""
 
     name: str
@@ -56,13 +59,13 @@ def _decoded(values: np.ndarray, encoding: str | None = None) -> list:
     return out
 
 
-def _varying_parameters(summary: xr.Dataset) -> list[_Parameter]:
+def varying_parameters(summary: xr.Dataset) -> list[SweptParameter]:
     """The swept parameters with more than one value (fixed overrides left out)."""
     parameters = []
     for c in sweep_coordinates(summary):
         if len(set(map(str, summary[c].values))) > 1:
             values = _decoded(summary[c].values, summary[c].attrs.get("encoding"))
-            parameters.append(_Parameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), values,
+            parameters.append(SweptParameter(c, sweep_axis(c, str(summary[c].attrs.get("path", c))), values,
                                          _random(summary[c], values)))
     return parameters
 
@@ -81,17 +84,17 @@ def _random(coordinate: xr.DataArray, values: list) -> bool:
     return any(isinstance(v, float) and float(f"{v:.4g}") != v for v in values)
 
 
-def _point_labels(parameters: list[_Parameter], n_points: int) -> list[str]:
+def point_labels(parameters: list[SweptParameter], n_points: int) -> list[str]:
     """Legend text of every sweep point: ``star graph, 16 UAVs``; a parameter's numbers (a random one's draws:
     0.326738) to 3 significant digits (0.327), or more where they would read the same, so that the labels of a
     random sweep's box rows stay readable (summary.csv has the values)."""
     if not parameters:
         return ["all runs"] * n_points
-    values = [_rounded(p.values) for p in parameters]
+    values = [rounded_values(p.values) for p in parameters]
     return [", ".join(p.axis.describe(v[k]) for p, v in zip(parameters, values)) for k in range(n_points)]
 
 
-def _rounded(values: list) -> list:
+def rounded_values(values: list) -> list:
     """Floats to the fewest significant digits, 3 at least, that keep distinct values apart; others as they are."""
     distinct = len({json.dumps(v) for v in values})
     for digits in range(3, 6):
@@ -108,7 +111,7 @@ def _formation_order(label: str) -> tuple[int, int, str]:
     return (1, int(label[1:]), label) if label[:1] == "F" and label[1:].isdigit() else (2, 0, label)
 
 
-def _panel_agents(var: xr.DataArray) -> list:
+def panel_agents(var: xr.DataArray) -> list:
     """The agents given panels: in formation order (as a campaign's results list them; those written by hand
     may sort them as text, F10 before F2), the first ``MAX_AGENT_PANELS`` of them."""
     from wingwatch.plots import MAX_AGENT_PANELS
@@ -116,7 +119,7 @@ def _panel_agents(var: xr.DataArray) -> list:
     return sorted(var["agent"].values.tolist(), key=lambda a: _formation_order(str(a)))[:MAX_AGENT_PANELS]
 
 
-def _agents_note(var: xr.DataArray) -> str:
+def agents_left_out_note(var: xr.DataArray) -> str:
     """What the title says when some agents get no panel ("" when all do)."""
     from wingwatch.plots import MAX_AGENT_PANELS
 
@@ -125,13 +128,13 @@ def _agents_note(var: xr.DataArray) -> str:
     return f" ({MAX_AGENT_PANELS} of {var.sizes['agent']} UAVs; choose them with [metrics] agents)"
 
 
-def _cells(var: xr.DataArray) -> list[tuple[str, dict]]:
-    """(panel title, selection) of each agent/fault cell of a metric variable (agents: :func:`_panel_agents`)."""
+def panel_cells(var: xr.DataArray) -> list[tuple[str, dict]]:
+    """(panel title, selection) of each agent/fault cell of a metric variable (agents: :func:`panel_agents`)."""
     from wingwatch.plots import agent_title
 
     extra = [d for d in var.dims if d not in ("point", "run", "statistic")]
     cells = []
-    values = [_panel_agents(var) if d == "agent" else var[d].values.tolist() for d in extra]
+    values = [panel_agents(var) if d == "agent" else var[d].values.tolist() for d in extra]
     for combo in itertools.product(*values):
         selection = dict(zip(extra, combo))
         parts = [agent_title(str(v)) if d == "agent" else f"{d} {v}" for d, v in selection.items()
@@ -140,9 +143,9 @@ def _cells(var: xr.DataArray) -> list[tuple[str, dict]]:
     return cells
 
 
-def _point_colours(parameters: list[_Parameter], n_points: int, boxes: bool, summary: xr.Dataset | None = None
+def point_colours(parameters: list[SweptParameter], n_points: int, boxes: bool, summary: xr.Dataset | None = None
                    ) -> list[str]:
-    """A colour per sweep point: its own as a histogram; as a box, that of its :func:`_grouping` parameter's value.
+    """A colour per sweep point: its own as a histogram; as a box, that of its :func:`grouping_parameter`'s value.
 
     The box rows are labelled, so colour only groups them (by graph family,
     say, or by the grid axis of a random sweep); boxes without such a
@@ -157,27 +160,27 @@ def _point_colours(parameters: list[_Parameter], n_points: int, boxes: bool, sum
             from wingwatch.plots import CASE_COLOURS
 
             return [CASE_COLOURS[int(w)] for w in wind]
-        return [_colour(k) for k in range(n_points)]
-    grouping = _grouping(parameters, n_points)
+        return [series_colour(k) for k in range(n_points)]
+    grouping = grouping_parameter(parameters, n_points)
     if grouping is None:
-        return [_colour(0)] * n_points
+        return [series_colour(0)] * n_points
     keys = [json.dumps(v) for v in grouping.values]
     order = list(dict.fromkeys(keys))
-    return [_colour(order.index(key)) for key in keys]
+    return [series_colour(order.index(key)) for key in keys]
 
 
-def _grouping(parameters: list[_Parameter], n_points: int) -> _Parameter | None:
-    """The first parameter that groups the points: 2 to ``len(_MARKERS)`` values, shared by several points
+def grouping_parameter(parameters: list[SweptParameter], n_points: int) -> SweptParameter | None:
+    """The first parameter that groups the points: 2 to ``len(GROUP_MARKERS)`` values, shared by several points
     (a grid axis crossed with others, not a single grid axis nor a randomly sampled one, even one whose draws
     repeat: integers); None without one."""
     for parameter in parameters:
         distinct = len({json.dumps(v) for v in parameter.values})
-        if not parameter.random and 1 < distinct <= len(_MARKERS) and distinct < n_points:
+        if not parameter.random and 1 < distinct <= len(GROUP_MARKERS) and distinct < n_points:
             return parameter
     return None
 
 
-def _colour(k: int) -> str:
+def series_colour(k: int) -> str:
     """Colour of sweep point or series ``k``: the project's colour-blind-safe series palette, in order."""
     from wingwatch.plots.appearance import SERIES_COLOURS
 

@@ -38,12 +38,12 @@ from wingwatch.inputs import FORMATION_NEEDS_THE_LEADER, ControlSource, ZeroInpu
 from wingwatch.model import LinearModel
 from wingwatch.presets import paper_gains, paper_model_differences
 from wingwatch.reconfigure import ScheduleTerms, warn_of_planned_graph_changes
-from wingwatch.scenario.field_errors import _format_validation, _named, field_error
+from wingwatch.scenario.field_errors import build_field, field_error, format_validation_error
 from wingwatch.scenario.tables import (CONDITIONAL_VARIABLES, DEFAULT_CALIBRATION_RUNS, ActuatorFailureEntry,
                                        CollisionSection, CommunicationFailureEntry, ControlSection,
                                        DisturbanceSection, EstimatorSection, FaultEntry, HealthSection, Matrix,
                                        ModelSection, ReconfigurationSection, SimulationSection, TopologySection,
-                                       _renamed_fault_keys, off_the_time_grid)
+                                       off_the_time_grid, renamed_fault_keys)
 from wingwatch.scenario.warning_classes import (IneffectiveAccommodationWarning, PaperGainsOnOtherModelWarning,
                                                 PaperGainsWithOtherWeightsWarning, UnflownFaultAccommodationWarning,
                                                 UnusedTableWarning)
@@ -109,7 +109,7 @@ class Scenario(Section):
         warning."""
         if not isinstance(value, list):
             return value
-        return [_renamed_fault_keys(k, entry) for k, entry in enumerate(value)]
+        return [renamed_fault_keys(k, entry) for k, entry in enumerate(value)]
 
     @field_validator("health")
     @classmethod
@@ -184,13 +184,13 @@ class Scenario(Section):
     # built objects ------------------------------------------------------
     def build_model(self) -> LinearModel:
         """The agent model, with errors naming the ``model`` section."""
-        return _named("model", self.model.build)
+        return build_field("model", self.model.build)
 
     def build_topology(self) -> Topology:
         """The graph, with errors naming the ``topology`` section; its unused settings warned of."""
         _warn_of_unused("topology", self.topology.unused_settings())
         leader_required = FORMATION_NEEDS_THE_LEADER if self.control.source == "flight" else None
-        return _named("topology", lambda: self.topology.build(leader_required))
+        return build_field("topology", lambda: self.topology.build(leader_required))
 
     def agent_index(self, agent: int | str, where: str, topology: Topology) -> int:
         """The index in ``topology`` of the ``agent`` (an index or a label) of the entry ``where``
@@ -310,15 +310,15 @@ class Scenario(Section):
             g = paper_gains()
             return EstimatorGains(g.K1, g.K2, g.K3, g.K4, **weights), {}
         if est.gains == "inline":
-            return _named("estimator", lambda: EstimatorGains(est.K1, est.K2, est.K3, est.K4, **weights)), {}
+            return build_field("estimator", lambda: EstimatorGains(est.K1, est.K2, est.K3, est.K4, **weights)), {}
         from wingwatch import design  # deferred: cvxpy is only needed when designing
 
         if est.gains == "poles":
-            return _named("estimator", lambda: design.place_estimator_poles(
+            return build_field("estimator", lambda: design.place_estimator_poles(
                 model, [read_pole(pole) for pole in est.poles], rho1=weights["rho1"], mu=weights["mu"])), {}
         if est.gains == "file":
             path = self.design_file_path()
-            gains = _named("estimator.file", lambda: design.load_design_file(path, for_laplacian=True))
+            gains = build_field("estimator.file", lambda: design.load_design_file(path, for_laplacian=True))
             self._warn_of_weights_off_their_gains(gains.weights)
             return gains, {"design_file": str(path)}
         known = [option.name for option in dataclasses.fields(design.DesignOptions)]
@@ -327,7 +327,7 @@ class Scenario(Section):
             raise field_error(f"estimator.design: unknown option(s) {', '.join(unknown)}; known: {', '.join(known)}")
         # only the weights given: DesignOptions' defaults are Table 2's, and a mu not given is told apart (its
         # MuScaleWarning)
-        options = _named("estimator.design", lambda: design.DesignOptions(**{**est.given_weights, **est.design}))
+        options = build_field("estimator.design", lambda: design.DesignOptions(**{**est.given_weights, **est.design}))
         if options.pinned:
             raise field_error(f"estimator.design.pinned = true: {design.PINNED_NOT_SIMULATED}")
         try:  # a DesignError stays one: an infeasible design is a finding (a campaign records it), not a typo
@@ -350,7 +350,7 @@ class Scenario(Section):
         from wingwatch.flight.config import FlightConfig
 
         config = _validated("flight", FlightConfig, self.flight or {})  # no table: every key's default
-        return _named("flight", lambda: config.build(n_agents))
+        return build_field("flight", lambda: config.build(n_agents))
 
     def check_record(self, control: ControlSource) -> None:
         """Refuse (ScenarioError naming ``simulation.record``) a variable to record that ``control`` does not give:
@@ -471,15 +471,15 @@ class Scenario(Section):
         topology = self.build_topology()
         self.check_references(model, topology)
         gains, info = self.build_gains(model, topology)
-        estimator = _named("estimator", lambda: IntermediateEstimator(model, gains))
+        estimator = build_field("estimator", lambda: IntermediateEstimator(model, gains))
         schedule: dict[int, list] = {}
         names: dict[int, list[str]] = {}  # each signal's key, for the warnings that name it
         for k, entry in enumerate(self.faults):
             if entry.enabled:
                 agent = self.agent_index(entry.agent, f"faults[{k}]", topology)
-                schedule.setdefault(agent, []).append((entry.channel, _named(f"faults[{k}]", entry.signal)))
+                schedule.setdefault(agent, []).append((entry.channel, build_field(f"faults[{k}]", entry.signal)))
                 names.setdefault(agent, []).append(f"faults[{k}]")
-        faults = _named("faults", lambda: FaultSchedule(topology.n_agents, model.n_faults, schedule, names))
+        faults = build_field("faults", lambda: FaultSchedule(topology.n_agents, model.n_faults, schedule, names))
         failures: dict[int, list[ActuatorFailure]] = {}
         for k, entry in enumerate(self.actuator_failures):
             if entry.enabled:
@@ -487,14 +487,14 @@ class Scenario(Section):
                 for setting in entry.unused_settings():
                     warnings.warn(f"actuator_failures[{k}]: {setting}", UnusedSettingWarning,
                                   stacklevel=caller_stacklevel())
-                failures.setdefault(agent, []).append(_named(f"actuator_failures[{k}]", lambda e=entry: ActuatorFailure(
-                    e.kind, e.onset, *e.read_settings(), e.channel)))
+                failures.setdefault(agent, []).append(build_field(f"actuator_failures[{k}]", lambda e=entry: (
+                    ActuatorFailure(e.kind, e.onset, *e.read_settings(), e.channel))))
         damage_cfg, wind_cfg = self.disturbances.damage, self.disturbances.wind
-        damage = None if damage_cfg is None or not damage_cfg.enabled else _named(
+        damage = None if damage_cfg is None or not damage_cfg.enabled else build_field(
             "disturbances.damage", lambda: ComponentDamage(**damage_cfg.model_dump(exclude={"enabled"})))
-        wind = None if wind_cfg is None or not wind_cfg.enabled else _named(
+        wind = None if wind_cfg is None or not wind_cfg.enabled else build_field(
             "disturbances.wind", lambda: WindModel(**wind_cfg.model_dump(exclude={"enabled"})))
-        disturbances = _named("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
+        disturbances = build_field("disturbances", lambda: DisturbanceModel(model.n_disturbances, damage, wind))
         control = self.build_control(topology.n_agents)
         self.check_record(control)
         options = info.pop("design_options", None)
@@ -502,22 +502,22 @@ class Scenario(Section):
         if "design_file" in info:  # its stored region certifies the file's gains on graphs of any size
             from wingwatch.design import load_design_certificate
 
-            certificate = _named("estimator.file", lambda: load_design_certificate(info["design_file"], estimator))
+            certificate = build_field("estimator.file", lambda: load_design_certificate(info["design_file"], estimator))
         attrs = {"scenario_name": self.name, "scenario": self.stored_text(),
                  "description": self.description, **info}
-        communication = {k: _named(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
+        communication = {k: build_field(f"communication_failures[{k}]", lambda e=entry, k=k: CommunicationFailure(
             self.agent_index(e.agent, f"communication_failures[{k}]", topology), e.kind, e.start,
             math.inf if e.end is None else e.end, e.leave))
             for k, entry in enumerate(self.communication_failures) if entry.enabled}
         warn_of_planned_graph_changes(communication, topology, self.reconfiguration.rewire, SCENARIO_TERMS)
-        guard = _named("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
+        guard = build_field("reconfiguration", lambda: self.build_gain_guard(estimator, topology, info, options,
                                                                          certificate))
         if supervisors is None:
             supervisors = self.build_supervisors(estimator, topology, disturbances)
         if supervisor_period is None:
             supervisor_period = self.supervisor_period or DEFAULT_SUPERVISOR_PERIOD
         sim = self.simulation
-        simulation = _named("simulation", lambda: Simulation(
+        simulation = build_field("simulation", lambda: Simulation(
             estimator, topology, faults, disturbances, failures, control, duration=sim.duration, dt=sim.dt,
             record_dt=sim.record_dt, seed=self.seed, estimator_input=sim.estimator_input,
             initial_state=None if self.initial_state is None else np.asarray(self.initial_state, dtype=float),
@@ -554,11 +554,11 @@ class Scenario(Section):
         monitor = None
         if self.health is not None and self.health.enabled:
             _warn_of_unused("health", self.health.unused_settings(topology.n_agents))
-            threshold = _named("health", lambda: self.build_threshold(estimator, topology, disturbances))
+            threshold = build_field("health", lambda: self.build_threshold(estimator, topology, disturbances))
             compensable = self._compensable_agents(topology) if self.health.accommodate else None
             # no period of its own: it evaluates at the simulation's supervisor_period (health.period), whatever a
             # copy of the simulation (dataclasses.replace) is given
-            monitor = _named("health", lambda: HealthMonitor(
+            monitor = build_field("health", lambda: HealthMonitor(
                 threshold, confirm=self.health.confirm, accommodate=self.health.accommodate,
                 crosstalk_fraction=self.health.crosstalk_fraction, topology=topology, compensable=compensable,
                 common_cause_agents=self.health.common_cause_agents))
@@ -756,7 +756,7 @@ def _validated(where: str, model_type, data):
     try:
         return model_type.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, model_type, prefix=where,
+        raise ScenarioError(format_validation_error(exc, model_type, prefix=where,
                                                top_level_keys=_top_level_keys())) from None
 
 
@@ -782,7 +782,7 @@ def parse_scenario(data: dict, source_text: str = "", source_dir: str = ".") -> 
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, Scenario, top_level_keys=_top_level_keys())) from None
+        raise ScenarioError(format_validation_error(exc, Scenario, top_level_keys=_top_level_keys())) from None
     if scenario.flight is not None:  # checked whatever the control source, so that a misspelt key is never ignored
         from wingwatch.flight.config import FlightConfig
 

@@ -2,8 +2,8 @@
 scenario:``.
 
 The errors of validating a file (pydantic's, reworded in the file's terms:
-:func:`_format_validation`) and those found when the scenario is built
-(:func:`field_error`, :func:`_named`) share this one format. Apart from the
+:func:`format_validation_error`) and those found when the scenario is built
+(:func:`field_error`, :func:`build_field`) share this one format. Apart from the
 tables, whose kinds of entries it names (:mod:`~wingwatch.scenario.tables`),
 and from the :class:`~wingwatch.scenario.build.Scenario`, which raises
 these errors: a campaign file's errors are told the same way
@@ -20,7 +20,8 @@ from wingwatch.errors import ScenarioError, WingwatchError
 from wingwatch.scenario.tables import FAULT_KINDS, ActuatorFailureEntry, CommunicationFailureEntry
 from wingwatch.sections import SETTING_ERROR, error_message, field_type, schema_members, table_model
 
-__all__ = ["INVALID_SCENARIO", "invalid_scenario", "field_error", "TOP_LEVEL_HINT", "KIND_REQUIRED"]
+__all__ = ["INVALID_SCENARIO", "invalid_scenario", "field_error", "TOP_LEVEL_HINT", "KIND_REQUIRED",
+           "format_validation_error", "build_field"]
 
 
 #: The first line of every error of a scenario's fields, above one ``field: what is wrong`` a line.
@@ -32,7 +33,7 @@ def invalid_scenario(lines) -> str:
     unknown agent '2' ...``): :data:`INVALID_SCENARIO` above them, indented.
 
     The one format of such errors, whether found when the file is
-    validated (:func:`_format_validation`) or when the scenario is built
+    validated (:func:`format_validation_error`) or when the scenario is built
     (:func:`field_error`), as docs/scenarios.md shows.
 
     Examples
@@ -51,7 +52,7 @@ def field_error(line: str) -> ScenarioError:
     return ScenarioError(invalid_scenario([line]))
 
 
-def _named(where: str, build):
+def build_field(where: str, build):
     """Call ``build()``; re-raise wingwatch errors as a :func:`field_error` of the scenario field ``where``
     (``faults[0]``), unless they name it (or one inside it) already."""
     try:
@@ -163,7 +164,7 @@ def _array_of_tables_hint(error: dict, model: type[BaseModel]) -> str | None:
     return f"an array of tables: write each entry under its own [[{loc[0]}]] (two brackets), not [{loc[0]}]"
 
 
-def _format_validation(exc: ValidationError, model: type[BaseModel], prefix: str = "",
+def format_validation_error(exc: ValidationError, model: type[BaseModel], prefix: str = "",
                        top_level_keys=frozenset()) -> str:
     """One line per field of the error of validating the table ``model``: its dotted path
     (``faults[1].amplitude``) and what is wrong (only that for the file; :func:`~wingwatch.sections.error_message`:

@@ -40,7 +40,7 @@ __all__ = ["Matrix", "AgentRef", "SimulationSection", "CONDITIONAL_VARIABLES", "
            "RampFault", "FaultEntry", "FAULT_KINDS", "RENAMED_FAULT_KEYS", "ActuatorFailureEntry", "DamageSection",
            "WindSection", "DisturbanceSection", "CommunicationFailureEntry", "ReconfigurationSection",
            "DEFAULT_WINDOW", "DEFAULT_CALIBRATION_RUNS", "off_the_time_grid", "HealthSection", "CollisionSection",
-           "ControlSection"]
+           "ControlSection", "renamed_fault_keys"]
 
 
 def _rectangular(rows: list[list[float]]) -> list[list[float]]:
@@ -490,7 +490,7 @@ FAULT_KINDS = tuple(get_args(member.model_fields["kind"].annotation)[0] for memb
 RENAMED_FAULT_KEYS = {"exponential": {"rate": "rate_constant"}}
 
 
-def _renamed_fault_keys(k: int, entry):
+def renamed_fault_keys(k: int, entry):
     """Fault entry ``k`` with its old key names (:data:`RENAMED_FAULT_KEYS`) replaced, each warned of."""
     kind = entry.get("kind") if isinstance(entry, dict) else None
     renamed = RENAMED_FAULT_KEYS.get(kind, {}) if isinstance(kind, str) else {}  # a bad kind: validation says so
