@@ -583,7 +583,7 @@ def _versus_title(name: str, parameter: SweptParameter, var: xr.DataArray, n_pan
     a one-panel figure widened up to 1.5 columns for it; else without "against ..." (the x axis names the
     parameter) in the narrowest figure that holds it."""
     from wingwatch.plots import title_characters
-    from wingwatch.plots.finishing import _title_text
+    from wingwatch.plots.finishing import figure_title_text
 
     note = agents_left_out_note(var)
     narrowest = width_for_panels(n_panels)
@@ -591,7 +591,7 @@ def _versus_title(name: str, parameter: SweptParameter, var: xr.DataArray, n_pan
                            min(page_width(), max(narrowest, 1.5 * COLUMN_WIDTH))),
                           (metric_title(name) + note, page_width())):
         for width in np.arange(narrowest, widest + 0.01, 0.25):
-            if _title_text(title, caption, title_characters(width)).count("\n") < 2:
+            if figure_title_text(title, caption, title_characters(width)).count("\n") < 2:
                 return title, float(width)
     return title, float(widest)
 

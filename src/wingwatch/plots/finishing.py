@@ -21,7 +21,7 @@ from wingwatch.plots.appearance import BASE_STYLE, current_settings
 from wingwatch.plots.marks import EVENT_KEY, MARK_ORDER
 
 __all__ = ["TITLE_CHARACTERS_PER_INCH", "LEGEND_SHARE", "finish_figure", "title_characters",
-           "FIGURE_TITLES"]
+           "FIGURE_TITLES", "figure_title_text"]
 
 
 #: Characters of the figure title (the page style's figure.titlesize) across one inch of figure width.
@@ -68,7 +68,7 @@ def finish_figure(fig: Figure, axes: Sequence[Axes], title: str, caption: str = 
         _fitted_legend(fig, legend_axes, handles, labels, min(len(labels), columns))
     FIGURE_TITLES[fig] = (title, caption)
     if current_settings().titles:
-        fig.suptitle(_title_text(title, caption, title_characters(fig.get_figwidth())))
+        fig.suptitle(figure_title_text(title, caption, title_characters(fig.get_figwidth())))
     return fig
 
 
@@ -182,14 +182,14 @@ def _is_key(handle) -> bool:
     return getattr(handle, "get_gid", lambda: None)() == EVENT_KEY
 
 
-def _title_text(title: str, caption: str, width: int) -> str:
+def figure_title_text(title: str, caption: str, width: int) -> str:
     """The title line "title (caption)" if it fits in ``width`` characters, else the title's lines, then the caption's.
 
     Words are not broken, nor a TeX formula between $ signs.
 
     Examples
     --------
-    >>> _title_text("Disturbance $d = d_D + d_w$", "seed 3, run 2 of 5", 30)
+    >>> figure_title_text("Disturbance $d = d_D + d_w$", "seed 3, run 2 of 5", 30)
     'Disturbance $d = d_D + d_w$\\n(seed 3, run 2 of 5)'
     """
     line = f"{title} ({caption})" if caption else title
