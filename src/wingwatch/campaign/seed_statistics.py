@@ -82,7 +82,8 @@ def run_statistics(values: np.ndarray, confidence: float,
 
 
 def summarize(results: xr.Dataset, confidence: float = 0.95) -> xr.Dataset:
-    """Per-point statistics of every metric of ``results`` (from :func:`load_campaign_results`).
+    """Per-point statistics of every metric of ``results``
+    (from :func:`~wingwatch.campaign.store.load_campaign_results`).
 
     Returns a Dataset with one variable per metric, dims (point, ..., statistic),
     with the metric's ``long_name`` and ``units`` (:func:`_statistics_attrs`),
